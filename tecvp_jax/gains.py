@@ -1,0 +1,125 @@
+"""Controller gains as pytrees (NamedTuples of arrays), the paper's tables and our named sets.
+
+Gains are data: every controller takes them as an argument, so a batch of gain sets is a pytree with a
+leading axis and ``jax.vmap`` runs them all in one compiled program.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+
+class StanceGains(NamedTuple):
+    """TeCVP stance phase (eq. 7 and 10)."""
+
+    K: jnp.ndarray  # (4,) sliding-surface coefficients for [x, z, roll, pitch] [1/s]
+    Kd: jnp.ndarray  # (2,) impedance damping on the foot velocity error [N s/m]
+    Kk: jnp.ndarray  # (2,) impedance stiffness on the integral of the velocity error [N/m]
+
+
+class SwingGains(NamedTuple):
+    """Swing phase (eq. 13)."""
+
+    Kdf: jnp.ndarray  # (2,) damping [N s/m]
+    Kkf: jnp.ndarray  # (2,) stiffness [N/m]
+
+
+class WheeledGains(NamedTuple):
+    """Wheeled motion (eq. 17 and 20)."""
+
+    Ks: jnp.ndarray  # (2,) sliding-surface coefficients for [z, pitch] [1/s]
+    Kds: jnp.ndarray  # (1,) damping on the knee velocity error [N s/m]
+    Kks: jnp.ndarray  # (1,) stiffness on the integral of the knee velocity error [N/m]
+
+
+class TecvpGains(NamedTuple):
+    stance: StanceGains
+    swing: SwingGains
+    wheeled: WheeledGains
+
+
+class VmcGains(NamedTuple):
+    """Virtual model control baseline (eq. 23); the swing legs use ``SwingGains`` as in TeCVP."""
+
+    Kvmck: jnp.ndarray  # (4,) virtual stiffness for [x, z, roll, pitch] [N/m, N m/rad]
+    Kvmcd: jnp.ndarray  # (4,) virtual damping [N s/m, N m s/rad]
+    swing: SwingGains
+
+
+class ControlParams(NamedTuple):
+    """Parameters of the controllers that are not gains of the paper's tables (our choices, SI).
+
+    ``wheeled_integral_force_limit_n``: anti-windup bound on the integral term Kks * integral(dV) of the
+    wheeled impedance [N] (a limited integrator, the paper's ref. [29]). The active wheel pins the torso
+    height, so an unbounded integral would wind up on any height offset and unload the passive wheels.
+    ``contact_force_n``: desired passive-wheel contact force F_c of the feedforward (eq. 21) [N].
+    ``knee_hold_*``: PD holding the folded knee during one-joint support [N m/rad, N m s/rad].
+    ``drive_*``: active-wheel speed loop, torque = gain * (omega_ref - omega) [N m s/rad], with the
+    torso x error fed back into omega_ref at ``drive_position_gain`` [1/s].
+    ``wheeled_roll_gain``: roll feedback added to the wheeled torso twist [1/s] (0 = the paper's eq. 15-17,
+    which leave roll free; see ``controllers.wheeled_leg_torques``).
+    ``wheel_press_m``: the wheeled height reference sits this far below the active wheel's contact height,
+    so the torso leans on the active wheel [m].
+    """
+
+    wheeled_integral_force_limit_n: float = 30.0
+    contact_force_n: float = 90.0
+    knee_hold_stiffness: float = 400.0
+    knee_hold_damping: float = 10.0
+    drive_gain: float = 30.0
+    drive_position_gain: float = 2.0
+    wheel_press_m: float = 0.001
+    wheeled_roll_gain: float = 1000.0
+
+
+def _vec(values):
+    return jnp.asarray(values, dtype=jnp.float32)
+
+
+def table3_gains() -> TecvpGains:
+    """The paper's Table 3 (TeCVP), as printed."""
+    return TecvpGains(
+        stance=StanceGains(K=_vec([1000.0] * 4), Kd=_vec([10.0] * 2), Kk=_vec([200.0] * 2)),
+        swing=SwingGains(Kdf=_vec([100.0] * 2), Kkf=_vec([3000.0] * 2)),
+        wheeled=WheeledGains(Ks=_vec([1000.0] * 2), Kds=_vec([10.0]), Kks=_vec([200.0])),
+    )
+
+
+def table4_gains() -> VmcGains:
+    """The paper's Table 4 (VMC); swing legs use Table 3's swing gains."""
+    return VmcGains(Kvmck=_vec([10000.0] * 4), Kvmcd=_vec([100.0] * 4), swing=table3_gains().swing)
+
+
+def tuned_gains() -> TecvpGains:
+    """Our stance gains for the 57.8 kg model, with Table 3's swing and wheeled gains.
+
+    Table 3's stance gains make the torso height loop unstable on this robot: with n stance legs the loop
+    is m s^3 + n Kd s^2 + n (Kd K + Kk) s + n Kk K, stable only if n Kd (Kd K + Kk) > m Kk K, which for
+    Table 3 (K = 1000, Kd = 10, Kk = 200) needs m < 1.5 kg (n = 3). In words: the inner velocity loop
+    (bandwidth n Kd / m = 0.5 rad/s) is far slower than the outer sliding surface (K = 1000 1/s). We invert
+    the cascade: a stiff inner velocity loop (Kd = 2000 N s/m, n Kd / m ~ 100 rad/s, Kk / Kd = 10 rad/s)
+    under a slower outer loop (K = 25 1/s). Table 3's wheeled gains work as printed once the wheeled
+    integral is bounded (``ControlParams.wheeled_integral_force_limit_n``).
+    """
+    table = table3_gains()
+    return table._replace(stance=StanceGains(K=_vec([25.0] * 4), Kd=_vec([2000.0] * 2), Kk=_vec([20000.0] * 2)))
+
+
+TECVP_GAIN_SETS = {"table3": table3_gains, "tuned": tuned_gains}
+DEFAULT_TECVP_GAINS = "tuned"
+DEFAULT_VMC_GAINS = "table4"
+VMC_GAIN_SETS = {"table4": table4_gains}
+
+
+def tecvp_gain_set(name: str) -> TecvpGains:
+    if name not in TECVP_GAIN_SETS:
+        raise ValueError(f"gains: unknown TeCVP gain set {name!r}; allowed: {sorted(TECVP_GAIN_SETS)}")
+    return TECVP_GAIN_SETS[name]()
+
+
+def vmc_gain_set(name: str) -> VmcGains:
+    if name not in VMC_GAIN_SETS:
+        raise ValueError(f"gains: unknown VMC gain set {name!r}; allowed: {sorted(VMC_GAIN_SETS)}")
+    return VMC_GAIN_SETS[name]()
