@@ -126,7 +126,7 @@ def contact_force_feedforward(desired_contact_force, hip_angle):
 
 
 def wheeled_leg_torques(joint_angles, joint_rates, velocity_error_integral, torso, reference_pose, hip_in_com,
-                        knee_hold_angle, gains: WheeledGains, params: ControlParams, dt):
+                        knee_hold_angle, desired_contact_force, gains: WheeledGains, params: ControlParams, dt):
     """One-joint support of a leg on its knee wheel in wheeled motion (eq. 15-22).
 
     Only the vertical component of the knee velocity is planned and impeded (the wheel rolls freely along x,
@@ -152,7 +152,7 @@ def wheeled_leg_torques(joint_angles, joint_rates, velocity_error_integral, tors
     integral = jnp.clip(velocity_error_integral + velocity_error * dt, -limit, limit)
     force_z = impedance_force(velocity_error, integral, gains.Kds[0], gains.Kks[0])  # eq. 20
     tau = joint_torques(jac, jnp.stack([zero, force_z]))  # eq. 22, J^T F_s
-    feedforward = contact_force_feedforward(params.contact_force_n, joint_angles[0])  # eq. 21
+    feedforward = contact_force_feedforward(desired_contact_force, joint_angles[0])  # eq. 21
     knee_hold = params.knee_hold_stiffness * (knee_hold_angle - joint_angles[1]) - params.knee_hold_damping * joint_rates[1]
     return tau + jnp.stack([feedforward, knee_hold]), integral
 
@@ -246,6 +246,7 @@ class Reference(NamedTuple):
     foot_velocity: jnp.ndarray  # (6, 2)
     knee_hold_angle: jnp.ndarray  # (6,) knee angle held in one-joint support
     support_load_n: jnp.ndarray  # (6,) vertical load a leg takes over when it enters stance
+    contact_force_n: jnp.ndarray  # (6,) desired knee-wheel contact force F_c of eq. 21 [N]
     stance_pose_mask: jnp.ndarray  # (4,) pose components the stance legs regulate (1 or 0)
     drive_speed: jnp.ndarray  # () desired torso speed along x in wheeled motion [m/s]
 
@@ -297,9 +298,9 @@ def _common_legs(observation, reference, state, swing_gains, wheeled_gains, para
     swing = jax.vmap(swing_torques, in_axes=(0, 0, 0, 0, None))(
         q, qd, reference.foot_position, reference.foot_velocity, swing_gains)
     wheel, wheel_integral = jax.vmap(
-        wheeled_leg_torques, in_axes=(0, 0, 0, None, None, 0, 0, None, None, None))(
+        wheeled_leg_torques, in_axes=(0, 0, 0, None, None, 0, 0, 0, None, None, None))(
         q, qd, integral[:, 1], observation.torso, reference.torso_pose, hip_in_com, reference.knee_hold_angle,
-        wheeled_gains, params, dt)
+        reference.contact_force_n, wheeled_gains, params, dt)
     return integral, swing, wheel, wheel_integral
 
 

@@ -54,7 +54,6 @@ class ControlParams(NamedTuple):
     ``wheeled_integral_force_limit_n``: anti-windup bound on the integral term Kks * integral(dV) of the
     wheeled impedance [N] (a limited integrator, the paper's ref. [29]). The active wheel pins the torso
     height, so an unbounded integral would wind up on any height offset and unload the passive wheels.
-    ``contact_force_n``: desired passive-wheel contact force F_c of the feedforward (eq. 21) [N].
     ``knee_hold_*``: PD holding the folded knee during one-joint support [N m/rad, N m s/rad].
     ``drive_*``: active-wheel speed loop, torque = gain * (omega_ref - omega) [N m s/rad], with the
     torso x error fed back into omega_ref at ``drive_position_gain`` [1/s].
@@ -65,13 +64,12 @@ class ControlParams(NamedTuple):
     """
 
     wheeled_integral_force_limit_n: float = 30.0
-    contact_force_n: float = 90.0
     knee_hold_stiffness: float = 400.0
     knee_hold_damping: float = 10.0
     drive_gain: float = 30.0
     drive_position_gain: float = 2.0
     wheel_press_m: float = 0.001
-    wheeled_roll_gain: float = 1000.0
+    wheeled_roll_gain: float = 300.0
 
 
 def _vec(values):

@@ -12,12 +12,14 @@ Builders: ``tripod_plan`` (Section 5.1), ``switching_plan`` (Fig. 7, Section 5.2
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
-from tecvp_jax import kinematics, robot, terrain as terrain_lib
+from tecvp_jax import kinematics, robot
+from tecvp_jax import terrain as terrain_lib
 from tecvp_jax.controllers import STANCE, SWING, WHEEL, Reference
 
 QUINTIC, ACCELERATE, LINEAR = 0, 1, 2
@@ -64,6 +66,7 @@ class Plan(NamedTuple):
     lift: np.ndarray  # (S, 6) foot lift bump height [m]
     knee_hold: np.ndarray  # (S, 6) [rad]
     support_load: np.ndarray  # (S, 6) [N]
+    contact_force: np.ndarray  # (S, 6) desired knee-wheel force F_c of legs in one-joint support (eq. 21) [N]
     stance_pose_mask: np.ndarray  # (S, 4)
     follow_terrain: np.ndarray  # (S,) 1.0: torso height follows the terrain under the active wheel
 
@@ -126,6 +129,7 @@ def reference_at(plan: Plan, t, torso_x=None, terrain: terrain_lib.Terrain | Non
         foot_velocity=foot_velocity,
         knee_hold_angle=take(plan.knee_hold),
         support_load_n=take(plan.support_load),
+        contact_force_n=take(plan.contact_force),
         stance_pose_mask=take(plan.stance_pose_mask),
         drive_speed=drive_speed,
     )
@@ -197,7 +201,8 @@ class _Builder:
         self.rows = []
 
     def add(self, duration, torso_start, torso_end, mode, joints_start, joints_end, lift=0.0, knee_hold=None,
-            support_load=None, stance_pose_mask=(1, 1, 1, 1), profile=QUINTIC, follow_terrain=0.0):
+            support_load=None, stance_pose_mask=(1, 1, 1, 1), profile=QUINTIC, follow_terrain=0.0,
+            contact_force=0.0):
         start = self.rows[-1]["start_time"] + self.rows[-1]["duration"] if self.rows else 0.0
         self.rows.append(dict(
             start_time=start, duration=duration, torso_start=np.asarray(torso_start, float),
@@ -206,6 +211,7 @@ class _Builder:
             lift=np.broadcast_to(np.asarray(lift, float), (6,)).copy(),
             knee_hold=np.zeros(6) if knee_hold is None else np.asarray(knee_hold, float),
             support_load=np.zeros(6) if support_load is None else np.asarray(support_load, float),
+            contact_force=np.where(np.asarray(mode) == WHEEL, contact_force, 0.0),
             stance_pose_mask=np.asarray(stance_pose_mask, float), follow_terrain=float(follow_terrain)))
 
     def build(self) -> Plan:
@@ -265,14 +271,14 @@ def tripod_plan(weight_n, periods=2, step_length=0.12, swing_height=0.06, phase_
     return b.build()
 
 
-def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=0.03) -> Plan:
+def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=0.03, contact_force_n=90.0) -> Plan:
     """Leg-to-wheel (0-3 s) then wheel-to-leg (3-6 s), one symmetric leg pair per phase (Fig. 7).
 
     Leg-to-wheel: (LR, RR) fold onto their knee wheels while the other four lower the torso until the active
     wheel lands; then (LF, RF) fold; then (MF, MR) lift clear. Wheel-to-leg reverses it: (MF, MR) to their
     feet, (LF, RF), then (LR, RR) while the torso rises back to the legged height. While the active wheel
     carries the torso, stance legs hold x, roll and pitch but not z (the wheel fixes the height), and share
-    ``weight_n`` with the wheels as the planned loads say.
+    ``weight_n`` with the wheels as the planned loads say. Knee wheels are pressed with ``contact_force_n``.
     """
     z_leg = robot.COM_HEIGHT_LEGGED
     z_wheel = wheeled_com_height(press_m)
@@ -294,6 +300,7 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=0.03) -> Pla
 
     lift_pairs = lambda legs: np.where(np.isin(np.arange(6), legs), knee_lift, 0.0)  # noqa: E731
     b = _Builder()
+    b.add = functools.partial(b.add, contact_force=contact_force_n)
     # leg-to-wheel
     b.add(phase_duration, pose_leg, pose_wheel, _modes(stance=front + ends, swing=rear),
           pick(q_stand_high, r=(q_stand_high, rear)), pick(q_stand_low, r=(q_wheel, rear)), lift=lift_pairs(rear),
@@ -316,11 +323,13 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=0.03) -> Pla
     return b.build()
 
 
-def wheeled_plan(speed=0.6, duration=3.5, accelerate_duration=0.5, press_m=0.0) -> Plan:
+def wheeled_plan(speed=0.6, duration=3.3, accelerate_duration=0.5, press_m=0.0, contact_force_n=120.0) -> Plan:
     """Wheeled driving (Section 5.3): from rest to ``speed`` [m/s], torso height and pitch held.
 
     The four knee-wheel legs are in one-joint support, MF and MR lifted clear. The height reference follows
-    the terrain under the active wheel (see ``reference_at``).
+    the terrain under the active wheel (see ``reference_at``). The knee wheels are pressed with
+    ``contact_force_n`` (eq. 21): more than in switching, so that a wheel rising onto a ramp on one side
+    does not unload the diagonal one.
     """
     z = wheeled_com_height(press_m)
     q_wheel = wheeled_joints(z)
@@ -331,7 +340,7 @@ def wheeled_plan(speed=0.6, duration=3.5, accelerate_duration=0.5, press_m=0.0) 
     x_end = x_acc + speed * (duration - accelerate_duration)
     b = _Builder()
     b.add(accelerate_duration, [0, z, 0, 0], [x_acc, z, 0, 0], mode, q, q, knee_hold=q_wheel[:, 1],
-          profile=ACCELERATE, follow_terrain=1.0)
+          profile=ACCELERATE, follow_terrain=1.0, contact_force=contact_force_n)
     b.add(duration - accelerate_duration, [x_acc, z, 0, 0], [x_end, z, 0, 0], mode, q, q, knee_hold=q_wheel[:, 1],
-          profile=LINEAR, follow_terrain=1.0)
+          profile=LINEAR, follow_terrain=1.0, contact_force=contact_force_n)
     return b.build()

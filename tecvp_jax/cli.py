@@ -1,0 +1,157 @@
+"""The ``tecvp`` command. Subcommands: ``simulate``.
+
+Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
+Outputs are written to a temporary folder beside the destination and renamed into place at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+
+from tecvp_jax import __version__
+
+EXIT_BAD_INPUT = 2
+
+
+class InputError(Exception):
+    """A user error: reported as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage dump
+        self.exit(EXIT_BAD_INPUT, f"tecvp: error: {message}\n")
+
+
+def _build_parser():
+    from tecvp_jax import gains, scenarios, terrain
+
+    parser = _Parser(prog="tecvp", description="Batch simulator for tuning TeCVP gains (Sun et al., Sensors 2023).",
+                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"tecvp-jax {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sim = sub.add_parser("simulate", help="run one closed-loop scenario, write metrics.json and plots",
+                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    sim.add_argument("scenario", choices=scenarios.SCENARIOS)
+    sim.add_argument("--controller", choices=scenarios.CONTROLLERS, default="tecvp")
+    sim.add_argument("--gains", metavar="FILE.json", default=None,
+                     help="gains file (schema tecvp-gains/1); default: the named --gain-set")
+    sim.add_argument("--gain-set", default=None,
+                     help=f"named gain set: TeCVP {sorted(gains.TECVP_GAIN_SETS)} (default "
+                          f"{gains.DEFAULT_TECVP_GAINS}), VMC {sorted(gains.VMC_GAIN_SETS)}")
+    sim.add_argument("--slope-deg", type=float, default=scenarios.DEFAULT_SLOPE_DEG,
+                     help=f"slope of wheeled_slope's ramp, 0-{terrain.MAX_SLOPE_DEG:g} degrees")
+    sim.add_argument("--variant", choices=scenarios.WHEELED_VARIANTS, default="all", help="wheeled_slope terrain")
+    sim.add_argument("--periods", type=int, default=2, help="tripod gait periods (2 s each)")
+    sim.add_argument("--record-every", type=int, default=10, help="trajectory decimation for plots [steps]")
+    sim.add_argument("--out", default="out/simulate", help="output folder")
+    return parser
+
+
+def _resolve_gains(args):
+    from tecvp_jax import gains as gains_lib
+    from tecvp_jax.gains_io import GainsFileError, load_gains
+
+    if args.gains is not None and args.gain_set is not None:
+        raise InputError("--gains and --gain-set: give one of them, not both")
+    if args.gains is not None:
+        try:
+            return load_gains(args.gains, args.controller), os.path.abspath(args.gains)
+        except GainsFileError as error:
+            raise InputError(f"--gains {error}") from None
+    if args.controller == "tecvp":
+        name = args.gain_set or gains_lib.DEFAULT_TECVP_GAINS
+        sets = gains_lib.TECVP_GAIN_SETS
+    else:
+        name = args.gain_set or gains_lib.DEFAULT_VMC_GAINS
+        sets = gains_lib.VMC_GAIN_SETS
+    if name not in sets:
+        raise InputError(f"--gain-set: unknown {args.controller} gain set {name!r}; allowed: {', '.join(sorted(sets))}")
+    return sets[name](), name
+
+
+def _atomic_output(out_dir):
+    parent = os.path.dirname(os.path.abspath(out_dir)) or "."
+    os.makedirs(parent, exist_ok=True)
+    return tempfile.mkdtemp(prefix=".tecvp-tmp-", dir=parent)
+
+
+def _publish(tmp_dir, out_dir):
+    if os.path.isdir(out_dir):
+        shutil.rmtree(out_dir)
+    os.replace(tmp_dir, out_dir)
+
+
+def cmd_simulate(args) -> int:
+    import numpy as np
+
+    from tecvp_jax import scenarios
+    from tecvp_jax import simulate as sim_lib
+
+    if args.periods < 1:
+        raise InputError(f"--periods: {args.periods} must be a positive integer")
+    if args.record_every < 1:
+        raise InputError(f"--record-every: {args.record_every} must be a positive integer")
+    gains, gains_source = _resolve_gains(args)
+    try:
+        scenario = scenarios.make_scenario(args.scenario, args.controller, variant=args.variant,
+                                           slope_deg=args.slope_deg, periods=args.periods)
+    except ValueError as error:
+        raise InputError(f"--{str(error).split(':')[0].replace('_', '-')}: {str(error).split(':', 1)[1].strip()}") from None
+    steps = int(round(scenario.duration_s / 1e-3))
+    if steps % args.record_every:
+        raise InputError(f"--record-every: {args.record_every} must divide the {steps} control steps")
+    result = sim_lib.simulate(scenario, gains, record_every=args.record_every)
+    metrics = {
+        "scenario": args.scenario,
+        "controller": args.controller,
+        "variant": args.variant if args.scenario == "wheeled_slope" else None,
+        "slope_deg": args.slope_deg if args.scenario == "wheeled_slope" else 0.0,
+        "gains": gains_source,
+        **result.metrics,
+        "sim_time_s": scenario.duration_s,
+        "wall_time_s": result.wall_time_s,
+        "compile_time_s": result.compile_time_s,
+        "command": " ".join(["tecvp"] + sys.argv[1:]),
+        "version": __version__,
+    }
+    tmp = _atomic_output(args.out)
+    try:
+        title = f"{args.scenario} ({args.controller})"
+        from tecvp_jax import plots
+
+        plots.plot_all(result.trajectory, tmp, title)
+        np.savez_compressed(os.path.join(tmp, "trajectory.npz"), **result.trajectory._asdict())
+        with open(os.path.join(tmp, "metrics.json"), "w", encoding="utf-8") as handle:
+            json.dump(metrics, handle, indent=2)
+            handle.write("\n")
+        _publish(tmp, args.out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    keys = ("fell", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad", "progress_ratio",
+            "active_wheel_min_fz_n", "active_wheel_contact_fraction", "passive_wheel_fz_min_n",
+            "passive_wheel_fz_max_n", "wall_time_s")
+    print(json.dumps({k: metrics[k] for k in keys}))
+    print(f"wrote {os.path.join(args.out, 'metrics.json')} and plots")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return cmd_simulate(args)
+    except InputError as error:
+        print(f"tecvp: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

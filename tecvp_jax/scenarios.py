@@ -1,0 +1,73 @@
+"""The paper's three simulations (Section 5) as scenarios: a plan, a terrain and a horizon.
+
+- ``tripod``: N tripod-gait periods on flat ground (Fig. 9-10).
+- ``switching``: 6 s, leg-to-wheel (0-3 s) then wheel-to-leg (3-6 s) on flat ground (Fig. 11-13).
+- ``wheeled_slope``: wheeled driving from flat ground onto a slope (Fig. 14-19); variants ``all`` (every
+  wheel meets the slope), ``one_side`` (the left knee wheels only), ``one_side_active`` (left knee wheels and
+  the active wheel). The ramp starts where the front knee wheels reach it at 1.4 s, as in the paper; at
+  0.6 m/s the active wheel reaches it at 2.2 s and the rear wheels at 3.07 s, and the run ends at 3.3 s.
+  Known limit: on a 10 degree slope under one side only, the front-left knee runs out of travel (about
+  0.18 m above its nominal height) near 3.4 s, and then a knee wheel lifts.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from tecvp_jax import planners, robot, rollout
+from tecvp_jax import terrain as terrain_lib
+from tecvp_jax.gains import ControlParams
+
+SCENARIOS = ("tripod", "switching", "wheeled_slope")
+CONTROLLERS = ("tecvp", "vmc")
+WHEELED_VARIANTS = ("all", "one_side", "one_side_active")
+FLAT_RAMP_START_X = 100.0
+WHEELED_SPEED = 0.6  # m/s
+FRONT_WHEEL_ON_SLOPE_S = 1.4
+DEFAULT_SLOPE_DEG = 10.0
+
+
+class Scenario(NamedTuple):
+    name: str
+    setup: rollout.Setup
+    terrain: terrain_lib.Terrain
+    duration_s: float
+
+
+def ramp_start_for_wheeled(speed=WHEELED_SPEED, accelerate_s=0.5, front_on_slope_s=FRONT_WHEEL_ON_SLOPE_S):
+    """Ramp start x [m] so the front knee wheels reach it at ``front_on_slope_s``."""
+    torso_x = speed * accelerate_s / 2 + speed * (front_on_slope_s - accelerate_s)
+    return torso_x + planners.KNEE_WHEEL_X
+
+
+def check_name(field, value, allowed):
+    if value not in allowed:
+        raise ValueError(f"{field}: unknown value {value!r}; allowed: {', '.join(allowed)}")
+
+
+def make_scenario(name: str, controller: str = "tecvp", variant: str = "all", slope_deg: float = DEFAULT_SLOPE_DEG,
+                  periods: int = 2, params: ControlParams | None = None, mj_model=None) -> Scenario:
+    check_name("scenario", name, SCENARIOS)
+    check_name("controller", controller, CONTROLLERS)
+    params = ControlParams() if params is None else params
+    mj_model = robot.load_mj_model() if mj_model is None else mj_model
+    index = robot.model_index(mj_model)
+    weight = index.total_mass * robot.GRAVITY
+    if name == "tripod":
+        if int(periods) != periods or periods < 1:
+            raise ValueError(f"periods: {periods} must be a positive integer")
+        plan = planners.tripod_plan(weight, periods=int(periods))
+        terrain = terrain_lib.make_terrain("flat", 0.0, FLAT_RAMP_START_X)
+        follow = False
+    elif name == "switching":
+        plan = planners.switching_plan(weight, params.wheel_press_m)
+        terrain = terrain_lib.make_terrain("flat", 0.0, FLAT_RAMP_START_X)
+        follow = False
+    else:
+        check_name("variant", variant, WHEELED_VARIANTS)
+        plan = planners.wheeled_plan(speed=WHEELED_SPEED, press_m=params.wheel_press_m)
+        terrain = terrain_lib.make_terrain(variant, slope_deg, ramp_start_for_wheeled())
+        follow = True
+    setup = rollout.Setup(plan=plan, index=index, controller=controller, params=params,
+                          press_m=params.wheel_press_m, follow_terrain=follow)
+    return Scenario(name=name, setup=setup, terrain=terrain, duration_s=plan.total_time)

@@ -1,0 +1,78 @@
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from tecvp_jax import kinematics, robot
+
+
+def test_foot_kinematics_matches_mujoco_sites(mj_model):
+    data = mujoco.MjData(mj_model)
+    index = robot.model_index(mj_model)
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(100):
+        q = rng.uniform(-2.5, 2.5, size=(6, 2))
+        quat = rng.normal(size=4)
+        data.qpos[:] = mj_model.qpos0
+        data.qpos[0:3] = rng.uniform(-1, 1, 3)
+        data.qpos[3:7] = quat / np.linalg.norm(quat)
+        data.qpos[index.leg_qpos] = q
+        mujoco.mj_kinematics(mj_model, data)
+        rot = data.xmat[index.torso_body].reshape(3, 3)
+        fk = np.asarray(kinematics.foot_position(jnp.asarray(q, jnp.float64 if jax.config.x64_enabled else jnp.float32)))
+        for i, name in enumerate(robot.LEG_NAMES):
+            site = data.site(f"{name}_foot").xpos
+            in_h = rot.T @ (site - data.xpos[index.torso_body]) - np.array([*robot.HIP_XY_IN_C[i], robot.H_Z_IN_C])
+            assert abs(in_h[1]) < 1e-9  # the leg moves in the x-z plane of H
+            worst = max(worst, np.max(np.abs(in_h[[0, 2]] - fk[i])))
+    assert worst < 1e-6, worst
+
+
+def test_knee_kinematics_matches_mujoco_wheel_bodies(mj_model):
+    data = mujoco.MjData(mj_model)
+    index = robot.model_index(mj_model)
+    q = np.random.default_rng(1).uniform(-2, 2, size=(6, 2))
+    data.qpos[index.leg_qpos] = q
+    mujoco.mj_kinematics(mj_model, data)
+    rot = data.xmat[index.torso_body].reshape(3, 3)
+    for i, name in enumerate(robot.LEG_NAMES):
+        if not robot.HAS_KNEE_WHEEL[i]:
+            continue
+        wheel = data.body(f"{name}_wheel").xpos
+        in_h = rot.T @ (wheel - data.xpos[index.torso_body]) - np.array([*robot.HIP_XY_IN_C[i], robot.H_Z_IN_C])
+        np.testing.assert_allclose(in_h[[0, 2]], np.asarray(kinematics.knee_position(q[i, 0])), atol=1e-6)
+
+
+def test_jacobians_match_autodiff():
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        q = jnp.asarray(rng.uniform(-2.5, 2.5, 2), jnp.float32)
+        np.testing.assert_allclose(kinematics.foot_jacobian(q), jax.jacfwd(kinematics.foot_position)(q), atol=1e-5)
+        knee = lambda qq: kinematics.knee_position(qq[0])  # noqa: E731
+        np.testing.assert_allclose(kinematics.knee_jacobian(q), jax.jacfwd(knee)(q), atol=1e-5)
+
+
+def test_inverse_kinematics_round_trip_both_branches():
+    for forward in (True, False):
+        for target in ([0.1, -0.52], [-0.15, -0.3], [0.0, -0.6]):
+            q = kinematics.leg_inverse_kinematics(target, forward)
+            np.testing.assert_allclose(kinematics.foot_position(jnp.asarray(q, jnp.float32)), target, atol=1e-5)
+            assert (q[1] > 0) == forward
+
+
+def test_inverse_kinematics_refuses_unreachable_points():
+    import pytest
+
+    with pytest.raises(ValueError, match="out of the leg's reach"):
+        kinematics.leg_inverse_kinematics([0.0, -1.0], True)
+
+
+def test_roll_pitch_from_rotation():
+    roll, pitch = 0.1, -0.2
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    rot = np.array([[cp, sp * sr, sp * cr], [0, cr, -sr], [-sp, cp * sr, cp * cr]])  # R_y(pitch) R_x(roll)
+    np.testing.assert_allclose(kinematics.roll_pitch_from_rotation(jnp.asarray(rot)), [roll, pitch], atol=1e-6)
+    quat = np.array([np.cos(0.15), np.sin(0.15), 0, 0])  # roll 0.3 about x
+    np.testing.assert_allclose(kinematics.roll_pitch_from_rotation(kinematics.rotation_matrix_from_quat(jnp.asarray(quat))),
+                               [0.3, 0.0], atol=1e-6)
