@@ -63,15 +63,10 @@ def _resolve_gains(args):
             return load_gains(args.gains, args.controller), os.path.abspath(args.gains)
         except GainsFileError as error:
             raise InputError(f"--gains {error}") from None
-    if args.controller == "tecvp":
-        name = args.gain_set or gains_lib.DEFAULT_TECVP_GAINS
-        sets = gains_lib.TECVP_GAIN_SETS
-    else:
-        name = args.gain_set or gains_lib.DEFAULT_VMC_GAINS
-        sets = gains_lib.VMC_GAIN_SETS
-    if name not in sets:
-        raise InputError(f"--gain-set: unknown {args.controller} gain set {name!r}; allowed: {', '.join(sorted(sets))}")
-    return sets[name](), name
+    try:
+        return gains_lib.named_gain_set(args.controller, args.gain_set)
+    except ValueError as error:
+        raise InputError(f"--gain-set: {error}") from None
 
 
 def _atomic_output(out_dir):
@@ -89,7 +84,7 @@ def _publish(tmp_dir, out_dir):
 def cmd_simulate(args) -> int:
     import numpy as np
 
-    from tecvp_jax import scenarios
+    from tecvp_jax import robot, scenarios
     from tecvp_jax import simulate as sim_lib
 
     if args.periods < 1:
@@ -100,9 +95,10 @@ def cmd_simulate(args) -> int:
     try:
         scenario = scenarios.make_scenario(args.scenario, args.controller, variant=args.variant,
                                            slope_deg=args.slope_deg, periods=args.periods)
-    except ValueError as error:
-        raise InputError(f"--{str(error).split(':')[0].replace('_', '-')}: {str(error).split(':', 1)[1].strip()}") from None
-    steps = int(round(scenario.duration_s / 1e-3))
+    except ValueError as error:  # "field: message" -> "--field: message"
+        field, message = str(error).split(":", 1)
+        raise InputError(f"--{field.replace('_', '-')}:{message}") from None
+    steps = int(round(scenario.duration_s / robot.CONTROL_DT))
     if steps % args.record_every:
         raise InputError(f"--record-every: {args.record_every} must divide the {steps} control steps")
     result = sim_lib.simulate(scenario, gains, record_every=args.record_every)

@@ -153,8 +153,13 @@ def wheeled_leg_torques(joint_angles, joint_rates, velocity_error_integral, tors
     force_z = impedance_force(velocity_error, integral, gains.Kds[0], gains.Kks[0])  # eq. 20
     tau = joint_torques(jac, jnp.stack([zero, force_z]))  # eq. 22, J^T F_s
     feedforward = contact_force_feedforward(desired_contact_force, joint_angles[0])  # eq. 21
-    knee_hold = params.knee_hold_stiffness * (knee_hold_angle - joint_angles[1]) - params.knee_hold_damping * joint_rates[1]
+    knee_hold = knee_hold_torque(knee_hold_angle, joint_angles[1], joint_rates[1], params)
     return tau + jnp.stack([feedforward, knee_hold]), integral
+
+
+def knee_hold_torque(knee_hold_angle, knee_angle, knee_rate, params: ControlParams):
+    """PD that keeps the shank folded while the leg stands on its knee wheel [N m]."""
+    return params.knee_hold_stiffness * (knee_hold_angle - knee_angle) - params.knee_hold_damping * knee_rate
 
 
 # ----------------------------------------------------------------------------------------------- VMC
@@ -287,16 +292,22 @@ def _assemble(leg_torques, wheel_torque):
     return jnp.concatenate([leg_torques.reshape(-1), wheel_torque[None]])
 
 
+def _swing_legs(observation, reference, swing_gains):
+    """Swing torques (6, 2) for every leg, as if all were in swing (eq. 12-14)."""
+    return jax.vmap(swing_torques, in_axes=(0, 0, 0, 0, None))(
+        observation.joint_angles, observation.joint_rates, reference.foot_position, reference.foot_velocity,
+        swing_gains)
+
+
 def _common_legs(observation, reference, state, swing_gains, wheeled_gains, params, dt, entry_integral):
-    """Swing and wheeled legs and the integral bookkeeping shared by TeCVP and VMC."""
+    """TeCVP's swing and wheeled legs and the integral bookkeeping at mode changes."""
     q, qd = observation.joint_angles, observation.joint_rates
     mode = reference.leg_mode
     entered = mode != state.previous_mode
     integral = jnp.where(entered[:, None], jnp.where((mode == STANCE)[:, None], entry_integral, 0.0),
                          state.velocity_error_integral)
     hip_in_com = jnp.asarray(robot.HIP_IN_COM, dtype=q.dtype)
-    swing = jax.vmap(swing_torques, in_axes=(0, 0, 0, 0, None))(
-        q, qd, reference.foot_position, reference.foot_velocity, swing_gains)
+    swing = _swing_legs(observation, reference, swing_gains)
     wheel, wheel_integral = jax.vmap(
         wheeled_leg_torques, in_axes=(0, 0, 0, None, None, 0, 0, 0, None, None, None))(
         q, qd, integral[:, 1], observation.torso, reference.torso_pose, hip_in_com, reference.knee_hold_angle,
@@ -327,16 +338,17 @@ def tecvp_control(observation: Observation, reference: Reference, state: Control
 
 
 def vmc_control(observation: Observation, reference: Reference, state: ControllerState, gains: VmcGains,
-                wheeled_gains: WheeledGains, params: ControlParams, weight_n, dt=robot.CONTROL_DT):
-    """One VMC control step: support legs by eq. 23-25, swing legs by eq. 12-14 (as the paper's VMC does)."""
+                params: ControlParams, weight_n):
+    """One VMC control step: support legs by eq. 23-25, swing legs by eq. 12-14 (as the paper's VMC does).
+
+    VMC keeps no memory; ``state`` is passed and returned only to share TeCVP's interface."""
     q = observation.joint_angles
     mode = reference.leg_mode
-    zeros = jnp.zeros((6, 2), q.dtype)
-    _, swing, _, _ = _common_legs(observation, reference, state, gains.swing, wheeled_gains, params, dt, zeros)
+    swing = _swing_legs(observation, reference, gains.swing)
     support = vmc_support_torques(q, observation.torso, reference.torso_pose, reference.torso_velocity, mode,
                                   gains, weight_n)
-    knee_hold = params.knee_hold_stiffness * (reference.knee_hold_angle - q[:, 1]) - params.knee_hold_damping * observation.joint_rates[:, 1]
+    knee_hold = knee_hold_torque(reference.knee_hold_angle, q[:, 1], observation.joint_rates[:, 1], params)
     support = support.at[:, 1].add(jnp.where(mode == WHEEL, knee_hold, 0.0))
     torques = jnp.where((mode == SWING)[:, None], swing, support)
     tau_wheel = drive_torque(observation, reference, params, jnp.any(mode == WHEEL))
-    return _assemble(torques, tau_wheel), ControllerState(zeros, mode)
+    return _assemble(torques, tau_wheel), ControllerState(jnp.zeros((6, 2), q.dtype), mode)

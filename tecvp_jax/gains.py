@@ -111,13 +111,11 @@ DEFAULT_VMC_GAINS = "table4"
 VMC_GAIN_SETS = {"table4": table4_gains}
 
 
-def tecvp_gain_set(name: str) -> TecvpGains:
-    if name not in TECVP_GAIN_SETS:
-        raise ValueError(f"gains: unknown TeCVP gain set {name!r}; allowed: {sorted(TECVP_GAIN_SETS)}")
-    return TECVP_GAIN_SETS[name]()
-
-
-def vmc_gain_set(name: str) -> VmcGains:
-    if name not in VMC_GAIN_SETS:
-        raise ValueError(f"gains: unknown VMC gain set {name!r}; allowed: {sorted(VMC_GAIN_SETS)}")
-    return VMC_GAIN_SETS[name]()
+def named_gain_set(controller: str, name: str | None = None):
+    """The gain set ``name`` of ``controller`` ("tecvp" or "vmc"); ``None`` gives the controller's default."""
+    sets, default = (TECVP_GAIN_SETS, DEFAULT_TECVP_GAINS) if controller == "tecvp" else (VMC_GAIN_SETS,
+                                                                                         DEFAULT_VMC_GAINS)
+    name = default if name is None else name
+    if name not in sets:
+        raise ValueError(f"unknown {controller} gain set {name!r}; allowed: {', '.join(sorted(sets))}")
+    return sets[name](), name

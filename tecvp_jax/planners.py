@@ -12,7 +12,6 @@ Builders: ``tripod_plan`` (Section 5.1), ``switching_plan`` (Fig. 7, Section 5.2
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -197,12 +196,13 @@ def wheeled_com_height(press_m=0.0):
 
 
 class _Builder:
-    def __init__(self):
+    def __init__(self, contact_force=0.0):
         self.rows = []
+        self.contact_force = contact_force  # default F_c of legs in one-joint support [N]
 
     def add(self, duration, torso_start, torso_end, mode, joints_start, joints_end, lift=0.0, knee_hold=None,
             support_load=None, stance_pose_mask=(1, 1, 1, 1), profile=QUINTIC, follow_terrain=0.0,
-            contact_force=0.0):
+            contact_force=None):
         start = self.rows[-1]["start_time"] + self.rows[-1]["duration"] if self.rows else 0.0
         self.rows.append(dict(
             start_time=start, duration=duration, torso_start=np.asarray(torso_start, float),
@@ -211,7 +211,8 @@ class _Builder:
             lift=np.broadcast_to(np.asarray(lift, float), (6,)).copy(),
             knee_hold=np.zeros(6) if knee_hold is None else np.asarray(knee_hold, float),
             support_load=np.zeros(6) if support_load is None else np.asarray(support_load, float),
-            contact_force=np.where(np.asarray(mode) == WHEEL, contact_force, 0.0),
+            contact_force=np.where(np.asarray(mode) == WHEEL,
+                                   self.contact_force if contact_force is None else contact_force, 0.0),
             stance_pose_mask=np.asarray(stance_pose_mask, float), follow_terrain=float(follow_terrain)))
 
     def build(self) -> Plan:
@@ -299,8 +300,7 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=0.03, contac
         return q
 
     lift_pairs = lambda legs: np.where(np.isin(np.arange(6), legs), knee_lift, 0.0)  # noqa: E731
-    b = _Builder()
-    b.add = functools.partial(b.add, contact_force=contact_force_n)
+    b = _Builder(contact_force=contact_force_n)
     # leg-to-wheel
     b.add(phase_duration, pose_leg, pose_wheel, _modes(stance=front + ends, swing=rear),
           pick(q_stand_high, r=(q_stand_high, rear)), pick(q_stand_low, r=(q_wheel, rear)), lift=lift_pairs(rear),
@@ -338,9 +338,9 @@ def wheeled_plan(speed=0.6, duration=3.3, accelerate_duration=0.5, press_m=0.0, 
     mode = _modes(swing=robot.END_PAIR, wheel=robot.FRONT_PAIR + robot.REAR_PAIR)
     x_acc = speed * accelerate_duration / 2
     x_end = x_acc + speed * (duration - accelerate_duration)
-    b = _Builder()
+    b = _Builder(contact_force=contact_force_n)
     b.add(accelerate_duration, [0, z, 0, 0], [x_acc, z, 0, 0], mode, q, q, knee_hold=q_wheel[:, 1],
-          profile=ACCELERATE, follow_terrain=1.0, contact_force=contact_force_n)
+          profile=ACCELERATE, follow_terrain=1.0)
     b.add(duration - accelerate_duration, [x_acc, z, 0, 0], [x_end, z, 0, 0], mode, q, q, knee_hold=q_wheel[:, 1],
-          profile=LINEAR, follow_terrain=1.0, contact_force=contact_force_n)
+          profile=LINEAR, follow_terrain=1.0)
     return b.build()

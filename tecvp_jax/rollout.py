@@ -19,7 +19,6 @@ import numpy as np
 from tecvp_jax import controllers as ctl
 from tecvp_jax import kinematics, planners, robot
 from tecvp_jax import terrain as terrain_lib
-from tecvp_jax.gains import table3_gains
 from tecvp_jax.metrics import MetricAccumulator, finalize_metrics, initial_metrics, update_metrics
 
 
@@ -87,8 +86,8 @@ class Setup(NamedTuple):
 def control_step(setup: Setup, qpos, qvel, controller_state, time, gains, terrain):
     """Observation -> reference -> torques for one step. Returns (ctrl, new controller state, obs, ref).
 
-    ``gains`` is a ``TecvpGains`` for the TeCVP controller, a ``VmcGains`` for VMC (whose one-joint-support
-    legs, outside the paper's VMC, keep Table 3's wheeled gains).
+    ``gains`` is a ``TecvpGains`` for the TeCVP controller, a ``VmcGains`` for VMC (whose force distribution
+    also covers knee wheels in one-joint support, outside the paper's VMC).
     """
     obs = observation_from_state(qpos, qvel, setup.index)
     ref = planners.reference_at(setup.plan, time, obs.torso.com_position[0],
@@ -96,7 +95,7 @@ def control_step(setup: Setup, qpos, qvel, controller_state, time, gains, terrai
     if setup.controller == "tecvp":
         ctrl, new_state = ctl.tecvp_control(obs, ref, controller_state, gains, setup.params)
     else:
-        ctrl, new_state = ctl.vmc_control(obs, ref, controller_state, gains, table3_gains().wheeled, setup.params,
+        ctrl, new_state = ctl.vmc_control(obs, ref, controller_state, gains, setup.params,
                                           setup.index.total_mass * robot.GRAVITY)
     return ctrl, new_state, obs, ref
 

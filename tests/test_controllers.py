@@ -176,7 +176,7 @@ def _tecvp_step(g):
 def _vmc_step(g):
     obs, reference = _observation_reference()
     state = ctl.ControllerState(jnp.zeros((6, 2)), reference.leg_mode)
-    return ctl.vmc_control(obs, reference, state, g, gains.table3_gains().wheeled, ControlParams(), 567.0)[0]
+    return ctl.vmc_control(obs, reference, state, g, ControlParams(), 567.0)[0]
 
 
 CASES = [(_stance, gains.tuned_gains), (_swing, gains.tuned_gains), (_wheeled, gains.table3_gains),
