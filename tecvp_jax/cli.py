@@ -1,4 +1,4 @@
-"""The ``tecvp`` command. Subcommands: ``simulate``.
+"""The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``.
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
 Outputs are written to a temporary folder beside the destination and renamed into place at the end.
@@ -49,6 +49,31 @@ def _build_parser():
     sim.add_argument("--periods", type=int, default=2, help="tripod gait periods (2 s each)")
     sim.add_argument("--record-every", type=int, default=10, help="trajectory decimation for plots [steps]")
     sim.add_argument("--out", default="out/simulate", help="output folder")
+
+    sw = sub.add_parser("sweep", help="evaluate sampled gain sets on scenarios x slopes, rank, export the best",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    sw.add_argument("config", nargs="?", default=None, metavar="CONFIG.yaml",
+                    help="experiment config (default: the embedded config.default_sweep_config(), a 4 x 4 grid "
+                         "over stance K and Kk on one tripod period)")
+    sw.add_argument("--out", default=None, help="output folder (default: the config's output)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    tu = sub.add_parser("tune", help="tune gains with optax (es or autodiff gradients), checkpointed",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    tu.add_argument("config", metavar="CONFIG.yaml", help="experiment config with a tune section")
+    tu.add_argument("--out", default=None, help="output folder (default: the config's output)")
+    tu.add_argument("--resume", action="store_true", help="continue from the folder's last checkpoint")
+    tu.add_argument("--quiet", action="store_true", help="no progress lines")
+
+    cp = sub.add_parser("compare", help="a gains file beside the paper's Table 3, both re-simulated",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    cp.add_argument("gains_file", metavar="FILE.json", help="gains file (schema tecvp-gains/1), e.g. best_gains.json")
+    cp.add_argument("--markdown", action="store_true", help="print Markdown tables instead of plain text")
+    cp.add_argument("--slopes-deg", default=None,
+                    help="comma-separated slopes to re-simulate on (default: the file's slopes_deg and "
+                         "held_out_slopes_deg)")
+    cp.add_argument("--reference", default="table3", help="named gain set to compare against")
+    cp.add_argument("--out", default=None, help="also write the comparison (compare.json, compare.md) here")
     return parser
 
 
@@ -137,12 +162,92 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _load_config(path, need_tune=False):
+    from tecvp_jax.config import ConfigError, load_config
+
+    try:
+        return load_config(path, need_tune=need_tune)
+    except ConfigError as error:
+        where = f"{path}: " if path and not str(error).startswith(str(path)) else ""
+        raise InputError(f"{where}{error}") from None
+
+
+def _check_out(out):
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise InputError(f"--out: {out} exists and is not a folder")
+
+
+def cmd_sweep(args, argv) -> int:
+    from tecvp_jax import sweep
+
+    cfg, sha = _load_config(args.config)
+    out = args.out or cfg["output"]
+    _check_out(out)
+    tmp = _atomic_output(out)
+    try:
+        summary = sweep.run_sweep(cfg, sha, tmp, show_progress=not args.quiet, argv=argv)
+        _publish(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    best = summary["best"]
+    print(f"sweep {cfg['name']}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
+          f"{summary['wall_time_s']:.1f} s ({summary['rollouts_per_s']:.2f} rollouts/s, compile "
+          f"{summary['compile_time_s']:.1f} s, compilations {summary['compilations']}); status {summary['status_counts']}")
+    print(f"best: gain set {best['gain_set']} objective {best['objective']:.6g} {best['values']}; reference "
+          f"{summary['reference']['name']} objective {summary['reference']['objective']:.6g} "
+          f"({summary['reference']['status']})")
+    print(f"wrote {out}/results.csv, summary.json, best_gains.json, report.md and plots")
+    return 0
+
+
+def cmd_tune(args, argv) -> int:
+    from tecvp_jax import tune
+
+    cfg, sha = _load_config(args.config, need_tune=True)
+    out = args.out or cfg["output"]
+    _check_out(out)
+    try:
+        result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv)
+    except tune.ResumeError as error:
+        raise InputError(str(error)) from None
+    print(f"tune {cfg['name']} ({cfg['tune']['method']}): best objective {result['best_objective']:.6g} after "
+          f"{result['rollouts_used']} rollouts; start {result['start_objective']:.6g}")
+    print(f"wrote {out}/history.csv, best_gains.json, report.md and convergence.png")
+    return 0
+
+
+def cmd_compare(args, argv) -> int:
+    from tecvp_jax import compare
+
+    slopes = None
+    if args.slopes_deg is not None:
+        try:
+            slopes = [float(x) for x in args.slopes_deg.split(",") if x.strip()]
+        except ValueError:
+            raise InputError(f"--slopes-deg: must be comma-separated numbers, got {args.slopes_deg!r}") from None
+    try:
+        text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
+                                   markdown=args.markdown, out=args.out, argv=argv)
+    except compare.CompareError as error:
+        raise InputError(str(error)) from None
+    print(text)
+    return 0
+
+
 def main(argv=None) -> int:
     parser = _build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     try:
         if args.command == "simulate":
             return cmd_simulate(args)
+        if args.command == "sweep":
+            return cmd_sweep(args, argv)
+        if args.command == "tune":
+            return cmd_tune(args, argv)
+        if args.command == "compare":
+            return cmd_compare(args, argv)
     except InputError as error:
         print(f"tecvp: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -6,8 +6,13 @@ Conventions:
 - the active wheel is judged on the steps where the plan has it on the ground (some leg in one-joint
   support) and at least ``CONTACT_GRACE_S`` after t = 0, and a passive wheel when its leg is in one-joint
   support;
-- a rollout "fell" when the torso CoM dropped below ``FALL_HEIGHT_M``, |roll| or |pitch| passed
-  ``FALL_TILT_RAD``, or the state went non-finite (latched).
+- a rollout "fell" when the torso CoM dropped below ``FALL_HEIGHT_M``, its height left the reference by more
+  than ``FALL_HEIGHT_ERROR_M`` (the legs gave way or threw it up), |roll| or |pitch| passed ``FALL_TILT_RAD``,
+  or the state went non-finite (latched);
+- every criterion is accumulated only over the steps before the fall, so a fallen or diverged rollout still
+  has finite errors (those of the time it stood) and ``survival_fraction`` (standing steps / all steps)
+  says how long that was: the objective's fall penalty grows as the fall comes earlier, which gives
+  tuners a gradient out of regions where every gain set falls.
 """
 
 from __future__ import annotations
@@ -21,11 +26,13 @@ from tecvp_jax import controllers as ctl
 CONTACT_GRACE_S = 0.2
 FALL_HEIGHT_M = 0.2
 FALL_TILT_RAD = 0.6
+FALL_HEIGHT_ERROR_M = 0.1
 BIG = 1e9
 
 
 class MetricAccumulator(NamedTuple):
-    steps: jnp.ndarray
+    steps: jnp.ndarray  # all steps
+    standing_steps: jnp.ndarray  # steps before the fall (the steps every criterion is accumulated over)
     x_sq_error: jnp.ndarray
     z_sq_error: jnp.ndarray
     roll_max_abs: jnp.ndarray
@@ -43,7 +50,7 @@ class MetricAccumulator(NamedTuple):
 def initial_metrics() -> MetricAccumulator:
     z = jnp.zeros((), jnp.float32)
     return MetricAccumulator(
-        steps=z, x_sq_error=z, z_sq_error=z, roll_max_abs=z, pitch_max_abs=z, active_steps=z,
+        steps=z, standing_steps=z, x_sq_error=z, z_sq_error=z, roll_max_abs=z, pitch_max_abs=z, active_steps=z,
         active_contact_steps=z, active_min_force=z + BIG, passive_min_force=z + BIG, passive_max_force=z - BIG,
         torque_sq=z, fell=jnp.zeros((), bool), nonfinite=jnp.zeros((), bool))
 
@@ -56,20 +63,29 @@ def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.
     judged = wheel_legs & (time >= CONTACT_GRACE_S)
     finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
     tilted = jnp.any(jnp.abs(obs.torso.roll_pitch) > FALL_TILT_RAD)
-    fell_now = (obs.torso.com_position[2] < FALL_HEIGHT_M) | tilted | ~finite
+    lost_height = jnp.abs(error[1]) > FALL_HEIGHT_ERROR_M
+    fell_now = (obs.torso.com_position[2] < FALL_HEIGHT_M) | lost_height | tilted | ~finite
+    use = ~acc.fell & ~fell_now  # this step counts: the robot still stands and the state is finite
+    active_now = use & active_expected
+    judged = judged & use
+
+    def add(total, value):
+        return total + jnp.where(use, value, 0.0)
+
     return MetricAccumulator(
         steps=acc.steps + 1,
-        x_sq_error=acc.x_sq_error + error[0] ** 2,
-        z_sq_error=acc.z_sq_error + error[1] ** 2,
-        roll_max_abs=jnp.maximum(acc.roll_max_abs, jnp.abs(pose[2])),
-        pitch_max_abs=jnp.maximum(acc.pitch_max_abs, jnp.abs(pose[3])),
-        active_steps=acc.active_steps + active_expected,
-        active_contact_steps=acc.active_contact_steps + (active_expected & (forces.active_wheel > 0)),
-        active_min_force=jnp.where(active_expected, jnp.minimum(acc.active_min_force, forces.active_wheel),
+        standing_steps=acc.standing_steps + use,
+        x_sq_error=add(acc.x_sq_error, error[0] ** 2),
+        z_sq_error=add(acc.z_sq_error, error[1] ** 2),
+        roll_max_abs=jnp.where(use, jnp.maximum(acc.roll_max_abs, jnp.abs(pose[2])), acc.roll_max_abs),
+        pitch_max_abs=jnp.where(use, jnp.maximum(acc.pitch_max_abs, jnp.abs(pose[3])), acc.pitch_max_abs),
+        active_steps=acc.active_steps + active_now,
+        active_contact_steps=acc.active_contact_steps + (active_now & (forces.active_wheel > 0)),
+        active_min_force=jnp.where(active_now, jnp.minimum(acc.active_min_force, forces.active_wheel),
                                    acc.active_min_force),
         passive_min_force=jnp.minimum(acc.passive_min_force, jnp.min(jnp.where(judged, forces.knee_wheel, BIG))),
         passive_max_force=jnp.maximum(acc.passive_max_force, jnp.max(jnp.where(judged, forces.knee_wheel, -BIG))),
-        torque_sq=acc.torque_sq + jnp.mean(ctrl[:12] ** 2),
+        torque_sq=add(acc.torque_sq, jnp.mean(ctrl[:12] ** 2)),
         fell=acc.fell | fell_now,
         nonfinite=acc.nonfinite | ~finite,
     )
@@ -77,7 +93,7 @@ def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.
 
 def finalize_metrics(acc: MetricAccumulator, final_obs: ctl.Observation, planned_distance, start_x):
     """Scalars of one rollout (jnp; NaN marks a criterion that did not apply, e.g. no wheeled steps)."""
-    n = jnp.maximum(acc.steps, 1.0)
+    n = jnp.maximum(acc.standing_steps, 1.0)
     has_active = acc.active_steps > 0
     has_passive = acc.passive_max_force > -BIG / 2
     travelled = final_obs.torso.com_position[0] - start_x
@@ -94,4 +110,5 @@ def finalize_metrics(acc: MetricAccumulator, final_obs: ctl.Observation, planned
         "passive_wheel_fz_min_n": jnp.where(has_passive, acc.passive_min_force, jnp.nan),
         "passive_wheel_fz_max_n": jnp.where(has_passive, acc.passive_max_force, jnp.nan),
         "torque_rms_nm": jnp.sqrt(acc.torque_sq / n),
+        "survival_fraction": acc.standing_steps / jnp.maximum(acc.steps, 1.0),
     }

@@ -77,3 +77,110 @@ def plot_all(traj, out_dir, title):
     plot_attitude(traj, paths["attitude"], title)
     plot_contact_forces(traj, paths["contact_forces"], title)
     return paths
+
+
+# ---------------------------------------------------------------- sweeps and tuning
+
+def _pareto_mask(cost_a, cost_b):
+    """Points not dominated when both costs are minimised."""
+    keep = np.ones(len(cost_a), bool)
+    for i in range(len(cost_a)):
+        dominated = (cost_a <= cost_a[i]) & (cost_b <= cost_b[i]) & ((cost_a < cost_a[i]) | (cost_b < cost_b[i]))
+        keep[i] = not np.any(dominated)
+    return keep
+
+
+def plot_sweep(out_dir, cfg, scored, values, n):
+    """slices.png (objective over 2-D slices of the gain space) and pareto.png. Returns [(title, file)]."""
+    space = cfg["space"]
+    files = []
+    ok = scored.status[:n] == 0
+    objective = scored.objective[:n]
+    log_obj = np.log10(np.maximum(objective, 1e-12))
+    if space.ndim >= 1:
+        pairs = [(i, j) for i in range(space.ndim) for j in range(i + 1, space.ndim)][:6] or [(0, None)]
+        cols = min(3, len(pairs))
+        rows = int(np.ceil(len(pairs) / cols))
+        fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False)
+        best = int(scored.order(np.arange(n))[0])
+        vmin, vmax = (log_obj[ok].min(), log_obj[ok].max()) if ok.any() else (log_obj.min(), log_obj.max())
+        for ax, (i, j) in zip(axes.flat, pairs):
+            di = space.dimensions[i]
+            if j is None:
+                order = np.argsort(values[:, i])
+                ax.plot(values[order, i], objective[order], "o-", ms=3)
+                ax.plot(values[~ok, i], objective[~ok], "x", color="gray", label="fell")
+                ax.set_xlabel(di.label)
+                ax.set_ylabel("objective")
+                ax.set_yscale("log")
+            else:
+                dj = space.dimensions[j]
+                grid = cfg["sampler"]["type"] == "grid" and space.ndim == 2
+                if grid:
+                    p = cfg["sampler"]["points"]
+                    sc = ax.pcolormesh(values[:, i].reshape(p, p), values[:, j].reshape(p, p),
+                                       log_obj.reshape(p, p), shading="nearest", cmap="viridis_r", vmin=vmin,
+                                       vmax=vmax)
+                else:
+                    sc = ax.scatter(values[ok, i], values[ok, j], c=log_obj[ok], s=14, cmap="viridis_r", vmin=vmin,
+                                    vmax=vmax)
+                ax.scatter(values[~ok, i], values[~ok, j], marker="x", color="gray", s=14, label="fell / non-finite")
+                ax.plot(values[best, i], values[best, j], "*", color="red", ms=12, label="best")
+                ax.set_xlabel(di.label)
+                ax.set_ylabel(dj.label)
+                if dj.scale == "log":
+                    ax.set_yscale("log")
+                fig.colorbar(sc, ax=ax, label="log10 objective")
+            if di.scale == "log":
+                ax.set_xscale("log")
+            ax.legend(fontsize=7, loc="best")
+        for ax in list(axes.flat)[len(pairs):]:
+            ax.axis("off")
+        fig.suptitle(f"{cfg['name']}: objective over the gain space (lower is better)")
+        _save(fig, os.path.join(out_dir, "slices.png"))
+        files.append(("Objective over 2-D slices of the gain space", "slices.png"))
+    tracking = scored.tracking[:n]
+    force = scored.active_min[:n]
+    has_force = np.isfinite(force).any()
+    other = -force if has_force else scored.torque[:n]
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    valid = ok & np.isfinite(other) & np.isfinite(tracking)
+    yplot = force if has_force else scored.torque[:n]
+    ax.scatter(tracking[valid], yplot[valid], s=12, color="tab:blue", label="ok")
+    ax.scatter(tracking[~ok], yplot[~ok], s=12, marker="x", color="gray", label="fell / non-finite")
+    if valid.any():
+        idx = np.flatnonzero(valid)
+        front = idx[_pareto_mask(tracking[idx], other[idx])]
+        front = front[np.argsort(tracking[front])]
+        ax.plot(tracking[front], yplot[front], "-o", color="tab:red", ms=4, label="Pareto front")
+    ref = n
+    ax.plot(scored.tracking[ref], (scored.active_min if has_force else scored.torque)[ref], "s", color="black",
+            label=f"reference ({cfg['reference']})")
+    ax.set_xlabel("tracking-error terms of the objective (weighted x, z, roll, pitch)")
+    ax.set_ylabel("min active-wheel force [N] (higher is better)" if has_force
+                  else "RMS leg torque [N m] (no active-wheel criterion here; lower is better)")
+    ax.set_xscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{cfg['name']}: Pareto front")
+    _save(fig, os.path.join(out_dir, "pareto.png"))
+    files.append(("Pareto front: tracking error against minimum active-wheel force"
+                  if has_force else "Pareto front: tracking error against torque effort", "pareto.png"))
+    return files
+
+
+def plot_convergence(path, history, title, extra=None):
+    """Objective per iteration (current and best so far), log scale; ``extra`` = {label: (rollouts, best)}."""
+    fig, ax = plt.subplots(figsize=(6.6, 4.4))
+    rollouts = np.array([h["rollouts_used"] for h in history])
+    ax.plot(rollouts, [h["objective"] for h in history], "o-", ms=3, label="centre objective")
+    ax.plot(rollouts, [h["best_objective"] for h in history], "-", lw=2, label="best so far")
+    for label, (x, y) in (extra or {}).items():
+        ax.plot(x, y, "--", lw=1.5, label=label)
+    ax.set_yscale("log")
+    ax.set_xlabel("rollouts used")
+    ax.set_ylabel("objective (lower is better)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    _save(fig, path)

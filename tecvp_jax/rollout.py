@@ -131,8 +131,15 @@ class Rollout(NamedTuple):
     setup: Setup
 
 
-def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record_every: int = 0) -> Rollout:
-    """Build the jittable closed loop for ``setup`` over ``duration_s`` (default: the plan's length)."""
+def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record_every: int = 0,
+                 gradient_steps: int | None = None) -> Rollout:
+    """Build the jittable closed loop for ``setup`` over ``duration_s`` (default: the plan's length).
+
+    ``gradient_steps`` (for ``jax.grad``, truncated backpropagation): derivatives flow only through the last
+    ``gradient_steps`` control steps; the state entering them is ``stop_gradient``-ed, and each step of the
+    window is rematerialised on the backward pass (``jax.checkpoint``), so memory grows with the window,
+    not the horizon. The forward values are those of the plain rollout.
+    """
     from mujoco import mjx
 
     duration = setup.plan.total_time if duration_s is None else duration_s
@@ -167,6 +174,12 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
                 carry, records = jax.lax.scan(step, carry, None, length=record_every)
                 return carry, jax.tree.map(lambda r: r[-1], records)
             carry, trajectory = jax.lax.scan(chunk, carry, None, length=num_steps // record_every)
+        elif gradient_steps:
+            window = min(int(gradient_steps), num_steps)
+            carry, _ = jax.lax.scan(lambda c, x: (step(c, x)[0], None), carry, None, length=num_steps - window)
+            carry = jax.lax.stop_gradient(carry)
+            carry, _ = jax.lax.scan(jax.checkpoint(lambda c, x: (step(c, x)[0], None)), carry, None, length=window)
+            trajectory = None
         else:
             carry, _ = jax.lax.scan(lambda c, x: (step(c, x)[0], None), carry, None, length=num_steps)
             trajectory = None

@@ -45,8 +45,20 @@ def check_name(field, value, allowed):
         raise ValueError(f"{field}: unknown value {value!r}; allowed: {', '.join(allowed)}")
 
 
+def plan_length_s(name: str, periods: int = 2) -> float:
+    """Length [s] of the scenario's plan (its default horizon)."""
+    check_name("scenario", name, SCENARIOS)
+    if name == "tripod":
+        return planners.tripod_plan(1.0, periods=int(periods)).total_time
+    if name == "switching":
+        return planners.switching_plan(1.0, ControlParams().wheel_press_m).total_time
+    return planners.wheeled_plan(speed=WHEELED_SPEED, press_m=ControlParams().wheel_press_m).total_time
+
+
 def make_scenario(name: str, controller: str = "tecvp", variant: str = "all", slope_deg: float = DEFAULT_SLOPE_DEG,
-                  periods: int = 2, params: ControlParams | None = None, mj_model=None) -> Scenario:
+                  periods: int = 2, params: ControlParams | None = None, mj_model=None,
+                  duration_s: float | None = None) -> Scenario:
+    """The scenario ``name``; ``duration_s`` cuts its horizon short (default: the whole plan)."""
     check_name("scenario", name, SCENARIOS)
     check_name("controller", controller, CONTROLLERS)
     params = ControlParams() if params is None else params
@@ -70,4 +82,7 @@ def make_scenario(name: str, controller: str = "tecvp", variant: str = "all", sl
         follow = True
     setup = rollout.Setup(plan=plan, index=index, controller=controller, params=params,
                           press_m=params.wheel_press_m, follow_terrain=follow)
-    return Scenario(name=name, setup=setup, terrain=terrain, duration_s=plan.total_time)
+    duration = plan.total_time if duration_s is None else float(duration_s)
+    if not 0.0 < duration <= plan.total_time + 1e-9:
+        raise ValueError(f"duration_s: {duration_s} must be in (0, {plan.total_time:g}] s")
+    return Scenario(name=name, setup=setup, terrain=terrain, duration_s=duration)

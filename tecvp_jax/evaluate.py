@@ -1,0 +1,196 @@
+"""Batched evaluation of gain sets: every (gain set, scenario, slope) is one rollout, run in chunks of
+``batch_size`` through one compiled, vmapped program per scenario.
+
+A chunk's gain sets are one array ``(batch, n)`` (``gain_space.GainLayout``) and its terrains one
+``Terrain`` with a leading axis, so chunks of the same size reuse the compiled program; the last chunk is
+padded (with copies of its last rollout) to the same size instead of compiling a second program, and so is
+a run with fewer rollouts than ``batch_size``. Compiled
+programs are kept per process (``_PROGRAMS``), so a tuner's iterations and a test session's sweeps share
+them; ``compilations()`` reports how many distinct shapes each program compiled for.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tecvp_jax import gain_space as gs
+from tecvp_jax import robot, rollout, scenarios
+from tecvp_jax import terrain as terrain_lib
+from tecvp_jax.gains import ControlParams
+
+_PROGRAMS: dict = {}
+_MODEL = {}
+_COMPILE_SECONDS = [0.0]
+_COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/jaxpr_to_mlir_module_duration",
+                   "/jax/core/compile/backend_compile_duration")
+
+
+def _on_event(name, seconds, **_):
+    if name in _COMPILE_EVENTS:
+        _COMPILE_SECONDS[0] += seconds
+
+
+jax.monitoring.register_event_duration_secs_listener(_on_event)
+
+
+def compile_seconds() -> float:
+    """Seconds this process has spent tracing, lowering and compiling JAX programs so far."""
+    return _COMPILE_SECONDS[0]
+
+
+def mj_model():
+    if "model" not in _MODEL:
+        _MODEL["model"] = robot.load_mj_model()
+    return _MODEL["model"]
+
+
+class ScenarioKey(NamedTuple):
+    controller: str
+    name: str
+    variant: str | None
+    periods: int | None
+    duration_s: float | None
+
+
+class Program(NamedTuple):
+    key: ScenarioKey
+    scenario: scenarios.Scenario
+    rollout: rollout.Rollout
+    batched: object  # jax.jit(jax.vmap(run(flat gains, terrain)))
+    layout: gs.GainLayout
+
+
+def scenario_key(controller: str, spec: dict) -> ScenarioKey:
+    return ScenarioKey(controller, spec["name"], spec.get("variant"), spec.get("periods"), spec.get("duration_s"))
+
+
+def program(key: ScenarioKey) -> Program:
+    """The compiled-on-first-use batch program of one scenario (shared within the process)."""
+    if key not in _PROGRAMS:
+        model = mj_model()
+        sc = scenarios.make_scenario(key.name, key.controller, variant=key.variant or "all",
+                                     periods=key.periods or 1, params=ControlParams(), mj_model=model,
+                                     duration_s=key.duration_s)
+        run = rollout.make_rollout(model, sc.setup, sc.duration_s)
+        layout = gs.GainLayout(key.controller)
+
+        def run_flat(flat_gains, terrain):
+            metrics, _ = run.run(layout.unflatten(flat_gains), terrain)
+            return metrics
+
+        _PROGRAMS[key] = Program(key, sc, run, jax.jit(jax.vmap(run_flat)), layout)
+    return _PROGRAMS[key]
+
+
+def compilations(key: ScenarioKey) -> int:
+    """How many shapes the scenario's batch program has been compiled for in this process."""
+    return _PROGRAMS[key].batched._cache_size() if key in _PROGRAMS else 0
+
+
+def uses_slopes(spec: dict) -> bool:
+    return spec["name"] == "wheeled_slope"
+
+
+def terrain_for(prog: Program, slope_deg: float) -> terrain_lib.Terrain:
+    if prog.key.name != "wheeled_slope":
+        return prog.scenario.terrain
+    return terrain_lib.make_terrain(prog.key.variant, slope_deg, scenarios.ramp_start_for_wheeled())
+
+
+class Progress:
+    """One status line on stderr: rollouts done, rollouts per second, time left."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True, stream=None):
+        self.total, self.label, self.enabled = total, label, enabled
+        self.stream = stream or sys.stderr
+        self.done = 0
+        self.start = time.perf_counter()
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def update(self, count: int):
+        self.done += count
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        rate = self.done / elapsed if elapsed > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
+        width = 24
+        filled = int(width * self.done / max(self.total, 1))
+        line = (f"{self.label} [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} rollouts | "
+                f"{rate:.2f} rollouts/s | elapsed {_clock(elapsed)} | left {_clock(left)}")
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        if self.tty and self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _clock(seconds):
+    if not np.isfinite(seconds):
+        return "?"
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
+
+
+class Evaluation(NamedTuple):
+    """Per-rollout results, rows in the order gain set, scenario, slope."""
+
+    gain_set: np.ndarray  # (R,) index into the evaluated gain sets
+    scenario: np.ndarray  # (R,) index into the scenario specs
+    slope_deg: np.ndarray  # (R,)
+    metrics: dict  # name -> (R,) numpy
+    env_steps: int
+    chunks: int
+
+
+def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list):
+    rows = []
+    for g in range(num_gain_sets):
+        for s, spec in enumerate(scenario_specs):
+            for slope in (slopes if uses_slopes(spec) else [0.0]):
+                rows.append((g, s, float(slope)))
+    return rows
+
+
+def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
+             progress: Progress | None = None) -> Evaluation:
+    """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope."""
+    flat_gains = np.asarray(flat_gains, np.float32)
+    rows = rollout_rows(len(flat_gains), scenario_specs, slopes)
+    results = [None] * len(rows)
+    env_steps, chunks = 0, 0
+    for s, spec in enumerate(scenario_specs):
+        prog = program(scenario_key(controller, spec))
+        mine = [i for i, r in enumerate(rows) if r[1] == s]
+        batch = batch_size  # always the configured size: one compiled shape per scenario, last chunk padded
+        terrains = {slope: terrain_for(prog, slope) for slope in {rows[i][2] for i in mine}}
+        for start in range(0, len(mine), batch):
+            chunk = mine[start:start + batch]
+            padded = chunk + [chunk[-1]] * (batch - len(chunk))
+            gains = flat_gains[[rows[i][0] for i in padded]]
+            terrain = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]),
+                                   *[terrains[rows[i][2]] for i in padded])
+            metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain))
+            for j, i in enumerate(chunk):
+                results[i] = {k: np.asarray(v)[j] for k, v in metrics.items()}
+            env_steps += len(chunk) * prog.rollout.num_steps
+            chunks += 1
+            if progress is not None:
+                progress.update(len(chunk))
+    names = list(results[0]) if results else []
+    return Evaluation(
+        gain_set=np.array([r[0] for r in rows], np.int64),
+        scenario=np.array([r[1] for r in rows], np.int64),
+        slope_deg=np.array([r[2] for r in rows], np.float64),
+        metrics={k: np.array([res[k] for res in results]) for k in names},
+        env_steps=env_steps, chunks=chunks)
+
+
+def per_gain_set(evaluation: Evaluation, values: np.ndarray, num_gain_sets: int, reduce) -> np.ndarray:
+    """Reduce per-rollout ``values`` to one value per gain set with ``reduce`` (np.mean, np.max, ...)."""
+    return np.array([reduce(values[evaluation.gain_set == g]) for g in range(num_gain_sets)])

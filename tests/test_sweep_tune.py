@@ -1,0 +1,221 @@
+"""Sweeps, tuning, export and comparison end to end through the CLI, on 0.3 s tripod rollouts.
+
+Every test here uses the same scenario and batch size, so one compiled rollout program serves them all
+(evaluate._PROGRAMS); the autodiff test compiles its gradient program once."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from tecvp_jax import cli, config, evaluate, gain_space, gains, tune
+from tecvp_jax.gains_io import load_gains
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")
+TINY_TUNE = os.path.join(DATA, "tiny_tune.yaml")
+
+
+def _without_time(doc):
+    return {k: v for k, v in doc.items() if k not in ("created",)}
+
+
+def _read_csv(path):
+    with open(path, newline="", encoding="utf-8") as handle:
+        return list(csv.DictReader(handle))
+
+
+@pytest.fixture(scope="module")
+def tiny_sweep(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("sweep") / "run")
+    assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet"]) == 0
+    return out
+
+
+def test_sweep_writes_every_output_with_one_compilation(tiny_sweep):
+    for name in ("results.csv", "summary.json", "best_gains.json", "report.md", "slices.png", "pareto.png"):
+        assert os.path.getsize(os.path.join(tiny_sweep, name)) > 0, name
+    summary = json.load(open(os.path.join(tiny_sweep, "summary.json")))
+    assert summary["gain_sets"] == 9 and summary["rollouts"] == 10  # 3 x 3 grid + the Table 3 reference
+    assert summary["chunks"] == 3  # 4 + 4 + 2 (padded to 4)
+    assert summary["compilations"] == {"tripod": 1}  # the rollout program compiled for one shape only
+    rows = _read_csv(os.path.join(tiny_sweep, "results.csv"))
+    assert len(rows) == 10 and {r["reference"] for r in rows} == {"0", "1"}
+    assert "| paper | `table3` |" in open(os.path.join(tiny_sweep, "report.md")).read()
+
+
+def test_sweep_ranks_divergent_gain_sets_last(tiny_sweep):
+    rows = [r for r in _read_csv(os.path.join(tiny_sweep, "results.csv")) if r["reference"] == "0"]
+    rows.sort(key=lambda r: int(r["rank"]))
+    statuses = [r["gain_set_status"] for r in rows]
+    assert "ok" in statuses and any(s != "ok" for s in statuses)  # the grid's corners fall
+    first_bad = next(i for i, s in enumerate(statuses) if s != "ok")
+    assert all(s != "ok" for s in statuses[first_bad:])
+    ok_objectives = [float(r["gain_set_objective"]) for r in rows[:first_bad]]
+    assert ok_objectives == sorted(ok_objectives)
+    summary = json.load(open(os.path.join(tiny_sweep, "summary.json")))
+    assert summary["status_counts"]["ok"] == first_bad
+
+
+def test_best_gains_file_is_complete_and_loads(tiny_sweep):
+    doc = json.load(open(os.path.join(tiny_sweep, "best_gains.json")))
+    assert doc["schema"] == "tecvp-gains/1"
+    assert set(doc["stance"]) == {"K", "Kd", "Kk"} and set(doc["swing"]) == {"Kdf", "Kkf"}
+    assert set(doc["wheeled"]) == {"Ks", "Kds", "Kks"}
+    for key in ("objective", "metrics", "scenarios", "slopes_deg", "config_sha256", "seed", "versions"):
+        assert key in doc, key
+    assert doc["config_sha256"] == config.load_config(TINY_SWEEP)[1]
+    summary = json.load(open(os.path.join(tiny_sweep, "summary.json")))
+    assert doc["objective"]["value"] == pytest.approx(summary["best"]["objective"])
+    loaded = load_gains(os.path.join(tiny_sweep, "best_gains.json"), "tecvp")
+    assert float(loaded.stance.Kd[0]) == pytest.approx(summary["best"]["values"]["Kd"], rel=1e-6)
+
+
+def test_sweep_is_deterministic(tiny_sweep, tmp_path):
+    """Same config, same seed, same command: the same best_gains.json (apart from its timestamp) and the
+    same results.csv, bit for bit."""
+    first = str(tmp_path / "first")
+    shutil.copytree(tiny_sweep, first)
+    assert cli.main(["sweep", TINY_SWEEP, "--out", tiny_sweep, "--quiet"]) == 0
+    a = json.load(open(os.path.join(first, "best_gains.json")))
+    b = json.load(open(os.path.join(tiny_sweep, "best_gains.json")))
+    assert _without_time(a) == _without_time(b)
+    assert open(os.path.join(first, "results.csv")).read() == open(os.path.join(tiny_sweep, "results.csv")).read()
+
+
+def test_compare_against_table3(tiny_sweep, capsys):
+    path = os.path.join(tiny_sweep, "best_gains.json")
+    assert cli.main(["compare", path, "--markdown"]) == 0
+    text = capsys.readouterr().out
+    assert "| K0 |" in text and "| 1000 |" in text  # each element beside Table 3's value
+    doc = json.load(open(path))
+    mine = doc["metrics"][0]["objective"]
+    assert f"objective {mine:.4g}" in text  # re-simulated: the same objective as the sweep scored
+
+
+def test_gain_space_tied_and_untied_dimensions():
+    layout = gain_space.GainLayout("tecvp")
+    base = layout.flatten(gains.tuned_gains())
+    cfg = config.validate({"gain_space": {"parameters": [
+        {"gain": "Ks", "elements": [0, 1], "tied": False, "low": 1, "high": 10},
+        {"gain": "K", "elements": [0, 1], "low": 1, "high": 10}]}}, "t")
+    space = cfg["space"]
+    assert space.labels == ["Ks0", "Ks1", "K[0,1]"]
+    flat = space.to_flat(np.array([2.0, 3.0, 4.0]))
+    g = layout.unflatten(flat)
+    assert list(np.asarray(g.wheeled.Ks)) == [2.0, 3.0]
+    assert list(np.asarray(g.stance.K)) == [4.0, 4.0, float(base[2]), float(base[3])]
+    unit = gain_space.sample_unit("sobol", 3, 8, None, seed=1)
+    assert unit.shape == (8, 3) and np.all((unit >= 0) & (unit <= 1))
+    assert np.array_equal(unit, gain_space.sample_unit("sobol", 3, 8, None, seed=1))
+
+
+@pytest.fixture(scope="module")
+def tune_uninterrupted(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("tune") / "run")
+    assert cli.main(["tune", TINY_TUNE, "--out", out, "--quiet"]) == 0
+    return out
+
+
+def test_tune_es_writes_history_and_compares_with_cmaes(tune_uninterrupted):
+    rows = _read_csv(os.path.join(tune_uninterrupted, "history.csv"))
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert [int(r["rollouts_used"]) for r in rows] == [5, 10, 15]  # population 4 + centre per iteration
+    best = [float(r["best_objective"]) for r in rows]
+    assert best == sorted(best, reverse=True)
+    cma_rows = _read_csv(os.path.join(tune_uninterrupted, "cmaes_history.csv"))
+    assert int(cma_rows[-1]["rollouts_used"]) == 15  # the same budget
+    report = open(os.path.join(tune_uninterrupted, "report.md")).read()
+    assert "CMA-ES" in report and os.path.getsize(os.path.join(tune_uninterrupted, "convergence.png")) > 0
+    doc = json.load(open(os.path.join(tune_uninterrupted, "best_gains.json")))
+    assert doc["source"]["kind"] == "tune" and doc["objective"]["value"] <= float(rows[0]["objective"])
+
+
+def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path):
+    cfg, sha = config.load_config(TINY_TUNE)
+    out = str(tmp_path / "interrupted")
+
+    def stop(phase, iteration):
+        if phase == "es" and iteration == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        tune.run_tune(cfg, sha, out, show_progress=False, on_iteration=stop)
+    assert not os.path.exists(os.path.join(out, "best_gains.json"))
+    assert cli.main(["tune", TINY_TUNE, "--out", out, "--quiet"]) == 2  # refuses to overwrite a checkpoint
+    assert cli.main(["tune", TINY_TUNE, "--out", out, "--resume", "--quiet"]) == 0
+    for name in ("history.csv", "cmaes_history.csv"):
+        assert open(os.path.join(out, name)).read() == open(os.path.join(tune_uninterrupted, name)).read(), name
+    a = json.load(open(os.path.join(out, "best_gains.json")))
+    b = json.load(open(os.path.join(tune_uninterrupted, "best_gains.json")))
+    drop = ("created", "command")
+    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+
+
+def test_autodiff_tuning_lowers_the_objective(tmp_path):
+    cfg, sha = config.load_config(TINY_TUNE)
+    cfg["tune"] = {**cfg["tune"], "method": "autodiff", "iterations": 3, "compare_cmaes": False,
+                   "autodiff": {"horizon_steps": 60, "clip_norm": 1.0}}
+    result = tune.run_tune(cfg, sha, str(tmp_path / "ad"), show_progress=False)
+    rows = _read_csv(str(tmp_path / "ad" / "history.csv"))
+    assert all(np.isfinite(float(r["grad_norm"])) and float(r["grad_norm"]) > 0 for r in rows)
+    assert result["best_objective"] < result["start_objective"]
+
+
+def test_config_errors_name_the_field():
+    cases = [
+        ({"controller": "pid"}, "controller: unknown value 'pid'; allowed: tecvp, vmc"),
+        ({"scenarios": []}, "scenarios: must be a non-empty list"),
+        ({"scenarios": [{"name": "hop"}]}, "scenarios[0].name: unknown value 'hop'"),
+        ({"scenarios": [{"name": "wheeled_slope", "variant": "left"}]}, "scenarios[0].variant: unknown value"),
+        ({"scenarios": [{"name": "tripod", "duration_s": 9.0}]}, "scenarios[0].duration_s: must be <= 2.5"),
+        ({"slopes_deg": []}, "slopes_deg: is empty"),
+        ({"slopes_deg": [45]}, "slopes_deg[0]: must be <= 30"),
+        ({"slopes_deg": {"start": 0, "stop": 10}}, "slopes_deg.count: is missing"),
+        ({"gain_space": {"parameters": [{"gain": "Kx", "low": 1, "high": 2}]}}, "gain_space.parameters[0].gain"),
+        ({"gain_space": {"parameters": [{"gain": "K", "low": 5, "high": 1}]}}, "low 5 must be below high 1"),
+        ({"gain_space": {"parameters": [{"gain": "K", "low": -1, "high": 1}]}}, "parameters[0].low: must be > 0"),
+        ({"gain_space": {"parameters": [{"gain": "Kd", "elements": [2], "low": 1, "high": 2}]}},
+         "Kd has elements 0-1"),
+        ({"sampler": {"type": "latin"}}, "sampler.type: unknown value 'latin'; allowed: grid, random, sobol"),
+        ({"batch_size": 0}, "batch_size: must be >= 1"),
+        ({"batch_size": 10**6}, "batch_size: must be >= 1 and <= 4096"),
+        ({"objective": {"weights": {"speed": 1}}}, "objective.weights.speed: unknown key"),
+        ({"objective": {"fall_penalty": float("nan")}}, "objective.fall_penalty: must be finite"),
+        ({"reference": "table9"}, "reference: unknown gain set 'table9'"),
+        ({"tune": {"method": "bfgs"}}, "tune.method: unknown value 'bfgs'; allowed: es, autodiff"),
+        ({"tune": {"es": {"population": 5}}}, "tune.es.population: must be even"),
+        ({"colour": "red"}, "colour: unknown key"),
+    ]
+    for raw, expected in cases:
+        with pytest.raises(config.ConfigError) as info:
+            config.validate(raw, "bad")
+        message = str(info.value)
+        assert expected in message, (raw, message)
+        assert "\n" not in message
+
+
+def test_bad_config_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("scenarios: [{name: tripod}]\nbatch_size: -3\n")
+    out = tmp_path / "never"
+    assert cli.main(["sweep", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "batch_size: must be >= 1" in err
+    assert not out.exists() and os.listdir(tmp_path) == ["bad.yaml"]
+    unreadable = tmp_path / "broken.yaml"
+    unreadable.write_text("scenarios: [unclosed\n")
+    assert cli.main(["sweep", str(unreadable), "--out", str(out)]) == 2
+    assert "not valid YAML" in capsys.readouterr().err
+    assert cli.main(["compare", str(tmp_path / "missing.json")]) == 2
+    assert "cannot read gains file" in capsys.readouterr().err
+
+
+def test_evaluate_programs_are_shared():
+    key = evaluate.scenario_key("tecvp", {"name": "tripod", "periods": 1, "duration_s": 0.3})
+    assert evaluate.program(key) is evaluate.program(key)
