@@ -5,6 +5,7 @@ controller: tecvp
 scenarios:
   - {name: wheeled_slope, variant: all}
 slopes_deg: [0, 5, 10, 15]
+held_out_slopes_deg: [2.5, 7.5, 12.5]   # recorded in best_gains.json: `tecvp compare` re-simulates on them
 gain_space:
   base: tuned
   parameters:

@@ -74,6 +74,8 @@ def _build_parser():
                          "held_out_slopes_deg)")
     cp.add_argument("--reference", default="table3", help="named gain set to compare against")
     cp.add_argument("--out", default=None, help="also write the comparison (compare.json, compare.md) here")
+    cp.add_argument("--batch-size", type=int, default=None,
+                    help="rollouts per compiled batch (default: the file's batch_size, at most one group's rollouts)")
     return parser
 
 
@@ -97,7 +99,11 @@ def _resolve_gains(args):
 def _atomic_output(out_dir):
     parent = os.path.dirname(os.path.abspath(out_dir)) or "."
     os.makedirs(parent, exist_ok=True)
-    return tempfile.mkdtemp(prefix=".tecvp-tmp-", dir=parent)
+    tmp = tempfile.mkdtemp(prefix=".tecvp-tmp-", dir=parent)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the published folder gets the usual mode
+    return tmp
 
 
 def _publish(tmp_dir, out_dir):
@@ -227,8 +233,10 @@ def cmd_compare(args, argv) -> int:
         except ValueError:
             raise InputError(f"--slopes-deg: must be comma-separated numbers, got {args.slopes_deg!r}") from None
     try:
+        if args.batch_size is not None and not 1 <= args.batch_size <= 4096:
+            raise InputError(f"--batch-size: must be 1-4096, got {args.batch_size}")
         text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
-                                   markdown=args.markdown, out=args.out, argv=argv)
+                                   markdown=args.markdown, out=args.out, argv=argv, batch_size=args.batch_size)
     except compare.CompareError as error:
         raise InputError(str(error)) from None
     print(text)

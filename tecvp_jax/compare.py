@@ -57,7 +57,7 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
            "slopes_deg": doc.get("slopes_deg") or [0.0],
            "held_out_slopes_deg": doc.get("held_out_slopes_deg") or [],
            "objective": (doc.get("objective") or {}).get("spec") or {},
-           "batch_size": batch_size or doc.get("batch_size") or 8}
+           "batch_size": batch_size or 1}
     if slopes is not None:
         raw["slopes_deg"], raw["held_out_slopes_deg"] = slopes, []
     raw["scenarios"] = [{k: v for k, v in s.items() if v is not None and not (k == "periods" and s["name"] != "tripod")}
@@ -68,6 +68,10 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
         raise CompareError(f"{'--slopes-deg' if slopes is not None and 'slopes' in str(error) else path}: "
                            f"{error}") from None
     layout = gs.GainLayout(controller)
+    if batch_size is None:  # no more than one chunk's worth: the rollouts of the larger slope group
+        most = max(len(ev.rollout_rows(2, cfg["scenarios"], g)) for g in (cfg["slopes_deg"],
+                                                                        cfg["held_out_slopes_deg"] or [0.0]))
+        cfg["batch_size"] = min(int(doc.get("batch_size") or most), most)
     flats = np.stack([layout.flatten(gains), layout.flatten(cfg["reference_gains"])])
     groups = [("tuning", cfg["slopes_deg"])]
     if cfg["held_out_slopes_deg"]:
@@ -124,8 +128,9 @@ def render(result: dict, markdown: bool) -> str:
     return "\n".join(out) + "\n"
 
 
-def run_compare(path, reference="table3", slopes=None, markdown=False, out=None, argv=None) -> str:
-    result = comparison(path, reference, slopes)
+def run_compare(path, reference="table3", slopes=None, markdown=False, out=None, argv=None,
+                batch_size=None) -> str:
+    result = comparison(path, reference, slopes, batch_size)
     text = render(result, markdown)
     if out is not None:
         from tecvp_jax import provenance

@@ -33,7 +33,19 @@ A config is a mapping with these keys (defaults in ``DEFAULTS``; every key is op
     top_k: 10
     reference: table3              # gain set shown as the paper's row in reports
     output: sweeps/<name>          # default output folder (relative to the working directory)
-    tune: {...}                    # for `tecvp tune` only; see TUNE_DEFAULTS
+    tune:                          # for `tecvp tune` only (defaults in TUNE_DEFAULTS)
+      method: es                   # es | autodiff
+      iterations: 30
+      seed: 0
+      start: {gain_set: table3, factor: 0.1}   # or {file: gains.json, factor: 1}: every element x factor;
+                                   # elements not searched keep these values while tuning
+      optimizer: {name: adam, learning_rate: 0.2, decay_to: 1.0}   # adam | sgd | adabelief | rmsprop;
+                                   # decay_to < 1: cosine decay of the learning rate to that fraction
+      es: {population: 16, sigma: 0.3, sigma_decay_to: 1.0, fitness_shaping: centered_ranks,  # or none
+           backtrack: true}        # a falling centre returns to the best gain set (fresh optimizer moments)
+      autodiff: {horizon_steps: 200, clip_norm: 1.0}
+      compare_cmaes: false         # es only: also run CMA-ES with the same start, sigma and budget
+      compare_sweep: null          # a sweep's summary.json (same scenarios and objective): its best in the report
 
 A wrong or missing field raises ``ConfigError`` with one line: the field's path and what is allowed.
 """
@@ -83,9 +95,11 @@ TUNE_DEFAULTS: dict[str, Any] = {
     "seed": 0,
     "start": {"gain_set": "table3", "factor": 1.0},  # or {"file": path, "factor": f}
     "optimizer": {"name": "adam", "learning_rate": 0.2, "decay_to": 1.0},
-    "es": {"population": 16, "sigma": 0.3, "sigma_decay_to": 1.0, "fitness_shaping": "centered_ranks"},
+    "es": {"population": 16, "sigma": 0.3, "sigma_decay_to": 1.0, "fitness_shaping": "centered_ranks",
+           "backtrack": True},
     "autodiff": {"horizon_steps": 200, "clip_norm": 1.0},
     "compare_cmaes": False,
+    "compare_sweep": None,  # path of a sweep's summary.json (relative to the config): its best, in the report
 }
 
 
@@ -138,7 +152,8 @@ def _number(value, field, low=None, high=None, low_open=False, integer=False):
         _fail(field, f"must be {'>' if low_open else '>='} {low:g}" + (f" and <= {high:g}" if high is not None else "")
               + f", got {value!r}")
     if high is not None and value > high:
-        _fail(field, f"must be <= {high:g}, got {value!r}")
+        low_text = f"{'>' if low_open else '>='} {low:g} and " if low is not None else ""
+        _fail(field, f"must be {low_text}<= {high:g}, got {value!r}")
     return int(value) if integer else float(value)
 
 
@@ -326,7 +341,9 @@ def _tune(value, field, space_ndim, controller, config_dir):
                                                  0.0, 100.0, low_open=True),
                         "decay_to": _number(opt.get("decay_to", 1.0), f"{field}.optimizer.decay_to", 0.0, 1.0)}
     es = t["es"]
-    _mapping(es, f"{field}.es", ("population", "sigma", "sigma_decay_to", "fitness_shaping"))
+    _mapping(es, f"{field}.es", ("population", "sigma", "sigma_decay_to", "fitness_shaping", "backtrack"))
+    if not isinstance(es.get("backtrack", True), bool):
+        _fail(f"{field}.es.backtrack", f"must be true or false, got {es.get('backtrack')!r}")
     population = _number(es.get("population", 16), f"{field}.es.population", 2, 4096, integer=True)
     if population % 2:
         _fail(f"{field}.es.population", f"must be even (antithetic pairs), got {population}")
@@ -335,7 +352,8 @@ def _tune(value, field, space_ndim, controller, config_dir):
                  "sigma_decay_to": _number(es.get("sigma_decay_to", 1.0), f"{field}.es.sigma_decay_to", 0.0, 1.0,
                                            low_open=True),
                  "fitness_shaping": _choice(es.get("fitness_shaping", "centered_ranks"), f"{field}.es.fitness_shaping",
-                                            FITNESS_SHAPING)}
+                                            FITNESS_SHAPING),
+                 "backtrack": es.get("backtrack", True)}
     ad = t["autodiff"]
     _mapping(ad, f"{field}.autodiff", ("horizon_steps", "clip_norm"))
     out["autodiff"] = {"horizon_steps": _number(ad.get("horizon_steps", 200), f"{field}.autodiff.horizon_steps", 1,
@@ -347,6 +365,23 @@ def _tune(value, field, space_ndim, controller, config_dir):
     out["compare_cmaes"] = t["compare_cmaes"]
     if out["compare_cmaes"] and out["method"] != "es":
         _fail(f"{field}.compare_cmaes", "needs method es (the comparison uses the same population budget)")
+    out["compare_sweep"] = None
+    if t["compare_sweep"] is not None:
+        import json
+
+        path = t["compare_sweep"]
+        if not isinstance(path, str):
+            _fail(f"{field}.compare_sweep", f"must be the path of a sweep's summary.json, got {path!r}")
+        path = path if os.path.isabs(path) else os.path.join(config_dir, path)
+        try:
+            with open(path, encoding="utf-8") as handle:
+                summary = json.load(handle)
+            best = summary["best"]["objective"]
+            float(best)
+        except (OSError, ValueError, KeyError, TypeError):
+            _fail(f"{field}.compare_sweep", f"{path} is not a readable sweep summary.json with best.objective")
+        out["compare_sweep"] = {"path": os.path.relpath(path, config_dir), "config": summary.get("config"),
+                                "best_objective": float(best), "rollouts": summary.get("rollouts")}
     if space_ndim == 0:
         _fail("gain_space.parameters", "is empty; tuning needs at least one gain parameter")
     return out

@@ -110,6 +110,8 @@ class GainSpace:
     def values_of(self, flat: np.ndarray) -> np.ndarray:
         """Dimension values of full flat vectors (the first element of each tied group)."""
         flat = np.asarray(flat, np.float64)
+        if not self.dimensions:
+            return np.zeros(flat.shape[:-1] + (0,))
         return np.stack([flat[..., d.indices[0]] for d in self.dimensions], axis=-1)
 
     def clip_log(self, log_values):

@@ -136,7 +136,7 @@ def plot_sweep(out_dir, cfg, scored, values, n):
             ax.legend(fontsize=7, loc="best")
         for ax in list(axes.flat)[len(pairs):]:
             ax.axis("off")
-        fig.suptitle(f"{cfg['name']}: objective over the gain space (lower is better)")
+        fig.suptitle(f"{cfg['name']}: objective over the gain space (lower is better)", fontsize=10)
         _save(fig, os.path.join(out_dir, "slices.png"))
         files.append(("Objective over 2-D slices of the gain space", "slices.png"))
     tracking = scored.tracking[:n]
@@ -158,11 +158,15 @@ def plot_sweep(out_dir, cfg, scored, values, n):
             label=f"reference ({cfg['reference']})")
     ax.set_xlabel("tracking-error terms of the objective (weighted x, z, roll, pitch)")
     ax.set_ylabel("min active-wheel force [N] (higher is better)" if has_force
-                  else "RMS leg torque [N m] (no active-wheel criterion here; lower is better)")
+                  else "RMS commanded leg torque [N m] (lower is better)")
     ax.set_xscale("log")
+    if not has_force:
+        ax.set_yscale("log")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"{cfg['name']}: Pareto front")
+    ax.set_title(f"{cfg['name']}: Pareto front" + ("" if has_force else
+                                                   " (no active-wheel criterion in these scenarios: effort)"),
+                 fontsize=10)
     _save(fig, os.path.join(out_dir, "pareto.png"))
     files.append(("Pareto front: tracking error against minimum active-wheel force"
                   if has_force else "Pareto front: tracking error against torque effort", "pareto.png"))

@@ -2,14 +2,17 @@
 
 - ``es``: antithetic Gaussian perturbations theta +- sigma * eps (``population`` of them, plus the centre)
   evaluated as one batch per iteration; the estimate g = sum_i u_i eps_i / (population * sigma), with u the
-  objectives (or their centred ranks, ``fitness_shaping``), is fed to the optax optimizer.
+  objectives (or their centred ranks, ``fitness_shaping``), is fed to the optax optimizer. With ``backtrack``
+  (default), a centre that falls where an earlier gain set stood sends the search back to the best gain set
+  with fresh optimizer moments (the good gains of this robot sit at the edge of instability).
 - ``autodiff``: ``jax.value_and_grad`` through the MJX rollout, truncated to its last ``horizon_steps``
   control steps (rollout.make_rollout's ``gradient_steps``), the gradient clipped to ``clip_norm`` (global
   norm) before the optimizer. MJX differentiates only a one-iteration constraint solver, so this program
   steps such a model; the final evaluation of start and best uses the full solver.
 
 theta are the logs of the searched dimensions (gain_space), kept inside the configured bounds after every
-step. Each iteration is checkpointed (``checkpoint.pkl``, written atomically) so ``--resume`` continues
+step. Tuning starts from ``tune.start`` (a gain set x ``factor``, every element); the elements that are not
+searched keep those start values. Each iteration is checkpointed (``checkpoint.pkl``, written atomically) so ``--resume`` continues
 where a run stopped and ends with the same results as an uninterrupted run. With ``compare_cmaes`` the
 same objective is handed to CMA-ES (the ``cma`` package) with the same start, step size, rollouts per
 iteration and iterations. At the end the best gain set, the start and the paper's reference are evaluated
@@ -52,6 +55,19 @@ def make_optimizer(spec: dict, iterations: int, clip_norm: float | None = None):
     base = {"adam": optax.adam, "sgd": optax.sgd, "adabelief": optax.adabelief,
             "rmsprop": optax.rmsprop}[spec["name"]](rate)
     return optax.chain(optax.clip_by_global_norm(clip_norm), base) if clip_norm else base
+
+
+def start_gains_flat(cfg: dict) -> np.ndarray:
+    """Every gain element at the start: ``factor`` x the start gain set."""
+    start = cfg["tune"]["start"]
+    return cfg["space"].layout.flatten(start["gains"]) * start["factor"]
+
+
+def tuning_space(cfg: dict) -> gs.GainSpace:
+    """The searched dimensions around the start gain set: elements that are not searched keep their start
+    values (``gain_space.base`` is the sweeps' base)."""
+    space: gs.GainSpace = cfg["space"]
+    return gs.GainSpace(space.layout, start_gains_flat(cfg), space.dimensions)
 
 
 def start_theta(cfg: dict) -> np.ndarray:
@@ -146,10 +162,27 @@ def _es_iteration(state, cfg, evaluate, optimizer):
     new_theta = np.clip(theta + np.asarray(updates, np.float64), space.log_low, space.log_high)
     thetas = np.concatenate([theta[None], candidates])
     _update_best(state, thetas, scored, it)
+    if t["es"]["backtrack"] and scored.status[0] > state["best"]["status"]:
+        # The centre fell where a gain set evaluated before stood: step back to the best one and forget the
+        # optimizer's moments, so momentum does not carry the search over the stability edge again.
+        new_theta = np.array(state["best"]["theta"])
+        opt_state = optimizer.init(jnp.asarray(new_theta, jnp.float32))
+        opt_state = _keep_schedule_count(opt_state, state["opt_state"])
     state["rollouts_used"] += len(thetas) * evaluate.rollouts_per_gain_set
     state["history"].append(_history_row("es", it, state["rollouts_used"], scored.objective[0], scored.status[0],
                                          state["best"]["objective"], np.linalg.norm(grad), theta, space.labels))
     state.update(theta=new_theta, opt_state=opt_state, iteration=it)
+
+
+def _keep_schedule_count(fresh, old):
+    """``fresh`` optimizer state, but with the learning-rate schedule's step count of ``old`` (the schedule
+    goes on; the moments and their bias correction start over)."""
+    if isinstance(fresh, optax.ScaleByScheduleState):
+        return old
+    if isinstance(fresh, tuple):
+        items = [_keep_schedule_count(f, o) for f, o in zip(fresh, old)]
+        return type(fresh)(*items) if hasattr(fresh, "_fields") else type(fresh)(items)
+    return fresh
 
 
 def es_sigma(t: dict, iteration: int) -> float:
@@ -253,6 +286,7 @@ def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress:
              on_iteration=None) -> dict:
     """Run (or resume) the tuning of ``cfg`` into folder ``out``. ``on_iteration(phase, iteration)`` is called
     after each checkpoint (tests use it to interrupt a run)."""
+    cfg = {**cfg, "space": tuning_space(cfg)}
     t = cfg["tune"]
     space: gs.GainSpace = cfg["space"]
     if not resume and os.path.exists(os.path.join(out, CHECKPOINT)):
@@ -420,6 +454,13 @@ def _report(cfg, sha, phases, order, scored, held, result, argv):
                   f"| es + {t['optimizer']['name']} | {fmt(ours)} | {main['rollouts_used']} |",
                   f"| CMA-ES (cma) | {fmt(theirs)} | {c['rollouts_used']} |", "",
                   f"es / CMA-ES best objective: {ours / theirs:.3f}" if theirs > 0 else "", ""]
+    if t.get("compare_sweep"):
+        sw = t["compare_sweep"]
+        ours = main["best"]["objective"]
+        lines += ["## Against the sweep", "",
+                  f"Sweep `{sw['config']}` ({sw['path']}, {sw['rollouts']} rollouts): best objective "
+                  f"{fmt(sw['best_objective'])}. This run's best: {fmt(ours)} after {main['rollouts_used']} rollouts, "
+                  f"{ours / sw['best_objective']:.3f} x the sweep's best.", ""]
     lines += ["## Best gains", "", "| dimension | start | best |", "|---|---|---|"]
     for j, d in enumerate(space.dimensions):
         lines.append(f"| {d.label} | {fmt(float(np.exp(start_theta(cfg)[j])))} | "

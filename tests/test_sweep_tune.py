@@ -90,7 +90,7 @@ def test_sweep_is_deterministic(tiny_sweep, tmp_path):
 
 def test_compare_against_table3(tiny_sweep, capsys):
     path = os.path.join(tiny_sweep, "best_gains.json")
-    assert cli.main(["compare", path, "--markdown"]) == 0
+    assert cli.main(["compare", path, "--markdown", "--batch-size", "4"]) == 0
     text = capsys.readouterr().out
     assert "| K0 |" in text and "| 1000 |" in text  # each element beside Table 3's value
     doc = json.load(open(path))
@@ -173,9 +173,9 @@ def test_config_errors_name_the_field():
         ({"scenarios": []}, "scenarios: must be a non-empty list"),
         ({"scenarios": [{"name": "hop"}]}, "scenarios[0].name: unknown value 'hop'"),
         ({"scenarios": [{"name": "wheeled_slope", "variant": "left"}]}, "scenarios[0].variant: unknown value"),
-        ({"scenarios": [{"name": "tripod", "duration_s": 9.0}]}, "scenarios[0].duration_s: must be <= 2.5"),
+        ({"scenarios": [{"name": "tripod", "duration_s": 9.0}]}, "scenarios[0].duration_s: must be > 0 and <= 2.5"),
         ({"slopes_deg": []}, "slopes_deg: is empty"),
-        ({"slopes_deg": [45]}, "slopes_deg[0]: must be <= 30"),
+        ({"slopes_deg": [45]}, "slopes_deg[0]: must be >= 0 and <= 30"),
         ({"slopes_deg": {"start": 0, "stop": 10}}, "slopes_deg.count: is missing"),
         ({"gain_space": {"parameters": [{"gain": "Kx", "low": 1, "high": 2}]}}, "gain_space.parameters[0].gain"),
         ({"gain_space": {"parameters": [{"gain": "K", "low": 5, "high": 1}]}}, "low 5 must be below high 1"),
