@@ -18,7 +18,7 @@ from tecvp_jax import evaluate as ev
 from tecvp_jax import gain_space as gs
 from tecvp_jax import objective as obj
 from tecvp_jax import sweep
-from tecvp_jax.gains_io import GainsFileError, load_gains
+from tecvp_jax.gains_io import GainsFileError, load_gains, read_document
 
 SHOWN_METRICS = ("x_rmse_m", "z_rmse_m", "pitch_max_abs_rad", "roll_max_abs_rad", "active_wheel_min_fz_n",
                  "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "survival_fraction")
@@ -30,12 +30,9 @@ class CompareError(ValueError):
 
 def _read(path):
     try:
-        with open(path, encoding="utf-8") as handle:
-            doc = json.load(handle)
-    except OSError as error:
-        raise CompareError(f"{path}: cannot read gains file ({error.strerror})") from None
-    except json.JSONDecodeError as error:
-        raise CompareError(f"{path}: not valid JSON (line {error.lineno}: {error.msg})") from None
+        doc = read_document(path)
+    except GainsFileError as error:
+        raise CompareError(str(error)) from None
     if not isinstance(doc, dict):
         raise CompareError(f"{path}: must hold a JSON object (schema tecvp-gains/1)")
     return doc

@@ -6,7 +6,13 @@
      "swing":   {"Kdf": [2], "Kkf": [2]},                  # both controllers
      "wheeled": {"Ks": [2], "Kds": [1], "Kks": [1]},       # tecvp only
      "vmc":     {"Kvmck": [4], "Kvmcd": [4]},              # vmc only
-     ...any further keys (metrics, provenance) are kept but not read}
+     ...any further keys are kept but not read}
+
+A ``best_gains.json`` written by ``tecvp sweep`` or ``tecvp tune`` adds (sweep.gains_document):
+``objective`` {value, status, terms, spec}, ``metrics`` (one entry per scenario and slope it was scored
+on), ``scenarios``, ``slopes_deg``, ``held_out_slopes_deg``, ``source`` {kind, config, ...}, ``batch_size``,
+``config_sha256``, ``seed``, ``versions`` (package versions), ``command`` and ``created`` (UTC timestamp,
+the only field that differs between two runs of the same command); a tuning run adds ``held_out``.
 
 Every gain must be a finite positive number. A file of another schema, or with a missing or malformed key,
 is refused with a one-line ``GainsFileError`` naming the key.
@@ -58,14 +64,19 @@ def gains_to_dict(gains) -> dict:
                                       for s in SECTIONS["tecvp"]}}
 
 
-def load_gains(path: str, controller: str):
+def read_document(path: str):
+    """The parsed JSON of a gains file (any schema), or a one-line ``GainsFileError``."""
     try:
         with open(path, encoding="utf-8") as handle:
-            doc = json.load(handle)
+            return json.load(handle)
     except OSError as error:
         raise GainsFileError(f"{path}: cannot read gains file ({error.strerror})") from None
     except json.JSONDecodeError as error:
         raise GainsFileError(f"{path}: not valid JSON (line {error.lineno}: {error.msg})") from None
+
+
+def load_gains(path: str, controller: str):
+    doc = read_document(path)
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         found = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
         raise GainsFileError(f"{path}: schema must be {SCHEMA!r}, got {found!r}")
