@@ -4,6 +4,12 @@ On the 2-core CPUs this project runs on, a jitted ``vmap`` of a ``lax.scan`` ove
 deadlock at batch >= 128 (every thread idle in a futex). Disabling XLA:CPU's concurrency-optimised
 scheduler prevented it in every run we tried (../shared/NOTES.md section 4). We add the flag to the user's
 ``XLA_FLAGS`` unless they already chose a value for it themselves.
+
+JAX's persistent compilation cache is on by default, in ``$XDG_CACHE_HOME/tecvp-jax/jax`` (else
+``~/.cache/tecvp-jax/jax``), for programs that take over a second to compile: a second run of the same
+sweep skips XLA compilation (measured: 33.5 s cold, 8.0 s warm for the default sweep, the rest being
+tracing and lowering). A user's own ``JAX_COMPILATION_CACHE_DIR`` wins; ``TECVP_COMPILATION_CACHE=0``
+turns ours off.
 """
 
 import os
@@ -19,8 +25,21 @@ def merged_xla_flags(user_flags: str) -> str:
     return (user_flags + " " + DEADLOCK_FLAG).strip()
 
 
+def compilation_cache_env(environ) -> dict:
+    """Environment variables to add so JAX uses our persistent compilation cache (empty when the user set
+    their own cache folder or turned ours off)."""
+    if environ.get("TECVP_COMPILATION_CACHE", "1") == "0" or "JAX_COMPILATION_CACHE_DIR" in environ:
+        return {}
+    base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    out = {"JAX_COMPILATION_CACHE_DIR": os.path.join(base, "tecvp-jax", "jax")}
+    if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in environ:
+        out["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "1"
+    return out
+
+
 def apply() -> None:
     os.environ["XLA_FLAGS"] = merged_xla_flags(os.environ.get("XLA_FLAGS", ""))
+    os.environ.update(compilation_cache_env(os.environ))
 
 
 apply()

@@ -54,3 +54,12 @@ def test_cli_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, fra
     assert len(lines) == 1 and fragment in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
     assert not out.exists() and not any(p.name.startswith(".tecvp-tmp") for p in tmp_path.iterdir())
+
+
+def test_compilation_cache_defaults_respect_the_user():
+    env = _xla.compilation_cache_env({"HOME": "/h", "XDG_CACHE_HOME": "/c"})
+    assert env == {"JAX_COMPILATION_CACHE_DIR": "/c/tecvp-jax/jax", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "1"}
+    assert _xla.compilation_cache_env({"JAX_COMPILATION_CACHE_DIR": "/mine"}) == {}
+    assert _xla.compilation_cache_env({"TECVP_COMPILATION_CACHE": "0"}) == {}
+    kept = _xla.compilation_cache_env({"XDG_CACHE_HOME": "/c", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "5"})
+    assert "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in kept
