@@ -136,8 +136,8 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
         result["provenance"] = provenance.record(None, None, argv=argv)
         for name, content in (("compare.json", json.dumps(result, indent=2) + "\n"),
                               ("compare.md", render(result, True))):
-            tmp = os.path.join(out, f".{name}.tmp")
-            with open(tmp, "w", encoding="utf-8") as handle:
-                handle.write(content)
-            os.replace(tmp, os.path.join(out, name))
+            def write(tmp, content=content):
+                with open(tmp, "w", encoding="utf-8") as handle:
+                    handle.write(content)
+            sweep.atomic_write(os.path.join(out, name), write)
     return text

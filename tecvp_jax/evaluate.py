@@ -70,13 +70,22 @@ def scenario_key(controller: str, spec: dict) -> ScenarioKey:
     return ScenarioKey(controller, spec["name"], spec.get("variant"), spec.get("periods"), spec.get("duration_s"))
 
 
+def build_scenario(key: ScenarioKey, model) -> scenarios.Scenario:
+    """The scenario that ``key`` names, on ``model`` (an ``mujoco.MjModel``)."""
+    return scenarios.make_scenario(key.name, key.controller, variant=key.variant or "all", periods=key.periods or 1,
+                                   params=ControlParams(), mj_model=model, duration_s=key.duration_s)
+
+
+def stack_terrains(terrains) -> terrain_lib.Terrain:
+    """One ``Terrain`` with a leading batch axis from a list of them."""
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *terrains)
+
+
 def program(key: ScenarioKey) -> Program:
     """The compiled-on-first-use batch program of one scenario (shared within the process)."""
     if key not in _PROGRAMS:
         model = mj_model()
-        sc = scenarios.make_scenario(key.name, key.controller, variant=key.variant or "all",
-                                     periods=key.periods or 1, params=ControlParams(), mj_model=model,
-                                     duration_s=key.duration_s)
+        sc = build_scenario(key, model)
         run = rollout.make_rollout(model, sc.setup, sc.duration_s)
         layout = gs.GainLayout(key.controller)
 
@@ -167,14 +176,13 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
     for s, spec in enumerate(scenario_specs):
         prog = program(scenario_key(controller, spec))
         mine = [i for i, r in enumerate(rows) if r[1] == s]
-        batch = batch_size  # always the configured size: one compiled shape per scenario, last chunk padded
         terrains = {slope: terrain_for(prog, slope) for slope in {rows[i][2] for i in mine}}
-        for start in range(0, len(mine), batch):
-            chunk = mine[start:start + batch]
-            padded = chunk + [chunk[-1]] * (batch - len(chunk))
+        # always the configured batch size: one compiled shape per scenario, the last chunk padded
+        for start in range(0, len(mine), batch_size):
+            chunk = mine[start:start + batch_size]
+            padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
             gains = flat_gains[[rows[i][0] for i in padded]]
-            terrain = jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]),
-                                   *[terrains[rows[i][2]] for i in padded])
+            terrain = stack_terrains([terrains[rows[i][2]] for i in padded])
             metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain))
             for j, i in enumerate(chunk):
                 results[i] = {k: np.asarray(v)[j] for k, v in metrics.items()}

@@ -22,20 +22,12 @@ from tecvp_jax import gain_space as gs
 from tecvp_jax import objective as obj
 from tecvp_jax import provenance
 from tecvp_jax.gains_io import SCHEMA, gains_to_dict
+from tecvp_jax.simulate import to_python as clean  # JSON-ready scalar: NaN and infinities become null
 
 TRACKING_TERMS = ("x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad")
 METRIC_COLUMNS = ("fell", "nonfinite", "survival_fraction", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad",
                   "pitch_max_abs_rad", "progress_ratio", "active_wheel_min_fz_n", "active_wheel_contact_fraction",
                   "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "torque_rms_nm")
-
-
-def clean(value):
-    """A JSON-ready Python scalar (NaN and infinities become null)."""
-    if isinstance(value, (np.generic, np.ndarray)):
-        value = np.asarray(value).item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 class Scored:
@@ -52,10 +44,8 @@ class Scored:
         self.status = reduce(self.rollout_status, np.max)
         self.mean_terms = {k: reduce(v, np.mean) for k, v in self.terms.items()}
         self.tracking = sum(self.mean_terms[k] for k in TRACKING_TERMS)
-        active = evaluation.metrics["active_wheel_min_fz_n"]
-        self.active_min = np.array([np.nanmin(active[evaluation.gain_set == g])
-                                    if np.any(np.isfinite(active[evaluation.gain_set == g])) else np.nan
-                                    for g in range(self.num)])
+        self.active_min = reduce(evaluation.metrics["active_wheel_min_fz_n"],
+                                 lambda v: np.nanmin(v) if np.isfinite(v).any() else np.nan)
         self.torque = reduce(evaluation.metrics["torque_rms_nm"], np.mean)
 
     def order(self, candidates=None) -> np.ndarray:
@@ -78,7 +68,7 @@ class Scored:
 def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str, seed, source: dict,
                    argv=None) -> dict:
     """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``."""
-    gains = scored_gains(cfg, flat)
+    gains = cfg["space"].layout.unflatten(np.asarray(flat, np.float64))
     prov = provenance.record(sha, seed, argv=argv)
     return {
         "schema": SCHEMA,
@@ -100,15 +90,21 @@ def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str
     }
 
 
-def scored_gains(cfg, flat):
-    layout = cfg["space"].layout
-    return layout.unflatten(np.asarray(flat, np.float64))
-
-
 def write_json(path, doc):
     with open(path, "w", encoding="utf-8") as handle:
         json.dump(doc, handle, indent=2)
         handle.write("\n")
+
+
+def atomic_write(path, write):
+    """``write(tmp)`` a file beside ``path``, then rename it into place (no half-written ``path``)."""
+    tmp = f"{path}.tmp-{os.getpid()}"
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
 
 
 def _fmt(value, digits=4):
@@ -183,7 +179,7 @@ def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, arg
         "top": top,
         "provenance": prov,
     }
-    _write_results_csv(os.path.join(out_dir, "results.csv"), cfg, scored, values, ranks, n)
+    _write_results_csv(os.path.join(out_dir, "results.csv"), cfg, scored, ranks, n)
     write_json(os.path.join(out_dir, "summary.json"), summary)
     source = {"kind": "sweep", "config": cfg["name"], "gain_set": best, "rank": 1}
     write_json(os.path.join(out_dir, "best_gains.json"),
@@ -202,7 +198,7 @@ def _summary_entry(scored: Scored, space: gs.GainSpace, g: int, rank: int) -> di
             "tracking": clean(scored.tracking[g]), "active_wheel_min_fz_n": clean(scored.active_min[g])}
 
 
-def _write_results_csv(path, cfg, scored: Scored, values, ranks, n):
+def _write_results_csv(path, cfg, scored: Scored, ranks, n):
     space: gs.GainSpace = cfg["space"]
     e = scored.evaluation
     elements = space.layout.element_labels()

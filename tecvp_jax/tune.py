@@ -88,21 +88,11 @@ def _key(objective, status):
     return (int(status), float(objective) if np.isfinite(objective) else np.inf)
 
 
-def _atomic_write(path, write):
-    tmp = f"{path}.tmp-{os.getpid()}"
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
 def _save_checkpoint(out, state):
     def write(tmp):
         with open(tmp, "wb") as handle:
             pickle.dump(jax.device_get(state), handle)
-    _atomic_write(os.path.join(out, CHECKPOINT), write)
+    sweep.atomic_write(os.path.join(out, CHECKPOINT), write)
 
 
 def _load_checkpoint(out, sha):
@@ -152,7 +142,8 @@ def _es_iteration(state, cfg, evaluate, optimizer):
     eps = np.concatenate([half, -half])
     theta = state["theta"]
     candidates = np.clip(theta + sigma * eps, space.log_low, space.log_high)
-    scored = evaluate(np.concatenate([theta[None], candidates]))
+    thetas = np.concatenate([theta[None], candidates])
+    scored = evaluate(thetas)
     values = scored.objective[1:]
     values = np.where(np.isfinite(values), values, 1e9)
     utility = centred_ranks(values) if t["es"]["fitness_shaping"] == "centered_ranks" else values - values.mean()
@@ -160,8 +151,7 @@ def _es_iteration(state, cfg, evaluate, optimizer):
     updates, opt_state = optimizer.update(jnp.asarray(grad, jnp.float32), state["opt_state"],
                                           jnp.asarray(theta, jnp.float32))
     new_theta = np.clip(theta + np.asarray(updates, np.float64), space.log_low, space.log_high)
-    thetas = np.concatenate([theta[None], candidates])
-    _update_best(state, thetas, scored, it)
+    _update_best(state, thetas, scored.objective, scored.status, it)
     if t["es"]["backtrack"] and scored.status[0] > state["best"]["status"]:
         # The centre fell where a gain set evaluated before stood: step back to the best one and forget the
         # optimizer's moments, so momentum does not carry the search over the stability edge again.
@@ -192,12 +182,13 @@ def es_sigma(t: dict, iteration: int) -> float:
     return t["es"]["sigma"] * (end + (1.0 - end) * 0.5 * (1.0 + np.cos(np.pi * frac)))
 
 
-def _update_best(state, thetas, scored, iteration):
+def _update_best(state, thetas, objectives, statuses, iteration):
+    """Keep the best (status first, then objective) of ``thetas`` and the best so far in ``state``."""
     for i in range(len(thetas)):
-        if state["best"] is None or _key(scored.objective[i], scored.status[i]) < _key(state["best"]["objective"],
-                                                                                       state["best"]["status"]):
-            state["best"] = {"theta": np.array(thetas[i]), "objective": float(scored.objective[i]),
-                             "status": int(scored.status[i]), "iteration": iteration}
+        if state["best"] is None or _key(objectives[i], statuses[i]) < _key(state["best"]["objective"],
+                                                                           state["best"]["status"]):
+            state["best"] = {"theta": np.array(thetas[i]), "objective": float(objectives[i]),
+                             "status": int(statuses[i]), "iteration": iteration}
 
 
 def _cmaes_iteration(state, cfg, evaluate):
@@ -208,7 +199,7 @@ def _cmaes_iteration(state, cfg, evaluate):
     scored = evaluate(thetas)
     values = np.where(np.isfinite(scored.objective), scored.objective, 1e9) + 1e3 * scored.status
     es.tell(list(thetas), list(values))
-    _update_best(state, thetas, scored, it)
+    _update_best(state, thetas, scored.objective, scored.status, it)
     state["rollouts_used"] += len(thetas) * evaluate.rollouts_per_gain_set
     centre = int(np.argmin(values))
     state["history"].append(_history_row("cmaes", it, state["rollouts_used"], scored.objective[centre],
@@ -219,8 +210,7 @@ def _cmaes_iteration(state, cfg, evaluate):
 
 def _autodiff_program(cfg):
     """value_and_grad of the mean objective over the tuning rollouts w.r.t. theta (one compile per run)."""
-    from tecvp_jax import rollout, scenarios
-    from tecvp_jax.gains import ControlParams
+    from tecvp_jax import rollout
 
     space: gs.GainSpace = cfg["space"]
     t = cfg["tune"]
@@ -234,13 +224,11 @@ def _autodiff_program(cfg):
     # evaluation (report.md, best_gains.json) uses the full solver.
     for spec in cfg["scenarios"]:
         key = ev.scenario_key(cfg["controller"], spec)
-        sc = scenarios.make_scenario(key.name, key.controller, variant=key.variant or "all", periods=key.periods or 1,
-                                     params=ControlParams(), mj_model=model, duration_s=key.duration_s)
+        sc = ev.build_scenario(key, model)
         run = rollout.make_rollout(model, sc.setup, sc.duration_s, gradient_steps=t["autodiff"]["horizon_steps"])
         prog = ev.Program(key, sc, run, None, space.layout)
         slopes = cfg["slopes_deg"] if ev.uses_slopes(spec) else [0.0]
-        terrain = jax.tree.map(lambda *xs: jnp.stack([jnp.asarray(x) for x in xs]),
-                               *[ev.terrain_for(prog, s) for s in slopes])
+        terrain = ev.stack_terrains([ev.terrain_for(prog, s) for s in slopes])
         runs.append((run, terrain))
 
     def loss(theta):
@@ -266,8 +254,7 @@ def _autodiff_iteration(state, cfg, program, optimizer, rollouts_per_eval):
                                           jnp.asarray(theta, jnp.float32))
     state["rollouts_used"] += rollouts_per_eval
     status = 0 if np.isfinite(value) else 2
-    if state["best"] is None or _key(value, status) < _key(state["best"]["objective"], state["best"]["status"]):
-        state["best"] = {"theta": np.array(theta), "objective": value, "status": status, "iteration": it}
+    _update_best(state, theta[None], [value], [status], it)
     state["history"].append(_history_row("autodiff", it, state["rollouts_used"], value, status,
                                          state["best"]["objective"], np.linalg.norm(grad), theta, space.labels))
     state.update(theta=np.clip(theta + np.asarray(updates, np.float64), space.log_low, space.log_high),
@@ -345,11 +332,6 @@ def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress:
     return _write_outputs(cfg, sha, out, phases, order, theta0, wall, ev.compile_seconds() - compile_before, argv)
 
 
-def _final_evaluation(cfg, thetas, slopes):
-    evaluate = _Objective(cfg)
-    return evaluate(np.asarray(thetas), slopes)
-
-
 def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     t = cfg["tune"]
     space: gs.GainSpace = cfg["space"]
@@ -374,7 +356,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
 
     def write_json(tmp):
         sweep.write_json(tmp, doc)
-    _atomic_write(os.path.join(out, "best_gains.json"), write_json)
+    sweep.atomic_write(os.path.join(out, "best_gains.json"), write_json)
     for phase in order:
         name = "history.csv" if phase == order[0] else f"{phase}_history.csv"
         rows = phases[phase]["history"]
@@ -385,7 +367,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
                 writer.writeheader()
                 for r in rows:
                     writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-        _atomic_write(os.path.join(out, name), write_csv)
+        sweep.atomic_write(os.path.join(out, name), write_csv)
     from tecvp_jax import plots
 
     extra = {}
@@ -396,7 +378,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     def write_png(tmp):
         plots.plot_convergence(tmp + ".png", main["history"], f"{cfg['name']}: {t['method']} tuning", extra)
         os.replace(tmp + ".png", tmp)
-    _atomic_write(os.path.join(out, "convergence.png"), write_png)
+    sweep.atomic_write(os.path.join(out, "convergence.png"), write_png)
     result = {"best_objective": float(scored.objective[0]), "start_objective": float(scored.objective[1]),
               "reference_objective": float(scored.objective[2]),
               "best_objective_tuning": main["best"]["objective"],
@@ -407,7 +389,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     def write_md(tmp):
         with open(tmp, "w", encoding="utf-8") as handle:
             handle.write(report)
-    _atomic_write(os.path.join(out, "report.md"), write_md)
+    sweep.atomic_write(os.path.join(out, "report.md"), write_md)
     return result
 
 
@@ -462,8 +444,9 @@ def _report(cfg, sha, phases, order, scored, held, result, argv):
                   f"{fmt(sw['best_objective'])}. This run's best: {fmt(ours)} after {main['rollouts_used']} rollouts, "
                   f"{ours / sw['best_objective']:.3f} x the sweep's best.", ""]
     lines += ["## Best gains", "", "| dimension | start | best |", "|---|---|---|"]
+    start = np.exp(start_theta(cfg))
     for j, d in enumerate(space.dimensions):
-        lines.append(f"| {d.label} | {fmt(float(np.exp(start_theta(cfg)[j])))} | "
+        lines.append(f"| {d.label} | {fmt(float(start[j]))} | "
                      f"{fmt(float(np.exp(main['best']['theta'][j])))} |")
     lines += ["", "![convergence](convergence.png)", ""]
     return "\n".join(lines)

@@ -30,11 +30,16 @@ def _read_csv(path):
         return list(csv.DictReader(handle))
 
 
+def _run_cli(tmp_path_factory, command, config):
+    """Run ``tecvp COMMAND CONFIG`` into a fresh folder; return the folder."""
+    out = str(tmp_path_factory.mktemp(command) / "run")
+    assert cli.main([command, config, "--out", out, "--quiet"]) == 0
+    return out
+
+
 @pytest.fixture(scope="module")
 def tiny_sweep(tmp_path_factory):
-    out = str(tmp_path_factory.mktemp("sweep") / "run")
-    assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet"]) == 0
-    return out
+    return _run_cli(tmp_path_factory, "sweep", TINY_SWEEP)
 
 
 def test_sweep_writes_every_output_with_one_compilation(tiny_sweep):
@@ -117,9 +122,7 @@ def test_gain_space_tied_and_untied_dimensions():
 
 @pytest.fixture(scope="module")
 def tune_uninterrupted(tmp_path_factory):
-    out = str(tmp_path_factory.mktemp("tune") / "run")
-    assert cli.main(["tune", TINY_TUNE, "--out", out, "--quiet"]) == 0
-    return out
+    return _run_cli(tmp_path_factory, "tune", TINY_TUNE)
 
 
 def test_tune_es_writes_history_and_compares_with_cmaes(tune_uninterrupted):
