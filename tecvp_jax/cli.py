@@ -1,4 +1,4 @@
-"""The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``.
+"""The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``, ``bench``.
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
 Outputs are written to a temporary folder beside the destination and renamed into place at the end.
@@ -49,6 +49,7 @@ def _build_parser():
     sim.add_argument("--periods", type=int, default=2, help="tripod gait periods (2 s each)")
     sim.add_argument("--record-every", type=int, default=10, help="trajectory decimation for plots [steps]")
     sim.add_argument("--out", default="out/simulate", help="output folder")
+    _backend_option(sim, "mjx")
 
     sw = sub.add_parser("sweep", help="evaluate sampled gain sets on scenarios x slopes, rank, export the best",
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -57,6 +58,7 @@ def _build_parser():
                          "over stance K and Kk on one tripod period)")
     sw.add_argument("--out", default=None, help="output folder (default: the config's output)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    _backend_option(sw)
 
     tu = sub.add_parser("tune", help="tune gains with optax (es or autodiff gradients), checkpointed",
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -64,6 +66,7 @@ def _build_parser():
     tu.add_argument("--out", default=None, help="output folder (default: the config's output)")
     tu.add_argument("--resume", action="store_true", help="continue from the folder's last checkpoint")
     tu.add_argument("--quiet", action="store_true", help="no progress lines")
+    _backend_option(tu)
 
     cp = sub.add_parser("compare", help="a gains file beside the paper's Table 3, both re-simulated",
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
@@ -76,7 +79,24 @@ def _build_parser():
     cp.add_argument("--out", default=None, help="also write the comparison (compare.json, compare.md) here")
     cp.add_argument("--batch-size", type=int, default=None,
                     help="rollouts per compiled batch (default: the file's batch_size, at most one group's rollouts)")
+    _backend_option(cp, "mjx")
+
+    be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
+                        "controller cost and operation counts against the paper",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    be.add_argument("--quick", action="store_true",
+                    help="smaller batches and shorter horizons (about 2 min instead of about 8 on 2 cores)")
+    be.add_argument("--json", metavar="FILE", default=None, help="also write every measurement to this JSON file")
     return parser
+
+
+def _backend_option(parser, default=None):
+    from tecvp_jax.config import BACKENDS
+
+    parser.add_argument("--backend", choices=BACKENDS, default=default,
+                        help="physics engine: mjx (JAX; differentiable) or mujoco (C MuJoCo, one thread per core, "
+                             "the same JAX controller)" + ("" if default else "; default: the config's backend "
+                                                           "(mjx unless it says otherwise)"))
 
 
 def _resolve_gains(args):
@@ -132,13 +152,14 @@ def cmd_simulate(args) -> int:
     steps = int(round(scenario.duration_s / robot.CONTROL_DT))
     if steps % args.record_every:
         raise InputError(f"--record-every: {args.record_every} must divide the {steps} control steps")
-    result = sim_lib.simulate(scenario, gains, record_every=args.record_every)
+    result = sim_lib.simulate(scenario, gains, record_every=args.record_every, backend=args.backend)
     metrics = {
         "scenario": args.scenario,
         "controller": args.controller,
         "variant": args.variant if args.scenario == "wheeled_slope" else None,
         "slope_deg": args.slope_deg if args.scenario == "wheeled_slope" else 0.0,
         "gains": gains_source,
+        "backend": args.backend,
         **result.metrics,
         "sim_time_s": scenario.duration_s,
         "wall_time_s": result.wall_time_s,
@@ -168,11 +189,11 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def _load_config(path, need_tune=False):
+def _load_config(path, need_tune=False, backend=None):
     from tecvp_jax.config import ConfigError, load_config
 
     try:
-        return load_config(path, need_tune=need_tune)
+        return load_config(path, need_tune=need_tune, backend=backend)
     except ConfigError as error:
         where = f"{path}: " if path and not str(error).startswith(str(path)) else ""
         raise InputError(f"{where}{error}") from None
@@ -186,7 +207,7 @@ def _check_out(out):
 def cmd_sweep(args, argv) -> int:
     from tecvp_jax import sweep
 
-    cfg, sha = _load_config(args.config)
+    cfg, sha = _load_config(args.config, backend=args.backend)
     out = args.out or cfg["output"]
     _check_out(out)
     tmp = _atomic_output(out)
@@ -210,7 +231,7 @@ def cmd_sweep(args, argv) -> int:
 def cmd_tune(args, argv) -> int:
     from tecvp_jax import tune
 
-    cfg, sha = _load_config(args.config, need_tune=True)
+    cfg, sha = _load_config(args.config, need_tune=True, backend=args.backend)
     out = args.out or cfg["output"]
     _check_out(out)
     try:
@@ -236,10 +257,34 @@ def cmd_compare(args, argv) -> int:
         if args.batch_size is not None and not 1 <= args.batch_size <= 4096:
             raise InputError(f"--batch-size: must be 1-4096, got {args.batch_size}")
         text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
-                                   markdown=args.markdown, out=args.out, argv=argv, batch_size=args.batch_size)
+                                   markdown=args.markdown, out=args.out, argv=argv, batch_size=args.batch_size,
+                                   backend=args.backend)
     except compare.CompareError as error:
         raise InputError(str(error)) from None
     print(text)
+    return 0
+
+
+def cmd_bench(args, argv) -> int:
+    from tecvp_jax import bench, provenance, sweep
+
+    if args.json is not None:
+        folder = os.path.dirname(os.path.abspath(args.json))
+        if not os.path.isdir(folder):
+            raise InputError(f"--json: folder {folder} does not exist")
+        if os.path.isdir(args.json):
+            raise InputError(f"--json: {args.json} is a folder; give a file name")
+    result = bench.run_bench(quick=args.quick, progress=lambda line: print(line, flush=True))
+    result["provenance"]["command"] = provenance.command_line(argv)
+    print()
+    print(result["markdown"])
+    print()
+    for name, t in result["targets"].items():
+        value = t["value"]
+        print(f"target {name}: {value:.4g} (target {t['target']}) {'met' if t['met'] else 'NOT met'}")
+    if args.json is not None:
+        sweep.atomic_write(args.json, lambda tmp: sweep.write_json(tmp, result))
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -256,6 +301,8 @@ def main(argv=None) -> int:
             return cmd_tune(args, argv)
         if args.command == "compare":
             return cmd_compare(args, argv)
+        if args.command == "bench":
+            return cmd_bench(args, argv)
     except InputError as error:
         print(f"tecvp: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -38,7 +38,8 @@ def _read(path):
     return doc
 
 
-def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None) -> dict:
+def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
+               backend: str = "mjx") -> dict:
     doc = _read(path)
     controller = doc.get("controller", "tecvp")
     if controller not in ("tecvp", "vmc"):
@@ -77,7 +78,8 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
     for label, group_slopes in groups:
         if label == "held-out" and not any(ev.uses_slopes(s) for s in cfg["scenarios"]):
             continue
-        evaluation = ev.evaluate(controller, cfg["scenarios"], group_slopes, flats, cfg["batch_size"])
+        evaluation = ev.evaluate(controller, cfg["scenarios"], group_slopes, flats, cfg["batch_size"],
+                                 backend=backend)
         scored = sweep.Scored({**cfg, "slopes_deg": group_slopes}, flats, evaluation)
         results.append({"slopes": label, "slopes_deg": group_slopes,
                         "objective": [sweep.clean(scored.objective[0]), sweep.clean(scored.objective[1])],
@@ -126,14 +128,14 @@ def render(result: dict, markdown: bool) -> str:
 
 
 def run_compare(path, reference="table3", slopes=None, markdown=False, out=None, argv=None,
-                batch_size=None) -> str:
-    result = comparison(path, reference, slopes, batch_size)
+                batch_size=None, backend="mjx") -> str:
+    result = comparison(path, reference, slopes, batch_size, backend)
     text = render(result, markdown)
     if out is not None:
         from tecvp_jax import provenance
 
         os.makedirs(out, exist_ok=True)
-        result["provenance"] = provenance.record(None, None, argv=argv)
+        result["provenance"] = provenance.record(None, None, backend=backend, argv=argv)
         for name, content in (("compare.json", json.dumps(result, indent=2) + "\n"),
                               ("compare.md", render(result, True))):
             def write(tmp, content=content):

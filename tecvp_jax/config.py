@@ -4,6 +4,8 @@ A config is a mapping with these keys (defaults in ``DEFAULTS``; every key is op
 
     name: tripod_grid              # default: the file's stem
     controller: tecvp              # tecvp | vmc
+    backend: mjx                   # mjx (JAX, differentiable, accelerators) | mujoco (C MuJoCo, fastest on
+                                   # CPUs; the same JAX controller; not for tune.method autodiff)
     scenarios:                     # list (default: one tripod period)
       - name: tripod               # tripod | switching | wheeled_slope        (required)
         periods: 1                 # tripod: gait periods (2 s each, after a 0.5 s settle)
@@ -68,6 +70,7 @@ MAX_ROLLOUTS = 1_000_000
 TUNE_METHODS = ("es", "autodiff")
 OPTIMIZERS = ("adam", "sgd", "adabelief", "rmsprop")
 FITNESS_SHAPING = ("centered_ranks", "none")
+BACKENDS = ("mjx", "mujoco")
 
 
 class ConfigError(ValueError):
@@ -77,6 +80,7 @@ class ConfigError(ValueError):
 DEFAULTS: dict[str, Any] = {
     "name": None,
     "controller": "tecvp",
+    "backend": "mjx",
     "scenarios": [{"name": "tripod", "periods": 1}],
     "slopes_deg": [0.0],
     "held_out_slopes_deg": [],
@@ -400,6 +404,7 @@ def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False) -> 
     if not isinstance(cfg["name"], str) or not cfg["name"] or not all(ch.isalnum() or ch in "_-." for ch in cfg["name"]):
         _fail("name", f"must be a non-empty string of letters, digits, '_', '-', '.', got {cfg['name']!r}")
     cfg["controller"] = _choice(c["controller"], "controller", scenarios_lib.CONTROLLERS)
+    cfg["backend"] = _choice(c["backend"], "backend", BACKENDS)
     if not isinstance(c["scenarios"], list) or not c["scenarios"]:
         _fail("scenarios", f"must be a non-empty list of scenarios ({', '.join(scenarios_lib.SCENARIOS)})")
     cfg["scenarios"] = [_scenario(s, f"scenarios[{i}]") for i, s in enumerate(c["scenarios"])]
@@ -431,6 +436,9 @@ def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False) -> 
     cfg["output"] = out
     if c["tune"] is not None or need_tune:
         cfg["tune"] = _tune(c["tune"] or {}, "tune", len(dims), cfg["controller"], config_dir)
+        if cfg["tune"]["method"] == "autodiff" and cfg["backend"] != "mjx":
+            _fail("backend", f"tune.method autodiff needs backend mjx (C MuJoCo is not differentiable), "
+                             f"got {cfg['backend']!r}")
     else:
         cfg["tune"] = None
     return cfg
@@ -442,15 +450,25 @@ def canonical_text(raw) -> str:
     return json.dumps(raw, sort_keys=True, separators=(",", ":"), default=str)
 
 
-def load_config(path: str | None, need_tune: bool = False) -> tuple[dict, str]:
+def _with_backend(raw, backend):
+    if backend is None:
+        return raw
+    raw = dict(raw) if isinstance(raw, dict) else ({} if raw is None else raw)
+    if isinstance(raw, dict):
+        raw["backend"] = backend
+    return raw
+
+
+def load_config(path: str | None, need_tune: bool = False, backend: str | None = None) -> tuple[dict, str]:
     """Read, parse and validate a config file (``None``: the embedded default). Returns (config, sha256)
-    where the digest is of the file's bytes (of the canonical JSON of the default)."""
+    where the digest is of the file's bytes (of the canonical JSON of the default). ``backend`` (the
+    command line's ``--backend``) replaces the config's own before validation; the digest stays the file's."""
     import yaml
 
     if path is None:
         raw = default_sweep_config()
         digest = hashlib.sha256(canonical_text(raw).encode()).hexdigest()
-        return validate(raw, raw["name"], ".", need_tune), digest
+        return validate(_with_backend(raw, backend), raw["name"], ".", need_tune), digest
     try:
         with open(path, "rb") as handle:
             data = handle.read()
@@ -463,5 +481,5 @@ def load_config(path: str | None, need_tune: bool = False) -> tuple[dict, str]:
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError(f"{path}: not valid YAML{where}") from None
     name = os.path.splitext(os.path.basename(path))[0]
-    cfg = validate(raw, name, os.path.dirname(os.path.abspath(path)), need_tune)
+    cfg = validate(_with_backend(raw, backend), name, os.path.dirname(os.path.abspath(path)), need_tune)
     return cfg, hashlib.sha256(data).hexdigest()

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from tecvp_jax import gain_space as gs
-from tecvp_jax import robot, rollout, scenarios
+from tecvp_jax import program_cache, robot, rollout, scenarios
 from tecvp_jax import terrain as terrain_lib
 from tecvp_jax.gains import ControlParams
 
@@ -61,9 +61,10 @@ class ScenarioKey(NamedTuple):
 class Program(NamedTuple):
     key: ScenarioKey
     scenario: scenarios.Scenario
-    rollout: rollout.Rollout
-    batched: object  # jax.jit(jax.vmap(run(flat gains, terrain)))
+    rollout: object  # rollout.Rollout (mjx) or backend_mujoco.MujocoRollout
+    batched: object  # (flat gains (B, n), terrains) -> metrics; mjx: a CachedProgram of jax.vmap(run)
     layout: gs.GainLayout
+    backend: str = "mjx"
 
 
 def scenario_key(controller: str, spec: dict) -> ScenarioKey:
@@ -81,25 +82,41 @@ def stack_terrains(terrains) -> terrain_lib.Terrain:
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *terrains)
 
 
-def program(key: ScenarioKey) -> Program:
-    """The compiled-on-first-use batch program of one scenario (shared within the process)."""
-    if key not in _PROGRAMS:
+def program(key: ScenarioKey, backend: str = "mjx") -> Program:
+    """The compiled-on-first-use batch program of one scenario on ``backend`` (shared within the process).
+
+    ``mjx``: one jitted, vmapped ``lax.scan`` over the whole horizon. ``mujoco``: C MuJoCo stepping the batch
+    with the same JAX controller between steps (``backend_mujoco``)."""
+    if (key, backend) not in _PROGRAMS:
         model = mj_model()
         sc = build_scenario(key, model)
-        run = rollout.make_rollout(model, sc.setup, sc.duration_s)
         layout = gs.GainLayout(key.controller)
+        if backend == "mujoco":
+            from tecvp_jax import backend_mujoco
 
-        def run_flat(flat_gains, terrain):
-            metrics, _ = run.run(layout.unflatten(flat_gains), terrain)
-            return metrics
+            run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s)
+            unflatten = jax.jit(jax.vmap(layout.unflatten))
 
-        _PROGRAMS[key] = Program(key, sc, run, jax.jit(jax.vmap(run_flat)), layout)
-    return _PROGRAMS[key]
+            def batched(flat_gains, terrain):
+                return run.run(unflatten(flat_gains), terrain)[0]
+        else:
+            run = rollout.make_rollout(model, sc.setup, sc.duration_s)
+
+            def run_flat(flat_gains, terrain):
+                metrics, _ = run.run(layout.unflatten(flat_gains), terrain)
+                return metrics
+
+            batched = program_cache.CachedProgram(jax.vmap(run_flat), f"evaluate/mjx/{key!r}")
+        _PROGRAMS[(key, backend)] = Program(key, sc, run, batched, layout, backend)
+    return _PROGRAMS[(key, backend)]
 
 
-def compilations(key: ScenarioKey) -> int:
+def compilations(key: ScenarioKey, backend: str = "mjx") -> int:
     """How many shapes the scenario's batch program has been compiled for in this process."""
-    return _PROGRAMS[key].batched._cache_size() if key in _PROGRAMS else 0
+    prog = _PROGRAMS.get((key, backend))
+    if prog is None:
+        return 0
+    return prog.rollout.compilations() if backend == "mujoco" else prog.batched.compilations()
 
 
 def uses_slopes(spec: dict) -> bool:
@@ -167,14 +184,14 @@ def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list):
 
 
 def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
-             progress: Progress | None = None) -> Evaluation:
+             progress: Progress | None = None, backend: str = "mjx") -> Evaluation:
     """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope."""
     flat_gains = np.asarray(flat_gains, np.float32)
     rows = rollout_rows(len(flat_gains), scenario_specs, slopes)
     results = [None] * len(rows)
     env_steps, chunks = 0, 0
     for s, spec in enumerate(scenario_specs):
-        prog = program(scenario_key(controller, spec))
+        prog = program(scenario_key(controller, spec), backend)
         mine = [i for i, r in enumerate(rows) if r[1] == s]
         terrains = {slope: terrain_for(prog, slope) for slope in {rows[i][2] for i in mine}}
         # always the configured batch size: one compiled shape per scenario, the last chunk padded

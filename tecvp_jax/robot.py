@@ -115,6 +115,26 @@ def model_index(mj_model) -> ModelIndex:
 RAMP_GEOM_NAMES = ("ramp_left", "ramp_center", "ramp_right")
 
 
+def contact_model(mj_model, ramp_contacts=(True, True, True)):
+    """``mj_model``, or a copy of it in which the ramp planes not in ``ramp_contacts`` collide with nothing.
+
+    A scenario whose terrains never enable a ramp (tripod and switching run on flat ground) thus carries no
+    ramp contacts: MJX allocates one constraint block per possible contact pair whether it touches or not,
+    so this halves the rows its solver works on. C MuJoCo gets the same model, so both backends agree.
+    """
+    import copy
+
+    import mujoco
+
+    if all(ramp_contacts):
+        return mj_model
+    model = copy.copy(mj_model)
+    for name, keep in zip(RAMP_GEOM_NAMES, ramp_contacts):
+        if not keep:
+            model.geom_conaffinity[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)] = 0
+    return model
+
+
 def load_mj_model(path: str = MJCF_PATH):
     """The compiled MjModel, with the ramp planes marked movable.
 

@@ -81,6 +81,9 @@ class Setup(NamedTuple):
     params: object  # gains.ControlParams
     press_m: float
     follow_terrain: bool
+    # which ramp planes (left, centre, right) the scenario's terrains can enable: the others get no contact
+    # pairs at all (MJX sizes its constraint arrays from the pairs, so a flat scenario solves half the rows)
+    ramp_contacts: tuple = (True, True, True)
 
 
 def control_step(setup: Setup, qpos, qvel, controller_state, time, gains, terrain):
@@ -142,6 +145,7 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
     """
     from mujoco import mjx
 
+    mj_model = robot.contact_model(mj_model, setup.ramp_contacts)
     duration = setup.plan.total_time if duration_s is None else duration_s
     num_steps = int(round(duration / robot.CONTROL_DT))
     if record_every and num_steps % record_every:

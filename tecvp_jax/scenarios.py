@@ -71,17 +71,20 @@ def make_scenario(name: str, controller: str = "tecvp", variant: str = "all", sl
         plan = planners.tripod_plan(weight, periods=int(periods))
         terrain = terrain_lib.make_terrain("flat", 0.0, FLAT_RAMP_START_X)
         follow = False
+        ramps = (False, False, False)
     elif name == "switching":
         plan = planners.switching_plan(weight, params.wheel_press_m)
         terrain = terrain_lib.make_terrain("flat", 0.0, FLAT_RAMP_START_X)
         follow = False
+        ramps = (False, False, False)
     else:
         check_name("variant", variant, WHEELED_VARIANTS)
         plan = planners.wheeled_plan(speed=WHEELED_SPEED, press_m=params.wheel_press_m)
         terrain = terrain_lib.make_terrain(variant, slope_deg, ramp_start_for_wheeled())
         follow = True
+        ramps = tuple(bool(e) for e in terrain_lib.VARIANTS[variant])
     setup = rollout.Setup(plan=plan, index=index, controller=controller, params=params,
-                          press_m=params.wheel_press_m, follow_terrain=follow)
+                          press_m=params.wheel_press_m, follow_terrain=follow, ramp_contacts=ramps)
     duration = plan.total_time if duration_s is None else float(duration_s)
     if not 0.0 < duration <= plan.total_time + 1e-9:
         raise ValueError(f"duration_s: {duration_s} must be in (0, {plan.total_time:g}] s")

@@ -27,14 +27,27 @@ def to_python(value):
     return value
 
 
-def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None) -> SimulationResult:
+def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None, backend: str = "mjx") -> SimulationResult:
+    """One rollout of ``scenario`` on ``backend`` (mjx or mujoco). For mujoco, ``compile_time_s`` is the time
+    to the first control step (compiling the JAX controller) and ``wall_time_s`` the rest."""
     mj_model = robot.load_mj_model() if mj_model is None else mj_model
-    run = rollout.make_rollout(mj_model, scenario.setup, scenario.duration_s, record_every=record_every)
     start = time.perf_counter()
-    compiled = jax.jit(run.run).lower(gains, scenario.terrain).compile()
-    compiled_at = time.perf_counter()
-    metrics, trajectory = compiled(gains, scenario.terrain)
-    metrics = jax.block_until_ready(metrics)
+    if backend == "mujoco":
+        from tecvp_jax import backend_mujoco
+
+        run = backend_mujoco.MujocoRollout(mj_model, scenario.setup, scenario.duration_s, record_every=record_every)
+        one = jax.tree.map(lambda x: np.asarray(x)[None], (gains, scenario.terrain))
+        run.warm_up(*one)
+        compiled_at = time.perf_counter()
+        metrics, trajectory = run.run(*one)
+        metrics = {k: v[0] for k, v in metrics.items()}
+        trajectory = rollout.StepRecord(*[x[0] for x in trajectory])
+    else:
+        run = rollout.make_rollout(mj_model, scenario.setup, scenario.duration_s, record_every=record_every)
+        compiled = jax.jit(run.run).lower(gains, scenario.terrain).compile()
+        compiled_at = time.perf_counter()
+        metrics, trajectory = compiled(gains, scenario.terrain)
+        metrics = jax.block_until_ready(metrics)
     done = time.perf_counter()
     py = {k: to_python(v) for k, v in metrics.items()}
     py["fell"] = bool(py["fell"])

@@ -69,7 +69,7 @@ def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str
                    argv=None) -> dict:
     """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``."""
     gains = cfg["space"].layout.unflatten(np.asarray(flat, np.float64))
-    prov = provenance.record(sha, seed, argv=argv)
+    prov = provenance.record(sha, seed, backend=cfg.get("backend", "mjx"), argv=argv)
     return {
         "schema": SCHEMA,
         **gains_to_dict(gains),
@@ -84,6 +84,7 @@ def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str
         "batch_size": cfg["batch_size"],
         "config_sha256": sha,
         "seed": seed,
+        "backend": prov["backend"],
         "versions": prov["versions"],
         "command": prov["command"],
         "created": prov["created"],
@@ -138,7 +139,7 @@ def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, arg
     compile_before = ev.compile_seconds()
     start = time.perf_counter()
     evaluation = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], all_flat, cfg["batch_size"],
-                             progress)
+                             progress, backend=cfg["backend"])
     wall = time.perf_counter() - start
     compile_s = ev.compile_seconds() - compile_before
     scored = Scored(cfg, all_flat, evaluation)
@@ -147,9 +148,9 @@ def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, arg
     ranks[order] = np.arange(1, n + 1)
     ranks[n] = 0  # the reference row is not ranked
     keys = [ev.scenario_key(cfg["controller"], s) for s in cfg["scenarios"]]
-    compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""): ev.compilations(k) for k in keys}
+    compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""): ev.compilations(k, cfg["backend"]) for k in keys}
     best = int(order[0])
-    prov = provenance.record(sha, cfg["sampler"]["seed"], argv=argv)
+    prov = provenance.record(sha, cfg["sampler"]["seed"], backend=cfg["backend"], argv=argv)
     status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
     rollout_status_counts = {name: int(np.sum(scored.rollout_status[evaluation.gain_set < n] == i))
                              for i, name in enumerate(obj.STATUSES)}
@@ -158,6 +159,7 @@ def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, arg
         "schema": "tecvp-sweep-summary/1",
         "config": cfg["name"],
         "controller": cfg["controller"],
+        "backend": cfg["backend"],
         "scenarios": cfg["scenarios"],
         "slopes_deg": cfg["slopes_deg"],
         "sampler": {k: v for k, v in cfg["sampler"].items() if k != "total"},
@@ -231,7 +233,7 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
     scen = ", ".join(s["name"] + (f" ({s['variant']})" if s.get("variant") else "")
                      + (f", {s['periods']} period(s)" if s.get("periods") else "")
                      + (f", first {s['duration_s']:g} s" if s.get("duration_s") else "") for s in cfg["scenarios"])
-    lines += [f"- controller `{cfg['controller']}`, scenarios: {scen}; slopes {cfg['slopes_deg']} deg "
+    lines += [f"- controller `{cfg['controller']}`, backend `{cfg['backend']}`, scenarios: {scen}; slopes {cfg['slopes_deg']} deg "
               "(wheeled_slope only; flat scenarios run once)",
               f"- sampler `{cfg['sampler']['type']}` (seed {cfg['sampler']['seed']}): {n} gain sets over "
               f"{', '.join(space.labels) or 'no dimension'}; base gain set `{cfg['gain_space']['base']}`",

@@ -118,7 +118,8 @@ class _Objective:
     def __call__(self, thetas: np.ndarray, slopes=None):
         flat = self.space.to_flat(np.exp(np.asarray(thetas, np.float64)))
         slopes = self.cfg["slopes_deg"] if slopes is None else slopes
-        evaluation = ev.evaluate(self.cfg["controller"], self.cfg["scenarios"], slopes, flat, self.cfg["batch_size"])
+        evaluation = ev.evaluate(self.cfg["controller"], self.cfg["scenarios"], slopes, flat, self.cfg["batch_size"],
+                                 backend=self.cfg["backend"])
         scored = sweep.Scored(self.cfg, flat, evaluation)
         return scored
 
@@ -340,12 +341,13 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     # rows: 0 best, 1 start, 2 the reference gain set as it is (every element, like the sweep's reference row)
     reference_flat = space.layout.flatten(cfg["reference_gains"])
     flats = np.stack([space.to_flat(np.exp(best_theta)), space.to_flat(np.exp(theta0)), reference_flat])
-    tuned_eval = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], flats, cfg["batch_size"])
+    tuned_eval = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], flats, cfg["batch_size"],
+                             backend=cfg["backend"])
     scored = sweep.Scored(cfg, flats, tuned_eval)
     held = None
     if cfg["held_out_slopes_deg"] and any(ev.uses_slopes(s) for s in cfg["scenarios"]):
         held_eval = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["held_out_slopes_deg"], flats,
-                                cfg["batch_size"])
+                                cfg["batch_size"], backend=cfg["backend"])
         held = sweep.Scored({**cfg, "slopes_deg": cfg["held_out_slopes_deg"]}, flats, held_eval)
     source = {"kind": "tune", "config": cfg["name"], "method": t["method"], "iteration": main["best"]["iteration"],
               "rollouts_used": main["rollouts_used"]}
@@ -414,7 +416,7 @@ def _report(cfg, sha, phases, order, scored, held, result, argv):
         f"- budget: {main['iteration']} iterations, {budget} rollouts ({per_iter} per iteration); "
         f"wall {result['wall_time_s']:.1f} s this invocation (compiling {result['compile_time_s']:.1f} s)",
         f"- tuning slopes {cfg['slopes_deg']} deg; held-out slopes {cfg['held_out_slopes_deg']} deg",
-        f"- config sha256 `{sha}`, seed {t['seed']}, command `{provenance.command_line(argv)}`", ""]
+        f"- backend `{cfg['backend']}`, config sha256 `{sha}`, seed {t['seed']}, command `{provenance.command_line(argv)}`", ""]
     lines += ["## Result", "", "| | objective (tuning slopes) | status |"
               + (" objective (held-out slopes) | status |" if held is not None else ""),
               "|---|---|---|" + ("---|---|" if held is not None else "")]

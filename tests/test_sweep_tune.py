@@ -93,6 +93,23 @@ def test_sweep_is_deterministic(tiny_sweep, tmp_path):
     assert open(os.path.join(first, "results.csv")).read() == open(os.path.join(tiny_sweep, "results.csv")).read()
 
 
+def test_mujoco_backend_sweep_ranks_like_mjx(tiny_sweep, tmp_path):
+    """The same sweep on C MuJoCo: every gain set gets the same rank and status as on MJX (the divergent
+    corners included), and the outputs say which backend made them."""
+    out = str(tmp_path / "mujoco")
+    assert cli.main(["sweep", TINY_SWEEP, "--backend", "mujoco", "--out", out, "--quiet"]) == 0
+
+    def ranking(folder):
+        rows = [r for r in _read_csv(os.path.join(folder, "results.csv")) if r["reference"] == "0"]
+        return [(r["gain_set"], r["rank"], r["gain_set_status"]) for r in rows]
+
+    assert ranking(out) == ranking(tiny_sweep)
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    assert summary["backend"] == "mujoco" and summary["provenance"]["backend"] == "mujoco"
+    assert json.load(open(os.path.join(tiny_sweep, "summary.json")))["backend"] == "mjx"
+    assert json.load(open(os.path.join(out, "best_gains.json")))["backend"] == "mujoco"
+
+
 def test_compare_against_table3(tiny_sweep, capsys):
     path = os.path.join(tiny_sweep, "best_gains.json")
     assert cli.main(["compare", path, "--markdown", "--batch-size", "4"]) == 0
@@ -194,6 +211,9 @@ def test_config_errors_name_the_field():
         ({"tune": {"method": "bfgs"}}, "tune.method: unknown value 'bfgs'; allowed: es, autodiff"),
         ({"tune": {"es": {"population": 5}}}, "tune.es.population: must be even"),
         ({"colour": "red"}, "colour: unknown key"),
+        ({"backend": "bullet"}, "backend: unknown value 'bullet'; allowed: mjx, mujoco"),
+        ({"backend": "mujoco", "gain_space": {"parameters": [{"gain": "K", "low": 1, "high": 2}]},
+          "tune": {"method": "autodiff"}}, "backend: tune.method autodiff needs backend mjx"),
     ]
     for raw, expected in cases:
         with pytest.raises(config.ConfigError) as info:

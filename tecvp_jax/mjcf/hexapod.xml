@@ -37,7 +37,11 @@
 -->
 <mujoco model="tecvp_hexapod">
   <compiler angle="degree" autolimits="true"/>
-  <option timestep="0.001" solver="Newton" iterations="4" ls_iterations="8" integrator="Euler">
+  <!-- Solver effort, as low as the physics tests allow (tests/test_physics.py, measured with MJX):
+       iterations 1 lets the active wheel lose contact for one step on a 10 deg ramp; 2 makes a rear foot's
+       contact chatter (one-step zero force) at the end of the switching sequence; 3 with 4 line-search
+       iterations passes every test and runs the tripod at 9.0k env-steps/s at batch 256 (4 and 8: 7.4k). -->
+  <option timestep="0.001" solver="Newton" iterations="3" ls_iterations="4" integrator="Euler">
     <!-- midphase off: the world-body BVH would cull the ramp planes by their drawn size (C MuJoCo) -->
     <flag eulerdamp="disable" midphase="disable"/>
   </option>
