@@ -4,6 +4,7 @@
 # (gains.tuned_gains explains the bound); its wheeled gains work as printed.
 name: paper_gains
 controller: tecvp
+backend: mujoco   # C MuJoCo batch + the JAX controller: the fast path on CPUs (mjx for accelerators)
 scenarios:
   - {name: tripod, periods: 1}
   - {name: switching}

@@ -3,6 +3,7 @@
 # cut to its first 1.5 s (0.5 s settle + the first swing phase) on flat ground. 100 gain sets + the Table 3 reference.
 name: tripod_grid
 controller: tecvp
+backend: mujoco   # C MuJoCo batch + the JAX controller: the fast path on CPUs (mjx for accelerators)
 scenarios:
   - {name: tripod, periods: 1, duration_s: 1.5}
 slopes_deg: [0]

@@ -3,6 +3,7 @@
 # as tripod_grid.yaml; CMA-ES runs the same budget from the same start.
 name: tune_tripod_es
 controller: tecvp
+backend: mujoco   # C MuJoCo batch + the JAX controller: the fast path on CPUs (mjx for accelerators)
 scenarios:
   - {name: tripod, periods: 1, duration_s: 1.5}
 slopes_deg: [0]

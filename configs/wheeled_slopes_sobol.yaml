@@ -2,6 +2,7 @@
 # 256 gain sets on the flat-to-slope drive (Fig. 14) at slopes 0, 5, 10 and 15 degrees: 1028 rollouts of 3.3 s.
 name: wheeled_slopes_sobol
 controller: tecvp
+backend: mujoco   # C MuJoCo batch + the JAX controller: the fast path on CPUs (mjx for accelerators)
 scenarios:
   - {name: wheeled_slope, variant: all}
 slopes_deg: [0, 5, 10, 15]
@@ -19,6 +20,6 @@ objective:
   active_wheel_min_force_n: 60
   passive_wheel_band_n: [20, 300]
   fall_penalty: 10
-batch_size: 64
+batch_size: 257   # 1028 rollouts = 4 full chunks
 top_k: 10
 reference: table3

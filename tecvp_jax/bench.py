@@ -314,7 +314,9 @@ def targets(result: dict) -> dict:
         out["mujoco_over_numpy_peer"] = {"value": ratio, "target": t["mujoco_over_peer"],
                                          "met": ratio >= t["mujoco_over_peer"]}
     if "startup" in result:
-        cold, warm = result["startup"]["cold"]["ready_s"], result["startup"]["warm"]["ready_s"]
+        # compile: from the end of importing to the program being ready (model, trace, lower, XLA compile);
+        # warm start: the whole process, from its start to the program being ready
+        cold, warm = result["startup"]["cold"]["since_import_s"], result["startup"]["warm"]["ready_s"]
         out["cold_compile_s"] = {"value": cold, "target": t["cold_compile_s"], "met": cold <= t["cold_compile_s"]}
         out["warm_start_s"] = {"value": warm, "target": t["warm_start_s"], "met": warm <= t["warm_start_s"]}
     if "memory" in result:
@@ -345,8 +347,10 @@ def markdown_table(result: dict) -> str:
                  f"{o['vmc_tripod']['additions']} (Table 2: {o['paper_vmc_tripod'][0]} / {o['paper_vmc_tripod'][1]}).")
     if "startup" in result:
         s = result["startup"]
-        lines.append(f"Default sweep program: cold start to ready {s['cold']['ready_s']:.1f} s, warm "
-                     f"{s['warm']['ready_s']:.1f} s (of which importing {s['warm']['import_s']:.1f} s).")
+        lines.append(f"Default sweep program (MJX), cold: compiled {s['cold']['since_import_s']:.1f} s after "
+                     f"importing ({s['cold']['ready_s']:.1f} s after the process started); warm start from the "
+                     f"caches: ready {s['warm']['ready_s']:.1f} s after the process started (importing "
+                     f"{s['warm']['import_s']:.1f} s of it).")
     if "memory" in result:
         m = result["memory"]["rows"]
         f = result["memory"]["measure"]
@@ -364,13 +368,14 @@ def run_bench(quick: bool = False, progress=print) -> dict:
     result = {"schema": "tecvp-bench/1", "quick": quick, "plan": plan, "machine": machine()}
     progress(f"tecvp bench ({'quick' if quick else 'full'}) on {result['machine']['cpu']}, "
              f"{result['machine']['cores']} cores")
+    # the subprocess probes first, while this process holds no compiled program and no large buffer
+    result["startup"] = startup_section(progress)
+    result["memory"] = memory_section(plan["memory_batch"], plan["memory_steps"], progress)
     result["peer"] = peer_section(plan["peer_steps"], progress)
     result["mujoco"] = mujoco_section(plan["mujoco_batches"], plan["mujoco_steps"], progress)
     result["mjx"] = mjx_section(plan["mjx_batches"], plan["mjx_steps"], progress)
     result["controller"] = controller_section(plan["controller_batch"], progress)
     result["operations"] = operations_section(progress)
-    result["startup"] = startup_section(progress)
-    result["memory"] = memory_section(plan["memory_batch"], plan["memory_steps"], progress)
     result["targets"] = targets(result)
     result["wall_s"] = time.perf_counter() - started
     result["provenance"] = provenance.record(None, None, backend="mjx+mujoco")

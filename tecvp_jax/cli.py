@@ -79,7 +79,7 @@ def _build_parser():
     cp.add_argument("--out", default=None, help="also write the comparison (compare.json, compare.md) here")
     cp.add_argument("--batch-size", type=int, default=None,
                     help="rollouts per compiled batch (default: the file's batch_size, at most one group's rollouts)")
-    _backend_option(cp, "mjx")
+    _backend_option(cp, None, "the backend recorded in the file (mjx for files without one)")
 
     be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
                         "controller cost and operation counts against the paper",
@@ -90,13 +90,12 @@ def _build_parser():
     return parser
 
 
-def _backend_option(parser, default=None):
+def _backend_option(parser, default=None, default_text="the config's backend (mjx unless it says otherwise)"):
     from tecvp_jax.config import BACKENDS
 
     parser.add_argument("--backend", choices=BACKENDS, default=default,
                         help="physics engine: mjx (JAX; differentiable) or mujoco (C MuJoCo, one thread per core, "
-                             "the same JAX controller)" + ("" if default else "; default: the config's backend "
-                                                           "(mjx unless it says otherwise)"))
+                             "the same JAX controller)" + ("" if default else f"; default: {default_text}"))
 
 
 def _resolve_gains(args):

@@ -39,8 +39,12 @@ def _read(path):
 
 
 def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
-               backend: str = "mjx") -> dict:
+               backend: str | None = None) -> dict:
+    """``backend`` None: the one that made the file (its ``backend`` key; mjx for older files)."""
     doc = _read(path)
+    backend = backend or doc.get("backend") or "mjx"
+    if backend not in config_lib.BACKENDS:
+        raise CompareError(f"{path}: backend must be one of {', '.join(config_lib.BACKENDS)}, got {backend!r}")
     controller = doc.get("controller", "tecvp")
     if controller not in ("tecvp", "vmc"):
         raise CompareError(f"{path}: controller must be tecvp or vmc, got {controller!r}")
@@ -89,7 +93,7 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
     for label, mine, theirs in zip(layout.element_labels(), flats[0], flats[1]):
         elements.append({"gain": label, "file": float(mine), "reference": float(theirs),
                          "ratio": float(mine / theirs) if theirs else None})
-    return {"file": os.path.abspath(path), "reference": cfg["reference"], "controller": controller,
+    return {"file": os.path.abspath(path), "reference": cfg["reference"], "controller": controller, "backend": backend,
             "elements": elements, "results": results, "objective_spec": cfg["objective"]}
 
 
@@ -113,7 +117,8 @@ def render(result: dict, markdown: bool) -> str:
                       [[e["gain"], fmt(e["file"]), fmt(e["reference"]), fmt(e["ratio"], 3)]
                        for e in result["elements"]], markdown))
     for res in result["results"]:
-        out += ["", f"{head}Re-simulated on the {res['slopes']} slopes {res['slopes_deg']} deg: objective "
+        out += ["", f"{head}Re-simulated ({result.get('backend', 'mjx')}) on the {res['slopes']} slopes "
+                    f"{res['slopes_deg']} deg: objective "
                     f"{fmt(res['objective'][0])} ({res['status'][0]}) against {fmt(res['objective'][1])} "
                     f"({res['status'][1]}) for `{ref}`", ""]
         headers = ["scenario", "slope", "gains", "status", "objective", *SHOWN_METRICS]
@@ -128,14 +133,14 @@ def render(result: dict, markdown: bool) -> str:
 
 
 def run_compare(path, reference="table3", slopes=None, markdown=False, out=None, argv=None,
-                batch_size=None, backend="mjx") -> str:
+                batch_size=None, backend=None) -> str:
     result = comparison(path, reference, slopes, batch_size, backend)
     text = render(result, markdown)
     if out is not None:
         from tecvp_jax import provenance
 
         os.makedirs(out, exist_ok=True)
-        result["provenance"] = provenance.record(None, None, backend=backend, argv=argv)
+        result["provenance"] = provenance.record(None, None, backend=result["backend"], argv=argv)
         for name, content in (("compare.json", json.dumps(result, indent=2) + "\n"),
                               ("compare.md", render(result, True))):
             def write(tmp, content=content):

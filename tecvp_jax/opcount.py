@@ -395,6 +395,18 @@ def _fmt_other(count: OpCount) -> str:
     return ", ".join(f"{k} {v}" for k, v in arith.items()) or "-"
 
 
+def _stage_rows(stages, paper_of, residual) -> list[str]:
+    """Markdown rows of ``stages`` with the paper's (mult, add) from ``paper_of(stage.paper_key)``."""
+    rows = []
+    for s in stages:
+        pm, pa = paper_of(s.paper_key) if s.paper_key else ("-", "-")
+        rows.append(f"| {s.name} | {s.count.multiplications} | {s.count.additions} | {_fmt_other(s.count)} | "
+                    f"{pm} | {pa} |")
+    if residual.multiplications or residual.additions:
+        rows.append(f"| (not attributed to a stage) | {residual.multiplications} | {residual.additions} | | | |")
+    return rows
+
+
 def stance_operation_report() -> dict:
     """Our stance-phase operation counts beside the paper's Tables 1-2, per stage, with the differences.
 
@@ -417,13 +429,7 @@ def stance_operation_report() -> dict:
              "### TeCVP, one stance leg (`controllers.stance_torques`; paper Table 1)", "",
              "| stage | ours: mult | ours: add | other arithmetic | paper: mult | paper: add |",
              "|---|---:|---:|---|---:|---:|"]
-    for s in stages:
-        pm, pa = t1[s.paper_key] if s.paper_key else ("-", "-")
-        lines.append(f"| {s.name} | {s.count.multiplications} | {s.count.additions} | {_fmt_other(s.count)} | "
-                     f"{pm} | {pa} |")
-    if leg_residual.multiplications or leg_residual.additions:
-        lines.append(f"| (not attributed to a stage) | {leg_residual.multiplications} | {leg_residual.additions} "
-                     "| | | |")
+    lines += _stage_rows(stages, lambda key: t1[key], leg_residual)
     lines += [f"| **total per leg** | **{leg.multiplications}** | **{leg.additions}** | {_fmt_other(leg)} | "
               f"**{t1['total'][0]}** | **{t1['total'][1]}** |",
               f"| three legs, 3 x per leg | {3 * leg.multiplications} | {3 * leg.additions} | | "
@@ -437,14 +443,7 @@ def stance_operation_report() -> dict:
     lines += ["", "### VMC, tripod stance (`controllers.vmc_support_torques`, 3 STANCE + 3 SWING; paper Table 2)",
               "", "| stage | ours: mult | ours: add | other arithmetic | paper: mult | paper: add |",
               "|---|---:|---:|---|---:|---:|"]
-    for s in vstages:
-        key = s.paper_key.split(":", 1)[1] if s.paper_key else None
-        pm, pa = t2[key] if key else ("-", "-")
-        lines.append(f"| {s.name} | {s.count.multiplications} | {s.count.additions} | {_fmt_other(s.count)} | "
-                     f"{pm} | {pa} |")
-    if vmc_residual.multiplications or vmc_residual.additions:
-        lines.append(f"| (not attributed to a stage) | {vmc_residual.multiplications} | {vmc_residual.additions} "
-                     "| | | |")
+    lines += _stage_rows(vstages, lambda key: t2[key.split(":", 1)[1]], vmc_residual)
     lines += [f"| **total** | **{vmc.multiplications}** | **{vmc.additions}** | {_fmt_other(vmc)} | "
               f"**{t2['total'][0]}** | **{t2['total'][1]}** |", "",
               "### Where and why the counts differ", "",

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from tecvp_jax import _xla, gains, gains_io
+from tecvp_jax import _xla, cli, gains, gains_io, program_cache
 
 
 def test_xla_flag_is_added_once_and_user_flags_are_kept():
@@ -44,6 +44,7 @@ def test_gains_file_refusals_name_the_key(tmp_path, doc, fragment):
     (["simulate", "tripod", "--gain-set", "nope"], "--gain-set: unknown tecvp gain set"),
     (["simulate", "tripod", "--periods", "0"], "--periods: 0 must be a positive integer"),
     (["simulate", "tripod", "--gains", "missing.json"], "--gains missing.json: cannot read"),
+    (["simulate", "tripod", "--backend", "bullet"], "argument --backend: invalid choice: 'bullet'"),
 ])
 def test_cli_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, fragment):
     out = tmp_path / "out"
@@ -56,6 +57,12 @@ def test_cli_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, fra
     assert not out.exists() and not any(p.name.startswith(".tecvp-tmp") for p in tmp_path.iterdir())
 
 
+def test_bench_refuses_an_unwritable_json_path_before_measuring(tmp_path, capsys):
+    assert cli.main(["bench", "--json", str(tmp_path / "no" / "such" / "bench.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "--json: folder" in err and not (tmp_path / "no").exists()
+
+
 def test_compilation_cache_defaults_respect_the_user():
     env = _xla.compilation_cache_env({"HOME": "/h", "XDG_CACHE_HOME": "/c"})
     assert env == {"JAX_COMPILATION_CACHE_DIR": "/c/tecvp-jax/jax", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "1"}
@@ -63,3 +70,42 @@ def test_compilation_cache_defaults_respect_the_user():
     assert _xla.compilation_cache_env({"TECVP_COMPILATION_CACHE": "0"}) == {}
     kept = _xla.compilation_cache_env({"XDG_CACHE_HOME": "/c", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "5"})
     assert "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in kept
+
+
+def test_program_cache_exports_once_and_reloads(tmp_path, monkeypatch):
+    """A program traced in one process is read back (not traced) by the next, and gives the same result."""
+    import jax.numpy as jnp
+
+    monkeypatch.setenv("TECVP_PROGRAM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("TECVP_COMPILATION_CACHE", "1")
+    traced = []
+
+    def fn(a, b):
+        traced.append(1)
+        return {"sum": jnp.sum(a * b), "max": jnp.max(a)}
+
+    x, y = jnp.arange(6.0).reshape(2, 3), jnp.ones((2, 3))
+    first = program_cache.CachedProgram(fn, "test/one")
+    out = first(x, y)
+    assert first.loaded_from_cache == 0 and len(traced) == 1 and len(os.listdir(tmp_path)) == 1
+    second = program_cache.CachedProgram(fn, "test/one")  # a fresh process would start like this
+    again = second(x, y)
+    assert second.loaded_from_cache == 1 and len(traced) == 1  # not traced again
+    assert float(again["sum"]) == float(out["sum"]) == 15.0 and float(again["max"]) == 5.0
+    other = program_cache.CachedProgram(fn, "test/two")  # another key: another program
+    other(x, y)
+    assert other.loaded_from_cache == 0 and len(os.listdir(tmp_path)) == 2
+    first(jnp.ones((4, 3)), jnp.ones((4, 3)))  # another shape compiles once more
+    assert first.compilations() == 2
+    assert program_cache.cache_dir({"TECVP_COMPILATION_CACHE": "0"}) is None
+    assert program_cache.cache_dir({"XDG_CACHE_HOME": "/c"}) == "/c/tecvp-jax/programs"
+
+
+def test_simulate_on_the_mujoco_backend(tmp_path):
+    """One tripod period on C MuJoCo through the CLI: the robot walks the plan and the file says how."""
+    out = tmp_path / "sim"
+    assert cli.main(["simulate", "tripod", "--periods", "1", "--backend", "mujoco", "--out", str(out)]) == 0
+    metrics = json.load(open(out / "metrics.json"))
+    assert metrics["backend"] == "mujoco" and not metrics["fell"]
+    assert metrics["progress_ratio"] >= 0.9 and metrics["z_rmse_m"] <= 0.005
+    assert os.path.getsize(out / "trajectory.npz") > 0
