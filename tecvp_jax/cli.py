@@ -22,6 +22,17 @@ class InputError(Exception):
     """A user error: reported as one line, exit status 2."""
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each option's default: argparse's "(default: X)" unless the help text already says what the
+    default is (or the option is a plain flag)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS) or action.nargs == 0:
+            return text
+        return super()._get_help_string(action)
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, no usage dump
         self.exit(EXIT_BAD_INPUT, f"tecvp: error: {message}\n")
@@ -31,13 +42,13 @@ def _build_parser():
     from tecvp_jax import gains, scenarios, terrain
 
     parser = _Parser(prog="tecvp", description="Batch simulator for tuning TeCVP gains (Sun et al., Sensors 2023).",
-                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                     formatter_class=_HelpFormatter)
     parser.add_argument("--version", action="version", version=f"tecvp-jax {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     sim = sub.add_parser("simulate", help="run one closed-loop scenario, write metrics.json and plots",
-                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    sim.add_argument("scenario", choices=scenarios.SCENARIOS)
-    sim.add_argument("--controller", choices=scenarios.CONTROLLERS, default="tecvp")
+                         formatter_class=_HelpFormatter)
+    sim.add_argument("scenario", choices=scenarios.SCENARIOS, help="which of the paper's simulations (Section 5)")
+    sim.add_argument("--controller", choices=scenarios.CONTROLLERS, default="tecvp", help="stance controller")
     sim.add_argument("--gains", metavar="FILE.json", default=None,
                      help="gains file (schema tecvp-gains/1); default: the named --gain-set")
     sim.add_argument("--gain-set", default=None,
@@ -52,7 +63,7 @@ def _build_parser():
     _backend_option(sim, "mjx")
 
     sw = sub.add_parser("sweep", help="evaluate sampled gain sets on scenarios x slopes, rank, export the best",
-                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                        formatter_class=_HelpFormatter)
     sw.add_argument("config", nargs="?", default=None, metavar="CONFIG.yaml",
                     help="experiment config (default: the embedded config.default_sweep_config(), a 4 x 4 grid "
                          "over stance K and Kk on one tripod period)")
@@ -61,7 +72,7 @@ def _build_parser():
     _backend_option(sw)
 
     tu = sub.add_parser("tune", help="tune gains with optax (es or autodiff gradients), checkpointed",
-                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                        formatter_class=_HelpFormatter)
     tu.add_argument("config", metavar="CONFIG.yaml", help="experiment config with a tune section")
     tu.add_argument("--out", default=None, help="output folder (default: the config's output)")
     tu.add_argument("--resume", action="store_true", help="continue from the folder's last checkpoint")
@@ -69,24 +80,26 @@ def _build_parser():
     _backend_option(tu)
 
     cp = sub.add_parser("compare", help="a gains file beside the paper's Table 3, both re-simulated",
-                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                        formatter_class=_HelpFormatter)
     cp.add_argument("gains_file", metavar="FILE.json", help="gains file (schema tecvp-gains/1), e.g. best_gains.json")
     cp.add_argument("--markdown", action="store_true", help="print Markdown tables instead of plain text")
     cp.add_argument("--slopes-deg", default=None,
                     help="comma-separated slopes to re-simulate on (default: the file's slopes_deg and "
                          "held_out_slopes_deg)")
     cp.add_argument("--reference", default="table3", help="named gain set to compare against")
-    cp.add_argument("--out", default=None, help="also write the comparison (compare.json, compare.md) here")
+    cp.add_argument("--out", default=None,
+                    help="also write the comparison (compare.json, compare.md) here (default: print it only)")
     cp.add_argument("--batch-size", type=int, default=None,
                     help="rollouts per compiled batch (default: the file's batch_size, at most one group's rollouts)")
     _backend_option(cp, None, "the backend recorded in the file (mjx for files without one)")
 
     be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
                         "controller cost and operation counts against the paper",
-                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                        formatter_class=_HelpFormatter)
     be.add_argument("--quick", action="store_true",
                     help="smaller batches and shorter horizons (about 2 min instead of about 8 on 2 cores)")
-    be.add_argument("--json", metavar="FILE", default=None, help="also write every measurement to this JSON file")
+    be.add_argument("--json", metavar="FILE", default=None,
+                    help="also write every measurement to this JSON file (default: print the table only)")
     return parser
 
 

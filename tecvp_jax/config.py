@@ -127,7 +127,7 @@ def default_sweep_config() -> dict:
 # ---------------------------------------------------------------- helpers
 
 def _fail(field, message):
-    raise ConfigError(f"{field}: {message}")
+    raise ConfigError(f"{field or 'the config'}: {message}")
 
 
 def _mapping(value, field, allowed_keys):

@@ -109,3 +109,44 @@ def test_simulate_on_the_mujoco_backend(tmp_path):
     assert metrics["backend"] == "mujoco" and not metrics["fell"]
     assert metrics["progress_ratio"] >= 0.9 and metrics["z_rmse_m"] <= 0.005
     assert os.path.getsize(out / "trajectory.npz") > 0
+
+
+def test_every_option_of_every_subcommand_states_its_default():
+    """`tecvp CMD --help` lists each option with its default (flags excepted: they default to off)."""
+    import argparse
+
+    parser = cli._build_parser()
+    subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(subparsers.choices) == {"simulate", "sweep", "tune", "compare", "bench"}
+    for name, sub in subparsers.choices.items():
+        text = sub.format_help()
+        for action in sub._actions:
+            if action.nargs == 0 or not action.option_strings:  # flags, --help, positionals
+                continue
+            assert action.help, (name, action.dest)
+            shown = sub._get_formatter()._get_help_string(action) % {"default": action.default}
+            assert "default" in shown, (name, action.dest, shown)
+            assert action.option_strings[-1] in text
+
+
+def test_batch_256_mjx_rollout_completes_and_keeps_the_users_xla_flags():
+    """NOTES.md section 4: batch >= 128 deadlocked on this CPU without the scheduler flag. A fresh process
+    with a user flag of its own runs a batch of 256 MJX rollouts to the end (the timeout turns a hang into
+    a failure), and its XLA_FLAGS hold both the user's flag and ours."""
+    code = "\n".join([
+        "import json, os",
+        "import numpy as np",
+        "import tecvp_jax",
+        "from tecvp_jax import evaluate as ev, gains",
+        "prog = ev.program(ev.ScenarioKey('tecvp', 'tripod', None, 1, 0.02))",
+        "flat = np.stack([prog.layout.flatten(gains.tuned_gains())] * 256).astype(np.float32)",
+        "metrics = prog.batched(flat, ev.stack_terrains([prog.scenario.terrain] * 256))",
+        "print(json.dumps({'flags': os.environ['XLA_FLAGS'], 'rollouts': int(np.asarray(metrics['fell']).size),",
+        "                  'standing': int(np.sum(~np.asarray(metrics['fell'])))}))",
+    ])
+    env = {**os.environ, "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=true"}
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["rollouts"] == 256 and result["standing"] == 256
+    assert "--xla_cpu_multi_thread_eigen=true" in result["flags"] and _xla.DEADLOCK_FLAG in result["flags"]
