@@ -69,6 +69,7 @@ class HostCarry(NamedTuple):
     observation: ctl.Observation  # measured before that step
     reference: ctl.Reference
     ctrl: jnp.ndarray  # (nu,)
+    qpos: jnp.ndarray  # (nq,) at that step's start
 
 
 def state_layout(mj_model):
@@ -125,7 +126,7 @@ class MujocoRollout:
             step = jnp.zeros((), jnp.int32)
             ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, controller, step * dt, gains,
                                                               terrain)
-            return HostCarry(controller, initial_metrics(), step, obs, ref, ctrl)
+            return HostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos)
 
         def advance(carry: HostCarry, qpos, qvel, sensordata, gains, terrain):
             time = carry.step * dt
@@ -134,11 +135,12 @@ class MujocoRollout:
                                      qpos, qvel)
             record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
                                         forces.foot, forces.knee_wheel, forces.active_wheel,
-                                        carry.reference.leg_mode, carry.observation.joint_angles, carry.ctrl)
+                                        carry.reference.leg_mode, carry.observation.joint_angles, carry.ctrl,
+                                        carry.qpos)
             step = carry.step + 1
             ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, carry.controller, step * dt, gains,
                                                               terrain)
-            return HostCarry(controller, metrics, step, obs, ref, ctrl), record
+            return HostCarry(controller, metrics, step, obs, ref, ctrl, qpos), record
 
         def finish(carry: HostCarry, qpos, qvel):
             final = rollout.observation_from_state(qpos, qvel, index)

@@ -60,6 +60,10 @@ def _build_parser():
     sim.add_argument("--periods", type=int, default=2, help="tripod gait periods (2 s each)")
     sim.add_argument("--record-every", type=int, default=10, help="trajectory decimation for plots [steps]")
     sim.add_argument("--out", default="out/simulate", help="output folder")
+    sim.add_argument("--video", metavar="FILE.gif|FILE.mp4", default=None,
+                     help="also render the rollout offscreen to this file (MuJoCo's renderer, the side camera; "
+                          "MUJOCO_GL=egl unless set; .mp4 needs the [video] extra) (default: no video)")
+    sim.add_argument("--video-fps", type=float, default=25.0, help="frames per second of the video (real time)")
     _backend_option(sim, "mjx")
 
     sw = sub.add_parser("sweep", help="evaluate sampled gain sets on scenarios x slopes, rank, export the best",
@@ -145,6 +149,8 @@ def _publish(tmp_dir, out_dir):
 
 
 def cmd_simulate(args) -> int:
+    if args.video is not None:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported: offscreen, no display
     import numpy as np
 
     from tecvp_jax import robot, scenarios
@@ -154,6 +160,15 @@ def cmd_simulate(args) -> int:
         raise InputError(f"--periods: {args.periods} must be a positive integer")
     if args.record_every < 1:
         raise InputError(f"--record-every: {args.record_every} must be a positive integer")
+    if not 0 < args.video_fps <= 1000 or args.video_fps != args.video_fps:
+        raise InputError(f"--video-fps: must be in (0, 1000], got {args.video_fps}")
+    if args.video is not None:
+        from tecvp_jax import video
+
+        try:
+            video.check_path(args.video)
+        except video.VideoError as error:
+            raise InputError(str(error)) from None
     gains, gains_source = _resolve_gains(args)
     try:
         scenario = scenarios.make_scenario(args.scenario, args.controller, variant=args.variant,
@@ -185,6 +200,15 @@ def cmd_simulate(args) -> int:
         from tecvp_jax import plots
 
         plots.plot_all(result.trajectory, tmp, title)
+        if args.video is not None:
+            from tecvp_jax import video
+
+            try:
+                frames = video.render_frames(scenario, result.trajectory, fps=args.video_fps)
+                video.write_video(frames, args.video, args.video_fps)
+            except video.VideoError as error:
+                raise InputError(str(error)) from None
+            metrics["video"] = {"file": os.path.abspath(args.video), "frames": len(frames), "fps": args.video_fps}
         np.savez_compressed(os.path.join(tmp, "trajectory.npz"), **result.trajectory._asdict())
         with open(os.path.join(tmp, "metrics.json"), "w", encoding="utf-8") as handle:
             json.dump(metrics, handle, indent=2)
@@ -197,7 +221,7 @@ def cmd_simulate(args) -> int:
             "active_wheel_min_fz_n", "active_wheel_contact_fraction", "passive_wheel_fz_min_n",
             "passive_wheel_fz_max_n", "wall_time_s")
     print(json.dumps({k: metrics[k] for k in keys}))
-    print(f"wrote {os.path.join(args.out, 'metrics.json')} and plots")
+    print(f"wrote {os.path.join(args.out, 'metrics.json')} and plots" + (f", and {args.video}" if args.video else ""))
     return 0
 
 

@@ -34,6 +34,7 @@ class StepRecord(NamedTuple):
     leg_mode: jnp.ndarray  # (6,)
     joint_angles: jnp.ndarray  # (6, 2)
     torques: jnp.ndarray  # (13,)
+    qpos: jnp.ndarray  # (nq,) generalised coordinates at the step's start (for replay and video)
 
 
 def observation_from_state(qpos, qvel, index: robot.ModelIndex) -> ctl.Observation:
@@ -170,7 +171,7 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
             forces = contact_forces(data.sensordata, setup.index)
             metrics = update_metrics(carry.metrics, time, obs, ref, forces, ctrl, data.qpos, data.qvel)
             record = StepRecord(time, ctl.torso_pose(obs.torso), ref.torso_pose, forces.foot, forces.knee_wheel,
-                                forces.active_wheel, ref.leg_mode, obs.joint_angles, ctrl)
+                                forces.active_wheel, ref.leg_mode, obs.joint_angles, ctrl, carry.data.qpos)
             return RolloutCarry(data, new_controller, metrics, carry.step + 1), record
 
         if record_every:

@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from tecvp_jax import _xla, cli, gains, gains_io, program_cache
@@ -45,6 +46,9 @@ def test_gains_file_refusals_name_the_key(tmp_path, doc, fragment):
     (["simulate", "tripod", "--periods", "0"], "--periods: 0 must be a positive integer"),
     (["simulate", "tripod", "--gains", "missing.json"], "--gains missing.json: cannot read"),
     (["simulate", "tripod", "--backend", "bullet"], "argument --backend: invalid choice: 'bullet'"),
+    (["simulate", "tripod", "--video", "clip.avi"], "--video: clip.avi must end in .gif or .mp4"),
+    (["simulate", "tripod", "--video", "no/such/clip.gif"], "--video: folder"),
+    (["simulate", "tripod", "--video-fps", "0"], "--video-fps: must be in (0, 1000]"),
 ])
 def test_cli_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, fragment):
     out = tmp_path / "out"
@@ -150,3 +154,26 @@ def test_batch_256_mjx_rollout_completes_and_keeps_the_users_xla_flags():
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["rollouts"] == 256 and result["standing"] == 256
     assert "--xla_cpu_multi_thread_eigen=true" in result["flags"] and _xla.DEADLOCK_FLAG in result["flags"]
+
+
+def test_simulate_renders_a_video_offscreen(tmp_path):
+    """`--video clip.gif`: MuJoCo's offscreen renderer (MUJOCO_GL=egl set by the command) draws one frame
+    per 1/fps s of the recorded rollout; the robot moves between the first and the last frame."""
+    from PIL import Image
+
+    clip = tmp_path / "clip.gif"
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    proc = subprocess.run([sys.executable, "-m", "tecvp_jax.cli", "simulate", "tripod", "--periods", "1",
+                           "--backend", "mujoco", "--video", str(clip), "--video-fps", "4",
+                           "--out", str(tmp_path / "sim")], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    image = Image.open(clip)
+    assert image.size == (480, 270) and image.n_frames == 10  # 2.5 s at 4 frames per second
+    image.seek(0)
+    first = np.asarray(image.convert("RGB"), np.float32)
+    image.seek(image.n_frames - 1)
+    last = np.asarray(image.convert("RGB"), np.float32)
+    assert first.std() > 10  # a scene, not a blank frame
+    assert np.mean(np.abs(first - last)) > 1.0  # the legs moved
+    metrics = json.load(open(tmp_path / "sim" / "metrics.json"))
+    assert metrics["video"]["frames"] == 10
