@@ -281,11 +281,16 @@ def stance_entry_integral(torso: TorsoState, support_load_n, Kk):
 
 
 def drive_torque(observation: Observation, reference: Reference, params: ControlParams, enabled):
-    """Active-wheel speed loop: omega_ref = (v_ref + k_x (x_ref - x)) / r, torque = k (omega_ref - omega)."""
+    """Active-wheel speed loop: omega_ref = (v_ref + k_x (x_ref - x)) / r, torque = k (omega_ref - omega).
+
+    Only while ``enabled`` (the wheel is on the ground); otherwise the wheel runs free (0 N m). Braking a
+    suspended wheel with the same loop is unstable at 1 kHz: the loop gain k dt / I = 30 x 0.001 / 0.0125
+    exceeds 2 for the wheel's own inertia, so it chattered between the +-60 N m limits (found by the
+    torque_saturated status) and shook the torso with the reaction."""
     x_error = reference.torso_pose[0] - observation.torso.com_position[0]
     speed = reference.drive_speed + params.drive_position_gain * x_error
-    omega_ref = jnp.where(enabled, speed / robot.ACTIVE_WHEEL_RADIUS, 0.0)
-    return params.drive_gain * (omega_ref - observation.active_wheel_rate)
+    torque = params.drive_gain * (speed / robot.ACTIVE_WHEEL_RADIUS - observation.active_wheel_rate)
+    return jnp.where(enabled, torque, 0.0)
 
 
 def _assemble(leg_torques, wheel_torque):

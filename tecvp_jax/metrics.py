@@ -6,6 +6,13 @@ Conventions:
 - the active wheel is judged on the steps where the plan has it on the ground (some leg in one-joint
   support) and at least ``CONTACT_GRACE_S`` after t = 0, and a passive wheel when its leg is in one-joint
   support;
+- a rollout is at a joint limit on a step where some leg joint is within ``JOINT_LIMIT_MARGIN_RAD`` of the end
+  of its range, and saturates its torques on a step where some actuator command exceeds its limit (the
+  actuators clamp it);
+- the rollout's ``status`` is decided here, inside the compiled program, worst first: ``nonfinite`` (the
+  state went NaN/inf), ``fell``, ``joint_limit`` (at least ``JOINT_LIMIT_MIN_STEPS`` standing steps at a
+  limit), ``torque_saturated`` (at least ``TORQUE_SATURATED_MIN_FRACTION`` of the standing steps), ``ok``
+  (codes in ``STATUSES``);
 - a rollout "fell" when the torso CoM dropped below ``FALL_HEIGHT_M``, its height left the reference by more
   than ``FALL_HEIGHT_ERROR_M`` (the legs gave way or threw it up), |roll| or |pitch| passed ``FALL_TILT_RAD``,
   or the state went non-finite (latched);
@@ -22,7 +29,12 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from tecvp_jax import controllers as ctl
+from tecvp_jax import robot
 
+STATUSES = ("ok", "torque_saturated", "joint_limit", "fell", "nonfinite")  # in order of severity
+JOINT_LIMIT_MARGIN_RAD = 0.01
+JOINT_LIMIT_MIN_STEPS = 10
+TORQUE_SATURATED_MIN_FRACTION = 0.05
 CONTACT_GRACE_S = 0.2
 FALL_HEIGHT_M = 0.2
 FALL_TILT_RAD = 0.6
@@ -43,6 +55,8 @@ class MetricAccumulator(NamedTuple):
     passive_min_force: jnp.ndarray
     passive_max_force: jnp.ndarray
     torque_sq: jnp.ndarray  # sum over steps of the mean squared leg torque [N^2 m^2]
+    limit_steps: jnp.ndarray  # standing steps with a leg joint at the end of its range
+    saturated_steps: jnp.ndarray  # standing steps with an actuator command beyond its limit
     fell: jnp.ndarray
     nonfinite: jnp.ndarray
 
@@ -52,7 +66,7 @@ def initial_metrics() -> MetricAccumulator:
     return MetricAccumulator(
         steps=z, standing_steps=z, x_sq_error=z, z_sq_error=z, roll_max_abs=z, pitch_max_abs=z, active_steps=z,
         active_contact_steps=z, active_min_force=z + BIG, passive_min_force=z + BIG, passive_max_force=z - BIG,
-        torque_sq=z, fell=jnp.zeros((), bool), nonfinite=jnp.zeros((), bool))
+        torque_sq=z, limit_steps=z, saturated_steps=z, fell=jnp.zeros((), bool), nonfinite=jnp.zeros((), bool))
 
 
 def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.Reference, forces, ctrl, qpos, qvel):
@@ -72,6 +86,10 @@ def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.
     def add(total, value):
         return total + jnp.where(use, value, 0.0)
 
+    at_limit = jnp.any(jnp.abs(obs.joint_angles) >= jnp.asarray(robot.LEG_JOINT_RANGE_RAD, qpos.dtype)
+                       - JOINT_LIMIT_MARGIN_RAD)
+    saturated = jnp.any(jnp.abs(ctrl) > jnp.asarray(robot.TORQUE_LIMITS, ctrl.dtype))
+
     return MetricAccumulator(
         steps=acc.steps + 1,
         standing_steps=acc.standing_steps + use,
@@ -86,6 +104,8 @@ def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.
         passive_min_force=jnp.minimum(acc.passive_min_force, jnp.min(jnp.where(judged, forces.knee_wheel, BIG))),
         passive_max_force=jnp.maximum(acc.passive_max_force, jnp.max(jnp.where(judged, forces.knee_wheel, -BIG))),
         torque_sq=add(acc.torque_sq, jnp.mean(ctrl[:12] ** 2)),
+        limit_steps=add(acc.limit_steps, at_limit.astype(jnp.float32)),
+        saturated_steps=add(acc.saturated_steps, saturated.astype(jnp.float32)),
         fell=acc.fell | fell_now,
         nonfinite=acc.nonfinite | ~finite,
     )
@@ -97,7 +117,13 @@ def finalize_metrics(acc: MetricAccumulator, final_obs: ctl.Observation, planned
     has_active = acc.active_steps > 0
     has_passive = acc.passive_max_force > -BIG / 2
     travelled = final_obs.torso.com_position[0] - start_x
+    status = jnp.select(
+        [acc.nonfinite, acc.fell, acc.limit_steps >= JOINT_LIMIT_MIN_STEPS,
+         acc.saturated_steps >= TORQUE_SATURATED_MIN_FRACTION * n],
+        [STATUSES.index("nonfinite"), STATUSES.index("fell"), STATUSES.index("joint_limit"),
+         STATUSES.index("torque_saturated")], STATUSES.index("ok")).astype(jnp.int32)
     return {
+        "status": status,
         "fell": acc.fell,
         "nonfinite": acc.nonfinite,
         "x_rmse_m": jnp.sqrt(acc.x_sq_error / n),
@@ -111,4 +137,6 @@ def finalize_metrics(acc: MetricAccumulator, final_obs: ctl.Observation, planned
         "passive_wheel_fz_max_n": jnp.where(has_passive, acc.passive_max_force, jnp.nan),
         "torque_rms_nm": jnp.sqrt(acc.torque_sq / n),
         "survival_fraction": acc.standing_steps / jnp.maximum(acc.steps, 1.0),
+        "joint_limit_steps": acc.limit_steps,
+        "torque_saturated_fraction": acc.saturated_steps / n,
     }

@@ -14,8 +14,9 @@ say) is 0. With metrics ``m`` of one rollout (metrics.py) and the config's ``wei
 
 The errors are those of the time before a fall (metrics.py), so the fall term dominates a fallen rollout
 and shrinks the longer it stood. A gain set's objective is the mean over its rollouts (scenarios x slopes);
-its status is the worst of its rollouts' (ok < fell < nonfinite) and ranking puts any status other than ok
-after every ok gain set. The functions use ``jnp`` and differentiate (the autodiff tuner) and run on
+its status is the worst of its rollouts' (ok < torque_saturated < joint_limit < fell < nonfinite, decided
+inside the compiled program: metrics.py) and ranking puts any status other than ok after every ok gain set,
+the worse statuses later. The functions use ``jnp`` and differentiate (the autodiff tuner) and run on
 numpy arrays alike.
 """
 
@@ -24,6 +25,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+from tecvp_jax import metrics as metrics_lib
+
 WEIGHT_TERMS = ("x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad", "active_wheel_force_deficit",
                 "active_wheel_contact_loss", "passive_wheel_band", "torque_rms_nm")
 DEFAULT_WEIGHTS = {"x_rmse_m": 100.0, "z_rmse_m": 100.0, "roll_max_abs_rad": 10.0, "pitch_max_abs_rad": 10.0,
@@ -31,7 +34,7 @@ DEFAULT_WEIGHTS = {"x_rmse_m": 100.0, "z_rmse_m": 100.0, "roll_max_abs_rad": 10.
                    "torque_rms_nm": 0.0}
 DEFAULT_SPEC = {"weights": DEFAULT_WEIGHTS, "active_wheel_min_force_n": 50.0, "passive_wheel_band_n": [20.0, 300.0],
                 "fall_penalty": 10.0}
-STATUSES = ("ok", "fell", "nonfinite")  # in order of severity
+STATUSES = metrics_lib.STATUSES  # ok, torque_saturated, joint_limit, fell, nonfinite (in order of severity)
 
 
 def _applicable(value):
@@ -61,10 +64,8 @@ def objective_terms(metrics: dict, spec: dict) -> dict:
 
 
 def status_codes(metrics: dict) -> np.ndarray:
-    """0 ok, 1 fell, 2 non-finite (index into ``STATUSES``)."""
-    fell = np.asarray(metrics["fell"], bool)
-    nonfinite = np.asarray(metrics["nonfinite"], bool)
-    return np.where(nonfinite, 2, np.where(fell, 1, 0))
+    """Each rollout's status code (index into ``STATUSES``), as the compiled program decided it."""
+    return np.asarray(metrics["status"], np.int64)
 
 
 def rank_order(objective: np.ndarray, status: np.ndarray) -> np.ndarray:

@@ -173,8 +173,9 @@ def drive_torque(observation: Observation, reference: Reference, params, enabled
     """Active-wheel speed loop: omega_ref = (v_ref + k_x (x_ref - x)) / r, torque = k (omega_ref - omega)."""
     x_error = reference.torso_pose[0] - observation.torso.com_position[0]
     speed = reference.drive_speed + params.drive_position_gain * x_error
-    omega_ref = speed / robot.ACTIVE_WHEEL_RADIUS if enabled else 0.0
-    return float(params.drive_gain * (omega_ref - observation.active_wheel_rate))
+    if not enabled:
+        return 0.0  # the suspended wheel runs free (controllers.drive_torque)
+    return float(params.drive_gain * (speed / robot.ACTIVE_WHEEL_RADIUS - observation.active_wheel_rate))
 
 
 def initial_controller_state(torso: TorsoState, reference: Reference, Kk) -> ControllerState:

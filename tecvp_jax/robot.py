@@ -57,12 +57,17 @@ STANCE_FOOT_OFFSET_X = 0.10
 # Wheeled configuration: knee wheel on the ground, shank folded this far past the thigh [rad].
 WHEELED_KNEE_FOLD = np.deg2rad(160.0)
 
+HIP_RANGE_RAD = np.deg2rad(150.0)  # hip joint range +-150 deg (MJCF)
+KNEE_RANGE_RAD = np.deg2rad(165.0)  # knee joint range +-165 deg (MJCF)
 HIP_TORQUE_LIMIT = 150.0  # N m
 KNEE_TORQUE_LIMIT = 150.0  # N m
 ACTIVE_WHEEL_TORQUE_LIMIT = 60.0  # N m
 GRAVITY = 9.81
 
 CONTROL_DT = 0.001  # 1 kHz (Section 5)
+# (6, 2) joint ranges and (13,) actuator torque limits, in the order of the controllers' arrays
+LEG_JOINT_RANGE_RAD = np.tile([HIP_RANGE_RAD, KNEE_RANGE_RAD], (NUM_LEGS, 1))
+TORQUE_LIMITS = np.concatenate([np.tile([HIP_TORQUE_LIMIT, KNEE_TORQUE_LIMIT], NUM_LEGS), [ACTIVE_WHEEL_TORQUE_LIMIT]])
 
 
 class ModelIndex(NamedTuple):

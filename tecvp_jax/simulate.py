@@ -52,5 +52,8 @@ def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None, b
     py = {k: to_python(v) for k, v in metrics.items()}
     py["fell"] = bool(py["fell"])
     py["nonfinite"] = bool(py["nonfinite"])
+    from tecvp_jax.metrics import STATUSES
+
+    py["status"] = STATUSES[int(py["status"])]
     traj = rollout.StepRecord(*[np.asarray(x) for x in trajectory])
     return SimulationResult(py, traj, wall_time_s=done - compiled_at, compile_time_s=compiled_at - start)

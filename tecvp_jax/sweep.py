@@ -25,7 +25,7 @@ from tecvp_jax.gains_io import SCHEMA, gains_to_dict
 from tecvp_jax.simulate import to_python as clean  # JSON-ready scalar: NaN and infinities become null
 
 TRACKING_TERMS = ("x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad")
-METRIC_COLUMNS = ("fell", "nonfinite", "survival_fraction", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad",
+METRIC_COLUMNS = ("fell", "nonfinite", "survival_fraction", "joint_limit_steps", "torque_saturated_fraction", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad",
                   "pitch_max_abs_rad", "progress_ratio", "active_wheel_min_fz_n", "active_wheel_contact_fraction",
                   "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "torque_rms_nm")
 

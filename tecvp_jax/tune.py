@@ -254,7 +254,7 @@ def _autodiff_iteration(state, cfg, program, optimizer, rollouts_per_eval):
     updates, opt_state = optimizer.update(jnp.asarray(grad, jnp.float32), state["opt_state"],
                                           jnp.asarray(theta, jnp.float32))
     state["rollouts_used"] += rollouts_per_eval
-    status = 0 if np.isfinite(value) else 2
+    status = 0 if np.isfinite(value) else obj.STATUSES.index("nonfinite")
     _update_best(state, theta[None], [value], [status], it)
     state["history"].append(_history_row("autodiff", it, state["rollouts_used"], value, status,
                                          state["best"]["objective"], np.linalg.norm(grad), theta, space.labels))

@@ -65,6 +65,16 @@ def test_sweep_ranks_divergent_gain_sets_last(tiny_sweep):
     assert ok_objectives == sorted(ok_objectives)
     summary = json.load(open(os.path.join(tiny_sweep, "summary.json")))
     assert summary["status_counts"]["ok"] == first_bad
+    # the grid's Kd = 1e6 row saturates its torques, two low-Kd sets fall: more than half are not ok, each
+    # with its status decided in the compiled program, ranked by severity, and counted in the summary
+    from tecvp_jax.metrics import STATUSES
+
+    counts = summary["status_counts"]
+    assert list(counts) == list(STATUSES) and sum(counts.values()) == 9
+    assert counts["torque_saturated"] >= 2 and counts["fell"] >= 1 and counts["ok"] <= 4
+    codes = [STATUSES.index(s) for s in statuses]
+    assert codes == sorted(codes)
+    assert "joint_limit_steps" in rows[0] and "torque_saturated_fraction" in rows[0]
 
 
 def test_best_gains_file_is_complete_and_loads(tiny_sweep):
@@ -94,16 +104,23 @@ def test_sweep_is_deterministic(tiny_sweep, tmp_path):
 
 
 def test_mujoco_backend_sweep_ranks_like_mjx(tiny_sweep, tmp_path):
-    """The same sweep on C MuJoCo: every gain set gets the same rank and status as on MJX (the divergent
-    corners included), and the outputs say which backend made them."""
+    """The same sweep on C MuJoCo: the same gain sets are ok as on MJX, with the same ranks (the best set
+    first on both), the others are not ok on either, and the outputs say which backend made them. (Among
+    the failing sets, whose saturated, bang-bang torques make the two engines' small differences grow, the
+    kind of failure and the order may differ: gain set 8 ends torque_saturated on one, joint_limit on the
+    other.)"""
     out = str(tmp_path / "mujoco")
     assert cli.main(["sweep", TINY_SWEEP, "--backend", "mujoco", "--out", out, "--quiet"]) == 0
 
     def ranking(folder):
         rows = [r for r in _read_csv(os.path.join(folder, "results.csv")) if r["reference"] == "0"]
-        return [(r["gain_set"], r["rank"], r["gain_set_status"]) for r in rows]
+        return {r["gain_set"]: (int(r["rank"]), r["gain_set_status"]) for r in rows}
 
-    assert ranking(out) == ranking(tiny_sweep)
+    mine, theirs = ranking(out), ranking(tiny_sweep)
+    assert {g: s == "ok" for g, (_, s) in mine.items()} == {g: s == "ok" for g, (_, s) in theirs.items()}
+    assert sum(s != "ok" for _, s in mine.values()) >= 4  # the comparison includes the failing corners
+    assert {g: r for g, (r, s) in mine.items() if s == "ok"} == {g: r for g, (r, s) in theirs.items() if s == "ok"}
+    assert min(mine, key=lambda g: mine[g][0]) == min(theirs, key=lambda g: theirs[g][0])
     summary = json.load(open(os.path.join(out, "summary.json")))
     assert summary["backend"] == "mujoco" and summary["provenance"]["backend"] == "mujoco"
     assert json.load(open(os.path.join(tiny_sweep, "summary.json")))["backend"] == "mjx"
