@@ -25,13 +25,18 @@ def merged_xla_flags(user_flags: str) -> str:
     return (user_flags + " " + DEADLOCK_FLAG).strip()
 
 
+def cache_folder(environ, name: str) -> str:
+    """``$XDG_CACHE_HOME/tecvp-jax/NAME``, else ``~/.cache/tecvp-jax/NAME``: where this package's caches live."""
+    base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "tecvp-jax", name)
+
+
 def compilation_cache_env(environ) -> dict:
     """Environment variables to add so JAX uses our persistent compilation cache (empty when the user set
     their own cache folder or turned ours off)."""
     if environ.get("TECVP_COMPILATION_CACHE", "1") == "0" or "JAX_COMPILATION_CACHE_DIR" in environ:
         return {}
-    base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    out = {"JAX_COMPILATION_CACHE_DIR": os.path.join(base, "tecvp-jax", "jax")}
+    out = {"JAX_COMPILATION_CACHE_DIR": cache_folder(environ, "jax")}
     if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in environ:
         out["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "1"
     return out

@@ -110,6 +110,8 @@ class MujocoRollout:
         self.setup, self.record_every = setup, record_every
         self.model = robot.contact_model(mj_model, setup.ramp_contacts)
         self.layout = state_layout(self.model)
+        self._qpos_at = slice(self.layout["qpos"], self.layout["qpos"] + self.model.nq)
+        self._qvel_at = slice(self.layout["qvel"], self.layout["qvel"] + self.model.nv)
         self.qpos0 = rollout.initial_qpos(self.model, setup.plan)
         self._models: dict = {}
         self.warnings = 0
@@ -185,9 +187,7 @@ class MujocoRollout:
         """Compile the JAX step functions for this batch shape without stepping any physics."""
         batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
         state = self._initial_state(self._terrain_models(terrains, batch))
-        lay = self.layout
-        qpos = jnp.asarray(state[:, lay["qpos"]:lay["qpos"] + self.model.nq], jnp.float32)
-        qvel = jnp.asarray(state[:, lay["qvel"]:lay["qvel"] + self.model.nv], jnp.float32)
+        qpos, qvel = self._jax_state(state, np.zeros(batch, bool))
         gains, terrains = jax.tree.map(jnp.asarray, gains), jax.tree.map(jnp.asarray, terrains)
         carry = self._start(qpos, qvel, gains, terrains)
         sensordata = jnp.zeros((batch, self.model.nsensordata), jnp.float32)
@@ -202,7 +202,6 @@ class MujocoRollout:
         while len(self._datas) < _POOL["threads"]:
             self._datas.append(mujoco.MjData(self.model))
         lay = self.layout
-        qpos_at, qvel_at = self._slices()
         state = self._initial_state(models)
         next_state = np.empty((batch, 1, lay["size"]))
         sensordata = np.empty((batch, 1, self.model.nsensordata))
@@ -211,8 +210,7 @@ class MujocoRollout:
         dead = np.zeros(batch, bool)
         gains = jax.tree.map(jnp.asarray, gains)
         terrains = jax.tree.map(jnp.asarray, terrains)
-        carry = self._start(jnp.asarray(state[:, qpos_at], jnp.float32), jnp.asarray(state[:, qvel_at], jnp.float32),
-                            gains, terrains)
+        carry = self._start(*self._jax_state(state, dead), gains, terrains)
         records = []
         previous_handler = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(self._count_warning)
@@ -231,10 +229,7 @@ class MujocoRollout:
                     records.append(jax.tree.map(np.asarray, record))
         finally:
             mujoco.set_mju_user_warning(previous_handler)
-        qpos_at, qvel_at = self._slices()
-        qpos, qvel = state[:, qpos_at].astype(np.float32), state[:, qvel_at].astype(np.float32)
-        qpos[dead] = np.nan
-        metrics = jax.device_get(self._finish(carry, jnp.asarray(qpos), jnp.asarray(qvel)))
+        metrics = jax.device_get(self._finish(carry, *self._jax_state(state, dead)))
         trajectory = None
         if self.record_every:
             trajectory = rollout.StepRecord(*[np.stack(x, axis=1) for x in zip(*records)])
@@ -243,19 +238,18 @@ class MujocoRollout:
     def _count_warning(self, message):
         self.warnings += 1
 
-    def _slices(self):
-        lay = self.layout
-        return (slice(lay["qpos"], lay["qpos"] + self.model.nq), slice(lay["qvel"], lay["qvel"] + self.model.nv))
+    def _jax_state(self, state, dead):
+        """qpos, qvel of every environment as float32 JAX arrays; a dead environment's qpos is NaN."""
+        qpos = state[:, self._qpos_at].astype(np.float32)
+        qpos[dead] = np.nan
+        return jnp.asarray(qpos), jnp.asarray(state[:, self._qvel_at], jnp.float32)
 
     def _after_step(self, k, carry, state, next_state, sensordata, warmstart, dead, gains, terrains):
         """Take in the states after step ``k``; return the JAX side's carry for step k + 1 and k's record."""
         dt = robot.CONTROL_DT
-        qpos_at, qvel_at = self._slices()
         new = next_state[:, 0, :]
         dead |= ~(np.abs(new[:, 0] - (k + 1) * dt) < 0.5 * dt)  # MuJoCo reset a diverged environment
-        np.divide(new[:, qvel_at] - state[:, qvel_at], dt, out=warmstart)  # qacc of the step just taken
+        np.divide(new[:, self._qvel_at] - state[:, self._qvel_at], dt, out=warmstart)  # qacc of the step just taken
         state[:] = new
-        qpos, qvel = state[:, qpos_at].astype(np.float32), state[:, qvel_at].astype(np.float32)
-        qpos[dead] = np.nan
-        return self._advance(carry, jnp.asarray(qpos), jnp.asarray(qvel), jnp.asarray(sensordata[:, 0, :], jnp.float32),
+        return self._advance(carry, *self._jax_state(state, dead), jnp.asarray(sensordata[:, 0, :], jnp.float32),
                              gains, terrains)

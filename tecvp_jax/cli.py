@@ -160,11 +160,11 @@ def cmd_simulate(args) -> int:
         raise InputError(f"--periods: {args.periods} must be a positive integer")
     if args.record_every < 1:
         raise InputError(f"--record-every: {args.record_every} must be a positive integer")
-    if not 0 < args.video_fps <= 1000 or args.video_fps != args.video_fps:
+    if not 0 < args.video_fps <= 1000:  # also refuses NaN
         raise InputError(f"--video-fps: must be in (0, 1000], got {args.video_fps}")
-    if args.video is not None:
-        from tecvp_jax import video
+    from tecvp_jax import video
 
+    if args.video is not None:
         try:
             video.check_path(args.video)
         except video.VideoError as error:
@@ -201,8 +201,6 @@ def cmd_simulate(args) -> int:
 
         plots.plot_all(result.trajectory, tmp, title)
         if args.video is not None:
-            from tecvp_jax import video
-
             try:
                 frames = video.render_frames(scenario, result.trajectory, fps=args.video_fps)
                 video.write_video(frames, args.video, args.video_fps)

@@ -451,12 +451,10 @@ def canonical_text(raw) -> str:
 
 
 def _with_backend(raw, backend):
-    if backend is None:
+    """``raw`` with the command line's backend in place of its own (a non-mapping is left for validate)."""
+    if backend is None or not (raw is None or isinstance(raw, dict)):
         return raw
-    raw = dict(raw) if isinstance(raw, dict) else ({} if raw is None else raw)
-    if isinstance(raw, dict):
-        raw["backend"] = backend
-    return raw
+    return {**(raw or {}), "backend": backend}
 
 
 def load_config(path: str | None, need_tune: bool = False, backend: str | None = None) -> tuple[dict, str]:

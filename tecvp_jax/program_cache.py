@@ -35,8 +35,9 @@ def cache_dir(environ=None) -> str | None:
         return None
     if environ.get("TECVP_PROGRAM_CACHE_DIR"):
         return environ["TECVP_PROGRAM_CACHE_DIR"]
-    base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "tecvp-jax", "programs")
+    from tecvp_jax import _xla
+
+    return _xla.cache_folder(environ, "programs")
 
 
 def source_digest() -> str:
