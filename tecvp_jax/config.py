@@ -148,10 +148,10 @@ def _number(value, field, low=None, high=None, low_open=False, integer=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         kind = "an integer" if integer else "a number"
         _fail(field, f"must be {kind}, got {value!r}")
+    if not math.isfinite(value):  # before the integer test: int(inf) raises
+        _fail(field, f"must be finite, got {value!r}")
     if integer and int(value) != value:
         _fail(field, f"must be an integer, got {value!r}")
-    if not math.isfinite(value):
-        _fail(field, f"must be finite, got {value!r}")
     if low is not None and (value <= low if low_open else value < low):
         _fail(field, f"must be {'>' if low_open else '>='} {low:g}" + (f" and <= {high:g}" if high is not None else "")
               + f", got {value!r}")

@@ -68,6 +68,7 @@ CASES = [
     ("sweep", "gain_space: {base: missing.json}", "gain_space.base: "),
     ("sweep", "sampler: {type: sobol, count: 0}", "sampler.count: must be >= 1"),
     ("sweep", "sampler: {type: latin}", "sampler.type: unknown value 'latin'"),
+    ("sweep", "sampler: {type: sobol, count: .inf}", "sampler.count: must be finite, got inf"),  # found by hypothesis
     ("sweep", "objective: {weights: {x_rmse_m: -1}}", "objective.weights.x_rmse_m: must be >= 0"),
     ("sweep", "objective: {fall_penalty: .nan}", "objective.fall_penalty: must be finite"),
     ("sweep", "scenarios: [{name: wheeled_slope}]\nslopes_deg: [5]\nheld_out_slopes_deg: [5]",
