@@ -378,7 +378,7 @@ def run_bench(quick: bool = False, progress=print) -> dict:
     result["operations"] = operations_section(progress)
     result["targets"] = targets(result)
     result["wall_s"] = time.perf_counter() - started
-    result["provenance"] = provenance.record(None, None, backend="mjx+mujoco")
+    result["provenance"] = provenance.record(provenance.digest(plan), None, backend="mjx+mujoco")
     result["markdown"] = markdown_table(result)
     return result
 

@@ -10,12 +10,14 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import sys
 import tempfile
 
 from tecvp_jax import __version__
 
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM (128 + SIGINT, as shells report it)
 
 
 class InputError(Exception):
@@ -73,6 +75,9 @@ def _build_parser():
                          "over stance K and Kk on one tripod period)")
     sw.add_argument("--out", default=None, help="output folder (default: the config's output)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument("--resume", action="store_true",
+                    help="finish an interrupted sweep: read back the chunks saved in OUT.partial/ and run only the "
+                         "rest (the results equal an uninterrupted run's)")
     _backend_option(sw)
 
     tu = sub.add_parser("tune", help="tune gains with optax (es or autodiff gradients), checkpointed",
@@ -148,7 +153,7 @@ def _publish(tmp_dir, out_dir):
     os.replace(tmp_dir, out_dir)
 
 
-def cmd_simulate(args) -> int:
+def cmd_simulate(args, argv) -> int:
     if args.video is not None:
         os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported: offscreen, no display
     import numpy as np
@@ -180,6 +185,14 @@ def cmd_simulate(args) -> int:
     if steps % args.record_every:
         raise InputError(f"--record-every: {args.record_every} must divide the {steps} control steps")
     result = sim_lib.simulate(scenario, gains, record_every=args.record_every, backend=args.backend)
+    from tecvp_jax import provenance
+    from tecvp_jax.gains_io import gains_to_dict
+
+    # simulate reads no config file: its "config" is the resolved inputs, gain values included
+    inputs = {"scenario": args.scenario, "controller": args.controller, "variant": args.variant,
+              "slope_deg": args.slope_deg, "periods": args.periods, "record_every": args.record_every,
+              "gains": gains_to_dict(gains)}
+    prov = provenance.record(provenance.digest(inputs), None, backend=args.backend, argv=argv)
     metrics = {
         "scenario": args.scenario,
         "controller": args.controller,
@@ -191,8 +204,10 @@ def cmd_simulate(args) -> int:
         "sim_time_s": scenario.duration_s,
         "wall_time_s": result.wall_time_s,
         "compile_time_s": result.compile_time_s,
-        "command": " ".join(["tecvp"] + sys.argv[1:]),
+        "command": prov["command"],
         "version": __version__,
+        "inputs": inputs,
+        "provenance": prov,
     }
     tmp = _atomic_output(args.out)
     try:
@@ -208,6 +223,7 @@ def cmd_simulate(args) -> int:
                 raise InputError(str(error)) from None
             metrics["video"] = {"file": os.path.abspath(args.video), "frames": len(frames), "fps": args.video_fps}
         np.savez_compressed(os.path.join(tmp, "trajectory.npz"), **result.trajectory._asdict())
+        provenance.write_folder_record(tmp, prov, inputs=inputs, outputs="metrics.json, trajectory.npz, plots")
         with open(os.path.join(tmp, "metrics.json"), "w", encoding="utf-8") as handle:
             json.dump(metrics, handle, indent=2)
             handle.write("\n")
@@ -239,22 +255,44 @@ def _check_out(out):
 
 
 def cmd_sweep(args, argv) -> int:
-    from tecvp_jax import sweep
+    from tecvp_jax import chunk_store, sweep
 
     cfg, sha = _load_config(args.config, backend=args.backend)
     out = args.out or cfg["output"]
     _check_out(out)
+    partial = chunk_store.partial_folder(out)
+    manifest = sweep.manifest(cfg, sha)
+    try:
+        if args.resume:
+            store = chunk_store.ChunkFolder.reopen(partial, manifest)
+        elif os.path.exists(partial):
+            raise InputError(f"--out: {partial} holds an interrupted run of a sweep; pass --resume to finish it, "
+                             "or delete that folder to start again")
+        else:
+            store = chunk_store.ChunkFolder.create(partial, manifest)
+    except chunk_store.ResumeError as error:
+        raise InputError(str(error)) from None
+    try:
+        run = sweep.evaluate_sweep(cfg, show_progress=not args.quiet, store=store)
+    except KeyboardInterrupt:
+        done = store.finished()
+        print(f"tecvp: interrupted: {done} of {manifest['chunks']} chunks are saved in {partial}; run the same "
+              "command with --resume to finish the sweep", file=sys.stderr)
+        return EXIT_INTERRUPTED
     tmp = _atomic_output(out)
     try:
-        summary = sweep.run_sweep(cfg, sha, tmp, show_progress=not args.quiet, argv=argv)
+        summary = sweep.write_sweep(cfg, sha, tmp, run, argv)
         _publish(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    shutil.rmtree(partial, ignore_errors=True)
     best = summary["best"]
     print(f"sweep {cfg['name']}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
           f"{summary['wall_time_s']:.1f} s ({summary['rollouts_per_s']:.2f} rollouts/s, compile "
-          f"{summary['compile_time_s']:.1f} s, compilations {summary['compilations']}); status {summary['status_counts']}")
+          f"{summary['compile_time_s']:.1f} s, compilations {summary['compilations']}); status {summary['status_counts']}"
+          + (f"; resumed: {run.resumed_chunks} of {summary['chunks']} chunks read back, "
+             f"{summary['chunks'] - run.resumed_chunks} computed" if args.resume else ""))
     print(f"best: gain set {best['gain_set']} objective {best['objective']:.6g} {best['values']}; reference "
           f"{summary['reference']['name']} objective {summary['reference']['objective']:.6g} "
           f"({summary['reference']['status']})")
@@ -322,25 +360,35 @@ def cmd_bench(args, argv) -> int:
     return 0
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM ends a run the way Ctrl-C does: saved work kept, temporary files removed
+
+
 def main(argv=None) -> int:
     parser = _build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
+    commands = {"simulate": lambda: cmd_simulate(args, argv), "sweep": lambda: cmd_sweep(args, argv),
+                "tune": lambda: cmd_tune(args, argv), "compare": lambda: cmd_compare(args, argv),
+                "bench": lambda: cmd_bench(args, argv)}
     try:
-        if args.command == "simulate":
-            return cmd_simulate(args)
-        if args.command == "sweep":
-            return cmd_sweep(args, argv)
-        if args.command == "tune":
-            return cmd_tune(args, argv)
-        if args.command == "compare":
-            return cmd_compare(args, argv)
-        if args.command == "bench":
-            return cmd_bench(args, argv)
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not the main thread: leave SIGTERM alone
+        previous = None
+    try:
+        return commands[args.command]()
     except InputError as error:
         print(f"tecvp: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    return 1
+    except KeyboardInterrupt:
+        print(f"tecvp: interrupted{_RESUME_HINT.get(args.command, '')}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+_RESUME_HINT = {"tune": "; the last finished iteration is checkpointed: run the same command with --resume to continue"}
 
 
 if __name__ == "__main__":

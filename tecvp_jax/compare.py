@@ -140,7 +140,13 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
         from tecvp_jax import provenance
 
         os.makedirs(out, exist_ok=True)
-        result["provenance"] = provenance.record(None, None, backend=result["backend"], argv=argv)
+        with open(path, encoding="utf-8") as handle:
+            seed = json.load(handle).get("seed")
+        # the input is the gains file: its digest, and the seed of the run that made it
+        result["provenance"] = provenance.record(provenance.file_digest(path), seed, backend=result["backend"],
+                                                 argv=argv)
+        provenance.write_folder_record(out, result["provenance"], gains_file=os.path.abspath(path),
+                                       outputs="compare.json, compare.md")
         for name, content in (("compare.json", json.dumps(result, indent=2) + "\n"),
                               ("compare.md", render(result, True))):
             def write(tmp, content=content):

@@ -136,15 +136,19 @@ class Progress:
         self.total, self.label, self.enabled = total, label, enabled
         self.stream = stream or sys.stderr
         self.done = 0
+        self.resumed = 0  # rollouts read back from a previous run (not counted in the rate)
         self.start = time.perf_counter()
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
 
-    def update(self, count: int):
+    def update(self, count: int, resumed: bool = False):
         self.done += count
+        if resumed:
+            self.resumed += count
+            return
         if not self.enabled:
             return
         elapsed = time.perf_counter() - self.start
-        rate = self.done / elapsed if elapsed > 0 else 0.0
+        rate = (self.done - self.resumed) / elapsed if elapsed > 0 else 0.0
         left = (self.total - self.done) / rate if rate > 0 else float("nan")
         width = 24
         filled = int(width * self.done / max(self.total, 1))
@@ -183,30 +187,52 @@ def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list):
     return rows
 
 
+def chunk_plan(num_gain_sets: int, scenario_specs: list, slopes: list, batch_size: int) -> list:
+    """The fixed order of chunks: ``[(scenario index, chunk index, row indices)]``, each at most
+    ``batch_size`` rows of one scenario (rows as in ``rollout_rows``)."""
+    rows = rollout_rows(num_gain_sets, scenario_specs, slopes)
+    plan = []
+    for s in range(len(scenario_specs)):
+        mine = [i for i, r in enumerate(rows) if r[1] == s]
+        for c, start in enumerate(range(0, len(mine), batch_size)):
+            plan.append((s, c, np.array(mine[start:start + batch_size], np.int64)))
+    return plan
+
+
 def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
-             progress: Progress | None = None, backend: str = "mjx") -> Evaluation:
-    """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope."""
+             progress: Progress | None = None, backend: str = "mjx", store=None) -> Evaluation:
+    """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope.
+
+    ``store`` (a ``chunk_store.ChunkFolder``): each chunk it already holds is read back instead of run,
+    and each chunk run is saved to it as soon as it is done (a resumable sweep)."""
     flat_gains = np.asarray(flat_gains, np.float32)
     rows = rollout_rows(len(flat_gains), scenario_specs, slopes)
     results = [None] * len(rows)
-    env_steps, chunks = 0, 0
-    for s, spec in enumerate(scenario_specs):
-        prog = program(scenario_key(controller, spec), backend)
-        mine = [i for i, r in enumerate(rows) if r[1] == s]
-        terrains = {slope: terrain_for(prog, slope) for slope in {rows[i][2] for i in mine}}
-        # always the configured batch size: one compiled shape per scenario, the last chunk padded
-        for start in range(0, len(mine), batch_size):
-            chunk = mine[start:start + batch_size]
-            padded = chunk + [chunk[-1]] * (batch_size - len(chunk))
+    env_steps, chunks, terrains = 0, 0, {}
+    for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size):
+        done = None if store is None else store.load(s, c, chunk)
+        if done is None:
+            prog = program(scenario_key(controller, scenario_specs[s]), backend)  # built on first use
+            # always the configured batch size: one compiled shape per scenario, the last chunk padded
+            padded = list(chunk) + [chunk[-1]] * (batch_size - len(chunk))
+            for i in padded:
+                if (s, rows[i][2]) not in terrains:
+                    terrains[(s, rows[i][2])] = terrain_for(prog, rows[i][2])
             gains = flat_gains[[rows[i][0] for i in padded]]
-            terrain = stack_terrains([terrains[rows[i][2]] for i in padded])
+            terrain = stack_terrains([terrains[(s, rows[i][2])] for i in padded])
             metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain))
-            for j, i in enumerate(chunk):
-                results[i] = {k: np.asarray(v)[j] for k, v in metrics.items()}
-            env_steps += len(chunk) * prog.rollout.num_steps
-            chunks += 1
-            if progress is not None:
-                progress.update(len(chunk))
+            metrics = {k: np.asarray(v)[:len(chunk)] for k, v in metrics.items()}
+            steps = len(chunk) * prog.rollout.num_steps
+            if store is not None:
+                store.save(s, c, chunk, metrics, steps)
+        else:
+            metrics, steps = done
+        for j, i in enumerate(chunk):
+            results[i] = {k: v[j] for k, v in metrics.items()}
+        env_steps += steps
+        chunks += 1
+        if progress is not None:
+            progress.update(len(chunk), resumed=done is not None)
     names = list(results[0]) if results else []
     return Evaluation(
         gain_set=np.array([r[0] for r in rows], np.int64),

@@ -1,8 +1,18 @@
-"""What produced an output: the config's digest, the seed, the command line and the package versions."""
+"""What produced an output: the config's digest, the seed, the backend, the command line and the package
+versions. Every JSON output carries this block (``record``), and every output folder has it as
+``provenance.json`` beside its CSV files and plots (``write_folder_record``).
+
+What "the config" is depends on the command: ``sweep`` and ``tune``, the YAML file (its sha256 is the
+``config.load_config`` digest); ``compare``, the gains file read; ``simulate`` and ``bench``, which read no
+file, the canonical JSON of their resolved inputs (scenario, gains, ... or the benchmark plan). ``seed``
+is ``None`` for the commands that draw no random numbers (simulate, compare, bench)."""
 
 from __future__ import annotations
 
 import datetime
+import hashlib
+import json
+import os
 import platform
 import sys
 from importlib import metadata
@@ -34,3 +44,28 @@ def record(config_sha256: str, seed, backend: str = "mjx", argv=None) -> dict:
     two identical runs)."""
     return {"config_sha256": config_sha256, "seed": seed, "backend": backend, "versions": versions(),
             "command": command_line(argv), "machine": platform.machine(), "created": timestamp()}
+
+
+def digest(inputs) -> str:
+    """sha256 of the canonical JSON text of ``inputs`` (sorted keys, no spaces)."""
+    text = json.dumps(inputs, sort_keys=True, separators=(",", ":"), default=float)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def file_digest(path) -> str:
+    with open(path, "rb") as handle:
+        return hashlib.sha256(handle.read()).hexdigest()
+
+
+def write_folder_record(folder: str, block: dict, **extra) -> None:
+    """``folder/provenance.json``: ``block`` (from ``record``) and ``extra``, written atomically."""
+    path = os.path.join(folder, "provenance.json")
+    tmp = f"{path}.tmp-{os.getpid()}"
+    try:
+        with open(tmp, "w", encoding="utf-8") as handle:
+            json.dump({"schema": "tecvp-provenance/1", **block, **extra}, handle, indent=2, default=float)
+            handle.write("\n")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)

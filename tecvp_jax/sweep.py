@@ -14,6 +14,7 @@ import json
 import math
 import os
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -127,21 +128,61 @@ def sample_gain_sets(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
     return values, space.to_flat(values)
 
 
-def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, argv=None) -> dict:
-    """Evaluate, rank and write every output into ``out_dir`` (an empty folder). Returns the summary."""
+class SweepRun(NamedTuple):
+    """The evaluated gain sets of a sweep, before ranking and writing."""
+
+    values: np.ndarray  # (N, d) sampled dimension values
+    all_flat: np.ndarray  # (N + 1, n) full flat gains; the last row is the paper's reference
+    evaluation: ev.Evaluation
+    wall_time_s: float
+    compile_time_s: float
+    resumed_chunks: int  # chunks read back from an interrupted run instead of computed
+
+
+def manifest(cfg: dict, sha: str) -> dict:
+    """What a resumable sweep's partial folder must match to be continued (``chunk_store``)."""
+    from tecvp_jax import program_cache
+
+    rows = ev.rollout_rows(cfg["sampler"]["total"] + 1, cfg["scenarios"], cfg["slopes_deg"])
+    plan = ev.chunk_plan(cfg["sampler"]["total"] + 1, cfg["scenarios"], cfg["slopes_deg"], cfg["batch_size"])
+    return {"config": cfg["name"], "config_sha256": sha, "backend": cfg["backend"], "batch_size": cfg["batch_size"],
+            "rollouts": len(rows), "chunks": len(plan), "source_digest": program_cache.source_digest()}
+
+
+def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRun:
+    """Sample the gain sets, add the reference, and evaluate every rollout (chunks saved to and read back
+    from ``store``, a ``chunk_store.ChunkFolder``, when given)."""
     space: gs.GainSpace = cfg["space"]
     values, flat = sample_gain_sets(cfg)
     reference_flat = space.layout.flatten(cfg["reference_gains"])
     all_flat = np.concatenate([flat, reference_flat[None]], axis=0)
-    n = len(flat)
     rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"])
     progress = ev.Progress(len(rows), f"sweep {cfg['name']}", enabled=show_progress)
     compile_before = ev.compile_seconds()
     start = time.perf_counter()
+    before = 0 if store is None else store.loaded
     evaluation = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], all_flat, cfg["batch_size"],
-                             progress, backend=cfg["backend"])
-    wall = time.perf_counter() - start
-    compile_s = ev.compile_seconds() - compile_before
+                             progress, backend=cfg["backend"], store=store)
+    return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, ev.compile_seconds() - compile_before,
+                    0 if store is None else store.loaded - before)
+
+
+def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
+    """Evaluate, rank and write every output into ``out_dir`` (an empty folder). Returns the summary."""
+    return write_sweep(cfg, sha, out_dir, evaluate_sweep(cfg, show_progress, store), argv)
+
+
+# fields of summary.json that describe the run, not its results: they differ between two runs of one sweep
+RUN_FIELDS = ("wall_time_s", "compile_time_s", "rollouts_per_s", "env_steps_per_s", "resumed_chunks")
+
+
+def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
+    """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the
+    plots into ``out_dir``. Returns the summary."""
+    space: gs.GainSpace = cfg["space"]
+    values, all_flat, evaluation, wall, compile_s = run[:5]
+    n = len(all_flat) - 1
+    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"])
     scored = Scored(cfg, all_flat, evaluation)
     order = scored.order(np.arange(n))
     ranks = np.empty(len(all_flat), np.int64)
@@ -174,6 +215,7 @@ def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, arg
         "rollouts_per_s": len(rows) / wall,
         "env_steps_per_s": evaluation.env_steps / wall,
         "compilations": compilations,
+        "resumed_chunks": run.resumed_chunks,
         "status_counts": status_counts,
         "rollout_status_counts": rollout_status_counts,
         "best": top[0],
@@ -181,6 +223,8 @@ def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, arg
         "top": top,
         "provenance": prov,
     }
+    provenance.write_folder_record(out_dir, prov, config=cfg["name"], outputs="results.csv, summary.json, "
+                                   "best_gains.json, report.md, slices.png, pareto.png")
     _write_results_csv(os.path.join(out_dir, "results.csv"), cfg, scored, ranks, n)
     write_json(os.path.join(out_dir, "summary.json"), summary)
     source = {"kind": "sweep", "config": cfg["name"], "gain_set": best, "rank": 1}
@@ -241,7 +285,9 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
               f"chunks of {summary['batch_size']}: {summary['wall_time_s']:.1f} s wall, of which "
               f"{summary['compile_time_s']:.1f} s compiling; {summary['rollouts_per_s']:.2f} rollouts/s, "
               f"{summary['env_steps_per_s']:.0f} env-steps/s; compilations of the rollout program: "
-              f"{summary['compilations']}",
+              f"{summary['compilations']}"
+              + (f"; {summary['resumed_chunks']} chunks read back from the interrupted run" if summary["resumed_chunks"]
+                 else ""),
               f"- gain-set status: {summary['status_counts']} (any status other than ok is ranked last)",
               f"- config sha256 `{summary['provenance']['config_sha256']}`, command `{summary['provenance']['command']}`",
               "", f"## Top {min(cfg['top_k'], n)} (objective: lower is better), with the paper's reference", ""]

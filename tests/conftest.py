@@ -3,13 +3,34 @@ session and batched (vmap) over the gain sets or terrains that the tests need.""
 
 from __future__ import annotations
 
+import os
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import tecvp_jax  # noqa: F401  (sets XLA flags before jax initialises)
-from tecvp_jax import gains, robot, rollout, scenarios, terrain
+from tecvp_jax import cli, gains, robot, rollout, scenarios, terrain
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")
+
+
+@pytest.fixture(scope="session")
+def tiny_sweep(tmp_path_factory):
+    """``tecvp sweep tests/data/tiny_sweep.yaml`` (MJX): 3 chunks of 0.3 s tripod rollouts, divergent corners."""
+    out = str(tmp_path_factory.mktemp("sweep") / "run")
+    assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet"]) == 0
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_sweep_mujoco(tmp_path_factory):
+    """The same sweep on the ``mujoco`` backend."""
+    out = str(tmp_path_factory.mktemp("sweep_mujoco") / "run")
+    assert cli.main(["sweep", TINY_SWEEP, "--backend", "mujoco", "--out", out, "--quiet"]) == 0
+    return out
 
 
 @pytest.fixture(scope="session")
@@ -62,3 +83,21 @@ def wheeled_batch(mj_model):
     start = scenarios.ramp_start_for_wheeled()
     terrains = [terrain.make_terrain(v, s, start) for v, s in WHEELED_CASES]
     return _run_batch(mj_model, sc, [gains.tuned_gains()] * len(terrains), terrains)
+
+
+PROVENANCE_KEYS = ("config_sha256", "seed", "backend", "versions", "command")
+
+
+def assert_provenance(block, config_sha256=None, backend=None, command_start="tecvp "):
+    """``block`` records what made an output: the config digest, the seed, the backend, the package
+    versions and the command line."""
+    for key in PROVENANCE_KEYS:
+        assert key in block, key
+    assert isinstance(block["config_sha256"], str) and len(block["config_sha256"]) == 64
+    if config_sha256 is not None:
+        assert block["config_sha256"] == config_sha256
+    if backend is not None:
+        assert block["backend"] == backend
+    for package in ("tecvp-jax", "jax", "mujoco", "mujoco-mjx"):
+        assert block["versions"][package], package
+    assert block["command"].startswith(command_start), block["command"]

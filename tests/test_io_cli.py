@@ -6,6 +6,8 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import assert_provenance
+
 from tecvp_jax import _xla, cli, gains, gains_io, program_cache
 
 
@@ -113,6 +115,14 @@ def test_simulate_on_the_mujoco_backend(tmp_path):
     assert metrics["backend"] == "mujoco" and not metrics["fell"]
     assert metrics["progress_ratio"] >= 0.9 and metrics["z_rmse_m"] <= 0.005
     assert os.path.getsize(out / "trajectory.npz") > 0
+    # provenance: simulate reads no config, so its digest is that of its resolved inputs, gains included
+    from tecvp_jax import provenance
+
+    assert_provenance(metrics["provenance"], provenance.digest(metrics["inputs"]), "mujoco",
+                      "tecvp simulate tripod --periods 1")
+    assert metrics["inputs"]["gains"]["stance"]["K"] == [float(x) for x in gains.tuned_gains().stance.K]
+    assert metrics["provenance"]["seed"] is None  # no random draws
+    assert json.load(open(out / "provenance.json"))["config_sha256"] == metrics["provenance"]["config_sha256"]
 
 
 def test_every_option_of_every_subcommand_states_its_default():

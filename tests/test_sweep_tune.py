@@ -13,7 +13,9 @@ import shutil
 import numpy as np
 import pytest
 
-from tecvp_jax import cli, config, evaluate, gain_space, gains, tune
+from conftest import assert_provenance
+
+from tecvp_jax import cli, config, evaluate, gain_space, gains, provenance, tune
 from tecvp_jax.gains_io import load_gains
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -35,11 +37,6 @@ def _run_cli(tmp_path_factory, command, config):
     out = str(tmp_path_factory.mktemp(command) / "run")
     assert cli.main([command, config, "--out", out, "--quiet"]) == 0
     return out
-
-
-@pytest.fixture(scope="module")
-def tiny_sweep(tmp_path_factory):
-    return _run_cli(tmp_path_factory, "sweep", TINY_SWEEP)
 
 
 def test_sweep_writes_every_output_with_one_compilation(tiny_sweep):
@@ -103,14 +100,13 @@ def test_sweep_is_deterministic(tiny_sweep, tmp_path):
     assert open(os.path.join(first, "results.csv")).read() == open(os.path.join(tiny_sweep, "results.csv")).read()
 
 
-def test_mujoco_backend_sweep_ranks_like_mjx(tiny_sweep, tmp_path):
+def test_mujoco_backend_sweep_ranks_like_mjx(tiny_sweep, tiny_sweep_mujoco):
     """The same sweep on C MuJoCo: the same gain sets are ok as on MJX, with the same ranks (the best set
     first on both), the others are not ok on either, and the outputs say which backend made them. (Among
     the failing sets, whose saturated, bang-bang torques make the two engines' small differences grow, the
     kind of failure and the order may differ: gain set 8 ends torque_saturated on one, joint_limit on the
     other.)"""
-    out = str(tmp_path / "mujoco")
-    assert cli.main(["sweep", TINY_SWEEP, "--backend", "mujoco", "--out", out, "--quiet"]) == 0
+    out = tiny_sweep_mujoco
 
     def ranking(folder):
         rows = [r for r in _read_csv(os.path.join(folder, "results.csv")) if r["reference"] == "0"]
@@ -259,3 +255,28 @@ def test_bad_config_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
 def test_evaluate_programs_are_shared():
     key = evaluate.scenario_key("tecvp", {"name": "tripod", "periods": 1, "duration_s": 0.3})
     assert evaluate.program(key) is evaluate.program(key)
+
+
+def test_every_output_records_config_seed_backend_versions_and_command(tiny_sweep, tune_uninterrupted, tmp_path):
+    """sweep, tune and compare: every JSON output carries the provenance block, and every output folder a
+    provenance.json for its CSV files and plots."""
+    sweep_sha = config.load_config(TINY_SWEEP)[1]
+    summary = json.load(open(os.path.join(tiny_sweep, "summary.json")))
+    best = json.load(open(os.path.join(tiny_sweep, "best_gains.json")))
+    for block in (summary["provenance"], best, json.load(open(os.path.join(tiny_sweep, "provenance.json")))):
+        assert_provenance(block, sweep_sha, "mjx", "tecvp sweep ")
+        assert block["seed"] == 0
+    tune_sha = config.load_config(TINY_TUNE)[1]
+    for name in ("best_gains.json", "provenance.json"):
+        block = json.load(open(os.path.join(tune_uninterrupted, name)))
+        assert_provenance(block, tune_sha, "mjx", "tecvp tune ")
+        assert block["seed"] == config.load_config(TINY_TUNE)[0]["tune"]["seed"]
+    report = open(os.path.join(tune_uninterrupted, "report.md")).read()
+    assert tune_sha in report and "tecvp tune " in report
+    gains_file = os.path.join(tiny_sweep, "best_gains.json")
+    out = tmp_path / "compare"
+    assert cli.main(["compare", gains_file, "--batch-size", "4", "--out", str(out)]) == 0
+    doc = json.load(open(out / "compare.json"))
+    for block in (doc["provenance"], json.load(open(out / "provenance.json"))):
+        assert_provenance(block, provenance.file_digest(gains_file), "mjx", "tecvp compare ")
+        assert block["seed"] == best["seed"]

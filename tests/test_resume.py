@@ -1,0 +1,222 @@
+"""Interrupted sweeps lose nothing: a sweep killed mid-run (SIGKILL, SIGINT) keeps every finished chunk in
+``OUT.partial/``; ``--resume`` recomputes none of them and writes the same results as an uninterrupted
+run, compared file by file.
+
+The interrupted runs are child processes of the tiny test sweep (3 chunks of 4 rollouts). The child pauses
+before each chunk, so the test can kill it while the second chunk is running, after the first chunk's
+file has appeared; the resumed runs are in this process and reuse its compiled program."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tecvp_jax import chunk_store, cli, sweep
+from tecvp_jax.metrics import STATUSES
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")
+CHUNKS = 3  # 9 gain sets + the reference, batch 4
+
+# A sweep whose every chunk starts with a pause (argv: out folder, pause in seconds, extra CLI arguments).
+SLOW_SWEEP = """
+import sys, time
+from tecvp_jax import cli, evaluate as ev
+
+original = ev.program
+
+def slow_program(key, backend="mjx"):
+    prog = original(key, backend)
+
+    def batched(*args):
+        time.sleep(float(sys.argv[2]))
+        return prog.batched(*args)
+
+    return prog._replace(batched=batched)
+
+ev.program = slow_program
+sys.exit(cli.main(["sweep", sys.argv[3], "--out", sys.argv[1], "--quiet", *sys.argv[4:]]))
+"""
+
+
+def _start_slow_sweep(out, pause_s=2.0, extra=()):
+    return subprocess.Popen([sys.executable, "-c", SLOW_SWEEP, out, str(pause_s), TINY_SWEEP, *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_chunks(proc, partial, count, timeout_s=300.0):
+    chunks = os.path.join(partial, "chunks")
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if os.path.isdir(chunks) and sum(n.endswith(".npz") for n in os.listdir(chunks)) >= count:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"the sweep ended (rc {proc.returncode}) before chunk {count}: {proc.stderr.read()}")
+        time.sleep(0.005)
+    proc.kill()
+    raise AssertionError(f"no chunk file in {chunks} after {timeout_s} s")
+
+
+def _chunk_files(partial):
+    folder = os.path.join(partial, "chunks")
+    return sorted(os.listdir(folder))
+
+
+def _resume_counting_saves(monkeypatch, out, extra=()):
+    """``tecvp sweep --resume`` in this process; returns the (scenario, chunk) pairs it computed."""
+    saved = []
+    original = chunk_store.ChunkFolder.save
+
+    def save(self, scenario, chunk, *args, **kwargs):
+        saved.append((scenario, chunk))
+        return original(self, scenario, chunk, *args, **kwargs)
+
+    monkeypatch.setattr(chunk_store.ChunkFolder, "save", save)
+    assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--resume", "--quiet", *extra]) == 0
+    monkeypatch.undo()
+    return saved
+
+
+def _without(doc, drop):
+    return {k: v for k, v in doc.items() if k not in drop}
+
+
+def assert_same_outputs(resumed, uninterrupted):
+    """File by file: the same files; results.csv and the plots byte for byte; the JSON files equal apart
+    from what describes the run rather than its results (timings, the command line, the timestamp); the
+    report equal apart from its two lines of timings and command."""
+    names = sorted(os.listdir(resumed))
+    assert names == sorted(os.listdir(uninterrupted))
+    assert {"results.csv", "summary.json", "best_gains.json", "report.md", "slices.png", "pareto.png"} <= set(names)
+    for name in names:
+        a, b = os.path.join(resumed, name), os.path.join(uninterrupted, name)
+        if name.endswith(".json"):
+            da, db = json.load(open(a)), json.load(open(b))
+            for doc in (da, db):
+                if "provenance" in doc:
+                    doc["provenance"] = _without(doc["provenance"], ("created", "command"))
+            assert _without(da, (*sweep.RUN_FIELDS, "created", "command")) == \
+                _without(db, (*sweep.RUN_FIELDS, "created", "command")), name
+        elif name == "report.md":
+            def results_lines(path):
+                return [line for line in open(path).read().splitlines()
+                        if " s wall, of which " not in line and "command `" not in line]
+            assert results_lines(a) == results_lines(b)
+        else:
+            assert open(a, "rb").read() == open(b, "rb").read(), name
+
+
+def test_sigkill_mid_sweep_then_resume_recomputes_nothing_and_matches(tiny_sweep, tmp_path, monkeypatch):
+    out = str(tmp_path / "killed")
+    partial = chunk_store.partial_folder(out)
+    proc = _start_slow_sweep(out)
+    _wait_for_chunks(proc, partial, 1)
+    proc.send_signal(signal.SIGKILL)  # in the pause before the second chunk: nothing runs after this
+    proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    assert _chunk_files(partial) == ["s00-c00000.npz"]  # the finished chunk, whole; no temporary file
+    assert not os.path.exists(out)
+    assert not [n for n in os.listdir(tmp_path) if n.startswith(".tecvp-tmp-")]  # no half-written output
+    manifest = json.load(open(os.path.join(partial, "manifest.json")))
+    assert manifest["chunks"] == CHUNKS and manifest["backend"] == "mjx" and manifest["rollouts"] == 10
+    stat = os.stat(os.path.join(partial, "chunks", "s00-c00000.npz"))
+
+    # a leftover temporary file of a chunk that was being written is discarded on resume
+    open(os.path.join(partial, "chunks", f"s00-c00001.npz.tmp-{proc.pid}"), "wb").write(b"half a chunk")
+    original_load = chunk_store.ChunkFolder.load
+    seen = []
+
+    def load(self, scenario, chunk, rows):
+        if (scenario, chunk) == (0, 0):  # the finished chunk is the file the killed run wrote, untouched
+            now = os.stat(os.path.join(partial, "chunks", "s00-c00000.npz"))
+            seen.append((now.st_ino, now.st_mtime_ns) == (stat.st_ino, stat.st_mtime_ns))
+        return original_load(self, scenario, chunk, rows)
+
+    monkeypatch.setattr(chunk_store.ChunkFolder, "load", load)
+    saved = _resume_counting_saves(monkeypatch, out)
+    assert seen == [True]
+    assert saved == [(0, 1), (0, 2)]  # only the two unfinished chunks ran
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    assert summary["resumed_chunks"] == 1 and summary["chunks"] == CHUNKS
+    assert not os.path.exists(partial)  # finished: the partial folder is gone
+    assert_same_outputs(out, tiny_sweep)
+
+
+def test_sigint_keeps_finished_chunks_and_resume_refusals(tiny_sweep, tmp_path, monkeypatch, capsys):
+    out = str(tmp_path / "interrupted")
+    partial = chunk_store.partial_folder(out)
+    proc = _start_slow_sweep(out)
+    _wait_for_chunks(proc, partial, 1)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == cli.EXIT_INTERRUPTED, stderr
+    lines = stderr.strip().splitlines()
+    assert lines[-1] == (f"tecvp: interrupted: 1 of {CHUNKS} chunks are saved in {partial}; run the same "
+                         "command with --resume to finish the sweep")
+    assert "Traceback" not in stderr
+    assert _chunk_files(partial) == ["s00-c00000.npz"] and not os.path.exists(out)
+    before = {n: open(os.path.join(partial, "chunks", n), "rb").read() for n in _chunk_files(partial)}
+
+    # without --resume the saved work is not thrown away; a resume of another run is refused; each in one line
+    capsys.readouterr()
+    assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet"]) == 2
+    assert "holds an interrupted run of a sweep; pass --resume" in capsys.readouterr().err
+    assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--resume", "--backend", "mujoco", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot be continued: it ran on another backend" in err and len(err.strip().splitlines()) == 1
+    changed = tmp_path / "changed.yaml"
+    changed.write_text(open(TINY_SWEEP).read() + "top_k: 3\n")
+    assert cli.main(["sweep", str(changed), "--out", out, "--resume", "--quiet"]) == 2
+    assert "the config file has changed" in capsys.readouterr().err
+    assert cli.main(["sweep", TINY_SWEEP, "--out", str(tmp_path / "never"), "--resume", "--quiet"]) == 2
+    assert "there is no interrupted sweep to resume" in capsys.readouterr().err
+    assert not os.path.exists(tmp_path / "never") and not os.path.exists(chunk_store.partial_folder(tmp_path / "never"))
+    assert {n: open(os.path.join(partial, "chunks", n), "rb").read() for n in _chunk_files(partial)} == before
+
+    assert _resume_counting_saves(monkeypatch, out) == [(0, 1), (0, 2)]
+    assert_same_outputs(out, tiny_sweep)
+
+
+def test_sweep_interrupted_twice_on_the_mujoco_backend_resumes_to_the_same_results(tiny_sweep_mujoco, tmp_path,
+                                                                                  monkeypatch):
+    """Ctrl-C at two chunk boundaries in turn (in this process), then a resume: the C MuJoCo backend's
+    chunks are as reproducible as MJX's."""
+    out = str(tmp_path / "twice")
+    original = chunk_store.ChunkFolder.save
+
+    def interrupt_after(count):
+        def save(self, *args, **kwargs):
+            original(self, *args, **kwargs)
+            if self.finished() >= count:
+                raise KeyboardInterrupt
+        return save
+
+    for count in (1, 2):
+        monkeypatch.setattr(chunk_store.ChunkFolder, "save", interrupt_after(count))
+        resume = ["--resume"] if count > 1 else []
+        assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--backend", "mujoco", "--quiet", *resume]) == 130
+        assert len(_chunk_files(chunk_store.partial_folder(out))) == count
+    monkeypatch.undo()
+    assert _resume_counting_saves(monkeypatch, out, ["--backend", "mujoco"]) == [(0, 2)]
+    assert_same_outputs(out, tiny_sweep_mujoco)
+    summary = json.load(open(os.path.join(out, "summary.json")))
+    assert summary["backend"] == "mujoco" and sum(summary["status_counts"].values()) == 9
+    assert list(summary["status_counts"]) == list(STATUSES)
+
+
+@pytest.mark.parametrize("bad", ["not json", json.dumps({"schema": "other/1"})])
+def test_resume_refuses_an_unreadable_manifest(tmp_path, capsys, bad):
+    out = tmp_path / "run"
+    partial = chunk_store.partial_folder(out)
+    os.makedirs(os.path.join(partial, "chunks"))
+    open(os.path.join(partial, "manifest.json"), "w").write(bad)
+    assert cli.main(["sweep", TINY_SWEEP, "--out", str(out), "--resume", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "manifest" in err and err.startswith("tecvp: error: --resume:")
+    assert not os.path.exists(out)
