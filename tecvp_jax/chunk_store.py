@@ -24,6 +24,8 @@ import os
 
 import numpy as np
 
+from tecvp_jax.atomic import atomic_json, atomic_write
+
 MANIFEST = "manifest.json"
 SCHEMA = "tecvp-sweep-partial/1"
 _MATCHED = ("config_sha256", "backend", "batch_size", "rollouts", "source_digest")
@@ -36,24 +38,6 @@ class ResumeError(ValueError):
 def partial_folder(out: str) -> str:
     """Where the sweep writing ``out`` keeps its finished chunks."""
     return os.path.normpath(os.path.abspath(out)) + ".partial"
-
-
-def _fsync_replace(tmp: str, path: str) -> None:
-    with open(tmp, "rb+") as handle:
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-
-
-def _write_json_atomic(path: str, doc: dict) -> None:
-    tmp = f"{path}.tmp-{os.getpid()}"
-    try:
-        with open(tmp, "w", encoding="utf-8") as handle:
-            json.dump(doc, handle, indent=2)
-            handle.write("\n")
-        _fsync_replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 class ChunkFolder:
@@ -69,7 +53,7 @@ class ChunkFolder:
     def create(cls, folder: str, manifest: dict) -> ChunkFolder:
         """A new, empty partial folder (``folder`` must not exist)."""
         os.makedirs(os.path.join(folder, "chunks"))
-        _write_json_atomic(os.path.join(folder, MANIFEST), {"schema": SCHEMA, **manifest})
+        atomic_json(os.path.join(folder, MANIFEST), {"schema": SCHEMA, **manifest})
         return cls(folder, manifest)
 
     @classmethod
@@ -131,15 +115,11 @@ class ChunkFolder:
 
     def save(self, scenario: int, chunk: int, rows: np.ndarray, metrics: dict, env_steps: int) -> None:
         """Write a finished chunk: a temporary file, flushed, then renamed into place."""
-        path = self._path(scenario, chunk)
-        tmp = f"{path}.tmp-{os.getpid()}"
         arrays = {"rows": np.asarray(rows, np.int64), "env_steps": np.int64(env_steps)}
         arrays.update({f"metric/{k}": np.asarray(v) for k, v in metrics.items()})
-        try:
+
+        def write(tmp):
             with open(tmp, "wb") as handle:
                 np.savez(handle, **arrays)
-            _fsync_replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+        atomic_write(self._path(scenario, chunk), write)
         self.saved += 1

@@ -338,7 +338,8 @@ def cmd_compare(args, argv) -> int:
 
 
 def cmd_bench(args, argv) -> int:
-    from tecvp_jax import bench, provenance, sweep
+    from tecvp_jax import bench, provenance
+    from tecvp_jax.atomic import atomic_json
 
     if args.json is not None:
         folder = os.path.dirname(os.path.abspath(args.json))
@@ -355,7 +356,7 @@ def cmd_bench(args, argv) -> int:
         value = t["value"]
         print(f"target {name}: {value:.4g} (target {t['target']}) {'met' if t['met'] else 'NOT met'}")
     if args.json is not None:
-        sweep.atomic_write(args.json, lambda tmp: sweep.write_json(tmp, result))
+        atomic_json(args.json, result)
         print(f"wrote {args.json}")
     return 0
 

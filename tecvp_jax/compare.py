@@ -18,6 +18,7 @@ from tecvp_jax import evaluate as ev
 from tecvp_jax import gain_space as gs
 from tecvp_jax import objective as obj
 from tecvp_jax import sweep
+from tecvp_jax.atomic import atomic_write
 from tecvp_jax.gains_io import GainsFileError, load_gains, read_document
 
 SHOWN_METRICS = ("x_rmse_m", "z_rmse_m", "pitch_max_abs_rad", "roll_max_abs_rad", "active_wheel_min_fz_n",
@@ -152,5 +153,5 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
             def write(tmp, content=content):
                 with open(tmp, "w", encoding="utf-8") as handle:
                     handle.write(content)
-            sweep.atomic_write(os.path.join(out, name), write)
+            atomic_write(os.path.join(out, name), write)
     return text

@@ -176,6 +176,8 @@ class Evaluation(NamedTuple):
     metrics: dict  # name -> (R,) numpy
     env_steps: int
     chunks: int
+    computed_rollouts: int  # rollouts run by this call (the rest were read back from a chunk store)
+    computed_env_steps: int
 
 
 def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list):
@@ -209,6 +211,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
     rows = rollout_rows(len(flat_gains), scenario_specs, slopes)
     results = [None] * len(rows)
     env_steps, chunks, terrains = 0, 0, {}
+    computed_rollouts, computed_env_steps = 0, 0
     for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size):
         done = None if store is None else store.load(s, c, chunk)
         if done is None:
@@ -223,6 +226,8 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
             metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain))
             metrics = {k: np.asarray(v)[:len(chunk)] for k, v in metrics.items()}
             steps = len(chunk) * prog.rollout.num_steps
+            computed_rollouts += len(chunk)
+            computed_env_steps += steps
             if store is not None:
                 store.save(s, c, chunk, metrics, steps)
         else:
@@ -239,7 +244,8 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
         scenario=np.array([r[1] for r in rows], np.int64),
         slope_deg=np.array([r[2] for r in rows], np.float64),
         metrics={k: np.array([res[k] for res in results]) for k in names},
-        env_steps=env_steps, chunks=chunks)
+        env_steps=env_steps, chunks=chunks, computed_rollouts=computed_rollouts,
+        computed_env_steps=computed_env_steps)
 
 
 def per_gain_set(evaluation: Evaluation, values: np.ndarray, num_gain_sets: int, reduce) -> np.ndarray:

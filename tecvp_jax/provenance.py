@@ -42,7 +42,10 @@ def timestamp() -> str:
 def record(config_sha256: str, seed, backend: str = "mjx", argv=None) -> dict:
     """The provenance block written into every output (``created`` is the only field that varies between
     two identical runs)."""
+    from tecvp_jax import program_cache
+
     return {"config_sha256": config_sha256, "seed": seed, "backend": backend, "versions": versions(),
+            "source_sha256": program_cache.source_digest(),  # this package's modules and MJCF, exactly
             "command": command_line(argv), "machine": platform.machine(), "created": timestamp()}
 
 
@@ -59,13 +62,7 @@ def file_digest(path) -> str:
 
 def write_folder_record(folder: str, block: dict, **extra) -> None:
     """``folder/provenance.json``: ``block`` (from ``record``) and ``extra``, written atomically."""
-    path = os.path.join(folder, "provenance.json")
-    tmp = f"{path}.tmp-{os.getpid()}"
-    try:
-        with open(tmp, "w", encoding="utf-8") as handle:
-            json.dump({"schema": "tecvp-provenance/1", **block, **extra}, handle, indent=2, default=float)
-            handle.write("\n")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    from tecvp_jax.atomic import atomic_json
+
+    atomic_json(os.path.join(folder, "provenance.json"), {"schema": "tecvp-provenance/1", **block, **extra},
+                default=float)

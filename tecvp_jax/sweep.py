@@ -10,7 +10,6 @@ run, as one more gain set; it is reported beside the ranking but not ranked.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import os
 import time
@@ -22,6 +21,7 @@ from tecvp_jax import evaluate as ev
 from tecvp_jax import gain_space as gs
 from tecvp_jax import objective as obj
 from tecvp_jax import provenance
+from tecvp_jax.atomic import write_json
 from tecvp_jax.gains_io import SCHEMA, gains_to_dict
 from tecvp_jax.simulate import to_python as clean  # JSON-ready scalar: NaN and infinities become null
 
@@ -87,26 +87,10 @@ def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str
         "seed": seed,
         "backend": prov["backend"],
         "versions": prov["versions"],
+        "source_sha256": prov["source_sha256"],
         "command": prov["command"],
         "created": prov["created"],
     }
-
-
-def write_json(path, doc):
-    with open(path, "w", encoding="utf-8") as handle:
-        json.dump(doc, handle, indent=2)
-        handle.write("\n")
-
-
-def atomic_write(path, write):
-    """``write(tmp)`` a file beside ``path``, then rename it into place (no half-written ``path``)."""
-    tmp = f"{path}.tmp-{os.getpid()}"
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
 
 
 def _fmt(value, digits=4):
@@ -212,8 +196,8 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
         "chunks": evaluation.chunks,
         "wall_time_s": wall,
         "compile_time_s": compile_s,
-        "rollouts_per_s": len(rows) / wall,
-        "env_steps_per_s": evaluation.env_steps / wall,
+        "rollouts_per_s": evaluation.computed_rollouts / wall,  # of the rollouts this run computed
+        "env_steps_per_s": evaluation.computed_env_steps / wall,
         "compilations": compilations,
         "resumed_chunks": run.resumed_chunks,
         "status_counts": status_counts,

@@ -37,6 +37,7 @@ from tecvp_jax import evaluate as ev
 from tecvp_jax import gain_space as gs
 from tecvp_jax import objective as obj
 from tecvp_jax import sweep
+from tecvp_jax.atomic import atomic_json, atomic_write
 
 CHECKPOINT = "checkpoint.pkl"
 CHECKPOINT_VERSION = 1
@@ -92,7 +93,7 @@ def _save_checkpoint(out, state):
     def write(tmp):
         with open(tmp, "wb") as handle:
             pickle.dump(jax.device_get(state), handle)
-    sweep.atomic_write(os.path.join(out, CHECKPOINT), write)
+    atomic_write(os.path.join(out, CHECKPOINT), write)
 
 
 def _load_checkpoint(out, sha):
@@ -361,9 +362,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
         doc["held_out"] = {"slopes_deg": cfg["held_out_slopes_deg"], "objective": sweep.clean(held.objective[0]),
                            "reference_objective": sweep.clean(held.objective[2]), "metrics": held.rollouts_of(0)}
 
-    def write_json(tmp):
-        sweep.write_json(tmp, doc)
-    sweep.atomic_write(os.path.join(out, "best_gains.json"), write_json)
+    atomic_json(os.path.join(out, "best_gains.json"), doc)
     for phase in order:
         name = "history.csv" if phase == order[0] else f"{phase}_history.csv"
         rows = phases[phase]["history"]
@@ -374,7 +373,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
                 writer.writeheader()
                 for r in rows:
                     writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-        sweep.atomic_write(os.path.join(out, name), write_csv)
+        atomic_write(os.path.join(out, name), write_csv)
     from tecvp_jax import plots
 
     extra = {}
@@ -385,7 +384,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     def write_png(tmp):
         plots.plot_convergence(tmp + ".png", main["history"], f"{cfg['name']}: {t['method']} tuning", extra)
         os.replace(tmp + ".png", tmp)
-    sweep.atomic_write(os.path.join(out, "convergence.png"), write_png)
+    atomic_write(os.path.join(out, "convergence.png"), write_png)
     result = {"best_objective": float(scored.objective[0]), "start_objective": float(scored.objective[1]),
               "reference_objective": float(scored.objective[2]),
               "best_objective_tuning": main["best"]["objective"],
@@ -396,7 +395,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     def write_md(tmp):
         with open(tmp, "w", encoding="utf-8") as handle:
             handle.write(report)
-    sweep.atomic_write(os.path.join(out, "report.md"), write_md)
+    atomic_write(os.path.join(out, "report.md"), write_md)
     return result
 
 

@@ -85,7 +85,7 @@ def wheeled_batch(mj_model):
     return _run_batch(mj_model, sc, [gains.tuned_gains()] * len(terrains), terrains)
 
 
-PROVENANCE_KEYS = ("config_sha256", "seed", "backend", "versions", "command")
+PROVENANCE_KEYS = ("config_sha256", "seed", "backend", "versions", "source_sha256", "command")
 
 
 def assert_provenance(block, config_sha256=None, backend=None, command_start="tecvp "):
@@ -96,6 +96,9 @@ def assert_provenance(block, config_sha256=None, backend=None, command_start="te
     assert isinstance(block["config_sha256"], str) and len(block["config_sha256"]) == 64
     if config_sha256 is not None:
         assert block["config_sha256"] == config_sha256
+    from tecvp_jax import program_cache
+
+    assert block["source_sha256"] == program_cache.source_digest()
     if backend is not None:
         assert block["backend"] == backend
     for package in ("tecvp-jax", "jax", "mujoco", "mujoco-mjx"):

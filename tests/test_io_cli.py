@@ -5,7 +5,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import assert_provenance
 
 from tecvp_jax import _xla, cli, gains, gains_io, program_cache

@@ -148,12 +148,16 @@ def test_sigkill_mid_sweep_then_resume_recomputes_nothing_and_matches(tiny_sweep
     assert_same_outputs(out, tiny_sweep)
 
 
-def test_sigint_keeps_finished_chunks_and_resume_refusals(tiny_sweep, tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_sigint_or_sigterm_keeps_finished_chunks_and_resume_refusals(tiny_sweep, tmp_path, monkeypatch, capsys,
+                                                                    signum):
+    """Ctrl-C (or a SIGTERM, e.g. from a batch scheduler) ends the run with exit status 130 and one line
+    saying what is saved and how to finish; the saved chunks survive every refused command."""
     out = str(tmp_path / "interrupted")
     partial = chunk_store.partial_folder(out)
     proc = _start_slow_sweep(out)
     _wait_for_chunks(proc, partial, 1)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signum)
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == cli.EXIT_INTERRUPTED, stderr
     lines = stderr.strip().splitlines()

@@ -12,7 +12,6 @@ import shutil
 
 import numpy as np
 import pytest
-
 from conftest import assert_provenance
 
 from tecvp_jax import cli, config, evaluate, gain_space, gains, provenance, tune
@@ -181,6 +180,46 @@ def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path
         tune.run_tune(cfg, sha, out, show_progress=False, on_iteration=stop)
     assert not os.path.exists(os.path.join(out, "best_gains.json"))
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--quiet"]) == 2  # refuses to overwrite a checkpoint
+    assert cli.main(["tune", TINY_TUNE, "--out", out, "--resume", "--quiet"]) == 0
+    for name in ("history.csv", "cmaes_history.csv"):
+        assert open(os.path.join(out, name)).read() == open(os.path.join(tune_uninterrupted, name)).read(), name
+    a = json.load(open(os.path.join(out, "best_gains.json")))
+    b = json.load(open(os.path.join(tune_uninterrupted, "best_gains.json")))
+    drop = ("created", "command")
+    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+
+
+def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_uninterrupted, tmp_path):
+    """A tuning process killed (SIGKILL: nothing of it runs after the signal) after its first checkpoint
+    resumes from that checkpoint and ends with the uninterrupted run's history and best gains. The child
+    pauses after each checkpoint so that the kill lands before the next one."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = str(tmp_path / "killed")
+    child = "\n".join([
+        "import sys, time",
+        "from tecvp_jax import cli, tune",
+        "save = tune._save_checkpoint",
+        "def slow_save(out, state):",
+        "    save(out, state)",
+        "    time.sleep(3.0)",
+        "tune._save_checkpoint = slow_save",
+        "sys.exit(cli.main(['tune', sys.argv[1], '--out', sys.argv[2], '--quiet']))",
+    ])
+    proc = subprocess.Popen([sys.executable, "-c", child, TINY_TUNE, out], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    checkpoint = os.path.join(out, tune.CHECKPOINT)
+    deadline = time.monotonic() + 300
+    while not os.path.exists(checkpoint) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL and os.path.exists(checkpoint)
+    assert not os.path.exists(os.path.join(out, "best_gains.json"))
+    assert not [n for n in os.listdir(out) if ".tmp-" in n]  # the checkpoint was renamed into place whole
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--resume", "--quiet"]) == 0
     for name in ("history.csv", "cmaes_history.csv"):
         assert open(os.path.join(out, name)).read() == open(os.path.join(tune_uninterrupted, name)).read(), name
