@@ -223,10 +223,10 @@ def cmd_simulate(args, argv) -> int:
                 raise InputError(str(error)) from None
             metrics["video"] = {"file": os.path.abspath(args.video), "frames": len(frames), "fps": args.video_fps}
         np.savez_compressed(os.path.join(tmp, "trajectory.npz"), **result.trajectory._asdict())
-        provenance.write_folder_record(tmp, prov, inputs=inputs, outputs="metrics.json, trajectory.npz, plots")
         with open(os.path.join(tmp, "metrics.json"), "w", encoding="utf-8") as handle:
             json.dump(metrics, handle, indent=2)
             handle.write("\n")
+        provenance.write_folder_record(tmp, prov, sorted(os.listdir(tmp)), inputs=inputs)
         _publish(tmp, args.out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -266,8 +266,8 @@ def cmd_sweep(args, argv) -> int:
         if args.resume:
             store = chunk_store.ChunkFolder.reopen(partial, manifest)
         elif os.path.exists(partial):
-            raise InputError(f"--out: {partial} holds an interrupted run of a sweep; pass --resume to finish it, "
-                             "or delete that folder to start again")
+            raise InputError(f"--out: {partial} holds the saved chunks of an unfinished sweep (interrupted, or "
+                             "still running); pass --resume to finish it, or delete that folder to start again")
         else:
             store = chunk_store.ChunkFolder.create(partial, manifest)
     except chunk_store.ResumeError as error:

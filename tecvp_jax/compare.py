@@ -146,8 +146,8 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
         # the input is the gains file: its digest, and the seed of the run that made it
         result["provenance"] = provenance.record(provenance.file_digest(path), seed, backend=result["backend"],
                                                  argv=argv)
-        provenance.write_folder_record(out, result["provenance"], gains_file=os.path.abspath(path),
-                                       outputs="compare.json, compare.md")
+        provenance.write_folder_record(out, result["provenance"], ["compare.json", "compare.md"],
+                                       gains_file=os.path.abspath(path))
         for name, content in (("compare.json", json.dumps(result, indent=2) + "\n"),
                               ("compare.md", render(result, True))):
             def write(tmp, content=content):

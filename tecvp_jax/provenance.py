@@ -60,9 +60,31 @@ def file_digest(path) -> str:
         return hashlib.sha256(handle.read()).hexdigest()
 
 
-def write_folder_record(folder: str, block: dict, **extra) -> None:
-    """``folder/provenance.json``: ``block`` (from ``record``) and ``extra``, written atomically."""
+FOLDER_SCHEMA = "tecvp-provenance/1"
+
+
+def write_folder_record(folder: str, block: dict, outputs: list, **extra) -> None:
+    """Add to ``folder/provenance.json`` (written atomically) the record of the command that wrote
+    ``outputs`` (file names in ``folder``): ``block`` (from ``record``) and ``extra``. A folder can hold the
+    outputs of several commands (``tecvp compare --out`` into a sweep's folder): each keeps its record, and
+    a new record replaces those of the files it rewrites."""
     from tecvp_jax.atomic import atomic_json
 
-    atomic_json(os.path.join(folder, "provenance.json"), {"schema": "tecvp-provenance/1", **block, **extra},
-                default=float)
+    path = os.path.join(folder, "provenance.json")
+    records = []
+    try:
+        with open(path, encoding="utf-8") as handle:
+            doc = json.load(handle)
+        if isinstance(doc, dict) and doc.get("schema") == FOLDER_SCHEMA and isinstance(doc.get("records"), list):
+            records = [r for r in doc["records"] if isinstance(r, dict) and not set(r.get("outputs", [])) & set(outputs)]
+    except (OSError, ValueError):
+        pass  # none yet (or not ours): start afresh
+    records.append({"outputs": list(outputs), **block, **extra})
+    atomic_json(path, {"schema": FOLDER_SCHEMA, "records": records}, default=float)
+
+
+def folder_records(folder: str) -> dict:
+    """``{output file name: its record}`` from ``folder/provenance.json``."""
+    with open(os.path.join(folder, "provenance.json"), encoding="utf-8") as handle:
+        doc = json.load(handle)
+    return {name: r for r in doc["records"] for name in r["outputs"]}

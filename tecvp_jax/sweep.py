@@ -207,8 +207,6 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
         "top": top,
         "provenance": prov,
     }
-    provenance.write_folder_record(out_dir, prov, config=cfg["name"], outputs="results.csv, summary.json, "
-                                   "best_gains.json, report.md, slices.png, pareto.png")
     _write_results_csv(os.path.join(out_dir, "results.csv"), cfg, scored, ranks, n)
     write_json(os.path.join(out_dir, "summary.json"), summary)
     source = {"kind": "sweep", "config": cfg["name"], "gain_set": best, "rank": 1}
@@ -218,6 +216,8 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
 
     plot_files = plots.plot_sweep(out_dir, cfg, scored, values, n)
     _write_report(os.path.join(out_dir, "report.md"), cfg, summary, scored, order, plot_files)
+    outputs = ["results.csv", "summary.json", "best_gains.json", "report.md", *(name for _, name in plot_files)]
+    provenance.write_folder_record(out_dir, prov, outputs, config=cfg["name"])
     return summary
 
 

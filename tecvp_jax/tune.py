@@ -353,11 +353,6 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     source = {"kind": "tune", "config": cfg["name"], "method": t["method"], "iteration": main["best"]["iteration"],
               "rollouts_used": main["rollouts_used"]}
     doc = sweep.gains_document(cfg, flats[0], scored, 0, sha, t["seed"], source, argv)
-    from tecvp_jax import provenance
-
-    provenance.write_folder_record(out, provenance.record(sha, t["seed"], backend=cfg["backend"], argv=argv),
-                                   config=cfg["name"], outputs="history.csv, best_gains.json, report.md, "
-                                   "convergence.png, checkpoint.pkl")
     if held is not None:
         doc["held_out"] = {"slopes_deg": cfg["held_out_slopes_deg"], "objective": sweep.clean(held.objective[0]),
                            "reference_objective": sweep.clean(held.objective[2]), "metrics": held.rollouts_of(0)}
@@ -396,6 +391,12 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
         with open(tmp, "w", encoding="utf-8") as handle:
             handle.write(report)
     atomic_write(os.path.join(out, "report.md"), write_md)
+    from tecvp_jax import provenance
+
+    histories = ["history.csv" if phase == order[0] else f"{phase}_history.csv" for phase in order]
+    provenance.write_folder_record(out, provenance.record(sha, t["seed"], backend=cfg["backend"], argv=argv),
+                                   ["best_gains.json", *histories, "convergence.png", "report.md", CHECKPOINT],
+                                   config=cfg["name"])
     return result
 
 

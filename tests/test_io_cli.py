@@ -121,7 +121,9 @@ def test_simulate_on_the_mujoco_backend(tmp_path):
                       "tecvp simulate tripod --periods 1")
     assert metrics["inputs"]["gains"]["stance"]["K"] == [float(x) for x in gains.tuned_gains().stance.K]
     assert metrics["provenance"]["seed"] is None  # no random draws
-    assert json.load(open(out / "provenance.json"))["config_sha256"] == metrics["provenance"]["config_sha256"]
+    records = provenance.folder_records(out)
+    assert set(records) == {"metrics.json", "trajectory.npz", "torso_xz.png", "attitude.png", "contact_forces.png"}
+    assert records["trajectory.npz"]["config_sha256"] == metrics["provenance"]["config_sha256"]
 
 
 def test_every_option_of_every_subcommand_states_its_default():

@@ -101,6 +101,8 @@ def assert_same_outputs(resumed, uninterrupted):
             for doc in (da, db):
                 if "provenance" in doc:
                     doc["provenance"] = _without(doc["provenance"], ("created", "command"))
+                if "records" in doc:  # provenance.json
+                    doc["records"] = [_without(r, ("created", "command")) for r in doc["records"]]
             assert _without(da, (*sweep.RUN_FIELDS, "created", "command")) == \
                 _without(db, (*sweep.RUN_FIELDS, "created", "command")), name
         elif name == "report.md":
@@ -170,7 +172,8 @@ def test_sigint_or_sigterm_keeps_finished_chunks_and_resume_refusals(tiny_sweep,
     # without --resume the saved work is not thrown away; a resume of another run is refused; each in one line
     capsys.readouterr()
     assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet"]) == 2
-    assert "holds an interrupted run of a sweep; pass --resume" in capsys.readouterr().err
+    assert "holds the saved chunks of an unfinished sweep (interrupted, or still running); pass --resume" in \
+        capsys.readouterr().err
     assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--resume", "--backend", "mujoco", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "cannot be continued: it ran on another backend" in err and len(err.strip().splitlines()) == 1

@@ -297,25 +297,33 @@ def test_evaluate_programs_are_shared():
 
 
 def test_every_output_records_config_seed_backend_versions_and_command(tiny_sweep, tune_uninterrupted, tmp_path):
-    """sweep, tune and compare: every JSON output carries the provenance block, and every output folder a
-    provenance.json for its CSV files and plots."""
+    """sweep, tune and compare: every JSON output carries the provenance block, and every other output
+    file has it in its folder's provenance.json; compare --out into a sweep's folder adds its own record
+    and leaves the sweep's."""
     sweep_sha = config.load_config(TINY_SWEEP)[1]
     summary = json.load(open(os.path.join(tiny_sweep, "summary.json")))
     best = json.load(open(os.path.join(tiny_sweep, "best_gains.json")))
-    for block in (summary["provenance"], best, json.load(open(os.path.join(tiny_sweep, "provenance.json")))):
+    records = provenance.folder_records(tiny_sweep)
+    assert set(records) == {"results.csv", "summary.json", "best_gains.json", "report.md", "slices.png", "pareto.png"}
+    for block in (summary["provenance"], best, *records.values()):
         assert_provenance(block, sweep_sha, "mjx", "tecvp sweep ")
         assert block["seed"] == 0
     tune_sha = config.load_config(TINY_TUNE)[1]
-    for name in ("best_gains.json", "provenance.json"):
-        block = json.load(open(os.path.join(tune_uninterrupted, name)))
+    records = provenance.folder_records(tune_uninterrupted)
+    assert set(records) == {"best_gains.json", "history.csv", "cmaes_history.csv", "convergence.png", "report.md",
+                            "checkpoint.pkl"}
+    for block in (json.load(open(os.path.join(tune_uninterrupted, "best_gains.json"))), *records.values()):
         assert_provenance(block, tune_sha, "mjx", "tecvp tune ")
         assert block["seed"] == config.load_config(TINY_TUNE)[0]["tune"]["seed"]
     report = open(os.path.join(tune_uninterrupted, "report.md")).read()
     assert tune_sha in report and "tecvp tune " in report
-    gains_file = os.path.join(tiny_sweep, "best_gains.json")
-    out = tmp_path / "compare"
-    assert cli.main(["compare", gains_file, "--batch-size", "4", "--out", str(out)]) == 0
-    doc = json.load(open(out / "compare.json"))
-    for block in (doc["provenance"], json.load(open(out / "provenance.json"))):
+    folder = str(tmp_path / "sweep_and_compare")
+    shutil.copytree(tiny_sweep, folder)
+    gains_file = os.path.join(folder, "best_gains.json")
+    assert cli.main(["compare", gains_file, "--batch-size", "4", "--out", folder]) == 0
+    doc = json.load(open(os.path.join(folder, "compare.json")))
+    records = provenance.folder_records(folder)
+    for block in (doc["provenance"], records["compare.json"], records["compare.md"]):
         assert_provenance(block, provenance.file_digest(gains_file), "mjx", "tecvp compare ")
         assert block["seed"] == best["seed"]
+    assert_provenance(records["results.csv"], sweep_sha, "mjx", "tecvp sweep ")
