@@ -168,6 +168,16 @@ def test_tune_es_writes_history_and_compares_with_cmaes(tune_uninterrupted):
     assert doc["source"]["kind"] == "tune" and doc["objective"]["value"] <= float(rows[0]["objective"])
 
 
+def _assert_same_tuning(resumed, uninterrupted):
+    """The same histories byte for byte and the same best gains file, apart from its command and time."""
+    for name in ("history.csv", "cmaes_history.csv"):
+        assert open(os.path.join(resumed, name)).read() == open(os.path.join(uninterrupted, name)).read(), name
+    a = json.load(open(os.path.join(resumed, "best_gains.json")))
+    b = json.load(open(os.path.join(uninterrupted, "best_gains.json")))
+    drop = ("created", "command")
+    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+
+
 def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path):
     cfg, sha = config.load_config(TINY_TUNE)
     out = str(tmp_path / "interrupted")
@@ -181,12 +191,7 @@ def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path
     assert not os.path.exists(os.path.join(out, "best_gains.json"))
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--quiet"]) == 2  # refuses to overwrite a checkpoint
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--resume", "--quiet"]) == 0
-    for name in ("history.csv", "cmaes_history.csv"):
-        assert open(os.path.join(out, name)).read() == open(os.path.join(tune_uninterrupted, name)).read(), name
-    a = json.load(open(os.path.join(out, "best_gains.json")))
-    b = json.load(open(os.path.join(tune_uninterrupted, "best_gains.json")))
-    drop = ("created", "command")
-    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+    _assert_same_tuning(out, tune_uninterrupted)
 
 
 def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_uninterrupted, tmp_path):
@@ -221,12 +226,7 @@ def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_unint
     assert not os.path.exists(os.path.join(out, "best_gains.json"))
     assert not [n for n in os.listdir(out) if ".tmp-" in n]  # the checkpoint was renamed into place whole
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--resume", "--quiet"]) == 0
-    for name in ("history.csv", "cmaes_history.csv"):
-        assert open(os.path.join(out, name)).read() == open(os.path.join(tune_uninterrupted, name)).read(), name
-    a = json.load(open(os.path.join(out, "best_gains.json")))
-    b = json.load(open(os.path.join(tune_uninterrupted, "best_gains.json")))
-    drop = ("created", "command")
-    assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+    _assert_same_tuning(out, tune_uninterrupted)
 
 
 def test_autodiff_tuning_lowers_the_objective(tmp_path):
