@@ -7,6 +7,8 @@ interrupted (Ctrl-C, SIGTERM, SIGKILL, a power cut) loses at most the chunk it w
                                         the digest of the package source and library versions)
     OUT.partial/chunks/sSS-cCCCCC.npz   the metrics of chunk CCCCC of scenario SS, the rows it holds and
                                         its env steps
+    OUT.partial/lock                    held (``flock``) by the process running the sweep, with its pid; the
+                                        kernel releases it when that process ends, however it ends
 
 Each chunk file is written to a temporary name, flushed to disk and renamed into place, so a chunk file
 is either whole or absent. ``--resume`` reopens the folder, checks that the manifest matches the run
@@ -14,11 +16,13 @@ asked for (the same config, backend, batch size and code: anything else could no
 uninterrupted run), loads every finished chunk instead of running it, and runs the rest. Chunks are
 computed in a fixed order, each by the same compiled program from the same inputs, so the resumed
 results are bit for bit those of an uninterrupted run. When the sweep has written its outputs to ``OUT``
-the partial folder is removed.
+the partial folder is removed. While a sweep runs, another ``--resume`` of its folder is refused (the lock),
+so two processes never compute the same chunks.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 
@@ -27,6 +31,7 @@ import numpy as np
 from tecvp_jax.atomic import atomic_json, atomic_write
 
 MANIFEST = "manifest.json"
+LOCK = "lock"
 SCHEMA = "tecvp-sweep-partial/1"
 _MATCHED = ("config_sha256", "backend", "batch_size", "rollouts", "source_digest")
 
@@ -40,29 +45,90 @@ def partial_folder(out: str) -> str:
     return os.path.normpath(os.path.abspath(out)) + ".partial"
 
 
-class ChunkFolder:
-    """The finished chunks of one sweep, in ``folder`` (see the module docstring)."""
+def _take_lock(folder: str):
+    """The file descriptor of ``folder``'s lock, now held by this process; ``None`` if another holds it."""
+    fd = os.open(os.path.join(folder, LOCK), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        return None
+    os.ftruncate(fd, 0)
+    os.write(fd, str(os.getpid()).encode())
+    return fd
 
-    def __init__(self, folder: str, manifest: dict):
-        self.folder, self.manifest = folder, manifest
+
+def _release_lock(fd) -> None:
+    fcntl.flock(fd, fcntl.LOCK_UN)
+    os.close(fd)
+
+
+def _holder(folder: str) -> str:
+    try:
+        with open(os.path.join(folder, LOCK), encoding="utf-8") as handle:
+            return handle.read().strip() or "?"
+    except OSError:
+        return "?"
+
+
+def running_pid(folder: str) -> str | None:
+    """The pid of the process running the sweep of ``folder`` now, or ``None`` if none is."""
+    fd = _take_lock(folder)
+    if fd is None:
+        return _holder(folder)
+    _release_lock(fd)
+    return None
+
+
+class ChunkFolder:
+    """The finished chunks of one sweep, in ``folder`` (see the module docstring). Holds the folder's lock
+    until ``close()``."""
+
+    def __init__(self, folder: str, manifest: dict, lock_fd):
+        self.folder, self.manifest, self._lock_fd = folder, manifest, lock_fd
         self.chunks_dir = os.path.join(folder, "chunks")
         self.loaded = 0  # chunks read back instead of computed
         self.saved = 0  # chunks computed and saved by this process
 
+    def close(self) -> None:
+        """Release the lock (the process's end releases it too)."""
+        if self._lock_fd is not None:
+            _release_lock(self._lock_fd)
+            self._lock_fd = None
+
     @classmethod
     def create(cls, folder: str, manifest: dict) -> ChunkFolder:
         """A new, empty partial folder (``folder`` must not exist)."""
-        os.makedirs(os.path.join(folder, "chunks"))
+        try:
+            os.makedirs(os.path.join(folder, "chunks"))
+            fd = _take_lock(folder)
+        except FileExistsError:
+            fd = None
+        if fd is None:  # another process created it in the same instant
+            raise ResumeError(f"--out: another sweep into {folder} started at the same time")
         atomic_json(os.path.join(folder, MANIFEST), {"schema": SCHEMA, **manifest})
-        return cls(folder, manifest)
+        return cls(folder, manifest, fd)
 
     @classmethod
     def reopen(cls, folder: str, manifest: dict) -> ChunkFolder:
         """The partial folder of an interrupted run of the same sweep; ``ResumeError`` names what differs."""
-        path = os.path.join(folder, MANIFEST)
         if not os.path.isdir(folder):
             raise ResumeError(f"--resume: there is no interrupted sweep to resume ({folder} does not exist); "
                               "run without --resume")
+        fd = _take_lock(folder)
+        if fd is None:
+            raise ResumeError(f"--resume: the sweep in {folder} is still running (process {_holder(folder)}); "
+                              "wait for it to end, or stop it and then resume")
+        try:
+            cls._check(folder, manifest)
+        except BaseException:
+            _release_lock(fd)
+            raise
+        return cls(folder, manifest, fd)
+
+    @staticmethod
+    def _check(folder: str, manifest: dict) -> None:
+        path = os.path.join(folder, MANIFEST)
         try:
             with open(path, encoding="utf-8") as handle:
                 saved = json.load(handle)
@@ -86,7 +152,6 @@ class ChunkFolder:
         for name in os.listdir(chunks_dir):  # temporary files of a chunk that was being written when killed
             if ".tmp-" in name:
                 os.remove(os.path.join(chunks_dir, name))
-        return cls(folder, manifest)
 
     def _path(self, scenario: int, chunk: int) -> str:
         return os.path.join(self.chunks_dir, f"s{scenario:02d}-c{chunk:05d}.npz")

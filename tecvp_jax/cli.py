@@ -266,26 +266,33 @@ def cmd_sweep(args, argv) -> int:
         if args.resume:
             store = chunk_store.ChunkFolder.reopen(partial, manifest)
         elif os.path.exists(partial):
-            raise InputError(f"--out: {partial} holds the saved chunks of an unfinished sweep (interrupted, or "
-                             "still running); pass --resume to finish it, or delete that folder to start again")
+            pid = chunk_store.running_pid(partial) if os.path.isdir(partial) else None
+            if pid is not None:
+                raise InputError(f"--out: a sweep into {out} is still running (process {pid}); wait for it to end "
+                                 "or choose another --out")
+            raise InputError(f"--out: {partial} holds the saved chunks of an interrupted sweep; pass --resume to "
+                             "finish it, or delete that folder to start again")
         else:
             store = chunk_store.ChunkFolder.create(partial, manifest)
     except chunk_store.ResumeError as error:
         raise InputError(str(error)) from None
     try:
-        run = sweep.evaluate_sweep(cfg, show_progress=not args.quiet, store=store)
-    except KeyboardInterrupt:
-        done = store.finished()
-        print(f"tecvp: interrupted: {done} of {manifest['chunks']} chunks are saved in {partial}; run the same "
-              "command with --resume to finish the sweep", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    tmp = _atomic_output(out)
-    try:
-        summary = sweep.write_sweep(cfg, sha, tmp, run, argv)
-        _publish(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        try:
+            run = sweep.evaluate_sweep(cfg, show_progress=not args.quiet, store=store)
+        except KeyboardInterrupt:
+            done = store.finished()
+            print(f"tecvp: interrupted: {done} of {manifest['chunks']} chunks are saved in {partial}; run the same "
+                  "command with --resume to finish the sweep", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        tmp = _atomic_output(out)
+        try:
+            summary = sweep.write_sweep(cfg, sha, tmp, run, argv)
+            _publish(tmp, out)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    finally:
+        store.close()
     shutil.rmtree(partial, ignore_errors=True)
     best = summary["best"]
     print(f"sweep {cfg['name']}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "

@@ -114,11 +114,17 @@ def assert_same_outputs(resumed, uninterrupted):
             assert open(a, "rb").read() == open(b, "rb").read(), name
 
 
-def test_sigkill_mid_sweep_then_resume_recomputes_nothing_and_matches(tiny_sweep, tmp_path, monkeypatch):
+def test_sigkill_mid_sweep_then_resume_recomputes_nothing_and_matches(tiny_sweep, tmp_path, monkeypatch, capsys):
     out = str(tmp_path / "killed")
     partial = chunk_store.partial_folder(out)
     proc = _start_slow_sweep(out)
     _wait_for_chunks(proc, partial, 1)
+    # while it runs, its folder is locked: neither a resume nor a new run into the same --out may start
+    for extra, message in ((["--resume"], f"--resume: the sweep in {partial} is still running (process {proc.pid})"),
+                           ([], f"--out: a sweep into {out} is still running (process {proc.pid})")):
+        capsys.readouterr()
+        assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet", *extra]) == 2
+        assert capsys.readouterr().err.startswith(f"tecvp: error: {message}")
     proc.send_signal(signal.SIGKILL)  # in the pause before the second chunk: nothing runs after this
     proc.wait(timeout=60)
     assert proc.returncode == -signal.SIGKILL
@@ -172,8 +178,7 @@ def test_sigint_or_sigterm_keeps_finished_chunks_and_resume_refusals(tiny_sweep,
     # without --resume the saved work is not thrown away; a resume of another run is refused; each in one line
     capsys.readouterr()
     assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet"]) == 2
-    assert "holds the saved chunks of an unfinished sweep (interrupted, or still running); pass --resume" in \
-        capsys.readouterr().err
+    assert "holds the saved chunks of an interrupted sweep; pass --resume" in capsys.readouterr().err
     assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--resume", "--backend", "mujoco", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "cannot be continued: it ran on another backend" in err and len(err.strip().splitlines()) == 1
