@@ -80,15 +80,36 @@ def running_pid(folder: str) -> str | None:
     return None
 
 
+def _check_manifest(folder: str, manifest: dict) -> None:
+    """``ResumeError`` unless ``folder``'s manifest is of the run described by ``manifest``."""
+    path = os.path.join(folder, MANIFEST)
+    try:
+        with open(path, encoding="utf-8") as handle:
+            saved = json.load(handle)
+    except (OSError, ValueError):
+        raise ResumeError(f"--resume: {path} is missing or unreadable; delete {folder} and run without "
+                          "--resume") from None
+    if not isinstance(saved, dict) or saved.get("schema") != SCHEMA:
+        raise ResumeError(f"--resume: {path} is not a tecvp sweep manifest (schema {SCHEMA})")
+    for key in _MATCHED:
+        if saved.get(key) != manifest[key]:
+            what = {"config_sha256": "the config file has changed",
+                    "backend": "it ran on another backend",
+                    "batch_size": "it ran with another batch size",
+                    "rollouts": "it had another number of rollouts",
+                    "source_digest": "the package code or a library version has changed"}[key]
+            raise ResumeError(f"--resume: the interrupted sweep in {folder} cannot be continued: {what} "
+                              f"({key} {str(saved.get(key))[:16]} vs {str(manifest[key])[:16]}); delete it "
+                              "or run without --resume into another --out")
+
+
 class ChunkFolder:
     """The finished chunks of one sweep, in ``folder`` (see the module docstring). Holds the folder's lock
     until ``close()``."""
 
-    def __init__(self, folder: str, manifest: dict, lock_fd):
-        self.folder, self.manifest, self._lock_fd = folder, manifest, lock_fd
+    def __init__(self, folder: str, lock_fd):
+        self.folder, self._lock_fd = folder, lock_fd
         self.chunks_dir = os.path.join(folder, "chunks")
-        self.loaded = 0  # chunks read back instead of computed
-        self.saved = 0  # chunks computed and saved by this process
 
     def close(self) -> None:
         """Release the lock (the process's end releases it too)."""
@@ -107,7 +128,7 @@ class ChunkFolder:
         if fd is None:  # another process created it in the same instant
             raise ResumeError(f"--out: another sweep into {folder} started at the same time")
         atomic_json(os.path.join(folder, MANIFEST), {"schema": SCHEMA, **manifest})
-        return cls(folder, manifest, fd)
+        return cls(folder, fd)
 
     @classmethod
     def reopen(cls, folder: str, manifest: dict) -> ChunkFolder:
@@ -120,38 +141,16 @@ class ChunkFolder:
             raise ResumeError(f"--resume: the sweep in {folder} is still running (process {_holder(folder)}); "
                               "wait for it to end, or stop it and then resume")
         try:
-            cls._check(folder, manifest)
+            _check_manifest(folder, manifest)
         except BaseException:
             _release_lock(fd)
             raise
-        return cls(folder, manifest, fd)
-
-    @staticmethod
-    def _check(folder: str, manifest: dict) -> None:
-        path = os.path.join(folder, MANIFEST)
-        try:
-            with open(path, encoding="utf-8") as handle:
-                saved = json.load(handle)
-        except (OSError, ValueError):
-            raise ResumeError(f"--resume: {path} is missing or unreadable; delete {folder} and run without "
-                              "--resume") from None
-        if not isinstance(saved, dict) or saved.get("schema") != SCHEMA:
-            raise ResumeError(f"--resume: {path} is not a tecvp sweep manifest (schema {SCHEMA})")
-        for key in _MATCHED:
-            if saved.get(key) != manifest[key]:
-                what = {"config_sha256": "the config file has changed",
-                        "backend": "it ran on another backend",
-                        "batch_size": "it ran with another batch size",
-                        "rollouts": "it had another number of rollouts",
-                        "source_digest": "the package code or a library version has changed"}[key]
-                raise ResumeError(f"--resume: the interrupted sweep in {folder} cannot be continued: {what} "
-                                  f"({key} {str(saved.get(key))[:16]} vs {str(manifest[key])[:16]}); delete it "
-                                  "or run without --resume into another --out")
         chunks_dir = os.path.join(folder, "chunks")
         os.makedirs(chunks_dir, exist_ok=True)
         for name in os.listdir(chunks_dir):  # temporary files of a chunk that was being written when killed
             if ".tmp-" in name:
                 os.remove(os.path.join(chunks_dir, name))
+        return cls(folder, fd)
 
     def _path(self, scenario: int, chunk: int) -> str:
         return os.path.join(self.chunks_dir, f"s{scenario:02d}-c{chunk:05d}.npz")
@@ -175,7 +174,6 @@ class ChunkFolder:
                               "again (the chunk will be recomputed)") from None
         if not np.array_equal(saved_rows, rows):
             raise ResumeError(f"--resume: {path} holds other rollouts than this sweep's chunk {chunk}")
-        self.loaded += 1
         return metrics, env_steps
 
     def save(self, scenario: int, chunk: int, rows: np.ndarray, metrics: dict, env_steps: int) -> None:
@@ -187,4 +185,3 @@ class ChunkFolder:
             with open(tmp, "wb") as handle:
                 np.savez(handle, **arrays)
         atomic_write(self._path(scenario, chunk), write)
-        self.saved += 1

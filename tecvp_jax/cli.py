@@ -186,6 +186,7 @@ def cmd_simulate(args, argv) -> int:
         raise InputError(f"--record-every: {args.record_every} must divide the {steps} control steps")
     result = sim_lib.simulate(scenario, gains, record_every=args.record_every, backend=args.backend)
     from tecvp_jax import provenance
+    from tecvp_jax.atomic import write_json
     from tecvp_jax.gains_io import gains_to_dict
 
     # simulate reads no config file: its "config" is the resolved inputs, gain values included
@@ -223,9 +224,7 @@ def cmd_simulate(args, argv) -> int:
                 raise InputError(str(error)) from None
             metrics["video"] = {"file": os.path.abspath(args.video), "frames": len(frames), "fps": args.video_fps}
         np.savez_compressed(os.path.join(tmp, "trajectory.npz"), **result.trajectory._asdict())
-        with open(os.path.join(tmp, "metrics.json"), "w", encoding="utf-8") as handle:
-            json.dump(metrics, handle, indent=2)
-            handle.write("\n")
+        write_json(os.path.join(tmp, "metrics.json"), metrics)
         provenance.write_folder_record(tmp, prov, sorted(os.listdir(tmp)), inputs=inputs)
         _publish(tmp, args.out)
     except BaseException:
@@ -298,8 +297,8 @@ def cmd_sweep(args, argv) -> int:
     print(f"sweep {cfg['name']}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
           f"{summary['wall_time_s']:.1f} s ({summary['rollouts_per_s']:.2f} rollouts/s, compile "
           f"{summary['compile_time_s']:.1f} s, compilations {summary['compilations']}); status {summary['status_counts']}"
-          + (f"; resumed: {run.resumed_chunks} of {summary['chunks']} chunks read back, "
-             f"{summary['chunks'] - run.resumed_chunks} computed" if args.resume else ""))
+          + (f"; resumed: {summary['resumed_chunks']} of {summary['chunks']} chunks read back, "
+             f"{summary['chunks'] - summary['resumed_chunks']} computed" if args.resume else ""))
     print(f"best: gain set {best['gain_set']} objective {best['objective']:.6g} {best['values']}; reference "
           f"{summary['reference']['name']} objective {summary['reference']['objective']:.6g} "
           f"({summary['reference']['status']})")
@@ -368,6 +367,9 @@ def cmd_bench(args, argv) -> int:
     return 0
 
 
+_RESUME_HINT = {"tune": "; the last finished iteration is checkpointed: run the same command with --resume to continue"}
+
+
 def _terminate(signum, frame):
     raise KeyboardInterrupt  # SIGTERM ends a run the way Ctrl-C does: saved work kept, temporary files removed
 
@@ -394,9 +396,6 @@ def main(argv=None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
-
-
-_RESUME_HINT = {"tune": "; the last finished iteration is checkpointed: run the same command with --resume to continue"}
 
 
 if __name__ == "__main__":

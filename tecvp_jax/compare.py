@@ -141,11 +141,9 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
         from tecvp_jax import provenance
 
         os.makedirs(out, exist_ok=True)
-        with open(path, encoding="utf-8") as handle:
-            seed = json.load(handle).get("seed")
         # the input is the gains file: its digest, and the seed of the run that made it
-        result["provenance"] = provenance.record(provenance.file_digest(path), seed, backend=result["backend"],
-                                                 argv=argv)
+        result["provenance"] = provenance.record(provenance.file_digest(path), _read(path).get("seed"),
+                                                 backend=result["backend"], argv=argv)
         provenance.write_folder_record(out, result["provenance"], ["compare.json", "compare.md"],
                                        gains_file=os.path.abspath(path))
         for name, content in (("compare.json", json.dumps(result, indent=2) + "\n"),

@@ -178,6 +178,7 @@ class Evaluation(NamedTuple):
     chunks: int
     computed_rollouts: int  # rollouts run by this call (the rest were read back from a chunk store)
     computed_env_steps: int
+    resumed_chunks: int  # chunks read back from the chunk store instead of run
 
 
 def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list):
@@ -211,7 +212,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
     rows = rollout_rows(len(flat_gains), scenario_specs, slopes)
     results = [None] * len(rows)
     env_steps, chunks, terrains = 0, 0, {}
-    computed_rollouts, computed_env_steps = 0, 0
+    computed_rollouts, computed_env_steps, resumed_chunks = 0, 0, 0
     for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size):
         done = None if store is None else store.load(s, c, chunk)
         if done is None:
@@ -232,6 +233,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
                 store.save(s, c, chunk, metrics, steps)
         else:
             metrics, steps = done
+            resumed_chunks += 1
         for j, i in enumerate(chunk):
             results[i] = {k: v[j] for k, v in metrics.items()}
         env_steps += steps
@@ -245,7 +247,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
         slope_deg=np.array([r[2] for r in rows], np.float64),
         metrics={k: np.array([res[k] for res in results]) for k in names},
         env_steps=env_steps, chunks=chunks, computed_rollouts=computed_rollouts,
-        computed_env_steps=computed_env_steps)
+        computed_env_steps=computed_env_steps, resumed_chunks=resumed_chunks)
 
 
 def per_gain_set(evaluation: Evaluation, values: np.ndarray, num_gain_sets: int, reduce) -> np.ndarray:

@@ -120,17 +120,16 @@ class SweepRun(NamedTuple):
     evaluation: ev.Evaluation
     wall_time_s: float
     compile_time_s: float
-    resumed_chunks: int  # chunks read back from an interrupted run instead of computed
 
 
 def manifest(cfg: dict, sha: str) -> dict:
     """What a resumable sweep's partial folder must match to be continued (``chunk_store``)."""
     from tecvp_jax import program_cache
 
-    rows = ev.rollout_rows(cfg["sampler"]["total"] + 1, cfg["scenarios"], cfg["slopes_deg"])
     plan = ev.chunk_plan(cfg["sampler"]["total"] + 1, cfg["scenarios"], cfg["slopes_deg"], cfg["batch_size"])
     return {"config": cfg["name"], "config_sha256": sha, "backend": cfg["backend"], "batch_size": cfg["batch_size"],
-            "rollouts": len(rows), "chunks": len(plan), "source_digest": program_cache.source_digest()}
+            "rollouts": sum(len(rows) for _, _, rows in plan), "chunks": len(plan),
+            "source_digest": program_cache.source_digest()}
 
 
 def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRun:
@@ -144,11 +143,9 @@ def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRu
     progress = ev.Progress(len(rows), f"sweep {cfg['name']}", enabled=show_progress)
     compile_before = ev.compile_seconds()
     start = time.perf_counter()
-    before = 0 if store is None else store.loaded
     evaluation = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], all_flat, cfg["batch_size"],
                              progress, backend=cfg["backend"], store=store)
-    return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, ev.compile_seconds() - compile_before,
-                    0 if store is None else store.loaded - before)
+    return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, ev.compile_seconds() - compile_before)
 
 
 def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
@@ -164,7 +161,7 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
     """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the
     plots into ``out_dir``. Returns the summary."""
     space: gs.GainSpace = cfg["space"]
-    values, all_flat, evaluation, wall, compile_s = run[:5]
+    values, all_flat, evaluation, wall, compile_s = run
     n = len(all_flat) - 1
     rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"])
     scored = Scored(cfg, all_flat, evaluation)
@@ -199,7 +196,7 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
         "rollouts_per_s": evaluation.computed_rollouts / wall,  # of the rollouts this run computed
         "env_steps_per_s": evaluation.computed_env_steps / wall,
         "compilations": compilations,
-        "resumed_chunks": run.resumed_chunks,
+        "resumed_chunks": evaluation.resumed_chunks,
         "status_counts": status_counts,
         "rollout_status_counts": rollout_status_counts,
         "best": top[0],
