@@ -41,7 +41,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _build_parser():
-    from tecvp_jax import gains, scenarios, terrain
+    from tecvp_jax.control import gains
+    from tecvp_jax.model import terrain
+    from tecvp_jax.sim import scenarios
 
     parser = _Parser(prog="tecvp", description="Batch simulator for tuning TeCVP gains (Sun et al., Sensors 2023).",
                      formatter_class=_HelpFormatter)
@@ -113,7 +115,7 @@ def _build_parser():
 
 
 def _backend_option(parser, default=None, default_text="the config's backend (mjx unless it says otherwise)"):
-    from tecvp_jax.config import BACKENDS
+    from tecvp_jax.tuning.config import BACKENDS
 
     parser.add_argument("--backend", choices=BACKENDS, default=default,
                         help="physics engine: mjx (JAX; differentiable) or mujoco (C MuJoCo, one thread per core, "
@@ -121,8 +123,8 @@ def _backend_option(parser, default=None, default_text="the config's backend (mj
 
 
 def _resolve_gains(args):
-    from tecvp_jax import gains as gains_lib
-    from tecvp_jax.gains_io import GainsFileError, load_gains
+    from tecvp_jax.control import gains as gains_lib
+    from tecvp_jax.store.gains_io import GainsFileError, load_gains
 
     if args.gains is not None and args.gain_set is not None:
         raise InputError("--gains and --gain-set: give one of them, not both")
@@ -158,8 +160,9 @@ def cmd_simulate(args, argv) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported: offscreen, no display
     import numpy as np
 
-    from tecvp_jax import robot, scenarios
-    from tecvp_jax import simulate as sim_lib
+    from tecvp_jax.model import robot
+    from tecvp_jax.sim import scenarios
+    from tecvp_jax.sim import simulate as sim_lib
 
     if args.periods < 1:
         raise InputError(f"--periods: {args.periods} must be a positive integer")
@@ -167,7 +170,7 @@ def cmd_simulate(args, argv) -> int:
         raise InputError(f"--record-every: {args.record_every} must be a positive integer")
     if not 0 < args.video_fps <= 1000:  # also refuses NaN
         raise InputError(f"--video-fps: must be in (0, 1000], got {args.video_fps}")
-    from tecvp_jax import video
+    from tecvp_jax.report import video
 
     if args.video is not None:
         try:
@@ -185,9 +188,9 @@ def cmd_simulate(args, argv) -> int:
     if steps % args.record_every:
         raise InputError(f"--record-every: {args.record_every} must divide the {steps} control steps")
     result = sim_lib.simulate(scenario, gains, record_every=args.record_every, backend=args.backend)
-    from tecvp_jax import provenance
-    from tecvp_jax.atomic import write_json
-    from tecvp_jax.gains_io import gains_to_dict
+    from tecvp_jax.store import provenance
+    from tecvp_jax.store.atomic import write_json
+    from tecvp_jax.store.gains_io import gains_to_dict
 
     # simulate reads no config file: its "config" is the resolved inputs, gain values included
     inputs = {"scenario": args.scenario, "controller": args.controller, "variant": args.variant,
@@ -213,7 +216,7 @@ def cmd_simulate(args, argv) -> int:
     tmp = _atomic_output(args.out)
     try:
         title = f"{args.scenario} ({args.controller})"
-        from tecvp_jax import plots
+        from tecvp_jax.report import plots
 
         plots.plot_all(result.trajectory, tmp, title)
         if args.video is not None:
@@ -239,7 +242,7 @@ def cmd_simulate(args, argv) -> int:
 
 
 def _load_config(path, need_tune=False, backend=None):
-    from tecvp_jax.config import ConfigError, load_config
+    from tecvp_jax.tuning.config import ConfigError, load_config
 
     try:
         return load_config(path, need_tune=need_tune, backend=backend)
@@ -254,7 +257,8 @@ def _check_out(out):
 
 
 def cmd_sweep(args, argv) -> int:
-    from tecvp_jax import chunk_store, sweep
+    from tecvp_jax.store import chunk_store
+    from tecvp_jax.tuning import sweep
 
     cfg, sha = _load_config(args.config, backend=args.backend)
     out = args.out or cfg["output"]
@@ -307,7 +311,7 @@ def cmd_sweep(args, argv) -> int:
 
 
 def cmd_tune(args, argv) -> int:
-    from tecvp_jax import tune
+    from tecvp_jax.tuning import tune
 
     cfg, sha = _load_config(args.config, need_tune=True, backend=args.backend)
     out = args.out or cfg["output"]
@@ -323,7 +327,7 @@ def cmd_tune(args, argv) -> int:
 
 
 def cmd_compare(args, argv) -> int:
-    from tecvp_jax import compare
+    from tecvp_jax.tuning import compare
 
     slopes = None
     if args.slopes_deg is not None:
@@ -344,8 +348,9 @@ def cmd_compare(args, argv) -> int:
 
 
 def cmd_bench(args, argv) -> int:
-    from tecvp_jax import bench, provenance
-    from tecvp_jax.atomic import atomic_json
+    from tecvp_jax.perf import bench
+    from tecvp_jax.store import provenance
+    from tecvp_jax.store.atomic import atomic_json
 
     if args.json is not None:
         folder = os.path.dirname(os.path.abspath(args.json))

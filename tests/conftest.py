@@ -11,7 +11,10 @@ import numpy as np
 import pytest
 
 import tecvp_jax  # noqa: F401  (sets XLA flags before jax initialises)
-from tecvp_jax import cli, gains, robot, rollout, scenarios, terrain
+from tecvp_jax import cli
+from tecvp_jax.control import gains
+from tecvp_jax.model import robot, terrain
+from tecvp_jax.sim import rollout, scenarios
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")
@@ -96,9 +99,9 @@ def assert_provenance(block, config_sha256=None, backend=None, command_start="te
     assert isinstance(block["config_sha256"], str) and len(block["config_sha256"]) == 64
     if config_sha256 is not None:
         assert block["config_sha256"] == config_sha256
-    from tecvp_jax import program_cache
+    from tecvp_jax.store import fingerprint
 
-    assert block["source_sha256"] == program_cache.source_digest()
+    assert block["source_sha256"] == fingerprint.source_digest()
     if backend is not None:
         assert block["backend"] == backend
     for package in ("tecvp-jax", "jax", "mujoco", "mujoco-mjx"):

@@ -4,7 +4,9 @@ import jax
 import numpy as np
 import pytest
 
-from tecvp_jax import backend_mujoco, gains, robot, scenarios
+from tecvp_jax.control import gains
+from tecvp_jax.model import robot
+from tecvp_jax.sim import backend_mujoco, scenarios
 
 TUNED = 0
 

@@ -15,7 +15,10 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tecvp_jax import cli, config, gains, gains_io
+from tecvp_jax import cli
+from tecvp_jax.control import gains
+from tecvp_jax.store import gains_io
+from tecvp_jax.tuning import config
 
 GOOD_GAINS = {**gains_io.gains_to_dict(gains.tuned_gains()), "schema": "tecvp-gains/1"}
 ONE_PARAMETER = "gain_space: {parameters: [{gain: K, low: 1, high: 10}]}\n"

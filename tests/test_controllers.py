@@ -6,9 +6,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tecvp_jax import controllers as ctl
-from tecvp_jax import gains, kinematics, planners, robot
-from tecvp_jax.gains import ControlParams
+from tecvp_jax.control import controllers as ctl
+from tecvp_jax.control import gains, planners
+from tecvp_jax.control.gains import ControlParams
+from tecvp_jax.model import kinematics, robot
 
 
 def _rotation(roll, pitch, yaw):

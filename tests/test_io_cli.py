@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from conftest import assert_provenance
 
-from tecvp_jax import _xla, cli, gains, gains_io, program_cache
+from tecvp_jax import _xla, cli
+from tecvp_jax.control import gains
+from tecvp_jax.store import gains_io, program_cache
 
 
 def test_xla_flag_is_added_once_and_user_flags_are_kept():
@@ -115,7 +117,7 @@ def test_simulate_on_the_mujoco_backend(tmp_path):
     assert metrics["progress_ratio"] >= 0.9 and metrics["z_rmse_m"] <= 0.005
     assert os.path.getsize(out / "trajectory.npz") > 0
     # provenance: simulate reads no config, so its digest is that of its resolved inputs, gains included
-    from tecvp_jax import provenance
+    from tecvp_jax.store import provenance
 
     assert_provenance(metrics["provenance"], provenance.digest(metrics["inputs"]), "mujoco",
                       "tecvp simulate tripod --periods 1")
@@ -152,7 +154,8 @@ def test_batch_256_mjx_rollout_completes_and_keeps_the_users_xla_flags():
         "import json, os",
         "import numpy as np",
         "import tecvp_jax",
-        "from tecvp_jax import evaluate as ev, gains",
+        "from tecvp_jax.control import gains",
+        "from tecvp_jax.tuning import evaluate as ev",
         "prog = ev.program(ev.ScenarioKey('tecvp', 'tripod', None, 1, 0.02))",
         "flat = np.stack([prog.layout.flatten(gains.tuned_gains())] * 256).astype(np.float32)",
         "metrics = prog.batched(flat, ev.stack_terrains([prog.scenario.terrain] * 256))",

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from tecvp_jax import kinematics, robot
+from tecvp_jax.model import kinematics, robot
 
 
 def test_foot_kinematics_matches_mujoco_sites(mj_model):

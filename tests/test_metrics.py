@@ -5,7 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tecvp_jax import metrics, planners, robot, rollout, scenarios
+from tecvp_jax.control import planners
+from tecvp_jax.model import robot
+from tecvp_jax.sim import metrics, rollout, scenarios
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tecvp_jax import controller_cost, gains, opcount, peer, robot, rollout, scenarios
-from tecvp_jax import controllers as ctl
+from tecvp_jax.control import controllers as ctl
+from tecvp_jax.control import gains
+from tecvp_jax.model import robot
+from tecvp_jax.perf import controller_cost, opcount, peer
+from tecvp_jax.sim import rollout, scenarios
 
 # steps 0 (start), 100 and 400 (six-leg stance), 500 (group A lifts off: mode change), 501 and 900 (swing),
 # 1500 (group A lands: entry integral), 1501 (right after it)

@@ -2,8 +2,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from tecvp_jax import controllers as ctl
-from tecvp_jax import planners, robot, terrain
+from tecvp_jax.control import controllers as ctl
+from tecvp_jax.control import planners
+from tecvp_jax.model import robot, terrain
 
 
 def test_quintic_and_bump_boundary_conditions():

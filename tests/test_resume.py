@@ -17,8 +17,10 @@ import time
 
 import pytest
 
-from tecvp_jax import chunk_store, cli, sweep
-from tecvp_jax.metrics import STATUSES
+from tecvp_jax import cli
+from tecvp_jax.sim.metrics import STATUSES
+from tecvp_jax.store import chunk_store
+from tecvp_jax.tuning import sweep
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")
@@ -27,7 +29,8 @@ CHUNKS = 3  # 9 gain sets + the reference, batch 4
 # A sweep whose every chunk starts with a pause (argv: out folder, pause in seconds, extra CLI arguments).
 SLOW_SWEEP = """
 import sys, time
-from tecvp_jax import cli, evaluate as ev
+from tecvp_jax import cli
+from tecvp_jax.tuning import evaluate as ev
 
 original = ev.program
 

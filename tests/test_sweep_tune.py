@@ -14,8 +14,11 @@ import numpy as np
 import pytest
 from conftest import assert_provenance
 
-from tecvp_jax import cli, config, evaluate, gain_space, gains, provenance, tune
-from tecvp_jax.gains_io import load_gains
+from tecvp_jax import cli
+from tecvp_jax.control import gains
+from tecvp_jax.store import provenance
+from tecvp_jax.store.gains_io import load_gains
+from tecvp_jax.tuning import config, evaluate, gain_space, tune
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")
@@ -63,7 +66,7 @@ def test_sweep_ranks_divergent_gain_sets_last(tiny_sweep):
     assert summary["status_counts"]["ok"] == first_bad
     # the grid's Kd = 1e6 row saturates its torques, two low-Kd sets fall: more than half are not ok, each
     # with its status decided in the compiled program, ranked by severity, and counted in the summary
-    from tecvp_jax.metrics import STATUSES
+    from tecvp_jax.sim.metrics import STATUSES
 
     counts = summary["status_counts"]
     assert list(counts) == list(STATUSES) and sum(counts.values()) == 9
@@ -206,7 +209,8 @@ def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_unint
     out = str(tmp_path / "killed")
     child = "\n".join([
         "import sys, time",
-        "from tecvp_jax import cli, tune",
+        "from tecvp_jax import cli",
+        "from tecvp_jax.tuning import tune",
         "save = tune._save_checkpoint",
         "def slow_save(out, state):",
         "    save(out, state)",

@@ -1,0 +1,359 @@
+"""TeCVP (Section 3, eq. 5-22) and the VMC baseline (Section 4, eq. 23-25) as pure functions.
+
+Every function maps (measured state, reference, gains) to joint torques [N m], with no hidden state and no
+Python control flow on traced values; a controller's memory (the integral of the velocity error) is passed
+in and returned. Frames: W world, C torso (x forward, y left, z up), H leg frame (axes of C, origin above the
+hip). A "force" F in H is the force the leg exerts on the ground at its contact point, so the ground pushes
+the robot with -F and the joint torques are tau = J^T F (eq. 11, 14, 22).
+
+Sign conventions of eq. 8-9 are loose in the paper; ours, derived from eq. 4 with a fixed contact point:
+  V_fd = -R^T (v + w x r_cf)    (the hip moves with the torso, so the foot moves the other way relative to it)
+  dV   = V_fd - V_f             (F along dV pushes the foot where the plan wants it)
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg
+
+from tecvp_jax.control.gains import ControlParams, StanceGains, SwingGains, VmcGains, WheeledGains
+from tecvp_jax.model import kinematics, robot
+
+
+class TorsoState(NamedTuple):
+    """Measured torso state (world frame W, SI)."""
+
+    com_position: jnp.ndarray  # (3,) torso CoM [m]
+    rotation: jnp.ndarray  # (3, 3) R_WC
+    roll_pitch: jnp.ndarray  # (2,) [rad]
+    linear_velocity: jnp.ndarray  # (3,) CoM velocity [m/s]
+    angular_velocity: jnp.ndarray  # (3,) [rad/s]
+
+
+def torso_pose(torso: TorsoState):
+    """P = [x, z, roll, pitch] (eq. 5)."""
+    return jnp.stack([torso.com_position[0], torso.com_position[2], torso.roll_pitch[0], torso.roll_pitch[1]])
+
+
+def torso_pose_rate(torso: TorsoState):
+    """dP/dt = [v_x, v_z, w_x, w_y] (small-angle Euler rates)."""
+    return jnp.stack(
+        [torso.linear_velocity[0], torso.linear_velocity[2], torso.angular_velocity[0], torso.angular_velocity[1]]
+    )
+
+
+def torso_pose_error(reference_pose, torso: TorsoState):
+    """dP = P_d - P (eq. 6)."""
+    return reference_pose - torso_pose(torso)
+
+
+def desired_torso_twist(pose_error, K):
+    """V = K (.) dP (eq. 7): returns the world linear velocity [v_x, 0, v_z] and angular [w_x, w_y, 0]."""
+    twist = K * pose_error
+    zero = jnp.zeros_like(twist[0])
+    return jnp.stack([twist[0], zero, twist[1]]), jnp.stack([twist[2], twist[3], zero])
+
+
+def contact_point_from_com(torso: TorsoState, hip_in_com, point_in_h):
+    """World vector from the torso CoM to a leg point given as [x, z] in H (P_cf in eq. 8)."""
+    point_c = hip_in_com + jnp.stack([point_in_h[0], jnp.zeros_like(point_in_h[0]), point_in_h[1]])
+    return torso.rotation @ point_c
+
+
+def desired_foot_velocity(linear_velocity, angular_velocity, rotation, point_from_com):
+    """Velocity [x, z] in H of a contact point fixed in the world while the torso moves with (v, w).
+
+    Eq. 8 (foot, stance) and eq. 18 (knee, wheeled): V_fd = -R^T (v + w x r_cf).
+    """
+    velocity_w = linear_velocity + jnp.cross(angular_velocity, point_from_com)
+    velocity_h = -rotation.T @ velocity_w
+    return jnp.stack([velocity_h[0], velocity_h[2]])
+
+
+def impedance_force(velocity_error, velocity_error_integral, damping, stiffness):
+    """F = Kd (.) dV + Kk (.) integral(dV) (eq. 10, 20)."""
+    return damping * velocity_error + stiffness * velocity_error_integral
+
+
+def joint_torques(jacobian, force):
+    """tau = J^T F (eq. 11, 14, 22)."""
+    return jacobian.T @ force
+
+
+def stance_torques(joint_angles, joint_rates, velocity_error_integral, torso, reference_pose, hip_in_com,
+                   gains: StanceGains, dt, pose_error_mask=1.0):
+    """TeCVP stance leg (eq. 5-11). Returns (torques (2,), new integral of dV (2,)).
+
+    ``pose_error_mask`` (4,) zeroes pose-error components that this phase does not regulate (for example z
+    while the active wheel carries the torso during switching); 1.0 regulates all four as in the paper.
+    """
+    error = torso_pose_error(reference_pose, torso) * pose_error_mask  # eq. 6
+    v, w = desired_torso_twist(error, gains.K)  # eq. 7
+    foot = kinematics.foot_position(joint_angles)
+    jac = kinematics.foot_jacobian(joint_angles)
+    target = desired_foot_velocity(v, w, torso.rotation, contact_point_from_com(torso, hip_in_com, foot))  # eq. 8
+    velocity_error = target - jac @ joint_rates  # eq. 9
+    integral = velocity_error_integral + velocity_error * dt
+    force = impedance_force(velocity_error, integral, gains.Kd, gains.Kk)  # eq. 10
+    return joint_torques(jac, force), integral  # eq. 11
+
+
+def swing_torques(joint_angles, joint_rates, foot_reference, foot_reference_velocity, gains: SwingGains):
+    """Swing leg as a virtual spring-damper on the foot (eq. 12-14). Returns torques (2,)."""
+    jac = kinematics.foot_jacobian(joint_angles)
+    position_error = foot_reference - kinematics.foot_position(joint_angles)  # eq. 12
+    velocity_error = foot_reference_velocity - jac @ joint_rates  # d/dt of eq. 12
+    force = gains.Kkf * position_error + gains.Kdf * velocity_error  # eq. 13
+    return joint_torques(jac, force)  # eq. 14
+
+
+def wheeled_pose_error(reference_pose, torso: TorsoState):
+    """dP_s = [z_d - z, pitch_d - pitch] (eq. 15-16) from the full pose reference [x, z, roll, pitch]."""
+    return jnp.stack([reference_pose[1] - torso.com_position[2], reference_pose[3] - torso.roll_pitch[1]])
+
+
+def contact_force_feedforward(desired_contact_force, hip_angle):
+    """Hip torque that presses the knee wheel on the ground with F_c (eq. 21) [N m].
+
+    The paper writes tau_f = F_c cos(alpha) with alpha the thigh's elevation; the lever arm of a vertical
+    force at the knee about the hip is l1 cos(alpha) = l1 |sin(q_hip)| with our joint convention, and the
+    sign makes the knee push down: tau_f = -l1 sin(q_hip) F_c.
+    """
+    return -robot.L1 * jnp.sin(hip_angle) * desired_contact_force
+
+
+def wheeled_leg_torques(joint_angles, joint_rates, velocity_error_integral, torso, reference_pose, hip_in_com,
+                        knee_hold_angle, desired_contact_force, gains: WheeledGains, params: ControlParams, dt):
+    """One-joint support of a leg on its knee wheel in wheeled motion (eq. 15-22).
+
+    Only the vertical component of the knee velocity is planned and impeded (the wheel rolls freely along x,
+    and Table 3 gives Kds, Kks one element each). The knee joint is held at ``knee_hold_angle`` by a PD.
+
+    Extension (``params.wheeled_roll_gain``): eq. 15 regulates z and pitch only. With every knee wheel pressed
+    by the same feedforward force the torso's roll is then neutrally stable, and a slope under one side
+    tips it over (measured: roll 0.55 rad, a knee wheel off the ground). A roll rate w_x = k_roll (roll_d -
+    roll) joins the planned twist of eq. 18; ``wheeled_roll_gain = 0`` is the paper's formulation.
+    Returns (torques (2,), new integral (scalar)).
+    """
+    error = wheeled_pose_error(reference_pose, torso)  # eq. 16
+    twist = gains.Ks * error  # eq. 17
+    zero = jnp.zeros_like(twist[0])
+    roll_rate = params.wheeled_roll_gain * (reference_pose[2] - torso.roll_pitch[0])  # extension, see docstring
+    v = jnp.stack([zero, zero, twist[0]])
+    w = jnp.stack([roll_rate, twist[1], zero])
+    knee = kinematics.knee_position(joint_angles[0])
+    jac = kinematics.knee_jacobian(joint_angles)
+    target = desired_foot_velocity(v, w, torso.rotation, contact_point_from_com(torso, hip_in_com, knee))  # eq. 18
+    velocity_error = target[1] - (jac @ joint_rates)[1]  # eq. 19, vertical component
+    limit = params.wheeled_integral_force_limit_n / gains.Kks[0]
+    integral = jnp.clip(velocity_error_integral + velocity_error * dt, -limit, limit)
+    force_z = impedance_force(velocity_error, integral, gains.Kds[0], gains.Kks[0])  # eq. 20
+    tau = joint_torques(jac, jnp.stack([zero, force_z]))  # eq. 22, J^T F_s
+    feedforward = contact_force_feedforward(desired_contact_force, joint_angles[0])  # eq. 21
+    knee_hold = knee_hold_torque(knee_hold_angle, joint_angles[1], joint_rates[1], params)
+    return tau + jnp.stack([feedforward, knee_hold]), integral
+
+
+def knee_hold_torque(knee_hold_angle, knee_angle, knee_rate, params: ControlParams):
+    """PD that keeps the shank folded while the leg stands on its knee wheel [N m]."""
+    return params.knee_hold_stiffness * (knee_hold_angle - knee_angle) - params.knee_hold_damping * knee_rate
+
+
+# ----------------------------------------------------------------------------------------------- VMC
+
+
+def vmc_torso_wrench(pose_error, pose_error_rate, gains: VmcGains, weight_n):
+    """F_vmc = Kvmck (.) dP + Kvmcd (.) d(dP)/dt (eq. 23), plus the robot's weight on the z force.
+
+    Returns [F_x, F_z, M_x, M_y] in W. Eq. 23 has no weight term; without it the torso would sag by
+    m g / Kvmck_z (5.7 cm with Table 4), so we feed the weight forward as VMC implementations do.
+    """
+    wrench = gains.Kvmck * pose_error + gains.Kvmcd * pose_error_rate
+    return wrench + jnp.array([0.0, 1.0, 0.0, 0.0]) * weight_n
+
+
+def force_distribution_matrix(points_from_com):
+    """T of eq. 24 for planar contact forces: rows [F_x, F_z, M_x, M_y, M_z], columns (f_x, f_z) per leg.
+
+    ``points_from_com`` (n, 3) world vectors from the CoM to the contact points. With f = (f_x, 0, f_z):
+    r x f = (r_y f_z, r_z f_x - r_x f_z, -r_y f_x).
+    """
+    rx, ry, rz = points_from_com[:, 0], points_from_com[:, 1], points_from_com[:, 2]
+    one, zero = jnp.ones_like(rx), jnp.zeros_like(rx)
+    rows_fx = jnp.stack([one, zero, zero, rz, -ry])  # (5, n) contributions of f_x
+    rows_fz = jnp.stack([zero, one, ry, -rx, zero])  # (5, n) contributions of f_z
+    return jnp.stack([rows_fx, rows_fz], axis=-1).reshape(5, -1)  # columns ordered (leg0 fx, leg0 fz, ...)
+
+
+def distribute_forces(distribution_matrix, wrench, column_mask):
+    """Minimum-norm contact forces with T f = wrench over the supporting columns (eq. 25).
+
+    Solved as f = W T^T (T W T^T)^-1 wrench (W = diag(column_mask)), the inverse through an LU factorisation
+    (jax.scipy.linalg.lu_factor / lu_solve). For a tripod stance W T^T has 6 columns: the paper's 6x6 force
+    distribution with the yaw moment and the minimum-norm condition closing the system.
+    """
+    weighted = distribution_matrix * column_mask[None, :]
+    gram = weighted @ distribution_matrix.T + 1e-9 * jnp.eye(5)
+    multipliers = jax.scipy.linalg.lu_solve(jax.scipy.linalg.lu_factor(gram), wrench)
+    return weighted.T @ multipliers
+
+
+def vmc_support_torques(joint_angles, torso: TorsoState, reference_pose, reference_velocity, leg_mode,
+                        gains: VmcGains, weight_n):
+    """VMC for all supporting legs at once (eq. 23-25). Returns torques (6, 2).
+
+    Stance feet take planar forces (f_x, f_z); knee wheels in one-joint support take f_z only; swing legs
+    take none. The contact forces on the robot are f; each leg pushes the ground with -f: tau = J^T (-f_H).
+    """
+    error = torso_pose_error(reference_pose, torso)
+    error_rate = reference_velocity - torso_pose_rate(torso)
+    wrench4 = vmc_torso_wrench(error, error_rate, gains, weight_n)
+    wrench = jnp.concatenate([wrench4, jnp.zeros(1)])  # yaw moment 0
+    stance = leg_mode == STANCE
+    wheel = leg_mode == WHEEL
+    feet = kinematics.foot_position(joint_angles)
+    knees = kinematics.knee_position(joint_angles[:, 0])
+    points_h = jnp.where(wheel[:, None], knees, feet)
+    hip_in_com = jnp.asarray(robot.HIP_IN_COM, dtype=points_h.dtype)
+    points = jax.vmap(lambda hip, p: contact_point_from_com(torso, hip, p))(hip_in_com, points_h)
+    column_mask = jnp.stack([stance, stance | wheel], axis=-1).reshape(-1).astype(points.dtype)
+    forces_w = distribute_forces(force_distribution_matrix(points), wrench, column_mask).reshape(6, 2)
+    forces_w3 = jnp.stack([forces_w[:, 0], jnp.zeros(6), forces_w[:, 1]], axis=-1)
+    forces_h = (torso.rotation.T @ forces_w3.T).T[:, (0, 2)]
+    jac = jnp.where(wheel[:, None, None], kinematics.knee_jacobian(joint_angles), kinematics.foot_jacobian(joint_angles))
+    return jax.vmap(joint_torques)(jac, -forces_h)
+
+
+# ----------------------------------------------------------------------------- whole-robot control step
+
+STANCE, SWING, WHEEL = 0, 1, 2
+
+
+class Observation(NamedTuple):
+    """What the controller measures each step (SI)."""
+
+    torso: TorsoState
+    joint_angles: jnp.ndarray  # (6, 2) [hip, knee]
+    joint_rates: jnp.ndarray  # (6, 2)
+    active_wheel_rate: jnp.ndarray  # () [rad/s]
+
+
+class Reference(NamedTuple):
+    """What the planner asks for at one control step (SI; see ``planners``)."""
+
+    torso_pose: jnp.ndarray  # (4,) [x, z, roll, pitch]
+    torso_velocity: jnp.ndarray  # (4,)
+    leg_mode: jnp.ndarray  # (6,) int32: STANCE, SWING or WHEEL
+    foot_position: jnp.ndarray  # (6, 2) swing-foot reference in H
+    foot_velocity: jnp.ndarray  # (6, 2)
+    knee_hold_angle: jnp.ndarray  # (6,) knee angle held in one-joint support
+    support_load_n: jnp.ndarray  # (6,) vertical load a leg takes over when it enters stance
+    contact_force_n: jnp.ndarray  # (6,) desired knee-wheel contact force F_c of eq. 21 [N]
+    stance_pose_mask: jnp.ndarray  # (4,) pose components the stance legs regulate (1 or 0)
+    drive_speed: jnp.ndarray  # () desired torso speed along x in wheeled motion [m/s]
+
+
+class ControllerState(NamedTuple):
+    velocity_error_integral: jnp.ndarray  # (6, 2) per-leg integral of dV [m]; wheeled legs use [:, 1]
+    previous_mode: jnp.ndarray  # (6,) int32
+
+
+def initial_controller_state(torso: TorsoState, reference: Reference, gains_stance_kk):
+    """Integral state at t = 0: every stance leg already carries its planned share of the weight."""
+    integral = stance_entry_integral(torso, reference.support_load_n, gains_stance_kk)
+    integral = jnp.where((reference.leg_mode == STANCE)[:, None], integral, 0.0)
+    return ControllerState(velocity_error_integral=integral, previous_mode=reference.leg_mode)
+
+
+def stance_entry_integral(torso: TorsoState, support_load_n, Kk):
+    """Integral of dV that makes the impedance push with the planned load when a leg enters stance.
+
+    At touch-down the velocity error is ~0, so F = Kk (.) integral; starting the integral at F_load / Kk with
+    F_load = R^T [0, 0, -load] (the leg pushes down) hands the leg its share at once instead of letting the
+    torso drop while the integral builds up.
+    """
+    push_w = jnp.stack([jnp.zeros_like(support_load_n), jnp.zeros_like(support_load_n), -support_load_n], -1)
+    push_h = push_w @ torso.rotation  # rows: R^T f
+    return push_h[:, (0, 2)] / Kk
+
+
+def drive_torque(observation: Observation, reference: Reference, params: ControlParams, enabled):
+    """Active-wheel speed loop: omega_ref = (v_ref + k_x (x_ref - x)) / r, torque = k (omega_ref - omega).
+
+    Only while ``enabled`` (the wheel is on the ground); otherwise the wheel runs free (0 N m). Braking a
+    suspended wheel with the same loop is unstable at 1 kHz: the loop gain k dt / I = 30 x 0.001 / 0.0125
+    exceeds 2 for the wheel's own inertia, so it chattered between the +-60 N m limits (found by the
+    torque_saturated status) and shook the torso with the reaction."""
+    x_error = reference.torso_pose[0] - observation.torso.com_position[0]
+    speed = reference.drive_speed + params.drive_position_gain * x_error
+    torque = params.drive_gain * (speed / robot.ACTIVE_WHEEL_RADIUS - observation.active_wheel_rate)
+    return jnp.where(enabled, torque, 0.0)
+
+
+def _assemble(leg_torques, wheel_torque):
+    return jnp.concatenate([leg_torques.reshape(-1), wheel_torque[None]])
+
+
+def _swing_legs(observation, reference, swing_gains):
+    """Swing torques (6, 2) for every leg, as if all were in swing (eq. 12-14)."""
+    return jax.vmap(swing_torques, in_axes=(0, 0, 0, 0, None))(
+        observation.joint_angles, observation.joint_rates, reference.foot_position, reference.foot_velocity,
+        swing_gains)
+
+
+def _common_legs(observation, reference, state, swing_gains, wheeled_gains, params, dt, entry_integral):
+    """TeCVP's swing and wheeled legs and the integral bookkeeping at mode changes."""
+    q, qd = observation.joint_angles, observation.joint_rates
+    mode = reference.leg_mode
+    entered = mode != state.previous_mode
+    integral = jnp.where(entered[:, None], jnp.where((mode == STANCE)[:, None], entry_integral, 0.0),
+                         state.velocity_error_integral)
+    hip_in_com = jnp.asarray(robot.HIP_IN_COM, dtype=q.dtype)
+    swing = _swing_legs(observation, reference, swing_gains)
+    wheel, wheel_integral = jax.vmap(
+        wheeled_leg_torques, in_axes=(0, 0, 0, None, None, 0, 0, 0, None, None, None))(
+        q, qd, integral[:, 1], observation.torso, reference.torso_pose, hip_in_com, reference.knee_hold_angle,
+        reference.contact_force_n, wheeled_gains, params, dt)
+    return integral, swing, wheel, wheel_integral
+
+
+def tecvp_control(observation: Observation, reference: Reference, state: ControllerState, gains, params: ControlParams,
+                  dt=robot.CONTROL_DT):
+    """One TeCVP control step for the whole robot. Returns (actuator torques (13,), new ControllerState)."""
+    q, qd = observation.joint_angles, observation.joint_rates
+    mode = reference.leg_mode
+    entry = stance_entry_integral(observation.torso, reference.support_load_n, gains.stance.Kk)
+    integral, swing, wheel, wheel_integral = _common_legs(
+        observation, reference, state, gains.swing, gains.wheeled, params, dt, entry)
+    hip_in_com = jnp.asarray(robot.HIP_IN_COM, dtype=q.dtype)
+    stance, stance_integral = jax.vmap(
+        stance_torques, in_axes=(0, 0, 0, None, None, 0, None, None, None))(
+        q, qd, integral, observation.torso, reference.torso_pose, hip_in_com, gains.stance, dt,
+        reference.stance_pose_mask)
+    m = mode[:, None]
+    torques = jnp.where(m == STANCE, stance, jnp.where(m == WHEEL, wheel, swing))
+    new_integral = jnp.where(m == STANCE, stance_integral,
+                             jnp.where(m == WHEEL, jnp.stack([jnp.zeros(6), wheel_integral], -1), 0.0))
+    wheeled = jnp.any(mode == WHEEL)
+    tau_wheel = drive_torque(observation, reference, params, wheeled)
+    return _assemble(torques, tau_wheel), ControllerState(new_integral, mode)
+
+
+def vmc_control(observation: Observation, reference: Reference, state: ControllerState, gains: VmcGains,
+                params: ControlParams, weight_n):
+    """One VMC control step: support legs by eq. 23-25, swing legs by eq. 12-14 (as the paper's VMC does).
+
+    VMC keeps no memory; ``state`` is passed and returned only to share TeCVP's interface."""
+    q = observation.joint_angles
+    mode = reference.leg_mode
+    swing = _swing_legs(observation, reference, gains.swing)
+    support = vmc_support_torques(q, observation.torso, reference.torso_pose, reference.torso_velocity, mode,
+                                  gains, weight_n)
+    knee_hold = knee_hold_torque(reference.knee_hold_angle, q[:, 1], observation.joint_rates[:, 1], params)
+    support = support.at[:, 1].add(jnp.where(mode == WHEEL, knee_hold, 0.0))
+    torques = jnp.where((mode == SWING)[:, None], swing, support)
+    tau_wheel = drive_torque(observation, reference, params, jnp.any(mode == WHEEL))
+    return _assemble(torques, tau_wheel), ControllerState(jnp.zeros((6, 2), q.dtype), mode)

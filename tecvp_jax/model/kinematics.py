@@ -1,0 +1,85 @@
+"""Leg kinematics in frame H and torso orientation helpers.
+
+A leg is a planar 2-link chain in the x-z plane of H (x forward, z up): the hip joint L1 sits l0 below H,
+the thigh (l1) ends at the knee L2, the shank (l2) at the foot F. Joint angles are 0 with the link pointing
+straight down; a positive angle swings the link backward (rotation about +y). All lengths in m, angles in rad.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from tecvp_jax.model import robot
+
+
+def knee_position(hip_angle):
+    """Knee (passive-wheel centre) position [x, z] in H [m]."""
+    return jnp.stack([-robot.L1 * jnp.sin(hip_angle), -robot.L0 - robot.L1 * jnp.cos(hip_angle)], axis=-1)
+
+
+def foot_position(joint_angles):
+    """Foot position P_Hf = [x, z] in H [m] from joint angles [hip, knee] (forward kinematics)."""
+    q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
+    x = -robot.L1 * jnp.sin(q1) - robot.L2 * jnp.sin(q1 + q2)
+    z = -robot.L0 - robot.L1 * jnp.cos(q1) - robot.L2 * jnp.cos(q1 + q2)
+    return jnp.stack([x, z], axis=-1)
+
+
+def foot_jacobian(joint_angles):
+    """2x2 Jacobian J = d P_Hf / d q of the foot; J^T maps a foot force to joint torques (eq. 11, 14)."""
+    q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
+    c1, s1 = jnp.cos(q1), jnp.sin(q1)
+    c12, s12 = jnp.cos(q1 + q2), jnp.sin(q1 + q2)
+    row_x = jnp.stack([-robot.L1 * c1 - robot.L2 * c12, -robot.L2 * c12], axis=-1)
+    row_z = jnp.stack([robot.L1 * s1 + robot.L2 * s12, robot.L2 * s12], axis=-1)
+    return jnp.stack([row_x, row_z], axis=-2)
+
+
+def knee_jacobian(joint_angles):
+    """2x2 Jacobian of the knee position w.r.t. [hip, knee]; its second column is zero (eq. 22)."""
+    q1 = joint_angles[..., 0]
+    zero = jnp.zeros_like(q1)
+    row_x = jnp.stack([-robot.L1 * jnp.cos(q1), zero], axis=-1)
+    row_z = jnp.stack([robot.L1 * jnp.sin(q1), zero], axis=-1)
+    return jnp.stack([row_x, row_z], axis=-2)
+
+
+def leg_inverse_kinematics(foot_xz, knee_forward):
+    """Joint angles [hip, knee] that put the foot at ``foot_xz`` in H (numpy, used by the planners).
+
+    ``knee_forward`` picks the branch with the knee ahead of the hip-foot line (front legs) or behind it.
+    Raises ValueError when the point is out of reach.
+    """
+    foot_xz = np.asarray(foot_xz, dtype=float)
+    dx, dz = foot_xz[..., 0], foot_xz[..., 1] + robot.L0
+    dist2 = dx**2 + dz**2
+    cos_knee = (dist2 - robot.L1**2 - robot.L2**2) / (2 * robot.L1 * robot.L2)
+    if np.any(np.abs(cos_knee) > 1.0):
+        raise ValueError(f"foot position {foot_xz.tolist()} is out of the leg's reach")
+    knee_mag = np.arccos(cos_knee)
+    knee = np.where(knee_forward, knee_mag, -knee_mag)
+    # direction of hip->foot measured like the joint angles (0 = straight down, positive = backward)
+    line = np.arctan2(-dx, -dz)
+    hip = line - np.arctan2(robot.L2 * np.sin(knee), robot.L1 + robot.L2 * np.cos(knee))
+    return np.stack([hip, knee], axis=-1)
+
+
+def rotation_matrix_from_quat(quat):
+    """World-from-body rotation R_WC from a MuJoCo quaternion [w, x, y, z]."""
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    return jnp.stack(
+        [
+            jnp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            jnp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def roll_pitch_from_rotation(rotation):
+    """Roll (about x) and pitch (about y) of the Z-Y-X Euler decomposition of R_WC [rad]."""
+    roll = jnp.arctan2(rotation[..., 2, 1], rotation[..., 2, 2])
+    pitch = jnp.arcsin(jnp.clip(-rotation[..., 2, 0], -1.0, 1.0))
+    return jnp.stack([roll, pitch], axis=-1)

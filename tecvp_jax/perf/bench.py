@@ -1,0 +1,403 @@
+"""``tecvp bench``: speed of every path, measured side by side in one run, on one scenario.
+
+Scenario: the tripod gait on flat ground (``scenarios.make_scenario("tripod", periods=1)``) with the
+default (``tuned``) gains, each rollout a slightly different stiffness so no two rows are the same input.
+Sections (each a function returning a dict; ``run_bench`` gathers them into one JSON document):
+
+- ``mjx``: closed-loop MJX rollouts (``rollout.make_rollout``, jitted and vmapped) at several batch sizes:
+  env-steps per second (control steps of 1 ms), timed after compilation;
+- ``startup``: in fresh subprocesses, the default sweep program's cold compile (empty caches) and its warm
+  start (the persistent compilation cache and the program cache of ``program_cache`` filled), both measured
+  to "program ready, before the first rollout" from the process's start;
+- ``mujoco``: the ``mujoco`` backend (``backend_mujoco``: C MuJoCo for the batch, one thread per core, the
+  jitted JAX controller between steps) at several batch sizes;
+- ``peer``: the single-environment NumPy controller driving C MuJoCo ``mj_step`` in a Python loop
+  (``peer.run_numpy_peer``), the program a user would otherwise write; every path's ratio to it;
+- ``controller``: the jitted, vmapped TeCVP and VMC tripod stance steps alone (``controller_cost``), beside the
+  paper's run times (VMC 0.2967 s, TeCVP 0.2216 s per gait period);
+- ``operations``: multiplications and additions counted from the jaxprs (``opcount``) beside Tables 1-2;
+- ``memory``: peak resident memory of one sweep chunk (in a subprocess each), at one horizon and twice it.
+
+``targets`` states each of issue 4's thresholds and whether this run met it. The numbers are this
+machine's; the JSON records the machine (CPU model, cores, memory) and the package versions.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+FULL = {"mjx_batches": [1, 64, 256, 1024], "mjx_steps": 500, "mujoco_batches": [1, 64, 512],
+        "mujoco_steps": 500, "peer_steps": 1000, "controller_batch": 4096, "memory_batch": 1024,
+        "memory_steps": 250}
+QUICK = {"mjx_batches": [1, 256], "mjx_steps": 100, "mujoco_batches": [64, 512], "mujoco_steps": 200,
+         "peer_steps": 300, "controller_batch": 1024, "memory_batch": 256, "memory_steps": 50}
+TARGETS = {"mjx_env_steps_per_s": 8000.0, "mjx_min_batch": 256, "mujoco_env_steps_per_s": 50000.0,
+           "mujoco_batch": 512, "mujoco_over_peer": 5.0, "cold_compile_s": 30.0, "warm_start_s": 5.0,
+           "memory_horizon_ratio": 0.10}
+
+
+def machine() -> dict:
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as handle:
+            names = [line.split(":", 1)[1].strip() for line in handle if line.startswith("model name")]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    memory_gib = None
+    try:
+        memory_gib = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
+    except (ValueError, OSError, AttributeError):
+        pass
+    from tecvp_jax.sim import backend_mujoco
+
+    return {"cpu": cpu, "cores": backend_mujoco.thread_count(), "memory_gib": memory_gib,
+            "platform": platform.platform(), "jax_backend": _jax_backend()}
+
+
+def _jax_backend():
+    import jax
+
+    return jax.default_backend()
+
+
+def _tripod(duration_s: float, mj_model=None):
+    from tecvp_jax.sim import scenarios
+
+    return scenarios.make_scenario("tripod", "tecvp", periods=1, mj_model=mj_model, duration_s=duration_s)
+
+
+def _gain_batch(batch: int):
+    """The tuned gains, with the stance stiffness spread by +-0.5 % over the batch (distinct inputs)."""
+    import jax
+    import jax.numpy as jnp
+
+    from tecvp_jax.control import gains
+
+    base = gains.tuned_gains()
+    scale = jnp.linspace(0.995, 1.005, batch) if batch > 1 else jnp.ones(1)
+    return jax.vmap(lambda s: base._replace(stance=base.stance._replace(Kk=base.stance.Kk * s)))(scale)
+
+
+def _terrain_batch(terrain, batch: int):
+    import jax
+
+    return jax.tree.map(lambda x: np.stack([np.asarray(x)] * batch), terrain)
+
+
+def mjx_section(batches, steps: int, progress=print) -> dict:
+    import jax
+
+    from tecvp_jax.model import robot
+    from tecvp_jax.sim import rollout
+
+    model = robot.load_mj_model()
+    sc = _tripod(steps * robot.CONTROL_DT, model)
+    run = rollout.make_rollout(model, sc.setup, sc.duration_s)
+    program = jax.jit(jax.vmap(lambda g, t: run.run(g, t)[0]))
+    rows = []
+    for batch in batches:
+        g, t = _gain_batch(batch), _terrain_batch(sc.terrain, batch)
+        start = time.perf_counter()
+        compiled = program.lower(g, t).compile()
+        compiled_s = time.perf_counter() - start
+        start = time.perf_counter()
+        metrics = jax.block_until_ready(compiled(g, t))
+        wall = time.perf_counter() - start
+        ok = int(np.sum(~np.asarray(metrics["fell"])))
+        rows.append({"batch": batch, "steps": steps, "wall_s": wall, "env_steps_per_s": batch * steps / wall,
+                     "compile_s": compiled_s, "standing": ok})
+        progress(f"  mjx batch {batch:5d}: {batch * steps / wall:9.0f} env-steps/s ({wall:.1f} s; compile "
+                 f"{compiled_s:.1f} s, may be served by the persistent cache)")
+    return {"scenario": "tripod, 1 period, flat, tuned gains", "rows": rows}
+
+
+def mujoco_section(batches, steps: int, progress=print) -> dict:
+    from tecvp_jax.model import robot
+    from tecvp_jax.sim import backend_mujoco
+
+    model = robot.load_mj_model()
+    sc = _tripod(steps * robot.CONTROL_DT, model)
+    run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s)
+    rows = []
+    for batch in batches:
+        g, t = _gain_batch(batch), _terrain_batch(sc.terrain, batch)
+        start = time.perf_counter()
+        run.warm_up(g, t)
+        compiled_s = time.perf_counter() - start
+        start = time.perf_counter()
+        metrics, _ = run.run(g, t)
+        wall = time.perf_counter() - start
+        rows.append({"batch": batch, "steps": steps, "wall_s": wall, "env_steps_per_s": batch * steps / wall,
+                     "compile_s": compiled_s, "standing": int(np.sum(~metrics["fell"].astype(bool)))})
+        progress(f"  mujoco batch {batch:5d}: {batch * steps / wall:9.0f} env-steps/s ({wall:.1f} s; JAX "
+                 f"controller compile {compiled_s:.1f} s)")
+    return {"threads": backend_mujoco.thread_count(), "rows": rows}
+
+
+def peer_section(steps: int, progress=print) -> dict:
+    from tecvp_jax.control import gains
+    from tecvp_jax.model import robot
+    from tecvp_jax.perf import peer
+
+    model = robot.load_mj_model()
+    sc = _tripod(steps * robot.CONTROL_DT, model)
+    best = None
+    for _ in range(3):  # best of three: the loop is short and this machine's load varies
+        result = peer.run_numpy_peer(sc, gains.tuned_gains(), mj_model=model, num_steps=steps)
+        best = result if best is None or result.env_steps_per_s > best.env_steps_per_s else best
+    progress(f"  numpy peer, 1 env: {best.env_steps_per_s:9.0f} env-steps/s (best of 3, {steps} steps)")
+    return {"steps": steps, "env_steps_per_s": best.env_steps_per_s, "wall_s": best.wall_s,
+            "note": "NumPy TeCVP controller + mujoco.mj_step in a Python loop, one environment; the planner's "
+                    "reference precomputed (not timed)"}
+
+
+def controller_section(batch: int, progress=print) -> dict:
+    from tecvp_jax.perf import controller_cost
+
+    rates = controller_cost.controller_eval_rates(batch=batch)
+    progress(f"  controller only, batch {batch}: TeCVP {rates['tecvp_evals_per_s']:.3g} evals/s, VMC "
+             f"{rates['vmc_evals_per_s']:.3g} evals/s; time TeCVP/VMC {rates['time_ratio_tecvp_over_vmc']:.3f} "
+             f"(paper {rates['paper_time_ratio_tecvp_over_vmc']:.3f})")
+    return rates
+
+
+def operations_section(progress=print) -> dict:
+    from tecvp_jax.perf import opcount
+
+    report = opcount.stance_operation_report()
+    leg = opcount.tecvp_stance_leg_count()
+    vmc = opcount.vmc_tripod_count()
+    paper = opcount.paper_tables()
+    out = {"tecvp_per_leg": {"multiplications": leg.multiplications, "additions": leg.additions},
+           "vmc_tripod": {"multiplications": vmc.multiplications, "additions": vmc.additions},
+           "paper_tecvp_per_leg": list(paper["table1_tecvp_stance_per_leg"]["total"]),
+           "paper_vmc_tripod": list(paper["table2_vmc_main_process"]["total"]),
+           "markdown": report["markdown"]}
+    progress(f"  operations: TeCVP per leg {leg.multiplications} mult / {leg.additions} add (paper "
+             f"{out['paper_tecvp_per_leg'][0]}/{out['paper_tecvp_per_leg'][1]}); VMC tripod {vmc.multiplications}"
+             f" / {vmc.additions} (paper {out['paper_vmc_tripod'][0]}/{out['paper_vmc_tripod'][1]})")
+    return out
+
+
+# ------------------------------------------------------------------------------- subprocess probes
+
+def _probe(args, env_update=None, timeout=900) -> dict:
+    env = dict(os.environ)
+    env.update(env_update or {})
+    start = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "tecvp_jax.perf.bench", *args], capture_output=True, text=True,
+                          env=env, timeout=timeout)
+    wall = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise RuntimeError(f"bench probe {args} failed: {proc.stderr.strip().splitlines()[-1:]}")
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    result["process_wall_s"] = wall
+    return result
+
+
+def _startup_probe() -> dict:
+    """In this (fresh) process: build the default sweep's MJX program and compile it, timing from start."""
+    started = time.perf_counter()
+    import jax.numpy as jnp
+
+    from tecvp_jax.tuning import config
+    from tecvp_jax.tuning import evaluate as ev
+
+    imported = time.perf_counter()
+    cfg, _ = config.load_config(None)
+    prog = ev.program(ev.scenario_key(cfg["controller"], cfg["scenarios"][0]))
+    flat = np.stack([prog.layout.flatten(cfg["reference_gains"])] * cfg["batch_size"]).astype(np.float32)
+    terrain = ev.stack_terrains([prog.scenario.terrain] * cfg["batch_size"])
+    prog.batched.compiled_for(jnp.asarray(flat), terrain)
+    ready = time.perf_counter()
+    return {"import_s": imported - started, "ready_s": ready - started, "since_import_s": ready - imported,
+            "program_from_cache": prog.batched.loaded_from_cache > 0, "batch": cfg["batch_size"]}
+
+
+def startup_section(progress=print) -> dict:
+    """Cold compile (empty caches) and warm start (both caches filled by the cold run), fresh processes."""
+    with tempfile.TemporaryDirectory(prefix="tecvp-bench-cache-") as folder:
+        env = {"JAX_COMPILATION_CACHE_DIR": os.path.join(folder, "jax"),
+               "TECVP_PROGRAM_CACHE_DIR": os.path.join(folder, "programs"), "TECVP_COMPILATION_CACHE": "1"}
+        cold = _probe(["--startup-probe"], env)
+        warm = _probe(["--startup-probe"], env)
+    progress(f"  startup, default sweep program: cold {cold['ready_s']:.1f} s to ready (import "
+             f"{cold['import_s']:.1f} s), warm {warm['ready_s']:.1f} s (import {warm['import_s']:.1f} s)")
+    return {"cold": cold, "warm": warm, "program": "default sweep (tripod, 1 period), batch "
+            f"{cold['batch']}, MJX"}
+
+
+def _rss_mib(field: str) -> float | None:
+    try:
+        with open("/proc/self/status", encoding="utf-8") as handle:
+            for line in handle:
+                if line.startswith(field + ":"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return None
+
+
+def _reset_peak_rss() -> bool:
+    """Reset the kernel's peak-RSS mark (VmHWM) of this process (Linux >= 4.0); False if not possible."""
+    try:
+        with open("/proc/self/clear_refs", "w", encoding="utf-8") as handle:
+            handle.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _memory_probe(batch: int, steps: int) -> dict:
+    """In this (fresh) process: one sweep chunk of ``batch`` tripod rollouts of ``steps`` steps.
+
+    Reports the process's peak RSS over everything (``peak_rss_mib``: compiling included) and, where the
+    kernel lets the peak be reset after compiling, the peak while the chunk runs (``run_peak_rss_mib``)."""
+    import jax
+    import jax.numpy as jnp
+
+    from tecvp_jax.control import gains
+    from tecvp_jax.model import robot
+    from tecvp_jax.tuning import evaluate as ev
+
+    key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.CONTROL_DT)
+    prog = ev.program(key)
+    flat = jnp.asarray(np.stack([prog.layout.flatten(gains.tuned_gains())] * batch).astype(np.float32))
+    terrain = ev.stack_terrains([prog.scenario.terrain] * batch)
+    compiled, leaves = prog.batched.compiled_for(flat, terrain)
+    after_compile = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    reset = _reset_peak_rss()
+    start = time.perf_counter()
+    jax.block_until_ready(compiled(*leaves))
+    wall = time.perf_counter() - start
+    return {"batch": batch, "steps": steps, "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "peak_rss_through_compile_mib": after_compile,
+            "run_peak_rss_mib": _rss_mib("VmHWM") if reset else None, "wall_s": wall}
+
+
+def memory_section(batch: int, steps: int, progress=print) -> dict:
+    rows = [_probe(["--memory-probe", str(batch), str(s)]) for s in (steps, 2 * steps)]
+    field = "run_peak_rss_mib" if all(r["run_peak_rss_mib"] for r in rows) else "peak_rss_mib"
+    ratio = rows[1][field] / rows[0][field]
+    progress(f"  memory, one chunk of {batch}: peak RSS while running {rows[0][field]:.0f} MiB at {steps} steps, "
+             f"{rows[1][field]:.0f} MiB at {2 * steps} steps (ratio {ratio:.3f}); with compiling "
+             f"{rows[0]['peak_rss_mib']:.0f} and {rows[1]['peak_rss_mib']:.0f} MiB")
+    return {"rows": rows, "measure": field, "doubled_horizon_ratio": ratio}
+
+
+# ------------------------------------------------------------------------------------------ report
+
+def _best(rows, min_batch=1, batch=None):
+    chosen = [r for r in rows if r["batch"] >= min_batch and (batch is None or r["batch"] == batch)]
+    return max(chosen, key=lambda r: r["env_steps_per_s"]) if chosen else None
+
+
+def targets(result: dict) -> dict:
+    t = TARGETS
+    out = {}
+    mjx = _best(result["mjx"]["rows"], t["mjx_min_batch"])
+    if mjx:
+        out["mjx_env_steps_per_s_at_batch_ge_256"] = {"value": mjx["env_steps_per_s"], "batch": mjx["batch"],
+                                                     "target": t["mjx_env_steps_per_s"],
+                                                     "met": mjx["env_steps_per_s"] >= t["mjx_env_steps_per_s"]}
+    mj = _best(result["mujoco"]["rows"], batch=t["mujoco_batch"])
+    if mj:
+        out["mujoco_env_steps_per_s_at_batch_512"] = {"value": mj["env_steps_per_s"],
+                                                     "target": t["mujoco_env_steps_per_s"],
+                                                     "met": mj["env_steps_per_s"] >= t["mujoco_env_steps_per_s"]}
+        ratio = mj["env_steps_per_s"] / result["peer"]["env_steps_per_s"]
+        out["mujoco_over_numpy_peer"] = {"value": ratio, "target": t["mujoco_over_peer"],
+                                         "met": ratio >= t["mujoco_over_peer"]}
+    if "startup" in result:
+        # compile: from the end of importing to the program being ready (model, trace, lower, XLA compile);
+        # warm start: the whole process, from its start to the program being ready
+        cold, warm = result["startup"]["cold"]["since_import_s"], result["startup"]["warm"]["ready_s"]
+        out["cold_compile_s"] = {"value": cold, "target": t["cold_compile_s"], "met": cold <= t["cold_compile_s"]}
+        out["warm_start_s"] = {"value": warm, "target": t["warm_start_s"], "met": warm <= t["warm_start_s"]}
+    if "memory" in result:
+        ratio = result["memory"]["doubled_horizon_ratio"]
+        out["memory_doubled_horizon"] = {"value": ratio, "target": f"1 +- {t['memory_horizon_ratio']}",
+                                         "met": abs(ratio - 1.0) <= t["memory_horizon_ratio"]}
+    return out
+
+
+def markdown_table(result: dict) -> str:
+    peer = result["peer"]["env_steps_per_s"]
+    lines = ["| path | batch | env-steps/s | x NumPy peer |", "|---|---:|---:|---:|",
+             f"| NumPy controller + `mj_step` loop (peer) | 1 | {peer:,.0f} | 1.0 |"]
+    for r in result["mjx"]["rows"]:
+        lines.append(f"| MJX, jit(vmap(scan)) | {r['batch']} | {r['env_steps_per_s']:,.0f} | "
+                     f"{r['env_steps_per_s'] / peer:.2f} |")
+    for r in result["mujoco"]["rows"]:
+        lines.append(f"| `mujoco` backend ({result['mujoco']['threads']} threads) | {r['batch']} | "
+                     f"{r['env_steps_per_s']:,.0f} | {r['env_steps_per_s'] / peer:.2f} |")
+    c = result["controller"]
+    lines += ["", f"Controller only (batch {c['batch']}): TeCVP stance {c['tecvp_evals_per_s']:,.0f} evals/s, VMC "
+              f"stance {c['vmc_evals_per_s']:,.0f} evals/s; time ratio TeCVP/VMC "
+              f"{c['time_ratio_tecvp_over_vmc']:.3f} (paper: {c['paper_time_ratio_tecvp_over_vmc']:.3f})."]
+    o = result["operations"]
+    lines.append(f"Operations per stance step: TeCVP {o['tecvp_per_leg']['multiplications']} mult / "
+                 f"{o['tecvp_per_leg']['additions']} add per leg (paper Table 1: {o['paper_tecvp_per_leg'][0]} / "
+                 f"{o['paper_tecvp_per_leg'][1]}); VMC tripod {o['vmc_tripod']['multiplications']} / "
+                 f"{o['vmc_tripod']['additions']} (Table 2: {o['paper_vmc_tripod'][0]} / {o['paper_vmc_tripod'][1]}).")
+    if "startup" in result:
+        s = result["startup"]
+        lines.append(f"Default sweep program (MJX), cold: compiled {s['cold']['since_import_s']:.1f} s after "
+                     f"importing ({s['cold']['ready_s']:.1f} s after the process started); warm start from the "
+                     f"caches: ready {s['warm']['ready_s']:.1f} s after the process started (importing "
+                     f"{s['warm']['import_s']:.1f} s of it).")
+    if "memory" in result:
+        m = result["memory"]["rows"]
+        f = result["memory"]["measure"]
+        lines.append(f"Peak RSS of one {m[0]['batch']}-rollout MJX chunk while it runs: {m[0][f]:.0f} MiB at "
+                     f"{m[0]['steps']} steps, {m[1][f]:.0f} MiB at {m[1]['steps']} steps (the process's peak, "
+                     f"compiling included: {m[0]['peak_rss_mib']:.0f} and {m[1]['peak_rss_mib']:.0f} MiB).")
+    return "\n".join(lines)
+
+
+def run_bench(quick: bool = False, progress=print) -> dict:
+    from tecvp_jax.store import provenance
+
+    plan = QUICK if quick else FULL
+    started = time.perf_counter()
+    result = {"schema": "tecvp-bench/1", "quick": quick, "plan": plan, "machine": machine()}
+    progress(f"tecvp bench ({'quick' if quick else 'full'}) on {result['machine']['cpu']}, "
+             f"{result['machine']['cores']} cores")
+    # the subprocess probes first, while this process holds no compiled program and no large buffer
+    result["startup"] = startup_section(progress)
+    result["memory"] = memory_section(plan["memory_batch"], plan["memory_steps"], progress)
+    result["peer"] = peer_section(plan["peer_steps"], progress)
+    result["mujoco"] = mujoco_section(plan["mujoco_batches"], plan["mujoco_steps"], progress)
+    result["mjx"] = mjx_section(plan["mjx_batches"], plan["mjx_steps"], progress)
+    result["controller"] = controller_section(plan["controller_batch"], progress)
+    result["operations"] = operations_section(progress)
+    result["targets"] = targets(result)
+    result["wall_s"] = time.perf_counter() - started
+    result["provenance"] = provenance.record(provenance.digest(plan), None, backend="mjx+mujoco")
+    result["markdown"] = markdown_table(result)
+    return result
+
+
+def _main(argv):
+    if argv[:1] == ["--startup-probe"]:
+        print(json.dumps(_startup_probe()))
+    elif argv[:1] == ["--memory-probe"]:
+        print(json.dumps(_memory_probe(int(argv[1]), int(argv[2]))))
+    else:
+        raise SystemExit("usage: python -m tecvp_jax.perf.bench --startup-probe | --memory-probe BATCH STEPS")
+
+
+if __name__ == "__main__":
+    import tecvp_jax  # noqa: F401  (XLA flags before jax)
+
+    _main(sys.argv[1:])

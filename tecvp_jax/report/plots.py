@@ -1,0 +1,190 @@
+"""Plots like the paper's: torso x and z against the reference (Fig. 10), roll and pitch (Fig. 13), wheel
+contact forces (Fig. 15, 17, 19). Input: a recorded trajectory (``rollout.StepRecord`` of numpy arrays)."""
+
+from __future__ import annotations
+
+import os
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from tecvp_jax.model import robot  # noqa: E402
+
+
+def _save(fig, path):
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_torso_xz(traj, path, title):
+    t = np.asarray(traj.time)
+    fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for ax, i, label in ((axes[0], 0, "x [m]"), (axes[1], 1, "z [m]")):
+        ax.plot(t, traj.reference_pose[:, i], color="tab:green", label="desired")
+        ax.plot(t, traj.torso_pose[:, i], color="tab:red", label="measured")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend()
+    axes[0].set_title(f"{title}: torso CoM (cf. Fig. 10)")
+    axes[1].set_xlabel("time [s]")
+    _save(fig, path)
+
+
+def plot_attitude(traj, path, title):
+    t = np.asarray(traj.time)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(t, traj.torso_pose[:, 2], label="roll")
+    ax.plot(t, traj.torso_pose[:, 3], label="pitch")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("angle [rad]")
+    ax.set_title(f"{title}: torso posture (cf. Fig. 13)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    _save(fig, path)
+
+
+def plot_contact_forces(traj, path, title):
+    t = np.asarray(traj.time)
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    axes[0].plot(t, traj.active_wheel_force, color="k")
+    axes[0].set_ylabel("active wheel [N]")
+    for i, name in enumerate(robot.LEG_NAMES):
+        if robot.HAS_KNEE_WHEEL[i]:
+            axes[1].plot(t, traj.knee_wheel_force[:, i], label=name)
+        axes[2].plot(t, traj.foot_force[:, i], label=name)
+    axes[1].set_ylabel("knee wheels [N]")
+    axes[2].set_ylabel("feet [N]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[1].legend(ncol=4, fontsize=8)
+    axes[2].legend(ncol=6, fontsize=8)
+    axes[0].set_title(f"{title}: contact normal forces (cf. Fig. 15)")
+    axes[2].set_xlabel("time [s]")
+    _save(fig, path)
+
+
+def plot_all(traj, out_dir, title):
+    paths = {
+        "torso_xz": os.path.join(out_dir, "torso_xz.png"),
+        "attitude": os.path.join(out_dir, "attitude.png"),
+        "contact_forces": os.path.join(out_dir, "contact_forces.png"),
+    }
+    plot_torso_xz(traj, paths["torso_xz"], title)
+    plot_attitude(traj, paths["attitude"], title)
+    plot_contact_forces(traj, paths["contact_forces"], title)
+    return paths
+
+
+# ---------------------------------------------------------------- sweeps and tuning
+
+def _pareto_mask(cost_a, cost_b):
+    """Points not dominated when both costs are minimised."""
+    keep = np.ones(len(cost_a), bool)
+    for i in range(len(cost_a)):
+        dominated = (cost_a <= cost_a[i]) & (cost_b <= cost_b[i]) & ((cost_a < cost_a[i]) | (cost_b < cost_b[i]))
+        keep[i] = not np.any(dominated)
+    return keep
+
+
+def plot_sweep(out_dir, cfg, scored, values, n):
+    """slices.png (objective over 2-D slices of the gain space) and pareto.png. Returns [(title, file)]."""
+    space = cfg["space"]
+    files = []
+    ok = scored.status[:n] == 0
+    objective = scored.objective[:n]
+    log_obj = np.log10(np.maximum(objective, 1e-12))
+    if space.ndim >= 1:
+        pairs = [(i, j) for i in range(space.ndim) for j in range(i + 1, space.ndim)][:6] or [(0, None)]
+        cols = min(3, len(pairs))
+        rows = int(np.ceil(len(pairs) / cols))
+        fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False)
+        best = int(scored.order(np.arange(n))[0])
+        vmin, vmax = (log_obj[ok].min(), log_obj[ok].max()) if ok.any() else (log_obj.min(), log_obj.max())
+        for ax, (i, j) in zip(axes.flat, pairs):
+            di = space.dimensions[i]
+            if j is None:
+                order = np.argsort(values[:, i])
+                ax.plot(values[order, i], objective[order], "o-", ms=3)
+                ax.plot(values[~ok, i], objective[~ok], "x", color="gray", label="fell")
+                ax.set_xlabel(di.label)
+                ax.set_ylabel("objective")
+                ax.set_yscale("log")
+            else:
+                dj = space.dimensions[j]
+                grid = cfg["sampler"]["type"] == "grid" and space.ndim == 2
+                if grid:
+                    p = cfg["sampler"]["points"]
+                    sc = ax.pcolormesh(values[:, i].reshape(p, p), values[:, j].reshape(p, p),
+                                       log_obj.reshape(p, p), shading="nearest", cmap="viridis_r", vmin=vmin,
+                                       vmax=vmax)
+                else:
+                    sc = ax.scatter(values[ok, i], values[ok, j], c=log_obj[ok], s=14, cmap="viridis_r", vmin=vmin,
+                                    vmax=vmax)
+                ax.scatter(values[~ok, i], values[~ok, j], marker="x", color="gray", s=14, label="fell / non-finite")
+                ax.plot(values[best, i], values[best, j], "*", color="red", ms=12, label="best")
+                ax.set_xlabel(di.label)
+                ax.set_ylabel(dj.label)
+                if dj.scale == "log":
+                    ax.set_yscale("log")
+                fig.colorbar(sc, ax=ax, label="log10 objective")
+            if di.scale == "log":
+                ax.set_xscale("log")
+            ax.legend(fontsize=7, loc="best")
+        for ax in list(axes.flat)[len(pairs):]:
+            ax.axis("off")
+        fig.suptitle(f"{cfg['name']}: objective over the gain space (lower is better)", fontsize=10)
+        _save(fig, os.path.join(out_dir, "slices.png"))
+        files.append(("Objective over 2-D slices of the gain space", "slices.png"))
+    tracking = scored.tracking[:n]
+    force = scored.active_min[:n]
+    has_force = np.isfinite(force).any()
+    other = -force if has_force else scored.torque[:n]
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    valid = ok & np.isfinite(other) & np.isfinite(tracking)
+    yplot = force if has_force else scored.torque[:n]
+    ax.scatter(tracking[valid], yplot[valid], s=12, color="tab:blue", label="ok")
+    ax.scatter(tracking[~ok], yplot[~ok], s=12, marker="x", color="gray", label="fell / non-finite")
+    if valid.any():
+        idx = np.flatnonzero(valid)
+        front = idx[_pareto_mask(tracking[idx], other[idx])]
+        front = front[np.argsort(tracking[front])]
+        ax.plot(tracking[front], yplot[front], "-o", color="tab:red", ms=4, label="Pareto front")
+    ref = n
+    ax.plot(scored.tracking[ref], (scored.active_min if has_force else scored.torque)[ref], "s", color="black",
+            label=f"reference ({cfg['reference']})")
+    ax.set_xlabel("tracking-error terms of the objective (weighted x, z, roll, pitch)")
+    ax.set_ylabel("min active-wheel force [N] (higher is better)" if has_force
+                  else "RMS commanded leg torque [N m] (lower is better)")
+    ax.set_xscale("log")
+    if not has_force:
+        ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{cfg['name']}: Pareto front" + ("" if has_force else
+                                                   " (no active-wheel criterion in these scenarios: effort)"),
+                 fontsize=10)
+    _save(fig, os.path.join(out_dir, "pareto.png"))
+    files.append(("Pareto front: tracking error against minimum active-wheel force"
+                  if has_force else "Pareto front: tracking error against torque effort", "pareto.png"))
+    return files
+
+
+def plot_convergence(path, history, title, extra=None):
+    """Objective per iteration (current and best so far), log scale; ``extra`` = {label: (rollouts, best)}."""
+    fig, ax = plt.subplots(figsize=(6.6, 4.4))
+    rollouts = np.array([h["rollouts_used"] for h in history])
+    ax.plot(rollouts, [h["objective"] for h in history], "o-", ms=3, label="centre objective")
+    ax.plot(rollouts, [h["best_objective"] for h in history], "-", lw=2, label="best so far")
+    for label, (x, y) in (extra or {}).items():
+        ax.plot(x, y, "--", lw=1.5, label=label)
+    ax.set_yscale("log")
+    ax.set_xlabel("rollouts used")
+    ax.set_ylabel("objective (lower is better)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+    _save(fig, path)

@@ -1,0 +1,256 @@
+"""The ``mujoco`` backend: C MuJoCo steps the whole batch, the same jitted JAX controller drives it.
+
+Each control step is two calls:
+1. ``mujoco.rollout`` advances every environment by one 1 ms step (a persistent pool of one thread per
+   core; the state is MuJoCo's ``mjSTATE_FULLPHYSICS`` vector, float64);
+2. one jitted, vmapped JAX function takes the new states and touch-sensor readings of all environments,
+   updates the metrics of the step just taken (``metrics.update_metrics``, as the MJX scan does) and
+   computes the next controls (``rollout.control_step``: the same planner and controller functions).
+
+So controllers, planners and metrics are the MJX path's own code; only the physics engine differs
+(float64 C MuJoCo instead of float32 MJX, same model and solver options). Terrains are per-environment
+``MjModel`` copies with the ramp planes posed by ``terrain.ramp_geom_poses``.
+
+Details that keep the two backends equal:
+- the solver's warm start: ``mujoco.rollout`` starts each call from ``initial_warmstart`` (zeros if not
+  given), while a continuing simulation warm-starts from the previous step's acceleration. With the Euler
+  integrator (eulerdamp off) that acceleration is exactly (qvel_new - qvel_old) / dt, which is passed on.
+- divergence: C MuJoCo resets an environment whose state turns non-finite or huge (its time drops to 0),
+  and zeroes non-finite controls. MJX instead carries the NaN on. So an environment whose controls turn
+  non-finite, or that MuJoCo reset, is marked dead: its controls are zeroed from then on and its state
+  reaches the metrics as NaN, so it is flagged non-finite exactly as on MJX. Finite controls are clipped to
+  the actuators' ranges here (MuJoCo would zero a huge one; both engines clamp to the range otherwise).
+  MuJoCo's warnings are counted (``MujocoRollout.warnings``), not printed or written to MUJOCO_LOG.TXT.
+
+Not differentiable: ``autodiff`` tuning is MJX-only.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tecvp_jax.control import controllers as ctl
+from tecvp_jax.model import robot
+from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.sim import rollout
+from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_metrics, update_metrics
+
+BACKENDS = ("mjx", "mujoco")
+_POOL: dict = {}
+
+
+def thread_count() -> int:
+    """One thread per core this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _pool():
+    import mujoco.rollout
+
+    if "pool" not in _POOL:
+        _POOL["threads"] = thread_count()
+        _POOL["pool"] = mujoco.rollout.Rollout(nthread=_POOL["threads"])
+    return _POOL["pool"]
+
+
+class HostCarry(NamedTuple):
+    """What the JAX side keeps between two C steps (per environment)."""
+
+    controller: ctl.ControllerState
+    metrics: MetricAccumulator
+    step: jnp.ndarray  # int32: the control step whose controls ``ctrl`` are
+    observation: ctl.Observation  # measured before that step
+    reference: ctl.Reference
+    ctrl: jnp.ndarray  # (nu,)
+    qpos: jnp.ndarray  # (nq,) at that step's start
+
+
+def state_layout(mj_model):
+    """Offsets of time, qpos and qvel in a ``mjSTATE_FULLPHYSICS`` vector, and its length."""
+    import mujoco
+
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    time_size = mujoco.mj_stateSize(mj_model, mujoco.mjtState.mjSTATE_TIME)
+    return {"size": mujoco.mj_stateSize(mj_model, spec), "time": 0, "qpos": time_size,
+            "qvel": time_size + mj_model.nq, "spec": spec}
+
+
+def terrain_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids):
+    """A copy of ``mj_model`` with the ramps of one (unbatched) ``terrain``."""
+    import copy
+
+    pos, quat = terrain_lib.ramp_geom_poses(terrain)
+    model = copy.copy(mj_model)
+    model.geom_pos[np.asarray(ramp_geom_ids)] = np.asarray(pos, np.float64)
+    model.geom_quat[np.asarray(ramp_geom_ids)] = np.asarray(quat, np.float64)
+    return model
+
+
+class MujocoRollout:
+    """The closed loop of ``setup`` on C MuJoCo, for a batch (``run(gains, terrains)`` with leading axes).
+
+    ``run`` returns (metrics: name -> (B,) numpy, trajectory ``StepRecord`` of (B, T, ...) numpy or None),
+    the same as ``jax.vmap(rollout.make_rollout(...).run)`` does on MJX.
+    """
+
+    def __init__(self, mj_model, setup: rollout.Setup, duration_s: float | None = None, record_every: int = 0):
+        import mujoco
+
+        duration = setup.plan.total_time if duration_s is None else duration_s
+        self.num_steps = int(round(duration / robot.CONTROL_DT))
+        if record_every and self.num_steps % record_every:
+            raise ValueError(f"record_every: {record_every} must divide the number of steps {self.num_steps}")
+        self.setup, self.record_every = setup, record_every
+        self.model = robot.contact_model(mj_model, setup.ramp_contacts)
+        self.layout = state_layout(self.model)
+        self._qpos_at = slice(self.layout["qpos"], self.layout["qpos"] + self.model.nq)
+        self._qvel_at = slice(self.layout["qvel"], self.layout["qvel"] + self.model.nv)
+        self.qpos0 = rollout.initial_qpos(self.model, setup.plan)
+        self._models: dict = {}
+        self.warnings = 0
+        self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
+        self._ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
+        self._datas: list = []
+        self._mujoco = mujoco
+        index, dt = setup.index, robot.CONTROL_DT
+        planned_x_end = float(setup.plan.torso_end[-1][0] - setup.plan.torso_start[0][0])
+        start_x = float(setup.plan.torso_start[0][0])
+
+        def start(qpos, qvel, gains, terrain):
+            controller = rollout.initial_controller_state(setup, qpos, qvel, gains)
+            step = jnp.zeros((), jnp.int32)
+            ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, controller, step * dt, gains,
+                                                              terrain)
+            return HostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos)
+
+        def advance(carry: HostCarry, qpos, qvel, sensordata, gains, terrain):
+            time = carry.step * dt
+            forces = rollout.contact_forces(sensordata, index)
+            metrics = update_metrics(carry.metrics, time, carry.observation, carry.reference, forces, carry.ctrl,
+                                     qpos, qvel)
+            record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
+                                        forces.foot, forces.knee_wheel, forces.active_wheel,
+                                        carry.reference.leg_mode, carry.observation.joint_angles, carry.ctrl,
+                                        carry.qpos)
+            step = carry.step + 1
+            ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, carry.controller, step * dt, gains,
+                                                              terrain)
+            return HostCarry(controller, metrics, step, obs, ref, ctrl, qpos), record
+
+        def finish(carry: HostCarry, qpos, qvel):
+            final = rollout.observation_from_state(qpos, qvel, index)
+            return finalize_metrics(carry.metrics, final, planned_x_end, start_x)
+
+        self._start = jax.jit(jax.vmap(start))
+        self._advance = jax.jit(jax.vmap(advance))
+        self._finish = jax.jit(jax.vmap(finish))
+
+    def compilations(self) -> int:
+        """Batch shapes the step function has been compiled for."""
+        return self._advance._cache_size()
+
+    def _terrain_models(self, terrains: terrain_lib.Terrain, batch: int):
+        """One MjModel per environment (shared between environments with the same terrain)."""
+        leaves = [np.asarray(x).reshape(batch, -1) for x in terrains]
+        models = []
+        for b in range(batch):
+            key = tuple(float(v) for leaf in leaves for v in leaf[b])
+            if key not in self._models:
+                one = terrain_lib.Terrain(*[np.asarray(x)[b] for x in terrains])
+                self._models[key] = terrain_model(self.model, one, self.setup.index.ramp_geoms)
+            models.append(self._models[key])
+        return models
+
+    def _initial_state(self, models):
+        mujoco = self._mujoco
+        state = np.empty((len(models), self.layout["size"]))
+        data = mujoco.MjData(self.model)
+        done = {}
+        for b, model in enumerate(models):
+            if id(model) not in done:
+                mujoco.mj_resetData(model, data)
+                data.qpos[:] = self.qpos0
+                mujoco.mj_forward(model, data)
+                mujoco.mj_getState(model, data, done.setdefault(id(model), np.empty(self.layout["size"])),
+                                   self.layout["spec"])
+            state[b] = done[id(model)]
+        return state
+
+    def warm_up(self, gains, terrains: terrain_lib.Terrain):
+        """Compile the JAX step functions for this batch shape without stepping any physics."""
+        batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
+        state = self._initial_state(self._terrain_models(terrains, batch))
+        qpos, qvel = self._jax_state(state, np.zeros(batch, bool))
+        gains, terrains = jax.tree.map(jnp.asarray, gains), jax.tree.map(jnp.asarray, terrains)
+        carry = self._start(qpos, qvel, gains, terrains)
+        sensordata = jnp.zeros((batch, self.model.nsensordata), jnp.float32)
+        carry, _ = self._advance(carry, qpos, qvel, sensordata, gains, terrains)
+        jax.block_until_ready(self._finish(carry, qpos, qvel))
+
+    def run(self, gains, terrains: terrain_lib.Terrain):
+        mujoco = self._mujoco
+        batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
+        models = self._terrain_models(terrains, batch)
+        pool = _pool()
+        while len(self._datas) < _POOL["threads"]:
+            self._datas.append(mujoco.MjData(self.model))
+        lay = self.layout
+        state = self._initial_state(models)
+        next_state = np.empty((batch, 1, lay["size"]))
+        sensordata = np.empty((batch, 1, self.model.nsensordata))
+        control = np.empty((batch, 1, self.model.nu))
+        warmstart = np.zeros((batch, self.model.nv))
+        dead = np.zeros(batch, bool)
+        gains = jax.tree.map(jnp.asarray, gains)
+        terrains = jax.tree.map(jnp.asarray, terrains)
+        carry = self._start(*self._jax_state(state, dead), gains, terrains)
+        records = []
+        previous_handler = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(self._count_warning)
+        try:
+            for k in range(self.num_steps):
+                ctrl = np.asarray(carry.ctrl, np.float64)
+                dead |= ~np.all(np.isfinite(ctrl), axis=1)
+                np.clip(ctrl, self._ctrl_low, self._ctrl_high, out=control[:, 0, :])
+                control[dead] = 0.0
+                pool.rollout(models, self._datas, state, control, control_spec=mujoco.mjtState.mjSTATE_CTRL,
+                             skip_checks=True, nstep=1, initial_warmstart=warmstart, state=next_state,
+                             sensordata=sensordata)
+                carry, record = self._after_step(k, carry, state, next_state, sensordata, warmstart, dead, gains,
+                                                 terrains)
+                if self.record_every and (k + 1) % self.record_every == 0:
+                    records.append(jax.tree.map(np.asarray, record))
+        finally:
+            mujoco.set_mju_user_warning(previous_handler)
+        metrics = jax.device_get(self._finish(carry, *self._jax_state(state, dead)))
+        trajectory = None
+        if self.record_every:
+            trajectory = rollout.StepRecord(*[np.stack(x, axis=1) for x in zip(*records)])
+        return {k: np.asarray(v) for k, v in metrics.items()}, trajectory
+
+    def _count_warning(self, message):
+        self.warnings += 1
+
+    def _jax_state(self, state, dead):
+        """qpos, qvel of every environment as float32 JAX arrays; a dead environment's qpos is NaN."""
+        qpos = state[:, self._qpos_at].astype(np.float32)
+        qpos[dead] = np.nan
+        return jnp.asarray(qpos), jnp.asarray(state[:, self._qvel_at], jnp.float32)
+
+    def _after_step(self, k, carry, state, next_state, sensordata, warmstart, dead, gains, terrains):
+        """Take in the states after step ``k``; return the JAX side's carry for step k + 1 and k's record."""
+        dt = robot.CONTROL_DT
+        new = next_state[:, 0, :]
+        dead |= ~(np.abs(new[:, 0] - (k + 1) * dt) < 0.5 * dt)  # MuJoCo reset a diverged environment
+        np.divide(new[:, self._qvel_at] - state[:, self._qvel_at], dt, out=warmstart)  # qacc of the step just taken
+        state[:] = new
+        return self._advance(carry, *self._jax_state(state, dead), jnp.asarray(sensordata[:, 0, :], jnp.float32),
+                             gains, terrains)

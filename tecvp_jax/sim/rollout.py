@@ -1,0 +1,196 @@
+"""Closed-loop rollouts: the controller and MJX stepped together under ``lax.scan`` at 1 kHz.
+
+State carried through the scan is an explicit pytree (``RolloutCarry``): the ``mjx.Data``, the controller's
+memory and the metric accumulators, so a batch costs memory in proportion to its size, not its length.
+A decimated trajectory is recorded only when asked for (``record_every > 0``).
+
+Everything here is a pure function of (scenario, gains, terrain); ``make_rollout`` returns one jittable
+function that ``jax.vmap`` maps over batches of gain pytrees and terrains (slopes) alike.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tecvp_jax.control import controllers as ctl
+from tecvp_jax.control import planners
+from tecvp_jax.model import kinematics, robot
+from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_metrics, update_metrics
+
+
+class StepRecord(NamedTuple):
+    """One recorded sample of the trajectory (every ``record_every`` control steps)."""
+
+    time: jnp.ndarray
+    torso_pose: jnp.ndarray  # (4,) measured [x, z, roll, pitch]
+    reference_pose: jnp.ndarray  # (4,)
+    foot_force: jnp.ndarray  # (6,) contact normal force [N]
+    knee_wheel_force: jnp.ndarray  # (6,) (0 on legs without a knee wheel)
+    active_wheel_force: jnp.ndarray  # ()
+    leg_mode: jnp.ndarray  # (6,)
+    joint_angles: jnp.ndarray  # (6, 2)
+    torques: jnp.ndarray  # (13,)
+    qpos: jnp.ndarray  # (nq,) generalised coordinates at the step's start (for replay and video)
+
+
+def observation_from_state(qpos, qvel, index: robot.ModelIndex) -> ctl.Observation:
+    """Measured state from generalised coordinates alone (same in MJX and C MuJoCo).
+
+    Free joint: qpos[0:3] frame-C origin, qpos[3:7] quaternion; qvel[0:3] origin velocity in W, qvel[3:6]
+    angular velocity in C.
+    """
+    rotation = kinematics.rotation_matrix_from_quat(qpos[3:7])
+    com_offset = rotation @ jnp.asarray(robot.TORSO_COM_IN_C, qpos.dtype)
+    angular_w = rotation @ qvel[3:6]
+    torso = ctl.TorsoState(
+        com_position=qpos[0:3] + com_offset,
+        rotation=rotation,
+        roll_pitch=kinematics.roll_pitch_from_rotation(rotation),
+        linear_velocity=qvel[0:3] + jnp.cross(angular_w, com_offset),
+        angular_velocity=angular_w,
+    )
+    return ctl.Observation(
+        torso=torso,
+        joint_angles=qpos[jnp.asarray(index.leg_qpos)],
+        joint_rates=qvel[jnp.asarray(index.leg_qvel)],
+        active_wheel_rate=qvel[index.active_wheel_qvel],
+    )
+
+
+class ContactForces(NamedTuple):
+    foot: jnp.ndarray  # (6,)
+    knee_wheel: jnp.ndarray  # (6,)
+    active_wheel: jnp.ndarray  # ()
+
+
+def contact_forces(sensordata, index: robot.ModelIndex) -> ContactForces:
+    knee = jnp.where(jnp.asarray(index.knee_wheel_touch) >= 0,
+                     sensordata[jnp.maximum(jnp.asarray(index.knee_wheel_touch), 0)], 0.0)
+    return ContactForces(sensordata[jnp.asarray(index.foot_touch)], knee, sensordata[index.active_wheel_touch])
+
+
+class Setup(NamedTuple):
+    """Everything static about one closed loop (Python objects; closed over, never traced)."""
+
+    plan: planners.Plan
+    index: robot.ModelIndex
+    controller: str  # "tecvp" or "vmc"
+    params: object  # gains.ControlParams
+    press_m: float
+    follow_terrain: bool
+    # which ramp planes (left, centre, right) the scenario's terrains can enable: the others get no contact
+    # pairs at all (MJX sizes its constraint arrays from the pairs, so a flat scenario solves half the rows)
+    ramp_contacts: tuple = (True, True, True)
+
+
+def control_step(setup: Setup, qpos, qvel, controller_state, time, gains, terrain):
+    """Observation -> reference -> torques for one step. Returns (ctrl, new controller state, obs, ref).
+
+    ``gains`` is a ``TecvpGains`` for the TeCVP controller, a ``VmcGains`` for VMC (whose force distribution
+    also covers knee wheels in one-joint support, outside the paper's VMC).
+    """
+    obs = observation_from_state(qpos, qvel, setup.index)
+    ref = planners.reference_at(setup.plan, time, obs.torso.com_position[0],
+                                terrain if setup.follow_terrain else None, setup.press_m)
+    if setup.controller == "tecvp":
+        ctrl, new_state = ctl.tecvp_control(obs, ref, controller_state, gains, setup.params)
+    else:
+        ctrl, new_state = ctl.vmc_control(obs, ref, controller_state, gains, setup.params,
+                                          setup.index.total_mass * robot.GRAVITY)
+    return ctrl, new_state, obs, ref
+
+
+def initial_controller_state(setup: Setup, qpos, qvel, gains):
+    obs = observation_from_state(qpos, qvel, setup.index)
+    ref = planners.reference_at(setup.plan, 0.0)
+    kk = gains.stance.Kk if setup.controller == "tecvp" else jnp.ones(2)
+    return ctl.initial_controller_state(obs.torso, ref, kk)
+
+
+def initial_qpos(mj_model, plan: planners.Plan) -> np.ndarray:
+    """qpos at t = 0: torso at the plan's first pose, level, legs at the plan's first joint angles."""
+    qpos = np.array(mj_model.qpos0, dtype=np.float64)
+    pose = np.asarray(plan.torso_start[0], dtype=np.float64)
+    qpos[0:3] = [pose[0], 0.0, pose[1] - robot.TORSO_COM_IN_C[2]]
+    qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
+    index = robot.model_index(mj_model)
+    qpos[index.leg_qpos] = np.asarray(plan.joints_start[0], dtype=np.float64)
+    return qpos
+
+
+class RolloutCarry(NamedTuple):
+    data: object  # mjx.Data
+    controller: ctl.ControllerState
+    metrics: MetricAccumulator
+    step: jnp.ndarray
+
+
+class Rollout(NamedTuple):
+    run: Callable  # (gains, terrain) -> (metrics dict, trajectory StepRecord or None)
+    num_steps: int
+    setup: Setup
+
+
+def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record_every: int = 0,
+                 gradient_steps: int | None = None) -> Rollout:
+    """Build the jittable closed loop for ``setup`` over ``duration_s`` (default: the plan's length).
+
+    ``gradient_steps`` (for ``jax.grad``, truncated backpropagation): derivatives flow only through the last
+    ``gradient_steps`` control steps; the state entering them is ``stop_gradient``-ed, and each step of the
+    window is rematerialised on the backward pass (``jax.checkpoint``), so memory grows with the window,
+    not the horizon. The forward values are those of the plain rollout.
+    """
+    from mujoco import mjx
+
+    mj_model = robot.contact_model(mj_model, setup.ramp_contacts)
+    duration = setup.plan.total_time if duration_s is None else duration_s
+    num_steps = int(round(duration / robot.CONTROL_DT))
+    if record_every and num_steps % record_every:
+        raise ValueError(f"record_every: {record_every} must divide the number of steps {num_steps}")
+    mjx_model = mjx.put_model(mj_model)
+    qpos0 = jnp.asarray(initial_qpos(mj_model, setup.plan), jnp.float32)
+    dt = robot.CONTROL_DT
+    planned_x_end = float(setup.plan.torso_end[-1][0] - setup.plan.torso_start[0][0])
+
+    def run(gains, terrain: terrain_lib.Terrain):
+        model = terrain_lib.apply_terrain(mjx_model, terrain, setup.index.ramp_geoms)
+        data = mjx.make_data(model).replace(qpos=qpos0)
+        data = mjx.forward(model, data)
+        carry = RolloutCarry(data, initial_controller_state(setup, data.qpos, data.qvel, gains),
+                             initial_metrics(), jnp.zeros((), jnp.int32))
+
+        def step(carry: RolloutCarry, _):
+            time = carry.step * dt
+            ctrl, new_controller, obs, ref = control_step(setup, carry.data.qpos, carry.data.qvel, carry.controller,
+                                                          time, gains, terrain)
+            data = mjx.step(model, carry.data.replace(ctrl=ctrl))
+            forces = contact_forces(data.sensordata, setup.index)
+            metrics = update_metrics(carry.metrics, time, obs, ref, forces, ctrl, data.qpos, data.qvel)
+            record = StepRecord(time, ctl.torso_pose(obs.torso), ref.torso_pose, forces.foot, forces.knee_wheel,
+                                forces.active_wheel, ref.leg_mode, obs.joint_angles, ctrl, carry.data.qpos)
+            return RolloutCarry(data, new_controller, metrics, carry.step + 1), record
+
+        if record_every:
+            def chunk(carry, _):
+                carry, records = jax.lax.scan(step, carry, None, length=record_every)
+                return carry, jax.tree.map(lambda r: r[-1], records)
+            carry, trajectory = jax.lax.scan(chunk, carry, None, length=num_steps // record_every)
+        elif gradient_steps:
+            window = min(int(gradient_steps), num_steps)
+            carry, _ = jax.lax.scan(lambda c, x: (step(c, x)[0], None), carry, None, length=num_steps - window)
+            carry = jax.lax.stop_gradient(carry)
+            carry, _ = jax.lax.scan(jax.checkpoint(lambda c, x: (step(c, x)[0], None)), carry, None, length=window)
+            trajectory = None
+        else:
+            carry, _ = jax.lax.scan(lambda c, x: (step(c, x)[0], None), carry, None, length=num_steps)
+            trajectory = None
+        final = observation_from_state(carry.data.qpos, carry.data.qvel, setup.index)
+        metrics = finalize_metrics(carry.metrics, final, planned_x_end, float(setup.plan.torso_start[0][0]))
+        return metrics, trajectory
+
+    return Rollout(run=run, num_steps=num_steps, setup=setup)

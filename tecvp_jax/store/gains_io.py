@@ -1,0 +1,99 @@
+"""Gain files: JSON with ``"schema": "tecvp-gains/1"``.
+
+    {"schema": "tecvp-gains/1",
+     "controller": "tecvp",                     # or "vmc"
+     "stance":  {"K": [4], "Kd": [2], "Kk": [2]},          # tecvp only
+     "swing":   {"Kdf": [2], "Kkf": [2]},                  # both controllers
+     "wheeled": {"Ks": [2], "Kds": [1], "Kks": [1]},       # tecvp only
+     "vmc":     {"Kvmck": [4], "Kvmcd": [4]},              # vmc only
+     ...any further keys are kept but not read}
+
+A ``best_gains.json`` written by ``tecvp sweep`` or ``tecvp tune`` adds (sweep.gains_document):
+``objective`` {value, status, terms, spec}, ``metrics`` (one entry per scenario and slope it was scored
+on), ``scenarios``, ``slopes_deg``, ``held_out_slopes_deg``, ``source`` {kind, config, ...}, ``batch_size``,
+``config_sha256``, ``seed``, ``versions`` (package versions), ``command`` and ``created`` (UTC timestamp,
+the only field that differs between two runs of the same command); a tuning run adds ``held_out``.
+
+Every gain must be a finite positive number. A file of another schema, or with a missing or malformed key,
+is refused with a one-line ``GainsFileError`` naming the key.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from tecvp_jax.control.gains import StanceGains, SwingGains, TecvpGains, VmcGains, WheeledGains, _vec
+
+SCHEMA = "tecvp-gains/1"
+SHAPES = {
+    "stance": {"K": 4, "Kd": 2, "Kk": 2},
+    "swing": {"Kdf": 2, "Kkf": 2},
+    "wheeled": {"Ks": 2, "Kds": 1, "Kks": 1},
+    "vmc": {"Kvmck": 4, "Kvmcd": 4},
+}
+SECTIONS = {"tecvp": ("stance", "swing", "wheeled"), "vmc": ("vmc", "swing")}
+
+
+class GainsFileError(ValueError):
+    pass
+
+
+def _vector(doc, section, key, length, path):
+    field = f"{path}: {section}.{key}"
+    value = doc[section].get(key) if isinstance(doc.get(section), dict) else None
+    if value is None:
+        raise GainsFileError(f"{field} is missing (expected a list of {length} positive numbers)")
+    if not isinstance(value, list) or len(value) != length:
+        raise GainsFileError(f"{field} must be a list of {length} positive numbers, got {value!r}")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise GainsFileError(f"{field} must hold finite positive numbers, got {v!r}")
+    return value
+
+
+def gains_to_dict(gains) -> dict:
+    """The gain sections of a file for ``gains`` (TecvpGains or VmcGains)."""
+    tolist = lambda a: [float(x) for x in np.asarray(a).reshape(-1)]  # noqa: E731
+    if isinstance(gains, VmcGains):
+        return {"controller": "vmc", "vmc": {"Kvmck": tolist(gains.Kvmck), "Kvmcd": tolist(gains.Kvmcd)},
+                "swing": {k: tolist(v) for k, v in gains.swing._asdict().items()}}
+    return {"controller": "tecvp", **{s: {k: tolist(v) for k, v in getattr(gains, s)._asdict().items()}
+                                      for s in SECTIONS["tecvp"]}}
+
+
+def read_document(path: str):
+    """The parsed JSON of a gains file (any schema), or a one-line ``GainsFileError``."""
+    try:
+        with open(path, encoding="utf-8") as handle:
+            return json.load(handle)
+    except OSError as error:
+        raise GainsFileError(f"{path}: cannot read gains file ({error.strerror})") from None
+    except json.JSONDecodeError as error:
+        raise GainsFileError(f"{path}: not valid JSON (line {error.lineno}: {error.msg})") from None
+
+
+def load_gains(path: str, controller: str):
+    doc = read_document(path)
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
+        found = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
+        raise GainsFileError(f"{path}: schema must be {SCHEMA!r}, got {found!r}")
+    if doc.get("controller", controller) != controller:
+        raise GainsFileError(f"{path}: controller is {doc.get('controller')!r} but {controller!r} was asked for")
+    for section in SECTIONS[controller]:
+        if not isinstance(doc.get(section), dict):
+            raise GainsFileError(f"{path}: {section} is missing (expected keys {sorted(SHAPES[section])})")
+    vec = {s: {k: _vec(_vector(doc, s, k, n, path)) for k, n in SHAPES[s].items()} for s in SECTIONS[controller]}
+    swing = SwingGains(**vec["swing"])
+    if controller == "vmc":
+        return VmcGains(**vec["vmc"], swing=swing)
+    return TecvpGains(stance=StanceGains(**vec["stance"]), swing=swing, wheeled=WheeledGains(**vec["wheeled"]))
+
+
+def save_gains(path: str, gains, **extra) -> None:
+    doc = {"schema": SCHEMA, **gains_to_dict(gains), **extra}
+    with open(path, "w", encoding="utf-8") as handle:
+        json.dump(doc, handle, indent=2, sort_keys=False)
+        handle.write("\n")

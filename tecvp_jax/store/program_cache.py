@@ -1,0 +1,117 @@
+"""Traced batch programs kept across runs, so that a warm start skips tracing and lowering as well.
+
+JAX's persistent compilation cache (``_xla``) saves XLA's compile step, but every new process still traces
+and lowers the rollout program (about 6 s for the default sweep here). ``CachedProgram`` also keeps the
+lowered program: the first time a shape is seen it is traced and exported (``jax.export``) to
+``<cache>/programs/<digest>.jaxexport``; later processes deserialize it (about 0.1 s) and compile it, which
+the compilation cache then answers.
+
+The digest covers everything the traced program depends on: the source of every module of this package,
+the MJCF, the versions of jax, jaxlib, mujoco and mujoco-mjx, the JAX backend and x64 mode, the program's
+own key (scenario, controller, horizon) and the shapes and dtypes of its inputs. Editing any module or the
+model therefore misses the cache instead of reusing a stale program. A program that cannot be exported or
+read back falls back to plain ``jax.jit`` (the cache is an optimisation, never a requirement).
+
+``TECVP_COMPILATION_CACHE=0`` turns this cache off together with the compilation cache;
+``TECVP_PROGRAM_CACHE_DIR`` moves it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+
+import jax
+import numpy as np
+
+from tecvp_jax.store.fingerprint import source_digest
+
+
+def cache_dir(environ=None) -> str | None:
+    """Where exported programs live (``None``: this cache is off)."""
+    environ = os.environ if environ is None else environ
+    if environ.get("TECVP_COMPILATION_CACHE", "1") == "0":
+        return None
+    if environ.get("TECVP_PROGRAM_CACHE_DIR"):
+        return environ["TECVP_PROGRAM_CACHE_DIR"]
+    from tecvp_jax import _xla
+
+    return _xla.cache_folder(environ, "programs")
+
+
+def _signature(leaves) -> tuple:
+    return tuple((tuple(np.shape(x)), str(x.dtype)) for x in leaves)
+
+
+class CachedProgram:
+    """``fn`` (a pure function of array pytrees returning a pytree of arrays), jitted, and exported per
+    input shape to the program cache. Call it like ``fn``; ``compilations()`` counts the shapes compiled."""
+
+    def __init__(self, fn, key: str):
+        self.fn, self.key = fn, key
+        self._compiled: dict = {}
+        self.loaded_from_cache = 0  # shapes whose program came from disk (no tracing)
+
+    def compilations(self) -> int:
+        return len(self._compiled)
+
+    def compiled_for(self, *args):
+        """The compiled program for arguments shaped like ``args`` (built on first use); and the flat leaves."""
+        leaves, treedef = jax.tree.flatten(args)
+        leaves = [x if hasattr(x, "dtype") else np.asarray(x) for x in leaves]
+        signature = (treedef, _signature(leaves))
+        if signature not in self._compiled:
+            self._compiled[signature] = self._build(leaves, treedef)
+        return self._compiled[signature], leaves
+
+    def __call__(self, *args):
+        compiled, leaves = self.compiled_for(*args)
+        return compiled(*leaves)
+
+    def _digest(self, leaves, treedef) -> str:
+        h = hashlib.sha256()
+        for part in (source_digest(), self.key, str(treedef), repr(_signature(leaves)), jax.default_backend(),
+                     str(jax.config.jax_enable_x64)):
+            h.update(part.encode() + b"\0")
+        return h.hexdigest()
+
+    def _build(self, leaves, treedef):
+        from jax import export
+
+        fn = self.fn
+
+        def flat_fn(*flat):
+            return fn(*jax.tree.unflatten(treedef, flat))
+
+        folder = cache_dir()
+        path = None if folder is None else os.path.join(folder, self._digest(leaves, treedef) + ".jaxexport")
+        exported = None
+        if path is not None and os.path.exists(path):
+            try:
+                with open(path, "rb") as handle:
+                    exported = export.deserialize(bytearray(handle.read()))
+                self.loaded_from_cache += 1
+            except Exception:  # unreadable or from another format: trace afresh and replace it
+                exported = None
+        if exported is None:
+            structs = [jax.ShapeDtypeStruct(np.shape(x), x.dtype) for x in leaves]
+            try:
+                exported = export.export(jax.jit(flat_fn))(*structs)
+                if path is not None:
+                    _write_atomic(path, exported.serialize())
+            except Exception:  # a construct jax.export cannot serialize: plain jit, no cache
+                return jax.jit(flat_fn).lower(*leaves).compile()
+        return jax.jit(exported.call).lower(*leaves).compile()
+
+
+def _write_atomic(path: str, payload: bytes) -> None:
+    folder = os.path.dirname(path)
+    try:
+        os.makedirs(folder, exist_ok=True)
+        handle, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
+        with os.fdopen(handle, "wb") as out:
+            out.write(payload)
+        os.replace(tmp, path)
+    except OSError:  # a read-only or full cache folder only costs the next run its tracing
+        pass

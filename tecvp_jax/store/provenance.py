@@ -1,0 +1,77 @@
+"""What produced an output: the config's digest, the seed, the backend, the command line and the package
+versions. Every JSON output carries this block (``record``), and every output folder has it as
+``provenance.json`` beside its CSV files and plots (``write_folder_record``).
+
+What "the config" is depends on the command: ``sweep`` and ``tune``, the YAML file (its sha256 is the
+``config.load_config`` digest); ``compare``, the gains file read; ``simulate`` and ``bench``, which read no
+file, the canonical JSON of their resolved inputs (scenario, gains, ... or the benchmark plan). ``seed``
+is ``None`` for the commands that draw no random numbers (simulate, compare, bench)."""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import os
+import platform
+import sys
+
+from tecvp_jax.store.fingerprint import source_digest, versions
+
+
+def command_line(argv=None) -> str:
+    argv = sys.argv[1:] if argv is None else argv
+    return " ".join(["tecvp", *argv])
+
+
+def timestamp() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+
+def record(config_sha256: str, seed, backend: str = "mjx", argv=None) -> dict:
+    """The provenance block written into every output (``created`` is the only field that varies between
+    two identical runs)."""
+    return {"config_sha256": config_sha256, "seed": seed, "backend": backend, "versions": versions(),
+            "source_sha256": source_digest(),  # this package's modules and MJCF, exactly
+            "command": command_line(argv), "machine": platform.machine(), "created": timestamp()}
+
+
+def digest(inputs) -> str:
+    """sha256 of the canonical JSON text of ``inputs`` (sorted keys, no spaces)."""
+    text = json.dumps(inputs, sort_keys=True, separators=(",", ":"), default=float)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def file_digest(path) -> str:
+    with open(path, "rb") as handle:
+        return hashlib.sha256(handle.read()).hexdigest()
+
+
+FOLDER_SCHEMA = "tecvp-provenance/1"
+
+
+def write_folder_record(folder: str, block: dict, outputs: list, **extra) -> None:
+    """Add to ``folder/provenance.json`` (written atomically) the record of the command that wrote
+    ``outputs`` (file names in ``folder``): ``block`` (from ``record``) and ``extra``. A folder can hold the
+    outputs of several commands (``tecvp compare --out`` into a sweep's folder): each keeps its record, and
+    a new record replaces those of the files it rewrites."""
+    from tecvp_jax.store.atomic import atomic_json
+
+    path = os.path.join(folder, "provenance.json")
+    records = []
+    try:
+        with open(path, encoding="utf-8") as handle:
+            doc = json.load(handle)
+        if isinstance(doc, dict) and doc.get("schema") == FOLDER_SCHEMA and isinstance(doc.get("records"), list):
+            records = [r for r in doc["records"] if isinstance(r, dict) and not set(r.get("outputs", [])) & set(outputs)]
+    except (OSError, ValueError):
+        pass  # none yet (or not ours): start afresh
+    records.append({"outputs": list(outputs), **block, **extra})
+    atomic_json(path, {"schema": FOLDER_SCHEMA, "records": records}, default=float)
+
+
+def folder_records(folder: str) -> dict:
+    """``{output file name: its record}`` from ``folder/provenance.json``."""
+    with open(os.path.join(folder, "provenance.json"), encoding="utf-8") as handle:
+        doc = json.load(handle)
+    return {name: r for r in doc["records"] for name in r["outputs"]}

@@ -1,0 +1,155 @@
+"""``tecvp compare FILE.json``: a gain set beside the paper's table, element by element, then both
+re-simulated on the file's scenarios, on its tuning slopes and its held-out slopes (or the slopes given),
+with their metrics and objectives side by side.
+
+The scenarios, slopes and objective come from the file (best_gains.json records them); a gains file without
+them is compared on one tripod period and the default objective.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+
+from tecvp_jax.store.atomic import atomic_write
+from tecvp_jax.store.gains_io import GainsFileError, load_gains, read_document
+from tecvp_jax.tuning import config as config_lib
+from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import gain_space as gs
+from tecvp_jax.tuning import objective as obj
+from tecvp_jax.tuning import sweep
+
+SHOWN_METRICS = ("x_rmse_m", "z_rmse_m", "pitch_max_abs_rad", "roll_max_abs_rad", "active_wheel_min_fz_n",
+                 "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "survival_fraction")
+
+
+class CompareError(ValueError):
+    pass
+
+
+def _read(path):
+    try:
+        doc = read_document(path)
+    except GainsFileError as error:
+        raise CompareError(str(error)) from None
+    if not isinstance(doc, dict):
+        raise CompareError(f"{path}: must hold a JSON object (schema tecvp-gains/1)")
+    return doc
+
+
+def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
+               backend: str | None = None) -> dict:
+    """``backend`` None: the one that made the file (its ``backend`` key; mjx for older files)."""
+    doc = _read(path)
+    backend = backend or doc.get("backend") or "mjx"
+    if backend not in config_lib.BACKENDS:
+        raise CompareError(f"{path}: backend must be one of {', '.join(config_lib.BACKENDS)}, got {backend!r}")
+    controller = doc.get("controller", "tecvp")
+    if controller not in ("tecvp", "vmc"):
+        raise CompareError(f"{path}: controller must be tecvp or vmc, got {controller!r}")
+    try:
+        gains = load_gains(path, controller)
+    except GainsFileError as error:
+        raise CompareError(str(error)) from None
+    if controller == "vmc" and reference == "table3":
+        reference = "table4"  # the paper's VMC table
+    raw = {"controller": controller, "reference": reference,
+           "scenarios": doc.get("scenarios") or [{"name": "tripod", "periods": 1}],
+           "slopes_deg": doc.get("slopes_deg") or [0.0],
+           "held_out_slopes_deg": doc.get("held_out_slopes_deg") or [],
+           "objective": (doc.get("objective") or {}).get("spec") or {},
+           "batch_size": batch_size or 1}
+    if slopes is not None:
+        raw["slopes_deg"], raw["held_out_slopes_deg"] = slopes, []
+    raw["scenarios"] = [{k: v for k, v in s.items() if v is not None and not (k == "periods" and s["name"] != "tripod")}
+                        for s in raw["scenarios"]] if isinstance(raw["scenarios"], list) else raw["scenarios"]
+    try:
+        cfg = config_lib.validate(raw, "compare", os.path.dirname(os.path.abspath(path)))
+    except config_lib.ConfigError as error:
+        raise CompareError(f"{'--slopes-deg' if slopes is not None and 'slopes' in str(error) else path}: "
+                           f"{error}") from None
+    layout = gs.GainLayout(controller)
+    if batch_size is None:  # no more than one chunk's worth: the rollouts of the larger slope group
+        most = max(len(ev.rollout_rows(2, cfg["scenarios"], g)) for g in (cfg["slopes_deg"],
+                                                                        cfg["held_out_slopes_deg"] or [0.0]))
+        cfg["batch_size"] = min(int(doc.get("batch_size") or most), most)
+    flats = np.stack([layout.flatten(gains), layout.flatten(cfg["reference_gains"])])
+    groups = [("tuning", cfg["slopes_deg"])]
+    if cfg["held_out_slopes_deg"]:
+        groups.append(("held-out", cfg["held_out_slopes_deg"]))
+    results = []
+    for label, group_slopes in groups:
+        if label == "held-out" and not any(ev.uses_slopes(s) for s in cfg["scenarios"]):
+            continue
+        evaluation = ev.evaluate(controller, cfg["scenarios"], group_slopes, flats, cfg["batch_size"],
+                                 backend=backend)
+        scored = sweep.Scored({**cfg, "slopes_deg": group_slopes}, flats, evaluation)
+        results.append({"slopes": label, "slopes_deg": group_slopes,
+                        "objective": [sweep.clean(scored.objective[0]), sweep.clean(scored.objective[1])],
+                        "status": [obj.STATUSES[scored.status[0]], obj.STATUSES[scored.status[1]]],
+                        "rollouts": [scored.rollouts_of(0), scored.rollouts_of(1)]})
+    elements = []
+    for label, mine, theirs in zip(layout.element_labels(), flats[0], flats[1]):
+        elements.append({"gain": label, "file": float(mine), "reference": float(theirs),
+                         "ratio": float(mine / theirs) if theirs else None})
+    return {"file": os.path.abspath(path), "reference": cfg["reference"], "controller": controller, "backend": backend,
+            "elements": elements, "results": results, "objective_spec": cfg["objective"]}
+
+
+def _table(headers, rows, markdown):
+    if markdown:
+        lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        return "\n".join(lines)
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(headers)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(headers, widths)), "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+    return "\n".join(lines)
+
+
+def render(result: dict, markdown: bool) -> str:
+    fmt = sweep._fmt
+    ref = result["reference"]
+    head = "## " if markdown else ""
+    out = [f"{head}Gains of {os.path.basename(result['file'])} against `{ref}`", ""]
+    out.append(_table(["gain", "file", ref, "ratio file/ref"],
+                      [[e["gain"], fmt(e["file"]), fmt(e["reference"]), fmt(e["ratio"], 3)]
+                       for e in result["elements"]], markdown))
+    for res in result["results"]:
+        out += ["", f"{head}Re-simulated ({result.get('backend', 'mjx')}) on the {res['slopes']} slopes "
+                    f"{res['slopes_deg']} deg: objective "
+                    f"{fmt(res['objective'][0])} ({res['status'][0]}) against {fmt(res['objective'][1])} "
+                    f"({res['status'][1]}) for `{ref}`", ""]
+        headers = ["scenario", "slope", "gains", "status", "objective", *SHOWN_METRICS]
+        rows = []
+        for mine, theirs in zip(*res["rollouts"]):
+            for label, r in (("file", mine), (ref, theirs)):
+                name = r["scenario"] + (f"/{r['variant']}" if r.get("variant") else "")
+                rows.append([name, f"{r['slope_deg']:g}", label, r["status"], fmt(r["objective"]),
+                             *[fmt(r[m]) for m in SHOWN_METRICS]])
+        out.append(_table(headers, rows, markdown))
+    return "\n".join(out) + "\n"
+
+
+def run_compare(path, reference="table3", slopes=None, markdown=False, out=None, argv=None,
+                batch_size=None, backend=None) -> str:
+    result = comparison(path, reference, slopes, batch_size, backend)
+    text = render(result, markdown)
+    if out is not None:
+        from tecvp_jax.store import provenance
+
+        os.makedirs(out, exist_ok=True)
+        # the input is the gains file: its digest, and the seed of the run that made it
+        result["provenance"] = provenance.record(provenance.file_digest(path), _read(path).get("seed"),
+                                                 backend=result["backend"], argv=argv)
+        provenance.write_folder_record(out, result["provenance"], ["compare.json", "compare.md"],
+                                       gains_file=os.path.abspath(path))
+        for name, content in (("compare.json", json.dumps(result, indent=2) + "\n"),
+                              ("compare.md", render(result, True))):
+            def write(tmp, content=content):
+                with open(tmp, "w", encoding="utf-8") as handle:
+                    handle.write(content)
+            atomic_write(os.path.join(out, name), write)
+    return text

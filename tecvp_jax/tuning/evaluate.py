@@ -1,0 +1,257 @@
+"""Batched evaluation of gain sets: every (gain set, scenario, slope) is one rollout, run in chunks of
+``batch_size`` through one compiled, vmapped program per scenario.
+
+A chunk's gain sets are one array ``(batch, n)`` (``gain_space.GainLayout``) and its terrains one
+``Terrain`` with a leading axis, so chunks of the same size reuse the compiled program; the last chunk is
+padded (with copies of its last rollout) to the same size instead of compiling a second program, and so is
+a run with fewer rollouts than ``batch_size``. Compiled
+programs are kept per process (``_PROGRAMS``), so a tuner's iterations and a test session's sweeps share
+them; ``compilations()`` reports how many distinct shapes each program compiled for.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tecvp_jax.control.gains import ControlParams
+from tecvp_jax.model import robot
+from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.sim import rollout, scenarios
+from tecvp_jax.store import program_cache
+from tecvp_jax.tuning import gain_space as gs
+
+_PROGRAMS: dict = {}
+_MODEL = {}
+_COMPILE_SECONDS = [0.0]
+_COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/jaxpr_to_mlir_module_duration",
+                   "/jax/core/compile/backend_compile_duration")
+
+
+def _on_event(name, seconds, **_):
+    if name in _COMPILE_EVENTS:
+        _COMPILE_SECONDS[0] += seconds
+
+
+jax.monitoring.register_event_duration_secs_listener(_on_event)
+
+
+def compile_seconds() -> float:
+    """Seconds this process has spent tracing, lowering and compiling JAX programs so far."""
+    return _COMPILE_SECONDS[0]
+
+
+def mj_model():
+    if "model" not in _MODEL:
+        _MODEL["model"] = robot.load_mj_model()
+    return _MODEL["model"]
+
+
+class ScenarioKey(NamedTuple):
+    controller: str
+    name: str
+    variant: str | None
+    periods: int | None
+    duration_s: float | None
+
+
+class Program(NamedTuple):
+    key: ScenarioKey
+    scenario: scenarios.Scenario
+    rollout: object  # rollout.Rollout (mjx) or backend_mujoco.MujocoRollout
+    batched: object  # (flat gains (B, n), terrains) -> metrics; mjx: a CachedProgram of jax.vmap(run)
+    layout: gs.GainLayout
+    backend: str = "mjx"
+
+
+def scenario_key(controller: str, spec: dict) -> ScenarioKey:
+    return ScenarioKey(controller, spec["name"], spec.get("variant"), spec.get("periods"), spec.get("duration_s"))
+
+
+def build_scenario(key: ScenarioKey, model) -> scenarios.Scenario:
+    """The scenario that ``key`` names, on ``model`` (an ``mujoco.MjModel``)."""
+    return scenarios.make_scenario(key.name, key.controller, variant=key.variant or "all", periods=key.periods or 1,
+                                   params=ControlParams(), mj_model=model, duration_s=key.duration_s)
+
+
+def stack_terrains(terrains) -> terrain_lib.Terrain:
+    """One ``Terrain`` with a leading batch axis from a list of them."""
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *terrains)
+
+
+def program(key: ScenarioKey, backend: str = "mjx") -> Program:
+    """The compiled-on-first-use batch program of one scenario on ``backend`` (shared within the process).
+
+    ``mjx``: one jitted, vmapped ``lax.scan`` over the whole horizon. ``mujoco``: C MuJoCo stepping the batch
+    with the same JAX controller between steps (``backend_mujoco``)."""
+    if (key, backend) not in _PROGRAMS:
+        model = mj_model()
+        sc = build_scenario(key, model)
+        layout = gs.GainLayout(key.controller)
+        if backend == "mujoco":
+            from tecvp_jax.sim import backend_mujoco
+
+            run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s)
+            unflatten = jax.jit(jax.vmap(layout.unflatten))
+
+            def batched(flat_gains, terrain):
+                return run.run(unflatten(flat_gains), terrain)[0]
+        else:
+            run = rollout.make_rollout(model, sc.setup, sc.duration_s)
+
+            def run_flat(flat_gains, terrain):
+                metrics, _ = run.run(layout.unflatten(flat_gains), terrain)
+                return metrics
+
+            batched = program_cache.CachedProgram(jax.vmap(run_flat), f"evaluate/mjx/{key!r}")
+        _PROGRAMS[(key, backend)] = Program(key, sc, run, batched, layout, backend)
+    return _PROGRAMS[(key, backend)]
+
+
+def compilations(key: ScenarioKey, backend: str = "mjx") -> int:
+    """How many shapes the scenario's batch program has been compiled for in this process."""
+    prog = _PROGRAMS.get((key, backend))
+    if prog is None:
+        return 0
+    return prog.rollout.compilations() if backend == "mujoco" else prog.batched.compilations()
+
+
+def uses_slopes(spec: dict) -> bool:
+    return spec["name"] == "wheeled_slope"
+
+
+def terrain_for(prog: Program, slope_deg: float) -> terrain_lib.Terrain:
+    if prog.key.name != "wheeled_slope":
+        return prog.scenario.terrain
+    return terrain_lib.make_terrain(prog.key.variant, slope_deg, scenarios.ramp_start_for_wheeled())
+
+
+class Progress:
+    """One status line on stderr: rollouts done, rollouts per second, time left."""
+
+    def __init__(self, total: int, label: str, enabled: bool = True, stream=None):
+        self.total, self.label, self.enabled = total, label, enabled
+        self.stream = stream or sys.stderr
+        self.done = 0
+        self.resumed = 0  # rollouts read back from a previous run (not counted in the rate)
+        self.start = time.perf_counter()
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def update(self, count: int, resumed: bool = False):
+        self.done += count
+        if resumed:
+            self.resumed += count
+            return
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        rate = (self.done - self.resumed) / elapsed if elapsed > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
+        width = 24
+        filled = int(width * self.done / max(self.total, 1))
+        line = (f"{self.label} [{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} rollouts | "
+                f"{rate:.2f} rollouts/s | elapsed {_clock(elapsed)} | left {_clock(left)}")
+        self.stream.write(("\r" + line) if self.tty else (line + "\n"))
+        if self.tty and self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _clock(seconds):
+    if not np.isfinite(seconds):
+        return "?"
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
+
+
+class Evaluation(NamedTuple):
+    """Per-rollout results, rows in the order gain set, scenario, slope."""
+
+    gain_set: np.ndarray  # (R,) index into the evaluated gain sets
+    scenario: np.ndarray  # (R,) index into the scenario specs
+    slope_deg: np.ndarray  # (R,)
+    metrics: dict  # name -> (R,) numpy
+    env_steps: int
+    chunks: int
+    computed_rollouts: int  # rollouts run by this call (the rest were read back from a chunk store)
+    computed_env_steps: int
+    resumed_chunks: int  # chunks read back from the chunk store instead of run
+
+
+def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list):
+    rows = []
+    for g in range(num_gain_sets):
+        for s, spec in enumerate(scenario_specs):
+            for slope in (slopes if uses_slopes(spec) else [0.0]):
+                rows.append((g, s, float(slope)))
+    return rows
+
+
+def chunk_plan(num_gain_sets: int, scenario_specs: list, slopes: list, batch_size: int) -> list:
+    """The fixed order of chunks: ``[(scenario index, chunk index, row indices)]``, each at most
+    ``batch_size`` rows of one scenario (rows as in ``rollout_rows``)."""
+    rows = rollout_rows(num_gain_sets, scenario_specs, slopes)
+    plan = []
+    for s in range(len(scenario_specs)):
+        mine = [i for i, r in enumerate(rows) if r[1] == s]
+        for c, start in enumerate(range(0, len(mine), batch_size)):
+            plan.append((s, c, np.array(mine[start:start + batch_size], np.int64)))
+    return plan
+
+
+def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
+             progress: Progress | None = None, backend: str = "mjx", store=None) -> Evaluation:
+    """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope.
+
+    ``store`` (a ``chunk_store.ChunkFolder``): each chunk it already holds is read back instead of run,
+    and each chunk run is saved to it as soon as it is done (a resumable sweep)."""
+    flat_gains = np.asarray(flat_gains, np.float32)
+    rows = rollout_rows(len(flat_gains), scenario_specs, slopes)
+    results = [None] * len(rows)
+    env_steps, chunks, terrains = 0, 0, {}
+    computed_rollouts, computed_env_steps, resumed_chunks = 0, 0, 0
+    for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size):
+        done = None if store is None else store.load(s, c, chunk)
+        if done is None:
+            prog = program(scenario_key(controller, scenario_specs[s]), backend)  # built on first use
+            # always the configured batch size: one compiled shape per scenario, the last chunk padded
+            padded = list(chunk) + [chunk[-1]] * (batch_size - len(chunk))
+            for i in padded:
+                if (s, rows[i][2]) not in terrains:
+                    terrains[(s, rows[i][2])] = terrain_for(prog, rows[i][2])
+            gains = flat_gains[[rows[i][0] for i in padded]]
+            terrain = stack_terrains([terrains[(s, rows[i][2])] for i in padded])
+            metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain))
+            metrics = {k: np.asarray(v)[:len(chunk)] for k, v in metrics.items()}
+            steps = len(chunk) * prog.rollout.num_steps
+            computed_rollouts += len(chunk)
+            computed_env_steps += steps
+            if store is not None:
+                store.save(s, c, chunk, metrics, steps)
+        else:
+            metrics, steps = done
+            resumed_chunks += 1
+        for j, i in enumerate(chunk):
+            results[i] = {k: v[j] for k, v in metrics.items()}
+        env_steps += steps
+        chunks += 1
+        if progress is not None:
+            progress.update(len(chunk), resumed=done is not None)
+    names = list(results[0]) if results else []
+    return Evaluation(
+        gain_set=np.array([r[0] for r in rows], np.int64),
+        scenario=np.array([r[1] for r in rows], np.int64),
+        slope_deg=np.array([r[2] for r in rows], np.float64),
+        metrics={k: np.array([res[k] for res in results]) for k in names},
+        env_steps=env_steps, chunks=chunks, computed_rollouts=computed_rollouts,
+        computed_env_steps=computed_env_steps, resumed_chunks=resumed_chunks)
+
+
+def per_gain_set(evaluation: Evaluation, values: np.ndarray, num_gain_sets: int, reduce) -> np.ndarray:
+    """Reduce per-rollout ``values`` to one value per gain set with ``reduce`` (np.mean, np.max, ...)."""
+    return np.array([reduce(values[evaluation.gain_set == g]) for g in range(num_gain_sets)])

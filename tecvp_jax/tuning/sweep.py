@@ -1,0 +1,299 @@
+"""``tecvp sweep``: sample the gain space, evaluate every gain set on every scenario and slope in vmapped
+chunks of one compiled program, rank, and write results.csv, summary.json, best_gains.json, report.md and
+plots (objective over 2-D slices of the gain space, Pareto front of tracking error against the minimum
+active-wheel force).
+
+The paper's reference gain set (``reference`` in the config, Table 3 by default) is evaluated in the same
+run, as one more gain set; it is reported beside the ranking but not ranked.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import time
+from typing import NamedTuple
+
+import numpy as np
+
+from tecvp_jax.sim.simulate import to_python as clean  # JSON-ready scalar: NaN and infinities become null
+from tecvp_jax.store import provenance
+from tecvp_jax.store.atomic import write_json
+from tecvp_jax.store.gains_io import SCHEMA, gains_to_dict
+from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import gain_space as gs
+from tecvp_jax.tuning import objective as obj
+
+TRACKING_TERMS = ("x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad")
+METRIC_COLUMNS = ("fell", "nonfinite", "survival_fraction", "joint_limit_steps", "torque_saturated_fraction", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad",
+                  "pitch_max_abs_rad", "progress_ratio", "active_wheel_min_fz_n", "active_wheel_contact_fraction",
+                  "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "torque_rms_nm")
+
+
+class Scored:
+    """A set of evaluated gain sets, scored and ranked (shared by sweep, tune and compare)."""
+
+    def __init__(self, cfg: dict, flat: np.ndarray, evaluation: ev.Evaluation):
+        self.cfg, self.flat, self.evaluation = cfg, np.asarray(flat, np.float64), evaluation
+        self.num = len(self.flat)
+        terms = obj.objective_terms(evaluation.metrics, cfg["objective"])
+        self.terms = {k: np.asarray(v, np.float64) for k, v in terms.items()}
+        self.rollout_status = obj.status_codes(evaluation.metrics)
+        reduce = lambda values, f: ev.per_gain_set(evaluation, values, self.num, f)  # noqa: E731
+        self.objective = reduce(self.terms["total"], np.mean)
+        self.status = reduce(self.rollout_status, np.max)
+        self.mean_terms = {k: reduce(v, np.mean) for k, v in self.terms.items()}
+        self.tracking = sum(self.mean_terms[k] for k in TRACKING_TERMS)
+        self.active_min = reduce(evaluation.metrics["active_wheel_min_fz_n"],
+                                 lambda v: np.nanmin(v) if np.isfinite(v).any() else np.nan)
+        self.torque = reduce(evaluation.metrics["torque_rms_nm"], np.mean)
+
+    def order(self, candidates=None) -> np.ndarray:
+        candidates = np.arange(self.num) if candidates is None else np.asarray(candidates)
+        return candidates[obj.rank_order(self.objective[candidates], self.status[candidates])]
+
+    def rollouts_of(self, g: int) -> list[dict]:
+        """Per-rollout metrics of gain set ``g``: one entry per scenario and slope."""
+        e = self.evaluation
+        out = []
+        for i in np.flatnonzero(e.gain_set == g):
+            spec = self.cfg["scenarios"][e.scenario[i]]
+            entry = {"scenario": spec["name"], "variant": spec.get("variant"), "slope_deg": float(e.slope_deg[i]),
+                     "status": obj.STATUSES[self.rollout_status[i]], "objective": clean(self.terms["total"][i])}
+            entry.update({k: clean(e.metrics[k][i]) for k in METRIC_COLUMNS})
+            out.append(entry)
+        return out
+
+
+def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str, seed, source: dict,
+                   argv=None) -> dict:
+    """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``."""
+    gains = cfg["space"].layout.unflatten(np.asarray(flat, np.float64))
+    prov = provenance.record(sha, seed, backend=cfg.get("backend", "mjx"), argv=argv)
+    return {
+        "schema": SCHEMA,
+        **gains_to_dict(gains),
+        "objective": {"value": clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]],
+                      "terms": {k: clean(v[g]) for k, v in scored.mean_terms.items() if k != "total"},
+                      "spec": cfg["objective"]},
+        "metrics": scored.rollouts_of(g),
+        "scenarios": cfg["scenarios"],
+        "slopes_deg": cfg["slopes_deg"],
+        "held_out_slopes_deg": cfg["held_out_slopes_deg"],
+        "source": source,
+        "batch_size": cfg["batch_size"],
+        "config_sha256": sha,
+        "seed": seed,
+        "backend": prov["backend"],
+        "versions": prov["versions"],
+        "source_sha256": prov["source_sha256"],
+        "command": prov["command"],
+        "created": prov["created"],
+    }
+
+
+def _fmt(value, digits=4):
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    if isinstance(value, (bool, np.bool_)):
+        return "yes" if value else "no"
+    if isinstance(value, (int, np.integer)):
+        return str(value)
+    return f"{value:.{digits}g}"
+
+
+def sample_gain_sets(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(dimension values (N, d), full flat gains (N, n)) of the config's sampler."""
+    space: gs.GainSpace = cfg["space"]
+    s = cfg["sampler"]
+    unit = gs.sample_unit(s["type"], space.ndim, s["count"], s["points"], s["seed"])
+    values = space.from_unit(unit)
+    return values, space.to_flat(values)
+
+
+class SweepRun(NamedTuple):
+    """The evaluated gain sets of a sweep, before ranking and writing."""
+
+    values: np.ndarray  # (N, d) sampled dimension values
+    all_flat: np.ndarray  # (N + 1, n) full flat gains; the last row is the paper's reference
+    evaluation: ev.Evaluation
+    wall_time_s: float
+    compile_time_s: float
+
+
+def manifest(cfg: dict, sha: str) -> dict:
+    """What a resumable sweep's partial folder must match to be continued (``chunk_store``)."""
+    from tecvp_jax.store import fingerprint
+
+    plan = ev.chunk_plan(cfg["sampler"]["total"] + 1, cfg["scenarios"], cfg["slopes_deg"], cfg["batch_size"])
+    return {"config": cfg["name"], "config_sha256": sha, "backend": cfg["backend"], "batch_size": cfg["batch_size"],
+            "rollouts": sum(len(rows) for _, _, rows in plan), "chunks": len(plan),
+            "source_digest": fingerprint.source_digest()}
+
+
+def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRun:
+    """Sample the gain sets, add the reference, and evaluate every rollout (chunks saved to and read back
+    from ``store``, a ``chunk_store.ChunkFolder``, when given)."""
+    space: gs.GainSpace = cfg["space"]
+    values, flat = sample_gain_sets(cfg)
+    reference_flat = space.layout.flatten(cfg["reference_gains"])
+    all_flat = np.concatenate([flat, reference_flat[None]], axis=0)
+    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"])
+    progress = ev.Progress(len(rows), f"sweep {cfg['name']}", enabled=show_progress)
+    compile_before = ev.compile_seconds()
+    start = time.perf_counter()
+    evaluation = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], all_flat, cfg["batch_size"],
+                             progress, backend=cfg["backend"], store=store)
+    return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, ev.compile_seconds() - compile_before)
+
+
+def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
+    """Evaluate, rank and write every output into ``out_dir`` (created if missing). Returns the summary."""
+    os.makedirs(out_dir, exist_ok=True)
+    return write_sweep(cfg, sha, out_dir, evaluate_sweep(cfg, show_progress, store), argv)
+
+
+# fields of summary.json that describe the run, not its results: they differ between two runs of one sweep
+RUN_FIELDS = ("wall_time_s", "compile_time_s", "rollouts_per_s", "env_steps_per_s", "resumed_chunks")
+
+
+def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
+    """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the
+    plots into ``out_dir``. Returns the summary."""
+    space: gs.GainSpace = cfg["space"]
+    values, all_flat, evaluation, wall, compile_s = run
+    n = len(all_flat) - 1
+    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"])
+    scored = Scored(cfg, all_flat, evaluation)
+    order = scored.order(np.arange(n))
+    ranks = np.empty(len(all_flat), np.int64)
+    ranks[order] = np.arange(1, n + 1)
+    ranks[n] = 0  # the reference row is not ranked
+    keys = [ev.scenario_key(cfg["controller"], s) for s in cfg["scenarios"]]
+    compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""): ev.compilations(k, cfg["backend"]) for k in keys}
+    best = int(order[0])
+    prov = provenance.record(sha, cfg["sampler"]["seed"], backend=cfg["backend"], argv=argv)
+    status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
+    rollout_status_counts = {name: int(np.sum(scored.rollout_status[evaluation.gain_set < n] == i))
+                             for i, name in enumerate(obj.STATUSES)}
+    top = [_summary_entry(scored, space, int(g), int(ranks[g])) for g in order[:cfg["top_k"]]]
+    summary = {
+        "schema": "tecvp-sweep-summary/1",
+        "config": cfg["name"],
+        "controller": cfg["controller"],
+        "backend": cfg["backend"],
+        "scenarios": cfg["scenarios"],
+        "slopes_deg": cfg["slopes_deg"],
+        "sampler": {k: v for k, v in cfg["sampler"].items() if k != "total"},
+        "dimensions": [d._asdict() for d in space.dimensions],
+        "gain_sets": n,
+        "rollouts": len(rows),
+        "env_steps": evaluation.env_steps,
+        "batch_size": cfg["batch_size"],
+        "chunks": evaluation.chunks,
+        "wall_time_s": wall,
+        "compile_time_s": compile_s,
+        "rollouts_per_s": evaluation.computed_rollouts / wall,  # of the rollouts this run computed
+        "env_steps_per_s": evaluation.computed_env_steps / wall,
+        "compilations": compilations,
+        "resumed_chunks": evaluation.resumed_chunks,
+        "status_counts": status_counts,
+        "rollout_status_counts": rollout_status_counts,
+        "best": top[0],
+        "reference": {"name": cfg["reference"], **_summary_entry(scored, space, n, 0)},
+        "top": top,
+        "provenance": prov,
+    }
+    _write_results_csv(os.path.join(out_dir, "results.csv"), cfg, scored, ranks, n)
+    write_json(os.path.join(out_dir, "summary.json"), summary)
+    source = {"kind": "sweep", "config": cfg["name"], "gain_set": best, "rank": 1}
+    write_json(os.path.join(out_dir, "best_gains.json"),
+               gains_document(cfg, all_flat[best], scored, best, sha, cfg["sampler"]["seed"], source, argv))
+    from tecvp_jax.report import plots
+
+    plot_files = plots.plot_sweep(out_dir, cfg, scored, values, n)
+    _write_report(os.path.join(out_dir, "report.md"), cfg, summary, scored, order, plot_files)
+    outputs = ["results.csv", "summary.json", "best_gains.json", "report.md", *(name for _, name in plot_files)]
+    provenance.write_folder_record(out_dir, prov, outputs, config=cfg["name"])
+    return summary
+
+
+def _summary_entry(scored: Scored, space: gs.GainSpace, g: int, rank: int) -> dict:
+    return {"gain_set": g, "rank": rank, "objective": clean(scored.objective[g]),
+            "status": obj.STATUSES[scored.status[g]],
+            "values": {label: clean(v) for label, v in zip(space.labels, space.values_of(scored.flat[g]))},
+            "tracking": clean(scored.tracking[g]), "active_wheel_min_fz_n": clean(scored.active_min[g])}
+
+
+def _write_results_csv(path, cfg, scored: Scored, ranks, n):
+    space: gs.GainSpace = cfg["space"]
+    e = scored.evaluation
+    elements = space.layout.element_labels()
+    term_names = [*obj.WEIGHT_TERMS, "fall"]
+    header = (["gain_set", "rank", "reference", "scenario", "variant", "slope_deg"] + list(space.labels)
+              + elements + list(METRIC_COLUMNS) + [f"term_{t}" for t in term_names]
+              + ["objective", "status", "gain_set_objective", "gain_set_status"])
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(header)
+        for i in range(len(e.gain_set)):
+            g = int(e.gain_set[i])
+            spec = cfg["scenarios"][e.scenario[i]]
+            dims = space.values_of(scored.flat[g])
+            row = [g, int(ranks[g]), int(g == n), spec["name"], spec.get("variant") or "", f"{e.slope_deg[i]:g}"]
+            row += [f"{v:.6g}" for v in dims] + [f"{v:.6g}" for v in scored.flat[g]]
+            for k in METRIC_COLUMNS:
+                v = e.metrics[k][i]
+                row.append(str(bool(v)).lower() if k in ("fell", "nonfinite") else f"{float(v):.6g}")
+            row += [f"{scored.terms[t][i]:.6g}" for t in term_names]
+            row += [f"{scored.terms['total'][i]:.6g}", obj.STATUSES[scored.rollout_status[i]],
+                    f"{scored.objective[g]:.6g}", obj.STATUSES[scored.status[g]]]
+            writer.writerow(row)
+
+
+def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
+    space: gs.GainSpace = cfg["space"]
+    n = summary["gain_sets"]
+    lines = [f"# Sweep `{cfg['name']}`", ""]
+    scen = ", ".join(s["name"] + (f" ({s['variant']})" if s.get("variant") else "")
+                     + (f", {s['periods']} period(s)" if s.get("periods") else "")
+                     + (f", first {s['duration_s']:g} s" if s.get("duration_s") else "") for s in cfg["scenarios"])
+    lines += [f"- controller `{cfg['controller']}`, backend `{cfg['backend']}`, scenarios: {scen}; slopes {cfg['slopes_deg']} deg "
+              "(wheeled_slope only; flat scenarios run once)",
+              f"- sampler `{cfg['sampler']['type']}` (seed {cfg['sampler']['seed']}): {n} gain sets over "
+              f"{', '.join(space.labels) or 'no dimension'}; base gain set `{cfg['gain_space']['base']}`",
+              f"- {summary['rollouts']} rollouts ({summary['env_steps']} env steps of 1 ms) in {summary['chunks']} "
+              f"chunks of {summary['batch_size']}: {summary['wall_time_s']:.1f} s wall, of which "
+              f"{summary['compile_time_s']:.1f} s compiling; {summary['rollouts_per_s']:.2f} rollouts/s, "
+              f"{summary['env_steps_per_s']:.0f} env-steps/s; compilations of the rollout program: "
+              f"{summary['compilations']}"
+              + (f"; {summary['resumed_chunks']} chunks read back from the interrupted run" if summary["resumed_chunks"]
+                 else ""),
+              f"- gain-set status: {summary['status_counts']} (any status other than ok is ranked last)",
+              f"- config sha256 `{summary['provenance']['config_sha256']}`, command `{summary['provenance']['command']}`",
+              "", f"## Top {min(cfg['top_k'], n)} (objective: lower is better), with the paper's reference", ""]
+    head = ["rank", "gain set", *space.labels, "objective", "tracking", "min active-wheel F [N]", "status"]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    ref = n
+
+    def row(g, rank_label):
+        dims = space.values_of(scored.flat[g])
+        cells = [rank_label, str(g) if g != ref else f"`{cfg['reference']}`", *[_fmt(v) for v in dims],
+                 _fmt(scored.objective[g]), _fmt(scored.tracking[g]), _fmt(scored.active_min[g], 4),
+                 obj.STATUSES[scored.status[g]]]
+        return "| " + " | ".join(cells) + " |"
+
+    for rank, g in enumerate(order[:cfg["top_k"]], start=1):
+        lines.append(row(int(g), str(rank)))
+    lines.append(row(ref, "paper"))
+    lines += ["", "Objective terms of the best gain set and of the reference (means over rollouts):", "",
+              "| term | best | reference |", "|---|---|---|"]
+    best = int(order[0])
+    for t in (*obj.WEIGHT_TERMS, "fall", "total"):
+        lines.append(f"| {t} | {_fmt(scored.mean_terms[t][best])} | {_fmt(scored.mean_terms[t][ref])} |")
+    lines += ["", "Full gains of the best set: `best_gains.json`; every rollout: `results.csv`.", ""]
+    for title, name in plot_files:
+        lines += [f"## {title}", "", f"![{title}]({name})", ""]
+    with open(path, "w", encoding="utf-8") as handle:
+        handle.write("\n".join(lines))
