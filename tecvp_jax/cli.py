@@ -1,4 +1,4 @@
-"""The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``, ``bench``.
+"""The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``, ``robustness``, ``bench``.
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
 Outputs are written to a temporary folder beside the destination and renamed into place at the end.
@@ -102,7 +102,24 @@ def _build_parser():
                     help="also write the comparison (compare.json, compare.md) here (default: print it only)")
     cp.add_argument("--batch-size", type=int, default=None,
                     help="rollouts per compiled batch (default: the file's batch_size, at most one group's rollouts)")
+    cp.add_argument("--perturbations", metavar="FILE.yaml", default=None,
+                    help="re-simulate both gain sets under the same perturbation draws: a YAML with a "
+                         "perturbations section (and optionally objective.aggregate), as in a config "
+                         "(default: the ideal robot)")
     _backend_option(cp, None, "the backend recorded in the file (mjx for files without one)")
+
+    ro = sub.add_parser("robustness", help="success rate, delay and gain margins of a gains file under "
+                        "perturbations; robustness.json, report.md and a plot", formatter_class=_HelpFormatter)
+    ro.add_argument("gains_file", metavar="GAINS.json", help="gains file (schema tecvp-gains/1)")
+    ro.add_argument("--config", metavar="FILE.yaml", default=None,
+                    help="scenarios, perturbations, objective and batch size (default: one tripod period under a "
+                         "realistic set, tuning/robustness.py DEFAULT_CONFIG)")
+    ro.add_argument("--samples", type=int, default=None,
+                    help="random draws per scenario and slope (default: the config's perturbations.samples)")
+    ro.add_argument("--out", default="out/robustness", help="output folder")
+    ro.add_argument("--json", metavar="FILE", default=None,
+                    help="also write robustness.json to this file (default: only into --out)")
+    _backend_option(ro, None, "the config's backend (mujoco for the default config)")
 
     be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
                         "controller cost and operation counts against the paper",
@@ -340,10 +357,57 @@ def cmd_compare(args, argv) -> int:
             raise InputError(f"--batch-size: must be 1-4096, got {args.batch_size}")
         text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
                                    markdown=args.markdown, out=args.out, argv=argv, batch_size=args.batch_size,
-                                   backend=args.backend)
+                                   backend=args.backend, perturbations=args.perturbations)
     except compare.CompareError as error:
         raise InputError(str(error)) from None
     print(text)
+    return 0
+
+
+def cmd_robustness(args, argv) -> int:
+    from tecvp_jax.report import robustness_plots
+    from tecvp_jax.store import provenance
+    from tecvp_jax.store.atomic import atomic_json, write_json
+    from tecvp_jax.store.gains_io import GainsFileError, load_gains
+    from tecvp_jax.tuning import robustness
+
+    if args.samples is not None and not 1 <= args.samples <= 10_000:
+        raise InputError(f"--samples: must be 1-10000, got {args.samples}")
+    _check_out(args.out)
+    if args.json is not None:
+        folder = os.path.dirname(os.path.abspath(args.json))
+        if not os.path.isdir(folder) or os.path.isdir(args.json):
+            raise InputError(f"--json: {args.json} must be a file name in an existing folder")
+    try:
+        cfg, sha = robustness.load_setup(args.config, args.samples, args.backend)
+    except robustness.RobustnessError as error:
+        raise InputError(str(error)) from None
+    try:
+        gains = load_gains(args.gains_file, cfg["controller"])
+    except GainsFileError as error:
+        raise InputError(str(error)) from None
+    doc = robustness.run(args.gains_file, cfg, gains)
+    doc["provenance"] = provenance.record(sha, cfg["perturbations"].seed, backend=cfg["backend"], argv=argv)
+    doc["provenance"]["gains_sha256"] = provenance.file_digest(args.gains_file)
+    tmp = _atomic_output(args.out)
+    try:
+        write_json(os.path.join(tmp, "robustness.json"), doc)
+        plot = robustness_plots.plot_robustness(doc, tmp)
+        with open(os.path.join(tmp, "report.md"), "w", encoding="utf-8") as handle:
+            handle.write(robustness.render(doc))
+        provenance.write_folder_record(tmp, doc["provenance"], ["robustness.json", "report.md", plot],
+                                       gains_file=os.path.abspath(args.gains_file))
+        _publish(tmp, args.out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if args.json is not None:
+        atomic_json(args.json, doc)
+    margin = doc["delay_margin_ms"]
+    print(f"robustness of {args.gains_file}: success rate {doc['success_rate']:.3f} over {doc['samples']} draws "
+          f"per scenario; delay margin {margin if margin is not None else '-'} ms; gain margin "
+          f"{doc['gain_margin_low']}x-{doc['gain_margin_high']}x; nominal {doc['nominal_status']}")
+    print(f"wrote {args.out}/robustness.json, report.md and robustness.png" + (f", and {args.json}" if args.json else ""))
     return 0
 
 
@@ -385,7 +449,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     commands = {"simulate": lambda: cmd_simulate(args, argv), "sweep": lambda: cmd_sweep(args, argv),
                 "tune": lambda: cmd_tune(args, argv), "compare": lambda: cmd_compare(args, argv),
-                "bench": lambda: cmd_bench(args, argv)}
+                "robustness": lambda: cmd_robustness(args, argv), "bench": lambda: cmd_bench(args, argv)}
     try:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread: leave SIGTERM alone

@@ -34,8 +34,8 @@ from tecvp_jax.tuning import evaluate as ev
 
 original = ev.program
 
-def slow_program(key, backend="mjx"):
-    prog = original(key, backend)
+def slow_program(key, backend="mjx", perturbations=None):
+    prog = original(key, backend, perturbations)
 
     def batched(*args):
         time.sleep(float(sys.argv[2]))

@@ -140,15 +140,45 @@ def contact_model(mj_model, ramp_contacts=(True, True, True)):
     return model
 
 
-def load_mj_model(path: str = MJCF_PATH):
-    """The compiled MjModel, with the ramp planes marked movable.
+# The optional rough ground: a heightfield over the flat ground, its cells in the MJCF's order of worldbody geoms
+# right after the ramps (so every other geom keeps its place relative to the others).
+HFIELD_NAME = "rough_ground"
+HFIELD_GEOM_NAME = "rough_ground"
+HFIELD_BASE_M = 0.05  # thickness of the heightfield's solid base below the flat ground [m]
+
+
+def heightfield_xml(xml: str, shape: tuple, half_size_m: tuple, centre_x_m: float, max_height_m: float) -> str:
+    """The MJCF text ``xml`` with a heightfield of ``shape`` (nrow, ncol) cells over [centre_x - hx, centre_x + hx]
+    x [-hy, hy], its lowest elevation at z = 0 (the flat ground) and its highest ``max_height_m`` above; it
+    touches every foot and wheel (conaffinity 1, like the ground). Its elevations are data (``hfield_data``,
+    fractions of ``max_height_m``), zero as compiled."""
+    nrow, ncol = shape
+    hx, hy = half_size_m
+    asset = (f'<hfield name="{HFIELD_NAME}" nrow="{nrow}" ncol="{ncol}" '
+             f'size="{hx} {hy} {max_height_m} {HFIELD_BASE_M}"/>')
+    geom = (f'<geom name="{HFIELD_GEOM_NAME}" type="hfield" hfield="{HFIELD_NAME}" pos="{centre_x_m} 0 0" '
+            f'material="grid" contype="0" conaffinity="1"/>')
+    anchor = f'<geom name="{RAMP_GEOM_NAMES[-1]}"'
+    at = xml.index(anchor)
+    end = xml.index("/>", at) + 2
+    xml = xml[:end] + "\n    " + geom + xml[end:]
+    return xml.replace("<asset>", "<asset>\n    " + asset, 1)
+
+
+def load_mj_model(path: str = MJCF_PATH, heightfield: dict | None = None):
+    """The compiled MjModel, with the ramp planes marked movable; ``heightfield`` (the keyword arguments of
+    ``heightfield_xml`` but ``xml``) adds the rough ground.
 
     C MuJoCo skips a geom's own orientation when it compiled equal to its body's (``geom_sameframe``); the
     ramps compile level and are tilted at run time, so the flag is cleared for them. (MJX ignores it.)
     """
     import mujoco
 
-    model = mujoco.MjModel.from_xml_path(path)
+    if heightfield is None:
+        model = mujoco.MjModel.from_xml_path(path)
+    else:
+        with open(path, encoding="utf-8") as handle:
+            model = mujoco.MjModel.from_xml_string(heightfield_xml(handle.read(), **heightfield))
     for name in RAMP_GEOM_NAMES:
         model.geom_sameframe[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)] = 0
     return model

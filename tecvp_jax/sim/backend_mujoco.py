@@ -37,6 +37,7 @@ import numpy as np
 from tecvp_jax.control import controllers as ctl
 from tecvp_jax.model import robot
 from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim import rollout
 from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_metrics, update_metrics
 
@@ -73,6 +74,21 @@ class HostCarry(NamedTuple):
     qpos: jnp.ndarray  # (nq,) at that step's start
 
 
+class PerturbedHostCarry(NamedTuple):
+    """``HostCarry`` of a perturbed batch: ``controller`` is a ``rollout.PerturbedController``, ``ctrl`` the
+    torques the motors get next, ``issued`` the controller's command and ``push`` the force on the torso."""
+
+    controller: rollout.PerturbedController
+    metrics: MetricAccumulator
+    step: jnp.ndarray
+    observation: ctl.Observation
+    reference: ctl.Reference
+    ctrl: jnp.ndarray
+    qpos: jnp.ndarray
+    issued: jnp.ndarray  # (nu,)
+    push: jnp.ndarray  # (3,) [N]
+
+
 def state_layout(mj_model):
     """Offsets of time, qpos and qvel in a ``mjSTATE_FULLPHYSICS`` vector, and its length."""
     import mujoco
@@ -101,7 +117,8 @@ class MujocoRollout:
     the same as ``jax.vmap(rollout.make_rollout(...).run)`` does on MJX.
     """
 
-    def __init__(self, mj_model, setup: rollout.Setup, duration_s: float | None = None, record_every: int = 0):
+    def __init__(self, mj_model, setup: rollout.Setup, duration_s: float | None = None, record_every: int = 0,
+                 perturbations: pert.PerturbationSpec | None = None):
         import mujoco
 
         duration = setup.plan.total_time if duration_s is None else duration_s
@@ -139,7 +156,7 @@ class MujocoRollout:
             record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
                                         forces.foot, forces.knee_wheel, forces.active_wheel,
                                         carry.reference.leg_mode, carry.observation.joint_angles, carry.ctrl,
-                                        carry.qpos)
+                                        carry.qpos, carry.ctrl)
             step = carry.step + 1
             ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, carry.controller, step * dt, gains,
                                                               terrain)
@@ -149,23 +166,65 @@ class MujocoRollout:
             final = rollout.observation_from_state(qpos, qvel, index)
             return finalize_metrics(carry.metrics, final, planned_x_end, start_x)
 
+        self.spec = perturbations
+        if perturbations is not None:
+            start, advance = self._perturbed_functions(perturbations)
+            self._addresses = pert.model_addresses(self.model)
+            self._nominal = pert.nominal_fields(self.model)
         self._start = jax.jit(jax.vmap(start))
         self._advance = jax.jit(jax.vmap(advance))
         self._finish = jax.jit(jax.vmap(finish))
+
+    def _perturbed_functions(self, spec: pert.PerturbationSpec):
+        """``start`` and ``advance`` of a perturbed batch: the same ``rollout.perturbed_control_step`` as MJX."""
+        setup, index, dt, nu = self.setup, self.setup.index, robot.CONTROL_DT, self.model.nu
+
+        def start(qpos, qvel, gains, terrain, p):
+            controller = rollout.initial_perturbed_controller(setup, spec, qpos, qvel, gains, nu)
+            step = jnp.zeros((), jnp.int32)
+            ctrl, issued, force, controller, obs, ref = rollout.perturbed_control_step(
+                setup, spec, qpos, qvel, controller, step, gains, terrain, p)
+            return PerturbedHostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos, issued, force)
+
+        def advance(carry: PerturbedHostCarry, qpos, qvel, sensordata, gains, terrain, p):
+            time = carry.step * dt
+            forces = rollout.contact_forces(sensordata, index)
+            metrics = update_metrics(carry.metrics, time, carry.observation, carry.reference, forces, carry.ctrl,
+                                     qpos, qvel)
+            record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
+                                        forces.foot, forces.knee_wheel, forces.active_wheel,
+                                        carry.reference.leg_mode, carry.observation.joint_angles, carry.issued,
+                                        carry.qpos, carry.ctrl)
+            step = carry.step + 1
+            ctrl, issued, force, controller, obs, ref = rollout.perturbed_control_step(
+                setup, spec, qpos, qvel, carry.controller, step, gains, terrain, p)
+            return PerturbedHostCarry(controller, metrics, step, obs, ref, ctrl, qpos, issued, force), record
+
+        return start, advance
 
     def compilations(self) -> int:
         """Batch shapes the step function has been compiled for."""
         return self._advance._cache_size()
 
-    def _terrain_models(self, terrains: terrain_lib.Terrain, batch: int):
-        """One MjModel per environment (shared between environments with the same terrain)."""
+    def _terrain_models(self, terrains: terrain_lib.Terrain, batch: int, perturbation=None):
+        """One MjModel per environment (shared between environments with the same terrain and, when
+        perturbed, the same model draw: with common random numbers a draw recurs for every gain set)."""
         leaves = [np.asarray(x).reshape(batch, -1) for x in terrains]
+        model_draw = None
+        if perturbation is not None and (self.spec.model_on or self.spec.terrain_on):
+            model_draw = [np.asarray(getattr(perturbation, f)).reshape(batch, -1) for f in pert.MODEL_DRAW_FIELDS]
         models = []
         for b in range(batch):
             key = tuple(float(v) for leaf in leaves for v in leaf[b])
+            if model_draw is not None:
+                key += (b"".join(x[b].tobytes() for x in model_draw),)
             if key not in self._models:
                 one = terrain_lib.Terrain(*[np.asarray(x)[b] for x in terrains])
-                self._models[key] = terrain_model(self.model, one, self.setup.index.ramp_geoms)
+                model = terrain_model(self.model, one, self.setup.index.ramp_geoms)
+                if model_draw is not None:
+                    draw_b = pert.Perturbation(*[np.asarray(x)[b] for x in perturbation])
+                    model = pert.perturbed_mj_model(model, self._nominal, draw_b, self._addresses)
+                self._models[key] = model
             models.append(self._models[key])
         return models
 
@@ -184,21 +243,30 @@ class MujocoRollout:
             state[b] = done[id(model)]
         return state
 
-    def warm_up(self, gains, terrains: terrain_lib.Terrain):
+    def _extra(self, perturbation):
+        """The draw as the JAX functions' last argument (none without perturbations)."""
+        if self.spec is None:
+            return ()
+        if perturbation is None:
+            raise ValueError("perturbation: this rollout was built with perturbations; pass a batch of draws")
+        return (jax.tree.map(jnp.asarray, perturbation),)
+
+    def warm_up(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
         """Compile the JAX step functions for this batch shape without stepping any physics."""
         batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
-        state = self._initial_state(self._terrain_models(terrains, batch))
+        state = self._initial_state(self._terrain_models(terrains, batch, perturbation))
         qpos, qvel = self._jax_state(state, np.zeros(batch, bool))
         gains, terrains = jax.tree.map(jnp.asarray, gains), jax.tree.map(jnp.asarray, terrains)
-        carry = self._start(qpos, qvel, gains, terrains)
+        extra = self._extra(perturbation)
+        carry = self._start(qpos, qvel, gains, terrains, *extra)
         sensordata = jnp.zeros((batch, self.model.nsensordata), jnp.float32)
-        carry, _ = self._advance(carry, qpos, qvel, sensordata, gains, terrains)
+        carry, _ = self._advance(carry, qpos, qvel, sensordata, gains, terrains, *extra)
         jax.block_until_ready(self._finish(carry, qpos, qvel))
 
-    def run(self, gains, terrains: terrain_lib.Terrain):
+    def run(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
         mujoco = self._mujoco
         batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
-        models = self._terrain_models(terrains, batch)
+        models = self._terrain_models(terrains, batch, perturbation)
         pool = _pool()
         while len(self._datas) < _POOL["threads"]:
             self._datas.append(mujoco.MjData(self.model))
@@ -206,12 +274,19 @@ class MujocoRollout:
         state = self._initial_state(models)
         next_state = np.empty((batch, 1, lay["size"]))
         sensordata = np.empty((batch, 1, self.model.nsensordata))
-        control = np.empty((batch, 1, self.model.nu))
+        push = self.spec is not None and self.spec.push_on
+        nu = self.model.nu
+        control = np.zeros((batch, 1, nu + (6 * self.model.nbody if push else 0)))
+        control_spec = mujoco.mjtState.mjSTATE_CTRL
+        if push:  # the push enters as xfrc_applied on the torso body, after the controls in the control vector
+            control_spec |= mujoco.mjtState.mjSTATE_XFRC_APPLIED
+            push_at = nu + 6 * self.setup.index.torso_body
         warmstart = np.zeros((batch, self.model.nv))
         dead = np.zeros(batch, bool)
         gains = jax.tree.map(jnp.asarray, gains)
         terrains = jax.tree.map(jnp.asarray, terrains)
-        carry = self._start(*self._jax_state(state, dead), gains, terrains)
+        extra = self._extra(perturbation)
+        carry = self._start(*self._jax_state(state, dead), gains, terrains, *extra)
         records = []
         previous_handler = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(self._count_warning)
@@ -219,13 +294,15 @@ class MujocoRollout:
             for k in range(self.num_steps):
                 ctrl = np.asarray(carry.ctrl, np.float64)
                 dead |= ~np.all(np.isfinite(ctrl), axis=1)
-                np.clip(ctrl, self._ctrl_low, self._ctrl_high, out=control[:, 0, :])
+                np.clip(ctrl, self._ctrl_low, self._ctrl_high, out=control[:, 0, :nu])
+                if push:
+                    control[:, 0, push_at:push_at + 3] = np.asarray(carry.push, np.float64)
                 control[dead] = 0.0
-                pool.rollout(models, self._datas, state, control, control_spec=mujoco.mjtState.mjSTATE_CTRL,
+                pool.rollout(models, self._datas, state, control, control_spec=control_spec,
                              skip_checks=True, nstep=1, initial_warmstart=warmstart, state=next_state,
                              sensordata=sensordata)
                 carry, record = self._after_step(k, carry, state, next_state, sensordata, warmstart, dead, gains,
-                                                 terrains)
+                                                 terrains, extra)
                 if self.record_every and (k + 1) % self.record_every == 0:
                     records.append(jax.tree.map(np.asarray, record))
         finally:
@@ -245,7 +322,7 @@ class MujocoRollout:
         qpos[dead] = np.nan
         return jnp.asarray(qpos), jnp.asarray(state[:, self._qvel_at], jnp.float32)
 
-    def _after_step(self, k, carry, state, next_state, sensordata, warmstart, dead, gains, terrains):
+    def _after_step(self, k, carry, state, next_state, sensordata, warmstart, dead, gains, terrains, extra=()):
         """Take in the states after step ``k``; return the JAX side's carry for step k + 1 and k's record."""
         dt = robot.CONTROL_DT
         new = next_state[:, 0, :]
@@ -253,4 +330,4 @@ class MujocoRollout:
         np.divide(new[:, self._qvel_at] - state[:, self._qvel_at], dt, out=warmstart)  # qacc of the step just taken
         state[:] = new
         return self._advance(carry, *self._jax_state(state, dead), jnp.asarray(sensordata[:, 0, :], jnp.float32),
-                             gains, terrains)
+                             gains, terrains, *extra)

@@ -20,6 +20,7 @@ from tecvp_jax.control import controllers as ctl
 from tecvp_jax.control import planners
 from tecvp_jax.model import kinematics, robot
 from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_metrics, update_metrics
 
 
@@ -34,8 +35,9 @@ class StepRecord(NamedTuple):
     active_wheel_force: jnp.ndarray  # ()
     leg_mode: jnp.ndarray  # (6,)
     joint_angles: jnp.ndarray  # (6, 2)
-    torques: jnp.ndarray  # (13,)
+    torques: jnp.ndarray  # (13,) the controller's command [N m]
     qpos: jnp.ndarray  # (nq,) generalised coordinates at the step's start (for replay and video)
+    applied_torques: jnp.ndarray  # (13,) the command the motors got at this step (after hold and latency)
 
 
 def observation_from_state(qpos, qvel, index: robot.ModelIndex) -> ctl.Observation:
@@ -88,21 +90,71 @@ class Setup(NamedTuple):
     ramp_contacts: tuple = (True, True, True)
 
 
-def control_step(setup: Setup, qpos, qvel, controller_state, time, gains, terrain):
-    """Observation -> reference -> torques for one step. Returns (ctrl, new controller state, obs, ref).
+def control_from_observation(setup: Setup, obs: ctl.Observation, controller_state, time, gains, terrain,
+                             dt=robot.CONTROL_DT):
+    """Observation -> reference -> torques. Returns (ctrl, new controller state, ref). ``dt``: the
+    controller's own period [s] (its integrators' step).
 
     ``gains`` is a ``TecvpGains`` for the TeCVP controller, a ``VmcGains`` for VMC (whose force distribution
     also covers knee wheels in one-joint support, outside the paper's VMC).
     """
-    obs = observation_from_state(qpos, qvel, setup.index)
     ref = planners.reference_at(setup.plan, time, obs.torso.com_position[0],
                                 terrain if setup.follow_terrain else None, setup.press_m)
     if setup.controller == "tecvp":
-        ctrl, new_state = ctl.tecvp_control(obs, ref, controller_state, gains, setup.params)
+        ctrl, new_state = ctl.tecvp_control(obs, ref, controller_state, gains, setup.params, dt)
     else:
         ctrl, new_state = ctl.vmc_control(obs, ref, controller_state, gains, setup.params,
                                           setup.index.total_mass * robot.GRAVITY)
+    return ctrl, new_state, ref
+
+
+def control_step(setup: Setup, qpos, qvel, controller_state, time, gains, terrain):
+    """State -> observation -> reference -> torques for one step of the ideal robot (no perturbation).
+    Returns (ctrl, new controller state, obs, ref)."""
+    obs = observation_from_state(qpos, qvel, setup.index)
+    ctrl, new_state, ref = control_from_observation(setup, obs, controller_state, time, gains, terrain)
     return ctrl, new_state, obs, ref
+
+
+class PerturbedController(NamedTuple):
+    """The controller side of a perturbed rollout, carried between steps."""
+
+    controller: ctl.ControllerState
+    timing: pert.TimingState
+
+
+def initial_perturbed_controller(setup: Setup, spec: pert.PerturbationSpec, qpos, qvel, gains,
+                                 nu: int) -> PerturbedController:
+    return PerturbedController(initial_controller_state(setup, qpos, qvel, gains), pert.initial_timing(nu, spec))
+
+
+def perturbed_control_step(setup: Setup, spec: pert.PerturbationSpec, qpos, qvel, carry: PerturbedController, step,
+                           gains, terrain, p: pert.Perturbation):
+    """One control step of the robot that draw ``p`` describes (``perturbations``): the controller reads a
+    noisy, quantised state, runs every ``control_period_steps`` steps (holding its torques between), and its
+    torques reach the motors ``latency_steps`` late. Returns (torques the motors get (nu,), the command the
+    controller issued (nu,), push force on the torso (3,) [N], new carry, the true observation, the
+    reference); the metrics take the true observation."""
+    dt = robot.CONTROL_DT
+    time = step * dt
+    true_obs = observation_from_state(qpos, qvel, setup.index)
+    sensed = pert.sensed_observation(true_obs, p, step, spec) if spec.sensing_on else true_obs
+    period = jnp.maximum(p.control_period_steps, 1).astype(jnp.float32) * dt if spec.period_on else dt
+    command, controller, ref = control_from_observation(setup, sensed, carry.controller, time, gains, terrain,
+                                                        period)
+    if spec.period_on:
+        runs = pert.controller_runs(step, p)
+        controller = jax.tree.map(lambda new, old: jnp.where(runs, new, old), controller, carry.controller)
+    else:
+        runs = jnp.ones((), bool)
+    timing = carry.timing
+    if spec.period_on or spec.max_latency_steps:
+        applied, timing = pert.timed_controls(timing, command, runs, p, first=step == 0)
+        issued = timing.held
+    else:
+        applied = issued = command
+    force = pert.push_force(time, p) if spec.push_on else jnp.zeros(3, command.dtype)
+    return applied, issued, force, PerturbedController(controller, timing), true_obs, ref
 
 
 def initial_controller_state(setup: Setup, qpos, qvel, gains):
@@ -137,8 +189,13 @@ class Rollout(NamedTuple):
 
 
 def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record_every: int = 0,
-                 gradient_steps: int | None = None) -> Rollout:
+                 gradient_steps: int | None = None, perturbations: pert.PerturbationSpec | None = None) -> Rollout:
     """Build the jittable closed loop for ``setup`` over ``duration_s`` (default: the plan's length).
+
+    ``perturbations`` (a spec): ``run`` takes a third argument, a ``Perturbation`` draw, applied to the model
+    (fields of the ``mjx.Model``), the sensing, the timing and as a push (``perturbed_control_step``);
+    ``mj_model`` must then carry the spec's heightfield if it has one (``perturbations.heightfield_kwargs``).
+    Without it, the loop is the ideal robot's, traced exactly as before.
 
     ``gradient_steps`` (for ``jax.grad``, truncated backpropagation): derivatives flow only through the last
     ``gradient_steps`` control steps; the state entering them is ``stop_gradient``-ed, and each step of the
@@ -156,23 +213,42 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
     qpos0 = jnp.asarray(initial_qpos(mj_model, setup.plan), jnp.float32)
     dt = robot.CONTROL_DT
     planned_x_end = float(setup.plan.torso_end[-1][0] - setup.plan.torso_start[0][0])
+    spec = perturbations
+    if spec is not None:
+        addresses = pert.model_addresses(mj_model)
+        nominal = pert.nominal_fields(mj_model)
+        nu, nbody = mj_model.nu, mj_model.nbody
 
-    def run(gains, terrain: terrain_lib.Terrain):
+    def run(gains, terrain: terrain_lib.Terrain, perturbation: pert.Perturbation | None = None):
         model = terrain_lib.apply_terrain(mjx_model, terrain, setup.index.ramp_geoms)
+        if spec is not None and (spec.model_on or spec.terrain_on):
+            model = pert.perturbed_mjx_model(model, nominal, perturbation, addresses)
         data = mjx.make_data(model).replace(qpos=qpos0)
         data = mjx.forward(model, data)
-        carry = RolloutCarry(data, initial_controller_state(setup, data.qpos, data.qvel, gains),
-                             initial_metrics(), jnp.zeros((), jnp.int32))
+        if spec is None:
+            controller = initial_controller_state(setup, data.qpos, data.qvel, gains)
+        else:
+            controller = initial_perturbed_controller(setup, spec, data.qpos, data.qvel, gains, nu)
+        carry = RolloutCarry(data, controller, initial_metrics(), jnp.zeros((), jnp.int32))
 
         def step(carry: RolloutCarry, _):
             time = carry.step * dt
-            ctrl, new_controller, obs, ref = control_step(setup, carry.data.qpos, carry.data.qvel, carry.controller,
-                                                          time, gains, terrain)
-            data = mjx.step(model, carry.data.replace(ctrl=ctrl))
+            if spec is None:
+                ctrl, new_controller, obs, ref = control_step(setup, carry.data.qpos, carry.data.qvel,
+                                                              carry.controller, time, gains, terrain)
+                command, physics_in = ctrl, carry.data.replace(ctrl=ctrl)
+            else:
+                ctrl, command, force, new_controller, obs, ref = perturbed_control_step(
+                    setup, spec, carry.data.qpos, carry.data.qvel, carry.controller, carry.step, gains, terrain,
+                    perturbation)
+                physics_in = carry.data.replace(ctrl=ctrl)
+                if spec.push_on:
+                    physics_in = physics_in.replace(xfrc_applied=pert.push_xfrc(force, nbody, setup.index.torso_body))
+            data = mjx.step(model, physics_in)
             forces = contact_forces(data.sensordata, setup.index)
             metrics = update_metrics(carry.metrics, time, obs, ref, forces, ctrl, data.qpos, data.qvel)
             record = StepRecord(time, ctl.torso_pose(obs.torso), ref.torso_pose, forces.foot, forces.knee_wheel,
-                                forces.active_wheel, ref.leg_mode, obs.joint_angles, ctrl, carry.data.qpos)
+                                forces.active_wheel, ref.leg_mode, obs.joint_angles, command, carry.data.qpos, ctrl)
             return RolloutCarry(data, new_controller, metrics, carry.step + 1), record
 
         if record_every:

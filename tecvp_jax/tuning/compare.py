@@ -39,9 +39,31 @@ def _read(path):
     return doc
 
 
+def read_perturbations(path: str) -> dict:
+    """The ``perturbations`` section (and ``objective.aggregate`` / ``min_success_rate``, if any) of a YAML
+    file, as raw config sections."""
+    import yaml
+
+    try:
+        with open(path, encoding="utf-8") as handle:
+            raw = yaml.safe_load(handle)
+    except OSError as error:
+        raise CompareError(f"--perturbations: cannot read {path} ({error.strerror})") from None
+    except (yaml.YAMLError, UnicodeDecodeError):
+        raise CompareError(f"--perturbations: {path} is not valid YAML") from None
+    if not isinstance(raw, dict) or "perturbations" not in raw:
+        raise CompareError(f"--perturbations: {path} has no perturbations section")
+    objective = raw.get("objective") or {}
+    return {"perturbations": raw["perturbations"],
+            "risk": {k: objective[k] for k in ("aggregate", "min_success_rate") if isinstance(objective, dict)
+                     and k in objective}}
+
+
 def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
-               backend: str | None = None) -> dict:
-    """``backend`` None: the one that made the file (its ``backend`` key; mjx for older files)."""
+               backend: str | None = None, perturbations: str | None = None) -> dict:
+    """``backend`` None: the one that made the file (its ``backend`` key; mjx for older files).
+    ``perturbations``: a YAML file whose perturbations section both gain sets are re-simulated under (the
+    same draws for both)."""
     doc = _read(path)
     backend = backend or doc.get("backend") or "mjx"
     if backend not in config_lib.BACKENDS:
@@ -63,17 +85,26 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
            "batch_size": batch_size or 1}
     if slopes is not None:
         raw["slopes_deg"], raw["held_out_slopes_deg"] = slopes, []
+    if perturbations is not None:
+        extra = read_perturbations(perturbations)
+        raw["perturbations"] = extra["perturbations"]
+        raw["objective"] = {**{k: v for k, v in raw["objective"].items()
+                               if k not in ("aggregate", "min_success_rate")}, **extra["risk"]}
     raw["scenarios"] = [{k: v for k, v in s.items() if v is not None and not (k == "periods" and s["name"] != "tripod")}
                         for s in raw["scenarios"]] if isinstance(raw["scenarios"], list) else raw["scenarios"]
     try:
         cfg = config_lib.validate(raw, "compare", os.path.dirname(os.path.abspath(path)))
     except config_lib.ConfigError as error:
-        raise CompareError(f"{'--slopes-deg' if slopes is not None and 'slopes' in str(error) else path}: "
-                           f"{error}") from None
+        where = ("--slopes-deg" if slopes is not None and "slopes" in str(error) else
+                 f"--perturbations {perturbations}" if perturbations is not None and "perturbations" in str(error)
+                 else path)
+        raise CompareError(f"{where}: {error}") from None
+    spec = cfg["perturbations"]
+    samples = 0 if spec is None else spec.samples
     layout = gs.GainLayout(controller)
     if batch_size is None:  # no more than one chunk's worth: the rollouts of the larger slope group
-        most = max(len(ev.rollout_rows(2, cfg["scenarios"], g)) for g in (cfg["slopes_deg"],
-                                                                        cfg["held_out_slopes_deg"] or [0.0]))
+        most = max(len(ev.rollout_rows(2, cfg["scenarios"], g, samples)) for g in (cfg["slopes_deg"],
+                                                                                 cfg["held_out_slopes_deg"] or [0.0]))
         cfg["batch_size"] = min(int(doc.get("batch_size") or most), most)
     flats = np.stack([layout.flatten(gains), layout.flatten(cfg["reference_gains"])])
     groups = [("tuning", cfg["slopes_deg"])]
@@ -84,18 +115,44 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
         if label == "held-out" and not any(ev.uses_slopes(s) for s in cfg["scenarios"]):
             continue
         evaluation = ev.evaluate(controller, cfg["scenarios"], group_slopes, flats, cfg["batch_size"],
-                                 backend=backend)
+                                 backend=backend, perturbations=spec)
         scored = sweep.Scored({**cfg, "slopes_deg": group_slopes}, flats, evaluation)
-        results.append({"slopes": label, "slopes_deg": group_slopes,
-                        "objective": [sweep.clean(scored.objective[0]), sweep.clean(scored.objective[1])],
-                        "status": [obj.STATUSES[scored.status[0]], obj.STATUSES[scored.status[1]]],
-                        "rollouts": [scored.rollouts_of(0), scored.rollouts_of(1)]})
+        entry = {"slopes": label, "slopes_deg": group_slopes,
+                 "objective": [sweep.clean(scored.objective[0]), sweep.clean(scored.objective[1])],
+                 "status": [obj.STATUSES[scored.status[0]], obj.STATUSES[scored.status[1]]],
+                 "rollouts": [scored.rollouts_of(0), scored.rollouts_of(1)]}
+        if spec is not None:
+            entry["success_rate"] = [sweep.clean(scored.success_rate[0]), sweep.clean(scored.success_rate[1])]
+            entry["groups"] = [_draw_groups(scored.rollouts_of(0)), _draw_groups(scored.rollouts_of(1))]
+        results.append(entry)
     elements = []
     for label, mine, theirs in zip(layout.element_labels(), flats[0], flats[1]):
         elements.append({"gain": label, "file": float(mine), "reference": float(theirs),
                          "ratio": float(mine / theirs) if theirs else None})
     return {"file": os.path.abspath(path), "reference": cfg["reference"], "controller": controller, "backend": backend,
-            "elements": elements, "results": results, "objective_spec": cfg["objective"]}
+            "elements": elements, "results": results, "objective_spec": cfg["objective"],
+            **({"perturbations": sweep.perturbation_summary(spec), "perturbations_file": os.path.abspath(perturbations)}
+               if spec is not None else {})}
+
+
+def _draw_groups(rollouts: list) -> list:
+    """Per (scenario, slope) of a perturbed comparison: draws, success rate, mean and worst objective, and the
+    mean of each shown metric over the draws."""
+    groups: dict = {}
+    for r in rollouts:
+        groups.setdefault((r["scenario"], r.get("variant"), r["slope_deg"]), []).append(r)
+    out = []
+    for (name, variant, slope), mine in groups.items():
+        objective = [r["objective"] if r["objective"] is not None else np.inf for r in mine]
+        entry = {"scenario": name, "variant": variant, "slope_deg": slope, "draws": len(mine),
+                 "success_rate": float(np.mean([r["status"] == "ok" for r in mine])),
+                 "objective_mean": float(np.mean(objective)), "objective_worst": float(np.max(objective)),
+                 "worst_status": max((r["status"] for r in mine), key=obj.STATUSES.index)}
+        for m in SHOWN_METRICS:
+            values = [r[m] for r in mine if r[m] is not None]
+            entry[m] = float(np.mean(values)) if values else None
+        out.append(entry)
+    return out
 
 
 def _table(headers, rows, markdown):
@@ -122,6 +179,21 @@ def render(result: dict, markdown: bool) -> str:
                     f"{res['slopes_deg']} deg: objective "
                     f"{fmt(res['objective'][0])} ({res['status'][0]}) against {fmt(res['objective'][1])} "
                     f"({res['status'][1]}) for `{ref}`", ""]
+        if "groups" in res:
+            out[-2] = out[-2].rstrip() + (f"; success rate {fmt(res['success_rate'][0], 3)} against "
+                                          f"{fmt(res['success_rate'][1], 3)} under {result['perturbations']['samples']} "
+                                          f"perturbation draws (the same for both)")
+            headers = ["scenario", "slope", "gains", "draws", "success rate", "worst status", "mean objective",
+                       "worst objective", *(f"mean {m}" for m in SHOWN_METRICS)]
+            rows = []
+            for mine, theirs in zip(*res["groups"]):
+                for label, g in (("file", mine), (ref, theirs)):
+                    name = g["scenario"] + (f"/{g['variant']}" if g.get("variant") else "")
+                    rows.append([name, f"{g['slope_deg']:g}", label, str(g["draws"]), fmt(g["success_rate"], 3),
+                                 g["worst_status"], fmt(g["objective_mean"]), fmt(g["objective_worst"]),
+                                 *[fmt(g[m]) for m in SHOWN_METRICS]])
+            out.append(_table(headers, rows, markdown))
+            continue
         headers = ["scenario", "slope", "gains", "status", "objective", *SHOWN_METRICS]
         rows = []
         for mine, theirs in zip(*res["rollouts"]):
@@ -134,8 +206,8 @@ def render(result: dict, markdown: bool) -> str:
 
 
 def run_compare(path, reference="table3", slopes=None, markdown=False, out=None, argv=None,
-                batch_size=None, backend=None) -> str:
-    result = comparison(path, reference, slopes, batch_size, backend)
+                batch_size=None, backend=None, perturbations=None) -> str:
+    result = comparison(path, reference, slopes, batch_size, backend, perturbations)
     text = render(result, markdown)
     if out is not None:
         from tecvp_jax.store import provenance

@@ -31,6 +31,21 @@ A config is a mapping with these keys (defaults in ``DEFAULTS``; every key is op
       active_wheel_min_force_n: 50.0
       passive_wheel_band_n: [20.0, 300.0]
       fall_penalty: 10.0
+      aggregate: {method: cvar, alpha: 0.2}  # with perturbations: mean | worst | cvar over each (gain set,
+                                   # scenario, slope)'s draws (tuning/risk.py); default mean
+      min_success_rate: 1.0        # with perturbations: sets whose share of ok rollouts is lower rank last
+    perturbations:                 # optional (sim/perturbations.py): every rollout gets its own draw; each
+                                   # value is a number or {low, high} (uniform)
+      samples: 8                   # draws per gain set x scenario x slope (the same for every gain set)
+      seed: 0
+      payload_kg: {low: 0, high: 15}          # unknown to the controller; payload_offset_m: its distance
+      friction: {low: 0.4, high: 1.0}         # joint_damping_scale, joint_armature_scale,
+      motor_strength_scale: {low: 0.8, high: 1.0}   # link_length_error_m (each of 12 links its own draw)
+      joint_angle_noise_rad: 1.0e-4           # stds: joint_rate_noise_rad_s, imu_attitude_noise_rad,
+      encoder_resolution_rad: 1.5e-4          # imu_rate_noise_rad_s, torso_position_noise_m, torso_velocity_noise_m_s
+      latency_steps: {low: 0, high: 2}        # integers: control_period_steps (1 = 1 kHz)
+      push: {force_n: 100, duration_s: 0.1, time_s: {low: 0.5, high: 1.5}}   # random horizontal direction
+      terrain_roughness_m: 0.01               # heightfield bumps under feet and wheels; terrain_wavelength_m
     batch_size: 32                 # rollouts per compiled batch (1-4096)
     top_k: 10
     reference: table3              # gain set shown as the paper's row in reports
@@ -92,6 +107,7 @@ DEFAULTS: dict[str, Any] = {
     "reference": "table3",
     "output": None,
     "tune": None,
+    "perturbations": None,
 }
 TUNE_DEFAULTS: dict[str, Any] = {
     "method": "es",
@@ -302,8 +318,9 @@ def _sampler(value, field, ndim):
 
 
 def _objective(value, field):
-    _mapping(value, field, tuple(objective_lib.DEFAULT_SPEC))
-    spec = _merged(objective_lib.DEFAULT_SPEC, value)
+    _mapping(value, field, (*objective_lib.DEFAULT_SPEC, "aggregate", "min_success_rate"))
+    spec = _merged(objective_lib.DEFAULT_SPEC, {k: v for k, v in value.items()
+                                                if k not in ("aggregate", "min_success_rate")})
     weights = spec["weights"]
     _mapping(weights, f"{field}.weights", objective_lib.WEIGHT_TERMS)
     out = {"weights": {k: _number(weights[k], f"{field}.weights.{k}", 0.0) for k in objective_lib.WEIGHT_TERMS}}
@@ -319,6 +336,81 @@ def _objective(value, field):
     out["passive_wheel_band_n"] = [lo, hi]
     out["fall_penalty"] = _number(spec["fall_penalty"], f"{field}.fall_penalty", 0.0)
     return out
+
+
+# bounds of every perturbation key: (low, high, integer)
+PERTURBATION_BOUNDS = {
+    "payload_kg": (0.0, 200.0, False), "payload_offset_m": (0.0, 0.5, False), "friction": (0.01, 5.0, False),
+    "joint_damping_scale": (0.0, 100.0, False), "joint_armature_scale": (0.01, 100.0, False),
+    "motor_strength_scale": (0.01, 10.0, False), "link_length_error_m": (-0.1, 0.1, False),
+    "joint_angle_noise_rad": (0.0, 0.5, False), "joint_rate_noise_rad_s": (0.0, 50.0, False),
+    "imu_attitude_noise_rad": (0.0, 0.5, False), "imu_rate_noise_rad_s": (0.0, 50.0, False),
+    "torso_position_noise_m": (0.0, 1.0, False), "torso_velocity_noise_m_s": (0.0, 10.0, False),
+    "encoder_resolution_rad": (0.0, 0.1, False), "latency_steps": (0, 100, True),
+    "control_period_steps": (1, 100, True), "terrain_roughness_m": (0.0, 0.2, False),
+    "terrain_wavelength_m": (0.1, 20.0, False),
+}
+PUSH_BOUNDS = {"force_n": (0.0, 5000.0, False), "duration_s": (0.0, 10.0, False), "time_s": (0.0, 100.0, False)}
+MAX_SAMPLES = 10_000
+
+
+def _range(value, field, low, high, integer):
+    """A perturbation value: a number or {low, high} within [low, high] -> (low, high)."""
+    if isinstance(value, dict):
+        _mapping(value, field, ("low", "high"))
+        for key in ("low", "high"):
+            if key not in value:
+                _fail(f"{field}.{key}", "missing: a range needs low and high")
+        lo = _number(value["low"], f"{field}.low", low, high, integer=integer)
+        hi = _number(value["high"], f"{field}.high", low, high, integer=integer)
+        if lo > hi:
+            _fail(field, f"low {lo:g} must not exceed high {hi:g}")
+        return (lo, hi)
+    if not isinstance(value, (int, float, str)) or isinstance(value, bool):
+        _fail(field, f"must be a number or {{low, high}}, got {value!r}")
+    number = _number(value, field, low, high, integer=integer)
+    return (number, number)
+
+
+def _perturbations(value, field):
+    """The ``perturbations:`` section -> ``PerturbationSpec`` (keys and bounds in ``PERTURBATION_BOUNDS``)."""
+    from tecvp_jax.sim import perturbations as pert
+
+    _mapping(value, field, ("samples", "seed", *PERTURBATION_BOUNDS, "push"))
+    if "samples" not in value:
+        _fail(f"{field}.samples", f"missing: the number of draws per gain set, scenario and slope (1-{MAX_SAMPLES})")
+    samples = _number(value["samples"], f"{field}.samples", 1, MAX_SAMPLES, integer=True)
+    seed = _number(value.get("seed", 0), f"{field}.seed", 0, 2**32 - 1, integer=True)
+    ranges = {}
+    for key, (low, high, integer) in PERTURBATION_BOUNDS.items():
+        if key in value:
+            ranges[key] = _range(value[key], f"{field}.{key}", low, high, integer)
+    if "push" in value:
+        push = _mapping(value["push"], f"{field}.push", tuple(PUSH_BOUNDS))
+        if "force_n" not in push:
+            _fail(f"{field}.push.force_n", "missing: the push's force in newtons")
+        ranges["push"] = {k: _range(push[k], f"{field}.push.{k}", *PUSH_BOUNDS[k]) for k in PUSH_BOUNDS if k in push}
+    if "terrain_wavelength_m" in ranges and "terrain_roughness_m" not in ranges:
+        _fail(f"{field}.terrain_wavelength_m", "needs terrain_roughness_m (the height of the bumps)")
+    return pert.make_spec(samples, seed, ranges)
+
+
+def _risk(objective_raw, field, perturbations):
+    """``objective.aggregate`` and ``objective.min_success_rate`` (only with perturbations)."""
+    from tecvp_jax.tuning import risk
+
+    given = {k: objective_raw[k] for k in ("aggregate", "min_success_rate") if k in objective_raw}
+    if perturbations is None:
+        if given:
+            key = next(iter(given))
+            _fail(f"{field}.{key}", "applies to perturbed runs only: add a perturbations section")
+        return {}
+    agg = _merged(risk.DEFAULT_AGGREGATE, _mapping(given.get("aggregate", {}), f"{field}.aggregate",
+                                                   tuple(risk.DEFAULT_AGGREGATE)))
+    method = _choice(agg["method"], f"{field}.aggregate.method", risk.METHODS)
+    alpha = _number(agg["alpha"], f"{field}.aggregate.alpha", 0.0, 1.0, low_open=True)
+    rate = _number(given.get("min_success_rate", 1.0), f"{field}.min_success_rate", 0.0, 1.0)
+    return {"aggregate": {"method": method, "alpha": alpha}, "min_success_rate": rate}
 
 
 def _tune(value, field, space_ndim, controller, config_dir):
@@ -426,6 +518,8 @@ def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False) -> 
     cfg["space"] = gs.GainSpace(layout, layout.flatten(base), dims)
     cfg["sampler"] = _sampler(c["sampler"], "sampler", len(dims))
     cfg["objective"] = _objective(c["objective"], "objective")
+    cfg["perturbations"] = None if c["perturbations"] is None else _perturbations(c["perturbations"], "perturbations")
+    cfg["objective"].update(_risk(c["objective"], "objective", cfg["perturbations"]))
     cfg["batch_size"] = _number(c["batch_size"], "batch_size", 1, MAX_BATCH, integer=True)
     cfg["top_k"] = _number(c["top_k"], "top_k", 1, 1000, integer=True)
     ref = c["reference"]

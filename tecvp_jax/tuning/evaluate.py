@@ -22,6 +22,7 @@ import numpy as np
 from tecvp_jax.control.gains import ControlParams
 from tecvp_jax.model import robot
 from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim import rollout, scenarios
 from tecvp_jax.store import program_cache
 from tecvp_jax.tuning import gain_space as gs
@@ -46,10 +47,13 @@ def compile_seconds() -> float:
     return _COMPILE_SECONDS[0]
 
 
-def mj_model():
-    if "model" not in _MODEL:
-        _MODEL["model"] = robot.load_mj_model()
-    return _MODEL["model"]
+def mj_model(perturbations=None):
+    """The robot's MjModel (one per process), with the rough ground when ``perturbations`` asks for it."""
+    heightfield = None if perturbations is None else pert.heightfield_kwargs(perturbations)
+    key = "model" if heightfield is None else ("model", repr(sorted(heightfield.items())))
+    if key not in _MODEL:
+        _MODEL[key] = robot.load_mj_model(heightfield=heightfield)
+    return _MODEL[key]
 
 
 class ScenarioKey(NamedTuple):
@@ -64,9 +68,11 @@ class Program(NamedTuple):
     key: ScenarioKey
     scenario: scenarios.Scenario
     rollout: object  # rollout.Rollout (mjx) or backend_mujoco.MujocoRollout
-    batched: object  # (flat gains (B, n), terrains) -> metrics; mjx: a CachedProgram of jax.vmap(run)
+    batched: object  # (flat gains (B, n), terrains[, draws]) -> metrics; mjx: a CachedProgram of jax.vmap(run)
     layout: gs.GainLayout
     backend: str = "mjx"
+    perturbations: object = None  # the PerturbationSpec the program takes draws of (None: the ideal robot)
+    start_contacts_xy: object = None  # (k, 2) where the rough ground stays flat (the start pose's contacts)
 
 
 def scenario_key(controller: str, spec: dict) -> ScenarioKey:
@@ -84,38 +90,45 @@ def stack_terrains(terrains) -> terrain_lib.Terrain:
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *terrains)
 
 
-def program(key: ScenarioKey, backend: str = "mjx") -> Program:
+def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Program:
     """The compiled-on-first-use batch program of one scenario on ``backend`` (shared within the process).
 
     ``mjx``: one jitted, vmapped ``lax.scan`` over the whole horizon. ``mujoco``: C MuJoCo stepping the batch
-    with the same JAX controller between steps (``backend_mujoco``)."""
-    if (key, backend) not in _PROGRAMS:
-        model = mj_model()
+    with the same JAX controller between steps (``backend_mujoco``). ``perturbations`` (a
+    ``perturbations.PerturbationSpec``): the program takes a batch of draws as its third argument."""
+    cache_key = (key, backend, perturbations)
+    if cache_key not in _PROGRAMS:
+        model = mj_model(perturbations)
         sc = build_scenario(key, model)
         layout = gs.GainLayout(key.controller)
+        spots = None
+        if perturbations is not None:
+            spots = pert.start_contacts_xy(robot.contact_model(model, sc.setup.ramp_contacts),
+                                           rollout.initial_qpos(model, sc.setup.plan))
         if backend == "mujoco":
             from tecvp_jax.sim import backend_mujoco
 
-            run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s)
+            run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
             unflatten = jax.jit(jax.vmap(layout.unflatten))
 
-            def batched(flat_gains, terrain):
-                return run.run(unflatten(flat_gains), terrain)[0]
+            def batched(flat_gains, terrain, *draws):
+                return run.run(unflatten(flat_gains), terrain, *draws)[0]
         else:
-            run = rollout.make_rollout(model, sc.setup, sc.duration_s)
+            run = rollout.make_rollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
 
-            def run_flat(flat_gains, terrain):
-                metrics, _ = run.run(layout.unflatten(flat_gains), terrain)
+            def run_flat(flat_gains, terrain, *draws):
+                metrics, _ = run.run(layout.unflatten(flat_gains), terrain, *draws)
                 return metrics
 
-            batched = program_cache.CachedProgram(jax.vmap(run_flat), f"evaluate/mjx/{key!r}")
-        _PROGRAMS[(key, backend)] = Program(key, sc, run, batched, layout, backend)
-    return _PROGRAMS[(key, backend)]
+            name = f"evaluate/mjx/{key!r}" + ("" if perturbations is None else f"/{perturbations!r}")
+            batched = program_cache.CachedProgram(jax.vmap(run_flat), name)
+        _PROGRAMS[cache_key] = Program(key, sc, run, batched, layout, backend, perturbations, spots)
+    return _PROGRAMS[cache_key]
 
 
-def compilations(key: ScenarioKey, backend: str = "mjx") -> int:
+def compilations(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> int:
     """How many shapes the scenario's batch program has been compiled for in this process."""
-    prog = _PROGRAMS.get((key, backend))
+    prog = _PROGRAMS.get((key, backend, perturbations))
     if prog is None:
         return 0
     return prog.rollout.compilations() if backend == "mujoco" else prog.batched.compilations()
@@ -181,21 +194,27 @@ class Evaluation(NamedTuple):
     computed_rollouts: int  # rollouts run by this call (the rest were read back from a chunk store)
     computed_env_steps: int
     resumed_chunks: int  # chunks read back from the chunk store instead of run
+    draw: np.ndarray | None = None  # (R,) perturbation draw index of each rollout (None: no perturbations)
 
 
-def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list):
+def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list, samples: int = 0):
+    """Every rollout as (gain set, scenario index, slope), or (gain set, scenario index, slope, draw) with
+    ``samples`` perturbation draws per (gain set, scenario, slope): the same draws for every gain set."""
     rows = []
     for g in range(num_gain_sets):
         for s, spec in enumerate(scenario_specs):
             for slope in (slopes if uses_slopes(spec) else [0.0]):
-                rows.append((g, s, float(slope)))
+                if samples:
+                    rows.extend((g, s, float(slope), d) for d in range(samples))
+                else:
+                    rows.append((g, s, float(slope)))
     return rows
 
 
-def chunk_plan(num_gain_sets: int, scenario_specs: list, slopes: list, batch_size: int) -> list:
+def chunk_plan(num_gain_sets: int, scenario_specs: list, slopes: list, batch_size: int, samples: int = 0) -> list:
     """The fixed order of chunks: ``[(scenario index, chunk index, row indices)]``, each at most
     ``batch_size`` rows of one scenario (rows as in ``rollout_rows``)."""
-    rows = rollout_rows(num_gain_sets, scenario_specs, slopes)
+    rows = rollout_rows(num_gain_sets, scenario_specs, slopes, samples)
     plan = []
     for s in range(len(scenario_specs)):
         mine = [i for i, r in enumerate(rows) if r[1] == s]
@@ -205,20 +224,22 @@ def chunk_plan(num_gain_sets: int, scenario_specs: list, slopes: list, batch_siz
 
 
 def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
-             progress: Progress | None = None, backend: str = "mjx", store=None) -> Evaluation:
-    """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope.
+             progress: Progress | None = None, backend: str = "mjx", store=None, perturbations=None) -> Evaluation:
+    """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope, and with
+    ``perturbations`` (a ``PerturbationSpec``) on each of its ``samples`` draws.
 
     ``store`` (a ``chunk_store.ChunkFolder``): each chunk it already holds is read back instead of run,
     and each chunk run is saved to it as soon as it is done (a resumable sweep)."""
     flat_gains = np.asarray(flat_gains, np.float32)
-    rows = rollout_rows(len(flat_gains), scenario_specs, slopes)
+    samples = 0 if perturbations is None else perturbations.samples
+    rows = rollout_rows(len(flat_gains), scenario_specs, slopes, samples)
     results = [None] * len(rows)
     env_steps, chunks, terrains = 0, 0, {}
     computed_rollouts, computed_env_steps, resumed_chunks = 0, 0, 0
-    for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size):
+    for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size, samples):
         done = None if store is None else store.load(s, c, chunk)
         if done is None:
-            prog = program(scenario_key(controller, scenario_specs[s]), backend)  # built on first use
+            prog = program(scenario_key(controller, scenario_specs[s]), backend, perturbations)  # built on first use
             # always the configured batch size: one compiled shape per scenario, the last chunk padded
             padded = list(chunk) + [chunk[-1]] * (batch_size - len(chunk))
             for i in padded:
@@ -226,7 +247,10 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
                     terrains[(s, rows[i][2])] = terrain_for(prog, rows[i][2])
             gains = flat_gains[[rows[i][0] for i in padded]]
             terrain = stack_terrains([terrains[(s, rows[i][2])] for i in padded])
-            metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain))
+            extra = ()
+            if perturbations is not None:
+                extra = (pert.draws(perturbations, [rows[i][3] for i in padded], prog.start_contacts_xy),)
+            metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain, *extra))
             metrics = {k: np.asarray(v)[:len(chunk)] for k, v in metrics.items()}
             steps = len(chunk) * prog.rollout.num_steps
             computed_rollouts += len(chunk)
@@ -249,7 +273,26 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
         slope_deg=np.array([r[2] for r in rows], np.float64),
         metrics={k: np.array([res[k] for res in results]) for k in names},
         env_steps=env_steps, chunks=chunks, computed_rollouts=computed_rollouts,
-        computed_env_steps=computed_env_steps, resumed_chunks=resumed_chunks)
+        computed_env_steps=computed_env_steps, resumed_chunks=resumed_chunks,
+        draw=np.array([r[3] for r in rows], np.int64) if samples else None)
+
+
+def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, batch_size: int) -> dict:
+    """Run arbitrary rollouts through one scenario's program: row i has gains ``flat_gains[i]``, terrain
+    ``terrains[i]`` and, for a perturbed program, draw ``i`` of the batched ``draws`` (``None`` otherwise).
+    Chunks of ``batch_size`` (the last padded), so one compiled shape serves them all. Returns name -> (R,)."""
+    flat_gains = np.asarray(flat_gains, np.float32)
+    total = len(flat_gains)
+    out: dict = {}
+    for start in range(0, total, batch_size):
+        rows = list(range(start, min(start + batch_size, total)))
+        padded = rows + [rows[-1]] * (batch_size - len(rows))
+        extra = () if draws is None else (jax.tree.map(lambda x: np.asarray(x)[padded], draws),)
+        metrics = jax.device_get(prog.batched(jnp.asarray(flat_gains[padded]),
+                                              stack_terrains([terrains[i] for i in padded]), *extra))
+        for k, v in metrics.items():
+            out.setdefault(k, []).append(np.asarray(v)[:len(rows)])
+    return {k: np.concatenate(v) for k, v in out.items()}
 
 
 def per_gain_set(evaluation: Evaluation, values: np.ndarray, num_gain_sets: int, reduce) -> np.ndarray:

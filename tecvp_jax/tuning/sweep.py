@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from tecvp_jax.control import stability
 from tecvp_jax.sim.simulate import to_python as clean  # JSON-ready scalar: NaN and infinities become null
 from tecvp_jax.store import provenance
 from tecvp_jax.store.atomic import write_json
@@ -24,8 +25,10 @@ from tecvp_jax.store.gains_io import SCHEMA, gains_to_dict
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
+from tecvp_jax.tuning import risk
 
 TRACKING_TERMS = ("x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad")
+MARGIN_COLUMNS = ("routh_margin_tripod", "routh_margin_standing")
 METRIC_COLUMNS = ("fell", "nonfinite", "survival_fraction", "joint_limit_steps", "torque_saturated_fraction", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad",
                   "pitch_max_abs_rad", "progress_ratio", "active_wheel_min_fz_n", "active_wheel_contact_fraction",
                   "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "torque_rms_nm")
@@ -41,8 +44,21 @@ class Scored:
         self.terms = {k: np.asarray(v, np.float64) for k, v in terms.items()}
         self.rollout_status = obj.status_codes(evaluation.metrics)
         reduce = lambda values, f: ev.per_gain_set(evaluation, values, self.num, f)  # noqa: E731
-        self.objective = reduce(self.terms["total"], np.mean)
+        self.perturbed = cfg.get("perturbations") is not None
+        if self.perturbed:  # risk-aware: draws aggregated per (gain set, scenario, slope), then averaged
+            agg = cfg["objective"]["aggregate"]
+            self.objective = risk.gain_set_objectives(self.terms["total"], evaluation.gain_set, evaluation.scenario,
+                                                      evaluation.slope_deg, self.num, agg["method"], agg["alpha"])
+            self.success_rate = risk.success_rates(self.rollout_status, evaluation.gain_set, self.num)
+        else:
+            self.objective = reduce(self.terms["total"], np.mean)
+            self.success_rate = None
         self.status = reduce(self.rollout_status, np.max)
+        # what tuners rank by, status first: with perturbations, 0 (ok) for a set that meets min_success_rate
+        self.rank_status = self.status.copy()
+        if self.perturbed:
+            self.rank_status[[self.meets_success_rate(g) for g in range(self.num)]] = 0
+        self.margins = stance_margins(cfg, self.flat)
         self.mean_terms = {k: reduce(v, np.mean) for k, v in self.terms.items()}
         self.tracking = sum(self.mean_terms[k] for k in TRACKING_TERMS)
         self.active_min = reduce(evaluation.metrics["active_wheel_min_fz_n"],
@@ -51,7 +67,14 @@ class Scored:
 
     def order(self, candidates=None) -> np.ndarray:
         candidates = np.arange(self.num) if candidates is None else np.asarray(candidates)
+        if self.perturbed:
+            return candidates[risk.rank_order(self.objective[candidates], self.success_rate[candidates],
+                                              self.cfg["objective"]["min_success_rate"])]
         return candidates[obj.rank_order(self.objective[candidates], self.status[candidates])]
+
+    def meets_success_rate(self, g: int) -> bool:
+        """Whether gain set ``g`` reaches the config's min_success_rate (always true without perturbations)."""
+        return not self.perturbed or self.success_rate[g] >= self.cfg["objective"]["min_success_rate"] - 1e-12
 
     def rollouts_of(self, g: int) -> list[dict]:
         """Per-rollout metrics of gain set ``g``: one entry per scenario and slope."""
@@ -61,9 +84,28 @@ class Scored:
             spec = self.cfg["scenarios"][e.scenario[i]]
             entry = {"scenario": spec["name"], "variant": spec.get("variant"), "slope_deg": float(e.slope_deg[i]),
                      "status": obj.STATUSES[self.rollout_status[i]], "objective": clean(self.terms["total"][i])}
+            if e.draw is not None:
+                entry["draw"] = int(e.draw[i])
             entry.update({k: clean(e.metrics[k][i]) for k in METRIC_COLUMNS})
             out.append(entry)
         return out
+
+
+def stance_margins(cfg: dict, flat: np.ndarray) -> dict:
+    """Routh margins (``control.stability``) of every gain set's stance gains on the nominal robot's mass;
+    NaN for VMC, which has no TeCVP stance loop."""
+    n = len(flat)
+    if cfg["controller"] != "tecvp":
+        return {k: np.full(n, np.nan) for k in MARGIN_COLUMNS}
+    gains = cfg["space"].layout.unflatten(np.asarray(flat, np.float64))
+    return stability.routh_margins(gains.stance, float(np.sum(ev.mj_model().body_mass)))
+
+
+def perturbation_summary(spec) -> dict | None:
+    """The perturbation spec as JSON: samples, seed and each key's [low, high]."""
+    if spec is None:
+        return None
+    return {"samples": spec.samples, "seed": spec.seed, "ranges": {k: [r.low, r.high] for k, r in spec.ranges}}
 
 
 def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str, seed, source: dict,
@@ -75,8 +117,11 @@ def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str
         "schema": SCHEMA,
         **gains_to_dict(gains),
         "objective": {"value": clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]],
+                      **({"success_rate": clean(scored.success_rate[g])} if scored.perturbed else {}),
                       "terms": {k: clean(v[g]) for k, v in scored.mean_terms.items() if k != "total"},
                       "spec": cfg["objective"]},
+        "stability": {k: clean(v[g]) for k, v in scored.margins.items()},
+        **({"perturbations": perturbation_summary(cfg["perturbations"])} if scored.perturbed else {}),
         "metrics": scored.rollouts_of(g),
         "scenarios": cfg["scenarios"],
         "slopes_deg": cfg["slopes_deg"],
@@ -126,7 +171,8 @@ def manifest(cfg: dict, sha: str) -> dict:
     """What a resumable sweep's partial folder must match to be continued (``chunk_store``)."""
     from tecvp_jax.store import fingerprint
 
-    plan = ev.chunk_plan(cfg["sampler"]["total"] + 1, cfg["scenarios"], cfg["slopes_deg"], cfg["batch_size"])
+    plan = ev.chunk_plan(cfg["sampler"]["total"] + 1, cfg["scenarios"], cfg["slopes_deg"], cfg["batch_size"],
+                         _samples(cfg))
     return {"config": cfg["name"], "config_sha256": sha, "backend": cfg["backend"], "batch_size": cfg["batch_size"],
             "rollouts": sum(len(rows) for _, _, rows in plan), "chunks": len(plan),
             "source_digest": fingerprint.source_digest()}
@@ -139,13 +185,18 @@ def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRu
     values, flat = sample_gain_sets(cfg)
     reference_flat = space.layout.flatten(cfg["reference_gains"])
     all_flat = np.concatenate([flat, reference_flat[None]], axis=0)
-    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"])
+    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"], _samples(cfg))
     progress = ev.Progress(len(rows), f"sweep {cfg['name']}", enabled=show_progress)
     compile_before = ev.compile_seconds()
     start = time.perf_counter()
     evaluation = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], all_flat, cfg["batch_size"],
-                             progress, backend=cfg["backend"], store=store)
+                             progress, backend=cfg["backend"], store=store, perturbations=cfg.get("perturbations"))
     return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, ev.compile_seconds() - compile_before)
+
+
+def _samples(cfg: dict) -> int:
+    spec = cfg.get("perturbations")
+    return 0 if spec is None else spec.samples
 
 
 def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
@@ -164,14 +215,15 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
     space: gs.GainSpace = cfg["space"]
     values, all_flat, evaluation, wall, compile_s = run
     n = len(all_flat) - 1
-    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"])
+    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"], _samples(cfg))
     scored = Scored(cfg, all_flat, evaluation)
     order = scored.order(np.arange(n))
     ranks = np.empty(len(all_flat), np.int64)
     ranks[order] = np.arange(1, n + 1)
     ranks[n] = 0  # the reference row is not ranked
     keys = [ev.scenario_key(cfg["controller"], s) for s in cfg["scenarios"]]
-    compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""): ev.compilations(k, cfg["backend"]) for k in keys}
+    compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""):
+                    ev.compilations(k, cfg["backend"], cfg.get("perturbations")) for k in keys}
     best = int(order[0])
     prov = provenance.record(sha, cfg["sampler"]["seed"], backend=cfg["backend"], argv=argv)
     status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
@@ -200,6 +252,10 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
         "resumed_chunks": evaluation.resumed_chunks,
         "status_counts": status_counts,
         "rollout_status_counts": rollout_status_counts,
+        **({"perturbations": perturbation_summary(cfg["perturbations"]),
+            "aggregate": cfg["objective"]["aggregate"], "min_success_rate": cfg["objective"]["min_success_rate"],
+            "gain_sets_meeting_min_success_rate": int(sum(scored.meets_success_rate(g) for g in range(n)))}
+           if scored.perturbed else {}),
         "best": top[0],
         "reference": {"name": cfg["reference"], **_summary_entry(scored, space, n, 0)},
         "top": top,
@@ -222,8 +278,10 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
 def _summary_entry(scored: Scored, space: gs.GainSpace, g: int, rank: int) -> dict:
     return {"gain_set": g, "rank": rank, "objective": clean(scored.objective[g]),
             "status": obj.STATUSES[scored.status[g]],
+            **({"success_rate": clean(scored.success_rate[g])} if scored.perturbed else {}),
             "values": {label: clean(v) for label, v in zip(space.labels, space.values_of(scored.flat[g]))},
-            "tracking": clean(scored.tracking[g]), "active_wheel_min_fz_n": clean(scored.active_min[g])}
+            "tracking": clean(scored.tracking[g]), "active_wheel_min_fz_n": clean(scored.active_min[g]),
+            **{k: clean(v[g]) for k, v in scored.margins.items()}}
 
 
 def _write_results_csv(path, cfg, scored: Scored, ranks, n):
@@ -231,9 +289,11 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
     e = scored.evaluation
     elements = space.layout.element_labels()
     term_names = [*obj.WEIGHT_TERMS, "fall"]
-    header = (["gain_set", "rank", "reference", "scenario", "variant", "slope_deg"] + list(space.labels)
-              + elements + list(METRIC_COLUMNS) + [f"term_{t}" for t in term_names]
-              + ["objective", "status", "gain_set_objective", "gain_set_status"])
+    perturbed = e.draw is not None
+    header = (["gain_set", "rank", "reference", "scenario", "variant", "slope_deg"] + (["draw"] if perturbed else [])
+              + list(space.labels) + elements + list(METRIC_COLUMNS) + [f"term_{t}" for t in term_names]
+              + ["objective", "status", "gain_set_objective", "gain_set_status"]
+              + (["gain_set_success_rate"] if perturbed else []) + list(MARGIN_COLUMNS))
     with open(path, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
         writer.writerow(header)
@@ -242,6 +302,7 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
             spec = cfg["scenarios"][e.scenario[i]]
             dims = space.values_of(scored.flat[g])
             row = [g, int(ranks[g]), int(g == n), spec["name"], spec.get("variant") or "", f"{e.slope_deg[i]:g}"]
+            row += [int(e.draw[i])] if perturbed else []
             row += [f"{v:.6g}" for v in dims] + [f"{v:.6g}" for v in scored.flat[g]]
             for k in METRIC_COLUMNS:
                 v = e.metrics[k][i]
@@ -249,7 +310,23 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
             row += [f"{scored.terms[t][i]:.6g}" for t in term_names]
             row += [f"{scored.terms['total'][i]:.6g}", obj.STATUSES[scored.rollout_status[i]],
                     f"{scored.objective[g]:.6g}", obj.STATUSES[scored.status[g]]]
+            row += [f"{scored.success_rate[g]:.6g}"] if perturbed else []
+            row += [f"{scored.margins[k][g]:.6g}" for k in MARGIN_COLUMNS]
             writer.writerow(row)
+
+
+def _perturbation_lines(cfg, summary) -> list[str]:
+    spec, agg = cfg["perturbations"], cfg["objective"]["aggregate"]
+    keys = ", ".join(f"{k} {r.low:g}" + (f"-{r.high:g}" if r.high != r.low else "") for k, r in spec.ranges)
+    how = agg["method"] + (f" (alpha {agg['alpha']:g})" if agg["method"] == "cvar" else "")
+    return [f"- perturbations: {spec.samples} draws (seed {spec.seed}) per gain set, scenario and slope, the same "
+            f"for every gain set: {keys}",
+            f"- objective: {how} over each scenario and slope's draws, then the mean; success rate = share of a "
+            f"gain set's rollouts that end ok; {summary['gain_sets_meeting_min_success_rate']} of "
+            f"{summary['gain_sets']} gain sets reach the minimum {cfg['objective']['min_success_rate']:g} "
+            "(the others rank after them)",
+            "- Routh margin: n Kd (Kd K + Kk) / (m Kk K) of the stance height loop, n = 3 (tripod); stable above 1 "
+            "(docs/stability.md)"]
 
 
 def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
@@ -270,18 +347,23 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
               f"{summary['compilations']}"
               + (f"; {summary['resumed_chunks']} chunks read back from the interrupted run" if summary["resumed_chunks"]
                  else ""),
-              f"- gain-set status: {summary['status_counts']} (any status other than ok is ranked last)",
+              f"- gain-set status: {summary['status_counts']} (any status other than ok is ranked last)"
+              if not scored.perturbed else
+              f"- gain-set status (worst over its draws): {summary['status_counts']}",
+              *(_perturbation_lines(cfg, summary) if scored.perturbed else []),
               f"- config sha256 `{summary['provenance']['config_sha256']}`, command `{summary['provenance']['command']}`",
               "", f"## Top {min(cfg['top_k'], n)} (objective: lower is better), with the paper's reference", ""]
-    head = ["rank", "gain set", *space.labels, "objective", "tracking", "min active-wheel F [N]", "status"]
+    head = ["rank", "gain set", *space.labels, "objective", *(["success rate"] if scored.perturbed else []),
+            "tracking", "min active-wheel F [N]", "status", "Routh margin (tripod)"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     ref = n
 
     def row(g, rank_label):
         dims = space.values_of(scored.flat[g])
         cells = [rank_label, str(g) if g != ref else f"`{cfg['reference']}`", *[_fmt(v) for v in dims],
-                 _fmt(scored.objective[g]), _fmt(scored.tracking[g]), _fmt(scored.active_min[g], 4),
-                 obj.STATUSES[scored.status[g]]]
+                 _fmt(scored.objective[g]), *([_fmt(scored.success_rate[g], 3)] if scored.perturbed else []),
+                 _fmt(scored.tracking[g]), _fmt(scored.active_min[g], 4), obj.STATUSES[scored.status[g]],
+                 _fmt(scored.margins["routh_margin_tripod"][g], 3)]
         return "| " + " | ".join(cells) + " |"
 
     for rank, g in enumerate(order[:cfg["top_k"]], start=1):

@@ -114,13 +114,15 @@ class _Objective:
     def __init__(self, cfg):
         self.cfg = cfg
         self.space: gs.GainSpace = cfg["space"]
-        self.rollouts_per_gain_set = len(ev.rollout_rows(1, cfg["scenarios"], cfg["slopes_deg"]))
+        spec = cfg.get("perturbations")
+        self.rollouts_per_gain_set = len(ev.rollout_rows(1, cfg["scenarios"], cfg["slopes_deg"],
+                                                         0 if spec is None else spec.samples))
 
     def __call__(self, thetas: np.ndarray, slopes=None):
         flat = self.space.to_flat(np.exp(np.asarray(thetas, np.float64)))
         slopes = self.cfg["slopes_deg"] if slopes is None else slopes
         evaluation = ev.evaluate(self.cfg["controller"], self.cfg["scenarios"], slopes, flat, self.cfg["batch_size"],
-                                 backend=self.cfg["backend"])
+                                 backend=self.cfg["backend"], perturbations=self.cfg.get("perturbations"))
         scored = sweep.Scored(self.cfg, flat, evaluation)
         return scored
 
@@ -153,15 +155,15 @@ def _es_iteration(state, cfg, evaluate, optimizer):
     updates, opt_state = optimizer.update(jnp.asarray(grad, jnp.float32), state["opt_state"],
                                           jnp.asarray(theta, jnp.float32))
     new_theta = np.clip(theta + np.asarray(updates, np.float64), space.log_low, space.log_high)
-    _update_best(state, thetas, scored.objective, scored.status, it)
-    if t["es"]["backtrack"] and scored.status[0] > state["best"]["status"]:
+    _update_best(state, thetas, scored.objective, scored.rank_status, it)
+    if t["es"]["backtrack"] and scored.rank_status[0] > state["best"]["status"]:
         # The centre fell where a gain set evaluated before stood: step back to the best one and forget the
         # optimizer's moments, so momentum does not carry the search over the stability edge again.
         new_theta = np.array(state["best"]["theta"])
         opt_state = optimizer.init(jnp.asarray(new_theta, jnp.float32))
         opt_state = _keep_schedule_count(opt_state, state["opt_state"])
     state["rollouts_used"] += len(thetas) * evaluate.rollouts_per_gain_set
-    state["history"].append(_history_row("es", it, state["rollouts_used"], scored.objective[0], scored.status[0],
+    state["history"].append(_history_row("es", it, state["rollouts_used"], scored.objective[0], scored.rank_status[0],
                                          state["best"]["objective"], np.linalg.norm(grad), theta, space.labels))
     state.update(theta=new_theta, opt_state=opt_state, iteration=it)
 
@@ -199,13 +201,13 @@ def _cmaes_iteration(state, cfg, evaluate):
     it = state["iteration"] + 1
     thetas = np.clip(np.array(es.ask()), space.log_low, space.log_high)
     scored = evaluate(thetas)
-    values = np.where(np.isfinite(scored.objective), scored.objective, 1e9) + 1e3 * scored.status
+    values = np.where(np.isfinite(scored.objective), scored.objective, 1e9) + 1e3 * scored.rank_status
     es.tell(list(thetas), list(values))
-    _update_best(state, thetas, scored.objective, scored.status, it)
+    _update_best(state, thetas, scored.objective, scored.rank_status, it)
     state["rollouts_used"] += len(thetas) * evaluate.rollouts_per_gain_set
     centre = int(np.argmin(values))
     state["history"].append(_history_row("cmaes", it, state["rollouts_used"], scored.objective[centre],
-                                         scored.status[centre], state["best"]["objective"], float(es.sigma),
+                                         scored.rank_status[centre], state["best"]["objective"], float(es.sigma),
                                          thetas[centre], space.labels))
     state["iteration"] = it
 

@@ -1,0 +1,64 @@
+"""Analytic stability margin of TeCVP's stance height loop (derivation: ``docs/stability.md``).
+
+With n stance legs carrying a torso of mass m, the vertical loop of eq. 7-11 linearised about a standing
+pose is
+
+    m s^3 + n Kd s^2 + n (Kd K + Kk) s + n Kk K = 0
+
+(z components of the stance gains: K [1/s], Kd [N s/m], Kk [N/m]). Routh-Hurwitz: all coefficients are
+positive, so the loop is stable exactly when n Kd (Kd K + Kk) > m Kk K. The Routh margin is the ratio of the
+two sides: above 1 stable, below 1 unstable, and its size says how far the gains sit from the boundary.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TRIPOD_LEGS = 3
+STANDING_LEGS = 6
+
+
+def routh_margin(K_z, Kd_z, Kk_z, mass_kg: float, stance_legs: int):
+    """n Kd (Kd K + Kk) / (m Kk K) for the z components of the stance gains (numpy, broadcasts)."""
+    K_z, Kd_z, Kk_z = (np.asarray(x, np.float64) for x in (K_z, Kd_z, Kk_z))
+    return stance_legs * Kd_z * (Kd_z * K_z + Kk_z) / (mass_kg * Kk_z * K_z)
+
+
+def routh_margins(stance, mass_kg: float) -> dict:
+    """``{"routh_margin_tripod": ..., "routh_margin_standing": ...}`` of a ``StanceGains`` (or any object
+    with K, Kd, Kk vectors, batched or not: K[..., 1], Kd[..., 1], Kk[..., 1] are the z components)."""
+    k, kd, kk = (np.asarray(x, np.float64)[..., 1] for x in (stance.K, stance.Kd, stance.Kk))
+    return {"routh_margin_tripod": routh_margin(k, kd, kk, mass_kg, TRIPOD_LEGS),
+            "routh_margin_standing": routh_margin(k, kd, kk, mass_kg, STANDING_LEGS)}
+
+
+def loop_gain(omega_rad_s, K_z, Kd_z, Kk_z, mass_kg: float, stance_legs: int):
+    """Open-loop gain L(j omega) of the height loop above: L(s) = n (Kd s^2 + (Kd K + Kk) s + Kk K) / (m s^3)."""
+    s = 1j * np.asarray(omega_rad_s, np.float64)
+    return stance_legs * (Kd_z * s ** 2 + (Kd_z * K_z + Kk_z) * s + Kk_z * K_z) / (mass_kg * s ** 3)
+
+
+def delay_margin_s(K_z, Kd_z, Kk_z, mass_kg: float, stance_legs: int) -> float:
+    """The largest pure delay [s] of the torques that keeps the linearised height loop stable: the smallest
+    phase margin / crossover frequency over the gain crossovers of ``loop_gain`` (0 if unstable already).
+    Continuous time: a 1 kHz controller with a zero-order hold adds about half a step of delay to this."""
+    if routh_margin(K_z, Kd_z, Kk_z, mass_kg, stance_legs) <= 1.0:
+        return 0.0
+    omega = np.logspace(-2, 7, 20000)
+    magnitude = np.abs(loop_gain(omega, K_z, Kd_z, Kk_z, mass_kg, stance_legs))
+    crossings = np.flatnonzero(np.diff(np.sign(magnitude - 1.0)))
+    margins = []
+    log_m, log_w = np.log(magnitude), np.log(omega)
+    for i in crossings:  # log-linear interpolation of |L| = 1 between the two grid points
+        t = -log_m[i] / (log_m[i + 1] - log_m[i])
+        w = np.exp(log_w[i] + t * (log_w[i + 1] - log_w[i]))
+        phase_margin = np.mod(np.pi + np.angle(loop_gain(w, K_z, Kd_z, Kk_z, mass_kg, stance_legs)), 2 * np.pi)
+        margins.append(phase_margin / w)
+    return float(min(margins)) if margins else float("inf")
+
+
+def growth_rate_1_s(K_z, Kd_z, Kk_z, mass_kg: float, stance_legs: int) -> float:
+    """The largest real part of the height loop's characteristic roots [1/s]: negative when stable; when
+    unstable, how fast a deviation grows (e-fold time 1 / rate)."""
+    roots = np.roots([mass_kg, stance_legs * Kd_z, stance_legs * (Kd_z * K_z + Kk_z), stance_legs * Kk_z * K_z])
+    return float(np.max(roots.real))

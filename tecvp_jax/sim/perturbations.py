@@ -1,0 +1,530 @@
+"""Uncertainty as batch data: what differs between the robot of the simulation and the robot on the ground.
+
+A perturbation *draw* (``Perturbation``) is a pytree of arrays, one per rollout, batched like gains and
+terrains, so one compiled program runs a whole batch of different draws. It acts in four places, each a small
+pure function used by both backends (MJX: ``rollout``; C MuJoCo: ``backend_mujoco``):
+
+- the physics model (``model_fields``): a payload the controller does not know (mass, CoM offset and
+  inertia of the torso body), the friction of every contact, joint damping and armature, motor strength
+  (torque delivered / torque commanded), the thigh and shank lengths of the physics (the controller keeps
+  the nominal ``robot.L1``, ``robot.L2``), and the heights of a bumpy heightfield under feet and wheels;
+- what the controller sees (``sensed_observation``): white Gaussian noise on joint angles and rates, IMU
+  attitude and rate, torso position and velocity, and encoder quantisation; the metrics keep the true state;
+- when the controls arrive (``timed_controls``): the controller runs every ``control_period_steps`` physics
+  steps and holds its torques between, and its torques reach the motors ``latency_steps`` steps late;
+- an external push on the torso (``push_wrench``): a horizontal force in a random direction.
+
+The *spec* (``PerturbationSpec``, from a config's ``perturbations:`` section) is static: it says which of
+these are on, so a run without a key traces no code for it. The draws themselves (``draw``) are numbers,
+seeded per draw index and per key, so draw ``d`` is the same whatever the number of samples, whatever other
+keys are on, and for every gain set (common random numbers). The same function decides every draw on both
+backends.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from tecvp_jax.control import controllers as ctl
+from tecvp_jax.model import kinematics, robot
+
+# Every key of the config section, with its nominal value (the value of a run without it) and its unit.
+MODEL_KEYS = {
+    "payload_kg": 0.0,  # a mass added to the torso body [kg]
+    "payload_offset_m": 0.0,  # its horizontal distance from the torso CoM [m] (direction uniform)
+    "friction": None,  # sliding friction coefficient of every contact (nominal: the MJCF's 1.0)
+    "joint_damping_scale": 1.0,  # factor on every joint's viscous damping
+    "joint_armature_scale": 1.0,  # factor on every joint's armature (reflected rotor inertia)
+    "motor_strength_scale": 1.0,  # torque delivered / torque commanded, every actuator
+    "link_length_error_m": 0.0,  # physics' thigh and shank length minus the nominal (12 draws) [m]
+}
+SENSOR_KEYS = {
+    "joint_angle_noise_rad": 0.0,  # std of the noise on each leg joint angle [rad]
+    "joint_rate_noise_rad_s": 0.0,  # std on each joint rate (legs and active wheel) [rad/s]
+    "imu_attitude_noise_rad": 0.0,  # std of a small rotation about each axis on the torso attitude [rad]
+    "imu_rate_noise_rad_s": 0.0,  # std on each component of the torso angular velocity [rad/s]
+    "torso_position_noise_m": 0.0,  # std on each component of the torso CoM position [m]
+    "torso_velocity_noise_m_s": 0.0,  # std on each component of the torso CoM velocity [m/s]
+    "encoder_resolution_rad": 0.0,  # joint angles are read rounded to this step [rad] (0: exact)
+}
+TIMING_KEYS = {
+    "latency_steps": 0,  # the controls reach the motors this many 1 ms steps late (integer)
+    "control_period_steps": 1,  # the controller runs every k physics steps, holding its torques between
+}
+PUSH_KEYS = {"force_n": 0.0, "duration_s": 0.0, "time_s": 0.0}  # under "push:"
+TERRAIN_KEYS = {
+    "terrain_roughness_m": 0.0,  # height of the highest bump above the lowest point of the heightfield [m]
+    "terrain_wavelength_m": 0.5,  # typical distance between bumps [m]
+}
+INTEGER_KEYS = ("latency_steps", "control_period_steps")
+SCALAR_KEYS = (*MODEL_KEYS, *SENSOR_KEYS, *TIMING_KEYS, *TERRAIN_KEYS)
+ALL_KEYS = (*SCALAR_KEYS, "push")
+# the order of the keys' random streams: never reorder, only append (draw d stays the same)
+_STREAMS = (*SCALAR_KEYS, "push.force_n", "push.duration_s", "push.time_s", "push.direction",
+            "payload.direction", "noise_key", "terrain.phases")
+
+# the heightfield: a grid of cells under the robot's paths, bumps as a sum of plane waves
+HFIELD_HALF_X_M, HFIELD_HALF_Y_M = 6.0, 1.5
+HFIELD_CENTRE_X_M = 3.0  # covers x in [-3, 9] m, y in [-1.5, 1.5] m
+HFIELD_CELL_M = 0.05
+HFIELD_WAVES = 12
+
+
+class Range(NamedTuple):
+    low: float
+    high: float
+
+
+class PerturbationSpec(NamedTuple):
+    """A config's ``perturbations:`` section: ``ranges`` maps each key given to its (low, high) (equal for a
+    fixed number; ``push.force_n`` etc. for the push). Static: hashable, closed over, never traced."""
+
+    samples: int
+    seed: int
+    ranges: tuple  # ((key, Range), ...) sorted by key
+
+    def get(self, key: str):
+        return dict(self.ranges).get(key)
+
+    def has(self, *keys) -> bool:
+        return any(self.get(k) is not None for k in keys)
+
+    @property
+    def model_on(self) -> bool:
+        return self.has(*MODEL_KEYS)
+
+    @property
+    def sensing_on(self) -> bool:
+        return self.has(*SENSOR_KEYS)
+
+    @property
+    def noise_on(self) -> bool:
+        return self.has(*(k for k in SENSOR_KEYS if k != "encoder_resolution_rad"))
+
+    @property
+    def max_latency_steps(self) -> int:
+        r = self.get("latency_steps")
+        return 0 if r is None else int(r.high)
+
+    @property
+    def period_on(self) -> bool:
+        r = self.get("control_period_steps")
+        return r is not None and r.high > 1
+
+    @property
+    def push_on(self) -> bool:
+        r = self.get("push.force_n")
+        return r is not None and r.high > 0
+
+    @property
+    def terrain_on(self) -> bool:
+        r = self.get("terrain_roughness_m")
+        return r is not None and r.high > 0
+
+    @property
+    def max_roughness_m(self) -> float:
+        return float(self.get("terrain_roughness_m").high) if self.terrain_on else 0.0
+
+
+def make_spec(samples: int, seed: int, ranges: dict) -> PerturbationSpec:
+    """``ranges``: key -> (low, high) or a number (``push``: a dict of its three keys)."""
+    flat = {}
+    for key, value in ranges.items():
+        if key == "push":
+            for sub, v in value.items():
+                flat[f"push.{sub}"] = v
+        else:
+            flat[key] = value
+    if any(k.startswith("push.") for k in flat):
+        for sub, nominal in PUSH_KEYS.items():
+            flat.setdefault(f"push.{sub}", nominal)
+    out = []
+    for key, value in sorted(flat.items()):
+        low, high = (value, value) if np.isscalar(value) else value
+        out.append((key, Range(float(low), float(high))))
+    return PerturbationSpec(int(samples), int(seed), tuple(out))
+
+
+class Perturbation(NamedTuple):
+    """One draw (every leaf gains a leading batch axis in a batch). SI units; nominal values in ``nominal``."""
+
+    payload_kg: np.ndarray  # ()
+    payload_offset_m: np.ndarray  # (2,) [x, y] in the torso frame
+    friction: np.ndarray  # () sliding friction of every geom (nan: the model's own)
+    joint_damping_scale: np.ndarray  # ()
+    joint_armature_scale: np.ndarray  # ()
+    motor_strength_scale: np.ndarray  # ()
+    link_length_error_m: np.ndarray  # (6, 2) [thigh, shank] per leg
+    joint_angle_noise_rad: np.ndarray  # ()
+    joint_rate_noise_rad_s: np.ndarray  # ()
+    imu_attitude_noise_rad: np.ndarray  # ()
+    imu_rate_noise_rad_s: np.ndarray  # ()
+    torso_position_noise_m: np.ndarray  # ()
+    torso_velocity_noise_m_s: np.ndarray  # ()
+    encoder_resolution_rad: np.ndarray  # ()
+    latency_steps: np.ndarray  # () int32
+    control_period_steps: np.ndarray  # () int32
+    push_force_n: np.ndarray  # ()
+    push_direction_rad: np.ndarray  # () heading of the push in the world's x-y plane
+    push_time_s: np.ndarray  # () start
+    push_duration_s: np.ndarray  # ()
+    terrain_heights: np.ndarray  # (nrow * ncol,) heightfield elevations as fractions of its height, or (0,)
+    noise_key: np.ndarray  # (2,) uint32: the per-step sensor noise stream of this draw
+
+
+def _draw_scalar(spec: PerturbationSpec, key: str, draw_index: int, shape=()):
+    r = spec.get(key)
+    nominal = {**MODEL_KEYS, **SENSOR_KEYS, **TIMING_KEYS, **TERRAIN_KEYS,
+               **{f"push.{k}": v for k, v in PUSH_KEYS.items()}}[key]
+    if r is None:
+        value = np.nan if nominal is None else nominal
+        return np.full(shape, value)
+    rng = _rng(spec, draw_index, key)
+    if key in INTEGER_KEYS:
+        return rng.integers(int(r.low), int(r.high) + 1, size=shape)
+    return r.low + (r.high - r.low) * rng.random(shape)
+
+
+def _rng(spec: PerturbationSpec, draw_index: int, stream: str):
+    return np.random.default_rng([spec.seed, draw_index, _STREAMS.index(stream)])
+
+
+def hfield_shape() -> tuple[int, int]:
+    """(nrow, ncol) of the heightfield grid (rows along y, columns along x)."""
+    return int(round(2 * HFIELD_HALF_Y_M / HFIELD_CELL_M)) + 1, int(round(2 * HFIELD_HALF_X_M / HFIELD_CELL_M)) + 1
+
+
+FLAT_SPOT_RADIUS_M = 0.06  # the ground is flat this close to a contact point of the start pose ...
+FLAT_SPOT_BLEND_M = 0.12  # ... and reaches its full bumps this much farther out
+
+
+def heightfield_kwargs(spec: PerturbationSpec) -> dict | None:
+    """The heightfield of ``robot.load_mj_model`` that ``spec`` needs (``None``: no rough ground)."""
+    if not spec.terrain_on:
+        return None
+    return {"shape": hfield_shape(), "half_size_m": (HFIELD_HALF_X_M, HFIELD_HALF_Y_M),
+            "centre_x_m": HFIELD_CENTRE_X_M, "max_height_m": spec.max_roughness_m}
+
+
+def start_contacts_xy(mj_model, qpos0) -> np.ndarray:
+    """(k, 2) world x, y of the feet and wheels that touch the flat ground in the start pose ``qpos0``."""
+    import mujoco
+
+    data = mujoco.MjData(mj_model)
+    data.qpos[:] = qpos0
+    mujoco.mj_forward(mj_model, data)
+    spots = []
+    for name in [f"{n}_foot" for n in robot.LEG_NAMES] + [f"{n}_wheel" for n in robot.LEG_NAMES] + ["active_wheel"]:
+        gid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if gid >= 0 and data.geom_xpos[gid, 2] - mj_model.geom_size[gid, 0] < 0.01:
+            spots.append(data.geom_xpos[gid, :2].copy())
+    return np.array(spots).reshape(-1, 2)
+
+
+def bump_field(wavelength_m: float, rng, flat_spots_xy=()) -> np.ndarray:
+    """Heights in [0, 1] on the heightfield grid: ``HFIELD_WAVES`` plane waves of wavelength 0.7-1.4 x
+    ``wavelength_m`` in random directions and phases, normalised so the lowest point is 0 and the highest 1.
+    Around each of ``flat_spots_xy`` (the start pose's contacts) the field blends smoothly down to 0, so the
+    robot starts standing on the flat ground and meets the bumps as it moves."""
+    nrow, ncol = hfield_shape()
+    x = HFIELD_CENTRE_X_M + np.linspace(-HFIELD_HALF_X_M, HFIELD_HALF_X_M, ncol)
+    y = np.linspace(-HFIELD_HALF_Y_M, HFIELD_HALF_Y_M, nrow)
+    xx, yy = np.meshgrid(x, y)  # (nrow, ncol): row i is y[i], as MuJoCo lays out hfield data
+    heading = rng.uniform(0.0, 2 * np.pi, HFIELD_WAVES)
+    length = wavelength_m * rng.uniform(0.7, 1.4, HFIELD_WAVES)
+    phase = rng.uniform(0.0, 2 * np.pi, HFIELD_WAVES)
+    k = 2 * np.pi / length
+    h = sum(np.cos(k[i] * (np.cos(heading[i]) * xx + np.sin(heading[i]) * yy) + phase[i]) for i in range(HFIELD_WAVES))
+    h = (h - h.min()) / (h.max() - h.min())
+    for x0, y0 in np.asarray(flat_spots_xy, np.float64).reshape(-1, 2):
+        r = np.hypot(xx - x0, yy - y0)
+        blend = np.clip((r - FLAT_SPOT_RADIUS_M) / FLAT_SPOT_BLEND_M, 0.0, 1.0)
+        h = h * blend * blend * (3 - 2 * blend)  # smoothstep
+    return h.reshape(-1)
+
+
+def draw(spec: PerturbationSpec, draw_index: int, flat_spots_xy=()) -> Perturbation:
+    """Draw ``draw_index`` of ``spec`` (numpy; deterministic in (seed, draw index, key)). ``flat_spots_xy``:
+    the scenario's start contacts, where the rough ground stays flat (``bump_field``)."""
+    d = draw_index
+    offset = _draw_scalar(spec, "payload_offset_m", d)
+    heading = _rng(spec, d, "payload.direction").uniform(0.0, 2 * np.pi)
+    if spec.terrain_on:
+        roughness = float(_draw_scalar(spec, "terrain_roughness_m", d))
+        wavelength = float(_draw_scalar(spec, "terrain_wavelength_m", d))
+        heights = roughness / spec.max_roughness_m * bump_field(wavelength, _rng(spec, d, "terrain.phases"),
+                                                                     flat_spots_xy)
+    else:
+        heights = np.zeros(0)
+    return Perturbation(
+        payload_kg=_draw_scalar(spec, "payload_kg", d),
+        payload_offset_m=np.array([offset * np.cos(heading), offset * np.sin(heading)]),
+        friction=_draw_scalar(spec, "friction", d),
+        joint_damping_scale=_draw_scalar(spec, "joint_damping_scale", d),
+        joint_armature_scale=_draw_scalar(spec, "joint_armature_scale", d),
+        motor_strength_scale=_draw_scalar(spec, "motor_strength_scale", d),
+        link_length_error_m=_draw_scalar(spec, "link_length_error_m", d, (robot.NUM_LEGS, 2)),
+        joint_angle_noise_rad=_draw_scalar(spec, "joint_angle_noise_rad", d),
+        joint_rate_noise_rad_s=_draw_scalar(spec, "joint_rate_noise_rad_s", d),
+        imu_attitude_noise_rad=_draw_scalar(spec, "imu_attitude_noise_rad", d),
+        imu_rate_noise_rad_s=_draw_scalar(spec, "imu_rate_noise_rad_s", d),
+        torso_position_noise_m=_draw_scalar(spec, "torso_position_noise_m", d),
+        torso_velocity_noise_m_s=_draw_scalar(spec, "torso_velocity_noise_m_s", d),
+        encoder_resolution_rad=_draw_scalar(spec, "encoder_resolution_rad", d),
+        latency_steps=_draw_scalar(spec, "latency_steps", d),
+        control_period_steps=_draw_scalar(spec, "control_period_steps", d),
+        push_force_n=_draw_scalar(spec, "push.force_n", d),
+        push_direction_rad=np.asarray(_rng(spec, d, "push.direction").uniform(0.0, 2 * np.pi)),
+        push_time_s=_draw_scalar(spec, "push.time_s", d),
+        push_duration_s=_draw_scalar(spec, "push.duration_s", d),
+        terrain_heights=heights,
+        noise_key=_rng(spec, d, "noise_key").integers(0, 2**32, 2, dtype=np.uint32),
+    )
+
+
+def nominal_draw(spec: PerturbationSpec) -> Perturbation:
+    """The ideal robot as a draw of ``spec``'s shape: every key nominal, a flat heightfield if it has one."""
+    empty = PerturbationSpec(1, spec.seed, ())
+    p = draw(empty, 0)
+    if spec.terrain_on:
+        nrow, ncol = hfield_shape()
+        p = p._replace(terrain_heights=np.zeros(nrow * ncol))
+    return p
+
+
+def as_batch(draws: list[Perturbation]) -> Perturbation:
+    """Stack draws into one batched pytree with the dtypes the programs take (float32, int32, uint32)."""
+    def stack(name, *xs):
+        x = np.stack([np.asarray(v) for v in xs])
+        if name in INTEGER_KEYS:
+            return x.astype(np.int32)
+        return x.astype(np.uint32) if name == "noise_key" else x.astype(np.float32)
+
+    return Perturbation(*[stack(name, *xs) for name, *xs in zip(Perturbation._fields, *draws)])
+
+
+def draws(spec: PerturbationSpec, indices, flat_spots_xy=()) -> Perturbation:
+    """The batched draws of ``indices`` (a draw index per rollout)."""
+    cache = {}
+    for d in indices:
+        if int(d) not in cache:
+            cache[int(d)] = draw(spec, int(d), flat_spots_xy)
+    return as_batch([cache[int(d)] for d in indices])
+
+
+# ------------------------------------------------------------------------------------------------ model
+
+
+class ModelAddresses(NamedTuple):
+    """Static indices of the model entries that perturbations change (numpy ints)."""
+
+    torso_body: int
+    thigh_children: np.ndarray  # (6, k) bodies whose position along the thigh is the thigh's length (shank, wheel)
+    foot_geoms: np.ndarray  # (6,)
+    foot_sites: np.ndarray  # (6,)
+    hinge_dofs: np.ndarray  # dofs of every hinge joint (legs and wheels)
+
+
+def model_addresses(mj_model) -> ModelAddresses:
+    import mujoco
+
+    def oid(kind, name):
+        return mujoco.mj_name2id(mj_model, kind, name)
+
+    body, geom, site = mujoco.mjtObj.mjOBJ_BODY, mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_SITE
+    children = []
+    for leg, name in enumerate(robot.LEG_NAMES):
+        kids = [oid(body, f"{name}_shank")]
+        if robot.HAS_KNEE_WHEEL[leg]:
+            kids.append(oid(body, f"{name}_wheel"))
+        children.append(kids + kids[:1] * (2 - len(kids)))  # pad with the shank: setting it twice is harmless
+    hinge = np.flatnonzero(mj_model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
+    return ModelAddresses(
+        torso_body=oid(body, "torso"),
+        thigh_children=np.array(children),
+        foot_geoms=np.array([oid(geom, f"{n}_foot") for n in robot.LEG_NAMES]),
+        foot_sites=np.array([oid(site, f"{n}_foot") for n in robot.LEG_NAMES]),
+        hinge_dofs=np.asarray(mj_model.jnt_dofadr[hinge]),
+    )
+
+
+# the draw's leaves that change the physics model (the rest act on the controller's side)
+MODEL_DRAW_FIELDS = ("payload_kg", "payload_offset_m", "friction", "joint_damping_scale", "joint_armature_scale",
+                     "motor_strength_scale", "link_length_error_m", "terrain_heights")
+MODEL_FIELDS = ("body_mass", "body_ipos", "body_inertia", "geom_friction", "dof_damping", "dof_armature",
+                "actuator_gainprm", "body_pos", "geom_pos", "site_pos")
+
+
+def model_fields(base: dict, p: Perturbation, addr: ModelAddresses, xp=jnp) -> dict:
+    """New values of ``MODEL_FIELDS`` (and ``hfield_data`` when ``p`` carries heights) for draw ``p``, from
+    the nominal ones in ``base``. ``xp`` is ``jnp`` (MJX, traced) or ``np`` (C MuJoCo copies).
+
+    Payload: a point mass at the torso CoM's height, ``payload_offset_m`` away horizontally. The torso body's
+    mass, CoM (``body_ipos``) and diagonal inertia about the new CoM change by the parallel-axis theorem
+    (the torso's principal axes are those of frame C; the products of inertia of an off-axis payload are
+    dropped, at most m_p |dx dy| = 0.1 kg m^2 for 20 kg at 0.1 m against the torso's 1.3-3.0 kg m^2).
+    Link lengths: the shank (and knee wheel) body sits ``L1 + e_thigh`` down the thigh, the foot sphere and
+    its touch site ``L2 + e_shank`` down the shank; the links' masses and inertias keep their nominal values.
+    """
+    def setrows(array, rows, values):
+        if xp is jnp:
+            return array.at[rows].set(values)
+        out = array.copy()
+        out[rows] = values
+        return out
+
+    t = addr.torso_body
+    m0, c0, i0 = base["body_mass"][t], base["body_ipos"][t], base["body_inertia"][t]
+    mp = p.payload_kg
+    offset = xp.stack([p.payload_offset_m[0], p.payload_offset_m[1], xp.zeros_like(mp)])
+    total = m0 + mp
+    com = c0 + mp / total * offset
+    d_torso, d_payload = c0 - com, c0 + offset - com  # both masses' positions about the new CoM
+
+    def point_inertia(mass, d):
+        return mass * xp.stack([d[1] ** 2 + d[2] ** 2, d[0] ** 2 + d[2] ** 2, d[0] ** 2 + d[1] ** 2])
+
+    inertia = i0 + point_inertia(m0, d_torso) + point_inertia(mp, d_payload)
+    out = {
+        "body_mass": setrows(base["body_mass"], t, total),
+        "body_ipos": setrows(base["body_ipos"], t, com),
+        "body_inertia": setrows(base["body_inertia"], t, inertia),
+    }
+    friction = base["geom_friction"]
+    new_sliding = xp.where(xp.isnan(p.friction), friction[:, 0], p.friction)
+    out["geom_friction"] = setrows(friction.T, 0, new_sliding).T
+    dofs = addr.hinge_dofs
+    out["dof_damping"] = setrows(base["dof_damping"], dofs, base["dof_damping"][dofs] * p.joint_damping_scale)
+    out["dof_armature"] = setrows(base["dof_armature"], dofs, base["dof_armature"][dofs] * p.joint_armature_scale)
+    gain = base["actuator_gainprm"]
+    out["actuator_gainprm"] = setrows(gain.T, 0, gain[:, 0] * p.motor_strength_scale).T
+    thigh = robot.L1 + p.link_length_error_m[:, 0]  # (6,)
+    shank = robot.L2 + p.link_length_error_m[:, 1]
+    body_pos = base["body_pos"]
+    for k in range(addr.thigh_children.shape[1]):
+        rows = addr.thigh_children[:, k]
+        body_pos = setrows(body_pos, rows, xp.stack([body_pos[rows, 0], body_pos[rows, 1], -thigh], -1))
+    out["body_pos"] = body_pos
+    g, s = addr.foot_geoms, addr.foot_sites
+    out["geom_pos"] = setrows(base["geom_pos"], g, xp.stack([base["geom_pos"][g, 0], base["geom_pos"][g, 1], -shank], -1))
+    out["site_pos"] = setrows(base["site_pos"], s, xp.stack([base["site_pos"][s, 0], base["site_pos"][s, 1], -shank], -1))
+    if p.terrain_heights.shape[-1]:
+        out["hfield_data"] = p.terrain_heights
+    return out
+
+
+def nominal_fields(mj_model) -> dict:
+    """The nominal values of ``MODEL_FIELDS`` (float32 copies: the programs' dtype)."""
+    return {name: np.array(getattr(mj_model, name), np.float64) for name in MODEL_FIELDS}
+
+
+def perturbed_mjx_model(mjx_model, base: dict, p: Perturbation, addr: ModelAddresses):
+    """``mjx_model`` with draw ``p`` applied (vmap over a batch of draws)."""
+    base = {k: jnp.asarray(v, getattr(mjx_model, k).dtype) for k, v in base.items()}
+    fields = model_fields(base, p, addr, jnp)
+    return mjx_model.tree_replace({k: v.astype(getattr(mjx_model, k).dtype) for k, v in fields.items()})
+
+
+def perturbed_mj_model(mj_model, base: dict, p: Perturbation, addr: ModelAddresses):
+    """A copy of the C ``mj_model`` with (unbatched) draw ``p`` applied."""
+    import copy
+
+    model = copy.copy(mj_model)
+    one = Perturbation(*[np.asarray(x, np.float64) if np.asarray(x).dtype.kind == "f" else np.asarray(x) for x in p])
+    for name, value in model_fields(base, one, addr, np).items():
+        getattr(model, name)[:] = np.asarray(value).reshape(getattr(model, name).shape)
+    return model
+
+
+# --------------------------------------------------------------------------------------------- sensing
+
+NOISE_SIZE = 12 + 13 + 3 + 3 + 3 + 3  # joint angles, joint rates (+ active wheel), attitude, rate, position, velocity
+
+
+def small_rotation(rotation_vector):
+    """Rotation matrix of a rotation vector (Rodrigues' formula; exact for any angle)."""
+    angle = jnp.sqrt(jnp.sum(rotation_vector ** 2) + 1e-30)
+    k = rotation_vector / angle
+    skew = jnp.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]], rotation_vector.dtype)
+    return jnp.eye(3, dtype=rotation_vector.dtype) + jnp.sin(angle) * skew + (1 - jnp.cos(angle)) * skew @ skew
+
+
+def sensed_observation(obs: ctl.Observation, p: Perturbation, step, spec: PerturbationSpec) -> ctl.Observation:
+    """What the controller reads at control step ``step``: the true ``obs`` quantised by the encoders and
+    with white Gaussian noise of the draw's stds (a fresh sample every step, from the draw's own stream).
+    Joint angles are read as round(q / resolution) * resolution + noise; the attitude as R_true exp([n]x)
+    with n ~ N(0, std^2 I) in the torso frame, roll and pitch recomputed from it."""
+    q = obs.joint_angles
+    if spec.has("encoder_resolution_rad"):
+        res = p.encoder_resolution_rad
+        q = jnp.where(res > 0, jnp.round(q / jnp.where(res > 0, res, 1.0)) * res, q)
+    if not spec.noise_on:
+        return obs._replace(joint_angles=q)
+    key = jax.random.fold_in(jax.random.wrap_key_data(p.noise_key), step)
+    n = jax.random.normal(key, (NOISE_SIZE,), q.dtype)
+    q = q + p.joint_angle_noise_rad * n[0:12].reshape(6, 2)
+    qd = obs.joint_rates + p.joint_rate_noise_rad_s * n[12:24].reshape(6, 2)
+    wheel_rate = obs.active_wheel_rate + p.joint_rate_noise_rad_s * n[24]
+    torso = obs.torso
+    rotation = torso.rotation @ small_rotation(p.imu_attitude_noise_rad * n[25:28])
+    torso = ctl.TorsoState(
+        com_position=torso.com_position + p.torso_position_noise_m * n[31:34],
+        rotation=rotation,
+        roll_pitch=kinematics.roll_pitch_from_rotation(rotation),
+        linear_velocity=torso.linear_velocity + p.torso_velocity_noise_m_s * n[34:37],
+        angular_velocity=torso.angular_velocity + p.imu_rate_noise_rad_s * n[28:31],
+    )
+    return ctl.Observation(torso=torso, joint_angles=q, joint_rates=qd, active_wheel_rate=wheel_rate)
+
+
+# ---------------------------------------------------------------------------------------------- timing
+
+
+class TimingState(NamedTuple):
+    """Carried between steps: the commands not yet delivered and the command held between controller runs."""
+
+    pipeline: jnp.ndarray  # (max latency + 1, nu): pipeline[j] is the command issued j steps ago
+    held: jnp.ndarray  # (nu,) the last command the controller issued
+
+
+def initial_timing(nu: int, spec: PerturbationSpec) -> TimingState:
+    """An empty pipeline as deep as the longest latency; ``timed_controls`` fills it at step 0."""
+    return TimingState(jnp.zeros((spec.max_latency_steps + 1, nu), jnp.float32), jnp.zeros(nu, jnp.float32))
+
+
+def controller_runs(step, p: Perturbation):
+    """Whether the controller computes a new command at physics step ``step`` (every k-th step)."""
+    return step % jnp.maximum(p.control_period_steps, 1) == 0
+
+
+def timed_controls(state: TimingState, command, runs, p: Perturbation, first=False):
+    """(torques the motors get at this step, new state): the command issued now (or the held one, when the
+    controller does not run this step) enters the pipeline; the one issued ``latency_steps`` ago leaves it.
+    At the first step (``first``) the pipeline fills with the first command: the controller is taken to have
+    issued it all along, so a delayed robot does not start unpowered."""
+    issued = jnp.where(runs | first, command, state.held)
+    shifted = jnp.concatenate([issued[None], state.pipeline[:-1]], axis=0)
+    pipeline = jnp.where(first, jnp.broadcast_to(issued, state.pipeline.shape), shifted)
+    applied = pipeline[jnp.clip(p.latency_steps, 0, pipeline.shape[0] - 1)]
+    return applied, TimingState(pipeline, issued)
+
+
+# -------------------------------------------------------------------------------------------------- push
+
+
+def push_force(time, p: Perturbation):
+    """World force on the torso CoM at ``time`` [N] (3,): ``push_force_n`` along ``push_direction_rad`` during
+    [push_time_s, push_time_s + push_duration_s)."""
+    on = (time >= p.push_time_s) & (time < p.push_time_s + p.push_duration_s)
+    magnitude = jnp.where(on, p.push_force_n, 0.0)
+    return jnp.stack([magnitude * jnp.cos(p.push_direction_rad), magnitude * jnp.sin(p.push_direction_rad),
+                      jnp.zeros_like(magnitude)])
+
+
+def push_xfrc(force, nbody: int, torso_body: int):
+    """``xfrc_applied`` (nbody, 6) holding ``force`` (3,) [N] on the torso body (applied at its CoM)."""
+    return jnp.zeros((nbody, 6), force.dtype).at[torso_body, :3].set(force)

@@ -1,0 +1,322 @@
+"""``tecvp robustness GAINS.json``: how much of the real world a gain set survives, measured in simulation.
+
+For one gain set, on the config's scenarios (default: one tripod period) and perturbations (default:
+``DEFAULT_CONFIG``, a realistic set of sensors, bus timing, payload, ground and a push):
+
+- **draws**: ``samples`` random draws of every perturbation; the success rate (share of rollouts ending
+  ``ok``) and the mean, CVaR (alpha of the config's ``objective.aggregate``, default 0.2) and worst of each
+  metric over them;
+- **delay margin**: the largest control delay [ms] (latency in 1 ms steps, 0 to ``MAX_DELAY_STEPS``) up to
+  which every scenario still ends ``ok`` on the nominal robot;
+- **gain margin**: the range of one common factor on the stance gains (K, Kd, Kk), over
+  ``GAIN_FACTORS`` (0.1x-10x), around 1 in which every scenario still ends ``ok`` on the nominal robot;
+- **per axis**: each perturbation key alone at the high end of its range (``axis_samples`` draws of the
+  rest of its randomness: noise, directions);
+- the analytic margins of ``control.stability`` beside the measured ones.
+
+All rollouts of a scenario go through one compiled program (one perturbation spec covering every part),
+chunked by ``batch_size``. Deterministic: the draws are seeded by the config's ``perturbations.seed``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from tecvp_jax.control import stability
+from tecvp_jax.sim import perturbations as pert
+from tecvp_jax.sim.simulate import to_python as clean
+from tecvp_jax.tuning import config as config_lib
+from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import gain_space as gs
+from tecvp_jax.tuning import objective as obj
+from tecvp_jax.tuning import risk
+
+SCHEMA = "tecvp-robustness/1"
+MAX_DELAY_STEPS = 20  # the delay margin is searched over 0-20 ms
+GAIN_FACTORS = np.round(np.geomspace(0.1, 10.0, 21), 6)  # 1.0 is the middle one
+AXIS_SAMPLES = 8
+# larger is worse for every reported metric but these, where smaller is worse
+SMALLER_IS_WORSE = ("survival_fraction", "progress_ratio", "active_wheel_min_fz_n", "active_wheel_contact_fraction",
+                    "passive_wheel_fz_min_n")
+REPORTED_METRICS = ("objective", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad", "torque_rms_nm",
+                    "survival_fraction", "active_wheel_min_fz_n", "active_wheel_contact_fraction")
+
+# A realistic robot (SI): a 16-bit output encoder (9.6e-5 rad) with a little electrical noise, rates from a
+# filtered difference, a MEMS IMU behind an attitude estimator, kinematic odometry for the torso, a bus
+# that delivers the torques 0-2 ms late, up to 15 kg of payload anywhere within 10 cm of the centre, ground
+# from wet rock to dry regolith, and a 100 N shove for 0.1 s sometime in the gait.
+DEFAULT_CONFIG = {
+    "name": "robustness_default",
+    "backend": "mujoco",
+    "scenarios": [{"name": "tripod", "periods": 1}],
+    "batch_size": 64,
+    "objective": {"aggregate": {"method": "cvar", "alpha": 0.2}},
+    "perturbations": {
+        "samples": 32, "seed": 0,
+        "latency_steps": {"low": 0, "high": 2},
+        "encoder_resolution_rad": 1.0e-4, "joint_angle_noise_rad": 5.0e-5, "joint_rate_noise_rad_s": 0.02,
+        "imu_attitude_noise_rad": 1.0e-3, "imu_rate_noise_rad_s": 5.0e-3,
+        "torso_position_noise_m": 5.0e-4, "torso_velocity_noise_m_s": 5.0e-3,
+        "payload_kg": {"low": 0, "high": 15}, "payload_offset_m": {"low": 0, "high": 0.1},
+        "friction": {"low": 0.4, "high": 1.0},
+        "push": {"force_n": 100, "duration_s": 0.1, "time_s": {"low": 0.5, "high": 2.0}},
+    },
+}
+
+
+class RobustnessError(ValueError):
+    pass
+
+
+def load_setup(config_path: str | None, samples: int | None, backend: str | None):
+    """(config, sha256) of the robustness run: the file's, or ``DEFAULT_CONFIG``; ``samples`` and ``backend``
+    override the config's. A config without perturbations gets the default set."""
+    import hashlib
+
+    import yaml
+
+    if config_path is None:
+        raw, sha, name, where = dict(DEFAULT_CONFIG), None, DEFAULT_CONFIG["name"], "."
+    else:
+        try:
+            with open(config_path, "rb") as handle:
+                data = handle.read()
+            raw = yaml.safe_load(data.decode("utf-8"))
+        except OSError as error:
+            raise RobustnessError(f"{config_path}: cannot read config ({error.strerror})") from None
+        except (yaml.YAMLError, UnicodeDecodeError):
+            raise RobustnessError(f"{config_path}: not valid YAML") from None
+        if not isinstance(raw, dict) or not raw:
+            raise RobustnessError(f"{config_path}: the config: must be a non-empty mapping")
+        sha = hashlib.sha256(data).hexdigest()
+        name, where = os.path.splitext(os.path.basename(config_path))[0], os.path.dirname(os.path.abspath(config_path))
+        raw = dict(raw)
+        raw.setdefault("perturbations", DEFAULT_CONFIG["perturbations"])
+    raw["perturbations"] = dict(raw["perturbations"])
+    if samples is not None:
+        raw["perturbations"]["samples"] = samples
+    if backend is not None:
+        raw["backend"] = backend
+    raw.pop("tune", None)
+    try:
+        cfg = config_lib.validate(raw, name, where)
+    except config_lib.ConfigError as error:
+        raise RobustnessError(f"{config_path or 'the default robustness config'}: {error}") from None
+    if sha is None:
+        sha = hashlib.sha256(config_lib.canonical_text(raw).encode()).hexdigest()
+    return cfg, sha
+
+
+def search_spec(spec: pert.PerturbationSpec) -> pert.PerturbationSpec:
+    """``spec`` with its latency range widened to the delay search's (one program for every part)."""
+    ranges = dict(spec.ranges)
+    low = ranges["latency_steps"].low if "latency_steps" in ranges else 0.0
+    high = max(ranges["latency_steps"].high if "latency_steps" in ranges else 0.0, MAX_DELAY_STEPS)
+    ranges["latency_steps"] = pert.Range(low, high)
+    return pert.PerturbationSpec(spec.samples, spec.seed, tuple(sorted(ranges.items())))
+
+
+def axis_specs(spec: pert.PerturbationSpec) -> dict:
+    """Per key of ``spec`` (the push as one): a spec with that key alone, at the high end of its range (the
+    push's force and duration high, its start in the middle of its range); and, as ``KEY@low``, at the low end
+    where the range has one (friction, strength and scale factors are harsher there)."""
+    out = {}
+    ranges = dict(spec.ranges)
+    for key, r in ranges.items():
+        if key.startswith("push.") or key == "terrain_wavelength_m":
+            continue
+        for end, value in (("", r.high), ("@low", r.low)):
+            if end and r.low == r.high:
+                continue
+            keys = {key: value}
+            if key == "terrain_roughness_m" and "terrain_wavelength_m" in ranges:
+                keys["terrain_wavelength_m"] = ranges["terrain_wavelength_m"].high
+            if key == "terrain_roughness_m" and value <= 0:
+                continue  # no rough ground at all: nothing to report
+            out[key + end] = (value, pert.make_spec(AXIS_SAMPLES, spec.seed, keys))
+    if "push.force_n" in ranges:
+        push = {"force_n": ranges["push.force_n"].high, "duration_s": ranges["push.duration_s"].high,
+                "time_s": 0.5 * (ranges["push.time_s"].low + ranges["push.time_s"].high)}
+        out["push"] = (push, pert.make_spec(AXIS_SAMPLES, spec.seed, {"push": push}))
+    return out
+
+
+def _scaled_stance(layout: gs.GainLayout, flat: np.ndarray, factor: float) -> np.ndarray:
+    gains = layout.unflatten(np.asarray(flat, np.float64))
+    stance = gains.stance._replace(K=gains.stance.K * factor, Kd=gains.stance.Kd * factor,
+                                   Kk=gains.stance.Kk * factor)
+    return layout.flatten(gains._replace(stance=stance))
+
+
+def _contiguous_ok(values, ok, centre_index):
+    """(low, high) of the run of ``ok`` entries around ``centre_index`` (None if the centre is not ok)."""
+    if not ok[centre_index]:
+        return None, None
+    lo = hi = centre_index
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    while hi < len(ok) - 1 and ok[hi + 1]:
+        hi += 1
+    return float(values[lo]), float(values[hi])
+
+
+def _stats(values, alpha, smaller_is_worse=False):
+    values = np.asarray(values, np.float64)
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return {"mean": None, "cvar": None, "worst": None}
+    signed = -values if smaller_is_worse else values
+    sign = -1.0 if smaller_is_worse else 1.0
+    return {"mean": float(np.mean(values)), "cvar": sign * risk.cvar(signed, alpha), "worst": sign * float(np.max(signed))}
+
+
+def run(gains_path: str, cfg: dict, gains) -> dict:
+    """Every part above for the gains of ``gains_path``; returns the ``robustness.json`` document (without
+    provenance)."""
+    spec = cfg["perturbations"]
+    wide = search_spec(spec)
+    axes = axis_specs(spec)
+    layout = gs.GainLayout(cfg["controller"])
+    flat = layout.flatten(gains)
+    alpha = cfg["objective"]["aggregate"]["alpha"]
+    parts = {"draws": [], "delay": [], "gain": [], "axis": []}
+    compilations = {}
+    for s, scen in enumerate(cfg["scenarios"]):
+        prog = ev.program(ev.scenario_key(cfg["controller"], scen), cfg["backend"], wide)
+        spots = prog.start_contacts_xy
+        nominal = pert.nominal_draw(wide)
+        for slope in (cfg["slopes_deg"] if ev.uses_slopes(scen) else [0.0]):
+            terrain = ev.terrain_for(prog, slope)
+            rows = []  # (part, label, gains, draw)
+            rows += [("draws", d, flat, pert.draw(spec, d, spots)) for d in range(spec.samples)]
+            rows += [("delay", k, flat, nominal._replace(latency_steps=np.asarray(k)))
+                     for k in range(MAX_DELAY_STEPS + 1)]
+            if cfg["controller"] == "tecvp":
+                rows += [("gain", f, _scaled_stance(layout, flat, f), nominal) for f in GAIN_FACTORS]
+            for key, (_, one) in axes.items():
+                rows += [("axis", (key, d), flat, _in_shape(pert.draw(one, d, spots), one, wide)) for d in range(one.samples)]
+            draws = pert.as_batch([r[3] for r in rows])
+            metrics = ev.evaluate_rows(prog, np.stack([r[2] for r in rows]), [terrain] * len(rows), draws,
+                                       cfg["batch_size"])
+            objective = np.asarray(obj.objective_terms(metrics, cfg["objective"])["total"], np.float64)
+            for i, (part, label, _, _) in enumerate(rows):
+                parts[part].append({"scenario": s, "slope_deg": float(slope), "label": label,
+                                    "status": int(metrics["status"][i]), "objective": float(objective[i]),
+                                    **{k: float(metrics[k][i]) for k in REPORTED_METRICS if k in metrics}})
+        name = scen["name"] + (f"/{scen['variant']}" if scen.get("variant") else "")
+        compilations[name] = ev.compilations(prog.key, cfg["backend"], wide)
+    return _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_path)
+
+
+def _in_shape(p: pert.Perturbation, one: pert.PerturbationSpec, wide: pert.PerturbationSpec) -> pert.Perturbation:
+    """A draw of the one-key spec ``one`` in the pytree shape of ``wide``'s draws: a flat heightfield where it
+    has none, and its heights as fractions of ``wide``'s heightfield (the model's) where it has one."""
+    if wide.terrain_on and p.terrain_heights.shape[-1] == 0:
+        nrow, ncol = pert.hfield_shape()
+        return p._replace(terrain_heights=np.zeros(nrow * ncol))
+    if wide.terrain_on:
+        return p._replace(terrain_heights=p.terrain_heights * (one.max_roughness_m / wide.max_roughness_m))
+    return p
+
+
+def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_path):
+    draws = parts["draws"]
+    ok = np.array([r["status"] == 0 for r in draws])
+    metrics = {k: _stats([r.get(k, np.nan) for r in draws], alpha, k in SMALLER_IS_WORSE) for k in REPORTED_METRICS}
+    delays = np.arange(MAX_DELAY_STEPS + 1)
+    delay_ok = np.array([all(r["status"] == 0 for r in parts["delay"] if r["label"] == k) for k in delays])
+    delay_low, delay_high = _contiguous_ok(delays, delay_ok, 0)
+    gain_ok = np.array([all(r["status"] == 0 for r in parts["gain"] if r["label"] == f) for f in GAIN_FACTORS])
+    centre = int(np.argmin(np.abs(GAIN_FACTORS - 1.0)))
+    gain_low, gain_high = _contiguous_ok(GAIN_FACTORS, gain_ok, centre) if parts["gain"] else (None, None)
+    per_axis = {}
+    for key, (value, _) in axes.items():
+        mine = [r for r in parts["axis"] if r["label"][0] == key]
+        per_axis[key] = {"value": value, "samples": AXIS_SAMPLES,
+                         "success_rate": float(np.mean([r["status"] == 0 for r in mine])),
+                         "worst_status": obj.STATUSES[max(r["status"] for r in mine)],
+                         "objective_mean": float(np.mean([r["objective"] for r in mine])),
+                         "x_rmse_m_mean": float(np.nanmean([r.get("x_rmse_m", np.nan) for r in mine]))}
+    analytic = None
+    if cfg["controller"] == "tecvp":
+        gains = layout.unflatten(np.asarray(flat, np.float64))
+        mass = float(np.sum(ev.mj_model().body_mass))
+        k, kd, kk = (float(np.asarray(x)[1]) for x in (gains.stance.K, gains.stance.Kd, gains.stance.Kk))
+        analytic = {**{key: float(v) for key, v in stability.routh_margins(gains.stance, mass).items()},
+                    "delay_margin_tripod_ms": 1e3 * stability.delay_margin_s(k, kd, kk, mass, stability.TRIPOD_LEGS),
+                    "mass_kg": mass}
+    nominal_status = [r["status"] for r in parts["delay"] if r["label"] == 0]
+    return {
+        "schema": SCHEMA,
+        "gains_file": os.path.abspath(gains_path),
+        "config": cfg["name"],
+        "controller": cfg["controller"],
+        "backend": cfg["backend"],
+        "scenarios": cfg["scenarios"],
+        "slopes_deg": cfg["slopes_deg"],
+        "perturbations": {"samples": spec.samples, "seed": spec.seed,
+                          "ranges": {k: [r.low, r.high] for k, r in spec.ranges}},
+        "samples": spec.samples,
+        "success_rate": float(np.mean(ok)),
+        "status_counts": {name: int(sum(r["status"] == i for r in draws)) for i, name in enumerate(obj.STATUSES)},
+        "cvar_alpha": alpha,
+        "metrics": {k: {kk: clean(v) for kk, v in m.items()} for k, m in metrics.items()},
+        "nominal_status": obj.STATUSES[max(nominal_status)],
+        "delay_margin_ms": None if delay_high is None else float(delay_high),
+        "delay_scan": [{"delay_ms": int(k), "ok": bool(delay_ok[k]),
+                        "status": obj.STATUSES[max(r["status"] for r in parts["delay"] if r["label"] == k)],
+                        "objective": float(np.mean([r["objective"] for r in parts["delay"] if r["label"] == k]))}
+                       for k in delays],
+        "gain_margin_low": gain_low,
+        "gain_margin_high": gain_high,
+        "gain_scan": [{"factor": float(f), "ok": bool(gain_ok[i]),
+                       "status": obj.STATUSES[max(r["status"] for r in parts["gain"] if r["label"] == f)],
+                       "objective": float(np.mean([r["objective"] for r in parts["gain"] if r["label"] == f]))}
+                      for i, f in enumerate(GAIN_FACTORS)] if parts["gain"] else [],
+        "per_axis": per_axis,
+        "analytic": analytic,
+        "rollouts": sum(len(v) for v in parts.values()),
+        "compilations": compilations,
+    }
+
+
+def render(doc: dict) -> str:
+    """report.md of a robustness document."""
+    def fmt(v, digits=4):
+        if v is None or (isinstance(v, float) and not math.isfinite(v)):
+            return "-"
+        return f"{v:.{digits}g}"
+
+    spec = doc["perturbations"]
+    keys = ", ".join(f"{k} {lo:g}" + (f"-{hi:g}" if hi != lo else "") for k, (lo, hi) in spec["ranges"].items())
+    scen = ", ".join(s["name"] + (f" ({s['variant']})" if s.get("variant") else "") for s in doc["scenarios"])
+    lines = [f"# Robustness of `{os.path.basename(doc['gains_file'])}`", "",
+             f"- config `{doc['config']}`, backend `{doc['backend']}`, scenarios: {scen}; {doc['rollouts']} "
+             f"rollouts, compilations {doc['compilations']}",
+             f"- perturbations: {doc['samples']} draws (seed {spec['seed']}): {keys}",
+             f"- **success rate {fmt(doc['success_rate'], 3)}** ({doc['status_counts']}); nominal robot: "
+             f"{doc['nominal_status']}",
+             f"- **delay margin {fmt(doc['delay_margin_ms'])} ms** (every scenario ok up to this control delay, "
+             f"searched 0-{MAX_DELAY_STEPS} ms, nominal robot)",
+             f"- **gain margin {fmt(doc['gain_margin_low'], 3)}x-{fmt(doc['gain_margin_high'], 3)}x** on the stance "
+             "gains K, Kd, Kk together (searched 0.1x-10x, nominal robot)"]
+    if doc["analytic"]:
+        a = doc["analytic"]
+        lines.append(f"- analytic (docs/stability.md): Routh margin {fmt(a['routh_margin_tripod'], 3)} (tripod), "
+                     f"{fmt(a['routh_margin_standing'], 3)} (standing); continuous-time delay margin of the tripod "
+                     f"height loop {fmt(a['delay_margin_tripod_ms'], 3)} ms")
+    lines += ["", f"## Metrics over the draws (CVaR: mean of the worst {doc['cvar_alpha']:g})", "",
+              "| metric | mean | CVaR | worst |", "|---|---|---|---|"]
+    for k, m in doc["metrics"].items():
+        lines.append(f"| {k} | {fmt(m['mean'])} | {fmt(m['cvar'])} | {fmt(m['worst'])} |")
+    lines += ["", "## One perturbation at a time, at the high end of its range (`@low`: at the low end)", "",
+              "| key | value | success rate | worst status | mean objective | mean x RMS [m] |", "|---|---|---|---|---|---|"]
+    for k, a in doc["per_axis"].items():
+        value = ", ".join(f"{kk} {vv:g}" for kk, vv in a["value"].items()) if isinstance(a["value"], dict) else fmt(a["value"])
+        lines.append(f"| {k} | {value} | {fmt(a['success_rate'], 3)} | {a['worst_status']} | "
+                     f"{fmt(a['objective_mean'])} | {fmt(a['x_rmse_m_mean'])} |")
+    lines += ["", "![delay, gain factor and per-key outcomes](robustness.png)", ""]
+    return "\n".join(lines)

@@ -1,0 +1,101 @@
+"""``tecvp robustness``: margins that separate a fragile optimum from a robust gain set, and a deterministic
+report (the same config and seed give the same numbers)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+
+import pytest
+import yaml
+
+from tecvp_jax import cli
+from tecvp_jax.control import gains
+from tecvp_jax.store import gains_io
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+FRAGILE = os.path.join(ROOT, "sweeps", "tripod_grid", "best_gains.json")  # K = 5000: the nominal sweep's best
+CONFIG = {"backend": "mujoco", "scenarios": [{"name": "tripod", "periods": 1, "duration_s": 1.5}], "batch_size": 64,
+          "objective": {"aggregate": {"method": "cvar", "alpha": 0.25}},
+          "perturbations": {"samples": 4, "seed": 3, "latency_steps": {"low": 0, "high": 1},
+                            "payload_kg": {"low": 0, "high": 10}, "joint_angle_noise_rad": 1.0e-4}}
+
+
+def _robustness(tmp_path, gains_file, out, extra=()):
+    config = tmp_path / "robust.yaml"
+    config.write_text(yaml.safe_dump(CONFIG))
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        assert cli.main(["robustness", str(gains_file), "--config", str(config), "--out", str(out), *extra]) == 0
+    return json.load(open(os.path.join(out, "robustness.json")))
+
+
+@pytest.fixture(scope="module")
+def tuned_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("gains") / "tuned.json"
+    gains_io.save_gains(str(path), gains.tuned_gains())
+    return path
+
+
+def test_margins_tell_the_fragile_optimum_from_the_tuned_gains(tmp_path, tuned_file):
+    """The nominal sweep's K = 5000 falls with 1 ms of delay (delay margin 0) where `tuned` (K = 25) stands
+    several ms; both survive the nominal robot and some range of the stance-gain factor around 1."""
+    tuned = _robustness(tmp_path, tuned_file, tmp_path / "tuned", ["--json", str(tmp_path / "copy.json")])
+    fragile = _robustness(tmp_path, FRAGILE, tmp_path / "fragile")
+    for doc in (tuned, fragile):
+        assert doc["schema"] == "tecvp-robustness/1" and doc["samples"] == 4 and doc["nominal_status"] == "ok"
+        assert {"success_rate", "delay_margin_ms", "gain_margin_low", "gain_margin_high", "metrics",
+                "per_axis"} <= set(doc)
+        assert set(doc["metrics"]["x_rmse_m"]) == {"mean", "cvar", "worst"}
+        assert doc["metrics"]["x_rmse_m"]["mean"] <= doc["metrics"]["x_rmse_m"]["cvar"] <= doc["metrics"]["x_rmse_m"]["worst"]
+        assert doc["gain_margin_low"] <= 1.0 <= doc["gain_margin_high"]
+        assert doc["compilations"] == {"tripod": 1}
+        assert set(doc["per_axis"]) == {"latency_steps", "latency_steps@low", "payload_kg", "payload_kg@low",
+                                        "joint_angle_noise_rad"}
+    assert fragile["delay_margin_ms"] == 0.0 and fragile["per_axis"]["latency_steps"]["success_rate"] == 0.0
+    assert tuned["delay_margin_ms"] >= 2.0 and tuned["per_axis"]["latency_steps"]["success_rate"] == 1.0
+    assert tuned["success_rate"] > fragile["success_rate"]
+    assert tuned["analytic"]["delay_margin_tripod_ms"] > 5 > 0.5 > fragile["analytic"]["delay_margin_tripod_ms"]
+    assert json.load(open(tmp_path / "copy.json")) == tuned
+    assert {"report.md", "robustness.png", "provenance.json"} <= set(os.listdir(tmp_path / "tuned"))
+
+
+def test_robustness_is_deterministic(tmp_path, tuned_file):
+    a = _robustness(tmp_path, tuned_file, tmp_path / "a")
+    b = _robustness(tmp_path, tuned_file, tmp_path / "b")
+    a.pop("provenance"), b.pop("provenance")
+    assert a == b
+
+
+def test_robustness_refuses_bad_input_in_one_line(tmp_path, tuned_file):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({**CONFIG, "perturbations": {"samples": 2, "latency_steps": -1}}))
+    for argv, expected in ((["robustness", str(tuned_file), "--config", str(bad)], "perturbations.latency_steps"),
+                           (["robustness", str(tuned_file), "--samples", "0"], "--samples: must be 1-10000"),
+                           (["robustness", str(tmp_path / "absent.json")], "absent.json")):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = cli.main([*argv, "--out", str(tmp_path / "never")])
+        lines = err.getvalue().strip().splitlines()
+        assert code == cli.EXIT_BAD_INPUT and len(lines) == 1 and expected in lines[0], lines
+        assert not (tmp_path / "never").exists()
+
+
+def test_compare_under_perturbations_uses_the_same_draws_for_both(tmp_path):
+    """`tecvp compare --perturbations`: the file's gains and Table 3 on the same draws, success rates side
+    by side; Table 3's stance loop is unstable (Routh margin 0.03), so it fails on every draw."""
+    pert_file = tmp_path / "pert.yaml"
+    pert_file.write_text(yaml.safe_dump({"perturbations": CONFIG["perturbations"],
+                                         "objective": {"aggregate": {"method": "worst"}}}))
+    out = tmp_path / "cmp"
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(io.StringIO()):
+        assert cli.main(["compare", FRAGILE, "--perturbations", str(pert_file), "--backend", "mujoco",
+                         "--out", str(out)]) == 0
+    doc = json.load(open(out / "compare.json"))
+    result = doc["results"][0]
+    assert [r["draw"] for r in result["rollouts"][0]] == [r["draw"] for r in result["rollouts"][1]] == [0, 1, 2, 3]
+    assert result["success_rate"][1] == 0.0 and doc["objective_spec"]["aggregate"]["method"] == "worst"
+    assert result["objective"][0] == max(r["objective"] for r in result["rollouts"][0])
+    assert "success rate" in printed.getvalue() and doc["perturbations"]["samples"] == 4
