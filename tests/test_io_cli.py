@@ -191,3 +191,28 @@ def test_simulate_renders_a_video_offscreen(tmp_path):
     assert np.mean(np.abs(first - last)) > 1.0  # the legs moved
     metrics = json.load(open(tmp_path / "sim" / "metrics.json"))
     assert metrics["video"]["frames"] == 10
+
+
+def test_mjx_import_prints_no_warp_absent_lines_but_real_warnings_show(tmp_path):
+    """Issue 14 item 2: `mujoco.mjx` prints "Failed to import warp: ..." twice where Warp is absent. A fresh
+    process that imports the command line and MJX (as every simulating command does) prints neither line,
+    while a real warning and an error line of the command still reach the user."""
+    from tecvp_jax import _quiet
+
+    code = "\n".join([
+        "import sys, warnings",
+        "from tecvp_jax import cli",
+        "import mujoco.mjx",
+        "warnings.warn('a real warning')",
+        "sys.exit(cli.main(['sweep', 'absent.yaml']))",
+    ])
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    both = proc.stdout + proc.stderr
+    assert proc.returncode == 2, both
+    assert "Failed to import" not in both and "warp" not in both, both
+    assert "UserWarning: a real warning" in proc.stderr
+    assert "tecvp: error: absent.yaml: cannot read config" in proc.stderr
+    # the filter drops exactly the two Warp-absent lines: a broken Warp still says so
+    text = ("Failed to import warp: No module named 'warp'\nFailed to import warp: CUDA driver too old\n"
+            "Failed to import mujoco_warp: No module named 'warp'\nother\n")
+    assert _quiet.without_warp_absent_lines(text) == "Failed to import warp: CUDA driver too old\nother\n"

@@ -1,0 +1,68 @@
+"""Silence the two lines that ``mujoco.mjx`` prints on every import where NVIDIA Warp is not installed.
+
+``mujoco/mjx/warp/__init__.py`` tries ``import warp`` and the bundled ``mujoco_warp`` and, when they fail,
+``print``s (to stdout, not through ``logging`` or ``warnings``)::
+
+    Failed to import warp: No module named 'warp'
+    Failed to import mujoco_warp: No module named 'warp'
+
+This project never uses the Warp back end, so on a machine without Warp those two lines are noise that a
+user reads as an error. ``install()`` (run by ``import tecvp_jax``) adds an import hook that runs that one
+module with stdout captured and then prints everything it printed except exactly those two lines: a
+different message (Warp installed but broken, say) still shows, and so does every warning and error of
+every other module. Nothing is imported until ``mujoco.mjx`` itself is.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.abc
+import importlib.machinery
+import io
+import sys
+
+NOISY_MODULE = "mujoco.mjx.warp"
+WARP_ABSENT_LINES = frozenset({
+    "Failed to import warp: No module named 'warp'",
+    "Failed to import mujoco_warp: No module named 'warp'",
+})
+
+
+def without_warp_absent_lines(text: str) -> str:
+    """``text`` without the lines that only say Warp is not installed (every other line kept, in order)."""
+    return "".join(line for line in text.splitlines(keepends=True) if line.rstrip("\n") not in WARP_ABSENT_LINES)
+
+
+class _QuietLoader(importlib.abc.Loader):
+    """Runs the wrapped loader's module with stdout captured, then forwards all but the Warp-absent lines."""
+
+    def __init__(self, loader):
+        self.loader = loader
+
+    def create_module(self, spec):
+        return self.loader.create_module(spec)
+
+    def exec_module(self, module):
+        captured = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(captured):
+                self.loader.exec_module(module)
+        finally:
+            sys.stdout.write(without_warp_absent_lines(captured.getvalue()))
+
+
+class _QuietFinder(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name != NOISY_MODULE:
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(name, path)
+        if spec is not None and spec.loader is not None:
+            spec.loader = _QuietLoader(spec.loader)
+        return spec
+
+
+def install() -> None:
+    """Put the hook first on ``sys.meta_path`` (once); a no-op if the module is already imported."""
+    if NOISY_MODULE in sys.modules or any(isinstance(f, _QuietFinder) for f in sys.meta_path):
+        return
+    sys.meta_path.insert(0, _QuietFinder())
