@@ -155,6 +155,19 @@ def _publish(tmp_dir, out_dir):
     os.replace(tmp_dir, out_dir)
 
 
+# the options of `simulate` that only some scenarios read: (option, the scenarios it applies to)
+SCENARIO_OPTIONS = {"variant": ("wheeled_slope",), "slope_deg": ("wheeled_slope",), "periods": ("tripod",)}
+
+
+def simulate_inputs(args, gains: dict) -> dict:
+    """The resolved inputs of `simulate` as metrics.json records them: only the options that apply to the
+    scenario (a tripod has no slope, a switching run neither slope nor periods)."""
+    inputs = {"scenario": args.scenario, "controller": args.controller}
+    inputs.update({key: getattr(args, key) for key, scenarios in SCENARIO_OPTIONS.items()
+                   if args.scenario in scenarios})
+    return {**inputs, "record_every": args.record_every, "gains": gains}
+
+
 def cmd_simulate(args, argv) -> int:
     if args.video is not None:
         os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported: offscreen, no display
@@ -193,15 +206,12 @@ def cmd_simulate(args, argv) -> int:
     from tecvp_jax.store.gains_io import gains_to_dict
 
     # simulate reads no config file: its "config" is the resolved inputs, gain values included
-    inputs = {"scenario": args.scenario, "controller": args.controller, "variant": args.variant,
-              "slope_deg": args.slope_deg, "periods": args.periods, "record_every": args.record_every,
-              "gains": gains_to_dict(gains)}
+    inputs = simulate_inputs(args, gains_to_dict(gains))
     prov = provenance.record(provenance.digest(inputs), None, backend=args.backend, argv=argv)
     metrics = {
         "scenario": args.scenario,
         "controller": args.controller,
-        "variant": args.variant if args.scenario == "wheeled_slope" else None,
-        "slope_deg": args.slope_deg if args.scenario == "wheeled_slope" else 0.0,
+        **{key: inputs[key] for key in SCENARIO_OPTIONS if key in inputs},
         "gains": gains_source,
         "backend": args.backend,
         **result.metrics,

@@ -61,6 +61,9 @@ CASES = [
     ("sweep", "scenarios: [unclosed", "not valid YAML at line 1"),
     ("sweep", "- just\n- a list", "the config: must be a mapping"),
     ("sweep", "colour: red", "colour: unknown key"),
+    ("sweep", "", "the config: is empty; give at least scenarios and gain_space.parameters"),
+    ("sweep", "# nothing but a comment\n", "the config: is empty"),
+    ("sweep", "{}", "the config: is empty"),
     ("sweep", "gain_space: {base: wrong_schema.json}", "gain_space.base: "),
     ("sweep", "gain_space: {base: negative.json}", "gain_space.base: "),
     ("sweep", "gain_space: {base: zero.json}", "gain_space.base: "),
@@ -136,7 +139,9 @@ def test_every_malformed_input_is_refused_cleanly(workdir):
         assert _snapshot(workdir) == before, text  # nothing created beside the config either
         refused += 1
     (workdir / "bytes.yaml").write_bytes(b"name: \xff\xfe\n")
+    (workdir / "empty.yaml").write_text("")
     extra = [(["sweep", "bytes.yaml", "--out", "never"], "bytes.yaml: not valid YAML"),
+             (["sweep", "empty.yaml", "--backend", "mujoco", "--out", "never"], "empty.yaml: the config: is empty"),
              (["sweep", "absent.yaml", "--out", "never"], "absent.yaml: cannot read config"),
              (["compare", "wrong_schema.json"], "schema must be 'tecvp-gains/1', got 'other/2'"),
              (["compare", "nan.json", "--out", "never"], "stance.K must hold finite positive numbers"),

@@ -123,6 +123,9 @@ def test_simulate_on_the_mujoco_backend(tmp_path):
                       "tecvp simulate tripod --periods 1")
     assert metrics["inputs"]["gains"]["stance"]["K"] == [float(x) for x in gains.tuned_gains().stance.K]
     assert metrics["provenance"]["seed"] is None  # no random draws
+    # only what applies to a tripod: its periods, no slope and no terrain variant (issue 14 item 7)
+    assert metrics["inputs"]["periods"] == 1 and "variant" not in metrics and "slope_deg" not in metrics
+    assert not {"variant", "slope_deg"} & set(metrics["inputs"])
     records = provenance.folder_records(out)
     assert set(records) == {"metrics.json", "trajectory.npz", "torso_xz.png", "attitude.png", "contact_forces.png"}
     assert records["trajectory.npz"]["config_sha256"] == metrics["provenance"]["config_sha256"]
@@ -216,3 +219,18 @@ def test_mjx_import_prints_no_warp_absent_lines_but_real_warnings_show(tmp_path)
     text = ("Failed to import warp: No module named 'warp'\nFailed to import warp: CUDA driver too old\n"
             "Failed to import mujoco_warp: No module named 'warp'\nother\n")
     assert _quiet.without_warp_absent_lines(text) == "Failed to import warp: CUDA driver too old\nother\n"
+
+
+@pytest.mark.parametrize("argv,applies,absent", [
+    (["simulate", "switching"], {}, {"variant", "slope_deg", "periods"}),
+    (["simulate", "tripod", "--periods", "3"], {"periods": 3}, {"variant", "slope_deg"}),
+    (["simulate", "wheeled_slope", "--variant", "one_side", "--slope-deg", "7"],
+     {"variant": "one_side", "slope_deg": 7.0}, {"periods"}),
+])
+def test_simulate_records_only_the_options_that_apply(argv, applies, absent):
+    """metrics.json's inputs (and its top-level scenario fields) name only the options the scenario reads:
+    `simulate switching` used to record `variant: all, slope_deg: 10` beside a top-level `variant: null`."""
+    args = cli._build_parser().parse_args(argv)
+    inputs = cli.simulate_inputs(args, {"stance": {}})
+    assert {k: inputs[k] for k in applies} == applies and not absent & set(inputs)
+    assert inputs["scenario"] == argv[1] and inputs["gains"] == {"stance": {}}

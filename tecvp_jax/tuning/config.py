@@ -393,10 +393,16 @@ def _tune(value, field, space_ndim, controller, config_dir):
 
 # ---------------------------------------------------------------- entry points
 
+def _refuse_empty(raw):
+    """An empty file (or one of comments only) parses to None: it would silently run the base gain set alone."""
+    if raw is None or raw == {}:
+        _fail("", "is empty; give at least scenarios and gain_space.parameters (run `tecvp sweep` without a "
+                  "file for the default sweep)")
+
+
 def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False) -> dict:
     """Check ``raw`` (parsed YAML) and return the resolved config (defaults filled in, gains loaded)."""
-    if raw is None:
-        raw = {}
+    _refuse_empty(raw)
     _mapping(raw, "", tuple(DEFAULTS))
     c = _merged(DEFAULTS, raw)
     cfg: dict[str, Any] = {}
@@ -478,6 +484,7 @@ def load_config(path: str | None, need_tune: bool = False, backend: str | None =
         mark = getattr(error, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError(f"{path}: not valid YAML{where}") from None
+    _refuse_empty(raw)  # before --backend adds a key to it
     name = os.path.splitext(os.path.basename(path))[0]
     cfg = validate(_with_backend(raw, backend), name, os.path.dirname(os.path.abspath(path)), need_tune)
     return cfg, hashlib.sha256(data).hexdigest()
