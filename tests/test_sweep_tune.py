@@ -181,12 +181,16 @@ def _assert_same_tuning(resumed, uninterrupted):
     assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
 
 
-def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path):
+@pytest.mark.parametrize("stop_phase", ["es", "cmaes"])
+def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path, stop_phase):
+    """Interrupted in the ES phase (optax state restored from the checkpoint's arrays) or in the CMA-ES
+    phase (CMA-ES rebuilt by replaying its recorded asks and tells), the resumed run ends as the
+    uninterrupted one."""
     cfg, sha = config.load_config(TINY_TUNE)
     out = str(tmp_path / "interrupted")
 
     def stop(phase, iteration):
-        if phase == "es" and iteration == 2:
+        if phase == stop_phase and iteration == 2:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
@@ -195,6 +199,62 @@ def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--quiet"]) == 2  # refuses to overwrite a checkpoint
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--resume", "--quiet"]) == 0
     _assert_same_tuning(out, tune_uninterrupted)
+
+
+def test_tune_resume_never_unpickles(tmp_path, capsys):
+    """A checkpoint is data only (issue 14 item 10): a pickle that would run code when loaded, left as the
+    old checkpoint.pkl or smuggled into checkpoint.npz as an object array, is refused in one line (exit 2)
+    and its code never runs."""
+    import pickle
+
+    marker = tmp_path / "pwned"
+
+    class Payload:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    legacy = tmp_path / "legacy"
+    legacy.mkdir()
+    (legacy / tune.LEGACY_CHECKPOINT).write_bytes(pickle.dumps(Payload()))
+    smuggled = tmp_path / "smuggled"
+    smuggled.mkdir()
+    with open(smuggled / tune.CHECKPOINT, "wb") as handle:
+        np.savez(handle, **{"meta.json": np.array([Payload()], dtype=object)})
+    for folder, expected in ((legacy, "is a pickle, which is never loaded"), (smuggled, "not a readable checkpoint")):
+        assert cli.main(["tune", TINY_TUNE, "--out", str(folder), "--resume", "--quiet"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and expected in err, err
+        assert cli.main(["tune", TINY_TUNE, "--out", str(folder), "--quiet"]) == 2  # nor overwritten
+        assert "holds a tuning checkpoint" in capsys.readouterr().err
+    assert not marker.exists()
+
+
+def test_checkpoint_round_trip_keeps_every_bit(tmp_path):
+    """The tuning state through checkpoint.npz and back: arrays, the optax state's leaves and structure,
+    the JSON history (floats, inf and nan included)."""
+    import optax
+
+    from tecvp_jax.store import checkpoint
+
+    optimizer = optax.adam(0.1)
+    theta = np.array([0.1, -2.5])
+    opt_state = optimizer.update(np.array([1.0, 2.0], np.float32), optimizer.init(theta.astype(np.float32)))[1]
+    state = {"method": "es", "iteration": 2, "rollouts_used": 10, "finished": False, "theta": theta,
+             "history": [{"objective": 1 / 3, "best_objective": float("inf"), "grad_norm": float("nan"),
+                          "status": "ok"}],
+             "best": {"theta": theta * 2, "objective": 0.5, "status": 0, "iteration": 1}, "opt_state": opt_state}
+    path = str(tmp_path / "c.npz")
+    checkpoint.save(path, *tune.checkpoint_contents("ab" * 32, {"es": state}))
+    meta, arrays = checkpoint.load(path)
+    back = tune.restored_phase("es", meta, arrays, "ab" * 32, optimizer.init(theta.astype(np.float32)))
+    assert np.array_equal(back["theta"], theta) and np.array_equal(back["best"]["theta"], theta * 2)
+    assert back["history"][0]["objective"] == 1 / 3 and back["history"][0]["best_objective"] == float("inf")
+    assert np.isnan(back["history"][0]["grad_norm"]) and back["iteration"] == 2
+    import jax
+
+    assert jax.tree.structure(back["opt_state"]) == jax.tree.structure(opt_state)
+    for a, b in zip(jax.tree.leaves(back["opt_state"]), jax.tree.leaves(opt_state)):
+        assert np.array_equal(np.asarray(a), np.asarray(b)) and np.asarray(a).dtype == np.asarray(b).dtype
 
 
 def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_uninterrupted, tmp_path):
@@ -212,8 +272,8 @@ def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_unint
         "from tecvp_jax import cli",
         "from tecvp_jax.tuning import tune",
         "save = tune._save_checkpoint",
-        "def slow_save(out, state):",
-        "    save(out, state)",
+        "def slow_save(*args):",
+        "    save(*args)",
         "    time.sleep(3.0)",
         "tune._save_checkpoint = slow_save",
         "sys.exit(cli.main(['tune', sys.argv[1], '--out', sys.argv[2], '--quiet']))",
@@ -315,7 +375,7 @@ def test_every_output_records_config_seed_backend_versions_and_command(tiny_swee
     tune_sha = config.load_config(TINY_TUNE)[1]
     records = provenance.folder_records(tune_uninterrupted)
     assert set(records) == {"best_gains.json", "history.csv", "cmaes_history.csv", "convergence.png", "report.md",
-                            "checkpoint.pkl"}
+                            "checkpoint.npz"}
     for block in (json.load(open(os.path.join(tune_uninterrupted, "best_gains.json"))), *records.values()):
         assert_provenance(block, tune_sha, "mjx", "tecvp tune ")
         assert block["seed"] == config.load_config(TINY_TUNE)[0]["tune"]["seed"]

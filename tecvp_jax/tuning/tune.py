@@ -12,8 +12,13 @@
 
 theta are the logs of the searched dimensions (gain_space), kept inside the configured bounds after every
 step. Tuning starts from ``tune.start`` (a gain set x ``factor``, every element); the elements that are not
-searched keep those start values. Each iteration is checkpointed (``checkpoint.pkl``, written atomically) so ``--resume`` continues
-where a run stopped and ends with the same results as an uninterrupted run. With ``compare_cmaes`` the
+searched keep those start values. Each iteration is checkpointed (``checkpoint.npz``, written atomically:
+numeric arrays and a JSON text, loaded without pickle, so a folder someone else wrote runs none of their
+code) so ``--resume`` continues where a run stopped and ends with the same results as an uninterrupted run.
+The optax state is stored as its leaves and rebuilt on the structure of a fresh ``optimizer.init``; CMA-ES
+is stored as the points it asked and the values it was told, and rebuilt by replaying them on a fresh
+``cma.CMAEvolutionStrategy`` with the same seed (each replayed ``ask`` must give the recorded points, bit
+for bit, or the resume is refused). With ``compare_cmaes`` the
 same objective is handed to CMA-ES (the ``cma`` package) with the same start, step size, rollouts per
 iteration and iterations. At the end the best gain set, the start and the paper's reference are evaluated
 on the tuning slopes and on ``held_out_slopes_deg``.
@@ -25,7 +30,6 @@ from __future__ import annotations
 
 import csv
 import os
-import pickle
 import time
 
 import jax
@@ -33,14 +37,17 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from tecvp_jax.store import checkpoint as checkpoint_file
 from tecvp_jax.store.atomic import atomic_json, atomic_write
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning import sweep
 
-CHECKPOINT = "checkpoint.pkl"
-CHECKPOINT_VERSION = 1
+CHECKPOINT = "checkpoint.npz"
+LEGACY_CHECKPOINT = "checkpoint.pkl"  # written by versions before issue 14; never unpickled
+CHECKPOINT_FORMAT = "tecvp-tune-checkpoint/2"
+PHASE_FIELDS = ("method", "iteration", "rollouts_used", "history", "finished")  # the JSON part of a phase
 HISTORY_COLUMNS = ["method", "iteration", "rollouts_used", "objective", "status", "best_objective", "grad_norm"]
 
 
@@ -89,23 +96,88 @@ def _key(objective, status):
     return (int(status), float(objective) if np.isfinite(objective) else np.inf)
 
 
-def _save_checkpoint(out, state):
-    def write(tmp):
-        with open(tmp, "wb") as handle:
-            pickle.dump(jax.device_get(state), handle)
-    atomic_write(os.path.join(out, CHECKPOINT), write)
+def checkpoint_contents(sha: str, phases: dict) -> tuple[dict, dict]:
+    """(JSON metadata, numeric arrays) of the tuning state ``phases`` (``checkpoint.save`` writes them)."""
+    meta = {"format": CHECKPOINT_FORMAT, "config_sha256": sha, "phases": {}}
+    arrays = {}
+    for name, state in phases.items():
+        entry = {key: state[key] for key in PHASE_FIELDS}
+        arrays[f"{name}/theta"] = np.asarray(state["theta"], np.float64)
+        entry["best"] = None
+        if state["best"] is not None:
+            entry["best"] = {key: state["best"][key] for key in ("objective", "status", "iteration")}
+            arrays[f"{name}/best_theta"] = np.asarray(state["best"]["theta"], np.float64)
+        if "opt_state" in state:
+            leaves = jax.tree.leaves(jax.device_get(state["opt_state"]))
+            entry["opt_state_leaves"] = len(leaves)
+            arrays.update({f"{name}/opt_state/{i}": np.asarray(leaf) for i, leaf in enumerate(leaves)})
+        if "cma_told" in state:
+            entry["cma_iterations"] = len(state["cma_told"])
+            for i, (thetas, values) in enumerate(state["cma_told"]):
+                arrays[f"{name}/cma/{i}/thetas"] = np.asarray(thetas, np.float64)
+                arrays[f"{name}/cma/{i}/values"] = np.asarray(values, np.float64)
+        meta["phases"][name] = entry
+    return meta, arrays
 
 
-def _load_checkpoint(out, sha):
+def _save_checkpoint(out, sha, phases):
+    checkpoint_file.save(os.path.join(out, CHECKPOINT), *checkpoint_contents(sha, phases))
+
+
+def _load_checkpoint(out, sha) -> tuple[dict, dict]:
+    """(meta, arrays) of the folder's checkpoint, refused in one line unless this config wrote it."""
     path = os.path.join(out, CHECKPOINT)
     if not os.path.exists(path):
-        raise ResumeError(f"--resume: {out} holds no checkpoint ({CHECKPOINT}); run without --resume")
-    with open(path, "rb") as handle:
-        state = pickle.load(handle)
-    if state.get("version") != CHECKPOINT_VERSION or state.get("config_sha256") != sha:
+        legacy = os.path.exists(os.path.join(out, LEGACY_CHECKPOINT))
+        raise ResumeError(f"--resume: {out} holds no checkpoint ({CHECKPOINT})"
+                          + (f"; its {LEGACY_CHECKPOINT} of an older version is a pickle, which is never loaded "
+                             "(unpickling runs code)" if legacy else "") + "; run without --resume")
+    try:
+        meta, arrays = checkpoint_file.load(path)
+    except checkpoint_file.CheckpointError as error:
+        raise ResumeError(f"--resume: {error}") from None
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT or meta.get("config_sha256") != sha:
+        found = meta.get("config_sha256") if isinstance(meta, dict) else None
         raise ResumeError(f"--resume: the checkpoint in {out} belongs to another config (sha256 "
-                          f"{state.get('config_sha256', '?')[:12]}...); run without --resume or pick another --out")
+                          f"{str(found or '?')[:12]}...); run without --resume or pick another --out")
+    return meta, arrays
+
+
+def restored_phase(name: str, meta: dict, arrays: dict, sha: str, fresh_opt_state=None, new_cmaes=None,
+                   space: gs.GainSpace | None = None) -> dict:
+    """The in-memory state of phase ``name`` from its checkpoint: the optax state rebuilt on the structure
+    of ``fresh_opt_state`` (a fresh ``optimizer.init``), CMA-ES by replaying its asks and tells on
+    ``new_cmaes()`` (its points clipped to the bounds of ``space``, as the tuner clips them)."""
+    entry = meta["phases"][name]
+    state = {"version": CHECKPOINT_FORMAT, "config_sha256": sha, **{key: entry[key] for key in PHASE_FIELDS},
+             "theta": arrays[f"{name}/theta"], "best": None}
+    if entry["best"] is not None:
+        state["best"] = {**entry["best"], "theta": arrays[f"{name}/best_theta"]}
+    if fresh_opt_state is not None:
+        state["opt_state"] = _rebuilt_opt_state(fresh_opt_state, [arrays[f"{name}/opt_state/{i}"]
+                                                                  for i in range(entry["opt_state_leaves"])])
+    if new_cmaes is not None:
+        told = [(arrays[f"{name}/cma/{i}/thetas"], arrays[f"{name}/cma/{i}/values"])
+                for i in range(entry["cma_iterations"])]
+        state["cma"], state["cma_told"] = _replayed_cmaes(new_cmaes(), told, space), told
     return state
+
+
+def _rebuilt_opt_state(fresh, leaves):
+    expected = jax.tree.leaves(fresh)
+    if [(np.shape(a), np.asarray(a).dtype) for a in expected] != [(b.shape, b.dtype) for b in leaves]:
+        raise ResumeError("--resume: the checkpoint's optimizer state does not fit this config's optimizer")
+    return jax.tree.unflatten(jax.tree.structure(fresh), [jnp.asarray(leaf) for leaf in leaves])
+
+
+def _replayed_cmaes(es, told, space: gs.GainSpace):
+    """``es`` (fresh, same seed) after the recorded asks and tells; refused if an ask gives other points."""
+    for thetas, values in told:
+        asked = np.clip(np.array(es.ask()), space.log_low, space.log_high)
+        if asked.shape != thetas.shape or not np.array_equal(asked, thetas):
+            raise ResumeError("--resume: CMA-ES does not replay the checkpoint's points; run without --resume")
+        es.tell(list(thetas), list(values))
+    return es
 
 
 class _Objective:
@@ -201,6 +273,7 @@ def _cmaes_iteration(state, cfg, evaluate):
     scored = evaluate(thetas)
     values = np.where(np.isfinite(scored.objective), scored.objective, 1e9) + 1e3 * scored.status
     es.tell(list(thetas), list(values))
+    state["cma_told"].append((thetas, values))  # the checkpoint rebuilds CMA-ES by replaying these
     _update_best(state, thetas, scored.objective, scored.status, it)
     state["rollouts_used"] += len(thetas) * evaluate.rollouts_per_gain_set
     centre = int(np.argmin(values))
@@ -264,11 +337,21 @@ def _autodiff_iteration(state, cfg, program, optimizer, rollouts_per_eval):
 
 
 def _fresh_state(cfg, sha, method, theta0, optimizer=None):
-    state = {"version": CHECKPOINT_VERSION, "config_sha256": sha, "method": method, "iteration": 0,
+    state = {"version": CHECKPOINT_FORMAT, "config_sha256": sha, "method": method, "iteration": 0,
              "theta": np.array(theta0), "best": None, "rollouts_used": 0, "history": [], "finished": False}
     if optimizer is not None:
         state["opt_state"] = optimizer.init(jnp.asarray(theta0, jnp.float32))
     return state
+
+
+def _new_cmaes(t: dict, theta0: np.ndarray, space: gs.GainSpace):
+    """CMA-ES from the tuner's start, with its sigma, a population of the ES's plus one, and seed + 1."""
+    import cma
+
+    return cma.CMAEvolutionStrategy(list(theta0), t["es"]["sigma"],
+                                    {"popsize": t["es"]["population"] + 1,
+                                     "bounds": [list(space.log_low), list(space.log_high)],
+                                     "seed": t["seed"] + 1, "verbose": -9})
 
 
 def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
@@ -278,49 +361,45 @@ def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress:
     cfg = {**cfg, "space": tuning_space(cfg)}
     t = cfg["tune"]
     space: gs.GainSpace = cfg["space"]
-    if not resume and os.path.exists(os.path.join(out, CHECKPOINT)):
+    if not resume and any(os.path.exists(os.path.join(out, name)) for name in (CHECKPOINT, LEGACY_CHECKPOINT)):
         raise ResumeError(f"--out: {out} holds a tuning checkpoint; pass --resume to continue it or choose "
                           "another folder")
-    ckpt = _load_checkpoint(out, sha) if resume else None
+    meta, arrays = _load_checkpoint(out, sha) if resume else (None, None)
+    saved = set(meta["phases"]) if meta else set()
     iterations = t["iterations"]
     os.makedirs(out, exist_ok=True)
     evaluate = _Objective(cfg)
     theta0 = start_theta(cfg)
     wall_start = time.perf_counter()
     compile_before = ev.compile_seconds()
-    if t["method"] == "es":
+    method = t["method"]
+    if method == "es":
         optimizer = make_optimizer(t["optimizer"], iterations)
-        phases = {"es": ckpt["phases"]["es"] if ckpt else _fresh_state(cfg, sha, "es", theta0, optimizer)}
         step = lambda st: _es_iteration(st, cfg, evaluate, optimizer)  # noqa: E731
     else:
         optimizer = make_optimizer(t["optimizer"], iterations, t["autodiff"]["clip_norm"])
         program = _autodiff_program(cfg)
-        phases = {"autodiff": ckpt["phases"]["autodiff"] if ckpt else
-                  _fresh_state(cfg, sha, "autodiff", theta0, optimizer)}
         step = lambda st: _autodiff_iteration(st, cfg, program, optimizer, evaluate.rollouts_per_gain_set)  # noqa: E731
-    order = [t["method"]]
+    fresh_opt_state = optimizer.init(jnp.asarray(theta0, jnp.float32))
+    phases = {method: restored_phase(method, meta, arrays, sha, fresh_opt_state) if method in saved else
+              _fresh_state(cfg, sha, method, theta0, optimizer)}
+    order = [method]
+    new_cmaes = lambda: _new_cmaes(t, theta0, space)  # noqa: E731
     if t["compare_cmaes"]:
         order.append("cmaes")
-        if ckpt and "cmaes" in ckpt["phases"]:
-            phases["cmaes"] = ckpt["phases"]["cmaes"]
-    checkpoint = {"version": CHECKPOINT_VERSION, "config_sha256": sha, "phases": phases}
+        if "cmaes" in saved:
+            phases["cmaes"] = restored_phase("cmaes", meta, arrays, sha, new_cmaes=new_cmaes, space=space)
     for phase in order:
         if phase == "cmaes":
             if "cmaes" not in phases:
-                import cma
-
-                phases["cmaes"] = _fresh_state(cfg, sha, "cmaes", theta0)
-                phases["cmaes"]["cma"] = cma.CMAEvolutionStrategy(
-                    list(theta0), t["es"]["sigma"],
-                    {"popsize": t["es"]["population"] + 1, "bounds": [list(space.log_low), list(space.log_high)],
-                     "seed": t["seed"] + 1, "verbose": -9})
+                phases["cmaes"] = {**_fresh_state(cfg, sha, "cmaes", theta0), "cma": new_cmaes(), "cma_told": []}
             run_step = lambda st: _cmaes_iteration(st, cfg, evaluate)  # noqa: E731
         else:
             run_step = step
         state = phases[phase]
         while state["iteration"] < iterations:
             run_step(state)
-            _save_checkpoint(out, checkpoint)
+            _save_checkpoint(out, sha, phases)
             if show_progress:
                 h = state["history"][-1]
                 print(f"tune {cfg['name']} [{phase}] iteration {h['iteration']}/{iterations}: objective "
@@ -329,7 +408,7 @@ def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress:
             if on_iteration is not None:
                 on_iteration(phase, state["iteration"])
         state["finished"] = True
-    _save_checkpoint(out, checkpoint)
+    _save_checkpoint(out, sha, phases)
     wall = time.perf_counter() - wall_start
     return _write_outputs(cfg, sha, out, phases, order, theta0, wall, ev.compile_seconds() - compile_before, argv)
 
