@@ -316,6 +316,8 @@ def cmd_sweep(args, argv) -> int:
     print(f"best: gain set {best['gain_set']} objective {best['objective']:.6g} {best['values']}; reference "
           f"{summary['reference']['name']} objective {summary['reference']['objective']:.6g} "
           f"({summary['reference']['status']})")
+    if summary["best_on_bounds_note"]:
+        print(f"note: {summary['best_on_bounds_note']}")
     print(f"wrote {out}/results.csv, summary.json, best_gains.json, report.md and plots")
     return 0
 
@@ -332,6 +334,8 @@ def cmd_tune(args, argv) -> int:
         raise InputError(str(error)) from None
     print(f"tune {cfg['name']} ({cfg['tune']['method']}): best objective {result['best_objective']:.6g} after "
           f"{result['rollouts_used']} rollouts; start {result['start_objective']:.6g}")
+    if result["best_on_bounds_note"]:
+        print(f"note: {result['best_on_bounds_note']}")
     print(f"wrote {out}/history.csv, best_gains.json, report.md and convergence.png")
     return 0
 

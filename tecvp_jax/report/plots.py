@@ -10,8 +10,14 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import ticker  # noqa: E402
 
 from tecvp_jax.model import robot  # noqa: E402
+from tecvp_jax.sim.metrics import STATUSES  # noqa: E402
+
+# marker and colour of each status other than ok (hollow markers let a heat map show through)
+STATUS_STYLE = {"torque_saturated": ("^", "tab:orange"), "joint_limit": ("s", "tab:purple"),
+                "fell": ("x", "tab:red"), "nonfinite": ("X", "black")}
 
 
 def _save(fig, path):
@@ -81,6 +87,36 @@ def plot_all(traj, out_dir, title):
 
 # ---------------------------------------------------------------- sweeps and tuning
 
+def scatter_by_status(ax, x, y, status, size=16):
+    """Every gain set that is not ok, one marker and legend entry per status, with its count."""
+    for code, name in enumerate(STATUSES):
+        mask = np.asarray(status) == code
+        if code == 0 or not mask.any():
+            continue
+        marker, colour = STATUS_STYLE[name]
+        hollow = {"facecolors": "none", "edgecolors": colour} if marker in ("^", "s") else {"color": colour}
+        ax.scatter(np.asarray(x)[mask], np.asarray(y)[mask], marker=marker, s=size, linewidths=1.0,
+                   label=f"{name} ({int(mask.sum())})", **hollow)
+
+
+def log_ticks(axis, low, high):
+    """Plain-number labels on a log axis from ``low`` to ``high``: 1-2-5 steps within about a decade,
+    one label per decade beyond, never the crowded minor labels."""
+    decades = np.log10(high / low)
+    subs = (1.0, 2.0, 5.0) if decades <= 1.5 else (1.0,) if decades <= 6 else None
+    locator = ticker.LogLocator(base=10, subs=subs) if subs else ticker.LogLocator(base=10, numticks=6)
+    axis.set_major_locator(locator)
+    axis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(ticker.NullFormatter())
+
+
+def _positive_range(values):
+    """(min, max) of the finite positive ``values`` (what a log axis shows); (1, 10) if there are none."""
+    values = np.asarray(values, np.float64)
+    values = values[np.isfinite(values) & (values > 0)]
+    return (float(values.min()), float(values.max())) if values.size else (1.0, 10.0)
+
+
 def _pareto_mask(cost_a, cost_b):
     """Points not dominated when both costs are minimised."""
     keep = np.ones(len(cost_a), bool)
@@ -94,7 +130,8 @@ def plot_sweep(out_dir, cfg, scored, values, n):
     """slices.png (objective over 2-D slices of the gain space) and pareto.png. Returns [(title, file)]."""
     space = cfg["space"]
     files = []
-    ok = scored.status[:n] == 0
+    status = scored.status[:n]
+    ok = status == 0
     objective = scored.objective[:n]
     log_obj = np.log10(np.maximum(objective, 1e-12))
     if space.ndim >= 1:
@@ -109,7 +146,7 @@ def plot_sweep(out_dir, cfg, scored, values, n):
             if j is None:
                 order = np.argsort(values[:, i])
                 ax.plot(values[order, i], objective[order], "o-", ms=3)
-                ax.plot(values[~ok, i], objective[~ok], "x", color="gray", label="fell")
+                scatter_by_status(ax, values[:, i], objective, status)
                 ax.set_xlabel(di.label)
                 ax.set_ylabel("objective")
                 ax.set_yscale("log")
@@ -124,15 +161,17 @@ def plot_sweep(out_dir, cfg, scored, values, n):
                 else:
                     sc = ax.scatter(values[ok, i], values[ok, j], c=log_obj[ok], s=14, cmap="viridis_r", vmin=vmin,
                                     vmax=vmax)
-                ax.scatter(values[~ok, i], values[~ok, j], marker="x", color="gray", s=14, label="fell / non-finite")
+                scatter_by_status(ax, values[:, i], values[:, j], status)
                 ax.plot(values[best, i], values[best, j], "*", color="red", ms=12, label="best")
                 ax.set_xlabel(di.label)
                 ax.set_ylabel(dj.label)
                 if dj.scale == "log":
                     ax.set_yscale("log")
+                    log_ticks(ax.yaxis, dj.low, dj.high)
                 fig.colorbar(sc, ax=ax, label="log10 objective")
             if di.scale == "log":
                 ax.set_xscale("log")
+                log_ticks(ax.xaxis, di.low, di.high)
             ax.legend(fontsize=7, loc="best")
         for ax in list(axes.flat)[len(pairs):]:
             ax.axis("off")
@@ -147,7 +186,7 @@ def plot_sweep(out_dir, cfg, scored, values, n):
     valid = ok & np.isfinite(other) & np.isfinite(tracking)
     yplot = force if has_force else scored.torque[:n]
     ax.scatter(tracking[valid], yplot[valid], s=12, color="tab:blue", label="ok")
-    ax.scatter(tracking[~ok], yplot[~ok], s=12, marker="x", color="gray", label="fell / non-finite")
+    scatter_by_status(ax, tracking, yplot, status, size=14)
     if valid.any():
         idx = np.flatnonzero(valid)
         front = idx[_pareto_mask(tracking[idx], other[idx])]
@@ -160,12 +199,14 @@ def plot_sweep(out_dir, cfg, scored, values, n):
     ax.set_ylabel("min active-wheel force [N] (higher is better)" if has_force
                   else "RMS commanded leg torque [N m] (lower is better)")
     ax.set_xscale("log")
+    log_ticks(ax.xaxis, *_positive_range(scored.tracking[:n + 1]))
     if not has_force:
         ax.set_yscale("log")
+        log_ticks(ax.yaxis, *_positive_range(scored.torque[:n + 1]))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"{cfg['name']}: Pareto front" + ("" if has_force else
-                                                   " (no active-wheel criterion in these scenarios: effort)"),
+                                                   "\n(no active-wheel criterion in these scenarios: effort)"),
                  fontsize=10)
     _save(fig, os.path.join(out_dir, "pareto.png"))
     files.append(("Pareto front: tracking error against minimum active-wheel force"

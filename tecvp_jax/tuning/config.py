@@ -280,7 +280,7 @@ def _parameters(value, field, layout: gs.GainLayout):
                 label = f"{gain}{group[0]}" if length > 1 else gain
             else:
                 label = f"{gain}[{','.join(map(str, group))}]"
-            dims.append(gs.Dimension(label, gain, tuple(start + e for e in group), low, high, scale))
+            dims.append(gs.Dimension(label, gain, tuple(start + e for e in group), low, high, scale, i))
     return dims
 
 

@@ -66,6 +66,39 @@ class Dimension(NamedTuple):
     low: float
     high: float
     scale: str  # "log" or "linear"
+    parameter: int = 0  # index of the config's gain_space.parameters entry that defines it
+
+
+class BoundHit(NamedTuple):
+    """A searched dimension whose value sits on one of its bounds."""
+
+    label: str
+    side: str  # "low" or "high"
+    value: float
+    field: str  # the config field to widen, e.g. "gain_space.parameters[0].high"
+
+
+BOUND_RTOL = 1e-6  # a value within this relative distance of a bound is on it (grids hit bounds to rounding)
+
+
+def bound_hits(space: "GainSpace", values: np.ndarray) -> list[BoundHit]:
+    """The dimensions of ``space`` whose ``values`` (one gain set, (ndim,)) sit on a bound."""
+    hits = []
+    for d, v in zip(space.dimensions, np.asarray(values, np.float64)):
+        for side, bound in (("low", d.low), ("high", d.high)):
+            if abs(v - bound) <= BOUND_RTOL * abs(bound):
+                hits.append(BoundHit(d.label, side, float(v), f"gain_space.parameters[{d.parameter}].{side}"))
+    return hits
+
+
+def bound_note(hits: list[BoundHit], what: str = "the best gain set") -> str | None:
+    """One line naming each bound that ``what`` sits on and the field to widen (None: no bound hit)."""
+    if not hits:
+        return None
+    where = "; ".join(f"{h.label} = {h.value:g} on its {'upper' if h.side == 'high' else 'lower'} bound "
+                      f"({h.field})" for h in hits)
+    return (f"{what} sits on a bound of the search space: {where}; widen {'it' if len(hits) == 1 else 'them'}, "
+            "the optimum may lie beyond")
 
 
 class GainSpace:

@@ -34,6 +34,18 @@ DEFAULT_WEIGHTS = {"x_rmse_m": 100.0, "z_rmse_m": 100.0, "roll_max_abs_rad": 10.
                    "torque_rms_nm": 0.0}
 DEFAULT_SPEC = {"weights": DEFAULT_WEIGHTS, "active_wheel_min_force_n": 50.0, "passive_wheel_band_n": [20.0, 300.0],
                 "fall_penalty": 10.0}
+# What each term's weight multiplies: (description, unit shown, factor from the quantity's own unit to it)
+TERM_QUANTITIES = {
+    "x_rmse_m": ("RMS torso x error", "mm", 1e3),
+    "z_rmse_m": ("RMS torso z error", "mm", 1e3),
+    "roll_max_abs_rad": ("peak abs(roll)", "mrad", 1e3),
+    "pitch_max_abs_rad": ("peak abs(pitch)", "mrad", 1e3),
+    "active_wheel_force_deficit": ("active-wheel force below its target, / target", "1", 1.0),
+    "active_wheel_contact_loss": ("wheeled steps without active-wheel contact", "fraction", 1.0),
+    "passive_wheel_band": ("passive-wheel force outside its band, / band edge", "1", 1.0),
+    "torque_rms_nm": ("RMS leg joint torque", "N m", 1.0),
+    "fall": ("fell: 2 - survival fraction (+1 if non-finite)", "1", 1.0),
+}
 STATUSES = metrics_lib.STATUSES  # ok, torque_saturated, joint_limit, fell, nonfinite (in order of severity)
 
 
@@ -60,6 +72,20 @@ def objective_terms(metrics: dict, spec: dict) -> dict:
     nonfinite = jnp.asarray(metrics["nonfinite"], jnp.float32)
     terms["fall"] = spec["fall_penalty"] * (fell * (2.0 - _applicable(metrics["survival_fraction"])) + nonfinite)
     terms["total"] = sum(terms[k] for k in (*WEIGHT_TERMS, "fall"))
+    return terms
+
+
+def term_weights(spec: dict) -> dict:
+    """The weight of every term (the fall term's is ``fall_penalty``)."""
+    return {**{k: spec["weights"][k] for k in WEIGHT_TERMS}, "fall": spec["fall_penalty"]}
+
+
+def unweighted_terms(metrics: dict, spec: dict) -> dict:
+    """What each weight multiplies (``objective_terms`` with every weight and the fall penalty 1), in the
+    quantity's own unit (``TERM_QUANTITIES``); a term that does not apply is 0, as in the objective."""
+    ones = {**spec, "weights": {k: 1.0 for k in WEIGHT_TERMS}, "fall_penalty": 1.0}
+    terms = objective_terms(metrics, ones)
+    terms.pop("total")
     return terms
 
 

@@ -44,6 +44,8 @@ class Scored:
         self.objective = reduce(self.terms["total"], np.mean)
         self.status = reduce(self.rollout_status, np.max)
         self.mean_terms = {k: reduce(v, np.mean) for k, v in self.terms.items()}
+        quantities = obj.unweighted_terms(evaluation.metrics, cfg["objective"])
+        self.mean_quantities = {k: reduce(np.asarray(v, np.float64), np.mean) for k, v in quantities.items()}
         self.tracking = sum(self.mean_terms[k] for k in TRACKING_TERMS)
         self.active_min = reduce(evaluation.metrics["active_wheel_min_fz_n"],
                                  lambda v: np.nanmin(v) if np.isfinite(v).any() else np.nan)
@@ -178,6 +180,7 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
     rollout_status_counts = {name: int(np.sum(scored.rollout_status[evaluation.gain_set < n] == i))
                              for i, name in enumerate(obj.STATUSES)}
     top = [_summary_entry(scored, space, int(g), int(ranks[g])) for g in order[:cfg["top_k"]]]
+    on_bounds = gs.bound_hits(space, space.values_of(scored.flat[best]))
     summary = {
         "schema": "tecvp-sweep-summary/1",
         "config": cfg["name"],
@@ -201,6 +204,8 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
         "status_counts": status_counts,
         "rollout_status_counts": rollout_status_counts,
         "best": top[0],
+        "best_on_bounds": [h._asdict() for h in on_bounds],
+        "best_on_bounds_note": gs.bound_note(on_bounds),
         "reference": {"name": cfg["reference"], **_summary_entry(scored, space, n, 0)},
         "top": top,
         "provenance": prov,
@@ -252,6 +257,25 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
             writer.writerow(row)
 
 
+def objective_terms_table(spec: dict, scored: Scored, best: int, ref: int) -> list[str]:
+    """Markdown lines: per term, the quantity its weight multiplies (with its unit), the weight and the
+    weighted term, for the best gain set and the reference (means over rollouts)."""
+    weights = obj.term_weights(spec)
+    lines = ["Objective terms of the best gain set and of the reference (means over rollouts). Term = weight x "
+             "quantity, the quantity in SI units (m, rad, N m); the quantity columns show it in the unit named:", "",
+             "| term | quantity [unit] | weight | best: quantity | best: term | reference: quantity | "
+             "reference: term |", "|---|---|---|---|---|---|---|"]
+    for t in (*obj.WEIGHT_TERMS, "fall"):
+        description, unit, factor = obj.TERM_QUANTITIES[t]
+        cells = [t, f"{description} [{unit}]", _fmt(weights[t])]
+        for g in (best, ref):
+            cells += [_fmt(scored.mean_quantities[t][g] * factor), _fmt(scored.mean_terms[t][g])]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append(f"| total | | | | {_fmt(scored.mean_terms['total'][best])} | | "
+                 f"{_fmt(scored.mean_terms['total'][ref])} |")
+    return lines
+
+
 def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
     space: gs.GainSpace = cfg["space"]
     n = summary["gain_sets"]
@@ -287,11 +311,10 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
     for rank, g in enumerate(order[:cfg["top_k"]], start=1):
         lines.append(row(int(g), str(rank)))
     lines.append(row(ref, "paper"))
-    lines += ["", "Objective terms of the best gain set and of the reference (means over rollouts):", "",
-              "| term | best | reference |", "|---|---|---|"]
     best = int(order[0])
-    for t in (*obj.WEIGHT_TERMS, "fall", "total"):
-        lines.append(f"| {t} | {_fmt(scored.mean_terms[t][best])} | {_fmt(scored.mean_terms[t][ref])} |")
+    if summary["best_on_bounds_note"]:
+        lines += ["", f"**Bound:** {summary['best_on_bounds_note']}."]
+    lines += ["", *objective_terms_table(cfg["objective"], scored, best, ref)]
     lines += ["", "Full gains of the best set: `best_gains.json`; every rollout: `results.csv`.", ""]
     for title, name in plot_files:
         lines += [f"## {title}", "", f"![{title}]({name})", ""]

@@ -463,7 +463,8 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
               "reference_objective": float(scored.objective[2]),
               "best_objective_tuning": main["best"]["objective"],
               "start_objective_tuning": main["history"][0]["objective"],
-              "rollouts_used": main["rollouts_used"], "wall_time_s": wall, "compile_time_s": compile_s}
+              "rollouts_used": main["rollouts_used"], "wall_time_s": wall, "compile_time_s": compile_s,
+              "best_on_bounds_note": gs.bound_note(gs.bound_hits(space, np.exp(best_theta)))}
     report = _report(cfg, sha, phases, order, scored, held, result, argv)
 
     def write_md(tmp):
@@ -529,7 +530,10 @@ def _report(cfg, sha, phases, order, scored, held, result, argv):
                   f"Sweep `{sw['config']}` ({sw['path']}, {sw['rollouts']} rollouts): best objective "
                   f"{fmt(sw['best_objective'])}. This run's best: {fmt(ours)} after {main['rollouts_used']} rollouts, "
                   f"{ours / sw['best_objective']:.3f} x the sweep's best.", ""]
-    lines += ["## Best gains", "", "| dimension | start | best |", "|---|---|---|"]
+    lines += ["## Best gains", ""]
+    if result["best_on_bounds_note"]:
+        lines += [f"**Bound:** {result['best_on_bounds_note']}.", ""]
+    lines += ["| dimension | start | best |", "|---|---|---|"]
     start = np.exp(start_theta(cfg))
     for j, d in enumerate(space.dimensions):
         lines.append(f"| {d.label} | {fmt(float(start[j]))} | "
