@@ -76,3 +76,39 @@ def test_the_optional_extras_are_checked_up_front():
         assert "imageio-ffmpeg" in str(error) and "[video]" in str(error) and "\n" not in str(error)
     else:
         raise AssertionError("check_path accepted .mp4 without imageio-ffmpeg")
+
+
+def constraints() -> dict[str, str]:
+    """name -> exact version of constraints.txt (the working set CI installs)."""
+    pins = {}
+    for line in open(os.path.join(ROOT, "constraints.txt"), encoding="utf-8"):
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, version = line.split("==")
+            pins[requirement_name(name)] = version.strip()
+    return pins
+
+
+def test_dependencies_are_ranges_whose_lower_bounds_are_the_tested_versions():
+    """Issue 14 item 8: no exact pins in pyproject (they clash with users' environments), a lower bound on
+    every dependency equal to the version constraints.txt pins (so the lower bounds are the tested ones),
+    Python 3.12 allowed, and CI installing the constraints."""
+    from packaging.requirements import Requirement
+    from packaging.specifiers import SpecifierSet
+
+    project = pyproject()["project"]
+    python = SpecifierSet(project["requires-python"])
+    assert "3.11" in python and "3.12" in python and "3.13" in python, python
+    pins = constraints()
+    specs = project["dependencies"] + [s for extra in project["optional-dependencies"].values() for s in extra]
+    for text in specs:
+        req = Requirement(text)
+        operators = {s.operator for s in req.specifier}
+        assert "==" not in operators and "===" not in operators, text
+        lower = [s.version for s in req.specifier if s.operator == ">="]
+        name = requirement_name(req.name)
+        assert lower == [pins[name]], (text, pins.get(name))
+        assert pins[name] in req.specifier, text
+    ci = open(os.path.join(ROOT, ".ci", "run"), encoding="utf-8").read()
+    assert '-c constraints.txt -e ".[dev]"' in ci
+    assert "-c constraints.txt" in open(os.path.join(ROOT, "README.md"), encoding="utf-8").read().splitlines()[3]
