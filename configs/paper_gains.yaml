@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./tecvp-config.schema.json
 # The paper's Table 3 gains, as printed, on the paper's three simulations (Section 5): no gain is searched,
 # so the sweep evaluates the Table 3 set alone (and, as the reference row, Table 3 again).
 # Expect falls in the legged scenarios: Table 3's stance gains are unstable on the 57.8 kg model

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./tecvp-config.schema.json
 # A 10 x 10 log grid over the stance sliding-surface coefficient K (all four tied) and the impedance
 # stiffness Kk (both tied), Kd and the swing gains at the `tuned` set's values; one tripod gait period
 # cut to its first 1.5 s (0.5 s settle + the first swing phase) on flat ground. 100 gain sets + the Table 3 reference.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./tecvp-config.schema.json
 # Antithetic ES + adam in log-gain space over the stance gains K, Kd, Kk (each vector tied), started from
 # every gain at 0.1 x Table 3 (the swing and wheeled gains stay there), on the same scenario and objective
 # as tripod_grid.yaml; CMA-ES runs the same budget from the same start.

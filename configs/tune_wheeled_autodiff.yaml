@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./tecvp-config.schema.json
 # jax.grad through the MJX rollout of the flat-to-slope drive (Fig. 14), truncated to the last 300 control
 # steps (3.0-3.3 s: the active wheel is on the slope and the rear knee wheels reach it at 3.07 s), gradient
 # clipped; adam in log-gain space over the wheeled gains, started from every gain at 0.1 x Table 3.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=./tecvp-config.schema.json
 # Scrambled Sobol over the wheeled-motion gains (eq. 17 and 20): Ks (z and pitch separately), Kds and Kks,
 # 256 gain sets on the flat-to-slope drive (Fig. 14) at slopes 0, 5, 10 and 15 degrees: 1028 rollouts of 3.3 s.
 name: wheeled_slopes_sobol

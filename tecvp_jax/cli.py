@@ -1,4 +1,4 @@
-"""The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``, ``bench``.
+"""The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``, ``bench``, ``schema``.
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
 Outputs are written to a temporary folder beside the destination and renamed into place at the end.
@@ -103,6 +103,9 @@ def _build_parser():
     cp.add_argument("--batch-size", type=int, default=None,
                     help="rollouts per compiled batch (default: the file's batch_size, at most one group's rollouts)")
     _backend_option(cp, None, "the backend recorded in the file (mjx for files without one)")
+
+    sub.add_parser("schema", help="print the JSON Schema of a config file (editors: yaml-language-server)",
+                   formatter_class=_HelpFormatter)
 
     be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
                         "controller cost and operation counts against the paper",
@@ -271,7 +274,7 @@ def cmd_sweep(args, argv) -> int:
     from tecvp_jax.tuning import sweep
 
     cfg, sha = _load_config(args.config, backend=args.backend)
-    out = args.out or cfg["output"]
+    out = args.out or cfg.output
     _check_out(out)
     partial = chunk_store.partial_folder(out)
     manifest = sweep.manifest(cfg, sha)
@@ -308,7 +311,7 @@ def cmd_sweep(args, argv) -> int:
         store.close()
     shutil.rmtree(partial, ignore_errors=True)
     best = summary["best"]
-    print(f"sweep {cfg['name']}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
+    print(f"sweep {cfg.name}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
           f"{summary['wall_time_s']:.1f} s ({summary['rollouts_per_s']:.2f} rollouts/s, compile "
           f"{summary['compile_time_s']:.1f} s, compilations {summary['compilations']}); status {summary['status_counts']}"
           + (f"; resumed: {summary['resumed_chunks']} of {summary['chunks']} chunks read back, "
@@ -326,13 +329,13 @@ def cmd_tune(args, argv) -> int:
     from tecvp_jax.tuning import tune
 
     cfg, sha = _load_config(args.config, need_tune=True, backend=args.backend)
-    out = args.out or cfg["output"]
+    out = args.out or cfg.output
     _check_out(out)
     try:
         result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv)
     except tune.ResumeError as error:
         raise InputError(str(error)) from None
-    print(f"tune {cfg['name']} ({cfg['tune']['method']}): best objective {result['best_objective']:.6g} after "
+    print(f"tune {cfg.name} ({cfg.tune.method}): best objective {result['best_objective']:.6g} after "
           f"{result['rollouts_used']} rollouts; start {result['start_objective']:.6g}")
     if result["best_on_bounds_note"]:
         print(f"note: {result['best_on_bounds_note']}")
@@ -358,6 +361,13 @@ def cmd_compare(args, argv) -> int:
     except compare.CompareError as error:
         raise InputError(str(error)) from None
     print(text)
+    return 0
+
+
+def cmd_schema(args, argv) -> int:
+    from tecvp_jax.tuning import config
+
+    print(config.schema_text(), end="")
     return 0
 
 
@@ -399,7 +409,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     commands = {"simulate": lambda: cmd_simulate(args, argv), "sweep": lambda: cmd_sweep(args, argv),
                 "tune": lambda: cmd_tune(args, argv), "compare": lambda: cmd_compare(args, argv),
-                "bench": lambda: cmd_bench(args, argv)}
+                "bench": lambda: cmd_bench(args, argv), "schema": lambda: cmd_schema(args, argv)}
     try:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread: leave SIGTERM alone

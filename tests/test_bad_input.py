@@ -209,4 +209,4 @@ def test_mutated_configs_are_accepted_or_refused_in_one_line(mutations):
         message = str(error)
         assert "\n" not in message and message.strip()
         named = message.split(":", 1)[0]
-        assert named == "the config" or named.split(".")[0].split("[")[0] in set(config.DEFAULTS) | fields, message
+        assert named == "the config" or named.split(".")[0].split("[")[0] in set(config.FIELDS) | fields, message

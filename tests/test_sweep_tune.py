@@ -141,7 +141,7 @@ def test_gain_space_tied_and_untied_dimensions():
     cfg = config.validate({"gain_space": {"parameters": [
         {"gain": "Ks", "elements": [0, 1], "tied": False, "low": 1, "high": 10},
         {"gain": "K", "elements": [0, 1], "low": 1, "high": 10}]}}, "t")
-    space = cfg["space"]
+    space = cfg.space
     assert space.labels == ["Ks0", "Ks1", "K[0,1]"]
     flat = space.to_flat(np.array([2.0, 3.0, 4.0]))
     g = layout.unflatten(flat)
@@ -295,8 +295,8 @@ def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_unint
 
 def test_autodiff_tuning_lowers_the_objective(tmp_path):
     cfg, sha = config.load_config(TINY_TUNE)
-    cfg["tune"] = {**cfg["tune"], "method": "autodiff", "iterations": 3, "compare_cmaes": False,
-                   "autodiff": {"horizon_steps": 60, "clip_norm": 1.0}}
+    cfg.tune = cfg.tune.model_copy(update={"method": "autodiff", "iterations": 3, "compare_cmaes": False,
+                                           "autodiff": config.Autodiff(horizon_steps=60, clip_norm=1.0)})
     result = tune.run_tune(cfg, sha, str(tmp_path / "ad"), show_progress=False)
     rows = _read_csv(str(tmp_path / "ad" / "history.csv"))
     assert all(np.isfinite(float(r["grad_norm"])) and float(r["grad_norm"]) > 0 for r in rows)
@@ -356,7 +356,7 @@ def test_bad_config_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
 
 
 def test_evaluate_programs_are_shared():
-    key = evaluate.scenario_key("tecvp", {"name": "tripod", "periods": 1, "duration_s": 0.3})
+    key = evaluate.scenario_key("tecvp", config.Scenario(name="tripod", periods=1, duration_s=0.3))
     assert evaluate.program(key) is evaluate.program(key)
 
 
@@ -378,7 +378,7 @@ def test_every_output_records_config_seed_backend_versions_and_command(tiny_swee
                             "checkpoint.npz"}
     for block in (json.load(open(os.path.join(tune_uninterrupted, "best_gains.json"))), *records.values()):
         assert_provenance(block, tune_sha, "mjx", "tecvp tune ")
-        assert block["seed"] == config.load_config(TINY_TUNE)[0]["tune"]["seed"]
+        assert block["seed"] == config.load_config(TINY_TUNE)[0].tune.seed
     report = open(os.path.join(tune_uninterrupted, "report.md")).read()
     assert tune_sha in report and "tecvp tune " in report
     folder = str(tmp_path / "sweep_and_compare")

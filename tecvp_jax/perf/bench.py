@@ -215,13 +215,13 @@ def _startup_probe() -> dict:
 
     imported = time.perf_counter()
     cfg, _ = config.load_config(None)
-    prog = ev.program(ev.scenario_key(cfg["controller"], cfg["scenarios"][0]))
-    flat = np.stack([prog.layout.flatten(cfg["reference_gains"])] * cfg["batch_size"]).astype(np.float32)
-    terrain = ev.stack_terrains([prog.scenario.terrain] * cfg["batch_size"])
+    prog = ev.program(ev.scenario_key(cfg.controller, cfg.scenarios[0]))
+    flat = np.stack([prog.layout.flatten(cfg.reference_gains)] * cfg.batch_size).astype(np.float32)
+    terrain = ev.stack_terrains([prog.scenario.terrain] * cfg.batch_size)
     prog.batched.compiled_for(jnp.asarray(flat), terrain)
     ready = time.perf_counter()
     return {"import_s": imported - started, "ready_s": ready - started, "since_import_s": ready - imported,
-            "program_from_cache": prog.batched.loaded_from_cache > 0, "batch": cfg["batch_size"]}
+            "program_from_cache": prog.batched.loaded_from_cache > 0, "batch": cfg.batch_size}
 
 
 def startup_section(progress=print) -> dict:

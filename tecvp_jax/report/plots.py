@@ -128,7 +128,7 @@ def _pareto_mask(cost_a, cost_b):
 
 def plot_sweep(out_dir, cfg, scored, values, n):
     """slices.png (objective over 2-D slices of the gain space) and pareto.png. Returns [(title, file)]."""
-    space = cfg["space"]
+    space = cfg.space
     files = []
     status = scored.status[:n]
     ok = status == 0
@@ -152,9 +152,9 @@ def plot_sweep(out_dir, cfg, scored, values, n):
                 ax.set_yscale("log")
             else:
                 dj = space.dimensions[j]
-                grid = cfg["sampler"]["type"] == "grid" and space.ndim == 2
+                grid = cfg.sampler.type == "grid" and space.ndim == 2
                 if grid:
-                    p = cfg["sampler"]["points"]
+                    p = cfg.sampler.points
                     sc = ax.pcolormesh(values[:, i].reshape(p, p), values[:, j].reshape(p, p),
                                        log_obj.reshape(p, p), shading="nearest", cmap="viridis_r", vmin=vmin,
                                        vmax=vmax)
@@ -175,7 +175,7 @@ def plot_sweep(out_dir, cfg, scored, values, n):
             ax.legend(fontsize=7, loc="best")
         for ax in list(axes.flat)[len(pairs):]:
             ax.axis("off")
-        fig.suptitle(f"{cfg['name']}: objective over the gain space (lower is better)", fontsize=10)
+        fig.suptitle(f"{cfg.name}: objective over the gain space (lower is better)", fontsize=10)
         _save(fig, os.path.join(out_dir, "slices.png"))
         files.append(("Objective over 2-D slices of the gain space", "slices.png"))
     tracking = scored.tracking[:n]
@@ -194,7 +194,7 @@ def plot_sweep(out_dir, cfg, scored, values, n):
         ax.plot(tracking[front], yplot[front], "-o", color="tab:red", ms=4, label="Pareto front")
     ref = n
     ax.plot(scored.tracking[ref], (scored.active_min if has_force else scored.torque)[ref], "s", color="black",
-            label=f"reference ({cfg['reference']})")
+            label=f"reference ({cfg.reference})")
     ax.set_xlabel("tracking-error terms of the objective (weighted x, z, roll, pitch)")
     ax.set_ylabel("min active-wheel force [N] (higher is better)" if has_force
                   else "RMS commanded leg torque [N m] (lower is better)")
@@ -205,7 +205,7 @@ def plot_sweep(out_dir, cfg, scored, values, n):
         log_ticks(ax.yaxis, *_positive_range(scored.torque[:n + 1]))
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"{cfg['name']}: Pareto front" + ("" if has_force else
+    ax.set_title(f"{cfg.name}: Pareto front" + ("" if has_force else
                                                    "\n(no active-wheel criterion in these scenarios: effort)"),
                  fontsize=10)
     _save(fig, os.path.join(out_dir, "pareto.png"))

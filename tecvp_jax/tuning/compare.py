@@ -72,20 +72,20 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
                            f"{error}") from None
     layout = gs.GainLayout(controller)
     if batch_size is None:  # no more than one chunk's worth: the rollouts of the larger slope group
-        most = max(len(ev.rollout_rows(2, cfg["scenarios"], g)) for g in (cfg["slopes_deg"],
-                                                                        cfg["held_out_slopes_deg"] or [0.0]))
-        cfg["batch_size"] = min(int(doc.get("batch_size") or most), most)
-    flats = np.stack([layout.flatten(gains), layout.flatten(cfg["reference_gains"])])
-    groups = [("tuning", cfg["slopes_deg"])]
-    if cfg["held_out_slopes_deg"]:
-        groups.append(("held-out", cfg["held_out_slopes_deg"]))
+        most = max(len(ev.rollout_rows(2, cfg.scenarios, g)) for g in (cfg.slopes_deg,
+                                                                        cfg.held_out_slopes_deg or [0.0]))
+        cfg.batch_size = min(int(doc.get("batch_size") or most), most)
+    flats = np.stack([layout.flatten(gains), layout.flatten(cfg.reference_gains)])
+    groups = [("tuning", cfg.slopes_deg)]
+    if cfg.held_out_slopes_deg:
+        groups.append(("held-out", cfg.held_out_slopes_deg))
     results = []
     for label, group_slopes in groups:
-        if label == "held-out" and not any(ev.uses_slopes(s) for s in cfg["scenarios"]):
+        if label == "held-out" and not any(ev.uses_slopes(s) for s in cfg.scenarios):
             continue
-        evaluation = ev.evaluate(controller, cfg["scenarios"], group_slopes, flats, cfg["batch_size"],
+        evaluation = ev.evaluate(controller, cfg.scenarios, group_slopes, flats, cfg.batch_size,
                                  backend=backend)
-        scored = sweep.Scored({**cfg, "slopes_deg": group_slopes}, flats, evaluation)
+        scored = sweep.Scored(cfg.with_slopes(group_slopes), flats, evaluation)
         results.append({"slopes": label, "slopes_deg": group_slopes,
                         "objective": [sweep.clean(scored.objective[0]), sweep.clean(scored.objective[1])],
                         "status": [obj.STATUSES[scored.status[0]], obj.STATUSES[scored.status[1]]],
@@ -94,8 +94,8 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
     for label, mine, theirs in zip(layout.element_labels(), flats[0], flats[1]):
         elements.append({"gain": label, "file": float(mine), "reference": float(theirs),
                          "ratio": float(mine / theirs) if theirs else None})
-    return {"file": os.path.abspath(path), "reference": cfg["reference"], "controller": controller, "backend": backend,
-            "elements": elements, "results": results, "objective_spec": cfg["objective"]}
+    return {"file": os.path.abspath(path), "reference": cfg.reference, "controller": controller, "backend": backend,
+            "elements": elements, "results": results, "objective_spec": cfg.objective.as_spec()}
 
 
 def _table(headers, rows, markdown):

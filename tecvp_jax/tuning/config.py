@@ -1,6 +1,10 @@
-"""Experiment configs (YAML): schema, defaults and validation, all before anything is compiled.
+"""Experiment configs (YAML) as typed models (pydantic v2): schema, defaults and validation, all before
+anything is compiled. The rest of the code reads a config as attributes (``cfg.sampler.total``,
+``cfg.space``, ``cfg.tune.es.sigma``); ``tecvp schema`` prints the JSON Schema of a config file
+(``configs/tecvp-config.schema.json``), which editors with the YAML language server use for completion and
+checking when a file starts with ``# yaml-language-server: $schema=<path to that file>``.
 
-A config is a mapping with these keys (defaults in ``DEFAULTS``; every key is optional except where noted):
+A config is a mapping with these keys (every key is optional; the defaults are the models' own):
 
     name: tripod_grid              # default: the file's stem
     controller: tecvp              # tecvp | vmc
@@ -24,7 +28,7 @@ A config is a mapping with these keys (defaults in ``DEFAULTS``; every key is op
           low: 5.0                 # bounds (> 0)
           high: 200.0
           scale: log               # log | linear (how samplers spread points; tuners work in log space)
-    sampler: {type: grid, points: 8, count: 256, seed: 0}   # grid uses points per dimension,
+    sampler: {type: grid, points: 4, count: 64, seed: 0}   # grid uses points per dimension,
                                                             # random and sobol use count
     objective:
       weights: {x_rmse_m: 100, ...}          # see tuning/objective.py for every term
@@ -35,11 +39,11 @@ A config is a mapping with these keys (defaults in ``DEFAULTS``; every key is op
     top_k: 10
     reference: table3              # gain set shown as the paper's row in reports
     output: sweeps/<name>          # default output folder (relative to the working directory)
-    tune:                          # for `tecvp tune` only (defaults in TUNE_DEFAULTS)
+    tune:                          # for `tecvp tune` only
       method: es                   # es | autodiff
       iterations: 30
       seed: 0
-      start: {gain_set: table3, factor: 0.1}   # or {file: gains.json, factor: 1}: every element x factor;
+      start: {gain_set: table3, factor: 1.0}   # or {file: gains.json, factor: 1}: every element x factor;
                                    # elements not searched keep these values while tuning
       optimizer: {name: adam, learning_rate: 0.2, decay_to: 1.0}   # adam | sgd | adabelief | rmsprop;
                                    # decay_to < 1: cosine decay of the learning rate to that fraction
@@ -50,16 +54,51 @@ A config is a mapping with these keys (defaults in ``DEFAULTS``; every key is op
       compare_sweep: null          # a sweep's summary.json (same scenarios and objective): its best in the report
 
 A wrong or missing field raises ``ConfigError`` with one line: the field's path and what is allowed.
+
+How it is built: every section is a ``Section`` (a pydantic model that refuses unknown keys and a value that
+is not a mapping, in one line); every field is typed with the annotated types below (``Number``,
+``Integer``, ``Choice``, ``Flag``), whose validators raise the one-line messages and whose bounds go into
+the JSON Schema. Checks across fields sit in each model's ``model_validator(mode="after")``; values derived
+from the whole config (the ``GainSpace``, the loaded gain sets, the sampler's total) are computed once in
+``Config._resolve`` and read through properties (``cfg.space``, ``cfg.reference_gains``,
+``cfg.sampler.total``, ``cfg.tune.start.gains``).
+
+Adding a section (``perturbations:``, say) is one new class and one field::
+
+    class Perturbations(Section):
+        delay_steps: Integer(0, 100) = 0
+        ...
+
+    class Config(Section):
+        ...
+        perturbations: Perturbations = Field(default_factory=Perturbations)
+
+The JSON Schema, the one-line errors and the unknown-key check follow from it; regenerate the committed
+schema with ``tecvp schema > configs/tecvp-config.schema.json`` (``tests/test_config_schema.py`` fails
+until it is current).
 """
 
 from __future__ import annotations
 
-import copy
 import hashlib
+import json
 import math
 import os
-from typing import Any
+from typing import Annotated, Any, Literal
 
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    ValidationInfo,
+    WithJsonSchema,
+    model_validator,
+)
+
+from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.model import terrain as terrain_lib
 from tecvp_jax.sim import scenarios as scenarios_lib
 from tecvp_jax.tuning import gain_space as gs
@@ -67,44 +106,18 @@ from tecvp_jax.tuning import objective as objective_lib
 
 MAX_BATCH = 4096
 MAX_ROLLOUTS = 1_000_000
+MAX_SEED = 2**31 - 1
 TUNE_METHODS = ("es", "autodiff")
 OPTIMIZERS = ("adam", "sgd", "adabelief", "rmsprop")
 FITNESS_SHAPING = ("centered_ranks", "none")
 BACKENDS = ("mjx", "mujoco")
+GAIN_NAMES = tuple(dict.fromkeys(name for layout in gs.LAYOUTS.values() for _, name, _ in layout))
+GAIN_LENGTHS = {name: length for layout in gs.LAYOUTS.values() for _, name, length in layout}
+SCHEMA_ID = "tecvp-config.schema.json"
 
 
 class ConfigError(ValueError):
     """A config error: one line naming the field and what is allowed."""
-
-
-DEFAULTS: dict[str, Any] = {
-    "name": None,
-    "controller": "tecvp",
-    "backend": "mjx",
-    "scenarios": [{"name": "tripod", "periods": 1}],
-    "slopes_deg": [0.0],
-    "held_out_slopes_deg": [],
-    "gain_space": {"base": None, "parameters": []},
-    "sampler": {"type": "grid", "points": 4, "count": 64, "seed": 0},
-    "objective": {},
-    "batch_size": 32,
-    "top_k": 10,
-    "reference": "table3",
-    "output": None,
-    "tune": None,
-}
-TUNE_DEFAULTS: dict[str, Any] = {
-    "method": "es",
-    "iterations": 30,
-    "seed": 0,
-    "start": {"gain_set": "table3", "factor": 1.0},  # or {"file": path, "factor": f}
-    "optimizer": {"name": "adam", "learning_rate": 0.2, "decay_to": 1.0},
-    "es": {"population": 16, "sigma": 0.3, "sigma_decay_to": 1.0, "fitness_shaping": "centered_ranks",
-           "backtrack": True},
-    "autodiff": {"horizon_steps": 200, "clip_norm": 1.0},
-    "compare_cmaes": False,
-    "compare_sweep": None,  # path of a sweep's summary.json (relative to the config): its best, in the report
-}
 
 
 def default_sweep_config() -> dict:
@@ -124,106 +137,526 @@ def default_sweep_config() -> dict:
     }
 
 
-# ---------------------------------------------------------------- helpers
+# ---------------------------------------------------------------- one-line errors
 
-def _fail(field, message):
-    raise ConfigError(f"{field or 'the config'}: {message}")
+class Refusal(ValueError):
+    """What a validator raises: ``message`` about the field it validates, or about its sub-field ``where``
+    (keys and list indices below it). pydantic reports it as a ``value_error`` that carries it."""
 
-
-def _mapping(value, field, allowed_keys):
-    if not isinstance(value, dict):
-        _fail(field, f"must be a mapping with keys {', '.join(allowed_keys)}; got {type(value).__name__}")
-    for key in value:
-        if key not in allowed_keys:
-            _fail(f"{field}.{key}" if field else key, f"unknown key; allowed: {', '.join(allowed_keys)}")
-    return value
+    def __init__(self, message: str, where: tuple = ()):
+        super().__init__(message)
+        self.message, self.where = message, list(where)
 
 
-def _number(value, field, low=None, high=None, low_open=False, integer=False):
+def refuse(message: str, *where) -> Refusal:
+    return Refusal(message, where)
+
+
+def field_path(parts) -> str:
+    """``("gain_space", "parameters", 0, "low")`` -> ``"gain_space.parameters[0].low"``."""
+    text = ""
+    for part in parts:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+    return text
+
+
+def one_line(error: ValidationError) -> str:
+    """The first error of ``error`` as ``field: message`` (``the config`` for the top level)."""
+    first = error.errors(include_url=False)[0]
+    parts = [p for p in first["loc"]]
+    refusal = (first.get("ctx") or {}).get("error")
+    if isinstance(refusal, Refusal):
+        parts += refusal.where
+        message = refusal.message
+    elif first["type"] == "missing":
+        message = "is missing"
+    else:  # a pydantic check without a validator of ours (kept as one line, with the value)
+        message = f"{first['msg'][0].lower()}{first['msg'][1:]}, got {first.get('input')!r}"
+    return f"{field_path(parts) or 'the config'}: {message}"
+
+
+# ---------------------------------------------------------------- field types
+
+def _as_number(value, integer: bool):
     if isinstance(value, str) and not integer:  # PyYAML reads 1.0e5 (no sign in the exponent) as a string
         try:
             value = float(value) if any(c.isdigit() for c in value) else value
         except ValueError:
             pass
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        kind = "an integer" if integer else "a number"
-        _fail(field, f"must be {kind}, got {value!r}")
+        raise refuse(f"must be {'an integer' if integer else 'a number'}, got {value!r}")
     if not math.isfinite(value):  # before the integer test: int(inf) raises
-        _fail(field, f"must be finite, got {value!r}")
+        raise refuse(f"must be finite, got {value!r}")
     if integer and int(value) != value:
-        _fail(field, f"must be an integer, got {value!r}")
-    if low is not None and (value <= low if low_open else value < low):
-        _fail(field, f"must be {'>' if low_open else '>='} {low:g}" + (f" and <= {high:g}" if high is not None else "")
-              + f", got {value!r}")
-    if high is not None and value > high:
-        low_text = f"{'>' if low_open else '>='} {low:g} and " if low is not None else ""
-        _fail(field, f"must be {low_text}<= {high:g}, got {value!r}")
+        raise refuse(f"must be an integer, got {value!r}")
     return int(value) if integer else float(value)
 
 
-def _choice(value, field, allowed):
-    if not isinstance(value, str) or value not in allowed:
-        _fail(field, f"unknown value {value!r}; allowed: {', '.join(allowed)}")
+def checked_number(value, low=None, high=None, low_open=False, integer=False):
+    """``value`` as a float (an int if ``integer``) within the bounds, else a one-line refusal."""
+    value = _as_number(value, integer)
+    low_text = f"{'>' if low_open else '>='} {low:g}" if low is not None else ""
+    if low is not None and (value <= low if low_open else value < low):
+        raise refuse(f"must be {low_text}" + (f" and <= {high:g}" if high is not None else "") + f", got {value!r}")
+    if high is not None and value > high:
+        raise refuse(f"must be {low_text + ' and ' if low_text else ''}<= {high:g}, got {value!r}")
     return value
 
 
-def _merged(defaults, given):
-    out = copy.deepcopy(defaults)
-    for key, value in given.items():
-        if isinstance(out.get(key), dict) and isinstance(value, dict) and key not in ("start",):
-            out[key] = {**out[key], **value}
-        else:
-            out[key] = value
-    return out
+def _typed(inner, check, optional):
+    """``inner`` (or None, if ``optional``) checked by ``check`` before pydantic sees it."""
+    return Annotated[inner | None if optional else inner,
+                     BeforeValidator(lambda v: v if optional and v is None else check(v))]
 
 
-def _slopes(value, field, allow_empty=False):
+def Number(low=None, high=None, low_open=False, optional=False):  # noqa: N802  (a type)
+    """A finite float within bounds (``low_open``: strictly above ``low``); the bounds go into the schema."""
+    bounds = {} if low is None else ({"gt": low} if low_open else {"ge": low})
+    bounds.update({} if high is None else {"le": high})
+    return _typed(Annotated[float, Field(**bounds)], lambda v: checked_number(v, low, high, low_open), optional)
+
+
+def Integer(low, high, optional=False):  # noqa: N802  (a type)
+    return _typed(Annotated[int, Field(ge=low, le=high)], lambda v: checked_number(v, low, high, integer=True),
+                  optional)
+
+
+def checked_choice(value, allowed):
+    if not isinstance(value, str) or value not in allowed:
+        raise refuse(f"unknown value {value!r}; allowed: {', '.join(allowed)}")
+    return value
+
+
+def Choice(allowed, optional=False):  # noqa: N802  (a type)
+    return _typed(Literal[tuple(allowed)], lambda v: checked_choice(v, allowed), optional)
+
+
+def _checked_flag(value):
+    if not isinstance(value, bool):
+        raise refuse(f"must be true or false, got {value!r}")
+    return value
+
+
+Flag = Annotated[bool, BeforeValidator(_checked_flag)]
+Seed = Integer(0, MAX_SEED)
+
+
+def checked_slopes(value, allow_empty: bool):
+    """A list of distinct slopes in degrees, or ``{start, stop, count}`` spread evenly."""
     if isinstance(value, dict):
-        _mapping(value, field, ("start", "stop", "count"))
+        for key in value:
+            if key not in ("start", "stop", "count"):
+                raise refuse("unknown key; allowed: start, stop, count", str(key))
         for key in ("start", "stop", "count"):
             if key not in value:
-                _fail(f"{field}.{key}", "is missing (a range needs start, stop and count)")
-        count = _number(value["count"], f"{field}.count", 1, 1000, integer=True)
-        start = _number(value["start"], f"{field}.start")
-        stop = _number(value["stop"], f"{field}.stop")
+                raise refuse("is missing (a range needs start, stop and count)", key)
+        numbers = {}
+        for key, limits in (("count", (1, 1000)), ("start", (None, None)), ("stop", (None, None))):
+            try:
+                numbers[key] = checked_number(value[key], *limits, integer=key == "count")
+            except Refusal as error:
+                raise refuse(error.message, key) from None
+        start, stop, count = numbers["start"], numbers["stop"], numbers["count"]
         if stop < start:
-            _fail(field, f"stop {stop:g} is below start {start:g}")
+            raise refuse(f"stop {stop:g} is below start {start:g}")
         value = [start + (stop - start) * i / max(count - 1, 1) for i in range(count)] if count > 1 else [start]
     if not isinstance(value, list):
-        _fail(field, f"must be a list of slopes in degrees or {{start, stop, count}}, got {value!r}")
+        raise refuse(f"must be a list of slopes in degrees or {{start, stop, count}}, got {value!r}")
     if not value and not allow_empty:
-        _fail(field, "is empty; give at least one slope in degrees")
+        raise refuse("is empty; give at least one slope in degrees")
     out = []
     for i, slope in enumerate(value):
-        out.append(_number(slope, f"{field}[{i}]", 0.0, terrain_lib.MAX_SLOPE_DEG))
+        try:
+            out.append(checked_number(slope, 0.0, terrain_lib.MAX_SLOPE_DEG))
+        except Refusal as error:
+            raise refuse(error.message, i) from None
     if len(set(out)) != len(out):
-        _fail(field, f"lists a slope twice: {out}")
+        raise refuse(f"lists a slope twice: {out}")
     return out
 
 
-def _scenario(value, field):
-    _mapping(value, field, ("name", "periods", "variant", "duration_s"))
-    if "name" not in value:
-        _fail(f"{field}.name", f"is missing; allowed: {', '.join(scenarios_lib.SCENARIOS)}")
-    name = _choice(value["name"], f"{field}.name", scenarios_lib.SCENARIOS)
-    out = {"name": name}
-    if name == "tripod":
-        out["periods"] = _number(value.get("periods", 1), f"{field}.periods", 1, 50, integer=True)
-    elif "periods" in value:
-        _fail(f"{field}.periods", "applies to the tripod scenario only")
-    if name == "wheeled_slope":
-        out["variant"] = _choice(value.get("variant", "all"), f"{field}.variant", scenarios_lib.WHEELED_VARIANTS)
-    elif "variant" in value:
-        _fail(f"{field}.variant", "applies to the wheeled_slope scenario only")
-    length = scenarios_lib.plan_length_s(name, out.get("periods", 1))
-    out["duration_s"] = None
-    if value.get("duration_s") is not None:
-        out["duration_s"] = _number(value["duration_s"], f"{field}.duration_s", 0.0, length, low_open=True)
+_SLOPE = {"type": "number", "minimum": 0.0, "maximum": terrain_lib.MAX_SLOPE_DEG}
+_SLOPES_SCHEMA = {"anyOf": [
+    {"type": "array", "items": _SLOPE, "description": "slopes in degrees"},
+    {"type": "object", "additionalProperties": False, "required": ["start", "stop", "count"],
+     "properties": {"start": _SLOPE, "stop": _SLOPE, "count": {"type": "integer", "minimum": 1, "maximum": 1000}},
+     "description": "count slopes spread evenly from start to stop"}]}
+SlopeList = Annotated[list[float], BeforeValidator(lambda v: checked_slopes(v, allow_empty=False)),
+                      WithJsonSchema({**_SLOPES_SCHEMA, "anyOf": [{**_SLOPES_SCHEMA["anyOf"][0], "minItems": 1},
+                                                                  _SLOPES_SCHEMA["anyOf"][1]]})]
+HeldOutSlopeList = Annotated[list[float], BeforeValidator(lambda v: checked_slopes(v, allow_empty=True)),
+                             WithJsonSchema(_SLOPES_SCHEMA)]
+
+
+def _non_empty_list(what: str):
+    def check(value):
+        if not isinstance(value, list) or not value:
+            raise refuse(f"must be a non-empty list of {what}")
+        return value
+    return BeforeValidator(check)
+
+
+def _list_of(what: str):
+    def check(value):
+        if not isinstance(value, list):
+            raise refuse(f"must be a list of {what}, got {value!r}")
+        return value
+    return BeforeValidator(check)
+
+
+# ---------------------------------------------------------------- sections
+
+class Section(BaseModel):
+    """A mapping of known keys: anything else (or a value that is not a mapping) is one line."""
+
+    model_config = ConfigDict(extra="forbid", validate_default=False)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _known_keys(cls, value):
+        allowed = tuple(cls.model_fields)
+        if not isinstance(value, dict):
+            raise refuse(f"must be a mapping with keys {', '.join(allowed)}; got {type(value).__name__}")
+        for key in value:
+            if key not in allowed:
+                raise refuse(f"unknown key; allowed: {', '.join(allowed)}", str(key))
+        return value
+
+
+class Scenario(Section):
+    name: Choice(scenarios_lib.SCENARIOS)
+    periods: Integer(1, 50, optional=True) = Field(None, description="tripod only: gait periods (default 1)")
+    variant: Choice(scenarios_lib.WHEELED_VARIANTS, optional=True) = Field(
+        None, description="wheeled_slope only: which wheels meet the slope (default all)")
+    duration_s: Number(0.0, low_open=True, optional=True) = Field(
+        None, description="cut the horizon short: 0 < duration <= the plan's length")
+
+    @model_validator(mode="after")
+    def _applies(self):
+        for key, owner, default in (("periods", "tripod", 1), ("variant", "wheeled_slope", "all")):
+            given = key in self.model_fields_set
+            if given and self.name != owner:
+                raise refuse(f"applies to the {owner} scenario only", key)
+            if self.name == owner and getattr(self, key) is None:
+                setattr(self, key, default)
+        if self.duration_s is not None:
+            length = scenarios_lib.plan_length_s(self.name, self.periods or 1)
+            try:
+                checked_number(self.duration_s, 0.0, length, low_open=True)
+            except Refusal as error:
+                raise refuse(error.message, "duration_s") from None
+        return self
+
+    def as_dict(self) -> dict:
+        """The JSON form in outputs: periods for a tripod, variant for wheeled_slope, and duration_s."""
+        out = {"name": self.name}
+        if self.name == "tripod":
+            out["periods"] = self.periods
+        if self.name == "wheeled_slope":
+            out["variant"] = self.variant
+        out["duration_s"] = self.duration_s
+        return out
+
+
+class Parameter(Section):
+    gain: Choice(GAIN_NAMES) = Field(description="tecvp: K Kd Kk Kdf Kkf Ks Kds Kks; vmc: Kvmck Kvmcd Kdf Kkf")
+    elements: Annotated[list[int] | None, BeforeValidator(lambda v: _elements_list(v))] = Field(
+        None, description="indices of the gain vector searched (default: every element)")
+    tied: Flag = Field(True, description="one value for all listed elements (false: one dimension each)")
+    low: Number(0.0, low_open=True)
+    high: Number(0.0, low_open=True)
+    scale: Choice(gs.SCALES) = Field("log", description="how samplers spread points; tuners work in log space")
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        length = GAIN_LENGTHS[self.gain]
+        if self.elements is None:
+            self.elements = list(range(length))
+        if not self.elements:
+            raise refuse(f"must be a non-empty list of indices 0-{length - 1}, got []", "elements")
+        for e in self.elements:
+            if not 0 <= e < length:
+                raise refuse(f"{self.gain} has elements 0-{length - 1}, got {e!r}", "elements")
+        if len(set(self.elements)) != len(self.elements):
+            raise refuse(f"lists an element twice: {self.elements}", "elements")
+        if not self.low < self.high:
+            raise refuse(f"low {self.low:g} must be below high {self.high:g}")
+        return self
+
+
+def _elements_list(value):
+    if value is None:
+        return None
+    if not isinstance(value, list) or not value:
+        raise refuse(f"must be a non-empty list of indices, got {value!r}")
+    for e in value:
+        if isinstance(e, bool) or not isinstance(e, int):
+            raise refuse(f"must list integer indices, got {e!r}")
+    return value
+
+
+class GainSpaceSection(Section):
+    base: str | None = Field(None, description="named gain set or gains file (.json, relative to the config); "
+                                               "default: tuned (tecvp) or table4 (vmc)")
+    parameters: Annotated[list[Parameter], _list_of("gain parameters")] = Field(default_factory=list)
+
+
+class Sampler(Section):
+    type: Choice(gs.SAMPLERS) = "grid"
+    seed: Seed = 0
+    points: Integer(1, 1000) = Field(4, description="grid: points per dimension")
+    count: Integer(1, MAX_ROLLOUTS) = Field(64, description="random and sobol: gain sets drawn")
+    _total: int = PrivateAttr(0)
+
+    @model_validator(mode="after")
+    def _one_size(self):
+        if self.type == "grid":
+            self.count = None
+        else:
+            self.points = None
+        return self
+
+    @property
+    def total(self) -> int:
+        """Gain sets drawn (1 when no dimension is searched)."""
+        return self._total
+
+    def as_dict(self) -> dict:
+        return {"type": self.type, "seed": self.seed, "points": self.points, "count": self.count}
+
+
+class Weights(Section):
+    x_rmse_m: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["x_rmse_m"]
+    z_rmse_m: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["z_rmse_m"]
+    roll_max_abs_rad: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["roll_max_abs_rad"]
+    pitch_max_abs_rad: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["pitch_max_abs_rad"]
+    active_wheel_force_deficit: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["active_wheel_force_deficit"]
+    active_wheel_contact_loss: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["active_wheel_contact_loss"]
+    passive_wheel_band: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["passive_wheel_band"]
+    torque_rms_nm: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["torque_rms_nm"]
+
+
+def _band(value):
+    if not isinstance(value, list) or len(value) != 2:
+        raise refuse(f"must be [low, high] in newtons, got {value!r}")
+    out = []
+    for i, v in enumerate(value):
+        try:
+            out.append(checked_number(v, 0.0, low_open=True))
+        except Refusal as error:
+            raise refuse(error.message, i) from None
+    if not out[0] < out[1]:
+        raise refuse(f"low {out[0]:g} must be below high {out[1]:g}")
     return out
 
 
-def _gain_source(value, field, controller, config_dir):
-    from tecvp_jax.control import gains as gains_lib
+class Objective(Section):
+    weights: Weights = Field(default_factory=Weights)
+    active_wheel_min_force_n: Number(0.0, low_open=True) = objective_lib.DEFAULT_SPEC["active_wheel_min_force_n"]
+    passive_wheel_band_n: Annotated[list[Annotated[float, Field(gt=0.0)]], BeforeValidator(_band),
+                                    Field(min_length=2, max_length=2)] = Field(
+        default_factory=lambda: list(objective_lib.DEFAULT_SPEC["passive_wheel_band_n"]))
+    fall_penalty: Number(0.0) = objective_lib.DEFAULT_SPEC["fall_penalty"]
+
+    def as_spec(self) -> dict:
+        """The plain spec that ``objective.objective_terms`` reads and the JSON outputs record."""
+        return {"weights": {k: getattr(self.weights, k) for k in objective_lib.WEIGHT_TERMS},
+                "active_wheel_min_force_n": self.active_wheel_min_force_n,
+                "passive_wheel_band_n": list(self.passive_wheel_band_n), "fall_penalty": self.fall_penalty}
+
+
+class Start(Section):
+    gain_set: str | None = Field(None, description="named gain set to start from")
+    file: str | None = Field(None, description="or a gains file (.json, relative to the config)")
+    factor: Number(0.0, low_open=True) = Field(1.0, description="every element x factor")
+    _gains: Any = PrivateAttr(None)
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if (self.gain_set is None) == (self.file is None):
+            raise refuse("give exactly one of gain_set or file")
+        if self.file is not None and not str(self.file).endswith(".json"):
+            raise refuse(f"must be a gains file ending in .json, got {self.file!r}", "file")
+        return self
+
+    @property
+    def gains(self):
+        """The start gain set (a gains pytree), loaded when the config is resolved."""
+        return self._gains
+
+    @property
+    def source_key(self) -> str:
+        return "gain_set" if self.gain_set is not None else "file"
+
+
+class Optimizer(Section):
+    name: Choice(OPTIMIZERS) = "adam"
+    learning_rate: Number(0.0, 100.0, low_open=True) = 0.2
+    decay_to: Number(0.0, 1.0) = Field(1.0, description="< 1: cosine decay of the learning rate to this fraction")
+
+
+class Es(Section):
+    population: Integer(2, 4096) = Field(16, description="even: antithetic pairs")
+    sigma: Number(0.0, 10.0, low_open=True) = 0.3
+    sigma_decay_to: Number(0.0, 1.0, low_open=True) = 1.0
+    fitness_shaping: Choice(FITNESS_SHAPING) = "centered_ranks"
+    backtrack: Flag = Field(True, description="a falling centre returns to the best gain set")
+
+    @model_validator(mode="after")
+    def _even(self):
+        if self.population % 2:
+            raise refuse(f"must be even (antithetic pairs), got {self.population}", "population")
+        return self
+
+
+class Autodiff(Section):
+    horizon_steps: Integer(1, 100000) = 200
+    clip_norm: Number(0.0, low_open=True) = 1.0
+
+
+class Tune(Section):
+    method: Choice(TUNE_METHODS) = "es"
+    iterations: Integer(1, 100000) = 30
+    seed: Seed = 0
+    start: Start = Field(default_factory=lambda: Start(gain_set="table3"))
+    optimizer: Optimizer = Field(default_factory=Optimizer)
+    es: Es = Field(default_factory=Es)
+    autodiff: Autodiff = Field(default_factory=Autodiff)
+    compare_cmaes: Flag = Field(False, description="es only: also run CMA-ES with the same start and budget")
+    compare_sweep: str | None = Field(None, description="a sweep's summary.json: its best in the report")
+    _compare_sweep_summary: dict | None = PrivateAttr(None)
+
+    @model_validator(mode="after")
+    def _cmaes_needs_es(self):
+        if self.compare_cmaes and self.method != "es":
+            raise refuse("needs method es (the comparison uses the same population budget)", "compare_cmaes")
+        return self
+
+    @property
+    def compare_sweep_summary(self) -> dict | None:
+        """{path, config, best_objective, rollouts} of ``compare_sweep`` (read when the config is resolved)."""
+        return self._compare_sweep_summary
+
+
+def _name_text(value):
+    if value is not None and (not isinstance(value, str) or not value
+                              or not all(ch.isalnum() or ch in "_-." for ch in value)):
+        raise refuse(f"must be a non-empty string of letters, digits, '_', '-', '.', got {value!r}")
+    return value
+
+
+def _output_text(value):
+    if value is not None and (not isinstance(value, str) or not value):
+        raise refuse(f"must be a folder path, got {value!r}")
+    return value
+
+
+def _text(what):
+    def check(value):
+        if value is not None and not isinstance(value, str):
+            raise refuse(f"must be {what}, got {value!r}")
+        return value
+    return BeforeValidator(check)
+
+
+class Config(Section):
+    """One experiment: what to simulate, which gains to search and how to score them."""
+
+    model_config = ConfigDict(extra="forbid", title="tecvp-jax experiment config")
+
+    name: Annotated[str | None, BeforeValidator(_name_text)] = Field(None, description="default: the file's stem")
+    controller: Choice(scenarios_lib.CONTROLLERS) = "tecvp"
+    backend: Choice(BACKENDS) = Field("mjx", description="mjx (JAX, differentiable) or mujoco (C MuJoCo)")
+    scenarios: Annotated[list[Scenario], _non_empty_list(f"scenarios ({', '.join(scenarios_lib.SCENARIOS)})")] = \
+        Field(default_factory=lambda: [Scenario(name="tripod", periods=1)])
+    slopes_deg: SlopeList = Field(default_factory=lambda: [0.0], description="or {start, stop, count}")
+    held_out_slopes_deg: HeldOutSlopeList = Field(default_factory=list, description="never tuned on")
+    gain_space: GainSpaceSection = Field(default_factory=GainSpaceSection)
+    sampler: Sampler = Field(default_factory=Sampler)
+    objective: Objective = Field(default_factory=Objective)
+    batch_size: Integer(1, MAX_BATCH) = Field(32, description="rollouts per compiled batch")
+    top_k: Integer(1, 1000) = 10
+    reference: Annotated[str, _text("a gain set name or a gains file")] = Field(
+        "table3", description="gain set shown as the paper's row in reports")
+    output: Annotated[str | None, BeforeValidator(_output_text)] = Field(
+        None, description="default output folder (default: sweeps/<name>)")
+    tune: Tune | None = Field(None, description="for `tecvp tune` only")
+    _space: Any = PrivateAttr(None)
+    _reference_gains: Any = PrivateAttr(None)
+
+    @model_validator(mode="after")
+    def _resolve(self, info: ValidationInfo):
+        """Cross-field checks and derived values: the name and output defaults, the gain space and gain
+        sets (files relative to the config's folder), the sampler's total, the tune section."""
+        context = info.context or {}
+        config_dir = context.get("config_dir", ".")
+        if self.name is None:
+            self.name = context.get("name") or "config"
+        if self.output is None:
+            self.output = os.path.join("sweeps", self.name)
+        keys = [(s.name, s.variant, s.periods, s.duration_s) for s in self.scenarios]
+        if len(set(keys)) != len(keys):
+            raise refuse("lists the same scenario twice", "scenarios")
+        overlap = set(self.slopes_deg) & set(self.held_out_slopes_deg)
+        if overlap:
+            raise refuse(f"must not repeat tuning slopes, found {sorted(overlap)}", "held_out_slopes_deg")
+        layout = gs.GainLayout(self.controller)
+        if self.gain_space.base is None:
+            self.gain_space.base = "tuned" if self.controller == "tecvp" else "table4"
+        base, self.gain_space.base = gain_source(self.gain_space.base, self.controller, config_dir,
+                                                 ("gain_space", "base"))
+        dims = dimensions(self.gain_space.parameters, layout)
+        self._space = gs.GainSpace(layout, layout.flatten(base), dims)
+        total = self.sampler.points ** len(dims) if self.sampler.type == "grid" else self.sampler.count
+        if total > MAX_ROLLOUTS:
+            raise refuse(f"draws {total} gain sets; at most {MAX_ROLLOUTS}", "sampler")
+        self.sampler._total = total if dims else 1
+        self._reference_gains, self.reference = gain_source(self.reference, self.controller, config_dir,
+                                                            ("reference",))
+        if self.tune is None and context.get("need_tune"):
+            self.tune = Tune()
+        if self.tune is not None:
+            self._resolve_tune(config_dir, len(dims))
+        return self
+
+    def _resolve_tune(self, config_dir, ndim):
+        t = self.tune
+        key = t.start.source_key
+        t.start._gains, _ = gain_source(getattr(t.start, key), self.controller, config_dir, ("tune", "start", key))
+        if t.compare_sweep is not None:
+            t._compare_sweep_summary = sweep_summary(t.compare_sweep, config_dir)
+        if ndim == 0:
+            raise refuse("is empty; tuning needs at least one gain parameter", "gain_space", "parameters")
+        if t.method == "autodiff" and self.backend != "mjx":
+            raise refuse(f"tune.method autodiff needs backend mjx (C MuJoCo is not differentiable), "
+                         f"got {self.backend!r}", "backend")
+
+    @property
+    def space(self) -> gs.GainSpace:
+        """The searched dimensions around the base gain set."""
+        return self._space
+
+    @property
+    def reference_gains(self):
+        """The reference gain set (a gains pytree)."""
+        return self._reference_gains
+
+    def with_space(self, space: gs.GainSpace) -> "Config":
+        """A copy of this config that searches ``space`` (tune: around its start gain set)."""
+        copy = self.model_copy()
+        copy._space = space
+        return copy
+
+    def with_slopes(self, slopes_deg: list) -> "Config":
+        """A copy of this config on other slopes (held-out evaluations)."""
+        return self.model_copy(update={"slopes_deg": list(slopes_deg)})
+
+
+FIELDS = tuple(Config.model_fields)
+
+
+def gain_source(value, controller, config_dir, where):
+    """(gains pytree, label) of a gain set name or a gains file (.json, relative to ``config_dir``)."""
     from tecvp_jax.store.gains_io import GainsFileError, load_gains
 
     if isinstance(value, str) and (value.endswith(".json") or os.sep in value):
@@ -231,228 +664,84 @@ def _gain_source(value, field, controller, config_dir):
         try:
             return load_gains(path, controller), path
         except GainsFileError as error:
-            _fail(field, str(error))
+            raise refuse(str(error), *where) from None
     sets = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
     if not isinstance(value, str) or value not in sets:
-        _fail(field, f"unknown gain set {value!r} for controller {controller}; allowed: {', '.join(sorted(sets))} "
-                     "or a gains file (.json)")
+        raise refuse(f"unknown gain set {value!r} for controller {controller}; allowed: {', '.join(sorted(sets))} "
+                     "or a gains file (.json)", *where)
     return sets[value](), value
 
 
-def _parameters(value, field, layout: gs.GainLayout):
-    if not isinstance(value, list):
-        _fail(field, f"must be a list of gain parameters, got {value!r}")
+def dimensions(parameters: list[Parameter], layout: gs.GainLayout) -> list[gs.Dimension]:
+    """The searched dimensions of ``parameters`` (one per tied group or per element)."""
     dims, used = [], set()
-    for i, param in enumerate(value):
-        pf = f"{field}[{i}]"
-        _mapping(param, pf, ("gain", "elements", "tied", "low", "high", "scale"))
-        for key in ("gain", "low", "high"):
-            if key not in param:
-                _fail(f"{pf}.{key}", "is missing")
-        gain = _choice(param["gain"], f"{pf}.gain", layout.names)
-        length = layout.slices[gain].stop - layout.slices[gain].start
-        elements = param.get("elements", list(range(length)))
-        if not isinstance(elements, list) or not elements:
-            _fail(f"{pf}.elements", f"must be a non-empty list of indices 0-{length - 1}, got {elements!r}")
-        for e in elements:
-            if isinstance(e, bool) or not isinstance(e, int) or not 0 <= e < length:
-                _fail(f"{pf}.elements", f"{gain} has elements 0-{length - 1}, got {e!r}")
-        if len(set(elements)) != len(elements):
-            _fail(f"{pf}.elements", f"lists an element twice: {elements}")
-        tied = param.get("tied", True)
-        if not isinstance(tied, bool):
-            _fail(f"{pf}.tied", f"must be true or false, got {tied!r}")
-        low = _number(param["low"], f"{pf}.low", 0.0, low_open=True)
-        high = _number(param["high"], f"{pf}.high", 0.0, low_open=True)
-        if not low < high:
-            _fail(f"{pf}", f"low {low:g} must be below high {high:g}")
-        scale = _choice(param.get("scale", "log"), f"{pf}.scale", gs.SCALES)
-        start = layout.slices[gain].start
-        for e in elements:
-            if (gain, e) in used:
-                _fail(f"{pf}.elements", f"{gain}{e} is already searched by another parameter")
-            used.add((gain, e))
-        groups = [elements] if tied else [[e] for e in elements]
+    for i, param in enumerate(parameters):
+        where = ("gain_space", "parameters", i)
+        if param.gain not in layout.names:
+            raise refuse(f"unknown value {param.gain!r}; allowed: {', '.join(layout.names)}", *where, "gain")
+        length = layout.slices[param.gain].stop - layout.slices[param.gain].start
+        start = layout.slices[param.gain].start
+        for e in param.elements:
+            if (param.gain, e) in used:
+                raise refuse(f"{param.gain}{e} is already searched by another parameter", *where, "elements")
+            used.add((param.gain, e))
+        groups = [param.elements] if param.tied else [[e] for e in param.elements]
         for group in groups:
             if len(group) == length and length > 1:
-                label = gain
+                label = param.gain
             elif len(group) == 1:
-                label = f"{gain}{group[0]}" if length > 1 else gain
+                label = f"{param.gain}{group[0]}" if length > 1 else param.gain
             else:
-                label = f"{gain}[{','.join(map(str, group))}]"
-            dims.append(gs.Dimension(label, gain, tuple(start + e for e in group), low, high, scale, i))
+                label = f"{param.gain}[{','.join(map(str, group))}]"
+            dims.append(gs.Dimension(label, param.gain, tuple(start + e for e in group), param.low, param.high,
+                                     param.scale, i))
     return dims
 
 
-def _sampler(value, field, ndim):
-    _mapping(value, field, ("type", "points", "count", "seed"))
-    kind = _choice(value.get("type"), f"{field}.type", gs.SAMPLERS)
-    seed = _number(value.get("seed", 0), f"{field}.seed", 0, 2**31 - 1, integer=True)
-    out = {"type": kind, "seed": seed, "points": None, "count": None}
-    if kind == "grid":
-        out["points"] = _number(value.get("points"), f"{field}.points", 1, 1000, integer=True)
-        total = out["points"] ** ndim
-    else:
-        out["count"] = _number(value.get("count"), f"{field}.count", 1, MAX_ROLLOUTS, integer=True)
-        total = out["count"]
-    if total > MAX_ROLLOUTS:
-        _fail(field, f"draws {total} gain sets; at most {MAX_ROLLOUTS}")
-    out["total"] = total if ndim else 1
-    return out
-
-
-def _objective(value, field):
-    _mapping(value, field, tuple(objective_lib.DEFAULT_SPEC))
-    spec = _merged(objective_lib.DEFAULT_SPEC, value)
-    weights = spec["weights"]
-    _mapping(weights, f"{field}.weights", objective_lib.WEIGHT_TERMS)
-    out = {"weights": {k: _number(weights[k], f"{field}.weights.{k}", 0.0) for k in objective_lib.WEIGHT_TERMS}}
-    out["active_wheel_min_force_n"] = _number(spec["active_wheel_min_force_n"], f"{field}.active_wheel_min_force_n",
-                                              0.0, low_open=True)
-    band = spec["passive_wheel_band_n"]
-    if not isinstance(band, list) or len(band) != 2:
-        _fail(f"{field}.passive_wheel_band_n", f"must be [low, high] in newtons, got {band!r}")
-    lo = _number(band[0], f"{field}.passive_wheel_band_n[0]", 0.0, low_open=True)
-    hi = _number(band[1], f"{field}.passive_wheel_band_n[1]", 0.0, low_open=True)
-    if not lo < hi:
-        _fail(f"{field}.passive_wheel_band_n", f"low {lo:g} must be below high {hi:g}")
-    out["passive_wheel_band_n"] = [lo, hi]
-    out["fall_penalty"] = _number(spec["fall_penalty"], f"{field}.fall_penalty", 0.0)
-    return out
-
-
-def _tune(value, field, space_ndim, controller, config_dir):
-    _mapping(value, field, tuple(TUNE_DEFAULTS))
-    t = _merged(TUNE_DEFAULTS, value)
-    out = {"method": _choice(t["method"], f"{field}.method", TUNE_METHODS)}
-    out["iterations"] = _number(t["iterations"], f"{field}.iterations", 1, 100000, integer=True)
-    out["seed"] = _number(t["seed"], f"{field}.seed", 0, 2**31 - 1, integer=True)
-    start = t["start"]
-    _mapping(start, f"{field}.start", ("gain_set", "file", "factor"))
-    if ("gain_set" in start) == ("file" in start):
-        _fail(f"{field}.start", "give exactly one of gain_set or file")
-    source = start.get("gain_set", start.get("file"))
-    key = "gain_set" if "gain_set" in start else "file"
-    if key == "file" and not str(source).endswith(".json"):
-        _fail(f"{field}.start.file", f"must be a gains file ending in .json, got {source!r}")
-    gains, name = _gain_source(source, f"{field}.start.{key}", controller, config_dir)
-    out["start"] = {key: source, "factor": _number(start.get("factor", 1.0), f"{field}.start.factor", 0.0,
-                                                   low_open=True), "gains": gains}
-    opt = t["optimizer"]
-    _mapping(opt, f"{field}.optimizer", ("name", "learning_rate", "decay_to"))
-    out["optimizer"] = {"name": _choice(opt.get("name", "adam"), f"{field}.optimizer.name", OPTIMIZERS),
-                        "learning_rate": _number(opt.get("learning_rate", 0.2), f"{field}.optimizer.learning_rate",
-                                                 0.0, 100.0, low_open=True),
-                        "decay_to": _number(opt.get("decay_to", 1.0), f"{field}.optimizer.decay_to", 0.0, 1.0)}
-    es = t["es"]
-    _mapping(es, f"{field}.es", ("population", "sigma", "sigma_decay_to", "fitness_shaping", "backtrack"))
-    if not isinstance(es.get("backtrack", True), bool):
-        _fail(f"{field}.es.backtrack", f"must be true or false, got {es.get('backtrack')!r}")
-    population = _number(es.get("population", 16), f"{field}.es.population", 2, 4096, integer=True)
-    if population % 2:
-        _fail(f"{field}.es.population", f"must be even (antithetic pairs), got {population}")
-    out["es"] = {"population": population,
-                 "sigma": _number(es.get("sigma", 0.3), f"{field}.es.sigma", 0.0, 10.0, low_open=True),
-                 "sigma_decay_to": _number(es.get("sigma_decay_to", 1.0), f"{field}.es.sigma_decay_to", 0.0, 1.0,
-                                           low_open=True),
-                 "fitness_shaping": _choice(es.get("fitness_shaping", "centered_ranks"), f"{field}.es.fitness_shaping",
-                                            FITNESS_SHAPING),
-                 "backtrack": es.get("backtrack", True)}
-    ad = t["autodiff"]
-    _mapping(ad, f"{field}.autodiff", ("horizon_steps", "clip_norm"))
-    out["autodiff"] = {"horizon_steps": _number(ad.get("horizon_steps", 200), f"{field}.autodiff.horizon_steps", 1,
-                                                100000, integer=True),
-                       "clip_norm": _number(ad.get("clip_norm", 1.0), f"{field}.autodiff.clip_norm", 0.0,
-                                            low_open=True)}
-    if not isinstance(t["compare_cmaes"], bool):
-        _fail(f"{field}.compare_cmaes", f"must be true or false, got {t['compare_cmaes']!r}")
-    out["compare_cmaes"] = t["compare_cmaes"]
-    if out["compare_cmaes"] and out["method"] != "es":
-        _fail(f"{field}.compare_cmaes", "needs method es (the comparison uses the same population budget)")
-    out["compare_sweep"] = None
-    if t["compare_sweep"] is not None:
-        import json
-
-        path = t["compare_sweep"]
-        if not isinstance(path, str):
-            _fail(f"{field}.compare_sweep", f"must be the path of a sweep's summary.json, got {path!r}")
-        path = path if os.path.isabs(path) else os.path.join(config_dir, path)
-        try:
-            with open(path, encoding="utf-8") as handle:
-                summary = json.load(handle)
-            best = summary["best"]["objective"]
-            float(best)
-        except (OSError, ValueError, KeyError, TypeError):
-            _fail(f"{field}.compare_sweep", f"{path} is not a readable sweep summary.json with best.objective")
-        out["compare_sweep"] = {"path": os.path.relpath(path, config_dir), "config": summary.get("config"),
-                                "best_objective": float(best), "rollouts": summary.get("rollouts")}
-    if space_ndim == 0:
-        _fail("gain_space.parameters", "is empty; tuning needs at least one gain parameter")
-    return out
+def sweep_summary(path: str, config_dir: str) -> dict:
+    """{path (relative to the config), config, best_objective, rollouts} of a sweep's summary.json."""
+    path = path if os.path.isabs(path) else os.path.join(config_dir, path)
+    try:
+        with open(path, encoding="utf-8") as handle:
+            summary = json.load(handle)
+        best = float(summary["best"]["objective"])
+    except (OSError, ValueError, KeyError, TypeError):
+        raise refuse(f"{path} is not a readable sweep summary.json with best.objective",
+                     "tune", "compare_sweep") from None
+    return {"path": os.path.relpath(path, config_dir), "config": summary.get("config"), "best_objective": best,
+            "rollouts": summary.get("rollouts")}
 
 
 # ---------------------------------------------------------------- entry points
 
+def json_schema() -> dict:
+    """The JSON Schema of a config file (``tecvp schema``)."""
+    schema = Config.model_json_schema()
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": SCHEMA_ID, **schema}
+
+
+def schema_text() -> str:
+    """The JSON Schema as the committed file holds it (indented, sorted keys, final newline)."""
+    return json.dumps(json_schema(), indent=2, sort_keys=True) + "\n"
+
+
 def _refuse_empty(raw):
     """An empty file (or one of comments only) parses to None: it would silently run the base gain set alone."""
     if raw is None or raw == {}:
-        _fail("", "is empty; give at least scenarios and gain_space.parameters (run `tecvp sweep` without a "
-                  "file for the default sweep)")
+        raise ConfigError("the config: is empty; give at least scenarios and gain_space.parameters (run "
+                          "`tecvp sweep` without a file for the default sweep)")
 
 
-def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False) -> dict:
+def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False) -> Config:
     """Check ``raw`` (parsed YAML) and return the resolved config (defaults filled in, gains loaded)."""
     _refuse_empty(raw)
-    _mapping(raw, "", tuple(DEFAULTS))
-    c = _merged(DEFAULTS, raw)
-    cfg: dict[str, Any] = {}
-    cfg["name"] = c["name"] if c["name"] is not None else name
-    if not isinstance(cfg["name"], str) or not cfg["name"] or not all(ch.isalnum() or ch in "_-." for ch in cfg["name"]):
-        _fail("name", f"must be a non-empty string of letters, digits, '_', '-', '.', got {cfg['name']!r}")
-    cfg["controller"] = _choice(c["controller"], "controller", scenarios_lib.CONTROLLERS)
-    cfg["backend"] = _choice(c["backend"], "backend", BACKENDS)
-    if not isinstance(c["scenarios"], list) or not c["scenarios"]:
-        _fail("scenarios", f"must be a non-empty list of scenarios ({', '.join(scenarios_lib.SCENARIOS)})")
-    cfg["scenarios"] = [_scenario(s, f"scenarios[{i}]") for i, s in enumerate(c["scenarios"])]
-    keys = [(s["name"], s.get("variant"), s.get("periods"), s["duration_s"]) for s in cfg["scenarios"]]
-    if len(set(keys)) != len(keys):
-        _fail("scenarios", "lists the same scenario twice")
-    cfg["slopes_deg"] = _slopes(c["slopes_deg"], "slopes_deg")
-    cfg["held_out_slopes_deg"] = _slopes(c["held_out_slopes_deg"], "held_out_slopes_deg", allow_empty=True)
-    overlap = set(cfg["slopes_deg"]) & set(cfg["held_out_slopes_deg"])
-    if overlap:
-        _fail("held_out_slopes_deg", f"must not repeat tuning slopes, found {sorted(overlap)}")
-    layout = gs.GainLayout(cfg["controller"])
-    space = c["gain_space"]
-    _mapping(space, "gain_space", ("base", "parameters"))
-    base_name = space.get("base") or ("tuned" if cfg["controller"] == "tecvp" else "table4")
-    base, base_label = _gain_source(base_name, "gain_space.base", cfg["controller"], config_dir)
-    dims = _parameters(space.get("parameters", []), "gain_space.parameters", layout)
-    cfg["gain_space"] = {"base": base_label, "parameters": space.get("parameters", [])}
-    cfg["space"] = gs.GainSpace(layout, layout.flatten(base), dims)
-    cfg["sampler"] = _sampler(c["sampler"], "sampler", len(dims))
-    cfg["objective"] = _objective(c["objective"], "objective")
-    cfg["batch_size"] = _number(c["batch_size"], "batch_size", 1, MAX_BATCH, integer=True)
-    cfg["top_k"] = _number(c["top_k"], "top_k", 1, 1000, integer=True)
-    ref = c["reference"]
-    cfg["reference_gains"], cfg["reference"] = _gain_source(ref, "reference", cfg["controller"], config_dir)
-    out = c["output"] if c["output"] is not None else os.path.join("sweeps", cfg["name"])
-    if not isinstance(out, str) or not out:
-        _fail("output", f"must be a folder path, got {out!r}")
-    cfg["output"] = out
-    if c["tune"] is not None or need_tune:
-        cfg["tune"] = _tune(c["tune"] or {}, "tune", len(dims), cfg["controller"], config_dir)
-        if cfg["tune"]["method"] == "autodiff" and cfg["backend"] != "mjx":
-            _fail("backend", f"tune.method autodiff needs backend mjx (C MuJoCo is not differentiable), "
-                             f"got {cfg['backend']!r}")
-    else:
-        cfg["tune"] = None
-    return cfg
+    try:
+        return Config.model_validate(raw, context={"name": name, "config_dir": config_dir, "need_tune": need_tune})
+    except ValidationError as error:
+        raise ConfigError(one_line(error)) from None
 
 
 def canonical_text(raw) -> str:
-    import json
-
     return json.dumps(raw, sort_keys=True, separators=(",", ":"), default=str)
 
 
@@ -463,7 +752,7 @@ def _with_backend(raw, backend):
     return {**(raw or {}), "backend": backend}
 
 
-def load_config(path: str | None, need_tune: bool = False, backend: str | None = None) -> tuple[dict, str]:
+def load_config(path: str | None, need_tune: bool = False, backend: str | None = None) -> tuple[Config, str]:
     """Read, parse and validate a config file (``None``: the embedded default). Returns (config, sha256)
     where the digest is of the file's bytes (of the canonical JSON of the default). ``backend`` (the
     command line's ``--backend``) replaces the config's own before validation; the digest stays the file's."""

@@ -70,7 +70,7 @@ class Program(NamedTuple):
 
 
 def scenario_key(controller: str, spec: dict) -> ScenarioKey:
-    return ScenarioKey(controller, spec["name"], spec.get("variant"), spec.get("periods"), spec.get("duration_s"))
+    return ScenarioKey(controller, spec.name, spec.variant, spec.periods, spec.duration_s)
 
 
 def build_scenario(key: ScenarioKey, model) -> scenarios.Scenario:
@@ -122,7 +122,7 @@ def compilations(key: ScenarioKey, backend: str = "mjx") -> int:
 
 
 def uses_slopes(spec: dict) -> bool:
-    return spec["name"] == "wheeled_slope"
+    return spec.name == "wheeled_slope"
 
 
 def terrain_for(prog: Program, slope_deg: float) -> terrain_lib.Terrain:

@@ -37,14 +37,14 @@ class Scored:
     def __init__(self, cfg: dict, flat: np.ndarray, evaluation: ev.Evaluation):
         self.cfg, self.flat, self.evaluation = cfg, np.asarray(flat, np.float64), evaluation
         self.num = len(self.flat)
-        terms = obj.objective_terms(evaluation.metrics, cfg["objective"])
+        terms = obj.objective_terms(evaluation.metrics, cfg.objective.as_spec())
         self.terms = {k: np.asarray(v, np.float64) for k, v in terms.items()}
         self.rollout_status = obj.status_codes(evaluation.metrics)
         reduce = lambda values, f: ev.per_gain_set(evaluation, values, self.num, f)  # noqa: E731
         self.objective = reduce(self.terms["total"], np.mean)
         self.status = reduce(self.rollout_status, np.max)
         self.mean_terms = {k: reduce(v, np.mean) for k, v in self.terms.items()}
-        quantities = obj.unweighted_terms(evaluation.metrics, cfg["objective"])
+        quantities = obj.unweighted_terms(evaluation.metrics, cfg.objective.as_spec())
         self.mean_quantities = {k: reduce(np.asarray(v, np.float64), np.mean) for k, v in quantities.items()}
         self.tracking = sum(self.mean_terms[k] for k in TRACKING_TERMS)
         self.active_min = reduce(evaluation.metrics["active_wheel_min_fz_n"],
@@ -60,8 +60,8 @@ class Scored:
         e = self.evaluation
         out = []
         for i in np.flatnonzero(e.gain_set == g):
-            spec = self.cfg["scenarios"][e.scenario[i]]
-            entry = {"scenario": spec["name"], "variant": spec.get("variant"), "slope_deg": float(e.slope_deg[i]),
+            spec = self.cfg.scenarios[e.scenario[i]]
+            entry = {"scenario": spec.name, "variant": spec.variant, "slope_deg": float(e.slope_deg[i]),
                      "status": obj.STATUSES[self.rollout_status[i]], "objective": clean(self.terms["total"][i])}
             entry.update({k: clean(e.metrics[k][i]) for k in METRIC_COLUMNS})
             out.append(entry)
@@ -71,20 +71,20 @@ class Scored:
 def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str, seed, source: dict,
                    argv=None) -> dict:
     """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``."""
-    gains = cfg["space"].layout.unflatten(np.asarray(flat, np.float64))
-    prov = provenance.record(sha, seed, backend=cfg.get("backend", "mjx"), argv=argv)
+    gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
+    prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv)
     return {
         "schema": SCHEMA,
         **gains_to_dict(gains),
         "objective": {"value": clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]],
                       "terms": {k: clean(v[g]) for k, v in scored.mean_terms.items() if k != "total"},
-                      "spec": cfg["objective"]},
+                      "spec": cfg.objective.as_spec()},
         "metrics": scored.rollouts_of(g),
-        "scenarios": cfg["scenarios"],
-        "slopes_deg": cfg["slopes_deg"],
-        "held_out_slopes_deg": cfg["held_out_slopes_deg"],
+        "scenarios": [s.as_dict() for s in cfg.scenarios],
+        "slopes_deg": cfg.slopes_deg,
+        "held_out_slopes_deg": cfg.held_out_slopes_deg,
         "source": source,
-        "batch_size": cfg["batch_size"],
+        "batch_size": cfg.batch_size,
         "config_sha256": sha,
         "seed": seed,
         "backend": prov["backend"],
@@ -107,9 +107,9 @@ def _fmt(value, digits=4):
 
 def sample_gain_sets(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
     """(dimension values (N, d), full flat gains (N, n)) of the config's sampler."""
-    space: gs.GainSpace = cfg["space"]
-    s = cfg["sampler"]
-    unit = gs.sample_unit(s["type"], space.ndim, s["count"], s["points"], s["seed"])
+    space: gs.GainSpace = cfg.space
+    s = cfg.sampler
+    unit = gs.sample_unit(s.type, space.ndim, s.count, s.points, s.seed)
     values = space.from_unit(unit)
     return values, space.to_flat(values)
 
@@ -128,8 +128,8 @@ def manifest(cfg: dict, sha: str) -> dict:
     """What a resumable sweep's partial folder must match to be continued (``chunk_store``)."""
     from tecvp_jax.store import fingerprint
 
-    plan = ev.chunk_plan(cfg["sampler"]["total"] + 1, cfg["scenarios"], cfg["slopes_deg"], cfg["batch_size"])
-    return {"config": cfg["name"], "config_sha256": sha, "backend": cfg["backend"], "batch_size": cfg["batch_size"],
+    plan = ev.chunk_plan(cfg.sampler.total + 1, cfg.scenarios, cfg.slopes_deg, cfg.batch_size)
+    return {"config": cfg.name, "config_sha256": sha, "backend": cfg.backend, "batch_size": cfg.batch_size,
             "rollouts": sum(len(rows) for _, _, rows in plan), "chunks": len(plan),
             "source_digest": fingerprint.source_digest()}
 
@@ -137,16 +137,16 @@ def manifest(cfg: dict, sha: str) -> dict:
 def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRun:
     """Sample the gain sets, add the reference, and evaluate every rollout (chunks saved to and read back
     from ``store``, a ``chunk_store.ChunkFolder``, when given)."""
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     values, flat = sample_gain_sets(cfg)
-    reference_flat = space.layout.flatten(cfg["reference_gains"])
+    reference_flat = space.layout.flatten(cfg.reference_gains)
     all_flat = np.concatenate([flat, reference_flat[None]], axis=0)
-    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"])
-    progress = ev.Progress(len(rows), f"sweep {cfg['name']}", enabled=show_progress)
+    rows = ev.rollout_rows(len(all_flat), cfg.scenarios, cfg.slopes_deg)
+    progress = ev.Progress(len(rows), f"sweep {cfg.name}", enabled=show_progress)
     compile_before = ev.compile_seconds()
     start = time.perf_counter()
-    evaluation = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], all_flat, cfg["batch_size"],
-                             progress, backend=cfg["backend"], store=store)
+    evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, all_flat, cfg.batch_size,
+                             progress, backend=cfg.backend, store=store)
     return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, ev.compile_seconds() - compile_before)
 
 
@@ -163,37 +163,37 @@ RUN_FIELDS = ("wall_time_s", "compile_time_s", "rollouts_per_s", "env_steps_per_
 def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
     """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the
     plots into ``out_dir``. Returns the summary."""
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     values, all_flat, evaluation, wall, compile_s = run
     n = len(all_flat) - 1
-    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"])
+    rows = ev.rollout_rows(len(all_flat), cfg.scenarios, cfg.slopes_deg)
     scored = Scored(cfg, all_flat, evaluation)
     order = scored.order(np.arange(n))
     ranks = np.empty(len(all_flat), np.int64)
     ranks[order] = np.arange(1, n + 1)
     ranks[n] = 0  # the reference row is not ranked
-    keys = [ev.scenario_key(cfg["controller"], s) for s in cfg["scenarios"]]
-    compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""): ev.compilations(k, cfg["backend"]) for k in keys}
+    keys = [ev.scenario_key(cfg.controller, s) for s in cfg.scenarios]
+    compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""): ev.compilations(k, cfg.backend) for k in keys}
     best = int(order[0])
-    prov = provenance.record(sha, cfg["sampler"]["seed"], backend=cfg["backend"], argv=argv)
+    prov = provenance.record(sha, cfg.sampler.seed, backend=cfg.backend, argv=argv)
     status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
     rollout_status_counts = {name: int(np.sum(scored.rollout_status[evaluation.gain_set < n] == i))
                              for i, name in enumerate(obj.STATUSES)}
-    top = [_summary_entry(scored, space, int(g), int(ranks[g])) for g in order[:cfg["top_k"]]]
+    top = [_summary_entry(scored, space, int(g), int(ranks[g])) for g in order[:cfg.top_k]]
     on_bounds = gs.bound_hits(space, space.values_of(scored.flat[best]))
     summary = {
         "schema": "tecvp-sweep-summary/1",
-        "config": cfg["name"],
-        "controller": cfg["controller"],
-        "backend": cfg["backend"],
-        "scenarios": cfg["scenarios"],
-        "slopes_deg": cfg["slopes_deg"],
-        "sampler": {k: v for k, v in cfg["sampler"].items() if k != "total"},
+        "config": cfg.name,
+        "controller": cfg.controller,
+        "backend": cfg.backend,
+        "scenarios": [s.as_dict() for s in cfg.scenarios],
+        "slopes_deg": cfg.slopes_deg,
+        "sampler": cfg.sampler.as_dict(),
         "dimensions": [d._asdict() for d in space.dimensions],
         "gain_sets": n,
         "rollouts": len(rows),
         "env_steps": evaluation.env_steps,
-        "batch_size": cfg["batch_size"],
+        "batch_size": cfg.batch_size,
         "chunks": evaluation.chunks,
         "wall_time_s": wall,
         "compile_time_s": compile_s,
@@ -206,21 +206,21 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
         "best": top[0],
         "best_on_bounds": [h._asdict() for h in on_bounds],
         "best_on_bounds_note": gs.bound_note(on_bounds),
-        "reference": {"name": cfg["reference"], **_summary_entry(scored, space, n, 0)},
+        "reference": {"name": cfg.reference, **_summary_entry(scored, space, n, 0)},
         "top": top,
         "provenance": prov,
     }
     _write_results_csv(os.path.join(out_dir, "results.csv"), cfg, scored, ranks, n)
     write_json(os.path.join(out_dir, "summary.json"), summary)
-    source = {"kind": "sweep", "config": cfg["name"], "gain_set": best, "rank": 1}
+    source = {"kind": "sweep", "config": cfg.name, "gain_set": best, "rank": 1}
     write_json(os.path.join(out_dir, "best_gains.json"),
-               gains_document(cfg, all_flat[best], scored, best, sha, cfg["sampler"]["seed"], source, argv))
+               gains_document(cfg, all_flat[best], scored, best, sha, cfg.sampler.seed, source, argv))
     from tecvp_jax.report import plots
 
     plot_files = plots.plot_sweep(out_dir, cfg, scored, values, n)
     _write_report(os.path.join(out_dir, "report.md"), cfg, summary, scored, order, plot_files)
     outputs = ["results.csv", "summary.json", "best_gains.json", "report.md", *(name for _, name in plot_files)]
-    provenance.write_folder_record(out_dir, prov, outputs, config=cfg["name"])
+    provenance.write_folder_record(out_dir, prov, outputs, config=cfg.name)
     return summary
 
 
@@ -232,7 +232,7 @@ def _summary_entry(scored: Scored, space: gs.GainSpace, g: int, rank: int) -> di
 
 
 def _write_results_csv(path, cfg, scored: Scored, ranks, n):
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     e = scored.evaluation
     elements = space.layout.element_labels()
     term_names = [*obj.WEIGHT_TERMS, "fall"]
@@ -244,9 +244,9 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
         writer.writerow(header)
         for i in range(len(e.gain_set)):
             g = int(e.gain_set[i])
-            spec = cfg["scenarios"][e.scenario[i]]
+            spec = cfg.scenarios[e.scenario[i]]
             dims = space.values_of(scored.flat[g])
-            row = [g, int(ranks[g]), int(g == n), spec["name"], spec.get("variant") or "", f"{e.slope_deg[i]:g}"]
+            row = [g, int(ranks[g]), int(g == n), spec.name, spec.variant or "", f"{e.slope_deg[i]:g}"]
             row += [f"{v:.6g}" for v in dims] + [f"{v:.6g}" for v in scored.flat[g]]
             for k in METRIC_COLUMNS:
                 v = e.metrics[k][i]
@@ -277,16 +277,16 @@ def objective_terms_table(spec: dict, scored: Scored, best: int, ref: int) -> li
 
 
 def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     n = summary["gain_sets"]
-    lines = [f"# Sweep `{cfg['name']}`", ""]
-    scen = ", ".join(s["name"] + (f" ({s['variant']})" if s.get("variant") else "")
-                     + (f", {s['periods']} period(s)" if s.get("periods") else "")
-                     + (f", first {s['duration_s']:g} s" if s.get("duration_s") else "") for s in cfg["scenarios"])
-    lines += [f"- controller `{cfg['controller']}`, backend `{cfg['backend']}`, scenarios: {scen}; slopes {cfg['slopes_deg']} deg "
+    lines = [f"# Sweep `{cfg.name}`", ""]
+    scen = ", ".join(s.name + (f" ({s.variant})" if s.variant else "")
+                     + (f", {s.periods} period(s)" if s.periods else "")
+                     + (f", first {s.duration_s:g} s" if s.duration_s else "") for s in cfg.scenarios)
+    lines += [f"- controller `{cfg.controller}`, backend `{cfg.backend}`, scenarios: {scen}; slopes {cfg.slopes_deg} deg "
               "(wheeled_slope only; flat scenarios run once)",
-              f"- sampler `{cfg['sampler']['type']}` (seed {cfg['sampler']['seed']}): {n} gain sets over "
-              f"{', '.join(space.labels) or 'no dimension'}; base gain set `{cfg['gain_space']['base']}`",
+              f"- sampler `{cfg.sampler.type}` (seed {cfg.sampler.seed}): {n} gain sets over "
+              f"{', '.join(space.labels) or 'no dimension'}; base gain set `{cfg.gain_space.base}`",
               f"- {summary['rollouts']} rollouts ({summary['env_steps']} env steps of 1 ms) in {summary['chunks']} "
               f"chunks of {summary['batch_size']}: {summary['wall_time_s']:.1f} s wall, of which "
               f"{summary['compile_time_s']:.1f} s compiling; {summary['rollouts_per_s']:.2f} rollouts/s, "
@@ -296,25 +296,25 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
                  else ""),
               f"- gain-set status: {summary['status_counts']} (any status other than ok is ranked last)",
               f"- config sha256 `{summary['provenance']['config_sha256']}`, command `{summary['provenance']['command']}`",
-              "", f"## Top {min(cfg['top_k'], n)} (objective: lower is better), with the paper's reference", ""]
+              "", f"## Top {min(cfg.top_k, n)} (objective: lower is better), with the paper's reference", ""]
     head = ["rank", "gain set", *space.labels, "objective", "tracking", "min active-wheel F [N]", "status"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     ref = n
 
     def row(g, rank_label):
         dims = space.values_of(scored.flat[g])
-        cells = [rank_label, str(g) if g != ref else f"`{cfg['reference']}`", *[_fmt(v) for v in dims],
+        cells = [rank_label, str(g) if g != ref else f"`{cfg.reference}`", *[_fmt(v) for v in dims],
                  _fmt(scored.objective[g]), _fmt(scored.tracking[g]), _fmt(scored.active_min[g], 4),
                  obj.STATUSES[scored.status[g]]]
         return "| " + " | ".join(cells) + " |"
 
-    for rank, g in enumerate(order[:cfg["top_k"]], start=1):
+    for rank, g in enumerate(order[:cfg.top_k], start=1):
         lines.append(row(int(g), str(rank)))
     lines.append(row(ref, "paper"))
     best = int(order[0])
     if summary["best_on_bounds_note"]:
         lines += ["", f"**Bound:** {summary['best_on_bounds_note']}."]
-    lines += ["", *objective_terms_table(cfg["objective"], scored, best, ref)]
+    lines += ["", *objective_terms_table(cfg.objective.as_spec(), scored, best, ref)]
     lines += ["", "Full gains of the best set: `best_gains.json`; every rollout: `results.csv`.", ""]
     for title, name in plot_files:
         lines += [f"## {title}", "", f"![{title}]({name})", ""]

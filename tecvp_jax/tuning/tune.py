@@ -39,10 +39,10 @@ import optax
 
 from tecvp_jax.store import checkpoint as checkpoint_file
 from tecvp_jax.store.atomic import atomic_json, atomic_write
+from tecvp_jax.tuning import config, sweep
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning import sweep
 
 CHECKPOINT = "checkpoint.npz"
 LEGACY_CHECKPOINT = "checkpoint.pkl"  # written by versions before issue 14; never unpickled
@@ -55,34 +55,34 @@ class ResumeError(ValueError):
     pass
 
 
-def make_optimizer(spec: dict, iterations: int, clip_norm: float | None = None):
+def make_optimizer(spec: config.Optimizer, iterations: int, clip_norm: float | None = None):
     """The optax optimizer; the learning rate decays along a cosine to ``decay_to`` x its start."""
-    rate = spec["learning_rate"]
-    if spec.get("decay_to", 1.0) < 1.0:
-        rate = optax.cosine_decay_schedule(rate, max(iterations - 1, 1), alpha=spec["decay_to"])
+    rate = spec.learning_rate
+    if spec.decay_to < 1.0:
+        rate = optax.cosine_decay_schedule(rate, max(iterations - 1, 1), alpha=spec.decay_to)
     base = {"adam": optax.adam, "sgd": optax.sgd, "adabelief": optax.adabelief,
-            "rmsprop": optax.rmsprop}[spec["name"]](rate)
+            "rmsprop": optax.rmsprop}[spec.name](rate)
     return optax.chain(optax.clip_by_global_norm(clip_norm), base) if clip_norm else base
 
 
 def start_gains_flat(cfg: dict) -> np.ndarray:
     """Every gain element at the start: ``factor`` x the start gain set."""
-    start = cfg["tune"]["start"]
-    return cfg["space"].layout.flatten(start["gains"]) * start["factor"]
+    start = cfg.tune.start
+    return cfg.space.layout.flatten(start.gains) * start.factor
 
 
 def tuning_space(cfg: dict) -> gs.GainSpace:
     """The searched dimensions around the start gain set: elements that are not searched keep their start
     values (``gain_space.base`` is the sweeps' base)."""
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     return gs.GainSpace(space.layout, start_gains_flat(cfg), space.dimensions)
 
 
 def start_theta(cfg: dict) -> np.ndarray:
     """Log of the searched dimensions at the start: ``factor`` x the start gain set, inside the bounds."""
-    space: gs.GainSpace = cfg["space"]
-    start = cfg["tune"]["start"]
-    flat = space.layout.flatten(start["gains"]) * start["factor"]
+    space: gs.GainSpace = cfg.space
+    start = cfg.tune.start
+    flat = space.layout.flatten(start.gains) * start.factor
     return np.clip(np.log(space.values_of(flat)), space.log_low, space.log_high)
 
 
@@ -185,14 +185,14 @@ class _Objective:
 
     def __init__(self, cfg):
         self.cfg = cfg
-        self.space: gs.GainSpace = cfg["space"]
-        self.rollouts_per_gain_set = len(ev.rollout_rows(1, cfg["scenarios"], cfg["slopes_deg"]))
+        self.space: gs.GainSpace = cfg.space
+        self.rollouts_per_gain_set = len(ev.rollout_rows(1, cfg.scenarios, cfg.slopes_deg))
 
     def __call__(self, thetas: np.ndarray, slopes=None):
         flat = self.space.to_flat(np.exp(np.asarray(thetas, np.float64)))
-        slopes = self.cfg["slopes_deg"] if slopes is None else slopes
-        evaluation = ev.evaluate(self.cfg["controller"], self.cfg["scenarios"], slopes, flat, self.cfg["batch_size"],
-                                 backend=self.cfg["backend"])
+        slopes = self.cfg.slopes_deg if slopes is None else slopes
+        evaluation = ev.evaluate(self.cfg.controller, self.cfg.scenarios, slopes, flat, self.cfg.batch_size,
+                                 backend=self.cfg.backend)
         scored = sweep.Scored(self.cfg, flat, evaluation)
         return scored
 
@@ -206,12 +206,12 @@ def _history_row(method, iteration, rollouts, objective, status, best_objective,
 
 
 def _es_iteration(state, cfg, evaluate, optimizer):
-    t = cfg["tune"]
-    space: gs.GainSpace = cfg["space"]
+    t = cfg.tune
+    space: gs.GainSpace = cfg.space
     it = state["iteration"] + 1
-    population = t["es"]["population"]
+    population = t.es.population
     sigma = es_sigma(t, it)
-    rng = np.random.default_rng([t["seed"], it])
+    rng = np.random.default_rng([t.seed, it])
     half = rng.standard_normal((population // 2, space.ndim))
     eps = np.concatenate([half, -half])
     theta = state["theta"]
@@ -220,13 +220,13 @@ def _es_iteration(state, cfg, evaluate, optimizer):
     scored = evaluate(thetas)
     values = scored.objective[1:]
     values = np.where(np.isfinite(values), values, 1e9)
-    utility = centred_ranks(values) if t["es"]["fitness_shaping"] == "centered_ranks" else values - values.mean()
+    utility = centred_ranks(values) if t.es.fitness_shaping == "centered_ranks" else values - values.mean()
     grad = (utility[:, None] * eps).sum(0) / (population * sigma)
     updates, opt_state = optimizer.update(jnp.asarray(grad, jnp.float32), state["opt_state"],
                                           jnp.asarray(theta, jnp.float32))
     new_theta = np.clip(theta + np.asarray(updates, np.float64), space.log_low, space.log_high)
     _update_best(state, thetas, scored.objective, scored.status, it)
-    if t["es"]["backtrack"] and scored.status[0] > state["best"]["status"]:
+    if t.es.backtrack and scored.status[0] > state["best"]["status"]:
         # The centre fell where a gain set evaluated before stood: step back to the best one and forget the
         # optimizer's moments, so momentum does not carry the search over the stability edge again.
         new_theta = np.array(state["best"]["theta"])
@@ -249,11 +249,11 @@ def _keep_schedule_count(fresh, old):
     return fresh
 
 
-def es_sigma(t: dict, iteration: int) -> float:
+def es_sigma(t: config.Tune, iteration: int) -> float:
     """Perturbation scale at ``iteration`` (1-based): cosine from sigma to sigma * sigma_decay_to."""
-    frac = (iteration - 1) / max(t["iterations"] - 1, 1)
-    end = t["es"]["sigma_decay_to"]
-    return t["es"]["sigma"] * (end + (1.0 - end) * 0.5 * (1.0 + np.cos(np.pi * frac)))
+    frac = (iteration - 1) / max(t.iterations - 1, 1)
+    end = t.es.sigma_decay_to
+    return t.es.sigma * (end + (1.0 - end) * 0.5 * (1.0 + np.cos(np.pi * frac)))
 
 
 def _update_best(state, thetas, objectives, statuses, iteration):
@@ -266,7 +266,7 @@ def _update_best(state, thetas, objectives, statuses, iteration):
 
 
 def _cmaes_iteration(state, cfg, evaluate):
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     es = state["cma"]
     it = state["iteration"] + 1
     thetas = np.clip(np.array(es.ask()), space.log_low, space.log_high)
@@ -287,8 +287,8 @@ def _autodiff_program(cfg):
     """value_and_grad of the mean objective over the tuning rollouts w.r.t. theta (one compile per run)."""
     from tecvp_jax.sim import rollout
 
-    space: gs.GainSpace = cfg["space"]
-    t = cfg["tune"]
+    space: gs.GainSpace = cfg.space
+    t = cfg.tune
     from tecvp_jax.model import robot
 
     runs = []
@@ -297,12 +297,12 @@ def _autodiff_program(cfg):
     # and reverse-mode autodiff cannot go through a while_loop: the gradient program steps a one-iteration
     # solver (its line search is scan-based). Histories report that program's objective; the final
     # evaluation (report.md, best_gains.json) uses the full solver.
-    for spec in cfg["scenarios"]:
-        key = ev.scenario_key(cfg["controller"], spec)
+    for spec in cfg.scenarios:
+        key = ev.scenario_key(cfg.controller, spec)
         sc = ev.build_scenario(key, model)
-        run = rollout.make_rollout(model, sc.setup, sc.duration_s, gradient_steps=t["autodiff"]["horizon_steps"])
+        run = rollout.make_rollout(model, sc.setup, sc.duration_s, gradient_steps=t.autodiff.horizon_steps)
         prog = ev.Program(key, sc, run, None, space.layout)
-        slopes = cfg["slopes_deg"] if ev.uses_slopes(spec) else [0.0]
+        slopes = cfg.slopes_deg if ev.uses_slopes(spec) else [0.0]
         terrain = ev.stack_terrains([ev.terrain_for(prog, s) for s in slopes])
         runs.append((run, terrain))
 
@@ -312,14 +312,14 @@ def _autodiff_program(cfg):
         totals = []
         for run, terrain in runs:
             metrics = jax.vmap(lambda tr: run.run(gains, tr)[0])(terrain)
-            totals.append(obj.objective_terms(metrics, cfg["objective"])["total"])
+            totals.append(obj.objective_terms(metrics, cfg.objective.as_spec())["total"])
         return jnp.mean(jnp.concatenate(totals))
 
     return jax.jit(jax.value_and_grad(loss))
 
 
 def _autodiff_iteration(state, cfg, program, optimizer, rollouts_per_eval):
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     it = state["iteration"] + 1
     theta = state["theta"]
     value, grad = program(jnp.asarray(theta, jnp.float32))
@@ -348,36 +348,36 @@ def _new_cmaes(t: dict, theta0: np.ndarray, space: gs.GainSpace):
     """CMA-ES from the tuner's start, with its sigma, a population of the ES's plus one, and seed + 1."""
     import cma
 
-    return cma.CMAEvolutionStrategy(list(theta0), t["es"]["sigma"],
-                                    {"popsize": t["es"]["population"] + 1,
+    return cma.CMAEvolutionStrategy(list(theta0), t.es.sigma,
+                                    {"popsize": t.es.population + 1,
                                      "bounds": [list(space.log_low), list(space.log_high)],
-                                     "seed": t["seed"] + 1, "verbose": -9})
+                                     "seed": t.seed + 1, "verbose": -9})
 
 
 def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
              on_iteration=None) -> dict:
     """Run (or resume) the tuning of ``cfg`` into folder ``out``. ``on_iteration(phase, iteration)`` is called
     after each checkpoint (tests use it to interrupt a run)."""
-    cfg = {**cfg, "space": tuning_space(cfg)}
-    t = cfg["tune"]
-    space: gs.GainSpace = cfg["space"]
+    cfg = cfg.with_space(tuning_space(cfg))
+    t = cfg.tune
+    space: gs.GainSpace = cfg.space
     if not resume and any(os.path.exists(os.path.join(out, name)) for name in (CHECKPOINT, LEGACY_CHECKPOINT)):
         raise ResumeError(f"--out: {out} holds a tuning checkpoint; pass --resume to continue it or choose "
                           "another folder")
     meta, arrays = _load_checkpoint(out, sha) if resume else (None, None)
     saved = set(meta["phases"]) if meta else set()
-    iterations = t["iterations"]
+    iterations = t.iterations
     os.makedirs(out, exist_ok=True)
     evaluate = _Objective(cfg)
     theta0 = start_theta(cfg)
     wall_start = time.perf_counter()
     compile_before = ev.compile_seconds()
-    method = t["method"]
+    method = t.method
     if method == "es":
-        optimizer = make_optimizer(t["optimizer"], iterations)
+        optimizer = make_optimizer(t.optimizer, iterations)
         step = lambda st: _es_iteration(st, cfg, evaluate, optimizer)  # noqa: E731
     else:
-        optimizer = make_optimizer(t["optimizer"], iterations, t["autodiff"]["clip_norm"])
+        optimizer = make_optimizer(t.optimizer, iterations, t.autodiff.clip_norm)
         program = _autodiff_program(cfg)
         step = lambda st: _autodiff_iteration(st, cfg, program, optimizer, evaluate.rollouts_per_gain_set)  # noqa: E731
     fresh_opt_state = optimizer.init(jnp.asarray(theta0, jnp.float32))
@@ -385,7 +385,7 @@ def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress:
               _fresh_state(cfg, sha, method, theta0, optimizer)}
     order = [method]
     new_cmaes = lambda: _new_cmaes(t, theta0, space)  # noqa: E731
-    if t["compare_cmaes"]:
+    if t.compare_cmaes:
         order.append("cmaes")
         if "cmaes" in saved:
             phases["cmaes"] = restored_phase("cmaes", meta, arrays, sha, new_cmaes=new_cmaes, space=space)
@@ -402,7 +402,7 @@ def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress:
             _save_checkpoint(out, sha, phases)
             if show_progress:
                 h = state["history"][-1]
-                print(f"tune {cfg['name']} [{phase}] iteration {h['iteration']}/{iterations}: objective "
+                print(f"tune {cfg.name} [{phase}] iteration {h['iteration']}/{iterations}: objective "
                       f"{h['objective']:.5g} ({h['status']}), best {h['best_objective']:.5g}, rollouts "
                       f"{h['rollouts_used']}, {time.perf_counter() - wall_start:.0f} s", flush=True)
             if on_iteration is not None:
@@ -414,26 +414,26 @@ def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress:
 
 
 def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
-    t = cfg["tune"]
-    space: gs.GainSpace = cfg["space"]
+    t = cfg.tune
+    space: gs.GainSpace = cfg.space
     main = phases[order[0]]
     best_theta = main["best"]["theta"]
     # rows: 0 best, 1 start, 2 the reference gain set as it is (every element, like the sweep's reference row)
-    reference_flat = space.layout.flatten(cfg["reference_gains"])
+    reference_flat = space.layout.flatten(cfg.reference_gains)
     flats = np.stack([space.to_flat(np.exp(best_theta)), space.to_flat(np.exp(theta0)), reference_flat])
-    tuned_eval = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], flats, cfg["batch_size"],
-                             backend=cfg["backend"])
+    tuned_eval = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flats, cfg.batch_size,
+                             backend=cfg.backend)
     scored = sweep.Scored(cfg, flats, tuned_eval)
     held = None
-    if cfg["held_out_slopes_deg"] and any(ev.uses_slopes(s) for s in cfg["scenarios"]):
-        held_eval = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["held_out_slopes_deg"], flats,
-                                cfg["batch_size"], backend=cfg["backend"])
-        held = sweep.Scored({**cfg, "slopes_deg": cfg["held_out_slopes_deg"]}, flats, held_eval)
-    source = {"kind": "tune", "config": cfg["name"], "method": t["method"], "iteration": main["best"]["iteration"],
+    if cfg.held_out_slopes_deg and any(ev.uses_slopes(s) for s in cfg.scenarios):
+        held_eval = ev.evaluate(cfg.controller, cfg.scenarios, cfg.held_out_slopes_deg, flats,
+                                cfg.batch_size, backend=cfg.backend)
+        held = sweep.Scored(cfg.with_slopes(cfg.held_out_slopes_deg), flats, held_eval)
+    source = {"kind": "tune", "config": cfg.name, "method": t.method, "iteration": main["best"]["iteration"],
               "rollouts_used": main["rollouts_used"]}
-    doc = sweep.gains_document(cfg, flats[0], scored, 0, sha, t["seed"], source, argv)
+    doc = sweep.gains_document(cfg, flats[0], scored, 0, sha, t.seed, source, argv)
     if held is not None:
-        doc["held_out"] = {"slopes_deg": cfg["held_out_slopes_deg"], "objective": sweep.clean(held.objective[0]),
+        doc["held_out"] = {"slopes_deg": cfg.held_out_slopes_deg, "objective": sweep.clean(held.objective[0]),
                            "reference_objective": sweep.clean(held.objective[2]), "metrics": held.rollouts_of(0)}
 
     atomic_json(os.path.join(out, "best_gains.json"), doc)
@@ -456,7 +456,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
         extra[f"{phase}: best so far"] = ([r["rollouts_used"] for r in h], [r["best_objective"] for r in h])
 
     def write_png(tmp):
-        plots.plot_convergence(tmp + ".png", main["history"], f"{cfg['name']}: {t['method']} tuning", extra)
+        plots.plot_convergence(tmp + ".png", main["history"], f"{cfg.name}: {t.method} tuning", extra)
         os.replace(tmp + ".png", tmp)
     atomic_write(os.path.join(out, "convergence.png"), write_png)
     result = {"best_objective": float(scored.objective[0]), "start_objective": float(scored.objective[1]),
@@ -474,45 +474,45 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     from tecvp_jax.store import provenance
 
     histories = ["history.csv" if phase == order[0] else f"{phase}_history.csv" for phase in order]
-    provenance.write_folder_record(out, provenance.record(sha, t["seed"], backend=cfg["backend"], argv=argv),
+    provenance.write_folder_record(out, provenance.record(sha, t.seed, backend=cfg.backend, argv=argv),
                                    ["best_gains.json", *histories, "convergence.png", "report.md", CHECKPOINT],
-                                   config=cfg["name"])
+                                   config=cfg.name)
     return result
 
 
 def _report(cfg, sha, phases, order, scored, held, result, argv):
     from tecvp_jax.store import provenance
 
-    t = cfg["tune"]
-    space: gs.GainSpace = cfg["space"]
+    t = cfg.tune
+    space: gs.GainSpace = cfg.space
     main = phases[order[0]]
     fmt = sweep._fmt
-    lines = [f"# Tuning `{cfg['name']}` ({t['method']})", ""]
+    lines = [f"# Tuning `{cfg.name}` ({t.method})", ""]
     budget = main["rollouts_used"]
     per_iter = budget // max(main["iteration"], 1)
     lines += ["- dimensions (log space, bounds): " + ", ".join(
         f"{d.label} [{d.low:g}, {d.high:g}]" for d in space.dimensions),
-        f"- start: {t['start'].get('gain_set') or t['start'].get('file')} x {t['start']['factor']:g}; "
-        f"optimizer {t['optimizer']['name']} (learning rate {t['optimizer']['learning_rate']:g})"
-        + (f"; population {t['es']['population']} antithetic + centre, sigma {t['es']['sigma']:g}, "
-           f"fitness shaping {t['es']['fitness_shaping']}" if t["method"] == "es" else
-           f"; gradient through the last {t['autodiff']['horizon_steps']} control steps, clipped to global norm "
-           f"{t['autodiff']['clip_norm']:g}"),
+        f"- start: {t.start.gain_set or t.start.file} x {t.start.factor:g}; "
+        f"optimizer {t.optimizer.name} (learning rate {t.optimizer.learning_rate:g})"
+        + (f"; population {t.es.population} antithetic + centre, sigma {t.es.sigma:g}, "
+           f"fitness shaping {t.es.fitness_shaping}" if t.method == "es" else
+           f"; gradient through the last {t.autodiff.horizon_steps} control steps, clipped to global norm "
+           f"{t.autodiff.clip_norm:g}"),
         f"- budget: {main['iteration']} iterations, {budget} rollouts ({per_iter} per iteration); "
         f"wall {result['wall_time_s']:.1f} s this invocation (compiling {result['compile_time_s']:.1f} s)",
-        f"- tuning slopes {cfg['slopes_deg']} deg; held-out slopes {cfg['held_out_slopes_deg']} deg",
-        f"- backend `{cfg['backend']}`, config sha256 `{sha}`, seed {t['seed']}, command `{provenance.command_line(argv)}`", ""]
+        f"- tuning slopes {cfg.slopes_deg} deg; held-out slopes {cfg.held_out_slopes_deg} deg",
+        f"- backend `{cfg.backend}`, config sha256 `{sha}`, seed {t.seed}, command `{provenance.command_line(argv)}`", ""]
     lines += ["## Result", "", "| | objective (tuning slopes) | status |"
               + (" objective (held-out slopes) | status |" if held is not None else ""),
               "|---|---|---|" + ("---|---|" if held is not None else "")]
-    for i, label in enumerate(("best (tuned)", "start", f"reference `{cfg['reference']}`")):
+    for i, label in enumerate(("best (tuned)", "start", f"reference `{cfg.reference}`")):
         row = f"| {label} | {fmt(scored.objective[i])} | {obj.STATUSES[scored.status[i]]} |"
         if held is not None:
             row += f" {fmt(held.objective[i])} | {obj.STATUSES[held.status[i]]} |"
         lines.append(row)
     lines += ["", f"Best found at iteration {main['best']['iteration']} (objective during tuning "
                   f"{fmt(main['best']['objective'])}, start {fmt(main['history'][0]['objective'])}"
-                  + ("; the gradient program's one-iteration solver" if t["method"] == "autodiff" else "")
+                  + ("; the gradient program's one-iteration solver" if t.method == "autodiff" else "")
                   + f"). Re-evaluated: best {fmt(result['best_objective'])}, start {fmt(result['start_objective'])}"
                   f" ({result['best_objective'] / result['start_objective']:.3g} x the start).", ""]
     if "cmaes" in phases:
@@ -520,11 +520,11 @@ def _report(cfg, sha, phases, order, scored, held, result, argv):
         ours, theirs = main["best"]["objective"], c["best"]["objective"]
         lines += ["## Against CMA-ES (same start, sigma, rollouts per iteration and iterations)", "",
                   "| tuner | best objective | rollouts |", "|---|---|---|",
-                  f"| es + {t['optimizer']['name']} | {fmt(ours)} | {main['rollouts_used']} |",
+                  f"| es + {t.optimizer.name} | {fmt(ours)} | {main['rollouts_used']} |",
                   f"| CMA-ES (cma) | {fmt(theirs)} | {c['rollouts_used']} |", "",
                   f"es / CMA-ES best objective: {ours / theirs:.3f}" if theirs > 0 else "", ""]
-    if t.get("compare_sweep"):
-        sw = t["compare_sweep"]
+    if t.compare_sweep_summary:
+        sw = t.compare_sweep_summary
         ours = main["best"]["objective"]
         lines += ["## Against the sweep", "",
                   f"Sweep `{sw['config']}` ({sw['path']}, {sw['rollouts']} rollouts): best objective "

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../configs/tecvp-config.schema.json
 # Test config: 0.3 s of the tripod's settle phase, a 3 x 3 grid whose corners include gain sets that fall.
 name: tiny_sweep
 scenarios:

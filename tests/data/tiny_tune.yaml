@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=../../configs/tecvp-config.schema.json
 # Test config: ES on 0.3 s of the tripod's settle phase, 3 iterations, population 4, with CMA-ES.
 name: tiny_tune
 scenarios:

@@ -1,0 +1,59 @@
+"""The config's JSON Schema (issue 14 item 9): `tecvp schema` prints it, the committed copy
+(configs/tecvp-config.schema.json) is current, and every shipped config points editors at it and loads."""
+
+from __future__ import annotations
+
+import contextlib
+import glob
+import io
+import json
+import os
+
+import pytest
+
+from tecvp_jax import cli
+from tecvp_jax.tuning import config
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCHEMA_FILE = os.path.join(ROOT, "configs", config.SCHEMA_ID)
+SHIPPED = sorted(glob.glob(os.path.join(ROOT, "configs", "*.yaml")) + glob.glob(os.path.join(ROOT, "tests", "data",
+                                                                                              "*.yaml")))
+MARK = "# yaml-language-server: $schema="
+
+
+def test_tecvp_schema_prints_the_committed_schema():
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert cli.main(["schema"]) == 0
+    current = open(SCHEMA_FILE, encoding="utf-8").read()
+    assert printed.getvalue() == current, "regenerate it: tecvp schema > configs/tecvp-config.schema.json"
+    schema = json.loads(current)
+    assert schema["additionalProperties"] is False and "tune" in schema["properties"]
+    assert schema["$defs"]["Config"] if "Config" in schema.get("$defs", {}) else schema["title"]
+    batch = schema["properties"]["batch_size"]
+    assert (batch["minimum"], batch["maximum"], batch["default"]) == (1, config.MAX_BATCH, 32)
+    assert set(schema["properties"]["backend"]["enum"]) == set(config.BACKENDS)
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=os.path.basename)
+def test_every_shipped_config_points_at_the_schema_and_loads(path):
+    first = open(path, encoding="utf-8").readline().rstrip("\n")
+    assert first.startswith(MARK), path
+    target = os.path.normpath(os.path.join(os.path.dirname(path), first[len(MARK):]))
+    assert target == os.path.normpath(SCHEMA_FILE), target
+    cfg, sha = config.load_config(path, need_tune="tune" in os.path.basename(path))
+    assert len(sha) == 64 and cfg.space is not None and cfg.sampler.total >= 1
+
+
+def test_config_reads_as_attributes_with_its_derived_values():
+    """The resolved config of the default sweep: typed sections, the gain space, the reference gains and
+    the sampler's total, as the rest of the code reads them."""
+    cfg, _ = config.load_config(None)
+    assert isinstance(cfg, config.Config) and cfg.name == "default_tripod_grid" and cfg.backend == "mjx"
+    assert cfg.sampler.total == 16 and cfg.sampler.points == 4 and cfg.sampler.count is None
+    assert cfg.space.labels == ["K", "Kk"] and cfg.scenarios[0].periods == 1 and cfg.scenarios[0].variant is None
+    assert cfg.objective.as_spec()["weights"]["x_rmse_m"] == 100.0 and cfg.reference == "table3"
+    assert float(cfg.reference_gains.stance.K[0]) == 1000.0 and cfg.tune is None
+    tune_cfg, _ = config.load_config(os.path.join(ROOT, "configs", "tune_tripod_es.yaml"))
+    assert tune_cfg.tune.es.population == 24 and tune_cfg.tune.start.factor == 0.1
+    assert tune_cfg.tune.start.gains is not None and tune_cfg.tune.compare_sweep_summary["config"] == "tripod_grid"
