@@ -1,4 +1,5 @@
-"""The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``, ``robustness``, ``bench``.
+"""The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``, ``robustness``, ``bench``,
+``schema``.
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
 Outputs are written to a temporary folder beside the destination and renamed into place at the end.
@@ -121,6 +122,9 @@ def _build_parser():
                     help="also write robustness.json to this file (default: only into --out)")
     _backend_option(ro, None, "the config's backend (mujoco for the default config)")
 
+    sub.add_parser("schema", help="print the JSON Schema of a config file (editors: yaml-language-server)",
+                   formatter_class=_HelpFormatter)
+
     be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
                         "controller cost and operation counts against the paper",
                         formatter_class=_HelpFormatter)
@@ -172,6 +176,19 @@ def _publish(tmp_dir, out_dir):
     os.replace(tmp_dir, out_dir)
 
 
+# the options of `simulate` that only some scenarios read: (option, the scenarios it applies to)
+SCENARIO_OPTIONS = {"variant": ("wheeled_slope",), "slope_deg": ("wheeled_slope",), "periods": ("tripod",)}
+
+
+def simulate_inputs(args, gains: dict) -> dict:
+    """The resolved inputs of `simulate` as metrics.json records them: only the options that apply to the
+    scenario (a tripod has no slope, a switching run neither slope nor periods)."""
+    inputs = {"scenario": args.scenario, "controller": args.controller}
+    inputs.update({key: getattr(args, key) for key, scenarios in SCENARIO_OPTIONS.items()
+                   if args.scenario in scenarios})
+    return {**inputs, "record_every": args.record_every, "gains": gains}
+
+
 def cmd_simulate(args, argv) -> int:
     if args.video is not None:
         os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported: offscreen, no display
@@ -210,15 +227,12 @@ def cmd_simulate(args, argv) -> int:
     from tecvp_jax.store.gains_io import gains_to_dict
 
     # simulate reads no config file: its "config" is the resolved inputs, gain values included
-    inputs = {"scenario": args.scenario, "controller": args.controller, "variant": args.variant,
-              "slope_deg": args.slope_deg, "periods": args.periods, "record_every": args.record_every,
-              "gains": gains_to_dict(gains)}
+    inputs = simulate_inputs(args, gains_to_dict(gains))
     prov = provenance.record(provenance.digest(inputs), None, backend=args.backend, argv=argv)
     metrics = {
         "scenario": args.scenario,
         "controller": args.controller,
-        "variant": args.variant if args.scenario == "wheeled_slope" else None,
-        "slope_deg": args.slope_deg if args.scenario == "wheeled_slope" else 0.0,
+        **{key: inputs[key] for key in SCENARIO_OPTIONS if key in inputs},
         "gains": gains_source,
         "backend": args.backend,
         **result.metrics,
@@ -278,7 +292,7 @@ def cmd_sweep(args, argv) -> int:
     from tecvp_jax.tuning import sweep
 
     cfg, sha = _load_config(args.config, backend=args.backend)
-    out = args.out or cfg["output"]
+    out = args.out or cfg.output
     _check_out(out)
     partial = chunk_store.partial_folder(out)
     manifest = sweep.manifest(cfg, sha)
@@ -315,7 +329,7 @@ def cmd_sweep(args, argv) -> int:
         store.close()
     shutil.rmtree(partial, ignore_errors=True)
     best = summary["best"]
-    print(f"sweep {cfg['name']}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
+    print(f"sweep {cfg.name}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
           f"{summary['wall_time_s']:.1f} s ({summary['rollouts_per_s']:.2f} rollouts/s, compile "
           f"{summary['compile_time_s']:.1f} s, compilations {summary['compilations']}); status {summary['status_counts']}"
           + (f"; resumed: {summary['resumed_chunks']} of {summary['chunks']} chunks read back, "
@@ -323,6 +337,8 @@ def cmd_sweep(args, argv) -> int:
     print(f"best: gain set {best['gain_set']} objective {best['objective']:.6g} {best['values']}; reference "
           f"{summary['reference']['name']} objective {summary['reference']['objective']:.6g} "
           f"({summary['reference']['status']})")
+    if summary["best_on_bounds_note"]:
+        print(f"note: {summary['best_on_bounds_note']}")
     print(f"wrote {out}/results.csv, summary.json, best_gains.json, report.md and plots")
     return 0
 
@@ -331,14 +347,16 @@ def cmd_tune(args, argv) -> int:
     from tecvp_jax.tuning import tune
 
     cfg, sha = _load_config(args.config, need_tune=True, backend=args.backend)
-    out = args.out or cfg["output"]
+    out = args.out or cfg.output
     _check_out(out)
     try:
         result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv)
     except tune.ResumeError as error:
         raise InputError(str(error)) from None
-    print(f"tune {cfg['name']} ({cfg['tune']['method']}): best objective {result['best_objective']:.6g} after "
+    print(f"tune {cfg.name} ({cfg.tune.method}): best objective {result['best_objective']:.6g} after "
           f"{result['rollouts_used']} rollouts; start {result['start_objective']:.6g}")
+    if result["best_on_bounds_note"]:
+        print(f"note: {result['best_on_bounds_note']}")
     print(f"wrote {out}/history.csv, best_gains.json, report.md and convergence.png")
     return 0
 
@@ -383,11 +401,11 @@ def cmd_robustness(args, argv) -> int:
     except robustness.RobustnessError as error:
         raise InputError(str(error)) from None
     try:
-        gains = load_gains(args.gains_file, cfg["controller"])
+        gains = load_gains(args.gains_file, cfg.controller)
     except GainsFileError as error:
         raise InputError(str(error)) from None
     doc = robustness.run(args.gains_file, cfg, gains)
-    doc["provenance"] = provenance.record(sha, cfg["perturbations"].seed, backend=cfg["backend"], argv=argv)
+    doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv)
     doc["provenance"]["gains_sha256"] = provenance.file_digest(args.gains_file)
     tmp = _atomic_output(args.out)
     try:
@@ -408,6 +426,13 @@ def cmd_robustness(args, argv) -> int:
           f"per scenario; delay margin {margin if margin is not None else '-'} ms; gain margin "
           f"{doc['gain_margin_low']}x-{doc['gain_margin_high']}x; nominal {doc['nominal_status']}")
     print(f"wrote {args.out}/robustness.json, report.md and robustness.png" + (f", and {args.json}" if args.json else ""))
+    return 0
+
+
+def cmd_schema(args, argv) -> int:
+    from tecvp_jax.tuning import config
+
+    print(config.schema_text(), end="")
     return 0
 
 
@@ -449,7 +474,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     commands = {"simulate": lambda: cmd_simulate(args, argv), "sweep": lambda: cmd_sweep(args, argv),
                 "tune": lambda: cmd_tune(args, argv), "compare": lambda: cmd_compare(args, argv),
-                "robustness": lambda: cmd_robustness(args, argv), "bench": lambda: cmd_bench(args, argv)}
+                "robustness": lambda: cmd_robustness(args, argv), "bench": lambda: cmd_bench(args, argv),
+                "schema": lambda: cmd_schema(args, argv)}
     try:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread: leave SIGTERM alone

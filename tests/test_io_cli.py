@@ -123,6 +123,9 @@ def test_simulate_on_the_mujoco_backend(tmp_path):
                       "tecvp simulate tripod --periods 1")
     assert metrics["inputs"]["gains"]["stance"]["K"] == [float(x) for x in gains.tuned_gains().stance.K]
     assert metrics["provenance"]["seed"] is None  # no random draws
+    # only what applies to a tripod: its periods, no slope and no terrain variant (issue 14 item 7)
+    assert metrics["inputs"]["periods"] == 1 and "variant" not in metrics and "slope_deg" not in metrics
+    assert not {"variant", "slope_deg"} & set(metrics["inputs"])
     records = provenance.folder_records(out)
     assert set(records) == {"metrics.json", "trajectory.npz", "torso_xz.png", "attitude.png", "contact_forces.png"}
     assert records["trajectory.npz"]["config_sha256"] == metrics["provenance"]["config_sha256"]
@@ -134,7 +137,7 @@ def test_every_option_of_every_subcommand_states_its_default():
 
     parser = cli._build_parser()
     subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    assert set(subparsers.choices) == {"simulate", "sweep", "tune", "compare", "robustness", "bench"}
+    assert set(subparsers.choices) == {"simulate", "sweep", "tune", "compare", "robustness", "bench", "schema"}
     for name, sub in subparsers.choices.items():
         text = sub.format_help()
         for action in sub._actions:
@@ -191,3 +194,43 @@ def test_simulate_renders_a_video_offscreen(tmp_path):
     assert np.mean(np.abs(first - last)) > 1.0  # the legs moved
     metrics = json.load(open(tmp_path / "sim" / "metrics.json"))
     assert metrics["video"]["frames"] == 10
+
+
+def test_mjx_import_prints_no_warp_absent_lines_but_real_warnings_show(tmp_path):
+    """Issue 14 item 2: `mujoco.mjx` prints "Failed to import warp: ..." twice where Warp is absent. A fresh
+    process that imports the command line and MJX (as every simulating command does) prints neither line,
+    while a real warning and an error line of the command still reach the user."""
+    from tecvp_jax import _quiet
+
+    code = "\n".join([
+        "import sys, warnings",
+        "from tecvp_jax import cli",
+        "import mujoco.mjx",
+        "warnings.warn('a real warning')",
+        "sys.exit(cli.main(['sweep', 'absent.yaml']))",
+    ])
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    both = proc.stdout + proc.stderr
+    assert proc.returncode == 2, both
+    assert "Failed to import" not in both and "warp" not in both, both
+    assert "UserWarning: a real warning" in proc.stderr
+    assert "tecvp: error: absent.yaml: cannot read config" in proc.stderr
+    # the filter drops exactly the two Warp-absent lines: a broken Warp still says so
+    text = ("Failed to import warp: No module named 'warp'\nFailed to import warp: CUDA driver too old\n"
+            "Failed to import mujoco_warp: No module named 'warp'\nother\n")
+    assert _quiet.without_warp_absent_lines(text) == "Failed to import warp: CUDA driver too old\nother\n"
+
+
+@pytest.mark.parametrize("argv,applies,absent", [
+    (["simulate", "switching"], {}, {"variant", "slope_deg", "periods"}),
+    (["simulate", "tripod", "--periods", "3"], {"periods": 3}, {"variant", "slope_deg"}),
+    (["simulate", "wheeled_slope", "--variant", "one_side", "--slope-deg", "7"],
+     {"variant": "one_side", "slope_deg": 7.0}, {"periods"}),
+])
+def test_simulate_records_only_the_options_that_apply(argv, applies, absent):
+    """metrics.json's inputs (and its top-level scenario fields) name only the options the scenario reads:
+    `simulate switching` used to record `variant: all, slope_deg: 10` beside a top-level `variant: null`."""
+    args = cli._build_parser().parse_args(argv)
+    inputs = cli.simulate_inputs(args, {"stance": {}})
+    assert {k: inputs[k] for k in applies} == applies and not absent & set(inputs)
+    assert inputs["scenario"] == argv[1] and inputs["gains"] == {"stance": {}}

@@ -71,7 +71,7 @@ def test_common_random_numbers_give_identical_gain_sets_identical_rollouts():
     layout = evaluate.program(evaluate.ScenarioKey("tecvp", "tripod", None, 1, 0.2), "mujoco", spec).layout
     flat = np.stack([layout.flatten(gains.table3_gains()), layout.flatten(gains.tuned_gains()),
                      layout.flatten(gains.tuned_gains())])
-    e = evaluate.evaluate("tecvp", [{"name": "tripod", "periods": 1, "duration_s": 0.2}], [0.0], flat, 4,
+    e = evaluate.evaluate("tecvp", [config.Scenario(name="tripod", periods=1, duration_s=0.2)], [0.0], flat, 4,
                           backend="mujoco", perturbations=spec)
     assert list(e.draw) == [0, 1, 2] * 3
     for k in ("x_rmse_m", "z_rmse_m", "torque_rms_nm", "status"):
@@ -388,13 +388,13 @@ def test_backends_agree_on_a_seeded_draw(mj_model):
 
 BAD = [
     ({"samples": 0}, "perturbations.samples: must be >= 1"),
-    ({"payload_kg": 5}, "perturbations.samples: missing"),
+    ({"payload_kg": 5}, "perturbations.samples: is missing"),
     ({"samples": 2, "latency_steps": 1.5}, "perturbations.latency_steps: must be an integer"),
     ({"samples": 2, "friction": {"low": 1.0, "high": 0.5}}, "perturbations.friction: low 1 must not exceed high"),
-    ({"samples": 2, "friction": {"low": 1.0}}, "perturbations.friction.high: missing"),
+    ({"samples": 2, "friction": {"low": 1.0}}, "perturbations.friction.high: is missing"),
     ({"samples": 2, "payload_kg": -1}, "perturbations.payload_kg: must be >= 0"),
     ({"samples": 2, "gravity": 1}, "perturbations.gravity: unknown key; allowed: samples, seed, payload_kg"),
-    ({"samples": 2, "push": {"duration_s": 1}}, "perturbations.push.force_n: missing"),
+    ({"samples": 2, "push": {"duration_s": 1}}, "perturbations.push.force_n: is missing"),
     ({"samples": 2, "push": {"force_n": 1, "angle": 3}}, "perturbations.push.angle: unknown key"),
     ({"samples": 2, "terrain_wavelength_m": 1}, "perturbations.terrain_wavelength_m: needs terrain_roughness_m"),
     ({"samples": 2, "joint_rate_noise_rad_s": "loud"}, "perturbations.joint_rate_noise_rad_s: must be a number"),
@@ -423,8 +423,8 @@ def test_risk_settings_need_perturbations_and_are_validated():
     with pytest.raises(config.ConfigError, match="objective.aggregate.alpha: must be > 0"):
         config.validate({**base, "objective": {"aggregate": {"method": "cvar", "alpha": 0}}}, "x")
     cfg = config.validate(base, "x")
-    assert cfg["objective"]["min_success_rate"] == 1.0 and cfg["objective"]["aggregate"]["method"] == "mean"
-    assert "aggregate" not in config.validate({}, "x")["objective"]  # nominal configs are as before
+    assert cfg.objective.min_success_rate == 1.0 and cfg.objective.aggregate.method == "mean"
+    assert "aggregate" not in config.validate({"name": "nominal"}, "x").objective.as_spec()  # as before
 
 
 def test_risk_aggregates_and_ranking():

@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 
 from tecvp_jax.control import gains, stability
-from tecvp_jax.tuning import evaluate
+from tecvp_jax.tuning import config, evaluate
 
 MASS_KG = 57.8
 
@@ -48,7 +48,7 @@ def test_routh_prediction_matches_simulated_falls_on_a_grid_of_gains():
         g = gains.tuned_gains()
         flats.append(layout.flatten(g._replace(stance=g.stance._replace(
             K=np.full(4, K, np.float32), Kd=np.full(2, Kd, np.float32), Kk=np.full(2, Kk, np.float32)))))
-    e = evaluate.evaluate("tecvp", [{"name": "tripod", "periods": 1, "duration_s": 1.5}], [0.0], np.stack(flats),
+    e = evaluate.evaluate("tecvp", [config.Scenario(name="tripod", periods=1, duration_s=1.5)], [0.0], np.stack(flats),
                           len(grid), backend="mujoco")
     mass = float(np.sum(evaluate.mj_model().body_mass))
     stable = unstable_fast = 0

@@ -94,7 +94,8 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
         sha = hashlib.sha256(data).hexdigest()
         name, where = os.path.splitext(os.path.basename(config_path))[0], os.path.dirname(os.path.abspath(config_path))
         raw = dict(raw)
-        raw.setdefault("perturbations", DEFAULT_CONFIG["perturbations"])
+        if raw.get("perturbations") is None:
+            raw["perturbations"] = DEFAULT_CONFIG["perturbations"]
     raw["perturbations"] = dict(raw["perturbations"])
     if samples is not None:
         raw["perturbations"]["samples"] = samples
@@ -176,38 +177,38 @@ def _stats(values, alpha, smaller_is_worse=False):
 def run(gains_path: str, cfg: dict, gains) -> dict:
     """Every part above for the gains of ``gains_path``; returns the ``robustness.json`` document (without
     provenance)."""
-    spec = cfg["perturbations"]
+    spec = cfg.perturbation_spec
     wide = search_spec(spec)
     axes = axis_specs(spec)
-    layout = gs.GainLayout(cfg["controller"])
+    layout = gs.GainLayout(cfg.controller)
     flat = layout.flatten(gains)
-    alpha = cfg["objective"]["aggregate"]["alpha"]
+    alpha = cfg.objective.aggregate.alpha
     parts = {"draws": [], "delay": [], "gain": [], "axis": []}
     compilations = {}
-    for s, scen in enumerate(cfg["scenarios"]):
-        prog = ev.program(ev.scenario_key(cfg["controller"], scen), cfg["backend"], wide)
+    for s, scen in enumerate(cfg.scenarios):
+        prog = ev.program(ev.scenario_key(cfg.controller, scen), cfg.backend, wide)
         spots = prog.start_contacts_xy
         nominal = pert.nominal_draw(wide)
-        for slope in (cfg["slopes_deg"] if ev.uses_slopes(scen) else [0.0]):
+        for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]):
             terrain = ev.terrain_for(prog, slope)
             rows = []  # (part, label, gains, draw)
             rows += [("draws", d, flat, pert.draw(spec, d, spots)) for d in range(spec.samples)]
             rows += [("delay", k, flat, nominal._replace(latency_steps=np.asarray(k)))
                      for k in range(MAX_DELAY_STEPS + 1)]
-            if cfg["controller"] == "tecvp":
+            if cfg.controller == "tecvp":
                 rows += [("gain", f, _scaled_stance(layout, flat, f), nominal) for f in GAIN_FACTORS]
             for key, (_, one) in axes.items():
                 rows += [("axis", (key, d), flat, _in_shape(pert.draw(one, d, spots), one, wide)) for d in range(one.samples)]
             draws = pert.as_batch([r[3] for r in rows])
             metrics = ev.evaluate_rows(prog, np.stack([r[2] for r in rows]), [terrain] * len(rows), draws,
-                                       cfg["batch_size"])
-            objective = np.asarray(obj.objective_terms(metrics, cfg["objective"])["total"], np.float64)
+                                       cfg.batch_size)
+            objective = np.asarray(obj.objective_terms(metrics, cfg.objective.as_spec())["total"], np.float64)
             for i, (part, label, _, _) in enumerate(rows):
                 parts[part].append({"scenario": s, "slope_deg": float(slope), "label": label,
                                     "status": int(metrics["status"][i]), "objective": float(objective[i]),
                                     **{k: float(metrics[k][i]) for k in REPORTED_METRICS if k in metrics}})
-        name = scen["name"] + (f"/{scen['variant']}" if scen.get("variant") else "")
-        compilations[name] = ev.compilations(prog.key, cfg["backend"], wide)
+        name = scen.name + (f"/{scen.variant}" if scen.variant else "")
+        compilations[name] = ev.compilations(prog.key, cfg.backend, wide)
     return _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_path)
 
 
@@ -241,7 +242,7 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
                          "objective_mean": float(np.mean([r["objective"] for r in mine])),
                          "x_rmse_m_mean": float(np.nanmean([r.get("x_rmse_m", np.nan) for r in mine]))}
     analytic = None
-    if cfg["controller"] == "tecvp":
+    if cfg.controller == "tecvp":
         gains = layout.unflatten(np.asarray(flat, np.float64))
         mass = float(np.sum(ev.mj_model().body_mass))
         k, kd, kk = (float(np.asarray(x)[1]) for x in (gains.stance.K, gains.stance.Kd, gains.stance.Kk))
@@ -252,11 +253,11 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
     return {
         "schema": SCHEMA,
         "gains_file": os.path.abspath(gains_path),
-        "config": cfg["name"],
-        "controller": cfg["controller"],
-        "backend": cfg["backend"],
-        "scenarios": cfg["scenarios"],
-        "slopes_deg": cfg["slopes_deg"],
+        "config": cfg.name,
+        "controller": cfg.controller,
+        "backend": cfg.backend,
+        "scenarios": [sc.as_dict() for sc in cfg.scenarios],
+        "slopes_deg": cfg.slopes_deg,
         "perturbations": {"samples": spec.samples, "seed": spec.seed,
                           "ranges": {k: [r.low, r.high] for k, r in spec.ranges}},
         "samples": spec.samples,

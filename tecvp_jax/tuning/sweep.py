@@ -40,15 +40,15 @@ class Scored:
     def __init__(self, cfg: dict, flat: np.ndarray, evaluation: ev.Evaluation):
         self.cfg, self.flat, self.evaluation = cfg, np.asarray(flat, np.float64), evaluation
         self.num = len(self.flat)
-        terms = obj.objective_terms(evaluation.metrics, cfg["objective"])
+        terms = obj.objective_terms(evaluation.metrics, cfg.objective.as_spec())
         self.terms = {k: np.asarray(v, np.float64) for k, v in terms.items()}
         self.rollout_status = obj.status_codes(evaluation.metrics)
         reduce = lambda values, f: ev.per_gain_set(evaluation, values, self.num, f)  # noqa: E731
-        self.perturbed = cfg.get("perturbations") is not None
+        self.perturbed = cfg.perturbation_spec is not None
         if self.perturbed:  # risk-aware: draws aggregated per (gain set, scenario, slope), then averaged
-            agg = cfg["objective"]["aggregate"]
+            agg = cfg.objective.aggregate
             self.objective = risk.gain_set_objectives(self.terms["total"], evaluation.gain_set, evaluation.scenario,
-                                                      evaluation.slope_deg, self.num, agg["method"], agg["alpha"])
+                                                      evaluation.slope_deg, self.num, agg.method, agg.alpha)
             self.success_rate = risk.success_rates(self.rollout_status, evaluation.gain_set, self.num)
         else:
             self.objective = reduce(self.terms["total"], np.mean)
@@ -60,6 +60,8 @@ class Scored:
             self.rank_status[[self.meets_success_rate(g) for g in range(self.num)]] = 0
         self.margins = stance_margins(cfg, self.flat)
         self.mean_terms = {k: reduce(v, np.mean) for k, v in self.terms.items()}
+        quantities = obj.unweighted_terms(evaluation.metrics, cfg.objective.as_spec())
+        self.mean_quantities = {k: reduce(np.asarray(v, np.float64), np.mean) for k, v in quantities.items()}
         self.tracking = sum(self.mean_terms[k] for k in TRACKING_TERMS)
         self.active_min = reduce(evaluation.metrics["active_wheel_min_fz_n"],
                                  lambda v: np.nanmin(v) if np.isfinite(v).any() else np.nan)
@@ -69,20 +71,20 @@ class Scored:
         candidates = np.arange(self.num) if candidates is None else np.asarray(candidates)
         if self.perturbed:
             return candidates[risk.rank_order(self.objective[candidates], self.success_rate[candidates],
-                                              self.cfg["objective"]["min_success_rate"])]
+                                              self.cfg.objective.min_success_rate)]
         return candidates[obj.rank_order(self.objective[candidates], self.status[candidates])]
 
     def meets_success_rate(self, g: int) -> bool:
         """Whether gain set ``g`` reaches the config's min_success_rate (always true without perturbations)."""
-        return not self.perturbed or self.success_rate[g] >= self.cfg["objective"]["min_success_rate"] - 1e-12
+        return not self.perturbed or self.success_rate[g] >= self.cfg.objective.min_success_rate - 1e-12
 
     def rollouts_of(self, g: int) -> list[dict]:
         """Per-rollout metrics of gain set ``g``: one entry per scenario and slope."""
         e = self.evaluation
         out = []
         for i in np.flatnonzero(e.gain_set == g):
-            spec = self.cfg["scenarios"][e.scenario[i]]
-            entry = {"scenario": spec["name"], "variant": spec.get("variant"), "slope_deg": float(e.slope_deg[i]),
+            spec = self.cfg.scenarios[e.scenario[i]]
+            entry = {"scenario": spec.name, "variant": spec.variant, "slope_deg": float(e.slope_deg[i]),
                      "status": obj.STATUSES[self.rollout_status[i]], "objective": clean(self.terms["total"][i])}
             if e.draw is not None:
                 entry["draw"] = int(e.draw[i])
@@ -91,13 +93,13 @@ class Scored:
         return out
 
 
-def stance_margins(cfg: dict, flat: np.ndarray) -> dict:
+def stance_margins(cfg, flat: np.ndarray) -> dict:
     """Routh margins (``control.stability``) of every gain set's stance gains on the nominal robot's mass;
     NaN for VMC, which has no TeCVP stance loop."""
     n = len(flat)
-    if cfg["controller"] != "tecvp":
+    if cfg.controller != "tecvp":
         return {k: np.full(n, np.nan) for k in MARGIN_COLUMNS}
-    gains = cfg["space"].layout.unflatten(np.asarray(flat, np.float64))
+    gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
     return stability.routh_margins(gains.stance, float(np.sum(ev.mj_model().body_mass)))
 
 
@@ -111,23 +113,23 @@ def perturbation_summary(spec) -> dict | None:
 def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str, seed, source: dict,
                    argv=None) -> dict:
     """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``."""
-    gains = cfg["space"].layout.unflatten(np.asarray(flat, np.float64))
-    prov = provenance.record(sha, seed, backend=cfg.get("backend", "mjx"), argv=argv)
+    gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
+    prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv)
     return {
         "schema": SCHEMA,
         **gains_to_dict(gains),
         "objective": {"value": clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]],
                       **({"success_rate": clean(scored.success_rate[g])} if scored.perturbed else {}),
                       "terms": {k: clean(v[g]) for k, v in scored.mean_terms.items() if k != "total"},
-                      "spec": cfg["objective"]},
+                      "spec": cfg.objective.as_spec()},
         "stability": {k: clean(v[g]) for k, v in scored.margins.items()},
-        **({"perturbations": perturbation_summary(cfg["perturbations"])} if scored.perturbed else {}),
+        **({"perturbations": perturbation_summary(cfg.perturbation_spec)} if scored.perturbed else {}),
         "metrics": scored.rollouts_of(g),
-        "scenarios": cfg["scenarios"],
-        "slopes_deg": cfg["slopes_deg"],
-        "held_out_slopes_deg": cfg["held_out_slopes_deg"],
+        "scenarios": [s.as_dict() for s in cfg.scenarios],
+        "slopes_deg": cfg.slopes_deg,
+        "held_out_slopes_deg": cfg.held_out_slopes_deg,
         "source": source,
-        "batch_size": cfg["batch_size"],
+        "batch_size": cfg.batch_size,
         "config_sha256": sha,
         "seed": seed,
         "backend": prov["backend"],
@@ -150,9 +152,9 @@ def _fmt(value, digits=4):
 
 def sample_gain_sets(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
     """(dimension values (N, d), full flat gains (N, n)) of the config's sampler."""
-    space: gs.GainSpace = cfg["space"]
-    s = cfg["sampler"]
-    unit = gs.sample_unit(s["type"], space.ndim, s["count"], s["points"], s["seed"])
+    space: gs.GainSpace = cfg.space
+    s = cfg.sampler
+    unit = gs.sample_unit(s.type, space.ndim, s.count, s.points, s.seed)
     values = space.from_unit(unit)
     return values, space.to_flat(values)
 
@@ -171,9 +173,8 @@ def manifest(cfg: dict, sha: str) -> dict:
     """What a resumable sweep's partial folder must match to be continued (``chunk_store``)."""
     from tecvp_jax.store import fingerprint
 
-    plan = ev.chunk_plan(cfg["sampler"]["total"] + 1, cfg["scenarios"], cfg["slopes_deg"], cfg["batch_size"],
-                         _samples(cfg))
-    return {"config": cfg["name"], "config_sha256": sha, "backend": cfg["backend"], "batch_size": cfg["batch_size"],
+    plan = ev.chunk_plan(cfg.sampler.total + 1, cfg.scenarios, cfg.slopes_deg, cfg.batch_size, _samples(cfg))
+    return {"config": cfg.name, "config_sha256": sha, "backend": cfg.backend, "batch_size": cfg.batch_size,
             "rollouts": sum(len(rows) for _, _, rows in plan), "chunks": len(plan),
             "source_digest": fingerprint.source_digest()}
 
@@ -181,21 +182,21 @@ def manifest(cfg: dict, sha: str) -> dict:
 def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRun:
     """Sample the gain sets, add the reference, and evaluate every rollout (chunks saved to and read back
     from ``store``, a ``chunk_store.ChunkFolder``, when given)."""
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     values, flat = sample_gain_sets(cfg)
-    reference_flat = space.layout.flatten(cfg["reference_gains"])
+    reference_flat = space.layout.flatten(cfg.reference_gains)
     all_flat = np.concatenate([flat, reference_flat[None]], axis=0)
-    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"], _samples(cfg))
-    progress = ev.Progress(len(rows), f"sweep {cfg['name']}", enabled=show_progress)
+    rows = ev.rollout_rows(len(all_flat), cfg.scenarios, cfg.slopes_deg, _samples(cfg))
+    progress = ev.Progress(len(rows), f"sweep {cfg.name}", enabled=show_progress)
     compile_before = ev.compile_seconds()
     start = time.perf_counter()
-    evaluation = ev.evaluate(cfg["controller"], cfg["scenarios"], cfg["slopes_deg"], all_flat, cfg["batch_size"],
-                             progress, backend=cfg["backend"], store=store, perturbations=cfg.get("perturbations"))
+    evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, all_flat, cfg.batch_size,
+                             progress, backend=cfg.backend, store=store, perturbations=cfg.perturbation_spec)
     return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, ev.compile_seconds() - compile_before)
 
 
-def _samples(cfg: dict) -> int:
-    spec = cfg.get("perturbations")
+def _samples(cfg) -> int:
+    spec = cfg.perturbation_spec
     return 0 if spec is None else spec.samples
 
 
@@ -212,37 +213,38 @@ RUN_FIELDS = ("wall_time_s", "compile_time_s", "rollouts_per_s", "env_steps_per_
 def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
     """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the
     plots into ``out_dir``. Returns the summary."""
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     values, all_flat, evaluation, wall, compile_s = run
     n = len(all_flat) - 1
-    rows = ev.rollout_rows(len(all_flat), cfg["scenarios"], cfg["slopes_deg"], _samples(cfg))
+    rows = ev.rollout_rows(len(all_flat), cfg.scenarios, cfg.slopes_deg, _samples(cfg))
     scored = Scored(cfg, all_flat, evaluation)
     order = scored.order(np.arange(n))
     ranks = np.empty(len(all_flat), np.int64)
     ranks[order] = np.arange(1, n + 1)
     ranks[n] = 0  # the reference row is not ranked
-    keys = [ev.scenario_key(cfg["controller"], s) for s in cfg["scenarios"]]
+    keys = [ev.scenario_key(cfg.controller, s) for s in cfg.scenarios]
     compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""):
-                    ev.compilations(k, cfg["backend"], cfg.get("perturbations")) for k in keys}
+                    ev.compilations(k, cfg.backend, cfg.perturbation_spec) for k in keys}
     best = int(order[0])
-    prov = provenance.record(sha, cfg["sampler"]["seed"], backend=cfg["backend"], argv=argv)
+    prov = provenance.record(sha, cfg.sampler.seed, backend=cfg.backend, argv=argv)
     status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
     rollout_status_counts = {name: int(np.sum(scored.rollout_status[evaluation.gain_set < n] == i))
                              for i, name in enumerate(obj.STATUSES)}
-    top = [_summary_entry(scored, space, int(g), int(ranks[g])) for g in order[:cfg["top_k"]]]
+    top = [_summary_entry(scored, space, int(g), int(ranks[g])) for g in order[:cfg.top_k]]
+    on_bounds = gs.bound_hits(space, space.values_of(scored.flat[best]))
     summary = {
         "schema": "tecvp-sweep-summary/1",
-        "config": cfg["name"],
-        "controller": cfg["controller"],
-        "backend": cfg["backend"],
-        "scenarios": cfg["scenarios"],
-        "slopes_deg": cfg["slopes_deg"],
-        "sampler": {k: v for k, v in cfg["sampler"].items() if k != "total"},
+        "config": cfg.name,
+        "controller": cfg.controller,
+        "backend": cfg.backend,
+        "scenarios": [s.as_dict() for s in cfg.scenarios],
+        "slopes_deg": cfg.slopes_deg,
+        "sampler": cfg.sampler.as_dict(),
         "dimensions": [d._asdict() for d in space.dimensions],
         "gain_sets": n,
         "rollouts": len(rows),
         "env_steps": evaluation.env_steps,
-        "batch_size": cfg["batch_size"],
+        "batch_size": cfg.batch_size,
         "chunks": evaluation.chunks,
         "wall_time_s": wall,
         "compile_time_s": compile_s,
@@ -252,26 +254,28 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
         "resumed_chunks": evaluation.resumed_chunks,
         "status_counts": status_counts,
         "rollout_status_counts": rollout_status_counts,
-        **({"perturbations": perturbation_summary(cfg["perturbations"]),
-            "aggregate": cfg["objective"]["aggregate"], "min_success_rate": cfg["objective"]["min_success_rate"],
+        **({"perturbations": perturbation_summary(cfg.perturbation_spec),
+            "aggregate": cfg.objective.aggregate.model_dump(), "min_success_rate": cfg.objective.min_success_rate,
             "gain_sets_meeting_min_success_rate": int(sum(scored.meets_success_rate(g) for g in range(n)))}
            if scored.perturbed else {}),
         "best": top[0],
-        "reference": {"name": cfg["reference"], **_summary_entry(scored, space, n, 0)},
+        "best_on_bounds": [h._asdict() for h in on_bounds],
+        "best_on_bounds_note": gs.bound_note(on_bounds),
+        "reference": {"name": cfg.reference, **_summary_entry(scored, space, n, 0)},
         "top": top,
         "provenance": prov,
     }
     _write_results_csv(os.path.join(out_dir, "results.csv"), cfg, scored, ranks, n)
     write_json(os.path.join(out_dir, "summary.json"), summary)
-    source = {"kind": "sweep", "config": cfg["name"], "gain_set": best, "rank": 1}
+    source = {"kind": "sweep", "config": cfg.name, "gain_set": best, "rank": 1}
     write_json(os.path.join(out_dir, "best_gains.json"),
-               gains_document(cfg, all_flat[best], scored, best, sha, cfg["sampler"]["seed"], source, argv))
+               gains_document(cfg, all_flat[best], scored, best, sha, cfg.sampler.seed, source, argv))
     from tecvp_jax.report import plots
 
     plot_files = plots.plot_sweep(out_dir, cfg, scored, values, n)
     _write_report(os.path.join(out_dir, "report.md"), cfg, summary, scored, order, plot_files)
     outputs = ["results.csv", "summary.json", "best_gains.json", "report.md", *(name for _, name in plot_files)]
-    provenance.write_folder_record(out_dir, prov, outputs, config=cfg["name"])
+    provenance.write_folder_record(out_dir, prov, outputs, config=cfg.name)
     return summary
 
 
@@ -285,7 +289,7 @@ def _summary_entry(scored: Scored, space: gs.GainSpace, g: int, rank: int) -> di
 
 
 def _write_results_csv(path, cfg, scored: Scored, ranks, n):
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     e = scored.evaluation
     elements = space.layout.element_labels()
     term_names = [*obj.WEIGHT_TERMS, "fall"]
@@ -299,9 +303,9 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
         writer.writerow(header)
         for i in range(len(e.gain_set)):
             g = int(e.gain_set[i])
-            spec = cfg["scenarios"][e.scenario[i]]
+            spec = cfg.scenarios[e.scenario[i]]
             dims = space.values_of(scored.flat[g])
-            row = [g, int(ranks[g]), int(g == n), spec["name"], spec.get("variant") or "", f"{e.slope_deg[i]:g}"]
+            row = [g, int(ranks[g]), int(g == n), spec.name, spec.variant or "", f"{e.slope_deg[i]:g}"]
             row += [int(e.draw[i])] if perturbed else []
             row += [f"{v:.6g}" for v in dims] + [f"{v:.6g}" for v in scored.flat[g]]
             for k in METRIC_COLUMNS:
@@ -315,31 +319,50 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
             writer.writerow(row)
 
 
+def objective_terms_table(spec: dict, scored: Scored, best: int, ref: int) -> list[str]:
+    """Markdown lines: per term, the quantity its weight multiplies (with its unit), the weight and the
+    weighted term, for the best gain set and the reference (means over rollouts)."""
+    weights = obj.term_weights(spec)
+    lines = ["Objective terms of the best gain set and of the reference (means over rollouts). Term = weight x "
+             "quantity, the quantity in SI units (m, rad, N m); the quantity columns show it in the unit named:", "",
+             "| term | quantity [unit] | weight | best: quantity | best: term | reference: quantity | "
+             "reference: term |", "|---|---|---|---|---|---|---|"]
+    for t in (*obj.WEIGHT_TERMS, "fall"):
+        description, unit, factor = obj.TERM_QUANTITIES[t]
+        cells = [t, f"{description} [{unit}]", _fmt(weights[t])]
+        for g in (best, ref):
+            cells += [_fmt(scored.mean_quantities[t][g] * factor), _fmt(scored.mean_terms[t][g])]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append(f"| total | | | | {_fmt(scored.mean_terms['total'][best])} | | "
+                 f"{_fmt(scored.mean_terms['total'][ref])} |")
+    return lines
+
+
 def _perturbation_lines(cfg, summary) -> list[str]:
-    spec, agg = cfg["perturbations"], cfg["objective"]["aggregate"]
+    spec, agg = cfg.perturbation_spec, cfg.objective.aggregate
     keys = ", ".join(f"{k} {r.low:g}" + (f"-{r.high:g}" if r.high != r.low else "") for k, r in spec.ranges)
-    how = agg["method"] + (f" (alpha {agg['alpha']:g})" if agg["method"] == "cvar" else "")
+    how = agg.method + (f" (alpha {agg.alpha:g})" if agg.method == "cvar" else "")
     return [f"- perturbations: {spec.samples} draws (seed {spec.seed}) per gain set, scenario and slope, the same "
             f"for every gain set: {keys}",
             f"- objective: {how} over each scenario and slope's draws, then the mean; success rate = share of a "
             f"gain set's rollouts that end ok; {summary['gain_sets_meeting_min_success_rate']} of "
-            f"{summary['gain_sets']} gain sets reach the minimum {cfg['objective']['min_success_rate']:g} "
+            f"{summary['gain_sets']} gain sets reach the minimum {cfg.objective.min_success_rate:g} "
             "(the others rank after them)",
             "- Routh margin: n Kd (Kd K + Kk) / (m Kk K) of the stance height loop, n = 3 (tripod); stable above 1 "
             "(docs/stability.md)"]
 
 
 def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
-    space: gs.GainSpace = cfg["space"]
+    space: gs.GainSpace = cfg.space
     n = summary["gain_sets"]
-    lines = [f"# Sweep `{cfg['name']}`", ""]
-    scen = ", ".join(s["name"] + (f" ({s['variant']})" if s.get("variant") else "")
-                     + (f", {s['periods']} period(s)" if s.get("periods") else "")
-                     + (f", first {s['duration_s']:g} s" if s.get("duration_s") else "") for s in cfg["scenarios"])
-    lines += [f"- controller `{cfg['controller']}`, backend `{cfg['backend']}`, scenarios: {scen}; slopes {cfg['slopes_deg']} deg "
+    lines = [f"# Sweep `{cfg.name}`", ""]
+    scen = ", ".join(s.name + (f" ({s.variant})" if s.variant else "")
+                     + (f", {s.periods} period(s)" if s.periods else "")
+                     + (f", first {s.duration_s:g} s" if s.duration_s else "") for s in cfg.scenarios)
+    lines += [f"- controller `{cfg.controller}`, backend `{cfg.backend}`, scenarios: {scen}; slopes {cfg.slopes_deg} deg "
               "(wheeled_slope only; flat scenarios run once)",
-              f"- sampler `{cfg['sampler']['type']}` (seed {cfg['sampler']['seed']}): {n} gain sets over "
-              f"{', '.join(space.labels) or 'no dimension'}; base gain set `{cfg['gain_space']['base']}`",
+              f"- sampler `{cfg.sampler.type}` (seed {cfg.sampler.seed}): {n} gain sets over "
+              f"{', '.join(space.labels) or 'no dimension'}; base gain set `{cfg.gain_space.base}`",
               f"- {summary['rollouts']} rollouts ({summary['env_steps']} env steps of 1 ms) in {summary['chunks']} "
               f"chunks of {summary['batch_size']}: {summary['wall_time_s']:.1f} s wall, of which "
               f"{summary['compile_time_s']:.1f} s compiling; {summary['rollouts_per_s']:.2f} rollouts/s, "
@@ -352,7 +375,7 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
               f"- gain-set status (worst over its draws): {summary['status_counts']}",
               *(_perturbation_lines(cfg, summary) if scored.perturbed else []),
               f"- config sha256 `{summary['provenance']['config_sha256']}`, command `{summary['provenance']['command']}`",
-              "", f"## Top {min(cfg['top_k'], n)} (objective: lower is better), with the paper's reference", ""]
+              "", f"## Top {min(cfg.top_k, n)} (objective: lower is better), with the paper's reference", ""]
     head = ["rank", "gain set", *space.labels, "objective", *(["success rate"] if scored.perturbed else []),
             "tracking", "min active-wheel F [N]", "status", "Routh margin (tripod)"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -360,20 +383,19 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
 
     def row(g, rank_label):
         dims = space.values_of(scored.flat[g])
-        cells = [rank_label, str(g) if g != ref else f"`{cfg['reference']}`", *[_fmt(v) for v in dims],
+        cells = [rank_label, str(g) if g != ref else f"`{cfg.reference}`", *[_fmt(v) for v in dims],
                  _fmt(scored.objective[g]), *([_fmt(scored.success_rate[g], 3)] if scored.perturbed else []),
                  _fmt(scored.tracking[g]), _fmt(scored.active_min[g], 4), obj.STATUSES[scored.status[g]],
                  _fmt(scored.margins["routh_margin_tripod"][g], 3)]
         return "| " + " | ".join(cells) + " |"
 
-    for rank, g in enumerate(order[:cfg["top_k"]], start=1):
+    for rank, g in enumerate(order[:cfg.top_k], start=1):
         lines.append(row(int(g), str(rank)))
     lines.append(row(ref, "paper"))
-    lines += ["", "Objective terms of the best gain set and of the reference (means over rollouts):", "",
-              "| term | best | reference |", "|---|---|---|"]
     best = int(order[0])
-    for t in (*obj.WEIGHT_TERMS, "fall", "total"):
-        lines.append(f"| {t} | {_fmt(scored.mean_terms[t][best])} | {_fmt(scored.mean_terms[t][ref])} |")
+    if summary["best_on_bounds_note"]:
+        lines += ["", f"**Bound:** {summary['best_on_bounds_note']}."]
+    lines += ["", *objective_terms_table(cfg.objective.as_spec(), scored, best, ref)]
     lines += ["", "Full gains of the best set: `best_gains.json`; every rollout: `results.csv`.", ""]
     for title, name in plot_files:
         lines += [f"## {title}", "", f"![{title}]({name})", ""]
