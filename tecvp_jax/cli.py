@@ -74,8 +74,8 @@ def _build_parser():
     sw = sub.add_parser("sweep", help="evaluate sampled gain sets on scenarios x slopes, rank, export the best",
                         formatter_class=_HelpFormatter)
     sw.add_argument("config", nargs="?", default=None, metavar="CONFIG.yaml",
-                    help="experiment config (default: the embedded config.default_sweep_config(), a 4 x 4 grid "
-                         "over stance K and Kk on one tripod period)")
+                    help="experiment config (default: the embedded config.default_sweep_config(), a 5 x 5 grid "
+                         "over stance K and Kk on one tripod period under 4 perturbation draws)")
     sw.add_argument("--out", default=None, help="output folder (default: the config's output)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.add_argument("--resume", action="store_true",

@@ -49,8 +49,9 @@ def test_config_reads_as_attributes_with_its_derived_values():
     """The resolved config of the default sweep: typed sections, the gain space, the reference gains and
     the sampler's total, as the rest of the code reads them."""
     cfg, _ = config.load_config(None)
-    assert isinstance(cfg, config.Config) and cfg.name == "default_tripod_grid" and cfg.backend == "mjx"
-    assert cfg.sampler.total == 16 and cfg.sampler.points == 4 and cfg.sampler.count is None
+    assert isinstance(cfg, config.Config) and cfg.name == "default_tripod_grid" and cfg.backend == "mujoco"
+    assert cfg.sampler.total == 25 and cfg.sampler.points == 5 and cfg.sampler.count is None
+    assert cfg.perturbation_spec.samples == 4 and cfg.objective.aggregate.method == "cvar"
     assert cfg.space.labels == ["K", "Kk"] and cfg.scenarios[0].periods == 1 and cfg.scenarios[0].variant is None
     assert cfg.objective.as_spec()["weights"]["x_rmse_m"] == 100.0 and cfg.reference == "table3"
     assert float(cfg.reference_gains.stance.K[0]) == 1000.0 and cfg.tune is None

@@ -189,7 +189,7 @@ def test_sensor_noise_has_the_configured_std_and_is_white():
                      (np.asarray(seen.torso.angular_velocity - obs.torso.angular_velocity), 0.02),
                      (np.asarray(seen.torso.roll_pitch - obs.torso.roll_pitch), 2e-3)):
         assert np.allclose(err.std(axis=0), std, rtol=0.06), (std, err.std(axis=0))
-        assert np.all(np.abs(err.mean(axis=0)) < 4 * std / np.sqrt(4000))
+        assert np.all(np.abs(err.mean(axis=0)) < 5 * std / np.sqrt(4000))  # 5 sigma over 17 channel means
         lag1 = np.mean(err[1:] * err[:-1], axis=0) / err.var(axis=0)
         assert np.all(np.abs(lag1) < 0.06)  # a fresh sample every step
     assert np.all(angle[0] != angle[1])

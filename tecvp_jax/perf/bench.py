@@ -11,6 +11,7 @@ Sections (each a function returning a dict; ``run_bench`` gathers them into one 
   to "program ready, before the first rollout" from the process's start;
 - ``mujoco``: the ``mujoco`` backend (``backend_mujoco``: C MuJoCo for the batch, one thread per core, the
   jitted JAX controller between steps) at several batch sizes;
+- ``perturbations``: the ``mujoco`` backend's env-steps/s with and without a realistic perturbation set;
 - ``peer``: the single-environment NumPy controller driving C MuJoCo ``mj_step`` in a Python loop
   (``peer.run_numpy_peer``), the program a user would otherwise write; every path's ratio to it;
 - ``controller``: the jitted, vmapped TeCVP and VMC tripod stance steps alone (``controller_cost``), beside the
@@ -37,12 +38,13 @@ import numpy as np
 
 FULL = {"mjx_batches": [1, 64, 256, 1024], "mjx_steps": 500, "mujoco_batches": [1, 64, 512],
         "mujoco_steps": 500, "peer_steps": 1000, "controller_batch": 4096, "memory_batch": 1024,
-        "memory_steps": 250}
+        "memory_steps": 250, "perturbation_batch": 512, "perturbation_steps": 500}
 QUICK = {"mjx_batches": [1, 256], "mjx_steps": 100, "mujoco_batches": [64, 512], "mujoco_steps": 200,
-         "peer_steps": 300, "controller_batch": 1024, "memory_batch": 256, "memory_steps": 50}
+         "peer_steps": 300, "controller_batch": 1024, "memory_batch": 256, "memory_steps": 50,
+         "perturbation_batch": 256, "perturbation_steps": 200}
 TARGETS = {"mjx_env_steps_per_s": 8000.0, "mjx_min_batch": 256, "mujoco_env_steps_per_s": 50000.0,
            "mujoco_batch": 512, "mujoco_over_peer": 5.0, "cold_compile_s": 30.0, "warm_start_s": 5.0,
-           "memory_horizon_ratio": 0.10}
+           "memory_horizon_ratio": 0.10, "perturbed_over_nominal": 0.8}
 
 
 def machine() -> dict:
@@ -210,15 +212,18 @@ def _startup_probe() -> dict:
     started = time.perf_counter()
     import jax.numpy as jnp
 
+    from tecvp_jax.sim import perturbations as pert
     from tecvp_jax.tuning import config
     from tecvp_jax.tuning import evaluate as ev
 
     imported = time.perf_counter()
     cfg, _ = config.load_config(None)
-    prog = ev.program(ev.scenario_key(cfg.controller, cfg.scenarios[0]))
+    spec = cfg.perturbation_spec
+    prog = ev.program(ev.scenario_key(cfg.controller, cfg.scenarios[0]), "mjx", spec)  # its MJX program
     flat = np.stack([prog.layout.flatten(cfg.reference_gains)] * cfg.batch_size).astype(np.float32)
     terrain = ev.stack_terrains([prog.scenario.terrain] * cfg.batch_size)
-    prog.batched.compiled_for(jnp.asarray(flat), terrain)
+    extra = () if spec is None else (pert.draws(spec, [0] * cfg.batch_size, prog.start_contacts_xy),)
+    prog.batched.compiled_for(jnp.asarray(flat), terrain, *extra)
     ready = time.perf_counter()
     return {"import_s": imported - started, "ready_s": ready - started, "since_import_s": ready - imported,
             "program_from_cache": prog.batched.loaded_from_cache > 0, "batch": cfg.batch_size}
@@ -233,8 +238,55 @@ def startup_section(progress=print) -> dict:
         warm = _probe(["--startup-probe"], env)
     progress(f"  startup, default sweep program: cold {cold['ready_s']:.1f} s to ready (import "
              f"{cold['import_s']:.1f} s), warm {warm['ready_s']:.1f} s (import {warm['import_s']:.1f} s)")
-    return {"cold": cold, "warm": warm, "program": "default sweep (tripod, 1 period), batch "
-            f"{cold['batch']}, MJX"}
+    return {"cold": cold, "warm": warm, "program": "default sweep (tripod, 1 period, perturbation draws), batch "
+            f"{cold['batch']}, on MJX"}
+
+
+def perturbation_section(batch: int, steps: int, progress=print, samples: int = 8) -> dict:
+    """The cost of perturbations on the ``mujoco`` backend, as a sweep meets it: one batch of tripod rollouts,
+    ``batch / samples`` gain sets (stiffnesses around ``tuned``) on ``samples`` common draws of
+    ``robustness.DEFAULT_CONFIG``'s realistic set (noise on every sensor, 0-2 ms of latency, payload,
+    friction, a push: every path of the perturbed step and one MjModel per draw), against the same number of
+    rollouts of the ideal robot (``batch`` gain sets), timed after compiling, side by side. A second ratio,
+    ``machinery_ratio``, runs the perturbed program on draws that are all nominal (the same physics as the
+    ideal robot): the overhead of the perturbation code itself, apart from what the perturbed physics costs."""
+    from tecvp_jax.control import gains
+    from tecvp_jax.model import robot
+    from tecvp_jax.sim import perturbations as pert
+    from tecvp_jax.tuning import evaluate as ev
+    from tecvp_jax.tuning import robustness
+
+    cfg, _ = robustness.load_setup(None, samples, "mujoco")
+    spec = cfg.perturbation_spec
+    key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.CONTROL_DT)
+    rows = {}
+    for label, s in (("nominal", None), ("perturbed", spec), ("nominal_draws", spec)):
+        prog = ev.program(key, "mujoco", s)
+        sets = batch if s is None else batch // samples
+        flat = np.tile(prog.layout.flatten(gains.tuned_gains()), (sets, 1))
+        flat[:, prog.layout.slices["Kk"]] *= np.linspace(0.995, 1.005, sets)[:, None]  # distinct inputs
+        flat = flat if s is None else np.repeat(flat, samples, axis=0)
+        if s is None:
+            draws = None
+        elif label == "perturbed":
+            draws = pert.draws(s, [i % samples for i in range(batch)], prog.start_contacts_xy)
+        else:
+            draws = pert.as_batch([pert.nominal_draw(s)] * batch)
+        terrains = [prog.scenario.terrain] * batch
+        ev.evaluate_rows(prog, flat, terrains, draws, batch)  # compile, and build the per-draw models
+        start = time.perf_counter()
+        metrics = ev.evaluate_rows(prog, flat, terrains, draws, batch)
+        wall = time.perf_counter() - start
+        rows[label] = {"batch": batch, "steps": steps, "wall_s": wall, "env_steps_per_s": batch * steps / wall,
+                       "ok": int(np.sum(metrics["status"] == 0))}
+    ratio = rows["perturbed"]["env_steps_per_s"] / rows["nominal"]["env_steps_per_s"]
+    machinery = rows["nominal_draws"]["env_steps_per_s"] / rows["nominal"]["env_steps_per_s"]
+    progress(f"  perturbations, mujoco backend, batch {batch} ({batch // samples} gain sets x {samples} draws): "
+             f"{rows['nominal']['env_steps_per_s']:,.0f} env-steps/s nominal, "
+             f"{rows['perturbed']['env_steps_per_s']:,.0f} perturbed (ratio {ratio:.3f}); perturbed program on "
+             f"nominal draws {rows['nominal_draws']['env_steps_per_s']:,.0f} (ratio {machinery:.3f})")
+    return {**rows, "ratio": ratio, "machinery_ratio": machinery, "samples": samples,
+            "keys": [k for k, _ in spec.ranges]}
 
 
 def _rss_mib(field: str) -> float | None:
@@ -324,6 +376,10 @@ def targets(result: dict) -> dict:
         cold, warm = result["startup"]["cold"]["since_import_s"], result["startup"]["warm"]["ready_s"]
         out["cold_compile_s"] = {"value": cold, "target": t["cold_compile_s"], "met": cold <= t["cold_compile_s"]}
         out["warm_start_s"] = {"value": warm, "target": t["warm_start_s"], "met": warm <= t["warm_start_s"]}
+    if "perturbations" in result:
+        ratio = result["perturbations"]["ratio"]
+        out["perturbed_over_nominal_mujoco"] = {"value": ratio, "target": t["perturbed_over_nominal"],
+                                                "met": ratio >= t["perturbed_over_nominal"]}
     if "memory" in result:
         ratio = result["memory"]["doubled_horizon_ratio"]
         out["memory_doubled_horizon"] = {"value": ratio, "target": f"1 +- {t['memory_horizon_ratio']}",
@@ -356,6 +412,13 @@ def markdown_table(result: dict) -> str:
                      f"importing ({s['cold']['ready_s']:.1f} s after the process started); warm start from the "
                      f"caches: ready {s['warm']['ready_s']:.1f} s after the process started (importing "
                      f"{s['warm']['import_s']:.1f} s of it).")
+    if "perturbations" in result:
+        p = result["perturbations"]
+        lines.append(f"Perturbations on the `mujoco` backend (batch {p['nominal']['batch']}, {p['nominal']['steps']} "
+                     f"steps, the realistic set of `tecvp robustness`): {p['nominal']['env_steps_per_s']:,.0f} "
+                     f"env-steps/s nominal, {p['perturbed']['env_steps_per_s']:,.0f} perturbed, ratio "
+                     f"{p['ratio']:.3f}; the perturbed program on nominal draws (its code alone) "
+                     f"{p['nominal_draws']['env_steps_per_s']:,.0f}, ratio {p['machinery_ratio']:.3f}.")
     if "memory" in result:
         m = result["memory"]["rows"]
         f = result["memory"]["measure"]
@@ -378,6 +441,7 @@ def run_bench(quick: bool = False, progress=print) -> dict:
     result["memory"] = memory_section(plan["memory_batch"], plan["memory_steps"], progress)
     result["peer"] = peer_section(plan["peer_steps"], progress)
     result["mujoco"] = mujoco_section(plan["mujoco_batches"], plan["mujoco_steps"], progress)
+    result["perturbations"] = perturbation_section(plan["perturbation_batch"], plan["perturbation_steps"], progress)
     result["mjx"] = mjx_section(plan["mjx_batches"], plan["mjx_steps"], progress)
     result["controller"] = controller_section(plan["controller_batch"], progress)
     result["operations"] = operations_section(progress)

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -453,6 +452,56 @@ def small_rotation(rotation_vector):
     return jnp.eye(3, dtype=rotation_vector.dtype) + jnp.sin(angle) * skew + (1 - jnp.cos(angle)) * skew @ skew
 
 
+def _mix32(x):
+    """The murmur3 finaliser: a bijective avalanche of uint32 ``x``."""
+    x = x ^ (x >> 16)
+    x = x * jnp.uint32(0x85EBCA6B)
+    x = x ^ (x >> 13)
+    x = x * jnp.uint32(0xC2B2AE35)
+    return x ^ (x >> 16)
+
+
+# Acklam's rational approximation of the standard normal quantile (relative error below 1.2e-9)
+_ACKLAM_A = (-3.969683028665376e+01, 2.209460984245205e+02, -2.759285104469687e+02, 1.383577518672690e+02,
+             -3.066479806614716e+01, 2.506628277459239e+00)
+_ACKLAM_B = (-5.447609879822406e+01, 1.615858368580409e+02, -1.556989798598866e+02, 6.680131188771972e+01,
+             -1.328068155288572e+01, 1.0)
+_ACKLAM_C = (-7.784894002430293e-03, -3.223964580411365e-01, -2.400758277161838e+00, -2.549732539343734e+00,
+             4.374664141464968e+00, 2.938163982698783e+00)
+_ACKLAM_D = (7.784695709041462e-03, 3.224671290700398e-01, 2.445134137142996e+00, 3.754408661907416e+00, 1.0)
+_ACKLAM_P_LOW = 0.02425
+
+
+def _poly(coefficients, x):
+    out = jnp.full_like(x, coefficients[0])
+    for c in coefficients[1:]:
+        out = out * x + c
+    return out
+
+
+def normal_quantile(u):
+    """The standard normal quantile of ``u`` in (0, 1): a central rational function, and a rational function of
+    sqrt(-2 log u) in the tails (Acklam). Only multiplications, one log, one sqrt: no trigonometry."""
+    q = u - 0.5
+    r = q * q
+    central = q * _poly(_ACKLAM_A, r) / _poly(_ACKLAM_B, r)
+    t = jnp.sqrt(-2.0 * jnp.log(jnp.minimum(u, 1.0 - u)))
+    tail = _poly(_ACKLAM_C, t) / _poly(_ACKLAM_D, t)
+    return jnp.where(jnp.abs(q) <= 0.5 - _ACKLAM_P_LOW, central, jnp.where(q < 0, tail, -tail))
+
+
+def step_normals(noise_key, step, count: int):
+    """``count`` standard normal samples for control step ``step`` of the draw whose stream is ``noise_key``
+    (2 uint32): a counter-based hash (murmur3's finaliser over key, step and index, twice) gives uniforms,
+    the normal quantile turns them into normals. Integer arithmetic and a few multiplications per number: the
+    same numbers on every backend at a fraction of threefry's cost (which matters at 1 kHz x batch)."""
+    index = jnp.arange(count, dtype=jnp.uint32)
+    counter = jnp.asarray(step, jnp.uint32) * jnp.uint32(0x9E3779B9) + noise_key[0]
+    bits = _mix32(_mix32(index ^ counter) + noise_key[1])
+    uniform = (bits >> 8).astype(jnp.float32) * (1.0 / (1 << 24)) + (0.5 / (1 << 24))  # in (0, 1)
+    return normal_quantile(uniform)
+
+
 def sensed_observation(obs: ctl.Observation, p: Perturbation, step, spec: PerturbationSpec) -> ctl.Observation:
     """What the controller reads at control step ``step``: the true ``obs`` quantised by the encoders and
     with white Gaussian noise of the draw's stds (a fresh sample every step, from the draw's own stream).
@@ -464,8 +513,7 @@ def sensed_observation(obs: ctl.Observation, p: Perturbation, step, spec: Pertur
         q = jnp.where(res > 0, jnp.round(q / jnp.where(res > 0, res, 1.0)) * res, q)
     if not spec.noise_on:
         return obs._replace(joint_angles=q)
-    key = jax.random.fold_in(jax.random.wrap_key_data(p.noise_key), step)
-    n = jax.random.normal(key, (NOISE_SIZE,), q.dtype)
+    n = step_normals(p.noise_key, step, NOISE_SIZE).astype(q.dtype)
     q = q + p.joint_angle_noise_rad * n[0:12].reshape(6, 2)
     qd = obs.joint_rates + p.joint_rate_noise_rad_s * n[12:24].reshape(6, 2)
     wheel_rate = obs.active_wheel_rate + p.joint_rate_noise_rad_s * n[24]

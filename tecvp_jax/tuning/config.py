@@ -121,18 +121,29 @@ class ConfigError(ValueError):
 
 
 def default_sweep_config() -> dict:
-    """The embedded default (``tecvp sweep`` with no file): a 4 x 4 log grid over stance K and Kk, one
-    tripod period on flat ground, 16 gain sets plus the paper's reference (about a minute on 2 cores)."""
+    """The embedded default (``tecvp sweep`` with no file): a 5 x 5 log grid over stance K and Kk around the
+    ``tuned`` set, one tripod period on flat ground, each gain set on the same 4 draws of a small realistic
+    perturbation set (1 ms of latency or none, encoder and IMU noise, up to 10 kg of payload, friction
+    0.5-1), ranked by CVaR (the worse half of the draws) after survival; the paper's Table 3 as the reference.
+    On the ``mujoco`` backend, the fast path on CPUs: about 20 s on 2 cores."""
     return {
         "name": "default_tripod_grid",
+        "backend": "mujoco",
         "scenarios": [{"name": "tripod", "periods": 1}],
         "slopes_deg": [0.0],
         "gain_space": {"base": "tuned", "parameters": [
-            {"gain": "K", "low": 10.0, "high": 80.0, "scale": "log"},
-            {"gain": "Kk", "low": 5000.0, "high": 40000.0, "scale": "log"},
+            {"gain": "K", "low": 5.0, "high": 500.0, "scale": "log"},
+            {"gain": "Kk", "low": 1000.0, "high": 100000.0, "scale": "log"},
         ]},
-        "sampler": {"type": "grid", "points": 4},
-        "batch_size": 17,
+        "sampler": {"type": "grid", "points": 5},
+        "batch_size": 104,  # (25 gain sets + the reference) x 4 draws: one chunk
+        "objective": {"aggregate": {"method": "cvar", "alpha": 0.5}},
+        "perturbations": {
+            "samples": 4, "seed": 0,
+            "latency_steps": {"low": 0, "high": 1},
+            "joint_angle_noise_rad": 5.0e-5, "imu_attitude_noise_rad": 5.0e-4,
+            "payload_kg": {"low": 0, "high": 10}, "friction": {"low": 0.5, "high": 1.0},
+        },
         "output": "out/sweep",
     }
 
