@@ -12,12 +12,19 @@ own key (scenario, controller, horizon) and the shapes and dtypes of its inputs.
 model therefore misses the cache instead of reusing a stale program. A program that cannot be exported or
 read back falls back to plain ``jax.jit`` (the cache is an optimisation, never a requirement).
 
+With a ``batch_sharding`` (a ``NamedSharding`` over the leading axis, several devices), every input leaf whose
+leading axis is the batch is placed with it before the call and the program is exported with those input
+shardings (``Exported.nr_devices`` = the device count), so the digest also covers the sharding: a program
+exported for one device count is never called with another. Without one (a single device), the program is
+what it always was.
+
 ``TECVP_COMPILATION_CACHE=0`` turns this cache off together with the compilation cache;
 ``TECVP_PROGRAM_CACHE_DIR`` moves it.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import tempfile
@@ -44,12 +51,21 @@ def _signature(leaves) -> tuple:
     return tuple((tuple(np.shape(x)), str(x.dtype)) for x in leaves)
 
 
+def place_batch_leaves(leaves, batch_sharding) -> list:
+    """``leaves`` on the devices of ``batch_sharding``: split over the batch (the first leaf's leading axis,
+    a multiple of the device count) where a leaf has that leading axis, replicated otherwise."""
+    batch = np.shape(leaves[0])[0]
+    replicated = jax.sharding.NamedSharding(batch_sharding.mesh, jax.sharding.PartitionSpec())
+    return [jax.device_put(x, batch_sharding if np.ndim(x) >= 1 and np.shape(x)[0] == batch else replicated)
+            for x in leaves]
+
+
 class CachedProgram:
     """``fn`` (a pure function of array pytrees returning a pytree of arrays), jitted, and exported per
     input shape to the program cache. Call it like ``fn``; ``compilations()`` counts the shapes compiled."""
 
-    def __init__(self, fn, key: str):
-        self.fn, self.key = fn, key
+    def __init__(self, fn, key: str, batch_sharding=None):
+        self.fn, self.key, self.batch_sharding = fn, key, batch_sharding
         self._compiled: dict = {}
         self.loaded_from_cache = 0  # shapes whose program came from disk (no tracing)
 
@@ -60,6 +76,8 @@ class CachedProgram:
         """The compiled program for arguments shaped like ``args`` (built on first use); and the flat leaves."""
         leaves, treedef = jax.tree.flatten(args)
         leaves = [x if hasattr(x, "dtype") else np.asarray(x) for x in leaves]
+        if self.batch_sharding is not None:
+            leaves = place_batch_leaves(leaves, self.batch_sharding)
         signature = (treedef, _signature(leaves))
         if signature not in self._compiled:
             self._compiled[signature] = self._build(leaves, treedef)
@@ -71,8 +89,11 @@ class CachedProgram:
 
     def _digest(self, leaves, treedef) -> str:
         h = hashlib.sha256()
-        for part in (source_digest(), self.key, str(treedef), repr(_signature(leaves)), jax.default_backend(),
-                     str(jax.config.jax_enable_x64)):
+        parts = [source_digest(), self.key, str(treedef), repr(_signature(leaves)), jax.default_backend(),
+                 str(jax.config.jax_enable_x64)]
+        if self.batch_sharding is not None:
+            parts += [repr(self.batch_sharding.spec), str(self.batch_sharding.mesh.size)]
+        for part in parts:
             h.update(part.encode() + b"\0")
         return h.hexdigest()
 
@@ -80,6 +101,10 @@ class CachedProgram:
         from jax import export
 
         fn = self.fn
+        jit = jax.jit
+        if self.batch_sharding is not None:
+            shardings = tuple(x.sharding for x in leaves)
+            jit = functools.partial(jax.jit, in_shardings=shardings)
 
         def flat_fn(*flat):
             return fn(*jax.tree.unflatten(treedef, flat))
@@ -97,11 +122,11 @@ class CachedProgram:
         if exported is None:
             structs = [jax.ShapeDtypeStruct(np.shape(x), x.dtype) for x in leaves]
             try:
-                exported = export.export(jax.jit(flat_fn))(*structs)
+                exported = export.export(jit(flat_fn))(*structs)
                 if path is not None:
                     _write_atomic(path, exported.serialize())
             except Exception:  # a construct jax.export cannot serialize: plain jit, no cache
-                return jax.jit(flat_fn).lower(*leaves).compile()
+                return jit(flat_fn).lower(*leaves).compile()
         return jax.jit(exported.call).lower(*leaves).compile()
 
 

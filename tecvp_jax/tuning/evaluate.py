@@ -7,6 +7,11 @@ padded (with copies of its last rollout) to the same size instead of compiling a
 a run with fewer rollouts than ``batch_size``. Compiled
 programs are kept per process (``_PROGRAMS``), so a tuner's iterations and a test session's sweeps share
 them; ``compilations()`` reports how many distinct shapes each program compiled for.
+
+Every local device: on MJX a chunk is split over ``jax.devices()`` (``batch_sharding``: a 1-D mesh, a
+``NamedSharding`` over the batch axis), so a node with N GPUs runs one chunk on all N; the chunk size is the
+configured ``batch_size`` padded up to a multiple of the device count (``padded_batch_size``), still one
+compiled shape. With one device nothing is placed and the program is the single-device one of before.
 """
 
 from __future__ import annotations
@@ -85,6 +90,28 @@ def build_scenario(key: ScenarioKey, model) -> scenarios.Scenario:
                                    params=ControlParams(), mj_model=model, duration_s=key.duration_s)
 
 
+def batch_sharding(devices=None):
+    """A ``NamedSharding`` that splits the leading (batch) axis over ``devices`` (default: every local
+    device), or ``None`` with a single device (nothing to split)."""
+    devices = jax.devices() if devices is None else list(devices)
+    if len(devices) < 2:
+        return None
+    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+
+
+def padded_batch_size(batch_size: int, device_count: int | None = None) -> int:
+    """``batch_size`` rounded up to a multiple of ``device_count`` (default: the local devices), so that a
+    chunk splits evenly over the devices."""
+    count = jax.device_count() if device_count is None else device_count
+    return -(-batch_size // count) * count
+
+
+def _pad_rows(rows: list, size: int) -> list:
+    """``rows`` padded to ``size`` with copies of its last row."""
+    return list(rows) + [rows[-1]] * (size - len(rows))
+
+
 def stack_terrains(terrains) -> terrain_lib.Terrain:
     """One ``Terrain`` with a leading batch axis from a list of them."""
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *terrains)
@@ -121,7 +148,7 @@ def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Progr
                 return metrics
 
             name = f"evaluate/mjx/{key!r}" + ("" if perturbations is None else f"/{perturbations!r}")
-            batched = program_cache.CachedProgram(jax.vmap(run_flat), name)
+            batched = program_cache.CachedProgram(jax.vmap(run_flat), name, batch_sharding())
         _PROGRAMS[cache_key] = Program(key, sc, run, batched, layout, backend, perturbations, spots)
     return _PROGRAMS[cache_key]
 
@@ -236,12 +263,14 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
     results = [None] * len(rows)
     env_steps, chunks, terrains = 0, 0, {}
     computed_rollouts, computed_env_steps, resumed_chunks = 0, 0, 0
+    # the chunks' size on the devices: the configured batch, a multiple of the MJX devices (one compiled shape)
+    device_batch = padded_batch_size(batch_size) if backend == "mjx" else batch_size
     for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size, samples):
         done = None if store is None else store.load(s, c, chunk)
         if done is None:
             prog = program(scenario_key(controller, scenario_specs[s]), backend, perturbations)  # built on first use
-            # always the configured batch size: one compiled shape per scenario, the last chunk padded
-            padded = list(chunk) + [chunk[-1]] * (batch_size - len(chunk))
+            # always the same size: one compiled shape per scenario, the last chunk padded
+            padded = _pad_rows(chunk, device_batch)
             for i in padded:
                 if (s, rows[i][2]) not in terrains:
                     terrains[(s, rows[i][2])] = terrain_for(prog, rows[i][2])
@@ -283,10 +312,11 @@ def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, 
     Chunks of ``batch_size`` (the last padded), so one compiled shape serves them all. Returns name -> (R,)."""
     flat_gains = np.asarray(flat_gains, np.float32)
     total = len(flat_gains)
+    device_batch = padded_batch_size(batch_size) if prog.backend == "mjx" else batch_size
     out: dict = {}
     for start in range(0, total, batch_size):
         rows = list(range(start, min(start + batch_size, total)))
-        padded = rows + [rows[-1]] * (batch_size - len(rows))
+        padded = _pad_rows(rows, device_batch)
         extra = () if draws is None else (jax.tree.map(lambda x: np.asarray(x)[padded], draws),)
         metrics = jax.device_get(prog.batched(jnp.asarray(flat_gains[padded]),
                                               stack_terrains([terrains[i] for i in padded]), *extra))
