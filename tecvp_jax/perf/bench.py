@@ -16,6 +16,11 @@ Sections (each a function returning a dict; ``run_bench`` gathers them into one 
 - ``controller``: the jitted, vmapped TeCVP and VMC tripod stance steps alone (``controller_cost``), beside the
   paper's run times (VMC 0.2967 s, TeCVP 0.2216 s per gait period);
 - ``operations``: multiplications and additions counted from the jaxprs (``opcount``) beside Tables 1-2;
+- ``pipeline``: the ``mujoco`` backend's closed loop with and without pipelining (two halves, one's JAX
+  step beside the other's C step) beside a bare open-loop ``mujoco.rollout`` of the same model and batch (all
+  ``nstep`` steps in one call, zero controls), the limit a closed loop can approach;
+- ``devices``: the MJX sweep program on one and on two forced host devices
+  (``--xla_force_host_platform_device_count``, a subprocess each), the chunk split over the devices;
 - ``memory``: peak resident memory of one sweep chunk (in a subprocess each), at one horizon and twice it.
 
 ``targets`` states each of issue 4's thresholds and whether this run met it. The numbers are this
@@ -37,9 +42,11 @@ import numpy as np
 
 FULL = {"mjx_batches": [1, 64, 256, 1024], "mjx_steps": 500, "mujoco_batches": [1, 64, 512],
         "mujoco_steps": 500, "peer_steps": 1000, "controller_batch": 4096, "memory_batch": 1024,
-        "memory_steps": 250}
+        "memory_steps": 250, "pipeline_batch": 512, "pipeline_steps": 500, "devices_batch": 256,
+        "devices_steps": 250}
 QUICK = {"mjx_batches": [1, 256], "mjx_steps": 100, "mujoco_batches": [64, 512], "mujoco_steps": 200,
-         "peer_steps": 300, "controller_batch": 1024, "memory_batch": 256, "memory_steps": 50}
+         "peer_steps": 300, "controller_batch": 1024, "memory_batch": 256, "memory_steps": 50,
+         "pipeline_batch": 512, "pipeline_steps": 200, "devices_batch": 64, "devices_steps": 100}
 TARGETS = {"mjx_env_steps_per_s": 8000.0, "mjx_min_batch": 256, "mujoco_env_steps_per_s": 50000.0,
            "mujoco_batch": 512, "mujoco_over_peer": 5.0, "cold_compile_s": 30.0, "warm_start_s": 5.0,
            "memory_horizon_ratio": 0.10}
@@ -295,6 +302,104 @@ def memory_section(batch: int, steps: int, progress=print) -> dict:
     return {"rows": rows, "measure": field, "doubled_horizon_ratio": ratio}
 
 
+# ------------------------------------------------------------------------------- pipeline, devices
+
+def open_loop_rate(run, batch: int, steps: int) -> float:
+    """Env-steps/s of one bare ``mujoco.rollout`` call stepping ``batch`` environments of ``run``'s model
+    ``steps`` steps open loop (zero controls), from its start state, with the backend's thread pool."""
+    import mujoco
+
+    from tecvp_jax.sim import backend_mujoco
+
+    models = [run.model] * batch
+    state = run._initial_state(models)
+    pool = backend_mujoco._pool()
+    datas = [mujoco.MjData(run.model) for _ in range(backend_mujoco.thread_count())]
+    control = np.zeros((batch, steps, run.model.nu))
+    start = time.perf_counter()
+    pool.rollout(models, datas, state, control, nstep=steps, skip_checks=True)
+    return batch * steps / (time.perf_counter() - start)
+
+
+def _closed_loop_rate(run, terrain, batch: int, steps: int) -> float:
+    """Env-steps/s of ``run`` (a ``MujocoRollout``) on ``batch`` tripod rollouts, after compiling."""
+    g, t = _gain_batch(batch), _terrain_batch(terrain, batch)
+    run.warm_up(g, t)
+    start = time.perf_counter()
+    run.run(g, t)
+    return batch * steps / (time.perf_counter() - start)
+
+
+def pipeline_section(batch: int, steps: int, progress=print) -> dict:
+    """The closed loop unpipelined and pipelined, and the bare open loop, side by side (best of two each)."""
+    from tecvp_jax.model import robot
+    from tecvp_jax.sim import backend_mujoco
+
+    model = robot.load_mj_model()
+    sc = _tripod(steps * robot.CONTROL_DT, model)
+    runs = {p: backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, pipeline=p) for p in (False, True)}
+    rates = {"open_loop": [], "unpipelined": [], "pipelined": []}
+    for _ in range(2):  # interleaved, so that a change of this shared machine's load hits every row
+        rates["open_loop"].append(open_loop_rate(runs[False], batch, steps))
+        rates["unpipelined"].append(_closed_loop_rate(runs[False], sc.terrain, batch, steps))
+        rates["pipelined"].append(_closed_loop_rate(runs[True], sc.terrain, batch, steps))
+    best = {k: max(v) for k, v in rates.items()}
+    out = {"batch": batch, "steps": steps, "threads": backend_mujoco.thread_count(), "env_steps_per_s": best,
+           "tries": rates, "unpipelined_over_open_loop": best["unpipelined"] / best["open_loop"],
+           "pipelined_over_open_loop": best["pipelined"] / best["open_loop"]}
+    progress(f"  mujoco batch {batch}: open loop {best['open_loop']:.0f}, closed loop {best['unpipelined']:.0f} "
+             f"({out['unpipelined_over_open_loop']:.2f} x open loop), pipelined {best['pipelined']:.0f} "
+             f"({out['pipelined_over_open_loop']:.2f} x) env-steps/s")
+    return out
+
+
+def _devices_probe(batch: int, steps: int) -> dict:
+    """In this process (its device count forced by XLA_FLAGS): the MJX sweep program on a tripod chunk of
+    ``batch`` rollouts of ``steps`` steps, split over every device, timed after compiling."""
+    import jax
+    import jax.numpy as jnp
+
+    from tecvp_jax.control import gains
+    from tecvp_jax.model import robot
+    from tecvp_jax.tuning import evaluate as ev
+
+    prog = ev.program(ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.CONTROL_DT))
+    flat = jnp.asarray(np.stack([prog.layout.flatten(gains.tuned_gains())] * batch).astype(np.float32))
+    compiled, leaves = prog.batched.compiled_for(flat, ev.stack_terrains([prog.scenario.terrain] * batch))
+    start = time.perf_counter()
+    out = jax.block_until_ready(compiled(*leaves))
+    wall = time.perf_counter() - start
+    return {"devices": jax.device_count(), "batch": batch, "steps": steps, "wall_s": wall,
+            "env_steps_per_s": batch * steps / wall, "output_devices": len(out["x_rmse_m"].sharding.device_set)}
+
+
+def devices_section(batch: int, steps: int, progress=print) -> dict:
+    rows = []
+    for count in (1, 2):
+        flags = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={count}").strip()
+        rows.append(_probe(["--devices-probe", str(batch), str(steps)], {"XLA_FLAGS": flags}))
+    ratio = rows[1]["env_steps_per_s"] / rows[0]["env_steps_per_s"]
+    progress(f"  mjx batch {batch} on 1 / 2 forced host devices: {rows[0]['env_steps_per_s']:.0f} / "
+             f"{rows[1]['env_steps_per_s']:.0f} env-steps/s (2/1: {ratio:.2f}; output on "
+             f"{rows[1]['output_devices']} devices)")
+    return {"rows": rows, "two_over_one": ratio}
+
+
+def pipeline_markdown(p: dict) -> list:
+    rate = p["env_steps_per_s"]
+    return ["", "| `mujoco` backend, batch " + f"{p['batch']} ({p['threads']} threads) | env-steps/s | x open loop |",
+            "|---|---:|---:|",
+            f"| bare open-loop `mujoco.rollout` (limit) | {rate['open_loop']:,.0f} | 1.00 |",
+            f"| closed loop, unpipelined | {rate['unpipelined']:,.0f} | {p['unpipelined_over_open_loop']:.2f} |",
+            f"| closed loop, pipelined halves | {rate['pipelined']:,.0f} | {p['pipelined_over_open_loop']:.2f} |"]
+
+
+def devices_markdown(d: dict) -> list:
+    one, two = d["rows"]
+    return ["", f"MJX sweep program, batch {one['batch']}, {one['steps']} steps: 1 device {one['env_steps_per_s']:,.0f}"
+            f" env-steps/s, 2 forced host devices {two['env_steps_per_s']:,.0f} (ratio {d['two_over_one']:.2f})."]
+
+
 # ------------------------------------------------------------------------------------------ report
 
 def _best(rows, min_batch=1, batch=None):
@@ -362,6 +467,10 @@ def markdown_table(result: dict) -> str:
         lines.append(f"Peak RSS of one {m[0]['batch']}-rollout MJX chunk while it runs: {m[0][f]:.0f} MiB at "
                      f"{m[0]['steps']} steps, {m[1][f]:.0f} MiB at {m[1]['steps']} steps (the process's peak, "
                      f"compiling included: {m[0]['peak_rss_mib']:.0f} and {m[1]['peak_rss_mib']:.0f} MiB).")
+    if "pipeline" in result:
+        lines += pipeline_markdown(result["pipeline"])
+    if "devices" in result:
+        lines += devices_markdown(result["devices"])
     return "\n".join(lines)
 
 
@@ -376,8 +485,10 @@ def run_bench(quick: bool = False, progress=print) -> dict:
     # the subprocess probes first, while this process holds no compiled program and no large buffer
     result["startup"] = startup_section(progress)
     result["memory"] = memory_section(plan["memory_batch"], plan["memory_steps"], progress)
+    result["devices"] = devices_section(plan["devices_batch"], plan["devices_steps"], progress)
     result["peer"] = peer_section(plan["peer_steps"], progress)
     result["mujoco"] = mujoco_section(plan["mujoco_batches"], plan["mujoco_steps"], progress)
+    result["pipeline"] = pipeline_section(plan["pipeline_batch"], plan["pipeline_steps"], progress)
     result["mjx"] = mjx_section(plan["mjx_batches"], plan["mjx_steps"], progress)
     result["controller"] = controller_section(plan["controller_batch"], progress)
     result["operations"] = operations_section(progress)
@@ -393,8 +504,11 @@ def _main(argv):
         print(json.dumps(_startup_probe()))
     elif argv[:1] == ["--memory-probe"]:
         print(json.dumps(_memory_probe(int(argv[1]), int(argv[2]))))
+    elif argv[:1] == ["--devices-probe"]:
+        print(json.dumps(_devices_probe(int(argv[1]), int(argv[2]))))
     else:
-        raise SystemExit("usage: python -m tecvp_jax.perf.bench --startup-probe | --memory-probe BATCH STEPS")
+        raise SystemExit("usage: python -m tecvp_jax.perf.bench --startup-probe | --memory-probe BATCH STEPS | "
+                         "--devices-probe BATCH STEPS")
 
 
 if __name__ == "__main__":

@@ -22,6 +22,14 @@ Details that keep the two backends equal:
   the actuators' ranges here (MuJoCo would zero a huge one; both engines clamp to the range otherwise).
   MuJoCo's warnings are counted (``MujocoRollout.warnings``), not printed or written to MUJOCO_LOG.TXT.
 
+Pipelining (``pipeline``; by default on from ``PIPELINE_MIN_BATCH`` environments when JAX runs on an
+accelerator, off on a CPU-only JAX, where the JAX step competes with C MuJoCo for the same cores and
+``tecvp bench`` measured no gain on 2 cores): the batch is stepped as
+two halves ("lanes") in turn. JAX dispatches asynchronously and ``mujoco.rollout`` releases the GIL, so while
+C MuJoCo steps one half in its thread pool, the jitted JAX step of the other half runs. Every environment is
+independent and each half's JAX call is the whole-batch function on fewer rows, so the results are those of
+the unpipelined loop (tested bit for bit, with and without perturbations).
+
 Not differentiable: ``autodiff`` tuning is MJX-only.
 """
 
@@ -42,6 +50,7 @@ from tecvp_jax.sim import rollout
 from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_metrics, update_metrics
 
 BACKENDS = ("mjx", "mujoco")
+PIPELINE_MIN_BATCH = 64  # from this many environments the halves are pipelined by default (JAX off the CPU)
 _POOL: dict = {}
 
 
@@ -60,6 +69,36 @@ def _pool():
         _POOL["threads"] = thread_count()
         _POOL["pool"] = mujoco.rollout.Rollout(nthread=_POOL["threads"])
     return _POOL["pool"]
+
+
+def lane_rows(batch: int, pipelined: bool) -> list[slice]:
+    """The parts of a batch of ``batch`` environments stepped as units: the whole batch, or two halves."""
+    if not pipelined or batch < 2:
+        return [slice(0, batch)]
+    half = (batch + 1) // 2
+    return [slice(0, half), slice(half, batch)]
+
+
+def rows_of(tree, rows: slice, batch: int):
+    """The rows ``rows`` of every leaf of ``tree`` (``tree`` itself when they are all of its ``batch`` rows)."""
+    if rows.start == 0 and rows.stop == batch:
+        return tree
+    return jax.tree.map(lambda x: x[rows], tree)
+
+
+class Lane:
+    """One part of the batch stepped as a unit: its C MuJoCo buffers and its JAX inputs and carry."""
+
+    def __init__(self, models, state, control_width: int, nv: int, nsensordata: int, inputs):
+        count, size = state.shape
+        self.models, self.state, self.inputs = models, state, inputs  # inputs: (gains, terrains, *extra)
+        self.next_state = np.empty((count, 1, size))
+        self.sensordata = np.empty((count, 1, nsensordata))
+        self.control = np.zeros((count, 1, control_width))
+        self.warmstart = np.zeros((count, nv))
+        self.dead = np.zeros(count, bool)
+        self.carry = None
+        self.records: list = []
 
 
 class HostCarry(NamedTuple):
@@ -118,14 +157,16 @@ class MujocoRollout:
     """
 
     def __init__(self, mj_model, setup: rollout.Setup, duration_s: float | None = None, record_every: int = 0,
-                 perturbations: pert.PerturbationSpec | None = None):
+                 perturbations: pert.PerturbationSpec | None = None, pipeline: bool | None = None):
+        """``pipeline``: step the batch as two pipelined halves (``None``: when it has at least
+        ``PIPELINE_MIN_BATCH`` environments and JAX runs on an accelerator; ``True`` / ``False`` force it)."""
         import mujoco
 
         duration = setup.plan.total_time if duration_s is None else duration_s
         self.num_steps = int(round(duration / robot.CONTROL_DT))
         if record_every and self.num_steps % record_every:
             raise ValueError(f"record_every: {record_every} must divide the number of steps {self.num_steps}")
-        self.setup, self.record_every = setup, record_every
+        self.setup, self.record_every, self.pipeline = setup, record_every, pipeline
         self.model = robot.contact_model(mj_model, setup.ramp_contacts)
         self.layout = state_layout(self.model)
         self._qpos_at = slice(self.layout["qpos"], self.layout["qpos"] + self.model.nq)
@@ -251,67 +292,75 @@ class MujocoRollout:
             raise ValueError("perturbation: this rollout was built with perturbations; pass a batch of draws")
         return (jax.tree.map(jnp.asarray, perturbation),)
 
-    def warm_up(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
-        """Compile the JAX step functions for this batch shape without stepping any physics."""
+    def pipelined(self, batch: int) -> bool:
+        """Whether a batch of ``batch`` environments is stepped as two pipelined halves."""
+        if self.pipeline is not None:
+            return bool(self.pipeline)
+        return batch >= PIPELINE_MIN_BATCH and jax.default_backend() != "cpu"
+
+    def _lanes(self, gains, terrains: terrain_lib.Terrain, perturbation) -> list[Lane]:
         batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
-        state = self._initial_state(self._terrain_models(terrains, batch, perturbation))
-        qpos, qvel = self._jax_state(state, np.zeros(batch, bool))
-        gains, terrains = jax.tree.map(jnp.asarray, gains), jax.tree.map(jnp.asarray, terrains)
-        extra = self._extra(perturbation)
-        carry = self._start(qpos, qvel, gains, terrains, *extra)
-        sensordata = jnp.zeros((batch, self.model.nsensordata), jnp.float32)
-        carry, _ = self._advance(carry, qpos, qvel, sensordata, gains, terrains, *extra)
-        jax.block_until_ready(self._finish(carry, qpos, qvel))
+        models = self._terrain_models(terrains, batch, perturbation)
+        state = self._initial_state(models)
+        push = self.spec is not None and self.spec.push_on
+        width = self.model.nu + (6 * self.model.nbody if push else 0)
+        inputs = (jax.tree.map(jnp.asarray, gains), jax.tree.map(jnp.asarray, terrains), *self._extra(perturbation))
+        return [Lane(models[rows], state[rows], width, self.model.nv, self.model.nsensordata,
+                     rows_of(inputs, rows, batch)) for rows in lane_rows(batch, self.pipelined(batch))]
+
+    def warm_up(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
+        """Compile the JAX step functions for this batch's lane shapes without stepping any physics."""
+        for lane in self._lanes(gains, terrains, perturbation):
+            qpos, qvel = self._jax_state(lane.state, lane.dead)
+            carry = self._start(qpos, qvel, *lane.inputs)
+            sensordata = jnp.zeros((len(lane.models), self.model.nsensordata), jnp.float32)
+            carry, _ = self._advance(carry, qpos, qvel, sensordata, *lane.inputs)
+            jax.block_until_ready(self._finish(carry, qpos, qvel))
 
     def run(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
         mujoco = self._mujoco
-        batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
-        models = self._terrain_models(terrains, batch, perturbation)
+        lanes = self._lanes(gains, terrains, perturbation)
         pool = _pool()
         while len(self._datas) < _POOL["threads"]:
             self._datas.append(mujoco.MjData(self.model))
-        lay = self.layout
-        state = self._initial_state(models)
-        next_state = np.empty((batch, 1, lay["size"]))
-        sensordata = np.empty((batch, 1, self.model.nsensordata))
-        push = self.spec is not None and self.spec.push_on
-        nu = self.model.nu
-        control = np.zeros((batch, 1, nu + (6 * self.model.nbody if push else 0)))
-        control_spec = mujoco.mjtState.mjSTATE_CTRL
-        if push:  # the push enters as xfrc_applied on the torso body, after the controls in the control vector
-            control_spec |= mujoco.mjtState.mjSTATE_XFRC_APPLIED
-            push_at = nu + 6 * self.setup.index.torso_body
-        warmstart = np.zeros((batch, self.model.nv))
-        dead = np.zeros(batch, bool)
-        gains = jax.tree.map(jnp.asarray, gains)
-        terrains = jax.tree.map(jnp.asarray, terrains)
-        extra = self._extra(perturbation)
-        carry = self._start(*self._jax_state(state, dead), gains, terrains, *extra)
-        records = []
+        for lane in lanes:
+            lane.carry = self._start(*self._jax_state(lane.state, lane.dead), *lane.inputs)
         previous_handler = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(self._count_warning)
         try:
             for k in range(self.num_steps):
-                ctrl = np.asarray(carry.ctrl, np.float64)
-                dead |= ~np.all(np.isfinite(ctrl), axis=1)
-                np.clip(ctrl, self._ctrl_low, self._ctrl_high, out=control[:, 0, :nu])
-                if push:
-                    control[:, 0, push_at:push_at + 3] = np.asarray(carry.push, np.float64)
-                control[dead] = 0.0
-                pool.rollout(models, self._datas, state, control, control_spec=control_spec,
-                             skip_checks=True, nstep=1, initial_warmstart=warmstart, state=next_state,
-                             sensordata=sensordata)
-                carry, record = self._after_step(k, carry, state, next_state, sensordata, warmstart, dead, gains,
-                                                 terrains, extra)
-                if self.record_every and (k + 1) % self.record_every == 0:
-                    records.append(jax.tree.map(np.asarray, record))
+                for lane in lanes:  # the JAX step of one lane runs while C MuJoCo steps the next
+                    self._step_physics(pool, lane)
+                    lane.carry, record = self._after_step(k, lane.carry, lane.state, lane.next_state,
+                                                          lane.sensordata, lane.warmstart, lane.dead, *lane.inputs)
+                    if self.record_every and (k + 1) % self.record_every == 0:
+                        lane.records.append(jax.tree.map(np.asarray, record))
         finally:
             mujoco.set_mju_user_warning(previous_handler)
-        metrics = jax.device_get(self._finish(carry, *self._jax_state(state, dead)))
+        parts = [jax.device_get(self._finish(lane.carry, *self._jax_state(lane.state, lane.dead))) for lane in lanes]
+        metrics = {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in parts[0]}
         trajectory = None
         if self.record_every:
-            trajectory = rollout.StepRecord(*[np.stack(x, axis=1) for x in zip(*records)])
-        return {k: np.asarray(v) for k, v in metrics.items()}, trajectory
+            trajectory = rollout.StepRecord(*[np.concatenate([np.stack(x, axis=1) for x in fields])
+                                              for fields in zip(*[zip(*lane.records) for lane in lanes])])
+        return metrics, trajectory
+
+    def _step_physics(self, pool, lane: Lane):
+        """One C MuJoCo step of ``lane`` with the controls of its carry (waits for its JAX step)."""
+        mujoco, nu = self._mujoco, self.model.nu
+        ctrl = np.asarray(lane.carry.ctrl, np.float64)
+        lane.dead |= ~np.all(np.isfinite(ctrl), axis=1)
+        np.clip(ctrl, self._ctrl_low, self._ctrl_high, out=lane.control[:, 0, :nu])
+        control_spec = mujoco.mjtState.mjSTATE_CTRL
+        if self.spec is not None and self.spec.push_on:
+            # the push enters as xfrc_applied on the torso body, after the controls in the control vector
+            control_spec |= mujoco.mjtState.mjSTATE_XFRC_APPLIED
+            push_at = nu + 6 * self.setup.index.torso_body
+            lane.control[:, 0, push_at:push_at + 3] = np.asarray(lane.carry.push, np.float64)
+        lane.control[lane.dead] = 0.0
+        pool.rollout(lane.models, self._datas, lane.state, lane.control, control_spec=control_spec,
+                     skip_checks=True, nstep=1, initial_warmstart=lane.warmstart, state=lane.next_state,
+                     sensordata=lane.sensordata)
 
     def _count_warning(self, message):
         self.warnings += 1
@@ -322,7 +371,7 @@ class MujocoRollout:
         qpos[dead] = np.nan
         return jnp.asarray(qpos), jnp.asarray(state[:, self._qvel_at], jnp.float32)
 
-    def _after_step(self, k, carry, state, next_state, sensordata, warmstart, dead, gains, terrains, extra=()):
+    def _after_step(self, k, carry, state, next_state, sensordata, warmstart, dead, *inputs):
         """Take in the states after step ``k``; return the JAX side's carry for step k + 1 and k's record."""
         dt = robot.CONTROL_DT
         new = next_state[:, 0, :]
@@ -330,4 +379,4 @@ class MujocoRollout:
         np.divide(new[:, self._qvel_at] - state[:, self._qvel_at], dt, out=warmstart)  # qacc of the step just taken
         state[:] = new
         return self._advance(carry, *self._jax_state(state, dead), jnp.asarray(sensordata[:, 0, :], jnp.float32),
-                             gains, terrains, *extra)
+                             *inputs)
