@@ -1,15 +1,16 @@
 # yaml-language-server: $schema=./tecvp-config.schema.json
 # Robust tuning of the stance gains K, Kd, Kk (each vector tied): antithetic ES + adam in log-gain space,
 # started from the `tuned` set, with CMA-ES on the same budget from the same start. Every gain set is scored
-# on the same 8 draws of a realistic robot (the set of `tecvp robustness`: 0-2 ms of bus latency, a 16-bit
+# over a whole tripod period on the same 12 draws of a realistic robot (the set of `tecvp robustness`: 0-2 ms of bus latency, a 16-bit
 # encoder with a little noise, filtered joint rates, a MEMS IMU behind an attitude estimator, odometry
 # noise, up to 15 kg of payload within 10 cm of the centre, friction 0.4-1.0, a 100 N shove for 0.1 s),
 # by the CVaR of the worst quarter of its draws, and ranked after survival (every draw must end ok).
+# Held out: configs/robust_heldout.yaml (32 other draws), results in sweeps/robust_heldout/.
 name: robust_tripod_es
 controller: tecvp
 backend: mujoco
 scenarios:
-  - {name: tripod, periods: 1, duration_s: 1.5}
+  - {name: tripod, periods: 1}
 slopes_deg: [0]
 gain_space:
   base: tuned
@@ -23,7 +24,7 @@ objective:
   aggregate: {method: cvar, alpha: 0.25}
   min_success_rate: 1.0
 perturbations:
-  samples: 8
+  samples: 12
   seed: 0
   latency_steps: {low: 0, high: 2}
   encoder_resolution_rad: 1.0e-4
@@ -36,12 +37,12 @@ perturbations:
   payload_kg: {low: 0, high: 15}
   payload_offset_m: {low: 0, high: 0.1}
   friction: {low: 0.4, high: 1.0}
-  push: {force_n: 100, duration_s: 0.1, time_s: {low: 0.5, high: 1.4}}
-batch_size: 136   # (16 + 1) gain sets x 8 draws: one chunk per ES iteration
+  push: {force_n: 100, duration_s: 0.1, time_s: {low: 0.5, high: 2.0}}
+batch_size: 204   # (16 + 1) gain sets x 12 draws: one chunk per ES iteration
 reference: table3
 tune:
   method: es
-  iterations: 20
+  iterations: 16
   seed: 0
   start: {gain_set: tuned, factor: 1.0}
   optimizer: {name: adam, learning_rate: 0.15, decay_to: 0.5}

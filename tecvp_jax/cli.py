@@ -111,7 +111,10 @@ def _build_parser():
 
     ro = sub.add_parser("robustness", help="success rate, delay and gain margins of a gains file under "
                         "perturbations; robustness.json, report.md and a plot", formatter_class=_HelpFormatter)
-    ro.add_argument("gains_file", metavar="GAINS.json", help="gains file (schema tecvp-gains/1)")
+    ro.add_argument("gains_files", metavar="GAINS.json", nargs="+",
+                    help="gains file(s) (schema tecvp-gains/1) or named gain sets (tuned, table3); with several, "
+                         "each gets a sub-folder of --out and comparison.md / comparison.json set them side by side "
+                         "on the same draws")
     ro.add_argument("--config", metavar="FILE.yaml", default=None,
                     help="scenarios, perturbations, objective and batch size (default: one tripod period under a "
                          "realistic set, tuning/robustness.py DEFAULT_CONFIG)")
@@ -386,7 +389,7 @@ def cmd_robustness(args, argv) -> int:
     from tecvp_jax.report import robustness_plots
     from tecvp_jax.store import provenance
     from tecvp_jax.store.atomic import atomic_json, write_json
-    from tecvp_jax.store.gains_io import GainsFileError, load_gains
+    from tecvp_jax.store.gains_io import GainsFileError, gains_to_dict, load_gains
     from tecvp_jax.tuning import robustness
 
     if args.samples is not None and not 1 <= args.samples <= 10_000:
@@ -400,32 +403,58 @@ def cmd_robustness(args, argv) -> int:
         cfg, sha = robustness.load_setup(args.config, args.samples, args.backend)
     except robustness.RobustnessError as error:
         raise InputError(str(error)) from None
-    try:
-        gains = load_gains(args.gains_file, cfg.controller)
-    except GainsFileError as error:
-        raise InputError(str(error)) from None
-    doc = robustness.run(args.gains_file, cfg, gains)
-    doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv)
-    doc["provenance"]["gains_sha256"] = provenance.file_digest(args.gains_file)
+    from tecvp_jax.control import gains as gains_lib
+
+    files = []
+    for path in args.gains_files:
+        named = gains_lib.TECVP_GAIN_SETS if cfg.controller == "tecvp" else gains_lib.VMC_GAIN_SETS
+        if path in named and not os.path.exists(path):  # a named gain set: tuned, table3, ...
+            files.append((path, named[path]()))
+            continue
+        try:
+            files.append((path, load_gains(path, cfg.controller)))
+        except GainsFileError as error:
+            raise InputError(str(error)) from None
+    labels = robustness.labels_of([path for path, _ in files])
+    docs = []
     tmp = _atomic_output(args.out)
     try:
-        write_json(os.path.join(tmp, "robustness.json"), doc)
-        plot = robustness_plots.plot_robustness(doc, tmp)
-        with open(os.path.join(tmp, "report.md"), "w", encoding="utf-8") as handle:
-            handle.write(robustness.render(doc))
-        provenance.write_folder_record(tmp, doc["provenance"], ["robustness.json", "report.md", plot],
-                                       gains_file=os.path.abspath(args.gains_file))
+        for (path, gains), label in zip(files, labels):
+            doc = robustness.run(path, cfg, gains)
+            doc["label"] = label
+            doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv)
+            doc["provenance"]["gains_sha256"] = (provenance.file_digest(path) if os.path.exists(path) else
+                                                 provenance.digest(gains_to_dict(gains)))
+            folder = tmp if len(files) == 1 else os.path.join(tmp, label)
+            os.makedirs(folder, exist_ok=True)
+            write_json(os.path.join(folder, "robustness.json"), doc)
+            plot = robustness_plots.plot_robustness(doc, folder)
+            with open(os.path.join(folder, "report.md"), "w", encoding="utf-8") as handle:
+                handle.write(robustness.render(doc))
+            provenance.write_folder_record(folder, doc["provenance"], ["robustness.json", "report.md", plot],
+                                           gains_file=os.path.abspath(path))
+            docs.append(doc)
+        if len(docs) > 1:
+            table = robustness.comparison(docs)
+            write_json(os.path.join(tmp, "comparison.json"), table)
+            with open(os.path.join(tmp, "comparison.md"), "w", encoding="utf-8") as handle:
+                handle.write(robustness.render_comparison(table))
+            provenance.write_folder_record(tmp, docs[0]["provenance"], ["comparison.json", "comparison.md"],
+                                           gains_files=[os.path.abspath(p) for p, _ in files])
         _publish(tmp, args.out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if args.json is not None:
-        atomic_json(args.json, doc)
-    margin = doc["delay_margin_ms"]
-    print(f"robustness of {args.gains_file}: success rate {doc['success_rate']:.3f} over {doc['samples']} draws "
-          f"per scenario; delay margin {margin if margin is not None else '-'} ms; gain margin "
-          f"{doc['gain_margin_low']}x-{doc['gain_margin_high']}x; nominal {doc['nominal_status']}")
-    print(f"wrote {args.out}/robustness.json, report.md and robustness.png" + (f", and {args.json}" if args.json else ""))
+        atomic_json(args.json, docs[0] if len(docs) == 1 else robustness.comparison(docs))
+    for doc in docs:
+        margin = doc["delay_margin_ms"]
+        print(f"robustness of {doc['label']}: success rate {doc['success_rate']:.3f} over {doc['samples']} draws "
+              f"per scenario; delay margin {margin if margin is not None else '-'} ms; gain margin "
+              f"{doc['gain_margin_low']}x-{doc['gain_margin_high']}x; nominal {doc['nominal_status']}")
+    written = "robustness.json, report.md and robustness.png" if len(docs) == 1 else \
+        "comparison.md, comparison.json and one folder per gains file"
+    print(f"wrote {args.out}/{written}" + (f", and {args.json}" if args.json else ""))
     return 0
 
 

@@ -105,7 +105,7 @@ def test_payload_raises_the_stance_torques_by_its_weight_share(mj_model):
 def _perturbed_model(mj_model, keys):
     spec = pert.make_spec(1, 0, keys)
     p = pert.draw(spec, 0)
-    return pert.perturbed_mj_model(mj_model, pert.nominal_fields(mj_model), p, pert.model_addresses(mj_model)), p
+    return pert.perturbed_mj_model(mj_model, p, pert.model_addresses(mj_model)), p
 
 
 def test_payload_offset_moves_the_centre_of_mass_and_the_inertia(mj_model):
@@ -149,12 +149,35 @@ def test_friction_damping_armature_and_motor_strength_are_the_physics_of_a_step(
         assert np.allclose(d.actuator_force, 10.0 * strength)
 
 
+def test_model_draws_keep_the_terrain_of_a_slope(mj_model):
+    """A model draw on a 10 degree ramp: both backends' perturbed models keep the ramps where the terrain put
+    them (a draw changes its own fields only), with the payload on top."""
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    from tecvp_jax.model import terrain as terrain_lib
+
+    sc = scenarios.make_scenario("wheeled_slope", "tecvp", slope_deg=10.0, mj_model=mj_model)
+    ramps = sc.setup.index.ramp_geoms
+    p = pert.draw(pert.make_spec(1, 0, {"payload_kg": 5.0, "friction": 0.7}), 0)
+    sloped = backend_mujoco.terrain_model(mj_model, sc.terrain, ramps)
+    model = pert.perturbed_mj_model(sloped, p, pert.model_addresses(mj_model))
+    assert np.allclose(model.geom_pos[ramps], sloped.geom_pos[ramps]) and np.all(model.geom_pos[ramps][:, 2] == 0.0)
+    assert np.allclose(model.geom_quat[ramps], sloped.geom_quat[ramps])
+    t = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+    assert np.isclose(model.body_mass[t], mj_model.body_mass[t] + 5.0)
+    on_mjx = terrain_lib.apply_terrain(mjx.put_model(mj_model), sc.terrain, ramps)
+    on_mjx = pert.perturbed_mjx_model(on_mjx, jax.tree.map(jnp.asarray, p), pert.model_addresses(mj_model))
+    assert np.allclose(np.asarray(on_mjx.geom_pos)[ramps], sloped.geom_pos[ramps], atol=1e-6)
+    assert np.allclose(np.asarray(on_mjx.geom_friction)[:, 0], 0.7)
+
+
 def test_link_length_errors_move_the_physical_feet_only(mj_model):
     """+1 cm thigh and -2 cm shank on one leg: with straight legs its foot hangs 1 cm higher in the physics;
     the controller's kinematics keep L1 and L2."""
     spec = pert.make_spec(1, 0, {"link_length_error_m": 0.0})
     p = pert.draw(spec, 0)._replace(link_length_error_m=np.array([[0.01, -0.02]] + [[0.0, 0.0]] * 5))
-    model = pert.perturbed_mj_model(mj_model, pert.nominal_fields(mj_model), p, pert.model_addresses(mj_model))
+    model = pert.perturbed_mj_model(mj_model, p, pert.model_addresses(mj_model))
     heights = []
     for m in (mj_model, model):
         d = mujoco.MjData(m)
@@ -290,7 +313,7 @@ def test_heightfield_raises_the_contact_points(mj_model):
     run = backend_mujoco.MujocoRollout(model, sc.setup, None, record_every=50, perturbations=spec)
     metrics, traj = run.run(_stack([gains.tuned_gains()]), _stack([sc.terrain]), pert.as_batch([p]))
     assert metrics["status"][0] == 0
-    physical = pert.perturbed_mj_model(model, pert.nominal_fields(model), p, pert.model_addresses(model))
+    physical = pert.perturbed_mj_model(model, p, pert.model_addresses(model))
     d = mujoco.MjData(physical)
     d.qpos[:] = traj.qpos[0, -1]
     mujoco.mj_forward(physical, d)

@@ -27,7 +27,9 @@ def _robustness(tmp_path, gains_file, out, extra=()):
     config = tmp_path / "robust.yaml"
     config.write_text(yaml.safe_dump(CONFIG))
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        assert cli.main(["robustness", str(gains_file), "--config", str(config), "--out", str(out), *extra]) == 0
+        assert cli.main(["robustness", str(gains_file), *extra, "--config", str(config), "--out", str(out)]) == 0
+    if not os.path.exists(os.path.join(out, "robustness.json")):
+        return None  # several files: a folder each
     return json.load(open(os.path.join(out, "robustness.json")))
 
 
@@ -61,11 +63,20 @@ def test_margins_tell_the_fragile_optimum_from_the_tuned_gains(tmp_path, tuned_f
     assert {"report.md", "robustness.png", "provenance.json"} <= set(os.listdir(tmp_path / "tuned"))
 
 
-def test_robustness_is_deterministic(tmp_path, tuned_file):
-    a = _robustness(tmp_path, tuned_file, tmp_path / "a")
-    b = _robustness(tmp_path, tuned_file, tmp_path / "b")
-    a.pop("provenance"), b.pop("provenance")
-    assert a == b
+def test_robustness_is_deterministic_and_compares_several_files_on_the_same_draws(tmp_path, tuned_file):
+    """One file alone, then two side by side: the tuned file's numbers are the same bit for bit (same config
+    and seed), and comparison.md sets both in one table."""
+    alone = _robustness(tmp_path, tuned_file, tmp_path / "a")
+    _robustness(tmp_path, tuned_file, tmp_path / "b", [FRAGILE])
+    together = json.load(open(tmp_path / "b" / "tuned" / "robustness.json"))
+    for doc in (alone, together):
+        doc.pop("provenance")
+    assert alone == together
+    table = json.load(open(tmp_path / "b" / "comparison.json"))
+    assert [r["label"] for r in table["rows"]] == ["tuned", "tripod_grid"]
+    assert table["rows"][0]["delay_margin_ms"] == alone["delay_margin_ms"]
+    text = (tmp_path / "b" / "comparison.md").read_text()
+    assert "| tuned |" in text and "| tripod_grid |" in text and "delay margin [ms]" in text
 
 
 def test_robustness_refuses_bad_input_in_one_line(tmp_path, tuned_file):

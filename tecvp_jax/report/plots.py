@@ -211,7 +211,37 @@ def plot_sweep(out_dir, cfg, scored, values, n):
     _save(fig, os.path.join(out_dir, "pareto.png"))
     files.append(("Pareto front: tracking error against minimum active-wheel force"
                   if has_force else "Pareto front: tracking error against torque effort", "pareto.png"))
+    if scored.perturbed:
+        files.append(plot_survival_front(out_dir, cfg, scored, n))
     return files
+
+
+def plot_survival_front(out_dir, cfg, scored, n):
+    """survival.png of a perturbed sweep: each gain set's success rate over the draws against its tracking
+    error (mean over the draws), the trade-off front (no set survives more often and tracks better) marked."""
+    rate, tracking = scored.success_rate[:n], scored.tracking[:n]
+    fig, ax = plt.subplots(figsize=(8.2, 4.6))
+    valid = np.isfinite(tracking)
+    ax.scatter(tracking[valid], rate[valid], s=14, color="tab:blue", label="gain sets")
+    idx = np.flatnonzero(valid)
+    if idx.size:
+        front = idx[_pareto_mask(tracking[idx], -rate[idx])]
+        front = front[np.argsort(tracking[front])]
+        ax.plot(tracking[front], rate[front], "-o", color="tab:red", ms=4, label="trade-off front")
+    best = int(scored.order(np.arange(n))[0])
+    ax.plot(tracking[best], rate[best], "*", color="red", ms=13, label="best (ranked)")
+    ax.plot(scored.tracking[n], scored.success_rate[n], "s", color="black", label=f"reference ({cfg.reference})")
+    ax.axhline(cfg.objective.min_success_rate, color="0.4", ls="--", lw=1, label="min_success_rate")
+    ax.set_xscale("log")
+    log_ticks(ax.xaxis, *_positive_range(scored.tracking[:n + 1]))
+    ax.set_ylim(-0.03, 1.03)
+    ax.set_xlabel("tracking-error terms of the objective, mean over the draws")
+    ax.set_ylabel(f"success rate over {cfg.perturbation_spec.samples} draws")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the axes: no point hidden
+    ax.set_title(f"{cfg.name}: survival against tracking", fontsize=10)
+    _save(fig, os.path.join(out_dir, "survival.png"))
+    return ("Survival against tracking: success rate over the draws and the trade-off front", "survival.png")
 
 
 def plot_convergence(path, history, title, extra=None):

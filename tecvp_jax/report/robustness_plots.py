@@ -15,7 +15,7 @@ STATUS_COLOURS = {"ok": "tab:green", "torque_saturated": "tab:orange", "joint_li
                   "fell": "tab:red", "nonfinite": "black"}
 
 
-def _scan(ax, xs, scan, xlabel, margin_lines, log_x=False):
+def _scan(ax, xs, scan, xlabel, margin_lines, log_x=False, legend="upper left"):
     objective = np.array([max(s["objective"], 1e-6) for s in scan])
     ax.plot(xs, objective, color="0.6", lw=1, zorder=1)
     for status, colour in STATUS_COLOURS.items():
@@ -25,7 +25,7 @@ def _scan(ax, xs, scan, xlabel, margin_lines, log_x=False):
     for x, label in margin_lines:
         if x is not None:
             ax.axvline(x, color="0.3", ls="--", lw=1)
-            ax.annotate(label, (x, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -12),
+            ax.annotate(label, (x, 0.0), xycoords=("data", "axes fraction"), xytext=(3, 4),
                         textcoords="offset points", fontsize=8)
     ax.set_yscale("log")
     if log_x:
@@ -33,7 +33,7 @@ def _scan(ax, xs, scan, xlabel, margin_lines, log_x=False):
     ax.set_xlabel(xlabel)
     ax.set_ylabel("objective (nominal robot)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper left")
+    ax.legend(fontsize=7, loc=legend)
 
 
 def plot_robustness(doc: dict, folder: str) -> str:
@@ -49,7 +49,7 @@ def plot_robustness(doc: dict, folder: str) -> str:
         _scan(axes[1], factors, doc["gain_scan"], "factor on the stance gains K, Kd, Kk",
               [(doc["gain_margin_low"], f"{doc['gain_margin_low']:.3g}x" if doc["gain_margin_low"] else ""),
                (doc["gain_margin_high"], f"{doc['gain_margin_high']:.3g}x" if doc["gain_margin_high"] else "")],
-              log_x=True)
+              log_x=True, legend="upper center")
         axes[1].set_title("Gain-factor scan")
     else:
         axes[1].axis("off")
@@ -64,7 +64,8 @@ def plot_robustness(doc: dict, folder: str) -> str:
     axes[2].set_xlabel("success rate (colour: worst status)")
     axes[2].set_title(f"One key at its high end; all draws: {doc['success_rate']:.2f}")
     axes[2].grid(alpha=0.3, axis="x")
-    fig.suptitle(f"Robustness of {os.path.basename(doc['gains_file'])} ({doc['backend']})", fontsize=11)
+    name = doc.get("label") or os.path.basename(doc["gains_file"])
+    fig.suptitle(f"Robustness of {name} ({doc['backend']}, {doc['samples']} draws)", fontsize=11)
     fig.tight_layout()
     name = "robustness.png"
     fig.savefig(os.path.join(folder, name), dpi=110)

@@ -128,6 +128,18 @@ class PerturbedHostCarry(NamedTuple):
     push: jnp.ndarray  # (3,) [N]
 
 
+def account_step(index, carry, qpos, qvel, sensordata, issued):
+    """The metrics and the record of the step just taken (the state after it: ``qpos``, ``qvel``, ``sensordata``;
+    ``carry`` as it was before it; ``issued``: the controller's command, ``carry.ctrl`` what the motors got)."""
+    time = carry.step * robot.CONTROL_DT
+    forces = rollout.contact_forces(sensordata, index)
+    metrics = update_metrics(carry.metrics, time, carry.observation, carry.reference, forces, carry.ctrl, qpos, qvel)
+    record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
+                                forces.foot, forces.knee_wheel, forces.active_wheel, carry.reference.leg_mode,
+                                carry.observation.joint_angles, issued, carry.qpos, carry.ctrl)
+    return metrics, record
+
+
 def state_layout(mj_model):
     """Offsets of time, qpos and qvel in a ``mjSTATE_FULLPHYSICS`` vector, and its length."""
     import mujoco
@@ -190,14 +202,7 @@ class MujocoRollout:
             return HostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos)
 
         def advance(carry: HostCarry, qpos, qvel, sensordata, gains, terrain):
-            time = carry.step * dt
-            forces = rollout.contact_forces(sensordata, index)
-            metrics = update_metrics(carry.metrics, time, carry.observation, carry.reference, forces, carry.ctrl,
-                                     qpos, qvel)
-            record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
-                                        forces.foot, forces.knee_wheel, forces.active_wheel,
-                                        carry.reference.leg_mode, carry.observation.joint_angles, carry.ctrl,
-                                        carry.qpos, carry.ctrl)
+            metrics, record = account_step(index, carry, qpos, qvel, sensordata, carry.ctrl)
             step = carry.step + 1
             ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, carry.controller, step * dt, gains,
                                                               terrain)
@@ -211,14 +216,13 @@ class MujocoRollout:
         if perturbations is not None:
             start, advance = self._perturbed_functions(perturbations)
             self._addresses = pert.model_addresses(self.model)
-            self._nominal = pert.nominal_fields(self.model)
         self._start = jax.jit(jax.vmap(start))
         self._advance = jax.jit(jax.vmap(advance))
         self._finish = jax.jit(jax.vmap(finish))
 
     def _perturbed_functions(self, spec: pert.PerturbationSpec):
         """``start`` and ``advance`` of a perturbed batch: the same ``rollout.perturbed_control_step`` as MJX."""
-        setup, index, dt, nu = self.setup, self.setup.index, robot.CONTROL_DT, self.model.nu
+        setup, index, nu = self.setup, self.setup.index, self.model.nu
 
         def start(qpos, qvel, gains, terrain, p):
             controller = rollout.initial_perturbed_controller(setup, spec, qpos, qvel, gains, nu)
@@ -228,14 +232,7 @@ class MujocoRollout:
             return PerturbedHostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos, issued, force)
 
         def advance(carry: PerturbedHostCarry, qpos, qvel, sensordata, gains, terrain, p):
-            time = carry.step * dt
-            forces = rollout.contact_forces(sensordata, index)
-            metrics = update_metrics(carry.metrics, time, carry.observation, carry.reference, forces, carry.ctrl,
-                                     qpos, qvel)
-            record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
-                                        forces.foot, forces.knee_wheel, forces.active_wheel,
-                                        carry.reference.leg_mode, carry.observation.joint_angles, carry.issued,
-                                        carry.qpos, carry.ctrl)
+            metrics, record = account_step(index, carry, qpos, qvel, sensordata, carry.issued)
             step = carry.step + 1
             ctrl, issued, force, controller, obs, ref = rollout.perturbed_control_step(
                 setup, spec, qpos, qvel, carry.controller, step, gains, terrain, p)
@@ -264,7 +261,7 @@ class MujocoRollout:
                 model = terrain_model(self.model, one, self.setup.index.ramp_geoms)
                 if model_draw is not None:
                     draw_b = pert.Perturbation(*[np.asarray(x)[b] for x in perturbation])
-                    model = pert.perturbed_mj_model(model, self._nominal, draw_b, self._addresses)
+                    model = pert.perturbed_mj_model(model, draw_b, self._addresses)
                 self._models[key] = model
             models.append(self._models[key])
         return models

@@ -417,24 +417,25 @@ def model_fields(base: dict, p: Perturbation, addr: ModelAddresses, xp=jnp) -> d
 
 
 def nominal_fields(mj_model) -> dict:
-    """The nominal values of ``MODEL_FIELDS`` (float32 copies: the programs' dtype)."""
+    """The values of ``MODEL_FIELDS`` in ``mj_model`` (float64 copies)."""
     return {name: np.array(getattr(mj_model, name), np.float64) for name in MODEL_FIELDS}
 
 
-def perturbed_mjx_model(mjx_model, base: dict, p: Perturbation, addr: ModelAddresses):
-    """``mjx_model`` with draw ``p`` applied (vmap over a batch of draws)."""
-    base = {k: jnp.asarray(v, getattr(mjx_model, k).dtype) for k, v in base.items()}
+def perturbed_mjx_model(mjx_model, p: Perturbation, addr: ModelAddresses):
+    """``mjx_model`` (terrain already applied: its ramp poses are kept) with draw ``p`` applied (vmap over a
+    batch of draws)."""
+    base = {k: getattr(mjx_model, k) for k in MODEL_FIELDS}
     fields = model_fields(base, p, addr, jnp)
     return mjx_model.tree_replace({k: v.astype(getattr(mjx_model, k).dtype) for k, v in fields.items()})
 
 
-def perturbed_mj_model(mj_model, base: dict, p: Perturbation, addr: ModelAddresses):
-    """A copy of the C ``mj_model`` with (unbatched) draw ``p`` applied."""
+def perturbed_mj_model(mj_model, p: Perturbation, addr: ModelAddresses):
+    """A copy of the C ``mj_model`` (terrain already applied) with (unbatched) draw ``p`` applied."""
     import copy
 
     model = copy.copy(mj_model)
     one = Perturbation(*[np.asarray(x, np.float64) if np.asarray(x).dtype.kind == "f" else np.asarray(x) for x in p])
-    for name, value in model_fields(base, one, addr, np).items():
+    for name, value in model_fields(nominal_fields(model), one, addr, np).items():
         getattr(model, name)[:] = np.asarray(value).reshape(getattr(model, name).shape)
     return model
 

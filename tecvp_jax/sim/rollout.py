@@ -216,13 +216,12 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
     spec = perturbations
     if spec is not None:
         addresses = pert.model_addresses(mj_model)
-        nominal = pert.nominal_fields(mj_model)
         nu, nbody = mj_model.nu, mj_model.nbody
 
     def run(gains, terrain: terrain_lib.Terrain, perturbation: pert.Perturbation | None = None):
         model = terrain_lib.apply_terrain(mjx_model, terrain, setup.index.ramp_geoms)
         if spec is not None and (spec.model_on or spec.terrain_on):
-            model = pert.perturbed_mjx_model(model, nominal, perturbation, addresses)
+            model = pert.perturbed_mjx_model(model, perturbation, addresses)
         data = mjx.make_data(model).replace(qpos=qpos0)
         data = mjx.forward(model, data)
         if spec is None:

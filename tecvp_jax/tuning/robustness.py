@@ -252,7 +252,7 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
     nominal_status = [r["status"] for r in parts["delay"] if r["label"] == 0]
     return {
         "schema": SCHEMA,
-        "gains_file": os.path.abspath(gains_path),
+        "gains_file": os.path.abspath(gains_path) if os.path.exists(gains_path) else gains_path,
         "config": cfg.name,
         "controller": cfg.controller,
         "backend": cfg.backend,
@@ -321,3 +321,56 @@ def render(doc: dict) -> str:
                      f"{fmt(a['objective_mean'])} | {fmt(a['x_rmse_m_mean'])} |")
     lines += ["", "![delay, gain factor and per-key outcomes](robustness.png)", ""]
     return "\n".join(lines)
+
+
+def labels_of(paths: list[str]) -> list[str]:
+    """A short, unique name per gains file: its stem, or its folder's name for a ``best_gains.json``."""
+    out = []
+    for path in paths:
+        stem = os.path.splitext(os.path.basename(path))[0]
+        label = os.path.basename(os.path.dirname(os.path.abspath(path))) if stem == "best_gains" else stem
+        base, k = label, 2
+        while label in out:
+            label, k = f"{base}-{k}", k + 1
+        out.append(label)
+    return out
+
+
+def comparison(docs: list[dict]) -> dict:
+    """Several gain sets' robustness on the same draws, side by side."""
+    rows = []
+    for doc in docs:
+        x = doc["metrics"]["x_rmse_m"]
+        rows.append({"label": doc["label"], "gains_file": doc["gains_file"], "success_rate": doc["success_rate"],
+                     "x_rmse_m_mean": x["mean"], "x_rmse_m_cvar": x["cvar"], "x_rmse_m_worst": x["worst"],
+                     "z_rmse_m_cvar": doc["metrics"]["z_rmse_m"]["cvar"],
+                     "objective_cvar": doc["metrics"]["objective"]["cvar"],
+                     "delay_margin_ms": doc["delay_margin_ms"], "gain_margin_low": doc["gain_margin_low"],
+                     "gain_margin_high": doc["gain_margin_high"], "nominal_status": doc["nominal_status"],
+                     "routh_margin_tripod": (doc["analytic"] or {}).get("routh_margin_tripod")})
+    first = docs[0]
+    return {"schema": "tecvp-robustness-comparison/1", "config": first["config"], "backend": first["backend"],
+            "samples": first["samples"], "perturbations": first["perturbations"], "cvar_alpha": first["cvar_alpha"],
+            "rows": rows}
+
+
+def render_comparison(table: dict) -> str:
+    def fmt(v, digits=4):
+        return "-" if v is None else f"{v:.{digits}g}"
+
+    spec = table["perturbations"]
+    lines = [f"# Robustness side by side (`{table['config']}`, {table['backend']})", "",
+             f"Every gain set on the same {table['samples']} draws (seed {spec['seed']}) of: "
+             + ", ".join(f"{k} {lo:g}" + (f"-{hi:g}" if hi != lo else "") for k, (lo, hi) in spec["ranges"].items())
+             + f". CVaR: the mean of the worst {table['cvar_alpha']:g} of the draws. Margins on the nominal robot.", "",
+             "| gains | success rate | x RMS mean [mm] | x RMS CVaR [mm] | z RMS CVaR [mm] | objective CVaR | "
+             "delay margin [ms] | gain margin | Routh margin (tripod) | nominal |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in table["rows"]:
+        mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
+        margin = "-" if r["gain_margin_low"] is None else f"{r['gain_margin_low']:.3g}x-{r['gain_margin_high']:.3g}x"
+        lines.append(f"| {r['label']} | {fmt(r['success_rate'], 3)} | {fmt(mm(r['x_rmse_m_mean']))} | "
+                     f"{fmt(mm(r['x_rmse_m_cvar']))} | {fmt(mm(r['z_rmse_m_cvar']))} | {fmt(r['objective_cvar'])} | "
+                     f"{fmt(r['delay_margin_ms'])} | {margin} | {fmt(r['routh_margin_tripod'], 3)} | "
+                     f"{r['nominal_status']} |")
+    return "\n".join(lines) + "\n"

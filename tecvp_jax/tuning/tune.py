@@ -286,35 +286,59 @@ def _cmaes_iteration(state, cfg, evaluate):
 
 
 def _autodiff_program(cfg):
-    """value_and_grad of the mean objective over the tuning rollouts w.r.t. theta (one compile per run)."""
+    """value_and_grad of the objective over the tuning rollouts w.r.t. theta (one compile per run): the mean
+    over scenarios and slopes, and with perturbations the config's aggregate over each one's draws (the same
+    draws at every iteration; the CVaR's worst draws are picked by a sort, differentiable almost everywhere)."""
+    from tecvp_jax.sim import perturbations as pert
     from tecvp_jax.sim import rollout
 
     space: gs.GainSpace = cfg.space
     t = cfg.tune
     from tecvp_jax.model import robot
 
+    spec = cfg.perturbation_spec
     runs = []
-    model = robot.load_mj_model()
+    model = robot.load_mj_model(heightfield=None if spec is None else pert.heightfield_kwargs(spec))
     model.opt.iterations = 1  # MJX's constraint solver loops with lax.while_loop unless it runs one iteration,
     # and reverse-mode autodiff cannot go through a while_loop: the gradient program steps a one-iteration
     # solver (its line search is scan-based). Histories report that program's objective; the final
     # evaluation (report.md, best_gains.json) uses the full solver.
-    for spec in cfg.scenarios:
-        key = ev.scenario_key(cfg.controller, spec)
+    for scen in cfg.scenarios:
+        key = ev.scenario_key(cfg.controller, scen)
         sc = ev.build_scenario(key, model)
-        run = rollout.make_rollout(model, sc.setup, sc.duration_s, gradient_steps=t.autodiff.horizon_steps)
+        run = rollout.make_rollout(model, sc.setup, sc.duration_s, gradient_steps=t.autodiff.horizon_steps,
+                                   perturbations=spec)
         prog = ev.Program(key, sc, run, None, space.layout)
-        slopes = cfg.slopes_deg if ev.uses_slopes(spec) else [0.0]
+        slopes = cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]
         terrain = ev.stack_terrains([ev.terrain_for(prog, s) for s in slopes])
-        runs.append((run, terrain))
+        draws = None
+        if spec is not None:
+            spots = pert.start_contacts_xy(robot.contact_model(model, sc.setup.ramp_contacts),
+                                           rollout.initial_qpos(model, sc.setup.plan))
+            draws = jax.tree.map(jnp.asarray, pert.draws(spec, range(spec.samples), spots))
+        runs.append((run, terrain, draws))
+    aggregate = None if spec is None else cfg.objective.aggregate
+
+    def reduce_draws(values):  # (samples,) objectives of one (scenario, slope)
+        if aggregate.method == "mean":
+            return jnp.mean(values)
+        if aggregate.method == "worst":
+            return jnp.max(values)
+        count = max(1, int(np.ceil(aggregate.alpha * values.shape[0] - 1e-9)))
+        return jnp.mean(jnp.sort(values)[-count:])
 
     def loss(theta):
         flat = space.to_flat(jnp.exp(theta)).astype(jnp.float32)
         gains = space.layout.unflatten(flat)
         totals = []
-        for run, terrain in runs:
-            metrics = jax.vmap(lambda tr: run.run(gains, tr)[0])(terrain)
-            totals.append(obj.objective_terms(metrics, cfg.objective.as_spec())["total"])
+        for run, terrain, draws in runs:
+            if draws is None:
+                metrics = jax.vmap(lambda tr: run.run(gains, tr)[0])(terrain)
+                totals.append(obj.objective_terms(metrics, cfg.objective.as_spec())["total"])
+                continue
+            metrics = jax.vmap(lambda tr: jax.vmap(lambda p: run.run(gains, tr, p)[0])(draws))(terrain)
+            total = obj.objective_terms(metrics, cfg.objective.as_spec())["total"]  # (slopes, samples)
+            totals.append(jax.vmap(reduce_draws)(total))
         return jnp.mean(jnp.concatenate(totals))
 
     return jax.jit(jax.value_and_grad(loss))
@@ -423,13 +447,14 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     # rows: 0 best, 1 start, 2 the reference gain set as it is (every element, like the sweep's reference row)
     reference_flat = space.layout.flatten(cfg.reference_gains)
     flats = np.stack([space.to_flat(np.exp(best_theta)), space.to_flat(np.exp(theta0)), reference_flat])
+    spec = cfg.perturbation_spec  # the final numbers are on the same draws as the tuning's
     tuned_eval = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flats, cfg.batch_size,
-                             backend=cfg.backend)
+                             backend=cfg.backend, perturbations=spec)
     scored = sweep.Scored(cfg, flats, tuned_eval)
     held = None
     if cfg.held_out_slopes_deg and any(ev.uses_slopes(s) for s in cfg.scenarios):
         held_eval = ev.evaluate(cfg.controller, cfg.scenarios, cfg.held_out_slopes_deg, flats,
-                                cfg.batch_size, backend=cfg.backend)
+                                cfg.batch_size, backend=cfg.backend, perturbations=spec)
         held = sweep.Scored(cfg.with_slopes(cfg.held_out_slopes_deg), flats, held_eval)
     source = {"kind": "tune", "config": cfg.name, "method": t.method, "iteration": main["best"]["iteration"],
               "rollouts_used": main["rollouts_used"]}
@@ -467,6 +492,9 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
               "start_objective_tuning": main["history"][0]["objective"],
               "rollouts_used": main["rollouts_used"], "wall_time_s": wall, "compile_time_s": compile_s,
               "best_on_bounds_note": gs.bound_note(gs.bound_hits(space, np.exp(best_theta)))}
+    if scored.perturbed:
+        result.update(best_success_rate=float(scored.success_rate[0]), start_success_rate=float(scored.success_rate[1]),
+                      reference_success_rate=float(scored.success_rate[2]))
     report = _report(cfg, sha, phases, order, scored, held, result, argv)
 
     def write_md(tmp):
@@ -504,13 +532,25 @@ def _report(cfg, sha, phases, order, scored, held, result, argv):
         f"wall {result['wall_time_s']:.1f} s this invocation (compiling {result['compile_time_s']:.1f} s)",
         f"- tuning slopes {cfg.slopes_deg} deg; held-out slopes {cfg.held_out_slopes_deg} deg",
         f"- backend `{cfg.backend}`, config sha256 `{sha}`, seed {t.seed}, command `{provenance.command_line(argv)}`", ""]
-    lines += ["## Result", "", "| | objective (tuning slopes) | status |"
-              + (" objective (held-out slopes) | status |" if held is not None else ""),
-              "|---|---|---|" + ("---|---|" if held is not None else "")]
+    rate = scored.perturbed  # with perturbations: the share of ok rollouts over the draws
+    if rate:
+        spec, agg = cfg.perturbation_spec, cfg.objective.aggregate
+        lines += [f"Every gain set on the same {spec.samples} perturbation draws (seed {spec.seed}): "
+                  + ", ".join(f"{k} {r.low:g}" + (f"-{r.high:g}" if r.high != r.low else "") for k, r in spec.ranges)
+                  + f"; objective: {agg.method}" + (f" (alpha {agg.alpha:g})" if agg.method == "cvar" else "")
+                  + f" over the draws; status: the worst draw's; ranked after a success rate of "
+                  f"{cfg.objective.min_success_rate:g}.", ""]
+    lines += ["## Result", "", "| | objective (tuning slopes) |" + (" success rate |" if rate else "") + " status |"
+              + (" objective (held-out slopes) |" + (" success rate |" if rate else "") + " status |"
+                 if held is not None else ""),
+              "|---|---|" + ("---|" if rate else "") + "---|" + (("---|---|" + ("---|" if rate else ""))
+                                                                 if held is not None else "")]
     for i, label in enumerate(("best (tuned)", "start", f"reference `{cfg.reference}`")):
-        row = f"| {label} | {fmt(scored.objective[i])} | {obj.STATUSES[scored.status[i]]} |"
+        row = (f"| {label} | {fmt(scored.objective[i])} |" + (f" {fmt(scored.success_rate[i], 3)} |" if rate else "")
+               + f" {obj.STATUSES[scored.status[i]]} |")
         if held is not None:
-            row += f" {fmt(held.objective[i])} | {obj.STATUSES[held.status[i]]} |"
+            row += (f" {fmt(held.objective[i])} |" + (f" {fmt(held.success_rate[i], 3)} |" if rate else "")
+                    + f" {obj.STATUSES[held.status[i]]} |")
         lines.append(row)
     lines += ["", f"Best found at iteration {main['best']['iteration']} (objective during tuning "
                   f"{fmt(main['best']['objective'])}, start {fmt(main['history'][0]['objective'])}"
