@@ -13,6 +13,7 @@ from tecvp_jax import cli
 from tecvp_jax.control import gains
 from tecvp_jax.sim import backend_mujoco, scenarios
 from tecvp_jax.sim import perturbations as pert
+from tecvp_jax.tuning import evaluate
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 BATCH = 5  # odd: the halves are 3 and 2 rows
@@ -85,6 +86,8 @@ def test_pipelined_loop_keeps_the_perturbed_path(mj_model):
 def test_pipelined_sweep_writes_the_same_results_csv(tiny_sweep_mujoco, tmp_path, monkeypatch):
     monkeypatch.setattr(backend_mujoco, "PIPELINE_MIN_BATCH", 2)  # the tiny sweep's chunks of 4, pipelined
     monkeypatch.setattr(backend_mujoco.jax, "default_backend", lambda: "gpu")
+    # its own programs: the pipelined halves compile another shape, which the shared program must not count
+    monkeypatch.setattr(evaluate, "_PROGRAMS", {})
     out = str(tmp_path / "piped")
     assert cli.main(["sweep", os.path.join(DATA, "tiny_sweep.yaml"), "--backend", "mujoco", "--out", out,
                      "--quiet"]) == 0
