@@ -42,15 +42,10 @@ def _read(path):
 def read_perturbations(path: str) -> dict:
     """The ``perturbations`` section (and ``objective.aggregate`` / ``min_success_rate``, if any) of a YAML
     file, as raw config sections."""
-    import yaml
-
     try:
-        with open(path, encoding="utf-8") as handle:
-            raw = yaml.safe_load(handle)
-    except OSError as error:
-        raise CompareError(f"--perturbations: cannot read {path} ({error.strerror})") from None
-    except (yaml.YAMLError, UnicodeDecodeError):
-        raise CompareError(f"--perturbations: {path} is not valid YAML") from None
+        raw, _ = config_lib.read_config_file(path)
+    except config_lib.ConfigError as error:
+        raise CompareError(f"--perturbations: {error}") from None
     if not isinstance(raw, dict) or "perturbations" not in raw:
         raise CompareError(f"--perturbations: {path} has no perturbations section")
     objective = raw.get("objective") or {}

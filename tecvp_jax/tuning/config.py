@@ -894,12 +894,22 @@ def load_config(path: str | None, need_tune: bool = False, backend: str | None =
     """Read, parse and validate a config file (``None``: the embedded default). Returns (config, sha256)
     where the digest is of the file's bytes (of the canonical JSON of the default). ``backend`` (the
     command line's ``--backend``) replaces the config's own before validation; the digest stays the file's."""
-    import yaml
-
     if path is None:
         raw = default_sweep_config()
         digest = hashlib.sha256(canonical_text(raw).encode()).hexdigest()
         return validate(_with_backend(raw, backend), raw["name"], ".", need_tune), digest
+    raw, digest = read_config_file(path)
+    _refuse_empty(raw)  # before --backend adds a key to it
+    name = os.path.splitext(os.path.basename(path))[0]
+    cfg = validate(_with_backend(raw, backend), name, os.path.dirname(os.path.abspath(path)), need_tune)
+    return cfg, digest
+
+
+def read_config_file(path: str):
+    """(parsed YAML, sha256 of the file's bytes) of ``path``; a file that cannot be read or parsed is a
+    one-line ``ConfigError`` (with the line of a YAML error)."""
+    import yaml
+
     try:
         with open(path, "rb") as handle:
             data = handle.read()
@@ -911,7 +921,4 @@ def load_config(path: str | None, need_tune: bool = False, backend: str | None =
         mark = getattr(error, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark is not None else ""
         raise ConfigError(f"{path}: not valid YAML{where}") from None
-    _refuse_empty(raw)  # before --backend adds a key to it
-    name = os.path.splitext(os.path.basename(path))[0]
-    cfg = validate(_with_backend(raw, backend), name, os.path.dirname(os.path.abspath(path)), need_tune)
-    return cfg, hashlib.sha256(data).hexdigest()
+    return raw, hashlib.sha256(data).hexdigest()

@@ -76,22 +76,15 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
     override the config's. A config without perturbations gets the default set."""
     import hashlib
 
-    import yaml
-
     if config_path is None:
         raw, sha, name, where = dict(DEFAULT_CONFIG), None, DEFAULT_CONFIG["name"], "."
     else:
         try:
-            with open(config_path, "rb") as handle:
-                data = handle.read()
-            raw = yaml.safe_load(data.decode("utf-8"))
-        except OSError as error:
-            raise RobustnessError(f"{config_path}: cannot read config ({error.strerror})") from None
-        except (yaml.YAMLError, UnicodeDecodeError):
-            raise RobustnessError(f"{config_path}: not valid YAML") from None
+            raw, sha = config_lib.read_config_file(config_path)
+        except config_lib.ConfigError as error:
+            raise RobustnessError(str(error)) from None
         if not isinstance(raw, dict) or not raw:
             raise RobustnessError(f"{config_path}: the config: must be a non-empty mapping")
-        sha = hashlib.sha256(data).hexdigest()
         name, where = os.path.splitext(os.path.basename(config_path))[0], os.path.dirname(os.path.abspath(config_path))
         raw = dict(raw)
         if raw.get("perturbations") is None:
@@ -229,7 +222,7 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
     metrics = {k: _stats([r.get(k, np.nan) for r in draws], alpha, k in SMALLER_IS_WORSE) for k in REPORTED_METRICS}
     delays = np.arange(MAX_DELAY_STEPS + 1)
     delay_ok = np.array([all(r["status"] == 0 for r in parts["delay"] if r["label"] == k) for k in delays])
-    delay_low, delay_high = _contiguous_ok(delays, delay_ok, 0)
+    _, delay_high = _contiguous_ok(delays, delay_ok, 0)
     gain_ok = np.array([all(r["status"] == 0 for r in parts["gain"] if r["label"] == f) for f in GAIN_FACTORS])
     centre = int(np.argmin(np.abs(GAIN_FACTORS - 1.0)))
     gain_low, gain_high = _contiguous_ok(GAIN_FACTORS, gain_ok, centre) if parts["gain"] else (None, None)
