@@ -82,6 +82,7 @@ def _build_parser():
                     help="finish an interrupted sweep: read back the chunks saved in OUT.partial/ and run only the "
                          "rest (the results equal an uninterrupted run's)")
     _backend_option(sw)
+    _executor_options(sw)
 
     tu = sub.add_parser("tune", help="tune gains with optax (es or autodiff gradients), checkpointed",
                         formatter_class=_HelpFormatter)
@@ -90,6 +91,7 @@ def _build_parser():
     tu.add_argument("--resume", action="store_true", help="continue from the folder's last checkpoint")
     tu.add_argument("--quiet", action="store_true", help="no progress lines")
     _backend_option(tu)
+    _executor_options(tu)
 
     cp = sub.add_parser("compare", help="a gains file beside the paper's Table 3, both re-simulated",
                         formatter_class=_HelpFormatter)
@@ -108,6 +110,7 @@ def _build_parser():
                          "perturbations section (and optionally objective.aggregate), as in a config "
                          "(default: the ideal robot)")
     _backend_option(cp, None, "the backend recorded in the file (mjx for files without one)")
+    _executor_options(cp, "local")
 
     ro = sub.add_parser("robustness", help="success rate, delay and gain margins of a gains file under "
                         "perturbations; robustness.json, report.md and a plot", formatter_class=_HelpFormatter)
@@ -124,6 +127,7 @@ def _build_parser():
     ro.add_argument("--json", metavar="FILE", default=None,
                     help="also write robustness.json to this file (default: only into --out)")
     _backend_option(ro, None, "the config's backend (mujoco for the default config)")
+    _executor_options(ro)
 
     sub.add_parser("schema", help="print the JSON Schema of a config file (editors: yaml-language-server)",
                    formatter_class=_HelpFormatter)
@@ -144,6 +148,50 @@ def _backend_option(parser, default=None, default_text="the config's backend (mj
     parser.add_argument("--backend", choices=BACKENDS, default=default,
                         help="physics engine: mjx (JAX; differentiable) or mujoco (C MuJoCo, one thread per core, "
                              "the same JAX controller)" + ("" if default else f"; default: {default_text}"))
+
+
+def _executor_options(parser, default_text="the config's executor (local unless it says otherwise)"):
+    parser.add_argument("--executor", choices=("local", "ray"), default=None,
+                        help="where chunks of rollouts run: local (this process) or ray (worker actors on a Ray "
+                             f"cluster, the extra [ray]; docs/cluster.md); default: {default_text}")
+    parser.add_argument("--ray-address", metavar="HOST:PORT", default=None,
+                        help="the Ray cluster's head (ray start --head --port PORT); default: the config's "
+                             "ray.address, else a local Ray instance started for this run")
+
+
+def _check_executor(args, cfg=None) -> dict:
+    """The executor the command line and config ask for, checked before any work (Ray installed, a
+    well-formed address): ``{kind, address, cpus_per_worker, max_chunk_retries}``."""
+    from tecvp_jax.tuning import executor as executor_lib
+    from tecvp_jax.tuning.config import ConfigError, check_ray_address
+
+    ray_cfg = getattr(cfg, "ray", None)
+    kind = args.executor or getattr(cfg, "executor", None) or "local"
+    if args.ray_address is not None:
+        if kind != "ray":
+            raise InputError("--ray-address: applies to --executor ray only (the executor is local)")
+        try:
+            check_ray_address(args.ray_address)
+        except (ConfigError, ValueError) as error:
+            raise InputError(f"--ray-address: {str(error).split(': ', 1)[-1]}") from None
+    try:
+        executor_lib.check_available(kind)
+    except executor_lib.ExecutorError as error:
+        raise InputError(str(error)) from None
+    return {"kind": kind, "address": args.ray_address or (ray_cfg.address if ray_cfg else None),
+            "cpus_per_worker": ray_cfg.cpus_per_worker if ray_cfg else 1,
+            "max_chunk_retries": ray_cfg.max_chunk_retries if ray_cfg else 3}
+
+
+def _open_executor(choice: dict):
+    """The executor of ``_check_executor``'s choice, started (a Ray connection) and made current: a context."""
+    from tecvp_jax.tuning import executor as executor_lib
+
+    try:
+        return executor_lib.using(executor_lib.make(choice["kind"], choice["address"], choice["cpus_per_worker"],
+                                                    choice["max_chunk_retries"]))
+    except executor_lib.ExecutorError as error:
+        raise InputError(str(error)) from None
 
 
 def _resolve_gains(args):
@@ -299,6 +347,14 @@ def cmd_sweep(args, argv) -> int:
     _check_out(out)
     partial = chunk_store.partial_folder(out)
     manifest = sweep.manifest(cfg, sha)
+    with _open_executor(_check_executor(args, cfg)):
+        return _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest)
+
+
+def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
+    from tecvp_jax.store import chunk_store
+    from tecvp_jax.tuning import sweep
+
     try:
         if args.resume:
             store = chunk_store.ChunkFolder.reopen(partial, manifest)
@@ -352,8 +408,10 @@ def cmd_tune(args, argv) -> int:
     cfg, sha = _load_config(args.config, need_tune=True, backend=args.backend)
     out = args.out or cfg.output
     _check_out(out)
+    choice = _check_executor(args, cfg)
     try:
-        result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv)
+        with _open_executor(choice):
+            result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv)
     except tune.ResumeError as error:
         raise InputError(str(error)) from None
     print(f"tune {cfg.name} ({cfg.tune.method}): best objective {result['best_objective']:.6g} after "
@@ -376,9 +434,12 @@ def cmd_compare(args, argv) -> int:
     try:
         if args.batch_size is not None and not 1 <= args.batch_size <= 4096:
             raise InputError(f"--batch-size: must be 1-4096, got {args.batch_size}")
-        text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
-                                   markdown=args.markdown, out=args.out, argv=argv, batch_size=args.batch_size,
-                                   backend=args.backend, perturbations=args.perturbations)
+        choice = _check_executor(args)
+        with _open_executor(choice):
+            text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
+                                       markdown=args.markdown, out=args.out, argv=argv,
+                                       batch_size=args.batch_size, backend=args.backend,
+                                       perturbations=args.perturbations)
     except compare.CompareError as error:
         raise InputError(str(error)) from None
     print(text)
@@ -386,10 +447,7 @@ def cmd_compare(args, argv) -> int:
 
 
 def cmd_robustness(args, argv) -> int:
-    from tecvp_jax.report import robustness_plots
-    from tecvp_jax.store import provenance
-    from tecvp_jax.store.atomic import atomic_json, write_json
-    from tecvp_jax.store.gains_io import GainsFileError, gains_to_dict, load_gains
+    from tecvp_jax.store.gains_io import GainsFileError, load_gains
     from tecvp_jax.tuning import robustness
 
     if args.samples is not None and not 1 <= args.samples <= 10_000:
@@ -416,13 +474,26 @@ def cmd_robustness(args, argv) -> int:
         except GainsFileError as error:
             raise InputError(str(error)) from None
     labels = robustness.labels_of([path for path, _ in files])
+    with _open_executor(_check_executor(args, cfg)):
+        return _robustness_on_executor(args, argv, cfg, sha, files, labels)
+
+
+def _robustness_on_executor(args, argv, cfg, sha, files, labels) -> int:
+    from tecvp_jax.report import robustness_plots
+    from tecvp_jax.store import provenance
+    from tecvp_jax.store.atomic import atomic_json, write_json
+    from tecvp_jax.store.gains_io import gains_to_dict
+    from tecvp_jax.tuning import executor as executor_lib
+    from tecvp_jax.tuning import robustness
+
     docs = []
     tmp = _atomic_output(args.out)
     try:
         for (path, gains), label in zip(files, labels):
             doc = robustness.run(path, cfg, gains)
             doc["label"] = label
-            doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv)
+            doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv,
+                                                  executor=executor_lib.current().record())
             doc["provenance"]["gains_sha256"] = (provenance.file_digest(path) if os.path.exists(path) else
                                                  provenance.digest(gains_to_dict(gains)))
             folder = tmp if len(files) == 1 else os.path.join(tmp, label)

@@ -90,6 +90,9 @@ CASES = [
     ("tune", ONE_PARAMETER + "tune: {method: autodiff}\nbackend: mujoco", "backend: tune.method autodiff needs"),
     ("tune", ONE_PARAMETER + "tune: {es: {population: 5}}", "tune.es.population: must be even"),
     ("tune", "tune: {method: es}", "gain_space.parameters: is empty"),
+    ("sweep", "executor: cluster", "executor: unknown value 'cluster'; allowed: local, ray"),
+    ("sweep", "ray: {address: 'not an address'}", "ray.address: must be HOST:PORT (or auto)"),
+    ("sweep", "ray: {cpus_per_worker: 0}", "ray.cpus_per_worker: must be >= 1"),
 ]
 
 
@@ -148,7 +151,10 @@ def test_every_malformed_input_is_refused_cleanly(workdir):
              (["simulate", "tripod", "--gains", "negative.json", "--out", "never"], "--gains negative.json"),
              (["simulate", "tripod", "--gains", "not_json.json", "--out", "never"], "--gains not_json.json"),
              (["simulate", "wheeled_slope", "--slope-deg", "nan", "--out", "never"], "--slope-deg"),
-             (["compare", "short.json", "--batch-size", "0"], "--batch-size: must be 1-4096")]
+             (["compare", "short.json", "--batch-size", "0"], "--batch-size: must be 1-4096"),
+             (["sweep", "--ray-address", "127.0.0.1:6379", "--out", "never"], "--ray-address: applies to --executor ray"),
+             (["sweep", "--executor", "ray", "--ray-address", "nowhere", "--out", "never"],
+              "--ray-address: must be HOST:PORT")]
     for argv, expected in extra:
         before = _snapshot(workdir)
         code, err = _run(argv)

@@ -147,6 +147,7 @@ def plot_sweep(out_dir, cfg, scored, values, n):
                 order = np.argsort(values[:, i])
                 ax.plot(values[order, i], objective[order], "o-", ms=3)
                 scatter_by_status(ax, values[:, i], objective, status)
+                ax.plot(values[best, i], objective[best], "*", color="red", ms=12, label="best")
                 ax.set_xlabel(di.label)
                 ax.set_ylabel("objective")
                 ax.set_yscale("log")

@@ -55,7 +55,10 @@ _POOL: dict = {}
 
 
 def thread_count() -> int:
-    """One thread per core this process may run on."""
+    """One thread per core this process may run on, or ``TECVP_THREADS`` where it is set (a Ray worker
+    sets its share of the node's cores)."""
+    if os.environ.get("TECVP_THREADS", "").isdigit() and int(os.environ["TECVP_THREADS"]) > 0:
+        return int(os.environ["TECVP_THREADS"])
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not Linux

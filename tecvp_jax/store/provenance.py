@@ -28,12 +28,14 @@ def timestamp() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
-def record(config_sha256: str, seed, backend: str = "mjx", argv=None) -> dict:
+def record(config_sha256: str, seed, backend: str = "mjx", argv=None, executor: dict | None = None) -> dict:
     """The provenance block written into every output (``created`` is the only field that varies between
-    two identical runs)."""
+    two identical runs). ``executor``: where the chunks ran, when not in this process (a Ray cluster: its
+    address, nodes and workers, ``tuning.executor.RayExecutor.record``); absent for a local run."""
     return {"config_sha256": config_sha256, "seed": seed, "backend": backend, "versions": versions(),
             "source_sha256": source_digest(),  # this package's modules and MJCF, exactly
-            "command": command_line(argv), "machine": platform.machine(), "created": timestamp()}
+            "command": command_line(argv), "machine": platform.machine(), "created": timestamp(),
+            **({"executor": executor} if executor is not None else {})}
 
 
 def digest(inputs) -> str:

@@ -17,6 +17,7 @@ from tecvp_jax.store.atomic import atomic_write
 from tecvp_jax.store.gains_io import GainsFileError, load_gains, read_document
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning import sweep
@@ -210,7 +211,8 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
         os.makedirs(out, exist_ok=True)
         # the input is the gains file: its digest, and the seed of the run that made it
         result["provenance"] = provenance.record(provenance.file_digest(path), _read(path).get("seed"),
-                                                 backend=result["backend"], argv=argv)
+                                                 backend=result["backend"], argv=argv,
+                                                 executor=executor_lib.current().record())
         provenance.write_folder_record(out, result["provenance"], ["compare.json", "compare.md"],
                                        gains_file=os.path.abspath(path))
         for name, content in (("compare.json", json.dumps(result, indent=2) + "\n"),

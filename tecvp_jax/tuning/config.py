@@ -39,6 +39,8 @@ A config is a mapping with these keys (every key is optional; the defaults are t
     top_k: 10
     reference: table3              # gain set shown as the paper's row in reports
     output: sweeps/<name>          # default output folder (relative to the working directory)
+    executor: local                # local | ray (the command line's --executor and --ray-address win)
+    ray: {address: 127.0.0.1:6379, cpus_per_worker: 1, max_chunk_retries: 3}   # docs/cluster.md
     tune:                          # for `tecvp tune` only
       method: es                   # es | autodiff
       iterations: 30
@@ -84,6 +86,7 @@ import hashlib
 import json
 import math
 import os
+import re
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -581,6 +584,26 @@ class Perturbations(Section):
         return pert.make_spec(self.samples, self.seed, ranges)
 
 
+EXECUTORS = ("local", "ray")
+_ADDRESS = re.compile(r"^[A-Za-z0-9_.\-]+:[0-9]{1,5}$")
+
+
+def check_ray_address(value):
+    """``HOST:PORT`` of a Ray head (``ray start --head --port PORT``), or ``auto`` (Ray's own lookup)."""
+    if value is None or value == "auto" or (isinstance(value, str) and _ADDRESS.match(value)):
+        return value
+    raise refuse(f"must be HOST:PORT (or auto), got {value!r}")
+
+
+class Ray(Section):
+    """Where and how ``executor: ray`` runs (``tuning/executor.py``, the optional extra ``[ray]``)."""
+
+    address: Annotated[str | None, BeforeValidator(check_ray_address)] = Field(
+        None, description="HOST:PORT of the cluster's head (ray start --head); none: a local Ray instance for the run")
+    cpus_per_worker: Integer(1, 1024) = Field(1, description="CPUs of each worker actor (its C MuJoCo threads)")
+    max_chunk_retries: Integer(0, 100) = Field(3, description="how often a chunk whose worker died is sent again")
+
+
 class Start(Section):
     gain_set: str | None = Field(None, description="named gain set to start from")
     file: str | None = Field(None, description="or a gains file (.json, relative to the config)")
@@ -698,6 +721,9 @@ class Config(Section):
         None, description="default output folder (default: sweeps/<name>)")
     tune: Tune | None = Field(None, description="for `tecvp tune` only")
     perturbations: Perturbations | None = Field(None, description="uncertainty drawn per rollout (optional)")
+    executor: Choice(EXECUTORS) = Field("local", description="where chunks run: local (this process) or ray "
+                                                             "(a Ray cluster; the command line's --executor wins)")
+    ray: Ray | None = Field(None, description="the Ray executor's settings (optional)")
     _space: Any = PrivateAttr(None)
     _perturbation_spec: Any = PrivateAttr(None)
     _reference_gains: Any = PrivateAttr(None)

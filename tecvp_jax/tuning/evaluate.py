@@ -250,51 +250,94 @@ def chunk_plan(num_gain_sets: int, scenario_specs: list, slopes: list, batch_siz
     return plan
 
 
+class ChunkTask(NamedTuple):
+    """Everything one chunk's rollouts need, ready to run anywhere (``run_chunk``): the scenario's program by
+    name and the chunk's inputs as NumPy arrays, padded to the chunk size with copies of the last row."""
+
+    key: ScenarioKey
+    backend: str
+    perturbations: object  # PerturbationSpec or None
+    gains: np.ndarray  # (B, n) float32 flat gains
+    terrain: terrain_lib.Terrain  # leading axis B
+    draws: object  # batched Perturbation (leading axis B) or None
+    rows: int  # how many of the B rows are the chunk's own (the rest is padding)
+
+
+def run_chunk(task: ChunkTask) -> dict:
+    """The metrics (name -> (rows,) NumPy) of one chunk, computed by its scenario's program in this process
+    (built on first use). On MJX the rows are padded further to a multiple of this process's devices."""
+    prog = program(task.key, task.backend, task.perturbations)
+    gains, terrain, draws = task.gains, task.terrain, task.draws
+    size = padded_batch_size(len(gains)) if task.backend == "mjx" else len(gains)
+    if size != len(gains):
+        pad = _pad_rows(list(range(len(gains))), size)
+        gains, terrain = gains[pad], jax.tree.map(lambda x: np.asarray(x)[pad], terrain)
+        draws = None if draws is None else jax.tree.map(lambda x: np.asarray(x)[pad], draws)
+    extra = () if draws is None else (draws,)
+    metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain, *extra))
+    return {k: np.asarray(v)[:task.rows] for k, v in metrics.items()}
+
+
 def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
-             progress: Progress | None = None, backend: str = "mjx", store=None, perturbations=None) -> Evaluation:
+             progress: Progress | None = None, backend: str = "mjx", store=None, perturbations=None,
+             executor=None) -> Evaluation:
     """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope, and with
     ``perturbations`` (a ``PerturbationSpec``) on each of its ``samples`` draws.
 
     ``store`` (a ``chunk_store.ChunkFolder``): each chunk it already holds is read back instead of run,
-    and each chunk run is saved to it as soon as it is done (a resumable sweep)."""
+    and each chunk run is saved to it as soon as it is done (a resumable sweep). ``executor``: where the
+    chunks run (default ``executor.current()``: this process unless the command line chose Ray); the
+    results are the same on any."""
+    from tecvp_jax.tuning import executor as executor_lib
+
+    executor = executor or executor_lib.current()
     flat_gains = np.asarray(flat_gains, np.float32)
     samples = 0 if perturbations is None else perturbations.samples
     rows = rollout_rows(len(flat_gains), scenario_specs, slopes, samples)
     results = [None] * len(rows)
     env_steps, chunks, terrains = 0, 0, {}
     computed_rollouts, computed_env_steps, resumed_chunks = 0, 0, 0
-    # the chunks' size on the devices: the configured batch, a multiple of the MJX devices (one compiled shape)
-    device_batch = padded_batch_size(batch_size) if backend == "mjx" else batch_size
+    todo = []
     for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size, samples):
         done = None if store is None else store.load(s, c, chunk)
         if done is None:
-            prog = program(scenario_key(controller, scenario_specs[s]), backend, perturbations)  # built on first use
-            # always the same size: one compiled shape per scenario, the last chunk padded
-            padded = _pad_rows(chunk, device_batch)
-            for i in padded:
-                if (s, rows[i][2]) not in terrains:
-                    terrains[(s, rows[i][2])] = terrain_for(prog, rows[i][2])
-            gains = flat_gains[[rows[i][0] for i in padded]]
-            terrain = stack_terrains([terrains[(s, rows[i][2])] for i in padded])
-            extra = ()
-            if perturbations is not None:
-                extra = (pert.draws(perturbations, [rows[i][3] for i in padded], prog.start_contacts_xy),)
-            metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain, *extra))
-            metrics = {k: np.asarray(v)[:len(chunk)] for k, v in metrics.items()}
-            steps = len(chunk) * prog.rollout.num_steps
-            computed_rollouts += len(chunk)
-            computed_env_steps += steps
-            if store is not None:
-                store.save(s, c, chunk, metrics, steps)
-        else:
-            metrics, steps = done
-            resumed_chunks += 1
+            todo.append((s, c, chunk))
+            continue
+        metrics, steps = done
+        resumed_chunks += 1
         for j, i in enumerate(chunk):
             results[i] = {k: v[j] for k, v in metrics.items()}
         env_steps += steps
         chunks += 1
         if progress is not None:
-            progress.update(len(chunk), resumed=done is not None)
+            progress.update(len(chunk), resumed=True)
+
+    def tasks():
+        for s, c, chunk in todo:
+            prog = program(scenario_key(controller, scenario_specs[s]), backend, perturbations)  # built, not compiled
+            padded = _pad_rows(chunk, batch_size)  # always the same size: one compiled shape per scenario
+            for i in padded:
+                if (s, rows[i][2]) not in terrains:
+                    terrains[(s, rows[i][2])] = terrain_for(prog, rows[i][2])
+            draws = None
+            if perturbations is not None:
+                draws = pert.draws(perturbations, [rows[i][3] for i in padded], prog.start_contacts_xy)
+            yield (s, c, chunk, prog.rollout.num_steps), ChunkTask(
+                prog.key, backend, perturbations, flat_gains[[rows[i][0] for i in padded]],
+                stack_terrains([terrains[(s, rows[i][2])] for i in padded]), draws, len(chunk))
+
+    for (s, c, chunk, num_steps), metrics in executor.map(run_chunk, tasks()):
+        steps = len(chunk) * num_steps
+        computed_rollouts += len(chunk)
+        computed_env_steps += steps
+        if store is not None:
+            store.save(s, c, chunk, metrics, steps)
+        for j, i in enumerate(chunk):
+            results[i] = {k: v[j] for k, v in metrics.items()}
+        env_steps += steps
+        chunks += 1
+        if progress is not None:
+            progress.update(len(chunk))
     names = list(results[0]) if results else []
     return Evaluation(
         gain_set=np.array([r[0] for r in rows], np.int64),
@@ -306,22 +349,31 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
         draw=np.array([r[3] for r in rows], np.int64) if samples else None)
 
 
-def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, batch_size: int) -> dict:
+def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, batch_size: int,
+                  executor=None) -> dict:
     """Run arbitrary rollouts through one scenario's program: row i has gains ``flat_gains[i]``, terrain
     ``terrains[i]`` and, for a perturbed program, draw ``i`` of the batched ``draws`` (``None`` otherwise).
-    Chunks of ``batch_size`` (the last padded), so one compiled shape serves them all. Returns name -> (R,)."""
+    Chunks of ``batch_size`` (the last padded), so one compiled shape serves them all, run on ``executor``
+    (default ``executor.current()``). Returns name -> (R,)."""
+    from tecvp_jax.tuning import executor as executor_lib
+
+    executor = executor or executor_lib.current()
     flat_gains = np.asarray(flat_gains, np.float32)
     total = len(flat_gains)
-    device_batch = padded_batch_size(batch_size) if prog.backend == "mjx" else batch_size
+
+    def tasks():
+        for start in range(0, total, batch_size):
+            rows = list(range(start, min(start + batch_size, total)))
+            padded = _pad_rows(rows, batch_size)
+            chunk_draws = None if draws is None else jax.tree.map(lambda x: np.asarray(x)[padded], draws)
+            yield start, ChunkTask(prog.key, prog.backend, prog.perturbations, flat_gains[padded],
+                                   stack_terrains([terrains[i] for i in padded]), chunk_draws, len(rows))
+
+    parts = dict(executor.map(run_chunk, tasks()))
     out: dict = {}
-    for start in range(0, total, batch_size):
-        rows = list(range(start, min(start + batch_size, total)))
-        padded = _pad_rows(rows, device_batch)
-        extra = () if draws is None else (jax.tree.map(lambda x: np.asarray(x)[padded], draws),)
-        metrics = jax.device_get(prog.batched(jnp.asarray(flat_gains[padded]),
-                                              stack_terrains([terrains[i] for i in padded]), *extra))
-        for k, v in metrics.items():
-            out.setdefault(k, []).append(np.asarray(v)[:len(rows)])
+    for start in sorted(parts):
+        for k, v in parts[start].items():
+            out.setdefault(k, []).append(v)
     return {k: np.concatenate(v) for k, v in out.items()}
 
 

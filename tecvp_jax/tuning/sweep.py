@@ -23,6 +23,7 @@ from tecvp_jax.store import provenance
 from tecvp_jax.store.atomic import write_json
 from tecvp_jax.store.gains_io import SCHEMA, gains_to_dict
 from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning import risk
@@ -114,7 +115,7 @@ def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str
                    argv=None) -> dict:
     """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``."""
     gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
-    prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv)
+    prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record())
     return {
         "schema": SCHEMA,
         **gains_to_dict(gains),
@@ -226,7 +227,8 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
     compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""):
                     ev.compilations(k, cfg.backend, cfg.perturbation_spec) for k in keys}
     best = int(order[0])
-    prov = provenance.record(sha, cfg.sampler.seed, backend=cfg.backend, argv=argv)
+    prov = provenance.record(sha, cfg.sampler.seed, backend=cfg.backend, argv=argv,
+                             executor=executor_lib.current().record())
     status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
     rollout_status_counts = {name: int(np.sum(scored.rollout_status[evaluation.gain_set < n] == i))
                              for i, name in enumerate(obj.STATUSES)}

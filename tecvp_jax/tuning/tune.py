@@ -41,6 +41,7 @@ from tecvp_jax.store import checkpoint as checkpoint_file
 from tecvp_jax.store.atomic import atomic_json, atomic_write
 from tecvp_jax.tuning import config, sweep
 from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 
@@ -504,7 +505,8 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     from tecvp_jax.store import provenance
 
     histories = ["history.csv" if phase == order[0] else f"{phase}_history.csv" for phase in order]
-    provenance.write_folder_record(out, provenance.record(sha, t.seed, backend=cfg.backend, argv=argv),
+    prov = provenance.record(sha, t.seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record())
+    provenance.write_folder_record(out, prov,
                                    ["best_gains.json", *histories, "convergence.png", "report.md", CHECKPOINT],
                                    config=cfg.name)
     return result

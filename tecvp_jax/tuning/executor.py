@@ -1,0 +1,310 @@
+"""Where chunks of rollouts run: in this process (``LocalExecutor``, the default) or on a Ray cluster
+(``RayExecutor``, Ray 2.x, the optional extra ``[ray]``).
+
+An executor maps a module-level function over work items and yields ``(tag, result)`` pairs, in any order;
+``evaluate`` gives it chunk tasks (``evaluate.ChunkTask``: gains, terrains and draws of one chunk, already
+padded) and ``evaluate.run_chunk``, and puts each result in its place by its tag. Every chunk is computed
+from the same inputs by the same compiled program wherever it runs, so a sweep's results do not depend on
+the executor (tested byte for byte). The driver alone writes chunks (``chunk_store``), reports progress and
+writes outputs.
+
+The executor in use is process-wide (``current``; set for a block with ``using``), the way a JAX device
+context is: the command line opens one for the run and every evaluation inside it, sweep, tune, compare or
+robustness, goes through it. ``import tecvp_jax.tuning.executor`` does not import Ray; only
+``make("ray", ...)`` does, after checking that it is installed (one line saying how to install it).
+
+On Ray, long-lived worker actors (``ChunkWorker``, ``cpus_per_worker`` CPUs each, as many as the cluster's
+CPUs allow) each build a scenario's program once (``evaluate.program``, from the program and compilation
+caches where they are warm) and then evaluate the chunks sent to them; the driver keeps at most
+``IN_FLIGHT_PER_WORKER`` chunks queued on each worker, so a worker does not wait for the driver, and it
+builds a chunk's inputs only when a worker has room for it.
+
+Faults: a chunk whose worker dies (its process killed, its node lost) is sent again, to another worker,
+up to ``max_chunk_retries`` times; the dead worker is replaced by a new actor, which takes work once it has
+started. A chunk that raises (a bug, not a fault) stops the run with that error. Before a worker gets work
+it reports the digest of its tecvp-jax source and its library versions; a worker that runs other code than
+the driver is refused (its results could differ).
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import importlib.util
+import os
+import socket
+from typing import Callable, Iterable, Iterator
+
+EXECUTORS = ("local", "ray")
+RAY_INSTALL_HINT = "pip install 'tecvp-jax[ray]' (or: pip install -c constraints.txt -e '.[ray]' in a checkout)"
+
+
+class ExecutorError(RuntimeError):
+    """An executor that cannot run (Ray missing, no cluster at the address, a worker of other code)."""
+
+
+class LocalExecutor:
+    """Every item in this process, in order."""
+
+    kind = "local"
+
+    def map(self, fn: Callable, items: Iterable) -> Iterator:
+        for tag, item in items:
+            yield tag, fn(item)
+
+    def record(self) -> dict | None:
+        """What provenance records of this executor: nothing (a run without an ``executor`` block ran
+        locally)."""
+        return None
+
+    def close(self) -> None:
+        pass
+
+
+_CURRENT = [LocalExecutor()]
+
+
+def current():
+    """The executor evaluations use now (``LocalExecutor`` unless a ``using`` block says otherwise)."""
+    return _CURRENT[-1]
+
+
+@contextlib.contextmanager
+def using(executor):
+    """Run the block's evaluations on ``executor``; it is closed when the block ends."""
+    _CURRENT.append(executor)
+    try:
+        yield executor
+    finally:
+        _CURRENT.pop()
+        executor.close()
+
+
+def ray_available() -> bool:
+    return importlib.util.find_spec("ray") is not None
+
+
+def check_available(kind: str) -> None:
+    """Raise ``ExecutorError`` (one line) if ``kind`` cannot run here; nothing is imported."""
+    if kind not in EXECUTORS:
+        raise ExecutorError(f"executor: must be one of {', '.join(EXECUTORS)}, got {kind!r}")
+    if kind == "ray" and not ray_available():
+        raise ExecutorError(f"--executor ray needs Ray, which is not installed: {RAY_INSTALL_HINT}")
+
+
+def make(kind: str, address: str | None = None, cpus_per_worker: int = 1, max_chunk_retries: int = 3):
+    """The executor ``kind`` names: ``local``, or ``ray`` connected to ``address`` (``HOST:PORT`` of a
+    running cluster's head; ``None`` starts a local Ray instance for the run)."""
+    check_available(kind)
+    if kind == "local":
+        return LocalExecutor()
+    return RayExecutor(address, cpus_per_worker=cpus_per_worker, max_chunk_retries=max_chunk_retries)
+
+
+# ---------------------------------------------------------------- Ray
+
+IN_FLIGHT_PER_WORKER = 2
+
+
+def _faults():
+    """The errors that mean "the worker (or its node) died", after which the chunk is sent again."""
+    import ray.exceptions as e
+
+    return (e.RayActorError, e.WorkerCrashedError, e.ObjectLostError, e.NodeDiedError)
+
+
+class ChunkWorker:
+    """One Ray worker process (an actor, ``_actor_class``): evaluates the chunks sent to it with ``threads``
+    C MuJoCo threads."""
+
+    def __init__(self, threads: int):
+        os.environ["TECVP_THREADS"] = str(threads)  # read by backend_mujoco.thread_count, before its pool exists
+
+    def identity(self) -> dict:
+        import ray
+
+        from tecvp_jax.store import fingerprint
+
+        return {"pid": os.getpid(), "node_ip": ray.util.get_node_ip_address(), "hostname": socket.gethostname(),
+                "source_digest": fingerprint.source_digest(), "versions": fingerprint.versions()}
+
+    def run(self, fn, item):
+        return fn(item)
+
+
+_ACTOR = {}
+
+
+def _actor_class():
+    """``ChunkWorker`` as a Ray actor class (made once, when Ray is first used)."""
+    import ray
+
+    if "class" not in _ACTOR:
+        _ACTOR["class"] = ray.remote(max_restarts=0, max_task_retries=0)(ChunkWorker)
+    return _ACTOR["class"]
+
+
+class _Worker:
+    def __init__(self, cpus: int):
+        self.handle = _actor_class().options(num_cpus=cpus).remote(cpus)
+        self.ready_ref = self.handle.identity.remote()
+        self.identity: dict | None = None
+        self.load = 0
+
+
+class RayExecutor:
+    """Chunks as tasks of worker actors on the cluster at ``address`` (``HOST:PORT``; ``None``: a local Ray
+    instance started for this run and stopped at ``close``)."""
+
+    kind = "ray"
+
+    def __init__(self, address: str | None, cpus_per_worker: int = 1, max_chunk_retries: int = 3):
+        import ray
+
+        self.address, self.cpus_per_worker, self.max_chunk_retries = address, cpus_per_worker, max_chunk_retries
+        self.retried_chunks = 0
+        self.replaced_workers = 0
+        self._workers: list[_Worker] = []
+        self._starting: dict = {}  # identity ref -> _Worker not yet ready
+        kwargs = dict(include_dashboard=False, configure_logging=False, log_to_driver=False)
+        try:
+            if address is None:
+                ray.init(_node_ip_address="127.0.0.1", **kwargs)
+            else:  # a head on loopback: this driver is on loopback too (no lookup of an outward address)
+                local = address.split(":")[0] in ("127.0.0.1", "localhost")
+                ray.init(address=address, **({"_node_ip_address": "127.0.0.1"} if local else {}), **kwargs)
+        except Exception as error:  # ConnectionError, auth errors, a malformed address: one line
+            where = "--ray-address " + address if address else "a local Ray instance"
+            line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            raise ExecutorError(f"{where}: Ray could not start or connect: {line}") from None
+        cpus = int(ray.cluster_resources().get("CPU", 0))
+        count = cpus // cpus_per_worker
+        if count < 1:
+            self.close()
+            raise ExecutorError(f"ray.cpus_per_worker: {cpus_per_worker} CPUs per worker, but the cluster has {cpus}")
+        for _ in range(count):
+            self._start_worker()
+
+    # ---------------------------------------------------------------- workers
+
+    def _start_worker(self) -> None:
+        worker = _Worker(self.cpus_per_worker)
+        self._starting[worker.ready_ref] = worker
+
+    def _admit(self, ref) -> None:
+        import ray
+
+        worker = self._starting.pop(ref)
+        try:
+            worker.identity = ray.get(ref)
+        except _faults():
+            self.replaced_workers += 1
+            self._start_worker()
+            return
+        from tecvp_jax.store import fingerprint
+
+        mine = fingerprint.source_digest()
+        if worker.identity["source_digest"] != mine or worker.identity["versions"] != fingerprint.versions():
+            raise ExecutorError(
+                f"the worker on {worker.identity['node_ip']} runs other code than this driver (tecvp-jax source "
+                f"{worker.identity['source_digest'][:12]}, versions {worker.identity['versions']}; here "
+                f"{mine[:12]}, {fingerprint.versions()}): install the same tecvp-jax and libraries on every node")
+        self._workers.append(worker)
+
+    def _replace(self, worker: _Worker) -> None:
+        import ray
+
+        if worker in self._workers:
+            self._workers.remove(worker)
+            self.replaced_workers += 1
+            try:
+                ray.kill(worker.handle, no_restart=True)
+            except Exception:  # already gone
+                pass
+            self._start_worker()
+
+    def _free_worker(self, avoid=None):
+        ready = [w for w in self._workers if w.load < IN_FLIGHT_PER_WORKER]
+        if not ready:
+            return None
+        others = [w for w in ready if w is not avoid]
+        return min(others or ready, key=lambda w: w.load)
+
+    # ---------------------------------------------------------------- work
+
+    def map(self, fn, items):
+        """Yield ``(tag, fn(item))`` for every ``(tag, item)`` of ``items``, as they finish."""
+        import ray
+
+        items = iter(items)
+        exhausted = False
+        retry = collections.deque()  # (tag, item, attempts, the worker it failed on)
+        pending = {}  # result ref -> (tag, item, attempts, worker)
+        while True:
+            while True:  # fill every worker's queue
+                avoid = retry[0][3] if retry else None
+                worker = self._free_worker(avoid)
+                if worker is None:
+                    break
+                if retry:
+                    tag, item, attempts, _ = retry.popleft()
+                elif not exhausted:
+                    try:
+                        tag, item = next(items)
+                    except StopIteration:
+                        exhausted = True
+                        break
+                    attempts = 0
+                else:
+                    break
+                pending[worker.handle.run.remote(fn, item)] = (tag, item, attempts, worker)
+                worker.load += 1
+            if not pending and not retry and exhausted:
+                return
+            waiting = list(pending) + list(self._starting)
+            if not waiting:
+                raise ExecutorError("the Ray cluster has no worker left to run the remaining chunks")
+            (ref,), _ = ray.wait(waiting, num_returns=1)
+            if ref in self._starting:
+                self._admit(ref)
+                continue
+            tag, item, attempts, worker = pending.pop(ref)
+            worker.load -= 1
+            try:
+                result = ray.get(ref)
+            except _faults() as error:
+                self.retried_chunks += 1
+                if attempts >= self.max_chunk_retries:
+                    line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+                    raise ExecutorError(f"chunk {tag} lost its worker {attempts + 1} times "
+                                        f"(ray.max_chunk_retries {self.max_chunk_retries}): {line}") from None
+                retry.append((tag, item, attempts + 1, worker))
+                self._replace(worker)
+                continue
+            except ray.exceptions.RayTaskError as error:  # the chunk itself raised: that error, as it was
+                raise error.as_instanceof_cause() from None
+            yield tag, result
+
+    def record(self) -> dict:
+        """The executor and the cluster's nodes, for provenance."""
+        import ray
+
+        nodes = [{"node_ip": n.get("NodeManagerAddress"), "alive": bool(n.get("Alive")),
+                  "cpus": n.get("Resources", {}).get("CPU", 0)} for n in ray.nodes()] if ray.is_initialized() else []
+        return {"type": "ray", "address": self.address or "local instance", "ray": ray.__version__,
+                "cpus_per_worker": self.cpus_per_worker, "nodes": nodes,
+                "workers": [{"node_ip": w.identity["node_ip"], "pid": w.identity["pid"]}
+                            for w in self._workers if w.identity],
+                "retried_chunks": self.retried_chunks, "replaced_workers": self.replaced_workers}
+
+    def close(self) -> None:
+        import ray
+
+        for worker in self._workers + list(self._starting.values()):
+            try:
+                ray.kill(worker.handle, no_restart=True)
+            except Exception:
+                pass
+        self._workers, self._starting = [], {}
+        if ray.is_initialized():
+            ray.shutdown()

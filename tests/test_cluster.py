@@ -1,0 +1,107 @@
+"""The Ray executor: the same results on a cluster as in one process, faults survived, and no Ray without
+``--executor ray``.
+
+The cluster tests start a local two-node cluster inside a network namespace of their own that has only
+loopback, and a PID namespace (``unshare --net --pid --fork --mount-proc``), so all its traffic stays on
+127.0.0.1 and nothing it starts outlives it (``ray_cluster_check.py`` does the work; one cluster serves every
+test here). They need Ray (the extra ``[ray]``) and root for ``unshare``; where either is missing they are
+skipped, unless ``TECVP_REQUIRE_RAY=1`` (CI sets it), where they fail."""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from tecvp_jax import cli
+from tecvp_jax.tuning import executor as executor_lib
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+TINY_SWEEP = os.path.join(HERE, "data", "tiny_sweep.yaml")
+TINY_TUNE = os.path.join(HERE, "data", "tiny_tune.yaml")
+NAMESPACE = ["unshare", "--net", "--pid", "--fork", "--mount-proc"]
+
+
+def _why_no_cluster() -> str | None:
+    if importlib.util.find_spec("ray") is None:
+        return "Ray is not installed (pip install -e '.[ray]')"
+    if shutil.which("unshare") is None or os.geteuid() != 0:
+        return "needs root and unshare for a network namespace with only loopback"
+    if subprocess.run([*NAMESPACE, "true"], capture_output=True).returncode != 0:
+        return "unshare --net --pid failed here"
+    return None
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    why = _why_no_cluster()
+    if why is not None:
+        if os.environ.get("TECVP_REQUIRE_RAY") == "1":
+            pytest.fail(f"TECVP_REQUIRE_RAY=1 but {why}")
+        pytest.skip(why)
+    work = tmp_path_factory.mktemp("cluster")
+    done = subprocess.run([*NAMESPACE, sys.executable, os.path.join(HERE, "ray_cluster_check.py"), str(work)],
+                          capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-4000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def test_a_sweep_on_a_two_node_cluster_equals_the_local_run_on_both_backends(cluster):
+    for backend in ("mujoco", "mjx"):
+        entry = cluster[f"sweep_{backend}"]
+        assert entry["identical"], backend  # results.csv byte for byte
+        assert entry["nodes"] == 2 and entry["workers"] == 2, entry  # provenance: both nodes, a worker on each
+
+
+def test_es_and_cmaes_populations_on_the_cluster_equal_the_local_run(cluster):
+    assert cluster["tune"] == {"history.csv": True, "cmaes_history.csv": True}
+
+
+def test_a_worker_killed_mid_chunk_is_replaced_and_its_chunk_retried(cluster):
+    entry = cluster["worker_killed"]
+    assert entry["killed_pid"] is not None and entry["exit"] == 0, entry
+    assert entry["retried_chunks"] >= 1 and entry["replaced_workers"] >= 1, entry
+    assert entry["identical"], entry
+
+
+def test_a_killed_driver_resumes_against_the_same_cluster(cluster):
+    entry = cluster["driver_killed"]
+    assert entry["exit"] == 0, entry
+    assert 1 <= entry["resumed_chunks"] < entry["chunks"], entry  # some chunks read back, the rest computed
+    assert entry["identical"], entry
+
+
+def test_the_cluster_leaves_no_process_behind(cluster):
+    assert cluster["left_running"] == []
+
+
+def test_without_executor_ray_nothing_imports_ray(tmp_path):
+    """A sweep and a tune in a fresh process, on the local executor: ``ray`` never enters ``sys.modules``."""
+    script = (f"import sys; from tecvp_jax import cli; "
+              f"a = cli.main(['sweep', {TINY_SWEEP!r}, '--backend', 'mujoco', '--out', {str(tmp_path / 's')!r}, "
+              f"'--quiet']); "
+              f"b = cli.main(['tune', {TINY_TUNE!r}, '--backend', 'mujoco', '--out', {str(tmp_path / 't')!r}, "
+              f"'--quiet']); print(a, b, 'ray' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    assert done.stdout.strip().splitlines()[-1] == "0 0 False", done.stderr[-3000:]
+
+
+@pytest.mark.parametrize("argv", [["sweep", TINY_SWEEP], ["tune", TINY_TUNE], ["robustness", "tuned"],
+                                  ["compare", os.path.join(HERE, os.pardir, "sweeps", "tripod_grid", "best_gains.json")]])
+def test_executor_ray_without_the_extra_is_one_line_exit_2_before_any_work(argv, tmp_path, monkeypatch):
+    monkeypatch.setattr(executor_lib, "ray_available", lambda: False)
+    out = tmp_path / "out"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = cli.main([*argv, "--executor", "ray", "--out", str(out)])
+    lines = err.getvalue().strip().splitlines()
+    assert code == cli.EXIT_BAD_INPUT and len(lines) == 1, err.getvalue()
+    assert "needs Ray" in lines[0] and "[ray]" in lines[0] and "pip install" in lines[0], lines
+    assert os.listdir(tmp_path) == []  # nothing written: no output, no partial folder
