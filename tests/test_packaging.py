@@ -111,5 +111,5 @@ def test_dependencies_are_ranges_whose_lower_bounds_are_the_tested_versions():
         assert lower == [pins[name]], (text, pins.get(name))
         assert pins[name] in req.specifier, text
     ci = open(os.path.join(ROOT, ".ci", "run"), encoding="utf-8").read()
-    assert '-c constraints.txt -e ".[dev]"' in ci
+    assert '-c constraints.txt -e ".[dev,ray]"' in ci  # the cluster tests need the extra
     assert "-c constraints.txt" in open(os.path.join(ROOT, "README.md"), encoding="utf-8").read().splitlines()[3]

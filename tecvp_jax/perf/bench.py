@@ -44,14 +44,16 @@ import numpy as np
 FULL = {"mjx_batches": [1, 64, 256, 1024], "mjx_steps": 500, "mujoco_batches": [1, 64, 512],
         "mujoco_steps": 500, "peer_steps": 1000, "controller_batch": 4096, "memory_batch": 1024,
         "memory_steps": 250, "perturbation_batch": 512, "perturbation_steps": 500, "pipeline_batch": 512,
-        "pipeline_steps": 500, "devices_batch": 256, "devices_steps": 250}
+        "pipeline_steps": 500, "devices_batch": 256, "devices_steps": 250, "ray_batch": 256, "ray_steps": 500,
+        "ray_chunks": 8}
 QUICK = {"mjx_batches": [1, 256], "mjx_steps": 100, "mujoco_batches": [64, 512], "mujoco_steps": 200,
          "peer_steps": 300, "controller_batch": 1024, "memory_batch": 256, "memory_steps": 50,
          "perturbation_batch": 256, "perturbation_steps": 200, "pipeline_batch": 512, "pipeline_steps": 200,
-         "devices_batch": 64, "devices_steps": 100}
+         "devices_batch": 64, "devices_steps": 100, "ray_batch": 128, "ray_steps": 200, "ray_chunks": 8}
 TARGETS = {"mjx_env_steps_per_s": 8000.0, "mjx_min_batch": 256, "mujoco_env_steps_per_s": 50000.0,
            "mujoco_batch": 512, "mujoco_over_peer": 5.0, "cold_compile_s": 30.0, "warm_start_s": 5.0,
-           "memory_horizon_ratio": 0.10, "perturbed_over_nominal": 0.8}
+           "memory_horizon_ratio": 0.10, "perturbed_over_nominal": 0.8, "pipelined_over_open_loop": 0.8,
+           "ray_over_local": 0.8}
 
 
 def machine() -> dict:
@@ -485,6 +487,14 @@ def targets(result: dict) -> dict:
         ratio = result["perturbations"]["ratio"]
         out["perturbed_over_nominal_mujoco"] = {"value": ratio, "target": t["perturbed_over_nominal"],
                                                 "met": ratio >= t["perturbed_over_nominal"]}
+    if "pipeline" in result:
+        ratio = result["pipeline"]["pipelined_over_open_loop"]
+        out["pipelined_over_open_loop_mujoco"] = {"value": ratio, "target": t["pipelined_over_open_loop"],
+                                                  "met": ratio >= t["pipelined_over_open_loop"]}
+    if "skipped" not in result.get("ray", {"skipped": True}):
+        ratio = result["ray"]["ray_over_local"]
+        out["ray_over_local_same_cores"] = {"value": ratio, "target": t["ray_over_local"],
+                                            "met": ratio >= t["ray_over_local"]}
     if "memory" in result:
         ratio = result["memory"]["doubled_horizon_ratio"]
         out["memory_doubled_horizon"] = {"value": ratio, "target": f"1 +- {t['memory_horizon_ratio']}",
@@ -534,6 +544,10 @@ def markdown_table(result: dict) -> str:
         lines += pipeline_markdown(result["pipeline"])
     if "devices" in result:
         lines += devices_markdown(result["devices"])
+    if "ray" in result:
+        from tecvp_jax.perf import cluster_bench
+
+        lines += cluster_bench.ray_markdown(result["ray"])
     return "\n".join(lines)
 
 
@@ -553,6 +567,9 @@ def run_bench(quick: bool = False, progress=print) -> dict:
     result["mujoco"] = mujoco_section(plan["mujoco_batches"], plan["mujoco_steps"], progress)
     result["perturbations"] = perturbation_section(plan["perturbation_batch"], plan["perturbation_steps"], progress)
     result["pipeline"] = pipeline_section(plan["pipeline_batch"], plan["pipeline_steps"], progress)
+    from tecvp_jax.perf import cluster_bench  # Ray runs in a child process of its own, in a loopback-only namespace
+
+    result["ray"] = cluster_bench.ray_section(plan["ray_batch"], plan["ray_steps"], plan["ray_chunks"], progress)
     result["mjx"] = mjx_section(plan["mjx_batches"], plan["mjx_steps"], progress)
     result["controller"] = controller_section(plan["controller_batch"], progress)
     result["operations"] = operations_section(progress)
