@@ -105,3 +105,20 @@ def test_executor_ray_without_the_extra_is_one_line_exit_2_before_any_work(argv,
     assert code == cli.EXIT_BAD_INPUT and len(lines) == 1, err.getvalue()
     assert "needs Ray" in lines[0] and "[ray]" in lines[0] and "pip install" in lines[0], lines
     assert os.listdir(tmp_path) == []  # nothing written: no output, no partial folder
+
+
+def test_a_ray_address_where_no_head_answers_is_one_line_exit_2(tmp_path):
+    if importlib.util.find_spec("ray") is None:
+        pytest.skip("Ray is not installed")
+    import socket
+
+    with socket.socket() as probe:  # a loopback port that nothing listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = cli.main(["sweep", TINY_SWEEP, "--executor", "ray", "--ray-address", f"127.0.0.1:{port}",
+                         "--out", str(tmp_path / "out")])
+    lines = err.getvalue().strip().splitlines()
+    assert code == cli.EXIT_BAD_INPUT and len(lines) == 1 and "no Ray head answers there" in lines[0], lines
+    assert os.listdir(tmp_path) == []

@@ -153,6 +153,15 @@ def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Progr
     return _PROGRAMS[cache_key]
 
 
+def compilations_of_executor(key: ScenarioKey, backend: str = "mjx", perturbations=None, executor=None) -> int:
+    """How many shapes the scenario's batch program was compiled for where the chunks ran: in this process,
+    or the most any worker of a Ray executor compiled (each builds its own programs)."""
+    from tecvp_jax.tuning import executor as executor_lib
+
+    executor = executor or executor_lib.current()
+    return max(executor.on_every_worker(compilations, key, backend, perturbations), default=0)
+
+
 def compilations(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> int:
     """How many shapes the scenario's batch program has been compiled for in this process."""
     prog = _PROGRAMS.get((key, backend, perturbations))

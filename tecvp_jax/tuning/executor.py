@@ -52,6 +52,10 @@ class LocalExecutor:
         for tag, item in items:
             yield tag, fn(item)
 
+    def on_every_worker(self, fn: Callable, *args) -> list:
+        """``[fn(*args)]``: this process is the only worker."""
+        return [fn(*args)]
+
     def record(self) -> dict | None:
         """What provenance records of this executor: nothing (a run without an ``executor`` block ran
         locally)."""
@@ -131,6 +135,9 @@ class ChunkWorker:
     def run(self, fn, item):
         return fn(item)
 
+    def call(self, fn, *args):
+        return fn(*args)
+
 
 _ACTOR = {}
 
@@ -142,6 +149,17 @@ def _actor_class():
     if "class" not in _ACTOR:
         _ACTOR["class"] = ray.remote(max_restarts=0, max_task_retries=0)(ChunkWorker)
     return _ACTOR["class"]
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """One line instead of Ray's long wait when nothing listens at ``address`` (HOST:PORT)."""
+    host, port = address.rsplit(":", 1)
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as error:
+        raise ExecutorError(f"--ray-address {address}: no Ray head answers there ({error.strerror or error}); "
+                            "start one with: ray start --head --port " + port) from None
 
 
 class _Worker:
@@ -159,6 +177,10 @@ class RayExecutor:
     kind = "ray"
 
     def __init__(self, address: str | None, cpus_per_worker: int = 1, max_chunk_retries: int = 3):
+        if address not in (None, "auto"):
+            _check_reachable(address)
+        # Ray's C++ warnings (its outward-address lookup, ...) would land on the user's terminal; errors still do
+        os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
         import ray
 
         self.address, self.cpus_per_worker, self.max_chunk_retries = address, cpus_per_worker, max_chunk_retries
@@ -284,6 +306,18 @@ class RayExecutor:
             except ray.exceptions.RayTaskError as error:  # the chunk itself raised: that error, as it was
                 raise error.as_instanceof_cause() from None
             yield tag, result
+
+    def on_every_worker(self, fn: Callable, *args) -> list:
+        """``fn(*args)`` on every started worker (module-level ``fn``), e.g. the compilations each made."""
+        import ray
+
+        out = []
+        for ref in [w.handle.call.remote(fn, *args) for w in self._workers]:
+            try:
+                out.append(ray.get(ref))
+            except _faults():  # a worker that died since: it has nothing to report
+                pass
+        return out
 
     def record(self) -> dict:
         """The executor and the cluster's nodes, for provenance."""

@@ -201,7 +201,7 @@ def run(gains_path: str, cfg: dict, gains) -> dict:
                                     "status": int(metrics["status"][i]), "objective": float(objective[i]),
                                     **{k: float(metrics[k][i]) for k in REPORTED_METRICS if k in metrics}})
         name = scen.name + (f"/{scen.variant}" if scen.variant else "")
-        compilations[name] = ev.compilations(prog.key, cfg.backend, wide)
+        compilations[name] = ev.compilations_of_executor(prog.key, cfg.backend, wide)
     return _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_path)
 
 

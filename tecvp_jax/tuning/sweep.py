@@ -193,7 +193,11 @@ def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRu
     start = time.perf_counter()
     evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, all_flat, cfg.batch_size,
                              progress, backend=cfg.backend, store=store, perturbations=cfg.perturbation_spec)
-    return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, ev.compile_seconds() - compile_before)
+    compile_s = ev.compile_seconds() - compile_before
+    executor = executor_lib.current()
+    if executor.kind != "local":  # its workers compiled (each its own, side by side): the longest of them
+        compile_s += max(executor.on_every_worker(ev.compile_seconds), default=0.0)
+    return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, compile_s)
 
 
 def _samples(cfg) -> int:
@@ -225,7 +229,7 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
     ranks[n] = 0  # the reference row is not ranked
     keys = [ev.scenario_key(cfg.controller, s) for s in cfg.scenarios]
     compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""):
-                    ev.compilations(k, cfg.backend, cfg.perturbation_spec) for k in keys}
+                    ev.compilations_of_executor(k, cfg.backend, cfg.perturbation_spec) for k in keys}
     best = int(order[0])
     prov = provenance.record(sha, cfg.sampler.seed, backend=cfg.backend, argv=argv,
                              executor=executor_lib.current().record())
