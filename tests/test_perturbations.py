@@ -279,6 +279,22 @@ def test_metrics_and_records_keep_the_true_state(timed, mj_model):
 # ------------------------------------------------------------------------------------ push and terrain
 
 
+def test_push_forces_ahead_are_the_steps_own():
+    """The mujoco backend reads the push of PUSH_AHEAD_STEPS steps at once (``push_forces``): row j of the
+    block from step k is ``push_force`` at step k + j, bit for bit, for a push that spans two blocks."""
+    spec = pert.make_spec(1, 3, {"push": {"force_n": 80.0, "duration_s": 0.011, "time_s": 0.0205}})
+    draws = [pert.draw(spec, 0)._replace(push_direction_rad=np.asarray(h)) for h in (0.3, 2.0)]
+    p = jax.tree.map(jax.numpy.asarray, pert.as_batch(draws))
+    block = jax.jit(jax.vmap(lambda d, k: pert.push_forces(d, k, 25), in_axes=(0, None)))
+    one = jax.jit(jax.vmap(lambda d, k: pert.push_force(k * robot.CONTROL_DT, d), in_axes=(0, None)))
+    ahead = np.concatenate([np.asarray(block(p, np.int32(k))) for k in (0, 25)], axis=1)
+    own = np.stack([np.asarray(one(p, jax.numpy.int32(k))) for k in range(50)], axis=1)
+    assert np.array_equal(ahead, own)
+    on = np.flatnonzero(np.linalg.norm(ahead[0], axis=1) > 0)
+    assert on[0] == 21 and on[-1] == 31  # [20.5 ms, 31.5 ms): steps 21-31, across the blocks' boundary at 25
+    assert np.allclose(np.linalg.norm(ahead[:, on], axis=-1), 80.0)
+
+
 def test_push_moves_the_torso_the_way_it_pushes(mj_model):
     """300 N for 0.2 s along +x, +y and 135 deg: against the unpushed robot, the torso is displaced with the
     sign of each component of the force, and nothing differs before the push starts. (The stance legs

@@ -51,6 +51,7 @@ from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_m
 
 BACKENDS = ("mjx", "mujoco")
 PIPELINE_MIN_BATCH = 64  # from this many environments the halves are pipelined by default (JAX off the CPU)
+PUSH_AHEAD_STEPS = 25  # control steps whose push forces one call computes and brings to the host at once
 _POOL: dict = {}
 
 
@@ -99,6 +100,7 @@ class Lane:
         self.dead = np.zeros(count, bool)
         self.carry = None
         self.records: list = []
+        self.push = None  # (count, PUSH_AHEAD_STEPS, 3) float64 [N]: the push forces of the coming steps
 
 
 class HostCarry(NamedTuple):
@@ -115,7 +117,8 @@ class HostCarry(NamedTuple):
 
 class PerturbedHostCarry(NamedTuple):
     """``HostCarry`` of a perturbed batch: ``controller`` is a ``rollout.PerturbedController``, ``ctrl`` the
-    torques the motors get next, ``issued`` the controller's command and ``push`` the force on the torso."""
+    torques the motors get next, ``issued`` the controller's command. (The push on the torso depends on the
+    draw and the time alone: the host gets it ``PUSH_AHEAD_STEPS`` steps at a time, ``_push_ahead``.)"""
 
     controller: rollout.PerturbedController
     metrics: MetricAccumulator
@@ -125,7 +128,6 @@ class PerturbedHostCarry(NamedTuple):
     ctrl: jnp.ndarray
     qpos: jnp.ndarray
     issued: jnp.ndarray  # (nu,)
-    push: jnp.ndarray  # (3,) [N]
 
 
 def account_step(index, carry, qpos, qvel, sensordata, issued):
@@ -216,6 +218,8 @@ class MujocoRollout:
         if perturbations is not None:
             start, advance = self._perturbed_functions(perturbations)
             self._addresses = pert.model_addresses(self.model)
+            self._push_forces = jax.jit(jax.vmap(lambda p, first: pert.push_forces(p, first, PUSH_AHEAD_STEPS),
+                                                 in_axes=(0, None)))
         self._start = jax.jit(jax.vmap(start))
         self._advance = jax.jit(jax.vmap(advance))
         self._finish = jax.jit(jax.vmap(finish))
@@ -227,16 +231,16 @@ class MujocoRollout:
         def start(qpos, qvel, gains, terrain, p):
             controller = rollout.initial_perturbed_controller(setup, spec, qpos, qvel, gains, nu)
             step = jnp.zeros((), jnp.int32)
-            ctrl, issued, force, controller, obs, ref = rollout.perturbed_control_step(
+            ctrl, issued, _, controller, obs, ref = rollout.perturbed_control_step(
                 setup, spec, qpos, qvel, controller, step, gains, terrain, p)
-            return PerturbedHostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos, issued, force)
+            return PerturbedHostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos, issued)
 
         def advance(carry: PerturbedHostCarry, qpos, qvel, sensordata, gains, terrain, p):
             metrics, record = account_step(index, carry, qpos, qvel, sensordata, carry.issued)
             step = carry.step + 1
-            ctrl, issued, force, controller, obs, ref = rollout.perturbed_control_step(
+            ctrl, issued, _, controller, obs, ref = rollout.perturbed_control_step(
                 setup, spec, qpos, qvel, carry.controller, step, gains, terrain, p)
-            return PerturbedHostCarry(controller, metrics, step, obs, ref, ctrl, qpos, issued, force), record
+            return PerturbedHostCarry(controller, metrics, step, obs, ref, ctrl, qpos, issued), record
 
         return start, advance
 
@@ -312,6 +316,8 @@ class MujocoRollout:
             carry = self._start(qpos, qvel, *lane.inputs)
             sensordata = jnp.zeros((len(lane.models), self.model.nsensordata), jnp.float32)
             carry, _ = self._advance(carry, qpos, qvel, sensordata, *lane.inputs)
+            if self.spec is not None and self.spec.push_on:
+                self._push_ahead(lane, 0)
             jax.block_until_ready(self._finish(carry, qpos, qvel))
 
     def run(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
@@ -327,7 +333,7 @@ class MujocoRollout:
         try:
             for k in range(self.num_steps):
                 for lane in lanes:  # the JAX step of one lane runs while C MuJoCo steps the next
-                    self._step_physics(pool, lane)
+                    self._step_physics(pool, lane, k)
                     lane.carry, record = self._after_step(k, lane.carry, lane.state, lane.next_state,
                                                           lane.sensordata, lane.warmstart, lane.dead, *lane.inputs)
                     if self.record_every and (k + 1) % self.record_every == 0:
@@ -342,8 +348,13 @@ class MujocoRollout:
                                               for fields in zip(*[zip(*lane.records) for lane in lanes])])
         return metrics, trajectory
 
-    def _step_physics(self, pool, lane: Lane):
-        """One C MuJoCo step of ``lane`` with the controls of its carry (waits for its JAX step)."""
+    def _push_ahead(self, lane: Lane, first_step: int):
+        """Bring ``lane``'s push forces of the ``PUSH_AHEAD_STEPS`` control steps from ``first_step`` to the
+        host, computed in one call by the JAX step's own ``perturbations.push_force``."""
+        lane.push = np.asarray(self._push_forces(lane.inputs[2], np.int32(first_step)), np.float64)
+
+    def _step_physics(self, pool, lane: Lane, k: int):
+        """C MuJoCo step ``k`` of ``lane`` with the controls of its carry (waits for its JAX step)."""
         mujoco, nu = self._mujoco, self.model.nu
         ctrl = np.asarray(lane.carry.ctrl, np.float64)
         lane.dead |= ~np.all(np.isfinite(ctrl), axis=1)
@@ -353,7 +364,9 @@ class MujocoRollout:
             # the push enters as xfrc_applied on the torso body, after the controls in the control vector
             control_spec |= mujoco.mjtState.mjSTATE_XFRC_APPLIED
             push_at = nu + 6 * self.setup.index.torso_body
-            lane.control[:, 0, push_at:push_at + 3] = np.asarray(lane.carry.push, np.float64)
+            if k % PUSH_AHEAD_STEPS == 0:
+                self._push_ahead(lane, k)
+            lane.control[:, 0, push_at:push_at + 3] = lane.push[:, k % PUSH_AHEAD_STEPS]
         lane.control[lane.dead] = 0.0
         pool.rollout(lane.models, self._datas, lane.state, lane.control, control_spec=control_spec,
                      skip_checks=True, nstep=1, initial_warmstart=lane.warmstart, state=lane.next_state,

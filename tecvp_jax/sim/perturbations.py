@@ -25,6 +25,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -572,6 +573,12 @@ def push_force(time, p: Perturbation):
     magnitude = jnp.where(on, p.push_force_n, 0.0)
     return jnp.stack([magnitude * jnp.cos(p.push_direction_rad), magnitude * jnp.sin(p.push_direction_rad),
                       jnp.zeros_like(magnitude)])
+
+
+def push_forces(p: Perturbation, first_step, steps: int):
+    """``push_force`` at each of the ``steps`` control steps from ``first_step`` on (time step x
+    ``robot.CONTROL_DT``) [N] (steps, 3): one call for many steps, the numbers of the steps' own calls."""
+    return jax.vmap(lambda k: push_force(k * robot.CONTROL_DT, p))(first_step + jnp.arange(steps, dtype=jnp.int32))
 
 
 def push_xfrc(force, nbody: int, torso_body: int):
