@@ -251,14 +251,18 @@ def startup_section(progress=print) -> dict:
             f"{cold['batch']}, on MJX"}
 
 
-def perturbation_section(batch: int, steps: int, progress=print, samples: int = 8) -> dict:
+def perturbation_section(batch: int, steps: int, progress=print, samples: int = 8, repeats: int = 5) -> dict:
     """The cost of perturbations on the ``mujoco`` backend, as a sweep meets it: one batch of tripod rollouts,
     ``batch / samples`` gain sets (stiffnesses around ``tuned``) on ``samples`` common draws of
     ``robustness.DEFAULT_CONFIG``'s realistic set (noise on every sensor, 0-2 ms of latency, payload,
     friction, a push: every path of the perturbed step and one MjModel per draw), against the same number of
-    rollouts of the ideal robot (``batch`` gain sets), timed after compiling, side by side. A second ratio,
+    rollouts of the ideal robot (``batch`` gain sets), timed after compiling. A second ratio,
     ``machinery_ratio``, runs the perturbed program on draws that are all nominal (the same physics as the
-    ideal robot): the overhead of the perturbation code itself, apart from what the perturbed physics costs."""
+    ideal robot): the overhead of the perturbation code itself, apart from what the perturbed physics costs.
+
+    The three runs are interleaved ``repeats`` times and each ratio is the median of the per-repeat ratios:
+    on a machine shared with other work a single pair of runs swung from 0.6 to 1.2, while paired repeats
+    cancel a load that comes and goes. The rates reported are each run's best."""
     from tecvp_jax.control import gains
     from tecvp_jax.model import robot
     from tecvp_jax.sim import perturbations as pert
@@ -268,7 +272,7 @@ def perturbation_section(batch: int, steps: int, progress=print, samples: int = 
     cfg, _ = robustness.load_setup(None, samples, "mujoco")
     spec = cfg.perturbation_spec
     key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.CONTROL_DT)
-    rows = {}
+    runs = {}
     for label, s in (("nominal", None), ("perturbed", spec), ("nominal_draws", spec)):
         prog = ev.program(key, "mujoco", s)
         sets = batch if s is None else batch // samples
@@ -283,18 +287,25 @@ def perturbation_section(batch: int, steps: int, progress=print, samples: int = 
             draws = pert.as_batch([pert.nominal_draw(s)] * batch)
         terrains = [prog.scenario.terrain] * batch
         ev.evaluate_rows(prog, flat, terrains, draws, batch)  # compile, and build the per-draw models
-        start = time.perf_counter()
-        metrics = ev.evaluate_rows(prog, flat, terrains, draws, batch)
-        wall = time.perf_counter() - start
-        rows[label] = {"batch": batch, "steps": steps, "wall_s": wall, "env_steps_per_s": batch * steps / wall,
-                       "ok": int(np.sum(metrics["status"] == 0))}
-    ratio = rows["perturbed"]["env_steps_per_s"] / rows["nominal"]["env_steps_per_s"]
-    machinery = rows["nominal_draws"]["env_steps_per_s"] / rows["nominal"]["env_steps_per_s"]
-    progress(f"  perturbations, mujoco backend, batch {batch} ({batch // samples} gain sets x {samples} draws): "
-             f"{rows['nominal']['env_steps_per_s']:,.0f} env-steps/s nominal, "
-             f"{rows['perturbed']['env_steps_per_s']:,.0f} perturbed (ratio {ratio:.3f}); perturbed program on "
-             f"nominal draws {rows['nominal_draws']['env_steps_per_s']:,.0f} (ratio {machinery:.3f})")
-    return {**rows, "ratio": ratio, "machinery_ratio": machinery, "samples": samples,
+        runs[label] = (prog, flat, terrains, draws)
+    walls = {label: [] for label in runs}
+    ok = {}
+    for _ in range(repeats):
+        for label, (prog, flat, terrains, draws) in runs.items():
+            start = time.perf_counter()
+            metrics = ev.evaluate_rows(prog, flat, terrains, draws, batch)
+            walls[label].append(time.perf_counter() - start)
+            ok[label] = int(np.sum(metrics["status"] == 0))
+    rows = {label: {"batch": batch, "steps": steps, "wall_s": min(w), "env_steps_per_s": batch * steps / min(w),
+                    "ok": ok[label], "walls_s": w} for label, w in walls.items()}
+    per_repeat = lambda label: [n / p for n, p in zip(walls["nominal"], walls[label])]  # noqa: E731
+    ratio, machinery = float(np.median(per_repeat("perturbed"))), float(np.median(per_repeat("nominal_draws")))
+    progress(f"  perturbations, mujoco backend, batch {batch} ({batch // samples} gain sets x {samples} draws), "
+             f"median of {repeats} interleaved repeats: {rows['nominal']['env_steps_per_s']:,.0f} env-steps/s "
+             f"nominal, {rows['perturbed']['env_steps_per_s']:,.0f} perturbed (ratio {ratio:.3f}); perturbed "
+             f"program on nominal draws {rows['nominal_draws']['env_steps_per_s']:,.0f} (ratio {machinery:.3f})")
+    return {**rows, "ratio": ratio, "machinery_ratio": machinery, "samples": samples, "repeats": repeats,
+            "ratios": per_repeat("perturbed"), "machinery_ratios": per_repeat("nominal_draws"),
             "keys": [k for k, _ in spec.ranges]}
 
 
@@ -530,7 +541,8 @@ def markdown_table(result: dict) -> str:
     if "perturbations" in result:
         p = result["perturbations"]
         lines.append(f"Perturbations on the `mujoco` backend (batch {p['nominal']['batch']}, {p['nominal']['steps']} "
-                     f"steps, the realistic set of `tecvp robustness`): {p['nominal']['env_steps_per_s']:,.0f} "
+                     f"steps, the realistic set of `tecvp robustness`, ratios: medians of {p['repeats']} interleaved "
+                     f"repeats): {p['nominal']['env_steps_per_s']:,.0f} "
                      f"env-steps/s nominal, {p['perturbed']['env_steps_per_s']:,.0f} perturbed, ratio "
                      f"{p['ratio']:.3f}; the perturbed program on nominal draws (its code alone) "
                      f"{p['nominal_draws']['env_steps_per_s']:,.0f}, ratio {p['machinery_ratio']:.3f}.")
