@@ -44,7 +44,7 @@ import numpy as np
 FULL = {"mjx_batches": [1, 64, 256, 1024], "mjx_steps": 500, "mujoco_batches": [1, 64, 512],
         "mujoco_steps": 500, "peer_steps": 1000, "controller_batch": 4096, "memory_batch": 1024,
         "memory_steps": 250, "perturbation_batch": 512, "perturbation_steps": 500, "pipeline_batch": 512,
-        "pipeline_steps": 500, "devices_batch": 256, "devices_steps": 250, "ray_batch": 256, "ray_steps": 500,
+        "pipeline_steps": 500, "devices_batch": 64, "devices_steps": 250, "ray_batch": 256, "ray_steps": 500,
         "ray_chunks": 8}
 QUICK = {"mjx_batches": [1, 256], "mjx_steps": 100, "mujoco_batches": [64, 512], "mujoco_steps": 200,
          "peer_steps": 300, "controller_batch": 1024, "memory_batch": 256, "memory_steps": 50,
@@ -439,6 +439,9 @@ def _devices_probe(batch: int, steps: int) -> dict:
 
 
 def devices_section(batch: int, steps: int, progress=print) -> dict:
+    """The MJX sweep program on one and on two forced host devices (a subprocess each). Kept at a batch of
+    64: with two forced host devices on this 2-core CPU, chunks of 128 and 256 rollouts hung in XLA:CPU
+    (with and without ``--xla_cpu_multi_thread_eigen=false``; docs/cluster.md)."""
     rows = []
     for count in (1, 2):
         flags = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={count}").strip()
