@@ -161,7 +161,8 @@ def _executor_options(parser, default_text="the config's executor (local unless 
 
 def _check_executor(args, cfg=None) -> dict:
     """The executor the command line and config ask for, checked before any work (Ray installed, a
-    well-formed address): ``{kind, address, cpus_per_worker, max_chunk_retries}``."""
+    well-formed address): ``{kind, address, address_field, cpus_per_worker, max_chunk_retries}``, where
+    ``address_field`` names where the address came from, for error lines."""
     from tecvp_jax.tuning import executor as executor_lib
     from tecvp_jax.tuning.config import ConfigError, check_ray_address
 
@@ -179,6 +180,7 @@ def _check_executor(args, cfg=None) -> dict:
     except executor_lib.ExecutorError as error:
         raise InputError(str(error)) from None
     return {"kind": kind, "address": args.ray_address or (ray_cfg.address if ray_cfg else None),
+            "address_field": "--ray-address" if args.ray_address else "ray.address",
             "cpus_per_worker": ray_cfg.cpus_per_worker if ray_cfg else 1,
             "max_chunk_retries": ray_cfg.max_chunk_retries if ray_cfg else 3}
 
@@ -189,7 +191,7 @@ def _open_executor(choice: dict):
 
     try:
         return executor_lib.using(executor_lib.make(choice["kind"], choice["address"], choice["cpus_per_worker"],
-                                                    choice["max_chunk_retries"]))
+                                                    choice["max_chunk_retries"], choice["address_field"]))
     except executor_lib.ExecutorError as error:
         raise InputError(str(error)) from None
 

@@ -121,4 +121,12 @@ def test_a_ray_address_where_no_head_answers_is_one_line_exit_2(tmp_path):
                          "--out", str(tmp_path / "out")])
     lines = err.getvalue().strip().splitlines()
     assert code == cli.EXIT_BAD_INPUT and len(lines) == 1 and "no Ray head answers there" in lines[0], lines
-    assert os.listdir(tmp_path) == []
+    assert f"--ray-address 127.0.0.1:{port}" in lines[0]
+    config = tmp_path / "cluster.yaml"  # the same address from a config: the line names the config's field
+    config.write_text(open(TINY_SWEEP, encoding="utf-8").read() + f"executor: ray\nray: {{address: 127.0.0.1:{port}}}\n")
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = cli.main(["sweep", str(config), "--out", str(tmp_path / "out")])
+    lines = err.getvalue().strip().splitlines()
+    assert code == cli.EXIT_BAD_INPUT and len(lines) == 1 and f"ray.address 127.0.0.1:{port}" in lines[0], lines
+    assert sorted(os.listdir(tmp_path)) == ["cluster.yaml"]

@@ -96,13 +96,15 @@ def check_available(kind: str) -> None:
         raise ExecutorError(f"--executor ray needs Ray, which is not installed: {RAY_INSTALL_HINT}")
 
 
-def make(kind: str, address: str | None = None, cpus_per_worker: int = 1, max_chunk_retries: int = 3):
+def make(kind: str, address: str | None = None, cpus_per_worker: int = 1, max_chunk_retries: int = 3,
+         address_field: str = "--ray-address"):
     """The executor ``kind`` names: ``local``, or ``ray`` connected to ``address`` (``HOST:PORT`` of a
     running cluster's head; ``None`` starts a local Ray instance for the run)."""
     check_available(kind)
     if kind == "local":
         return LocalExecutor()
-    return RayExecutor(address, cpus_per_worker=cpus_per_worker, max_chunk_retries=max_chunk_retries)
+    return RayExecutor(address, cpus_per_worker=cpus_per_worker, max_chunk_retries=max_chunk_retries,
+                       address_field=address_field)
 
 
 # ---------------------------------------------------------------- Ray
@@ -151,14 +153,14 @@ def _actor_class():
     return _ACTOR["class"]
 
 
-def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+def _check_reachable(address: str, field: str = "--ray-address", timeout_s: float = 5.0) -> None:
     """One line instead of Ray's long wait when nothing listens at ``address`` (HOST:PORT)."""
     host, port = address.rsplit(":", 1)
     try:
         with socket.create_connection((host, int(port)), timeout=timeout_s):
             pass
     except OSError as error:
-        raise ExecutorError(f"--ray-address {address}: no Ray head answers there ({error.strerror or error}); "
+        raise ExecutorError(f"{field} {address}: no Ray head answers there ({error.strerror or error}); "
                             "start one with: ray start --head --port " + port) from None
 
 
@@ -176,9 +178,10 @@ class RayExecutor:
 
     kind = "ray"
 
-    def __init__(self, address: str | None, cpus_per_worker: int = 1, max_chunk_retries: int = 3):
+    def __init__(self, address: str | None, cpus_per_worker: int = 1, max_chunk_retries: int = 3,
+                 address_field: str = "--ray-address"):
         if address not in (None, "auto"):
-            _check_reachable(address)
+            _check_reachable(address, address_field)
         # Ray's C++ warnings (its outward-address lookup, ...) would land on the user's terminal; errors still do
         os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
         import ray
@@ -196,7 +199,7 @@ class RayExecutor:
                 local = address.split(":")[0] in ("127.0.0.1", "localhost")
                 ray.init(address=address, **({"_node_ip_address": "127.0.0.1"} if local else {}), **kwargs)
         except Exception as error:  # ConnectionError, auth errors, a malformed address: one line
-            where = "--ray-address " + address if address else "a local Ray instance"
+            where = f"{address_field} {address}" if address else "a local Ray instance"
             line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             raise ExecutorError(f"{where}: Ray could not start or connect: {line}") from None
         cpus = int(ray.cluster_resources().get("CPU", 0))
