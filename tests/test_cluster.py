@@ -14,41 +14,31 @@ import importlib.util
 import io
 import json
 import os
-import shutil
 import subprocess
 import sys
 
 import pytest
 
 from tecvp_jax import cli
+from tecvp_jax.perf import cluster_bench
 from tecvp_jax.tuning import executor as executor_lib
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TINY_SWEEP = os.path.join(HERE, "data", "tiny_sweep.yaml")
 TINY_TUNE = os.path.join(HERE, "data", "tiny_tune.yaml")
-NAMESPACE = ["unshare", "--net", "--pid", "--fork", "--mount-proc"]
-
-
-def _why_no_cluster() -> str | None:
-    if importlib.util.find_spec("ray") is None:
-        return "Ray is not installed (pip install -e '.[ray]')"
-    if shutil.which("unshare") is None or os.geteuid() != 0:
-        return "needs root and unshare for a network namespace with only loopback"
-    if subprocess.run([*NAMESPACE, "true"], capture_output=True).returncode != 0:
-        return "unshare --net --pid failed here"
-    return None
 
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory):
-    why = _why_no_cluster()
+    why = cluster_bench.why_not()
     if why is not None:
         if os.environ.get("TECVP_REQUIRE_RAY") == "1":
             pytest.fail(f"TECVP_REQUIRE_RAY=1 but {why}")
         pytest.skip(why)
     work = tmp_path_factory.mktemp("cluster")
-    done = subprocess.run([*NAMESPACE, sys.executable, os.path.join(HERE, "ray_cluster_check.py"), str(work)],
-                          capture_output=True, text=True, timeout=900)
+    check = os.path.join(HERE, "ray_cluster_check.py")
+    done = subprocess.run([*cluster_bench.NAMESPACE, sys.executable, check, str(work)], capture_output=True,
+                          text=True, timeout=900)
     assert done.returncode == 0, done.stderr[-4000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 

@@ -30,11 +30,13 @@ NAMESPACE = ["unshare", "--net", "--pid", "--fork", "--mount-proc"]
 
 
 def why_not() -> str | None:
-    """Why the Ray rows cannot be measured here (``None``: they can)."""
+    """Why Ray cannot run here in a loopback-only namespace (``None``: it can); the cluster tests ask too."""
     if importlib.util.find_spec("ray") is None:
         return "Ray is not installed (the extra [ray])"
     if shutil.which("unshare") is None or not hasattr(os, "geteuid") or os.geteuid() != 0:
         return "no network namespace (needs root and unshare) to keep Ray on loopback"
+    if subprocess.run([*NAMESPACE, "true"], capture_output=True).returncode != 0:
+        return f"{' '.join(NAMESPACE)} failed here"
     return None
 
 
@@ -105,7 +107,7 @@ def _probe(batch: int, steps: int, chunks: int, repeats: int = 2) -> dict:
     ray_exec = executor_lib.RayExecutor(None)
     local_wall = ray_wall = echo_wall = float("inf")
     try:
-        workers = len(ray_exec._starting) + len(ray_exec._workers)
+        workers = ray_exec.worker_count
         dict(ray_exec.map(ev.run_chunk, tasks[:workers]))  # every worker compiles its program
         for _ in range(repeats):  # interleaved, best of each: a load that comes and goes hits both alike
             start = time.perf_counter()

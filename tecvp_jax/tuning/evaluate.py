@@ -307,19 +307,23 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
     env_steps, chunks, terrains = 0, 0, {}
     computed_rollouts, computed_env_steps, resumed_chunks = 0, 0, 0
     todo = []
-    for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size, samples):
-        done = None if store is None else store.load(s, c, chunk)
-        if done is None:
-            todo.append((s, c, chunk))
-            continue
-        metrics, steps = done
-        resumed_chunks += 1
+
+    def place(chunk, metrics, steps, resumed):
+        nonlocal env_steps, chunks
         for j, i in enumerate(chunk):
             results[i] = {k: v[j] for k, v in metrics.items()}
         env_steps += steps
         chunks += 1
         if progress is not None:
-            progress.update(len(chunk), resumed=True)
+            progress.update(len(chunk), resumed=resumed)
+
+    for s, c, chunk in chunk_plan(len(flat_gains), scenario_specs, slopes, batch_size, samples):
+        done = None if store is None else store.load(s, c, chunk)
+        if done is None:
+            todo.append((s, c, chunk))
+        else:
+            resumed_chunks += 1
+            place(chunk, *done, resumed=True)
 
     def tasks():
         for s, c, chunk in todo:
@@ -341,12 +345,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
         computed_env_steps += steps
         if store is not None:
             store.save(s, c, chunk, metrics, steps)
-        for j, i in enumerate(chunk):
-            results[i] = {k: v[j] for k, v in metrics.items()}
-        env_steps += steps
-        chunks += 1
-        if progress is not None:
-            progress.update(len(chunk))
+        place(chunk, metrics, steps, resumed=False)
     names = list(results[0]) if results else []
     return Evaluation(
         gain_set=np.array([r[0] for r in rows], np.int64),

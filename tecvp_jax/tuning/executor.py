@@ -134,10 +134,7 @@ class ChunkWorker:
         return {"pid": os.getpid(), "node_ip": ray.util.get_node_ip_address(), "hostname": socket.gethostname(),
                 "source_digest": fingerprint.source_digest(), "versions": fingerprint.versions()}
 
-    def run(self, fn, item):
-        return fn(item)
-
-    def call(self, fn, *args):
+    def run(self, fn, *args):
         return fn(*args)
 
 
@@ -255,6 +252,11 @@ class RayExecutor:
         others = [w for w in ready if w is not avoid]
         return min(others or ready, key=lambda w: w.load)
 
+    @property
+    def worker_count(self) -> int:
+        """Workers started or starting (a replaced worker counts once)."""
+        return len(self._workers) + len(self._starting)
+
     # ---------------------------------------------------------------- work
 
     def map(self, fn, items):
@@ -315,7 +317,7 @@ class RayExecutor:
         import ray
 
         out = []
-        for ref in [w.handle.call.remote(fn, *args) for w in self._workers]:
+        for ref in [w.handle.run.remote(fn, *args) for w in self._workers]:
             try:
                 out.append(ray.get(ref))
             except _faults():  # a worker that died since: it has nothing to report
