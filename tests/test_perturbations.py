@@ -218,6 +218,20 @@ def test_sensor_noise_has_the_configured_std_and_is_white():
     assert np.all(angle[0] != angle[1])
 
 
+def test_noise_uniforms_stay_inside_the_open_unit_interval_so_every_normal_is_finite():
+    """The top 24 bits all ones gave 1 - 2^-25, which float32 rounds to 1.0, and the normal quantile of 1.0
+    is NaN: draw 7 of seed 3 read it at step 2120 (IMU channel 25) and its wheeled rollout went non-finite."""
+    bits = np.array([0, 255, 256, 0xFFFFFEFF, 0xFFFFFF00, 0xFFFFFFFF], np.uint32)
+    uniform = np.asarray(pert.uniform_from_bits(bits), np.float64)
+    assert np.all((uniform > 0.0) & (uniform < 1.0)), uniform
+    normals = np.asarray(pert.normal_quantile(pert.uniform_from_bits(bits)))
+    assert np.all(np.isfinite(normals)) and normals[-1] > 5.0 and normals[0] < -5.0, normals
+    spec = pert.make_spec(32, 3, {"joint_angle_noise_rad": 2e-4})
+    key = np.asarray(pert.draw(spec, 7).noise_key)
+    n = np.asarray(jax.vmap(lambda s: pert.step_normals(key, s, pert.NOISE_SIZE))(np.arange(2110, 2130)))
+    assert np.all(np.isfinite(n)) and np.abs(n[10, 25]) > 5.0  # the clamped value: the far tail, not NaN
+
+
 def test_encoders_quantise_the_joint_angles():
     spec = pert.make_spec(1, 0, {"encoder_resolution_rad": 0.01})
     p = jax.tree.map(lambda x: np.asarray(x)[0], pert.as_batch([pert.draw(spec, 0)]))

@@ -500,8 +500,21 @@ def step_normals(noise_key, step, count: int):
     index = jnp.arange(count, dtype=jnp.uint32)
     counter = jnp.asarray(step, jnp.uint32) * jnp.uint32(0x9E3779B9) + noise_key[0]
     bits = _mix32(_mix32(index ^ counter) + noise_key[1])
-    uniform = (bits >> 8).astype(jnp.float32) * (1.0 / (1 << 24)) + (0.5 / (1 << 24))  # in (0, 1)
-    return normal_quantile(uniform)
+    return normal_quantile(uniform_from_bits(bits))
+
+
+def uniform_from_bits(bits):
+    """A float32 uniform in (0, 1) from uint32 ``bits``: the top 24 bits k as (k + 1/2) / 2^24, k at most 2^24 - 2.
+
+    The largest k, 2^24 - 1, would give 1 - 2^-25, which float32 cannot hold: it rounds to 1.0 (half to even),
+    and ``normal_quantile(1.0)`` is log(0) -> inf / inf = NaN. One number in 2^24 did that: with 37 noise
+    numbers a step, about one 3 s rollout in 150 read a NaN sensor value at some step, and since a key's std
+    multiplies its noise (0 x NaN = NaN), even a channel drawn with zero noise (the IMU of a config that
+    perturbs only the encoders) passed it to the controller, whose torques went NaN on a finite physical state
+    (docs/engineering.md, "Non-finite rollouts"). The clamp is on the integer, so every other number (and the
+    compiled arithmetic after it) is bit for bit what it was."""
+    top = jnp.minimum(bits >> 8, jnp.uint32((1 << 24) - 2))
+    return top.astype(jnp.float32) * (1.0 / (1 << 24)) + (0.5 / (1 << 24))
 
 
 def sensed_observation(obs: ctl.Observation, p: Perturbation, step, spec: PerturbationSpec) -> ctl.Observation:
