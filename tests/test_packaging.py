@@ -15,7 +15,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGE = os.path.join(ROOT, "tecvp_jax")
 # modules of optional extras, each checked before any work by the code named here
 OPTIONAL_MODULES = {"imageio_ffmpeg": ("video", "tecvp_jax/report/video.py::check_path"),
-                    "ray": ("ray", "tecvp_jax/tuning/executor.py::check_available")}
+                    "ray": ("ray", "tecvp_jax/tuning/executor.py::check_available"),
+                    "hypothesis": ("testing", "tecvp_jax/testing.py::_st")}
 
 
 def pyproject() -> dict:
