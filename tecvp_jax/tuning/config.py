@@ -15,6 +15,8 @@ A config is a mapping with these keys (every key is optional; the defaults are t
         periods: 1                 # tripod: gait periods (2 s each, after a 0.5 s settle)
         variant: all               # wheeled_slope: all | one_side | one_side_active
         duration_s: 1.0            # optional: cut the horizon short (0 < duration <= the plan's length)
+        weight: 1.0                # > 0: each of its scenarios' (each slope's) weight in the weighted mean
+                                   # of objective.scenario_aggregate (not split over the slopes)
     slopes_deg: [0, 5, 10, 15]     # or {start: 0, stop: 15, count: 4}; only wheeled_slope meets a slope,
                                    # the flat scenarios run once per gain set (slope 0)
     held_out_slopes_deg: [2.5, 7.5]  # optional: slopes never tuned on, for the final comparison
@@ -35,6 +37,16 @@ A config is a mapping with these keys (every key is optional; the defaults are t
       active_wheel_min_force_n: 50.0
       passive_wheel_band_n: [20.0, 300.0]
       fall_penalty: 10.0
+      scenario_aggregate: mean     # mean (weighted by the entries' weights) | worst: how a gain set's
+                                   # scenarios (entry x slope) combine (tuning/risk.py)
+      aggregate: {method: cvar, alpha: 0.2}  # with perturbations only: mean | worst | cvar over each
+                                   # scenario's draws (default mean, alpha 0.2)
+      min_success_rate: 1.0        # with perturbations only: a set with a lower share of ok draws on any
+                                   # scenario ranks after the rest
+    perturbations: {samples: 8, seed: 0, payload_kg: {low: 0, high: 15}, ...}   # docs/robustness.md
+    validation: {top_k: 5, samples: 16, seed: 1}   # sweep only, needs perturbations: the top_k gain sets
+                                   # re-run on samples fresh draws (default perturbations.samples) of seed
+                                   # (not perturbations.seed), ranked again; best_gains.json is that best
     batch_size: 32                 # rollouts per compiled batch (1-4096)
     top_k: 10
     reference: table3              # gain set shown as the paper's row in reports
@@ -113,6 +125,7 @@ MAX_SEED = 2**31 - 1
 TUNE_METHODS = ("es", "autodiff")
 OPTIMIZERS = ("adam", "sgd", "adabelief", "rmsprop")
 FITNESS_SHAPING = ("centered_ranks", "none")
+SCENARIO_AGGREGATES = ("mean", "worst")
 BACKENDS = ("mjx", "mujoco")
 GAIN_NAMES = tuple(dict.fromkeys(name for layout in gs.LAYOUTS.values() for _, name, _ in layout))
 GAIN_LENGTHS = {name: length for layout in gs.LAYOUTS.values() for _, name, length in layout}
@@ -344,6 +357,8 @@ class Scenario(Section):
         None, description="wheeled_slope only: which wheels meet the slope (default all)")
     duration_s: Number(0.0, low_open=True, optional=True) = Field(
         None, description="cut the horizon short: 0 < duration <= the plan's length")
+    weight: Number(0.0, low_open=True) = Field(
+        1.0, description="weight of each of its scenarios (each slope) in objective.scenario_aggregate mean")
 
     @model_validator(mode="after")
     def _applies(self):
@@ -362,13 +377,14 @@ class Scenario(Section):
         return self
 
     def as_dict(self) -> dict:
-        """The JSON form in outputs: periods for a tripod, variant for wheeled_slope, and duration_s."""
+        """The JSON form in outputs: periods for a tripod, variant for wheeled_slope, duration_s and weight."""
         out = {"name": self.name}
         if self.name == "tripod":
             out["periods"] = self.periods
         if self.name == "wheeled_slope":
             out["variant"] = self.variant
         out["duration_s"] = self.duration_s
+        out["weight"] = self.weight
         return out
 
 
@@ -480,15 +496,19 @@ class Objective(Section):
     aggregate: Aggregate | None = Field(None, description="with perturbations only: mean | worst | cvar over the "
                                                           "draws (default mean)")
     min_success_rate: Number(0.0, 1.0, optional=True) = Field(
-        None, description="with perturbations only: gain sets with a lower share of ok rollouts rank last "
-                          "(default 1.0)")
+        None, description="with perturbations only: gain sets with a lower share of ok draws on any scenario "
+                          "(entry and slope) rank last (default 1.0)")
+    scenario_aggregate: Choice(SCENARIO_AGGREGATES) = Field(
+        "mean", description="how a gain set's scenarios (entry and slope) combine: mean (weighted by each "
+                            "entry's weight) or worst (tuning/risk.py)")
 
     def as_spec(self) -> dict:
         """The plain spec that ``objective.objective_terms`` reads and the JSON outputs record (with the risk
         settings of a perturbed run)."""
         spec = {"weights": {k: getattr(self.weights, k) for k in objective_lib.WEIGHT_TERMS},
                 "active_wheel_min_force_n": self.active_wheel_min_force_n,
-                "passive_wheel_band_n": list(self.passive_wheel_band_n), "fall_penalty": self.fall_penalty}
+                "passive_wheel_band_n": list(self.passive_wheel_band_n), "fall_penalty": self.fall_penalty,
+                "scenario_aggregate": self.scenario_aggregate}
         if self.aggregate is not None:
             spec["aggregate"] = self.aggregate.model_dump()
             spec["min_success_rate"] = self.min_success_rate
@@ -582,6 +602,15 @@ class Perturbations(Section):
             ranges["push"] = {"force_n": self.push.force_n, "duration_s": self.push.duration_s,
                               "time_s": self.push.time_s}
         return pert.make_spec(self.samples, self.seed, ranges)
+
+
+class Validation(Section):
+    """``tecvp sweep`` only: re-evaluate the sweep's top gain sets on fresh draws and name the best from those."""
+
+    top_k: Integer(1, 1000) = Field(5, description="how many of the sweep's best gain sets are re-evaluated")
+    samples: Integer(1, MAX_SAMPLES, optional=True) = Field(
+        None, description="fresh draws per gain set x scenario x slope (default: perturbations.samples)")
+    seed: Seed = Field(description="seed of the fresh draws: must differ from perturbations.seed")
 
 
 EXECUTORS = ("local", "ray")
@@ -724,6 +753,8 @@ class Config(Section):
     executor: Choice(EXECUTORS) = Field("local", description="where chunks run: local (this process) or ray "
                                                              "(a Ray cluster; the command line's --executor wins)")
     ray: Ray | None = Field(None, description="the Ray executor's settings (optional)")
+    validation: Validation | None = Field(None, description="tecvp sweep only: re-rank the top gain sets on fresh "
+                                                            "draws (needs perturbations)")
     _space: Any = PrivateAttr(None)
     _perturbation_spec: Any = PrivateAttr(None)
     _reference_gains: Any = PrivateAttr(None)
@@ -762,7 +793,46 @@ class Config(Section):
             self.tune = Tune()
         if self.tune is not None:
             self._resolve_tune(config_dir, len(dims))
+        self._resolve_scenario_weights()
+        self._resolve_validation(context.get("need_tune", False))
         return self
+
+    def _resolve_scenario_weights(self):
+        """The autodiff tuner differentiates the plain mean over scenarios: refuse weights or worst with it."""
+        if self.tune is None or self.tune.method != "autodiff":
+            return
+        why = "tune.method autodiff differentiates the plain mean over scenarios"
+        if self.objective.scenario_aggregate != "mean":
+            raise refuse(f"{why}; allowed with it: mean (or use method es)", "objective", "scenario_aggregate")
+        for i, s in enumerate(self.scenarios):
+            if s.weight != 1.0:
+                raise refuse(f"{why}; allowed with it: 1 (or use method es), got {s.weight:g}", "scenarios", i,
+                             "weight")
+
+    def _resolve_validation(self, need_tune: bool):
+        """Validation re-draws the perturbations: it needs them, a seed of its own, and a sweep."""
+        v = self.validation
+        if v is None:
+            return
+        if need_tune:
+            raise refuse("applies to `tecvp sweep` only (tune scores on its own draws)", "validation")
+        if self.perturbations is None:
+            raise refuse("needs a perturbations section: validation re-evaluates the top gain sets on fresh draws "
+                         "of it", "validation")
+        if v.seed == self.perturbations.seed:
+            raise refuse(f"must differ from perturbations.seed ({v.seed}): validation needs draws the sweep did not "
+                         "rank on", "validation", "seed")
+        if v.samples is None:
+            v.samples = self.perturbations.samples
+
+    @property
+    def validation_spec(self):
+        """The ``PerturbationSpec`` of the validation draws: the perturbation ranges with the validation's
+        seed and samples (None without a validation section)."""
+        if self.validation is None:
+            return None
+        return self.perturbations.model_copy(update={"seed": self.validation.seed,
+                                                     "samples": self.validation.samples}).spec()
 
     def _resolve_risk(self):
         """The perturbation spec; the risk settings of the objective exist with perturbations only."""
@@ -809,6 +879,12 @@ class Config(Section):
         """A copy of this config that searches ``space`` (tune: around its start gain set)."""
         copy = self.model_copy()
         copy._space = space
+        return copy
+
+    def with_perturbation_spec(self, spec) -> "Config":
+        """A copy of this config whose rollouts take the draws of ``spec`` (validation: fresh draws)."""
+        copy = self.model_copy()
+        copy._perturbation_spec = spec
         return copy
 
     def with_slopes(self, slopes_deg: list) -> "Config":

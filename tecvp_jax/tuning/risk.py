@@ -1,17 +1,28 @@
-"""Risk-aware scores of gain sets evaluated on perturbation draws (``objective.aggregate`` of a config).
+"""Risk-aware scores of gain sets evaluated on perturbation draws (``objective.aggregate`` of a config), and
+the combination of a gain set's scenarios (``objective.scenario_aggregate``, each entry's ``weight``).
 
-Each (gain set, scenario, slope) is run on the same ``samples`` draws (common random numbers). Its draws'
-objectives are reduced to one number by the config's ``aggregate``:
+A **scenario** is one (scenario entry, slope) of a config: a ``wheeled_slope`` entry with slopes
+[0, 4, 8, 12] is four scenarios, a flat entry one (slope 0). Each (gain set, scenario) is run on the same
+``samples`` draws (common random numbers). Its draws' objectives are reduced to one number by the config's
+``aggregate``:
 
     mean    the average over the draws
     worst   the largest (worst) objective of any draw
     cvar    the conditional value at risk at ``alpha``: the mean of the worst ceil(alpha * samples) draws
             (alpha = 1 is the mean, alpha -> 0 the worst)
 
-and a gain set's objective is the mean of these over its scenarios and slopes. Its ``success_rate`` is the
-fraction of all its rollouts (draws included) whose status is ``ok``. Ranking: the sets whose success rate
-reaches ``objective.min_success_rate`` come first, by objective; then the others, by success rate (higher
-first), then objective. Lower objective is better throughout.
+and a gain set's objective combines its scenarios' aggregated objectives J_s by ``scenario_aggregate``:
+
+    mean    the weighted mean sum_s w_s J_s / sum_s w_s, where w_s is the weight of the scenario's entry
+            (each slope of an entry carries the entry's full weight: an entry on four slopes counts four
+            times; with every weight 1 this is the plain mean over scenarios, the numbers of before)
+    worst   max_s J_s (the weights do not enter)
+
+Without perturbations each scenario has one rollout, whose objective is J_s. Per scenario, a gain set's
+``success rate`` is the share of its draws whose status is ``ok``. Ranking: the sets whose success rate
+reaches ``objective.min_success_rate`` on every scenario (their worst scenario's rate) come first, by
+objective; then the others, by that worst rate (higher first), then objective. Lower objective is better
+throughout.
 """
 
 from __future__ import annotations
@@ -43,24 +54,62 @@ def aggregate(values, method: str, alpha: float = 0.2) -> float:
     raise ValueError(f"aggregate.method: {method!r}; allowed: {', '.join(METHODS)}")
 
 
-def group_ids(gain_set, scenario, slope_deg) -> np.ndarray:
-    """An integer per rollout naming its (gain set, scenario, slope) group."""
-    keys = np.stack([np.asarray(gain_set, np.float64), np.asarray(scenario, np.float64),
-                     np.asarray(slope_deg, np.float64)], axis=1)
-    _, ids = np.unique(keys, axis=0, return_inverse=True)
-    return ids.reshape(-1)
+def scenario_ids(scenario, slope_deg) -> tuple[np.ndarray, np.ndarray]:
+    """(ids (R,), first (S,)): the scenario index of every rollout, the scenarios ordered by (entry index,
+    slope), and the first rollout of each scenario (which names its entry and slope)."""
+    keys = np.stack([np.asarray(scenario, np.float64), np.asarray(slope_deg, np.float64)], axis=1)
+    _, first, ids = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    return ids.reshape(-1), first
 
 
-def gain_set_objectives(objective, gain_set, scenario, slope_deg, num_gain_sets: int, method: str,
-                        alpha: float) -> np.ndarray:
-    """(G,) the mean over each gain set's (scenario, slope) groups of the group's aggregated objective."""
-    ids = group_ids(gain_set, scenario, slope_deg)
-    out = np.empty(num_gain_sets)
-    for g in range(num_gain_sets):
-        mine = np.asarray(gain_set) == g
-        groups = np.unique(ids[mine])
-        out[g] = np.mean([aggregate(objective[mine & (ids == k)], method, alpha) for k in groups])
+def per_scenario(values, gain_set, ids, num_gain_sets: int, num_scenarios: int, reduce) -> np.ndarray:
+    """(G, S): ``reduce`` of the per-rollout ``values`` of each (gain set, scenario), the rollouts in their
+    row order (NaN where it has none). One stable sort of the rollouts, not one mask per group."""
+    values, gain_set, ids = np.asarray(values), np.asarray(gain_set), np.asarray(ids)
+    out = np.full((num_gain_sets, num_scenarios), np.nan)
+    if not len(values):
+        return out
+    group = gain_set * num_scenarios + ids
+    order = np.argsort(group, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(group[order]) != 0])
+    for rows in np.split(order, starts[1:]):
+        g, s = divmod(int(group[rows[0]]), num_scenarios)
+        out[g, s] = reduce(values[rows])
     return out
+
+
+def scenario_objectives(objective, gain_set, ids, num_gain_sets: int, num_scenarios: int, method: str,
+                        alpha: float) -> np.ndarray:
+    """(G, S) J_s: each (gain set, scenario)'s draws reduced by ``aggregate``."""
+    return per_scenario(np.asarray(objective, np.float64), gain_set, ids, num_gain_sets, num_scenarios,
+                        lambda v: aggregate(v, method, alpha))
+
+
+def scenario_success_rates(status, gain_set, ids, num_gain_sets: int, num_scenarios: int) -> np.ndarray:
+    """(G, S) the share of each (gain set, scenario)'s draws whose status code is 0 (``ok``)."""
+    return per_scenario(np.asarray(status) == 0, gain_set, ids, num_gain_sets, num_scenarios, np.mean)
+
+
+def scenario_cvars(values, gain_set, ids, num_gain_sets: int, num_scenarios: int, alpha: float) -> np.ndarray:
+    """(G, S) the CVaR at ``alpha`` of a per-rollout quantity (``x_rmse_m``, say) over each scenario's draws."""
+    return per_scenario(np.asarray(values, np.float64), gain_set, ids, num_gain_sets, num_scenarios,
+                        lambda v: cvar(v, alpha))
+
+
+SCENARIO_METHODS = ("mean", "worst")
+
+
+def combine_scenarios(per_scenario_objective, weights, method: str) -> np.ndarray:
+    """(G,) a gain set's objective from its scenarios' (G, S) aggregated objectives: the weighted mean
+    sum_s w_s J_s / sum_s w_s (``weights`` (S,) > 0), or the worst, max_s J_s (non-finite counts as
+    infinitely bad; the weights do not enter)."""
+    values = np.asarray(per_scenario_objective, np.float64)
+    weights = np.asarray(weights, np.float64)
+    if method == "mean":  # row by row, in scenario order: with unit weights the bits of np.mean
+        return np.array([np.sum(weights * row) / np.sum(weights) for row in values])
+    if method == "worst":
+        return np.max(np.where(np.isfinite(values), values, np.inf), axis=1)
+    raise ValueError(f"scenario_aggregate: {method!r}; allowed: {', '.join(SCENARIO_METHODS)}")
 
 
 def success_rates(status, gain_set, num_gain_sets: int) -> np.ndarray:
@@ -71,7 +120,8 @@ def success_rates(status, gain_set, num_gain_sets: int) -> np.ndarray:
 
 def rank_order(objective, success_rate, min_success_rate: float) -> np.ndarray:
     """Indices best first: every set with success rate >= ``min_success_rate`` by objective, then the rest by
-    success rate (higher first) and objective; ties by index."""
+    success rate (higher first) and objective; ties by index. A sweep passes each set's worst scenario's
+    rate (``Scored.worst_scenario_success_rate``), so a set below the minimum on any scenario ranks last."""
     objective = np.where(np.isfinite(objective), objective, np.inf)
     short = np.asarray(success_rate) < min_success_rate - 1e-12
     return np.lexsort((np.arange(len(objective)), objective, np.where(short, -np.asarray(success_rate), 0.0),

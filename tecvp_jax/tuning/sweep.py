@@ -35,8 +35,29 @@ METRIC_COLUMNS = ("fell", "nonfinite", "survival_fraction", "joint_limit_steps",
                   "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "torque_rms_nm")
 
 
+class ScenarioRef(NamedTuple):
+    """One scenario of a scored run: a config entry (``cfg.scenarios[entry]``) at one slope."""
+
+    entry: int
+    name: str
+    variant: str | None
+    slope_deg: float
+    weight: float
+
+
+CVAR_TRACKING = ("x_rmse_m", "z_rmse_m")  # per scenario: their CVaR over the draws (objective.aggregate.alpha)
+
+
 class Scored:
-    """A set of evaluated gain sets, scored and ranked (shared by sweep, tune and compare)."""
+    """A set of evaluated gain sets, scored and ranked (shared by sweep, tune and compare).
+
+    Per scenario (``scenarios``: each config entry at each of its slopes, ordered by entry and slope) it
+    holds (G, S) arrays: ``scenario_objective`` (the draws reduced by ``objective.aggregate``; without
+    perturbations the one rollout's objective), ``scenario_success_rate`` and ``scenario_cvar`` (name ->
+    the CVaR of that metric over the draws, at ``aggregate.alpha``; 1 without perturbations). A gain set's
+    ``objective`` combines its scenarios by ``objective.scenario_aggregate`` (``risk.combine_scenarios``);
+    ``success_rate`` is over all its rollouts, ``worst_scenario_success_rate`` the lowest scenario's, which
+    ``min_success_rate`` is held against."""
 
     def __init__(self, cfg: dict, flat: np.ndarray, evaluation: ev.Evaluation):
         self.cfg, self.flat, self.evaluation = cfg, np.asarray(flat, np.float64), evaluation
@@ -46,13 +67,10 @@ class Scored:
         self.rollout_status = obj.status_codes(evaluation.metrics)
         reduce = lambda values, f: ev.per_gain_set(evaluation, values, self.num, f)  # noqa: E731
         self.perturbed = cfg.perturbation_spec is not None
-        if self.perturbed:  # risk-aware: draws aggregated per (gain set, scenario, slope), then averaged
-            agg = cfg.objective.aggregate
-            self.objective = risk.gain_set_objectives(self.terms["total"], evaluation.gain_set, evaluation.scenario,
-                                                      evaluation.slope_deg, self.num, agg.method, agg.alpha)
+        self._score_scenarios()
+        if self.perturbed:
             self.success_rate = risk.success_rates(self.rollout_status, evaluation.gain_set, self.num)
         else:
-            self.objective = reduce(self.terms["total"], np.mean)
             self.success_rate = None
         self.status = reduce(self.rollout_status, np.max)
         # what tuners rank by, status first: with perturbations, 0 (ok) for a set that meets min_success_rate
@@ -68,16 +86,46 @@ class Scored:
                                  lambda v: np.nanmin(v) if np.isfinite(v).any() else np.nan)
         self.torque = reduce(evaluation.metrics["torque_rms_nm"], np.mean)
 
+    def _score_scenarios(self):
+        """Per (gain set, scenario): the aggregated objective, success rate and CVaR tracking; then each gain
+        set's objective over its scenarios (``tuning/risk.py``)."""
+        e, o = self.evaluation, self.cfg.objective
+        ids, first = risk.scenario_ids(e.scenario, e.slope_deg)
+        self.scenario_of_rollout = ids
+        self.scenarios = [ScenarioRef(int(e.scenario[i]), self.cfg.scenarios[e.scenario[i]].name,
+                                      self.cfg.scenarios[e.scenario[i]].variant, float(e.slope_deg[i]),
+                                      float(self.cfg.scenarios[e.scenario[i]].weight)) for i in first]
+        method, alpha = (o.aggregate.method, o.aggregate.alpha) if self.perturbed else ("mean", 1.0)
+        shape = (e.gain_set, ids, self.num, len(self.scenarios))
+        self.scenario_objective = risk.scenario_objectives(self.terms["total"], *shape, method, alpha)
+        self.scenario_success_rate = risk.scenario_success_rates(self.rollout_status, *shape)
+        self.worst_scenario_success_rate = np.min(self.scenario_success_rate, axis=1)
+        self.scenario_cvar = {k: risk.scenario_cvars(e.metrics[k], *shape, alpha) for k in CVAR_TRACKING}
+        self.objective = risk.combine_scenarios(self.scenario_objective, [s.weight for s in self.scenarios],
+                                                o.scenario_aggregate)
+
+    def scenario_table(self, g: int) -> list[dict]:
+        """Gain set ``g``'s scenarios: {scenario, variant, slope_deg, weight, success_rate, objective,
+        cvar_x_rmse_m, cvar_z_rmse_m}, in the order of ``scenarios``."""
+        return [{"scenario": s.name, "variant": s.variant, "slope_deg": s.slope_deg, "weight": s.weight,
+                 "success_rate": clean(self.scenario_success_rate[g, k]),
+                 "objective": clean(self.scenario_objective[g, k]),
+                 **{f"cvar_{m}": clean(self.scenario_cvar[m][g, k]) for m in CVAR_TRACKING}}
+                for k, s in enumerate(self.scenarios)]
+
     def order(self, candidates=None) -> np.ndarray:
         candidates = np.arange(self.num) if candidates is None else np.asarray(candidates)
         if self.perturbed:
-            return candidates[risk.rank_order(self.objective[candidates], self.success_rate[candidates],
+            return candidates[risk.rank_order(self.objective[candidates],
+                                              self.worst_scenario_success_rate[candidates],
                                               self.cfg.objective.min_success_rate)]
         return candidates[obj.rank_order(self.objective[candidates], self.status[candidates])]
 
     def meets_success_rate(self, g: int) -> bool:
-        """Whether gain set ``g`` reaches the config's min_success_rate (always true without perturbations)."""
-        return not self.perturbed or self.success_rate[g] >= self.cfg.objective.min_success_rate - 1e-12
+        """Whether gain set ``g`` reaches the config's min_success_rate on every scenario (always true without
+        perturbations)."""
+        return (not self.perturbed
+                or self.worst_scenario_success_rate[g] >= self.cfg.objective.min_success_rate - 1e-12)
 
     def rollouts_of(self, g: int) -> list[dict]:
         """Per-rollout metrics of gain set ``g``: one entry per scenario and slope."""
@@ -120,9 +168,9 @@ def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str
         "schema": SCHEMA,
         **gains_to_dict(gains),
         "objective": {"value": clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]],
-                      **({"success_rate": clean(scored.success_rate[g])} if scored.perturbed else {}),
+                      **(_success_fields(scored, g) if scored.perturbed else {}),
                       "terms": {k: clean(v[g]) for k, v in scored.mean_terms.items() if k != "total"},
-                      "spec": cfg.objective.as_spec()},
+                      "spec": cfg.objective.as_spec(), "scenarios": scored.scenario_table(g)},
         "stability": {k: clean(v[g]) for k, v in scored.margins.items()},
         **({"perturbations": perturbation_summary(cfg.perturbation_spec)} if scored.perturbed else {}),
         "metrics": scored.rollouts_of(g),
@@ -160,6 +208,15 @@ def sample_gain_sets(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
     return values, space.to_flat(values)
 
 
+class ValidationRun(NamedTuple):
+    """The sweep's top gain sets (and the reference, last) re-evaluated on the validation draws."""
+
+    gain_sets: np.ndarray  # (k,) the sweep's indices of the re-evaluated gain sets, in sweep rank order
+    flat: np.ndarray  # (k + 1, n) their full flat gains, then the reference's
+    evaluation: ev.Evaluation
+    wall_time_s: float
+
+
 class SweepRun(NamedTuple):
     """The evaluated gain sets of a sweep, before ranking and writing."""
 
@@ -168,6 +225,7 @@ class SweepRun(NamedTuple):
     evaluation: ev.Evaluation
     wall_time_s: float
     compile_time_s: float
+    validation: ValidationRun | None = None  # with a config's validation section
 
 
 def manifest(cfg: dict, sha: str) -> dict:
@@ -197,7 +255,25 @@ def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRu
     executor = executor_lib.current()
     if executor.kind != "local":  # its workers compiled (each its own, side by side): the longest of them
         compile_s += max(executor.on_every_worker(ev.compile_seconds), default=0.0)
-    return SweepRun(values, all_flat, evaluation, time.perf_counter() - start, compile_s)
+    wall = time.perf_counter() - start
+    validation = None if cfg.validation is None else evaluate_validation(cfg, all_flat, evaluation, show_progress)
+    return SweepRun(values, all_flat, evaluation, wall, compile_s, validation)
+
+
+def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, show_progress: bool = True
+                        ) -> ValidationRun:
+    """Rank the sweep, then run its top ``validation.top_k`` gain sets and the reference on the validation
+    draws (``cfg.validation_spec``: the same ranges, ``validation.samples`` draws of ``validation.seed``)."""
+    n = len(all_flat) - 1
+    top = Scored(cfg, all_flat, evaluation).order(np.arange(n))[:min(cfg.validation.top_k, n)]
+    flats = np.concatenate([all_flat[top], all_flat[n:]], axis=0)
+    spec = cfg.validation_spec
+    rows = ev.rollout_rows(len(flats), cfg.scenarios, cfg.slopes_deg, spec.samples)
+    progress = ev.Progress(len(rows), f"validation {cfg.name}", enabled=show_progress)
+    start = time.perf_counter()
+    result = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flats, cfg.batch_size, progress,
+                         backend=cfg.backend, perturbations=spec)
+    return ValidationRun(np.asarray(top, np.int64), flats, result, time.perf_counter() - start)
 
 
 def _samples(cfg) -> int:
@@ -219,7 +295,7 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
     """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the
     plots into ``out_dir``. Returns the summary."""
     space: gs.GainSpace = cfg.space
-    values, all_flat, evaluation, wall, compile_s = run
+    values, all_flat, evaluation, wall, compile_s = run[:5]
     n = len(all_flat) - 1
     rows = ev.rollout_rows(len(all_flat), cfg.scenarios, cfg.slopes_deg, _samples(cfg))
     scored = Scored(cfg, all_flat, evaluation)
@@ -231,6 +307,9 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
     compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""):
                     ev.compilations_of_executor(k, cfg.backend, cfg.perturbation_spec) for k in keys}
     best = int(order[0])
+    validated = None if run.validation is None else Validated(cfg, run.validation, scored, ranks)
+    if validated is not None:
+        best = int(validated.ids[validated.order[0]])
     prov = provenance.record(sha, cfg.sampler.seed, backend=cfg.backend, argv=argv,
                              executor=executor_lib.current().record())
     status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
@@ -264,37 +343,111 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
             "aggregate": cfg.objective.aggregate.model_dump(), "min_success_rate": cfg.objective.min_success_rate,
             "gain_sets_meeting_min_success_rate": int(sum(scored.meets_success_rate(g) for g in range(n)))}
            if scored.perturbed else {}),
-        "best": top[0],
+        "best": top[0] if validated is None else validated.best_entry(),
         "best_on_bounds": [h._asdict() for h in on_bounds],
         "best_on_bounds_note": gs.bound_note(on_bounds),
         "reference": {"name": cfg.reference, **_summary_entry(scored, space, n, 0)},
         "top": top,
+        **({"validation": validated.summary(int(order[0]))} if validated is not None else {}),
         "provenance": prov,
     }
     _write_results_csv(os.path.join(out_dir, "results.csv"), cfg, scored, ranks, n)
     write_json(os.path.join(out_dir, "summary.json"), summary)
-    source = {"kind": "sweep", "config": cfg.name, "gain_set": best, "rank": 1}
-    write_json(os.path.join(out_dir, "best_gains.json"),
-               gains_document(cfg, all_flat[best], scored, best, sha, cfg.sampler.seed, source, argv))
+    if validated is None:
+        source = {"kind": "sweep", "config": cfg.name, "gain_set": best, "rank": 1}
+        document = gains_document(cfg, all_flat[best], scored, best, sha, cfg.sampler.seed, source, argv)
+    else:
+        document = validated.gains_document(sha, argv)
+        validated.write_csv(os.path.join(out_dir, "validation.csv"))
+    write_json(os.path.join(out_dir, "best_gains.json"), document)
     from tecvp_jax.report import plots
 
     plot_files = plots.plot_sweep(out_dir, cfg, scored, values, n)
     _write_report(os.path.join(out_dir, "report.md"), cfg, summary, scored, order, plot_files)
-    outputs = ["results.csv", "summary.json", "best_gains.json", "report.md", *(name for _, name in plot_files)]
+    outputs = ["results.csv", "summary.json", "best_gains.json", "report.md", *(name for _, name in plot_files),
+               *(["validation.csv"] if validated is not None else [])]
     provenance.write_folder_record(out_dir, prov, outputs, config=cfg.name)
     return summary
+
+
+class Validated:
+    """A sweep's validation, scored: the re-evaluated gain sets ranked again on the fresh draws."""
+
+    def __init__(self, cfg, run: ValidationRun, sweep: Scored, sweep_ranks: np.ndarray):
+        self.cfg = cfg.with_perturbation_spec(cfg.validation_spec)  # its documents record the fresh draws
+        self.run = run
+        self.k = len(run.gain_sets)
+        self.ids = np.append(run.gain_sets, sweep.num - 1)  # the sweep's index of each row (the reference last)
+        self.sweep_ranks, self.sweep_objective = sweep_ranks[self.ids], sweep.objective[self.ids]
+        self.scored = Scored(self.cfg, run.flat, run.evaluation)
+        self.order = self.scored.order(np.arange(self.k))
+        self.ranks = np.zeros(self.k + 1, np.int64)  # the reference (last) is not ranked
+        self.ranks[self.order] = np.arange(1, self.k + 1)
+
+    def entry(self, j: int) -> dict:
+        """Row ``j`` as a summary entry on the validation draws (gain_set and rank: the sweep's)."""
+        out = _summary_entry(self.scored, self.cfg.space, j, int(self.sweep_ranks[j]))
+        return {**out, "gain_set": int(self.ids[j]), "validation_rank": int(self.ranks[j]),
+                "sweep_objective": clean(self.sweep_objective[j])}
+
+    def best_entry(self) -> dict:
+        """summary.json's ``best``: the validated best, on the validation draws."""
+        return {**self.entry(int(self.order[0])), "selected_by": "validation"}
+
+    def summary(self, sweep_best: int) -> dict:
+        """The summary.json block: the settings, the ranking on the validation draws, which set was the
+        sweep's rank 1 and which is the validated best."""
+        v, spec = self.cfg.validation, self.cfg.perturbation_spec
+        best = int(self.ids[self.order[0]])
+        return {"top_k": self.k, "samples": v.samples, "seed": v.seed, "perturbations": perturbation_summary(spec),
+                "rollouts": len(self.run.evaluation.gain_set), "wall_time_s": self.run.wall_time_s,
+                "sweep_best": sweep_best, "validated_best": best, "best_changed": best != sweep_best,
+                "ranking": [self.entry(int(j)) for j in self.order], "reference": self.entry(self.k)}
+
+    def gains_document(self, sha: str, argv=None) -> dict:
+        j = int(self.order[0])
+        v = self.cfg.validation
+        source = {"kind": "sweep", "config": self.cfg.name, "gain_set": int(self.ids[j]),
+                  "rank": int(self.sweep_ranks[j]), "selected_by": "validation",
+                  "validation": {"top_k": self.k, "samples": v.samples, "seed": v.seed, "rank": 1},
+                  "note": f"the best of the sweep's top {self.k} re-ranked on {v.samples} fresh draws (seed {v.seed}); "
+                          "its objective, success rates and metrics are on those draws"}
+        return gains_document(self.cfg, self.run.flat[j], self.scored, j, sha, self.cfg.sampler.seed, source, argv)
+
+    def write_csv(self, path: str):
+        """validation.csv: the re-evaluation's rows, the columns of results.csv (gain_set: the sweep's index;
+        rank and gain_set_*: on the validation draws)."""
+        _write_results_csv(path, self.cfg, self.scored, self.ranks, self.k, ids=self.ids)
+
+
+def _success_fields(scored: Scored, g: int) -> dict:
+    """A perturbed gain set's success rate over all its rollouts and on its worst scenario."""
+    return {"success_rate": clean(scored.success_rate[g]),
+            "worst_scenario_success_rate": clean(scored.worst_scenario_success_rate[g])}
 
 
 def _summary_entry(scored: Scored, space: gs.GainSpace, g: int, rank: int) -> dict:
     return {"gain_set": g, "rank": rank, "objective": clean(scored.objective[g]),
             "status": obj.STATUSES[scored.status[g]],
-            **({"success_rate": clean(scored.success_rate[g])} if scored.perturbed else {}),
+            **(_success_fields(scored, g) if scored.perturbed else {}),
             "values": {label: clean(v) for label, v in zip(space.labels, space.values_of(scored.flat[g]))},
             "tracking": clean(scored.tracking[g]), "active_wheel_min_fz_n": clean(scored.active_min[g]),
-            **{k: clean(v[g]) for k, v in scored.margins.items()}}
+            **{k: clean(v[g]) for k, v in scored.margins.items()}, "scenarios": scored.scenario_table(g)}
 
 
-def _write_results_csv(path, cfg, scored: Scored, ranks, n):
+SCENARIO_COLUMNS = ("scenario_success_rate", "scenario_objective", "scenario_cvar_x_rmse_m", "scenario_cvar_z_rmse_m")
+
+
+def _scenario_cells(scored: Scored, g: int, i: int) -> list[str]:
+    """The SCENARIO_COLUMNS of rollout ``i`` (of gain set ``g``): the values of its own scenario."""
+    k = scored.scenario_of_rollout[i]
+    return [f"{scored.scenario_success_rate[g, k]:.6g}", f"{scored.scenario_objective[g, k]:.6g}",
+            *(f"{scored.scenario_cvar[m][g, k]:.6g}" for m in CVAR_TRACKING)]
+
+
+def _write_results_csv(path, cfg, scored: Scored, ranks, n, ids=None):
+    """One row per rollout; with perturbations, the SCENARIO_COLUMNS at the end. ``ids``: the gain_set
+    column's number of each of ``scored``'s gain sets (validation: the sweep's; default: their index)."""
     space: gs.GainSpace = cfg.space
     e = scored.evaluation
     elements = space.layout.element_labels()
@@ -303,7 +456,8 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
     header = (["gain_set", "rank", "reference", "scenario", "variant", "slope_deg"] + (["draw"] if perturbed else [])
               + list(space.labels) + elements + list(METRIC_COLUMNS) + [f"term_{t}" for t in term_names]
               + ["objective", "status", "gain_set_objective", "gain_set_status"]
-              + (["gain_set_success_rate"] if perturbed else []) + list(MARGIN_COLUMNS))
+              + (["gain_set_success_rate"] if perturbed else []) + list(MARGIN_COLUMNS)
+              + (list(SCENARIO_COLUMNS) if perturbed else []))
     with open(path, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
         writer.writerow(header)
@@ -311,7 +465,7 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
             g = int(e.gain_set[i])
             spec = cfg.scenarios[e.scenario[i]]
             dims = space.values_of(scored.flat[g])
-            row = [g, int(ranks[g]), int(g == n), spec.name, spec.variant or "", f"{e.slope_deg[i]:g}"]
+            row = [g if ids is None else int(ids[g]), int(ranks[g]), int(g == n), spec.name, spec.variant or "", f"{e.slope_deg[i]:g}"]
             row += [int(e.draw[i])] if perturbed else []
             row += [f"{v:.6g}" for v in dims] + [f"{v:.6g}" for v in scored.flat[g]]
             for k in METRIC_COLUMNS:
@@ -322,6 +476,7 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n):
                     f"{scored.objective[g]:.6g}", obj.STATUSES[scored.status[g]]]
             row += [f"{scored.success_rate[g]:.6g}"] if perturbed else []
             row += [f"{scored.margins[k][g]:.6g}" for k in MARGIN_COLUMNS]
+            row += _scenario_cells(scored, g, i) if perturbed else []
             writer.writerow(row)
 
 
@@ -344,16 +499,68 @@ def objective_terms_table(spec: dict, scored: Scored, best: int, ref: int) -> li
     return lines
 
 
+def _scenario_aggregate_text(cfg) -> str:
+    if cfg.objective.scenario_aggregate == "worst":
+        return "the worst scenario's"
+    weights = {s.weight for s in cfg.scenarios}
+    return "the mean over scenarios" if weights == {1.0} else "the mean over scenarios weighted by each entry's weight"
+
+
+def scenario_table_lines(cfg, scored: Scored, rows: list[tuple[str, int]]) -> list[str]:
+    """Markdown lines: per scenario (entry and slope) of each (label, gain set) in ``rows``, its weight,
+    success rate, aggregated objective and tracking (CVaR of x and z RMS over its draws)."""
+    perturbed = scored.perturbed
+    alpha = cfg.objective.aggregate.alpha if perturbed else None
+    how = (f"{cfg.objective.aggregate.method} over its draws" if perturbed else "its rollout's")
+    lines = [f"Per scenario (entry and slope): objective = {how}; the gain set's objective is "
+             f"{_scenario_aggregate_text(cfg)}"
+             + (f"; success rate = share of its draws that end ok; x and z RMS: CVaR (alpha {alpha:g}) over its "
+                "draws" if perturbed else "") + ":", "",
+             "| gain set | scenario | slope [deg] | weight | success rate | objective | x RMS [mm] | z RMS [mm] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for label, g in rows:
+        for k, s in enumerate(scored.scenarios):
+            name = s.name + (f" ({s.variant})" if s.variant else "")
+            cells = [label, name, _fmt(s.slope_deg), _fmt(s.weight), _fmt(scored.scenario_success_rate[g, k], 3),
+                     _fmt(scored.scenario_objective[g, k]),
+                     *(_fmt(scored.scenario_cvar[m][g, k] * 1e3) for m in CVAR_TRACKING)]
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def validation_lines(cfg, summary: dict) -> list[str]:
+    """The report's "Validation" section, from summary.json's ``validation`` block."""
+    v = summary.get("validation")
+    if v is None:
+        return []
+    lines = ["## Validation", "",
+             f"The sweep's top {v['top_k']} gain sets and the reference, re-run on {v['samples']} fresh draws (seed "
+             f"{v['seed']}, the same perturbation ranges; the sweep ranked on seed {cfg.perturbations.seed}), "
+             f"{v['rollouts']} rollouts in {v['wall_time_s']:.1f} s, ranked again the same way. Sweep rank 1: gain "
+             f"set {v['sweep_best']}; best on the validation draws: gain set {v['validated_best']}"
+             + (" (a different set)" if v["best_changed"] else " (the same)")
+             + ". `best_gains.json` holds the validated best; `validation.csv` every validation rollout.", "",
+             "| validation rank | gain set | sweep rank | objective (validation) | objective (sweep) | success rate | "
+             "worst scenario's success | status |", "|---|---|---|---|---|---|---|---|"]
+    for e in [*v["ranking"], v["reference"]]:
+        label = str(e["validation_rank"]) if e["validation_rank"] else "paper"
+        name = str(e["gain_set"]) if e["validation_rank"] else f"`{cfg.reference}`"
+        cells = [label, name, str(e["rank"] or "-"), _fmt(e["objective"]), _fmt(e["sweep_objective"]),
+                 _fmt(e["success_rate"], 3), _fmt(e["worst_scenario_success_rate"], 3), e["status"]]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
 def _perturbation_lines(cfg, summary) -> list[str]:
     spec, agg = cfg.perturbation_spec, cfg.objective.aggregate
     keys = ", ".join(f"{k} {r.low:g}" + (f"-{r.high:g}" if r.high != r.low else "") for k, r in spec.ranges)
     how = agg.method + (f" (alpha {agg.alpha:g})" if agg.method == "cvar" else "")
     return [f"- perturbations: {spec.samples} draws (seed {spec.seed}) per gain set, scenario and slope, the same "
             f"for every gain set: {keys}",
-            f"- objective: {how} over each scenario and slope's draws, then the mean; success rate = share of a "
-            f"gain set's rollouts that end ok; {summary['gain_sets_meeting_min_success_rate']} of "
-            f"{summary['gain_sets']} gain sets reach the minimum {cfg.objective.min_success_rate:g} "
-            "(the others rank after them)",
+            f"- objective: {how} over each scenario's (entry and slope's) draws, then "
+            f"{_scenario_aggregate_text(cfg)}; success rate = share of a gain set's rollouts that end ok; "
+            f"{summary['gain_sets_meeting_min_success_rate']} of {summary['gain_sets']} gain sets reach the minimum "
+            f"{cfg.objective.min_success_rate:g} on every scenario (the others rank after them)",
             "- Routh margin: n Kd (Kd K + Kk) / (m Kk K) of the stance height loop, n = 3 (tripod); stable above 1 "
             "(docs/stability.md)"]
 
@@ -402,7 +609,9 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
     if summary["best_on_bounds_note"]:
         lines += ["", f"**Bound:** {summary['best_on_bounds_note']}."]
     lines += ["", *objective_terms_table(cfg.objective.as_spec(), scored, best, ref)]
+    lines += ["", *scenario_table_lines(cfg, scored, [("rank 1", best), (f"`{cfg.reference}`", ref)])]
     lines += ["", "Full gains of the best set: `best_gains.json`; every rollout: `results.csv`.", ""]
+    lines += validation_lines(cfg, summary)
     for title, name in plot_files:
         lines += [f"## {title}", "", f"![{title}]({name})", ""]
     with open(path, "w", encoding="utf-8") as handle:
