@@ -54,7 +54,8 @@ class Scored:
     Per scenario (``scenarios``: each config entry at each of its slopes, ordered by entry and slope) it
     holds (G, S) arrays: ``scenario_objective`` (the draws reduced by ``objective.aggregate``; without
     perturbations the one rollout's objective), ``scenario_success_rate`` and ``scenario_cvar`` (name ->
-    the CVaR of that metric over the draws, at ``aggregate.alpha``; 1 without perturbations). A gain set's
+    the CVaR of that metric over the draws, at ``aggregate.alpha``; without perturbations the rollout's own
+    value). A gain set's
     ``objective`` combines its scenarios by ``objective.scenario_aggregate`` (``risk.combine_scenarios``);
     ``success_rate`` is over all its rollouts, ``worst_scenario_success_rate`` the lowest scenario's, which
     ``min_success_rate`` is held against."""
