@@ -184,8 +184,7 @@ def _assert_same_tuning(resumed, uninterrupted):
 @pytest.mark.parametrize("stop_phase", ["es", "cmaes"])
 def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path, stop_phase):
     """Interrupted in the ES phase (optax state restored from the checkpoint's arrays) or in the CMA-ES
-    phase (CMA-ES rebuilt by replaying its recorded asks and tells), the resumed run ends as the
-    uninterrupted one."""
+    phase (its state's arrays), the resumed run ends as the uninterrupted one."""
     cfg, sha = config.load_config(TINY_TUNE)
     out = str(tmp_path / "interrupted")
 
@@ -230,31 +229,40 @@ def test_tune_resume_never_unpickles(tmp_path, capsys):
 
 
 def test_checkpoint_round_trip_keeps_every_bit(tmp_path):
-    """The tuning state through checkpoint.npz and back: arrays, the optax state's leaves and structure,
-    the JSON history (floats, inf and nan included)."""
-    import optax
-
+    """The tuning state through checkpoint.npz and back: the ES state's arrays and scalars, the optax state's
+    leaves and structure inside it, the pool, the JSON history (floats, inf and nan included)."""
     from tecvp_jax.store import checkpoint
+    from tecvp_jax.tuning import tuners
 
-    optimizer = optax.adam(0.1)
+    settings = tuners.EsSettings(tune.make_optimizer(config.Optimizer(), 5), 4, 0.3, 1.0, 5, "centered_ranks",
+                                 True, 0, np.full(2, -5.0), np.full(2, 5.0))
+    es = tuners.make_es(settings)
     theta = np.array([0.1, -2.5])
-    opt_state = optimizer.update(np.array([1.0, 2.0], np.float32), optimizer.init(theta.astype(np.float32)))[1]
-    state = {"method": "es", "iteration": 2, "rollouts_used": 10, "finished": False, "theta": theta,
-             "history": [{"objective": 1 / 3, "best_objective": float("inf"), "grad_norm": float("nan"),
-                          "status": "ok"}],
-             "best": {"theta": theta * 2, "objective": 0.5, "status": 0, "iteration": 1}, "opt_state": opt_state}
+    state = es.init(theta)
+    thetas = es.ask(state)
+    fitness = tuners.Fitness(np.array([1.0, 0.5, 2.0, np.nan, 1 / 3]), np.array([0, 0, 1, 2, 0]))
+    state = es.step(state, fitness)
+    pool = tune.pooled(tune.empty_pool(2), thetas, fitness, 1, 3)
+    history = ({"objective": 1 / 3, "best_objective": float("inf"), "grad_norm": float("nan"), "status": "ok"},)
+    phase = tune.Phase("es", state, 10, history, False, pool)
     path = str(tmp_path / "c.npz")
-    checkpoint.save(path, *tune.checkpoint_contents("ab" * 32, {"es": state}))
+    checkpoint.save(path, *tune.checkpoint_contents("ab" * 32, {"es": phase}))
     meta, arrays = checkpoint.load(path)
-    back = tune.restored_phase("es", meta, arrays, "ab" * 32, optimizer.init(theta.astype(np.float32)))
-    assert np.array_equal(back["theta"], theta) and np.array_equal(back["best"]["theta"], theta * 2)
-    assert back["history"][0]["objective"] == 1 / 3 and back["history"][0]["best_objective"] == float("inf")
-    assert np.isnan(back["history"][0]["grad_norm"]) and back["iteration"] == 2
+    back = tune.restored_phase("es", meta, arrays, es.init(theta))
+    assert np.array_equal(back.state.theta, state.theta) and np.array_equal(back.best.theta, state.best.theta)
+    assert back.best.objective == 1 / 3 and back.best.status == 0 and back.iteration == 1
+    assert back.state.grad_norm == state.grad_norm and back.rollouts_used == 10
+    assert back.history[0]["objective"] == 1 / 3 and back.history[0]["best_objective"] == float("inf")
+    assert np.isnan(back.history[0]["grad_norm"])
+    for a, b in zip(back.pool, pool):
+        assert np.array_equal(a, b, equal_nan=True) and a.dtype == b.dtype
     import jax
 
-    assert jax.tree.structure(back["opt_state"]) == jax.tree.structure(opt_state)
-    for a, b in zip(jax.tree.leaves(back["opt_state"]), jax.tree.leaves(opt_state)):
-        assert np.array_equal(np.asarray(a), np.asarray(b)) and np.asarray(a).dtype == np.asarray(b).dtype
+    assert jax.tree.structure(back.state) == jax.tree.structure(state)
+    for a, b in zip(jax.tree.leaves(back.state), jax.tree.leaves(state)):
+        assert type(a) is type(b) and np.array_equal(np.asarray(a), np.asarray(b))
+        assert np.asarray(a).dtype == np.asarray(b).dtype
+    assert es.ask(back.state).tolist() == es.ask(state).tolist()  # the next iteration asks the same points
 
 
 def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_uninterrupted, tmp_path):
@@ -324,7 +332,7 @@ def test_config_errors_name_the_field():
         ({"objective": {"weights": {"speed": 1}}}, "objective.weights.speed: unknown key"),
         ({"objective": {"fall_penalty": float("nan")}}, "objective.fall_penalty: must be finite"),
         ({"reference": "table9"}, "reference: unknown gain set 'table9'"),
-        ({"tune": {"method": "bfgs"}}, "tune.method: unknown value 'bfgs'; allowed: es, autodiff"),
+        ({"tune": {"method": "bfgs"}}, "tune.method: unknown value 'bfgs'; allowed: es, cmaes, autodiff"),
         ({"tune": {"es": {"population": 5}}}, "tune.es.population: must be even"),
         ({"colour": "red"}, "colour: unknown key"),
         ({"backend": "bullet"}, "backend: unknown value 'bullet'; allowed: mjx, mujoco"),

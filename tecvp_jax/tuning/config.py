@@ -42,7 +42,7 @@ A config is a mapping with these keys (every key is optional; the defaults are t
     executor: local                # local | ray (the command line's --executor and --ray-address win)
     ray: {address: 127.0.0.1:6379, cpus_per_worker: 1, max_chunk_retries: 3}   # docs/cluster.md
     tune:                          # for `tecvp tune` only
-      method: es                   # es | autodiff
+      method: es                   # es | cmaes | autodiff
       iterations: 30
       seed: 0
       start: {gain_set: table3, factor: 1.0}   # or {file: gains.json, factor: 1}: every element x factor;
@@ -53,7 +53,15 @@ A config is a mapping with these keys (every key is optional; the defaults are t
            backtrack: true}        # a falling centre returns to the best gain set (fresh optimizer moments)
       autodiff: {horizon_steps: 200, clip_norm: 1.0}
       compare_cmaes: false         # es only: also run CMA-ES with the same start, sigma and budget
+      compare_es: false            # cmaes only: also run ES (the same, the other way round)
       compare_sweep: null          # a sweep's summary.json (same scenarios and objective): its best in the report
+      resample: never              # never | every_iteration (needs perturbations): iteration i (1-based)
+                                   # evaluates on draws [(i - 1) * samples, i * samples) of perturbations.seed
+      validation: {samples: 8, seed: 1, candidates: 4, finalists: 3}   # optional (needs perturbations):
+                                   # the candidates re-evaluated on these draws, the best there exported
+      test: {samples: 8, seed: 2}  # optional: the exported set evaluated once on held-out draws
+      constraints: {min_success_rate: 0.9, min_delay_margin_ms: 2, min_routh_margin: 1.5}   # optional,
+                                   # each key optional; checked on the validation draws (needs validation)
 
 A wrong or missing field raises ``ConfigError`` with one line: the field's path and what is allowed.
 
@@ -110,7 +118,8 @@ from tecvp_jax.tuning import objective as objective_lib
 MAX_BATCH = 4096
 MAX_ROLLOUTS = 1_000_000
 MAX_SEED = 2**31 - 1
-TUNE_METHODS = ("es", "autodiff")
+TUNE_METHODS = ("es", "cmaes", "autodiff")
+RESAMPLE = ("never", "every_iteration")
 OPTIMIZERS = ("adam", "sgd", "adabelief", "rmsprop")
 FITNESS_SHAPING = ("centered_ranks", "none")
 BACKENDS = ("mjx", "mujoco")
@@ -653,6 +662,33 @@ class Autodiff(Section):
     clip_norm: Number(0.0, low_open=True) = 1.0
 
 
+class Draws(Section):
+    """A set of perturbation draws of the config's ranges with its own seed (docs/tune.md)."""
+
+    samples: Integer(1, MAX_SAMPLES) = Field(description="draws per gain set x scenario x slope")
+    seed: Seed = Field(description="must differ from perturbations.seed and the other sets' seeds")
+
+
+class Validation(Draws):
+    candidates: Integer(1, 64) = Field(4, description="per tuner: the best points by tuning objective re-evaluated "
+                                                      "(with the final centre)")
+    finalists: Integer(1, 64) = Field(3, description="min_delay_margin_ms: the top candidates on validation whose "
+                                                     "delay margin is measured")
+
+
+MAX_DELAY_MS = 20  # tuning/robustness.py's delay search: 0-20 ms in 1 ms steps
+
+
+class Constraints(Section):
+    """Hard constraints on the exported gain set, checked on the validation draws."""
+
+    min_success_rate: Number(0.0, 1.0, optional=True) = Field(None, description="share of validation rollouts ok")
+    min_delay_margin_ms: Number(0.0, MAX_DELAY_MS, optional=True) = Field(
+        None, description="control delay [ms] up to which the validation success rate holds (tecvp robustness)")
+    min_routh_margin: Number(0.0, optional=True) = Field(None, description="Routh margin of the tripod height loop "
+                                                                           "(control/stability.py; tecvp only)")
+
+
 class Tune(Section):
     method: Choice(TUNE_METHODS) = "es"
     iterations: Integer(1, 100000) = 30
@@ -662,19 +698,37 @@ class Tune(Section):
     es: Es = Field(default_factory=Es)
     autodiff: Autodiff = Field(default_factory=Autodiff)
     compare_cmaes: Flag = Field(False, description="es only: also run CMA-ES with the same start and budget")
+    compare_es: Flag = Field(False, description="cmaes only: also run ES with the same start and budget")
     compare_sweep: str | None = Field(None, description="a sweep's summary.json: its best in the report")
+    resample: Choice(RESAMPLE) = Field("never", description="every_iteration: fresh perturbation draws each "
+                                                            "iteration (needs perturbations)")
+    validation: Validation | None = Field(None, description="draws the candidates are re-evaluated and chosen on")
+    test: Draws | None = Field(None, description="held-out draws the exported set is evaluated on once")
+    constraints: Constraints | None = Field(None, description="hard constraints, checked on the validation draws")
     _compare_sweep_summary: dict | None = PrivateAttr(None)
 
     @model_validator(mode="after")
-    def _cmaes_needs_es(self):
-        if self.compare_cmaes and self.method != "es":
-            raise refuse("needs method es (the comparison uses the same population budget)", "compare_cmaes")
+    def _comparisons(self):
+        for key, needs in (("compare_cmaes", "es"), ("compare_es", "cmaes")):
+            if getattr(self, key) and self.method != needs:
+                raise refuse(f"needs method {needs} (the comparison uses the same population budget), "
+                             f"got method {self.method}", key)
+        if self.resample != "never" and self.method == "autodiff":
+            raise refuse("applies to methods es and cmaes (the autodiff program compiles its draws in)", "resample")
+        if self.constraints is not None and self.validation is None:
+            raise refuse("needs tune.validation (the constraints are checked on the validation draws)",
+                         "constraints")
         return self
 
     @property
     def compare_sweep_summary(self) -> dict | None:
         """{path, config, best_objective, rollouts} of ``compare_sweep`` (read when the config is resolved)."""
         return self._compare_sweep_summary
+
+    @property
+    def phases(self) -> list[str]:
+        """The tuners this run runs, the configured method first."""
+        return [self.method] + (["cmaes"] if self.compare_cmaes else []) + (["es"] if self.compare_es else [])
 
 
 def _name_text(value):
@@ -789,6 +843,30 @@ class Config(Section):
         if t.method == "autodiff" and self.backend != "mjx":
             raise refuse(f"tune.method autodiff needs backend mjx (C MuJoCo is not differentiable), "
                          f"got {self.backend!r}", "backend")
+        self._resolve_tune_draws()
+
+    def _resolve_tune_draws(self):
+        """resample, validation and test need perturbations; the three sets of draws must be disjoint (each
+        its own seed); constraints on stability margins need a TeCVP controller."""
+        t, p = self.tune, self.perturbations
+        used = {"resample": t.resample != "never", "validation": t.validation is not None, "test": t.test is not None}
+        for key, on in used.items():
+            if on and p is None:
+                raise refuse("needs a perturbations section (its ranges are drawn)", "tune", key)
+        seeds = [("perturbations.seed", p.seed if p is not None else None)]
+        for key in ("validation", "test"):
+            block = getattr(t, key)
+            if block is None:
+                continue
+            for other, seed in seeds:
+                if block.seed == seed:
+                    raise refuse(f"must differ from {other} ({seed}): the {key} draws would repeat those draws",
+                                 "tune", key, "seed")
+            seeds.append((f"tune.{key}.seed", block.seed))
+        c = t.constraints
+        if c is not None and c.min_routh_margin is not None and self.controller != "tecvp":
+            raise refuse(f"applies to controller tecvp only (the Routh margin of its stance loop), got "
+                         f"{self.controller}", "tune", "constraints", "min_routh_margin")
 
     @property
     def space(self) -> gs.GainSpace:

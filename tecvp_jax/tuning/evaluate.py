@@ -289,9 +289,14 @@ def run_chunk(task: ChunkTask) -> dict:
 
 def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
              progress: Progress | None = None, backend: str = "mjx", store=None, perturbations=None,
-             executor=None) -> Evaluation:
+             executor=None, draw_spec=None, draw_offset: int = 0) -> Evaluation:
     """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope, and with
     ``perturbations`` (a ``PerturbationSpec``) on each of its ``samples`` draws.
+
+    Other draws through the same compiled program: ``draw_spec`` (default ``perturbations``; the same ranges,
+    its own ``samples`` and ``seed``: a tuner's validation and test draws) gives the draws, and
+    ``draw_offset`` shifts their indices: draws ``draw_offset .. draw_offset + samples - 1`` of its seed
+    (``Evaluation.draw`` records them). The defaults are draws 0 .. samples - 1 of ``perturbations``.
 
     ``store`` (a ``chunk_store.ChunkFolder``): each chunk it already holds is read back instead of run,
     and each chunk run is saved to it as soon as it is done (a resumable sweep). ``executor``: where the
@@ -301,7 +306,8 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
 
     executor = executor or executor_lib.current()
     flat_gains = np.asarray(flat_gains, np.float32)
-    samples = 0 if perturbations is None else perturbations.samples
+    draw_spec = perturbations if draw_spec is None else draw_spec
+    samples = 0 if perturbations is None else draw_spec.samples
     rows = rollout_rows(len(flat_gains), scenario_specs, slopes, samples)
     results = [None] * len(rows)
     env_steps, chunks, terrains = 0, 0, {}
@@ -334,7 +340,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
                     terrains[(s, rows[i][2])] = terrain_for(prog, rows[i][2])
             draws = None
             if perturbations is not None:
-                draws = pert.draws(perturbations, [rows[i][3] for i in padded], prog.start_contacts_xy)
+                draws = pert.draws(draw_spec, [rows[i][3] + draw_offset for i in padded], prog.start_contacts_xy)
             yield (s, c, chunk, prog.rollout.num_steps), ChunkTask(
                 prog.key, backend, perturbations, flat_gains[[rows[i][0] for i in padded]],
                 stack_terrains([terrains[(s, rows[i][2])] for i in padded]), draws, len(chunk))
@@ -354,7 +360,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
         metrics={k: np.array([res[k] for res in results]) for k in names},
         env_steps=env_steps, chunks=chunks, computed_rollouts=computed_rollouts,
         computed_env_steps=computed_env_steps, resumed_chunks=resumed_chunks,
-        draw=np.array([r[3] for r in rows], np.int64) if samples else None)
+        draw=np.array([r[3] + draw_offset for r in rows], np.int64) if samples else None)
 
 
 def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, batch_size: int,

@@ -1,29 +1,44 @@
-"""``tecvp tune``: optax in log-gain space, with one of two gradient sources.
+"""``tecvp tune``: tune gains in log-gain space with one of three tuners, then choose and check the result on
+draws the tuning never saw.
+
+Tuners (``tuning/tuners.py``: each one an immutable state with ``init``, ``ask`` and a pure ``step``):
 
 - ``es``: antithetic Gaussian perturbations theta +- sigma * eps (``population`` of them, plus the centre)
   evaluated as one batch per iteration; the estimate g = sum_i u_i eps_i / (population * sigma), with u the
   objectives (or their centred ranks, ``fitness_shaping``), is fed to the optax optimizer. With ``backtrack``
   (default), a centre that falls where an earlier gain set stood sends the search back to the best gain set
   with fresh optimizer moments (the good gains of this robot sit at the edge of instability).
+- ``cmaes``: Hansen's (mu/mu_w, lambda)-CMA-ES, written as pure numpy (``tuners.cmaes_*``), with the ES's
+  start, sigma and rollouts per iteration (``es.population`` + 1 points) and seed ``tune.seed + 1``; its
+  points are clipped into the bounds to be evaluated and its update uses the clipped points.
 - ``autodiff``: ``jax.value_and_grad`` through the MJX rollout, truncated to its last ``horizon_steps``
   control steps (rollout.make_rollout's ``gradient_steps``), the gradient clipped to ``clip_norm`` (global
   norm) before the optimizer. MJX differentiates only a one-iteration constraint solver, so this program
   steps such a model; the final evaluation of start and best uses the full solver.
 
-theta are the logs of the searched dimensions (gain_space), kept inside the configured bounds after every
-step. Tuning starts from ``tune.start`` (a gain set x ``factor``, every element); the elements that are not
-searched keep those start values. Each iteration is checkpointed (``checkpoint.npz``, written atomically:
-numeric arrays and a JSON text, loaded without pickle, so a folder someone else wrote runs none of their
-code) so ``--resume`` continues where a run stopped and ends with the same results as an uninterrupted run.
-The optax state is stored as its leaves and rebuilt on the structure of a fresh ``optimizer.init``; CMA-ES
-is stored as the points it asked and the values it was told, and rebuilt by replaying them on a fresh
-``cma.CMAEvolutionStrategy`` with the same seed (each replayed ``ask`` must give the recorded points, bit
-for bit, or the resume is refused). With ``compare_cmaes`` the
-same objective is handed to CMA-ES (the ``cma`` package) with the same start, step size, rollouts per
-iteration and iterations. At the end the best gain set, the start and the paper's reference are evaluated
-on the tuning slopes and on ``held_out_slopes_deg``.
+``compare_cmaes`` (method es) and ``compare_es`` (method cmaes) run the other population tuner too, with the
+same start and budget; the exported gain set is the better of the two (on the validation draws if there are
+any, else by the tuning objective) and ``best_gains.json``'s ``source.method`` says which.
 
-Outputs: history.csv (and cmaes_history.csv), best_gains.json, report.md, convergence.png.
+theta are the logs of the searched dimensions (gain_space), kept inside the configured bounds. Tuning starts
+from ``tune.start`` (a gain set x ``factor``, every element); the elements that are not searched keep those
+start values. Each iteration is checkpointed (``checkpoint.npz``, written atomically: the leaves of every
+tuner's state as numeric arrays and a JSON text, loaded without pickle and rebuilt on the structure of a
+fresh ``init``, so a folder someone else wrote runs none of their code) so ``--resume`` continues where a
+run stopped and ends with the same results as an uninterrupted run.
+
+Generalisation (with a ``perturbations:`` section; docs/tune.md): three disjoint sets of draws of the same
+ranges. *Tuning*: the spec's ``samples`` draws of its seed, indices 0 .. samples - 1 at every iteration
+(``resample: never``) or [(i - 1) * samples, i * samples) at iteration i (``every_iteration``).
+*Validation* (``tune.validation``, its own seed): after tuning, the candidates of every tuner (its
+``candidates`` best points by tuning objective and its final centre) are re-evaluated there and the best
+one that meets ``tune.constraints`` is exported. *Test* (``tune.test``, its own seed): the exported set (with
+the start and the reference) is evaluated once there; neither tuning nor selection saw those draws. At the
+end the exported set, the start and the paper's reference are also evaluated on the tuning draws and on
+``held_out_slopes_deg``.
+
+Outputs: history.csv (and ``<method>_history.csv`` of a comparison), best_gains.json, report.md,
+convergence.png.
 """
 
 from __future__ import annotations
@@ -31,6 +46,7 @@ from __future__ import annotations
 import csv
 import os
 import time
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -39,7 +55,7 @@ import optax
 
 from tecvp_jax.store import checkpoint as checkpoint_file
 from tecvp_jax.store.atomic import atomic_json, atomic_write
-from tecvp_jax.tuning import config, sweep
+from tecvp_jax.tuning import config, sweep, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
@@ -47,9 +63,9 @@ from tecvp_jax.tuning import objective as obj
 
 CHECKPOINT = "checkpoint.npz"
 LEGACY_CHECKPOINT = "checkpoint.pkl"  # written by versions before issue 14; never unpickled
-CHECKPOINT_FORMAT = "tecvp-tune-checkpoint/2"
-PHASE_FIELDS = ("method", "iteration", "rollouts_used", "history", "finished")  # the JSON part of a phase
+CHECKPOINT_FORMAT = "tecvp-tune-checkpoint/3"
 HISTORY_COLUMNS = ["method", "iteration", "rollouts_used", "objective", "status", "best_objective", "grad_norm"]
+POOL_FIELDS = ("thetas", "objective", "status", "iteration")
 
 
 class ResumeError(ValueError):
@@ -87,38 +103,97 @@ def start_theta(cfg: dict) -> np.ndarray:
     return np.clip(np.log(space.values_of(flat)), space.log_low, space.log_high)
 
 
-def centred_ranks(values: np.ndarray) -> np.ndarray:
-    ranks = np.empty(len(values))
-    ranks[np.lexsort((np.arange(len(values)), values))] = np.arange(len(values))
-    return ranks / max(len(values) - 1, 1) - 0.5
+def make_tuner(cfg, method: str) -> tuners.Tuner:
+    """The population tuner ``method`` (es | cmaes) of ``cfg`` with its settings bound."""
+    t, space = cfg.tune, cfg.space
+    if method == "es":
+        return tuners.make_es(tuners.EsSettings(make_optimizer(t.optimizer, t.iterations), t.es.population,
+                                                t.es.sigma, t.es.sigma_decay_to, t.iterations, t.es.fitness_shaping,
+                                                t.es.backtrack, t.seed, space.log_low, space.log_high))
+    return tuners.make_cmaes(tuners.CmaesSettings(t.es.population + 1, t.es.sigma, t.seed + 1, space.log_low,
+                                                  space.log_high))
 
 
-def _key(objective, status):
-    return (int(status), float(objective) if np.isfinite(objective) else np.inf)
+# ------------------------------------------------------------------------------------------------ phases
+
+class Pool(NamedTuple):
+    """A tuner's best evaluated points by tuning objective (status first), best first: its candidates for
+    the validation draws."""
+
+    thetas: np.ndarray  # (k, d)
+    objective: np.ndarray  # (k,)
+    status: np.ndarray  # (k,) int64
+    iteration: np.ndarray  # (k,) int64
+
+
+def empty_pool(ndim: int) -> Pool:
+    return Pool(np.zeros((0, ndim)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64))
+
+
+def pooled(pool: Pool, thetas, fitness: tuners.Fitness, iteration: int, size: int) -> Pool:
+    """The ``size`` best distinct points of ``pool`` and the newly evaluated ``thetas`` (ties: the earlier)."""
+    thetas = np.concatenate([pool.thetas, np.asarray(thetas, np.float64)])
+    objective = np.concatenate([pool.objective, np.asarray(fitness.objective, np.float64)])
+    status = np.concatenate([pool.status, np.asarray(fitness.status, np.int64)])
+    its = np.concatenate([pool.iteration, np.full(len(fitness.objective), iteration, np.int64)])
+    clean = np.where(np.isfinite(objective), objective, np.inf)
+    keep = []
+    for i in np.lexsort((np.arange(len(clean)), clean, status)):
+        if len(keep) == size:
+            break
+        if not any(np.array_equal(thetas[i], thetas[j]) for j in keep):
+            keep.append(i)
+    keep = np.array(keep, np.int64)
+    return Pool(thetas[keep], objective[keep], status[keep], its[keep])
+
+
+class Phase(NamedTuple):
+    """One tuner's run: its state, budget, history rows (dicts) and candidates."""
+
+    method: str
+    state: Any  # tuners.EsState | tuners.CmaesState | tuners.GradientState
+    rollouts_used: int
+    history: tuple
+    finished: bool
+    pool: Pool
+
+    @property
+    def iteration(self) -> int:
+        return self.state.iteration
+
+    @property
+    def best(self) -> tuners.Best:
+        return self.state.best
 
 
 def checkpoint_contents(sha: str, phases: dict) -> tuple[dict, dict]:
-    """(JSON metadata, numeric arrays) of the tuning state ``phases`` (``checkpoint.save`` writes them)."""
+    """(JSON metadata, numeric arrays) of the tuning state ``phases`` (``checkpoint.save`` writes them): each
+    phase's tuner state as its leaves, its pool as arrays, the rest (budget, history) as JSON."""
     meta = {"format": CHECKPOINT_FORMAT, "config_sha256": sha, "phases": {}}
     arrays = {}
-    for name, state in phases.items():
-        entry = {key: state[key] for key in PHASE_FIELDS}
-        arrays[f"{name}/theta"] = np.asarray(state["theta"], np.float64)
-        entry["best"] = None
-        if state["best"] is not None:
-            entry["best"] = {key: state["best"][key] for key in ("objective", "status", "iteration")}
-            arrays[f"{name}/best_theta"] = np.asarray(state["best"]["theta"], np.float64)
-        if "opt_state" in state:
-            leaves = jax.tree.leaves(jax.device_get(state["opt_state"]))
-            entry["opt_state_leaves"] = len(leaves)
-            arrays.update({f"{name}/opt_state/{i}": np.asarray(leaf) for i, leaf in enumerate(leaves)})
-        if "cma_told" in state:
-            entry["cma_iterations"] = len(state["cma_told"])
-            for i, (thetas, values) in enumerate(state["cma_told"]):
-                arrays[f"{name}/cma/{i}/thetas"] = np.asarray(thetas, np.float64)
-                arrays[f"{name}/cma/{i}/values"] = np.asarray(values, np.float64)
-        meta["phases"][name] = entry
+    for name, phase in phases.items():
+        leaves = tuners.leaves(phase.state)
+        arrays.update({f"{name}/state/{i}": leaf for i, leaf in enumerate(leaves)})
+        arrays.update({f"{name}/pool/{key}": np.asarray(getattr(phase.pool, key)) for key in POOL_FIELDS})
+        meta["phases"][name] = {"method": phase.method, "rollouts_used": phase.rollouts_used,
+                                "history": list(phase.history), "finished": phase.finished,
+                                "state_leaves": len(leaves)}
     return meta, arrays
+
+
+def restored_phase(name: str, meta: dict, arrays: dict, fresh_state) -> Phase:
+    """Phase ``name`` of a checkpoint, its tuner state rebuilt on the structure of ``fresh_state`` (the
+    tuner's ``init``); a state that does not fit is refused in one line."""
+    entry = meta["phases"][name]
+    try:
+        stored = [arrays[f"{name}/state/{i}"] for i in range(entry["state_leaves"])]
+        state = tuners.from_leaves(fresh_state, stored)
+        pool = Pool(*[arrays[f"{name}/pool/{key}"] for key in POOL_FIELDS])
+    except (KeyError, ValueError):
+        raise ResumeError(f"--resume: the checkpoint's {name} state does not fit this config's tuner; run "
+                          "without --resume") from None
+    return Phase(entry["method"], state, int(entry["rollouts_used"]), tuple(entry["history"]),
+                 bool(entry["finished"]), pool)
 
 
 def _save_checkpoint(out, sha, phases):
@@ -137,48 +212,14 @@ def _load_checkpoint(out, sha) -> tuple[dict, dict]:
         meta, arrays = checkpoint_file.load(path)
     except checkpoint_file.CheckpointError as error:
         raise ResumeError(f"--resume: {error}") from None
+    if isinstance(meta, dict) and meta.get("config_sha256") == sha and meta.get("format") != CHECKPOINT_FORMAT:
+        raise ResumeError(f"--resume: the checkpoint in {out} was written by another version of tecvp tune (format "
+                          f"{meta.get('format')!r}, this one reads {CHECKPOINT_FORMAT!r}); run without --resume")
     if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT or meta.get("config_sha256") != sha:
         found = meta.get("config_sha256") if isinstance(meta, dict) else None
         raise ResumeError(f"--resume: the checkpoint in {out} belongs to another config (sha256 "
                           f"{str(found or '?')[:12]}...); run without --resume or pick another --out")
     return meta, arrays
-
-
-def restored_phase(name: str, meta: dict, arrays: dict, sha: str, fresh_opt_state=None, new_cmaes=None,
-                   space: gs.GainSpace | None = None) -> dict:
-    """The in-memory state of phase ``name`` from its checkpoint: the optax state rebuilt on the structure
-    of ``fresh_opt_state`` (a fresh ``optimizer.init``), CMA-ES by replaying its asks and tells on
-    ``new_cmaes()`` (its points clipped to the bounds of ``space``, as the tuner clips them)."""
-    entry = meta["phases"][name]
-    state = {"version": CHECKPOINT_FORMAT, "config_sha256": sha, **{key: entry[key] for key in PHASE_FIELDS},
-             "theta": arrays[f"{name}/theta"], "best": None}
-    if entry["best"] is not None:
-        state["best"] = {**entry["best"], "theta": arrays[f"{name}/best_theta"]}
-    if fresh_opt_state is not None:
-        state["opt_state"] = _rebuilt_opt_state(fresh_opt_state, [arrays[f"{name}/opt_state/{i}"]
-                                                                  for i in range(entry["opt_state_leaves"])])
-    if new_cmaes is not None:
-        told = [(arrays[f"{name}/cma/{i}/thetas"], arrays[f"{name}/cma/{i}/values"])
-                for i in range(entry["cma_iterations"])]
-        state["cma"], state["cma_told"] = _replayed_cmaes(new_cmaes(), told, space), told
-    return state
-
-
-def _rebuilt_opt_state(fresh, leaves):
-    expected = jax.tree.leaves(fresh)
-    if [(np.shape(a), np.asarray(a).dtype) for a in expected] != [(b.shape, b.dtype) for b in leaves]:
-        raise ResumeError("--resume: the checkpoint's optimizer state does not fit this config's optimizer")
-    return jax.tree.unflatten(jax.tree.structure(fresh), [jnp.asarray(leaf) for leaf in leaves])
-
-
-def _replayed_cmaes(es, told, space: gs.GainSpace):
-    """``es`` (fresh, same seed) after the recorded asks and tells; refused if an ask gives other points."""
-    for thetas, values in told:
-        asked = np.clip(np.array(es.ask()), space.log_low, space.log_high)
-        if asked.shape != thetas.shape or not np.array_equal(asked, thetas):
-            raise ResumeError("--resume: CMA-ES does not replay the checkpoint's points; run without --resume")
-        es.tell(list(thetas), list(values))
-    return es
 
 
 class _Objective:
@@ -191,13 +232,23 @@ class _Objective:
         self.rollouts_per_gain_set = len(ev.rollout_rows(1, cfg.scenarios, cfg.slopes_deg,
                                                          0 if spec is None else spec.samples))
 
-    def __call__(self, thetas: np.ndarray, slopes=None):
-        flat = self.space.to_flat(np.exp(np.asarray(thetas, np.float64)))
-        slopes = self.cfg.slopes_deg if slopes is None else slopes
-        evaluation = ev.evaluate(self.cfg.controller, self.cfg.scenarios, slopes, flat, self.cfg.batch_size,
-                                 backend=self.cfg.backend, perturbations=self.cfg.perturbation_spec)
-        scored = sweep.Scored(self.cfg, flat, evaluation)
-        return scored
+    def draw_offset(self, iteration: int | None) -> int:
+        """The first tuning draw of ``iteration`` (1-based): 0, or (iteration - 1) x samples when resampling."""
+        if iteration is None or self.cfg.tune.resample == "never":
+            return 0
+        return (iteration - 1) * self.cfg.perturbation_spec.samples
+
+    def __call__(self, thetas: np.ndarray, iteration: int | None = None):
+        return self.scored(self.space.to_flat(np.exp(np.asarray(thetas, np.float64))), self.draw_offset(iteration))
+
+    def scored(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None, slopes=None) -> sweep.Scored:
+        """``Scored`` of full flat gain rows on the tuning draws (shifted by ``draw_offset``) or on the draws of
+        ``draw_spec`` (validation, test), on the tuning slopes or ``slopes``."""
+        cfg = self.cfg if slopes is None else self.cfg.with_slopes(slopes)
+        evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size,
+                                 backend=cfg.backend, perturbations=cfg.perturbation_spec, draw_spec=draw_spec,
+                                 draw_offset=draw_offset)
+        return sweep.Scored(cfg, flat, evaluation)
 
 
 def _history_row(method, iteration, rollouts, objective, status, best_objective, grad_norm, theta, labels):
@@ -208,82 +259,248 @@ def _history_row(method, iteration, rollouts, objective, status, best_objective,
     return row
 
 
-def _es_iteration(state, cfg, evaluate, optimizer):
+def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective, pool_size: int) -> Phase:
+    """``phase`` one iteration on: ask, evaluate (one batch), step; the history row and the pool follow."""
+    it = phase.iteration + 1
+    thetas = tuner.ask(phase.state)
+    scored = evaluate(thetas, it)
+    fitness = tuners.Fitness(np.asarray(scored.objective, np.float64), np.asarray(scored.rank_status, np.int64))
+    state = tuner.step(phase.state, fitness)
+    rollouts = phase.rollouts_used + len(thetas) * evaluate.rollouts_per_gain_set
+    c = tuner.reported(thetas, fitness)
+    row = _history_row(phase.method, it, rollouts, fitness.objective[c], fitness.status[c], state.best.objective,
+                       tuner.diagnostic(state), thetas[c], evaluate.space.labels)
+    return phase._replace(state=state, rollouts_used=rollouts, history=phase.history + (row,),
+                          pool=pooled(phase.pool, thetas, fitness, it, pool_size))
+
+
+def autodiff_iteration(phase: Phase, program, optimizer, space: gs.GainSpace, rollouts_per_eval: int,
+                       pool_size: int) -> Phase:
+    it = phase.iteration + 1
+    theta = phase.state.theta
+    value, grad = program(jnp.asarray(theta, jnp.float32))
+    value = float(value)
+    state = tuners.gradient_step(phase.state, optimizer, space.log_low, space.log_high, value, grad)
+    status = 0 if np.isfinite(value) else obj.STATUSES.index("nonfinite")
+    rollouts = phase.rollouts_used + rollouts_per_eval
+    row = _history_row("autodiff", it, rollouts, value, status, state.best.objective, state.grad_norm, theta,
+                       space.labels)
+    fitness = tuners.Fitness(np.array([value]), np.array([status], np.int64))
+    return phase._replace(state=state, rollouts_used=rollouts, history=phase.history + (row,),
+                          pool=pooled(phase.pool, theta[None], fitness, it, pool_size))
+
+
+def _centre(state) -> np.ndarray:
+    """Where a tuner's search stands: CMA-ES's mean, the ES's (or gradient descent's) theta."""
+    return np.array(state.mean if isinstance(state, tuners.CmaesState) else state.theta, np.float64)
+
+
+def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
+             on_iteration=None) -> dict:
+    """Run (or resume) the tuning of ``cfg`` into folder ``out``. ``on_iteration(phase, iteration)`` is called
+    after each checkpoint (tests use it to interrupt a run)."""
+    cfg = cfg.with_space(tuning_space(cfg))
     t = cfg.tune
     space: gs.GainSpace = cfg.space
-    it = state["iteration"] + 1
-    population = t.es.population
-    sigma = es_sigma(t, it)
-    rng = np.random.default_rng([t.seed, it])
-    half = rng.standard_normal((population // 2, space.ndim))
-    eps = np.concatenate([half, -half])
-    theta = state["theta"]
-    candidates = np.clip(theta + sigma * eps, space.log_low, space.log_high)
-    thetas = np.concatenate([theta[None], candidates])
-    scored = evaluate(thetas)
-    values = scored.objective[1:]
-    values = np.where(np.isfinite(values), values, 1e9)
-    utility = centred_ranks(values) if t.es.fitness_shaping == "centered_ranks" else values - values.mean()
-    grad = (utility[:, None] * eps).sum(0) / (population * sigma)
-    updates, opt_state = optimizer.update(jnp.asarray(grad, jnp.float32), state["opt_state"],
-                                          jnp.asarray(theta, jnp.float32))
-    new_theta = np.clip(theta + np.asarray(updates, np.float64), space.log_low, space.log_high)
-    _update_best(state, thetas, scored.objective, scored.rank_status, it)
-    if t.es.backtrack and scored.rank_status[0] > state["best"]["status"]:
-        # The centre fell where a gain set evaluated before stood: step back to the best one and forget the
-        # optimizer's moments, so momentum does not carry the search over the stability edge again.
-        new_theta = np.array(state["best"]["theta"])
-        opt_state = optimizer.init(jnp.asarray(new_theta, jnp.float32))
-        opt_state = _keep_schedule_count(opt_state, state["opt_state"])
-    state["rollouts_used"] += len(thetas) * evaluate.rollouts_per_gain_set
-    state["history"].append(_history_row("es", it, state["rollouts_used"], scored.objective[0], scored.rank_status[0],
-                                         state["best"]["objective"], np.linalg.norm(grad), theta, space.labels))
-    state.update(theta=new_theta, opt_state=opt_state, iteration=it)
+    if not resume and any(os.path.exists(os.path.join(out, name)) for name in (CHECKPOINT, LEGACY_CHECKPOINT)):
+        raise ResumeError(f"--out: {out} holds a tuning checkpoint; pass --resume to continue it or choose "
+                          "another folder")
+    meta, arrays = _load_checkpoint(out, sha) if resume else (None, None)
+    saved = set(meta["phases"]) if meta else set()
+    os.makedirs(out, exist_ok=True)
+    evaluate = _Objective(cfg)
+    theta0 = start_theta(cfg)
+    wall_start = time.perf_counter()
+    compile_before = ev.compile_seconds()
+    pool_size = t.validation.candidates if t.validation is not None else 1
+    order = t.phases
+    phases, advance = {}, {}
+    for method in order:
+        if method == "autodiff":
+            optimizer = make_optimizer(t.optimizer, t.iterations, t.autodiff.clip_norm)
+            program = _autodiff_program(cfg)
+            fresh = tuners.gradient_init(theta0, optimizer)
+            advance[method] = lambda ph, program=program, optimizer=optimizer: autodiff_iteration(  # noqa: E731
+                ph, program, optimizer, space, evaluate.rollouts_per_gain_set, pool_size)
+        else:
+            tuner = make_tuner(cfg, method)
+            fresh = tuner.init(theta0)
+            advance[method] = lambda ph, tuner=tuner: population_iteration(ph, tuner, evaluate, pool_size)  # noqa: E731
+        phases[method] = (restored_phase(method, meta, arrays, fresh) if method in saved else
+                          Phase(method, fresh, 0, (), False, empty_pool(space.ndim)))
+    for method in order:
+        while phases[method].iteration < t.iterations:
+            phases[method] = advance[method](phases[method])
+            _save_checkpoint(out, sha, phases)
+            if show_progress:
+                h = phases[method].history[-1]
+                print(f"tune {cfg.name} [{method}] iteration {h['iteration']}/{t.iterations}: objective "
+                      f"{h['objective']:.5g} ({h['status']}), best {h['best_objective']:.5g}, rollouts "
+                      f"{h['rollouts_used']}, {time.perf_counter() - wall_start:.0f} s", flush=True)
+            if on_iteration is not None:
+                on_iteration(method, phases[method].iteration)
+        phases[method] = phases[method]._replace(finished=True)
+    _save_checkpoint(out, sha, phases)
+    selection = select(cfg, evaluate, phases, order)
+    wall = time.perf_counter() - wall_start
+    return _write_outputs(cfg, sha, out, phases, order, theta0, selection, evaluate, wall,
+                          ev.compile_seconds() - compile_before, argv)
 
 
-def _keep_schedule_count(fresh, old):
-    """``fresh`` optimizer state, but with the learning-rate schedule's step count of ``old`` (the schedule
-    goes on; the moments and their bias correction start over)."""
-    if isinstance(fresh, optax.ScaleByScheduleState):
-        return old
-    if isinstance(fresh, tuple):
-        items = [_keep_schedule_count(f, o) for f, o in zip(fresh, old)]
-        return type(fresh)(*items) if hasattr(fresh, "_fields") else type(fresh)(items)
-    return fresh
+# ------------------------------------------------------------------------------------------------ selection
+
+class Candidate(NamedTuple):
+    label: str  # "es best", "es #2", "cmaes final centre", ...
+    method: str
+    theta: np.ndarray
+    iteration: int
+    tuning_objective: float  # nan: never evaluated while tuning (a final centre)
+    tuning_status: str | None
 
 
-def es_sigma(t: config.Tune, iteration: int) -> float:
-    """Perturbation scale at ``iteration`` (1-based): cosine from sigma to sigma * sigma_decay_to."""
-    frac = (iteration - 1) / max(t.iterations - 1, 1)
-    end = t.es.sigma_decay_to
-    return t.es.sigma * (end + (1.0 - end) * 0.5 * (1.0 + np.cos(np.pi * frac)))
+class Selection(NamedTuple):
+    """Which candidate is exported, and why."""
+
+    candidates: list  # [Candidate]
+    chosen: int
+    by: str  # "validation" | "tuning objective"
+    validation: Any = None  # sweep.Scored of the candidates on the validation draws
+    rank: np.ndarray | None = None  # each candidate's place in the validation ranking (0 best)
+    values: list | None = None  # per candidate: success_rate, routh_margin_tripod, delay_margin_ms
+    violation: np.ndarray | None = None  # per candidate: the sum of its relative shortfalls (0: meets all)
+    finalists: tuple = ()
+    met: bool | None = None  # constraints given: whether the chosen candidate meets them all
+
+    @property
+    def best(self) -> Candidate:
+        return self.candidates[self.chosen]
 
 
-def _update_best(state, thetas, objectives, statuses, iteration):
-    """Keep the best (status first, then objective) of ``thetas`` and the best so far in ``state``."""
-    for i in range(len(thetas)):
-        if state["best"] is None or _key(objectives[i], statuses[i]) < _key(state["best"]["objective"],
-                                                                           state["best"]["status"]):
-            state["best"] = {"theta": np.array(thetas[i]), "objective": float(objectives[i]),
-                             "status": int(statuses[i]), "iteration": iteration}
+def candidates_of(phases: dict, order: list, with_pools: bool) -> list[Candidate]:
+    """Each tuner's candidates, distinct: its pool (``with_pools``; else its best point alone) and its final
+    centre (``with_pools`` only)."""
+    out = []
+    for method in order:
+        phase = phases[method]
+        pool = phase.pool
+        for j in range(len(pool.objective) if with_pools else 0):
+            out.append(Candidate(f"{method} best" if j == 0 else f"{method} #{j + 1}", method, pool.thetas[j],
+                                 int(pool.iteration[j]), float(pool.objective[j]), obj.STATUSES[int(pool.status[j])]))
+        if not with_pools:
+            best = phase.best
+            out.append(Candidate(f"{method} best", method, best.theta, best.iteration, best.objective,
+                                 obj.STATUSES[best.status]))
+        else:
+            out.append(Candidate(f"{method} final centre", method, _centre(phase.state), phase.iteration,
+                                 float("nan"), None))
+    distinct = []
+    for c in out:
+        if not any(np.array_equal(c.theta, d.theta) for d in distinct):
+            distinct.append(c)
+    return distinct
 
 
-def _cmaes_iteration(state, cfg, evaluate):
-    space: gs.GainSpace = cfg.space
-    es = state["cma"]
-    it = state["iteration"] + 1
-    thetas = np.clip(np.array(es.ask()), space.log_low, space.log_high)
-    scored = evaluate(thetas)
-    values = np.where(np.isfinite(scored.objective), scored.objective, 1e9) + 1e3 * scored.rank_status
-    es.tell(list(thetas), list(values))
-    state["cma_told"].append((thetas, values))  # the checkpoint rebuilds CMA-ES by replaying these
-    _update_best(state, thetas, scored.objective, scored.rank_status, it)
-    state["rollouts_used"] += len(thetas) * evaluate.rollouts_per_gain_set
-    centre = int(np.argmin(values))
-    state["history"].append(_history_row("cmaes", it, state["rollouts_used"], scored.objective[centre],
-                                         scored.rank_status[centre], state["best"]["objective"], float(es.sigma),
-                                         thetas[centre], space.labels))
-    state["iteration"] = it
+def candidate_success_rate(scored: sweep.Scored, g: int) -> float:
+    """The success rate of gain set ``g`` that constraints check (the share of its rollouts that end ok)."""
+    return float(scored.success_rate[g])
+
+
+def shortfalls(c: config.Constraints, values: dict) -> dict:
+    """Per constraint given: 0 where ``values`` meet it, else by how much they miss it, relative to the bound
+    (the success rate's absolutely); inf for a delay margin that was not measured. A delay margin of None
+    (not ok even at 0 ms) counts as -1 ms."""
+    out = {}
+    if c.min_success_rate is not None:
+        out["min_success_rate"] = max(0.0, c.min_success_rate - values["success_rate"])
+    if c.min_routh_margin is not None:
+        v = values["routh_margin_tripod"]
+        out["min_routh_margin"] = (np.inf if not np.isfinite(v) else
+                                   max(0.0, (c.min_routh_margin - v) / (c.min_routh_margin or 1.0)))
+    if c.min_delay_margin_ms is not None:
+        if "delay_margin_ms" not in values:
+            out["min_delay_margin_ms"] = np.inf
+        else:
+            v = -1.0 if values["delay_margin_ms"] is None else values["delay_margin_ms"]
+            out["min_delay_margin_ms"] = max(0.0, (c.min_delay_margin_ms - v) / (c.min_delay_margin_ms or 1.0))
+    return out
+
+
+def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float) -> list:
+    """The delay margin [ms] of each gain row on the draws of ``draw_spec``, with the machinery of ``tecvp
+    robustness`` (its program with the latency range widened to 0-``MAX_DELAY_STEPS`` steps): every draw's
+    control delay set to k steps for k = 0, 1, ...; the margin is the largest k x the time step up to which
+    the row's success rate over the draws (every scenario and slope) stays >= ``threshold`` (None: not even
+    at 0). A row leaves the search at its first failing k; the search ends when none is left."""
+    from tecvp_jax.sim import perturbations as pert
+    from tecvp_jax.tuning import robustness
+
+    wide = robustness.search_spec(cfg.perturbation_spec)
+    step_ms = 1e3 * float(ev.mj_model(wide).opt.timestep)
+    setups = []
+    for scen in cfg.scenarios:
+        prog = ev.program(ev.scenario_key(cfg.controller, scen), cfg.backend, wide)
+        base = [pert.draw(draw_spec, d, prog.start_contacts_xy) for d in range(draw_spec.samples)]
+        for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]):
+            setups.append((prog, ev.terrain_for(prog, slope), base))
+    margins, alive = [None] * len(flats), list(range(len(flats)))
+    for k in range(robustness.MAX_DELAY_STEPS + 1):
+        ok = {g: [] for g in alive}
+        for prog, terrain, base in setups:
+            rows = [(g, p._replace(latency_steps=np.asarray(k))) for g in alive for p in base]
+            metrics = ev.evaluate_rows(prog, flats[[g for g, _ in rows]], [terrain] * len(rows),
+                                       pert.as_batch([p for _, p in rows]), cfg.batch_size)
+            for (g, _), status in zip(rows, metrics["status"]):
+                ok[g].append(int(status) == 0)
+        for g in list(alive):
+            if np.mean(ok[g]) < threshold - 1e-12:
+                alive.remove(g)
+            else:
+                margins[g] = k * step_ms
+        if not alive:
+            break
+    return margins
+
+
+def draw_spec_of(cfg, block):
+    """The perturbation spec of ``tune.validation`` or ``tune.test``: the config's ranges, its samples and seed."""
+    return cfg.perturbation_spec._replace(samples=block.samples, seed=block.seed)
+
+
+def select(cfg, evaluate: _Objective, phases: dict, order: list) -> Selection:
+    """The exported candidate. Without validation: the best point of the tuners by tuning objective (status
+    first; ties: the configured method's). With validation: every candidate on the validation draws, ranked
+    there (``Scored.order``: the objective after ``objective.min_success_rate``); with constraints, the
+    finalists for the delay margin are the ``finalists`` best by (misses a constraint, how much, validation
+    rank), and the exported one is the first by that order among those that meet every constraint, or the
+    least-violating one if none does (``met`` False)."""
+    t, space = cfg.tune, cfg.space
+    if t.validation is None:
+        cands = candidates_of(phases, order, with_pools=False)
+        keys = [tuners.rank_key(c.tuning_objective, obj.STATUSES.index(c.tuning_status)) for c in cands]
+        return Selection(cands, min(range(len(cands)), key=lambda i: (keys[i], i)), "tuning objective")
+    cands = candidates_of(phases, order, with_pools=True)
+    spec = draw_spec_of(cfg, t.validation)
+    flats = space.to_flat(np.exp(np.stack([c.theta for c in cands])))
+    scored = evaluate.scored(flats, draw_spec=spec)
+    rank = np.empty(len(cands), np.int64)
+    rank[scored.order()] = np.arange(len(cands))
+    values = [{"success_rate": candidate_success_rate(scored, g),
+               "routh_margin_tripod": float(scored.margins["routh_margin_tripod"][g])} for g in range(len(cands))]
+    c = t.constraints
+    if c is None:
+        return Selection(cands, int(np.argmin(rank)), "validation", scored, rank, values)
+    cheap = [sum(x for key, x in shortfalls(c, v).items() if key != "min_delay_margin_ms") for v in values]
+    by_cheap = sorted(range(len(cands)), key=lambda g: (cheap[g] > 0, cheap[g], rank[g]))
+    finalists = ()
+    if c.min_delay_margin_ms is not None:
+        finalists = tuple(by_cheap[:t.validation.finalists])
+        threshold = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
+        for g, margin in zip(finalists, delay_margins(cfg, flats[list(finalists)], spec, threshold)):
+            values[g]["delay_margin_ms"] = margin
+    violation = np.array([sum(shortfalls(c, v).values()) for v in values])
+    chosen = min(range(len(cands)), key=lambda g: (violation[g] > 0, violation[g], rank[g]))
+    return Selection(cands, chosen, "validation", scored, rank, values, violation, finalists,
+                     bool(violation[chosen] == 0))
 
 
 def _autodiff_program(cfg):
@@ -345,158 +562,123 @@ def _autodiff_program(cfg):
     return jax.jit(jax.value_and_grad(loss))
 
 
-def _autodiff_iteration(state, cfg, program, optimizer, rollouts_per_eval):
-    space: gs.GainSpace = cfg.space
-    it = state["iteration"] + 1
-    theta = state["theta"]
-    value, grad = program(jnp.asarray(theta, jnp.float32))
-    value, grad = float(value), np.asarray(grad, np.float64)
-    grad = np.where(np.isfinite(grad), grad, 0.0)
-    updates, opt_state = optimizer.update(jnp.asarray(grad, jnp.float32), state["opt_state"],
-                                          jnp.asarray(theta, jnp.float32))
-    state["rollouts_used"] += rollouts_per_eval
-    status = 0 if np.isfinite(value) else obj.STATUSES.index("nonfinite")
-    _update_best(state, theta[None], [value], [status], it)
-    state["history"].append(_history_row("autodiff", it, state["rollouts_used"], value, status,
-                                         state["best"]["objective"], np.linalg.norm(grad), theta, space.labels))
-    state.update(theta=np.clip(theta + np.asarray(updates, np.float64), space.log_low, space.log_high),
-                 opt_state=opt_state, iteration=it)
+# -------------------------------------------------------------------------------------------------- outputs
+
+def _row_numbers(scored: sweep.Scored, g: int) -> dict:
+    out = {"objective": sweep.clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]]}
+    if scored.perturbed:
+        out["success_rate"] = sweep.clean(candidate_success_rate(scored, g))
+    return out
 
 
-def _fresh_state(cfg, sha, method, theta0, optimizer=None):
-    state = {"version": CHECKPOINT_FORMAT, "config_sha256": sha, "method": method, "iteration": 0,
-             "theta": np.array(theta0), "best": None, "rollouts_used": 0, "history": [], "finished": False}
-    if optimizer is not None:
-        state["opt_state"] = optimizer.init(jnp.asarray(theta0, jnp.float32))
-    return state
+def validation_block(cfg, selection: Selection) -> dict:
+    """best_gains.json's ``validation``: every candidate's numbers on the validation draws and the choice."""
+    v, s = cfg.tune.validation, selection
+    rows = []
+    for g, c in enumerate(s.candidates):
+        row = {"label": c.label, "method": c.method, "iteration": c.iteration,
+               "tuning_objective": sweep.clean(c.tuning_objective), "tuning_status": c.tuning_status,
+               "rank": int(s.rank[g]), **_row_numbers(s.validation, g),
+               "routh_margin_tripod": sweep.clean(s.values[g]["routh_margin_tripod"])}
+        if s.finalists:
+            row["finalist"] = g in s.finalists
+            row["delay_margin_ms"] = sweep.clean(s.values[g].get("delay_margin_ms"))
+        if s.violation is not None:
+            row["violation"] = sweep.clean(s.violation[g])
+        rows.append(row)
+    return {"samples": v.samples, "seed": v.seed, "candidates": rows, "chosen": s.best.label}
 
 
-def _new_cmaes(t: dict, theta0: np.ndarray, space: gs.GainSpace):
-    """CMA-ES from the tuner's start, with its sigma, a population of the ES's plus one, and seed + 1."""
-    import cma
-
-    return cma.CMAEvolutionStrategy(list(theta0), t.es.sigma,
-                                    {"popsize": t.es.population + 1,
-                                     "bounds": [list(space.log_low), list(space.log_high)],
-                                     "seed": t.seed + 1, "verbose": -9})
-
-
-def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
-             on_iteration=None) -> dict:
-    """Run (or resume) the tuning of ``cfg`` into folder ``out``. ``on_iteration(phase, iteration)`` is called
-    after each checkpoint (tests use it to interrupt a run)."""
-    cfg = cfg.with_space(tuning_space(cfg))
-    t = cfg.tune
-    space: gs.GainSpace = cfg.space
-    if not resume and any(os.path.exists(os.path.join(out, name)) for name in (CHECKPOINT, LEGACY_CHECKPOINT)):
-        raise ResumeError(f"--out: {out} holds a tuning checkpoint; pass --resume to continue it or choose "
-                          "another folder")
-    meta, arrays = _load_checkpoint(out, sha) if resume else (None, None)
-    saved = set(meta["phases"]) if meta else set()
-    iterations = t.iterations
-    os.makedirs(out, exist_ok=True)
-    evaluate = _Objective(cfg)
-    theta0 = start_theta(cfg)
-    wall_start = time.perf_counter()
-    compile_before = ev.compile_seconds()
-    method = t.method
-    if method == "es":
-        optimizer = make_optimizer(t.optimizer, iterations)
-        step = lambda st: _es_iteration(st, cfg, evaluate, optimizer)  # noqa: E731
-    else:
-        optimizer = make_optimizer(t.optimizer, iterations, t.autodiff.clip_norm)
-        program = _autodiff_program(cfg)
-        step = lambda st: _autodiff_iteration(st, cfg, program, optimizer, evaluate.rollouts_per_gain_set)  # noqa: E731
-    fresh_opt_state = optimizer.init(jnp.asarray(theta0, jnp.float32))
-    phases = {method: restored_phase(method, meta, arrays, sha, fresh_opt_state) if method in saved else
-              _fresh_state(cfg, sha, method, theta0, optimizer)}
-    order = [method]
-    new_cmaes = lambda: _new_cmaes(t, theta0, space)  # noqa: E731
-    if t.compare_cmaes:
-        order.append("cmaes")
-        if "cmaes" in saved:
-            phases["cmaes"] = restored_phase("cmaes", meta, arrays, sha, new_cmaes=new_cmaes, space=space)
-    for phase in order:
-        if phase == "cmaes":
-            if "cmaes" not in phases:
-                phases["cmaes"] = {**_fresh_state(cfg, sha, "cmaes", theta0), "cma": new_cmaes(), "cma_told": []}
-            run_step = lambda st: _cmaes_iteration(st, cfg, evaluate)  # noqa: E731
-        else:
-            run_step = step
-        state = phases[phase]
-        while state["iteration"] < iterations:
-            run_step(state)
-            _save_checkpoint(out, sha, phases)
-            if show_progress:
-                h = state["history"][-1]
-                print(f"tune {cfg.name} [{phase}] iteration {h['iteration']}/{iterations}: objective "
-                      f"{h['objective']:.5g} ({h['status']}), best {h['best_objective']:.5g}, rollouts "
-                      f"{h['rollouts_used']}, {time.perf_counter() - wall_start:.0f} s", flush=True)
-            if on_iteration is not None:
-                on_iteration(phase, state["iteration"])
-        state["finished"] = True
-    _save_checkpoint(out, sha, phases)
-    wall = time.perf_counter() - wall_start
-    return _write_outputs(cfg, sha, out, phases, order, theta0, wall, ev.compile_seconds() - compile_before, argv)
+def constraints_block(cfg, selection: Selection) -> dict:
+    """best_gains.json's ``constraints``: the bounds, the exported set's values and whether it meets them."""
+    c, s = cfg.tune.constraints, selection
+    values = s.values[s.chosen]
+    return {"bounds": {k: v for k, v in c.model_dump().items() if v is not None},
+            "values": {k: sweep.clean(v) for k, v in values.items()},
+            "shortfalls": {k: sweep.clean(v) for k, v in shortfalls(c, values).items()}, "met": s.met,
+            "finalists": [s.candidates[g].label for g in s.finalists]}
 
 
-def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
+def test_block(cfg, test: sweep.Scored) -> dict:
+    """best_gains.json's ``test``: the exported set (and the start and reference) on the test draws."""
+    return {"samples": cfg.tune.test.samples, "seed": cfg.tune.test.seed, **_row_numbers(test, 0),
+            "start": _row_numbers(test, 1), "reference": _row_numbers(test, 2)}
+
+
+def _write_history(out, name, rows, labels):
+    def write_csv(tmp):
+        with open(tmp, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, fieldnames=HISTORY_COLUMNS + list(labels))
+            writer.writeheader()
+            for r in rows:
+                writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    atomic_write(os.path.join(out, name), write_csv)
+
+
+def history_name(phase: str, order: list) -> str:
+    return "history.csv" if phase == order[0] else f"{phase}_history.csv"
+
+
+def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, evaluate: _Objective, wall,
+                   compile_s, argv):
     t = cfg.tune
     space: gs.GainSpace = cfg.space
     main = phases[order[0]]
-    best_theta = main["best"]["theta"]
+    best = selection.best
     # rows: 0 best, 1 start, 2 the reference gain set as it is (every element, like the sweep's reference row)
     reference_flat = space.layout.flatten(cfg.reference_gains)
-    flats = np.stack([space.to_flat(np.exp(best_theta)), space.to_flat(np.exp(theta0)), reference_flat])
-    spec = cfg.perturbation_spec  # the final numbers are on the same draws as the tuning's
-    tuned_eval = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flats, cfg.batch_size,
-                             backend=cfg.backend, perturbations=spec)
-    scored = sweep.Scored(cfg, flats, tuned_eval)
+    flats = np.stack([space.to_flat(np.exp(best.theta)), space.to_flat(np.exp(theta0)), reference_flat])
+    scored = evaluate.scored(flats)  # on the tuning draws 0 .. samples - 1 (every iteration's without resampling)
     held = None
     if cfg.held_out_slopes_deg and any(ev.uses_slopes(s) for s in cfg.scenarios):
-        held_eval = ev.evaluate(cfg.controller, cfg.scenarios, cfg.held_out_slopes_deg, flats,
-                                cfg.batch_size, backend=cfg.backend, perturbations=spec)
-        held = sweep.Scored(cfg.with_slopes(cfg.held_out_slopes_deg), flats, held_eval)
-    source = {"kind": "tune", "config": cfg.name, "method": t.method, "iteration": main["best"]["iteration"],
-              "rollouts_used": main["rollouts_used"]}
+        held = evaluate.scored(flats, slopes=cfg.held_out_slopes_deg)
+    test = evaluate.scored(flats, draw_spec=draw_spec_of(cfg, t.test)) if t.test is not None else None
+    source = {"kind": "tune", "config": cfg.name, "method": best.method, "iteration": best.iteration,
+              "rollouts_used": phases[best.method].rollouts_used}
+    if len(order) > 1 or t.validation is not None:
+        source.update(candidate=best.label, selected_by=selection.by)
     doc = sweep.gains_document(cfg, flats[0], scored, 0, sha, t.seed, source, argv)
     if held is not None:
         doc["held_out"] = {"slopes_deg": cfg.held_out_slopes_deg, "objective": sweep.clean(held.objective[0]),
                            "reference_objective": sweep.clean(held.objective[2]), "metrics": held.rollouts_of(0)}
-
+    if t.validation is not None:
+        doc["validation"] = validation_block(cfg, selection)
+    if t.constraints is not None:
+        doc["constraints"] = constraints_block(cfg, selection)
+    if test is not None:
+        doc["test"] = test_block(cfg, test)
     atomic_json(os.path.join(out, "best_gains.json"), doc)
     for phase in order:
-        name = "history.csv" if phase == order[0] else f"{phase}_history.csv"
-        rows = phases[phase]["history"]
-
-        def write_csv(tmp, rows=rows):
-            with open(tmp, "w", newline="", encoding="utf-8") as handle:
-                writer = csv.DictWriter(handle, fieldnames=HISTORY_COLUMNS + list(space.labels))
-                writer.writeheader()
-                for r in rows:
-                    writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-        atomic_write(os.path.join(out, name), write_csv)
+        _write_history(out, history_name(phase, order), phases[phase].history, space.labels)
     from tecvp_jax.report import plots
 
     extra = {}
     for phase in order[1:]:
-        h = phases[phase]["history"]
+        h = phases[phase].history
         extra[f"{phase}: best so far"] = ([r["rollouts_used"] for r in h], [r["best_objective"] for r in h])
 
     def write_png(tmp):
-        plots.plot_convergence(tmp + ".png", main["history"], f"{cfg.name}: {t.method} tuning", extra)
+        plots.plot_convergence(tmp + ".png", main.history, f"{cfg.name}: {t.method} tuning", extra)
         os.replace(tmp + ".png", tmp)
     atomic_write(os.path.join(out, "convergence.png"), write_png)
     result = {"best_objective": float(scored.objective[0]), "start_objective": float(scored.objective[1]),
               "reference_objective": float(scored.objective[2]),
-              "best_objective_tuning": main["best"]["objective"],
-              "start_objective_tuning": main["history"][0]["objective"],
-              "rollouts_used": main["rollouts_used"], "wall_time_s": wall, "compile_time_s": compile_s,
-              "best_on_bounds_note": gs.bound_note(gs.bound_hits(space, np.exp(best_theta)))}
+              "best_objective_tuning": best.tuning_objective,
+              "start_objective_tuning": main.history[0]["objective"],
+              "rollouts_used": main.rollouts_used, "wall_time_s": wall, "compile_time_s": compile_s,
+              "method": best.method, "selected_by": selection.by,
+              "best_on_bounds_note": gs.bound_note(gs.bound_hits(space, np.exp(best.theta)))}
     if scored.perturbed:
         result.update(best_success_rate=float(scored.success_rate[0]), start_success_rate=float(scored.success_rate[1]),
                       reference_success_rate=float(scored.success_rate[2]))
-    report = _report(cfg, sha, phases, order, scored, held, result, argv)
+    if selection.validation is not None:
+        result.update(validation_objective=float(selection.validation.objective[selection.chosen]),
+                      validation_success_rate=candidate_success_rate(selection.validation, selection.chosen))
+    if selection.met is not None:
+        result["constraints_met"] = selection.met
+    if test is not None:
+        result.update(test_objective=float(test.objective[0]), test_success_rate=candidate_success_rate(test, 0))
+    report = _report(cfg, sha, phases, order, scored, held, test, selection, result, argv)
 
     def write_md(tmp):
         with open(tmp, "w", encoding="utf-8") as handle:
@@ -504,7 +686,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     atomic_write(os.path.join(out, "report.md"), write_md)
     from tecvp_jax.store import provenance
 
-    histories = ["history.csv" if phase == order[0] else f"{phase}_history.csv" for phase in order]
+    histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, t.seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record())
     provenance.write_folder_record(out, prov,
                                    ["best_gains.json", *histories, "convergence.png", "report.md", CHECKPOINT],
@@ -512,33 +694,48 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, wall, compile_s, argv):
     return result
 
 
-def _report(cfg, sha, phases, order, scored, held, result, argv):
+TUNER_NAMES = {"es": "ES", "cmaes": "CMA-ES (pure numpy, tuners.py)", "autodiff": "autodiff"}
+
+
+def _method_line(t: config.Tune) -> str:
+    if t.method == "es":
+        return (f"; optimizer {t.optimizer.name} (learning rate {t.optimizer.learning_rate:g}); population "
+                f"{t.es.population} antithetic + centre, sigma {t.es.sigma:g}, fitness shaping {t.es.fitness_shaping}")
+    if t.method == "cmaes":
+        return f"; CMA-ES, population {t.es.population + 1}, initial sigma {t.es.sigma:g}, seed {t.seed + 1}"
+    return (f"; optimizer {t.optimizer.name} (learning rate {t.optimizer.learning_rate:g}); gradient through the "
+            f"last {t.autodiff.horizon_steps} control steps, clipped to global norm {t.autodiff.clip_norm:g}")
+
+
+def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, result, argv):
     from tecvp_jax.store import provenance
 
     t = cfg.tune
     space: gs.GainSpace = cfg.space
     main = phases[order[0]]
+    best = selection.best
     fmt = sweep._fmt
     lines = [f"# Tuning `{cfg.name}` ({t.method})", ""]
-    budget = main["rollouts_used"]
-    per_iter = budget // max(main["iteration"], 1)
+    budget = main.rollouts_used
+    per_iter = budget // max(main.iteration, 1)
     lines += ["- dimensions (log space, bounds): " + ", ".join(
         f"{d.label} [{d.low:g}, {d.high:g}]" for d in space.dimensions),
-        f"- start: {t.start.gain_set or t.start.file} x {t.start.factor:g}; "
-        f"optimizer {t.optimizer.name} (learning rate {t.optimizer.learning_rate:g})"
-        + (f"; population {t.es.population} antithetic + centre, sigma {t.es.sigma:g}, "
-           f"fitness shaping {t.es.fitness_shaping}" if t.method == "es" else
-           f"; gradient through the last {t.autodiff.horizon_steps} control steps, clipped to global norm "
-           f"{t.autodiff.clip_norm:g}"),
-        f"- budget: {main['iteration']} iterations, {budget} rollouts ({per_iter} per iteration); "
-        f"wall {result['wall_time_s']:.1f} s this invocation (compiling {result['compile_time_s']:.1f} s)",
+        f"- start: {t.start.gain_set or t.start.file} x {t.start.factor:g}" + _method_line(t),
+        f"- budget: {main.iteration} iterations, {budget} rollouts ({per_iter} per iteration)"
+        + (f" per tuner ({', '.join(order)})" if len(order) > 1 else "")
+        + f"; wall {result['wall_time_s']:.1f} s this invocation (compiling {result['compile_time_s']:.1f} s)",
         f"- tuning slopes {cfg.slopes_deg} deg; held-out slopes {cfg.held_out_slopes_deg} deg",
         f"- backend `{cfg.backend}`, config sha256 `{sha}`, seed {t.seed}, command `{provenance.command_line(argv)}`", ""]
     rate = scored.perturbed  # with perturbations: the share of ok rollouts over the draws
     if rate:
         spec, agg = cfg.perturbation_spec, cfg.objective.aggregate
-        lines += [f"Every gain set on the same {spec.samples} perturbation draws (seed {spec.seed}): "
-                  + ", ".join(f"{k} {r.low:g}" + (f"-{r.high:g}" if r.high != r.low else "") for k, r in spec.ranges)
+        draws = (f"Every gain set on the same {spec.samples} perturbation draws (seed {spec.seed})"
+                 if t.resample == "never" else
+                 f"Iteration i evaluates its whole population on fresh draws [(i - 1) x {spec.samples}, i x "
+                 f"{spec.samples}) of seed {spec.seed} (resample: every_iteration; the Result table uses draws "
+                 f"0-{spec.samples - 1})")
+        lines += [draws + ": " + ", ".join(f"{k} {r.low:g}" + (f"-{r.high:g}" if r.high != r.low else "")
+                                          for k, r in spec.ranges)
                   + f"; objective: {agg.method}" + (f" (alpha {agg.alpha:g})" if agg.method == "cvar" else "")
                   + f" over the draws; status: the worst draw's; ranked after a success rate of "
                   f"{cfg.objective.min_success_rate:g}.", ""]
@@ -554,25 +751,29 @@ def _report(cfg, sha, phases, order, scored, held, result, argv):
             row += (f" {fmt(held.objective[i])} |" + (f" {fmt(held.success_rate[i], 3)} |" if rate else "")
                     + f" {obj.STATUSES[held.status[i]]} |")
         lines.append(row)
-    lines += ["", f"Best found at iteration {main['best']['iteration']} (objective during tuning "
-                  f"{fmt(main['best']['objective'])}, start {fmt(main['history'][0]['objective'])}"
-                  + ("; the gradient program's one-iteration solver" if t.method == "autodiff" else "")
+    exported = f"`{best.label}`, " if len(selection.candidates) > 1 or t.validation is not None else ""
+    start_row = f", start {fmt(main.history[0]['objective'])}" if t.method != "cmaes" else ""  # ES: the centre
+    lines += ["", f"Best: {exported}{TUNER_NAMES[best.method]}, iteration {best.iteration} (objective during "
+                  f"tuning {fmt(best.tuning_objective)}{start_row}"
+                  + ("; the gradient program's one-iteration solver" if best.method == "autodiff" else "")
                   + f"). Re-evaluated: best {fmt(result['best_objective'])}, start {fmt(result['start_objective'])}"
                   f" ({result['best_objective'] / result['start_objective']:.3g} x the start).", ""]
-    if "cmaes" in phases:
-        c = phases["cmaes"]
-        ours, theirs = main["best"]["objective"], c["best"]["objective"]
-        lines += ["## Against CMA-ES (same start, sigma, rollouts per iteration and iterations)", "",
-                  "| tuner | best objective | rollouts |", "|---|---|---|",
-                  f"| es + {t.optimizer.name} | {fmt(ours)} | {main['rollouts_used']} |",
-                  f"| CMA-ES (cma) | {fmt(theirs)} | {c['rollouts_used']} |", "",
-                  f"es / CMA-ES best objective: {ours / theirs:.3f}" if theirs > 0 else "", ""]
+    if len(order) > 1:
+        lines += ["## Tuners compared (same start, sigma, rollouts per iteration and iterations)", "",
+                  "| tuner | best objective (tuning) | rollouts |", "|---|---|---|"]
+        for phase in order:
+            name = f"es + {t.optimizer.name}" if phase == "es" else TUNER_NAMES[phase]
+            lines.append(f"| {name} | {fmt(phases[phase].best.objective)} | {phases[phase].rollouts_used} |")
+        first, second = (phases[p].best.objective for p in order[:2])
+        lines += ["", f"{order[0]} / {order[1]} best objective: {first / second:.3f}" if second > 0 else "",
+                  f"Exported: the {TUNER_NAMES[best.method]} candidate (by {selection.by}).", ""]
+    lines += _selection_lines(cfg, selection, fmt) + _constraint_lines(cfg, selection, fmt) + _test_lines(cfg, test, fmt)
     if t.compare_sweep_summary:
         sw = t.compare_sweep_summary
-        ours = main["best"]["objective"]
+        ours = main.best.objective
         lines += ["## Against the sweep", "",
                   f"Sweep `{sw['config']}` ({sw['path']}, {sw['rollouts']} rollouts): best objective "
-                  f"{fmt(sw['best_objective'])}. This run's best: {fmt(ours)} after {main['rollouts_used']} rollouts, "
+                  f"{fmt(sw['best_objective'])}. This run's best: {fmt(ours)} after {main.rollouts_used} rollouts, "
                   f"{ours / sw['best_objective']:.3f} x the sweep's best.", ""]
     lines += ["## Best gains", ""]
     if result["best_on_bounds_note"]:
@@ -580,7 +781,78 @@ def _report(cfg, sha, phases, order, scored, held, result, argv):
     lines += ["| dimension | start | best |", "|---|---|---|"]
     start = np.exp(start_theta(cfg))
     for j, d in enumerate(space.dimensions):
-        lines.append(f"| {d.label} | {fmt(float(start[j]))} | "
-                     f"{fmt(float(np.exp(main['best']['theta'][j])))} |")
+        lines.append(f"| {d.label} | {fmt(float(start[j]))} | {fmt(float(np.exp(best.theta[j])))} |")
     lines += ["", "![convergence](convergence.png)", ""]
     return "\n".join(lines)
+
+
+def _selection_lines(cfg, s: Selection, fmt) -> list:
+    v = cfg.tune.validation
+    if v is None:
+        return []
+    delay = bool(s.finalists)
+    lines = ["## Selection", "",
+             f"Candidates: each tuner's {v.candidates} best distinct points by tuning objective and its final centre "
+             f"(ES theta, CMA-ES mean), re-evaluated on {v.samples} validation draws (seed {v.seed}), which tuning "
+             "never saw; ranked there by objective after the success rate of objective.min_success_rate"
+             + (", then checked against the constraints" if cfg.tune.constraints is not None else "") + ".", "",
+             "| candidate | iteration | tuning objective | validation objective | success rate | status | "
+             "Routh margin (tripod) |" + (" delay margin [ms] |" if delay else "")
+             + (" violation |" if s.violation is not None else "") + " rank |",
+             "|---|---|---|---|---|---|---|" + ("---|" if delay else "") + ("---|" if s.violation is not None else "")
+             + "---|"]
+    for g, c in enumerate(s.candidates):
+        mark = "**" if g == s.chosen else ""
+        row = (f"| {mark}{c.label}{mark} | {c.iteration} | {fmt(c.tuning_objective)} | {fmt(s.validation.objective[g])} "
+               f"| {fmt(s.values[g]['success_rate'], 3)} | {obj.STATUSES[s.validation.status[g]]} | "
+               f"{fmt(s.values[g]['routh_margin_tripod'], 3)} |")
+        if delay:
+            row += (f" {fmt(s.values[g]['delay_margin_ms'])} |" if "delay_margin_ms" in s.values[g]
+                    else " not measured |")
+        if s.violation is not None:
+            row += f" {fmt(s.violation[g], 3)} |"
+        lines.append(row + f" {int(s.rank[g]) + 1} |")
+    why = f"first on the validation draws (objective {fmt(s.validation.objective[s.chosen])})"
+    if s.met is True:
+        why = "the best on the validation draws among the candidates that meet every constraint"
+    elif s.met is False:
+        why = "the least-violating candidate: none met every constraint"
+    lines += ["", f"Chosen: **{s.best.label}** ({TUNER_NAMES[s.best.method]}, iteration {s.best.iteration}): {why}.",
+              ""]
+    return lines
+
+
+def _constraint_lines(cfg, s: Selection, fmt) -> list:
+    c = cfg.tune.constraints
+    if c is None:
+        return []
+    values, misses = s.values[s.chosen], shortfalls(c, s.values[s.chosen])
+    names = {"min_success_rate": ("success rate (validation)", "success_rate"),
+             "min_routh_margin": ("Routh margin (tripod)", "routh_margin_tripod"),
+             "min_delay_margin_ms": ("delay margin [ms] (validation draws)", "delay_margin_ms")}
+    lines = ["## Constraints", ""]
+    if not s.met:
+        lines += ["**NO CANDIDATE MET EVERY CONSTRAINT: the exported gain set is the least-violating candidate and "
+                  "does not meet the constraints below.**", ""]
+    lines += ["| constraint | bound | exported set | met |", "|---|---|---|---|"]
+    for key, miss in misses.items():
+        label, field = names[key]
+        lines.append(f"| {label} | >= {fmt(getattr(c, key))} | {fmt(values.get(field))} | {fmt(miss == 0)} |")
+    if s.finalists:
+        lines += ["", f"Delay margins measured for the {len(s.finalists)} finalists (the best candidates by constraint "
+                      "violation, then validation rank) with tecvp robustness's delay search: every validation draw's "
+                      "control delay set to 0, 1, 2, ... ms until the success rate falls below "
+                      f"{fmt(c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate)}."]
+    return lines + [""]
+
+
+def _test_lines(cfg, test, fmt) -> list:
+    if test is None:
+        return []
+    v = cfg.tune.test
+    lines = ["## Test", "", f"Once, on {v.samples} held-out test draws (seed {v.seed}) that neither tuning nor "
+                            "selection saw:", "", "| | objective | success rate | status |", "|---|---|---|---|"]
+    for i, label in enumerate(("best (exported)", "start", f"reference `{cfg.reference}`")):
+        lines.append(f"| {label} | {fmt(test.objective[i])} | {fmt(candidate_success_rate(test, i), 3)} | "
+                     f"{obj.STATUSES[test.status[i]]} |")
+    return lines + [""]

@@ -1,0 +1,384 @@
+"""The tuners of ``tecvp tune`` as values (optax style): ``init(theta0, settings) -> State``, ``ask(state,
+settings) -> thetas (P, d)`` to evaluate, and a pure ``step(state, settings, fitness) -> State``.
+
+A State is an immutable NamedTuple of numpy arrays and Python scalars (the ES's optax state, a pytree, sits
+inside it): nothing is changed in place, ``ask`` is a pure function of the state (its random numbers come
+from ``np.random.default_rng([seed, iteration])``, so no generator object is kept), and a checkpoint is the
+state's leaves (``leaves`` / ``from_leaves``, rebuilt on the structure of a fresh ``init``). ``make_es`` and
+``make_cmaes`` bind the settings into a ``Tuner`` of the three functions and two for the history
+(``reported``: which evaluated row a history line shows; ``diagnostic``: its ``grad_norm`` column).
+
+``fitness`` is a ``Fitness``: the objectives of the evaluated rows and their rank status (0 ok; with
+perturbations, 0 for a set that meets ``objective.min_success_rate``). Each tuner folds the status in as
+before this module existed: ES ranks the raw objectives (non-finite ones as 1e9) and uses the status for
+its best point and its backtracking; CMA-ES minimises ``objective + 1e3 * status``.
+
+- ES (``es_*``): antithetic Gaussian perturbations theta +- sigma * eps (``population`` of them, after the
+  centre), the estimate g = sum_i u_i eps_i / (population * sigma) of centred ranks (or centred values) u fed
+  to the optax optimizer, theta clipped into the bounds, sigma on a cosine schedule, and backtracking: a
+  centre whose status is worse than the best point's returns to the best point with fresh optimizer moments
+  (the learning-rate schedule's count goes on). The same numbers as the ES of ``tune.py`` before (the
+  history of an ES tune is unchanged, byte for byte).
+- CMA-ES (``cmaes_*``): Hansen's (mu/mu_w, lambda)-CMA-ES (N. Hansen, "The CMA Evolution Strategy: A
+  Tutorial", arXiv:1604.00772, 2016: the default weights, c_sigma, d_sigma, c_c, c_1, c_mu of its table 1,
+  the cumulative step-size adaptation (eqs. 43-44), the rank-one and rank-mu covariance update with the h_sigma
+  stall (eqs. 45-47), c_m = 1), one eigendecomposition of C per iteration (d <= 16 here). Written as pure
+  numpy functions rather than driving pycma (``cma``) and replaying its asks and tells to resume: the state
+  is five arrays that a checkpoint stores directly, with no replay to verify, and every iteration's normals
+  are ``default_rng([seed, iteration])``'s. ``tests/test_tuners.py`` checks it against pycma on 8-d test
+  functions (the same order of evaluations to f < 1e-8), not bit for bit.
+  **Bounds**: the points are sampled from N(m, sigma^2 C) and clipped into [log_low, log_high] to be
+  evaluated; the update uses the *repaired* (clipped) points, the ones whose fitness it was told, so the
+  mean, a weighted mean of points inside the bounds, stays inside (Hansen 2016, appendix B, "repair"); a
+  repaired step y = (x_clipped - m) / sigma longer in the Mahalanobis norm than sqrt(d) + 2 d / (d + 2) is
+  shortened to it, so that clipping far outside the bounds cannot blow up the step-size path.
+- Gradient descent (``gradient_*``, ``tune.method: autodiff``): the optimizer step of a value and gradient
+  (no population, so no ``ask``).
+
+theta is the log of the searched dimensions (``gain_space``) throughout.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from tecvp_jax.tuning import objective as obj
+
+NO_STATUS = 2**31 - 1  # the status of "no point yet": any evaluated point is better
+NONFINITE_VALUE = 1e9  # what ES and CMA-ES rank a non-finite objective as
+STATUS_PENALTY = 1e3  # CMA-ES minimises objective + STATUS_PENALTY * rank status
+
+
+class Fitness(NamedTuple):
+    """What a step is told about the rows of ``ask``: their objectives and rank statuses (both (P,))."""
+
+    objective: np.ndarray
+    status: np.ndarray
+
+
+class Best(NamedTuple):
+    """The best point so far (status first, then objective) and the iteration that evaluated it."""
+
+    theta: np.ndarray
+    objective: float
+    status: int
+    iteration: int
+
+
+def no_best(theta0: np.ndarray) -> Best:
+    return Best(np.array(theta0, np.float64), float("inf"), NO_STATUS, 0)
+
+
+def rank_key(objective, status) -> tuple:
+    """The order of points: status first, then objective (non-finite ones last)."""
+    return (int(status), float(objective) if np.isfinite(objective) else np.inf)
+
+
+def updated_best(best: Best, thetas: np.ndarray, fitness: Fitness, iteration: int) -> Best:
+    """``best`` after seeing ``thetas`` in order (a later point replaces it only if strictly better)."""
+    for i in range(len(thetas)):
+        if rank_key(fitness.objective[i], fitness.status[i]) < rank_key(best.objective, best.status):
+            best = Best(np.array(thetas[i], np.float64), float(fitness.objective[i]), int(fitness.status[i]),
+                        int(iteration))
+    return best
+
+
+class Tuner(NamedTuple):
+    """A tuner with its settings bound: ``init(theta0)``, ``ask(state)``, ``step(state, fitness)``,
+    ``reported(thetas, fitness)`` (the row a history line shows) and ``diagnostic(state)`` (its grad_norm
+    column: the ES estimate's norm, CMA-ES's sigma)."""
+
+    name: str
+    init: Callable
+    ask: Callable
+    step: Callable
+    reported: Callable
+    diagnostic: Callable
+    centre: Callable  # state -> the search's current centre (ES theta, CMA-ES mean)
+
+
+# ---------------------------------------------------------------------------------------------------- ES
+
+class EsSettings(NamedTuple):
+    optimizer: optax.GradientTransformation
+    population: int  # antithetic perturbations (even), evaluated after the centre
+    sigma: float
+    sigma_decay_to: float
+    iterations: int  # of the sigma schedule
+    fitness_shaping: str  # centered_ranks | none
+    backtrack: bool
+    seed: int
+    log_low: np.ndarray
+    log_high: np.ndarray
+
+
+class EsState(NamedTuple):
+    iteration: int  # iterations done
+    theta: np.ndarray  # (d,) the centre
+    opt_state: Any  # the optax state (a pytree)
+    best: Best
+    grad_norm: float  # of the last iteration's estimate (nan before the first)
+
+
+def es_init(theta0: np.ndarray, s: EsSettings) -> EsState:
+    theta0 = np.array(theta0, np.float64)
+    return EsState(0, theta0, s.optimizer.init(jnp.asarray(theta0, jnp.float32)), no_best(theta0), float("nan"))
+
+
+def es_sigma(s: EsSettings, iteration: int) -> float:
+    """Perturbation scale at ``iteration`` (1-based): a cosine from sigma to sigma * sigma_decay_to."""
+    frac = (iteration - 1) / max(s.iterations - 1, 1)
+    end = s.sigma_decay_to
+    return s.sigma * (end + (1.0 - end) * 0.5 * (1.0 + np.cos(np.pi * frac)))
+
+
+def es_noise(s: EsSettings, iteration: int, ndim: int) -> np.ndarray:
+    """(population, d) antithetic directions of ``iteration`` (1-based): eps then -eps."""
+    half = np.random.default_rng([s.seed, iteration]).standard_normal((s.population // 2, ndim))
+    return np.concatenate([half, -half])
+
+
+def es_ask(state: EsState, s: EsSettings) -> np.ndarray:
+    """(population + 1, d): the centre, then the perturbed points clipped into the bounds."""
+    it = state.iteration + 1
+    eps = es_noise(s, it, len(state.theta))
+    candidates = np.clip(state.theta + es_sigma(s, it) * eps, s.log_low, s.log_high)
+    return np.concatenate([state.theta[None], candidates])
+
+
+def centred_ranks(values: np.ndarray) -> np.ndarray:
+    ranks = np.empty(len(values))
+    ranks[np.lexsort((np.arange(len(values)), values))] = np.arange(len(values))
+    return ranks / max(len(values) - 1, 1) - 0.5
+
+
+def es_gradient(state: EsState, s: EsSettings, fitness: Fitness) -> np.ndarray:
+    """The antithetic estimate of the objective's gradient at the centre from the perturbed rows."""
+    it = state.iteration + 1
+    sigma = es_sigma(s, it)
+    eps = es_noise(s, it, len(state.theta))
+    values = np.asarray(fitness.objective, np.float64)[1:]
+    values = np.where(np.isfinite(values), values, NONFINITE_VALUE)
+    utility = centred_ranks(values) if s.fitness_shaping == "centered_ranks" else values - values.mean()
+    return (utility[:, None] * eps).sum(0) / (s.population * sigma)
+
+
+def es_step(state: EsState, s: EsSettings, fitness: Fitness) -> EsState:
+    it = state.iteration + 1
+    theta = state.theta
+    grad = es_gradient(state, s, fitness)
+    updates, opt_state = s.optimizer.update(jnp.asarray(grad, jnp.float32), state.opt_state,
+                                            jnp.asarray(theta, jnp.float32))
+    new_theta = np.clip(theta + np.asarray(updates, np.float64), s.log_low, s.log_high)
+    best = updated_best(state.best, es_ask(state, s), fitness, it)
+    if s.backtrack and int(fitness.status[0]) > best.status:
+        # The centre fell where a gain set evaluated before stood: step back to the best one and forget the
+        # optimizer's moments, so momentum does not carry the search over the stability edge again.
+        new_theta = np.array(best.theta)
+        opt_state = keep_schedule_count(s.optimizer.init(jnp.asarray(new_theta, jnp.float32)), opt_state)
+    return EsState(it, new_theta, opt_state, best, float(np.linalg.norm(grad)))
+
+
+def keep_schedule_count(fresh, old):
+    """``fresh`` optimizer state, but with the learning-rate schedule's step count of ``old`` (the schedule
+    goes on; the moments and their bias correction start over)."""
+    if isinstance(fresh, optax.ScaleByScheduleState):
+        return old
+    if isinstance(fresh, tuple):
+        items = [keep_schedule_count(f, o) for f, o in zip(fresh, old)]
+        return type(fresh)(*items) if hasattr(fresh, "_fields") else type(fresh)(items)
+    return fresh
+
+
+def make_es(s: EsSettings) -> Tuner:
+    return Tuner("es", lambda theta0: es_init(theta0, s), lambda st: es_ask(st, s),
+                 lambda st, fitness: es_step(st, s, fitness), lambda thetas, fitness: 0,
+                 lambda st: st.grad_norm, lambda st: st.theta)
+
+
+# ------------------------------------------------------------------------------------------------ CMA-ES
+
+class CmaesSettings(NamedTuple):
+    population: int  # lambda
+    sigma: float  # the initial step size (log-gain units)
+    seed: int
+    log_low: np.ndarray | None  # None: unbounded
+    log_high: np.ndarray | None
+
+
+class CmaesState(NamedTuple):
+    iteration: int  # generations done
+    mean: np.ndarray  # (d,) m
+    sigma: float  # step size
+    cov: np.ndarray  # (d, d) C
+    path_sigma: np.ndarray  # (d,) p_sigma, the conjugate evolution path
+    path_c: np.ndarray  # (d,) p_c, the evolution path of C
+    best: Best
+
+
+class CmaesConstants(NamedTuple):
+    mu: int
+    weights: np.ndarray  # (mu,) positive recombination weights, summing to 1
+    mu_eff: float
+    c_sigma: float
+    d_sigma: float
+    c_c: float
+    c_1: float
+    c_mu: float
+    chi_n: float  # E||N(0, I)||
+
+
+def cmaes_constants(ndim: int, population: int) -> CmaesConstants:
+    """Hansen (2016) table 1 defaults for dimension ``ndim`` and ``population`` = lambda (positive weights)."""
+    n, lam = float(ndim), population
+    mu = lam // 2
+    raw = np.log((lam + 1) / 2.0) - np.log(np.arange(1, mu + 1))
+    weights = raw / raw.sum()
+    mu_eff = 1.0 / float(np.sum(weights ** 2))
+    c_sigma = (mu_eff + 2.0) / (n + mu_eff + 5.0)
+    d_sigma = 1.0 + 2.0 * max(0.0, np.sqrt((mu_eff - 1.0) / (n + 1.0)) - 1.0) + c_sigma
+    c_c = (4.0 + mu_eff / n) / (n + 4.0 + 2.0 * mu_eff / n)
+    c_1 = 2.0 / ((n + 1.3) ** 2 + mu_eff)
+    c_mu = min(1.0 - c_1, 2.0 * (mu_eff - 2.0 + 1.0 / mu_eff) / ((n + 2.0) ** 2 + mu_eff))
+    chi_n = np.sqrt(n) * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n))
+    return CmaesConstants(mu, weights, mu_eff, c_sigma, d_sigma, c_c, c_1, c_mu, float(chi_n))
+
+
+def cmaes_init(theta0: np.ndarray, s: CmaesSettings) -> CmaesState:
+    theta0 = np.array(theta0, np.float64)
+    d = len(theta0)
+    return CmaesState(0, theta0, float(s.sigma), np.eye(d), np.zeros(d), np.zeros(d), no_best(theta0))
+
+
+def _eigen(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(B, D): C = B diag(D^2) B^T (D floored at a tiny positive value)."""
+    values, basis = np.linalg.eigh(cov)
+    return basis, np.sqrt(np.maximum(values, 1e-300))
+
+
+def cmaes_samples(state: CmaesState, s: CmaesSettings) -> tuple[np.ndarray, np.ndarray]:
+    """(y, x) of generation ``state.iteration + 1``: y_k = B D z_k ~ N(0, C), x_k = m + sigma y_k, with z
+    from ``default_rng([seed, generation])``."""
+    basis, scale = _eigen(state.cov)
+    z = np.random.default_rng([s.seed, state.iteration + 1]).standard_normal((s.population, len(state.mean)))
+    y = (z * scale) @ basis.T
+    return y, state.mean + state.sigma * y
+
+
+def cmaes_ask(state: CmaesState, s: CmaesSettings) -> np.ndarray:
+    """(lambda, d): the generation's points, clipped into the bounds (what is evaluated)."""
+    _, x = cmaes_samples(state, s)
+    return x if s.log_low is None else np.clip(x, s.log_low, s.log_high)
+
+
+def cmaes_values(fitness: Fitness) -> np.ndarray:
+    """What CMA-ES minimises: the objective (non-finite: 1e9) + 1e3 x the rank status."""
+    objective = np.asarray(fitness.objective, np.float64)
+    return np.where(np.isfinite(objective), objective, NONFINITE_VALUE) + STATUS_PENALTY * np.asarray(fitness.status)
+
+
+def cmaes_step(state: CmaesState, s: CmaesSettings, fitness: Fitness) -> CmaesState:
+    n = len(state.mean)
+    k = cmaes_constants(n, s.population)
+    y_raw, x_raw = cmaes_samples(state, s)
+    x = cmaes_ask(state, s)
+    # the repaired steps of the clipped points (the raw ones, bit for bit, where nothing was clipped)
+    clipped = np.any(x != x_raw, axis=1)
+    y = np.where(clipped[:, None], (x - state.mean) / state.sigma, y_raw)
+    basis, scale = _eigen(state.cov)
+    inv_sqrt = (basis / scale) @ basis.T  # C^(-1/2)
+    longest = np.sqrt(n) + 2.0 * n / (n + 2.0)
+    length = np.linalg.norm(y @ inv_sqrt.T, axis=1)
+    y = np.where((clipped & (length > longest))[:, None], y * (longest / np.maximum(length, 1e-300))[:, None], y)
+    order = np.argsort(cmaes_values(fitness), kind="stable")[:k.mu]
+    y_w = k.weights @ y[order]
+    mean = state.mean + state.sigma * y_w  # c_m = 1
+    it = state.iteration + 1
+    path_sigma = (1.0 - k.c_sigma) * state.path_sigma + np.sqrt(k.c_sigma * (2.0 - k.c_sigma) * k.mu_eff) * (
+        inv_sqrt @ y_w)
+    norm_ps = float(np.linalg.norm(path_sigma))
+    h_sigma = float(norm_ps / np.sqrt(1.0 - (1.0 - k.c_sigma) ** (2 * it)) < (1.4 + 2.0 / (n + 1.0)) * k.chi_n)
+    path_c = (1.0 - k.c_c) * state.path_c + h_sigma * np.sqrt(k.c_c * (2.0 - k.c_c) * k.mu_eff) * y_w
+    rank_mu = (y[order].T * k.weights) @ y[order]
+    delta = (1.0 - h_sigma) * k.c_c * (2.0 - k.c_c)
+    cov = ((1.0 - k.c_1 - k.c_mu) * state.cov + k.c_1 * (np.outer(path_c, path_c) + delta * state.cov)
+           + k.c_mu * rank_mu)
+    cov = 0.5 * (cov + cov.T)
+    sigma = state.sigma * float(np.exp(k.c_sigma / k.d_sigma * (norm_ps / k.chi_n - 1.0)))
+    best = updated_best(state.best, x, fitness, it)
+    return CmaesState(it, mean, sigma, cov, path_sigma, path_c, best)
+
+
+def cmaes_reported(thetas: np.ndarray, fitness: Fitness) -> int:
+    """The generation's best row (the history line of a CMA-ES iteration)."""
+    return int(np.argmin(cmaes_values(fitness)))
+
+
+def make_cmaes(s: CmaesSettings) -> Tuner:
+    return Tuner("cmaes", lambda theta0: cmaes_init(theta0, s), lambda st: cmaes_ask(st, s),
+                 lambda st, fitness: cmaes_step(st, s, fitness), cmaes_reported, lambda st: st.sigma,
+                 lambda st: st.mean)
+
+
+# ------------------------------------------------------------------------------------------ gradient descent
+
+class GradientState(NamedTuple):
+    iteration: int
+    theta: np.ndarray
+    opt_state: Any
+    best: Best
+    grad_norm: float
+
+
+def gradient_init(theta0: np.ndarray, optimizer: optax.GradientTransformation) -> GradientState:
+    theta0 = np.array(theta0, np.float64)
+    return GradientState(0, theta0, optimizer.init(jnp.asarray(theta0, jnp.float32)), no_best(theta0),
+                         float("nan"))
+
+
+def gradient_step(state: GradientState, optimizer, log_low, log_high, value: float, grad) -> GradientState:
+    """One optimizer step from the objective ``value`` at ``state.theta`` and its gradient (non-finite
+    entries as 0); a non-finite value counts as status ``nonfinite`` for the best point."""
+    it = state.iteration + 1
+    grad = np.asarray(grad, np.float64)
+    grad = np.where(np.isfinite(grad), grad, 0.0)
+    updates, opt_state = optimizer.update(jnp.asarray(grad, jnp.float32), state.opt_state,
+                                          jnp.asarray(state.theta, jnp.float32))
+    status = 0 if np.isfinite(value) else obj.STATUSES.index("nonfinite")
+    best = updated_best(state.best, state.theta[None], Fitness(np.array([value]), np.array([status])), it)
+    theta = np.clip(state.theta + np.asarray(updates, np.float64), log_low, log_high)
+    return GradientState(it, theta, opt_state, best, float(np.linalg.norm(grad)))
+
+
+# ---------------------------------------------------------------------------------------------- checkpoints
+
+def leaves(state) -> list[np.ndarray]:
+    """The state's leaves as numpy arrays (what a checkpoint stores)."""
+    return [np.asarray(leaf) for leaf in jax.tree.leaves(jax.device_get(state))]
+
+
+def from_leaves(fresh, stored: list[np.ndarray]):
+    """The state of ``fresh``'s structure (a fresh ``init``) with the ``stored`` leaves, each back in the type
+    of ``fresh``'s leaf (Python int or float, numpy array, JAX array); ``ValueError`` if they do not fit."""
+    expected = jax.tree.leaves(fresh)
+    if len(expected) != len(stored) or any(np.shape(a) != np.shape(b) or np.asarray(a).dtype != b.dtype
+                                           for a, b in zip(expected, stored)):
+        raise ValueError("the checkpoint's tuner state does not fit this config's tuner")
+
+    def typed(like, value):
+        if isinstance(like, bool):
+            return bool(value)
+        if isinstance(like, int):
+            return int(value)
+        if isinstance(like, float):
+            return float(value)
+        if isinstance(like, jax.Array):
+            return jnp.asarray(value)
+        return np.array(value)
+
+    return jax.tree.unflatten(jax.tree.structure(fresh), [typed(a, b) for a, b in zip(expected, stored)])

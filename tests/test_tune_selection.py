@@ -1,0 +1,275 @@
+"""``tecvp tune`` with CMA-ES first-class, fresh draws every iteration, validation and test draws and hard
+constraints (issue 18), on 0.3 s tripod rollouts on the ``mujoco`` backend with 2 draws per gain set."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from tecvp_jax import cli
+from tecvp_jax.sim import perturbations as pert
+from tecvp_jax.tuning import config, risk, tune, tuners
+
+DATA = os.path.join(os.path.dirname(__file__), "data")
+TINY_ES = os.path.join(DATA, "tiny_tune_mujoco.yaml")
+TINY_ES_HISTORY = os.path.join(DATA, "tiny_tune_mujoco_es_history.csv")
+TINY_CMAES = os.path.join(DATA, "tiny_tune_cmaes.yaml")
+HISTORIES = ("history.csv", "es_history.csv")
+
+
+def _read(path):
+    return open(path, encoding="utf-8").read()
+
+
+def _doc(folder):
+    doc = json.load(open(os.path.join(folder, "best_gains.json")))
+    return {k: v for k, v in doc.items() if k not in ("created", "command")}
+
+
+def test_es_history_is_the_one_before_the_tuner_became_a_value(tmp_path):
+    """The ES of tuners.py gives the history.csv, byte for byte, that the in-place ES of commit d1dd0f4 wrote
+    for the same config (tests/data/tiny_tune_mujoco_es_history.csv)."""
+    out = str(tmp_path / "es")
+    assert cli.main(["tune", TINY_ES, "--out", out, "--quiet"]) == 0
+    assert _read(os.path.join(out, "history.csv")) == _read(TINY_ES_HISTORY)
+    doc = json.load(open(os.path.join(out, "best_gains.json")))
+    assert doc["source"]["method"] == "es" and "validation" not in doc and "candidate" not in doc["source"]
+
+
+@pytest.fixture(scope="module")
+def cmaes_run(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("cmaes") / "run")
+    assert cli.main(["tune", TINY_CMAES, "--out", out, "--quiet"]) == 0
+    return out
+
+
+def test_cmaes_method_writes_every_output_with_the_es_budget(cmaes_run):
+    rows = _read(os.path.join(cmaes_run, "history.csv")).splitlines()
+    assert rows[0] == "method,iteration,rollouts_used,objective,status,best_objective,grad_norm,Kd,K"
+    assert [r.split(",")[:3] for r in rows[1:]] == [["cmaes", "1", "10"], ["cmaes", "2", "20"], ["cmaes", "3", "30"]]
+    es_rows = _read(os.path.join(cmaes_run, "es_history.csv")).splitlines()
+    assert es_rows[-1].split(",")[:3] == ["es", "3", "30"]  # the same budget: 5 gain sets x 2 draws an iteration
+    doc = json.load(open(os.path.join(cmaes_run, "best_gains.json")))
+    assert doc["source"]["method"] in ("es", "cmaes") and doc["source"]["selected_by"] == "validation"
+    assert doc["source"]["candidate"] == doc["validation"]["chosen"]
+    assert doc["source"]["candidate"].startswith(doc["source"]["method"] + " ")
+    report = _read(os.path.join(cmaes_run, "report.md"))
+    for section in ("## Selection", "## Constraints", "## Test", "## Tuners compared"):
+        assert section in report, section
+    assert f"Exported: the {tune.TUNER_NAMES[doc['source']['method']]} candidate (by validation)" in report
+
+
+@pytest.mark.parametrize("stop_phase,stop_at", [("cmaes", 2), ("es", 1)])
+def test_cmaes_and_es_resume_to_the_uninterrupted_result(cmaes_run, tmp_path, stop_phase, stop_at):
+    cfg, sha = config.load_config(TINY_CMAES)
+    out = str(tmp_path / "interrupted")
+
+    def stop(phase, iteration):
+        if (phase, iteration) == (stop_phase, stop_at):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        tune.run_tune(cfg, sha, out, show_progress=False, on_iteration=stop)
+    assert not os.path.exists(os.path.join(out, "best_gains.json"))
+    assert cli.main(["tune", TINY_CMAES, "--out", out, "--resume", "--quiet"]) == 0
+    for name in HISTORIES:
+        assert _read(os.path.join(out, name)) == _read(os.path.join(cmaes_run, name)), name
+    assert _doc(out) == _doc(cmaes_run)
+
+
+def test_resampled_draws_are_seeded_disjoint_and_reproducible(cmaes_run, tmp_path, monkeypatch):
+    """Every iteration of each tuner evaluates its whole population on its own draws [(i - 1) x 2, i x 2) of
+    the perturbations' seed; validation and test draws come from their own seeds; a second run of the same
+    config gives the same histories and best gains."""
+    calls = []
+    original = tune.ev.evaluate
+
+    def recording(*args, **kwargs):
+        evaluation = original(*args, **kwargs)
+        spec = kwargs["draw_spec"] or kwargs["perturbations"]
+        calls.append((len(args[3]), spec.seed, tuple(sorted(set(evaluation.draw.tolist())))))
+        return evaluation
+
+    monkeypatch.setattr(tune.ev, "evaluate", recording)
+    cfg, sha = config.load_config(TINY_CMAES)
+    out = str(tmp_path / "again")
+    tune.run_tune(cfg, sha, out, show_progress=False)
+    monkeypatch.undo()
+    for name in HISTORIES:
+        assert _read(os.path.join(out, name)) == _read(os.path.join(cmaes_run, name)), name
+    assert _doc(out) == _doc(cmaes_run)
+    tuning = calls[:6]  # cmaes iterations 1-3, then es iterations 1-3, 5 gain sets each
+    assert [c[0] for c in tuning] == [5] * 6
+    assert [c[1:] for c in tuning] == [(0, (0, 1)), (0, (2, 3)), (0, (4, 5))] * 2
+    validation, final, test = calls[6], calls[7], calls[8]
+    assert validation[1:] == (1, (0, 1)) and final[1:] == (0, (0, 1)) and test[1:] == (2, (0, 1))
+    # and the draws themselves differ: each iteration's payloads, the validation's and the test's
+    spec = cfg.perturbation_spec
+    payloads = [float(pert.draw(spec._replace(seed=seed), d).payload_kg) for seed, draws in
+                [(0, range(6)), (1, range(2)), (2, range(2))] for d in draws]
+    assert len(set(payloads)) == len(payloads)
+
+
+def _raw():
+    return yaml.safe_load(open(TINY_CMAES))
+
+
+@pytest.mark.parametrize("change,expected", [
+    (lambda r: r["tune"]["validation"].update(seed=0),
+     "tune.validation.seed: must differ from perturbations.seed (0)"),
+    (lambda r: r["tune"]["test"].update(seed=1), "tune.test.seed: must differ from tune.validation.seed (1)"),
+    (lambda r: r["tune"]["test"].update(seed=0), "tune.test.seed: must differ from perturbations.seed (0)"),
+    (lambda r: r.pop("perturbations") and r.pop("objective"), "tune.resample: needs a perturbations section"),
+    (lambda r: (r.pop("perturbations"), r.pop("objective"), r["tune"].pop("resample")),
+     "tune.validation: needs a perturbations section"),
+    (lambda r: r["tune"].pop("validation"), "tune.constraints: needs tune.validation"),
+    (lambda r: r["tune"].update(compare_cmaes=True), "tune.compare_cmaes: needs method es"),
+    (lambda r: r["tune"].update(method="es"), "tune.compare_es: needs method cmaes"),
+    (lambda r: r["tune"].update(resample="always"), "tune.resample: unknown value 'always'; allowed: never, "
+                                                    "every_iteration"),
+    (lambda r: r["tune"]["validation"].pop("seed"), "tune.validation.seed: is missing"),
+    (lambda r: r["tune"]["constraints"].update(min_delay_margin_ms=50), "tune.constraints.min_delay_margin_ms: "
+                                                                        "must be >= 0 and <= 20"),
+    (lambda r: (r.update(controller="vmc", reference="table4",
+                         gain_space={"parameters": [{"gain": "Kvmck", "low": 1, "high": 10}]}),
+                r["tune"]["start"].update(gain_set="table4")),
+     "tune.constraints.min_routh_margin: applies to controller tecvp only"),
+])
+def test_overlapping_or_unusable_draw_sets_are_refused_in_one_line(change, expected):
+    raw = _raw()
+    change(raw)
+    with pytest.raises(config.ConfigError) as info:
+        config.validate(raw, "bad")
+    assert expected in str(info.value) and "\n" not in str(info.value), str(info.value)
+
+
+def test_cli_refuses_overlapping_seeds_and_writes_nothing(tmp_path, capsys):
+    raw = _raw()
+    raw["tune"]["validation"]["seed"] = 0
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    out = tmp_path / "never"
+    assert cli.main(["tune", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "tune.validation.seed: must differ from perturbations.seed" in err
+    assert not out.exists()
+
+
+# ----------------------------------------------------------------- selection on constructed validation numbers
+
+class FakeScored:
+    """What select reads of a ``sweep.Scored``, with chosen numbers."""
+
+    perturbed = True
+
+    def __init__(self, objective, success_rate, routh):
+        self.objective, self.success_rate = np.asarray(objective, float), np.asarray(success_rate, float)
+        self.status = np.zeros(len(self.objective), np.int64)
+        self.margins = {"routh_margin_tripod": np.asarray(routh, float)}
+
+    def order(self):
+        return risk.rank_order(self.objective, self.success_rate, 1.0)
+
+
+class FakeEvaluate:
+    def __init__(self, scored):
+        self.fake, self.specs = scored, []
+
+    def scored(self, flats, draw_spec=None, **_):
+        self.specs.append(draw_spec)
+        return self.fake
+
+
+def _phases(cfg):
+    """One ES phase whose pool holds 3 points (tuning objectives 1, 2, 3) and whose final centre is a 4th."""
+    thetas = np.log(np.array([[1.0, 100.0], [2.0, 150.0], [3.0, 200.0]]))
+    pool = tune.Pool(thetas, np.array([1.0, 2.0, 3.0]), np.zeros(3, np.int64), np.array([1, 2, 3]))
+    best = tuners.Best(thetas[0], 1.0, 0, 1)
+    state = tuners.EsState(3, np.log(np.array([4.0, 300.0])), None, best, 0.1)
+    return {"es": tune.Phase("es", state, 30, (), True, pool)}
+
+
+def _config(constraints=None):
+    raw = _raw()
+    raw["tune"].update(method="es", compare_es=False)
+    raw["tune"]["validation"]["candidates"] = 3
+    raw["tune"].pop("constraints")
+    if constraints is not None:
+        raw["tune"]["constraints"] = constraints
+    cfg = config.validate(raw, "t", DATA)
+    return cfg.with_space(tune.tuning_space(cfg))
+
+
+def test_validation_picks_the_candidate_best_on_the_validation_draws_not_on_the_tuning_ones():
+    cfg = _config()
+    fake = FakeEvaluate(FakeScored([0.9, 0.5, 0.7, 0.8], [1, 1, 1, 1], [2, 2, 2, 2]))
+    selection = tune.select(cfg, fake, _phases(cfg), ["es"])
+    assert [c.label for c in selection.candidates] == ["es best", "es #2", "es #3", "es final centre"]
+    assert selection.best.label == "es #2" and selection.by == "validation"  # tuning objective 2, validation 0.5
+    assert fake.specs[0].seed == 1 and fake.specs[0].samples == 2  # on the validation draws
+    lines = "\n".join(tune._selection_lines(cfg, selection, tune.sweep._fmt))
+    assert "Chosen: **es #2**" in lines and "first on the validation draws" in lines
+
+
+def test_constraints_exclude_a_violating_candidate_and_say_so_when_none_meets_them():
+    cfg = _config({"min_success_rate": 0.9, "min_routh_margin": 1.5})
+    # validation best (0.5) misses the success rate, the next (0.6) the Routh margin: the third (0.7) is chosen
+    fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [0.5, 1, 1, 1], [2, 1.2, 2, 2]))
+    selection = tune.select(cfg, fake, _phases(cfg), ["es"])
+    assert selection.best.label == "es #3" and selection.met is True
+    assert list(selection.violation > 0) == [True, True, False, False]
+    # none meets them: the least-violating one (Routh margin 1.4 of 1.5), and the report says so loudly
+    fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [0.5, 1, 1, 1], [2, 1.2, 1.0, 1.4]))
+    selection = tune.select(cfg, fake, _phases(cfg), ["es"])
+    assert selection.best.label == "es final centre" and selection.met is False
+    text = "\n".join(tune._constraint_lines(cfg, selection, tune.sweep._fmt))
+    assert "NO CANDIDATE MET EVERY CONSTRAINT" in text and "| Routh margin (tripod) | >= 1.5 | 1.4 | no |" in text
+
+
+def test_the_delay_margin_is_measured_for_the_finalists_only(monkeypatch):
+    cfg = _config({"min_delay_margin_ms": 3})
+    cfg.tune.validation.finalists = 2
+    measured = []
+
+    def margins(cfg_, flats, spec, threshold):
+        measured.append((len(flats), spec.seed, threshold))
+        return [1.0, 5.0]  # the validation best falls at 2 ms, the second holds to 5 ms
+
+    monkeypatch.setattr(tune, "delay_margins", margins)
+    fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [1, 1, 1, 1], [2, 2, 2, 2]))
+    selection = tune.select(cfg, fake, _phases(cfg), ["es"])
+    assert measured == [(2, 1, 1.0)] and selection.finalists == (0, 1)
+    assert selection.best.label == "es #2" and selection.met is True
+    assert "delay_margin_ms" not in selection.values[2]  # not a finalist: not measured, not eligible
+
+
+def test_constraints_on_real_rollouts_exclude_the_validation_best_and_measure_delay_margins(cmaes_run, tmp_path):
+    """On the tiny CMA-ES run: the exported set meets the constraints, and a candidate ranked above it on
+    validation violated one (its Routh margin is below 0.01). With a delay constraint, the delay margins of
+    the finalists are measured on the validation draws (whole ms in 0-20, ok at no delay)."""
+    doc = json.load(open(os.path.join(cmaes_run, "best_gains.json")))
+    rows = {r["label"]: r for r in doc["validation"]["candidates"]}
+    chosen = rows[doc["validation"]["chosen"]]
+    assert doc["constraints"]["met"] is True and chosen["violation"] == 0
+    assert chosen["routh_margin_tripod"] >= 0.01 and chosen["success_rate"] >= 0.5
+    above = [r for r in rows.values() if r["rank"] < chosen["rank"]]
+    assert above and all(r["violation"] > 0 for r in above)
+    assert min(rows.values(), key=lambda r: r["rank"]) in above  # the validation best was excluded
+    cfg, sha = config.load_config(TINY_CMAES)
+    cfg.tune.constraints.min_delay_margin_ms = 2.0
+    cfg.tune.validation.finalists = 2
+    out = str(tmp_path / "delay")
+    tune.run_tune(cfg, sha, out, show_progress=False)
+    doc = json.load(open(os.path.join(out, "best_gains.json")))
+    finalists = [r for r in doc["validation"]["candidates"] if r["finalist"]]
+    assert len(finalists) == 2 and all("delay_margin_ms" in r for r in doc["validation"]["candidates"])
+    for r in finalists:
+        assert r["delay_margin_ms"] is not None and r["delay_margin_ms"] in [float(k) for k in range(21)]
+    assert all(r["delay_margin_ms"] is None for r in doc["validation"]["candidates"] if not r["finalist"])
+    assert doc["constraints"]["values"]["delay_margin_ms"] is not None
+    report = _read(os.path.join(out, "report.md"))
+    assert "delay margin [ms]" in report and "not measured" in report
