@@ -613,7 +613,7 @@ class Perturbations(Section):
         return pert.make_spec(self.samples, self.seed, ranges)
 
 
-class Validation(Section):
+class SweepValidation(Section):
     """``tecvp sweep`` only: re-evaluate the sweep's top gain sets on fresh draws and name the best from those."""
 
     top_k: Integer(1, 1000) = Field(5, description="how many of the sweep's best gain sets are re-evaluated")
@@ -698,7 +698,7 @@ class Draws(Section):
     seed: Seed = Field(description="must differ from perturbations.seed and the other sets' seeds")
 
 
-class Validation(Draws):
+class TuneValidation(Draws):
     candidates: Integer(1, 64) = Field(4, description="per tuner: the best points by tuning objective re-evaluated "
                                                       "(with the final centre)")
     finalists: Integer(1, 64) = Field(3, description="min_delay_margin_ms: the top candidates on validation whose "
@@ -731,7 +731,7 @@ class Tune(Section):
     compare_sweep: str | None = Field(None, description="a sweep's summary.json: its best in the report")
     resample: Choice(RESAMPLE) = Field("never", description="every_iteration: fresh perturbation draws each "
                                                             "iteration (needs perturbations)")
-    validation: Validation | None = Field(None, description="draws the candidates are re-evaluated and chosen on")
+    validation: TuneValidation | None = Field(None, description="draws the candidates are re-evaluated and chosen on")
     test: Draws | None = Field(None, description="held-out draws the exported set is evaluated on once")
     constraints: Constraints | None = Field(None, description="hard constraints, checked on the validation draws")
     _compare_sweep_summary: dict | None = PrivateAttr(None)
@@ -807,7 +807,7 @@ class Config(Section):
     executor: Choice(EXECUTORS) = Field("local", description="where chunks run: local (this process) or ray "
                                                              "(a Ray cluster; the command line's --executor wins)")
     ray: Ray | None = Field(None, description="the Ray executor's settings (optional)")
-    validation: Validation | None = Field(None, description="tecvp sweep only: re-rank the top gain sets on fresh "
+    validation: SweepValidation | None = Field(None, description="tecvp sweep only: re-rank the top gain sets on fresh "
                                                             "draws (needs perturbations)")
     _space: Any = PrivateAttr(None)
     _perturbation_spec: Any = PrivateAttr(None)
