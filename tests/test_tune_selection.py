@@ -168,6 +168,7 @@ class FakeScored:
 
     def __init__(self, objective, success_rate, routh):
         self.objective, self.success_rate = np.asarray(objective, float), np.asarray(success_rate, float)
+        self.worst_scenario_success_rate = self.success_rate  # one scenario
         self.status = np.zeros(len(self.objective), np.int64)
         self.margins = {"routh_margin_tripod": np.asarray(routh, float)}
 

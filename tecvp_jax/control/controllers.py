@@ -283,10 +283,17 @@ def stance_entry_integral(torso: TorsoState, support_load_n, Kk):
 def drive_torque(observation: Observation, reference: Reference, params: ControlParams, enabled):
     """Active-wheel speed loop: omega_ref = (v_ref + k_x (x_ref - x)) / r, torque = k (omega_ref - omega).
 
-    Only while ``enabled`` (the wheel is on the ground); otherwise the wheel runs free (0 N m). Braking a
-    suspended wheel with the same loop is unstable at 1 kHz: the loop gain k dt / I = 30 x 0.001 / 0.0125
-    exceeds 2 for the wheel's own inertia, so it chattered between the +-60 N m limits (found by the
-    torque_saturated status) and shook the torso with the reaction."""
+    Only while ``enabled`` (the wheel is on the ground); otherwise the wheel runs free (0 N m). A wheel that
+    turns against nothing but its own inertia I = 0.0125 kg m^2 (suspended, or slipping on the ground) makes
+    this a discrete loop of gain k dt / I, unstable at 1 kHz above 2: with the first k = 30 N m s/rad (2.4)
+    braking a suspended wheel chattered between the +-60 N m limits (found by the torque_saturated status),
+    and so did a wheel that lost traction under a heavy payload, low friction or a slope (issue 18: 3-5 of
+    16 draws of every wheeled_slope variant under the realistic mix ended torque_saturated, the active wheel
+    beyond its limit for 8-25 % of the steps). ``ControlParams.drive_gain`` = 10 (loop gain 0.8) keeps it
+    stable with or without grip. On the ground the robot's mass adds m r^2 = 0.83 kg m^2 to I, so the speed
+    loop alone is 3x softer (the nominal x RMS on flat ground rose from 5.6 to 16 mm); the position gain
+    ``drive_position_gain`` raised from 2 to 10 1/s gives it back (5.4 mm flat, 11 mm on 12 deg against
+    15.5 before). Measured in docs/engineering.md ("The wheeled gait under the realistic mix")."""
     x_error = reference.torso_pose[0] - observation.torso.com_position[0]
     speed = reference.drive_speed + params.drive_position_gain * x_error
     torque = params.drive_gain * (speed / robot.ACTIVE_WHEEL_RADIUS - observation.active_wheel_rate)

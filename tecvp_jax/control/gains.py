@@ -66,8 +66,8 @@ class ControlParams(NamedTuple):
     wheeled_integral_force_limit_n: float = 30.0
     knee_hold_stiffness: float = 400.0
     knee_hold_damping: float = 10.0
-    drive_gain: float = 30.0
-    drive_position_gain: float = 2.0
+    drive_gain: float = 10.0  # k dt / I_wheel = 0.8 < 2: stable on a slipping wheel (controllers.drive_torque)
+    drive_position_gain: float = 10.0  # with drive_gain 10: x tracked as well as by the first (30, 2), see drive_torque
     wheel_press_m: float = 0.001
     wheeled_roll_gain: float = 300.0
 
