@@ -260,3 +260,24 @@ def plot_convergence(path, history, title, extra=None):
     ax.legend(fontsize=8)
     ax.set_title(title)
     _save(fig, path)
+
+
+def plot_scenario_survival(path, scenario_labels, rows, title, draws_text):
+    """Success rate per scenario (bars), one group of bars per gain set: ``rows`` = {label: rates (S,)}.
+
+    A scenario is a config entry at one slope; ``draws_text`` names the draws the rates are over."""
+    labels = list(scenario_labels)
+    fig, ax = plt.subplots(figsize=(max(7.0, 0.55 * len(labels) + 2.5), 4.4))
+    width = 0.8 / max(len(rows), 1)
+    x = np.arange(len(labels))
+    for i, (label, rates) in enumerate(rows.items()):
+        rates = np.asarray(rates, np.float64)
+        ax.bar(x + (i - (len(rows) - 1) / 2) * width, np.nan_to_num(rates), width, label=label)
+    ax.axhline(0.95, color="0.3", ls="--", lw=1, label="95 %")
+    ax.set_xticks(x, labels, rotation=45, ha="right", fontsize=8)
+    ax.set_ylim(0.0, 1.05)
+    ax.set_ylabel(f"success rate ({draws_text})")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title(title, fontsize=10)
+    _save(fig, path)

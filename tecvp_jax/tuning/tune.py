@@ -662,6 +662,21 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
         plots.plot_convergence(tmp + ".png", main.history, f"{cfg.name}: {t.method} tuning", extra)
         os.replace(tmp + ".png", tmp)
     atomic_write(os.path.join(out, "convergence.png"), write_png)
+    pictures = ["convergence.png"]
+    survival = test if test is not None else scored
+    if survival.perturbed and len(survival.scenarios) > 1:
+        draws = (f"{t.test.samples} test draws, seed {t.test.seed}" if test is not None else
+                 f"{cfg.perturbation_spec.samples} draws, seed {cfg.perturbation_spec.seed}")
+
+        def write_survival(tmp):
+            plots.plot_scenario_survival(
+                tmp + ".png", [scenario_label(s) for s in survival.scenarios],
+                {"best (exported)": survival.scenario_success_rate[0], "start": survival.scenario_success_rate[1],
+                 f"reference ({cfg.reference})": survival.scenario_success_rate[2]},
+                f"{cfg.name}: success rate per scenario", draws)
+            os.replace(tmp + ".png", tmp)
+        atomic_write(os.path.join(out, "survival.png"), write_survival)
+        pictures.append("survival.png")
     result = {"best_objective": float(scored.objective[0]), "start_objective": float(scored.objective[1]),
               "reference_objective": float(scored.objective[2]),
               "best_objective_tuning": best.tuning_objective,
@@ -690,9 +705,14 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
     histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, t.seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record())
     provenance.write_folder_record(out, prov,
-                                   ["best_gains.json", *histories, "convergence.png", "report.md", CHECKPOINT],
+                                   ["best_gains.json", *histories, *pictures, "report.md", CHECKPOINT],
                                    config=cfg.name)
     return result
+
+
+def scenario_label(s: sweep.ScenarioRef) -> str:
+    """``wheeled_slope/all 8 deg``, ``tripod``: a scenario as plots and reports name it."""
+    return s.name + (f"/{s.variant}" if s.variant else "") + (f" {s.slope_deg:g} deg" if s.name == "wheeled_slope" else "")
 
 
 TUNER_NAMES = {"es": "ES", "cmaes": "CMA-ES (pure numpy, tuners.py)", "autodiff": "autodiff"}
@@ -784,6 +804,13 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
     for j, d in enumerate(space.dimensions):
         lines.append(f"| {d.label} | {fmt(float(start[j]))} | {fmt(float(np.exp(best.theta[j])))} |")
     lines += ["", "![convergence](convergence.png)", ""]
+    survival = test if test is not None else scored
+    if survival.perturbed and len(survival.scenarios) > 1:
+        where = "test" if test is not None else "tuning"
+        lines += [f"## Per scenario ({where} draws)", "",
+                  *sweep.scenario_table_lines(cfg, survival, [("best (exported)", 0), ("start", 1),
+                                                              (f"reference `{cfg.reference}`", 2)]),
+                  "", "![success rate per scenario](survival.png)", ""]
     return "\n".join(lines)
 
 
