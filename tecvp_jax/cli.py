@@ -63,6 +63,22 @@ def _build_parser():
                      help=f"slope of wheeled_slope's ramp, 0-{terrain.MAX_SLOPE_DEG:g} degrees")
     sim.add_argument("--variant", choices=scenarios.WHEELED_VARIANTS, default="all", help="wheeled_slope terrain")
     sim.add_argument("--periods", type=int, default=2, help="tripod gait periods (2 s each)")
+    sim.add_argument("--duration-s", type=float, default=None,
+                     help="cut the horizon short [s], as a config scenario's duration_s does (default: the whole "
+                          "plan)")
+    sim.add_argument("--perturbations", metavar="FILE.yaml", default=None,
+                     help="replay draw --draw of this file's perturbations: a config, a file with only a "
+                          "perturbations section, or a perturbed run's summary.json / robustness.json "
+                          "(default: the ideal robot)")
+    sim.add_argument("--draw", type=int, default=None,
+                     help="which draw of --perturbations to replay, 0 to samples - 1 (results.csv's draw column); no "
+                          "default: --perturbations needs it")
+    sim.add_argument("--perturb", metavar="KEY=VALUE,...", default=None,
+                     help="one draw by hand: each perturbations key (push.force_n, push.duration_s, push.time_s for "
+                          "the push) at that value (default: none)")
+    sim.add_argument("--seed", type=int, default=None,
+                     help="with --perturb: the seed of what the values leave random (push direction, noise, payload "
+                          "direction, terrain phases); the draw is draw 0 of a spec with this seed (default 0)")
     sim.add_argument("--record-every", type=int, default=10, help="trajectory decimation for plots [steps]")
     sim.add_argument("--out", default="out/simulate", help="output folder")
     sim.add_argument("--video", metavar="FILE.gif|FILE.mp4", default=None,
@@ -233,13 +249,51 @@ def _publish(tmp_dir, out_dir):
 SCENARIO_OPTIONS = {"variant": ("wheeled_slope",), "slope_deg": ("wheeled_slope",), "periods": ("tripod",)}
 
 
-def simulate_inputs(args, gains: dict) -> dict:
+def simulate_inputs(args, gains: dict, perturbations: dict | None = None) -> dict:
     """The resolved inputs of `simulate` as metrics.json records them: only the options that apply to the
-    scenario (a tripod has no slope, a switching run neither slope nor periods)."""
+    scenario (a tripod has no slope, a switching run neither slope nor periods), the horizon if cut short,
+    and the perturbation draw if any (``_resolve_perturbations``)."""
     inputs = {"scenario": args.scenario, "controller": args.controller}
     inputs.update({key: getattr(args, key) for key, scenarios in SCENARIO_OPTIONS.items()
                    if args.scenario in scenarios})
-    return {**inputs, "record_every": args.record_every, "gains": gains}
+    if getattr(args, "duration_s", None) is not None:
+        inputs["duration_s"] = args.duration_s
+    inputs.update({"record_every": args.record_every, "gains": gains})
+    return {**inputs, "perturbations": perturbations} if perturbations is not None else inputs
+
+
+def _resolve_perturbations(args):
+    """(spec, draw index, description for metrics.json) of `simulate`'s --perturbations/--draw or
+    --perturb/--seed; (None, None, None) for the ideal robot. Checked before anything runs."""
+    from tecvp_jax.tuning import replay
+    from tecvp_jax.tuning.sweep import perturbation_summary
+
+    if args.perturbations is not None and args.perturb is not None:
+        raise InputError("--perturb: give --perturbations FILE --draw N (a run's draw) or --perturb KEY=VALUE,... "
+                         "(one by hand), not both")
+    if args.draw is not None and args.perturbations is None:
+        raise InputError("--draw: needs --perturbations FILE (the file whose draws it indexes)")
+    if args.seed is not None and args.perturb is None:
+        raise InputError("--seed: applies to --perturb only (a --perturbations file has its own seed)")
+    try:
+        if args.perturbations is not None:
+            spec = replay.read_perturbations(args.perturbations)
+            if args.draw is None:
+                raise InputError(f"--perturbations: give --draw N, the draw to replay (0-{spec.samples - 1})")
+            if not 0 <= args.draw < spec.samples:
+                raise InputError(f"--draw: must be in [0, {spec.samples}) (the file's perturbations.samples), "
+                                 f"got {args.draw}")
+            source = {"file": os.path.abspath(args.perturbations)}
+            draw = args.draw
+        elif args.perturb is not None:
+            spec = replay.perturb_spec(args.perturb, 0 if args.seed is None else args.seed)
+            source = {"perturb": args.perturb}
+            draw = 0
+        else:
+            return None, None, None
+    except replay.ReplayError as error:
+        raise InputError(str(error)) from None
+    return spec, draw, {**source, "draw": draw, **perturbation_summary(spec)}
 
 
 def cmd_simulate(args, argv) -> int:
@@ -265,30 +319,38 @@ def cmd_simulate(args, argv) -> int:
         except video.VideoError as error:
             raise InputError(str(error)) from None
     gains, gains_source = _resolve_gains(args)
+    spec, draw_index, perturbed = _resolve_perturbations(args)
+    model = sim_lib.replay_model(spec)
     try:
         scenario = scenarios.make_scenario(args.scenario, args.controller, variant=args.variant,
-                                           slope_deg=args.slope_deg, periods=args.periods)
+                                           slope_deg=args.slope_deg, periods=args.periods, mj_model=model,
+                                           duration_s=args.duration_s)
     except ValueError as error:  # "field: message" -> "--field: message"
         field, message = str(error).split(":", 1)
         raise InputError(f"--{field.replace('_', '-')}:{message}") from None
     steps = int(round(scenario.duration_s / robot.CONTROL_DT))
     if steps % args.record_every:
         raise InputError(f"--record-every: {args.record_every} must divide the {steps} control steps")
-    result = sim_lib.simulate(scenario, gains, record_every=args.record_every, backend=args.backend)
+    result = sim_lib.simulate(scenario, gains, record_every=args.record_every, mj_model=model, backend=args.backend,
+                              perturbations=spec, draw_index=draw_index or 0)
     from tecvp_jax.store import provenance
     from tecvp_jax.store.atomic import write_json
     from tecvp_jax.store.gains_io import gains_to_dict
+    from tecvp_jax.tuning import replay
 
     # simulate reads no config file: its "config" is the resolved inputs, gain values included
-    inputs = simulate_inputs(args, gains_to_dict(gains))
-    prov = provenance.record(provenance.digest(inputs), None, backend=args.backend, argv=argv)
+    inputs = simulate_inputs(args, gains_to_dict(gains), perturbed)
+    prov = provenance.record(provenance.digest(inputs), None if spec is None else spec.seed, backend=args.backend,
+                             argv=argv)
     metrics = {
         "scenario": args.scenario,
         "controller": args.controller,
         **{key: inputs[key] for key in SCENARIO_OPTIONS if key in inputs},
         "gains": gains_source,
         "backend": args.backend,
+        **({"perturbations": perturbed, "draw": replay.draw_values(spec, result.draw, draw_index)} if spec is not None else {}),
         **result.metrics,
+        "events": result.events,
         "sim_time_s": scenario.duration_s,
         "wall_time_s": result.wall_time_s,
         "compile_time_s": result.compile_time_s,
@@ -299,13 +361,16 @@ def cmd_simulate(args, argv) -> int:
     }
     tmp = _atomic_output(args.out)
     try:
-        title = f"{args.scenario} ({args.controller})"
+        title = f"{args.scenario} ({args.controller})" + ("" if spec is None else
+                                                          f", draw {draw_index}" if args.perturbations else
+                                                          ", --perturb draw")
         from tecvp_jax.report import plots
 
-        plots.plot_all(result.trajectory, tmp, title)
+        plots.plot_all(result.trajectory, tmp, title, result.events)
         if args.video is not None:
             try:
-                frames = video.render_frames(scenario, result.trajectory, fps=args.video_fps)
+                frames = video.render_frames(scenario, result.trajectory, fps=args.video_fps,
+                                             mj_model=None if spec is None else result.run_model)
                 video.write_video(frames, args.video, args.video_fps)
             except video.VideoError as error:
                 raise InputError(str(error)) from None
@@ -317,10 +382,11 @@ def cmd_simulate(args, argv) -> int:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    keys = ("fell", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad", "progress_ratio",
-            "active_wheel_min_fz_n", "active_wheel_contact_fraction", "passive_wheel_fz_min_n",
+    keys = ("status", "fell", "survival_fraction", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad",
+            "progress_ratio", "active_wheel_min_fz_n", "active_wheel_contact_fraction", "passive_wheel_fz_min_n",
             "passive_wheel_fz_max_n", "wall_time_s")
     print(json.dumps({k: metrics[k] for k in keys}))
+    print(f"events: {replay.events_text(result.events)}")
     print(f"wrote {os.path.join(args.out, 'metrics.json')} and plots" + (f", and {args.video}" if args.video else ""))
     return 0
 

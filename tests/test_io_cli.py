@@ -9,6 +9,7 @@ from conftest import assert_provenance
 
 from tecvp_jax import _xla, cli
 from tecvp_jax.control import gains
+from tecvp_jax.sim import events
 from tecvp_jax.store import gains_io, program_cache
 
 
@@ -115,6 +116,8 @@ def test_simulate_on_the_mujoco_backend(tmp_path):
     metrics = json.load(open(out / "metrics.json"))
     assert metrics["backend"] == "mujoco" and not metrics["fell"]
     assert metrics["progress_ratio"] >= 0.9 and metrics["z_rmse_m"] <= 0.005
+    # the ideal robot walks its period without a push, a joint at its stop, a foot that slips or a NaN
+    assert metrics["events"] == dict.fromkeys(events.EVENT_KEYS)
     assert os.path.getsize(out / "trajectory.npz") > 0
     # provenance: simulate reads no config, so its digest is that of its resolved inputs, gains included
     from tecvp_jax.store import provenance

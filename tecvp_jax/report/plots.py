@@ -1,5 +1,7 @@
 """Plots like the paper's: torso x and z against the reference (Fig. 10), roll and pitch (Fig. 13), wheel
-contact forces (Fig. 15, 17, 19). Input: a recorded trajectory (``rollout.StepRecord`` of numpy arrays)."""
+contact forces (Fig. 15, 17, 19). Input: a recorded trajectory (``rollout.StepRecord`` of numpy arrays) and
+its events (``sim/events.find_events``), marked on every time axis: the push as a shaded interval, the first
+joint stop, slip and non-finite value as vertical lines named in the legend."""
 
 from __future__ import annotations
 
@@ -26,7 +28,32 @@ def _save(fig, path):
     plt.close(fig)
 
 
-def plot_torso_xz(traj, path, title):
+# the vertical line of each event: (events key, its name's key, label, colour, line style)
+EVENT_LINES = (("first_joint_stop_s", "first_joint_stop_joint", "joint stop", "tab:pink", "--"),
+               ("first_slip_s", "first_slip_contact", "slip", "tab:olive", "-."),
+               ("first_nonfinite_s", None, "non-finite", "black", ":"))
+
+
+def mark_events(axes, events, legend_ax=None):
+    """Shade the push and draw a line at each first event (``sim/events.py``) on every axis of ``axes``; the
+    legend of ``legend_ax`` names them with their times (and joint or contact)."""
+    if not events:
+        return
+    for i, ax in enumerate(axes):
+        first = ax is legend_ax
+        if events.get("push_s") is not None:
+            t0, t1 = events["push_s"]
+            ax.axvspan(t0, t1, color="tab:cyan", alpha=0.25, lw=0,
+                       label=f"push {t0:g}-{t1:g} s" if first else None)
+        for key, name_key, label, colour, style in EVENT_LINES:
+            if events.get(key) is None:
+                continue
+            name = f" ({events[name_key]})" if name_key and events.get(name_key) else ""
+            ax.axvline(events[key], color=colour, ls=style, lw=1.8,
+                       label=f"first {label} {events[key]:g} s{name}" if first else None)
+
+
+def plot_torso_xz(traj, path, title, events=None):
     t = np.asarray(traj.time)
     fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     for ax, i, label in ((axes[0], 0, "x [m]"), (axes[1], 1, "z [m]")):
@@ -34,26 +61,28 @@ def plot_torso_xz(traj, path, title):
         ax.plot(t, traj.torso_pose[:, i], color="tab:red", label="measured")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    axes[0].legend()
+    mark_events(axes, events, axes[0])
+    axes[0].legend(fontsize=8)
     axes[0].set_title(f"{title}: torso CoM (cf. Fig. 10)")
     axes[1].set_xlabel("time [s]")
     _save(fig, path)
 
 
-def plot_attitude(traj, path, title):
+def plot_attitude(traj, path, title, events=None):
     t = np.asarray(traj.time)
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(t, traj.torso_pose[:, 2], label="roll")
     ax.plot(t, traj.torso_pose[:, 3], label="pitch")
+    mark_events([ax], events, ax)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("angle [rad]")
     ax.set_title(f"{title}: torso posture (cf. Fig. 13)")
     ax.grid(alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     _save(fig, path)
 
 
-def plot_contact_forces(traj, path, title):
+def plot_contact_forces(traj, path, title, events=None):
     t = np.asarray(traj.time)
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     axes[0].plot(t, traj.active_wheel_force, color="k")
@@ -66,6 +95,9 @@ def plot_contact_forces(traj, path, title):
     axes[2].set_ylabel("feet [N]")
     for ax in axes:
         ax.grid(alpha=0.3)
+    mark_events(axes, events, axes[0])
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=8)
     axes[1].legend(ncol=4, fontsize=8)
     axes[2].legend(ncol=6, fontsize=8)
     axes[0].set_title(f"{title}: contact normal forces (cf. Fig. 15)")
@@ -73,15 +105,16 @@ def plot_contact_forces(traj, path, title):
     _save(fig, path)
 
 
-def plot_all(traj, out_dir, title):
+def plot_all(traj, out_dir, title, events=None):
+    """torso_xz.png, attitude.png and contact_forces.png of ``traj``, ``events`` marked (None: no marks)."""
     paths = {
         "torso_xz": os.path.join(out_dir, "torso_xz.png"),
         "attitude": os.path.join(out_dir, "attitude.png"),
         "contact_forces": os.path.join(out_dir, "contact_forces.png"),
     }
-    plot_torso_xz(traj, paths["torso_xz"], title)
-    plot_attitude(traj, paths["attitude"], title)
-    plot_contact_forces(traj, paths["contact_forces"], title)
+    plot_torso_xz(traj, paths["torso_xz"], title, events)
+    plot_attitude(traj, paths["attitude"], title, events)
+    plot_contact_forces(traj, paths["contact_forces"], title, events)
     return paths
 
 

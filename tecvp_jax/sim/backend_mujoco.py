@@ -116,6 +116,7 @@ class HostCarry(NamedTuple):
     reference: ctl.Reference
     ctrl: jnp.ndarray  # (nu,)
     qpos: jnp.ndarray  # (nq,) at that step's start
+    qvel: jnp.ndarray  # (nv,) at that step's start
 
 
 class PerturbedHostCarry(NamedTuple):
@@ -131,6 +132,7 @@ class PerturbedHostCarry(NamedTuple):
     ctrl: jnp.ndarray
     qpos: jnp.ndarray
     issued: jnp.ndarray  # (nu,)
+    qvel: jnp.ndarray  # (nv,) at that step's start
 
 
 def account_step(index, carry, qpos, qvel, sensordata, issued):
@@ -141,7 +143,7 @@ def account_step(index, carry, qpos, qvel, sensordata, issued):
     metrics = update_metrics(carry.metrics, time, carry.observation, carry.reference, forces, carry.ctrl, qpos, qvel)
     record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
                                 forces.foot, forces.knee_wheel, forces.active_wheel, carry.reference.leg_mode,
-                                carry.observation.joint_angles, issued, carry.qpos, carry.ctrl)
+                                carry.observation.joint_angles, issued, carry.qpos, carry.ctrl, carry.qvel)
     return metrics, record
 
 
@@ -204,14 +206,14 @@ class MujocoRollout:
             step = jnp.zeros((), jnp.int32)
             ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, controller, step * dt, gains,
                                                               terrain)
-            return HostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos)
+            return HostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos, qvel)
 
         def advance(carry: HostCarry, qpos, qvel, sensordata, gains, terrain):
             metrics, record = account_step(index, carry, qpos, qvel, sensordata, carry.ctrl)
             step = carry.step + 1
             ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, carry.controller, step * dt, gains,
                                                               terrain)
-            return HostCarry(controller, metrics, step, obs, ref, ctrl, qpos), record
+            return HostCarry(controller, metrics, step, obs, ref, ctrl, qpos, qvel), record
 
         def finish(carry: HostCarry, qpos, qvel):
             final = rollout.observation_from_state(qpos, qvel, index)
@@ -236,14 +238,14 @@ class MujocoRollout:
             step = jnp.zeros((), jnp.int32)
             ctrl, issued, _, controller, obs, ref = rollout.perturbed_control_step(
                 setup, spec, qpos, qvel, controller, step, gains, terrain, p)
-            return PerturbedHostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos, issued)
+            return PerturbedHostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos, issued, qvel)
 
         def advance(carry: PerturbedHostCarry, qpos, qvel, sensordata, gains, terrain, p):
             metrics, record = account_step(index, carry, qpos, qvel, sensordata, carry.issued)
             step = carry.step + 1
             ctrl, issued, _, controller, obs, ref = rollout.perturbed_control_step(
                 setup, spec, qpos, qvel, carry.controller, step, gains, terrain, p)
-            return PerturbedHostCarry(controller, metrics, step, obs, ref, ctrl, qpos, issued), record
+            return PerturbedHostCarry(controller, metrics, step, obs, ref, ctrl, qpos, issued, qvel), record
 
         return start, advance
 

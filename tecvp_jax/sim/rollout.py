@@ -38,6 +38,7 @@ class StepRecord(NamedTuple):
     torques: jnp.ndarray  # (13,) the controller's command [N m]
     qpos: jnp.ndarray  # (nq,) generalised coordinates at the step's start (for replay and video)
     applied_torques: jnp.ndarray  # (13,) the command the motors got at this step (after hold and latency)
+    qvel: jnp.ndarray  # (nv,) generalised velocities at the step's start (contact speeds: ``sim/events.py``)
 
 
 def observation_from_state(qpos, qvel, index: robot.ModelIndex) -> ctl.Observation:
@@ -247,7 +248,8 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
             forces = contact_forces(data.sensordata, setup.index)
             metrics = update_metrics(carry.metrics, time, obs, ref, forces, ctrl, data.qpos, data.qvel)
             record = StepRecord(time, ctl.torso_pose(obs.torso), ref.torso_pose, forces.foot, forces.knee_wheel,
-                                forces.active_wheel, ref.leg_mode, obs.joint_angles, command, carry.data.qpos, ctrl)
+                                forces.active_wheel, ref.leg_mode, obs.joint_angles, command, carry.data.qpos, ctrl,
+                                carry.data.qvel)
             return RolloutCarry(data, new_controller, metrics, carry.step + 1), record
 
         if record_every:

@@ -1,4 +1,13 @@
-"""Run one scenario (one rollout, one compilation) and return plain-Python metrics and a trajectory."""
+"""Run one scenario (one rollout, one compilation) and return plain-Python metrics, a trajectory and the
+events of the rollout (``sim/events.py``).
+
+``perturbations`` (a spec) and ``draw_index`` replay draw ``d`` of a perturbed sweep or robustness run: the
+same closed loop, on the same path as ``tuning/evaluate.program`` (the model with the spec's heightfield,
+the rough ground flat at the start pose's contacts, ``pert.draws`` of that draw, ``MujocoRollout(...,
+perturbations=spec)`` on the mujoco backend, ``jax.vmap`` of ``rollout.make_rollout(..., perturbations=spec)``
+on MJX, as a batch of one), so its metrics are that rollout's. The loop records every control step; the
+returned trajectory keeps every ``record_every``-th (as before), the events are found on all of them.
+"""
 
 from __future__ import annotations
 
@@ -10,15 +19,20 @@ import jax
 import numpy as np
 
 from tecvp_jax.model import robot
+from tecvp_jax.sim import events as events_lib
+from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim import rollout
 from tecvp_jax.sim.scenarios import Scenario
 
 
 class SimulationResult(NamedTuple):
     metrics: dict
-    trajectory: rollout.StepRecord  # numpy arrays
+    trajectory: rollout.StepRecord  # numpy arrays, every record_every-th control step
     wall_time_s: float
     compile_time_s: float
+    events: dict | None = None  # events.find_events of the rollout (every control step)
+    draw: pert.Perturbation | None = None  # the perturbation draw it ran (numpy, unbatched), None: the ideal robot
+    run_model: object = None  # the C MuJoCo model of the rollout (terrain and draw applied; video, events)
 
 
 def to_python(value):
@@ -28,27 +42,62 @@ def to_python(value):
     return value
 
 
-def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None, backend: str = "mjx") -> SimulationResult:
-    """One rollout of ``scenario`` on ``backend`` (mjx or mujoco). For mujoco, ``compile_time_s`` is the time
-    to the first control step (compiling the JAX controller) and ``wall_time_s`` the rest."""
-    mj_model = robot.load_mj_model() if mj_model is None else mj_model
+def replay_model(perturbations: pert.PerturbationSpec | None = None):
+    """The MjModel a rollout under ``perturbations`` runs on (with its heightfield, as ``evaluate.mj_model``);
+    build the scenario on it too (its model index)."""
+    heightfield = None if perturbations is None else pert.heightfield_kwargs(perturbations)
+    return robot.load_mj_model(heightfield=heightfield)
+
+
+def replay_draw(mj_model, scenario: Scenario, spec: pert.PerturbationSpec, draw_index: int) -> pert.Perturbation:
+    """Draw ``draw_index`` of ``spec`` for ``scenario``, batched (leading axis 1) with the programs' dtypes,
+    its rough ground flat at the start pose's contacts, as ``evaluate.program`` computes them."""
+    spots = pert.start_contacts_xy(robot.contact_model(mj_model, scenario.setup.ramp_contacts),
+                                   rollout.initial_qpos(mj_model, scenario.setup.plan))
+    return pert.draws(spec, [draw_index], spots)
+
+
+def decimate(traj: rollout.StepRecord, every: int) -> rollout.StepRecord:
+    """Every ``every``-th step of a trajectory recorded every step: the samples ``record_every=every`` keeps."""
+    return rollout.StepRecord(*[np.asarray(x)[every - 1::every] for x in traj])
+
+
+def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None, backend: str = "mjx",
+             perturbations: pert.PerturbationSpec | None = None, draw_index: int = 0) -> SimulationResult:
+    """One rollout of ``scenario`` on ``backend`` (mjx or mujoco), of the ideal robot or, with
+    ``perturbations``, of its draw ``draw_index``. For mujoco, ``compile_time_s`` is the time to the first
+    control step (compiling the JAX controller) and ``wall_time_s`` the rest. ``mj_model``: the model the
+    scenario was built on (default: ``replay_model(perturbations)``)."""
+    mj_model = replay_model(perturbations) if mj_model is None else mj_model
+    draws = None if perturbations is None else replay_draw(mj_model, scenario, perturbations, draw_index)
+    extra = () if draws is None else (draws,)
     start = time.perf_counter()
     if backend == "mujoco":
         from tecvp_jax.sim import backend_mujoco
 
-        run = backend_mujoco.MujocoRollout(mj_model, scenario.setup, scenario.duration_s, record_every=record_every)
+        run = backend_mujoco.MujocoRollout(mj_model, scenario.setup, scenario.duration_s, record_every=1,
+                                           perturbations=perturbations)
         one = jax.tree.map(lambda x: np.asarray(x)[None], (gains, scenario.terrain))
-        run.warm_up(*one)
+        run.warm_up(*one, *extra)
         compiled_at = time.perf_counter()
-        metrics, trajectory = run.run(*one)
+        metrics, trajectory = run.run(*one, *extra)
         metrics = {k: v[0] for k, v in metrics.items()}
         trajectory = rollout.StepRecord(*[x[0] for x in trajectory])
-    else:
-        run = rollout.make_rollout(mj_model, scenario.setup, scenario.duration_s, record_every=record_every)
+    elif perturbations is None:
+        run = rollout.make_rollout(mj_model, scenario.setup, scenario.duration_s, record_every=1)
         compiled = jax.jit(run.run).lower(gains, scenario.terrain).compile()
         compiled_at = time.perf_counter()
         metrics, trajectory = compiled(gains, scenario.terrain)
         metrics = jax.block_until_ready(metrics)
+    else:  # batched like the sweep's program (jax.vmap), one row
+        run = rollout.make_rollout(mj_model, scenario.setup, scenario.duration_s, record_every=1,
+                                   perturbations=perturbations)
+        one = jax.tree.map(lambda x: np.asarray(x)[None], (gains, scenario.terrain))
+        compiled = jax.jit(jax.vmap(run.run)).lower(*one, draws).compile()
+        compiled_at = time.perf_counter()
+        metrics, trajectory = compiled(*one, draws)
+        metrics = {k: v[0] for k, v in jax.block_until_ready(metrics).items()}
+        trajectory = jax.tree.map(lambda x: x[0], trajectory)
     done = time.perf_counter()
     py = {k: to_python(v) for k, v in metrics.items()}
     py["fell"] = bool(py["fell"])
@@ -56,5 +105,9 @@ def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None, b
     from tecvp_jax.sim.metrics import STATUSES
 
     py["status"] = STATUSES[int(py["status"])]
-    traj = rollout.StepRecord(*[np.asarray(x) for x in trajectory])
-    return SimulationResult(py, traj, wall_time_s=done - compiled_at, compile_time_s=compiled_at - start)
+    full = rollout.StepRecord(*[np.asarray(x) for x in trajectory])
+    draw = None if draws is None else pert.Perturbation(*[np.asarray(x)[0] for x in draws])
+    model = events_lib.run_model(mj_model, scenario, perturbations, draw)
+    events = events_lib.find_events(model, full, draw)
+    return SimulationResult(py, decimate(full, record_every), wall_time_s=done - compiled_at,
+                            compile_time_s=compiled_at - start, events=events, draw=draw, run_model=model)

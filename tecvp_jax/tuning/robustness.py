@@ -32,7 +32,7 @@ from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning import risk
+from tecvp_jax.tuning import replay, risk
 
 SCHEMA = "tecvp-robustness/1"
 MAX_DELAY_STEPS = 20  # the delay margin is searched over 0-20 ms
@@ -256,6 +256,9 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
         "samples": spec.samples,
         "success_rate": float(np.mean(ok)),
         "status_counts": {name: int(sum(r["status"] == i for r in draws)) for i, name in enumerate(obj.STATUSES)},
+        "failing_draws": replay.failing_draws([{"scenario_index": r["scenario"], "scenario": cfg.scenarios[r["scenario"]].name,
+                                                "variant": cfg.scenarios[r["scenario"]].variant, "slope_deg": r["slope_deg"],
+                                                "draw": r["label"], "status": r["status"]} for r in draws]),
         "cvar_alpha": alpha,
         "metrics": {k: {kk: clean(v) for kk, v in m.items()} for k, m in metrics.items()},
         "nominal_status": obj.STATUSES[max(nominal_status)],
@@ -293,6 +296,7 @@ def render(doc: dict) -> str:
              f"- perturbations: {doc['samples']} draws (seed {spec['seed']}): {keys}",
              f"- **success rate {fmt(doc['success_rate'], 3)}** ({doc['status_counts']}); nominal robot: "
              f"{doc['nominal_status']}",
+             *failing_lines(doc),
              f"- **delay margin {fmt(doc['delay_margin_ms'])} ms** (every scenario ok up to this control delay, "
              f"searched 0-{MAX_DELAY_STEPS} ms, nominal robot)",
              f"- **gain margin {fmt(doc['gain_margin_low'], 3)}x-{fmt(doc['gain_margin_high'], 3)}x** on the stance "
@@ -314,6 +318,21 @@ def render(doc: dict) -> str:
                      f"{fmt(a['objective_mean'])} | {fmt(a['x_rmse_m_mean'])} |")
     lines += ["", "![delay, gain factor and per-key outcomes](robustness.png)", ""]
     return "\n".join(lines)
+
+
+def failing_lines(doc: dict) -> list[str]:
+    """The report's line of failing draws (scenario, slope: draw index (status)) and the command that
+    replays the first one from the report's folder (its robustness.json holds the draws' spec)."""
+    failing = doc["failing_draws"]
+    lines = [f"- failing draws: {replay.failing_text(failing)}"]
+    if failing:
+        first = failing[0]
+        named = os.path.basename(doc["gains_file"]) == doc["gains_file"] and not doc["gains_file"].endswith(".json")
+        option = f"--gain-set {doc['gains_file']}" if named else f"--gains {doc['gains_file']}"
+        command = replay.replay_command(first, doc["scenarios"][first["scenario_index"]], doc["backend"],
+                                        "robustness.json", option, doc["controller"])
+        lines.append(f"  (replay the first, plots and events: `{command}`)")
+    return lines
 
 
 def labels_of(paths: list[str]) -> list[str]:
@@ -340,7 +359,8 @@ def comparison(docs: list[dict]) -> dict:
                      "objective_cvar": doc["metrics"]["objective"]["cvar"],
                      "delay_margin_ms": doc["delay_margin_ms"], "gain_margin_low": doc["gain_margin_low"],
                      "gain_margin_high": doc["gain_margin_high"], "nominal_status": doc["nominal_status"],
-                     "routh_margin_tripod": (doc["analytic"] or {}).get("routh_margin_tripod")})
+                     "routh_margin_tripod": (doc["analytic"] or {}).get("routh_margin_tripod"),
+                     "failing_draws": doc["failing_draws"]})
     first = docs[0]
     return {"schema": "tecvp-robustness-comparison/1", "config": first["config"], "backend": first["backend"],
             "samples": first["samples"], "perturbations": first["perturbations"], "cvar_alpha": first["cvar_alpha"],
@@ -366,4 +386,7 @@ def render_comparison(table: dict) -> str:
                      f"{fmt(mm(r['x_rmse_m_cvar']))} | {fmt(mm(r['z_rmse_m_cvar']))} | {fmt(r['objective_cvar'])} | "
                      f"{fmt(r['delay_margin_ms'])} | {margin} | {fmt(r['routh_margin_tripod'], 3)} | "
                      f"{r['nominal_status']} |")
+    lines += ["", "Failing draws (scenario, slope: draw index (status); replay one with `tecvp simulate ... "
+              "--perturbations LABEL/robustness.json --draw N`):", ""]
+    lines += [f"- {r['label']}: {replay.failing_text(r['failing_draws'])}" for r in table["rows"]]
     return "\n".join(lines) + "\n"

@@ -26,7 +26,7 @@ from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning import risk
+from tecvp_jax.tuning import replay, risk
 
 TRACKING_TERMS = ("x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad")
 MARGIN_COLUMNS = ("routh_margin_tripod", "routh_margin_standing")
@@ -264,6 +264,8 @@ def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> 
             "aggregate": cfg.objective.aggregate.model_dump(), "min_success_rate": cfg.objective.min_success_rate,
             "gain_sets_meeting_min_success_rate": int(sum(scored.meets_success_rate(g) for g in range(n)))}
            if scored.perturbed else {}),
+        **({"failing_draws": {"best": _failing_draws(cfg, scored, best), "reference": _failing_draws(cfg, scored, n)}}
+           if scored.perturbed else {}),
         "best": top[0],
         "best_on_bounds": [h._asdict() for h in on_bounds],
         "best_on_bounds_note": gs.bound_note(on_bounds),
@@ -358,6 +360,36 @@ def _perturbation_lines(cfg, summary) -> list[str]:
             "(docs/stability.md)"]
 
 
+def _failing_draws(cfg, scored: Scored, g: int) -> list[dict]:
+    """``replay.failing_draws`` of gain set ``g``'s rollouts (with each one's index into ``cfg.scenarios``)."""
+    e = scored.evaluation
+    return replay.failing_draws([{"scenario_index": int(e.scenario[i]), "scenario": cfg.scenarios[e.scenario[i]].name,
+                                  "variant": cfg.scenarios[e.scenario[i]].variant, "slope_deg": e.slope_deg[i],
+                                  "draw": e.draw[i], "status": int(scored.rollout_status[i])}
+                                 for i in np.flatnonzero(e.gain_set == g)])
+
+
+def _failing_lines(cfg, summary) -> list[str]:
+    """The report's failing draws of the best gain set and the reference, and the command that replays the
+    first one (run in the sweep's folder: summary.json holds the draws' spec)."""
+    from tecvp_jax.control import gains as gains_lib
+
+    named = gains_lib.TECVP_GAIN_SETS if cfg.controller == "tecvp" else gains_lib.VMC_GAIN_SETS
+    reference_option = f"--gain-set {cfg.reference}" if cfg.reference in named else f"--gains {cfg.reference}"
+    lines = ["Failing draws (scenario, slope: draw index (status)); `tecvp simulate ... --perturbations summary.json "
+             "--draw N` replays one with its plots and events (docs/robustness.md):", ""]
+    for key, label, option in (("best", "best", "--gains best_gains.json"),
+                               ("reference", f"reference `{cfg.reference}`", reference_option)):
+        failing = summary["failing_draws"][key]
+        lines.append(f"- {label}: failing draws: {replay.failing_text(failing)}")
+        if failing:
+            first = failing[0]
+            command = replay.replay_command(first, cfg.scenarios[first["scenario_index"]].as_dict(), cfg.backend,
+                                            "summary.json", option, cfg.controller)
+            lines.append(f"  (the first: `{command}`)")
+    return lines
+
+
 def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
     space: gs.GainSpace = cfg.space
     n = summary["gain_sets"]
@@ -401,6 +433,8 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
     best = int(order[0])
     if summary["best_on_bounds_note"]:
         lines += ["", f"**Bound:** {summary['best_on_bounds_note']}."]
+    if scored.perturbed:
+        lines += ["", *_failing_lines(cfg, summary)]
     lines += ["", *objective_terms_table(cfg.objective.as_spec(), scored, best, ref)]
     lines += ["", "Full gains of the best set: `best_gains.json`; every rollout: `results.csv`.", ""]
     for title, name in plot_files:

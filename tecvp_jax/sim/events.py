@@ -1,0 +1,186 @@
+"""What happened when in one recorded rollout: the push, the first step at a joint stop, the first foot or
+wheel that slips, the first non-finite value (``tecvp simulate`` marks them in its plots and writes them
+into ``metrics.json``'s ``events``).
+
+Post-processing, outside the controller and the compiled loop: ``tecvp simulate`` records every control
+step (``record_every`` 1; its plots and ``trajectory.npz`` keep every ``--record-every``-th of them), so the
+first step of each event is exact to the 1 ms control step. Times are a step's start, ``step x 1 ms``.
+
+- push: the steps at which ``perturbations.push_force`` (the loop's own function) is not zero: ``[t0, t1]``,
+  t1 the end of the last pushed step;
+- joint stop: the first step with a leg joint within ``metrics.JOINT_LIMIT_MARGIN_RAD`` of the end of its
+  range, the criterion ``metrics.update_metrics`` counts for ``joint_limit`` (here on every step, also after
+  a fall, where the metrics stop counting);
+- slip: the first step at which a foot or wheel geom that has carried more than ``SLIP_MIN_LOAD_N`` of normal
+  force for at least ``SLIP_SETTLE_STEPS`` steps in a row slides: the point of its contact moves faster than
+  ``SLIP_SPEED_M_S`` along the contact plane. The settling time leaves out touchdowns: a landing foot or
+  knee wheel hits the ground at 0.1-0.35 m/s and scuffs along it at up to 0.35 m/s for 10-20 ms on the
+  nominal tripod and switching runs, the impact of a touchdown, not a foot that loses its grip. C MuJoCo
+  recomputes the contacts from the recorded state: the step's qpos and qvel, the torques the motors got and
+  the push, on the rollout's own model (terrain, perturbation draw: ``run_model``); ``mj_forward`` gives the
+  contacts and their forces (``mj_contactForce``), and the contact point's velocity on either geom is its
+  body's velocity at that point (``mj_objectVelocity`` of the geom, moved to the contact position); the
+  ground, ramps and heightfield belong to the world body, at rest;
+- non-finite: the first step whose recorded state (qpos, qvel), torso pose, torques or contact forces hold a
+  NaN or an infinity.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from tecvp_jax.model import robot
+from tecvp_jax.sim import perturbations as pert
+from tecvp_jax.sim.metrics import JOINT_LIMIT_MARGIN_RAD
+
+SLIP_SPEED_M_S = 0.05  # a loaded contact point sliding faster than this slips [m/s]
+SLIP_MIN_LOAD_N = 10.0  # a contact carries load above this normal force [N] (1.8 % of the robot's weight)
+SLIP_SETTLE_STEPS = 50  # a geom must have carried load this many control steps (50 ms) before it can slip
+CONTACT_GEOMS = (*(f"{n}_foot" for n in robot.LEG_NAMES),
+                 *(f"{n}_wheel" for i, n in enumerate(robot.LEG_NAMES) if robot.HAS_KNEE_WHEEL[i]), "active_wheel")
+EVENT_KEYS = ("push_s", "first_joint_stop_s", "first_joint_stop_joint", "first_slip_s", "first_slip_contact",
+              "first_nonfinite_s")
+
+
+class Slip(NamedTuple):
+    step: int
+    contact: str  # the foot or wheel geom's name
+    speed_m_s: float
+    load_n: float
+
+
+def step_time(step: int) -> float:
+    """The start of control step ``step`` [s], rounded to the microsecond (no float32 noise in JSON)."""
+    return round(step * robot.CONTROL_DT, 6)
+
+
+def joint_name(leg: int, joint: int) -> str:
+    return f"{robot.LEG_NAMES[leg]}_{'hip' if joint == 0 else 'knee'}"
+
+
+def pushed_steps(draw: pert.Perturbation | None, num_steps: int) -> np.ndarray:
+    """(num_steps, 3) the push force on the torso at each control step [N] (zeros without a push)."""
+    if draw is None:
+        return np.zeros((num_steps, 3))
+    import jax
+    import jax.numpy as jnp
+
+    one = jax.tree.map(jnp.asarray, draw)
+    return np.asarray(pert.push_forces(one, 0, num_steps), np.float64)
+
+
+def push_interval(forces: np.ndarray):
+    """``[t0, t1]`` [s] of the steps with a non-zero push in ``forces`` (num_steps, 3), or None."""
+    on = np.flatnonzero(np.any(forces != 0.0, axis=1))
+    if not on.size:
+        return None
+    return [step_time(int(on[0])), step_time(int(on[-1]) + 1)]
+
+
+def first_joint_stop(joint_angles: np.ndarray):
+    """(step, joint name) of the first step in ``joint_angles`` (T, 6, 2) [rad] with a leg joint within
+    ``JOINT_LIMIT_MARGIN_RAD`` of its stop, or None."""
+    limit = np.asarray(robot.LEG_JOINT_RANGE_RAD, np.float32) - np.float32(JOINT_LIMIT_MARGIN_RAD)
+    at = np.abs(np.asarray(joint_angles)) >= limit  # (T, 6, 2); NaN compares False
+    steps = np.flatnonzero(at.reshape(len(at), -1).any(axis=1))
+    if not steps.size:
+        return None
+    k = int(steps[0])
+    leg, joint = np.argwhere(at[k])[0]
+    return k, joint_name(int(leg), int(joint))
+
+
+def first_nonfinite(traj) -> int | None:
+    """The first step of the (one-rollout) trajectory ``traj`` with a non-finite value, or None."""
+    fields = ("qpos", "qvel", "torso_pose", "torques", "applied_torques", "foot_force", "knee_wheel_force",
+              "active_wheel_force")
+    bad = np.zeros(len(traj.time), bool)
+    for name in fields:
+        x = np.asarray(getattr(traj, name))
+        bad |= ~np.isfinite(x.reshape(len(x), -1)).all(axis=1)
+    steps = np.flatnonzero(bad)
+    return int(steps[0]) if steps.size else None
+
+
+def run_model(mj_model, scenario, spec: pert.PerturbationSpec | None = None, draw: pert.Perturbation | None = None):
+    """The C MuJoCo model one rollout of ``scenario`` ran on (``backend_mujoco``'s per-environment model):
+    the scenario's contact pairs and terrain, and the draw's physics when ``spec`` perturbs the model or the
+    ground. ``mj_model`` must be the one the scenario was built on (with the spec's heightfield)."""
+    from tecvp_jax.sim import backend_mujoco
+
+    model = backend_mujoco.terrain_model(robot.contact_model(mj_model, scenario.setup.ramp_contacts),
+                                         scenario.terrain, scenario.setup.index.ramp_geoms)
+    if spec is not None and draw is not None and (spec.model_on or spec.terrain_on):
+        model = pert.perturbed_mj_model(model, draw, pert.model_addresses(model))
+    return model
+
+
+def _point_velocity(mujoco, model, data, geom: int, point: np.ndarray) -> np.ndarray:
+    """World velocity [m/s] of the point ``point`` moving with geom ``geom``'s body (zero on the world body)."""
+    if model.geom_bodyid[geom] == 0:
+        return np.zeros(3)
+    velocity = np.zeros(6)  # [angular, linear] at the geom's centre, world axes
+    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_GEOM, geom, velocity, 0)
+    return velocity[3:] + np.cross(velocity[:3], point - data.geom_xpos[geom])
+
+
+def first_slip(model, traj, push: np.ndarray, speed_m_s: float = SLIP_SPEED_M_S,
+               min_load_n: float = SLIP_MIN_LOAD_N, settle_steps: int = SLIP_SETTLE_STEPS) -> Slip | None:
+    """The first step of the one-rollout ``traj`` (recorded every step) at which a settled, loaded foot or
+    wheel contact slides (module docstring), recomputed on ``model`` (``run_model``) with ``push`` (T, 3) [N]."""
+    import mujoco
+
+    watched = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name): name for name in CONTACT_GEOMS}
+    watched.pop(-1, None)
+    loaded_for = dict.fromkeys(watched, 0)  # consecutive steps each geom has carried load, up to the last one
+    data = mujoco.MjData(model)
+    low, high = model.actuator_ctrlrange[:, 0], model.actuator_ctrlrange[:, 1]
+    torso = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "torso")
+    force = np.zeros(6)
+    qpos, qvel = np.asarray(traj.qpos, np.float64), np.asarray(traj.qvel, np.float64)
+    applied = np.asarray(traj.applied_torques, np.float64)
+    for k in range(len(qpos)):
+        if not (np.all(np.isfinite(qpos[k])) and np.all(np.isfinite(qvel[k])) and np.all(np.isfinite(applied[k]))):
+            return None  # the state diverged before anything slipped: first_nonfinite says when
+        data.qpos[:], data.qvel[:] = qpos[k], qvel[k]
+        data.ctrl[:] = np.clip(applied[k], low, high)  # as backend_mujoco clips them
+        data.xfrc_applied[:] = 0.0
+        data.xfrc_applied[torso, :3] = push[k]
+        mujoco.mj_forward(model, data)
+        load, speed = dict.fromkeys(watched, 0.0), dict.fromkeys(watched, 0.0)
+        for i in range(data.ncon):
+            contact = data.contact[i]
+            mine = [g for g in (contact.geom1, contact.geom2) if g in watched]
+            if not mine:
+                continue
+            mujoco.mj_contactForce(model, data, i, force)
+            point, normal = np.asarray(contact.pos), np.asarray(contact.frame[:3])
+            relative = (_point_velocity(mujoco, model, data, contact.geom1, point)
+                        - _point_velocity(mujoco, model, data, contact.geom2, point))
+            tangential = float(np.linalg.norm(relative - np.dot(relative, normal) * normal))
+            for g in mine:
+                load[g] += float(force[0])
+                speed[g] = max(speed[g], tangential)
+        for g in watched:
+            settled = loaded_for[g] >= settle_steps
+            loaded_for[g] = loaded_for[g] + 1 if load[g] > min_load_n else 0
+            if settled and load[g] > min_load_n and speed[g] > speed_m_s:
+                return Slip(k, watched[g], speed[g], load[g])
+    return None
+
+
+def find_events(model, traj, draw: pert.Perturbation | None = None) -> dict:
+    """``metrics.json``'s ``events`` of the one-rollout trajectory ``traj`` (recorded every control step) on
+    ``model`` (``run_model``), perturbed by ``draw`` (its push) or not: times [s], names, None when none."""
+    push = pushed_steps(draw, len(traj.time))
+    stop = first_joint_stop(traj.joint_angles)
+    slip = first_slip(model, traj, push)
+    nonfinite = first_nonfinite(traj)
+    return {"push_s": push_interval(push),
+            "first_joint_stop_s": None if stop is None else step_time(stop[0]),
+            "first_joint_stop_joint": None if stop is None else stop[1],
+            "first_slip_s": None if slip is None else step_time(slip.step),
+            "first_slip_contact": None if slip is None else slip.contact,
+            "first_nonfinite_s": None if nonfinite is None else step_time(nonfinite)}

@@ -1,0 +1,198 @@
+"""Watching a failing draw: which draws of a perturbed run failed, and the perturbation spec of a replay.
+
+- ``failing_draws`` / ``failing_text``: the rollouts of one gain set whose status is not ``ok``, by
+  scenario, slope and draw index, as the sweep's and the robustness reports list them ("failing draws:
+  wheeled_slope/all 10 deg: 7 (nonfinite), 12 (fell)"), and ``replay_command``, the ``tecvp simulate`` line
+  that replays one of them;
+- ``read_perturbations``: the spec of ``tecvp simulate --perturbations FILE``: a config (its
+  ``perturbations:`` section), a file with only that section, or the JSON output of a perturbed run
+  (``summary.json``, ``robustness.json``, ``best_gains.json``: their ``perturbations`` block of samples, seed
+  and each key's [low, high]); read with ``config.read_config_file`` and checked by the config's own
+  ``Perturbations`` model, so a bad section gets the config's one-line errors;
+- ``perturb_spec``: the spec of ``tecvp simulate --perturb KEY=VALUE,... --seed S``: every key at that one
+  value, one sample; draw 0 of it is the rollout, its seed decides what the values leave random (push
+  direction, noise stream, payload direction, terrain phases).
+"""
+
+from __future__ import annotations
+
+from pydantic import ValidationError
+
+from tecvp_jax.sim import perturbations as pert
+from tecvp_jax.tuning import config as config_lib
+from tecvp_jax.tuning import objective as obj
+
+PUSH_PERTURB_KEYS = tuple(f"push.{k}" for k in pert.PUSH_KEYS)
+PERTURB_KEYS = (*pert.SCALAR_KEYS, *PUSH_PERTURB_KEYS)  # what --perturb sets
+FAILING_SHOWN = 12  # failing draws a report line names before "... and N more"
+
+
+class ReplayError(ValueError):
+    """Bad replay input: one line naming the option."""
+
+
+def _section_line(error: ValidationError) -> str:
+    """``one_line`` of an error of the perturbations section alone, its path under ``perturbations``."""
+    line = config_lib.one_line(error)
+    top = "the config: "
+    return "perturbations: " + line[len(top):] if line.startswith(top) else "perturbations." + line
+
+
+def _json_block(section: dict) -> dict:
+    """The config section of a JSON output's perturbations block {samples, seed, ranges: {key: [low, high]}}."""
+    ranges = section.get("ranges")
+    if not isinstance(ranges, dict):
+        raise ReplayError("--perturbations: perturbations.ranges: must be a mapping of key: [low, high]")
+    out = {k: v for k, v in section.items() if k != "ranges"}
+    for key, value in ranges.items():
+        if key in PUSH_PERTURB_KEYS:
+            out.setdefault("push", {})[key.split(".", 1)[1]] = value
+        else:
+            out[key] = value
+    return out
+
+
+def read_perturbations(path: str) -> pert.PerturbationSpec:
+    """The perturbation spec of ``path`` (module docstring); ``ReplayError`` with one line if it has none or
+    a bad one."""
+    try:
+        raw, _ = config_lib.read_config_file(path)
+    except config_lib.ConfigError as error:
+        raise ReplayError(f"--perturbations: {error}") from None
+    if not isinstance(raw, dict) or raw.get("perturbations") is None:
+        raise ReplayError(f"--perturbations: {path} has no perturbations section (a config, a file with one, or "
+                          "a perturbed run's summary.json / robustness.json)")
+    section = raw["perturbations"]
+    if isinstance(section, dict) and "ranges" in section:
+        section = _json_block(section)
+    try:
+        return config_lib.Perturbations.model_validate(section).spec()
+    except ValidationError as error:
+        raise ReplayError(f"--perturbations: {path}: {_section_line(error)}") from None
+
+
+def _number(text: str):
+    """``text`` as an int or a float where it reads as one (else the text, for the model to refuse)."""
+    text = text.strip()
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def perturb_spec(text: str, seed: int = 0) -> pert.PerturbationSpec:
+    """The one-sample spec of ``--perturb KEY=VALUE,...`` with ``--seed`` ``seed`` (module docstring)."""
+    section: dict = {"samples": 1, "seed": seed}
+    given = []
+    for item in text.split(","):
+        key, sep, value = (part.strip() for part in item.partition("="))
+        if not sep or not key or not value:
+            raise ReplayError(f"--perturb: {item.strip()!r} must be KEY=VALUE (KEY one of {', '.join(PERTURB_KEYS)})")
+        if key not in PERTURB_KEYS:
+            raise ReplayError(f"--perturb: unknown key {key!r}; allowed: {', '.join(PERTURB_KEYS)}")
+        if key in given:
+            raise ReplayError(f"--perturb: {key} is given twice")
+        given.append(key)
+        if key in PUSH_PERTURB_KEYS:
+            section.setdefault("push", {})[key.split(".", 1)[1]] = _number(value)
+        else:
+            section[key] = _number(value)
+    try:
+        return config_lib.Perturbations.model_validate(section).spec()
+    except ValidationError as error:
+        line = _section_line(error)
+        if line.startswith("perturbations.seed: "):
+            raise ReplayError(f"--seed: {line.split(': ', 1)[1]}") from None
+        raise ReplayError(f"--perturb: {line.split('.', 1)[1]}") from None
+
+
+# ---------------------------------------------------------------- failing draws
+
+def scenario_label(name: str, variant: str | None, slope_deg: float) -> str:
+    """``tripod``, or ``wheeled_slope/all 10 deg`` for the sloped scenario."""
+    label = name + (f"/{variant}" if variant else "")
+    return label + (f" {slope_deg:g} deg" if name == "wheeled_slope" else "")
+
+
+def failing_draws(rollouts: list[dict]) -> list[dict]:
+    """The entries of ``rollouts`` (dicts with scenario_index, scenario, variant, slope_deg, draw, status: a
+    status name or code) whose status is not ok, as {scenario_index, scenario, variant, slope_deg, draw,
+    status}, in their order (scenario_index: the rollout's scenario in its config's list)."""
+    out = []
+    for r in rollouts:
+        status = r["status"] if isinstance(r["status"], str) else obj.STATUSES[int(r["status"])]
+        if status != "ok":
+            out.append({"scenario_index": int(r["scenario_index"]), "scenario": r["scenario"],
+                        "variant": r.get("variant"), "slope_deg": float(r["slope_deg"]), "draw": int(r["draw"]),
+                        "status": status})
+    return out
+
+
+def failing_text(failing: list[dict], shown: int = FAILING_SHOWN) -> str:
+    """``wheeled_slope/all 10 deg: 7 (nonfinite), 12 (fell); tripod: 3 (fell)``, the first ``shown`` draws,
+    then ``... and N more``; ``none`` when every draw ended ok."""
+    if not failing:
+        return "none"
+    groups: dict = {}
+    for entry in failing[:shown]:
+        label = scenario_label(entry["scenario"], entry["variant"], entry["slope_deg"])
+        groups.setdefault(label, []).append(f"{entry['draw']} ({entry['status']})")
+    text = "; ".join(f"{label}: {', '.join(items)}" for label, items in groups.items())
+    return text + (f" ... and {len(failing) - shown} more" if len(failing) > shown else "")
+
+
+def replay_command(entry: dict, scenario: dict, backend: str, perturbations_file: str, gains_option: str,
+                   controller: str = "tecvp") -> str:
+    """The ``tecvp simulate`` line that replays the failing draw ``entry`` (``failing_draws``) of the
+    scenario ``scenario`` (``config.Scenario.as_dict()``), with ``gains_option`` (``--gains FILE`` or
+    ``--gain-set NAME``)."""
+    parts = ["tecvp simulate", scenario["name"]]
+    if controller != "tecvp":
+        parts += ["--controller", controller]
+    if scenario["name"] == "tripod":
+        parts += ["--periods", str(scenario.get("periods") or 1)]
+    if scenario["name"] == "wheeled_slope":
+        parts += ["--variant", scenario.get("variant") or "all", "--slope-deg", f"{entry['slope_deg']:g}"]
+    if scenario.get("duration_s") is not None:
+        parts += ["--duration-s", f"{scenario['duration_s']:g}"]
+    parts += [gains_option, "--backend", backend, "--perturbations", perturbations_file, "--draw", str(entry["draw"])]
+    return " ".join(parts)
+
+
+# ---------------------------------------------------------------- what a replay shows
+
+# the draw's fields behind each spec key (the push also has its random direction)
+_DRAW_FIELDS = {"push.force_n": ("push_force_n", "push_direction_rad"), "push.duration_s": ("push_duration_s",),
+                "push.time_s": ("push_time_s",), "payload_offset_m": ("payload_offset_m",)}
+
+
+def draw_values(spec: pert.PerturbationSpec, draw: pert.Perturbation, draw_index: int) -> dict:
+    """The values draw ``draw_index`` (``draw``) of ``spec`` took for the keys ``spec`` sets (SI units; the
+    rough ground as its roughness and wavelength, not its heights), for metrics.json."""
+    import numpy as np
+
+    out = {}
+    for key, _ in spec.ranges:
+        if key in pert.TERRAIN_KEYS:
+            out[key] = float(pert._draw_scalar(spec, key, draw_index))  # the draw keeps only the heights
+            continue
+        for field in _DRAW_FIELDS.get(key, (key,)):
+            value = np.asarray(getattr(draw, field))
+            if value.dtype == np.float32:  # the shortest decimal of the float32 the loop used: 0.1, not 0.100000001
+                value = np.array([float(str(v)) for v in value.ravel()]).reshape(value.shape)
+            out[field] = value.tolist() if value.ndim else value.item()
+    return out
+
+
+def events_text(events: dict) -> str:
+    """One line of a rollout's events (``sim/events.py``): ``push 0.1-0.15 s, first joint stop -, ...``."""
+    def at(t, name=None):
+        return "-" if t is None else f"{t:g} s" + (f" ({name})" if name else "")
+
+    push = events["push_s"]
+    return ", ".join([f"push {'-' if push is None else f'{push[0]:g}-{push[1]:g} s'}",
+                      f"first joint stop {at(events['first_joint_stop_s'], events['first_joint_stop_joint'])}",
+                      f"first slip {at(events['first_slip_s'], events['first_slip_contact'])}",
+                      f"first non-finite {at(events['first_nonfinite_s'])}"])
