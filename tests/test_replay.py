@@ -73,6 +73,9 @@ def test_a_replayed_draw_reproduces_its_sweep_row(perturbed_sweep, tmp_path):
         assert metrics["events"]["push_s"] == [0.1, 0.2]
         assert metrics["draw"]["push_time_s"] == 0.1 and 0 <= metrics["draw"]["push_force_n"] <= 800
         assert metrics["provenance"]["seed"] == 4
+    # the best set's failing draw is the 747 N shove: a stance foot slides under it, inside the push
+    shoved = json.load(open(tmp_path / f"draw{best}_{failing[0]['draw']}" / "metrics.json"))
+    assert shoved["draw"]["push_force_n"] > 600 and 0.1 <= shoved["events"]["first_slip_s"] <= 0.2, shoved["events"]
     # Table 3 reaches a joint stop on this draw (results.csv counts the steps there); the event is its first one
     reference = json.load(open(tmp_path / "draw1_2" / "metrics.json"))
     assert reference["joint_limit_steps"] >= 10 and reference["events"]["first_joint_stop_joint"] in \
