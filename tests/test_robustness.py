@@ -110,3 +110,42 @@ def test_compare_under_perturbations_uses_the_same_draws_for_both(tmp_path):
     assert result["success_rate"][1] == 0.0 and doc["objective_spec"]["aggregate"]["method"] == "worst"
     assert result["objective"][0] == max(r["objective"] for r in result["rollouts"][0])
     assert "success rate" in printed.getvalue() and doc["perturbations"]["samples"] == 4
+
+
+def test_wilson_interval_matches_the_textbook_values():
+    from tecvp_jax.tuning import robustness
+
+    low, high = robustness.wilson_interval(8, 10)  # Wilson (1927); e.g. Newcombe 1998, table I: 0.4902-0.9433
+    assert abs(low - 0.4902) < 1e-4 and abs(high - 0.9433) < 1e-4
+    low, high = robustness.wilson_interval(64, 64)
+    assert high == 1.0 and abs(low - 0.9434) < 1e-4  # all ok still leaves 5.7 % of doubt
+    assert robustness.wilson_interval(0, 5)[0] == 0.0
+
+
+def test_per_scenario_rows_count_each_scenarios_draws_and_margins_alone():
+    """Two scenarios: success, Wilson interval, CVaR and delay margin are each scenario's own (a scenario that
+    fails from 3 ms on does not lower the other's margin)."""
+    from types import SimpleNamespace
+
+    from tecvp_jax.tuning import config as config_lib
+    from tecvp_jax.tuning import robustness
+
+    cfg = SimpleNamespace(scenarios=[config_lib.Scenario(name="tripod"),
+                                     config_lib.Scenario(name="wheeled_slope", variant="all")])
+    parts = {"draws": [], "delay": [], "gain": [], "axis": []}
+    for d in range(4):
+        parts["draws"].append({"scenario": 0, "slope_deg": 0.0, "label": d, "status": 0, "x_rmse_m": 0.001 * (d + 1),
+                               "z_rmse_m": 0.002})
+        parts["draws"].append({"scenario": 1, "slope_deg": 8.0, "label": d, "status": 3 if d == 2 else 0,
+                               "x_rmse_m": 0.01, "z_rmse_m": 0.001})
+    for k in range(robustness.MAX_DELAY_STEPS + 1):
+        parts["delay"].append({"scenario": 0, "slope_deg": 0.0, "label": k, "status": 0 if k < 7 else 1})
+        parts["delay"].append({"scenario": 1, "slope_deg": 8.0, "label": k, "status": 0 if k < 3 else 2})
+    rows = robustness._scenario_rows(cfg, parts, alpha=0.25)
+    assert [(r["scenario"], r["slope_deg"], r["ok"], r["draws"]) for r in rows] == [("tripod", 0.0, 4, 4),
+                                                                                   ("wheeled_slope", 8.0, 3, 4)]
+    assert rows[1]["success_rate"] == 0.75
+    assert (rows[1]["success_rate_low95"], rows[1]["success_rate_high95"]) == robustness.wilson_interval(3, 4)
+    assert rows[0]["x_rmse_m_cvar"] == 0.004  # the worst quarter of 1-4 mm
+    assert rows[0]["delay_margin_ms"] == 6.0 and rows[1]["delay_margin_ms"] == 2.0
+    assert robustness.scenario_name(rows[1]) == "wheeled_slope/all 8 deg"

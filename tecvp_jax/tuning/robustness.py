@@ -216,6 +216,52 @@ def _in_shape(p: pert.Perturbation, one: pert.PerturbationSpec, wide: pert.Pertu
     return p
 
 
+WILSON_Z = 1.959964  # the standard normal's 97.5 % quantile: a 95 % interval
+
+
+def wilson_interval(successes: int, trials: int, z: float = WILSON_Z) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95 % by default): centre (p + z^2 / 2n) / (1 + z^2 / n),
+    half-width z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n). Unlike p +- z sqrt(p (1 - p) / n) it stays
+    inside [0, 1] and is not empty at 0 or n successes (64 of 64 ok: 0.944-1)."""
+    if trials <= 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    denominator = 1.0 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denominator
+    half = z * math.sqrt(p * (1.0 - p) / trials + z * z / (4 * trials * trials)) / denominator
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _scenario_rows(cfg, parts, alpha) -> list[dict]:
+    """Per scenario (a config entry at one slope): success rate over its draws with its 95 % Wilson interval,
+    CVaR (``alpha``) of x and z RMS over its draws, and its own delay and gain margins (nominal robot)."""
+    out = []
+    keys = sorted({(r["scenario"], r["slope_deg"]) for r in parts["draws"]})
+    delays = np.arange(MAX_DELAY_STEPS + 1)
+    centre = int(np.argmin(np.abs(GAIN_FACTORS - 1.0)))
+    for s, slope in keys:
+        mine = lambda part: [r for r in parts[part] if r["scenario"] == s and r["slope_deg"] == slope]  # noqa: E731
+        draws = mine("draws")
+        ok = sum(r["status"] == 0 for r in draws)
+        low, high = wilson_interval(ok, len(draws))
+        delay_rows, gain_rows = mine("delay"), mine("gain")
+        delay_ok = np.array([all(r["status"] == 0 for r in delay_rows if r["label"] == k) for k in delays])
+        _, delay_high = _contiguous_ok(delays, delay_ok, 0)
+        gain_low = gain_high = None
+        if gain_rows:
+            gain_ok = np.array([all(r["status"] == 0 for r in gain_rows if r["label"] == f) for f in GAIN_FACTORS])
+            gain_low, gain_high = _contiguous_ok(GAIN_FACTORS, gain_ok, centre)
+        scen = cfg.scenarios[s]
+        out.append({"scenario": scen.name, "variant": scen.variant, "slope_deg": slope, "draws": len(draws),
+                    "ok": int(ok), "success_rate": ok / max(len(draws), 1), "success_rate_low95": low,
+                    "success_rate_high95": high,
+                    "x_rmse_m_cvar": clean(risk.cvar([r.get("x_rmse_m", np.nan) for r in draws], alpha)),
+                    "z_rmse_m_cvar": clean(risk.cvar([r.get("z_rmse_m", np.nan) for r in draws], alpha)),
+                    "delay_margin_ms": None if delay_high is None else float(delay_high),
+                    "gain_margin_low": gain_low, "gain_margin_high": gain_high})
+    return out
+
+
 def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_path):
     draws = parts["draws"]
     ok = np.array([r["status"] == 0 for r in draws])
@@ -260,6 +306,7 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
                                                 "variant": cfg.scenarios[r["scenario"]].variant, "slope_deg": r["slope_deg"],
                                                 "draw": r["label"], "status": r["status"]} for r in draws]),
         "cvar_alpha": alpha,
+        "per_scenario": _scenario_rows(cfg, parts, alpha),
         "metrics": {k: {kk: clean(v) for kk, v in m.items()} for k, m in metrics.items()},
         "nominal_status": obj.STATUSES[max(nominal_status)],
         "delay_margin_ms": None if delay_high is None else float(delay_high),
@@ -306,6 +353,20 @@ def render(doc: dict) -> str:
         lines.append(f"- analytic (docs/stability.md): Routh margin {fmt(a['routh_margin_tripod'], 3)} (tripod), "
                      f"{fmt(a['routh_margin_standing'], 3)} (standing); continuous-time delay margin of the tripod "
                      f"height loop {fmt(a['delay_margin_tripod_ms'], 3)} ms")
+    per = doc.get("per_scenario", [])
+    if len(per) > 1:
+        lines += ["", "## Per scenario", "", f"Success rate over each scenario's draws with its 95 % Wilson interval; "
+                  f"x / z: CVaR (worst {doc['cvar_alpha']:g}) of the x and z RMS over them; margins of that scenario "
+                  "alone, nominal robot.", "",
+                  "| scenario | ok / draws | success rate [95 %] | x RMS CVaR [mm] | z RMS CVaR [mm] | delay margin [ms] "
+                  "| gain margin |", "|---|---|---|---|---|---|---|"]
+        for p in per:
+            margin = "-" if p["gain_margin_low"] is None else f"{p['gain_margin_low']:.3g}x-{p['gain_margin_high']:.3g}x"
+            mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
+            lines.append(f"| {scenario_name(p)} | {p['ok']} / {p['draws']} | {fmt(p['success_rate'], 3)} "
+                         f"[{p['success_rate_low95']:.2f}-{p['success_rate_high95']:.2f}] | "
+                         f"{fmt(mm(p['x_rmse_m_cvar']), 3)} | {fmt(mm(p['z_rmse_m_cvar']), 3)} | "
+                         f"{fmt(p['delay_margin_ms'])} | {margin} |")
     lines += ["", f"## Metrics over the draws (CVaR: mean of the worst {doc['cvar_alpha']:g})", "",
               "| metric | mean | CVaR | worst |", "|---|---|---|---|"]
     for k, m in doc["metrics"].items():
@@ -360,7 +421,7 @@ def comparison(docs: list[dict]) -> dict:
                      "delay_margin_ms": doc["delay_margin_ms"], "gain_margin_low": doc["gain_margin_low"],
                      "gain_margin_high": doc["gain_margin_high"], "nominal_status": doc["nominal_status"],
                      "routh_margin_tripod": (doc["analytic"] or {}).get("routh_margin_tripod"),
-                     "failing_draws": doc["failing_draws"]})
+                     "failing_draws": doc["failing_draws"], "per_scenario": doc.get("per_scenario", [])})
     first = docs[0]
     return {"schema": "tecvp-robustness-comparison/1", "config": first["config"], "backend": first["backend"],
             "samples": first["samples"], "perturbations": first["perturbations"], "cvar_alpha": first["cvar_alpha"],
@@ -386,7 +447,43 @@ def render_comparison(table: dict) -> str:
                      f"{fmt(mm(r['x_rmse_m_cvar']))} | {fmt(mm(r['z_rmse_m_cvar']))} | {fmt(r['objective_cvar'])} | "
                      f"{fmt(r['delay_margin_ms'])} | {margin} | {fmt(r['routh_margin_tripod'], 3)} | "
                      f"{r['nominal_status']} |")
+    lines += _scenario_comparison_lines(table, fmt)
     lines += ["", "Failing draws (scenario, slope: draw index (status); replay one with `tecvp simulate ... "
               "--perturbations LABEL/robustness.json --draw N`):", ""]
     lines += [f"- {r['label']}: {replay.failing_text(r['failing_draws'])}" for r in table["rows"]]
     return "\n".join(lines) + "\n"
+
+
+def scenario_name(row: dict) -> str:
+    """``wheeled_slope/all 8 deg``, ``tripod``."""
+    return row["scenario"] + (f"/{row['variant']}" if row.get("variant") else "") + (
+        f" {row['slope_deg']:g} deg" if row["scenario"] == "wheeled_slope" else "")
+
+
+def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
+    """Per scenario, one row, each gain set's success rate [95 % Wilson interval], CVaR of x / z RMS and
+    delay margin side by side (only when some gain set has more than one scenario)."""
+    rows = table["rows"]
+    if not rows or max(len(r["per_scenario"]) for r in rows) < 2:
+        return []
+    alpha = table["cvar_alpha"]
+    lines = ["", "## Per scenario", "",
+             f"Success rate over each scenario's {table['samples']} draws with its 95 % Wilson interval; x / z: the "
+             f"CVaR (worst {alpha:g}) of the x and z RMS over those draws [mm]; delay: the delay margin of that "
+             "scenario alone [ms], on the nominal robot.", "",
+             "| scenario | " + " | ".join(f"{r['label']}: ok [95 %] | x / z CVaR [mm] | delay [ms]" for r in rows) + " |",
+             "|---|" + "---|---|---|" * len(rows)]
+    names = [scenario_name(p) for p in rows[0]["per_scenario"]]
+    for k, name in enumerate(names):
+        cells = [name]
+        for r in rows:
+            p = r["per_scenario"][k] if k < len(r["per_scenario"]) else None
+            if p is None:
+                cells += ["-", "-", "-"]
+                continue
+            mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
+            cells += [f"{fmt(p['success_rate'], 3)} [{p['success_rate_low95']:.2f}-{p['success_rate_high95']:.2f}]",
+                      f"{fmt(mm(p['x_rmse_m_cvar']), 3)} / {fmt(mm(p['z_rmse_m_cvar']), 3)}",
+                      fmt(p["delay_margin_ms"])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
