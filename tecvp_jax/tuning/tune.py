@@ -341,10 +341,11 @@ def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress:
                 on_iteration(method, phases[method].iteration)
         phases[method] = phases[method]._replace(finished=True)
     _save_checkpoint(out, sha, phases)
+    tuning_s = time.perf_counter() - wall_start  # this invocation's iterations (none when resuming a finished run)
     selection = select(cfg, evaluate, phases, order)
     wall = time.perf_counter() - wall_start
     return _write_outputs(cfg, sha, out, phases, order, theta0, selection, evaluate, wall,
-                          ev.compile_seconds() - compile_before, argv)
+                          ev.compile_seconds() - compile_before, argv, tuning_s)
 
 
 # ------------------------------------------------------------------------------------------------ selection
@@ -370,6 +371,7 @@ class Selection(NamedTuple):
     violation: np.ndarray | None = None  # per candidate: the sum of its relative shortfalls (0: meets all)
     finalists: tuple = ()
     met: bool | None = None  # constraints given: whether the chosen candidate meets them all
+    seconds: dict | None = None  # wall time of the selection's parts: validation_s, margins_s
 
     @property
     def best(self) -> Candidate:
@@ -482,26 +484,30 @@ def select(cfg, evaluate: _Objective, phases: dict, order: list) -> Selection:
     cands = candidates_of(phases, order, with_pools=True)
     spec = draw_spec_of(cfg, t.validation)
     flats = space.to_flat(np.exp(np.stack([c.theta for c in cands])))
+    started = time.perf_counter()
     scored = evaluate.scored(flats, draw_spec=spec)
+    seconds = {"validation_s": time.perf_counter() - started, "margins_s": 0.0}
     rank = np.empty(len(cands), np.int64)
     rank[scored.order()] = np.arange(len(cands))
     values = [{"success_rate": candidate_success_rate(scored, g),
                "routh_margin_tripod": float(scored.margins["routh_margin_tripod"][g])} for g in range(len(cands))]
     c = t.constraints
     if c is None:
-        return Selection(cands, int(np.argmin(rank)), "validation", scored, rank, values)
+        return Selection(cands, int(np.argmin(rank)), "validation", scored, rank, values, seconds=seconds)
     cheap = [sum(x for key, x in shortfalls(c, v).items() if key != "min_delay_margin_ms") for v in values]
     by_cheap = sorted(range(len(cands)), key=lambda g: (cheap[g] > 0, cheap[g], rank[g]))
     finalists = ()
     if c.min_delay_margin_ms is not None:
         finalists = tuple(by_cheap[:t.validation.finalists])
         threshold = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
+        started = time.perf_counter()
         for g, margin in zip(finalists, delay_margins(cfg, flats[list(finalists)], spec, threshold)):
             values[g]["delay_margin_ms"] = margin
+        seconds["margins_s"] = time.perf_counter() - started
     violation = np.array([sum(shortfalls(c, v).values()) for v in values])
     chosen = min(range(len(cands)), key=lambda g: (violation[g] > 0, violation[g], rank[g]))
     return Selection(cands, chosen, "validation", scored, rank, values, violation, finalists,
-                     bool(violation[chosen] == 0))
+                     bool(violation[chosen] == 0), seconds)
 
 
 def _autodiff_program(cfg):
@@ -621,7 +627,7 @@ def history_name(phase: str, order: list) -> str:
 
 
 def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, evaluate: _Objective, wall,
-                   compile_s, argv):
+                   compile_s, argv, tuning_s=None):
     t = cfg.tune
     space: gs.GainSpace = cfg.space
     main = phases[order[0]]
@@ -629,11 +635,17 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
     # rows: 0 best, 1 start, 2 the reference gain set as it is (every element, like the sweep's reference row)
     reference_flat = space.layout.flatten(cfg.reference_gains)
     flats = np.stack([space.to_flat(np.exp(best.theta)), space.to_flat(np.exp(theta0)), reference_flat])
+    started = time.perf_counter()
     scored = evaluate.scored(flats)  # on the tuning draws 0 .. samples - 1 (every iteration's without resampling)
     held = None
     if cfg.held_out_slopes_deg and any(ev.uses_slopes(s) for s in cfg.scenarios):
         held = evaluate.scored(flats, slopes=cfg.held_out_slopes_deg)
+    final_s = time.perf_counter() - started
+    started = time.perf_counter()
     test = evaluate.scored(flats, draw_spec=draw_spec_of(cfg, t.test)) if t.test is not None else None
+    test_s = time.perf_counter() - started
+    split = {"tuning_s": tuning_s, **(selection.seconds or {}), "final_evaluation_s": final_s,
+             **({"test_s": test_s} if test is not None else {})}
     source = {"kind": "tune", "config": cfg.name, "method": best.method, "iteration": best.iteration,
               "rollouts_used": phases[best.method].rollouts_used}
     if len(order) > 1 or t.validation is not None:
@@ -681,7 +693,8 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
               "reference_objective": float(scored.objective[2]),
               "best_objective_tuning": best.tuning_objective,
               "start_objective_tuning": main.history[0]["objective"],
-              "rollouts_used": main.rollouts_used, "wall_time_s": wall, "compile_time_s": compile_s,
+              "rollouts_used": main.rollouts_used, "wall_time_s": wall + final_s + test_s,
+              "wall_split_s": split, "compile_time_s": compile_s,
               "method": best.method, "selected_by": selection.by,
               "best_on_bounds_note": gs.bound_note(gs.bound_hits(space, np.exp(best.theta)))}
     if scored.perturbed:
@@ -744,7 +757,9 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
         f"- start: {t.start.gain_set or t.start.file} x {t.start.factor:g}" + _method_line(t),
         f"- budget: {main.iteration} iterations, {budget} rollouts ({per_iter} per iteration)"
         + (f" per tuner ({', '.join(order)})" if len(order) > 1 else "")
-        + f"; wall {result['wall_time_s']:.1f} s this invocation (compiling {result['compile_time_s']:.1f} s)",
+        + f"; wall {result['wall_time_s']:.1f} s this invocation (compiling {result['compile_time_s']:.1f} s"
+        + "".join(f"; {name[:-2].replace('_', ' ')} {seconds:.1f} s" for name, seconds in result["wall_split_s"].items()
+                  if seconds is not None) + ")",
         f"- tuning slopes {cfg.slopes_deg} deg; held-out slopes {cfg.held_out_slopes_deg} deg",
         f"- backend `{cfg.backend}`, config sha256 `{sha}`, seed {t.seed}, command `{provenance.command_line(argv)}`", ""]
     rate = scored.perturbed  # with perturbations: the share of ok rollouts over the draws

@@ -1,0 +1,53 @@
+# yaml-language-server: $schema=./tecvp-config.schema.json
+# The Sobol sweep's twin (issue 18 item 3): CMA-ES over the same 8 dimensions, scenarios, objective and 4 draws
+# (seed 5000, resample never, so both search the same draws), 8 iterations of 16 points = 128 gain sets =
+# 1,536 rollouts, the sweep's budget; from `tuned`. Run `tecvp sweep configs/mission_sobol.yaml` first: the
+# report puts the sweep's best beside the tuner's.
+name: mission_cmaes
+controller: tecvp
+backend: mujoco
+scenarios:
+  - {name: tripod, periods: 1}
+  - {name: switching}
+  - {name: wheeled_slope, variant: all}
+slopes_deg: [8]
+gain_space:
+  base: tuned
+  parameters:
+    - {gain: K, low: 20.0, high: 500.0, scale: log}
+    - {gain: Kd, low: 100.0, high: 3000.0, scale: log}
+    - {gain: Kk, low: 300.0, high: 30000.0, scale: log}
+    - {gain: Kdf, low: 20.0, high: 500.0, scale: log}
+    - {gain: Kkf, low: 500.0, high: 20000.0, scale: log}
+    - {gain: Ks, low: 100.0, high: 10000.0, scale: log}
+    - {gain: Kds, low: 1.0, high: 60.0, scale: log}
+    - {gain: Kks, low: 2000.0, high: 100000.0, scale: log}
+objective:
+  weights: {x_rmse_m: 100, z_rmse_m: 100, roll_max_abs_rad: 10, pitch_max_abs_rad: 10}
+  fall_penalty: 10
+  aggregate: {method: cvar, alpha: 0.25}
+  min_success_rate: 0.95
+perturbations:
+  samples: 4
+  seed: 5000
+  latency_steps: {low: 0, high: 2}
+  encoder_resolution_rad: 1.0e-4
+  joint_angle_noise_rad: 5.0e-5
+  joint_rate_noise_rad_s: 0.02
+  imu_attitude_noise_rad: 1.0e-3
+  imu_rate_noise_rad_s: 5.0e-3
+  torso_position_noise_m: 5.0e-4
+  torso_velocity_noise_m_s: 5.0e-3
+  payload_kg: {low: 0, high: 15}
+  payload_offset_m: {low: 0, high: 0.1}
+  friction: {low: 0.4, high: 1.0}
+  motor_strength_scale: {low: 0.85, high: 1.0}
+  push: {force_n: 100, duration_s: 0.1, time_s: {low: 0.5, high: 2.0}}
+batch_size: 64   # 16 points x 4 draws: one chunk per scenario and iteration
+tune:
+  method: cmaes
+  iterations: 8
+  seed: 0
+  start: {gain_set: tuned}
+  es: {population: 15, sigma: 0.5}
+  compare_sweep: ../sweeps/mission_sobol/summary.json
