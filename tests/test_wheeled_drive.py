@@ -1,0 +1,43 @@
+"""The active wheel's speed loop stays stable when the wheel slips (issue 18, docs/engineering.md).
+
+A slipping wheel turns against its own inertia only, and at 1 kHz the loop torque = k (omega_ref - omega) is
+then a discrete loop of gain k dt / I: the first k = 30 N m s/rad (2.4, above 2) chattered between the +-60 N m
+limits on low friction; the default k = 10 (0.8) does not. Both on the same draw, C MuJoCo, 0.8 s."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+from tecvp_jax.control import gains
+from tecvp_jax.model import robot
+from tecvp_jax.sim import backend_mujoco, scenarios
+from tecvp_jax.sim import perturbations as pert
+from tecvp_jax.tuning import evaluate as ev
+
+DURATION_S = 0.8
+
+
+def _wheel_commands(drive_gain: float, drive_position_gain: float):
+    spec = pert.make_spec(1, 0, {"friction": 0.4})
+    model = ev.mj_model(spec)
+    params = gains.ControlParams(drive_gain=drive_gain, drive_position_gain=drive_position_gain)
+    sc = scenarios.make_scenario("wheeled_slope", variant="all", slope_deg=0.0, params=params, mj_model=model,
+                                 duration_s=DURATION_S)
+    run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, record_every=1, perturbations=spec)
+    one = lambda tree: jax.tree.map(lambda x: np.asarray(x)[None], tree)  # noqa: E731
+    spots = pert.start_contacts_xy(robot.contact_model(model, sc.setup.ramp_contacts), run.qpos0)
+    metrics, traj = run.run(one(gains.tuned_gains()), one(sc.terrain), pert.draws(spec, [0], spots))
+    return metrics, np.asarray(traj.torques)[0, :, 12]
+
+
+def test_the_drive_loop_is_stable_on_a_slipping_wheel_and_was_not_at_the_first_gain():
+    assert gains.ControlParams().drive_gain * robot.CONTROL_DT / 0.0125 < 2.0  # the default's discrete loop gain
+    metrics, command = _wheel_commands(gains.ControlParams().drive_gain,
+                                                gains.ControlParams().drive_position_gain)
+    assert metrics["torque_saturated_fraction"][0] == 0.0
+    assert np.max(np.abs(command)) < robot.ACTIVE_WHEEL_TORQUE_LIMIT
+    assert not metrics["fell"][0]
+    old, old_command = _wheel_commands(30.0, 2.0)
+    assert old["torque_saturated_fraction"][0] > 0.05  # the chatter between its limits
+    assert np.max(np.abs(old_command)) > robot.ACTIVE_WHEEL_TORQUE_LIMIT
