@@ -3,6 +3,7 @@ functions, purity (a step changes nothing it is given), bounds, and the candidat
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import pytest
 
@@ -126,3 +127,26 @@ def test_the_pool_keeps_the_best_distinct_points_status_first():
     pool = tune.pooled(pool, np.array([[1.0], [4.0]]), tuners.Fitness(np.array([1.0, np.nan]), np.array([0, 0])), 2, 3)
     assert pool.thetas[:, 0].tolist() == [1.0, 0.0, 4.0]  # the copy of [1.0] is not kept twice; nan before status 1
     assert pool.iteration.tolist() == [1, 1, 2]
+
+
+def test_es_backtrack_keeps_the_learning_rate_schedule_where_the_step_started():
+    """With a decaying learning rate, a backtracking step keeps the schedule's count of the state it started
+    from (the first ES's rule, which the committed tune histories were made with): the step that backtracks
+    does not advance the schedule, a step that does not backtrack advances it by one."""
+    import optax
+
+    spec = tune.config.Optimizer(name="adam", learning_rate=0.4, decay_to=0.5)
+    tuner = tuners.make_es(tuners.EsSettings(tune.make_optimizer(spec, 10), 2, 0.3, 1.0, 10,
+                                             "centered_ranks", True, 0, np.full(2, -4.0), np.full(2, 4.0)))
+
+    def count(state):
+        found = [x for x in jax.tree.leaves(state.opt_state, is_leaf=lambda x: isinstance(x, optax.ScaleByScheduleState))
+                 if isinstance(x, optax.ScaleByScheduleState)]
+        assert len(found) == 1
+        return int(found[0].count)
+
+    state = tuner.init(np.zeros(2))
+    state = tuner.step(state, tuners.Fitness(np.array([1.0, 0.5, 2.0]), np.zeros(3, np.int64)))
+    assert count(state) == 1
+    state = tuner.step(state, tuners.Fitness(np.array([3.0, 4.0, 5.0]), np.array([2, 2, 2])))  # backtracks
+    assert count(state) == 1

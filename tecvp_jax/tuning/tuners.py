@@ -179,8 +179,10 @@ def es_step(state: EsState, s: EsSettings, fitness: Fitness) -> EsState:
     if s.backtrack and int(fitness.status[0]) > best.status:
         # The centre fell where a gain set evaluated before stood: step back to the best one and forget the
         # optimizer's moments, so momentum does not carry the search over the stability edge again.
+        # The schedule's count is the one this step started from (not advanced by it), as the first ES did:
+        # tune_tripod_es and robust_tripod_es regenerate their committed histories bit for bit only so.
         new_theta = np.array(best.theta)
-        opt_state = keep_schedule_count(s.optimizer.init(jnp.asarray(new_theta, jnp.float32)), opt_state)
+        opt_state = keep_schedule_count(s.optimizer.init(jnp.asarray(new_theta, jnp.float32)), state.opt_state)
     return EsState(it, new_theta, opt_state, best, float(np.linalg.norm(grad)))
 
 
