@@ -1,8 +1,8 @@
 # yaml-language-server: $schema=./tecvp-config.schema.json
 # The Sobol sweep's twin (issue 18 item 3): CMA-ES over the same 8 dimensions, scenarios, objective and 4 draws
-# (seed 5000, resample never, so both search the same draws), 8 iterations of 16 points = 128 gain sets =
-# 1,536 rollouts, the sweep's budget; from `tuned`. Run `tecvp sweep configs/mission_sobol.yaml` first: the
-# report puts the sweep's best beside the tuner's.
+# (seed 5000, resample never, so both search the same draws), 14 iterations of 9 points = 126 gain sets =
+# 1,512 rollouts, less than the sweep's 128 sets and 1,536 rollouts; from `tuned`. Run
+# `tecvp sweep configs/mission_sobol.yaml` first: the report puts the sweep's best beside the tuner's.
 name: mission_cmaes
 controller: tecvp
 backend: mujoco
@@ -43,11 +43,11 @@ perturbations:
   friction: {low: 0.4, high: 1.0}
   motor_strength_scale: {low: 0.85, high: 1.0}
   push: {force_n: 100, duration_s: 0.1, time_s: {low: 0.5, high: 2.0}}
-batch_size: 64   # 16 points x 4 draws: one chunk per scenario and iteration
+batch_size: 36   # 9 points x 4 draws: one chunk per scenario and iteration
 tune:
   method: cmaes
-  iterations: 8
+  iterations: 14
   seed: 0
   start: {gain_set: tuned}
-  es: {population: 15, sigma: 0.5}
+  es: {population: 8, sigma: 0.6}   # CMA-ES asks population + 1 = 9 points
   compare_sweep: ../sweeps/mission_sobol/summary.json

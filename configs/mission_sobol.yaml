@@ -1,9 +1,9 @@
 # yaml-language-server: $schema=./tecvp-config.schema.json
 # The tuner against a Sobol sweep at 8 dimensions with the same budget (issue 18 item 3): 128 Sobol gain sets
 # over every gain the gaits use, on the tripod, the switching sequence and wheeled_slope (all, 8 deg), each
-# on the same 4 draws (seed 5000) of robust_mission.yaml's perturbations: 1,536 rollouts. Its CMA-ES twin,
-# configs/mission_cmaes.yaml, spends the same 1,536 rollouts on the same draws and names this sweep's best in
-# its report.
+# on the same 4 draws (seed 5000) of robust_mission.yaml's perturbations: 1,536 rollouts (1,548 with the
+# reference). Its CMA-ES twin, configs/mission_cmaes.yaml, spends fewer (1,512) on the same draws and names
+# this sweep's best in its report.
 name: mission_sobol
 controller: tecvp
 backend: mujoco

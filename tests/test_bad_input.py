@@ -216,3 +216,14 @@ def test_mutated_configs_are_accepted_or_refused_in_one_line(mutations):
         assert "\n" not in message and message.strip()
         named = message.split(":", 1)[0]
         assert named == "the config" or named.split(".")[0].split("[")[0] in set(config.FIELDS) | fields, message
+
+
+def test_a_key_with_a_newline_is_named_quoted_in_one_line():
+    """Found by the mutation test above in CI: a key "\\n" printed raw split the message over two lines."""
+    for key in ("\n", "a\tb", " "):
+        try:
+            config.validate({"scenarios": [{"name": "tripod", key: 0}]}, "prop")
+        except config.ConfigError as error:
+            assert "\n" not in str(error) and str(error).startswith("scenarios[0]." + repr(key)), str(error)
+        else:
+            raise AssertionError(f"accepted the key {key!r}")

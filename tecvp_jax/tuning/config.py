@@ -192,6 +192,8 @@ def field_path(parts) -> str:
     """``("gain_space", "parameters", 0, "low")`` -> ``"gain_space.parameters[0].low"``."""
     text = ""
     for part in parts:
+        if not isinstance(part, int) and not (str(part).isprintable() and str(part).strip() == str(part)):
+            part = repr(part)  # a key with a newline or tab, or blank, shown quoted: the message stays one line
         text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
     return text
 
