@@ -28,7 +28,10 @@ CHUNKS = 3  # 9 gain sets + the reference, batch 4
 
 # A sweep whose every chunk starts with a pause (argv: out folder, pause in seconds, extra CLI arguments).
 SLOW_SWEEP = """
-import sys, time
+import signal, sys, time
+# Ctrl-C as a terminal delivers it, even where this test runs in the background of a script (which starts
+# its children with SIGINT ignored, and Python keeps it ignored): a KeyboardInterrupt, as Python's default
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from tecvp_jax import cli
 from tecvp_jax.tuning import evaluate as ev
 
