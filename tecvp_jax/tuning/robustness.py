@@ -456,8 +456,7 @@ def render_comparison(table: dict) -> str:
 
 def scenario_name(row: dict) -> str:
     """``wheeled_slope/all 8 deg``, ``tripod``."""
-    return row["scenario"] + (f"/{row['variant']}" if row.get("variant") else "") + (
-        f" {row['slope_deg']:g} deg" if row["scenario"] == "wheeled_slope" else "")
+    return replay.scenario_label(row["scenario"], row.get("variant"), row["slope_deg"])
 
 
 def _scenario_comparison_lines(table: dict, fmt) -> list[str]:

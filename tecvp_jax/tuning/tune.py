@@ -55,7 +55,7 @@ import optax
 
 from tecvp_jax.store import checkpoint as checkpoint_file
 from tecvp_jax.store.atomic import atomic_json, atomic_write
-from tecvp_jax.tuning import config, sweep, tuners
+from tecvp_jax.tuning import config, replay, sweep, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
@@ -725,7 +725,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
 
 def scenario_label(s: sweep.ScenarioRef) -> str:
     """``wheeled_slope/all 8 deg``, ``tripod``: a scenario as plots and reports name it."""
-    return s.name + (f"/{s.variant}" if s.variant else "") + (f" {s.slope_deg:g} deg" if s.name == "wheeled_slope" else "")
+    return replay.scenario_label(s.name, s.variant, s.slope_deg)
 
 
 TUNER_NAMES = {"es": "ES", "cmaes": "CMA-ES (pure numpy, tuners.py)", "autodiff": "autodiff"}
