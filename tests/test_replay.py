@@ -53,7 +53,9 @@ def _rows(out):
 
 def test_a_replayed_draw_reproduces_its_sweep_row(perturbed_sweep, tmp_path):
     """Draw d of the sweep's results.csv, replayed from the config and from summary.json: the same status and
-    metrics to the file's print precision (%.6g), the push where the config put it."""
+    metrics within the file's print precision (%.6g: 6 significant digits), the push where the config put it.
+    (Not always the same 6 digits: the JAX step vectorises a chunk of 8 rollouts and a single one differently,
+    and a float32 metric may move by an ulp across a rounding boundary of the 6th digit.)"""
     config, out = perturbed_sweep
     rows = _rows(out)
     best = next(r for r in rows if r["rank"] == "1")["gain_set"]
@@ -69,7 +71,7 @@ def test_a_replayed_draw_reproduces_its_sweep_row(perturbed_sweep, tmp_path):
         assert metrics["status"] == row["status"] and metrics["perturbations"]["draw"] == int(row["draw"])
         for key in ("x_rmse_m", "z_rmse_m", "survival_fraction", "roll_max_abs_rad", "pitch_max_abs_rad",
                     "torque_rms_nm", "torque_saturated_fraction", "joint_limit_steps", "progress_ratio"):
-            assert f"{metrics[key]:.6g}" == row[key], (key, metrics[key], row[key])
+            assert np.isclose(metrics[key], float(row[key]), rtol=1e-5, atol=1e-12), (key, metrics[key], row[key])
         assert metrics["events"]["push_s"] == [0.1, 0.2]
         assert metrics["draw"]["push_time_s"] == 0.1 and 0 <= metrics["draw"]["push_force_n"] <= 800
         assert metrics["provenance"]["seed"] == 4

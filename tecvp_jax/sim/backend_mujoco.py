@@ -1,34 +1,38 @@
-"""The ``mujoco`` backend: C MuJoCo steps the whole batch, the same jitted JAX controller drives it.
+"""The ``mujoco`` backend: C MuJoCo steps the whole batch (``mujoco.batch.Batch``), the same jitted JAX
+controller drives it.
 
 Each control step is two calls:
-1. ``mujoco.rollout`` advances every environment by one 1 ms step (a persistent pool of one thread per
-   core; the state is MuJoCo's ``mjSTATE_FULLPHYSICS`` vector, float64);
-2. one jitted, vmapped JAX function takes the new states and touch-sensor readings of all environments,
-   updates the metrics of the step just taken (``metrics.update_metrics``, as the MJX scan does) and
-   computes the next controls (``rollout.control_step``: the same planner and controller functions).
+1. ``Batch.step()`` advances every environment by one 1 ms step on the batch's thread pool (one thread per
+   core; float64; bit-identical to one ``MjData`` per environment at any thread count);
+2. one jitted, vmapped JAX function takes one float32 block ``(B, 1 + nq + nv + nsensordata)`` (time, qpos,
+   qvel and the touch sensors, copied in one numpy call from the batch's live state rows and sensor
+   output), updates the metrics of the step just taken (``metrics.update_metrics``, as the MJX scan does),
+   computes the next controls (``rollout.control_step`` / ``rollout.perturbed_control_step``: the MJX
+   path's own planner and controller functions) and returns one block ``(B, nu [+ 3])``: the motors'
+   torques and, when the draws push, the push force on the torso. The host clips the torques into the
+   batch's ``ctrl`` and copies the force into ``xfrc_applied`` (both views of the state rows).
 
-So controllers, planners and metrics are the MJX path's own code; only the physics engine differs
-(float64 C MuJoCo instead of float32 MJX, same model and solver options). Terrains are per-environment
-``MjModel`` copies with the ramp planes posed by ``terrain.ramp_geom_poses``.
+Per-environment models (``models_for``):
+- per-simulation fields (``Batch.expand``) carry the ramp poses of each terrain and a draw's payload,
+  friction, damping, armature, motor strength and link lengths (``perturbations.model_fields``); then
+  ``Batch.set_const()`` recomputes the constants derived from them (``mj_setConst``: subtree masses, the
+  inverse weights that set the constraints' softness, bounding boxes);
+- a rough-ground draw changes ``hfield_data``, which is not a per-simulation field: such a batch runs each
+  environment on a model of its own (``Batch.set_models``, one ``environment_model`` per distinct terrain
+  and draw, shared between the environments that have both in common), ``mj_setConst`` applied alike.
 
 Details that keep the two backends equal:
-- the solver's warm start: ``mujoco.rollout`` starts each call from ``initial_warmstart`` (zeros if not
-  given), while a continuing simulation warm-starts from the previous step's acceleration. With the Euler
-  integrator (eulerdamp off) that acceleration is exactly (qvel_new - qvel_old) / dt, which is passed on.
+- the solver's warm start: each step starts from (qvel_new - qvel_old) / dt of the step before, written
+  into ``qacc_warmstart`` (with the Euler integrator, eulerdamp off, that is the acceleration MJX carries).
 - divergence: C MuJoCo resets an environment whose state turns non-finite or huge (its time drops to 0),
   and zeroes non-finite controls. MJX instead carries the NaN on. So an environment whose controls turn
-  non-finite, or that MuJoCo reset, is marked dead: its controls are zeroed from then on and its state
-  reaches the metrics as NaN, so it is flagged non-finite exactly as on MJX. Finite controls are clipped to
-  the actuators' ranges here (MuJoCo would zero a huge one; both engines clamp to the range otherwise).
+  non-finite, or that MuJoCo reset, is marked dead (in the JAX carry): its controls are zeroed from then on
+  and its state reaches the metrics as NaN, so it is flagged non-finite exactly as on MJX. Finite controls
+  are clipped to the actuators' ranges here (MuJoCo would zero a huge one; both engines clamp otherwise).
   MuJoCo's warnings are counted (``MujocoRollout.warnings``), not printed or written to MUJOCO_LOG.TXT.
 
-Pipelining (``pipeline``; by default on from ``PIPELINE_MIN_BATCH`` environments when JAX runs on an
-accelerator, off on a CPU-only JAX, where the JAX step competes with C MuJoCo for the same cores and
-``tecvp bench`` measured no gain on 2 cores): the batch is stepped as
-two halves ("lanes") in turn. JAX dispatches asynchronously and ``mujoco.rollout`` releases the GIL, so while
-C MuJoCo steps one half in its thread pool, the jitted JAX step of the other half runs. Every environment is
-independent and each half's JAX call is the whole-batch function on fewer rows, so the results are those of
-the unpipelined loop (tested bit for bit, with and without perturbations).
+``MujocoRollout.profile`` holds the last run's seconds spent in the physics call, in the JAX step (dispatch
+and compute: the host waits for its output) and in the host's numpy copies between them.
 
 Not differentiable: ``autodiff`` tuning is MJX-only.
 """
@@ -36,6 +40,7 @@ Not differentiable: ``autodiff`` tuning is MJX-only.
 from __future__ import annotations
 
 import os
+import time as clock
 from typing import NamedTuple
 
 import jax
@@ -50,9 +55,7 @@ from tecvp_jax.sim import rollout
 from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_metrics, update_metrics
 
 BACKENDS = ("mjx", "mujoco")
-PIPELINE_MIN_BATCH = 64  # from this many environments the halves are pipelined by default (JAX off the CPU)
-PUSH_AHEAD_STEPS = 25  # control steps whose push forces one call computes and brings to the host at once
-_POOL: dict = {}
+RAMP_FIELDS = ("geom_pos", "geom_quat")  # the per-simulation fields of a terrain's ramps
 
 
 def thread_count() -> int:
@@ -66,95 +69,39 @@ def thread_count() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _pool():
-    import mujoco.rollout
-
-    if "pool" not in _POOL:
-        _POOL["threads"] = thread_count()
-        _POOL["pool"] = mujoco.rollout.Rollout(nthread=_POOL["threads"])
-    return _POOL["pool"]
-
-
-def lane_rows(batch: int, pipelined: bool) -> list[slice]:
-    """The parts of a batch of ``batch`` environments stepped as units: the whole batch, or two halves."""
-    if not pipelined or batch < 2:
-        return [slice(0, batch)]
-    half = (batch + 1) // 2
-    return [slice(0, half), slice(half, batch)]
-
-
-def rows_of(tree, rows: slice, batch: int):
-    """The rows ``rows`` of every leaf of ``tree`` (``tree`` itself when they are all of its ``batch`` rows)."""
-    if rows.start == 0 and rows.stop == batch:
-        return tree
-    return jax.tree.map(lambda x: x[rows], tree)
-
-
-class Lane:
-    """One part of the batch stepped as a unit: its C MuJoCo buffers and its JAX inputs and carry."""
-
-    def __init__(self, models, state, control_width: int, nv: int, nsensordata: int, inputs):
-        count, size = state.shape
-        self.models, self.state, self.inputs = models, state, inputs  # inputs: (gains, terrains, *extra)
-        self.next_state = np.empty((count, 1, size))
-        self.sensordata = np.empty((count, 1, nsensordata))
-        self.control = np.zeros((count, 1, control_width))
-        self.warmstart = np.zeros((count, nv))
-        self.dead = np.zeros(count, bool)
-        self.carry = None
-        self.records: list = []
-        self.push = None  # (count, PUSH_AHEAD_STEPS, 3) float64 [N]: the push forces of the coming steps
-
-
 class HostCarry(NamedTuple):
     """What the JAX side keeps between two C steps (per environment)."""
 
-    controller: ctl.ControllerState
+    controller: object  # ctl.ControllerState, or rollout.PerturbedController for a perturbed batch
     metrics: MetricAccumulator
     step: jnp.ndarray  # int32: the control step whose controls ``ctrl`` are
     observation: ctl.Observation  # measured before that step
     reference: ctl.Reference
-    ctrl: jnp.ndarray  # (nu,)
-    qpos: jnp.ndarray  # (nq,) at that step's start
+    ctrl: jnp.ndarray  # (nu,) the torques the motors get at that step
+    issued: jnp.ndarray  # (nu,) the controller's command (``ctrl`` itself for the ideal robot)
+    qpos: jnp.ndarray  # (nq,) at that step's start (NaN once dead)
     qvel: jnp.ndarray  # (nv,) at that step's start
+    dead: jnp.ndarray  # bool: MuJoCo reset this environment, or its controls turned non-finite, before that step
 
 
-class PerturbedHostCarry(NamedTuple):
-    """``HostCarry`` of a perturbed batch: ``controller`` is a ``rollout.PerturbedController``, ``ctrl`` the
-    torques the motors get next, ``issued`` the controller's command. (The push on the torso depends on the
-    draw and the time alone: the host gets it ``PUSH_AHEAD_STEPS`` steps at a time, ``_push_ahead``.)"""
-
-    controller: rollout.PerturbedController
-    metrics: MetricAccumulator
-    step: jnp.ndarray
-    observation: ctl.Observation
-    reference: ctl.Reference
-    ctrl: jnp.ndarray
-    qpos: jnp.ndarray
-    issued: jnp.ndarray  # (nu,)
-    qvel: jnp.ndarray  # (nv,) at that step's start
-
-
-def account_step(index, carry, qpos, qvel, sensordata, issued):
+def account_step(index, carry, qpos, qvel, sensordata):
     """The metrics and the record of the step just taken (the state after it: ``qpos``, ``qvel``, ``sensordata``;
-    ``carry`` as it was before it; ``issued``: the controller's command, ``carry.ctrl`` what the motors got)."""
+    ``carry`` as it was before it)."""
     time = carry.step * robot.CONTROL_DT
     forces = rollout.contact_forces(sensordata, index)
     metrics = update_metrics(carry.metrics, time, carry.observation, carry.reference, forces, carry.ctrl, qpos, qvel)
     record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
                                 forces.foot, forces.knee_wheel, forces.active_wheel, carry.reference.leg_mode,
-                                carry.observation.joint_angles, issued, carry.qpos, carry.ctrl, carry.qvel)
+                                carry.observation.joint_angles, carry.issued, carry.qpos, carry.ctrl, carry.qvel)
     return metrics, record
 
 
-def state_layout(mj_model):
-    """Offsets of time, qpos and qvel in a ``mjSTATE_FULLPHYSICS`` vector, and its length."""
-    import mujoco
-
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    time_size = mujoco.mj_stateSize(mj_model, mujoco.mjtState.mjSTATE_TIME)
-    return {"size": mujoco.mj_stateSize(mj_model, spec), "time": 0, "qpos": time_size,
-            "qvel": time_size + mj_model.nq, "spec": spec}
+def motor_block(ctrl, force, dead):
+    """The JAX step's output row: the torques (nu,) and, when ``force`` is given, the push (3,) [N]; zeros
+    for a dead environment or non-finite torques (``dead`` as returned)."""
+    dead = dead | ~jnp.all(jnp.isfinite(ctrl))
+    row = ctrl if force is None else jnp.concatenate([ctrl, force.astype(ctrl.dtype)])
+    return jnp.where(dead, 0.0, row), dead
 
 
 def terrain_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids):
@@ -168,6 +115,38 @@ def terrain_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids):
     return model
 
 
+def environment_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids, draw=None, addresses=None):
+    """The model one environment runs on: a copy of ``mj_model`` with the ramps of one (unbatched)
+    ``terrain`` and, when given, draw ``draw``'s physics (``perturbations.model_fields``, the heightfield
+    included), its derived constants recomputed (``mj_setConst``: subtree masses, the inverse weights that
+    scale the constraints' softness, bounding boxes, ...)."""
+    import mujoco
+
+    model = terrain_model(mj_model, terrain, ramp_geom_ids)
+    if draw is not None:
+        model = pert.perturbed_mj_model(model, draw, addresses)
+    mujoco.mj_setConst(model, mujoco.MjData(model))
+    return model
+
+
+def _rows(tree, batch: int) -> list[tuple]:
+    """Each environment's leaves of ``tree`` as one hashable key (float64 bytes)."""
+    leaves = [np.ascontiguousarray(np.asarray(x)).reshape(batch, -1) for x in jax.tree.leaves(tree)]
+    return [tuple(leaf[b].tobytes() for leaf in leaves) for b in range(batch)]
+
+
+def _groups(keys: list) -> dict:
+    """Distinct key -> the environments (an index array) that have it, in order of first appearance."""
+    out: dict = {}
+    for b, key in enumerate(keys):
+        out.setdefault(key, []).append(b)
+    return {key: np.asarray(rows) for key, rows in out.items()}
+
+
+def _one(tree, b: int):
+    return jax.tree.map(lambda x: np.asarray(x)[b], tree)
+
+
 class MujocoRollout:
     """The closed loop of ``setup`` on C MuJoCo, for a batch (``run(gains, terrains)`` with leading axes).
 
@@ -176,222 +155,220 @@ class MujocoRollout:
     """
 
     def __init__(self, mj_model, setup: rollout.Setup, duration_s: float | None = None, record_every: int = 0,
-                 perturbations: pert.PerturbationSpec | None = None, pipeline: bool | None = None):
-        """``pipeline``: step the batch as two pipelined halves (``None``: when it has at least
-        ``PIPELINE_MIN_BATCH`` environments and JAX runs on an accelerator; ``True`` / ``False`` force it)."""
+                 perturbations: pert.PerturbationSpec | None = None):
         import mujoco
 
         duration = setup.plan.total_time if duration_s is None else duration_s
         self.num_steps = int(round(duration / robot.CONTROL_DT))
         if record_every and self.num_steps % record_every:
             raise ValueError(f"record_every: {record_every} must divide the number of steps {self.num_steps}")
-        self.setup, self.record_every, self.pipeline = setup, record_every, pipeline
+        self.setup, self.record_every, self.spec = setup, record_every, perturbations
         self.model = robot.contact_model(mj_model, setup.ramp_contacts)
-        self.layout = state_layout(self.model)
-        self._qpos_at = slice(self.layout["qpos"], self.layout["qpos"] + self.model.nq)
-        self._qvel_at = slice(self.layout["qvel"], self.layout["qvel"] + self.model.nv)
         self.qpos0 = rollout.initial_qpos(self.model, setup.plan)
-        self._models: dict = {}
         self.warnings = 0
+        self.profile = {"steps": 0, "physics_s": 0.0, "jax_s": 0.0, "host_s": 0.0}
         self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
         self._ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
-        self._datas: list = []
         self._mujoco = mujoco
+        self._push = perturbations is not None and perturbations.push_on
+        self._addresses = pert.model_addresses(self.model) if perturbations is not None else None
+        self._env_models: dict = {}  # (terrain, draw) -> environment_model, for heightfield batches
+        nq, nv, nu = self.model.nq, self.model.nv, self.model.nu
         index, dt = setup.index, robot.CONTROL_DT
         planned_x_end = float(setup.plan.torso_end[-1][0] - setup.plan.torso_start[0][0])
         start_x = float(setup.plan.torso_start[0][0])
 
-        def start(qpos, qvel, gains, terrain):
-            controller = rollout.initial_controller_state(setup, qpos, qvel, gains)
+        def split(block):
+            """time [s], qpos, qvel, sensordata of one environment's input block."""
+            return block[0], block[1:1 + nq], block[1 + nq:1 + nq + nv], block[1 + nq + nv:]
+
+        if perturbations is None:
+            def control(qpos, qvel, controller, step, gains, terrain):
+                ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, controller, step * dt, gains,
+                                                                  terrain)
+                return ctrl, ctrl, None, controller, obs, ref
+
+            def initial_controller(qpos, qvel, gains):
+                return rollout.initial_controller_state(setup, qpos, qvel, gains)
+        else:
+            def control(qpos, qvel, controller, step, gains, terrain, p):
+                ctrl, issued, force, controller, obs, ref = rollout.perturbed_control_step(
+                    setup, perturbations, qpos, qvel, controller, step, gains, terrain, p)
+                return ctrl, issued, force if self._push else None, controller, obs, ref
+
+            def initial_controller(qpos, qvel, gains):
+                return rollout.initial_perturbed_controller(setup, perturbations, qpos, qvel, gains, nu)
+
+        def start(block, gains, terrain, *draw):
+            _, qpos, qvel, _ = split(block)
             step = jnp.zeros((), jnp.int32)
-            ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, controller, step * dt, gains,
-                                                              terrain)
-            return HostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos, qvel)
+            ctrl, issued, force, controller, obs, ref = control(
+                qpos, qvel, initial_controller(qpos, qvel, gains), step, gains, terrain, *draw)
+            out, dead = motor_block(ctrl, force, jnp.zeros((), bool))
+            return HostCarry(controller, initial_metrics(), step, obs, ref, ctrl, issued, qpos, qvel,
+                             jnp.zeros((), bool)), out
 
-        def advance(carry: HostCarry, qpos, qvel, sensordata, gains, terrain):
-            metrics, record = account_step(index, carry, qpos, qvel, sensordata, carry.ctrl)
+        def advance(carry: HostCarry, block, gains, terrain, *draw):
+            time, qpos, qvel, sensordata = split(block)
+            reset = ~(jnp.abs(time - (carry.step + 1) * dt) < 0.5 * dt)  # MuJoCo reset a diverged environment
+            dead = carry.dead | ~jnp.all(jnp.isfinite(carry.ctrl)) | reset
+            qpos = jnp.where(dead, jnp.nan, qpos)
+            metrics, record = account_step(index, carry, qpos, qvel, sensordata)
             step = carry.step + 1
-            ctrl, controller, obs, ref = rollout.control_step(setup, qpos, qvel, carry.controller, step * dt, gains,
-                                                              terrain)
-            return HostCarry(controller, metrics, step, obs, ref, ctrl, qpos, qvel), record
+            ctrl, issued, force, controller, obs, ref = control(qpos, qvel, carry.controller, step, gains, terrain,
+                                                                *draw)
+            out, _ = motor_block(ctrl, force, dead)
+            return HostCarry(controller, metrics, step, obs, ref, ctrl, issued, qpos, qvel, dead), out, record
 
-        def finish(carry: HostCarry, qpos, qvel):
-            final = rollout.observation_from_state(qpos, qvel, index)
+        def finish(carry: HostCarry):
+            final = rollout.observation_from_state(carry.qpos, carry.qvel, index)
             return finalize_metrics(carry.metrics, final, planned_x_end, start_x)
 
-        self.spec = perturbations
-        if perturbations is not None:
-            start, advance = self._perturbed_functions(perturbations)
-            self._addresses = pert.model_addresses(self.model)
-            self._push_forces = jax.jit(jax.vmap(lambda p, first: pert.push_forces(p, first, PUSH_AHEAD_STEPS),
-                                                 in_axes=(0, None)))
         self._start = jax.jit(jax.vmap(start))
         self._advance = jax.jit(jax.vmap(advance))
         self._finish = jax.jit(jax.vmap(finish))
-
-    def _perturbed_functions(self, spec: pert.PerturbationSpec):
-        """``start`` and ``advance`` of a perturbed batch: the same ``rollout.perturbed_control_step`` as MJX."""
-        setup, index, nu = self.setup, self.setup.index, self.model.nu
-
-        def start(qpos, qvel, gains, terrain, p):
-            controller = rollout.initial_perturbed_controller(setup, spec, qpos, qvel, gains, nu)
-            step = jnp.zeros((), jnp.int32)
-            ctrl, issued, _, controller, obs, ref = rollout.perturbed_control_step(
-                setup, spec, qpos, qvel, controller, step, gains, terrain, p)
-            return PerturbedHostCarry(controller, initial_metrics(), step, obs, ref, ctrl, qpos, issued, qvel)
-
-        def advance(carry: PerturbedHostCarry, qpos, qvel, sensordata, gains, terrain, p):
-            metrics, record = account_step(index, carry, qpos, qvel, sensordata, carry.issued)
-            step = carry.step + 1
-            ctrl, issued, _, controller, obs, ref = rollout.perturbed_control_step(
-                setup, spec, qpos, qvel, carry.controller, step, gains, terrain, p)
-            return PerturbedHostCarry(controller, metrics, step, obs, ref, ctrl, qpos, issued, qvel), record
-
-        return start, advance
 
     def compilations(self) -> int:
         """Batch shapes the step function has been compiled for."""
         return self._advance._cache_size()
 
-    def _terrain_models(self, terrains: terrain_lib.Terrain, batch: int, perturbation=None):
-        """One MjModel per environment (shared between environments with the same terrain and, when
-        perturbed, the same model draw: with common random numbers a draw recurs for every gain set)."""
-        leaves = [np.asarray(x).reshape(batch, -1) for x in terrains]
-        model_draw = None
-        if perturbation is not None and (self.spec.model_on or self.spec.terrain_on):
-            model_draw = [np.asarray(getattr(perturbation, f)).reshape(batch, -1) for f in pert.MODEL_DRAW_FIELDS]
-        models = []
-        for b in range(batch):
-            key = tuple(float(v) for leaf in leaves for v in leaf[b])
-            if model_draw is not None:
-                key += (b"".join(x[b].tobytes() for x in model_draw),)
-            if key not in self._models:
-                one = terrain_lib.Terrain(*[np.asarray(x)[b] for x in terrains])
-                model = terrain_model(self.model, one, self.setup.index.ramp_geoms)
-                if model_draw is not None:
-                    draw_b = pert.Perturbation(*[np.asarray(x)[b] for x in perturbation])
-                    model = pert.perturbed_mj_model(model, draw_b, self._addresses)
-                self._models[key] = model
-            models.append(self._models[key])
-        return models
+    # ---------------------------------------------------------------------------------- the batch's models
 
-    def _initial_state(self, models):
-        mujoco = self._mujoco
-        state = np.empty((len(models), self.layout["size"]))
-        data = mujoco.MjData(self.model)
-        done = {}
-        for b, model in enumerate(models):
-            if id(model) not in done:
-                mujoco.mj_resetData(model, data)
-                data.qpos[:] = self.qpos0
-                mujoco.mj_forward(model, data)
-                mujoco.mj_getState(model, data, done.setdefault(id(model), np.empty(self.layout["size"])),
-                                   self.layout["spec"])
-            state[b] = done[id(model)]
-        return state
+    def models_for(self, batch, terrains: terrain_lib.Terrain, perturbation=None):
+        """Give every simulation of ``batch`` (a ``mujoco.batch.Batch`` of this rollout's model) its terrain's
+        ramps and, when perturbed, its draw's physics (module docstring): per-simulation fields and
+        ``set_const``, or models of its own where the draws carry heightfields."""
+        n = batch.nsim
+        draw_on = perturbation is not None and (self.spec.model_on or self.spec.terrain_on)
+        terrain_keys = _rows(terrains, n)
+        draw_keys = _rows([getattr(perturbation, f) for f in pert.MODEL_DRAW_FIELDS], n) if draw_on else [()] * n
+        ramps = np.asarray(self.setup.index.ramp_geoms)
+        if draw_on and self.spec.terrain_on:
+            models = []
+            for b, key in enumerate(zip(terrain_keys, draw_keys)):
+                if key not in self._env_models:
+                    self._env_models[key] = environment_model(self.model, _one(terrains, b), ramps,
+                                                              pert.Perturbation(*_one(perturbation, b)),
+                                                              self._addresses)
+                models.append(self._env_models[key])
+            batch.set_models(models)
+            return
+        if draw_on:
+            fields = {name: batch.expand(name) for name in pert.MODEL_FIELDS}
+            nominal = pert.nominal_fields(self.model)
+            for rows in _groups(draw_keys).values():
+                draw = pert.Perturbation(*[np.asarray(x, np.float64) if np.asarray(x).dtype.kind == "f"
+                                           else np.asarray(x) for x in _one(perturbation, rows[0])])
+                for name, value in pert.model_fields(nominal, draw, self._addresses, np).items():
+                    fields[name][rows] = np.asarray(value).reshape(fields[name].shape[1:])
+        geom_pos, geom_quat = (batch.expand(name) for name in RAMP_FIELDS)
+        for rows in _groups(terrain_keys).values():
+            pos, quat = terrain_lib.ramp_geom_poses(_one(terrains, rows[0]))
+            geom_pos[rows[:, None], ramps] = np.asarray(pos, np.float64)
+            geom_quat[rows[:, None], ramps] = np.asarray(quat, np.float64)
+        batch.set_const()
 
-    def _extra(self, perturbation):
-        """The draw as the JAX functions' last argument (none without perturbations)."""
-        if self.spec is None:
-            return ()
-        if perturbation is None:
-            raise ValueError("perturbation: this rollout was built with perturbations; pass a batch of draws")
-        return (jax.tree.map(jnp.asarray, perturbation),)
+    def new_batch(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
+        """A ``mujoco.batch.Batch`` of one simulation per row of ``gains``, with its models, at the start pose."""
+        import mujoco.batch
 
-    def pipelined(self, batch: int) -> bool:
-        """Whether a batch of ``batch`` environments is stepped as two pipelined halves."""
-        if self.pipeline is not None:
-            return bool(self.pipeline)
-        return batch >= PIPELINE_MIN_BATCH and jax.default_backend() != "cpu"
+        n = int(np.shape(jax.tree.leaves(gains)[0])[0])
+        batch = mujoco.batch.Batch(self.model, n, thread_count())
+        self.models_for(batch, terrains, perturbation)
+        batch.reset(stage=self._mujoco.mjtStage.mjSTAGE_NONE)
+        batch.bind("qpos")[:] = self.qpos0
+        batch.bind("qacc_warmstart")[:] = 0.0
+        return batch
 
-    def _lanes(self, gains, terrains: terrain_lib.Terrain, perturbation) -> list[Lane]:
-        batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
-        models = self._terrain_models(terrains, batch, perturbation)
-        state = self._initial_state(models)
-        push = self.spec is not None and self.spec.push_on
-        width = self.model.nu + (6 * self.model.nbody if push else 0)
-        inputs = (jax.tree.map(jnp.asarray, gains), jax.tree.map(jnp.asarray, terrains), *self._extra(perturbation))
-        return [Lane(models[rows], state[rows], width, self.model.nv, self.model.nsensordata,
-                     rows_of(inputs, rows, batch)) for rows in lane_rows(batch, self.pipelined(batch))]
+    # ------------------------------------------------------------------------------------------- the loop
+
+    def _inputs(self, gains, terrains, perturbation):
+        """The JAX step's per-environment arguments after the block: gains, terrains[, draws]."""
+        extra = ()
+        if self.spec is not None:
+            if perturbation is None:
+                raise ValueError("perturbation: this rollout was built with perturbations; pass a batch of draws")
+            extra = (jax.tree.map(jnp.asarray, perturbation),)
+        return (jax.tree.map(jnp.asarray, gains), jax.tree.map(jnp.asarray, terrains), *extra)
+
+    def _views(self, batch):
+        """The batch's live arrays the loop reads and writes, and the block it hands the JAX step."""
+        state_width = 1 + self.model.nq + self.model.nv
+        time_at = batch._component(self._mujoco.mjtState.mjSTATE_TIME)[0]
+        assert time_at == 0 and batch.bind("qvel").base is not None  # time, qpos, qvel lead the state rows
+        views = {"state": batch.state[:, :state_width], "sensordata": batch.bind("sensordata"),
+                 "qvel": batch.bind("qvel"), "warmstart": batch.bind("qacc_warmstart"), "ctrl": batch.bind("ctrl")}
+        if self._push:
+            views["push"] = batch.bind("xfrc_applied")[:, self.setup.index.torso_body, :3]
+        views["block"] = np.empty((batch.nsim, state_width + self.model.nsensordata), np.float32)
+        return views
+
+    def _read(self, views):
+        """The JAX step's input block: time, qpos, qvel and the sensors, as float32, in one copy."""
+        np.concatenate((views["state"], views["sensordata"]), axis=1, out=views["block"], casting="same_kind")
+        return jnp.asarray(views["block"])
+
+    def _write(self, views, out):
+        """The JAX step's output block into the batch: clipped torques, and the push on the torso."""
+        out = np.asarray(out)
+        nu = self.model.nu
+        np.clip(out[:, :nu], self._ctrl_low, self._ctrl_high, out=views["ctrl"])
+        if self._push:
+            views["push"][:] = out[:, nu:nu + 3]
 
     def warm_up(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
-        """Compile the JAX step functions for this batch's lane shapes without stepping any physics."""
-        for lane in self._lanes(gains, terrains, perturbation):
-            qpos, qvel = self._jax_state(lane.state, lane.dead)
-            carry = self._start(qpos, qvel, *lane.inputs)
-            sensordata = jnp.zeros((len(lane.models), self.model.nsensordata), jnp.float32)
-            carry, _ = self._advance(carry, qpos, qvel, sensordata, *lane.inputs)
-            if self.spec is not None and self.spec.push_on:
-                self._push_ahead(lane, 0)
-            jax.block_until_ready(self._finish(carry, qpos, qvel))
+        """Compile the JAX step functions for this batch's shape without stepping any physics."""
+        inputs = self._inputs(gains, terrains, perturbation)
+        n = int(np.shape(jax.tree.leaves(gains)[0])[0])
+        block = jnp.zeros((n, 1 + self.model.nq + self.model.nv + self.model.nsensordata), jnp.float32)
+        carry, _ = self._start(block, *inputs)
+        carry, _, _ = self._advance(carry, block, *inputs)
+        jax.block_until_ready(self._finish(carry))
 
-    def run(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
+    def run(self, gains, terrains: terrain_lib.Terrain, perturbation=None, controls_out=None):
+        """The batch's closed loop. ``controls_out``: a (B, steps, nu) float64 array that receives the
+        torques every environment's motors got at each step (for replaying them open loop)."""
         mujoco = self._mujoco
-        lanes = self._lanes(gains, terrains, perturbation)
-        pool = _pool()
-        while len(self._datas) < _POOL["threads"]:
-            self._datas.append(mujoco.MjData(self.model))
-        for lane in lanes:
-            lane.carry = self._start(*self._jax_state(lane.state, lane.dead), *lane.inputs)
+        inputs = self._inputs(gains, terrains, perturbation)
+        batch = self.new_batch(gains, terrains, perturbation)
+        views = self._views(batch)
+        qvel_before = views["qvel"].copy()
+        records = []
+        spent = {"physics_s": 0.0, "jax_s": 0.0, "host_s": 0.0}
         previous_handler = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(self._count_warning)
         try:
+            carry, out = self._start(self._read(views), *inputs)
             for k in range(self.num_steps):
-                for lane in lanes:  # the JAX step of one lane runs while C MuJoCo steps the next
-                    self._step_physics(pool, lane, k)
-                    lane.carry, record = self._after_step(k, lane.carry, lane.state, lane.next_state,
-                                                          lane.sensordata, lane.warmstart, lane.dead, *lane.inputs)
-                    if self.record_every and (k + 1) % self.record_every == 0:
-                        lane.records.append(jax.tree.map(np.asarray, record))
+                t0 = clock.perf_counter()
+                self._write(views, out)
+                if controls_out is not None:
+                    controls_out[:, k] = views["ctrl"]
+                t1 = clock.perf_counter()
+                batch.step()
+                t2 = clock.perf_counter()
+                # the warm start of the next step: the acceleration of this one
+                np.subtract(views["qvel"], qvel_before, out=views["warmstart"])
+                np.divide(views["warmstart"], robot.CONTROL_DT, out=views["warmstart"])
+                qvel_before[:] = views["qvel"]
+                block = self._read(views)
+                t3 = clock.perf_counter()
+                carry, out, record = self._advance(carry, block, *inputs)
+                out = np.asarray(out)  # waits for the JAX step
+                t4 = clock.perf_counter()
+                if self.record_every and (k + 1) % self.record_every == 0:
+                    records.append(jax.tree.map(np.asarray, record))
+                spent["host_s"] += (t1 - t0) + (t3 - t2)
+                spent["physics_s"] += t2 - t1
+                spent["jax_s"] += t4 - t3
         finally:
             mujoco.set_mju_user_warning(previous_handler)
-        parts = [jax.device_get(self._finish(lane.carry, *self._jax_state(lane.state, lane.dead))) for lane in lanes]
-        metrics = {k: np.concatenate([np.asarray(p[k]) for p in parts]) for k in parts[0]}
+        self.profile = {"steps": self.num_steps, "batch": batch.nsim, "threads": batch.nthread, **spent}
+        metrics = {k: np.asarray(v) for k, v in jax.device_get(self._finish(carry)).items()}
         trajectory = None
         if self.record_every:
-            trajectory = rollout.StepRecord(*[np.concatenate([np.stack(x, axis=1) for x in fields])
-                                              for fields in zip(*[zip(*lane.records) for lane in lanes])])
+            trajectory = rollout.StepRecord(*[np.stack(x, axis=1) for x in zip(*records)])
         return metrics, trajectory
-
-    def _push_ahead(self, lane: Lane, first_step: int):
-        """Bring ``lane``'s push forces of the ``PUSH_AHEAD_STEPS`` control steps from ``first_step`` to the
-        host, computed in one call by the JAX step's own ``perturbations.push_force``."""
-        lane.push = np.asarray(self._push_forces(lane.inputs[2], np.int32(first_step)), np.float64)
-
-    def _step_physics(self, pool, lane: Lane, k: int):
-        """C MuJoCo step ``k`` of ``lane`` with the controls of its carry (waits for its JAX step)."""
-        mujoco, nu = self._mujoco, self.model.nu
-        ctrl = np.asarray(lane.carry.ctrl, np.float64)
-        lane.dead |= ~np.all(np.isfinite(ctrl), axis=1)
-        np.clip(ctrl, self._ctrl_low, self._ctrl_high, out=lane.control[:, 0, :nu])
-        control_spec = mujoco.mjtState.mjSTATE_CTRL
-        if self.spec is not None and self.spec.push_on:
-            # the push enters as xfrc_applied on the torso body, after the controls in the control vector
-            control_spec |= mujoco.mjtState.mjSTATE_XFRC_APPLIED
-            push_at = nu + 6 * self.setup.index.torso_body
-            if k % PUSH_AHEAD_STEPS == 0:
-                self._push_ahead(lane, k)
-            lane.control[:, 0, push_at:push_at + 3] = lane.push[:, k % PUSH_AHEAD_STEPS]
-        lane.control[lane.dead] = 0.0
-        pool.rollout(lane.models, self._datas, lane.state, lane.control, control_spec=control_spec,
-                     skip_checks=True, nstep=1, initial_warmstart=lane.warmstart, state=lane.next_state,
-                     sensordata=lane.sensordata)
 
     def _count_warning(self, message):
         self.warnings += 1
-
-    def _jax_state(self, state, dead):
-        """qpos, qvel of every environment as float32 JAX arrays; a dead environment's qpos is NaN."""
-        qpos = state[:, self._qpos_at].astype(np.float32)
-        qpos[dead] = np.nan
-        return jnp.asarray(qpos), jnp.asarray(state[:, self._qvel_at], jnp.float32)
-
-    def _after_step(self, k, carry, state, next_state, sensordata, warmstart, dead, *inputs):
-        """Take in the states after step ``k``; return the JAX side's carry for step k + 1 and k's record."""
-        dt = robot.CONTROL_DT
-        new = next_state[:, 0, :]
-        dead |= ~(np.abs(new[:, 0] - (k + 1) * dt) < 0.5 * dt)  # MuJoCo reset a diverged environment
-        np.divide(new[:, self._qvel_at] - state[:, self._qvel_at], dt, out=warmstart)  # qacc of the step just taken
-        state[:] = new
-        return self._advance(carry, *self._jax_state(state, dead), jnp.asarray(sensordata[:, 0, :], jnp.float32),
-                             *inputs)

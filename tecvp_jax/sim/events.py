@@ -110,11 +110,11 @@ def run_model(mj_model, scenario, spec: pert.PerturbationSpec | None = None, dra
     ground. ``mj_model`` must be the one the scenario was built on (with the spec's heightfield)."""
     from tecvp_jax.sim import backend_mujoco
 
-    model = backend_mujoco.terrain_model(robot.contact_model(mj_model, scenario.setup.ramp_contacts),
-                                         scenario.terrain, scenario.setup.index.ramp_geoms)
-    if spec is not None and draw is not None and (spec.model_on or spec.terrain_on):
-        model = pert.perturbed_mj_model(model, draw, pert.model_addresses(model))
-    return model
+    model = robot.contact_model(mj_model, scenario.setup.ramp_contacts)
+    if spec is None or draw is None or not (spec.model_on or spec.terrain_on):
+        draw = None
+    return backend_mujoco.environment_model(model, scenario.terrain, scenario.setup.index.ramp_geoms, draw,
+                                            None if draw is None else pert.model_addresses(model))
 
 
 def _point_velocity(mujoco, model, data, geom: int, point: np.ndarray) -> np.ndarray:

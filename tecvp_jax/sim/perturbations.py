@@ -424,10 +424,46 @@ def nominal_fields(mj_model) -> dict:
 
 def perturbed_mjx_model(mjx_model, p: Perturbation, addr: ModelAddresses):
     """``mjx_model`` (terrain already applied: its ramp poses are kept) with draw ``p`` applied (vmap over a
-    batch of draws)."""
+    batch of draws), and the constants derived from its masses, inertias, armature and lengths recomputed
+    (``mjx_set_const``), as ``mj_setConst`` does for the C backend's models."""
     base = {k: getattr(mjx_model, k) for k in MODEL_FIELDS}
     fields = model_fields(base, p, addr, jnp)
-    return mjx_model.tree_replace({k: v.astype(getattr(mjx_model, k).dtype) for k, v in fields.items()})
+    model = mjx_model.tree_replace({k: v.astype(getattr(mjx_model, k).dtype) for k, v in fields.items()})
+    return model.tree_replace(mjx_set_const(model))
+
+
+def mjx_set_const(m) -> dict:
+    """The constants of ``mj_setConst`` that MJX's step reads, computed for the ``mjx.Model`` ``m`` (MJX has
+    no ``mj_setConst``): ``body_subtreemass`` [kg], and at ``qpos0`` the inverse weights ``body_invweight0``
+    (the mean diagonal of J M^-1 J^T for the translation and the rotation of each body's CoM) and
+    ``dof_invweight0`` (M^-1's diagonal; a free joint's averaged over its 3 translations and 3 rotations),
+    which scale the softness of the contacts and joint limits. World and static bodies weigh 0."""
+    from mujoco import mjx
+
+    d = mjx.make_data(m).replace(qpos=m.qpos0)
+    d = mjx.crb(m, mjx.com_pos(m, mjx.kinematics(m, d)))
+    minv = jnp.linalg.inv(mjx.full_m(m, d))
+    bodies = np.arange(1, m.nbody)
+
+    def body_weights(b):
+        jacp, jacr = mjx.jac(m, d, d.xipos[b], b)  # (nv, 3) each
+        return jnp.stack([jnp.trace(jacp.T @ minv @ jacp), jnp.trace(jacr.T @ minv @ jacr)]) / 3.0
+
+    moving = np.asarray(m.body_weldid)[bodies] != 0
+    weights = jnp.where(moving[:, None], jax.vmap(body_weights)(bodies), 0.0)
+    diagonal = jnp.diagonal(minv)
+    dof = diagonal
+    for j in np.flatnonzero(np.asarray(m.jnt_type) == 0):  # free joints: mjJNT_FREE
+        a = int(m.jnt_dofadr[j])
+        dof = dof.at[a:a + 3].set(jnp.mean(diagonal[a:a + 3])).at[a + 3:a + 6].set(jnp.mean(diagonal[a + 3:a + 6]))
+    parent = np.asarray(m.body_parentid)
+    subtree = np.eye(m.nbody)  # subtree[i, j]: body j is in the subtree of body i
+    for j in range(m.nbody - 1, 0, -1):
+        subtree[parent[j]] += subtree[j]
+    return {"body_subtreemass": jnp.asarray(subtree, m.body_mass.dtype) @ m.body_mass,
+            "body_invweight0": jnp.concatenate([jnp.zeros((1, 2), weights.dtype), weights]).astype(
+                m.body_invweight0.dtype),
+            "dof_invweight0": dof.astype(m.dof_invweight0.dtype)}
 
 
 def perturbed_mj_model(mj_model, p: Perturbation, addr: ModelAddresses):
