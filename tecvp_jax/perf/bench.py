@@ -17,9 +17,10 @@ Sections (each a function returning a dict; ``run_bench`` gathers them into one 
 - ``controller``: the jitted, vmapped TeCVP and VMC tripod stance steps alone (``controller_cost``), beside the
   paper's run times (VMC 0.2967 s, TeCVP 0.2216 s per gait period);
 - ``operations``: multiplications and additions counted from the jaxprs (``opcount``) beside Tables 1-2;
-- ``pipeline``: the ``mujoco`` backend's closed loop with and without pipelining (two halves, one's JAX
-  step beside the other's C step) beside a bare open-loop ``mujoco.rollout`` of the same model and batch (all
-  ``nstep`` steps in one call, zero controls), the limit a closed loop can approach;
+- ``closed_loop``: the ``mujoco`` backend's closed loop beside the bare stepping of the same motion (its own
+  recorded torques): one open-loop ``mujoco.rollout`` call of all the steps, and ``mujoco.batch`` stepped one
+  call a step (the limit of a closed loop), interleaved repeats; and the closed loop's time per step split
+  into physics, JAX and host at batch 256 and 512;
 - ``devices``: the MJX sweep program on one and on two forced host devices
   (``--xla_force_host_platform_device_count``, a subprocess each), the chunk split over the devices;
 - ``memory``: peak resident memory of one sweep chunk (in a subprocess each), at one horizon and twice it.
@@ -43,16 +44,17 @@ import numpy as np
 
 FULL = {"mjx_batches": [1, 64, 256, 1024], "mjx_steps": 500, "mujoco_batches": [1, 64, 512],
         "mujoco_steps": 500, "peer_steps": 1000, "controller_batch": 4096, "memory_batch": 1024,
-        "memory_steps": 250, "perturbation_batch": 512, "perturbation_steps": 500, "pipeline_batch": 512,
-        "pipeline_steps": 500, "devices_batch": 64, "devices_steps": 250, "ray_batch": 256, "ray_steps": 500,
-        "ray_chunks": 8}
+        "memory_steps": 250, "perturbation_batch": 512, "perturbation_steps": 500, "closed_loop_batch": 512,
+        "closed_loop_steps": 500, "closed_loop_repeats": 5, "devices_batch": 64, "devices_steps": 250,
+        "ray_batch": 256, "ray_steps": 500, "ray_chunks": 8}
 QUICK = {"mjx_batches": [1, 256], "mjx_steps": 100, "mujoco_batches": [64, 512], "mujoco_steps": 200,
          "peer_steps": 300, "controller_batch": 1024, "memory_batch": 256, "memory_steps": 50,
-         "perturbation_batch": 256, "perturbation_steps": 200, "pipeline_batch": 512, "pipeline_steps": 200,
-         "devices_batch": 64, "devices_steps": 100, "ray_batch": 128, "ray_steps": 200, "ray_chunks": 8}
+         "perturbation_batch": 256, "perturbation_steps": 200, "closed_loop_batch": 512, "closed_loop_steps": 200,
+         "closed_loop_repeats": 3, "devices_batch": 64, "devices_steps": 100, "ray_batch": 128, "ray_steps": 200,
+         "ray_chunks": 8}
 TARGETS = {"mjx_env_steps_per_s": 8000.0, "mjx_min_batch": 256, "mujoco_env_steps_per_s": 50000.0,
            "mujoco_batch": 512, "mujoco_over_peer": 5.0, "cold_compile_s": 30.0, "warm_start_s": 5.0,
-           "memory_horizon_ratio": 0.10, "perturbed_over_nominal": 0.8, "pipelined_over_open_loop": 0.8,
+           "memory_horizon_ratio": 0.10, "perturbed_over_nominal": 0.8, "closed_loop_over_open_loop": 0.75,
            "ray_over_local": 0.8}
 
 
@@ -367,54 +369,115 @@ def memory_section(batch: int, steps: int, progress=print) -> dict:
     return {"rows": rows, "measure": field, "doubled_horizon_ratio": ratio}
 
 
-# ------------------------------------------------------------------------------- pipeline, devices
+# ------------------------------------------------------------------------------ closed loop, devices
 
-def open_loop_rate(run, batch: int, steps: int) -> float:
-    """Env-steps/s of one bare ``mujoco.rollout`` call stepping ``batch`` environments of ``run``'s model
-    ``steps`` steps open loop (zero controls), from its start state, with the backend's thread pool."""
+def _initial_state(run, batch: int) -> np.ndarray:
+    """(batch, mjSTATE_FULLPHYSICS) start states of ``run``'s closed loop (its models' rest pose at t = 0)."""
     import mujoco
+
+    data = mujoco.MjData(run.model)
+    mujoco.mj_resetData(run.model, data)
+    data.qpos[:] = run.qpos0
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(run.model, spec))
+    mujoco.mj_getState(run.model, data, state, spec)
+    return np.tile(state, (batch, 1))
+
+
+def open_loop_rate(run, controls: np.ndarray) -> float:
+    """Env-steps/s of one bare ``mujoco.rollout`` call replaying ``controls`` (B, T, nu) open loop on ``run``'s
+    model from its start state, on the backend's thread count: all T steps in one call."""
+    import mujoco
+    import mujoco.rollout
 
     from tecvp_jax.sim import backend_mujoco
 
-    models = [run.model] * batch
-    state = run._initial_state(models)
-    pool = backend_mujoco._pool()
-    datas = [mujoco.MjData(run.model) for _ in range(backend_mujoco.thread_count())]
-    control = np.zeros((batch, steps, run.model.nu))
+    batch, steps, _ = controls.shape
+    threads = backend_mujoco.thread_count()
+    pool = mujoco.rollout.Rollout(nthread=threads)
+    datas = [mujoco.MjData(run.model) for _ in range(threads)]
+    state = _initial_state(run, batch)
     start = time.perf_counter()
-    pool.rollout(models, datas, state, control, nstep=steps, skip_checks=True)
+    pool.rollout([run.model] * batch, datas, state, controls, nstep=steps, skip_checks=True)
     return batch * steps / (time.perf_counter() - start)
 
 
-def _closed_loop_rate(run, terrain, batch: int, steps: int) -> float:
-    """Env-steps/s of ``run`` (a ``MujocoRollout``) on ``batch`` tripod rollouts, after compiling."""
-    g, t = _gain_batch(batch), _terrain_batch(terrain, batch)
-    run.warm_up(g, t)
+def batch_step_rate(run, gains, terrains, controls: np.ndarray) -> float:
+    """Env-steps/s of bare ``mujoco.batch.Batch`` stepping: ``run``'s own batch (models and start state), the
+    recorded ``controls`` written into ``bind('ctrl')`` before each ``step()``, no controller in between."""
+    batch = run.new_batch(gains, terrains)
+    ctrl = batch.bind("ctrl")
+    steps = controls.shape[1]
     start = time.perf_counter()
-    run.run(g, t)
-    return batch * steps / (time.perf_counter() - start)
+    for k in range(steps):
+        ctrl[:] = controls[:, k]
+        batch.step()
+    return controls.shape[0] * steps / (time.perf_counter() - start)
 
 
-def pipeline_section(batch: int, steps: int, progress=print) -> dict:
-    """The closed loop unpipelined and pipelined, and the bare open loop, side by side (best of two each)."""
+def closed_loop_rate(run, gains, terrains) -> float:
+    """Env-steps/s of ``run`` (a ``MujocoRollout``, compiled) on one batch."""
+    import jax
+
+    batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
+    start = time.perf_counter()
+    run.run(gains, terrains)
+    return batch * run.num_steps / (time.perf_counter() - start)
+
+
+def _profile_ms(profile: dict) -> dict:
+    """A run's ``MujocoRollout.profile`` as milliseconds per control step."""
+    return {k: profile[k] / profile["steps"] * 1e3 for k in ("physics_s", "jax_s", "host_s")}
+
+
+def closed_loop_section(batch: int, steps: int, progress=print, repeats: int = 5,
+                        profile_batches=(256, 512)) -> dict:
+    """The ``mujoco`` backend's closed loop beside the bare stepping of the same motion: its own recorded
+    torques replayed open loop by one ``mujoco.rollout`` call (all steps at once) and by ``Batch.step()``
+    (one call a step: the closed loop's limit). The three are interleaved ``repeats`` times; each ratio is
+    the median of the per-repeat ratios. Then the closed loop's time per step split into physics (the
+    ``Batch.step`` call), JAX (its step, dispatch to output) and host (numpy copies between them), at each
+    of ``profile_batches`` (medians of ``repeats`` runs)."""
     from tecvp_jax.model import robot
     from tecvp_jax.sim import backend_mujoco
 
     model = robot.load_mj_model()
     sc = _tripod(steps * robot.CONTROL_DT, model)
-    runs = {p: backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, pipeline=p) for p in (False, True)}
-    rates = {"open_loop": [], "unpipelined": [], "pipelined": []}
-    for _ in range(2):  # interleaved, so that a change of this shared machine's load hits every row
-        rates["open_loop"].append(open_loop_rate(runs[False], batch, steps))
-        rates["unpipelined"].append(_closed_loop_rate(runs[False], sc.terrain, batch, steps))
-        rates["pipelined"].append(_closed_loop_rate(runs[True], sc.terrain, batch, steps))
-    best = {k: max(v) for k, v in rates.items()}
-    out = {"batch": batch, "steps": steps, "threads": backend_mujoco.thread_count(), "env_steps_per_s": best,
-           "tries": rates, "unpipelined_over_open_loop": best["unpipelined"] / best["open_loop"],
-           "pipelined_over_open_loop": best["pipelined"] / best["open_loop"]}
-    progress(f"  mujoco batch {batch}: open loop {best['open_loop']:.0f}, closed loop {best['unpipelined']:.0f} "
-             f"({out['unpipelined_over_open_loop']:.2f} x open loop), pipelined {best['pipelined']:.0f} "
-             f"({out['pipelined_over_open_loop']:.2f} x) env-steps/s")
+    run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s)
+    g, t = _gain_batch(batch), _terrain_batch(sc.terrain, batch)
+    run.warm_up(g, t)
+    controls = np.empty((batch, run.num_steps, model.nu))
+    metrics, _ = run.run(g, t, controls_out=controls)
+    rates = {"open_loop": [], "batch_step": [], "closed_loop": []}
+    for _ in range(repeats):  # interleaved, so that a change of the machine's load hits every row alike
+        rates["open_loop"].append(open_loop_rate(run, controls))
+        rates["batch_step"].append(batch_step_rate(run, g, t, controls))
+        rates["closed_loop"].append(closed_loop_rate(run, g, t))
+    ratio = lambda a, b: float(np.median(np.divide(rates[a], rates[b])))  # noqa: E731
+    out = {"batch": batch, "steps": steps, "threads": backend_mujoco.thread_count(), "repeats": repeats,
+           "standing": int(np.sum(metrics["status"] == 0)),
+           "env_steps_per_s": {k: float(np.median(v)) for k, v in rates.items()}, "tries": rates,
+           "closed_loop_over_open_loop": ratio("closed_loop", "open_loop"),
+           "batch_step_over_open_loop": ratio("batch_step", "open_loop"),
+           "closed_loop_over_batch_step": ratio("closed_loop", "batch_step")}
+    med = out["env_steps_per_s"]
+    progress(f"  mujoco batch {batch} ({out['threads']} threads, its own torques replayed; medians of {repeats}): "
+             f"open-loop rollout {med['open_loop']:,.0f}, Batch.step {med['batch_step']:,.0f} "
+             f"({out['batch_step_over_open_loop']:.2f} x), closed loop {med['closed_loop']:,.0f} "
+             f"({out['closed_loop_over_open_loop']:.2f} x) env-steps/s")
+    out["profile"] = []
+    for size in profile_batches:
+        g, t = _gain_batch(size), _terrain_batch(sc.terrain, size)
+        run.warm_up(g, t)
+        runs = []
+        for _ in range(repeats):
+            run.run(g, t)
+            runs.append(_profile_ms(run.profile))
+        row = {"batch": size, **{k.replace("_s", "_ms"): float(np.median([r[k] for r in runs])) for k in runs[0]}}
+        row["total_ms"] = row["physics_ms"] + row["jax_ms"] + row["host_ms"]
+        out["profile"].append(row)
+        progress(f"  closed loop, batch {size}: {row['total_ms']:.2f} ms a step = physics {row['physics_ms']:.2f} "
+                 f"+ JAX {row['jax_ms']:.2f} + host {row['host_ms']:.2f}")
     return out
 
 
@@ -453,13 +516,20 @@ def devices_section(batch: int, steps: int, progress=print) -> dict:
     return {"rows": rows, "two_over_one": ratio}
 
 
-def pipeline_markdown(p: dict) -> list:
+def closed_loop_markdown(p: dict) -> list:
     rate = p["env_steps_per_s"]
-    return ["", "| `mujoco` backend, batch " + f"{p['batch']} ({p['threads']} threads) | env-steps/s | x open loop |",
-            "|---|---:|---:|",
-            f"| bare open-loop `mujoco.rollout` (limit) | {rate['open_loop']:,.0f} | 1.00 |",
-            f"| closed loop, unpipelined | {rate['unpipelined']:,.0f} | {p['unpipelined_over_open_loop']:.2f} |",
-            f"| closed loop, pipelined halves | {rate['pipelined']:,.0f} | {p['pipelined_over_open_loop']:.2f} |"]
+    lines = ["", f"| `mujoco` backend, batch {p['batch']} ({p['threads']} threads), the closed loop's own torques "
+             f"| env-steps/s | x open loop |", "|---|---:|---:|",
+             f"| bare open-loop `mujoco.rollout`, one call | {rate['open_loop']:,.0f} | 1.00 |",
+             f"| bare `mujoco.batch` stepping, one call a step (the limit) | {rate['batch_step']:,.0f} | "
+             f"{p['batch_step_over_open_loop']:.2f} |",
+             f"| closed loop (`Batch.step` + JAX step) | {rate['closed_loop']:,.0f} | "
+             f"{p['closed_loop_over_open_loop']:.2f} |", "", "| closed loop, batch | ms a step | physics | JAX | host |",
+             "|---:|---:|---:|---:|---:|"]
+    for r in p["profile"]:
+        lines.append(f"| {r['batch']} | {r['total_ms']:.2f} | {r['physics_ms']:.2f} | {r['jax_ms']:.2f} | "
+                     f"{r['host_ms']:.2f} |")
+    return lines
 
 
 def devices_markdown(d: dict) -> list:
@@ -501,10 +571,10 @@ def targets(result: dict) -> dict:
         ratio = result["perturbations"]["ratio"]
         out["perturbed_over_nominal_mujoco"] = {"value": ratio, "target": t["perturbed_over_nominal"],
                                                 "met": ratio >= t["perturbed_over_nominal"]}
-    if "pipeline" in result:
-        ratio = result["pipeline"]["pipelined_over_open_loop"]
-        out["pipelined_over_open_loop_mujoco"] = {"value": ratio, "target": t["pipelined_over_open_loop"],
-                                                  "met": ratio >= t["pipelined_over_open_loop"]}
+    if "closed_loop" in result:
+        ratio = result["closed_loop"]["closed_loop_over_open_loop"]
+        out["closed_loop_over_open_loop_mujoco"] = {"value": ratio, "target": t["closed_loop_over_open_loop"],
+                                                    "met": ratio >= t["closed_loop_over_open_loop"]}
     if "skipped" not in result.get("ray", {"skipped": True}):
         ratio = result["ray"]["ray_over_local"]
         out["ray_over_local_same_cores"] = {"value": ratio, "target": t["ray_over_local"],
@@ -555,8 +625,8 @@ def markdown_table(result: dict) -> str:
         lines.append(f"Peak RSS of one {m[0]['batch']}-rollout MJX chunk while it runs: {m[0][f]:.0f} MiB at "
                      f"{m[0]['steps']} steps, {m[1][f]:.0f} MiB at {m[1]['steps']} steps (the process's peak, "
                      f"compiling included: {m[0]['peak_rss_mib']:.0f} and {m[1]['peak_rss_mib']:.0f} MiB).")
-    if "pipeline" in result:
-        lines += pipeline_markdown(result["pipeline"])
+    if "closed_loop" in result:
+        lines += closed_loop_markdown(result["closed_loop"])
     if "devices" in result:
         lines += devices_markdown(result["devices"])
     if "ray" in result:
@@ -581,7 +651,8 @@ def run_bench(quick: bool = False, progress=print) -> dict:
     result["peer"] = peer_section(plan["peer_steps"], progress)
     result["mujoco"] = mujoco_section(plan["mujoco_batches"], plan["mujoco_steps"], progress)
     result["perturbations"] = perturbation_section(plan["perturbation_batch"], plan["perturbation_steps"], progress)
-    result["pipeline"] = pipeline_section(plan["pipeline_batch"], plan["pipeline_steps"], progress)
+    result["closed_loop"] = closed_loop_section(plan["closed_loop_batch"], plan["closed_loop_steps"], progress,
+                                                plan["closed_loop_repeats"])
     from tecvp_jax.perf import cluster_bench  # Ray runs in a child process of its own, in a loopback-only namespace
 
     result["ray"] = cluster_bench.ray_section(plan["ray_batch"], plan["ray_steps"], plan["ray_chunks"], progress)
