@@ -29,7 +29,7 @@ _API = {
     "load_gains": "tecvp_jax.store.gains_io",
     "save_gains": "tecvp_jax.store.gains_io",
     "load_config": "tecvp_jax.tuning.config",
-    "default_sweep_config": "tecvp_jax.tuning.config",
+    "default_sweep_config": "tecvp_jax.tuning.defaults",
     "run_sweep": "tecvp_jax.tuning.sweep",
     "run_tune": "tecvp_jax.tuning.tune",
 }

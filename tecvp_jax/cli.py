@@ -2,7 +2,8 @@
 ``schema``.
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
-Outputs are written to a temporary folder beside the destination and renamed into place at the end.
+Outputs are written to a temporary folder beside the destination and renamed into place at the end
+(``store.atomic.atomic_folder``); what a command writes is built by the job modules (``tuning``, ``report``).
 """
 
 from __future__ import annotations
@@ -10,10 +11,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import signal
 import sys
-import tempfile
 
 from tecvp_jax import __version__
 
@@ -59,10 +58,12 @@ def _build_parser():
     sim.add_argument("--gain-set", default=None,
                      help=f"named gain set: TeCVP {sorted(gains.TECVP_GAIN_SETS)} (default "
                           f"{gains.DEFAULT_TECVP_GAINS}), VMC {sorted(gains.VMC_GAIN_SETS)}")
-    sim.add_argument("--slope-deg", type=float, default=scenarios.DEFAULT_SLOPE_DEG,
+    tripod, wheeled = scenarios.default_config("tripod"), scenarios.default_config("wheeled_slope")
+    sim.add_argument("--slope-deg", type=float, default=wheeled.slope_deg,
                      help=f"slope of wheeled_slope's ramp, 0-{terrain.MAX_SLOPE_DEG:g} degrees")
-    sim.add_argument("--variant", choices=scenarios.WHEELED_VARIANTS, default="all", help="wheeled_slope terrain")
-    sim.add_argument("--periods", type=int, default=2, help="tripod gait periods (2 s each)")
+    sim.add_argument("--variant", choices=scenarios.WHEELED_VARIANTS, default=wheeled.variant,
+                     help="wheeled_slope terrain")
+    sim.add_argument("--periods", type=int, default=tripod.periods, help="tripod gait periods (2 s each)")
     sim.add_argument("--duration-s", type=float, default=None,
                      help="cut the horizon short [s], as a config scenario's duration_s does (default: the whole "
                           "plan)")
@@ -90,7 +91,7 @@ def _build_parser():
     sw = sub.add_parser("sweep", help="evaluate sampled gain sets on scenarios x slopes, rank, export the best",
                         formatter_class=_HelpFormatter)
     sw.add_argument("config", nargs="?", default=None, metavar="CONFIG.yaml",
-                    help="experiment config (default: the embedded config.default_sweep_config(), a 5 x 5 grid "
+                    help="experiment config (default: the embedded defaults.default_sweep_config(), a 5 x 5 grid "
                          "over stance K and Kk on one tripod period under 4 perturbation draws)")
     sw.add_argument("--out", default=None, help="output folder (default: the config's output)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -136,7 +137,7 @@ def _build_parser():
                          "on the same draws")
     ro.add_argument("--config", metavar="FILE.yaml", default=None,
                     help="scenarios, perturbations, objective and batch size (default: one tripod period under a "
-                         "realistic set, tuning/robustness.py DEFAULT_CONFIG)")
+                         "realistic set, tuning/defaults.py default_robustness_config)")
     ro.add_argument("--samples", type=int, default=None,
                     help="random draws per scenario and slope (default: the config's perturbations.samples)")
     ro.add_argument("--out", default="out/robustness", help="output folder")
@@ -229,22 +230,6 @@ def _resolve_gains(args):
         raise InputError(f"--gain-set: {error}") from None
 
 
-def _atomic_output(out_dir):
-    parent = os.path.dirname(os.path.abspath(out_dir)) or "."
-    os.makedirs(parent, exist_ok=True)
-    tmp = tempfile.mkdtemp(prefix=".tecvp-tmp-", dir=parent)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the published folder gets the usual mode
-    return tmp
-
-
-def _publish(tmp_dir, out_dir):
-    if os.path.isdir(out_dir):
-        shutil.rmtree(out_dir)
-    os.replace(tmp_dir, out_dir)
-
-
 # the options of `simulate` that only some scenarios read: (option, the scenarios it applies to)
 SCENARIO_OPTIONS = {"variant": ("wheeled_slope",), "slope_deg": ("wheeled_slope",), "periods": ("tripod",)}
 
@@ -266,7 +251,7 @@ def _resolve_perturbations(args):
     """(spec, draw index, description for metrics.json) of `simulate`'s --perturbations/--draw or
     --perturb/--seed; (None, None, None) for the ideal robot. Checked before anything runs."""
     from tecvp_jax.tuning import replay
-    from tecvp_jax.tuning.sweep import perturbation_summary
+    from tecvp_jax.tuning.scoring import perturbation_summary
 
     if args.perturbations is not None and args.perturb is not None:
         raise InputError("--perturb: give --perturbations FILE --draw N (a run's draw) or --perturb KEY=VALUE,... "
@@ -299,8 +284,6 @@ def _resolve_perturbations(args):
 def cmd_simulate(args, argv) -> int:
     if args.video is not None:
         os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported: offscreen, no display
-    import numpy as np
-
     from tecvp_jax.model import robot
     from tecvp_jax.sim import scenarios
     from tecvp_jax.sim import simulate as sim_lib
@@ -334,7 +317,6 @@ def cmd_simulate(args, argv) -> int:
     result = sim_lib.simulate(scenario, gains, record_every=args.record_every, mj_model=model, backend=args.backend,
                               perturbations=spec, draw_index=draw_index or 0)
     from tecvp_jax.store import provenance
-    from tecvp_jax.store.atomic import write_json
     from tecvp_jax.store.gains_io import gains_to_dict
     from tecvp_jax.tuning import replay
 
@@ -359,33 +341,21 @@ def cmd_simulate(args, argv) -> int:
         "inputs": inputs,
         "provenance": prov,
     }
-    tmp = _atomic_output(args.out)
-    try:
-        title = f"{args.scenario} ({args.controller})" + ("" if spec is None else
-                                                          f", draw {draw_index}" if args.perturbations else
-                                                          ", --perturb draw")
-        from tecvp_jax.report import plots
+    title = f"{args.scenario} ({args.controller})" + ("" if spec is None else
+                                                      f", draw {draw_index}" if args.perturbations else
+                                                      ", --perturb draw")
+    from tecvp_jax.report import simulation
+    from tecvp_jax.store.atomic import atomic_folder
 
-        plots.plot_all(result.trajectory, tmp, title, result.events)
+    with atomic_folder(args.out) as tmp:
         if args.video is not None:
             try:
-                frames = video.render_frames(scenario, result.trajectory, fps=args.video_fps,
-                                             mj_model=None if spec is None else result.run_model)
-                video.write_video(frames, args.video, args.video_fps)
+                metrics["video"] = video.record_video(scenario, result.trajectory, args.video, args.video_fps,
+                                                      mj_model=None if spec is None else result.run_model)
             except video.VideoError as error:
                 raise InputError(str(error)) from None
-            metrics["video"] = {"file": os.path.abspath(args.video), "frames": len(frames), "fps": args.video_fps}
-        np.savez_compressed(os.path.join(tmp, "trajectory.npz"), **result.trajectory._asdict())
-        write_json(os.path.join(tmp, "metrics.json"), metrics)
-        provenance.write_folder_record(tmp, prov, sorted(os.listdir(tmp)), inputs=inputs)
-        _publish(tmp, args.out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    keys = ("status", "fell", "survival_fraction", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad",
-            "progress_ratio", "active_wheel_min_fz_n", "active_wheel_contact_fraction", "passive_wheel_fz_min_n",
-            "passive_wheel_fz_max_n", "wall_time_s")
-    print(json.dumps({k: metrics[k] for k in keys}))
+        simulation.write_simulation(tmp, result.trajectory, result.events, metrics, title, prov, inputs)
+    print(json.dumps({k: metrics[k] for k in simulation.SUMMARY_KEYS}))
     print(f"events: {replay.events_text(result.events)}")
     print(f"wrote {os.path.join(args.out, 'metrics.json')} and plots" + (f", and {args.video}" if args.video else ""))
     return 0
@@ -421,6 +391,7 @@ def cmd_sweep(args, argv) -> int:
 
 def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
     from tecvp_jax.store import chunk_store
+    from tecvp_jax.store.atomic import atomic_folder
     from tecvp_jax.tuning import sweep
 
     try:
@@ -445,16 +416,11 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
             print(f"tecvp: interrupted: {done} of {manifest['chunks']} chunks are saved in {partial}; run the same "
                   "command with --resume to finish the sweep", file=sys.stderr)
             return EXIT_INTERRUPTED
-        tmp = _atomic_output(out)
-        try:
+        with atomic_folder(out) as tmp:
             summary = sweep.write_sweep(cfg, sha, tmp, run, argv)
-            _publish(tmp, out)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
     finally:
         store.close()
-    shutil.rmtree(partial, ignore_errors=True)
+    store.discard()
     best = summary["best"]
     print(f"sweep {cfg.name}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
           f"{summary['wall_time_s']:.1f} s ({summary['rollouts_per_s']:.2f} rollouts/s, compile "
@@ -547,43 +513,12 @@ def cmd_robustness(args, argv) -> int:
 
 
 def _robustness_on_executor(args, argv, cfg, sha, files, labels) -> int:
-    from tecvp_jax.report import robustness_plots
-    from tecvp_jax.store import provenance
-    from tecvp_jax.store.atomic import atomic_json, write_json
-    from tecvp_jax.store.gains_io import gains_to_dict
-    from tecvp_jax.tuning import executor as executor_lib
+    from tecvp_jax.store.atomic import atomic_folder, atomic_json
     from tecvp_jax.tuning import robustness
 
-    docs = []
-    tmp = _atomic_output(args.out)
-    try:
-        for (path, gains), label in zip(files, labels):
-            doc = robustness.run(path, cfg, gains)
-            doc["label"] = label
-            doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv,
-                                                  executor=executor_lib.current().record())
-            doc["provenance"]["gains_sha256"] = (provenance.file_digest(path) if os.path.exists(path) else
-                                                 provenance.digest(gains_to_dict(gains)))
-            folder = tmp if len(files) == 1 else os.path.join(tmp, label)
-            os.makedirs(folder, exist_ok=True)
-            write_json(os.path.join(folder, "robustness.json"), doc)
-            plot = robustness_plots.plot_robustness(doc, folder)
-            with open(os.path.join(folder, "report.md"), "w", encoding="utf-8") as handle:
-                handle.write(robustness.render(doc))
-            provenance.write_folder_record(folder, doc["provenance"], ["robustness.json", "report.md", plot],
-                                           gains_file=os.path.abspath(path))
-            docs.append(doc)
-        if len(docs) > 1:
-            table = robustness.comparison(docs)
-            write_json(os.path.join(tmp, "comparison.json"), table)
-            with open(os.path.join(tmp, "comparison.md"), "w", encoding="utf-8") as handle:
-                handle.write(robustness.render_comparison(table))
-            provenance.write_folder_record(tmp, docs[0]["provenance"], ["comparison.json", "comparison.md"],
-                                           gains_files=[os.path.abspath(p) for p, _ in files])
-        _publish(tmp, args.out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with atomic_folder(args.out) as tmp:
+        docs = robustness.run_gains_files(files, labels, cfg, sha, argv)
+        robustness.write_outputs(tmp, docs, [path for path, _ in files])
     if args.json is not None:
         atomic_json(args.json, docs[0] if len(docs) == 1 else robustness.comparison(docs))
     for doc in docs:

@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from tecvp_jax import cli
-from tecvp_jax.tuning import config, risk, sweep
+from tecvp_jax.tuning import config, risk, scoring, sweep
 from tecvp_jax.tuning import evaluate as ev
 
 PERTURBATIONS = {"samples": 3, "seed": 4, "payload_kg": {"low": 0, "high": 15},
@@ -90,7 +90,7 @@ def _synthetic_scored(cfg, statuses, objectives):
     evaluation = ev.Evaluation(np.array([q[0] for q in rows]), np.array([q[1] for q in rows]),
                                np.array([q[2] for q in rows]), metrics, 0, 0, 0, 0, 0, np.array([q[3] for q in rows]))
     flat = np.repeat(cfg.space.base[None], len(statuses), axis=0)
-    return sweep.Scored(cfg, flat, evaluation)
+    return scoring.Scored(cfg, flat, evaluation)
 
 
 def _scenario_rows(rows, cfg):
@@ -217,7 +217,7 @@ def test_per_scenario_columns_and_summary_match_the_rows(multi_run, multi_out):
     rows = _rows(os.path.join(multi_out, "results.csv"))
     header = list(rows[0])
     assert header[-4:] == list(sweep.SCENARIO_COLUMNS) and header[-7:-4] == ["gain_set_success_rate",
-                                                                         *sweep.MARGIN_COLUMNS]
+                                                                         *scoring.MARGIN_COLUMNS]
     expect = _recompute(rows, 0.5, {"tripod": 1.0, "wheeled_slope": 2.0}, 0.5)
     for r in rows:
         per, objective, _, _ = expect[int(r["gain_set"])]
@@ -287,7 +287,7 @@ def test_a_set_that_fails_the_validation_draws_loses_the_title(multi_run, tmp_pa
     hit = (e.gain_set == 0) & (e.scenario == 0)  # row 0 of the validation (the sweep's rank 1) on the tripod
     metrics["status"][hit], metrics["fell"][hit] = 3, True
     changed = val._replace(evaluation=val.evaluation._replace(metrics=metrics))
-    scored = sweep.Scored(cfg.with_perturbation_spec(cfg.validation_spec), val.flat, val.evaluation)
+    scored = scoring.Scored(cfg.with_perturbation_spec(cfg.validation_spec), val.flat, val.evaluation)
     assert scored.worst_scenario_success_rate[1] >= 0.5  # the premise: rank 2 passes its validation draws
     sweep.write_sweep(cfg, "0" * 64, str(tmp_path), run._replace(validation=changed))
     summary = json.load(open(tmp_path / "summary.json"))

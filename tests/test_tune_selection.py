@@ -162,7 +162,7 @@ def test_cli_refuses_overlapping_seeds_and_writes_nothing(tmp_path, capsys):
 # ----------------------------------------------------------------- selection on constructed validation numbers
 
 class FakeScored:
-    """What select reads of a ``sweep.Scored``, with chosen numbers."""
+    """What select reads of a ``scoring.Scored``, with chosen numbers."""
 
     perturbed = True
 
@@ -212,7 +212,7 @@ def test_validation_picks_the_candidate_best_on_the_validation_draws_not_on_the_
     assert [c.label for c in selection.candidates] == ["es best", "es #2", "es #3", "es final centre"]
     assert selection.best.label == "es #2" and selection.by == "validation"  # tuning objective 2, validation 0.5
     assert fake.specs[0].seed == 1 and fake.specs[0].samples == 2  # on the validation draws
-    lines = "\n".join(tune._selection_lines(cfg, selection, tune.sweep._fmt))
+    lines = "\n".join(tune._selection_lines(cfg, selection, tune.scoring.fmt))
     assert "Chosen: **es #2**" in lines and "first on the validation draws" in lines
 
 
@@ -227,7 +227,7 @@ def test_constraints_exclude_a_violating_candidate_and_say_so_when_none_meets_th
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [0.5, 1, 1, 1], [2, 1.2, 1.0, 1.4]))
     selection = tune.select(cfg, fake, _phases(cfg), ["es"])
     assert selection.best.label == "es final centre" and selection.met is False
-    text = "\n".join(tune._constraint_lines(cfg, selection, tune.sweep._fmt))
+    text = "\n".join(tune._constraint_lines(cfg, selection, tune.scoring.fmt))
     assert "NO CANDIDATE MET EVERY CONSTRAINT" in text and "| Routh margin (tripod) | >= 1.5 | 1.4 | no |" in text
 
 

@@ -2,12 +2,20 @@
 
 Gains are data: every controller takes them as an argument, so a batch of gain sets is a pytree with a
 leading axis and ``jax.vmap`` runs them all in one compiled program.
+
+The NamedTuples below are the only declaration of the gains' shapes. Everything else derives from them
+(``gain_fields``: the pytree's leaves, in ``jax.tree`` order): the flat vectors of ``tuning/gain_space.py``
+(that order, the element labels ``K0 ... Kks0`` of results.csv) and the sections and lengths of a gains file
+(``store/gains_io.py``). A new gain family is one edit: a field of a NamedTuple here, with its value in the
+tables below.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 
@@ -72,22 +80,23 @@ class ControlParams(NamedTuple):
     wheeled_roll_gain: float = 300.0
 
 
-def _vec(values):
+def gain_vector(values):
+    """One gain vector as the controllers take it (float32)."""
     return jnp.asarray(values, dtype=jnp.float32)
 
 
 def table3_gains() -> TecvpGains:
     """The paper's Table 3 (TeCVP), as printed."""
     return TecvpGains(
-        stance=StanceGains(K=_vec([1000.0] * 4), Kd=_vec([10.0] * 2), Kk=_vec([200.0] * 2)),
-        swing=SwingGains(Kdf=_vec([100.0] * 2), Kkf=_vec([3000.0] * 2)),
-        wheeled=WheeledGains(Ks=_vec([1000.0] * 2), Kds=_vec([10.0]), Kks=_vec([200.0])),
+        stance=StanceGains(K=gain_vector([1000.0] * 4), Kd=gain_vector([10.0] * 2), Kk=gain_vector([200.0] * 2)),
+        swing=SwingGains(Kdf=gain_vector([100.0] * 2), Kkf=gain_vector([3000.0] * 2)),
+        wheeled=WheeledGains(Ks=gain_vector([1000.0] * 2), Kds=gain_vector([10.0]), Kks=gain_vector([200.0])),
     )
 
 
 def table4_gains() -> VmcGains:
     """The paper's Table 4 (VMC); swing legs use Table 3's swing gains."""
-    return VmcGains(Kvmck=_vec([10000.0] * 4), Kvmcd=_vec([100.0] * 4), swing=table3_gains().swing)
+    return VmcGains(Kvmck=gain_vector([10000.0] * 4), Kvmcd=gain_vector([100.0] * 4), swing=table3_gains().swing)
 
 
 def tuned_gains() -> TecvpGains:
@@ -102,7 +111,7 @@ def tuned_gains() -> TecvpGains:
     integral is bounded (``ControlParams.wheeled_integral_force_limit_n``).
     """
     table = table3_gains()
-    return table._replace(stance=StanceGains(K=_vec([25.0] * 4), Kd=_vec([2000.0] * 2), Kk=_vec([20000.0] * 2)))
+    return table._replace(stance=StanceGains(K=gain_vector([25.0] * 4), Kd=gain_vector([2000.0] * 2), Kk=gain_vector([20000.0] * 2)))
 
 
 TECVP_GAIN_SETS = {"table3": table3_gains, "tuned": tuned_gains}
@@ -119,3 +128,41 @@ def named_gain_set(controller: str, name: str | None = None):
     if name not in sets:
         raise ValueError(f"unknown {controller} gain set {name!r}; allowed: {', '.join(sorted(sets))}")
     return sets[name](), name
+
+
+class GainField(NamedTuple):
+    """One vector of a controller's gain pytree."""
+
+    section: str  # its gains-file section: the sub-tuple it sits in ("stance", ...), or the controller's name
+    name: str  # unique among the controller's fields: "K", "Kd", ...
+    length: int  # number of elements
+
+
+GAIN_TEMPLATES = {"tecvp": table3_gains, "vmc": table4_gains}  # each controller's pytree, with its shapes
+
+
+@functools.cache
+def gain_fields(controller: str) -> tuple[GainField, ...]:
+    """The vectors of ``controller``'s gain pytree, in its leaf order (``jax.tree.leaves``)."""
+    leaves = jax.tree_util.tree_flatten_with_path(GAIN_TEMPLATES[controller]())[0]
+    return tuple(GainField(path[0].name if len(path) > 1 else controller, path[-1].name, int(leaf.shape[0]))
+                 for path, leaf in leaves)
+
+
+@functools.cache
+def _structure(controller: str):
+    return jax.tree.structure(GAIN_TEMPLATES[controller]())
+
+
+def gains_from_leaves(controller: str, leaves):
+    """``controller``'s gain pytree from its vectors in ``gain_fields`` order (arrays of any kind, traced
+    ones too)."""
+    return jax.tree.unflatten(_structure(controller), list(leaves))
+
+
+def controller_of(gains) -> str:
+    """"tecvp" or "vmc": the controller whose pytree ``gains`` is."""
+    for controller, template in GAIN_TEMPLATES.items():
+        if isinstance(gains, type(template())):
+            return controller
+    raise TypeError(f"not a gain pytree: {type(gains).__name__}")

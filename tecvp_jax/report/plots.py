@@ -160,58 +160,75 @@ def _pareto_mask(cost_a, cost_b):
 
 
 def plot_sweep(out_dir, cfg, scored, values, n):
-    """slices.png (objective over 2-D slices of the gain space) and pareto.png. Returns [(title, file)]."""
+    """The plots of a sweep's report: slices.png (a space with dimensions), pareto.png and, with
+    perturbations, survival.png. Returns [(title, file)]."""
+    files = [plot_slices(out_dir, cfg, scored, values, n)] if cfg.space.ndim >= 1 else []
+    files.append(plot_pareto(out_dir, cfg, scored, n))
+    if scored.perturbed:
+        files.append(plot_survival_front(out_dir, cfg, scored, n))
+    return files
+
+
+def plot_slices(out_dir, cfg, scored, values, n):
+    """slices.png: the objective of the first ``n`` gain sets (``values``: their dimension values) over 2-D
+    slices of the gain space (one dimension: over it), the best marked. Returns (title, file)."""
     space = cfg.space
-    files = []
     status = scored.status[:n]
     ok = status == 0
     objective = scored.objective[:n]
     log_obj = np.log10(np.maximum(objective, 1e-12))
-    if space.ndim >= 1:
-        pairs = [(i, j) for i in range(space.ndim) for j in range(i + 1, space.ndim)][:6] or [(0, None)]
-        cols = min(3, len(pairs))
-        rows = int(np.ceil(len(pairs) / cols))
-        fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False)
-        best = int(scored.order(np.arange(n))[0])
-        vmin, vmax = (log_obj[ok].min(), log_obj[ok].max()) if ok.any() else (log_obj.min(), log_obj.max())
-        for ax, (i, j) in zip(axes.flat, pairs):
-            di = space.dimensions[i]
-            if j is None:
-                order = np.argsort(values[:, i])
-                ax.plot(values[order, i], objective[order], "o-", ms=3)
-                scatter_by_status(ax, values[:, i], objective, status)
-                ax.plot(values[best, i], objective[best], "*", color="red", ms=12, label="best")
-                ax.set_xlabel(di.label)
-                ax.set_ylabel("objective")
-                ax.set_yscale("log")
+    pairs = [(i, j) for i in range(space.ndim) for j in range(i + 1, space.ndim)][:6] or [(0, None)]
+    cols = min(3, len(pairs))
+    rows = int(np.ceil(len(pairs) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.8 * rows), squeeze=False)
+    best = int(scored.order(np.arange(n))[0])
+    vmin, vmax = (log_obj[ok].min(), log_obj[ok].max()) if ok.any() else (log_obj.min(), log_obj.max())
+    for ax, (i, j) in zip(axes.flat, pairs):
+        di = space.dimensions[i]
+        if j is None:
+            order = np.argsort(values[:, i])
+            ax.plot(values[order, i], objective[order], "o-", ms=3)
+            scatter_by_status(ax, values[:, i], objective, status)
+            ax.plot(values[best, i], objective[best], "*", color="red", ms=12, label="best")
+            ax.set_xlabel(di.label)
+            ax.set_ylabel("objective")
+            ax.set_yscale("log")
+        else:
+            dj = space.dimensions[j]
+            grid = cfg.sampler.type == "grid" and space.ndim == 2
+            if grid:
+                p = cfg.sampler.points
+                sc = ax.pcolormesh(values[:, i].reshape(p, p), values[:, j].reshape(p, p),
+                                   log_obj.reshape(p, p), shading="nearest", cmap="viridis_r", vmin=vmin,
+                                   vmax=vmax)
             else:
-                dj = space.dimensions[j]
-                grid = cfg.sampler.type == "grid" and space.ndim == 2
-                if grid:
-                    p = cfg.sampler.points
-                    sc = ax.pcolormesh(values[:, i].reshape(p, p), values[:, j].reshape(p, p),
-                                       log_obj.reshape(p, p), shading="nearest", cmap="viridis_r", vmin=vmin,
-                                       vmax=vmax)
-                else:
-                    sc = ax.scatter(values[ok, i], values[ok, j], c=log_obj[ok], s=14, cmap="viridis_r", vmin=vmin,
-                                    vmax=vmax)
-                scatter_by_status(ax, values[:, i], values[:, j], status)
-                ax.plot(values[best, i], values[best, j], "*", color="red", ms=12, label="best")
-                ax.set_xlabel(di.label)
-                ax.set_ylabel(dj.label)
-                if dj.scale == "log":
-                    ax.set_yscale("log")
-                    log_ticks(ax.yaxis, dj.low, dj.high)
-                fig.colorbar(sc, ax=ax, label="log10 objective")
-            if di.scale == "log":
-                ax.set_xscale("log")
-                log_ticks(ax.xaxis, di.low, di.high)
-            ax.legend(fontsize=7, loc="best")
-        for ax in list(axes.flat)[len(pairs):]:
-            ax.axis("off")
-        fig.suptitle(f"{cfg.name}: objective over the gain space (lower is better)", fontsize=10)
-        _save(fig, os.path.join(out_dir, "slices.png"))
-        files.append(("Objective over 2-D slices of the gain space", "slices.png"))
+                sc = ax.scatter(values[ok, i], values[ok, j], c=log_obj[ok], s=14, cmap="viridis_r", vmin=vmin,
+                                vmax=vmax)
+            scatter_by_status(ax, values[:, i], values[:, j], status)
+            ax.plot(values[best, i], values[best, j], "*", color="red", ms=12, label="best")
+            ax.set_xlabel(di.label)
+            ax.set_ylabel(dj.label)
+            if dj.scale == "log":
+                ax.set_yscale("log")
+                log_ticks(ax.yaxis, dj.low, dj.high)
+            fig.colorbar(sc, ax=ax, label="log10 objective")
+        if di.scale == "log":
+            ax.set_xscale("log")
+            log_ticks(ax.xaxis, di.low, di.high)
+        ax.legend(fontsize=7, loc="best")
+    for ax in list(axes.flat)[len(pairs):]:
+        ax.axis("off")
+    fig.suptitle(f"{cfg.name}: objective over the gain space (lower is better)", fontsize=10)
+    _save(fig, os.path.join(out_dir, "slices.png"))
+    return ("Objective over 2-D slices of the gain space", "slices.png")
+
+
+def plot_pareto(out_dir, cfg, scored, n):
+    """pareto.png: tracking error against the minimum active-wheel force of the first ``n`` gain sets (the
+    torque effort where no scenario has an active wheel), the front and the reference (row ``n``) marked.
+    Returns (title, file)."""
+    status = scored.status[:n]
+    ok = status == 0
     tracking = scored.tracking[:n]
     force = scored.active_min[:n]
     has_force = np.isfinite(force).any()
@@ -243,11 +260,8 @@ def plot_sweep(out_dir, cfg, scored, values, n):
                                                    "\n(no active-wheel criterion in these scenarios: effort)"),
                  fontsize=10)
     _save(fig, os.path.join(out_dir, "pareto.png"))
-    files.append(("Pareto front: tracking error against minimum active-wheel force"
-                  if has_force else "Pareto front: tracking error against torque effort", "pareto.png"))
-    if scored.perturbed:
-        files.append(plot_survival_front(out_dir, cfg, scored, n))
-    return files
+    return ("Pareto front: tracking error against minimum active-wheel force"
+            if has_force else "Pareto front: tracking error against torque effort", "pareto.png")
 
 
 def plot_survival_front(out_dir, cfg, scored, n):

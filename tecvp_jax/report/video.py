@@ -18,6 +18,8 @@ import os
 
 import numpy as np
 
+from tecvp_jax.store.atomic import atomic_file
+
 FORMATS = (".gif", ".mp4")
 
 
@@ -86,8 +88,7 @@ def write_video(frames: list, path: str, fps: float) -> None:
     if not frames:
         raise VideoError("--video: no frame to write (the rollout's state was not finite)")
     suffix = os.path.splitext(path)[1].lower()
-    tmp = f"{path}.tmp-{os.getpid()}{suffix}"
-    try:
+    with atomic_file(path, suffix=suffix) as tmp:  # the writers pick the format by the extension
         if suffix == ".gif":
             from PIL import Image
 
@@ -104,7 +105,11 @@ def write_video(frames: list, path: str, fps: float) -> None:
             for frame in frames:
                 writer.send(np.ascontiguousarray(frame))
             writer.close()
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+
+
+def record_video(scenario, trajectory, path: str, fps: float, mj_model=None) -> dict:
+    """Render ``trajectory`` (``render_frames``) and write it to ``path`` (``write_video``); returns what
+    metrics.json records of it: ``{file, frames, fps}``."""
+    frames = render_frames(scenario, trajectory, fps=fps, mj_model=mj_model)
+    write_video(frames, path, fps)
+    return {"file": os.path.abspath(path), "frames": len(frames), "fps": fps}

@@ -62,7 +62,6 @@ TERRAIN_KEYS = {
 }
 INTEGER_KEYS = ("latency_steps", "control_period_steps")
 SCALAR_KEYS = (*MODEL_KEYS, *SENSOR_KEYS, *TIMING_KEYS, *TERRAIN_KEYS)
-ALL_KEYS = (*SCALAR_KEYS, "push")
 # the order of the keys' random streams: never reorder, only append (draw d stays the same)
 _STREAMS = (*SCALAR_KEYS, "push.force_n", "push.duration_s", "push.time_s", "push.direction",
             "payload.direction", "noise_key", "terrain.phases")

@@ -23,10 +23,34 @@ from tecvp_jax.sim import rollout
 SCENARIOS = ("tripod", "switching", "wheeled_slope")
 CONTROLLERS = ("tecvp", "vmc")
 WHEELED_VARIANTS = ("all", "one_side", "one_side_active")
-FLAT_RAMP_START_X = 100.0
-WHEELED_SPEED = 0.6  # m/s
-FRONT_WHEEL_ON_SLOPE_S = 1.4
-DEFAULT_SLOPE_DEG = 10.0
+
+
+class ScenarioDefaults(NamedTuple):
+    """What a scenario takes when nothing says otherwise: the one place for its defaults (as MuJoCo
+    Playground keeps one ``default_config()`` per task). ``make_scenario`` and ``tecvp simulate`` read it, and
+    so does a config's ``scenarios:`` entry (``tuning/config.py``); fields that do not apply are ``None``."""
+
+    periods: int | None  # tripod: gait periods of make_scenario and `tecvp simulate` (2 s each)
+    config_periods: int | None  # tripod: gait periods of a config's scenario entry (sweeps, tunes)
+    variant: str | None  # wheeled_slope: which wheels meet the slope (WHEELED_VARIANTS)
+    slope_deg: float | None  # wheeled_slope: the ramp's slope of make_scenario and `tecvp simulate` [deg]
+    speed_m_s: float | None  # wheeled_slope: the driving speed of the plan [m/s]
+    front_wheel_on_slope_s: float | None  # wheeled_slope: when the front knee wheels reach the ramp [s]
+    ramp_start_x_m: float | None  # flat scenarios: the (unused) ramps start this far ahead, out of reach [m]
+    params: ControlParams  # the controllers' parameters that are not gains (their values: control/gains.py)
+
+
+def default_config(name: str) -> ScenarioDefaults:
+    """The defaults of scenario ``name`` (one of SCENARIOS)."""
+    check_name("scenario", name, SCENARIOS)
+    flat = dict(variant=None, slope_deg=None, speed_m_s=None, front_wheel_on_slope_s=None, ramp_start_x_m=100.0,
+                params=ControlParams())
+    if name == "tripod":
+        return ScenarioDefaults(periods=2, config_periods=1, **flat)
+    if name == "switching":
+        return ScenarioDefaults(periods=None, config_periods=None, **flat)
+    return ScenarioDefaults(periods=None, config_periods=None, variant="all", slope_deg=10.0, speed_m_s=0.6,
+                            front_wheel_on_slope_s=1.4, ramp_start_x_m=None, params=ControlParams())
 
 
 class Scenario(NamedTuple):
@@ -36,8 +60,12 @@ class Scenario(NamedTuple):
     duration_s: float
 
 
-def ramp_start_for_wheeled(speed=WHEELED_SPEED, accelerate_s=0.5, front_on_slope_s=FRONT_WHEEL_ON_SLOPE_S):
-    """Ramp start x [m] so the front knee wheels reach it at ``front_on_slope_s``."""
+def ramp_start_for_wheeled(speed=None, accelerate_s=0.5, front_on_slope_s=None):
+    """Ramp start x [m] so the front knee wheels reach it at ``front_on_slope_s`` (default: the wheeled
+    scenario's, ``default_config``) when driving at ``speed`` [m/s] (the same)."""
+    defaults = default_config("wheeled_slope")
+    speed = defaults.speed_m_s if speed is None else speed
+    front_on_slope_s = defaults.front_wheel_on_slope_s if front_on_slope_s is None else front_on_slope_s
     torso_x = speed * accelerate_s / 2 + speed * (front_on_slope_s - accelerate_s)
     return torso_x + planners.KNEE_WHEEL_X
 
@@ -47,41 +75,47 @@ def check_name(field, value, allowed):
         raise ValueError(f"{field}: unknown value {value!r}; allowed: {', '.join(allowed)}")
 
 
-def plan_length_s(name: str, periods: int = 2) -> float:
-    """Length [s] of the scenario's plan (its default horizon)."""
-    check_name("scenario", name, SCENARIOS)
+def plan_length_s(name: str, periods: int | None = None) -> float:
+    """Length [s] of the scenario's plan (its default horizon); ``periods``: a tripod's (default: its
+    ``default_config``'s)."""
+    defaults = default_config(name)
     if name == "tripod":
-        return planners.tripod_plan(1.0, periods=int(periods)).total_time
+        return planners.tripod_plan(1.0, periods=int(defaults.periods if periods is None else periods)).total_time
     if name == "switching":
-        return planners.switching_plan(1.0, ControlParams().wheel_press_m).total_time
-    return planners.wheeled_plan(speed=WHEELED_SPEED, press_m=ControlParams().wheel_press_m).total_time
+        return planners.switching_plan(1.0, defaults.params.wheel_press_m).total_time
+    return planners.wheeled_plan(speed=defaults.speed_m_s, press_m=defaults.params.wheel_press_m).total_time
 
 
-def make_scenario(name: str, controller: str = "tecvp", variant: str = "all", slope_deg: float = DEFAULT_SLOPE_DEG,
-                  periods: int = 2, params: ControlParams | None = None, mj_model=None,
+def make_scenario(name: str, controller: str = "tecvp", variant: str | None = None, slope_deg: float | None = None,
+                  periods: int | None = None, params: ControlParams | None = None, mj_model=None,
                   duration_s: float | None = None) -> Scenario:
-    """The scenario ``name``; ``duration_s`` cuts its horizon short (default: the whole plan)."""
+    """The scenario ``name``; every option left ``None`` takes its ``default_config(name)`` value, and
+    ``duration_s`` cuts the horizon short (default: the whole plan)."""
     check_name("scenario", name, SCENARIOS)
     check_name("controller", controller, CONTROLLERS)
-    params = ControlParams() if params is None else params
+    defaults = default_config(name)
+    params = defaults.params if params is None else params
     mj_model = robot.load_mj_model() if mj_model is None else mj_model
     index = robot.model_index(mj_model)
     weight = index.total_mass * robot.GRAVITY
     if name == "tripod":
+        periods = defaults.periods if periods is None else periods
         if int(periods) != periods or periods < 1:
             raise ValueError(f"periods: {periods} must be a positive integer")
         plan = planners.tripod_plan(weight, periods=int(periods))
-        terrain = terrain_lib.make_terrain("flat", 0.0, FLAT_RAMP_START_X)
+        terrain = terrain_lib.make_terrain("flat", 0.0, defaults.ramp_start_x_m)
         follow = False
         ramps = (False, False, False)
     elif name == "switching":
         plan = planners.switching_plan(weight, params.wheel_press_m)
-        terrain = terrain_lib.make_terrain("flat", 0.0, FLAT_RAMP_START_X)
+        terrain = terrain_lib.make_terrain("flat", 0.0, defaults.ramp_start_x_m)
         follow = False
         ramps = (False, False, False)
     else:
+        variant = defaults.variant if variant is None else variant
+        slope_deg = defaults.slope_deg if slope_deg is None else slope_deg
         check_name("variant", variant, WHEELED_VARIANTS)
-        plan = planners.wheeled_plan(speed=WHEELED_SPEED, press_m=params.wheel_press_m)
+        plan = planners.wheeled_plan(speed=defaults.speed_m_s, press_m=params.wheel_press_m)
         terrain = terrain_lib.make_terrain(variant, slope_deg, ramp_start_for_wheeled())
         follow = True
         ramps = tuple(bool(e) for e in terrain_lib.VARIANTS[variant])

@@ -1,24 +1,46 @@
-"""Files that are either whole or absent: written to a temporary name beside the target, flushed to disk,
-then renamed into place (``os.replace`` is atomic on POSIX), so an interrupted or killed process never
-leaves a half-written output, checkpoint or chunk."""
+"""Outputs that are either whole or absent, for every writer of this package (one place for the idea).
+
+- ``atomic_file(path)``: a context that yields a temporary name beside ``path``; on a normal exit the file
+  written there is flushed to disk and renamed into place (``os.replace`` is atomic on POSIX), on any
+  exception (Ctrl-C included) it is removed. ``atomic_write``, ``atomic_json`` and ``atomic_text`` are its
+  one-call forms (checkpoints, chunks, gain files, plots, videos, the program cache).
+- ``atomic_folder(path)``: the same for a whole output folder: a fresh folder beside ``path`` to fill, which
+  replaces ``path`` at the end, or is deleted if anything fails.
+
+So an interrupted or killed process never leaves a half-written output, checkpoint or chunk. Temporary
+files carry ``.tmp-`` in their names (``chunk_store`` skips them when it reads a folder back); temporary
+folders start with ``.tecvp-tmp-``.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import shutil
+import tempfile
 
 
-def atomic_write(path, write) -> None:
-    """``write(tmp)`` a file beside ``path``, flush it to disk, then rename it into place."""
-    tmp = f"{path}.tmp-{os.getpid()}"
+@contextlib.contextmanager
+def atomic_file(path, suffix: str = ""):
+    """Yield a temporary file name beside ``path`` (ending in ``suffix``, for writers that pick their format
+    by the extension); when the block ends normally, flush that file to disk and rename it to ``path``.
+    The temporary file never outlives the block."""
+    tmp = f"{path}.tmp-{os.getpid()}{suffix}"
     try:
-        write(tmp)
+        yield tmp
         with open(tmp, "rb+") as handle:
             os.fsync(handle.fileno())
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
+
+
+def atomic_write(path, write) -> None:
+    """``write(tmp)`` a file beside ``path``, flush it to disk, then rename it into place."""
+    with atomic_file(path) as tmp:
+        write(tmp)
 
 
 def write_json(path, doc, **dump_options) -> None:
@@ -30,3 +52,32 @@ def write_json(path, doc, **dump_options) -> None:
 
 def atomic_json(path, doc, **dump_options) -> None:
     atomic_write(path, lambda tmp: write_json(tmp, doc, **dump_options))
+
+
+def atomic_text(path, text: str) -> None:
+    """``text`` (UTF-8) as the file ``path``, atomically."""
+    def write(tmp):
+        with open(tmp, "w", encoding="utf-8") as handle:
+            handle.write(text)
+    atomic_write(path, write)
+
+
+@contextlib.contextmanager
+def atomic_folder(path):
+    """Yield a new empty folder beside ``path`` to write a whole output into; when the block ends normally it
+    replaces ``path`` (a folder already there is deleted first), and when it raises (Ctrl-C and SIGTERM
+    included) the new folder is deleted and ``path`` is left as it was."""
+    parent = os.path.dirname(os.path.abspath(path)) or "."
+    os.makedirs(parent, exist_ok=True)
+    tmp = tempfile.mkdtemp(prefix=".tecvp-tmp-", dir=parent)
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the published folder gets the usual mode
+        yield tmp
+        if os.path.isdir(path):
+            shutil.rmtree(path)
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

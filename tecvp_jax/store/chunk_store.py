@@ -25,6 +25,7 @@ from __future__ import annotations
 import fcntl
 import json
 import os
+import shutil
 
 import numpy as np
 
@@ -116,6 +117,12 @@ class ChunkFolder:
         if self._lock_fd is not None:
             _release_lock(self._lock_fd)
             self._lock_fd = None
+
+    def discard(self) -> None:
+        """Release the lock and delete the folder: the sweep's outputs are written, its chunks no longer
+        needed."""
+        self.close()
+        shutil.rmtree(self.folder, ignore_errors=True)
 
     @classmethod
     def create(cls, folder: str, manifest: dict) -> ChunkFolder:

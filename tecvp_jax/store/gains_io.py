@@ -8,7 +8,7 @@
      "vmc":     {"Kvmck": [4], "Kvmcd": [4]},              # vmc only
      ...any further keys are kept but not read}
 
-A ``best_gains.json`` written by ``tecvp sweep`` or ``tecvp tune`` adds (sweep.gains_document):
+A ``best_gains.json`` written by ``tecvp sweep`` or ``tecvp tune`` adds (tuning/scoring.py gains_document):
 ``objective`` {value, status, terms, spec}, ``metrics`` (one entry per scenario and slope it was scored
 on), ``scenarios``, ``slopes_deg``, ``held_out_slopes_deg``, ``source`` {kind, config, ...}, ``batch_size``,
 ``config_sha256``, ``seed``, ``versions`` (package versions), ``command`` and ``created`` (UTC timestamp,
@@ -23,18 +23,26 @@ from __future__ import annotations
 import json
 import math
 
+import jax
 import numpy as np
 
-from tecvp_jax.control.gains import StanceGains, SwingGains, TecvpGains, VmcGains, WheeledGains, _vec
+from tecvp_jax.control import gains as gains_lib
 
 SCHEMA = "tecvp-gains/1"
-SHAPES = {
-    "stance": {"K": 4, "Kd": 2, "Kk": 2},
-    "swing": {"Kdf": 2, "Kkf": 2},
-    "wheeled": {"Ks": 2, "Kds": 1, "Kks": 1},
-    "vmc": {"Kvmck": 4, "Kvmcd": 4},
-}
-SECTIONS = {"tecvp": ("stance", "swing", "wheeled"), "vmc": ("vmc", "swing")}
+
+
+def _shapes() -> dict[str, dict[str, int]]:
+    shapes: dict[str, dict[str, int]] = {}
+    for controller in gains_lib.GAIN_TEMPLATES:
+        for field in gains_lib.gain_fields(controller):
+            shapes.setdefault(field.section, {})[field.name] = field.length
+    return shapes
+
+
+# section -> {vector: length} and controller -> its sections, both read off the gain pytrees (gains.gain_fields)
+SHAPES = _shapes()
+SECTIONS = {controller: tuple(dict.fromkeys(f.section for f in gains_lib.gain_fields(controller)))
+            for controller in gains_lib.GAIN_TEMPLATES}
 
 
 class GainsFileError(ValueError):
@@ -55,13 +63,12 @@ def _vector(doc, section, key, length, path):
 
 
 def gains_to_dict(gains) -> dict:
-    """The gain sections of a file for ``gains`` (TecvpGains or VmcGains)."""
-    tolist = lambda a: [float(x) for x in np.asarray(a).reshape(-1)]  # noqa: E731
-    if isinstance(gains, VmcGains):
-        return {"controller": "vmc", "vmc": {"Kvmck": tolist(gains.Kvmck), "Kvmcd": tolist(gains.Kvmcd)},
-                "swing": {k: tolist(v) for k, v in gains.swing._asdict().items()}}
-    return {"controller": "tecvp", **{s: {k: tolist(v) for k, v in getattr(gains, s)._asdict().items()}
-                                      for s in SECTIONS["tecvp"]}}
+    """The gain sections of a file for ``gains`` (TecvpGains or VmcGains), in the pytree's order."""
+    controller = gains_lib.controller_of(gains)
+    out = {"controller": controller}
+    for field, leaf in zip(gains_lib.gain_fields(controller), jax.tree.leaves(gains)):
+        out.setdefault(field.section, {})[field.name] = [float(x) for x in np.asarray(leaf).reshape(-1)]
+    return out
 
 
 def read_document(path: str):
@@ -85,11 +92,8 @@ def load_gains(path: str, controller: str):
     for section in SECTIONS[controller]:
         if not isinstance(doc.get(section), dict):
             raise GainsFileError(f"{path}: {section} is missing (expected keys {sorted(SHAPES[section])})")
-    vec = {s: {k: _vec(_vector(doc, s, k, n, path)) for k, n in SHAPES[s].items()} for s in SECTIONS[controller]}
-    swing = SwingGains(**vec["swing"])
-    if controller == "vmc":
-        return VmcGains(**vec["vmc"], swing=swing)
-    return TecvpGains(stance=StanceGains(**vec["stance"]), swing=swing, wheeled=WheeledGains(**vec["wheeled"]))
+    return gains_lib.gains_from_leaves(controller, [gains_lib.gain_vector(_vector(doc, f.section, f.name, f.length, path))
+                                                    for f in gains_lib.gain_fields(controller)])
 
 
 def save_gains(path: str, gains, **extra) -> None:

@@ -27,11 +27,11 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
-import tempfile
 
 import jax
 import numpy as np
 
+from tecvp_jax.store.atomic import atomic_file
 from tecvp_jax.store.fingerprint import source_digest
 
 
@@ -131,12 +131,9 @@ class CachedProgram:
 
 
 def _write_atomic(path: str, payload: bytes) -> None:
-    folder = os.path.dirname(path)
     try:
-        os.makedirs(folder, exist_ok=True)
-        handle, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
-        with os.fdopen(handle, "wb") as out:
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with atomic_file(path) as tmp, open(tmp, "wb") as out:
             out.write(payload)
-        os.replace(tmp, path)
     except OSError:  # a read-only or full cache folder only costs the next run its tracing
         pass

@@ -10,17 +10,18 @@ from __future__ import annotations
 
 import json
 import os
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from tecvp_jax.store.atomic import atomic_write
+from tecvp_jax.store.atomic import atomic_text
 from tecvp_jax.store.gains_io import GainsFileError, load_gains, read_document
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning import sweep
+from tecvp_jax.tuning import scoring
 
 SHOWN_METRICS = ("x_rmse_m", "z_rmse_m", "pitch_max_abs_rad", "roll_max_abs_rad", "active_wheel_min_fz_n",
                  "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "survival_fraction")
@@ -55,11 +56,21 @@ def read_perturbations(path: str) -> dict:
                      and k in objective}}
 
 
-def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
-               backend: str | None = None, perturbations: str | None = None) -> dict:
-    """``backend`` None: the one that made the file (its ``backend`` key; mjx for older files).
-    ``perturbations``: a YAML file whose perturbations section both gain sets are re-simulated under (the
-    same draws for both)."""
+class Setup(NamedTuple):
+    """What a comparison re-simulates: the file's gains beside ``cfg.reference_gains``, on ``cfg``'s scenarios,
+    slopes, objective and perturbations, on ``backend``."""
+
+    cfg: config_lib.Config
+    gains: Any  # the file's gain pytree
+    backend: str
+
+
+def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
+                     backend: str | None = None, perturbations: str | None = None) -> Setup:
+    """The comparison's config, read from the gains file (its scenarios, slopes and objective) and the
+    options, checked: ``backend`` None is the one that made the file (its ``backend`` key; mjx for older
+    files); ``perturbations``: a YAML file whose perturbations section both gain sets are re-simulated under
+    (the same draws for both); ``batch_size`` None: the file's, at most one slope group's rollouts."""
     doc = _read(path)
     backend = backend or doc.get("backend") or "mjx"
     if backend not in config_lib.BACKENDS:
@@ -74,7 +85,7 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
     if controller == "vmc" and reference == "table3":
         reference = "table4"  # the paper's VMC table
     raw = {"controller": controller, "reference": reference,
-           "scenarios": doc.get("scenarios") or [{"name": "tripod", "periods": 1}],
+           "scenarios": doc.get("scenarios") or [{"name": "tripod"}],  # one period: the config default
            "slopes_deg": doc.get("slopes_deg") or [0.0],
            "held_out_slopes_deg": doc.get("held_out_slopes_deg") or [],
            "objective": (doc.get("objective") or {}).get("spec") or {},
@@ -95,13 +106,23 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
                  f"--perturbations {perturbations}" if perturbations is not None and "perturbations" in str(error)
                  else path)
         raise CompareError(f"{where}: {error}") from None
-    spec = cfg.perturbation_spec
-    samples = 0 if spec is None else spec.samples
-    layout = gs.GainLayout(controller)
+    samples = 0 if cfg.perturbation_spec is None else cfg.perturbation_spec.samples
     if batch_size is None:  # no more than one chunk's worth: the rollouts of the larger slope group
         most = max(len(ev.rollout_rows(2, cfg.scenarios, g, samples)) for g in (cfg.slopes_deg,
                                                                               cfg.held_out_slopes_deg or [0.0]))
         cfg.batch_size = min(int(doc.get("batch_size") or most), most)
+    return Setup(cfg, gains, backend)
+
+
+def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
+               backend: str | None = None, perturbations: str | None = None) -> dict:
+    """The file's gains and the reference re-simulated side by side (``comparison_setup`` reads the
+    options): per slope group (tuning, held-out) their objectives, statuses and rollouts (with
+    perturbations, success rates and per-scenario groups of draws), and the gains element by element."""
+    cfg, gains, backend = comparison_setup(path, reference, slopes, batch_size, backend, perturbations)
+    controller = cfg.controller
+    layout = gs.GainLayout(controller)
+    spec = cfg.perturbation_spec
     flats = np.stack([layout.flatten(gains), layout.flatten(cfg.reference_gains)])
     groups = [("tuning", cfg.slopes_deg)]
     if cfg.held_out_slopes_deg:
@@ -112,13 +133,13 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
             continue
         evaluation = ev.evaluate(controller, cfg.scenarios, group_slopes, flats, cfg.batch_size,
                                  backend=backend, perturbations=spec)
-        scored = sweep.Scored(cfg.with_slopes(group_slopes), flats, evaluation)
+        scored = scoring.Scored(cfg.with_slopes(group_slopes), flats, evaluation)
         entry = {"slopes": label, "slopes_deg": group_slopes,
-                 "objective": [sweep.clean(scored.objective[0]), sweep.clean(scored.objective[1])],
+                 "objective": [scoring.clean(scored.objective[0]), scoring.clean(scored.objective[1])],
                  "status": [obj.STATUSES[scored.status[0]], obj.STATUSES[scored.status[1]]],
                  "rollouts": [scored.rollouts_of(0), scored.rollouts_of(1)]}
         if spec is not None:
-            entry["success_rate"] = [sweep.clean(scored.success_rate[0]), sweep.clean(scored.success_rate[1])]
+            entry["success_rate"] = [scoring.clean(scored.success_rate[0]), scoring.clean(scored.success_rate[1])]
             entry["groups"] = [_draw_groups(scored.rollouts_of(0)), _draw_groups(scored.rollouts_of(1))]
         results.append(entry)
     elements = []
@@ -127,7 +148,7 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
                          "ratio": float(mine / theirs) if theirs else None})
     return {"file": os.path.abspath(path), "reference": cfg.reference, "controller": controller, "backend": backend,
             "elements": elements, "results": results, "objective_spec": cfg.objective.as_spec(),
-            **({"perturbations": sweep.perturbation_summary(spec), "perturbations_file": os.path.abspath(perturbations)}
+            **({"perturbations": scoring.perturbation_summary(spec), "perturbations_file": os.path.abspath(perturbations)}
                if spec is not None else {})}
 
 
@@ -163,7 +184,7 @@ def _table(headers, rows, markdown):
 
 
 def render(result: dict, markdown: bool) -> str:
-    fmt = sweep._fmt
+    fmt = scoring.fmt
     ref = result["reference"]
     head = "## " if markdown else ""
     out = [f"{head}Gains of {os.path.basename(result['file'])} against `{ref}`", ""]
@@ -215,10 +236,6 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
                                                  executor=executor_lib.current().record())
         provenance.write_folder_record(out, result["provenance"], ["compare.json", "compare.md"],
                                        gains_file=os.path.abspath(path))
-        for name, content in (("compare.json", json.dumps(result, indent=2) + "\n"),
-                              ("compare.md", render(result, True))):
-            def write(tmp, content=content):
-                with open(tmp, "w", encoding="utf-8") as handle:
-                    handle.write(content)
-            atomic_write(os.path.join(out, name), write)
+        atomic_text(os.path.join(out, "compare.json"), json.dumps(result, indent=2) + "\n")
+        atomic_text(os.path.join(out, "compare.md"), render(result, True))
     return text

@@ -126,6 +126,8 @@ from tecvp_jax.model import terrain as terrain_lib
 from tecvp_jax.sim import scenarios as scenarios_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as objective_lib
+from tecvp_jax.tuning import risk
+from tecvp_jax.tuning.defaults import default_sweep_config
 
 MAX_BATCH = 4096
 MAX_ROLLOUTS = 1_000_000
@@ -134,7 +136,6 @@ TUNE_METHODS = ("es", "cmaes", "autodiff")
 RESAMPLE = ("never", "every_iteration")
 OPTIMIZERS = ("adam", "sgd", "adabelief", "rmsprop")
 FITNESS_SHAPING = ("centered_ranks", "none")
-SCENARIO_AGGREGATES = ("mean", "worst")
 BACKENDS = ("mjx", "mujoco")
 GAIN_NAMES = tuple(dict.fromkeys(name for layout in gs.LAYOUTS.values() for _, name, _ in layout))
 GAIN_LENGTHS = {name: length for layout in gs.LAYOUTS.values() for _, name, length in layout}
@@ -143,34 +144,6 @@ SCHEMA_ID = "tecvp-config.schema.json"
 
 class ConfigError(ValueError):
     """A config error: one line naming the field and what is allowed."""
-
-
-def default_sweep_config() -> dict:
-    """The embedded default (``tecvp sweep`` with no file): a 5 x 5 log grid over stance K and Kk around the
-    ``tuned`` set, one tripod period on flat ground, each gain set on the same 4 draws of a small realistic
-    perturbation set (1 ms of latency or none, encoder and IMU noise, up to 10 kg of payload, friction
-    0.5-1), ranked by CVaR (the worse half of the draws) after survival; the paper's Table 3 as the reference.
-    On the ``mujoco`` backend, the fast path on CPUs: about 20 s on 2 cores."""
-    return {
-        "name": "default_tripod_grid",
-        "backend": "mujoco",
-        "scenarios": [{"name": "tripod", "periods": 1}],
-        "slopes_deg": [0.0],
-        "gain_space": {"base": "tuned", "parameters": [
-            {"gain": "K", "low": 5.0, "high": 500.0, "scale": "log"},
-            {"gain": "Kk", "low": 1000.0, "high": 100000.0, "scale": "log"},
-        ]},
-        "sampler": {"type": "grid", "points": 5},
-        "batch_size": 104,  # (25 gain sets + the reference) x 4 draws: one chunk
-        "objective": {"aggregate": {"method": "cvar", "alpha": 0.5}},
-        "perturbations": {
-            "samples": 4, "seed": 0,
-            "latency_steps": {"low": 0, "high": 1},
-            "joint_angle_noise_rad": 5.0e-5, "imu_attitude_noise_rad": 5.0e-4,
-            "payload_kg": {"low": 0, "high": 10}, "friction": {"low": 0.5, "high": 1.0},
-        },
-        "output": "out/sweep",
-    }
 
 
 # ---------------------------------------------------------------- one-line errors
@@ -362,10 +335,14 @@ class Section(BaseModel):
 
 
 class Scenario(Section):
+    # one scenarios: entry; what it leaves out takes the scenario's defaults (sim/scenarios.py default_config)
     name: Choice(scenarios_lib.SCENARIOS)
-    periods: Integer(1, 50, optional=True) = Field(None, description="tripod only: gait periods (default 1)")
+    periods: Integer(1, 50, optional=True) = Field(
+        None, description="tripod only: gait periods "
+                          f"(default {scenarios_lib.default_config('tripod').config_periods})")
     variant: Choice(scenarios_lib.WHEELED_VARIANTS, optional=True) = Field(
-        None, description="wheeled_slope only: which wheels meet the slope (default all)")
+        None, description="wheeled_slope only: which wheels meet the slope "
+                          f"(default {scenarios_lib.default_config('wheeled_slope').variant})")
     duration_s: Number(0.0, low_open=True, optional=True) = Field(
         None, description="cut the horizon short: 0 < duration <= the plan's length")
     weight: Number(0.0, low_open=True) = Field(
@@ -373,14 +350,16 @@ class Scenario(Section):
 
     @model_validator(mode="after")
     def _applies(self):
-        for key, owner, default in (("periods", "tripod", 1), ("variant", "wheeled_slope", "all")):
+        defaults = scenarios_lib.default_config(self.name)
+        for key, owner, default in (("periods", "tripod", defaults.config_periods),
+                                    ("variant", "wheeled_slope", defaults.variant)):
             given = key in self.model_fields_set
             if given and self.name != owner:
                 raise refuse(f"applies to the {owner} scenario only", key)
             if self.name == owner and getattr(self, key) is None:
                 setattr(self, key, default)
         if self.duration_s is not None:
-            length = scenarios_lib.plan_length_s(self.name, self.periods or 1)
+            length = scenarios_lib.plan_length_s(self.name, self.periods)
             try:
                 checked_number(self.duration_s, 0.0, length, low_open=True)
             except Refusal as error:
@@ -492,7 +471,7 @@ def _band(value):
 
 
 class Aggregate(Section):
-    method: Choice(("mean", "worst", "cvar")) = Field("mean", description="how each (gain set, scenario, slope)'s "
+    method: Choice(risk.METHODS) = Field("mean", description="how each (gain set, scenario, slope)'s "
                                                                          "draws are reduced (tuning/risk.py)")
     alpha: Number(0.0, 1.0, low_open=True) = Field(0.2, description="cvar: the share of worst draws averaged")
 
@@ -509,7 +488,7 @@ class Objective(Section):
     min_success_rate: Number(0.0, 1.0, optional=True) = Field(
         None, description="with perturbations only: gain sets with a lower share of ok draws on any scenario "
                           "(entry and slope) rank last (default 1.0)")
-    scenario_aggregate: Choice(SCENARIO_AGGREGATES) = Field(
+    scenario_aggregate: Choice(risk.SCENARIO_METHODS) = Field(
         "mean", description="how a gain set's scenarios (entry and slope) combine: mean (weighted by each "
                             "entry's weight) or worst (tuning/risk.py)")
 
@@ -792,7 +771,7 @@ class Config(Section):
     controller: Choice(scenarios_lib.CONTROLLERS) = "tecvp"
     backend: Choice(BACKENDS) = Field("mjx", description="mjx (JAX, differentiable) or mujoco (C MuJoCo)")
     scenarios: Annotated[list[Scenario], _non_empty_list(f"scenarios ({', '.join(scenarios_lib.SCENARIOS)})")] = \
-        Field(default_factory=lambda: [Scenario(name="tripod", periods=1)])
+        Field(default_factory=lambda: [Scenario(name="tripod")])
     slopes_deg: SlopeList = Field(default_factory=lambda: [0.0], description="or {start, stop, count}")
     held_out_slopes_deg: HeldOutSlopeList = Field(default_factory=list, description="never tuned on")
     gain_space: GainSpaceSection = Field(default_factory=GainSpaceSection)

@@ -24,7 +24,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tecvp_jax.control.gains import ControlParams
 from tecvp_jax.model import robot
 from tecvp_jax.model import terrain as terrain_lib
 from tecvp_jax.sim import perturbations as pert
@@ -86,8 +85,9 @@ def scenario_key(controller: str, spec: dict) -> ScenarioKey:
 
 def build_scenario(key: ScenarioKey, model) -> scenarios.Scenario:
     """The scenario that ``key`` names, on ``model`` (an ``mujoco.MjModel``)."""
-    return scenarios.make_scenario(key.name, key.controller, variant=key.variant or "all", periods=key.periods or 1,
-                                   params=ControlParams(), mj_model=model, duration_s=key.duration_s)
+    periods = scenarios.default_config(key.name).config_periods if key.periods is None else key.periods
+    return scenarios.make_scenario(key.name, key.controller, variant=key.variant, periods=periods, mj_model=model,
+                                   duration_s=key.duration_s)
 
 
 def batch_sharding(devices=None):

@@ -11,17 +11,16 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from tecvp_jax.control.gains import StanceGains, SwingGains, TecvpGains, VmcGains, WheeledGains
+from tecvp_jax.control import gains as gains_lib
 
-# (section, name, length) in the flat vector's order; names are unique across sections.
-LAYOUTS = {
-    "tecvp": (("stance", "K", 4), ("stance", "Kd", 2), ("stance", "Kk", 2), ("swing", "Kdf", 2),
-              ("swing", "Kkf", 2), ("wheeled", "Ks", 2), ("wheeled", "Kds", 1), ("wheeled", "Kks", 1)),
-    "vmc": (("vmc", "Kvmck", 4), ("vmc", "Kvmcd", 4), ("swing", "Kdf", 2), ("swing", "Kkf", 2)),
-}
+# (section, name, length) in the flat vector's order (the gain pytree's leaf order, ``gains.gain_fields``);
+# names are unique within a controller.
+LAYOUTS = {controller: tuple(tuple(field) for field in gains_lib.gain_fields(controller))
+           for controller in gains_lib.GAIN_TEMPLATES}
 SAMPLERS = ("grid", "random", "sobol")
 SCALES = ("log", "linear")
 
@@ -43,20 +42,11 @@ class GainLayout:
         return [f"{name}{i}" for _, name, length in self.entries for i in range(length)]
 
     def flatten(self, gains) -> np.ndarray:
-        parts = []
-        for section, name, _ in self.entries:
-            holder = gains if section == "vmc" else getattr(gains, section)
-            parts.append(np.asarray(getattr(holder, name), np.float64).reshape(-1))
-        return np.concatenate(parts)
+        return np.concatenate([np.asarray(leaf, np.float64).reshape(-1) for leaf in jax.tree.leaves(gains)])
 
     def unflatten(self, flat):
         """Gain pytree from ``flat`` (..., size); works on numpy and traced jnp arrays."""
-        v = {name: flat[..., s] for name, s in self.slices.items()}
-        swing = SwingGains(Kdf=v["Kdf"], Kkf=v["Kkf"])
-        if self.controller == "vmc":
-            return VmcGains(Kvmck=v["Kvmck"], Kvmcd=v["Kvmcd"], swing=swing)
-        return TecvpGains(stance=StanceGains(K=v["K"], Kd=v["Kd"], Kk=v["Kk"]), swing=swing,
-                          wheeled=WheeledGains(Ks=v["Ks"], Kds=v["Kds"], Kks=v["Kks"]))
+        return gains_lib.gains_from_leaves(self.controller, [flat[..., self.slices[name]] for name in self.names])
 
 
 class Dimension(NamedTuple):
@@ -146,10 +136,6 @@ class GainSpace:
         if not self.dimensions:
             return np.zeros(flat.shape[:-1] + (0,))
         return np.stack([flat[..., d.indices[0]] for d in self.dimensions], axis=-1)
-
-    def clip_log(self, log_values):
-        xp = jnp if not isinstance(log_values, np.ndarray) else np
-        return xp.clip(log_values, self.log_low, self.log_high)
 
 
 def sample_unit(sampler: str, ndim: int, count: int | None, points: int | None, seed: int) -> np.ndarray:

@@ -19,6 +19,7 @@ from __future__ import annotations
 from pydantic import ValidationError
 
 from tecvp_jax.sim import perturbations as pert
+from tecvp_jax.sim import scenarios
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import objective as obj
 
@@ -152,9 +153,10 @@ def replay_command(entry: dict, scenario: dict, backend: str, perturbations_file
     if controller != "tecvp":
         parts += ["--controller", controller]
     if scenario["name"] == "tripod":
-        parts += ["--periods", str(scenario.get("periods") or 1)]
+        parts += ["--periods", str(scenario.get("periods") or scenarios.default_config("tripod").config_periods)]
     if scenario["name"] == "wheeled_slope":
-        parts += ["--variant", scenario.get("variant") or "all", "--slope-deg", f"{entry['slope_deg']:g}"]
+        parts += ["--variant", scenario.get("variant") or scenarios.default_config("wheeled_slope").variant,
+                  "--slope-deg", f"{entry['slope_deg']:g}"]
     if scenario.get("duration_s") is not None:
         parts += ["--duration-s", f"{scenario['duration_s']:g}"]
     parts += [gains_option, "--backend", backend, "--perturbations", perturbations_file, "--draw", str(entry["draw"])]

@@ -32,7 +32,6 @@ import math
 import numpy as np
 
 METHODS = ("mean", "worst", "cvar")
-DEFAULT_AGGREGATE = {"method": "mean", "alpha": 0.2}
 
 
 def cvar(values, alpha: float) -> float:

@@ -1,7 +1,7 @@
 """``tecvp robustness GAINS.json``: how much of the real world a gain set survives, measured in simulation.
 
 For one gain set, on the config's scenarios (default: one tripod period) and perturbations (default:
-``DEFAULT_CONFIG``, a realistic set of sensors, bus timing, payload, ground and a push):
+``defaults.default_robustness_config()``, a realistic set of sensors, bus timing, payload, ground and a push):
 
 - **draws**: ``samples`` random draws of every perturbation; the success rate (share of rollouts ending
   ``ok``) and the mean, CVaR (alpha of the config's ``objective.aggregate``, default 0.2) and worst of each
@@ -33,6 +33,7 @@ from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning import replay, risk
+from tecvp_jax.tuning.defaults import default_robustness_config
 
 SCHEMA = "tecvp-robustness/1"
 MAX_DELAY_STEPS = 20  # the delay margin is searched over 0-20 ms
@@ -48,36 +49,18 @@ REPORTED_METRICS = ("objective", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pi
 # filtered difference, a MEMS IMU behind an attitude estimator, kinematic odometry for the torso, a bus
 # that delivers the torques 0-2 ms late, up to 15 kg of payload anywhere within 10 cm of the centre, ground
 # from wet rock to dry regolith, and a 100 N shove for 0.1 s sometime in the gait.
-DEFAULT_CONFIG = {
-    "name": "robustness_default",
-    "backend": "mujoco",
-    "scenarios": [{"name": "tripod", "periods": 1}],
-    "batch_size": 64,
-    "objective": {"aggregate": {"method": "cvar", "alpha": 0.2}},
-    "perturbations": {
-        "samples": 32, "seed": 0,
-        "latency_steps": {"low": 0, "high": 2},
-        "encoder_resolution_rad": 1.0e-4, "joint_angle_noise_rad": 5.0e-5, "joint_rate_noise_rad_s": 0.02,
-        "imu_attitude_noise_rad": 1.0e-3, "imu_rate_noise_rad_s": 5.0e-3,
-        "torso_position_noise_m": 5.0e-4, "torso_velocity_noise_m_s": 5.0e-3,
-        "payload_kg": {"low": 0, "high": 15}, "payload_offset_m": {"low": 0, "high": 0.1},
-        "friction": {"low": 0.4, "high": 1.0},
-        "push": {"force_n": 100, "duration_s": 0.1, "time_s": {"low": 0.5, "high": 2.0}},
-    },
-}
-
-
 class RobustnessError(ValueError):
     pass
 
 
 def load_setup(config_path: str | None, samples: int | None, backend: str | None):
-    """(config, sha256) of the robustness run: the file's, or ``DEFAULT_CONFIG``; ``samples`` and ``backend``
+    """(config, sha256) of the robustness run: the file's, or ``defaults.default_robustness_config()``; ``samples`` and ``backend``
     override the config's. A config without perturbations gets the default set."""
     import hashlib
 
     if config_path is None:
-        raw, sha, name, where = dict(DEFAULT_CONFIG), None, DEFAULT_CONFIG["name"], "."
+        raw = default_robustness_config()
+        sha, name, where = None, raw["name"], "."
     else:
         try:
             raw, sha = config_lib.read_config_file(config_path)
@@ -88,7 +71,7 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
         name, where = os.path.splitext(os.path.basename(config_path))[0], os.path.dirname(os.path.abspath(config_path))
         raw = dict(raw)
         if raw.get("perturbations") is None:
-            raw["perturbations"] = DEFAULT_CONFIG["perturbations"]
+            raw["perturbations"] = default_robustness_config()["perturbations"]
     raw["perturbations"] = dict(raw["perturbations"])
     if samples is not None:
         raw["perturbations"]["samples"] = samples
@@ -167,7 +150,7 @@ def _stats(values, alpha, smaller_is_worse=False):
     return {"mean": float(np.mean(values)), "cvar": sign * risk.cvar(signed, alpha), "worst": sign * float(np.max(signed))}
 
 
-def run(gains_path: str, cfg: dict, gains) -> dict:
+def run(gains_path: str, cfg: config_lib.Config, gains) -> dict:
     """Every part above for the gains of ``gains_path``; returns the ``robustness.json`` document (without
     provenance)."""
     spec = cfg.perturbation_spec
@@ -486,3 +469,49 @@ def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
                       fmt(p["delay_margin_ms"])]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
+
+
+def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Config, sha: str, argv=None) -> list[dict]:
+    """``run`` on every (path, gains) of ``files``: the documents, each with its ``label`` and a provenance
+    block (the config's sha256 and seed, the gains file's sha256 or, for a named set, its values')."""
+    from tecvp_jax.store import provenance
+    from tecvp_jax.store.gains_io import gains_to_dict
+    from tecvp_jax.tuning import executor as executor_lib
+
+    docs = []
+    for (path, gains), label in zip(files, labels):
+        doc = run(path, cfg, gains)
+        doc["label"] = label
+        doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv,
+                                              executor=executor_lib.current().record())
+        doc["provenance"]["gains_sha256"] = (provenance.file_digest(path) if os.path.exists(path) else
+                                             provenance.digest(gains_to_dict(gains)))
+        docs.append(doc)
+    return docs
+
+
+def write_outputs(folder: str, docs: list[dict], paths: list[str]) -> None:
+    """Into ``folder``: per document (of the gains file in ``paths``, the same order) robustness.json,
+    report.md and robustness.png, in ``folder`` itself for one document and in a sub-folder named by its
+    label for several; with several, comparison.json and comparison.md beside them. Each folder gets its
+    provenance record."""
+    from tecvp_jax.report import robustness_plots
+    from tecvp_jax.store import provenance
+    from tecvp_jax.store.atomic import write_json
+
+    for doc, path in zip(docs, paths):
+        sub = folder if len(docs) == 1 else os.path.join(folder, doc["label"])
+        os.makedirs(sub, exist_ok=True)
+        write_json(os.path.join(sub, "robustness.json"), doc)
+        plot = robustness_plots.plot_robustness(doc, sub)
+        with open(os.path.join(sub, "report.md"), "w", encoding="utf-8") as handle:
+            handle.write(render(doc))
+        provenance.write_folder_record(sub, doc["provenance"], ["robustness.json", "report.md", plot],
+                                       gains_file=os.path.abspath(path))
+    if len(docs) > 1:
+        table = comparison(docs)
+        write_json(os.path.join(folder, "comparison.json"), table)
+        with open(os.path.join(folder, "comparison.md"), "w", encoding="utf-8") as handle:
+            handle.write(render_comparison(table))
+        provenance.write_folder_record(folder, docs[0]["provenance"], ["comparison.json", "comparison.md"],
+                                       gains_files=[os.path.abspath(p) for p in paths])

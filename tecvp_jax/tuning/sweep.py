@@ -10,197 +10,37 @@ run, as one more gain set; it is reported beside the ranking but not ranked.
 from __future__ import annotations
 
 import csv
-import math
 import os
 import time
 from typing import NamedTuple
 
 import numpy as np
 
-from tecvp_jax.control import stability
-from tecvp_jax.sim.simulate import to_python as clean  # JSON-ready scalar: NaN and infinities become null
 from tecvp_jax.store import provenance
 from tecvp_jax.store.atomic import write_json
-from tecvp_jax.store.gains_io import SCHEMA, gains_to_dict
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning import replay, risk
-
-TRACKING_TERMS = ("x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad")
-MARGIN_COLUMNS = ("routh_margin_tripod", "routh_margin_standing")
-METRIC_COLUMNS = ("fell", "nonfinite", "survival_fraction", "joint_limit_steps", "torque_saturated_fraction", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad",
-                  "pitch_max_abs_rad", "progress_ratio", "active_wheel_min_fz_n", "active_wheel_contact_fraction",
-                  "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "torque_rms_nm")
-
-
-class ScenarioRef(NamedTuple):
-    """One scenario of a scored run: a config entry (``cfg.scenarios[entry]``) at one slope."""
-
-    entry: int
-    name: str
-    variant: str | None
-    slope_deg: float
-    weight: float
-
-
-CVAR_TRACKING = ("x_rmse_m", "z_rmse_m")  # per scenario: their CVaR over the draws (objective.aggregate.alpha)
+from tecvp_jax.tuning import replay
+from tecvp_jax.tuning.config import Config
+from tecvp_jax.tuning.scoring import (
+    CVAR_TRACKING,
+    MARGIN_COLUMNS,
+    METRIC_COLUMNS,
+    Scored,
+    clean,
+    fmt,
+    gains_document,
+    objective_terms_table,
+    perturbation_summary,
+    scenario_aggregate_text,
+    scenario_table_lines,
+    success_fields,
+)
 
 
-class Scored:
-    """A set of evaluated gain sets, scored and ranked (shared by sweep, tune and compare).
-
-    Per scenario (``scenarios``: each config entry at each of its slopes, ordered by entry and slope) it
-    holds (G, S) arrays: ``scenario_objective`` (the draws reduced by ``objective.aggregate``; without
-    perturbations the one rollout's objective), ``scenario_success_rate`` and ``scenario_cvar`` (name ->
-    the CVaR of that metric over the draws, at ``aggregate.alpha``; without perturbations the rollout's own
-    value). A gain set's
-    ``objective`` combines its scenarios by ``objective.scenario_aggregate`` (``risk.combine_scenarios``);
-    ``success_rate`` is over all its rollouts, ``worst_scenario_success_rate`` the lowest scenario's, which
-    ``min_success_rate`` is held against."""
-
-    def __init__(self, cfg: dict, flat: np.ndarray, evaluation: ev.Evaluation):
-        self.cfg, self.flat, self.evaluation = cfg, np.asarray(flat, np.float64), evaluation
-        self.num = len(self.flat)
-        terms = obj.objective_terms(evaluation.metrics, cfg.objective.as_spec())
-        self.terms = {k: np.asarray(v, np.float64) for k, v in terms.items()}
-        self.rollout_status = obj.status_codes(evaluation.metrics)
-        reduce = lambda values, f: ev.per_gain_set(evaluation, values, self.num, f)  # noqa: E731
-        self.perturbed = cfg.perturbation_spec is not None
-        self._score_scenarios()
-        if self.perturbed:
-            self.success_rate = risk.success_rates(self.rollout_status, evaluation.gain_set, self.num)
-        else:
-            self.success_rate = None
-        self.status = reduce(self.rollout_status, np.max)
-        # what tuners rank by, status first: with perturbations, 0 (ok) for a set that meets min_success_rate
-        self.rank_status = self.status.copy()
-        if self.perturbed:
-            self.rank_status[[self.meets_success_rate(g) for g in range(self.num)]] = 0
-        self.margins = stance_margins(cfg, self.flat)
-        self.mean_terms = {k: reduce(v, np.mean) for k, v in self.terms.items()}
-        quantities = obj.unweighted_terms(evaluation.metrics, cfg.objective.as_spec())
-        self.mean_quantities = {k: reduce(np.asarray(v, np.float64), np.mean) for k, v in quantities.items()}
-        self.tracking = sum(self.mean_terms[k] for k in TRACKING_TERMS)
-        self.active_min = reduce(evaluation.metrics["active_wheel_min_fz_n"],
-                                 lambda v: np.nanmin(v) if np.isfinite(v).any() else np.nan)
-        self.torque = reduce(evaluation.metrics["torque_rms_nm"], np.mean)
-
-    def _score_scenarios(self):
-        """Per (gain set, scenario): the aggregated objective, success rate and CVaR tracking; then each gain
-        set's objective over its scenarios (``tuning/risk.py``)."""
-        e, o = self.evaluation, self.cfg.objective
-        ids, first = risk.scenario_ids(e.scenario, e.slope_deg)
-        self.scenario_of_rollout = ids
-        self.scenarios = [ScenarioRef(int(e.scenario[i]), self.cfg.scenarios[e.scenario[i]].name,
-                                      self.cfg.scenarios[e.scenario[i]].variant, float(e.slope_deg[i]),
-                                      float(self.cfg.scenarios[e.scenario[i]].weight)) for i in first]
-        method, alpha = (o.aggregate.method, o.aggregate.alpha) if self.perturbed else ("mean", 1.0)
-        shape = (e.gain_set, ids, self.num, len(self.scenarios))
-        self.scenario_objective = risk.scenario_objectives(self.terms["total"], *shape, method, alpha)
-        self.scenario_success_rate = risk.scenario_success_rates(self.rollout_status, *shape)
-        self.worst_scenario_success_rate = np.min(self.scenario_success_rate, axis=1)
-        self.scenario_cvar = {k: risk.scenario_cvars(e.metrics[k], *shape, alpha) for k in CVAR_TRACKING}
-        self.objective = risk.combine_scenarios(self.scenario_objective, [s.weight for s in self.scenarios],
-                                                o.scenario_aggregate)
-
-    def scenario_table(self, g: int) -> list[dict]:
-        """Gain set ``g``'s scenarios: {scenario, variant, slope_deg, weight, success_rate, objective,
-        cvar_x_rmse_m, cvar_z_rmse_m}, in the order of ``scenarios``."""
-        return [{"scenario": s.name, "variant": s.variant, "slope_deg": s.slope_deg, "weight": s.weight,
-                 "success_rate": clean(self.scenario_success_rate[g, k]),
-                 "objective": clean(self.scenario_objective[g, k]),
-                 **{f"cvar_{m}": clean(self.scenario_cvar[m][g, k]) for m in CVAR_TRACKING}}
-                for k, s in enumerate(self.scenarios)]
-
-    def order(self, candidates=None) -> np.ndarray:
-        candidates = np.arange(self.num) if candidates is None else np.asarray(candidates)
-        if self.perturbed:
-            return candidates[risk.rank_order(self.objective[candidates],
-                                              self.worst_scenario_success_rate[candidates],
-                                              self.cfg.objective.min_success_rate)]
-        return candidates[obj.rank_order(self.objective[candidates], self.status[candidates])]
-
-    def meets_success_rate(self, g: int) -> bool:
-        """Whether gain set ``g`` reaches the config's min_success_rate on every scenario (always true without
-        perturbations)."""
-        return (not self.perturbed
-                or self.worst_scenario_success_rate[g] >= self.cfg.objective.min_success_rate - 1e-12)
-
-    def rollouts_of(self, g: int) -> list[dict]:
-        """Per-rollout metrics of gain set ``g``: one entry per scenario and slope."""
-        e = self.evaluation
-        out = []
-        for i in np.flatnonzero(e.gain_set == g):
-            spec = self.cfg.scenarios[e.scenario[i]]
-            entry = {"scenario": spec.name, "variant": spec.variant, "slope_deg": float(e.slope_deg[i]),
-                     "status": obj.STATUSES[self.rollout_status[i]], "objective": clean(self.terms["total"][i])}
-            if e.draw is not None:
-                entry["draw"] = int(e.draw[i])
-            entry.update({k: clean(e.metrics[k][i]) for k in METRIC_COLUMNS})
-            out.append(entry)
-        return out
-
-
-def stance_margins(cfg, flat: np.ndarray) -> dict:
-    """Routh margins (``control.stability``) of every gain set's stance gains on the nominal robot's mass;
-    NaN for VMC, which has no TeCVP stance loop."""
-    n = len(flat)
-    if cfg.controller != "tecvp":
-        return {k: np.full(n, np.nan) for k in MARGIN_COLUMNS}
-    gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
-    return stability.routh_margins(gains.stance, float(np.sum(ev.mj_model().body_mass)))
-
-
-def perturbation_summary(spec) -> dict | None:
-    """The perturbation spec as JSON: samples, seed and each key's [low, high]."""
-    if spec is None:
-        return None
-    return {"samples": spec.samples, "seed": spec.seed, "ranges": {k: [r.low, r.high] for k, r in spec.ranges}}
-
-
-def gains_document(cfg: dict, flat: np.ndarray, scored: Scored, g: int, sha: str, seed, source: dict,
-                   argv=None) -> dict:
-    """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``."""
-    gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
-    prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record())
-    return {
-        "schema": SCHEMA,
-        **gains_to_dict(gains),
-        "objective": {"value": clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]],
-                      **(_success_fields(scored, g) if scored.perturbed else {}),
-                      "terms": {k: clean(v[g]) for k, v in scored.mean_terms.items() if k != "total"},
-                      "spec": cfg.objective.as_spec(), "scenarios": scored.scenario_table(g)},
-        "stability": {k: clean(v[g]) for k, v in scored.margins.items()},
-        **({"perturbations": perturbation_summary(cfg.perturbation_spec)} if scored.perturbed else {}),
-        "metrics": scored.rollouts_of(g),
-        "scenarios": [s.as_dict() for s in cfg.scenarios],
-        "slopes_deg": cfg.slopes_deg,
-        "held_out_slopes_deg": cfg.held_out_slopes_deg,
-        "source": source,
-        "batch_size": cfg.batch_size,
-        "config_sha256": sha,
-        "seed": seed,
-        "backend": prov["backend"],
-        "versions": prov["versions"],
-        "source_sha256": prov["source_sha256"],
-        "command": prov["command"],
-        "created": prov["created"],
-    }
-
-
-def _fmt(value, digits=4):
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    if isinstance(value, (bool, np.bool_)):
-        return "yes" if value else "no"
-    if isinstance(value, (int, np.integer)):
-        return str(value)
-    return f"{value:.{digits}g}"
-
-
-def sample_gain_sets(cfg: dict) -> tuple[np.ndarray, np.ndarray]:
+def sample_gain_sets(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
     """(dimension values (N, d), full flat gains (N, n)) of the config's sampler."""
     space: gs.GainSpace = cfg.space
     s = cfg.sampler
@@ -229,7 +69,7 @@ class SweepRun(NamedTuple):
     validation: ValidationRun | None = None  # with a config's validation section
 
 
-def manifest(cfg: dict, sha: str) -> dict:
+def manifest(cfg: Config, sha: str) -> dict:
     """What a resumable sweep's partial folder must match to be continued (``chunk_store``)."""
     from tecvp_jax.store import fingerprint
 
@@ -239,7 +79,7 @@ def manifest(cfg: dict, sha: str) -> dict:
             "source_digest": fingerprint.source_digest()}
 
 
-def evaluate_sweep(cfg: dict, show_progress: bool = True, store=None) -> SweepRun:
+def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> SweepRun:
     """Sample the gain sets, add the reference, and evaluate every rollout (chunks saved to and read back
     from ``store``, a ``chunk_store.ChunkFolder``, when given)."""
     space: gs.GainSpace = cfg.space
@@ -282,7 +122,7 @@ def _samples(cfg) -> int:
     return 0 if spec is None else spec.samples
 
 
-def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
+def run_sweep(cfg: Config, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
     """Evaluate, rank and write every output into ``out_dir`` (created if missing). Returns the summary."""
     os.makedirs(out_dir, exist_ok=True)
     return write_sweep(cfg, sha, out_dir, evaluate_sweep(cfg, show_progress, store), argv)
@@ -292,7 +132,7 @@ def run_sweep(cfg: dict, sha: str, out_dir: str, show_progress: bool = True, arg
 RUN_FIELDS = ("wall_time_s", "compile_time_s", "rollouts_per_s", "env_steps_per_s", "resumed_chunks")
 
 
-def write_sweep(cfg: dict, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
+def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
     """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the
     plots into ``out_dir``. Returns the summary."""
     space: gs.GainSpace = cfg.space
@@ -423,16 +263,10 @@ class Validated:
         _write_results_csv(path, self.cfg, self.scored, self.ranks, self.k, ids=self.ids)
 
 
-def _success_fields(scored: Scored, g: int) -> dict:
-    """A perturbed gain set's success rate over all its rollouts and on its worst scenario."""
-    return {"success_rate": clean(scored.success_rate[g]),
-            "worst_scenario_success_rate": clean(scored.worst_scenario_success_rate[g])}
-
-
 def _summary_entry(scored: Scored, space: gs.GainSpace, g: int, rank: int) -> dict:
     return {"gain_set": g, "rank": rank, "objective": clean(scored.objective[g]),
             "status": obj.STATUSES[scored.status[g]],
-            **(_success_fields(scored, g) if scored.perturbed else {}),
+            **(success_fields(scored, g) if scored.perturbed else {}),
             "values": {label: clean(v) for label, v in zip(space.labels, space.values_of(scored.flat[g]))},
             "tracking": clean(scored.tracking[g]), "active_wheel_min_fz_n": clean(scored.active_min[g]),
             **{k: clean(v[g]) for k, v in scored.margins.items()}, "scenarios": scored.scenario_table(g)}
@@ -483,54 +317,6 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n, ids=None):
             writer.writerow(row)
 
 
-def objective_terms_table(spec: dict, scored: Scored, best: int, ref: int) -> list[str]:
-    """Markdown lines: per term, the quantity its weight multiplies (with its unit), the weight and the
-    weighted term, for the best gain set and the reference (means over rollouts)."""
-    weights = obj.term_weights(spec)
-    lines = ["Objective terms of the best gain set and of the reference (means over rollouts). Term = weight x "
-             "quantity, the quantity in SI units (m, rad, N m); the quantity columns show it in the unit named:", "",
-             "| term | quantity [unit] | weight | best: quantity | best: term | reference: quantity | "
-             "reference: term |", "|---|---|---|---|---|---|---|"]
-    for t in (*obj.WEIGHT_TERMS, "fall"):
-        description, unit, factor = obj.TERM_QUANTITIES[t]
-        cells = [t, f"{description} [{unit}]", _fmt(weights[t])]
-        for g in (best, ref):
-            cells += [_fmt(scored.mean_quantities[t][g] * factor), _fmt(scored.mean_terms[t][g])]
-        lines.append("| " + " | ".join(cells) + " |")
-    lines.append(f"| total | | | | {_fmt(scored.mean_terms['total'][best])} | | "
-                 f"{_fmt(scored.mean_terms['total'][ref])} |")
-    return lines
-
-
-def _scenario_aggregate_text(cfg) -> str:
-    if cfg.objective.scenario_aggregate == "worst":
-        return "the worst scenario's"
-    weights = {s.weight for s in cfg.scenarios}
-    return "the mean over scenarios" if weights == {1.0} else "the mean over scenarios weighted by each entry's weight"
-
-
-def scenario_table_lines(cfg, scored: Scored, rows: list[tuple[str, int]]) -> list[str]:
-    """Markdown lines: per scenario (entry and slope) of each (label, gain set) in ``rows``, its weight,
-    success rate, aggregated objective and tracking (CVaR of x and z RMS over its draws)."""
-    perturbed = scored.perturbed
-    alpha = cfg.objective.aggregate.alpha if perturbed else None
-    how = (f"{cfg.objective.aggregate.method} over its draws" if perturbed else "its rollout's")
-    lines = [f"Per scenario (entry and slope): objective = {how}; the gain set's objective is "
-             f"{_scenario_aggregate_text(cfg)}"
-             + (f"; success rate = share of its draws that end ok; x and z RMS: CVaR (alpha {alpha:g}) over its "
-                "draws" if perturbed else "") + ":", "",
-             "| gain set | scenario | slope [deg] | weight | success rate | objective | x RMS [mm] | z RMS [mm] |",
-             "|---|---|---|---|---|---|---|---|"]
-    for label, g in rows:
-        for k, s in enumerate(scored.scenarios):
-            name = s.name + (f" ({s.variant})" if s.variant else "")
-            cells = [label, name, _fmt(s.slope_deg), _fmt(s.weight), _fmt(scored.scenario_success_rate[g, k], 3),
-                     _fmt(scored.scenario_objective[g, k]),
-                     *(_fmt(scored.scenario_cvar[m][g, k] * 1e3) for m in CVAR_TRACKING)]
-            lines.append("| " + " | ".join(cells) + " |")
-    return lines
-
-
 def validation_lines(cfg, summary: dict) -> list[str]:
     """The report's "Validation" section, from summary.json's ``validation`` block."""
     v = summary.get("validation")
@@ -548,8 +334,8 @@ def validation_lines(cfg, summary: dict) -> list[str]:
     for e in [*v["ranking"], v["reference"]]:
         label = str(e["validation_rank"]) if e["validation_rank"] else "paper"
         name = str(e["gain_set"]) if e["validation_rank"] else f"`{cfg.reference}`"
-        cells = [label, name, str(e["rank"] or "-"), _fmt(e["objective"]), _fmt(e["sweep_objective"]),
-                 _fmt(e["success_rate"], 3), _fmt(e["worst_scenario_success_rate"], 3), e["status"]]
+        cells = [label, name, str(e["rank"] or "-"), fmt(e["objective"]), fmt(e["sweep_objective"]),
+                 fmt(e["success_rate"], 3), fmt(e["worst_scenario_success_rate"], 3), e["status"]]
         lines.append("| " + " | ".join(cells) + " |")
     return lines + [""]
 
@@ -561,7 +347,7 @@ def _perturbation_lines(cfg, summary) -> list[str]:
     return [f"- perturbations: {spec.samples} draws (seed {spec.seed}) per gain set, scenario and slope, the same "
             f"for every gain set: {keys}",
             f"- objective: {how} over each scenario's (entry and slope's) draws, then "
-            f"{_scenario_aggregate_text(cfg)}; success rate = share of a gain set's rollouts that end ok; "
+            f"{scenario_aggregate_text(cfg)}; success rate = share of a gain set's rollouts that end ok; "
             f"{summary['gain_sets_meeting_min_success_rate']} of {summary['gain_sets']} gain sets reach the minimum "
             f"{cfg.objective.min_success_rate:g} on every scenario (the others rank after them)",
             "- Routh margin: n Kd (Kd K + Kk) / (m Kk K) of the stance height loop, n = 3 (tripod); stable above 1 "
@@ -629,10 +415,10 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
 
     def row(g, rank_label):
         dims = space.values_of(scored.flat[g])
-        cells = [rank_label, str(g) if g != ref else f"`{cfg.reference}`", *[_fmt(v) for v in dims],
-                 _fmt(scored.objective[g]), *([_fmt(scored.success_rate[g], 3)] if scored.perturbed else []),
-                 _fmt(scored.tracking[g]), _fmt(scored.active_min[g], 4), obj.STATUSES[scored.status[g]],
-                 _fmt(scored.margins["routh_margin_tripod"][g], 3)]
+        cells = [rank_label, str(g) if g != ref else f"`{cfg.reference}`", *[fmt(v) for v in dims],
+                 fmt(scored.objective[g]), *([fmt(scored.success_rate[g], 3)] if scored.perturbed else []),
+                 fmt(scored.tracking[g]), fmt(scored.active_min[g], 4), obj.STATUSES[scored.status[g]],
+                 fmt(scored.margins["routh_margin_tripod"][g], 3)]
         return "| " + " | ".join(cells) + " |"
 
     for rank, g in enumerate(order[:cfg.top_k], start=1):

@@ -54,8 +54,8 @@ import numpy as np
 import optax
 
 from tecvp_jax.store import checkpoint as checkpoint_file
-from tecvp_jax.store.atomic import atomic_json, atomic_write
-from tecvp_jax.tuning import config, replay, sweep, tuners
+from tecvp_jax.store.atomic import atomic_file, atomic_json, atomic_text, atomic_write
+from tecvp_jax.tuning import config, replay, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
@@ -82,20 +82,20 @@ def make_optimizer(spec: config.Optimizer, iterations: int, clip_norm: float | N
     return optax.chain(optax.clip_by_global_norm(clip_norm), base) if clip_norm else base
 
 
-def start_gains_flat(cfg: dict) -> np.ndarray:
+def start_gains_flat(cfg: config.Config) -> np.ndarray:
     """Every gain element at the start: ``factor`` x the start gain set."""
     start = cfg.tune.start
     return cfg.space.layout.flatten(start.gains) * start.factor
 
 
-def tuning_space(cfg: dict) -> gs.GainSpace:
+def tuning_space(cfg: config.Config) -> gs.GainSpace:
     """The searched dimensions around the start gain set: elements that are not searched keep their start
     values (``gain_space.base`` is the sweeps' base)."""
     space: gs.GainSpace = cfg.space
     return gs.GainSpace(space.layout, start_gains_flat(cfg), space.dimensions)
 
 
-def start_theta(cfg: dict) -> np.ndarray:
+def start_theta(cfg: config.Config) -> np.ndarray:
     """Log of the searched dimensions at the start: ``factor`` x the start gain set, inside the bounds."""
     space: gs.GainSpace = cfg.space
     start = cfg.tune.start
@@ -241,14 +241,14 @@ class _Objective:
     def __call__(self, thetas: np.ndarray, iteration: int | None = None):
         return self.scored(self.space.to_flat(np.exp(np.asarray(thetas, np.float64))), self.draw_offset(iteration))
 
-    def scored(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None, slopes=None) -> sweep.Scored:
+    def scored(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None, slopes=None) -> scoring.Scored:
         """``Scored`` of full flat gain rows on the tuning draws (shifted by ``draw_offset``) or on the draws of
         ``draw_spec`` (validation, test), on the tuning slopes or ``slopes``."""
         cfg = self.cfg if slopes is None else self.cfg.with_slopes(slopes)
         evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size,
                                  backend=cfg.backend, perturbations=cfg.perturbation_spec, draw_spec=draw_spec,
                                  draw_offset=draw_offset)
-        return sweep.Scored(cfg, flat, evaluation)
+        return scoring.Scored(cfg, flat, evaluation)
 
 
 def _history_row(method, iteration, rollouts, objective, status, best_objective, grad_norm, theta, labels):
@@ -295,7 +295,7 @@ def _centre(state) -> np.ndarray:
     return np.array(state.mean if isinstance(state, tuners.CmaesState) else state.theta, np.float64)
 
 
-def run_tune(cfg: dict, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
+def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
              on_iteration=None) -> dict:
     """Run (or resume) the tuning of ``cfg`` into folder ``out``. ``on_iteration(phase, iteration)`` is called
     after each checkpoint (tests use it to interrupt a run)."""
@@ -365,7 +365,7 @@ class Selection(NamedTuple):
     candidates: list  # [Candidate]
     chosen: int
     by: str  # "validation" | "tuning objective"
-    validation: Any = None  # sweep.Scored of the candidates on the validation draws
+    validation: Any = None  # scoring.Scored of the candidates on the validation draws
     rank: np.ndarray | None = None  # each candidate's place in the validation ranking (0 best)
     values: list | None = None  # per candidate: success_rate, routh_margin_tripod, delay_margin_ms
     violation: np.ndarray | None = None  # per candidate: the sum of its relative shortfalls (0: meets all)
@@ -402,7 +402,7 @@ def candidates_of(phases: dict, order: list, with_pools: bool) -> list[Candidate
     return distinct
 
 
-def candidate_success_rate(scored: sweep.Scored, g: int) -> float:
+def candidate_success_rate(scored: scoring.Scored, g: int) -> float:
     """The success rate of gain set ``g`` that constraints check: its worst scenario's share of draws that end
     ok (a scenario is one entry of ``scenarios:`` at one slope)."""
     return float(scored.worst_scenario_success_rate[g])
@@ -571,10 +571,10 @@ def _autodiff_program(cfg):
 
 # -------------------------------------------------------------------------------------------------- outputs
 
-def _row_numbers(scored: sweep.Scored, g: int) -> dict:
-    out = {"objective": sweep.clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]]}
+def _row_numbers(scored: scoring.Scored, g: int) -> dict:
+    out = {"objective": scoring.clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]]}
     if scored.perturbed:
-        out["success_rate"] = sweep.clean(candidate_success_rate(scored, g))
+        out["success_rate"] = scoring.clean(candidate_success_rate(scored, g))
     return out
 
 
@@ -584,14 +584,14 @@ def validation_block(cfg, selection: Selection) -> dict:
     rows = []
     for g, c in enumerate(s.candidates):
         row = {"label": c.label, "method": c.method, "iteration": c.iteration,
-               "tuning_objective": sweep.clean(c.tuning_objective), "tuning_status": c.tuning_status,
+               "tuning_objective": scoring.clean(c.tuning_objective), "tuning_status": c.tuning_status,
                "rank": int(s.rank[g]), **_row_numbers(s.validation, g),
-               "routh_margin_tripod": sweep.clean(s.values[g]["routh_margin_tripod"])}
+               "routh_margin_tripod": scoring.clean(s.values[g]["routh_margin_tripod"])}
         if s.finalists:
             row["finalist"] = g in s.finalists
-            row["delay_margin_ms"] = sweep.clean(s.values[g].get("delay_margin_ms"))
+            row["delay_margin_ms"] = scoring.clean(s.values[g].get("delay_margin_ms"))
         if s.violation is not None:
-            row["violation"] = sweep.clean(s.violation[g])
+            row["violation"] = scoring.clean(s.violation[g])
         rows.append(row)
     return {"samples": v.samples, "seed": v.seed, "candidates": rows, "chosen": s.best.label}
 
@@ -601,12 +601,12 @@ def constraints_block(cfg, selection: Selection) -> dict:
     c, s = cfg.tune.constraints, selection
     values = s.values[s.chosen]
     return {"bounds": {k: v for k, v in c.model_dump().items() if v is not None},
-            "values": {k: sweep.clean(v) for k, v in values.items()},
-            "shortfalls": {k: sweep.clean(v) for k, v in shortfalls(c, values).items()}, "met": s.met,
+            "values": {k: scoring.clean(v) for k, v in values.items()},
+            "shortfalls": {k: scoring.clean(v) for k, v in shortfalls(c, values).items()}, "met": s.met,
             "finalists": [s.candidates[g].label for g in s.finalists]}
 
 
-def test_block(cfg, test: sweep.Scored) -> dict:
+def test_block(cfg, test: scoring.Scored) -> dict:
     """best_gains.json's ``test``: the exported set (and the start and reference) on the test draws."""
     return {"samples": cfg.tune.test.samples, "seed": cfg.tune.test.seed, **_row_numbers(test, 0),
             "start": _row_numbers(test, 1), "reference": _row_numbers(test, 2)}
@@ -626,77 +626,72 @@ def history_name(phase: str, order: list) -> str:
     return "history.csv" if phase == order[0] else f"{phase}_history.csv"
 
 
-def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, evaluate: _Objective, wall,
-                   compile_s, argv, tuning_s=None):
-    t = cfg.tune
-    space: gs.GainSpace = cfg.space
-    main = phases[order[0]]
-    best = selection.best
-    # rows: 0 best, 1 start, 2 the reference gain set as it is (every element, like the sweep's reference row)
+class FinalRun(NamedTuple):
+    """The end of a tune: rows 0 (the exported set), 1 (the start) and 2 (the reference gain set as it is,
+    every element, like the sweep's reference row), scored."""
+
+    flats: np.ndarray  # (3, n) their full flat gains
+    scored: Any  # scoring.Scored on the tuning draws 0 .. samples - 1 (every iteration's without resampling)
+    held: Any  # on the held-out slopes (None without any, or without a scenario that meets a slope)
+    test: Any  # on the test draws (None without tune.test)
+    final_s: float  # seconds of the tuning-draw and held-out evaluations
+    test_s: float  # seconds of the test evaluation
+
+
+def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, evaluate: _Objective) -> FinalRun:
+    """Evaluate the exported set, the start and the reference once more (``FinalRun``)."""
+    t, space = cfg.tune, cfg.space
     reference_flat = space.layout.flatten(cfg.reference_gains)
-    flats = np.stack([space.to_flat(np.exp(best.theta)), space.to_flat(np.exp(theta0)), reference_flat])
+    flats = np.stack([space.to_flat(np.exp(selection.best.theta)), space.to_flat(np.exp(theta0)), reference_flat])
     started = time.perf_counter()
-    scored = evaluate.scored(flats)  # on the tuning draws 0 .. samples - 1 (every iteration's without resampling)
+    scored = evaluate.scored(flats)
     held = None
     if cfg.held_out_slopes_deg and any(ev.uses_slopes(s) for s in cfg.scenarios):
         held = evaluate.scored(flats, slopes=cfg.held_out_slopes_deg)
     final_s = time.perf_counter() - started
     started = time.perf_counter()
     test = evaluate.scored(flats, draw_spec=draw_spec_of(cfg, t.test)) if t.test is not None else None
-    test_s = time.perf_counter() - started
-    split = {"tuning_s": tuning_s, **(selection.seconds or {}), "final_evaluation_s": final_s,
-             **({"test_s": test_s} if test is not None else {})}
+    return FinalRun(flats, scored, held, test, final_s, time.perf_counter() - started)
+
+
+def tune_gains_document(cfg: config.Config, sha: str, phases, order, selection: Selection, final: FinalRun,
+                        argv=None) -> dict:
+    """best_gains.json of a tune: the exported set's document (``scoring.gains_document``) with its source
+    and its held-out, validation, constraints and test blocks."""
+    t, best = cfg.tune, selection.best
     source = {"kind": "tune", "config": cfg.name, "method": best.method, "iteration": best.iteration,
               "rollouts_used": phases[best.method].rollouts_used}
     if len(order) > 1 or t.validation is not None:
         source.update(candidate=best.label, selected_by=selection.by)
-    doc = sweep.gains_document(cfg, flats[0], scored, 0, sha, t.seed, source, argv)
+    doc = scoring.gains_document(cfg, final.flats[0], final.scored, 0, sha, t.seed, source, argv)
+    held = final.held
     if held is not None:
-        doc["held_out"] = {"slopes_deg": cfg.held_out_slopes_deg, "objective": sweep.clean(held.objective[0]),
-                           "reference_objective": sweep.clean(held.objective[2]), "metrics": held.rollouts_of(0)}
+        doc["held_out"] = {"slopes_deg": cfg.held_out_slopes_deg, "objective": scoring.clean(held.objective[0]),
+                           "reference_objective": scoring.clean(held.objective[2]), "metrics": held.rollouts_of(0)}
     if t.validation is not None:
         doc["validation"] = validation_block(cfg, selection)
     if t.constraints is not None:
         doc["constraints"] = constraints_block(cfg, selection)
-    if test is not None:
-        doc["test"] = test_block(cfg, test)
-    atomic_json(os.path.join(out, "best_gains.json"), doc)
-    for phase in order:
-        _write_history(out, history_name(phase, order), phases[phase].history, space.labels)
-    from tecvp_jax.report import plots
+    if final.test is not None:
+        doc["test"] = test_block(cfg, final.test)
+    return doc
 
-    extra = {}
-    for phase in order[1:]:
-        h = phases[phase].history
-        extra[f"{phase}: best so far"] = ([r["rollouts_used"] for r in h], [r["best_objective"] for r in h])
 
-    def write_png(tmp):
-        plots.plot_convergence(tmp + ".png", main.history, f"{cfg.name}: {t.method} tuning", extra)
-        os.replace(tmp + ".png", tmp)
-    atomic_write(os.path.join(out, "convergence.png"), write_png)
-    pictures = ["convergence.png"]
-    survival = test if test is not None else scored
-    if survival.perturbed and len(survival.scenarios) > 1:
-        draws = (f"{t.test.samples} test draws, seed {t.test.seed}" if test is not None else
-                 f"{cfg.perturbation_spec.samples} draws, seed {cfg.perturbation_spec.seed}")
-
-        def write_survival(tmp):
-            plots.plot_scenario_survival(
-                tmp + ".png", [scenario_label(s) for s in survival.scenarios],
-                {"best (exported)": survival.scenario_success_rate[0], "start": survival.scenario_success_rate[1],
-                 f"reference ({cfg.reference})": survival.scenario_success_rate[2]},
-                f"{cfg.name}: success rate per scenario", draws)
-            os.replace(tmp + ".png", tmp)
-        atomic_write(os.path.join(out, "survival.png"), write_survival)
-        pictures.append("survival.png")
+def tune_result(cfg: config.Config, phases, order, selection: Selection, final: FinalRun, wall, compile_s,
+                tuning_s=None) -> dict:
+    """What ``run_tune`` returns: the objectives and success rates of the exported set, the start and the
+    reference, the budget used, the timings and the constraints' verdict."""
+    main, best, scored, test = phases[order[0]], selection.best, final.scored, final.test
+    split = {"tuning_s": tuning_s, **(selection.seconds or {}), "final_evaluation_s": final.final_s,
+             **({"test_s": final.test_s} if test is not None else {})}
     result = {"best_objective": float(scored.objective[0]), "start_objective": float(scored.objective[1]),
               "reference_objective": float(scored.objective[2]),
               "best_objective_tuning": best.tuning_objective,
               "start_objective_tuning": main.history[0]["objective"],
-              "rollouts_used": main.rollouts_used, "wall_time_s": wall + final_s + test_s,
+              "rollouts_used": main.rollouts_used, "wall_time_s": wall + final.final_s + final.test_s,
               "wall_split_s": split, "compile_time_s": compile_s,
               "method": best.method, "selected_by": selection.by,
-              "best_on_bounds_note": gs.bound_note(gs.bound_hits(space, np.exp(best.theta)))}
+              "best_on_bounds_note": gs.bound_note(gs.bound_hits(cfg.space, np.exp(best.theta)))}
     if scored.perturbed:
         result.update(best_success_rate=float(scored.success_rate[0]), start_success_rate=float(scored.success_rate[1]),
                       reference_success_rate=float(scored.success_rate[2]))
@@ -707,23 +702,61 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
         result["constraints_met"] = selection.met
     if test is not None:
         result.update(test_objective=float(test.objective[0]), test_success_rate=candidate_success_rate(test, 0))
-    report = _report(cfg, sha, phases, order, scored, held, test, selection, result, argv)
+    return result
 
-    def write_md(tmp):
-        with open(tmp, "w", encoding="utf-8") as handle:
-            handle.write(report)
-    atomic_write(os.path.join(out, "report.md"), write_md)
+
+def write_plots(cfg: config.Config, out: str, phases, order, final: FinalRun) -> list[str]:
+    """convergence.png (every tuner's best so far) and, with perturbations and several scenarios,
+    survival.png (success rate per scenario, on the test draws if any); returns the files written."""
+    from tecvp_jax.report import plots
+
+    t = cfg.tune
+    extra = {}
+    for phase in order[1:]:
+        h = phases[phase].history
+        extra[f"{phase}: best so far"] = ([r["rollouts_used"] for r in h], [r["best_objective"] for r in h])
+    with atomic_file(os.path.join(out, "convergence.png"), suffix=".png") as tmp:
+        plots.plot_convergence(tmp, phases[order[0]].history, f"{cfg.name}: {t.method} tuning", extra)
+    pictures = ["convergence.png"]
+    survival = final.test if final.test is not None else final.scored
+    if survival.perturbed and len(survival.scenarios) > 1:
+        draws = (f"{t.test.samples} test draws, seed {t.test.seed}" if final.test is not None else
+                 f"{cfg.perturbation_spec.samples} draws, seed {cfg.perturbation_spec.seed}")
+        with atomic_file(os.path.join(out, "survival.png"), suffix=".png") as tmp:
+            plots.plot_scenario_survival(
+                tmp, [scenario_label(s) for s in survival.scenarios],
+                {"best (exported)": survival.scenario_success_rate[0], "start": survival.scenario_success_rate[1],
+                 f"reference ({cfg.reference})": survival.scenario_success_rate[2]},
+                f"{cfg.name}: success rate per scenario", draws)
+        pictures.append("survival.png")
+    return pictures
+
+
+def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, evaluate: _Objective, wall,
+                   compile_s, argv, tuning_s=None):
+    """Score the result once more (``final_run``) and write best_gains.json, the histories, the plots,
+    report.md and the folder's provenance record into ``out``. Returns ``tune_result``."""
     from tecvp_jax.store import provenance
 
+    final = final_run(cfg, theta0, selection, evaluate)
+    atomic_json(os.path.join(out, "best_gains.json"),
+                tune_gains_document(cfg, sha, phases, order, selection, final, argv))
+    for phase in order:
+        _write_history(out, history_name(phase, order), phases[phase].history, cfg.space.labels)
+    pictures = write_plots(cfg, out, phases, order, final)
+    result = tune_result(cfg, phases, order, selection, final, wall, compile_s, tuning_s)
+    report = _report(cfg, sha, phases, order, final.scored, final.held, final.test, selection, result, argv)
+    atomic_text(os.path.join(out, "report.md"), report)
     histories = [history_name(phase, order) for phase in order]
-    prov = provenance.record(sha, t.seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record())
+    prov = provenance.record(sha, cfg.tune.seed, backend=cfg.backend, argv=argv,
+                             executor=executor_lib.current().record())
     provenance.write_folder_record(out, prov,
                                    ["best_gains.json", *histories, *pictures, "report.md", CHECKPOINT],
                                    config=cfg.name)
     return result
 
 
-def scenario_label(s: sweep.ScenarioRef) -> str:
+def scenario_label(s: scoring.ScenarioRef) -> str:
     """``wheeled_slope/all 8 deg``, ``tripod``: a scenario as plots and reports name it."""
     return replay.scenario_label(s.name, s.variant, s.slope_deg)
 
@@ -748,7 +781,7 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
     space: gs.GainSpace = cfg.space
     main = phases[order[0]]
     best = selection.best
-    fmt = sweep._fmt
+    fmt = scoring.fmt
     lines = [f"# Tuning `{cfg.name}` ({t.method})", ""]
     budget = main.rollouts_used
     per_iter = budget // max(main.iteration, 1)
@@ -823,7 +856,7 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
     if survival.perturbed and len(survival.scenarios) > 1:
         where = "test" if test is not None else "tuning"
         lines += [f"## Per scenario ({where} draws)", "",
-                  *sweep.scenario_table_lines(cfg, survival, [("best (exported)", 0), ("start", 1),
+                  *scoring.scenario_table_lines(cfg, survival, [("best (exported)", 0), ("start", 1),
                                                               (f"reference `{cfg.reference}`", 2)]),
                   "", "![success rate per scenario](survival.png)", ""]
     return "\n".join(lines)

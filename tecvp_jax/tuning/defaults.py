@@ -1,0 +1,65 @@
+"""The embedded configs: what a command runs when it is given no config file. Each is a raw config (the
+mapping a YAML file holds), validated like a file by ``tuning/config.py``.
+
+Where every other default lives (one place each):
+
+- a scenario's (tripod periods, wheeled variant, slope and speed, where the ramp starts, the controllers'
+  parameters): ``sim/scenarios.py::default_config(name)``; the numbers of those controller parameters:
+  ``control/gains.py::ControlParams``; the named gain sets: ``control/gains.py``;
+- a key that a config leaves out: the field defaults of the models in ``tuning/config.py`` (its docstring
+  lists every key with its default);
+- the shipped experiments: ``configs/*.yaml``, each naming only what differs from those defaults.
+"""
+
+from __future__ import annotations
+
+
+def default_sweep_config() -> dict:
+    """The embedded default (``tecvp sweep`` with no file): a 5 x 5 log grid over stance K and Kk around the
+    ``tuned`` set, one tripod period on flat ground, each gain set on the same 4 draws of a small realistic
+    perturbation set (1 ms of latency or none, encoder and IMU noise, up to 10 kg of payload, friction
+    0.5-1), ranked by CVaR (the worse half of the draws) after survival; the paper's Table 3 as the reference.
+    On the ``mujoco`` backend, the fast path on CPUs: about 20 s on 2 cores."""
+    return {
+        "name": "default_tripod_grid",
+        "backend": "mujoco",
+        "scenarios": [{"name": "tripod", "periods": 1}],
+        "slopes_deg": [0.0],
+        "gain_space": {"base": "tuned", "parameters": [
+            {"gain": "K", "low": 5.0, "high": 500.0, "scale": "log"},
+            {"gain": "Kk", "low": 1000.0, "high": 100000.0, "scale": "log"},
+        ]},
+        "sampler": {"type": "grid", "points": 5},
+        "batch_size": 104,  # (25 gain sets + the reference) x 4 draws: one chunk
+        "objective": {"aggregate": {"method": "cvar", "alpha": 0.5}},
+        "perturbations": {
+            "samples": 4, "seed": 0,
+            "latency_steps": {"low": 0, "high": 1},
+            "joint_angle_noise_rad": 5.0e-5, "imu_attitude_noise_rad": 5.0e-4,
+            "payload_kg": {"low": 0, "high": 10}, "friction": {"low": 0.5, "high": 1.0},
+        },
+        "output": "out/sweep",
+    }
+
+
+def default_robustness_config() -> dict:
+    """The embedded default of ``tecvp robustness`` (no ``--config``): one tripod period under a realistic
+    set of sensors, bus timing, payload, ground and a push, 32 draws, ranked by CVaR (alpha 0.2), on the
+    ``mujoco`` backend. A ``--config`` without a ``perturbations:`` section gets this one's."""
+    return {
+        "name": "robustness_default",
+        "backend": "mujoco",
+        "scenarios": [{"name": "tripod", "periods": 1}],
+        "batch_size": 64,
+        "objective": {"aggregate": {"method": "cvar", "alpha": 0.2}},
+        "perturbations": {
+            "samples": 32, "seed": 0,
+            "latency_steps": {"low": 0, "high": 2},
+            "encoder_resolution_rad": 1.0e-4, "joint_angle_noise_rad": 5.0e-5, "joint_rate_noise_rad_s": 0.02,
+            "imu_attitude_noise_rad": 1.0e-3, "imu_rate_noise_rad_s": 5.0e-3,
+            "torso_position_noise_m": 5.0e-4, "torso_velocity_noise_m_s": 5.0e-3,
+            "payload_kg": {"low": 0, "high": 15}, "payload_offset_m": {"low": 0, "high": 0.1},
+            "friction": {"low": 0.4, "high": 1.0},
+            "push": {"force_n": 100, "duration_s": 0.1, "time_s": {"low": 0.5, "high": 2.0}},
+        },
+    }
