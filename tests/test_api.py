@@ -8,6 +8,7 @@ import os
 import re
 
 import numpy as np
+import pytest
 
 import tecvp_jax
 
@@ -28,6 +29,7 @@ def test_public_names_resolve_and_stay_lazy():
     assert callable(tecvp_jax.simulate) and tecvp_jax.simulate.__module__ == "tecvp_jax.sim.simulate"
 
 
+@pytest.mark.slow
 def test_readme_python_example_runs(tmp_path, monkeypatch):
     os.symlink(os.path.join(ROOT, "configs"), tmp_path / "configs")
     monkeypatch.chdir(tmp_path)

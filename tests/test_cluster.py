@@ -43,6 +43,7 @@ def cluster(tmp_path_factory):
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow
 def test_a_sweep_on_a_two_node_cluster_equals_the_local_run_on_both_backends(cluster):
     for backend in ("mujoco", "mjx"):
         entry = cluster[f"sweep_{backend}"]
@@ -50,10 +51,12 @@ def test_a_sweep_on_a_two_node_cluster_equals_the_local_run_on_both_backends(clu
         assert entry["nodes"] == 2 and entry["workers"] == 2, entry  # provenance: both nodes, a worker on each
 
 
+@pytest.mark.slow
 def test_es_and_cmaes_populations_on_the_cluster_equal_the_local_run(cluster):
     assert cluster["tune"] == {"history.csv": True, "cmaes_history.csv": True}
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_chunk_is_replaced_and_its_chunk_retried(cluster):
     entry = cluster["worker_killed"]
     assert entry["killed_pid"] is not None and entry["exit"] == 0, entry
@@ -61,6 +64,7 @@ def test_a_worker_killed_mid_chunk_is_replaced_and_its_chunk_retried(cluster):
     assert entry["identical"], entry
 
 
+@pytest.mark.slow
 def test_a_killed_driver_resumes_against_the_same_cluster(cluster):
     entry = cluster["driver_killed"]
     assert entry["exit"] == 0, entry
@@ -68,6 +72,7 @@ def test_a_killed_driver_resumes_against_the_same_cluster(cluster):
     assert entry["identical"], entry
 
 
+@pytest.mark.slow
 def test_the_cluster_leaves_no_process_behind(cluster):
     assert cluster["left_running"] == []
 

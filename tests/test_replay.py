@@ -151,6 +151,7 @@ def test_bad_replay_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys
     assert not (tmp_path / "out").exists() and not any(p.name.startswith(".tecvp-tmp") for p in tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_robustness_lists_failing_draws_that_replay_to_their_status(tmp_path):
     config = tmp_path / "rob.yaml"
     config.write_text(yaml.safe_dump({

@@ -40,6 +40,7 @@ def tuned_file(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_margins_tell_the_fragile_optimum_from_the_tuned_gains(tmp_path, tuned_file):
     """The nominal sweep's K = 5000 falls with 1 ms of delay (delay margin 0) where `tuned` (K = 25) stands
     several ms; both survive the nominal robot and some range of the stance-gain factor around 1."""
@@ -63,6 +64,7 @@ def test_margins_tell_the_fragile_optimum_from_the_tuned_gains(tmp_path, tuned_f
     assert {"report.md", "robustness.png", "provenance.json"} <= set(os.listdir(tmp_path / "tuned"))
 
 
+@pytest.mark.slow
 def test_robustness_is_deterministic_and_compares_several_files_on_the_same_draws(tmp_path, tuned_file):
     """One file alone, then two side by side: the tuned file's numbers are the same bit for bit (same config
     and seed), and comparison.md sets both in one table."""

@@ -301,6 +301,7 @@ def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_unint
     _assert_same_tuning(out, tune_uninterrupted)
 
 
+@pytest.mark.slow
 def test_autodiff_tuning_lowers_the_objective(tmp_path):
     cfg, sha = config.load_config(TINY_TUNE)
     cfg.tune = cfg.tune.model_copy(update={"method": "autodiff", "iterations": 3, "compare_cmaes": False,
