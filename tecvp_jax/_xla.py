@@ -2,8 +2,8 @@
 
 On the 2-core CPUs this project runs on, a jitted ``vmap`` of a ``lax.scan`` over ``mjx.step`` can
 deadlock at batch >= 128 (every thread idle in a futex). Disabling XLA:CPU's concurrency-optimised
-scheduler prevented it in every run we tried (../shared/NOTES.md section 4). We add the flag to the user's
-``XLA_FLAGS`` unless they already chose a value for it themselves.
+scheduler prevented it in every run we tried (``docs/engineering.md``, "Facts the code relies on"). We add
+the flag to the user's ``XLA_FLAGS`` unless they already chose a value for it themselves.
 
 JAX's persistent compilation cache is on by default, in ``$XDG_CACHE_HOME/tecvp-jax/jax`` (else
 ``~/.cache/tecvp-jax/jax``), for programs that take over a second to compile: a second run of the same

@@ -153,7 +153,7 @@ def test_every_option_of_every_subcommand_states_its_default():
 
 
 def test_batch_256_mjx_rollout_completes_and_keeps_the_users_xla_flags():
-    """NOTES.md section 4: batch >= 128 deadlocked on this CPU without the scheduler flag. A fresh process
+    """docs/engineering.md, "Facts the code relies on": batch >= 128 deadlocked on this CPU without the scheduler flag. A fresh process
     with a user flag of its own runs a batch of 256 MJX rollouts to the end (the timeout turns a hang into
     a failure), and its XLA_FLAGS hold both the user's flag and ours."""
     code = "\n".join([

@@ -114,6 +114,25 @@ def test_every_module_has_a_layer_and_imports_only_downward():
     assert not upward, "imports from a higher layer:\n" + "\n".join(upward)
 
 
+def test_every_module_is_named_by_its_package_docstring_and_the_readme():
+    """A reader finds every module: each sub-package's ``__init__`` docstring names each of its modules
+    (as ``name``), and the README's "Where things are" table names each module's file."""
+    readme = open(os.path.join(os.path.dirname(ROOT), "README.md"), encoding="utf-8").read()
+    table = readme.split("## Where things are", 1)[1].split("\n## ", 1)[0]
+    missing = []
+    for module, path in sorted(package_modules().items()):
+        if path.endswith("__init__.py"):
+            continue
+        parts = module.split(".")
+        if f"{parts[-1]}.py`" not in table:
+            missing.append(f"{module}: not in README.md's Where things are")
+        if len(parts) == 3:
+            init = os.path.join(ROOT, parts[1], "__init__.py")
+            if f"``{parts[2]}``" not in (ast.get_docstring(ast.parse(open(init, encoding="utf-8").read())) or ""):
+                missing.append(f"{module}: not named in tecvp_jax/{parts[1]}/__init__.py")
+    assert not missing, "\n".join(missing)
+
+
 def test_the_import_graph_has_no_cycle():
     cycle = find_cycle(import_graph())
     assert cycle is None, "import cycle: " + " -> ".join(cycle)

@@ -1,4 +1,6 @@
 """The control law as pure, jittable functions: TeCVP eq. 5-22 and the VMC baseline eq. 23-25
-(``controllers``, start here), the reference trajectories (``planners``) and the gain pytrees (``gains``).
+(``controllers``, start here), the reference trajectories (``planners``), the gain pytrees, the paper's
+tables and the one declaration of the gains' shapes (``gains``), and the analytic Routh and delay margins
+of the stance height loop (``stability``).
 
 May import ``model`` only."""

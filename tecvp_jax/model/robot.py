@@ -1,7 +1,7 @@
 """Constants of the robot, in one place (SI units). The MJCF is ``mjcf/hexapod.xml`` beside this module.
 
-Geometry is the paper's (Section 2; ../shared/NOTES.md section 1); masses, wheel radii, heights and limits are
-our choices, justified in the header comment of the MJCF. ``tests/test_kinematics.py`` checks that these
+Geometry is the paper's (Section 2; ``docs/engineering.md``, "Facts the code relies on"); masses, wheel
+radii, heights and limits are our choices, justified in the header comment of the MJCF. ``tests/test_kinematics.py`` checks that these
 constants and the XML agree (forward kinematics against MuJoCo's foot sites).
 """
 

@@ -1,5 +1,7 @@
 """The closed loop on two simulators: MJX under ``lax.scan`` (``rollout``, start here) and C MuJoCo with the
 same JAX controller (``backend_mujoco``); per-rollout metrics and statuses (``metrics``), the paper's three
-simulations (``scenarios``) and one-rollout runs (``simulate``).
+simulations and their defaults (``scenarios``), one-rollout runs (``simulate``), a rollout's events: push,
+first joint stop, first slip, first non-finite value (``events``), and model, sensing, timing, push and
+terrain uncertainty drawn per rollout as batch data (``perturbations``).
 
 May import ``model`` and ``control``."""

@@ -1,5 +1,6 @@
 """Files and identities: gains files (``gains_io``, start here), resumable sweep chunks (``chunk_store``),
-atomic writes (``atomic``), provenance records (``provenance``), traced programs cached across runs
-(``program_cache``) and the source digest and library versions both key on (``fingerprint``).
+tuning checkpoints (``checkpoint``), atomic files and folders (``atomic``), provenance records
+(``provenance``), traced programs cached across runs (``program_cache``) and the source digest and library
+versions both key on (``fingerprint``).
 
 May import ``model``, ``control`` and ``sim``."""

@@ -1,7 +1,7 @@
 <!--
   Hexapod wheel-legged robot of Sun et al., "TeCVP", Sensors 2023, 23, 4051 (Section 2), for MuJoCo / MJX.
 
-  Geometry (from the paper, see ../shared/NOTES.md section 1): two identical triangular plates
+  Geometry (from the paper; docs/engineering.md, "Facts the code relies on"): two identical triangular plates
   (L1 = 0.460 m centre to front vertex, L2 = 0.250 m centre to rear-vertex line, L3 = 0.490 m between
   the rear vertices), mirrored front/back, so the six hips form a hexagon; legs l0 = 0.12 (H to hip joint
   L1), l1 = 0.31 (thigh), l2 = 0.29 (shank). Torso frame C: origin on the plates' axis at the upper
@@ -13,7 +13,7 @@
   control and is what the controllers' Jacobians describe. Joint angles: 0 = link pointing straight down,
   positive = rotation about +y (the link swings backward, towards -x).
 
-  Choices that are ours (the paper gives none), made once here and mirrored in tecvp_jax/robot.py:
+  Choices that are ours (the paper gives none), made once here and mirrored in tecvp_jax/model/robot.py:
   - Masses: torso 40 kg (two aluminium plates, batteries, electronics, the active-wheel drive), thigh
     1.5 kg, shank 0.8 kg, knee wheel 0.5 kg, active wheel 2 kg: 57.8 kg in all, in the 50-80 kg range
     that a Mars-analogue hexapod of this size plausibly weighs.
