@@ -126,10 +126,9 @@ def sensed(obs: ctl.Observation, noise: dict | None = None, step: int = 0, seed:
 def tecvp_gains(stance=(25.0, 2000.0, 2.0e4), swing=(100.0, 3000.0), wheeled=(1000.0, 10.0, 200.0)):
     """A TeCVP gain pytree with every element of a family equal: stance (K, Kd, Kk), swing (Kdf, Kkf),
     wheeled (Ks, Kds, Kks); the defaults are the ``tuned`` set's stance with Table 3's swing and wheeled."""
-    f = lambda v, n: jnp.full((n,), v, jnp.float32)  # noqa: E731
-    return gains_lib.TecvpGains(gains_lib.StanceGains(f(stance[0], 4), f(stance[1], 2), f(stance[2], 2)),
-                                gains_lib.SwingGains(f(swing[0], 2), f(swing[1], 2)),
-                                gains_lib.WheeledGains(f(wheeled[0], 2), f(wheeled[1], 1), f(wheeled[2], 1)))
+    given = {"stance": iter(stance), "swing": iter(swing), "wheeled": iter(wheeled)}  # in each family's field order
+    return gains_lib.gains_from_leaves("tecvp", [jnp.full((f.length,), next(given[f.section]), jnp.float32)
+                                                 for f in gains_lib.gain_fields("tecvp")])
 
 
 # ---------------------------------------------------------------------------------------------- strategies
