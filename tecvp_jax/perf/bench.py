@@ -256,7 +256,7 @@ def startup_section(progress=print) -> dict:
 def perturbation_section(batch: int, steps: int, progress=print, samples: int = 8, repeats: int = 5) -> dict:
     """The cost of perturbations on the ``mujoco`` backend, as a sweep meets it: one batch of tripod rollouts,
     ``batch / samples`` gain sets (stiffnesses around ``tuned``) on ``samples`` common draws of
-    ``robustness.DEFAULT_CONFIG``'s realistic set (noise on every sensor, 0-2 ms of latency, payload,
+    ``defaults.default_robustness_config()``'s realistic set (noise on every sensor, 0-2 ms of latency, payload,
     friction, a push: every path of the perturbed step and one MjModel per draw), against the same number of
     rollouts of the ideal robot (``batch`` gain sets), timed after compiling. A second ratio,
     ``machinery_ratio``, runs the perturbed program on draws that are all nominal (the same physics as the
