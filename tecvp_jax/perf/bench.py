@@ -257,8 +257,8 @@ def perturbation_section(batch: int, steps: int, progress=print, samples: int = 
     """The cost of perturbations on the ``mujoco`` backend, as a sweep meets it: one batch of tripod rollouts,
     ``batch / samples`` gain sets (stiffnesses around ``tuned``) on ``samples`` common draws of
     ``defaults.default_robustness_config()``'s realistic set (noise on every sensor, 0-2 ms of latency, payload,
-    friction, a push: every path of the perturbed step and one MjModel per draw), against the same number of
-    rollouts of the ideal robot (``batch`` gain sets), timed after compiling. A second ratio,
+    friction, a push: every path of the perturbed step, and per-simulation model fields per draw), against
+    the same number of rollouts of the ideal robot (``batch`` gain sets), timed after compiling. A second ratio,
     ``machinery_ratio``, runs the perturbed program on draws that are all nominal (the same physics as the
     ideal robot): the overhead of the perturbation code itself, apart from what the perturbed physics costs.
 
@@ -288,7 +288,7 @@ def perturbation_section(batch: int, steps: int, progress=print, samples: int = 
         else:
             draws = pert.as_batch([pert.nominal_draw(s)] * batch)
         terrains = [prog.scenario.terrain] * batch
-        ev.evaluate_rows(prog, flat, terrains, draws, batch)  # compile, and build the per-draw models
+        ev.evaluate_rows(prog, flat, terrains, draws, batch)  # compile once
         runs[label] = (prog, flat, terrains, draws)
     walls = {label: [] for label in runs}
     ok = {}
