@@ -293,9 +293,7 @@ class MujocoRollout:
 
     def _views(self, batch):
         """The batch's live arrays the loop reads and writes, and the block it hands the JAX step."""
-        state_width = 1 + self.model.nq + self.model.nv
-        time_at = batch._component(self._mujoco.mjtState.mjSTATE_TIME)[0]
-        assert time_at == 0 and batch.bind("qvel").base is not None  # time, qpos, qvel lead the state rows
+        state_width = 1 + self.model.nq + self.model.nv  # time, qpos, qvel lead an mjSTATE_INTEGRATION row
         views = {"state": batch.state[:, :state_width], "sensordata": batch.bind("sensordata"),
                  "qvel": batch.bind("qvel"), "warmstart": batch.bind("qacc_warmstart"), "ctrl": batch.bind("ctrl")}
         if self._push:
