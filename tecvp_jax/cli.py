@@ -1,5 +1,5 @@
 """The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``, ``robustness``, ``bench``,
-``schema``.
+``schema``, ``robot``.
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
 Outputs are written to a temporary folder beside the destination and renamed into place at the end
@@ -146,8 +146,17 @@ def _build_parser():
     _backend_option(ro, None, "the config's backend (mujoco for the default config)")
     _executor_options(ro)
 
-    sub.add_parser("schema", help="print the JSON Schema of a config file (editors: yaml-language-server)",
-                   formatter_class=_HelpFormatter)
+    sc = sub.add_parser("schema", help="print the JSON Schema of a config file (editors: yaml-language-server)",
+                        formatter_class=_HelpFormatter)
+    sc.add_argument("--robot", action="store_true",
+                    help="the schema of a robot file (schema: tecvp-robot/1) instead of a config's")
+
+    rb = sub.add_parser("robot", help="check a robot file (schema: tecvp-robot/1): mass, standing heights, reach and "
+                        "joint-limit margins, tripod torques, Routh margin of tuned; optionally write its MJCF",
+                        formatter_class=_HelpFormatter)
+    rb.add_argument("robot_file", metavar="FILE.yaml", help="robot file, e.g. configs/robots/paper_hexapod.yaml")
+    rb.add_argument("--mjcf", metavar="OUT.xml", default=None,
+                    help="also write the robot's MJCF (MjSpec.to_xml) to this file (default: write nothing)")
 
     be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
                         "controller cost and operation counts against the paper",
@@ -533,9 +542,46 @@ def _robustness_on_executor(args, argv, cfg, sha, files, labels) -> int:
 
 
 def cmd_schema(args, argv) -> int:
+    if args.robot:
+        from tecvp_jax.model import robot_file
+
+        print(robot_file.robot_schema_text(), end="")
+        return 0
     from tecvp_jax.tuning import config
 
     print(config.schema_text(), end="")
+    return 0
+
+
+def cmd_robot(args, argv) -> int:
+    import numpy as np
+
+    from tecvp_jax.control import gains, stability
+    from tecvp_jax.model import build, checks, robot_file
+    from tecvp_jax.store.atomic import atomic_text
+
+    if args.mjcf is not None:
+        folder = os.path.dirname(os.path.abspath(args.mjcf))
+        if not os.path.isdir(folder):
+            raise InputError(f"--mjcf: folder {folder} does not exist")
+        if os.path.isdir(args.mjcf):
+            raise InputError(f"--mjcf: {args.mjcf} is a folder; give a file name")
+    try:
+        robot = robot_file.load_robot(args.robot_file)
+    except robot_file.RobotError as error:
+        raise InputError(str(error)) from None
+    report = checks.design_report(robot)
+    model = build.compile_model(robot)
+    for line in checks.report_lines(report):
+        print(line)
+    print(f"compiled model (MjSpec): {model.nbody - 1} bodies, {model.njnt} joints, {model.nu} actuators, "
+          f"{model.nsensor} touch sensors, total mass {float(np.sum(model.body_mass)):.3f} kg")
+    routh = stability.routh_margins(gains.tuned_gains().stance, report["total_mass_kg"])
+    print(f"Routh margin of the tuned stance gains at {report['total_mass_kg']:.3f} kg (above 1: stable): tripod "
+          f"{float(routh['routh_margin_tripod']):.2f}, standing {float(routh['routh_margin_standing']):.2f}")
+    if args.mjcf is not None:
+        atomic_text(args.mjcf, build.mjcf_text(robot, args.robot_file, args.mjcf))
+        print(f"wrote {args.mjcf}")
     return 0
 
 
@@ -578,7 +624,7 @@ def main(argv=None) -> int:
     commands = {"simulate": lambda: cmd_simulate(args, argv), "sweep": lambda: cmd_sweep(args, argv),
                 "tune": lambda: cmd_tune(args, argv), "compare": lambda: cmd_compare(args, argv),
                 "robustness": lambda: cmd_robustness(args, argv), "bench": lambda: cmd_bench(args, argv),
-                "schema": lambda: cmd_schema(args, argv)}
+                "schema": lambda: cmd_schema(args, argv), "robot": lambda: cmd_robot(args, argv)}
     try:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread: leave SIGTERM alone

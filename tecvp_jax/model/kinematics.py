@@ -3,6 +3,9 @@
 A leg is a planar 2-link chain in the x-z plane of H (x forward, z up): the hip joint L1 sits l0 below H,
 the thigh (l1) ends at the knee L2, the shank (l2) at the foot F. Joint angles are 0 with the link pointing
 straight down; a positive angle swings the link backward (rotation about +y). All lengths in m, angles in rad.
+
+Every function takes the leg's lengths ``lengths_m = (l0, l1, l2)``; ``None`` (the default) means the paper's robot
+(``robot.L0, robot.L1, robot.L2``). A robot file's are ``checks.leg_lengths(robot_file)``.
 """
 
 from __future__ import annotations
@@ -13,55 +16,64 @@ import numpy as np
 from tecvp_jax.model import robot
 
 
-def knee_position(hip_angle):
+def _lengths(lengths_m):
+    return (robot.L0, robot.L1, robot.L2) if lengths_m is None else tuple(lengths_m)
+
+
+def knee_position(hip_angle, lengths_m=None):
     """Knee (passive-wheel centre) position [x, z] in H [m]."""
-    return jnp.stack([-robot.L1 * jnp.sin(hip_angle), -robot.L0 - robot.L1 * jnp.cos(hip_angle)], axis=-1)
+    l0, l1, _ = _lengths(lengths_m)
+    return jnp.stack([-l1 * jnp.sin(hip_angle), -l0 - l1 * jnp.cos(hip_angle)], axis=-1)
 
 
-def foot_position(joint_angles):
+def foot_position(joint_angles, lengths_m=None):
     """Foot position P_Hf = [x, z] in H [m] from joint angles [hip, knee] (forward kinematics)."""
+    l0, l1, l2 = _lengths(lengths_m)
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
-    x = -robot.L1 * jnp.sin(q1) - robot.L2 * jnp.sin(q1 + q2)
-    z = -robot.L0 - robot.L1 * jnp.cos(q1) - robot.L2 * jnp.cos(q1 + q2)
+    x = -l1 * jnp.sin(q1) - l2 * jnp.sin(q1 + q2)
+    z = -l0 - l1 * jnp.cos(q1) - l2 * jnp.cos(q1 + q2)
     return jnp.stack([x, z], axis=-1)
 
 
-def foot_jacobian(joint_angles):
+def foot_jacobian(joint_angles, lengths_m=None):
     """2x2 Jacobian J = d P_Hf / d q of the foot; J^T maps a foot force to joint torques (eq. 11, 14)."""
+    _, l1, l2 = _lengths(lengths_m)
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
     c1, s1 = jnp.cos(q1), jnp.sin(q1)
     c12, s12 = jnp.cos(q1 + q2), jnp.sin(q1 + q2)
-    row_x = jnp.stack([-robot.L1 * c1 - robot.L2 * c12, -robot.L2 * c12], axis=-1)
-    row_z = jnp.stack([robot.L1 * s1 + robot.L2 * s12, robot.L2 * s12], axis=-1)
+    row_x = jnp.stack([-l1 * c1 - l2 * c12, -l2 * c12], axis=-1)
+    row_z = jnp.stack([l1 * s1 + l2 * s12, l2 * s12], axis=-1)
     return jnp.stack([row_x, row_z], axis=-2)
 
 
-def knee_jacobian(joint_angles):
+def knee_jacobian(joint_angles, lengths_m=None):
     """2x2 Jacobian of the knee position w.r.t. [hip, knee]; its second column is zero (eq. 22)."""
+    _, l1, _ = _lengths(lengths_m)
     q1 = joint_angles[..., 0]
     zero = jnp.zeros_like(q1)
-    row_x = jnp.stack([-robot.L1 * jnp.cos(q1), zero], axis=-1)
-    row_z = jnp.stack([robot.L1 * jnp.sin(q1), zero], axis=-1)
+    row_x = jnp.stack([-l1 * jnp.cos(q1), zero], axis=-1)
+    row_z = jnp.stack([l1 * jnp.sin(q1), zero], axis=-1)
     return jnp.stack([row_x, row_z], axis=-2)
 
 
-def leg_inverse_kinematics(foot_xz, knee_forward):
+def leg_inverse_kinematics(foot_xz, knee_forward, lengths_m=None):
     """Joint angles [hip, knee] that put the foot at ``foot_xz`` in H (numpy, used by the planners).
 
     ``knee_forward`` picks the branch with the knee ahead of the hip-foot line (front legs) or behind it.
     Raises ValueError when the point is out of reach.
     """
+    l0, l1, l2 = _lengths(lengths_m)
     foot_xz = np.asarray(foot_xz, dtype=float)
-    dx, dz = foot_xz[..., 0], foot_xz[..., 1] + robot.L0
+    dx, dz = foot_xz[..., 0], foot_xz[..., 1] + l0
     dist2 = dx**2 + dz**2
-    cos_knee = (dist2 - robot.L1**2 - robot.L2**2) / (2 * robot.L1 * robot.L2)
+    cos_knee = (dist2 - l1**2 - l2**2) / (2 * l1 * l2)
     if np.any(np.abs(cos_knee) > 1.0):
         raise ValueError(f"foot position {foot_xz.tolist()} is out of the leg's reach")
     knee_mag = np.arccos(cos_knee)
     knee = np.where(knee_forward, knee_mag, -knee_mag)
     # direction of hip->foot measured like the joint angles (0 = straight down, positive = backward)
     line = np.arctan2(-dx, -dz)
-    hip = line - np.arctan2(robot.L2 * np.sin(knee), robot.L1 + robot.L2 * np.cos(knee))
+    hip = line - np.arctan2(l2 * np.sin(knee), l1 + l2 * np.cos(knee))
     return np.stack([hip, knee], axis=-1)
 
 
