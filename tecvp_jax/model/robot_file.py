@@ -26,7 +26,7 @@ from typing import Annotated
 
 from pydantic import BeforeValidator, Field, ValidationError, WithJsonSchema, model_validator
 
-from tecvp_jax._fields import Number, Section, checked_number, one_line, refuse
+from tecvp_jax._fields import Number, Refusal, Section, checked_number, one_line, refuse
 
 SCHEMA = "tecvp-robot/1"
 SCHEMA_ID = "tecvp-robot.schema.json"
@@ -43,7 +43,6 @@ class RobotError(ValueError):
 Length = Number(0.0, low_open=True)  # a positive length [m]
 Mass = Number(0.0, low_open=True)  # a positive mass [kg]
 Positive = Number(0.0, low_open=True)
-Coordinate = Number(-10.0, 10.0)  # a position in a frame of the robot [m]
 
 
 def _vector(value, size: int, low=None, low_open=False, high=None):
@@ -53,8 +52,8 @@ def _vector(value, size: int, low=None, low_open=False, high=None):
     for i, element in enumerate(value):
         try:
             out.append(checked_number(element, low, high, low_open))
-        except Exception as error:  # a Refusal: name the element
-            raise refuse(getattr(error, "message", str(error)), i) from None
+        except Refusal as error:  # name the element
+            raise refuse(error.message, i) from None
     return tuple(out)
 
 
@@ -117,7 +116,7 @@ class HipLayout(Section):
 
 
 class Hips(Section):
-    z_in_c_m: Number(-10.0, 0.0, ) = Field(description="height of every frame H in C (the plates' underside; "
+    z_in_c_m: Number(-10.0, 0.0) = Field(description="height of every frame H in C (the plates' underside; "
                                                       "<= 0: below C's origin) [m]")
     xy_in_c_m: HipLayout = Field(description="the six hip positions in C, one per leg")
 
@@ -146,7 +145,7 @@ class Legs(Section):
 
 class ActiveWheel(Section):
     radius_m: Length = Field(description="the active wheel under the torso, a sphere [m]")
-    z_in_c_m: Number(-10.0, 0.0, low_open=False) = Field(description="its centre's height in C (< 0: below) [m]")
+    z_in_c_m: Number(-10.0, 0.0) = Field(description="its centre's height in C (<= 0: below C's origin) [m]")
     mass_kg: Mass = Field(description="[kg]")
 
 

@@ -79,7 +79,7 @@ A wrong or missing field raises ``ConfigError`` with one line: the field's path 
 
 How it is built (the shared machinery is ``tecvp_jax._fields``): every section is a ``Section`` (a pydantic
 model that refuses unknown keys and a value that is not a mapping, in one line); every field is typed with the
-annotated types below (``Number``, ``Integer``, ``Choice``, ``Flag``), whose validators raise the one-line
+annotated types of ``_fields`` (``Number``, ``Integer``, ``Choice``, ``Flag``), whose validators raise the one-line
 messages and whose bounds go into the JSON Schema. Checks across fields sit in each model's
 ``model_validator(mode="after")``; values derived from the whole config (the ``GainSpace``, the loaded gain
 sets, the sampler's total) are computed once in ``Config._resolve`` and read through properties
