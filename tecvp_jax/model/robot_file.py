@@ -26,7 +26,7 @@ from typing import Annotated
 
 from pydantic import BeforeValidator, Field, ValidationError, WithJsonSchema, model_validator
 
-from tecvp_jax._fields import Number, Refusal, Section, checked_number, one_line, refuse
+from tecvp_jax._fields import Number, Section, one_line, refuse
 
 SCHEMA = "tecvp-robot/1"
 SCHEMA_ID = "tecvp-robot.schema.json"
@@ -45,30 +45,10 @@ Mass = Number(0.0, low_open=True)  # a positive mass [kg]
 Positive = Number(0.0, low_open=True)
 
 
-def _vector(value, size: int, low=None, low_open=False, high=None):
-    if not isinstance(value, (list, tuple)) or len(value) != size:
-        raise refuse(f"must be a list of {size} numbers, got {value!r}")
-    out = []
-    for i, element in enumerate(value):
-        try:
-            out.append(checked_number(element, low, high, low_open))
-        except Refusal as error:  # name the element
-            raise refuse(error.message, i) from None
-    return tuple(out)
-
-
 def Vector(size: int, low=None, low_open=False, high=None, description=""):  # noqa: N802  (a type)
-    """A list of ``size`` finite numbers within bounds (each element checked, its index named)."""
-    item = {"type": "number"}
-    if low is not None:
-        item["exclusiveMinimum" if low_open else "minimum"] = low
-    if high is not None:
-        item["maximum"] = high
-    schema = {"type": "array", "items": item, "minItems": size, "maxItems": size}
-    if description:
-        schema["description"] = description
-    return Annotated[tuple[float, ...], BeforeValidator(lambda v: _vector(v, size, low, low_open, high)),
-                     WithJsonSchema(schema)]
+    """A list of ``size`` finite numbers within bounds (each element checked, its index named); a tuple."""
+    return Annotated[tuple[Number(low, high, low_open), ...], Field(min_length=size, max_length=size,
+                                                                    description=description or None)]
 
 
 def _leg_list(value):
@@ -234,7 +214,7 @@ def validate_robot(raw, where: str = "robot") -> RobotFile:
     try:
         return RobotFile.model_validate({k: v for k, v in raw.items() if k != "schema"})
     except ValidationError as error:
-        line = one_line(error)
+        line = one_line(error, RobotFile)
         if line.startswith("the config: "):
             raise RobotError(f"{where}: {line[len('the config: '):]}") from None
         raise RobotError(f"{where}.{line}") from None

@@ -77,13 +77,15 @@ A config is a mapping with these keys (every key is optional; the defaults are t
 
 A wrong or missing field raises ``ConfigError`` with one line: the field's path and what is allowed.
 
-How it is built (the shared machinery is ``tecvp_jax._fields``): every section is a ``Section`` (a pydantic
-model that refuses unknown keys and a value that is not a mapping, in one line); every field is typed with the
-annotated types of ``_fields`` (``Number``, ``Integer``, ``Choice``, ``Flag``), whose validators raise the one-line
-messages and whose bounds go into the JSON Schema. Checks across fields sit in each model's
-``model_validator(mode="after")``; values derived from the whole config (the ``GainSpace``, the loaded gain
-sets, the sampler's total) are computed once in ``Config._resolve`` and read through properties
-(``cfg.space``, ``cfg.reference_gains``, ``cfg.sampler.total``, ``cfg.tune.start.gains``).
+How it is built (the shared machinery is ``tecvp_jax._fields``): pydantic validates. Every section is a
+``Section`` (``extra="forbid"``); every field is typed with the annotated types of ``_fields`` (``Number``,
+``Integer``, ``Choice``, ``Flag``: pydantic's own constraints, which also go into the JSON Schema); a spread
+(``{low, high}``) and a slope range (``{start, stop, count}``) are sections of their own in a tagged union.
+``_fields.one_line`` writes pydantic's errors as the one-line messages. Checks across fields sit in each model's
+``model_validator(mode="after")``; the searched dimensions and the sampler's total are computed once in
+``Config._resolve``; the gain sets and files a config names are read after validation (``load_files``). All
+are read through properties (``cfg.space``, ``cfg.reference_gains``, ``cfg.sampler.total``,
+``cfg.tune.start.gains``).
 
 Adding a section (``perturbations:``, say) is one new class and one field::
 
@@ -102,20 +104,27 @@ until it is current).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
 import re
+import typing
 from typing import Annotated, Any
 
 from pydantic import (
+    AfterValidator,
     BeforeValidator,
     ConfigDict,
+    Discriminator,
     Field,
+    PlainSerializer,
     PrivateAttr,
+    Strict,
+    Tag,
     ValidationError,
     ValidationInfo,
-    WithJsonSchema,
+    create_model,
     model_validator,
 )
 
@@ -126,8 +135,7 @@ from tecvp_jax._fields import (  # noqa: F401  (shared with model/robot_file.py)
     Number,
     Refusal,
     Section,
-    checked_choice,
-    checked_number,
+    bounds_text,
     field_path,
     one_line,
     refuse,
@@ -160,67 +168,53 @@ class ConfigError(ValueError):
 Seed = Integer(0, MAX_SEED)
 
 
-def checked_slopes(value, allow_empty: bool):
-    """A list of distinct slopes in degrees, or ``{start, stop, count}`` spread evenly."""
-    if isinstance(value, dict):
-        for key in value:
-            if key not in ("start", "stop", "count"):
-                raise refuse("unknown key; allowed: start, stop, count", str(key))
-        for key in ("start", "stop", "count"):
-            if key not in value:
-                raise refuse("is missing (a range needs start, stop and count)", key)
-        numbers = {}
-        for key, limits in (("count", (1, 1000)), ("start", (None, None)), ("stop", (None, None))):
-            try:
-                numbers[key] = checked_number(value[key], *limits, integer=key == "count")
-            except Refusal as error:
-                raise refuse(error.message, key) from None
-        start, stop, count = numbers["start"], numbers["stop"], numbers["count"]
-        if stop < start:
-            raise refuse(f"stop {stop:g} is below start {start:g}")
-        value = [start + (stop - start) * i / max(count - 1, 1) for i in range(count)] if count > 1 else [start]
-    if not isinstance(value, list):
-        raise refuse(f"must be a list of slopes in degrees or {{start, stop, count}}, got {value!r}")
-    if not value and not allow_empty:
-        raise refuse("is empty; give at least one slope in degrees")
-    out = []
-    for i, slope in enumerate(value):
-        try:
-            out.append(checked_number(slope, 0.0, terrain_lib.MAX_SLOPE_DEG))
-        except Refusal as error:
-            raise refuse(error.message, i) from None
-    if len(set(out)) != len(out):
-        raise refuse(f"lists a slope twice: {out}")
-    return out
+Slope = Number(0.0, terrain_lib.MAX_SLOPE_DEG)
 
 
-_SLOPE = {"type": "number", "minimum": 0.0, "maximum": terrain_lib.MAX_SLOPE_DEG}
-_SLOPES_SCHEMA = {"anyOf": [
-    {"type": "array", "items": _SLOPE, "description": "slopes in degrees"},
-    {"type": "object", "additionalProperties": False, "required": ["start", "stop", "count"],
-     "properties": {"start": _SLOPE, "stop": _SLOPE, "count": {"type": "integer", "minimum": 1, "maximum": 1000}},
-     "description": "count slopes spread evenly from start to stop"}]}
-SlopeList = Annotated[list[float], BeforeValidator(lambda v: checked_slopes(v, allow_empty=False)),
-                      WithJsonSchema({**_SLOPES_SCHEMA, "anyOf": [{**_SLOPES_SCHEMA["anyOf"][0], "minItems": 1},
-                                                                  _SLOPES_SCHEMA["anyOf"][1]]})]
-HeldOutSlopeList = Annotated[list[float], BeforeValidator(lambda v: checked_slopes(v, allow_empty=True)),
-                             WithJsonSchema(_SLOPES_SCHEMA)]
+class SlopeRange(Section):
+    """``count`` slopes spread evenly from ``start`` to ``stop`` [deg]."""
+
+    start: Slope
+    stop: Slope
+    count: Integer(1, 1000)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.stop < self.start:
+            raise refuse(f"stop {self.stop:g} is below start {self.start:g}")
+        return self
+
+    def values(self) -> list[float]:
+        start, stop, count = self.start, self.stop, self.count
+        return [start + (stop - start) * i / max(count - 1, 1) for i in range(count)] if count > 1 else [start]
 
 
-def _non_empty_list(what: str):
+SLOPE_FORMS = ("list of slopes in degrees", "{start, stop, count}")  # the tags name the forms in the refusals
+
+
+def _slope_form(value):
+    return SLOPE_FORMS[1] if isinstance(value, dict) else (SLOPE_FORMS[0] if isinstance(value, list) else None)
+
+
+def _slope_values(allow_empty: bool):
+    """The slopes of either form, as a list: distinct, and (``allow_empty`` False) at least one."""
     def check(value):
-        if not isinstance(value, list) or not value:
-            raise refuse(f"must be a non-empty list of {what}")
-        return value
-    return BeforeValidator(check)
+        values = value.values() if isinstance(value, SlopeRange) else value
+        if not values and not allow_empty:
+            raise refuse("is empty; give at least one slope in degrees")
+        if len(set(values)) != len(values):
+            raise refuse(f"lists a slope twice: {values}")
+        return values
+    return AfterValidator(check)
 
 
-def _list_of(what: str):
-    def check(value):
-        if not isinstance(value, list):
-            raise refuse(f"must be a list of {what}, got {value!r}")
-        return value
-    return BeforeValidator(check)
+def Slopes(allow_empty: bool):  # noqa: N802  (a type)
+    """A list of distinct slopes in degrees, or ``{start, stop, count}`` spread evenly (a list after validation)."""
+    items = Annotated[list[Slope], Tag(SLOPE_FORMS[0])]
+    if not allow_empty:  # in the schema only: the check above says "is empty" in its own words
+        items = Annotated[items, Field(json_schema_extra={"minItems": 1})]
+    return Annotated[items | Annotated[SlopeRange, Tag(SLOPE_FORMS[1])], Discriminator(_slope_form),
+                     _slope_values(allow_empty)]
 
 
 # ---------------------------------------------------------------- sections
@@ -253,10 +247,9 @@ class Scenario(Section):
                 setattr(self, key, default)
         if self.duration_s is not None:
             length = scenarios_lib.plan_length_s(self.name, self.periods)
-            try:
-                checked_number(self.duration_s, 0.0, length, low_open=True)
-            except Refusal as error:
-                raise refuse(error.message, "duration_s") from None
+            if self.duration_s > length:
+                raise refuse(f"must be {bounds_text(0.0, length, low_open=True)}, got {self.duration_s!r}",
+                             "duration_s")
         return self
 
     def as_dict(self) -> dict:
@@ -273,7 +266,7 @@ class Scenario(Section):
 
 class Parameter(Section):
     gain: Choice(GAIN_NAMES) = Field(description="tecvp: K Kd Kk Kdf Kkf Ks Kds Kks; vmc: Kvmck Kvmcd Kdf Kkf")
-    elements: Annotated[list[int] | None, BeforeValidator(lambda v: _elements_list(v))] = Field(
+    elements: Annotated[list[Annotated[int, Strict()]], Field(min_length=1)] | None = Field(
         None, description="indices of the gain vector searched (default: every element)")
     tied: Flag = Field(True, description="one value for all listed elements (false: one dimension each)")
     low: Number(0.0, low_open=True)
@@ -285,8 +278,6 @@ class Parameter(Section):
         length = GAIN_LENGTHS[self.gain]
         if self.elements is None:
             self.elements = list(range(length))
-        if not self.elements:
-            raise refuse(f"must be a non-empty list of indices 0-{length - 1}, got []", "elements")
         for e in self.elements:
             if not 0 <= e < length:
                 raise refuse(f"{self.gain} has elements 0-{length - 1}, got {e!r}", "elements")
@@ -297,21 +288,10 @@ class Parameter(Section):
         return self
 
 
-def _elements_list(value):
-    if value is None:
-        return None
-    if not isinstance(value, list) or not value:
-        raise refuse(f"must be a non-empty list of indices, got {value!r}")
-    for e in value:
-        if isinstance(e, bool) or not isinstance(e, int):
-            raise refuse(f"must list integer indices, got {e!r}")
-    return value
-
-
 class GainSpaceSection(Section):
     base: str | None = Field(None, description="named gain set or gains file (.json, relative to the config); "
                                                "default: tuned (tecvp) or table4 (vmc)")
-    parameters: Annotated[list[Parameter], _list_of("gain parameters")] = Field(default_factory=list)
+    parameters: list[Parameter] = Field(default_factory=list)
 
 
 class Sampler(Section):
@@ -350,17 +330,9 @@ class Weights(Section):
 
 
 def _band(value):
-    if not isinstance(value, list) or len(value) != 2:
-        raise refuse(f"must be [low, high] in newtons, got {value!r}")
-    out = []
-    for i, v in enumerate(value):
-        try:
-            out.append(checked_number(v, 0.0, low_open=True))
-        except Refusal as error:
-            raise refuse(error.message, i) from None
-    if not out[0] < out[1]:
-        raise refuse(f"low {out[0]:g} must be below high {out[1]:g}")
-    return out
+    if not value[0] < value[1]:
+        raise refuse(f"low {value[0]:g} must be below high {value[1]:g}")
+    return value
 
 
 class Aggregate(Section):
@@ -372,8 +344,8 @@ class Aggregate(Section):
 class Objective(Section):
     weights: Weights = Field(default_factory=Weights)
     active_wheel_min_force_n: Number(0.0, low_open=True) = objective_lib.DEFAULT_SPEC["active_wheel_min_force_n"]
-    passive_wheel_band_n: Annotated[list[Annotated[float, Field(gt=0.0)]], BeforeValidator(_band),
-                                    Field(min_length=2, max_length=2)] = Field(
+    passive_wheel_band_n: Annotated[list[Number(0.0, low_open=True)], Field(min_length=2, max_length=2),
+                                    AfterValidator(_band)] = Field(
         default_factory=lambda: list(objective_lib.DEFAULT_SPEC["passive_wheel_band_n"]))
     fall_penalty: Number(0.0) = objective_lib.DEFAULT_SPEC["fall_penalty"]
     aggregate: Aggregate | None = Field(None, description="with perturbations only: mean | worst | cvar over the "
@@ -398,41 +370,44 @@ class Objective(Section):
         return spec
 
 
-def checked_spread(value, low, high, integer):
-    """A perturbation value: a number, or {low, high} (uniform) within [low, high] -> (low, high)."""
+SPREAD_FORMS = ("number", "{low, high}", "[low, high]")  # the tags name the forms in the refusals
+
+
+def _spread_form(value):
     if isinstance(value, dict):
-        for key in value:
-            if key not in ("low", "high"):
-                raise refuse("unknown key; allowed: low, high", str(key))
-        for key in ("low", "high"):
-            if key not in value:
-                raise refuse("is missing (a range needs low and high)", key)
-        ends = []
-        for key in ("low", "high"):
-            try:
-                ends.append(checked_number(value[key], low, high, integer=integer))
-            except Refusal as error:
-                raise refuse(error.message, key) from None
-        if ends[0] > ends[1]:
-            raise refuse(f"low {ends[0]:g} must not exceed high {ends[1]:g}")
-        return tuple(ends)
-    if isinstance(value, (list, tuple)) and len(value) == 2:  # the parsed form, (low, high)
-        return checked_spread({"low": value[0], "high": value[1]}, low, high, integer)
-    if not isinstance(value, (int, float, str)) or isinstance(value, bool):
-        raise refuse(f"must be a number or {{low, high}}, got {value!r}")
-    number = checked_number(value, low, high, integer=integer)
-    return (number, number)
+        return SPREAD_FORMS[1]
+    if isinstance(value, (list, tuple)):  # the form of the JSON outputs' perturbations block
+        return SPREAD_FORMS[2]
+    return SPREAD_FORMS[0] if isinstance(value, (int, float, str)) and not isinstance(value, bool) else None
+
+
+def _spread_ends(value):
+    """A number, ``{low, high}`` or ``[low, high]`` as (low, high), low not above high."""
+    if isinstance(value, Section):
+        value = (value.low, value.high)
+    low, high = value if isinstance(value, (list, tuple)) else (value, value)
+    if low > high:
+        raise refuse(f"low {low:g} must not exceed high {high:g}")
+    return (low, high)
+
+
+@functools.cache
+def _spread_range(low, high, integer):
+    """The ``{low, high}`` section of a spread within [low, high] (one model per bounds, named after them)."""
+    end = Integer(low, high) if integer else Number(low, high)
+    name = f"{'Int' if integer else ''}Range_{low:g}_{high:g}".replace("-", "m").replace(".", "p").replace("+", "")
+    return create_model(name, __base__=Section, __doc__="uniform between low and high", low=(end, ...),
+                        high=(end, ...))
 
 
 def Spread(low, high, integer=False, description=""):  # noqa: N802  (a type)
-    """A perturbation key: a number or {low, high} (uniform) within [low, high]; None when absent."""
-    kind = "integer" if integer else "number"
-    one = {"type": kind, "minimum": low, "maximum": high}
-    schema = {"anyOf": [one, {"type": "object", "additionalProperties": False, "required": ["low", "high"],
-                              "properties": {"low": one, "high": one}}], "description": description}
-    return Annotated[tuple[float, float] | None,
-                     BeforeValidator(lambda v: v if v is None else checked_spread(v, low, high, integer)),
-                     WithJsonSchema(schema)]
+    """A perturbation key: a number, {low, high} (uniform) or [low, high] within [low, high]; None when absent."""
+    end = Integer(low, high) if integer else Number(low, high)
+    forms = (Annotated[end, Tag(SPREAD_FORMS[0])], Annotated[_spread_range(low, high, integer), Tag(SPREAD_FORMS[1])],
+             Annotated[list[end], Field(min_length=2, max_length=2), Tag(SPREAD_FORMS[2])])
+    spread = Annotated[typing.Union[forms], Discriminator(_spread_form), AfterValidator(_spread_ends),
+                       PlainSerializer(lambda ends: ends)]  # (low, high): a tuple, whichever form it came in
+    return Annotated[spread | None, Field(description=description)]
 
 
 MAX_SAMPLES = 10_000
@@ -647,14 +622,6 @@ def _output_text(value):
     return value
 
 
-def _text(what):
-    def check(value):
-        if value is not None and not isinstance(value, str):
-            raise refuse(f"must be {what}, got {value!r}")
-        return value
-    return BeforeValidator(check)
-
-
 class Config(Section):
     """One experiment: what to simulate, which gains to search and how to score them."""
 
@@ -663,16 +630,15 @@ class Config(Section):
     name: Annotated[str | None, BeforeValidator(_name_text)] = Field(None, description="default: the file's stem")
     controller: Choice(scenarios_lib.CONTROLLERS) = "tecvp"
     backend: Choice(BACKENDS) = Field("mjx", description="mjx (JAX, differentiable) or mujoco (C MuJoCo)")
-    scenarios: Annotated[list[Scenario], _non_empty_list(f"scenarios ({', '.join(scenarios_lib.SCENARIOS)})")] = \
-        Field(default_factory=lambda: [Scenario(name="tripod")])
-    slopes_deg: SlopeList = Field(default_factory=lambda: [0.0], description="or {start, stop, count}")
-    held_out_slopes_deg: HeldOutSlopeList = Field(default_factory=list, description="never tuned on")
+    scenarios: Annotated[list[Scenario], Field(min_length=1)] = Field(default_factory=lambda: [Scenario(name="tripod")])
+    slopes_deg: Slopes(allow_empty=False) = Field(default_factory=lambda: [0.0], description="or {start, stop, count}")
+    held_out_slopes_deg: Slopes(allow_empty=True) = Field(default_factory=list, description="never tuned on")
     gain_space: GainSpaceSection = Field(default_factory=GainSpaceSection)
     sampler: Sampler = Field(default_factory=Sampler)
     objective: Objective = Field(default_factory=Objective)
     batch_size: Integer(1, MAX_BATCH) = Field(32, description="rollouts per compiled batch")
     top_k: Integer(1, 1000) = 10
-    reference: Annotated[str, _text("a gain set name or a gains file")] = Field(
+    reference: str = Field(
         "table3", description="gain set shown as the paper's row in reports")
     output: Annotated[str | None, BeforeValidator(_output_text)] = Field(
         None, description="default output folder (default: sweeps/<name>)")
@@ -684,15 +650,16 @@ class Config(Section):
     validation: SweepValidation | None = Field(None, description="tecvp sweep only: re-rank the top gain sets on fresh "
                                                             "draws (needs perturbations)")
     _space: Any = PrivateAttr(None)
+    _dims: Any = PrivateAttr(None)
     _perturbation_spec: Any = PrivateAttr(None)
     _reference_gains: Any = PrivateAttr(None)
 
     @model_validator(mode="after")
     def _resolve(self, info: ValidationInfo):
-        """Cross-field checks and derived values: the name and output defaults, the gain space and gain
-        sets (files relative to the config's folder), the sampler's total, the tune section."""
+        """Cross-field checks and derived values: the name and output defaults, the searched dimensions,
+        the sampler's total, the tune section. The gain sets and files it names are read after validation
+        (``load_files``)."""
         context = info.context or {}
-        config_dir = context.get("config_dir", ".")
         if self.name is None:
             self.name = context.get("name") or "config"
         if self.output is None:
@@ -706,21 +673,16 @@ class Config(Section):
         layout = gs.GainLayout(self.controller)
         if self.gain_space.base is None:
             self.gain_space.base = "tuned" if self.controller == "tecvp" else "table4"
-        base, self.gain_space.base = gain_source(self.gain_space.base, self.controller, config_dir,
-                                                 ("gain_space", "base"))
-        dims = dimensions(self.gain_space.parameters, layout)
-        self._space = gs.GainSpace(layout, layout.flatten(base), dims)
+        self._dims = dims = dimensions(self.gain_space.parameters, layout)
         total = self.sampler.points ** len(dims) if self.sampler.type == "grid" else self.sampler.count
         if total > MAX_ROLLOUTS:
             raise refuse(f"draws {total} gain sets; at most {MAX_ROLLOUTS}", "sampler")
         self.sampler._total = total if dims else 1
-        self._reference_gains, self.reference = gain_source(self.reference, self.controller, config_dir,
-                                                            ("reference",))
         self._resolve_risk()
         if self.tune is None and context.get("need_tune"):
             self.tune = Tune()
         if self.tune is not None:
-            self._resolve_tune(config_dir, len(dims))
+            self._resolve_tune(len(dims))
         self._resolve_scenario_weights()
         self._resolve_validation(context.get("need_tune", False))
         return self
@@ -776,12 +738,8 @@ class Config(Section):
         if o.min_success_rate is None:
             o.min_success_rate = 1.0
 
-    def _resolve_tune(self, config_dir, ndim):
+    def _resolve_tune(self, ndim):
         t = self.tune
-        key = t.start.source_key
-        t.start._gains, _ = gain_source(getattr(t.start, key), self.controller, config_dir, ("tune", "start", key))
-        if t.compare_sweep is not None:
-            t._compare_sweep_summary = sweep_summary(t.compare_sweep, config_dir)
         if ndim == 0:
             raise refuse("is empty; tuning needs at least one gain parameter", "gain_space", "parameters")
         if t.method == "autodiff" and self.backend != "mjx":
@@ -864,6 +822,28 @@ def gain_source(value, controller, config_dir, where):
     return sets[value](), value
 
 
+def load_files(cfg: Config, config_dir: str) -> Config:
+    """Read what a validated config names (files relative to ``config_dir``): the base, reference and start
+    gain sets and ``tune.compare_sweep``; the gain space around the base. A file that cannot be used is one
+    line naming its key (``ConfigError``)."""
+    try:
+        base, cfg.gain_space.base = gain_source(cfg.gain_space.base, cfg.controller, config_dir,
+                                                ("gain_space", "base"))
+        layout = gs.GainLayout(cfg.controller)
+        cfg._space = gs.GainSpace(layout, layout.flatten(base), cfg._dims)
+        cfg._reference_gains, cfg.reference = gain_source(cfg.reference, cfg.controller, config_dir, ("reference",))
+        t = cfg.tune
+        if t is not None:
+            key = t.start.source_key
+            t.start._gains, _ = gain_source(getattr(t.start, key), cfg.controller, config_dir,
+                                            ("tune", "start", key))
+            if t.compare_sweep is not None:
+                t._compare_sweep_summary = sweep_summary(t.compare_sweep, config_dir)
+    except Refusal as error:
+        raise ConfigError(f"{field_path(error.where)}: {error.message}") from None
+    return cfg
+
+
 def dimensions(parameters: list[Parameter], layout: gs.GainLayout) -> list[gs.Dimension]:
     """The searched dimensions of ``parameters`` (one per tied group or per element)."""
     dims, used = [], set()
@@ -928,9 +908,10 @@ def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False) -> 
     """Check ``raw`` (parsed YAML) and return the resolved config (defaults filled in, gains loaded)."""
     _refuse_empty(raw)
     try:
-        return Config.model_validate(raw, context={"name": name, "config_dir": config_dir, "need_tune": need_tune})
+        cfg = Config.model_validate(raw, context={"name": name, "need_tune": need_tune})
     except ValidationError as error:
-        raise ConfigError(one_line(error)) from None
+        raise ConfigError(one_line(error, Config)) from None
+    return load_files(cfg, config_dir)
 
 
 def canonical_text(raw) -> str:

@@ -34,7 +34,7 @@ class ReplayError(ValueError):
 
 def _section_line(error: ValidationError) -> str:
     """``one_line`` of an error of the perturbations section alone, its path under ``perturbations``."""
-    line = config_lib.one_line(error)
+    line = config_lib.one_line(error, config_lib.Perturbations)
     top = "the config: "
     return "perturbations: " + line[len(top):] if line.startswith(top) else "perturbations." + line
 
