@@ -93,6 +93,16 @@ CASES = [
     ("sweep", "executor: cluster", "executor: unknown value 'cluster'; allowed: local, ray"),
     ("sweep", "ray: {address: 'not an address'}", "ray.address: must be HOST:PORT (or auto)"),
     ("sweep", "ray: {cpus_per_worker: 0}", "ray.cpus_per_worker: must be >= 1"),
+    ("sweep", "slopes_deg: {start: 0, stop: 40, count: 3}", "slopes_deg.stop: must be >= 0 and <= 30, got 40.0"),
+    ("sweep", "slopes_deg: 5", "slopes_deg: must be a list of slopes in degrees or {start, stop, count}, got 5"),
+    ("sweep", "perturbations: {samples: 2, friction: true}",
+     "perturbations.friction: must be a number, {low, high} or [low, high], got True"),
+    ("sweep", "perturbations: {samples: 2, friction: {low: 0.5, hi: 1}}", "perturbations.friction.hi: unknown key; "
+     "allowed: low, high"),
+    ("sweep", "perturbations: {samples: 2, friction: [0.5]}", "perturbations.friction: must be a list of 2 numbers"),
+    ("sweep", "batch_size: true", "batch_size: must be an integer, got True"),
+    ("sweep", "gain_space: {parameters: [{gain: K, low: 1, high: 2, tied: 'yes'}]}",
+     "gain_space.parameters[0].tied: must be true or false, got 'yes'"),
 ]
 
 
@@ -227,3 +237,29 @@ def test_a_key_with_a_newline_is_named_quoted_in_one_line():
             assert "\n" not in str(error) and str(error).startswith("scenarios[0]." + repr(key)), str(error)
         else:
             raise AssertionError(f"accepted the key {key!r}")
+
+
+def test_files_are_read_after_the_config_validates(tmp_path):
+    """A config's gain files are read once pydantic has accepted it: a bad field is named before a missing file
+    is looked for, and a missing file is then one line naming its key."""
+    missing = {"gain_space": {"base": "missing.json", "parameters": [{"gain": "K", "low": 1, "high": 2}]}}
+    with pytest.raises(config.ConfigError, match=r"^batch_size: must be >= 1 and <= 4096, got 0$"):
+        config.validate({**missing, "batch_size": 0}, "x", str(tmp_path))
+    with pytest.raises(config.ConfigError, match=r"^gain_space\.base: .*missing\.json: cannot read gains file"):
+        config.validate(missing, "x", str(tmp_path))
+    with pytest.raises(config.ConfigError, match=r"^tune\.start\.file: .*nowhere\.json: cannot read gains file"):
+        config.validate({**missing, "gain_space": {"parameters": missing["gain_space"]["parameters"]},
+                         "tune": {"start": {"file": "nowhere.json"}}}, "x", str(tmp_path), need_tune=True)
+
+
+def test_spreads_and_slope_ranges_read_as_their_values():
+    """The three forms of a spread give the same (low, high); a slope range gives its evenly spread list."""
+    forms = [{"low": 0.5, "high": 1.0}, [0.5, 1.0]]
+    specs = [config.validate({"perturbations": {"samples": 2, "friction": f}}, "x").perturbations.friction
+             for f in forms]
+    assert specs == [(0.5, 1.0), (0.5, 1.0)]
+    one = config.validate({"perturbations": {"samples": 2, "latency_steps": 3, "payload_kg": "1.0e1"}}, "x")
+    assert one.perturbations.latency_steps == (3, 3) and one.perturbations.payload_kg == (10.0, 10.0)
+    assert isinstance(one.perturbations.latency_steps[0], int)
+    cfg = config.validate({"slopes_deg": {"start": 0, "stop": 15, "count": 4}, "batch_size": 8.0}, "x")
+    assert cfg.slopes_deg == [0.0, 5.0, 10.0, 15.0] and cfg.batch_size == 8 and isinstance(cfg.batch_size, int)

@@ -58,3 +58,25 @@ def test_config_reads_as_attributes_with_its_derived_values():
     tune_cfg, _ = config.load_config(os.path.join(ROOT, "configs", "tune_tripod_es.yaml"))
     assert tune_cfg.tune.es.population == 24 and tune_cfg.tune.start.factor == 0.1
     assert tune_cfg.tune.start.gains is not None and tune_cfg.tune.compare_sweep_summary["config"] == "tripod_grid"
+
+
+def test_the_schema_describes_spreads_and_slope_ranges():
+    """Editors see both forms of slopes_deg and of every perturbation key, with their bounds (generated from the
+    models, not written by hand)."""
+    schema = json.loads(config.schema_text())
+
+    def ref(node):
+        return schema["$defs"][node["$ref"].rsplit("/", 1)[1]]
+
+    listed, ranged = schema["properties"]["slopes_deg"]["oneOf"]
+    assert listed["type"] == "array" and listed["minItems"] == 1 and listed["items"]["maximum"] == 30.0
+    slope_range = ref(ranged)
+    assert slope_range["required"] == ["start", "stop", "count"] and slope_range["additionalProperties"] is False
+    assert slope_range["properties"]["count"]["minimum"] == 1 and slope_range["properties"]["stop"]["maximum"] == 30.0
+    number, low_high, pair = schema["$defs"]["Perturbations"]["properties"]["friction"]["anyOf"][0]["oneOf"]
+    assert (number["type"], number["minimum"], number["maximum"]) == ("number", 0.01, 5.0)
+    spread = ref(low_high)
+    assert spread["required"] == ["low", "high"] and spread["additionalProperties"] is False
+    assert spread["properties"]["low"]["minimum"] == 0.01 and (pair["minItems"], pair["maxItems"]) == (2, 2)
+    latency = schema["$defs"]["Perturbations"]["properties"]["latency_steps"]["anyOf"][0]["oneOf"]
+    assert latency[0]["type"] == "integer" and ref(latency[1])["properties"]["high"]["type"] == "integer"
