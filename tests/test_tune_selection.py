@@ -32,7 +32,8 @@ def _doc(folder):
 
 def test_es_history_is_the_one_before_the_tuner_became_a_value(tmp_path):
     """The ES of tuners.py gives the history.csv, byte for byte, that the in-place ES of commit d1dd0f4 wrote
-    for the same config (tests/data/tiny_tune_mujoco_es_history.csv)."""
+    for the same config (tests/data/tiny_tune_mujoco_es_history.csv; rewritten for issue 19 by d1dd0f4's
+    code with ``mj_setConst`` added after its per-draw models, the one physics change since)."""
     out = str(tmp_path / "es")
     assert cli.main(["tune", TINY_ES, "--out", out, "--quiet"]) == 0
     assert _read(os.path.join(out, "history.csv")) == _read(TINY_ES_HISTORY)

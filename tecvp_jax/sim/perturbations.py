@@ -175,7 +175,10 @@ class Perturbation(NamedTuple):
     noise_key: np.ndarray  # (2,) uint32: the per-step sensor noise stream of this draw
 
 
-def _draw_scalar(spec: PerturbationSpec, key: str, draw_index: int, shape=()):
+def draw_scalar(spec: PerturbationSpec, key: str, draw_index: int, shape=()):
+    """Draw ``draw_index``'s value (of ``shape``) of one key of ``spec``: uniform over its range from the key's
+    own random stream, integers inclusive of both ends; its nominal value (NaN for "the MJCF's") when the
+    spec leaves the key out."""
     r = spec.get(key)
     nominal = {**MODEL_KEYS, **SENSOR_KEYS, **TIMING_KEYS, **TERRAIN_KEYS,
                **{f"push.{k}": v for k, v in PUSH_KEYS.items()}}[key]
@@ -250,36 +253,36 @@ def draw(spec: PerturbationSpec, draw_index: int, flat_spots_xy=()) -> Perturbat
     """Draw ``draw_index`` of ``spec`` (numpy; deterministic in (seed, draw index, key)). ``flat_spots_xy``:
     the scenario's start contacts, where the rough ground stays flat (``bump_field``)."""
     d = draw_index
-    offset = _draw_scalar(spec, "payload_offset_m", d)
+    offset = draw_scalar(spec, "payload_offset_m", d)
     heading = _rng(spec, d, "payload.direction").uniform(0.0, 2 * np.pi)
     if spec.terrain_on:
-        roughness = float(_draw_scalar(spec, "terrain_roughness_m", d))
-        wavelength = float(_draw_scalar(spec, "terrain_wavelength_m", d))
+        roughness = float(draw_scalar(spec, "terrain_roughness_m", d))
+        wavelength = float(draw_scalar(spec, "terrain_wavelength_m", d))
         heights = roughness / spec.max_roughness_m * bump_field(wavelength, _rng(spec, d, "terrain.phases"),
                                                                      flat_spots_xy)
     else:
         heights = np.zeros(0)
     return Perturbation(
-        payload_kg=_draw_scalar(spec, "payload_kg", d),
+        payload_kg=draw_scalar(spec, "payload_kg", d),
         payload_offset_m=np.array([offset * np.cos(heading), offset * np.sin(heading)]),
-        friction=_draw_scalar(spec, "friction", d),
-        joint_damping_scale=_draw_scalar(spec, "joint_damping_scale", d),
-        joint_armature_scale=_draw_scalar(spec, "joint_armature_scale", d),
-        motor_strength_scale=_draw_scalar(spec, "motor_strength_scale", d),
-        link_length_error_m=_draw_scalar(spec, "link_length_error_m", d, (robot.NUM_LEGS, 2)),
-        joint_angle_noise_rad=_draw_scalar(spec, "joint_angle_noise_rad", d),
-        joint_rate_noise_rad_s=_draw_scalar(spec, "joint_rate_noise_rad_s", d),
-        imu_attitude_noise_rad=_draw_scalar(spec, "imu_attitude_noise_rad", d),
-        imu_rate_noise_rad_s=_draw_scalar(spec, "imu_rate_noise_rad_s", d),
-        torso_position_noise_m=_draw_scalar(spec, "torso_position_noise_m", d),
-        torso_velocity_noise_m_s=_draw_scalar(spec, "torso_velocity_noise_m_s", d),
-        encoder_resolution_rad=_draw_scalar(spec, "encoder_resolution_rad", d),
-        latency_steps=_draw_scalar(spec, "latency_steps", d),
-        control_period_steps=_draw_scalar(spec, "control_period_steps", d),
-        push_force_n=_draw_scalar(spec, "push.force_n", d),
+        friction=draw_scalar(spec, "friction", d),
+        joint_damping_scale=draw_scalar(spec, "joint_damping_scale", d),
+        joint_armature_scale=draw_scalar(spec, "joint_armature_scale", d),
+        motor_strength_scale=draw_scalar(spec, "motor_strength_scale", d),
+        link_length_error_m=draw_scalar(spec, "link_length_error_m", d, (robot.NUM_LEGS, 2)),
+        joint_angle_noise_rad=draw_scalar(spec, "joint_angle_noise_rad", d),
+        joint_rate_noise_rad_s=draw_scalar(spec, "joint_rate_noise_rad_s", d),
+        imu_attitude_noise_rad=draw_scalar(spec, "imu_attitude_noise_rad", d),
+        imu_rate_noise_rad_s=draw_scalar(spec, "imu_rate_noise_rad_s", d),
+        torso_position_noise_m=draw_scalar(spec, "torso_position_noise_m", d),
+        torso_velocity_noise_m_s=draw_scalar(spec, "torso_velocity_noise_m_s", d),
+        encoder_resolution_rad=draw_scalar(spec, "encoder_resolution_rad", d),
+        latency_steps=draw_scalar(spec, "latency_steps", d),
+        control_period_steps=draw_scalar(spec, "control_period_steps", d),
+        push_force_n=draw_scalar(spec, "push.force_n", d),
         push_direction_rad=np.asarray(_rng(spec, d, "push.direction").uniform(0.0, 2 * np.pi)),
-        push_time_s=_draw_scalar(spec, "push.time_s", d),
-        push_duration_s=_draw_scalar(spec, "push.duration_s", d),
+        push_time_s=draw_scalar(spec, "push.time_s", d),
+        push_duration_s=draw_scalar(spec, "push.duration_s", d),
         terrain_heights=heights,
         noise_key=_rng(spec, d, "noise_key").integers(0, 2**32, 2, dtype=np.uint32),
     )

@@ -178,7 +178,7 @@ def draw_values(spec: pert.PerturbationSpec, draw: pert.Perturbation, draw_index
     out = {}
     for key, _ in spec.ranges:
         if key in pert.TERRAIN_KEYS:
-            out[key] = float(pert._draw_scalar(spec, key, draw_index))  # the draw keeps only the heights
+            out[key] = float(pert.draw_scalar(spec, key, draw_index))  # the draw keeps only the heights
             continue
         for field in _DRAW_FIELDS.get(key, (key,)):
             value = np.asarray(getattr(draw, field))

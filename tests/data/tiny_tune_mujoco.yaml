@@ -1,6 +1,7 @@
 # yaml-language-server: $schema=../../configs/tecvp-config.schema.json
 # Test config: ES on 0.3 s of the tripod on C MuJoCo, 2 perturbation draws; its history is
-# tiny_tune_mujoco_es_history.csv, written by the ES before tuning/tuners.py existed (commit d1dd0f4).
+# tiny_tune_mujoco_es_history.csv, written by the ES before tuning/tuners.py existed (commit d1dd0f4, with
+# the mj_setConst of issue 19 added to its per-draw models: the payload draws change the inverse weights).
 name: tiny_tune_mujoco
 backend: mujoco
 scenarios:
