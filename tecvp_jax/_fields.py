@@ -130,13 +130,23 @@ def _bounded(tp, meta, value):
     return f"must be {bounds_text(low, _constraint(meta, 'le'), low_open)}, {_got(shown)}"
 
 
+def _named_items(item) -> str:
+    """`` of <name>s (a, b, c)`` for a list of sections whose ``name`` is a choice (the config's scenarios), else ''."""
+    field = getattr(item, "model_fields", {}).get("name") if isinstance(item, type) else None
+    if field is None or typing.get_origin(_unwrap(field.annotation)[0]) is not Literal:
+        return ""
+    names = ", ".join(map(str, typing.get_args(_unwrap(field.annotation)[0])))
+    return f" of {item.__name__.lower()}s ({names})"
+
+
 def _a_list(tp, meta, value):
     size, most = _constraint(meta, "min_length"), _constraint(meta, "max_length")
     items = [a for a in typing.get_args(tp) if a is not Ellipsis]
     noun = {float: "numbers", int: "integers"}.get(_unwrap(items[0])[0] if items else None, "items")
     if size is not None and size == most:
         return f"must be a list of {size} {noun}, {_got(value)}"
-    return f"must be a {'non-empty ' if size == 1 else ''}list, {_got(value)}"
+    named = _named_items(_unwrap(items[0])[0]) if items else ""
+    return f"must be a {'non-empty ' if size == 1 else ''}list{named}, {_got(value)}"
 
 
 def _forms(tp, value):

@@ -315,7 +315,7 @@ def test_autodiff_tuning_lowers_the_objective(tmp_path):
 def test_config_errors_name_the_field():
     cases = [
         ({"controller": "pid"}, "controller: unknown value 'pid'; allowed: tecvp, vmc"),
-        ({"scenarios": []}, "scenarios: must be a non-empty list"),
+        ({"scenarios": []}, "scenarios: must be a non-empty list of scenarios (tripod, switching, wheeled_slope)"),
         ({"scenarios": [{"name": "hop"}]}, "scenarios[0].name: unknown value 'hop'"),
         ({"scenarios": [{"name": "wheeled_slope", "variant": "left"}]}, "scenarios[0].variant: unknown value"),
         ({"scenarios": [{"name": "tripod", "duration_s": 9.0}]}, "scenarios[0].duration_s: must be > 0 and <= 2.5"),
