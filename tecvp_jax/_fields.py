@@ -11,7 +11,9 @@ pydantic cannot express (across fields, say) raises ``refuse(message, *where)`` 
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
 import types
 import typing
 from typing import Annotated, Literal, Union
@@ -256,3 +258,23 @@ class Section(BaseModel):
     """A mapping of known keys: anything else (or a value that is not a mapping) is one line."""
 
     model_config = ConfigDict(extra="forbid", validate_default=False)
+
+
+def read_yaml_file(path: str, what: str, error: type[Exception], max_bytes: int | None = None):
+    """(parsed YAML, sha256 of the file's bytes) of ``path`` (``yaml.safe_load``); a file larger than
+    ``max_bytes``, unreadable or not YAML raises one line of ``error`` naming ``what`` (with a YAML error's line)."""
+    import yaml
+
+    try:
+        if max_bytes is not None and os.path.getsize(path) > max_bytes:
+            raise error(f"{path}: larger than {max_bytes} bytes; not a {what}")
+        with open(path, "rb") as handle:
+            data = handle.read()
+    except OSError as problem:
+        raise error(f"{path}: cannot read {what} ({problem.strerror})") from None
+    try:
+        raw = yaml.safe_load(data.decode("utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as problem:
+        mark = getattr(problem, "problem_mark", None)
+        raise error(f"{path}: not valid YAML{f' at line {mark.line + 1}' if mark is not None else ''}") from None
+    return raw, hashlib.sha256(data).hexdigest()

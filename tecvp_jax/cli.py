@@ -553,6 +553,15 @@ def cmd_schema(args, argv) -> int:
     return 0
 
 
+def _check_output_file(flag: str, path: str) -> None:
+    """Refuse, before any work, an output file ``path`` (of option ``flag``) in a missing folder or that is one."""
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise InputError(f"{flag}: folder {folder} does not exist")
+    if os.path.isdir(path):
+        raise InputError(f"{flag}: {path} is a folder; give a file name")
+
+
 def cmd_robot(args, argv) -> int:
     import numpy as np
 
@@ -561,11 +570,7 @@ def cmd_robot(args, argv) -> int:
     from tecvp_jax.store.atomic import atomic_text
 
     if args.mjcf is not None:
-        folder = os.path.dirname(os.path.abspath(args.mjcf))
-        if not os.path.isdir(folder):
-            raise InputError(f"--mjcf: folder {folder} does not exist")
-        if os.path.isdir(args.mjcf):
-            raise InputError(f"--mjcf: {args.mjcf} is a folder; give a file name")
+        _check_output_file("--mjcf", args.mjcf)
     try:
         robot = robot_file.load_robot(args.robot_file)
     except robot_file.RobotError as error:
@@ -591,11 +596,7 @@ def cmd_bench(args, argv) -> int:
     from tecvp_jax.store.atomic import atomic_json
 
     if args.json is not None:
-        folder = os.path.dirname(os.path.abspath(args.json))
-        if not os.path.isdir(folder):
-            raise InputError(f"--json: folder {folder} does not exist")
-        if os.path.isdir(args.json):
-            raise InputError(f"--json: {args.json} is a folder; give a file name")
+        _check_output_file("--json", args.json)
     result = bench.run_bench(quick=args.quick, progress=lambda line: print(line, flush=True))
     result["provenance"]["command"] = provenance.command_line(argv)
     print()

@@ -21,12 +21,11 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 from typing import Annotated
 
 from pydantic import BeforeValidator, Field, ValidationError, WithJsonSchema, model_validator
 
-from tecvp_jax._fields import Number, Section, one_line, refuse
+from tecvp_jax._fields import Number, Section, one_line, read_yaml_file, refuse
 
 SCHEMA = "tecvp-robot/1"
 SCHEMA_ID = "tecvp-robot.schema.json"
@@ -222,21 +221,7 @@ def validate_robot(raw, where: str = "robot") -> RobotFile:
 
 def read_robot_file(path: str):
     """(parsed YAML, sha256 of the file's bytes); a file that cannot be read or parsed is one ``RobotError``."""
-    import yaml
-
-    try:
-        if os.path.getsize(path) > MAX_FILE_BYTES:
-            raise RobotError(f"{path}: larger than {MAX_FILE_BYTES} bytes; not a robot file")
-        with open(path, "rb") as handle:
-            data = handle.read()
-    except OSError as error:
-        raise RobotError(f"{path}: cannot read robot file ({error.strerror})") from None
-    try:
-        raw = yaml.safe_load(data.decode("utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        mark = getattr(error, "problem_mark", None)
-        raise RobotError(f"{path}: not valid YAML{f' at line {mark.line + 1}' if mark is not None else ''}") from None
-    return raw, hashlib.sha256(data).hexdigest()
+    return read_yaml_file(path, "robot file", RobotError, MAX_FILE_BYTES)
 
 
 def load_robot(path: str) -> RobotFile:

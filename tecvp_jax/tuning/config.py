@@ -138,6 +138,7 @@ from tecvp_jax._fields import (  # noqa: F401  (shared with model/robot_file.py)
     bounds_text,
     field_path,
     one_line,
+    read_yaml_file,
     refuse,
 )
 from tecvp_jax.control import gains as gains_lib
@@ -943,17 +944,4 @@ def load_config(path: str | None, need_tune: bool = False, backend: str | None =
 def read_config_file(path: str):
     """(parsed YAML, sha256 of the file's bytes) of ``path``; a file that cannot be read or parsed is a
     one-line ``ConfigError`` (with the line of a YAML error)."""
-    import yaml
-
-    try:
-        with open(path, "rb") as handle:
-            data = handle.read()
-    except OSError as error:
-        raise ConfigError(f"{path}: cannot read config ({error.strerror})") from None
-    try:
-        raw = yaml.safe_load(data.decode("utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}: not valid YAML{where}") from None
-    return raw, hashlib.sha256(data).hexdigest()
+    return read_yaml_file(path, "config", ConfigError)
