@@ -87,6 +87,7 @@ def _build_parser():
                           "MUJOCO_GL=egl unless set; .mp4 needs the [video] extra) (default: no video)")
     sim.add_argument("--video-fps", type=float, default=25.0, help="frames per second of the video (real time)")
     _backend_option(sim, "mjx")
+    _robot_options(sim)
 
     sw = sub.add_parser("sweep", help="evaluate sampled gain sets on scenarios x slopes, rank, export the best",
                         formatter_class=_HelpFormatter)
@@ -100,6 +101,7 @@ def _build_parser():
                          "rest (the results equal an uninterrupted run's)")
     _backend_option(sw)
     _executor_options(sw)
+    _robot_options(sw)
 
     tu = sub.add_parser("tune", help="tune gains with optax (es or autodiff gradients), checkpointed",
                         formatter_class=_HelpFormatter)
@@ -109,6 +111,7 @@ def _build_parser():
     tu.add_argument("--quiet", action="store_true", help="no progress lines")
     _backend_option(tu)
     _executor_options(tu)
+    _robot_options(tu)
 
     cp = sub.add_parser("compare", help="a gains file beside the paper's Table 3, both re-simulated",
                         formatter_class=_HelpFormatter)
@@ -128,6 +131,7 @@ def _build_parser():
                          "(default: the ideal robot)")
     _backend_option(cp, None, "the backend recorded in the file (mjx for files without one)")
     _executor_options(cp, "local")
+    _robot_options(cp)
 
     ro = sub.add_parser("robustness", help="success rate, delay and gain margins of a gains file under "
                         "perturbations; robustness.json, report.md and a plot", formatter_class=_HelpFormatter)
@@ -145,6 +149,7 @@ def _build_parser():
                     help="also write robustness.json to this file (default: only into --out)")
     _backend_option(ro, None, "the config's backend (mujoco for the default config)")
     _executor_options(ro)
+    _robot_options(ro)
 
     sc = sub.add_parser("schema", help="print the JSON Schema of a config file (editors: yaml-language-server)",
                         formatter_class=_HelpFormatter)
@@ -185,6 +190,28 @@ def _executor_options(parser, default_text="the config's executor (local unless 
                              "ray.address, else a local Ray instance started for this run")
 
 
+def _robot_options(parser):
+    parser.add_argument("--robot", metavar="FILE.yaml", default=None,
+                        help="robot file (schema tecvp-robot/1, docs/robot.md); wins over a config's robot: (default: "
+                             "the config's, else the paper's robot, configs/robots/paper_hexapod.yaml)")
+    parser.add_argument("--any-robot", action="store_true",
+                        help="accept gains files tuned for another robot than the one simulated (default: refuse them)")
+
+
+def _load_robot(args):
+    """The ``Robot`` of ``--robot`` (None: the paper's), or a one-line ``InputError``."""
+    from tecvp_jax.model import robot_file
+    from tecvp_jax.model.robot import Robot, paper_robot
+
+    if args.robot is None:
+        return None
+    try:
+        robot = Robot.load(args.robot)
+    except robot_file.RobotError as error:
+        raise InputError(f"--robot: {args.robot}: {error}") from None
+    return None if robot == paper_robot() else robot
+
+
 def _check_executor(args, cfg=None) -> dict:
     """The executor the command line and config ask for, checked before any work (Ray installed, a
     well-formed address): ``{kind, address, address_field, cpus_per_worker, max_chunk_retries}``, where
@@ -222,7 +249,7 @@ def _open_executor(choice: dict):
         raise InputError(str(error)) from None
 
 
-def _resolve_gains(args):
+def _resolve_gains(args, robot=None):
     from tecvp_jax.control import gains as gains_lib
     from tecvp_jax.store.gains_io import GainsFileError, load_gains
 
@@ -230,11 +257,12 @@ def _resolve_gains(args):
         raise InputError("--gains and --gain-set: give one of them, not both")
     if args.gains is not None:
         try:
-            return load_gains(args.gains, args.controller), os.path.abspath(args.gains)
+            return (load_gains(args.gains, args.controller, robot=robot, any_robot=args.any_robot),
+                    os.path.abspath(args.gains))
         except GainsFileError as error:
             raise InputError(f"--gains {error}") from None
     try:
-        return gains_lib.named_gain_set(args.controller, args.gain_set)
+        return gains_lib.named_gain_set(args.controller, args.gain_set, robot)
     except ValueError as error:
         raise InputError(f"--gain-set: {error}") from None
 
@@ -248,6 +276,8 @@ def simulate_inputs(args, gains: dict, perturbations: dict | None = None) -> dic
     scenario (a tripod has no slope, a switching run neither slope nor periods), the horizon if cut short,
     and the perturbation draw if any (``_resolve_perturbations``)."""
     inputs = {"scenario": args.scenario, "controller": args.controller}
+    if getattr(args, "robot", None) is not None:
+        inputs["robot"] = os.path.abspath(args.robot)
     inputs.update({key: getattr(args, key) for key, scenarios in SCENARIO_OPTIONS.items()
                    if args.scenario in scenarios})
     if getattr(args, "duration_s", None) is not None:
@@ -310,17 +340,18 @@ def cmd_simulate(args, argv) -> int:
             video.check_path(args.video)
         except video.VideoError as error:
             raise InputError(str(error)) from None
-    gains, gains_source = _resolve_gains(args)
+    robot_value = _load_robot(args)
+    gains, gains_source = _resolve_gains(args, robot_value)
     spec, draw_index, perturbed = _resolve_perturbations(args)
-    model = sim_lib.replay_model(spec)
+    model = sim_lib.replay_model(spec, robot_value)
     try:
         scenario = scenarios.make_scenario(args.scenario, args.controller, variant=args.variant,
                                            slope_deg=args.slope_deg, periods=args.periods, mj_model=model,
-                                           duration_s=args.duration_s)
+                                           duration_s=args.duration_s, robot=robot_value)
     except ValueError as error:  # "field: message" -> "--field: message"
         field, message = str(error).split(":", 1)
         raise InputError(f"--{field.replace('_', '-')}:{message}") from None
-    steps = int(round(scenario.duration_s / robot.CONTROL_DT))
+    steps = int(round(scenario.duration_s / robot.resolve(robot_value).control_dt_s))
     if steps % args.record_every:
         raise InputError(f"--record-every: {args.record_every} must divide the {steps} control steps")
     result = sim_lib.simulate(scenario, gains, record_every=args.record_every, mj_model=model, backend=args.backend,
@@ -332,12 +363,13 @@ def cmd_simulate(args, argv) -> int:
     # simulate reads no config file: its "config" is the resolved inputs, gain values included
     inputs = simulate_inputs(args, gains_to_dict(gains), perturbed)
     prov = provenance.record(provenance.digest(inputs), None if spec is None else spec.seed, backend=args.backend,
-                             argv=argv)
+                             argv=argv, robot=robot_value)
     metrics = {
         "scenario": args.scenario,
         "controller": args.controller,
         **{key: inputs[key] for key in SCENARIO_OPTIONS if key in inputs},
         "gains": gains_source,
+        "robot": prov["robot"],
         "backend": args.backend,
         **({"perturbations": perturbed, "draw": replay.draw_values(spec, result.draw, draw_index)} if spec is not None else {}),
         **result.metrics,
@@ -370,11 +402,12 @@ def cmd_simulate(args, argv) -> int:
     return 0
 
 
-def _load_config(path, need_tune=False, backend=None):
+def _load_config(path, need_tune=False, backend=None, args=None):
     from tecvp_jax.tuning.config import ConfigError, load_config
 
     try:
-        return load_config(path, need_tune=need_tune, backend=backend)
+        return load_config(path, need_tune=need_tune, backend=backend, robot_path=getattr(args, "robot", None),
+                           any_robot=getattr(args, "any_robot", False))
     except ConfigError as error:
         where = f"{path}: " if path and not str(error).startswith(str(path)) else ""
         raise InputError(f"{where}{error}") from None
@@ -389,7 +422,7 @@ def cmd_sweep(args, argv) -> int:
     from tecvp_jax.store import chunk_store
     from tecvp_jax.tuning import sweep
 
-    cfg, sha = _load_config(args.config, backend=args.backend)
+    cfg, sha = _load_config(args.config, backend=args.backend, args=args)
     out = args.out or cfg.output
     _check_out(out)
     partial = chunk_store.partial_folder(out)
@@ -448,7 +481,7 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
 def cmd_tune(args, argv) -> int:
     from tecvp_jax.tuning import tune
 
-    cfg, sha = _load_config(args.config, need_tune=True, backend=args.backend)
+    cfg, sha = _load_config(args.config, need_tune=True, backend=args.backend, args=args)
     out = args.out or cfg.output
     _check_out(out)
     choice = _check_executor(args, cfg)
@@ -482,7 +515,8 @@ def cmd_compare(args, argv) -> int:
             text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
                                        markdown=args.markdown, out=args.out, argv=argv,
                                        batch_size=args.batch_size, backend=args.backend,
-                                       perturbations=args.perturbations)
+                                       perturbations=args.perturbations, robot_path=args.robot,
+                                       any_robot=args.any_robot)
     except compare.CompareError as error:
         raise InputError(str(error)) from None
     print(text)
@@ -501,7 +535,7 @@ def cmd_robustness(args, argv) -> int:
         if not os.path.isdir(folder) or os.path.isdir(args.json):
             raise InputError(f"--json: {args.json} must be a file name in an existing folder")
     try:
-        cfg, sha = robustness.load_setup(args.config, args.samples, args.backend)
+        cfg, sha = robustness.load_setup(args.config, args.samples, args.backend, args.robot, args.any_robot)
     except robustness.RobustnessError as error:
         raise InputError(str(error)) from None
     from tecvp_jax.control import gains as gains_lib
@@ -510,10 +544,10 @@ def cmd_robustness(args, argv) -> int:
     for path in args.gains_files:
         named = gains_lib.TECVP_GAIN_SETS if cfg.controller == "tecvp" else gains_lib.VMC_GAIN_SETS
         if path in named and not os.path.exists(path):  # a named gain set: tuned, table3, ...
-            files.append((path, named[path]()))
+            files.append((path, gains_lib.scaled_gains(named[path](), cfg.robot_value)))
             continue
         try:
-            files.append((path, load_gains(path, cfg.controller)))
+            files.append((path, load_gains(path, cfg.controller, robot=cfg.robot_value, any_robot=args.any_robot)))
         except GainsFileError as error:
             raise InputError(str(error)) from None
     labels = robustness.labels_of([path for path, _ in files])

@@ -62,7 +62,7 @@ def rotation_from_euler(roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def torso_state(position_m=(0.0, 0.0, robot.COM_HEIGHT_LEGGED), roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0,
+def torso_state(position_m=(0.0, 0.0, robot.paper_robot().legged_com_height_m), roll_rad=0.0, pitch_rad=0.0, yaw_rad=0.0,
                 linear_velocity_m_s=(0.0, 0.0, 0.0), angular_velocity_rad_s=(0.0, 0.0, 0.0),
                 rotation=None) -> ctl.TorsoState:
     """A measured torso state (world frame, SI); ``rotation`` (3, 3), if given, replaces the Euler angles."""
@@ -76,7 +76,7 @@ def torso_state(position_m=(0.0, 0.0, robot.COM_HEIGHT_LEGGED), roll_rad=0.0, pi
 
 def stance_joint_angles() -> np.ndarray:
     """(6, 2) [hip, knee] of the legged standing posture [rad]."""
-    return np.asarray(planners.stance_joints(robot.COM_HEIGHT_LEGGED), np.float64)
+    return np.asarray(planners.stance_joints(robot.paper_robot().legged_com_height_m), np.float64)
 
 
 def observation(torso: ctl.TorsoState | None = None, joint_angles_rad=None, joint_rates_rad_s=None,
@@ -173,9 +173,9 @@ def torso_states(max_speed_m_s=MAX_SPEED_M_S, max_rate_rad_s=MAX_BODY_RATE_RAD_S
 
 
 def joint_angles():
-    """(6, 2) joint angles [rad], each anywhere in its range (``robot.LEG_JOINT_RANGE_RAD``)."""
+    """(6, 2) joint angles [rad], each anywhere in its range (``robot.paper_robot().leg_joint_range_rad``)."""
     st = _st()
-    bound = np.asarray(robot.LEG_JOINT_RANGE_RAD, np.float64).reshape(-1)
+    bound = np.asarray(robot.paper_robot().leg_joint_range_rad, np.float64).reshape(-1)
     return st.tuples(*[_floats(-float(b), float(b)) for b in bound]).map(
         lambda v: np.asarray(v, np.float32).reshape(6, 2))
 

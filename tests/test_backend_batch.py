@@ -124,4 +124,4 @@ def test_the_batch_starts_at_the_plans_first_pose(perturbed_run):
     qpos0 = rollout.initial_qpos(run.model, run.setup.plan)
     assert np.array_equal(batch.bind("qpos"), np.tile(qpos0, (batch.nsim, 1)))
     assert not np.any(batch.bind("qvel")) and not np.any(batch.bind("qacc_warmstart"))
-    assert np.all(batch.bind("time") == 0.0) and robot.CONTROL_DT == run.model.opt.timestep
+    assert np.all(batch.bind("time") == 0.0) and robot.paper_robot().control_dt_s == run.model.opt.timestep

@@ -17,6 +17,9 @@ from tecvp_jax import testing as tt
 from tecvp_jax.control import controllers as ctl
 from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.model import robot
+from tecvp_jax.model import robot as _robot_mod
+
+PAPER_LENGTHS = _robot_mod.paper_robot().lengths_m  # (l0, l1, l2) of the paper robot [m]
 
 PARAMS = gains_lib.ControlParams()
 EXAMPLES = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow],
@@ -62,13 +65,13 @@ def test_builders_give_the_standing_robot_and_its_plan():
     """The default observation is the robot standing still at its legged height with feet on the ground
     (forward kinematics of the built joints), and the built reference is the plan's (stance legs at t = 0)."""
     obs = tt.observation()
-    np.testing.assert_allclose(np.asarray(obs.torso.com_position), [0.0, 0.0, robot.COM_HEIGHT_LEGGED], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(obs.torso.com_position), [0.0, 0.0, robot.paper_robot().legged_com_height_m], atol=1e-6)
     np.testing.assert_allclose(np.asarray(obs.torso.roll_pitch), 0.0, atol=1e-7)
     from tecvp_jax.model import kinematics
 
-    feet = np.asarray(kinematics.foot_position(obs.joint_angles))
+    feet = np.asarray(kinematics.foot_position(obs.joint_angles, PAPER_LENGTHS))
     # frame H sits H_Z_IN_C above frame C's origin, which is TORSO_COM_IN_C above the CoM
-    ground_in_h = -(robot.COM_HEIGHT_LEGGED - robot.TORSO_COM_IN_C[2] + robot.H_Z_IN_C) + robot.FOOT_RADIUS
+    ground_in_h = -(robot.paper_robot().legged_com_height_m - robot.paper_robot().torso_com_in_c_m[2] + robot.paper_robot().hip_z_in_c_m) + robot.paper_robot().foot_radius_m
     np.testing.assert_allclose(feet[:, 1], ground_in_h, atol=1e-5)
     ref = tt.reference("tripod", 0.0)
     assert np.all(np.asarray(ref.leg_mode) == ctl.STANCE)

@@ -10,6 +10,9 @@ from tecvp_jax.control import controllers as ctl
 from tecvp_jax.control import gains, planners
 from tecvp_jax.control.gains import ControlParams
 from tecvp_jax.model import kinematics, robot
+from tecvp_jax.model import robot as _robot_mod
+
+PAPER_LENGTHS = _robot_mod.paper_robot().lengths_m  # (l0, l1, l2) of the paper robot [m]
 
 
 def _rotation(roll, pitch, yaw):
@@ -42,7 +45,7 @@ def test_eq8_planned_foot_velocity_keeps_the_foot_fixed_in_the_world():
         w = np.array([rng.uniform(-1, 1), rng.uniform(-1, 1), 0.0])
         leg = rng.integers(6)
         foot_h = np.array([rng.uniform(-0.2, 0.2), rng.uniform(-0.6, -0.3)])
-        hip = robot.HIP_IN_COM[leg]
+        hip = robot.paper_robot().hip_in_com_m[leg]
         torso = _torso(rot, com)
         r = np.asarray(ctl.contact_point_from_com(torso, jnp.asarray(hip, jnp.float32), jnp.asarray(foot_h, jnp.float32)))
         vfd = np.asarray(ctl.desired_foot_velocity(jnp.asarray(v, jnp.float32), jnp.asarray(w, jnp.float32),
@@ -62,11 +65,11 @@ def test_eq8_planned_foot_velocity_keeps_the_foot_fixed_in_the_world():
 
 
 def test_stance_pushes_down_when_the_torso_is_low():
-    q = jnp.asarray(planners.stance_joints(robot.COM_HEIGHT_LEGGED)[0], jnp.float32)
+    q = jnp.asarray(planners.stance_joints(robot.paper_robot().legged_com_height_m)[0], jnp.float32)
     torso = _torso(com=(0.0, 0.0, 0.54))
     tau, _ = ctl.stance_torques(q, jnp.zeros(2), jnp.zeros(2), torso, jnp.array([0.0, 0.55, 0.0, 0.0]),
-                                jnp.asarray(robot.HIP_IN_COM[0], jnp.float32), gains.tuned_gains().stance, 1e-3)
-    force = jnp.linalg.solve(kinematics.foot_jacobian(q).T, tau)  # the foot force the torques realise
+                                jnp.asarray(robot.paper_robot().hip_in_com_m[0], jnp.float32), gains.tuned_gains().stance, 1e-3)
+    force = jnp.linalg.solve(kinematics.foot_jacobian(q, PAPER_LENGTHS).T, tau)  # the foot force the torques realise
     assert force[1] < -1.0  # the leg pushes the ground down, so the ground lifts the torso
 
 
@@ -78,38 +81,38 @@ def test_stance_entry_integral_carries_the_planned_load():
 
 
 def test_swing_spring_pulls_the_foot_to_its_reference():
-    q = jnp.asarray(planners.stance_joints(robot.COM_HEIGHT_LEGGED)[0], jnp.float32)
-    foot = kinematics.foot_position(q)
+    q = jnp.asarray(planners.stance_joints(robot.paper_robot().legged_com_height_m)[0], jnp.float32)
+    foot = kinematics.foot_position(q, PAPER_LENGTHS)
     tau = ctl.swing_torques(q, jnp.zeros(2), foot + jnp.array([0.01, 0.02]), jnp.zeros(2), gains.table3_gains().swing)
-    force = jnp.linalg.solve(kinematics.foot_jacobian(q).T, tau)
+    force = jnp.linalg.solve(kinematics.foot_jacobian(q, PAPER_LENGTHS).T, tau)
     np.testing.assert_allclose(force, [3000 * 0.01, 3000 * 0.02], rtol=1e-3)
 
 
 def test_contact_force_feedforward_presses_the_knee_down():
     for leg in (robot.LF, robot.LR):
-        q = planners.wheeled_joints(robot.COM_HEIGHT_WHEEL_CONTACT)[leg]
+        q = planners.wheeled_joints(robot.paper_robot().wheel_contact_com_height_m)[leg]
         tau = ctl.contact_force_feedforward(90.0, q[0])
-        jac = np.asarray(kinematics.knee_jacobian(jnp.asarray(q, jnp.float32)))
+        jac = np.asarray(kinematics.knee_jacobian(jnp.asarray(q, jnp.float32), PAPER_LENGTHS))
         # the vertical knee force realised by the hip torque alone: tau = J[1, 0] f_z
         assert tau / jac[1, 0] == pytest.approx(-90.0, rel=1e-5)
 
 
 def test_wheeled_integral_is_bounded_by_the_anti_windup_limit():
-    q = jnp.asarray(planners.wheeled_joints(robot.COM_HEIGHT_WHEEL_CONTACT)[0], jnp.float32)
+    q = jnp.asarray(planners.wheeled_joints(robot.paper_robot().wheel_contact_com_height_m)[0], jnp.float32)
     params = ControlParams()
     g = gains.table3_gains().wheeled
     integral = jnp.zeros(())
     torso = _torso(com=(0.0, 0.0, 0.30))  # far below the reference: the integral would wind up
     for _ in range(2000):
         _, integral = ctl.wheeled_leg_torques(q, jnp.zeros(2), integral, torso, jnp.array([0.0, 0.39, 0.0, 0.0]),
-                                              jnp.asarray(robot.HIP_IN_COM[0], jnp.float32), q[1], 90.0, g, params,
+                                              jnp.asarray(robot.paper_robot().hip_in_com_m[0], jnp.float32), q[1], 90.0, g, params,
                                               1e-3)
     assert abs(float(g.Kks[0] * integral)) == pytest.approx(params.wheeled_integral_force_limit_n, rel=1e-4)
 
 
 def test_vmc_force_distribution_realises_the_wrench():
     rng = np.random.default_rng(3)
-    points = jnp.asarray(np.column_stack([robot.HIP_XY_IN_C, np.full(6, -0.5)]) + rng.normal(0, 0.05, (6, 3)), jnp.float32)
+    points = jnp.asarray(np.column_stack([robot.paper_robot().hip_xy_in_c_m, np.full(6, -0.5)]) + rng.normal(0, 0.05, (6, 3)), jnp.float32)
     wrench = jnp.array([30.0, 560.0, 5.0, -8.0, 0.0])
     for legs in (robot.GROUP_A, robot.GROUP_B, tuple(range(6))):
         mask = np.zeros((6, 2))
@@ -128,10 +131,10 @@ def _batch(tree, n=3):
 
 
 def _inputs():
-    q = jnp.asarray(planners.stance_joints(robot.COM_HEIGHT_LEGGED), jnp.float32)
+    q = jnp.asarray(planners.stance_joints(robot.paper_robot().legged_com_height_m), jnp.float32)
     qd = jnp.full((6, 2), 0.1)
     torso = _torso(_rotation(0.01, -0.02, 0.0), com=(0.01, 0.0, 0.545), vel=(0.05, 0, 0.01), omega=(0.01, 0.02, 0))
-    hip = jnp.asarray(robot.HIP_IN_COM[0], jnp.float32)
+    hip = jnp.asarray(robot.paper_robot().hip_in_com_m[0], jnp.float32)
     ref = jnp.array([0.02, 0.55, 0.0, 0.0])
     return q, qd, torso, hip, ref
 
@@ -144,12 +147,12 @@ def _stance(g):
 
 def _swing(g):
     q, qd, *_ = _inputs()
-    return ctl.swing_torques(q[0], qd[0], kinematics.foot_position(q[0]) + 0.01, jnp.zeros(2), g.swing)
+    return ctl.swing_torques(q[0], qd[0], kinematics.foot_position(q[0], PAPER_LENGTHS) + 0.01, jnp.zeros(2), g.swing)
 
 
 def _wheeled(g):
     q, qd, torso, hip, ref = _inputs()
-    qw = jnp.asarray(planners.wheeled_joints(robot.COM_HEIGHT_WHEEL_CONTACT)[0], jnp.float32)
+    qw = jnp.asarray(planners.wheeled_joints(robot.paper_robot().wheel_contact_com_height_m)[0], jnp.float32)
     tau, _ = ctl.wheeled_leg_torques(qw, qd[0], jnp.zeros(()), torso, ref, hip, qw[1], 90.0, g.wheeled, ControlParams(),
                                      1e-3)
     return tau

@@ -4,6 +4,9 @@ import mujoco
 import numpy as np
 
 from tecvp_jax.model import kinematics, robot
+from tecvp_jax.model import robot as _robot_mod
+
+PAPER_LENGTHS = _robot_mod.paper_robot().lengths_m  # (l0, l1, l2) of the paper robot [m]
 
 
 def test_foot_kinematics_matches_mujoco_sites(mj_model):
@@ -20,10 +23,10 @@ def test_foot_kinematics_matches_mujoco_sites(mj_model):
         data.qpos[index.leg_qpos] = q
         mujoco.mj_kinematics(mj_model, data)
         rot = data.xmat[index.torso_body].reshape(3, 3)
-        fk = np.asarray(kinematics.foot_position(jnp.asarray(q, jnp.float64 if jax.config.x64_enabled else jnp.float32)))
+        fk = np.asarray(kinematics.foot_position(jnp.asarray(q, jnp.float64 if jax.config.x64_enabled else jnp.float32), PAPER_LENGTHS))
         for i, name in enumerate(robot.LEG_NAMES):
             site = data.site(f"{name}_foot").xpos
-            in_h = rot.T @ (site - data.xpos[index.torso_body]) - np.array([*robot.HIP_XY_IN_C[i], robot.H_Z_IN_C])
+            in_h = rot.T @ (site - data.xpos[index.torso_body]) - np.array([*robot.paper_robot().hip_xy_in_c_m[i], robot.paper_robot().hip_z_in_c_m])
             assert abs(in_h[1]) < 1e-9  # the leg moves in the x-z plane of H
             worst = max(worst, np.max(np.abs(in_h[[0, 2]] - fk[i])))
     assert worst < 1e-6, worst
@@ -37,27 +40,27 @@ def test_knee_kinematics_matches_mujoco_wheel_bodies(mj_model):
     mujoco.mj_kinematics(mj_model, data)
     rot = data.xmat[index.torso_body].reshape(3, 3)
     for i, name in enumerate(robot.LEG_NAMES):
-        if not robot.HAS_KNEE_WHEEL[i]:
+        if not robot.paper_robot().has_knee_wheel[i]:
             continue
         wheel = data.body(f"{name}_wheel").xpos
-        in_h = rot.T @ (wheel - data.xpos[index.torso_body]) - np.array([*robot.HIP_XY_IN_C[i], robot.H_Z_IN_C])
-        np.testing.assert_allclose(in_h[[0, 2]], np.asarray(kinematics.knee_position(q[i, 0])), atol=1e-6)
+        in_h = rot.T @ (wheel - data.xpos[index.torso_body]) - np.array([*robot.paper_robot().hip_xy_in_c_m[i], robot.paper_robot().hip_z_in_c_m])
+        np.testing.assert_allclose(in_h[[0, 2]], np.asarray(kinematics.knee_position(q[i, 0], PAPER_LENGTHS)), atol=1e-6)
 
 
 def test_jacobians_match_autodiff():
     rng = np.random.default_rng(2)
     for _ in range(20):
         q = jnp.asarray(rng.uniform(-2.5, 2.5, 2), jnp.float32)
-        np.testing.assert_allclose(kinematics.foot_jacobian(q), jax.jacfwd(kinematics.foot_position)(q), atol=1e-5)
-        knee = lambda qq: kinematics.knee_position(qq[0])  # noqa: E731
-        np.testing.assert_allclose(kinematics.knee_jacobian(q), jax.jacfwd(knee)(q), atol=1e-5)
+        np.testing.assert_allclose(kinematics.foot_jacobian(q, PAPER_LENGTHS), jax.jacfwd(lambda qq: kinematics.foot_position(qq, PAPER_LENGTHS))(q), atol=1e-5)
+        knee = lambda qq: kinematics.knee_position(qq[0], PAPER_LENGTHS)  # noqa: E731
+        np.testing.assert_allclose(kinematics.knee_jacobian(q, PAPER_LENGTHS), jax.jacfwd(knee)(q), atol=1e-5)
 
 
 def test_inverse_kinematics_round_trip_both_branches():
     for forward in (True, False):
         for target in ([0.1, -0.52], [-0.15, -0.3], [0.0, -0.6]):
-            q = kinematics.leg_inverse_kinematics(target, forward)
-            np.testing.assert_allclose(kinematics.foot_position(jnp.asarray(q, jnp.float32)), target, atol=1e-5)
+            q = kinematics.leg_inverse_kinematics(target, forward, PAPER_LENGTHS)
+            np.testing.assert_allclose(kinematics.foot_position(jnp.asarray(q, jnp.float32), PAPER_LENGTHS), target, atol=1e-5)
             assert (q[1] > 0) == forward
 
 
@@ -65,7 +68,7 @@ def test_inverse_kinematics_refuses_unreachable_points():
     import pytest
 
     with pytest.raises(ValueError, match="out of the leg's reach"):
-        kinematics.leg_inverse_kinematics([0.0, -1.0], True)
+        kinematics.leg_inverse_kinematics([0.0, -1.0], True, PAPER_LENGTHS)
 
 
 def test_roll_pitch_from_rotation():

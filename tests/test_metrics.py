@@ -46,7 +46,7 @@ def test_a_standing_rollout_is_ok(standing):
 
 
 def test_joint_limit_needs_ten_steps_at_the_stop(standing):
-    knee_stop = float(robot.KNEE_RANGE_RAD)
+    knee_stop = float(robot.paper_robot().knee_range_rad)
     assert _status(standing, steps=9, joint=knee_stop)[0] == "ok"  # a touch of the stop is not a status
     status, out = _status(standing, steps=10, joint=knee_stop - 0.5 * metrics.JOINT_LIMIT_MARGIN_RAD)
     assert status == "joint_limit" and float(out["joint_limit_steps"]) == 10
@@ -54,12 +54,12 @@ def test_joint_limit_needs_ten_steps_at_the_stop(standing):
 
 
 def test_torque_saturation_and_severity_order(standing):
-    hip_limit = float(robot.HIP_TORQUE_LIMIT)
+    hip_limit = float(robot.paper_robot().hip_torque_nm)
     status, out = _status(standing, torque=1.01 * hip_limit)
     assert status == "torque_saturated" and float(out["torque_saturated_fraction"]) == 1.0
     assert _status(standing, torque=0.99 * hip_limit)[0] == "ok"
     # worse statuses win: a joint limit over saturation, non-finite over everything
-    assert _status(standing, torque=2 * hip_limit, joint=float(robot.KNEE_RANGE_RAD))[0] == "joint_limit"
+    assert _status(standing, torque=2 * hip_limit, joint=float(robot.paper_robot().knee_range_rad))[0] == "joint_limit"
     status, out = _status(standing, torque=2 * hip_limit, nan_at=5)
     assert status == "nonfinite" and bool(out["fell"])
 
@@ -70,5 +70,5 @@ def test_limits_match_the_mjcf(mj_model):
 
     ranges = np.array([[mj_model.jnt_range[mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, f"{n}_{j}")][1]
                         for j in ("hip", "knee")] for n in robot.LEG_NAMES])
-    assert np.allclose(ranges, robot.LEG_JOINT_RANGE_RAD) and index.leg_qpos.shape == (6, 2)
-    assert np.allclose(mj_model.actuator_ctrlrange[:, 1], robot.TORQUE_LIMITS)
+    assert np.allclose(ranges, robot.paper_robot().leg_joint_range_rad) and index.leg_qpos.shape == (6, 2)
+    assert np.allclose(mj_model.actuator_ctrlrange[:, 1], robot.paper_robot().torque_limits_nm)

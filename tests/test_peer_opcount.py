@@ -52,7 +52,7 @@ def test_numpy_controller_matches_jax_control_step_float32(tripod):
                                                                         scenario.terrain)[:2])
     for k, snap in sorted(result.snapshots.items()):
         ctrl, state = step(jnp.asarray(snap.qpos, jnp.float32), jnp.asarray(snap.qvel, jnp.float32),
-                           _jax_state(snap.controller_state, jnp.float32), jnp.int32(k) * robot.CONTROL_DT)
+                           _jax_state(snap.controller_state, jnp.float32), jnp.int32(k) * robot.paper_robot().control_dt_s)
         assert np.abs(snap.ctrl).max() > 10.0  # torques of tens of N m
         np.testing.assert_allclose(np.asarray(ctrl), snap.ctrl, rtol=0, atol=1e-3, err_msg=f"step {k}")
         np.testing.assert_allclose(np.asarray(state.velocity_error_integral),

@@ -20,9 +20,12 @@ import yaml
 from tecvp_jax import cli
 from tecvp_jax.control import gains
 from tecvp_jax.model import kinematics, robot
+from tecvp_jax.model import robot as _robot_mod
 from tecvp_jax.sim import backend_mujoco, rollout, scenarios
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.tuning import config, evaluate, risk
+
+PAPER_LENGTHS = _robot_mod.paper_robot().lengths_m  # (l0, l1, l2) of the paper robot [m]
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 
@@ -96,7 +99,7 @@ def test_payload_raises_the_stance_torques_by_its_weight_share(mj_model):
     torque = traj.applied_torques[:, window, :12].mean(axis=1).reshape(2, 6, 2)
     q = traj.joint_angles[1, window].mean(axis=0)
     for leg in range(6):
-        jac = np.asarray(kinematics.foot_jacobian(q[leg]))
+        jac = np.asarray(kinematics.foot_jacobian(q[leg], PAPER_LENGTHS))
         expected = jac.T @ np.array([0.0, -(load[1, leg] - load[0, leg])])  # the leg pushes down harder
         assert np.allclose(torque[1, leg] - torque[0, leg], expected, rtol=0.05, atol=0.1), leg
     assert abs(traj.torso_pose[1, -1, 1] - traj.torso_pose[0, -1, 1]) < 1e-3  # and the torso holds its height
@@ -186,7 +189,7 @@ def test_link_length_errors_move_the_physical_feet_only(mj_model):
                         for n in robot.LEG_NAMES])
     assert np.isclose(heights[1][0] - heights[0][0], 0.01, atol=1e-9)
     assert np.allclose(heights[1][1:], heights[0][1:])
-    assert np.isclose(float(kinematics.foot_position(np.zeros(2))[1]), -(robot.L0 + robot.L1 + robot.L2), atol=1e-6)
+    assert np.isclose(float(kinematics.foot_position(np.zeros(2), PAPER_LENGTHS)[1]), -(robot.paper_robot().lengths_m[0] + robot.paper_robot().lengths_m[1] + robot.paper_robot().lengths_m[2]), atol=1e-6)
 
 
 # --------------------------------------------------------------------------------------------- sensing
@@ -299,8 +302,8 @@ def test_push_forces_ahead_are_the_steps_own():
     spec = pert.make_spec(1, 3, {"push": {"force_n": 80.0, "duration_s": 0.011, "time_s": 0.0205}})
     draws = [pert.draw(spec, 0)._replace(push_direction_rad=np.asarray(h)) for h in (0.3, 2.0)]
     p = jax.tree.map(jax.numpy.asarray, pert.as_batch(draws))
-    block = jax.jit(jax.vmap(lambda d, k: pert.push_forces(d, k, 25), in_axes=(0, None)))
-    one = jax.jit(jax.vmap(lambda d, k: pert.push_force(k * robot.CONTROL_DT, d), in_axes=(0, None)))
+    block = jax.jit(jax.vmap(lambda d, k: pert.push_forces(d, k, 25, robot.paper_robot().control_dt_s), in_axes=(0, None)))
+    one = jax.jit(jax.vmap(lambda d, k: pert.push_force(k * robot.paper_robot().control_dt_s, d), in_axes=(0, None)))
     ahead = np.concatenate([np.asarray(block(p, np.int32(k))) for k in (0, 25)], axis=1)
     own = np.stack([np.asarray(one(p, jax.numpy.int32(k))) for k in range(50)], axis=1)
     assert np.array_equal(ahead, own)
@@ -358,7 +361,7 @@ def test_heightfield_raises_the_contact_points(mj_model):
     for name in robot.LEG_NAMES:
         gid = mujoco.mj_name2id(physical, mujoco.mjtObj.mjOBJ_GEOM, f"{name}_foot")
         x, y, z = d.geom_xpos[gid]
-        bottoms.append(z - robot.FOOT_RADIUS)
+        bottoms.append(z - robot.paper_robot().foot_radius_m)
         under.append(float(height_at([y, x])[0]))
     bottoms, under = np.array(bottoms), np.array(under)
     assert np.all(np.abs(bottoms - under) < 0.003), (bottoms, under)

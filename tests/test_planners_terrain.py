@@ -41,7 +41,7 @@ def test_switching_plan_sequence_matches_fig7():
     assert set(np.where(mode(3.5) == ctl.SWING)[0]) == set(robot.END_PAIR)
     assert set(np.where(mode(4.5) == ctl.SWING)[0]) == set(robot.FRONT_PAIR)
     assert set(np.where(mode(5.5) == ctl.SWING)[0]) == set(robot.REAR_PAIR)
-    assert float(planners.reference_at(plan, 1.0).torso_pose[1]) == pytest.approx(robot.COM_HEIGHT_WHEEL_CONTACT - 0.001)
+    assert float(planners.reference_at(plan, 1.0).torso_pose[1]) == pytest.approx(robot.paper_robot().wheel_contact_com_height_m - 0.001)
 
 
 def test_ramp_geometry_and_ground_height():

@@ -198,7 +198,7 @@ def _trajectory(steps, nq=3, nv=3):
 
 def test_first_joint_stop_and_first_nonfinite_name_the_first_step():
     traj = _trajectory(50)
-    hip, knee = robot.LEG_JOINT_RANGE_RAD[0]
+    hip, knee = robot.paper_robot().leg_joint_range_rad[0]
     traj.joint_angles[30, 4, 1] = -(knee - 0.005)  # MR knee 5 mm-rad from its stop: counts (within 0.01 rad)
     traj.joint_angles[20, 2, 0] = hip - 0.02  # RF hip 0.02 rad away: does not
     traj.joint_angles[40, 0, 0] = hip  # a later stop

@@ -50,7 +50,7 @@ def test_the_mjspec_model_equals_hexapod_xml_in_every_field(paper, heightfield):
     built = build.compile_model(paper, heightfield)
     today = robot.load_mj_model(heightfield=heightfield)
     assert _first_difference(built, today) == "", f"first field that differs: {_first_difference(built, today)}"
-    assert built.opt.timestep == paper.control.period_s == robot.CONTROL_DT
+    assert built.opt.timestep == paper.control.period_s == robot.paper_robot().control_dt_s
     index = robot.model_index(built)
     assert index.total_mass == pytest.approx(checks.total_mass_kg(paper), abs=1e-12) and index.total_mass == 57.8
 
@@ -83,21 +83,21 @@ def test_the_generated_mjcf_loads_to_the_same_model_but_for_six_digit_numbers(pa
 
 
 def test_the_paper_file_restates_the_module_constants(paper):
-    assert checks.leg_lengths(paper) == (robot.L0, robot.L1, robot.L2)
-    np.testing.assert_array_equal(paper.hips.xy_in_c_m.as_array(), robot.HIP_XY_IN_C)
-    assert paper.hips.z_in_c_m == robot.H_Z_IN_C and tuple(paper.torso.com_in_c_m) == tuple(robot.TORSO_COM_IN_C)
-    assert (paper.joints.hip_range_rad, paper.joints.knee_range_rad) == (robot.HIP_RANGE_RAD, robot.KNEE_RANGE_RAD)
+    assert checks.leg_lengths(paper) == (robot.paper_robot().lengths_m[0], robot.paper_robot().lengths_m[1], robot.paper_robot().lengths_m[2])
+    np.testing.assert_array_equal(paper.hips.xy_in_c_m.as_array(), robot.paper_robot().hip_xy_in_c_m)
+    assert paper.hips.z_in_c_m == robot.paper_robot().hip_z_in_c_m and tuple(paper.torso.com_in_c_m) == tuple(robot.paper_robot().torso_com_in_c_m)
+    assert (paper.joints.hip_range_rad, paper.joints.knee_range_rad) == (robot.paper_robot().hip_range_rad, robot.paper_robot().knee_range_rad)
     assert (paper.motors.hip_torque_nm, paper.motors.knee_torque_nm, paper.motors.wheel_torque_nm) == \
-        (robot.HIP_TORQUE_LIMIT, robot.KNEE_TORQUE_LIMIT, robot.ACTIVE_WHEEL_TORQUE_LIMIT)
-    assert paper.posture.legged_com_height_m == robot.COM_HEIGHT_LEGGED
-    assert checks.wheeled_com_height(paper) == pytest.approx(robot.COM_HEIGHT_WHEEL_CONTACT, abs=1e-15)
-    assert paper.posture.stance_foot_offset_m == robot.STANCE_FOOT_OFFSET_X
-    assert paper.posture.wheeled_knee_fold_rad == robot.WHEELED_KNEE_FOLD
-    assert [n in paper.legs.knee_wheels for n in robot.LEG_NAMES] == robot.HAS_KNEE_WHEEL.tolist()
-    assert [n in paper.legs.knee_forward for n in robot.LEG_NAMES] == robot.FRONT_LEG.tolist()
+        (robot.paper_robot().hip_torque_nm, robot.paper_robot().knee_torque_nm, robot.paper_robot().wheel_torque_nm)
+    assert paper.posture.legged_com_height_m == robot.paper_robot().legged_com_height_m
+    assert checks.wheeled_com_height(paper) == pytest.approx(robot.paper_robot().wheel_contact_com_height_m, abs=1e-15)
+    assert paper.posture.stance_foot_offset_m == robot.paper_robot().stance_foot_offset_m
+    assert paper.posture.wheeled_knee_fold_rad == robot.paper_robot().wheeled_knee_fold_rad
+    assert [n in paper.legs.knee_wheels for n in robot.LEG_NAMES] == robot.paper_robot().has_knee_wheel.tolist()
+    assert [n in paper.legs.knee_forward for n in robot.LEG_NAMES] == robot.paper_robot().knee_forward.tolist()
     # the checks' postures are the planners' own
     postures = checks.postures(paper)
-    np.testing.assert_array_equal(postures["legged"], planners.stance_joints(robot.COM_HEIGHT_LEGGED))
+    np.testing.assert_array_equal(postures["legged"], planners.stance_joints(robot.paper_robot().legged_com_height_m))
     np.testing.assert_array_equal(postures["wheeled"], planners.wheeled_joints(planners.wheeled_com_height()))
     np.testing.assert_array_equal(postures["low stance"], planners.stance_joints(planners.wheeled_com_height()))
 

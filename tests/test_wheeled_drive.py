@@ -32,12 +32,12 @@ def _wheel_commands(drive_gain: float, drive_position_gain: float):
 
 
 def test_the_drive_loop_is_stable_on_a_slipping_wheel_and_was_not_at_the_first_gain():
-    assert gains.ControlParams().drive_gain * robot.CONTROL_DT / 0.0125 < 2.0  # the default's discrete loop gain
+    assert gains.ControlParams().drive_gain * robot.paper_robot().control_dt_s / 0.0125 < 2.0  # the default's discrete loop gain
     metrics, command = _wheel_commands(gains.ControlParams().drive_gain,
                                                 gains.ControlParams().drive_position_gain)
     assert metrics["torque_saturated_fraction"][0] == 0.0
-    assert np.max(np.abs(command)) < robot.ACTIVE_WHEEL_TORQUE_LIMIT
+    assert np.max(np.abs(command)) < robot.paper_robot().wheel_torque_nm
     assert not metrics["fell"][0]
     old, old_command = _wheel_commands(30.0, 2.0)
     assert old["torque_saturated_fraction"][0] > 0.05  # the chatter between its limits
-    assert np.max(np.abs(old_command)) > robot.ACTIVE_WHEEL_TORQUE_LIMIT
+    assert np.max(np.abs(old_command)) > robot.paper_robot().wheel_torque_nm

@@ -13,6 +13,7 @@ Sign conventions of eq. 8-9 are loose in the paper; ours, derived from eq. 4 wit
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -20,7 +21,8 @@ import jax.numpy as jnp
 import jax.scipy.linalg
 
 from tecvp_jax.control.gains import ControlParams, StanceGains, SwingGains, VmcGains, WheeledGains
-from tecvp_jax.model import kinematics, robot
+from tecvp_jax.model import kinematics
+from tecvp_jax.model.robot import Robot, resolve
 
 
 class TorsoState(NamedTuple):
@@ -83,17 +85,24 @@ def joint_torques(jacobian, force):
     return jacobian.T @ force
 
 
+def _leg_lengths(lengths_m):
+    """(l0, l1, l2) [m]: ``lengths_m``, or the paper robot's for None."""
+    return resolve(None).lengths_m if lengths_m is None else lengths_m
+
+
 def stance_torques(joint_angles, joint_rates, velocity_error_integral, torso, reference_pose, hip_in_com,
-                   gains: StanceGains, dt, pose_error_mask=1.0):
+                   gains: StanceGains, dt, pose_error_mask=1.0, lengths_m=None):
     """TeCVP stance leg (eq. 5-11). Returns (torques (2,), new integral of dV (2,)).
 
     ``pose_error_mask`` (4,) zeroes pose-error components that this phase does not regulate (for example z
     while the active wheel carries the torso during switching); 1.0 regulates all four as in the paper.
+    ``lengths_m``: the leg's (l0, l1, l2) (``Robot.lengths_m``; None: the paper robot's).
     """
+    lengths_m = _leg_lengths(lengths_m)
     error = torso_pose_error(reference_pose, torso) * pose_error_mask  # eq. 6
     v, w = desired_torso_twist(error, gains.K)  # eq. 7
-    foot = kinematics.foot_position(joint_angles)
-    jac = kinematics.foot_jacobian(joint_angles)
+    foot = kinematics.foot_position(joint_angles, lengths_m)
+    jac = kinematics.foot_jacobian(joint_angles, lengths_m)
     target = desired_foot_velocity(v, w, torso.rotation, contact_point_from_com(torso, hip_in_com, foot))  # eq. 8
     velocity_error = target - jac @ joint_rates  # eq. 9
     integral = velocity_error_integral + velocity_error * dt
@@ -101,10 +110,12 @@ def stance_torques(joint_angles, joint_rates, velocity_error_integral, torso, re
     return joint_torques(jac, force), integral  # eq. 11
 
 
-def swing_torques(joint_angles, joint_rates, foot_reference, foot_reference_velocity, gains: SwingGains):
+def swing_torques(joint_angles, joint_rates, foot_reference, foot_reference_velocity, gains: SwingGains,
+                  lengths_m=None):
     """Swing leg as a virtual spring-damper on the foot (eq. 12-14). Returns torques (2,)."""
-    jac = kinematics.foot_jacobian(joint_angles)
-    position_error = foot_reference - kinematics.foot_position(joint_angles)  # eq. 12
+    lengths_m = _leg_lengths(lengths_m)
+    jac = kinematics.foot_jacobian(joint_angles, lengths_m)
+    position_error = foot_reference - kinematics.foot_position(joint_angles, lengths_m)  # eq. 12
     velocity_error = foot_reference_velocity - jac @ joint_rates  # d/dt of eq. 12
     force = gains.Kkf * position_error + gains.Kdf * velocity_error  # eq. 13
     return joint_torques(jac, force)  # eq. 14
@@ -115,18 +126,20 @@ def wheeled_pose_error(reference_pose, torso: TorsoState):
     return jnp.stack([reference_pose[1] - torso.com_position[2], reference_pose[3] - torso.roll_pitch[1]])
 
 
-def contact_force_feedforward(desired_contact_force, hip_angle):
+def contact_force_feedforward(desired_contact_force, hip_angle, thigh_m=None):
     """Hip torque that presses the knee wheel on the ground with F_c (eq. 21) [N m].
 
     The paper writes tau_f = F_c cos(alpha) with alpha the thigh's elevation; the lever arm of a vertical
     force at the knee about the hip is l1 cos(alpha) = l1 |sin(q_hip)| with our joint convention, and the
-    sign makes the knee push down: tau_f = -l1 sin(q_hip) F_c.
+    sign makes the knee push down: tau_f = -l1 sin(q_hip) F_c. ``thigh_m``: l1 (None: the paper robot's).
     """
-    return -robot.L1 * jnp.sin(hip_angle) * desired_contact_force
+    l1 = resolve(None).lengths_m[1] if thigh_m is None else thigh_m
+    return -l1 * jnp.sin(hip_angle) * desired_contact_force
 
 
 def wheeled_leg_torques(joint_angles, joint_rates, velocity_error_integral, torso, reference_pose, hip_in_com,
-                        knee_hold_angle, desired_contact_force, gains: WheeledGains, params: ControlParams, dt):
+                        knee_hold_angle, desired_contact_force, gains: WheeledGains, params: ControlParams, dt,
+                        lengths_m=None):
     """One-joint support of a leg on its knee wheel in wheeled motion (eq. 15-22).
 
     Only the vertical component of the knee velocity is planned and impeded (the wheel rolls freely along x,
@@ -138,21 +151,22 @@ def wheeled_leg_torques(joint_angles, joint_rates, velocity_error_integral, tors
     roll) joins the planned twist of eq. 18; ``wheeled_roll_gain = 0`` is the paper's formulation.
     Returns (torques (2,), new integral (scalar)).
     """
+    lengths_m = _leg_lengths(lengths_m)
     error = wheeled_pose_error(reference_pose, torso)  # eq. 16
     twist = gains.Ks * error  # eq. 17
     zero = jnp.zeros_like(twist[0])
     roll_rate = params.wheeled_roll_gain * (reference_pose[2] - torso.roll_pitch[0])  # extension, see docstring
     v = jnp.stack([zero, zero, twist[0]])
     w = jnp.stack([roll_rate, twist[1], zero])
-    knee = kinematics.knee_position(joint_angles[0])
-    jac = kinematics.knee_jacobian(joint_angles)
+    knee = kinematics.knee_position(joint_angles[0], lengths_m)
+    jac = kinematics.knee_jacobian(joint_angles, lengths_m)
     target = desired_foot_velocity(v, w, torso.rotation, contact_point_from_com(torso, hip_in_com, knee))  # eq. 18
     velocity_error = target[1] - (jac @ joint_rates)[1]  # eq. 19, vertical component
     limit = params.wheeled_integral_force_limit_n / gains.Kks[0]
     integral = jnp.clip(velocity_error_integral + velocity_error * dt, -limit, limit)
     force_z = impedance_force(velocity_error, integral, gains.Kds[0], gains.Kks[0])  # eq. 20
     tau = joint_torques(jac, jnp.stack([zero, force_z]))  # eq. 22, J^T F_s
-    feedforward = contact_force_feedforward(desired_contact_force, joint_angles[0])  # eq. 21
+    feedforward = contact_force_feedforward(desired_contact_force, joint_angles[0], lengths_m[1])  # eq. 21
     knee_hold = knee_hold_torque(knee_hold_angle, joint_angles[1], joint_rates[1], params)
     return tau + jnp.stack([feedforward, knee_hold]), integral
 
@@ -202,7 +216,7 @@ def distribute_forces(distribution_matrix, wrench, column_mask):
 
 
 def vmc_support_torques(joint_angles, torso: TorsoState, reference_pose, reference_velocity, leg_mode,
-                        gains: VmcGains, weight_n):
+                        gains: VmcGains, weight_n, robot: Robot | None = None):
     """VMC for all supporting legs at once (eq. 23-25). Returns torques (6, 2).
 
     Stance feet take planar forces (f_x, f_z); knee wheels in one-joint support take f_z only; swing legs
@@ -214,16 +228,18 @@ def vmc_support_torques(joint_angles, torso: TorsoState, reference_pose, referen
     wrench = jnp.concatenate([wrench4, jnp.zeros(1)])  # yaw moment 0
     stance = leg_mode == STANCE
     wheel = leg_mode == WHEEL
-    feet = kinematics.foot_position(joint_angles)
-    knees = kinematics.knee_position(joint_angles[:, 0])
+    robot = resolve(robot)
+    feet = kinematics.foot_position(joint_angles, robot.lengths_m)
+    knees = kinematics.knee_position(joint_angles[:, 0], robot.lengths_m)
     points_h = jnp.where(wheel[:, None], knees, feet)
-    hip_in_com = jnp.asarray(robot.HIP_IN_COM, dtype=points_h.dtype)
+    hip_in_com = jnp.asarray(robot.hip_in_com_m, dtype=points_h.dtype)
     points = jax.vmap(lambda hip, p: contact_point_from_com(torso, hip, p))(hip_in_com, points_h)
     column_mask = jnp.stack([stance, stance | wheel], axis=-1).reshape(-1).astype(points.dtype)
     forces_w = distribute_forces(force_distribution_matrix(points), wrench, column_mask).reshape(6, 2)
     forces_w3 = jnp.stack([forces_w[:, 0], jnp.zeros(6), forces_w[:, 1]], axis=-1)
     forces_h = (torso.rotation.T @ forces_w3.T).T[:, (0, 2)]
-    jac = jnp.where(wheel[:, None, None], kinematics.knee_jacobian(joint_angles), kinematics.foot_jacobian(joint_angles))
+    jac = jnp.where(wheel[:, None, None], kinematics.knee_jacobian(joint_angles, robot.lengths_m),
+                    kinematics.foot_jacobian(joint_angles, robot.lengths_m))
     return jax.vmap(joint_torques)(jac, -forces_h)
 
 
@@ -280,7 +296,8 @@ def stance_entry_integral(torso: TorsoState, support_load_n, Kk):
     return push_h[:, (0, 2)] / Kk
 
 
-def drive_torque(observation: Observation, reference: Reference, params: ControlParams, enabled):
+def drive_torque(observation: Observation, reference: Reference, params: ControlParams, enabled,
+                 robot: Robot | None = None):
     """Active-wheel speed loop: omega_ref = (v_ref + k_x (x_ref - x)) / r, torque = k (omega_ref - omega).
 
     Only while ``enabled`` (the wheel is on the ground); otherwise the wheel runs free (0 N m). A wheel that
@@ -296,7 +313,7 @@ def drive_torque(observation: Observation, reference: Reference, params: Control
     15.5 before). Measured in docs/engineering.md ("The wheeled gait under the realistic mix")."""
     x_error = reference.torso_pose[0] - observation.torso.com_position[0]
     speed = reference.drive_speed + params.drive_position_gain * x_error
-    torque = params.drive_gain * (speed / robot.ACTIVE_WHEEL_RADIUS - observation.active_wheel_rate)
+    torque = params.drive_gain * (speed / resolve(robot).active_wheel_radius_m - observation.active_wheel_rate)
     return jnp.where(enabled, torque, 0.0)
 
 
@@ -304,40 +321,44 @@ def _assemble(leg_torques, wheel_torque):
     return jnp.concatenate([leg_torques.reshape(-1), wheel_torque[None]])
 
 
-def _swing_legs(observation, reference, swing_gains):
+def _swing_legs(observation, reference, swing_gains, robot: Robot):
     """Swing torques (6, 2) for every leg, as if all were in swing (eq. 12-14)."""
-    return jax.vmap(swing_torques, in_axes=(0, 0, 0, 0, None))(
+    return jax.vmap(functools.partial(swing_torques, lengths_m=robot.lengths_m), in_axes=(0, 0, 0, 0, None))(
         observation.joint_angles, observation.joint_rates, reference.foot_position, reference.foot_velocity,
         swing_gains)
 
 
-def _common_legs(observation, reference, state, swing_gains, wheeled_gains, params, dt, entry_integral):
+def _common_legs(observation, reference, state, swing_gains, wheeled_gains, params, dt, entry_integral,
+                 robot: Robot):
     """TeCVP's swing and wheeled legs and the integral bookkeeping at mode changes."""
     q, qd = observation.joint_angles, observation.joint_rates
     mode = reference.leg_mode
     entered = mode != state.previous_mode
     integral = jnp.where(entered[:, None], jnp.where((mode == STANCE)[:, None], entry_integral, 0.0),
                          state.velocity_error_integral)
-    hip_in_com = jnp.asarray(robot.HIP_IN_COM, dtype=q.dtype)
-    swing = _swing_legs(observation, reference, swing_gains)
+    hip_in_com = jnp.asarray(robot.hip_in_com_m, dtype=q.dtype)
+    swing = _swing_legs(observation, reference, swing_gains, robot)
     wheel, wheel_integral = jax.vmap(
-        wheeled_leg_torques, in_axes=(0, 0, 0, None, None, 0, 0, 0, None, None, None))(
+        functools.partial(wheeled_leg_torques, lengths_m=robot.lengths_m), in_axes=(0, 0, 0, None, None, 0, 0, 0, None, None, None))(
         q, qd, integral[:, 1], observation.torso, reference.torso_pose, hip_in_com, reference.knee_hold_angle,
         reference.contact_force_n, wheeled_gains, params, dt)
     return integral, swing, wheel, wheel_integral
 
 
 def tecvp_control(observation: Observation, reference: Reference, state: ControllerState, gains, params: ControlParams,
-                  dt=robot.CONTROL_DT):
-    """One TeCVP control step for the whole robot. Returns (actuator torques (13,), new ControllerState)."""
+                  dt=None, robot: Robot | None = None):
+    """One TeCVP control step for ``robot`` (default: the paper's). Returns (actuator torques (13,), new
+    ControllerState). ``dt``: the integrators' step [s] (default: the robot's control period)."""
+    robot = resolve(robot)
+    dt = robot.control_dt_s if dt is None else dt
     q, qd = observation.joint_angles, observation.joint_rates
     mode = reference.leg_mode
     entry = stance_entry_integral(observation.torso, reference.support_load_n, gains.stance.Kk)
     integral, swing, wheel, wheel_integral = _common_legs(
-        observation, reference, state, gains.swing, gains.wheeled, params, dt, entry)
-    hip_in_com = jnp.asarray(robot.HIP_IN_COM, dtype=q.dtype)
+        observation, reference, state, gains.swing, gains.wheeled, params, dt, entry, robot)
+    hip_in_com = jnp.asarray(robot.hip_in_com_m, dtype=q.dtype)
     stance, stance_integral = jax.vmap(
-        stance_torques, in_axes=(0, 0, 0, None, None, 0, None, None, None))(
+        functools.partial(stance_torques, lengths_m=robot.lengths_m), in_axes=(0, 0, 0, None, None, 0, None, None, None))(
         q, qd, integral, observation.torso, reference.torso_pose, hip_in_com, gains.stance, dt,
         reference.stance_pose_mask)
     m = mode[:, None]
@@ -345,22 +366,24 @@ def tecvp_control(observation: Observation, reference: Reference, state: Control
     new_integral = jnp.where(m == STANCE, stance_integral,
                              jnp.where(m == WHEEL, jnp.stack([jnp.zeros(6), wheel_integral], -1), 0.0))
     wheeled = jnp.any(mode == WHEEL)
-    tau_wheel = drive_torque(observation, reference, params, wheeled)
+    tau_wheel = drive_torque(observation, reference, params, wheeled, robot)
     return _assemble(torques, tau_wheel), ControllerState(new_integral, mode)
 
 
 def vmc_control(observation: Observation, reference: Reference, state: ControllerState, gains: VmcGains,
-                params: ControlParams, weight_n):
-    """One VMC control step: support legs by eq. 23-25, swing legs by eq. 12-14 (as the paper's VMC does).
+                params: ControlParams, weight_n, robot: Robot | None = None):
+    """One VMC control step for ``robot`` (default: the paper's): support legs by eq. 23-25, swing legs by
+    eq. 12-14 (as the paper's VMC does).
 
     VMC keeps no memory; ``state`` is passed and returned only to share TeCVP's interface."""
+    robot = resolve(robot)
     q = observation.joint_angles
     mode = reference.leg_mode
-    swing = _swing_legs(observation, reference, gains.swing)
+    swing = _swing_legs(observation, reference, gains.swing, robot)
     support = vmc_support_torques(q, observation.torso, reference.torso_pose, reference.torso_velocity, mode,
-                                  gains, weight_n)
+                                  gains, weight_n, robot)
     knee_hold = knee_hold_torque(reference.knee_hold_angle, q[:, 1], observation.joint_rates[:, 1], params)
     support = support.at[:, 1].add(jnp.where(mode == WHEEL, knee_hold, 0.0))
     torques = jnp.where((mode == SWING)[:, None], swing, support)
-    tau_wheel = drive_torque(observation, reference, params, jnp.any(mode == WHEEL))
+    tau_wheel = drive_torque(observation, reference, params, jnp.any(mode == WHEEL), robot)
     return _assemble(torques, tau_wheel), ControllerState(jnp.zeros((6, 2), q.dtype), mode)

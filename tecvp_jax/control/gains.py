@@ -80,6 +80,45 @@ class ControlParams(NamedTuple):
     wheeled_roll_gain: float = 300.0
 
 
+def default_params(robot=None) -> ControlParams:
+    """``ControlParams()`` for ``robot`` (a ``model.robot.Robot``; None: the paper's, whose values the defaults
+    are): forces scale with its weight, torques per radian with weight x size, the drive loop's gain with the
+    wheel's rotational inertia (weight x size^2: it keeps k dt / I below 2, ``controllers.drive_torque``), the
+    wheel press with its size; gains in 1/s do not scale (``Robot.weight_scale``, ``Robot.size_scale``)."""
+    p = ControlParams()
+    if robot is None:
+        return p
+    w, s = robot.weight_scale, robot.size_scale
+    return p._replace(wheeled_integral_force_limit_n=p.wheeled_integral_force_limit_n * w,
+                      knee_hold_stiffness=p.knee_hold_stiffness * (w * s),
+                      knee_hold_damping=p.knee_hold_damping * (w * s),
+                      drive_gain=p.drive_gain * (w * s * s),
+                      wheel_press_m=p.wheel_press_m * s)
+
+
+# How each gain vector scales from the paper's robot to another: "1" (a rate, 1/s: unchanged), "w" (a force per
+# metre or per m/s: x weight), "wll" (a torque per radian or per rad/s: x weight x size^2); one entry per element.
+GAIN_SCALING = {
+    "tecvp": {"K": "1", "Kd": "w", "Kk": "w", "Kdf": "w", "Kkf": "w", "Ks": "1", "Kds": "w", "Kks": "w"},
+    "vmc": {"Kvmck": ("w", "w", "wll", "wll"), "Kvmcd": ("w", "w", "wll", "wll"), "Kdf": "w", "Kkf": "w"},
+}
+
+
+def scaled_gains(gains, robot):
+    """A named gain set of the paper's robot carried over to ``robot`` by ``GAIN_SCALING`` (the same closed-loop
+    rates for a robot of another weight and size); ``robot`` None or the paper's: ``gains`` unchanged."""
+    if robot is None or (robot.weight_scale == 1.0 and robot.size_scale == 1.0):
+        return gains
+    controller = controller_of(gains)
+    factor = {"1": 1.0, "w": robot.weight_scale, "wll": robot.weight_scale * robot.size_scale ** 2}
+    leaves = []
+    for field, leaf in zip(gain_fields(controller), jax.tree.leaves(gains)):
+        kinds = GAIN_SCALING[controller][field.name]
+        kinds = (kinds,) * field.length if isinstance(kinds, str) else kinds
+        leaves.append(gain_vector([float(v) * factor[k] for v, k in zip(leaf.tolist(), kinds)]))
+    return gains_from_leaves(controller, leaves)
+
+
 def gain_vector(values):
     """One gain vector as the controllers take it (float32)."""
     return jnp.asarray(values, dtype=jnp.float32)
@@ -120,14 +159,15 @@ DEFAULT_VMC_GAINS = "table4"
 VMC_GAIN_SETS = {"table4": table4_gains}
 
 
-def named_gain_set(controller: str, name: str | None = None):
-    """The gain set ``name`` of ``controller`` ("tecvp" or "vmc"); ``None`` gives the controller's default."""
+def named_gain_set(controller: str, name: str | None = None, robot=None):
+    """The gain set ``name`` of ``controller`` ("tecvp" or "vmc"); ``None`` gives the controller's default.
+    For ``robot`` (a ``model.robot.Robot`` other than the paper's) the set is ``scaled_gains`` to it."""
     sets, default = (TECVP_GAIN_SETS, DEFAULT_TECVP_GAINS) if controller == "tecvp" else (VMC_GAIN_SETS,
                                                                                          DEFAULT_VMC_GAINS)
     name = default if name is None else name
     if name not in sets:
         raise ValueError(f"unknown {controller} gain set {name!r}; allowed: {', '.join(sorted(sets))}")
-    return sets[name](), name
+    return scaled_gains(sets[name](), robot), name
 
 
 class GainField(NamedTuple):

@@ -18,8 +18,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from tecvp_jax.control.controllers import STANCE, SWING, WHEEL, Reference
-from tecvp_jax.model import kinematics, robot
+from tecvp_jax.model import kinematics
 from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.model.robot import END_PAIR, FRONT_PAIR, GROUP_A, GROUP_B, REAR_PAIR, Robot, resolve
 
 QUINTIC, ACCELERATE, LINEAR = 0, 1, 2
 
@@ -84,12 +85,14 @@ def _profile(kind, tau):
 
 
 def reference_at(plan: Plan, t, torso_x=None, terrain: terrain_lib.Terrain | None = None,
-                 press_m=0.0) -> Reference:
-    """The reference at time t [s] (jittable). Past the end of the plan the last segment's end holds.
+                 press_m=0.0, robot: Robot | None = None) -> Reference:
+    """The reference at time t [s] (jittable) for ``robot`` (default: the paper's; the plan's own robot). Past
+    the end of the plan the last segment's end holds.
 
     With ``terrain`` and ``torso_x`` given, segments flagged ``follow_terrain`` raise the height reference
     by the terrain under the active wheel at the measured torso x.
     """
+    robot = resolve(robot)
     index = jnp.clip(jnp.searchsorted(jnp.asarray(plan.start_time), t, side="right") - 1, 0,
                      len(plan.start_time) - 1)
     take = lambda a: jnp.asarray(a)[index]  # noqa: E731
@@ -105,19 +108,19 @@ def reference_at(plan: Plan, t, torso_x=None, terrain: terrain_lib.Terrain | Non
     qd_ref = (q1 - q0) * dsq / duration
     bump, dbump = lift_bump(tau)
     lift = take(plan.lift)
-    foot = kinematics.foot_position(q_ref) + jnp.stack([jnp.zeros(6), lift * bump], -1)
-    foot_velocity = jnp.einsum("lij,lj->li", kinematics.foot_jacobian(q_ref), qd_ref) + jnp.stack(
+    foot = kinematics.foot_position(q_ref, robot.lengths_m) + jnp.stack([jnp.zeros(6), lift * bump], -1)
+    foot_velocity = jnp.einsum("lij,lj->li", kinematics.foot_jacobian(q_ref, robot.lengths_m), qd_ref) + jnp.stack(
         [jnp.zeros(6), lift * dbump / duration], -1)
     if terrain is not None:
         follow = take(plan.follow_terrain)
-        wheel_centre = terrain_lib.sphere_centre_height(torso_x, robot.ACTIVE_WHEEL_RADIUS, terrain, 1)
-        rise = wheel_centre - robot.ACTIVE_WHEEL_RADIUS
+        wheel_centre = terrain_lib.sphere_centre_height(torso_x, robot.active_wheel_radius_m, terrain, 1)
+        rise = wheel_centre - robot.active_wheel_radius_m
         torso_pose = torso_pose.at[1].add(follow * rise)
-        roll = follow * lateral_terrain_angle(torso_x, terrain)
+        roll = follow * lateral_terrain_angle(torso_x, terrain, robot)
         torso_pose = torso_pose.at[2].add(roll)
-        # the active wheel hangs WHEEL_DROP below the CoM along the torso's z axis: tilting raises it
+        # the active wheel hangs robot.wheel_drop_m below the CoM along the torso's z axis: tilting raises it
         tilt = jnp.cos(torso_pose[2]) * jnp.cos(torso_pose[3]) - 1.0
-        torso_pose = torso_pose.at[1].add(follow * WHEEL_DROP * tilt)
+        torso_pose = torso_pose.at[1].add(follow * robot.wheel_drop_m * tilt)
     torso_pose = torso_pose.at[1].add(-take(plan.follow_terrain) * press_m)
     drive_speed = jnp.where(take(plan.leg_mode) == WHEEL, 1.0, 0.0).max() * torso_velocity[0]
     return Reference(
@@ -134,62 +137,68 @@ def reference_at(plan: Plan, t, torso_x=None, terrain: terrain_lib.Terrain | Non
     )
 
 
-WHEEL_DROP = robot.TORSO_COM_IN_C[2] - robot.ACTIVE_WHEEL_Z_IN_C  # active-wheel axle below the CoM [m]
-KNEE_WHEEL_X = 0.504  # knee-wheel x from the torso CoM in the wheeled configuration [m] (front +, rear -)
-
-
-def lateral_terrain_angle(torso_x, terrain: terrain_lib.Terrain):
+def lateral_terrain_angle(torso_x, terrain: terrain_lib.Terrain, robot: Robot | None = None):
     """Roll of the plane through the four knee-wheel contacts (left side up positive) [rad].
 
     The wheeled roll reference follows it, so the torso stays parallel to the ground under the knee wheels
     and a slope under one side stays within the legs' travel (about 0.18 m above the nominal knee).
     """
-    xs = torso_x + jnp.array([KNEE_WHEEL_X, -KNEE_WHEEL_X])
+    robot = resolve(robot)
+    xs = torso_x + jnp.array([robot.knee_wheel_x_m, -robot.knee_wheel_x_m])
     left = terrain_lib.ground_height(xs, terrain, 0).mean()
     right = terrain_lib.ground_height(xs, terrain, 2).mean()
-    return jnp.arctan2(left - right, 2 * robot.HIP_XY_IN_C[0, 1])
+    return jnp.arctan2(left - right, 2 * robot.hip_xy_in_c_m[0, 1])
 
 
 # ------------------------------------------------------------------------------- leg configurations
 
 
-def h_height_above_ground(com_height):
+def h_height_above_ground(com_height, robot: Robot | None = None):
     """Height of frame H above flat ground for a level torso with its CoM at ``com_height`` [m]."""
-    return com_height + robot.H_Z_IN_C - robot.TORSO_COM_IN_C[2]
+    robot = resolve(robot)
+    return com_height + robot.hip_z_in_c_m - robot.torso_com_in_c_m[2]
 
 
-def outward_sign():
+def outward_sign(robot: Robot | None = None):
     """+1 for legs whose foot is placed ahead of the hip (front plate vertices), -1 behind."""
-    return np.where(robot.HIP_XY_IN_C[:, 0] > 0, 1.0, -1.0)
+    return np.where(resolve(robot).hip_xy_in_c_m[:, 0] > 0, 1.0, -1.0)
 
 
-def stance_joints(com_height, foot_offset_x=None):
+def stance_joints(com_height, foot_offset_x=None, robot: Robot | None = None):
     """(6, 2) joint angles with every foot on flat ground under a level torso at ``com_height``."""
-    offset = outward_sign() * robot.STANCE_FOOT_OFFSET_X if foot_offset_x is None else np.asarray(foot_offset_x)
-    z = robot.FOOT_RADIUS - h_height_above_ground(com_height)
+    robot = resolve(robot)
+    offset = (outward_sign(robot) * robot.stance_foot_offset_m if foot_offset_x is None
+              else np.asarray(foot_offset_x))
+    z = robot.foot_radius_m - h_height_above_ground(com_height, robot)
     feet = np.stack([offset, np.full(6, z)], -1)
-    return kinematics.leg_inverse_kinematics(feet, robot.FRONT_LEG)
+    return kinematics.leg_inverse_kinematics(feet, robot.knee_forward, robot.lengths_m)
 
 
-def wheeled_joints(com_height):
+def wheeled_joints(com_height, robot: Robot | None = None):
     """(6, 2) joints of one-joint support: knee wheel on flat ground, shank folded up (Fig. 3, wheeled)."""
-    knee_z = robot.KNEE_WHEEL_RADIUS - h_height_above_ground(com_height)
-    cos_hip = np.clip((-knee_z - robot.L0) / robot.L1, -1.0, 1.0)
-    hip = np.where(robot.FRONT_LEG, -1.0, 1.0) * np.arccos(cos_hip)  # knee ahead of front hips, behind rear
-    knee = np.where(robot.FRONT_LEG, 1.0, -1.0) * robot.WHEELED_KNEE_FOLD
+    robot = resolve(robot)
+    l0, l1, _ = robot.lengths_m
+    knee_z = robot.knee_wheel_radius_m - h_height_above_ground(com_height, robot)
+    cos_hip = np.clip((-knee_z - l0) / l1, -1.0, 1.0)
+    hip = np.where(robot.knee_forward, -1.0, 1.0) * np.arccos(cos_hip)  # knee ahead of front hips, behind rear
+    knee = np.where(robot.knee_forward, 1.0, -1.0) * robot.wheeled_knee_fold_rad
     return np.stack([hip, knee], -1)
 
 
-RETRACTED_FOOT_H = np.array([0.10, -0.20])  # end legs (MF, MR) lifted clear in wheeled motion [m], x outward
+# End legs (MF, MR) lifted clear in wheeled motion: the foot [x outward, z] in H [m], for the paper's robot (times
+# Robot.size_scale for another).
+RETRACTED_FOOT_H = np.array([0.10, -0.20])
 
 
-def retracted_joints():
-    feet = np.stack([outward_sign() * RETRACTED_FOOT_H[0], np.full(6, RETRACTED_FOOT_H[1])], -1)
-    return kinematics.leg_inverse_kinematics(feet, robot.FRONT_LEG)
+def retracted_joints(robot: Robot | None = None):
+    robot = resolve(robot)
+    foot = RETRACTED_FOOT_H * robot.size_scale
+    feet = np.stack([outward_sign(robot) * foot[0], np.full(6, foot[1])], -1)
+    return kinematics.leg_inverse_kinematics(feet, robot.knee_forward, robot.lengths_m)
 
 
-def wheeled_com_height(press_m=0.0):
-    return robot.COM_HEIGHT_WHEEL_CONTACT - press_m
+def wheeled_com_height(press_m=0.0, robot: Robot | None = None):
+    return resolve(robot).wheel_contact_com_height_m - press_m
 
 
 # ---------------------------------------------------------------------------------------- builders
@@ -237,32 +246,50 @@ def _loads(weight_n, legs, share=1.0):
     return load
 
 
-def tripod_plan(weight_n, periods=2, step_length=0.12, swing_height=0.06, phase_duration=1.0,
-                settle_duration=0.5) -> Plan:
+# The paper robot's gait numbers; another robot's lengths are these times Robot.size_scale, its forces these times
+# Robot.weight_scale (docs/robot.md lists them).
+TRIPOD_STEP_LENGTH_M = 0.12
+TRIPOD_SWING_HEIGHT_M = 0.06
+SWITCHING_KNEE_LIFT_M = 0.03
+SWITCHING_CONTACT_FORCE_N = 90.0
+WHEELED_CONTACT_FORCE_N = 120.0
+
+
+def _scaled(value, default, scale):
+    return default * scale if value is None else value
+
+
+def tripod_plan(weight_n, periods=2, step_length=None, swing_height=None, phase_duration=1.0,
+                settle_duration=0.5, robot: Robot | None = None) -> Plan:
     """Tripod gait (Section 5.1): groups A = {MF, LR, RR} and B = {MR, LF, RF} alternate, one per phase.
 
     The torso advances step_length / 2 per phase along a quintic (at rest at every phase switch, Fig. 10);
     a swing foot travels step_length in the world, landing step_length / 4 ahead of its nominal spot.
+    ``step_length`` and ``swing_height`` [m] default to ``TRIPOD_STEP_LENGTH_M`` and ``TRIPOD_SWING_HEIGHT_M``
+    times ``robot.size_scale``.
     """
-    z = robot.COM_HEIGHT_LEGGED
-    hip_x = robot.HIP_XY_IN_C[:, 0]
-    nominal = outward_sign() * robot.STANCE_FOOT_OFFSET_X
+    robot = resolve(robot)
+    step_length = _scaled(step_length, TRIPOD_STEP_LENGTH_M, robot.size_scale)
+    swing_height = _scaled(swing_height, TRIPOD_SWING_HEIGHT_M, robot.size_scale)
+    z = robot.legged_com_height_m
+    hip_x = robot.hip_xy_in_c_m[:, 0]
+    nominal = outward_sign(robot) * robot.stance_foot_offset_m
     foot_world_x = hip_x + nominal  # torso starts at x = 0
     b = _Builder()
     all_legs = range(6)
-    q_home = stance_joints(z)
+    q_home = stance_joints(z, robot=robot)
     b.add(settle_duration, [0, z, 0, 0], [0, z, 0, 0], _modes(stance=all_legs), q_home, q_home,
           support_load=_loads(weight_n, all_legs))
     x = 0.0
     for phase in range(2 * periods):
-        swing = robot.GROUP_A if phase % 2 == 0 else robot.GROUP_B
-        stance = robot.GROUP_B if phase % 2 == 0 else robot.GROUP_A
+        swing = GROUP_A if phase % 2 == 0 else GROUP_B
+        stance = GROUP_B if phase % 2 == 0 else GROUP_A
         x_end = x + step_length / 2
         lift_off = foot_world_x - (x + hip_x)
         land_world = x_end + hip_x + nominal + step_length / 4
         landing = land_world - (x_end + hip_x)
-        q0 = stance_joints(z, lift_off)
-        q1 = stance_joints(z, landing)
+        q0 = stance_joints(z, lift_off, robot)
+        q1 = stance_joints(z, landing, robot)
         lift = np.zeros(6)
         lift[list(swing)] = swing_height
         b.add(phase_duration, [x, z, 0, 0], [x_end, z, 0, 0], _modes(stance=stance, swing=swing), q0, q1, lift=lift,
@@ -272,25 +299,31 @@ def tripod_plan(weight_n, periods=2, step_length=0.12, swing_height=0.06, phase_
     return b.build()
 
 
-def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=0.03, contact_force_n=90.0) -> Plan:
+def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=None, contact_force_n=None,
+                   robot: Robot | None = None) -> Plan:
     """Leg-to-wheel (0-3 s) then wheel-to-leg (3-6 s), one symmetric leg pair per phase (Fig. 7).
 
     Leg-to-wheel: (LR, RR) fold onto their knee wheels while the other four lower the torso until the active
     wheel lands; then (LF, RF) fold; then (MF, MR) lift clear. Wheel-to-leg reverses it: (MF, MR) to their
     feet, (LF, RF), then (LR, RR) while the torso rises back to the legged height. While the active wheel
     carries the torso, stance legs hold x, roll and pitch but not z (the wheel fixes the height), and share
-    ``weight_n`` with the wheels as the planned loads say. Knee wheels are pressed with ``contact_force_n``.
+    ``weight_n`` with the wheels as the planned loads say. Knee wheels are pressed with ``contact_force_n``
+    [N] (default ``SWITCHING_CONTACT_FORCE_N`` x ``robot.weight_scale``) and a swinging leg's knee lifts
+    ``knee_lift`` [m] (default ``SWITCHING_KNEE_LIFT_M`` x ``robot.size_scale``).
     """
-    z_leg = robot.COM_HEIGHT_LEGGED
-    z_wheel = wheeled_com_height(press_m)
+    robot = resolve(robot)
+    knee_lift = _scaled(knee_lift, SWITCHING_KNEE_LIFT_M, robot.size_scale)
+    contact_force_n = _scaled(contact_force_n, SWITCHING_CONTACT_FORCE_N, robot.weight_scale)
+    z_leg = robot.legged_com_height_m
+    z_wheel = wheeled_com_height(press_m, robot)
     pose_leg = [0, z_leg, 0, 0]
     pose_wheel = [0, z_wheel, 0, 0]
-    q_stand_high = stance_joints(z_leg)
-    q_stand_low = stance_joints(z_wheel)
-    q_wheel = wheeled_joints(z_wheel)
-    q_retract = retracted_joints()
+    q_stand_high = stance_joints(z_leg, robot=robot)
+    q_stand_low = stance_joints(z_wheel, robot=robot)
+    q_wheel = wheeled_joints(z_wheel, robot)
+    q_retract = retracted_joints(robot)
     hold = q_wheel[:, 1]
-    rear, front, ends = robot.REAR_PAIR, robot.FRONT_PAIR, robot.END_PAIR
+    rear, front, ends = REAR_PAIR, FRONT_PAIR, END_PAIR
     no_z = (1, 0, 1, 1)
 
     def pick(default, **legs):
@@ -323,19 +356,22 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=0.03, contac
     return b.build()
 
 
-def wheeled_plan(speed=0.6, duration=3.3, accelerate_duration=0.5, press_m=0.0, contact_force_n=120.0) -> Plan:
+def wheeled_plan(speed=0.6, duration=3.3, accelerate_duration=0.5, press_m=0.0, contact_force_n=None,
+                 robot: Robot | None = None) -> Plan:
     """Wheeled driving (Section 5.3): from rest to ``speed`` [m/s], torso height and pitch held.
 
     The four knee-wheel legs are in one-joint support, MF and MR lifted clear. The height reference follows
     the terrain under the active wheel (see ``reference_at``). The knee wheels are pressed with
     ``contact_force_n`` (eq. 21): more than in switching, so that a wheel rising onto a ramp on one side
-    does not unload the diagonal one.
+    does not unload the diagonal one (default ``WHEELED_CONTACT_FORCE_N`` x ``robot.weight_scale``).
     """
-    z = wheeled_com_height(press_m)
-    q_wheel = wheeled_joints(z)
+    robot = resolve(robot)
+    contact_force_n = _scaled(contact_force_n, WHEELED_CONTACT_FORCE_N, robot.weight_scale)
+    z = wheeled_com_height(press_m, robot)
+    q_wheel = wheeled_joints(z, robot)
     q = q_wheel.copy()
-    q[list(robot.END_PAIR)] = retracted_joints()[list(robot.END_PAIR)]
-    mode = _modes(swing=robot.END_PAIR, wheel=robot.FRONT_PAIR + robot.REAR_PAIR)
+    q[list(END_PAIR)] = retracted_joints(robot)[list(END_PAIR)]
+    mode = _modes(swing=END_PAIR, wheel=FRONT_PAIR + REAR_PAIR)
     x_acc = speed * accelerate_duration / 2
     x_end = x_acc + speed * (duration - accelerate_duration)
     b = _Builder(contact_force=contact_force_n)

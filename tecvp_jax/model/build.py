@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from tecvp_jax.model import robot as robot_lib
+from tecvp_jax.model import layout as robot_lib
 
 LEG_NAMES = robot_lib.LEG_NAMES
 TOUCH_SITE_MARGIN_M = 0.006  # touch site radius over its contact sphere's [m]

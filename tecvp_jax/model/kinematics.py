@@ -4,8 +4,8 @@ A leg is a planar 2-link chain in the x-z plane of H (x forward, z up): the hip 
 the thigh (l1) ends at the knee L2, the shank (l2) at the foot F. Joint angles are 0 with the link pointing
 straight down; a positive angle swings the link backward (rotation about +y). All lengths in m, angles in rad.
 
-Every function takes the leg's lengths ``lengths_m = (l0, l1, l2)``; ``None`` (the default) means the paper's robot
-(``robot.L0, robot.L1, robot.L2``). A robot file's are ``checks.leg_lengths(robot_file)``.
+Every function takes the leg's lengths ``lengths_m = (l0, l1, l2)``: a robot's ``Robot.lengths_m`` (the paper
+robot's: ``robot.paper_robot().lengths_m``). The module knows no robot.
 """
 
 from __future__ import annotations
@@ -13,20 +13,20 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from tecvp_jax.model import robot
-
 
 def _lengths(lengths_m):
-    return (robot.L0, robot.L1, robot.L2) if lengths_m is None else tuple(lengths_m)
+    if lengths_m is None:
+        raise TypeError("kinematics: lengths_m (l0, l1, l2) is required (a robot's Robot.lengths_m)")
+    return tuple(lengths_m)
 
 
-def knee_position(hip_angle, lengths_m=None):
+def knee_position(hip_angle, lengths_m):
     """Knee (passive-wheel centre) position [x, z] in H [m]."""
     l0, l1, _ = _lengths(lengths_m)
     return jnp.stack([-l1 * jnp.sin(hip_angle), -l0 - l1 * jnp.cos(hip_angle)], axis=-1)
 
 
-def foot_position(joint_angles, lengths_m=None):
+def foot_position(joint_angles, lengths_m):
     """Foot position P_Hf = [x, z] in H [m] from joint angles [hip, knee] (forward kinematics)."""
     l0, l1, l2 = _lengths(lengths_m)
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
@@ -35,7 +35,7 @@ def foot_position(joint_angles, lengths_m=None):
     return jnp.stack([x, z], axis=-1)
 
 
-def foot_jacobian(joint_angles, lengths_m=None):
+def foot_jacobian(joint_angles, lengths_m):
     """2x2 Jacobian J = d P_Hf / d q of the foot; J^T maps a foot force to joint torques (eq. 11, 14)."""
     _, l1, l2 = _lengths(lengths_m)
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
@@ -46,7 +46,7 @@ def foot_jacobian(joint_angles, lengths_m=None):
     return jnp.stack([row_x, row_z], axis=-2)
 
 
-def knee_jacobian(joint_angles, lengths_m=None):
+def knee_jacobian(joint_angles, lengths_m):
     """2x2 Jacobian of the knee position w.r.t. [hip, knee]; its second column is zero (eq. 22)."""
     _, l1, _ = _lengths(lengths_m)
     q1 = joint_angles[..., 0]
@@ -56,7 +56,7 @@ def knee_jacobian(joint_angles, lengths_m=None):
     return jnp.stack([row_x, row_z], axis=-2)
 
 
-def leg_inverse_kinematics(foot_xz, knee_forward, lengths_m=None):
+def leg_inverse_kinematics(foot_xz, knee_forward, lengths_m):
     """Joint angles [hip, knee] that put the foot at ``foot_xz`` in H (numpy, used by the planners).
 
     ``knee_forward`` picks the branch with the knee ahead of the hip-foot line (front legs) or behind it.

@@ -1,75 +1,223 @@
-"""Constants of the robot, in one place (SI units). The MJCF is ``mjcf/hexapod.xml`` beside this module.
+"""The robot as one value: ``Robot``, every number of the robot that the layers read, derived from a robot file
+(``schema: tecvp-robot/1``; ``robot_file``, ``docs/robot.md``) and built into its MuJoCo model with MjSpec
+(``build``). ``paper_robot()`` is the robot of Sun et al. (Sensors 2023, Section 2), the default of every
+command: ``robots/paper_hexapod.yaml`` beside this module (``configs/robots/paper_hexapod.yaml`` links to it).
+``mjcf/hexapod.xml`` is that robot's MJCF, generated from the file (for MuJoCo's viewer and for reading; the code
+builds its models from the file).
 
-Geometry is the paper's (Section 2; ``docs/engineering.md``, "Facts the code relies on"); masses, wheel
-radii, heights and limits are our choices, justified in the header comment of the MJCF and, number by number, in
-``configs/robots/paper_hexapod.yaml`` (the robot file; ``robot_file``, ``build``, ``docs/robot.md``).
-``tests/test_kinematics.py`` checks that these constants and the XML agree (forward kinematics against MuJoCo's
-foot sites); ``tests/test_robot_file.py`` that the robot file restates them and builds the same model.
+A ``Robot`` is static: planners build their tables from it in numpy and the controllers read its numbers as
+constants of the traced program, so it is hashed and compared by its file's digest (``sha256``), which also keys
+the compiled programs and the program cache. What stays here as module constants is the same for every robot the
+gaits can use: the legs' names and order, the tripod groups and the pairs that switch together, gravity, and the
+names of the terrain geoms.
+
+Numbers of the plans and of the objective that the paper's robot was tuned with (a tripod step of 0.12 m, knee
+wheels pressed with 90 and 120 N, ...) scale with a robot's size and weight: ``Robot.size_scale`` (its thigh +
+shank over the paper robot's) and ``Robot.weight_scale`` (its mass over the paper robot's), both exactly 1.0 for
+the paper's robot. ``docs/robot.md`` lists every such number.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import os
 from typing import NamedTuple
 
 import numpy as np
 
+from tecvp_jax.model import build
+from tecvp_jax.model.layout import (  # noqa: F401  (re-exported: the names every layer reads from here)
+    END_PAIR,
+    FRONT_PAIR,
+    GRAVITY,
+    GROUP_A,
+    GROUP_B,
+    HFIELD_BASE_M,
+    HFIELD_GEOM_NAME,
+    HFIELD_NAME,
+    LEG_NAMES,
+    LF,
+    LR,
+    MF,
+    MR,
+    NUM_LEGS,
+    RAMP_GEOM_NAMES,
+    REAR_PAIR,
+    RF,
+    RR,
+)
+
 MJCF_PATH = os.path.join(os.path.dirname(__file__), "mjcf", "hexapod.xml")
+PAPER_ROBOT_PATH = os.path.join(os.path.dirname(__file__), "robots", "paper_hexapod.yaml")
 
-LEG_NAMES = ("LF", "MF", "RF", "LR", "MR", "RR")
-NUM_LEGS = 6
-LF, MF, RF, LR, MR, RR = range(6)
+# The paper robot's knee-wheel x from the torso CoM in the wheeled configuration [m] (front +, rear -), as the
+# wheeled scenario places its ramp and samples the ground under the knee wheels; another robot's is this times
+# the ratio of its knee-wheel axle's x to the paper robot's (``Robot.knee_wheel_x_m``).
+PAPER_KNEE_WHEEL_X_M = 0.504
 
-# Tripod groups: the three legs on one plate move together (Section 5.1).
-GROUP_A = (MF, LR, RR)
-GROUP_B = (MR, LF, RF)
-# Leg pairs symmetric about x_C, switched together (Fig. 7).
-REAR_PAIR = (LR, RR)
-FRONT_PAIR = (LF, RF)
-END_PAIR = (MF, MR)
 
-# Hip (frame H origin) positions in the torso frame C [m]: plate geometry L1 = 0.46, L2 = 0.25, L3 = 0.49.
-HIP_XY_IN_C = np.array(
-    [[0.25, 0.245], [0.46, 0.0], [0.25, -0.245], [-0.25, 0.245], [-0.46, 0.0], [-0.25, -0.245]]
-)
-H_Z_IN_C = -0.04  # frame H sits at the plates' underside
-HAS_KNEE_WHEEL = np.array([True, False, True, True, False, True])
-FRONT_LEG = np.array([True, True, True, False, False, False])  # knee points forward on these legs
+def _leg_mask(names) -> np.ndarray:
+    return np.array([n in names for n in LEG_NAMES])
 
-L0 = 0.12  # H to hip joint L1 [m]
-L1 = 0.31  # thigh [m]
-L2 = 0.29  # shank [m]
 
-TORSO_COM_IN_C = np.array([0.0, 0.0, -0.03])  # torso body CoM in frame C (MJCF inertial pos)
-# Hip positions relative to the torso CoM, in C (the vector P_ch of eq. 2).
-HIP_IN_COM = np.column_stack(
-    [HIP_XY_IN_C[:, 0], HIP_XY_IN_C[:, 1], np.full(NUM_LEGS, H_Z_IN_C - TORSO_COM_IN_C[2])]
-)
+def _wheel_contact_com_height_m(r) -> float:
+    return -r.active_wheel.z_in_c_m + r.active_wheel.radius_m + r.torso.com_in_c_m[2]
 
-FOOT_RADIUS = 0.02
-KNEE_WHEEL_RADIUS = 0.08
-ACTIVE_WHEEL_RADIUS = 0.12
-ACTIVE_WHEEL_Z_IN_C = -0.30
 
-# Torso CoM heights [m]. Legged: hips 0.42 m up. Wheeled: the active wheel just touches flat ground.
-COM_HEIGHT_LEGGED = 0.55
-COM_HEIGHT_WHEEL_CONTACT = -ACTIVE_WHEEL_Z_IN_C + ACTIVE_WHEEL_RADIUS + TORSO_COM_IN_C[2]  # 0.39
-# Nominal stance foot offset from the point under the hip, along x, outward [m].
-STANCE_FOOT_OFFSET_X = 0.10
-# Wheeled configuration: knee wheel on the ground, shank folded this far past the thigh [rad].
-WHEELED_KNEE_FOLD = np.deg2rad(160.0)
+def _knee_axle_x_m(r) -> float:
+    """x of the front-left knee axle from the torso CoM in the wheeled configuration (knee wheel on flat ground,
+    active wheel touching) [m], from robot file ``r``'s numbers."""
+    com_z = _wheel_contact_com_height_m(r)
+    h_height = com_z + r.hips.z_in_c_m - r.torso.com_in_c_m[2]
+    knee_z = r.legs.knee_wheel_radius_m - h_height
+    cos_hip = min(max((-knee_z - r.legs.l0_m) / r.legs.thigh_m, -1.0), 1.0)
+    return float(r.hips.xy_in_c_m.LF[0] - r.torso.com_in_c_m[0] + r.legs.thigh_m * np.sqrt(1.0 - cos_hip**2))
 
-HIP_RANGE_RAD = np.deg2rad(150.0)  # hip joint range +-150 deg (MJCF)
-KNEE_RANGE_RAD = np.deg2rad(165.0)  # knee joint range +-165 deg (MJCF)
-HIP_TORQUE_LIMIT = 150.0  # N m
-KNEE_TORQUE_LIMIT = 150.0  # N m
-ACTIVE_WHEEL_TORQUE_LIMIT = 60.0  # N m
-GRAVITY = 9.81
 
-CONTROL_DT = 0.001  # 1 kHz (Section 5)
-# (6, 2) joint ranges and (13,) actuator torque limits, in the order of the controllers' arrays
-LEG_JOINT_RANGE_RAD = np.tile([HIP_RANGE_RAD, KNEE_RANGE_RAD], (NUM_LEGS, 1))
-TORQUE_LIMITS = np.concatenate([np.tile([HIP_TORQUE_LIMIT, KNEE_TORQUE_LIMIT], NUM_LEGS), [ACTIVE_WHEEL_TORQUE_LIMIT]])
+def _mass_kg(r) -> float:
+    legs = 6 * (r.legs.thigh_mass_kg + r.legs.shank_mass_kg) + len(r.legs.knee_wheels) * r.legs.knee_wheel_mass_kg
+    return r.torso.mass_kg + legs + r.active_wheel.mass_kg
+
+
+@dataclasses.dataclass(frozen=True, eq=False, repr=False)
+class Robot:
+    """Every number of one robot that planners, controllers, metrics, terrain and perturbations read (SI).
+
+    Build one with ``from_file`` / ``load`` (or ``paper_robot()``); ``file`` is its checked robot file.
+    Equal robots have equal digests; inside jit a Robot is static (its arrays are constants of the program).
+    """
+
+    name: str
+    sha256: str  # digest of the robot file's numbers (``RobotFile.digest``: comments do not count)
+    file: object  # the robot_file.RobotFile it came from
+    hip_xy_in_c_m: np.ndarray  # (6, 2) frame H origins [x, y] in torso frame C
+    hip_z_in_c_m: float  # height of every frame H in C (the plates' underside)
+    lengths_m: tuple  # (l0, l1, l2): H to hip joint, thigh, shank
+    torso_com_in_c_m: np.ndarray  # (3,) torso body CoM in C
+    foot_radius_m: float
+    knee_wheel_radius_m: float
+    active_wheel_radius_m: float
+    active_wheel_z_in_c_m: float
+    has_knee_wheel: np.ndarray  # (6,) bool
+    knee_forward: np.ndarray  # (6,) bool: the knee points forward on these legs
+    legged_com_height_m: float  # torso CoM above flat ground when standing
+    stance_foot_offset_m: float  # stance foot outward of the point under its hip, along x
+    wheeled_knee_fold_rad: float  # wheeled configuration: shank folded this far past the thigh
+    hip_range_rad: float  # +- hip joint range
+    knee_range_rad: float
+    hip_torque_nm: float  # +- torque limits
+    knee_torque_nm: float
+    wheel_torque_nm: float
+    control_dt_s: float  # controller period, also the physics step
+    mass_kg: float  # the whole robot's mass from the file (the compiled model's sum is ModelIndex.total_mass)
+    size_scale: float  # (thigh + shank) / the paper robot's: 1.0 for it
+    weight_scale: float  # mass_kg / the paper robot's: 1.0 for it
+    height_scale: float  # the torso CoM height with the active wheel touching / the paper robot's: 1.0 for it
+    knee_wheel_x_m: float  # knee wheels' x from the torso CoM in the wheeled configuration (front +, rear -)
+
+    @classmethod
+    def from_file(cls, robot_file, reference=None) -> "Robot":
+        """The Robot of a checked ``robot_file.RobotFile``; ``reference`` (default: the paper's file) is the
+        robot whose size and weight scale 1.0."""
+        r = robot_file
+        ref = _paper_file() if reference is None else reference
+        legs = r.legs
+        size = (legs.thigh_m + legs.shank_m) / (ref.legs.thigh_m + ref.legs.shank_m)
+        mass = _mass_kg(r)
+        return cls(
+            name=r.name, sha256=r.digest, file=r,
+            hip_xy_in_c_m=_frozen(r.hips.xy_in_c_m.as_array()), hip_z_in_c_m=float(r.hips.z_in_c_m),
+            lengths_m=(float(legs.l0_m), float(legs.thigh_m), float(legs.shank_m)),
+            torso_com_in_c_m=_frozen(np.array(r.torso.com_in_c_m, dtype=np.float64)),
+            foot_radius_m=float(legs.foot_radius_m), knee_wheel_radius_m=float(legs.knee_wheel_radius_m),
+            active_wheel_radius_m=float(r.active_wheel.radius_m), active_wheel_z_in_c_m=float(r.active_wheel.z_in_c_m),
+            has_knee_wheel=_frozen(_leg_mask(legs.knee_wheels)), knee_forward=_frozen(_leg_mask(legs.knee_forward)),
+            legged_com_height_m=float(r.posture.legged_com_height_m),
+            stance_foot_offset_m=float(r.posture.stance_foot_offset_m),
+            wheeled_knee_fold_rad=float(r.posture.wheeled_knee_fold_rad),
+            hip_range_rad=float(r.joints.hip_range_rad), knee_range_rad=float(r.joints.knee_range_rad),
+            hip_torque_nm=float(r.motors.hip_torque_nm), knee_torque_nm=float(r.motors.knee_torque_nm),
+            wheel_torque_nm=float(r.motors.wheel_torque_nm), control_dt_s=float(r.control.period_s),
+            mass_kg=mass, size_scale=size, weight_scale=mass / _mass_kg(ref),
+            height_scale=_wheel_contact_com_height_m(r) / _wheel_contact_com_height_m(ref),
+            knee_wheel_x_m=PAPER_KNEE_WHEEL_X_M * (_knee_axle_x_m(r) / _knee_axle_x_m(ref)),
+        )
+
+    @classmethod
+    def load(cls, path: str) -> "Robot":
+        """The Robot of the robot file at ``path`` (``robot_file.RobotError``, one line, if it is refused)."""
+        from tecvp_jax.model import robot_file
+
+        return cls.from_file(robot_file.load_robot(path))
+
+    def __hash__(self):
+        return hash(self.sha256)
+
+    def __eq__(self, other):
+        return isinstance(other, Robot) and other.sha256 == self.sha256
+
+    def __repr__(self):
+        return f"Robot({self.name!r}, sha256={self.sha256[:12]})"
+
+    @property
+    def record(self) -> dict:
+        """What results record of the robot: ``{"name", "sha256"}``."""
+        return {"name": self.name, "sha256": self.sha256}
+
+    @property
+    def hip_in_com_m(self) -> np.ndarray:
+        """(6, 3) hip (frame H origin) positions relative to the torso CoM, in C (the vector P_ch of eq. 2)."""
+        return np.column_stack([self.hip_xy_in_c_m[:, 0], self.hip_xy_in_c_m[:, 1],
+                                np.full(NUM_LEGS, self.hip_z_in_c_m - self.torso_com_in_c_m[2])])
+
+    @property
+    def wheel_contact_com_height_m(self) -> float:
+        """Torso CoM height at which the active wheel just touches flat ground [m]."""
+        return -self.active_wheel_z_in_c_m + self.active_wheel_radius_m + self.torso_com_in_c_m[2]
+
+    @property
+    def wheel_drop_m(self) -> float:
+        """The active wheel's axle below the torso CoM, along the torso's z axis [m]."""
+        return self.torso_com_in_c_m[2] - self.active_wheel_z_in_c_m
+
+    @property
+    def leg_joint_range_rad(self) -> np.ndarray:
+        """(6, 2) joint ranges +- [hip, knee], in the controllers' order."""
+        return np.tile([self.hip_range_rad, self.knee_range_rad], (NUM_LEGS, 1))
+
+    @property
+    def torque_limits_nm(self) -> np.ndarray:
+        """(13,) actuator torque limits +-: [hip, knee] per leg, then the active wheel."""
+        return np.concatenate([np.tile([self.hip_torque_nm, self.knee_torque_nm], NUM_LEGS), [self.wheel_torque_nm]])
+
+    def mj_model(self, heightfield: dict | None = None):
+        """The robot's compiled MjModel (MjSpec, ``build.compile_model``), ramps movable; ``heightfield`` (the
+        keyword arguments of ``heightfield_xml`` but ``xml``) adds the rough ground."""
+        return build.compile_model(self.file, heightfield)
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+@functools.lru_cache(maxsize=1)
+def _paper_file():
+    from tecvp_jax.model import robot_file
+
+    return robot_file.load_robot(PAPER_ROBOT_PATH)
+
+
+@functools.lru_cache(maxsize=1)
+def paper_robot() -> Robot:
+    """The robot of the paper (``robots/paper_hexapod.yaml``): the default of every command."""
+    return Robot.from_file(_paper_file())
+
+
+def resolve(robot: "Robot | None") -> Robot:
+    """``robot``, or the paper's robot for None."""
+    return paper_robot() if robot is None else robot
 
 
 class ModelIndex(NamedTuple):
@@ -92,6 +240,9 @@ def model_index(mj_model) -> ModelIndex:
     def jnt(name):
         return mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, name)
 
+    def has_sensor(name):
+        return mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, name) >= 0
+
     def sensor_adr(name):
         sid = mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_SENSOR, name)
         return int(mj_model.sensor_adr[sid])
@@ -109,7 +260,7 @@ def model_index(mj_model) -> ModelIndex:
         active_wheel_qvel=int(mj_model.jnt_dofadr[jnt("active_wheel")]),
         foot_touch=np.array([sensor_adr(f"{n}_foot") for n in LEG_NAMES]),
         knee_wheel_touch=np.array(
-            [sensor_adr(f"{n}_wheel") if HAS_KNEE_WHEEL[i] else -1 for i, n in enumerate(LEG_NAMES)]
+            [sensor_adr(f"{n}_wheel") if has_sensor(f"{n}_wheel") else -1 for n in LEG_NAMES]
         ),
         active_wheel_touch=sensor_adr("active_wheel"),
         ramp_geoms=np.array(
@@ -117,9 +268,6 @@ def model_index(mj_model) -> ModelIndex:
         ),
         total_mass=float(np.sum(mj_model.body_mass)),
     )
-
-
-RAMP_GEOM_NAMES = ("ramp_left", "ramp_center", "ramp_right")
 
 
 def contact_model(mj_model, ramp_contacts=(True, True, True)):
@@ -142,13 +290,6 @@ def contact_model(mj_model, ramp_contacts=(True, True, True)):
     return model
 
 
-# The optional rough ground: a heightfield over the flat ground, its cells in the MJCF's order of worldbody geoms
-# right after the ramps (so every other geom keeps its place relative to the others).
-HFIELD_NAME = "rough_ground"
-HFIELD_GEOM_NAME = "rough_ground"
-HFIELD_BASE_M = 0.05  # thickness of the heightfield's solid base below the flat ground [m]
-
-
 def heightfield_xml(xml: str, shape: tuple, half_size_m: tuple, centre_x_m: float, max_height_m: float) -> str:
     """The MJCF text ``xml`` with a heightfield of ``shape`` (nrow, ncol) cells over [centre_x - hx, centre_x + hx]
     x [-hy, hy], its lowest elevation at z = 0 (the flat ground) and its highest ``max_height_m`` above; it
@@ -167,20 +308,9 @@ def heightfield_xml(xml: str, shape: tuple, half_size_m: tuple, centre_x_m: floa
     return xml.replace("<asset>", "<asset>\n    " + asset, 1)
 
 
-def load_mj_model(path: str = MJCF_PATH, heightfield: dict | None = None):
-    """The compiled MjModel, with the ramp planes marked movable; ``heightfield`` (the keyword arguments of
-    ``heightfield_xml`` but ``xml``) adds the rough ground.
-
-    C MuJoCo skips a geom's own orientation when it compiled equal to its body's (``geom_sameframe``); the
-    ramps compile level and are tilted at run time, so the flag is cleared for them. (MJX ignores it.)
-    """
-    import mujoco
-
-    if heightfield is None:
-        model = mujoco.MjModel.from_xml_path(path)
-    else:
-        with open(path, encoding="utf-8") as handle:
-            model = mujoco.MjModel.from_xml_string(heightfield_xml(handle.read(), **heightfield))
-    for name in RAMP_GEOM_NAMES:
-        model.geom_sameframe[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)] = 0
-    return model
+def load_mj_model(robot: Robot | None = None, heightfield: dict | None = None):
+    """The compiled MjModel of ``robot`` (default: the paper's), ramps movable (``build.movable_ramps``: C MuJoCo
+    skips a geom's own orientation when it compiled equal to its body's; the ramps compile level and are tilted
+    at run time); ``heightfield`` (the keyword arguments of ``heightfield_xml`` but ``xml``) adds the rough
+    ground."""
+    return resolve(robot).mj_model(heightfield)

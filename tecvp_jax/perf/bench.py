@@ -114,7 +114,7 @@ def mjx_section(batches, steps: int, progress=print) -> dict:
     from tecvp_jax.sim import rollout
 
     model = robot.load_mj_model()
-    sc = _tripod(steps * robot.CONTROL_DT, model)
+    sc = _tripod(steps * robot.paper_robot().control_dt_s, model)
     run = rollout.make_rollout(model, sc.setup, sc.duration_s)
     program = jax.jit(jax.vmap(lambda g, t: run.run(g, t)[0]))
     rows = []
@@ -139,7 +139,7 @@ def mujoco_section(batches, steps: int, progress=print) -> dict:
     from tecvp_jax.sim import backend_mujoco
 
     model = robot.load_mj_model()
-    sc = _tripod(steps * robot.CONTROL_DT, model)
+    sc = _tripod(steps * robot.paper_robot().control_dt_s, model)
     run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s)
     rows = []
     for batch in batches:
@@ -163,7 +163,7 @@ def peer_section(steps: int, progress=print) -> dict:
     from tecvp_jax.perf import peer
 
     model = robot.load_mj_model()
-    sc = _tripod(steps * robot.CONTROL_DT, model)
+    sc = _tripod(steps * robot.paper_robot().control_dt_s, model)
     best = None
     for _ in range(3):  # best of three: the loop is short and this machine's load varies
         result = peer.run_numpy_peer(sc, gains.tuned_gains(), mj_model=model, num_steps=steps)
@@ -273,7 +273,7 @@ def perturbation_section(batch: int, steps: int, progress=print, samples: int = 
 
     cfg, _ = robustness.load_setup(None, samples, "mujoco")
     spec = cfg.perturbation_spec
-    key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.CONTROL_DT)
+    key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.paper_robot().control_dt_s)
     runs = {}
     for label, s in (("nominal", None), ("perturbed", spec), ("nominal_draws", spec)):
         prog = ev.program(key, "mujoco", s)
@@ -344,7 +344,7 @@ def _memory_probe(batch: int, steps: int) -> dict:
     from tecvp_jax.model import robot
     from tecvp_jax.tuning import evaluate as ev
 
-    key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.CONTROL_DT)
+    key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.paper_robot().control_dt_s)
     prog = ev.program(key)
     flat = jnp.asarray(np.stack([prog.layout.flatten(gains.tuned_gains())] * batch).astype(np.float32))
     terrain = ev.stack_terrains([prog.scenario.terrain] * batch)
@@ -442,7 +442,7 @@ def closed_loop_section(batch: int, steps: int, progress=print, repeats: int = 5
     from tecvp_jax.sim import backend_mujoco
 
     model = robot.load_mj_model()
-    sc = _tripod(steps * robot.CONTROL_DT, model)
+    sc = _tripod(steps * robot.paper_robot().control_dt_s, model)
     run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s)
     g, t = _gain_batch(batch), _terrain_batch(sc.terrain, batch)
     run.warm_up(g, t)
@@ -491,7 +491,7 @@ def _devices_probe(batch: int, steps: int) -> dict:
     from tecvp_jax.model import robot
     from tecvp_jax.tuning import evaluate as ev
 
-    prog = ev.program(ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.CONTROL_DT))
+    prog = ev.program(ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.paper_robot().control_dt_s))
     flat = jnp.asarray(np.stack([prog.layout.flatten(gains.tuned_gains())] * batch).astype(np.float32))
     compiled, leaves = prog.batched.compiled_for(flat, ev.stack_terrains([prog.scenario.terrain] * batch))
     start = time.perf_counter()

@@ -89,7 +89,7 @@ def _probe(batch: int, steps: int, chunks: int, repeats: int = 2) -> dict:
     from tecvp_jax.tuning import evaluate as ev
     from tecvp_jax.tuning import executor as executor_lib
 
-    key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.CONTROL_DT)
+    key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.paper_robot().control_dt_s)
     prog = ev.program(key, "mujoco")
     base = prog.layout.flatten(gains.tuned_gains()).astype(np.float32)
     build_start = time.perf_counter()

@@ -88,10 +88,10 @@ def tecvp_tripod_stance(joint_angles, joint_rates, velocity_error_integral, tors
                         gains: gains_lib.TecvpGains):
     """TeCVP stance step of a tripod: ``stance_torques`` for the 3 stance legs. Returns ((3, 2), (3, 2))."""
     legs = np.asarray(STANCE_GROUP)
-    hip_in_com = jnp.asarray(robot.HIP_IN_COM[legs], joint_angles.dtype)
+    hip_in_com = jnp.asarray(robot.paper_robot().hip_in_com_m[legs], joint_angles.dtype)
     return jax.vmap(ctl.stance_torques, in_axes=(0, 0, 0, None, None, 0, None, None, None))(
         joint_angles[legs], joint_rates[legs], velocity_error_integral, torso, reference.torso_pose, hip_in_com,
-        gains.stance, robot.CONTROL_DT, reference.stance_pose_mask)
+        gains.stance, robot.paper_robot().control_dt_s, reference.stance_pose_mask)
 
 
 def vmc_tripod_stance(joint_angles, torso, reference: ctl.Reference, leg_mode, gains: gains_lib.VmcGains,

@@ -34,6 +34,9 @@ from jax.extend import core as jax_core
 from tecvp_jax.control import controllers as ctl
 from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.model import kinematics, robot
+from tecvp_jax.model import robot as _robot_mod
+
+PAPER_LENGTHS = _robot_mod.paper_robot().lengths_m  # (l0, l1, l2) of the paper robot [m]
 
 _ADDITIONS = {"add", "sub", "add_any"}
 _MULTIPLICATIONS = {"mul"}
@@ -192,7 +195,7 @@ def paper_tables() -> dict:
 def example_torso(dtype=jnp.float32) -> ctl.TorsoState:
     """A level torso at the legged CoM height, at rest (the counts depend on shapes only)."""
     rotation = jnp.eye(3, dtype=dtype)
-    return ctl.TorsoState(jnp.asarray([0.0, 0.0, robot.COM_HEIGHT_LEGGED], dtype), rotation,
+    return ctl.TorsoState(jnp.asarray([0.0, 0.0, robot.paper_robot().legged_com_height_m], dtype), rotation,
                           kinematics.roll_pitch_from_rotation(rotation), jnp.zeros(3, dtype), jnp.zeros(3, dtype))
 
 
@@ -206,11 +209,11 @@ def tripod_leg_mode(stance_group=robot.GROUP_B) -> np.ndarray:
 def _stance_leg_example(leg=robot.MR):
     from tecvp_jax.control import planners
 
-    q = jnp.asarray(planners.stance_joints(robot.COM_HEIGHT_LEGGED)[leg], jnp.float32)
+    q = jnp.asarray(planners.stance_joints(robot.paper_robot().legged_com_height_m)[leg], jnp.float32)
     return dict(joint_angles=q, joint_rates=jnp.zeros(2), velocity_error_integral=jnp.zeros(2),
-                torso=example_torso(), reference_pose=jnp.asarray([0.0, robot.COM_HEIGHT_LEGGED, 0.0, 0.0]),
-                hip_in_com=jnp.asarray(robot.HIP_IN_COM[leg], jnp.float32), gains=gains_lib.tuned_gains().stance,
-                dt=robot.CONTROL_DT, pose_error_mask=jnp.ones(4))
+                torso=example_torso(), reference_pose=jnp.asarray([0.0, robot.paper_robot().legged_com_height_m, 0.0, 0.0]),
+                hip_in_com=jnp.asarray(robot.paper_robot().hip_in_com_m[leg], jnp.float32), gains=gains_lib.tuned_gains().stance,
+                dt=robot.paper_robot().control_dt_s, pose_error_mask=jnp.ones(4))
 
 
 # ----------------------------------------------------------------------------------------- counts
@@ -232,15 +235,15 @@ def tecvp_stance_tripod_count() -> OpCount:
     q = jnp.asarray(np.stack([np.asarray(ex["joint_angles"])] * 3))
     fn = jax.vmap(ctl.stance_torques, in_axes=(0, 0, 0, None, None, 0, None, None, None))
     return count_operations(fn, q, jnp.zeros((3, 2)), jnp.zeros((3, 2)), ex["torso"], ex["reference_pose"],
-                            jnp.asarray(robot.HIP_IN_COM[legs], jnp.float32), ex["gains"], ex["dt"],
+                            jnp.asarray(robot.paper_robot().hip_in_com_m[legs], jnp.float32), ex["gains"], ex["dt"],
                             ex["pose_error_mask"])
 
 
 def _vmc_example():
     from tecvp_jax.control import planners
 
-    q = jnp.asarray(planners.stance_joints(robot.COM_HEIGHT_LEGGED), jnp.float32)
-    return dict(joint_angles=q, torso=example_torso(), reference_pose=jnp.asarray([0.0, robot.COM_HEIGHT_LEGGED,
+    q = jnp.asarray(planners.stance_joints(robot.paper_robot().legged_com_height_m), jnp.float32)
+    return dict(joint_angles=q, torso=example_torso(), reference_pose=jnp.asarray([0.0, robot.paper_robot().legged_com_height_m,
                                                                                  0.0, 0.0]),
                 reference_velocity=jnp.zeros(4), leg_mode=jnp.asarray(tripod_leg_mode()),
                 gains=gains_lib.table4_gains(), weight_n=jnp.asarray(600.0))
@@ -269,8 +272,8 @@ def tecvp_stance_stages() -> list[Stage]:
     raw_error = ctl.torso_pose_error(ex["reference_pose"], torso)
     error = raw_error * mask
     v, w = ctl.desired_torso_twist(error, g.K)
-    foot = kinematics.foot_position(q)
-    jac = kinematics.foot_jacobian(q)
+    foot = kinematics.foot_position(q, PAPER_LENGTHS)
+    jac = kinematics.foot_jacobian(q, PAPER_LENGTHS)
     point = ctl.contact_point_from_com(torso, ex["hip_in_com"], foot)
     target = ctl.desired_foot_velocity(v, w, torso.rotation, point)
     velocity_error = target - jac @ qd
@@ -323,11 +326,11 @@ def vmc_stages() -> list[Stage]:
 
     def points_h_fn(angles, leg_mode):
         wheel = leg_mode == ctl.WHEEL
-        feet = kinematics.foot_position(angles)
-        knees = kinematics.knee_position(angles[:, 0])
+        feet = kinematics.foot_position(angles, PAPER_LENGTHS)
+        knees = kinematics.knee_position(angles[:, 0], PAPER_LENGTHS)
         return jnp.where(wheel[:, None], knees, feet)
 
-    hip_in_com = jnp.asarray(robot.HIP_IN_COM, jnp.float32)
+    hip_in_com = jnp.asarray(robot.paper_robot().hip_in_com_m, jnp.float32)
 
     def points_w_fn(t, points_h):
         return jax.vmap(lambda hip, p: ctl.contact_point_from_com(t, hip, p))(hip_in_com, points_h)
@@ -347,7 +350,7 @@ def vmc_stages() -> list[Stage]:
 
     def jacobian_fn(angles, leg_mode):
         wheel = leg_mode == ctl.WHEEL
-        return jnp.where(wheel[:, None, None], kinematics.knee_jacobian(angles), kinematics.foot_jacobian(angles))
+        return jnp.where(wheel[:, None, None], kinematics.knee_jacobian(angles, PAPER_LENGTHS), kinematics.foot_jacobian(angles, PAPER_LENGTHS))
 
     wrench = wrench_fn(ex["reference_pose"], ex["reference_velocity"], torso)
     points_h = points_h_fn(q, mode)

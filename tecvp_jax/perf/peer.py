@@ -63,8 +63,8 @@ def foot_position(joint_angles):
     """Foot position P_Hf = [x, z] in H [m] from joint angles [..., (hip, knee)] (forward kinematics)."""
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
     q12 = q1 + q2
-    x = -robot.L1 * np.sin(q1) - robot.L2 * np.sin(q12)
-    z = -robot.L0 - robot.L1 * np.cos(q1) - robot.L2 * np.cos(q12)
+    x = -robot.paper_robot().lengths_m[1] * np.sin(q1) - robot.paper_robot().lengths_m[2] * np.sin(q12)
+    z = -robot.paper_robot().lengths_m[0] - robot.paper_robot().lengths_m[1] * np.cos(q1) - robot.paper_robot().lengths_m[2] * np.cos(q12)
     return np.stack([x, z], axis=-1)
 
 
@@ -74,10 +74,10 @@ def foot_jacobian(joint_angles):
     c1, s1 = np.cos(q1), np.sin(q1)
     c12, s12 = np.cos(q1 + q2), np.sin(q1 + q2)
     jac = np.empty(joint_angles.shape[:-1] + (2, 2))
-    jac[..., 0, 0] = -robot.L1 * c1 - robot.L2 * c12
-    jac[..., 0, 1] = -robot.L2 * c12
-    jac[..., 1, 0] = robot.L1 * s1 + robot.L2 * s12
-    jac[..., 1, 1] = robot.L2 * s12
+    jac[..., 0, 0] = -robot.paper_robot().lengths_m[1] * c1 - robot.paper_robot().lengths_m[2] * c12
+    jac[..., 0, 1] = -robot.paper_robot().lengths_m[2] * c12
+    jac[..., 1, 0] = robot.paper_robot().lengths_m[1] * s1 + robot.paper_robot().lengths_m[2] * s12
+    jac[..., 1, 1] = robot.paper_robot().lengths_m[2] * s12
     return jac
 
 
@@ -101,7 +101,7 @@ def observation_from_state(qpos, qvel, index: robot.ModelIndex) -> Observation:
     angular velocity in C.
     """
     rotation = rotation_matrix_from_quat(qpos[3:7])
-    com_offset = rotation @ robot.TORSO_COM_IN_C
+    com_offset = rotation @ robot.paper_robot().torso_com_in_c_m
     angular_w = rotation @ qvel[3:6]
     torso = TorsoState(
         com_position=qpos[0:3] + com_offset,
@@ -175,7 +175,7 @@ def drive_torque(observation: Observation, reference: Reference, params, enabled
     speed = reference.drive_speed + params.drive_position_gain * x_error
     if not enabled:
         return 0.0  # the suspended wheel runs free (controllers.drive_torque)
-    return float(params.drive_gain * (speed / robot.ACTIVE_WHEEL_RADIUS - observation.active_wheel_rate))
+    return float(params.drive_gain * (speed / robot.paper_robot().active_wheel_radius_m - observation.active_wheel_rate))
 
 
 def initial_controller_state(torso: TorsoState, reference: Reference, Kk) -> ControllerState:
@@ -186,7 +186,7 @@ def initial_controller_state(torso: TorsoState, reference: Reference, Kk) -> Con
 
 
 def tecvp_step(observation: Observation, reference: Reference, state: ControllerState, gains, params,
-               dt=robot.CONTROL_DT):
+               dt=robot.paper_robot().control_dt_s):
     """One TeCVP step for a robot whose legs are in STANCE or SWING (``controllers.tecvp_control``).
 
     ``gains`` is a ``TecvpGains`` of NumPy arrays (``numpy_gains``). Returns (ctrl (13,), new ControllerState).
@@ -210,7 +210,7 @@ def tecvp_step(observation: Observation, reference: Reference, state: Controller
     legs = np.flatnonzero(stance)
     if legs.size:
         torques[legs], new_integral[legs] = stance_torques(
-            q[legs], qd[legs], integral[legs], torso, reference.torso_pose, robot.HIP_IN_COM[legs], gains.stance,
+            q[legs], qd[legs], integral[legs], torso, reference.torso_pose, robot.paper_robot().hip_in_com_m[legs], gains.stance,
             dt, reference.stance_pose_mask)
     legs = np.flatnonzero(swing)
     if legs.size:
@@ -242,7 +242,7 @@ def precompute_references(plan, num_steps: int, press_m: float = 0.0) -> list[Re
 
     from tecvp_jax.control import planners
 
-    times = jnp.arange(num_steps, dtype=jnp.int32) * robot.CONTROL_DT
+    times = jnp.arange(num_steps, dtype=jnp.int32) * robot.paper_robot().control_dt_s
     batched = jax.jit(jax.vmap(lambda t: planners.reference_at(plan, t, None, None, press_m)))(times)
     arrays = Reference(*[np.asarray(a) for a in batched])
     arrays = arrays._replace(**{f: np.asarray(a, np.float64) for f, a in arrays._asdict().items()
@@ -301,10 +301,10 @@ def run_numpy_peer(scenario, gains, mj_model=None, num_steps: int | None = None,
     if np.any(np.asarray(scenario.terrain.enabled) > 0.5):
         raise ValueError("peer: runs on flat ground only (the model's ramps stay parked)")
     model = robot.load_mj_model() if mj_model is None else mj_model
-    if abs(model.opt.timestep - robot.CONTROL_DT) > 1e-12:
-        raise ValueError(f"peer: model timestep {model.opt.timestep} differs from CONTROL_DT {robot.CONTROL_DT}")
+    if abs(model.opt.timestep - robot.paper_robot().control_dt_s) > 1e-12:
+        raise ValueError(f"peer: model timestep {model.opt.timestep} differs from CONTROL_DT {robot.paper_robot().control_dt_s}")
     index = robot.model_index(model)
-    steps = int(round(scenario.duration_s / robot.CONTROL_DT)) if num_steps is None else int(num_steps)
+    steps = int(round(scenario.duration_s / robot.paper_robot().control_dt_s)) if num_steps is None else int(num_steps)
     references = precompute_references(setup.plan, steps, setup.press_m)
     g = numpy_gains(gains)
     params = setup.params

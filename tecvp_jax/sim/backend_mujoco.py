@@ -84,12 +84,14 @@ class HostCarry(NamedTuple):
     dead: jnp.ndarray  # bool: MuJoCo reset this environment, or its controls turned non-finite, before that step
 
 
-def account_step(index, carry, qpos, qvel, sensordata):
+def account_step(index, carry, qpos, qvel, sensordata, robot_value=None):
     """The metrics and the record of the step just taken (the state after it: ``qpos``, ``qvel``, ``sensordata``;
-    ``carry`` as it was before it)."""
-    time = carry.step * robot.CONTROL_DT
+    ``carry`` as it was before it) of ``robot_value`` (a ``Robot``; default the paper's)."""
+    robot_value = robot.resolve(robot_value)
+    time = carry.step * robot_value.control_dt_s
     forces = rollout.contact_forces(sensordata, index)
-    metrics = update_metrics(carry.metrics, time, carry.observation, carry.reference, forces, carry.ctrl, qpos, qvel)
+    metrics = update_metrics(carry.metrics, time, carry.observation, carry.reference, forces, carry.ctrl, qpos, qvel,
+                             robot_value)
     record = rollout.StepRecord(time, ctl.torso_pose(carry.observation.torso), carry.reference.torso_pose,
                                 forces.foot, forces.knee_wheel, forces.active_wheel, carry.reference.leg_mode,
                                 carry.observation.joint_angles, carry.issued, carry.qpos, carry.ctrl, carry.qvel)
@@ -159,12 +161,13 @@ class MujocoRollout:
         import mujoco
 
         duration = setup.plan.total_time if duration_s is None else duration_s
-        self.num_steps = int(round(duration / robot.CONTROL_DT))
+        self.dt = setup.robot_value.control_dt_s
+        self.num_steps = int(round(duration / self.dt))
         if record_every and self.num_steps % record_every:
             raise ValueError(f"record_every: {record_every} must divide the number of steps {self.num_steps}")
         self.setup, self.record_every, self.spec = setup, record_every, perturbations
         self.model = robot.contact_model(mj_model, setup.ramp_contacts)
-        self.qpos0 = rollout.initial_qpos(self.model, setup.plan)
+        self.qpos0 = rollout.initial_qpos(self.model, setup.plan, setup.robot_value)
         self.warnings = 0
         self.profile = {"steps": 0, "physics_s": 0.0, "jax_s": 0.0, "host_s": 0.0}
         self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
@@ -174,7 +177,7 @@ class MujocoRollout:
         self._addresses = pert.model_addresses(self.model) if perturbations is not None else None
         self._env_models: dict = {}  # (terrain, draw) -> environment_model, for heightfield batches
         nq, nv, nu = self.model.nq, self.model.nv, self.model.nu
-        index, dt = setup.index, robot.CONTROL_DT
+        index, dt = setup.index, self.dt
         planned_x_end = float(setup.plan.torso_end[-1][0] - setup.plan.torso_start[0][0])
         start_x = float(setup.plan.torso_start[0][0])
 
@@ -213,7 +216,7 @@ class MujocoRollout:
             reset = ~(jnp.abs(time - (carry.step + 1) * dt) < 0.5 * dt)  # MuJoCo reset a diverged environment
             dead = carry.dead | ~jnp.all(jnp.isfinite(carry.ctrl)) | reset
             qpos = jnp.where(dead, jnp.nan, qpos)
-            metrics, record = account_step(index, carry, qpos, qvel, sensordata)
+            metrics, record = account_step(index, carry, qpos, qvel, sensordata, setup.robot_value)
             step = carry.step + 1
             ctrl, issued, force, controller, obs, ref = control(qpos, qvel, carry.controller, step, gains, terrain,
                                                                 *draw)
@@ -221,7 +224,7 @@ class MujocoRollout:
             return HostCarry(controller, metrics, step, obs, ref, ctrl, issued, qpos, qvel, dead), out, record
 
         def finish(carry: HostCarry):
-            final = rollout.observation_from_state(carry.qpos, carry.qvel, index)
+            final = rollout.observation_from_state(carry.qpos, carry.qvel, index, setup.robot_value)
             return finalize_metrics(carry.metrics, final, planned_x_end, start_x)
 
         self._start = jax.jit(jax.vmap(start))
@@ -347,7 +350,7 @@ class MujocoRollout:
                 t2 = clock.perf_counter()
                 # the warm start of the next step: the acceleration of this one
                 np.subtract(views["qvel"], qvel_before, out=views["warmstart"])
-                np.divide(views["warmstart"], robot.CONTROL_DT, out=views["warmstart"])
+                np.divide(views["warmstart"], self.dt, out=views["warmstart"])
                 qvel_before[:] = views["qvel"]
                 block = self._read(views)
                 t3 = clock.perf_counter()

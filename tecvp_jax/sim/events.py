@@ -32,14 +32,16 @@ from typing import NamedTuple
 import numpy as np
 
 from tecvp_jax.model import robot
+from tecvp_jax.model.robot import Robot, resolve
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.metrics import JOINT_LIMIT_MARGIN_RAD
 
 SLIP_SPEED_M_S = 0.05  # a loaded contact point sliding faster than this slips [m/s]
-SLIP_MIN_LOAD_N = 10.0  # a contact carries load above this normal force [N] (1.8 % of the robot's weight)
+SLIP_MIN_LOAD_N = 10.0  # a contact carries load above this normal force [N] (1.8 % of the paper robot's weight;
+# another robot's: this times Robot.weight_scale)
 SLIP_SETTLE_STEPS = 50  # a geom must have carried load this many control steps (50 ms) before it can slip
-CONTACT_GEOMS = (*(f"{n}_foot" for n in robot.LEG_NAMES),
-                 *(f"{n}_wheel" for i, n in enumerate(robot.LEG_NAMES) if robot.HAS_KNEE_WHEEL[i]), "active_wheel")
+CONTACT_GEOMS = (*(f"{n}_foot" for n in robot.LEG_NAMES), *(f"{n}_wheel" for n in robot.LEG_NAMES),
+                 "active_wheel")  # those a robot has (not every leg carries a knee wheel)
 EVENT_KEYS = ("push_s", "first_joint_stop_s", "first_joint_stop_joint", "first_slip_s", "first_slip_contact",
               "first_nonfinite_s")
 
@@ -51,38 +53,39 @@ class Slip(NamedTuple):
     load_n: float
 
 
-def step_time(step: int) -> float:
-    """The start of control step ``step`` [s], rounded to the microsecond (no float32 noise in JSON)."""
-    return round(step * robot.CONTROL_DT, 6)
+def step_time(step: int, dt_s: float | None = None) -> float:
+    """The start of control step ``step`` [s] at period ``dt_s`` (default: the paper robot's), rounded to the
+    microsecond (no float32 noise in JSON)."""
+    return round(step * (resolve(None).control_dt_s if dt_s is None else dt_s), 6)
 
 
 def joint_name(leg: int, joint: int) -> str:
     return f"{robot.LEG_NAMES[leg]}_{'hip' if joint == 0 else 'knee'}"
 
 
-def pushed_steps(draw: pert.Perturbation | None, num_steps: int) -> np.ndarray:
-    """(num_steps, 3) the push force on the torso at each control step [N] (zeros without a push)."""
+def pushed_steps(draw: pert.Perturbation | None, num_steps: int, dt_s: float) -> np.ndarray:
+    """(num_steps, 3) the push force on the torso at each control step of ``dt_s`` [N] (zeros without a push)."""
     if draw is None:
         return np.zeros((num_steps, 3))
     import jax
     import jax.numpy as jnp
 
     one = jax.tree.map(jnp.asarray, draw)
-    return np.asarray(pert.push_forces(one, 0, num_steps), np.float64)
+    return np.asarray(pert.push_forces(one, 0, num_steps, dt_s), np.float64)
 
 
-def push_interval(forces: np.ndarray):
-    """``[t0, t1]`` [s] of the steps with a non-zero push in ``forces`` (num_steps, 3), or None."""
+def push_interval(forces: np.ndarray, dt_s: float | None = None):
+    """``[t0, t1]`` [s] of the steps (of ``dt_s``) with a non-zero push in ``forces`` (num_steps, 3), or None."""
     on = np.flatnonzero(np.any(forces != 0.0, axis=1))
     if not on.size:
         return None
-    return [step_time(int(on[0])), step_time(int(on[-1]) + 1)]
+    return [step_time(int(on[0]), dt_s), step_time(int(on[-1]) + 1, dt_s)]
 
 
-def first_joint_stop(joint_angles: np.ndarray):
+def first_joint_stop(joint_angles: np.ndarray, robot_value: Robot | None = None):
     """(step, joint name) of the first step in ``joint_angles`` (T, 6, 2) [rad] with a leg joint within
-    ``JOINT_LIMIT_MARGIN_RAD`` of its stop, or None."""
-    limit = np.asarray(robot.LEG_JOINT_RANGE_RAD, np.float32) - np.float32(JOINT_LIMIT_MARGIN_RAD)
+    ``JOINT_LIMIT_MARGIN_RAD`` of its stop (``robot_value``'s ranges; default the paper's), or None."""
+    limit = np.asarray(resolve(robot_value).leg_joint_range_rad, np.float32) - np.float32(JOINT_LIMIT_MARGIN_RAD)
     at = np.abs(np.asarray(joint_angles)) >= limit  # (T, 6, 2); NaN compares False
     steps = np.flatnonzero(at.reshape(len(at), -1).any(axis=1))
     if not steps.size:
@@ -171,16 +174,19 @@ def first_slip(model, traj, push: np.ndarray, speed_m_s: float = SLIP_SPEED_M_S,
     return None
 
 
-def find_events(model, traj, draw: pert.Perturbation | None = None) -> dict:
-    """``metrics.json``'s ``events`` of the one-rollout trajectory ``traj`` (recorded every control step) on
-    ``model`` (``run_model``), perturbed by ``draw`` (its push) or not: times [s], names, None when none."""
-    push = pushed_steps(draw, len(traj.time))
-    stop = first_joint_stop(traj.joint_angles)
-    slip = first_slip(model, traj, push)
+def find_events(model, traj, draw: pert.Perturbation | None = None, robot_value: Robot | None = None) -> dict:
+    """``metrics.json``'s ``events`` of the one-rollout trajectory ``traj`` (recorded every control step) of
+    ``robot_value`` (default: the paper's) on ``model`` (``run_model``), perturbed by ``draw`` (its push) or
+    not: times [s], names, None when none."""
+    robot_value = resolve(robot_value)
+    dt = robot_value.control_dt_s
+    push = pushed_steps(draw, len(traj.time), dt)
+    stop = first_joint_stop(traj.joint_angles, robot_value)
+    slip = first_slip(model, traj, push, min_load_n=SLIP_MIN_LOAD_N * robot_value.weight_scale)
     nonfinite = first_nonfinite(traj)
-    return {"push_s": push_interval(push),
-            "first_joint_stop_s": None if stop is None else step_time(stop[0]),
+    return {"push_s": push_interval(push, dt),
+            "first_joint_stop_s": None if stop is None else step_time(stop[0], dt),
             "first_joint_stop_joint": None if stop is None else stop[1],
-            "first_slip_s": None if slip is None else step_time(slip.step),
+            "first_slip_s": None if slip is None else step_time(slip.step, dt),
             "first_slip_contact": None if slip is None else slip.contact,
-            "first_nonfinite_s": None if nonfinite is None else step_time(nonfinite)}
+            "first_nonfinite_s": None if nonfinite is None else step_time(nonfinite, dt)}

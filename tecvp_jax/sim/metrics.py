@@ -15,7 +15,9 @@ Conventions:
   (codes in ``STATUSES``);
 - a rollout "fell" when the torso CoM dropped below ``FALL_HEIGHT_M``, its height left the reference by more
   than ``FALL_HEIGHT_ERROR_M`` (the legs gave way or threw it up), |roll| or |pitch| passed ``FALL_TILT_RAD``,
-  or the state went non-finite (latched);
+  or the state went non-finite (latched); both heights are the paper robot's (its torso stands 0.39 m up on
+  its wheels, 0.55 m on its legs), another robot's are these times ``Robot.height_scale`` (its own standing
+  height over the paper robot's);
 - every criterion is accumulated only over the steps before the fall, so a fallen or diverged rollout still
   has finite errors (those of the time it stood) and ``survival_fraction`` (standing steps / all steps)
   says how long that was: the objective's fall penalty grows as the fall comes earlier, which gives
@@ -29,7 +31,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from tecvp_jax.control import controllers as ctl
-from tecvp_jax.model import robot
+from tecvp_jax.model.robot import Robot, resolve
 
 STATUSES = ("ok", "torque_saturated", "joint_limit", "fell", "nonfinite")  # in order of severity
 JOINT_LIMIT_MARGIN_RAD = 0.01
@@ -69,7 +71,11 @@ def initial_metrics() -> MetricAccumulator:
         torque_sq=z, limit_steps=z, saturated_steps=z, fell=jnp.zeros((), bool), nonfinite=jnp.zeros((), bool))
 
 
-def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.Reference, forces, ctrl, qpos, qvel):
+def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.Reference, forces, ctrl, qpos, qvel,
+                   robot: Robot | None = None):
+    """The accumulators after one step of ``robot`` (default: the paper's: its joint ranges, torque limits and
+    fall heights)."""
+    robot = resolve(robot)
     pose = ctl.torso_pose(obs.torso)
     error = ref.torso_pose - pose
     wheel_legs = ref.leg_mode == ctl.WHEEL
@@ -77,8 +83,8 @@ def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.
     judged = wheel_legs & (time >= CONTACT_GRACE_S)
     finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
     tilted = jnp.any(jnp.abs(obs.torso.roll_pitch) > FALL_TILT_RAD)
-    lost_height = jnp.abs(error[1]) > FALL_HEIGHT_ERROR_M
-    fell_now = (obs.torso.com_position[2] < FALL_HEIGHT_M) | lost_height | tilted | ~finite
+    lost_height = jnp.abs(error[1]) > FALL_HEIGHT_ERROR_M * robot.height_scale
+    fell_now = (obs.torso.com_position[2] < FALL_HEIGHT_M * robot.height_scale) | lost_height | tilted | ~finite
     use = ~acc.fell & ~fell_now  # this step counts: the robot still stands and the state is finite
     active_now = use & active_expected
     judged = judged & use
@@ -86,9 +92,9 @@ def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.
     def add(total, value):
         return total + jnp.where(use, value, 0.0)
 
-    at_limit = jnp.any(jnp.abs(obs.joint_angles) >= jnp.asarray(robot.LEG_JOINT_RANGE_RAD, qpos.dtype)
+    at_limit = jnp.any(jnp.abs(obs.joint_angles) >= jnp.asarray(robot.leg_joint_range_rad, qpos.dtype)
                        - JOINT_LIMIT_MARGIN_RAD)
-    saturated = jnp.any(jnp.abs(ctrl) > jnp.asarray(robot.TORQUE_LIMITS, ctrl.dtype))
+    saturated = jnp.any(jnp.abs(ctrl) > jnp.asarray(robot.torque_limits_nm, ctrl.dtype))
 
     return MetricAccumulator(
         steps=acc.steps + 1,

@@ -7,7 +7,7 @@ pure function used by both backends (MJX: ``rollout``; C MuJoCo: ``backend_mujoc
 - the physics model (``model_fields``): a payload the controller does not know (mass, CoM offset and
   inertia of the torso body), the friction of every contact, joint damping and armature, motor strength
   (torque delivered / torque commanded), the thigh and shank lengths of the physics (the controller keeps
-  the nominal ``robot.L1``, ``robot.L2``), and the heights of a bumpy heightfield under feet and wheels;
+  the robot's nominal ones, ``Robot.lengths_m``), and the heights of a bumpy heightfield under feet and wheels;
 - what the controller sees (``sensed_observation``): white Gaussian noise on joint angles and rates, IMU
   attitude and rate, torso position and velocity, and encoder quantisation; the metrics keep the true state;
 - when the controls arrive (``timed_controls``): the controller runs every ``control_period_steps`` physics
@@ -329,6 +329,8 @@ class ModelAddresses(NamedTuple):
     foot_geoms: np.ndarray  # (6,)
     foot_sites: np.ndarray  # (6,)
     hinge_dofs: np.ndarray  # dofs of every hinge joint (legs and wheels)
+    thigh_m: float  # the model's nominal thigh length (the shank body's distance down the thigh) [m]
+    shank_m: float  # its nominal shank length (the foot sphere's distance down the shank) [m]
 
 
 def model_addresses(mj_model) -> ModelAddresses:
@@ -341,7 +343,7 @@ def model_addresses(mj_model) -> ModelAddresses:
     children = []
     for leg, name in enumerate(robot.LEG_NAMES):
         kids = [oid(body, f"{name}_shank")]
-        if robot.HAS_KNEE_WHEEL[leg]:
+        if oid(body, f"{name}_wheel") >= 0:
             kids.append(oid(body, f"{name}_wheel"))
         children.append(kids + kids[:1] * (2 - len(kids)))  # pad with the shank: setting it twice is harmless
     hinge = np.flatnonzero(mj_model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE)
@@ -351,6 +353,8 @@ def model_addresses(mj_model) -> ModelAddresses:
         foot_geoms=np.array([oid(geom, f"{n}_foot") for n in robot.LEG_NAMES]),
         foot_sites=np.array([oid(site, f"{n}_foot") for n in robot.LEG_NAMES]),
         hinge_dofs=np.asarray(mj_model.jnt_dofadr[hinge]),
+        thigh_m=float(-mj_model.body_pos[oid(body, "LF_shank"), 2]),
+        shank_m=float(-mj_model.geom_pos[oid(geom, "LF_foot"), 2]),
     )
 
 
@@ -369,8 +373,8 @@ def model_fields(base: dict, p: Perturbation, addr: ModelAddresses, xp=jnp) -> d
     mass, CoM (``body_ipos``) and diagonal inertia about the new CoM change by the parallel-axis theorem
     (the torso's principal axes are those of frame C; the products of inertia of an off-axis payload are
     dropped, at most m_p |dx dy| = 0.1 kg m^2 for 20 kg at 0.1 m against the torso's 1.3-3.0 kg m^2).
-    Link lengths: the shank (and knee wheel) body sits ``L1 + e_thigh`` down the thigh, the foot sphere and
-    its touch site ``L2 + e_shank`` down the shank; the links' masses and inertias keep their nominal values.
+    Link lengths: the shank (and knee wheel) body sits ``l1 + e_thigh`` down the thigh, the foot sphere and
+    its touch site ``l2 + e_shank`` down the shank (l1, l2: the model's, ``ModelAddresses``); the links' masses and inertias keep their nominal values.
     """
     def setrows(array, rows, values):
         if xp is jnp:
@@ -404,8 +408,8 @@ def model_fields(base: dict, p: Perturbation, addr: ModelAddresses, xp=jnp) -> d
     out["dof_armature"] = setrows(base["dof_armature"], dofs, base["dof_armature"][dofs] * p.joint_armature_scale)
     gain = base["actuator_gainprm"]
     out["actuator_gainprm"] = setrows(gain.T, 0, gain[:, 0] * p.motor_strength_scale).T
-    thigh = robot.L1 + p.link_length_error_m[:, 0]  # (6,)
-    shank = robot.L2 + p.link_length_error_m[:, 1]
+    thigh = addr.thigh_m + p.link_length_error_m[:, 0]  # (6,)
+    shank = addr.shank_m + p.link_length_error_m[:, 1]
     body_pos = base["body_pos"]
     for k in range(addr.thigh_children.shape[1]):
         rows = addr.thigh_children[:, k]
@@ -626,10 +630,10 @@ def push_force(time, p: Perturbation):
                       jnp.zeros_like(magnitude)])
 
 
-def push_forces(p: Perturbation, first_step, steps: int):
-    """``push_force`` at each of the ``steps`` control steps from ``first_step`` on (time step x
-    ``robot.CONTROL_DT``) [N] (steps, 3): one call for many steps, the numbers of the steps' own calls."""
-    return jax.vmap(lambda k: push_force(k * robot.CONTROL_DT, p))(first_step + jnp.arange(steps, dtype=jnp.int32))
+def push_forces(p: Perturbation, first_step, steps: int, dt_s: float):
+    """``push_force`` at each of the ``steps`` control steps from ``first_step`` on (time step x ``dt_s``, the
+    robot's control period) [N] (steps, 3): one call for many steps, the numbers of the steps' own calls."""
+    return jax.vmap(lambda k: push_force(k * dt_s, p))(first_step + jnp.arange(steps, dtype=jnp.int32))
 
 
 def push_xfrc(force, nbody: int, torso_body: int):

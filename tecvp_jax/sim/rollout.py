@@ -18,8 +18,10 @@ import numpy as np
 
 from tecvp_jax.control import controllers as ctl
 from tecvp_jax.control import planners
-from tecvp_jax.model import kinematics, robot
+from tecvp_jax.model import kinematics
+from tecvp_jax.model import robot as robot_lib
 from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.model.robot import Robot, resolve
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_metrics, update_metrics
 
@@ -41,14 +43,15 @@ class StepRecord(NamedTuple):
     qvel: jnp.ndarray  # (nv,) generalised velocities at the step's start (contact speeds: ``sim/events.py``)
 
 
-def observation_from_state(qpos, qvel, index: robot.ModelIndex) -> ctl.Observation:
-    """Measured state from generalised coordinates alone (same in MJX and C MuJoCo).
+def observation_from_state(qpos, qvel, index: robot_lib.ModelIndex, robot: Robot | None = None) -> ctl.Observation:
+    """Measured state from generalised coordinates alone (same in MJX and C MuJoCo), with the torso CoM where
+    ``robot`` (default: the paper's) has it.
 
     Free joint: qpos[0:3] frame-C origin, qpos[3:7] quaternion; qvel[0:3] origin velocity in W, qvel[3:6]
     angular velocity in C.
     """
     rotation = kinematics.rotation_matrix_from_quat(qpos[3:7])
-    com_offset = rotation @ jnp.asarray(robot.TORSO_COM_IN_C, qpos.dtype)
+    com_offset = rotation @ jnp.asarray(resolve(robot).torso_com_in_c_m, qpos.dtype)
     angular_w = rotation @ qvel[3:6]
     torso = ctl.TorsoState(
         com_position=qpos[0:3] + com_offset,
@@ -71,7 +74,7 @@ class ContactForces(NamedTuple):
     active_wheel: jnp.ndarray  # ()
 
 
-def contact_forces(sensordata, index: robot.ModelIndex) -> ContactForces:
+def contact_forces(sensordata, index: robot_lib.ModelIndex) -> ContactForces:
     knee = jnp.where(jnp.asarray(index.knee_wheel_touch) >= 0,
                      sensordata[jnp.maximum(jnp.asarray(index.knee_wheel_touch), 0)], 0.0)
     return ContactForces(sensordata[jnp.asarray(index.foot_touch)], knee, sensordata[index.active_wheel_touch])
@@ -81,7 +84,7 @@ class Setup(NamedTuple):
     """Everything static about one closed loop (Python objects; closed over, never traced)."""
 
     plan: planners.Plan
-    index: robot.ModelIndex
+    index: robot_lib.ModelIndex
     controller: str  # "tecvp" or "vmc"
     params: object  # gains.ControlParams
     press_m: float
@@ -89,30 +92,37 @@ class Setup(NamedTuple):
     # which ramp planes (left, centre, right) the scenario's terrains can enable: the others get no contact
     # pairs at all (MJX sizes its constraint arrays from the pairs, so a flat scenario solves half the rows)
     ramp_contacts: tuple = (True, True, True)
+    robot: Robot | None = None  # the robot (model.robot.Robot; None: the paper's)
+
+    @property
+    def robot_value(self) -> Robot:
+        return resolve(self.robot)
 
 
 def control_from_observation(setup: Setup, obs: ctl.Observation, controller_state, time, gains, terrain,
-                             dt=robot.CONTROL_DT):
+                             dt=None):
     """Observation -> reference -> torques. Returns (ctrl, new controller state, ref). ``dt``: the
     controller's own period [s] (its integrators' step).
 
     ``gains`` is a ``TecvpGains`` for the TeCVP controller, a ``VmcGains`` for VMC (whose force distribution
     also covers knee wheels in one-joint support, outside the paper's VMC).
     """
+    rob = setup.robot_value
+    dt = rob.control_dt_s if dt is None else dt
     ref = planners.reference_at(setup.plan, time, obs.torso.com_position[0],
-                                terrain if setup.follow_terrain else None, setup.press_m)
+                                terrain if setup.follow_terrain else None, setup.press_m, rob)
     if setup.controller == "tecvp":
-        ctrl, new_state = ctl.tecvp_control(obs, ref, controller_state, gains, setup.params, dt)
+        ctrl, new_state = ctl.tecvp_control(obs, ref, controller_state, gains, setup.params, dt, rob)
     else:
         ctrl, new_state = ctl.vmc_control(obs, ref, controller_state, gains, setup.params,
-                                          setup.index.total_mass * robot.GRAVITY)
+                                          setup.index.total_mass * robot_lib.GRAVITY, rob)
     return ctrl, new_state, ref
 
 
 def control_step(setup: Setup, qpos, qvel, controller_state, time, gains, terrain):
     """State -> observation -> reference -> torques for one step of the ideal robot (no perturbation).
     Returns (ctrl, new controller state, obs, ref)."""
-    obs = observation_from_state(qpos, qvel, setup.index)
+    obs = observation_from_state(qpos, qvel, setup.index, setup.robot_value)
     ctrl, new_state, ref = control_from_observation(setup, obs, controller_state, time, gains, terrain)
     return ctrl, new_state, obs, ref
 
@@ -136,9 +146,9 @@ def perturbed_control_step(setup: Setup, spec: pert.PerturbationSpec, qpos, qvel
     torques reach the motors ``latency_steps`` late. Returns (torques the motors get (nu,), the command the
     controller issued (nu,), push force on the torso (3,) [N], new carry, the true observation, the
     reference); the metrics take the true observation."""
-    dt = robot.CONTROL_DT
+    dt = setup.robot_value.control_dt_s
     time = step * dt
-    true_obs = observation_from_state(qpos, qvel, setup.index)
+    true_obs = observation_from_state(qpos, qvel, setup.index, setup.robot_value)
     sensed = pert.sensed_observation(true_obs, p, step, spec) if spec.sensing_on else true_obs
     period = jnp.maximum(p.control_period_steps, 1).astype(jnp.float32) * dt if spec.period_on else dt
     command, controller, ref = control_from_observation(setup, sensed, carry.controller, time, gains, terrain,
@@ -159,19 +169,20 @@ def perturbed_control_step(setup: Setup, spec: pert.PerturbationSpec, qpos, qvel
 
 
 def initial_controller_state(setup: Setup, qpos, qvel, gains):
-    obs = observation_from_state(qpos, qvel, setup.index)
-    ref = planners.reference_at(setup.plan, 0.0)
+    obs = observation_from_state(qpos, qvel, setup.index, setup.robot_value)
+    ref = planners.reference_at(setup.plan, 0.0, robot=setup.robot_value)
     kk = gains.stance.Kk if setup.controller == "tecvp" else jnp.ones(2)
     return ctl.initial_controller_state(obs.torso, ref, kk)
 
 
-def initial_qpos(mj_model, plan: planners.Plan) -> np.ndarray:
-    """qpos at t = 0: torso at the plan's first pose, level, legs at the plan's first joint angles."""
+def initial_qpos(mj_model, plan: planners.Plan, robot: Robot | None = None) -> np.ndarray:
+    """qpos at t = 0: torso at the plan's first pose, level, legs at the plan's first joint angles (``robot``:
+    whose torso CoM; default the paper's)."""
     qpos = np.array(mj_model.qpos0, dtype=np.float64)
     pose = np.asarray(plan.torso_start[0], dtype=np.float64)
-    qpos[0:3] = [pose[0], 0.0, pose[1] - robot.TORSO_COM_IN_C[2]]
+    qpos[0:3] = [pose[0], 0.0, pose[1] - resolve(robot).torso_com_in_c_m[2]]
     qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
-    index = robot.model_index(mj_model)
+    index = robot_lib.model_index(mj_model)
     qpos[index.leg_qpos] = np.asarray(plan.joints_start[0], dtype=np.float64)
     return qpos
 
@@ -205,14 +216,14 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
     """
     from mujoco import mjx
 
-    mj_model = robot.contact_model(mj_model, setup.ramp_contacts)
+    mj_model = robot_lib.contact_model(mj_model, setup.ramp_contacts)
     duration = setup.plan.total_time if duration_s is None else duration_s
-    num_steps = int(round(duration / robot.CONTROL_DT))
+    dt = setup.robot_value.control_dt_s
+    num_steps = int(round(duration / dt))
     if record_every and num_steps % record_every:
         raise ValueError(f"record_every: {record_every} must divide the number of steps {num_steps}")
     mjx_model = mjx.put_model(mj_model)
-    qpos0 = jnp.asarray(initial_qpos(mj_model, setup.plan), jnp.float32)
-    dt = robot.CONTROL_DT
+    qpos0 = jnp.asarray(initial_qpos(mj_model, setup.plan, setup.robot_value), jnp.float32)
     planned_x_end = float(setup.plan.torso_end[-1][0] - setup.plan.torso_start[0][0])
     spec = perturbations
     if spec is not None:
@@ -246,7 +257,8 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
                     physics_in = physics_in.replace(xfrc_applied=pert.push_xfrc(force, nbody, setup.index.torso_body))
             data = mjx.step(model, physics_in)
             forces = contact_forces(data.sensordata, setup.index)
-            metrics = update_metrics(carry.metrics, time, obs, ref, forces, ctrl, data.qpos, data.qvel)
+            metrics = update_metrics(carry.metrics, time, obs, ref, forces, ctrl, data.qpos, data.qvel,
+                                     setup.robot_value)
             record = StepRecord(time, ctl.torso_pose(obs.torso), ref.torso_pose, forces.foot, forces.knee_wheel,
                                 forces.active_wheel, ref.leg_mode, obs.joint_angles, command, carry.data.qpos, ctrl,
                                 carry.data.qvel)
@@ -266,7 +278,7 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
         else:
             carry, _ = jax.lax.scan(lambda c, x: (step(c, x)[0], None), carry, None, length=num_steps)
             trajectory = None
-        final = observation_from_state(carry.data.qpos, carry.data.qvel, setup.index)
+        final = observation_from_state(carry.data.qpos, carry.data.qvel, setup.index, setup.robot_value)
         metrics = finalize_metrics(carry.metrics, final, planned_x_end, float(setup.plan.torso_start[0][0]))
         return metrics, trajectory
 

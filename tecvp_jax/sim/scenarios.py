@@ -15,9 +15,10 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from tecvp_jax.control import planners
-from tecvp_jax.control.gains import ControlParams
-from tecvp_jax.model import robot
+from tecvp_jax.control.gains import ControlParams, default_params
+from tecvp_jax.model import robot as robot_lib
 from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.model.robot import Robot, resolve
 from tecvp_jax.sim import rollout
 
 SCENARIOS = ("tripod", "switching", "wheeled_slope")
@@ -40,17 +41,23 @@ class ScenarioDefaults(NamedTuple):
     params: ControlParams  # the controllers' parameters that are not gains (their values: control/gains.py)
 
 
-def default_config(name: str) -> ScenarioDefaults:
-    """The defaults of scenario ``name`` (one of SCENARIOS)."""
+WHEELED_SPEED_M_S = 0.6  # the paper robot's driving speed (Section 5.3); another robot's: x Robot.size_scale
+
+
+def default_config(name: str, robot: Robot | None = None) -> ScenarioDefaults:
+    """The defaults of scenario ``name`` (one of SCENARIOS) for ``robot`` (default: the paper's; another
+    robot's controller parameters and driving speed scale with its weight and size: ``gains.default_params``)."""
     check_name("scenario", name, SCENARIOS)
+    params = default_params(robot)
     flat = dict(variant=None, slope_deg=None, speed_m_s=None, front_wheel_on_slope_s=None, ramp_start_x_m=100.0,
-                params=ControlParams())
+                params=params)
     if name == "tripod":
         return ScenarioDefaults(periods=2, config_periods=1, **flat)
     if name == "switching":
         return ScenarioDefaults(periods=None, config_periods=None, **flat)
-    return ScenarioDefaults(periods=None, config_periods=None, variant="all", slope_deg=10.0, speed_m_s=0.6,
-                            front_wheel_on_slope_s=1.4, ramp_start_x_m=None, params=ControlParams())
+    speed = WHEELED_SPEED_M_S if robot is None else WHEELED_SPEED_M_S * robot.size_scale
+    return ScenarioDefaults(periods=None, config_periods=None, variant="all", slope_deg=10.0, speed_m_s=speed,
+                            front_wheel_on_slope_s=1.4, ramp_start_x_m=None, params=params)
 
 
 class Scenario(NamedTuple):
@@ -60,14 +67,15 @@ class Scenario(NamedTuple):
     duration_s: float
 
 
-def ramp_start_for_wheeled(speed=None, accelerate_s=0.5, front_on_slope_s=None):
-    """Ramp start x [m] so the front knee wheels reach it at ``front_on_slope_s`` (default: the wheeled
-    scenario's, ``default_config``) when driving at ``speed`` [m/s] (the same)."""
-    defaults = default_config("wheeled_slope")
+def ramp_start_for_wheeled(speed=None, accelerate_s=0.5, front_on_slope_s=None, robot: Robot | None = None):
+    """Ramp start x [m] so ``robot``'s front knee wheels (default: the paper robot's) reach it at
+    ``front_on_slope_s`` (default: the wheeled scenario's, ``default_config``) when driving at ``speed`` [m/s]
+    (the same)."""
+    defaults = default_config("wheeled_slope", robot)
     speed = defaults.speed_m_s if speed is None else speed
     front_on_slope_s = defaults.front_wheel_on_slope_s if front_on_slope_s is None else front_on_slope_s
     torso_x = speed * accelerate_s / 2 + speed * (front_on_slope_s - accelerate_s)
-    return torso_x + planners.KNEE_WHEEL_X
+    return torso_x + resolve(robot).knee_wheel_x_m
 
 
 def check_name(field, value, allowed):
@@ -75,39 +83,42 @@ def check_name(field, value, allowed):
         raise ValueError(f"{field}: unknown value {value!r}; allowed: {', '.join(allowed)}")
 
 
-def plan_length_s(name: str, periods: int | None = None) -> float:
+def plan_length_s(name: str, periods: int | None = None, robot: Robot | None = None) -> float:
     """Length [s] of the scenario's plan (its default horizon); ``periods``: a tripod's (default: its
     ``default_config``'s)."""
-    defaults = default_config(name)
+    defaults = default_config(name, robot)
     if name == "tripod":
-        return planners.tripod_plan(1.0, periods=int(defaults.periods if periods is None else periods)).total_time
+        return planners.tripod_plan(1.0, periods=int(defaults.periods if periods is None else periods),
+                                    robot=robot).total_time
     if name == "switching":
-        return planners.switching_plan(1.0, defaults.params.wheel_press_m).total_time
-    return planners.wheeled_plan(speed=defaults.speed_m_s, press_m=defaults.params.wheel_press_m).total_time
+        return planners.switching_plan(1.0, defaults.params.wheel_press_m, robot=robot).total_time
+    return planners.wheeled_plan(speed=defaults.speed_m_s, press_m=defaults.params.wheel_press_m,
+                                 robot=robot).total_time
 
 
 def make_scenario(name: str, controller: str = "tecvp", variant: str | None = None, slope_deg: float | None = None,
                   periods: int | None = None, params: ControlParams | None = None, mj_model=None,
-                  duration_s: float | None = None) -> Scenario:
-    """The scenario ``name``; every option left ``None`` takes its ``default_config(name)`` value, and
-    ``duration_s`` cuts the horizon short (default: the whole plan)."""
+                  duration_s: float | None = None, robot: Robot | None = None) -> Scenario:
+    """The scenario ``name`` of ``robot`` (default: the paper's; ``mj_model``, when given, must be its model);
+    every option left ``None`` takes its ``default_config(name, robot)`` value, and ``duration_s`` cuts the
+    horizon short (default: the whole plan)."""
     check_name("scenario", name, SCENARIOS)
     check_name("controller", controller, CONTROLLERS)
-    defaults = default_config(name)
+    defaults = default_config(name, robot)
     params = defaults.params if params is None else params
-    mj_model = robot.load_mj_model() if mj_model is None else mj_model
-    index = robot.model_index(mj_model)
-    weight = index.total_mass * robot.GRAVITY
+    mj_model = robot_lib.load_mj_model(robot) if mj_model is None else mj_model
+    index = robot_lib.model_index(mj_model)
+    weight = index.total_mass * robot_lib.GRAVITY
     if name == "tripod":
         periods = defaults.periods if periods is None else periods
         if int(periods) != periods or periods < 1:
             raise ValueError(f"periods: {periods} must be a positive integer")
-        plan = planners.tripod_plan(weight, periods=int(periods))
+        plan = planners.tripod_plan(weight, periods=int(periods), robot=robot)
         terrain = terrain_lib.make_terrain("flat", 0.0, defaults.ramp_start_x_m)
         follow = False
         ramps = (False, False, False)
     elif name == "switching":
-        plan = planners.switching_plan(weight, params.wheel_press_m)
+        plan = planners.switching_plan(weight, params.wheel_press_m, robot=robot)
         terrain = terrain_lib.make_terrain("flat", 0.0, defaults.ramp_start_x_m)
         follow = False
         ramps = (False, False, False)
@@ -115,12 +126,13 @@ def make_scenario(name: str, controller: str = "tecvp", variant: str | None = No
         variant = defaults.variant if variant is None else variant
         slope_deg = defaults.slope_deg if slope_deg is None else slope_deg
         check_name("variant", variant, WHEELED_VARIANTS)
-        plan = planners.wheeled_plan(speed=defaults.speed_m_s, press_m=params.wheel_press_m)
-        terrain = terrain_lib.make_terrain(variant, slope_deg, ramp_start_for_wheeled())
+        plan = planners.wheeled_plan(speed=defaults.speed_m_s, press_m=params.wheel_press_m, robot=robot)
+        terrain = terrain_lib.make_terrain(variant, slope_deg, ramp_start_for_wheeled(robot=robot))
         follow = True
         ramps = tuple(bool(e) for e in terrain_lib.VARIANTS[variant])
     setup = rollout.Setup(plan=plan, index=index, controller=controller, params=params,
-                          press_m=params.wheel_press_m, follow_terrain=follow, ramp_contacts=ramps)
+                          press_m=params.wheel_press_m, follow_terrain=follow, ramp_contacts=ramps,
+                          robot=resolve(robot))
     duration = plan.total_time if duration_s is None else float(duration_s)
     if not 0.0 < duration <= plan.total_time + 1e-9:
         raise ValueError(f"duration_s: {duration_s} must be in (0, {plan.total_time:g}] s")

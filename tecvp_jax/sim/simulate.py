@@ -42,18 +42,18 @@ def to_python(value):
     return value
 
 
-def replay_model(perturbations: pert.PerturbationSpec | None = None):
-    """The MjModel a rollout under ``perturbations`` runs on (with its heightfield, as ``evaluate.mj_model``);
-    build the scenario on it too (its model index)."""
+def replay_model(perturbations: pert.PerturbationSpec | None = None, robot_value=None):
+    """The MjModel of ``robot_value`` (a ``Robot``; default: the paper's) a rollout under ``perturbations`` runs
+    on (with its heightfield, as ``evaluate.mj_model``); build the scenario on it too (its model index)."""
     heightfield = None if perturbations is None else pert.heightfield_kwargs(perturbations)
-    return robot.load_mj_model(heightfield=heightfield)
+    return robot.load_mj_model(robot_value, heightfield=heightfield)
 
 
 def replay_draw(mj_model, scenario: Scenario, spec: pert.PerturbationSpec, draw_index: int) -> pert.Perturbation:
     """Draw ``draw_index`` of ``spec`` for ``scenario``, batched (leading axis 1) with the programs' dtypes,
     its rough ground flat at the start pose's contacts, as ``evaluate.program`` computes them."""
     spots = pert.start_contacts_xy(robot.contact_model(mj_model, scenario.setup.ramp_contacts),
-                                   rollout.initial_qpos(mj_model, scenario.setup.plan))
+                                   rollout.initial_qpos(mj_model, scenario.setup.plan, scenario.setup.robot))
     return pert.draws(spec, [draw_index], spots)
 
 
@@ -68,7 +68,7 @@ def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None, b
     ``perturbations``, of its draw ``draw_index``. For mujoco, ``compile_time_s`` is the time to the first
     control step (compiling the JAX controller) and ``wall_time_s`` the rest. ``mj_model``: the model the
     scenario was built on (default: ``replay_model(perturbations)``)."""
-    mj_model = replay_model(perturbations) if mj_model is None else mj_model
+    mj_model = replay_model(perturbations, scenario.setup.robot) if mj_model is None else mj_model
     draws = None if perturbations is None else replay_draw(mj_model, scenario, perturbations, draw_index)
     extra = () if draws is None else (draws,)
     start = time.perf_counter()
@@ -108,6 +108,6 @@ def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None, b
     full = rollout.StepRecord(*[np.asarray(x) for x in trajectory])
     draw = None if draws is None else pert.Perturbation(*[np.asarray(x)[0] for x in draws])
     model = events_lib.run_model(mj_model, scenario, perturbations, draw)
-    events = events_lib.find_events(model, full, draw)
+    events = events_lib.find_events(model, full, draw, scenario.setup.robot)
     return SimulationResult(py, decimate(full, record_every), wall_time_s=done - compiled_at,
                             compile_time_s=compiled_at - start, events=events, draw=draw, run_model=model)

@@ -45,7 +45,7 @@ def source_digest() -> str:
     """sha256 over this package's modules, its MJCF and the versions of the libraries that trace it."""
     if "source" not in _DIGEST:
         h = hashlib.sha256()
-        for name in source_files() + [robot.MJCF_PATH]:
+        for name in source_files() + [robot.MJCF_PATH, robot.PAPER_ROBOT_PATH]:
             path = name if os.path.isabs(name) else os.path.join(PACKAGE_ROOT, name)
             h.update(name.encode() + b"\0")
             with open(path, "rb") as handle:

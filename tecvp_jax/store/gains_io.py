@@ -16,12 +16,18 @@ the only field that differs between two runs of the same command); a tuning run 
 
 Every gain must be a finite positive number. A file of another schema, or with a missing or malformed key,
 is refused with a one-line ``GainsFileError`` naming the key.
+
+``robot`` {name, sha256}: the robot the gains were tuned for (``model.robot.Robot.record``; written by every
+command that writes a gains file). Reading a file for a run of another robot is refused in one line unless
+the command says ``--any-robot``; a file without the record (written before robots were files) counts as
+tuned for the paper's robot, with a one-line note on stderr.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import sys
 
 import jax
 import numpy as np
@@ -82,7 +88,36 @@ def read_document(path: str):
         raise GainsFileError(f"{path}: not valid JSON (line {error.lineno}: {error.msg})") from None
 
 
-def load_gains(path: str, controller: str):
+def robot_record(doc: dict, path: str) -> dict:
+    """The file's ``robot`` record, checked; the paper robot's (with a note on stderr) when it has none."""
+    from tecvp_jax.model.robot import paper_robot
+
+    record = doc.get("robot")
+    if record is None:
+        paper = paper_robot()
+        print(f"note: {path} records no robot; taken as tuned for the paper's robot ({paper.name})", file=sys.stderr)
+        return paper.record
+    if (not isinstance(record, dict) or not isinstance(record.get("name"), str)
+            or not isinstance(record.get("sha256"), str) or len(record["sha256"]) != 64):
+        raise GainsFileError(f"{path}: robot must be {{name, sha256}} (a name and a 64-digit sha256), got {record!r}")
+    return {"name": record["name"], "sha256": record["sha256"]}
+
+
+def check_robot(doc: dict, path: str, robot=None, any_robot: bool = False) -> dict:
+    """The file's robot record; ``GainsFileError`` when it is not ``robot`` (a ``Robot``; None: the paper's)
+    and ``any_robot`` is False."""
+    from tecvp_jax.model.robot import resolve
+
+    record, robot = robot_record(doc, path), resolve(robot)
+    if record["sha256"] != robot.sha256 and not any_robot:
+        raise GainsFileError(f"{path}: tuned for robot {record['name']} (sha256 {record['sha256'][:12]}), not for "
+                             f"{robot.name} (sha256 {robot.sha256[:12]}); pass --any-robot to use them anyway")
+    return record
+
+
+def load_gains(path: str, controller: str, robot=None, any_robot: bool = False):
+    """The gain pytree of ``controller`` in the gains file at ``path``, for a run of ``robot`` (a ``Robot``;
+    None: the paper's): refused if tuned for another robot unless ``any_robot`` (``check_robot``)."""
     doc = read_document(path)
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         found = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
@@ -92,8 +127,11 @@ def load_gains(path: str, controller: str):
     for section in SECTIONS[controller]:
         if not isinstance(doc.get(section), dict):
             raise GainsFileError(f"{path}: {section} is missing (expected keys {sorted(SHAPES[section])})")
-    return gains_lib.gains_from_leaves(controller, [gains_lib.gain_vector(_vector(doc, f.section, f.name, f.length, path))
-                                                    for f in gains_lib.gain_fields(controller)])
+    gains = gains_lib.gains_from_leaves(controller, [gains_lib.gain_vector(_vector(doc, f.section, f.name, f.length,
+                                                                                path))
+                                                     for f in gains_lib.gain_fields(controller)])
+    check_robot(doc, path, robot, any_robot)
+    return gains
 
 
 def save_gains(path: str, gains, **extra) -> None:

@@ -28,11 +28,17 @@ def timestamp() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
-def record(config_sha256: str, seed, backend: str = "mjx", argv=None, executor: dict | None = None) -> dict:
+def record(config_sha256: str, seed, backend: str = "mjx", argv=None, executor: dict | None = None,
+           robot=None) -> dict:
     """The provenance block written into every output (``created`` is the only field that varies between
     two identical runs). ``executor``: where the chunks ran, when not in this process (a Ray cluster: its
-    address, nodes and workers, ``tuning.executor.RayExecutor.record``); absent for a local run."""
-    return {"config_sha256": config_sha256, "seed": seed, "backend": backend, "versions": versions(),
+    address, nodes and workers, ``tuning.executor.RayExecutor.record``); absent for a local run. ``robot``:
+    the ``model.robot.Robot`` simulated (default: the paper's), recorded as ``{name, sha256}``."""
+    from tecvp_jax.model.robot import resolve
+
+    robot_record = robot if isinstance(robot, dict) else resolve(robot).record
+    return {"config_sha256": config_sha256, "seed": seed, "backend": backend, "robot": robot_record,
+            "versions": versions(),
             "source_sha256": source_digest(),  # this package's modules and MJCF, exactly
             "command": command_line(argv), "machine": platform.machine(), "created": timestamp(),
             **({"executor": executor} if executor is not None else {})}

@@ -14,6 +14,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from tecvp_jax.model.robot import Robot
+from tecvp_jax.model.robot_file import RobotError
 from tecvp_jax.store.atomic import atomic_text
 from tecvp_jax.store.gains_io import GainsFileError, load_gains, read_document
 from tecvp_jax.tuning import config as config_lib
@@ -66,7 +68,8 @@ class Setup(NamedTuple):
 
 
 def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
-                     backend: str | None = None, perturbations: str | None = None) -> Setup:
+                     backend: str | None = None, perturbations: str | None = None, robot_path: str | None = None,
+                     any_robot: bool = False) -> Setup:
     """The comparison's config, read from the gains file (its scenarios, slopes and objective) and the
     options, checked: ``backend`` None is the one that made the file (its ``backend`` key; mjx for older
     files); ``perturbations``: a YAML file whose perturbations section both gain sets are re-simulated under
@@ -79,7 +82,10 @@ def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_si
     if controller not in ("tecvp", "vmc"):
         raise CompareError(f"{path}: controller must be tecvp or vmc, got {controller!r}")
     try:
-        gains = load_gains(path, controller)
+        robot_value = None if robot_path is None else Robot.load(robot_path)
+        gains = load_gains(path, controller, robot=robot_value, any_robot=any_robot)
+    except RobotError as error:
+        raise CompareError(f"--robot: {robot_path}: {error}") from None
     except GainsFileError as error:
         raise CompareError(str(error)) from None
     if controller == "vmc" and reference == "table3":
@@ -100,7 +106,8 @@ def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_si
     raw["scenarios"] = [{k: v for k, v in s.items() if v is not None and not (k == "periods" and s["name"] != "tripod")}
                         for s in raw["scenarios"]] if isinstance(raw["scenarios"], list) else raw["scenarios"]
     try:
-        cfg = config_lib.validate(raw, "compare", os.path.dirname(os.path.abspath(path)))
+        cfg = config_lib.validate(raw, "compare", os.path.dirname(os.path.abspath(path)), robot_path=robot_path,
+                                  any_robot=any_robot)
     except config_lib.ConfigError as error:
         where = ("--slopes-deg" if slopes is not None and "slopes" in str(error) else
                  f"--perturbations {perturbations}" if perturbations is not None and "perturbations" in str(error)
@@ -115,11 +122,13 @@ def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_si
 
 
 def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
-               backend: str | None = None, perturbations: str | None = None) -> dict:
+               backend: str | None = None, perturbations: str | None = None, robot_path: str | None = None,
+               any_robot: bool = False) -> dict:
     """The file's gains and the reference re-simulated side by side (``comparison_setup`` reads the
     options): per slope group (tuning, held-out) their objectives, statuses and rollouts (with
     perturbations, success rates and per-scenario groups of draws), and the gains element by element."""
-    cfg, gains, backend = comparison_setup(path, reference, slopes, batch_size, backend, perturbations)
+    cfg, gains, backend = comparison_setup(path, reference, slopes, batch_size, backend, perturbations, robot_path,
+                                           any_robot)
     controller = cfg.controller
     layout = gs.GainLayout(controller)
     spec = cfg.perturbation_spec
@@ -132,7 +141,7 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
         if label == "held-out" and not any(ev.uses_slopes(s) for s in cfg.scenarios):
             continue
         evaluation = ev.evaluate(controller, cfg.scenarios, group_slopes, flats, cfg.batch_size,
-                                 backend=backend, perturbations=spec)
+                                 backend=backend, perturbations=spec, robot_value=cfg.robot_value)
         scored = scoring.Scored(cfg.with_slopes(group_slopes), flats, evaluation)
         entry = {"slopes": label, "slopes_deg": group_slopes,
                  "objective": [scoring.clean(scored.objective[0]), scoring.clean(scored.objective[1])],
@@ -147,6 +156,7 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
         elements.append({"gain": label, "file": float(mine), "reference": float(theirs),
                          "ratio": float(mine / theirs) if theirs else None})
     return {"file": os.path.abspath(path), "reference": cfg.reference, "controller": controller, "backend": backend,
+            "robot": cfg.robot_value.record,
             "elements": elements, "results": results, "objective_spec": cfg.objective.as_spec(),
             **({"perturbations": scoring.perturbation_summary(spec), "perturbations_file": os.path.abspath(perturbations)}
                if spec is not None else {})}
@@ -223,8 +233,8 @@ def render(result: dict, markdown: bool) -> str:
 
 
 def run_compare(path, reference="table3", slopes=None, markdown=False, out=None, argv=None,
-                batch_size=None, backend=None, perturbations=None) -> str:
-    result = comparison(path, reference, slopes, batch_size, backend, perturbations)
+                batch_size=None, backend=None, perturbations=None, robot_path=None, any_robot=False) -> str:
+    result = comparison(path, reference, slopes, batch_size, backend, perturbations, robot_path, any_robot)
     text = render(result, markdown)
     if out is not None:
         from tecvp_jax.store import provenance
@@ -233,7 +243,7 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
         # the input is the gains file: its digest, and the seed of the run that made it
         result["provenance"] = provenance.record(provenance.file_digest(path), _read(path).get("seed"),
                                                  backend=result["backend"], argv=argv,
-                                                 executor=executor_lib.current().record())
+                                                 executor=executor_lib.current().record(), robot=result["robot"])
         provenance.write_folder_record(out, result["provenance"], ["compare.json", "compare.md"],
                                        gains_file=os.path.abspath(path))
         atomic_text(os.path.join(out, "compare.json"), json.dumps(result, indent=2) + "\n")

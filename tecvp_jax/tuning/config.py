@@ -147,7 +147,7 @@ from tecvp_jax.sim import scenarios as scenarios_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as objective_lib
 from tecvp_jax.tuning import risk
-from tecvp_jax.tuning.defaults import default_sweep_config
+from tecvp_jax.tuning.defaults import default_sweep_config, scaled_perturbations
 
 MAX_BATCH = 4096
 MAX_ROLLOUTS = 1_000_000
@@ -650,6 +650,9 @@ class Config(Section):
     ray: Ray | None = Field(None, description="the Ray executor's settings (optional)")
     validation: SweepValidation | None = Field(None, description="tecvp sweep only: re-rank the top gain sets on fresh "
                                                             "draws (needs perturbations)")
+    robot: str | None = Field(None, description="robot file (schema tecvp-robot/1, relative to the config; default: "
+                                                "the paper's robot); the command line's --robot wins")
+    _robot: Any = PrivateAttr(None)
     _space: Any = PrivateAttr(None)
     _dims: Any = PrivateAttr(None)
     _perturbation_spec: Any = PrivateAttr(None)
@@ -772,6 +775,13 @@ class Config(Section):
                          f"{self.controller}", "tune", "constraints", "min_routh_margin")
 
     @property
+    def robot_value(self):
+        """The robot simulated (``model.robot.Robot``; the paper's unless ``robot`` names a file)."""
+        from tecvp_jax.model.robot import resolve
+
+        return resolve(self._robot)
+
+    @property
     def space(self) -> gs.GainSpace:
         """The searched dimensions around the base gain set."""
         return self._space
@@ -806,38 +816,73 @@ class Config(Section):
 FIELDS = tuple(Config.model_fields)
 
 
-def gain_source(value, controller, config_dir, where):
-    """(gains pytree, label) of a gain set name or a gains file (.json, relative to ``config_dir``)."""
+def gain_source(value, controller, config_dir, where, robot=None, any_robot=False):
+    """(gains pytree, label) of a gain set name (scaled to ``robot``: ``gains.scaled_gains``) or a gains file
+    (.json, relative to ``config_dir``; refused if tuned for another robot than ``robot`` unless
+    ``any_robot``)."""
     from tecvp_jax.store.gains_io import GainsFileError, load_gains
 
     if isinstance(value, str) and (value.endswith(".json") or os.sep in value):
         path = value if os.path.isabs(value) else os.path.join(config_dir, value)
         try:
-            return load_gains(path, controller), path
+            return load_gains(path, controller, robot=robot, any_robot=any_robot), path
         except GainsFileError as error:
             raise refuse(str(error), *where) from None
     sets = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
     if not isinstance(value, str) or value not in sets:
         raise refuse(f"unknown gain set {value!r} for controller {controller}; allowed: {', '.join(sorted(sets))} "
                      "or a gains file (.json)", *where)
-    return sets[value](), value
+    return gains_lib.scaled_gains(sets[value](), robot), value
 
 
-def load_files(cfg: Config, config_dir: str) -> Config:
-    """Read what a validated config names (files relative to ``config_dir``): the base, reference and start
-    gain sets and ``tune.compare_sweep``; the gain space around the base. A file that cannot be used is one
-    line naming its key (``ConfigError``)."""
+def load_robot_file(cfg: Config, config_dir: str, robot_path: str | None = None) -> None:
+    """Resolve the robot: ``robot_path`` (the command line's ``--robot``) or the config's ``robot`` (relative to
+    ``config_dir``), else the paper's. A robot the checks refuse is one ``ConfigError`` line naming the key;
+    for a robot other than the paper's, the objective's contact-force target and band that the config leaves
+    at their defaults scale with its weight (``Robot.weight_scale``)."""
+    from tecvp_jax.model import robot_file
+    from tecvp_jax.model.robot import Robot, paper_robot
+
+    where = "--robot" if robot_path is not None else "robot"
+    path = robot_path if robot_path is not None else cfg.robot
+    if path is None:
+        cfg._robot = None
+        return
+    if robot_path is None and not os.path.isabs(path):
+        path = os.path.join(config_dir, path)
+    try:
+        robot = Robot.load(path)
+    except robot_file.RobotError as error:
+        raise ConfigError(f"{where}: {path}: {error}") from None
+    cfg.robot = path
+    cfg._robot = None if robot == paper_robot() else robot
+    if cfg._robot is not None:
+        objective = cfg.objective
+        if "active_wheel_min_force_n" not in objective.model_fields_set:
+            objective.active_wheel_min_force_n = objective.active_wheel_min_force_n * robot.weight_scale
+        if "passive_wheel_band_n" not in objective.model_fields_set:
+            objective.passive_wheel_band_n = [v * robot.weight_scale for v in objective.passive_wheel_band_n]
+
+
+def load_files(cfg: Config, config_dir: str, robot_path: str | None = None, any_robot: bool = False) -> Config:
+    """Read what a validated config names (files relative to ``config_dir``): the robot (``robot_path``, the
+    command line's ``--robot``, wins over the config's ``robot``), the base, reference and start gain sets
+    (gains files tuned for another robot refused unless ``any_robot``) and ``tune.compare_sweep``; the gain
+    space around the base. A file that cannot be used is one line naming its key (``ConfigError``)."""
+    load_robot_file(cfg, config_dir, robot_path)
+    rob = cfg._robot
     try:
         base, cfg.gain_space.base = gain_source(cfg.gain_space.base, cfg.controller, config_dir,
-                                                ("gain_space", "base"))
+                                                ("gain_space", "base"), rob, any_robot)
         layout = gs.GainLayout(cfg.controller)
         cfg._space = gs.GainSpace(layout, layout.flatten(base), cfg._dims)
-        cfg._reference_gains, cfg.reference = gain_source(cfg.reference, cfg.controller, config_dir, ("reference",))
+        cfg._reference_gains, cfg.reference = gain_source(cfg.reference, cfg.controller, config_dir, ("reference",),
+                                                          rob, any_robot)
         t = cfg.tune
         if t is not None:
             key = t.start.source_key
             t.start._gains, _ = gain_source(getattr(t.start, key), cfg.controller, config_dir,
-                                            ("tune", "start", key))
+                                            ("tune", "start", key), rob, any_robot)
             if t.compare_sweep is not None:
                 t._compare_sweep_summary = sweep_summary(t.compare_sweep, config_dir)
     except Refusal as error:
@@ -905,14 +950,16 @@ def _refuse_empty(raw):
                           "`tecvp sweep` without a file for the default sweep)")
 
 
-def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False) -> Config:
-    """Check ``raw`` (parsed YAML) and return the resolved config (defaults filled in, gains loaded)."""
+def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False, robot_path: str | None = None,
+             any_robot: bool = False) -> Config:
+    """Check ``raw`` (parsed YAML) and return the resolved config (defaults filled in, robot and gains loaded;
+    ``robot_path`` and ``any_robot``: the command line's ``--robot`` and ``--any-robot``, ``load_files``)."""
     _refuse_empty(raw)
     try:
         cfg = Config.model_validate(raw, context={"name": name, "need_tune": need_tune})
     except ValidationError as error:
         raise ConfigError(one_line(error, Config)) from None
-    return load_files(cfg, config_dir)
+    return load_files(cfg, config_dir, robot_path, any_robot)
 
 
 def canonical_text(raw) -> str:
@@ -926,18 +973,26 @@ def _with_backend(raw, backend):
     return {**(raw or {}), "backend": backend}
 
 
-def load_config(path: str | None, need_tune: bool = False, backend: str | None = None) -> tuple[Config, str]:
+def load_config(path: str | None, need_tune: bool = False, backend: str | None = None, robot_path: str | None = None,
+                any_robot: bool = False) -> tuple[Config, str]:
     """Read, parse and validate a config file (``None``: the embedded default). Returns (config, sha256)
     where the digest is of the file's bytes (of the canonical JSON of the default). ``backend`` (the
-    command line's ``--backend``) replaces the config's own before validation; the digest stays the file's."""
+    command line's ``--backend``) replaces the config's own before validation; the digest stays the file's.
+    ``robot_path`` (``--robot``) replaces the config's robot; ``any_robot`` (``--any-robot``) accepts gains
+    files tuned for another robot."""
     if path is None:
         raw = default_sweep_config()
         digest = hashlib.sha256(canonical_text(raw).encode()).hexdigest()
-        return validate(_with_backend(raw, backend), raw["name"], ".", need_tune), digest
+        cfg = validate(_with_backend(raw, backend), raw["name"], ".", need_tune, robot_path, any_robot)
+        if cfg._robot is not None:  # the default's perturbation ranges are the paper robot's: carry them over
+            raw = {**raw, "perturbations": scaled_perturbations(raw["perturbations"], cfg._robot)}
+            cfg = validate(_with_backend(raw, backend), raw["name"], ".", need_tune, robot_path, any_robot)
+        return cfg, digest
     raw, digest = read_config_file(path)
     _refuse_empty(raw)  # before --backend adds a key to it
     name = os.path.splitext(os.path.basename(path))[0]
-    cfg = validate(_with_backend(raw, backend), name, os.path.dirname(os.path.abspath(path)), need_tune)
+    cfg = validate(_with_backend(raw, backend), name, os.path.dirname(os.path.abspath(path)), need_tune,
+                   robot_path, any_robot)
     return cfg, digest
 
 

@@ -63,3 +63,33 @@ def default_robustness_config() -> dict:
             "push": {"force_n": 100, "duration_s": 0.1, "time_s": {"low": 0.5, "high": 2.0}},
         },
     }
+
+
+# How a default perturbation range carries over from the paper's robot to another (``scaled_perturbations``):
+# masses and forces with its weight, lengths with its size; the rest (noise, timing, friction, scales) as they are.
+PERTURBATION_SCALING = {"payload_kg": "weight", "push.force_n": "weight", "payload_offset_m": "size",
+                        "link_length_error_m": "size", "terrain_roughness_m": "size", "terrain_wavelength_m": "size"}
+
+
+def scaled_perturbations(section: dict, robot) -> dict:
+    """A default ``perturbations:`` section (the paper robot's ranges) carried over to ``robot`` (a
+    ``model.robot.Robot``) by ``PERTURBATION_SCALING``; None or the paper's robot: unchanged."""
+    if robot is None or (robot.weight_scale == 1.0 and robot.size_scale == 1.0):
+        return section
+    factor = {"weight": robot.weight_scale, "size": robot.size_scale}
+
+    def scale(value, f):
+        if isinstance(value, dict):
+            return {k: (v * f if k in ("low", "high") else v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [v * f for v in value]
+        return value * f
+
+    out = dict(section)
+    for key, kind in PERTURBATION_SCALING.items():
+        if key.startswith("push."):
+            if isinstance(out.get("push"), dict) and key[5:] in out["push"]:
+                out["push"] = {**out["push"], key[5:]: scale(out["push"][key[5:]], factor[kind])}
+        elif key in out:
+            out[key] = scale(out[key], factor[kind])
+    return out

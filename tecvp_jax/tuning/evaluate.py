@@ -51,12 +51,14 @@ def compile_seconds() -> float:
     return _COMPILE_SECONDS[0]
 
 
-def mj_model(perturbations=None):
-    """The robot's MjModel (one per process), with the rough ground when ``perturbations`` asks for it."""
+def mj_model(perturbations=None, robot_value=None):
+    """The MjModel of ``robot_value`` (a ``Robot``; default: the paper's), one per process and robot, with the
+    rough ground when ``perturbations`` asks for it."""
     heightfield = None if perturbations is None else pert.heightfield_kwargs(perturbations)
-    key = "model" if heightfield is None else ("model", repr(sorted(heightfield.items())))
+    robot_value = robot.resolve(robot_value)
+    key = (robot_value.sha256, None if heightfield is None else repr(sorted(heightfield.items())))
     if key not in _MODEL:
-        _MODEL[key] = robot.load_mj_model(heightfield=heightfield)
+        _MODEL[key] = robot.load_mj_model(robot_value, heightfield=heightfield)
     return _MODEL[key]
 
 
@@ -66,6 +68,15 @@ class ScenarioKey(NamedTuple):
     variant: str | None
     periods: int | None
     duration_s: float | None
+    robot: robot.Robot | None = None  # None: the paper's robot
+
+    @property
+    def robot_value(self) -> robot.Robot:
+        return robot.resolve(self.robot)
+
+    def cache_name(self) -> str:
+        """The key as the program cache names it: the scenario's fields and the robot's digest."""
+        return f"{self._replace(robot=None)!r}/robot={self.robot_value.sha256}"
 
 
 class Program(NamedTuple):
@@ -79,15 +90,18 @@ class Program(NamedTuple):
     start_contacts_xy: object = None  # (k, 2) where the rough ground stays flat (the start pose's contacts)
 
 
-def scenario_key(controller: str, spec: dict) -> ScenarioKey:
-    return ScenarioKey(controller, spec.name, spec.variant, spec.periods, spec.duration_s)
+def scenario_key(controller: str, spec: dict, robot_value=None) -> ScenarioKey:
+    """The key of a config's scenario entry ``spec`` for ``robot_value`` (None: the paper's robot)."""
+    paper = robot_value is None or robot_value == robot.paper_robot()
+    return ScenarioKey(controller, spec.name, spec.variant, spec.periods, spec.duration_s,
+                       None if paper else robot_value)
 
 
 def build_scenario(key: ScenarioKey, model) -> scenarios.Scenario:
-    """The scenario that ``key`` names, on ``model`` (an ``mujoco.MjModel``)."""
+    """The scenario that ``key`` names, on ``model`` (an ``mujoco.MjModel`` of the key's robot)."""
     periods = scenarios.default_config(key.name).config_periods if key.periods is None else key.periods
     return scenarios.make_scenario(key.name, key.controller, variant=key.variant, periods=periods, mj_model=model,
-                                   duration_s=key.duration_s)
+                                   duration_s=key.duration_s, robot=key.robot)
 
 
 def batch_sharding(devices=None):
@@ -125,13 +139,13 @@ def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Progr
     ``perturbations.PerturbationSpec``): the program takes a batch of draws as its third argument."""
     cache_key = (key, backend, perturbations)
     if cache_key not in _PROGRAMS:
-        model = mj_model(perturbations)
+        model = mj_model(perturbations, key.robot)
         sc = build_scenario(key, model)
         layout = gs.GainLayout(key.controller)
         spots = None
         if perturbations is not None:
             spots = pert.start_contacts_xy(robot.contact_model(model, sc.setup.ramp_contacts),
-                                           rollout.initial_qpos(model, sc.setup.plan))
+                                           rollout.initial_qpos(model, sc.setup.plan, sc.setup.robot))
         if backend == "mujoco":
             from tecvp_jax.sim import backend_mujoco
 
@@ -147,7 +161,7 @@ def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Progr
                 metrics, _ = run.run(layout.unflatten(flat_gains), terrain, *draws)
                 return metrics
 
-            name = f"evaluate/mjx/{key!r}" + ("" if perturbations is None else f"/{perturbations!r}")
+            name = f"evaluate/mjx/{key.cache_name()}" + ("" if perturbations is None else f"/{perturbations!r}")
             batched = program_cache.CachedProgram(jax.vmap(run_flat), name, batch_sharding())
         _PROGRAMS[cache_key] = Program(key, sc, run, batched, layout, backend, perturbations, spots)
     return _PROGRAMS[cache_key]
@@ -177,7 +191,7 @@ def uses_slopes(spec: dict) -> bool:
 def terrain_for(prog: Program, slope_deg: float) -> terrain_lib.Terrain:
     if prog.key.name != "wheeled_slope":
         return prog.scenario.terrain
-    return terrain_lib.make_terrain(prog.key.variant, slope_deg, scenarios.ramp_start_for_wheeled())
+    return terrain_lib.make_terrain(prog.key.variant, slope_deg, scenarios.ramp_start_for_wheeled(robot=prog.key.robot))
 
 
 class Progress:
@@ -289,7 +303,7 @@ def run_chunk(task: ChunkTask) -> dict:
 
 def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
              progress: Progress | None = None, backend: str = "mjx", store=None, perturbations=None,
-             executor=None, draw_spec=None, draw_offset: int = 0) -> Evaluation:
+             executor=None, draw_spec=None, draw_offset: int = 0, robot_value=None) -> Evaluation:
     """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope, and with
     ``perturbations`` (a ``PerturbationSpec``) on each of its ``samples`` draws.
 
@@ -301,7 +315,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
     ``store`` (a ``chunk_store.ChunkFolder``): each chunk it already holds is read back instead of run,
     and each chunk run is saved to it as soon as it is done (a resumable sweep). ``executor``: where the
     chunks run (default ``executor.current()``: this process unless the command line chose Ray); the
-    results are the same on any."""
+    results are the same on any. ``robot_value``: the robot (a ``Robot``; default: the paper's)."""
     from tecvp_jax.tuning import executor as executor_lib
 
     executor = executor or executor_lib.current()
@@ -333,7 +347,8 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
 
     def tasks():
         for s, c, chunk in todo:
-            prog = program(scenario_key(controller, scenario_specs[s]), backend, perturbations)  # built, not compiled
+            prog = program(scenario_key(controller, scenario_specs[s], robot_value), backend,
+                           perturbations)  # built, not compiled
             padded = _pad_rows(chunk, batch_size)  # always the same size: one compiled shape per scenario
             for i in padded:
                 if (s, rows[i][2]) not in terrains:

@@ -26,6 +26,7 @@ import os
 import numpy as np
 
 from tecvp_jax.control import stability
+from tecvp_jax.model.robot import paper_robot
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.simulate import to_python as clean
 from tecvp_jax.tuning import config as config_lib
@@ -33,7 +34,7 @@ from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning import replay, risk
-from tecvp_jax.tuning.defaults import default_robustness_config
+from tecvp_jax.tuning.defaults import default_robustness_config, scaled_perturbations
 
 SCHEMA = "tecvp-robustness/1"
 MAX_DELAY_STEPS = 20  # the delay margin is searched over 0-20 ms
@@ -53,11 +54,14 @@ class RobustnessError(ValueError):
     pass
 
 
-def load_setup(config_path: str | None, samples: int | None, backend: str | None):
+def load_setup(config_path: str | None, samples: int | None, backend: str | None, robot_path: str | None = None,
+               any_robot: bool = False):
     """(config, sha256) of the robustness run: the file's, or ``defaults.default_robustness_config()``; ``samples`` and ``backend``
-    override the config's. A config without perturbations gets the default set."""
+    override the config's, ``robot_path`` (``--robot``) its robot. A config without perturbations gets the default
+    set, carried over to the robot (``defaults.scaled_perturbations``)."""
     import hashlib
 
+    default_ranges = config_path is None
     if config_path is None:
         raw = default_robustness_config()
         sha, name, where = None, raw["name"], "."
@@ -72,6 +76,7 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
         raw = dict(raw)
         if raw.get("perturbations") is None:
             raw["perturbations"] = default_robustness_config()["perturbations"]
+            default_ranges = True
     raw["perturbations"] = dict(raw["perturbations"])
     if samples is not None:
         raw["perturbations"]["samples"] = samples
@@ -79,7 +84,10 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
         raw["backend"] = backend
     raw.pop("tune", None)
     try:
-        cfg = config_lib.validate(raw, name, where)
+        cfg = config_lib.validate(raw, name, where, robot_path=robot_path, any_robot=any_robot)
+        if default_ranges and cfg.robot_value != paper_robot():
+            raw["perturbations"] = scaled_perturbations(raw["perturbations"], cfg.robot_value)
+            cfg = config_lib.validate(raw, name, where, robot_path=robot_path, any_robot=any_robot)
     except config_lib.ConfigError as error:
         raise RobustnessError(f"{config_path or 'the default robustness config'}: {error}") from None
     if sha is None:
@@ -162,7 +170,7 @@ def run(gains_path: str, cfg: config_lib.Config, gains) -> dict:
     parts = {"draws": [], "delay": [], "gain": [], "axis": []}
     compilations = {}
     for s, scen in enumerate(cfg.scenarios):
-        prog = ev.program(ev.scenario_key(cfg.controller, scen), cfg.backend, wide)
+        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
         spots = prog.start_contacts_xy
         nominal = pert.nominal_draw(wide)
         for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]):
@@ -266,7 +274,7 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
     analytic = None
     if cfg.controller == "tecvp":
         gains = layout.unflatten(np.asarray(flat, np.float64))
-        mass = float(np.sum(ev.mj_model().body_mass))
+        mass = float(np.sum(ev.mj_model(None, cfg.robot_value).body_mass))
         k, kd, kk = (float(np.asarray(x)[1]) for x in (gains.stance.K, gains.stance.Kd, gains.stance.Kk))
         analytic = {**{key: float(v) for key, v in stability.routh_margins(gains.stance, mass).items()},
                     "delay_margin_tripod_ms": 1e3 * stability.delay_margin_s(k, kd, kk, mass, stability.TRIPOD_LEGS),
@@ -483,7 +491,7 @@ def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Confi
         doc = run(path, cfg, gains)
         doc["label"] = label
         doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv,
-                                              executor=executor_lib.current().record())
+                                              executor=executor_lib.current().record(), robot=cfg.robot_value)
         doc["provenance"]["gains_sha256"] = (provenance.file_digest(path) if os.path.exists(path) else
                                              provenance.digest(gains_to_dict(gains)))
         docs.append(doc)

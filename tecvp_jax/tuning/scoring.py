@@ -143,7 +143,7 @@ def stance_margins(cfg, flat: np.ndarray) -> dict:
     if cfg.controller != "tecvp":
         return {k: np.full(n, np.nan) for k in MARGIN_COLUMNS}
     gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
-    return stability.routh_margins(gains.stance, float(np.sum(ev.mj_model().body_mass)))
+    return stability.routh_margins(gains.stance, float(np.sum(ev.mj_model(None, cfg.robot_value).body_mass)))
 
 
 def perturbation_summary(spec) -> dict | None:
@@ -157,7 +157,8 @@ def gains_document(cfg: Config, flat: np.ndarray, scored: Scored, g: int, sha: s
                    argv=None) -> dict:
     """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``."""
     gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
-    prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record())
+    prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record(),
+                             robot=cfg.robot_value)
     return {
         "schema": SCHEMA,
         **gains_to_dict(gains),
@@ -176,6 +177,7 @@ def gains_document(cfg: Config, flat: np.ndarray, scored: Scored, g: int, sha: s
         "config_sha256": sha,
         "seed": seed,
         "backend": prov["backend"],
+        "robot": prov["robot"],
         "versions": prov["versions"],
         "source_sha256": prov["source_sha256"],
         "command": prov["command"],

@@ -76,7 +76,7 @@ def manifest(cfg: Config, sha: str) -> dict:
     plan = ev.chunk_plan(cfg.sampler.total + 1, cfg.scenarios, cfg.slopes_deg, cfg.batch_size, _samples(cfg))
     return {"config": cfg.name, "config_sha256": sha, "backend": cfg.backend, "batch_size": cfg.batch_size,
             "rollouts": sum(len(rows) for _, _, rows in plan), "chunks": len(plan),
-            "source_digest": fingerprint.source_digest()}
+            "source_digest": fingerprint.source_digest(), "robot_sha256": cfg.robot_value.sha256}
 
 
 def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> SweepRun:
@@ -91,7 +91,8 @@ def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> Sweep
     compile_before = ev.compile_seconds()
     start = time.perf_counter()
     evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, all_flat, cfg.batch_size,
-                             progress, backend=cfg.backend, store=store, perturbations=cfg.perturbation_spec)
+                             progress, backend=cfg.backend, store=store, perturbations=cfg.perturbation_spec,
+                             robot_value=cfg.robot_value)
     compile_s = ev.compile_seconds() - compile_before
     executor = executor_lib.current()
     if executor.kind != "local":  # its workers compiled (each its own, side by side): the longest of them
@@ -113,7 +114,7 @@ def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, sh
     progress = ev.Progress(len(rows), f"validation {cfg.name}", enabled=show_progress)
     start = time.perf_counter()
     result = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flats, cfg.batch_size, progress,
-                         backend=cfg.backend, perturbations=spec)
+                         backend=cfg.backend, perturbations=spec, robot_value=cfg.robot_value)
     return ValidationRun(np.asarray(top, np.int64), flats, result, time.perf_counter() - start)
 
 
@@ -144,7 +145,7 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
     ranks = np.empty(len(all_flat), np.int64)
     ranks[order] = np.arange(1, n + 1)
     ranks[n] = 0  # the reference row is not ranked
-    keys = [ev.scenario_key(cfg.controller, s) for s in cfg.scenarios]
+    keys = [ev.scenario_key(cfg.controller, s, cfg.robot_value) for s in cfg.scenarios]
     compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""):
                     ev.compilations_of_executor(k, cfg.backend, cfg.perturbation_spec) for k in keys}
     best = int(order[0])
@@ -152,7 +153,7 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
     if validated is not None:
         best = int(validated.ids[validated.order[0]])
     prov = provenance.record(sha, cfg.sampler.seed, backend=cfg.backend, argv=argv,
-                             executor=executor_lib.current().record())
+                             executor=executor_lib.current().record(), robot=cfg.robot_value)
     status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
     rollout_status_counts = {name: int(np.sum(scored.rollout_status[evaluation.gain_set < n] == i))
                              for i, name in enumerate(obj.STATUSES)}

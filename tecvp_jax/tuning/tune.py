@@ -217,7 +217,7 @@ def _load_checkpoint(out, sha) -> tuple[dict, dict]:
                           f"{meta.get('format')!r}, this one reads {CHECKPOINT_FORMAT!r}); run without --resume")
     if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT or meta.get("config_sha256") != sha:
         found = meta.get("config_sha256") if isinstance(meta, dict) else None
-        raise ResumeError(f"--resume: the checkpoint in {out} belongs to another config (sha256 "
+        raise ResumeError(f"--resume: the checkpoint in {out} belongs to another config or robot (sha256 "
                           f"{str(found or '?')[:12]}...); run without --resume or pick another --out")
     return meta, arrays
 
@@ -247,7 +247,7 @@ class _Objective:
         cfg = self.cfg if slopes is None else self.cfg.with_slopes(slopes)
         evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size,
                                  backend=cfg.backend, perturbations=cfg.perturbation_spec, draw_spec=draw_spec,
-                                 draw_offset=draw_offset)
+                                 draw_offset=draw_offset, robot_value=cfg.robot_value)
         return scoring.Scored(cfg, flat, evaluation)
 
 
@@ -305,7 +305,9 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
     if not resume and any(os.path.exists(os.path.join(out, name)) for name in (CHECKPOINT, LEGACY_CHECKPOINT)):
         raise ResumeError(f"--out: {out} holds a tuning checkpoint; pass --resume to continue it or choose "
                           "another folder")
-    meta, arrays = _load_checkpoint(out, sha) if resume else (None, None)
+    # the checkpoint belongs to this config and this robot: another robot's state is never resumed
+    ckpt_key = sha if cfg._robot is None else f"{sha}+robot:{cfg.robot_value.sha256}"
+    meta, arrays = _load_checkpoint(out, ckpt_key) if resume else (None, None)
     saved = set(meta["phases"]) if meta else set()
     os.makedirs(out, exist_ok=True)
     evaluate = _Objective(cfg)
@@ -331,7 +333,7 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
     for method in order:
         while phases[method].iteration < t.iterations:
             phases[method] = advance[method](phases[method])
-            _save_checkpoint(out, sha, phases)
+            _save_checkpoint(out, ckpt_key, phases)
             if show_progress:
                 h = phases[method].history[-1]
                 print(f"tune {cfg.name} [{method}] iteration {h['iteration']}/{t.iterations}: objective "
@@ -340,7 +342,7 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
             if on_iteration is not None:
                 on_iteration(method, phases[method].iteration)
         phases[method] = phases[method]._replace(finished=True)
-    _save_checkpoint(out, sha, phases)
+    _save_checkpoint(out, ckpt_key, phases)
     tuning_s = time.perf_counter() - wall_start  # this invocation's iterations (none when resuming a finished run)
     selection = select(cfg, evaluate, phases, order)
     wall = time.perf_counter() - wall_start
@@ -438,10 +440,10 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float) -> list:
     from tecvp_jax.tuning import robustness
 
     wide = robustness.search_spec(cfg.perturbation_spec)
-    step_ms = 1e3 * float(ev.mj_model(wide).opt.timestep)
+    step_ms = 1e3 * float(ev.mj_model(wide, cfg.robot_value).opt.timestep)
     setups = []
     for scen in cfg.scenarios:
-        prog = ev.program(ev.scenario_key(cfg.controller, scen), cfg.backend, wide)
+        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
         base = [pert.draw(draw_spec, d, prog.start_contacts_xy) for d in range(draw_spec.samples)]
         for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]):
             setups.append((prog, ev.terrain_for(prog, slope), base))
@@ -523,13 +525,13 @@ def _autodiff_program(cfg):
 
     spec = cfg.perturbation_spec
     runs = []
-    model = robot.load_mj_model(heightfield=None if spec is None else pert.heightfield_kwargs(spec))
+    model = robot.load_mj_model(cfg.robot_value, heightfield=None if spec is None else pert.heightfield_kwargs(spec))
     model.opt.iterations = 1  # MJX's constraint solver loops with lax.while_loop unless it runs one iteration,
     # and reverse-mode autodiff cannot go through a while_loop: the gradient program steps a one-iteration
     # solver (its line search is scan-based). Histories report that program's objective; the final
     # evaluation (report.md, best_gains.json) uses the full solver.
     for scen in cfg.scenarios:
-        key = ev.scenario_key(cfg.controller, scen)
+        key = ev.scenario_key(cfg.controller, scen, cfg.robot_value)
         sc = ev.build_scenario(key, model)
         run = rollout.make_rollout(model, sc.setup, sc.duration_s, gradient_steps=t.autodiff.horizon_steps,
                                    perturbations=spec)
@@ -539,7 +541,7 @@ def _autodiff_program(cfg):
         draws = None
         if spec is not None:
             spots = pert.start_contacts_xy(robot.contact_model(model, sc.setup.ramp_contacts),
-                                           rollout.initial_qpos(model, sc.setup.plan))
+                                           rollout.initial_qpos(model, sc.setup.plan, sc.setup.robot))
             draws = jax.tree.map(jnp.asarray, pert.draws(spec, range(spec.samples), spots))
         runs.append((run, terrain, draws))
     aggregate = None if spec is None else cfg.objective.aggregate
@@ -749,7 +751,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
     atomic_text(os.path.join(out, "report.md"), report)
     histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, cfg.tune.seed, backend=cfg.backend, argv=argv,
-                             executor=executor_lib.current().record())
+                             executor=executor_lib.current().record(), robot=cfg.robot_value)
     provenance.write_folder_record(out, prov,
                                    ["best_gains.json", *histories, *pictures, "report.md", CHECKPOINT],
                                    config=cfg.name)
