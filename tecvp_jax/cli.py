@@ -156,7 +156,7 @@ def _build_parser():
                         formatter_class=_HelpFormatter)
     rb.add_argument("robot_file", metavar="FILE.yaml", help="robot file, e.g. configs/robots/paper_hexapod.yaml")
     rb.add_argument("--mjcf", metavar="OUT.xml", default=None,
-                    help="also write the robot's MJCF (MjSpec.to_xml) to this file (default: write nothing)")
+                    help="also write the robot's MJCF (every number exact) to this file (default: write nothing)")
 
     be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
                         "controller cost and operation counts against the paper",

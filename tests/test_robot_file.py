@@ -1,5 +1,5 @@
-"""The robot file (issue 20, items 1, 2, 5 and 9): the paper's robot file compiles with MjSpec to today's
-hexapod.xml field by field, bad robot files are refused in one line naming the key, a scaled robot's kinematics
+"""The robot file (issue 20, items 1, 2, 5 and 9): the paper's robot file compiles with MjSpec to hexapod.xml's
+model field by field and hexapod.xml is the MJCF writer's output of it, bad robot files are refused in one line naming the key, a scaled robot's kinematics
 agree with MuJoCo's sites, and `tecvp robot` prints the designer's checks. No MJX compilation here."""
 
 from __future__ import annotations
@@ -23,9 +23,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PAPER = os.path.join(ROOT, "configs", "robots", "paper_hexapod.yaml")
 SCHEMA_FILE = os.path.join(ROOT, "configs", robot_file.SCHEMA_ID)
 HEIGHTFIELD = dict(shape=(12, 30), half_size_m=(2.0, 0.8), centre_x_m=0.6, max_height_m=0.04)
-# to_xml writes numbers to 6 significant digits: the joint ranges (radians) and the visual capsules' frames move
-SIX_DIGIT_FIELDS = {"jnt_range", "geom_pos", "geom_quat", "geom_size", "geom_aabb", "geom_rbound", "cam_quat",
-                    "cam_mat0"}
+PAPER_REL, HEXAPOD_XML_REL = "configs/robots/paper_hexapod.yaml", "tecvp_jax/model/mjcf/hexapod.xml"
 
 
 def paper_raw() -> dict:
@@ -63,23 +61,42 @@ def test_model_differences_names_what_differs():
     assert build.model_differences(a, b, skip=("body_mass", "opt.iterations")) == []
 
 
-def test_the_generated_mjcf_loads_to_the_same_model_but_for_six_digit_numbers(paper, tmp_path):
-    """`tecvp robot --mjcf` writes MjSpec.to_xml, which states numbers to 6 significant digits: the joint
-    ranges (2.61799 for 150 deg) and the visual capsules' frames move by < 1e-5, nothing else. This is why
-    mjcf/hexapod.xml stays hand-written (docs/robot.md, "State of play")."""
-    out = tmp_path / "hexapod.xml"
-    assert cli.main(["robot", PAPER, "--mjcf", str(out)]) == 0
+def test_the_committed_hexapod_xml_is_the_writers_output_of_the_paper_file(paper):
+    """mjcf/hexapod.xml is generated, not hand-written: it cannot go stale (the model it compiles to is the
+    builder's: test_the_mjspec_model_equals_hexapod_xml_in_every_field)."""
+    committed = open(robot.MJCF_PATH, encoding="utf-8").read()
+    assert os.path.samefile(robot.MJCF_PATH, os.path.join(ROOT, HEXAPOD_XML_REL))
+    assert committed == build.mjcf_text(paper, PAPER_REL, HEXAPOD_XML_REL), \
+        f"regenerate it: tecvp robot {PAPER_REL} --mjcf {HEXAPOD_XML_REL}"
+    assert committed.startswith("<!--\n  Generated from configs/robots/paper_hexapod.yaml by")
+    assert 'range="-150 150"' in committed and 'range="-165 165"' in committed  # degrees, as the builder gave them
+
+
+@pytest.mark.parametrize("scale", [1.0, 1.3])
+def test_tecvp_robot_mjcf_writes_an_mjcf_that_compiles_to_the_builders_model(scale, tmp_path):
+    """`tecvp robot FILE --mjcf OUT.xml` writes every number exactly: the file compiles to the MjSpec model in
+    every array, option and name. Some of the 1.3-scaled robot's numbers need all 17 digits (its foot radius
+    0.02 x 1.3 = 0.026000000000000002 m)."""
+    r = robot_file.load_robot(PAPER) if scale == 1.0 else _scaled(scale)
+    source = tmp_path / "robot.yaml"
+    source.write_text(yaml.safe_dump(r.to_dict()), encoding="utf-8")
+    out = tmp_path / "robot.xml"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli.main(["robot", str(source), "--mjcf", str(out)]) == 0
     text = out.read_text(encoding="utf-8")
-    assert text.startswith("<!--") and "Generated from" in text
-    generated = build.movable_ramps(mujoco.MjModel.from_xml_path(str(out)))
-    built = build.compile_model(paper)
-    diffs = build.model_differences(generated, built)
-    assert set(diffs) <= SIX_DIGIT_FIELDS, diffs
-    for field in diffs:
-        assert np.allclose(getattr(generated, field), getattr(built, field), rtol=1e-5, atol=1e-5), field
-    visual = built.geom_group == 1
-    moved = np.any(generated.geom_pos != built.geom_pos, axis=1) | np.any(generated.geom_quat != built.geom_quat, 1)
-    assert not np.any(moved & ~visual), "a colliding geom moved"
+    assert text == build.mjcf_text(r, str(source), str(out))
+    written = build.movable_ramps(mujoco.MjModel.from_xml_path(str(out)))
+    assert build.model_differences(written, build.compile_model(r)) == []
+    if scale != 1.0:
+        assert 'size="0.026000000000000002"' in text, "no number needed full precision"
+
+
+def test_the_mjcf_writer_refuses_an_mjcf_that_compiles_to_another_model(paper, monkeypatch):
+    """mjcf_text checks its XML before returning it: MjSpec's default to_xml (6 significant digits, compiled
+    values) narrows the joint ranges by 3.9e-6 rad, and is refused."""
+    monkeypatch.setattr(build, "spec_xml", lambda spec: spec.to_xml())
+    with pytest.raises(ValueError, match="does not compile to its MjSpec model: .* differs"):
+        build.mjcf_text(paper)
 
 
 def test_the_paper_file_restates_the_module_constants(paper):

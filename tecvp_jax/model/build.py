@@ -1,10 +1,12 @@
 """The MuJoCo model of a robot file, built with ``mujoco.MjSpec`` (MuJoCo's model-editing API, no XML templates).
 
 ``build_spec(robot)`` returns the spec, ``compile_model(robot)`` the ``MjModel`` (ramp planes marked movable,
-as ``robot.load_mj_model`` does), ``mjcf_text(robot)`` the MJCF (``spec.to_xml()``, behind a header comment).
-For ``configs/robots/paper_hexapod.yaml`` the compiled model equals ``mjcf/hexapod.xml``'s in every field
-(``model_differences``; ``tests/test_robot_file.py``), with the same element names and order: the code finds
-bodies, joints, geoms, sites and sensors by name and relies on the order of the legs (``robot.LEG_NAMES``).
+as ``robot.load_mj_model`` does), ``mjcf_text(robot)`` the MJCF, every number exact (``spec_xml``), behind a
+header comment. ``mjcf/hexapod.xml`` is ``mjcf_text`` of ``configs/robots/paper_hexapod.yaml`` (``tecvp robot
+configs/robots/paper_hexapod.yaml --mjcf tecvp_jax/model/mjcf/hexapod.xml``; ``tests/test_robot_file.py`` checks
+that it is current and compiles to the builder's model in every field, ``model_differences``), with the same
+element names and order: the code finds bodies, joints, geoms, sites and sensors by name and relies on the order
+of the legs (``robot.LEG_NAMES``).
 
 What the builder adds beyond the file's numbers (the world and the drawing, the same for every robot):
   - the terrain: the ground plane and three ramp planes, one per lateral group of contact geoms, parked 10 m
@@ -170,7 +172,7 @@ def build_spec(r, heightfield: dict | None = None):
 
     spec = mujoco.MjSpec()
     spec.modelname = "tecvp_hexapod"
-    spec.compiler.degree = True  # joint ranges in degrees: the MJCF states them so, exactly (to_xml writes %g)
+    spec.compiler.degree = True  # joint ranges in degrees: the MJCF states them so ("-150 150")
     spec.compiler.autolimits = True
     spec.option.timestep = r.control.period_s
     spec.option.solver = getattr(mujoco.mjtSolver, f"mjSOL_{OPTION['solver'].upper()}")
@@ -243,17 +245,38 @@ def compile_model(r, heightfield: dict | None = None):
 
 
 HEADER = """<!--
-  Generated from {source} by `tecvp robot {source} --mjcf {target}` (tecvp_jax/model/build.py, MjSpec.to_xml):
-  do not edit; edit the robot file and regenerate. What each number means and why: the robot file's comments and
-  docs/robot.md.
+  Generated from {source} by
+    tecvp robot {source} --mjcf {target}
+  (tecvp_jax/model/build.py): do not edit; edit the robot file and regenerate.
+  Every number is the one the MjSpec builder holds, written exactly (the shortest decimal that reads back as the
+  same double) in the notation the builder gave it (joint ranges in degrees, MJCF's default unit; capsules by
+  fromto), so this file compiles to the builder's model bit for bit. What each number is and why: the robot
+  file's comments and docs/robot.md ("Why the paper robot's numbers", "What the builder adds").
 -->
 """
 
 
+def spec_xml(spec) -> str:
+    """The MJCF of ``spec`` as the spec holds it, every number exact: ``MjSpec.to_xml`` with the compiler's
+    ``savecompiled`` and ``savecanonical`` off (MuJoCo then writes each number's shortest round-trip decimal and
+    keeps ``fromto``, degrees and ``xyaxes`` as written; with them on, the default, it writes the compiled values
+    to 6 significant digits, which moves the joint ranges by 3.9e-6 rad). Neither flag is saved in the XML."""
+    spec.compiler.savecompiled = False
+    spec.compiler.savecanonical = False
+    return spec.to_xml()
+
+
 def mjcf_text(r, source: str = "ROBOT.yaml", target: str = "OUT.xml") -> str:
-    """The MJCF of robot file ``r`` (MjSpec's ``to_xml``, numbers to MuJoCo's 6 significant digits), behind a
-    header comment naming where it came from."""
-    return HEADER.format(source=source, target=target) + build_spec(r).to_xml()
+    """The MJCF of robot file ``r`` (``spec_xml`` of ``build_spec(r)``) behind a header comment naming where it
+    came from. Checked before it is returned: it compiles to ``compile_model(r)`` in every field
+    (``model_differences``), else ``ValueError`` naming the first field that differs."""
+    import mujoco
+
+    body = spec_xml(build_spec(r))
+    differs = model_differences(movable_ramps(mujoco.MjModel.from_xml_string(body)), compile_model(r))
+    if differs:
+        raise ValueError(f"the MJCF of robot {r.name} does not compile to its MjSpec model: {differs[0]} differs")
+    return HEADER.format(source=source, target=target) + body
 
 
 def model_differences(a, b, skip=()) -> list[str]:
