@@ -1,8 +1,8 @@
 # yaml-language-server: $schema=../tecvp-robot.schema.json
 # The hexapod wheel-legged robot of Sun et al., "TeCVP", Sensors 2023, 23, 4051 (Section 2): the robot that
-# tecvp_jax/model/mjcf/hexapod.xml and tecvp_jax/model/robot.py describe, number for number
-# (tests/test_robot_file.py compiles this file with MjSpec and compares the model with hexapod.xml's, field by
-# field). What each key means: docs/robot.md. Geometry is the paper's (docs/engineering.md, "Facts the code
+# tecvp_jax/model/robot.py restates number for number and from which tecvp_jax/model/mjcf/hexapod.xml is
+# generated (`tecvp robot configs/robots/paper_hexapod.yaml --mjcf tecvp_jax/model/mjcf/hexapod.xml`;
+# tests/test_robot_file.py checks that it is current). What each key means: docs/robot.md. Geometry is the paper's (docs/engineering.md, "Facts the code
 # relies on"); masses, wheel radii, heights and limits are our choices (the paper gives none), each with its
 # reason below.
 #

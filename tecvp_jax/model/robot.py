@@ -1,8 +1,8 @@
 """Constants of the robot, in one place (SI units). The MJCF is ``mjcf/hexapod.xml`` beside this module.
 
 Geometry is the paper's (Section 2; ``docs/engineering.md``, "Facts the code relies on"); masses, wheel
-radii, heights and limits are our choices, justified in the header comment of the MJCF and, number by number, in
-``configs/robots/paper_hexapod.yaml`` (the robot file; ``robot_file``, ``build``, ``docs/robot.md``).
+radii, heights and limits are our choices, justified number by number in ``configs/robots/paper_hexapod.yaml``
+(the robot file, from which ``build`` generates the MJCF; ``robot_file``, ``docs/robot.md``).
 ``tests/test_kinematics.py`` checks that these constants and the XML agree (forward kinematics against MuJoCo's
 foot sites); ``tests/test_robot_file.py`` that the robot file restates them and builds the same model.
 """
