@@ -615,9 +615,13 @@ def cmd_robot(args, argv) -> int:
         print(line)
     print(f"compiled model (MjSpec): {model.nbody - 1} bodies, {model.njnt} joints, {model.nu} actuators, "
           f"{model.nsensor} touch sensors, total mass {float(np.sum(model.body_mass)):.3f} kg")
-    routh = stability.routh_margins(gains.tuned_gains().stance, report["total_mass_kg"])
-    print(f"Routh margin of the tuned stance gains at {report['total_mass_kg']:.3f} kg (above 1: stable): tripod "
-          f"{float(routh['routh_margin_tripod']):.2f}, standing {float(routh['routh_margin_standing']):.2f}")
+    from tecvp_jax.model.robot import Robot
+
+    carried = gains.named_gain_set("tecvp", "tuned", Robot.from_file(robot))[0]  # tuned, scaled to this robot
+    routh = stability.routh_margins(carried.stance, report["total_mass_kg"])
+    print(f"Routh margin of the tuned stance gains carried over to it (control/gains.py scaled_gains) at "
+          f"{report['total_mass_kg']:.3f} kg (above 1: stable): tripod {float(routh['routh_margin_tripod']):.2f}, "
+          f"standing {float(routh['routh_margin_standing']):.2f}")
     if args.mjcf is not None:
         atomic_text(args.mjcf, build.mjcf_text(robot, args.robot_file, args.mjcf))
         print(f"wrote {args.mjcf}")

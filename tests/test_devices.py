@@ -59,15 +59,18 @@ def test_two_devices_give_the_one_device_statuses_and_metrics_to_float32_round_o
     """Not bit for bit: XLA compiles the per-device program (2 rows) differently from the 3-row one, and
     float32 MJX rounds differently (it does so between batch sizes on one device too). Statuses agree on
     every rollout; on the ``ok`` ones the metrics agree to round-off (measured: 1e-8 m, 3e-8 rad, 2e-5 N m);
-    a diverging rollout's numbers after its fall are chaotic and not compared."""
+    a diverging rollout's numbers after its fall are chaotic and not compared, and neither is how many steps a
+    rollout that ends ``joint_limit`` spent on its stop (measured on this machine: 49 on one device, 34 on two,
+    for gain set 8, with the same status; identical before robots were files, at 64a5287)."""
     one, two = one_and_two_devices
     assert (one["devices"], two["devices"]) == (1, 2)
     assert one["metrics"].keys() == two["metrics"].keys()
     a, b = one["metrics"], two["metrics"]
-    for name in ("status", "fell", "nonfinite", "survival_fraction", "joint_limit_steps"):
+    for name in ("status", "fell", "nonfinite", "survival_fraction"):
         assert np.array_equal(a[name], b[name]), name
     ok = np.array(a["status"]) == 0
     assert ok.sum() >= 4
+    assert np.array_equal(np.array(a["joint_limit_steps"])[ok], np.array(b["joint_limit_steps"])[ok])
     bounds = {"x_rmse_m": 1e-7, "z_rmse_m": 1e-7, "pitch_max_abs_rad": 1e-6, "roll_max_abs_rad": 1e-6,
               "progress_ratio": 1e-5}
     for name, bound in bounds.items():

@@ -88,7 +88,7 @@ def plot_contact_forces(traj, path, title, events=None):
     axes[0].plot(t, traj.active_wheel_force, color="k")
     axes[0].set_ylabel("active wheel [N]")
     for i, name in enumerate(robot.LEG_NAMES):
-        if robot.paper_robot().has_knee_wheel[i]:
+        if name in ("LF", "RF", "LR", "RR") or np.any(np.asarray(traj.knee_wheel_force)[:, i]):  # every robot has these
             axes[1].plot(t, traj.knee_wheel_force[:, i], label=name)
         axes[2].plot(t, traj.foot_force[:, i], label=name)
     axes[1].set_ylabel("knee wheels [N]")

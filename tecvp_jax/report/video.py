@@ -57,7 +57,7 @@ def render_frames(scenario, trajectory, fps: float = 25.0, width: int = 480, hei
     from tecvp_jax.model import robot
     from tecvp_jax.sim import backend_mujoco
 
-    base = robot.load_mj_model() if mj_model is None else mj_model  # every ramp drawn; only contacts were pruned
+    base = robot.load_mj_model(scenario.setup.robot) if mj_model is None else mj_model  # every ramp drawn
     model = backend_mujoco.terrain_model(base, scenario.terrain, scenario.setup.index.ramp_geoms)
     model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
     model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)

@@ -329,7 +329,8 @@ def render(doc: dict) -> str:
     keys = ", ".join(f"{k} {lo:g}" + (f"-{hi:g}" if hi != lo else "") for k, (lo, hi) in spec["ranges"].items())
     scen = ", ".join(s["name"] + (f" ({s['variant']})" if s.get("variant") else "") for s in doc["scenarios"])
     lines = [f"# Robustness of `{os.path.basename(doc['gains_file'])}`", "",
-             f"- config `{doc['config']}`, backend `{doc['backend']}`, scenarios: {scen}; {doc['rollouts']} "
+             f"- robot `{doc.get('provenance', {}).get('robot', {}).get('name', paper_robot().name)}`, config `{doc['config']}`, backend `{doc['backend']}`, "
+             f"scenarios: {scen}; {doc['rollouts']} "
              f"rollouts, compilations {doc['compilations']}",
              f"- perturbations: {doc['samples']} draws (seed {spec['seed']}): {keys}",
              f"- **success rate {fmt(doc['success_rate'], 3)}** ({doc['status_counts']}); nominal robot: "

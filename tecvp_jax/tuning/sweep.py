@@ -392,7 +392,8 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
     scen = ", ".join(s.name + (f" ({s.variant})" if s.variant else "")
                      + (f", {s.periods} period(s)" if s.periods else "")
                      + (f", first {s.duration_s:g} s" if s.duration_s else "") for s in cfg.scenarios)
-    lines += [f"- controller `{cfg.controller}`, backend `{cfg.backend}`, scenarios: {scen}; slopes {cfg.slopes_deg} deg "
+    lines += [f"- robot `{cfg.robot_value.name}` (sha256 {cfg.robot_value.sha256[:12]}), controller `{cfg.controller}`, "
+              f"backend `{cfg.backend}`, scenarios: {scen}; slopes {cfg.slopes_deg} deg "
               "(wheeled_slope only; flat scenarios run once)",
               f"- sampler `{cfg.sampler.type}` (seed {cfg.sampler.seed}): {n} gain sets over "
               f"{', '.join(space.labels) or 'no dimension'}; base gain set `{cfg.gain_space.base}`",

@@ -796,7 +796,8 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
         + "".join(f"; {name[:-2].replace('_', ' ')} {seconds:.1f} s" for name, seconds in result["wall_split_s"].items()
                   if seconds is not None) + ")",
         f"- tuning slopes {cfg.slopes_deg} deg; held-out slopes {cfg.held_out_slopes_deg} deg",
-        f"- backend `{cfg.backend}`, config sha256 `{sha}`, seed {t.seed}, command `{provenance.command_line(argv)}`", ""]
+        f"- robot `{cfg.robot_value.name}` (sha256 {cfg.robot_value.sha256[:12]}), backend `{cfg.backend}`, config "
+        f"sha256 `{sha}`, seed {t.seed}, command `{provenance.command_line(argv)}`", ""]
     rate = scored.perturbed  # with perturbations: the share of ok rollouts over the draws
     if rate:
         spec, agg = cfg.perturbation_spec, cfg.objective.aggregate
