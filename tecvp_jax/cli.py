@@ -1,5 +1,5 @@
 """The ``tecvp`` command. Subcommands: ``simulate``, ``sweep``, ``tune``, ``compare``, ``robustness``, ``bench``,
-``schema``, ``robot``.
+``schema``, ``robot``, ``record``, ``identify``.
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
 Outputs are written to a temporary folder beside the destination and renamed into place at the end
@@ -158,6 +158,8 @@ def _build_parser():
     rb.add_argument("--mjcf", metavar="OUT.xml", default=None,
                     help="also write the robot's MJCF (MjSpec.to_xml) to this file (default: write nothing)")
 
+    _identify_parsers(sub, scenarios)
+
     be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
                         "controller cost and operation counts against the paper",
                         formatter_class=_HelpFormatter)
@@ -166,6 +168,57 @@ def _build_parser():
     be.add_argument("--json", metavar="FILE", default=None,
                     help="also write every measurement to this JSON file (default: print the table only)")
     return parser
+
+
+def _identify_parsers(sub, scenarios):
+    """``record`` and ``identify`` (issue 21; the jobs: ``tecvp_jax/identify/commands.py``)."""
+    rc = sub.add_parser("record", help="write a log of a simulated robot variant (sensor noise included)",
+                        formatter_class=_HelpFormatter)
+    rc.add_argument("scenario", choices=scenarios.SCENARIOS)
+    rc.add_argument("--gains", default="tuned", help="gains file (tecvp-gains/1) or a named gain set")
+    rc.add_argument("--perturb", metavar="KEY=VALUE,...", default=None,
+                    help="the hidden robot: perturbation keys at one value each (as tecvp simulate --perturb)")
+    rc.add_argument("--robot", metavar="FILE", default=None, help="robot file (schema tecvp-robot/1)")
+    rc.add_argument("--duration", type=float, default=None, help="seconds to record (default: the whole scenario)")
+    rc.add_argument("--seed", type=int, default=0, help="seeds the noise stream and what the values leave random")
+    rc.add_argument("--variant", choices=scenarios.WHEELED_VARIANTS, default=None, help="wheeled_slope only")
+    rc.add_argument("--slope-deg", type=float, default=None, help="wheeled_slope only")
+    rc.add_argument("--periods", type=int, default=None, help="tripod only")
+    rc.add_argument("--no-torso", action="store_true",
+                    help="leave out the torso position and velocity columns (a robot without motion capture)")
+    rc.add_argument("--out", required=True, metavar="LOG.npz|LOG.csv", help="the log to write")
+    idf = sub.add_parser("identify", help="fit perturbation keys to robot logs (mujoco.sysid); write "
+                                          "identified.json and perturbations.yaml", formatter_class=_HelpFormatter)
+    idf.add_argument("logs", nargs="+", metavar="LOG", help=".npz, .csv or a ROS 2 bag (folder, .mcap, .db3)")
+    idf.add_argument("--params", required=True, metavar="KEY[,KEY...]", help="keys to fit (docs/identify.md)")
+    idf.add_argument("--robot", metavar="FILE", default=None, help="robot file (schema tecvp-robot/1)")
+    idf.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    idf.add_argument("--widen", type=float, default=2.0,
+                     help="perturbations.yaml: value +- widen x half-width of the 95 %% interval")
+    idf.add_argument("--per-leg", action="store_true", help="one thigh and one shank error per leg")
+    idf.add_argument("--topics", metavar="ROLE=TOPIC,...|FILE.yaml", default=None,
+                     help="a bag's topic mapping: joint_states, command, imu, pose (docs/identify.md)")
+    idf.add_argument("--window-s", type=float, default=0.02, help="length of each replayed window [s]")
+    idf.add_argument("--coarse-window-s", type=float, default=0.02,
+                     help="with a longer --window-s: a first fit on windows this long [s] (0: none)")
+    idf.add_argument("--residual-every", type=int, default=2, help="compare every k-th step of a window")
+    idf.add_argument("--stride-s", type=float, default=0.1, help="one window every this many seconds")
+    idf.add_argument("--max-latency-steps", type=int, default=5, help="latencies profiled: 0 to this [1 ms steps]")
+    idf.add_argument("--max-iters", type=int, default=30, help="optimizer iterations per fit")
+    idf.add_argument("--samples", type=int, default=16, help="perturbations.yaml's samples")
+    idf.add_argument("--seed", type=int, default=0, help="perturbations.yaml's seed")
+    idf.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _identify_command(name, args, argv) -> int:
+    from tecvp_jax.identify import commands
+    from tecvp_jax.identify.fit import IdentifyError
+    from tecvp_jax.identify.log import LogError
+
+    try:
+        return (commands.cmd_record if name == "record" else commands.cmd_identify)(args, argv)
+    except (commands.CommandError, LogError, IdentifyError) as error:
+        raise InputError(str(error)) from None
 
 
 def _backend_option(parser, default=None, default_text="the config's backend (mjx unless it says otherwise)"):
@@ -625,7 +678,9 @@ def main(argv=None) -> int:
     commands = {"simulate": lambda: cmd_simulate(args, argv), "sweep": lambda: cmd_sweep(args, argv),
                 "tune": lambda: cmd_tune(args, argv), "compare": lambda: cmd_compare(args, argv),
                 "robustness": lambda: cmd_robustness(args, argv), "bench": lambda: cmd_bench(args, argv),
-                "schema": lambda: cmd_schema(args, argv), "robot": lambda: cmd_robot(args, argv)}
+                "schema": lambda: cmd_schema(args, argv), "robot": lambda: cmd_robot(args, argv),
+                "record": lambda: _identify_command("record", args, argv),
+                "identify": lambda: _identify_command("identify", args, argv)}
     try:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread: leave SIGTERM alone

@@ -16,7 +16,8 @@ PACKAGE = os.path.join(ROOT, "tecvp_jax")
 # modules of optional extras, each checked before any work by the code named here
 OPTIONAL_MODULES = {"imageio_ffmpeg": ("video", "tecvp_jax/report/video.py::check_path"),
                     "ray": ("ray", "tecvp_jax/tuning/executor.py::check_available"),
-                    "hypothesis": ("testing", "tecvp_jax/testing.py::_st")}
+                    "hypothesis": ("testing", "tecvp_jax/testing.py::_st"),
+                    "rosbags": ("ros", "tecvp_jax/identify/bag.py::check_available")}
 
 
 def pyproject() -> dict:
@@ -112,5 +113,5 @@ def test_dependencies_are_ranges_whose_lower_bounds_are_the_tested_versions():
         assert lower == [pins[name]], (text, pins.get(name))
         assert pins[name] in req.specifier, text
     ci = open(os.path.join(ROOT, ".ci", "run"), encoding="utf-8").read()
-    assert '-c constraints.txt -e ".[dev,ray]"' in ci  # the cluster tests need the extra
+    assert '-c constraints.txt -e ".[dev,ray,sysid,ros]"' in ci  # the cluster and identification tests need them
     assert "-c constraints.txt" in open(os.path.join(ROOT, "README.md"), encoding="utf-8").read().splitlines()[3]

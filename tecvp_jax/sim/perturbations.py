@@ -41,7 +41,14 @@ MODEL_KEYS = {
     "joint_armature_scale": 1.0,  # factor on every joint's armature (reflected rotor inertia)
     "motor_strength_scale": 1.0,  # torque delivered / torque commanded, every actuator
     "link_length_error_m": 0.0,  # physics' thigh and shank length minus the nominal (12 draws) [m]
+    # one value each, what identification fits (tecvp identify; docs/identify.md); added to the above
+    "payload_offset_x_m": 0.0,  # the payload's offset along the torso's x: with _y_m, replaces the polar offset [m]
+    "payload_offset_y_m": 0.0,  # ... along the torso's y [m]
+    "thigh_length_error_m": 0.0,  # every thigh's physics length minus the nominal, one draw for all legs [m]
+    "shank_length_error_m": 0.0,  # every shank's, one draw for all legs [m]
 }
+# the keys added with identification (issue 21): their random streams come after the earlier ones'
+_IDENTIFIED_MODEL_KEYS = ("payload_offset_x_m", "payload_offset_y_m", "thigh_length_error_m", "shank_length_error_m")
 SENSOR_KEYS = {
     "joint_angle_noise_rad": 0.0,  # std of the noise on each leg joint angle [rad]
     "joint_rate_noise_rad_s": 0.0,  # std on each joint rate (legs and active wheel) [rad/s]
@@ -63,8 +70,9 @@ TERRAIN_KEYS = {
 INTEGER_KEYS = ("latency_steps", "control_period_steps")
 SCALAR_KEYS = (*MODEL_KEYS, *SENSOR_KEYS, *TIMING_KEYS, *TERRAIN_KEYS)
 # the order of the keys' random streams: never reorder, only append (draw d stays the same)
-_STREAMS = (*SCALAR_KEYS, "push.force_n", "push.duration_s", "push.time_s", "push.direction",
-            "payload.direction", "noise_key", "terrain.phases")
+_STREAMS = (*(k for k in SCALAR_KEYS if k not in _IDENTIFIED_MODEL_KEYS), "push.force_n", "push.duration_s",
+            "push.time_s", "push.direction", "payload.direction", "noise_key", "terrain.phases",
+            *_IDENTIFIED_MODEL_KEYS)
 
 # the heightfield: a grid of cells under the robot's paths, bumps as a sum of plane waves
 HFIELD_HALF_X_M, HFIELD_HALF_Y_M = 6.0, 1.5
@@ -255,6 +263,12 @@ def draw(spec: PerturbationSpec, draw_index: int, flat_spots_xy=()) -> Perturbat
     d = draw_index
     offset = draw_scalar(spec, "payload_offset_m", d)
     heading = _rng(spec, d, "payload.direction").uniform(0.0, 2 * np.pi)
+    payload_offset = np.array([offset * np.cos(heading), offset * np.sin(heading)])
+    if spec.has("payload_offset_x_m", "payload_offset_y_m"):  # the offset as x and y (identification's form)
+        payload_offset = np.array([draw_scalar(spec, "payload_offset_x_m", d),
+                                   draw_scalar(spec, "payload_offset_y_m", d)], np.float64)
+    links = draw_scalar(spec, "link_length_error_m", d, (robot.NUM_LEGS, 2))
+    links = links + np.array([draw_scalar(spec, "thigh_length_error_m", d), draw_scalar(spec, "shank_length_error_m", d)])
     if spec.terrain_on:
         roughness = float(draw_scalar(spec, "terrain_roughness_m", d))
         wavelength = float(draw_scalar(spec, "terrain_wavelength_m", d))
@@ -264,12 +278,12 @@ def draw(spec: PerturbationSpec, draw_index: int, flat_spots_xy=()) -> Perturbat
         heights = np.zeros(0)
     return Perturbation(
         payload_kg=draw_scalar(spec, "payload_kg", d),
-        payload_offset_m=np.array([offset * np.cos(heading), offset * np.sin(heading)]),
+        payload_offset_m=payload_offset,
         friction=draw_scalar(spec, "friction", d),
         joint_damping_scale=draw_scalar(spec, "joint_damping_scale", d),
         joint_armature_scale=draw_scalar(spec, "joint_armature_scale", d),
         motor_strength_scale=draw_scalar(spec, "motor_strength_scale", d),
-        link_length_error_m=draw_scalar(spec, "link_length_error_m", d, (robot.NUM_LEGS, 2)),
+        link_length_error_m=links,
         joint_angle_noise_rad=draw_scalar(spec, "joint_angle_noise_rad", d),
         joint_rate_noise_rad_s=draw_scalar(spec, "joint_rate_noise_rad_s", d),
         imu_attitude_noise_rad=draw_scalar(spec, "imu_attitude_noise_rad", d),

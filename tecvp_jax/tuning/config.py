@@ -107,6 +107,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import math
 import os
 import re
 import typing
@@ -433,6 +434,12 @@ class Perturbations(Section):
     joint_armature_scale: Spread(0.01, 100.0, description="factor on every joint's armature") = None
     motor_strength_scale: Spread(0.01, 10.0, description="torque delivered / torque commanded") = None
     link_length_error_m: Spread(-0.1, 0.1, description="thigh and shank length errors of the physics [m]") = None
+    payload_offset_x_m: Spread(-0.5, 0.5, description="the payload's offset along the torso's x (with _y_m: "
+                                                      "replaces payload_offset_m's random direction) [m]") = None
+    payload_offset_y_m: Spread(-0.5, 0.5, description="the payload's offset along the torso's y [m]") = None
+    thigh_length_error_m: Spread(-0.1, 0.1, description="one thigh length error for all legs, added to "
+                                                        "link_length_error_m's [m]") = None
+    shank_length_error_m: Spread(-0.1, 0.1, description="one shank length error for all legs, added [m]") = None
     joint_angle_noise_rad: Spread(0.0, 0.5, description="std of joint-angle noise [rad]") = None
     joint_rate_noise_rad_s: Spread(0.0, 50.0, description="std of joint-rate noise [rad/s]") = None
     imu_attitude_noise_rad: Spread(0.0, 0.5, description="std of attitude noise per axis [rad]") = None
@@ -461,6 +468,90 @@ class Perturbations(Section):
             ranges["push"] = {"force_n": self.push.force_n, "duration_s": self.push.duration_s,
                               "time_s": self.push.time_s}
         return pert.make_spec(self.samples, self.seed, ranges)
+
+
+IDENTIFIED_SCHEMA = "tecvp-identified/1"
+# the keys of `tecvp identify` with no range of their own in a config: a per-leg link length -> its key
+_IDENTIFIED_ALIASES = {"thigh_length_error_m": "thigh_length_error_m", "shank_length_error_m": "shank_length_error_m"}
+
+
+def _key_bounds(key: str) -> tuple:
+    """(low, high) a config allows for perturbation ``key`` (the ``Spread`` bounds of ``Perturbations``)."""
+    schema = Perturbations.model_json_schema()["properties"][key]
+    forms = [f for o in schema["anyOf"] for f in o.get("oneOf", [o])]
+    numbers = [f for f in forms if f.get("type") in ("number", "integer")]
+    return numbers[0].get("minimum", -math.inf), numbers[0].get("maximum", math.inf)
+
+
+def ranges_from_identified(doc: dict, widen: float) -> tuple[dict, list]:
+    """({key: (low, high)}, notes) of an ``identified.json`` document (``identify/export.py``'s docstring): value
+    +- widen x half-width of each identified key, per-leg keys as their legs' envelope, the latency in whole
+    steps; an unidentified key keeps ``tecvp robustness``'s default range where it has one."""
+    from tecvp_jax.tuning.defaults import default_robustness_config
+
+    guessed = default_robustness_config()["perturbations"]
+    ranges, notes = {}, []
+    for name, entry in doc.get("parameters", {}).items():
+        key = name.split(".")[0]
+        if not entry.get("identifiable"):
+            if key in guessed and key not in ranges:
+                g = guessed[key]
+                ranges[key] = (g["low"], g["high"]) if isinstance(g, dict) else (g, g)
+                notes.append(f"{key}: not identifiable from the logs; tecvp robustness's default range kept")
+            else:
+                notes.append(f"{key}: not identifiable from the logs; left out")
+            continue
+        value = float(entry["value"])
+        if key == "latency_steps":
+            half = max((entry["high95"] - entry["low95"]) / 2.0, 0.5)
+            low, high = int(math.floor(value - widen * half)), int(math.ceil(value + widen * half))
+        else:
+            half = float(entry["half_width95"])
+            low, high = value - widen * half, value + widen * half
+        lo, hi = _key_bounds(key)
+        low, high = max(low, lo), min(high, hi)
+        if key in ranges:  # another leg of a per-leg key: the envelope
+            low, high = min(low, ranges[key][0]), max(high, ranges[key][1])
+        ranges[key] = (low, high)
+    return ranges, notes
+
+
+def read_identified(path: str) -> dict:
+    """The parsed ``identified.json`` at ``path`` (JSON, schema ``tecvp-identified/1``), or one ConfigError line."""
+    try:
+        with open(path, encoding="utf-8") as handle:
+            doc = json.load(handle)
+    except OSError as problem:
+        raise ConfigError(f"perturbations.from: {path}: cannot read ({problem.strerror})") from None
+    except json.JSONDecodeError as problem:
+        raise ConfigError(f"perturbations.from: {path}: not JSON (line {problem.lineno})") from None
+    if not isinstance(doc, dict) or doc.get("schema") != IDENTIFIED_SCHEMA:
+        raise ConfigError(f"perturbations.from: {path}: schema must be {IDENTIFIED_SCHEMA!r} (tecvp identify's "
+                          "identified.json)")
+    return doc
+
+
+def expand_from(section, config_dir: str = "."):
+    """A ``perturbations:`` section in the form ``{from: DIR/identified.json, widen: 2, [samples, seed, other
+    keys]}`` as the plain section: the identified ranges (``ranges_from_identified``), then the keys it gives
+    itself (they win); ``samples`` defaults to 16. Any other section is returned as it is. ``from`` is read
+    relative to the config's folder."""
+    if not isinstance(section, dict) or "from" not in section:
+        if isinstance(section, dict) and "widen" in section:
+            raise ConfigError("perturbations.widen: applies to the form {from: DIR/identified.json, widen: W} only")
+        return section
+    source = section["from"]
+    if not isinstance(source, str) or not source:
+        raise ConfigError("perturbations.from: must be the path of an identified.json (tecvp identify --out DIR)")
+    widen = section.get("widen", 2.0)
+    if isinstance(widen, bool) or not isinstance(widen, (int, float)) or not 0 <= widen <= 100:
+        raise ConfigError(f"perturbations.widen: must be a number in [0, 100], got {widen!r}")
+    path = source if os.path.isabs(source) else os.path.join(config_dir, source)
+    ranges, _ = ranges_from_identified(read_identified(path), float(widen))
+    out = {"samples": 16, "seed": 0}
+    out.update({k: [lo, hi] for k, (lo, hi) in ranges.items()})
+    out.update({k: v for k, v in section.items() if k not in ("from", "widen")})
+    return out
 
 
 class SweepValidation(Section):
@@ -908,6 +999,8 @@ def _refuse_empty(raw):
 def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False) -> Config:
     """Check ``raw`` (parsed YAML) and return the resolved config (defaults filled in, gains loaded)."""
     _refuse_empty(raw)
+    if isinstance(raw, dict) and isinstance(raw.get("perturbations"), dict):
+        raw = {**raw, "perturbations": expand_from(raw["perturbations"], config_dir)}
     try:
         cfg = Config.model_validate(raw, context={"name": name, "need_tune": need_tune})
     except ValidationError as error:

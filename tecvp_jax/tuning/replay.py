@@ -16,6 +16,8 @@
 
 from __future__ import annotations
 
+import os
+
 from pydantic import ValidationError
 
 from tecvp_jax.sim import perturbations as pert
@@ -63,7 +65,10 @@ def read_perturbations(path: str) -> pert.PerturbationSpec:
     if not isinstance(raw, dict) or raw.get("perturbations") is None:
         raise ReplayError(f"--perturbations: {path} has no perturbations section (a config, a file with one, or "
                           "a perturbed run's summary.json / robustness.json)")
-    section = raw["perturbations"]
+    try:
+        section = config_lib.expand_from(raw["perturbations"], os.path.dirname(os.path.abspath(path)))
+    except config_lib.ConfigError as error:
+        raise ReplayError(f"--perturbations: {path}: {error}") from None
     if isinstance(section, dict) and "ranges" in section:
         section = _json_block(section)
     try:

@@ -1,0 +1,209 @@
+"""The ``tecvp record`` and ``tecvp identify`` commands: their options checked (one line, exit 2, nothing
+written), the job run, the outputs written atomically (``store.atomic``) with a provenance record.
+
+``identified.json`` holds no timestamp or path of this machine beyond the logs' given paths: the same logs
+and options write it byte for byte again (``provenance.json`` beside it has the time and the command).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+
+class CommandError(ValueError):
+    """A bad option or input of record / identify: one line."""
+
+
+def load_robot(path: str | None):
+    """``--robot FILE``: the robot file's model (not threaded through the simulation on this branch yet)."""
+    if path is None:
+        return None
+    raise CommandError("--robot: not available on this branch")
+
+
+def _gains(text: str, controller: str = "tecvp"):
+    from tecvp_jax.control import gains as gains_lib
+    from tecvp_jax.store.gains_io import GainsFileError, load_gains
+
+    if os.path.exists(text):
+        try:
+            return load_gains(text, controller), text
+        except GainsFileError as error:
+            raise CommandError(f"--gains {error}") from None
+    if text in gains_lib.TECVP_GAIN_SETS:
+        return gains_lib.TECVP_GAIN_SETS[text](), text
+    raise CommandError(f"--gains: {text} is neither a gains file nor a named gain set "
+                       f"({', '.join(sorted(gains_lib.TECVP_GAIN_SETS))})")
+
+
+def cmd_record(args, argv) -> int:
+    from tecvp_jax.identify import log as log_lib
+    from tecvp_jax.identify import record
+    from tecvp_jax.store import provenance
+    from tecvp_jax.tuning import replay
+
+    load_robot(args.robot)
+    out = args.out
+    if not out.lower().endswith((".npz", ".csv")):
+        raise CommandError(f"--out: {out} must end in .npz or .csv")
+    folder = os.path.dirname(os.path.abspath(out))
+    if not os.path.isdir(folder):
+        raise CommandError(f"--out: folder {folder} does not exist")
+    if os.path.isdir(out):
+        raise CommandError(f"--out: {out} is a folder")
+    if args.duration is not None and not 0.05 <= args.duration <= 600:
+        raise CommandError(f"--duration: must be in [0.05, 600] s, got {args.duration:g}")
+    if args.periods is not None and args.periods < 1:
+        raise CommandError(f"--periods: must be at least 1, got {args.periods}")
+    if not 0 <= args.seed <= 2**31 - 1:
+        raise CommandError(f"--seed: must be in [0, {2**31 - 1}], got {args.seed}")
+    gains, name = _gains(args.gains)
+    try:
+        if args.perturb:
+            replay.perturb_spec(args.perturb, args.seed)
+    except replay.ReplayError as error:
+        raise CommandError(str(error)) from None
+    if args.slope_deg is not None and args.scenario != "wheeled_slope":
+        raise CommandError("--slope-deg: applies to wheeled_slope only")
+    if args.variant is not None and args.scenario != "wheeled_slope":
+        raise CommandError("--variant: applies to wheeled_slope only")
+    if args.periods is not None and args.scenario != "tripod":
+        raise CommandError("--periods: applies to tripod only")
+    try:
+        log, metrics = record.record_log(args.scenario, gains, name, args.perturb or "", args.seed, args.duration,
+                                         args.variant, args.slope_deg, args.periods, torso=not args.no_torso,
+                                         robot_file=args.robot)
+    except ValueError as error:  # scenario options out of range (scenarios.check_name and the plans)
+        raise CommandError(str(error)) from None
+    log = log._replace(metadata={**log.metadata, "source": {**log.metadata["source"],
+                                                            "command": provenance.command_line(argv)}})
+    (log_lib.write_npz if out.lower().endswith(".npz") else log_lib.write_csv)(out, log)
+    print(f"wrote {out}: {log.steps} steps ({log.steps * 1e-3:g} s) of {args.scenario}, status {metrics['status']}")
+    return 0
+
+
+def read_log(path: str, topics: dict | None = None):
+    """The log at ``path``: ``.npz``, ``.csv``, or a ROS 2 bag (a folder or an ``.mcap`` / ``.db3`` file,
+    ``bag.read_bag`` with the topic mapping ``topics``)."""
+    from tecvp_jax.identify import log as log_lib
+
+    if not os.path.exists(path):
+        raise log_lib.LogError(f"{path}: no such file")
+    lower = path.lower()
+    if lower.endswith(".npz"):
+        return log_lib.read_npz(path)
+    if lower.endswith(".csv"):
+        return log_lib.read_csv(path)
+    if os.path.isdir(path) or lower.endswith((".mcap", ".db3")):
+        from tecvp_jax.identify import bag
+
+        return bag.read_bag(path, topics)
+    raise log_lib.LogError(f"{os.path.basename(path)}: unknown log format; give .npz, .csv or a ROS 2 bag (folder, .mcap, .db3)")
+
+
+def parse_topics(text: str | None) -> dict | None:
+    """``--topics joint_states=/joint_states,command=/cmd,imu=/imu,pose=/pose`` or a YAML file of that mapping."""
+    if text is None:
+        return None
+    if os.path.exists(text):
+        from tecvp_jax._fields import read_yaml_file
+
+        raw, _ = read_yaml_file(text, "topic mapping", CommandError, max_bytes=1 << 20)
+        doc = raw.get("topics", raw) if isinstance(raw, dict) else raw
+        if not isinstance(doc, dict):
+            raise CommandError(f"--topics: {text} must be a mapping of role: topic")
+        out = {str(k): str(v) for k, v in doc.items()}
+        meta = raw.get("metadata") if isinstance(raw, dict) and "topics" in raw else None
+        if meta is not None:
+            if not isinstance(meta, dict):
+                raise CommandError(f"--topics: {text}: metadata must be a mapping (gains_file, terrain, ...)")
+            out["__metadata__"] = meta
+        return out
+    out = {}
+    for item in text.split(","):
+        key, sep, value = (p.strip() for p in item.partition("="))
+        if not sep or not key or not value:
+            raise CommandError(f"--topics: {item!r} must be ROLE=/topic")
+        out[key] = value
+    return out
+
+
+def cmd_identify(args, argv) -> int:
+    from tecvp_jax.identify import export, fit
+    from tecvp_jax.store import provenance
+    from tecvp_jax.store.atomic import atomic_folder
+
+    load_robot(args.robot)
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise CommandError(f"--out: {args.out} is a file")
+    checks = [("--widen", args.widen, 0.0, 100.0), ("--window-s", args.window_s, 0.02, 2.0),
+              ("--stride-s", args.stride_s, 0.02, 100.0)]
+    for flag, value, lo, hi in checks:
+        if not lo <= value <= hi:
+            raise CommandError(f"{flag}: must be in [{lo:g}, {hi:g}], got {value:g}")
+    if not 0 <= args.max_latency_steps <= 50:
+        raise CommandError(f"--max-latency-steps: must be in [0, 50], got {args.max_latency_steps}")
+    if not 1 <= args.residual_every <= int(round(args.window_s * 1000)):
+        raise CommandError(f"--residual-every: must be in [1, {int(round(args.window_s * 1000))}] (steps of the window)")
+    if not 1 <= args.max_iters <= 500:
+        raise CommandError(f"--max-iters: must be in [1, 500], got {args.max_iters}")
+    if not 1 <= args.samples <= 10_000:
+        raise CommandError(f"--samples: must be in [1, 10000], got {args.samples}")
+    if args.stride_s < args.window_s:
+        raise CommandError(f"--stride-s: must be at least --window-s ({args.window_s:g} s): windows must not overlap")
+    asked = fit.parse_params(args.params)
+    topics = parse_topics(args.topics)
+    logs = [read_log(path, topics) for path in args.logs]
+    if not (args.coarse_window_s == 0 or 0.005 <= args.coarse_window_s <= args.window_s):
+        raise CommandError(f"--coarse-window-s: must be 0 or in [0.005, --window-s], got {args.coarse_window_s:g}")
+    settings = fit.Settings(window_s=args.window_s, stride_s=args.stride_s, max_latency_steps=args.max_latency_steps,
+                            max_iters=args.max_iters, per_leg=args.per_leg, coarse_window_s=args.coarse_window_s,
+                            residual_every=args.residual_every)
+    doc, extras = fit.identify(logs, asked, settings, progress=None if args.quiet else print)
+    doc["logs_sha256"] = [provenance.file_digest(p) if os.path.isfile(p) else None for p in args.logs]
+    for line in doc["warnings"]:
+        print(f"tecvp: warning: {line}")
+    report = _report(extras)
+    with atomic_folder(args.out) as tmp:
+        written = export.write_outputs(tmp, doc, args.widen, {"held_out": extras["held_out"]}, args.samples,
+                                       args.seed, report)
+        block = provenance.record(provenance.digest({"logs": doc["logs_sha256"], "params": asked}), args.seed,
+                                  "mujoco", argv)
+        provenance.write_folder_record(tmp, block, written)
+    _print_summary(doc, args.out)
+    return 0
+
+
+def _report(extras: dict):
+    from mujoco import sysid
+
+    from tecvp_jax.identify import export, fit
+
+    f = extras["fit"]
+    free = extras["free"]
+    if not free:
+        return None
+    initial, fitted = sysid.ParameterDict(), sysid.ParameterDict()
+    for j, n in enumerate(free):
+        k = fit.key_of(n)
+        initial.add(sysid.Parameter(n, extras["initial"][n], k.low, k.high))
+        p = sysid.Parameter(n, extras["initial"][n], k.low, k.high)
+        p.update_from_vector(np.array([f.x[j]]))
+        fitted.add(p)
+    covariance, _ = sysid.calculate_intervals([np.concatenate(f.residuals)], f.jacobian[:, :len(free)])
+    return export.sysid_report(initial, fitted, covariance, extras["half_widths"], {})
+
+
+def _print_summary(doc: dict, out: str) -> None:
+    print(f"{'key':<24} {'value':>12} {'low95':>12} {'high95':>12}")
+    for name, entry in doc["parameters"].items():
+        if entry.get("identifiable"):
+            print(f"{name:<24} {entry['value']:>12.6g} {entry['low95']:>12.6g} {entry['high95']:>12.6g}")
+        else:
+            print(f"{name:<24} {'not identifiable':>12}")
+    r = doc["residual"]
+    print(f"residual RMS: fitted windows {r['fitted']['before']:.4g} -> {r['fitted']['after']:.4g}, held-out "
+          f"{r['held_out']['before']:.4g} -> {r['held_out']['after']:.4g} (nominal -> fitted)")
+    print(f"wrote {out}/identified.json, perturbations.yaml")
