@@ -2,33 +2,44 @@
 
 **Multiple shooting.** A legged robot's open-loop replay drifts within a second (a foot that lands a
 millimetre early changes everything after it), so the fit never replays a whole log. It cuts each log into
-short windows (``window_s``, default 0.1 s, one every ``stride_s``), starts each window from the logged
+short windows (``window_s``, default 20 ms, one every ``stride_s``), starts each window from the logged
 state and replays the logged commands through the candidate model with plain C MuJoCo (``mujoco.rollout``,
 every window and every finite-difference column in one call, one model per column): the commands issued
 ``latency_steps`` earlier, scaled by the motor strength as the actuators' gain. The residual is the
 predicted minus the logged joint angles, joint rates, wheel rate, attitude (as a rotation vector), IMU rate
 and, when logged, torso position and velocity, every ``residual_every``-th step, each channel divided by its
 scale (``CHANNEL_SCALES``). Where the log has no torso position and velocity, each window's initial torso
-velocity is three more parameters of the fit (its height comes from the lowest foot or wheel standing on
-flat ground), and their Jacobian columns are computed for all windows at once (a window's velocity moves
-only its own residual).
+height and velocity are four more parameters of the fit (first guess: the lowest foot or wheel on flat
+ground, kept still), fitted alone for the nominal robot first; their Jacobian columns are computed for all
+windows at once (a window's state moves only its own residual). The knee wheels' rates, never logged, are
+set so that a wheel in contact rolls without sliding.
 
-**The fit.** The physical parameters are a ``mujoco.sysid`` ``ParameterDict`` (bounds, nominal values,
-frozen ones), fitted by ``sysid.optimize`` (MuJoCo's bounded Levenberg-Marquardt, ``mujoco.minimize``)
-with the block finite-difference Jacobian above. The latency is an integer: it is *profiled*, the other
-parameters fitted at every latency from 0 to ``max_latency_steps``; its value is the best of the profile
-and its 95 % interval the latencies whose cost lies within the chi-square(1) bound of the best
-(3.84 x the residual variance). ``sysid.calculate_intervals`` gives the other parameters' 95 % intervals
-from the Jacobian at the optimum (the residual variance estimated from the fit).
+**The fit.** The physical parameters are a ``mujoco.sysid`` ``ParameterDict`` (bounds, nominal values),
+fitted by ``sysid.optimize`` (MuJoCo's bounded Levenberg-Marquardt, ``mujoco.minimize``) with the block
+finite-difference Jacobian above and a window-robust norm (``WindowCauchy``): on the wheeled logs a few
+windows flip the active wheel from grip to slip for a slightly wrong model and made the plain quadratic fit
+stall far from the optimum (measured: cost 250 against 19 at the optimum on 20 ms windows, 1655 on 50 ms).
+Longer windows carry more information but a rougher cost: ``--window-s`` longer than ``coarse_window_s``
+first fits the short windows and starts the long ones from there. The latency is an integer: it is
+*profiled*, the other parameters fitted at every latency from 0 to ``max_latency_steps``; its value is the
+best of the profile and its 95 % interval the latencies whose cost lies within the chi-square(1) bound of the
+best (3.84 x the residual variance).
 
-**Identifiable or not.** A parameter the logs do not constrain (the friction where no contact slips) shows
-as a near-null direction of J^T J: its interval from ``calculate_intervals`` is infinite or wider than
-``IDENTIFIABLE_FRACTION`` of its search range. Such a parameter is frozen at its nominal value (one warning
-line), the others are fitted again without it, and ``identified.json`` marks it ``identifiable: false``
-with no interval. Only when none of the asked parameters is identifiable is it an error.
+**Intervals.** The 95 % half-width of each parameter is the largest of three: ``sysid.calculate_intervals``
+(residuals taken as independent), the window-clustered sandwich (``window_intervals``: a window's residuals
+share the error of its logged initial state), and a delete-one-log jackknife (``jackknife_half_widths``:
+what the logs' different motions disagree on; measured, the first two alone missed the payload on the CI
+logs, 8.018 +- 0.011 kg for 8 kg).
+
+**Identifiable or not.** A parameter the logs do not constrain shows as a near-null direction of J^T J: its
+interval from ``calculate_intervals`` is infinite or wider than ``IDENTIFIABLE_FRACTION`` of its search
+range. Such a parameter is frozen at its nominal value (one warning line), the others are fitted again
+without it, and ``identified.json`` marks it ``identifiable: false`` with no interval. Only when none of the
+asked parameters is identifiable is it an error.
 
 **Held out.** The last window of each log is never fitted: its residual, before (nominal model) and after
-the fit, says whether the fit generalises beyond the windows it saw.
+the fit, says whether the fit generalises beyond the windows it saw (without a logged torso, its initial
+torso state is fitted for each model, the parameters fixed).
 """
 
 from __future__ import annotations
