@@ -177,27 +177,31 @@ def _identify_parsers(sub, scenarios):
     rc.add_argument("scenario", choices=scenarios.SCENARIOS)
     rc.add_argument("--gains", default="tuned", help="gains file (tecvp-gains/1) or a named gain set")
     rc.add_argument("--perturb", metavar="KEY=VALUE,...", default=None,
-                    help="the hidden robot: perturbation keys at one value each (as tecvp simulate --perturb)")
-    rc.add_argument("--robot", metavar="FILE", default=None, help="robot file (schema tecvp-robot/1)")
+                    help="the hidden robot: perturbation keys at one value each, as tecvp simulate --perturb "
+                         "(default: the ideal robot, no noise)")
+    rc.add_argument("--robot", metavar="FILE", default=None,
+                    help="robot file (schema tecvp-robot/1; default: the built-in robot)")
     rc.add_argument("--duration", type=float, default=None, help="seconds to record (default: the whole scenario)")
-    rc.add_argument("--seed", type=int, default=0, help="seeds the noise stream and what the values leave random")
-    rc.add_argument("--variant", choices=scenarios.WHEELED_VARIANTS, default=None, help="wheeled_slope only")
-    rc.add_argument("--slope-deg", type=float, default=None, help="wheeled_slope only")
-    rc.add_argument("--periods", type=int, default=None, help="tripod only")
+    rc.add_argument("--seed", type=int, default=0, help="seeds the noise stream and what the values leave random (default 0)")
+    rc.add_argument("--variant", choices=scenarios.WHEELED_VARIANTS, default=None, help="wheeled_slope only (default: the scenario's)")
+    rc.add_argument("--slope-deg", type=float, default=None, help="wheeled_slope only (default: the scenario's)")
+    rc.add_argument("--periods", type=int, default=None, help="tripod only (default: the scenario's)")
     rc.add_argument("--no-torso", action="store_true",
                     help="leave out the torso position and velocity columns (a robot without motion capture)")
-    rc.add_argument("--out", required=True, metavar="LOG.npz|LOG.csv", help="the log to write")
+    rc.add_argument("--out", required=True, metavar="LOG.npz|LOG.csv", help="the log to write (required: no default)")
     idf = sub.add_parser("identify", help="fit perturbation keys to robot logs (mujoco.sysid); write "
                                           "identified.json and perturbations.yaml", formatter_class=_HelpFormatter)
     idf.add_argument("logs", nargs="+", metavar="LOG", help=".npz, .csv or a ROS 2 bag (folder, .mcap, .db3)")
-    idf.add_argument("--params", required=True, metavar="KEY[,KEY...]", help="keys to fit (docs/identify.md)")
-    idf.add_argument("--robot", metavar="FILE", default=None, help="robot file (schema tecvp-robot/1)")
-    idf.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    idf.add_argument("--params", required=True, metavar="KEY[,KEY...]", help="keys to fit, docs/identify.md (required: no default)")
+    idf.add_argument("--robot", metavar="FILE", default=None,
+                     help="robot file (schema tecvp-robot/1; default: the built-in robot)")
+    idf.add_argument("--out", required=True, metavar="DIR", help="output folder (required: no default)")
     idf.add_argument("--widen", type=float, default=2.0,
                      help="perturbations.yaml: value +- widen x half-width of the 95 %% interval")
     idf.add_argument("--per-leg", action="store_true", help="one thigh and one shank error per leg")
     idf.add_argument("--topics", metavar="ROLE=TOPIC,...|FILE.yaml", default=None,
-                     help="a bag's topic mapping: joint_states, command, imu, pose (docs/identify.md)")
+                     help="a bag's topic mapping: joint_states, command, imu, pose (default: /joint_states, "
+                          "/joint_commands, /imu, /pose)")
     idf.add_argument("--window-s", type=float, default=0.02, help="length of each replayed window [s]")
     idf.add_argument("--coarse-window-s", type=float, default=0.02,
                      help="with a longer --window-s: a first fit on windows this long [s] (0: none)")
@@ -206,7 +210,7 @@ def _identify_parsers(sub, scenarios):
     idf.add_argument("--max-latency-steps", type=int, default=5, help="latencies profiled: 0 to this [1 ms steps]")
     idf.add_argument("--max-iters", type=int, default=30, help="optimizer iterations per fit")
     idf.add_argument("--samples", type=int, default=16, help="perturbations.yaml's samples")
-    idf.add_argument("--seed", type=int, default=0, help="perturbations.yaml's seed")
+    idf.add_argument("--seed", type=int, default=0, help="perturbations.yaml's seed (default 0)")
     idf.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
