@@ -110,6 +110,17 @@ def test_bad_logs_get_one_line_and_exit_2_with_nothing_written(logs, tmp_path, c
     assert not os.path.exists(out)
 
 
+def test_a_log_too_short_for_the_parameters_asked_is_refused(logs, tmp_path, capsys):
+    """0.45 s hold 4 fitted windows of 20 ms (one every 0.1 s) and a held-out one: enough for 1 parameter, not 6."""
+    log = log_lib.read_npz(logs["tripod"])
+    path = str(tmp_path / "short.npz")
+    np.savez(path, metadata=np.array(json.dumps(log.metadata)), **{k: v[:450] for k, v in log.columns().items()})
+    out = str(tmp_path / "out")
+    rc, _, err = run(["identify", path, "--params", ",".join(HIDDEN) + ",joint_armature_scale", "--out", out], capsys)
+    assert rc == 2 and "too short for 6 parameters: 4 fitted windows" in err and err.count("\n") == 1, err
+    assert not os.path.exists(out)
+
+
 # ------------------------------------------------------------------------------------------ ROS 2 bags
 
 
@@ -307,3 +318,31 @@ def test_identify_without_torso_columns_fits_each_windows_velocity(tmp_path, cap
     assert entry["low95"] <= 0.9 <= entry["high95"] and abs(entry["value"] - 0.9) < 0.01
     residual = json.load(open(os.path.join(out, "identified.json")))["residual"]
     assert residual["held_out"]["after"] < 0.1 * residual["held_out"]["before"]
+
+
+def test_per_leg_link_lengths_change_only_their_leg_and_export_as_the_envelope():
+    import mujoco
+
+    from tecvp_jax.identify import fit
+    from tecvp_jax.model import robot
+    from tecvp_jax.tuning import config as config_lib
+
+    names, latency = fit.fit_keys(["link_length_error_m", "latency_steps"], per_leg=True)
+    assert latency and names == [f"thigh_length_error_m.{leg}" for leg in robot.LEG_NAMES] + [
+        f"shank_length_error_m.{leg}" for leg in robot.LEG_NAMES]
+    log = log_lib.RobotLog("x.npz", *([None] * 9), metadata={"terrain": {"scenario": None}})
+    env = fit.environment(log)
+    model = fit.build_model(env, {"thigh_length_error_m.LF": 0.004, "shank_length_error_m.RR": -0.002})
+    shank = {leg: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_shank") for leg in robot.LEG_NAMES}
+    foot = {leg: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot") for leg in robot.LEG_NAMES}
+    for leg in robot.LEG_NAMES:
+        thigh = -model.body_pos[shank[leg], 2]
+        shank_length = -model.geom_pos[foot[leg], 2]
+        assert thigh == pytest.approx(robot.L1 + (0.004 if leg == "LF" else 0.0), abs=1e-12), leg
+        assert shank_length == pytest.approx(robot.L2 + (-0.002 if leg == "RR" else 0.0), abs=1e-12), leg
+    doc = {"parameters": {"thigh_length_error_m.LF": {"identifiable": True, "value": 0.004, "half_width95": 0.001},
+                          "thigh_length_error_m.RF": {"identifiable": True, "value": -0.001, "half_width95": 0.0005},
+                          "latency_steps": {"identifiable": True, "value": 2, "low95": 2, "high95": 3}}}
+    ranges, _ = config_lib.ranges_from_identified(doc, 2.0)
+    assert ranges["thigh_length_error_m"] == pytest.approx((-0.002, 0.006))
+    assert ranges["latency_steps"] == (1, 3)  # 2 +- 2 x max(half-width 0.5, half a step): it holds [2, 3]
