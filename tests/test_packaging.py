@@ -17,7 +17,8 @@ PACKAGE = os.path.join(ROOT, "tecvp_jax")
 OPTIONAL_MODULES = {"imageio_ffmpeg": ("video", "tecvp_jax/report/video.py::check_path"),
                     "ray": ("ray", "tecvp_jax/tuning/executor.py::check_available"),
                     "hypothesis": ("testing", "tecvp_jax/testing.py::_st"),
-                    "rosbags": ("ros", "tecvp_jax/identify/bag.py::check_available")}
+                    "rosbags": ("ros", "tecvp_jax/identify/bag.py::check_available"),
+                    "absl": ("sysid", "tecvp_jax/identify/fit.py::check_available")}
 
 
 def pyproject() -> dict:

@@ -135,6 +135,7 @@ def cmd_identify(args, argv) -> int:
     from tecvp_jax.store import provenance
     from tecvp_jax.store.atomic import atomic_folder
 
+    fit.check_available()
     load_robot(args.robot)
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise CommandError(f"--out: {args.out} is a file")
@@ -156,6 +157,12 @@ def cmd_identify(args, argv) -> int:
     asked = fit.parse_params(args.params)
     topics = parse_topics(args.topics)
     logs = [read_log(path, topics) for path in args.logs]
+    for log in logs:
+        if log.alignment:
+            topics_text = "; ".join(f"{role} every {a['median_period_s'] * 1e3:.3g} ms, starts {a['first_stamp_offset_s'] * 1e3:+.3g} ms,"
+                                    f" largest gap {a['largest_gap_s'] * 1e3:.3g} ms"
+                                    for role, a in log.alignment.items() if isinstance(a, dict))
+            print(f"{os.path.basename(os.path.normpath(log.path))}: {log.steps} steps on the 1 ms grid; {topics_text}")
     if not (args.coarse_window_s == 0 or 0.005 <= args.coarse_window_s <= args.window_s):
         raise CommandError(f"--coarse-window-s: must be 0 or in [0.005, --window-s], got {args.coarse_window_s:g}")
     settings = fit.Settings(window_s=args.window_s, stride_s=args.stride_s, max_latency_steps=args.max_latency_steps,

@@ -61,6 +61,17 @@ class IdentifyError(ValueError):
     """Bad input to the fit (one line) or nothing identifiable."""
 
 
+def check_available() -> None:
+    """One line naming the extra when ``mujoco.sysid`` cannot be used (its own imports: absl, tabulate, ...),
+    before any log is read."""
+    import importlib.util
+
+    missing = [m for m in ("absl", "tabulate", "colorama", "jinja2") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise IdentifyError(f"tecvp identify needs mujoco.sysid's extra ({', '.join(missing)} missing): "
+                            "pip install -e \".[sysid]\"")
+
+
 class Key(NamedTuple):
     """A fit parameter: its perturbation key, search bounds, nominal value and scale (the finite-difference
     step is ``FD_FRACTION`` of the scale)."""
@@ -641,9 +652,17 @@ def _fit_once(problem: Problem, free: list[str], frozen: dict, latency: int, x0:
     costs = 0.5 * np.sum(flat(x_start).reshape(-1, rows) ** 2, axis=1)
     norm = WindowCauchy(rows, max(ROBUST_C_FACTOR * float(np.median(costs)), 1e-9))
     output = io.StringIO()
-    opt_params, result = sysid.optimize(params, residual_fn, optimizer="mujoco", verbose=False, jacobian=jacobian,
-                                        max_iters=max_iters, output=output, norm=norm,
-                                        x_scale=np.concatenate([[k.scale for k in keys], np.tile(FREE_STATE_SCALE, v0.size // FREE_STATE)]))
+    from absl import logging as absl_logging  # sysid's own warnings (a start at a bound) are ours to report
+
+    level = absl_logging.get_verbosity()
+    absl_logging.set_verbosity(absl_logging.ERROR)
+    try:
+        opt_params, result = sysid.optimize(params, residual_fn, optimizer="mujoco", verbose=False, jacobian=jacobian,
+                                            max_iters=max_iters, output=output, norm=norm,
+                                            x_scale=np.concatenate([[k.scale for k in keys],
+                                                                    np.tile(FREE_STATE_SCALE, v0.size // FREE_STATE)]))
+    finally:
+        absl_logging.set_verbosity(level)
     x = np.asarray(result.x, np.float64).reshape(-1) if result.x is not None else x_start
     r = flat(x)
     jac = np.asarray(result.jac) if getattr(result, "jac", None) is not None else jacobian(x[:, None], r[:, None])
