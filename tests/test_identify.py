@@ -187,12 +187,12 @@ def test_a_bag_is_aligned_on_its_stamps_and_resampled(logs, tmp_path, storage):
     path = str(tmp_path / f"bag_{storage}")
     _write_bag(path, log, storage)
     back = commands.read_log(path, None)
-    # the common span starts at the IMU's first stamp (0.4 ms late) and ends at the pose's last one
-    assert back.alignment["imu"]["first_stamp_offset_s"] == pytest.approx(0.0, abs=1e-9)
-    assert back.alignment["joint_states"]["first_stamp_offset_s"] == pytest.approx(-4e-4, abs=1e-6)
+    # the grid starts at the first command once every topic has begun (the IMU, 0.4 ms late): 1 ms in
+    assert back.alignment["imu"]["first_stamp_offset_s"] == pytest.approx(-6e-4, abs=1e-6)
+    assert back.alignment["joint_states"]["first_stamp_offset_s"] == pytest.approx(-1e-3, abs=1e-6)
     assert back.alignment["imu"]["median_period_s"] == pytest.approx(2e-3, rel=1e-6)
     assert back.alignment["pose"]["stamp_to_receive_median_s"] == pytest.approx(2e-3, abs=1e-6)
-    shift = 4e-4
+    shift = 1e-3
     rows = np.arange(back.steps - 5)
     expected_q = np.stack([np.interp(back.time_s[rows] + shift, log.time_s, log.q_rad[:, j]) for j in range(12)], 1)
     assert np.allclose(back.q_rad[rows], expected_q, atol=1e-12)
@@ -200,7 +200,8 @@ def test_a_bag_is_aligned_on_its_stamps_and_resampled(logs, tmp_path, storage):
     assert np.array_equal(back.torques_nm[rows], log.torques_nm[held])
     assert np.allclose(back.pos_m[rows], np.stack([np.interp(back.time_s[rows] + shift, log.time_s[::4],
                                                              log.pos_m[::4, j]) for j in range(3)], 1), atol=1e-12)
-    assert back.has_torso and np.max(np.abs(back.vel_m_s[20:-20] - log.vel_m_s[20:back.steps - 20])) < 0.02
+    assert np.allclose(back.q_rad[rows], log.q_rad[rows + 1], atol=1e-9)  # on the commands' clock: as logged
+    assert back.has_torso and np.max(np.abs(back.vel_m_s[20:-20] - log.vel_m_s[21:back.steps - 19])) < 0.01
 
 
 def test_a_bag_without_a_mapped_topic_is_refused(logs, tmp_path, capsys):

@@ -8,10 +8,11 @@ names the topic of each role; ``DEFAULT_TOPICS`` otherwise:
 - ``command``: ``sensor_msgs/msg/JointState``, the commanded torques as ``effort`` of the 13 actuators, by name;
 - ``imu``: ``sensor_msgs/msg/Imu``, ``orientation`` (torso to world) and ``angular_velocity`` (torso frame);
 - ``pose`` (optional): ``geometry_msgs/msg/PoseStamped``, the torso frame's origin in the world; its velocity
-  is the central difference of the resampled positions.
+  is the central difference of the positions at their own stamps, interpolated.
 
-Every message is placed at its ``header.stamp``. The topics' common span (the latest first stamp to the
-earliest last stamp) is resampled onto the control period: states linearly, the quaternion normalised (its
+Every message is placed at its ``header.stamp``. The topics' common span is resampled onto the control period
+on the controller's clock (from the first command stamped once every topic has begun, to the earliest last
+stamp): states linearly, the quaternion normalised (its
 sign kept continuous), the commands held from the last one at or before each grid time. The misalignment is
 reported per topic (``RobotLog.alignment``): its median period and jitter, its first stamp's offset from the
 common start, the largest gap between messages, and the median delay from header stamp to the bag's
@@ -89,7 +90,10 @@ def read_bag(path: str, topics: dict | None = None) -> log_lib.RobotLog:
         if len(items) < 2:
             raise log_lib.LogError(f"{name}: topic {mapping[role]} ({role}) has {len(items)} messages; at least 2")
     series = {role: _series(name, role, items) for role, items in messages.items()}
-    start = max(s["t"][0] for s in series.values())
+    first = max(s["t"][0] for s in series.values())
+    commands_t = series["command"]["t"]
+    # the grid runs on the controller's clock: from the first command stamped once every topic has begun
+    start = float(commands_t[min(np.searchsorted(commands_t, first - 1e-9), commands_t.size - 1)])
     end = min(s["t"][-1] for s in series.values())
     dt = log_lib.robot.CONTROL_DT
     if end - start < 10 * dt:
@@ -112,8 +116,10 @@ def read_bag(path: str, topics: dict | None = None) -> log_lib.RobotLog:
     for c, v in zip(log_lib.GYRO_COLUMNS, imu["gyro"].T):
         cols[c] = np.interp(grid, imu["t"], v)
     if "pose" in series:
-        pos = np.column_stack([np.interp(grid, series["pose"]["t"], v) for v in series["pose"]["position"].T])
-        vel = np.gradient(pos, dt, axis=0)
+        pose = series["pose"]
+        pos = np.column_stack([np.interp(grid, pose["t"], v) for v in pose["position"].T])
+        rate = np.gradient(pose["position"], pose["t"], axis=0)  # central differences at the pose's own stamps
+        vel = np.column_stack([np.interp(grid, pose["t"], v) for v in rate.T])
         for c, v in zip(log_lib.POS_COLUMNS, pos.T):
             cols[c] = v
         for c, v in zip(log_lib.VEL_COLUMNS, vel.T):
