@@ -28,8 +28,8 @@ best (3.84 x the residual variance).
 **Intervals.** The 95 % half-width of each parameter is the largest of three: ``sysid.calculate_intervals``
 (residuals taken as independent), the window-clustered sandwich (``window_intervals``: a window's residuals
 share the error of its logged initial state), and a delete-one-log jackknife (``jackknife_half_widths``:
-what the logs' different motions disagree on; measured, the first two alone missed the payload on the CI
-logs, 8.018 +- 0.011 kg for 8 kg).
+what the logs' different motions disagree on, from refits and from one Gauss-Newton step each; measured, the
+first two alone missed the payload on the CI logs, 8.018 +- 0.011 kg for 8 kg).
 
 **Identifiable or not.** A parameter the logs do not constrain shows as a near-null direction of J^T J: its
 interval from ``calculate_intervals`` is infinite or wider than ``IDENTIFIABLE_FRACTION`` of its search
@@ -731,37 +731,60 @@ def window_intervals(fit: Fit, problem: Problem, count: int) -> np.ndarray:
     return 1.959963984540054 * np.sqrt(np.maximum(np.diag(cov)[:count], 0.0))
 
 
-def jackknife_half_widths(problem: Problem, free: list[str], frozen: dict, latency: int, fit: Fit,
-                          max_iters: int) -> np.ndarray:
-    """95 % half-widths from a delete-one-group jackknife: the fit repeated with each group of windows left out
-    (a group per log when there are 3 or more logs, else 3 interleaved groups of windows), each from the
-    optimum; variance (G - 1) / G sum (x_g - mean)^2, Student's t with G - 1 degrees of freedom. Unlike the
-    Jacobian's intervals it sees what differs between the logs' motions (a bias of the replay that one gait
-    shows and another does not), not only the noise."""
+def _groups(problem: Problem) -> list[list[tuple[int, np.ndarray]]]:
+    """The jackknife's groups: [(log index, windows left out)] per group, a log each with 3 or more logs, else 3
+    interleaved groups of windows."""
+    if len(problem.logs) >= 3:
+        return [[(g, np.ones(problem.fit_windows[g].starts.size, bool))] for g in range(len(problem.logs))]
+    return [[(i, np.arange(w.starts.size) % 3 == g) for i, w in enumerate(problem.fit_windows)] for g in range(3)]
+
+
+def _jackknife(estimates: np.ndarray) -> np.ndarray:
     import scipy.stats
 
-    if len(problem.logs) >= 3:
-        groups = [[(i, np.ones(w.starts.size, bool)) for i, w in enumerate(problem.fit_windows) if i == g]
-                  for g in range(len(problem.logs))]
-    else:
-        groups = [[(i, np.arange(w.starts.size) % 3 == g) for i, w in enumerate(problem.fit_windows)] for g in range(3)]
-    estimates = []
+    g = estimates.shape[0]
+    if g < 2:
+        return np.full(estimates.shape[1], np.inf)
+    variance = (g - 1) / g * np.sum((estimates - estimates.mean(axis=0)) ** 2, axis=0)
+    return float(scipy.stats.t.ppf(0.975, g - 1)) * np.sqrt(variance)
+
+
+def jackknife_half_widths(problem: Problem, free: list[str], frozen: dict, latency: int, fit: Fit,
+                          max_iters: int) -> np.ndarray:
+    """95 % half-widths from a delete-one-group jackknife (``_groups``): variance (G - 1) / G sum (x_g - mean)^2,
+    Student's t with G - 1 degrees of freedom, the larger of two estimates x_g of the fit without group g: the
+    fit repeated from the optimum, and one Gauss-Newton step from it, x_g = x - (J_-g^T J_-g)^-1 J_-g^T r_-g (the
+    infinitesimal jackknife: it needs no rollout and does not stall where the optimizer stops at once on a rough
+    cost, measured with all nine keys free: its refits did not move and the widths missed the truth by 0.3 %).
+    Unlike the Jacobian's intervals, it sees what differs between the logs' motions (a bias of the replay that
+    one gait shows and another does not), not only the noise."""
+    groups = _groups(problem)
+    refits, steps = [], []
+    r = np.concatenate(fit.residuals)
+    j = fit.jacobian
+    rows = _window_rows(problem)
+    offsets = np.cumsum([0] + [w.starts.size for w in problem.fit_windows])
     for group in groups:
+        keep = np.ones(r.size, bool)
+        for i, leave in group:
+            for w in np.flatnonzero(leave):
+                at = (offsets[i] + w) * rows
+                keep[at:at + rows] = False
+        if not keep.any():
+            continue
+        jk, rk = j[keep], r[keep]
+        step = np.linalg.lstsq(jk, -rk, rcond=None)[0]
+        steps.append(fit.x + step[:fit.x.size])
         saved = [m.copy() for m in problem.masks]
         for i, leave in group:
             problem.masks[i] = np.where(leave, 0.0, problem.masks[i])
         try:
-            if all(m.sum() == 0 for m in problem.masks):
-                continue
-            estimates.append(fit_at_latency(problem, free, frozen, latency, fit.x, fit.velocities, max_iters).x)
+            refits.append(fit_at_latency(problem, free, frozen, latency, fit.x, fit.velocities, max_iters).x)
         finally:
             problem.masks = saved
-    g = len(estimates)
-    if g < 2:
+    if not steps:
         return np.full(fit.x.size, np.inf)
-    x = np.stack(estimates)
-    variance = (g - 1) / g * np.sum((x - x.mean(axis=0)) ** 2, axis=0)
-    return float(scipy.stats.t.ppf(0.975, g - 1)) * np.sqrt(variance)
+    return np.maximum(_jackknife(np.stack(refits)), _jackknife(np.stack(steps)))
 
 
 # the parameters released only once the others have converged (their valley with the payload is narrow)
