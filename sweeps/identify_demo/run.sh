@@ -24,6 +24,7 @@ if [[ "$stage" == all || "$stage" == identify_all ]]; then
     --out "$DEMO/identified_all_keys"
 fi
 if [[ "$stage" == all || "$stage" == tune ]]; then
+  rm -rf "$DEMO/tune_identified" "$DEMO/tune_guessed"  # a new run, not a --resume of the last one
   tecvp tune "$DEMO/tune_identified.yaml" --out "$DEMO/tune_identified" --quiet
   tecvp tune "$DEMO/tune_guessed.yaml" --out "$DEMO/tune_guessed" --quiet
 fi

@@ -3,8 +3,8 @@
 perturbations:
   samples: 16
   seed: 0
-  friction: {low: 0.5810527361706681, high: 0.6188019919102639}
-  joint_damping_scale: {low: 1.4883610420890934, high: 1.517376502052906}
+  friction: {low: 0.570652675821704, high: 0.629202052259228}
+  joint_damping_scale: {low: 1.4795690464454947, high: 1.5261684976965046}
   latency_steps: {low: 1, high: 3}
-  motor_strength_scale: {low: 0.8994294802233654, high: 0.9006594228173134}
-  payload_kg: {low: 7.786454140037167, high: 8.220366230613331}
+  motor_strength_scale: {low: 0.8958722711461482, high: 0.9042166318945306}
+  payload_kg: {low: 7.532413851712526, high: 8.474406518937972}

@@ -3,13 +3,13 @@
 perturbations:
   samples: 16
   seed: 0
-  friction: {low: 0.5809159849309133, high: 0.6184810482540013}
-  joint_armature_scale: {low: 0.998977455146364, high: 1.0029215620759184}
-  joint_damping_scale: {low: 1.5005801310741413, high: 1.5074105787738221}
+  friction: {low: 0.5729380867903153, high: 0.6264589463945993}
+  joint_armature_scale: {low: 0.9962047468023233, high: 1.0056942704199592}
+  joint_damping_scale: {low: 1.4828758481912587, high: 1.5251148616567047}
   latency_steps: {low: 1, high: 3}
-  motor_strength_scale: {low: 0.8994886565882142, high: 0.9017455219996399}
-  payload_kg: {low: 7.763146024366264, high: 8.314222292502283}
-  payload_offset_x_m: {low: -0.0008043723990268838, high: 0.0008043723990268838}
+  motor_strength_scale: {low: 0.8963268965244665, high: 0.9049072820633876}
+  payload_kg: {low: 7.594896157396354, high: 8.482472159472193}
+  payload_offset_x_m: {low: -0.002142266363524999, high: 0.002142266363524999}
   payload_offset_y_m: {low: -0.0007575523279753234, high: 0.0007575523279753234}
   shank_length_error_m: {low: -2.3228488092508642e-05, high: 2.3228488092508642e-05}
-  thigh_length_error_m: {low: -2.8063829009752575e-05, high: 2.8063829009752575e-05}
+  thigh_length_error_m: {low: -4.0111477922501503e-05, high: 4.0111477922501503e-05}
