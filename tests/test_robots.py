@@ -171,3 +171,19 @@ batch_size: 3
     with pytest.raises(GainsFileError):
         load_gains(str(out / "best_gains.json"), "tecvp")
     assert load_gains(str(out / "best_gains.json"), "tecvp", robot=compact) is not None
+
+
+def test_tecvp_record_logs_the_robot_it_is_given(compact, tmp_path):
+    """``tecvp record --robot``: the log is the compact robot's (its torso frame stands 0.348 m up, its CoM at
+    0.33 m), and it names the robot file; the paper robot's gains file is refused for it."""
+    from tecvp_jax.identify import log as log_lib
+
+    out = tmp_path / "compact.npz"
+    assert cli.main(["record", "tripod", "--robot", COMPACT, "--duration", "0.2", "--out", str(out)]) == 0
+    log = log_lib.read_npz(str(out))
+    assert log.metadata["robot"] == COMPACT
+    np.testing.assert_allclose(log.pos_m[:, 2], 0.33 - compact.torso_com_in_c_m[2], atol=0.005)
+    paper_gains = _gains_file(tmp_path / "paper.json", robot.paper_robot().record)
+    assert cli.main(["record", "tripod", "--robot", COMPACT, "--gains", paper_gains, "--duration", "0.2",
+                     "--out", str(tmp_path / "refused.npz")]) == cli.EXIT_BAD_INPUT
+    assert not (tmp_path / "refused.npz").exists()
