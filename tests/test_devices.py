@@ -58,7 +58,8 @@ def one_and_two_devices():
 def test_two_devices_give_the_one_device_statuses_and_metrics_to_float32_round_off(one_and_two_devices):
     """Not bit for bit: XLA compiles the per-device program (2 rows) differently from the 3-row one, and
     float32 MJX rounds differently (it does so between batch sizes on one device too). Statuses agree on
-    every rollout; on the ``ok`` ones the metrics agree to round-off (measured: 1e-8 m, 3e-8 rad, 2e-5 N m);
+    every rollout; on the ``ok`` ones the metrics agree to round-off (measured: 1e-8 m, 3e-8 rad, 2e-5 N m on an
+    Intel Xeon; 1.3e-4 N m of 11 N m on an AMD EPYC);
     a diverging rollout's numbers after its fall are chaotic and not compared, and neither is how many steps a
     rollout that ends ``joint_limit`` spent on its stop (measured on this machine: 49 on one device, 34 on two,
     for gain set 8, with the same status; identical before robots were files, at 64a5287)."""
@@ -76,7 +77,9 @@ def test_two_devices_give_the_one_device_statuses_and_metrics_to_float32_round_o
     for name, bound in bounds.items():
         assert np.max(np.abs(np.array(a[name])[ok] - np.array(b[name])[ok])) <= bound, name
     torque_a, torque_b = np.array(a["torque_rms_nm"])[ok], np.array(b["torque_rms_nm"])[ok]
-    assert np.max(np.abs(torque_a - torque_b) / torque_a) <= 1e-5
+    # 2e-6 relative on the Intel Xeon this was first measured on; 1.2e-5 on an AMD EPYC (2026-12-17: the same
+    # numbers at 64a5287 and after, so the host's code generation, not the code)
+    assert np.max(np.abs(torque_a - torque_b) / torque_a) <= 3e-5
 
 
 def test_the_program_ran_split_over_both_devices_in_one_compiled_shape(one_and_two_devices):
