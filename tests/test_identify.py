@@ -339,8 +339,8 @@ def test_per_leg_link_lengths_change_only_their_leg_and_export_as_the_envelope()
     for leg in robot.LEG_NAMES:
         thigh = -model.body_pos[shank[leg], 2]
         shank_length = -model.geom_pos[foot[leg], 2]
-        assert thigh == pytest.approx(robot.L1 + (0.004 if leg == "LF" else 0.0), abs=1e-12), leg
-        assert shank_length == pytest.approx(robot.L2 + (-0.002 if leg == "RR" else 0.0), abs=1e-12), leg
+        assert thigh == pytest.approx(robot.paper_robot().lengths_m[1] + (0.004 if leg == "LF" else 0.0), abs=1e-12), leg
+        assert shank_length == pytest.approx(robot.paper_robot().lengths_m[2] + (-0.002 if leg == "RR" else 0.0), abs=1e-12), leg
     doc = {"parameters": {"thigh_length_error_m.LF": {"identifiable": True, "value": 0.004, "half_width95": 0.001},
                           "thigh_length_error_m.RF": {"identifiable": True, "value": -0.001, "half_width95": 0.0005},
                           "latency_steps": {"identifiable": True, "value": 2, "low95": 2, "high95": 3}}}
