@@ -36,7 +36,8 @@ def leg_lengths(r) -> tuple:
     return (r.legs.l0_m, r.legs.thigh_m, r.legs.shank_m)
 
 
-def _mask(names) -> np.ndarray:
+def leg_mask(names) -> np.ndarray:
+    """(6,) bool: which of LF .. RR are in ``names``."""
     return np.array([n in names for n in LEG_NAMES])
 
 
@@ -70,7 +71,7 @@ def reach_fraction(r, feet_xz) -> np.ndarray:
 def stance_joints(r, com_height_m: float):
     """(6, 2) joints [hip, knee] of the stance at ``com_height_m``, or None where a foot is out of reach."""
     try:
-        return kinematics.leg_inverse_kinematics(stance_feet(r, com_height_m), _mask(r.legs.knee_forward),
+        return kinematics.leg_inverse_kinematics(stance_feet(r, com_height_m), leg_mask(r.legs.knee_forward),
                                                  leg_lengths(r))
     except ValueError:
         return None
@@ -84,7 +85,7 @@ def wheeled_joints(r):
     cos_hip = (-knee_z - l0) / l1
     if abs(cos_hip) > 1.0:
         return None
-    forward = _mask(r.legs.knee_forward)
+    forward = leg_mask(r.legs.knee_forward)
     hip = np.where(forward, -1.0, 1.0) * np.arccos(cos_hip)
     knee = np.where(forward, 1.0, -1.0) * r.posture.wheeled_knee_fold_rad
     return np.stack([hip, knee], -1)
@@ -99,7 +100,7 @@ def com_in_c(r, joints) -> np.ndarray:
     """The whole robot's CoM [x, y, z] in C with its legs at ``joints`` (6, 2)."""
     l0, l1, l2 = leg_lengths(r)
     hips = r.hips.xy_in_c_m.as_array()
-    has_wheel = _mask(r.legs.knee_wheels)
+    has_wheel = leg_mask(r.legs.knee_wheels)
     weighted = r.torso.mass_kg * np.asarray(r.torso.com_in_c_m) + r.active_wheel.mass_kg * np.array(
         [0.0, 0.0, r.active_wheel.z_in_c_m])
     for i in range(6):

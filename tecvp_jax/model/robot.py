@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tecvp_jax.model import build
+from tecvp_jax.model import build, checks
 from tecvp_jax.model.layout import (  # noqa: F401  (re-exported: the names every layer reads from here)
     END_PAIR,
     FRONT_PAIR,
@@ -57,27 +57,12 @@ PAPER_ROBOT_PATH = os.path.join(os.path.dirname(__file__), "robots", "paper_hexa
 PAPER_KNEE_WHEEL_X_M = 0.504
 
 
-def _leg_mask(names) -> np.ndarray:
-    return np.array([n in names for n in LEG_NAMES])
-
-
-def _wheel_contact_com_height_m(r) -> float:
-    return -r.active_wheel.z_in_c_m + r.active_wheel.radius_m + r.torso.com_in_c_m[2]
-
-
 def _knee_axle_x_m(r) -> float:
     """x of the front-left knee axle from the torso CoM in the wheeled configuration (knee wheel on flat ground,
-    active wheel touching) [m], from robot file ``r``'s numbers."""
-    com_z = _wheel_contact_com_height_m(r)
-    h_height = com_z + r.hips.z_in_c_m - r.torso.com_in_c_m[2]
-    knee_z = r.legs.knee_wheel_radius_m - h_height
+    active wheel touching) [m], from robot file ``r``'s numbers (``checks``' heights)."""
+    knee_z = r.legs.knee_wheel_radius_m - checks.h_height(r, checks.wheeled_com_height(r))
     cos_hip = min(max((-knee_z - r.legs.l0_m) / r.legs.thigh_m, -1.0), 1.0)
     return float(r.hips.xy_in_c_m.LF[0] - r.torso.com_in_c_m[0] + r.legs.thigh_m * np.sqrt(1.0 - cos_hip**2))
-
-
-def _mass_kg(r) -> float:
-    legs = 6 * (r.legs.thigh_mass_kg + r.legs.shank_mass_kg) + len(r.legs.knee_wheels) * r.legs.knee_wheel_mass_kg
-    return r.torso.mass_kg + legs + r.active_wheel.mass_kg
 
 
 @dataclasses.dataclass(frozen=True, eq=False, repr=False)
@@ -124,7 +109,7 @@ class Robot:
         ref = _paper_file() if reference is None else reference
         legs = r.legs
         size = (legs.thigh_m + legs.shank_m) / (ref.legs.thigh_m + ref.legs.shank_m)
-        mass = _mass_kg(r)
+        mass = checks.total_mass_kg(r)
         return cls(
             name=r.name, sha256=r.digest, file=r,
             hip_xy_in_c_m=_frozen(r.hips.xy_in_c_m.as_array()), hip_z_in_c_m=float(r.hips.z_in_c_m),
@@ -132,15 +117,15 @@ class Robot:
             torso_com_in_c_m=_frozen(np.array(r.torso.com_in_c_m, dtype=np.float64)),
             foot_radius_m=float(legs.foot_radius_m), knee_wheel_radius_m=float(legs.knee_wheel_radius_m),
             active_wheel_radius_m=float(r.active_wheel.radius_m), active_wheel_z_in_c_m=float(r.active_wheel.z_in_c_m),
-            has_knee_wheel=_frozen(_leg_mask(legs.knee_wheels)), knee_forward=_frozen(_leg_mask(legs.knee_forward)),
+            has_knee_wheel=_frozen(checks.leg_mask(legs.knee_wheels)), knee_forward=_frozen(checks.leg_mask(legs.knee_forward)),
             legged_com_height_m=float(r.posture.legged_com_height_m),
             stance_foot_offset_m=float(r.posture.stance_foot_offset_m),
             wheeled_knee_fold_rad=float(r.posture.wheeled_knee_fold_rad),
             hip_range_rad=float(r.joints.hip_range_rad), knee_range_rad=float(r.joints.knee_range_rad),
             hip_torque_nm=float(r.motors.hip_torque_nm), knee_torque_nm=float(r.motors.knee_torque_nm),
             wheel_torque_nm=float(r.motors.wheel_torque_nm), control_dt_s=float(r.control.period_s),
-            mass_kg=mass, size_scale=size, weight_scale=mass / _mass_kg(ref),
-            height_scale=_wheel_contact_com_height_m(r) / _wheel_contact_com_height_m(ref),
+            mass_kg=mass, size_scale=size, weight_scale=mass / checks.total_mass_kg(ref),
+            height_scale=checks.wheeled_com_height(r) / checks.wheeled_com_height(ref),
             knee_wheel_x_m=PAPER_KNEE_WHEEL_X_M * (_knee_axle_x_m(r) / _knee_axle_x_m(ref)),
         )
 
