@@ -6,21 +6,33 @@ carry their bounds as ``Field`` constraints (also the JSON Schema's), ``Choice``
 strict bool, and a ``{low, high}`` or ``{start, stop, count}`` is a ``Section`` of its own. ``one_line`` turns
 pydantic's ``ValidationError`` into ``field.path: message`` through one mapping from pydantic's error types
 (``MESSAGES``), reading the allowed keys, values and bounds off the model at the error's location. A check
-pydantic cannot express (across fields, say) raises ``refuse(message, *where)`` in a validator.
+pydantic cannot express (across fields, say) raises ``refuse(message, *where)`` in a validator. A value is
+shown in a refusal through ``value_text`` (numbers in 6 significant digits, long lists and strings cut short),
+so a refusal stays one short line whatever the file holds.
+
+``read_yaml_file`` reads a YAML file from others with a bounded cost: a regular file of at most ``max_bytes``
+(``_files.read_input_bytes``), parsed by ``StrictLoader`` (``yaml.SafeLoader``: no Python tags) that also
+refuses duplicate keys, aliases, nesting deeper than ``MAX_YAML_DEPTH`` and collections of more than
+``MAX_YAML_ITEMS`` entries (``MAX_YAML_NODES`` values in all) while it composes, before the rest is read.
 """
 
 from __future__ import annotations
 
+import decimal
+import functools
 import hashlib
 import math
-import os
 import types
 import typing
 from typing import Annotated, Literal, Union
 
 import annotated_types
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, Tag, ValidationError
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, Tag, ValidationError
 from pydantic.fields import FieldInfo
+
+from tecvp_jax._files import read_input_bytes, short_list
+
+FLOAT32_MAX = 3.4028234663852886e38  # the largest finite float32: the simulation (JAX) runs in float32
 
 # ---------------------------------------------------------------- one-line errors
 
@@ -43,8 +55,48 @@ def field_path(parts) -> str:
     for part in parts:
         if not isinstance(part, int) and not (str(part).isprintable() and str(part).strip() == str(part)):
             part = repr(part)  # a key with a newline or tab, or blank, shown quoted: the message stays one line
+        if not isinstance(part, int) and len(str(part)) > 40:
+            part = str(part)[:37] + "..."  # a key of a megabyte is still named in a short line
         text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
     return text
+
+
+def number_text(value) -> str:
+    """A number as a refusal shows it: its repr when short (``0.0``, ``40``, ``1e-09``), else 6 significant
+    digits (``1e+300``; ``1.00000e+400`` for an integer too large for a float)."""
+    text = repr(value)
+    if len(text) <= 16:
+        return text
+    return f"{decimal.Decimal(value):.6g}" if isinstance(value, int) else f"{value:.6g}"
+
+
+def value_text(value, limit: int = 60) -> str:
+    """A value parsed from a file as a refusal shows it.
+
+    Args:
+      value: anything a YAML or JSON parser returns.
+      limit: the longest text of a string or other value [characters].
+
+    Returns:
+      At most about ``limit`` characters (a list: its first six items, each at most 20, and its length):
+      numbers through ``number_text``, a list through ``_files.short_list`` with nested lists and mappings as
+      ``[...]`` and ``{...}``, a mapping of more than six keys as its first keys, any other value's repr cut
+      at ``limit``.
+    """
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return number_text(value)
+    if isinstance(value, (list, tuple)):
+        def item(v):
+            if isinstance(v, (list, tuple, dict)) and v:
+                return "[...]" if isinstance(v, (list, tuple)) else "{...}"
+            return value_text(v, 20)
+        return "[" + short_list([item(v) for v in value]) + "]"
+    if isinstance(value, str) and len(value) > limit:
+        return repr(value[:limit]) + "..."
+    if isinstance(value, dict) and len(value) > 6:
+        return "{" + short_list([value_text(k, 20) for k in value]) + "}"
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def bounds_text(low=None, high=None, low_open=False) -> str:
@@ -117,7 +169,7 @@ def _keys(model) -> str:
 
 
 def _got(value) -> str:
-    return f"got {value!r}"
+    return f"got {value_text(value)}"
 
 
 def _integer(value):
@@ -128,7 +180,9 @@ def _integer(value):
 def _bounded(tp, meta, value):
     low_open = _constraint(meta, "gt") is not None
     low = _constraint(meta, "gt") if low_open else _constraint(meta, "ge")
-    shown = float(value) if tp is float and isinstance(value, int) and not isinstance(value, bool) else value
+    shown = value
+    if tp is float and isinstance(value, int) and not isinstance(value, bool) and abs(value) <= FLOAT32_MAX:
+        shown = float(value)  # 40 written for a number reads as 40.0, as pydantic holds it
     return f"must be {bounds_text(low, _constraint(meta, 'le'), low_open)}, {_got(shown)}"
 
 
@@ -148,6 +202,8 @@ def _a_list(tp, meta, value):
     if size is not None and size == most:
         return f"must be a list of {size} {noun}, {_got(value)}"
     named = _named_items(_unwrap(items[0])[0]) if items else ""
+    if most is not None and isinstance(value, (list, tuple)) and len(value) > most:
+        return f"must be a list of at most {most} {noun}{named}, {_got(value)}"
     return f"must be a {'non-empty ' if size == 1 else ''}list{named}, {_got(value)}"
 
 
@@ -158,7 +214,7 @@ def _forms(tp, value):
 
 
 def _literal(tp, value):
-    return f"unknown value {value!r}; allowed: {', '.join(map(str, typing.get_args(tp)))}"
+    return f"unknown value {value_text(value)}; allowed: {', '.join(map(str, typing.get_args(tp)))}"
 
 
 # pydantic's error type -> (the type at the error, its constraints, the Section holding the key, the input)
@@ -234,12 +290,23 @@ def _optional(tp, optional):
     return tp | None if optional else tp
 
 
+def _float32(value):
+    """A number the float32 simulation can hold: refused when its magnitude is past ``FLOAT32_MAX``."""
+    if abs(value) > FLOAT32_MAX:
+        raise refuse(f"must be at most {FLOAT32_MAX:.6g} in magnitude (the simulation runs in float32), "
+                     f"{_got(value)}")
+    return value
+
+
 def Number(low=None, high=None, low_open=False, optional=False):  # noqa: N802  (a type)
-    """A finite float (not a bool, not a string) within bounds (``low_open``: strictly above ``low``)."""
+    """A finite float (not a bool, not a string) within bounds (``low_open``: strictly above ``low``); without
+    one of the bounds, within float32's range (``FLOAT32_MAX``) all the same."""
     bounds = {} if low is None else ({"gt": low} if low_open else {"ge": low})
     bounds.update({} if high is None else {"le": high})
-    return _optional(Annotated[float, Strict(), Field(allow_inf_nan=False, **bounds), BeforeValidator(_yaml_number)],
-                     optional)
+    number = Annotated[float, Strict(), Field(allow_inf_nan=False, **bounds), BeforeValidator(_yaml_number)]
+    if low is None or high is None:
+        number = Annotated[number, AfterValidator(_float32)]
+    return _optional(number, optional)
 
 
 def Integer(low, high, optional=False):  # noqa: N802  (a type)
@@ -260,21 +327,127 @@ class Section(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_default=False)
 
 
-def read_yaml_file(path: str, what: str, error: type[Exception], max_bytes: int | None = None):
-    """(parsed YAML, sha256 of the file's bytes) of ``path`` (``yaml.safe_load``); a file larger than
-    ``max_bytes``, unreadable or not YAML raises one line of ``error`` naming ``what`` (with a YAML error's line)."""
+MAX_YAML_DEPTH = 32  # the deepest nesting of lists and mappings in a YAML file we read
+MAX_YAML_ITEMS = 10_000  # the most entries of one YAML list or mapping
+MAX_YAML_NODES = 50_000  # the most values (scalars, lists, mappings) of one YAML file
+
+
+class _Refused(Exception):
+    """What ``StrictLoader`` raises: ``message`` (one line, with its line number) about the file it reads."""
+
+
+def _where(path, line: int) -> str:
+    """``line 7: torso.mass_kg: `` (the field only where the refusal is inside one)."""
+    return f"line {line + 1}: " + (f"{field_path(path)}: " if path else "")
+
+
+@functools.cache
+def strict_loader():
+    """The ``yaml.SafeLoader`` subclass every YAML file we read goes through (``read_yaml_file``): SafeLoader's
+    tags only (``!!python/...`` refused), and refused while composing, before the rest of the file is read: a
+    duplicate key at any depth (``yaml.safe_load`` keeps the last), an alias (``*name``: shared values that
+    expand without bound), nesting deeper than ``MAX_YAML_DEPTH``, a list or mapping of more than
+    ``MAX_YAML_ITEMS`` entries, more than ``MAX_YAML_NODES`` values in all. Each refusal names its line and
+    the field it is in."""
+    import yaml
+
+    class StrictLoader(yaml.SafeLoader):
+        def __init__(self, stream):
+            super().__init__(stream)
+            self._path, self._nodes, self._depth = [], 0, 0
+
+        def compose_node(self, parent, index):
+            event = self.peek_event()
+            part = index.value if isinstance(index, yaml.ScalarNode) else index if isinstance(index, int) else None
+            path = self._path + ([] if part is None else [part])
+            if isinstance(event, yaml.AliasEvent):
+                raise _Refused(f"{_where(path, event.start_mark.line)}an alias (*{event.anchor[:40]}) is not "
+                               "accepted; write the value out")
+            if parent is not None and len(parent.value) >= MAX_YAML_ITEMS:
+                raise _Refused(f"{_where(self._path, event.start_mark.line)}more than {MAX_YAML_ITEMS} entries "
+                               f"in one list or mapping; at most {MAX_YAML_ITEMS}")
+            self._nodes += 1
+            if self._nodes > MAX_YAML_NODES:
+                raise _Refused(f"{_where(path, event.start_mark.line)}more than {MAX_YAML_NODES} values in the "
+                               f"file; at most {MAX_YAML_NODES}")
+            if self._depth >= MAX_YAML_DEPTH:
+                raise _Refused(f"line {event.start_mark.line + 1}: nested deeper than {MAX_YAML_DEPTH} levels")
+            outer, self._path = self._path, path
+            self._depth += 1
+            try:
+                node = super().compose_node(parent, index)
+            finally:
+                self._path = outer
+                self._depth -= 1
+            node.tecvp_path = tuple(path)
+            return node
+
+        def construct_object(self, node, deep=False):
+            try:
+                return super().construct_object(node, deep=deep)
+            except (ValueError, TypeError, AttributeError, OverflowError, IndexError, KeyError):
+                # a tag SafeLoader knows on a value it cannot read (!!int abc, !!timestamp 40.0)
+                raise _Refused(f"{_where(getattr(node, 'tecvp_path', ()), node.start_mark.line)}not a valid "
+                               f"{node.tag.rsplit(':', 1)[-1][:40]} value") from None
+
+        def construct_mapping(self, node, deep=False):
+            if isinstance(node, yaml.MappingNode):
+                seen = {}
+                for key_node, _ in node.value:
+                    if key_node.tag == "tag:yaml.org,2002:merge":
+                        continue
+                    key = self.construct_object(key_node, deep=True)
+                    try:
+                        first = seen.get(key)
+                    except TypeError:  # an unhashable key: SafeLoader's own error follows
+                        continue
+                    if first is not None:
+                        path = (*getattr(node, "tecvp_path", ()), key)
+                        raise _Refused(f"{_where(path, key_node.start_mark.line)}duplicate key (first at line "
+                                       f"{first + 1})")
+                    seen[key] = key_node.start_mark.line
+            return super().construct_mapping(node, deep=deep)
+
+    return StrictLoader
+
+
+def parse_yaml(data: bytes, where: str, error: type[Exception]):
+    """``data`` as Python values, parsed by ``strict_loader()``.
+
+    Args:
+      data: the file's bytes (UTF-8 YAML).
+      where: the file it came from, for the message.
+      error: the exception class raised, with one line.
+
+    Returns:
+      The parsed document. Refused in one line of ``error`` starting with ``where``: not UTF-8, not YAML (with
+      its line), a Python tag, a duplicate key, an alias, too deep, too many entries (``strict_loader``).
+    """
     import yaml
 
     try:
-        if max_bytes is not None and os.path.getsize(path) > max_bytes:
-            raise error(f"{path}: larger than {max_bytes} bytes; not a {what}")
-        with open(path, "rb") as handle:
-            data = handle.read()
-    except OSError as problem:
-        raise error(f"{path}: cannot read {what} ({problem.strerror})") from None
-    try:
-        raw = yaml.safe_load(data.decode("utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as problem:
+        return yaml.load(data.decode("utf-8"), Loader=strict_loader())  # noqa: S506  (a SafeLoader subclass)
+    except _Refused as problem:
+        raise error(f"{where}: {problem}") from None
+    except UnicodeDecodeError:
+        raise error(f"{where}: not valid YAML (not UTF-8 text: a binary file?)") from None
+    except (yaml.YAMLError, RecursionError) as problem:
         mark = getattr(problem, "problem_mark", None)
-        raise error(f"{path}: not valid YAML{f' at line {mark.line + 1}' if mark is not None else ''}") from None
-    return raw, hashlib.sha256(data).hexdigest()
+        raise error(f"{where}: not valid YAML{f' at line {mark.line + 1}' if mark is not None else ''}") from None
+
+
+def read_yaml_file(path: str, what: str, error: type[Exception], max_bytes: int):
+    """Read and parse a YAML file from others with a bounded cost.
+
+    Args:
+      path: the file named by the user.
+      what: what the file should be, for the message ("config", "robot file").
+      error: the exception class raised, with one line naming ``path``.
+      max_bytes: the largest file accepted [bytes].
+
+    Returns:
+      (parsed YAML, sha256 hex digest of the file's bytes). The file must be a regular file of at most
+      ``max_bytes`` (``_files.read_input_bytes``: no device, FIFO or folder), parsed by ``parse_yaml``.
+    """
+    data = read_input_bytes(path, what, error, max_bytes)
+    return parse_yaml(data, path, error), hashlib.sha256(data).hexdigest()

@@ -3,7 +3,7 @@
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
 Outputs are written to a temporary folder beside the destination and renamed into place at the end
-(``store.atomic.atomic_folder``); what a command writes is built by the job modules (``tuning``, ``report``).
+(``store.outputs.atomic_folder``), which replaces only a folder this package wrote; what a command writes is built by the job modules (``tuning``, ``report``).
 """
 
 from __future__ import annotations
@@ -82,6 +82,7 @@ def _build_parser():
                           "direction, terrain phases); the draw is draw 0 of a spec with this seed (default 0)")
     sim.add_argument("--record-every", type=int, default=10, help="trajectory decimation for plots [steps]")
     sim.add_argument("--out", default="out/simulate", help="output folder")
+    _overwrite_option(sim)
     sim.add_argument("--video", metavar="FILE.gif|FILE.mp4", default=None,
                      help="also render the rollout offscreen to this file (MuJoCo's renderer, the side camera; "
                           "MUJOCO_GL=egl unless set; .mp4 needs the [video] extra) (default: no video)")
@@ -95,6 +96,7 @@ def _build_parser():
                     help="experiment config (default: the embedded defaults.default_sweep_config(), a 5 x 5 grid "
                          "over stance K and Kk on one tripod period under 4 perturbation draws)")
     sw.add_argument("--out", default=None, help="output folder (default: the config's output)")
+    _overwrite_option(sw)
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.add_argument("--resume", action="store_true",
                     help="finish an interrupted sweep: read back the chunks saved in OUT.partial/ and run only the "
@@ -107,6 +109,7 @@ def _build_parser():
                         formatter_class=_HelpFormatter)
     tu.add_argument("config", metavar="CONFIG.yaml", help="experiment config with a tune section")
     tu.add_argument("--out", default=None, help="output folder (default: the config's output)")
+    _overwrite_option(tu)
     tu.add_argument("--resume", action="store_true", help="continue from the folder's last checkpoint")
     tu.add_argument("--quiet", action="store_true", help="no progress lines")
     _backend_option(tu)
@@ -123,6 +126,7 @@ def _build_parser():
     cp.add_argument("--reference", default="table3", help="named gain set to compare against")
     cp.add_argument("--out", default=None,
                     help="also write the comparison (compare.json, compare.md) here (default: print it only)")
+    _overwrite_option(cp)
     cp.add_argument("--batch-size", type=int, default=None,
                     help="rollouts per compiled batch (default: the file's batch_size, at most one group's rollouts)")
     cp.add_argument("--perturbations", metavar="FILE.yaml", default=None,
@@ -145,6 +149,7 @@ def _build_parser():
     ro.add_argument("--samples", type=int, default=None,
                     help="random draws per scenario and slope (default: the config's perturbations.samples)")
     ro.add_argument("--out", default="out/robustness", help="output folder")
+    _overwrite_option(ro)
     ro.add_argument("--json", metavar="FILE", default=None,
                     help="also write robustness.json to this file (default: only into --out)")
     _backend_option(ro, None, "the config's backend (mujoco for the default config)")
@@ -162,6 +167,7 @@ def _build_parser():
     rb.add_argument("robot_file", metavar="FILE.yaml", help="robot file, e.g. configs/robots/paper_hexapod.yaml")
     rb.add_argument("--mjcf", metavar="OUT.xml", default=None,
                     help="also write the robot's MJCF (every number exact) to this file (default: write nothing)")
+    _overwrite_option(rb)
 
     _identify_parsers(sub, scenarios)
 
@@ -172,6 +178,7 @@ def _build_parser():
                     help="smaller batches and shorter horizons (about 2 min instead of about 8 on 2 cores)")
     be.add_argument("--json", metavar="FILE", default=None,
                     help="also write every measurement to this JSON file (default: print the table only)")
+    _overwrite_option(be)
     return parser
 
 
@@ -194,13 +201,17 @@ def _identify_parsers(sub, scenarios):
     rc.add_argument("--no-torso", action="store_true",
                     help="leave out the torso position and velocity columns (a robot without motion capture)")
     rc.add_argument("--out", required=True, metavar="LOG.npz|LOG.csv", help="the log to write (required: no default)")
+    _overwrite_option(rc)
     idf = sub.add_parser("identify", help="fit perturbation keys to robot logs (mujoco.sysid); write "
                                           "identified.json and perturbations.yaml", formatter_class=_HelpFormatter)
     idf.add_argument("logs", nargs="+", metavar="LOG", help=".npz, .csv or a ROS 2 bag (folder, .mcap, .db3)")
     idf.add_argument("--params", required=True, metavar="KEY[,KEY...]", help="keys to fit, docs/identify.md (required: no default)")
     idf.add_argument("--robot", metavar="FILE", default=None,
                      help="robot file (schema tecvp-robot/1; default: the built-in robot)")
+    idf.add_argument("--any-robot", action="store_true",
+                     help="fit logs recorded on another robot than --robot's (default: refuse them)")
     idf.add_argument("--out", required=True, metavar="DIR", help="output folder (required: no default)")
+    _overwrite_option(idf)
     idf.add_argument("--widen", type=float, default=2.0,
                      help="perturbations.yaml: value +- widen x half-width of the 95 %% interval")
     idf.add_argument("--per-leg", action="store_true", help="one thigh and one shank error per leg")
@@ -223,10 +234,28 @@ def _identify_command(name, args, argv) -> int:
     from tecvp_jax.identify import commands
     from tecvp_jax.identify.fit import IdentifyError
     from tecvp_jax.identify.log import LogError
+    from tecvp_jax.store.outputs import OutputError
 
     try:
         return (commands.cmd_record if name == "record" else commands.cmd_identify)(args, argv)
-    except (commands.CommandError, LogError, IdentifyError) as error:
+    except (commands.CommandError, LogError, IdentifyError, OutputError) as error:
+        raise InputError(str(error)) from None
+
+
+def _overwrite_option(parser):
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the outputs of an earlier run: only files tecvp wrote, unchanged since "
+                             "(store/outputs.py); without it an existing output is refused")
+
+
+def _check_out_folder(out, args, inputs=(), mode="replace", flag="--out", writes=()):
+    """Refuse, before any work, an output folder that would cost the user a file (``store.outputs``)."""
+    from tecvp_jax.store import outputs
+
+    try:
+        outputs.check_folder(out, flag=flag, inputs=[p for p in inputs if p is not None and os.path.exists(p)],
+                             overwrite=args.overwrite, mode=mode, writes=writes)
+    except outputs.OutputError as error:
         raise InputError(str(error)) from None
 
 
@@ -265,7 +294,8 @@ def _load_robot(args):
     try:
         robot = Robot.load(args.robot)
     except robot_file.RobotError as error:
-        raise InputError(f"--robot: {args.robot}: {error}") from None
+        text = str(error)
+        raise InputError(f"--robot: {text if text.startswith(args.robot) else f'{args.robot}: {text}'}") from None
     return None if robot == paper_robot() else robot
 
 
@@ -384,8 +414,9 @@ def cmd_simulate(args, argv) -> int:
     from tecvp_jax.sim import scenarios
     from tecvp_jax.sim import simulate as sim_lib
 
-    if args.periods < 1:
-        raise InputError(f"--periods: {args.periods} must be a positive integer")
+    refusal = scenarios.periods_refusal(args.periods)  # the horizon's bound (MAX_HORIZON_S), before any work
+    if refusal is not None:
+        raise InputError(f"--periods: {refusal}")
     if args.record_every < 1:
         raise InputError(f"--record-every: {args.record_every} must be a positive integer")
     if not 0 < args.video_fps <= 1000:  # also refuses NaN
@@ -397,6 +428,9 @@ def cmd_simulate(args, argv) -> int:
             video.check_path(args.video)
         except video.VideoError as error:
             raise InputError(str(error)) from None
+    _check_out_folder(args.out, args, [args.gains, args.perturbations, args.robot])
+    if args.video is not None:
+        _check_output_file("--video", args.video, args, [args.gains, args.perturbations, args.robot])
     robot_value = _load_robot(args)
     gains, gains_source = _resolve_gains(args, robot_value)
     spec, draw_index, perturbed = _resolve_perturbations(args)
@@ -443,13 +477,17 @@ def cmd_simulate(args, argv) -> int:
                                                       f", draw {draw_index}" if args.perturbations else
                                                       ", --perturb draw")
     from tecvp_jax.report import simulation
-    from tecvp_jax.store.atomic import atomic_folder
+    from tecvp_jax.store.outputs import atomic_folder
 
     with atomic_folder(args.out) as tmp:
         if args.video is not None:
+            # a video named inside --out is written into the new folder, so that publishing it keeps the video
+            inside = os.path.realpath(os.path.dirname(os.path.abspath(args.video))) == os.path.realpath(args.out)
+            target = os.path.join(tmp, os.path.basename(args.video)) if inside else args.video
             try:
-                metrics["video"] = video.record_video(scenario, result.trajectory, args.video, args.video_fps,
+                metrics["video"] = video.record_video(scenario, result.trajectory, target, args.video_fps,
                                                       mj_model=None if spec is None else result.run_model)
+                metrics["video"]["file"] = os.path.abspath(args.video)
             except video.VideoError as error:
                 raise InputError(str(error)) from None
         simulation.write_simulation(tmp, result.trajectory, result.events, metrics, title, prov, inputs)
@@ -470,9 +508,37 @@ def _load_config(path, need_tune=False, backend=None, args=None):
         raise InputError(f"{where}{error}") from None
 
 
-def _check_out(out):
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise InputError(f"--out: {out} exists and is not a folder")
+def _config_out(args, cfg) -> tuple[str, str]:
+    """(the output folder, the option that named it) of a config's command: ``--out``, else the config's
+    ``output:`` (relative to the config's folder, and inside it: another's config may not point us at a folder
+    of the user's elsewhere), else ``sweeps/<name>`` in the working directory."""
+    if args.out is not None:
+        return args.out, "--out"
+    if args.config is None:
+        return cfg.output, "--out"
+    from tecvp_jax.tuning.config import ConfigError, read_config_file
+
+    try:
+        raw, _ = read_config_file(args.config)
+    except ConfigError as error:
+        raise InputError(str(error)) from None
+    given = raw.get("output") if isinstance(raw, dict) else None
+    if given is None:
+        return cfg.output, "--out"
+    home = os.path.realpath(os.path.dirname(os.path.abspath(args.config)))
+    out = os.path.normpath(os.path.join(home, os.path.expanduser(str(given))))
+    if os.path.realpath(out) == home or not os.path.realpath(out).startswith(home + os.sep):
+        raise InputError(f"{args.config}: output: {given} is not a folder inside the config's folder {home}; a config "
+                         "may only name an output beside it (give --out on the command line to write elsewhere)")
+    return out, f"{args.config}: output"
+
+
+def _config_inputs(args, cfg) -> list:
+    """The files a config's command reads that an output folder must not hold."""
+    robot = args.robot
+    if robot is None and getattr(cfg, "robot", None) and args.config is not None:
+        robot = os.path.join(os.path.dirname(os.path.abspath(args.config)), cfg.robot)
+    return [args.config, robot]
 
 
 def cmd_sweep(args, argv) -> int:
@@ -480,8 +546,8 @@ def cmd_sweep(args, argv) -> int:
     from tecvp_jax.tuning import sweep
 
     cfg, sha = _load_config(args.config, backend=args.backend, args=args)
-    out = args.out or cfg.output
-    _check_out(out)
+    out, flag = _config_out(args, cfg)
+    _check_out_folder(out, args, _config_inputs(args, cfg), flag=flag)
     partial = chunk_store.partial_folder(out)
     manifest = sweep.manifest(cfg, sha)
     with _open_executor(_check_executor(args, cfg)):
@@ -490,7 +556,7 @@ def cmd_sweep(args, argv) -> int:
 
 def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
     from tecvp_jax.store import chunk_store
-    from tecvp_jax.store.atomic import atomic_folder
+    from tecvp_jax.store.outputs import atomic_folder
     from tecvp_jax.tuning import sweep
 
     try:
@@ -539,12 +605,15 @@ def cmd_tune(args, argv) -> int:
     from tecvp_jax.tuning import tune
 
     cfg, sha = _load_config(args.config, need_tune=True, backend=args.backend, args=args)
-    out = args.out or cfg.output
-    _check_out(out)
+    out, flag = _config_out(args, cfg)
+    _check_out_folder(out, args, _config_inputs(args, cfg), mode="resume" if args.resume else "tune", flag=flag)
+    if args.resume and args.overwrite:
+        raise InputError("--overwrite: a new run; --resume continues the earlier one: give one of them, not both")
     choice = _check_executor(args, cfg)
     try:
         with _open_executor(choice):
-            result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv)
+            result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv,
+                                   overwrite=args.overwrite)
     except tune.ResumeError as error:
         raise InputError(str(error)) from None
     print(f"tune {cfg.name} ({cfg.tune.method}): best objective {result['best_objective']:.6g} after "
@@ -567,6 +636,9 @@ def cmd_compare(args, argv) -> int:
     try:
         if args.batch_size is not None and not 1 <= args.batch_size <= 4096:
             raise InputError(f"--batch-size: must be 1-4096, got {args.batch_size}")
+        if args.out is not None:
+            _check_out_folder(args.out, args, [args.gains_file, args.perturbations, args.robot], mode="add",
+                              writes=compare.OUTPUTS)
         choice = _check_executor(args)
         with _open_executor(choice):
             text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
@@ -586,11 +658,10 @@ def cmd_robustness(args, argv) -> int:
 
     if args.samples is not None and not 1 <= args.samples <= 10_000:
         raise InputError(f"--samples: must be 1-10000, got {args.samples}")
-    _check_out(args.out)
+    inputs = [p for p in args.gains_files if os.path.exists(p)] + [args.config, args.robot]
+    _check_out_folder(args.out, args, inputs)
     if args.json is not None:
-        folder = os.path.dirname(os.path.abspath(args.json))
-        if not os.path.isdir(folder) or os.path.isdir(args.json):
-            raise InputError(f"--json: {args.json} must be a file name in an existing folder")
+        _check_output_file("--json", args.json, args, inputs)
     try:
         cfg, sha = robustness.load_setup(args.config, args.samples, args.backend, args.robot, args.any_robot)
     except robustness.RobustnessError as error:
@@ -613,7 +684,8 @@ def cmd_robustness(args, argv) -> int:
 
 
 def _robustness_on_executor(args, argv, cfg, sha, files, labels) -> int:
-    from tecvp_jax.store.atomic import atomic_folder, atomic_json
+    from tecvp_jax.store.atomic import atomic_json
+    from tecvp_jax.store.outputs import atomic_folder
     from tecvp_jax.tuning import robustness
 
     with atomic_folder(args.out) as tmp:
@@ -644,13 +716,16 @@ def cmd_schema(args, argv) -> int:
     return 0
 
 
-def _check_output_file(flag: str, path: str) -> None:
-    """Refuse, before any work, an output file ``path`` (of option ``flag``) in a missing folder or that is one."""
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise InputError(f"{flag}: folder {folder} does not exist")
-    if os.path.isdir(path):
-        raise InputError(f"{flag}: {path} is a folder; give a file name")
+def _check_output_file(flag: str, path: str, args, inputs=()) -> None:
+    """Refuse, before any work, an output file ``path`` (of option ``flag``) in a missing folder, that is a folder
+    or one of the inputs, or that exists without ``--overwrite`` (``store.outputs.check_file``)."""
+    from tecvp_jax.store import outputs
+
+    try:
+        outputs.check_file(path, flag=flag, inputs=[p for p in inputs if p is not None and os.path.exists(p)],
+                           overwrite=args.overwrite)
+    except outputs.OutputError as error:
+        raise InputError(str(error)) from None
 
 
 def cmd_robot(args, argv) -> int:
@@ -661,11 +736,12 @@ def cmd_robot(args, argv) -> int:
     from tecvp_jax.store.atomic import atomic_text
 
     if args.mjcf is not None:
-        _check_output_file("--mjcf", args.mjcf)
+        _check_output_file("--mjcf", args.mjcf, args, [args.robot_file])
     try:
         robot = robot_file.load_robot(args.robot_file)
     except robot_file.RobotError as error:
-        raise InputError(str(error)) from None
+        text = str(error)
+        raise InputError(text if text.startswith(args.robot_file) else f"{args.robot_file}: {text}") from None
     report = checks.design_report(robot)
     model = build.compile_model(robot)
     for line in checks.report_lines(report):
@@ -691,7 +767,7 @@ def cmd_bench(args, argv) -> int:
     from tecvp_jax.store.atomic import atomic_json
 
     if args.json is not None:
-        _check_output_file("--json", args.json)
+        _check_output_file("--json", args.json, args)
     result = bench.run_bench(quick=args.quick, progress=lambda line: print(line, flush=True))
     result["provenance"]["command"] = provenance.command_line(argv)
     print()

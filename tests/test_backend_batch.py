@@ -24,6 +24,7 @@ def _stack(trees):
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
 
 
+@pytest.mark.locked
 @pytest.mark.parametrize("name", ["tiny_perturbed_sweep", "tiny_rough_sweep"])
 def test_perturbed_sweeps_match_the_loop_before_the_batch_rewrite(name, tmp_path):
     """Per-simulation fields (ramps, payload, friction, damping, armature, strength, link lengths; noise,

@@ -157,7 +157,7 @@ def test_every_malformed_input_is_refused_cleanly(workdir):
              (["sweep", "empty.yaml", "--backend", "mujoco", "--out", "never"], "empty.yaml: the config: is empty"),
              (["sweep", "absent.yaml", "--out", "never"], "absent.yaml: cannot read config"),
              (["compare", "wrong_schema.json"], "schema must be 'tecvp-gains/1', got 'other/2'"),
-             (["compare", "nan.json", "--out", "never"], "stance.K must hold finite positive numbers"),
+             (["compare", "nan.json", "--out", "never"], "nan.json: NaN is not a number JSON allows"),
              (["simulate", "tripod", "--gains", "negative.json", "--out", "never"], "--gains negative.json"),
              (["simulate", "tripod", "--gains", "not_json.json", "--out", "never"], "--gains not_json.json"),
              (["simulate", "wheeled_slope", "--slope-deg", "nan", "--out", "never"], "--slope-deg"),

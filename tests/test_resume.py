@@ -19,7 +19,7 @@ import pytest
 
 from tecvp_jax import cli
 from tecvp_jax.sim.metrics import STATUSES
-from tecvp_jax.store import chunk_store
+from tecvp_jax.store import chunk_store, outputs
 from tecvp_jax.tuning import sweep
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -100,8 +100,11 @@ def assert_same_outputs(resumed, uninterrupted):
     names = sorted(os.listdir(resumed))
     assert names == sorted(os.listdir(uninterrupted))
     assert {"results.csv", "summary.json", "best_gains.json", "report.md", "slices.png", "pareto.png"} <= set(names)
+    assert outputs.is_ours(resumed) and outputs.is_ours(uninterrupted)  # each record matches its own files
     for name in names:
         a, b = os.path.join(resumed, name), os.path.join(uninterrupted, name)
+        if name == outputs.MARKER:
+            continue
         if name.endswith(".json"):
             da, db = json.load(open(a)), json.load(open(b))
             for doc in (da, db):
@@ -238,3 +241,67 @@ def test_resume_refuses_an_unreadable_manifest(tmp_path, capsys, bad):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "manifest" in err and err.startswith("tecvp: error: --resume:")
     assert not os.path.exists(out)
+
+
+def _interrupt_after(monkeypatch, count):
+    """Make ``ChunkFolder.save`` raise Ctrl-C once ``count`` chunks are saved (in this process)."""
+    original = chunk_store.ChunkFolder.save
+
+    def save(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        if self.finished() >= count:
+            raise KeyboardInterrupt
+    monkeypatch.setattr(chunk_store.ChunkFolder, "save", save)
+
+
+def test_resume_recomputes_a_rewritten_or_truncated_chunk_and_says_so(tiny_sweep, tmp_path, monkeypatch, capsys):
+    """A chunk rewritten with the same rows but other metrics (well-formed, so the zip CRC passes) and a
+    truncated one are recomputed, each said in one line; the results equal an uninterrupted run's."""
+    import numpy as np
+
+    out = str(tmp_path / "tampered")
+    partial = chunk_store.partial_folder(out)
+    _interrupt_after(monkeypatch, 2)
+    assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet"]) == 130
+    monkeypatch.undo()
+    first = os.path.join(partial, "chunks", "s00-c00000.npz")
+    with np.load(first) as data:
+        arrays = {k: data[k] for k in data.files}
+    for key in arrays:
+        if key.startswith("metric/") and arrays[key].dtype.kind == "f":
+            arrays[key] = arrays[key] * 2.0 + 1.0
+    with open(first, "wb") as handle:
+        np.savez(handle, **arrays)
+    second = os.path.join(partial, "chunks", "s00-c00001.npz")
+    data = open(second, "rb").read()
+    open(second, "wb").write(data[: len(data) // 2])
+    capsys.readouterr()
+    assert _resume_counting_saves(monkeypatch, out) == [(0, 0), (0, 1), (0, 2)]
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["tecvp: --resume: chunk s00-c00000.npz differs from the digest recorded when it was written; "
+                   "recomputing it",
+                   "tecvp: --resume: chunk s00-c00001.npz differs from the digest recorded when it was written; "
+                   "recomputing it"]
+    assert_same_outputs(out, tiny_sweep)
+
+
+def test_resume_across_a_version_change_is_refused_naming_the_package(tmp_path, capsys):
+    """The partial folder records the versions that shape the numbers; a resume under others is refused."""
+    from tecvp_jax.store import fingerprint
+    from tecvp_jax.tuning.config import load_config
+
+    out = tmp_path / "run"
+    cfg, sha = load_config(TINY_SWEEP)
+    manifest = sweep.manifest(cfg, sha)
+    assert manifest["versions"] == fingerprint.numeric_versions()
+    assert set(manifest["versions"]) == {"jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy", "xla_flags"}
+    store = chunk_store.ChunkFolder.create(chunk_store.partial_folder(out), manifest)
+    store.close()
+    path = os.path.join(chunk_store.partial_folder(out), "manifest.json")
+    doc = json.load(open(path))
+    doc["versions"]["mujoco"] = "4.2.0" if doc["versions"]["mujoco"] != "4.2.0" else "4.0.1"
+    json.dump(doc, open(path, "w"))
+    assert cli.main(["sweep", TINY_SWEEP, "--out", str(out), "--resume", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert f"mujoco {doc['versions']['mujoco']} there, {manifest['versions']['mujoco']} here" in err

@@ -182,11 +182,11 @@ def _edit(path, value):
 
 _DELETE = object()
 BAD = [
-    (_edit(("legs", "thigh_m"), 0.0), "robot.legs.thigh_m: must be > 0, got 0.0"),
-    (_edit(("torso", "mass_kg"), -40.0), "robot.torso.mass_kg: must be > 0, got -40.0"),
+    (_edit(("legs", "thigh_m"), 0.0), "robot.legs.thigh_m: must be >= 0.001 and <= 10, got 0.0"),
+    (_edit(("torso", "mass_kg"), -40.0), "robot.torso.mass_kg: must be >= 0.001 and <= 10000, got -40.0"),
     (_edit(("legs", "shank_mass_kg"), "heavy"), "robot.legs.shank_mass_kg: must be a number, got 'heavy'"),
     (_edit(("torso", "inertia_kg_m2"), [1.3, 1.9]), "robot.torso.inertia_kg_m2: must be a list of 3 numbers"),
-    (_edit(("torso", "inertia_kg_m2"), [1.3, -1.9, 3.0]), "robot.torso.inertia_kg_m2[1]: must be > 0"),
+    (_edit(("torso", "inertia_kg_m2"), [1.3, -1.9, 3.0]), "robot.torso.inertia_kg_m2[1]: must be >= 1e-09"),
     (_edit(("hips", "xy_in_c_m", "LF"), [0.25]), "robot.hips.xy_in_c_m.LF: must be a list of 2 numbers"),
     (_edit(("torso", "colour"), "red"), "robot.torso.colour: unknown key; allowed: mass_kg, inertia_kg_m2"),
     (_edit(("motors",), _DELETE), "robot.motors: is missing"),
@@ -240,7 +240,7 @@ def test_tecvp_robot_refuses_a_bad_file_with_exit_2_and_writes_nothing(tmp_path,
     out = tmp_path / "weak.xml"
     assert cli.main(["robot", str(bad), "--mjcf", str(out)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.count("\n") == 0 and err.startswith("tecvp: error: robot.motors.knee_torque_nm: 10 N m cannot hold")
+    assert err.count("\n") == 0 and err.startswith(f"tecvp: error: {bad}: robot.motors.knee_torque_nm: 10 N m cannot hold")
     assert not out.exists() and os.listdir(tmp_path) == ["weak.yaml"]
     assert cli.main(["robot", PAPER, "--mjcf", str(tmp_path / "no" / "such.xml")]) == 2
 
@@ -277,7 +277,7 @@ def test_tecvp_schema_robot_prints_the_committed_schema():
     schema = json.loads(current)
     assert schema["properties"]["schema"]["const"] == robot_file.SCHEMA and schema["additionalProperties"] is False
     assert set(schema["required"]) >= {"schema", "torso", "legs", "motors"}
-    assert schema["$defs"]["Legs"]["properties"]["thigh_m"]["exclusiveMinimum"] == 0.0
+    assert schema["$defs"]["Legs"]["properties"]["thigh_m"]["minimum"] == robot_file.MIN_LENGTH_M
     first = open(PAPER, encoding="utf-8").readline().strip()
     target = os.path.normpath(os.path.join(os.path.dirname(PAPER), first.split("$schema=", 1)[1]))
     assert target == os.path.normpath(SCHEMA_FILE)

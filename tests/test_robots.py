@@ -138,7 +138,7 @@ def test_a_bad_robot_file_is_refused_in_one_line_before_anything_runs(command, t
     out = tmp_path / "out"
     assert cli.main([*command, "--robot", str(bad), "--out", str(out)]) == cli.EXIT_BAD_INPUT
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "--robot" in err[0] and "robot.legs.thigh_m: must be > 0, got 0.0" in err[0], err
+    assert len(err) == 1 and "--robot" in err[0] and "robot.legs.thigh_m: must be >= 0.001 and <= 10, got 0.0" in err[0], err
     assert not out.exists()
 
 

@@ -16,7 +16,7 @@ from conftest import assert_provenance
 
 from tecvp_jax import cli
 from tecvp_jax.control import gains
-from tecvp_jax.store import provenance
+from tecvp_jax.store import outputs, provenance
 from tecvp_jax.store.gains_io import load_gains
 from tecvp_jax.tuning import config, evaluate, gain_space, tune
 
@@ -95,6 +95,7 @@ def test_sweep_is_deterministic(tiny_sweep, tmp_path):
     same results.csv, bit for bit."""
     first = str(tmp_path / "first")
     shutil.copytree(tiny_sweep, first)
+    shutil.rmtree(tiny_sweep)  # the same command again (an existing folder would need --overwrite)
     assert cli.main(["sweep", TINY_SWEEP, "--out", tiny_sweep, "--quiet"]) == 0
     a = json.load(open(os.path.join(first, "best_gains.json")))
     b = json.load(open(os.path.join(tiny_sweep, "best_gains.json")))
@@ -224,7 +225,7 @@ def test_tune_resume_never_unpickles(tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and expected in err, err
         assert cli.main(["tune", TINY_TUNE, "--out", str(folder), "--quiet"]) == 2  # nor overwritten
-        assert "holds a tuning checkpoint" in capsys.readouterr().err
+        assert "is a folder tecvp did not write (it holds checkpoint" in capsys.readouterr().err
     assert not marker.exists()
 
 
@@ -296,9 +297,11 @@ def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_unint
     proc.wait(timeout=60)
     assert proc.returncode == -signal.SIGKILL and os.path.exists(checkpoint)
     assert not os.path.exists(os.path.join(out, "best_gains.json"))
-    assert not [n for n in os.listdir(out) if ".tmp-" in n]  # the checkpoint was renamed into place whole
+    # the checkpoint was renamed into place whole (the kill may land while the folder's record is written)
+    assert not [n for n in os.listdir(out) if ".tmp-" in n and not n.startswith(outputs.MARKER)]
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--resume", "--quiet"]) == 0
     _assert_same_tuning(out, tune_uninterrupted)
+    assert outputs.is_ours(out)  # a leftover temporary file of its own record does not make it foreign
 
 
 @pytest.mark.slow

@@ -30,6 +30,7 @@ def _doc(folder):
     return {k: v for k, v in doc.items() if k not in ("created", "command")}
 
 
+@pytest.mark.locked
 def test_es_history_is_the_one_before_the_tuner_became_a_value(tmp_path):
     """The ES of tuners.py gives the history.csv, byte for byte, that the in-place ES of commit d1dd0f4 wrote
     for the same config (tests/data/tiny_tune_mujoco_es_history.csv; rewritten for issue 19 by d1dd0f4's

@@ -17,6 +17,13 @@ sign kept continuous), the commands held from the last one at or before each gri
 reported per topic (``RobotLog.alignment``): its median period and jitter, its first stamp's offset from the
 common start, the largest gap between messages, and the median delay from header stamp to the bag's
 receive time.
+
+The work is bounded before the bag is opened: its ``metadata.yaml`` (at most ``MAX_METADATA_YAML_BYTES``, no
+YAML aliases) and every storage file it lists must be regular files (``tecvp_jax._files``; devices and FIFOs
+are refused unopened) of at most ``log.MAX_BYTES``; at most ``MAX_FILES`` files and ``MAX_TOPICS`` topics; at
+most ``log.MAX_ROWS`` messages per topic (its count in the bag's metadata checked first), each of at most
+``MAX_MESSAGE_BYTES``; the topic mapping's roles are ``ROLES``, each once, its topics at most
+``MAX_TOPIC_NAME`` characters. A refusal is one ``log.LogError`` line.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import os
 
 import numpy as np
 
+from tecvp_jax import _files
 from tecvp_jax.identify import log as log_lib
 
 DEFAULT_TOPICS = {"joint_states": "/joint_states", "command": "/joint_commands", "imu": "/imu", "pose": "/pose"}
@@ -32,6 +40,12 @@ ROLES = ("joint_states", "command", "imu", "pose")
 TYPES = {"joint_states": "sensor_msgs/msg/JointState", "command": "sensor_msgs/msg/JointState",
          "imu": "sensor_msgs/msg/Imu", "pose": "geometry_msgs/msg/PoseStamped"}
 WHEEL = "active_wheel"
+MAX_METADATA_YAML_BYTES = 16 << 20  # a bag's metadata.yaml [bytes]
+MAX_FILES = 1000  # storage files of one bag
+MAX_TOPICS = 10_000  # connections (topics) of one bag
+MAX_MESSAGE_BYTES = 1 << 20  # one serialized message [bytes] (a JointState of 13 joints: about 600)
+MAX_TOPIC_NAME = 256  # a topic's name in the mapping [characters]
+WIDTHS = {"joint_states": 25, "command": 13, "imu": 7, "pose": 3}  # values kept per message (``_values``)
 
 
 def check_available() -> None:
@@ -46,27 +60,133 @@ def _stamp(msg) -> float:
     return float(msg.header.stamp.sec) + 1e-9 * float(msg.header.stamp.nanosec)
 
 
-def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None = None) -> log_lib.RobotLog:
-    """The bag at ``path`` as a checked ``RobotLog`` (module docstring)."""
+def load_yaml(data: bytes, where: str, error: type[Exception]):
+    """``data`` parsed as YAML (``yaml.safe_load``) without aliases (an alias expands without bound where its
+    value is walked or printed) nor nesting deeper than 32; one line of ``error`` naming ``where`` otherwise."""
+    import yaml
+
+    class _NoAliases(yaml.SafeLoader):
+        def compose_node(self, parent, index):
+            if self.check_event(yaml.AliasEvent):
+                raise yaml.composer.ComposerError(None, None, "aliases are not allowed", self.peek_event().start_mark)
+            if len(self.yaml_path) > 32:
+                raise yaml.composer.ComposerError(None, None, "nested deeper than 32 levels",
+                                                  self.peek_event().start_mark)
+            self.yaml_path.append(index)
+            try:
+                return super().compose_node(parent, index)
+            finally:
+                self.yaml_path.pop()
+
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise error(f"{where}: not UTF-8 text") from None
+    loader = _NoAliases(text)
+    loader.yaml_path = []
+    try:
+        return loader.get_single_data()
+    except yaml.YAMLError as problem:
+        mark = getattr(problem, "problem_mark", None)
+        detail = getattr(problem, "problem", None) or "not valid YAML"
+        raise error(f"{where}: {detail}{f' (line {mark.line + 1})' if mark is not None else ''}") from None
+    except RecursionError:
+        raise error(f"{where}: nested deeper than 32 levels") from None
+    finally:
+        loader.dispose()
+
+
+def check_topics(given: dict) -> dict:
+    """The topic mapping ``given`` (role -> topic, and ``__metadata__``) checked: known roles, topic names."""
+    unknown = [r for r in given if r not in ROLES and r != "__metadata__"]
+    if unknown:
+        raise log_lib.LogError(f"--topics: unknown roles {log_lib.listed(unknown)}; "
+                               f"allowed: {', '.join(ROLES)}")
+    for role, topic in given.items():
+        if role != "__metadata__" and not (isinstance(topic, str) and 0 < len(topic) <= MAX_TOPIC_NAME):
+            raise log_lib.LogError(f"--topics: {role} must be a topic name of 1-{MAX_TOPIC_NAME} characters")
+    return given
+
+
+def check_bag_files(path: str) -> str:
+    """The folder of the bag ``path`` (a rosbag2 folder, or a storage file in one), once its ``metadata.yaml``
+    and the storage files it lists are regular files within their bounds (module docstring)."""
+    name = os.path.basename(os.path.normpath(path))
+    if os.path.isdir(path):
+        folder = path
+    else:
+        _files.check_input_file(path, "ROS 2 bag", log_lib.LogError, log_lib.MAX_BYTES)
+        folder = os.path.dirname(path) or "."
+    meta_path = os.path.join(folder, "metadata.yaml")
+    if not os.path.lexists(meta_path):
+        raise log_lib.LogError(f"{name}: not a ROS 2 bag (no metadata.yaml in {folder})")
+    raw = load_yaml(_files.read_input_bytes(meta_path, "bag's metadata.yaml", log_lib.LogError,
+                                            MAX_METADATA_YAML_BYTES), f"{name}: metadata.yaml", log_lib.LogError)
+    info = raw.get("rosbag2_bagfile_information") if isinstance(raw, dict) else None
+    files = info.get("relative_file_paths") if isinstance(info, dict) else None
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        raise log_lib.LogError(f"{name}: metadata.yaml has no rosbag2_bagfile_information.relative_file_paths list")
+    if len(files) > MAX_FILES:
+        raise log_lib.LogError(f"{name}: {len(files)} storage files; a bag may have at most {MAX_FILES}")
+    topics = info.get("topics_with_message_count")
+    if isinstance(topics, list) and len(topics) > MAX_TOPICS:
+        raise log_lib.LogError(f"{name}: {len(topics)} topics; a bag may have at most {MAX_TOPICS}")
+    for relative in files:
+        _files.check_input_file(os.path.join(folder, relative), "bag storage file", log_lib.LogError,
+                                log_lib.MAX_BYTES)
+    return folder
+
+
+class _Rows:
+    """A growing (n, width) float64 table of one topic's messages, at most ``log.MAX_ROWS`` rows."""
+
+    def __init__(self, width: int, expected: int):
+        self.values = np.empty((max(min(expected, log_lib.MAX_ROWS), 16), width))
+        self.t = np.empty(self.values.shape[0])
+        self.received = np.empty(self.values.shape[0])
+        self.size = 0
+
+    def add(self, t: float, received: float, values: np.ndarray) -> bool:
+        """Append one message; False when the topic already holds ``log.MAX_ROWS``."""
+        if self.size == log_lib.MAX_ROWS:
+            return False
+        if self.size == self.t.size:
+            grow = min(2 * self.size, log_lib.MAX_ROWS)
+            self.values = np.concatenate([self.values, np.empty((grow - self.size, self.values.shape[1]))])
+            self.t = np.concatenate([self.t, np.empty(grow - self.size)])
+            self.received = np.concatenate([self.received, np.empty(grow - self.size)])
+        self.t[self.size], self.received[self.size], self.values[self.size] = t, received, values
+        self.size += 1
+        return True
+
+
+def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None = None,
+             robot_value=None) -> log_lib.RobotLog:
+    """The bag at ``path`` as a checked ``RobotLog`` (module docstring); ``control_dt_s`` and ``robot_value`` as
+    ``log.from_columns``."""
     check_available()
+    name = os.path.basename(os.path.normpath(path))
+    given = check_topics(dict(topics or {}))
+    metadata = given.pop("__metadata__", None)
+    if metadata is not None and not isinstance(metadata, dict):
+        raise log_lib.LogError("--topics: metadata must be a mapping (gains_file, terrain, ...)")
+    metadata = metadata or {}
+    mapping = {**DEFAULT_TOPICS, **given}
+    bag_path = check_bag_files(path)
+
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
-    name = os.path.basename(os.path.normpath(path))
-    given = dict(topics or {})
-    metadata = given.pop("__metadata__", {}) if isinstance(given.get("__metadata__"), dict) else {}
-    unknown = sorted(set(given) - set(ROLES))
-    if unknown:
-        raise log_lib.LogError(f"--topics: unknown role {unknown[0]!r}; allowed: {', '.join(ROLES)}")
-    mapping = {**DEFAULT_TOPICS, **given}
     store = get_typestore(Stores.ROS2_HUMBLE)
-    bag_path = os.path.dirname(path) if os.path.isfile(path) else path
     try:
         reader = Reader(bag_path)
         reader.open()
     except Exception as problem:  # rosbags raises its own errors for a folder that is no bag
-        raise log_lib.LogError(f"{name}: not a readable ROS 2 bag ({str(problem).splitlines()[0]})") from None
+        detail = log_lib.printable(str(problem).splitlines()[0] if str(problem) else type(problem).__name__, 120)
+        raise log_lib.LogError(f"{name}: not a readable ROS 2 bag ({detail})") from None
     try:
+        if len(reader.connections) > MAX_TOPICS:
+            raise log_lib.LogError(f"{name}: {len(reader.connections)} topics; a bag may have at most {MAX_TOPICS}")
         present = {c.topic: c for c in reader.connections}
         for role in ROLES:
             topic = mapping[role]
@@ -74,61 +194,90 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
                 if role == "pose" and "pose" not in given:
                     mapping.pop("pose")
                     continue
-                raise log_lib.LogError(f"{name}: no topic {topic} (mapped as {role}); the bag has "
-                                       f"{', '.join(sorted(present)) or 'no topics'}")
+                shown = log_lib.listed(sorted(present)) or "no topics"
+                raise log_lib.LogError(f"{name}: no topic {topic} (mapped as {role}); the bag has {shown}")
             if present[topic].msgtype != TYPES[role]:
-                raise log_lib.LogError(f"{name}: topic {topic} ({role}) is {present[topic].msgtype}, not {TYPES[role]}")
-        messages = {role: [] for role in mapping}
+                raise log_lib.LogError(f"{name}: topic {topic} ({role}) is {log_lib.printable(present[topic].msgtype)}, "
+                                       f"not {TYPES[role]}")
+            count = int(getattr(present[topic], "msgcount", 0) or 0)
+            if count > log_lib.MAX_ROWS:
+                raise log_lib.LogError(f"{name}: topic {topic} ({role}) has {count} messages; at most "
+                                       f"{log_lib.MAX_ROWS}")
+        rows = {role: _Rows(WIDTHS[role], int(getattr(present[mapping[role]], "msgcount", 0) or 0))
+                for role in mapping}
         by_topic = {mapping[r]: r for r in mapping}
         connections = [present[mapping[r]] for r in mapping]
-        for connection, received_ns, raw in reader.messages(connections=connections):
-            msg = store.deserialize_cdr(raw, connection.msgtype)
-            messages[by_topic[connection.topic]].append((msg, received_ns * 1e-9))
+        try:
+            for connection, received_ns, raw in reader.messages(connections=connections):
+                role = by_topic[connection.topic]
+                if len(raw) > MAX_MESSAGE_BYTES:
+                    raise log_lib.LogError(f"{name}: topic {connection.topic} ({role}): a message of {len(raw)} "
+                                           f"bytes; at most {MAX_MESSAGE_BYTES}")
+                try:
+                    msg = store.deserialize_cdr(raw, connection.msgtype)
+                    stamp = _stamp(msg)
+                except Exception:  # rosbags' decoder raises what its parsing meets on a malformed message
+                    raise log_lib.LogError(f"{name}: topic {connection.topic} ({role}): message "
+                                           f"{rows[role].size + 1} is not a valid {connection.msgtype}") from None
+                if not rows[role].add(stamp, received_ns * 1e-9, _values(name, role, msg)):
+                    raise log_lib.LogError(f"{name}: topic {connection.topic} ({role}) has more than "
+                                           f"{log_lib.MAX_ROWS} messages")
+        except log_lib.LogError:
+            raise
+        except Exception as problem:  # the storage (sqlite3, MCAP) is damaged
+            detail = log_lib.printable(str(problem).splitlines()[0] if str(problem) else type(problem).__name__, 120)
+            raise log_lib.LogError(f"{name}: not a readable ROS 2 bag ({detail})") from None
     finally:
         reader.close()
-    for role, items in messages.items():
-        if len(items) < 2:
-            raise log_lib.LogError(f"{name}: topic {mapping[role]} ({role}) has {len(items)} messages; at least 2")
-    series = {role: _series(name, role, items) for role, items in messages.items()}
-    first = max(s["t"][0] for s in series.values())
-    commands_t = series["command"]["t"]
-    # the grid runs on the controller's clock: from the first command stamped once every topic has begun
-    start = float(commands_t[min(np.searchsorted(commands_t, first - 1e-9), commands_t.size - 1)])
-    end = min(s["t"][-1] for s in series.values())
-    dt = log_lib.robot.paper_robot().control_dt_s if control_dt_s is None else control_dt_s
-    if end - start < 10 * dt:
-        raise log_lib.LogError(f"{name}: the topics overlap for {max(end - start, 0):.4g} s only (their header stamps)")
-    grid = start + dt * np.arange(int(np.floor((end - start) / dt + 1e-9)) + 1)
-    cols = {"time_s": grid - start}
-    js, cmd, imu = series["joint_states"], series["command"], series["imu"]
-    for c, v in zip(log_lib.ANGLE_COLUMNS, js["position"].T):
-        cols[c] = np.interp(grid, js["t"], v)
-    for c, v in zip(log_lib.RATE_COLUMNS, js["velocity"][:, :12].T):
-        cols[c] = np.interp(grid, js["t"], v)
-    cols[log_lib.WHEEL_COLUMN] = np.interp(grid, js["t"], js["velocity"][:, 12])
-    held = np.clip(np.searchsorted(cmd["t"], grid + 1e-12, side="right") - 1, 0, cmd["t"].size - 1)
-    for c, v in zip(log_lib.TORQUE_COLUMNS, cmd["effort"].T):
-        cols[c] = v[held]
-    quat = np.column_stack([np.interp(grid, imu["t"], v) for v in imu["quat"].T])
-    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    for c, v in zip(log_lib.QUAT_COLUMNS, quat.T):
-        cols[c] = v
-    for c, v in zip(log_lib.GYRO_COLUMNS, imu["gyro"].T):
-        cols[c] = np.interp(grid, imu["t"], v)
-    if "pose" in series:
-        pose = series["pose"]
-        pos = np.column_stack([np.interp(grid, pose["t"], v) for v in pose["position"].T])
-        rate = np.gradient(pose["position"], pose["t"], axis=0)  # central differences at the pose's own stamps
-        vel = np.column_stack([np.interp(grid, pose["t"], v) for v in rate.T])
-        for c, v in zip(log_lib.POS_COLUMNS, pos.T):
+    for role, table in rows.items():
+        if table.size < 2:
+            raise log_lib.LogError(f"{name}: topic {mapping[role]} ({role}) has {table.size} messages; at least 2")
+    with np.errstate(all="ignore"):  # huge or non-finite values: refused by from_columns, naming the column
+        series = {role: _series(name, role, table) for role, table in rows.items()}
+        dt = log_lib.robot.resolve(robot_value).control_dt_s if control_dt_s is None else control_dt_s
+        first = max(s["t"][0] for s in series.values())
+        commands_t = series["command"]["t"]
+        # the grid runs on the controller's clock: from the first command stamped once every topic has begun
+        start = float(commands_t[min(np.searchsorted(commands_t, first - 1e-9), commands_t.size - 1)])
+        end = min(s["t"][-1] for s in series.values())
+        if end - start < 10 * dt:
+            raise log_lib.LogError(f"{name}: the topics overlap for {max(end - start, 0):.4g} s only (their header "
+                                   "stamps)")
+        steps = int(np.floor((end - start) / dt + 1e-9)) + 1
+        if steps > log_lib.MAX_ROWS:
+            raise log_lib.LogError(f"{name}: the topics overlap for {end - start:.6g} s, {steps} rows at "
+                                   f"{dt * 1e3:g} ms; at most {log_lib.MAX_ROWS}")
+        grid = start + dt * np.arange(steps)
+        cols = {"time_s": grid - start}
+        js, cmd, imu = series["joint_states"], series["command"], series["imu"]
+        for c, v in zip(log_lib.ANGLE_COLUMNS, js["position"].T):
+            cols[c] = np.interp(grid, js["t"], v)
+        for c, v in zip(log_lib.RATE_COLUMNS, js["velocity"][:, :12].T):
+            cols[c] = np.interp(grid, js["t"], v)
+        cols[log_lib.WHEEL_COLUMN] = np.interp(grid, js["t"], js["velocity"][:, 12])
+        held = np.clip(np.searchsorted(cmd["t"], grid + 1e-12, side="right") - 1, 0, cmd["t"].size - 1)
+        for c, v in zip(log_lib.TORQUE_COLUMNS, cmd["effort"].T):
+            cols[c] = v[held]
+        quat = np.column_stack([np.interp(grid, imu["t"], v) for v in imu["quat"].T])
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        for c, v in zip(log_lib.QUAT_COLUMNS, quat.T):
             cols[c] = v
-        for c, v in zip(log_lib.VEL_COLUMNS, vel.T):
-            cols[c] = v
+        for c, v in zip(log_lib.GYRO_COLUMNS, imu["gyro"].T):
+            cols[c] = np.interp(grid, imu["t"], v)
+        if "pose" in series:
+            pose = series["pose"]
+            pos = np.column_stack([np.interp(grid, pose["t"], v) for v in pose["position"].T])
+            rate = np.gradient(pose["position"], pose["t"], axis=0)  # central differences at the pose's own stamps
+            vel = np.column_stack([np.interp(grid, pose["t"], v) for v in rate.T])
+            for c, v in zip(log_lib.POS_COLUMNS, pos.T):
+                cols[c] = v
+            for c, v in zip(log_lib.VEL_COLUMNS, vel.T):
+                cols[c] = v
+        alignment = {role: _alignment(s, start) for role, s in series.items()}
     meta = {"schema": log_lib.SCHEMA, "controller": "tecvp", "gains_file": None, "robot": None,
             "terrain": {"scenario": None}, "source": {"bag": path, "topics": mapping}, **metadata}
-    alignment = {role: _alignment(s, start) for role, s in series.items()}
     alignment["common_span_s"] = [0.0, float(end - start)]
-    return log_lib.from_columns(path, cols, meta, dt)._replace(alignment=alignment)
+    return log_lib.from_columns(path, cols, meta, dt, robot_value)._replace(alignment=alignment)
 
 
 def _by_name(bag: str, role: str, names, values, wanted, field: str) -> np.ndarray:
@@ -136,37 +285,54 @@ def _by_name(bag: str, role: str, names, values, wanted, field: str) -> np.ndarr
     missing = [w for w in wanted if w not in index]
     if missing:
         raise log_lib.LogError(f"{bag}: {role} has no {field} for joints {', '.join(missing[:4])} (names: "
-                               f"{', '.join(list(names)[:6])} ...)")
+                               f"{log_lib.listed(names)})")
     if len(values) != len(names):
         raise log_lib.LogError(f"{bag}: {role}: {field} has {len(values)} values for {len(names)} names")
     return np.array([values[index[w]] for w in wanted], np.float64)
 
 
-def _series(bag: str, role: str, items: list) -> dict:
+def _values(bag: str, role: str, msg) -> np.ndarray:
+    """The values of one message that the log keeps (``WIDTHS[role]`` floats): joint states, the 12 leg
+    positions then the 13 velocities; commands, the 13 efforts; the IMU, w, x, y, z then the angular velocity;
+    the pose, the position."""
+    legs = list(log_lib.JOINT_NAMES)
+    if role == "joint_states":
+        return np.concatenate([_by_name(bag, role, msg.name, msg.position, legs, "position"),
+                               _by_name(bag, role, msg.name, msg.velocity, legs + [WHEEL], "velocity")])
+    if role == "command":
+        return _by_name(bag, role, msg.name, msg.effort, legs + [WHEEL], "effort")
+    if role == "imu":
+        o, w = msg.orientation, msg.angular_velocity
+        return np.array([o.w, o.x, o.y, o.z, w.x, w.y, w.z], np.float64)
+    p = msg.pose.position
+    return np.array([p.x, p.y, p.z], np.float64)
+
+
+def _series(bag: str, role: str, table: _Rows) -> dict:
     """A role's messages as arrays at their header stamps (sorted; repeated stamps refused)."""
-    t = np.array([_stamp(m) for m, _ in items])
-    received = np.array([r for _, r in items])
-    order = np.argsort(t, kind="stable")
-    t, received = t[order], received[order]
-    msgs = [items[i][0] for i in order]
+    n = table.size
+    order = np.argsort(table.t[:n], kind="stable")
+    t, received, values = table.t[:n][order], table.received[:n][order], table.values[:n][order]
     if np.any(np.diff(t) <= 0):
         raise log_lib.LogError(f"{bag}: {role}: header stamps are not strictly increasing (repeated stamps)")
     out = {"t": t, "received": received}
-    legs = list(log_lib.JOINT_NAMES)
     if role == "joint_states":
-        out["position"] = np.stack([_by_name(bag, role, m.name, m.position, legs, "position") for m in msgs])
-        out["velocity"] = np.stack([_by_name(bag, role, m.name, m.velocity, legs + [WHEEL], "velocity") for m in msgs])
+        out["position"], out["velocity"] = values[:, :12], values[:, 12:]
     elif role == "command":
-        out["effort"] = np.stack([_by_name(bag, role, m.name, m.effort, legs + [WHEEL], "effort") for m in msgs])
+        out["effort"] = values
     elif role == "imu":
-        quat = np.array([[m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z] for m in msgs])
-        for i in range(1, quat.shape[0]):  # q and -q are the same attitude: keep the sign continuous
-            if quat[i] @ quat[i - 1] < 0:
-                quat[i] = -quat[i]
-        out["quat"] = quat
-        out["gyro"] = np.array([[m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z] for m in msgs])
+        quat = values[:, :4].copy()
+        norm = np.linalg.norm(quat, axis=1)
+        bad = np.flatnonzero(~(np.abs(norm - 1.0) <= 1e-2))
+        if bad.size:
+            raise log_lib.LogError(f"{bag}: imu: orientation is not a unit quaternion (message {int(bad[0]) + 1} by "
+                                   f"stamp: norm {norm[bad[0]]:.6g})")
+        # q and -q are the same attitude: keep the sign continuous
+        flips = np.where(np.sum(quat[1:] * quat[:-1], axis=1) < 0, -1.0, 1.0)
+        quat *= np.concatenate([[1.0], np.cumprod(flips)])[:, None]
+        out["quat"], out["gyro"] = quat, values[:, 4:7]
     else:
-        out["position"] = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in msgs])
+        out["position"] = values
     return out
 
 

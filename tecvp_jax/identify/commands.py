@@ -3,11 +3,19 @@ written), the job run, the outputs written atomically (``store.atomic``) with a 
 
 ``identified.json`` holds no timestamp or path of this machine beyond the logs' given paths: the same logs
 and options write it byte for byte again (``provenance.json`` beside it has the time and the command).
+
+A log records the robot it was recorded on (metadata ``robot_record``, ``{name, sha256}``, written by
+``tecvp record``); ``tecvp identify`` refuses a log of another robot than the one it fits (``--robot``, default
+the paper's) unless ``--any-robot``. While either command runs, MuJoCo's warnings (``mju_warning``: an
+unstable simulation, ...) are routed to this process (``mujoco_warnings``): none writes ``MUJOCO_LOG.TXT`` into
+the working directory, and a run that had some ends with one ``tecvp: warning:`` line on stderr.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 
 import numpy as np
 
@@ -46,6 +54,58 @@ def _gains(text: str, controller: str = "tecvp", robot_value=None):
                        f"({', '.join(sorted(gains_lib.TECVP_GAIN_SETS))})")
 
 
+@contextlib.contextmanager
+def mujoco_warnings(limit: int = 100):
+    """MuJoCo's warnings routed here while the block runs (``mujoco.set_mju_user_warning``; the previous handler
+    restored after): kept (the first ``limit``, 200 characters each) and counted in the yielded list's
+    ``count``, and once the block ends normally, one ``tecvp: warning:`` line on stderr if there were any.
+    Without it MuJoCo appends each warning to ``MUJOCO_LOG.TXT`` in the working directory."""
+    import mujoco
+
+    class Seen(list):
+        count = 0
+
+    seen = Seen()
+
+    def keep(text):
+        seen.count += 1
+        if len(seen) < limit:
+            seen.append(" ".join(str(text).split())[:200])
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(keep)
+    try:
+        yield seen
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    if seen.count:
+        print(f"tecvp: warning: MuJoCo warned {seen.count} time{'s' if seen.count > 1 else ''} (first: {seen[0]})",
+              file=sys.stderr)
+
+
+def check_log_robot(log, robot_value, any_robot: bool, robot_file: str | None = None) -> None:
+    """Refuse ``log`` (a ``RobotLog``) when its metadata names another robot than ``robot_value`` (a ``Robot``;
+    None: the paper's), the robot the fit replays, unless ``any_robot``: by its ``robot_record`` sha256, or,
+    without a record, by its ``robot`` file (accepted only when it is ``robot_file``, the ``--robot`` given)."""
+    from tecvp_jax.model.robot import resolve
+
+    if any_robot:
+        return
+    robot = resolve(robot_value)
+    name = os.path.basename(os.path.normpath(log.path))
+    record, named = log.metadata.get("robot_record"), log.metadata.get("robot")
+    if record is not None:
+        if record["sha256"] != robot.sha256:
+            raise CommandError(f"{name}: recorded on robot {record['name']} (sha256 {record['sha256'][:12]}), not on "
+                               f"{robot.name} (sha256 {robot.sha256[:12]}), the robot fitted; give its robot file with "
+                               "--robot FILE, or pass --any-robot to fit it anyway")
+        return
+    if named is not None and not (robot_file and os.path.abspath(named) == os.path.abspath(robot_file)):
+        raise CommandError(f"{name}: metadata.robot names robot file {named[:200]} but the log has no robot_record "
+                           f"{{name, sha256}} to check against {robot.name}, the robot fitted; pass --any-robot to "
+                           "fit it anyway")
+
+
 def cmd_record(args, argv) -> int:
     from tecvp_jax.identify import log as log_lib
     from tecvp_jax.identify import record
@@ -61,6 +121,10 @@ def cmd_record(args, argv) -> int:
         raise CommandError(f"--out: folder {folder} does not exist")
     if os.path.isdir(out):
         raise CommandError(f"--out: {out} is a folder")
+    from tecvp_jax.store import outputs
+
+    outputs.check_file(out, flag="--out", inputs=[p for p in (args.robot, args.gains) if p and os.path.exists(p)],
+                       overwrite=args.overwrite)
     if args.duration is not None and not 0.05 <= args.duration <= 600:
         raise CommandError(f"--duration: must be in [0.05, 600] s, got {args.duration:g}")
     if args.periods is not None and args.periods < 1:
@@ -79,50 +143,60 @@ def cmd_record(args, argv) -> int:
         raise CommandError("--variant: applies to wheeled_slope only")
     if args.periods is not None and args.scenario != "tripod":
         raise CommandError("--periods: applies to tripod only")
+    from tecvp_jax.model.robot import resolve
+
     try:
-        log, metrics = record.record_log(args.scenario, gains, name, args.perturb or "", args.seed, args.duration,
-                                         args.variant, args.slope_deg, args.periods, torso=not args.no_torso,
-                                         robot_file=args.robot, robot_value=robot_value)
+        with mujoco_warnings():
+            log, metrics = record.record_log(args.scenario, gains, name, args.perturb or "", args.seed, args.duration,
+                                             args.variant, args.slope_deg, args.periods, torso=not args.no_torso,
+                                             robot_file=args.robot, robot_value=robot_value)
     except ValueError as error:  # scenario options out of range (scenarios.check_name and the plans)
         raise CommandError(str(error)) from None
-    log = log._replace(metadata={**log.metadata, "source": {**log.metadata["source"],
-                                                            "command": provenance.command_line(argv)}})
+    log = log._replace(metadata={**log.metadata, "robot_record": resolve(robot_value).record,
+                                 "source": {**log.metadata["source"], "command": provenance.command_line(argv)}})
     (log_lib.write_npz if out.lower().endswith(".npz") else log_lib.write_csv)(out, log)
     print(f"wrote {out}: {log.steps} steps ({log.steps * 1e-3:g} s) of {args.scenario}, status {metrics['status']}")
     return 0
 
 
-def read_log(path: str, topics: dict | None = None, dt_s: float | None = None):
+def read_log(path: str, topics: dict | None = None, dt_s: float | None = None, robot_value=None):
     """The log at ``path``: ``.npz``, ``.csv``, or a ROS 2 bag (a folder or an ``.mcap`` / ``.db3`` file,
-    ``bag.read_bag`` with the topic mapping ``topics``)."""
+    ``bag.read_bag`` with the topic mapping ``topics``); ``dt_s`` and ``robot_value`` as ``log.from_columns``.
+    Anything but a folder must be a regular file of at most ``log.MAX_BYTES`` (a device or FIFO is refused
+    without being opened)."""
+    from tecvp_jax import _files
     from tecvp_jax.identify import log as log_lib
 
     if not os.path.exists(path):
         raise log_lib.LogError(f"{path}: no such file")
+    if not os.path.isdir(path):
+        _files.check_input_file(path, "log", log_lib.LogError, log_lib.MAX_BYTES)
     lower = path.lower()
     if lower.endswith(".npz"):
-        return log_lib.read_npz(path, dt_s)
+        return log_lib.read_npz(path, dt_s, robot_value)
     if lower.endswith(".csv"):
-        return log_lib.read_csv(path, dt_s)
+        return log_lib.read_csv(path, dt_s, robot_value)
     if os.path.isdir(path) or lower.endswith((".mcap", ".db3")):
         from tecvp_jax.identify import bag
 
-        return bag.read_bag(path, topics, dt_s)
+        return bag.read_bag(path, topics, dt_s, robot_value)
     raise log_lib.LogError(f"{os.path.basename(path)}: unknown log format; give .npz, .csv or a ROS 2 bag (folder, .mcap, .db3)")
 
 
 def parse_topics(text: str | None) -> dict | None:
     """``--topics joint_states=/joint_states,command=/cmd,imu=/imu,pose=/pose`` or a YAML file of that mapping."""
+    from tecvp_jax import _files
+    from tecvp_jax.identify import bag
+
     if text is None:
         return None
     if os.path.exists(text):
-        from tecvp_jax._fields import read_yaml_file
-
-        raw, _ = read_yaml_file(text, "topic mapping", CommandError, max_bytes=1 << 20)
+        data = _files.read_input_bytes(text, "topic mapping", CommandError, 1 << 20)
+        raw = bag.load_yaml(data, f"--topics: {text}", CommandError)
         doc = raw.get("topics", raw) if isinstance(raw, dict) else raw
-        if not isinstance(doc, dict):
-            raise CommandError(f"--topics: {text} must be a mapping of role: topic")
-        out = {str(k): str(v) for k, v in doc.items()}
+        if not isinstance(doc, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in doc.items()):
+            raise CommandError(f"--topics: {text} must be a mapping of role: topic ({', '.join(bag.ROLES)})")
+        out = dict(doc)
         meta = raw.get("metadata") if isinstance(raw, dict) and "topics" in raw else None
         if meta is not None:
             if not isinstance(meta, dict):
@@ -130,24 +204,31 @@ def parse_topics(text: str | None) -> dict | None:
             out["__metadata__"] = meta
         return out
     out = {}
-    for item in text.split(","):
+    for item in text.split(",")[:len(bag.ROLES) + 1]:
         key, sep, value = (p.strip() for p in item.partition("="))
         if not sep or not key or not value:
-            raise CommandError(f"--topics: {item!r} must be ROLE=/topic")
+            raise CommandError(f"--topics: {item[:80]!r} must be ROLE=/topic")
+        if key in out:
+            raise CommandError(f"--topics: role {key[:80]!r} is given twice")
         out[key] = value
+    if text.count(",") >= len(bag.ROLES):
+        raise CommandError(f"--topics: at most {len(bag.ROLES)} roles ({', '.join(bag.ROLES)})")
     return out
 
 
 def cmd_identify(args, argv) -> int:
     from tecvp_jax.identify import export, fit
-    from tecvp_jax.store import provenance
-    from tecvp_jax.store.atomic import atomic_folder
+    from tecvp_jax.store import outputs, provenance
+    from tecvp_jax.store.outputs import atomic_folder
 
     fit.check_available()
     robot_value = load_robot(args.robot)
     from tecvp_jax.model.robot import resolve
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise CommandError(f"--out: {args.out} is a file")
+    topics_file = args.topics if args.topics and os.path.isfile(args.topics) else None
+    outputs.check_folder(args.out, inputs=[p for p in [*args.logs, args.robot, topics_file] if p and os.path.exists(p)],
+                         overwrite=args.overwrite)
     checks = [("--widen", args.widen, 0.0, 100.0), ("--window-s", args.window_s, 0.02, 2.0),
               ("--stride-s", args.stride_s, 0.02, 100.0)]
     for flag, value, lo, hi in checks:
@@ -165,7 +246,9 @@ def cmd_identify(args, argv) -> int:
         raise CommandError(f"--stride-s: must be at least --window-s ({args.window_s:g} s): windows must not overlap")
     asked = fit.parse_params(args.params)
     topics = parse_topics(args.topics)
-    logs = [read_log(path, topics, resolve(robot_value).control_dt_s) for path in args.logs]
+    logs = [read_log(path, topics, resolve(robot_value).control_dt_s, robot_value) for path in args.logs]
+    for log in logs:
+        check_log_robot(log, robot_value, getattr(args, "any_robot", False), args.robot)
     for log in logs:
         if log.alignment:
             topics_text = "; ".join(f"{role} every {a['median_period_s'] * 1e3:.3g} ms, starts {a['first_stamp_offset_s'] * 1e3:+.3g} ms,"
@@ -177,11 +260,12 @@ def cmd_identify(args, argv) -> int:
     settings = fit.Settings(window_s=args.window_s, stride_s=args.stride_s, max_latency_steps=args.max_latency_steps,
                             max_iters=args.max_iters, per_leg=args.per_leg, coarse_window_s=args.coarse_window_s,
                             residual_every=args.residual_every, robot=robot_value)
-    doc, extras = fit.identify(logs, asked, settings, progress=None if args.quiet else print)
+    with mujoco_warnings():
+        doc, extras = fit.identify(logs, asked, settings, progress=None if args.quiet else print)
+        report = _report(extras)
     doc["logs_sha256"] = [provenance.file_digest(p) if os.path.isfile(p) else None for p in args.logs]
     for line in doc["warnings"]:
         print(f"tecvp: warning: {line}")
-    report = _report(extras)
     with atomic_folder(args.out) as tmp:
         written = export.write_outputs(tmp, doc, args.widen, {"held_out": extras["held_out"]}, args.samples,
                                        args.seed, report)

@@ -22,6 +22,17 @@ DEFAULT_WIDEN = 2.0
 DEFAULT_SAMPLES = 16
 
 
+def finite_json(value):
+    """``value`` (parsed-JSON types) with every non-finite float replaced by ``None`` (JSON null)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite_json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_json(v) for v in value]
+    return value
+
+
 def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples: int = DEFAULT_SAMPLES,
                   seed: int = 0, report=None) -> list[str]:
     """Write the folder ``out`` (already created, empty): identified.json, perturbations.yaml, the plots and
@@ -30,7 +41,8 @@ def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples
     from tecvp_jax.tuning.config import ranges_from_identified
 
     written = []
-    atomic_json(os.path.join(out, "identified.json"), doc)
+    # strict JSON (no NaN or Infinity: what our own readers and every other JSON parser accept): null instead
+    atomic_json(os.path.join(out, "identified.json"), finite_json(doc), allow_nan=False)
     written.append("identified.json")
     ranges, notes = ranges_from_identified(doc, widen)
     atomic_text(os.path.join(out, "perturbations.yaml"), perturbations_yaml(ranges, notes, widen, samples, seed))

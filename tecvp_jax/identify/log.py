@@ -19,17 +19,34 @@ The metadata (NPZ: the ``metadata`` entry, a JSON string; CSV: the first line, `
 holds ``schema``, ``controller`` and ``gains_file`` (the gains in effect, a ``tecvp-gains/1`` file, and a copy
 of them as ``gains``), ``robot`` (a robot file, or null for the built-in robot) and ``terrain`` (the ground the
 run was on: ``{"scenario": NAME, "variant": ..., "slope_deg": ...}`` for the paper's scenarios' ramps, or
-``{"scenario": null}`` for flat ground).
+``{"scenario": null}`` for flat ground). Each field is checked (``check_metadata``: its type and allowed values,
+one line naming ``metadata.<field>``); ``robot_record`` (``{"name", "sha256"}``, ``model.robot.Robot.record``)
+names the robot the log was recorded on, ``control_dt_s`` its control period [s], ``source`` (a mapping, free
+form) how the log was made.
+
+Every input's cost is bounded before it is read: the file (a regular file of at most ``MAX_BYTES``; devices,
+FIFOs and sockets are refused unopened, ``tecvp_jax._files``), an NPZ's zip directory and entries (at most
+``MAX_NPZ_ENTRIES``, each entry's shape and dtype read from its header before its data: 1-D numbers, no Python
+objects), a CSV's lines (at most ``MAX_LINE_BYTES`` each, exactly one value per header name), the rows
+(``MAX_ROWS``, also on the control-period grid: the row count a resampling would make is computed from
+``time_s``'s span before anything is allocated). Values must be finite and within the bounds of their kind of
+column (``MAX_TIME_S``, ``MAX_ANGLE_RAD``, ``MAX_RATE_RAD_S``, ``TORQUE_LIMIT_FACTOR`` x the robot's torque
+limit, ``MAX_QUAT_COMPONENT``, ``MAX_POSITION_M``, ``MAX_SPEED_M_S``): a refusal names the column and the first
+row. Every refusal is one ``LogError`` line naming the file.
 """
 
 from __future__ import annotations
 
+import collections
 import json
+import math
 import os
+import re
 from typing import NamedTuple
 
 import numpy as np
 
+from tecvp_jax import _files
 from tecvp_jax.model import robot
 
 SCHEMA = "tecvp-log/1"
@@ -45,12 +62,29 @@ VEL_COLUMNS = ("vel_x_m_s", "vel_y_m_s", "vel_z_m_s")
 REQUIRED = ("time_s", *TORQUE_COLUMNS, *ANGLE_COLUMNS, *RATE_COLUMNS, WHEEL_COLUMN, *QUAT_COLUMNS, *GYRO_COLUMNS)
 OPTIONAL = (*POS_COLUMNS, *VEL_COLUMNS)
 COLUMNS = (*REQUIRED, *OPTIONAL)
-MAX_ROWS = 10_000_000  # 2.8 hours at 1 kHz
-MAX_BYTES = 4 << 30
+MAX_ROWS = 10_000_000  # rows as read, and on the control-period grid after resampling: 2.8 hours at 1 kHz
+MAX_BYTES = 4 << 30  # a log file [bytes]
+MAX_METADATA_BYTES = 1 << 20  # the metadata JSON [bytes]
+MAX_LINE_BYTES = 1 << 16  # a CSV log's header and each of its rows [bytes]
+MAX_NPZ_ENTRIES = 64  # an NPZ log's entries (its columns and the metadata: 53 at most)
+MAX_ZIP_DIRECTORY_BYTES = 1 << 20  # an NPZ log's zip central directory [bytes]
+MAX_TEXT = 4096  # a metadata string (a file name) [characters]
+# The largest magnitude of each kind of column. Beyond these a value is a unit or logging error, not the robot's
+# motion (and replayed, it only makes MuJoCo's simulation unstable); the recorded logs stay far inside them
+# (the wheeled slope's run that ends at a joint limit: 102 rad/s at the active wheel, 4.3x the hip's torque limit).
+MAX_TIME_S = 1e10  # |time_s| [s] (a Unix time fits, to 2e-6 s)
 # a leg joint beyond this angle cannot be one of ours (the hips stop at 150 deg = 2.62 rad, the knees at
 # 165 deg = 2.88 rad): radians past pi + a little are degrees (a joint at 10 deg reads 10, not 0.17)
 MAX_ANGLE_RAD = np.pi + 0.2
+MAX_RATE_RAD_S = 500.0  # joint, active wheel and IMU rates [rad/s] (4800 rpm)
+TORQUE_LIMIT_FACTOR = 10.0  # commanded torques: |tau| <= this x the actuator's limit (the robot file's motors)
+MAX_QUAT_COMPONENT = 1.0 + 1e-3  # each quaternion component (before the unit-norm check)
+MAX_POSITION_M = 1e3  # the torso's position [m]
+MAX_SPEED_M_S = 50.0  # each component of the torso's velocity [m/s]
 DT_TOLERANCE = 1e-3  # a log whose steps all lie within this fraction of the control period is on its grid
+METADATA_FIELDS = ("schema", "controller", "gains_file", "gains", "robot", "robot_record", "terrain", "control_dt_s",
+                   "source")
+TERRAIN_FIELDS = ("scenario", "variant", "slope_deg")
 
 
 class LogError(ValueError):
@@ -98,50 +132,224 @@ def _where(path: str) -> str:
     return os.path.basename(path) if path else "log"
 
 
-def from_columns(path: str, columns: dict, metadata: dict, dt: float | None = None) -> RobotLog:
-    """A checked ``RobotLog`` from column arrays (module docstring; ``LogError`` names what is wrong): every
-    required column present, the torso's six all or none, finite values, time strictly increasing, angles
-    in radians, unit quaternions; resampled onto the control period ``dt`` [s] when logged at another rate
-    (default: the paper robot's; ``tecvp identify --robot`` reads its robot's)."""
-    dt = robot.paper_robot().control_dt_s if dt is None else float(dt)
-    name = _where(path)
-    missing = [c for c in REQUIRED if c not in columns]
-    if missing:
-        shown = ", ".join(missing[:6]) + (f" and {len(missing) - 6} more" if len(missing) > 6 else "")
-        raise LogError(f"{name}: missing columns: {shown} (docs/identify.md lists the log's columns)")
-    torso = [c for c in OPTIONAL if c in columns]
-    if torso and len(torso) != len(OPTIONAL):
-        lacking = [c for c in OPTIONAL if c not in columns]
-        raise LogError(f"{name}: the torso columns come all six or none; missing {', '.join(lacking)}")
-    unknown = sorted(set(columns) - set(COLUMNS))
+def printable(text, limit: int = 80) -> str:
+    """``text`` (a name from the file) as one short printable line: other characters as ``?``, cut at ``limit``."""
+    text = str(text)
+    out = "".join(c if c.isprintable() else "?" for c in text[:limit])
+    return out + ("..." if len(text) > limit else "")
+
+
+def listed(items) -> str:
+    """``items`` (names from a file) as a short one-line list: each printable and cut at 32 characters, the first
+    four and a count after more (``_files.short_list``)."""
+    return _files.short_list((printable(item, 32) for item in items), 4)
+
+
+def check_names(name: str, names: list) -> None:
+    """Refuse a log's column names (``name``: the file, for the message): repeated, unknown, a required column
+    missing, the torso's six not all or none."""
+    if len(set(names)) != len(names):
+        repeated = sorted(n for n, k in collections.Counter(names).items() if k > 1)
+        raise LogError(f"{name}: repeated column names: {listed(repeated)}")
+    unknown = [n for n in names if n not in COLUMNS]
     if unknown:
-        raise LogError(f"{name}: unknown columns: {', '.join(unknown[:6])} (allowed: docs/identify.md)")
-    names = [c for c in COLUMNS if c in columns]
+        raise LogError(f"{name}: unknown columns: {listed(unknown)} (allowed: "
+                       "docs/identify.md)")
+    missing = [c for c in REQUIRED if c not in names]
+    if missing:
+        raise LogError(f"{name}: missing columns: {listed(missing)} (docs/identify.md lists the log's "
+                       "columns)")
+    torso = [c for c in OPTIONAL if c in names]
+    if torso and len(torso) != len(OPTIONAL):
+        lacking = [c for c in OPTIONAL if c not in names]
+        raise LogError(f"{name}: the torso columns come all six or none; missing {', '.join(lacking)}")
+
+
+def _got(value) -> str:
+    """What a metadata field holds, for a refusal (short, one line)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, str):
+        return repr(printable(value, 40))
+    if isinstance(value, (int, float)):
+        return printable(repr(value), 40)
+    return {dict: "a mapping", list: "a list"}.get(type(value), f"a {type(value).__name__}")
+
+
+def _number(value) -> float | None:
+    """``value`` as a finite float, None when it is not one (a bool, a string, NaN, an int too large)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
     try:
-        table = np.column_stack([np.asarray(columns[c], np.float64).reshape(-1) for c in names])
-    except ValueError:
-        raise LogError(f"{name}: columns of different lengths or not numbers") from None
-    rows = table.shape[0]
+        number = float(value)
+    except OverflowError:
+        return None
+    return number if math.isfinite(number) else None
+
+
+def check_metadata(name: str, meta) -> dict:
+    """``meta`` (the metadata of the log ``name``) checked field by field (module docstring): a copy, or one
+    ``LogError`` naming ``metadata.<field>`` and what it allows."""
+    from tecvp_jax.model import terrain as terrain_lib
+    from tecvp_jax.sim import scenarios
+
+    if not isinstance(meta, dict):
+        raise LogError(f"{name}: metadata must be a JSON object with schema {SCHEMA!r}, got {_got(meta)}")
+    if meta.get("schema") != SCHEMA:
+        raise LogError(f"{name}: metadata.schema must be {SCHEMA!r}, got {_got(meta.get('schema'))}")
+    unknown = [k for k in meta if k not in METADATA_FIELDS]
+    if unknown:
+        raise LogError(f"{name}: metadata: unknown fields {listed(unknown)}; "
+                       f"allowed: {', '.join(METADATA_FIELDS)} (free-form notes go in source)")
+
+    def refuse(field, allowed, value):
+        raise LogError(f"{name}: metadata.{field} must be {allowed}, got {_got(value)}")
+
+    def text(field, value):
+        if value is not None and not (isinstance(value, str) and len(value) <= MAX_TEXT):
+            refuse(field, f"a string of at most {MAX_TEXT} characters or null", value)
+
+    def mapping(field, value):
+        if value is not None and not isinstance(value, dict):
+            refuse(field, "a mapping or null", value)
+
+    def choice(field, value, allowed):
+        if value is not None and (not isinstance(value, str) or value not in allowed):
+            refuse(field, f"one of {', '.join(allowed)} or null", value)
+
+    choice("controller", meta.get("controller"), scenarios.CONTROLLERS)
+    text("gains_file", meta.get("gains_file"))
+    mapping("gains", meta.get("gains"))
+    text("robot", meta.get("robot"))
+    mapping("source", meta.get("source"))
+    record = meta.get("robot_record")
+    if record is not None:
+        digest = record.get("sha256") if isinstance(record, dict) else None
+        if (not isinstance(record, dict) or set(record) != {"name", "sha256"} or not isinstance(record["name"], str)
+                or not 0 < len(record["name"]) <= 200 or not isinstance(digest, str) or len(digest) != 64
+                or any(c not in "0123456789abcdef" for c in digest)):
+            refuse("robot_record", "{name, sha256} (a name and a 64-digit hex sha256) or null", record)
+    dt = meta.get("control_dt_s")
+    if dt is not None and not (_number(dt) is not None and 0 < dt <= 1):
+        refuse("control_dt_s", "a number in (0, 1] s or null", dt)
+    terrain = meta.get("terrain")
+    if terrain is None:
+        return dict(meta)
+    if not isinstance(terrain, dict):
+        refuse("terrain", "a mapping {scenario, variant, slope_deg} or null", terrain)
+    extra = [k for k in terrain if k not in TERRAIN_FIELDS]
+    if extra:
+        raise LogError(f"{name}: metadata.terrain: unknown fields {listed(extra)}; "
+                       f"allowed: {', '.join(TERRAIN_FIELDS)}")
+    scenario = terrain.get("scenario")
+    choice("terrain.scenario", scenario, scenarios.SCENARIOS)
+    variant, slope = terrain.get("variant"), terrain.get("slope_deg")
+    if scenario != "wheeled_slope":
+        for field, value in (("variant", variant), ("slope_deg", slope)):
+            if value is not None:
+                raise LogError(f"{name}: metadata.terrain.{field} applies to scenario wheeled_slope only "
+                               f"(scenario {_got(scenario)})")
+        return dict(meta)
+    choice("terrain.variant", variant, scenarios.WHEELED_VARIANTS)
+    if slope is not None and not (_number(slope) is not None and 0 <= slope <= terrain_lib.MAX_SLOPE_DEG):
+        refuse("terrain.slope_deg", f"a number in [0, {terrain_lib.MAX_SLOPE_DEG:g}] degrees or null", slope)
+    return dict(meta)
+
+
+def column_bounds(robot_value=None) -> dict:
+    """Column name -> (the largest magnitude accepted, what the refusal says of it) (module docstring); the
+    torques' from the torque limits of ``robot_value`` (a ``Robot``; None: the paper's)."""
+    limits = robot.resolve(robot_value).torque_limits_nm
+    out = {"time_s": (MAX_TIME_S, f"time takes |t| <= {MAX_TIME_S:g} s")}
+    for column, limit in zip(TORQUE_COLUMNS, limits):
+        out[column] = (TORQUE_LIMIT_FACTOR * float(limit), f"commanded torques take |x| <= {TORQUE_LIMIT_FACTOR:g} x "
+                       f"the actuator's limit, {TORQUE_LIMIT_FACTOR * float(limit):g} N m")
+    out.update({c: (MAX_ANGLE_RAD, f"joint angles take |x| <= {MAX_ANGLE_RAD:.4g} rad") for c in ANGLE_COLUMNS})
+    rates = f"rates take |x| <= {MAX_RATE_RAD_S:g} rad/s"
+    out.update({c: (MAX_RATE_RAD_S, rates) for c in (*RATE_COLUMNS, WHEEL_COLUMN, *GYRO_COLUMNS)})
+    out.update({c: (MAX_QUAT_COMPONENT, f"quaternion components take |x| <= {MAX_QUAT_COMPONENT:g}")
+                for c in QUAT_COLUMNS})
+    out.update({c: (MAX_POSITION_M, f"positions take |x| <= {MAX_POSITION_M:g} m") for c in POS_COLUMNS})
+    out.update({c: (MAX_SPEED_M_S, f"velocities take |x| <= {MAX_SPEED_M_S:g} m/s") for c in VEL_COLUMNS})
+    return out
+
+
+def _table(name: str, columns: dict, names: list) -> np.ndarray:
+    """(N, len(names)) float64 of the columns ``names``: each 1-D numbers, all as long as ``time_s``, N checked
+    against ``MAX_ROWS`` before the table is allocated."""
+    arrays = []
+    for c in names:
+        try:
+            value = np.asarray(columns[c])
+        except (TypeError, ValueError, OverflowError):
+            value = np.asarray(None, dtype=object)
+        if value.dtype.kind not in "fiu" or value.ndim != 1:
+            raise LogError(f"{name}: column {c} must be a 1-D array of numbers, got {value.ndim}-D {value.dtype.name}")
+        if value.shape[0] != (arrays[0].shape[0] if arrays else value.shape[0]):
+            raise LogError(f"{name}: column {c} has {value.shape[0]} rows, time_s {arrays[0].shape[0]}")
+        arrays.append(value)
+    rows = arrays[0].shape[0]
     if rows > MAX_ROWS:
         raise LogError(f"{name}: {rows} rows; at most {MAX_ROWS}")
     if rows < 2:
         raise LogError(f"{name}: {rows} rows; a log needs at least 2")
+    table = np.empty((rows, len(names)))
+    with np.errstate(all="ignore"):  # a float128 beyond float64 becomes inf: refused below, with its column
+        for i, value in enumerate(arrays):
+            table[:, i] = value
+    return table
+
+
+def _check_values(name: str, table: np.ndarray, names: list, robot_value) -> None:
+    """Refuse a non-finite value or one beyond its column's bound (``column_bounds``), naming the column and
+    the first row."""
     bad = ~np.isfinite(table)
     if bad.any():
         row, col = np.argwhere(bad)[0]
         raise LogError(f"{name}: {int(bad.any(axis=1).sum())} rows with NaN or infinite values (first: row {row}, "
                        f"column {names[col]})")
+    bounds = column_bounds(robot_value)
+    first = None
+    for i, c in enumerate(names):
+        over = np.flatnonzero(np.abs(table[:, i]) > bounds[c][0])
+        if over.size and (first is None or over[0] < first[0]):
+            first = (int(over[0]), i)
+    if first is None:
+        return
+    row, i = first
+    value, column = table[row, i], names[i]
+    if column in ANGLE_COLUMNS and abs(value) <= 400:
+        raise LogError(f"{name}: {column} reaches {value:.4g} (row {row}): joint angles look like degrees; the log "
+                       f"takes radians (|q| <= {MAX_ANGLE_RAD:.4g})")
+    raise LogError(f"{name}: {column} is {value:.4g} at row {row}; {bounds[column][1]}")
+
+
+def from_columns(path: str, columns: dict, metadata: dict, dt: float | None = None, robot_value=None) -> RobotLog:
+    """A checked ``RobotLog`` from column arrays (module docstring; ``LogError`` names what is wrong): the
+    metadata's fields, every required column present, the torso's six all or none, finite values within their
+    columns' bounds (the torques' from ``robot_value``'s limits, a ``Robot``; None: the paper's), time strictly
+    increasing, angles in radians, unit quaternions; resampled onto the control period ``dt`` [s] when logged at
+    another rate (default: the robot's; ``tecvp identify --robot`` reads its robot's), the grid's row count
+    checked against ``MAX_ROWS`` first."""
+    dt = robot.resolve(robot_value).control_dt_s if dt is None else float(dt)
+    name = _where(path)
+    metadata = check_metadata(name, metadata)
+    check_names(name, list(columns))
+    names = [c for c in COLUMNS if c in columns]
+    table = _table(name, columns, names)
+    _check_values(name, table, names, robot_value)
     t = table[:, 0]
     step = np.diff(t)
     if np.any(step <= 0):
         row = int(np.argmax(step <= 0)) + 1
         raise LogError(f"{name}: time_s is not strictly increasing (row {row}: {t[row]:g} s after {t[row - 1]:g} s)")
+    span = float(t[-1] - t[0])
+    grid_rows = int(math.floor(span / dt + 1e-9)) + 1
+    if grid_rows > MAX_ROWS:
+        raise LogError(f"{name}: time_s spans {span:.6g} s, {grid_rows} rows at {dt * 1e3:g} ms; at most {MAX_ROWS}")
     col = {c: table[:, i] for i, c in enumerate(names)}
-    q = np.column_stack([col[c] for c in ANGLE_COLUMNS])
-    if np.max(np.abs(q)) > MAX_ANGLE_RAD:
-        j = int(np.argmax(np.max(np.abs(q), axis=0)))
-        raise LogError(f"{name}: {ANGLE_COLUMNS[j]} reaches {np.max(np.abs(q[:, j])):.4g}: joint angles look like "
-                       f"degrees; the log takes radians")
     quat = np.column_stack([col[c] for c in QUAT_COLUMNS])
     norm = np.linalg.norm(quat, axis=1)
     if np.any(np.abs(norm - 1.0) > 1e-3):
@@ -151,14 +359,14 @@ def from_columns(path: str, columns: dict, metadata: dict, dt: float | None = No
         col = resample_columns(col, dt)
         quat = np.column_stack([col[c] for c in QUAT_COLUMNS])
     quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-    has_torso = bool(torso)
+    has_torso = POS_COLUMNS[0] in col
     return RobotLog(
         path=path, time_s=col["time_s"], torques_nm=np.column_stack([col[c] for c in TORQUE_COLUMNS]),
         q_rad=np.column_stack([col[c] for c in ANGLE_COLUMNS]), qd_rad_s=np.column_stack([col[c] for c in RATE_COLUMNS]),
         wheel_rate_rad_s=col[WHEEL_COLUMN].copy(), quat=quat, gyro_rad_s=np.column_stack([col[c] for c in GYRO_COLUMNS]),
         pos_m=np.column_stack([col[c] for c in POS_COLUMNS]) if has_torso else None,
         vel_m_s=np.column_stack([col[c] for c in VEL_COLUMNS]) if has_torso else None,
-        metadata=dict(metadata))
+        metadata=metadata)
 
 
 def resample_columns(col: dict, dt: float) -> dict:
@@ -179,54 +387,210 @@ def resample_columns(col: dict, dt: float) -> dict:
 # ----------------------------------------------------------------------------------------------- files
 
 
-def _metadata(name: str, text: str) -> dict:
+def _metadata(name: str, text) -> dict:
+    """The metadata JSON ``text`` (str or bytes) of the log ``name``, parsed strictly (``_files.parse_json``) and
+    checked (``check_metadata``)."""
+    if len(text) > MAX_METADATA_BYTES:
+        raise LogError(f"{name}: metadata of {len(text)} bytes; at most {MAX_METADATA_BYTES}")
+    return check_metadata(name, _files.parse_json(text, f"{name}: metadata", LogError))
+
+
+def _zip_directory(handle, size: int) -> tuple[int, int] | None:
+    """(entries, bytes) of the zip central directory that ``zipfile`` would read from ``handle`` (a file of
+    ``size`` bytes), found as ``zipfile`` finds it (the end record, and a zip64 record just before it when its
+    locator is there), before ``zipfile`` reads it; None when there is no end record."""
+    import struct
+
+    tail_size = min(size, 22 + 65535)
+    handle.seek(size - tail_size)
+    tail = handle.read(tail_size)
+    if tail[-22:-18] == b"PK\x05\x06" and tail[-2:] == b"\0\0":
+        at = len(tail) - 22
+    else:
+        at = tail.rfind(b"PK\x05\x06")
+    if at < 0 or len(tail) - at < 22:
+        return None
+    entries, directory = struct.unpack("<HI", tail[at + 10:at + 16])
+    end = size - tail_size + at  # the end record's offset in the file
+    if end >= 20 + 56:
+        handle.seek(end - 20 - 56)
+        record, locator = handle.read(56), handle.read(20)
+        if locator[:4] == b"PK\x06\x07" and record[:4] == b"PK\x06\x06":
+            entries, directory = struct.unpack("<QQ", record[32:48])
+    return entries, directory
+
+
+def _npy(name: str, key: str, member, declared: int) -> np.ndarray:
+    """The array of the NPZ entry ``key`` (``member``, an open zip entry of ``declared`` uncompressed bytes): its
+    header read and its shape and dtype checked before its data is read (1-D numbers for a column, a 0-d string
+    for the metadata; never Python objects)."""
+    from numpy.lib import format as npy_format
+
+    what = "metadata" if key == "metadata" else f"column {key}"
     try:
-        meta = json.loads(text)
-    except (json.JSONDecodeError, TypeError):
-        raise LogError(f"{name}: metadata is not JSON") from None
-    if not isinstance(meta, dict) or meta.get("schema") != SCHEMA:
-        raise LogError(f"{name}: metadata schema must be {SCHEMA!r}, got {meta.get('schema') if isinstance(meta, dict) else meta!r}")
-    return meta
+        version = npy_format.read_magic(member)
+        read_header = {(1, 0): npy_format.read_array_header_1_0, (2, 0): npy_format.read_array_header_2_0}[version]
+        shape, _, dtype = read_header(member, max_header_size=10_000)
+    except (ValueError, KeyError, SyntaxError, TypeError, EOFError, RecursionError, MemoryError):
+        raise LogError(f"{name}: {what} is not a readable numpy array") from None
+    if dtype.hasobject:
+        raise LogError(f"{name}: {what} holds Python objects; a log holds numbers (and the metadata, a string)")
+    if any(d < 0 for d in shape) or dtype.itemsize == 0:
+        raise LogError(f"{name}: {what} is not a readable numpy array")
+    count = math.prod(shape)
+    if key == "metadata":
+        if shape != () or dtype.kind not in "US":
+            raise LogError(f"{name}: metadata must be one JSON string, got {len(shape)}-D {dtype.name}")
+        if dtype.itemsize > MAX_METADATA_BYTES * (4 if dtype.kind == "U" else 1):
+            raise LogError(f"{name}: metadata of {dtype.itemsize} bytes; at most {MAX_METADATA_BYTES} characters")
+    else:
+        if len(shape) != 1 or dtype.kind not in "fiu" or dtype.itemsize > 8:
+            raise LogError(f"{name}: column {key} must be a 1-D array of numbers (float or int, at most 64 bits), "
+                           f"got {len(shape)}-D {dtype.name}")
+        if count > MAX_ROWS:
+            raise LogError(f"{name}: column {key} has {count} rows; at most {MAX_ROWS}")
+    size = count * dtype.itemsize
+    if size > declared:
+        raise LogError(f"{name}: {what} is truncated ({declared} bytes hold {size} bytes of data)")
+    data = member.read(size)
+    if len(data) != size:
+        raise LogError(f"{name}: {what} is truncated ({len(data)} of {size} bytes of data)")
+    member.read(1)  # to the entry's end, where zipfile checks its CRC
+    array = np.frombuffer(data, dtype=dtype, count=count).reshape(shape)
+    return array
 
 
-def read_npz(path: str, dt: float | None = None) -> RobotLog:
+def _npz_entries(path: str, name: str) -> dict:
+    """Entry name (``.npy`` dropped) -> array of the NPZ archive ``path``, every size and count bounded first."""
+    import struct
+    import zipfile
+    import zlib
+
+    size = _files.check_input_file(path, "log", LogError, MAX_BYTES)
+    unreadable = f"{name}: not a readable NPZ archive (truncated or not a zip file)"
+    broken = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError, ValueError, KeyError,
+              IndexError, NotImplementedError, RuntimeError, OverflowError, struct.error)
+    try:
+        with open(path, "rb") as handle:
+            directory = _zip_directory(handle, size)
+    except OSError as problem:
+        raise LogError(f"{name}: cannot read log ({problem.strerror})") from None
+    if directory is None:
+        raise LogError(unreadable)
+    entries, directory_bytes = directory
+    if entries > MAX_NPZ_ENTRIES:
+        raise LogError(f"{name}: {entries} entries; an NPZ log holds at most {MAX_NPZ_ENTRIES} (its columns and "
+                       "metadata)")
+    if directory_bytes > MAX_ZIP_DIRECTORY_BYTES:
+        raise LogError(f"{name}: a zip directory of {directory_bytes} bytes; at most {MAX_ZIP_DIRECTORY_BYTES}")
+    arrays = {}
+    try:
+        with zipfile.ZipFile(path) as archive:
+            infos = archive.infolist()
+            if len(infos) > MAX_NPZ_ENTRIES:
+                raise LogError(f"{name}: {len(infos)} entries; an NPZ log holds at most {MAX_NPZ_ENTRIES}")
+            keys = [info.filename[:-4] if info.filename.endswith(".npy") else info.filename for info in infos]
+            strange = [k for k, info in zip(keys, infos) if not info.filename.endswith(".npy")]
+            if strange:
+                raise LogError(f"{name}: entries that are not numpy arrays (.npy): "
+                               f"{listed(strange)}")
+            if keys.count("metadata") > 1:
+                raise LogError(f"{name}: the metadata entry appears twice")
+            check = [k for k in keys if k != "metadata"]
+            if len(set(check)) != len(check) or any(k not in COLUMNS for k in check):
+                check_names(name, check)
+            for info, key in zip(infos, keys):
+                with archive.open(info) as member:
+                    arrays[key] = _npy(name, key, member, info.file_size)
+    except LogError:
+        raise
+    except broken:
+        raise LogError(unreadable) from None
+    return arrays
+
+
+def read_npz(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
+    """The NPZ log at ``path`` (module docstring), checked; ``dt`` and ``robot_value`` as ``from_columns``."""
     name = _where(path)
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: np.asarray(z[k]) for k in z.files}
-    except (OSError, ValueError) as problem:
-        raise LogError(f"{name}: not a readable NPZ log ({problem})") from None
+    arrays = _npz_entries(path, name)
     if "metadata" not in arrays:
         raise LogError(f"{name}: no metadata entry (a JSON string with schema {SCHEMA!r})")
-    meta = _metadata(name, str(arrays.pop("metadata")))
-    for key, value in arrays.items():
-        if value.dtype.kind not in "fiu" or value.ndim != 1:
-            raise LogError(f"{name}: column {key} must be a 1-D array of numbers, got {value.dtype} {value.shape}")
-    return from_columns(path, arrays, meta, dt)
+    raw = arrays.pop("metadata")[()]
+    meta = _metadata(name, bytes(raw) if isinstance(raw, bytes) else str(raw))
+    return from_columns(path, arrays, meta, dt, robot_value)
 
 
-def read_csv(path: str, dt: float | None = None) -> RobotLog:
+def _csv_lines(name: str, handle, width: int):
+    """The data lines of an open CSV log (after its header) as text, each checked before it is parsed: at most
+    ``MAX_LINE_BYTES``, UTF-8, exactly ``width`` values, at most ``MAX_ROWS`` of them (comment and blank lines
+    skipped)."""
+    rows = 0
+    line_number = 2
+    while True:
+        raw = handle.readline(MAX_LINE_BYTES + 1)
+        if not raw:
+            return
+        line_number += 1
+        if len(raw) > MAX_LINE_BYTES:
+            raise LogError(f"{name}: line {line_number} is longer than {MAX_LINE_BYTES} bytes")
+        try:
+            line = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise LogError(f"{name}: line {line_number} is not UTF-8 text") from None
+        values = line.split("#", 1)[0]
+        if not values.strip():
+            continue
+        if values.count(",") + 1 != width:
+            raise LogError(f"{name}: line {line_number} has {values.count(',') + 1} values, the header {width} names")
+        rows += 1
+        if rows > MAX_ROWS:
+            raise LogError(f"{name}: more than {MAX_ROWS} rows")
+        yield line
+
+
+def read_csv(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
+    """The CSV log at ``path`` (module docstring), checked; ``dt`` and ``robot_value`` as ``from_columns``."""
+    import itertools
+
     name = _where(path)
-    try:
-        with open(path, encoding="utf-8") as handle:
-            first = handle.readline()
-            header = handle.readline()
-    except (OSError, UnicodeDecodeError) as problem:
-        raise LogError(f"{name}: cannot read CSV log ({problem})") from None
+    _files.check_input_file(path, "log", LogError, MAX_BYTES)
     prefix = f"# {SCHEMA} "
-    if not first.startswith(prefix):
-        raise LogError(f"{name}: the first line must be '{prefix}{{metadata JSON}}'")
-    meta = _metadata(name, first[len(prefix):])
-    names = [h.strip() for h in header.strip().split(",")]
-    if len(set(names)) != len(names):
-        raise LogError(f"{name}: repeated column names in the header")
     try:
-        data = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2, dtype=np.float64)
-    except ValueError as problem:
-        raise LogError(f"{name}: a row is not {len(names)} numbers ({str(problem).splitlines()[0]})") from None
-    if data.shape[1] != len(names):
-        raise LogError(f"{name}: rows have {data.shape[1]} values, the header {len(names)} names")
-    return from_columns(path, {n: data[:, i] for i, n in enumerate(names)}, meta, dt)
+        with open(path, "rb") as handle:
+            first = handle.readline(len(prefix) + MAX_METADATA_BYTES + 2)
+            if not first.startswith(prefix.encode()):
+                raise LogError(f"{name}: the first line must be '{prefix}{{metadata JSON}}'")
+            if not first.endswith(b"\n") and len(first) > len(prefix) + MAX_METADATA_BYTES:
+                raise LogError(f"{name}: metadata of more than {MAX_METADATA_BYTES} bytes")
+            meta = _metadata(name, first[len(prefix):])
+            header = handle.readline(MAX_LINE_BYTES + 1)
+            if len(header) > MAX_LINE_BYTES:
+                raise LogError(f"{name}: the header (line 2) is longer than {MAX_LINE_BYTES} bytes")
+            try:
+                header = header.decode("utf-8")
+            except UnicodeDecodeError:
+                raise LogError(f"{name}: the header (line 2) is not UTF-8 text") from None
+            if not header.strip():
+                raise LogError(f"{name}: no header (line 2: the column names, comma-separated)")
+            names = [h.strip() for h in header.strip().split(",")]
+            check_names(name, names)
+            lines = _csv_lines(name, handle, len(names))
+            first_row = next(lines, None)
+            if first_row is None:
+                raise LogError(f"{name}: no data rows")
+            try:
+                data = np.loadtxt(itertools.chain([first_row], lines), delimiter=",", ndmin=2, dtype=np.float64)
+            except LogError:
+                raise
+            except ValueError as problem:  # numpy's "could not convert string 'x' to float64 at row 8, column 2."
+                found = re.search(r"string (.*) to \w+ at row (\d+), column (\d+)", str(problem))
+                if found is None or not 1 <= int(found[3]) <= len(names):
+                    raise LogError(f"{name}: a row is not {len(names)} numbers") from None
+                raise LogError(f"{name}: data row {int(found[2]) + 1}, column {names[int(found[3]) - 1]}: "
+                               f"{printable(found[1], 40)} is not a number") from None
+    except OSError as problem:
+        raise LogError(f"{name}: cannot read CSV log ({problem.strerror})") from None
+    return from_columns(path, {n: data[:, i] for i, n in enumerate(names)}, meta, dt, robot_value)
 
 
 def write_npz(path: str, log: RobotLog) -> None:

@@ -7,7 +7,9 @@ hip strut's top, the hip joint l0 below H, joint angles 0 with the link pointing
 about +y. ``docs/robot.md`` says what each key means and how to describe another robot;
 ``configs/robots/paper_hexapod.yaml`` is the paper's robot, number for number.
 
-``load_robot(path)`` reads a file safely (``yaml.safe_load``), checks every key's type, size and unit bounds,
+``load_robot(path)`` reads a file safely (a regular file of at most ``MAX_FILE_BYTES``, parsed by
+``_fields.read_yaml_file``: SafeLoader tags only, no duplicate keys or aliases), checks every key's type, size
+and physical bounds (``MIN_LENGTH_M`` to ``MAX_LENGTH_M``, ``MIN_MASS_KG`` to ``MAX_MASS_KG``, ...),
 then the robot as a whole (``checks.first_refusal``: the standing postures within each leg's reach and joint
 limits, the motors strong enough to hold the tripod stance, a hip layout the gaits can use), and raises
 ``RobotError`` with one line naming the key and why. ``robot_schema_text()`` is the JSON Schema
@@ -25,12 +27,21 @@ from typing import Annotated
 
 from pydantic import BeforeValidator, Field, ValidationError, WithJsonSchema, model_validator
 
-from tecvp_jax._fields import Number, Section, one_line, read_yaml_file, refuse
+from tecvp_jax._fields import Number, Section, one_line, read_yaml_file, refuse, value_text
+from tecvp_jax._files import short_list
 
 SCHEMA = "tecvp-robot/1"
 SCHEMA_ID = "tecvp-robot.schema.json"
 LEG_NAMES = ("LF", "MF", "RF", "LR", "MR", "RR")  # the order of every per-leg array of the package
 MAX_FILE_BYTES = 1_000_000
+MAX_NAME_CHARS = 64  # the robot's name
+
+# The physical bounds of the robot's numbers, each declared here once (the JSON Schema carries them too).
+MIN_LENGTH_M, MAX_LENGTH_M = 1e-3, 10.0  # a length, radius, height or offset [m]: 1 mm to 10 m
+MIN_MASS_KG, MAX_MASS_KG = 1e-3, 1e4  # a body's mass [kg]: 1 g to 10 t
+MIN_INERTIA_KG_M2, MAX_INERTIA_KG_M2 = 1e-9, 1e6  # a principal moment or armature [kg m^2]: 1 g at 1 mm to 10 t at 10 m
+MAX_TORQUE_NM = 1e5  # a motor's torque limit [N m]
+MAX_DAMPING_NM_S_PER_RAD = 1e5  # a joint's viscous friction [N m s/rad]
 
 
 class RobotError(ValueError):
@@ -39,9 +50,12 @@ class RobotError(ValueError):
 
 # ---------------------------------------------------------------- field types
 
-Length = Number(0.0, low_open=True)  # a positive length [m]
-Mass = Number(0.0, low_open=True)  # a positive mass [kg]
-Positive = Number(0.0, low_open=True)
+Length = Number(MIN_LENGTH_M, MAX_LENGTH_M)  # a length or radius [m]
+Offset = Number(0.0, MAX_LENGTH_M)  # a distance that may be 0 [m]
+Mass = Number(MIN_MASS_KG, MAX_MASS_KG)  # [kg]
+Inertia = Number(MIN_INERTIA_KG_M2, MAX_INERTIA_KG_M2)  # [kg m^2]
+Torque = Number(0.0, MAX_TORQUE_NM, low_open=True)  # [N m]
+Damping = Number(0.0, MAX_DAMPING_NM_S_PER_RAD)  # [N m s/rad]
 
 
 def Vector(size: int, low=None, low_open=False, high=None, description=""):  # noqa: N802  (a type)
@@ -52,12 +66,12 @@ def Vector(size: int, low=None, low_open=False, high=None, description=""):  # n
 
 def _leg_list(value):
     if not isinstance(value, list):
-        raise refuse(f"must be a list of leg names ({', '.join(LEG_NAMES)}), got {value!r}")
+        raise refuse(f"must be a list of leg names ({', '.join(LEG_NAMES)}), got {value_text(value)}")
     for i, name in enumerate(value):
-        if name not in LEG_NAMES:
-            raise refuse(f"unknown leg {name!r}; allowed: {', '.join(LEG_NAMES)}", i)
+        if not isinstance(name, str) or name not in LEG_NAMES:
+            raise refuse(f"unknown leg {value_text(name)}; allowed: {', '.join(LEG_NAMES)}", i)
     if len(set(value)) != len(value):
-        raise refuse(f"lists a leg twice: {value}")
+        raise refuse(f"lists a leg twice: {short_list(value)}")
     return tuple(value)
 
 
@@ -75,18 +89,18 @@ def _angle_limit(description: str):
 
 class Torso(Section):
     mass_kg: Mass = Field(description="torso body: plates, batteries, electronics, the active wheel's drive [kg]")
-    inertia_kg_m2: Vector(3, 0.0, low_open=True, description="principal moments about the torso CoM, along "
-                          "C's axes [kg m^2]")
-    com_in_c_m: Vector(3, -10.0, high=10.0, description="torso CoM in frame C [m]")
+    inertia_kg_m2: Vector(3, MIN_INERTIA_KG_M2, high=MAX_INERTIA_KG_M2, description="principal moments about the "
+                          "torso CoM, along C's axes [kg m^2]")
+    com_in_c_m: Vector(3, -MAX_LENGTH_M, high=MAX_LENGTH_M, description="torso CoM in frame C [m]")
 
 
 class HipLayout(Section):
-    LF: Vector(2, -10.0, high=10.0, description="left front hip (frame H) [x, y] in C [m]")
-    MF: Vector(2, -10.0, high=10.0, description="middle front hip [x, y] in C [m]")
-    RF: Vector(2, -10.0, high=10.0, description="right front hip [x, y] in C [m]")
-    LR: Vector(2, -10.0, high=10.0, description="left rear hip [x, y] in C [m]")
-    MR: Vector(2, -10.0, high=10.0, description="middle rear hip [x, y] in C [m]")
-    RR: Vector(2, -10.0, high=10.0, description="right rear hip [x, y] in C [m]")
+    LF: Vector(2, -MAX_LENGTH_M, high=MAX_LENGTH_M, description="left front hip (frame H) [x, y] in C [m]")
+    MF: Vector(2, -MAX_LENGTH_M, high=MAX_LENGTH_M, description="middle front hip [x, y] in C [m]")
+    RF: Vector(2, -MAX_LENGTH_M, high=MAX_LENGTH_M, description="right front hip [x, y] in C [m]")
+    LR: Vector(2, -MAX_LENGTH_M, high=MAX_LENGTH_M, description="left rear hip [x, y] in C [m]")
+    MR: Vector(2, -MAX_LENGTH_M, high=MAX_LENGTH_M, description="middle rear hip [x, y] in C [m]")
+    RR: Vector(2, -MAX_LENGTH_M, high=MAX_LENGTH_M, description="right rear hip [x, y] in C [m]")
 
     def as_array(self):
         import numpy as np
@@ -95,7 +109,7 @@ class HipLayout(Section):
 
 
 class Hips(Section):
-    z_in_c_m: Number(-10.0, 0.0) = Field(description="height of every frame H in C (the plates' underside; "
+    z_in_c_m: Number(-MAX_LENGTH_M, 0.0) = Field(description="height of every frame H in C (the plates' underside; "
                                                       "<= 0: below C's origin) [m]")
     xy_in_c_m: HipLayout = Field(description="the six hip positions in C, one per leg")
 
@@ -105,9 +119,11 @@ class Legs(Section):
     thigh_m: Length = Field(description="hip joint to knee joint (l1) [m]")
     shank_m: Length = Field(description="knee joint to the foot's centre (l2) [m]")
     thigh_mass_kg: Mass = Field(description="thigh link, CoM at its midpoint [kg]")
-    thigh_inertia_kg_m2: Vector(3, 0.0, low_open=True, description="thigh principal moments about its CoM [kg m^2]")
+    thigh_inertia_kg_m2: Vector(3, MIN_INERTIA_KG_M2, high=MAX_INERTIA_KG_M2,
+                                description="thigh principal moments about its CoM [kg m^2]")
     shank_mass_kg: Mass = Field(description="shank link, CoM at its midpoint [kg]")
-    shank_inertia_kg_m2: Vector(3, 0.0, low_open=True, description="shank principal moments about its CoM [kg m^2]")
+    shank_inertia_kg_m2: Vector(3, MIN_INERTIA_KG_M2, high=MAX_INERTIA_KG_M2,
+                                description="shank principal moments about its CoM [kg m^2]")
     foot_radius_m: Length = Field(description="the foot's contact sphere [m]")
     knee_wheel_radius_m: Length = Field(description="passive knee wheel, a sphere centred on the knee joint [m]")
     knee_wheel_mass_kg: Mass = Field(description="passive knee wheel [kg]")
@@ -117,39 +133,39 @@ class Legs(Section):
     @model_validator(mode="after")
     def _shank_reaches_past_the_foot(self):
         if self.foot_radius_m >= self.shank_m:
-            raise refuse(f"must be below shank_m ({self.shank_m:g} m), got {self.foot_radius_m!r}",
+            raise refuse(f"must be below shank_m ({self.shank_m:g} m), got {value_text(self.foot_radius_m)}",
                          "foot_radius_m")
         return self
 
 
 class ActiveWheel(Section):
     radius_m: Length = Field(description="the active wheel under the torso, a sphere [m]")
-    z_in_c_m: Number(-10.0, 0.0) = Field(description="its centre's height in C (<= 0: below C's origin) [m]")
+    z_in_c_m: Number(-MAX_LENGTH_M, 0.0) = Field(description="its centre's height in C (<= 0: below C's origin) [m]")
     mass_kg: Mass = Field(description="[kg]")
 
 
 class Joints(Section):
     hip_range_rad: Number(0.0, math.pi, low_open=True) = _angle_limit("hip joint range")
     knee_range_rad: Number(0.0, math.pi, low_open=True) = _angle_limit("knee joint range")
-    leg_armature_kg_m2: Positive = Field(description="reflected rotor inertia of the hip and knee motors "
+    leg_armature_kg_m2: Inertia = Field(description="reflected rotor inertia of the hip and knee motors "
                                          "(rotor inertia x gear ratio^2) [kg m^2]")
-    leg_damping_nm_s_per_rad: Number(0.0) = Field(description="viscous friction of the hip and knee gearboxes "
+    leg_damping_nm_s_per_rad: Damping = Field(description="viscous friction of the hip and knee gearboxes "
                                                   "[N m s/rad]")
-    wheel_armature_kg_m2: Positive = Field(description="rotor inertia of the wheels' joints [kg m^2]")
-    wheel_damping_nm_s_per_rad: Number(0.0) = Field(description="viscous friction of the wheels' axles "
+    wheel_armature_kg_m2: Inertia = Field(description="rotor inertia of the wheels' joints [kg m^2]")
+    wheel_damping_nm_s_per_rad: Damping = Field(description="viscous friction of the wheels' axles "
                                                     "[N m s/rad]")
 
 
 class Motors(Section):
-    hip_torque_nm: Positive = Field(description="hip motor torque limit, +- [N m]")
-    knee_torque_nm: Positive = Field(description="knee motor torque limit, +- [N m]")
-    wheel_torque_nm: Positive = Field(description="active wheel motor torque limit, +- [N m]")
+    hip_torque_nm: Torque = Field(description="hip motor torque limit, +- [N m]")
+    knee_torque_nm: Torque = Field(description="knee motor torque limit, +- [N m]")
+    wheel_torque_nm: Torque = Field(description="active wheel motor torque limit, +- [N m]")
 
 
 class Posture(Section):
     legged_com_height_m: Length = Field(description="torso CoM height above flat ground when standing on the "
                                         "feet [m]")
-    stance_foot_offset_m: Number(0.0) = Field(description="stance foot ahead of (front hips) or behind (rear "
+    stance_foot_offset_m: Offset = Field(description="stance foot ahead of (front hips) or behind (rear "
                                               "hips) the point under its hip, along x [m]")
     wheeled_knee_fold_rad: Number(0.0, math.pi, low_open=True) = Field(
         description="wheeled configuration: the shank folded this far past the thigh, knee wheel on the "
@@ -196,8 +212,10 @@ class RobotFile(Section):
 
 
 def _name(value):
-    if not isinstance(value, str) or not value or not all(c.isalnum() or c in "_-" for c in value):
-        raise refuse(f"must be a non-empty name of letters, digits, _ and -, got {value!r}")
+    if (not isinstance(value, str) or not value or len(value) > MAX_NAME_CHARS
+            or not all(c.isalnum() or c in "_-" for c in value)):
+        raise refuse(f"must be a non-empty name of letters, digits, _ and - (at most {MAX_NAME_CHARS}), "
+                     f"got {value_text(value)}")
     return value
 
 
@@ -209,7 +227,7 @@ def validate_robot(raw, where: str = "robot") -> RobotFile:
     if "schema" not in raw:
         raise RobotError(f"{where}.schema: is missing (a robot file starts with schema: {SCHEMA})")
     if raw["schema"] != SCHEMA:
-        raise RobotError(f"{where}.schema: must be {SCHEMA}, got {raw['schema']!r}")
+        raise RobotError(f"{where}.schema: must be {SCHEMA}, got {value_text(raw['schema'])}")
     try:
         return RobotFile.model_validate({k: v for k, v in raw.items() if k != "schema"})
     except ValidationError as error:
@@ -220,7 +238,8 @@ def validate_robot(raw, where: str = "robot") -> RobotFile:
 
 
 def read_robot_file(path: str):
-    """(parsed YAML, sha256 of the file's bytes); a file that cannot be read or parsed is one ``RobotError``."""
+    """(parsed YAML, sha256 of the file's bytes) of the robot file ``path`` (a regular file of at most
+    ``MAX_FILE_BYTES``, ``_fields.read_yaml_file``); a file that cannot be read or parsed is one ``RobotError``."""
     return read_yaml_file(path, "robot file", RobotError, MAX_FILE_BYTES)
 
 

@@ -8,6 +8,10 @@
   0.6 m/s the active wheel reaches it at 2.2 s and the rear wheels at 3.07 s, and the run ends at 3.3 s.
   Known limit: on a 10 degree slope under one side only, the front-left knee runs out of travel (about
   0.18 m above its nominal height) near 3.4 s, and then a knee wheel lifts.
+
+The cost of one rollout is bounded here, once, for every caller (``tecvp simulate``'s ``--periods`` and
+``--duration-s``, a config's ``scenarios:`` entries): at most ``MAX_HORIZON_S`` of simulated time
+(``max_periods``: the tripod periods that fit), and at least one control step (``horizon_refusal``).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from tecvp_jax.model.robot import Robot, resolve
 from tecvp_jax.sim import rollout
 
 SCENARIOS = ("tripod", "switching", "wheeled_slope")
+MAX_HORIZON_S = 600.0  # the most simulated time of one rollout [s]: bounds the cost of a request
 CONTROLLERS = ("tecvp", "vmc")
 WHEELED_VARIANTS = ("all", "one_side", "one_side_active")
 
@@ -83,9 +88,61 @@ def check_name(field, value, allowed):
         raise ValueError(f"{field}: unknown value {value!r}; allowed: {', '.join(allowed)}")
 
 
+def max_periods(robot: Robot | None = None) -> int:
+    """The most tripod gait periods of ``robot`` (default: the paper's) whose plan fits in ``MAX_HORIZON_S``."""
+    one, two = plan_length_s("tripod", 1, robot), plan_length_s("tripod", 2, robot)
+    return int((MAX_HORIZON_S - one) // (two - one)) + 1
+
+
+def periods_refusal(periods, robot: Robot | None = None) -> str | None:
+    """Check a tripod's number of gait periods.
+
+    Args:
+      periods: what the user asked for (an integer from 1 to ``max_periods(robot)``).
+      robot: the robot (default: the paper's).
+
+    Returns:
+      None when it is allowed, else the refusal that follows ``periods: ``, naming the limit.
+    """
+    from tecvp_jax._fields import number_text, value_text
+
+    try:
+        whole = not isinstance(periods, bool) and int(periods) == periods
+    except (TypeError, ValueError, OverflowError):  # a string, NaN, infinity
+        whole = False
+    if not whole or periods < 1:
+        return f"{number_text(periods) if whole else value_text(periods)} must be a positive integer"
+    most = max_periods(robot)
+    if periods > most:
+        return (f"must be at most {most} (at most {MAX_HORIZON_S:g} s of simulated time per rollout), "
+                f"got {number_text(int(periods))}")
+    return None
+
+
+def horizon_refusal(duration_s: float, plan_s: float, control_dt_s: float) -> str | None:
+    """Check a rollout's horizon.
+
+    Args:
+      duration_s: the horizon asked for [s].
+      plan_s: the plan's length, itself at most ``MAX_HORIZON_S`` [s].
+      control_dt_s: the robot's control period [s].
+
+    Returns:
+      None when ``control_dt_s <= duration_s <= plan_s``, else the refusal that follows ``duration_s: ``.
+    """
+    from tecvp_jax._fields import number_text
+
+    if not 0.0 < duration_s <= plan_s + 1e-9:  # also refuses NaN
+        return f"{number_text(duration_s)} must be in (0, {plan_s:g}] s"
+    if duration_s < control_dt_s:
+        return (f"must be at least one control step ({control_dt_s:g} s) and at most {plan_s:g} s, "
+                f"got {number_text(duration_s)}")
+    return None
+
+
 def plan_length_s(name: str, periods: int | None = None, robot: Robot | None = None) -> float:
     """Length [s] of the scenario's plan (its default horizon); ``periods``: a tripod's (default: its
-    ``default_config``'s)."""
+    ``default_config``'s; refused past ``max_periods``)."""
     defaults = default_config(name, robot)
     if name == "tripod":
         return planners.tripod_plan(1.0, periods=int(defaults.periods if periods is None else periods),
@@ -100,8 +157,10 @@ def make_scenario(name: str, controller: str = "tecvp", variant: str | None = No
                   periods: int | None = None, params: ControlParams | None = None, mj_model=None,
                   duration_s: float | None = None, robot: Robot | None = None) -> Scenario:
     """The scenario ``name`` of ``robot`` (default: the paper's; ``mj_model``, when given, must be its model);
-    every option left ``None`` takes its ``default_config(name, robot)`` value, and ``duration_s`` cuts the
-    horizon short (default: the whole plan)."""
+    every option left ``None`` takes its ``default_config(name, robot)`` value, and ``duration_s`` [s] cuts the
+    horizon short (default: the whole plan). A tripod of more than ``max_periods`` periods, or a duration
+    shorter than one control step or longer than the plan, is refused (``ValueError``: ``field: why``) before
+    anything is built."""
     check_name("scenario", name, SCENARIOS)
     check_name("controller", controller, CONTROLLERS)
     defaults = default_config(name, robot)
@@ -111,8 +170,9 @@ def make_scenario(name: str, controller: str = "tecvp", variant: str | None = No
     weight = index.total_mass * robot_lib.GRAVITY
     if name == "tripod":
         periods = defaults.periods if periods is None else periods
-        if int(periods) != periods or periods < 1:
-            raise ValueError(f"periods: {periods} must be a positive integer")
+        refusal = periods_refusal(periods, robot)
+        if refusal is not None:
+            raise ValueError(f"periods: {refusal}")
         plan = planners.tripod_plan(weight, periods=int(periods), robot=robot)
         terrain = terrain_lib.make_terrain("flat", 0.0, defaults.ramp_start_x_m)
         follow = False
@@ -134,6 +194,7 @@ def make_scenario(name: str, controller: str = "tecvp", variant: str | None = No
                           press_m=params.wheel_press_m, follow_terrain=follow, ramp_contacts=ramps,
                           robot=resolve(robot))
     duration = plan.total_time if duration_s is None else float(duration_s)
-    if not 0.0 < duration <= plan.total_time + 1e-9:
-        raise ValueError(f"duration_s: {duration_s} must be in (0, {plan.total_time:g}] s")
+    refusal = horizon_refusal(duration, plan.total_time, resolve(robot).control_dt_s)
+    if refusal is not None:
+        raise ValueError(f"duration_s: {refusal}")
     return Scenario(name=name, setup=setup, terrain=terrain, duration_s=duration)

@@ -1,5 +1,6 @@
 """Files and identities: gains files (``gains_io``, start here), resumable sweep chunks (``chunk_store``),
-tuning checkpoints (``checkpoint``), atomic files and folders (``atomic``), provenance records
+tuning checkpoints (``checkpoint``), atomic files (``atomic``), output folders that replace only what this
+package wrote (``outputs``), provenance records
 (``provenance``), traced programs cached across runs (``program_cache``) and the source digest and library
 versions both key on (``fingerprint``).
 

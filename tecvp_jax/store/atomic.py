@@ -4,8 +4,8 @@
   written there is flushed to disk and renamed into place (``os.replace`` is atomic on POSIX), on any
   exception (Ctrl-C included) it is removed. ``atomic_write``, ``atomic_json`` and ``atomic_text`` are its
   one-call forms (checkpoints, chunks, gain files, plots, videos, the program cache).
-- ``atomic_folder(path)``: the same for a whole output folder: a fresh folder beside ``path`` to fill, which
-  replaces ``path`` at the end, or is deleted if anything fails.
+- A whole output folder is published by ``store.outputs.atomic_folder``, which also checks that it replaces
+  only a folder this package wrote.
 
 So an interrupted or killed process never leaves a half-written output, checkpoint or chunk. Temporary
 files carry ``.tmp-`` in their names (``chunk_store`` skips them when it reads a folder back); temporary
@@ -17,8 +17,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import shutil
-import tempfile
 
 
 @contextlib.contextmanager
@@ -60,24 +58,3 @@ def atomic_text(path, text: str) -> None:
         with open(tmp, "w", encoding="utf-8") as handle:
             handle.write(text)
     atomic_write(path, write)
-
-
-@contextlib.contextmanager
-def atomic_folder(path):
-    """Yield a new empty folder beside ``path`` to write a whole output into; when the block ends normally it
-    replaces ``path`` (a folder already there is deleted first), and when it raises (Ctrl-C and SIGTERM
-    included) the new folder is deleted and ``path`` is left as it was."""
-    parent = os.path.dirname(os.path.abspath(path)) or "."
-    os.makedirs(parent, exist_ok=True)
-    tmp = tempfile.mkdtemp(prefix=".tecvp-tmp-", dir=parent)
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; the published folder gets the usual mode
-        yield tmp
-        if os.path.isdir(path):
-            shutil.rmtree(path)
-        os.replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise

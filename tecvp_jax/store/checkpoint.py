@@ -4,6 +4,12 @@ JSON document stored in it as text (``META_KEY``), read back with ``allow_pickle
 A pickle runs whatever its writer put in it when it is loaded, so resuming from a folder someone else wrote
 would run their code; an ``.npz`` of numeric arrays and a JSON text holds data only. The file is written
 atomically (``atomic.atomic_write``): it is whole or absent.
+
+``load`` reads a file from anyone with a bounded cost: a regular file of at most ``MAX_CHECKPOINT_BYTES``
+(``_files.check_input_file``), whose zip members hold at most that many bytes unpacked (a small deflated
+member could unpack without bound), numeric arrays, and a metadata text that is a JSON object without
+duplicate keys (``NaN`` and ``Infinity`` allowed: the tuning history records non-finite objectives as Python's
+``json`` writes them). Anything else is one ``CheckpointError`` line.
 """
 
 from __future__ import annotations
@@ -13,9 +19,11 @@ import zipfile
 
 import numpy as np
 
+from tecvp_jax._files import check_input_file
 from tecvp_jax.store.atomic import atomic_write
 
 META_KEY = "meta.json"
+MAX_CHECKPOINT_BYTES = 256 << 20  # a checkpoint, packed and unpacked (a tuner's state and pools: kilobytes)
 
 
 class CheckpointError(ValueError):
@@ -39,18 +47,63 @@ def save(path: str, meta: dict, arrays: dict[str, np.ndarray]) -> None:
     atomic_write(path, write)
 
 
-def load(path: str) -> tuple[dict, dict[str, np.ndarray]]:
-    """(meta, arrays) of a file written by ``save``; pickled objects are refused, not loaded."""
+def _check_members(path: str) -> None:
+    """Refuse a zip whose members would unpack to more than ``MAX_CHECKPOINT_BYTES`` in all (before any is read)."""
+    with zipfile.ZipFile(path) as archive:
+        unpacked = sum(info.file_size for info in archive.infolist())
+    if unpacked > MAX_CHECKPOINT_BYTES:
+        raise CheckpointError(f"{path}: its arrays unpack to {unpacked} bytes; a checkpoint may hold at most "
+                              f"{MAX_CHECKPOINT_BYTES}")
+
+
+def _meta(text: str, path: str):
+    """The metadata ``text`` as JSON values: duplicate keys and nesting past Python's recursion limit refused."""
+    def pairs(items):
+        out = {}
+        for key, value in items:
+            if key in out:
+                raise CheckpointError(f"{path}: its {META_KEY} repeats the key {key[:60]!r}")
+            out[key] = value
+        return out
+
     try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in data.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
-        raise CheckpointError(f"{path} is not a readable checkpoint ({type(error).__name__}: "
-                              f"{str(error).splitlines()[0] if str(error) else 'no detail'})") from None
-    if META_KEY not in arrays or arrays[META_KEY].dtype.kind != "U":
-        raise CheckpointError(f"{path} is not a tecvp checkpoint (no {META_KEY})")
-    try:
-        meta = json.loads(str(arrays.pop(META_KEY)))
+        return json.loads(text, object_pairs_hook=pairs)
+    except CheckpointError:
+        raise
+    except RecursionError:
+        raise CheckpointError(f"{path}: its {META_KEY} is nested too deep") from None
     except ValueError:
         raise CheckpointError(f"{path}: its {META_KEY} is not valid JSON") from None
+
+
+def load(path: str) -> tuple[dict, dict[str, np.ndarray]]:
+    """(meta, arrays) of a file written by ``save``; pickled objects are refused, not loaded.
+
+    Args:
+      path: the ``.npz`` file.
+
+    Returns:
+      (the metadata, a JSON object; {name: numeric array}). Anything else (not a regular file, larger than
+      ``MAX_CHECKPOINT_BYTES`` packed or unpacked, not an ``.npz``, an array that is not numeric, no metadata
+      or metadata that is not a JSON object) raises one ``CheckpointError`` line naming ``path``.
+    """
+    check_input_file(path, "checkpoint", CheckpointError, MAX_CHECKPOINT_BYTES)
+    try:
+        _check_members(path)
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except CheckpointError:
+        raise
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError, NotImplementedError, RuntimeError,
+            MemoryError) as error:
+        detail = str(error).splitlines()[0][:120] if str(error) else "no detail"
+        raise CheckpointError(f"{path} is not a readable checkpoint ({type(error).__name__}: {detail})") from None
+    if META_KEY not in arrays or arrays[META_KEY].dtype.kind != "U" or arrays[META_KEY].ndim != 0:
+        raise CheckpointError(f"{path} is not a tecvp checkpoint (no {META_KEY})")
+    for name, value in arrays.items():
+        if name != META_KEY and value.dtype.kind not in "biuf":
+            raise CheckpointError(f"{path}: array {name[:60]} must be numeric, got dtype {value.dtype}")
+    meta = _meta(str(arrays.pop(META_KEY)), path)
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{path}: its {META_KEY} must be a JSON object, got {type(meta).__name__}")
     return meta, arrays

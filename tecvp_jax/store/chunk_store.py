@@ -4,7 +4,9 @@ interrupted (Ctrl-C, SIGTERM, SIGKILL, a power cut) loses at most the chunk it w
 ``tecvp sweep CONFIG --out OUT`` keeps its work in ``OUT.partial/`` while it runs::
 
     OUT.partial/manifest.json           what is being computed (config sha256, backend, batch size, rollouts,
-                                        the digest of the package source and library versions)
+                                        the digest of the package source, the versions that shape the
+                                        numbers) and the sha256 of every chunk file, recorded when it was
+                                        written
     OUT.partial/chunks/sSS-cCCCCC.npz   the metrics of chunk CCCCC of scenario SS, the rows it holds and
                                         its env steps
     OUT.partial/lock                    held (``flock``) by the process running the sweep, with its pid; the
@@ -13,7 +15,10 @@ interrupted (Ctrl-C, SIGTERM, SIGKILL, a power cut) loses at most the chunk it w
 Each chunk file is written to a temporary name, flushed to disk and renamed into place, so a chunk file
 is either whole or absent. ``--resume`` reopens the folder, checks that the manifest matches the run
 asked for (the same config, backend, batch size and code: anything else could not give the results of an
-uninterrupted run), loads every finished chunk instead of running it, and runs the rest. Chunks are
+uninterrupted run; a change of jax, jaxlib, mujoco, mujoco-mjx, numpy or the XLA flags is named), loads every
+finished chunk whose bytes match the digest recorded for it instead of running it, and runs the rest: a chunk
+that does not match (rewritten, truncated, or without a recorded digest: each digest is recorded before its
+chunk file appears) is recomputed, and said so in one line. Chunks are
 computed in a fixed order, each by the same compiled program from the same inputs, so the resumed
 results are bit for bit those of an uninterrupted run. When the sweep has written its outputs to ``OUT``
 the partial folder is removed. While a sweep runs, another ``--resume`` of its folder is refused (the lock),
@@ -23,18 +28,24 @@ so two processes never compute the same chunks.
 from __future__ import annotations
 
 import fcntl
-import json
+import hashlib
+import io
 import os
 import shutil
+import sys
 
 import numpy as np
 
+from tecvp_jax._files import parse_json, read_input_bytes
+from tecvp_jax.store import fingerprint
 from tecvp_jax.store.atomic import atomic_json, atomic_write
 
 MANIFEST = "manifest.json"
 LOCK = "lock"
-SCHEMA = "tecvp-sweep-partial/1"
+SCHEMA = "tecvp-sweep-partial/2"
 _MATCHED = ("config_sha256", "backend", "batch_size", "rollouts", "source_digest")
+MAX_MANIFEST_BYTES = 64 << 20
+MAX_CHUNK_BYTES = 1 << 30
 
 
 class ResumeError(ValueError):
@@ -81,17 +92,22 @@ def running_pid(folder: str) -> str | None:
     return None
 
 
-def _check_manifest(folder: str, manifest: dict) -> None:
-    """``ResumeError`` unless ``folder``'s manifest is of the run described by ``manifest``."""
+def _check_manifest(folder: str, manifest: dict) -> dict:
+    """``folder``'s manifest, after a ``ResumeError`` unless it is of the run described by ``manifest``."""
     path = os.path.join(folder, MANIFEST)
     try:
-        with open(path, encoding="utf-8") as handle:
-            saved = json.load(handle)
-    except (OSError, ValueError):
-        raise ResumeError(f"--resume: {path} is missing or unreadable; delete {folder} and run without "
-                          "--resume") from None
+        saved = parse_json(read_input_bytes(path, "sweep manifest", ResumeError, MAX_MANIFEST_BYTES), path,
+                           ResumeError)
+    except ResumeError as error:
+        raise ResumeError(f"--resume: {error}; delete {folder} and run without --resume") from None
     if not isinstance(saved, dict) or saved.get("schema") != SCHEMA:
-        raise ResumeError(f"--resume: {path} is not a tecvp sweep manifest (schema {SCHEMA})")
+        raise ResumeError(f"--resume: {path} is not a tecvp sweep manifest of this version (schema {SCHEMA}); delete "
+                          f"{folder} and run without --resume")
+    differences = fingerprint.version_differences(saved.get("versions"), manifest["versions"])
+    if differences:
+        raise ResumeError(f"--resume: the interrupted sweep in {folder} was computed with other versions "
+                          f"({'; '.join(differences)}): its chunks would mix two versions' numbers; delete it, or "
+                          "reinstall those versions and resume")
     for key in _MATCHED:
         if saved.get(key) != manifest[key]:
             what = {"config_sha256": "the config file has changed",
@@ -102,15 +118,20 @@ def _check_manifest(folder: str, manifest: dict) -> None:
             raise ResumeError(f"--resume: the interrupted sweep in {folder} cannot be continued: {what} "
                               f"({key} {str(saved.get(key))[:16]} vs {str(manifest[key])[:16]}); delete it "
                               "or run without --resume into another --out")
+    if not isinstance(saved.get("chunk_sha256"), dict):
+        saved["chunk_sha256"] = {}
+    return saved
 
 
 class ChunkFolder:
     """The finished chunks of one sweep, in ``folder`` (see the module docstring). Holds the folder's lock
     until ``close()``."""
 
-    def __init__(self, folder: str, lock_fd):
-        self.folder, self._lock_fd = folder, lock_fd
+    def __init__(self, folder: str, lock_fd, manifest: dict, notify=None):
+        self.folder, self._lock_fd, self.manifest = folder, lock_fd, manifest
         self.chunks_dir = os.path.join(folder, "chunks")
+        self.recomputed: list[str] = []  # chunks found but not used (their bytes did not match the record)
+        self._notify = notify if notify is not None else (lambda line: print(line, file=sys.stderr, flush=True))
 
     def close(self) -> None:
         """Release the lock (the process's end releases it too)."""
@@ -134,8 +155,9 @@ class ChunkFolder:
             fd = None
         if fd is None:  # another process created it in the same instant
             raise ResumeError(f"--out: another sweep into {folder} started at the same time")
-        atomic_json(os.path.join(folder, MANIFEST), {"schema": SCHEMA, **manifest})
-        return cls(folder, fd)
+        doc = {"schema": SCHEMA, **manifest, "chunk_sha256": {}}
+        atomic_json(os.path.join(folder, MANIFEST), doc)
+        return cls(folder, fd, doc)
 
     @classmethod
     def reopen(cls, folder: str, manifest: dict) -> ChunkFolder:
@@ -148,7 +170,7 @@ class ChunkFolder:
             raise ResumeError(f"--resume: the sweep in {folder} is still running (process {_holder(folder)}); "
                               "wait for it to end, or stop it and then resume")
         try:
-            _check_manifest(folder, manifest)
+            saved = _check_manifest(folder, manifest)
         except BaseException:
             _release_lock(fd)
             raise
@@ -157,7 +179,7 @@ class ChunkFolder:
         for name in os.listdir(chunks_dir):  # temporary files of a chunk that was being written when killed
             if ".tmp-" in name:
                 os.remove(os.path.join(chunks_dir, name))
-        return cls(folder, fd)
+        return cls(folder, fd, saved)
 
     def _path(self, scenario: int, chunk: int) -> str:
         return os.path.join(self.chunks_dir, f"s{scenario:02d}-c{chunk:05d}.npz")
@@ -166,21 +188,41 @@ class ChunkFolder:
         """How many chunk files the folder holds."""
         return sum(name.endswith(".npz") for name in os.listdir(self.chunks_dir))
 
+    def _skip(self, name: str, why: str) -> None:
+        self.recomputed.append(name)
+        self._notify(f"tecvp: --resume: chunk {name} {why}; recomputing it")
+
     def load(self, scenario: int, chunk: int, rows: np.ndarray):
-        """(metrics {name: (len(rows),) array}, env steps) of a finished chunk, or ``None``."""
+        """(metrics {name: (len(rows),) array}, env steps) of a finished chunk whose bytes match the digest
+        recorded when it was written, or ``None`` (none saved, or one that does not match: said in one line,
+        then recomputed by the caller)."""
         path = self._path(scenario, chunk)
-        if not os.path.exists(path):
+        name = os.path.basename(path)
+        if not os.path.lexists(path):
+            return None
+        recorded = self.manifest["chunk_sha256"].get(name)
+        try:
+            data = read_input_bytes(path, "chunk", ResumeError, MAX_CHUNK_BYTES)
+        except ResumeError:
+            self._skip(name, "is unreadable")
+            return None
+        if recorded is None:
+            self._skip(name, "has no digest in the manifest (tecvp did not write it)")
+            return None
+        if hashlib.sha256(data).hexdigest() != recorded:
+            self._skip(name, "differs from the digest recorded when it was written")
             return None
         try:
-            with np.load(path) as data:
-                saved_rows = data["rows"]
-                env_steps = int(data["env_steps"])
-                metrics = {k[len("metric/"):]: data[k] for k in data.files if k.startswith("metric/")}
-        except Exception as error:  # not a chunk this code wrote: refuse rather than guess
-            raise ResumeError(f"--resume: {path} is unreadable ({type(error).__name__}); delete it and resume "
-                              "again (the chunk will be recomputed)") from None
-        if not np.array_equal(saved_rows, rows):
-            raise ResumeError(f"--resume: {path} holds other rollouts than this sweep's chunk {chunk}")
+            with np.load(io.BytesIO(data), allow_pickle=False) as archive:
+                saved_rows = archive["rows"]
+                env_steps = int(archive["env_steps"])
+                metrics = {k[len("metric/"):]: archive[k] for k in archive.files if k.startswith("metric/")}
+        except Exception:  # noqa: BLE001 - bytes we wrote and recorded, yet unreadable: recompute, never guess
+            self._skip(name, "is unreadable")
+            return None
+        if not np.array_equal(saved_rows, rows) or any(np.shape(v) != np.shape(rows) for v in metrics.values()):
+            self._skip(name, f"holds other rollouts than this sweep's chunk {chunk}")
+            return None
         return metrics, env_steps
 
     def save(self, scenario: int, chunk: int, rows: np.ndarray, metrics: dict, env_steps: int) -> None:
@@ -188,7 +230,16 @@ class ChunkFolder:
         arrays = {"rows": np.asarray(rows, np.int64), "env_steps": np.int64(env_steps)}
         arrays.update({f"metric/{k}": np.asarray(v) for k, v in metrics.items()})
 
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        data = buffer.getvalue()
+
         def write(tmp):
             with open(tmp, "wb") as handle:
-                np.savez(handle, **arrays)
-        atomic_write(self._path(scenario, chunk), write)
+                handle.write(data)
+        path = self._path(scenario, chunk)
+        # the digest first, then the chunk: a chunk file that can be seen always has its digest recorded (a kill
+        # between the two leaves a digest without its chunk, which is simply computed again)
+        self.manifest["chunk_sha256"][os.path.basename(path)] = hashlib.sha256(data).hexdigest()
+        atomic_json(os.path.join(self.folder, MANIFEST), self.manifest)
+        atomic_write(path, write)

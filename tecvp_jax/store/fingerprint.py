@@ -13,19 +13,43 @@ from importlib import metadata
 from tecvp_jax.model import robot
 
 PACKAGES = ("tecvp-jax", "jax", "jaxlib", "mujoco", "mujoco-mjx", "optax", "numpy", "scipy")
+# what shapes the numbers of a rollout: a resumed sweep, a tune and a Ray worker must match the run on these
+NUMERIC = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy", "xla_flags")
 PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the tecvp_jax folder
 
 _DIGEST: dict = {}
 
 
 def versions() -> dict:
-    """``{"python": ..., package name: its installed version or None}`` for ``PACKAGES``."""
+    """``{"python": ..., package name: its installed version or None, "xla_flags": XLA_FLAGS}`` for
+    ``PACKAGES`` (the XLA flags as this process runs with them, ``tecvp_jax._xla``'s included)."""
     out = {"python": platform.python_version()}
     for name in PACKAGES:
         try:
             out[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             out[name] = None
+    out["xla_flags"] = os.environ.get("XLA_FLAGS", "")
+    return out
+
+
+def numeric_versions() -> dict:
+    """The entries of ``versions()`` that shape a rollout's numbers (``NUMERIC``)."""
+    found = versions()
+    return {name: found.get(name) for name in NUMERIC}
+
+
+def version_differences(theirs: dict, mine: dict | None = None) -> list[str]:
+    """``["mujoco 4.0.1 there, 4.2.0 here", ...]`` for each ``NUMERIC`` entry that differs between a recorded
+    ``theirs`` (a manifest, a worker) and ``mine`` (default: this process's); a missing entry counts as
+    differing."""
+    mine = numeric_versions() if mine is None else mine
+    theirs = theirs if isinstance(theirs, dict) else {}
+    out = []
+    for name in NUMERIC:
+        if theirs.get(name) != mine.get(name):
+            a, b = (str(theirs.get(name, "not recorded"))[:60], str(mine.get(name))[:60])
+            out.append(f"{name} {a!r} there, {b!r} here" if name == "xla_flags" else f"{name} {a} there, {b} here")
     return out
 
 

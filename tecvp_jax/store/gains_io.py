@@ -14,8 +14,10 @@ on), ``scenarios``, ``slopes_deg``, ``held_out_slopes_deg``, ``source`` {kind, c
 ``config_sha256``, ``seed``, ``versions`` (package versions), ``command`` and ``created`` (UTC timestamp,
 the only field that differs between two runs of the same command); a tuning run adds ``held_out``.
 
-Every gain must be a finite positive number. A file of another schema, or with a missing or malformed key,
-is refused with a one-line ``GainsFileError`` naming the key.
+Every gain must be a finite positive number the float32 simulation can hold (at most ``FLOAT32_MAX``). The
+file is read with a bounded cost: a regular file of at most ``MAX_GAINS_BYTES``, strict JSON (no duplicate keys,
+no NaN, nested at most ``MAX_GAINS_DEPTH`` deep; ``_files.parse_json``). A file of another schema, or with a
+missing or malformed key, is refused with a one-line ``GainsFileError`` naming the file and the key.
 
 ``robot`` {name, sha256}: the robot the gains were tuned for (``model.robot.Robot.record``; written by every
 command that writes a gains file). Reading a file for a run of another robot is refused in one line unless
@@ -32,9 +34,13 @@ import sys
 import jax
 import numpy as np
 
+from tecvp_jax._fields import FLOAT32_MAX, value_text
+from tecvp_jax._files import parse_json, read_input_bytes
 from tecvp_jax.control import gains as gains_lib
 
 SCHEMA = "tecvp-gains/1"
+MAX_GAINS_BYTES = 64 << 20  # a gains file; a best_gains.json carries every rollout's metrics of its gain set
+MAX_GAINS_DEPTH = 32  # the deepest nesting of a gains file's objects and arrays
 
 
 def _shapes() -> dict[str, dict[str, int]]:
@@ -56,15 +62,19 @@ class GainsFileError(ValueError):
 
 
 def _vector(doc, section, key, length, path):
+    """The list ``doc[section][key]`` of ``length`` gains, each finite, positive and at most ``FLOAT32_MAX``."""
     field = f"{path}: {section}.{key}"
     value = doc[section].get(key) if isinstance(doc.get(section), dict) else None
     if value is None:
         raise GainsFileError(f"{field} is missing (expected a list of {length} positive numbers)")
     if not isinstance(value, list) or len(value) != length:
-        raise GainsFileError(f"{field} must be a list of {length} positive numbers, got {value!r}")
-    for v in value:
+        raise GainsFileError(f"{field} must be a list of {length} positive numbers, got {value_text(value)}")
+    for i, v in enumerate(value):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
-            raise GainsFileError(f"{field} must hold finite positive numbers, got {v!r}")
+            raise GainsFileError(f"{field} must hold finite positive numbers, got {value_text(v)}")
+        if v > FLOAT32_MAX:
+            raise GainsFileError(f"{field}[{i}] must be at most {FLOAT32_MAX:.6g} (the simulation runs in float32), "
+                                 f"got {value_text(v)}")
     return value
 
 
@@ -78,14 +88,10 @@ def gains_to_dict(gains) -> dict:
 
 
 def read_document(path: str):
-    """The parsed JSON of a gains file (any schema), or a one-line ``GainsFileError``."""
-    try:
-        with open(path, encoding="utf-8") as handle:
-            return json.load(handle)
-    except OSError as error:
-        raise GainsFileError(f"{path}: cannot read gains file ({error.strerror})") from None
-    except json.JSONDecodeError as error:
-        raise GainsFileError(f"{path}: not valid JSON (line {error.lineno}: {error.msg})") from None
+    """The parsed JSON of the gains file ``path`` (any schema): a regular file of at most ``MAX_GAINS_BYTES``,
+    strict JSON (``_files.parse_json``); anything else is a one-line ``GainsFileError`` naming ``path``."""
+    data = read_input_bytes(path, "gains file", GainsFileError, MAX_GAINS_BYTES)
+    return parse_json(data, path, GainsFileError, MAX_GAINS_DEPTH)
 
 
 def robot_record(doc: dict, path: str) -> dict:
@@ -99,7 +105,8 @@ def robot_record(doc: dict, path: str) -> dict:
         return paper.record
     if (not isinstance(record, dict) or not isinstance(record.get("name"), str)
             or not isinstance(record.get("sha256"), str) or len(record["sha256"]) != 64):
-        raise GainsFileError(f"{path}: robot must be {{name, sha256}} (a name and a 64-digit sha256), got {record!r}")
+        raise GainsFileError(f"{path}: robot must be {{name, sha256}} (a name and a 64-digit sha256), got "
+                             f"{value_text(record)}")
     return {"name": record["name"], "sha256": record["sha256"]}
 
 
@@ -110,8 +117,8 @@ def check_robot(doc: dict, path: str, robot=None, any_robot: bool = False) -> di
 
     record, robot = robot_record(doc, path), resolve(robot)
     if record["sha256"] != robot.sha256 and not any_robot:
-        raise GainsFileError(f"{path}: tuned for robot {record['name']} (sha256 {record['sha256'][:12]}), not for "
-                             f"{robot.name} (sha256 {robot.sha256[:12]}); pass --any-robot to use them anyway")
+        raise GainsFileError(f"{path}: tuned for robot {record['name'][:64]} (sha256 {record['sha256'][:12]}), "
+                             f"not for {robot.name} (sha256 {robot.sha256[:12]}); pass --any-robot to use them anyway")
     return record
 
 
@@ -121,9 +128,10 @@ def load_gains(path: str, controller: str, robot=None, any_robot: bool = False):
     doc = read_document(path)
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         found = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
-        raise GainsFileError(f"{path}: schema must be {SCHEMA!r}, got {found!r}")
+        raise GainsFileError(f"{path}: schema must be {SCHEMA!r}, got {value_text(found)}")
     if doc.get("controller", controller) != controller:
-        raise GainsFileError(f"{path}: controller is {doc.get('controller')!r} but {controller!r} was asked for")
+        raise GainsFileError(f"{path}: controller is {value_text(doc.get('controller'))} but {controller!r} was "
+                             "asked for")
     for section in SECTIONS[controller]:
         if not isinstance(doc.get(section), dict):
             raise GainsFileError(f"{path}: {section} is missing (expected keys {sorted(SHAPES[section])})")

@@ -56,6 +56,7 @@ def file_digest(path) -> str:
 
 
 FOLDER_SCHEMA = "tecvp-provenance/1"
+PROVENANCE = "provenance.json"  # the file name of a folder's record
 
 
 def write_folder_record(folder: str, block: dict, outputs: list, **extra) -> None:
@@ -65,7 +66,7 @@ def write_folder_record(folder: str, block: dict, outputs: list, **extra) -> Non
     a new record replaces those of the files it rewrites."""
     from tecvp_jax.store.atomic import atomic_json
 
-    path = os.path.join(folder, "provenance.json")
+    path = os.path.join(folder, PROVENANCE)
     records = []
     try:
         with open(path, encoding="utf-8") as handle:
@@ -80,6 +81,6 @@ def write_folder_record(folder: str, block: dict, outputs: list, **extra) -> Non
 
 def folder_records(folder: str) -> dict:
     """``{output file name: its record}`` from ``folder/provenance.json``."""
-    with open(os.path.join(folder, "provenance.json"), encoding="utf-8") as handle:
+    with open(os.path.join(folder, PROVENANCE), encoding="utf-8") as handle:
         doc = json.load(handle)
     return {name: r for r in doc["records"] for name in r["outputs"]}

@@ -33,6 +33,9 @@ class CompareError(ValueError):
     pass
 
 
+OUTPUTS = ("compare.json", "compare.md")  # what compare --out writes into its folder
+
+
 def _read(path):
     try:
         doc = read_document(path)
@@ -237,15 +240,15 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
     result = comparison(path, reference, slopes, batch_size, backend, perturbations, robot_path, any_robot)
     text = render(result, markdown)
     if out is not None:
-        from tecvp_jax.store import provenance
+        from tecvp_jax.store import outputs, provenance
 
         os.makedirs(out, exist_ok=True)
         # the input is the gains file: its digest, and the seed of the run that made it
         result["provenance"] = provenance.record(provenance.file_digest(path), _read(path).get("seed"),
                                                  backend=result["backend"], argv=argv,
                                                  executor=executor_lib.current().record(), robot=result["robot"])
-        provenance.write_folder_record(out, result["provenance"], ["compare.json", "compare.md"],
-                                       gains_file=os.path.abspath(path))
+        provenance.write_folder_record(out, result["provenance"], list(OUTPUTS), gains_file=os.path.abspath(path))
         atomic_text(os.path.join(out, "compare.json"), json.dumps(result, indent=2) + "\n")
         atomic_text(os.path.join(out, "compare.md"), render(result, True))
+        outputs.claim(out, [*OUTPUTS, provenance.PROVENANCE])
     return text

@@ -50,7 +50,8 @@ A config is a mapping with these keys (every key is optional; the defaults are t
     batch_size: 32                 # rollouts per compiled batch (1-4096)
     top_k: 10
     reference: table3              # gain set shown as the paper's row in reports
-    output: sweeps/<name>          # default output folder (relative to the working directory)
+    output: runs/<name>            # output folder, relative to this config and inside its folder (default:
+                                   # sweeps/<name> in the working directory; --out wins) (docs/files.md)
     executor: local                # local | ray (the command line's --executor and --ray-address win)
     ray: {address: 127.0.0.1:6379, cpus_per_worker: 1, max_chunk_retries: 3}   # docs/cluster.md
     tune:                          # for `tecvp tune` only
@@ -76,6 +77,14 @@ A config is a mapping with these keys (every key is optional; the defaults are t
                                    # each key optional; checked on the validation draws (needs validation)
 
 A wrong or missing field raises ``ConfigError`` with one line: the field's path and what is allowed.
+
+Every config is a file from others, its cost bounded before any work: a regular file of at most
+``MAX_CONFIG_BYTES`` read by ``_fields.read_yaml_file`` (SafeLoader tags only; duplicate keys, aliases and
+deep nesting refused while parsing), lists bounded (``MAX_SLOPES``, ``MAX_SCENARIOS``, ``MAX_PARAMETERS``),
+each rollout at most ``sim.scenarios.MAX_HORIZON_S`` of simulated time and at least one control step, and the
+whole run at most ``MAX_RUN_ROLLOUTS`` rollouts and ``MAX_RUN_STEPS`` simulated steps (``run_cost``). The JSON
+files it names (``perturbations: {from: identified.json}``, ``tune.compare_sweep``) are read by
+``read_json_file`` (at most ``MAX_JSON_BYTES``, strict JSON) and checked key by key before use.
 
 How it is built (the shared machinery is ``tecvp_jax._fields``): pydantic validates. Every section is a
 ``Section`` (``extra="forbid"``); every field is typed with the annotated types of ``_fields`` (``Number``,
@@ -130,6 +139,7 @@ from pydantic import (
 )
 
 from tecvp_jax._fields import (  # noqa: F401  (shared with model/robot_file.py)
+    FLOAT32_MAX,
     Choice,
     Flag,
     Integer,
@@ -141,7 +151,9 @@ from tecvp_jax._fields import (  # noqa: F401  (shared with model/robot_file.py)
     one_line,
     read_yaml_file,
     refuse,
+    value_text,
 )
+from tecvp_jax._files import parse_json, read_input_bytes, short_list
 from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.model import terrain as terrain_lib
 from tecvp_jax.sim import scenarios as scenarios_lib
@@ -151,7 +163,15 @@ from tecvp_jax.tuning import risk
 from tecvp_jax.tuning.defaults import default_sweep_config, scaled_perturbations
 
 MAX_BATCH = 4096
-MAX_ROLLOUTS = 1_000_000
+MAX_ROLLOUTS = 1_000_000  # gain sets one sampler draws
+MAX_CONFIG_BYTES = 1 << 20  # a config file (a few kilobytes in practice)
+MAX_JSON_BYTES = 64 << 20  # a JSON file a config or --perturbations names (identified.json, summary.json, ...)
+MAX_SLOPES = 1000  # slopes of slopes_deg or held_out_slopes_deg (a list or {start, stop, count})
+MAX_SCENARIOS = 100  # entries of scenarios
+MAX_PARAMETERS = 100  # entries of gain_space.parameters
+MAX_NAME_CHARS = 100  # the config's name
+MAX_RUN_ROLLOUTS = 10_000_000  # rollouts of one sweep or tune (gain sets x scenarios x slopes x draws)
+MAX_RUN_STEPS = 10**11  # simulated control steps of one sweep or tune (its rollouts x their steps)
 MAX_SEED = 2**31 - 1
 TUNE_METHODS = ("es", "cmaes", "autodiff")
 RESAMPLE = ("never", "every_iteration")
@@ -178,7 +198,7 @@ class SlopeRange(Section):
 
     start: Slope
     stop: Slope
-    count: Integer(1, 1000)
+    count: Integer(1, MAX_SLOPES)
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -205,14 +225,14 @@ def _slope_values(allow_empty: bool):
         if not values and not allow_empty:
             raise refuse("is empty; give at least one slope in degrees")
         if len(set(values)) != len(values):
-            raise refuse(f"lists a slope twice: {values}")
+            raise refuse(f"lists a slope twice: {short_list(values)}")
         return values
     return AfterValidator(check)
 
 
 def Slopes(allow_empty: bool):  # noqa: N802  (a type)
     """A list of distinct slopes in degrees, or ``{start, stop, count}`` spread evenly (a list after validation)."""
-    items = Annotated[list[Slope], Tag(SLOPE_FORMS[0])]
+    items = Annotated[list[Slope], Field(max_length=MAX_SLOPES), Tag(SLOPE_FORMS[0])]
     if not allow_empty:  # in the schema only: the check above says "is empty" in its own words
         items = Annotated[items, Field(json_schema_extra={"minItems": 1})]
     return Annotated[items | Annotated[SlopeRange, Tag(SLOPE_FORMS[1])], Discriminator(_slope_form),
@@ -226,14 +246,14 @@ def Slopes(allow_empty: bool):  # noqa: N802  (a type)
 class Scenario(Section):
     # one scenarios: entry; what it leaves out takes the scenario's defaults (sim/scenarios.py default_config)
     name: Choice(scenarios_lib.SCENARIOS)
-    periods: Integer(1, 50, optional=True) = Field(
+    periods: Integer(1, scenarios_lib.max_periods(), optional=True) = Field(
         None, description="tripod only: gait periods "
                           f"(default {scenarios_lib.default_config('tripod').config_periods})")
     variant: Choice(scenarios_lib.WHEELED_VARIANTS, optional=True) = Field(
         None, description="wheeled_slope only: which wheels meet the slope "
                           f"(default {scenarios_lib.default_config('wheeled_slope').variant})")
-    duration_s: Number(0.0, low_open=True, optional=True) = Field(
-        None, description="cut the horizon short: 0 < duration <= the plan's length")
+    duration_s: Number(0.0, scenarios_lib.MAX_HORIZON_S, low_open=True, optional=True) = Field(
+        None, description="cut the horizon short: one control step <= duration <= the plan's length [s]")
     weight: Number(0.0, low_open=True) = Field(
         1.0, description="weight of each of its scenarios (each slope) in objective.scenario_aggregate mean")
 
@@ -250,7 +270,7 @@ class Scenario(Section):
         if self.duration_s is not None:
             length = scenarios_lib.plan_length_s(self.name, self.periods)
             if self.duration_s > length:
-                raise refuse(f"must be {bounds_text(0.0, length, low_open=True)}, got {self.duration_s!r}",
+                raise refuse(f"must be {bounds_text(0.0, length, low_open=True)}, got {value_text(self.duration_s)}",
                              "duration_s")
         return self
 
@@ -268,7 +288,8 @@ class Scenario(Section):
 
 class Parameter(Section):
     gain: Choice(GAIN_NAMES) = Field(description="tecvp: K Kd Kk Kdf Kkf Ks Kds Kks; vmc: Kvmck Kvmcd Kdf Kkf")
-    elements: Annotated[list[Annotated[int, Strict()]], Field(min_length=1)] | None = Field(
+    elements: Annotated[list[Annotated[int, Strict()]], Field(min_length=1, max_length=max(GAIN_LENGTHS.values()))] \
+        | None = Field(
         None, description="indices of the gain vector searched (default: every element)")
     tied: Flag = Field(True, description="one value for all listed elements (false: one dimension each)")
     low: Number(0.0, low_open=True)
@@ -282,9 +303,9 @@ class Parameter(Section):
             self.elements = list(range(length))
         for e in self.elements:
             if not 0 <= e < length:
-                raise refuse(f"{self.gain} has elements 0-{length - 1}, got {e!r}", "elements")
+                raise refuse(f"{self.gain} has elements 0-{length - 1}, got {value_text(e)}", "elements")
         if len(set(self.elements)) != len(self.elements):
-            raise refuse(f"lists an element twice: {self.elements}", "elements")
+            raise refuse(f"lists an element twice: {short_list(self.elements)}", "elements")
         if not self.low < self.high:
             raise refuse(f"low {self.low:g} must be below high {self.high:g}")
         return self
@@ -293,7 +314,7 @@ class Parameter(Section):
 class GainSpaceSection(Section):
     base: str | None = Field(None, description="named gain set or gains file (.json, relative to the config); "
                                                "default: tuned (tecvp) or table4 (vmc)")
-    parameters: list[Parameter] = Field(default_factory=list)
+    parameters: Annotated[list[Parameter], Field(max_length=MAX_PARAMETERS)] = Field(default_factory=list)
 
 
 class Sampler(Section):
@@ -516,19 +537,75 @@ def ranges_from_identified(doc: dict, widen: float) -> tuple[dict, list]:
     return ranges, notes
 
 
-def read_identified(path: str) -> dict:
-    """The parsed ``identified.json`` at ``path`` (JSON, schema ``tecvp-identified/1``), or one ConfigError line."""
-    try:
-        with open(path, encoding="utf-8") as handle:
-            doc = json.load(handle)
-    except OSError as problem:
-        raise ConfigError(f"perturbations.from: {path}: cannot read ({problem.strerror})") from None
-    except json.JSONDecodeError as problem:
-        raise ConfigError(f"perturbations.from: {path}: not JSON (line {problem.lineno})") from None
+def read_json_file(path: str, what: str, error: type[Exception] | None = None, max_bytes: int = MAX_JSON_BYTES):
+    """Read and parse a JSON file from others with a bounded cost.
+
+    Args:
+      path: the file.
+      what: what it should be, for the message ("sweep summary.json").
+      error: the exception class raised, with one line naming ``path`` (default ``ConfigError``).
+      max_bytes: the largest file accepted [bytes].
+
+    Returns:
+      The parsed JSON of a regular file of at most ``max_bytes`` (``_files.read_input_bytes``), strict
+      (``_files.parse_json``: no duplicate keys, NaN or nesting deeper than 32).
+    """
+    error = ConfigError if error is None else error
+    return parse_json(read_input_bytes(path, what, error, max_bytes), path, error)
+
+
+def _identified_number(entry: dict, name: str, field: str, where: str) -> float:
+    """``entry[field]`` of parameter ``name`` of an identified.json: a number float32 can hold, else one line."""
+    value = entry.get(field)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or abs(value) > FLOAT32_MAX:
+        raise ConfigError(f"{where}: parameters.{field_path([name, field])}: must be a number of at most "
+                          f"{FLOAT32_MAX:.6g} in magnitude, got {value_text(value)}")
+    return float(value)
+
+
+def check_identified(doc, where: str) -> dict:
+    """``doc`` (a parsed identified.json) checked for what ``ranges_from_identified`` reads: ``schema``, a
+    ``parameters`` mapping of entries, each identified entry's key a config perturbation key with a number
+    ``value`` and ``half_width95`` (``low95`` and ``high95`` for ``latency_steps``). Returns ``doc``; anything
+    else is one ``ConfigError`` line starting with ``where`` and naming the key."""
     if not isinstance(doc, dict) or doc.get("schema") != IDENTIFIED_SCHEMA:
-        raise ConfigError(f"perturbations.from: {path}: schema must be {IDENTIFIED_SCHEMA!r} (tecvp identify's "
-                          "identified.json)")
+        raise ConfigError(f"{where}: schema must be {IDENTIFIED_SCHEMA!r} (tecvp identify's identified.json)")
+    parameters = doc.get("parameters", {})
+    if not isinstance(parameters, dict):
+        raise ConfigError(f"{where}: parameters: must be a mapping of key: {{value, half_width95, identifiable}}, "
+                          f"got {value_text(parameters)}")
+    keys = [k for k in Perturbations.model_fields if k not in ("samples", "seed", "push")]
+    for name, entry in parameters.items():
+        if not isinstance(entry, dict):
+            raise ConfigError(f"{where}: parameters.{field_path([name])}: must be a mapping "
+                              f"{{value, half_width95, identifiable}}, got {value_text(entry)}")
+        identifiable = entry.get("identifiable", False)
+        if not isinstance(identifiable, bool):
+            raise ConfigError(f"{where}: parameters.{field_path([name, 'identifiable'])}: must be true or false, "
+                              f"got {value_text(identifiable)}")
+        if not identifiable:
+            continue
+        if name.split(".")[0] not in keys:
+            raise ConfigError(f"{where}: parameters.{field_path([name])}: unknown key; allowed: the keys of a "
+                              "config's perturbations section (tecvp identify --params)")
+        fields = ("value", "low95", "high95") if name.split(".")[0] == "latency_steps" else ("value", "half_width95")
+        for field in fields:
+            _identified_number(entry, name, field, where)
+        if name.split(".")[0] != "latency_steps" and entry["half_width95"] < 0:
+            raise ConfigError(f"{where}: parameters.{field_path([name, 'half_width95'])}: must be >= 0, got "
+                              f"{value_text(entry['half_width95'])}")
     return doc
+
+
+def read_identified(path: str) -> dict:
+    """The parsed ``identified.json`` at ``path`` (JSON, schema ``tecvp-identified/1``, at most
+    ``MAX_JSON_BYTES``; ``read_json_file``), checked (``check_identified``), or one ConfigError line naming the
+    file and the key."""
+    try:
+        doc = read_json_file(path, "tecvp-identified/1 file")
+    except ConfigError as error:
+        raise ConfigError(f"perturbations.from: {error}") from None
+    return check_identified(doc, f"perturbations.from: {path}")
 
 
 def expand_from(section, config_dir: str = "."):
@@ -545,7 +622,7 @@ def expand_from(section, config_dir: str = "."):
         raise ConfigError("perturbations.from: must be the path of an identified.json (tecvp identify --out DIR)")
     widen = section.get("widen", 2.0)
     if isinstance(widen, bool) or not isinstance(widen, (int, float)) or not 0 <= widen <= 100:
-        raise ConfigError(f"perturbations.widen: must be a number in [0, 100], got {widen!r}")
+        raise ConfigError(f"perturbations.widen: must be a number in [0, 100], got {value_text(widen)}")
     path = source if os.path.isabs(source) else os.path.join(config_dir, source)
     ranges, _ = ranges_from_identified(read_identified(path), float(widen))
     out = {"samples": 16, "seed": 0}
@@ -571,7 +648,7 @@ def check_ray_address(value):
     """``HOST:PORT`` of a Ray head (``ray start --head --port PORT``), or ``auto`` (Ray's own lookup)."""
     if value is None or value == "auto" or (isinstance(value, str) and _ADDRESS.match(value)):
         return value
-    raise refuse(f"must be HOST:PORT (or auto), got {value!r}")
+    raise refuse(f"must be HOST:PORT (or auto), got {value_text(value)}")
 
 
 class Ray(Section):
@@ -594,7 +671,7 @@ class Start(Section):
         if (self.gain_set is None) == (self.file is None):
             raise refuse("give exactly one of gain_set or file")
         if self.file is not None and not str(self.file).endswith(".json"):
-            raise refuse(f"must be a gains file ending in .json, got {self.file!r}", "file")
+            raise refuse(f"must be a gains file ending in .json, got {value_text(self.file)}", "file")
         return self
 
     @property
@@ -702,15 +779,16 @@ class Tune(Section):
 
 
 def _name_text(value):
-    if value is not None and (not isinstance(value, str) or not value
-                              or not all(ch.isalnum() or ch in "_-." for ch in value)):
-        raise refuse(f"must be a non-empty string of letters, digits, '_', '-', '.', got {value!r}")
+    if value is not None and (not isinstance(value, str) or not value or len(value) > MAX_NAME_CHARS
+                              or not all(ch.isalnum() or ch in "_-." for ch in value) or value.startswith(".")):
+        raise refuse(f"must be a non-empty string of letters, digits, '_', '-', '.' (at most {MAX_NAME_CHARS}, not "
+                     f"starting with '.': it names the folder sweeps/<name>), got {value_text(value)}")
     return value
 
 
 def _output_text(value):
     if value is not None and (not isinstance(value, str) or not value):
-        raise refuse(f"must be a folder path, got {value!r}")
+        raise refuse(f"must be a folder path, got {value_text(value)}")
     return value
 
 
@@ -722,7 +800,8 @@ class Config(Section):
     name: Annotated[str | None, BeforeValidator(_name_text)] = Field(None, description="default: the file's stem")
     controller: Choice(scenarios_lib.CONTROLLERS) = "tecvp"
     backend: Choice(BACKENDS) = Field("mjx", description="mjx (JAX, differentiable) or mujoco (C MuJoCo)")
-    scenarios: Annotated[list[Scenario], Field(min_length=1)] = Field(default_factory=lambda: [Scenario(name="tripod")])
+    scenarios: Annotated[list[Scenario], Field(min_length=1, max_length=MAX_SCENARIOS)] = Field(
+        default_factory=lambda: [Scenario(name="tripod")])
     slopes_deg: Slopes(allow_empty=False) = Field(default_factory=lambda: [0.0], description="or {start, stop, count}")
     held_out_slopes_deg: Slopes(allow_empty=True) = Field(default_factory=list, description="never tuned on")
     gain_space: GainSpaceSection = Field(default_factory=GainSpaceSection)
@@ -733,7 +812,8 @@ class Config(Section):
     reference: str = Field(
         "table3", description="gain set shown as the paper's row in reports")
     output: Annotated[str | None, BeforeValidator(_output_text)] = Field(
-        None, description="default output folder (default: sweeps/<name>)")
+        None, description="output folder, relative to the config's folder and inside it (default: sweeps/<name> in "
+                          "the working directory; --out wins)")
     tune: Tune | None = Field(None, description="for `tecvp tune` only")
     perturbations: Perturbations | None = Field(None, description="uncertainty drawn per rollout (optional)")
     executor: Choice(EXECUTORS) = Field("local", description="where chunks run: local (this process) or ray "
@@ -746,6 +826,7 @@ class Config(Section):
     _robot: Any = PrivateAttr(None)
     _space: Any = PrivateAttr(None)
     _dims: Any = PrivateAttr(None)
+    _need_tune: bool = PrivateAttr(False)
     _perturbation_spec: Any = PrivateAttr(None)
     _reference_gains: Any = PrivateAttr(None)
 
@@ -755,6 +836,7 @@ class Config(Section):
         the sampler's total, the tune section. The gain sets and files it names are read after validation
         (``load_files``)."""
         context = info.context or {}
+        self._need_tune = bool(context.get("need_tune"))
         if self.name is None:
             self.name = context.get("name") or "config"
         if self.output is None:
@@ -764,14 +846,14 @@ class Config(Section):
             raise refuse("lists the same scenario twice", "scenarios")
         overlap = set(self.slopes_deg) & set(self.held_out_slopes_deg)
         if overlap:
-            raise refuse(f"must not repeat tuning slopes, found {sorted(overlap)}", "held_out_slopes_deg")
+            raise refuse(f"must not repeat tuning slopes, found {short_list(sorted(overlap))}", "held_out_slopes_deg")
         layout = gs.GainLayout(self.controller)
         if self.gain_space.base is None:
             self.gain_space.base = "tuned" if self.controller == "tecvp" else "table4"
         self._dims = dims = dimensions(self.gain_space.parameters, layout)
         total = self.sampler.points ** len(dims) if self.sampler.type == "grid" else self.sampler.count
         if total > MAX_ROLLOUTS:
-            raise refuse(f"draws {total} gain sets; at most {MAX_ROLLOUTS}", "sampler")
+            raise refuse(f"draws {value_text(total)} gain sets; at most {MAX_ROLLOUTS}", "sampler")
         self.sampler._total = total if dims else 1
         self._resolve_risk()
         if self.tune is None and context.get("need_tune"):
@@ -921,8 +1003,8 @@ def gain_source(value, controller, config_dir, where, robot=None, any_robot=Fals
             raise refuse(str(error), *where) from None
     sets = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
     if not isinstance(value, str) or value not in sets:
-        raise refuse(f"unknown gain set {value!r} for controller {controller}; allowed: {', '.join(sorted(sets))} "
-                     "or a gains file (.json)", *where)
+        raise refuse(f"unknown gain set {value_text(value)} for controller {controller}; allowed: "
+                     f"{', '.join(sorted(sets))} or a gains file (.json)", *where)
     return gains_lib.scaled_gains(sets[value](), robot), value
 
 
@@ -944,7 +1026,8 @@ def load_robot_file(cfg: Config, config_dir: str, robot_path: str | None = None)
     try:
         robot = Robot.load(path)
     except robot_file.RobotError as error:
-        raise ConfigError(f"{where}: {path}: {error}") from None
+        message = str(error)  # a file that cannot be read is named by its error already
+        raise ConfigError(f"{where}: {message if message.startswith(f'{path}: ') else f'{path}: {message}'}") from None
     cfg.robot = path
     cfg._robot = None if robot == paper_robot() else robot
     if cfg._robot is not None:
@@ -961,6 +1044,7 @@ def load_files(cfg: Config, config_dir: str, robot_path: str | None = None, any_
     (gains files tuned for another robot refused unless ``any_robot``) and ``tune.compare_sweep``; the gain
     space around the base. A file that cannot be used is one line naming its key (``ConfigError``)."""
     load_robot_file(cfg, config_dir, robot_path)
+    check_cost(cfg)
     rob = cfg._robot
     try:
         base, cfg.gain_space.base = gain_source(cfg.gain_space.base, cfg.controller, config_dir,
@@ -974,11 +1058,77 @@ def load_files(cfg: Config, config_dir: str, robot_path: str | None = None, any_
             key = t.start.source_key
             t.start._gains, _ = gain_source(getattr(t.start, key), cfg.controller, config_dir,
                                             ("tune", "start", key), rob, any_robot)
+            largest = float(max(abs(layout.flatten(t.start._gains)))) * t.start.factor
+            if largest > FLOAT32_MAX:
+                raise refuse(f"x{t.start.factor:.6g} takes the start gains to {largest:.6g}, past float32's "
+                             f"{FLOAT32_MAX:.6g} (the simulation runs in float32)", "tune", "start", "factor")
             if t.compare_sweep is not None:
                 t._compare_sweep_summary = sweep_summary(t.compare_sweep, config_dir)
     except Refusal as error:
         raise ConfigError(f"{field_path(error.where)}: {error.message}") from None
     return cfg
+
+
+def _horizon_steps(cfg: Config) -> list[int]:
+    """Control steps of one rollout of each scenario entry at the robot's control period; an entry's
+    ``duration_s`` shorter than one control step is refused (``scenarios[i].duration_s``)."""
+    robot, dt = cfg._robot, cfg.robot_value.control_dt_s
+    steps = []
+    for i, s in enumerate(cfg.scenarios):
+        plan = scenarios_lib.plan_length_s(s.name, s.periods, robot)
+        horizon = plan if s.duration_s is None else s.duration_s
+        refusal = scenarios_lib.horizon_refusal(horizon, plan, dt)
+        if refusal is not None:
+            raise ConfigError(f"{field_path(['scenarios', i, 'duration_s'])}: {refusal}")
+        steps.append(math.ceil(horizon / dt - 1e-9))
+    return steps
+
+
+def run_cost(cfg: Config) -> tuple[int, int]:
+    """The size of the run a resolved config asks for.
+
+    Args:
+      cfg: a validated config whose robot is resolved (``load_robot_file``).
+
+    Returns:
+      (rollouts, simulated control steps at the robot's control period, each rollout its whole horizon) of a
+      sweep (its gain sets and the reference on every scenario entry, slope and draw; its validation; the
+      held-out slopes) or, for ``tecvp tune``, of a tune (iterations x (population + 1) gain sets per tuner,
+      one per iteration for autodiff; its validation, test and held-out rollouts).
+    """
+    steps = _horizon_steps(cfg)
+
+    def per_set(samples, slopes):
+        rows = [(len(slopes) if s.name == "wheeled_slope" else 1) * max(samples or 0, 1) for s in cfg.scenarios]
+        return sum(rows), sum(r * n for r, n in zip(rows, steps))
+
+    samples = cfg.perturbations.samples if cfg.perturbations is not None else 0
+    held_out = [per_set(samples, cfg.held_out_slopes_deg)] * 2 if cfg.held_out_slopes_deg else []
+    t = cfg.tune
+    if cfg._need_tune and t is not None:
+        width = 1 if t.method == "autodiff" else t.es.population + 1
+        parts = [(len(t.phases) * t.iterations * width, per_set(samples, cfg.slopes_deg))]
+        if t.validation is not None:
+            parts.append((len(t.phases) * t.validation.candidates + 1, per_set(t.validation.samples, cfg.slopes_deg)))
+        if t.test is not None:
+            parts.append((2, per_set(t.test.samples, cfg.slopes_deg)))
+    else:
+        parts = [(cfg.sampler.total + 1, per_set(samples, cfg.slopes_deg))]
+        if cfg.validation is not None:
+            parts.append((cfg.validation.top_k + 1, per_set(cfg.validation.samples, cfg.slopes_deg)))
+    parts += [(1, cost) for cost in held_out]
+    return sum(n * r for n, (r, _) in parts), sum(n * k for n, (_, k) in parts)
+
+
+def check_cost(cfg: Config) -> None:
+    """Refuse, in one ``ConfigError`` line, a run of more than ``MAX_RUN_ROLLOUTS`` rollouts or
+    ``MAX_RUN_STEPS`` simulated control steps (``run_cost``), or a horizon shorter than one control step."""
+    rollouts, steps = run_cost(cfg)
+    if rollouts > MAX_RUN_ROLLOUTS or steps > MAX_RUN_STEPS:
+        raise ConfigError(f"the config: asks for {value_text(rollouts)} rollouts, {float(steps):.6g} simulated "
+                          f"control steps in all; a run may have at most {MAX_RUN_ROLLOUTS} rollouts and "
+                          f"{MAX_RUN_STEPS:.6g} steps (fewer gain sets, slopes, draws or iterations, or shorter "
+                          "scenarios)")
 
 
 def dimensions(parameters: list[Parameter], layout: gs.GainLayout) -> list[gs.Dimension]:
@@ -1008,17 +1158,27 @@ def dimensions(parameters: list[Parameter], layout: gs.GainLayout) -> list[gs.Di
 
 
 def sweep_summary(path: str, config_dir: str) -> dict:
-    """{path (relative to the config), config, best_objective, rollouts} of a sweep's summary.json."""
+    """{path (relative to the config), config, best_objective, rollouts} of a sweep's summary.json (read by
+    ``read_json_file``: at most ``MAX_JSON_BYTES``, strict JSON); a file that is not one is refused in one line
+    naming ``tune.compare_sweep``."""
     path = path if os.path.isabs(path) else os.path.join(config_dir, path)
+    where = ("tune", "compare_sweep")
     try:
-        with open(path, encoding="utf-8") as handle:
-            summary = json.load(handle)
-        best = float(summary["best"]["objective"])
-    except (OSError, ValueError, KeyError, TypeError):
-        raise refuse(f"{path} is not a readable sweep summary.json with best.objective",
-                     "tune", "compare_sweep") from None
-    return {"path": os.path.relpath(path, config_dir), "config": summary.get("config"), "best_objective": best,
-            "rollouts": summary.get("rollouts")}
+        summary = read_json_file(path, "sweep summary.json")
+    except ConfigError as error:
+        raise refuse(str(error), *where) from None
+    best = summary.get("best") if isinstance(summary, dict) else None
+    objective = best.get("objective") if isinstance(best, dict) else None
+    if isinstance(objective, bool) or not isinstance(objective, (int, float)) or abs(objective) > FLOAT32_MAX:
+        raise refuse(f"{path} is not a sweep summary.json with a number best.objective, got "
+                     f"{value_text(objective)}", *where)
+    name, rollouts = summary.get("config"), summary.get("rollouts")
+    if not (name is None or isinstance(name, str) and len(name) <= MAX_NAME_CHARS) or not (
+            rollouts is None or isinstance(rollouts, int) and not isinstance(rollouts, bool) and rollouts >= 0):
+        raise refuse(f"{path}: config must be a name and rollouts a count, got {value_text(name)} and "
+                     f"{value_text(rollouts)}", *where)
+    return {"path": os.path.relpath(path, config_dir), "config": name, "best_objective": float(objective),
+            "rollouts": rollouts}
 
 
 # ---------------------------------------------------------------- entry points
@@ -1090,6 +1250,7 @@ def load_config(path: str | None, need_tune: bool = False, backend: str | None =
 
 
 def read_config_file(path: str):
-    """(parsed YAML, sha256 of the file's bytes) of ``path``; a file that cannot be read or parsed is a
-    one-line ``ConfigError`` (with the line of a YAML error)."""
-    return read_yaml_file(path, "config", ConfigError)
+    """(parsed YAML, sha256 of the file's bytes) of ``path``: a regular file of at most ``MAX_CONFIG_BYTES``
+    (``_fields.read_yaml_file``); a file that cannot be read or parsed is a one-line ``ConfigError`` (with the
+    line of a YAML error)."""
+    return read_yaml_file(path, "config", ConfigError, MAX_CONFIG_BYTES)

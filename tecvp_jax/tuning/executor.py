@@ -225,12 +225,18 @@ class RayExecutor:
             return
         from tecvp_jax.store import fingerprint
 
-        mine = fingerprint.source_digest()
-        if worker.identity["source_digest"] != mine or worker.identity["versions"] != fingerprint.versions():
+        differences = fingerprint.version_differences(worker.identity["versions"])
+        if differences:
             raise ExecutorError(
-                f"the worker on {worker.identity['node_ip']} runs other code than this driver (tecvp-jax source "
-                f"{worker.identity['source_digest'][:12]}, versions {worker.identity['versions']}; here "
-                f"{mine[:12]}, {fingerprint.versions()}): install the same tecvp-jax and libraries on every node")
+                f"the worker on {worker.identity['node_ip']} runs other versions than this driver "
+                f"({'; '.join(differences)}): its results would differ; install the same versions on every node "
+                "(pip install -c constraints.txt)")
+        mine = fingerprint.source_digest()
+        if worker.identity["source_digest"] != mine:
+            raise ExecutorError(
+                f"the worker on {worker.identity['node_ip']} runs other tecvp-jax code than this driver (source "
+                f"{worker.identity['source_digest'][:12]} there, {mine[:12]} here): install the same tecvp-jax on "
+                "every node")
         self._workers.append(worker)
 
     def _replace(self, worker: _Worker) -> None:

@@ -7,8 +7,10 @@
 - ``read_perturbations``: the spec of ``tecvp simulate --perturbations FILE``: a config (its
   ``perturbations:`` section), a file with only that section, or the JSON output of a perturbed run
   (``summary.json``, ``robustness.json``, ``best_gains.json``: their ``perturbations`` block of samples, seed
-  and each key's [low, high]); read with ``config.read_config_file`` and checked by the config's own
-  ``Perturbations`` model, so a bad section gets the config's one-line errors;
+  and each key's [low, high]); a YAML file read with ``config.read_config_file`` (at most
+  ``config.MAX_CONFIG_BYTES``), a ``.json`` file with ``config.read_json_file`` (at most
+  ``config.MAX_JSON_BYTES``, strict JSON), and checked by the config's own ``Perturbations`` model, so a bad
+  section gets the config's one-line errors;
 - ``perturb_spec``: the spec of ``tecvp simulate --perturb KEY=VALUE,... --seed S``: every key at that one
   value, one sample; draw 0 of it is the rollout, its seed decides what the values leave random (push
   direction, noise stream, payload direction, terrain phases).
@@ -20,6 +22,7 @@ import os
 
 from pydantic import ValidationError
 
+from tecvp_jax._fields import value_text
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim import scenarios
 from tecvp_jax.tuning import config as config_lib
@@ -48,6 +51,8 @@ def _json_block(section: dict) -> dict:
         raise ReplayError("--perturbations: perturbations.ranges: must be a mapping of key: [low, high]")
     out = {k: v for k, v in section.items() if k != "ranges"}
     for key, value in ranges.items():
+        if key in PUSH_PERTURB_KEYS and not isinstance(out.get("push", {}), dict):
+            raise ReplayError(f"--perturbations: perturbations.push: must be a mapping, got {value_text(out['push'])}")
         if key in PUSH_PERTURB_KEYS:
             out.setdefault("push", {})[key.split(".", 1)[1]] = value
         else:
@@ -59,7 +64,10 @@ def read_perturbations(path: str) -> pert.PerturbationSpec:
     """The perturbation spec of ``path`` (module docstring); ``ReplayError`` with one line if it has none or
     a bad one."""
     try:
-        raw, _ = config_lib.read_config_file(path)
+        if str(path).lower().endswith(".json"):
+            raw = config_lib.read_json_file(path, "JSON output of a perturbed run")
+        else:
+            raw, _ = config_lib.read_config_file(path)
     except config_lib.ConfigError as error:
         raise ReplayError(f"--perturbations: {error}") from None
     if not isinstance(raw, dict) or raw.get("perturbations") is None:
@@ -95,9 +103,10 @@ def perturb_spec(text: str, seed: int = 0) -> pert.PerturbationSpec:
     for item in text.split(","):
         key, sep, value = (part.strip() for part in item.partition("="))
         if not sep or not key or not value:
-            raise ReplayError(f"--perturb: {item.strip()!r} must be KEY=VALUE (KEY one of {', '.join(PERTURB_KEYS)})")
+            raise ReplayError(f"--perturb: {value_text(item.strip())} must be KEY=VALUE (KEY one of "
+                              f"{', '.join(PERTURB_KEYS)})")
         if key not in PERTURB_KEYS:
-            raise ReplayError(f"--perturb: unknown key {key!r}; allowed: {', '.join(PERTURB_KEYS)}")
+            raise ReplayError(f"--perturb: unknown key {value_text(key)}; allowed: {', '.join(PERTURB_KEYS)}")
         if key in given:
             raise ReplayError(f"--perturb: {key} is given twice")
         given.append(key)

@@ -76,7 +76,8 @@ def manifest(cfg: Config, sha: str) -> dict:
     plan = ev.chunk_plan(cfg.sampler.total + 1, cfg.scenarios, cfg.slopes_deg, cfg.batch_size, _samples(cfg))
     return {"config": cfg.name, "config_sha256": sha, "backend": cfg.backend, "batch_size": cfg.batch_size,
             "rollouts": sum(len(rows) for _, _, rows in plan), "chunks": len(plan),
-            "source_digest": fingerprint.source_digest(), "robot_sha256": cfg.robot_value.sha256}
+            "source_digest": fingerprint.source_digest(), "versions": fingerprint.numeric_versions(),
+            "robot_sha256": cfg.robot_value.sha256}
 
 
 def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> SweepRun:

@@ -54,6 +54,7 @@ import numpy as np
 import optax
 
 from tecvp_jax.store import checkpoint as checkpoint_file
+from tecvp_jax.store import fingerprint, outputs
 from tecvp_jax.store.atomic import atomic_file, atomic_json, atomic_text, atomic_write
 from tecvp_jax.tuning import config, replay, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
@@ -169,7 +170,8 @@ class Phase(NamedTuple):
 def checkpoint_contents(sha: str, phases: dict) -> tuple[dict, dict]:
     """(JSON metadata, numeric arrays) of the tuning state ``phases`` (``checkpoint.save`` writes them): each
     phase's tuner state as its leaves, its pool as arrays, the rest (budget, history) as JSON."""
-    meta = {"format": CHECKPOINT_FORMAT, "config_sha256": sha, "phases": {}}
+    meta = {"format": CHECKPOINT_FORMAT, "config_sha256": sha, "versions": fingerprint.numeric_versions(),
+            "phases": {}}
     arrays = {}
     for name, phase in phases.items():
         leaves = tuners.leaves(phase.state)
@@ -189,7 +191,7 @@ def restored_phase(name: str, meta: dict, arrays: dict, fresh_state) -> Phase:
         stored = [arrays[f"{name}/state/{i}"] for i in range(entry["state_leaves"])]
         state = tuners.from_leaves(fresh_state, stored)
         pool = Pool(*[arrays[f"{name}/pool/{key}"] for key in POOL_FIELDS])
-    except (KeyError, ValueError):
+    except (KeyError, ValueError, TypeError, IndexError):
         raise ResumeError(f"--resume: the checkpoint's {name} state does not fit this config's tuner; run "
                           "without --resume") from None
     return Phase(entry["method"], state, int(entry["rollouts_used"]), tuple(entry["history"]),
@@ -198,6 +200,7 @@ def restored_phase(name: str, meta: dict, arrays: dict, fresh_state) -> Phase:
 
 def _save_checkpoint(out, sha, phases):
     checkpoint_file.save(os.path.join(out, CHECKPOINT), *checkpoint_contents(sha, phases))
+    outputs.claim(out, [CHECKPOINT])  # the folder's record of what tecvp wrote (store/outputs.py)
 
 
 def _load_checkpoint(out, sha) -> tuple[dict, dict]:
@@ -219,6 +222,18 @@ def _load_checkpoint(out, sha) -> tuple[dict, dict]:
         found = meta.get("config_sha256") if isinstance(meta, dict) else None
         raise ResumeError(f"--resume: the checkpoint in {out} belongs to another config or robot (sha256 "
                           f"{str(found or '?')[:12]}...); run without --resume or pick another --out")
+    differences = fingerprint.version_differences(meta.get("versions"))
+    if differences:
+        raise ResumeError(f"--resume: the checkpoint in {out} was written with other versions ({'; '.join(differences)}):"
+                          " the resumed tune would mix two versions' numbers; run without --resume (--overwrite), or "
+                          "reinstall those versions")
+    phases = meta.get("phases")
+    fields = {"method": str, "rollouts_used": int, "history": list, "finished": bool, "state_leaves": int}
+    if not isinstance(phases, dict) or not all(
+            isinstance(entry, dict) and all(isinstance(entry.get(k), t) for k, t in fields.items())
+            for entry in phases.values()):
+        raise ResumeError(f"--resume: the checkpoint in {out} is malformed (its phases are not a tune's); run "
+                          "without --resume (--overwrite)")
     return meta, arrays
 
 
@@ -296,15 +311,34 @@ def _centre(state) -> np.ndarray:
 
 
 def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
-             on_iteration=None) -> dict:
-    """Run (or resume) the tuning of ``cfg`` into folder ``out``. ``on_iteration(phase, iteration)`` is called
-    after each checkpoint (tests use it to interrupt a run)."""
+             on_iteration=None, overwrite: bool = False) -> dict:
+    """Run (or resume) the tuning of ``cfg`` into folder ``out``.
+
+    Args:
+      resume: continue from ``out``'s checkpoint.
+      overwrite: a new run into a folder of an earlier one: its files (all of them written by tecvp,
+        ``store.outputs``) are deleted first.
+      on_iteration: ``on_iteration(phase, iteration)`` is called after each checkpoint (tests use it to
+        interrupt a run).
+
+    Returns:
+      ``tune_result``'s summary of the run.
+    """
     cfg = cfg.with_space(tuning_space(cfg))
     t = cfg.tune
     space: gs.GainSpace = cfg.space
-    if not resume and any(os.path.exists(os.path.join(out, name)) for name in (CHECKPOINT, LEGACY_CHECKPOINT)):
-        raise ResumeError(f"--out: {out} holds a tuning checkpoint; pass --resume to continue it or choose "
-                          "another folder")
+    if not resume and os.path.isdir(out) and os.listdir(out):
+        if overwrite:
+            try:
+                outputs.clear_folder(out)
+            except outputs.OutputError as error:
+                raise ResumeError(str(error)) from None
+        elif any(os.path.exists(os.path.join(out, name)) for name in (CHECKPOINT, LEGACY_CHECKPOINT)):
+            raise ResumeError(f"--out: {out} holds a tuning checkpoint; pass --resume to continue it, --overwrite "
+                              "to start again, or choose another folder")
+        else:
+            raise ResumeError(f"--out: {out} holds the outputs of an earlier run; pass --overwrite to replace them, "
+                              "or choose another folder")
     # the checkpoint belongs to this config and this robot: another robot's state is never resumed
     ckpt_key = sha if cfg._robot is None else f"{sha}+robot:{cfg.robot_value.sha256}"
     meta, arrays = _load_checkpoint(out, ckpt_key) if resume else (None, None)
@@ -752,9 +786,9 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
     histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, cfg.tune.seed, backend=cfg.backend, argv=argv,
                              executor=executor_lib.current().record(), robot=cfg.robot_value)
-    provenance.write_folder_record(out, prov,
-                                   ["best_gains.json", *histories, *pictures, "report.md", CHECKPOINT],
-                                   config=cfg.name)
+    written = ["best_gains.json", *histories, *pictures, "report.md", CHECKPOINT]
+    provenance.write_folder_record(out, prov, written, config=cfg.name)
+    outputs.claim(out, [*written, provenance.PROVENANCE])
     return result
 
 
