@@ -1,4 +1,6 @@
-"""Silence the two lines that ``mujoco.mjx`` prints on every import where NVIDIA Warp is not installed.
+"""Keep dependencies' noise off the user's terminal and out of the working directory: the two lines that
+``mujoco.mjx`` prints on every import where NVIDIA Warp is not installed (``install``), and MuJoCo's warnings,
+which it would append to ``MUJOCO_LOG.TXT`` in the working directory (``mujoco_warnings``).
 
 ``mujoco/mjx/warp/__init__.py`` tries ``import warp`` and the bundled ``mujoco_warp`` and, when they fail,
 ``print``s (to stdout, not through ``logging`` or ``warnings``)::
@@ -66,3 +68,32 @@ def install() -> None:
     if NOISY_MODULE in sys.modules or any(isinstance(f, _QuietFinder) for f in sys.meta_path):
         return
     sys.meta_path.insert(0, _QuietFinder())
+
+
+@contextlib.contextmanager
+def mujoco_warnings(limit: int = 100):
+    """MuJoCo's warnings routed here while the block runs (``mujoco.set_mju_user_warning``; the previous handler
+    restored after): kept (the first ``limit``, 200 characters each) and counted in the yielded list's
+    ``count``, and once the block ends normally, one ``tecvp: warning:`` line on stderr if there were any.
+    Without it MuJoCo appends each warning to ``MUJOCO_LOG.TXT`` in the working directory."""
+    import mujoco
+
+    class Seen(list):
+        count = 0
+
+    seen = Seen()
+
+    def keep(text):
+        seen.count += 1
+        if len(seen) < limit:
+            seen.append(" ".join(str(text).split())[:200])
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(keep)
+    try:
+        yield seen
+    finally:
+        mujoco.set_mju_user_warning(previous)
+    if seen.count:
+        print(f"tecvp: warning: MuJoCo warned {seen.count} time{'s' if seen.count > 1 else ''} (first: {seen[0]})",
+              file=sys.stderr)

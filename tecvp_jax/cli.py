@@ -803,8 +803,11 @@ def main(argv=None) -> int:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread: leave SIGTERM alone
         previous = None
+    from tecvp_jax._quiet import mujoco_warnings
+
     try:
-        return commands[args.command]()
+        with mujoco_warnings():  # MuJoCo's warnings: one line on stderr, never MUJOCO_LOG.TXT in the working directory
+            return commands[args.command]()
     except InputError as error:
         print(f"tecvp: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT

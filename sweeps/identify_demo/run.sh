@@ -10,25 +10,25 @@ DEMO=sweeps/identify_demo
 mkdir -p "$LOGS"
 stage="${1:-all}"
 if [[ "$stage" == all || "$stage" == record ]]; then
-  tecvp record tripod --perturb "$HIDDEN" --duration 4 --seed 1 --out "$LOGS/tripod.npz"
-  tecvp record switching --perturb "$HIDDEN" --duration 3 --seed 2 --out "$LOGS/switching.npz"
-  tecvp record wheeled_slope --perturb "$HIDDEN" --duration 3 --seed 3 --out "$LOGS/wheeled_slope.npz"
+  tecvp record tripod --perturb "$HIDDEN" --duration 4 --seed 1 --out "$LOGS/tripod.npz" --overwrite
+  tecvp record switching --perturb "$HIDDEN" --duration 3 --seed 2 --out "$LOGS/switching.npz" --overwrite
+  tecvp record wheeled_slope --perturb "$HIDDEN" --duration 3 --seed 3 --out "$LOGS/wheeled_slope.npz" --overwrite
 fi
 if [[ "$stage" == all || "$stage" == identify ]]; then
   tecvp identify "$LOGS/tripod.npz" "$LOGS/switching.npz" "$LOGS/wheeled_slope.npz" \
-    --params payload_kg,friction,joint_damping_scale,motor_strength_scale,latency_steps --out "$DEMO/identified"
+    --params payload_kg,friction,joint_damping_scale,motor_strength_scale,latency_steps --out "$DEMO/identified" --overwrite
 fi
 if [[ "$stage" == all || "$stage" == identify_all ]]; then
   tecvp identify "$LOGS/tripod.npz" "$LOGS/switching.npz" "$LOGS/wheeled_slope.npz" \
     --params payload_kg,payload_offset_xy_m,friction,joint_damping_scale,joint_armature_scale,motor_strength_scale,latency_steps,link_length_error_m \
-    --out "$DEMO/identified_all_keys"
+    --out "$DEMO/identified_all_keys" --overwrite
 fi
 if [[ "$stage" == all || "$stage" == tune ]]; then
-  rm -rf "$DEMO/tune_identified" "$DEMO/tune_guessed"  # a new run, not a --resume of the last one
-  tecvp tune "$DEMO/tune_identified.yaml" --out "$DEMO/tune_identified" --quiet
-  tecvp tune "$DEMO/tune_guessed.yaml" --out "$DEMO/tune_guessed" --quiet
+  # a new run, not a --resume of the last one: --overwrite replaces the folders (tecvp's own, nothing else)
+  tecvp tune "$DEMO/tune_identified.yaml" --out "$DEMO/tune_identified" --overwrite --quiet
+  tecvp tune "$DEMO/tune_guessed.yaml" --out "$DEMO/tune_guessed" --overwrite --quiet
 fi
 if [[ "$stage" == all || "$stage" == compare ]]; then
   tecvp robustness "$DEMO/tune_identified/best_gains.json" "$DEMO/tune_guessed/best_gains.json" tuned \
-    --config "$DEMO/hidden_robot.yaml" --out "$DEMO/compare"
+    --config "$DEMO/hidden_robot.yaml" --out "$DEMO/compare" --overwrite
 fi

@@ -13,11 +13,11 @@ the working directory, and a run that had some ends with one ``tecvp: warning:``
 
 from __future__ import annotations
 
-import contextlib
 import os
-import sys
 
 import numpy as np
+
+from tecvp_jax._quiet import mujoco_warnings  # noqa: F401  (record and identify run inside it)
 
 
 class CommandError(ValueError):
@@ -52,35 +52,6 @@ def _gains(text: str, controller: str = "tecvp", robot_value=None):
         return gains_lib.named_gain_set(controller, text, robot_value)[0], text
     raise CommandError(f"--gains: {text} is neither a gains file nor a named gain set "
                        f"({', '.join(sorted(gains_lib.TECVP_GAIN_SETS))})")
-
-
-@contextlib.contextmanager
-def mujoco_warnings(limit: int = 100):
-    """MuJoCo's warnings routed here while the block runs (``mujoco.set_mju_user_warning``; the previous handler
-    restored after): kept (the first ``limit``, 200 characters each) and counted in the yielded list's
-    ``count``, and once the block ends normally, one ``tecvp: warning:`` line on stderr if there were any.
-    Without it MuJoCo appends each warning to ``MUJOCO_LOG.TXT`` in the working directory."""
-    import mujoco
-
-    class Seen(list):
-        count = 0
-
-    seen = Seen()
-
-    def keep(text):
-        seen.count += 1
-        if len(seen) < limit:
-            seen.append(" ".join(str(text).split())[:200])
-
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(keep)
-    try:
-        yield seen
-    finally:
-        mujoco.set_mju_user_warning(previous)
-    if seen.count:
-        print(f"tecvp: warning: MuJoCo warned {seen.count} time{'s' if seen.count > 1 else ''} (first: {seen[0]})",
-              file=sys.stderr)
 
 
 def check_log_robot(log, robot_value, any_robot: bool, robot_file: str | None = None) -> None:
