@@ -408,8 +408,6 @@ def _resolve_perturbations(args):
 
 
 def cmd_simulate(args, argv) -> int:
-    if args.video is not None:
-        os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported: offscreen, no display
     from tecvp_jax.model import robot
     from tecvp_jax.sim import scenarios
     from tecvp_jax.sim import simulate as sim_lib
@@ -803,6 +801,8 @@ def main(argv=None) -> int:
         previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not the main thread: leave SIGTERM alone
         previous = None
+    if getattr(args, "video", None) is not None:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # before MuJoCo is imported (mujoco_warnings imports it): offscreen
     from tecvp_jax._quiet import mujoco_warnings
 
     try:

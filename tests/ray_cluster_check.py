@@ -5,7 +5,8 @@ machine's outward address), and a PID namespace, so that nothing it starts can o
 
     unshare --net --pid --fork --mount-proc python tests/ray_cluster_check.py WORK_DIR
 
-It brings loopback up, starts a head and a second node (one CPU each, a temp dir under WORK_DIR, token
+It brings loopback up, starts a head and a second node (one CPU each, a temp dir of its own under /tmp: Ray's
+Unix sockets live there and a socket path may not exceed 107 bytes, which a pytest-xdist WORK_DIR does; token
 authentication with a token of its own), and checks, each against a local run of the same config:
 1. a sweep's results.csv on the cluster, on both backends, byte for byte;
 2. an ES tuning's history (and its CMA-ES comparison's) on the cluster;
@@ -22,9 +23,11 @@ import glob
 import json
 import os
 import secrets
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -87,7 +90,7 @@ def saved_chunks(out: str) -> int:
 def main(work: str) -> dict:
     subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
     env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
-    temp = os.path.join(work, "ray")
+    temp = tempfile.mkdtemp(prefix="tecvp-ray-", dir="/tmp")  # short: Ray's socket paths under it (107 bytes at most)
     address = f"127.0.0.1:{PORT}"
     report = {}
     run(["ray", "start", "--head", f"--port={PORT}", "--num-cpus=1", f"--temp-dir={temp}",
@@ -160,6 +163,7 @@ def main(work: str) -> dict:
         run(["ray", "stop", "--force"], env, check=False)
         time.sleep(1.0)
         report["left_running"] = ray_processes()
+        shutil.rmtree(temp, ignore_errors=True)
     return report
 
 
