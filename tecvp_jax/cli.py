@@ -9,6 +9,7 @@ Outputs are written to a temporary folder beside the destination and renamed int
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import os
 import signal
@@ -579,6 +580,11 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
             print(f"tecvp: interrupted: {done} of {manifest['chunks']} chunks are saved in {partial}; run the same "
                   "command with --resume to finish the sweep", file=sys.stderr)
             return EXIT_INTERRUPTED
+        except OSError as error:
+            if error.errno not in _DISK_FULL:
+                raise
+            raise InputError(f"{_os_error_text(error)}; {store.finished()} of {manifest['chunks']} chunks are saved "
+                             f"in {partial}: free some space and run the same command with --resume") from None
         with atomic_folder(out) as tmp:
             summary = sweep.write_sweep(cfg, sha, tmp, run, argv)
     finally:
@@ -781,6 +787,14 @@ def cmd_bench(args, argv) -> int:
 
 
 _RESUME_HINT = {"tune": "; the last finished iteration is checkpointed: run the same command with --resume to continue"}
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
+def _os_error_text(error: OSError) -> str:
+    """One line for a failed file operation: what failed, on which file."""
+    what = "the disk is full" if error.errno in _DISK_FULL else (error.strerror or type(error).__name__).lower()
+    where = f": {error.filename}" if error.filename else ""
+    return f"{what}{where}"
 
 
 def _terminate(signum, frame):
@@ -814,6 +828,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"tecvp: interrupted{_RESUME_HINT.get(args.command, '')}", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except OSError as error:  # the file system refused (a full disk, a folder without write permission): one line
+        if error.errno not in (*_DISK_FULL, errno.EACCES, errno.EROFS, errno.EPERM):
+            raise
+        print(f"tecvp: error: {_os_error_text(error)}{_RESUME_HINT.get(args.command, '')}; nothing half-written "
+              "was left", file=sys.stderr)
+        return EXIT_BAD_INPUT
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -305,3 +305,29 @@ def test_resume_across_a_version_change_is_refused_naming_the_package(tmp_path, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
     assert f"mujoco {doc['versions']['mujoco']} there, {manifest['versions']['mujoco']} here" in err
+
+
+def test_a_full_disk_mid_sweep_is_one_line_and_resumes_to_the_same_results(tiny_sweep, tmp_path, monkeypatch, capsys):
+    """ENOSPC while a chunk is written: one line, exit 2, the finished chunks kept, no half-written file; once
+    there is space, --resume ends as an uninterrupted run."""
+    import errno
+
+    out = str(tmp_path / "full")
+    partial = chunk_store.partial_folder(out)
+    original = chunk_store.ChunkFolder.save
+
+    def save(self, scenario, chunk, *args, **kwargs):
+        if chunk == 1:
+            raise OSError(errno.ENOSPC, "No space left on device", os.path.join(self.chunks_dir, "s00-c00001.npz"))
+        return original(self, scenario, chunk, *args, **kwargs)
+
+    monkeypatch.setattr(chunk_store.ChunkFolder, "save", save)
+    capsys.readouterr()
+    assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("tecvp: error: the disk is full: ")
+    assert f"1 of {CHUNKS} chunks are saved in {partial}" in err and "--resume" in err
+    assert _chunk_files(partial) == ["s00-c00000.npz"] and not os.path.exists(out)
+    monkeypatch.undo()
+    assert _resume_counting_saves(monkeypatch, out) == [(0, 1), (0, 2)]
+    assert_same_outputs(out, tiny_sweep)
