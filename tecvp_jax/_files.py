@@ -84,7 +84,7 @@ def _depth(value, limit: int) -> int:
     return deepest
 
 
-def parse_json(text, where: str, error: type[Exception], max_depth: int = 32):
+def parse_json(text, where: str, error: type[Exception], max_depth: int = 32, allow_nan: bool = False):
     """Strict JSON ``text`` (str or bytes) as Python values.
 
     Args:
@@ -92,6 +92,8 @@ def parse_json(text, where: str, error: type[Exception], max_depth: int = 32):
       where: the file (or field) it came from, for the message.
       error: the exception class raised, with one line.
       max_depth: the deepest nesting of objects and arrays accepted.
+      allow_nan: accept ``NaN`` and ``Infinity`` (files this package wrote for itself, such as a tune
+        checkpoint's history; never a file meant for other tools).
 
     Returns:
       The parsed value. Refused in one line: invalid JSON (with its line), a duplicate key (named),
@@ -130,7 +132,7 @@ def parse_json(text, where: str, error: type[Exception], max_depth: int = 32):
         raise error(f"{where}: {name} is not a number JSON allows")
 
     try:
-        value = json.loads(text, object_pairs_hook=pairs, parse_constant=constant)
+        value = json.loads(text, object_pairs_hook=pairs, **({} if allow_nan else {"parse_constant": constant}))
     except json.JSONDecodeError as problem:
         raise error(f"{where}: not valid JSON (line {problem.lineno}: {problem.msg})") from None
     except RecursionError:  # pragma: no cover - the bracket count above stops it first

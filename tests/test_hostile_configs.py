@@ -364,10 +364,10 @@ def test_a_malformed_checkpoint_is_one_line(tmp_path, monkeypatch):
     member that unpacks past the cap (a zip bomb), a FIFO: each one CheckpointError line."""
     (tmp_path / "text.npz").write_text("hello")
     cases = [(str(tmp_path / "text.npz"), "is not a readable checkpoint (BadZipFile"),
-             (_npz(tmp_path / "bad.npz", **{"meta.json": np.array("{not json")}), "its meta.json is not valid JSON"),
-             (_npz(tmp_path / "dup.npz", **{"meta.json": np.array('{"a": 1, "a": 2}')}), "repeats the key 'a'"),
+             (_npz(tmp_path / "bad.npz", **{"meta.json": np.array("{not json")}), "its meta.json: not valid JSON (line 1"),
+             (_npz(tmp_path / "dup.npz", **{"meta.json": np.array('{"a": 1, "a": 2}')}), "its meta.json: duplicate key 'a'"),
              (_npz(tmp_path / "deep.npz", **{"meta.json": np.array("[" * 100_000 + "]" * 100_000)}),
-              "its meta.json is nested too deep"),
+              "its meta.json: nested deeper than 32 levels"),
              (_npz(tmp_path / "list.npz", **{"meta.json": np.array("[1]")}), "must be a JSON object, got list")]
     bomb = tmp_path / "bomb.npz"
     with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as archive:

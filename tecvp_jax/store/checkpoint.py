@@ -19,7 +19,7 @@ import zipfile
 
 import numpy as np
 
-from tecvp_jax._files import check_input_file
+from tecvp_jax._files import check_input_file, parse_json
 from tecvp_jax.store.atomic import atomic_write
 
 META_KEY = "meta.json"
@@ -57,23 +57,9 @@ def _check_members(path: str) -> None:
 
 
 def _meta(text: str, path: str):
-    """The metadata ``text`` as JSON values: duplicate keys and nesting past Python's recursion limit refused."""
-    def pairs(items):
-        out = {}
-        for key, value in items:
-            if key in out:
-                raise CheckpointError(f"{path}: its {META_KEY} repeats the key {key[:60]!r}")
-            out[key] = value
-        return out
-
-    try:
-        return json.loads(text, object_pairs_hook=pairs)
-    except CheckpointError:
-        raise
-    except RecursionError:
-        raise CheckpointError(f"{path}: its {META_KEY} is nested too deep") from None
-    except ValueError:
-        raise CheckpointError(f"{path}: its {META_KEY} is not valid JSON") from None
+    """The metadata ``text`` as JSON values (``_files.parse_json``: duplicate keys and deep nesting refused; the
+    history's NaN and Infinity kept)."""
+    return parse_json(text, f"{path}: its {META_KEY}", CheckpointError, allow_nan=True)
 
 
 def load(path: str) -> tuple[dict, dict[str, np.ndarray]]:

@@ -30,13 +30,13 @@ import shutil
 import tempfile
 
 from tecvp_jax._files import parse_json, read_input_bytes, short_list
+from tecvp_jax.store.provenance import FOLDER_SCHEMA, PROVENANCE
 
 __all__ = ["MARKER", "OutputError", "atomic_folder", "check_file", "check_folder", "claim", "clear_folder",
            "is_ours", "foreign_files"]
 
 MARKER = ".tecvp-outputs.json"
 SCHEMA = "tecvp-outputs/1"
-PROVENANCE = "provenance.json"
 _MARKER_MAX_BYTES = 16 << 20
 _TUNE_WORKING_FILES = ("checkpoint.npz",)  # written by tecvp tune before its provenance record
 
@@ -68,17 +68,22 @@ def _entries(folder: str) -> list[str]:
     return sorted(found)
 
 
-def _read_marker(folder: str) -> dict | None:
-    """``{relative path: sha256}`` of ``folder``'s marker, or None if it has none (or an unreadable one)."""
-    path = os.path.join(folder, MARKER)
+def _record_of(folder: str, name: str, schema: str) -> dict | None:
+    """The JSON document ``folder/name`` when it is a regular file (not a link) of ``schema``, else None."""
+    path = os.path.join(folder, name)
     if not os.path.isfile(path) or os.path.islink(path):
         return None
     try:
-        doc = parse_json(read_input_bytes(path, "tecvp outputs record", OutputError, _MARKER_MAX_BYTES), path,
-                         OutputError)
+        doc = parse_json(read_input_bytes(path, "tecvp record", OutputError, _MARKER_MAX_BYTES), path, OutputError)
     except OutputError:
         return None
-    files = doc.get("files") if isinstance(doc, dict) and doc.get("schema") == SCHEMA else None
+    return doc if isinstance(doc, dict) and doc.get("schema") == schema else None
+
+
+def _read_marker(folder: str) -> dict | None:
+    """``{relative path: sha256}`` of ``folder``'s marker, or None if it has none (or an unreadable one)."""
+    doc = _record_of(folder, MARKER, SCHEMA)
+    files = doc.get("files") if doc is not None else None
     if not isinstance(files, dict) or not all(isinstance(v, str) for v in files.values()):
         return None
     return files
@@ -87,15 +92,8 @@ def _read_marker(folder: str) -> dict | None:
 def _legacy_listed(folder: str) -> set | None:
     """The files a ``provenance.json`` of this package names in ``folder`` (sub-folders with their own record
     included), or None if the folder has no such record."""
-    path = os.path.join(folder, PROVENANCE)
-    if not os.path.isfile(path) or os.path.islink(path):
-        return None
-    try:
-        doc = parse_json(read_input_bytes(path, "provenance record", OutputError, _MARKER_MAX_BYTES), path,
-                         OutputError)
-    except OutputError:
-        return None
-    if not isinstance(doc, dict) or doc.get("schema") != "tecvp-provenance/1" or not isinstance(doc.get("records"), list):
+    doc = _record_of(folder, PROVENANCE, FOLDER_SCHEMA)
+    if doc is None or not isinstance(doc.get("records"), list):
         return None
     listed = {PROVENANCE}
     for record in doc["records"]:
