@@ -305,7 +305,7 @@ def test_an_unidentifiable_parameter_is_marked_and_the_others_fitted(logs, tmp_p
 
 
 # with mujoco 4.2.0 the fit stays at its start (1.0): the log differs from 4.0.1's by 1e-15 and the fit is that
-# fragile (docs/files.md); the newest-versions job of .ci/run reports it
+# fragile (docs/files.md); the newest-versions job of .ci/run leaves it out
 @pytest.mark.locked
 def test_identify_without_torso_columns_fits_each_windows_velocity(tmp_path, capsys):
     """A robot without motion capture: each window's initial torso velocity is fitted with the rest."""

@@ -417,7 +417,7 @@ def test_a_perturbed_sweep_compiles_once_per_scenario_and_ranks_by_survival(tmp_
 
 
 # 5 mm holds with the locked mujoco 4.0.1 / mujoco-mjx 3.17.0; with 4.2.0 / 4.2.0 the engines part by 9.9 mm (measured,
-# docs/files.md): the newest-versions job of .ci/run reports it
+# docs/files.md): the newest-versions job of .ci/run leaves it out
 @pytest.mark.locked
 def test_backends_agree_on_a_seeded_draw(mj_model):
     """Model, timing, push and rough-ground draws (no sensor noise, which would decorrelate the two float
