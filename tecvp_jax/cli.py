@@ -254,8 +254,7 @@ def _check_out_folder(out, args, inputs=(), mode="replace", flag="--out", writes
     from tecvp_jax.store import outputs
 
     try:
-        outputs.check_folder(out, flag=flag, inputs=[p for p in inputs if p is not None and os.path.exists(p)],
-                             overwrite=args.overwrite, mode=mode, writes=writes)
+        outputs.check_folder(out, flag=flag, inputs=inputs, overwrite=args.overwrite, mode=mode, writes=writes)
     except outputs.OutputError as error:
         raise InputError(str(error)) from None
 
@@ -285,6 +284,12 @@ def _robot_options(parser):
                         help="accept gains files tuned for another robot than the one simulated (default: refuse them)")
 
 
+def _naming(path: str, error: Exception) -> str:
+    """``error``'s line, led by ``path`` unless it already names it (the reader's refusals of the file itself do)."""
+    text = str(error)
+    return text if text.startswith(path) else f"{path}: {text}"
+
+
 def _load_robot(args):
     """The ``Robot`` of ``--robot`` (None: the paper's), or a one-line ``InputError``."""
     from tecvp_jax.model import robot_file
@@ -295,8 +300,7 @@ def _load_robot(args):
     try:
         robot = Robot.load(args.robot)
     except robot_file.RobotError as error:
-        text = str(error)
-        raise InputError(f"--robot: {text if text.startswith(args.robot) else f'{args.robot}: {text}'}") from None
+        raise InputError(f"--robot: {_naming(args.robot, error)}") from None
     return None if robot == paper_robot() else robot
 
 
@@ -513,16 +517,8 @@ def _config_out(args, cfg) -> tuple[str, str]:
     of the user's elsewhere), else ``sweeps/<name>`` in the working directory."""
     if args.out is not None:
         return args.out, "--out"
-    if args.config is None:
-        return cfg.output, "--out"
-    from tecvp_jax.tuning.config import ConfigError, read_config_file
-
-    try:
-        raw, _ = read_config_file(args.config)
-    except ConfigError as error:
-        raise InputError(str(error)) from None
-    given = raw.get("output") if isinstance(raw, dict) else None
-    if given is None:
+    given = cfg.output_given
+    if args.config is None or given is None:
         return cfg.output, "--out"
     home = os.path.realpath(os.path.dirname(os.path.abspath(args.config)))
     out = os.path.normpath(os.path.join(home, os.path.expanduser(str(given))))
@@ -662,7 +658,7 @@ def cmd_robustness(args, argv) -> int:
 
     if args.samples is not None and not 1 <= args.samples <= 10_000:
         raise InputError(f"--samples: must be 1-10000, got {args.samples}")
-    inputs = [p for p in args.gains_files if os.path.exists(p)] + [args.config, args.robot]
+    inputs = [*args.gains_files, args.config, args.robot]
     _check_out_folder(args.out, args, inputs)
     if args.json is not None:
         _check_output_file("--json", args.json, args, inputs)
@@ -726,8 +722,7 @@ def _check_output_file(flag: str, path: str, args, inputs=()) -> None:
     from tecvp_jax.store import outputs
 
     try:
-        outputs.check_file(path, flag=flag, inputs=[p for p in inputs if p is not None and os.path.exists(p)],
-                           overwrite=args.overwrite)
+        outputs.check_file(path, flag=flag, inputs=inputs, overwrite=args.overwrite)
     except outputs.OutputError as error:
         raise InputError(str(error)) from None
 
@@ -744,8 +739,7 @@ def cmd_robot(args, argv) -> int:
     try:
         robot = robot_file.load_robot(args.robot_file)
     except robot_file.RobotError as error:
-        text = str(error)
-        raise InputError(text if text.startswith(args.robot_file) else f"{args.robot_file}: {text}") from None
+        raise InputError(_naming(args.robot_file, error)) from None
     report = checks.design_report(robot)
     model = build.compile_model(robot)
     for line in checks.report_lines(report):

@@ -87,15 +87,9 @@ def cmd_record(args, argv) -> int:
     out = args.out
     if not out.lower().endswith((".npz", ".csv")):
         raise CommandError(f"--out: {out} must end in .npz or .csv")
-    folder = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(folder):
-        raise CommandError(f"--out: folder {folder} does not exist")
-    if os.path.isdir(out):
-        raise CommandError(f"--out: {out} is a folder")
     from tecvp_jax.store import outputs
 
-    outputs.check_file(out, flag="--out", inputs=[p for p in (args.robot, args.gains) if p and os.path.exists(p)],
-                       overwrite=args.overwrite)
+    outputs.check_file(out, flag="--out", inputs=[args.robot, args.gains], overwrite=args.overwrite)
     if args.duration is not None and not 0.05 <= args.duration <= 600:
         raise CommandError(f"--duration: must be in [0.05, 600] s, got {args.duration:g}")
     if args.periods is not None and args.periods < 1:
@@ -195,11 +189,7 @@ def cmd_identify(args, argv) -> int:
     fit.check_available()
     robot_value = load_robot(args.robot)
     from tecvp_jax.model.robot import resolve
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise CommandError(f"--out: {args.out} is a file")
-    topics_file = args.topics if args.topics and os.path.isfile(args.topics) else None
-    outputs.check_folder(args.out, inputs=[p for p in [*args.logs, args.robot, topics_file] if p and os.path.exists(p)],
-                         overwrite=args.overwrite)
+    outputs.check_folder(args.out, inputs=[*args.logs, args.robot, args.topics], overwrite=args.overwrite)
     checks = [("--widen", args.widen, 0.0, 100.0), ("--window-s", args.window_s, 0.02, 2.0),
               ("--stride-s", args.stride_s, 0.02, 100.0)]
     for flag, value, lo, hi in checks:

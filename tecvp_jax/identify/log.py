@@ -520,6 +520,17 @@ def read_npz(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
     return from_columns(path, arrays, meta, dt, robot_value)
 
 
+def _text_line(name: str, raw: bytes, label: str) -> str:
+    """``raw`` (one line read with ``readline(MAX_LINE_BYTES + 1)``) as text; longer than ``MAX_LINE_BYTES`` or
+    not UTF-8 is one line naming ``label`` ("line 7", "the header (line 2)")."""
+    if len(raw) > MAX_LINE_BYTES:
+        raise LogError(f"{name}: {label} is longer than {MAX_LINE_BYTES} bytes")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise LogError(f"{name}: {label} is not UTF-8 text") from None
+
+
 def _csv_lines(name: str, handle, width: int):
     """The data lines of an open CSV log (after its header) as text, each checked before it is parsed: at most
     ``MAX_LINE_BYTES``, UTF-8, exactly ``width`` values, at most ``MAX_ROWS`` of them (comment and blank lines
@@ -531,12 +542,7 @@ def _csv_lines(name: str, handle, width: int):
         if not raw:
             return
         line_number += 1
-        if len(raw) > MAX_LINE_BYTES:
-            raise LogError(f"{name}: line {line_number} is longer than {MAX_LINE_BYTES} bytes")
-        try:
-            line = raw.decode("utf-8")
-        except UnicodeDecodeError:
-            raise LogError(f"{name}: line {line_number} is not UTF-8 text") from None
+        line = _text_line(name, raw, f"line {line_number}")
         values = line.split("#", 1)[0]
         if not values.strip():
             continue
@@ -563,13 +569,7 @@ def read_csv(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
             if not first.endswith(b"\n") and len(first) > len(prefix) + MAX_METADATA_BYTES:
                 raise LogError(f"{name}: metadata of more than {MAX_METADATA_BYTES} bytes")
             meta = _metadata(name, first[len(prefix):])
-            header = handle.readline(MAX_LINE_BYTES + 1)
-            if len(header) > MAX_LINE_BYTES:
-                raise LogError(f"{name}: the header (line 2) is longer than {MAX_LINE_BYTES} bytes")
-            try:
-                header = header.decode("utf-8")
-            except UnicodeDecodeError:
-                raise LogError(f"{name}: the header (line 2) is not UTF-8 text") from None
+            header = _text_line(name, handle.readline(MAX_LINE_BYTES + 1), "the header (line 2)")
             if not header.strip():
                 raise LogError(f"{name}: no header (line 2: the column names, comma-separated)")
             names = [h.strip() for h in header.strip().split(",")]

@@ -127,11 +127,9 @@ class ChunkFolder:
     """The finished chunks of one sweep, in ``folder`` (see the module docstring). Holds the folder's lock
     until ``close()``."""
 
-    def __init__(self, folder: str, lock_fd, manifest: dict, notify=None):
+    def __init__(self, folder: str, lock_fd, manifest: dict):
         self.folder, self._lock_fd, self.manifest = folder, lock_fd, manifest
         self.chunks_dir = os.path.join(folder, "chunks")
-        self.recomputed: list[str] = []  # chunks found but not used (their bytes did not match the record)
-        self._notify = notify if notify is not None else (lambda line: print(line, file=sys.stderr, flush=True))
 
     def close(self) -> None:
         """Release the lock (the process's end releases it too)."""
@@ -188,9 +186,9 @@ class ChunkFolder:
         """How many chunk files the folder holds."""
         return sum(name.endswith(".npz") for name in os.listdir(self.chunks_dir))
 
-    def _skip(self, name: str, why: str) -> None:
-        self.recomputed.append(name)
-        self._notify(f"tecvp: --resume: chunk {name} {why}; recomputing it")
+    @staticmethod
+    def _skip(name: str, why: str) -> None:
+        print(f"tecvp: --resume: chunk {name} {why}; recomputing it", file=sys.stderr, flush=True)
 
     def load(self, scenario: int, chunk: int, rows: np.ndarray):
         """(metrics {name: (len(rows),) array}, env steps) of a finished chunk whose bytes match the digest

@@ -139,6 +139,11 @@ def is_ours(folder: str) -> bool:
     return foreign_files(folder) == []
 
 
+def _existing(paths) -> list[str]:
+    """The ``paths`` that name something on disk (None and paths not there are no input to protect)."""
+    return [p for p in paths if p is not None and os.path.exists(p)]
+
+
 def _inside(path: str, folder: str) -> bool:
     return path == folder or path.startswith(folder.rstrip(os.sep) + os.sep)
 
@@ -155,8 +160,8 @@ def _check_location(out: str, flag: str, inputs) -> str:
     if _inside(os.path.realpath(os.getcwd()), real):
         what = "the working directory" if real == os.path.realpath(os.getcwd()) else "a folder above the working directory"
         raise OutputError(f"{flag}: {out} is {what}; give a folder of its own (for example out/run)")
-    for path in inputs:
-        if path is not None and _inside(os.path.realpath(path), real):
+    for path in _existing(inputs):
+        if _inside(os.path.realpath(path), real):
             raise OutputError(f"{flag}: {out} holds the input {path}; give an output folder that holds none of the "
                               "inputs")
     return real
@@ -169,7 +174,7 @@ def check_folder(out: str, *, flag: str = "--out", inputs=(), overwrite: bool = 
     Args:
       out: the folder the command writes.
       flag: the option (or config key) that named it, for messages.
-      inputs: paths of every file or folder the command reads.
+      inputs: paths of every file or folder the command reads (None, or a path not there, is skipped).
       overwrite: the user passed ``--overwrite``.
       mode: ``"replace"``, ``"add"``, ``"tune"`` or ``"resume"`` (module docstring).
       writes: in ``"add"`` mode, the names of the files the command writes into ``out``.
@@ -180,8 +185,8 @@ def check_folder(out: str, *, flag: str = "--out", inputs=(), overwrite: bool = 
         real = _check_location(out, flag, ())
         for name in writes:
             target = os.path.join(real, name)
-            for path in inputs:
-                if path is not None and os.path.realpath(path) == target:
+            for path in _existing(inputs):
+                if os.path.realpath(path) == target:
                     raise OutputError(f"{flag}: {out} would replace the input {path}; give another folder")
     else:
         real = _check_location(out, flag, inputs)
@@ -221,8 +226,8 @@ def check_file(path: str, *, flag: str, inputs=(), overwrite: bool = False) -> N
         raise OutputError(f"{flag}: {path} is a folder; give a file name")
     if os.path.islink(path):
         raise OutputError(f"{flag}: {path} is a symbolic link; give a file name")
-    for source in inputs:
-        if source is not None and os.path.exists(path) and os.path.samefile(source, path):
+    for source in _existing(inputs):
+        if os.path.exists(path) and os.path.samefile(source, path):
             raise OutputError(f"{flag}: {path} is one of the inputs; give another file name")
     if os.path.exists(path) and not overwrite:
         raise OutputError(f"{flag}: {path} exists; pass --overwrite to replace it, or give another file name")

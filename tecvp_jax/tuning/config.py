@@ -829,6 +829,7 @@ class Config(Section):
     _need_tune: bool = PrivateAttr(False)
     _perturbation_spec: Any = PrivateAttr(None)
     _reference_gains: Any = PrivateAttr(None)
+    _output_given: str | None = PrivateAttr(None)
 
     @model_validator(mode="after")
     def _resolve(self, info: ValidationInfo):
@@ -839,6 +840,7 @@ class Config(Section):
         self._need_tune = bool(context.get("need_tune"))
         if self.name is None:
             self.name = context.get("name") or "config"
+        self._output_given = self.output
         if self.output is None:
             self.output = os.path.join("sweeps", self.name)
         keys = [(s.name, s.variant, s.periods, s.duration_s) for s in self.scenarios]
@@ -946,6 +948,11 @@ class Config(Section):
         if c is not None and c.min_routh_margin is not None and self.controller != "tecvp":
             raise refuse(f"applies to controller tecvp only (the Routh margin of its stance loop), got "
                          f"{self.controller}", "tune", "constraints", "min_routh_margin")
+
+    @property
+    def output_given(self) -> str | None:
+        """The ``output`` the file wrote, as written (None: the default ``sweeps/<name>``)."""
+        return self._output_given
 
     @property
     def robot_value(self):
