@@ -106,9 +106,11 @@ def _build_parser():
     _executor_options(sw)
     _robot_options(sw)
 
-    tu = sub.add_parser("tune", help="tune gains with optax (es or autodiff gradients), checkpointed",
-                        formatter_class=_HelpFormatter)
-    tu.add_argument("config", metavar="CONFIG.yaml", help="experiment config with a tune section")
+    tu = sub.add_parser("tune", help="robust gains for a robot (the mission recipe), or a config's tune; "
+                                     "checkpointed", formatter_class=_HelpFormatter)
+    tu.add_argument("config", metavar="CONFIG.yaml", nargs="?", default=None,
+                    help="experiment config with a tune section (`extends: mission` changes the recipe); default: "
+                         "the mission recipe (configs/mission.yaml) for --robot")
     tu.add_argument("--out", default=None, help="output folder (default: the config's output)")
     _overwrite_option(tu)
     tu.add_argument("--resume", action="store_true", help="continue from the folder's last checkpoint")
@@ -603,8 +605,10 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
 
 def cmd_tune(args, argv) -> int:
     from tecvp_jax.tuning import tune
+    from tecvp_jax.tuning.config import recipe_path
 
-    cfg, sha = _load_config(args.config, need_tune=True, backend=args.backend, args=args)
+    path = args.config if args.config is not None else recipe_path("mission")
+    cfg, sha = _load_config(path, need_tune=True, backend=args.backend, args=args)
     out, flag = _config_out(args, cfg)
     _check_out_folder(out, args, _config_inputs(args, cfg), mode="resume" if args.resume else "tune", flag=flag)
     if args.resume and args.overwrite:
@@ -621,6 +625,8 @@ def cmd_tune(args, argv) -> int:
     if result["best_on_bounds_note"]:
         print(f"note: {result['best_on_bounds_note']}")
     print(f"wrote {out}/history.csv, best_gains.json, report.md and convergence.png")
+    if "verdict" in result:
+        print(result["verdict"])
     return 0
 
 

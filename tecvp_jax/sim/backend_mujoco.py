@@ -56,6 +56,7 @@ from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_m
 
 BACKENDS = ("mjx", "mujoco")
 RAMP_FIELDS = ("geom_pos", "geom_quat")  # the per-simulation fields of a terrain's ramps
+STOP_CHECK_STEPS = 20  # run(stop_fallen=True): how often the fallen environments are looked for
 
 
 def thread_count() -> int:
@@ -304,9 +305,13 @@ class MujocoRollout:
         views["block"] = np.empty((batch.nsim, state_width + self.model.nsensordata), np.float32)
         return views
 
-    def _read(self, views):
-        """The JAX step's input block: time, qpos, qvel and the sensors, as float32, in one copy."""
+    def _read(self, views, frozen=None, time_s: float = 0.0):
+        """The JAX step's input block: time, qpos, qvel and the sensors, as float32, in one copy. ``frozen``
+        (indices): environments no longer stepped, whose time reads as ``time_s`` (so the step does not take
+        them for environments MuJoCo reset)."""
         np.concatenate((views["state"], views["sensordata"]), axis=1, out=views["block"], casting="same_kind")
+        if frozen is not None and len(frozen):
+            views["block"][frozen, 0] = time_s
         return jnp.asarray(views["block"])
 
     def _write(self, views, out):
@@ -326,9 +331,16 @@ class MujocoRollout:
         carry, _, _ = self._advance(carry, block, *inputs)
         jax.block_until_ready(self._finish(carry))
 
-    def run(self, gains, terrains: terrain_lib.Terrain, perturbation=None, controls_out=None):
+    def run(self, gains, terrains: terrain_lib.Terrain, perturbation=None, controls_out=None,
+            stop_fallen: bool = False):
         """The batch's closed loop. ``controls_out``: a (B, steps, nu) float64 array that receives the
-        torques every environment's motors got at each step (for replaying them open loop)."""
+        torques every environment's motors got at each step (for replaying them open loop).
+
+        ``stop_fallen``: every ``STOP_CHECK_STEPS`` steps, the environments that have fallen (or turned
+        non-finite) stop being stepped: from the fall on every criterion but ``steps`` and ``nonfinite`` stops
+        accumulating (``metrics.update_metrics``), so their metrics are those of the full run, except that a
+        fallen robot that would have turned non-finite later reports ``fell``. When none is left standing,
+        the loop ends and the remaining steps are counted."""
         mujoco = self._mujoco
         inputs = self._inputs(gains, terrains, perturbation)
         batch = self.new_batch(gains, terrains, perturbation)
@@ -338,21 +350,30 @@ class MujocoRollout:
         spent = {"physics_s": 0.0, "jax_s": 0.0, "host_s": 0.0}
         previous_handler = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(self._count_warning)
+        stepped, frozen = None, None  # None: every environment
         try:
             carry, out = self._start(self._read(views), *inputs)
             for k in range(self.num_steps):
+                if stop_fallen and k and k % STOP_CHECK_STEPS == 0:
+                    fallen = np.asarray(carry.metrics.fell) | np.asarray(carry.dead)
+                    if fallen.all():
+                        carry = carry._replace(metrics=carry.metrics._replace(
+                            steps=carry.metrics.steps + np.float32(self.num_steps - k)))
+                        break
+                    if fallen.any():
+                        stepped, frozen = np.flatnonzero(~fallen), np.flatnonzero(fallen)
                 t0 = clock.perf_counter()
                 self._write(views, out)
                 if controls_out is not None:
                     controls_out[:, k] = views["ctrl"]
                 t1 = clock.perf_counter()
-                batch.step()
+                batch.step() if stepped is None else batch.step(ids=stepped)
                 t2 = clock.perf_counter()
                 # the warm start of the next step: the acceleration of this one
                 np.subtract(views["qvel"], qvel_before, out=views["warmstart"])
                 np.divide(views["warmstart"], self.dt, out=views["warmstart"])
                 qvel_before[:] = views["qvel"]
-                block = self._read(views)
+                block = self._read(views, frozen, (k + 1) * self.dt)
                 t3 = clock.perf_counter()
                 carry, out, record = self._advance(carry, block, *inputs)
                 out = np.asarray(out)  # waits for the JAX step

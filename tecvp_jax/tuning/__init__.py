@@ -3,7 +3,7 @@ without one (``defaults``), gain spaces and samplers (``gain_space``), the objec
 (``objective``), scenario aggregation, CVaR, success rates and risk ranking (``risk``), chunked batch
 evaluation (``evaluate``) and where its chunks run: this process or a Ray cluster (``executor``), scoring
 and ranking evaluated gain sets, shared by the jobs (``scoring``), the tuners as pure state machines
-(``tuners``), failing draws by index and the perturbations of a replay (``replay``), and the ``sweep``,
+(``tuners``), successive halving over draws (``halving``), failing draws by index and the perturbations of a replay (``replay``), and the ``sweep``,
 ``tune``, ``compare`` and ``robustness`` jobs.
 
 May import every layer below it: ``model``, ``control``, ``sim``, ``store`` and ``report``."""

@@ -27,8 +27,8 @@ A config is a mapping with these keys (every key is optional; the defaults are t
         - gain: K                  # tecvp: K Kd Kk Kdf Kkf Ks Kds Kks; vmc: Kvmck Kvmcd Kdf Kkf
           elements: [0, 1, 2, 3]   # default: every element of the vector
           tied: true               # true: one value for all listed elements; false: one dimension each
-          low: 5.0                 # bounds (> 0)
-          high: 200.0
+          low: 5.0                 # bounds (> 0), absolute; or relative to the base gain set's value:
+          high: 200.0              # span: 100 (base / 100 .. base x 100) or factors: [0.2, 5] (base x 0.2 .. x 5)
           scale: log               # log | linear (how samplers spread points; tuners work in log space)
     sampler: {type: grid, points: 4, count: 64, seed: 0}   # grid uses points per dimension,
                                                             # random and sobol use count
@@ -169,11 +169,15 @@ MAX_JSON_BYTES = 64 << 20  # a JSON file a config or --perturbations names (iden
 MAX_SLOPES = 1000  # slopes of slopes_deg or held_out_slopes_deg (a list or {start, stop, count})
 MAX_SCENARIOS = 100  # entries of scenarios
 MAX_PARAMETERS = 100  # entries of gain_space.parameters
+MAX_SPAN = 1e6  # a relative bound's span: base / span .. base x span
 MAX_NAME_CHARS = 100  # the config's name
 MAX_RUN_ROLLOUTS = 10_000_000  # rollouts of one sweep or tune (gain sets x scenarios x slopes x draws)
 MAX_RUN_STEPS = 10**11  # simulated control steps of one sweep or tune (its rollouts x their steps)
 MAX_SEED = 2**31 - 1
 TUNE_METHODS = ("es", "cmaes", "autodiff")
+RECIPES = ("mission",)  # tecvp_jax/tuning/recipes/<name>.yaml (configs/mission.yaml is a copy)
+CMAES_IMPLEMENTATIONS = ("builtin", "cmaes")
+RANKINGS = ("status", "feasibility_first")
 RESAMPLE = ("never", "every_iteration")
 OPTIMIZERS = ("adam", "sgd", "adabelief", "rmsprop")
 FITNESS_SHAPING = ("centered_ranks", "none")
@@ -292,8 +296,12 @@ class Parameter(Section):
         | None = Field(
         None, description="indices of the gain vector searched (default: every element)")
     tied: Flag = Field(True, description="one value for all listed elements (false: one dimension each)")
-    low: Number(0.0, low_open=True)
-    high: Number(0.0, low_open=True)
+    low: Number(0.0, low_open=True, optional=True) = Field(None, description="absolute lower bound (with high)")
+    high: Number(0.0, low_open=True, optional=True) = Field(None, description="absolute upper bound (with low)")
+    span: Number(1.0, MAX_SPAN, low_open=True, optional=True) = Field(
+        None, description="relative bounds: base / span .. base x span (the base gain set's value)")
+    factors: Annotated[list[Number(0.0, low_open=True)], Field(min_length=2, max_length=2)] | None = Field(
+        None, description="relative bounds: [a, b] for base x a .. base x b (a < b)")
     scale: Choice(gs.SCALES) = Field("log", description="how samplers spread points; tuners work in log space")
 
     @model_validator(mode="after")
@@ -306,9 +314,36 @@ class Parameter(Section):
                 raise refuse(f"{self.gain} has elements 0-{length - 1}, got {value_text(e)}", "elements")
         if len(set(self.elements)) != len(self.elements):
             raise refuse(f"lists an element twice: {short_list(self.elements)}", "elements")
-        if not self.low < self.high:
-            raise refuse(f"low {self.low:g} must be below high {self.high:g}")
+        forms = [name for name, given in (("low and high", self.low is not None or self.high is not None),
+                                          ("span", self.span is not None), ("factors", self.factors is not None))
+                 if given]
+        if len(forms) != 1:
+            raise refuse("give the bounds one way: low and high (absolute), span (base / span .. base x span) or "
+                         f"factors ([a, b]: base x a .. base x b), got {' and '.join(forms) or 'none'}")
+        if forms == ["low and high"]:
+            if self.low is None or self.high is None:
+                raise refuse("give both low and high (or span, or factors)", "high" if self.high is None else "low")
+            if not self.low < self.high:
+                raise refuse(f"low {self.low:g} must be below high {self.high:g}")
+        if self.factors is not None and not self.factors[0] < self.factors[1]:
+            raise refuse(f"[a, b] needs a < b, got {short_list(self.factors)}", "factors")
         return self
+
+    @property
+    def relative(self) -> str | None:
+        """``span`` or ``factors`` where the bounds are relative to the base gain set, else None."""
+        return "span" if self.span is not None else "factors" if self.factors is not None else None
+
+    def bounds(self, base_value: float | None) -> tuple[float, float]:
+        """(low, high) of this parameter around ``base_value`` (the base gain set's value of its first element;
+        unused for absolute bounds; None before the base is read: nan for relative bounds)."""
+        if self.relative is None:
+            return self.low, self.high
+        if base_value is None:
+            return math.nan, math.nan
+        if self.span is not None:
+            return base_value / self.span, base_value * self.span
+        return base_value * self.factors[0], base_value * self.factors[1]
 
 
 class GainSpaceSection(Section):
@@ -473,6 +508,9 @@ class Perturbations(Section):
     push: Push | None = None
     terrain_roughness_m: Spread(0.0, 0.2, description="height of the heightfield's bumps [m]") = None
     terrain_wavelength_m: Spread(0.1, 20.0, description="typical distance between bumps [m]") = None
+    scale_with_robot: Flag = Field(False, description="the ranges are the paper robot's: on another robot, masses "
+                                                      "and forces scale with its weight, lengths with its size "
+                                                      "(docs/robot.md)")
 
     @model_validator(mode="after")
     def _wavelength_needs_bumps(self):
@@ -691,17 +729,11 @@ class Optimizer(Section):
 
 
 class Es(Section):
-    population: Integer(2, 4096) = Field(16, description="even: antithetic pairs")
+    population: Integer(2, 4096) = Field(16, description="es: antithetic pairs (even); cmaes asks population + 1")
     sigma: Number(0.0, 10.0, low_open=True) = 0.3
     sigma_decay_to: Number(0.0, 1.0, low_open=True) = 1.0
     fitness_shaping: Choice(FITNESS_SHAPING) = "centered_ranks"
     backtrack: Flag = Field(True, description="a falling centre returns to the best gain set")
-
-    @model_validator(mode="after")
-    def _even(self):
-        if self.population % 2:
-            raise refuse(f"must be even (antithetic pairs), got {self.population}", "population")
-        return self
 
 
 class Autodiff(Section):
@@ -716,14 +748,18 @@ class Draws(Section):
     seed: Seed = Field(description="must differ from perturbations.seed and the other sets' seeds")
 
 
+MAX_DELAY_MS = 20  # tuning/robustness.py's delay search: 0-20 ms in 1 ms steps
+
+
 class TuneValidation(Draws):
     candidates: Integer(1, 64) = Field(4, description="per tuner: the best points by tuning objective re-evaluated "
                                                       "(with the final centre)")
     finalists: Integer(1, 64) = Field(3, description="min_delay_margin_ms: the top candidates on validation whose "
                                                      "delay margin is measured")
+    max_delay_ms: Integer(0, MAX_DELAY_MS) = Field(MAX_DELAY_MS, description="the delay search ends here (a margin "
+                                                                           "found there is at least this)")
 
 
-MAX_DELAY_MS = 20  # tuning/robustness.py's delay search: 0-20 ms in 1 ms steps
 
 
 class Constraints(Section):
@@ -734,6 +770,37 @@ class Constraints(Section):
         None, description="control delay [ms] up to which the validation success rate holds (tecvp robustness)")
     min_routh_margin: Number(0.0, optional=True) = Field(None, description="Routh margin of the tripod height loop "
                                                                            "(control/stability.py; tecvp only)")
+
+
+class Halving(Section):
+    """Successive halving over draws (``tuning/halving.py``): a rung's better ``keep`` share goes on to twice the
+    draws, the last rung every draw."""
+
+    first_samples: Integer(1, MAX_SAMPLES) = Field(description="draws per scenario of the first rung")
+    keep: Number(0.0, 1.0, low_open=True) = Field(0.5, description="share of a rung that goes on (< 1)")
+
+    @model_validator(mode="after")
+    def _below_one(self):
+        if not self.keep < 1.0:
+            raise refuse(f"must be below 1 (a share that goes on), got {self.keep:g}", "keep")
+        return self
+
+
+class Screen(Halving):
+    """A global first look before the tuner: ``count`` scrambled-Sobol points of the box (and the start), raced
+    over the tuning draws; the tuner starts from the best."""
+
+    count: Integer(1, 4096) = Field(description="Sobol points of the gain box (the start is raced with them)")
+    seed: Seed = Field(0, description="of the Sobol points")
+
+
+class CmaesOptions(Section):
+    """Which CMA-ES ``method: cmaes`` runs."""
+
+    implementation: Choice(CMAES_IMPLEMENTATIONS) = Field(
+        "builtin", description="builtin (tuners.py, numpy) or cmaes (the cmaes package, with IPOP restarts)")
+    restarts: Integer(0, 6) = Field(0, description="cmaes only: IPOP restarts, each with twice the population")
+    lr_adapt: Flag = Field(False, description="cmaes only: the library's learning-rate adaptation (noisy objectives)")
 
 
 class Tune(Section):
@@ -752,6 +819,12 @@ class Tune(Section):
     validation: TuneValidation | None = Field(None, description="draws the candidates are re-evaluated and chosen on")
     test: Draws | None = Field(None, description="held-out draws the exported set is evaluated on once")
     constraints: Constraints | None = Field(None, description="hard constraints, checked on the validation draws")
+    ranking: Choice(RANKINGS) = Field("status", description="status: the worst status first; feasibility_first: the "
+                                                           "worst scenario's success-rate shortfall first (needs "
+                                                           "perturbations), then status, then objective")
+    cmaes: CmaesOptions = Field(default_factory=CmaesOptions)
+    halving: Halving | None = Field(None, description="cmaes only: each iteration races its population over its draws")
+    screen: Screen | None = Field(None, description="a Sobol screen of the box, raced over the draws, before the tuner")
     _compare_sweep_summary: dict | None = PrivateAttr(None)
 
     @model_validator(mode="after")
@@ -765,6 +838,15 @@ class Tune(Section):
         if self.constraints is not None and self.validation is None:
             raise refuse("needs tune.validation (the constraints are checked on the validation draws)",
                          "constraints")
+        if self.es.population % 2 and "es" in self.phases:
+            raise refuse(f"must be even for method es (antithetic pairs), got {self.es.population}", "es", "population")
+        if self.halving is not None and self.method != "cmaes":
+            raise refuse(f"needs method cmaes (ES's gradient estimate needs every row on every draw), got method "
+                         f"{self.method}", "halving")
+        if self.screen is not None and self.method == "autodiff":
+            raise refuse("applies to methods es and cmaes", "screen")
+        if self.cmaes.implementation == "builtin" and (self.cmaes.restarts or self.cmaes.lr_adapt):
+            raise refuse("restarts and lr_adapt need implementation cmaes (the cmaes package)", "cmaes")
         return self
 
     @property
@@ -823,6 +905,12 @@ class Config(Section):
                                                             "draws (needs perturbations)")
     robot: str | None = Field(None, description="robot file (schema tecvp-robot/1, relative to the config; default: "
                                                 "the paper's robot); the command line's --robot wins")
+    early_stop: Flag = Field(False, description="backend mujoco: a rollout that fell stops being stepped (its status "
+                                                "and criteria are the full run's; a fallen robot that would turn "
+                                                "non-finite later reports fell; progress_ratio is where it fell)")
+    extends: Choice(RECIPES, optional=True) = Field(
+        None, description="a shipped recipe this config changes (mission): the recipe's keys, this file's mappings "
+                          "merged into them key by key, its other values (lists included) in place of the recipe's")
     _robot: Any = PrivateAttr(None)
     _space: Any = PrivateAttr(None)
     _dims: Any = PrivateAttr(None)
@@ -930,7 +1018,8 @@ class Config(Section):
         """resample, validation and test need perturbations; the three sets of draws must be disjoint (each
         its own seed); constraints on stability margins need a TeCVP controller."""
         t, p = self.tune, self.perturbations
-        used = {"resample": t.resample != "never", "validation": t.validation is not None, "test": t.test is not None}
+        used = {"resample": t.resample != "never", "validation": t.validation is not None, "test": t.test is not None,
+                "ranking": t.ranking != "status", "halving": t.halving is not None, "screen": t.screen is not None}
         for key, on in used.items():
             if on and p is None:
                 raise refuse("needs a perturbations section (its ranges are drawn)", "tune", key)
@@ -944,6 +1033,11 @@ class Config(Section):
                     raise refuse(f"must differ from {other} ({seed}): the {key} draws would repeat those draws",
                                  "tune", key, "seed")
             seeds.append((f"tune.{key}.seed", block.seed))
+        for key in ("halving", "screen"):
+            block = getattr(t, key)
+            if block is not None and block.first_samples > p.samples:
+                raise refuse(f"must be at most perturbations.samples ({p.samples}), got {block.first_samples}", "tune",
+                             key, "first_samples")
         c = t.constraints
         if c is not None and c.min_routh_margin is not None and self.controller != "tecvp":
             raise refuse(f"applies to controller tecvp only (the Routh margin of its stance loop), got "
@@ -1037,6 +1131,15 @@ def load_robot_file(cfg: Config, config_dir: str, robot_path: str | None = None)
         raise ConfigError(f"{where}: {message if message.startswith(f'{path}: ') else f'{path}: {message}'}") from None
     cfg.robot = path
     cfg._robot = None if robot == paper_robot() else robot
+    p = cfg.perturbations
+    if cfg._robot is not None and p is not None and p.scale_with_robot:
+        raw = scaled_perturbations(p.model_dump(mode="json", exclude_none=True), robot)
+        try:
+            cfg.perturbations = Perturbations.model_validate(raw)
+        except ValidationError as error:
+            raise ConfigError(f"perturbations.scale_with_robot: the ranges scaled to {robot.name} leave the allowed "
+                              f"ones: {one_line(error, Perturbations)}") from None
+        cfg._perturbation_spec = cfg.perturbations.spec()
     if cfg._robot is not None:
         objective = cfg.objective
         if "active_wheel_min_force_n" not in objective.model_fields_set:
@@ -1057,6 +1160,7 @@ def load_files(cfg: Config, config_dir: str, robot_path: str | None = None, any_
         base, cfg.gain_space.base = gain_source(cfg.gain_space.base, cfg.controller, config_dir,
                                                 ("gain_space", "base"), rob, any_robot)
         layout = gs.GainLayout(cfg.controller)
+        cfg._dims = dimensions(cfg.gain_space.parameters, layout, layout.flatten(base))  # relative bounds: the base's
         cfg._space = gs.GainSpace(layout, layout.flatten(base), cfg._dims)
         cfg._reference_gains, cfg.reference = gain_source(cfg.reference, cfg.controller, config_dir, ("reference",),
                                                           rob, any_robot)
@@ -1114,7 +1218,11 @@ def run_cost(cfg: Config) -> tuple[int, int]:
     t = cfg.tune
     if cfg._need_tune and t is not None:
         width = 1 if t.method == "autodiff" else t.es.population + 1
+        if t.cmaes.restarts and t.method == "cmaes":
+            width = (t.es.population + 1) * 2 ** t.cmaes.restarts  # an upper bound: every run the largest
         parts = [(len(t.phases) * t.iterations * width, per_set(samples, cfg.slopes_deg))]
+        if t.screen is not None:
+            parts.append((t.screen.count + 1, per_set(samples, cfg.slopes_deg)))
         if t.validation is not None:
             parts.append((len(t.phases) * t.validation.candidates + 1, per_set(t.validation.samples, cfg.slopes_deg)))
         if t.test is not None:
@@ -1138,8 +1246,19 @@ def check_cost(cfg: Config) -> None:
                           "scenarios)")
 
 
-def dimensions(parameters: list[Parameter], layout: gs.GainLayout) -> list[gs.Dimension]:
-    """The searched dimensions of ``parameters`` (one per tied group or per element)."""
+def dimensions(parameters: list[Parameter], layout: gs.GainLayout, base_flat=None) -> list[gs.Dimension]:
+    """The searched dimensions of ``parameters`` (one per tied group or per element).
+
+    Args:
+      parameters: the config's ``gain_space.parameters``.
+      layout: the controller's flat gain layout.
+      base_flat: (layout.size,) the base gain set, which relative bounds (``span``, ``factors``) scale; None
+        before it is read (relative bounds are then nan).
+
+    Returns:
+      One ``gain_space.Dimension`` per tied group or element, its bounds in the gains' units. A relative bound
+      on a base value that is not positive, or past float32's range, is refused (``Refusal`` naming the field).
+    """
     dims, used = [], set()
     for i, param in enumerate(parameters):
         where = ("gain_space", "parameters", i)
@@ -1153,14 +1272,22 @@ def dimensions(parameters: list[Parameter], layout: gs.GainLayout) -> list[gs.Di
             used.add((param.gain, e))
         groups = [param.elements] if param.tied else [[e] for e in param.elements]
         for group in groups:
+            base_value = None if base_flat is None else float(base_flat[start + group[0]])
+            if param.relative is not None and base_value is not None and not base_value > 0.0:
+                raise refuse(f"{param.gain}{group[0]} is {base_value:g} in the base gain set: a relative bound needs "
+                             "a positive base value; give low and high", *where, param.relative)
+            low, high = param.bounds(base_value)
+            if param.relative is not None and base_value is not None and not high <= FLOAT32_MAX:
+                raise refuse(f"takes {param.gain} to {high:.6g}, past float32's {FLOAT32_MAX:.6g}", *where,
+                             param.relative)
             if len(group) == length and length > 1:
                 label = param.gain
             elif len(group) == 1:
                 label = f"{param.gain}{group[0]}" if length > 1 else param.gain
             else:
                 label = f"{param.gain}[{','.join(map(str, group))}]"
-            dims.append(gs.Dimension(label, param.gain, tuple(start + e for e in group), param.low, param.high,
-                                     param.scale, i))
+            dims.append(gs.Dimension(label, param.gain, tuple(start + e for e in group), low, high, param.scale, i,
+                                     param.relative))
     return dims
 
 
@@ -1250,10 +1377,39 @@ def load_config(path: str | None, need_tune: bool = False, backend: str | None =
         return cfg, digest
     raw, digest = read_config_file(path)
     _refuse_empty(raw)  # before --backend adds a key to it
+    raw, digest = extended(raw, digest)
     name = os.path.splitext(os.path.basename(path))[0]
     cfg = validate(_with_backend(raw, backend), name, os.path.dirname(os.path.abspath(path)), need_tune,
                    robot_path, any_robot)
     return cfg, digest
+
+
+def recipe_path(name: str) -> str:
+    """The file of shipped recipe ``name`` (one of ``RECIPES``)."""
+    import importlib.resources
+
+    return str(importlib.resources.files("tecvp_jax.tuning") / "recipes" / f"{name}.yaml")
+
+
+def merged(base: dict, changes: dict) -> dict:
+    """``base`` with ``changes``: mappings merged key by key (recursively), any other value replaced."""
+    out = dict(base)
+    for key, value in changes.items():
+        out[key] = merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
+def extended(raw, digest: str) -> tuple[Any, str]:
+    """(``raw`` merged onto the recipe its ``extends`` names, a digest of both files) or ``raw`` as it is.
+    The recipe's ``name`` is left out (the file's stem names the run unless the file gives one)."""
+    if not isinstance(raw, dict) or raw.get("extends") is None:
+        return raw, digest
+    name = raw["extends"]
+    if not isinstance(name, str) or name not in RECIPES:
+        raise ConfigError(f"extends: unknown recipe {value_text(name)}; allowed: {', '.join(RECIPES)}")
+    recipe, recipe_digest = read_config_file(recipe_path(name))
+    recipe = {k: v for k, v in recipe.items() if k != "name"}
+    return merged(recipe, raw), hashlib.sha256(f"{digest}+{name}:{recipe_digest}".encode()).hexdigest()
 
 
 def read_config_file(path: str):

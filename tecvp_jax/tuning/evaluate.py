@@ -152,8 +152,8 @@ def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Progr
             run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
             unflatten = jax.jit(jax.vmap(layout.unflatten))
 
-            def batched(flat_gains, terrain, *draws):
-                return run.run(unflatten(flat_gains), terrain, *draws)[0]
+            def batched(flat_gains, terrain, *draws, stop_fallen=False):
+                return run.run(unflatten(flat_gains), terrain, *draws, stop_fallen=stop_fallen)[0]
         else:
             run = rollout.make_rollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
 
@@ -284,6 +284,7 @@ class ChunkTask(NamedTuple):
     terrain: terrain_lib.Terrain  # leading axis B
     draws: object  # batched Perturbation (leading axis B) or None
     rows: int  # how many of the B rows are the chunk's own (the rest is padding)
+    stop_fallen: bool = False  # mujoco backend: fallen rollouts stop being stepped (backend_mujoco.run)
 
 
 def run_chunk(task: ChunkTask) -> dict:
@@ -297,15 +298,24 @@ def run_chunk(task: ChunkTask) -> dict:
         gains, terrain = gains[pad], jax.tree.map(lambda x: np.asarray(x)[pad], terrain)
         draws = None if draws is None else jax.tree.map(lambda x: np.asarray(x)[pad], draws)
     extra = () if draws is None else (draws,)
-    metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain, *extra))
+    if task.backend == "mujoco" and task.stop_fallen:
+        metrics = prog.batched(jnp.asarray(gains), terrain, *extra, stop_fallen=True)
+    else:
+        metrics = jax.device_get(prog.batched(jnp.asarray(gains), terrain, *extra))
     return {k: np.asarray(v)[:task.rows] for k, v in metrics.items()}
 
 
 def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
              progress: Progress | None = None, backend: str = "mjx", store=None, perturbations=None,
-             executor=None, draw_spec=None, draw_offset: int = 0, robot_value=None) -> Evaluation:
+             executor=None, draw_spec=None, draw_offset: int = 0, robot_value=None, stop_fallen: bool = False,
+             pad: str = "batch") -> Evaluation:
     """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope, and with
     ``perturbations`` (a ``PerturbationSpec``) on each of its ``samples`` draws.
+
+    ``stop_fallen`` (mujoco backend): fallen rollouts stop costing physics (``backend_mujoco`` run; their
+    metrics are the full run's). ``pad``: a chunk shorter than ``batch_size`` is padded to it (``batch``: one
+    compiled shape per scenario) or to the next power of two (``power_of_two``: at most log2(batch_size)
+    shapes, for runs of chunks of many sizes: a race's rungs).
 
     Other draws through the same compiled program: ``draw_spec`` (default ``perturbations``; the same ranges,
     its own ``samples`` and ``seed``: a tuner's validation and test draws) gives the draws, and
@@ -349,7 +359,8 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
         for s, c, chunk in todo:
             prog = program(scenario_key(controller, scenario_specs[s], robot_value), backend,
                            perturbations)  # built, not compiled
-            padded = _pad_rows(chunk, batch_size)  # always the same size: one compiled shape per scenario
+            size = batch_size if pad == "batch" else min(batch_size, 1 << max(len(chunk) - 1, 0).bit_length())
+            padded = _pad_rows(chunk, size)  # one compiled shape per scenario (pad batch), or a few
             for i in padded:
                 if (s, rows[i][2]) not in terrains:
                     terrains[(s, rows[i][2])] = terrain_for(prog, rows[i][2])
@@ -358,7 +369,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
                 draws = pert.draws(draw_spec, [rows[i][3] + draw_offset for i in padded], prog.start_contacts_xy)
             yield (s, c, chunk, prog.rollout.num_steps), ChunkTask(
                 prog.key, backend, perturbations, flat_gains[[rows[i][0] for i in padded]],
-                stack_terrains([terrains[(s, rows[i][2])] for i in padded]), draws, len(chunk))
+                stack_terrains([terrains[(s, rows[i][2])] for i in padded]), draws, len(chunk), stop_fallen)
 
     for (s, c, chunk, num_steps), metrics in executor.map(run_chunk, tasks()):
         steps = len(chunk) * num_steps
@@ -379,7 +390,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
 
 
 def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, batch_size: int,
-                  executor=None) -> dict:
+                  executor=None, stop_fallen: bool = False) -> dict:
     """Run arbitrary rollouts through one scenario's program: row i has gains ``flat_gains[i]``, terrain
     ``terrains[i]`` and, for a perturbed program, draw ``i`` of the batched ``draws`` (``None`` otherwise).
     Chunks of ``batch_size`` (the last padded), so one compiled shape serves them all, run on ``executor``
@@ -396,7 +407,8 @@ def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, 
             padded = _pad_rows(rows, batch_size)
             chunk_draws = None if draws is None else jax.tree.map(lambda x: np.asarray(x)[padded], draws)
             yield start, ChunkTask(prog.key, prog.backend, prog.perturbations, flat_gains[padded],
-                                   stack_terrains([terrains[i] for i in padded]), chunk_draws, len(rows))
+                                   stack_terrains([terrains[i] for i in padded]), chunk_draws, len(rows),
+                                   stop_fallen)
 
     parts = dict(executor.map(run_chunk, tasks()))
     out: dict = {}
@@ -404,6 +416,17 @@ def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, 
         for k, v in parts[start].items():
             out.setdefault(k, []).append(v)
     return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def repeated(evaluation: Evaluation, sources) -> Evaluation:
+    """The evaluation of gain sets ``sources`` (indices into ``evaluation``'s gain sets, repeats allowed):
+    gain set g is a copy of the rows of ``sources[g]``."""
+    picks = [np.flatnonzero(evaluation.gain_set == src) for src in sources]
+    rows = np.concatenate(picks)
+    gain = np.concatenate([np.full(len(p), g, np.int64) for g, p in enumerate(picks)])
+    return evaluation._replace(gain_set=gain, scenario=evaluation.scenario[rows], slope_deg=evaluation.slope_deg[rows],
+                               metrics={k: np.asarray(v)[rows] for k, v in evaluation.metrics.items()},
+                               draw=None if evaluation.draw is None else evaluation.draw[rows])
 
 
 def per_gain_set(evaluation: Evaluation, values: np.ndarray, num_gain_sets: int, reduce) -> np.ndarray:

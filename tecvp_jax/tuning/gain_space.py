@@ -57,6 +57,7 @@ class Dimension(NamedTuple):
     high: float
     scale: str  # "log" or "linear"
     parameter: int = 0  # index of the config's gain_space.parameters entry that defines it
+    relative: str | None = None  # "span" or "factors": the config gave the bounds relative to the base gain set
 
 
 class BoundHit(NamedTuple):
@@ -77,7 +78,8 @@ def bound_hits(space: "GainSpace", values: np.ndarray) -> list[BoundHit]:
     for d, v in zip(space.dimensions, np.asarray(values, np.float64)):
         for side, bound in (("low", d.low), ("high", d.high)):
             if abs(v - bound) <= BOUND_RTOL * abs(bound):
-                hits.append(BoundHit(d.label, side, float(v), f"gain_space.parameters[{d.parameter}].{side}"))
+                key = side if d.relative is None else d.relative
+                hits.append(BoundHit(d.label, side, float(v), f"gain_space.parameters[{d.parameter}].{key}"))
     return hits
 
 

@@ -93,7 +93,7 @@ def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> Sweep
     start = time.perf_counter()
     evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, all_flat, cfg.batch_size,
                              progress, backend=cfg.backend, store=store, perturbations=cfg.perturbation_spec,
-                             robot_value=cfg.robot_value)
+                             robot_value=cfg.robot_value, stop_fallen=cfg.early_stop)
     compile_s = ev.compile_seconds() - compile_before
     executor = executor_lib.current()
     if executor.kind != "local":  # its workers compiled (each its own, side by side): the longest of them
@@ -115,7 +115,8 @@ def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, sh
     progress = ev.Progress(len(rows), f"validation {cfg.name}", enabled=show_progress)
     start = time.perf_counter()
     result = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flats, cfg.batch_size, progress,
-                         backend=cfg.backend, perturbations=spec, robot_value=cfg.robot_value)
+                         backend=cfg.backend, perturbations=spec, robot_value=cfg.robot_value,
+                         stop_fallen=cfg.early_stop)
     return ValidationRun(np.asarray(top, np.int64), flats, result, time.perf_counter() - start)
 
 

@@ -60,13 +60,14 @@ from tecvp_jax.tuning import config, replay, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
+from tecvp_jax.tuning import halving as halving_lib
 from tecvp_jax.tuning import objective as obj
 
 CHECKPOINT = "checkpoint.npz"
 LEGACY_CHECKPOINT = "checkpoint.pkl"  # written by versions before issue 14; never unpickled
-CHECKPOINT_FORMAT = "tecvp-tune-checkpoint/3"
+CHECKPOINT_FORMAT = "tecvp-tune-checkpoint/4"
 HISTORY_COLUMNS = ["method", "iteration", "rollouts_used", "objective", "status", "best_objective", "grad_norm"]
-POOL_FIELDS = ("thetas", "objective", "status", "iteration")
+POOL_FIELDS = ("thetas", "objective", "status", "iteration", "shortfall")
 
 
 class ResumeError(ValueError):
@@ -107,6 +108,9 @@ def start_theta(cfg: config.Config) -> np.ndarray:
 def make_tuner(cfg, method: str) -> tuners.Tuner:
     """The population tuner ``method`` (es | cmaes) of ``cfg`` with its settings bound."""
     t, space = cfg.tune, cfg.space
+    if method == "cmaes" and t.cmaes.implementation == "cmaes":
+        return tuners.make_ipop(tuners.IpopSettings(t.es.population + 1, t.es.sigma, t.seed + 1, space.log_low,
+                                                    space.log_high, t.iterations, t.cmaes.restarts, t.cmaes.lr_adapt))
     if method == "es":
         return tuners.make_es(tuners.EsSettings(make_optimizer(t.optimizer, t.iterations), t.es.population,
                                                 t.es.sigma, t.es.sigma_decay_to, t.iterations, t.es.fitness_shaping,
@@ -125,27 +129,33 @@ class Pool(NamedTuple):
     objective: np.ndarray  # (k,)
     status: np.ndarray  # (k,) int64
     iteration: np.ndarray  # (k,) int64
+    shortfall: np.ndarray | None = None  # (k,) the worst scenario's success rate below the minimum (None: 0s)
 
 
 def empty_pool(ndim: int) -> Pool:
-    return Pool(np.zeros((0, ndim)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64))
+    return Pool(np.zeros((0, ndim)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
 
 
 def pooled(pool: Pool, thetas, fitness: tuners.Fitness, iteration: int, size: int) -> Pool:
-    """The ``size`` best distinct points of ``pool`` and the newly evaluated ``thetas`` (ties: the earlier)."""
-    thetas = np.concatenate([pool.thetas, np.asarray(thetas, np.float64)])
-    objective = np.concatenate([pool.objective, np.asarray(fitness.objective, np.float64)])
-    status = np.concatenate([pool.status, np.asarray(fitness.status, np.int64)])
-    its = np.concatenate([pool.iteration, np.full(len(fitness.objective), iteration, np.int64)])
+    """The ``size`` best distinct points of ``pool`` and the newly evaluated ``thetas`` (ties: the earlier;
+    with feasibility ranking the success-rate shortfall first; rows that did not see every draw left out)."""
+    new = np.ones(len(fitness.objective), bool) if fitness.full is None else np.asarray(fitness.full, bool)
+    shortfall = np.zeros(len(new)) if fitness.shortfall is None else np.asarray(fitness.shortfall, np.float64)
+    thetas = np.concatenate([pool.thetas, np.asarray(thetas, np.float64)[new]])
+    objective = np.concatenate([pool.objective, np.asarray(fitness.objective, np.float64)[new]])
+    status = np.concatenate([pool.status, np.asarray(fitness.status, np.int64)[new]])
+    its = np.concatenate([pool.iteration, np.full(int(new.sum()), iteration, np.int64)])
+    earlier = np.zeros(len(pool.objective)) if pool.shortfall is None else pool.shortfall
+    short = np.concatenate([earlier, np.round(shortfall[new], 9)])
     clean = np.where(np.isfinite(objective), objective, np.inf)
     keep = []
-    for i in np.lexsort((np.arange(len(clean)), clean, status)):
+    for i in np.lexsort((np.arange(len(clean)), clean, status, short)):
         if len(keep) == size:
             break
         if not any(np.array_equal(thetas[i], thetas[j]) for j in keep):
             keep.append(i)
     keep = np.array(keep, np.int64)
-    return Pool(thetas[keep], objective[keep], status[keep], its[keep])
+    return Pool(thetas[keep], objective[keep], status[keep], its[keep], short[keep])
 
 
 class Phase(NamedTuple):
@@ -176,7 +186,9 @@ def checkpoint_contents(sha: str, phases: dict) -> tuple[dict, dict]:
     for name, phase in phases.items():
         leaves = tuners.leaves(phase.state)
         arrays.update({f"{name}/state/{i}": leaf for i, leaf in enumerate(leaves)})
-        arrays.update({f"{name}/pool/{key}": np.asarray(getattr(phase.pool, key)) for key in POOL_FIELDS})
+        pool = phase.pool if phase.pool.shortfall is not None else phase.pool._replace(
+            shortfall=np.zeros(len(phase.pool.objective)))
+        arrays.update({f"{name}/pool/{key}": np.asarray(getattr(pool, key)) for key in POOL_FIELDS})
         meta["phases"][name] = {"method": phase.method, "rollouts_used": phase.rollouts_used,
                                 "history": list(phase.history), "finished": phase.finished,
                                 "state_leaves": len(leaves)}
@@ -256,13 +268,58 @@ class _Objective:
     def __call__(self, thetas: np.ndarray, iteration: int | None = None):
         return self.scored(self.space.to_flat(np.exp(np.asarray(thetas, np.float64))), self.draw_offset(iteration))
 
+    def fitness(self, thetas: np.ndarray, iteration: int | None, halving=None) -> tuple[tuners.Fitness, int]:
+        """(``Fitness``, rollouts run) of theta rows on the tuning draws of ``iteration``: every row on every
+        draw, or with ``halving`` (a ``config.Halving``) a race over them (``tuning/halving.py``). With
+        ``tune.ranking: feasibility_first`` the fitness carries the success-rate shortfall and its order."""
+        cfg = self.cfg
+        feasibility = cfg.tune.ranking == "feasibility_first"
+        if halving is None:
+            scored = self(thetas, iteration)
+            fitness = tuners.Fitness(np.asarray(scored.objective, np.float64), np.asarray(scored.rank_status, np.int64))
+            if feasibility:
+                short = np.maximum(0.0, cfg.objective.min_success_rate - scored.worst_scenario_success_rate)
+                values = halving_lib.rank_values(fitness.objective, short, fitness.status)
+                fitness = fitness._replace(shortfall=short, order=np.lexsort((np.arange(len(values)), values)))
+            return fitness, len(thetas) * self.rollouts_per_gain_set
+        raced = self.race(self.space.to_flat(np.exp(np.asarray(thetas, np.float64))), self.draw_offset(iteration),
+                          halving)
+        return tuners.Fitness(raced.objective, raced.status, raced.shortfall, raced.order, raced.full), raced.rollouts
+
+    def race(self, flat: np.ndarray, draw_offset: int, halving) -> halving_lib.Raced:
+        """Successive halving of full flat gain rows over the tuning draws [draw_offset, + samples)."""
+        spec = self.cfg.perturbation_spec
+        rungs = halving_lib.plan(len(flat), halving.first_samples, spec.samples, halving.keep)
+
+        def run(rows, first, count):
+            return self.evaluation(rows, draw_offset + first, spec._replace(samples=count))
+
+        return halving_lib.race(np.asarray(flat, np.float64), rungs, run,
+                                lambda rows, evaluation: scoring.Scored(self.cfg, rows, evaluation),
+                                self.cfg.objective.min_success_rate)
+
+    def evaluation(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None) -> ev.Evaluation:
+        cfg = self.cfg
+        return ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
+                           perturbations=cfg.perturbation_spec, draw_spec=draw_spec, draw_offset=draw_offset,
+                           robot_value=cfg.robot_value, stop_fallen=cfg.early_stop, pad="power_of_two")
+
     def scored(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None, slopes=None) -> scoring.Scored:
         """``Scored`` of full flat gain rows on the tuning draws (shifted by ``draw_offset``) or on the draws of
         ``draw_spec`` (validation, test), on the tuning slopes or ``slopes``."""
         cfg = self.cfg if slopes is None else self.cfg.with_slopes(slopes)
+        flat = np.asarray(flat, np.float64)
+        distinct, sources = np.unique(flat, axis=0, return_inverse=True)
+        if len(distinct) < len(flat):  # the same row twice (a start that is the reference): run it once
+            first = [int(np.flatnonzero(sources.reshape(-1) == u)[0]) for u in range(len(distinct))]
+            order = np.argsort(first)  # in the order the rows come
+            once = self.scored(flat[np.sort(first)], draw_offset, draw_spec, slopes).evaluation
+            rank = np.empty(len(order), np.int64)
+            rank[order] = np.arange(len(order))
+            return scoring.Scored(cfg, flat, ev.repeated(once, rank[sources.reshape(-1)]))
         evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size,
                                  backend=cfg.backend, perturbations=cfg.perturbation_spec, draw_spec=draw_spec,
-                                 draw_offset=draw_offset, robot_value=cfg.robot_value)
+                                 draw_offset=draw_offset, robot_value=cfg.robot_value, stop_fallen=cfg.early_stop)
         return scoring.Scored(cfg, flat, evaluation)
 
 
@@ -275,18 +332,65 @@ def _history_row(method, iteration, rollouts, objective, status, best_objective,
 
 
 def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective, pool_size: int) -> Phase:
-    """``phase`` one iteration on: ask, evaluate (one batch), step; the history row and the pool follow."""
+    """``phase`` one iteration on: ask, evaluate (one batch, or a race over the draws with ``tune.halving``),
+    step; the history row and the pool follow."""
     it = phase.iteration + 1
     thetas = tuner.ask(phase.state)
-    scored = evaluate(thetas, it)
-    fitness = tuners.Fitness(np.asarray(scored.objective, np.float64), np.asarray(scored.rank_status, np.int64))
+    fitness, used = evaluate.fitness(thetas, it, evaluate.cfg.tune.halving)
     state = tuner.step(phase.state, fitness)
-    rollouts = phase.rollouts_used + len(thetas) * evaluate.rollouts_per_gain_set
+    rollouts = phase.rollouts_used + used
     c = tuner.reported(thetas, fitness)
     row = _history_row(phase.method, it, rollouts, fitness.objective[c], fitness.status[c], state.best.objective,
                        tuner.diagnostic(state), thetas[c], evaluate.space.labels)
     return phase._replace(state=state, rollouts_used=rollouts, history=phase.history + (row,),
                           pool=pooled(phase.pool, thetas, fitness, it, pool_size))
+
+
+SCREEN = "screen"
+SCREEN_COLUMNS = ("draws", "objective", "shortfall", "status", "place")  # screen.csv beside the gains
+
+
+class ScreenState(NamedTuple):
+    """The Sobol screen's state: done (1) or not (0), its best point, and per raced row (the start first)
+    ``SCREEN_COLUMNS``."""
+
+    iteration: int
+    best: tuners.Best
+    rows: np.ndarray  # (count + 1, 5)
+
+
+def screen_thetas(cfg, theta0: np.ndarray) -> np.ndarray:
+    """(count + 1, d): the start, then ``tune.screen.count`` scrambled-Sobol points of the log box."""
+    space, screen = cfg.space, cfg.tune.screen
+    unit = gs.sample_unit("sobol", space.ndim, screen.count, None, screen.seed)
+    return np.concatenate([np.asarray(theta0, np.float64)[None],
+                           space.log_low + unit * (space.log_high - space.log_low)])
+
+
+def screen_draw_offset(cfg) -> int:
+    """The screen's first tuning draw: after every iteration's draws when resampling (no tuner iteration
+    sees them), else the same draws as every iteration."""
+    t = cfg.tune
+    return t.iterations * cfg.perturbation_spec.samples if t.resample == "every_iteration" else 0
+
+
+def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, pool_size: int) -> Phase:
+    """The screen: the start and the Sobol points raced over the draws (``tune.screen``); the best finalist
+    by feasibility, then objective, is where the tuners start; the finalists join the candidates."""
+    thetas = screen_thetas(cfg, theta0)
+    raced = evaluate.race(evaluate.space.to_flat(np.exp(thetas)), screen_draw_offset(cfg), cfg.tune.screen)
+    fitness = tuners.Fitness(raced.objective, raced.status, raced.shortfall, raced.order, raced.full)
+    best = tuners.updated_best(phase.state.best, thetas[raced.order], fitness._replace(
+        objective=raced.objective[raced.order], status=raced.status[raced.order],
+        shortfall=raced.shortfall[raced.order], full=raced.full[raced.order]), 1)
+    place = np.empty(len(thetas))
+    place[raced.order] = np.arange(len(thetas))
+    rows = np.stack([raced.draws, raced.objective, raced.shortfall, raced.status, place], axis=1).astype(np.float64)
+    c = int(raced.order[0])
+    row = _history_row(SCREEN, 1, raced.rollouts, raced.objective[c], raced.status[c], best.objective, float("nan"),
+                       thetas[c], evaluate.space.labels)
+    return Phase(SCREEN, ScreenState(1, best, rows), raced.rollouts, (row,), True,
+                 pooled(phase.pool, thetas, fitness, 1, pool_size))
 
 
 def autodiff_iteration(phase: Phase, program, optimizer, space: gs.GainSpace, rollouts_per_eval: int,
@@ -305,9 +409,14 @@ def autodiff_iteration(phase: Phase, program, optimizer, space: gs.GainSpace, ro
                           pool=pooled(phase.pool, theta[None], fitness, it, pool_size))
 
 
-def _centre(state) -> np.ndarray:
-    """Where a tuner's search stands: CMA-ES's mean, the ES's (or gradient descent's) theta."""
-    return np.array(state.mean if isinstance(state, tuners.CmaesState) else state.theta, np.float64)
+def _centre(state, tuner: tuners.Tuner | None = None) -> np.ndarray:
+    """Where a tuner's search stands: CMA-ES's mean, the ES's (or gradient descent's) theta, the screen's best."""
+    if isinstance(state, ScreenState):
+        return np.array(state.best.theta, np.float64)
+    if tuner is not None:
+        return np.array(tuner.centre(state), np.float64)
+    return np.array(state.mean if isinstance(state, (tuners.CmaesState, tuners.IpopState)) else state.theta,
+                    np.float64)
 
 
 def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
@@ -351,6 +460,19 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
     pool_size = t.validation.candidates if t.validation is not None else 1
     order = t.phases
     phases, advance = {}, {}
+    if t.screen is not None:  # the Sobol screen first: the tuners start from its best point
+        fresh = ScreenState(0, tuners.no_best(theta0), np.zeros(0))
+        phases[SCREEN] = (restored_phase(SCREEN, meta, arrays, fresh._replace(rows=np.zeros((t.screen.count + 1, 5))))
+                          if SCREEN in saved else Phase(SCREEN, fresh, 0, (), False, empty_pool(space.ndim)))
+        if not phases[SCREEN].finished:
+            phases[SCREEN] = screen_phase(phases[SCREEN], cfg, evaluate, theta0, pool_size)
+            _save_checkpoint(out, ckpt_key, phases)
+            if show_progress:
+                h = phases[SCREEN].history[-1]
+                print(f"tune {cfg.name} [screen] {t.screen.count} Sobol points and the start raced over the draws: best "
+                      f"{h['best_objective']:.5g} ({h['status']}), rollouts {h['rollouts_used']}, "
+                      f"{time.perf_counter() - wall_start:.0f} s", flush=True)
+        theta0 = np.array(phases[SCREEN].best.theta)
     for method in order:
         if method == "autodiff":
             optimizer = make_optimizer(t.optimizer, t.iterations, t.autodiff.clip_norm)
@@ -378,7 +500,8 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
         phases[method] = phases[method]._replace(finished=True)
     _save_checkpoint(out, ckpt_key, phases)
     tuning_s = time.perf_counter() - wall_start  # this invocation's iterations (none when resuming a finished run)
-    selection = select(cfg, evaluate, phases, order)
+    theta0 = start_theta(cfg)  # the report's start: the configured one (the screen's best is a candidate)
+    selection = select(cfg, evaluate, phases, ([SCREEN] if SCREEN in phases else []) + order)
     wall = time.perf_counter() - wall_start
     return _write_outputs(cfg, sha, out, phases, order, theta0, selection, evaluate, wall,
                           ev.compile_seconds() - compile_before, argv, tuning_s)
@@ -464,7 +587,7 @@ def shortfalls(c: config.Constraints, values: dict) -> dict:
     return out
 
 
-def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float) -> list:
+def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps: int | None = None) -> list:
     """The delay margin [ms] of each gain row on the draws of ``draw_spec``, with the machinery of ``tecvp
     robustness`` (its program with the latency range widened to 0-``MAX_DELAY_STEPS`` steps): every draw's
     control delay set to k steps for k = 0, 1, ...; the margin is the largest k x the time step up to which
@@ -482,12 +605,13 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float) -> list:
         for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]):
             setups.append((prog, ev.terrain_for(prog, slope), base))
     margins, alive = [None] * len(flats), list(range(len(flats)))
-    for k in range(robustness.MAX_DELAY_STEPS + 1):
+    last = robustness.MAX_DELAY_STEPS if max_steps is None else min(max_steps, robustness.MAX_DELAY_STEPS)
+    for k in range(last + 1):
         ok = {g: [] for g in alive}
         for prog, terrain, base in setups:
             rows = [(g, p._replace(latency_steps=np.asarray(k))) for g in alive for p in base]
             metrics = ev.evaluate_rows(prog, flats[[g for g, _ in rows]], [terrain] * len(rows),
-                                       pert.as_batch([p for _, p in rows]), cfg.batch_size)
+                                       pert.as_batch([p for _, p in rows]), cfg.batch_size, stop_fallen=cfg.early_stop)
             for (g, _), status in zip(rows, metrics["status"]):
                 ok[g].append(int(status) == 0)
         for g in list(alive):
@@ -537,7 +661,9 @@ def select(cfg, evaluate: _Objective, phases: dict, order: list) -> Selection:
         finalists = tuple(by_cheap[:t.validation.finalists])
         threshold = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
         started = time.perf_counter()
-        for g, margin in zip(finalists, delay_margins(cfg, flats[list(finalists)], spec, threshold)):
+        step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
+        cap = int(round(t.validation.max_delay_ms / step_ms))
+        for g, margin in zip(finalists, delay_margins(cfg, flats[list(finalists)], spec, threshold, cap)):
             values[g]["delay_margin_ms"] = margin
         seconds["margins_s"] = time.perf_counter() - started
     violation = np.array([sum(shortfalls(c, v).values()) for v in values])
@@ -642,10 +768,17 @@ def constraints_block(cfg, selection: Selection) -> dict:
             "finalists": [s.candidates[g].label for g in s.finalists]}
 
 
-def test_block(cfg, test: scoring.Scored) -> dict:
-    """best_gains.json's ``test``: the exported set (and the start and reference) on the test draws."""
-    return {"samples": cfg.tune.test.samples, "seed": cfg.tune.test.seed, **_row_numbers(test, 0),
-            "start": _row_numbers(test, 1), "reference": _row_numbers(test, 2)}
+def test_block(cfg, test: scoring.Scored, verdict: TestVerdict | None = None) -> dict:
+    """best_gains.json's ``test``: the exported set (and the start and reference) on the test draws, and with
+    constraints the verdict on them, scenario by scenario (``constraints_met``, ``verdict``, ``scenarios``)."""
+    out = {"samples": cfg.tune.test.samples, "seed": cfg.tune.test.seed, **_row_numbers(test, 0),
+           "start": _row_numbers(test, 1), "reference": _row_numbers(test, 2)}
+    if verdict is not None:
+        out.update(constraints_met=verdict.met, verdict=verdict.sentence,
+                   delay_bound_ms=verdict.delay_bound_ms, routh_margin_tripod=scoring.clean(verdict.routh_margin),
+                   scenarios=[{k: scoring.clean(v) if isinstance(v, float) else v for k, v in r.items()}
+                              for r in verdict.scenarios])
+    return out
 
 
 def _write_history(out, name, rows, labels):
@@ -671,7 +804,92 @@ class FinalRun(NamedTuple):
     held: Any  # on the held-out slopes (None without any, or without a scenario that meets a slope)
     test: Any  # on the test draws (None without tune.test)
     final_s: float  # seconds of the tuning-draw and held-out evaluations
-    test_s: float  # seconds of the test evaluation
+    test_s: float  # seconds of the test evaluation (and its delay check)
+    verdict: Any = None  # TestVerdict: the exported set against the constraints on the test draws
+
+
+class TestVerdict(NamedTuple):
+    """Whether the exported set meets every constraint on the test draws, scenario by scenario.
+
+    ``scenarios``: per scenario {scenario (label), ok, trials, success_rate, wilson_low, wilson_high,
+    success_met, delay_ok, delay_success_rate, delay_met}; the delay columns are every test draw with its control
+    delay set to the constraint's bound (None without that constraint)."""
+
+    met: bool
+    scenarios: list
+    min_success_rate: float | None
+    delay_bound_ms: float | None
+    delay_steps: int | None
+    routh_margin: float
+    routh_met: bool | None
+    sentence: str
+
+
+def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
+    """Per gain row, per scenario (entry x slope, in ``Scored`` order): (ok count, draws) with every draw of
+    ``draw_spec``'s control delay set to ``steps`` (``tecvp robustness``'s wide-latency program)."""
+    from tecvp_jax.sim import perturbations as pert
+    from tecvp_jax.tuning import robustness
+
+    wide = robustness.search_spec(cfg.perturbation_spec)
+    out = [[] for _ in flats]
+    for scen in cfg.scenarios:
+        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
+        base = [pert.draw(draw_spec, d, prog.start_contacts_xy)._replace(latency_steps=np.asarray(steps))
+                for d in range(draw_spec.samples)]
+        for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]):
+            rows = [(g, p) for g in range(len(flats)) for p in base]
+            metrics = ev.evaluate_rows(prog, flats[[g for g, _ in rows]], [ev.terrain_for(prog, slope)] * len(rows),
+                                       pert.as_batch([p for _, p in rows]), cfg.batch_size,
+                                       stop_fallen=cfg.early_stop)
+            ok = np.asarray(metrics["status"]).reshape(len(flats), draw_spec.samples) == 0
+            for g in range(len(flats)):
+                out[g].append((int(ok[g].sum()), draw_spec.samples))
+    return out
+
+
+def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) -> TestVerdict:
+    """The exported set (row 0 of ``test``) against ``tune.constraints`` on the test draws: each scenario's
+    success rate (with its 95 % Wilson interval), each scenario at the delay bound (``delay``: row 0 of
+    ``delay_rows_ok``), the Routh margin; and the one sentence that says so."""
+    from tecvp_jax.tuning import robustness
+
+    c = cfg.tune.constraints
+    rate = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
+    ok = test.rollout_status == 0
+    rows, misses = [], []
+    for k, ref in enumerate(test.scenarios):
+        mine = (test.evaluation.gain_set == 0) & (test.scenario_of_rollout == k)
+        good, trials = int(ok[mine].sum()), int(mine.sum())
+        low, high = robustness.wilson_interval(good, trials)
+        label = scenario_label(ref)
+        row = {"scenario": label, "ok": good, "trials": trials, "success_rate": good / trials, "wilson_low": low,
+               "wilson_high": high, "success_met": good / trials >= rate - 1e-12}
+        if not row["success_met"]:
+            misses.append(f"{label} {good}/{trials} ok")
+        if delay is not None:
+            d_ok, d_trials = delay[k]
+            row.update(delay_ok=d_ok, delay_success_rate=d_ok / d_trials, delay_met=d_ok / d_trials >= rate - 1e-12)
+            if not row["delay_met"]:
+                misses.append(f"{label} {d_ok}/{d_trials} ok at a {c.min_delay_margin_ms:g} ms delay")
+        rows.append(row)
+    routh = float(test.margins["routh_margin_tripod"][0])
+    routh_met = None if c.min_routh_margin is None else bool(np.isfinite(routh) and routh >= c.min_routh_margin)
+    if routh_met is False:
+        misses.append(f"Routh margin {routh:.3g} < {c.min_routh_margin:g}")
+    n, draws = len(rows), cfg.tune.test.samples
+    delay_steps = None if delay is None else int(round(c.min_delay_margin_ms / step_ms))
+    if not misses:
+        worst = min(rows, key=lambda r: (r["success_rate"], r.get("delay_success_rate", 1.0)))
+        sentence = (f"The exported gains met every constraint on the {draws} test draws, on each of the {n} scenarios: "
+                    f">= {rate:.0%} ok" + (f", also with a {c.min_delay_margin_ms:g} ms control delay" if delay else "")
+                    + (f", Routh margin {routh:.3g} >= {c.min_routh_margin:g}" if routh_met else "")
+                    + f" (lowest: {worst['scenario']}, {worst['ok']}/{worst['trials']} ok).")
+    else:
+        sentence = (f"The exported gains did NOT meet every constraint on the {draws} test draws (>= {rate:.0%} ok on "
+                    f"each of the {n} scenarios" + (f", also with a {c.min_delay_margin_ms:g} ms control delay"
+                                                   if delay else "") + "): " + "; ".join(misses) + ".")
+    return TestVerdict(not misses, rows, rate, c.min_delay_margin_ms, delay_steps, routh, routh_met, sentence)
 
 
 def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, evaluate: _Objective) -> FinalRun:
@@ -687,7 +905,15 @@ def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, eval
     final_s = time.perf_counter() - started
     started = time.perf_counter()
     test = evaluate.scored(flats, draw_spec=draw_spec_of(cfg, t.test)) if t.test is not None else None
-    return FinalRun(flats, scored, held, test, final_s, time.perf_counter() - started)
+    verdict = None
+    if test is not None and test.perturbed and t.constraints is not None:
+        c, delay = t.constraints, None
+        step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
+        if c.min_delay_margin_ms is not None:
+            delay = delay_rows_ok(cfg, flats[:1], draw_spec_of(cfg, t.test),
+                                  int(round(c.min_delay_margin_ms / step_ms)))[0]
+        verdict = test_verdict(cfg, test, delay, step_ms)
+    return FinalRun(flats, scored, held, test, final_s, time.perf_counter() - started, verdict)
 
 
 def tune_gains_document(cfg: config.Config, sha: str, phases, order, selection: Selection, final: FinalRun,
@@ -709,7 +935,7 @@ def tune_gains_document(cfg: config.Config, sha: str, phases, order, selection: 
     if t.constraints is not None:
         doc["constraints"] = constraints_block(cfg, selection)
     if final.test is not None:
-        doc["test"] = test_block(cfg, final.test)
+        doc["test"] = test_block(cfg, final.test, final.verdict)
     return doc
 
 
@@ -738,6 +964,8 @@ def tune_result(cfg: config.Config, phases, order, selection: Selection, final: 
         result["constraints_met"] = selection.met
     if test is not None:
         result.update(test_objective=float(test.objective[0]), test_success_rate=candidate_success_rate(test, 0))
+    if final.verdict is not None:
+        result.update(test_constraints_met=final.verdict.met, verdict=final.verdict.sentence)
     return result
 
 
@@ -781,7 +1009,8 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
         _write_history(out, history_name(phase, order), phases[phase].history, cfg.space.labels)
     pictures = write_plots(cfg, out, phases, order, final)
     result = tune_result(cfg, phases, order, selection, final, wall, compile_s, tuning_s)
-    report = _report(cfg, sha, phases, order, final.scored, final.held, final.test, selection, result, argv)
+    report = _report(cfg, sha, phases, order, final.scored, final.held, final.test, selection, result, argv,
+                     final.verdict)
     atomic_text(os.path.join(out, "report.md"), report)
     histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, cfg.tune.seed, backend=cfg.backend, argv=argv,
@@ -797,7 +1026,33 @@ def scenario_label(s: scoring.ScenarioRef) -> str:
     return replay.scenario_label(s.name, s.variant, s.slope_deg)
 
 
-TUNER_NAMES = {"es": "ES", "cmaes": "CMA-ES (pure numpy, tuners.py)", "autodiff": "autodiff"}
+TUNER_NAMES = {"es": "ES", "cmaes": "CMA-ES (pure numpy, tuners.py)", "autodiff": "autodiff", SCREEN: "Sobol screen"}
+LIBRARY_CMAES = "CMA-ES (the cmaes package)"
+
+
+def tuner_name(cfg, method: str) -> str:
+    """How reports name tuner ``method`` of ``cfg``."""
+    if method == "cmaes" and cfg.tune.cmaes.implementation == "cmaes":
+        return LIBRARY_CMAES
+    return TUNER_NAMES[method]
+
+
+def _search_line(t: config.Tune) -> str:
+    """The ranking, the race and the screen of a tune, as the report's first lines name them."""
+    parts = []
+    if t.ranking == "feasibility_first":
+        parts.append("ranked feasibility first (the worst scenario's success-rate shortfall below "
+                     "objective.min_success_rate, then status, then objective)")
+    if t.halving is not None:
+        parts.append(f"each iteration raced over its draws by successive halving (first rung {t.halving.first_samples} "
+                     f"draws, keep {t.halving.keep:g})")
+    if t.screen is not None:
+        parts.append(f"started from the best of a screen of {t.screen.count} Sobol points and the start, raced from "
+                     f"{t.screen.first_samples} draws (seed {t.screen.seed})")
+    if t.method == "cmaes" and t.cmaes.implementation == "cmaes":
+        parts.append(f"CMA-ES of the cmaes package, {t.cmaes.restarts} IPOP restarts allowed"
+                     + (", learning-rate adaptation" if t.cmaes.lr_adapt else ""))
+    return "; ".join(parts)
 
 
 def _method_line(t: config.Tune) -> str:
@@ -810,7 +1065,7 @@ def _method_line(t: config.Tune) -> str:
             f"last {t.autodiff.horizon_steps} control steps, clipped to global norm {t.autodiff.clip_norm:g}")
 
 
-def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, result, argv):
+def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, result, argv, verdict=None):
     from tecvp_jax.store import provenance
 
     t = cfg.tune
@@ -819,11 +1074,14 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
     best = selection.best
     fmt = scoring.fmt
     lines = [f"# Tuning `{cfg.name}` ({t.method})", ""]
+    if verdict is not None:
+        lines += [f"**{verdict.sentence}**", ""]
     budget = main.rollouts_used
     per_iter = budget // max(main.iteration, 1)
     lines += ["- dimensions (log space, bounds): " + ", ".join(
         f"{d.label} [{d.low:g}, {d.high:g}]" for d in space.dimensions),
         f"- start: {t.start.gain_set or t.start.file} x {t.start.factor:g}" + _method_line(t),
+        *([f"- search: {_search_line(t)}"] if _search_line(t) else []),
         f"- budget: {main.iteration} iterations, {budget} rollouts ({per_iter} per iteration)"
         + (f" per tuner ({', '.join(order)})" if len(order) > 1 else "")
         + f"; wall {result['wall_time_s']:.1f} s this invocation (compiling {result['compile_time_s']:.1f} s"
@@ -859,7 +1117,7 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
         lines.append(row)
     exported = f"`{best.label}`, " if len(selection.candidates) > 1 or t.validation is not None else ""
     start_row = f", start {fmt(main.history[0]['objective'])}" if t.method != "cmaes" else ""  # ES: the centre
-    lines += ["", f"Best: {exported}{TUNER_NAMES[best.method]}, iteration {best.iteration} (objective during "
+    lines += ["", f"Best: {exported}{tuner_name(cfg, best.method)}, iteration {best.iteration} (objective during "
                   f"tuning {fmt(best.tuning_objective)}{start_row}"
                   + ("; the gradient program's one-iteration solver" if best.method == "autodiff" else "")
                   + f"). Re-evaluated: best {fmt(result['best_objective'])}, start {fmt(result['start_objective'])}"
@@ -868,12 +1126,13 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
         lines += ["## Tuners compared (same start, sigma, rollouts per iteration and iterations)", "",
                   "| tuner | best objective (tuning) | rollouts |", "|---|---|---|"]
         for phase in order:
-            name = f"es + {t.optimizer.name}" if phase == "es" else TUNER_NAMES[phase]
+            name = f"es + {t.optimizer.name}" if phase == "es" else tuner_name(cfg, phase)
             lines.append(f"| {name} | {fmt(phases[phase].best.objective)} | {phases[phase].rollouts_used} |")
         first, second = (phases[p].best.objective for p in order[:2])
         lines += ["", f"{order[0]} / {order[1]} best objective: {first / second:.3f}" if second > 0 else "",
-                  f"Exported: the {TUNER_NAMES[best.method]} candidate (by {selection.by}).", ""]
-    lines += _selection_lines(cfg, selection, fmt) + _constraint_lines(cfg, selection, fmt) + _test_lines(cfg, test, fmt)
+                  f"Exported: the {tuner_name(cfg, best.method)} candidate (by {selection.by}).", ""]
+    lines += (_selection_lines(cfg, selection, fmt) + _constraint_lines(cfg, selection, fmt)
+              + _test_lines(cfg, test, fmt, verdict))
     if t.compare_sweep_summary:
         sw = t.compare_sweep_summary
         ours = main.best.objective
@@ -930,7 +1189,7 @@ def _selection_lines(cfg, s: Selection, fmt) -> list:
         why = "the best on the validation draws among the candidates that meet every constraint"
     elif s.met is False:
         why = "the least-violating candidate: none met every constraint"
-    lines += ["", f"Chosen: **{s.best.label}** ({TUNER_NAMES[s.best.method]}, iteration {s.best.iteration}): {why}.",
+    lines += ["", f"Chosen: **{s.best.label}** ({tuner_name(cfg, s.best.method)}, iteration {s.best.iteration}): {why}.",
               ""]
     return lines
 
@@ -959,7 +1218,7 @@ def _constraint_lines(cfg, s: Selection, fmt) -> list:
     return lines + [""]
 
 
-def _test_lines(cfg, test, fmt) -> list:
+def _test_lines(cfg, test, fmt, verdict=None) -> list:
     if test is None:
         return []
     v = cfg.tune.test
@@ -968,4 +1227,22 @@ def _test_lines(cfg, test, fmt) -> list:
     for i, label in enumerate(("best (exported)", "start", f"reference `{cfg.reference}`")):
         lines.append(f"| {label} | {fmt(test.objective[i])} | {fmt(candidate_success_rate(test, i), 3)} | "
                      f"{obj.STATUSES[test.status[i]]} |")
-    return lines + [""]
+    if verdict is None:
+        return lines + [""]
+    delay = verdict.delay_bound_ms is not None
+    lines += ["", "### The exported set against the constraints, scenario by scenario (test draws)", "",
+              f"Each scenario's share of ok test draws with its 95 % Wilson interval, held against {verdict.min_success_rate:g}"
+              + (f"; then every test draw again with its control delay set to the bound, {verdict.delay_bound_ms:g} ms "
+                 f"({verdict.delay_steps} steps)" if delay else "") + ".", "",
+              "| scenario | ok | success rate | 95 % interval | met |" + (" ok at the delay bound | met |" if delay else ""),
+              "|---|---|---|---|---|" + ("---|---|" if delay else "")]
+    for r in verdict.scenarios:
+        row = (f"| {r['scenario']} | {r['ok']}/{r['trials']} | {fmt(r['success_rate'], 3)} | "
+               f"[{fmt(r['wilson_low'], 3)}, {fmt(r['wilson_high'], 3)}] | {fmt(r['success_met'])} |")
+        if delay:
+            row += f" {r['delay_ok']}/{r['trials']} | {fmt(r['delay_met'])} |"
+        lines.append(row)
+    if verdict.routh_met is not None:
+        lines += ["", f"Routh margin of the tripod height loop: {fmt(verdict.routh_margin, 3)} (bound "
+                      f"{cfg.tune.constraints.min_routh_margin:g}): {fmt(verdict.routh_met)}."]
+    return lines + ["", verdict.sentence, ""]

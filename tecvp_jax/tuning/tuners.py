@@ -55,36 +55,56 @@ STATUS_PENALTY = 1e3  # CMA-ES minimises objective + STATUS_PENALTY * rank statu
 
 
 class Fitness(NamedTuple):
-    """What a step is told about the rows of ``ask``: their objectives and rank statuses (both (P,))."""
+    """What a step is told about the rows of ``ask`` (each (P,)).
+
+    ``objective`` and ``status`` (rank status) always; with ``tune.ranking: feasibility_first`` or a race over
+    draws (``tuning/halving.py``) also ``shortfall`` (the worst scenario's success rate below the minimum),
+    ``order`` (int indices best first: the ranking the tuner follows in place of its own) and ``full`` (bool:
+    the row saw every draw; only those may become the best point or a candidate)."""
 
     objective: np.ndarray
     status: np.ndarray
+    shortfall: np.ndarray | None = None
+    order: np.ndarray | None = None
+    full: np.ndarray | None = None
 
 
 class Best(NamedTuple):
-    """The best point so far (status first, then objective) and the iteration that evaluated it."""
+    """The best point so far (success-rate shortfall first, then status, then objective) and the iteration
+    that evaluated it."""
 
     theta: np.ndarray
     objective: float
     status: int
     iteration: int
+    shortfall: float = 0.0
 
 
 def no_best(theta0: np.ndarray) -> Best:
-    return Best(np.array(theta0, np.float64), float("inf"), NO_STATUS, 0)
+    return Best(np.array(theta0, np.float64), float("inf"), NO_STATUS, 0, float("inf"))
 
 
-def rank_key(objective, status) -> tuple:
-    """The order of points: status first, then objective (non-finite ones last)."""
-    return (int(status), float(objective) if np.isfinite(objective) else np.inf)
+def rank_key(objective, status, shortfall=0.0) -> tuple:
+    """The order of points: success-rate shortfall first (0 without feasibility ranking), then status, then
+    objective (non-finite ones last)."""
+    return (round(float(shortfall), 9), int(status), float(objective) if np.isfinite(objective) else np.inf)
 
 
 def updated_best(best: Best, thetas: np.ndarray, fitness: Fitness, iteration: int) -> Best:
-    """``best`` after seeing ``thetas`` in order (a later point replaces it only if strictly better)."""
+    """``best`` after seeing ``thetas`` in order (a later point replaces it only if strictly better; rows that
+    did not see every draw are skipped)."""
+    best_key = rank_key(best.objective, best.status, best.shortfall if np.isfinite(best.shortfall) else 0.0)
+    if best.status == NO_STATUS:
+        best_key = (np.inf, NO_STATUS, np.inf)
     for i in range(len(thetas)):
-        if rank_key(fitness.objective[i], fitness.status[i]) < rank_key(best.objective, best.status):
+        if fitness.full is not None and not fitness.full[i]:
+            continue
+        short = 0.0 if fitness.shortfall is None else float(fitness.shortfall[i])
+        key = rank_key(fitness.objective[i], fitness.status[i], short)
+        if key < best_key:
             best = Best(np.array(thetas[i], np.float64), float(fitness.objective[i]), int(fitness.status[i]),
-                        int(iteration))
+                        int(iteration), short)
+            best_key = key
     return best
 
 
@@ -279,9 +299,19 @@ def cmaes_ask(state: CmaesState, s: CmaesSettings) -> np.ndarray:
 
 
 def cmaes_values(fitness: Fitness) -> np.ndarray:
-    """What CMA-ES minimises: the objective (non-finite: 1e9) + 1e3 x the rank status."""
+    """What CMA-ES minimises: the objective (non-finite: 1e9) + 1e3 x the rank status; where the fitness
+    carries its own ``order``, each row's place in it."""
+    if fitness.order is not None:
+        return order_values(fitness.order)
     objective = np.asarray(fitness.objective, np.float64)
     return np.where(np.isfinite(objective), objective, NONFINITE_VALUE) + STATUS_PENALTY * np.asarray(fitness.status)
+
+
+def order_values(order) -> np.ndarray:
+    """(P,) float: each row's place in ``order`` (indices best first)."""
+    values = np.empty(len(order))
+    values[np.asarray(order)] = np.arange(len(order), dtype=np.float64)
+    return values
 
 
 def cmaes_step(state: CmaesState, s: CmaesSettings, fitness: Fitness) -> CmaesState:
@@ -325,6 +355,93 @@ def make_cmaes(s: CmaesSettings) -> Tuner:
     return Tuner("cmaes", lambda theta0: cmaes_init(theta0, s), lambda st: cmaes_ask(st, s),
                  lambda st, fitness: cmaes_step(st, s, fitness), cmaes_reported, lambda st: st.sigma,
                  lambda st: st.mean)
+
+
+# ----------------------------------------------------------------------- CMA-ES of the cmaes library, IPOP
+
+class IpopSettings(NamedTuple):
+    population: int  # lambda of the first run; each restart doubles it (IPOP)
+    sigma: float  # the initial step size of every run (log-gain units)
+    seed: int
+    log_low: np.ndarray
+    log_high: np.ndarray
+    iterations: int  # of the whole tune: the size of the told-values record
+    max_restarts: int  # 0: plain CMA-ES
+    lr_adapt: bool  # the library's learning-rate adaptation (Nomura et al. 2023), for noisy objectives
+
+
+class IpopState(NamedTuple):
+    """Everything a run of ``cmaes.CMA`` is rebuilt from: the library's object is replayed from its seed,
+    its start and the values it was told (``ipop_optimizer``), so the state is arrays a checkpoint stores."""
+
+    iteration: int  # generations done, over every run
+    restart: int  # runs before the current one
+    run_start: int  # the generation the current run began after
+    run_mean: np.ndarray  # (d,) its initial mean
+    told: np.ndarray  # (iterations, largest population): the values told at each generation (nan: unused)
+    best: Best
+    mean: np.ndarray  # (d,) the current run's mean (where the search stands)
+
+
+def ipop_population(s: IpopSettings, restart: int) -> int:
+    return s.population * 2 ** restart
+
+
+def ipop_init(theta0: np.ndarray, s: IpopSettings) -> IpopState:
+    theta0 = np.array(theta0, np.float64)
+    told = np.full((s.iterations, ipop_population(s, s.max_restarts)), np.nan)
+    return IpopState(0, 0, 0, theta0, told, no_best(theta0), theta0.copy())
+
+
+def ipop_optimizer(state: IpopState, s: IpopSettings):
+    """(the library's CMA of the current run after its generations so far, its next asks (lambda, d))."""
+    import cmaes
+
+    lam = ipop_population(s, state.restart)
+    bounds = np.stack([s.log_low, s.log_high], axis=1)
+    run = cmaes.CMA(mean=np.clip(state.run_mean, s.log_low, s.log_high), sigma=s.sigma, bounds=bounds,
+                    seed=int(np.random.SeedSequence([s.seed, state.restart]).generate_state(1)[0] % (2**31 - 1)),
+                    population_size=lam, lr_adapt=s.lr_adapt)
+    for generation in range(state.run_start, state.iteration):
+        asks = [run.ask() for _ in range(lam)]
+        run.tell(list(zip(asks, state.told[generation, :lam])))
+    return run, np.array([run.ask() for _ in range(lam)])
+
+
+def ipop_ask(state: IpopState, s: IpopSettings) -> np.ndarray:
+    return ipop_optimizer(state, s)[1]
+
+
+def ipop_step(state: IpopState, s: IpopSettings, fitness: Fitness) -> IpopState:
+    """Tell the run the generation's values (``cmaes_values``); a run the library stops (its should_stop:
+    flat values, tiny or huge steps, an ill-conditioned C) is followed, while restarts are left, by a run of
+    twice the population from the best point so far."""
+    run, asks = ipop_optimizer(state, s)
+    values = cmaes_values(fitness)
+    run.tell(list(zip(asks, values)))
+    told = state.told.copy()
+    told[state.iteration, :len(values)] = values
+    it = state.iteration + 1
+    best = updated_best(state.best, asks, fitness, it)
+    if state.restart < s.max_restarts and run.should_stop():
+        return IpopState(it, state.restart + 1, it, np.array(best.theta), told, best, np.array(best.theta))
+    return state._replace(iteration=it, told=told, best=best, mean=np.array(run.mean, np.float64))
+
+
+def ipop_reported(thetas: np.ndarray, fitness: Fitness) -> int:
+    return int(np.argmin(cmaes_values(fitness)))
+
+
+def make_ipop(s: IpopSettings) -> Tuner:
+    def centre(state):
+        return state.mean
+
+    def diagnostic(state):
+        run = ipop_optimizer(state, s)[0]
+        return float(run._sigma)  # the library's step size (no public accessor)
+
+    return Tuner("cmaes", lambda theta0: ipop_init(theta0, s), lambda st: ipop_ask(st, s),
+                 lambda st, fitness: ipop_step(st, s, fitness), ipop_reported, diagnostic, centre)
 
 
 # ------------------------------------------------------------------------------------------ gradient descent

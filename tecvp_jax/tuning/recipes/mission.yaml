@@ -1,0 +1,75 @@
+# yaml-language-server: $schema=./tecvp-config.schema.json
+# The mission recipe: robust gains for any robot of this kind, from one command.
+#   tecvp tune --robot ROBOT.yaml --out DIR                 # this recipe, as it is
+#   tecvp tune --robot ROBOT.yaml my.yaml --out DIR         # my.yaml: `extends: mission` and what it changes
+# Nothing here names a robot: the gain bounds are relative to the robot's carried-over `tuned` set, the
+# perturbation ranges are the paper robot's and scale with the robot (masses and forces x its weight, lengths
+# x its size), the objective's force targets scale with its weight (docs/robot.md, "What scales").
+# - every gait: a tripod period, the switching sequence, wheeled_slope (all three variants) at 0, 4, 8, 12 deg;
+# - the realistic mix of `tecvp robustness`, motors at 85-100 % of their strength;
+# - search: a Sobol screen of the box raced over draws (successive halving), then CMA-ES from its best, each
+#   generation raced over fresh draws, ranked feasibility first (the worst scenario's success rate, then the
+#   objective);
+# - selection on validation draws under hard constraints (>= 95 % ok on every scenario, delay margin >= 4 ms,
+#   Routh margin >= 1), then the exported set checked on test draws that neither saw.
+name: mission
+controller: tecvp
+backend: mujoco
+scenarios:
+  - {name: tripod, periods: 1, weight: 4}
+  - {name: switching, weight: 4}
+  - {name: wheeled_slope, variant: all}
+  - {name: wheeled_slope, variant: one_side}
+  - {name: wheeled_slope, variant: one_side_active}
+slopes_deg: [0, 4, 8, 12]
+gain_space:
+  base: tuned
+  parameters:
+    - {gain: K, span: 30}
+    - {gain: Kd, span: 30}
+    - {gain: Kk, span: 100}
+    - {gain: Kdf, span: 30}
+    - {gain: Kkf, span: 30}
+    - {gain: Ks, span: 30}
+    - {gain: Kds, span: 30}
+    - {gain: Kks, span: 1000}
+objective:
+  weights: {x_rmse_m: 100, z_rmse_m: 100, roll_max_abs_rad: 10, pitch_max_abs_rad: 10}
+  fall_penalty: 10
+  aggregate: {method: cvar, alpha: 0.25}
+  scenario_aggregate: mean
+  min_success_rate: 0.95
+perturbations:
+  scale_with_robot: true
+  samples: 4
+  seed: 3000
+  latency_steps: {low: 0, high: 2}
+  encoder_resolution_rad: 1.0e-4
+  joint_angle_noise_rad: 5.0e-5
+  joint_rate_noise_rad_s: 0.02
+  imu_attitude_noise_rad: 1.0e-3
+  imu_rate_noise_rad_s: 5.0e-3
+  torso_position_noise_m: 5.0e-4
+  torso_velocity_noise_m_s: 5.0e-3
+  payload_kg: {low: 0, high: 15}
+  payload_offset_m: {low: 0, high: 0.1}
+  friction: {low: 0.4, high: 1.0}
+  motor_strength_scale: {low: 0.85, high: 1.0}
+  push: {force_n: 100, duration_s: 0.1, time_s: {low: 0.5, high: 2.0}}
+batch_size: 64
+early_stop: true   # a rollout that fell stops costing physics (its status and criteria unchanged)
+reference: tuned
+tune:
+  method: cmaes
+  iterations: 6
+  seed: 0
+  start: {gain_set: tuned}
+  es: {population: 11, sigma: 0.5}   # CMA-ES asks 12 points a generation
+  cmaes: {implementation: cmaes, restarts: 2}
+  ranking: feasibility_first
+  resample: every_iteration
+  halving: {first_samples: 1}   # 12 points on 1 draw, the best 6 on 2, the best 3 on all 4
+  screen: {count: 31, first_samples: 1, seed: 0}   # 32 points on 1 draw, 16 on 2, 8 on 4
+  validation: {samples: 16, seed: 3001, candidates: 3, finalists: 1, max_delay_ms: 6}
+  test: {samples: 32, seed: 3002}
+  constraints: {min_success_rate: 0.95, min_delay_margin_ms: 4, min_routh_margin: 1.0}
