@@ -151,6 +151,9 @@ def _build_parser():
                          "realistic set, tuning/defaults.py default_robustness_config)")
     ro.add_argument("--samples", type=int, default=None,
                     help="random draws per scenario and slope (default: the config's perturbations.samples)")
+    ro.add_argument("--axis-samples", type=int, default=None,
+                    help="draws of each perturbation key alone at its range's end (default 8; 0 leaves the per-axis "
+                         "part out)")
     ro.add_argument("--out", default="out/robustness", help="output folder")
     _overwrite_option(ro)
     ro.add_argument("--json", metavar="FILE", default=None,
@@ -664,6 +667,8 @@ def cmd_robustness(args, argv) -> int:
 
     if args.samples is not None and not 1 <= args.samples <= 10_000:
         raise InputError(f"--samples: must be 1-10000, got {args.samples}")
+    if args.axis_samples is not None and not 0 <= args.axis_samples <= 1000:
+        raise InputError(f"--axis-samples: must be 0-1000, got {args.axis_samples}")
     inputs = [*args.gains_files, args.config, args.robot]
     _check_out_folder(args.out, args, inputs)
     if args.json is not None:
@@ -695,7 +700,8 @@ def _robustness_on_executor(args, argv, cfg, sha, files, labels) -> int:
     from tecvp_jax.tuning import robustness
 
     with atomic_folder(args.out) as tmp:
-        docs = robustness.run_gains_files(files, labels, cfg, sha, argv)
+        axis = robustness.AXIS_SAMPLES if args.axis_samples is None else args.axis_samples
+        docs = robustness.run_gains_files(files, labels, cfg, sha, argv, axis)
         robustness.write_outputs(tmp, docs, [path for path, _ in files])
     if args.json is not None:
         atomic_json(args.json, docs[0] if len(docs) == 1 else robustness.comparison(docs))

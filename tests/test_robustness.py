@@ -79,6 +79,11 @@ def test_robustness_is_deterministic_and_compares_several_files_on_the_same_draw
     assert table["rows"][0]["delay_margin_ms"] == alone["delay_margin_ms"]
     text = (tmp_path / "b" / "comparison.md").read_text()
     assert "| tuned |" in text and "| tripod_grid |" in text and "delay margin [ms]" in text
+    lean = _robustness(tmp_path, tuned_file, tmp_path / "c", ["--axis-samples", "0"])
+    assert lean["per_axis"] == {} and "left out (`--axis-samples 0`)" in (tmp_path / "c" / "report.md").read_text()
+    lean.pop("provenance")
+    for key in ("success_rate", "delay_margin_ms", "gain_margin_low", "gain_margin_high", "metrics", "scenarios"):
+        assert lean[key] == alone[key], key
 
 
 def test_robustness_refuses_bad_input_in_one_line(tmp_path, tuned_file):
@@ -86,6 +91,7 @@ def test_robustness_refuses_bad_input_in_one_line(tmp_path, tuned_file):
     bad.write_text(yaml.safe_dump({**CONFIG, "perturbations": {"samples": 2, "latency_steps": -1}}))
     for argv, expected in ((["robustness", str(tuned_file), "--config", str(bad)], "perturbations.latency_steps"),
                            (["robustness", str(tuned_file), "--samples", "0"], "--samples: must be 1-10000"),
+                           (["robustness", str(tuned_file), "--axis-samples", "-1"], "--axis-samples: must be 0-1000"),
                            (["robustness", str(tmp_path / "absent.json")], "absent.json")):
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):

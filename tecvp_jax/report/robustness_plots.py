@@ -54,16 +54,21 @@ def plot_robustness(doc: dict, folder: str) -> str:
     else:
         axes[1].axis("off")
     names = list(doc["per_axis"])
-    rates = [doc["per_axis"][k]["success_rate"] for k in names]
-    colours = [STATUS_COLOURS[doc["per_axis"][k]["worst_status"]] for k in names]
-    y = np.arange(len(names))
-    axes[2].barh(y, rates, color=colours)
-    axes[2].set_yticks(y, [n.replace("_", " ") for n in names], fontsize=7)
-    axes[2].set_xlim(0, 1)
-    axes[2].invert_yaxis()
-    axes[2].set_xlabel("success rate (colour: worst status)")
-    axes[2].set_title(f"One key at its high end; all draws: {doc['success_rate']:.2f}")
-    axes[2].grid(alpha=0.3, axis="x")
+    if names:
+        rates = [doc["per_axis"][k]["success_rate"] for k in names]
+        colours = [STATUS_COLOURS[doc["per_axis"][k]["worst_status"]] for k in names]
+        y = np.arange(len(names))
+        axes[2].barh(y, rates, color=colours)
+        axes[2].set_yticks(y, [n.replace("_", " ") for n in names], fontsize=7)
+        axes[2].set_xlim(0, 1)
+        axes[2].invert_yaxis()
+        axes[2].set_xlabel("success rate (colour: worst status)")
+        axes[2].set_title(f"One key at its high end; all draws: {doc['success_rate']:.2f}")
+        axes[2].grid(alpha=0.3, axis="x")
+    else:
+        axes[2].text(0.5, 0.5, f"one key at a time: left out\nall draws: success rate {doc['success_rate']:.2f}",
+                     ha="center", va="center", transform=axes[2].transAxes)
+        axes[2].axis("off")
     name = doc.get("label") or os.path.basename(doc["gains_file"])
     fig.suptitle(f"Robustness of {name} ({doc['backend']}, {doc['samples']} draws)", fontsize=11)
     fig.tight_layout()

@@ -121,6 +121,17 @@ def padded_batch_size(batch_size: int, device_count: int | None = None) -> int:
     return -(-batch_size // count) * count
 
 
+PADDINGS = ("batch", "power_of_two")
+
+
+def _padded_size(rows: int, batch_size: int, pad: str) -> int:
+    """The rows a chunk of ``rows`` runs: ``batch_size`` (pad ``batch``: one compiled shape) or the next power
+    of two up to it (``power_of_two``: at most log2(batch_size) + 1 shapes, little padding)."""
+    if pad not in PADDINGS:
+        raise ValueError(f"pad: one of {', '.join(PADDINGS)}, got {pad!r}")
+    return batch_size if pad == "batch" else min(batch_size, 1 << max(rows - 1, 0).bit_length())
+
+
 def _pad_rows(rows: list, size: int) -> list:
     """``rows`` padded to ``size`` with copies of its last row."""
     return list(rows) + [rows[-1]] * (size - len(rows))
@@ -359,8 +370,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
         for s, c, chunk in todo:
             prog = program(scenario_key(controller, scenario_specs[s], robot_value), backend,
                            perturbations)  # built, not compiled
-            size = batch_size if pad == "batch" else min(batch_size, 1 << max(len(chunk) - 1, 0).bit_length())
-            padded = _pad_rows(chunk, size)  # one compiled shape per scenario (pad batch), or a few
+            padded = _pad_rows(chunk, _padded_size(len(chunk), batch_size, pad))  # one shape per scenario, or a few
             for i in padded:
                 if (s, rows[i][2]) not in terrains:
                     terrains[(s, rows[i][2])] = terrain_for(prog, rows[i][2])
@@ -390,7 +400,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
 
 
 def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, batch_size: int,
-                  executor=None, stop_fallen: bool = False) -> dict:
+                  executor=None, stop_fallen: bool = False, pad: str = "batch") -> dict:
     """Run arbitrary rollouts through one scenario's program: row i has gains ``flat_gains[i]``, terrain
     ``terrains[i]`` and, for a perturbed program, draw ``i`` of the batched ``draws`` (``None`` otherwise).
     Chunks of ``batch_size`` (the last padded), so one compiled shape serves them all, run on ``executor``
@@ -404,7 +414,7 @@ def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, 
     def tasks():
         for start in range(0, total, batch_size):
             rows = list(range(start, min(start + batch_size, total)))
-            padded = _pad_rows(rows, batch_size)
+            padded = _pad_rows(rows, _padded_size(len(rows), batch_size, pad))
             chunk_draws = None if draws is None else jax.tree.map(lambda x: np.asarray(x)[padded], draws)
             yield start, ChunkTask(prog.key, prog.backend, prog.perturbations, flat_gains[padded],
                                    stack_terrains([terrains[i] for i in padded]), chunk_draws, len(rows),

@@ -104,11 +104,14 @@ def search_spec(spec: pert.PerturbationSpec) -> pert.PerturbationSpec:
     return pert.PerturbationSpec(spec.samples, spec.seed, tuple(sorted(ranges.items())))
 
 
-def axis_specs(spec: pert.PerturbationSpec) -> dict:
-    """Per key of ``spec`` (the push as one): a spec with that key alone, at the high end of its range (the
-    push's force and duration high, its start in the middle of its range); and, as ``KEY@low``, at the low end
-    where the range has one (friction, strength and scale factors are harsher there)."""
+def axis_specs(spec: pert.PerturbationSpec, samples: int = AXIS_SAMPLES) -> dict:
+    """Per key of ``spec`` (the push as one): a spec of ``samples`` draws with that key alone, at the high end
+    of its range (the push's force and duration high, its start in the middle of its range); and, as
+    ``KEY@low``, at the low end where the range has one (friction, strength and scale factors are harsher
+    there). None with ``samples`` 0."""
     out = {}
+    if samples == 0:
+        return out
     ranges = dict(spec.ranges)
     for key, r in ranges.items():
         if key.startswith("push.") or key == "terrain_wavelength_m":
@@ -121,11 +124,11 @@ def axis_specs(spec: pert.PerturbationSpec) -> dict:
                 keys["terrain_wavelength_m"] = ranges["terrain_wavelength_m"].high
             if key == "terrain_roughness_m" and value <= 0:
                 continue  # no rough ground at all: nothing to report
-            out[key + end] = (value, pert.make_spec(AXIS_SAMPLES, spec.seed, keys))
+            out[key + end] = (value, pert.make_spec(samples, spec.seed, keys))
     if "push.force_n" in ranges:
         push = {"force_n": ranges["push.force_n"].high, "duration_s": ranges["push.duration_s"].high,
                 "time_s": 0.5 * (ranges["push.time_s"].low + ranges["push.time_s"].high)}
-        out["push"] = (push, pert.make_spec(AXIS_SAMPLES, spec.seed, {"push": push}))
+        out["push"] = (push, pert.make_spec(samples, spec.seed, {"push": push}))
     return out
 
 
@@ -158,12 +161,12 @@ def _stats(values, alpha, smaller_is_worse=False):
     return {"mean": float(np.mean(values)), "cvar": sign * risk.cvar(signed, alpha), "worst": sign * float(np.max(signed))}
 
 
-def run(gains_path: str, cfg: config_lib.Config, gains) -> dict:
+def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS_SAMPLES) -> dict:
     """Every part above for the gains of ``gains_path``; returns the ``robustness.json`` document (without
     provenance)."""
     spec = cfg.perturbation_spec
     wide = search_spec(spec)
-    axes = axis_specs(spec)
+    axes = axis_specs(spec, axis_samples)
     layout = gs.GainLayout(cfg.controller)
     flat = layout.flatten(gains)
     alpha = cfg.objective.aggregate.alpha
@@ -266,7 +269,7 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
     per_axis = {}
     for key, (value, _) in axes.items():
         mine = [r for r in parts["axis"] if r["label"][0] == key]
-        per_axis[key] = {"value": value, "samples": AXIS_SAMPLES,
+        per_axis[key] = {"value": value, "samples": len(mine),
                          "success_rate": float(np.mean([r["status"] == 0 for r in mine])),
                          "worst_status": obj.STATUSES[max(r["status"] for r in mine)],
                          "objective_mean": float(np.mean([r["objective"] for r in mine])),
@@ -363,6 +366,9 @@ def render(doc: dict) -> str:
               "| metric | mean | CVaR | worst |", "|---|---|---|---|"]
     for k, m in doc["metrics"].items():
         lines.append(f"| {k} | {fmt(m['mean'])} | {fmt(m['cvar'])} | {fmt(m['worst'])} |")
+    if not doc["per_axis"]:
+        return "\n".join(lines + ["", "One perturbation at a time: left out (`--axis-samples 0`).", "",
+                                  "![delay, gain factor and per-key outcomes](robustness.png)", ""])
     lines += ["", "## One perturbation at a time, at the high end of its range (`@low`: at the low end)", "",
               "| key | value | success rate | worst status | mean objective | mean x RMS [m] |", "|---|---|---|---|---|---|"]
     for k, a in doc["per_axis"].items():
@@ -480,7 +486,8 @@ def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
     return lines
 
 
-def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Config, sha: str, argv=None) -> list[dict]:
+def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Config, sha: str, argv=None,
+                    axis_samples: int = AXIS_SAMPLES) -> list[dict]:
     """``run`` on every (path, gains) of ``files``: the documents, each with its ``label`` and a provenance
     block (the config's sha256 and seed, the gains file's sha256 or, for a named set, its values')."""
     from tecvp_jax.store import provenance
@@ -489,7 +496,7 @@ def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Confi
 
     docs = []
     for (path, gains), label in zip(files, labels):
-        doc = run(path, cfg, gains)
+        doc = run(path, cfg, gains, axis_samples)
         doc["label"] = label
         doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv,
                                               executor=executor_lib.current().record(), robot=cfg.robot_value)

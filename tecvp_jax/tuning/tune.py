@@ -501,10 +501,14 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
     _save_checkpoint(out, ckpt_key, phases)
     tuning_s = time.perf_counter() - wall_start  # this invocation's iterations (none when resuming a finished run)
     theta0 = start_theta(cfg)  # the report's start: the configured one (the screen's best is a candidate)
-    selection = select(cfg, evaluate, phases, ([SCREEN] if SCREEN in phases else []) + order)
+    def note(text):
+        if show_progress:
+            print(f"tune {cfg.name} {text}, {time.perf_counter() - wall_start:.0f} s", flush=True)
+
+    selection = select(cfg, evaluate, phases, ([SCREEN] if SCREEN in phases else []) + order, note)
     wall = time.perf_counter() - wall_start
     return _write_outputs(cfg, sha, out, phases, order, theta0, selection, evaluate, wall,
-                          ev.compile_seconds() - compile_before, argv, tuning_s)
+                          ev.compile_seconds() - compile_before, argv, tuning_s, note)
 
 
 # ------------------------------------------------------------------------------------------------ selection
@@ -602,17 +606,19 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
     for scen in cfg.scenarios:
         prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
         base = [pert.draw(draw_spec, d, prog.start_contacts_xy) for d in range(draw_spec.samples)]
-        for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]):
-            setups.append((prog, ev.terrain_for(prog, slope), base))
+        terrains = [ev.terrain_for(prog, slope) for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0])]
+        setups.append((prog, terrains, base))
     margins, alive = [None] * len(flats), list(range(len(flats)))
     last = robustness.MAX_DELAY_STEPS if max_steps is None else min(max_steps, robustness.MAX_DELAY_STEPS)
     for k in range(last + 1):
         ok = {g: [] for g in alive}
-        for prog, terrain, base in setups:
-            rows = [(g, p._replace(latency_steps=np.asarray(k))) for g in alive for p in base]
-            metrics = ev.evaluate_rows(prog, flats[[g for g, _ in rows]], [terrain] * len(rows),
-                                       pert.as_batch([p for _, p in rows]), cfg.batch_size, stop_fallen=cfg.early_stop)
-            for (g, _), status in zip(rows, metrics["status"]):
+        for prog, terrains, base in setups:  # every slope of a scenario in one call: fuller chunks
+            rows = [(g, terrain, p._replace(latency_steps=np.asarray(k))) for terrain in terrains for g in alive
+                    for p in base]
+            metrics = ev.evaluate_rows(prog, flats[[g for g, _, _ in rows]], [t for _, t, _ in rows],
+                                       pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
+                                       stop_fallen=cfg.early_stop, pad=_pad(cfg))
+            for (g, _, _), status in zip(rows, metrics["status"]):
                 ok[g].append(int(status) == 0)
         for g in list(alive):
             if np.mean(ok[g]) < threshold - 1e-12:
@@ -629,7 +635,7 @@ def draw_spec_of(cfg, block):
     return cfg.perturbation_spec._replace(samples=block.samples, seed=block.seed)
 
 
-def select(cfg, evaluate: _Objective, phases: dict, order: list) -> Selection:
+def select(cfg, evaluate: _Objective, phases: dict, order: list, note=None) -> Selection:
     """The exported candidate. Without validation: the best point of the tuners by tuning objective (status
     first; ties: the configured method's). With validation: every candidate on the validation draws, ranked
     there (``Scored.order``: the objective after ``objective.min_success_rate``); with constraints, the
@@ -643,6 +649,8 @@ def select(cfg, evaluate: _Objective, phases: dict, order: list) -> Selection:
         return Selection(cands, min(range(len(cands)), key=lambda i: (keys[i], i)), "tuning objective")
     cands = candidates_of(phases, order, with_pools=True)
     spec = draw_spec_of(cfg, t.validation)
+    if note is not None:
+        note(f"[validation] {len(cands)} candidates on {spec.samples} draws (seed {spec.seed})")
     flats = space.to_flat(np.exp(np.stack([c.theta for c in cands])))
     started = time.perf_counter()
     scored = evaluate.scored(flats, draw_spec=spec)
@@ -660,6 +668,8 @@ def select(cfg, evaluate: _Objective, phases: dict, order: list) -> Selection:
     if c.min_delay_margin_ms is not None:
         finalists = tuple(by_cheap[:t.validation.finalists])
         threshold = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
+        if note is not None:
+            note(f"[validation] the delay margin of {len(finalists)} finalist(s), up to {t.validation.max_delay_ms} ms")
         started = time.perf_counter()
         step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
         cap = int(round(t.validation.max_delay_ms / step_ms))
@@ -825,6 +835,12 @@ class TestVerdict(NamedTuple):
     sentence: str
 
 
+def _pad(cfg) -> str:
+    """How the delay searches pad their chunks: to the next power of two where fallen rollouts stop early (the
+    mission recipe's runs), else to ``batch_size`` (the chunk shapes the earlier committed tunes ran)."""
+    return "power_of_two" if cfg.early_stop else "batch"
+
+
 def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
     """Per gain row, per scenario (entry x slope, in ``Scored`` order): (ok count, draws) with every draw of
     ``draw_spec``'s control delay set to ``steps`` (``tecvp robustness``'s wide-latency program)."""
@@ -837,14 +853,15 @@ def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
         prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
         base = [pert.draw(draw_spec, d, prog.start_contacts_xy)._replace(latency_steps=np.asarray(steps))
                 for d in range(draw_spec.samples)]
-        for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]):
-            rows = [(g, p) for g in range(len(flats)) for p in base]
-            metrics = ev.evaluate_rows(prog, flats[[g for g, _ in rows]], [ev.terrain_for(prog, slope)] * len(rows),
-                                       pert.as_batch([p for _, p in rows]), cfg.batch_size,
-                                       stop_fallen=cfg.early_stop)
-            ok = np.asarray(metrics["status"]).reshape(len(flats), draw_spec.samples) == 0
+        slopes = cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]
+        rows = [(ev.terrain_for(prog, slope), g, p) for slope in slopes for g in range(len(flats)) for p in base]
+        metrics = ev.evaluate_rows(prog, flats[[g for _, g, _ in rows]], [t for t, _, _ in rows],
+                                   pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
+                                   stop_fallen=cfg.early_stop, pad=_pad(cfg))
+        ok = np.asarray(metrics["status"]).reshape(len(slopes), len(flats), draw_spec.samples) == 0
+        for j in range(len(slopes)):
             for g in range(len(flats)):
-                out[g].append((int(ok[g].sum()), draw_spec.samples))
+                out[g].append((int(ok[j, g].sum()), draw_spec.samples))
     return out
 
 
@@ -857,7 +874,7 @@ def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) 
     c = cfg.tune.constraints
     rate = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
     ok = test.rollout_status == 0
-    rows, misses = [], []
+    rows = []
     for k, ref in enumerate(test.scenarios):
         mine = (test.evaluation.gain_set == 0) & (test.scenario_of_rollout == k)
         good, trials = int(ok[mine].sum()), int(mine.sum())
@@ -865,16 +882,21 @@ def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) 
         label = scenario_label(ref)
         row = {"scenario": label, "ok": good, "trials": trials, "success_rate": good / trials, "wilson_low": low,
                "wilson_high": high, "success_met": good / trials >= rate - 1e-12}
-        if not row["success_met"]:
-            misses.append(f"{label} {good}/{trials} ok")
         if delay is not None:
             d_ok, d_trials = delay[k]
             row.update(delay_ok=d_ok, delay_success_rate=d_ok / d_trials, delay_met=d_ok / d_trials >= rate - 1e-12)
-            if not row["delay_met"]:
-                misses.append(f"{label} {d_ok}/{d_trials} ok at a {c.min_delay_margin_ms:g} ms delay")
         rows.append(row)
     routh = float(test.margins["routh_margin_tripod"][0])
     routh_met = None if c.min_routh_margin is None else bool(np.isfinite(routh) and routh >= c.min_routh_margin)
+    misses = []
+    for met, count, what in (("success_met", "ok", f"below {rate:.0%} ok"),
+                             ("delay_met", "delay_ok", f"below {rate:.0%} ok with a {c.min_delay_margin_ms or 0:g} "
+                                                       "ms control delay")):
+        failed = sorted((r for r in rows if r.get(met) is False), key=lambda r: r[count])
+        if failed:
+            worst = ", ".join(f"{r['scenario']} {r[count]}/{r['trials']}" for r in failed[:3])
+            misses.append(f"{what} on {len(failed)} of {len(rows)} scenarios ({'worst: ' if len(failed) > 3 else ''}"
+                          f"{worst})")
     if routh_met is False:
         misses.append(f"Routh margin {routh:.3g} < {c.min_routh_margin:g}")
     n, draws = len(rows), cfg.tune.test.samples
@@ -886,13 +908,12 @@ def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) 
                     + (f", Routh margin {routh:.3g} >= {c.min_routh_margin:g}" if routh_met else "")
                     + f" (lowest: {worst['scenario']}, {worst['ok']}/{worst['trials']} ok).")
     else:
-        sentence = (f"The exported gains did NOT meet every constraint on the {draws} test draws (>= {rate:.0%} ok on "
-                    f"each of the {n} scenarios" + (f", also with a {c.min_delay_margin_ms:g} ms control delay"
-                                                   if delay else "") + "): " + "; ".join(misses) + ".")
+        sentence = f"The exported gains did NOT meet every constraint on the {draws} test draws: " + "; ".join(misses) + "."
     return TestVerdict(not misses, rows, rate, c.min_delay_margin_ms, delay_steps, routh, routh_met, sentence)
 
 
-def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, evaluate: _Objective) -> FinalRun:
+def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, evaluate: _Objective,
+              note=None) -> FinalRun:
     """Evaluate the exported set, the start and the reference once more (``FinalRun``)."""
     t, space = cfg.tune, cfg.space
     reference_flat = space.layout.flatten(cfg.reference_gains)
@@ -904,6 +925,8 @@ def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, eval
         held = evaluate.scored(flats, slopes=cfg.held_out_slopes_deg)
     final_s = time.perf_counter() - started
     started = time.perf_counter()
+    if note is not None and t.test is not None:
+        note(f"[test] the exported set on {t.test.samples} test draws (seed {t.test.seed})")
     test = evaluate.scored(flats, draw_spec=draw_spec_of(cfg, t.test)) if t.test is not None else None
     verdict = None
     if test is not None and test.perturbed and t.constraints is not None:
@@ -997,12 +1020,12 @@ def write_plots(cfg: config.Config, out: str, phases, order, final: FinalRun) ->
 
 
 def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, evaluate: _Objective, wall,
-                   compile_s, argv, tuning_s=None):
+                   compile_s, argv, tuning_s=None, note=None):
     """Score the result once more (``final_run``) and write best_gains.json, the histories, the plots,
     report.md and the folder's provenance record into ``out``. Returns ``tune_result``."""
     from tecvp_jax.store import provenance
 
-    final = final_run(cfg, theta0, selection, evaluate)
+    final = final_run(cfg, theta0, selection, evaluate, note)
     atomic_json(os.path.join(out, "best_gains.json"),
                 tune_gains_document(cfg, sha, phases, order, selection, final, argv))
     for phase in order:
