@@ -43,7 +43,11 @@ A config is a mapping with these keys (every key is optional; the defaults are t
                                    # scenario's draws (default mean, alpha 0.2)
       min_success_rate: 1.0        # with perturbations only: a set with a lower share of ok draws on any
                                    # scenario ranks after the rest
-    perturbations: {samples: 8, seed: 0, payload_kg: {low: 0, high: 15}, ...}   # docs/robustness.md
+    perturbations: {samples: 8, seed: 0, payload_kg: {low: 0, high: 15}, ...}   # docs/robustness.md;
+                                   # scale_with_robot: true: the ranges are the paper robot's, scaled to
+                                   # the robot (masses and forces x weight, lengths x size)
+    early_stop: false              # mujoco backend: a rollout that fell stops being stepped (same status)
+    extends: mission               # optional: this file changes a shipped recipe (tuning/recipes/)
     validation: {top_k: 5, samples: 16, seed: 1}   # sweep only, needs perturbations: the top_k gain sets
                                    # re-run on samples fresh draws (default perturbations.samples) of seed
                                    # (not perturbations.seed), ranked again; best_gains.json is that best
@@ -70,11 +74,16 @@ A config is a mapping with these keys (every key is optional; the defaults are t
       compare_sweep: null          # a sweep's summary.json (same scenarios and objective): its best in the report
       resample: never              # never | every_iteration (needs perturbations): iteration i (1-based)
                                    # evaluates on draws [(i - 1) * samples, i * samples) of perturbations.seed
-      validation: {samples: 8, seed: 1, candidates: 4, finalists: 3}   # optional (needs perturbations):
+      validation: {samples: 8, seed: 1, candidates: 4, finalists: 3, max_delay_ms: 20}   # optional:
                                    # the candidates re-evaluated on these draws, the best there exported
       test: {samples: 8, seed: 2}  # optional: the exported set evaluated once on held-out draws
       constraints: {min_success_rate: 0.9, min_delay_margin_ms: 2, min_routh_margin: 1.5}   # optional,
-                                   # each key optional; checked on the validation draws (needs validation)
+                                   # each key optional; checked on the validation draws (needs validation),
+                                   # and the exported set's verdict on the test draws
+      ranking: status              # or feasibility_first: the worst scenario's success-rate shortfall first
+      cmaes: {implementation: builtin, restarts: 0, lr_adapt: false}   # or cmaes (the package, IPOP)
+      halving: {first_samples: 1, keep: 0.5}   # cmaes: each generation raced over its draws
+      screen: {count: 31, first_samples: 1, keep: 0.5, seed: 0}   # a Sobol screen before the tuner
 
 A wrong or missing field raises ``ConfigError`` with one line: the field's path and what is allowed.
 
