@@ -76,6 +76,20 @@ def test_extends_changes_parts_of_the_recipe(tmp_path):
         config.load_config(bad, need_tune=True)
 
 
+def test_the_held_out_config_is_the_recipes_mix_on_draws_no_tune_saw():
+    """configs/mission_heldout.yaml, as `tecvp robustness` reads it: the recipe's scenarios and ranges scaled to
+    the robot, 64 draws of seed 4000."""
+    from tecvp_jax.tuning import robustness
+
+    held, _ = robustness.load_setup(os.path.join(ROOT, "configs", "mission_heldout.yaml"), None, None, COMPACT)
+    recipe, _ = config.load_config(config.recipe_path("mission"), need_tune=True, robot_path=COMPACT)
+    assert held.backend == "mujoco" and [s.name for s in held.scenarios] == [s.name for s in recipe.scenarios]
+    assert held.slopes_deg == recipe.slopes_deg
+    assert held.perturbation_spec.ranges == recipe.perturbation_spec.ranges
+    assert (held.perturbation_spec.samples, held.perturbation_spec.seed) == (64, 4000)
+    assert 4000 not in (recipe.perturbations.seed, recipe.tune.validation.seed, recipe.tune.test.seed)
+
+
 def test_tune_without_a_config_refuses_a_users_folder_before_any_work(tmp_path, capsys):
     folder = tmp_path / "mine"
     folder.mkdir()

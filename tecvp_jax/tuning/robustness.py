@@ -68,6 +68,7 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
     else:
         try:
             raw, sha = config_lib.read_config_file(config_path)
+            raw, sha = config_lib.extended(raw, sha)  # `extends: mission`: the recipe with the file's changes
         except config_lib.ConfigError as error:
             raise RobustnessError(str(error)) from None
         if not isinstance(raw, dict) or not raw:
