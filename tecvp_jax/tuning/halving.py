@@ -66,6 +66,12 @@ def rank_values(objective, shortfall, status) -> np.ndarray:
             + 10 * OBJECTIVE_CLIP * np.asarray(status, np.float64) + clipped)
 
 
+def shortfall(scored, min_success_rate: float) -> np.ndarray:
+    """(G,) how far each gain set's worst scenario's success rate (``Scored.worst_scenario_success_rate``) is
+    below ``min_success_rate`` (0: it meets it)."""
+    return np.maximum(0.0, min_success_rate - np.asarray(scored.worst_scenario_success_rate, np.float64))
+
+
 class Raced(NamedTuple):
     """The outcome of a race, per gain set (all (P,)) and in all."""
 
@@ -115,7 +121,7 @@ def race(flat: np.ndarray, rungs: list[Rung], evaluate: Callable, score: Callabl
     """
     num = len(flat)
     objective, status = np.full(num, np.inf), np.zeros(num, np.int64)
-    shortfall, seen = np.ones(num), np.zeros(num, np.int64)
+    short, seen = np.ones(num), np.zeros(num, np.int64)
     alive = np.arange(num)
     parts, maps, eliminated, rollouts, scored = [], [], [], 0, None
     done = 0
@@ -133,10 +139,10 @@ def race(flat: np.ndarray, rungs: list[Rung], evaluate: Callable, score: Callabl
         scored = score(flat[alive], subset)
         objective[alive] = scored.objective
         status[alive] = scored.rank_status
-        shortfall[alive] = np.maximum(0.0, min_success_rate - scored.worst_scenario_success_rate)
+        short[alive] = shortfall(scored, min_success_rate)
         seen[alive] = rung.draws
         done = rung.draws
-        values = rank_values(objective[alive], shortfall[alive], status[alive])
+        values = rank_values(objective[alive], short[alive], status[alive])
         ranked = alive[np.lexsort((alive, values))]
         if r + 1 < len(rungs):
             survivors = np.sort(ranked[:rungs[r + 1].points])
@@ -146,4 +152,4 @@ def race(flat: np.ndarray, rungs: list[Rung], evaluate: Callable, score: Callabl
         eliminated.append(ranked)
     order = np.concatenate(eliminated[::-1])
     full = seen == rungs[-1].draws
-    return Raced(objective, status, shortfall, seen, order, full, rollouts, scored)
+    return Raced(objective, status, short, seen, order, full, rollouts, scored)

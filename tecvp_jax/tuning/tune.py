@@ -278,7 +278,7 @@ class _Objective:
             scored = self(thetas, iteration)
             fitness = tuners.Fitness(np.asarray(scored.objective, np.float64), np.asarray(scored.rank_status, np.int64))
             if feasibility:
-                short = np.maximum(0.0, cfg.objective.min_success_rate - scored.worst_scenario_success_rate)
+                short = halving_lib.shortfall(scored, cfg.objective.min_success_rate)
                 values = halving_lib.rank_values(fitness.objective, short, fitness.status)
                 fitness = fitness._replace(shortfall=short, order=np.lexsort((np.arange(len(values)), values)))
             return fitness, len(thetas) * self.rollouts_per_gain_set
@@ -309,9 +309,8 @@ class _Objective:
         ``draw_spec`` (validation, test), on the tuning slopes or ``slopes``."""
         cfg = self.cfg if slopes is None else self.cfg.with_slopes(slopes)
         flat = np.asarray(flat, np.float64)
-        distinct, sources = np.unique(flat, axis=0, return_inverse=True)
+        distinct, first, sources = np.unique(flat, axis=0, return_index=True, return_inverse=True)
         if len(distinct) < len(flat):  # the same row twice (a start that is the reference): run it once
-            first = [int(np.flatnonzero(sources.reshape(-1) == u)[0]) for u in range(len(distinct))]
             order = np.argsort(first)  # in the order the rows come
             once = self.scored(flat[np.sort(first)], draw_offset, draw_spec, slopes).evaluation
             rank = np.empty(len(order), np.int64)
@@ -347,7 +346,7 @@ def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective
 
 
 SCREEN = "screen"
-SCREEN_COLUMNS = ("draws", "objective", "shortfall", "status", "place")  # screen.csv beside the gains
+SCREEN_COLUMNS = ("draws", "objective", "shortfall", "status", "place")  # ScreenState.rows (in the checkpoint)
 
 
 class ScreenState(NamedTuple):
@@ -409,12 +408,10 @@ def autodiff_iteration(phase: Phase, program, optimizer, space: gs.GainSpace, ro
                           pool=pooled(phase.pool, theta[None], fitness, it, pool_size))
 
 
-def _centre(state, tuner: tuners.Tuner | None = None) -> np.ndarray:
+def _centre(state) -> np.ndarray:
     """Where a tuner's search stands: CMA-ES's mean, the ES's (or gradient descent's) theta, the screen's best."""
     if isinstance(state, ScreenState):
         return np.array(state.best.theta, np.float64)
-    if tuner is not None:
-        return np.array(tuner.centre(state), np.float64)
     return np.array(state.mean if isinstance(state, (tuners.CmaesState, tuners.IpopState)) else state.theta,
                     np.float64)
 
@@ -458,6 +455,11 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
     wall_start = time.perf_counter()
     compile_before = ev.compile_seconds()
     pool_size = t.validation.candidates if t.validation is not None else 1
+
+    def note(text):
+        if show_progress:
+            print(f"tune {cfg.name} {text}, {time.perf_counter() - wall_start:.0f} s", flush=True)
+
     order = t.phases
     phases, advance = {}, {}
     if t.screen is not None:  # the Sobol screen first: the tuners start from its best point
@@ -467,11 +469,9 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
         if not phases[SCREEN].finished:
             phases[SCREEN] = screen_phase(phases[SCREEN], cfg, evaluate, theta0, pool_size)
             _save_checkpoint(out, ckpt_key, phases)
-            if show_progress:
-                h = phases[SCREEN].history[-1]
-                print(f"tune {cfg.name} [screen] {t.screen.count} Sobol points and the start raced over the draws: best "
-                      f"{h['best_objective']:.5g} ({h['status']}), rollouts {h['rollouts_used']}, "
-                      f"{time.perf_counter() - wall_start:.0f} s", flush=True)
+            h = phases[SCREEN].history[-1]
+            note(f"[screen] {t.screen.count} Sobol points and the start raced over the draws: best "
+                 f"{h['best_objective']:.5g} ({h['status']}), rollouts {h['rollouts_used']}")
         theta0 = np.array(phases[SCREEN].best.theta)
     for method in order:
         if method == "autodiff":
@@ -490,21 +490,15 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
         while phases[method].iteration < t.iterations:
             phases[method] = advance[method](phases[method])
             _save_checkpoint(out, ckpt_key, phases)
-            if show_progress:
-                h = phases[method].history[-1]
-                print(f"tune {cfg.name} [{method}] iteration {h['iteration']}/{t.iterations}: objective "
-                      f"{h['objective']:.5g} ({h['status']}), best {h['best_objective']:.5g}, rollouts "
-                      f"{h['rollouts_used']}, {time.perf_counter() - wall_start:.0f} s", flush=True)
+            h = phases[method].history[-1]
+            note(f"[{method}] iteration {h['iteration']}/{t.iterations}: objective {h['objective']:.5g} "
+                 f"({h['status']}), best {h['best_objective']:.5g}, rollouts {h['rollouts_used']}")
             if on_iteration is not None:
                 on_iteration(method, phases[method].iteration)
         phases[method] = phases[method]._replace(finished=True)
     _save_checkpoint(out, ckpt_key, phases)
     tuning_s = time.perf_counter() - wall_start  # this invocation's iterations (none when resuming a finished run)
     theta0 = start_theta(cfg)  # the report's start: the configured one (the screen's best is a candidate)
-    def note(text):
-        if show_progress:
-            print(f"tune {cfg.name} {text}, {time.perf_counter() - wall_start:.0f} s", flush=True)
-
     selection = select(cfg, evaluate, phases, ([SCREEN] if SCREEN in phases else []) + order, note)
     wall = time.perf_counter() - wall_start
     return _write_outputs(cfg, sha, out, phases, order, theta0, selection, evaluate, wall,
