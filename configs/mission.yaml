@@ -7,11 +7,13 @@
 # x its size), the objective's force targets scale with its weight (docs/robot.md, "What scales").
 # - every gait: a tripod period, the switching sequence, wheeled_slope (all three variants) at 0, 4, 8, 12 deg;
 # - the realistic mix of `tecvp robustness`, motors at 85-100 % of their strength;
-# - search: a Sobol screen of the box raced over draws (successive halving), then CMA-ES from its best, each
-#   generation raced over fresh draws, ranked feasibility first (the worst scenario's success rate, then the
-#   objective);
-# - selection on validation draws under hard constraints (>= 95 % ok on every scenario, delay margin >= 4 ms,
-#   Routh margin >= 1), then the exported set checked on test draws that neither saw.
+# - search: the wheeled gains screened alone on the wheeled scenarios, then the legged gains on the tripod and
+#   the switching sequence (Sobol points raced over draws by successive halving), then CMA-ES over every gain
+#   from their best, each generation raced over fresh draws, ranked feasibility first (the worst scenario's
+#   success rate, then the objective), on the mix with its latency widened to the delay bound (0-4 ms);
+# - selection on validation draws under hard constraints (>= 95 % ok on every scenario, a delay margin of the
+#   nominal robot >= 4 ms as tecvp robustness measures it, Routh margin >= 1), then the exported set checked on
+#   test draws that neither saw.
 name: mission
 controller: tecvp
 backend: mujoco
@@ -56,7 +58,7 @@ perturbations:
   friction: {low: 0.4, high: 1.0}
   motor_strength_scale: {low: 0.85, high: 1.0}
   push: {force_n: 100, duration_s: 0.1, time_s: {low: 0.5, high: 2.0}}
-batch_size: 64
+batch_size: 128
 early_stop: true   # a rollout that fell stops costing physics (its status and criteria unchanged)
 reference: tuned
 tune:
@@ -67,9 +69,12 @@ tune:
   es: {population: 11, sigma: 0.5}   # CMA-ES asks 12 points a generation
   cmaes: {implementation: cmaes, restarts: 2}
   ranking: feasibility_first
+  tuning_perturbations: {latency_steps: {low: 0, high: 4}}   # tuned up to the delay bound, held to the mix's 0-2
   resample: every_iteration
   halving: {first_samples: 1}   # 12 points on 1 draw, the best 6 on 2, the best 3 on all 4
-  screen: {count: 31, first_samples: 1, seed: 0}   # 32 points on 1 draw, 16 on 2, 8 on 4
-  validation: {samples: 16, seed: 3001, candidates: 3, finalists: 1, max_delay_ms: 6}
+  stages:   # each family alone on the scenarios it acts on, 32 points on 1 draw, 16 on 2, 8 on 4
+    - {name: wheeled, gains: [Ks, Kds, Kks], scenarios: [wheeled_slope], count: 31, first_samples: 1}
+    - {name: legged, gains: [K, Kd, Kk, Kdf, Kkf], scenarios: [tripod, switching], count: 31, first_samples: 1}
+  validation: {samples: 16, seed: 3001, candidates: 3, finalists: 2, max_delay_ms: 6}
   test: {samples: 32, seed: 3002}
-  constraints: {min_success_rate: 0.95, min_delay_margin_ms: 4, min_routh_margin: 1.0}
+  constraints: {min_success_rate: 0.95, min_delay_margin_ms: 4, delay_margin_on: nominal, min_routh_margin: 1.0}

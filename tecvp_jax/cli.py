@@ -383,7 +383,7 @@ def simulate_inputs(args, gains: dict, perturbations: dict | None = None) -> dic
     return {**inputs, "perturbations": perturbations} if perturbations is not None else inputs
 
 
-def _resolve_perturbations(args):
+def _resolve_perturbations(args, robot=None):
     """(spec, draw index, description for metrics.json) of `simulate`'s --perturbations/--draw or
     --perturb/--seed; (None, None, None) for the ideal robot. Checked before anything runs."""
     from tecvp_jax.tuning import replay
@@ -398,7 +398,7 @@ def _resolve_perturbations(args):
         raise InputError("--seed: applies to --perturb only (a --perturbations file has its own seed)")
     try:
         if args.perturbations is not None:
-            spec = replay.read_perturbations(args.perturbations)
+            spec = replay.read_perturbations(args.perturbations, robot)
             if args.draw is None:
                 raise InputError(f"--perturbations: give --draw N, the draw to replay (0-{spec.samples - 1})")
             if not 0 <= args.draw < spec.samples:
@@ -441,7 +441,7 @@ def cmd_simulate(args, argv) -> int:
         _check_output_file("--video", args.video, args, [args.gains, args.perturbations, args.robot])
     robot_value = _load_robot(args)
     gains, gains_source = _resolve_gains(args, robot_value)
-    spec, draw_index, perturbed = _resolve_perturbations(args)
+    spec, draw_index, perturbed = _resolve_perturbations(args, robot_value)
     model = sim_lib.replay_model(spec, robot_value)
     try:
         scenario = scenarios.make_scenario(args.scenario, args.controller, variant=args.variant,

@@ -13,6 +13,7 @@ import pytest
 
 from tecvp_jax import cli
 from tecvp_jax.control import gains as gains_lib
+from tecvp_jax.store import gains_io
 from tecvp_jax.tuning import config, halving, tune, tuners
 from tecvp_jax.tuning import evaluate as ev
 
@@ -35,7 +36,8 @@ def test_the_shipped_mission_config_is_the_recipe_and_names_no_robot():
     assert all(set(p) & {"span", "factors"} and not set(p) & {"low", "high"} for p in raw["gain_space"]["parameters"])
     assert {s["name"] for s in raw["scenarios"]} == {"tripod", "switching", "wheeled_slope"}
     assert raw["slopes_deg"] == [0, 4, 8, 12]
-    assert raw["tune"]["constraints"] == {"min_success_rate": 0.95, "min_delay_margin_ms": 4, "min_routh_margin": 1.0}
+    assert raw["tune"]["constraints"] == {"min_success_rate": 0.95, "min_delay_margin_ms": 4, "min_routh_margin": 1.0,
+                                         "delay_margin_on": "nominal"}
 
 
 def test_the_recipe_resolves_for_a_robot_file_scaled_to_it():
@@ -138,7 +140,56 @@ def test_bounds_given_two_ways_or_half_are_refused_in_one_line(tmp_path, k, mess
     assert "\n" not in str(error.value)
 
 
-# ----------------------------------------------------------------------------- ranking and halving
+# ------------------------------------------------------------------------------------- stages
+
+STAGES = """extends: mission
+tune:
+  stages: [{stage}]
+"""
+
+
+def test_the_recipes_stages_screen_each_family_alone_on_its_scenarios():
+    cfg, _ = config.load_config(MISSION, need_tune=True, robot_path=COMPACT)
+    cfg = cfg.with_space(tune.tuning_space(cfg))
+    wheeled, legged = cfg.tune.stages
+    theta0 = tune.start_theta(cfg)
+    thetas = tune.stage_thetas(cfg, wheeled, theta0)
+    idx = tune.stage_dimensions(cfg, wheeled)
+    assert [cfg.space.labels[j] for j in idx] == ["Ks", "Kds", "Kks"] and len(thetas) == wheeled.count + 1
+    np.testing.assert_array_equal(thetas[0], theta0)
+    others = np.setdiff1d(np.arange(cfg.space.ndim), idx)
+    np.testing.assert_array_equal(thetas[:, others], np.repeat(theta0[None, others], len(thetas), 0))
+    assert (thetas[1:, idx] >= cfg.space.log_low[idx]).all() and (thetas[1:, idx] <= cfg.space.log_high[idx]).all()
+    assert len(np.unique(thetas[1:, idx], axis=0)) == wheeled.count  # distinct points of the family's box
+    assert [s.name for s in tune.stage_config(cfg, wheeled).scenarios] == ["wheeled_slope"] * 3
+    assert [s.name for s in tune.stage_config(cfg, legged).scenarios] == ["tripod", "switching"]
+    offsets = [tune.stage_draw_offset(cfg, k) for k in range(2)]  # after every iteration's and the screen's draws
+    assert offsets == [(cfg.tune.iterations + 1) * 4, (cfg.tune.iterations + 2) * 4]
+
+
+@pytest.mark.parametrize("stage,message", [
+    ("{name: w, gains: [Kvmck], scenarios: [tripod], count: 3, first_samples: 1}", r"stages\[0\]\.gains: names Kvmck, not in gain_space\.parameters \(allowed: K, Kd"),
+    ("{name: w, gains: [Ks], scenarios: [tripod], count: 3, first_samples: 9}",
+     r"stages\[0\]\.first_samples: must be at most perturbations\.samples \(4\)"),
+    ("{name: w, gains: [Ks, Ks], scenarios: [tripod], count: 3, first_samples: 1}", r"gains: lists a name twice"),
+    ("{name: w, gains: [Ks], scenarios: [tripod], count: 3, first_samples: 1}, "
+     "{name: w, gains: [K], scenarios: [tripod], count: 3, first_samples: 1}", r"repeats the stage name 'w'"),
+])
+def test_a_stage_that_names_what_the_config_does_not_search_or_run_is_refused_in_one_line(tmp_path, stage, message):
+    path = _write(tmp_path / "stages.yaml", STAGES.format(stage=stage))
+    with pytest.raises(config.ConfigError, match=message) as error:
+        config.load_config(path, need_tune=True)
+    assert "\n" not in str(error.value)
+
+
+def test_a_stage_on_a_scenario_the_config_does_not_run_names_the_allowed_ones(tmp_path):
+    path = _write(tmp_path / "stages.yaml", STAGES.format(stage="{name: w, gains: [Ks], scenarios: [tripod], "
+                                                                 "count: 3, first_samples: 1}")
+                  + "scenarios: [{name: switching}]\n")
+    with pytest.raises(config.ConfigError, match=r"scenarios: names tripod, not in scenarios \(allowed: switching\)"):
+        config.load_config(path, need_tune=True)
+
+
 
 def test_feasibility_first_ranks_by_shortfall_then_status_then_objective():
     objective = np.array([0.1, 5.0, 1.0, np.nan, 2.0])
@@ -283,6 +334,7 @@ tune:
   cmaes: {restarts: 1}
   halving: {first_samples: 1}
   screen: {count: 3, first_samples: 1}
+  stages: [{name: stance, gains: [K], scenarios: [tripod], count: 3, first_samples: 1}]
   validation: {samples: 2, candidates: 2, finalists: 1, max_delay_ms: 2}
   test: {samples: 2}
   constraints: {min_success_rate: 0.5, min_delay_margin_ms: 1, min_routh_margin: 0.01}
@@ -312,6 +364,47 @@ def test_a_tiny_mission_tune_screens_races_and_says_whether_it_met_the_constrain
     report = open(os.path.join(out, "report.md")).read()
     assert report.splitlines()[2] == f"**{verdict}**" and "screen of 3 Sobol points" in report
     assert any(c["label"].startswith("screen") for c in doc["validation"]["candidates"])
+
+
+def test_the_tiny_tunes_stage_screens_its_gain_alone_and_hands_its_best_to_the_screen(tiny_mission):
+    path, out = tiny_mission
+    meta, arrays = tune._load_checkpoint(out, config.load_config(path, need_tune=True)[1])
+    stage, screen = meta["phases"]["stage_stance"], meta["phases"]["screen"]
+    assert stage["finished"] and screen["finished"]
+    assert stage["rollouts_used"] == 4 + 2  # 4 points on draw 0, the better 2 on draw 1 too
+    report = open(os.path.join(out, "report.md")).read()
+    assert "stage stance: K screened alone on tripod (3 Sobol points" in report
+    assert f"{stage['rollouts_used']} in the stage stance" in report and f"{screen['rollouts_used']} in the screen" in report
+    cfg = config.load_config(path, need_tune=True)[0]
+    cfg = cfg.with_space(tune.tuning_space(cfg))
+    points = np.exp(tune.stage_thetas(cfg, cfg.tune.stages[0], tune.start_theta(cfg)))
+    row = stage["history"][0]  # the stage's reported row: one of its points, Kd held at the start
+    assert np.isclose(points[:, 0], row["K"], rtol=1e-5).any() and np.isclose(row["Kd"], points[0, 1], rtol=1e-5)
+    doc = json.load(open(os.path.join(out, "best_gains.json")))
+    assert not any(c["label"].startswith("stage") for c in doc["validation"]["candidates"])  # never a candidate
+
+
+def test_the_nominal_delay_margin_is_the_one_tecvp_robustness_measures(tiny_mission):
+    """The recipe's delay margin (constraints.delay_margin_on: nominal) on the nominal robot: every delay up to
+    it ends ok, the next does not; the verdict's per-scenario scan agrees with the selection's search."""
+    path, out = tiny_mission
+    cfg, _ = config.load_config(path, need_tune=True)
+    cfg = cfg.with_space(tune.tuning_space(cfg))
+    doc = json.load(open(os.path.join(out, "best_gains.json")))
+    assert doc["constraints"]["delay_margin_on"] == "nominal" and "delay_margin_on" not in doc["constraints"]["bounds"]
+    exported = cfg.space.layout.flatten(gains_io.load_gains(os.path.join(out, "best_gains.json"), "tecvp"))
+    start = cfg.space.to_flat(np.exp(tune.start_theta(cfg)))  # tuned: the tripod stands to 9 ms, falls at 10
+    scan = tune.nominal_delay_scan(cfg, np.asarray(start), 20)
+    assert scan[0] is not None and 0 < scan[0] < 20  # stands without delay, falls before 20 ms
+    stiff = tune.nominal_delay_scan(cfg, np.asarray(start) * 10, 2)  # ten times every gain: falls at once
+    assert stiff == [None] and tune.nominal_delay_scan(cfg, np.asarray(start), 2) == [2]  # a scan stops at its bound
+    margins = tune.delay_margins(cfg, np.stack([start, start * 10, exported]), None, 0.95, 20, nominal=True)
+    assert margins[:2] == [float(scan[0]), None]  # 1 ms steps: the selection's search agrees
+    ours = tune.nominal_delay_scan(cfg, np.asarray(exported), 1)[0]
+    row = doc["test"]["scenarios"][0]  # the verdict's scan up to the bound (1 ms) agrees too
+    assert row["nominal_delay_margin_ms"] == (None if ours is None else float(ours))
+    assert row["delay_met"] == (ours is not None and ours >= 1)
+    assert doc["constraints"]["values"]["delay_margin_ms"] == (None if margins[2] is None else min(margins[2], 2.0))
 
 
 def test_the_tiny_mission_tune_resumes_to_the_same_result(tiny_mission, tmp_path):

@@ -50,7 +50,8 @@ def read_perturbations(path: str) -> dict:
     """The ``perturbations`` section (and ``objective.aggregate`` / ``min_success_rate``, if any) of a YAML
     file, as raw config sections."""
     try:
-        raw, _ = config_lib.read_config_file(path)
+        raw, digest = config_lib.read_config_file(path)
+        raw, _ = config_lib.extended(raw, digest)  # a config that extends a recipe: the merged sections
     except config_lib.ConfigError as error:
         raise CompareError(f"--perturbations: {error}") from None
     if not isinstance(raw, dict) or "perturbations" not in raw:

@@ -131,6 +131,8 @@ import re
 import typing
 from typing import Annotated, Any
 
+import numpy as np
+
 from pydantic import (
     AfterValidator,
     BeforeValidator,
@@ -187,6 +189,7 @@ TUNE_METHODS = ("es", "cmaes", "autodiff")
 RECIPES = ("mission",)  # tecvp_jax/tuning/recipes/<name>.yaml (configs/mission.yaml is a copy)
 CMAES_IMPLEMENTATIONS = ("builtin", "cmaes")
 RANKINGS = ("status", "feasibility_first")
+DELAY_MARGIN_ROBOTS = ("validation_draws", "nominal")  # Constraints.delay_margin_on
 RESAMPLE = ("never", "every_iteration")
 OPTIMIZERS = ("adam", "sgd", "adabelief", "rmsprop")
 FITNESS_SHAPING = ("centered_ranks", "none")
@@ -777,6 +780,10 @@ class Constraints(Section):
     min_success_rate: Number(0.0, 1.0, optional=True) = Field(None, description="share of validation rollouts ok")
     min_delay_margin_ms: Number(0.0, MAX_DELAY_MS, optional=True) = Field(
         None, description="control delay [ms] up to which the validation success rate holds (tecvp robustness)")
+    delay_margin_on: Choice(DELAY_MARGIN_ROBOTS) = Field(
+        "validation_draws", description="validation_draws: the largest control delay up to which the validation "
+                                        "draws' success rate holds; nominal: up to which the nominal robot ends ok "
+                                        "on every scenario and slope (tecvp robustness's delay margin)")
     min_routh_margin: Number(0.0, optional=True) = Field(None, description="Routh margin of the tripod height loop "
                                                                            "(control/stability.py; tecvp only)")
 
@@ -801,6 +808,18 @@ class Screen(Halving):
 
     count: Integer(1, 4096) = Field(description="Sobol points of the gain box (the start is raced with them)")
     seed: Seed = Field(0, description="of the Sobol points")
+
+
+class Stage(Screen):
+    """One family of gains searched alone before the screen and the tuner: ``count`` scrambled-Sobol points of
+    its part of the box (every other dimension held at the start) and the start, raced over the draws on the
+    scenarios the family acts on; its best joins the start of what follows."""
+
+    name: Annotated[str, BeforeValidator(_name_text)] = Field(description="a label for the report and history")
+    gains: Annotated[list[Choice(GAIN_NAMES)], Field(min_length=1, max_length=len(GAIN_NAMES))] = Field(
+        description="the gains searched (each a gain_space.parameters entry's gain)")
+    scenarios: Annotated[list[Choice(scenarios_lib.SCENARIOS)], Field(min_length=1, max_length=len(
+        scenarios_lib.SCENARIOS))] = Field(description="the scenario names evaluated (every entry of each name)")
 
 
 class CmaesOptions(Section):
@@ -834,6 +853,12 @@ class Tune(Section):
     cmaes: CmaesOptions = Field(default_factory=CmaesOptions)
     halving: Halving | None = Field(None, description="cmaes only: each iteration races its population over its draws")
     screen: Screen | None = Field(None, description="a Sobol screen of the box, raced over the draws, before the tuner")
+    tuning_perturbations: dict[str, Any] | None = Field(
+        None, description="ranges that replace the perturbations section's for the tuning draws only (stages, screen, "
+                          "generations), e.g. {latency_steps: {low: 0, high: 4}}: a wider mix to tune on than the "
+                          "one validation and test hold the gains to; keys the section gives, widened only")
+    stages: Annotated[list[Stage], Field(max_length=8)] = Field(
+        default_factory=list, description="gain families screened alone, in order, before the screen and the tuner")
     _compare_sweep_summary: dict | None = PrivateAttr(None)
 
     @model_validator(mode="after")
@@ -925,6 +950,7 @@ class Config(Section):
     _dims: Any = PrivateAttr(None)
     _need_tune: bool = PrivateAttr(False)
     _perturbation_spec: Any = PrivateAttr(None)
+    _tuning_spec: Any = PrivateAttr(None)
     _reference_gains: Any = PrivateAttr(None)
     _output_given: str | None = PrivateAttr(None)
 
@@ -1047,10 +1073,67 @@ class Config(Section):
             if block is not None and block.first_samples > p.samples:
                 raise refuse(f"must be at most perturbations.samples ({p.samples}), got {block.first_samples}", "tune",
                              key, "first_samples")
+        self._resolve_stages()
+        self._tuning_spec = self._tuning_section_spec()
         c = t.constraints
         if c is not None and c.min_routh_margin is not None and self.controller != "tecvp":
             raise refuse(f"applies to controller tecvp only (the Routh margin of its stance loop), got "
                          f"{self.controller}", "tune", "constraints", "min_routh_margin")
+
+    def _tuning_section_spec(self, robot=None):
+        """The spec of the tuning draws: the perturbations section with ``tune.tuning_perturbations``'s ranges
+        (scaled to ``robot`` like the section when it says scale_with_robot); None: the section's own. Each
+        range must hold the section's (the validation and test draws run through the same program)."""
+        t, p = self.tune, self.perturbations
+        if t is None or t.tuning_perturbations is None:
+            return None
+        if p is None:
+            raise refuse("needs a perturbations section (it widens its ranges)", "tune", "tuning_perturbations")
+        given = p.model_dump(mode="json", exclude_none=True)
+        for key, value in t.tuning_perturbations.items():
+            if key in ("samples", "seed", "scale_with_robot") or key not in given:
+                allowed = sorted(k for k in given if k not in ("samples", "seed", "scale_with_robot"))
+                raise refuse(f"must be a range the perturbations section gives (allowed: {short_list(allowed)})",
+                             "tune", "tuning_perturbations", key)
+        raw = merged(given, t.tuning_perturbations)
+        if robot is not None and p.scale_with_robot:
+            raw = scaled_perturbations(raw, robot)
+        try:
+            wide = Perturbations.model_validate(raw)
+        except ValidationError as error:
+            raise refuse(one_line(error, Perturbations), "tune", "tuning_perturbations") from None
+        spec, base = wide.spec(), (self._perturbation_spec if robot is None else None)
+        base = base if base is not None else Perturbations.model_validate(
+            scaled_perturbations(given, robot) if robot is not None and p.scale_with_robot else given).spec()
+        for key, r in base.ranges:
+            w = spec.get(key)
+            if not (np.all(np.asarray(w.low) <= np.asarray(r.low)) and np.all(np.asarray(r.high) <= np.asarray(w.high))):
+                raise refuse(f"must hold the section's range ({_range_text(r)}), got {_range_text(w)}: validation and "
+                             "test draw from it", "tune", "tuning_perturbations", key.split(".")[0])
+        return spec
+
+    def _resolve_stages(self):
+        """Each stage screens gains the gain space searches, on scenarios the config runs, under a screen."""
+        t = self.tune
+        if t.stages and self.perturbations is None:
+            raise refuse("needs a perturbations section (a stage races over its draws)", "tune", "stages")
+        searched = {d.gain for d in self._dims}
+        run = {s.name for s in self.scenarios}
+        names = [st.name for st in t.stages]
+        for i, st in enumerate(t.stages):
+            if st.name in names[:i]:
+                raise refuse(f"repeats the stage name {st.name!r}", "tune", "stages", i, "name")
+            for key, wanted, have, what in (("gains", st.gains, searched, "gain_space.parameters"),
+                                            ("scenarios", st.scenarios, run, "scenarios")):
+                missing = [x for x in wanted if x not in have]
+                if missing:
+                    raise refuse(f"names {short_list(missing)}, not in {what} (allowed: {short_list(sorted(have))})",
+                                 "tune", "stages", i, key)
+                if len(set(wanted)) != len(wanted):
+                    raise refuse("lists a name twice", "tune", "stages", i, key)
+            if st.first_samples > self.perturbations.samples:
+                raise refuse(f"must be at most perturbations.samples ({self.perturbations.samples}), got "
+                             f"{st.first_samples}", "tune", "stages", i, "first_samples")
 
     @property
     def output_given(self) -> str | None:
@@ -1073,6 +1156,12 @@ class Config(Section):
     def perturbation_spec(self):
         """The ``perturbations.PerturbationSpec`` of the perturbations section (None without one)."""
         return self._perturbation_spec
+
+    @property
+    def tuning_perturbation_spec(self):
+        """The spec of the tuning draws and of every tuning program (``tune.tuning_perturbations``; default: the
+        perturbations section's, ``perturbation_spec``)."""
+        return self._tuning_spec if self._tuning_spec is not None else self._perturbation_spec
 
     @property
     def reference_gains(self):
@@ -1149,6 +1238,14 @@ def load_robot_file(cfg: Config, config_dir: str, robot_path: str | None = None)
             raise ConfigError(f"perturbations.scale_with_robot: the ranges scaled to {robot.name} leave the allowed "
                               f"ones: {one_line(error, Perturbations)}") from None
         cfg._perturbation_spec = cfg.perturbations.spec()
+        if cfg.tune is not None and cfg.tune.tuning_perturbations is not None:
+            unscaled = cfg.model_copy()
+            unscaled.perturbations = p
+            try:
+                cfg._tuning_spec = unscaled._tuning_section_spec(robot)
+            except Refusal as error:
+                raise ConfigError(f"{field_path(['tune', 'tuning_perturbations', *error.where[2:]])}: scaled to "
+                                  f"{robot.name}: {error.message}") from None
     if cfg._robot is not None:
         objective = cfg.objective
         if "active_wheel_min_force_n" not in objective.model_fields_set:
@@ -1398,6 +1495,12 @@ def recipe_path(name: str) -> str:
     import importlib.resources
 
     return str(importlib.resources.files("tecvp_jax.tuning") / "recipes" / f"{name}.yaml")
+
+
+def _range_text(r) -> str:
+    """A ``perturbations.Range`` as a refusal shows it: ``0-2`` (each bound in 6 digits, arrays flattened)."""
+    low, high = (np.asarray(x, np.float64).ravel() for x in (r.low, r.high))
+    return "/".join(f"{a:g}" if a == b else f"{a:g}-{b:g}" for a, b in zip(low, high))
 
 
 def merged(base: dict, changes: dict) -> dict:

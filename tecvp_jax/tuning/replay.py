@@ -60,14 +60,17 @@ def _json_block(section: dict) -> dict:
     return out
 
 
-def read_perturbations(path: str) -> pert.PerturbationSpec:
+def read_perturbations(path: str, robot=None) -> pert.PerturbationSpec:
     """The perturbation spec of ``path`` (module docstring); ``ReplayError`` with one line if it has none or
-    a bad one."""
+    a bad one. A config that ``extends`` a recipe gives the merged section; one that says
+    ``scale_with_robot: true`` is scaled to ``robot`` (a ``Robot``; None: the paper's, as written), as a run
+    of that config on that robot draws it."""
     try:
         if str(path).lower().endswith(".json"):
             raw = config_lib.read_json_file(path, "JSON output of a perturbed run")
         else:
-            raw, _ = config_lib.read_config_file(path)
+            raw, digest = config_lib.read_config_file(path)
+            raw, _ = config_lib.extended(raw, digest)
     except config_lib.ConfigError as error:
         raise ReplayError(f"--perturbations: {error}") from None
     if not isinstance(raw, dict) or raw.get("perturbations") is None:
@@ -80,7 +83,11 @@ def read_perturbations(path: str) -> pert.PerturbationSpec:
     if isinstance(section, dict) and "ranges" in section:
         section = _json_block(section)
     try:
-        return config_lib.Perturbations.model_validate(section).spec()
+        spec = config_lib.Perturbations.model_validate(section)
+        if robot is not None and spec.scale_with_robot:
+            spec = config_lib.Perturbations.model_validate(config_lib.scaled_perturbations(
+                spec.model_dump(mode="json", exclude_none=True), robot))
+        return spec.spec()
     except ValidationError as error:
         raise ReplayError(f"--perturbations: {path}: {_section_line(error)}") from None
 

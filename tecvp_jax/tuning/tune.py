@@ -255,7 +255,7 @@ class _Objective:
     def __init__(self, cfg):
         self.cfg = cfg
         self.space: gs.GainSpace = cfg.space
-        spec = cfg.perturbation_spec
+        spec = cfg.tuning_perturbation_spec
         self.rollouts_per_gain_set = len(ev.rollout_rows(1, cfg.scenarios, cfg.slopes_deg,
                                                          0 if spec is None else spec.samples))
 
@@ -288,7 +288,7 @@ class _Objective:
 
     def race(self, flat: np.ndarray, draw_offset: int, halving) -> halving_lib.Raced:
         """Successive halving of full flat gain rows over the tuning draws [draw_offset, + samples)."""
-        spec = self.cfg.perturbation_spec
+        spec = self.cfg.tuning_perturbation_spec
         rungs = halving_lib.plan(len(flat), halving.first_samples, spec.samples, halving.keep)
 
         def run(rows, first, count):
@@ -301,7 +301,7 @@ class _Objective:
     def evaluation(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None) -> ev.Evaluation:
         cfg = self.cfg
         return ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
-                           perturbations=cfg.perturbation_spec, draw_spec=draw_spec, draw_offset=draw_offset,
+                           perturbations=cfg.tuning_perturbation_spec, draw_spec=draw_spec, draw_offset=draw_offset,
                            robot_value=cfg.robot_value, stop_fallen=cfg.early_stop, pad="power_of_two")
 
     def scored(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None, slopes=None) -> scoring.Scored:
@@ -317,7 +317,7 @@ class _Objective:
             rank[order] = np.arange(len(order))
             return scoring.Scored(cfg, flat, ev.repeated(once, rank[sources.reshape(-1)]))
         evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size,
-                                 backend=cfg.backend, perturbations=cfg.perturbation_spec, draw_spec=draw_spec,
+                                 backend=cfg.backend, perturbations=cfg.tuning_perturbation_spec, draw_spec=draw_spec,
                                  draw_offset=draw_offset, robot_value=cfg.robot_value, stop_fallen=cfg.early_stop)
         return scoring.Scored(cfg, flat, evaluation)
 
@@ -373,11 +373,45 @@ def screen_draw_offset(cfg) -> int:
     return t.iterations * cfg.perturbation_spec.samples if t.resample == "every_iteration" else 0
 
 
-def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, pool_size: int) -> Phase:
+STAGE_PREFIX = "stage_"  # a tune.stages entry's phase: stage_<name>
+
+
+def stage_dimensions(cfg, stage: config.Stage) -> np.ndarray:
+    """Indices of the searched dimensions whose gain is one of ``stage.gains``."""
+    return np.array([j for j, d in enumerate(cfg.space.dimensions) if d.gain in stage.gains], np.int64)
+
+
+def stage_config(cfg, stage: config.Stage):
+    """``cfg`` on the scenario entries that ``stage.scenarios`` names (in the config's order)."""
+    return cfg.model_copy(update={"scenarios": [s for s in cfg.scenarios if s.name in stage.scenarios]})
+
+
+def stage_thetas(cfg, stage: config.Stage, theta0: np.ndarray) -> np.ndarray:
+    """(count + 1, d): the start, then ``stage.count`` scrambled-Sobol points of the stage's dimensions
+    (their part of the log box), every other dimension at the start's value."""
+    space, idx = cfg.space, stage_dimensions(cfg, stage)
+    unit = gs.sample_unit("sobol", len(idx), stage.count, None, stage.seed)
+    thetas = np.repeat(np.asarray(theta0, np.float64)[None], stage.count + 1, axis=0)
+    thetas[1:, idx] = space.log_low[idx] + unit * (space.log_high[idx] - space.log_low[idx])
+    return thetas
+
+
+def stage_draw_offset(cfg, k: int) -> int:
+    """Stage ``k``'s first tuning draw: after the screen's when resampling (no other phase sees them)."""
+    every = cfg.tune.resample == "every_iteration"
+    return screen_draw_offset(cfg) + (k + 1) * cfg.perturbation_spec.samples if every else 0
+
+
+def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, pool_size: int,
+                 thetas: np.ndarray | None = None, draw_offset: int | None = None, name: str = SCREEN,
+                 race=None) -> Phase:
     """The screen: the start and the Sobol points raced over the draws (``tune.screen``); the best finalist
-    by feasibility, then objective, is where the tuners start; the finalists join the candidates."""
-    thetas = screen_thetas(cfg, theta0)
-    raced = evaluate.race(evaluate.space.to_flat(np.exp(thetas)), screen_draw_offset(cfg), cfg.tune.screen)
+    by feasibility, then objective, is where the tuners start; the finalists join the candidates. A stage
+    (``tune.stages``) is the same race (``race``: its ``config.Stage``) of its ``thetas`` from ``draw_offset``
+    by ``evaluate`` on its scenarios."""
+    thetas = screen_thetas(cfg, theta0) if thetas is None else thetas
+    offset = screen_draw_offset(cfg) if draw_offset is None else draw_offset
+    raced = evaluate.race(evaluate.space.to_flat(np.exp(thetas)), offset, race or cfg.tune.screen)
     fitness = tuners.Fitness(raced.objective, raced.status, raced.shortfall, raced.order, raced.full)
     best = tuners.updated_best(phase.state.best, thetas[raced.order], fitness._replace(
         objective=raced.objective[raced.order], status=raced.status[raced.order],
@@ -386,9 +420,9 @@ def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, 
     place[raced.order] = np.arange(len(thetas))
     rows = np.stack([raced.draws, raced.objective, raced.shortfall, raced.status, place], axis=1).astype(np.float64)
     c = int(raced.order[0])
-    row = _history_row(SCREEN, 1, raced.rollouts, raced.objective[c], raced.status[c], best.objective, float("nan"),
+    row = _history_row(name, 1, raced.rollouts, raced.objective[c], raced.status[c], best.objective, float("nan"),
                        thetas[c], evaluate.space.labels)
-    return Phase(SCREEN, ScreenState(1, best, rows), raced.rollouts, (row,), True,
+    return Phase(name, ScreenState(1, best, rows), raced.rollouts, (row,), True,
                  pooled(phase.pool, thetas, fitness, 1, pool_size))
 
 
@@ -462,6 +496,21 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
 
     order = t.phases
     phases, advance = {}, {}
+    for k, stage in enumerate(t.stages):  # each gain family alone on its scenarios; its best joins the start
+        name = STAGE_PREFIX + stage.name
+        fresh = ScreenState(0, tuners.no_best(theta0), np.zeros(0))
+        phases[name] = (restored_phase(name, meta, arrays, fresh._replace(rows=np.zeros((stage.count + 1, 5))))
+                        if name in saved else Phase(name, fresh, 0, (), False, empty_pool(space.ndim)))
+        if not phases[name].finished:
+            sub = stage_config(cfg, stage)
+            phases[name] = screen_phase(phases[name], sub, _Objective(sub), theta0, pool_size,
+                                        stage_thetas(cfg, stage, theta0), stage_draw_offset(cfg, k), name, stage)
+            _save_checkpoint(out, ckpt_key, phases)
+            h = phases[name].history[-1]
+            note(f"[stage {stage.name}] {', '.join(stage.gains)} on {', '.join(stage.scenarios)}: "
+                 f"{stage.count} Sobol points and the start raced over the draws: best {h['best_objective']:.5g} "
+                 f"({h['status']}), rollouts {h['rollouts_used']}")
+        theta0 = np.array(phases[name].best.theta)
     if t.screen is not None:  # the Sobol screen first: the tuners start from its best point
         fresh = ScreenState(0, tuners.no_best(theta0), np.zeros(0))
         phases[SCREEN] = (restored_phase(SCREEN, meta, arrays, fresh._replace(rows=np.zeros((t.screen.count + 1, 5))))
@@ -585,17 +634,25 @@ def shortfalls(c: config.Constraints, values: dict) -> dict:
     return out
 
 
-def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps: int | None = None) -> list:
+def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps: int | None = None,
+                  nominal: bool = False) -> list:
     """The delay margin [ms] of each gain row on the draws of ``draw_spec``, with the machinery of ``tecvp
     robustness`` (its program with the latency range widened to 0-``MAX_DELAY_STEPS`` steps): every draw's
     control delay set to k steps for k = 0, 1, ...; the margin is the largest k x the time step up to which
     the row's success rate over the draws (every scenario and slope) stays >= ``threshold`` (None: not even
-    at 0). A row leaves the search at its first failing k; the search ends when none is left."""
+    at 0). A row leaves the search at its first failing k; the search ends when none is left.
+
+    ``nominal``: the nominal robot instead of the draws (``draw_spec`` unused), and every scenario and slope
+    must end ok (``threshold`` 1): ``tecvp robustness``'s delay margin."""
     from tecvp_jax.sim import perturbations as pert
     from tecvp_jax.tuning import robustness
 
     wide = robustness.search_spec(cfg.perturbation_spec)
     step_ms = 1e3 * float(ev.mj_model(wide, cfg.robot_value).opt.timestep)
+    last = robustness.MAX_DELAY_STEPS if max_steps is None else min(max_steps, robustness.MAX_DELAY_STEPS)
+    if nominal:  # every delay of every row at once: a few full chunks instead of many small ones
+        scans = nominal_delay_scan(cfg, np.atleast_2d(flats), last)
+        return [None if any(k is None for k in scan) else min(scan) * step_ms for scan in scans]
     setups = []
     for scen in cfg.scenarios:
         prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
@@ -603,7 +660,6 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
         terrains = [ev.terrain_for(prog, slope) for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0])]
         setups.append((prog, terrains, base))
     margins, alive = [None] * len(flats), list(range(len(flats)))
-    last = robustness.MAX_DELAY_STEPS if max_steps is None else min(max_steps, robustness.MAX_DELAY_STEPS)
     for k in range(last + 1):
         ok = {g: [] for g in alive}
         for prog, terrains, base in setups:  # every slope of a scenario in one call: fuller chunks
@@ -667,7 +723,8 @@ def select(cfg, evaluate: _Objective, phases: dict, order: list, note=None) -> S
         started = time.perf_counter()
         step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
         cap = int(round(t.validation.max_delay_ms / step_ms))
-        for g, margin in zip(finalists, delay_margins(cfg, flats[list(finalists)], spec, threshold, cap)):
+        for g, margin in zip(finalists, delay_margins(cfg, flats[list(finalists)], spec, threshold, cap,
+                                                      nominal=c.delay_margin_on == "nominal")):
             values[g]["delay_margin_ms"] = margin
         seconds["margins_s"] = time.perf_counter() - started
     violation = np.array([sum(shortfalls(c, v).values()) for v in values])
@@ -687,7 +744,7 @@ def _autodiff_program(cfg):
     t = cfg.tune
     from tecvp_jax.model import robot
 
-    spec = cfg.perturbation_spec
+    spec = cfg.tuning_perturbation_spec
     runs = []
     model = robot.load_mj_model(cfg.robot_value, heightfield=None if spec is None else pert.heightfield_kwargs(spec))
     model.opt.iterations = 1  # MJX's constraint solver loops with lax.while_loop unless it runs one iteration,
@@ -766,7 +823,8 @@ def constraints_block(cfg, selection: Selection) -> dict:
     """best_gains.json's ``constraints``: the bounds, the exported set's values and whether it meets them."""
     c, s = cfg.tune.constraints, selection
     values = s.values[s.chosen]
-    return {"bounds": {k: v for k, v in c.model_dump().items() if v is not None},
+    on = {} if c.delay_margin_on == "validation_draws" else {"delay_margin_on": c.delay_margin_on}
+    return {"bounds": {k: v for k, v in c.model_dump().items() if v is not None and k.startswith("min_")}, **on,
             "values": {k: scoring.clean(v) for k, v in values.items()},
             "shortfalls": {k: scoring.clean(v) for k, v in shortfalls(c, values).items()}, "met": s.met,
             "finalists": [s.candidates[g].label for g in s.finalists]}
@@ -817,7 +875,8 @@ class TestVerdict(NamedTuple):
 
     ``scenarios``: per scenario {scenario (label), ok, trials, success_rate, wilson_low, wilson_high,
     success_met, delay_ok, delay_success_rate, delay_met}; the delay columns are every test draw with its control
-    delay set to the constraint's bound (None without that constraint)."""
+    delay set to the constraint's bound (absent without that constraint); with ``delay_margin_on: nominal``,
+    ``nominal_delay_margin_ms`` (the nominal robot's, searched up to the bound) and ``delay_met`` instead."""
 
     met: bool
     scenarios: list
@@ -859,13 +918,43 @@ def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
     return out
 
 
+def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
+    """Per scenario (entry x slope, in ``Scored`` order): the nominal robot's delay margin [steps] of the gain
+    row ``flat`` (n,), searched up to ``steps`` (the largest k such that every delay 0..k ends ok; None: not
+    even 0); of each row for ``flat`` (G, n). ``tecvp robustness``'s wide-latency program, every k and row of
+    a scenario in one call."""
+    from tecvp_jax.sim import perturbations as pert
+    from tecvp_jax.tuning import robustness
+
+    flats = np.atleast_2d(np.asarray(flat))
+    wide = robustness.search_spec(cfg.perturbation_spec)
+    nominal = pert.nominal_draw(wide)
+    out = [[] for _ in flats]
+    for scen in cfg.scenarios:
+        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
+        slopes = cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]
+        rows = [(ev.terrain_for(prog, slope), g, nominal._replace(latency_steps=np.asarray(k)))
+                for slope in slopes for g in range(len(flats)) for k in range(steps + 1)]
+        metrics = ev.evaluate_rows(prog, flats[[g for _, g, _ in rows]], [t for t, _, _ in rows],
+                                   pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
+                                   stop_fallen=cfg.early_stop, pad=_pad(cfg))
+        ok = np.asarray(metrics["status"]).reshape(len(slopes), len(flats), steps + 1) == 0
+        for j in range(len(slopes)):
+            for g in range(len(flats)):
+                failing = np.flatnonzero(~ok[j, g])
+                out[g].append(steps if not len(failing) else (None if failing[0] == 0 else int(failing[0]) - 1))
+    return out if np.ndim(flat) == 2 else out[0]
+
+
 def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) -> TestVerdict:
     """The exported set (row 0 of ``test``) against ``tune.constraints`` on the test draws: each scenario's
     success rate (with its 95 % Wilson interval), each scenario at the delay bound (``delay``: row 0 of
-    ``delay_rows_ok``), the Routh margin; and the one sentence that says so."""
+    ``delay_rows_ok``; with ``constraints.delay_margin_on: nominal``, ``nominal_delay_scan``'s margins in
+    steps), the Routh margin; and the one sentence that says so."""
     from tecvp_jax.tuning import robustness
 
     c = cfg.tune.constraints
+    nominal = c.delay_margin_on == "nominal"
     rate = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
     ok = test.rollout_status == 0
     rows = []
@@ -876,19 +965,26 @@ def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) 
         label = scenario_label(ref)
         row = {"scenario": label, "ok": good, "trials": trials, "success_rate": good / trials, "wilson_low": low,
                "wilson_high": high, "success_met": good / trials >= rate - 1e-12}
-        if delay is not None:
+        if delay is not None and nominal:
+            margin = None if delay[k] is None else delay[k] * step_ms
+            row.update(nominal_delay_margin_ms=margin,
+                       delay_met=margin is not None and margin >= c.min_delay_margin_ms - 1e-9)
+        elif delay is not None:
             d_ok, d_trials = delay[k]
             row.update(delay_ok=d_ok, delay_success_rate=d_ok / d_trials, delay_met=d_ok / d_trials >= rate - 1e-12)
         rows.append(row)
     routh = float(test.margins["routh_margin_tripod"][0])
     routh_met = None if c.min_routh_margin is None else bool(np.isfinite(routh) and routh >= c.min_routh_margin)
     misses = []
-    for met, count, what in (("success_met", "ok", f"below {rate:.0%} ok"),
-                             ("delay_met", "delay_ok", f"below {rate:.0%} ok with a {c.min_delay_margin_ms or 0:g} "
-                                                       "ms control delay")):
-        failed = sorted((r for r in rows if r.get(met) is False), key=lambda r: r[count])
+    bound = c.min_delay_margin_ms or 0
+    delay_check = (("delay_met", "nominal_delay_margin_ms", f"a nominal delay margin below {bound:g} ms") if nominal
+                   else ("delay_met", "delay_ok", f"below {rate:.0%} ok with a {bound:g} ms control delay"))
+    for met, count, what in (("success_met", "ok", f"below {rate:.0%} ok"), delay_check):
+        failed = sorted((r for r in rows if r.get(met) is False), key=lambda r: -1 if r[count] is None else r[count])
         if failed:
-            worst = ", ".join(f"{r['scenario']} {r[count]}/{r['trials']}" for r in failed[:3])
+            worst = ", ".join(f"{r['scenario']} " + (f"{'-' if r[count] is None else format(r[count], 'g')} ms"
+                                                     if count == "nominal_delay_margin_ms" else
+                                                     f"{r[count]}/{r['trials']}") for r in failed[:3])
             misses.append(f"{what} on {len(failed)} of {len(rows)} scenarios ({'worst: ' if len(failed) > 3 else ''}"
                           f"{worst})")
     if routh_met is False:
@@ -898,7 +994,8 @@ def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) 
     if not misses:
         worst = min(rows, key=lambda r: (r["success_rate"], r.get("delay_success_rate", 1.0)))
         sentence = (f"The exported gains met every constraint on the {draws} test draws, on each of the {n} scenarios: "
-                    f">= {rate:.0%} ok" + (f", also with a {c.min_delay_margin_ms:g} ms control delay" if delay else "")
+                    f">= {rate:.0%} ok" + ((f", a nominal delay margin >= {bound:g} ms" if nominal else
+                                            f", also with a {bound:g} ms control delay") if delay else "")
                     + (f", Routh margin {routh:.3g} >= {c.min_routh_margin:g}" if routh_met else "")
                     + f" (lowest: {worst['scenario']}, {worst['ok']}/{worst['trials']} ok).")
     else:
@@ -926,7 +1023,9 @@ def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, eval
     if test is not None and test.perturbed and t.constraints is not None:
         c, delay = t.constraints, None
         step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
-        if c.min_delay_margin_ms is not None:
+        if c.min_delay_margin_ms is not None and c.delay_margin_on == "nominal":
+            delay = nominal_delay_scan(cfg, flats[0], int(round(c.min_delay_margin_ms / step_ms)))
+        elif c.min_delay_margin_ms is not None:
             delay = delay_rows_ok(cfg, flats[:1], draw_spec_of(cfg, t.test),
                                   int(round(c.min_delay_margin_ms / step_ms)))[0]
         verdict = test_verdict(cfg, test, delay, step_ms)
@@ -943,6 +1042,8 @@ def tune_gains_document(cfg: config.Config, sha: str, phases, order, selection: 
     if len(order) > 1 or t.validation is not None:
         source.update(candidate=best.label, selected_by=selection.by)
     doc = scoring.gains_document(cfg, final.flats[0], final.scored, 0, sha, t.seed, source, argv)
+    if cfg.tuning_perturbation_spec != cfg.perturbation_spec:  # tuned on a wider mix than validation and test
+        doc["tuning_perturbations"] = scoring.perturbation_summary(cfg.tuning_perturbation_spec)
     held = final.held
     if held is not None:
         doc["held_out"] = {"slopes_deg": cfg.held_out_slopes_deg, "objective": scoring.clean(held.objective[0]),
@@ -1063,6 +1164,9 @@ def _search_line(t: config.Tune) -> str:
     if t.halving is not None:
         parts.append(f"each iteration raced over its draws by successive halving (first rung {t.halving.first_samples} "
                      f"draws, keep {t.halving.keep:g})")
+    for st in t.stages:
+        parts.append(f"stage {st.name}: {', '.join(st.gains)} screened alone on {', '.join(st.scenarios)} ({st.count} "
+                     f"Sobol points and the start, the other gains held, raced from {st.first_samples} draws)")
     if t.screen is not None:
         parts.append(f"started from the best of a screen of {t.screen.count} Sobol points and the start, raced from "
                      f"{t.screen.first_samples} draws (seed {t.screen.seed})")
@@ -1080,6 +1184,17 @@ def _method_line(t: config.Tune) -> str:
         return f"; CMA-ES, population {t.es.population + 1}, initial sigma {t.es.sigma:g}, seed {t.seed + 1}"
     return (f"; optimizer {t.optimizer.name} (learning rate {t.optimizer.learning_rate:g}); gradient through the "
             f"last {t.autodiff.horizon_steps} control steps, clipped to global norm {t.autodiff.clip_norm:g}")
+
+
+def _widened_line(cfg) -> str:
+    """The report's note on ``tune.tuning_perturbations``: which ranges the validation and test draws keep."""
+    base, wide = dict(cfg.perturbation_spec.ranges), dict(cfg.tuning_perturbation_spec.ranges)
+    changed = [k for k in base if base[k] != wide[k]]
+    if not changed:
+        return ""
+    return (" Tuned on a wider mix than it is held to (tune.tuning_perturbations): validation and test draw "
+            + ", ".join(f"{k} {base[k].low:g}" + (f"-{base[k].high:g}" if base[k].high != base[k].low else "")
+                        for k in changed) + ".")
 
 
 def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, result, argv, verdict=None):
@@ -1101,6 +1216,8 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
         *([f"- search: {_search_line(t)}"] if _search_line(t) else []),
         f"- budget: {main.iteration} iterations, {budget} rollouts ({per_iter} per iteration)"
         + (f" per tuner ({', '.join(order)})" if len(order) > 1 else "")
+        + "".join(f", {p.rollouts_used} in the {p.method.replace(STAGE_PREFIX, 'stage ')}" for p in phases.values()
+                  if p.method == SCREEN or p.method.startswith(STAGE_PREFIX))
         + f"; wall {result['wall_time_s']:.1f} s this invocation (compiling {result['compile_time_s']:.1f} s"
         + "".join(f"; {name[:-2].replace('_', ' ')} {seconds:.1f} s" for name, seconds in result["wall_split_s"].items()
                   if seconds is not None) + ")",
@@ -1109,7 +1226,7 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
         f"sha256 `{sha}`, seed {t.seed}, command `{provenance.command_line(argv)}`", ""]
     rate = scored.perturbed  # with perturbations: the share of ok rollouts over the draws
     if rate:
-        spec, agg = cfg.perturbation_spec, cfg.objective.aggregate
+        spec, agg = cfg.tuning_perturbation_spec, cfg.objective.aggregate
         draws = (f"Every gain set on the same {spec.samples} perturbation draws (seed {spec.seed})"
                  if t.resample == "never" else
                  f"Iteration i evaluates its whole population on fresh draws [(i - 1) x {spec.samples}, i x "
@@ -1119,7 +1236,7 @@ def _report(cfg, sha, phases, order, scored, held, test, selection: Selection, r
                                           for k, r in spec.ranges)
                   + f"; objective: {agg.method}" + (f" (alpha {agg.alpha:g})" if agg.method == "cvar" else "")
                   + f" over the draws; status: the worst draw's; ranked after a success rate of "
-                  f"{cfg.objective.min_success_rate:g}.", ""]
+                  f"{cfg.objective.min_success_rate:g}." + _widened_line(cfg), ""]
     lines += ["## Result", "", "| | objective (tuning slopes) |" + (" success rate |" if rate else "") + " status |"
               + (" objective (held-out slopes) |" + (" success rate |" if rate else "") + " status |"
                  if held is not None else ""),
@@ -1218,7 +1335,8 @@ def _constraint_lines(cfg, s: Selection, fmt) -> list:
     values, misses = s.values[s.chosen], shortfalls(c, s.values[s.chosen])
     names = {"min_success_rate": ("success rate (validation)", "success_rate"),
              "min_routh_margin": ("Routh margin (tripod)", "routh_margin_tripod"),
-             "min_delay_margin_ms": ("delay margin [ms] (validation draws)", "delay_margin_ms")}
+             "min_delay_margin_ms": ("delay margin [ms] (" + ("nominal robot" if c.delay_margin_on == "nominal" else
+                                                              "validation draws") + ")", "delay_margin_ms")}
     lines = ["## Constraints", ""]
     if not s.met:
         lines += ["**NO CANDIDATE MET EVERY CONSTRAINT: the exported gain set is the least-violating candidate and "
@@ -1227,7 +1345,11 @@ def _constraint_lines(cfg, s: Selection, fmt) -> list:
     for key, miss in misses.items():
         label, field = names[key]
         lines.append(f"| {label} | >= {fmt(getattr(c, key))} | {fmt(values.get(field))} | {fmt(miss == 0)} |")
-    if s.finalists:
+    if s.finalists and c.delay_margin_on == "nominal":
+        lines += ["", f"Delay margins measured for the {len(s.finalists)} finalists (the best candidates by constraint "
+                      "violation, then validation rank) with tecvp robustness's delay search on the nominal robot: the "
+                      "control delay set to 0, 1, 2, ... ms until a scenario or slope no longer ends ok."]
+    elif s.finalists:
         lines += ["", f"Delay margins measured for the {len(s.finalists)} finalists (the best candidates by constraint "
                       "violation, then validation rank) with tecvp robustness's delay search: every validation draw's "
                       "control delay set to 0, 1, 2, ... ms until the success rate falls below "
@@ -1247,16 +1369,28 @@ def _test_lines(cfg, test, fmt, verdict=None) -> list:
     if verdict is None:
         return lines + [""]
     delay = verdict.delay_bound_ms is not None
+    nominal = delay and cfg.tune.constraints.delay_margin_on == "nominal"
+    then = ""
+    if nominal:
+        then = (f"; then the nominal robot's delay margin, its control delay set to 0, 1, ... up to the bound, "
+                f"{verdict.delay_bound_ms:g} ms ({verdict.delay_steps} steps)")
+    elif delay:
+        then = (f"; then every test draw again with its control delay set to the bound, {verdict.delay_bound_ms:g} ms "
+                f"({verdict.delay_steps} steps)")
     lines += ["", "### The exported set against the constraints, scenario by scenario (test draws)", "",
-              f"Each scenario's share of ok test draws with its 95 % Wilson interval, held against {verdict.min_success_rate:g}"
-              + (f"; then every test draw again with its control delay set to the bound, {verdict.delay_bound_ms:g} ms "
-                 f"({verdict.delay_steps} steps)" if delay else "") + ".", "",
-              "| scenario | ok | success rate | 95 % interval | met |" + (" ok at the delay bound | met |" if delay else ""),
+              f"Each scenario's share of ok test draws with its 95 % Wilson interval, held against "
+              f"{verdict.min_success_rate:g}{then}.", "",
+              "| scenario | ok | success rate | 95 % interval | met |"
+              + (" nominal delay margin [ms] | met |" if nominal else " ok at the delay bound | met |" if delay else ""),
               "|---|---|---|---|---|" + ("---|---|" if delay else "")]
     for r in verdict.scenarios:
         row = (f"| {r['scenario']} | {r['ok']}/{r['trials']} | {fmt(r['success_rate'], 3)} | "
                f"[{fmt(r['wilson_low'], 3)}, {fmt(r['wilson_high'], 3)}] | {fmt(r['success_met'])} |")
-        if delay:
+        if nominal:
+            margin = r["nominal_delay_margin_ms"]
+            row += (f" {'-' if margin is None else fmt(margin)}"
+                    f"{'+' if margin is not None and margin >= verdict.delay_bound_ms else ''} | {fmt(r['delay_met'])} |")
+        elif delay:
             row += f" {r['delay_ok']}/{r['trials']} | {fmt(r['delay_met'])} |"
         lines.append(row)
     if verdict.routh_met is not None:
