@@ -132,7 +132,6 @@ import typing
 from typing import Annotated, Any
 
 import numpy as np
-
 from pydantic import (
     AfterValidator,
     BeforeValidator,
