@@ -16,6 +16,7 @@ import signal
 import sys
 
 from tecvp_jax import __version__
+from tecvp_jax.store import gains_export
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM (128 + SIGINT, as shells report it)
@@ -174,6 +175,20 @@ def _build_parser():
     rb.add_argument("--mjcf", metavar="OUT.xml", default=None,
                     help="also write the robot's MJCF (every number exact) to this file (default: write nothing)")
     _overwrite_option(rb)
+
+    ex = sub.add_parser("export", help="hand a gains file to the robot: a ROS 2 parameter file (every gain with its "
+                        "unit in its name, the robot and the run's provenance), or the plain JSON / YAML gains file",
+                        formatter_class=_HelpFormatter)
+    ex.add_argument("gains", metavar="GAINS.json", help="a gains file: a run's best_gains.json, or a file this "
+                                                        "command wrote (any of its formats)")
+    ex.add_argument("--format", choices=gains_export.FORMATS, default="ros2",
+                    help="ros2: NODE: ros__parameters: ... (ros2 run ... --params-file); json, yaml: the plain gains "
+                         "file (tecvp-gains/1: the gains, the robot, the provenance) (default: ros2)")
+    ex.add_argument("--node", default=gains_export.DEFAULT_NODE,
+                    help="--format ros2: the node the parameters are for (default: tecvp_controller)")
+    ex.add_argument("--out", required=True, metavar="FILE", help="the file to write, refused if it exists "
+                                                                 "unless --overwrite (no default: required)")
+    _overwrite_option(ex)
 
     _identify_parsers(sub, scenarios)
 
@@ -739,6 +754,45 @@ def _check_output_file(flag: str, path: str, args, inputs=()) -> None:
         raise InputError(str(error)) from None
 
 
+def cmd_export(args, argv) -> int:
+    from tecvp_jax.store import gains_io
+    from tecvp_jax.store.atomic import atomic_text
+
+    try:
+        node = gains_export.check_node(args.node)
+    except gains_export.ExportError as error:
+        raise InputError(str(error)) from None
+    _check_output_file("--out", args.out, args, [args.gains])
+    try:
+        doc = gains_io.gains_document(args.gains)
+        controller = doc.get("controller", "tecvp") if isinstance(doc, dict) else "tecvp"
+        if controller not in gains_io.SECTIONS:
+            raise gains_io.GainsFileError(f"{args.gains}: controller must be one of {sorted(gains_io.SECTIONS)}, "
+                                          f"got {controller!r}"[:300])
+        gains_io.load_gains(args.gains, controller, any_robot=True)  # checked; the gains keep their own robot
+        robot = gains_io.robot_record(doc, args.gains)
+    except gains_io.GainsFileError as error:
+        raise InputError(str(error)) from None
+    with open(args.gains, "rb") as handle:
+        data = handle.read(gains_io.MAX_GAINS_BYTES + 1)
+    provenance = gains_export.provenance_of(doc, args.gains, data)
+    if isinstance(doc.get("provenance"), dict):  # a file this command wrote: its run's record travels on
+        provenance = {**doc["provenance"], "source_file": args.gains, "source_sha256": provenance["source_sha256"]}
+    sections = {}  # the file's own numbers (load_gains checked them), not their float32 copies
+    for field in gains_io.gains_lib.gain_fields(controller):
+        sections.setdefault(field.section, {})[field.name] = [float(v) for v in doc[field.section][field.name]]
+    if args.format == "ros2":
+        text = gains_export.ros2_text(sections, controller, robot, provenance, node)
+    else:
+        plain = gains_export.plain_document(sections, controller, robot, provenance, gains_io.SCHEMA)
+        text = (json.dumps(plain, indent=2) + "\n" if args.format == "json"
+                else "\n".join(gains_export.yaml_lines(plain)) + "\n")
+    atomic_text(args.out, text)
+    print(f"wrote {args.out}: the {controller} gains of {args.gains} as {args.format}"
+          + (f" (node {node})" if args.format == "ros2" else ""))
+    return 0
+
+
 def cmd_robot(args, argv) -> int:
     import numpy as np
 
@@ -815,6 +869,7 @@ def main(argv=None) -> int:
                 "tune": lambda: cmd_tune(args, argv), "compare": lambda: cmd_compare(args, argv),
                 "robustness": lambda: cmd_robustness(args, argv), "bench": lambda: cmd_bench(args, argv),
                 "schema": lambda: cmd_schema(args, argv), "robot": lambda: cmd_robot(args, argv),
+                "export": lambda: cmd_export(args, argv),
                 "record": lambda: _identify_command("record", args, argv),
                 "identify": lambda: _identify_command("identify", args, argv)}
     try:

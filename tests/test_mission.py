@@ -424,3 +424,54 @@ def test_the_tiny_mission_tune_resumes_to_the_same_result(tiny_mission, tmp_path
     for doc in (mine, theirs):
         doc.pop("created", None), doc.pop("command", None)
     assert mine == theirs
+
+
+# ------------------------------------------------------------------------- tuning at the delay bound
+
+def test_tuning_at_the_delay_bound_is_refused_without_a_bound_or_a_latency_that_reaches_it(tmp_path):
+    path = _write(tmp_path / "no_bound.yaml", "extends: mission\ntune: {at_delay_bound: true, constraints: "
+                                              "{min_delay_margin_ms: null}}\n")
+    with pytest.raises(config.ConfigError, match=r"tune.at_delay_bound: needs tune.constraints.min_delay_margin_ms"):
+        config.load_config(path, need_tune=True)
+    path = _write(tmp_path / "short.yaml", "extends: mission\ntune: {at_delay_bound: true, tuning_perturbations: "
+                                           "{latency_steps: {low: 0, high: 3}}}\n")
+    with pytest.raises(config.ConfigError, match=r"^tune.at_delay_bound: the delay bound is 4 steps \(4 ms\), past the "
+                                                 r"tuning draws' latency_steps \(up to 3\)"):
+        config.load_config(path, need_tune=True)
+
+
+def test_tuning_at_the_delay_bound_runs_the_nominal_robot_at_the_bound_second_among_the_draws(tiny_mission,
+                                                                                              tmp_path):
+    """Position 1 of the tuning draws is the nominal robot with the bound's delay: the status that tecvp
+    robustness's delay scan finds there; the other positions are the mix's draws in order, bit for bit as
+    without it; a race's first rung sees a draw of the mix, its second the bound."""
+    path, out = tiny_mission
+    bound = _write(tmp_path / "bound.yaml", open(path).read().replace("min_delay_margin_ms: 1", "min_delay_margin_ms: 4")
+                   + "  at_delay_bound: true\n")
+    cfg, _ = config.load_config(bound, need_tune=True)
+    cfg = cfg.with_space(tune.tuning_space(cfg))
+    plain = tune._Objective(cfg.model_copy(update={"tune": cfg.tune.model_copy(update={"at_delay_bound": False})}))
+    objective = tune._Objective(cfg)
+    assert (objective.bound_steps, plain.bound_steps) == (4, None)
+    assert (objective.rollouts_per_gain_set, objective.tuning_positions) == (3, 3)  # 1 scenario: 2 draws + bound
+    start = cfg.space.to_flat(np.exp(tune.start_theta(cfg)))
+    exported = cfg.space.layout.flatten(gains_io.load_gains(os.path.join(out, "best_gains.json"), "tecvp"))
+    flat = np.stack([start, start * 10, exported])
+    every = objective.tuning_evaluation(flat, 2, 0, 3)  # draw 2, the bound, draw 3
+    assert sorted(every.draw.tolist()) == sorted([2, tune.BOUND_DRAW, 3] * 3)
+    at_bound = every.draw == tune.BOUND_DRAW
+    failed_at_bound = [bool(s) for s in np.asarray(every.metrics["status"])[at_bound][np.argsort(every.gain_set[at_bound])] != 0]
+    scans = tune.nominal_delay_scan(cfg, flat, 4)
+    assert failed_at_bound[1] and scans[1] == [None]  # ten times every gain fails at once, as the scan says
+    assert not failed_at_bound[0] and scans[0] == [4]  # tuned stands there (and to 9 ms)
+    assert failed_at_bound == [s[0] is None or s[0] < 4 for s in scans]
+    mix = plain.tuning_evaluation(flat, 2, 0, 2)
+    assert mix.draw.tolist() == [2, 3] * 3
+    for draw in (2, 3):
+        mine, theirs = every.draw == draw, mix.draw == draw
+        for key in mix.metrics:
+            np.testing.assert_array_equal(every.metrics[key][mine], mix.metrics[key][theirs], err_msg=key)
+    assert objective.tuning_evaluation(flat, 2, 0, 1).draw.tolist() == [2] * 3  # first rung: the mix's draw
+    assert objective.tuning_evaluation(flat, 2, 2, 1).draw.tolist() == [3] * 3  # after the bound: the next draw
+    raced = objective.race(flat, 0, cfg.tune.halving)  # 3 sets on 1 draw, 2 on 2, 1 on 3
+    assert raced.rollouts == 3 + 2 * 1 + 1 * 1 and raced.draws.max() == 3

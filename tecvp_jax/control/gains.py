@@ -104,6 +104,19 @@ GAIN_SCALING = {
 }
 
 
+# The SI unit of each gain vector as a name suffix (a ROS 2 parameter's name carries it, store/gains_export.py):
+# one for the whole vector, or one per element where its elements differ (VMC's [x, z, roll, pitch]).
+GAIN_UNITS = {
+    "tecvp": {"K": "per_s", "Kd": "n_s_per_m", "Kk": "n_per_m", "Kdf": "n_s_per_m", "Kkf": "n_per_m",
+              "Ks": "per_s", "Kds": "n_s_per_m", "Kks": "n_per_m"},
+    "vmc": {"Kvmck": ("n_per_m", "n_per_m", "n_m_per_rad", "n_m_per_rad"),
+            "Kvmcd": ("n_s_per_m", "n_s_per_m", "n_m_s_per_rad", "n_m_s_per_rad"), "Kdf": "n_s_per_m",
+            "Kkf": "n_per_m"},
+}
+UNIT_TEXT = {"per_s": "1/s", "n_s_per_m": "N s/m", "n_per_m": "N/m", "n_m_per_rad": "N m/rad",
+             "n_m_s_per_rad": "N m s/rad"}
+
+
 def scaled_gains(gains, robot):
     """A named gain set of the paper's robot carried over to ``robot`` by ``GAIN_SCALING`` (the same closed-loop
     rates for a robot of another weight and size); ``robot`` None or the paper's: ``gains`` unchanged."""

@@ -34,9 +34,10 @@ import sys
 import jax
 import numpy as np
 
-from tecvp_jax._fields import FLOAT32_MAX, value_text
+from tecvp_jax._fields import FLOAT32_MAX, parse_yaml, value_text
 from tecvp_jax._files import parse_json, read_input_bytes
 from tecvp_jax.control import gains as gains_lib
+from tecvp_jax.store import gains_export
 
 SCHEMA = "tecvp-gains/1"
 MAX_GAINS_BYTES = 64 << 20  # a gains file; a best_gains.json carries every rollout's metrics of its gain set
@@ -88,10 +89,26 @@ def gains_to_dict(gains) -> dict:
 
 
 def read_document(path: str):
-    """The parsed JSON of the gains file ``path`` (any schema): a regular file of at most ``MAX_GAINS_BYTES``,
-    strict JSON (``_files.parse_json``); anything else is a one-line ``GainsFileError`` naming ``path``."""
+    """The parsed document of the gains file ``path`` (any schema): a regular file of at most
+    ``MAX_GAINS_BYTES``, strict JSON (``_files.parse_json``) when it starts with ``{`` or ``[``, else strict YAML
+    (``_fields.parse_yaml``: the YAML and ROS 2 forms ``tecvp export`` writes); anything else is a one-line
+    ``GainsFileError`` naming ``path``."""
     data = read_input_bytes(path, "gains file", GainsFileError, MAX_GAINS_BYTES)
-    return parse_json(data, path, GainsFileError, MAX_GAINS_DEPTH)
+    if data.lstrip()[:1] in (b"{", b"["):
+        return parse_json(data, path, GainsFileError, MAX_GAINS_DEPTH)
+    return parse_yaml(data, path, GainsFileError)
+
+
+def gains_document(path: str) -> dict:
+    """The ``tecvp-gains/1`` document of the gains file ``path``: as written, or made from a ROS 2 parameter
+    file of ``tecvp export`` (``store/gains_export.py``)."""
+    doc = read_document(path)
+    if gains_export.is_ros2(doc):
+        try:
+            return gains_export.gains_document_of_ros2(doc, path, SCHEMA)
+        except gains_export.ExportError as error:
+            raise GainsFileError(str(error)) from None
+    return doc
 
 
 def robot_record(doc: dict, path: str) -> dict:
@@ -124,8 +141,9 @@ def check_robot(doc: dict, path: str, robot=None, any_robot: bool = False) -> di
 
 def load_gains(path: str, controller: str, robot=None, any_robot: bool = False):
     """The gain pytree of ``controller`` in the gains file at ``path``, for a run of ``robot`` (a ``Robot``;
-    None: the paper's): refused if tuned for another robot unless ``any_robot`` (``check_robot``)."""
-    doc = read_document(path)
+    None: the paper's): refused if tuned for another robot unless ``any_robot`` (``check_robot``). The file is
+    JSON, or the YAML or ROS 2 parameter file of ``tecvp export`` (``gains_document``)."""
+    doc = gains_document(path)
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         found = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
         raise GainsFileError(f"{path}: schema must be {SCHEMA!r}, got {value_text(found)}")

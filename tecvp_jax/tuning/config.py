@@ -858,6 +858,10 @@ class Tune(Section):
                           "one validation and test hold the gains to; keys the section gives, widened only")
     stages: Annotated[list[Stage], Field(max_length=8)] = Field(
         default_factory=list, description="gain families screened alone, in order, before the screen and the tuner")
+    at_delay_bound: Flag = Field(False, description="also tune on the nominal robot with its control delay at "
+                                                    "constraints.min_delay_margin_ms: one more tuning draw per "
+                                                    "scenario (the second of every race), counted in its success "
+                                                    "rate and objective")
     _compare_sweep_summary: dict | None = PrivateAttr(None)
 
     @model_validator(mode="after")
@@ -878,6 +882,10 @@ class Tune(Section):
                          f"{self.method}", "halving")
         if self.screen is not None and self.method == "autodiff":
             raise refuse("applies to methods es and cmaes", "screen")
+        if self.at_delay_bound and (self.constraints is None or self.constraints.min_delay_margin_ms is None
+                                    or self.method == "autodiff"):
+            raise refuse("needs tune.constraints.min_delay_margin_ms (the delay it tunes at) and method es or cmaes",
+                         "at_delay_bound")
         if self.cmaes.implementation == "builtin" and (self.cmaes.restarts or self.cmaes.lr_adapt):
             raise refuse("restarts and lr_adapt need implementation cmaes (the cmaes package)", "cmaes")
         return self
@@ -1053,7 +1061,8 @@ class Config(Section):
         its own seed); constraints on stability margins need a TeCVP controller."""
         t, p = self.tune, self.perturbations
         used = {"resample": t.resample != "never", "validation": t.validation is not None, "test": t.test is not None,
-                "ranking": t.ranking != "status", "halving": t.halving is not None, "screen": t.screen is not None}
+                "ranking": t.ranking != "status", "halving": t.halving is not None, "screen": t.screen is not None,
+                "at_delay_bound": t.at_delay_bound}
         for key, on in used.items():
             if on and p is None:
                 raise refuse("needs a perturbations section (its ranges are drawn)", "tune", key)
@@ -1253,6 +1262,26 @@ def load_robot_file(cfg: Config, config_dir: str, robot_path: str | None = None)
             objective.passive_wheel_band_n = [v * robot.weight_scale for v in objective.passive_wheel_band_n]
 
 
+def delay_bound_steps(cfg: Config) -> int | None:
+    """The control delay [steps] that ``tune.at_delay_bound`` tunes at: ``constraints.min_delay_margin_ms`` in
+    the robot's control periods (None when it is off)."""
+    t = cfg.tune
+    if t is None or not t.at_delay_bound:
+        return None
+    return int(round(t.constraints.min_delay_margin_ms / (1e3 * cfg.robot_value.control_dt_s)))
+
+
+def _check_delay_bound(cfg: Config) -> None:
+    """The tuning draws' latency range must reach the bound (the tuning program holds that many steps)."""
+    steps = delay_bound_steps(cfg)
+    spec = cfg.tuning_perturbation_spec
+    top = 0 if spec is None else spec.max_latency_steps
+    if steps > top:
+        raise ConfigError(f"tune.at_delay_bound: the delay bound is {steps} steps "
+                          f"({cfg.tune.constraints.min_delay_margin_ms:g} ms), past the tuning draws' latency_steps "
+                          f"(up to {top}); widen tune.tuning_perturbations.latency_steps to reach {steps}")
+
+
 def load_files(cfg: Config, config_dir: str, robot_path: str | None = None, any_robot: bool = False) -> Config:
     """Read what a validated config names (files relative to ``config_dir``): the robot (``robot_path``, the
     command line's ``--robot``, wins over the config's ``robot``), the base, reference and start gain sets
@@ -1260,6 +1289,8 @@ def load_files(cfg: Config, config_dir: str, robot_path: str | None = None, any_
     space around the base. A file that cannot be used is one line naming its key (``ConfigError``)."""
     load_robot_file(cfg, config_dir, robot_path)
     check_cost(cfg)
+    if cfg.tune is not None and cfg.tune.at_delay_bound:
+        _check_delay_bound(cfg)
     rob = cfg._robot
     try:
         base, cfg.gain_space.base = gain_source(cfg.gain_space.base, cfg.controller, config_dir,

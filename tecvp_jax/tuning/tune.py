@@ -53,6 +53,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.store import checkpoint as checkpoint_file
 from tecvp_jax.store import fingerprint, outputs
 from tecvp_jax.store.atomic import atomic_file, atomic_json, atomic_text, atomic_write
@@ -249,6 +250,10 @@ def _load_checkpoint(out, sha) -> tuple[dict, dict]:
     return meta, arrays
 
 
+BOUND_DRAW = -1  # Evaluation.draw of a rollout at the delay bound (tune.at_delay_bound): no draw of the mix
+BOUND_POSITION = 1  # where the delay bound sits among the tuning draws: after the mix's first
+
+
 class _Objective:
     """Objective of a batch of theta rows (log dimension values), evaluated with the sweep's batch program."""
 
@@ -256,8 +261,43 @@ class _Objective:
         self.cfg = cfg
         self.space: gs.GainSpace = cfg.space
         spec = cfg.tuning_perturbation_spec
-        self.rollouts_per_gain_set = len(ev.rollout_rows(1, cfg.scenarios, cfg.slopes_deg,
-                                                         0 if spec is None else spec.samples))
+        self.bound_steps = config.delay_bound_steps(cfg)  # tune.at_delay_bound: the delay it tunes at, else None
+        bound = 0 if self.bound_steps is None else len(ev.rollout_rows(1, cfg.scenarios, cfg.slopes_deg))
+        self.rollouts_per_gain_set = bound + len(ev.rollout_rows(1, cfg.scenarios, cfg.slopes_deg,
+                                                                 0 if spec is None else spec.samples))
+
+    def bound_evaluation(self, flat: np.ndarray) -> ev.Evaluation:
+        """Full flat gain rows on the nominal robot with its control delay at ``bound_steps``
+        (``tune.at_delay_bound``): one rollout per scenario and slope, draw index ``BOUND_DRAW``."""
+        cfg = self.cfg
+        spec = cfg.tuning_perturbation_spec
+        at_bound = pert.PerturbationSpec(1, spec.seed, (("latency_steps", pert.Range(float(self.bound_steps),
+                                                                                      float(self.bound_steps))),))
+        e = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
+                        perturbations=spec, draw_spec=at_bound, robot_value=cfg.robot_value,
+                        stop_fallen=cfg.early_stop, pad="power_of_two")
+        return e._replace(draw=np.full_like(e.draw, BOUND_DRAW))
+
+    def tuning_evaluation(self, flat: np.ndarray, draw_offset: int, first: int, count: int) -> ev.Evaluation:
+        """Full flat gain rows on positions [first, first + count) of the tuning draws from ``draw_offset``:
+        without ``tune.at_delay_bound`` position p is draw ``draw_offset + p``; with it position
+        ``BOUND_POSITION`` is the nominal robot at the delay bound and the others the draws in order (a race's
+        first rung sees a draw of the mix, its second the bound)."""
+        spec = self.cfg.tuning_perturbation_spec
+        if self.bound_steps is None:
+            return self.evaluation(flat, draw_offset + first, spec._replace(samples=count))
+        at_bound = first <= BOUND_POSITION < first + count
+        start = first if first <= BOUND_POSITION else first - 1
+        parts = [self.bound_evaluation(flat)] if at_bound else []
+        if count - at_bound:
+            parts.append(self.evaluation(flat, draw_offset + start, spec._replace(samples=count - at_bound)))
+        return parts[0] if len(parts) == 1 else halving_lib.merge(parts, [np.arange(len(flat))] * len(parts))
+
+    @property
+    def tuning_positions(self) -> int:
+        """Draws per scenario a tuning evaluation runs: the tuning draws, and the delay bound's with
+        ``tune.at_delay_bound``."""
+        return self.cfg.tuning_perturbation_spec.samples + (self.bound_steps is not None)
 
     def draw_offset(self, iteration: int | None) -> int:
         """The first tuning draw of ``iteration`` (1-based): 0, or (iteration - 1) x samples when resampling."""
@@ -275,7 +315,9 @@ class _Objective:
         cfg = self.cfg
         feasibility = cfg.tune.ranking == "feasibility_first"
         if halving is None:
-            scored = self(thetas, iteration)
+            flat = self.space.to_flat(np.exp(np.asarray(thetas, np.float64)))
+            scored = (self(thetas, iteration) if self.bound_steps is None else scoring.Scored(
+                cfg, flat, self.tuning_evaluation(flat, self.draw_offset(iteration), 0, self.tuning_positions)))
             fitness = tuners.Fitness(np.asarray(scored.objective, np.float64), np.asarray(scored.rank_status, np.int64))
             if feasibility:
                 short = halving_lib.shortfall(scored, cfg.objective.min_success_rate)
@@ -288,11 +330,10 @@ class _Objective:
 
     def race(self, flat: np.ndarray, draw_offset: int, halving) -> halving_lib.Raced:
         """Successive halving of full flat gain rows over the tuning draws [draw_offset, + samples)."""
-        spec = self.cfg.tuning_perturbation_spec
-        rungs = halving_lib.plan(len(flat), halving.first_samples, spec.samples, halving.keep)
+        rungs = halving_lib.plan(len(flat), halving.first_samples, self.tuning_positions, halving.keep)
 
         def run(rows, first, count):
-            return self.evaluation(rows, draw_offset + first, spec._replace(samples=count))
+            return self.tuning_evaluation(rows, draw_offset, first, count)
 
         return halving_lib.race(np.asarray(flat, np.float64), rungs, run,
                                 lambda rows, evaluation: scoring.Scored(self.cfg, rows, evaluation),
@@ -644,7 +685,6 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
 
     ``nominal``: the nominal robot instead of the draws (``draw_spec`` unused), and every scenario and slope
     must end ok (``threshold`` 1): ``tecvp robustness``'s delay margin."""
-    from tecvp_jax.sim import perturbations as pert
     from tecvp_jax.tuning import robustness
 
     wide = robustness.search_spec(cfg.perturbation_spec)
@@ -737,7 +777,6 @@ def _autodiff_program(cfg):
     """value_and_grad of the objective over the tuning rollouts w.r.t. theta (one compile per run): the mean
     over scenarios and slopes, and with perturbations the config's aggregate over each one's draws (the same
     draws at every iteration; the CVaR's worst draws are picked by a sort, differentiable almost everywhere)."""
-    from tecvp_jax.sim import perturbations as pert
     from tecvp_jax.sim import rollout
 
     space: gs.GainSpace = cfg.space
@@ -897,7 +936,6 @@ def _pad(cfg) -> str:
 def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
     """Per gain row, per scenario (entry x slope, in ``Scored`` order): (ok count, draws) with every draw of
     ``draw_spec``'s control delay set to ``steps`` (``tecvp robustness``'s wide-latency program)."""
-    from tecvp_jax.sim import perturbations as pert
     from tecvp_jax.tuning import robustness
 
     wide = robustness.search_spec(cfg.perturbation_spec)
@@ -923,7 +961,6 @@ def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
     row ``flat`` (n,), searched up to ``steps`` (the largest k such that every delay 0..k ends ok; None: not
     even 0); of each row for ``flat`` (G, n). ``tecvp robustness``'s wide-latency program, every k and row of
     a scenario in one call."""
-    from tecvp_jax.sim import perturbations as pert
     from tecvp_jax.tuning import robustness
 
     flats = np.atleast_2d(np.asarray(flat))
@@ -1167,6 +1204,9 @@ def _search_line(t: config.Tune) -> str:
     for st in t.stages:
         parts.append(f"stage {st.name}: {', '.join(st.gains)} screened alone on {', '.join(st.scenarios)} ({st.count} "
                      f"Sobol points and the start, the other gains held, raced from {st.first_samples} draws)")
+    if t.at_delay_bound:
+        parts.append(f"tuned also on the nominal robot with a {t.constraints.min_delay_margin_ms:g} ms control delay "
+                     "(the delay bound; one more draw per scenario, the second of every race)")
     if t.screen is not None:
         parts.append(f"started from the best of a screen of {t.screen.count} Sobol points and the start, raced from "
                      f"{t.screen.first_samples} draws (seed {t.screen.seed})")
