@@ -754,6 +754,18 @@ def _check_output_file(flag: str, path: str, args, inputs=()) -> None:
         raise InputError(str(error)) from None
 
 
+def _written_by_export(path: str) -> bool:
+    """Whether ``path`` is a gains file of ``tecvp export`` (any format: it records its provenance)."""
+    from tecvp_jax.store import gains_io
+
+    try:
+        doc = gains_io.gains_document(path)
+    except gains_io.GainsFileError:
+        return False
+    return (isinstance(doc, dict) and doc.get("schema") == gains_io.SCHEMA and isinstance(doc.get("provenance"), dict)
+            and "source_sha256" in doc["provenance"])
+
+
 def cmd_export(args, argv) -> int:
     from tecvp_jax.store import gains_io
     from tecvp_jax.store.atomic import atomic_text
@@ -763,6 +775,9 @@ def cmd_export(args, argv) -> int:
     except gains_export.ExportError as error:
         raise InputError(str(error)) from None
     _check_output_file("--out", args.out, args, [args.gains])
+    if os.path.exists(args.out) and not _written_by_export(args.out):  # --overwrite replaces only our own files
+        raise InputError(f"--out: {args.out} exists and is not a file tecvp export wrote; --overwrite replaces only "
+                         "those: give another file name")
     try:
         doc = gains_io.gains_document(args.gains)
         controller = doc.get("controller", "tecvp") if isinstance(doc, dict) else "tecvp"

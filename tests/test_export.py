@@ -115,7 +115,16 @@ def test_an_existing_file_is_kept_unless_overwrite_and_the_input_never_replaced(
     out.write_text("mine\n")
     assert cli.main(["export", TUNED, "--out", str(out)]) == 2
     assert "exists; pass --overwrite" in capsys.readouterr().err and out.read_text() == "mine\n"
-    assert cli.main(["export", TUNED, "--out", str(out), "--overwrite"]) == 0 and "ros__parameters" in out.read_text()
+    assert cli.main(["export", TUNED, "--out", str(out), "--overwrite"]) == 2  # not ours: kept even so
+    assert "is not a file tecvp export wrote" in capsys.readouterr().err and out.read_text() == "mine\n"
+    out.unlink()
+    assert cli.main(["export", TUNED, "--out", str(out)]) == 0
+    assert cli.main(["export", TUNED, "--out", str(out), "--overwrite", "--node", "other"]) == 0  # ours: replaced
+    assert "other:" in out.read_text()
+    best = tmp_path / "best_gains.json"  # a gains file, but a run's: export never replaces it
+    best.write_bytes(open(TUNED, "rb").read())
+    assert cli.main(["export", str(out), "--format", "json", "--out", str(best), "--overwrite"]) == 2
+    assert best.read_bytes() == open(TUNED, "rb").read()
     assert cli.main(["export", str(out), "--out", str(out), "--overwrite"]) == 2
     assert "is one of the inputs" in capsys.readouterr().err
 
