@@ -475,3 +475,7 @@ def test_tuning_at_the_delay_bound_runs_the_nominal_robot_at_the_bound_second_am
     assert objective.tuning_evaluation(flat, 2, 2, 1).draw.tolist() == [3] * 3  # after the bound: the next draw
     raced = objective.race(flat, 0, cfg.tune.halving)  # 3 sets on 1 draw, 2 on 2, 1 on 3
     assert raced.rollouts == 3 + 2 * 1 + 1 * 1 and raced.draws.max() == 3
+    theta = tune.start_theta(cfg)
+    fitness, used = objective.fitness(np.stack([theta, theta + 1.0]), 1, None)  # no race: every row on all 3
+    assert used == 2 * 3 and fitness.objective[0] == tune.scoring.Scored(
+        cfg, start[None], objective.tuning_evaluation(start[None], 0, 0, 3)).objective[0]

@@ -315,9 +315,12 @@ class _Objective:
         cfg = self.cfg
         feasibility = cfg.tune.ranking == "feasibility_first"
         if halving is None:
-            flat = self.space.to_flat(np.exp(np.asarray(thetas, np.float64)))
-            scored = (self(thetas, iteration) if self.bound_steps is None else scoring.Scored(
-                cfg, flat, self.tuning_evaluation(flat, self.draw_offset(iteration), 0, self.tuning_positions)))
+            if self.bound_steps is None:
+                scored = self(thetas, iteration)
+            else:
+                flat = self.space.to_flat(np.exp(np.asarray(thetas, np.float64)))
+                scored = scoring.Scored(cfg, flat, self.tuning_evaluation(flat, self.draw_offset(iteration), 0,
+                                                                          self.tuning_positions))
             fitness = tuners.Fitness(np.asarray(scored.objective, np.float64), np.asarray(scored.rank_status, np.int64))
             if feasibility:
                 short = halving_lib.shortfall(scored, cfg.objective.min_success_rate)
