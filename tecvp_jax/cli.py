@@ -767,6 +767,7 @@ def _written_by_export(path: str) -> bool:
 
 
 def cmd_export(args, argv) -> int:
+    from tecvp_jax._fields import value_text
     from tecvp_jax.store import gains_io
     from tecvp_jax.store.atomic import atomic_text
 
@@ -779,17 +780,14 @@ def cmd_export(args, argv) -> int:
         raise InputError(f"--out: {args.out} exists and is not a file tecvp export wrote; --overwrite replaces only "
                          "those: give another file name")
     try:
-        doc = gains_io.gains_document(args.gains)
+        doc, data = gains_io.read_gains_file(args.gains)
         controller = doc.get("controller", "tecvp") if isinstance(doc, dict) else "tecvp"
         if controller not in gains_io.SECTIONS:
             raise gains_io.GainsFileError(f"{args.gains}: controller must be one of {sorted(gains_io.SECTIONS)}, "
-                                          f"got {controller!r}"[:300])
-        gains_io.load_gains(args.gains, controller, any_robot=True)  # checked; the gains keep their own robot
-        robot = gains_io.robot_record(doc, args.gains)
+                                          f"got {value_text(controller)}")
+        _, robot = gains_io.checked_gains(doc, args.gains, controller, any_robot=True)  # they keep their own robot
     except gains_io.GainsFileError as error:
         raise InputError(str(error)) from None
-    with open(args.gains, "rb") as handle:
-        data = handle.read(gains_io.MAX_GAINS_BYTES + 1)
     provenance = gains_export.provenance_of(doc, args.gains, data)
     if isinstance(doc.get("provenance"), dict):  # a file this command wrote: its run's record travels on
         provenance = {**doc["provenance"], "source_file": args.gains, "source_sha256": provenance["source_sha256"]}

@@ -224,7 +224,7 @@ def ros2_text(sections: dict, controller: str, robot: dict | None, provenance: d
 def plain_document(sections: dict, controller: str, robot: dict | None, provenance: dict, schema: str) -> dict:
     """The plain gains document (``schema``: ``gains_io.SCHEMA``): the gains, the robot record, the
     provenance; none of the run's per-rollout metrics."""
-    doc = {"schema": schema, "controller": controller, **{s: sections[s] for s in sections}}
+    doc = {"schema": schema, "controller": controller, **sections}
     if robot is not None:
         doc["robot"] = dict(robot)
     doc["provenance"] = provenance

@@ -88,27 +88,37 @@ def gains_to_dict(gains) -> dict:
     return out
 
 
-def read_document(path: str):
-    """The parsed document of the gains file ``path`` (any schema): a regular file of at most
-    ``MAX_GAINS_BYTES``, strict JSON (``_files.parse_json``) when it starts with ``{`` or ``[``, else strict YAML
-    (``_fields.parse_yaml``: the YAML and ROS 2 forms ``tecvp export`` writes); anything else is a one-line
-    ``GainsFileError`` naming ``path``."""
-    data = read_input_bytes(path, "gains file", GainsFileError, MAX_GAINS_BYTES)
+def _parsed(data: bytes, path: str):
+    """A gains file's bytes parsed: strict JSON (``_files.parse_json``) when they start with ``{`` or ``[``, else
+    strict YAML (``_fields.parse_yaml``: the YAML and ROS 2 forms ``tecvp export`` writes)."""
     if data.lstrip()[:1] in (b"{", b"["):
         return parse_json(data, path, GainsFileError, MAX_GAINS_DEPTH)
     return parse_yaml(data, path, GainsFileError)
 
 
-def gains_document(path: str) -> dict:
-    """The ``tecvp-gains/1`` document of the gains file ``path``: as written, or made from a ROS 2 parameter
-    file of ``tecvp export`` (``store/gains_export.py``)."""
-    doc = read_document(path)
+def read_document(path: str):
+    """The parsed document of the gains file ``path`` (any schema): a regular file of at most
+    ``MAX_GAINS_BYTES``, JSON or YAML (``_parsed``); anything else is a one-line ``GainsFileError`` naming
+    ``path``."""
+    return _parsed(read_input_bytes(path, "gains file", GainsFileError, MAX_GAINS_BYTES), path)
+
+
+def read_gains_file(path: str) -> tuple:
+    """(the ``tecvp-gains/1`` document, the file's bytes) of the gains file ``path``: the document as written,
+    or made from a ROS 2 parameter file of ``tecvp export`` (``store/gains_export.py``)."""
+    data = read_input_bytes(path, "gains file", GainsFileError, MAX_GAINS_BYTES)
+    doc = _parsed(data, path)
     if gains_export.is_ros2(doc):
         try:
-            return gains_export.gains_document_of_ros2(doc, path, SCHEMA)
+            doc = gains_export.gains_document_of_ros2(doc, path, SCHEMA)
         except gains_export.ExportError as error:
             raise GainsFileError(str(error)) from None
-    return doc
+    return doc, data
+
+
+def gains_document(path: str) -> dict:
+    """The ``tecvp-gains/1`` document of the gains file ``path`` (``read_gains_file``)."""
+    return read_gains_file(path)[0]
 
 
 def robot_record(doc: dict, path: str) -> dict:
@@ -139,11 +149,10 @@ def check_robot(doc: dict, path: str, robot=None, any_robot: bool = False) -> di
     return record
 
 
-def load_gains(path: str, controller: str, robot=None, any_robot: bool = False):
-    """The gain pytree of ``controller`` in the gains file at ``path``, for a run of ``robot`` (a ``Robot``;
-    None: the paper's): refused if tuned for another robot unless ``any_robot`` (``check_robot``). The file is
-    JSON, or the YAML or ROS 2 parameter file of ``tecvp export`` (``gains_document``)."""
-    doc = gains_document(path)
+def checked_gains(doc, path: str, controller: str, robot=None, any_robot: bool = False) -> tuple:
+    """(the gain pytree of ``controller``, the robot record) of a gains document read from ``path``
+    (``gains_document``), every key and value checked, for a run of ``robot`` (a ``Robot``; None: the paper's):
+    refused if tuned for another robot unless ``any_robot`` (``check_robot``)."""
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         found = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
         raise GainsFileError(f"{path}: schema must be {SCHEMA!r}, got {value_text(found)}")
@@ -156,8 +165,14 @@ def load_gains(path: str, controller: str, robot=None, any_robot: bool = False):
     gains = gains_lib.gains_from_leaves(controller, [gains_lib.gain_vector(_vector(doc, f.section, f.name, f.length,
                                                                                 path))
                                                      for f in gains_lib.gain_fields(controller)])
-    check_robot(doc, path, robot, any_robot)
-    return gains
+    return gains, check_robot(doc, path, robot, any_robot)
+
+
+def load_gains(path: str, controller: str, robot=None, any_robot: bool = False):
+    """The gain pytree of ``controller`` in the gains file at ``path``, for a run of ``robot`` (a ``Robot``;
+    None: the paper's): refused if tuned for another robot unless ``any_robot`` (``check_robot``). The file is
+    JSON, or the YAML or ROS 2 parameter file of ``tecvp export`` (``gains_document``)."""
+    return checked_gains(gains_document(path), path, controller, robot, any_robot)[0]
 
 
 def save_gains(path: str, gains, **extra) -> None:

@@ -1088,11 +1088,14 @@ class Config(Section):
             raise refuse(f"applies to controller tecvp only (the Routh margin of its stance loop), got "
                          f"{self.controller}", "tune", "constraints", "min_routh_margin")
 
-    def _tuning_section_spec(self, robot=None):
-        """The spec of the tuning draws: the perturbations section with ``tune.tuning_perturbations``'s ranges
-        (scaled to ``robot`` like the section when it says scale_with_robot); None: the section's own. Each
-        range must hold the section's (the validation and test draws run through the same program)."""
-        t, p = self.tune, self.perturbations
+    def _tuning_section_spec(self, section=None, base=None, robot=None):
+        """The spec of the tuning draws: the perturbations section (``section``, as written: default this
+        config's) with ``tune.tuning_perturbations``'s ranges, scaled to ``robot`` like the section when it says
+        scale_with_robot; None: the section's own. Each range must hold ``base``'s (the section's spec as
+        drawn, default this config's: the validation and test draws run through the same program)."""
+        t = self.tune
+        p = self.perturbations if section is None else section
+        base = self._perturbation_spec if base is None else base
         if t is None or t.tuning_perturbations is None:
             return None
         if p is None:
@@ -1107,12 +1110,9 @@ class Config(Section):
         if robot is not None and p.scale_with_robot:
             raw = scaled_perturbations(raw, robot)
         try:
-            wide = Perturbations.model_validate(raw)
+            spec = Perturbations.model_validate(raw).spec()
         except ValidationError as error:
             raise refuse(one_line(error, Perturbations), "tune", "tuning_perturbations") from None
-        spec, base = wide.spec(), (self._perturbation_spec if robot is None else None)
-        base = base if base is not None else Perturbations.model_validate(
-            scaled_perturbations(given, robot) if robot is not None and p.scale_with_robot else given).spec()
         for key, r in base.ranges:
             w = spec.get(key)
             if not (np.all(np.asarray(w.low) <= np.asarray(r.low)) and np.all(np.asarray(r.high) <= np.asarray(w.high))):
@@ -1239,18 +1239,15 @@ def load_robot_file(cfg: Config, config_dir: str, robot_path: str | None = None)
     cfg._robot = None if robot == paper_robot() else robot
     p = cfg.perturbations
     if cfg._robot is not None and p is not None and p.scale_with_robot:
-        raw = scaled_perturbations(p.model_dump(mode="json", exclude_none=True), robot)
         try:
-            cfg.perturbations = Perturbations.model_validate(raw)
+            cfg.perturbations = scaled_section(p, robot)
         except ValidationError as error:
             raise ConfigError(f"perturbations.scale_with_robot: the ranges scaled to {robot.name} leave the allowed "
                               f"ones: {one_line(error, Perturbations)}") from None
         cfg._perturbation_spec = cfg.perturbations.spec()
         if cfg.tune is not None and cfg.tune.tuning_perturbations is not None:
-            unscaled = cfg.model_copy()
-            unscaled.perturbations = p
             try:
-                cfg._tuning_spec = unscaled._tuning_section_spec(robot)
+                cfg._tuning_spec = cfg._tuning_section_spec(p, cfg._perturbation_spec, robot)
             except Refusal as error:
                 raise ConfigError(f"{field_path(['tune', 'tuning_perturbations', *error.where[2:]])}: scaled to "
                                   f"{robot.name}: {error.message}") from None
@@ -1260,6 +1257,13 @@ def load_robot_file(cfg: Config, config_dir: str, robot_path: str | None = None)
             objective.active_wheel_min_force_n = objective.active_wheel_min_force_n * robot.weight_scale
         if "passive_wheel_band_n" not in objective.model_fields_set:
             objective.passive_wheel_band_n = [v * robot.weight_scale for v in objective.passive_wheel_band_n]
+
+
+def scaled_section(section: Perturbations, robot) -> Perturbations:
+    """A perturbations section with its ranges scaled to ``robot`` (``defaults.scaled_perturbations``: masses and
+    forces x its weight, lengths x its size); pydantic's ``ValidationError`` if they leave the allowed ones."""
+    return Perturbations.model_validate(scaled_perturbations(section.model_dump(mode="json", exclude_none=True),
+                                                             robot))
 
 
 def delay_bound_steps(cfg: Config) -> int | None:

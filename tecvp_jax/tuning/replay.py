@@ -85,8 +85,7 @@ def read_perturbations(path: str, robot=None) -> pert.PerturbationSpec:
     try:
         spec = config_lib.Perturbations.model_validate(section)
         if robot is not None and spec.scale_with_robot:
-            spec = config_lib.Perturbations.model_validate(config_lib.scaled_perturbations(
-                spec.model_dump(mode="json", exclude_none=True), robot))
+            spec = config_lib.scaled_section(spec, robot)
         return spec.spec()
     except ValidationError as error:
         raise ReplayError(f"--perturbations: {path}: {_section_line(error)}") from None

@@ -271,8 +271,7 @@ class _Objective:
         (``tune.at_delay_bound``): one rollout per scenario and slope, draw index ``BOUND_DRAW``."""
         cfg = self.cfg
         spec = cfg.tuning_perturbation_spec
-        at_bound = pert.PerturbationSpec(1, spec.seed, (("latency_steps", pert.Range(float(self.bound_steps),
-                                                                                      float(self.bound_steps))),))
+        at_bound = pert.make_spec(1, spec.seed, {"latency_steps": self.bound_steps})  # every other key nominal
         e = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
                         perturbations=spec, draw_spec=at_bound, robot_value=cfg.robot_value,
                         stop_fallen=cfg.early_stop, pad="power_of_two")
@@ -936,24 +935,34 @@ def _pad(cfg) -> str:
     return "power_of_two" if cfg.early_stop else "batch"
 
 
-def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
-    """Per gain row, per scenario (entry x slope, in ``Scored`` order): (ok count, draws) with every draw of
-    ``draw_spec``'s control delay set to ``steps`` (``tecvp robustness``'s wide-latency program)."""
+def _wide_program_ok(cfg, flats: np.ndarray, draws_of) -> list:
+    """Per scenario entry: (slopes, G, D) bool, whether each gain row of ``flats`` (G, n) ends ok on each slope
+    with each of the D draws ``draws_of(program)`` (``Perturbation``s) gives, run through ``tecvp robustness``'s
+    wide-latency program (every slope, row and draw of a scenario in one call)."""
     from tecvp_jax.tuning import robustness
 
     wide = robustness.search_spec(cfg.perturbation_spec)
-    out = [[] for _ in flats]
+    out = []
     for scen in cfg.scenarios:
         prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
-        base = [pert.draw(draw_spec, d, prog.start_contacts_xy)._replace(latency_steps=np.asarray(steps))
-                for d in range(draw_spec.samples)]
+        draws = draws_of(prog)
         slopes = cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]
-        rows = [(ev.terrain_for(prog, slope), g, p) for slope in slopes for g in range(len(flats)) for p in base]
+        rows = [(ev.terrain_for(prog, slope), g, p) for slope in slopes for g in range(len(flats)) for p in draws]
         metrics = ev.evaluate_rows(prog, flats[[g for _, g, _ in rows]], [t for t, _, _ in rows],
                                    pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
                                    stop_fallen=cfg.early_stop, pad=_pad(cfg))
-        ok = np.asarray(metrics["status"]).reshape(len(slopes), len(flats), draw_spec.samples) == 0
-        for j in range(len(slopes)):
+        out.append(np.asarray(metrics["status"]).reshape(len(slopes), len(flats), len(draws)) == 0)
+    return out
+
+
+def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
+    """Per gain row, per scenario (entry x slope, in ``Scored`` order): (ok count, draws) with every draw of
+    ``draw_spec``'s control delay set to ``steps`` (``tecvp robustness``'s wide-latency program)."""
+    out = [[] for _ in flats]
+    for ok in _wide_program_ok(cfg, flats, lambda prog: [
+            pert.draw(draw_spec, d, prog.start_contacts_xy)._replace(latency_steps=np.asarray(steps))
+            for d in range(draw_spec.samples)]):
+        for j in range(ok.shape[0]):
             for g in range(len(flats)):
                 out[g].append((int(ok[j, g].sum()), draw_spec.samples))
     return out
@@ -967,19 +976,11 @@ def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
     from tecvp_jax.tuning import robustness
 
     flats = np.atleast_2d(np.asarray(flat))
-    wide = robustness.search_spec(cfg.perturbation_spec)
-    nominal = pert.nominal_draw(wide)
+    nominal = pert.nominal_draw(robustness.search_spec(cfg.perturbation_spec))
+    delays = [nominal._replace(latency_steps=np.asarray(k)) for k in range(steps + 1)]
     out = [[] for _ in flats]
-    for scen in cfg.scenarios:
-        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
-        slopes = cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]
-        rows = [(ev.terrain_for(prog, slope), g, nominal._replace(latency_steps=np.asarray(k)))
-                for slope in slopes for g in range(len(flats)) for k in range(steps + 1)]
-        metrics = ev.evaluate_rows(prog, flats[[g for _, g, _ in rows]], [t for t, _, _ in rows],
-                                   pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
-                                   stop_fallen=cfg.early_stop, pad=_pad(cfg))
-        ok = np.asarray(metrics["status"]).reshape(len(slopes), len(flats), steps + 1) == 0
-        for j in range(len(slopes)):
+    for ok in _wide_program_ok(cfg, flats, lambda prog: delays):
+        for j in range(ok.shape[0]):
             for g in range(len(flats)):
                 failing = np.flatnonzero(~ok[j, g])
                 out[g].append(steps if not len(failing) else (None if failing[0] == 0 else int(failing[0]) - 1))
