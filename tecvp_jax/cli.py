@@ -190,6 +190,12 @@ def _build_parser():
                                                                  "unless --overwrite (no default: required)")
     _overwrite_option(ex)
 
+    rp = sub.add_parser("report", help="(re)build report.html of a finished run's folder: a sweep, tune, robustness "
+                        "run, comparison or identification (and compare.html of compare --out); one offline page",
+                        formatter_class=_HelpFormatter)
+    rp.add_argument("folder", metavar="DIR", help="the run's folder (--out of the command that wrote it); a "
+                                                  "report.html there is replaced only if tecvp wrote it (no default)")
+
     _identify_parsers(sub, scenarios)
 
     be = sub.add_parser("bench", help="speed of MJX, the mujoco backend and a NumPy peer, side by side; "
@@ -766,6 +772,44 @@ def _written_by_export(path: str) -> bool:
             and "source_sha256" in doc["provenance"])
 
 
+def cmd_report(args, argv) -> int:
+    from tecvp_jax.identify import html_report as identify_report
+    from tecvp_jax.store import outputs
+    from tecvp_jax.tuning import html_reports
+
+    folder = args.folder
+    if not os.path.isdir(folder) or os.path.islink(folder):
+        raise InputError(f"DIR: {folder} is not a folder (give the --out folder of a finished run)")
+    pages = []  # (kind, folder, file name)
+    if identify_report.is_identify_folder(folder):
+        pages.append(("identify", folder, identify_report.REPORT))
+    for kind in html_reports.kinds_in(folder):
+        pages.append((kind, folder, html_reports.page_name(kind)))
+        if kind == "comparison":  # each gains file's robustness folder has its page too
+            for name in sorted(os.listdir(folder)):
+                sub = os.path.join(folder, name)
+                if os.path.isdir(sub) and not os.path.islink(sub) and "robustness" in html_reports.kinds_in(sub):
+                    pages.append(("robustness", sub, html_reports.REPORT))
+    if not pages:
+        raise InputError(f"DIR: {folder} holds no finished run (a sweep's results.csv and summary.json, a tune's "
+                         "history.csv and best_gains.json, robustness.json, comparison.json, compare.json or "
+                         "identified.json)")
+    foreign = outputs.foreign_files(folder) or []  # the folder's record (its marker) lists its sub-folders' files
+    for _, where, name in pages:  # before any is written: a page that is not ours stops them all
+        page = os.path.relpath(os.path.join(where, name), folder)
+        if page in foreign:
+            raise InputError(f"DIR: {os.path.join(where, name)} was not written by tecvp (or changed since); move it "
+                             "away to build the report")
+    for kind, where, name in pages:
+        try:
+            path = identify_report.write(where) if kind == "identify" else html_reports.write(where, kind)
+        except (html_reports.ReportError, identify_report.ReportError) as error:
+            raise InputError(f"DIR: {error}") from None
+        outputs.claim(folder, [os.path.relpath(path, folder)])
+        print(f"wrote {path}")
+    return 0
+
+
 def cmd_export(args, argv) -> int:
     from tecvp_jax._fields import value_text
     from tecvp_jax.store import gains_io
@@ -882,7 +926,7 @@ def main(argv=None) -> int:
                 "tune": lambda: cmd_tune(args, argv), "compare": lambda: cmd_compare(args, argv),
                 "robustness": lambda: cmd_robustness(args, argv), "bench": lambda: cmd_bench(args, argv),
                 "schema": lambda: cmd_schema(args, argv), "robot": lambda: cmd_robot(args, argv),
-                "export": lambda: cmd_export(args, argv),
+                "export": lambda: cmd_export(args, argv), "report": lambda: cmd_report(args, argv),
                 "record": lambda: _identify_command("record", args, argv),
                 "identify": lambda: _identify_command("identify", args, argv)}
     try:

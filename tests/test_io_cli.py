@@ -141,7 +141,7 @@ def test_every_option_of_every_subcommand_states_its_default():
     parser = cli._build_parser()
     subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     assert set(subparsers.choices) == {"simulate", "sweep", "tune", "compare", "robustness", "bench", "schema", "robot",
-                                       "record", "identify", "export"}
+                                       "record", "identify", "export", "report"}
     for name, sub in subparsers.choices.items():
         text = sub.format_help()
         for action in sub._actions:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 
 import pytest
 
@@ -91,10 +92,13 @@ def test_a_changed_or_added_file_makes_the_folder_not_ours(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["out"]
 
 
-def test_a_committed_folder_written_before_the_marker_is_ours_by_its_provenance():
-    """The sweeps committed before the marker existed can be regenerated with --overwrite."""
-    folder = os.path.join(ROOT, "sweeps", "tripod_grid")
-    assert not os.path.exists(os.path.join(folder, outputs.MARKER))
+def test_a_committed_folder_written_before_the_marker_is_ours_by_its_provenance(tmp_path):
+    """The sweeps committed before the marker existed can be regenerated with --overwrite: tripod_grid as it was
+    committed then (its marker and report.html came with `tecvp report` later)."""
+    folder = str(tmp_path / "tripod_grid")
+    shutil.copytree(os.path.join(ROOT, "sweeps", "tripod_grid"), folder)
+    for name in (outputs.MARKER, "report.html"):
+        os.remove(os.path.join(folder, name))
     assert outputs.foreign_files(folder) == []
     assert outputs.foreign_files(os.path.join(ROOT, "sweeps", "identify_demo")) is None  # run.sh, configs: not ours
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -114,6 +115,10 @@ def assert_same_outputs(resumed, uninterrupted):
                     doc["records"] = [_without(r, ("created", "command")) for r in doc["records"]]
             assert _without(da, (*sweep.RUN_FIELDS, "created", "command")) == \
                 _without(db, (*sweep.RUN_FIELDS, "created", "command")), name
+        elif name == "report.html":  # the same page but for its provenance table (the time, the command)
+            def without_provenance(path):
+                return re.sub(r'<h2 id="s\d+">Provenance</h2>.*?(?=\n<script)', "", open(path).read(), flags=re.S)
+            assert without_provenance(a) == without_provenance(b)
         elif name == "report.md":
             def results_lines(path):
                 return [line for line in open(path).read().splitlines()

@@ -380,14 +380,15 @@ def test_every_output_records_config_seed_backend_versions_and_command(tiny_swee
     summary = json.load(open(os.path.join(tiny_sweep, "summary.json")))
     best = json.load(open(os.path.join(tiny_sweep, "best_gains.json")))
     records = provenance.folder_records(tiny_sweep)
-    assert set(records) == {"results.csv", "summary.json", "best_gains.json", "report.md", "slices.png", "pareto.png"}
+    assert set(records) == {"results.csv", "summary.json", "best_gains.json", "report.md", "slices.png", "pareto.png",
+                            "report.html"}
     for block in (summary["provenance"], best, *records.values()):
         assert_provenance(block, sweep_sha, "mjx", "tecvp sweep ")
         assert block["seed"] == 0
     tune_sha = config.load_config(TINY_TUNE)[1]
     records = provenance.folder_records(tune_uninterrupted)
     assert set(records) == {"best_gains.json", "history.csv", "cmaes_history.csv", "convergence.png", "report.md",
-                            "checkpoint.npz"}
+                            "checkpoint.npz", "population.csv", "report.html"}
     for block in (json.load(open(os.path.join(tune_uninterrupted, "best_gains.json"))), *records.values()):
         assert_provenance(block, tune_sha, "mjx", "tecvp tune ")
         assert block["seed"] == config.load_config(TINY_TUNE)[0].tune.seed
@@ -399,7 +400,7 @@ def test_every_output_records_config_seed_backend_versions_and_command(tiny_swee
     assert cli.main(["compare", gains_file, "--batch-size", "4", "--out", folder]) == 0
     doc = json.load(open(os.path.join(folder, "compare.json")))
     records = provenance.folder_records(folder)
-    for block in (doc["provenance"], records["compare.json"], records["compare.md"]):
+    for block in (doc["provenance"], records["compare.json"], records["compare.md"], records["compare.html"]):
         assert_provenance(block, provenance.file_digest(gains_file), "mjx", "tecvp compare ")
         assert block["seed"] == best["seed"]
     assert_provenance(records["results.csv"], sweep_sha, "mjx", "tecvp sweep ")

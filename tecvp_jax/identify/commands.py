@@ -15,8 +15,6 @@ from __future__ import annotations
 
 import os
 
-import numpy as np
-
 from tecvp_jax._quiet import mujoco_warnings  # noqa: F401  (record and identify run inside it)
 
 
@@ -182,7 +180,7 @@ def parse_topics(text: str | None) -> dict | None:
 
 
 def cmd_identify(args, argv) -> int:
-    from tecvp_jax.identify import export, fit
+    from tecvp_jax.identify import export, fit, html_report
     from tecvp_jax.store import outputs, provenance
     from tecvp_jax.store.outputs import atomic_folder
 
@@ -223,38 +221,21 @@ def cmd_identify(args, argv) -> int:
                             residual_every=args.residual_every, robot=robot_value)
     with mujoco_warnings():
         doc, extras = fit.identify(logs, asked, settings, progress=None if args.quiet else print)
-        report = _report(extras)
+    correlation = export.correlation_block(extras)
+    if correlation is not None:
+        doc["correlation"] = correlation
     doc["logs_sha256"] = [provenance.file_digest(p) if os.path.isfile(p) else None for p in args.logs]
     for line in doc["warnings"]:
         print(f"tecvp: warning: {line}")
     with atomic_folder(args.out) as tmp:
         written = export.write_outputs(tmp, doc, args.widen, {"held_out": extras["held_out"]}, args.samples,
-                                       args.seed, report)
+                                       args.seed)
         block = provenance.record(provenance.digest({"logs": doc["logs_sha256"], "params": asked}), args.seed,
                                   "mujoco", argv, robot=robot_value)
-        provenance.write_folder_record(tmp, block, written)
+        provenance.write_folder_record(tmp, block, [*written, html_report.REPORT])
+        html_report.write(tmp)
     _print_summary(doc, args.out)
     return 0
-
-
-def _report(extras: dict):
-    from mujoco import sysid
-
-    from tecvp_jax.identify import export, fit
-
-    f = extras["fit"]
-    free = extras["free"]
-    if not free:
-        return None
-    initial, fitted = sysid.ParameterDict(), sysid.ParameterDict()
-    for j, n in enumerate(free):
-        k = fit.key_of(n)
-        initial.add(sysid.Parameter(n, extras["initial"][n], k.low, k.high))
-        p = sysid.Parameter(n, extras["initial"][n], k.low, k.high)
-        p.update_from_vector(np.array([f.x[j]]))
-        fitted.add(p)
-    covariance, _ = sysid.calculate_intervals([np.concatenate(f.residuals)], f.jacobian[:, :len(free)])
-    return export.sysid_report(initial, fitted, covariance, extras["half_widths"], {})
 
 
 def _print_summary(doc: dict, out: str) -> None:
@@ -267,4 +248,4 @@ def _print_summary(doc: dict, out: str) -> None:
     r = doc["residual"]
     print(f"residual RMS: fitted windows {r['fitted']['before']:.4g} -> {r['fitted']['after']:.4g}, held-out "
           f"{r['held_out']['before']:.4g} -> {r['held_out']['after']:.4g} (nominal -> fitted)")
-    print(f"wrote {out}/identified.json, perturbations.yaml")
+    print(f"wrote {out}/identified.json, perturbations.yaml, report.html")

@@ -1,5 +1,6 @@
 """What ``tecvp identify`` writes: ``identified.json``, ``perturbations.yaml`` (ranges for a robust config),
-the fit's plots and the ``mujoco.sysid`` HTML report.
+the fit's plots, ``fit_traces.csv`` (the held-out windows the plots show) and ``report.html``
+(``identify/html_report.py``, offline).
 
 ``perturbations.yaml`` holds a ``perturbations:`` section (``samples``, ``seed``) whose range for each
 identified key is value +- widen x (half-width of its 95 % interval), clipped to the key's allowed range in a
@@ -34,9 +35,10 @@ def finite_json(value):
 
 
 def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples: int = DEFAULT_SAMPLES,
-                  seed: int = 0, report=None) -> list[str]:
+                  seed: int = 0) -> list[str]:
     """Write the folder ``out`` (already created, empty): identified.json, perturbations.yaml, the plots and
-    the report. Returns the file names written."""
+    their traces. Returns the file names written (report.html, written after the provenance record, is not
+    among them: ``html_report.write``)."""
     from tecvp_jax.store.atomic import atomic_json, atomic_text
     from tecvp_jax.tuning.config import ranges_from_identified
 
@@ -49,13 +51,53 @@ def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples
     written.append("perturbations.yaml")
     if plots:
         written += write_plots(out, plots, doc)
-    if report is not None:
-        try:
-            report.save(os.path.join(out, "report.html"))
-            written.append("report.html")
-        except (OSError, ValueError, TypeError, KeyError) as problem:  # the report is an extra: never fail the fit
-            doc.setdefault("warnings", []).append(f"report.html not written ({problem})")
+        written.append(write_traces(out, plots["held_out"]))
     return written
+
+
+FIT_CHANNELS = ((0, "LF hip angle [rad]"), (1, "LF knee angle [rad]"), (12, "LF hip rate [rad/s]"),
+                (30, "IMU rate y [rad/s]"))  # the residual channels fit.png and fit_traces.csv show
+TRACES = "fit_traces.csv"
+TRACE_SERIES = ("logged", "nominal", "fitted")  # fit_traces.csv: <channel label> | <series> columns
+
+
+def write_traces(out: str, held_out: list[dict]) -> str:
+    """fit_traces.csv: per log and time step of its held-out window, each ``FIT_CHANNELS`` signal logged, replayed
+    by the nominal model and by the fitted one. Returns the file name."""
+    import csv
+
+    from tecvp_jax.store.atomic import atomic_write
+
+    header = ["log", "time_s"] + [f"{label} | {series}" for _, label in FIT_CHANNELS for series in TRACE_SERIES]
+
+    def write_csv(tmp):
+        with open(tmp, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(header)
+            for entry in held_out:
+                name = os.path.basename(entry["path"])
+                for i, t in enumerate(entry["time_s"]):
+                    row = [name, f"{float(t):.6g}"]
+                    for c, _ in FIT_CHANNELS:
+                        row += [f"{float(entry[k][i, c]):.6g}" for k in ("measured", "before", "after")]
+                    writer.writerow(row)
+    atomic_write(os.path.join(out, TRACES), write_csv)
+    return TRACES
+
+
+def correlation_block(extras: dict) -> dict | None:
+    """identified.json's ``correlation``: the correlation of the fitted parameters (``free``, in order) from the
+    Gauss-Newton covariance (J^T J)^-1 at the optimum, the windows' initial velocities marginalised; None
+    with fewer than two."""
+    free = extras["free"]
+    if len(free) < 2:
+        return None
+    jac = np.asarray(extras["fit"].jacobian, np.float64)
+    cov = np.linalg.pinv(jac.T @ jac)[:len(free), :len(free)]
+    scale = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    corr = np.clip(cov / np.outer(scale, scale), -1.0, 1.0)
+    return {"keys": list(free), "matrix": [[float(v) for v in row] for row in corr],
+            "from": "Gauss-Newton covariance (J^T J)^-1 at the optimum, initial velocities marginalised"}
 
 
 def perturbations_yaml(ranges: dict, notes: list[str], widen: float, samples: int, seed: int) -> str:
@@ -86,8 +128,7 @@ def write_plots(out: str, plots: dict, doc: dict) -> list[str]:
 
     written = []
     logs = plots["held_out"]
-    channels = [(0, "LF hip angle [rad]"), (1, "LF knee angle [rad]"), (12, "LF hip rate [rad/s]"),
-                (30, "IMU rate y [rad/s]")]
+    channels = FIT_CHANNELS
     fig, axes = plt.subplots(len(logs), len(channels), figsize=(4 * len(channels), 2.6 * len(logs)), squeeze=False)
     for row, entry in enumerate(logs):
         t = entry["time_s"]
@@ -120,30 +161,6 @@ def write_plots(out: str, plots: dict, doc: dict) -> list[str]:
         plt.close(fig)
         written.append("latency_profile.png")
     return written
-
-
-def sysid_report(initial, fitted, covariance, half_widths, trace):
-    """The ``mujoco.sysid`` report of the fit (its parameter table, interval and covariance sections, the
-    optimisation trace), or None when its report package cannot be used here."""
-    try:
-        from mujoco.sysid.report.builder import ReportBuilder
-        from mujoco.sysid.report.sections.covariance import Covariance
-        from mujoco.sysid.report.sections.optimization_trace import OptimizationTrace
-        from mujoco.sysid.report.sections.parameter_distribution import ParameterDistribution
-        from mujoco.sysid.report.sections.parameters import ParametersTable
-    except ImportError:
-        return None
-    rb = ReportBuilder("tecvp identify")
-    rb.add_section(ParametersTable("Parameters", fitted, initial, anchor="parameters"))
-    rb.add_section(ParameterDistribution(title="Parameter Distribution", opt_params=fitted, initial_params=initial,
-                                         confidence_intervals=np.asarray(half_widths), anchor="param_dist"))
-    rb.add_section(Covariance(title="Covariance and Correlation", anchor="cov", covariance=covariance,
-                              parameter_dict=fitted))
-    if trace.get("objective") and trace.get("candidate"):
-        rb.add_section(OptimizationTrace(title="Optimization Trace", anchor="opt", objective=trace["objective"],
-                                         candidate=trace["candidate"], bounds=fitted.get_bounds(),
-                                         param_names=fitted.get_non_frozen_parameter_names()))
-    return rb
 
 
 def dumps(doc: dict) -> str:

@@ -1,5 +1,5 @@
 """What a user looks at: trajectory, sweep and tuning plots (``plots``, start here), the plot of a
-robustness run (``robustness_plots``), the output folder of one rollout (``simulation``) and offscreen
-videos (``video``).
+robustness run (``robustness_plots``), the output folder of one rollout (``simulation``), offscreen
+videos (``video``) and the offline page every report.html is (``html``: BokehJS inlined).
 
 May import ``model``, ``control``, ``sim`` and ``store``."""

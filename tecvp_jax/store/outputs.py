@@ -241,8 +241,14 @@ def _write_marker(folder: str, files: dict) -> None:
 
 def claim(folder: str, names=None) -> None:
     """Record in ``folder``'s marker the current digest of ``names`` (relative paths; default: every file in
-    it), for a folder written in place (``tecvp tune``, ``compare --out``)."""
-    written = _read_marker(folder) or {}
+    it), for a folder written in place (``tecvp tune``, ``compare --out``, ``tecvp report``). A folder without a
+    marker whose ``provenance.json`` lists its files (written before the marker existed) keeps them as ours: the
+    new marker holds them too."""
+    written = _read_marker(folder)
+    if written is None:
+        listed = _legacy_listed(folder) or set()
+        written = {e: _sha256(os.path.join(folder, e)) for e in _entries(folder)
+                   if e in listed and not os.path.islink(os.path.join(folder, e))}
     if names is None:
         names = [e for e in _entries(folder) if e != MARKER]
     for name in names:

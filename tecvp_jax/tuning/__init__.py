@@ -4,6 +4,6 @@ without one (``defaults``), gain spaces and samplers (``gain_space``), the objec
 evaluation (``evaluate``) and where its chunks run: this process or a Ray cluster (``executor``), scoring
 and ranking evaluated gain sets, shared by the jobs (``scoring``), the tuners as pure state machines
 (``tuners``), successive halving over draws (``halving``), failing draws by index and the perturbations of a replay (``replay``), and the ``sweep``,
-``tune``, ``compare`` and ``robustness`` jobs.
+``tune``, ``compare`` and ``robustness`` jobs, and the report.html of each (``html_reports``).
 
 May import every layer below it: ``model``, ``control``, ``sim``, ``store`` and ``report``."""

@@ -33,7 +33,7 @@ class CompareError(ValueError):
     pass
 
 
-OUTPUTS = ("compare.json", "compare.md")  # what compare --out writes into its folder
+OUTPUTS = ("compare.json", "compare.md", "compare.html")  # what compare --out writes into its folder
 
 
 def _read(path):
@@ -251,5 +251,8 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
         provenance.write_folder_record(out, result["provenance"], list(OUTPUTS), gains_file=os.path.abspath(path))
         atomic_text(os.path.join(out, "compare.json"), json.dumps(result, indent=2) + "\n")
         atomic_text(os.path.join(out, "compare.md"), render(result, True))
+        from tecvp_jax.tuning import html_reports  # it reads compare.json: imported here, not above
+
+        html_reports.write(out, "compare")
         outputs.claim(out, [*OUTPUTS, provenance.PROVENANCE])
     return text

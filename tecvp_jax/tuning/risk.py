@@ -22,7 +22,7 @@ Without perturbations each scenario has one rollout, whose objective is J_s. Per
 ``success rate`` is the share of its draws whose status is ``ok``. Ranking: the sets whose success rate
 reaches ``objective.min_success_rate`` on every scenario (their worst scenario's rate) come first, by
 objective; then the others, by that worst rate (higher first), then objective. Lower objective is better
-throughout.
+throughout. ``wilson_interval`` is a success rate's 95 % interval (robustness, the tune's test, report.html).
 """
 
 from __future__ import annotations
@@ -125,3 +125,19 @@ def rank_order(objective, success_rate, min_success_rate: float) -> np.ndarray:
     short = np.asarray(success_rate) < min_success_rate - 1e-12
     return np.lexsort((np.arange(len(objective)), objective, np.where(short, -np.asarray(success_rate), 0.0),
                        short))
+
+
+WILSON_Z = 1.959964  # the standard normal's 97.5 % quantile: a 95 % interval
+
+
+def wilson_interval(successes: int, trials: int, z: float = WILSON_Z) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95 % by default): centre (p + z^2 / 2n) / (1 + z^2 / n),
+    half-width z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n). Unlike p +- z sqrt(p (1 - p) / n) it stays
+    inside [0, 1] and is not empty at 0 or n successes (64 of 64 ok: 0.944-1)."""
+    if trials <= 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    denominator = 1.0 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / denominator
+    half = z * math.sqrt(p * (1.0 - p) / trials + z * z / (4 * trials * trials)) / denominator
+    return (max(0.0, centre - half), min(1.0, centre + half))

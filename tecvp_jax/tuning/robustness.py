@@ -35,6 +35,7 @@ from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning import replay, risk
 from tecvp_jax.tuning.defaults import default_robustness_config, scaled_perturbations
+from tecvp_jax.tuning.risk import WILSON_Z, wilson_interval  # noqa: F401  (robustness.wilson_interval: its users)
 
 SCHEMA = "tecvp-robustness/1"
 MAX_DELAY_STEPS = 20  # the delay margin is searched over 0-20 ms
@@ -209,22 +210,6 @@ def _in_shape(p: pert.Perturbation, one: pert.PerturbationSpec, wide: pert.Pertu
     if wide.terrain_on:
         return p._replace(terrain_heights=p.terrain_heights * (one.max_roughness_m / wide.max_roughness_m))
     return p
-
-
-WILSON_Z = 1.959964  # the standard normal's 97.5 % quantile: a 95 % interval
-
-
-def wilson_interval(successes: int, trials: int, z: float = WILSON_Z) -> tuple[float, float]:
-    """The Wilson score interval of a success rate (95 % by default): centre (p + z^2 / 2n) / (1 + z^2 / n),
-    half-width z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n). Unlike p +- z sqrt(p (1 - p) / n) it stays
-    inside [0, 1] and is not empty at 0 or n successes (64 of 64 ok: 0.944-1)."""
-    if trials <= 0:
-        return (0.0, 1.0)
-    p = successes / trials
-    denominator = 1.0 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denominator
-    half = z * math.sqrt(p * (1.0 - p) / trials + z * z / (4 * trials * trials)) / denominator
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def _scenario_rows(cfg, parts, alpha) -> list[dict]:
@@ -509,12 +494,13 @@ def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Confi
 
 def write_outputs(folder: str, docs: list[dict], paths: list[str]) -> None:
     """Into ``folder``: per document (of the gains file in ``paths``, the same order) robustness.json,
-    report.md and robustness.png, in ``folder`` itself for one document and in a sub-folder named by its
-    label for several; with several, comparison.json and comparison.md beside them. Each folder gets its
+    report.md, report.html and robustness.png, in ``folder`` itself for one document and in a sub-folder named by its
+    label for several; with several, comparison.json, comparison.md and report.html beside them. Each folder gets its
     provenance record."""
     from tecvp_jax.report import robustness_plots
     from tecvp_jax.store import provenance
     from tecvp_jax.store.atomic import write_json
+    from tecvp_jax.tuning import html_reports  # it reads this module's documents: imported here, not above
 
     for doc, path in zip(docs, paths):
         sub = folder if len(docs) == 1 else os.path.join(folder, doc["label"])
@@ -523,12 +509,16 @@ def write_outputs(folder: str, docs: list[dict], paths: list[str]) -> None:
         plot = robustness_plots.plot_robustness(doc, sub)
         with open(os.path.join(sub, "report.md"), "w", encoding="utf-8") as handle:
             handle.write(render(doc))
-        provenance.write_folder_record(sub, doc["provenance"], ["robustness.json", "report.md", plot],
+        provenance.write_folder_record(sub, doc["provenance"], ["robustness.json", "report.md", plot,
+                                                                html_reports.REPORT],
                                        gains_file=os.path.abspath(path))
+        html_reports.write(sub, "robustness")
     if len(docs) > 1:
         table = comparison(docs)
         write_json(os.path.join(folder, "comparison.json"), table)
         with open(os.path.join(folder, "comparison.md"), "w", encoding="utf-8") as handle:
             handle.write(render_comparison(table))
-        provenance.write_folder_record(folder, docs[0]["provenance"], ["comparison.json", "comparison.md"],
+        provenance.write_folder_record(folder, docs[0]["provenance"], ["comparison.json", "comparison.md",
+                                                                       html_reports.REPORT],
                                        gains_files=[os.path.abspath(p) for p in paths])
+        html_reports.write(folder, "comparison")

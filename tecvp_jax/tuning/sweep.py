@@ -21,8 +21,8 @@ from tecvp_jax.store.atomic import write_json
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
+from tecvp_jax.tuning import html_reports, replay
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning import replay
 from tecvp_jax.tuning.config import Config
 from tecvp_jax.tuning.scoring import (
     CVAR_TRACKING,
@@ -211,8 +211,9 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
     plot_files = plots.plot_sweep(out_dir, cfg, scored, values, n)
     _write_report(os.path.join(out_dir, "report.md"), cfg, summary, scored, order, plot_files)
     outputs = ["results.csv", "summary.json", "best_gains.json", "report.md", *(name for _, name in plot_files),
-               *(["validation.csv"] if validated is not None else [])]
+               *(["validation.csv"] if validated is not None else []), html_reports.REPORT]
     provenance.write_folder_record(out_dir, prov, outputs, config=cfg.name)
+    html_reports.write(out_dir, "sweep")  # from the files above, the provenance record among them
     return summary
 
 

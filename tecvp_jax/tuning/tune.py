@@ -57,7 +57,7 @@ from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.store import checkpoint as checkpoint_file
 from tecvp_jax.store import fingerprint, outputs
 from tecvp_jax.store.atomic import atomic_file, atomic_json, atomic_text, atomic_write
-from tecvp_jax.tuning import config, replay, scoring, tuners
+from tecvp_jax.tuning import config, html_reports, replay, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
@@ -293,6 +293,11 @@ class _Objective:
         return parts[0] if len(parts) == 1 else halving_lib.merge(parts, [np.arange(len(flat))] * len(parts))
 
     @property
+    def draws_per_scenario(self) -> int:
+        """Draws per scenario of a whole tuning evaluation: ``tuning_positions``, or 1 for the nominal robot."""
+        return 1 if self.cfg.tuning_perturbation_spec is None else self.tuning_positions
+
+    @property
     def tuning_positions(self) -> int:
         """Draws per scenario a tuning evaluation runs: the tuning draws, and the delay bound's with
         ``tune.at_delay_bound``."""
@@ -328,7 +333,8 @@ class _Objective:
             return fitness, len(thetas) * self.rollouts_per_gain_set
         raced = self.race(self.space.to_flat(np.exp(np.asarray(thetas, np.float64))), self.draw_offset(iteration),
                           halving)
-        return tuners.Fitness(raced.objective, raced.status, raced.shortfall, raced.order, raced.full), raced.rollouts
+        return (tuners.Fitness(raced.objective, raced.status, raced.shortfall, raced.order, raced.full, raced.draws),
+                raced.rollouts)
 
     def race(self, flat: np.ndarray, draw_offset: int, halving) -> halving_lib.Raced:
         """Successive halving of full flat gain rows over the tuning draws [draw_offset, + samples)."""
@@ -373,6 +379,15 @@ def _history_row(method, iteration, rollouts, objective, status, best_objective,
     return row
 
 
+def population_rows(thetas: np.ndarray, fitness: tuners.Fitness, labels, all_draws: int) -> list[dict]:
+    """population.csv's rows of one iteration: per asked point its number, the draws it saw (``all_draws``
+    unless a race stopped it earlier), its objective and status there, and its gains."""
+    draws = fitness.draws if fitness.draws is not None else np.full(len(thetas), all_draws)
+    return [{"member": i, "draws": int(draws[i]), "objective": float(fitness.objective[i]),
+             "status": obj.STATUSES[int(fitness.status[i])],
+             **{label: float(v) for label, v in zip(labels, np.exp(thetas[i]))}} for i in range(len(thetas))]
+
+
 def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective, pool_size: int) -> Phase:
     """``phase`` one iteration on: ask, evaluate (one batch, or a race over the draws with ``tune.halving``),
     step; the history row and the pool follow."""
@@ -384,6 +399,7 @@ def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective
     c = tuner.reported(thetas, fitness)
     row = _history_row(phase.method, it, rollouts, fitness.objective[c], fitness.status[c], state.best.objective,
                        tuner.diagnostic(state), thetas[c], evaluate.space.labels)
+    row["population"] = population_rows(thetas, fitness, evaluate.space.labels, evaluate.draws_per_scenario)
     return phase._replace(state=state, rollouts_used=rollouts, history=phase.history + (row,),
                           pool=pooled(phase.pool, thetas, fitness, it, pool_size))
 
@@ -465,6 +481,8 @@ def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, 
     c = int(raced.order[0])
     row = _history_row(name, 1, raced.rollouts, raced.objective[c], raced.status[c], best.objective, float("nan"),
                        thetas[c], evaluate.space.labels)
+    row["population"] = population_rows(thetas, fitness._replace(draws=raced.draws), evaluate.space.labels,
+                                        evaluate.draws_per_scenario)
     return Phase(name, ScreenState(1, best, rows), raced.rollouts, (row,), True,
                  pooled(phase.pool, thetas, fitness, 1, pool_size))
 
@@ -887,11 +905,33 @@ def test_block(cfg, test: scoring.Scored, verdict: TestVerdict | None = None) ->
 def _write_history(out, name, rows, labels):
     def write_csv(tmp):
         with open(tmp, "w", newline="", encoding="utf-8") as handle:
-            writer = csv.DictWriter(handle, fieldnames=HISTORY_COLUMNS + list(labels))
+            writer = csv.DictWriter(handle, fieldnames=HISTORY_COLUMNS + list(labels), extrasaction="ignore")
             writer.writeheader()
             for r in rows:
                 writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
     atomic_write(os.path.join(out, name), write_csv)
+
+
+POPULATION = "population.csv"
+POPULATION_COLUMNS = ["method", "iteration", "member", "draws", "objective", "status"]
+
+
+def _write_population(out, phases, order, labels) -> list[str]:
+    """population.csv: every point each population iteration (and each screen or stage) asked for, with the
+    draws it saw, its objective and status there and its gains; nothing when no phase recorded one."""
+    rows = [{"method": phases[p].method, "iteration": h["iteration"], **member}
+            for p in order for h in phases[p].history for member in h.get("population", ())]
+    if not rows:
+        return []
+
+    def write_csv(tmp):
+        with open(tmp, "w", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, fieldnames=POPULATION_COLUMNS + list(labels))
+            writer.writeheader()
+            for r in rows:
+                writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+    atomic_write(os.path.join(out, POPULATION), write_csv)
+    return [POPULATION]
 
 
 def history_name(phase: str, order: list) -> str:
@@ -1079,7 +1119,7 @@ def tune_gains_document(cfg: config.Config, sha: str, phases, order, selection: 
     and its held-out, validation, constraints and test blocks."""
     t, best = cfg.tune, selection.best
     source = {"kind": "tune", "config": cfg.name, "method": best.method, "iteration": best.iteration,
-              "rollouts_used": phases[best.method].rollouts_used}
+              "rollouts_used": phases[best.method].rollouts_used, "resample": t.resample}
     if len(order) > 1 or t.validation is not None:
         source.update(candidate=best.label, selected_by=selection.by)
     doc = scoring.gains_document(cfg, final.flats[0], final.scored, 0, sha, t.seed, source, argv)
@@ -1166,6 +1206,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
                 tune_gains_document(cfg, sha, phases, order, selection, final, argv))
     for phase in order:
         _write_history(out, history_name(phase, order), phases[phase].history, cfg.space.labels)
+    population = _write_population(out, phases, order, cfg.space.labels)
     pictures = write_plots(cfg, out, phases, order, final)
     result = tune_result(cfg, phases, order, selection, final, wall, compile_s, tuning_s)
     report = _report(cfg, sha, phases, order, final.scored, final.held, final.test, selection, result, argv,
@@ -1174,8 +1215,9 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
     histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, cfg.tune.seed, backend=cfg.backend, argv=argv,
                              executor=executor_lib.current().record(), robot=cfg.robot_value)
-    written = ["best_gains.json", *histories, *pictures, "report.md", CHECKPOINT]
+    written = ["best_gains.json", *histories, *population, *pictures, "report.md", html_reports.REPORT, CHECKPOINT]
     provenance.write_folder_record(out, prov, written, config=cfg.name)
+    html_reports.write(out, "tune")  # from the files above, the provenance record among them
     outputs.claim(out, [*written, provenance.PROVENANCE])
     return result
 

@@ -67,6 +67,7 @@ class Fitness(NamedTuple):
     shortfall: np.ndarray | None = None
     order: np.ndarray | None = None
     full: np.ndarray | None = None
+    draws: np.ndarray | None = None  # int: the draws each row saw in a race (None: every draw)
 
 
 class Best(NamedTuple):

@@ -1,0 +1,770 @@
+"""report.html of a sweep, a tune, a robustness run and a comparison, built from the files of the finished
+folder alone (so that ``tecvp report DIR`` rebuilds it, and so that a run writes it the same way).
+
+- sweep (results.csv, summary.json): the front of objective against success rate, against the worst
+  active-wheel contact force and against the effort, one point per gain set, coloured by status, hover showing
+  the gains; the per-scenario success table with 95 % Wilson intervals; filters by status and scenario; the
+  failing draws with the command that replays each.
+- tune (history.csv, best_gains.json): convergence on the validation draws (each candidate's validation
+  objective at the iteration that proposed it) beside the tuning objective (on each iteration's own draws under
+  ``resample: every_iteration``); the population of every iteration (population.csv); the constraints met
+  or not; the test verdict per scenario.
+- robustness (robustness.json) and comparison (comparison.json and one robustness folder per gains file):
+  success per scenario with Wilson intervals, the delay and gain scans, the failing draws with their replay
+  commands.
+
+Each builder returns the page's sections; ``write(folder)`` picks the kind from the folder's files and writes
+``report.html``. Inputs are data: CSV and JSON read with the standard library, sizes bounded (``MAX_BYTES``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+
+from tecvp_jax.report import html as page_lib
+from tecvp_jax.tuning import replay
+from tecvp_jax.tuning.risk import wilson_interval
+
+__all__ = ["KINDS", "MAX_BYTES", "ReportError", "kind_of", "sweep_sections", "tune_sections",
+           "robustness_sections", "comparison_sections", "compare_sections", "kinds_in", "page_name", "write"]
+
+REPORT = "report.html"
+COMPARE_JSON, COMPARE_HTML = "compare.json", "compare.html"  # tecvp compare --out
+MAX_BYTES = 512 * 2 ** 20  # a results.csv or JSON document larger than this is refused before it is read
+TABLE_ROWS = 100  # gain sets in a sweep's per-scenario table (by rank; the reference is always there)
+KINDS = ("sweep", "tune", "robustness", "comparison", "compare")
+_STATUS_ORDER = ("ok", "torque_saturated", "joint_limit", "fell", "nonfinite")
+
+
+class ReportError(ValueError):
+    """A folder that holds no finished run of a known kind, or a file in it that is not what its run writes."""
+
+
+def _bounded(path: str) -> str:
+    size = os.path.getsize(path)
+    if size > MAX_BYTES:
+        raise ReportError(f"{path}: {size} bytes, more than the {MAX_BYTES} a report reads")
+    return path
+
+
+def _json(path: str) -> dict:
+    try:
+        with open(_bounded(path), encoding="utf-8") as handle:
+            doc = json.load(handle)
+    except (OSError, ValueError) as problem:
+        raise ReportError(f"{path}: not a JSON document ({problem})") from None
+    if not isinstance(doc, dict):
+        raise ReportError(f"{path}: a JSON object expected")
+    return doc
+
+
+def _csv_rows(path: str) -> list[dict]:
+    try:
+        with open(_bounded(path), newline="", encoding="utf-8") as handle:
+            return list(csv.DictReader(handle))
+    except (OSError, csv.Error, UnicodeDecodeError) as problem:
+        raise ReportError(f"{path}: not a CSV table ({problem})") from None
+
+
+def _float(text) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _provenance(folder: str) -> list[dict]:
+    path = os.path.join(folder, "provenance.json")
+    return _json(path).get("records", []) if os.path.isfile(path) else []
+
+
+def kinds_in(folder: str) -> list[str]:
+    """The kinds of finished run whose outputs ``folder`` holds, each with a page of its own: one of sweep,
+    tune, comparison or robustness (report.html), and compare (compare.html) where compare --out wrote here."""
+    has = lambda name: os.path.isfile(os.path.join(folder, name))  # noqa: E731
+    kinds = []
+    if has("results.csv") and has("summary.json"):
+        kinds.append("sweep")
+    elif has("history.csv") and has("best_gains.json"):
+        kinds.append("tune")
+    elif has("comparison.json"):
+        kinds.append("comparison")
+    elif has("robustness.json"):
+        kinds.append("robustness")
+    if has(COMPARE_JSON):
+        kinds.append("compare")
+    return kinds
+
+
+def kind_of(folder: str) -> str:
+    """The kind of run whose report.html ``folder`` holds (``kinds_in``'s first).
+
+    Raises:
+      ReportError: ``folder`` holds no finished run.
+    """
+    kinds = kinds_in(folder)
+    if not kinds:
+        raise ReportError(f"{folder}: no finished run here (a sweep's results.csv and summary.json, a tune's "
+                          "history.csv and best_gains.json, comparison.json, robustness.json or compare.json)")
+    return kinds[0]
+
+
+# ---------------------------------------------------------------- plots
+
+
+def _figure(title: str, x_label: str, y_label: str, y_log: bool = False, x_log: bool = False, width: int = 410,
+            height: int = 340, tooltips=None, x_range=None):
+    from bokeh.plotting import figure
+
+    fig = figure(title=title, width=width, height=height, x_axis_label=x_label, y_axis_label=y_label,
+                 y_axis_type="log" if y_log else "linear",
+                 x_axis_type="auto" if x_range is not None else ("log" if x_log else "linear"),
+                 tools="pan,wheel_zoom,box_zoom,box_select,tap,reset,save", tooltips=tooltips,
+                 active_scroll="wheel_zoom", **({"x_range": x_range} if x_range is not None else {}))
+    fig.toolbar.logo = None
+    return fig
+
+
+def _all_positive(values) -> bool:
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    return bool(finite) and min(finite) > 0
+
+
+def _gains_text(values: dict) -> str:
+    return ", ".join(f"{k} {v:.4g}" for k, v in values.items())
+
+
+# ---------------------------------------------------------------- sweep
+
+
+def _scenario_labels(scenarios: list[dict], slopes: list[float]) -> list[tuple[int, str, str | None, float]]:
+    out = []
+    for i, s in enumerate(scenarios):
+        for slope in (slopes if s["name"] == "wheeled_slope" else [0.0]):
+            out.append((i, s["name"], s.get("variant"), float(slope)))
+    return out
+
+
+def _sweep_gain_sets(rows: list[dict], labels: list[str]) -> dict:
+    """Per gain set: its rank, status, objective, success rate, gains and per-scenario figures. A nominal
+    sweep's results.csv (no gain_set_success_rate, scenario_* columns) gets them from its rollouts: the share
+    of ok rollouts, the mean objective."""
+    sets: dict = {}
+    for r in rows:
+        g = int(r["gain_set"])
+        entry = sets.setdefault(g, {
+            "gain_set": g, "rank": int(r["rank"]), "reference": r.get("reference") in ("1", "true", "True"),
+            "status": r["gain_set_status"], "objective": _float(r["gain_set_objective"]),
+            "success": _float(r.get("gain_set_success_rate")), "gains": {k: _float(r[k]) for k in labels if k in r},
+            "scenarios": {}, "ok": 0, "rollouts": 0})
+        label = replay.scenario_label(r["scenario"], r["variant"] or None, _float(r["slope_deg"]))
+        s = entry["scenarios"].setdefault(label, {"ok": 0, "draws": 0, "objective": _float(r.get("scenario_objective")),
+                                                  "success": _float(r.get("scenario_success_rate")),
+                                                  "objectives": [], "contact": [], "effort": []})
+        ok = r["status"] == "ok"
+        s["draws"] += 1
+        s["ok"] += ok
+        entry["rollouts"] += 1
+        entry["ok"] += ok
+        s["objectives"].append(_float(r.get("objective")))
+        s["contact"].append(_float(r.get("active_wheel_min_fz_n")))
+        s["effort"].append(_float(r.get("torque_rms_nm")))
+    for entry in sets.values():
+        if not math.isfinite(entry["success"]):
+            entry["success"] = entry["ok"] / entry["rollouts"]
+        for s in entry["scenarios"].values():
+            if not math.isfinite(s["success"]):
+                s["success"] = s["ok"] / s["draws"]
+            if not math.isfinite(s["objective"]):
+                s["objective"] = _mean_finite(s["objectives"])
+    return sets
+
+
+def _mean_finite(values):
+    finite = [v for v in values if math.isfinite(v)]
+    return sum(finite) / len(finite) if finite else math.nan
+
+
+def _front_layout(sets: list[dict], scenario_labels: list[str], reference_name: str | None):
+    """Objective against success rate, worst active-wheel contact force and effort; one point per gain set."""
+    from bokeh.layouts import gridplot
+
+    data = {"gain_set": [], "rank": [], "status": [], "colour": [], "gains": [], "kind": []}
+    per = {c: {"": []} | {s: [] for s in scenario_labels} for c in ("objective", "success", "contact", "effort")}
+    for e in sets:
+        data["gain_set"].append(e["gain_set"])
+        data["rank"].append(e["rank"])
+        data["status"].append(e["status"])
+        data["colour"].append(page_lib.status_colour(e["status"]))
+        data["gains"].append(_gains_text(e["gains"]))
+        data["kind"].append(f"reference {reference_name}" if e["reference"] else ("best" if e["rank"] == 1 else ""))
+        scen = e["scenarios"]
+        per["objective"][""].append(e["objective"])
+        per["success"][""].append(e["success"])
+        per["contact"][""].append(_mean_finite([v for s in scen.values() for v in s["contact"]]))
+        per["effort"][""].append(_mean_finite([v for s in scen.values() for v in s["effort"]]))
+        for label in scenario_labels:
+            s = scen.get(label)
+            per["objective"][label].append(s["objective"] if s else math.nan)
+            per["success"][label].append(s["success"] if s else math.nan)
+            per["contact"][label].append(_mean_finite(s["contact"]) if s else math.nan)
+            per["effort"][label].append(_mean_finite(s["effort"]) if s else math.nan)
+    for column, values in per.items():
+        for label, v in values.items():
+            data[f"{column}@{label}"] = [None if not math.isfinite(x) else x for x in v]
+    source, view = page_lib.filtered_source(data, 0, switch=("objective", "success", "contact", "effort"))
+    tooltips = [("gain set", "@gain_set @kind"), ("rank", "@rank"), ("status", "@status"),
+                ("objective", "@objective{0.000}"), ("success rate", "@success{0.000}"),
+                ("active-wheel contact force [N]", "@contact{0.0}"), ("effort [N m]", "@effort{0.00}"), ("gains", "@gains")]
+    y_log = _all_positive(per["objective"][""])
+    figures = []
+    for x, x_label, title in (("success", "success rate (share of rollouts ok)", "objective vs success rate"),
+                              ("contact", "active-wheel contact force [N] (mean of each rollout's minimum)",
+                               "objective vs contact force"),
+                              ("effort", "effort: joint torque RMS [N m] (mean over rollouts)", "objective vs effort")):
+        fig = _figure(title, x_label, "objective (lower is better)", y_log=y_log, tooltips=tooltips,
+                      x_log=x == "effort" and _all_positive(per["effort"][""]))
+        legend = {"legend_group": "status"} if x == "success" else {}
+        fig.scatter(x, "objective", source=source, view=view, size=7, fill_color="colour", line_color="colour",
+                    fill_alpha=0.65, **legend)
+        best = [i for i, e in enumerate(sets) if e["rank"] == 1 or e["reference"]]
+        if best:
+            from bokeh.models import CDSView, IndexFilter
+
+            fig.scatter(x, "objective", source=source, view=CDSView(filter=IndexFilter(best)), size=15,
+                        marker="circle", fill_alpha=0, line_color="#000000", line_width=1.5)
+        figures.append(fig)
+    figures[0].legend.location = "top_left"
+    figures[0].legend.label_text_font_size = "8pt"
+    return gridplot([figures], toolbar_location="right")
+
+
+def _wilson_cell(ok: int, draws: int) -> str:
+    low, high = wilson_interval(ok, draws)
+    return f"{ok}/{draws} [{low:.2f}, {high:.2f}]"
+
+
+def sweep_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
+    """(title, sections) of the sweep in ``folder``."""
+    summary = _json(os.path.join(folder, "summary.json"))
+    rows = _csv_rows(os.path.join(folder, "results.csv"))
+    if not rows:
+        raise ReportError(f"{folder}/results.csv: no rollout rows")
+    labels = [d["label"] for d in summary.get("dimensions", [])] or \
+        [k for k in rows[0] if k[:1] == "K" and not k[1:].isdigit() and not k[-1].isdigit()]
+    sets = sorted(_sweep_gain_sets(rows, labels).values(), key=lambda e: e["rank"])
+    scen_labels = [replay.scenario_label(n, v, sl) for _, n, v, sl in
+                   _scenario_labels(summary["scenarios"], summary.get("slopes_deg", []))]
+    reference = (summary.get("reference") or {}).get("name")
+    statuses = [s for s in _STATUS_ORDER if any(e["status"] == s for e in sets)]
+    counts = summary.get("status_counts", {})
+    best = summary.get("best") or {}
+    intro = page_lib.table(
+        ["gain sets", "rollouts", "scenarios", "draws per scenario", "aggregate", "best (rank 1)",
+         "best objective", "best success rate", "gain sets at the success bound", "status counts (gain sets)"],
+        [[summary.get("gain_sets"), summary.get("rollouts"), ", ".join(scen_labels),
+          (summary.get("perturbations") or {}).get("samples", 1),
+          _aggregate_text(summary.get("aggregate")), best.get("gain_set"), best.get("objective"),
+          best.get("success_rate"),
+          (f"{summary.get('gain_sets_meeting_min_success_rate')} (>= {summary.get('min_success_rate')})"
+           if summary.get("min_success_rate") is not None else "-"),
+          ", ".join(f"{k} {v}" for k, v in counts.items() if v)]])
+    controls = page_lib.filter_controls(statuses, scen_labels, "a scenario puts its own objective, success rate "
+                                        "and forces on the front")
+    front = page_lib.Section(
+        "Front", "<p>One point per gain set, coloured by its status (the worst over its rollouts). Drag to zoom or "
+        "select (linked across the three plots), scroll to zoom, hover for the gains; the ringed points are the "
+        "best and the reference.</p>" + controls,
+        (_front_layout(sets, scen_labels, reference),))
+    shown = [e for e in sets if e["rank"] <= TABLE_ROWS or e["reference"]]
+    headers = ["rank", "gain set", "status", "objective", "success rate", *scen_labels, "gains"]
+    body_rows = [[e["rank"], f"{e['gain_set']}" + (f" (reference {reference})" if e["reference"] else ""),
+                  e["status"], e["objective"], e["success"],
+                  *[(_wilson_cell(e["scenarios"][s]["ok"], e["scenarios"][s]["draws"])
+                     if s in e["scenarios"] else "-") for s in scen_labels],
+                  _gains_text(e["gains"])] for e in shown]
+    column_data = [None] * 5 + [{"scenario-column": s} for s in scen_labels] + [None]
+    success = page_lib.Section(
+        "Success per scenario",
+        f"<p>Each scenario's ok rollouts of its draws with the 95 % Wilson interval; the {min(TABLE_ROWS, len(sets))} "
+        "best gain sets by rank and the reference. The filters above act here too.</p>",
+        after='<div class="scroll">' + page_lib.table(
+            headers, body_rows, table_id="success", row_data=[{"status": e["status"]} for e in shown],
+            highlight=[e["rank"] == 1 for e in shown], column_data=column_data) + "</div>")
+    if "failing_draws" in summary:
+        failing = _failing_section(summary["failing_draws"], summary["scenarios"], summary.get("backend", "mujoco"),
+                                   summary.get("controller", "tecvp"), "summary.json",
+                                   {"best": "--gains best_gains.json",
+                                    "reference": _reference_option(reference, summary.get("controller", "tecvp"))})
+    else:
+        failing = page_lib.Section("Failing draws", "<p>A nominal sweep (no perturbations): one rollout per gain set "
+                                   "and scenario, whose status the table above shows.</p>")
+    title = f"Sweep {summary.get('config', '')}"
+    return title, [page_lib.Section("Run", intro), front, success, failing,
+                   page_lib.provenance_section(_provenance(folder))]
+
+
+def _aggregate_text(aggregate: dict | None) -> str:
+    if not aggregate:
+        return "one nominal rollout per scenario"
+    alpha, method = aggregate.get("alpha"), aggregate.get("method", "-")
+    return method + (f" (alpha {alpha:g})" if alpha and method == "cvar" else "")
+
+
+def _reference_option(reference: str | None, controller: str) -> str:
+    from tecvp_jax.control import gains as gains_lib
+
+    named = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
+    return f"--gain-set {reference}" if reference in named else f"--gains {reference}"
+
+
+def _failing_section(failing: dict, scenarios: list[dict], backend: str, controller: str, perturbations_file: str,
+                     options: dict) -> page_lib.Section:
+    """The failing draws of each named gain set, one row per draw with the command that replays it (run in the
+    report's folder)."""
+    rows, data = [], []
+    for key, option in options.items():
+        for entry in failing.get(key, []):
+            label = replay.scenario_label(entry["scenario"], entry["variant"], entry["slope_deg"])
+            command = replay.replay_command(entry, scenarios[entry["scenario_index"]], backend, perturbations_file,
+                                            option, controller)
+            rows.append([key, label, entry["draw"], entry["status"], f'<code class="cmd">{page_lib.number(command)}</code>'])
+            data.append({"status": entry["status"], "scenario": label})
+    names = " and the ".join(options)
+    if not rows:
+        return page_lib.Section("Failing draws", f"<p>None for the {names}: every one of their rollouts ended ok "
+                                "(the success table above shows the other gain sets).</p>")
+    return page_lib.Section(
+        "Failing draws",
+        f"<p>Each rollout of the {names} that did not end ok; the command, run in this folder, replays it with its "
+        "plots and events.</p>",
+        after='<div class="scroll">' + page_lib.table(["gain set", "scenario", "draw", "status", "replay"], rows,
+                                                      table_id="failing", row_data=data, raw_columns=(4,)) + "</div>")
+
+
+# ---------------------------------------------------------------- tune
+
+
+def _histories(folder: str) -> dict[str, list[dict]]:
+    out = {}
+    for name in sorted(os.listdir(folder)):
+        if name == "history.csv" or name.endswith("_history.csv"):
+            for row in _csv_rows(os.path.join(folder, name)):
+                out.setdefault(row["method"], []).append(row)
+    return out
+
+
+def _convergence_layout(histories: dict, candidates: list[dict], resampled: bool, chosen: str | None):
+    from bokeh.layouts import gridplot
+    from bokeh.models import ColumnDataSource
+    from bokeh.palettes import Category10
+
+    colours = dict(zip(sorted(histories), Category10[10]))
+    objective_values = [_float(r["objective"]) for rows in histories.values() for r in rows]
+    objective_values += [c.get("objective") or math.nan for c in candidates]
+    y_log = _all_positive(objective_values)
+    tuning_label = "tuning objective (each iteration on its own draws)" if resampled else "tuning objective"
+    title = "convergence on the validation draws" if candidates else "convergence (tuning objective)"
+    fig = _figure(title, "iteration", "objective (lower is better)", y_log=y_log,
+                  width=640, height=380, tooltips=[("", "@what"), ("iteration", "@iteration"),
+                                                   ("objective", "@objective{0.000}"), ("status", "@status")])
+    for method, rows in histories.items():
+        src = ColumnDataSource({"iteration": [int(r["iteration"]) for r in rows],
+                                "objective": [_float(r["objective"]) for r in rows],
+                                "status": [r["status"] for r in rows],
+                                "what": [f"{method}: {tuning_label}"] * len(rows)})
+        fig.line("iteration", "objective", source=src, color=colours[method], line_dash="dashed", alpha=0.6,
+                 legend_label=f"{method}: {tuning_label}")
+        fig.scatter("iteration", "objective", source=src, color=colours[method], size=4, alpha=0.6)
+    valid = [c for c in candidates if c.get("objective") is not None and c.get("iteration") is not None]
+    if valid:
+        valid.sort(key=lambda c: (c["iteration"], c["label"]))
+        src = ColumnDataSource({"iteration": [c["iteration"] for c in valid],
+                                "objective": [c["objective"] for c in valid],
+                                "status": [c["status"] for c in valid],
+                                "colour": [page_lib.status_colour(c["status"]) for c in valid],
+                                "what": [f"{c['label']} on the validation draws" + (" (chosen)" if c["label"] == chosen
+                                                                                   else "") for c in valid]})
+        fig.scatter("iteration", "objective", source=src, size=12, fill_color="colour", line_color="#000000",
+                    marker="diamond", legend_label="candidates on the validation draws (colour: status)")
+        best, running = [], math.inf
+        for c in valid:
+            running = min(running, c["objective"])
+            best.append(running)
+        fig.step([c["iteration"] for c in valid], best, mode="after", color="#000000", line_width=2,
+                 legend_label="best so far on the validation draws")
+    legend = fig.legend[0]  # below the plot: the lines stay visible
+    fig.center.remove(legend)
+    fig.add_layout(legend, "below")
+    legend.label_text_font_size = "8pt"
+    fig.height += 90
+    return gridplot([[fig]], toolbar_location="right")
+
+
+def _population_layout(rows: list[dict]):
+    from bokeh.layouts import gridplot
+
+    data = {"iteration": [], "objective": [], "status": [], "colour": [], "method": [], "draws": [], "gains": []}
+    labels = [k for k in rows[0] if k not in ("method", "iteration", "member", "draws", "objective", "status",
+                                               "shortfall")]
+    for r in rows:
+        data["iteration"].append(int(r["iteration"]))
+        data["objective"].append(_float(r["objective"]))
+        data["status"].append(r["status"])
+        data["colour"].append(page_lib.status_colour(r["status"]))
+        data["method"].append(r["method"])
+        data["draws"].append(int(r["draws"]))
+        data["gains"].append(", ".join(f"{k} {_float(r[k]):.4g}" for k in labels))
+    data["objective@"] = data["objective"]
+    source, view = page_lib.filtered_source(data, 0, switch=("objective",))
+    fig = _figure("every candidate of every iteration", "iteration", "objective on the draws it reached",
+                  y_log=_all_positive(data["objective"]), width=640, height=380,
+                  tooltips=[("method", "@method"), ("iteration", "@iteration"), ("status", "@status"),
+                            ("objective", "@objective{0.000}"), ("draws reached", "@draws"), ("gains", "@gains")])
+    fig.scatter("iteration", "objective", source=source, view=view, size=6, fill_color="colour", line_color="colour",
+                alpha=0.6, legend_group="status")
+    fig.legend.label_text_font_size = "8pt"
+    return gridplot([[fig]], toolbar_location="right")
+
+
+def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
+    """(title, sections) of the tune in ``folder``."""
+    doc = _json(os.path.join(folder, "best_gains.json"))
+    histories = _histories(folder)
+    source = doc.get("source") or {}
+    validation = doc.get("validation") or {}
+    candidates = validation.get("candidates", [])
+    resampled = _resampled(folder, doc)
+    chosen = source.get("candidate")
+    objective = doc.get("objective") or {}
+    test = doc.get("test") or {}
+    verdict = test.get("verdict")
+    sections = []
+    head = page_lib.table(
+        ["config", "method", "rollouts used", "exported", "selected by", "objective (tuning draws)",
+         "success rate", "status"],
+        [[source.get("config"), source.get("method"), source.get("rollouts_used"), chosen,
+          source.get("selected_by"), objective.get("value"), objective.get("success_rate"), objective.get("status")]])
+    if verdict:
+        head = f'<p class="verdict{" met" if test.get("constraints_met") else ""}">{page_lib.number(verdict)}</p>' + head
+    sections.append(page_lib.Section("Result", head))
+    note = "<p>The dashed lines are each iteration's reported point on the draws it was evaluated on" + {
+        True: ": under <code>resample: every_iteration</code> these are fresh draws every iteration, so the line "
+              "does not compare iterations.",
+        False: " (the same draws every iteration).", None: "."}[resampled]
+    if candidates:
+        note += (f" The diamonds are the candidates re-evaluated on the same {validation.get('samples')} validation "
+                 f"draws (seed {validation.get('seed')}), which tuning never saw, at the iteration that proposed "
+                 "each; the black steps are the best of them so far.</p>")
+    else:
+        note += ("</p><p class=\"note\">This tune has no validation draws (<code>tune.validation</code>): only the "
+                 "tuning objective is plotted.</p>")
+    sections.append(page_lib.Section("Convergence", note, (_convergence_layout(histories, candidates, resampled,
+                                                                               chosen),)))
+    population = os.path.join(folder, "population.csv")
+    if os.path.isfile(population) and (pop_rows := _csv_rows(population)):
+        statuses = [s for s in _STATUS_ORDER if any(r["status"] == s for r in pop_rows)]
+        sections.append(page_lib.Section(
+            "Population", "<p>Every point each iteration asked for, on the draws its race let it reach (a point "
+            "dropped at a rung has its objective on fewer draws).</p>" + page_lib.filter_controls(statuses),
+            (_population_layout(pop_rows),)))
+    else:
+        sections.append(page_lib.Section("Population", "<p class=\"note\">population.csv is not in this folder (a "
+                                         "tune before the population was recorded): only each iteration's reported "
+                                         "point is plotted above.</p>"))
+    if candidates:
+        rows = [[c["label"], c.get("iteration"), c.get("tuning_objective"), c.get("objective"), c.get("success_rate"),
+                 c.get("status"), c.get("routh_margin_tripod"),
+                 c.get("delay_margin_ms") if c.get("finalist") else "not measured", c.get("violation"),
+                 c.get("rank")] for c in candidates]
+        sections.append(page_lib.Section("Candidates", page_lib.table(
+            ["candidate", "iteration", "tuning objective", "validation objective", "success rate", "status",
+             "Routh margin (tripod)", "delay margin [ms]", "violation", "rank"], rows,
+            row_data=[{"status": c.get("status", "")} for c in candidates],
+            highlight=[c["label"] == chosen for c in candidates])))
+    constraints = doc.get("constraints")
+    if constraints:
+        names = {"min_success_rate": ("success rate", "success_rate"),
+                 "min_routh_margin": ("Routh margin (tripod)", "routh_margin_tripod"),
+                 "min_delay_margin_ms": ("delay margin [ms]", "delay_margin_ms")}
+        rows = []
+        for bound, limit in constraints.get("bounds", {}).items():
+            if limit is None:
+                continue
+            label, value_key = names.get(bound, (bound, bound))
+            shortfall = constraints.get("shortfalls", {}).get(bound)
+            rows.append([label, f">= {limit:g}", constraints.get("values", {}).get(value_key),
+                         "yes" if shortfall is not None and shortfall <= 0 else "no"])
+        sections.append(page_lib.Section(
+            "Constraints", ("<p>Met: every constraint.</p>" if constraints.get("met")
+                            else "<p class=\"verdict\">Not every constraint is met by the exported set.</p>")
+            + page_lib.table(["constraint", "bound", "exported set", "met"], rows)))
+    if test.get("scenarios"):
+        bound = test.get("delay_bound_ms")
+        rows = []
+        for r in test["scenarios"]:
+            label = replay.scenario_label(r["scenario"], r.get("variant"), r.get("slope_deg", 0.0)) \
+                if "label" not in r else r["label"]
+            margin = r.get("nominal_delay_margin_ms")
+            if margin is not None and bound is not None and margin >= bound:
+                margin = f"{margin:g}+"
+            rows.append([label, f"{r.get('ok')}/{r.get('trials')}", r.get("success_rate"),
+                         f"[{_float(r.get('wilson_low')):.3f}, {_float(r.get('wilson_high')):.3f}]",
+                         r.get("success_met"), margin, r.get("delay_met")])
+        sections.append(page_lib.Section(
+            "Test", f"<p>Once, on {test.get('samples')} held-out test draws (seed {test.get('seed')}) that neither "
+            f"tuning nor selection saw: success rate {page_lib.number(test.get('success_rate'))}, objective "
+            f"{page_lib.number(test.get('objective'))}, status {page_lib.number(test.get('status'))}. Per scenario, "
+            "the share of ok draws with its 95 % Wilson interval, and the nominal robot's delay margin"
+            + (f" up to the bound, {bound:g} ms" if bound is not None else "") + ".</p>"
+            + page_lib.table(["scenario", "ok", "success rate", "95 % interval", "met", "nominal delay margin [ms]",
+                              "met"], rows)))
+    sections.append(page_lib.provenance_section(_provenance(folder)))
+    return f"Tune {source.get('config', '')}", sections
+
+
+def _resampled(folder: str, doc: dict) -> bool | None:
+    """Whether the tune drew fresh draws every iteration: best_gains.json's ``source.resample``, or (a tune
+    that did not record it there) its report.md's line saying so; None when neither tells."""
+    recorded = (doc.get("source") or {}).get("resample")
+    if recorded is not None:
+        return recorded == "every_iteration"
+    path = os.path.join(folder, "report.md")
+    if os.path.isfile(path):
+        with open(_bounded(path), encoding="utf-8", errors="replace") as handle:
+            return "resample: every_iteration" in handle.read()
+    return None
+
+
+# ---------------------------------------------------------------- robustness and comparison
+
+
+def _robustness_part(doc: dict, label: str, replay_prefix: str = "") -> list[page_lib.Section]:
+    """The sections of one robustness document; its replay lines name ``replay_prefix``robustness.json."""
+    from bokeh.layouts import gridplot
+    from bokeh.models import ColumnDataSource
+
+    per = doc.get("per_scenario", [])
+    rows, data = [], []
+    for r in per:
+        s = replay.scenario_label(r["scenario"], r.get("variant"), r.get("slope_deg", 0.0))
+        rows.append([s, f"{r['ok']}/{r['draws']}", r["success_rate"],
+                     f"[{r['success_rate_low95']:.3f}, {r['success_rate_high95']:.3f}]", r.get("x_rmse_m_cvar"),
+                     r.get("z_rmse_m_cvar"), r.get("delay_margin_ms"), r.get("gain_margin_low"),
+                     r.get("gain_margin_high")])
+        data.append({"scenario": s})
+    metrics = doc.get("metrics", {})
+    summary = page_lib.table(
+        ["gains", "success rate", "draws", "x RMS CVaR [m]", "objective CVaR", "nominal status",
+         "delay margin [ms]", "gain margin", "Routh margin (tripod)"],
+        [[label, doc.get("success_rate"), doc.get("samples"), metrics.get("x_rmse_m", {}).get("cvar"),
+          metrics.get("objective", {}).get("cvar"), doc.get("nominal_status"), doc.get("delay_margin_ms"),
+          f"[{page_lib.number(doc.get('gain_margin_low'))}, {page_lib.number(doc.get('gain_margin_high'))}]",
+          (doc.get("analytic") or {}).get("routh_margin_tripod")]])
+    table = page_lib.table(["scenario", "ok", "success rate", "95 % Wilson interval", "x RMS CVaR [m]",
+                            "z RMS CVaR [m]", "delay margin [ms]", "gain margin low", "gain margin high"], rows,
+                           row_data=data)
+    plots = []
+    if doc.get("delay_scan") or doc.get("gain_scan"):
+        figs = []
+        for key, x, x_label, title, x_log in (("delay_scan", "delay_ms", "added control delay [ms]",
+                                               "nominal robot against delay", False),
+                                              ("gain_scan", "factor", "every gain scaled by", "nominal robot against "
+                                               "a gain factor", True)):
+            scan = doc.get(key) or []
+            if not scan:
+                continue
+            src = ColumnDataSource({x: [e[x] for e in scan], "objective": [e["objective"] for e in scan],
+                                    "status": [e["status"] for e in scan],
+                                    "colour": [page_lib.status_colour(e["status"]) for e in scan]})
+            fig = _figure(title, x_label, "objective (worst scenario)",
+                          y_log=_all_positive([e["objective"] for e in scan]), x_log=x_log, width=420, height=300,
+                          tooltips=[(x_label, f"@{x}"), ("status", "@status"), ("objective", "@objective{0.000}")])
+            fig.line(x, "objective", source=src, color="#555555")
+            fig.scatter(x, "objective", source=src, size=8, fill_color="colour", line_color="colour")
+            figs.append(fig)
+        plots.append(gridplot([figs], toolbar_location="right"))
+    failing_rows, failing_data = [], []
+    option = _gains_option(doc["gains_file"])
+    for entry in doc.get("failing_draws", []):
+        s = replay.scenario_label(entry["scenario"], entry["variant"], entry["slope_deg"])
+        command = replay.replay_command(entry, doc["scenarios"][entry["scenario_index"]], doc["backend"],
+                                        replay_prefix + "robustness.json", option, doc.get("controller", "tecvp"))
+        failing_rows.append([s, entry["draw"], entry["status"], f'<code class="cmd">{page_lib.number(command)}</code>'])
+        failing_data.append({"status": entry["status"], "scenario": s})
+    failing = ("<p>none: every draw ended ok</p>" if not failing_rows else
+               '<div class="scroll">' + page_lib.table(["scenario", "draw", "status", "replay (run in this folder)"],
+                                                       failing_rows, row_data=failing_data, raw_columns=(3,))
+               + "</div>")
+    return [page_lib.Section(f"{label}: success per scenario", summary + table, tuple(plots)),
+            page_lib.Section(f"{label}: failing draws", failing)]
+
+
+def _gains_option(gains_file: str) -> str:
+    named = os.path.basename(gains_file) == gains_file and not gains_file.endswith(".json")
+    return f"--gain-set {gains_file}" if named else f"--gains {gains_file}"
+
+
+def robustness_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
+    """(title, sections) of the robustness run in ``folder`` (one gains file)."""
+    doc = _json(os.path.join(folder, "robustness.json"))
+    label = os.path.basename(os.path.normpath(folder))
+    statuses = [s for s in _STATUS_ORDER if s == "ok" or any(e["status"] == s for e in doc.get("failing_draws", []))]
+    scen = [replay.scenario_label(r["scenario"], r.get("variant"), r.get("slope_deg", 0.0))
+            for r in doc.get("per_scenario", [])]
+    controls = page_lib.Section("Filters", page_lib.filter_controls(statuses, scen))
+    return (f"Robustness of {label} ({doc.get('config', '')})",
+            [controls, *_robustness_part(doc, label), page_lib.provenance_section(_provenance(folder))])
+
+
+def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
+    """(title, sections) of a comparison in ``folder``: the table of gains files, then each one's robustness."""
+    from bokeh.layouts import gridplot
+    from bokeh.models import ColumnDataSource, FactorRange
+
+    comp = _json(os.path.join(folder, "comparison.json"))
+    rows = comp.get("rows", [])
+    table_rows = [[r["label"], r.get("success_rate"), r.get("x_rmse_m_cvar"), r.get("z_rmse_m_cvar"),
+                   r.get("objective_cvar"), r.get("delay_margin_ms"),
+                   f"[{page_lib.number(r.get('gain_margin_low'))}, {page_lib.number(r.get('gain_margin_high'))}]",
+                   r.get("nominal_status"), len(r.get("failing_draws", []))] for r in rows]
+    overview = page_lib.table(["gains", "success rate", "x RMS CVaR [m]", "z RMS CVaR [m]", "objective CVaR",
+                               "delay margin [ms]", "gain margin", "nominal status", "failing draws"], table_rows)
+    docs, scen = {}, []
+    for r in rows:
+        path = os.path.join(folder, r["label"], "robustness.json")
+        if os.path.isfile(path):
+            docs[r["label"]] = _json(path)
+            for e in docs[r["label"]].get("per_scenario", []):
+                s = replay.scenario_label(e["scenario"], e.get("variant"), e.get("slope_deg", 0.0))
+                if s not in scen:
+                    scen.append(s)
+    plots = ()
+    if docs:
+        factors = [(s, label) for s in scen for label in docs]
+        values, colours, lows, highs = [], [], [], []
+        palette = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"]
+        for s, label in factors:
+            entry = next((e for e in docs[label].get("per_scenario", [])
+                          if replay.scenario_label(e["scenario"], e.get("variant"), e.get("slope_deg", 0.0)) == s), None)
+            values.append(entry["success_rate"] if entry else math.nan)
+            lows.append(entry["success_rate_low95"] if entry else math.nan)
+            highs.append(entry["success_rate_high95"] if entry else math.nan)
+            colours.append(palette[list(docs).index(label) % len(palette)])
+        src = ColumnDataSource({"x": factors, "success": values, "low": lows, "high": highs, "colour": colours,
+                                "label": [f[1] for f in factors], "scenario": [f[0] for f in factors]})
+        fig = _figure("success rate per scenario, with 95 % Wilson intervals", "", "success rate", width=1180,
+                      height=380, tooltips=[("scenario", "@scenario"), ("gains", "@label"),
+                                            ("success rate", "@success{0.000}"), ("95 %", "[@low{0.000}, @high{0.000}]")],
+                      x_range=FactorRange(*factors))
+        fig.xaxis.major_label_orientation = 1.0
+        fig.vbar(x="x", top="success", width=0.8, source=src, fill_color="colour", line_color="colour", alpha=0.8)
+        fig.segment(x0="x", x1="x", y0="low", y1="high", source=src, color="#000000")
+        fig.y_range.start = max(0.0, min([v for v in lows if math.isfinite(v)] or [0.0]) - 0.05)
+        plots = (gridplot([[fig]], toolbar_location="right"),)
+    statuses = ["ok", *[s for s in _STATUS_ORDER[1:] if any(e["status"] == s for d in docs.values()
+                                                             for e in d.get("failing_draws", []))]]
+    sections = [page_lib.Section("Comparison", f"<p>{comp.get('samples')} draws (seed "
+                                 f"{(comp.get('perturbations') or {}).get('seed')}) of config "
+                                 f"<code>{page_lib.number(comp.get('config'))}</code> for every gains file.</p>"
+                                 + overview, plots),
+                page_lib.Section("Filters", page_lib.filter_controls(statuses, scen))]
+    for label, doc in docs.items():
+        sections += _robustness_part(doc, label, replay_prefix=f"{label}/")
+    sections.append(page_lib.provenance_section(_provenance(folder)))
+    return f"Robustness comparison ({comp.get('config', '')})", sections
+
+
+def compare_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
+    """(title, sections) of ``tecvp compare``'s compare.json in ``folder``: the gains element by element
+    against the reference, then both re-simulated."""
+    from bokeh.layouts import gridplot
+    from bokeh.models import ColumnDataSource, FactorRange
+
+    doc = _json(os.path.join(folder, COMPARE_JSON))
+    ref = doc.get("reference", "reference")
+    elements = doc.get("elements", [])
+    sections = [page_lib.Section(
+        "Gains", f"<p>{page_lib.number(os.path.basename(str(doc.get('file', ''))))} against <code>"
+        f"{page_lib.number(ref)}</code>, element by element (robot {page_lib.number((doc.get('robot') or {}).get('name'))}"
+        f", backend {page_lib.number(doc.get('backend'))}).</p>"
+        + page_lib.table(["gain", "file", str(ref), "ratio file/reference"],
+                         [[e["gain"], e["file"], e["reference"], e["ratio"]] for e in elements]))]
+    for res in doc.get("results", []):
+        mine, theirs = res["rollouts"]
+        factors, values, colours, statuses = [], [], [], []
+        rows = []
+        for a, b in zip(mine, theirs):
+            label = replay.scenario_label(a["scenario"], a.get("variant"), a.get("slope_deg", 0.0))
+            if a.get("draw") is not None:  # perturbed (compare --perturbations): one bar per draw
+                label += f", draw {a['draw']}"
+            for who, r, colour in (("file", a, "#1f77b4"), (str(ref), b, "#ff7f0e")):
+                factors.append((label, who))
+                values.append(r.get("objective"))
+                colours.append(colour)
+                statuses.append(r.get("status"))
+                rows.append([label, who, r.get("status"), r.get("objective"), r.get("x_rmse_m"), r.get("z_rmse_m"),
+                             r.get("pitch_max_abs_rad"), r.get("roll_max_abs_rad"), r.get("active_wheel_min_fz_n"),
+                             r.get("survival_fraction")])
+        src = ColumnDataSource({"x": factors, "objective": values, "colour": colours, "status": statuses,
+                                "who": [f[1] for f in factors], "scenario": [f[0] for f in factors]})
+        fig = _figure(f"objective per rollout, {res.get('slopes')} slopes", "", "objective (lower is better)",
+                      width=1180, height=340, x_range=FactorRange(*factors),
+                      tooltips=[("scenario", "@scenario"), ("gains", "@who"), ("status", "@status"),
+                                ("objective", "@objective{0.000}")])
+        fig.vbar(x="x", top="objective", width=0.8, source=src, fill_color="colour", line_color="colour")
+        fig.xaxis.major_label_orientation = 1.0
+        fig.y_range.start = 0
+        objective = res.get("objective") or [None, None]
+        status = res.get("status") or [None, None]
+        sections.append(page_lib.Section(
+            f"Re-simulated on the {res.get('slopes')} slopes",
+            f"<p>Slopes {page_lib.number(res.get('slopes_deg'))} deg: objective {page_lib.number(objective[0])} "
+            f"({page_lib.number(status[0])}) against {page_lib.number(objective[1])} ({page_lib.number(status[1])}) "
+            f"for <code>{page_lib.number(ref)}</code>.</p>",
+            (gridplot([[fig]], toolbar_location="right"),),
+            page_lib.table(["scenario", "gains", "status", "objective", "x RMS [m]", "z RMS [m]", "pitch max [rad]",
+                            "roll max [rad]", "active wheel min force [N]", "survival"], rows)))
+    sections.append(page_lib.provenance_section(_provenance(folder)))
+    return f"Compare {os.path.basename(str(doc.get('file', '')))} with {ref}", sections
+
+
+_BUILDERS = {"sweep": sweep_sections, "tune": tune_sections, "robustness": robustness_sections,
+             "comparison": comparison_sections, "compare": compare_sections}
+
+
+# under the title (not the folder's name: a run writes its page in a temporary folder that is renamed after)
+_SUBTITLES = {"sweep": "tecvp sweep: every gain set on every scenario and draw, ranked",
+              "tune": "tecvp tune: the search, the choice on the validation draws, the test",
+              "robustness": "tecvp robustness: one gains file under perturbations",
+              "comparison": "tecvp robustness: gains files side by side on the same draws",
+              "compare": "tecvp compare: a gains file beside a reference, both re-simulated"}
+
+
+def page_name(kind: str) -> str:
+    """The file a report of ``kind`` goes to: compare.html beside compare.md, report.html beside report.md."""
+    return COMPARE_HTML if kind == "compare" else REPORT
+
+
+def write(folder: str, kind: str | None = None) -> str:
+    """Write the report of the run of ``kind`` (default ``kind_of(folder)``) in ``folder``: report.html, or
+    compare.html for ``tecvp compare``'s compare.json. Returns the path written.
+
+    Raises:
+      ReportError: no known run in ``folder``, or a file of it unreadable or not what its run writes.
+    """
+    kind = kind or kind_of(folder)
+    try:
+        title, sections = _BUILDERS[kind](folder)
+    except (KeyError, TypeError, IndexError, AttributeError, ValueError) as problem:
+        if isinstance(problem, ReportError):
+            raise
+        raise ReportError(f"{folder}: its {kind} files lack what a report needs ({type(problem).__name__}: "
+                          f"{problem})") from None
+    path = os.path.join(folder, page_name(kind))
+    page_lib.write_page(path, title, sections,
+                        subtitle=_SUBTITLES[kind])
+    return path
