@@ -8,7 +8,8 @@ Sections (each a function returning a dict; ``run_bench`` gathers them into one 
   env-steps per second (control steps of 1 ms), timed after compilation;
 - ``startup``: in fresh subprocesses, the default sweep program's cold compile (empty caches) and its warm
   start (the persistent compilation cache and the program cache of ``program_cache`` filled), both measured
-  to "program ready, before the first rollout" from the process's start;
+  to "program ready, before the first rollout" from the process's start: on the default sweep's own backend
+  (``mujoco``: the JAX step functions) and, beside it, the same scenario's MJX program;
 - ``mujoco``: the ``mujoco`` backend (``backend_mujoco``: C MuJoCo for the batch, one thread per core, the
   jitted JAX controller between steps) at several batch sizes;
 - ``perturbations``: the ``mujoco`` backend's env-steps/s with and without a realistic perturbation set;
@@ -25,7 +26,7 @@ Sections (each a function returning a dict; ``run_bench`` gathers them into one 
   (``--xla_force_host_platform_device_count``, a subprocess each), the chunk split over the devices;
 - ``memory``: peak resident memory of one sweep chunk (in a subprocess each), at one horizon and twice it.
 
-``targets`` states each of issue 4's thresholds and whether this run met it. The numbers are this
+``targets`` states each threshold (``TARGETS``) and whether this run met it. The numbers are this
 machine's; the JSON records the machine (CPU model, cores, memory) and the package versions.
 """
 
@@ -52,9 +53,11 @@ QUICK = {"mjx_batches": [1, 256], "mjx_steps": 100, "mujoco_batches": [64, 512],
          "perturbation_batch": 256, "perturbation_steps": 200, "closed_loop_batch": 512, "closed_loop_steps": 200,
          "closed_loop_repeats": 3, "devices_batch": 64, "devices_steps": 100, "ray_batch": 128, "ray_steps": 200,
          "ray_chunks": 8}
+# issue 4's thresholds, with issue 29's where it raised them: the warm start (5 -> 3 s) and the closed loop
+# against the bare open-loop rollout (0.75 -> 0.80); cold compile <= 30 s and perturbed >= 0.80x nominal were both
 TARGETS = {"mjx_env_steps_per_s": 8000.0, "mjx_min_batch": 256, "mujoco_env_steps_per_s": 50000.0,
-           "mujoco_batch": 512, "mujoco_over_peer": 5.0, "cold_compile_s": 30.0, "warm_start_s": 5.0,
-           "memory_horizon_ratio": 0.10, "perturbed_over_nominal": 0.8, "closed_loop_over_open_loop": 0.75,
+           "mujoco_batch": 512, "mujoco_over_peer": 5.0, "cold_compile_s": 30.0, "warm_start_s": 3.0,
+           "memory_horizon_ratio": 0.10, "perturbed_over_nominal": 0.8, "closed_loop_over_open_loop": 0.80,
            "ray_over_local": 0.8}
 
 
@@ -218,9 +221,13 @@ def _probe(args, env_update=None, timeout=900) -> dict:
     return result
 
 
-def _startup_probe() -> dict:
-    """In this (fresh) process: build the default sweep's MJX program and compile it, timing from start."""
+def _startup_probe(backend: str | None = None) -> dict:
+    """In this (fresh) process: build the default sweep's program on ``backend`` (default: the default sweep
+    config's own, ``mujoco``) and compile it for the config's batch, timing from start. ``mujoco``: the JAX
+    step functions of ``backend_mujoco`` (start, advance, finish) that every sweep chunk calls; ``mjx``: the
+    whole-horizon program (``program_cache.CachedProgram``)."""
     started = time.perf_counter()
+    import jax
     import jax.numpy as jnp
 
     from tecvp_jax.sim import perturbations as pert
@@ -229,28 +236,45 @@ def _startup_probe() -> dict:
 
     imported = time.perf_counter()
     cfg, _ = config.load_config(None)
+    backend = backend or cfg.backend
     spec = cfg.perturbation_spec
-    prog = ev.program(ev.scenario_key(cfg.controller, cfg.scenarios[0]), "mjx", spec)  # its MJX program
+    prog = ev.program(ev.scenario_key(cfg.controller, cfg.scenarios[0]), backend, spec)
     flat = np.stack([prog.layout.flatten(cfg.reference_gains)] * cfg.batch_size).astype(np.float32)
     terrain = ev.stack_terrains([prog.scenario.terrain] * cfg.batch_size)
     extra = () if spec is None else (pert.draws(spec, [0] * cfg.batch_size, prog.start_contacts_xy),)
-    prog.batched.compiled_for(jnp.asarray(flat), terrain, *extra)
+    built = time.perf_counter()
+    if backend == "mujoco":
+        prog.rollout.warm_up(jax.vmap(prog.layout.unflatten)(jnp.asarray(flat)), terrain, *extra)
+        from_cache = None  # its steps are plain jax.jit: the compilation cache answers XLA, tracing is redone
+    else:
+        prog.batched.compiled_for(jnp.asarray(flat), terrain, *extra)
+        from_cache = prog.batched.loaded_from_cache > 0
     ready = time.perf_counter()
-    return {"import_s": imported - started, "ready_s": ready - started, "since_import_s": ready - imported,
-            "program_from_cache": prog.batched.loaded_from_cache > 0, "batch": cfg.batch_size}
+    return {"backend": backend, "import_s": imported - started, "build_s": built - imported,
+            "ready_s": ready - started, "since_import_s": ready - imported, "program_from_cache": from_cache,
+            "batch": cfg.batch_size}
 
 
 def startup_section(progress=print) -> dict:
-    """Cold compile (empty caches) and warm start (both caches filled by the cold run), fresh processes."""
-    with tempfile.TemporaryDirectory(prefix="tecvp-bench-cache-") as folder:
-        env = {"JAX_COMPILATION_CACHE_DIR": os.path.join(folder, "jax"),
-               "TECVP_PROGRAM_CACHE_DIR": os.path.join(folder, "programs"), "TECVP_COMPILATION_CACHE": "1"}
-        cold = _probe(["--startup-probe"], env)
-        warm = _probe(["--startup-probe"], env)
-    progress(f"  startup, default sweep program: cold {cold['ready_s']:.1f} s to ready (import "
-             f"{cold['import_s']:.1f} s), warm {warm['ready_s']:.1f} s (import {warm['import_s']:.1f} s)")
-    return {"cold": cold, "warm": warm, "program": "default sweep (tripod, 1 period, perturbation draws), batch "
-            f"{cold['batch']}, on MJX"}
+    """Cold compile (empty caches) and warm start (both caches filled by the cold run), fresh processes: the
+    default sweep's own program (its config's backend) as ``cold`` / ``warm``, and the same scenario's MJX
+    program as ``mjx``."""
+    out = {}
+    for name, backend in (("default", None), ("mjx", "mjx")):
+        with tempfile.TemporaryDirectory(prefix="tecvp-bench-cache-") as folder:
+            env = {"JAX_COMPILATION_CACHE_DIR": os.path.join(folder, "jax"),
+                   "TECVP_PROGRAM_CACHE_DIR": os.path.join(folder, "programs"), "TECVP_COMPILATION_CACHE": "1"}
+            args = ["--startup-probe"] + ([backend] if backend else [])
+            cold, warm = _probe(args, env), _probe(args, env)
+        progress(f"  startup, default sweep program on {cold['backend']}: cold {cold['ready_s']:.1f} s to ready "
+                 f"(import {cold['import_s']:.1f} s), warm {warm['ready_s']:.1f} s (import {warm['import_s']:.1f} s)")
+        if name == "default":
+            out.update(cold=cold, warm=warm)
+        else:
+            out["mjx"] = {"cold": cold, "warm": warm}
+    out["program"] = (f"default sweep (tripod, 1 period, perturbation draws), batch {out['cold']['batch']}, on "
+                      f"{out['cold']['backend']} (its config's backend); beside it the same program on MJX")
+    return out
 
 
 def perturbation_section(batch: int, steps: int, progress=print, samples: int = 8, repeats: int = 5) -> dict:
@@ -607,10 +631,14 @@ def markdown_table(result: dict) -> str:
                  f"{o['vmc_tripod']['additions']} (Table 2: {o['paper_vmc_tripod'][0]} / {o['paper_vmc_tripod'][1]}).")
     if "startup" in result:
         s = result["startup"]
-        lines.append(f"Default sweep program (MJX), cold: compiled {s['cold']['since_import_s']:.1f} s after "
-                     f"importing ({s['cold']['ready_s']:.1f} s after the process started); warm start from the "
-                     f"caches: ready {s['warm']['ready_s']:.1f} s after the process started (importing "
-                     f"{s['warm']['import_s']:.1f} s of it).")
+        for label, part in ((f"Default sweep program ({s['cold'].get('backend', 'mjx')})", s),
+                            ("The same on MJX", s.get("mjx"))):
+            if part is None:
+                continue
+            lines.append(f"{label}, cold: compiled {part['cold']['since_import_s']:.1f} s after importing "
+                         f"({part['cold']['ready_s']:.1f} s after the process started); warm start from the caches: "
+                         f"ready {part['warm']['ready_s']:.1f} s after the process started (importing "
+                         f"{part['warm']['import_s']:.1f} s of it).")
     if "perturbations" in result:
         p = result["perturbations"]
         lines.append(f"Perturbations on the `mujoco` backend (batch {p['nominal']['batch']}, {p['nominal']['steps']} "
@@ -668,13 +696,13 @@ def run_bench(quick: bool = False, progress=print) -> dict:
 
 def _main(argv):
     if argv[:1] == ["--startup-probe"]:
-        print(json.dumps(_startup_probe()))
+        print(json.dumps(_startup_probe(argv[1] if len(argv) > 1 else None)))
     elif argv[:1] == ["--memory-probe"]:
         print(json.dumps(_memory_probe(int(argv[1]), int(argv[2]))))
     elif argv[:1] == ["--devices-probe"]:
         print(json.dumps(_devices_probe(int(argv[1]), int(argv[2]))))
     else:
-        raise SystemExit("usage: python -m tecvp_jax.perf.bench --startup-probe | --memory-probe BATCH STEPS | "
+        raise SystemExit("usage: python -m tecvp_jax.perf.bench --startup-probe [mjx|mujoco] | --memory-probe BATCH STEPS | "
                          "--devices-probe BATCH STEPS")
 
 
