@@ -623,7 +623,8 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
           f"({summary['reference']['status']})")
     if summary["best_on_bounds_note"]:
         print(f"note: {summary['best_on_bounds_note']}")
-    print(f"wrote {out}/results.csv, summary.json, best_gains.json, report.md and plots")
+    print(f"wrote {out}/results.csv, summary.json, best_gains.json, report.md, report.html (open it in a browser) "
+          "and plots")
     return 0
 
 
@@ -648,7 +649,8 @@ def cmd_tune(args, argv) -> int:
           f"{result['rollouts_used']} rollouts; start {result['start_objective']:.6g}")
     if result["best_on_bounds_note"]:
         print(f"note: {result['best_on_bounds_note']}")
-    print(f"wrote {out}/history.csv, best_gains.json, report.md and convergence.png")
+    print(f"wrote {out}/history.csv, best_gains.json, report.md, report.html (open it in a browser) and "
+          "convergence.png")
     if "verdict" in result:
         print(result["verdict"])
     return 0
@@ -731,8 +733,8 @@ def _robustness_on_executor(args, argv, cfg, sha, files, labels) -> int:
         print(f"robustness of {doc['label']}: success rate {doc['success_rate']:.3f} over {doc['samples']} draws "
               f"per scenario; delay margin {margin if margin is not None else '-'} ms; gain margin "
               f"{doc['gain_margin_low']}x-{doc['gain_margin_high']}x; nominal {doc['nominal_status']}")
-    written = "robustness.json, report.md and robustness.png" if len(docs) == 1 else \
-        "comparison.md, comparison.json and one folder per gains file"
+    written = "robustness.json, report.md, report.html and robustness.png" if len(docs) == 1 else \
+        "comparison.md, comparison.json, report.html and one folder per gains file"
     print(f"wrote {args.out}/{written}" + (f", and {args.json}" if args.json else ""))
     return 0
 

@@ -188,8 +188,9 @@ def _mean_finite(values):
     return sum(finite) / len(finite) if finite else math.nan
 
 
-def _front_layout(sets: list[dict], scenario_labels: list[str], reference_name: str | None):
-    """Objective against success rate, worst active-wheel contact force and effort; one point per gain set."""
+def _front_layout(sets: list[dict], scenario_labels: list[str], reference_name: str | None, wheeled: bool = True):
+    """Objective against success rate, the active-wheel contact force (``wheeled``: a scenario drives on it)
+    and effort; one point per gain set."""
     from bokeh.layouts import gridplot
 
     data = {"gain_set": [], "rank": [], "status": [], "colour": [], "gains": [], "kind": []}
@@ -221,10 +222,12 @@ def _front_layout(sets: list[dict], scenario_labels: list[str], reference_name: 
                 ("active-wheel contact force [N]", "@contact{0.0}"), ("effort [N m]", "@effort{0.00}"), ("gains", "@gains")]
     y_log = _all_positive(per["objective"][""])
     figures = []
-    for x, x_label, title in (("success", "success rate (share of rollouts ok)", "objective vs success rate"),
-                              ("contact", "active-wheel contact force [N] (mean of each rollout's minimum)",
-                               "objective vs contact force"),
-                              ("effort", "effort: joint torque RMS [N m] (mean over rollouts)", "objective vs effort")):
+    axes = [("success", "success rate (share of rollouts ok)", "objective vs success rate"),
+            ("contact", "active-wheel contact force [N] (mean of each rollout's minimum)", "objective vs contact force"),
+            ("effort", "effort: joint torque RMS [N m] (mean over rollouts)", "objective vs effort")]
+    if not wheeled:  # no scenario drives on an active wheel: no contact force to plot
+        axes.pop(1)
+    for x, x_label, title in axes:
         fig = _figure(title, x_label, "objective (lower is better)", y_log=y_log, tooltips=tooltips,
                       x_log=x == "effort" and _all_positive(per["effort"][""]))
         legend = {"legend_group": "status"} if x == "success" else {}
@@ -237,7 +240,7 @@ def _front_layout(sets: list[dict], scenario_labels: list[str], reference_name: 
             fig.scatter(x, "objective", source=source, view=CDSView(filter=IndexFilter(best)), size=15,
                         marker="circle", fill_alpha=0, line_color="#000000", line_width=1.5)
         figures.append(fig)
-    figures[0].legend.location = "top_left"
+    figures[0].legend.location = "top_right"  # high objective at full success: the emptiest corner
     figures[0].legend.label_text_font_size = "8pt"
     return gridplot([figures], toolbar_location="right")
 
@@ -276,9 +279,10 @@ def sweep_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
                                         "and forces on the front")
     front = page_lib.Section(
         "Front", "<p>One point per gain set, coloured by its status (the worst over its rollouts). Drag to zoom or "
-        "select (linked across the three plots), scroll to zoom, hover for the gains; the ringed points are the "
+        "select (linked across the plots), scroll to zoom, hover for the gains; the ringed points are the "
         "best and the reference.</p>" + controls,
-        (_front_layout(sets, scen_labels, reference),))
+        (_front_layout(sets, scen_labels, reference,
+                       any(sc["name"] == "wheeled_slope" for sc in summary["scenarios"])),))
     shown = [e for e in sets if e["rank"] <= TABLE_ROWS or e["reference"]]
     headers = ["rank", "gain set", "status", "objective", "success rate", *scen_labels, "gains"]
     body_rows = [[e["rank"], f"{e['gain_set']}" + (f" (reference {reference})" if e["reference"] else ""),
