@@ -805,7 +805,7 @@ def cmd_report(args, argv) -> int:
     for kind, where, name in pages:
         try:
             path = identify_report.write(where) if kind == "identify" else html_reports.write(where, kind)
-        except (html_reports.ReportError, identify_report.ReportError) as error:
+        except html_reports.ReportError as error:  # identify's page raises it too
             raise InputError(f"DIR: {error}") from None
         outputs.claim(folder, [os.path.relpath(path, folder)])
         print(f"wrote {path}")

@@ -14,33 +14,24 @@ fit.png, provenance.json), offline like every report (``report/html.py``):
 from __future__ import annotations
 
 import csv
-import json
 import os
 
 from tecvp_jax.identify import export
 from tecvp_jax.report import html as page_lib
+from tecvp_jax.tuning import html_reports
 
 __all__ = ["REPORT", "MAX_BYTES", "ReportError", "parameter_rows", "sections", "write", "is_identify_folder"]
 
-REPORT = "report.html"
+REPORT = html_reports.REPORT
 MAX_BYTES = 256 * 2 ** 20  # identified.json or fit_traces.csv larger than this is refused before it is read
 
 
-class ReportError(ValueError):
-    """A folder without identified.json, or a file in it that is not what tecvp identify writes."""
+ReportError = html_reports.ReportError  # one error for every report, caught once by tecvp report
 
 
 def _read_json(path: str) -> dict:
-    try:
-        if os.path.getsize(path) > MAX_BYTES:
-            raise ReportError(f"{path}: larger than the {MAX_BYTES} bytes a report reads")
-        with open(path, encoding="utf-8") as handle:
-            doc = json.load(handle)
-    except (OSError, ValueError) as problem:
-        if isinstance(problem, ReportError):
-            raise
-        raise ReportError(f"{path}: not a JSON document ({problem})") from None
-    if not isinstance(doc, dict) or not isinstance(doc.get("parameters"), dict):
+    doc = html_reports.read_json(path, MAX_BYTES)
+    if not isinstance(doc.get("parameters"), dict):
         raise ReportError(f"{path}: not an identified.json (no parameters object)")
     return doc
 
@@ -145,9 +136,7 @@ def _trace_plots(folder: str):
     path = os.path.join(folder, export.TRACES)
     if not os.path.isfile(path):
         return None
-    if os.path.getsize(path) > MAX_BYTES:
-        raise ReportError(f"{path}: larger than the {MAX_BYTES} bytes a report reads")
-    with open(path, newline="", encoding="utf-8") as handle:
+    with open(html_reports.bounded(path, MAX_BYTES), newline="", encoding="utf-8") as handle:
         rows = list(csv.DictReader(handle))
     if not rows:
         return None
@@ -220,14 +209,7 @@ def sections(folder: str) -> tuple[str, list[page_lib.Section]]:
         + page_lib.table(["", "fitted windows, nominal", "fitted windows, fitted", "held-out, nominal",
                           "held-out, fitted"], res_rows)
         + (f"<p>Warnings:</p><ul>{warnings}</ul>" if warnings else "")))
-    prov = os.path.join(folder, "provenance.json")
-    records = []
-    if os.path.isfile(prov):
-        try:
-            with open(prov, encoding="utf-8") as handle:
-                records = json.load(handle).get("records", [])
-        except (OSError, ValueError, AttributeError):
-            records = []
+    records = html_reports.provenance_records(folder)
     out.append(page_lib.provenance_section(records))
     return "Identification: " + ", ".join(doc.get("asked", [])), out
 

@@ -60,7 +60,7 @@ def number(value, digits: int = 4) -> str:
         return "-"
     if isinstance(value, bool):
         return "yes" if value else "no"
-    if isinstance(value, (int,)) and not isinstance(value, bool):
+    if isinstance(value, int):
         return str(value)
     if isinstance(value, float):
         return "-" if not math.isfinite(value) else f"{value:.{digits}g}"

@@ -22,8 +22,8 @@ from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
+from tecvp_jax.tuning import html_reports, scoring
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning import scoring
 
 SHOWN_METRICS = ("x_rmse_m", "z_rmse_m", "pitch_max_abs_rad", "roll_max_abs_rad", "active_wheel_min_fz_n",
                  "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "survival_fraction")
@@ -251,8 +251,6 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
         provenance.write_folder_record(out, result["provenance"], list(OUTPUTS), gains_file=os.path.abspath(path))
         atomic_text(os.path.join(out, "compare.json"), json.dumps(result, indent=2) + "\n")
         atomic_text(os.path.join(out, "compare.md"), render(result, True))
-        from tecvp_jax.tuning import html_reports  # it reads compare.json: imported here, not above
-
         html_reports.write(out, "compare")
         outputs.claim(out, [*OUTPUTS, provenance.PROVENANCE])
     return text

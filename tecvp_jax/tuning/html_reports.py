@@ -28,7 +28,7 @@ from tecvp_jax.report import html as page_lib
 from tecvp_jax.tuning import replay
 from tecvp_jax.tuning.risk import wilson_interval
 
-__all__ = ["KINDS", "MAX_BYTES", "ReportError", "kind_of", "sweep_sections", "tune_sections",
+__all__ = ["KINDS", "MAX_BYTES", "ReportError", "bounded", "read_json", "provenance_records", "kind_of", "sweep_sections", "tune_sections",
            "robustness_sections", "comparison_sections", "compare_sections", "kinds_in", "page_name", "write"]
 
 REPORT = "report.html"
@@ -43,16 +43,22 @@ class ReportError(ValueError):
     """A folder that holds no finished run of a known kind, or a file in it that is not what its run writes."""
 
 
-def _bounded(path: str) -> str:
+def bounded(path: str, max_bytes: int = MAX_BYTES) -> str:
+    """``path``, once its size is checked against ``max_bytes`` (a ``ReportError`` if larger)."""
     size = os.path.getsize(path)
-    if size > MAX_BYTES:
-        raise ReportError(f"{path}: {size} bytes, more than the {MAX_BYTES} a report reads")
+    if size > max_bytes:
+        raise ReportError(f"{path}: {size} bytes, more than the {max_bytes} a report reads")
     return path
 
 
-def _json(path: str) -> dict:
+def read_json(path: str, max_bytes: int = MAX_BYTES) -> dict:
+    """The JSON object in ``path``, its size checked first.
+
+    Raises:
+      ReportError: larger than ``max_bytes``, not JSON, or not an object.
+    """
     try:
-        with open(_bounded(path), encoding="utf-8") as handle:
+        with open(bounded(path, max_bytes), encoding="utf-8") as handle:
             doc = json.load(handle)
     except (OSError, ValueError) as problem:
         raise ReportError(f"{path}: not a JSON document ({problem})") from None
@@ -63,7 +69,7 @@ def _json(path: str) -> dict:
 
 def _csv_rows(path: str) -> list[dict]:
     try:
-        with open(_bounded(path), newline="", encoding="utf-8") as handle:
+        with open(bounded(path), newline="", encoding="utf-8") as handle:
             return list(csv.DictReader(handle))
     except (OSError, csv.Error, UnicodeDecodeError) as problem:
         raise ReportError(f"{path}: not a CSV table ({problem})") from None
@@ -76,9 +82,10 @@ def _float(text) -> float:
         return math.nan
 
 
-def _provenance(folder: str) -> list[dict]:
+def provenance_records(folder: str) -> list[dict]:
+    """The records of ``folder``/provenance.json (none without one)."""
     path = os.path.join(folder, "provenance.json")
-    return _json(path).get("records", []) if os.path.isfile(path) else []
+    return read_json(path).get("records", []) if os.path.isfile(path) else []
 
 
 def kinds_in(folder: str) -> list[str]:
@@ -140,12 +147,10 @@ def _gains_text(values: dict) -> str:
 # ---------------------------------------------------------------- sweep
 
 
-def _scenario_labels(scenarios: list[dict], slopes: list[float]) -> list[tuple[int, str, str | None, float]]:
-    out = []
-    for i, s in enumerate(scenarios):
-        for slope in (slopes if s["name"] == "wheeled_slope" else [0.0]):
-            out.append((i, s["name"], s.get("variant"), float(slope)))
-    return out
+def _scenario_labels(scenarios: list[dict], slopes: list[float]) -> list[str]:
+    """The label of every (scenario entry, slope) of a config: a wheeled entry at each slope, a flat one once."""
+    return [replay.scenario_label(s["name"], s.get("variant"), float(slope))
+            for s in scenarios for slope in (slopes if s["name"] == "wheeled_slope" else [0.0])]
 
 
 def _sweep_gain_sets(rows: list[dict], labels: list[str]) -> dict:
@@ -192,6 +197,7 @@ def _front_layout(sets: list[dict], scenario_labels: list[str], reference_name: 
     """Objective against success rate, the active-wheel contact force (``wheeled``: a scenario drives on it)
     and effort; one point per gain set."""
     from bokeh.layouts import gridplot
+    from bokeh.models import CDSView, IndexFilter
 
     data = {"gain_set": [], "rank": [], "status": [], "colour": [], "gains": [], "kind": []}
     per = {c: {"": []} | {s: [] for s in scenario_labels} for c in ("objective", "success", "contact", "effort")}
@@ -235,14 +241,18 @@ def _front_layout(sets: list[dict], scenario_labels: list[str], reference_name: 
                     fill_alpha=0.65, **legend)
         best = [i for i, e in enumerate(sets) if e["rank"] == 1 or e["reference"]]
         if best:
-            from bokeh.models import CDSView, IndexFilter
-
             fig.scatter(x, "objective", source=source, view=CDSView(filter=IndexFilter(best)), size=15,
                         marker="circle", fill_alpha=0, line_color="#000000", line_width=1.5)
         figures.append(fig)
     figures[0].legend.location = "top_right"  # high objective at full success: the emptiest corner
     figures[0].legend.label_text_font_size = "8pt"
     return gridplot([figures], toolbar_location="right")
+
+
+def _label(entry: dict) -> str:
+    """The scenario label (``replay.scenario_label``) of a document's entry: a failing draw, a per-scenario row,
+    a rollout."""
+    return replay.scenario_label(entry["scenario"], entry.get("variant"), entry.get("slope_deg", 0.0))
 
 
 def _wilson_cell(ok: int, draws: int) -> str:
@@ -252,15 +262,14 @@ def _wilson_cell(ok: int, draws: int) -> str:
 
 def sweep_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     """(title, sections) of the sweep in ``folder``."""
-    summary = _json(os.path.join(folder, "summary.json"))
+    summary = read_json(os.path.join(folder, "summary.json"))
     rows = _csv_rows(os.path.join(folder, "results.csv"))
     if not rows:
         raise ReportError(f"{folder}/results.csv: no rollout rows")
     labels = [d["label"] for d in summary.get("dimensions", [])] or \
         [k for k in rows[0] if k[:1] == "K" and not k[1:].isdigit() and not k[-1].isdigit()]
     sets = sorted(_sweep_gain_sets(rows, labels).values(), key=lambda e: e["rank"])
-    scen_labels = [replay.scenario_label(n, v, sl) for _, n, v, sl in
-                   _scenario_labels(summary["scenarios"], summary.get("slopes_deg", []))]
+    scen_labels = _scenario_labels(summary["scenarios"], summary.get("slopes_deg", []))
     reference = (summary.get("reference") or {}).get("name")
     statuses = [s for s in _STATUS_ORDER if any(e["status"] == s for e in sets)]
     counts = summary.get("status_counts", {})
@@ -302,13 +311,13 @@ def sweep_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
         failing = _failing_section(summary["failing_draws"], summary["scenarios"], summary.get("backend", "mujoco"),
                                    summary.get("controller", "tecvp"), "summary.json",
                                    {"best": "--gains best_gains.json",
-                                    "reference": _reference_option(reference, summary.get("controller", "tecvp"))})
+                                    "reference": replay.reference_option(reference, summary.get("controller", "tecvp"))})
     else:
         failing = page_lib.Section("Failing draws", "<p>A nominal sweep (no perturbations): one rollout per gain set "
                                    "and scenario, whose status the table above shows.</p>")
     title = f"Sweep {summary.get('config', '')}"
     return title, [page_lib.Section("Run", intro), front, success, failing,
-                   page_lib.provenance_section(_provenance(folder))]
+                   page_lib.provenance_section(provenance_records(folder))]
 
 
 def _aggregate_text(aggregate: dict | None) -> str:
@@ -318,11 +327,18 @@ def _aggregate_text(aggregate: dict | None) -> str:
     return method + (f" (alpha {alpha:g})" if alpha and method == "cvar" else "")
 
 
-def _reference_option(reference: str | None, controller: str) -> str:
-    from tecvp_jax.control import gains as gains_lib
-
-    named = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
-    return f"--gain-set {reference}" if reference in named else f"--gains {reference}"
+def _failing_rows(failing: list[dict], scenarios: list[dict], backend: str, controller: str,
+                  perturbations_file: str, option: str) -> tuple[list[list], list[dict]]:
+    """(rows, their filter data) of failing draws: scenario, draw, status and the replay line (run in the
+    report's folder) of each."""
+    rows, data = [], []
+    for entry in failing:
+        label = _label(entry)
+        command = replay.replay_command(entry, scenarios[entry["scenario_index"]], backend, perturbations_file,
+                                        option, controller)
+        rows.append([label, entry["draw"], entry["status"], f'<code class="cmd">{page_lib.number(command)}</code>'])
+        data.append({"status": entry["status"], "scenario": label})
+    return rows, data
 
 
 def _failing_section(failing: dict, scenarios: list[dict], backend: str, controller: str, perturbations_file: str,
@@ -331,12 +347,10 @@ def _failing_section(failing: dict, scenarios: list[dict], backend: str, control
     report's folder)."""
     rows, data = [], []
     for key, option in options.items():
-        for entry in failing.get(key, []):
-            label = replay.scenario_label(entry["scenario"], entry["variant"], entry["slope_deg"])
-            command = replay.replay_command(entry, scenarios[entry["scenario_index"]], backend, perturbations_file,
-                                            option, controller)
-            rows.append([key, label, entry["draw"], entry["status"], f'<code class="cmd">{page_lib.number(command)}</code>'])
-            data.append({"status": entry["status"], "scenario": label})
+        mine, their_data = _failing_rows(failing.get(key, []), scenarios, backend, controller, perturbations_file,
+                                         option)
+        rows += [[key, *row] for row in mine]
+        data += their_data
     names = " and the ".join(options)
     if not rows:
         return page_lib.Section("Failing draws", f"<p>None for the {names}: every one of their rollouts ended ok "
@@ -436,7 +450,7 @@ def _population_layout(rows: list[dict]):
 
 def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     """(title, sections) of the tune in ``folder``."""
-    doc = _json(os.path.join(folder, "best_gains.json"))
+    doc = read_json(os.path.join(folder, "best_gains.json"))
     histories = _histories(folder)
     source = doc.get("source") or {}
     validation = doc.get("validation") or {}
@@ -510,8 +524,7 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
         bound = test.get("delay_bound_ms")
         rows = []
         for r in test["scenarios"]:
-            label = replay.scenario_label(r["scenario"], r.get("variant"), r.get("slope_deg", 0.0)) \
-                if "label" not in r else r["label"]
+            label = r["scenario"]  # the test block's rows carry their scenario's label (tune.test_verdict)
             margin = r.get("nominal_delay_margin_ms")
             if margin is not None and bound is not None and margin >= bound:
                 margin = f"{margin:g}+"
@@ -526,7 +539,7 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
             + (f" up to the bound, {bound:g} ms" if bound is not None else "") + ".</p>"
             + page_lib.table(["scenario", "ok", "success rate", "95 % interval", "met", "nominal delay margin [ms]",
                               "met"], rows)))
-    sections.append(page_lib.provenance_section(_provenance(folder)))
+    sections.append(page_lib.provenance_section(provenance_records(folder)))
     return f"Tune {source.get('config', '')}", sections
 
 
@@ -538,7 +551,7 @@ def _resampled(folder: str, doc: dict) -> bool | None:
         return recorded == "every_iteration"
     path = os.path.join(folder, "report.md")
     if os.path.isfile(path):
-        with open(_bounded(path), encoding="utf-8", errors="replace") as handle:
+        with open(bounded(path), encoding="utf-8", errors="replace") as handle:
             return "resample: every_iteration" in handle.read()
     return None
 
@@ -554,7 +567,7 @@ def _robustness_part(doc: dict, label: str, replay_prefix: str = "") -> list[pag
     per = doc.get("per_scenario", [])
     rows, data = [], []
     for r in per:
-        s = replay.scenario_label(r["scenario"], r.get("variant"), r.get("slope_deg", 0.0))
+        s = _label(r)
         rows.append([s, f"{r['ok']}/{r['draws']}", r["success_rate"],
                      f"[{r['success_rate_low95']:.3f}, {r['success_rate_high95']:.3f}]", r.get("x_rmse_m_cvar"),
                      r.get("z_rmse_m_cvar"), r.get("delay_margin_ms"), r.get("gain_margin_low"),
@@ -591,14 +604,9 @@ def _robustness_part(doc: dict, label: str, replay_prefix: str = "") -> list[pag
             fig.scatter(x, "objective", source=src, size=8, fill_color="colour", line_color="colour")
             figs.append(fig)
         plots.append(gridplot([figs], toolbar_location="right"))
-    failing_rows, failing_data = [], []
-    option = _gains_option(doc["gains_file"])
-    for entry in doc.get("failing_draws", []):
-        s = replay.scenario_label(entry["scenario"], entry["variant"], entry["slope_deg"])
-        command = replay.replay_command(entry, doc["scenarios"][entry["scenario_index"]], doc["backend"],
-                                        replay_prefix + "robustness.json", option, doc.get("controller", "tecvp"))
-        failing_rows.append([s, entry["draw"], entry["status"], f'<code class="cmd">{page_lib.number(command)}</code>'])
-        failing_data.append({"status": entry["status"], "scenario": s})
+    failing_rows, failing_data = _failing_rows(doc.get("failing_draws", []), doc["scenarios"], doc["backend"],
+                                               doc.get("controller", "tecvp"), replay_prefix + "robustness.json",
+                                               replay.gains_option(doc["gains_file"]))
     failing = ("<p>none: every draw ended ok</p>" if not failing_rows else
                '<div class="scroll">' + page_lib.table(["scenario", "draw", "status", "replay (run in this folder)"],
                                                        failing_rows, row_data=failing_data, raw_columns=(3,))
@@ -607,21 +615,15 @@ def _robustness_part(doc: dict, label: str, replay_prefix: str = "") -> list[pag
             page_lib.Section(f"{label}: failing draws", failing)]
 
 
-def _gains_option(gains_file: str) -> str:
-    named = os.path.basename(gains_file) == gains_file and not gains_file.endswith(".json")
-    return f"--gain-set {gains_file}" if named else f"--gains {gains_file}"
-
-
 def robustness_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     """(title, sections) of the robustness run in ``folder`` (one gains file)."""
-    doc = _json(os.path.join(folder, "robustness.json"))
+    doc = read_json(os.path.join(folder, "robustness.json"))
     label = os.path.basename(os.path.normpath(folder))
     statuses = [s for s in _STATUS_ORDER if s == "ok" or any(e["status"] == s for e in doc.get("failing_draws", []))]
-    scen = [replay.scenario_label(r["scenario"], r.get("variant"), r.get("slope_deg", 0.0))
-            for r in doc.get("per_scenario", [])]
+    scen = [_label(r) for r in doc.get("per_scenario", [])]
     controls = page_lib.Section("Filters", page_lib.filter_controls(statuses, scen))
     return (f"Robustness of {label} ({doc.get('config', '')})",
-            [controls, *_robustness_part(doc, label), page_lib.provenance_section(_provenance(folder))])
+            [controls, *_robustness_part(doc, label), page_lib.provenance_section(provenance_records(folder))])
 
 
 def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
@@ -629,7 +631,7 @@ def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     from bokeh.layouts import gridplot
     from bokeh.models import ColumnDataSource, FactorRange
 
-    comp = _json(os.path.join(folder, "comparison.json"))
+    comp = read_json(os.path.join(folder, "comparison.json"))
     rows = comp.get("rows", [])
     table_rows = [[r["label"], r.get("success_rate"), r.get("x_rmse_m_cvar"), r.get("z_rmse_m_cvar"),
                    r.get("objective_cvar"), r.get("delay_margin_ms"),
@@ -641,9 +643,9 @@ def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     for r in rows:
         path = os.path.join(folder, r["label"], "robustness.json")
         if os.path.isfile(path):
-            docs[r["label"]] = _json(path)
+            docs[r["label"]] = read_json(path)
             for e in docs[r["label"]].get("per_scenario", []):
-                s = replay.scenario_label(e["scenario"], e.get("variant"), e.get("slope_deg", 0.0))
+                s = _label(e)
                 if s not in scen:
                     scen.append(s)
     plots = ()
@@ -653,7 +655,7 @@ def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
         palette = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"]
         for s, label in factors:
             entry = next((e for e in docs[label].get("per_scenario", [])
-                          if replay.scenario_label(e["scenario"], e.get("variant"), e.get("slope_deg", 0.0)) == s), None)
+                          if _label(e) == s), None)
             values.append(entry["success_rate"] if entry else math.nan)
             lows.append(entry["success_rate_low95"] if entry else math.nan)
             highs.append(entry["success_rate_high95"] if entry else math.nan)
@@ -678,7 +680,7 @@ def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
                 page_lib.Section("Filters", page_lib.filter_controls(statuses, scen))]
     for label, doc in docs.items():
         sections += _robustness_part(doc, label, replay_prefix=f"{label}/")
-    sections.append(page_lib.provenance_section(_provenance(folder)))
+    sections.append(page_lib.provenance_section(provenance_records(folder)))
     return f"Robustness comparison ({comp.get('config', '')})", sections
 
 
@@ -688,7 +690,7 @@ def compare_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     from bokeh.layouts import gridplot
     from bokeh.models import ColumnDataSource, FactorRange
 
-    doc = _json(os.path.join(folder, COMPARE_JSON))
+    doc = read_json(os.path.join(folder, COMPARE_JSON))
     ref = doc.get("reference", "reference")
     elements = doc.get("elements", [])
     sections = [page_lib.Section(
@@ -702,7 +704,7 @@ def compare_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
         factors, values, colours, statuses = [], [], [], []
         rows = []
         for a, b in zip(mine, theirs):
-            label = replay.scenario_label(a["scenario"], a.get("variant"), a.get("slope_deg", 0.0))
+            label = _label(a)
             if a.get("draw") is not None:  # perturbed (compare --perturbations): one bar per draw
                 label += f", draw {a['draw']}"
             for who, r, colour in (("file", a, "#1f77b4"), (str(ref), b, "#ff7f0e")):
@@ -732,7 +734,7 @@ def compare_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
             (gridplot([[fig]], toolbar_location="right"),),
             page_lib.table(["scenario", "gains", "status", "objective", "x RMS [m]", "z RMS [m]", "pitch max [rad]",
                             "roll max [rad]", "active wheel min force [N]", "survival"], rows)))
-    sections.append(page_lib.provenance_section(_provenance(folder)))
+    sections.append(page_lib.provenance_section(provenance_records(folder)))
     return f"Compare {os.path.basename(str(doc.get('file', '')))} with {ref}", sections
 
 

@@ -164,6 +164,22 @@ def failing_text(failing: list[dict], shown: int = FAILING_SHOWN) -> str:
     return text + (f" ... and {len(failing) - shown} more" if len(failing) > shown else "")
 
 
+def gains_option(gains_file: str) -> str:
+    """``--gain-set NAME`` for a named gain set (a bare name, not a .json path), else ``--gains FILE``: how a
+    replay line names the gains a robustness document records."""
+    named = os.path.basename(gains_file) == gains_file and not gains_file.endswith(".json")
+    return f"--gain-set {gains_file}" if named else f"--gains {gains_file}"
+
+
+def reference_option(reference: str, controller: str) -> str:
+    """``--gain-set NAME`` for a sweep's reference that is one of ``controller``'s named gain sets, else
+    ``--gains FILE``."""
+    from tecvp_jax.control import gains as gains_lib
+
+    named = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
+    return f"--gain-set {reference}" if reference in named else f"--gains {reference}"
+
+
 def replay_command(entry: dict, scenario: dict, backend: str, perturbations_file: str, gains_option: str,
                    controller: str = "tecvp") -> str:
     """The ``tecvp simulate`` line that replays the failing draw ``entry`` (``failing_draws``) of the

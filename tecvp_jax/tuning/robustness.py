@@ -32,10 +32,10 @@ from tecvp_jax.sim.simulate import to_python as clean
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import gain_space as gs
+from tecvp_jax.tuning import html_reports, replay, risk
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning import replay, risk
 from tecvp_jax.tuning.defaults import default_robustness_config, scaled_perturbations
-from tecvp_jax.tuning.risk import WILSON_Z, wilson_interval  # noqa: F401  (robustness.wilson_interval: its users)
+from tecvp_jax.tuning.risk import wilson_interval
 
 SCHEMA = "tecvp-robustness/1"
 MAX_DELAY_STEPS = 20  # the delay margin is searched over 0-20 ms
@@ -372,10 +372,8 @@ def failing_lines(doc: dict) -> list[str]:
     lines = [f"- failing draws: {replay.failing_text(failing)}"]
     if failing:
         first = failing[0]
-        named = os.path.basename(doc["gains_file"]) == doc["gains_file"] and not doc["gains_file"].endswith(".json")
-        option = f"--gain-set {doc['gains_file']}" if named else f"--gains {doc['gains_file']}"
         command = replay.replay_command(first, doc["scenarios"][first["scenario_index"]], doc["backend"],
-                                        "robustness.json", option, doc["controller"])
+                                        "robustness.json", replay.gains_option(doc["gains_file"]), doc["controller"])
         lines.append(f"  (replay the first, plots and events: `{command}`)")
     return lines
 
@@ -500,7 +498,6 @@ def write_outputs(folder: str, docs: list[dict], paths: list[str]) -> None:
     from tecvp_jax.report import robustness_plots
     from tecvp_jax.store import provenance
     from tecvp_jax.store.atomic import write_json
-    from tecvp_jax.tuning import html_reports  # it reads this module's documents: imported here, not above
 
     for doc, path in zip(docs, paths):
         sub = folder if len(docs) == 1 else os.path.join(folder, doc["label"])

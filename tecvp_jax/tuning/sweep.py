@@ -370,10 +370,7 @@ def _failing_draws(cfg, scored: Scored, g: int) -> list[dict]:
 def _failing_lines(cfg, summary) -> list[str]:
     """The report's failing draws of the best gain set and the reference, and the command that replays the
     first one (run in the sweep's folder: summary.json holds the draws' spec)."""
-    from tecvp_jax.control import gains as gains_lib
-
-    named = gains_lib.TECVP_GAIN_SETS if cfg.controller == "tecvp" else gains_lib.VMC_GAIN_SETS
-    reference_option = f"--gain-set {cfg.reference}" if cfg.reference in named else f"--gains {cfg.reference}"
+    reference_option = replay.reference_option(cfg.reference, cfg.controller)
     lines = ["Failing draws (scenario, slope: draw index (status)); `tecvp simulate ... --perturbations summary.json "
              "--draw N` replays one with its plots and events (docs/robustness.md):", ""]
     for key, label, option in (("best", "best", "--gains best_gains.json"),
