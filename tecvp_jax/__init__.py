@@ -1,20 +1,18 @@
 """tecvp-jax: a JAX/MJX batch simulator for tuning the gains of TeCVP (Sun et al., Sensors 2023, 23, 4051).
 
-Importing the package sets the XLA flag that avoids a CPU deadlock (see ``_xla``) before JAX initialises,
-and silences the two "Failed to import warp" lines that ``mujoco.mjx`` prints where Warp is absent (``_quiet``).
+Importing the package changes nothing in the process. ``configure()`` (called by the command line) sets the
+XLA flag that avoids a CPU deadlock, JAX's compilation cache and quiet imports (``_xla``); call it before the
+first JAX computation when you use the Python API.
 The layers, lowest first, each a sub-package: ``model`` (robot, kinematics, terrain, MJCF), ``control``
 (TeCVP and VMC), ``sim`` (MJX and C MuJoCo closed loops), ``store`` (files, provenance, caches), ``report``
 (plots, videos), ``tuning`` (configs, sweeps, tuning, comparisons) and ``perf`` (benchmarks); ``cli`` is the
 command line. The names below are the Python API; they load on first use, so ``import tecvp_jax`` stays cheap.
 """
 
-from tecvp_jax import _quiet, _xla  # noqa: F401  (_xla must run before jax is imported)
-
-_quiet.install()  # no "Failed to import warp" lines from mujoco.mjx where Warp is not installed
-
 __version__ = "0.1.0"
 
 _API = {
+    "configure": "tecvp_jax._xla",
     "make_scenario": "tecvp_jax.sim.scenarios",
     "simulate": "tecvp_jax.sim.simulate",
     "SimulationResult": "tecvp_jax.sim.simulate",

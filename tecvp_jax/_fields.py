@@ -30,13 +30,14 @@ import annotated_types
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, Tag, ValidationError
 from pydantic.fields import FieldInfo
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import read_input_bytes, short_list
 
 FLOAT32_MAX = 3.4028234663852886e38  # the largest finite float32: the simulation (JAX) runs in float32
 
 # ---------------------------------------------------------------- one-line errors
 
-class Refusal(ValueError):
+class Refusal(TecvpError, ValueError):
     """What a validator raises: ``message`` about the field it validates, or about its sub-field ``where``
     (keys and list indices below it). pydantic reports it as a ``value_error`` that carries it."""
 
@@ -332,7 +333,7 @@ MAX_YAML_ITEMS = 10_000  # the most entries of one YAML list or mapping
 MAX_YAML_NODES = 50_000  # the most values (scalars, lists, mappings) of one YAML file
 
 
-class _Refused(Exception):
+class _Refused(TecvpError):
     """What ``StrictLoader`` raises: ``message`` (one line, with its line number) about the file it reads."""
 
 

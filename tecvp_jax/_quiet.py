@@ -9,7 +9,7 @@ which it would append to ``MUJOCO_LOG.TXT`` in the working directory (``mujoco_w
     Failed to import mujoco_warp: No module named 'warp'
 
 This project never uses the Warp back end, so on a machine without Warp those two lines are noise that a
-user reads as an error. ``install()`` (run by ``import tecvp_jax``) adds an import hook that runs that one
+user reads as an error. ``install()`` (run by ``tecvp_jax.configure()``) adds an import hook that runs that one
 module with stdout captured and then prints everything it printed except exactly those two lines: a
 different message (Warp installed but broken, say) still shows, and so does every warning and error of
 every other module. Nothing is imported until ``mujoco.mjx`` itself is.

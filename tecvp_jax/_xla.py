@@ -1,4 +1,7 @@
-"""XLA flags that must be set before JAX initialises (imported first by ``tecvp_jax``).
+"""How a process is set up for tecvp_jax's work (``configure``): XLA flags, JAX's compilation cache, quiet imports.
+
+Nothing happens on import: ``configure()`` is called by ``cli.main``, the bench's subprocesses, Ray's worker
+actors and ``tests/conftest.py``; a Python user calls ``tecvp_jax.configure()`` before the first JAX computation.
 
 On the 2-core CPUs this project runs on, a jitted ``vmap`` of a ``lax.scan`` over ``mjx.step`` can
 deadlock at batch >= 128 (every thread idle in a futex). Disabling XLA:CPU's concurrency-optimised
@@ -13,6 +16,8 @@ turns ours off.
 """
 
 import os
+import sys
+import warnings
 
 DEADLOCK_FLAG_NAME = "--xla_cpu_enable_concurrency_optimized_scheduler"
 DEADLOCK_FLAG = DEADLOCK_FLAG_NAME + "=false"
@@ -42,9 +47,42 @@ def compilation_cache_env(environ) -> dict:
     return out
 
 
-def apply() -> None:
-    os.environ["XLA_FLAGS"] = merged_xla_flags(os.environ.get("XLA_FLAGS", ""))
-    os.environ.update(compilation_cache_env(os.environ))
+def _backend_started() -> bool:
+    """Whether this process's JAX has already created its backends (XLA then read ``XLA_FLAGS`` already)."""
+    if "jax" not in sys.modules:
+        return False
+    from jax._src import xla_bridge
+
+    return bool(xla_bridge.backends_are_initialized())
 
 
-apply()
+def configure() -> None:
+    """Set this process up for tecvp_jax's work; idempotent. Call it before the first JAX computation.
+
+    - ``XLA_FLAGS`` gains ``DEADLOCK_FLAG`` unless it names that flag already (``merged_xla_flags``). XLA reads
+      the variable when JAX creates its CPU backend, at the first computation, not at ``import jax``.
+    - JAX's persistent compilation cache goes to our folder (``compilation_cache_env``) unless the user chose one
+      or set ``TECVP_COMPILATION_CACHE=0``; where ``jax`` is already imported, through ``jax.config`` too.
+    - The lines ``mujoco.mjx`` prints where Warp is absent are dropped (``_quiet.install``; effective if
+      ``mujoco.mjx`` is not imported yet).
+
+    Raises:
+      Nothing. Where JAX's backend already started without the flag, a ``RuntimeWarning`` says that batches of
+      128 or more may hang on a CPU.
+    """
+    from tecvp_jax import _quiet
+
+    flags = merged_xla_flags(os.environ.get("XLA_FLAGS", ""))
+    if flags != os.environ.get("XLA_FLAGS") and _backend_started():
+        warnings.warn("tecvp_jax.configure(): JAX's backend started before it; XLA_FLAGS lacks "
+                      f"{DEADLOCK_FLAG} (a batch >= 128 may hang on a CPU)", RuntimeWarning, stacklevel=2)
+    os.environ["XLA_FLAGS"] = flags
+    cache = compilation_cache_env(os.environ)
+    os.environ.update(cache)
+    if cache and "jax" in sys.modules:
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", cache["JAX_COMPILATION_CACHE_DIR"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                          float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+    _quiet.install()

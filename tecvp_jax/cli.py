@@ -15,15 +15,16 @@ import os
 import signal
 import sys
 
-from tecvp_jax import __version__
+from tecvp_jax import __version__, _xla
+from tecvp_jax._errors import TecvpError
 from tecvp_jax.store import gains_export
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM (128 + SIGINT, as shells report it)
 
 
-class InputError(Exception):
-    """A user error: reported as one line, exit status 2."""
+class InputError(TecvpError):
+    """A refusal of a command-line option (its message names the option): one line, exit status 2."""
 
 
 class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -259,14 +260,8 @@ def _identify_parsers(sub, scenarios):
 
 def _identify_command(name, args, argv) -> int:
     from tecvp_jax.identify import commands
-    from tecvp_jax.identify.fit import IdentifyError
-    from tecvp_jax.identify.log import LogError
-    from tecvp_jax.store.outputs import OutputError
 
-    try:
-        return (commands.cmd_record if name == "record" else commands.cmd_identify)(args, argv)
-    except (commands.CommandError, LogError, IdentifyError, OutputError) as error:
-        raise InputError(str(error)) from None
+    return (commands.cmd_record if name == "record" else commands.cmd_identify)(args, argv)
 
 
 def _overwrite_option(parser):
@@ -279,10 +274,7 @@ def _check_out_folder(out, args, inputs=(), mode="replace", flag="--out", writes
     """Refuse, before any work, an output folder that would cost the user a file (``store.outputs``)."""
     from tecvp_jax.store import outputs
 
-    try:
-        outputs.check_folder(out, flag=flag, inputs=inputs, overwrite=args.overwrite, mode=mode, writes=writes)
-    except outputs.OutputError as error:
-        raise InputError(str(error)) from None
+    outputs.check_folder(out, flag=flag, inputs=inputs, overwrite=args.overwrite, mode=mode, writes=writes)
 
 
 def _backend_option(parser, default=None, default_text="the config's backend (mjx unless it says otherwise)"):
@@ -346,10 +338,7 @@ def _check_executor(args, cfg=None) -> dict:
             check_ray_address(args.ray_address)
         except (ConfigError, ValueError) as error:
             raise InputError(f"--ray-address: {str(error).split(': ', 1)[-1]}") from None
-    try:
-        executor_lib.check_available(kind)
-    except executor_lib.ExecutorError as error:
-        raise InputError(str(error)) from None
+    executor_lib.check_available(kind)
     return {"kind": kind, "address": args.ray_address or (ray_cfg.address if ray_cfg else None),
             "address_field": "--ray-address" if args.ray_address else "ray.address",
             "cpus_per_worker": ray_cfg.cpus_per_worker if ray_cfg else 1,
@@ -360,11 +349,8 @@ def _open_executor(choice: dict):
     """The executor of ``_check_executor``'s choice, started (a Ray connection) and made current: a context."""
     from tecvp_jax.tuning import executor as executor_lib
 
-    try:
-        return executor_lib.using(executor_lib.make(choice["kind"], choice["address"], choice["cpus_per_worker"],
-                                                    choice["max_chunk_retries"], choice["address_field"]))
-    except executor_lib.ExecutorError as error:
-        raise InputError(str(error)) from None
+    return executor_lib.using(executor_lib.make(choice["kind"], choice["address"], choice["cpus_per_worker"],
+                                                choice["max_chunk_retries"], choice["address_field"]))
 
 
 def _resolve_gains(args, robot=None):
@@ -417,24 +403,21 @@ def _resolve_perturbations(args, robot=None):
         raise InputError("--draw: needs --perturbations FILE (the file whose draws it indexes)")
     if args.seed is not None and args.perturb is None:
         raise InputError("--seed: applies to --perturb only (a --perturbations file has its own seed)")
-    try:
-        if args.perturbations is not None:
-            spec = replay.read_perturbations(args.perturbations, robot)
-            if args.draw is None:
-                raise InputError(f"--perturbations: give --draw N, the draw to replay (0-{spec.samples - 1})")
-            if not 0 <= args.draw < spec.samples:
-                raise InputError(f"--draw: must be in [0, {spec.samples}) (the file's perturbations.samples), "
-                                 f"got {args.draw}")
-            source = {"file": os.path.abspath(args.perturbations)}
-            draw = args.draw
-        elif args.perturb is not None:
-            spec = replay.perturb_spec(args.perturb, 0 if args.seed is None else args.seed)
-            source = {"perturb": args.perturb}
-            draw = 0
-        else:
-            return None, None, None
-    except replay.ReplayError as error:
-        raise InputError(str(error)) from None
+    if args.perturbations is not None:
+        spec = replay.read_perturbations(args.perturbations, robot)
+        if args.draw is None:
+            raise InputError(f"--perturbations: give --draw N, the draw to replay (0-{spec.samples - 1})")
+        if not 0 <= args.draw < spec.samples:
+            raise InputError(f"--draw: must be in [0, {spec.samples}) (the file's perturbations.samples), "
+                             f"got {args.draw}")
+        source = {"file": os.path.abspath(args.perturbations)}
+        draw = args.draw
+    elif args.perturb is not None:
+        spec = replay.perturb_spec(args.perturb, 0 if args.seed is None else args.seed)
+        source = {"perturb": args.perturb}
+        draw = 0
+    else:
+        return None, None, None
     return spec, draw, {**source, "draw": draw, **perturbation_summary(spec)}
 
 
@@ -453,10 +436,7 @@ def cmd_simulate(args, argv) -> int:
     from tecvp_jax.report import video
 
     if args.video is not None:
-        try:
-            video.check_path(args.video)
-        except video.VideoError as error:
-            raise InputError(str(error)) from None
+        video.check_path(args.video)
     _check_out_folder(args.out, args, [args.gains, args.perturbations, args.robot])
     if args.video is not None:
         _check_output_file("--video", args.video, args, [args.gains, args.perturbations, args.robot])
@@ -513,12 +493,9 @@ def cmd_simulate(args, argv) -> int:
             # a video named inside --out is written into the new folder, so that publishing it keeps the video
             inside = os.path.realpath(os.path.dirname(os.path.abspath(args.video))) == os.path.realpath(args.out)
             target = os.path.join(tmp, os.path.basename(args.video)) if inside else args.video
-            try:
-                metrics["video"] = video.record_video(scenario, result.trajectory, target, args.video_fps,
-                                                      mj_model=None if spec is None else result.run_model)
-                metrics["video"]["file"] = os.path.abspath(args.video)
-            except video.VideoError as error:
-                raise InputError(str(error)) from None
+            metrics["video"] = video.record_video(scenario, result.trajectory, target, args.video_fps,
+                                                  mj_model=None if spec is None else result.run_model)
+            metrics["video"]["file"] = os.path.abspath(args.video)
         simulation.write_simulation(tmp, result.trajectory, result.events, metrics, title, prov, inputs)
     print(json.dumps({k: metrics[k] for k in simulation.SUMMARY_KEYS}))
     print(f"events: {replay.events_text(result.events)}")
@@ -580,20 +557,17 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
     from tecvp_jax.store.outputs import atomic_folder
     from tecvp_jax.tuning import sweep
 
-    try:
-        if args.resume:
-            store = chunk_store.ChunkFolder.reopen(partial, manifest)
-        elif os.path.exists(partial):
-            pid = chunk_store.running_pid(partial) if os.path.isdir(partial) else None
-            if pid is not None:
-                raise InputError(f"--out: a sweep into {out} is still running (process {pid}); wait for it to end "
-                                 "or choose another --out")
-            raise InputError(f"--out: {partial} holds the saved chunks of an interrupted sweep; pass --resume to "
-                             "finish it, or delete that folder to start again")
-        else:
-            store = chunk_store.ChunkFolder.create(partial, manifest)
-    except chunk_store.ResumeError as error:
-        raise InputError(str(error)) from None
+    if args.resume:
+        store = chunk_store.ChunkFolder.reopen(partial, manifest)
+    elif os.path.exists(partial):
+        pid = chunk_store.running_pid(partial) if os.path.isdir(partial) else None
+        if pid is not None:
+            raise InputError(f"--out: a sweep into {out} is still running (process {pid}); wait for it to end "
+                             "or choose another --out")
+        raise InputError(f"--out: {partial} holds the saved chunks of an interrupted sweep; pass --resume to "
+                         "finish it, or delete that folder to start again")
+    else:
+        store = chunk_store.ChunkFolder.create(partial, manifest)
     try:
         try:
             run = sweep.evaluate_sweep(cfg, show_progress=not args.quiet, store=store)
@@ -639,12 +613,9 @@ def cmd_tune(args, argv) -> int:
     if args.resume and args.overwrite:
         raise InputError("--overwrite: a new run; --resume continues the earlier one: give one of them, not both")
     choice = _check_executor(args, cfg)
-    try:
-        with _open_executor(choice):
-            result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv,
-                                   overwrite=args.overwrite)
-    except tune.ResumeError as error:
-        raise InputError(str(error)) from None
+    with _open_executor(choice):
+        result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv,
+                               overwrite=args.overwrite)
     print(f"tune {cfg.name} ({cfg.tune.method}): best objective {result['best_objective']:.6g} after "
           f"{result['rollouts_used']} rollouts; start {result['start_objective']:.6g}")
     if result["best_on_bounds_note"]:
@@ -665,27 +636,24 @@ def cmd_compare(args, argv) -> int:
             slopes = [float(x) for x in args.slopes_deg.split(",") if x.strip()]
         except ValueError:
             raise InputError(f"--slopes-deg: must be comma-separated numbers, got {args.slopes_deg!r}") from None
-    try:
-        if args.batch_size is not None and not 1 <= args.batch_size <= 4096:
-            raise InputError(f"--batch-size: must be 1-4096, got {args.batch_size}")
-        if args.out is not None:
-            _check_out_folder(args.out, args, [args.gains_file, args.perturbations, args.robot], mode="add",
-                              writes=compare.OUTPUTS)
-        choice = _check_executor(args)
-        with _open_executor(choice):
-            text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
-                                       markdown=args.markdown, out=args.out, argv=argv,
-                                       batch_size=args.batch_size, backend=args.backend,
-                                       perturbations=args.perturbations, robot_path=args.robot,
-                                       any_robot=args.any_robot)
-    except compare.CompareError as error:
-        raise InputError(str(error)) from None
+    if args.batch_size is not None and not 1 <= args.batch_size <= 4096:
+        raise InputError(f"--batch-size: must be 1-4096, got {args.batch_size}")
+    if args.out is not None:
+        _check_out_folder(args.out, args, [args.gains_file, args.perturbations, args.robot], mode="add",
+                          writes=compare.OUTPUTS)
+    choice = _check_executor(args)
+    with _open_executor(choice):
+        text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
+                                   markdown=args.markdown, out=args.out, argv=argv,
+                                   batch_size=args.batch_size, backend=args.backend,
+                                   perturbations=args.perturbations, robot_path=args.robot,
+                                   any_robot=args.any_robot)
     print(text)
     return 0
 
 
 def cmd_robustness(args, argv) -> int:
-    from tecvp_jax.store.gains_io import GainsFileError, load_gains
+    from tecvp_jax.store.gains_io import load_gains
     from tecvp_jax.tuning import robustness
 
     if args.samples is not None and not 1 <= args.samples <= 10_000:
@@ -696,10 +664,7 @@ def cmd_robustness(args, argv) -> int:
     _check_out_folder(args.out, args, inputs)
     if args.json is not None:
         _check_output_file("--json", args.json, args, inputs)
-    try:
-        cfg, sha = robustness.load_setup(args.config, args.samples, args.backend, args.robot, args.any_robot)
-    except robustness.RobustnessError as error:
-        raise InputError(str(error)) from None
+    cfg, sha = robustness.load_setup(args.config, args.samples, args.backend, args.robot, args.any_robot)
     from tecvp_jax.control import gains as gains_lib
 
     files = []
@@ -708,10 +673,7 @@ def cmd_robustness(args, argv) -> int:
         if path in named and not os.path.exists(path):  # a named gain set: tuned, table3, ...
             files.append((path, gains_lib.scaled_gains(named[path](), cfg.robot_value)))
             continue
-        try:
-            files.append((path, load_gains(path, cfg.controller, robot=cfg.robot_value, any_robot=args.any_robot)))
-        except GainsFileError as error:
-            raise InputError(str(error)) from None
+        files.append((path, load_gains(path, cfg.controller, robot=cfg.robot_value, any_robot=args.any_robot)))
     labels = robustness.labels_of([path for path, _ in files])
     with _open_executor(_check_executor(args, cfg)):
         return _robustness_on_executor(args, argv, cfg, sha, files, labels)
@@ -756,10 +718,7 @@ def _check_output_file(flag: str, path: str, args, inputs=()) -> None:
     or one of the inputs, or that exists without ``--overwrite`` (``store.outputs.check_file``)."""
     from tecvp_jax.store import outputs
 
-    try:
-        outputs.check_file(path, flag=flag, inputs=inputs, overwrite=args.overwrite)
-    except outputs.OutputError as error:
-        raise InputError(str(error)) from None
+    outputs.check_file(path, flag=flag, inputs=inputs, overwrite=args.overwrite)
 
 
 def _written_by_export(path: str) -> bool:
@@ -817,23 +776,17 @@ def cmd_export(args, argv) -> int:
     from tecvp_jax.store import gains_io
     from tecvp_jax.store.atomic import atomic_text
 
-    try:
-        node = gains_export.check_node(args.node)
-    except gains_export.ExportError as error:
-        raise InputError(str(error)) from None
+    node = gains_export.check_node(args.node)
     _check_output_file("--out", args.out, args, [args.gains])
     if os.path.exists(args.out) and not _written_by_export(args.out):  # --overwrite replaces only our own files
         raise InputError(f"--out: {args.out} exists and is not a file tecvp export wrote; --overwrite replaces only "
                          "those: give another file name")
-    try:
-        doc, data = gains_io.read_gains_file(args.gains)
-        controller = doc.get("controller", "tecvp") if isinstance(doc, dict) else "tecvp"
-        if controller not in gains_io.SECTIONS:
-            raise gains_io.GainsFileError(f"{args.gains}: controller must be one of {sorted(gains_io.SECTIONS)}, "
-                                          f"got {value_text(controller)}")
-        _, robot = gains_io.checked_gains(doc, args.gains, controller, any_robot=True)  # they keep their own robot
-    except gains_io.GainsFileError as error:
-        raise InputError(str(error)) from None
+    doc, data = gains_io.read_gains_file(args.gains)
+    controller = doc.get("controller", "tecvp") if isinstance(doc, dict) else "tecvp"
+    if controller not in gains_io.SECTIONS:
+        raise gains_io.GainsFileError(f"{args.gains}: controller must be one of {sorted(gains_io.SECTIONS)}, "
+                                      f"got {value_text(controller)}")
+    _, robot = gains_io.checked_gains(doc, args.gains, controller, any_robot=True)  # they keep their own robot
     provenance = gains_export.provenance_of(doc, args.gains, data)
     if isinstance(doc.get("provenance"), dict):  # a file this command wrote: its run's record travels on
         provenance = {**doc["provenance"], "source_file": args.gains, "source_sha256": provenance["source_sha256"]}
@@ -921,6 +874,7 @@ def _terminate(signum, frame):
 
 
 def main(argv=None) -> int:
+    _xla.configure()  # before any JAX computation: XLA flags, compilation cache, quiet imports
     parser = _build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
@@ -942,7 +896,7 @@ def main(argv=None) -> int:
     try:
         with mujoco_warnings():  # MuJoCo's warnings: one line on stderr, never MUJOCO_LOG.TXT in the working directory
             return commands[args.command]()
-    except InputError as error:
+    except TecvpError as error:  # every refusal of the package: one line
         print(f"tecvp: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

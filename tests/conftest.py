@@ -10,11 +10,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import tecvp_jax  # noqa: F401  (sets XLA flags before jax initialises)
+import tecvp_jax
 from tecvp_jax import cli
 from tecvp_jax.control import gains
 from tecvp_jax.model import robot, terrain
 from tecvp_jax.sim import rollout, scenarios
+
+tecvp_jax.configure()  # before any JAX computation: XLA flags, compilation cache, quiet imports
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")

@@ -21,6 +21,7 @@ TINY_SWEEP = os.path.join(ROOT, "tests", "data", "tiny_sweep.yaml")
 PROBE = """
 import json, sys
 import tecvp_jax
+tecvp_jax.configure()
 import jax, jax.numpy as jnp, numpy as np
 from tecvp_jax.tuning import config, evaluate as ev, sweep
 

@@ -176,6 +176,7 @@ def test_batch_256_mjx_rollout_completes_and_keeps_the_users_xla_flags():
         "import json, os",
         "import numpy as np",
         "import tecvp_jax",
+        "tecvp_jax.configure()",
         "from tecvp_jax.control import gains",
         "from tecvp_jax.tuning import evaluate as ev",
         "prog = ev.program(ev.ScenarioKey('tecvp', 'tripod', None, 1, 0.02))",
@@ -217,16 +218,17 @@ def test_simulate_renders_a_video_offscreen(tmp_path):
 
 def test_mjx_import_prints_no_warp_absent_lines_but_real_warnings_show(tmp_path):
     """Issue 14 item 2: `mujoco.mjx` prints "Failed to import warp: ..." twice where Warp is absent. A fresh
-    process that imports the command line and MJX (as every simulating command does) prints neither line,
+    process that runs the command line and imports MJX (as every simulating command does) prints neither line,
     while a real warning and an error line of the command still reach the user."""
     from tecvp_jax import _quiet
 
     code = "\n".join([
         "import sys, warnings",
         "from tecvp_jax import cli",
+        "code = cli.main(['sweep', 'absent.yaml'])",  # the command line configures the process first
         "import mujoco.mjx",
         "warnings.warn('a real warning')",
-        "sys.exit(cli.main(['sweep', 'absent.yaml']))",
+        "sys.exit(code)",
     ])
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
     both = proc.stdout + proc.stderr
@@ -253,3 +255,55 @@ def test_simulate_records_only_the_options_that_apply(argv, applies, absent):
     inputs = cli.simulate_inputs(args, {"stance": {}})
     assert {k: inputs[k] for k in applies} == applies and not absent & set(inputs)
     assert inputs["scenario"] == argv[1] and inputs["gains"] == {"stance": {}}
+
+
+def test_importing_every_module_changes_nothing_in_the_process():
+    """Issue 30 item 6: ``import tecvp_jax`` and every module under it leave the environment, the import hooks
+    and JAX's monitoring listeners as they were; ``tecvp_jax.configure()`` then sets the flags and the hook."""
+    code = "\n".join([
+        "import json, os, pkgutil, importlib, sys",
+        "import jax",
+        "from jax._src import monitoring",
+        "ours = lambda: sum(type(f).__module__.startswith('tecvp_jax') for f in sys.meta_path)",
+        "before = (dict(os.environ), ours(), len(monitoring.get_event_duration_listeners()))",
+        "import tecvp_jax",
+        "for info in pkgutil.walk_packages(tecvp_jax.__path__, 'tecvp_jax.'):",
+        "    if info.name not in ('tecvp_jax.perf.cluster_bench',):",
+        "        importlib.import_module(info.name)",
+        "after = (dict(os.environ), ours(), len(monitoring.get_event_duration_listeners()))",
+        "changed = sorted(k for k in set(before[0]) | set(after[0]) if before[0].get(k) != after[0].get(k))",
+        "tecvp_jax.configure()",
+        "print(json.dumps({'changed': changed, 'hooks': [before[1], after[1], ours()],",
+        "                  'listeners': [before[2], after[2]], 'flags': os.environ.get('XLA_FLAGS', '')}))",
+    ])
+    env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_COMPILATION_CACHE_DIR")}
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["changed"] == [] and result["listeners"][0] == result["listeners"][1], result
+    hooks = result["hooks"]
+    assert hooks == [0, 0, 1], result  # none of ours on import; configure() installs the one hook
+    assert _xla.DEADLOCK_FLAG in result["flags"]
+
+
+def test_every_refusal_of_the_package_is_a_tecvp_error():
+    """Issue 30 item 5: one base for every exception class the package defines, so that ``cli.main`` catches them
+    once (one line, exit 2) and a Python caller can too."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    import tecvp_jax
+    from tecvp_jax._errors import TecvpError
+
+    found, outside = [], []
+    for info in pkgutil.walk_packages(tecvp_jax.__path__, "tecvp_jax."):
+        if info.name == "tecvp_jax.perf.cluster_bench":
+            continue
+        module = importlib.import_module(info.name)
+        for name, value in vars(module).items():
+            if inspect.isclass(value) and issubclass(value, BaseException) and value.__module__ == info.name:
+                found.append(name)
+                if not issubclass(value, TecvpError):
+                    outside.append(f"{info.name}.{name}")
+    assert len(found) >= 17 and not outside, outside

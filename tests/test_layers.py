@@ -15,7 +15,7 @@ ROOT = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
 # Lowest first. "base" is the package's own top-level helpers that everything may import (_xla, _quiet, the package
 # itself for its XLA flags and __version__); "top" is the command line and the package's public API.
 LAYERS = ["base", "model", "control", "sim", "store", "report", "tuning", "identify", "perf", "top"]
-TOP_LEVEL = {"tecvp_jax._xla": "base", "tecvp_jax._files": "base", "tecvp_jax._quiet": "base", "tecvp_jax._fields": "base", "tecvp_jax.cli": "top", "tecvp_jax.testing": "top"}
+TOP_LEVEL = {"tecvp_jax._xla": "base", "tecvp_jax._errors": "base", "tecvp_jax._files": "base", "tecvp_jax._quiet": "base", "tecvp_jax._fields": "base", "tecvp_jax.cli": "top", "tecvp_jax.testing": "top"}
 
 
 def module_name(path: str) -> str:

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import os
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax._quiet import mujoco_warnings  # noqa: F401  (record and identify run inside it)
 
 
-class CommandError(ValueError):
+class CommandError(TecvpError, ValueError):
     """A bad option or input of record / identify: one line."""
 
 

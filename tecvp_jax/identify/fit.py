@@ -51,13 +51,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax.identify import log as log_lib
 from tecvp_jax.model import robot
 
 SCHEMA = "tecvp-identified/1"
 
 
-class IdentifyError(ValueError):
+class IdentifyError(TecvpError, ValueError):
     """Bad input to the fit (one line) or nothing identifiable."""
 
 

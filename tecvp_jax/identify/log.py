@@ -47,6 +47,7 @@ from typing import NamedTuple
 import numpy as np
 
 from tecvp_jax import _files
+from tecvp_jax._errors import TecvpError
 from tecvp_jax.model import robot
 
 SCHEMA = "tecvp-log/1"
@@ -87,7 +88,7 @@ METADATA_FIELDS = ("schema", "controller", "gains_file", "gains", "robot", "robo
 TERRAIN_FIELDS = ("scenario", "variant", "slope_deg")
 
 
-class LogError(ValueError):
+class LogError(TecvpError, ValueError):
     """A bad log: one line naming the file and what is wrong."""
 
 

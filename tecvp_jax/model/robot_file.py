@@ -27,6 +27,7 @@ from typing import Annotated
 
 from pydantic import BeforeValidator, Field, ValidationError, WithJsonSchema, model_validator
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax._fields import Number, Section, one_line, read_yaml_file, refuse, value_text
 from tecvp_jax._files import short_list
 
@@ -44,7 +45,7 @@ MAX_TORQUE_NM = 1e5  # a motor's torque limit [N m]
 MAX_DAMPING_NM_S_PER_RAD = 1e5  # a joint's viscous friction [N m s/rad]
 
 
-class RobotError(ValueError):
+class RobotError(TecvpError, ValueError):
     """A robot file error: one line naming the key (``robot.legs.thigh_m: must be > 0, got 0.0``)."""
 
 

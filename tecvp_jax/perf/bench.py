@@ -707,6 +707,8 @@ def _main(argv):
 
 
 if __name__ == "__main__":
-    import tecvp_jax  # noqa: F401  (XLA flags before jax)
+    from tecvp_jax import _xla
+
+    _xla.configure()  # before any JAX computation, as the command line does
 
     _main(sys.argv[1:])

@@ -134,6 +134,8 @@ def _probe(batch: int, steps: int, chunks: int, repeats: int = 2) -> dict:
 
 
 if __name__ == "__main__":
-    import tecvp_jax  # noqa: F401  (XLA flags before jax)
+    from tecvp_jax import _xla
+
+    _xla.configure()  # before any JAX computation, as the command line does
 
     print(json.dumps(_probe(int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]))))

@@ -18,12 +18,13 @@ import os
 
 import numpy as np
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax.store.atomic import atomic_file
 
 FORMATS = (".gif", ".mp4")
 
 
-class VideoError(RuntimeError):
+class VideoError(TecvpError, RuntimeError):
     """Rendering or writing failed; the message is one line."""
 
 

@@ -19,6 +19,7 @@ import zipfile
 
 import numpy as np
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import check_input_file, parse_json
 from tecvp_jax.store.atomic import atomic_write
 
@@ -26,7 +27,7 @@ META_KEY = "meta.json"
 MAX_CHECKPOINT_BYTES = 256 << 20  # a checkpoint, packed and unpacked (a tuner's state and pools: kilobytes)
 
 
-class CheckpointError(ValueError):
+class CheckpointError(TecvpError, ValueError):
     """A checkpoint that cannot be read back (one line)."""
 
 

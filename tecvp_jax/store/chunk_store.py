@@ -36,6 +36,7 @@ import sys
 
 import numpy as np
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import parse_json, read_input_bytes
 from tecvp_jax.store import fingerprint
 from tecvp_jax.store.atomic import atomic_json, atomic_write
@@ -48,7 +49,7 @@ MAX_MANIFEST_BYTES = 64 << 20
 MAX_CHUNK_BYTES = 1 << 30
 
 
-class ResumeError(ValueError):
+class ResumeError(TecvpError, ValueError):
     """A partial folder that cannot be resumed (missing, of another run, unreadable)."""
 
 

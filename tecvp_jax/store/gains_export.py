@@ -32,6 +32,8 @@ import math
 import numbers
 import re
 
+from tecvp_jax._errors import TecvpError
+
 ROS2_SCHEMA = "tecvp-gains-ros2/1"
 FORMATS = ("ros2", "json", "yaml")
 DEFAULT_NODE = "tecvp_controller"
@@ -40,7 +42,7 @@ NODE_FORM = "a ROS 2 node name (letters, digits, '_', not starting with a digit)
 PARAMETERS = "ros__parameters"
 
 
-class ExportError(ValueError):
+class ExportError(TecvpError, ValueError):
     pass
 
 

@@ -34,6 +34,7 @@ import sys
 import jax
 import numpy as np
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax._fields import FLOAT32_MAX, parse_yaml, value_text
 from tecvp_jax._files import parse_json, read_input_bytes
 from tecvp_jax.control import gains as gains_lib
@@ -58,7 +59,7 @@ SECTIONS = {controller: tuple(dict.fromkeys(f.section for f in gains_lib.gain_fi
             for controller in gains_lib.GAIN_TEMPLATES}
 
 
-class GainsFileError(ValueError):
+class GainsFileError(TecvpError, ValueError):
     pass
 
 

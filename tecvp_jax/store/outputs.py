@@ -29,6 +29,7 @@ import os
 import shutil
 import tempfile
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import parse_json, read_input_bytes, short_list
 from tecvp_jax.store.provenance import FOLDER_SCHEMA, PROVENANCE
 
@@ -41,7 +42,7 @@ _MARKER_MAX_BYTES = 16 << 20
 _TUNE_WORKING_FILES = ("checkpoint.npz",)  # written by tecvp tune before its provenance record
 
 
-class OutputError(ValueError):
+class OutputError(TecvpError, ValueError):
     """An output location that would cost the user a file: one line naming the option."""
 
 

@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax.model.robot import Robot
 from tecvp_jax.model.robot_file import RobotError
 from tecvp_jax.store.atomic import atomic_text
@@ -29,7 +30,7 @@ SHOWN_METRICS = ("x_rmse_m", "z_rmse_m", "pitch_max_abs_rad", "roll_max_abs_rad"
                  "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "survival_fraction")
 
 
-class CompareError(ValueError):
+class CompareError(TecvpError, ValueError):
     pass
 
 

@@ -148,6 +148,7 @@ from pydantic import (
     model_validator,
 )
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax._fields import (  # noqa: F401  (shared with model/robot_file.py)
     FLOAT32_MAX,
     Choice,
@@ -198,7 +199,7 @@ GAIN_LENGTHS = {name: length for layout in gs.LAYOUTS.values() for _, name, leng
 SCHEMA_ID = "tecvp-config.schema.json"
 
 
-class ConfigError(ValueError):
+class ConfigError(TecvpError, ValueError):
     """A config error: one line naming the field and what is allowed."""
 
 

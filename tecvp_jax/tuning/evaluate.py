@@ -33,22 +33,28 @@ from tecvp_jax.tuning import gain_space as gs
 
 _PROGRAMS: dict = {}
 _MODEL = {}
-_COMPILE_SECONDS = [0.0]
+_COMPILE_CLOCK = {"seconds": 0.0, "listening": False}
 _COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/jaxpr_to_mlir_module_duration",
                    "/jax/core/compile/backend_compile_duration")
 
 
 def _on_event(name, seconds, **_):
     if name in _COMPILE_EVENTS:
-        _COMPILE_SECONDS[0] += seconds
+        _COMPILE_CLOCK["seconds"] += seconds
 
 
-jax.monitoring.register_event_duration_secs_listener(_on_event)
+def _start_compile_clock() -> None:
+    """Count JAX's compile events from now on (once per process: a ``jax.monitoring`` listener)."""
+    if not _COMPILE_CLOCK["listening"]:
+        jax.monitoring.register_event_duration_secs_listener(_on_event)
+        _COMPILE_CLOCK["listening"] = True
 
 
 def compile_seconds() -> float:
-    """Seconds this process has spent tracing, lowering and compiling JAX programs so far."""
-    return _COMPILE_SECONDS[0]
+    """Seconds this process has spent tracing, lowering and compiling JAX programs since its first call of
+    ``program`` or of this function."""
+    _start_compile_clock()
+    return _COMPILE_CLOCK["seconds"]
 
 
 def mj_model(perturbations=None, robot_value=None):
@@ -148,6 +154,7 @@ def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Progr
     ``mjx``: one jitted, vmapped ``lax.scan`` over the whole horizon. ``mujoco``: C MuJoCo stepping the batch
     with the same JAX controller between steps (``backend_mujoco``). ``perturbations`` (a
     ``perturbations.PerturbationSpec``): the program takes a batch of draws as its third argument."""
+    _start_compile_clock()
     cache_key = (key, backend, perturbations)
     if cache_key not in _PROGRAMS:
         model = mj_model(perturbations, key.robot)

@@ -35,11 +35,13 @@ import os
 import socket
 from typing import Callable, Iterable, Iterator
 
+from tecvp_jax._errors import TecvpError
+
 EXECUTORS = ("local", "ray")
 RAY_INSTALL_HINT = "pip install 'tecvp-jax[ray]' (or: pip install -c constraints.txt -e '.[ray]' in a checkout)"
 
 
-class ExecutorError(RuntimeError):
+class ExecutorError(TecvpError, RuntimeError):
     """An executor that cannot run (Ray missing, no cluster at the address, a worker of other code)."""
 
 
@@ -124,6 +126,9 @@ class ChunkWorker:
     C MuJoCo threads."""
 
     def __init__(self, threads: int):
+        from tecvp_jax import _xla
+
+        _xla.configure()  # the driver's XLA flags (compared through identity's versions) and cache
         os.environ["TECVP_THREADS"] = str(threads)  # read by backend_mujoco.thread_count, before its pool exists
 
     def identity(self) -> dict:

@@ -24,6 +24,7 @@ import json
 import math
 import os
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax.report import html as page_lib
 from tecvp_jax.tuning import replay
 from tecvp_jax.tuning.risk import wilson_interval
@@ -39,7 +40,7 @@ KINDS = ("sweep", "tune", "robustness", "comparison", "compare")
 _STATUS_ORDER = ("ok", "torque_saturated", "joint_limit", "fell", "nonfinite")
 
 
-class ReportError(ValueError):
+class ReportError(TecvpError, ValueError):
     """A folder that holds no finished run of a known kind, or a file in it that is not what its run writes."""
 
 

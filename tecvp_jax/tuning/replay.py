@@ -22,6 +22,7 @@ import os
 
 from pydantic import ValidationError
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax._fields import value_text
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim import scenarios
@@ -33,7 +34,7 @@ PERTURB_KEYS = (*pert.SCALAR_KEYS, *PUSH_PERTURB_KEYS)  # what --perturb sets
 FAILING_SHOWN = 12  # failing draws a report line names before "... and N more"
 
 
-class ReplayError(ValueError):
+class ReplayError(TecvpError, ValueError):
     """Bad replay input: one line naming the option."""
 
 

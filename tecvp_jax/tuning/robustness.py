@@ -25,6 +25,7 @@ import os
 
 import numpy as np
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax.control import stability
 from tecvp_jax.model.robot import paper_robot
 from tecvp_jax.sim import perturbations as pert
@@ -51,7 +52,7 @@ REPORTED_METRICS = ("objective", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pi
 # filtered difference, a MEMS IMU behind an attitude estimator, kinematic odometry for the torso, a bus
 # that delivers the torques 0-2 ms late, up to 15 kg of payload anywhere within 10 cm of the centre, ground
 # from wet rock to dry regolith, and a 100 N shove for 0.1 s sometime in the gait.
-class RobustnessError(ValueError):
+class RobustnessError(TecvpError, ValueError):
     pass
 
 

@@ -53,6 +53,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from tecvp_jax._errors import TecvpError
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.store import checkpoint as checkpoint_file
 from tecvp_jax.store import fingerprint, outputs
@@ -71,7 +72,7 @@ HISTORY_COLUMNS = ["method", "iteration", "rollouts_used", "objective", "status"
 POOL_FIELDS = ("thetas", "objective", "status", "iteration", "shortfall")
 
 
-class ResumeError(ValueError):
+class ResumeError(TecvpError, ValueError):
     pass
 
 
