@@ -309,17 +309,10 @@ def _naming(path: str, error: Exception) -> str:
 
 
 def _load_robot(args):
-    """The ``Robot`` of ``--robot`` (None: the paper's), or a one-line ``InputError``."""
-    from tecvp_jax.model import robot_file
-    from tecvp_jax.model.robot import Robot, paper_robot
+    """The ``Robot`` of ``--robot`` (None: the paper's); a refused file is one line (``robot.robot_option``)."""
+    from tecvp_jax.model import robot
 
-    if args.robot is None:
-        return None
-    try:
-        robot = Robot.load(args.robot)
-    except robot_file.RobotError as error:
-        raise InputError(f"--robot: {_naming(args.robot, error)}") from None
-    return None if robot == paper_robot() else robot
+    return robot.robot_option(args.robot)
 
 
 def _check_executor(args, cfg=None) -> dict:
@@ -629,6 +622,7 @@ def cmd_tune(args, argv) -> int:
 
 def cmd_compare(args, argv) -> int:
     from tecvp_jax.tuning import compare
+    from tecvp_jax.tuning import config as config_lib
 
     slopes = None
     if args.slopes_deg is not None:
@@ -636,8 +630,8 @@ def cmd_compare(args, argv) -> int:
             slopes = [float(x) for x in args.slopes_deg.split(",") if x.strip()]
         except ValueError:
             raise InputError(f"--slopes-deg: must be comma-separated numbers, got {args.slopes_deg!r}") from None
-    if args.batch_size is not None and not 1 <= args.batch_size <= 4096:
-        raise InputError(f"--batch-size: must be 1-4096, got {args.batch_size}")
+    if args.batch_size is not None and not 1 <= args.batch_size <= config_lib.MAX_BATCH:
+        raise InputError(f"--batch-size: must be 1-{config_lib.MAX_BATCH}, got {args.batch_size}")
     if args.out is not None:
         _check_out_folder(args.out, args, [args.gains_file, args.perturbations, args.robot], mode="add",
                           writes=compare.OUTPUTS)
@@ -653,11 +647,12 @@ def cmd_compare(args, argv) -> int:
 
 
 def cmd_robustness(args, argv) -> int:
-    from tecvp_jax.store.gains_io import load_gains
+    from tecvp_jax.store.gains_io import gains_or_named_set
+    from tecvp_jax.tuning import config as config_lib
     from tecvp_jax.tuning import robustness
 
-    if args.samples is not None and not 1 <= args.samples <= 10_000:
-        raise InputError(f"--samples: must be 1-10000, got {args.samples}")
+    if args.samples is not None and not 1 <= args.samples <= config_lib.MAX_SAMPLES:
+        raise InputError(f"--samples: must be 1-{config_lib.MAX_SAMPLES}, got {args.samples}")
     if args.axis_samples is not None and not 0 <= args.axis_samples <= 1000:
         raise InputError(f"--axis-samples: must be 0-1000, got {args.axis_samples}")
     inputs = [*args.gains_files, args.config, args.robot]
@@ -665,15 +660,9 @@ def cmd_robustness(args, argv) -> int:
     if args.json is not None:
         _check_output_file("--json", args.json, args, inputs)
     cfg, sha = robustness.load_setup(args.config, args.samples, args.backend, args.robot, args.any_robot)
-    from tecvp_jax.control import gains as gains_lib
 
-    files = []
-    for path in args.gains_files:
-        named = gains_lib.TECVP_GAIN_SETS if cfg.controller == "tecvp" else gains_lib.VMC_GAIN_SETS
-        if path in named and not os.path.exists(path):  # a named gain set: tuned, table3, ...
-            files.append((path, gains_lib.scaled_gains(named[path](), cfg.robot_value)))
-            continue
-        files.append((path, load_gains(path, cfg.controller, robot=cfg.robot_value, any_robot=args.any_robot)))
+    files = [(path, gains_or_named_set(path, cfg.controller, cfg.robot_value, args.any_robot, flag="")[0])
+             for path in args.gains_files]  # a gains file, or a named gain set: tuned, table3, ...
     labels = robustness.labels_of([path for path, _ in files])
     with _open_executor(_check_executor(args, cfg)):
         return _robustness_on_executor(args, argv, cfg, sha, files, labels)

@@ -24,7 +24,7 @@ from tecvp_jax import cli
 from tecvp_jax.control import gains
 from tecvp_jax.model import robot_file
 from tecvp_jax.store import checkpoint, gains_io
-from tecvp_jax.tuning import config
+from tecvp_jax.tuning import config, tune_checkpoint
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PAPER = os.path.join(ROOT, "tecvp_jax", "model", "robots", "paper_hexapod.yaml")
@@ -385,16 +385,15 @@ def test_a_malformed_checkpoint_is_one_line(tmp_path, monkeypatch):
 
 
 def test_tune_resume_refuses_a_checkpoint_that_is_a_fifo_or_garbage(tmp_path):
-    """What `tecvp tune --resume` reads (tune._load_checkpoint): a FIFO (np.load would block on it) or a
+    """What `tecvp tune --resume` reads (tune_checkpoint.load_checkpoint): a FIFO (np.load would block on it) or a
     garbage file in place of checkpoint.npz is one ResumeError line."""
-    from tecvp_jax.tuning import tune
 
     for name, make in (("fifo", os.mkfifo), ("garbage", lambda p: open(p, "wb").write(b"PK\x03\x04" + b"\0" * 64))):
         folder = tmp_path / name
         folder.mkdir()
-        make(str(folder / tune.CHECKPOINT))
-        with pytest.raises(tune.ResumeError, match=r"^--resume: ") as caught:
-            tune._load_checkpoint(str(folder), "0" * 64)
+        make(str(folder / tune_checkpoint.CHECKPOINT))
+        with pytest.raises(tune_checkpoint.ResumeError, match=r"^--resume: ") as caught:
+            tune_checkpoint.load_checkpoint(str(folder), "0" * 64)
         _short_line(caught.value, folder)
 
 

@@ -327,16 +327,16 @@ def test_identify_without_torso_columns_fits_each_windows_velocity(tmp_path, cap
 def test_per_leg_link_lengths_change_only_their_leg_and_export_as_the_envelope():
     import mujoco
 
-    from tecvp_jax.identify import fit
+    from tecvp_jax.identify import keys, windows
     from tecvp_jax.model import robot
     from tecvp_jax.tuning import config as config_lib
 
-    names, latency = fit.fit_keys(["link_length_error_m", "latency_steps"], per_leg=True)
+    names, latency = keys.fit_keys(["link_length_error_m", "latency_steps"], per_leg=True)
     assert latency and names == [f"thigh_length_error_m.{leg}" for leg in robot.LEG_NAMES] + [
         f"shank_length_error_m.{leg}" for leg in robot.LEG_NAMES]
     log = log_lib.RobotLog("x.npz", *([None] * 9), metadata={"terrain": {"scenario": None}})
-    env = fit.environment(log)
-    model = fit.build_model(env, {"thigh_length_error_m.LF": 0.004, "shank_length_error_m.RR": -0.002})
+    env = windows.environment(log)
+    model = windows.build_model(env, {"thigh_length_error_m.LF": 0.004, "shank_length_error_m.RR": -0.002})
     shank = {leg: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{leg}_shank") for leg in robot.LEG_NAMES}
     foot = {leg: mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{leg}_foot") for leg in robot.LEG_NAMES}
     for leg in robot.LEG_NAMES:

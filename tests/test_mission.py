@@ -14,7 +14,7 @@ import pytest
 from tecvp_jax import cli
 from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.store import gains_io
-from tecvp_jax.tuning import config, halving, tune, tuners
+from tecvp_jax.tuning import config, halving, selection, tune, tune_checkpoint, tuners
 from tecvp_jax.tuning import evaluate as ev
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -368,7 +368,7 @@ def test_a_tiny_mission_tune_screens_races_and_says_whether_it_met_the_constrain
 
 def test_the_tiny_tunes_stage_screens_its_gain_alone_and_hands_its_best_to_the_screen(tiny_mission):
     path, out = tiny_mission
-    meta, arrays = tune._load_checkpoint(out, config.load_config(path, need_tune=True)[1])
+    meta, arrays = tune_checkpoint.load_checkpoint(out, config.load_config(path, need_tune=True)[1])
     stage, screen = meta["phases"]["stage_stance"], meta["phases"]["screen"]
     assert stage["finished"] and screen["finished"]
     assert stage["rollouts_used"] == 4 + 2  # 4 points on draw 0, the better 2 on draw 1 too
@@ -394,13 +394,13 @@ def test_the_nominal_delay_margin_is_the_one_tecvp_robustness_measures(tiny_miss
     assert doc["constraints"]["delay_margin_on"] == "nominal" and "delay_margin_on" not in doc["constraints"]["bounds"]
     exported = cfg.space.layout.flatten(gains_io.load_gains(os.path.join(out, "best_gains.json"), "tecvp"))
     start = cfg.space.to_flat(np.exp(tune.start_theta(cfg)))  # tuned: the tripod stands to 9 ms, falls at 10
-    scan = tune.nominal_delay_scan(cfg, np.asarray(start), 20)
+    scan = selection.nominal_delay_scan(cfg, np.asarray(start), 20)
     assert scan[0] is not None and 0 < scan[0] < 20  # stands without delay, falls before 20 ms
-    stiff = tune.nominal_delay_scan(cfg, np.asarray(start) * 10, 2)  # ten times every gain: falls at once
-    assert stiff == [None] and tune.nominal_delay_scan(cfg, np.asarray(start), 2) == [2]  # a scan stops at its bound
-    margins = tune.delay_margins(cfg, np.stack([start, start * 10, exported]), None, 0.95, 20, nominal=True)
+    stiff = selection.nominal_delay_scan(cfg, np.asarray(start) * 10, 2)  # ten times every gain: falls at once
+    assert stiff == [None] and selection.nominal_delay_scan(cfg, np.asarray(start), 2) == [2]  # a scan stops at its bound
+    margins = selection.delay_margins(cfg, np.stack([start, start * 10, exported]), None, 0.95, 20, nominal=True)
     assert margins[:2] == [float(scan[0]), None]  # 1 ms steps: the selection's search agrees
-    ours = tune.nominal_delay_scan(cfg, np.asarray(exported), 1)[0]
+    ours = selection.nominal_delay_scan(cfg, np.asarray(exported), 1)[0]
     row = doc["test"]["scenarios"][0]  # the verdict's scan up to the bound (1 ms) agrees too
     assert row["nominal_delay_margin_ms"] == (None if ours is None else float(ours))
     assert row["delay_met"] == (ours is not None and ours >= 1)
@@ -461,7 +461,7 @@ def test_tuning_at_the_delay_bound_runs_the_nominal_robot_at_the_bound_second_am
     assert sorted(every.draw.tolist()) == sorted([2, tune.BOUND_DRAW, 3] * 3)
     at_bound = every.draw == tune.BOUND_DRAW
     failed_at_bound = [bool(s) for s in np.asarray(every.metrics["status"])[at_bound][np.argsort(every.gain_set[at_bound])] != 0]
-    scans = tune.nominal_delay_scan(cfg, flat, 4)
+    scans = selection.nominal_delay_scan(cfg, flat, 4)
     assert failed_at_bound[1] and scans[1] == [None]  # ten times every gain fails at once, as the scan says
     assert not failed_at_bound[0] and scans[0] == [4]  # tuned stands there (and to 9 ms)
     assert failed_at_bound == [s[0] is None or s[0] < 4 for s in scans]

@@ -18,7 +18,7 @@ from tecvp_jax import cli
 from tecvp_jax.control import gains
 from tecvp_jax.store import outputs, provenance
 from tecvp_jax.store.gains_io import load_gains
-from tecvp_jax.tuning import config, evaluate, gain_space, tune
+from tecvp_jax.tuning import config, evaluate, gain_space, tune, tune_checkpoint
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")
@@ -215,10 +215,10 @@ def test_tune_resume_never_unpickles(tmp_path, capsys):
 
     legacy = tmp_path / "legacy"
     legacy.mkdir()
-    (legacy / tune.LEGACY_CHECKPOINT).write_bytes(pickle.dumps(Payload()))
+    (legacy / tune_checkpoint.LEGACY_CHECKPOINT).write_bytes(pickle.dumps(Payload()))
     smuggled = tmp_path / "smuggled"
     smuggled.mkdir()
-    with open(smuggled / tune.CHECKPOINT, "wb") as handle:
+    with open(smuggled / tune_checkpoint.CHECKPOINT, "wb") as handle:
         np.savez(handle, **{"meta.json": np.array([Payload()], dtype=object)})
     for folder, expected in ((legacy, "is a pickle, which is never loaded"), (smuggled, "not a readable checkpoint")):
         assert cli.main(["tune", TINY_TUNE, "--out", str(folder), "--resume", "--quiet"]) == 2
@@ -243,13 +243,13 @@ def test_checkpoint_round_trip_keeps_every_bit(tmp_path):
     thetas = es.ask(state)
     fitness = tuners.Fitness(np.array([1.0, 0.5, 2.0, np.nan, 1 / 3]), np.array([0, 0, 1, 2, 0]))
     state = es.step(state, fitness)
-    pool = tune.pooled(tune.empty_pool(2), thetas, fitness, 1, 3)
+    pool = tune_checkpoint.pooled(tune_checkpoint.empty_pool(2), thetas, fitness, 1, 3)
     history = ({"objective": 1 / 3, "best_objective": float("inf"), "grad_norm": float("nan"), "status": "ok"},)
-    phase = tune.Phase("es", state, 10, history, False, pool)
+    phase = tune_checkpoint.Phase("es", state, 10, history, False, pool)
     path = str(tmp_path / "c.npz")
-    checkpoint.save(path, *tune.checkpoint_contents("ab" * 32, {"es": phase}))
+    checkpoint.save(path, *tune_checkpoint.checkpoint_contents("ab" * 32, {"es": phase}))
     meta, arrays = checkpoint.load(path)
-    back = tune.restored_phase("es", meta, arrays, es.init(theta))
+    back = tune_checkpoint.restored_phase("es", meta, arrays, es.init(theta))
     assert np.array_equal(back.state.theta, state.theta) and np.array_equal(back.best.theta, state.best.theta)
     assert back.best.objective == 1 / 3 and back.best.status == 0 and back.iteration == 1
     assert back.state.grad_norm == state.grad_norm and back.rollouts_used == 10
@@ -280,16 +280,16 @@ def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_unint
         "import sys, time",
         "from tecvp_jax import cli",
         "from tecvp_jax.tuning import tune",
-        "save = tune._save_checkpoint",
+        "save = tune.save_checkpoint",
         "def slow_save(*args):",
         "    save(*args)",
         "    time.sleep(3.0)",
-        "tune._save_checkpoint = slow_save",
+        "tune.save_checkpoint = slow_save",  # the name the loop calls
         "sys.exit(cli.main(['tune', sys.argv[1], '--out', sys.argv[2], '--quiet']))",
     ])
     proc = subprocess.Popen([sys.executable, "-c", child, TINY_TUNE, out], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    checkpoint = os.path.join(out, tune.CHECKPOINT)
+    checkpoint = os.path.join(out, tune_checkpoint.CHECKPOINT)
     deadline = time.monotonic() + 300
     while not os.path.exists(checkpoint) and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.005)

@@ -12,7 +12,8 @@ import yaml
 
 from tecvp_jax import cli
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.tuning import config, risk, tune, tuners
+from tecvp_jax.tuning import config, risk, tune, tune_checkpoint, tune_report, tuners
+from tecvp_jax.tuning import selection as selection_lib
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TINY_ES = os.path.join(DATA, "tiny_tune_mujoco.yaml")
@@ -62,7 +63,7 @@ def test_cmaes_method_writes_every_output_with_the_es_budget(cmaes_run):
     report = _read(os.path.join(cmaes_run, "report.md"))
     for section in ("## Selection", "## Constraints", "## Test", "## Tuners compared"):
         assert section in report, section
-    assert f"Exported: the {tune.TUNER_NAMES[doc['source']['method']]} candidate (by validation)" in report
+    assert f"Exported: the {tune_report.TUNER_NAMES[doc['source']['method']]} candidate (by validation)" in report
 
 
 @pytest.mark.parametrize("stop_phase,stop_at", [("cmaes", 2), ("es", 1)])
@@ -190,10 +191,10 @@ class FakeEvaluate:
 def _phases(cfg):
     """One ES phase whose pool holds 3 points (tuning objectives 1, 2, 3) and whose final centre is a 4th."""
     thetas = np.log(np.array([[1.0, 100.0], [2.0, 150.0], [3.0, 200.0]]))
-    pool = tune.Pool(thetas, np.array([1.0, 2.0, 3.0]), np.zeros(3, np.int64), np.array([1, 2, 3]))
+    pool = tune_checkpoint.Pool(thetas, np.array([1.0, 2.0, 3.0]), np.zeros(3, np.int64), np.array([1, 2, 3]))
     best = tuners.Best(thetas[0], 1.0, 0, 1)
     state = tuners.EsState(3, np.log(np.array([4.0, 300.0])), None, best, 0.1)
-    return {"es": tune.Phase("es", state, 30, (), True, pool)}
+    return {"es": tune_checkpoint.Phase("es", state, 30, (), True, pool)}
 
 
 def _config(constraints=None):
@@ -210,11 +211,11 @@ def _config(constraints=None):
 def test_validation_picks_the_candidate_best_on_the_validation_draws_not_on_the_tuning_ones():
     cfg = _config()
     fake = FakeEvaluate(FakeScored([0.9, 0.5, 0.7, 0.8], [1, 1, 1, 1], [2, 2, 2, 2]))
-    selection = tune.select(cfg, fake, _phases(cfg), ["es"])
+    selection = selection_lib.select(cfg, fake, _phases(cfg), ["es"])
     assert [c.label for c in selection.candidates] == ["es best", "es #2", "es #3", "es final centre"]
     assert selection.best.label == "es #2" and selection.by == "validation"  # tuning objective 2, validation 0.5
     assert fake.specs[0].seed == 1 and fake.specs[0].samples == 2  # on the validation draws
-    lines = "\n".join(tune._selection_lines(cfg, selection, tune.scoring.fmt))
+    lines = "\n".join(tune_report._selection_lines(cfg, selection, tune.scoring.fmt))
     assert "Chosen: **es #2**" in lines and "first on the validation draws" in lines
 
 
@@ -222,14 +223,14 @@ def test_constraints_exclude_a_violating_candidate_and_say_so_when_none_meets_th
     cfg = _config({"min_success_rate": 0.9, "min_routh_margin": 1.5})
     # validation best (0.5) misses the success rate, the next (0.6) the Routh margin: the third (0.7) is chosen
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [0.5, 1, 1, 1], [2, 1.2, 2, 2]))
-    selection = tune.select(cfg, fake, _phases(cfg), ["es"])
+    selection = selection_lib.select(cfg, fake, _phases(cfg), ["es"])
     assert selection.best.label == "es #3" and selection.met is True
     assert list(selection.violation > 0) == [True, True, False, False]
     # none meets them: the least-violating one (Routh margin 1.4 of 1.5), and the report says so loudly
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [0.5, 1, 1, 1], [2, 1.2, 1.0, 1.4]))
-    selection = tune.select(cfg, fake, _phases(cfg), ["es"])
+    selection = selection_lib.select(cfg, fake, _phases(cfg), ["es"])
     assert selection.best.label == "es final centre" and selection.met is False
-    text = "\n".join(tune._constraint_lines(cfg, selection, tune.scoring.fmt))
+    text = "\n".join(tune_report._constraint_lines(cfg, selection, tune.scoring.fmt))
     assert "NO CANDIDATE MET EVERY CONSTRAINT" in text and "| Routh margin (tripod) | >= 1.5 | 1.4 | no |" in text
 
 
@@ -243,9 +244,9 @@ def test_the_delay_margin_is_measured_for_the_finalists_only(monkeypatch):
         measured.append((len(flats), spec.seed, threshold))
         return [1.0, 5.0]  # the validation best falls at 2 ms, the second holds to 5 ms
 
-    monkeypatch.setattr(tune, "delay_margins", margins)
+    monkeypatch.setattr(selection_lib, "delay_margins", margins)
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [1, 1, 1, 1], [2, 2, 2, 2]))
-    selection = tune.select(cfg, fake, _phases(cfg), ["es"])
+    selection = selection_lib.select(cfg, fake, _phases(cfg), ["es"])
     assert measured == [(2, 1, 1.0)] and selection.finalists == (0, 1)
     assert selection.best.label == "es #2" and selection.met is True
     assert "delay_margin_ms" not in selection.values[2]  # not a finalist: not measured, not eligible

@@ -7,7 +7,7 @@ import jax
 import numpy as np
 import pytest
 
-from tecvp_jax.tuning import tune, tuners
+from tecvp_jax.tuning import tune, tune_checkpoint, tuners
 
 
 def sphere(x):
@@ -121,10 +121,10 @@ def test_es_backtracks_to_the_best_point_when_the_centre_falls():
 
 
 def test_the_pool_keeps_the_best_distinct_points_status_first():
-    pool = tune.empty_pool(1)
-    pool = tune.pooled(pool, np.array([[0.0], [1.0], [2.0]]), tuners.Fitness(np.array([3.0, 1.0, 0.5]),
+    pool = tune_checkpoint.empty_pool(1)
+    pool = tune_checkpoint.pooled(pool, np.array([[0.0], [1.0], [2.0]]), tuners.Fitness(np.array([3.0, 1.0, 0.5]),
                                                                            np.array([0, 0, 1])), 1, 3)
-    pool = tune.pooled(pool, np.array([[1.0], [4.0]]), tuners.Fitness(np.array([1.0, np.nan]), np.array([0, 0])), 2, 3)
+    pool = tune_checkpoint.pooled(pool, np.array([[1.0], [4.0]]), tuners.Fitness(np.array([1.0, np.nan]), np.array([0, 0])), 2, 3)
     assert pool.thetas[:, 0].tolist() == [1.0, 0.0, 4.0]  # the copy of [1.0] is not kept twice; nan before status 1
     assert pool.iteration.tolist() == [1, 1, 2]
 

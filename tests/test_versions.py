@@ -8,7 +8,7 @@ import os
 import pytest
 
 from tecvp_jax.store import checkpoint, fingerprint, provenance
-from tecvp_jax.tuning import tune
+from tecvp_jax.tuning import tune_checkpoint
 
 
 def test_provenance_records_every_version_that_shapes_the_numbers():
@@ -30,12 +30,12 @@ def test_version_differences_name_each_package():
 
 def test_a_tune_checkpoint_of_other_versions_is_refused(tmp_path):
     sha = "a" * 64
-    meta, arrays = tune.checkpoint_contents(sha, {})
+    meta, arrays = tune_checkpoint.checkpoint_contents(sha, {})
     assert meta["versions"] == fingerprint.numeric_versions()
     meta["versions"] = {**meta["versions"], "jax": "0.0.1"}
-    checkpoint.save(str(tmp_path / tune.CHECKPOINT), meta, arrays)
-    with pytest.raises(tune.ResumeError, match=r"other versions \(jax 0.0.1 there, .* here\)"):
-        tune._load_checkpoint(str(tmp_path), sha)
+    checkpoint.save(str(tmp_path / tune_checkpoint.CHECKPOINT), meta, arrays)
+    with pytest.raises(tune_checkpoint.ResumeError, match=r"other versions \(jax 0.0.1 there, .* here\)"):
+        tune_checkpoint.load_checkpoint(str(tmp_path), sha)
 
 
 def test_a_ray_worker_of_other_versions_is_refused_when_it_joins(monkeypatch):

@@ -17,6 +17,7 @@ import os
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._quiet import mujoco_warnings  # noqa: F401  (record and identify run inside it)
+from tecvp_jax.tuning import config as config_lib
 
 
 class CommandError(TecvpError, ValueError):
@@ -25,32 +26,17 @@ class CommandError(TecvpError, ValueError):
 
 def load_robot(path: str | None):
     """``--robot FILE``: the ``model.robot.Robot`` of the robot file (None without it, or for the paper's robot);
-    a refused file is one line."""
-    from tecvp_jax.model import robot_file
-    from tecvp_jax.model.robot import Robot, paper_robot
+    a refused file is one line (``robot.robot_option``)."""
+    from tecvp_jax.model import robot
 
-    if path is None:
-        return None
-    try:
-        value = Robot.load(path)
-    except robot_file.RobotError as error:
-        raise CommandError(f"--robot: {path}: {error}") from None
-    return None if value == paper_robot() else value
+    return robot.robot_option(path)
 
 
 def _gains(text: str, controller: str = "tecvp", robot_value=None):
-    from tecvp_jax.control import gains as gains_lib
-    from tecvp_jax.store.gains_io import GainsFileError, load_gains
+    from tecvp_jax.store.gains_io import gains_or_named_set
 
-    if os.path.exists(text):
-        try:
-            return load_gains(text, controller, robot=robot_value), text
-        except GainsFileError as error:
-            raise CommandError(f"--gains {error}") from None
-    if text in gains_lib.TECVP_GAIN_SETS:
-        return gains_lib.named_gain_set(controller, text, robot_value)[0], text
-    raise CommandError(f"--gains: {text} is neither a gains file nor a named gain set "
-                       f"({', '.join(sorted(gains_lib.TECVP_GAIN_SETS))})")
+    gains, _ = gains_or_named_set(text, controller, robot_value)
+    return gains, text
 
 
 def check_log_robot(log, robot_value, any_robot: bool, robot_file: str | None = None) -> None:
@@ -181,7 +167,7 @@ def parse_topics(text: str | None) -> dict | None:
 
 
 def cmd_identify(args, argv) -> int:
-    from tecvp_jax.identify import export, fit, html_report
+    from tecvp_jax.identify import export, fit, html_report, keys
     from tecvp_jax.store import outputs, provenance
     from tecvp_jax.store.outputs import atomic_folder
 
@@ -200,11 +186,11 @@ def cmd_identify(args, argv) -> int:
         raise CommandError(f"--residual-every: must be in [1, {int(round(args.window_s * 1000))}] (steps of the window)")
     if not 1 <= args.max_iters <= 500:
         raise CommandError(f"--max-iters: must be in [1, 500], got {args.max_iters}")
-    if not 1 <= args.samples <= 10_000:
-        raise CommandError(f"--samples: must be in [1, 10000], got {args.samples}")
+    if not 1 <= args.samples <= config_lib.MAX_SAMPLES:
+        raise CommandError(f"--samples: must be in [1, {config_lib.MAX_SAMPLES}], got {args.samples}")
     if args.stride_s < args.window_s:
         raise CommandError(f"--stride-s: must be at least --window-s ({args.window_s:g} s): windows must not overlap")
-    asked = fit.parse_params(args.params)
+    asked = keys.parse_params(args.params)
     topics = parse_topics(args.topics)
     logs = [read_log(path, topics, resolve(robot_value).control_dt_s, robot_value) for path in args.logs]
     for log in logs:
@@ -217,19 +203,20 @@ def cmd_identify(args, argv) -> int:
             print(f"{os.path.basename(os.path.normpath(log.path))}: {log.steps} steps on the 1 ms grid; {topics_text}")
     if not (args.coarse_window_s == 0 or 0.005 <= args.coarse_window_s <= args.window_s):
         raise CommandError(f"--coarse-window-s: must be 0 or in [0.005, --window-s], got {args.coarse_window_s:g}")
-    settings = fit.Settings(window_s=args.window_s, stride_s=args.stride_s, max_latency_steps=args.max_latency_steps,
+    settings = keys.Settings(window_s=args.window_s, stride_s=args.stride_s, max_latency_steps=args.max_latency_steps,
                             max_iters=args.max_iters, per_leg=args.per_leg, coarse_window_s=args.coarse_window_s,
                             residual_every=args.residual_every, robot=robot_value)
     with mujoco_warnings():
-        doc, extras = fit.identify(logs, asked, settings, progress=None if args.quiet else print)
-    correlation = export.correlation_block(extras)
+        found = fit.identify(logs, asked, settings, progress=None if args.quiet else print)
+    doc = found.document
+    correlation = export.correlation_block(found.free, found.fit)
     if correlation is not None:
         doc["correlation"] = correlation
     doc["logs_sha256"] = [provenance.file_digest(p) if os.path.isfile(p) else None for p in args.logs]
     for line in doc["warnings"]:
         print(f"tecvp: warning: {line}")
     with atomic_folder(args.out) as tmp:
-        written = export.write_outputs(tmp, doc, args.widen, {"held_out": extras["held_out"]}, args.samples,
+        written = export.write_outputs(tmp, doc, args.widen, {"held_out": found.held_out}, args.samples,
                                        args.seed)
         block = provenance.record(provenance.digest({"logs": doc["logs_sha256"], "params": asked}), args.seed,
                                   "mujoco", argv, robot=robot_value)

@@ -85,14 +85,13 @@ def write_traces(out: str, held_out: list[dict]) -> str:
     return TRACES
 
 
-def correlation_block(extras: dict) -> dict | None:
-    """identified.json's ``correlation``: the correlation of the fitted parameters (``free``, in order) from the
-    Gauss-Newton covariance (J^T J)^-1 at the optimum, the windows' initial velocities marginalised; None
-    with fewer than two."""
-    free = extras["free"]
+def correlation_block(free: list, fit) -> dict | None:
+    """identified.json's ``correlation``: the correlation of the fitted parameters ``free`` (in the order of
+    ``fit.x``; ``fit`` a ``problem.Fit``) from the Gauss-Newton covariance (J^T J)^-1 at the optimum, the windows'
+    initial velocities marginalised; None with fewer than two."""
     if len(free) < 2:
         return None
-    jac = np.asarray(extras["fit"].jacobian, np.float64)
+    jac = np.asarray(fit.jacobian, np.float64)
     cov = np.linalg.pinv(jac.T @ jac)[:len(free), :len(free)]
     scale = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
     corr = np.clip(cov / np.outer(scale, scale), -1.0, 1.0)

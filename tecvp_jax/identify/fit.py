@@ -51,15 +51,23 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tecvp_jax._errors import TecvpError
 from tecvp_jax.identify import log as log_lib
-from tecvp_jax.model import robot
+from tecvp_jax.identify.intervals import CHI2_1_95, intervals, rms, window_intervals
+from tecvp_jax.identify.keys import GEOMETRY, IdentifyError, Settings, coarse, fit_keys, key_of
+from tecvp_jax.identify.problem import (
+    CHANNEL_SCALES,
+    FD_FRACTION,
+    FREE_STATE,
+    FREE_STATE_FD,
+    FREE_STATE_SCALE,
+    Fit,
+    Problem,
+    row_owners,
+    window_rows,
+)
+from tecvp_jax.identify.windows import window_starts
 
 SCHEMA = "tecvp-identified/1"
-
-
-class IdentifyError(TecvpError, ValueError):
-    """Bad input to the fit (one line) or nothing identifiable."""
 
 
 def check_available() -> None:
@@ -73,461 +81,16 @@ def check_available() -> None:
                             "pip install -e \".[sysid]\"")
 
 
-class Key(NamedTuple):
-    """A fit parameter: its perturbation key, search bounds, nominal value and scale (the finite-difference
-    step is ``FD_FRACTION`` of the scale)."""
-
-    name: str
-    low: float
-    high: float
-    nominal: float
-    scale: float
-
-
-# what `--params` takes -> the fit's parameters (perturbation keys of sim/perturbations.py)
-ASKABLE = ("payload_kg", "payload_offset_xy_m", "friction", "joint_damping_scale", "joint_armature_scale",
-           "motor_strength_scale", "latency_steps", "link_length_error_m")
-_KEYS = {
-    "payload_kg": Key("payload_kg", -10.0, 60.0, 0.0, 5.0),  # negative: the robot is lighter than its model
-    "payload_offset_x_m": Key("payload_offset_x_m", -0.3, 0.3, 0.0, 0.05),
-    "payload_offset_y_m": Key("payload_offset_y_m", -0.3, 0.3, 0.0, 0.05),
-    "friction": Key("friction", 0.05, 2.0, 1.0, 0.3),  # nominal: the MJCF's 1.0
-    "joint_damping_scale": Key("joint_damping_scale", 0.05, 10.0, 1.0, 0.3),
-    "joint_armature_scale": Key("joint_armature_scale", 0.05, 10.0, 1.0, 0.3),
-    "motor_strength_scale": Key("motor_strength_scale", 0.3, 2.0, 1.0, 0.1),
-    "thigh_length_error_m": Key("thigh_length_error_m", -0.05, 0.05, 0.0, 0.005),
-    "shank_length_error_m": Key("shank_length_error_m", -0.05, 0.05, 0.0, 0.005),
-}
-EXPANDS = {"payload_offset_xy_m": ("payload_offset_x_m", "payload_offset_y_m"),
-           "link_length_error_m": ("thigh_length_error_m", "shank_length_error_m")}
-# residual channels: scale of each (a model error of this size weighs 1)
-CHANNEL_SCALES = {"q": 1e-3, "qd": 0.02, "wheel": 0.5, "attitude": 1e-3, "gyro": 0.01, "pos": 1e-3, "vel": 0.01}
-FD_FRACTION = 1e-3
-# a log without the torso's position and velocity: each window's initial torso state [z, vx, vy, vz] is fitted
-FREE_STATE = 4
-FREE_STATE_FD = np.array([1e-5, 1e-4, 1e-4, 1e-4])  # finite-difference steps [m, m/s, m/s, m/s]
-FREE_STATE_SCALE = np.array([1e-3, 0.05, 0.05, 0.05])
 IDENTIFIABLE_FRACTION = 0.1  # a 95 % half-width above this fraction of the search range: not identifiable
-CHI2_1_95 = 3.841458820694124  # the 95 % quantile of chi-square with 1 degree of freedom
-
-
-class Settings(NamedTuple):
-    window_s: float = 0.02  # the replayed windows of the final fit [s]
-    stride_s: float = 0.1  # one window every stride_s [s]
-    residual_every: int = 2  # compare every k-th step of a window
-    max_latency_steps: int = 5
-    max_iters: int = 30
-    per_leg: bool = False
-    threads: int = 0  # 0: backend_mujoco.thread_count()
-    coarse_window_s: float = 0.02  # the first fit's windows (the same starts), 0: none
-    starts_window_s: float | None = None  # the window length that places the starts (default window_s)
-    robot: object = None  # the model.robot.Robot of the logs (``--robot``; None: the paper's)
-
-    @property
-    def dt_s(self) -> float:
-        """The robot's control period, the logs' row spacing [s]."""
-        return robot.resolve(self.robot).control_dt_s
-
-
-def coarse(settings: Settings) -> Settings | None:
-    """The settings of the first, short-window fit (None when ``coarse_window_s`` is 0 or not shorter)."""
-    if not 0 < settings.coarse_window_s < settings.window_s:
-        return None
-    every = max(1, int(round(settings.residual_every * settings.coarse_window_s / settings.window_s)))
-    return settings._replace(window_s=settings.coarse_window_s, residual_every=every,
-                             starts_window_s=settings.window_s)
-
-
-def fit_keys(asked: list[str], per_leg: bool) -> tuple[list[str], bool]:
-    """(the fit's continuous parameter names, whether latency is profiled) of ``--params``."""
-    names, latency = [], False
-    for key in asked:
-        if key == "latency_steps":
-            latency = True
-            continue
-        for name in EXPANDS.get(key, (key,)):
-            if per_leg and name in ("thigh_length_error_m", "shank_length_error_m"):
-                names += [f"{name}.{leg}" for leg in robot.LEG_NAMES]
-            else:
-                names.append(name)
-    return names, latency
-
-
-def key_of(name: str) -> Key:
-    base = name.split(".")[0]
-    k = _KEYS[base]
-    return k._replace(name=name)
-
-
-def parse_params(text: str) -> list[str]:
-    """``--params KEY[,KEY...]`` checked: known keys, none twice."""
-    keys = [k.strip() for k in text.split(",") if k.strip()]
-    if not keys:
-        raise IdentifyError(f"--params: give at least one of {', '.join(ASKABLE)}")
-    for k in keys:
-        if k not in ASKABLE:
-            raise IdentifyError(f"--params: unknown key {k!r}; allowed: {', '.join(ASKABLE)}")
-    if len(set(keys)) != len(keys):
-        raise IdentifyError("--params: a key is given twice")
-    return keys
 
 
 # ----------------------------------------------------------------------------------------------- models
 
 
-class Environment(NamedTuple):
-    model: object  # MjModel: the ground of the log, nominal robot, mj_setConst done
-    addresses: object  # perturbations.ModelAddresses
-    index: robot.ModelIndex
-
-
-def environment(log: log_lib.RobotLog, base=None, robot_value=None) -> Environment:
-    """The nominal robot (``robot_value``, a ``Robot``; None: the paper's) on the ground of ``log``'s metadata
-    ``terrain`` (flat unless it names the paper's ``wheeled_slope`` with its variant and slope: the ramps' poses
-    and contact pairs of that scenario, placed for this robot); ``base``: the robot's model."""
-    from tecvp_jax.sim import events, scenarios
-    from tecvp_jax.sim import perturbations as pert
-
-    base = robot.load_mj_model(robot_value) if base is None else base
-    terrain = log.metadata.get("terrain") or {}
-    name = terrain.get("scenario") or "tripod"
-    if name not in scenarios.SCENARIOS:
-        raise IdentifyError(f"{os.path.basename(log.path)}: metadata terrain.scenario must be one of "
-                            f"{', '.join(scenarios.SCENARIOS)} or null, got {name!r}")
-    kwargs = {}
-    if name == "wheeled_slope":
-        kwargs = {"variant": terrain.get("variant"), "slope_deg": terrain.get("slope_deg")}
-    scenario = scenarios.make_scenario(name, mj_model=base, duration_s=0.01, robot=robot_value, **kwargs)
-    model = events.run_model(base, scenario)
-    return Environment(model, pert.model_addresses(model), robot.model_index(model))
-
-
-def build_model(env: Environment, values: dict):
-    """``env``'s model with the perturbation values ``values`` (fit parameter name -> value; the others
-    nominal), its derived constants recomputed (``mj_setConst``)."""
-    import mujoco
-
-    from tecvp_jax.sim import perturbations as pert
-
-    p = pert.nominal_draw(pert.make_spec(1, 0, {}))
-    links = np.zeros((robot.NUM_LEGS, 2))
-    for name, value in values.items():
-        base, _, leg = name.partition(".")
-        column = {"thigh_length_error_m": 0, "shank_length_error_m": 1}.get(base)
-        if column is not None:
-            rows = [robot.LEG_NAMES.index(leg)] if leg else slice(None)
-            links[rows, column] += value
-    offset = np.array([values.get("payload_offset_x_m", 0.0), values.get("payload_offset_y_m", 0.0)])
-    p = p._replace(payload_kg=np.asarray(values.get("payload_kg", 0.0)), payload_offset_m=offset,
-                   friction=np.asarray(values.get("friction", np.nan)),
-                   joint_damping_scale=np.asarray(values.get("joint_damping_scale", 1.0)),
-                   joint_armature_scale=np.asarray(values.get("joint_armature_scale", 1.0)),
-                   motor_strength_scale=np.asarray(values.get("motor_strength_scale", 1.0)),
-                   link_length_error_m=links)
-    model = pert.perturbed_mj_model(env.model, p, env.addresses)
-    mujoco.mj_setConst(model, mujoco.MjData(model))
-    return model
-
-
 # ---------------------------------------------------------------------------------------------- windows
 
 
-class Windows(NamedTuple):
-    """The windows of one log: start rows, the initial state of each, the measured signals after it."""
-
-    log_index: int
-    starts: np.ndarray  # (w,) row of each window's initial state
-    qpos: np.ndarray  # (w, nq) initial state (torso velocity: the logged one or the first guess)
-    qvel: np.ndarray  # (w, nv)
-    warmstart: np.ndarray  # (w, nv)
-    measured: np.ndarray  # (w, k, C) the logged signals at the compared steps (channel units)
-    held_out: bool
-
-
-def window_starts(steps: int, settings: Settings) -> tuple[np.ndarray, int]:
-    """(fitted window starts, held-out window start) in rows of a log of ``steps`` rows."""
-    w = int(round((settings.starts_window_s or settings.window_s) / settings.dt_s))
-    stride = int(round(settings.stride_s / settings.dt_s))
-    first = max(settings.max_latency_steps, 1)
-    last = steps - w - 1
-    starts = np.arange(first, last + 1, stride)
-    return starts[:-1], int(starts[-1]) if starts.size else -1
-
-
-def signal_names(has_torso: bool) -> list[str]:
-    names = ["q"] * 12 + ["qd"] * 12 + ["wheel"] + ["attitude"] * 3 + ["gyro"] * 3
-    return names + (["pos"] * 3 + ["vel"] * 3 if has_torso else [])
-
-
-def logged_signals(log: log_lib.RobotLog, rows: np.ndarray) -> np.ndarray:
-    """(len(rows), C) the log's signals (attitude as the quaternion, expanded by ``attitude_error``)."""
-    parts = [log.q_rad[rows], log.qd_rad_s[rows], log.wheel_rate_rad_s[rows, None], log.quat[rows], log.gyro_rad_s[rows]]
-    if log.has_torso:
-        parts += [log.pos_m[rows], log.vel_m_s[rows]]
-    return np.concatenate(parts, axis=-1)
-
-
-def _stance_height_and_velocity(env: Environment, qpos: np.ndarray, qvel: np.ndarray) -> tuple[float, np.ndarray]:
-    """Without a logged torso: (the torso height that puts the lowest foot or wheel on z = 0, the torso
-    velocity that keeps that contact still)."""
-    import mujoco
-
-    m, d = env.model, mujoco.MjData(env.model)
-    d.qpos[:] = qpos
-    d.qpos[2] = 0.0
-    d.qvel[:] = qvel
-    d.qvel[0:3] = 0.0
-    mujoco.mj_forward(m, d)
-    geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in
-             [f"{leg}_foot" for leg in robot.LEG_NAMES] + [f"{leg}_wheel" for leg in robot.LEG_NAMES] + ["active_wheel"]]
-    geoms = [g for g in geoms if g >= 0]
-    bottoms = [d.geom_xpos[g, 2] - m.geom_rbound[g] if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_SPHERE
-               else d.geom_xpos[g, 2] - m.geom_size[g, 0] for g in geoms]
-    low = int(np.argmin(bottoms))
-    velocity = np.zeros(6)
-    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, geoms[low], velocity, 0)
-    return -float(bottoms[low]), -velocity[3:]
-
-
-def _rolling_wheel_rates(env: Environment, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-    """``qvel`` with each knee wheel in contact turning so that its contact point does not slide (the knee
-    wheels' rates are not logged)."""
-    import mujoco
-
-    m, d = env.model, mujoco.MjData(env.model)
-    d.qpos[:] = qpos
-    d.qvel[:] = qvel
-    mujoco.mj_forward(m, d)
-    out = qvel.copy()
-    for leg, name in enumerate(robot.LEG_NAMES):
-        geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{name}_wheel")
-        if geom < 0:  # this leg carries no knee wheel
-            continue
-        joint = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, f"{name}_wheel")
-        dof = int(m.jnt_dofadr[joint])
-        for c in d.contact[:d.ncon]:
-            if geom not in (c.geom1, c.geom2):
-                continue
-            point, normal = c.pos.copy(), c.frame[:3].copy()
-            jacp = np.zeros((3, m.nv))
-            mujoco.mj_jac(m, d, jacp, None, point, int(m.geom_bodyid[geom]))
-            v = jacp @ out
-            tangent = lambda x: x - normal * (x @ normal)  # noqa: E731
-            column = tangent(jacp[:, dof])
-            if column @ column > 1e-12:
-                out[dof] -= (tangent(v) @ column) / (column @ column)
-            break
-    return out
-
-
-def make_windows(log: log_lib.RobotLog, log_index: int, starts: np.ndarray, env: Environment, settings: Settings,
-                 held_out: bool) -> Windows:
-    idx = env.index
-    m = env.model
-    w = int(round(settings.window_s / settings.dt_s))
-    compared = np.arange(settings.residual_every, w + 1, settings.residual_every)  # steps after the start
-    qpos = np.zeros((starts.size, m.nq))
-    qvel = np.zeros((starts.size, m.nv))
-    warm = np.zeros((starts.size, m.nv))
-    for i, k in enumerate(starts):
-        qp = np.array(m.qpos0, np.float64)
-        qv = np.zeros(m.nv)
-        qp[3:7] = log.quat[k]
-        qp[idx.leg_qpos.reshape(-1)] = log.q_rad[k]
-        qv[idx.leg_qvel.reshape(-1)] = log.qd_rad_s[k]
-        qv[idx.active_wheel_qvel] = log.wheel_rate_rad_s[k]
-        qv[3:6] = log.gyro_rad_s[k]
-        if log.has_torso:
-            qp[0:3] = log.pos_m[k]
-            qv[0:3] = log.vel_m_s[k]
-        else:
-            height, velocity = _stance_height_and_velocity(env, qp, qv)
-            qp[2] = height
-            qv[0:3] = velocity
-        qv = _rolling_wheel_rates(env, qp, qv)
-        previous = np.zeros(m.nv)
-        previous[idx.leg_qvel.reshape(-1)] = log.qd_rad_s[k - 1]
-        previous[idx.active_wheel_qvel] = log.wheel_rate_rad_s[k - 1]
-        previous[3:6] = log.gyro_rad_s[k - 1]
-        if log.has_torso:
-            previous[0:3] = log.vel_m_s[k - 1]
-        else:
-            previous[0:3] = qv[0:3]
-        moving = np.concatenate([idx.leg_qvel.reshape(-1), [idx.active_wheel_qvel], np.arange(6)])
-        warm[i, moving] = (qv[moving] - previous[moving]) / settings.dt_s
-        qpos[i], qvel[i] = qp, qv
-    measured = np.stack([logged_signals(log, k + compared) for k in starts]) if starts.size else np.zeros((0, 0, 0))
-    return Windows(log_index, starts, qpos, qvel, warm, measured, held_out)
-
-
 # --------------------------------------------------------------------------------------------- rollouts
-
-
-def attitude_error(q_pred: np.ndarray, q_meas: np.ndarray) -> np.ndarray:
-    """(..., 3) the rotation vector (small angle: twice the vector part) of q_meas^-1 q_pred, both (..., 4)."""
-    w1, v1 = q_meas[..., :1], q_meas[..., 1:]
-    w2, v2 = q_pred[..., :1], q_pred[..., 1:]
-    w = w1 * w2 + np.sum(v1 * v2, axis=-1, keepdims=True)  # conj(q1) * q2
-    v = w1 * v2 - w2 * v1 - np.cross(v1, v2)
-    return 2.0 * v * np.sign(np.where(w == 0, 1.0, w))
-
-
-class Problem:
-    """The windows of every log and what replays them: ``residual(values, latency, velocities)``."""
-
-    def __init__(self, logs: list[log_lib.RobotLog], settings: Settings, names: list[str]):
-        import mujoco
-
-        from tecvp_jax.sim import backend_mujoco
-
-        self.logs, self.settings, self.names = logs, settings, names
-        base = robot.load_mj_model(settings.robot)
-        self.envs = [environment(log, base, settings.robot) for log in logs]
-        self.fit_windows, self.held_windows = [], []
-        for i, (log, env) in enumerate(zip(logs, self.envs)):
-            starts, held = window_starts(log.steps, settings)
-            self.fit_windows.append(make_windows(log, i, starts, env, settings, False))
-            self.held_windows.append(make_windows(log, i, np.array([held]), env, settings, True))
-        self.free_velocity = [not log.has_torso for log in logs]
-        self.steps = int(round(settings.window_s / settings.dt_s))
-        threads = settings.threads or backend_mujoco.thread_count()
-        self.datas = [mujoco.MjData(self.envs[0].model) for _ in range(threads)]
-        self.state_spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-        self.nstate = mujoco.mj_stateSize(self.envs[0].model, self.state_spec)
-        self.channels = signal_names(logs[0].has_torso)
-        self.masks = [np.ones(w.starts.size) for w in self.fit_windows]  # 0: a window left out (jackknife)
-
-    # -- velocity parameters (logs without a torso): one (3,) initial velocity per fitted window
-    def velocity_slices(self) -> list[slice | None]:
-        out, at = [], 0
-        for i, w in enumerate(self.fit_windows):
-            if self.free_velocity[i]:
-                out.append(slice(at, at + FREE_STATE * w.starts.size))
-                at += FREE_STATE * w.starts.size
-            else:
-                out.append(None)
-        return out
-
-    def held_slices(self) -> list[slice | None]:
-        """Like ``velocity_slices`` for the held-out windows (one per log)."""
-        out, at = [], 0
-        for i in range(len(self.logs)):
-            out.append(slice(at, at + FREE_STATE) if self.free_velocity[i] else None)
-            at += FREE_STATE if self.free_velocity[i] else 0
-        return out
-
-    def held_states(self, values: dict, latency: int) -> np.ndarray | None:
-        """Without a logged torso: the held-out windows' initial [z, vx, vy, vz] fitted for the model of ``values``
-        (its parameters fixed), so that the held-out residual judges the parameters, not a guessed start."""
-        from mujoco import minimize
-
-        parts = [np.r_[w.qpos[0, 2], w.qvel[0, 0:3]] for i, w in enumerate(self.held_windows) if self.free_velocity[i]]
-        if not parts:
-            return None
-        x0 = np.concatenate(parts)
-
-        def residual(x):  # x: (n, k) candidates, one rollout call for all
-            x = x.reshape(x0.size, -1)
-            models = [[m] * x.shape[1] for m in (log_models[0] for log_models in self.models([values]))]
-            preds = self.predicted(models, latency, x.T, held=True)
-            return np.stack([np.concatenate([self.residuals(p, w.measured).reshape(-1)
-                                             for p, w in zip(pred, self.held_windows)]) for pred in preds], axis=1)
-
-        scale = np.tile(FREE_STATE_SCALE, x0.size // FREE_STATE)
-        x, _ = minimize.least_squares(x0, residual, bounds=[x0 - 1.0, x0 + 1.0], x_scale=scale, eps=1e-6,
-                                      max_iter=30, verbose=0, output=io.StringIO())
-        return np.asarray(x, np.float64).reshape(-1)
-
-    def initial_velocities(self) -> np.ndarray:
-        parts = [np.column_stack([w.qpos[:, 2], w.qvel[:, 0:3]]).reshape(-1) for i, w in enumerate(self.fit_windows)
-                 if self.free_velocity[i]]
-        return np.concatenate(parts) if parts else np.zeros(0)
-
-    def _states(self, windows: Windows, velocity: np.ndarray | None) -> np.ndarray:
-        import mujoco
-
-        env = self.envs[windows.log_index]
-        qpos, qvel = windows.qpos.copy(), windows.qvel.copy()
-        if velocity is not None:  # [z, vx, vy, vz] per window
-            free = velocity.reshape(-1, FREE_STATE)
-            qpos[:, 2] = free[:, 0]
-            qvel[:, 0:3] = free[:, 1:4]
-            qvel = np.stack([_rolling_wheel_rates(env, qp, qv) for qp, qv in zip(qpos, qvel)])
-        d = mujoco.MjData(env.model)
-        out = np.zeros((windows.starts.size, self.nstate))
-        for i in range(windows.starts.size):
-            d.time = float(self.logs[windows.log_index].time_s[windows.starts[i]])
-            d.qpos[:] = qpos[i]
-            d.qvel[:] = qvel[i]
-            mujoco.mj_getState(env.model, d, out[i], self.state_spec)
-        return out
-
-    def _controls(self, windows: Windows, latency: int) -> np.ndarray:
-        tau = self.logs[windows.log_index].torques_nm
-        rows = windows.starts[:, None] + np.arange(self.steps)[None, :] - latency
-        return tau[np.clip(rows, 0, tau.shape[0] - 1)]
-
-    def predicted(self, models_per_log: list, latency: int, velocities: np.ndarray | None, held: bool = False):
-        """[(w, k, C) predicted signals of each log's windows] for one candidate, several candidates at once
-        when ``models_per_log`` holds lists (one model per candidate) and ``velocities`` is (n_cand, nv_par)."""
-        import mujoco.rollout as mj_rollout
-
-        windows = self.held_windows if held else self.fit_windows
-        slices = self.held_slices() if held else self.velocity_slices()
-        candidates = len(models_per_log[0])
-        models, states, controls, warms, shapes = [], [], [], [], []
-        for c in range(candidates):
-            for i, w in enumerate(windows):
-                vel = None
-                if self.free_velocity[i] and velocities is not None:
-                    vel = velocities[c, slices[i]]
-                states.append(self._states(w, vel))
-                controls.append(self._controls(w, latency))
-                warms.append(w.warmstart)
-                models += [models_per_log[i][c]] * w.starts.size
-                shapes.append((c, i, w.starts.size))
-        state, _ = mj_rollout.rollout(models, self.datas, np.concatenate(states), np.concatenate(controls),
-                                      initial_warmstart=np.concatenate(warms), nstep=self.steps)
-        m = self.envs[0].model
-        idx = self.envs[0].index
-        every = self.settings.residual_every
-        compared = np.arange(every, self.steps + 1, every) - 1  # rollout row j is the state after step j
-        state = state[:, compared]
-        qpos = state[..., 1:1 + m.nq]
-        qvel = state[..., 1 + m.nq:1 + m.nq + m.nv]
-        parts = [qpos[..., idx.leg_qpos.reshape(-1)], qvel[..., idx.leg_qvel.reshape(-1)],
-                 qvel[..., idx.active_wheel_qvel, None], qpos[..., 3:7], qvel[..., 3:6]]
-        if self.logs[0].has_torso:
-            parts += [qpos[..., 0:3], qvel[..., 0:3]]
-        signals = np.concatenate(parts, axis=-1)
-        out = [[None] * len(windows) for _ in range(candidates)]
-        at = 0
-        for c, i, n in shapes:
-            out[c][i] = signals[at:at + n]
-            at += n
-        return out
-
-    def residuals(self, predicted: np.ndarray, measured: np.ndarray) -> np.ndarray:
-        """(w, k, C') scaled residual of predicted minus measured (the attitude as 3 components)."""
-        scales = np.array([CHANNEL_SCALES[c] for c in self.channels])
-        a = slice(25, 29)
-        att = attitude_error(predicted[..., a], measured[..., a])
-        diff = np.concatenate([predicted[..., :25] - measured[..., :25], att,
-                               predicted[..., 29:] - measured[..., 29:]], axis=-1)
-        return diff / scales
-
-    def models(self, values_list: list[dict]) -> list[list]:
-        """[per log: [model per candidate]]: one build per (log ground, candidate)."""
-        return [[build_model(env, v) for v in values_list] for env in self.envs]
-
-    def residual_vectors(self, values_list: list[dict], latency: int, velocities: np.ndarray | None,
-                         held: bool = False) -> list[list[np.ndarray]]:
-        """[candidate][log] flat scaled residuals."""
-        preds = self.predicted(self.models(values_list), latency, velocities, held)
-        windows = self.held_windows if held else self.fit_windows
-        masks = [np.ones(w.starts.size) for w in windows] if held else self.masks
-        return [[(self.residuals(p[i], windows[i].measured) * masks[i][:, None, None]).reshape(-1)
-                 for i in range(len(windows))] for p in preds]
 
 
 # ------------------------------------------------------------------------------------------------ fitting
@@ -537,16 +100,6 @@ def _values(names: list[str], x: np.ndarray, frozen: dict) -> dict:
     out = dict(frozen)
     out.update({n: float(v) for n, v in zip(names, x)})
     return out
-
-
-class Fit(NamedTuple):
-    x: np.ndarray  # the free physical parameters' values
-    velocities: np.ndarray
-    cost: float  # sum of squared scaled residuals
-    residual_count: int
-    jacobian: np.ndarray  # at the optimum (residuals x (params + velocities))
-    residuals: list  # per log, at the optimum
-    trace: dict  # objective per iteration (sysid's optimize extras)
 
 
 class WindowCauchy:
@@ -589,11 +142,6 @@ def fit_at_latency(problem: Problem, free: list[str], frozen: dict, latency: int
             break
         x0, v0 = fit.x, fit.velocities
     return fit
-
-
-def _window_rows(problem: Problem) -> int:
-    return len(np.arange(problem.settings.residual_every, problem.steps + 1, problem.settings.residual_every)) * len(
-        problem.channels)
 
 
 def _fit_once(problem: Problem, free: list[str], frozen: dict, latency: int, x0: np.ndarray, v0: np.ndarray,
@@ -648,7 +196,7 @@ def _fit_once(problem: Problem, free: list[str], frozen: dict, latency: int, x0:
         if xv.size:
             dr = [np.concatenate(rows[nx + comp]) - r for comp in range(FREE_STATE)]
             # a window's velocity moves only its own rows: map each velocity column to its window's rows
-            owners = _row_owners(problem)
+            owners = row_owners(problem)
             for col in range(xv.size):
                 comp, window = col % FREE_STATE, col // FREE_STATE
                 sel = owners == window
@@ -656,7 +204,7 @@ def _fit_once(problem: Problem, free: list[str], frozen: dict, latency: int, x0:
         return jac
 
     x_start = np.concatenate([x0, v0])
-    rows = _window_rows(problem)
+    rows = window_rows(problem)
     costs = 0.5 * np.sum(flat(x_start).reshape(-1, rows) ** 2, axis=1)
     norm = WindowCauchy(rows, max(ROBUST_C_FACTOR * float(np.median(costs)), 1e-9))
     output = io.StringIO()
@@ -683,60 +231,6 @@ def _fit_once(problem: Problem, free: list[str], frozen: dict, latency: int, x0:
                {"objective": [float(o) for o in result.extras.get("objective", [])],
                 "candidate": [np.asarray(c, np.float64).reshape(-1)[:nx] for c in result.extras.get("candidate", [])],
                 "message": lines[-1] if lines else ""})
-
-
-def _row_owners(problem: Problem) -> np.ndarray:
-    """For each row of the flat residual: the index of its window among the free-velocity windows (-1: none)."""
-    owners, window = [], 0
-    per = len(np.arange(problem.settings.residual_every, problem.steps + 1, problem.settings.residual_every))
-    width = len(problem.channels)
-    for i, w in enumerate(problem.fit_windows):
-        n = w.starts.size
-        if problem.free_velocity[i]:
-            owners.append(np.repeat(np.arange(window, window + n), per * width))
-            window += n
-        else:
-            owners.append(np.full(n * per * width, -1))
-    return np.concatenate(owners)
-
-
-def rms(vectors: list[np.ndarray]) -> float:
-    v = np.concatenate([np.asarray(x).reshape(-1) for x in vectors])
-    return float(np.sqrt(np.mean(v ** 2))) if v.size else float("nan")
-
-
-def intervals(fit: Fit, count: int) -> np.ndarray:
-    """95 % half-widths of the fit's first ``count`` parameters from ``sysid.calculate_intervals`` (residuals
-    taken as independent: inf where J^T J is singular along a parameter)."""
-    from mujoco import sysid
-
-    with np.errstate(invalid="ignore", divide="ignore"):  # an all-zero J^T J: every interval infinite
-        _, half = sysid.calculate_intervals([np.concatenate(fit.residuals)], fit.jacobian)
-    return np.nan_to_num(np.asarray(half, np.float64)[:count], nan=np.inf)
-
-
-def window_intervals(fit: Fit, problem: Problem, count: int) -> np.ndarray:
-    """95 % half-widths that take each window as one independent sample (a cluster-robust "sandwich"
-    covariance (J^T J)^-1 (sum_w J_w^T r_w r_w^T J_w) (J^T J)^-1, G / (G - 1) corrected, normal quantile).
-    A window's residuals are not independent: the error of its logged initial state (sensor noise, the
-    knee wheels' unlogged rates) moves all of them together, so the independent-residual interval of
-    ``calculate_intervals`` is too narrow; windows are independent of each other."""
-    r = np.concatenate(fit.residuals)
-    j = fit.jacobian
-    per = len(np.arange(problem.settings.residual_every, problem.steps + 1, problem.settings.residual_every))
-    rows = per * len(problem.channels)
-    g = r.size // rows
-    h = j.T @ j
-    try:
-        h_inv = np.linalg.pinv(h, rcond=1e-15, hermitian=True)
-    except np.linalg.LinAlgError:
-        return np.full(count, np.inf)
-    meat = np.zeros_like(h)
-    for w in range(g):
-        s = j[w * rows:(w + 1) * rows].T @ r[w * rows:(w + 1) * rows]
-        meat += np.outer(s, s)
-    cov = h_inv @ meat @ h_inv * (g / max(g - 1, 1))
-    return 1.959963984540054 * np.sqrt(np.maximum(np.diag(cov)[:count], 0.0))
 
 
 def _groups(problem: Problem) -> list[list[tuple[int, np.ndarray]]]:
@@ -770,7 +264,7 @@ def jackknife_half_widths(problem: Problem, free: list[str], frozen: dict, laten
     refits, steps = [], []
     r = np.concatenate(fit.residuals)
     j = fit.jacobian
-    rows = _window_rows(problem)
+    rows = window_rows(problem)
     offsets = np.cumsum([0] + [w.starts.size for w in problem.fit_windows])
     for group in groups:
         keep = np.ones(r.size, bool)
@@ -793,10 +287,6 @@ def jackknife_half_widths(problem: Problem, free: list[str], frozen: dict, laten
     if not steps:
         return np.full(fit.x.size, np.inf)
     return np.maximum(_jackknife(np.stack(refits)), _jackknife(np.stack(steps)))
-
-
-# the parameters released only once the others have converged (their valley with the payload is narrow)
-GEOMETRY = ("payload_offset_x_m", "payload_offset_y_m", "thigh_length_error_m", "shank_length_error_m")
 
 
 def staged_fit(problem: Problem, free: list[str], frozen: dict, latency: int, x0: np.ndarray, v0: np.ndarray,
@@ -846,8 +336,33 @@ def _profile(problem: Problem, first: Problem | None, free: list[str], frozen: d
     return profile, fits
 
 
-def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings, progress=None) -> dict:
-    """The fit of ``asked`` (``--params``) to ``logs``: the ``identified.json`` document (module docstring)."""
+class Identification(NamedTuple):
+    """What ``identify`` found."""
+
+    document: dict  # identified.json (module docstring; export.write_outputs writes it)
+    held_out: list  # per log: the held-out window's logged, nominal and fitted signals (fit.png, fit_traces.csv)
+    fit: Fit  # the final fit at the chosen latency
+    free: list  # the fitted parameter names, in the order of fit.x
+    half_widths: np.ndarray  # (len(free),) their 95 % half-widths
+    initial: dict  # name -> the nominal value each free parameter started from
+    latency: int  # the chosen latency [control steps]
+
+
+def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings, progress=None) -> Identification:
+    """Fit ``asked`` (``--params``) to ``logs``.
+
+    Args:
+      logs: the robot's logs (``log.RobotLog``, checked by ``check_logs``).
+      asked: the names ``--params`` gave (``keys.parse_params``).
+      settings: the windows and the optimiser (``keys.Settings``).
+      progress: a callable taking one line, or None.
+
+    Returns:
+      An ``Identification``: the identified.json document and what the plots and the correlation need.
+
+    Raises:
+      IdentifyError: bad logs for the asked keys, or none of them identifiable.
+    """
     say = progress or (lambda line: None)
     names, profile_latency = fit_keys(asked, settings.per_leg)
     check_logs(logs, names, profile_latency, settings)
@@ -951,10 +466,8 @@ def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings,
         "settings": {**{k: v for k, v in settings._asdict().items() if k != "robot"}, "threads": None},
         "warnings": warnings,
     }
-    extras = {"held_out": held_out_signals(problem, nominal, fitted_values, best, held_nominal, held_fitted),
-              "fit": fit, "free": free,
-              "half_widths": half, "initial": {n: nominal[n] for n in free}, "latency": int(best)}
-    return doc, extras
+    return Identification(doc, held_out_signals(problem, nominal, fitted_values, best, held_nominal, held_fitted), fit,
+                          free, half, {n: nominal[n] for n in free}, int(best))
 
 
 def held_out_signals(problem: Problem, nominal: dict, fitted: dict, latency: int, held_nominal=None,

@@ -83,7 +83,7 @@ def sensed_columns(qpos: np.ndarray, qvel: np.ndarray, index: robot.ModelIndex, 
 
 
 def terrain_metadata(scenario_name: str, variant: str | None, slope_deg: float | None) -> dict:
-    """The log's ``terrain`` entry: the ground of the paper's scenario (its ramps), as ``fit.environment`` rebuilds it."""
+    """The log's ``terrain`` entry: the ground of the paper's scenario (its ramps), as ``windows.environment`` rebuilds it."""
     if scenario_name != "wheeled_slope":
         return {"scenario": scenario_name}
     return {"scenario": scenario_name, "variant": variant, "slope_deg": float(slope_deg)}

@@ -194,6 +194,25 @@ def _paper_file():
     return robot_file.load_robot(PAPER_ROBOT_PATH)
 
 
+def robot_option(path: str | None, flag: str = "--robot"):
+    """The ``Robot`` a command's robot-file option names: None without one, and None for the paper's robot (the
+    default every layer resolves alike).
+
+    Raises:
+      robot_file.RobotError: the file is refused: ``{flag}: {path}: why``, in one line.
+    """
+    from tecvp_jax.model import robot_file
+
+    if path is None:
+        return None
+    try:
+        value = Robot.load(path)
+    except robot_file.RobotError as error:
+        text = str(error)
+        raise robot_file.RobotError(f"{flag}: {text if text.startswith(path) else f'{path}: {text}'}") from None
+    return None if value == paper_robot() else value
+
+
 @functools.lru_cache(maxsize=1)
 def paper_robot() -> Robot:
     """The robot of the paper (``robots/paper_hexapod.yaml``): the default of every command."""

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 
 import jax
@@ -174,6 +175,29 @@ def load_gains(path: str, controller: str, robot=None, any_robot: bool = False):
     None: the paper's): refused if tuned for another robot unless ``any_robot`` (``check_robot``). The file is
     JSON, or the YAML or ROS 2 parameter file of ``tecvp export`` (``gains_document``)."""
     return checked_gains(gains_document(path), path, controller, robot, any_robot)[0]
+
+
+def gains_or_named_set(text: str, controller: str, robot=None, any_robot: bool = False, flag: str = "--gains"):
+    """What an option that takes "a gains file or a named gain set" means: the gains file at ``text`` if one exists
+    (``load_gains``), else the gain set of that name (``tuned``, ``table3``, ...), scaled to ``robot``.
+
+    Returns:
+      (the gain pytree of ``controller``, the file's absolute path or the set's name).
+
+    Raises:
+      GainsFileError: the file is refused (its one line, after ``flag`` where one is given), or ``text`` is neither
+        a file nor a set.
+    """
+    if os.path.exists(text):
+        try:
+            return load_gains(text, controller, robot=robot, any_robot=any_robot), os.path.abspath(text)
+        except GainsFileError as error:
+            raise GainsFileError(f"{flag} {error}" if flag else str(error)) from None
+    sets = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
+    if text in sets:
+        return gains_lib.named_gain_set(controller, text, robot)[0], text
+    raise GainsFileError(f"{flag + ': ' if flag else ''}{text} is neither a gains file nor a named gain set "
+                         f"({', '.join(sorted(sets))})")
 
 
 def save_gains(path: str, gains, **extra) -> None:

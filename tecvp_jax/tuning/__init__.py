@@ -3,7 +3,10 @@ without one (``defaults``), gain spaces and samplers (``gain_space``), the objec
 (``objective``), scenario aggregation, CVaR, success rates and risk ranking (``risk``), chunked batch
 evaluation (``evaluate``) and where its chunks run: this process or a Ray cluster (``executor``), scoring
 and ranking evaluated gain sets, shared by the jobs (``scoring``), the tuners as pure state machines
-(``tuners``), successive halving over draws (``halving``), failing draws by index and the perturbations of a replay (``replay``), and the ``sweep``,
-``tune``, ``compare`` and ``robustness`` jobs, and the report.html of each (``html_reports``).
+(``tuners``), successive halving over draws (``halving``), failing draws by index and the perturbations of a
+replay (``replay``), and the ``sweep``, ``tune``, ``compare`` and ``robustness`` jobs, and the report.html of
+each (``html_reports``). ``tune`` is split by role: the loop (``tune``), its state and checkpoint
+(``tune_checkpoint``), the choice of the exported set and its test verdict (``selection``) and report.md
+(``tune_report``).
 
 May import every layer below it: ``model``, ``control``, ``sim``, ``store`` and ``report``."""

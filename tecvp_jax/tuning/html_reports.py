@@ -525,7 +525,7 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
         bound = test.get("delay_bound_ms")
         rows = []
         for r in test["scenarios"]:
-            label = r["scenario"]  # the test block's rows carry their scenario's label (tune.test_verdict)
+            label = r["scenario"]  # the test block's rows carry their scenario's label (selection.test_verdict)
             margin = r.get("nominal_delay_margin_ms")
             if margin is not None and bound is not None and margin >= bound:
                 margin = f"{margin:g}+"

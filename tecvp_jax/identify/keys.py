@@ -1,0 +1,111 @@
+"""What ``tecvp identify`` fits and how: the perturbation keys it can fit (``Key``: bounds, nominal, scale), the
+names ``--params`` takes and what they expand to, and the fit's settings (``Settings``)."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from tecvp_jax._errors import TecvpError
+from tecvp_jax.model import robot
+
+
+class IdentifyError(TecvpError, ValueError):
+    """Bad input to the fit (one line) or nothing identifiable."""
+
+
+class Key(NamedTuple):
+    """A fit parameter: its perturbation key, search bounds, nominal value and scale (the finite-difference
+    step is ``FD_FRACTION`` of the scale)."""
+
+    name: str
+    low: float
+    high: float
+    nominal: float
+    scale: float
+
+
+# what `--params` takes -> the fit's parameters (perturbation keys of sim/perturbations.py)
+ASKABLE = ("payload_kg", "payload_offset_xy_m", "friction", "joint_damping_scale", "joint_armature_scale",
+           "motor_strength_scale", "latency_steps", "link_length_error_m")
+
+
+_KEYS = {
+    "payload_kg": Key("payload_kg", -10.0, 60.0, 0.0, 5.0),  # negative: the robot is lighter than its model
+    "payload_offset_x_m": Key("payload_offset_x_m", -0.3, 0.3, 0.0, 0.05),
+    "payload_offset_y_m": Key("payload_offset_y_m", -0.3, 0.3, 0.0, 0.05),
+    "friction": Key("friction", 0.05, 2.0, 1.0, 0.3),  # nominal: the MJCF's 1.0
+    "joint_damping_scale": Key("joint_damping_scale", 0.05, 10.0, 1.0, 0.3),
+    "joint_armature_scale": Key("joint_armature_scale", 0.05, 10.0, 1.0, 0.3),
+    "motor_strength_scale": Key("motor_strength_scale", 0.3, 2.0, 1.0, 0.1),
+    "thigh_length_error_m": Key("thigh_length_error_m", -0.05, 0.05, 0.0, 0.005),
+    "shank_length_error_m": Key("shank_length_error_m", -0.05, 0.05, 0.0, 0.005),
+}
+
+
+EXPANDS = {"payload_offset_xy_m": ("payload_offset_x_m", "payload_offset_y_m"),
+           "link_length_error_m": ("thigh_length_error_m", "shank_length_error_m")}
+
+
+# the parameters released only once the others have converged (their valley with the payload is narrow)
+GEOMETRY = ("payload_offset_x_m", "payload_offset_y_m", "thigh_length_error_m", "shank_length_error_m")
+
+
+def fit_keys(asked: list[str], per_leg: bool) -> tuple[list[str], bool]:
+    """(the fit's continuous parameter names, whether latency is profiled) of ``--params``."""
+    names, latency = [], False
+    for key in asked:
+        if key == "latency_steps":
+            latency = True
+            continue
+        for name in EXPANDS.get(key, (key,)):
+            if per_leg and name in ("thigh_length_error_m", "shank_length_error_m"):
+                names += [f"{name}.{leg}" for leg in robot.LEG_NAMES]
+            else:
+                names.append(name)
+    return names, latency
+
+
+def key_of(name: str) -> Key:
+    base = name.split(".")[0]
+    k = _KEYS[base]
+    return k._replace(name=name)
+
+
+def parse_params(text: str) -> list[str]:
+    """``--params KEY[,KEY...]`` checked: known keys, none twice."""
+    keys = [k.strip() for k in text.split(",") if k.strip()]
+    if not keys:
+        raise IdentifyError(f"--params: give at least one of {', '.join(ASKABLE)}")
+    for k in keys:
+        if k not in ASKABLE:
+            raise IdentifyError(f"--params: unknown key {k!r}; allowed: {', '.join(ASKABLE)}")
+    if len(set(keys)) != len(keys):
+        raise IdentifyError("--params: a key is given twice")
+    return keys
+
+
+class Settings(NamedTuple):
+    window_s: float = 0.02  # the replayed windows of the final fit [s]
+    stride_s: float = 0.1  # one window every stride_s [s]
+    residual_every: int = 2  # compare every k-th step of a window
+    max_latency_steps: int = 5
+    max_iters: int = 30
+    per_leg: bool = False
+    threads: int = 0  # 0: backend_mujoco.thread_count()
+    coarse_window_s: float = 0.02  # the first fit's windows (the same starts), 0: none
+    starts_window_s: float | None = None  # the window length that places the starts (default window_s)
+    robot: object = None  # the model.robot.Robot of the logs (``--robot``; None: the paper's)
+
+    @property
+    def dt_s(self) -> float:
+        """The robot's control period, the logs' row spacing [s]."""
+        return robot.resolve(self.robot).control_dt_s
+
+
+def coarse(settings: Settings) -> Settings | None:
+    """The settings of the first, short-window fit (None when ``coarse_window_s`` is 0 or not shorter)."""
+    if not 0 < settings.coarse_window_s < settings.window_s:
+        return None
+    every = max(1, int(round(settings.residual_every * settings.coarse_window_s / settings.window_s)))
+    return settings._replace(window_s=settings.coarse_window_s, residual_every=every,
+                             starts_window_s=settings.window_s)

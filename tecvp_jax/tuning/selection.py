@@ -1,0 +1,388 @@
+"""Which candidate a tune exports, and whether it holds on the test draws: the candidates of every tuner
+(``candidates_of``), their numbers on the validation draws under ``tune.constraints`` (``select``, with the delay
+margin searched for the finalists: ``delay_margins``), the test verdict scenario by scenario (``test_verdict``) and
+the blocks of ``best_gains.json`` that record them."""
+
+from __future__ import annotations
+
+import time
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from tecvp_jax.sim import perturbations as pert
+from tecvp_jax.tuning import config, replay, scoring, tuners
+from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import objective as obj
+from tecvp_jax.tuning.tune_checkpoint import ScreenState
+
+
+def scenario_label(s: scoring.ScenarioRef) -> str:
+    """``wheeled_slope/all 8 deg``, ``tripod``: a scenario as plots and reports name it."""
+    return replay.scenario_label(s.name, s.variant, s.slope_deg)
+
+
+class Candidate(NamedTuple):
+    label: str  # "es best", "es #2", "cmaes final centre", ...
+    method: str
+    theta: np.ndarray
+    iteration: int
+    tuning_objective: float  # nan: never evaluated while tuning (a final centre)
+    tuning_status: str | None
+
+
+class Selection(NamedTuple):
+    """Which candidate is exported, and why."""
+
+    candidates: list  # [Candidate]
+    chosen: int
+    by: str  # "validation" | "tuning objective"
+    validation: Any = None  # scoring.Scored of the candidates on the validation draws
+    rank: np.ndarray | None = None  # each candidate's place in the validation ranking (0 best)
+    values: list | None = None  # per candidate: success_rate, routh_margin_tripod, delay_margin_ms
+    violation: np.ndarray | None = None  # per candidate: the sum of its relative shortfalls (0: meets all)
+    finalists: tuple = ()
+    met: bool | None = None  # constraints given: whether the chosen candidate meets them all
+    seconds: dict | None = None  # wall time of the selection's parts: validation_s, margins_s
+
+    @property
+    def best(self) -> Candidate:
+        return self.candidates[self.chosen]
+
+
+def search_centre(state) -> np.ndarray:
+    """Where a tuner's search stands: CMA-ES's mean, the ES's (or gradient descent's) theta, the screen's best."""
+    if isinstance(state, ScreenState):
+        return np.array(state.best.theta, np.float64)
+    return np.array(state.mean if isinstance(state, (tuners.CmaesState, tuners.IpopState)) else state.theta,
+                    np.float64)
+
+
+def candidates_of(phases: dict, order: list, with_pools: bool) -> list[Candidate]:
+    """Each tuner's candidates, distinct: its pool (``with_pools``; else its best point alone) and its final
+    centre (``with_pools`` only)."""
+    out = []
+    for method in order:
+        phase = phases[method]
+        pool = phase.pool
+        for j in range(len(pool.objective) if with_pools else 0):
+            out.append(Candidate(f"{method} best" if j == 0 else f"{method} #{j + 1}", method, pool.thetas[j],
+                                 int(pool.iteration[j]), float(pool.objective[j]), obj.STATUSES[int(pool.status[j])]))
+        if not with_pools:
+            best = phase.best
+            out.append(Candidate(f"{method} best", method, best.theta, best.iteration, best.objective,
+                                 obj.STATUSES[best.status]))
+        else:
+            out.append(Candidate(f"{method} final centre", method, search_centre(phase.state), phase.iteration,
+                                 float("nan"), None))
+    distinct = []
+    for c in out:
+        if not any(np.array_equal(c.theta, d.theta) for d in distinct):
+            distinct.append(c)
+    return distinct
+
+
+def candidate_success_rate(scored: scoring.Scored, g: int) -> float:
+    """The success rate of gain set ``g`` that constraints check: its worst scenario's share of draws that end
+    ok (a scenario is one entry of ``scenarios:`` at one slope)."""
+    return float(scored.worst_scenario_success_rate[g])
+
+
+def shortfalls(c: config.Constraints, values: dict) -> dict:
+    """Per constraint given: 0 where ``values`` meet it, else by how much they miss it, relative to the bound
+    (the success rate's absolutely); inf for a delay margin that was not measured. A delay margin of None
+    (not ok even at 0 ms) counts as -1 ms."""
+    out = {}
+    if c.min_success_rate is not None:
+        out["min_success_rate"] = max(0.0, c.min_success_rate - values["success_rate"])
+    if c.min_routh_margin is not None:
+        v = values["routh_margin_tripod"]
+        out["min_routh_margin"] = (np.inf if not np.isfinite(v) else
+                                   max(0.0, (c.min_routh_margin - v) / (c.min_routh_margin or 1.0)))
+    if c.min_delay_margin_ms is not None:
+        if "delay_margin_ms" not in values:
+            out["min_delay_margin_ms"] = np.inf
+        else:
+            v = -1.0 if values["delay_margin_ms"] is None else values["delay_margin_ms"]
+            out["min_delay_margin_ms"] = max(0.0, (c.min_delay_margin_ms - v) / (c.min_delay_margin_ms or 1.0))
+    return out
+
+
+def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps: int | None = None,
+                  nominal: bool = False) -> list:
+    """The delay margin [ms] of each gain row on the draws of ``draw_spec``, with the machinery of ``tecvp
+    robustness`` (its program with the latency range widened to 0-``MAX_DELAY_STEPS`` steps): every draw's
+    control delay set to k steps for k = 0, 1, ...; the margin is the largest k x the time step up to which
+    the row's success rate over the draws (every scenario and slope) stays >= ``threshold`` (None: not even
+    at 0). A row leaves the search at its first failing k; the search ends when none is left.
+
+    ``nominal``: the nominal robot instead of the draws (``draw_spec`` unused), and every scenario and slope
+    must end ok (``threshold`` 1): ``tecvp robustness``'s delay margin."""
+    from tecvp_jax.tuning import robustness
+
+    wide = robustness.search_spec(cfg.perturbation_spec)
+    step_ms = 1e3 * float(ev.mj_model(wide, cfg.robot_value).opt.timestep)
+    last = robustness.MAX_DELAY_STEPS if max_steps is None else min(max_steps, robustness.MAX_DELAY_STEPS)
+    if nominal:  # every delay of every row at once: a few full chunks instead of many small ones
+        scans = nominal_delay_scan(cfg, np.atleast_2d(flats), last)
+        return [None if any(k is None for k in scan) else min(scan) * step_ms for scan in scans]
+    setups = []
+    for scen in cfg.scenarios:
+        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
+        base = [pert.draw(draw_spec, d, prog.start_contacts_xy) for d in range(draw_spec.samples)]
+        terrains = [ev.terrain_for(prog, slope) for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0])]
+        setups.append((prog, terrains, base))
+    margins, alive = [None] * len(flats), list(range(len(flats)))
+    for k in range(last + 1):
+        ok = {g: [] for g in alive}
+        for prog, terrains, base in setups:  # every slope of a scenario in one call: fuller chunks
+            rows = [(g, terrain, p._replace(latency_steps=np.asarray(k))) for terrain in terrains for g in alive
+                    for p in base]
+            metrics = ev.evaluate_rows(prog, flats[[g for g, _, _ in rows]], [t for _, t, _ in rows],
+                                       pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
+                                       stop_fallen=cfg.early_stop, pad=chunk_padding(cfg))
+            for (g, _, _), status in zip(rows, metrics["status"]):
+                ok[g].append(int(status) == 0)
+        for g in list(alive):
+            if np.mean(ok[g]) < threshold - 1e-12:
+                alive.remove(g)
+            else:
+                margins[g] = k * step_ms
+        if not alive:
+            break
+    return margins
+
+
+def draw_spec_of(cfg, block):
+    """The perturbation spec of ``tune.validation`` or ``tune.test``: the config's ranges, its samples and seed."""
+    return cfg.perturbation_spec._replace(samples=block.samples, seed=block.seed)
+
+
+def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
+    """The exported candidate. Without validation: the best point of the tuners by tuning objective (status
+    first; ties: the configured method's). With validation: every candidate on the validation draws, ranked
+    there (``Scored.order``: the objective after ``objective.min_success_rate``); with constraints, the
+    finalists for the delay margin are the ``finalists`` best by (misses a constraint, how much, validation
+    rank), and the exported one is the first by that order among those that meet every constraint, or the
+    least-violating one if none does (``met`` False)."""
+    t, space = cfg.tune, cfg.space
+    if t.validation is None:
+        cands = candidates_of(phases, order, with_pools=False)
+        keys = [tuners.rank_key(c.tuning_objective, obj.STATUSES.index(c.tuning_status)) for c in cands]
+        return Selection(cands, min(range(len(cands)), key=lambda i: (keys[i], i)), "tuning objective")
+    cands = candidates_of(phases, order, with_pools=True)
+    spec = draw_spec_of(cfg, t.validation)
+    if note is not None:
+        note(f"[validation] {len(cands)} candidates on {spec.samples} draws (seed {spec.seed})")
+    flats = space.to_flat(np.exp(np.stack([c.theta for c in cands])))
+    started = time.perf_counter()
+    scored = evaluate.scored(flats, draw_spec=spec)
+    seconds = {"validation_s": time.perf_counter() - started, "margins_s": 0.0}
+    rank = np.empty(len(cands), np.int64)
+    rank[scored.order()] = np.arange(len(cands))
+    values = [{"success_rate": candidate_success_rate(scored, g),
+               "routh_margin_tripod": float(scored.margins["routh_margin_tripod"][g])} for g in range(len(cands))]
+    c = t.constraints
+    if c is None:
+        return Selection(cands, int(np.argmin(rank)), "validation", scored, rank, values, seconds=seconds)
+    cheap = [sum(x for key, x in shortfalls(c, v).items() if key != "min_delay_margin_ms") for v in values]
+    by_cheap = sorted(range(len(cands)), key=lambda g: (cheap[g] > 0, cheap[g], rank[g]))
+    finalists = ()
+    if c.min_delay_margin_ms is not None:
+        finalists = tuple(by_cheap[:t.validation.finalists])
+        threshold = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
+        if note is not None:
+            note(f"[validation] the delay margin of {len(finalists)} finalist(s), up to {t.validation.max_delay_ms} ms")
+        started = time.perf_counter()
+        step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
+        cap = int(round(t.validation.max_delay_ms / step_ms))
+        for g, margin in zip(finalists, delay_margins(cfg, flats[list(finalists)], spec, threshold, cap,
+                                                      nominal=c.delay_margin_on == "nominal")):
+            values[g]["delay_margin_ms"] = margin
+        seconds["margins_s"] = time.perf_counter() - started
+    violation = np.array([sum(shortfalls(c, v).values()) for v in values])
+    chosen = min(range(len(cands)), key=lambda g: (violation[g] > 0, violation[g], rank[g]))
+    return Selection(cands, chosen, "validation", scored, rank, values, violation, finalists,
+                     bool(violation[chosen] == 0), seconds)
+
+
+def chunk_padding(cfg) -> str:
+    """How the delay searches pad their chunks: to the next power of two where fallen rollouts stop early (the
+    mission recipe's runs), else to ``batch_size`` (the chunk shapes the earlier committed tunes ran)."""
+    return "power_of_two" if cfg.early_stop else "batch"
+
+
+class TestVerdict(NamedTuple):
+    """Whether the exported set meets every constraint on the test draws, scenario by scenario.
+
+    ``scenarios``: per scenario {scenario (label), ok, trials, success_rate, wilson_low, wilson_high,
+    success_met, delay_ok, delay_success_rate, delay_met}; the delay columns are every test draw with its control
+    delay set to the constraint's bound (absent without that constraint); with ``delay_margin_on: nominal``,
+    ``nominal_delay_margin_ms`` (the nominal robot's, searched up to the bound) and ``delay_met`` instead."""
+
+    met: bool
+    scenarios: list
+    min_success_rate: float | None
+    delay_bound_ms: float | None
+    delay_steps: int | None
+    routh_margin: float
+    routh_met: bool | None
+    sentence: str
+
+
+def _wide_program_ok(cfg, flats: np.ndarray, draws_of) -> list:
+    """Per scenario entry: (slopes, G, D) bool, whether each gain row of ``flats`` (G, n) ends ok on each slope
+    with each of the D draws ``draws_of(program)`` (``Perturbation``s) gives, run through ``tecvp robustness``'s
+    wide-latency program (every slope, row and draw of a scenario in one call)."""
+    from tecvp_jax.tuning import robustness
+
+    wide = robustness.search_spec(cfg.perturbation_spec)
+    out = []
+    for scen in cfg.scenarios:
+        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
+        draws = draws_of(prog)
+        slopes = cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]
+        rows = [(ev.terrain_for(prog, slope), g, p) for slope in slopes for g in range(len(flats)) for p in draws]
+        metrics = ev.evaluate_rows(prog, flats[[g for _, g, _ in rows]], [t for t, _, _ in rows],
+                                   pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
+                                   stop_fallen=cfg.early_stop, pad=chunk_padding(cfg))
+        out.append(np.asarray(metrics["status"]).reshape(len(slopes), len(flats), len(draws)) == 0)
+    return out
+
+
+def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
+    """Per gain row, per scenario (entry x slope, in ``Scored`` order): (ok count, draws) with every draw of
+    ``draw_spec``'s control delay set to ``steps`` (``tecvp robustness``'s wide-latency program)."""
+    out = [[] for _ in flats]
+    for ok in _wide_program_ok(cfg, flats, lambda prog: [
+            pert.draw(draw_spec, d, prog.start_contacts_xy)._replace(latency_steps=np.asarray(steps))
+            for d in range(draw_spec.samples)]):
+        for j in range(ok.shape[0]):
+            for g in range(len(flats)):
+                out[g].append((int(ok[j, g].sum()), draw_spec.samples))
+    return out
+
+
+def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
+    """Per scenario (entry x slope, in ``Scored`` order): the nominal robot's delay margin [steps] of the gain
+    row ``flat`` (n,), searched up to ``steps`` (the largest k such that every delay 0..k ends ok; None: not
+    even 0); of each row for ``flat`` (G, n). ``tecvp robustness``'s wide-latency program, every k and row of
+    a scenario in one call."""
+    from tecvp_jax.tuning import robustness
+
+    flats = np.atleast_2d(np.asarray(flat))
+    nominal = pert.nominal_draw(robustness.search_spec(cfg.perturbation_spec))
+    delays = [nominal._replace(latency_steps=np.asarray(k)) for k in range(steps + 1)]
+    out = [[] for _ in flats]
+    for ok in _wide_program_ok(cfg, flats, lambda prog: delays):
+        for j in range(ok.shape[0]):
+            for g in range(len(flats)):
+                failing = np.flatnonzero(~ok[j, g])
+                out[g].append(steps if not len(failing) else (None if failing[0] == 0 else int(failing[0]) - 1))
+    return out if np.ndim(flat) == 2 else out[0]
+
+
+def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) -> TestVerdict:
+    """The exported set (row 0 of ``test``) against ``tune.constraints`` on the test draws: each scenario's
+    success rate (with its 95 % Wilson interval), each scenario at the delay bound (``delay``: row 0 of
+    ``delay_rows_ok``; with ``constraints.delay_margin_on: nominal``, ``nominal_delay_scan``'s margins in
+    steps), the Routh margin; and the one sentence that says so."""
+    from tecvp_jax.tuning import robustness
+
+    c = cfg.tune.constraints
+    nominal = c.delay_margin_on == "nominal"
+    rate = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
+    ok = test.rollout_status == 0
+    rows = []
+    for k, ref in enumerate(test.scenarios):
+        mine = (test.evaluation.gain_set == 0) & (test.scenario_of_rollout == k)
+        good, trials = int(ok[mine].sum()), int(mine.sum())
+        low, high = robustness.wilson_interval(good, trials)
+        label = scenario_label(ref)
+        row = {"scenario": label, "ok": good, "trials": trials, "success_rate": good / trials, "wilson_low": low,
+               "wilson_high": high, "success_met": good / trials >= rate - 1e-12}
+        if delay is not None and nominal:
+            margin = None if delay[k] is None else delay[k] * step_ms
+            row.update(nominal_delay_margin_ms=margin,
+                       delay_met=margin is not None and margin >= c.min_delay_margin_ms - 1e-9)
+        elif delay is not None:
+            d_ok, d_trials = delay[k]
+            row.update(delay_ok=d_ok, delay_success_rate=d_ok / d_trials, delay_met=d_ok / d_trials >= rate - 1e-12)
+        rows.append(row)
+    routh = float(test.margins["routh_margin_tripod"][0])
+    routh_met = None if c.min_routh_margin is None else bool(np.isfinite(routh) and routh >= c.min_routh_margin)
+    misses = []
+    bound = c.min_delay_margin_ms or 0
+    delay_check = (("delay_met", "nominal_delay_margin_ms", f"a nominal delay margin below {bound:g} ms") if nominal
+                   else ("delay_met", "delay_ok", f"below {rate:.0%} ok with a {bound:g} ms control delay"))
+    for met, count, what in (("success_met", "ok", f"below {rate:.0%} ok"), delay_check):
+        failed = sorted((r for r in rows if r.get(met) is False), key=lambda r: -1 if r[count] is None else r[count])
+        if failed:
+            worst = ", ".join(f"{r['scenario']} " + (f"{'-' if r[count] is None else format(r[count], 'g')} ms"
+                                                     if count == "nominal_delay_margin_ms" else
+                                                     f"{r[count]}/{r['trials']}") for r in failed[:3])
+            misses.append(f"{what} on {len(failed)} of {len(rows)} scenarios ({'worst: ' if len(failed) > 3 else ''}"
+                          f"{worst})")
+    if routh_met is False:
+        misses.append(f"Routh margin {routh:.3g} < {c.min_routh_margin:g}")
+    n, draws = len(rows), cfg.tune.test.samples
+    delay_steps = None if delay is None else int(round(c.min_delay_margin_ms / step_ms))
+    if not misses:
+        worst = min(rows, key=lambda r: (r["success_rate"], r.get("delay_success_rate", 1.0)))
+        sentence = (f"The exported gains met every constraint on the {draws} test draws, on each of the {n} scenarios: "
+                    f">= {rate:.0%} ok" + ((f", a nominal delay margin >= {bound:g} ms" if nominal else
+                                            f", also with a {bound:g} ms control delay") if delay else "")
+                    + (f", Routh margin {routh:.3g} >= {c.min_routh_margin:g}" if routh_met else "")
+                    + f" (lowest: {worst['scenario']}, {worst['ok']}/{worst['trials']} ok).")
+    else:
+        sentence = f"The exported gains did NOT meet every constraint on the {draws} test draws: " + "; ".join(misses) + "."
+    return TestVerdict(not misses, rows, rate, c.min_delay_margin_ms, delay_steps, routh, routh_met, sentence)
+
+
+def _row_numbers(scored: scoring.Scored, g: int) -> dict:
+    out = {"objective": scoring.clean(scored.objective[g]), "status": obj.STATUSES[scored.status[g]]}
+    if scored.perturbed:
+        out["success_rate"] = scoring.clean(candidate_success_rate(scored, g))
+    return out
+
+
+def validation_block(cfg, selection: Selection) -> dict:
+    """best_gains.json's ``validation``: every candidate's numbers on the validation draws and the choice."""
+    v, s = cfg.tune.validation, selection
+    rows = []
+    for g, c in enumerate(s.candidates):
+        row = {"label": c.label, "method": c.method, "iteration": c.iteration,
+               "tuning_objective": scoring.clean(c.tuning_objective), "tuning_status": c.tuning_status,
+               "rank": int(s.rank[g]), **_row_numbers(s.validation, g),
+               "routh_margin_tripod": scoring.clean(s.values[g]["routh_margin_tripod"])}
+        if s.finalists:
+            row["finalist"] = g in s.finalists
+            row["delay_margin_ms"] = scoring.clean(s.values[g].get("delay_margin_ms"))
+        if s.violation is not None:
+            row["violation"] = scoring.clean(s.violation[g])
+        rows.append(row)
+    return {"samples": v.samples, "seed": v.seed, "candidates": rows, "chosen": s.best.label}
+
+
+def constraints_block(cfg, selection: Selection) -> dict:
+    """best_gains.json's ``constraints``: the bounds, the exported set's values and whether it meets them."""
+    c, s = cfg.tune.constraints, selection
+    values = s.values[s.chosen]
+    on = {} if c.delay_margin_on == "validation_draws" else {"delay_margin_on": c.delay_margin_on}
+    return {"bounds": {k: v for k, v in c.model_dump().items() if v is not None and k.startswith("min_")}, **on,
+            "values": {k: scoring.clean(v) for k, v in values.items()},
+            "shortfalls": {k: scoring.clean(v) for k, v in shortfalls(c, values).items()}, "met": s.met,
+            "finalists": [s.candidates[g].label for g in s.finalists]}
+
+
+def test_block(cfg, test: scoring.Scored, verdict: TestVerdict | None = None) -> dict:
+    """best_gains.json's ``test``: the exported set (and the start and reference) on the test draws, and with
+    constraints the verdict on them, scenario by scenario (``constraints_met``, ``verdict``, ``scenarios``)."""
+    out = {"samples": cfg.tune.test.samples, "seed": cfg.tune.test.seed, **_row_numbers(test, 0),
+           "start": _row_numbers(test, 1), "reference": _row_numbers(test, 2)}
+    if verdict is not None:
+        out.update(constraints_met=verdict.met, verdict=verdict.sentence,
+                   delay_bound_ms=verdict.delay_bound_ms, routh_margin_tripod=scoring.clean(verdict.routh_margin),
+                   scenarios=[{k: scoring.clean(v) if isinstance(v, float) else v for k, v in r.items()}
+                              for r in verdict.scenarios])
+    return out

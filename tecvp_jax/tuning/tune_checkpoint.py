@@ -1,0 +1,175 @@
+"""A tune's state as values, and its checkpoint: each tuner's run (``Phase``), its pool of candidates
+(``Pool``, ``pooled``), the Sobol screen's state, and ``checkpoint.npz`` (numeric arrays and one JSON text, loaded
+without pickle and rebuilt on the structure of a fresh tuner ``init``)."""
+
+from __future__ import annotations
+
+import os
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from tecvp_jax._errors import TecvpError
+from tecvp_jax.store import checkpoint as checkpoint_file
+from tecvp_jax.store import fingerprint, outputs
+from tecvp_jax.tuning import tuners
+
+CHECKPOINT = "checkpoint.npz"
+
+
+LEGACY_CHECKPOINT = "checkpoint.pkl"  # written by versions before issue 14; never unpickled
+
+
+CHECKPOINT_FORMAT = "tecvp-tune-checkpoint/4"
+
+
+POOL_FIELDS = ("thetas", "objective", "status", "iteration", "shortfall")
+
+
+class ResumeError(TecvpError, ValueError):
+    pass
+
+
+class Pool(NamedTuple):
+    """A tuner's best evaluated points by tuning objective (status first), best first: its candidates for
+    the validation draws."""
+
+    thetas: np.ndarray  # (k, d)
+    objective: np.ndarray  # (k,)
+    status: np.ndarray  # (k,) int64
+    iteration: np.ndarray  # (k,) int64
+    shortfall: np.ndarray | None = None  # (k,) the worst scenario's success rate below the minimum (None: 0s)
+
+
+def empty_pool(ndim: int) -> Pool:
+    return Pool(np.zeros((0, ndim)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+
+
+def pooled(pool: Pool, thetas, fitness: tuners.Fitness, iteration: int, size: int) -> Pool:
+    """The ``size`` best distinct points of ``pool`` and the newly evaluated ``thetas`` (ties: the earlier;
+    with feasibility ranking the success-rate shortfall first; rows that did not see every draw left out)."""
+    new = np.ones(len(fitness.objective), bool) if fitness.full is None else np.asarray(fitness.full, bool)
+    shortfall = np.zeros(len(new)) if fitness.shortfall is None else np.asarray(fitness.shortfall, np.float64)
+    thetas = np.concatenate([pool.thetas, np.asarray(thetas, np.float64)[new]])
+    objective = np.concatenate([pool.objective, np.asarray(fitness.objective, np.float64)[new]])
+    status = np.concatenate([pool.status, np.asarray(fitness.status, np.int64)[new]])
+    its = np.concatenate([pool.iteration, np.full(int(new.sum()), iteration, np.int64)])
+    earlier = np.zeros(len(pool.objective)) if pool.shortfall is None else pool.shortfall
+    short = np.concatenate([earlier, np.round(shortfall[new], 9)])
+    clean = np.where(np.isfinite(objective), objective, np.inf)
+    keep = []
+    for i in np.lexsort((np.arange(len(clean)), clean, status, short)):
+        if len(keep) == size:
+            break
+        if not any(np.array_equal(thetas[i], thetas[j]) for j in keep):
+            keep.append(i)
+    keep = np.array(keep, np.int64)
+    return Pool(thetas[keep], objective[keep], status[keep], its[keep], short[keep])
+
+
+class Phase(NamedTuple):
+    """One tuner's run: its state, budget, history rows (dicts) and candidates."""
+
+    method: str
+    state: Any  # tuners.EsState | tuners.CmaesState | tuners.GradientState
+    rollouts_used: int
+    history: tuple
+    finished: bool
+    pool: Pool
+
+    @property
+    def iteration(self) -> int:
+        return self.state.iteration
+
+    @property
+    def best(self) -> tuners.Best:
+        return self.state.best
+
+
+def checkpoint_contents(sha: str, phases: dict) -> tuple[dict, dict]:
+    """(JSON metadata, numeric arrays) of the tuning state ``phases`` (``checkpoint.save`` writes them): each
+    phase's tuner state as its leaves, its pool as arrays, the rest (budget, history) as JSON."""
+    meta = {"format": CHECKPOINT_FORMAT, "config_sha256": sha, "versions": fingerprint.numeric_versions(),
+            "phases": {}}
+    arrays = {}
+    for name, phase in phases.items():
+        leaves = tuners.leaves(phase.state)
+        arrays.update({f"{name}/state/{i}": leaf for i, leaf in enumerate(leaves)})
+        pool = phase.pool if phase.pool.shortfall is not None else phase.pool._replace(
+            shortfall=np.zeros(len(phase.pool.objective)))
+        arrays.update({f"{name}/pool/{key}": np.asarray(getattr(pool, key)) for key in POOL_FIELDS})
+        meta["phases"][name] = {"method": phase.method, "rollouts_used": phase.rollouts_used,
+                                "history": list(phase.history), "finished": phase.finished,
+                                "state_leaves": len(leaves)}
+    return meta, arrays
+
+
+def restored_phase(name: str, meta: dict, arrays: dict, fresh_state) -> Phase:
+    """Phase ``name`` of a checkpoint, its tuner state rebuilt on the structure of ``fresh_state`` (the
+    tuner's ``init``); a state that does not fit is refused in one line."""
+    entry = meta["phases"][name]
+    try:
+        stored = [arrays[f"{name}/state/{i}"] for i in range(entry["state_leaves"])]
+        state = tuners.from_leaves(fresh_state, stored)
+        pool = Pool(*[arrays[f"{name}/pool/{key}"] for key in POOL_FIELDS])
+    except (KeyError, ValueError, TypeError, IndexError):
+        raise ResumeError(f"--resume: the checkpoint's {name} state does not fit this config's tuner; run "
+                          "without --resume") from None
+    return Phase(entry["method"], state, int(entry["rollouts_used"]), tuple(entry["history"]),
+                 bool(entry["finished"]), pool)
+
+
+def save_checkpoint(out, sha, phases):
+    """Write ``phases`` to ``out``/checkpoint.npz (atomically) and claim it in the folder's record."""
+    checkpoint_file.save(os.path.join(out, CHECKPOINT), *checkpoint_contents(sha, phases))
+    outputs.claim(out, [CHECKPOINT])  # the folder's record of what tecvp wrote (store/outputs.py)
+
+
+def load_checkpoint(out, sha) -> tuple[dict, dict]:
+    """(meta, arrays) of the folder's checkpoint, refused in one line unless this config wrote it."""
+    path = os.path.join(out, CHECKPOINT)
+    if not os.path.exists(path):
+        legacy = os.path.exists(os.path.join(out, LEGACY_CHECKPOINT))
+        raise ResumeError(f"--resume: {out} holds no checkpoint ({CHECKPOINT})"
+                          + (f"; its {LEGACY_CHECKPOINT} of an older version is a pickle, which is never loaded "
+                             "(unpickling runs code)" if legacy else "") + "; run without --resume")
+    try:
+        meta, arrays = checkpoint_file.load(path)
+    except checkpoint_file.CheckpointError as error:
+        raise ResumeError(f"--resume: {error}") from None
+    if isinstance(meta, dict) and meta.get("config_sha256") == sha and meta.get("format") != CHECKPOINT_FORMAT:
+        raise ResumeError(f"--resume: the checkpoint in {out} was written by another version of tecvp tune (format "
+                          f"{meta.get('format')!r}, this one reads {CHECKPOINT_FORMAT!r}); run without --resume")
+    if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT or meta.get("config_sha256") != sha:
+        found = meta.get("config_sha256") if isinstance(meta, dict) else None
+        raise ResumeError(f"--resume: the checkpoint in {out} belongs to another config or robot (sha256 "
+                          f"{str(found or '?')[:12]}...); run without --resume or pick another --out")
+    differences = fingerprint.version_differences(meta.get("versions"))
+    if differences:
+        raise ResumeError(f"--resume: the checkpoint in {out} was written with other versions ({'; '.join(differences)}):"
+                          " the resumed tune would mix two versions' numbers; run without --resume (--overwrite), or "
+                          "reinstall those versions")
+    phases = meta.get("phases")
+    fields = {"method": str, "rollouts_used": int, "history": list, "finished": bool, "state_leaves": int}
+    if not isinstance(phases, dict) or not all(
+            isinstance(entry, dict) and all(isinstance(entry.get(k), t) for k, t in fields.items())
+            for entry in phases.values()):
+        raise ResumeError(f"--resume: the checkpoint in {out} is malformed (its phases are not a tune's); run "
+                          "without --resume (--overwrite)")
+    return meta, arrays
+
+
+SCREEN = "screen"
+SCREEN_COLUMNS = ("draws", "objective", "shortfall", "status", "place")  # ScreenState.rows (in the checkpoint)
+
+
+class ScreenState(NamedTuple):
+    """The Sobol screen's state: done (1) or not (0), its best point, and per raced row (the start first)
+    ``SCREEN_COLUMNS``."""
+
+    iteration: int
+    best: tuners.Best
+    rows: np.ndarray  # (count + 1, 5)
+
+
+STAGE_PREFIX = "stage_"  # a tune.stages entry's phase: stage_<name>
