@@ -13,6 +13,7 @@ __version__ = "0.1.0"
 
 _API = {
     "configure": "tecvp_jax._xla",
+    "TecvpError": "tecvp_jax._errors",
     "make_scenario": "tecvp_jax.sim.scenarios",
     "simulate": "tecvp_jax.sim.simulate",
     "SimulationResult": "tecvp_jax.sim.simulate",

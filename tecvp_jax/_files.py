@@ -7,11 +7,11 @@ bound on the work: one place for the checks that come before any parsing.
   bytes are ever read (a file that grows while it is read is still bounded).
 - ``check_input_file(path, what, error, max_bytes)``: the same checks without reading (for readers that take
   a path, such as ``numpy.load``).
-- ``parse_json(text, what, error, max_depth)``: strict JSON: duplicate keys, ``NaN``/``Infinity`` and
+- ``parse_json(text, where, error, max_depth)``: strict JSON: duplicate keys, ``NaN``/``Infinity`` and
   nesting deeper than ``max_depth`` are refused in one line (Python's parser would take the last of two keys,
   accept ``NaN``, and raise ``RecursionError`` on deep nesting).
 
-Every refusal is one line of ``error`` that names ``what`` and the path.
+Every refusal is one line of ``error`` that names the path (and, for the file checks, ``what`` it should be).
 """
 
 from __future__ import annotations
@@ -42,6 +42,10 @@ def check_input_file(path, what: str, error: type[Exception], max_bytes: int) ->
 
     Returns:
       The file's size [bytes].
+
+    Raises:
+      error: one line naming ``path``: it cannot be stat'ed, is not a regular file (a folder, a device, a FIFO,
+        a socket), or is larger than ``max_bytes``.
     """
     try:
         info = os.stat(path)
@@ -57,8 +61,18 @@ def check_input_file(path, what: str, error: type[Exception], max_bytes: int) ->
 def read_input_bytes(path, what: str, error: type[Exception], max_bytes: int) -> bytes:
     """The bytes of ``path`` after ``check_input_file``; never more than ``max_bytes + 1`` are read.
 
+    Args:
+      path: the file named by the user.
+      what: what the file should be, for the message ("robot file", "log").
+      error: the exception class raised, with one line.
+      max_bytes: the largest size accepted [bytes].
+
     Returns:
       The file's content (``len <= max_bytes``).
+
+    Raises:
+      error: one line naming ``path``: refused by ``check_input_file``, unreadable, or grown past ``max_bytes``
+        while it was read.
     """
     check_input_file(path, what, error, max_bytes)
     try:
@@ -96,8 +110,11 @@ def parse_json(text, where: str, error: type[Exception], max_depth: int = 32, al
         checkpoint's history; never a file meant for other tools).
 
     Returns:
-      The parsed value. Refused in one line: invalid JSON (with its line), a duplicate key (named),
-      ``NaN``/``Infinity``, nesting deeper than ``max_depth``.
+      The parsed value (dicts, lists, str, int, float, bool, None).
+
+    Raises:
+      error: one line naming ``where``: bytes that are not UTF-8, invalid JSON (with its line), a duplicate key
+        (named), ``NaN``/``Infinity`` (unless ``allow_nan``), nesting deeper than ``max_depth``.
     """
     if isinstance(text, bytes):
         try:
@@ -143,8 +160,15 @@ def parse_json(text, where: str, error: type[Exception], max_depth: int = 32, al
 
 
 def short_list(items, limit: int = 6) -> str:
-    """``items`` joined by ", ", the first ``limit`` of them and "... (N in all)" after a longer list, so a
-    refusal stays one short line whatever the input holds."""
+    """``items`` as one short line for a refusal, whatever the input holds.
+
+    Args:
+      items: any iterable; each item is shown as ``str(item)`` cut to 80 characters.
+      limit: the most items shown.
+
+    Returns:
+      The items joined by ", "; after a longer list, the first ``limit`` of them and "... (N in all)".
+    """
     items = [str(item)[:80] for item in items]
     if len(items) <= limit:
         return ", ".join(items)

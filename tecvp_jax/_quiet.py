@@ -31,7 +31,15 @@ WARP_ABSENT_LINES = frozenset({
 
 
 def without_warp_absent_lines(text: str) -> str:
-    """``text`` without the lines that only say Warp is not installed (every other line kept, in order)."""
+    """``text`` without the lines that only say Warp is not installed.
+
+    Args:
+      text: what ``mujoco.mjx.warp`` printed (any number of lines).
+
+    Returns:
+      ``text`` without the lines equal to one of ``WARP_ABSENT_LINES``; every other line kept, in order, with
+      its line ending.
+    """
     return "".join(line for line in text.splitlines(keepends=True) if line.rstrip("\n") not in WARP_ABSENT_LINES)
 
 
@@ -72,10 +80,19 @@ def install() -> None:
 
 @contextlib.contextmanager
 def mujoco_warnings(limit: int = 100):
-    """MuJoCo's warnings routed here while the block runs (``mujoco.set_mju_user_warning``; the previous handler
-    restored after): kept (the first ``limit``, 200 characters each) and counted in the yielded list's
-    ``count``, and once the block ends normally, one ``tecvp: warning:`` line on stderr if there were any.
-    Without it MuJoCo appends each warning to ``MUJOCO_LOG.TXT`` in the working directory."""
+    """Route MuJoCo's warnings here while the block runs, instead of ``MUJOCO_LOG.TXT`` in the working directory.
+
+    The handler is installed with ``mujoco.set_mju_user_warning`` and the previous one restored when the block
+    ends, however it ends. When the block ends normally after at least one warning, one ``tecvp: warning:``
+    line (the count and the first warning) is printed on stderr.
+
+    Args:
+      limit: the most warnings kept as text (all of them are counted).
+
+    Yields:
+      A list of the first ``limit`` warnings, each on one line and cut to 200 characters; its ``count``
+      attribute is the number of warnings seen so far.
+    """
     import mujoco
 
     class Seen(list):

@@ -43,6 +43,7 @@ class WheeledGains(NamedTuple):
 
 
 class TecvpGains(NamedTuple):
+    """The TeCVP controller's gain pytree (Table 3's layout): ``stance``, ``swing`` and ``wheeled`` gains."""
     stance: StanceGains
     swing: SwingGains
     wheeled: WheeledGains
@@ -81,10 +82,18 @@ class ControlParams(NamedTuple):
 
 
 def default_params(robot=None) -> ControlParams:
-    """``ControlParams()`` for ``robot`` (a ``model.robot.Robot``; None: the paper's, whose values the defaults
-    are): forces scale with its weight, torques per radian with weight x size, the drive loop's gain with the
-    wheel's rotational inertia (weight x size^2: it keeps k dt / I below 2, ``controllers.drive_torque``), the
-    wheel press with its size; gains in 1/s do not scale (``Robot.weight_scale``, ``Robot.size_scale``)."""
+    """``ControlParams()`` for a robot.
+
+    Forces scale with its weight, torques per radian with weight x size, the drive loop's gain with the wheel's
+    rotational inertia (weight x size^2: it keeps k dt / I below 2, ``controllers.drive_torque``), the wheel
+    press with its size; gains in 1/s do not scale (``Robot.weight_scale``, ``Robot.size_scale``).
+
+    Args:
+      robot: a ``model.robot.Robot``, or None for the paper's (whose values the defaults are).
+
+    Returns:
+      The ``ControlParams``.
+    """
     p = ControlParams()
     if robot is None:
         return p
@@ -119,7 +128,19 @@ UNIT_TEXT = {"per_s": "1/s", "n_s_per_m": "N s/m", "n_per_m": "N/m", "n_m_per_ra
 
 def scaled_gains(gains, robot):
     """A named gain set of the paper's robot carried over to ``robot`` by ``GAIN_SCALING`` (the same closed-loop
-    rates for a robot of another weight and size); ``robot`` None or the paper's: ``gains`` unchanged."""
+    rates for a robot of another weight and size).
+
+    Args:
+      gains: an unbatched ``TecvpGains`` or ``VmcGains`` of the paper's robot.
+      robot: the ``model.robot.Robot``, or None.
+
+    Returns:
+      The pytree of the same kind with every element scaled (float32); ``gains`` itself for None or a robot of
+      weight and size scale 1.
+
+    Raises:
+      TypeError: ``gains`` is not a gain pytree (``controller_of``).
+    """
     if robot is None or (robot.weight_scale == 1.0 and robot.size_scale == 1.0):
         return gains
     controller = controller_of(gains)
@@ -133,7 +154,7 @@ def scaled_gains(gains, robot):
 
 
 def gain_vector(values):
-    """One gain vector as the controllers take it (float32)."""
+    """One gain vector as the controllers take it: ``values`` as a float32 array."""
     return jnp.asarray(values, dtype=jnp.float32)
 
 
@@ -173,8 +194,20 @@ VMC_GAIN_SETS = {"table4": table4_gains}
 
 
 def named_gain_set(controller: str, name: str | None = None, robot=None):
-    """The gain set ``name`` of ``controller`` ("tecvp" or "vmc"); ``None`` gives the controller's default.
-    For ``robot`` (a ``model.robot.Robot`` other than the paper's) the set is ``scaled_gains`` to it."""
+    """A named gain set of one controller.
+
+    Args:
+      controller: "tecvp", or "vmc" (any other value reads as "vmc").
+      name: a key of ``TECVP_GAIN_SETS`` or ``VMC_GAIN_SETS``; None: the controller's default
+        (``DEFAULT_TECVP_GAINS``, ``DEFAULT_VMC_GAINS``).
+      robot: a ``model.robot.Robot`` to scale the set to (``scaled_gains``), or None for the paper's.
+
+    Returns:
+      (the gain pytree, the set's name).
+
+    Raises:
+      ValueError: ``name`` is not a set of ``controller``.
+    """
     sets, default = (TECVP_GAIN_SETS, DEFAULT_TECVP_GAINS) if controller == "tecvp" else (VMC_GAIN_SETS,
                                                                                          DEFAULT_VMC_GAINS)
     name = default if name is None else name
@@ -196,7 +229,17 @@ GAIN_TEMPLATES = {"tecvp": table3_gains, "vmc": table4_gains}  # each controller
 
 @functools.cache
 def gain_fields(controller: str) -> tuple[GainField, ...]:
-    """The vectors of ``controller``'s gain pytree, in its leaf order (``jax.tree.leaves``)."""
+    """The vectors of a controller's gain pytree.
+
+    Args:
+      controller: "tecvp" or "vmc".
+
+    Returns:
+      One ``GainField`` per leaf, in the pytree's leaf order (``jax.tree.leaves``).
+
+    Raises:
+      KeyError: ``controller`` is neither.
+    """
     leaves = jax.tree_util.tree_flatten_with_path(GAIN_TEMPLATES[controller]())[0]
     return tuple(GainField(path[0].name if len(path) > 1 else controller, path[-1].name, int(leaf.shape[0]))
                  for path, leaf in leaves)
@@ -208,13 +251,31 @@ def _structure(controller: str):
 
 
 def gains_from_leaves(controller: str, leaves):
-    """``controller``'s gain pytree from its vectors in ``gain_fields`` order (arrays of any kind, traced
-    ones too)."""
+    """A controller's gain pytree from its vectors.
+
+    Args:
+      controller: "tecvp" or "vmc".
+      leaves: the vectors in ``gain_fields`` order (arrays of any kind, traced ones too; batched ones give a
+        batched pytree).
+
+    Returns:
+      The ``TecvpGains`` or ``VmcGains``.
+    """
     return jax.tree.unflatten(_structure(controller), list(leaves))
 
 
 def controller_of(gains) -> str:
-    """"tecvp" or "vmc": the controller whose pytree ``gains`` is."""
+    """The controller whose gain pytree ``gains`` is.
+
+    Args:
+      gains: a gain pytree.
+
+    Returns:
+      "tecvp" or "vmc".
+
+    Raises:
+      TypeError: ``gains`` is neither a ``TecvpGains`` nor a ``VmcGains``.
+    """
     for controller, template in GAIN_TEMPLATES.items():
         if isinstance(gains, type(template())):
             return controller

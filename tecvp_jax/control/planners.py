@@ -26,7 +26,14 @@ QUINTIC, ACCELERATE, LINEAR = 0, 1, 2
 
 
 def quintic(tau):
-    """s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and ds/dtau: 0 -> 1 with zero end velocity and acceleration."""
+    """s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 and ds/dtau: 0 -> 1 with zero end velocity and acceleration.
+
+    Args:
+      tau: normalised time, any shape (clipped to [0, 1]).
+
+    Returns:
+      (s, ds/dtau), each of ``tau``'s shape.
+    """
     tau = jnp.clip(tau, 0.0, 1.0)
     s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
     ds = 30.0 * tau**2 * (1.0 - tau) ** 2
@@ -37,6 +44,12 @@ def accelerate(tau):
     """Normalised integral of the quintic: the position of a start from rest to constant speed.
 
     s(1) = 1, ds/dtau(0) = 0 and ds/dtau(1) = 2 (so a segment of length D ends at speed 2 D / T).
+
+    Args:
+      tau: normalised time, any shape (clipped to [0, 1]).
+
+    Returns:
+      (s, ds/dtau), each of ``tau``'s shape.
     """
     tau = jnp.clip(tau, 0.0, 1.0)
     s = 2.0 * tau**4 * (2.5 - 3.0 * tau + tau**2)
@@ -45,7 +58,14 @@ def accelerate(tau):
 
 
 def lift_bump(tau):
-    """b(tau) = 64 tau^3 (1 - tau)^3 and db/dtau: 0 -> 1 (at tau = 1/2) -> 0, smooth at both ends."""
+    """b(tau) = 64 tau^3 (1 - tau)^3 and db/dtau: 0 -> 1 (at tau = 1/2) -> 0, smooth at both ends.
+
+    Args:
+      tau: normalised time, any shape (clipped to [0, 1]).
+
+    Returns:
+      (b, db/dtau), each of ``tau``'s shape.
+    """
     tau = jnp.clip(tau, 0.0, 1.0)
     b = 64.0 * tau**3 * (1.0 - tau) ** 3
     db = 192.0 * tau**2 * (1.0 - tau) ** 2 * (1.0 - 2.0 * tau)
@@ -72,6 +92,7 @@ class Plan(NamedTuple):
 
     @property
     def total_time(self) -> float:
+        """The plan's length [s]: the end of its last segment."""
         return float(self.start_time[-1] + self.duration[-1])
 
 
@@ -86,11 +107,22 @@ def _profile(kind, tau):
 
 def reference_at(plan: Plan, t, torso_x=None, terrain: terrain_lib.Terrain | None = None,
                  press_m=0.0, robot: Robot | None = None) -> Reference:
-    """The reference at time t [s] (jittable) for ``robot`` (default: the paper's; the plan's own robot). Past
-    the end of the plan the last segment's end holds.
+    """The reference at time ``t`` (jittable). Past the end of the plan the last segment's end holds.
 
     With ``terrain`` and ``torso_x`` given, segments flagged ``follow_terrain`` raise the height reference
-    by the terrain under the active wheel at the measured torso x.
+    by the terrain under the active wheel at the measured torso x, and their roll reference follows the ground
+    under the knee wheels (``lateral_terrain_angle``).
+
+    Args:
+      plan: the ``Plan``.
+      t: the time [s].
+      torso_x: the measured torso CoM x [m] (needed with ``terrain``).
+      terrain: the rollout's unbatched ``Terrain``, or None (flat ground).
+      press_m: lowers the height reference of ``follow_terrain`` segments by this much [m].
+      robot: the robot the plan is of (default: the paper's).
+
+    Returns:
+      The ``controllers.Reference`` at ``t``.
     """
     robot = resolve(robot)
     index = jnp.clip(jnp.searchsorted(jnp.asarray(plan.start_time), t, side="right") - 1, 0,
@@ -138,10 +170,18 @@ def reference_at(plan: Plan, t, torso_x=None, terrain: terrain_lib.Terrain | Non
 
 
 def lateral_terrain_angle(torso_x, terrain: terrain_lib.Terrain, robot: Robot | None = None):
-    """Roll of the plane through the four knee-wheel contacts (left side up positive) [rad].
+    """Roll of the plane through the four knee-wheel contacts (left side up positive).
 
     The wheeled roll reference follows it, so the torso stays parallel to the ground under the knee wheels
     and a slope under one side stays within the legs' travel (about 0.18 m above the nominal knee).
+
+    Args:
+      torso_x: the torso CoM's x [m].
+      terrain: one (unbatched) ``Terrain``.
+      robot: the robot (default: the paper's): its knee wheels' x and hips' y.
+
+    Returns:
+      () the roll [rad].
     """
     robot = resolve(robot)
     xs = torso_x + jnp.array([robot.knee_wheel_x_m, -robot.knee_wheel_x_m])
@@ -154,18 +194,34 @@ def lateral_terrain_angle(torso_x, terrain: terrain_lib.Terrain, robot: Robot | 
 
 
 def h_height_above_ground(com_height, robot: Robot | None = None):
-    """Height of frame H above flat ground for a level torso with its CoM at ``com_height`` [m]."""
+    """Height [m] of frame H above flat ground for a level torso with its CoM at ``com_height`` [m] (``robot``:
+    default the paper's).
+    """
     robot = resolve(robot)
     return com_height + robot.hip_z_in_c_m - robot.torso_com_in_c_m[2]
 
 
 def outward_sign(robot: Robot | None = None):
-    """+1 for legs whose foot is placed ahead of the hip (front plate vertices), -1 behind."""
+    """(6,) +1.0 for legs whose foot is placed ahead of the hip (front plate vertices), -1.0 behind (``robot``:
+    default the paper's).
+    """
     return np.where(resolve(robot).hip_xy_in_c_m[:, 0] > 0, 1.0, -1.0)
 
 
 def stance_joints(com_height, foot_offset_x=None, robot: Robot | None = None):
-    """(6, 2) joint angles with every foot on flat ground under a level torso at ``com_height``."""
+    """Joint angles with every foot on flat ground under a level torso.
+
+    Args:
+      com_height: the torso CoM's height [m].
+      foot_offset_x: (6,) each foot's x in H [m] (default: ``Robot.stance_foot_offset_m`` outward).
+      robot: the robot (default: the paper's).
+
+    Returns:
+      (6, 2) [hip, knee] [rad].
+
+    Raises:
+      ValueError: a foot is out of its leg's reach (``kinematics.leg_inverse_kinematics``).
+    """
     robot = resolve(robot)
     offset = (outward_sign(robot) * robot.stance_foot_offset_m if foot_offset_x is None
               else np.asarray(foot_offset_x))
@@ -175,7 +231,15 @@ def stance_joints(com_height, foot_offset_x=None, robot: Robot | None = None):
 
 
 def wheeled_joints(com_height, robot: Robot | None = None):
-    """(6, 2) joints of one-joint support: knee wheel on flat ground, shank folded up (Fig. 3, wheeled)."""
+    """Joint angles of one-joint support: knee wheel on flat ground, shank folded up (Fig. 3, wheeled).
+
+    Args:
+      com_height: the torso CoM's height [m].
+      robot: the robot (default: the paper's).
+
+    Returns:
+      (6, 2) [hip, knee] [rad] (the hip's cosine clipped to [-1, 1] where the knee wheel cannot reach the ground).
+    """
     robot = resolve(robot)
     l0, l1, _ = robot.lengths_m
     knee_z = robot.knee_wheel_radius_m - h_height_above_ground(com_height, robot)
@@ -191,6 +255,18 @@ RETRACTED_FOOT_H = np.array([0.10, -0.20])
 
 
 def retracted_joints(robot: Robot | None = None):
+    """Joint angles of the end legs lifted clear in wheeled motion: every foot at ``RETRACTED_FOOT_H`` x
+    ``Robot.size_scale`` in H (x outward).
+
+    Args:
+      robot: the robot (default: the paper's).
+
+    Returns:
+      (6, 2) [hip, knee] [rad], for every leg (the plans use the end legs' rows).
+
+    Raises:
+      ValueError: the point is out of the legs' reach (``kinematics.leg_inverse_kinematics``).
+    """
     robot = resolve(robot)
     foot = RETRACTED_FOOT_H * robot.size_scale
     feet = np.stack([outward_sign(robot) * foot[0], np.full(6, foot[1])], -1)
@@ -198,6 +274,9 @@ def retracted_joints(robot: Robot | None = None):
 
 
 def wheeled_com_height(press_m=0.0, robot: Robot | None = None):
+    """The torso CoM's height in wheeled motion [m]: where the active wheel just touches flat ground, less
+    ``press_m`` [m] (``robot``: default the paper's).
+    """
     return resolve(robot).wheel_contact_com_height_m - press_m
 
 
@@ -265,8 +344,18 @@ def tripod_plan(weight_n, periods=2, step_length=None, swing_height=None, phase_
 
     The torso advances step_length / 2 per phase along a quintic (at rest at every phase switch, Fig. 10);
     a swing foot travels step_length in the world, landing step_length / 4 ahead of its nominal spot.
-    ``step_length`` and ``swing_height`` [m] default to ``TRIPOD_STEP_LENGTH_M`` and ``TRIPOD_SWING_HEIGHT_M``
-    times ``robot.size_scale``.
+
+    Args:
+      weight_n: the robot's weight [N], shared by the stance legs (``Plan.support_load``).
+      periods: gait periods (two phases each).
+      step_length: [m] (default: ``TRIPOD_STEP_LENGTH_M`` x ``robot.size_scale``).
+      swing_height: the swing foot's lift [m] (default: ``TRIPOD_SWING_HEIGHT_M`` x ``robot.size_scale``).
+      phase_duration: one phase [s].
+      settle_duration: the all-stance segment before the first phase [s].
+      robot: the robot (default: the paper's).
+
+    Returns:
+      The ``Plan``: 1 + 2 ``periods`` segments, settle_duration + 2 periods phase_duration seconds long.
     """
     robot = resolve(robot)
     step_length = _scaled(step_length, TRIPOD_STEP_LENGTH_M, robot.size_scale)
@@ -307,9 +396,19 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=None, contac
     wheel lands; then (LF, RF) fold; then (MF, MR) lift clear. Wheel-to-leg reverses it: (MF, MR) to their
     feet, (LF, RF), then (LR, RR) while the torso rises back to the legged height. While the active wheel
     carries the torso, stance legs hold x, roll and pitch but not z (the wheel fixes the height), and share
-    ``weight_n`` with the wheels as the planned loads say. Knee wheels are pressed with ``contact_force_n``
-    [N] (default ``SWITCHING_CONTACT_FORCE_N`` x ``robot.weight_scale``) and a swinging leg's knee lifts
-    ``knee_lift`` [m] (default ``SWITCHING_KNEE_LIFT_M`` x ``robot.size_scale``).
+    ``weight_n`` with the wheels as the planned loads say.
+
+    Args:
+      weight_n: the robot's weight [N].
+      press_m: how far the wheeled height sits below the active wheel's contact height [m].
+      phase_duration: one phase [s] (the times above are for 1.0).
+      knee_lift: a swinging leg's knee lift [m] (default: ``SWITCHING_KNEE_LIFT_M`` x ``robot.size_scale``).
+      contact_force_n: the knee wheels' press F_c [N] (default: ``SWITCHING_CONTACT_FORCE_N`` x
+        ``robot.weight_scale``).
+      robot: the robot (default: the paper's).
+
+    Returns:
+      The ``Plan``: 6 segments of ``phase_duration``.
     """
     robot = resolve(robot)
     knee_lift = _scaled(knee_lift, SWITCHING_KNEE_LIFT_M, robot.size_scale)
@@ -358,12 +457,24 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=None, contac
 
 def wheeled_plan(speed=0.6, duration=3.3, accelerate_duration=0.5, press_m=0.0, contact_force_n=None,
                  robot: Robot | None = None) -> Plan:
-    """Wheeled driving (Section 5.3): from rest to ``speed`` [m/s], torso height and pitch held.
+    """Wheeled driving (Section 5.3): from rest to ``speed``, torso height and pitch held.
 
     The four knee-wheel legs are in one-joint support, MF and MR lifted clear. The height reference follows
     the terrain under the active wheel (see ``reference_at``). The knee wheels are pressed with
     ``contact_force_n`` (eq. 21): more than in switching, so that a wheel rising onto a ramp on one side
-    does not unload the diagonal one (default ``WHEELED_CONTACT_FORCE_N`` x ``robot.weight_scale``).
+    does not unload the diagonal one.
+
+    Args:
+      speed: the driving speed [m/s].
+      duration: the plan's length [s].
+      accelerate_duration: the start from rest [s].
+      press_m: how far the height reference sits below the active wheel's contact height [m].
+      contact_force_n: the knee wheels' press F_c [N] (default: ``WHEELED_CONTACT_FORCE_N`` x
+        ``robot.weight_scale``).
+      robot: the robot (default: the paper's).
+
+    Returns:
+      The ``Plan``: an accelerating segment of ``accelerate_duration``, then constant ``speed``.
     """
     robot = resolve(robot)
     contact_force_n = _scaled(contact_force_n, WHEELED_CONTACT_FORCE_N, robot.weight_scale)

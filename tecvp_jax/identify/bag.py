@@ -49,7 +49,11 @@ WIDTHS = {"joint_states": 25, "command": 13, "imu": 7, "pose": 3}  # values kept
 
 
 def check_available() -> None:
-    """One line naming the extra when ``rosbags`` is missing (before anything is read)."""
+    """Refuse to read a bag when ``rosbags`` is missing (before anything is read).
+
+    Raises:
+      LogError: one line naming the extra that installs it.
+    """
     import importlib.util
 
     if importlib.util.find_spec("rosbags") is None:
@@ -61,8 +65,21 @@ def _stamp(msg) -> float:
 
 
 def load_yaml(data: bytes, where: str, error: type[Exception]):
-    """``data`` parsed as YAML (``yaml.safe_load``) without aliases (an alias expands without bound where its
-    value is walked or printed) nor nesting deeper than 32; one line of ``error`` naming ``where`` otherwise."""
+    """``data`` parsed as YAML (``yaml.safe_load``) without aliases nor nesting deeper than 32.
+
+    An alias expands without bound where its value is walked or printed, so none is allowed.
+
+    Args:
+      data: the file's bytes (UTF-8).
+      where: what the message names (the file).
+      error: the exception class raised.
+
+    Returns:
+      The parsed document.
+
+    Raises:
+      error: not UTF-8, not valid YAML, an alias or too deep (one line naming ``where``).
+    """
     import yaml
 
     class _NoAliases(yaml.SafeLoader):
@@ -97,7 +114,17 @@ def load_yaml(data: bytes, where: str, error: type[Exception]):
 
 
 def check_topics(given: dict) -> dict:
-    """The topic mapping ``given`` (role -> topic, and ``__metadata__``) checked: known roles, topic names."""
+    """The topic mapping ``given`` checked: known roles, topic names.
+
+    Args:
+      given: role -> topic, and optionally ``__metadata__``.
+
+    Returns:
+      ``given`` itself.
+
+    Raises:
+      LogError: an unknown role, or a topic that is not a name of 1-``MAX_TOPIC_NAME`` characters.
+    """
     unknown = [r for r in given if r not in ROLES and r != "__metadata__"]
     if unknown:
         raise log_lib.LogError(f"--topics: unknown roles {log_lib.listed(unknown)}; "
@@ -109,8 +136,19 @@ def check_topics(given: dict) -> dict:
 
 
 def check_bag_files(path: str) -> str:
-    """The folder of the bag ``path`` (a rosbag2 folder, or a storage file in one), once its ``metadata.yaml``
-    and the storage files it lists are regular files within their bounds (module docstring)."""
+    """The folder of the bag ``path``, once its ``metadata.yaml`` and the storage files it lists are checked.
+
+    Each must be a regular file within its bound (module docstring).
+
+    Args:
+      path: a rosbag2 folder, or a storage file in one.
+
+    Returns:
+      The bag's folder.
+
+    Raises:
+      LogError: no metadata.yaml, a bad one, too many files or topics, or a storage file refused.
+    """
     name = os.path.basename(os.path.normpath(path))
     if os.path.isdir(path):
         folder = path
@@ -147,7 +185,16 @@ class _Rows:
         self.size = 0
 
     def add(self, t: float, received: float, values: np.ndarray) -> bool:
-        """Append one message; False when the topic already holds ``log.MAX_ROWS``."""
+        """Append one message.
+
+        Args:
+          t: its header stamp [s].
+          received: the bag's receive time [s].
+          values: (width,) its values.
+
+        Returns:
+          False when the topic already holds ``log.MAX_ROWS`` messages (nothing appended), else True.
+        """
         if self.size == log_lib.MAX_ROWS:
             return False
         if self.size == self.t.size:
@@ -162,8 +209,22 @@ class _Rows:
 
 def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None = None,
              robot_value=None) -> log_lib.RobotLog:
-    """The bag at ``path`` as a checked ``RobotLog`` (module docstring); ``control_dt_s`` and ``robot_value`` as
-    ``log.from_columns``."""
+    """The bag at ``path`` as a checked ``RobotLog`` (module docstring).
+
+    Args:
+      path: a rosbag2 folder, or an ``.mcap`` / ``.db3`` file in one.
+      topics: role -> topic (``commands.parse_topics``, with ``__metadata__`` for the log's metadata), or None for
+        ``DEFAULT_TOPICS``.
+      control_dt_s: the grid's period [s], as ``log.from_columns``'s ``dt``.
+      robot_value: as for ``log.from_columns``.
+
+    Returns:
+      The ``RobotLog``, its ``alignment`` the per-topic misalignment (periods, offsets and gaps [s]).
+
+    Raises:
+      LogError: ``rosbags`` missing, a bad topic mapping, a bag that cannot be read or lacks a topic, a message
+        too large or malformed, or a log that ``from_columns`` refuses (one line).
+    """
     check_available()
     name = os.path.basename(os.path.normpath(path))
     given = check_topics(dict(topics or {}))

@@ -25,8 +25,17 @@ class CommandError(TecvpError, ValueError):
 
 
 def load_robot(path: str | None):
-    """``--robot FILE``: the ``model.robot.Robot`` of the robot file (None without it, or for the paper's robot);
-    a refused file is one line (``robot.robot_option``)."""
+    """``--robot FILE``: the ``model.robot.Robot`` of the robot file.
+
+    Args:
+      path: the option's value, or None.
+
+    Returns:
+      The Robot; None without a file, or for the paper's robot.
+
+    Raises:
+      RobotError: the file is refused (one line, ``robot.robot_option``).
+    """
     from tecvp_jax.model import robot
 
     return robot.robot_option(path)
@@ -40,9 +49,20 @@ def _gains(text: str, controller: str = "tecvp", robot_value=None):
 
 
 def check_log_robot(log, robot_value, any_robot: bool, robot_file: str | None = None) -> None:
-    """Refuse ``log`` (a ``RobotLog``) when its metadata names another robot than ``robot_value`` (a ``Robot``;
-    None: the paper's), the robot the fit replays, unless ``any_robot``: by its ``robot_record`` sha256, or,
-    without a record, by its ``robot`` file (accepted only when it is ``robot_file``, the ``--robot`` given)."""
+    """Refuse ``log`` when its metadata names another robot than ``robot_value``, the robot the fit replays.
+
+    The log is checked by its ``robot_record`` sha256, or, without a record, by its ``robot`` file (accepted only
+    when it is ``robot_file``, the ``--robot`` given); nothing is checked with ``any_robot``.
+
+    Args:
+      log: a ``RobotLog``.
+      robot_value: the fitted ``Robot``; None: the paper's.
+      any_robot: accept a log of any robot (``--any-robot``).
+      robot_file: the ``--robot`` file, or None.
+
+    Raises:
+      CommandError: the log was recorded on another robot, or names a robot file that cannot be checked.
+    """
     from tecvp_jax.model.robot import resolve
 
     if any_robot:
@@ -63,6 +83,23 @@ def check_log_robot(log, robot_value, any_robot: bool, robot_file: str | None = 
 
 
 def cmd_record(args, argv) -> int:
+    """``tecvp record``: simulate one run and write it as a log (``.npz`` or ``.csv``, module docstring).
+
+    Args:
+      args: the parsed options (scenario, gains, perturb, seed, duration, variant, slope_deg, periods, no_torso,
+        robot, out, overwrite).
+      argv: the command line, recorded in the log's ``source``.
+
+    Returns:
+      0, the exit status.
+
+    Raises:
+      CommandError: a bad option (the file type of ``--out``, a value out of range, an option of another
+        scenario, a bad ``--perturb``), or scenario options the scenario refuses.
+      RobotError: a refused ``--robot`` file.
+      GainsFileError: ``--gains`` is neither a readable gains file nor a named gain set.
+      OutputError: ``--out`` cannot be written (its folder missing, an input, or existing without ``--overwrite``).
+    """
     from tecvp_jax.identify import log as log_lib
     from tecvp_jax.identify import record
     from tecvp_jax.store import provenance
@@ -110,10 +147,23 @@ def cmd_record(args, argv) -> int:
 
 
 def read_log(path: str, topics: dict | None = None, dt_s: float | None = None, robot_value=None):
-    """The log at ``path``: ``.npz``, ``.csv``, or a ROS 2 bag (a folder or an ``.mcap`` / ``.db3`` file,
-    ``bag.read_bag`` with the topic mapping ``topics``); ``dt_s`` and ``robot_value`` as ``log.from_columns``.
+    """The log at ``path``: ``.npz``, ``.csv``, or a ROS 2 bag.
+
     Anything but a folder must be a regular file of at most ``log.MAX_BYTES`` (a device or FIFO is refused
-    without being opened)."""
+    without being opened).
+
+    Args:
+      path: a ``.npz`` or ``.csv`` file, or a bag (a folder or an ``.mcap`` / ``.db3`` file, ``bag.read_bag``).
+      topics: the bag's topic mapping (``parse_topics``), or None.
+      dt_s: the control period [s], as ``log.from_columns``'s ``dt``.
+      robot_value: as for ``log.from_columns``.
+
+    Returns:
+      The checked ``RobotLog``.
+
+    Raises:
+      LogError: no such file, an unknown format, or a log refused (one line).
+    """
     from tecvp_jax import _files
     from tecvp_jax.identify import log as log_lib
 
@@ -134,7 +184,21 @@ def read_log(path: str, topics: dict | None = None, dt_s: float | None = None, r
 
 
 def parse_topics(text: str | None) -> dict | None:
-    """``--topics joint_states=/joint_states,command=/cmd,imu=/imu,pose=/pose`` or a YAML file of that mapping."""
+    """``--topics``: ``joint_states=/joint_states,command=/cmd,imu=/imu,pose=/pose`` or a YAML file of that mapping.
+
+    A YAML file may hold ``{topics: {ROLE: /topic}, metadata: {...}}``; its metadata is returned as
+    ``__metadata__``.
+
+    Args:
+      text: the option's value (an existing file is read as YAML), or None.
+
+    Returns:
+      Role -> topic (unchecked roles: ``bag.check_topics`` checks them), or None without the option.
+
+    Raises:
+      CommandError: an item that is not ROLE=/topic, a role given twice, more roles than ``bag.ROLES``, or a file
+        that is not such a mapping.
+    """
     from tecvp_jax import _files
     from tecvp_jax.identify import bag
 
@@ -167,6 +231,27 @@ def parse_topics(text: str | None) -> dict | None:
 
 
 def cmd_identify(args, argv) -> int:
+    """``tecvp identify``: fit ``--params`` to the logs and write identified.json, perturbations.yaml and the report.
+
+    The folder ``--out`` is written atomically with its provenance record; the fit's warnings go to stdout as
+    ``tecvp: warning:`` lines.
+
+    Args:
+      args: the parsed options (logs, params, out, robot, topics, widen, window_s, stride_s, coarse_window_s,
+        max_latency_steps, residual_every, max_iters, per_leg, samples, seed, quiet, overwrite, any_robot).
+      argv: the command line, for the provenance.
+
+    Returns:
+      0, the exit status.
+
+    Raises:
+      CommandError: an option out of range, a bad ``--topics``, or a log of another robot.
+      IdentifyError: ``mujoco.sysid``'s extra missing, bad ``--params``, logs that cannot serve the fit, or nothing
+        identifiable.
+      LogError: a log refused.
+      RobotError: a refused ``--robot`` file.
+      OutputError: ``--out`` cannot be written (``store.outputs.check_folder``).
+    """
     from tecvp_jax.identify import export, fit, html_report, keys
     from tecvp_jax.store import outputs, provenance
     from tecvp_jax.store.outputs import atomic_folder

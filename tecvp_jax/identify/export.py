@@ -24,7 +24,14 @@ DEFAULT_SAMPLES = 16
 
 
 def finite_json(value):
-    """``value`` (parsed-JSON types) with every non-finite float replaced by ``None`` (JSON null)."""
+    """``value`` (parsed-JSON types) with every non-finite float replaced by ``None`` (JSON null).
+
+    Args:
+      value: a float, dict, list, tuple or any other JSON value.
+
+    Returns:
+      A copy (tuples as lists); other values as they are.
+    """
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
@@ -36,9 +43,21 @@ def finite_json(value):
 
 def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples: int = DEFAULT_SAMPLES,
                   seed: int = 0) -> list[str]:
-    """Write the folder ``out`` (already created, empty): identified.json, perturbations.yaml, the plots and
-    their traces. Returns the file names written (report.html, written after the provenance record, is not
-    among them: ``html_report.write``)."""
+    """Write the folder ``out``: identified.json, perturbations.yaml, the plots and their traces.
+
+    Args:
+      out: the folder, already created and empty.
+      doc: the identified.json document (non-finite numbers are written as null).
+      widen: the factor on each 95 % half-width in perturbations.yaml's ranges.
+      plots: ``{"held_out": fit.held_out_signals(...)}`` for fit.png, latency_profile.png and fit_traces.csv, or
+        None for no plots.
+      samples: perturbations.yaml's ``samples``.
+      seed: perturbations.yaml's ``seed``.
+
+    Returns:
+      The file names written (report.html, written after the provenance record by ``html_report.write``, is not
+      among them).
+    """
     from tecvp_jax.store.atomic import atomic_json, atomic_text
     from tecvp_jax.tuning.config import ranges_from_identified
 
@@ -62,8 +81,17 @@ TRACE_SERIES = ("logged", "nominal", "fitted")  # fit_traces.csv: <channel label
 
 
 def write_traces(out: str, held_out: list[dict]) -> str:
-    """fit_traces.csv: per log and time step of its held-out window, each ``FIT_CHANNELS`` signal logged, replayed
-    by the nominal model and by the fitted one. Returns the file name."""
+    """fit_traces.csv: per log and time step of its held-out window, each ``FIT_CHANNELS`` signal three times.
+
+    The signal as logged, replayed by the nominal model and by the fitted one (``TRACE_SERIES``).
+
+    Args:
+      out: the output folder.
+      held_out: ``fit.held_out_signals``' entries.
+
+    Returns:
+      The file name, ``TRACES``.
+    """
     import csv
 
     from tecvp_jax.store.atomic import atomic_write
@@ -86,9 +114,18 @@ def write_traces(out: str, held_out: list[dict]) -> str:
 
 
 def correlation_block(free: list, fit) -> dict | None:
-    """identified.json's ``correlation``: the correlation of the fitted parameters ``free`` (in the order of
-    ``fit.x``; ``fit`` a ``problem.Fit``) from the Gauss-Newton covariance (J^T J)^-1 at the optimum, the windows'
-    initial velocities marginalised; None with fewer than two."""
+    """identified.json's ``correlation``: the correlation of the fitted parameters ``free``.
+
+    It comes from the Gauss-Newton covariance (J^T J)^-1 at the optimum, the windows' initial velocities
+    marginalised.
+
+    Args:
+      free: the fitted parameter names, in the order of ``fit.x``.
+      fit: the ``problem.Fit``.
+
+    Returns:
+      {keys, matrix (len(free) x len(free), entries in [-1, 1]), from}; None with fewer than two parameters.
+    """
     if len(free) < 2:
         return None
     jac = np.asarray(fit.jacobian, np.float64)
@@ -100,6 +137,18 @@ def correlation_block(free: list, fit) -> dict | None:
 
 
 def perturbations_yaml(ranges: dict, notes: list[str], widen: float, samples: int, seed: int) -> str:
+    """perturbations.yaml's text: a commented ``perturbations:`` section of ``samples``, ``seed`` and the ranges.
+
+    Args:
+      ranges: key -> (low, high) (``config.ranges_from_identified``); int bounds for the latency.
+      notes: comment lines (the keys that were not identified).
+      widen: the factor the ranges were widened by, for the comment.
+      samples: the section's ``samples``.
+      seed: the section's ``seed``.
+
+    Returns:
+      The YAML text, ending in a newline.
+    """
     lines = ["# written by tecvp identify: each identified key's range is value +- widen x (95 % half-width)",
              f"# widen = {widen:g}; a robust config can also say perturbations: {{from: identified.json, widen: {widen:g}}}"]
     lines += [f"# {n}" for n in notes]
@@ -118,8 +167,19 @@ def _num(x: float) -> str:
 
 
 def write_plots(out: str, plots: dict, doc: dict) -> list[str]:
-    """fit.png (each log's held-out window: logged, nominal and fitted model, four signals) and
-    latency_profile.png (the profiled cost against the latency)."""
+    """fit.png and, with a profiled latency, latency_profile.png.
+
+    fit.png shows each log's held-out window (logged, nominal and fitted model, four signals); latency_profile.png
+    the profiled cost against the latency.
+
+    Args:
+      out: the output folder.
+      plots: ``{"held_out": fit.held_out_signals(...)}``.
+      doc: the identified.json document (its ``parameters.latency_steps.profile_cost``).
+
+    Returns:
+      The names of the files written.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -163,4 +223,12 @@ def write_plots(out: str, plots: dict, doc: dict) -> list[str]:
 
 
 def dumps(doc: dict) -> str:
+    """``doc`` as indented JSON text.
+
+    Args:
+      doc: a JSON-ready document.
+
+    Returns:
+      The text, ending in a newline.
+    """
     return json.dumps(doc, indent=2) + "\n"

@@ -17,8 +17,8 @@ set so that a wheel in contact rolls without sliding.
 **The fit.** The physical parameters are a ``mujoco.sysid`` ``ParameterDict`` (bounds, nominal values),
 fitted by ``sysid.optimize`` (MuJoCo's bounded Levenberg-Marquardt, ``mujoco.minimize``) with the block
 finite-difference Jacobian above and a window-robust norm (``WindowCauchy``): on the wheeled logs a few
-windows flip the active wheel from grip to slip for a slightly wrong model and made the plain quadratic fit
-stall far from the optimum (measured: cost 250 against 19 at the optimum on 20 ms windows, 1655 on 50 ms).
+windows flip the active wheel from grip to slip for a slightly wrong model, and the robust norm keeps them
+from holding the fit away from the optimum the other windows agree on.
 Longer windows carry more information but a rougher cost: ``--window-s`` longer than ``coarse_window_s``
 first fits the short windows and starts the long ones from there. The latency is an integer: it is
 *profiled*, the other parameters fitted at every latency from 0 to ``max_latency_steps``; its value is the
@@ -28,8 +28,7 @@ best (3.84 x the residual variance).
 **Intervals.** The 95 % half-width of each parameter is the largest of three: ``sysid.calculate_intervals``
 (residuals taken as independent), the window-clustered sandwich (``window_intervals``: a window's residuals
 share the error of its logged initial state), and a delete-one-log jackknife (``jackknife_half_widths``:
-what the logs' different motions disagree on, from refits and from one Gauss-Newton step each; measured, the
-first two alone missed the payload on the CI logs, 8.018 +- 0.011 kg for 8 kg).
+what the logs' different motions disagree on, from refits and from one Gauss-Newton step each).
 
 **Identifiable or not.** A parameter the logs do not constrain shows as a near-null direction of J^T J: its
 interval from ``calculate_intervals`` is infinite or wider than ``IDENTIFIABLE_FRACTION`` of its search
@@ -71,8 +70,13 @@ SCHEMA = "tecvp-identified/1"
 
 
 def check_available() -> None:
-    """One line naming the extra when ``mujoco.sysid`` cannot be used (its own imports: absl, tabulate, ...),
-    before any log is read."""
+    """Refuse to start when ``mujoco.sysid`` cannot be used (its own imports: absl, tabulate, ...).
+
+    It runs before any log is read.
+
+    Raises:
+      IdentifyError: one line naming the missing modules and the extra that installs them.
+    """
     import importlib.util
 
     missing = [m for m in ("absl", "tabulate", "colorama", "jinja2") if importlib.util.find_spec(m) is None]
@@ -103,11 +107,17 @@ def _values(names: list[str], x: np.ndarray, frozen: dict) -> dict:
 
 
 class WindowCauchy:
-    """A ``mujoco.minimize`` norm that robustifies each window's cost s_w = |r_w|^2 / 2 as c log(1 + s_w / c):
-    a window whose replay has flipped a contact from grip to slip (a cost 20-100 x the others', measured on the
-    wheeled logs) pulls with weight c / (c + s_w) instead of 1, so a few such windows cannot hold the fit away
-    from the optimum the others agree on; near the optimum, where every window fits, it is the quadratic
-    norm. Gauss-Newton Hessian with those weights (positive semi-definite)."""
+    """A ``mujoco.minimize`` norm that robustifies each window's cost s_w = |r_w|^2 / 2 as c log(1 + s_w / c).
+
+    A window whose replay has flipped a contact from grip to slip (a cost far above the others') pulls with weight
+    c / (c + s_w) instead of 1, so a few such windows cannot hold the fit away from the optimum the others agree on;
+    near the optimum, where every window fits, it is the quadratic norm. Gauss-Newton Hessian with those weights
+    (positive semi-definite).
+
+    Args:
+      rows_per_window: residual rows of one window (``problem.window_rows``); r is read as (windows, rows).
+      c: the scale of the robust cost (> 0), in units of the scaled squared residual.
+    """
 
     def __init__(self, rows_per_window: int, c: float):
         self.rows, self.c = rows_per_window, float(c)
@@ -116,10 +126,27 @@ class WindowCauchy:
         return 0.5 * np.sum(np.asarray(r).reshape(-1, self.rows) ** 2, axis=1)
 
     def value(self, r):
+        """The robust cost sum_w c log(1 + s_w / c).
+
+        Args:
+          r: the flat residual, (windows x rows_per_window,).
+
+        Returns:
+          The cost.
+        """
         s = self._costs(r)
         return float(np.sum(self.c * np.log1p(s / self.c)))
 
     def grad_hess(self, r, proj):
+        """Gradient and Gauss-Newton Hessian of the robust cost through the residual's Jacobian.
+
+        Args:
+          r: the flat residual, (m, 1), m = windows x rows_per_window.
+          proj: (m, n) the Jacobian of ``r`` (or its projection) on n directions.
+
+        Returns:
+          (proj^T W r, proj^T W proj), W the diagonal of each row's window weight c / (c + s_w).
+        """
         w = 1.0 / (1.0 + self._costs(r) / self.c)
         weights = np.repeat(w, self.rows)[:, None]
         return proj.T @ (weights * r), proj.T @ (weights * proj)
@@ -131,9 +158,24 @@ ROBUST_C_FACTOR = 3.0  # c = this x the median window cost at the round's start
 
 def fit_at_latency(problem: Problem, free: list[str], frozen: dict, latency: int, x0: np.ndarray, v0: np.ndarray,
                    max_iters: int) -> Fit:
-    """Least squares of the free parameters (and window velocities) at one latency with ``sysid.optimize``:
-    ``ROBUST_ROUNDS`` rounds of the window-robust norm (``WindowCauchy``), c set from the current windows'
-    median cost at each round's start."""
+    """Least squares of the free parameters (and window velocities) at one latency with ``sysid.optimize``.
+
+    ``ROBUST_ROUNDS`` rounds of the window-robust norm (``WindowCauchy``), c set at each round's start to
+    ``ROBUST_C_FACTOR`` x the current windows' median cost; the rounds stop early once a round leaves its start.
+
+    Args:
+      problem: the replay problem.
+      free: the fitted parameter names (``keys.fit_keys``).
+      frozen: name -> value of the parameters held fixed.
+      latency: the latency [control steps].
+      x0: (len(free),) the start values, in each key's unit.
+      v0: (4 x windows,) the start of the free-velocity windows' initial torso states [z m, vx, vy, vz m/s], or
+        (0,).
+      max_iters: the optimizer's iterations per round.
+
+    Returns:
+      The ``Fit``.
+    """
     fit = None
     for _ in range(ROBUST_ROUNDS):
         fit = _fit_once(problem, free, frozen, latency, x0, v0, max_iters)
@@ -253,13 +295,25 @@ def _jackknife(estimates: np.ndarray) -> np.ndarray:
 
 def jackknife_half_widths(problem: Problem, free: list[str], frozen: dict, latency: int, fit: Fit,
                           max_iters: int) -> np.ndarray:
-    """95 % half-widths from a delete-one-group jackknife (``_groups``): variance (G - 1) / G sum (x_g - mean)^2,
-    Student's t with G - 1 degrees of freedom, the larger of two estimates x_g of the fit without group g: the
-    fit repeated from the optimum, and one Gauss-Newton step from it, x_g = x - (J_-g^T J_-g)^-1 J_-g^T r_-g (the
-    infinitesimal jackknife: it needs no rollout and does not stall where the optimizer stops at once on a rough
-    cost, measured with all nine keys free: its refits did not move and the widths missed the truth by 0.3 %).
-    Unlike the Jacobian's intervals, it sees what differs between the logs' motions (a bias of the replay that
-    one gait shows and another does not), not only the noise."""
+    """95 % half-widths from a delete-one-group jackknife (``_groups``).
+
+    Variance (G - 1) / G sum (x_g - mean)^2, Student's t with G - 1 degrees of freedom, the larger of two estimates
+    x_g of the fit without group g: the fit repeated from the optimum, and one Gauss-Newton step from it,
+    x_g = x - (J_-g^T J_-g)^-1 J_-g^T r_-g (the infinitesimal jackknife: it needs no rollout and does not stall
+    where the optimizer stops at once on a rough cost). Unlike the Jacobian's intervals, it sees what differs
+    between the logs' motions (a bias of the replay that one gait shows and another does not), not only the noise.
+
+    Args:
+      problem: the replay problem (its masks are restored after each refit).
+      free: the fitted parameter names.
+      frozen: name -> value of the parameters held fixed.
+      latency: the chosen latency [control steps].
+      fit: the fit at that latency.
+      max_iters: the optimizer's iterations per round of each refit.
+
+    Returns:
+      (len(free),) half-widths in each key's unit; inf everywhere with fewer than two groups.
+    """
     groups = _groups(problem)
     refits, steps = [], []
     r = np.concatenate(fit.residuals)
@@ -291,9 +345,17 @@ def jackknife_half_widths(problem: Problem, free: list[str], frozen: dict, laten
 
 def staged_fit(problem: Problem, free: list[str], frozen: dict, latency: int, x0: np.ndarray, v0: np.ndarray,
                max_iters: int) -> Fit:
-    """``fit_at_latency`` in two stages when geometry is fitted: first with the geometric parameters held at
-    their start values, then all of them from there (from the nominal robot at once, the fit stalled in the
-    payload-length valley: cost 200 against 31 at the optimum, measured)."""
+    """``fit_at_latency`` in two stages when geometry is fitted with other parameters.
+
+    First with the geometric parameters (``keys.GEOMETRY``) held at their start values, then all of them from there:
+    the payload-length valley is narrow, and a fit of everything at once from the nominal robot can stall in it.
+
+    Args:
+      problem, free, frozen, latency, x0, v0, max_iters: as for ``fit_at_latency``.
+
+    Returns:
+      The final ``Fit``.
+    """
     geo = [n for n in free if n.split(".")[0] in GEOMETRY]
     if not geo or len(geo) == len(free):
         return fit_at_latency(problem, free, frozen, latency, x0, v0, max_iters)
@@ -308,12 +370,13 @@ def staged_fit(problem: Problem, free: list[str], frozen: dict, latency: int, x0
 
 def _profile(problem: Problem, first: Problem | None, free: list[str], frozen: dict, latencies: list[int],
              x_start: np.ndarray, v0: np.ndarray, settings: Settings, say) -> tuple[dict, dict]:
-    """({latency: cost}, {latency: Fit}) of the final windows. Multiple shooting's continuation: every latency
-    is first fitted on the short windows of ``first`` from ``x_start`` (their residual is nearly linear in
-    the parameters: from the nominal robot straight to the truth, where the final windows' cost is rough
-    with the active wheel's grip and slip and stalled the optimizer 100x above its optimum, measured); the
-    final windows then start from that fit, for the best short-window latency, its neighbours and every
-    latency within the short windows' 95 % bound."""
+    """({latency: cost}, {latency: Fit}) of the final windows.
+
+    Multiple shooting's continuation: every latency is first fitted on the short windows of ``first`` from
+    ``x_start`` (their residual is nearly linear in the parameters, while the final windows' cost is rough with the
+    active wheel's grip and slip); the final windows then start from that fit, for the best short-window latency,
+    its neighbours and every latency within the short windows' 95 % bound.
+    """
     starts = {lat: (x_start, v0) for lat in latencies}
     candidates = list(latencies)
     if first is not None:
@@ -472,7 +535,21 @@ def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings,
 
 def held_out_signals(problem: Problem, nominal: dict, fitted: dict, latency: int, held_nominal=None,
                      held_fitted=None) -> list[dict]:
-    """Per log, its held-out window: time, logged signals, and the nominal (latency 0) and fitted models'."""
+    """Per log, its held-out window: time, logged signals, and the nominal (latency 0) and fitted models'.
+
+    Args:
+      problem: the replay problem.
+      nominal: name -> nominal value of every fitted parameter.
+      fitted: name -> fitted value (frozen ones included).
+      latency: the fitted latency [control steps].
+      held_nominal: without a logged torso, the held-out windows' initial torso states for the nominal model
+        (``Problem.held_states``), else None.
+      held_fitted: the same for the fitted model.
+
+    Returns:
+      Per log {path, time_s (k,) [s], measured, before, after}: (k, C) signals at the compared steps (channel
+      units, the attitude as a quaternion).
+    """
     before = problem.predicted(problem.models([nominal]), 0, None if held_nominal is None else held_nominal[None],
                                held=True)[0]
     after = problem.predicted(problem.models([fitted]), latency, None if held_fitted is None else held_fitted[None],
@@ -498,7 +575,18 @@ def _scaled_condition(fit: Fit, free: list[str]) -> float | None:
 
 
 def check_logs(logs: list[log_lib.RobotLog], names: list[str], latency: bool, settings: Settings) -> None:
-    """Refuse logs that cannot serve the fit: too short for the parameters asked, mixed torso columns."""
+    """Refuse logs that cannot serve the fit: too short for the parameters asked, mixed torso columns.
+
+    Args:
+      logs: the logs.
+      names: the fitted parameter names (``keys.fit_keys``).
+      latency: whether the latency is profiled (one more unknown).
+      settings: the fit's settings.
+
+    Raises:
+      IdentifyError: some logs have the torso columns and others not, a log has no room for a fitted and a
+        held-out window, or all logs together have fewer fitted windows than max(2, unknowns).
+    """
     dt = settings.dt_s
     w = int(round(settings.window_s / dt))
     if len({log.has_torso for log in logs}) > 1:

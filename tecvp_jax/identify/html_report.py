@@ -37,8 +37,15 @@ def _read_json(path: str) -> dict:
 
 
 def parameter_rows(doc: dict) -> list[list]:
-    """The parameter table's rows: key, value, low95, high95, nominal, change (value - nominal), relative
-    change (None where the nominal is 0 or the key was not identified), identifiable, search range."""
+    """The parameter table's rows.
+
+    Args:
+      doc: an identified.json document.
+
+    Returns:
+      Per parameter: key, value, low95, high95, nominal, change (value - nominal), relative change (text in %, None
+      where the nominal is 0 or the key was not identified), identifiable, search range (text).
+    """
     rows = []
     for key, p in doc["parameters"].items():
         value, nominal = p.get("value"), p.get("nominal")
@@ -170,7 +177,18 @@ def _trace_plots(folder: str):
 
 
 def sections(folder: str) -> tuple[str, list[page_lib.Section]]:
-    """(title, sections) of the identification in ``folder``."""
+    """(title, sections) of the identification in ``folder``.
+
+    Args:
+      folder: a tecvp identify output folder.
+
+    Returns:
+      (page title, ``report.html.Section`` list).
+
+    Raises:
+      ReportError: identified.json or provenance.json is too large or unreadable, fit_traces.csv is too large,
+        or identified.json has no parameters object.
+    """
     doc = _read_json(os.path.join(folder, "identified.json"))
     headers = ["key", "value", "low 95 %", "high 95 %", "nominal", "change", "relative change", "identifiable",
                "search range"]
@@ -215,7 +233,13 @@ def sections(folder: str) -> tuple[str, list[page_lib.Section]]:
 
 
 def write(folder: str) -> str:
-    """Write ``folder``/report.html for the identification in it. Returns the path.
+    """Write ``folder``/report.html for the identification in it.
+
+    Args:
+      folder: a tecvp identify output folder.
+
+    Returns:
+      The path written.
 
     Raises:
       ReportError: no identified.json in ``folder``, or a file of it not what tecvp identify writes.
@@ -231,5 +255,12 @@ def write(folder: str) -> str:
 
 
 def is_identify_folder(folder: str) -> bool:
-    """Whether ``folder`` holds a tecvp identify result (identified.json)."""
+    """Whether ``folder`` holds a tecvp identify result (identified.json).
+
+    Args:
+      folder: a folder.
+
+    Returns:
+      True where ``folder``/identified.json is a file.
+    """
     return os.path.isfile(os.path.join(folder, "identified.json"))

@@ -51,7 +51,18 @@ GEOMETRY = ("payload_offset_x_m", "payload_offset_y_m", "thigh_length_error_m", 
 
 
 def fit_keys(asked: list[str], per_leg: bool) -> tuple[list[str], bool]:
-    """(the fit's continuous parameter names, whether latency is profiled) of ``--params``."""
+    """The fit's parameters of ``--params``.
+
+    ``payload_offset_xy_m`` and ``link_length_error_m`` expand to their components; with ``per_leg`` each link
+    length error is one parameter per leg (``<key>.<leg>``).
+
+    Args:
+      asked: the keys ``parse_params`` returned.
+      per_leg: fit the thigh and shank length errors leg by leg.
+
+    Returns:
+      (the continuous parameter names, whether ``latency_steps`` is profiled).
+    """
     names, latency = [], False
     for key in asked:
         if key == "latency_steps":
@@ -66,13 +77,31 @@ def fit_keys(asked: list[str], per_leg: bool) -> tuple[list[str], bool]:
 
 
 def key_of(name: str) -> Key:
+    """The ``Key`` of a parameter name, per-leg names (``<key>.<leg>``) included.
+
+    Args:
+      name: a name ``fit_keys`` returned.
+
+    Returns:
+      Its key's bounds, nominal and scale, under ``name``.
+    """
     base = name.split(".")[0]
     k = _KEYS[base]
     return k._replace(name=name)
 
 
 def parse_params(text: str) -> list[str]:
-    """``--params KEY[,KEY...]`` checked: known keys, none twice."""
+    """``--params KEY[,KEY...]`` checked: known keys, none twice.
+
+    Args:
+      text: the option's text.
+
+    Returns:
+      The keys, in the order given (each one of ``ASKABLE``).
+
+    Raises:
+      IdentifyError: no key, an unknown key or a key given twice.
+    """
     keys = [k.strip() for k in text.split(",") if k.strip()]
     if not keys:
         raise IdentifyError(f"--params: give at least one of {', '.join(ASKABLE)}")
@@ -85,6 +114,15 @@ def parse_params(text: str) -> list[str]:
 
 
 class Settings(NamedTuple):
+    """The windows and the optimizer of a fit (``tecvp identify``'s options).
+
+    Times are in seconds, steps are control steps (``dt_s``). ``residual_every``: the residual compares every k-th
+    step of a window; ``max_latency_steps``: the latency profile's last value; ``max_iters``: the optimizer's
+    iterations per round; ``per_leg``: the link length errors fitted leg by leg; ``threads``: the rollouts'
+    threads (0: ``backend_mujoco.thread_count()``); ``coarse_window_s``: the first fit's windows (0: none);
+    ``starts_window_s``: the window length that places the starts (None: ``window_s``); ``robot``: the logs'
+    ``model.robot.Robot`` (None: the paper's).
+    """
     window_s: float = 0.02  # the replayed windows of the final fit [s]
     stride_s: float = 0.1  # one window every stride_s [s]
     residual_every: int = 2  # compare every k-th step of a window
@@ -103,7 +141,15 @@ class Settings(NamedTuple):
 
 
 def coarse(settings: Settings) -> Settings | None:
-    """The settings of the first, short-window fit (None when ``coarse_window_s`` is 0 or not shorter)."""
+    """The settings of the first, short-window fit.
+
+    Args:
+      settings: the final fit's settings.
+
+    Returns:
+      Them with ``coarse_window_s`` windows at the same starts (``residual_every`` scaled alike, at least 1);
+      None when ``coarse_window_s`` is 0 or not shorter than ``window_s``.
+    """
     if not 0 < settings.coarse_window_s < settings.window_s:
         return None
     every = max(1, int(round(settings.residual_every * settings.coarse_window_s / settings.window_s)))

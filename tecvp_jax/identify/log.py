@@ -110,10 +110,12 @@ class RobotLog(NamedTuple):
 
     @property
     def steps(self) -> int:
+        """N, the log's rows (control steps)."""
         return int(self.time_s.shape[0])
 
     @property
     def has_torso(self) -> bool:
+        """Whether the torso's position and velocity were logged."""
         return self.pos_m is not None
 
     def columns(self) -> dict:
@@ -134,21 +136,45 @@ def _where(path: str) -> str:
 
 
 def printable(text, limit: int = 80) -> str:
-    """``text`` (a name from the file) as one short printable line: other characters as ``?``, cut at ``limit``."""
+    """``text`` (a name from the file) as one short printable line: other characters as ``?``, cut at ``limit``.
+
+    Args:
+      text: any value; its ``str``.
+      limit: the characters kept; ``...`` marks a cut.
+
+    Returns:
+      The line.
+    """
     text = str(text)
     out = "".join(c if c.isprintable() else "?" for c in text[:limit])
     return out + ("..." if len(text) > limit else "")
 
 
 def listed(items) -> str:
-    """``items`` (names from a file) as a short one-line list: each printable and cut at 32 characters, the first
-    four and a count after more (``_files.short_list``)."""
+    """``items`` (names from a file) as a short one-line list.
+
+    Each item is printable and cut at 32 characters; the first four are shown and a count after more
+    (``_files.short_list``).
+
+    Args:
+      items: the names.
+
+    Returns:
+      The list as text.
+    """
     return _files.short_list((printable(item, 32) for item in items), 4)
 
 
 def check_names(name: str, names: list) -> None:
-    """Refuse a log's column names (``name``: the file, for the message): repeated, unknown, a required column
-    missing, the torso's six not all or none."""
+    """Refuse a log's column names.
+
+    Args:
+      name: the file, for the message.
+      names: the column names.
+
+    Raises:
+      LogError: a name repeated or unknown, a required column missing, or the torso's six not all or none.
+    """
     if len(set(names)) != len(names):
         repeated = sorted(n for n, k in collections.Counter(names).items() if k > 1)
         raise LogError(f"{name}: repeated column names: {listed(repeated)}")
@@ -191,8 +217,19 @@ def _number(value) -> float | None:
 
 
 def check_metadata(name: str, meta) -> dict:
-    """``meta`` (the metadata of the log ``name``) checked field by field (module docstring): a copy, or one
-    ``LogError`` naming ``metadata.<field>`` and what it allows."""
+    """``meta`` (the metadata of the log ``name``) checked field by field (module docstring).
+
+    Args:
+      name: the file, for the message.
+      meta: the parsed metadata.
+
+    Returns:
+      A copy of ``meta``.
+
+    Raises:
+      LogError: not a mapping, a wrong schema, an unknown field, or a field of the wrong type or value (one line
+        naming ``metadata.<field>`` and what it allows).
+    """
     from tecvp_jax.model import terrain as terrain_lib
     from tecvp_jax.sim import scenarios
 
@@ -260,8 +297,14 @@ def check_metadata(name: str, meta) -> dict:
 
 
 def column_bounds(robot_value=None) -> dict:
-    """Column name -> (the largest magnitude accepted, what the refusal says of it) (module docstring); the
-    torques' from the torque limits of ``robot_value`` (a ``Robot``; None: the paper's)."""
+    """Column name -> (the largest magnitude accepted, what the refusal says of it) (module docstring).
+
+    Args:
+      robot_value: the ``Robot`` whose torque limits bound the torque columns; None: the paper's.
+
+    Returns:
+      The bound of every column of ``COLUMNS``, in the column's unit.
+    """
     limits = robot.resolve(robot_value).torque_limits_nm
     out = {"time_s": (MAX_TIME_S, f"time takes |t| <= {MAX_TIME_S:g} s")}
     for column, limit in zip(TORQUE_COLUMNS, limits):
@@ -328,12 +371,26 @@ def _check_values(name: str, table: np.ndarray, names: list, robot_value) -> Non
 
 
 def from_columns(path: str, columns: dict, metadata: dict, dt: float | None = None, robot_value=None) -> RobotLog:
-    """A checked ``RobotLog`` from column arrays (module docstring; ``LogError`` names what is wrong): the
-    metadata's fields, every required column present, the torso's six all or none, finite values within their
-    columns' bounds (the torques' from ``robot_value``'s limits, a ``Robot``; None: the paper's), time strictly
-    increasing, angles in radians, unit quaternions; resampled onto the control period ``dt`` [s] when logged at
-    another rate (default: the robot's; ``tecvp identify --robot`` reads its robot's), the grid's row count
-    checked against ``MAX_ROWS`` first."""
+    """A checked ``RobotLog`` from column arrays (module docstring).
+
+    Checked are the metadata's fields, every required column present, the torso's six all or none, finite values
+    within their columns' bounds, time strictly increasing, angles in radians and unit quaternions. A log sampled at
+    another rate than ``dt`` is resampled onto it (``resample_columns``), the grid's row count checked against
+    ``MAX_ROWS`` first; the quaternions are normalised.
+
+    Args:
+      path: the log's path (its name in messages; "" for none).
+      columns: column name -> (N,) numbers, in the units the names say.
+      metadata: the log's metadata (``check_metadata``).
+      dt: the control period [s]; None: the robot's (``tecvp identify --robot`` reads its robot's).
+      robot_value: the ``Robot`` whose torque limits bound the torques; None: the paper's.
+
+    Returns:
+      The ``RobotLog`` on the grid of ``dt``.
+
+    Raises:
+      LogError: one line naming what is wrong.
+    """
     dt = robot.resolve(robot_value).control_dt_s if dt is None else float(dt)
     name = _where(path)
     metadata = check_metadata(name, metadata)
@@ -371,9 +428,18 @@ def from_columns(path: str, columns: dict, metadata: dict, dt: float | None = No
 
 
 def resample_columns(col: dict, dt: float) -> dict:
-    """The columns on the grid t0, t0 + dt, ... up to the last sample: states linearly interpolated (the
-    quaternion renormalised by the caller), commanded torques held from the last command at or before each
-    grid time (a command is piecewise constant), ``time_s`` the grid itself."""
+    """The columns on the grid t0, t0 + dt, ... up to the last sample.
+
+    States are linearly interpolated (the quaternion renormalised by the caller), commanded torques held from the
+    last command at or before each grid time (a command is piecewise constant), ``time_s`` is the grid itself.
+
+    Args:
+      col: column name -> (N,) values, ``time_s`` strictly increasing [s].
+      dt: the grid's period [s].
+
+    Returns:
+      Column name -> (M,) values, M = floor((t_last - t0) / dt) + 1.
+    """
     t = col["time_s"]
     grid = t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1)
     held = np.clip(np.searchsorted(t, grid + 1e-12, side="right") - 1, 0, t.size - 1)
@@ -511,7 +577,19 @@ def _npz_entries(path: str, name: str) -> dict:
 
 
 def read_npz(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
-    """The NPZ log at ``path`` (module docstring), checked; ``dt`` and ``robot_value`` as ``from_columns``."""
+    """The NPZ log at ``path`` (module docstring), checked.
+
+    Args:
+      path: the file.
+      dt: as for ``from_columns``.
+      robot_value: as for ``from_columns``.
+
+    Returns:
+      The ``RobotLog``.
+
+    Raises:
+      LogError: the file, its archive, an entry or the log's content is refused (one line).
+    """
     name = _where(path)
     arrays = _npz_entries(path, name)
     if "metadata" not in arrays:
@@ -556,7 +634,19 @@ def _csv_lines(name: str, handle, width: int):
 
 
 def read_csv(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
-    """The CSV log at ``path`` (module docstring), checked; ``dt`` and ``robot_value`` as ``from_columns``."""
+    """The CSV log at ``path`` (module docstring), checked.
+
+    Args:
+      path: the file.
+      dt: as for ``from_columns``.
+      robot_value: as for ``from_columns``.
+
+    Returns:
+      The ``RobotLog``.
+
+    Raises:
+      LogError: the file, a line or the log's content is refused (one line).
+    """
     import itertools
 
     name = _where(path)
@@ -595,7 +685,12 @@ def read_csv(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
 
 
 def write_npz(path: str, log: RobotLog) -> None:
-    """``log`` as an NPZ file (one float64 array per column and the metadata JSON), written atomically."""
+    """``log`` as an NPZ file (one float64 array per column and the metadata JSON), written atomically.
+
+    Args:
+      path: the file to write.
+      log: the log.
+    """
     from tecvp_jax.store.atomic import atomic_file
 
     arrays = {k: np.asarray(v, np.float64) for k, v in log.columns().items()}
@@ -604,7 +699,12 @@ def write_npz(path: str, log: RobotLog) -> None:
 
 
 def write_csv(path: str, log: RobotLog) -> None:
-    """``log`` as CSV: the metadata line, the header, one row per step (17 significant digits)."""
+    """``log`` as CSV: the metadata line, the header, one row per step (17 significant digits), written atomically.
+
+    Args:
+      path: the file to write.
+      log: the log.
+    """
     from tecvp_jax.store.atomic import atomic_text
 
     cols = log.columns()

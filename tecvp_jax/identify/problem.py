@@ -39,7 +39,15 @@ FREE_STATE_SCALE = np.array([1e-3, 0.05, 0.05, 0.05])
 
 
 def attitude_error(q_pred: np.ndarray, q_meas: np.ndarray) -> np.ndarray:
-    """(..., 3) the rotation vector (small angle: twice the vector part) of q_meas^-1 q_pred, both (..., 4)."""
+    """The rotation vector of q_meas^-1 q_pred (small angle: twice the vector part, sign of the shorter way).
+
+    Args:
+      q_pred: (..., 4) predicted unit quaternions w, x, y, z.
+      q_meas: (..., 4) measured ones.
+
+    Returns:
+      (..., 3) [rad].
+    """
     w1, v1 = q_meas[..., :1], q_meas[..., 1:]
     w2, v2 = q_pred[..., :1], q_pred[..., 1:]
     w = w1 * w2 + np.sum(v1 * v2, axis=-1, keepdims=True)  # conj(q1) * q2
@@ -48,7 +56,16 @@ def attitude_error(q_pred: np.ndarray, q_meas: np.ndarray) -> np.ndarray:
 
 
 class Problem:
-    """The windows of every log and what replays them: ``residual(values, latency, velocities)``."""
+    """The windows of every log and what replays them (``residual_vectors``).
+
+    Each log gets its ground (``windows.environment``), its fitted windows (``window_starts``) and its held-out
+    window; a log without torso columns has the free initial torso state [z, vx, vy, vz] of each window.
+
+    Args:
+      logs: the logs (all with or all without torso columns).
+      settings: the fit's settings.
+      names: the fitted parameter names.
+    """
 
     def __init__(self, logs: list[log_lib.RobotLog], settings: Settings, names: list[str]):
         import mujoco
@@ -74,6 +91,13 @@ class Problem:
 
     # -- velocity parameters (logs without a torso): one (3,) initial velocity per fitted window
     def velocity_slices(self) -> list[slice | None]:
+        """Per log, its fitted windows' slice of the flat free-state vector (4 values per window).
+
+        A log with a torso has none.
+
+        Returns:
+          One ``slice`` or None per log.
+        """
         out, at = [], 0
         for i, w in enumerate(self.fit_windows):
             if self.free_velocity[i]:
@@ -92,8 +116,17 @@ class Problem:
         return out
 
     def held_states(self, values: dict, latency: int) -> np.ndarray | None:
-        """Without a logged torso: the held-out windows' initial [z, vx, vy, vz] fitted for the model of ``values``
-        (its parameters fixed), so that the held-out residual judges the parameters, not a guessed start."""
+        """Without a logged torso: the held-out windows' initial [z, vx, vy, vz] fitted for the model of ``values``.
+
+        Its parameters are fixed, so that the held-out residual judges the parameters, not a guessed start.
+
+        Args:
+          values: parameter name -> value of the model.
+          latency: the latency [control steps].
+
+        Returns:
+          (4 x free-state logs,) [m, m/s, m/s, m/s]; None when every log has a torso.
+        """
         from mujoco import minimize
 
         parts = [np.r_[w.qpos[0, 2], w.qvel[0, 0:3]] for i, w in enumerate(self.held_windows) if self.free_velocity[i]]
@@ -114,6 +147,12 @@ class Problem:
         return np.asarray(x, np.float64).reshape(-1)
 
     def initial_velocities(self) -> np.ndarray:
+        """The first guess of every free-state window's initial [z, vx, vy, vz] (``windows.make_windows``).
+
+        Returns:
+          (4 x free-state windows,) [m, m/s, m/s, m/s], in the order of ``velocity_slices``; (0,) when every log has
+          a torso.
+        """
         parts = [np.column_stack([w.qpos[:, 2], w.qvel[:, 0:3]]).reshape(-1) for i, w in enumerate(self.fit_windows)
                  if self.free_velocity[i]]
         return np.concatenate(parts) if parts else np.zeros(0)
@@ -143,8 +182,17 @@ class Problem:
         return tau[np.clip(rows, 0, tau.shape[0] - 1)]
 
     def predicted(self, models_per_log: list, latency: int, velocities: np.ndarray | None, held: bool = False):
-        """[(w, k, C) predicted signals of each log's windows] for one candidate, several candidates at once
-        when ``models_per_log`` holds lists (one model per candidate) and ``velocities`` is (n_cand, nv_par)."""
+        """The predicted signals of each log's windows, for one or several candidates in one ``mujoco.rollout`` call.
+
+        Args:
+          models_per_log: per log, one ``MjModel`` per candidate (``models``).
+          latency: the latency [control steps]: each step replays the command logged ``latency`` rows earlier.
+          velocities: (candidates, free-state values) initial torso states, or None for the windows' own.
+          held: the held-out windows instead of the fitted ones.
+
+        Returns:
+          [candidate][log] (w, k, C) signals at the compared steps (channel units, the attitude as a quaternion).
+        """
         import mujoco.rollout as mj_rollout
 
         windows = self.held_windows if held else self.fit_windows
@@ -183,7 +231,15 @@ class Problem:
         return out
 
     def residuals(self, predicted: np.ndarray, measured: np.ndarray) -> np.ndarray:
-        """(w, k, C') scaled residual of predicted minus measured (the attitude as 3 components)."""
+        """The scaled residual of predicted minus measured signals (the attitude as 3 components).
+
+        Args:
+          predicted: (w, k, C) signals (``predicted``).
+          measured: (w, k, C) logged signals.
+
+        Returns:
+          (w, k, C - 1), each channel divided by its ``CHANNEL_SCALES`` entry (dimensionless).
+        """
         scales = np.array([CHANNEL_SCALES[c] for c in self.channels])
         a = slice(25, 29)
         att = attitude_error(predicted[..., a], measured[..., a])
@@ -192,12 +248,29 @@ class Problem:
         return diff / scales
 
     def models(self, values_list: list[dict]) -> list[list]:
-        """[per log: [model per candidate]]: one build per (log ground, candidate)."""
+        """One model build per (log ground, candidate).
+
+        Args:
+          values_list: per candidate, parameter name -> value.
+
+        Returns:
+          [per log: [model per candidate]].
+        """
         return [[build_model(env, v) for v in values_list] for env in self.envs]
 
     def residual_vectors(self, values_list: list[dict], latency: int, velocities: np.ndarray | None,
                          held: bool = False) -> list[list[np.ndarray]]:
-        """[candidate][log] flat scaled residuals."""
+        """Flat scaled residuals per candidate and log; a fitted window left out (``masks`` 0) counts as zeros.
+
+        Args:
+          values_list: per candidate, parameter name -> value.
+          latency: the latency [control steps].
+          velocities: (candidates, free-state values) initial torso states, or None.
+          held: the held-out windows instead of the fitted ones.
+
+        Returns:
+          [candidate][log] (w x k x (C - 1),) residuals.
+        """
         preds = self.predicted(self.models(values_list), latency, velocities, held)
         windows = self.held_windows if held else self.fit_windows
         masks = [np.ones(w.starts.size) for w in windows] if held else self.masks
@@ -206,6 +279,7 @@ class Problem:
 
 
 class Fit(NamedTuple):
+    """One least-squares fit: the physical parameters and window states at the optimum, its cost and Jacobian."""
     x: np.ndarray  # the free physical parameters' values
     velocities: np.ndarray
     cost: float  # sum of squared scaled residuals
@@ -216,12 +290,27 @@ class Fit(NamedTuple):
 
 
 def window_rows(problem: Problem) -> int:
+    """The residual rows of one window: its compared steps x the residual channels.
+
+    Args:
+      problem: the replay problem.
+
+    Returns:
+      The row count.
+    """
     return len(np.arange(problem.settings.residual_every, problem.steps + 1, problem.settings.residual_every)) * len(
         problem.channels)
 
 
 def row_owners(problem: Problem) -> np.ndarray:
-    """For each row of the flat residual: the index of its window among the free-velocity windows (-1: none)."""
+    """For each row of the flat residual: the index of its window among the free-velocity windows.
+
+    Args:
+      problem: the replay problem.
+
+    Returns:
+      (rows,) int, -1 for a window of a log with a torso.
+    """
     owners, window = [], 0
     per = len(np.arange(problem.settings.residual_every, problem.steps + 1, problem.settings.residual_every))
     width = len(problem.channels)

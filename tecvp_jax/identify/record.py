@@ -40,8 +40,19 @@ def _matrix_from_quat(quat: np.ndarray) -> np.ndarray:
 
 
 def sensed_columns(qpos: np.ndarray, qvel: np.ndarray, index: robot.ModelIndex, draw, spec, torso: bool = True) -> dict:
-    """The log's columns (but time and torques) of the states ``qpos`` (N, nq), ``qvel`` (N, nv) as draw ``draw``'s
-    sensors read them at control steps 0..N-1 (module docstring)."""
+    """The log's columns (but time and torques) of the states as draw ``draw``'s sensors read them (module docstring).
+
+    Args:
+      qpos: (N, nq) positions at control steps 0..N-1.
+      qvel: (N, nv) velocities.
+      index: the model's index of the leg joints and the active wheel.
+      draw: the ``Perturbation`` (its encoder resolution and noise levels).
+      spec: its ``PerturbationSpec`` (which keys it sets).
+      torso: include the torso's position and velocity columns.
+
+    Returns:
+      Column name -> (N,) float64, in the log's units (``log.py``).
+    """
     import jax
     import jax.numpy as jnp
 
@@ -83,7 +94,18 @@ def sensed_columns(qpos: np.ndarray, qvel: np.ndarray, index: robot.ModelIndex, 
 
 
 def terrain_metadata(scenario_name: str, variant: str | None, slope_deg: float | None) -> dict:
-    """The log's ``terrain`` entry: the ground of the paper's scenario (its ramps), as ``windows.environment`` rebuilds it."""
+    """The log's ``terrain`` entry: the ground of the paper's scenario (its ramps).
+
+    ``windows.environment`` rebuilds that ground from it.
+
+    Args:
+      scenario_name: the scenario.
+      variant: its variant (``wheeled_slope`` only).
+      slope_deg: its slope [deg] (``wheeled_slope`` only).
+
+    Returns:
+      ``{"scenario": name}``, with ``variant`` and ``slope_deg`` for ``wheeled_slope``.
+    """
     if scenario_name != "wheeled_slope":
         return {"scenario": scenario_name}
     return {"scenario": scenario_name, "variant": variant, "slope_deg": float(slope_deg)}
@@ -93,9 +115,28 @@ def record_log(scenario_name: str, gains, gains_name: str, perturb: str, seed: i
                variant: str | None = None, slope_deg: float | None = None, periods: int | None = None,
                torso: bool = True, robot_file: str | None = None,
                robot_value=None) -> tuple[log_lib.RobotLog, dict]:
-    """(the log of one simulated run, its metrics) (module docstring). ``perturb``: ``--perturb``'s text
-    (``tuning/replay.perturb_spec``; empty: the ideal robot, noiseless). ``robot_value``: the ``Robot`` (None:
-    the paper's; ``robot_file``: the file it came from, recorded in the metadata)."""
+    """The log of one simulated run and its metrics (module docstring).
+
+    Args:
+      scenario_name: the scenario (``tripod``, ``wheeled_slope``, ...).
+      gains: the TeCVP gain set the controller runs.
+      gains_name: what the metadata's ``gains_file`` records (a file or a gain set's name).
+      perturb: ``--perturb``'s text (``tuning/replay.perturb_spec``); empty: the ideal robot, noiseless.
+      seed: the spec's seed.
+      duration_s: the run's length [s], or None for the scenario's.
+      variant: ``wheeled_slope``'s variant, or None for its default.
+      slope_deg: ``wheeled_slope``'s slope [deg], or None for its default.
+      periods: ``tripod``'s gait periods, or None for its default.
+      torso: log the torso's position and velocity.
+      robot_file: the robot file ``robot_value`` came from, recorded in the metadata.
+      robot_value: the ``Robot``; None: the paper's.
+
+    Returns:
+      (the checked ``RobotLog`` on the control period, the run's metrics).
+
+    Raises:
+      ReplayError: a bad ``perturb`` text.
+    """
     from tecvp_jax.sim import scenarios
     from tecvp_jax.sim import simulate as sim_lib
     from tecvp_jax.store.gains_io import gains_to_dict

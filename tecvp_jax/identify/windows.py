@@ -14,15 +14,29 @@ from tecvp_jax.model import robot
 
 
 class Environment(NamedTuple):
+    """The ground a log was recorded on with the nominal robot: its model, perturbation addresses and index."""
     model: object  # MjModel: the ground of the log, nominal robot, mj_setConst done
     addresses: object  # perturbations.ModelAddresses
     index: robot.ModelIndex
 
 
 def environment(log: log_lib.RobotLog, base=None, robot_value=None) -> Environment:
-    """The nominal robot (``robot_value``, a ``Robot``; None: the paper's) on the ground of ``log``'s metadata
-    ``terrain`` (flat unless it names the paper's ``wheeled_slope`` with its variant and slope: the ramps' poses
-    and contact pairs of that scenario, placed for this robot); ``base``: the robot's model."""
+    """The nominal robot on the ground of ``log``'s metadata ``terrain``.
+
+    The ground is flat unless the terrain names the paper's ``wheeled_slope`` with its variant and slope: then the
+    ramps' poses and contact pairs of that scenario, placed for this robot.
+
+    Args:
+      log: the log.
+      base: the robot's ``MjModel``, or None to load it.
+      robot_value: a ``Robot``; None: the paper's.
+
+    Returns:
+      The ``Environment``.
+
+    Raises:
+      IdentifyError: ``terrain.scenario`` is not a known scenario.
+    """
     from tecvp_jax.sim import events, scenarios
     from tecvp_jax.sim import perturbations as pert
 
@@ -41,8 +55,16 @@ def environment(log: log_lib.RobotLog, base=None, robot_value=None) -> Environme
 
 
 def build_model(env: Environment, values: dict):
-    """``env``'s model with the perturbation values ``values`` (fit parameter name -> value; the others
-    nominal), its derived constants recomputed (``mj_setConst``)."""
+    """``env``'s model with the perturbation values ``values``, its derived constants recomputed (``mj_setConst``).
+
+    Args:
+      env: the log's environment.
+      values: fit parameter name -> value (each key's unit; per-leg link errors as ``<key>.<leg>`` [m]); every key
+        left out is nominal.
+
+    Returns:
+      A new ``MjModel``.
+    """
     import mujoco
 
     from tecvp_jax.sim import perturbations as pert
@@ -80,7 +102,18 @@ class Windows(NamedTuple):
 
 
 def window_starts(steps: int, settings: Settings) -> tuple[np.ndarray, int]:
-    """(fitted window starts, held-out window start) in rows of a log of ``steps`` rows."""
+    """The fitted windows' starts and the held-out window's start, in rows of a log.
+
+    Starts lie every ``stride_s`` from row max(``max_latency_steps``, 1), each with a whole window after it; the
+    last is held out.
+
+    Args:
+      steps: the log's rows.
+      settings: the fit's settings.
+
+    Returns:
+      ((n,) int rows of the fitted windows, the held-out window's row or -1 when there is no start at all).
+    """
     w = int(round((settings.starts_window_s or settings.window_s) / settings.dt_s))
     stride = int(round(settings.stride_s / settings.dt_s))
     first = max(settings.max_latency_steps, 1)
@@ -90,12 +123,29 @@ def window_starts(steps: int, settings: Settings) -> tuple[np.ndarray, int]:
 
 
 def signal_names(has_torso: bool) -> list[str]:
+    """The residual channel of each signal column (``CHANNEL_SCALES``' keys), the attitude as 3 components.
+
+    Args:
+      has_torso: the log has the torso's position and velocity.
+
+    Returns:
+      31 names, or 37 with the torso.
+    """
     names = ["q"] * 12 + ["qd"] * 12 + ["wheel"] + ["attitude"] * 3 + ["gyro"] * 3
     return names + (["pos"] * 3 + ["vel"] * 3 if has_torso else [])
 
 
 def logged_signals(log: log_lib.RobotLog, rows: np.ndarray) -> np.ndarray:
-    """(len(rows), C) the log's signals (attitude as the quaternion, expanded by ``attitude_error``)."""
+    """The log's signals at ``rows`` (attitude as the quaternion, expanded by ``attitude_error``).
+
+    Args:
+      log: the log.
+      rows: (m,) int rows.
+
+    Returns:
+      (m, C) float64: 12 joint angles [rad], 12 joint rates [rad/s], the wheel rate [rad/s], the quaternion (4),
+      the IMU rate (3) [rad/s], and with a torso its position (3) [m] and velocity (3) [m/s]; C = 32 or 38.
+    """
     parts = [log.q_rad[rows], log.qd_rad_s[rows], log.wheel_rate_rad_s[rows, None], log.quat[rows], log.gyro_rad_s[rows]]
     if log.has_torso:
         parts += [log.pos_m[rows], log.vel_m_s[rows]]
@@ -125,8 +175,18 @@ def _stance_height_and_velocity(env: Environment, qpos: np.ndarray, qvel: np.nda
 
 
 def rolling_wheel_rates(env: Environment, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-    """``qvel`` with each knee wheel in contact turning so that its contact point does not slide (the knee
-    wheels' rates are not logged)."""
+    """``qvel`` with each knee wheel in contact turning so that its contact point does not slide.
+
+    The knee wheels' rates are not logged.
+
+    Args:
+      env: the log's environment.
+      qpos: (nq,) a state's positions.
+      qvel: (nv,) its velocities.
+
+    Returns:
+      (nv,) a copy of ``qvel`` with the knee wheels' rates [rad/s] set.
+    """
     import mujoco
 
     m, d = env.model, mujoco.MjData(env.model)
@@ -157,6 +217,23 @@ def rolling_wheel_rates(env: Environment, qpos: np.ndarray, qvel: np.ndarray) ->
 
 def make_windows(log: log_lib.RobotLog, log_index: int, starts: np.ndarray, env: Environment, settings: Settings,
                  held_out: bool) -> Windows:
+    """The windows of ``log`` that start at ``starts``: their initial states and their logged signals.
+
+    Each initial state is the logged one (the torso's from the first guess without torso columns: the lowest foot
+    or wheel on z = 0, kept still), the knee wheels rolling (``rolling_wheel_rates``) and the accelerations'
+    warm start from the previous row.
+
+    Args:
+      log: the log.
+      log_index: its index among the fit's logs.
+      starts: (w,) int start rows.
+      env: its environment.
+      settings: the fit's settings.
+      held_out: whether these are held-out windows.
+
+    Returns:
+      The ``Windows``.
+    """
     idx = env.index
     m = env.model
     w = int(round(settings.window_s / settings.dt_s))

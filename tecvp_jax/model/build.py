@@ -166,8 +166,17 @@ def _leg(spec, torso, classes, r, name, hip_xy):
 
 
 def build_spec(r, heightfield: dict | None = None):
-    """The ``mujoco.MjSpec`` of robot file ``r`` (a ``robot_file.RobotFile``); ``heightfield`` (the keyword
-    arguments of ``robot.heightfield_xml`` but ``xml``) adds the rough ground as that function does."""
+    """The ``mujoco.MjSpec`` of a robot file: its bodies, joints, actuators, sensors and the world around them.
+
+    Args:
+      r: the checked robot file (``robot_file.RobotFile``).
+      heightfield: the rough ground, or None for none: the keyword arguments of ``robot.heightfield_xml`` but
+        ``xml`` (``shape`` (nrow, ncol), ``half_size_m`` (hx, hy) [m], ``centre_x_m`` [m], ``max_height_m`` [m]);
+        its elevations compile flat (zero) and are set as data at run time.
+
+    Returns:
+      The uncompiled spec (physics step ``r.control.period_s`` [s]; joint ranges in degrees, ``compiler.degree``).
+    """
     import mujoco
 
     spec = mujoco.MjSpec()
@@ -231,7 +240,14 @@ def build_spec(r, heightfield: dict | None = None):
 
 
 def movable_ramps(model):
-    """``model`` with ``geom_sameframe`` cleared on the ramp planes (tilted at run time; ``robot.load_mj_model``)."""
+    """Mark the ramp planes movable: ``geom_sameframe`` cleared, as they are tilted at run time.
+
+    Args:
+      model: a compiled ``MjModel`` of this builder (changed in place).
+
+    Returns:
+      ``model`` itself.
+    """
     import mujoco
 
     for name in robot_lib.RAMP_GEOM_NAMES:
@@ -240,7 +256,17 @@ def movable_ramps(model):
 
 
 def compile_model(r, heightfield: dict | None = None):
-    """The compiled ``MjModel`` of robot file ``r``, ramps movable (``robot.load_mj_model``'s equal)."""
+    """The compiled ``MjModel`` of a robot file, ramps movable (``robot.load_mj_model``'s equal).
+
+    Args:
+      r: the checked robot file (``robot_file.RobotFile``).
+      heightfield: the rough ground, or None for none: the keyword arguments of ``robot.heightfield_xml`` but
+        ``xml`` (``shape`` (nrow, ncol), ``half_size_m`` (hx, hy) [m], ``centre_x_m`` [m], ``max_height_m`` [m]);
+        its elevations compile flat (zero) and are set as data at run time.
+
+    Returns:
+      ``movable_ramps(build_spec(r, heightfield).compile())``.
+    """
     return movable_ramps(build_spec(r, heightfield).compile())
 
 
@@ -257,19 +283,38 @@ HEADER = """<!--
 
 
 def spec_xml(spec) -> str:
-    """The MJCF of ``spec`` as the spec holds it, every number exact: ``MjSpec.to_xml`` with the compiler's
-    ``savecompiled`` and ``savecanonical`` off (MuJoCo then writes each number's shortest round-trip decimal and
-    keeps ``fromto``, degrees and ``xyaxes`` as written; with them on, the default, it writes the compiled values
-    to 6 significant digits, which moves the joint ranges by 3.9e-6 rad). Neither flag is saved in the XML."""
+    """The MJCF of ``spec`` as the spec holds it, every number exact.
+
+    ``MjSpec.to_xml`` with the compiler's ``savecompiled`` and ``savecanonical`` off: MuJoCo then writes each
+    number's shortest round-trip decimal and keeps ``fromto``, degrees and ``xyaxes`` as written (with them on,
+    the default, it writes the compiled values to 6 significant digits, which moves the joint ranges by
+    3.9e-6 rad). Neither flag is saved in the XML.
+
+    Args:
+      spec: a ``mujoco.MjSpec``; both flags are left off on it.
+
+    Returns:
+      The MJCF text.
+    """
     spec.compiler.savecompiled = False
     spec.compiler.savecanonical = False
     return spec.to_xml()
 
 
 def mjcf_text(r, source: str = "ROBOT.yaml", target: str = "OUT.xml") -> str:
-    """The MJCF of robot file ``r`` (``spec_xml`` of ``build_spec(r)``) behind a header comment naming where it
-    came from. Checked before it is returned: it compiles to ``compile_model(r)`` in every field
-    (``model_differences``), else ``ValueError`` naming the first field that differs."""
+    """The MJCF of a robot file (``spec_xml`` of ``build_spec(r)``, no heightfield) behind the ``HEADER`` comment.
+
+    Args:
+      r: the checked robot file (``robot_file.RobotFile``).
+      source: the robot file's path, as the header names it.
+      target: the MJCF's path, as the header's regeneration command names it.
+
+    Returns:
+      The MJCF text, checked to compile to ``compile_model(r)`` in every field (``model_differences``).
+
+    Raises:
+      ValueError: the MJCF does not compile to the builder's model (names the first field that differs).
+    """
     import mujoco
 
     body = spec_xml(build_spec(r))
@@ -280,8 +325,19 @@ def mjcf_text(r, source: str = "ROBOT.yaml", target: str = "OUT.xml") -> str:
 
 
 def model_differences(a, b, skip=()) -> list[str]:
-    """Fields of two ``MjModel`` that differ, in MuJoCo's order of them: every array (bit for bit, NaNs equal),
-    every option (``opt.<name>``), every size (``n...``) and the names (``names``), but those in ``skip``."""
+    """Fields of two ``MjModel`` that differ.
+
+    Compared: every array (shape, dtype and values bit for bit, NaNs equal), every size (``n...``), every
+    option (``opt.<name>``) and the names (``names``: the name buffer and the body names' addresses).
+
+    Args:
+      a, b: the two compiled models.
+      skip: field names left out (``"names"``, ``"geom_pos"``, ``"opt.timestep"``, ...).
+
+    Returns:
+      The names of the differing fields: ``names`` first, then the model's fields in alphabetical order
+      (``dir``), then the options; empty when the models are equal.
+    """
     out = []
     if (a.names, a.name_bodyadr.tolist()) != (b.names, b.name_bodyadr.tolist()) and "names" not in skip:
         out.append("names")

@@ -42,12 +42,20 @@ def leg_mask(names) -> np.ndarray:
 
 
 def outward_sign(r) -> np.ndarray:
-    """+1 for hips ahead of C's origin (foot placed ahead), -1 behind (``planners.outward_sign``)."""
+    """(6,) +1.0 for hips ahead of C's origin (foot placed ahead), -1.0 otherwise (``planners.outward_sign``)."""
     return np.where(r.hips.xy_in_c_m.as_array()[:, 0] > 0, 1.0, -1.0)
 
 
 def h_height(r, com_height_m: float) -> float:
-    """Height of frame H above flat ground for a level torso whose CoM is ``com_height_m`` up [m]."""
+    """Height of frame H above flat ground for a level torso.
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+      com_height_m: the torso CoM's height above flat ground [m].
+
+    Returns:
+      The height of every hip's frame H [m].
+    """
     return com_height_m + r.hips.z_in_c_m - r.torso.com_in_c_m[2]
 
 
@@ -57,19 +65,43 @@ def wheeled_com_height(r) -> float:
 
 
 def stance_feet(r, com_height_m: float) -> np.ndarray:
-    """(6, 2) stance foot centres [x, z] in H under a level torso at ``com_height_m``."""
+    """Stance foot centres in each leg's frame H under a level torso, every foot on flat ground.
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+      com_height_m: the torso CoM's height above flat ground [m].
+
+    Returns:
+      (6, 2) foot centres [x, z] in H [m], ``posture.stance_foot_offset_m`` outward along x.
+    """
     z = r.legs.foot_radius_m - h_height(r, com_height_m)
     return np.stack([outward_sign(r) * r.posture.stance_foot_offset_m, np.full(6, z)], -1)
 
 
 def reach_fraction(r, feet_xz) -> np.ndarray:
-    """Hip-joint-to-foot distance over the leg's full length l1 + l2 (1 = straight leg)."""
+    """Hip-joint-to-foot distance over the leg's full length l1 + l2 (1 = straight leg).
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+      feet_xz: (6, 2) foot centres [x, z] in H [m].
+
+    Returns:
+      (6,) reach fractions (dimensionless).
+    """
     l0, l1, l2 = leg_lengths(r)
     return np.hypot(feet_xz[:, 0], feet_xz[:, 1] + l0) / (l1 + l2)
 
 
 def stance_joints(r, com_height_m: float):
-    """(6, 2) joints [hip, knee] of the stance at ``com_height_m``, or None where a foot is out of reach."""
+    """Joint angles of the stance at ``com_height_m`` (``stance_feet``, inverse kinematics).
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+      com_height_m: the torso CoM's height above flat ground [m].
+
+    Returns:
+      (6, 2) joint angles [hip, knee] [rad], or None if any foot is out of its leg's reach.
+    """
     try:
         return kinematics.leg_inverse_kinematics(stance_feet(r, com_height_m), leg_mask(r.legs.knee_forward),
                                                  leg_lengths(r))
@@ -78,8 +110,16 @@ def stance_joints(r, com_height_m: float):
 
 
 def wheeled_joints(r):
-    """(6, 2) joints of the wheeled configuration (knee wheel on the ground), or None where the knee wheel
-    cannot reach the ground (``planners.wheeled_joints``)."""
+    """Joint angles of the wheeled configuration (knee wheels on the ground, active wheel touching;
+    ``planners.wheeled_joints``).
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+
+    Returns:
+      (6, 2) joint angles [hip, knee] [rad] (the knee folded ``posture.wheeled_knee_fold_rad``), or None if the
+      knee cannot reach the ground.
+    """
     l0, l1, _ = leg_lengths(r)
     knee_z = r.legs.knee_wheel_radius_m - h_height(r, wheeled_com_height(r))
     cos_hip = (-knee_z - l0) / l1
@@ -92,12 +132,21 @@ def wheeled_joints(r):
 
 
 def total_mass_kg(r) -> float:
+    """The whole robot's mass [kg]: torso, six thighs and shanks, the knee wheels it has, the active wheel."""
     legs = 6 * (r.legs.thigh_mass_kg + r.legs.shank_mass_kg) + len(r.legs.knee_wheels) * r.legs.knee_wheel_mass_kg
     return r.torso.mass_kg + legs + r.active_wheel.mass_kg
 
 
 def com_in_c(r, joints) -> np.ndarray:
-    """The whole robot's CoM [x, y, z] in C with its legs at ``joints`` (6, 2)."""
+    """The whole robot's CoM in torso frame C with its legs at ``joints``.
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+      joints: (6, 2) joint angles [hip, knee] [rad], legs in ``LEG_NAMES`` order.
+
+    Returns:
+      (3,) CoM [x, y, z] in C [m] (each link's mass at its midpoint, a knee wheel's at the knee).
+    """
     l0, l1, l2 = leg_lengths(r)
     hips = r.hips.xy_in_c_m.as_array()
     has_wheel = leg_mask(r.legs.knee_wheels)
@@ -116,8 +165,17 @@ def com_in_c(r, joints) -> np.ndarray:
 
 
 def tripod_loads(r, joints, group) -> np.ndarray | None:
-    """(3,) vertical foot forces [N] of tripod ``group`` (leg indices) holding the robot at ``joints``: the
-    forces sum to the weight and their moments balance about the CoM. None if the feet are collinear."""
+    """Vertical foot forces of a tripod holding the whole robot: they sum to its weight and their moments
+    balance about its CoM.
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+      joints: (6, 2) joint angles [hip, knee] [rad].
+      group: the three stance legs' indices (``TRIPODS``' values).
+
+    Returns:
+      (3,) forces [N] in ``group``'s order, or None if the three feet are (nearly) collinear.
+    """
     hips = r.hips.xy_in_c_m.as_array()
     feet = hips + np.stack([np.asarray(kinematics.foot_position(joints, leg_lengths(r)))[:, 0], np.zeros(6)], -1)
     com = com_in_c(r, joints)
@@ -129,7 +187,16 @@ def tripod_loads(r, joints, group) -> np.ndarray | None:
 
 
 def support_margin_m(r, joints, group) -> float:
-    """Distance [m] of the CoM inside the support triangle of tripod ``group`` (negative: outside)."""
+    """How far the robot's CoM lies inside the support triangle of a tripod, in the horizontal plane of C.
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+      joints: (6, 2) joint angles [hip, knee] [rad].
+      group: the three stance legs' indices (``TRIPODS``' values).
+
+    Returns:
+      The distance to the nearest edge [m]: negative outside, ``-inf`` if two feet coincide.
+    """
     hips = r.hips.xy_in_c_m.as_array()
     feet = hips + np.stack([np.asarray(kinematics.foot_position(joints, leg_lengths(r)))[:, 0], np.zeros(6)], -1)
     p = feet[list(group)]
@@ -150,7 +217,15 @@ def support_margin_m(r, joints, group) -> float:
 
 
 def tripod_torques(r, joints) -> np.ndarray:
-    """(6, 2) |hip|, |knee| torques [N m] each leg needs while it stands in its tripod (J^T [0, F])."""
+    """Joint torques each leg needs while it stands in its tripod (J^T [0, F], ``tripod_loads``).
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+      joints: (6, 2) joint angles [hip, knee] [rad].
+
+    Returns:
+      (6, 2) |hip|, |knee| torques [N m]; zero for the legs of a tripod whose feet are collinear.
+    """
     torques = np.zeros((6, 2))
     jac = np.asarray(kinematics.foot_jacobian(joints, leg_lengths(r)))
     for group in TRIPODS.values():
@@ -180,7 +255,17 @@ def _range_refusal(r, name, joints, legs):
 
 
 def first_refusal(r):
-    """``(key path, message)`` of the first reason the gaits cannot use robot ``r``, or None."""
+    """The first reason the gaits cannot use a robot, checked in a fixed order (the hip layout, the knee
+    wheels, the standing heights, the postures' reach and joint ranges, the tripods' support margins, the
+    motors' torques).
+
+    Args:
+      r: the robot file (``robot_file.RobotFile``).
+
+    Returns:
+      ``(key path, message)``: the tuple of robot-file keys to blame (``("motors", "hip_torque_nm")``) and one
+      line saying why; None if the robot is usable.
+    """
     hips = r.hips.xy_in_c_m.as_array()
     layout = ("hips", "xy_in_c_m")
     for legs, sign, what in ((FRONT, 1, "ahead of"), (REAR, -1, "behind")):
@@ -237,7 +322,17 @@ def first_refusal(r):
 
 
 def design_report(r) -> dict:
-    """The numbers ``tecvp robot`` prints (SI units; per-leg arrays in ``LEG_NAMES`` order)."""
+    """The numbers ``tecvp robot`` prints, as JSON-ready values (SI units; per-leg lists in ``LEG_NAMES`` order).
+
+    Args:
+      r: a robot file that ``first_refusal`` accepts (every posture reachable).
+
+    Returns:
+      ``{name, total_mass_kg, weight_n, legged_com_height_m, wheeled_com_height_m, com_in_c_legged_m,
+      postures: {posture: {joints_rad, hip_margin_rad, knee_margin_rad, reach_fraction or legs}}, tripod:
+      {A|B: {legs, foot_loads_n, support_margin_m}}, tripod_torque_nm: {hip, knee}, torque_limit_nm: {hip,
+      knee, wheel}}``.
+    """
     legged = postures(r)
     report = {"name": r.name, "total_mass_kg": total_mass_kg(r), "weight_n": total_mass_kg(r) * GRAVITY,
               "legged_com_height_m": r.posture.legged_com_height_m, "wheeled_com_height_m": wheeled_com_height(r),
@@ -264,7 +359,14 @@ def design_report(r) -> dict:
 
 
 def report_lines(report: dict) -> list[str]:
-    """``design_report`` as the lines ``tecvp robot`` prints (degrees for angles, per leg in ``LEG_NAMES`` order)."""
+    """``design_report`` as the lines ``tecvp robot`` prints.
+
+    Args:
+      report: a ``design_report`` result.
+
+    Returns:
+      The lines, without line endings (margins in degrees, per leg in ``LEG_NAMES`` order).
+    """
     def per_leg(values, fmt):
         return "  ".join(f"{n} {fmt.format(v)}" for n, v in zip(LEG_NAMES, values))
 

@@ -21,13 +21,29 @@ def _lengths(lengths_m):
 
 
 def knee_position(hip_angle, lengths_m):
-    """Knee (passive-wheel centre) position [x, z] in H [m]."""
+    """Knee (passive-wheel centre) position [x, z] in frame H.
+
+    Args:
+      hip_angle: hip joint angle [rad], any shape (...).
+      lengths_m: the leg's (l0, l1, l2) [m] (``Robot.lengths_m``); None raises ``TypeError``.
+
+    Returns:
+      (..., 2) knee position [x, z] in H [m].
+    """
     l0, l1, _ = _lengths(lengths_m)
     return jnp.stack([-l1 * jnp.sin(hip_angle), -l0 - l1 * jnp.cos(hip_angle)], axis=-1)
 
 
 def foot_position(joint_angles, lengths_m):
-    """Foot position P_Hf = [x, z] in H [m] from joint angles [hip, knee] (forward kinematics)."""
+    """Foot position P_Hf = [x, z] in frame H from the joint angles (forward kinematics).
+
+    Args:
+      joint_angles: (..., 2) joint angles [hip, knee] [rad].
+      lengths_m: the leg's (l0, l1, l2) [m] (``Robot.lengths_m``); None raises ``TypeError``.
+
+    Returns:
+      (..., 2) foot centre [x, z] in H [m].
+    """
     l0, l1, l2 = _lengths(lengths_m)
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
     x = -l1 * jnp.sin(q1) - l2 * jnp.sin(q1 + q2)
@@ -36,7 +52,15 @@ def foot_position(joint_angles, lengths_m):
 
 
 def foot_jacobian(joint_angles, lengths_m):
-    """2x2 Jacobian J = d P_Hf / d q of the foot; J^T maps a foot force to joint torques (eq. 11, 14)."""
+    """Jacobian J = d P_Hf / d q of the foot; J^T maps a foot force to joint torques (eq. 11, 14).
+
+    Args:
+      joint_angles: (..., 2) joint angles [hip, knee] [rad].
+      lengths_m: the leg's (l0, l1, l2) [m] (``Robot.lengths_m``); None raises ``TypeError``.
+
+    Returns:
+      (..., 2, 2) J [m/rad]: rows [x, z] of the foot, columns [hip, knee].
+    """
     _, l1, l2 = _lengths(lengths_m)
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
     c1, s1 = jnp.cos(q1), jnp.sin(q1)
@@ -47,7 +71,15 @@ def foot_jacobian(joint_angles, lengths_m):
 
 
 def knee_jacobian(joint_angles, lengths_m):
-    """2x2 Jacobian of the knee position w.r.t. [hip, knee]; its second column is zero (eq. 22)."""
+    """Jacobian of the knee position with respect to [hip, knee] (eq. 22).
+
+    Args:
+      joint_angles: (..., 2) joint angles [hip, knee] [rad].
+      lengths_m: the leg's (l0, l1, l2) [m] (``Robot.lengths_m``); None raises ``TypeError``.
+
+    Returns:
+      (..., 2, 2) [m/rad]: rows [x, z] of the knee, columns [hip, knee]; the knee column is zero.
+    """
     _, l1, _ = _lengths(lengths_m)
     q1 = joint_angles[..., 0]
     zero = jnp.zeros_like(q1)
@@ -59,8 +91,17 @@ def knee_jacobian(joint_angles, lengths_m):
 def leg_inverse_kinematics(foot_xz, knee_forward, lengths_m):
     """Joint angles [hip, knee] that put the foot at ``foot_xz`` in H (numpy, used by the planners).
 
-    ``knee_forward`` picks the branch with the knee ahead of the hip-foot line (front legs) or behind it.
-    Raises ValueError when the point is out of reach.
+    Args:
+      foot_xz: (..., 2) foot centre [x, z] in H [m].
+      knee_forward: bool, broadcastable to (...): the branch with the knee ahead of the hip-foot line (front
+        legs; positive knee angle) where True, behind it where False.
+      lengths_m: the leg's (l0, l1, l2) [m] (``Robot.lengths_m``); None raises ``TypeError``.
+
+    Returns:
+      (..., 2) numpy float64 joint angles [hip, knee] [rad].
+
+    Raises:
+      ValueError: a point of ``foot_xz`` is out of the leg's reach (message lists the points).
     """
     l0, l1, l2 = _lengths(lengths_m)
     foot_xz = np.asarray(foot_xz, dtype=float)
@@ -78,7 +119,14 @@ def leg_inverse_kinematics(foot_xz, knee_forward, lengths_m):
 
 
 def rotation_matrix_from_quat(quat):
-    """World-from-body rotation R_WC from a MuJoCo quaternion [w, x, y, z]."""
+    """World-from-body rotation R_WC from a MuJoCo quaternion.
+
+    Args:
+      quat: (..., 4) unit quaternion [w, x, y, z] (not normalised here).
+
+    Returns:
+      (..., 3, 3) rotation matrix R_WC.
+    """
     w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
     return jnp.stack(
         [
@@ -91,7 +139,14 @@ def rotation_matrix_from_quat(quat):
 
 
 def roll_pitch_from_rotation(rotation):
-    """Roll (about x) and pitch (about y) of the Z-Y-X Euler decomposition of R_WC [rad]."""
+    """Roll (about x) and pitch (about y) of the Z-Y-X Euler decomposition of R_WC.
+
+    Args:
+      rotation: (..., 3, 3) rotation matrix R_WC.
+
+    Returns:
+      (..., 2) [roll, pitch] [rad]; pitch in [-pi/2, pi/2].
+    """
     roll = jnp.arctan2(rotation[..., 2, 1], rotation[..., 2, 2])
     pitch = jnp.arcsin(jnp.clip(-rotation[..., 2, 0], -1.0, 1.0))
     return jnp.stack([roll, pitch], axis=-1)

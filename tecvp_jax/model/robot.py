@@ -103,8 +103,16 @@ class Robot:
 
     @classmethod
     def from_file(cls, robot_file, reference=None) -> "Robot":
-        """The Robot of a checked ``robot_file.RobotFile``; ``reference`` (default: the paper's file) is the
-        robot whose size and weight scale 1.0."""
+        """The Robot of a checked robot file.
+
+        Args:
+          robot_file: a ``robot_file.RobotFile`` (already checked by ``robot_file.validate_robot``).
+          reference: the robot file whose ``size_scale``, ``weight_scale`` and ``height_scale`` are 1.0
+            (default: the paper's).
+
+        Returns:
+          The Robot; its arrays are read-only.
+        """
         r = robot_file
         ref = _paper_file() if reference is None else reference
         legs = r.legs
@@ -131,7 +139,11 @@ class Robot:
 
     @classmethod
     def load(cls, path: str) -> "Robot":
-        """The Robot of the robot file at ``path`` (``robot_file.RobotError``, one line, if it is refused)."""
+        """The Robot of the robot file at ``path`` (``robot_file.load_robot``).
+
+        Raises:
+          robot_file.RobotError: the file is refused (one line naming the key and why).
+        """
         from tecvp_jax.model import robot_file
 
         return cls.from_file(robot_file.load_robot(path))
@@ -152,7 +164,8 @@ class Robot:
 
     @property
     def hip_in_com_m(self) -> np.ndarray:
-        """(6, 3) hip (frame H origin) positions relative to the torso CoM, in C (the vector P_ch of eq. 2)."""
+        """(6, 3) hip (frame H origin) positions in C [m], the vector P_ch of eq. 2: x and y as the file gives
+        them (from C's origin), z from the torso CoM (``hip_z_in_c_m - torso_com_in_c_m[2]``)."""
         return np.column_stack([self.hip_xy_in_c_m[:, 0], self.hip_xy_in_c_m[:, 1],
                                 np.full(NUM_LEGS, self.hip_z_in_c_m - self.torso_com_in_c_m[2])])
 
@@ -177,8 +190,14 @@ class Robot:
         return np.concatenate([np.tile([self.hip_torque_nm, self.knee_torque_nm], NUM_LEGS), [self.wheel_torque_nm]])
 
     def mj_model(self, heightfield: dict | None = None):
-        """The robot's compiled MjModel (MjSpec, ``build.compile_model``), ramps movable; ``heightfield`` (the
-        keyword arguments of ``heightfield_xml`` but ``xml``) adds the rough ground."""
+        """The robot's compiled MjModel (MjSpec, ``build.compile_model``), ramps movable.
+
+        Args:
+          heightfield: the rough ground, or None for none: the keyword arguments of ``heightfield_xml`` but ``xml``.
+
+        Returns:
+          A new ``mujoco.MjModel`` on every call.
+        """
         return build.compile_model(self.file, heightfield)
 
 
@@ -195,8 +214,14 @@ def _paper_file():
 
 
 def robot_option(path: str | None, flag: str = "--robot"):
-    """The ``Robot`` a command's robot-file option names: None without one, and None for the paper's robot (the
-    default every layer resolves alike).
+    """The ``Robot`` a command's robot-file option names.
+
+    Args:
+      path: the option's value (a robot file), or None when the option was not given.
+      flag: the option's name, for the message.
+
+    Returns:
+      The Robot; None without a path, and None for the paper's robot (the default every layer resolves alike).
 
     Raises:
       robot_file.RobotError: the file is refused: ``{flag}: {path}: why``, in one line.
@@ -239,6 +264,14 @@ class ModelIndex(NamedTuple):
 
 
 def model_index(mj_model) -> ModelIndex:
+    """The static addresses of a model this package built (``build``), found by element name.
+
+    Args:
+      mj_model: a compiled ``mujoco.MjModel`` with the builder's names (legs in ``LEG_NAMES`` order).
+
+    Returns:
+      Its ``ModelIndex``; ``total_mass`` is the sum of ``body_mass`` [kg].
+    """
     import mujoco
 
     def jnt(name):
@@ -277,6 +310,14 @@ def model_index(mj_model) -> ModelIndex:
 def contact_model(mj_model, ramp_contacts=(True, True, True)):
     """``mj_model``, or a copy of it in which the ramp planes not in ``ramp_contacts`` collide with nothing.
 
+    Args:
+      mj_model: a compiled ``mujoco.MjModel`` of this package (not changed).
+      ramp_contacts: three booleans, for ramp_left, ramp_center, ramp_right: keep that ramp's contacts.
+
+    Returns:
+      ``mj_model`` itself when every ramp is kept, else a shallow copy with ``geom_conaffinity`` 0 on the
+      others.
+
     A scenario whose terrains never enable a ramp (tripod and switching run on flat ground) thus carries no
     ramp contacts: MJX allocates one constraint block per possible contact pair whether it touches or not,
     so this halves the rows its solver works on. C MuJoCo gets the same model, so both backends agree.
@@ -295,10 +336,22 @@ def contact_model(mj_model, ramp_contacts=(True, True, True)):
 
 
 def heightfield_xml(xml: str, shape: tuple, half_size_m: tuple, centre_x_m: float, max_height_m: float) -> str:
-    """The MJCF text ``xml`` with a heightfield of ``shape`` (nrow, ncol) cells over [centre_x - hx, centre_x + hx]
-    x [-hy, hy], its lowest elevation at z = 0 (the flat ground) and its highest ``max_height_m`` above; it
-    touches every foot and wheel (conaffinity 1, like the ground). Its elevations are data (``hfield_data``,
-    fractions of ``max_height_m``), zero as compiled."""
+    """The MJCF text ``xml`` with the rough ground added: a heightfield that touches every foot and wheel
+    (conaffinity 1, like the ground).
+
+    Its elevations are data (``hfield_data``, fractions of ``max_height_m``), zero as compiled.
+
+    Args:
+      xml: an MJCF of this package (it must hold an ``<asset>`` element and the ``ramp_right`` geom, after
+        which the heightfield's geom is placed).
+      shape: (nrow, ncol) cells of the grid.
+      half_size_m: (hx, hy) [m]: the field covers [centre_x - hx, centre_x + hx] x [-hy, hy].
+      centre_x_m: world x of the field's centre [m].
+      max_height_m: the highest elevation above the flat ground [m]; the lowest is at z = 0.
+
+    Returns:
+      The MJCF text.
+    """
     nrow, ncol = shape
     hx, hy = half_size_m
     asset = (f'<hfield name="{HFIELD_NAME}" nrow="{nrow}" ncol="{ncol}" '
@@ -313,8 +366,16 @@ def heightfield_xml(xml: str, shape: tuple, half_size_m: tuple, centre_x_m: floa
 
 
 def load_mj_model(robot: Robot | None = None, heightfield: dict | None = None):
-    """The compiled MjModel of ``robot`` (default: the paper's), ramps movable (``build.movable_ramps``: C MuJoCo
-    skips a geom's own orientation when it compiled equal to its body's; the ramps compile level and are tilted
-    at run time); ``heightfield`` (the keyword arguments of ``heightfield_xml`` but ``xml``) adds the rough
-    ground."""
+    """The compiled MjModel of a robot, ramps movable.
+
+    Ramps movable: ``build.movable_ramps``. C MuJoCo skips a geom's own orientation when it compiled equal to its
+    body's; the ramps compile level and are tilted at run time.
+
+    Args:
+      robot: the robot (default: the paper's).
+      heightfield: the rough ground, or None for none: the keyword arguments of ``heightfield_xml`` but ``xml``.
+
+    Returns:
+      A new ``mujoco.MjModel`` (``Robot.mj_model``).
+    """
     return resolve(robot).mj_model(heightfield)

@@ -29,12 +29,33 @@ MAX_SLOPE_DEG = 30.0
 
 
 class Terrain(NamedTuple):
+    """One terrain as arrays (a batch of them: each leaf with a leading batch axis, for ``jax.vmap``).
+
+    Attributes:
+      slope_rad: () the ramps' slope [rad].
+      ramp_start_x: () world x where the ramps start rising [m].
+      enabled: (3,) 1.0 where the left / centre / right ramp exists, 0.0 where it is parked.
+    """
+
     slope_rad: jnp.ndarray  # ()
     ramp_start_x: jnp.ndarray  # () [m]
     enabled: jnp.ndarray  # (3,) 1.0 where the left / centre / right ramp exists
 
 
 def make_terrain(variant: str, slope_deg: float, ramp_start_x: float) -> Terrain:
+    """The ``Terrain`` of a named variant, as float32 arrays.
+
+    Args:
+      variant: a key of ``VARIANTS`` ("flat", "all", "one_side", "one_side_active").
+      slope_deg: the ramps' slope [deg], in [0, ``MAX_SLOPE_DEG``].
+      ramp_start_x: world x where the ramps start [m].
+
+    Returns:
+      The terrain (slope converted to rad).
+
+    Raises:
+      ValueError: an unknown ``variant``, or a ``slope_deg`` that is not finite or outside [0, ``MAX_SLOPE_DEG``].
+    """
     if variant not in VARIANTS:
         raise ValueError(f"variant: unknown terrain variant {variant!r}; allowed: {sorted(VARIANTS)}")
     if not np.isfinite(slope_deg) or not 0.0 <= slope_deg <= MAX_SLOPE_DEG:
@@ -47,9 +68,17 @@ def make_terrain(variant: str, slope_deg: float, ramp_start_x: float) -> Terrain
 
 
 def ramp_geom_poses(terrain: Terrain):
-    """geom_pos (3, 3) and geom_quat (3, 4) of the three ramp planes.
+    """Poses of the three ramp planes (left, centre, right) for ``terrain``.
 
-    A plane through (x0, y, 0) whose normal is (-sin a, 0, cos a): the z axis rotated about y by -a.
+    Each enabled ramp is a plane through (x0, y, 0) whose normal is (-sin a, 0, cos a): the z axis rotated
+    about y by -a, with x0 = ``ramp_start_x``, y from ``RAMP_Y`` and a = ``slope_rad``; a disabled one is at
+    z = ``PARKED_Z``.
+
+    Args:
+      terrain: one (unbatched) terrain.
+
+    Returns:
+      (geom_pos (3, 3) [m], geom_quat (3, 4) [w, x, y, z]), one row per ramp.
     """
     half = -0.5 * terrain.slope_rad
     quat = jnp.stack([jnp.cos(half), 0.0 * half, jnp.sin(half), 0.0 * half])
@@ -60,7 +89,16 @@ def ramp_geom_poses(terrain: Terrain):
 
 
 def apply_terrain(mjx_model, terrain: Terrain, ramp_geom_ids):
-    """A copy of ``mjx_model`` with the ramps of ``terrain`` (vmap this over a batch of terrains)."""
+    """A copy of ``mjx_model`` with the ramps of ``terrain`` (vmap this over a batch of terrains).
+
+    Args:
+      mjx_model: an ``mjx.Model`` whose geoms include the three ramp planes.
+      terrain: one (unbatched) terrain.
+      ramp_geom_ids: (3,) geom ids of ramp_left, ramp_center, ramp_right (``ModelIndex.ramp_geoms``).
+
+    Returns:
+      ``mjx_model`` with ``geom_pos`` and ``geom_quat`` of the ramps replaced (``ramp_geom_poses``).
+    """
     pos, quat = ramp_geom_poses(terrain)
     ids = jnp.asarray(ramp_geom_ids)
     return mjx_model.tree_replace({
@@ -70,12 +108,31 @@ def apply_terrain(mjx_model, terrain: Terrain, ramp_geom_ids):
 
 
 def ground_height(x, terrain: Terrain, group: int):
-    """Terrain height [m] at x under lateral group ``group`` (0 left, 1 centre, 2 right)."""
+    """Terrain height under lateral group ``group`` at world ``x``.
+
+    Args:
+      x: world x [m], any shape.
+      terrain: one (unbatched) terrain.
+      group: the lateral group of contact geoms: 0 left, 1 centre, 2 right.
+
+    Returns:
+      The height [m], shaped like ``x``: 0 on flat ground and before the ramp's start, the ramp's height after.
+    """
     ramp = (x - terrain.ramp_start_x) * jnp.tan(terrain.slope_rad)
     return jnp.where(terrain.enabled[group] > 0.5, jnp.maximum(0.0, ramp), 0.0)
 
 
 def sphere_centre_height(x, radius, terrain: Terrain, group: int):
-    """Height of the centre of a sphere of ``radius`` resting on the terrain at x (envelope of two planes)."""
+    """Height of the centre of a sphere resting on the terrain at world ``x`` (envelope of the two planes).
+
+    Args:
+      x: world x of the sphere's centre [m], any shape.
+      radius: the sphere's radius [m].
+      terrain: one (unbatched) terrain.
+      group: the lateral group of contact geoms: 0 left, 1 centre, 2 right.
+
+    Returns:
+      The centre's height [m], shaped like ``x``: at least ``radius`` (resting on the ground).
+    """
     ramp = (x - terrain.ramp_start_x) * jnp.tan(terrain.slope_rad) + radius / jnp.cos(terrain.slope_rad)
     return jnp.where(terrain.enabled[group] > 0.5, jnp.maximum(radius, ramp), radius)

@@ -62,6 +62,12 @@ TARGETS = {"mjx_env_steps_per_s": 8000.0, "mjx_min_batch": 256, "mujoco_env_step
 
 
 def machine() -> dict:
+    """What the benchmark ran on.
+
+    Returns:
+      ``{"cpu": model name, "cores": backend_mujoco.thread_count(), "memory_gib": physical memory [GiB] or None,
+      "platform": platform.platform(), "jax_backend": jax.default_backend()}``.
+    """
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as handle:
@@ -111,6 +117,20 @@ def _terrain_batch(terrain, batch: int):
 
 
 def mjx_section(batches, steps: int, progress=print) -> dict:
+    """The ``mjx`` section: closed-loop MJX tripod rollouts, ``jax.jit(jax.vmap(...))``, at each batch size.
+
+    Each batch is compiled first (``lower().compile()``, which the persistent compilation cache may answer) and
+    then timed over one call.
+
+    Args:
+      batches: the batch sizes (rollouts per call).
+      steps: control steps per rollout.
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      ``{"scenario": text, "rows": [{batch, steps, wall_s, env_steps_per_s, compile_s, standing}] per batch}``:
+      ``wall_s`` [s] of the timed call, ``compile_s`` [s], ``standing`` the rollouts that did not fall.
+    """
     import jax
 
     from tecvp_jax.model import robot
@@ -138,6 +158,18 @@ def mjx_section(batches, steps: int, progress=print) -> dict:
 
 
 def mujoco_section(batches, steps: int, progress=print) -> dict:
+    """The ``mujoco`` section: the ``mujoco`` backend (``backend_mujoco.MujocoRollout``) at each batch size.
+
+    Args:
+      batches: the batch sizes (rollouts per call).
+      steps: control steps per rollout.
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      ``{"threads": C MuJoCo threads, "rows": [{batch, steps, wall_s, env_steps_per_s, compile_s, standing}]
+      per batch}``: ``wall_s`` [s] of one run after ``warm_up``, ``compile_s`` [s] the warm-up (the JAX
+      controller's compile).
+    """
     from tecvp_jax.model import robot
     from tecvp_jax.sim import backend_mujoco
 
@@ -161,6 +193,15 @@ def mujoco_section(batches, steps: int, progress=print) -> dict:
 
 
 def peer_section(steps: int, progress=print) -> dict:
+    """The ``peer`` section: the NumPy TeCVP controller on C MuJoCo, one environment (``peer.run_numpy_peer``).
+
+    Args:
+      steps: control steps of the run.
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      ``{"steps", "env_steps_per_s", "wall_s" [s], "note"}`` of the fastest of three runs.
+    """
     from tecvp_jax.control import gains
     from tecvp_jax.model import robot
     from tecvp_jax.perf import peer
@@ -178,6 +219,15 @@ def peer_section(steps: int, progress=print) -> dict:
 
 
 def controller_section(batch: int, progress=print) -> dict:
+    """The ``controller`` section: TeCVP's and VMC's tripod stance steps alone.
+
+    Args:
+      batch: states per vmapped call.
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      ``controller_cost.controller_eval_rates(batch=batch)``.
+    """
     from tecvp_jax.perf import controller_cost
 
     rates = controller_cost.controller_eval_rates(batch=batch)
@@ -188,6 +238,15 @@ def controller_section(batch: int, progress=print) -> dict:
 
 
 def operations_section(progress=print) -> dict:
+    """The ``operations`` section: multiplications and additions of the stance steps (``opcount``).
+
+    Args:
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      ``{"tecvp_per_leg": {multiplications, additions}, "vmc_tripod": {multiplications, additions},
+      "paper_tecvp_per_leg": [mult, add], "paper_vmc_tripod": [mult, add], "markdown": the per-stage report}``.
+    """
     from tecvp_jax.perf import opcount
 
     report = opcount.stance_operation_report()
@@ -256,9 +315,22 @@ def _startup_probe(backend: str | None = None) -> dict:
 
 
 def startup_section(progress=print) -> dict:
-    """Cold compile (empty caches) and warm start (both caches filled by the cold run), fresh processes: the
-    default sweep's own program (its config's backend) as ``cold`` / ``warm``, and the same scenario's MJX
-    program as ``mjx``."""
+    """The ``startup`` section: cold compile (empty caches) and warm start (both caches filled by the cold run).
+
+    Each is a fresh subprocess (``--startup-probe``) with its own temporary compilation and program caches.
+
+    Args:
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      ``{"cold", "warm"}``: the default sweep's own program (its config's backend); ``"mjx": {"cold", "warm"}``:
+      the same scenario's MJX program; ``"program"``: what was compiled, in words. Each probe is
+      ``{backend, import_s, build_s, ready_s, since_import_s, program_from_cache, batch, process_wall_s}``
+      [s] (``ready_s`` from the process's start, ``since_import_s`` from the end of importing).
+
+    Raises:
+      RuntimeError: a probe subprocess failed (its last line of stderr).
+    """
     out = {}
     for name, backend in (("default", None), ("mjx", "mjx")):
         with tempfile.TemporaryDirectory(prefix="tecvp-bench-cache-") as folder:
@@ -286,9 +358,22 @@ def perturbation_section(batch: int, steps: int, progress=print, samples: int = 
     ``machinery_ratio``, runs the perturbed program on draws that are all nominal (the same physics as the
     ideal robot): the overhead of the perturbation code itself, apart from what the perturbed physics costs.
 
-    The three runs are interleaved ``repeats`` times and each ratio is the median of the per-repeat ratios:
-    on a machine shared with other work a single pair of runs swung from 0.6 to 1.2, while paired repeats
-    cancel a load that comes and goes. The rates reported are each run's best."""
+    The three runs are interleaved ``repeats`` times and each ratio is the median of the per-repeat ratios, so
+    that a load that comes and goes hits every run alike. The rates reported are each run's best.
+
+    Args:
+      batch: rollouts per run (a multiple of ``samples``).
+      steps: control steps per rollout.
+      progress: called with each line of progress text (default ``print``).
+      samples: the perturbation draws shared by the gain sets.
+      repeats: interleaved repeats of the three runs.
+
+    Returns:
+      ``{"nominal", "perturbed", "nominal_draws"}`` (each ``{batch, steps, wall_s, env_steps_per_s, ok,
+      walls_s}``, ``wall_s`` [s] the best of ``walls_s``), ``"ratio"`` (perturbed over nominal env-steps/s),
+      ``"machinery_ratio"`` (nominal draws over nominal), their per-repeat lists ``"ratios"`` and
+      ``"machinery_ratios"``, ``"samples"``, ``"repeats"`` and ``"keys"`` (the perturbation keys drawn).
+    """
     from tecvp_jax.control import gains
     from tecvp_jax.model import robot
     from tecvp_jax.sim import perturbations as pert
@@ -384,6 +469,23 @@ def _memory_probe(batch: int, steps: int) -> dict:
 
 
 def memory_section(batch: int, steps: int, progress=print) -> dict:
+    """The ``memory`` section: peak resident memory of one MJX sweep chunk at ``steps`` and at ``2 * steps``.
+
+    Each chunk runs in a fresh subprocess (``--memory-probe``).
+
+    Args:
+      batch: rollouts in the chunk.
+      steps: control steps per rollout of the shorter horizon.
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      ``{"rows": [two probes], "measure": the field compared, "doubled_horizon_ratio": its ratio}``: the peak
+      while the chunk runs (``run_peak_rss_mib`` [MiB]) where the kernel lets the peak be reset, else the
+      process's whole peak (``peak_rss_mib``).
+
+    Raises:
+      RuntimeError: a probe subprocess failed (its last line of stderr).
+    """
     rows = [_probe(["--memory-probe", str(batch), str(s)]) for s in (steps, 2 * steps)]
     field = "run_peak_rss_mib" if all(r["run_peak_rss_mib"] for r in rows) else "peak_rss_mib"
     ratio = rows[1][field] / rows[0][field]
@@ -409,8 +511,16 @@ def _initial_state(run, batch: int) -> np.ndarray:
 
 
 def open_loop_rate(run, controls: np.ndarray) -> float:
-    """Env-steps/s of one bare ``mujoco.rollout`` call replaying ``controls`` (B, T, nu) open loop on ``run``'s
-    model from its start state, on the backend's thread count: all T steps in one call."""
+    """Env-steps/s of one bare ``mujoco.rollout`` call replaying ``controls`` open loop.
+
+    Args:
+      run: a ``backend_mujoco.MujocoRollout``; its model and start state (``qpos0``) are used.
+      controls: (B, T, nu) torques [N m] for B environments and T steps, all replayed in one call on
+        ``backend_mujoco.thread_count()`` threads.
+
+    Returns:
+      B T over the call's wall time [env-steps/s].
+    """
     import mujoco
     import mujoco.rollout
 
@@ -427,8 +537,17 @@ def open_loop_rate(run, controls: np.ndarray) -> float:
 
 
 def batch_step_rate(run, gains, terrains, controls: np.ndarray) -> float:
-    """Env-steps/s of bare ``mujoco.batch.Batch`` stepping: ``run``'s own batch (models and start state), the
-    recorded ``controls`` written into ``bind('ctrl')`` before each ``step()``, no controller in between."""
+    """Env-steps/s of bare ``mujoco.batch.Batch`` stepping, no controller in between.
+
+    Args:
+      run: a ``backend_mujoco.MujocoRollout``; its ``new_batch`` (models and start state) is stepped.
+      gains: the gain pytree batch the batch is made for (leading axis B).
+      terrains: the ``Terrain`` batch (leading axis B).
+      controls: (B, T, nu) torques [N m], written into ``bind('ctrl')`` before each of the T ``step()`` calls.
+
+    Returns:
+      B T over the stepping's wall time [env-steps/s].
+    """
     batch = run.new_batch(gains, terrains)
     ctrl = batch.bind("ctrl")
     steps = controls.shape[1]
@@ -440,7 +559,16 @@ def batch_step_rate(run, gains, terrains, controls: np.ndarray) -> float:
 
 
 def closed_loop_rate(run, gains, terrains) -> float:
-    """Env-steps/s of ``run`` (a ``MujocoRollout``, compiled) on one batch."""
+    """Env-steps/s of the closed loop: one ``run.run(gains, terrains)``.
+
+    Args:
+      run: a ``backend_mujoco.MujocoRollout``, already warmed up for this batch.
+      gains: the gain pytree batch (leading axis B).
+      terrains: the ``Terrain`` batch (leading axis B).
+
+    Returns:
+      B ``run.num_steps`` over the run's wall time [env-steps/s].
+    """
     import jax
 
     batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
@@ -461,7 +589,21 @@ def closed_loop_section(batch: int, steps: int, progress=print, repeats: int = 5
     (one call a step: the closed loop's limit). The three are interleaved ``repeats`` times; each ratio is
     the median of the per-repeat ratios. Then the closed loop's time per step split into physics (the
     ``Batch.step`` call), JAX (its step, dispatch to output) and host (numpy copies between them), at each
-    of ``profile_batches`` (medians of ``repeats`` runs)."""
+    of ``profile_batches`` (medians of ``repeats`` runs).
+
+    Args:
+      batch: environments of the rate comparison.
+      steps: control steps per rollout.
+      progress: called with each line of progress text (default ``print``).
+      repeats: interleaved repeats (and profiled runs per batch).
+      profile_batches: the batch sizes of the time split.
+
+    Returns:
+      ``{batch, steps, threads, repeats, standing, "env_steps_per_s": {open_loop, batch_step, closed_loop}
+      (medians), "tries": the per-repeat rates, closed_loop_over_open_loop, batch_step_over_open_loop,
+      closed_loop_over_batch_step, "profile": [{batch, physics_ms, jax_ms, host_ms, total_ms}]}`` (ms per
+      control step).
+    """
     from tecvp_jax.model import robot
     from tecvp_jax.sim import backend_mujoco
 
@@ -526,9 +668,24 @@ def _devices_probe(batch: int, steps: int) -> dict:
 
 
 def devices_section(batch: int, steps: int, progress=print) -> dict:
-    """The MJX sweep program on one and on two forced host devices (a subprocess each). Kept at a batch of
-    64: with two forced host devices on this 2-core CPU, chunks of 128 and 256 rollouts hung in XLA:CPU
-    (with and without ``--xla_cpu_multi_thread_eigen=false``; docs/cluster.md)."""
+    """The ``devices`` section: the MJX sweep program on one and on two forced host devices.
+
+    Each count runs in a fresh subprocess (``--devices-probe``, ``--xla_force_host_platform_device_count``
+    appended to ``XLA_FLAGS``), the chunk split over the devices. ``FULL`` and ``QUICK`` both use a batch of 64
+    (docs/cluster.md).
+
+    Args:
+      batch: rollouts in the chunk (a multiple of 2).
+      steps: control steps per rollout.
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      ``{"rows": [the probe on 1 device, on 2], "two_over_one": the ratio of their env-steps/s}``; each probe is
+      ``{devices, batch, steps, wall_s, env_steps_per_s, output_devices, process_wall_s}``.
+
+    Raises:
+      RuntimeError: a probe subprocess failed (its last line of stderr).
+    """
     rows = []
     for count in (1, 2):
         flags = (os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={count}").strip()
@@ -541,6 +698,7 @@ def devices_section(batch: int, steps: int, progress=print) -> dict:
 
 
 def closed_loop_markdown(p: dict) -> list:
+    """The markdown tables of a ``closed_loop_section`` result ``p``: rates, then the time split (lines)."""
     rate = p["env_steps_per_s"]
     lines = ["", f"| `mujoco` backend, batch {p['batch']} ({p['threads']} threads), the closed loop's own torques "
              f"| env-steps/s | x open loop |", "|---|---:|---:|",
@@ -557,6 +715,7 @@ def closed_loop_markdown(p: dict) -> list:
 
 
 def devices_markdown(d: dict) -> list:
+    """The markdown lines of a ``devices_section`` result ``d``."""
     one, two = d["rows"]
     return ["", f"MJX sweep program, batch {one['batch']}, {one['steps']} steps: 1 device {one['env_steps_per_s']:,.0f}"
             f" env-steps/s, 2 forced host devices {two['env_steps_per_s']:,.0f} (ratio {d['two_over_one']:.2f})."]
@@ -570,6 +729,16 @@ def _best(rows, min_batch=1, batch=None):
 
 
 def targets(result: dict) -> dict:
+    """Each threshold of ``TARGETS`` against a ``run_bench`` document.
+
+    Args:
+      result: the document; ``mjx``, ``mujoco`` and ``peer`` are required, the other sections are judged where
+        present (``ray`` unless skipped).
+
+    Returns:
+      ``{target name: {"value", "target", "met"}}`` (the MJX entry also names its ``batch``); the memory
+      target is ``"1 +- tolerance"``.
+    """
     t = TARGETS
     out = {}
     mjx = _best(result["mjx"]["rows"], t["mjx_min_batch"])
@@ -611,6 +780,15 @@ def targets(result: dict) -> dict:
 
 
 def markdown_table(result: dict) -> str:
+    """A ``run_bench`` document as markdown: the env-steps/s table, then a paragraph or table per section.
+
+    Args:
+      result: the document; ``peer``, ``mjx``, ``mujoco``, ``controller`` and ``operations`` are required, the
+        other sections are written where present.
+
+    Returns:
+      The markdown text (no final newline).
+    """
     peer = result["peer"]["env_steps_per_s"]
     lines = ["| path | batch | env-steps/s | x NumPy peer |", "|---|---:|---:|---:|",
              f"| NumPy controller + `mj_step` loop (peer) | 1 | {peer:,.0f} | 1.0 |"]
@@ -665,6 +843,20 @@ def markdown_table(result: dict) -> str:
 
 
 def run_bench(quick: bool = False, progress=print) -> dict:
+    """Every section, in one run (``tecvp bench``): the subprocess probes first, then the in-process sections.
+
+    Args:
+      quick: use the ``QUICK`` plan (smaller batches, shorter horizons) instead of ``FULL``.
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      The ``tecvp-bench/1`` document: ``schema``, ``quick``, ``plan``, ``machine``, one entry per section
+      (``startup``, ``memory``, ``devices``, ``peer``, ``mujoco``, ``perturbations``, ``closed_loop``, ``ray``,
+      ``mjx``, ``controller``, ``operations``), ``targets``, ``wall_s`` [s], ``provenance`` and ``markdown``.
+
+    Raises:
+      RuntimeError: a subprocess probe failed.
+    """
     from tecvp_jax.store import provenance
 
     plan = QUICK if quick else FULL

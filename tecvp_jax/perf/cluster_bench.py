@@ -41,6 +41,20 @@ def why_not() -> str | None:
 
 
 def ray_section(batch: int, steps: int, chunks: int, progress=print) -> dict:
+    """The ``ray`` section of ``tecvp bench``, measured in a child process in a loopback-only namespace.
+
+    Args:
+      batch: rollouts per chunk.
+      steps: control steps per rollout.
+      chunks: chunks mapped by each executor.
+      progress: called with each line of progress text (default ``print``).
+
+    Returns:
+      ``{"skipped": reason}`` where Ray or the namespace is missing or the child failed; else ``{batch, steps,
+      chunks, chunk_input_mib, repeats, "local": {wall_s, env_steps_per_s, threads}, "ray": {wall_s,
+      env_steps_per_s, workers}, ray_over_local, identical, overhead_per_chunk_s, chunk_compute_s,
+      driver_build_s}`` (times [s]; ``identical``: the two executors' results equal element for element).
+    """
     why = why_not()
     if why is not None:
         progress(f"  ray executor: skipped ({why})")
@@ -61,6 +75,7 @@ def ray_section(batch: int, steps: int, chunks: int, progress=print) -> dict:
 
 
 def ray_markdown(r: dict) -> list:
+    """The markdown lines of a ``ray_section`` result ``r`` (one line saying why where it was skipped)."""
     if "skipped" in r:
         return ["", f"Ray executor: not measured ({r['skipped']})."]
     return ["", f"Ray executor (`mujoco` backend, {r['chunks']} chunks of {r['batch']} rollouts x {r['steps']} steps, "

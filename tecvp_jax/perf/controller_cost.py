@@ -58,6 +58,14 @@ def stance_batch(batch: int, seed: int = 0, weight_n: float | None = None) -> St
     Joint angles: the plan's joints at the phase start plus N(0, 0.03 rad); rates N(0, 0.2 rad/s); torso CoM
     at the reference plus N(0, 5 mm), roll, pitch and yaw N(0, 0.01 rad), velocities N(0, 0.02); the stance
     legs' integrals at their planned load (``stance_entry_integral``) plus N(0, 1e-4 m).
+
+    Args:
+      batch: states B.
+      seed: the numpy generator's seed (the same seed gives the same batch).
+      weight_n: the robot's weight [N] the plan carries (default: the paper robot model's mass times g).
+
+    Returns:
+      The ``StanceBatch`` (float32 arrays) at the middle of the tripod plan's first phase.
     """
     if weight_n is None:
         weight_n = robot.model_index(robot.load_mj_model()).total_mass * robot.GRAVITY
@@ -86,7 +94,19 @@ def stance_batch(batch: int, seed: int = 0, weight_n: float | None = None) -> St
 
 def tecvp_tripod_stance(joint_angles, joint_rates, velocity_error_integral, torso, reference: ctl.Reference,
                         gains: gains_lib.TecvpGains):
-    """TeCVP stance step of a tripod: ``stance_torques`` for the 3 stance legs. Returns ((3, 2), (3, 2))."""
+    """TeCVP stance step of a tripod: ``stance_torques`` for the 3 stance legs (``STANCE_GROUP``), vmapped.
+
+    Args:
+      joint_angles: (6, 2) [hip, knee] [rad].
+      joint_rates: (6, 2) [rad/s].
+      velocity_error_integral: (3, 2) integrals of dV [m] of the stance legs.
+      torso: the measured torso (unbatched).
+      reference: the planner's reference.
+      gains: the TeCVP gains (``stance`` used).
+
+    Returns:
+      (torques (3, 2) [N m], new integrals (3, 2) [m]) of the stance legs.
+    """
     legs = np.asarray(STANCE_GROUP)
     hip_in_com = jnp.asarray(robot.paper_robot().hip_in_com_m[legs], joint_angles.dtype)
     return jax.vmap(ctl.stance_torques, in_axes=(0, 0, 0, None, None, 0, None, None, None))(
@@ -96,8 +116,20 @@ def tecvp_tripod_stance(joint_angles, joint_rates, velocity_error_integral, tors
 
 def vmc_tripod_stance(joint_angles, torso, reference: ctl.Reference, leg_mode, gains: gains_lib.VmcGains,
                       weight_n):
-    """VMC stance step of a tripod: ``vmc_support_torques`` with the tripod's leg modes. Returns (6, 2)
-    (zero on the swing legs, whose torques come from ``swing_torques`` in both controllers)."""
+    """VMC stance step of a tripod: ``vmc_support_torques`` with the tripod's leg modes.
+
+    Args:
+      joint_angles: (6, 2) [hip, knee] [rad].
+      torso: the measured torso (unbatched).
+      reference: the planner's reference (``torso_pose``, ``torso_velocity``).
+      leg_mode: (6,) int32 leg modes.
+      gains: the VMC gains.
+      weight_n: the robot's weight [N].
+
+    Returns:
+      (6, 2) joint torques [N m]; zero on the swing legs, whose torques come from ``swing_torques`` in both
+      controllers.
+    """
     return ctl.vmc_support_torques(joint_angles, torso, reference.torso_pose, reference.torso_velocity, leg_mode,
                                    gains, weight_n)
 
@@ -115,8 +147,16 @@ def _best_time(fn, args, repeats):
 def controller_eval_rates(batch: int = 4096, repeats: int = 20, seed: int = 0) -> dict:
     """Evaluations per second of the TeCVP and VMC tripod stance steps, jitted and vmapped over ``batch``.
 
-    Each timing is the best of ``repeats`` calls after a warm-up call, with ``block_until_ready``. Returns
-    the rates, the times per call, their ratio TeCVP / VMC and the paper's whole-simulation ratio.
+    Each timing is the best of ``repeats`` calls after a warm-up call, with ``block_until_ready``.
+
+    Args:
+      batch: states per call (``stance_batch``).
+      repeats: timed calls per controller.
+      seed: the states' seed.
+
+    Returns:
+      ``{batch, repeats, device, tecvp_s_per_call, vmc_s_per_call [s], tecvp_evals_per_s, vmc_evals_per_s,
+      time_ratio_tecvp_over_vmc, paper_time_ratio_tecvp_over_vmc, paper_runtime_s_per_gait_period}``.
     """
     states = stance_batch(batch, seed)
     tecvp_gains, vmc_gains = gains_lib.tuned_gains(), gains_lib.table4_gains()

@@ -46,21 +46,33 @@ ARITHMETIC_OTHER = ("div", "sin", "cos", "tan", "asin", "acos", "atan", "atan2",
 
 
 class OpCount(NamedTuple):
+    """Operation counts of traced code (the module docstring's rules).
+
+    Attributes:
+      multiplications: floating-point multiplications.
+      additions: floating-point additions and subtractions.
+      other: ``{primitive name: output elements}`` of every other primitive (``<name>[int]`` for integer and
+        boolean arithmetic).
+    """
+
     multiplications: int
     additions: int
     other: dict  # primitive name -> output elements
 
     def plus(self, other: "OpCount") -> "OpCount":
+        """The sum of two counts (``other`` merged by primitive name)."""
         merged = dict(self.other)
         for name, n in other.other.items():
             merged[name] = merged.get(name, 0) + n
         return OpCount(self.multiplications + other.multiplications, self.additions + other.additions, merged)
 
     def scaled(self, factor: int) -> "OpCount":
+        """Every count times ``factor`` (a ``scan`` body times its length)."""
         return OpCount(self.multiplications * factor, self.additions * factor,
                        {k: v * factor for k, v in self.other.items()})
 
     def minus(self, other: "OpCount") -> "OpCount":
+        """This count less ``other`` (entries of ``other`` that become 0 are dropped; a negative one is kept)."""
         names = set(self.other) | set(other.other)
         diff = {k: self.other.get(k, 0) - other.other.get(k, 0) for k in names}
         return OpCount(self.multiplications - other.multiplications, self.additions - other.additions,
@@ -156,7 +168,15 @@ def _count_jaxpr(jaxpr) -> OpCount:
 
 
 def count_operations(fn, *example_args) -> OpCount:
-    """Operation counts of ``fn(*example_args)`` from its jaxpr (see the module docstring for the rules)."""
+    """Operation counts of ``fn(*example_args)`` from its jaxpr (the module docstring's rules).
+
+    Args:
+      fn: a JAX-traceable function.
+      *example_args: arguments of the shapes and dtypes to count for (the counts depend on those only).
+
+    Returns:
+      The ``OpCount`` of one call.
+    """
     closed = jax.make_jaxpr(fn)(*example_args)
     return _count_jaxpr(closed.jaxpr)
 
@@ -193,7 +213,14 @@ def paper_tables() -> dict:
 
 
 def example_torso(dtype=jnp.float32) -> ctl.TorsoState:
-    """A level torso at the legged CoM height, at rest (the counts depend on shapes only)."""
+    """A level torso at the paper robot's legged CoM height, at rest (the counts depend on shapes only).
+
+    Args:
+      dtype: the dtype of every array.
+
+    Returns:
+      A ``controllers.TorsoState`` (com (3,) [m], identity rotation (3, 3), roll-pitch (2,), zero velocities).
+    """
     rotation = jnp.eye(3, dtype=dtype)
     return ctl.TorsoState(jnp.asarray([0.0, 0.0, robot.paper_robot().legged_com_height_m], dtype), rotation,
                           kinematics.roll_pitch_from_rotation(rotation), jnp.zeros(3, dtype), jnp.zeros(3, dtype))
@@ -259,6 +286,15 @@ def vmc_tripod_count() -> OpCount:
 
 
 class Stage(NamedTuple):
+    """One stage of a controller's step and its operation count.
+
+    Attributes:
+      name: what the stage computes (the equation and function).
+      paper_key: the row of the paper's table it corresponds to (``"(6)"``, ``"table2:LU decomposition"``), or
+        None when the table has no such row.
+      count: its ``OpCount``.
+    """
+
     name: str
     paper_key: str | None  # row of the paper's table this stage corresponds to, None: not in the table
     count: OpCount
@@ -413,7 +449,10 @@ def _stage_rows(stages, paper_of, residual) -> list[str]:
 def stance_operation_report() -> dict:
     """Our stance-phase operation counts beside the paper's Tables 1-2, per stage, with the differences.
 
-    Returns a dict with the counts (``tecvp``, ``vmc``, ``paper``) and ``markdown``, a report to print.
+    Returns:
+      ``{"tecvp": {per_leg, three_legs_vmapped, stages, observation_stages, stages_sum_matches}, "vmc":
+      {tripod, stages, stages_sum_matches}, "paper": paper_tables(), "markdown": the report to print}``;
+      ``stages_sum_matches`` is True when the stages' multiplications and additions add up to the whole.
     """
     paper = paper_tables()
     t1, t2 = paper["table1_tecvp_stance_per_leg"], paper["table2_vmc_main_process"]

@@ -37,7 +37,7 @@ from tecvp_jax.model import robot
 
 
 def rotation_matrix_from_quat(quat):
-    """World-from-body rotation R_WC from a MuJoCo quaternion [w, x, y, z] (``kinematics``)."""
+    """World-from-body rotation R_WC, (3, 3), from a MuJoCo unit quaternion [w, x, y, z] (``kinematics``)."""
     w, x, y, z = np.asarray(quat, dtype=np.float64).tolist()
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
@@ -47,20 +47,21 @@ def rotation_matrix_from_quat(quat):
 
 
 def roll_pitch_from_rotation(rotation):
-    """Roll (about x) and pitch (about y) of the Z-Y-X Euler decomposition of R_WC [rad]."""
+    """(2,) roll (about x) and pitch (about y) [rad] of the Z-Y-X Euler decomposition of R_WC (3, 3)."""
     roll = np.arctan2(rotation[2, 1], rotation[2, 2])
     pitch = np.arcsin(np.clip(-rotation[2, 0], -1.0, 1.0))
     return np.array([roll, pitch])
 
 
 def skew(w):
-    """[w]_x, so that skew(w) @ r = w x r."""
+    """(3, 3) [w]_x of a (3,) vector ``w``, so that skew(w) @ r = w x r."""
     wx, wy, wz = np.asarray(w, dtype=np.float64).tolist()
     return np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
 
 
 def foot_position(joint_angles):
-    """Foot position P_Hf = [x, z] in H [m] from joint angles [..., (hip, knee)] (forward kinematics)."""
+    """Foot position P_Hf = [x, z] in H [m], (..., 2), from joint angles (..., 2) [hip, knee] [rad] (forward
+    kinematics with the paper robot's lengths)."""
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
     q12 = q1 + q2
     x = -robot.paper_robot().lengths_m[1] * np.sin(q1) - robot.paper_robot().lengths_m[2] * np.sin(q12)
@@ -69,7 +70,8 @@ def foot_position(joint_angles):
 
 
 def foot_jacobian(joint_angles):
-    """2x2 Jacobian J = d P_Hf / d q of the foot [..., 2, 2]; J^T maps a foot force to torques (eq. 11, 14)."""
+    """Jacobian J = d P_Hf / d q of the foot, (..., 2, 2) [m/rad], from joint angles (..., 2) [rad] (the paper
+    robot's lengths); J^T maps a foot force to torques (eq. 11, 14)."""
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
     c1, s1 = np.cos(q1), np.sin(q1)
     c12, s12 = np.cos(q1 + q2), np.sin(q1 + q2)
@@ -99,6 +101,14 @@ def observation_from_state(qpos, qvel, index: robot.ModelIndex) -> Observation:
 
     Free joint: qpos[0:3] frame-C origin, qpos[3:7] quaternion; qvel[0:3] origin velocity in W, qvel[3:6]
     angular velocity in C.
+
+    Args:
+      qpos: (nq,) generalised coordinates.
+      qvel: (nv,) generalised velocities.
+      index: the model's ``robot.ModelIndex``.
+
+    Returns:
+      The ``Observation`` (torso CoM at the paper robot's ``torso_com_in_c_m``; velocities in W).
     """
     rotation = rotation_matrix_from_quat(qpos[3:7])
     com_offset = rotation @ robot.paper_robot().torso_com_in_c_m
@@ -115,7 +125,7 @@ def observation_from_state(qpos, qvel, index: robot.ModelIndex) -> Observation:
 
 
 def torso_pose(torso: TorsoState):
-    """P = [x, z, roll, pitch] (eq. 5)."""
+    """(4,) torso pose P = [x, z, roll, pitch] [m, m, rad, rad] (eq. 5)."""
     return np.array([torso.com_position[0], torso.com_position[2], torso.roll_pitch[0], torso.roll_pitch[1]])
 
 
@@ -124,10 +134,24 @@ def torso_pose(torso: TorsoState):
 
 def stance_torques(joint_angles, joint_rates, velocity_error_integral, torso: TorsoState, reference_pose,
                    hip_in_com, gains, dt, pose_error_mask=1.0):
-    """TeCVP stance legs (eq. 5-11) for [..., legs]. Returns (torques [..., 2], new integral of dV [..., 2]).
+    """TeCVP stance legs (eq. 5-11), evaluated for a leading leg axis L at once.
 
-    ``gains`` is a NumPy ``StanceGains`` (K, Kd, Kk). Signs as in ``controllers``:
-    V_fd = -R^T (v + w x r_cf) (eq. 8), dV = V_fd - V_f (eq. 9), F = Kd dV + Kk int(dV) (eq. 10), tau = J^T F.
+    Signs as in ``controllers``: V_fd = -R^T (v + w x r_cf) (eq. 8), dV = V_fd - V_f (eq. 9),
+    F = Kd dV + Kk int(dV) (eq. 10), tau = J^T F.
+
+    Args:
+      joint_angles: (L, 2) [hip, knee] [rad].
+      joint_rates: (L, 2) [rad/s].
+      velocity_error_integral: (L, 2) integral of dV [m] entering the step.
+      torso: the measured torso (shared by the legs).
+      reference_pose: (4,) desired [x, z, roll, pitch].
+      hip_in_com: (L, 3) hips from the torso CoM in C [m] (``Robot.hip_in_com_m``).
+      gains: a NumPy ``StanceGains`` (K, Kd, Kk).
+      dt: the control period [s].
+      pose_error_mask: (4,) or scalar factor on the pose error.
+
+    Returns:
+      (torques (L, 2) [N m], the new integral of dV (L, 2) [m]).
     """
     error = (reference_pose - torso_pose(torso)) * pose_error_mask  # eq. 6
     twist = gains.K * error  # eq. 7
@@ -150,9 +174,17 @@ def stance_torques(joint_angles, joint_rates, velocity_error_integral, torso: To
 
 
 def swing_torques(joint_angles, joint_rates, foot_reference, foot_reference_velocity, gains):
-    """Swing legs as a virtual spring-damper on the foot (eq. 12-14) for [..., legs]. Returns [..., 2].
+    """Swing legs as a virtual spring-damper on the foot (eq. 12-14), for a leading leg axis L at once.
 
-    ``gains`` is a NumPy ``SwingGains`` (Kdf, Kkf).
+    Args:
+      joint_angles: (L, 2) [hip, knee] [rad].
+      joint_rates: (L, 2) [rad/s].
+      foot_reference: (L, 2) desired foot [x, z] in H [m].
+      foot_reference_velocity: (L, 2) [m/s].
+      gains: a NumPy ``SwingGains`` (Kdf, Kkf).
+
+    Returns:
+      (L, 2) joint torques [N m].
     """
     jac = foot_jacobian(joint_angles)
     position_error = foot_reference - foot_position(joint_angles)  # eq. 12
@@ -162,7 +194,16 @@ def swing_torques(joint_angles, joint_rates, foot_reference, foot_reference_velo
 
 
 def stance_entry_integral(torso: TorsoState, support_load_n, Kk):
-    """Integral of dV at touch-down: F_load / Kk with F_load = R^T [0, 0, -load] (``controllers``). (6, 2)."""
+    """Integral of dV at touch-down: F_load / Kk with F_load = R^T [0, 0, -load] (``controllers``).
+
+    Args:
+      torso: the measured torso.
+      support_load_n: (6,) vertical load each leg takes over [N].
+      Kk: (2,) stance stiffness (``StanceGains.Kk``).
+
+    Returns:
+      (6, 2) integrals [m], [x, z] in H.
+    """
     push_w = np.zeros((len(support_load_n), 3))
     push_w[:, 2] = -np.asarray(support_load_n)
     push_h = push_w @ torso.rotation  # rows: R^T f
@@ -170,7 +211,17 @@ def stance_entry_integral(torso: TorsoState, support_load_n, Kk):
 
 
 def drive_torque(observation: Observation, reference: Reference, params, enabled: bool) -> float:
-    """Active-wheel speed loop: omega_ref = (v_ref + k_x (x_ref - x)) / r, torque = k (omega_ref - omega)."""
+    """Active-wheel speed loop: omega_ref = (v_ref + k_x (x_ref - x)) / r, torque = k (omega_ref - omega).
+
+    Args:
+      observation: the measured state (torso x [m], wheel rate [rad/s]).
+      reference: the planner's reference (``drive_speed`` [m/s], torso x [m]).
+      params: the ``ControlParams`` (``drive_gain`` k, ``drive_position_gain`` k_x [1/s]).
+      enabled: False while the wheel is suspended.
+
+    Returns:
+      The wheel torque [N m]; 0.0 when not ``enabled`` (the wheel runs free). r is the paper robot's wheel radius.
+    """
     x_error = reference.torso_pose[0] - observation.torso.com_position[0]
     speed = reference.drive_speed + params.drive_position_gain * x_error
     if not enabled:
@@ -179,7 +230,17 @@ def drive_torque(observation: Observation, reference: Reference, params, enabled
 
 
 def initial_controller_state(torso: TorsoState, reference: Reference, Kk) -> ControllerState:
-    """Integral state at t = 0: every stance leg already carries its planned share of the weight."""
+    """Integral state at t = 0: every stance leg already carries its planned share of the weight.
+
+    Args:
+      torso: the measured torso at t = 0.
+      reference: the reference at t = 0.
+      Kk: (2,) stance stiffness (``StanceGains.Kk``).
+
+    Returns:
+      ``ControllerState``: (6, 2) integrals [m] (``stance_entry_integral`` on stance legs, 0 elsewhere) and the
+      reference's leg modes.
+    """
     integral = stance_entry_integral(torso, reference.support_load_n, Kk)
     integral = np.where((reference.leg_mode == STANCE)[:, None], integral, 0.0)
     return ControllerState(velocity_error_integral=integral, previous_mode=np.array(reference.leg_mode))
@@ -189,8 +250,20 @@ def tecvp_step(observation: Observation, reference: Reference, state: Controller
                dt=robot.paper_robot().control_dt_s):
     """One TeCVP step for a robot whose legs are in STANCE or SWING (``controllers.tecvp_control``).
 
-    ``gains`` is a ``TecvpGains`` of NumPy arrays (``numpy_gains``). Returns (ctrl (13,), new ControllerState).
-    Raises ValueError if a leg is in WHEEL mode (the peer covers the tripod gait only).
+    Args:
+      observation: the measured state.
+      reference: the planner's reference for this step.
+      state: the controller state entering the step.
+      gains: a ``TecvpGains`` of NumPy arrays (``numpy_gains``).
+      params: the ``ControlParams``.
+      dt: the control period [s] (default: the paper robot's).
+
+    Returns:
+      (ctrl (13,) torques [N m]: [hip, knee] per leg in ``LEG_NAMES`` order, then the active wheel (0, the
+      wheel runs free); the new ``ControllerState``).
+
+    Raises:
+      ValueError: a leg is in WHEEL mode (the peer covers the tripod gait only).
     """
     mode = reference.leg_mode
     stance = mode == STANCE
@@ -222,7 +295,7 @@ def tecvp_step(observation: Observation, reference: Reference, state: Controller
 
 
 def numpy_gains(gains):
-    """The JAX gains pytree (e.g. ``TecvpGains``) with every leaf as a float64 NumPy array (done once)."""
+    """``gains`` (a JAX gains pytree, e.g. ``TecvpGains``) with every leaf as a float64 NumPy array."""
     import jax
 
     return jax.tree.map(lambda leaf: np.asarray(leaf, dtype=np.float64), gains)
@@ -232,10 +305,21 @@ def numpy_gains(gains):
 
 
 def precompute_references(plan, num_steps: int, press_m: float = 0.0) -> list[Reference]:
-    """The planner's reference at every control step t_k = k * CONTROL_DT, as NumPy (float64) ``Reference``s.
+    """The planner's reference at every control step t_k = k * CONTROL_DT, as NumPy ``Reference``s.
 
     One jitted ``jax.vmap`` of ``planners.reference_at`` over the step times (float32 times, computed as the
     JAX rollout computes them), no terrain following. Not part of the peer's timed loop.
+
+    Args:
+      plan: the scenario's plan (``setup.plan``).
+      num_steps: control steps.
+      press_m: the scenario's ``press_m`` [m], passed to ``reference_at``.
+
+    Returns:
+      ``num_steps`` references, floating-point fields as float64.
+
+    Raises:
+      ValueError: the plan puts a leg in WHEEL mode within ``num_steps`` (names the first such step).
     """
     import jax
     import jax.numpy as jnp
@@ -270,6 +354,8 @@ class PeerSnapshot(NamedTuple):
 
 
 class PeerResult(NamedTuple):
+    """What ``run_numpy_peer`` measured: its speed and the recorded torso motion."""
+
     env_steps: int
     wall_s: float  # the control loop only (observation, controller, mj_step, recording); no precomputation
     env_steps_per_s: float
@@ -282,12 +368,24 @@ class PeerResult(NamedTuple):
 
 
 def run_numpy_peer(scenario, gains, mj_model=None, num_steps: int | None = None, capture_steps=()) -> PeerResult:
-    """Run ``scenario`` (a tripod ``scenarios.Scenario``) with the NumPy TeCVP on C MuJoCo, one environment.
+    """Run ``scenario`` with the NumPy TeCVP on C MuJoCo, one environment.
 
-    ``gains``: a JAX ``TecvpGains``, converted to NumPy once. ``num_steps`` defaults to the scenario's
-    horizon. The model is ``robot.load_mj_model()`` unless given; the state starts at
-    ``rollout.initial_qpos`` followed by ``mj_forward``; each step sets ``data.ctrl`` and calls ``mj_step``
-    (the model's timestep is the 1 ms control period).
+    The state starts at ``rollout.initial_qpos`` followed by ``mj_forward``; each step sets ``data.ctrl`` and
+    calls ``mj_step`` once (the model's timestep is the control period).
+
+    Args:
+      scenario: a TeCVP ``scenarios.Scenario`` on flat ground without terrain following (the tripod).
+      gains: a JAX ``TecvpGains``, converted to NumPy once.
+      mj_model: the paper robot's model (default: ``robot.load_mj_model()``).
+      num_steps: control steps (default: the scenario's horizon).
+      capture_steps: steps whose ``PeerSnapshot`` is kept.
+
+    Returns:
+      The ``PeerResult``; ``wall_s`` [s] covers the control loop only.
+
+    Raises:
+      ValueError: the scenario is not TeCVP, follows the terrain, enables a ramp or has a leg in WHEEL mode, or
+        the model's timestep differs from the control period.
     """
     import mujoco
 

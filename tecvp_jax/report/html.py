@@ -106,9 +106,20 @@ def table(headers: Sequence[str], rows: Sequence[Sequence], *, table_id: str | N
 
 
 def filter_controls(statuses: Sequence[str], scenarios: Sequence[str] = (), note: str = "") -> str:
-    """Check boxes for the statuses and a scenario menu: they hide the table rows (``data-status``,
-    ``data-scenario``; a cell with ``data-scenario-column`` is hidden unless its scenario is chosen) and the plotted
-    points that do not match: see ``filtered_source``."""
+    """Check boxes for the statuses and a scenario menu that filter the page.
+
+    They hide the table rows that do not match (``data-status``, ``data-scenario``; a cell with
+    ``data-scenario-column`` is hidden unless its scenario is chosen) and the plotted points that do not match
+    (``filtered_source``).
+
+    Args:
+      statuses: the status labels, one check box each (all checked), with its ``status_colour``.
+      scenarios: the scenario labels of the menu (none: no menu).
+      note: plain text shown after the controls.
+
+    Returns:
+      The ``<div class="filters">`` markup.
+    """
     boxes = "".join(
         f'<label><input type="checkbox" class="status-filter" value="{html.escape(s, quote=True)}" checked> '
         f'<span class="swatch" style="background:{status_colour(s)}"></span>{html.escape(s)}</label> '
@@ -147,8 +158,15 @@ def filtered_source(data: dict, k: int, switch: Sequence[str] = ()):
 
 
 def provenance_section(records: Sequence[dict]) -> Section:
-    """The run's provenance (provenance.json's records, newest last): robot, config hash, seed, backend, host,
-    versions, command and time."""
+    """The run's provenance as a section: one table row per record.
+
+    Args:
+      records: provenance.json's records, newest last.
+
+    Returns:
+      The "Provenance" section: created, config, command, robot, config hash, seed, backend, machine and
+      versions of each record (or a line saying there is none).
+    """
     rows = []
     for r in records:
         robot = r.get("robot") or {}
@@ -278,6 +296,11 @@ window.addEventListener("DOMContentLoaded",()=>{load().catch(fail);});
 
 def page(title: str, sections: Sequence[Section], subtitle: str = "") -> str:
     """The whole ``report.html`` of ``sections`` (the provenance section among them, last by convention).
+
+    Args:
+      title: the page's title and heading (plain text, escaped here).
+      sections: the sections, in order.
+      subtitle: HTML placed under the heading (not escaped).
 
     Returns:
       The page's text: the same sections give the same bytes in every process (with the same bokeh).

@@ -35,8 +35,13 @@ EVENT_LINES = (("first_joint_stop_s", "first_joint_stop_joint", "joint stop", "t
 
 
 def mark_events(axes, events, legend_ax=None):
-    """Shade the push and draw a line at each first event (``sim/events.py``) on every axis of ``axes``; the
-    legend of ``legend_ax`` names them with their times (and joint or contact)."""
+    """Shade the push and draw a line at each first event (``sim/events.py``) on every axis of ``axes``.
+
+    Args:
+      axes: matplotlib axes whose x axis is time [s].
+      events: ``sim/events.find_events``' dict (None or empty: nothing drawn).
+      legend_ax: the axis whose legend names the events with their times [s] (and joint or contact).
+    """
     if not events:
         return
     for i, ax in enumerate(axes):
@@ -54,6 +59,14 @@ def mark_events(axes, events, legend_ax=None):
 
 
 def plot_torso_xz(traj, path, title, events=None):
+    """Torso CoM x and z [m], measured and desired, against time (cf. Fig. 10).
+
+    Args:
+      traj: a recorded trajectory (``rollout.StepRecord`` of numpy arrays, leading axis T).
+      path: the PNG file to write.
+      title: the start of the figure's title (the run's name).
+      events: ``sim/events.find_events``' dict, marked on the time axes (None: no marks).
+    """
     t = np.asarray(traj.time)
     fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
     for ax, i, label in ((axes[0], 0, "x [m]"), (axes[1], 1, "z [m]")):
@@ -69,6 +82,14 @@ def plot_torso_xz(traj, path, title, events=None):
 
 
 def plot_attitude(traj, path, title, events=None):
+    """Torso roll and pitch [rad] against time (cf. Fig. 13).
+
+    Args:
+      traj: a recorded trajectory (``rollout.StepRecord`` of numpy arrays, leading axis T).
+      path: the PNG file to write.
+      title: the start of the figure's title (the run's name).
+      events: ``sim/events.find_events``' dict, marked on the time axes (None: no marks).
+    """
     t = np.asarray(traj.time)
     fig, ax = plt.subplots(figsize=(7, 3.5))
     ax.plot(t, traj.torso_pose[:, 2], label="roll")
@@ -83,6 +104,14 @@ def plot_attitude(traj, path, title, events=None):
 
 
 def plot_contact_forces(traj, path, title, events=None):
+    """Contact normal forces [N] against time: the active wheel, the knee wheels, the feet (cf. Fig. 15).
+
+    Args:
+      traj: a recorded trajectory (``rollout.StepRecord`` of numpy arrays, leading axis T).
+      path: the PNG file to write.
+      title: the start of the figure's title (the run's name).
+      events: ``sim/events.find_events``' dict, marked on the time axes (None: no marks).
+    """
     t = np.asarray(traj.time)
     fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
     axes[0].plot(t, traj.active_wheel_force, color="k")
@@ -106,7 +135,17 @@ def plot_contact_forces(traj, path, title, events=None):
 
 
 def plot_all(traj, out_dir, title, events=None):
-    """torso_xz.png, attitude.png and contact_forces.png of ``traj``, ``events`` marked (None: no marks)."""
+    """torso_xz.png, attitude.png and contact_forces.png of a trajectory.
+
+    Args:
+      traj: a recorded trajectory (``rollout.StepRecord`` of numpy arrays, leading axis T).
+      out_dir: the folder the PNGs are written into.
+      title: the start of the figures' titles (the run's name).
+      events: ``sim/events.find_events``' dict, marked on the time axes (None: no marks).
+
+    Returns:
+      ``{"torso_xz", "attitude", "contact_forces": the path written}``.
+    """
     paths = {
         "torso_xz": os.path.join(out_dir, "torso_xz.png"),
         "attitude": os.path.join(out_dir, "attitude.png"),
@@ -121,7 +160,15 @@ def plot_all(traj, out_dir, title, events=None):
 # ---------------------------------------------------------------- sweeps and tuning
 
 def scatter_by_status(ax, x, y, status, size=16):
-    """Every gain set that is not ok, one marker and legend entry per status, with its count."""
+    """Scatter every gain set that is not ok, one marker and legend entry per status, with its count.
+
+    Args:
+      ax: the matplotlib axis.
+      x: (G,) the points' x.
+      y: (G,) the points' y.
+      status: (G,) status codes (indices into ``STATUSES``; 0, ok, is not drawn).
+      size: the markers' size [points^2].
+    """
     for code, name in enumerate(STATUSES):
         mask = np.asarray(status) == code
         if code == 0 or not mask.any():
@@ -134,7 +181,13 @@ def scatter_by_status(ax, x, y, status, size=16):
 
 def log_ticks(axis, low, high):
     """Plain-number labels on a log axis from ``low`` to ``high``: 1-2-5 steps within about a decade,
-    one label per decade beyond, never the crowded minor labels."""
+    one label per decade beyond, never the crowded minor labels.
+
+    Args:
+      axis: a matplotlib ``Axis`` (``ax.xaxis`` or ``ax.yaxis``) on a log scale.
+      low: the axis' lowest value (> 0).
+      high: its highest value (> ``low``).
+    """
     decades = np.log10(high / low)
     subs = (1.0, 2.0, 5.0) if decades <= 1.5 else (1.0,) if decades <= 6 else None
     locator = ticker.LogLocator(base=10, subs=subs) if subs else ticker.LogLocator(base=10, numticks=6)
@@ -161,7 +214,18 @@ def _pareto_mask(cost_a, cost_b):
 
 def plot_sweep(out_dir, cfg, scored, values, n):
     """The plots of a sweep's report: slices.png (a space with dimensions), pareto.png and, with
-    perturbations, survival.png. Returns [(title, file)]."""
+    perturbations, survival.png.
+
+    Args:
+      out_dir: the folder the PNG is written into.
+      cfg: the sweep's ``Config``.
+      scored: the ``scoring.Scored`` of the ``n`` gain sets and, at row ``n``, the reference.
+      values: (n, D) the gain sets' values of the space's D dimensions.
+      n: the gain sets plotted.
+
+    Returns:
+      ``[(title, file name)]`` of the plots written.
+    """
     files = [plot_slices(out_dir, cfg, scored, values, n)] if cfg.space.ndim >= 1 else []
     files.append(plot_pareto(out_dir, cfg, scored, n))
     if scored.perturbed:
@@ -170,8 +234,19 @@ def plot_sweep(out_dir, cfg, scored, values, n):
 
 
 def plot_slices(out_dir, cfg, scored, values, n):
-    """slices.png: the objective of the first ``n`` gain sets (``values``: their dimension values) over 2-D
-    slices of the gain space (one dimension: over it), the best marked. Returns (title, file)."""
+    """slices.png: the objective of the first ``n`` gain sets over 2-D slices of the gain space (one
+    dimension: over it; at most 6 slices), the best marked.
+
+    Args:
+      out_dir: the folder the PNG is written into.
+      cfg: the sweep's ``Config``.
+      scored: the ``scoring.Scored`` of the ``n`` gain sets and, at row ``n``, the reference.
+      values: (n, D) the gain sets' values of the space's D dimensions.
+      n: the gain sets plotted.
+
+    Returns:
+      (title, file name).
+    """
     space = cfg.space
     status = scored.status[:n]
     ok = status == 0
@@ -226,7 +301,16 @@ def plot_slices(out_dir, cfg, scored, values, n):
 def plot_pareto(out_dir, cfg, scored, n):
     """pareto.png: tracking error against the minimum active-wheel force of the first ``n`` gain sets (the
     torque effort where no scenario has an active wheel), the front and the reference (row ``n``) marked.
-    Returns (title, file)."""
+
+    Args:
+      out_dir: the folder the PNG is written into.
+      cfg: the sweep's ``Config``.
+      scored: the ``scoring.Scored`` of the ``n`` gain sets and, at row ``n``, the reference.
+      n: the gain sets plotted.
+
+    Returns:
+      (title, file name).
+    """
     status = scored.status[:n]
     ok = status == 0
     tracking = scored.tracking[:n]
@@ -266,7 +350,17 @@ def plot_pareto(out_dir, cfg, scored, n):
 
 def plot_survival_front(out_dir, cfg, scored, n):
     """survival.png of a perturbed sweep: each gain set's success rate over the draws against its tracking
-    error (mean over the draws), the trade-off front (no set survives more often and tracks better) marked."""
+    error (mean over the draws), the trade-off front (no set survives more often and tracks better) marked.
+
+    Args:
+      out_dir: the folder the PNG is written into.
+      cfg: the sweep's ``Config``.
+      scored: the ``scoring.Scored`` of the ``n`` gain sets and, at row ``n``, the reference.
+      n: the gain sets plotted.
+
+    Returns:
+      (title, file name).
+    """
     rate, tracking = scored.success_rate[:n], scored.tracking[:n]
     fig, ax = plt.subplots(figsize=(8.2, 4.6))
     valid = np.isfinite(tracking)
@@ -293,7 +387,15 @@ def plot_survival_front(out_dir, cfg, scored, n):
 
 
 def plot_convergence(path, history, title, extra=None):
-    """Objective per iteration (current and best so far), log scale; ``extra`` = {label: (rollouts, best)}."""
+    """A tuner's objective (current and best so far) against the rollouts used, log scale.
+
+    Args:
+      path: the PNG file to write.
+      history: the tuner's history, one dict per iteration with ``rollouts_used``, ``objective`` and
+        ``best_objective``.
+      title: the figure's title.
+      extra: ``{label: (rollouts used, best objective)}`` of further curves (other tuners), or None.
+    """
     fig, ax = plt.subplots(figsize=(6.6, 4.4))
     rollouts = np.array([h["rollouts_used"] for h in history])
     ax.plot(rollouts, [h["objective"] for h in history], "o-", ms=3, label="centre objective")
@@ -310,9 +412,17 @@ def plot_convergence(path, history, title, extra=None):
 
 
 def plot_scenario_survival(path, scenario_labels, rows, title, draws_text):
-    """Success rate per scenario (bars), one group of bars per gain set: ``rows`` = {label: rates (S,)}.
+    """Success rate per scenario (bars), one group of bars per gain set, with a line at 95 %.
 
-    A scenario is a config entry at one slope; ``draws_text`` names the draws the rates are over."""
+    A scenario is a config entry at one slope.
+
+    Args:
+      path: the PNG file to write.
+      scenario_labels: the S scenarios' labels.
+      rows: ``{gain set label: (S,) success rates in [0, 1]}`` (NaN drawn as 0).
+      title: the figure's title.
+      draws_text: the draws the rates are over, for the y label.
+    """
     labels = list(scenario_labels)
     fig, ax = plt.subplots(figsize=(max(7.0, 0.55 * len(labels) + 2.5), 4.4))
     width = 0.8 / max(len(rows), 1)

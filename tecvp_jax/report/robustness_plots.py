@@ -37,7 +37,18 @@ def _scan(ax, xs, scan, xlabel, margin_lines, log_x=False, legend="upper left"):
 
 
 def plot_robustness(doc: dict, folder: str) -> str:
-    """Write ``robustness.png`` into ``folder``; return its file name."""
+    """Write ``robustness.png`` into ``folder``: the delay scan, the gain-factor scan and one perturbation key
+    at a time (three panels).
+
+    Args:
+      doc: the ``tecvp robustness`` document (``delay_scan``, ``gain_scan``, ``delay_margin_ms``,
+        ``gain_margin_low``, ``gain_margin_high``, ``per_axis``, ``success_rate``, ``backend``, ``samples``, and
+        ``label`` or ``gains_file``); an empty ``gain_scan`` leaves its panel blank, an empty ``per_axis`` a note.
+      folder: the folder to write into.
+
+    Returns:
+      The file name, ``"robustness.png"``.
+    """
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
     delays = [s["delay_ms"] for s in doc["delay_scan"]]
     _scan(axes[0], delays, doc["delay_scan"], "control delay [ms]",

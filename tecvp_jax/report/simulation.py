@@ -21,9 +21,21 @@ SUMMARY_KEYS = ("status", "fell", "survival_fraction", "x_rmse_m", "z_rmse_m", "
 
 
 def write_simulation(folder: str, trajectory, events, metrics: dict, title: str, prov: dict, inputs: dict) -> None:
-    """Into ``folder``: the plots of ``trajectory`` (a ``rollout.Trajectory``) with ``events`` marked, the
-    trajectory as ``trajectory.npz``, ``metrics`` as ``metrics.json``, and a provenance record (``prov``, with
-    ``inputs``) naming every file in the folder (a video written into it too)."""
+    """Write one rollout's outputs into ``folder`` (not atomic itself: the caller publishes the folder).
+
+    Writes the plots of ``plots.plot_all``, the trajectory as ``trajectory.npz`` (one array per field),
+    ``metrics`` as ``metrics.json``, and last the provenance record naming every file then in the folder (a
+    video already written into it included).
+
+    Args:
+      folder: the folder to fill.
+      trajectory: the recorded trajectory (``rollout.StepRecord`` of numpy arrays, leading axis T).
+      events: ``sim/events.find_events``' dict, marked on the plots (None: no marks).
+      metrics: the JSON-ready metrics.
+      title: the plots' title.
+      prov: the provenance block (``provenance.record``).
+      inputs: the command's resolved inputs, recorded with it.
+    """
     plots.plot_all(trajectory, folder, title, events)
     np.savez_compressed(os.path.join(folder, "trajectory.npz"), **trajectory._asdict())
     write_json(os.path.join(folder, "metrics.json"), metrics)

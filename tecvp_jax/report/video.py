@@ -29,7 +29,12 @@ class VideoError(TecvpError, RuntimeError):
 
 
 def check_path(path: str) -> None:
-    """Refuse a video path before anything runs: its suffix and its folder."""
+    """Refuse a video path before anything runs: its suffix and its folder.
+
+    Raises:
+      VideoError: ``path`` does not end in one of ``FORMATS``, its folder does not exist, or it ends in ``.mp4``
+        and ``imageio-ffmpeg`` is not installed.
+    """
     suffix = os.path.splitext(path)[1].lower()
     if suffix not in FORMATS:
         raise VideoError(f"--video: {path} must end in {' or '.join(FORMATS)}")
@@ -44,7 +49,16 @@ def check_path(path: str) -> None:
 
 
 def frame_indices(times: np.ndarray, fps: float) -> np.ndarray:
-    """Indices of the recorded samples nearest to a frame every 1/fps seconds (real time)."""
+    """Indices of the recorded samples for a frame every 1/fps seconds (real time).
+
+    Args:
+      times: (T,) the samples' times [s], increasing.
+      fps: frames per second [1/s].
+
+    Returns:
+      Increasing, distinct indices into ``times``: for each frame time, the first sample at or after it (the
+      last sample past the end).
+    """
     times = np.asarray(times, np.float64)
     wanted = np.arange(times[0], times[-1] + 1e-9, 1.0 / fps)
     return np.unique(np.clip(np.searchsorted(times, wanted), 0, len(times) - 1))
@@ -52,7 +66,22 @@ def frame_indices(times: np.ndarray, fps: float) -> np.ndarray:
 
 def render_frames(scenario, trajectory, fps: float = 25.0, width: int = 480, height: int = 270,
                   mj_model=None) -> list:
-    """RGB frames (height, width, 3) uint8 of ``trajectory`` (one rollout) at ``fps``."""
+    """Render a recorded rollout with the MJCF's ``side`` camera, offscreen.
+
+    Args:
+      scenario: the rollout's ``scenarios.Scenario`` (its robot, terrain and ramp geoms).
+      trajectory: the rollout's ``rollout.StepRecord`` (``time`` (T,) [s], ``qpos`` (T, nq)).
+      fps: frames per second (``frame_indices``).
+      width: frame width [pixels].
+      height: frame height [pixels].
+      mj_model: the model to draw (default: the scenario's robot's, ``robot.load_mj_model``).
+
+    Returns:
+      RGB frames, each (height, width, 3) uint8; they stop at the first sample whose state is not finite.
+
+    Raises:
+      VideoError: no OpenGL back end could render offscreen (names ``MUJOCO_GL``).
+    """
     import mujoco
 
     from tecvp_jax.model import robot
@@ -85,7 +114,16 @@ def render_frames(scenario, trajectory, fps: float = 25.0, width: int = 480, hei
 
 
 def write_video(frames: list, path: str, fps: float) -> None:
-    """Write ``frames`` to ``path`` (.gif with Pillow, .mp4 with imageio-ffmpeg), atomically."""
+    """Write ``frames`` to ``path`` (.gif with Pillow, .mp4 with imageio-ffmpeg, by the suffix), atomically.
+
+    Args:
+      frames: RGB frames, each (height, width, 3) uint8.
+      path: the video file (``check_path``).
+      fps: frames per second.
+
+    Raises:
+      VideoError: ``frames`` is empty.
+    """
     if not frames:
         raise VideoError("--video: no frame to write (the rollout's state was not finite)")
     suffix = os.path.splitext(path)[1].lower()
@@ -109,8 +147,14 @@ def write_video(frames: list, path: str, fps: float) -> None:
 
 
 def record_video(scenario, trajectory, path: str, fps: float, mj_model=None) -> dict:
-    """Render ``trajectory`` (``render_frames``) and write it to ``path`` (``write_video``); returns what
-    metrics.json records of it: ``{file, frames, fps}``."""
+    """Render ``trajectory`` (``render_frames``) and write it to ``path`` (``write_video``).
+
+    Returns:
+      What metrics.json records of it: ``{"file": absolute path, "frames": count, "fps"}``.
+
+    Raises:
+      VideoError: rendering failed or no frame could be drawn.
+    """
     frames = render_frames(scenario, trajectory, fps=fps, mj_model=mj_model)
     write_video(frames, path, fps)
     return {"file": os.path.abspath(path), "frames": len(frames), "fps": fps}

@@ -60,8 +60,12 @@ STOP_CHECK_STEPS = 20  # run(stop_fallen=True): how often the fallen environment
 
 
 def thread_count() -> int:
-    """One thread per core this process may run on, or ``TECVP_THREADS`` where it is set (a Ray worker
-    sets its share of the node's cores)."""
+    """The number of threads a batch steps on.
+
+    Returns:
+      ``TECVP_THREADS`` where it is a positive integer (a Ray worker sets its share of the node's cores), else one
+      thread per core this process may run on; at least 1.
+    """
     if os.environ.get("TECVP_THREADS", "").isdigit() and int(os.environ["TECVP_THREADS"]) > 0:
         return int(os.environ["TECVP_THREADS"])
     try:
@@ -86,8 +90,19 @@ class HostCarry(NamedTuple):
 
 
 def account_step(index, carry, qpos, qvel, sensordata, robot_value=None):
-    """The metrics and the record of the step just taken (the state after it: ``qpos``, ``qvel``, ``sensordata``;
-    ``carry`` as it was before it) of ``robot_value`` (a ``Robot``; default the paper's)."""
+    """The metrics and the record of the step just taken, for ``robot_value`` (a ``Robot``; default the paper's).
+
+    Args:
+      index: the model's ``ModelIndex``.
+      carry: the environment's ``HostCarry`` as it was before the step.
+      qpos: (nq,) generalised coordinates after the step.
+      qvel: (nv,) generalised velocities after the step.
+      sensordata: (nsensordata,) sensor output after the step.
+      robot_value: the robot (its control period, joint ranges, torque limits and fall heights).
+
+    Returns:
+      (the ``MetricAccumulator`` after the step (``metrics.update_metrics``), the step's ``rollout.StepRecord``).
+    """
     robot_value = robot.resolve(robot_value)
     time = carry.step * robot_value.control_dt_s
     forces = rollout.contact_forces(sensordata, index)
@@ -100,15 +115,34 @@ def account_step(index, carry, qpos, qvel, sensordata, robot_value=None):
 
 
 def motor_block(ctrl, force, dead):
-    """The JAX step's output row: the torques (nu,) and, when ``force`` is given, the push (3,) [N]; zeros
-    for a dead environment or non-finite torques (``dead`` as returned)."""
+    """The JAX step's output row for one environment.
+
+    Args:
+      ctrl: (nu,) the torques the motors get [N m].
+      force: (3,) the push on the torso [N], or None when the draws do not push.
+      dead: bool, whether the environment is already dead.
+
+    Returns:
+      (the row (nu,) or (nu + 3,): the torques, then the push; zeros for a dead environment or non-finite
+      torques, ``dead`` or'ed with "``ctrl`` is not finite").
+    """
     dead = dead | ~jnp.all(jnp.isfinite(ctrl))
     row = ctrl if force is None else jnp.concatenate([ctrl, force.astype(ctrl.dtype)])
     return jnp.where(dead, 0.0, row), dead
 
 
 def terrain_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids):
-    """A copy of ``mj_model`` with the ramps of one (unbatched) ``terrain``."""
+    """A copy of ``mj_model`` with the ramps of one terrain.
+
+    Args:
+      mj_model: the C MjModel.
+      terrain: one (unbatched) ``Terrain``.
+      ramp_geom_ids: (3,) geom ids of the left, centre and right ramps (``ModelIndex.ramp_geoms``).
+
+    Returns:
+      The copy, ``geom_pos`` and ``geom_quat`` of the ramps set (``terrain.ramp_geom_poses``); its derived
+      constants are not recomputed.
+    """
     import copy
 
     pos, quat = terrain_lib.ramp_geom_poses(terrain)
@@ -119,10 +153,21 @@ def terrain_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids):
 
 
 def environment_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids, draw=None, addresses=None):
-    """The model one environment runs on: a copy of ``mj_model`` with the ramps of one (unbatched)
-    ``terrain`` and, when given, draw ``draw``'s physics (``perturbations.model_fields``, the heightfield
-    included), its derived constants recomputed (``mj_setConst``: subtree masses, the inverse weights that
-    scale the constraints' softness, bounding boxes, ...)."""
+    """The model one environment runs on.
+
+    Args:
+      mj_model: the C MjModel.
+      terrain: one (unbatched) ``Terrain``.
+      ramp_geom_ids: (3,) geom ids of the ramps.
+      draw: one unbatched ``Perturbation`` whose physics (``perturbations.model_fields``, the heightfield
+        included) the copy takes, or None.
+      addresses: the model's ``ModelAddresses`` (needed with ``draw``).
+
+    Returns:
+      A copy of ``mj_model`` with the terrain's ramps and the draw's physics, its derived constants recomputed
+      (``mj_setConst``: subtree masses, the inverse weights that scale the constraints' softness, bounding boxes,
+      ...).
+    """
     import mujoco
 
     model = terrain_model(mj_model, terrain, ramp_geom_ids)
@@ -155,10 +200,31 @@ class MujocoRollout:
 
     ``run`` returns (metrics: name -> (B,) numpy, trajectory ``StepRecord`` of (B, T, ...) numpy or None),
     the same as ``jax.vmap(rollout.make_rollout(...).run)`` does on MJX.
+
+    Attributes:
+      dt: the control period, also the physics step [s].
+      num_steps: control steps of the horizon.
+      model: the C MjModel the batch is built from (ramp contacts cut to ``setup.ramp_contacts``).
+      warnings: MuJoCo warnings counted over the runs.
+      profile: the last run's ``steps``, ``batch``, ``threads`` and seconds: ``physics_s`` (the physics call),
+        ``jax_s`` (the JAX step, dispatch and compute) and ``host_s`` (the host's numpy copies).
     """
 
     def __init__(self, mj_model, setup: rollout.Setup, duration_s: float | None = None, record_every: int = 0,
                  perturbations: pert.PerturbationSpec | None = None):
+        """Build the loop and jit its JAX step functions (compiled on the first batch shape).
+
+        Args:
+          mj_model: the C MjModel of ``setup.robot`` (with the spec's heightfield when it has one).
+          setup: the loop's ``rollout.Setup``.
+          duration_s: the horizon [s] (default: the plan's length); num_steps = round(duration_s / dt).
+          record_every: record a ``StepRecord`` every this many control steps (0: no trajectory).
+          perturbations: the ``PerturbationSpec``, or None for the ideal robot; with it, ``run`` and ``warm_up``
+            need a batch of draws.
+
+        Raises:
+          ValueError: ``record_every`` does not divide the number of steps.
+        """
         import mujoco
 
         duration = setup.plan.total_time if duration_s is None else duration_s
@@ -233,15 +299,22 @@ class MujocoRollout:
         self._finish = jax.jit(jax.vmap(finish))
 
     def compilations(self) -> int:
-        """Batch shapes the step function has been compiled for."""
+        """The number of batch shapes the step function has been compiled for."""
         return self._advance._cache_size()
 
     # ---------------------------------------------------------------------------------- the batch's models
 
     def models_for(self, batch, terrains: terrain_lib.Terrain, perturbation=None):
-        """Give every simulation of ``batch`` (a ``mujoco.batch.Batch`` of this rollout's model) its terrain's
-        ramps and, when perturbed, its draw's physics (module docstring): per-simulation fields and
-        ``set_const``, or models of its own where the draws carry heightfields."""
+        """Give every simulation of a batch its terrain's ramps and, when perturbed, its draw's physics.
+
+        Per-simulation fields and ``set_const`` (module docstring), or models of its own (cached per distinct
+        terrain and draw) where the draws carry heightfields. Changes ``batch`` in place.
+
+        Args:
+          batch: a ``mujoco.batch.Batch`` of this rollout's model.
+          terrains: ``Terrain`` with a leading axis ``batch.nsim``.
+          perturbation: a batched ``Perturbation`` (leading axis ``batch.nsim``), or None.
+        """
         n = batch.nsim
         draw_on = perturbation is not None and (self.spec.model_on or self.spec.terrain_on)
         terrain_keys = _rows(terrains, n)
@@ -273,7 +346,17 @@ class MujocoRollout:
         batch.set_const()
 
     def new_batch(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
-        """A ``mujoco.batch.Batch`` of one simulation per row of ``gains``, with its models, at the start pose."""
+        """A ``mujoco.batch.Batch`` of one simulation per row of ``gains``, on ``thread_count()`` threads.
+
+        Args:
+          gains: the gain pytree, leaves (B, ...).
+          terrains: ``Terrain`` with a leading axis B.
+          perturbation: a batched ``Perturbation`` (B, ...), or None.
+
+        Returns:
+          The batch, with its models (``models_for``), at the start pose (``rollout.initial_qpos``), the solver's warm
+          start zeroed.
+        """
         import mujoco.batch
 
         n = int(np.shape(jax.tree.leaves(gains)[0])[0])
@@ -323,7 +406,16 @@ class MujocoRollout:
             views["push"][:] = out[:, nu:nu + 3]
 
     def warm_up(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
-        """Compile the JAX step functions for this batch's shape without stepping any physics."""
+        """Compile the JAX step functions for this batch's shape without stepping any physics.
+
+        Args:
+          gains: the gain pytree, leaves (B, ...).
+          terrains: ``Terrain`` with a leading axis B.
+          perturbation: a batched ``Perturbation`` (B, ...); required when built with perturbations.
+
+        Raises:
+          ValueError: the rollout was built with perturbations and ``perturbation`` is None.
+        """
         inputs = self._inputs(gains, terrains, perturbation)
         n = int(np.shape(jax.tree.leaves(gains)[0])[0])
         block = jnp.zeros((n, 1 + self.model.nq + self.model.nv + self.model.nsensordata), jnp.float32)
@@ -333,14 +425,30 @@ class MujocoRollout:
 
     def run(self, gains, terrains: terrain_lib.Terrain, perturbation=None, controls_out=None,
             stop_fallen: bool = False):
-        """The batch's closed loop. ``controls_out``: a (B, steps, nu) float64 array that receives the
-        torques every environment's motors got at each step (for replaying them open loop).
+        """The batch's closed loop over ``num_steps`` control steps; sets ``profile``.
 
         ``stop_fallen``: every ``STOP_CHECK_STEPS`` steps, the environments that have fallen (or turned
         non-finite) stop being stepped: from the fall on every criterion but ``steps`` and ``nonfinite`` stops
         accumulating (``metrics.update_metrics``), so their metrics are those of the full run, except that a
         fallen robot that would have turned non-finite later reports ``fell``. When none is left standing,
-        the loop ends and the remaining steps are counted."""
+        the loop ends and the remaining steps are counted.
+
+        Args:
+          gains: the gain pytree, leaves (B, ...).
+          terrains: ``Terrain`` with a leading axis B.
+          perturbation: a batched ``Perturbation`` (B, ...); required when built with perturbations.
+          controls_out: a (B, num_steps, nu) float64 array that receives the torques every environment's motors got
+            at each step [N m] (for replaying them open loop), or None.
+          stop_fallen: stop stepping fallen environments (above).
+
+        Returns:
+          (metrics: name -> (B,) numpy (``metrics.finalize_metrics``), trajectory: ``rollout.StepRecord`` of
+          (B, T, ...) numpy with T = num_steps // record_every (fewer when ``stop_fallen`` ends the loop early), or
+          None without ``record_every``).
+
+        Raises:
+          ValueError: the rollout was built with perturbations and ``perturbation`` is None.
+        """
         mujoco = self._mujoco
         inputs = self._inputs(gains, terrains, perturbation)
         batch = self.new_batch(gains, terrains, perturbation)

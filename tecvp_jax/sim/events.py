@@ -14,8 +14,7 @@ first step of each event is exact to the 1 ms control step. Times are a step's s
 - slip: the first step at which a foot or wheel geom that has carried more than ``SLIP_MIN_LOAD_N`` of normal
   force for at least ``SLIP_SETTLE_STEPS`` steps in a row slides: the point of its contact moves faster than
   ``SLIP_SPEED_M_S`` along the contact plane. The settling time leaves out touchdowns: a landing foot or
-  knee wheel hits the ground at 0.1-0.35 m/s and scuffs along it at up to 0.35 m/s for 10-20 ms on the
-  nominal tripod and switching runs, the impact of a touchdown, not a foot that loses its grip. C MuJoCo
+  knee wheel that scuffs along the ground is the impact of a touchdown, not a foot that loses its grip. C MuJoCo
   recomputes the contacts from the recorded state: the step's qpos and qvel, the torques the motors got and
   the push, on the rollout's own model (terrain, perturbation draw: ``run_model``); ``mj_forward`` gives the
   contacts and their forces (``mj_contactForce``), and the contact point's velocity on either geom is its
@@ -47,6 +46,14 @@ EVENT_KEYS = ("push_s", "first_joint_stop_s", "first_joint_stop_joint", "first_s
 
 
 class Slip(NamedTuple):
+    """A slip that ``first_slip`` found.
+
+    Attributes:
+      step: the control step.
+      contact: the foot or wheel geom's name.
+      speed_m_s: the contact point's sliding speed along the contact plane [m/s].
+      load_n: the normal force on the geom, summed over its contacts [N].
+    """
     step: int
     contact: str  # the foot or wheel geom's name
     speed_m_s: float
@@ -54,17 +61,30 @@ class Slip(NamedTuple):
 
 
 def step_time(step: int, dt_s: float | None = None) -> float:
-    """The start of control step ``step`` [s] at period ``dt_s`` (default: the paper robot's), rounded to the
-    microsecond (no float32 noise in JSON)."""
+    """The start of control step ``step`` [s] at period ``dt_s`` [s] (default: the paper robot's), rounded to the
+    microsecond (no float32 noise in JSON).
+    """
     return round(step * (resolve(None).control_dt_s if dt_s is None else dt_s), 6)
 
 
 def joint_name(leg: int, joint: int) -> str:
+    """A leg joint's name: ``{leg}_hip`` for ``joint`` 0, ``{leg}_knee`` otherwise (``leg`` indexes
+    ``robot.LEG_NAMES``).
+    """
     return f"{robot.LEG_NAMES[leg]}_{'hip' if joint == 0 else 'knee'}"
 
 
 def pushed_steps(draw: pert.Perturbation | None, num_steps: int, dt_s: float) -> np.ndarray:
-    """(num_steps, 3) the push force on the torso at each control step of ``dt_s`` [N] (zeros without a push)."""
+    """The push on the torso at each control step.
+
+    Args:
+      draw: one unbatched ``Perturbation``, or None (no push).
+      num_steps: the number of control steps.
+      dt_s: the control period [s].
+
+    Returns:
+      (num_steps, 3) float64 world forces [N] (``perturbations.push_forces``; zeros without a push).
+    """
     if draw is None:
         return np.zeros((num_steps, 3))
     import jax
@@ -75,7 +95,15 @@ def pushed_steps(draw: pert.Perturbation | None, num_steps: int, dt_s: float) ->
 
 
 def push_interval(forces: np.ndarray, dt_s: float | None = None):
-    """``[t0, t1]`` [s] of the steps (of ``dt_s``) with a non-zero push in ``forces`` (num_steps, 3), or None."""
+    """When the push acts.
+
+    Args:
+      forces: (num_steps, 3) the push at each control step [N] (``pushed_steps``).
+      dt_s: the control period [s] (default: the paper robot's).
+
+    Returns:
+      ``[t0, t1]`` [s]: the start of the first pushed step and the end of the last, or None without a push.
+    """
     on = np.flatnonzero(np.any(forces != 0.0, axis=1))
     if not on.size:
         return None
@@ -83,8 +111,15 @@ def push_interval(forces: np.ndarray, dt_s: float | None = None):
 
 
 def first_joint_stop(joint_angles: np.ndarray, robot_value: Robot | None = None):
-    """(step, joint name) of the first step in ``joint_angles`` (T, 6, 2) [rad] with a leg joint within
-    ``JOINT_LIMIT_MARGIN_RAD`` of its stop (``robot_value``'s ranges; default the paper's), or None."""
+    """The first step with a leg joint within ``JOINT_LIMIT_MARGIN_RAD`` of its stop.
+
+    Args:
+      joint_angles: (T, 6, 2) leg joint angles [rad] (NaN never counts).
+      robot_value: the robot whose joint ranges apply (default: the paper's).
+
+    Returns:
+      (step, joint name (``joint_name``)), or None when no joint reaches its stop.
+    """
     limit = np.asarray(resolve(robot_value).leg_joint_range_rad, np.float32) - np.float32(JOINT_LIMIT_MARGIN_RAD)
     at = np.abs(np.asarray(joint_angles)) >= limit  # (T, 6, 2); NaN compares False
     steps = np.flatnonzero(at.reshape(len(at), -1).any(axis=1))
@@ -96,7 +131,15 @@ def first_joint_stop(joint_angles: np.ndarray, robot_value: Robot | None = None)
 
 
 def first_nonfinite(traj) -> int | None:
-    """The first step of the (one-rollout) trajectory ``traj`` with a non-finite value, or None."""
+    """The first step of a one-rollout trajectory with a non-finite value.
+
+    Args:
+      traj: a ``rollout.StepRecord`` of one rollout, leaves (T, ...); its qpos, qvel, torso pose, torques,
+        applied torques and contact forces are checked.
+
+    Returns:
+      The step, or None when every value is finite.
+    """
     fields = ("qpos", "qvel", "torso_pose", "torques", "applied_torques", "foot_force", "knee_wheel_force",
               "active_wheel_force")
     bad = np.zeros(len(traj.time), bool)
@@ -108,9 +151,18 @@ def first_nonfinite(traj) -> int | None:
 
 
 def run_model(mj_model, scenario, spec: pert.PerturbationSpec | None = None, draw: pert.Perturbation | None = None):
-    """The C MuJoCo model one rollout of ``scenario`` ran on (``backend_mujoco``'s per-environment model):
-    the scenario's contact pairs and terrain, and the draw's physics when ``spec`` perturbs the model or the
-    ground. ``mj_model`` must be the one the scenario was built on (with the spec's heightfield)."""
+    """The C MuJoCo model one rollout of ``scenario`` ran on (``backend_mujoco``'s per-environment model).
+
+    Args:
+      mj_model: the model the scenario was built on (with the spec's heightfield).
+      scenario: the ``scenarios.Scenario``.
+      spec: the ``PerturbationSpec``, or None.
+      draw: the rollout's unbatched ``Perturbation``, or None.
+
+    Returns:
+      ``backend_mujoco.environment_model``: the scenario's contact pairs and terrain, and the draw's physics when
+      ``spec`` perturbs the model or the ground.
+    """
     from tecvp_jax.sim import backend_mujoco
 
     model = robot.contact_model(mj_model, scenario.setup.ramp_contacts)
@@ -131,8 +183,19 @@ def _point_velocity(mujoco, model, data, geom: int, point: np.ndarray) -> np.nda
 
 def first_slip(model, traj, push: np.ndarray, speed_m_s: float = SLIP_SPEED_M_S,
                min_load_n: float = SLIP_MIN_LOAD_N, settle_steps: int = SLIP_SETTLE_STEPS) -> Slip | None:
-    """The first step of the one-rollout ``traj`` (recorded every step) at which a settled, loaded foot or
-    wheel contact slides (module docstring), recomputed on ``model`` (``run_model``) with ``push`` (T, 3) [N]."""
+    """The first step at which a settled, loaded foot or wheel contact slides (module docstring).
+
+    Args:
+      model: the rollout's C MjModel (``run_model``).
+      traj: a ``rollout.StepRecord`` of one rollout recorded every control step, leaves (T, ...).
+      push: (T, 3) the push on the torso at each step [N] (``pushed_steps``).
+      speed_m_s: the sliding speed above which a loaded contact slips [m/s].
+      min_load_n: the normal force above which a geom carries load [N].
+      settle_steps: how many steps in a row a geom must have carried load before it can slip.
+
+    Returns:
+      The ``Slip``, or None when nothing slips or the recorded state turns non-finite first.
+    """
     import mujoco
 
     watched = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name): name for name in CONTACT_GEOMS}
@@ -175,9 +238,20 @@ def first_slip(model, traj, push: np.ndarray, speed_m_s: float = SLIP_SPEED_M_S,
 
 
 def find_events(model, traj, draw: pert.Perturbation | None = None, robot_value: Robot | None = None) -> dict:
-    """``metrics.json``'s ``events`` of the one-rollout trajectory ``traj`` (recorded every control step) of
-    ``robot_value`` (default: the paper's) on ``model`` (``run_model``), perturbed by ``draw`` (its push) or
-    not: times [s], names, None when none."""
+    """``metrics.json``'s ``events`` of one rollout.
+
+    Args:
+      model: the rollout's C MjModel (``run_model``).
+      traj: a ``rollout.StepRecord`` of one rollout recorded every control step, leaves (T, ...).
+      draw: the rollout's unbatched ``Perturbation`` (its push), or None.
+      robot_value: the robot (default: the paper's): its control period, joint ranges and weight (the slip load
+        threshold is ``SLIP_MIN_LOAD_N`` x ``Robot.weight_scale``).
+
+    Returns:
+      ``EVENT_KEYS`` -> value: ``push_s`` ``[t0, t1]`` [s], ``first_joint_stop_s`` [s], ``first_joint_stop_joint``
+      (a joint name), ``first_slip_s`` [s], ``first_slip_contact`` (a geom name), ``first_nonfinite_s`` [s]; each
+      None when the event did not happen.
+    """
     robot_value = resolve(robot_value)
     dt = robot_value.control_dt_s
     push = pushed_steps(draw, len(traj.time), dt)

@@ -45,6 +45,15 @@ BIG = 1e9
 
 
 class MetricAccumulator(NamedTuple):
+    """The running sums of one rollout, updated by ``update_metrics`` (float32 scalars; ``fell`` and ``nonfinite``
+    bool).
+
+    Over the standing steps: ``x_sq_error`` and ``z_sq_error`` sum the squared torso x and z tracking errors
+    [m^2]; ``roll_max_abs`` and ``pitch_max_abs`` are the largest |roll| and |pitch| [rad]; ``active_min_force``
+    is the active wheel's smallest normal force over the steps it should be down [N] (``BIG`` until one), and
+    ``passive_min_force`` / ``passive_max_force`` the knee wheels' over the judged steps [N] (+-``BIG`` until one);
+    ``active_contact_steps`` counts the steps the active wheel should be down and touches.
+    """
     steps: jnp.ndarray  # all steps
     standing_steps: jnp.ndarray  # steps before the fall (the steps every criterion is accumulated over)
     x_sq_error: jnp.ndarray
@@ -64,6 +73,9 @@ class MetricAccumulator(NamedTuple):
 
 
 def initial_metrics() -> MetricAccumulator:
+    """The accumulators before the first step: zero counts and sums, the minima at ``BIG`` and the maximum at
+    ``-BIG``, ``fell`` and ``nonfinite`` False.
+    """
     z = jnp.zeros((), jnp.float32)
     return MetricAccumulator(
         steps=z, standing_steps=z, x_sq_error=z, z_sq_error=z, roll_max_abs=z, pitch_max_abs=z, active_steps=z,
@@ -73,8 +85,22 @@ def initial_metrics() -> MetricAccumulator:
 
 def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.Reference, forces, ctrl, qpos, qvel,
                    robot: Robot | None = None):
-    """The accumulators after one step of ``robot`` (default: the paper's: its joint ranges, torque limits and
-    fall heights)."""
+    """The accumulators after one step of ``robot``.
+
+    Args:
+      acc: the accumulators before the step.
+      time: the step's start [s].
+      obs: the true ``controllers.Observation`` at the step's start.
+      ref: the ``controllers.Reference`` of the step.
+      forces: the ``rollout.ContactForces`` after the step [N].
+      ctrl: (13,) the torques sent to the motors [N m] (before the actuators clamp them).
+      qpos: (nq,) generalised coordinates after the step (non-finite: ``nonfinite`` and ``fell``).
+      qvel: (nv,) generalised velocities after the step.
+      robot: the robot (default: the paper's): its joint ranges, torque limits and fall heights.
+
+    Returns:
+      The new ``MetricAccumulator``.
+    """
     robot = resolve(robot)
     pose = ctl.torso_pose(obs.torso)
     error = ref.torso_pose - pose
@@ -118,7 +144,22 @@ def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.
 
 
 def finalize_metrics(acc: MetricAccumulator, final_obs: ctl.Observation, planned_distance, start_x):
-    """Scalars of one rollout (jnp; NaN marks a criterion that did not apply, e.g. no wheeled steps)."""
+    """The metrics of one rollout from its accumulators (jnp scalars).
+
+    Args:
+      acc: the accumulators after the last step.
+      final_obs: the ``controllers.Observation`` after the last step.
+      planned_distance: the plan's torso travel along x [m] (a Python float; 0 or less: ``progress_ratio`` NaN).
+      start_x: the torso's planned start x [m].
+
+    Returns:
+      name -> value: ``status`` (int32 index into ``STATUSES``), ``fell``, ``nonfinite`` (bool); ``x_rmse_m``,
+      ``z_rmse_m`` [m]; ``roll_max_abs_rad``, ``pitch_max_abs_rad`` [rad]; ``progress_ratio`` (x travelled /
+      ``planned_distance``); ``active_wheel_min_fz_n`` [N], ``active_wheel_contact_fraction``;
+      ``passive_wheel_fz_min_n``, ``passive_wheel_fz_max_n`` [N]; ``torque_rms_nm`` [N m] (the leg torques);
+      ``survival_fraction`` (standing steps / all steps); ``joint_limit_steps``; ``torque_saturated_fraction``
+      (of the standing steps). NaN marks a criterion that did not apply (no wheeled steps, no knee wheel judged).
+    """
     n = jnp.maximum(acc.standing_steps, 1.0)
     has_active = acc.active_steps > 0
     has_passive = acc.passive_max_force > -BIG / 2

@@ -82,63 +82,106 @@ HFIELD_WAVES = 12
 
 
 class Range(NamedTuple):
+    """A closed interval of one perturbation key, in the key's unit; ``low == high`` for a fixed value.
+
+    Attributes:
+      low: the smallest value a draw takes.
+      high: the largest value a draw takes.
+    """
     low: float
     high: float
 
 
 class PerturbationSpec(NamedTuple):
-    """A config's ``perturbations:`` section: ``ranges`` maps each key given to its (low, high) (equal for a
-    fixed number; ``push.force_n`` etc. for the push). Static: hashable, closed over, never traced."""
+    """A config's ``perturbations:`` section: which keys are on and their ranges.
+
+    Static: hashable, closed over, never traced.
+
+    Attributes:
+      samples: the number of draws (draw indices 0 to ``samples - 1``).
+      seed: the seed of every draw's random streams.
+      ranges: ``((key, Range), ...)`` sorted by key, one entry per key given: the names of ``SCALAR_KEYS``, and
+        ``push.force_n``, ``push.duration_s``, ``push.time_s`` for the push.
+    """
 
     samples: int
     seed: int
     ranges: tuple  # ((key, Range), ...) sorted by key
 
     def get(self, key: str):
+        """The range of one key.
+
+        Args:
+          key: a name of ``SCALAR_KEYS``, or ``push.force_n``, ``push.duration_s``, ``push.time_s``.
+
+        Returns:
+          Its ``Range``, or None when the spec leaves the key out.
+        """
         return dict(self.ranges).get(key)
 
     def has(self, *keys) -> bool:
+        """Whether the spec gives at least one of ``keys`` (key names, as for ``get``)."""
         return any(self.get(k) is not None for k in keys)
 
     @property
     def model_on(self) -> bool:
+        """Whether the spec gives a key of ``MODEL_KEYS`` (the physics model is perturbed)."""
         return self.has(*MODEL_KEYS)
 
     @property
     def sensing_on(self) -> bool:
+        """Whether the spec gives a key of ``SENSOR_KEYS`` (noise or encoder quantisation)."""
         return self.has(*SENSOR_KEYS)
 
     @property
     def noise_on(self) -> bool:
+        """Whether the spec gives a noise std of ``SENSOR_KEYS`` (any of them but ``encoder_resolution_rad``)."""
         return self.has(*(k for k in SENSOR_KEYS if k != "encoder_resolution_rad"))
 
     @property
     def max_latency_steps(self) -> int:
+        """The longest latency a draw can take [steps]: the high end of ``latency_steps``, 0 without it."""
         r = self.get("latency_steps")
         return 0 if r is None else int(r.high)
 
     @property
     def period_on(self) -> bool:
+        """Whether a draw's ``control_period_steps`` can exceed 1 (the controller may hold its torques between runs)."""
         r = self.get("control_period_steps")
         return r is not None and r.high > 1
 
     @property
     def push_on(self) -> bool:
+        """Whether a draw can push: ``push.force_n`` is given with a high end above 0 N."""
         r = self.get("push.force_n")
         return r is not None and r.high > 0
 
     @property
     def terrain_on(self) -> bool:
+        """Whether a draw can be rough ground: ``terrain_roughness_m`` is given with a high end above 0 m."""
         r = self.get("terrain_roughness_m")
         return r is not None and r.high > 0
 
     @property
     def max_roughness_m(self) -> float:
+        """The heightfield's full height [m]: the high end of ``terrain_roughness_m``, 0.0 without rough ground."""
         return float(self.get("terrain_roughness_m").high) if self.terrain_on else 0.0
 
 
 def make_spec(samples: int, seed: int, ranges: dict) -> PerturbationSpec:
-    """``ranges``: key -> (low, high) or a number (``push``: a dict of its three keys)."""
+    """Build a ``PerturbationSpec`` from a config's ``perturbations:`` values.
+
+    Args:
+      samples: the number of draws.
+      seed: the seed of every draw's random streams.
+      ranges: key -> ``(low, high)`` or one number (a fixed value), in the key's unit (``MODEL_KEYS``,
+        ``SENSOR_KEYS``, ``TIMING_KEYS``, ``TERRAIN_KEYS``); ``push``: a dict of ``PUSH_KEYS`` names -> a range or a
+        number, the push keys it leaves out taking their nominal value.
+
+    Returns:
+      The spec, its ranges as floats sorted by key (the push's as ``push.force_n``, ``push.duration_s``,
+      ``push.time_s``).
+    """
     flat = {}
     for key, value in ranges.items():
         if key == "push":
@@ -157,7 +200,12 @@ def make_spec(samples: int, seed: int, ranges: dict) -> PerturbationSpec:
 
 
 class Perturbation(NamedTuple):
-    """One draw (every leaf gains a leading batch axis in a batch). SI units; nominal values in ``nominal``."""
+    """One draw of a ``PerturbationSpec`` (``draw``): SI units, each leaf's shape in its comment.
+
+    A key the spec leaves out holds its nominal value (those of ``MODEL_KEYS``, ``SENSOR_KEYS``, ``TIMING_KEYS``,
+    ``PUSH_KEYS``; ``nominal_draw``). In a batch (``as_batch``, ``draws``) every leaf gains a leading axis:
+    (B,), (B, 2), (B, 6, 2), ...
+    """
 
     payload_kg: np.ndarray  # ()
     payload_offset_m: np.ndarray  # (2,) [x, y] in the torso frame
@@ -184,9 +232,22 @@ class Perturbation(NamedTuple):
 
 
 def draw_scalar(spec: PerturbationSpec, key: str, draw_index: int, shape=()):
-    """Draw ``draw_index``'s value (of ``shape``) of one key of ``spec``: uniform over its range from the key's
-    own random stream, integers inclusive of both ends; its nominal value (NaN for "the MJCF's") when the
-    spec leaves the key out."""
+    """One key's value in draw ``draw_index``.
+
+    Args:
+      spec: the spec.
+      key: a name of ``SCALAR_KEYS``, or ``push.force_n``, ``push.duration_s``, ``push.time_s``.
+      draw_index: the draw (0 or more).
+      shape: the value's shape (default: a scalar).
+
+    Returns:
+      A numpy value of ``shape`` in the key's unit: uniform over the key's range, from the key's own random stream
+      (seeded by ``spec.seed``, ``draw_index`` and the key), integers inclusive of both ends for ``INTEGER_KEYS``;
+      the key's nominal value (NaN for ``friction``: the MJCF's) when the spec leaves it out.
+
+    Raises:
+      KeyError: ``key`` is not a perturbation key.
+    """
     r = spec.get(key)
     nominal = {**MODEL_KEYS, **SENSOR_KEYS, **TIMING_KEYS, **TERRAIN_KEYS,
                **{f"push.{k}": v for k, v in PUSH_KEYS.items()}}[key]
@@ -204,7 +265,12 @@ def _rng(spec: PerturbationSpec, draw_index: int, stream: str):
 
 
 def hfield_shape() -> tuple[int, int]:
-    """(nrow, ncol) of the heightfield grid (rows along y, columns along x)."""
+    """The heightfield grid's shape.
+
+    Returns:
+      (nrow, ncol) = (61, 241): rows along y, columns along x, one every ``HFIELD_CELL_M`` [m] over the
+      ``HFIELD_HALF_X_M`` x ``HFIELD_HALF_Y_M`` half sizes.
+    """
     return int(round(2 * HFIELD_HALF_Y_M / HFIELD_CELL_M)) + 1, int(round(2 * HFIELD_HALF_X_M / HFIELD_CELL_M)) + 1
 
 
@@ -213,7 +279,16 @@ FLAT_SPOT_BLEND_M = 0.12  # ... and reaches its full bumps this much farther out
 
 
 def heightfield_kwargs(spec: PerturbationSpec) -> dict | None:
-    """The heightfield of ``robot.load_mj_model`` that ``spec`` needs (``None``: no rough ground)."""
+    """The heightfield of ``robot.load_mj_model`` that ``spec`` needs.
+
+    Args:
+      spec: the spec.
+
+    Returns:
+      The keyword arguments ``shape`` (``hfield_shape()``), ``half_size_m`` ((6.0, 1.5) m), ``centre_x_m``
+      (3.0 m) and ``max_height_m`` (``spec.max_roughness_m``) of ``model.robot.heightfield_xml``, or None when the
+      spec draws no rough ground.
+    """
     if not spec.terrain_on:
         return None
     return {"shape": hfield_shape(), "half_size_m": (HFIELD_HALF_X_M, HFIELD_HALF_Y_M),
@@ -221,7 +296,16 @@ def heightfield_kwargs(spec: PerturbationSpec) -> dict | None:
 
 
 def start_contacts_xy(mj_model, qpos0) -> np.ndarray:
-    """(k, 2) world x, y of the feet and wheels that touch the flat ground in the start pose ``qpos0``."""
+    """Where the robot touches the flat ground in its start pose.
+
+    Args:
+      mj_model: the C MjModel the rollout runs on.
+      qpos0: (nq,) the start pose.
+
+    Returns:
+      (k, 2) world x, y [m] of the feet, knee wheels and active wheel whose lowest point is less than 0.01 m above
+      z = 0 in ``qpos0``; (0, 2) when none is.
+    """
     import mujoco
 
     data = mujoco.MjData(mj_model)
@@ -236,10 +320,21 @@ def start_contacts_xy(mj_model, qpos0) -> np.ndarray:
 
 
 def bump_field(wavelength_m: float, rng, flat_spots_xy=()) -> np.ndarray:
-    """Heights in [0, 1] on the heightfield grid: ``HFIELD_WAVES`` plane waves of wavelength 0.7-1.4 x
-    ``wavelength_m`` in random directions and phases, normalised so the lowest point is 0 and the highest 1.
-    Around each of ``flat_spots_xy`` (the start pose's contacts) the field blends smoothly down to 0, so the
-    robot starts standing on the flat ground and meets the bumps as it moves."""
+    """Heights in [0, 1] on the heightfield grid (``hfield_shape``), as fractions of the heightfield's height.
+
+    ``HFIELD_WAVES`` plane waves of wavelength 0.7-1.4 x ``wavelength_m`` in random directions and phases,
+    normalised so the lowest point is 0 and the highest 1. Around each of ``flat_spots_xy`` the field blends
+    smoothly (smoothstep) down to 0: flat within ``FLAT_SPOT_RADIUS_M`` of the spot, full bumps
+    ``FLAT_SPOT_BLEND_M`` farther out, so the robot starts standing on flat ground and meets the bumps as it moves.
+
+    Args:
+      wavelength_m: the typical distance between bumps [m].
+      rng: a ``numpy.random.Generator``: the waves' directions, lengths and phases.
+      flat_spots_xy: (k, 2) world x, y [m] to keep flat (the start pose's contacts, ``start_contacts_xy``).
+
+    Returns:
+      (nrow * ncol,) float64, row-major: row i at the grid's i-th y, as MuJoCo lays out ``hfield_data``.
+    """
     nrow, ncol = hfield_shape()
     x = HFIELD_CENTRE_X_M + np.linspace(-HFIELD_HALF_X_M, HFIELD_HALF_X_M, ncol)
     y = np.linspace(-HFIELD_HALF_Y_M, HFIELD_HALF_Y_M, nrow)
@@ -258,8 +353,21 @@ def bump_field(wavelength_m: float, rng, flat_spots_xy=()) -> np.ndarray:
 
 
 def draw(spec: PerturbationSpec, draw_index: int, flat_spots_xy=()) -> Perturbation:
-    """Draw ``draw_index`` of ``spec`` (numpy; deterministic in (seed, draw index, key)). ``flat_spots_xy``:
-    the scenario's start contacts, where the rough ground stays flat (``bump_field``)."""
+    """Draw ``draw_index`` of ``spec``.
+
+    Deterministic in (``spec.seed``, ``draw_index``, key): draw d is the same whatever ``spec.samples`` and the
+    other keys given.
+
+    Args:
+      spec: the spec.
+      draw_index: the draw (0 or more).
+      flat_spots_xy: (k, 2) world x, y [m] of the scenario's start contacts, where the rough ground stays flat
+        (``bump_field``).
+
+    Returns:
+      One unbatched ``Perturbation`` of numpy values; ``terrain_heights`` is (nrow * ncol,) fractions of
+      ``spec.max_roughness_m`` when ``spec.terrain_on``, else (0,).
+    """
     d = draw_index
     offset = draw_scalar(spec, "payload_offset_m", d)
     heading = _rng(spec, d, "payload.direction").uniform(0.0, 2 * np.pi)
@@ -303,7 +411,15 @@ def draw(spec: PerturbationSpec, draw_index: int, flat_spots_xy=()) -> Perturbat
 
 
 def nominal_draw(spec: PerturbationSpec) -> Perturbation:
-    """The ideal robot as a draw of ``spec``'s shape: every key nominal, a flat heightfield if it has one."""
+    """The ideal robot as a draw of ``spec``'s shape.
+
+    Args:
+      spec: the spec whose shape the draw takes.
+
+    Returns:
+      An unbatched ``Perturbation`` with every key nominal, and ``terrain_heights`` zeros (nrow * ncol,) (flat
+      ground) when ``spec.terrain_on``, else (0,).
+    """
     empty = PerturbationSpec(1, spec.seed, ())
     p = draw(empty, 0)
     if spec.terrain_on:
@@ -313,7 +429,15 @@ def nominal_draw(spec: PerturbationSpec) -> Perturbation:
 
 
 def as_batch(draws: list[Perturbation]) -> Perturbation:
-    """Stack draws into one batched pytree with the dtypes the programs take (float32, int32, uint32)."""
+    """Stack draws into one batched pytree with the dtypes the programs take.
+
+    Args:
+      draws: B unbatched ``Perturbation`` of equal shapes.
+
+    Returns:
+      A ``Perturbation`` of numpy arrays with a leading axis B: ``INTEGER_KEYS`` int32, ``noise_key`` uint32, the
+      rest float32.
+    """
     def stack(name, *xs):
         x = np.stack([np.asarray(v) for v in xs])
         if name in INTEGER_KEYS:
@@ -324,7 +448,16 @@ def as_batch(draws: list[Perturbation]) -> Perturbation:
 
 
 def draws(spec: PerturbationSpec, indices, flat_spots_xy=()) -> Perturbation:
-    """The batched draws of ``indices`` (a draw index per rollout)."""
+    """The batched draws of ``indices``.
+
+    Args:
+      spec: the spec.
+      indices: a draw index per rollout (B of them; repeats are drawn once).
+      flat_spots_xy: (k, 2) world x, y [m] where the rough ground stays flat (``draw``).
+
+    Returns:
+      ``as_batch`` of the draws: a ``Perturbation`` whose leaves have a leading axis B.
+    """
     cache = {}
     for d in indices:
         if int(d) not in cache:
@@ -348,6 +481,16 @@ class ModelAddresses(NamedTuple):
 
 
 def model_addresses(mj_model) -> ModelAddresses:
+    """The ``ModelAddresses`` of a model of the hexapod's MJCF.
+
+    Args:
+      mj_model: the C MjModel; bodies, geoms and sites are found by name (``torso``, ``{leg}_shank``,
+        ``{leg}_wheel``, ``{leg}_foot``).
+
+    Returns:
+      Its addresses: ``thigh_children`` (6, 2) (a leg without a knee wheel lists its shank twice), and the nominal
+      thigh and shank lengths [m] of leg LF.
+    """
     import mujoco
 
     def oid(kind, name):
@@ -380,15 +523,26 @@ MODEL_FIELDS = ("body_mass", "body_ipos", "body_inertia", "geom_friction", "dof_
 
 
 def model_fields(base: dict, p: Perturbation, addr: ModelAddresses, xp=jnp) -> dict:
-    """New values of ``MODEL_FIELDS`` (and ``hfield_data`` when ``p`` carries heights) for draw ``p``, from
-    the nominal ones in ``base``. ``xp`` is ``jnp`` (MJX, traced) or ``np`` (C MuJoCo copies).
+    """New values of ``MODEL_FIELDS`` for draw ``p``, from the nominal ones in ``base``.
 
     Payload: a point mass at the torso CoM's height, ``payload_offset_m`` away horizontally. The torso body's
     mass, CoM (``body_ipos``) and diagonal inertia about the new CoM change by the parallel-axis theorem
     (the torso's principal axes are those of frame C; the products of inertia of an off-axis payload are
     dropped, at most m_p |dx dy| = 0.1 kg m^2 for 20 kg at 0.1 m against the torso's 1.3-3.0 kg m^2).
-    Link lengths: the shank (and knee wheel) body sits ``l1 + e_thigh`` down the thigh, the foot sphere and
-    its touch site ``l2 + e_shank`` down the shank (l1, l2: the model's, ``ModelAddresses``); the links' masses and inertias keep their nominal values.
+    Friction: the sliding coefficient of every geom (NaN: each geom keeps its own). Damping and armature of every
+    hinge dof, and every actuator's gain, are scaled. Link lengths: the shank (and knee wheel) body sits
+    ``l1 + e_thigh`` down the thigh, the foot sphere and its touch site ``l2 + e_shank`` down the shank (l1, l2:
+    the model's, ``ModelAddresses``); the links' masses and inertias keep their nominal values.
+
+    Args:
+      base: ``MODEL_FIELDS`` name -> its nominal array, shaped as in the model (``nominal_fields``).
+      p: one unbatched draw.
+      addr: the model's ``ModelAddresses``.
+      xp: ``jnp`` (MJX, traceable) or ``np`` (C MuJoCo copies).
+
+    Returns:
+      ``MODEL_FIELDS`` name -> new array of the same shape as in ``base``, plus ``hfield_data`` (nrow * ncol,)
+      when ``p.terrain_heights`` is not empty.
     """
     def setrows(array, rows, values):
         if xp is jnp:
@@ -438,14 +592,23 @@ def model_fields(base: dict, p: Perturbation, addr: ModelAddresses, xp=jnp) -> d
 
 
 def nominal_fields(mj_model) -> dict:
-    """The values of ``MODEL_FIELDS`` in ``mj_model`` (float64 copies)."""
+    """The values of ``MODEL_FIELDS`` in ``mj_model``: name -> a float64 numpy copy, shaped as in the model."""
     return {name: np.array(getattr(mj_model, name), np.float64) for name in MODEL_FIELDS}
 
 
 def perturbed_mjx_model(mjx_model, p: Perturbation, addr: ModelAddresses):
-    """``mjx_model`` (terrain already applied: its ramp poses are kept) with draw ``p`` applied (vmap over a
-    batch of draws), and the constants derived from its masses, inertias, armature and lengths recomputed
-    (``mjx_set_const``), as ``mj_setConst`` does for the C backend's models."""
+    """An ``mjx.Model`` with one draw applied, its derived constants recomputed (vmap it over a batch of draws).
+
+    Args:
+      mjx_model: the model, terrain already applied (its ramp poses are kept).
+      p: one draw (``model_fields``).
+      addr: the model's ``ModelAddresses``.
+
+    Returns:
+      ``mjx_model`` with the fields of ``model_fields`` (cast to the model's dtypes) and the constants of
+      ``mjx_set_const`` derived from its masses, inertias, armature and lengths, as ``mj_setConst`` does for the C
+      backend's models.
+    """
     base = {k: getattr(mjx_model, k) for k in MODEL_FIELDS}
     fields = model_fields(base, p, addr, jnp)
     model = mjx_model.tree_replace({k: v.astype(getattr(mjx_model, k).dtype) for k, v in fields.items()})
@@ -453,11 +616,21 @@ def perturbed_mjx_model(mjx_model, p: Perturbation, addr: ModelAddresses):
 
 
 def mjx_set_const(m) -> dict:
-    """The constants of ``mj_setConst`` that MJX's step reads, computed for the ``mjx.Model`` ``m`` (MJX has
-    no ``mj_setConst``): ``body_subtreemass`` [kg], and at ``qpos0`` the inverse weights ``body_invweight0``
-    (the mean diagonal of J M^-1 J^T for the translation and the rotation of each body's CoM) and
-    ``dof_invweight0`` (M^-1's diagonal; a free joint's averaged over its 3 translations and 3 rotations),
-    which scale the softness of the contacts and joint limits. World and static bodies weigh 0."""
+    """The constants of ``mj_setConst`` that MJX's step reads, computed for an ``mjx.Model`` (MJX has no
+    ``mj_setConst``).
+
+    At ``qpos0``: the inverse weights ``body_invweight0`` (the mean diagonal of J M^-1 J^T for the translation and
+    the rotation of each body's CoM) and ``dof_invweight0`` (M^-1's diagonal; a free joint's averaged over its 3
+    translations and 3 rotations), which scale the softness of the contacts and joint limits. World and static
+    bodies weigh 0.
+
+    Args:
+      m: the ``mjx.Model``.
+
+    Returns:
+      ``{"body_subtreemass": (nbody,) [kg], "body_invweight0": (nbody, 2), "dof_invweight0": (nv,)}``, in the
+      model's dtypes.
+    """
     from mujoco import mjx
 
     d = mjx.make_data(m).replace(qpos=m.qpos0)
@@ -487,7 +660,17 @@ def mjx_set_const(m) -> dict:
 
 
 def perturbed_mj_model(mj_model, p: Perturbation, addr: ModelAddresses):
-    """A copy of the C ``mj_model`` (terrain already applied) with (unbatched) draw ``p`` applied."""
+    """A copy of a C MjModel with one draw applied.
+
+    Args:
+      mj_model: the model, terrain already applied.
+      p: one unbatched draw (``model_fields``).
+      addr: the model's ``ModelAddresses``.
+
+    Returns:
+      The copy. Its derived constants are not recomputed (``backend_mujoco.environment_model`` runs
+      ``mj_setConst``).
+    """
     import copy
 
     model = copy.copy(mj_model)
@@ -503,7 +686,14 @@ NOISE_SIZE = 12 + 13 + 3 + 3 + 3 + 3  # joint angles, joint rates (+ active whee
 
 
 def small_rotation(rotation_vector):
-    """Rotation matrix of a rotation vector (Rodrigues' formula; exact for any angle)."""
+    """Rotation matrix of a rotation vector (Rodrigues' formula; exact for any angle).
+
+    Args:
+      rotation_vector: (3,) axis times angle [rad].
+
+    Returns:
+      (3, 3) rotation matrix (the identity for a zero vector).
+    """
     angle = jnp.sqrt(jnp.sum(rotation_vector ** 2) + 1e-30)
     k = rotation_vector / angle
     skew = jnp.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]], rotation_vector.dtype)
@@ -538,8 +728,17 @@ def _poly(coefficients, x):
 
 
 def normal_quantile(u):
-    """The standard normal quantile of ``u`` in (0, 1): a central rational function, and a rational function of
-    sqrt(-2 log u) in the tails (Acklam). Only multiplications, one log, one sqrt: no trigonometry."""
+    """The standard normal quantile (Acklam's approximation).
+
+    A central rational function, and a rational function of sqrt(-2 log u) in the tails. Only multiplications,
+    one log, one sqrt: no trigonometry.
+
+    Args:
+      u: probabilities in (0, 1), any shape.
+
+    Returns:
+      The quantiles, same shape (NaN at u = 0 or 1).
+    """
     q = u - 0.5
     r = q * q
     central = q * _poly(_ACKLAM_A, r) / _poly(_ACKLAM_B, r)
@@ -549,10 +748,20 @@ def normal_quantile(u):
 
 
 def step_normals(noise_key, step, count: int):
-    """``count`` standard normal samples for control step ``step`` of the draw whose stream is ``noise_key``
-    (2 uint32): a counter-based hash (murmur3's finaliser over key, step and index, twice) gives uniforms,
-    the normal quantile turns them into normals. Integer arithmetic and a few multiplications per number: the
-    same numbers on every backend at a fraction of threefry's cost (which matters at 1 kHz x batch)."""
+    """Standard normal samples of one control step of one draw.
+
+    A counter-based hash (murmur3's finaliser over key, step and index, twice) gives uniforms
+    (``uniform_from_bits``), the normal quantile turns them into normals. Integer arithmetic and a few
+    multiplications per number: the same numbers on every backend.
+
+    Args:
+      noise_key: (2,) uint32, the draw's stream (``Perturbation.noise_key``).
+      step: the control step (integer, may be traced).
+      count: how many samples.
+
+    Returns:
+      (count,) float32, finite.
+    """
     index = jnp.arange(count, dtype=jnp.uint32)
     counter = jnp.asarray(step, jnp.uint32) * jnp.uint32(0x9E3779B9) + noise_key[0]
     bits = _mix32(_mix32(index ^ counter) + noise_key[1])
@@ -563,21 +772,38 @@ def uniform_from_bits(bits):
     """A float32 uniform in (0, 1) from uint32 ``bits``: the top 24 bits k as (k + 1/2) / 2^24, k at most 2^24 - 2.
 
     The largest k, 2^24 - 1, would give 1 - 2^-25, which float32 cannot hold: it rounds to 1.0 (half to even),
-    and ``normal_quantile(1.0)`` is log(0) -> inf / inf = NaN. One number in 2^24 did that: with 37 noise
-    numbers a step, about one 3 s rollout in 150 read a NaN sensor value at some step, and since a key's std
-    multiplies its noise (0 x NaN = NaN), even a channel drawn with zero noise (the IMU of a config that
-    perturbs only the encoders) passed it to the controller, whose torques went NaN on a finite physical state
-    (docs/engineering.md, "Non-finite rollouts"). The clamp is on the integer, so every other number (and the
-    compiled arithmetic after it) is bit for bit what it was."""
+    and ``normal_quantile(1.0)`` is log(0) -> inf / inf = NaN. So k is clamped, on the integer: 2^24 - 1 reads as
+    2^24 - 2, and every other k gives its own (k + 1/2) / 2^24 (docs/engineering.md, "Non-finite rollouts").
+
+    Args:
+      bits: uint32, any shape.
+
+    Returns:
+      float32 of the same shape, in [2^-25, 1 - 2^-23]: never 0 or 1.
+    """
     top = jnp.minimum(bits >> 8, jnp.uint32((1 << 24) - 2))
     return top.astype(jnp.float32) * (1.0 / (1 << 24)) + (0.5 / (1 << 24))
 
 
 def sensed_observation(obs: ctl.Observation, p: Perturbation, step, spec: PerturbationSpec) -> ctl.Observation:
-    """What the controller reads at control step ``step``: the true ``obs`` quantised by the encoders and
-    with white Gaussian noise of the draw's stds (a fresh sample every step, from the draw's own stream).
-    Joint angles are read as round(q / resolution) * resolution + noise; the attitude as R_true exp([n]x)
-    with n ~ N(0, std^2 I) in the torso frame, roll and pitch recomputed from it."""
+    """What the controller reads at control step ``step``: the true observation quantised by the encoders and
+    with white Gaussian noise of the draw's stds.
+
+    Joint angles are read as round(q / resolution) * resolution + noise (no rounding where the resolution is 0);
+    joint rates, the active wheel's rate, the torso's CoM position and velocity and its angular velocity get
+    additive noise; the attitude is read as R_true exp([n]x) with n ~ N(0, std^2 I) in the torso frame, roll and
+    pitch recomputed from it. A fresh sample every step (``step_normals``, ``NOISE_SIZE`` numbers) from the draw's
+    own stream.
+
+    Args:
+      obs: the true ``controllers.Observation`` (unbatched).
+      p: one draw.
+      step: the control step (integer, may be traced).
+      spec: the spec (static: only the channels it gives are traced).
+
+    Returns:
+      The sensed ``controllers.Observation``; without noise keys, ``obs`` with its joint angles quantised.
+    """
     q = obs.joint_angles
     if spec.has("encoder_resolution_rad"):
         res = p.encoder_resolution_rad
@@ -611,20 +837,49 @@ class TimingState(NamedTuple):
 
 
 def initial_timing(nu: int, spec: PerturbationSpec) -> TimingState:
-    """An empty pipeline as deep as the longest latency; ``timed_controls`` fills it at step 0."""
+    """An empty pipeline as deep as the longest latency; ``timed_controls`` fills it at step 0.
+
+    Args:
+      nu: the number of actuators.
+      spec: the spec (its ``max_latency_steps``).
+
+    Returns:
+      ``TimingState`` of zeros: ``pipeline`` (max_latency_steps + 1, nu), ``held`` (nu,), float32.
+    """
     return TimingState(jnp.zeros((spec.max_latency_steps + 1, nu), jnp.float32), jnp.zeros(nu, jnp.float32))
 
 
 def controller_runs(step, p: Perturbation):
-    """Whether the controller computes a new command at physics step ``step`` (every k-th step)."""
+    """Whether the controller computes a new command at physics step ``step``.
+
+    Args:
+      step: the physics step (integer, may be traced).
+      p: the draw (its ``control_period_steps`` k; values below 1 count as 1).
+
+    Returns:
+      A bool: ``step % k == 0``.
+    """
     return step % jnp.maximum(p.control_period_steps, 1) == 0
 
 
 def timed_controls(state: TimingState, command, runs, p: Perturbation, first=False):
-    """(torques the motors get at this step, new state): the command issued now (or the held one, when the
-    controller does not run this step) enters the pipeline; the one issued ``latency_steps`` ago leaves it.
-    At the first step (``first``) the pipeline fills with the first command: the controller is taken to have
-    issued it all along, so a delayed robot does not start unpowered."""
+    """Hold and delay the controller's command.
+
+    The command issued now (or the held one, when the controller does not run this step) enters the pipeline;
+    the one issued ``latency_steps`` ago leaves it. At the first step (``first``) the pipeline fills with the
+    first command: the controller is taken to have issued it all along, so a delayed robot does not start
+    unpowered.
+
+    Args:
+      state: the ``TimingState`` before this step.
+      command: (nu,) the controller's output at this step [N m].
+      runs: bool, whether the controller ran this step (``controller_runs``).
+      p: the draw (its ``latency_steps``, clipped to the pipeline's depth).
+      first: bool, whether this is step 0.
+
+    Returns:
+      (torques the motors get at this step (nu,) [N m], the new ``TimingState``).
+    """
     issued = jnp.where(runs | first, command, state.held)
     shifted = jnp.concatenate([issued[None], state.pipeline[:-1]], axis=0)
     pipeline = jnp.where(first, jnp.broadcast_to(issued, state.pipeline.shape), shifted)
@@ -636,8 +891,16 @@ def timed_controls(state: TimingState, command, runs, p: Perturbation, first=Fal
 
 
 def push_force(time, p: Perturbation):
-    """World force on the torso CoM at ``time`` [N] (3,): ``push_force_n`` along ``push_direction_rad`` during
-    [push_time_s, push_time_s + push_duration_s)."""
+    """The push on the torso at one time.
+
+    Args:
+      time: the time [s].
+      p: the draw: ``push_force_n`` along ``push_direction_rad`` during
+        [``push_time_s``, ``push_time_s + push_duration_s``).
+
+    Returns:
+      (3,) world force on the torso CoM [N] (zero outside the push, and its z always 0).
+    """
     on = (time >= p.push_time_s) & (time < p.push_time_s + p.push_duration_s)
     magnitude = jnp.where(on, p.push_force_n, 0.0)
     return jnp.stack([magnitude * jnp.cos(p.push_direction_rad), magnitude * jnp.sin(p.push_direction_rad),
@@ -645,11 +908,29 @@ def push_force(time, p: Perturbation):
 
 
 def push_forces(p: Perturbation, first_step, steps: int, dt_s: float):
-    """``push_force`` at each of the ``steps`` control steps from ``first_step`` on (time step x ``dt_s``, the
-    robot's control period) [N] (steps, 3): one call for many steps, the numbers of the steps' own calls."""
+    """``push_force`` at each of ``steps`` control steps from ``first_step`` on, in one call.
+
+    Args:
+      p: the draw.
+      first_step: the first control step (integer).
+      steps: how many steps.
+      dt_s: the robot's control period [s]: step k is at time k x ``dt_s``.
+
+    Returns:
+      (steps, 3) world forces [N], the numbers of the steps' own ``push_force`` calls.
+    """
     return jax.vmap(lambda k: push_force(k * dt_s, p))(first_step + jnp.arange(steps, dtype=jnp.int32))
 
 
 def push_xfrc(force, nbody: int, torso_body: int):
-    """``xfrc_applied`` (nbody, 6) holding ``force`` (3,) [N] on the torso body (applied at its CoM)."""
+    """``xfrc_applied`` holding one force on the torso body.
+
+    Args:
+      force: (3,) world force [N], applied at the torso's CoM.
+      nbody: the model's number of bodies.
+      torso_body: the torso's body id.
+
+    Returns:
+      (nbody, 6) [force, torque] rows, zero but the torso's force.
+    """
     return jnp.zeros((nbody, 6), force.dtype).at[torso_body, :3].set(force)

@@ -27,7 +27,14 @@ from tecvp_jax.sim.metrics import MetricAccumulator, finalize_metrics, initial_m
 
 
 class StepRecord(NamedTuple):
-    """One recorded sample of the trajectory (every ``record_every`` control steps)."""
+    """One recorded sample of the trajectory: the last control step of each block of ``record_every``.
+
+    Units: ``time`` the step's start [s]; ``torso_pose`` and ``reference_pose`` [x, z] [m], [roll, pitch] [rad];
+    the forces [N] (touch sensors' normal forces after the step); ``leg_mode`` ``controllers.STANCE``, ``SWING``
+    or ``WHEEL``; ``joint_angles`` [rad]; the torques [N m]. ``torso_pose`` and ``joint_angles`` are the true
+    state's, not what a perturbed controller sensed. A rollout's trajectory has a leading time axis (T, ...), a
+    batch's (B, T, ...).
+    """
 
     time: jnp.ndarray
     torso_pose: jnp.ndarray  # (4,) measured [x, z, roll, pitch]
@@ -44,11 +51,21 @@ class StepRecord(NamedTuple):
 
 
 def observation_from_state(qpos, qvel, index: robot_lib.ModelIndex, robot: Robot | None = None) -> ctl.Observation:
-    """Measured state from generalised coordinates alone (same in MJX and C MuJoCo), with the torso CoM where
-    ``robot`` (default: the paper's) has it.
+    """The measured state from generalised coordinates alone (the same in MJX and C MuJoCo).
 
     Free joint: qpos[0:3] frame-C origin, qpos[3:7] quaternion; qvel[0:3] origin velocity in W, qvel[3:6]
     angular velocity in C.
+
+    Args:
+      qpos: (nq,) generalised coordinates.
+      qvel: (nv,) generalised velocities.
+      index: the model's ``ModelIndex``.
+      robot: the robot whose torso CoM (``Robot.torso_com_in_c_m``) the torso state is of (default: the paper's).
+
+    Returns:
+      A ``controllers.Observation``: the torso CoM's position [m] and velocity [m/s] in W, R_WC, roll and pitch
+      [rad], the angular velocity in W [rad/s], joint angles (6, 2) [rad] and rates (6, 2) [rad/s], and the active
+      wheel's rate [rad/s].
     """
     rotation = kinematics.rotation_matrix_from_quat(qpos[3:7])
     com_offset = rotation @ jnp.asarray(resolve(robot).torso_com_in_c_m, qpos.dtype)
@@ -69,19 +86,43 @@ def observation_from_state(qpos, qvel, index: robot_lib.ModelIndex, robot: Robot
 
 
 class ContactForces(NamedTuple):
+    """Normal forces of the touch sensors [N]: ``foot`` (6,), ``knee_wheel`` (6,) (0 on legs without a knee wheel),
+    ``active_wheel`` ().
+    """
     foot: jnp.ndarray  # (6,)
     knee_wheel: jnp.ndarray  # (6,)
     active_wheel: jnp.ndarray  # ()
 
 
 def contact_forces(sensordata, index: robot_lib.ModelIndex) -> ContactForces:
+    """The contact forces a step's sensors read.
+
+    Args:
+      sensordata: (nsensordata,) the model's sensor output.
+      index: the model's ``ModelIndex`` (the touch sensors' addresses).
+
+    Returns:
+      ``ContactForces`` [N].
+    """
     knee = jnp.where(jnp.asarray(index.knee_wheel_touch) >= 0,
                      sensordata[jnp.maximum(jnp.asarray(index.knee_wheel_touch), 0)], 0.0)
     return ContactForces(sensordata[jnp.asarray(index.foot_touch)], knee, sensordata[index.active_wheel_touch])
 
 
 class Setup(NamedTuple):
-    """Everything static about one closed loop (Python objects; closed over, never traced)."""
+    """Everything static about one closed loop (Python objects; closed over, never traced).
+
+    Attributes:
+      plan: the reference plan (``planners.Plan``).
+      index: the model's ``ModelIndex``.
+      controller: "tecvp" or "vmc".
+      params: the controllers' ``gains.ControlParams``.
+      press_m: lowers the height reference of the plan's ``follow_terrain`` segments by this much [m]
+        (``planners.reference_at``).
+      follow_terrain: whether the height and roll references follow the terrain (``planners.reference_at``).
+      ramp_contacts: which ramp planes (left, centre, right) get contact pairs (``robot.contact_model``).
+      robot: the robot (None: the paper's).
+    """
 
     plan: planners.Plan
     index: robot_lib.ModelIndex
@@ -96,16 +137,28 @@ class Setup(NamedTuple):
 
     @property
     def robot_value(self) -> Robot:
+        """The robot: ``robot``, or the paper's for None."""
         return resolve(self.robot)
 
 
 def control_from_observation(setup: Setup, obs: ctl.Observation, controller_state, time, gains, terrain,
                              dt=None):
-    """Observation -> reference -> torques. Returns (ctrl, new controller state, ref). ``dt``: the
-    controller's own period [s] (its integrators' step).
+    """Observation -> reference -> torques, for one control step.
 
     ``gains`` is a ``TecvpGains`` for the TeCVP controller, a ``VmcGains`` for VMC (whose force distribution
     also covers knee wheels in one-joint support, outside the paper's VMC).
+
+    Args:
+      setup: the loop's ``Setup``.
+      obs: what the controller reads (``controllers.Observation``).
+      controller_state: the ``controllers.ControllerState`` before the step.
+      time: the step's time [s] (the plan's clock).
+      gains: the gain pytree of ``setup.controller``.
+      terrain: the rollout's ``Terrain`` (followed by the reference when ``setup.follow_terrain``).
+      dt: the controller's own period [s] (its integrators' step; default: the robot's control period).
+
+    Returns:
+      (torques (13,) [N m], the new controller state, the ``controllers.Reference``).
     """
     rob = setup.robot_value
     dt = rob.control_dt_s if dt is None else dt
@@ -120,8 +173,21 @@ def control_from_observation(setup: Setup, obs: ctl.Observation, controller_stat
 
 
 def control_step(setup: Setup, qpos, qvel, controller_state, time, gains, terrain):
-    """State -> observation -> reference -> torques for one step of the ideal robot (no perturbation).
-    Returns (ctrl, new controller state, obs, ref)."""
+    """State -> observation -> reference -> torques, for one step of the ideal robot (no perturbation).
+
+    Args:
+      setup: the loop's ``Setup``.
+      qpos: (nq,) generalised coordinates at the step's start.
+      qvel: (nv,) generalised velocities at the step's start.
+      controller_state: the ``controllers.ControllerState`` before the step.
+      time: the step's time [s].
+      gains: the gain pytree of ``setup.controller``.
+      terrain: the rollout's ``Terrain``.
+
+    Returns:
+      (torques (13,) [N m], the new controller state, the ``controllers.Observation``, the
+      ``controllers.Reference``).
+    """
     obs = observation_from_state(qpos, qvel, setup.index, setup.robot_value)
     ctrl, new_state, ref = control_from_observation(setup, obs, controller_state, time, gains, terrain)
     return ctrl, new_state, obs, ref
@@ -136,16 +202,45 @@ class PerturbedController(NamedTuple):
 
 def initial_perturbed_controller(setup: Setup, spec: pert.PerturbationSpec, qpos, qvel, gains,
                                  nu: int) -> PerturbedController:
+    """The controller side of a perturbed rollout at t = 0.
+
+    Args:
+      setup: the loop's ``Setup``.
+      spec: the ``PerturbationSpec`` (the pipeline's depth).
+      qpos: (nq,) the start pose.
+      qvel: (nv,) the start velocities.
+      gains: the gain pytree of ``setup.controller``.
+      nu: the number of actuators.
+
+    Returns:
+      ``PerturbedController``: ``initial_controller_state`` and an empty timing pipeline
+      (``perturbations.initial_timing``).
+    """
     return PerturbedController(initial_controller_state(setup, qpos, qvel, gains), pert.initial_timing(nu, spec))
 
 
 def perturbed_control_step(setup: Setup, spec: pert.PerturbationSpec, qpos, qvel, carry: PerturbedController, step,
                            gains, terrain, p: pert.Perturbation):
-    """One control step of the robot that draw ``p`` describes (``perturbations``): the controller reads a
-    noisy, quantised state, runs every ``control_period_steps`` steps (holding its torques between), and its
-    torques reach the motors ``latency_steps`` late. Returns (torques the motors get (nu,), the command the
-    controller issued (nu,), push force on the torso (3,) [N], new carry, the true observation, the
-    reference); the metrics take the true observation."""
+    """One control step of the robot that draw ``p`` describes (``perturbations``).
+
+    The controller reads a noisy, quantised state, runs every ``control_period_steps`` steps (holding its torques
+    between), and its torques reach the motors ``latency_steps`` late. The metrics take the true observation.
+
+    Args:
+      setup: the loop's ``Setup``.
+      spec: the ``PerturbationSpec`` (static: which effects are traced).
+      qpos: (nq,) generalised coordinates at the step's start.
+      qvel: (nv,) generalised velocities at the step's start.
+      carry: the ``PerturbedController`` before the step.
+      step: the control step (int32; its time is step x the control period).
+      gains: the gain pytree of ``setup.controller``.
+      terrain: the rollout's ``Terrain``.
+      p: one draw.
+
+    Returns:
+      (torques the motors get (nu,) [N m], the command the controller issued (nu,) [N m], the push on the torso
+      (3,) [N], the new carry, the true ``controllers.Observation``, the ``controllers.Reference``).
+    """
     dt = setup.robot_value.control_dt_s
     time = step * dt
     true_obs = observation_from_state(qpos, qvel, setup.index, setup.robot_value)
@@ -169,6 +264,18 @@ def perturbed_control_step(setup: Setup, spec: pert.PerturbationSpec, qpos, qvel
 
 
 def initial_controller_state(setup: Setup, qpos, qvel, gains):
+    """The controller's state at t = 0, from the start state and the plan's first reference.
+
+    Args:
+      setup: the loop's ``Setup``.
+      qpos: (nq,) the start pose.
+      qvel: (nv,) the start velocities.
+      gains: the gain pytree of ``setup.controller``.
+
+    Returns:
+      ``controllers.initial_controller_state``: every stance leg already carries its planned load (for VMC, whose
+      state is unused, computed with Kk = 1).
+    """
     obs = observation_from_state(qpos, qvel, setup.index, setup.robot_value)
     ref = planners.reference_at(setup.plan, 0.0, robot=setup.robot_value)
     kk = gains.stance.Kk if setup.controller == "tecvp" else jnp.ones(2)
@@ -176,8 +283,17 @@ def initial_controller_state(setup: Setup, qpos, qvel, gains):
 
 
 def initial_qpos(mj_model, plan: planners.Plan, robot: Robot | None = None) -> np.ndarray:
-    """qpos at t = 0: torso at the plan's first pose, level, legs at the plan's first joint angles (``robot``:
-    whose torso CoM; default the paper's)."""
+    """The start pose: the torso at the plan's first pose, level, the legs at the plan's first joint angles.
+
+    Args:
+      mj_model: the C MjModel (its ``qpos0`` gives the other joints).
+      plan: the ``planners.Plan``.
+      robot: the robot whose torso CoM the plan's height is of (default: the paper's).
+
+    Returns:
+      (nq,) float64: the frame-C origin at the plan's first x, y = 0, and the height that puts the torso CoM at the
+      plan's first z [m]; the identity quaternion.
+    """
     qpos = np.array(mj_model.qpos0, dtype=np.float64)
     pose = np.asarray(plan.torso_start[0], dtype=np.float64)
     qpos[0:3] = [pose[0], 0.0, pose[1] - resolve(robot).torso_com_in_c_m[2]]
@@ -188,6 +304,9 @@ def initial_qpos(mj_model, plan: planners.Plan, robot: Robot | None = None) -> n
 
 
 class RolloutCarry(NamedTuple):
+    """The scan's carry: ``data`` (``mjx.Data``), ``controller`` (a ``ControllerState``, or a
+    ``PerturbedController``), ``metrics`` (``MetricAccumulator``), ``step`` (int32, the next control step).
+    """
     data: object  # mjx.Data
     controller: ctl.ControllerState
     metrics: MetricAccumulator
@@ -195,6 +314,14 @@ class RolloutCarry(NamedTuple):
 
 
 class Rollout(NamedTuple):
+    """What ``make_rollout`` returns.
+
+    Attributes:
+      run: (gains, terrain[, perturbation]) -> (metrics: name -> scalar (``metrics.finalize_metrics``), trajectory:
+        ``StepRecord`` of (num_steps // record_every, ...) or None).
+      num_steps: control steps of the horizon.
+      setup: the loop's ``Setup``.
+    """
     run: Callable  # (gains, terrain) -> (metrics dict, trajectory StepRecord or None)
     num_steps: int
     setup: Setup
@@ -202,17 +329,33 @@ class Rollout(NamedTuple):
 
 def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record_every: int = 0,
                  gradient_steps: int | None = None, perturbations: pert.PerturbationSpec | None = None) -> Rollout:
-    """Build the jittable closed loop for ``setup`` over ``duration_s`` (default: the plan's length).
+    """Build the jittable closed loop for ``setup``.
 
     ``perturbations`` (a spec): ``run`` takes a third argument, a ``Perturbation`` draw, applied to the model
     (fields of the ``mjx.Model``), the sensing, the timing and as a push (``perturbed_control_step``);
     ``mj_model`` must then carry the spec's heightfield if it has one (``perturbations.heightfield_kwargs``).
-    Without it, the loop is the ideal robot's, traced exactly as before.
+    Without it, ``run`` takes (gains, terrain) and the loop is the ideal robot's: no perturbation code is traced.
 
     ``gradient_steps`` (for ``jax.grad``, truncated backpropagation): derivatives flow only through the last
     ``gradient_steps`` control steps; the state entering them is ``stop_gradient``-ed, and each step of the
     window is rematerialised on the backward pass (``jax.checkpoint``), so memory grows with the window,
     not the horizon. The forward values are those of the plain rollout.
+
+    Args:
+      mj_model: the C MjModel of ``setup.robot`` (put on the device once, its ramp contacts cut to
+        ``setup.ramp_contacts``).
+      setup: the loop's ``Setup``.
+      duration_s: the horizon [s] (default: the plan's length); num_steps = round(duration_s / control period).
+      record_every: record a ``StepRecord`` every this many control steps (0: no trajectory).
+      gradient_steps: the window of truncated backpropagation, in control steps (None or 0: the whole horizon);
+        ignored when ``record_every`` is set.
+      perturbations: the ``PerturbationSpec``, or None for the ideal robot.
+
+    Returns:
+      A ``Rollout``; vmap its ``run`` over batches of gains, terrains (and draws).
+
+    Raises:
+      ValueError: ``record_every`` does not divide the number of steps.
     """
     from mujoco import mjx
 

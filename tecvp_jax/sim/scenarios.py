@@ -50,8 +50,19 @@ WHEELED_SPEED_M_S = 0.6  # the paper robot's driving speed (Section 5.3); anothe
 
 
 def default_config(name: str, robot: Robot | None = None) -> ScenarioDefaults:
-    """The defaults of scenario ``name`` (one of SCENARIOS) for ``robot`` (default: the paper's; another
-    robot's controller parameters and driving speed scale with its weight and size: ``gains.default_params``)."""
+    """The defaults of one scenario.
+
+    Args:
+      name: one of ``SCENARIOS``.
+      robot: the robot (default: the paper's); another robot's controller parameters and driving speed scale
+        with its weight and size (``gains.default_params``, ``WHEELED_SPEED_M_S`` x ``Robot.size_scale``).
+
+    Returns:
+      The scenario's ``ScenarioDefaults``.
+
+    Raises:
+      ValueError: ``name`` is not a scenario (``scenario: unknown value ...``).
+    """
     check_name("scenario", name, SCENARIOS)
     params = default_params(robot)
     flat = dict(variant=None, slope_deg=None, speed_m_s=None, front_wheel_on_slope_s=None, ramp_start_x_m=100.0,
@@ -66,6 +77,14 @@ def default_config(name: str, robot: Robot | None = None) -> ScenarioDefaults:
 
 
 class Scenario(NamedTuple):
+    """One scenario as ``make_scenario`` builds it.
+
+    Attributes:
+      name: one of ``SCENARIOS``.
+      setup: the closed loop's ``rollout.Setup``.
+      terrain: its (unbatched) ``Terrain``.
+      duration_s: the rollout's horizon [s].
+    """
     name: str
     setup: rollout.Setup
     terrain: terrain_lib.Terrain
@@ -73,9 +92,17 @@ class Scenario(NamedTuple):
 
 
 def ramp_start_for_wheeled(speed=None, accelerate_s=0.5, front_on_slope_s=None, robot: Robot | None = None):
-    """Ramp start x [m] so ``robot``'s front knee wheels (default: the paper robot's) reach it at
-    ``front_on_slope_s`` (default: the wheeled scenario's, ``default_config``) when driving at ``speed`` [m/s]
-    (the same)."""
+    """Where the wheeled scenario's ramp starts.
+
+    Args:
+      speed: the driving speed [m/s] (default: the wheeled scenario's, ``default_config``).
+      accelerate_s: the plan's acceleration from rest [s].
+      front_on_slope_s: when the front knee wheels reach the ramp [s] (default: the wheeled scenario's).
+      robot: the robot (default: the paper's): where its front knee wheels are (``Robot.knee_wheel_x_m``).
+
+    Returns:
+      The ramp start x [m].
+    """
     defaults = default_config("wheeled_slope", robot)
     speed = defaults.speed_m_s if speed is None else speed
     front_on_slope_s = defaults.front_wheel_on_slope_s if front_on_slope_s is None else front_on_slope_s
@@ -84,6 +111,16 @@ def ramp_start_for_wheeled(speed=None, accelerate_s=0.5, front_on_slope_s=None, 
 
 
 def check_name(field, value, allowed):
+    """Refuse a value that is not one of ``allowed``.
+
+    Args:
+      field: the option's name, for the message.
+      value: the value given.
+      allowed: the names allowed.
+
+    Raises:
+      ValueError: ``value`` is not in ``allowed`` (``field: unknown value ...; allowed: ...``).
+    """
     if value not in allowed:
         raise ValueError(f"{field}: unknown value {value!r}; allowed: {', '.join(allowed)}")
 
@@ -141,8 +178,20 @@ def horizon_refusal(duration_s: float, plan_s: float, control_dt_s: float) -> st
 
 
 def plan_length_s(name: str, periods: int | None = None, robot: Robot | None = None) -> float:
-    """Length [s] of the scenario's plan (its default horizon); ``periods``: a tripod's (default: its
-    ``default_config``'s; refused past ``max_periods``)."""
+    """The length of a scenario's plan, its default horizon.
+
+    Args:
+      name: one of ``SCENARIOS``.
+      periods: a tripod's gait periods (default: its ``default_config``'s); not checked here (``periods_refusal``
+        bounds it by ``max_periods``).
+      robot: the robot (default: the paper's).
+
+    Returns:
+      The plan's length [s].
+
+    Raises:
+      ValueError: ``name`` is not a scenario.
+    """
     defaults = default_config(name, robot)
     if name == "tripod":
         return planners.tripod_plan(1.0, periods=int(defaults.periods if periods is None else periods),
@@ -156,11 +205,30 @@ def plan_length_s(name: str, periods: int | None = None, robot: Robot | None = N
 def make_scenario(name: str, controller: str = "tecvp", variant: str | None = None, slope_deg: float | None = None,
                   periods: int | None = None, params: ControlParams | None = None, mj_model=None,
                   duration_s: float | None = None, robot: Robot | None = None) -> Scenario:
-    """The scenario ``name`` of ``robot`` (default: the paper's; ``mj_model``, when given, must be its model);
-    every option left ``None`` takes its ``default_config(name, robot)`` value, and ``duration_s`` [s] cuts the
-    horizon short (default: the whole plan). A tripod of more than ``max_periods`` periods, or a duration
-    shorter than one control step or longer than the plan, is refused (``ValueError``: ``field: why``) before
-    anything is built."""
+    """Build the scenario ``name`` of ``robot``, refusing its options before any rollout is built.
+
+    Every option left ``None`` takes its ``default_config(name, robot)`` value; the options of another scenario
+    (``variant``, ``slope_deg``, ``periods``) are ignored.
+
+    Args:
+      name: one of ``SCENARIOS``.
+      controller: one of ``CONTROLLERS``.
+      variant: wheeled_slope: which wheels meet the slope, one of ``WHEELED_VARIANTS``.
+      slope_deg: wheeled_slope: the ramp's slope [deg].
+      periods: tripod: gait periods, 1 to ``max_periods(robot)``.
+      params: the controllers' ``ControlParams``.
+      mj_model: the C MjModel the scenario is built on (default: ``robot``'s; when given, it must be ``robot``'s).
+      duration_s: the horizon [s], at least one control step and at most the plan's length (default: the whole
+        plan).
+      robot: the robot (default: the paper's).
+
+    Returns:
+      The ``Scenario``.
+
+    Raises:
+      ValueError: an option is refused, in one line ``field: why`` (field ``scenario``, ``controller``,
+        ``variant``, ``slope_deg``, ``periods`` or ``duration_s``).
+    """
     check_name("scenario", name, SCENARIOS)
     check_name("controller", controller, CONTROLLERS)
     defaults = default_config(name, robot)

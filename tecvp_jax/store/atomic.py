@@ -21,9 +21,17 @@ import os
 
 @contextlib.contextmanager
 def atomic_file(path, suffix: str = ""):
-    """Yield a temporary file name beside ``path`` (ending in ``suffix``, for writers that pick their format
-    by the extension); when the block ends normally, flush that file to disk and rename it to ``path``.
-    The temporary file never outlives the block."""
+    """Write ``path`` whole or not at all: a temporary file beside it, flushed and renamed into place.
+
+    Args:
+      path: the file to write.
+      suffix: the temporary name's ending, for writers that pick their format by the extension (".png").
+
+    Yields:
+      The temporary file name (``<path>.tmp-<pid><suffix>``), for the block to create. When the block ends
+      normally that file is flushed to disk (``fsync``) and renamed to ``path`` (``os.replace``); it never
+      outlives the block, however the block ends.
+    """
     tmp = f"{path}.tmp-{os.getpid()}{suffix}"
     try:
         yield tmp
@@ -36,19 +44,31 @@ def atomic_file(path, suffix: str = ""):
 
 
 def atomic_write(path, write) -> None:
-    """``write(tmp)`` a file beside ``path``, flush it to disk, then rename it into place."""
+    """Write ``path`` atomically (``atomic_file``) by ``write``.
+
+    Args:
+      path: the file to write.
+      write: called once with the temporary file name, which it must create.
+    """
     with atomic_file(path) as tmp:
         write(tmp)
 
 
 def write_json(path, doc, **dump_options) -> None:
-    """``doc`` as indented JSON with a final newline (not atomic: see ``atomic_json``)."""
+    """``doc`` as JSON, indented by 2, with a final newline, in the file ``path`` (not atomic: see ``atomic_json``).
+
+    Args:
+      path: the file to write (replaced if it exists).
+      doc: a JSON-ready value.
+      **dump_options: further keyword arguments of ``json.dump`` (``default=float``, ``sort_keys=True``).
+    """
     with open(path, "w", encoding="utf-8") as handle:
         json.dump(doc, handle, indent=2, **dump_options)
         handle.write("\n")
 
 
 def atomic_json(path, doc, **dump_options) -> None:
+    """``write_json(path, doc, **dump_options)``, atomically (``atomic_write``)."""
     atomic_write(path, lambda tmp: write_json(tmp, doc, **dump_options))
 
 

@@ -32,7 +32,16 @@ class CheckpointError(TecvpError, ValueError):
 
 
 def save(path: str, meta: dict, arrays: dict[str, np.ndarray]) -> None:
-    """Write ``meta`` (JSON-ready) and ``arrays`` (numeric) to the ``.npz`` file ``path``, atomically."""
+    """Write a checkpoint to the ``.npz`` file ``path``, atomically (``atomic.atomic_write``).
+
+    Args:
+      path: the file (written as given: no ``.npz`` is appended).
+      meta: a JSON-ready mapping, stored as text under ``META_KEY``.
+      arrays: ``{name: array}``, each of a bool, integer or float dtype.
+
+    Raises:
+      ValueError: an array is named ``META_KEY`` or is not numeric.
+    """
     if META_KEY in arrays:
         raise ValueError(f"{META_KEY} is reserved for the metadata")
     payload = {name: np.asarray(value) for name, value in arrays.items()}
@@ -70,9 +79,12 @@ def load(path: str) -> tuple[dict, dict[str, np.ndarray]]:
       path: the ``.npz`` file.
 
     Returns:
-      (the metadata, a JSON object; {name: numeric array}). Anything else (not a regular file, larger than
-      ``MAX_CHECKPOINT_BYTES`` packed or unpacked, not an ``.npz``, an array that is not numeric, no metadata
-      or metadata that is not a JSON object) raises one ``CheckpointError`` line naming ``path``.
+      (the metadata, a JSON object; {name: numeric array}).
+
+    Raises:
+      CheckpointError: one line naming ``path``: not a regular file, larger than ``MAX_CHECKPOINT_BYTES`` packed
+        or unpacked, not an ``.npz``, an array that is not numeric, no metadata, or metadata that is not a JSON
+        object.
     """
     check_input_file(path, "checkpoint", CheckpointError, MAX_CHECKPOINT_BYTES)
     try:

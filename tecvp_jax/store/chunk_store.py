@@ -54,7 +54,7 @@ class ResumeError(TecvpError, ValueError):
 
 
 def partial_folder(out: str) -> str:
-    """Where the sweep writing ``out`` keeps its finished chunks."""
+    """Where the sweep writing ``out`` keeps its finished chunks: the absolute, normalised ``out`` + ``.partial``."""
     return os.path.normpath(os.path.abspath(out)) + ".partial"
 
 
@@ -146,7 +146,16 @@ class ChunkFolder:
 
     @classmethod
     def create(cls, folder: str, manifest: dict) -> ChunkFolder:
-        """A new, empty partial folder (``folder`` must not exist)."""
+        """A new, empty partial folder, its lock held by this process.
+
+        Args:
+          folder: the partial folder (``partial_folder``); it must not exist.
+          manifest: what the sweep computes (``config_sha256``, ``backend``, ``batch_size``, ``rollouts``,
+            ``source_digest``, ``versions``), written as the folder's manifest.
+
+        Raises:
+          ResumeError: ``folder`` exists already or another process holds its lock.
+        """
         try:
             os.makedirs(os.path.join(folder, "chunks"))
             fd = _take_lock(folder)
@@ -160,7 +169,19 @@ class ChunkFolder:
 
     @classmethod
     def reopen(cls, folder: str, manifest: dict) -> ChunkFolder:
-        """The partial folder of an interrupted run of the same sweep; ``ResumeError`` names what differs."""
+        """The partial folder of an interrupted run of the same sweep, its lock held by this process.
+
+        Temporary files of a chunk that was being written when the run was killed are deleted.
+
+        Args:
+          folder: the partial folder (``partial_folder``).
+          manifest: what the resumed sweep computes (as for ``create``), held against the saved manifest.
+
+        Raises:
+          ResumeError: no such folder, another process runs its sweep, its manifest is unreadable or of another
+            schema, or it differs from ``manifest`` (the versions, config, backend, batch size, rollouts or code:
+            named).
+        """
         if not os.path.isdir(folder):
             raise ResumeError(f"--resume: there is no interrupted sweep to resume ({folder} does not exist); "
                               "run without --resume")
@@ -192,9 +213,18 @@ class ChunkFolder:
         print(f"tecvp: --resume: chunk {name} {why}; recomputing it", file=sys.stderr, flush=True)
 
     def load(self, scenario: int, chunk: int, rows: np.ndarray):
-        """(metrics {name: (len(rows),) array}, env steps) of a finished chunk whose bytes match the digest
-        recorded when it was written, or ``None`` (none saved, or one that does not match: said in one line,
-        then recomputed by the caller)."""
+        """A finished chunk whose bytes match the digest recorded when it was written.
+
+        Args:
+          scenario: the scenario's number in the sweep.
+          chunk: the chunk's number within the scenario.
+          rows: (R,) the rollout rows the chunk must hold.
+
+        Returns:
+          (metrics ``{name: (R,) array}``, env steps), or ``None``: no chunk saved, or one that is unreadable,
+          has no recorded digest, differs from it or holds other rows (said in one line on stderr; the caller
+          recomputes it).
+        """
         path = self._path(scenario, chunk)
         name = os.path.basename(path)
         if not os.path.lexists(path):
@@ -225,7 +255,15 @@ class ChunkFolder:
         return metrics, env_steps
 
     def save(self, scenario: int, chunk: int, rows: np.ndarray, metrics: dict, env_steps: int) -> None:
-        """Write a finished chunk: a temporary file, flushed, then renamed into place."""
+        """Write a finished chunk: its digest into the manifest first, then the file (atomically).
+
+        Args:
+          scenario: the scenario's number in the sweep.
+          chunk: the chunk's number within the scenario.
+          rows: (R,) the rollout rows it holds.
+          metrics: ``{name: (R,) array}``.
+          env_steps: the env steps it ran.
+        """
         arrays = {"rows": np.asarray(rows, np.int64), "env_steps": np.int64(env_steps)}
         arrays.update({f"metric/{k}": np.asarray(v) for k, v in metrics.items()})
 

@@ -40,9 +40,16 @@ def numeric_versions() -> dict:
 
 
 def version_differences(theirs: dict, mine: dict | None = None) -> list[str]:
-    """``["mujoco 4.0.1 there, 4.2.0 here", ...]`` for each ``NUMERIC`` entry that differs between a recorded
-    ``theirs`` (a manifest, a worker) and ``mine`` (default: this process's); a missing entry counts as
-    differing."""
+    """The ``NUMERIC`` entries that differ between two version records, each in words.
+
+    Args:
+      theirs: a recorded ``numeric_versions()`` (a manifest's, a worker's); anything but a dict counts as empty.
+      mine: the other record (default: this process's ``numeric_versions()``).
+
+    Returns:
+      ``["mujoco 4.0.1 there, 4.2.0 here", ...]`` in ``NUMERIC`` order (values cut to 60 characters; the XLA
+      flags quoted); an entry missing from ``theirs`` counts as differing. Empty when they agree.
+    """
     mine = numeric_versions() if mine is None else mine
     theirs = theirs if isinstance(theirs, dict) else {}
     out = []
@@ -66,7 +73,8 @@ def source_files() -> list[str]:
 
 
 def source_digest() -> str:
-    """sha256 over this package's modules, its MJCF and the versions of the libraries that trace it."""
+    """sha256 (hex) over this package's modules, its MJCF, the paper robot's file and the versions of jax,
+    jaxlib, mujoco and mujoco-mjx; computed once per process."""
     if "source" not in _DIGEST:
         h = hashlib.sha256()
         for name in source_files() + [robot.MJCF_PATH, robot.PAPER_ROBOT_PATH]:

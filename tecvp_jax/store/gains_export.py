@@ -43,6 +43,8 @@ PARAMETERS = "ros__parameters"
 
 
 class ExportError(TecvpError, ValueError):
+    """A gain set that cannot be exported, or a ROS 2 parameter file that cannot be read back (one line)."""
+
     pass
 
 
@@ -81,7 +83,16 @@ def parameter_names(controller: str) -> list[tuple[str, str, str, int, int]]:
 
 
 def gain_parameters(sections: dict, controller: str) -> dict:
-    """``{section: {parameter name: [floats]}}`` of a gains document's sections (``gains_io.gains_to_dict``)."""
+    """The ROS 2 parameters of a gain set.
+
+    Args:
+      sections: ``{section: {gain: [values]}}`` (``gains_io.gains_to_dict``).
+      controller: "tecvp" or "vmc".
+
+    Returns:
+      ``{section: {parameter name: [floats]}}``, one parameter per run of elements that share a unit
+      (``parameter_names``).
+    """
     out: dict = {}
     for section, gain, name, a, b in parameter_names(controller):
         out.setdefault(section, {})[name] = [float(v) for v in sections[section][gain][a:b]]
@@ -89,8 +100,20 @@ def gain_parameters(sections: dict, controller: str) -> dict:
 
 
 def sections_of_parameters(params: dict, controller: str, where: str) -> dict:
-    """The gains document's sections (``{section: {gain: [values]}}``) of ROS 2 gain parameters, each checked
-    for presence and length (``gains_io`` checks the values); ``ExportError`` names a missing or wrong one."""
+    """The gains document's sections of ROS 2 gain parameters (the inverse of ``gain_parameters``).
+
+    Args:
+      params: a node's ``ros__parameters`` mapping.
+      controller: "tecvp" or "vmc".
+      where: the file, for the message.
+
+    Returns:
+      ``{section: {gain: [values]}}``; each parameter is checked for presence and length only (``gains_io``
+      checks the values).
+
+    Raises:
+      ExportError: a parameter is missing or not a list of the right length (named).
+    """
     out: dict = {}
     for section, gain, name, a, b in parameter_names(controller):
         block = params.get(section)
@@ -109,7 +132,20 @@ def is_ros2(doc) -> bool:
 
 
 def gains_document_of_ros2(doc: dict, where: str, schema: str) -> dict:
-    """The ``tecvp-gains/1`` document (gains, robot record) of a parsed ROS 2 parameter file this module wrote."""
+    """The gains document of a parsed ROS 2 parameter file this module wrote.
+
+    Args:
+      doc: the parsed file (``is_ros2(doc)``).
+      where: the file, for the message.
+      schema: the gains document's schema (``gains_io.SCHEMA``).
+
+    Returns:
+      ``{schema, controller, <sections>, [robot: {name, sha256}], [provenance]}``.
+
+    Raises:
+      ExportError: the parameters' ``schema`` is not ``ROS2_SCHEMA``, the controller is unknown, or a gain
+        parameter is missing or of the wrong length.
+    """
     params = next(iter(doc.values()))[PARAMETERS]
     if not isinstance(params, dict) or params.get("schema") != ROS2_SCHEMA:
         found = params.get("schema") if isinstance(params, dict) else params
@@ -128,7 +164,18 @@ def gains_document_of_ros2(doc: dict, where: str, schema: str) -> dict:
 
 def provenance_of(doc: dict, source: str, data: bytes) -> dict:
     """What a gains document records of the run that wrote it, as flat JSON scalars (and one ``versions``
-    mapping), with the source file and its sha256."""
+    mapping), with the source file and its sha256.
+
+    Args:
+      doc: the gains document (a ``best_gains.json`` or any ``tecvp-gains/1`` file).
+      source: the file's name as the user gave it.
+      data: the file's bytes (hashed).
+
+    Returns:
+      ``{source_file, source_sha256}`` and, where the document has them with the right type, ``run_kind``,
+      ``config_sha256``, ``created``, ``seed``, ``command`` (one string), ``constraints_met_on_test_draws``,
+      ``verdict`` and ``versions`` (strings).
+    """
     out = {"source_file": source, "source_sha256": hashlib.sha256(data).hexdigest()}
     src = doc.get("source")
     if isinstance(src, dict) and isinstance(src.get("kind"), str):
@@ -157,7 +204,11 @@ def provenance_of(doc: dict, source: str, data: bytes) -> dict:
 
 def float_text(x: float) -> str:
     """``x`` as a YAML double that ROS 2 and YAML 1.1 both read back exactly: ``repr`` with a point in the
-    mantissa (``1e-05`` -> ``1.0e-05``)."""
+    mantissa (``1e-05`` -> ``1.0e-05``).
+
+    Raises:
+      ExportError: ``x`` is not finite.
+    """
     x = float(x)
     if not math.isfinite(x):
         raise ExportError(f"a gain must be finite, got {x!r}")
@@ -179,7 +230,19 @@ def _scalar(value) -> str:
 
 
 def yaml_lines(mapping: dict, indent: int = 0) -> list[str]:
-    """Block-style YAML of a mapping of strings, numbers, booleans, lists of numbers and nested mappings."""
+    """Block-style YAML of a mapping of strings, numbers, booleans, lists of numbers and nested mappings.
+
+    Args:
+      mapping: the mapping; keys are written as they are (they must be plain YAML keys).
+      indent: spaces before the top-level keys.
+
+    Returns:
+      The lines, without line endings (nested mappings indented by 2 more; floats by ``float_text``, strings
+      double-quoted).
+
+    Raises:
+      ExportError: a float is not finite.
+    """
     pad, out = " " * indent, []
     for key, value in mapping.items():
         if isinstance(value, dict):
@@ -234,6 +297,11 @@ def plain_document(sections: dict, controller: str, robot: dict | None, provenan
 
 
 def check_node(node: str) -> str:
+    """``node`` if it is a ROS 2 node name ``--node`` may take (``NODE_PATTERN``).
+
+    Raises:
+      ExportError: it is not (one line saying what is allowed).
+    """
     if not isinstance(node, str) or not NODE_PATTERN.fullmatch(node):
         raise ExportError(f"--node: must be {NODE_FORM}, got {_text(node)}")
     return node

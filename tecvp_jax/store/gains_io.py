@@ -21,8 +21,8 @@ missing or malformed key, is refused with a one-line ``GainsFileError`` naming t
 
 ``robot`` {name, sha256}: the robot the gains were tuned for (``model.robot.Robot.record``; written by every
 command that writes a gains file). Reading a file for a run of another robot is refused in one line unless
-the command says ``--any-robot``; a file without the record (written before robots were files) counts as
-tuned for the paper's robot, with a one-line note on stderr.
+the command says ``--any-robot``; a file without the record counts as tuned for the paper's robot, with a
+one-line note on stderr.
 """
 
 from __future__ import annotations
@@ -61,6 +61,8 @@ SECTIONS = {controller: tuple(dict.fromkeys(f.section for f in gains_lib.gain_fi
 
 
 class GainsFileError(TecvpError, ValueError):
+    """A gains file that is refused: one line naming the file and the key."""
+
     pass
 
 
@@ -82,7 +84,11 @@ def _vector(doc, section, key, length, path):
 
 
 def gains_to_dict(gains) -> dict:
-    """The gain sections of a file for ``gains`` (TecvpGains or VmcGains), in the pytree's order."""
+    """The gain sections of a file for ``gains`` (TecvpGains or VmcGains), in the pytree's order.
+
+    Returns:
+      ``{"controller": name, section: {gain: [floats]}, ...}`` (no ``schema``).
+    """
     controller = gains_lib.controller_of(gains)
     out = {"controller": controller}
     for field, leaf in zip(gains_lib.gain_fields(controller), jax.tree.leaves(gains)):
@@ -99,15 +105,27 @@ def _parsed(data: bytes, path: str):
 
 
 def read_document(path: str):
-    """The parsed document of the gains file ``path`` (any schema): a regular file of at most
-    ``MAX_GAINS_BYTES``, JSON or YAML (``_parsed``); anything else is a one-line ``GainsFileError`` naming
-    ``path``."""
+    """The parsed document of the gains file ``path`` (any schema): JSON or YAML (``_parsed``).
+
+    Raises:
+      GainsFileError: one line naming ``path``: not a regular file, larger than ``MAX_GAINS_BYTES``, or not
+        strict JSON or YAML.
+    """
     return _parsed(read_input_bytes(path, "gains file", GainsFileError, MAX_GAINS_BYTES), path)
 
 
 def read_gains_file(path: str) -> tuple:
-    """(the ``tecvp-gains/1`` document, the file's bytes) of the gains file ``path``: the document as written,
-    or made from a ROS 2 parameter file of ``tecvp export`` (``store/gains_export.py``)."""
+    """The ``tecvp-gains/1`` document of the gains file ``path`` and the file's bytes.
+
+    Returns:
+      (the document as written, or made from a ROS 2 parameter file of ``tecvp export``
+      (``gains_export.gains_document_of_ros2``); the file's bytes). The document's keys are not checked here
+      (``checked_gains``).
+
+    Raises:
+      GainsFileError: the file is refused (``read_document``'s reasons, or a ROS 2 file that
+        ``gains_export`` cannot read back).
+    """
     data = read_input_bytes(path, "gains file", GainsFileError, MAX_GAINS_BYTES)
     doc = _parsed(data, path)
     if gains_export.is_ros2(doc):
@@ -124,7 +142,14 @@ def gains_document(path: str) -> dict:
 
 
 def robot_record(doc: dict, path: str) -> dict:
-    """The file's ``robot`` record, checked; the paper robot's (with a note on stderr) when it has none."""
+    """The file's ``robot`` record, checked; the paper robot's (with a note on stderr) when it has none.
+
+    Returns:
+      ``{"name", "sha256"}``.
+
+    Raises:
+      GainsFileError: ``robot`` is not ``{name, sha256}`` with a 64-character sha256.
+    """
     from tecvp_jax.model.robot import paper_robot
 
     record = doc.get("robot")
@@ -140,8 +165,20 @@ def robot_record(doc: dict, path: str) -> dict:
 
 
 def check_robot(doc: dict, path: str, robot=None, any_robot: bool = False) -> dict:
-    """The file's robot record; ``GainsFileError`` when it is not ``robot`` (a ``Robot``; None: the paper's)
-    and ``any_robot`` is False."""
+    """The file's robot record (``robot_record``), held against the robot of the run.
+
+    Args:
+      doc: the gains document.
+      path: the file, for the message.
+      robot: the run's ``Robot`` (None: the paper's).
+      any_robot: accept gains tuned for another robot.
+
+    Returns:
+      ``{"name", "sha256"}`` of the file's robot.
+
+    Raises:
+      GainsFileError: the record is malformed, or names another robot and ``any_robot`` is False.
+    """
     from tecvp_jax.model.robot import resolve
 
     record, robot = robot_record(doc, path), resolve(robot)
@@ -152,9 +189,22 @@ def check_robot(doc: dict, path: str, robot=None, any_robot: bool = False) -> di
 
 
 def checked_gains(doc, path: str, controller: str, robot=None, any_robot: bool = False) -> tuple:
-    """(the gain pytree of ``controller``, the robot record) of a gains document read from ``path``
-    (``gains_document``), every key and value checked, for a run of ``robot`` (a ``Robot``; None: the paper's):
-    refused if tuned for another robot unless ``any_robot`` (``check_robot``)."""
+    """The gains of a gains document, every key and value checked, for a run of ``robot``.
+
+    Args:
+      doc: the document read from ``path`` (``gains_document``).
+      path: the file, for the message.
+      controller: "tecvp" or "vmc".
+      robot: the run's ``Robot`` (None: the paper's).
+      any_robot: accept gains tuned for another robot (``check_robot``).
+
+    Returns:
+      (the gain pytree of ``controller``, the file's robot record ``{name, sha256}``).
+
+    Raises:
+      GainsFileError: another schema or controller, a missing section or gain, a gain that is not a list of
+        the right length of finite positive numbers at most ``FLOAT32_MAX``, or another robot's gains.
+    """
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         found = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
         raise GainsFileError(f"{path}: schema must be {SCHEMA!r}, got {value_text(found)}")
@@ -171,9 +221,19 @@ def checked_gains(doc, path: str, controller: str, robot=None, any_robot: bool =
 
 
 def load_gains(path: str, controller: str, robot=None, any_robot: bool = False):
-    """The gain pytree of ``controller`` in the gains file at ``path``, for a run of ``robot`` (a ``Robot``;
-    None: the paper's): refused if tuned for another robot unless ``any_robot`` (``check_robot``). The file is
-    JSON, or the YAML or ROS 2 parameter file of ``tecvp export`` (``gains_document``)."""
+    """The gain pytree of ``controller`` in the gains file at ``path``, for a run of ``robot``.
+
+    The file is JSON, or the YAML or ROS 2 parameter file of ``tecvp export`` (``gains_document``).
+
+    Args:
+      path: the gains file.
+      controller: "tecvp" or "vmc".
+      robot: the run's ``Robot`` (None: the paper's).
+      any_robot: accept gains tuned for another robot (``check_robot``).
+
+    Raises:
+      GainsFileError: the file is refused (``read_gains_file``, ``checked_gains``), one line naming it.
+    """
     return checked_gains(gains_document(path), path, controller, robot, any_robot)[0]
 
 
@@ -201,6 +261,13 @@ def gains_or_named_set(text: str, controller: str, robot=None, any_robot: bool =
 
 
 def save_gains(path: str, gains, **extra) -> None:
+    """Write ``gains`` as a ``tecvp-gains/1`` JSON file at ``path`` (not atomic; replaced if it exists).
+
+    Args:
+      path: the file to write.
+      gains: a TecvpGains or VmcGains.
+      **extra: further JSON-ready top-level keys (``robot=...``, ``provenance=...``), kept after the gains.
+    """
     doc = {"schema": SCHEMA, **gains_to_dict(gains), **extra}
     with open(path, "w", encoding="utf-8") as handle:
         json.dump(doc, handle, indent=2, sort_keys=False)

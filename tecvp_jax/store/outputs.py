@@ -6,7 +6,7 @@ The rules (each refusal is one line of ``OutputError`` naming the option):
   the command's inputs (a config, robot file, gains file, log) when the command would replace that folder.
 - A folder this package wrote carries ``.tecvp-outputs.json`` (``MARKER``): the relative path and sha256 of
   every file written into it. A folder is *ours* when every file in it is listed there with the same digest
-  (a folder written before the marker existed is ours when its ``provenance.json`` names every file in it).
+  (a folder without a marker is ours when its ``provenance.json`` names every file in it).
 - A new run into an existing folder that is not empty is refused; ``--overwrite`` lets it replace a folder that
   is ours, and only one that is ours: a file the user added or changed is named and the run refused.
 - A replaced folder is swapped, not emptied: the new outputs are written beside it (``atomic_folder``), the old
@@ -179,6 +179,12 @@ def check_folder(out: str, *, flag: str = "--out", inputs=(), overwrite: bool = 
       overwrite: the user passed ``--overwrite``.
       mode: ``"replace"``, ``"add"``, ``"tune"`` or ``"resume"`` (module docstring).
       writes: in ``"add"`` mode, the names of the files the command writes into ``out``.
+
+    Raises:
+      OutputError: one line naming ``flag``: ``out`` is a link, a file, the working directory or above it, holds
+        an input (or, in ``"add"`` mode, would replace one), holds files tecvp did not write, or holds an earlier
+        run's outputs without ``overwrite`` (in ``"tune"`` mode that is left to the tune's own checks).
+      ValueError: an unknown ``mode``.
     """
     if mode not in ("replace", "add", "tune", "resume"):
         raise ValueError(f"mode {mode!r}")
@@ -218,8 +224,18 @@ def check_folder(out: str, *, flag: str = "--out", inputs=(), overwrite: bool = 
 
 
 def check_file(path: str, *, flag: str, inputs=(), overwrite: bool = False) -> None:
-    """Refuse, before any work, an output file in a missing folder, that is a folder or a link, that is one of
-    the ``inputs``, or that exists without ``overwrite``."""
+    """Refuse, before any work, an output file that would cost the user a file.
+
+    Args:
+      path: the file the command writes.
+      flag: the option that named it, for messages.
+      inputs: paths of the files the command reads (None, or a path not there, is skipped).
+      overwrite: the user passed ``--overwrite``.
+
+    Raises:
+      OutputError: one line naming ``flag``: ``path``'s folder does not exist, ``path`` is a folder or a link, is
+        one of the ``inputs``, or exists without ``overwrite``.
+    """
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise OutputError(f"{flag}: folder {folder} does not exist")
@@ -241,10 +257,17 @@ def _write_marker(folder: str, files: dict) -> None:
 
 
 def claim(folder: str, names=None) -> None:
-    """Record in ``folder``'s marker the current digest of ``names`` (relative paths; default: every file in
-    it), for a folder written in place (``tecvp tune``, ``compare --out``, ``tecvp report``). A folder without a
-    marker whose ``provenance.json`` lists its files (written before the marker existed) keeps them as ours: the
-    new marker holds them too."""
+    """Record in ``folder``'s marker the current digest of ``names``, for a folder written in place
+    (``tecvp tune``, ``compare --out``, ``tecvp report``).
+
+    A folder without a marker whose ``provenance.json`` lists its files keeps them as ours: the new marker holds
+    them too. A name that is no longer a regular file is dropped from the marker; a leftover temporary file
+    of an atomic write is not recorded.
+
+    Args:
+      folder: the output folder.
+      names: relative paths of the files to record (default: every file in it but the marker).
+    """
     written = _read_marker(folder)
     if written is None:
         listed = _legacy_listed(folder) or set()
@@ -264,7 +287,11 @@ def claim(folder: str, names=None) -> None:
 
 
 def clear_folder(folder: str, flag: str = "--out") -> None:
-    """Delete ``folder``'s contents, after checking again that every file in it is ours."""
+    """Delete ``folder``'s contents (the folder itself stays), after checking again that every file in it is ours.
+
+    Raises:
+      OutputError: ``folder`` holds files tecvp did not write or that changed (named; nothing is deleted).
+    """
     foreign = foreign_files(folder)
     if foreign:
         raise OutputError(f"{flag}: {folder} holds {short_list(foreign, 4)}, which tecvp did not write (or which "
@@ -279,10 +306,22 @@ def clear_folder(folder: str, flag: str = "--out") -> None:
 
 @contextlib.contextmanager
 def atomic_folder(path, flag: str = "--out"):
-    """Yield a new empty folder beside ``path`` to write a whole output into; on a normal exit record every
-    file in it (``MARKER``) and swap it into place of ``path`` (an existing ``path`` must be empty or ours,
-    ``check_folder``); when the block raises (Ctrl-C and SIGTERM included) the new folder is deleted and
-    ``path`` is left as it was."""
+    """Publish a whole output folder at ``path``, or nothing.
+
+    Args:
+      path: the output folder (an existing one must be empty or ours, ``check_folder``).
+      flag: the option that named it, for messages.
+
+    Yields:
+      A new empty folder beside ``path`` (``.tecvp-tmp-*``, the usual permissions) to write the outputs into.
+      On a normal exit every file in it is recorded (``MARKER``) and it is swapped into place of ``path``; the
+      old folder is removed only after the swap. When the block raises (Ctrl-C and SIGTERM included) the new
+      folder is deleted and ``path`` is left as it was.
+
+    Raises:
+      OutputError: ``path`` became a link or a file, or gained files tecvp did not write, during the run
+        (nothing is replaced).
+    """
     parent = os.path.dirname(os.path.abspath(path)) or "."
     os.makedirs(parent, exist_ok=True)
     tmp = tempfile.mkdtemp(prefix=".tecvp-tmp-", dir=parent)

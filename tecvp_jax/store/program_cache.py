@@ -1,10 +1,9 @@
 """Traced batch programs kept across runs, so that a warm start skips tracing and lowering as well.
 
 JAX's persistent compilation cache (``_xla``) saves XLA's compile step, but every new process still traces
-and lowers the rollout program (about 6 s for the default sweep here). ``CachedProgram`` also keeps the
-lowered program: the first time a shape is seen it is traced and exported (``jax.export``) to
-``<cache>/programs/<digest>.jaxexport``; later processes deserialize it (about 0.1 s) and compile it, which
-the compilation cache then answers.
+and lowers the rollout program. ``CachedProgram`` also keeps the lowered program: the first time a shape is
+seen it is traced and exported (``jax.export``) to ``<cache>/programs/<digest>.jaxexport``; later processes
+deserialize it instead of tracing it and compile it, which the compilation cache then answers.
 
 The digest covers everything the traced program depends on: the source of every module of this package,
 the MJCF, the versions of jax, jaxlib, mujoco and mujoco-mjx, the JAX backend and x64 mode, the program's
@@ -15,8 +14,8 @@ read back falls back to plain ``jax.jit`` (the cache is an optimisation, never a
 With a ``batch_sharding`` (a ``NamedSharding`` over the leading axis, several devices), every input leaf whose
 leading axis is the batch is placed with it before the call and the program is exported with those input
 shardings (``Exported.nr_devices`` = the device count), so the digest also covers the sharding: a program
-exported for one device count is never called with another. Without one (a single device), the program is
-what it always was.
+exported for one device count is never called with another. Without one (a single device), the inputs are
+not placed and the program is exported without input shardings.
 
 ``TECVP_COMPILATION_CACHE=0`` turns this cache off together with the compilation cache;
 ``TECVP_PROGRAM_CACHE_DIR`` moves it.
@@ -36,7 +35,15 @@ from tecvp_jax.store.fingerprint import source_digest
 
 
 def cache_dir(environ=None) -> str | None:
-    """Where exported programs live (``None``: this cache is off)."""
+    """Where exported programs live.
+
+    Args:
+      environ: the environment to read (default: ``os.environ``).
+
+    Returns:
+      ``TECVP_PROGRAM_CACHE_DIR`` where set, else the ``programs`` folder of the compilation cache
+      (``_xla.cache_folder``); ``None`` when ``TECVP_COMPILATION_CACHE=0`` turns the caches off.
+    """
     environ = os.environ if environ is None else environ
     if environ.get("TECVP_COMPILATION_CACHE", "1") == "0":
         return None
@@ -52,8 +59,16 @@ def _signature(leaves) -> tuple:
 
 
 def place_batch_leaves(leaves, batch_sharding) -> list:
-    """``leaves`` on the devices of ``batch_sharding``: split over the batch (the first leaf's leading axis,
-    a multiple of the device count) where a leaf has that leading axis, replicated otherwise."""
+    """``leaves`` placed on the devices of ``batch_sharding``.
+
+    Args:
+      leaves: the flat input arrays; the first leaf's leading axis is the batch (a multiple of the device count).
+      batch_sharding: a ``NamedSharding`` over the leading axis.
+
+    Returns:
+      The leaves as device arrays: split over the batch where a leaf's leading axis has the batch's length,
+      replicated otherwise.
+    """
     batch = np.shape(leaves[0])[0]
     replicated = jax.sharding.NamedSharding(batch_sharding.mesh, jax.sharding.PartitionSpec())
     return [jax.device_put(x, batch_sharding if np.ndim(x) >= 1 and np.shape(x)[0] == batch else replicated)
@@ -70,10 +85,19 @@ class CachedProgram:
         self.loaded_from_cache = 0  # shapes whose program came from disk (no tracing)
 
     def compilations(self) -> int:
+        """How many input signatures (tree structure, shapes and dtypes) this program has compiled for."""
         return len(self._compiled)
 
     def compiled_for(self, *args):
-        """The compiled program for arguments shaped like ``args`` (built on first use); and the flat leaves."""
+        """The compiled program for arguments shaped like ``args`` (built on first use).
+
+        Args:
+          *args: the arguments of ``fn`` (array pytrees; non-array leaves become numpy arrays).
+
+        Returns:
+          (the compiled program, which takes the flat leaves; the flat leaves, placed with ``batch_sharding``
+          where it is given).
+        """
         leaves, treedef = jax.tree.flatten(args)
         leaves = [x if hasattr(x, "dtype") else np.asarray(x) for x in leaves]
         if self.batch_sharding is not None:

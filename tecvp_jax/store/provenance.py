@@ -20,20 +20,33 @@ from tecvp_jax.store.fingerprint import source_digest, versions
 
 
 def command_line(argv=None) -> str:
+    """The command as one line: ``"tecvp " + " ".join(argv)`` (default argv: ``sys.argv[1:]``)."""
     argv = sys.argv[1:] if argv is None else argv
     return " ".join(["tecvp", *argv])
 
 
 def timestamp() -> str:
+    """The current UTC time in ISO 8601, to the second (``2024-01-31T12:00:00+00:00``)."""
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
 
 
 def record(config_sha256: str, seed, backend: str = "mjx", argv=None, executor: dict | None = None,
            robot=None) -> dict:
-    """The provenance block written into every output (``created`` is the only field that varies between
-    two identical runs). ``executor``: where the chunks ran, when not in this process (a Ray cluster: its
-    address, nodes and workers, ``tuning.executor.RayExecutor.record``); absent for a local run. ``robot``:
-    the ``model.robot.Robot`` simulated (default: the paper's), recorded as ``{name, sha256}``."""
+    """The provenance block written into every output.
+
+    Args:
+      config_sha256: the digest of the command's config (module docstring).
+      seed: the run's seed, or None for a command that draws no random numbers.
+      backend: the simulation backend ("mjx", "mujoco", ...).
+      argv: the command's arguments (default: ``sys.argv[1:]``).
+      executor: where the chunks ran, when not in this process (a Ray cluster: its address, nodes and workers,
+        ``tuning.executor.RayExecutor.record``); None for a local run, and then the key is absent.
+      robot: the ``model.robot.Robot`` simulated (default: the paper's), or its ``{name, sha256}`` record.
+
+    Returns:
+      ``{config_sha256, seed, backend, robot, versions, source_sha256, command, machine, created[, executor]}``;
+      ``created`` is the only field that varies between two identical runs.
+    """
     from tecvp_jax.model.robot import resolve
 
     robot_record = robot if isinstance(robot, dict) else resolve(robot).record
@@ -51,6 +64,7 @@ def digest(inputs) -> str:
 
 
 def file_digest(path) -> str:
+    """sha256 (hex) of the bytes of the file ``path``."""
     with open(path, "rb") as handle:
         return hashlib.sha256(handle.read()).hexdigest()
 
@@ -60,10 +74,18 @@ PROVENANCE = "provenance.json"  # the file name of a folder's record
 
 
 def write_folder_record(folder: str, block: dict, outputs: list, **extra) -> None:
-    """Add to ``folder/provenance.json`` (written atomically) the record of the command that wrote
-    ``outputs`` (file names in ``folder``): ``block`` (from ``record``) and ``extra``. A folder can hold the
-    outputs of several commands (``tecvp compare --out`` into a sweep's folder): each keeps its record, and
-    a new record replaces those of the files it rewrites."""
+    """Add to ``folder/provenance.json`` (written atomically) the record of the command that wrote ``outputs``.
+
+    A folder can hold the outputs of several commands (``tecvp compare --out`` into a sweep's folder): each
+    keeps its record, and a new record replaces those that name any of the files it rewrites. A missing or
+    unreadable ``provenance.json`` (or one of another schema) is started afresh.
+
+    Args:
+      folder: the output folder.
+      block: the provenance block (``record``).
+      outputs: the file names, relative to ``folder``, that the command wrote.
+      **extra: further JSON-ready keys of the record (``config=...``, ``inputs=...``).
+    """
     from tecvp_jax.store.atomic import atomic_json
 
     path = os.path.join(folder, PROVENANCE)

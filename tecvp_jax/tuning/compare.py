@@ -31,6 +31,7 @@ SHOWN_METRICS = ("x_rmse_m", "z_rmse_m", "pitch_max_abs_rad", "roll_max_abs_rad"
 
 
 class CompareError(TecvpError, ValueError):
+    """A gains file, perturbations file or option that ``tecvp compare`` cannot use (one line)."""
     pass
 
 
@@ -48,8 +49,19 @@ def _read(path):
 
 
 def read_perturbations(path: str) -> dict:
-    """The ``perturbations`` section (and ``objective.aggregate`` / ``min_success_rate``, if any) of a YAML
-    file, as raw config sections."""
+    """The ``perturbations`` section (and ``objective.aggregate`` / ``min_success_rate``, if any) of a YAML file.
+
+    A config that ``extends:`` a recipe gives the merged sections.
+
+    Args:
+      path: a config file.
+
+    Returns:
+      {``perturbations``: the raw section, ``risk``: the raw ``aggregate`` and ``min_success_rate`` it sets}.
+
+    Raises:
+      CompareError: the file cannot be read or has no perturbations section.
+    """
     try:
         raw, digest = config_lib.read_config_file(path)
         raw, _ = config_lib.extended(raw, digest)  # a config that extends a recipe: the merged sections
@@ -75,10 +87,26 @@ class Setup(NamedTuple):
 def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
                      backend: str | None = None, perturbations: str | None = None, robot_path: str | None = None,
                      any_robot: bool = False) -> Setup:
-    """The comparison's config, read from the gains file (its scenarios, slopes and objective) and the
-    options, checked: ``backend`` None is the one that made the file (its ``backend`` key; mjx for older
-    files); ``perturbations``: a YAML file whose perturbations section both gain sets are re-simulated under
-    (the same draws for both); ``batch_size`` None: the file's, at most one slope group's rollouts."""
+    """The comparison's config, read from the gains file (its scenarios, slopes and objective) and the options, checked.
+
+    Args:
+      path: the gains file (schema tecvp-gains/1).
+      reference: the named gain set beside it (``table3`` becomes ``table4`` for a VMC file).
+      slopes: slopes [deg] in place of the file's tuning slopes (then no held-out slopes), or None.
+      batch_size: rollouts per compiled batch; None: the file's, at most one slope group's rollouts.
+      backend: ``mjx`` or ``mujoco``; None: the file's ``backend`` key, mjx for a file without one.
+      perturbations: a YAML file whose perturbations section both gain sets are re-simulated under (the same draws
+        for both), with its ``objective.aggregate`` and ``min_success_rate``; or None.
+      robot_path: a robot file (``--robot``), or None for the paper robot.
+      any_robot: accept a gains file tuned for another robot.
+
+    Returns:
+      The ``Setup``.
+
+    Raises:
+      CompareError: the gains file, robot file or perturbations file cannot be read or used, the backend or
+        controller is unknown, or the resulting config does not validate.
+    """
     doc = _read(path)
     backend = backend or doc.get("backend") or "mjx"
     if backend not in config_lib.BACKENDS:
@@ -129,9 +157,20 @@ def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_si
 def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
                backend: str | None = None, perturbations: str | None = None, robot_path: str | None = None,
                any_robot: bool = False) -> dict:
-    """The file's gains and the reference re-simulated side by side (``comparison_setup`` reads the
-    options): per slope group (tuning, held-out) their objectives, statuses and rollouts (with
-    perturbations, success rates and per-scenario groups of draws), and the gains element by element."""
+    """The file's gains and the reference re-simulated side by side.
+
+    Args:
+      path, reference, slopes, batch_size, backend, perturbations, robot_path, any_robot: as for
+        ``comparison_setup``.
+
+    Returns:
+      A JSON-ready dict: per slope group (tuning, held-out) the two gain sets' objectives, statuses and rollouts
+      (with perturbations, success rates and per-scenario groups of draws), and the gains element by element
+      (``ratio`` = file / reference, None where the reference is 0).
+
+    Raises:
+      CompareError: as ``comparison_setup``.
+    """
     cfg, gains, backend = comparison_setup(path, reference, slopes, batch_size, backend, perturbations, robot_path,
                                            any_robot)
     controller = cfg.controller
@@ -199,6 +238,15 @@ def _table(headers, rows, markdown):
 
 
 def render(result: dict, markdown: bool) -> str:
+    """The comparison as text tables, or as Markdown.
+
+    Args:
+      result: a ``comparison`` dict.
+      markdown: Markdown tables and headings; else aligned plain text.
+
+    Returns:
+      The text, ending in a newline.
+    """
     fmt = scoring.fmt
     ref = result["reference"]
     head = "## " if markdown else ""
@@ -239,6 +287,23 @@ def render(result: dict, markdown: bool) -> str:
 
 def run_compare(path, reference="table3", slopes=None, markdown=False, out=None, argv=None,
                 batch_size=None, backend=None, perturbations=None, robot_path=None, any_robot=False) -> str:
+    """``tecvp compare``: the comparison's text, and with ``out`` its files.
+
+    With ``out``: compare.json (with a provenance block), compare.md, compare.html and the folder's provenance record.
+
+    Args:
+      path, reference, slopes, batch_size, backend, perturbations, robot_path, any_robot: as for
+        ``comparison_setup``.
+      markdown: render Markdown instead of plain text.
+      out: an output folder, or None.
+      argv: the command line, for the provenance.
+
+    Returns:
+      The rendered comparison.
+
+    Raises:
+      CompareError: as ``comparison_setup``.
+    """
     result = comparison(path, reference, slopes, batch_size, backend, perturbations, robot_path, any_robot)
     text = render(result, markdown)
     if out is not None:

@@ -388,15 +388,9 @@ class Sampler(Section):
         return {"type": self.type, "seed": self.seed, "points": self.points, "count": self.count}
 
 
-class Weights(Section):
-    x_rmse_m: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["x_rmse_m"]
-    z_rmse_m: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["z_rmse_m"]
-    roll_max_abs_rad: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["roll_max_abs_rad"]
-    pitch_max_abs_rad: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["pitch_max_abs_rad"]
-    active_wheel_force_deficit: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["active_wheel_force_deficit"]
-    active_wheel_contact_loss: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["active_wheel_contact_loss"]
-    passive_wheel_band: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["passive_wheel_band"]
-    torque_rms_nm: Number(0.0) = objective_lib.DEFAULT_WEIGHTS["torque_rms_nm"]
+# objective.weights: one non-negative weight per objective term, its default objective.DEFAULT_WEIGHTS's (declared there)
+Weights = create_model("Weights", __base__=Section, __module__=__name__,
+                       **{term: (Number(0.0), weight) for term, weight in objective_lib.DEFAULT_WEIGHTS.items()})
 
 
 def _band(value):

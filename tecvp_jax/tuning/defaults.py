@@ -15,11 +15,17 @@ from __future__ import annotations
 
 
 def default_sweep_config() -> dict:
-    """The embedded default (``tecvp sweep`` with no file): a 5 x 5 log grid over stance K and Kk around the
-    ``tuned`` set, one tripod period on flat ground, each gain set on the same 4 draws of a small realistic
-    perturbation set (1 ms of latency or none, encoder and IMU noise, up to 10 kg of payload, friction
-    0.5-1), ranked by CVaR (the worse half of the draws) after survival; the paper's Table 3 as the reference.
-    On the ``mujoco`` backend, the fast path on CPUs: about 20 s on 2 cores."""
+    """The embedded default of ``tecvp sweep`` with no file, as a raw config.
+
+    A 5 x 5 log grid over stance K and Kk around the ``tuned`` set, one tripod period on flat ground, each gain set
+    on the same 4 draws of a small realistic perturbation set (1 ms of latency or none, encoder and IMU noise, up
+    to 10 kg of payload, friction 0.5-1), ranked by CVaR (the worse half of the draws) after survival; the paper's
+    Table 3 as the reference. It runs on the ``mujoco`` backend, the fast path on CPUs, in one chunk of 104
+    rollouts.
+
+    Returns:
+      A new raw config mapping (a fresh dict at every call).
+    """
     return {
         "name": "default_tripod_grid",
         "backend": "mujoco",
@@ -43,9 +49,15 @@ def default_sweep_config() -> dict:
 
 
 def default_robustness_config() -> dict:
-    """The embedded default of ``tecvp robustness`` (no ``--config``): one tripod period under a realistic
-    set of sensors, bus timing, payload, ground and a push, 32 draws, ranked by CVaR (alpha 0.2), on the
-    ``mujoco`` backend. A ``--config`` without a ``perturbations:`` section gets this one's."""
+    """The embedded default of ``tecvp robustness`` (no ``--config``), as a raw config.
+
+    One tripod period under a realistic set of sensors, bus timing, payload, ground and a push, 32 draws, ranked by
+    CVaR (alpha 0.2), on the ``mujoco`` backend. A ``--config`` without a ``perturbations:`` section gets this
+    one's.
+
+    Returns:
+      A new raw config mapping (a fresh dict at every call).
+    """
     return {
         "name": "robustness_default",
         "backend": "mujoco",
@@ -72,8 +84,18 @@ PERTURBATION_SCALING = {"payload_kg": "weight", "push.force_n": "weight", "paylo
 
 
 def scaled_perturbations(section: dict, robot) -> dict:
-    """A default ``perturbations:`` section (the paper robot's ranges) carried over to ``robot`` (a
-    ``model.robot.Robot``) by ``PERTURBATION_SCALING``; None or the paper's robot: unchanged."""
+    """A default ``perturbations:`` section (the paper robot's ranges) carried over to ``robot``.
+
+    Masses and forces scale with the robot's ``weight_scale``, lengths with its ``size_scale``
+    (``PERTURBATION_SCALING``); every other key is kept as it is.
+
+    Args:
+      section: a raw ``perturbations:`` section; not modified.
+      robot: a ``model.robot.Robot``, or None.
+
+    Returns:
+      The scaled section (a new dict); ``section`` itself for None or a robot of the paper's weight and size.
+    """
     if robot is None or (robot.weight_scale == 1.0 and robot.size_scale == 1.0):
         return section
     factor = {"weight": robot.weight_scale, "size": robot.size_scale}

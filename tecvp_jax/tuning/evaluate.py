@@ -11,7 +11,8 @@ them; ``compilations()`` reports how many distinct shapes each program compiled 
 Every local device: on MJX a chunk is split over ``jax.devices()`` (``batch_sharding``: a 1-D mesh, a
 ``NamedSharding`` over the batch axis), so a node with N GPUs runs one chunk on all N; the chunk size is the
 configured ``batch_size`` padded up to a multiple of the device count (``padded_batch_size``), still one
-compiled shape. With one device nothing is placed and the program is the single-device one of before.
+compiled shape. With one device nothing is placed: the program runs unsharded (``batch_sharding`` is
+``None``).
 """
 
 from __future__ import annotations
@@ -58,8 +59,16 @@ def compile_seconds() -> float:
 
 
 def mj_model(perturbations=None, robot_value=None):
-    """The MjModel of ``robot_value`` (a ``Robot``; default: the paper's), one per process and robot, with the
-    rough ground when ``perturbations`` asks for it."""
+    """The MjModel of a robot, one per process, robot and heightfield (shared: do not modify it).
+
+    Args:
+      perturbations: a ``PerturbationSpec``; the model has its rough ground (a heightfield) when the spec
+        perturbs the terrain. ``None``: no rough ground.
+      robot_value: a ``Robot`` (default: the paper's).
+
+    Returns:
+      The cached ``mujoco.MjModel``.
+    """
     heightfield = None if perturbations is None else pert.heightfield_kwargs(perturbations)
     robot_value = robot.resolve(robot_value)
     key = (robot_value.sha256, None if heightfield is None else repr(sorted(heightfield.items())))
@@ -69,6 +78,9 @@ def mj_model(perturbations=None, robot_value=None):
 
 
 class ScenarioKey(NamedTuple):
+    """The hashable name of one scenario's program: a config scenario entry's fields and the robot
+    (``robot`` ``None``: the paper's robot)."""
+
     controller: str
     name: str
     variant: str | None
@@ -78,6 +90,7 @@ class ScenarioKey(NamedTuple):
 
     @property
     def robot_value(self) -> robot.Robot:
+        """The key's robot (the paper's when ``robot`` is ``None``)."""
         return robot.resolve(self.robot)
 
     def cache_name(self) -> str:
@@ -86,6 +99,12 @@ class ScenarioKey(NamedTuple):
 
 
 class Program(NamedTuple):
+    """One scenario's batch program (``program``) and what it was built from.
+
+    ``batched(flat_gains, terrains[, draws])`` takes (B, n) flat gains, a ``Terrain`` and (with
+    ``perturbations``) a ``Perturbation`` with leading axis B, and returns metric name -> (B,).
+    """
+
     key: ScenarioKey
     scenario: scenarios.Scenario
     rollout: object  # rollout.Rollout (mjx) or backend_mujoco.MujocoRollout
@@ -97,22 +116,47 @@ class Program(NamedTuple):
 
 
 def scenario_key(controller: str, spec: dict, robot_value=None) -> ScenarioKey:
-    """The key of a config's scenario entry ``spec`` for ``robot_value`` (None: the paper's robot)."""
+    """The key of a config's scenario entry for a robot.
+
+    Args:
+      controller: the controller's name (``tecvp`` or ``vmc``).
+      spec: a config scenario entry (``config.Scenario``: ``name``, ``variant``, ``periods``,
+        ``duration_s`` [s]).
+      robot_value: a ``Robot`` (None: the paper's robot).
+
+    Returns:
+      The ``ScenarioKey``; its ``robot`` is ``None`` for the paper's robot, however it was given.
+    """
     paper = robot_value is None or robot_value == robot.paper_robot()
     return ScenarioKey(controller, spec.name, spec.variant, spec.periods, spec.duration_s,
                        None if paper else robot_value)
 
 
 def build_scenario(key: ScenarioKey, model) -> scenarios.Scenario:
-    """The scenario that ``key`` names, on ``model`` (an ``mujoco.MjModel`` of the key's robot)."""
+    """The scenario that ``key`` names, on ``model``.
+
+    Args:
+      key: the scenario's key (``periods`` ``None``: the scenario's default periods).
+      model: a ``mujoco.MjModel`` of the key's robot (``mj_model``).
+
+    Returns:
+      The ``scenarios.Scenario`` (setup, terrain, horizon ``duration_s`` [s]).
+    """
     periods = scenarios.default_config(key.name).config_periods if key.periods is None else key.periods
     return scenarios.make_scenario(key.name, key.controller, variant=key.variant, periods=periods, mj_model=model,
                                    duration_s=key.duration_s, robot=key.robot)
 
 
 def batch_sharding(devices=None):
-    """A ``NamedSharding`` that splits the leading (batch) axis over ``devices`` (default: every local
-    device), or ``None`` with a single device (nothing to split)."""
+    """A sharding that splits the leading (batch) axis over devices.
+
+    Args:
+      devices: the JAX devices (default: ``jax.devices()``).
+
+    Returns:
+      A ``NamedSharding`` over a 1-D mesh with axis ``"batch"``, or ``None`` with fewer than two devices
+      (nothing to split).
+    """
     devices = jax.devices() if devices is None else list(devices)
     if len(devices) < 2:
         return None
@@ -121,8 +165,15 @@ def batch_sharding(devices=None):
 
 
 def padded_batch_size(batch_size: int, device_count: int | None = None) -> int:
-    """``batch_size`` rounded up to a multiple of ``device_count`` (default: the local devices), so that a
-    chunk splits evenly over the devices."""
+    """``batch_size`` rounded up to a multiple of ``device_count``, so that a chunk splits evenly over the devices.
+
+    Args:
+      batch_size: rollouts per chunk (>= 1).
+      device_count: the devices (default: ``jax.device_count()``).
+
+    Returns:
+      The smallest multiple of ``device_count`` >= ``batch_size``.
+    """
     count = jax.device_count() if device_count is None else device_count
     return -(-batch_size // count) * count
 
@@ -144,16 +195,34 @@ def _pad_rows(rows: list, size: int) -> list:
 
 
 def stack_terrains(terrains) -> terrain_lib.Terrain:
-    """One ``Terrain`` with a leading batch axis from a list of them."""
+    """One ``Terrain`` with a leading batch axis from a list of them.
+
+    Args:
+      terrains: B ``Terrain`` values of one structure and shapes.
+
+    Returns:
+      A ``Terrain`` whose leaves are numpy arrays with leading axis B.
+    """
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *terrains)
 
 
 def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Program:
     """The compiled-on-first-use batch program of one scenario on ``backend`` (shared within the process).
 
-    ``mjx``: one jitted, vmapped ``lax.scan`` over the whole horizon. ``mujoco``: C MuJoCo stepping the batch
-    with the same JAX controller between steps (``backend_mujoco``). ``perturbations`` (a
-    ``perturbations.PerturbationSpec``): the program takes a batch of draws as its third argument."""
+    Building it builds the model and scenario; compiling waits for the first call of ``Program.batched``
+    (one compilation per batch shape).
+
+    Args:
+      key: the scenario's key.
+      backend: ``mjx`` (one jitted, vmapped ``lax.scan`` over the whole horizon, its batch split over the
+        local devices by ``batch_sharding``) or ``mujoco`` (C MuJoCo stepping the batch with the same JAX
+        controller between steps, ``backend_mujoco``).
+      perturbations: a ``perturbations.PerturbationSpec``: the program takes a batch of draws as its third
+        argument. ``None``: the ideal robot.
+
+    Returns:
+      The process's ``Program`` for ``(key, backend, perturbations)``.
+    """
     _start_compile_clock()
     cache_key = (key, backend, perturbations)
     if cache_key not in _PROGRAMS:
@@ -187,7 +256,15 @@ def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Progr
 
 def compilations_of_executor(key: ScenarioKey, backend: str = "mjx", perturbations=None, executor=None) -> int:
     """How many shapes the scenario's batch program was compiled for where the chunks ran: in this process,
-    or the most any worker of a Ray executor compiled (each builds its own programs)."""
+    or the most any worker of a Ray executor compiled (each builds its own programs).
+
+    Args:
+      key, backend, perturbations: the program, as for ``program``.
+      executor: the executor the chunks ran on (default ``executor.current()``).
+
+    Returns:
+      The count (0 where the program was never built).
+    """
     from tecvp_jax.tuning import executor as executor_lib
 
     executor = executor or executor_lib.current()
@@ -203,17 +280,36 @@ def compilations(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> 
 
 
 def uses_slopes(spec: dict) -> bool:
+    """Whether a config scenario entry runs on every configured slope (only ``wheeled_slope`` does)."""
     return spec.name == "wheeled_slope"
 
 
 def terrain_for(prog: Program, slope_deg: float) -> terrain_lib.Terrain:
+    """The terrain of one rollout of ``prog`` on slope ``slope_deg`` [deg].
+
+    Args:
+      prog: the scenario's program.
+      slope_deg: the ramps' slope [deg] (``wheeled_slope`` only; ignored by other scenarios).
+
+    Returns:
+      The scenario's own terrain, or for ``wheeled_slope`` its variant's ramps at ``slope_deg``, starting at
+      ``scenarios.ramp_start_for_wheeled`` of the key's robot [m].
+    """
     if prog.key.name != "wheeled_slope":
         return prog.scenario.terrain
     return terrain_lib.make_terrain(prog.key.variant, slope_deg, scenarios.ramp_start_for_wheeled(robot=prog.key.robot))
 
 
 class Progress:
-    """One status line on stderr: rollouts done, rollouts per second, time left."""
+    """One status line on stderr: rollouts done, rollouts per second, time left.
+
+    Args:
+      total: the rollouts of the whole run.
+      label: what the line starts with.
+      enabled: ``False``: count, but write nothing.
+      stream: where the line goes (default ``sys.stderr``); on a terminal it is rewritten in place, otherwise
+        one line per update.
+    """
 
     def __init__(self, total: int, label: str, enabled: bool = True, stream=None):
         self.total, self.label, self.enabled = total, label, enabled
@@ -224,6 +320,13 @@ class Progress:
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
 
     def update(self, count: int, resumed: bool = False):
+        """Count ``count`` more rollouts done and write the line.
+
+        Args:
+          count: rollouts just finished.
+          resumed: they were read back from a previous run: counted as done, not in the rate, and no line is
+            written.
+        """
         self.done += count
         if resumed:
             self.resumed += count
@@ -251,7 +354,20 @@ def _clock(seconds):
 
 
 class Evaluation(NamedTuple):
-    """Per-rollout results, rows in the order gain set, scenario, slope."""
+    """Per-rollout results, rows in the order gain set, scenario, slope (then draw; ``rollout_rows``).
+
+    Attributes:
+      gain_set: (R,) int64 index into the evaluated gain sets.
+      scenario: (R,) int64 index into the scenario specs.
+      slope_deg: (R,) float64 slope [deg] (0 for an entry without slopes).
+      metrics: metric name -> (R,) numpy array (``sim/metrics.py``).
+      env_steps: environment steps of every rollout, run or read back (``num_steps`` per rollout).
+      chunks: chunks run or read back.
+      computed_rollouts: rollouts run by this call (the rest were read back from a chunk store).
+      computed_env_steps: environment steps run by this call.
+      resumed_chunks: chunks read back from the chunk store instead of run.
+      draw: (R,) int64 perturbation draw index of each rollout (None: no perturbations).
+    """
 
     gain_set: np.ndarray  # (R,) index into the evaluated gain sets
     scenario: np.ndarray  # (R,) index into the scenario specs
@@ -266,8 +382,19 @@ class Evaluation(NamedTuple):
 
 
 def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list, samples: int = 0):
-    """Every rollout as (gain set, scenario index, slope), or (gain set, scenario index, slope, draw) with
-    ``samples`` perturbation draws per (gain set, scenario, slope): the same draws for every gain set."""
+    """Every rollout of an evaluation, in row order.
+
+    Args:
+      num_gain_sets: G.
+      scenario_specs: the config's scenario entries.
+      slopes: the slopes [deg] of a ``wheeled_slope`` entry (other entries run once, at slope 0).
+      samples: perturbation draws per (gain set, scenario, slope), the same draws for every gain set
+        (0: no perturbations).
+
+    Returns:
+      A list of ``(gain set, scenario index, slope [deg])``, or with ``samples`` ``(gain set, scenario index,
+      slope [deg], draw)``, ordered by gain set, scenario, slope, draw.
+    """
     rows = []
     for g in range(num_gain_sets):
         for s, spec in enumerate(scenario_specs):
@@ -280,8 +407,16 @@ def rollout_rows(num_gain_sets: int, scenario_specs: list, slopes: list, samples
 
 
 def chunk_plan(num_gain_sets: int, scenario_specs: list, slopes: list, batch_size: int, samples: int = 0) -> list:
-    """The fixed order of chunks: ``[(scenario index, chunk index, row indices)]``, each at most
-    ``batch_size`` rows of one scenario (rows as in ``rollout_rows``)."""
+    """The fixed order of chunks: ``[(scenario index, chunk index, row indices)]``.
+
+    Args:
+      num_gain_sets, scenario_specs, slopes, samples: the rollouts, as for ``rollout_rows``.
+      batch_size: the most rows of a chunk.
+
+    Returns:
+      The chunks, scenario by scenario, each at most ``batch_size`` rows of one scenario: its index, its
+      index within the scenario, and its (rows,) int64 indices into ``rollout_rows``.
+    """
     rows = rollout_rows(num_gain_sets, scenario_specs, slopes, samples)
     plan = []
     for s in range(len(scenario_specs)):
@@ -306,8 +441,16 @@ class ChunkTask(NamedTuple):
 
 
 def run_chunk(task: ChunkTask) -> dict:
-    """The metrics (name -> (rows,) NumPy) of one chunk, computed by its scenario's program in this process
-    (built on first use). On MJX the rows are padded further to a multiple of this process's devices."""
+    """The metrics of one chunk, computed by its scenario's program in this process (built on first use).
+
+    On MJX the rows are padded further to a multiple of this process's devices (``padded_batch_size``).
+
+    Args:
+      task: the chunk (its inputs already padded to the chunk size).
+
+    Returns:
+      metric name -> (task.rows,) NumPy array: the chunk's own rows, padding dropped.
+    """
     prog = program(task.key, task.backend, task.perturbations)
     gains, terrain, draws = task.gains, task.terrain, task.draws
     size = padded_batch_size(len(gains)) if task.backend == "mjx" else len(gains)
@@ -327,23 +470,42 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
              progress: Progress | None = None, backend: str = "mjx", store=None, perturbations=None,
              executor=None, draw_spec=None, draw_offset: int = 0, robot_value=None, stop_fallen: bool = False,
              pad: str = "batch") -> Evaluation:
-    """Run every gain set of ``flat_gains`` (G, n) on every scenario and (for wheeled_slope) slope, and with
-    ``perturbations`` (a ``PerturbationSpec``) on each of its ``samples`` draws.
+    """Run every gain set on every scenario and (for wheeled_slope) slope, and on each perturbation draw.
 
-    ``stop_fallen`` (mujoco backend): fallen rollouts stop costing physics (``backend_mujoco`` run; their
-    metrics are the full run's). ``pad``: a chunk shorter than ``batch_size`` is padded to it (``batch``: one
-    compiled shape per scenario) or to the next power of two (``power_of_two``: at most log2(batch_size)
-    shapes, for runs of chunks of many sizes: a race's rungs).
+    Rollouts are in ``rollout_rows`` order and run in the chunks of ``chunk_plan``; the results are the same on
+    any executor.
 
-    Other draws through the same compiled program: ``draw_spec`` (default ``perturbations``; the same ranges,
-    its own ``samples`` and ``seed``: a tuner's validation and test draws) gives the draws, and
-    ``draw_offset`` shifts their indices: draws ``draw_offset .. draw_offset + samples - 1`` of its seed
-    (``Evaluation.draw`` records them). The defaults are draws 0 .. samples - 1 of ``perturbations``.
+    Args:
+      controller: the gains' controller (``tecvp`` or ``vmc``).
+      scenario_specs: the config's scenario entries (``config.Scenario``).
+      slopes: the slopes of a ``wheeled_slope`` entry [deg].
+      flat_gains: (G, n) flat gain sets (``gain_space.GainLayout``), run as float32.
+      batch_size: the most rollouts of a chunk.
+      progress: updated after each chunk (None: nothing reported).
+      backend: ``mjx`` or ``mujoco`` (``program``).
+      store: a ``chunk_store.ChunkFolder``: each chunk it already holds is read back instead of run, and each
+        chunk run is saved to it as soon as it is done (a resumable sweep). None: nothing stored.
+      perturbations: a ``PerturbationSpec``: each (gain set, scenario, slope) runs on ``samples`` draws.
+        None: the ideal robot, one rollout each.
+      executor: where the chunks run (default ``executor.current()``: this process unless the command line
+        chose Ray).
+      draw_spec: other draws through the same compiled program (the same ranges, its own ``samples`` and
+        ``seed``: a tuner's validation and test draws); default ``perturbations``.
+      draw_offset: the draws are ``draw_offset .. draw_offset + samples - 1`` of ``draw_spec``'s seed
+        (``Evaluation.draw`` records them); default 0.
+      robot_value: the robot (a ``Robot``; default: the paper's).
+      stop_fallen: mujoco backend: fallen rollouts stop costing physics (``backend_mujoco`` run; their metrics
+        are the full run's).
+      pad: how a chunk shorter than ``batch_size`` is padded: to ``batch_size`` (``batch``: one compiled shape
+        per scenario) or to the next power of two (``power_of_two``: at most ceil(log2(batch_size)) + 1
+        shapes, for runs of chunks of many sizes: a race's rungs).
 
-    ``store`` (a ``chunk_store.ChunkFolder``): each chunk it already holds is read back instead of run,
-    and each chunk run is saved to it as soon as it is done (a resumable sweep). ``executor``: where the
-    chunks run (default ``executor.current()``: this process unless the command line chose Ray); the
-    results are the same on any. ``robot_value``: the robot (a ``Robot``; default: the paper's)."""
+    Returns:
+      The ``Evaluation`` of every rollout.
+
+    Raises:
+      ExecutorError: on a Ray executor, a chunk or the cluster failed (``RayExecutor.map``).
+    """
     from tecvp_jax.tuning import executor as executor_lib
 
     executor = executor or executor_lib.current()
@@ -408,10 +570,27 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
 
 def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, batch_size: int,
                   executor=None, stop_fallen: bool = False, pad: str = "batch") -> dict:
-    """Run arbitrary rollouts through one scenario's program: row i has gains ``flat_gains[i]``, terrain
-    ``terrains[i]`` and, for a perturbed program, draw ``i`` of the batched ``draws`` (``None`` otherwise).
-    Chunks of ``batch_size`` (the last padded), so one compiled shape serves them all, run on ``executor``
-    (default ``executor.current()``). Returns name -> (R,)."""
+    """Run arbitrary rollouts through one scenario's program.
+
+    Row i has gains ``flat_gains[i]``, terrain ``terrains[i]`` and, for a perturbed program, draw i of
+    ``draws``. They run in chunks of ``batch_size`` (the last padded), so one compiled shape serves them all.
+
+    Args:
+      prog: the scenario's program (``program``).
+      flat_gains: (R, n) flat gain sets, run as float32.
+      terrains: R ``Terrain`` values, one per row.
+      draws: a batched ``Perturbation`` with leading axis R, for a perturbed program; ``None`` otherwise.
+      batch_size: the most rows of a chunk.
+      executor: where the chunks run (default ``executor.current()``).
+      stop_fallen: mujoco backend: fallen rollouts stop being stepped.
+      pad: ``batch`` or ``power_of_two``, as for ``evaluate``.
+
+    Returns:
+      metric name -> (R,) NumPy array, rows in order.
+
+    Raises:
+      ExecutorError: on a Ray executor, a chunk or the cluster failed (``RayExecutor.map``).
+    """
     from tecvp_jax.tuning import executor as executor_lib
 
     executor = executor or executor_lib.current()
@@ -436,8 +615,15 @@ def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, 
 
 
 def repeated(evaluation: Evaluation, sources) -> Evaluation:
-    """The evaluation of gain sets ``sources`` (indices into ``evaluation``'s gain sets, repeats allowed):
-    gain set g is a copy of the rows of ``sources[g]``."""
+    """The evaluation of gain sets picked from another, repeats allowed.
+
+    Args:
+      evaluation: an evaluation of some gain sets.
+      sources: (G',) int indices into ``evaluation``'s gain sets.
+
+    Returns:
+      An ``Evaluation`` whose gain set g is a copy of the rows of ``sources[g]`` (counts unchanged).
+    """
     picks = [np.flatnonzero(evaluation.gain_set == src) for src in sources]
     rows = np.concatenate(picks)
     gain = np.concatenate([np.full(len(p), g, np.int64) for g, p in enumerate(picks)])
@@ -447,5 +633,15 @@ def repeated(evaluation: Evaluation, sources) -> Evaluation:
 
 
 def per_gain_set(evaluation: Evaluation, values: np.ndarray, num_gain_sets: int, reduce) -> np.ndarray:
-    """Reduce per-rollout ``values`` to one value per gain set with ``reduce`` (np.mean, np.max, ...)."""
+    """Reduce per-rollout ``values`` to one value per gain set with ``reduce`` (np.mean, np.max, ...).
+
+    Args:
+      evaluation: the evaluation whose ``gain_set`` (R,) groups the rows.
+      values: (R,) per-rollout values.
+      num_gain_sets: G.
+      reduce: function of a 1-D array -> scalar.
+
+    Returns:
+      (G,) array of the reduced values.
+    """
     return np.array([reduce(values[evaluation.gain_set == g]) for g in range(num_gain_sets)])

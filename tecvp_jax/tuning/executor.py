@@ -51,6 +51,15 @@ class LocalExecutor:
     kind = "local"
 
     def map(self, fn: Callable, items: Iterable) -> Iterator:
+        """Yield ``(tag, fn(item))`` for every ``(tag, item)`` of ``items``, in order, in this process.
+
+        Args:
+          fn: the function of one item.
+          items: ``(tag, item)`` pairs.
+
+        Yields:
+          ``(tag, fn(item))``; an exception of ``fn`` propagates as it is.
+        """
         for tag, item in items:
             yield tag, fn(item)
 
@@ -64,6 +73,7 @@ class LocalExecutor:
         return None
 
     def close(self) -> None:
+        """Do nothing: a local executor holds nothing to release."""
         pass
 
 
@@ -77,7 +87,14 @@ def current():
 
 @contextlib.contextmanager
 def using(executor):
-    """Run the block's evaluations on ``executor``; it is closed when the block ends."""
+    """Run the block's evaluations on ``executor``; it is closed when the block ends.
+
+    Args:
+      executor: a ``LocalExecutor`` or ``RayExecutor``; ``current()`` returns it inside the block.
+
+    Yields:
+      ``executor``.
+    """
     _CURRENT.append(executor)
     try:
         yield executor
@@ -87,11 +104,20 @@ def using(executor):
 
 
 def ray_available() -> bool:
+    """Whether Ray is installed (looked up without importing it)."""
     return importlib.util.find_spec("ray") is not None
 
 
 def check_available(kind: str) -> None:
-    """Raise ``ExecutorError`` (one line) if ``kind`` cannot run here; nothing is imported."""
+    """Check that executor ``kind`` can run here; nothing is imported.
+
+    Args:
+      kind: one of ``EXECUTORS``.
+
+    Raises:
+      ExecutorError: ``kind`` is not one of ``EXECUTORS``, or it is ``ray`` and Ray is not installed (one line,
+        with ``RAY_INSTALL_HINT``).
+    """
     if kind not in EXECUTORS:
         raise ExecutorError(f"executor: must be one of {', '.join(EXECUTORS)}, got {kind!r}")
     if kind == "ray" and not ray_available():
@@ -100,8 +126,23 @@ def check_available(kind: str) -> None:
 
 def make(kind: str, address: str | None = None, cpus_per_worker: int = 1, max_chunk_retries: int = 3,
          address_field: str = "--ray-address"):
-    """The executor ``kind`` names: ``local``, or ``ray`` connected to ``address`` (``HOST:PORT`` of a
-    running cluster's head; ``None`` starts a local Ray instance for the run)."""
+    """The executor ``kind`` names: ``local``, or ``ray`` connected to ``address``.
+
+    Args:
+      kind: one of ``EXECUTORS``.
+      address: ``ray`` only: ``HOST:PORT`` of a running cluster's head, ``"auto"``, or ``None`` (start a local
+        Ray instance for the run).
+      cpus_per_worker: ``ray`` only: CPUs of each worker actor (>= 1).
+      max_chunk_retries: ``ray`` only: how often a chunk whose worker died is sent again.
+      address_field: the option or config field that gave ``address``, named in error messages.
+
+    Returns:
+      A ``LocalExecutor`` or a started ``RayExecutor``.
+
+    Raises:
+      ExecutorError: ``kind`` is unknown or Ray is missing (``check_available``), or Ray cannot start or reach
+        the cluster (``RayExecutor``).
+    """
     check_available(kind)
     if kind == "local":
         return LocalExecutor()
@@ -123,7 +164,11 @@ def _faults():
 
 class ChunkWorker:
     """One Ray worker process (an actor, ``_actor_class``): evaluates the chunks sent to it with ``threads``
-    C MuJoCo threads."""
+    C MuJoCo threads.
+
+    Args:
+      threads: the C MuJoCo threads of this process (``TECVP_THREADS``; the actor's CPUs).
+    """
 
     def __init__(self, threads: int):
         from tecvp_jax import _xla
@@ -132,6 +177,12 @@ class ChunkWorker:
         os.environ["TECVP_THREADS"] = str(threads)  # read by backend_mujoco.thread_count, before its pool exists
 
     def identity(self) -> dict:
+        """What the driver checks before this worker gets work.
+
+        Returns:
+          ``pid``, ``node_ip``, ``hostname``, ``source_digest`` (of its tecvp-jax source) and ``versions`` (its
+          library versions, ``fingerprint.versions``).
+        """
         import ray
 
         from tecvp_jax.store import fingerprint
@@ -140,6 +191,7 @@ class ChunkWorker:
                 "source_digest": fingerprint.source_digest(), "versions": fingerprint.versions()}
 
     def run(self, fn, *args):
+        """``fn(*args)`` in this worker process (``fn`` a module-level function)."""
         return fn(*args)
 
 
@@ -175,8 +227,26 @@ class _Worker:
 
 
 class RayExecutor:
-    """Chunks as tasks of worker actors on the cluster at ``address`` (``HOST:PORT``; ``None``: a local Ray
-    instance started for this run and stopped at ``close``)."""
+    """Chunks as tasks of worker actors on the cluster at ``address``.
+
+    Connecting starts ``CPUs // cpus_per_worker`` workers (the cluster's CPUs); each takes work once it has
+    reported its identity.
+
+    Args:
+      address: ``HOST:PORT`` of the cluster's head, ``"auto"``, or ``None`` (a local Ray instance started for
+        this run and stopped at ``close``).
+      cpus_per_worker: CPUs (and C MuJoCo threads) of each worker actor, >= 1.
+      max_chunk_retries: how often a chunk whose worker died is sent again before the run stops.
+      address_field: the option or config field that gave ``address``, named in error messages.
+
+    Attributes:
+      retried_chunks: chunks sent again after their worker died.
+      replaced_workers: workers that died and were replaced.
+
+    Raises:
+      ExecutorError: nothing answers at ``address`` (``HOST:PORT``), Ray could not start or connect, or the
+        cluster has fewer CPUs than ``cpus_per_worker``.
+    """
 
     kind = "ray"
 
@@ -271,7 +341,23 @@ class RayExecutor:
     # ---------------------------------------------------------------- work
 
     def map(self, fn, items):
-        """Yield ``(tag, fn(item))`` for every ``(tag, item)`` of ``items``, as they finish."""
+        """Yield ``(tag, fn(item))`` for every ``(tag, item)`` of ``items``, as they finish.
+
+        Items are taken from ``items`` only when a worker has room (``IN_FLIGHT_PER_WORKER`` each); a chunk
+        whose worker died goes again, to another worker where there is one.
+
+        Args:
+          fn: a module-level function of one item.
+          items: ``(tag, item)`` pairs.
+
+        Yields:
+          ``(tag, fn(item))``, in any order.
+
+        Raises:
+          ExecutorError: a chunk lost its worker more than ``max_chunk_retries`` times, no worker is left, or a
+            new worker runs other library versions or other tecvp-jax source than the driver. An exception
+            that ``fn`` raised is raised as it was.
+        """
         import ray
 
         items = iter(items)
@@ -348,6 +434,7 @@ class RayExecutor:
                 "retried_chunks": self.retried_chunks, "replaced_workers": self.replaced_workers}
 
     def close(self) -> None:
+        """Kill every worker actor and shut Ray down in this process (a local instance stops)."""
         import ray
 
         for worker in self._workers + list(self._starting.values()):

@@ -24,6 +24,8 @@ OBJECTIVE_CLIP = 1e6  # objectives are clipped to this (non-finite ones set to i
 
 
 class Rung(NamedTuple):
+    """One rung of a race: the cumulative draws its gain sets have seen after it, and how many it evaluates."""
+
     draws: int  # draws every survivor of this rung has seen (cumulative)
     points: int  # gain sets evaluated at this rung
 
@@ -67,8 +69,15 @@ def rank_values(objective, shortfall, status) -> np.ndarray:
 
 
 def shortfall(scored, min_success_rate: float) -> np.ndarray:
-    """(G,) how far each gain set's worst scenario's success rate (``Scored.worst_scenario_success_rate``) is
-    below ``min_success_rate`` (0: it meets it)."""
+    """(G,) how far each gain set's worst scenario's success rate is below ``min_success_rate``.
+
+    Args:
+      scored: a ``scoring.Scored`` of G gain sets (its ``worst_scenario_success_rate``, (G,) in [0, 1]).
+      min_success_rate: the share of ok draws every scenario must reach, in [0, 1].
+
+    Returns:
+      (G,) float64 shortfalls >= 0 (0: the set meets the minimum).
+    """
     return np.maximum(0.0, min_success_rate - np.asarray(scored.worst_scenario_success_rate, np.float64))
 
 
@@ -117,7 +126,9 @@ def race(flat: np.ndarray, rungs: list[Rung], evaluate: Callable, score: Callabl
       min_success_rate: the share of ok draws every scenario must reach (the shortfall is below it).
 
     Returns:
-      ``Raced``.
+      ``Raced`` of the P gain sets: ``order`` puts the finalists first, then the sets eliminated at each
+      rung (the latest rung first), each group by its rank values at that rung (``rank_values``), ties by
+      index.
     """
     num = len(flat)
     objective, status = np.full(num, np.inf), np.zeros(num, np.int64)

@@ -45,7 +45,18 @@ class ReportError(TecvpError, ValueError):
 
 
 def bounded(path: str, max_bytes: int = MAX_BYTES) -> str:
-    """``path``, once its size is checked against ``max_bytes`` (a ``ReportError`` if larger)."""
+    """``path``, once its size is checked against ``max_bytes``.
+
+    Args:
+      path: an existing file.
+      max_bytes: the largest size allowed [bytes].
+
+    Returns:
+      ``path``.
+
+    Raises:
+      ReportError: the file is larger than ``max_bytes``.
+    """
     size = os.path.getsize(path)
     if size > max_bytes:
         raise ReportError(f"{path}: {size} bytes, more than the {max_bytes} a report reads")
@@ -54,6 +65,13 @@ def bounded(path: str, max_bytes: int = MAX_BYTES) -> str:
 
 def read_json(path: str, max_bytes: int = MAX_BYTES) -> dict:
     """The JSON object in ``path``, its size checked first.
+
+    Args:
+      path: a JSON file.
+      max_bytes: the largest size allowed [bytes].
+
+    Returns:
+      The parsed object.
 
     Raises:
       ReportError: larger than ``max_bytes``, not JSON, or not an object.
@@ -84,14 +102,31 @@ def _float(text) -> float:
 
 
 def provenance_records(folder: str) -> list[dict]:
-    """The records of ``folder``/provenance.json (none without one)."""
+    """The records of ``folder``/provenance.json.
+
+    Args:
+      folder: a run's output folder.
+
+    Returns:
+      Its ``records`` list; empty without a provenance.json.
+
+    Raises:
+      ReportError: provenance.json is too large, not JSON or not an object.
+    """
     path = os.path.join(folder, "provenance.json")
     return read_json(path).get("records", []) if os.path.isfile(path) else []
 
 
 def kinds_in(folder: str) -> list[str]:
-    """The kinds of finished run whose outputs ``folder`` holds, each with a page of its own: one of sweep,
-    tune, comparison or robustness (report.html), and compare (compare.html) where compare --out wrote here."""
+    """The kinds of finished run whose outputs ``folder`` holds, each with a page of its own.
+
+    Args:
+      folder: a folder.
+
+    Returns:
+      At most one of sweep, tune, comparison or robustness (report.html), in that order of precedence, then
+      compare (compare.html) where compare --out wrote here; empty for none.
+    """
     has = lambda name: os.path.isfile(os.path.join(folder, name))  # noqa: E731
     kinds = []
     if has("results.csv") and has("summary.json"):
@@ -109,6 +144,12 @@ def kinds_in(folder: str) -> list[str]:
 
 def kind_of(folder: str) -> str:
     """The kind of run whose report.html ``folder`` holds (``kinds_in``'s first).
+
+    Args:
+      folder: a folder.
+
+    Returns:
+      One of ``KINDS``.
 
     Raises:
       ReportError: ``folder`` holds no finished run.
@@ -262,7 +303,18 @@ def _wilson_cell(ok: int, draws: int) -> str:
 
 
 def sweep_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
-    """(title, sections) of the sweep in ``folder``."""
+    """(title, sections) of the sweep in ``folder`` (results.csv, summary.json).
+
+    Args:
+      folder: the run's output folder.
+
+    Returns:
+      (page title, ``report.html.Section`` list).
+
+    Raises:
+      ReportError: summary.json, results.csv or provenance.json is too large or unreadable, or results.csv has
+        no rows.
+    """
     summary = read_json(os.path.join(folder, "summary.json"))
     rows = _csv_rows(os.path.join(folder, "results.csv"))
     if not rows:
@@ -450,7 +502,17 @@ def _population_layout(rows: list[dict]):
 
 
 def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
-    """(title, sections) of the tune in ``folder``."""
+    """(title, sections) of the tune in ``folder`` (best_gains.json, the histories, population.csv).
+
+    Args:
+      folder: the run's output folder.
+
+    Returns:
+      (page title, ``report.html.Section`` list).
+
+    Raises:
+      ReportError: a file of the tune is too large or unreadable.
+    """
     doc = read_json(os.path.join(folder, "best_gains.json"))
     histories = _histories(folder)
     source = doc.get("source") or {}
@@ -617,7 +679,17 @@ def _robustness_part(doc: dict, label: str, replay_prefix: str = "") -> list[pag
 
 
 def robustness_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
-    """(title, sections) of the robustness run in ``folder`` (one gains file)."""
+    """(title, sections) of the robustness run in ``folder`` (one gains file).
+
+    Args:
+      folder: the run's output folder.
+
+    Returns:
+      (page title, ``report.html.Section`` list).
+
+    Raises:
+      ReportError: robustness.json or provenance.json is too large or unreadable.
+    """
     doc = read_json(os.path.join(folder, "robustness.json"))
     label = os.path.basename(os.path.normpath(folder))
     statuses = [s for s in _STATUS_ORDER if s == "ok" or any(e["status"] == s for e in doc.get("failing_draws", []))]
@@ -628,7 +700,17 @@ def robustness_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
 
 
 def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
-    """(title, sections) of a comparison in ``folder``: the table of gains files, then each one's robustness."""
+    """(title, sections) of a comparison in ``folder``: the table of gains files, then each one's robustness.
+
+    Args:
+      folder: the run's output folder.
+
+    Returns:
+      (page title, ``report.html.Section`` list).
+
+    Raises:
+      ReportError: comparison.json, a robustness.json or provenance.json is too large or unreadable.
+    """
     from bokeh.layouts import gridplot
     from bokeh.models import ColumnDataSource, FactorRange
 
@@ -686,8 +768,19 @@ def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
 
 
 def compare_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
-    """(title, sections) of ``tecvp compare``'s compare.json in ``folder``: the gains element by element
-    against the reference, then both re-simulated."""
+    """(title, sections) of ``tecvp compare``'s compare.json in ``folder``.
+
+    The gains element by element against the reference, then both re-simulated.
+
+    Args:
+      folder: the run's output folder.
+
+    Returns:
+      (page title, ``report.html.Section`` list).
+
+    Raises:
+      ReportError: compare.json or provenance.json is too large or unreadable.
+    """
     from bokeh.layouts import gridplot
     from bokeh.models import ColumnDataSource, FactorRange
 
@@ -752,13 +845,26 @@ _SUBTITLES = {"sweep": "tecvp sweep: every gain set on every scenario and draw, 
 
 
 def page_name(kind: str) -> str:
-    """The file a report of ``kind`` goes to: compare.html beside compare.md, report.html beside report.md."""
+    """The file a report of ``kind`` goes to: compare.html beside compare.md, report.html beside report.md.
+
+    Args:
+      kind: one of ``KINDS``.
+
+    Returns:
+      The file name.
+    """
     return COMPARE_HTML if kind == "compare" else REPORT
 
 
 def write(folder: str, kind: str | None = None) -> str:
-    """Write the report of the run of ``kind`` (default ``kind_of(folder)``) in ``folder``: report.html, or
-    compare.html for ``tecvp compare``'s compare.json. Returns the path written.
+    """Write the report of the run of ``kind`` in ``folder``: report.html, or compare.html for compare.json.
+
+    Args:
+      folder: the run's output folder.
+      kind: one of ``KINDS``; None: ``kind_of(folder)``.
+
+    Returns:
+      The path written.
 
     Raises:
       ReportError: no known run in ``folder``, or a file of it unreadable or not what its run writes.

@@ -54,7 +54,23 @@ def _applicable(value):
 
 
 def objective_terms(metrics: dict, spec: dict) -> dict:
-    """Weighted terms of one rollout's (or a batch's) metrics, and their sum under ``"total"``."""
+    """Weighted terms of one rollout's (or a batch's) metrics, and their sum under ``"total"``.
+
+    Args:
+      metrics: metric name -> value of ``sim/metrics.py``: scalars of one rollout, or arrays of one shape
+        (e.g. (R,)) of a batch. Reads ``x_rmse_m``, ``z_rmse_m`` [m], ``roll_max_abs_rad``,
+        ``pitch_max_abs_rad`` [rad], ``torque_rms_nm`` [N m], ``active_wheel_min_fz_n``,
+        ``passive_wheel_fz_min_n``, ``passive_wheel_fz_max_n`` [N], ``active_wheel_contact_fraction``,
+        ``survival_fraction`` (fractions), ``fell`` and ``nonfinite`` (bool).
+      spec: the objective spec (the keys of ``DEFAULT_SPEC``): ``weights`` (term -> weight),
+        ``active_wheel_min_force_n`` (F_min_target [N], > 0), ``passive_wheel_band_n`` ([lo, hi] [N], > 0)
+        and ``fall_penalty``.
+
+    Returns:
+      term name -> ``jnp`` value of the metrics' shape, for every name of ``WEIGHT_TERMS``, ``"fall"`` and
+      ``"total"`` (the sum of the others). A term whose value is not finite (its criterion did not apply:
+      NaN metrics) is 0.
+    """
     w = spec["weights"]
     target = spec["active_wheel_min_force_n"]
     lo, hi = spec["passive_wheel_band_n"]
@@ -76,13 +92,29 @@ def objective_terms(metrics: dict, spec: dict) -> dict:
 
 
 def term_weights(spec: dict) -> dict:
-    """The weight of every term (the fall term's is ``fall_penalty``)."""
+    """The weight of every term (the fall term's is ``fall_penalty``).
+
+    Args:
+      spec: the objective spec (``DEFAULT_SPEC``'s keys).
+
+    Returns:
+      term name -> weight, for every name of ``WEIGHT_TERMS`` and ``"fall"``.
+    """
     return {**{k: spec["weights"][k] for k in WEIGHT_TERMS}, "fall": spec["fall_penalty"]}
 
 
 def unweighted_terms(metrics: dict, spec: dict) -> dict:
-    """What each weight multiplies (``objective_terms`` with every weight and the fall penalty 1), in the
-    quantity's own unit (``TERM_QUANTITIES``); a term that does not apply is 0, as in the objective."""
+    """What each weight multiplies: ``objective_terms`` with every weight and the fall penalty 1.
+
+    Args:
+      metrics: metric name -> value (scalars or arrays of one shape), as for ``objective_terms``.
+      spec: the objective spec; only its force target and band are used, not its weights.
+
+    Returns:
+      term name -> value of the metrics' shape, for every name of ``WEIGHT_TERMS`` and ``"fall"`` (no
+      ``"total"``), in the quantity's own unit (``TERM_QUANTITIES``: m, rad, N m or dimensionless); a term
+      that does not apply is 0, as in the objective.
+    """
     ones = {**spec, "weights": {k: 1.0 for k in WEIGHT_TERMS}, "fall_penalty": 1.0}
     terms = objective_terms(metrics, ones)
     terms.pop("total")
@@ -90,12 +122,29 @@ def unweighted_terms(metrics: dict, spec: dict) -> dict:
 
 
 def status_codes(metrics: dict) -> np.ndarray:
-    """Each rollout's status code (index into ``STATUSES``), as the compiled program decided it."""
+    """Each rollout's status code (index into ``STATUSES``), as the compiled program decided it.
+
+    Args:
+      metrics: metric name -> value; reads ``"status"`` (int codes, e.g. (R,)).
+
+    Returns:
+      The codes as int64, of ``metrics["status"]``'s shape.
+    """
     return np.asarray(metrics["status"], np.int64)
 
 
 def rank_order(objective: np.ndarray, status: np.ndarray) -> np.ndarray:
-    """Indices best first: every ok gain set before any fallen one, non-finite last; then by objective,
-    ties by index (a stable, deterministic order)."""
+    """Indices of gain sets best first: by status code, then objective, then index.
+
+    Status codes order by severity (``STATUSES``: every ok gain set first, non-finite last); a non-finite
+    objective ranks as +inf. The order is deterministic (ties by index).
+
+    Args:
+      objective: (G,) objective of each gain set (lower is better).
+      status: (G,) int status code of each gain set (index into ``STATUSES``).
+
+    Returns:
+      (G,) int indices into the gain sets, best first.
+    """
     objective = np.where(np.isfinite(objective), objective, np.inf)
     return np.lexsort((np.arange(len(objective)), objective, status))

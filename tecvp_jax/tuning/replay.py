@@ -62,10 +62,21 @@ def _json_block(section: dict) -> dict:
 
 
 def read_perturbations(path: str, robot=None) -> pert.PerturbationSpec:
-    """The perturbation spec of ``path`` (module docstring); ``ReplayError`` with one line if it has none or
-    a bad one. A config that ``extends`` a recipe gives the merged section; one that says
-    ``scale_with_robot: true`` is scaled to ``robot`` (a ``Robot``; None: the paper's, as written), as a run
-    of that config on that robot draws it."""
+    """The perturbation spec of ``path`` (see the module docstring for the files it reads).
+
+    A config that ``extends`` a recipe gives the merged section; one that says ``scale_with_robot: true`` is
+    scaled to ``robot``, as a run of that config on that robot draws it.
+
+    Args:
+      path: a YAML config or perturbations file, or a ``.json`` output of a perturbed run.
+      robot: a ``Robot`` to scale to; None: the paper robot's ranges, as written.
+
+    Returns:
+      The ``PerturbationSpec``.
+
+    Raises:
+      ReplayError: the file cannot be read, has no perturbations section, or a bad one (one line).
+    """
     try:
         if str(path).lower().endswith(".json"):
             raw = config_lib.read_json_file(path, "JSON output of a perturbed run")
@@ -104,7 +115,20 @@ def _number(text: str):
 
 
 def perturb_spec(text: str, seed: int = 0) -> pert.PerturbationSpec:
-    """The one-sample spec of ``--perturb KEY=VALUE,...`` with ``--seed`` ``seed`` (module docstring)."""
+    """The one-sample spec of ``--perturb KEY=VALUE,...`` with ``--seed`` ``seed`` (module docstring).
+
+    Args:
+      text: comma-separated ``KEY=VALUE`` items, KEY one of ``PERTURB_KEYS``, VALUE in the unit its name ends
+        with (_m, _kg, _steps, ...; a bare factor otherwise).
+      seed: the spec's seed.
+
+    Returns:
+      A ``PerturbationSpec`` of 1 sample with every given key fixed at its value.
+
+    Raises:
+      ReplayError: an item that is not KEY=VALUE, an unknown or repeated key, or a value (or seed) the
+        ``Perturbations`` model refuses.
+    """
     section: dict = {"samples": 1, "seed": seed}
     given = []
     for item in text.split(","):
@@ -133,15 +157,30 @@ def perturb_spec(text: str, seed: int = 0) -> pert.PerturbationSpec:
 # ---------------------------------------------------------------- failing draws
 
 def scenario_label(name: str, variant: str | None, slope_deg: float) -> str:
-    """``tripod``, or ``wheeled_slope/all 10 deg`` for the sloped scenario."""
+    """``tripod``, or ``wheeled_slope/all 10 deg`` for the sloped scenario.
+
+    Args:
+      name: the scenario's name.
+      variant: its variant, or None.
+      slope_deg: its slope [deg], shown for ``wheeled_slope`` only.
+
+    Returns:
+      The label.
+    """
     label = name + (f"/{variant}" if variant else "")
     return label + (f" {slope_deg:g} deg" if name == "wheeled_slope" else "")
 
 
 def failing_draws(rollouts: list[dict]) -> list[dict]:
-    """The entries of ``rollouts`` (dicts with scenario_index, scenario, variant, slope_deg, draw, status: a
-    status name or code) whose status is not ok, as {scenario_index, scenario, variant, slope_deg, draw,
-    status}, in their order (scenario_index: the rollout's scenario in its config's list)."""
+    """The entries of ``rollouts`` whose status is not ok, in their order.
+
+    Args:
+      rollouts: dicts with scenario_index (the rollout's scenario in its config's list), scenario, variant,
+        slope_deg [deg], draw and status (a status name or code).
+
+    Returns:
+      {scenario_index, scenario, variant, slope_deg, draw, status (name)} per failing rollout.
+    """
     out = []
     for r in rollouts:
         status = r["status"] if isinstance(r["status"], str) else obj.STATUSES[int(r["status"])]
@@ -153,8 +192,15 @@ def failing_draws(rollouts: list[dict]) -> list[dict]:
 
 
 def failing_text(failing: list[dict], shown: int = FAILING_SHOWN) -> str:
-    """``wheeled_slope/all 10 deg: 7 (nonfinite), 12 (fell); tripod: 3 (fell)``, the first ``shown`` draws,
-    then ``... and N more``; ``none`` when every draw ended ok."""
+    """``wheeled_slope/all 10 deg: 7 (nonfinite), 12 (fell); tripod: 3 (fell)``: the failing draws as one line.
+
+    Args:
+      failing: ``failing_draws`` entries.
+      shown: the draws named before ``... and N more``.
+
+    Returns:
+      The line; ``none`` when every draw ended ok.
+    """
     if not failing:
         return "none"
     groups: dict = {}
@@ -166,15 +212,28 @@ def failing_text(failing: list[dict], shown: int = FAILING_SHOWN) -> str:
 
 
 def gains_option(gains_file: str) -> str:
-    """``--gain-set NAME`` for a named gain set (a bare name, not a .json path), else ``--gains FILE``: how a
-    replay line names the gains a robustness document records."""
+    """How a replay line names the gains a robustness document records.
+
+    Args:
+      gains_file: the document's ``gains_file``: a path, or the bare name of a gain set.
+
+    Returns:
+      ``--gain-set NAME`` for a named gain set (a bare name, not a .json path), else ``--gains FILE``.
+    """
     named = os.path.basename(gains_file) == gains_file and not gains_file.endswith(".json")
     return f"--gain-set {gains_file}" if named else f"--gains {gains_file}"
 
 
 def reference_option(reference: str, controller: str) -> str:
-    """``--gain-set NAME`` for a sweep's reference that is one of ``controller``'s named gain sets, else
-    ``--gains FILE``."""
+    """How a replay line names a sweep's reference.
+
+    Args:
+      reference: the config's ``reference``.
+      controller: ``tecvp`` or ``vmc``.
+
+    Returns:
+      ``--gain-set NAME`` where it is one of ``controller``'s named gain sets, else ``--gains FILE``.
+    """
     from tecvp_jax.control import gains as gains_lib
 
     named = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
@@ -183,9 +242,19 @@ def reference_option(reference: str, controller: str) -> str:
 
 def replay_command(entry: dict, scenario: dict, backend: str, perturbations_file: str, gains_option: str,
                    controller: str = "tecvp") -> str:
-    """The ``tecvp simulate`` line that replays the failing draw ``entry`` (``failing_draws``) of the
-    scenario ``scenario`` (``config.Scenario.as_dict()``), with ``gains_option`` (``--gains FILE`` or
-    ``--gain-set NAME``)."""
+    """The ``tecvp simulate`` line that replays the failing draw ``entry`` of the scenario ``scenario``.
+
+    Args:
+      entry: a ``failing_draws`` entry.
+      scenario: the scenario entry (``config.Scenario.as_dict()``).
+      backend: ``mjx`` or ``mujoco``.
+      perturbations_file: the file that holds the draws' spec, as the line names it.
+      gains_option: ``--gains FILE`` or ``--gain-set NAME``.
+      controller: ``tecvp`` or ``vmc``.
+
+    Returns:
+      The command line.
+    """
     parts = ["tecvp simulate", scenario["name"]]
     if controller != "tecvp":
         parts += ["--controller", controller]
@@ -208,8 +277,19 @@ _DRAW_FIELDS = {"push.force_n": ("push_force_n", "push_direction_rad"), "push.du
 
 
 def draw_values(spec: pert.PerturbationSpec, draw: pert.Perturbation, draw_index: int) -> dict:
-    """The values draw ``draw_index`` (``draw``) of ``spec`` took for the keys ``spec`` sets (SI units; the
-    rough ground as its roughness and wavelength, not its heights), for metrics.json."""
+    """The values draw ``draw_index`` of ``spec`` took for the keys ``spec`` sets, for metrics.json.
+
+    Values are in SI units; the rough ground is given as its roughness and wavelength, not its heights; float32
+    values as their shortest decimal.
+
+    Args:
+      spec: the perturbation spec.
+      draw: its draw ``draw_index`` (a ``Perturbation``).
+      draw_index: the draw's index.
+
+    Returns:
+      Draw field name -> a number or a list.
+    """
     import numpy as np
 
     out = {}
@@ -226,7 +306,14 @@ def draw_values(spec: pert.PerturbationSpec, draw: pert.Perturbation, draw_index
 
 
 def events_text(events: dict) -> str:
-    """One line of a rollout's events (``sim/events.py``): ``push 0.1-0.15 s, first joint stop -, ...``."""
+    """One line of a rollout's events (``sim/events.py``): ``push 0.1-0.15 s, first joint stop -, ...``.
+
+    Args:
+      events: the rollout's events (times in s, None where it did not happen).
+
+    Returns:
+      The line.
+    """
     def at(t, name=None):
         return "-" if t is None else f"{t:g} s" + (f" ({name})" if name else "")
 

@@ -53,14 +53,31 @@ REPORTED_METRICS = ("objective", "x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pi
 # that delivers the torques 0-2 ms late, up to 15 kg of payload anywhere within 10 cm of the centre, ground
 # from wet rock to dry regolith, and a 100 N shove for 0.1 s sometime in the gait.
 class RobustnessError(TecvpError, ValueError):
+    """A robustness config or option that cannot be used (one line)."""
     pass
 
 
 def load_setup(config_path: str | None, samples: int | None, backend: str | None, robot_path: str | None = None,
                any_robot: bool = False):
-    """(config, sha256) of the robustness run: the file's, or ``defaults.default_robustness_config()``; ``samples`` and ``backend``
-    override the config's, ``robot_path`` (``--robot``) its robot. A config without perturbations gets the default
-    set, carried over to the robot (``defaults.scaled_perturbations``)."""
+    """(config, sha256) of the robustness run: the file's, or ``defaults.default_robustness_config()``.
+
+    A config without perturbations gets the default set, carried over to the robot
+    (``defaults.scaled_perturbations``); its ``tune:`` section is dropped.
+
+    Args:
+      config_path: a config file (``extends:`` applied), or None for the default config.
+      samples: draws per scenario and slope in place of the config's ``perturbations.samples``, or None.
+      backend: ``mjx`` or ``mujoco`` in place of the config's, or None.
+      robot_path: a robot file (``--robot``) in place of the config's robot, or None.
+      any_robot: accept gains files the config names that were tuned for another robot (``--any-robot``).
+
+    Returns:
+      (validated ``Config``, its sha256: the file's, or that of the default config's canonical text).
+
+    Raises:
+      RobustnessError: the config cannot be read, is not a non-empty mapping, or does not validate with the
+        overrides (its robot file included).
+    """
     import hashlib
 
     default_ranges = config_path is None
@@ -99,7 +116,14 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
 
 
 def search_spec(spec: pert.PerturbationSpec) -> pert.PerturbationSpec:
-    """``spec`` with its latency range widened to the delay search's (one program for every part)."""
+    """``spec`` with its latency range widened to the delay search's (one program for every part).
+
+    Args:
+      spec: the run's perturbation spec.
+
+    Returns:
+      The spec with ``latency_steps`` from its low end (0 without one) to at least ``MAX_DELAY_STEPS``.
+    """
     ranges = dict(spec.ranges)
     low = ranges["latency_steps"].low if "latency_steps" in ranges else 0.0
     high = max(ranges["latency_steps"].high if "latency_steps" in ranges else 0.0, MAX_DELAY_STEPS)
@@ -108,10 +132,21 @@ def search_spec(spec: pert.PerturbationSpec) -> pert.PerturbationSpec:
 
 
 def axis_specs(spec: pert.PerturbationSpec, samples: int = AXIS_SAMPLES) -> dict:
-    """Per key of ``spec`` (the push as one): a spec of ``samples`` draws with that key alone, at the high end
-    of its range (the push's force and duration high, its start in the middle of its range); and, as
-    ``KEY@low``, at the low end where the range has one (friction, strength and scale factors are harsher
-    there). None with ``samples`` 0."""
+    """Per key of ``spec`` (the push as one): a spec of ``samples`` draws with that key alone at one end of its range.
+
+    The key alone is at the high end of its range (the push's force and duration high, its start in the middle of
+    its range); as ``KEY@low``, at the low end where the range has one (friction, strength and scale factors are
+    harsher there). ``terrain_roughness_m`` carries ``terrain_wavelength_m``'s high end along and is left out at a
+    roughness of 0.
+
+    Args:
+      spec: the run's perturbation spec.
+      samples: draws per key (the rest of its randomness: noise, directions); 0 for none.
+
+    Returns:
+      KEY or ``KEY@low`` -> (its value, or the push's {force_n, duration_s, time_s}; its ``PerturbationSpec``);
+      empty with ``samples`` 0.
+    """
     out = {}
     if samples == 0:
         return out
@@ -165,8 +200,20 @@ def _stats(values, alpha, smaller_is_worse=False):
 
 
 def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS_SAMPLES) -> dict:
-    """Every part above for the gains of ``gains_path``; returns the ``robustness.json`` document (without
-    provenance)."""
+    """Every part of the module's list for one gain set; the ``robustness.json`` document (without provenance).
+
+    Args:
+      gains_path: the gains file's path, or the name of a gain set; recorded as ``gains_file`` (absolute where
+        the file exists).
+      cfg: the run's config (``load_setup``).
+      gains: the gain set (the ``cfg.controller``'s gains).
+      axis_samples: draws per key of the one-at-a-time part (``axis_specs``).
+
+    Returns:
+      The document (schema ``tecvp-robustness/1``): success rate and status counts over the draws, failing draws,
+      per-scenario rows, metric statistics (mean, CVaR, worst), the delay margin [ms] and scan, the stance gain
+      margin (factors) and scan, per-axis outcomes, analytic margins and the rollouts run.
+    """
     spec = cfg.perturbation_spec
     wide = search_spec(spec)
     axes = axis_specs(spec, axis_samples)
@@ -309,7 +356,14 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
 
 
 def render(doc: dict) -> str:
-    """report.md of a robustness document."""
+    """report.md of a robustness document.
+
+    Args:
+      doc: a ``run`` document (with its ``provenance``, if any).
+
+    Returns:
+      The Markdown text.
+    """
     def fmt(v, digits=4):
         if v is None or (isinstance(v, float) and not math.isfinite(v)):
             return "-"
@@ -367,8 +421,16 @@ def render(doc: dict) -> str:
 
 
 def failing_lines(doc: dict) -> list[str]:
-    """The report's line of failing draws (scenario, slope: draw index (status)) and the command that
-    replays the first one from the report's folder (its robustness.json holds the draws' spec)."""
+    """The report's line of failing draws (scenario, slope: draw index (status)) and the command that replays the first.
+
+    The command runs from the report's folder (its robustness.json holds the draws' spec).
+
+    Args:
+      doc: a ``run`` document.
+
+    Returns:
+      One line, or two with a failing draw.
+    """
     failing = doc["failing_draws"]
     lines = [f"- failing draws: {replay.failing_text(failing)}"]
     if failing:
@@ -380,7 +442,14 @@ def failing_lines(doc: dict) -> list[str]:
 
 
 def labels_of(paths: list[str]) -> list[str]:
-    """A short, unique name per gains file: its stem, or its folder's name for a ``best_gains.json``."""
+    """A short, unique name per gains file: its stem, or its folder's name for a ``best_gains.json``.
+
+    Args:
+      paths: the gains files.
+
+    Returns:
+      One label per path, in order; a repeated name gets ``-2``, ``-3``, ...
+    """
     out = []
     for path in paths:
         stem = os.path.splitext(os.path.basename(path))[0]
@@ -393,7 +462,15 @@ def labels_of(paths: list[str]) -> list[str]:
 
 
 def comparison(docs: list[dict]) -> dict:
-    """Several gain sets' robustness on the same draws, side by side."""
+    """Several gain sets' robustness on the same draws, side by side.
+
+    Args:
+      docs: ``run`` documents with a ``label``, of the same config and draws.
+
+    Returns:
+      The comparison document (schema ``tecvp-robustness-comparison/1``): the first document's config, backend and
+      draws, and one row per document.
+    """
     rows = []
     for doc in docs:
         x = doc["metrics"]["x_rmse_m"]
@@ -412,6 +489,14 @@ def comparison(docs: list[dict]) -> dict:
 
 
 def render_comparison(table: dict) -> str:
+    """comparison.md of a comparison document.
+
+    Args:
+      table: a ``comparison`` document.
+
+    Returns:
+      The Markdown text.
+    """
     def fmt(v, digits=4):
         return "-" if v is None else f"{v:.{digits}g}"
 
@@ -438,7 +523,14 @@ def render_comparison(table: dict) -> str:
 
 
 def scenario_name(row: dict) -> str:
-    """``wheeled_slope/all 8 deg``, ``tripod``."""
+    """A scenario row's label: ``wheeled_slope/all 8 deg``, ``tripod``.
+
+    Args:
+      row: a ``per_scenario`` row (scenario, variant, slope_deg).
+
+    Returns:
+      The label (``replay.scenario_label``).
+    """
     return replay.scenario_label(row["scenario"], row.get("variant"), row["slope_deg"])
 
 
@@ -473,8 +565,22 @@ def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
 
 def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Config, sha: str, argv=None,
                     axis_samples: int = AXIS_SAMPLES) -> list[dict]:
-    """``run`` on every (path, gains) of ``files``: the documents, each with its ``label`` and a provenance
-    block (the config's sha256 and seed, the gains file's sha256 or, for a named set, its values')."""
+    """``run`` on every (path, gains) of ``files``: the documents, each with its ``label`` and a provenance block.
+
+    The provenance holds the config's sha256 and seed, and the gains file's sha256 or, for a named set, its
+    values'.
+
+    Args:
+      files: (path or name, gains) pairs.
+      labels: one label per pair (``labels_of``).
+      cfg: the run's config.
+      sha: the config's sha256.
+      argv: the command line, for the provenance.
+      axis_samples: draws per key of the one-at-a-time part.
+
+    Returns:
+      The documents, in the order of ``files``.
+    """
     from tecvp_jax.store import provenance
     from tecvp_jax.store.gains_io import gains_to_dict
     from tecvp_jax.tuning import executor as executor_lib
@@ -492,10 +598,17 @@ def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Confi
 
 
 def write_outputs(folder: str, docs: list[dict], paths: list[str]) -> None:
-    """Into ``folder``: per document (of the gains file in ``paths``, the same order) robustness.json,
-    report.md, report.html and robustness.png, in ``folder`` itself for one document and in a sub-folder named by its
-    label for several; with several, comparison.json, comparison.md and report.html beside them. Each folder gets its
-    provenance record."""
+    """Write the documents' files into ``folder``, each folder with its provenance record.
+
+    Per document: robustness.json, report.md, report.html and robustness.png, in ``folder`` itself for one document
+    and in a sub-folder named by its label for several; with several, comparison.json, comparison.md and
+    report.html beside them.
+
+    Args:
+      folder: the output folder.
+      docs: ``run_gains_files`` documents.
+      paths: their gains files, in the same order.
+    """
     from tecvp_jax.report import robustness_plots
     from tecvp_jax.store import provenance
     from tecvp_jax.store.atomic import write_json

@@ -44,14 +44,20 @@ CVAR_TRACKING = ("x_rmse_m", "z_rmse_m")  # per scenario: their CVaR over the dr
 class Scored:
     """A set of evaluated gain sets, scored and ranked (shared by sweep, tune and compare).
 
-    Per scenario (``scenarios``: each config entry at each of its slopes, ordered by entry and slope) it
-    holds (G, S) arrays: ``scenario_objective`` (the draws reduced by ``objective.aggregate``; without
-    perturbations the one rollout's objective), ``scenario_success_rate`` and ``scenario_cvar`` (name ->
-    the CVaR of that metric over the draws, at ``aggregate.alpha``; without perturbations the rollout's own
-    value). A gain set's
-    ``objective`` combines its scenarios by ``objective.scenario_aggregate`` (``risk.combine_scenarios``);
+    Per scenario (``scenarios``: each config entry at each of its slopes, ordered by entry and slope) it holds
+    (G, S) arrays: ``scenario_objective`` (the draws reduced by ``objective.aggregate``; without perturbations the
+    one rollout's objective), ``scenario_success_rate`` and ``scenario_cvar`` (name -> the CVaR of that metric over
+    the draws, at ``aggregate.alpha``; without perturbations the rollout's own value). A gain set's ``objective``
+    ((G,)) combines its scenarios by ``objective.scenario_aggregate`` (``risk.combine_scenarios``);
     ``success_rate`` is over all its rollouts, ``worst_scenario_success_rate`` the lowest scenario's, which
-    ``min_success_rate`` is held against."""
+    ``min_success_rate`` is held against. ``status`` (G,) is the worst rollout's status code, ``rank_status`` the
+    same with 0 for a perturbed set that meets ``min_success_rate``; ``margins`` are ``stance_margins``.
+
+    Args:
+      cfg: the config the gain sets were evaluated under (its scenarios, slopes, objective and perturbations).
+      flat: (G, n) full flat gains of the evaluated gain sets.
+      evaluation: their ``Evaluation`` (R rollouts).
+    """
 
     def __init__(self, cfg: Config, flat: np.ndarray, evaluation: ev.Evaluation):
         self.cfg, self.flat, self.evaluation = cfg, np.asarray(flat, np.float64), evaluation
@@ -99,8 +105,15 @@ class Scored:
                                                 o.scenario_aggregate)
 
     def scenario_table(self, g: int) -> list[dict]:
-        """Gain set ``g``'s scenarios: {scenario, variant, slope_deg, weight, success_rate, objective,
-        cvar_x_rmse_m, cvar_z_rmse_m}, in the order of ``scenarios``."""
+        """Gain set ``g``'s scenarios, in the order of ``scenarios``.
+
+        Args:
+          g: the gain set's row.
+
+        Returns:
+          One JSON-ready dict per scenario: scenario, variant, slope_deg, weight, success_rate, objective,
+          cvar_x_rmse_m [m], cvar_z_rmse_m [m].
+        """
         return [{"scenario": s.name, "variant": s.variant, "slope_deg": s.slope_deg, "weight": s.weight,
                  "success_rate": clean(self.scenario_success_rate[g, k]),
                  "objective": clean(self.scenario_objective[g, k]),
@@ -108,6 +121,17 @@ class Scored:
                 for k, s in enumerate(self.scenarios)]
 
     def order(self, candidates=None) -> np.ndarray:
+        """Gain sets best first.
+
+        With perturbations by ``risk.rank_order`` (the sets whose worst scenario meets ``min_success_rate`` first, by
+        objective); else by ``objective.rank_order`` (status, then objective); ties by position.
+
+        Args:
+          candidates: the gain sets to rank, indices into the rows; None: every row.
+
+        Returns:
+          (k,) int indices into the rows, best first.
+        """
         candidates = np.arange(self.num) if candidates is None else np.asarray(candidates)
         if self.perturbed:
             return candidates[risk.rank_order(self.objective[candidates],
@@ -116,13 +140,28 @@ class Scored:
         return candidates[obj.rank_order(self.objective[candidates], self.status[candidates])]
 
     def meets_success_rate(self, g: int) -> bool:
-        """Whether gain set ``g`` reaches the config's min_success_rate on every scenario (always true without
-        perturbations)."""
+        """Whether gain set ``g`` reaches the config's min_success_rate on every scenario.
+
+        Args:
+          g: the gain set's row.
+
+        Returns:
+          True without perturbations; else whether its worst scenario's success rate is >= the minimum (1e-12 of
+          tolerance).
+        """
         return (not self.perturbed
                 or self.worst_scenario_success_rate[g] >= self.cfg.objective.min_success_rate - 1e-12)
 
     def rollouts_of(self, g: int) -> list[dict]:
-        """Per-rollout metrics of gain set ``g``: one entry per scenario and slope."""
+        """Per-rollout metrics of gain set ``g``: one entry per scenario, slope and draw.
+
+        Args:
+          g: the gain set's row.
+
+        Returns:
+          JSON-ready dicts: scenario, variant, slope_deg, status, objective, draw (with perturbations) and every
+          ``METRIC_COLUMNS`` metric (SI units, as the metric names say).
+        """
         e = self.evaluation
         out = []
         for i in np.flatnonzero(e.gain_set == g):
@@ -137,8 +176,16 @@ class Scored:
 
 
 def stance_margins(cfg, flat: np.ndarray) -> dict:
-    """Routh margins (``control.stability``) of every gain set's stance gains on the nominal robot's mass;
-    NaN for VMC, which has no TeCVP stance loop."""
+    """Routh margins (``control.stability``) of every gain set's stance gains on the nominal robot's mass.
+
+    Args:
+      cfg: the config (controller, layout and robot).
+      flat: (G, n) full flat gains.
+
+    Returns:
+      ``MARGIN_COLUMNS`` name -> (G,) float64 margin (dimensionless; stable above 1); NaN for VMC, which has no
+      TeCVP stance loop.
+    """
     n = len(flat)
     if cfg.controller != "tecvp":
         return {k: np.full(n, np.nan) for k in MARGIN_COLUMNS}
@@ -147,7 +194,14 @@ def stance_margins(cfg, flat: np.ndarray) -> dict:
 
 
 def perturbation_summary(spec) -> dict | None:
-    """The perturbation spec as JSON: samples, seed and each key's [low, high]."""
+    """The perturbation spec as JSON: samples, seed and each key's [low, high].
+
+    Args:
+      spec: a ``PerturbationSpec``, or None.
+
+    Returns:
+      The dict, or None for None.
+    """
     if spec is None:
         return None
     return {"samples": spec.samples, "seed": spec.seed, "ranges": {k: [r.low, r.high] for k, r in spec.ranges}}
@@ -155,7 +209,22 @@ def perturbation_summary(spec) -> dict | None:
 
 def gains_document(cfg: Config, flat: np.ndarray, scored: Scored, g: int, sha: str, seed, source: dict,
                    argv=None) -> dict:
-    """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``."""
+    """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``.
+
+    Args:
+      cfg: the config the gain set was scored under.
+      flat: (n,) its full flat gains.
+      scored: the ``Scored`` holding it.
+      g: its row in ``scored``.
+      sha: the config's sha256.
+      seed: the seed recorded (the sampler's or the tune's).
+      source: the ``source`` block: which command and which choice made it.
+      argv: the command line, for the provenance.
+
+    Returns:
+      The JSON-ready document: the gains, objective (with terms and per-scenario table), stability margins,
+      perturbations, per-rollout metrics, scenarios, slopes [deg] and provenance fields.
+    """
     gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
     prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record(),
                              robot=cfg.robot_value)
@@ -186,7 +255,15 @@ def gains_document(cfg: Config, flat: np.ndarray, scored: Scored, g: int, sha: s
 
 
 def fmt(value, digits=4):
-    """A number as the reports show it: 4 significant digits, "-" for none or a non-finite value, yes/no."""
+    """A number as the reports show it: ``digits`` significant digits, "-" for none or a non-finite value, yes/no.
+
+    Args:
+      value: a number, bool or None.
+      digits: significant digits of a float.
+
+    Returns:
+      The text; an integer is shown whole.
+    """
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     if isinstance(value, (bool, np.bool_)):
@@ -197,14 +274,34 @@ def fmt(value, digits=4):
 
 
 def success_fields(scored: Scored, g: int) -> dict:
-    """A perturbed gain set's success rate over all its rollouts and on its worst scenario."""
+    """A perturbed gain set's success rate over all its rollouts and on its worst scenario.
+
+    Args:
+      scored: a perturbed ``Scored``.
+      g: the gain set's row.
+
+    Returns:
+      {success_rate, worst_scenario_success_rate}, shares in [0, 1].
+    """
     return {"success_rate": clean(scored.success_rate[g]),
             "worst_scenario_success_rate": clean(scored.worst_scenario_success_rate[g])}
 
 
 def objective_terms_table(spec: dict, scored: Scored, best: int, ref: int) -> list[str]:
-    """Markdown lines: per term, the quantity its weight multiplies (with its unit), the weight and the
-    weighted term, for the best gain set and the reference (means over rollouts)."""
+    """Markdown lines: per term, the quantity its weight multiplies, the weight and the weighted term.
+
+    The quantity is shown with its unit; the numbers are the best gain set's and the reference's means over
+    rollouts.
+
+    Args:
+      spec: the objective spec (``Objective.as_spec()``).
+      scored: the ``Scored`` holding both gain sets.
+      best: the best gain set's row.
+      ref: the reference's row.
+
+    Returns:
+      The Markdown lines, the total last.
+    """
     weights = obj.term_weights(spec)
     lines = ["Objective terms of the best gain set and of the reference (means over rollouts). Term = weight x "
              "quantity, the quantity in SI units (m, rad, N m); the quantity columns show it in the unit named:", "",
@@ -222,6 +319,14 @@ def objective_terms_table(spec: dict, scored: Scored, best: int, ref: int) -> li
 
 
 def scenario_aggregate_text(cfg) -> str:
+    """How the report names ``objective.scenario_aggregate``.
+
+    Args:
+      cfg: the config.
+
+    Returns:
+      "the worst scenario's", "the mean over scenarios" or, with weights other than 1, its weighted mean.
+    """
     if cfg.objective.scenario_aggregate == "worst":
         return "the worst scenario's"
     weights = {s.weight for s in cfg.scenarios}
@@ -229,8 +334,19 @@ def scenario_aggregate_text(cfg) -> str:
 
 
 def scenario_table_lines(cfg, scored: Scored, rows: list[tuple[str, int]]) -> list[str]:
-    """Markdown lines: per scenario (entry and slope) of each (label, gain set) in ``rows``, its weight,
-    success rate, aggregated objective and tracking (CVaR of x and z RMS over its draws)."""
+    """Markdown lines: per scenario (entry and slope) of each (label, gain set) in ``rows``.
+
+    Each row shows the scenario's weight, success rate, aggregated objective and tracking (CVaR of x and z RMS over
+    its draws, in mm).
+
+    Args:
+      cfg: the config.
+      scored: the ``Scored`` holding the gain sets.
+      rows: (label, gain set row) pairs, in the order shown.
+
+    Returns:
+      The Markdown lines.
+    """
     perturbed = scored.perturbed
     alpha = cfg.objective.aggregate.alpha if perturbed else None
     how = (f"{cfg.objective.aggregate.method} over its draws" if perturbed else "its rollout's")

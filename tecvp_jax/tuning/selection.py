@@ -18,11 +18,19 @@ from tecvp_jax.tuning.tune_checkpoint import ScreenState
 
 
 def scenario_label(s: scoring.ScenarioRef) -> str:
-    """``wheeled_slope/all 8 deg``, ``tripod``: a scenario as plots and reports name it."""
+    """A scenario as plots and reports name it: ``wheeled_slope/all 8 deg``, ``tripod``.
+
+    Args:
+      s: a scored run's scenario.
+
+    Returns:
+      The label (``replay.scenario_label``).
+    """
     return replay.scenario_label(s.name, s.variant, s.slope_deg)
 
 
 class Candidate(NamedTuple):
+    """A point a tune may export: its label, tuner, theta ((d,) log dimension values) and its tuning numbers."""
     label: str  # "es best", "es #2", "cmaes final centre", ...
     method: str
     theta: np.ndarray
@@ -47,11 +55,20 @@ class Selection(NamedTuple):
 
     @property
     def best(self) -> Candidate:
+        """The exported candidate, ``candidates[chosen]``."""
         return self.candidates[self.chosen]
 
 
 def search_centre(state) -> np.ndarray:
-    """Where a tuner's search stands: CMA-ES's mean, the ES's (or gradient descent's) theta, the screen's best."""
+    """Where a tuner's search stands: CMA-ES's mean, the ES's (or gradient descent's) theta, the screen's best.
+
+    Args:
+      state: a tuner state (``tuners.EsState``, ``CmaesState``, ``IpopState``, ``GradientState``) or a
+        ``ScreenState``.
+
+    Returns:
+      (d,) float64 theta.
+    """
     if isinstance(state, ScreenState):
         return np.array(state.best.theta, np.float64)
     return np.array(state.mean if isinstance(state, (tuners.CmaesState, tuners.IpopState)) else state.theta,
@@ -59,8 +76,16 @@ def search_centre(state) -> np.ndarray:
 
 
 def candidates_of(phases: dict, order: list, with_pools: bool) -> list[Candidate]:
-    """Each tuner's candidates, distinct: its pool (``with_pools``; else its best point alone) and its final
-    centre (``with_pools`` only)."""
+    """Each tuner's candidates, distinct (the first of equal thetas kept).
+
+    Args:
+      phases: name -> ``Phase``.
+      order: the phase names, in the order their candidates are listed.
+      with_pools: True: each phase's pool and its final centre (``search_centre``); False: its best point alone.
+
+    Returns:
+      The ``Candidate`` list.
+    """
     out = []
     for method in order:
         phase = phases[method]
@@ -83,15 +108,33 @@ def candidates_of(phases: dict, order: list, with_pools: bool) -> list[Candidate
 
 
 def candidate_success_rate(scored: scoring.Scored, g: int) -> float:
-    """The success rate of gain set ``g`` that constraints check: its worst scenario's share of draws that end
-    ok (a scenario is one entry of ``scenarios:`` at one slope)."""
+    """The success rate of gain set ``g`` that constraints check: its worst scenario's share of draws that end ok.
+
+    A scenario is one entry of ``scenarios:`` at one slope.
+
+    Args:
+      scored: a perturbed ``scoring.Scored``.
+      g: the gain set's row.
+
+    Returns:
+      The share in [0, 1].
+    """
     return float(scored.worst_scenario_success_rate[g])
 
 
 def shortfalls(c: config.Constraints, values: dict) -> dict:
-    """Per constraint given: 0 where ``values`` meet it, else by how much they miss it, relative to the bound
-    (the success rate's absolutely); inf for a delay margin that was not measured. A delay margin of None
-    (not ok even at 0 ms) counts as -1 ms."""
+    """Per constraint given: 0 where ``values`` meet it, else by how much they miss it.
+
+    The miss is relative to the bound, the success rate's absolute; inf for a Routh margin that is not finite or
+    a delay margin that was not measured. A delay margin of None (not ok even at 0 ms) counts as -1 ms.
+
+    Args:
+      c: the ``tune.constraints`` section.
+      values: ``success_rate`` (share), ``routh_margin_tripod`` and, where measured, ``delay_margin_ms`` [ms].
+
+    Returns:
+      Constraint name (``min_success_rate``, ``min_routh_margin``, ``min_delay_margin_ms``) -> shortfall >= 0.
+    """
     out = {}
     if c.min_success_rate is not None:
         out["min_success_rate"] = max(0.0, c.min_success_rate - values["success_rate"])
@@ -110,14 +153,26 @@ def shortfalls(c: config.Constraints, values: dict) -> dict:
 
 def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps: int | None = None,
                   nominal: bool = False) -> list:
-    """The delay margin [ms] of each gain row on the draws of ``draw_spec``, with the machinery of ``tecvp
-    robustness`` (its program with the latency range widened to 0-``MAX_DELAY_STEPS`` steps): every draw's
-    control delay set to k steps for k = 0, 1, ...; the margin is the largest k x the time step up to which
-    the row's success rate over the draws (every scenario and slope) stays >= ``threshold`` (None: not even
-    at 0). A row leaves the search at its first failing k; the search ends when none is left.
+    """The delay margin [ms] of each gain row on the draws of ``draw_spec``.
 
-    ``nominal``: the nominal robot instead of the draws (``draw_spec`` unused), and every scenario and slope
-    must end ok (``threshold`` 1): ``tecvp robustness``'s delay margin."""
+    It uses the machinery of ``tecvp robustness`` (its program with the latency range widened to
+    0-``MAX_DELAY_STEPS`` steps): every draw's control delay set to k steps for k = 0, 1, ...; the margin is the
+    largest k x the time step up to which the row's success rate over the draws (every scenario and slope) stays
+    >= ``threshold`` (None: not even at 0). A row leaves the search at its first failing k; the search ends when
+    none is left.
+
+    Args:
+      cfg: a config with perturbations.
+      flats: (G, n) full flat gain rows.
+      draw_spec: the draws (a ``PerturbationSpec``); unused with ``nominal``.
+      threshold: the success rate, a share in [0, 1], a row must keep.
+      max_steps: the largest k searched (at most ``MAX_DELAY_STEPS``); None: ``MAX_DELAY_STEPS``.
+      nominal: the nominal robot instead of the draws, and every scenario and slope must end ok (``threshold``
+        unused): ``tecvp robustness``'s delay margin.
+
+    Returns:
+      G margins in ms, each a float or None.
+    """
     from tecvp_jax.tuning import robustness
 
     wide = robustness.search_spec(cfg.perturbation_spec)
@@ -154,17 +209,37 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
 
 
 def draw_spec_of(cfg, block):
-    """The perturbation spec of ``tune.validation`` or ``tune.test``: the config's ranges, its samples and seed."""
+    """The perturbation spec of ``tune.validation`` or ``tune.test``: the config's ranges, its samples and seed.
+
+    Args:
+      cfg: a config with perturbations.
+      block: the ``tune.validation`` or ``tune.test`` section.
+
+    Returns:
+      A ``PerturbationSpec``.
+    """
     return cfg.perturbation_spec._replace(samples=block.samples, seed=block.seed)
 
 
 def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
-    """The exported candidate. Without validation: the best point of the tuners by tuning objective (status
-    first; ties: the configured method's). With validation: every candidate on the validation draws, ranked
-    there (``Scored.order``: the objective after ``objective.min_success_rate``); with constraints, the
-    finalists for the delay margin are the ``finalists`` best by (misses a constraint, how much, validation
-    rank), and the exported one is the first by that order among those that meet every constraint, or the
-    least-violating one if none does (``met`` False)."""
+    """The exported candidate.
+
+    Without validation: the best point of the tuners by tuning objective (status first; ties: the configured
+    method's). With validation: every candidate on the validation draws, ranked there (``Scored.order``: the
+    objective after ``objective.min_success_rate``); with constraints, the finalists for the delay margin are the
+    ``finalists`` best by (misses a constraint, how much, validation rank), and the exported one is the first by
+    that order among those that meet every constraint, or the least-violating one if none does (``met`` False).
+
+    Args:
+      cfg: the tune's config.
+      evaluate: the tune's objective (``tune._Objective``).
+      phases: name -> ``Phase``.
+      order: the phases whose candidates compete, in order.
+      note: ``note(text)`` progress callback, or None.
+
+    Returns:
+      The ``Selection``.
+    """
     t, space = cfg.tune, cfg.space
     if t.validation is None:
         cands = candidates_of(phases, order, with_pools=False)
@@ -207,8 +282,15 @@ def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
 
 
 def chunk_padding(cfg) -> str:
-    """How the delay searches pad their chunks: to the next power of two where fallen rollouts stop early (the
-    mission recipe's runs), else to ``batch_size`` (the chunk shapes the earlier committed tunes ran)."""
+    """How the delay searches pad their chunks.
+
+    Args:
+      cfg: a validated config.
+
+    Returns:
+      ``power_of_two`` where fallen rollouts stop early (``early_stop``: the mission recipe's runs), else ``batch``
+      (chunks padded to ``batch_size``).
+    """
     return "power_of_two" if cfg.early_stop else "batch"
 
 
@@ -251,8 +333,19 @@ def _wide_program_ok(cfg, flats: np.ndarray, draws_of) -> list:
 
 
 def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
-    """Per gain row, per scenario (entry x slope, in ``Scored`` order): (ok count, draws) with every draw of
-    ``draw_spec``'s control delay set to ``steps`` (``tecvp robustness``'s wide-latency program)."""
+    """Per gain row, per scenario: the draws of ``draw_spec`` that end ok with their control delay set to ``steps``.
+
+    Scenarios are entry x slope, in ``Scored`` order; the runs use ``tecvp robustness``'s wide-latency program.
+
+    Args:
+      cfg: a config with perturbations.
+      flats: (G, n) full flat gain rows.
+      draw_spec: the draws (a ``PerturbationSpec``).
+      steps: the control delay [physics time steps].
+
+    Returns:
+      G lists of (ok count, draws) per scenario.
+    """
     out = [[] for _ in flats]
     for ok in _wide_program_ok(cfg, flats, lambda prog: [
             pert.draw(draw_spec, d, prog.start_contacts_xy)._replace(latency_steps=np.asarray(steps))
@@ -264,10 +357,19 @@ def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
 
 
 def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
-    """Per scenario (entry x slope, in ``Scored`` order): the nominal robot's delay margin [steps] of the gain
-    row ``flat`` (n,), searched up to ``steps`` (the largest k such that every delay 0..k ends ok; None: not
-    even 0); of each row for ``flat`` (G, n). ``tecvp robustness``'s wide-latency program, every k and row of
-    a scenario in one call."""
+    """Per scenario: the nominal robot's delay margin [steps] of a gain row, searched up to ``steps``.
+
+    The margin is the largest k such that every delay 0..k ends ok (None: not even 0). Scenarios are entry x slope
+    in ``Scored`` order; ``tecvp robustness``'s wide-latency program runs every k and row of a scenario in one call.
+
+    Args:
+      cfg: a validated config.
+      flat: (n,) one full flat gain row, or (G, n) several.
+      steps: the largest delay searched [steps].
+
+    Returns:
+      A list of margins per scenario (int or None) for (n,); a list of G such lists for (G, n).
+    """
     from tecvp_jax.tuning import robustness
 
     flats = np.atleast_2d(np.asarray(flat))
@@ -283,10 +385,21 @@ def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
 
 
 def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) -> TestVerdict:
-    """The exported set (row 0 of ``test``) against ``tune.constraints`` on the test draws: each scenario's
-    success rate (with its 95 % Wilson interval), each scenario at the delay bound (``delay``: row 0 of
-    ``delay_rows_ok``; with ``constraints.delay_margin_on: nominal``, ``nominal_delay_scan``'s margins in
-    steps), the Routh margin; and the one sentence that says so."""
+    """The exported set (row 0 of ``test``) against ``tune.constraints`` on the test draws.
+
+    It checks each scenario's success rate (with its 95 % Wilson interval), each scenario at the delay bound and
+    the Routh margin, and writes the one sentence that says so.
+
+    Args:
+      cfg: a config with ``tune.constraints`` and ``tune.test``.
+      test: the ``Scored`` of the exported set, the start and the reference on the test draws.
+      delay: None (no delay constraint), row 0 of ``delay_rows_ok``, or with ``constraints.delay_margin_on:
+        nominal`` ``nominal_delay_scan``'s margins [steps].
+      step_ms: the physics time step [ms].
+
+    Returns:
+      The ``TestVerdict``.
+    """
     from tecvp_jax.tuning import robustness
 
     c = cfg.tune.constraints
@@ -347,7 +460,15 @@ def _row_numbers(scored: scoring.Scored, g: int) -> dict:
 
 
 def validation_block(cfg, selection: Selection) -> dict:
-    """best_gains.json's ``validation``: every candidate's numbers on the validation draws and the choice."""
+    """best_gains.json's ``validation``: every candidate's numbers on the validation draws and the choice.
+
+    Args:
+      cfg: a config with ``tune.validation``.
+      selection: the ``Selection`` made on the validation draws.
+
+    Returns:
+      A JSON-ready dict: samples, seed, candidates (one row each) and the chosen label.
+    """
     v, s = cfg.tune.validation, selection
     rows = []
     for g, c in enumerate(s.candidates):
@@ -365,7 +486,15 @@ def validation_block(cfg, selection: Selection) -> dict:
 
 
 def constraints_block(cfg, selection: Selection) -> dict:
-    """best_gains.json's ``constraints``: the bounds, the exported set's values and whether it meets them."""
+    """best_gains.json's ``constraints``: the bounds, the exported set's values and whether it meets them.
+
+    Args:
+      cfg: a config with ``tune.constraints``.
+      selection: the ``Selection`` made under them.
+
+    Returns:
+      A JSON-ready dict: bounds, values, shortfalls, met and the finalists' labels.
+    """
     c, s = cfg.tune.constraints, selection
     values = s.values[s.chosen]
     on = {} if c.delay_margin_on == "validation_draws" else {"delay_margin_on": c.delay_margin_on}
@@ -376,8 +505,16 @@ def constraints_block(cfg, selection: Selection) -> dict:
 
 
 def test_block(cfg, test: scoring.Scored, verdict: TestVerdict | None = None) -> dict:
-    """best_gains.json's ``test``: the exported set (and the start and reference) on the test draws, and with
-    constraints the verdict on them, scenario by scenario (``constraints_met``, ``verdict``, ``scenarios``)."""
+    """best_gains.json's ``test``: the exported set (and the start and reference) on the test draws.
+
+    Args:
+      cfg: a config with ``tune.test``.
+      test: the ``Scored`` of rows 0 (exported), 1 (start) and 2 (reference) on the test draws.
+      verdict: with constraints, the ``TestVerdict``: ``constraints_met``, ``verdict`` and ``scenarios`` follow.
+
+    Returns:
+      A JSON-ready dict.
+    """
     out = {"samples": cfg.tune.test.samples, "seed": cfg.tune.test.seed, **_row_numbers(test, 0),
            "start": _row_numbers(test, 1), "reference": _row_numbers(test, 2)}
     if verdict is not None:

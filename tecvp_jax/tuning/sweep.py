@@ -41,7 +41,14 @@ from tecvp_jax.tuning.scoring import (
 
 
 def sample_gain_sets(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
-    """(dimension values (N, d), full flat gains (N, n)) of the config's sampler."""
+    """The gain sets of the config's sampler.
+
+    Args:
+      cfg: a validated config.
+
+    Returns:
+      (dimension values (N, d), full flat gains (N, n)), float64; deterministic in ``sampler.seed``.
+    """
     space: gs.GainSpace = cfg.space
     s = cfg.sampler
     unit = gs.sample_unit(s.type, space.ndim, s.count, s.points, s.seed)
@@ -70,7 +77,16 @@ class SweepRun(NamedTuple):
 
 
 def manifest(cfg: Config, sha: str) -> dict:
-    """What a resumable sweep's partial folder must match to be continued (``chunk_store``)."""
+    """What a resumable sweep's partial folder must match to be continued (``chunk_store``).
+
+    Args:
+      cfg: a validated config.
+      sha: the config's sha256.
+
+    Returns:
+      A JSON-ready dict: the config's name and sha256, backend, batch size, rollouts and chunks of the plan, the
+      source digest, the numeric packages' versions and the robot's sha256.
+    """
     from tecvp_jax.store import fingerprint
 
     plan = ev.chunk_plan(cfg.sampler.total + 1, cfg.scenarios, cfg.slopes_deg, cfg.batch_size, _samples(cfg))
@@ -81,8 +97,16 @@ def manifest(cfg: Config, sha: str) -> dict:
 
 
 def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> SweepRun:
-    """Sample the gain sets, add the reference, and evaluate every rollout (chunks saved to and read back
-    from ``store``, a ``chunk_store.ChunkFolder``, when given)."""
+    """Sample the gain sets, add the reference, and evaluate every rollout.
+
+    Args:
+      cfg: a validated config.
+      show_progress: print progress.
+      store: a ``chunk_store.ChunkFolder`` that chunks are saved to and read back from, or None.
+
+    Returns:
+      The ``SweepRun`` (with its ``ValidationRun`` when the config has a ``validation:`` section); times in seconds.
+    """
     space: gs.GainSpace = cfg.space
     values, flat = sample_gain_sets(cfg)
     reference_flat = space.layout.flatten(cfg.reference_gains)
@@ -105,8 +129,20 @@ def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> Sweep
 
 def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, show_progress: bool = True
                         ) -> ValidationRun:
-    """Rank the sweep, then run its top ``validation.top_k`` gain sets and the reference on the validation
-    draws (``cfg.validation_spec``: the same ranges, ``validation.samples`` draws of ``validation.seed``)."""
+    """Rank the sweep, then run its top ``validation.top_k`` gain sets and the reference on the validation draws.
+
+    The validation draws are ``cfg.validation_spec``: the same ranges, ``validation.samples`` draws of
+    ``validation.seed``.
+
+    Args:
+      cfg: a config with ``validation:`` and perturbations.
+      all_flat: (N + 1, n) the sweep's full flat gains, the reference last.
+      evaluation: the sweep's ``Evaluation`` of ``all_flat``.
+      show_progress: print progress.
+
+    Returns:
+      The ``ValidationRun``.
+    """
     n = len(all_flat) - 1
     top = Scored(cfg, all_flat, evaluation).order(np.arange(n))[:min(cfg.validation.top_k, n)]
     flats = np.concatenate([all_flat[top], all_flat[n:]], axis=0)
@@ -126,7 +162,19 @@ def _samples(cfg) -> int:
 
 
 def run_sweep(cfg: Config, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
-    """Evaluate, rank and write every output into ``out_dir`` (created if missing). Returns the summary."""
+    """Evaluate, rank and write every output into ``out_dir`` (created if missing).
+
+    Args:
+      cfg: a validated config.
+      sha: the config's sha256.
+      out_dir: the output folder.
+      show_progress: print progress.
+      argv: the command line, for the provenance.
+      store: a ``chunk_store.ChunkFolder`` for a resumable run, or None.
+
+    Returns:
+      The summary (summary.json's document).
+    """
     os.makedirs(out_dir, exist_ok=True)
     return write_sweep(cfg, sha, out_dir, evaluate_sweep(cfg, show_progress, store), argv)
 
@@ -136,8 +184,21 @@ RUN_FIELDS = ("wall_time_s", "compile_time_s", "rollouts_per_s", "env_steps_per_
 
 
 def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
-    """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the
-    plots into ``out_dir``. Returns the summary."""
+    """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the plots.
+
+    With validation also validation.csv, and best_gains.json holds the validated best. Every file goes into
+    ``out_dir``, with report.html and the folder's provenance record.
+
+    Args:
+      cfg: the sweep's config.
+      sha: the config's sha256.
+      out_dir: an existing output folder.
+      run: the ``SweepRun``.
+      argv: the command line, for the provenance.
+
+    Returns:
+      The summary (summary.json's document, schema ``tecvp-sweep-summary/1``).
+    """
     space: gs.GainSpace = cfg.space
     values, all_flat, evaluation, wall, compile_s = run[:5]
     n = len(all_flat) - 1
@@ -218,7 +279,14 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
 
 
 class Validated:
-    """A sweep's validation, scored: the re-evaluated gain sets ranked again on the fresh draws."""
+    """A sweep's validation, scored: the re-evaluated gain sets ranked again on the fresh draws.
+
+    Args:
+      cfg: the sweep's config (its documents record the validation draws).
+      run: the ``ValidationRun``.
+      sweep: the sweep's ``Scored`` (the reference last).
+      sweep_ranks: (N + 1,) each sweep gain set's rank (0: the reference).
+    """
 
     def __init__(self, cfg, run: ValidationRun, sweep: Scored, sweep_ranks: np.ndarray):
         self.cfg = cfg.with_perturbation_spec(cfg.validation_spec)  # its documents record the fresh draws
@@ -232,7 +300,14 @@ class Validated:
         self.ranks[self.order] = np.arange(1, self.k + 1)
 
     def entry(self, j: int) -> dict:
-        """Row ``j`` as a summary entry on the validation draws (gain_set and rank: the sweep's)."""
+        """Row ``j`` as a summary entry on the validation draws (gain_set and rank: the sweep's).
+
+        Args:
+          j: a row of the validation run (k: the reference).
+
+        Returns:
+          The entry, with ``validation_rank`` (0: the reference) and ``sweep_objective``.
+        """
         out = _summary_entry(self.scored, self.cfg.space, j, int(self.sweep_ranks[j]))
         return {**out, "gain_set": int(self.ids[j]), "validation_rank": int(self.ranks[j]),
                 "sweep_objective": clean(self.sweep_objective[j])}
@@ -242,8 +317,17 @@ class Validated:
         return {**self.entry(int(self.order[0])), "selected_by": "validation"}
 
     def summary(self, sweep_best: int) -> dict:
-        """The summary.json block: the settings, the ranking on the validation draws, which set was the
-        sweep's rank 1 and which is the validated best."""
+        """summary.json's ``validation`` block.
+
+        It holds the settings, the ranking on the validation draws, which set was the sweep's rank 1 and which is the
+        validated best.
+
+        Args:
+          sweep_best: the sweep's index of its rank-1 gain set.
+
+        Returns:
+          A JSON-ready dict.
+        """
         v, spec = self.cfg.validation, self.cfg.perturbation_spec
         best = int(self.ids[self.order[0]])
         return {"top_k": self.k, "samples": v.samples, "seed": v.seed, "perturbations": perturbation_summary(spec),
@@ -252,6 +336,15 @@ class Validated:
                 "ranking": [self.entry(int(j)) for j in self.order], "reference": self.entry(self.k)}
 
     def gains_document(self, sha: str, argv=None) -> dict:
+        """best_gains.json of the validated best, its numbers on the validation draws.
+
+        Args:
+          sha: the config's sha256.
+          argv: the command line, for the provenance.
+
+        Returns:
+          The document (``scoring.gains_document``), its ``source`` naming the validation.
+        """
         j = int(self.order[0])
         v = self.cfg.validation
         source = {"kind": "sweep", "config": self.cfg.name, "gain_set": int(self.ids[j]),
@@ -262,8 +355,13 @@ class Validated:
         return gains_document(self.cfg, self.run.flat[j], self.scored, j, sha, self.cfg.sampler.seed, source, argv)
 
     def write_csv(self, path: str):
-        """validation.csv: the re-evaluation's rows, the columns of results.csv (gain_set: the sweep's index;
-        rank and gain_set_*: on the validation draws)."""
+        """validation.csv: the re-evaluation's rows, the columns of results.csv.
+
+        gain_set is the sweep's index; rank and gain_set_* are on the validation draws.
+
+        Args:
+          path: the file to write.
+        """
         _write_results_csv(path, self.cfg, self.scored, self.ranks, self.k, ids=self.ids)
 
 
@@ -322,7 +420,15 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n, ids=None):
 
 
 def validation_lines(cfg, summary: dict) -> list[str]:
-    """The report's "Validation" section, from summary.json's ``validation`` block."""
+    """The report's "Validation" section, from summary.json's ``validation`` block.
+
+    Args:
+      cfg: the sweep's config.
+      summary: summary.json's document.
+
+    Returns:
+      Markdown lines; none without a ``validation`` block.
+    """
     v = summary.get("validation")
     if v is None:
         return []

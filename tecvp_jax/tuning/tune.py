@@ -96,7 +96,17 @@ HISTORY_COLUMNS = ["method", "iteration", "rollouts_used", "objective", "status"
 
 
 def make_optimizer(spec: config.Optimizer, iterations: int, clip_norm: float | None = None):
-    """The optax optimizer; the learning rate decays along a cosine to ``decay_to`` x its start."""
+    """The optax optimizer of ``tune.optimizer``, its learning rate cosine-decayed to ``decay_to`` x its start.
+
+    Args:
+      spec: the ``tune.optimizer`` section: ``name`` (adam | sgd | adabelief | rmsprop), ``learning_rate`` and
+        ``decay_to`` (< 1: the schedule ends at that fraction).
+      iterations: the tune's iterations; the cosine runs over ``max(iterations - 1, 1)`` steps.
+      clip_norm: when given (and not 0), the update is preceded by ``optax.clip_by_global_norm(clip_norm)``.
+
+    Returns:
+      An ``optax.GradientTransformation``.
+    """
     rate = spec.learning_rate
     if spec.decay_to < 1.0:
         rate = optax.cosine_decay_schedule(rate, max(iterations - 1, 1), alpha=spec.decay_to)
@@ -106,20 +116,43 @@ def make_optimizer(spec: config.Optimizer, iterations: int, clip_norm: float | N
 
 
 def start_gains_flat(cfg: config.Config) -> np.ndarray:
-    """Every gain element at the start: ``factor`` x the start gain set."""
+    """Every gain element at the start: ``factor`` x the start gain set.
+
+    Args:
+      cfg: a validated config with a ``tune:`` section.
+
+    Returns:
+      (n,) float64 flat gains, n = ``cfg.space.layout.size``; not clipped to the bounds.
+    """
     start = cfg.tune.start
     return cfg.space.layout.flatten(start.gains) * start.factor
 
 
 def tuning_space(cfg: config.Config) -> gs.GainSpace:
-    """The searched dimensions around the start gain set: elements that are not searched keep their start
-    values (``gain_space.base`` is the sweeps' base)."""
+    """The searched dimensions around the start gain set.
+
+    Elements that are not searched keep their start values (``gain_space.base`` is the sweeps' base).
+
+    Args:
+      cfg: a validated config with a ``tune:`` section.
+
+    Returns:
+      A ``GainSpace`` with ``cfg.space``'s layout and dimensions and base ``start_gains_flat(cfg)``.
+    """
     space: gs.GainSpace = cfg.space
     return gs.GainSpace(space.layout, start_gains_flat(cfg), space.dimensions)
 
 
 def start_theta(cfg: config.Config) -> np.ndarray:
-    """Log of the searched dimensions at the start: ``factor`` x the start gain set, inside the bounds."""
+    """Log of the searched dimensions at the start: ``factor`` x the start gain set, inside the bounds.
+
+    Args:
+      cfg: a validated config with a ``tune:`` section.
+
+    Returns:
+      (d,) float64 theta (natural logs of the dimension values), clipped to [``log_low``, ``log_high``],
+      d = ``cfg.space.ndim``.
+    """
     space: gs.GainSpace = cfg.space
     start = cfg.tune.start
     flat = space.layout.flatten(start.gains) * start.factor
@@ -127,7 +160,16 @@ def start_theta(cfg: config.Config) -> np.ndarray:
 
 
 def make_tuner(cfg, method: str) -> tuners.Tuner:
-    """The population tuner ``method`` (es | cmaes) of ``cfg`` with its settings bound."""
+    """The population tuner ``method`` of ``cfg`` with its settings bound.
+
+    Args:
+      cfg: a validated config with a ``tune:`` section.
+      method: ``es`` or ``cmaes``; ``cmaes`` is the cmaes package's IPOP-CMA-ES with ``tune.cmaes.implementation:
+        cmaes``, else the pure-numpy CMA-ES. CMA-ES asks ``es.population + 1`` points with seed ``tune.seed + 1``.
+
+    Returns:
+      A ``tuners.Tuner``.
+    """
     t, space = cfg.tune, cfg.space
     if method == "cmaes" and t.cmaes.implementation == "cmaes":
         return tuners.make_ipop(tuners.IpopSettings(t.es.population + 1, t.es.sigma, t.seed + 1, space.log_low,
@@ -148,7 +190,11 @@ BOUND_POSITION = 1  # where the delay bound sits among the tuning draws: after t
 
 
 class _Objective:
-    """Objective of a batch of theta rows (log dimension values), evaluated with the sweep's batch program."""
+    """Objective of a batch of theta rows (log dimension values), evaluated with the sweep's batch program.
+
+    Args:
+      cfg: a validated config with a ``tune:`` section, its space the tuning space (``tuning_space``).
+    """
 
     def __init__(self, cfg):
         self.cfg = cfg
@@ -160,8 +206,14 @@ class _Objective:
                                                                  0 if spec is None else spec.samples))
 
     def bound_evaluation(self, flat: np.ndarray) -> ev.Evaluation:
-        """Full flat gain rows on the nominal robot with its control delay at ``bound_steps``
-        (``tune.at_delay_bound``): one rollout per scenario and slope, draw index ``BOUND_DRAW``."""
+        """Full flat gain rows on the nominal robot with its control delay at ``bound_steps`` (``tune.at_delay_bound``).
+
+        Args:
+          flat: (G, n) full flat gain rows.
+
+        Returns:
+          An ``Evaluation`` with one rollout per gain row, scenario and slope, every ``draw`` ``BOUND_DRAW``.
+        """
         cfg = self.cfg
         spec = cfg.tuning_perturbation_spec
         at_bound = pert.make_spec(1, spec.seed, {"latency_steps": self.bound_steps})  # every other key nominal
@@ -171,10 +223,21 @@ class _Objective:
         return e._replace(draw=np.full_like(e.draw, BOUND_DRAW))
 
     def tuning_evaluation(self, flat: np.ndarray, draw_offset: int, first: int, count: int) -> ev.Evaluation:
-        """Full flat gain rows on positions [first, first + count) of the tuning draws from ``draw_offset``:
-        without ``tune.at_delay_bound`` position p is draw ``draw_offset + p``; with it position
-        ``BOUND_POSITION`` is the nominal robot at the delay bound and the others the draws in order (a race's
-        first rung sees a draw of the mix, its second the bound)."""
+        """Full flat gain rows on positions [first, first + count) of the tuning draws from ``draw_offset``.
+
+        Without ``tune.at_delay_bound`` position p is draw ``draw_offset + p``; with it position ``BOUND_POSITION``
+        is the nominal robot at the delay bound and the others the draws in order (a race's first rung sees a draw of
+        the mix, its second the bound).
+
+        Args:
+          flat: (G, n) full flat gain rows.
+          draw_offset: index of the tuning draw at position 0.
+          first: the first position.
+          count: how many positions, >= 1.
+
+        Returns:
+          The ``Evaluation`` of every row on those positions.
+        """
         spec = self.cfg.tuning_perturbation_spec
         if self.bound_steps is None:
             return self.evaluation(flat, draw_offset + first, spec._replace(samples=count))
@@ -193,11 +256,19 @@ class _Objective:
     @property
     def tuning_positions(self) -> int:
         """Draws per scenario a tuning evaluation runs: the tuning draws, and the delay bound's with
-        ``tune.at_delay_bound``."""
+        ``tune.at_delay_bound``.
+        """
         return self.cfg.tuning_perturbation_spec.samples + (self.bound_steps is not None)
 
     def draw_offset(self, iteration: int | None) -> int:
-        """The first tuning draw of ``iteration`` (1-based): 0, or (iteration - 1) x samples when resampling."""
+        """The first tuning draw of ``iteration``.
+
+        Args:
+          iteration: 1-based iteration, or None.
+
+        Returns:
+          0 for None or ``resample: never``, else (iteration - 1) x ``perturbations.samples``.
+        """
         if iteration is None or self.cfg.tune.resample == "never":
             return 0
         return (iteration - 1) * self.cfg.perturbation_spec.samples
@@ -206,9 +277,19 @@ class _Objective:
         return self.scored(self.space.to_flat(np.exp(np.asarray(thetas, np.float64))), self.draw_offset(iteration))
 
     def fitness(self, thetas: np.ndarray, iteration: int | None, halving=None) -> tuple[tuners.Fitness, int]:
-        """(``Fitness``, rollouts run) of theta rows on the tuning draws of ``iteration``: every row on every
-        draw, or with ``halving`` (a ``config.Halving``) a race over them (``tuning/halving.py``). With
-        ``tune.ranking: feasibility_first`` the fitness carries the success-rate shortfall and its order."""
+        """The fitness of theta rows on the tuning draws of ``iteration``.
+
+        Every row runs on every draw, or with ``halving`` a race over them (``tuning/halving.py``). With
+        ``tune.ranking: feasibility_first`` the fitness also carries the success-rate shortfall and its order.
+
+        Args:
+          thetas: (P, d) theta rows (log dimension values).
+          iteration: 1-based iteration (selects the draws when resampling), or None for the first draws.
+          halving: a ``config.Halving``, or None.
+
+        Returns:
+          (``tuners.Fitness`` with (P,) arrays, rollouts run).
+        """
         cfg = self.cfg
         feasibility = cfg.tune.ranking == "feasibility_first"
         if halving is None:
@@ -230,7 +311,16 @@ class _Objective:
                 raced.rollouts)
 
     def race(self, flat: np.ndarray, draw_offset: int, halving) -> halving_lib.Raced:
-        """Successive halving of full flat gain rows over the tuning draws [draw_offset, + samples)."""
+        """Successive halving of full flat gain rows over the tuning draws [draw_offset, + samples).
+
+        Args:
+          flat: (G, n) full flat gain rows.
+          draw_offset: index of the first tuning draw.
+          halving: a ``config.Halving`` (or ``Screen``, ``Stage``): ``first_samples`` and ``keep``.
+
+        Returns:
+          The race's ``halving.Raced``: (G,) objective, status, shortfall, draws, order and full, and the rollouts run.
+        """
         rungs = halving_lib.plan(len(flat), halving.first_samples, self.tuning_positions, halving.keep)
 
         def run(rows, first, count):
@@ -241,14 +331,35 @@ class _Objective:
                                 self.cfg.objective.min_success_rate)
 
     def evaluation(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None) -> ev.Evaluation:
+        """Full flat gain rows on the tuning perturbations, with the padding of the races (``pad="power_of_two"``).
+
+        Args:
+          flat: (G, n) full flat gain rows.
+          draw_offset: index of the first draw.
+          draw_spec: the draws to run (default the tuning perturbation spec).
+
+        Returns:
+          The ``Evaluation`` of every row on every scenario, slope and draw.
+        """
         cfg = self.cfg
         return ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
                            perturbations=cfg.tuning_perturbation_spec, draw_spec=draw_spec, draw_offset=draw_offset,
                            robot_value=cfg.robot_value, stop_fallen=cfg.early_stop, pad="power_of_two")
 
     def scored(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None, slopes=None) -> scoring.Scored:
-        """``Scored`` of full flat gain rows on the tuning draws (shifted by ``draw_offset``) or on the draws of
-        ``draw_spec`` (validation, test), on the tuning slopes or ``slopes``."""
+        """``Scored`` of full flat gain rows on the tuning draws or on the draws of ``draw_spec``.
+
+        A row that appears twice is run once and its results copied.
+
+        Args:
+          flat: (G, n) full flat gain rows.
+          draw_offset: index of the first tuning draw.
+          draw_spec: other draws (validation, test); None: the tuning draws.
+          slopes: slopes [deg] in place of the config's tuning slopes (the held-out ones), or None.
+
+        Returns:
+          A ``scoring.Scored`` of the G rows, in their order.
+        """
         cfg = self.cfg if slopes is None else self.cfg.with_slopes(slopes)
         flat = np.asarray(flat, np.float64)
         distinct, first, sources = np.unique(flat, axis=0, return_index=True, return_inverse=True)
@@ -273,8 +384,17 @@ def _history_row(method, iteration, rollouts, objective, status, best_objective,
 
 
 def population_rows(thetas: np.ndarray, fitness: tuners.Fitness, labels, all_draws: int) -> list[dict]:
-    """population.csv's rows of one iteration: per asked point its number, the draws it saw (``all_draws``
-    unless a race stopped it earlier), its objective and status there, and its gains."""
+    """population.csv's rows of one iteration.
+
+    Args:
+      thetas: (P, d) the asked theta rows.
+      fitness: their ``tuners.Fitness``.
+      labels: the d dimension labels.
+      all_draws: the draws a row sees unless a race stopped it earlier.
+
+    Returns:
+      P dicts: member, draws, objective, status and each label's gain value (exp of theta).
+    """
     draws = fitness.draws if fitness.draws is not None else np.full(len(thetas), all_draws)
     return [{"member": i, "draws": int(draws[i]), "objective": float(fitness.objective[i]),
              "status": obj.STATUSES[int(fitness.status[i])],
@@ -282,8 +402,19 @@ def population_rows(thetas: np.ndarray, fitness: tuners.Fitness, labels, all_dra
 
 
 def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective, pool_size: int) -> Phase:
-    """``phase`` one iteration on: ask, evaluate (one batch, or a race over the draws with ``tune.halving``),
-    step; the history row and the pool follow."""
+    """``phase`` one iteration on: ask, evaluate, step; the history row and the pool follow.
+
+    The evaluation is one batch, or a race over the draws with ``tune.halving``.
+
+    Args:
+      phase: the population tuner's ``Phase``.
+      tuner: its ``tuners.Tuner``.
+      evaluate: the tune's objective.
+      pool_size: candidates kept in the phase's pool.
+
+    Returns:
+      The next ``Phase``.
+    """
     it = phase.iteration + 1
     thetas = tuner.ask(phase.state)
     fitness, used = evaluate.fitness(thetas, it, evaluate.cfg.tune.halving)
@@ -298,7 +429,15 @@ def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective
 
 
 def screen_thetas(cfg, theta0: np.ndarray) -> np.ndarray:
-    """(count + 1, d): the start, then ``tune.screen.count`` scrambled-Sobol points of the log box."""
+    """The start, then ``tune.screen.count`` scrambled-Sobol points of the log box.
+
+    Args:
+      cfg: a config with ``tune.screen``.
+      theta0: (d,) the start's theta.
+
+    Returns:
+      (count + 1, d) float64 theta rows.
+    """
     space, screen = cfg.space, cfg.tune.screen
     unit = gs.sample_unit("sobol", space.ndim, screen.count, None, screen.seed)
     return np.concatenate([np.asarray(theta0, np.float64)[None],
@@ -306,25 +445,58 @@ def screen_thetas(cfg, theta0: np.ndarray) -> np.ndarray:
 
 
 def screen_draw_offset(cfg) -> int:
-    """The screen's first tuning draw: after every iteration's draws when resampling (no tuner iteration
-    sees them), else the same draws as every iteration."""
+    """The screen's first tuning draw.
+
+    Args:
+      cfg: a config with ``tune.screen``.
+
+    Returns:
+      ``iterations`` x ``samples`` when resampling (after every iteration's draws, so no tuner iteration sees
+      them), else 0 (the same draws as every iteration).
+    """
     t = cfg.tune
     return t.iterations * cfg.perturbation_spec.samples if t.resample == "every_iteration" else 0
 
 
 def stage_dimensions(cfg, stage: config.Stage) -> np.ndarray:
-    """Indices of the searched dimensions whose gain is one of ``stage.gains``."""
+    """Indices of the searched dimensions whose gain is one of ``stage.gains``.
+
+    Args:
+      cfg: a validated config.
+      stage: a ``tune.stages`` entry.
+
+    Returns:
+      (k,) int64 indices into ``cfg.space.dimensions``.
+    """
     return np.array([j for j, d in enumerate(cfg.space.dimensions) if d.gain in stage.gains], np.int64)
 
 
 def stage_config(cfg, stage: config.Stage):
-    """``cfg`` on the scenario entries that ``stage.scenarios`` names (in the config's order)."""
+    """``cfg`` on the scenario entries that ``stage.scenarios`` names (in the config's order).
+
+    Args:
+      cfg: a validated config.
+      stage: a ``tune.stages`` entry.
+
+    Returns:
+      A copy of ``cfg`` with only those scenarios.
+    """
     return cfg.model_copy(update={"scenarios": [s for s in cfg.scenarios if s.name in stage.scenarios]})
 
 
 def stage_thetas(cfg, stage: config.Stage, theta0: np.ndarray) -> np.ndarray:
-    """(count + 1, d): the start, then ``stage.count`` scrambled-Sobol points of the stage's dimensions
-    (their part of the log box), every other dimension at the start's value."""
+    """The start, then ``stage.count`` scrambled-Sobol points of the stage's dimensions.
+
+    The points span the stage's part of the log box; every other dimension keeps the start's value.
+
+    Args:
+      cfg: a validated config.
+      stage: a ``tune.stages`` entry.
+      theta0: (d,) the start's theta.
+
+    Returns:
+      (count + 1, d) float64 theta rows.
+    """
     space, idx = cfg.space, stage_dimensions(cfg, stage)
     unit = gs.sample_unit("sobol", len(idx), stage.count, None, stage.seed)
     thetas = np.repeat(np.asarray(theta0, np.float64)[None], stage.count + 1, axis=0)
@@ -333,7 +505,15 @@ def stage_thetas(cfg, stage: config.Stage, theta0: np.ndarray) -> np.ndarray:
 
 
 def stage_draw_offset(cfg, k: int) -> int:
-    """Stage ``k``'s first tuning draw: after the screen's when resampling (no other phase sees them)."""
+    """Stage ``k``'s first tuning draw: after the screen's when resampling (no other phase sees them), else 0.
+
+    Args:
+      cfg: a validated config.
+      k: the stage's index in ``tune.stages``.
+
+    Returns:
+      The draw index.
+    """
     every = cfg.tune.resample == "every_iteration"
     return screen_draw_offset(cfg) + (k + 1) * cfg.perturbation_spec.samples if every else 0
 
@@ -341,10 +521,26 @@ def stage_draw_offset(cfg, k: int) -> int:
 def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, pool_size: int,
                  thetas: np.ndarray | None = None, draw_offset: int | None = None, name: str = SCREEN,
                  race=None) -> Phase:
-    """The screen: the start and the Sobol points raced over the draws (``tune.screen``); the best finalist
-    by feasibility, then objective, is where the tuners start; the finalists join the candidates. A stage
-    (``tune.stages``) is the same race (``race``: its ``config.Stage``) of its ``thetas`` from ``draw_offset``
-    by ``evaluate`` on its scenarios."""
+    """The screen: the start and the Sobol points raced over the draws (``tune.screen``).
+
+    The best finalist by feasibility, then objective, is where the tuners start; the finalists join the candidates. A
+    stage (``tune.stages``) is the same race (``race``: its ``config.Stage``) of its ``thetas`` from ``draw_offset``
+    by ``evaluate`` on its scenarios.
+
+    Args:
+      phase: the screen's (or stage's) unfinished ``Phase``.
+      cfg: the config (a stage's: ``stage_config``).
+      evaluate: the objective of ``cfg``.
+      theta0: (d,) the start's theta.
+      pool_size: candidates kept in the pool.
+      thetas: (m, d) rows to race; default ``screen_thetas``.
+      draw_offset: first tuning draw; default ``screen_draw_offset``.
+      name: the phase's name (``SCREEN`` or ``STAGE_PREFIX + stage.name``).
+      race: the ``config.Halving`` settings of the race; default ``tune.screen``.
+
+    Returns:
+      The finished ``Phase`` with a ``ScreenState`` (iteration 1).
+    """
     thetas = screen_thetas(cfg, theta0) if thetas is None else thetas
     offset = screen_draw_offset(cfg) if draw_offset is None else draw_offset
     raced = evaluate.race(evaluate.space.to_flat(np.exp(thetas)), offset, race or cfg.tune.screen)
@@ -366,6 +562,19 @@ def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, 
 
 def autodiff_iteration(phase: Phase, program, optimizer, space: gs.GainSpace, rollouts_per_eval: int,
                        pool_size: int) -> Phase:
+    """``phase`` one gradient step on: the value and gradient of ``program`` at its theta, then the optimizer step.
+
+    Args:
+      phase: the autodiff ``Phase`` (a ``tuners.GradientState``).
+      program: ``theta -> (value, grad)`` (``_autodiff_program``).
+      optimizer: the optax optimizer.
+      space: the tuning space (bounds of theta, labels).
+      rollouts_per_eval: rollouts one evaluation counts.
+      pool_size: candidates kept in the pool.
+
+    Returns:
+      The next ``Phase``; a non-finite value has status ``nonfinite``.
+    """
     it = phase.iteration + 1
     theta = phase.state.theta
     value, grad = program(jnp.asarray(theta, jnp.float32))
@@ -385,14 +594,23 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
     """Run (or resume) the tuning of ``cfg`` into folder ``out``.
 
     Args:
+      cfg: a validated config with a ``tune:`` section.
+      sha: the config's sha256; it keys the checkpoint (with the robot's sha256 for a robot file).
+      out: the output folder.
       resume: continue from ``out``'s checkpoint.
-      overwrite: a new run into a folder of an earlier one: its files (all of them written by tecvp,
-        ``store.outputs``) are deleted first.
+      show_progress: print one line per iteration.
+      argv: the command line, for the provenance record.
       on_iteration: ``on_iteration(phase, iteration)`` is called after each checkpoint (tests use it to
         interrupt a run).
+      overwrite: a new run into a folder of an earlier one: its files (all of them written by tecvp,
+        ``store.outputs``) are deleted first.
 
     Returns:
       ``tune_result``'s summary of the run.
+
+    Raises:
+      ResumeError: ``out`` is not empty without ``resume`` or ``overwrite``, it cannot be cleared, or its
+        checkpoint is missing or belongs to another config, robot, format or version.
     """
     cfg = cfg.with_space(tuning_space(cfg))
     t = cfg.tune
@@ -581,6 +799,15 @@ def _write_population(out, phases, order, labels) -> list[str]:
 
 
 def history_name(phase: str, order: list) -> str:
+    """The history file of ``phase``.
+
+    Args:
+      phase: a phase name.
+      order: the tuners' phase names, the configured method first.
+
+    Returns:
+      ``history.csv`` for ``order[0]``, else ``<phase>_history.csv``.
+    """
     return "history.csv" if phase == order[0] else f"{phase}_history.csv"
 
 
@@ -599,7 +826,18 @@ class FinalRun(NamedTuple):
 
 def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, evaluate: _Objective,
               note=None) -> FinalRun:
-    """Evaluate the exported set, the start and the reference once more (``FinalRun``)."""
+    """Evaluate the exported set, the start and the reference once more.
+
+    Args:
+      cfg: the tune's config.
+      theta0: (d,) the start's theta.
+      selection: the exported candidate.
+      evaluate: the tune's objective.
+      note: ``note(text)`` progress callback, or None.
+
+    Returns:
+      A ``FinalRun``; its ``verdict`` only with test draws, perturbations and ``tune.constraints``.
+    """
     t, space = cfg.tune, cfg.space
     reference_flat = space.layout.flatten(cfg.reference_gains)
     flats = np.stack([space.to_flat(np.exp(selection.best.theta)), space.to_flat(np.exp(theta0)), reference_flat])
@@ -628,8 +866,21 @@ def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, eval
 
 def tune_gains_document(cfg: config.Config, sha: str, phases, order, selection: Selection, final: FinalRun,
                         argv=None) -> dict:
-    """best_gains.json of a tune: the exported set's document (``scoring.gains_document``) with its source
-    and its held-out, validation, constraints and test blocks."""
+    """best_gains.json of a tune.
+
+    Args:
+      cfg: the tune's config.
+      sha: the config's sha256.
+      phases: name -> ``Phase``.
+      order: the tuners' phase names.
+      selection: the exported candidate.
+      final: the ``FinalRun``.
+      argv: the command line, for the provenance.
+
+    Returns:
+      The exported set's document (``scoring.gains_document``) with its source and its held-out, validation,
+      constraints and test blocks where they apply.
+    """
     t, best = cfg.tune, selection.best
     source = {"kind": "tune", "config": cfg.name, "method": best.method, "iteration": best.iteration,
               "rollouts_used": phases[best.method].rollouts_used, "resample": t.resample}
@@ -653,8 +904,22 @@ def tune_gains_document(cfg: config.Config, sha: str, phases, order, selection: 
 
 def tune_result(cfg: config.Config, phases, order, selection: Selection, final: FinalRun, wall, compile_s,
                 tuning_s=None) -> dict:
-    """What ``run_tune`` returns: the objectives and success rates of the exported set, the start and the
-    reference, the budget used, the timings and the constraints' verdict."""
+    """What ``run_tune`` returns.
+
+    Args:
+      cfg: the tune's config.
+      phases: name -> ``Phase``.
+      order: the tuners' phase names.
+      selection: the exported candidate.
+      final: the ``FinalRun``.
+      wall: seconds of the tuning and selection in this invocation.
+      compile_s: seconds spent compiling.
+      tuning_s: seconds of the tuning iterations alone, or None.
+
+    Returns:
+      A dict: the objectives (and with perturbations the success rates) of the exported set, the start and the
+      reference, the budget used, the timings in seconds and the constraints' verdict.
+    """
     main, best, scored, test = phases[order[0]], selection.best, final.scored, final.test
     split = {"tuning_s": tuning_s, **(selection.seconds or {}), "final_evaluation_s": final.final_s,
              **({"test_s": final.test_s} if test is not None else {})}
@@ -682,8 +947,21 @@ def tune_result(cfg: config.Config, phases, order, selection: Selection, final: 
 
 
 def write_plots(cfg: config.Config, out: str, phases, order, final: FinalRun) -> list[str]:
-    """convergence.png (every tuner's best so far) and, with perturbations and several scenarios,
-    survival.png (success rate per scenario, on the test draws if any); returns the files written."""
+    """convergence.png and, with perturbations and several scenarios, survival.png.
+
+    convergence.png shows every tuner's best so far; survival.png the success rate per scenario, on the test draws
+    if any.
+
+    Args:
+      cfg: the tune's config.
+      out: the output folder.
+      phases: name -> ``Phase``.
+      order: the tuners' phase names.
+      final: the ``FinalRun``.
+
+    Returns:
+      The names of the files written.
+    """
     from tecvp_jax.report import plots
 
     t = cfg.tune

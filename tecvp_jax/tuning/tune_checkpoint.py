@@ -27,6 +27,7 @@ POOL_FIELDS = ("thetas", "objective", "status", "iteration", "shortfall")
 
 
 class ResumeError(TecvpError, ValueError):
+    """A tune's output folder or checkpoint that this run cannot start in or resume from (one line)."""
     pass
 
 
@@ -42,12 +43,33 @@ class Pool(NamedTuple):
 
 
 def empty_pool(ndim: int) -> Pool:
+    """A pool without points.
+
+    Args:
+      ndim: d, the searched dimensions.
+
+    Returns:
+      A ``Pool`` of length 0: thetas (0, d), the other fields (0,).
+    """
     return Pool(np.zeros((0, ndim)), np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
 
 
 def pooled(pool: Pool, thetas, fitness: tuners.Fitness, iteration: int, size: int) -> Pool:
-    """The ``size`` best distinct points of ``pool`` and the newly evaluated ``thetas`` (ties: the earlier;
-    with feasibility ranking the success-rate shortfall first; rows that did not see every draw left out)."""
+    """The ``size`` best distinct points of ``pool`` and the newly evaluated ``thetas``.
+
+    Points rank by status, then objective (non-finite last), ties to the earlier; with feasibility ranking the
+    success-rate shortfall comes first. Rows that did not see every draw (``fitness.full`` False) are left out.
+
+    Args:
+      pool: the pool so far.
+      thetas: (P, d) the evaluated theta rows.
+      fitness: their ``tuners.Fitness``.
+      iteration: the iteration that evaluated them.
+      size: the most points kept.
+
+    Returns:
+      The new ``Pool``, best first, its shortfall filled (0s where none was given).
+    """
     new = np.ones(len(fitness.objective), bool) if fitness.full is None else np.asarray(fitness.full, bool)
     shortfall = np.zeros(len(new)) if fitness.shortfall is None else np.asarray(fitness.shortfall, np.float64)
     thetas = np.concatenate([pool.thetas, np.asarray(thetas, np.float64)[new]])
@@ -79,16 +101,29 @@ class Phase(NamedTuple):
 
     @property
     def iteration(self) -> int:
+        """Iterations the tuner has run (its state's ``iteration``)."""
         return self.state.iteration
 
     @property
     def best(self) -> tuners.Best:
+        """The tuner's best point so far (its state's ``best``)."""
         return self.state.best
 
 
 def checkpoint_contents(sha: str, phases: dict) -> tuple[dict, dict]:
-    """(JSON metadata, numeric arrays) of the tuning state ``phases`` (``checkpoint.save`` writes them): each
-    phase's tuner state as its leaves, its pool as arrays, the rest (budget, history) as JSON."""
+    """(JSON metadata, numeric arrays) of the tuning state ``phases``, as ``checkpoint.save`` writes them.
+
+    Each phase's tuner state is stored as its leaves, its pool as arrays, the rest (budget, history) as JSON.
+
+    Args:
+      sha: the checkpoint's key (the config's sha256, with the robot's for a robot file).
+      phases: name -> ``Phase``.
+
+    Returns:
+      (meta, arrays): meta holds ``format`` (``CHECKPOINT_FORMAT``), ``config_sha256``, ``versions`` and per
+      phase its method, budget, history, finished flag and leaf count; arrays are keyed ``<phase>/state/<i>`` and
+      ``<phase>/pool/<field>``.
+    """
     meta = {"format": CHECKPOINT_FORMAT, "config_sha256": sha, "versions": fingerprint.numeric_versions(),
             "phases": {}}
     arrays = {}
@@ -105,8 +140,20 @@ def checkpoint_contents(sha: str, phases: dict) -> tuple[dict, dict]:
 
 
 def restored_phase(name: str, meta: dict, arrays: dict, fresh_state) -> Phase:
-    """Phase ``name`` of a checkpoint, its tuner state rebuilt on the structure of ``fresh_state`` (the
-    tuner's ``init``); a state that does not fit is refused in one line."""
+    """Phase ``name`` of a checkpoint, its tuner state rebuilt on the structure of ``fresh_state``.
+
+    Args:
+      name: the phase's name.
+      meta: the checkpoint's metadata (``load_checkpoint``).
+      arrays: its arrays.
+      fresh_state: the tuner's ``init`` state, which gives the structure.
+
+    Returns:
+      The ``Phase``.
+
+    Raises:
+      ResumeError: the stored state or pool does not fit ``fresh_state``.
+    """
     entry = meta["phases"][name]
     try:
         stored = [arrays[f"{name}/state/{i}"] for i in range(entry["state_leaves"])]
@@ -120,13 +167,35 @@ def restored_phase(name: str, meta: dict, arrays: dict, fresh_state) -> Phase:
 
 
 def save_checkpoint(out, sha, phases):
-    """Write ``phases`` to ``out``/checkpoint.npz (atomically) and claim it in the folder's record."""
+    """Write ``phases`` to ``out``/checkpoint.npz and claim it in the folder's record.
+
+    The file is written atomically (whole or absent).
+
+    Args:
+      out: the output folder.
+      sha: the checkpoint's key.
+      phases: name -> ``Phase``.
+    """
     checkpoint_file.save(os.path.join(out, CHECKPOINT), *checkpoint_contents(sha, phases))
     outputs.claim(out, [CHECKPOINT])  # the folder's record of what tecvp wrote (store/outputs.py)
 
 
 def load_checkpoint(out, sha) -> tuple[dict, dict]:
-    """(meta, arrays) of the folder's checkpoint, refused in one line unless this config wrote it."""
+    """(meta, arrays) of the folder's checkpoint, refused in one line unless this config wrote it.
+
+    Args:
+      out: the output folder.
+      sha: the key the checkpoint must carry (``config_sha256``).
+
+    Returns:
+      (meta, arrays) as ``checkpoint_contents`` made them.
+
+    Raises:
+      ResumeError: there is no checkpoint.npz (a pickled checkpoint.pkl is named, never loaded), it cannot be
+        read, its format or key differs, the package versions that shape a rollout's numbers
+        (``fingerprint.NUMERIC``) differ from this environment's, or its
+        phases are malformed.
+    """
     path = os.path.join(out, CHECKPOINT)
     if not os.path.exists(path):
         legacy = os.path.exists(os.path.join(out, LEGACY_CHECKPOINT))

@@ -18,7 +18,15 @@ LIBRARY_CMAES = "CMA-ES (the cmaes package)"
 
 
 def tuner_name(cfg, method: str) -> str:
-    """How reports name tuner ``method`` of ``cfg``."""
+    """How reports name tuner ``method`` of ``cfg``.
+
+    Args:
+      cfg: the tune's config.
+      method: a phase name: ``es``, ``cmaes``, ``autodiff`` or ``screen``.
+
+    Returns:
+      The display name; ``cmaes`` names the cmaes package with ``tune.cmaes.implementation: cmaes``.
+    """
     if method == "cmaes" and cfg.tune.cmaes.implementation == "cmaes":
         return LIBRARY_CMAES
     return TUNER_NAMES[method]
@@ -71,6 +79,25 @@ def _widened_line(cfg) -> str:
 
 def report_text(cfg, sha, phases, order, scored, held, test, selection: Selection, result, argv, theta0,
                 verdict=None) -> str:
+    """A tune's report.md.
+
+    Args:
+      cfg: the tune's config.
+      sha: the config's sha256.
+      phases: name -> ``Phase``.
+      order: the tuners' phase names, the configured method first.
+      scored: the ``Scored`` of rows 0 (exported), 1 (start) and 2 (reference) on the tuning draws.
+      held: the same rows on the held-out slopes, or None.
+      test: the same rows on the test draws, or None.
+      selection: the ``Selection`` that chose row 0.
+      result: ``tune.tune_result``'s dict.
+      argv: the command line.
+      theta0: (d,) the start's theta.
+      verdict: the ``TestVerdict`` on the test draws, or None.
+
+    Returns:
+      The Markdown text.
+    """
     from tecvp_jax.store import provenance
 
     t = cfg.tune

@@ -9,24 +9,22 @@ state's leaves (``leaves`` / ``from_leaves``, rebuilt on the structure of a fres
 (``reported``: which evaluated row a history line shows; ``diagnostic``: its ``grad_norm`` column).
 
 ``fitness`` is a ``Fitness``: the objectives of the evaluated rows and their rank status (0 ok; with
-perturbations, 0 for a set that meets ``objective.min_success_rate``). Each tuner folds the status in as
-before this module existed: ES ranks the raw objectives (non-finite ones as 1e9) and uses the status for
-its best point and its backtracking; CMA-ES minimises ``objective + 1e3 * status``.
+perturbations, 0 for a set that meets ``objective.min_success_rate``). Each tuner folds the status in its
+own way: ES ranks the raw objectives (non-finite ones as 1e9) and uses the status for its best point and its
+backtracking; CMA-ES minimises ``objective + 1e3 * status`` (or, where the fitness carries an ``order``, each
+row's place in it).
 
 - ES (``es_*``): antithetic Gaussian perturbations theta +- sigma * eps (``population`` of them, after the
   centre), the estimate g = sum_i u_i eps_i / (population * sigma) of centred ranks (or centred values) u fed
   to the optax optimizer, theta clipped into the bounds, sigma on a cosine schedule, and backtracking: a
   centre whose status is worse than the best point's returns to the best point with fresh optimizer moments
-  (the learning-rate schedule's count goes on). The same numbers as the ES of ``tune.py`` before (the
-  history of an ES tune is unchanged, byte for byte).
+  (the learning-rate schedule's count goes on).
 - CMA-ES (``cmaes_*``): Hansen's (mu/mu_w, lambda)-CMA-ES (N. Hansen, "The CMA Evolution Strategy: A
   Tutorial", arXiv:1604.00772, 2016: the default weights, c_sigma, d_sigma, c_c, c_1, c_mu of its table 1,
   the cumulative step-size adaptation (eqs. 43-44), the rank-one and rank-mu covariance update with the h_sigma
-  stall (eqs. 45-47), c_m = 1), one eigendecomposition of C per iteration (d <= 16 here). Written as pure
-  numpy functions rather than driving pycma (``cma``) and replaying its asks and tells to resume: the state
-  is five arrays that a checkpoint stores directly, with no replay to verify, and every iteration's normals
-  are ``default_rng([seed, iteration])``'s. ``tests/test_tuners.py`` checks it against pycma on 8-d test
-  functions (the same order of evaluations to f < 1e-8), not bit for bit.
+  stall (eqs. 45-47), c_m = 1), one eigendecomposition of C per iteration (d <= 16 here). Pure numpy
+  functions: a checkpoint stores the state's arrays directly (nothing is replayed on resume), and every
+  iteration's normals are ``default_rng([seed, iteration])``'s.
   **Bounds**: the points are sampled from N(m, sigma^2 C) and clipped into [log_low, log_high] to be
   evaluated; the update uses the *repaired* (clipped) points, the ones whose fitness it was told, so the
   mean, a weighted mean of points inside the bounds, stays inside (Hansen 2016, appendix B, "repair"); a
@@ -60,7 +58,8 @@ class Fitness(NamedTuple):
     ``objective`` and ``status`` (rank status) always; with ``tune.ranking: feasibility_first`` or a race over
     draws (``tuning/halving.py``) also ``shortfall`` (the worst scenario's success rate below the minimum),
     ``order`` (int indices best first: the ranking the tuner follows in place of its own) and ``full`` (bool:
-    the row saw every draw; only those may become the best point or a candidate)."""
+    the row saw every draw; only those may become the best point or a candidate); a race also gives
+    ``draws`` (int: the draws each row saw; None: every draw)."""
 
     objective: np.ndarray
     status: np.ndarray
@@ -72,7 +71,15 @@ class Fitness(NamedTuple):
 
 class Best(NamedTuple):
     """The best point so far (success-rate shortfall first, then status, then objective) and the iteration
-    that evaluated it."""
+    that evaluated it.
+
+    Attributes:
+      theta: (d,) float64 the point (log of the searched dimensions).
+      objective: its objective (+inf for no point yet).
+      status: its rank status (``NO_STATUS``: no point yet).
+      iteration: the iteration that evaluated it (1-based; 0 for no point yet).
+      shortfall: its worst scenario's success rate below the minimum (0 without feasibility ranking).
+    """
 
     theta: np.ndarray
     objective: float
@@ -82,18 +89,39 @@ class Best(NamedTuple):
 
 
 def no_best(theta0: np.ndarray) -> Best:
+    """The ``Best`` of no point yet, at ``theta0`` (d,): objective and shortfall +inf, status ``NO_STATUS``
+    (any evaluated point is better), iteration 0."""
     return Best(np.array(theta0, np.float64), float("inf"), NO_STATUS, 0, float("inf"))
 
 
 def rank_key(objective, status, shortfall=0.0) -> tuple:
     """The order of points: success-rate shortfall first (0 without feasibility ranking), then status, then
-    objective (non-finite ones last)."""
+    objective (non-finite ones last).
+
+    Args:
+      objective: the point's objective.
+      status: its rank status.
+      shortfall: its success-rate shortfall (compared rounded to 9 decimals).
+
+    Returns:
+      ``(shortfall, status, objective)``; a smaller tuple is a better point.
+    """
     return (round(float(shortfall), 9), int(status), float(objective) if np.isfinite(objective) else np.inf)
 
 
 def updated_best(best: Best, thetas: np.ndarray, fitness: Fitness, iteration: int) -> Best:
     """``best`` after seeing ``thetas`` in order (a later point replaces it only if strictly better; rows that
-    did not see every draw are skipped)."""
+    did not see every draw are skipped).
+
+    Args:
+      best: the best point so far.
+      thetas: (P, d) the evaluated points.
+      fitness: their fitness (each field (P,)); ``full`` ``False`` skips a row.
+      iteration: the iteration that evaluated them (recorded in a new best point).
+
+    Returns:
+      The new ``Best`` (``best`` itself when no row is strictly better by ``rank_key``).
+    """
     best_key = rank_key(best.objective, best.status, best.shortfall if np.isfinite(best.shortfall) else 0.0)
     if best.status == NO_STATUS:
         best_key = (np.inf, NO_STATUS, np.inf)
@@ -111,8 +139,8 @@ def updated_best(best: Best, thetas: np.ndarray, fitness: Fitness, iteration: in
 
 class Tuner(NamedTuple):
     """A tuner with its settings bound: ``init(theta0)``, ``ask(state)``, ``step(state, fitness)``,
-    ``reported(thetas, fitness)`` (the row a history line shows) and ``diagnostic(state)`` (its grad_norm
-    column: the ES estimate's norm, CMA-ES's sigma)."""
+    ``reported(thetas, fitness)`` (the row a history line shows), ``diagnostic(state)`` (its grad_norm
+    column: the ES estimate's norm, CMA-ES's sigma) and ``centre(state)`` (where the search stands)."""
 
     name: str
     init: Callable
@@ -126,6 +154,20 @@ class Tuner(NamedTuple):
 # ---------------------------------------------------------------------------------------------------- ES
 
 class EsSettings(NamedTuple):
+    """The settings of an ES tune.
+
+    Attributes:
+      optimizer: the optax transformation fed the gradient estimate.
+      population: perturbed points per iteration (even: antithetic pairs), evaluated after the centre.
+      sigma: the initial perturbation scale, in log-gain units (theta is the natural log of the gains).
+      sigma_decay_to: the last iteration's scale as a fraction of ``sigma`` (``es_sigma``), in (0, 1].
+      iterations: the length of the sigma schedule.
+      fitness_shaping: ``centered_ranks`` or ``none`` (the objectives minus their mean).
+      backtrack: return to the best point when the centre's status is worse than the best point's.
+      seed: the noise seed (``es_noise``).
+      log_low, log_high: (d,) the bounds of theta.
+    """
+
     optimizer: optax.GradientTransformation
     population: int  # antithetic perturbations (even), evaluated after the centre
     sigma: float
@@ -139,6 +181,9 @@ class EsSettings(NamedTuple):
 
 
 class EsState(NamedTuple):
+    """An ES search: iterations done, the centre theta (d,), the optax state, the best point and the last
+    estimate's norm."""
+
     iteration: int  # iterations done
     theta: np.ndarray  # (d,) the centre
     opt_state: Any  # the optax state (a pytree)
@@ -147,6 +192,7 @@ class EsState(NamedTuple):
 
 
 def es_init(theta0: np.ndarray, s: EsSettings) -> EsState:
+    """The ES state before the first iteration: centre ``theta0`` (d,), a fresh optimizer state, no best point."""
     theta0 = np.array(theta0, np.float64)
     return EsState(0, theta0, s.optimizer.init(jnp.asarray(theta0, jnp.float32)), no_best(theta0), float("nan"))
 
@@ -173,13 +219,24 @@ def es_ask(state: EsState, s: EsSettings) -> np.ndarray:
 
 
 def centred_ranks(values: np.ndarray) -> np.ndarray:
+    """(P,) the ranks of ``values`` (P,) mapped linearly onto [-0.5, 0.5], smallest first, ties by index."""
     ranks = np.empty(len(values))
     ranks[np.lexsort((np.arange(len(values)), values))] = np.arange(len(values))
     return ranks / max(len(values) - 1, 1) - 0.5
 
 
 def es_gradient(state: EsState, s: EsSettings, fitness: Fitness) -> np.ndarray:
-    """The antithetic estimate of the objective's gradient at the centre from the perturbed rows."""
+    """The antithetic estimate of the objective's gradient at the centre from the perturbed rows.
+
+    Args:
+      state: the state whose ``es_ask`` rows were evaluated.
+      s: the settings.
+      fitness: the fitness of those (population + 1) rows; the centre's (row 0) does not enter, a non-finite
+        objective counts as ``NONFINITE_VALUE``.
+
+    Returns:
+      (d,) float64 g = sum_i u_i eps_i / (population * sigma), u the shaped objectives.
+    """
     it = state.iteration + 1
     sigma = es_sigma(s, it)
     eps = es_noise(s, it, len(state.theta))
@@ -190,6 +247,19 @@ def es_gradient(state: EsState, s: EsSettings, fitness: Fitness) -> np.ndarray:
 
 
 def es_step(state: EsState, s: EsSettings, fitness: Fitness) -> EsState:
+    """One ES iteration from the fitness of ``es_ask(state, s)``'s rows.
+
+    Args:
+      state: the current state.
+      s: the settings.
+      fitness: of the (population + 1) asked rows, the centre first.
+
+    Returns:
+      The next ``EsState``: the optimizer's step along ``es_gradient``, clipped into the bounds, and the best
+      point updated with every asked row. With ``backtrack``, a centre whose status is worse than the best
+      point's returns to the best point with fresh optimizer moments and the learning-rate schedule's count
+      of ``state``.
+    """
     it = state.iteration + 1
     theta = state.theta
     grad = es_gradient(state, s, fitness)
@@ -219,6 +289,8 @@ def keep_schedule_count(fresh, old):
 
 
 def make_es(s: EsSettings) -> Tuner:
+    """The ES ``Tuner`` of settings ``s``: name ``es``; its history line shows row 0 (the centre), its
+    diagnostic is ``grad_norm``, its centre ``theta``."""
     return Tuner("es", lambda theta0: es_init(theta0, s), lambda st: es_ask(st, s),
                  lambda st, fitness: es_step(st, s, fitness), lambda thetas, fitness: 0,
                  lambda st: st.grad_norm, lambda st: st.theta)
@@ -227,6 +299,9 @@ def make_es(s: EsSettings) -> Tuner:
 # ------------------------------------------------------------------------------------------------ CMA-ES
 
 class CmaesSettings(NamedTuple):
+    """The settings of the pure-numpy CMA-ES: lambda (``population``, >= 2), the initial step size, the seed
+    of the normals and the (d,) bounds of theta (``None``: unbounded)."""
+
     population: int  # lambda
     sigma: float  # the initial step size (log-gain units)
     seed: int
@@ -235,6 +310,8 @@ class CmaesSettings(NamedTuple):
 
 
 class CmaesState(NamedTuple):
+    """A CMA-ES search: generations done, m (d,), sigma, C (d, d), p_sigma (d,), p_c (d,) and the best point."""
+
     iteration: int  # generations done
     mean: np.ndarray  # (d,) m
     sigma: float  # step size
@@ -245,6 +322,8 @@ class CmaesState(NamedTuple):
 
 
 class CmaesConstants(NamedTuple):
+    """The strategy parameters of Hansen (2016) table 1 (``cmaes_constants``)."""
+
     mu: int
     weights: np.ndarray  # (mu,) positive recombination weights, summing to 1
     mu_eff: float
@@ -273,6 +352,8 @@ def cmaes_constants(ndim: int, population: int) -> CmaesConstants:
 
 
 def cmaes_init(theta0: np.ndarray, s: CmaesSettings) -> CmaesState:
+    """The CMA-ES state before the first generation: m = ``theta0`` (d,), sigma = ``s.sigma``, C = I, both
+    paths 0, no best point."""
     theta0 = np.array(theta0, np.float64)
     d = len(theta0)
     return CmaesState(0, theta0, float(s.sigma), np.eye(d), np.zeros(d), np.zeros(d), no_best(theta0))
@@ -285,8 +366,8 @@ def _eigen(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def cmaes_samples(state: CmaesState, s: CmaesSettings) -> tuple[np.ndarray, np.ndarray]:
-    """(y, x) of generation ``state.iteration + 1``: y_k = B D z_k ~ N(0, C), x_k = m + sigma y_k, with z
-    from ``default_rng([seed, generation])``."""
+    """(y, x), each (lambda, d), of generation ``state.iteration + 1``: y_k = B D z_k ~ N(0, C),
+    x_k = m + sigma y_k (not clipped), with z from ``default_rng([seed, generation])``."""
     basis, scale = _eigen(state.cov)
     z = np.random.default_rng([s.seed, state.iteration + 1]).standard_normal((s.population, len(state.mean)))
     y = (z * scale) @ basis.T
@@ -316,6 +397,20 @@ def order_values(order) -> np.ndarray:
 
 
 def cmaes_step(state: CmaesState, s: CmaesSettings, fitness: Fitness) -> CmaesState:
+    """One generation's update from the fitness of ``cmaes_ask(state, s)``'s points.
+
+    The mu best points by ``cmaes_values`` update m (c_m = 1), p_sigma and sigma (eqs. 43-44), p_c and C
+    (eqs. 45-47), with the repaired steps of clipped points (``(x_clipped - m) / sigma``, at most
+    sqrt(d) + 2 d / (d + 2) long in the Mahalanobis norm).
+
+    Args:
+      state: the current state.
+      s: the settings.
+      fitness: of the lambda asked points, in ask order.
+
+    Returns:
+      The next ``CmaesState``, the best point updated with the (clipped) asked points.
+    """
     n = len(state.mean)
     k = cmaes_constants(n, s.population)
     y_raw, x_raw = cmaes_samples(state, s)
@@ -353,6 +448,8 @@ def cmaes_reported(thetas: np.ndarray, fitness: Fitness) -> int:
 
 
 def make_cmaes(s: CmaesSettings) -> Tuner:
+    """The pure-numpy CMA-ES ``Tuner`` of settings ``s``: name ``cmaes``; its history line shows the
+    generation's best row, its diagnostic is sigma, its centre the mean m."""
     return Tuner("cmaes", lambda theta0: cmaes_init(theta0, s), lambda st: cmaes_ask(st, s),
                  lambda st, fitness: cmaes_step(st, s, fitness), cmaes_reported, lambda st: st.sigma,
                  lambda st: st.mean)
@@ -361,6 +458,10 @@ def make_cmaes(s: CmaesSettings) -> Tuner:
 # ----------------------------------------------------------------------- CMA-ES of the cmaes library, IPOP
 
 class IpopSettings(NamedTuple):
+    """The settings of the ``cmaes`` library's CMA-ES with IPOP restarts: the first run's lambda, the step
+    size of every run (log-gain units), the seed, the (d,) bounds of theta, the tune's iterations, the
+    restarts allowed and the learning-rate adaptation flag."""
+
     population: int  # lambda of the first run; each restart doubles it (IPOP)
     sigma: float  # the initial step size of every run (log-gain units)
     seed: int
@@ -385,10 +486,13 @@ class IpopState(NamedTuple):
 
 
 def ipop_population(s: IpopSettings, restart: int) -> int:
+    """lambda of run ``restart`` (0 for the first): ``s.population * 2**restart``."""
     return s.population * 2 ** restart
 
 
 def ipop_init(theta0: np.ndarray, s: IpopSettings) -> IpopState:
+    """The state before the first generation: the first run from ``theta0`` (d,), nothing told yet
+    (``told`` all NaN, (iterations, population * 2**max_restarts)), no best point."""
     theta0 = np.array(theta0, np.float64)
     told = np.full((s.iterations, ipop_population(s, s.max_restarts)), np.nan)
     return IpopState(0, 0, 0, theta0, told, no_best(theta0), theta0.copy())
@@ -410,13 +514,23 @@ def ipop_optimizer(state: IpopState, s: IpopSettings):
 
 
 def ipop_ask(state: IpopState, s: IpopSettings) -> np.ndarray:
+    """(lambda, d): the current run's next points (``ipop_optimizer``'s asks)."""
     return ipop_optimizer(state, s)[1]
 
 
 def ipop_step(state: IpopState, s: IpopSettings, fitness: Fitness) -> IpopState:
     """Tell the run the generation's values (``cmaes_values``); a run the library stops (its should_stop:
     flat values, tiny or huge steps, an ill-conditioned C) is followed, while restarts are left, by a run of
-    twice the population from the best point so far."""
+    twice the population from the best point so far.
+
+    Args:
+      state: the current state.
+      s: the settings.
+      fitness: of the (lambda,) points of ``ipop_ask(state, s)``, in ask order.
+
+    Returns:
+      The next ``IpopState``, its values recorded in ``told`` and the best point updated.
+    """
     run, asks = ipop_optimizer(state, s)
     values = cmaes_values(fitness)
     run.tell(list(zip(asks, values)))
@@ -430,10 +544,14 @@ def ipop_step(state: IpopState, s: IpopSettings, fitness: Fitness) -> IpopState:
 
 
 def ipop_reported(thetas: np.ndarray, fitness: Fitness) -> int:
+    """The generation's best row by ``cmaes_values`` (the history line of an iteration)."""
     return int(np.argmin(cmaes_values(fitness)))
 
 
 def make_ipop(s: IpopSettings) -> Tuner:
+    """The ``Tuner`` of the ``cmaes`` library's CMA-ES with IPOP restarts, settings ``s``: name ``cmaes``; its
+    history line shows the generation's best row, its diagnostic is the current run's step size, its centre
+    the current run's mean. The ``cmaes`` package is imported when the tuner first asks."""
     def centre(state):
         return state.mean
 
@@ -448,6 +566,9 @@ def make_ipop(s: IpopSettings) -> Tuner:
 # ------------------------------------------------------------------------------------------ gradient descent
 
 class GradientState(NamedTuple):
+    """A gradient descent: steps done, theta (d,), the optax state, the best point and the last gradient's
+    norm (nan before the first)."""
+
     iteration: int
     theta: np.ndarray
     opt_state: Any
@@ -456,6 +577,7 @@ class GradientState(NamedTuple):
 
 
 def gradient_init(theta0: np.ndarray, optimizer: optax.GradientTransformation) -> GradientState:
+    """The state before the first step: theta = ``theta0`` (d,), a fresh ``optimizer`` state, no best point."""
     theta0 = np.array(theta0, np.float64)
     return GradientState(0, theta0, optimizer.init(jnp.asarray(theta0, jnp.float32)), no_best(theta0),
                          float("nan"))
@@ -463,7 +585,19 @@ def gradient_init(theta0: np.ndarray, optimizer: optax.GradientTransformation) -
 
 def gradient_step(state: GradientState, optimizer, log_low, log_high, value: float, grad) -> GradientState:
     """One optimizer step from the objective ``value`` at ``state.theta`` and its gradient (non-finite
-    entries as 0); a non-finite value counts as status ``nonfinite`` for the best point."""
+    entries as 0); a non-finite value counts as status ``nonfinite`` for the best point.
+
+    Args:
+      state: the current state.
+      optimizer: the optax transformation of ``gradient_init``.
+      log_low, log_high: (d,) the bounds of theta.
+      value: the objective at ``state.theta``.
+      grad: (d,) its gradient with respect to theta.
+
+    Returns:
+      The next ``GradientState``: theta moved by the optimizer's update and clipped into the bounds, the best
+      point updated with ``state.theta``, ``grad_norm`` the norm of the gradient used.
+    """
     it = state.iteration + 1
     grad = np.asarray(grad, np.float64)
     grad = np.where(np.isfinite(grad), grad, 0.0)
@@ -484,7 +618,19 @@ def leaves(state) -> list[np.ndarray]:
 
 def from_leaves(fresh, stored: list[np.ndarray]):
     """The state of ``fresh``'s structure (a fresh ``init``) with the ``stored`` leaves, each back in the type
-    of ``fresh``'s leaf (Python int or float, numpy array, JAX array); ``ValueError`` if they do not fit."""
+    of ``fresh``'s leaf (Python bool, int or float, numpy array, JAX array).
+
+    Args:
+      fresh: a state of the config's tuner (its structure, leaf types, shapes and dtypes).
+      stored: the leaves of a checkpoint (``leaves``), in order.
+
+    Returns:
+      The restored state.
+
+    Raises:
+      ValueError: the count, a shape or a dtype of ``stored`` does not fit ``fresh`` (a plain ``ValueError``;
+        ``tune_checkpoint`` turns it into its ``ResumeError``).
+    """
     expected = jax.tree.leaves(fresh)
     if len(expected) != len(stored) or any(np.shape(a) != np.shape(b) or np.asarray(a).dtype != b.dtype
                                            for a, b in zip(expected, stored)):
