@@ -457,29 +457,16 @@ def cmd_simulate(args, argv) -> int:
     inputs = simulate_inputs(args, gains_to_dict(gains), perturbed)
     prov = provenance.record(provenance.digest(inputs), None if spec is None else spec.seed, backend=args.backend,
                              argv=argv, robot=robot_value)
-    metrics = {
-        "scenario": args.scenario,
-        "controller": args.controller,
-        **{key: inputs[key] for key in SCENARIO_OPTIONS if key in inputs},
-        "gains": gains_source,
-        "robot": prov["robot"],
-        "backend": args.backend,
-        **({"perturbations": perturbed, "draw": replay.draw_values(spec, result.draw, draw_index)} if spec is not None else {}),
-        **result.metrics,
-        "events": result.events,
-        "sim_time_s": scenario.duration_s,
-        "wall_time_s": result.wall_time_s,
-        "compile_time_s": result.compile_time_s,
-        "command": prov["command"],
-        "version": __version__,
-        "inputs": inputs,
-        "provenance": prov,
-    }
+    from tecvp_jax.report import simulation
+    from tecvp_jax.store.outputs import atomic_folder
+
+    metrics = simulation.metrics_document(
+        result, args.scenario, args.controller, {key: inputs[key] for key in SCENARIO_OPTIONS if key in inputs},
+        gains_source, args.backend, scenario.duration_s, prov, inputs, __version__,
+        perturbed if spec is not None else None, replay.draw_values(spec, result.draw, draw_index) if spec is not None else None)
     title = f"{args.scenario} ({args.controller})" + ("" if spec is None else
                                                       f", draw {draw_index}" if args.perturbations else
                                                       ", --perturb draw")
-    from tecvp_jax.report import simulation
-    from tecvp_jax.store.outputs import atomic_folder
 
     with atomic_folder(args.out) as tmp:
         if args.video is not None:

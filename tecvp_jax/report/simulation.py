@@ -20,6 +20,46 @@ SUMMARY_KEYS = ("status", "fell", "survival_fraction", "x_rmse_m", "z_rmse_m", "
                 "passive_wheel_fz_max_n", "wall_time_s")
 
 
+def metrics_document(result, scenario: str, controller: str, options: dict, gains_source: str, backend: str,
+                     duration_s: float, prov: dict, inputs: dict, version: str, perturbed: dict | None = None,
+                     draw: dict | None = None) -> dict:
+    """``metrics.json`` of one rollout (``tecvp simulate``), in its key order.
+
+    Args:
+      result: the ``sim.simulate.SimulationResult`` (its metrics, events, wall and compile time [s]).
+      scenario: the scenario's name; controller: ``tecvp`` or ``vmc``.
+      options: the scenario's options that were given (periods, variant, slope_deg, duration_s, ...).
+      gains_source: the gains file's absolute path, or the gain set's name.
+      backend: ``mjx`` or ``mujoco``.
+      duration_s: the simulated time [s].
+      prov: the command's provenance record (``store.provenance.record``); inputs: its resolved inputs.
+      version: the package's version.
+      perturbed: for a perturbed draw, its source, index, samples, seed and ranges (None: the ideal robot).
+      draw: the values that draw took (with ``perturbed``).
+
+    Returns:
+      The document ``write_simulation`` writes as metrics.json.
+    """
+    return {
+        "scenario": scenario,
+        "controller": controller,
+        **options,
+        "gains": gains_source,
+        "robot": prov["robot"],
+        "backend": backend,
+        **({"perturbations": perturbed, "draw": draw} if perturbed is not None else {}),
+        **result.metrics,
+        "events": result.events,
+        "sim_time_s": duration_s,
+        "wall_time_s": result.wall_time_s,
+        "compile_time_s": result.compile_time_s,
+        "command": prov["command"],
+        "version": version,
+        "inputs": inputs,
+        "provenance": prov,
+    }
+
+
 def write_simulation(folder: str, trajectory, events, metrics: dict, title: str, prov: dict, inputs: dict) -> None:
     """Write one rollout's outputs into ``folder`` (not atomic itself: the caller publishes the folder).
 
