@@ -17,35 +17,13 @@ import os
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._quiet import mujoco_warnings  # noqa: F401  (record and identify run inside it)
+from tecvp_jax.model import robot as robot_lib
+from tecvp_jax.store.gains_io import gains_or_named_set
 from tecvp_jax.tuning import config as config_lib
 
 
 class CommandError(TecvpError, ValueError):
     """A bad option or input of record / identify: one line."""
-
-
-def load_robot(path: str | None):
-    """``--robot FILE``: the ``model.robot.Robot`` of the robot file.
-
-    Args:
-      path: the option's value, or None.
-
-    Returns:
-      The Robot; None without a file, or for the paper's robot.
-
-    Raises:
-      RobotError: the file is refused (one line, ``robot.robot_option``).
-    """
-    from tecvp_jax.model import robot
-
-    return robot.robot_option(path)
-
-
-def _gains(text: str, controller: str = "tecvp", robot_value=None):
-    from tecvp_jax.store.gains_io import gains_or_named_set
-
-    gains, _ = gains_or_named_set(text, controller, robot_value)
-    return gains, text
 
 
 def check_log_robot(log, robot_value, any_robot: bool, robot_file: str | None = None) -> None:
@@ -105,7 +83,7 @@ def cmd_record(args, argv) -> int:
     from tecvp_jax.store import provenance
     from tecvp_jax.tuning import replay
 
-    robot_value = load_robot(args.robot)
+    robot_value = robot_lib.robot_option(args.robot)
     out = args.out
     if not out.lower().endswith((".npz", ".csv")):
         raise CommandError(f"--out: {out} must end in .npz or .csv")
@@ -118,7 +96,7 @@ def cmd_record(args, argv) -> int:
         raise CommandError(f"--periods: must be at least 1, got {args.periods}")
     if not 0 <= args.seed <= 2**31 - 1:
         raise CommandError(f"--seed: must be in [0, {2**31 - 1}], got {args.seed}")
-    gains, name = _gains(args.gains, robot_value=robot_value)
+    gains, name = gains_or_named_set(args.gains, "tecvp", robot_value)[0], args.gains
     try:
         if args.perturb:
             replay.perturb_spec(args.perturb, args.seed)
@@ -257,7 +235,7 @@ def cmd_identify(args, argv) -> int:
     from tecvp_jax.store.outputs import atomic_folder
 
     fit.check_available()
-    robot_value = load_robot(args.robot)
+    robot_value = robot_lib.robot_option(args.robot)
     from tecvp_jax.model.robot import resolve
     outputs.check_folder(args.out, inputs=[*args.logs, args.robot, args.topics], overwrite=args.overwrite)
     checks = [("--widen", args.widen, 0.0, 100.0), ("--window-s", args.window_s, 0.02, 2.0),

@@ -406,9 +406,6 @@ class Identification(NamedTuple):
     held_out: list  # per log: the held-out window's logged, nominal and fitted signals (fit.png, fit_traces.csv)
     fit: Fit  # the final fit at the chosen latency
     free: list  # the fitted parameter names, in the order of fit.x
-    half_widths: np.ndarray  # (len(free),) their 95 % half-widths
-    initial: dict  # name -> the nominal value each free parameter started from
-    latency: int  # the chosen latency [control steps]
 
 
 def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings, progress=None) -> Identification:
@@ -530,7 +527,7 @@ def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings,
         "warnings": warnings,
     }
     return Identification(doc, held_out_signals(problem, nominal, fitted_values, best, held_nominal, held_fitted), fit,
-                          free, half, {n: nominal[n] for n in free}, int(best))
+                          free)
 
 
 def held_out_signals(problem: Problem, nominal: dict, fitted: dict, latency: int, held_nominal=None,

@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tecvp_jax._errors import TecvpError
-from tecvp_jax.model.robot import Robot
+from tecvp_jax.model.robot import robot_option
 from tecvp_jax.model.robot_file import RobotError
 from tecvp_jax.store.atomic import atomic_text
 from tecvp_jax.store.gains_io import GainsFileError, load_gains, read_document
@@ -115,10 +115,10 @@ def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_si
     if controller not in ("tecvp", "vmc"):
         raise CompareError(f"{path}: controller must be tecvp or vmc, got {controller!r}")
     try:
-        robot_value = None if robot_path is None else Robot.load(robot_path)
+        robot_value = robot_option(robot_path)  # None for the paper's robot, as load_gains takes it
         gains = load_gains(path, controller, robot=robot_value, any_robot=any_robot)
-    except RobotError as error:
-        raise CompareError(f"--robot: {robot_path}: {error}") from None
+    except RobotError as error:  # "--robot: PATH: why"
+        raise CompareError(str(error)) from None
     except GainsFileError as error:
         raise CompareError(str(error)) from None
     if controller == "vmc" and reference == "table3":
