@@ -323,9 +323,10 @@ Flag = Annotated[bool, Strict()]
 
 
 class Section(BaseModel):
-    """A mapping of known keys: anything else (or a value that is not a mapping) is one line."""
+    """A mapping of known keys: anything else (or a value that is not a mapping) is one line. Frozen: a
+    validated section is plain data (``model_copy(update=...)`` makes a changed copy)."""
 
-    model_config = ConfigDict(extra="forbid", validate_default=False)
+    model_config = ConfigDict(extra="forbid", validate_default=False, frozen=True)
 
 
 MAX_YAML_DEPTH = 32  # the deepest nesting of lists and mappings in a YAML file we read

@@ -484,7 +484,8 @@ def cmd_simulate(args, argv) -> int:
 
 
 def _load_config(path, need_tune=False, backend=None, args=None):
-    from tecvp_jax.tuning.config import ConfigError, load_config
+    from tecvp_jax.tuning.config import ConfigError
+    from tecvp_jax.tuning.experiment import load_config
 
     try:
         return load_config(path, need_tune=need_tune, backend=backend, robot_path=getattr(args, "robot", None),
@@ -500,9 +501,9 @@ def _config_out(args, cfg) -> tuple[str, str]:
     of the user's elsewhere), else ``sweeps/<name>`` in the working directory."""
     if args.out is not None:
         return args.out, "--out"
-    given = cfg.output_given
+    given = cfg.output
     if args.config is None or given is None:
-        return cfg.output, "--out"
+        return cfg.output_folder, "--out"
     home = os.path.realpath(os.path.dirname(os.path.abspath(args.config)))
     out = os.path.normpath(os.path.join(home, os.path.expanduser(str(given))))
     if os.path.realpath(out) == home or not os.path.realpath(out).startswith(home + os.sep):
@@ -523,16 +524,16 @@ def cmd_sweep(args, argv) -> int:
     from tecvp_jax.store import chunk_store
     from tecvp_jax.tuning import sweep
 
-    cfg, sha = _load_config(args.config, backend=args.backend, args=args)
-    out, flag = _config_out(args, cfg)
-    _check_out_folder(out, args, _config_inputs(args, cfg), flag=flag)
+    exp, sha = _load_config(args.config, backend=args.backend, args=args)
+    out, flag = _config_out(args, exp.config)
+    _check_out_folder(out, args, _config_inputs(args, exp.config), flag=flag)
     partial = chunk_store.partial_folder(out)
-    manifest = sweep.manifest(cfg, sha)
-    with _open_executor(_check_executor(args, cfg)):
-        return _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest)
+    manifest = sweep.manifest(exp, sha)
+    with _open_executor(_check_executor(args, exp.config)):
+        return _sweep_on_executor(args, argv, exp, sha, out, partial, manifest)
 
 
-def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
+def _sweep_on_executor(args, argv, exp, sha, out, partial, manifest) -> int:
     from tecvp_jax.store import chunk_store
     from tecvp_jax.store.outputs import atomic_folder
     from tecvp_jax.tuning import sweep
@@ -550,7 +551,7 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
         store = chunk_store.ChunkFolder.create(partial, manifest)
     try:
         try:
-            run = sweep.evaluate_sweep(cfg, show_progress=not args.quiet, store=store)
+            run = sweep.evaluate_sweep(exp, show_progress=not args.quiet, store=store)
         except KeyboardInterrupt:
             done = store.finished()
             print(f"tecvp: interrupted: {done} of {manifest['chunks']} chunks are saved in {partial}; run the same "
@@ -562,12 +563,12 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
             raise InputError(f"{_os_error_text(error)}; {store.finished()} of {manifest['chunks']} chunks are saved "
                              f"in {partial}: free some space and run the same command with --resume") from None
         with atomic_folder(out) as tmp:
-            summary = sweep.write_sweep(cfg, sha, tmp, run, argv)
+            summary = sweep.write_sweep(exp, sha, tmp, run, argv)
     finally:
         store.close()
     store.discard()
     best = summary["best"]
-    print(f"sweep {cfg.name}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
+    print(f"sweep {exp.config.name}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
           f"{summary['wall_time_s']:.1f} s ({summary['rollouts_per_s']:.2f} rollouts/s, compile "
           f"{summary['compile_time_s']:.1f} s, compilations {summary['compilations']}); status {summary['status_counts']}"
           + (f"; resumed: {summary['resumed_chunks']} of {summary['chunks']} chunks read back, "
@@ -587,14 +588,15 @@ def cmd_tune(args, argv) -> int:
     from tecvp_jax.tuning.config import recipe_path
 
     path = args.config if args.config is not None else recipe_path("mission")
-    cfg, sha = _load_config(path, need_tune=True, backend=args.backend, args=args)
+    exp, sha = _load_config(path, need_tune=True, backend=args.backend, args=args)
+    cfg = exp.config
     out, flag = _config_out(args, cfg)
     _check_out_folder(out, args, _config_inputs(args, cfg), mode="resume" if args.resume else "tune", flag=flag)
     if args.resume and args.overwrite:
         raise InputError("--overwrite: a new run; --resume continues the earlier one: give one of them, not both")
     choice = _check_executor(args, cfg)
     with _open_executor(choice):
-        result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv,
+        result = tune.run_tune(exp, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv,
                                overwrite=args.overwrite)
     print(f"tune {cfg.name} ({cfg.tune.method}): best objective {result['best_objective']:.6g} after "
           f"{result['rollouts_used']} rollouts; start {result['start_objective']:.6g}")
@@ -646,23 +648,23 @@ def cmd_robustness(args, argv) -> int:
     _check_out_folder(args.out, args, inputs)
     if args.json is not None:
         _check_output_file("--json", args.json, args, inputs)
-    cfg, sha = robustness.load_setup(args.config, args.samples, args.backend, args.robot, args.any_robot)
+    exp, sha = robustness.load_setup(args.config, args.samples, args.backend, args.robot, args.any_robot)
 
-    files = [(path, gains_or_named_set(path, cfg.controller, cfg.robot_value, args.any_robot, flag="")[0])
+    files = [(path, gains_or_named_set(path, exp.config.controller, exp.robot_value, args.any_robot, flag="")[0])
              for path in args.gains_files]  # a gains file, or a named gain set: tuned, table3, ...
     labels = robustness.labels_of([path for path, _ in files])
-    with _open_executor(_check_executor(args, cfg)):
-        return _robustness_on_executor(args, argv, cfg, sha, files, labels)
+    with _open_executor(_check_executor(args, exp.config)):
+        return _robustness_on_executor(args, argv, exp, sha, files, labels)
 
 
-def _robustness_on_executor(args, argv, cfg, sha, files, labels) -> int:
+def _robustness_on_executor(args, argv, exp, sha, files, labels) -> int:
     from tecvp_jax.store.atomic import atomic_json
     from tecvp_jax.store.outputs import atomic_folder
     from tecvp_jax.tuning import robustness
 
     with atomic_folder(args.out) as tmp:
         axis = robustness.AXIS_SAMPLES if args.axis_samples is None else args.axis_samples
-        docs = robustness.run_gains_files(files, labels, cfg, sha, argv, axis)
+        docs = robustness.run_gains_files(files, labels, exp, sha, argv, axis)
         robustness.write_outputs(tmp, docs, [path for path, _ in files])
     if args.json is not None:
         atomic_json(args.json, docs[0] if len(docs) == 1 else robustness.comparison(docs))

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from tecvp_jax import cli
 from tecvp_jax.control import gains
 from tecvp_jax.store import gains_io
-from tecvp_jax.tuning import config
+from tecvp_jax.tuning import config, experiment
 
 GOOD_GAINS = {**gains_io.gains_to_dict(gains.tuned_gains()), "schema": "tecvp-gains/1"}
 ONE_PARAMETER = "gain_space: {parameters: [{gain: K, low: 1, high: 10}]}\n"
@@ -220,7 +220,7 @@ def test_mutated_configs_are_accepted_or_refused_in_one_line(mutations):
         fields.add(str(path[0]))
     text = yaml.safe_dump(doc)
     try:
-        config.validate(yaml.safe_load(text), "prop", need_tune=True)
+        experiment.validate(yaml.safe_load(text), "prop", need_tune=True)
     except config.ConfigError as error:
         message = str(error)
         assert "\n" not in message and message.strip()
@@ -232,7 +232,7 @@ def test_a_key_with_a_newline_is_named_quoted_in_one_line():
     """Found by the mutation test above in CI: a key "\\n" printed raw split the message over two lines."""
     for key in ("\n", "a\tb", " "):
         try:
-            config.validate({"scenarios": [{"name": "tripod", key: 0}]}, "prop")
+            experiment.validate({"scenarios": [{"name": "tripod", key: 0}]}, "prop")
         except config.ConfigError as error:
             assert "\n" not in str(error) and str(error).startswith("scenarios[0]." + repr(key)), str(error)
         else:
@@ -244,22 +244,22 @@ def test_files_are_read_after_the_config_validates(tmp_path):
     is looked for, and a missing file is then one line naming its key."""
     missing = {"gain_space": {"base": "missing.json", "parameters": [{"gain": "K", "low": 1, "high": 2}]}}
     with pytest.raises(config.ConfigError, match=r"^batch_size: must be >= 1 and <= 4096, got 0$"):
-        config.validate({**missing, "batch_size": 0}, "x", str(tmp_path))
+        experiment.validate({**missing, "batch_size": 0}, "x", str(tmp_path))
     with pytest.raises(config.ConfigError, match=r"^gain_space\.base: .*missing\.json: cannot read gains file"):
-        config.validate(missing, "x", str(tmp_path))
+        experiment.validate(missing, "x", str(tmp_path))
     with pytest.raises(config.ConfigError, match=r"^tune\.start\.file: .*nowhere\.json: cannot read gains file"):
-        config.validate({**missing, "gain_space": {"parameters": missing["gain_space"]["parameters"]},
+        experiment.validate({**missing, "gain_space": {"parameters": missing["gain_space"]["parameters"]},
                          "tune": {"start": {"file": "nowhere.json"}}}, "x", str(tmp_path), need_tune=True)
 
 
 def test_spreads_and_slope_ranges_read_as_their_values():
     """The three forms of a spread give the same (low, high); a slope range gives its evenly spread list."""
     forms = [{"low": 0.5, "high": 1.0}, [0.5, 1.0]]
-    specs = [config.validate({"perturbations": {"samples": 2, "friction": f}}, "x").perturbations.friction
+    specs = [experiment.validate({"perturbations": {"samples": 2, "friction": f}}, "x").config.perturbations.friction
              for f in forms]
     assert specs == [(0.5, 1.0), (0.5, 1.0)]
-    one = config.validate({"perturbations": {"samples": 2, "latency_steps": 3, "payload_kg": "1.0e1"}}, "x")
+    one = experiment.validate({"perturbations": {"samples": 2, "latency_steps": 3, "payload_kg": "1.0e1"}}, "x").config
     assert one.perturbations.latency_steps == (3, 3) and one.perturbations.payload_kg == (10.0, 10.0)
     assert isinstance(one.perturbations.latency_steps[0], int)
-    cfg = config.validate({"slopes_deg": {"start": 0, "stop": 15, "count": 4}, "batch_size": 8.0}, "x")
+    cfg = experiment.validate({"slopes_deg": {"start": 0, "stop": 15, "count": 4}, "batch_size": 8.0}, "x").config
     assert cfg.slopes_deg == [0.0, 5.0, 10.0, 15.0] and cfg.batch_size == 8 and isinstance(cfg.batch_size, int)

@@ -9,10 +9,11 @@ import io
 import json
 import os
 
+import pydantic
 import pytest
 
 from tecvp_jax import cli
-from tecvp_jax.tuning import config
+from tecvp_jax.tuning import config, experiment
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCHEMA_FILE = os.path.join(ROOT, "configs", config.SCHEMA_ID)
@@ -41,23 +42,26 @@ def test_every_shipped_config_points_at_the_schema_and_loads(path):
     assert first.startswith(MARK), path
     target = os.path.normpath(os.path.join(os.path.dirname(path), first[len(MARK):]))
     assert target == os.path.normpath(SCHEMA_FILE), target
-    cfg, sha = config.load_config(path, need_tune="tune" in os.path.basename(path))
-    assert len(sha) == 64 and cfg.space is not None and cfg.sampler.total >= 1
+    exp, sha = experiment.load_config(path, need_tune="tune" in os.path.basename(path))
+    assert len(sha) == 64 and exp.space is not None and exp.config.sample_count >= 1
 
 
 def test_config_reads_as_attributes_with_its_derived_values():
     """The resolved config of the default sweep: typed sections, the gain space, the reference gains and
     the sampler's total, as the rest of the code reads them."""
-    cfg, _ = config.load_config(None)
+    exp, _ = experiment.load_config(None)
+    cfg = exp.config
     assert isinstance(cfg, config.Config) and cfg.name == "default_tripod_grid" and cfg.backend == "mujoco"
-    assert cfg.sampler.total == 25 and cfg.sampler.points == 5 and cfg.sampler.count is None
-    assert cfg.perturbation_spec.samples == 4 and cfg.objective.aggregate.method == "cvar"
-    assert cfg.space.labels == ["K", "Kk"] and cfg.scenarios[0].periods == 1 and cfg.scenarios[0].variant is None
+    assert cfg.sample_count == 25 and cfg.sampler.points == 5 and cfg.sampler.as_dict()["count"] is None
+    assert exp.perturbation_spec.samples == 4 and cfg.objective.aggregate.method == "cvar"
+    assert exp.space.labels == ["K", "Kk"] and cfg.scenarios[0].periods == 1 and cfg.scenarios[0].variant is None
     assert cfg.objective.as_spec()["weights"]["x_rmse_m"] == 100.0 and cfg.reference == "table3"
-    assert float(cfg.reference_gains.stance.K[0]) == 1000.0 and cfg.tune is None
-    tune_cfg, _ = config.load_config(os.path.join(ROOT, "configs", "tune_tripod_es.yaml"))
-    assert tune_cfg.tune.es.population == 24 and tune_cfg.tune.start.factor == 0.1
-    assert tune_cfg.tune.start.gains is not None and tune_cfg.tune.compare_sweep_summary["config"] == "tripod_grid"
+    assert float(exp.reference_gains.stance.K[0]) == 1000.0 and cfg.tune is None
+    tune_exp, _ = experiment.load_config(os.path.join(ROOT, "configs", "tune_tripod_es.yaml"))
+    assert tune_exp.config.tune.es.population == 24 and tune_exp.config.tune.start.factor == 0.1
+    assert tune_exp.start_gains is not None and tune_exp.compare_sweep["config"] == "tripod_grid"
+    with pytest.raises(pydantic.ValidationError, match="frozen"):  # plain data: a changed copy, never a mutation
+        tune_exp.config.tune.es.population = 8
 
 
 def test_the_schema_describes_spreads_and_slope_ranges():

@@ -23,11 +23,12 @@ import json, sys
 import tecvp_jax
 tecvp_jax.configure()
 import jax, jax.numpy as jnp, numpy as np
-from tecvp_jax.tuning import config, evaluate as ev, sweep
+from tecvp_jax.tuning import config, experiment, evaluate as ev, sweep
 
-cfg, _ = config.load_config(sys.argv[1])
-_, flat = sweep.sample_gain_sets(cfg)
-flat = np.concatenate([flat, cfg.space.layout.flatten(cfg.reference_gains)[None]])
+exp, _ = experiment.load_config(sys.argv[1])
+cfg = exp.config
+_, flat = sweep.sample_gain_sets(exp)
+flat = np.concatenate([flat, exp.space.layout.flatten(exp.reference_gains)[None]])
 batch = int(sys.argv[2])
 e = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, batch, backend="mjx")
 prog = ev.program(ev.scenario_key(cfg.controller, cfg.scenarios[0]))

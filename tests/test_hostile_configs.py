@@ -24,7 +24,7 @@ from tecvp_jax import cli
 from tecvp_jax.control import gains
 from tecvp_jax.model import robot_file
 from tecvp_jax.store import checkpoint, gains_io
-from tecvp_jax.tuning import config, tune_checkpoint
+from tecvp_jax.tuning import config, experiment, tune_checkpoint
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PAPER = os.path.join(ROOT, "tecvp_jax", "model", "robots", "paper_hexapod.yaml")
@@ -95,7 +95,7 @@ def test_a_config_has_a_size_cap(tmp_path):
     big.write_text("# padding\n" * 250_000)
     start = time.perf_counter()
     with pytest.raises(config.ConfigError, match=r"bytes; a config may have at most 1048576$"):
-        config.load_config(str(big))
+        experiment.load_config(str(big))
     assert time.perf_counter() - start < 2.0
     assert config.MAX_CONFIG_BYTES == 1 << 20
 
@@ -116,10 +116,10 @@ def test_a_duplicate_key_is_refused_at_any_depth(tmp_path):
     cfg = tmp_path / "cfg.yaml"
     cfg.write_text("batch_size: 8\nperturbations: {samples: 2, push: {force_n: 1, force_n: 9}}\nbatch_size: 4\n")
     with pytest.raises(config.ConfigError, match=r"line 3: batch_size: duplicate key \(first at line 1\)"):
-        config.load_config(str(cfg))
+        experiment.load_config(str(cfg))
     cfg.write_text("scenarios:\n  - {name: tripod, periods: 1, periods: 2}\n")
     with pytest.raises(config.ConfigError, match=r"line 2: scenarios\[0\]\.periods: duplicate key"):
-        config.load_config(str(cfg))
+        experiment.load_config(str(cfg))
     _refused(["robot", str(robot)], "torso.mass_kg: duplicate key", robot)
 
 
@@ -129,7 +129,7 @@ def test_python_tags_and_aliases_stay_refused(tmp_path):
     tag = tmp_path / "tag.yaml"
     tag.write_text("name: !!python/object/apply:os.system ['touch pwned']\n")
     with pytest.raises(config.ConfigError, match="not valid YAML at line 1"):
-        config.load_config(str(tag))
+        experiment.load_config(str(tag))
     assert not os.path.exists("pwned")
     levels = ["  joint_damping_scale: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]"]
     for i, key in enumerate(["friction", "payload_kg", "motor_strength_scale", "joint_armature_scale",
@@ -153,7 +153,7 @@ def test_deep_yaml_is_one_line(tmp_path):
     deep = tmp_path / "deep.yaml"
     deep.write_text("slopes_deg: " + "[" * 100_000 + "]" * 100_000 + "\n")
     with pytest.raises(config.ConfigError, match="nested deeper than 32 levels"):
-        config.load_config(str(deep))
+        experiment.load_config(str(deep))
 
 
 # ---------------------------------------------------------------- 3. long lists, short refusals
@@ -166,19 +166,19 @@ def test_long_lists_are_refused_early_and_summarised(tmp_path):
                    + "]\n")
     start = time.perf_counter()
     with pytest.raises(config.ConfigError) as caught:
-        config.load_config(str(mid))
+        experiment.load_config(str(mid))
     message = _short_line(caught.value)
     assert message.startswith("slopes_deg: must be a list of at most 1000 numbers, got [0, 0.005, 0.01,")
     assert message.endswith("... (5000 in all)]"), message
     huge = tmp_path / "huge.yaml"
     huge.write_text("slopes_deg: [" + ", ".join(["1.5"] * 20_000) + "]\n")
     with pytest.raises(config.ConfigError, match=r"line 1: slopes_deg: more than 10000 entries in one list"):
-        config.load_config(str(huge))
+        experiment.load_config(str(huge))
     assert time.perf_counter() - start < 6.0
     twice = tmp_path / "twice.yaml"
     twice.write_text("scenarios: [{name: wheeled_slope}]\nslopes_deg: [" + ", ".join(["1.5"] * 900) + "]\n")
     with pytest.raises(config.ConfigError, match=r"^slopes_deg: lists a slope twice: 1\.5, .*\(900 in all\)$"):
-        config.load_config(str(twice))
+        experiment.load_config(str(twice))
 
 
 def test_refusals_cut_long_values_short():
@@ -188,7 +188,7 @@ def test_refusals_cut_long_values_short():
              {"gain_space": {"parameters": [{"gain": "K", "low": 1, "high": 2, "elements": [10**500]}]}}]
     for raw in cases:
         with pytest.raises(config.ConfigError) as caught:
-            config.validate(raw, "x")
+            experiment.validate(raw, "x")
         _short_line(caught.value)
 
 
@@ -238,7 +238,7 @@ def test_deeply_nested_json_is_one_line_everywhere(tmp_path):
     with pytest.raises(config.ConfigError, match="perturbations.from: .*deep.json: nested deeper than"):
         config.read_identified(str(deep))
     with pytest.raises(config.Refusal, match="deep.json: nested deeper than"):
-        config.sweep_summary(str(deep), str(tmp_path))
+        experiment.sweep_summary(str(deep), str(tmp_path))
     _refused(["simulate", "tripod", "--gains", str(deep), "--out", str(tmp_path / "never")],
              "nested deeper than 32 levels", deep)
     _refused(["simulate", "tripod", "--perturbations", str(deep), "--draw", "0", "--out", str(tmp_path / "never")],
@@ -273,7 +273,7 @@ def test_a_malformed_identified_json_is_one_line_naming_the_key(tmp_path):
         cfg.write_text("perturbations: {from: identified.json, widen: 2}\n")
         pattern = r"^perturbations\.from: .*identified\.json: " + expected
         with pytest.raises(config.ConfigError, match=pattern) as caught:
-            config.load_config(str(cfg))
+            experiment.load_config(str(cfg))
         _short_line(caught.value, path)
     (tmp_path / "identified.json").write_bytes(bytes(range(256)) * 4)
     _refused(["sweep", str(tmp_path / "c.yaml"), "--out", str(tmp_path / "never")],
@@ -282,7 +282,7 @@ def test_a_malformed_identified_json_is_one_line_naming_the_key(tmp_path):
     doc["parameters"] = ["payload_kg"]
     _write_json(tmp_path / "identified.json", doc)
     with pytest.raises(config.ConfigError, match=r"identified\.json: parameters: must be a mapping"):
-        config.load_config(str(tmp_path / "c.yaml"))
+        experiment.load_config(str(tmp_path / "c.yaml"))
 
 
 # ---------------------------------------------------------------- 7. float32 overflow
@@ -307,7 +307,7 @@ def test_values_past_float32_are_refused_where_they_enter_the_simulation(tmp_pat
               r"^tune\.start\.factor: x1e\+38 takes the start gains to .*past float32's 3\.40282e\+38")]
     for raw, expected in cases:
         with pytest.raises(config.ConfigError, match=expected):
-            config.validate(raw, "x", need_tune="tune" in raw)
+            experiment.validate(raw, "x", need_tune="tune" in raw)
 
 
 # ---------------------------------------------------------------- 8. the cost of a request
@@ -345,9 +345,9 @@ def test_a_config_bounds_each_horizon_and_the_whole_run():
                "tune": {"iterations": 1000, "es": {"population": 64}}}, r"^the config: asks for ")]
     for raw, expected in cases:
         with pytest.raises(config.ConfigError, match=expected) as caught:
-            config.validate(raw, "x", need_tune="tune" in raw)
+            experiment.validate(raw, "x", need_tune="tune" in raw)
         _short_line(caught.value)
-    rollouts, steps = config.run_cost(config.validate({"scenarios": [{"name": "tripod", "duration_s": 0.3}]}, "x"))
+    rollouts, steps = experiment.run_cost(experiment.validate({"scenarios": [{"name": "tripod", "duration_s": 0.3}]}, "x").config)
     assert (rollouts, steps) == (2, 600)  # the base gain set and the reference, 300 steps each
 
 

@@ -252,7 +252,7 @@ def test_identify_recovers_the_hidden_robot(identified):
 @pytest.mark.slow
 def test_a_robust_config_takes_the_identified_ranges(identified, tmp_path):
     from tecvp_jax.tuning import config as config_lib
-    from tecvp_jax.tuning import replay
+    from tecvp_jax.tuning import experiment, replay
 
     doc = json.load(open(os.path.join(identified, "identified.json")))
     spec = replay.read_perturbations(os.path.join(identified, "perturbations.yaml"))
@@ -265,16 +265,16 @@ def test_a_robust_config_takes_the_identified_ranges(identified, tmp_path):
     cfg_path = tmp_path / "robust.yaml"
     cfg_path.write_text("scenarios: [{name: tripod, periods: 1}]\ngain_space: {parameters: [{gain: K, low: 10, high: 100}]}\n"
                         f"perturbations: {{from: {os.path.join(identified, 'identified.json')}, widen: 1, samples: 4}}\n")
-    cfg, _ = config_lib.load_config(str(cfg_path))
-    one = dict(cfg.perturbation_spec.ranges)
+    exp, _ = experiment.load_config(str(cfg_path))
+    one = dict(exp.perturbation_spec.ranges)
     entry = doc["parameters"]["payload_kg"]
-    assert cfg.perturbation_spec.samples == 4
+    assert exp.perturbation_spec.samples == 4
     assert one["payload_kg"].high == pytest.approx(entry["value"] + entry["half_width95"])
     bad = tmp_path / "bad.yaml"
     bad.write_text("scenarios: [{name: tripod}]\ngain_space: {parameters: [{gain: K, low: 10, high: 100}]}\n"
                    f"perturbations: {{from: {os.path.join(identified, 'provenance.json')}, widen: 2}}\n")
     with pytest.raises(config_lib.ConfigError, match="schema must be 'tecvp-identified/1'"):
-        config_lib.load_config(str(bad))
+        experiment.load_config(str(bad))
 
 
 def test_an_unidentifiable_parameter_is_marked_and_the_others_fitted(logs, tmp_path, capsys):

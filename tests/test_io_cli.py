@@ -69,15 +69,16 @@ def test_the_startup_probe_readies_the_default_sweeps_own_program():
     """`tecvp bench`'s startup figure is the program the default sweep runs: its config's backend (mujoco: the JAX
     step functions compiled for the config's batch), not the MJX program it measured before."""
     from tecvp_jax.perf import bench
-    from tecvp_jax.tuning import config
     from tecvp_jax.tuning import evaluate as ev
+    from tecvp_jax.tuning import experiment
 
-    cfg, _ = config.load_config(None)
+    exp, _ = experiment.load_config(None)
+    cfg = exp.config
     probe = bench._startup_probe()
     assert probe["backend"] == cfg.backend == "mujoco" and probe["batch"] == cfg.batch_size
     assert probe["import_s"] <= probe["ready_s"] and probe["program_from_cache"] is None
     key = ev.scenario_key(cfg.controller, cfg.scenarios[0])
-    assert ev.compilations(key, "mujoco", cfg.perturbation_spec) == 1  # compiled for that batch, once
+    assert ev.compilations(key, "mujoco", exp.perturbation_spec) == 1  # compiled for that batch, once
 
 
 def test_bench_refuses_an_unwritable_json_path_before_measuring(tmp_path, capsys):

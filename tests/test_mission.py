@@ -14,7 +14,7 @@ import pytest
 from tecvp_jax import cli
 from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.store import gains_io
-from tecvp_jax.tuning import config, halving, selection, tune, tune_checkpoint, tuners
+from tecvp_jax.tuning import config, experiment, halving, selection, tune, tune_checkpoint, tuners
 from tecvp_jax.tuning import evaluate as ev
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -43,12 +43,12 @@ def test_the_shipped_mission_config_is_the_recipe_and_names_no_robot():
 def test_the_recipe_resolves_for_a_robot_file_scaled_to_it():
     """The one command's config (the recipe, --robot): bounds around that robot's carried-over tuned set,
     the perturbation ranges and force targets scaled with its weight and size."""
-    paper, _ = config.load_config(config.recipe_path("mission"), need_tune=True)
-    compact, _ = config.load_config(config.recipe_path("mission"), need_tune=True, robot_path=COMPACT)
+    paper, _ = experiment.load_config(config.recipe_path("mission"), need_tune=True)
+    compact, _ = experiment.load_config(config.recipe_path("mission"), need_tune=True, robot_path=COMPACT)
     robot = compact.robot_value
     assert robot.name == "compact_hexapod" and paper.robot_value.name == "paper_hexapod"
     tuned = compact.space.layout.flatten(gains_lib.named_gain_set("tecvp", "tuned", robot)[0])
-    spans = {p.gain: p.span for p in compact.gain_space.parameters}
+    spans = {p.gain: p.span for p in compact.config.gain_space.parameters}
     for d in compact.space.dimensions:
         base = tuned[d.indices[0]]
         assert d.relative == "span"
@@ -61,12 +61,13 @@ def test_the_recipe_resolves_for_a_robot_file_scaled_to_it():
     np.testing.assert_allclose(ranges_c["push.force_n"].high, 100.0 * robot.weight_scale)
     np.testing.assert_allclose(ranges_c["payload_offset_m"].high, 0.1 * robot.size_scale)
     assert ranges_c["friction"] == ranges_p["friction"] and ranges_p["payload_kg"].high == 15.0
-    np.testing.assert_allclose(compact.objective.active_wheel_min_force_n, 50.0 * robot.weight_scale)
+    np.testing.assert_allclose(compact.config.objective.active_wheel_min_force_n, 50.0 * robot.weight_scale)
 
 
 def test_extends_changes_parts_of_the_recipe(tmp_path):
     path = _write(tmp_path / "mine.yaml", "extends: mission\nslopes_deg: [0, 12]\ntune: {iterations: 3}\n")
-    cfg, sha = config.load_config(path, need_tune=True, robot_path=COMPACT)
+    exp, sha = experiment.load_config(path, need_tune=True, robot_path=COMPACT)
+    cfg = exp.config
     assert cfg.name == "mine" and cfg.slopes_deg == [0.0, 12.0] and cfg.tune.iterations == 3
     assert cfg.tune.method == "cmaes" and cfg.tune.ranking == "feasibility_first"  # the rest is the recipe's
     assert cfg.tune.validation.samples == 16 and cfg.perturbations.scale_with_robot
@@ -75,7 +76,7 @@ def test_extends_changes_parts_of_the_recipe(tmp_path):
     assert sha not in (recipe_sha, file_sha)  # a checkpoint of one never resumes the other
     bad = _write(tmp_path / "bad.yaml", "extends: everything\n")
     with pytest.raises(config.ConfigError, match=r"^extends: .*allowed: mission"):
-        config.load_config(bad, need_tune=True)
+        experiment.load_config(bad, need_tune=True)
 
 
 def test_the_held_out_config_is_the_recipes_mix_on_draws_no_tune_saw():
@@ -84,12 +85,13 @@ def test_the_held_out_config_is_the_recipes_mix_on_draws_no_tune_saw():
     from tecvp_jax.tuning import robustness
 
     held, _ = robustness.load_setup(os.path.join(ROOT, "configs", "mission_heldout.yaml"), None, None, COMPACT)
-    recipe, _ = config.load_config(config.recipe_path("mission"), need_tune=True, robot_path=COMPACT)
-    assert held.backend == "mujoco" and [s.name for s in held.scenarios] == [s.name for s in recipe.scenarios]
-    assert held.slopes_deg == recipe.slopes_deg
+    recipe, _ = experiment.load_config(config.recipe_path("mission"), need_tune=True, robot_path=COMPACT)
+    assert held.config.backend == "mujoco"
+    assert [s.name for s in held.config.scenarios] == [s.name for s in recipe.config.scenarios]
+    assert held.config.slopes_deg == recipe.config.slopes_deg
     assert held.perturbation_spec.ranges == recipe.perturbation_spec.ranges
     assert (held.perturbation_spec.samples, held.perturbation_spec.seed) == (64, 4000)
-    assert 4000 not in (recipe.perturbations.seed, recipe.tune.validation.seed, recipe.tune.test.seed)
+    assert 4000 not in (recipe.config.perturbations.seed, recipe.config.tune.validation.seed, recipe.config.tune.test.seed)
 
 
 def test_tune_without_a_config_refuses_a_users_folder_before_any_work(tmp_path, capsys):
@@ -117,13 +119,13 @@ gain_space:
 def test_relative_bounds_travel_with_the_base_and_absolute_ones_stay(tmp_path):
     path = _write(tmp_path / "rel.yaml", BOUNDS.format(k="span: 10"))
     for robot in (None, COMPACT):
-        cfg, _ = config.load_config(path, robot_path=robot)
-        base = cfg.space.base
-        k, kks, kd = cfg.space.dimensions
+        exp, _ = experiment.load_config(path, robot_path=robot)
+        base = exp.space.base
+        k, kks, kd = exp.space.dimensions
         np.testing.assert_allclose([k.low, k.high], [base[k.indices[0]] / 10, base[k.indices[0]] * 10])
         np.testing.assert_allclose([kks.low, kks.high], [base[kks.indices[0]] * 0.5, base[kks.indices[0]] * 100])
         assert (kd.low, kd.high, kd.relative) == (100.0, 3000.0, None)
-    note = tune.gs.bound_note(tune.gs.bound_hits(cfg.space, np.array([k.high, kks.low, 200.0])))
+    note = tune.gs.bound_note(tune.gs.bound_hits(exp.space, np.array([k.high, kks.low, 200.0])))
     assert "gain_space.parameters[0].span" in note and "gain_space.parameters[1].factors" in note
 
 
@@ -136,7 +138,7 @@ def test_relative_bounds_travel_with_the_base_and_absolute_ones_stay(tmp_path):
 def test_bounds_given_two_ways_or_half_are_refused_in_one_line(tmp_path, k, message):
     path = _write(tmp_path / "rel.yaml", BOUNDS.format(k=k))
     with pytest.raises(config.ConfigError, match=message) as error:
-        config.load_config(path)
+        experiment.load_config(path)
     assert "\n" not in str(error.value)
 
 
@@ -149,21 +151,23 @@ tune:
 
 
 def test_the_recipes_stages_screen_each_family_alone_on_its_scenarios():
-    cfg, _ = config.load_config(MISSION, need_tune=True, robot_path=COMPACT)
-    cfg = cfg.with_space(tune.tuning_space(cfg))
+    exp, _ = experiment.load_config(MISSION, need_tune=True, robot_path=COMPACT)
+    cfg = exp.config
+    exp = exp._replace(space=tune.tuning_space(exp))
+    cfg = exp.config
     wheeled, legged = cfg.tune.stages
-    theta0 = tune.start_theta(cfg)
-    thetas = tune.stage_thetas(cfg, wheeled, theta0)
-    idx = tune.stage_dimensions(cfg, wheeled)
-    assert [cfg.space.labels[j] for j in idx] == ["Ks", "Kds", "Kks"] and len(thetas) == wheeled.count + 1
+    theta0 = tune.start_theta(exp)
+    thetas = tune.stage_thetas(exp, wheeled, theta0)
+    idx = tune.stage_dimensions(exp, wheeled)
+    assert [exp.space.labels[j] for j in idx] == ["Ks", "Kds", "Kks"] and len(thetas) == wheeled.count + 1
     np.testing.assert_array_equal(thetas[0], theta0)
-    others = np.setdiff1d(np.arange(cfg.space.ndim), idx)
+    others = np.setdiff1d(np.arange(exp.space.ndim), idx)
     np.testing.assert_array_equal(thetas[:, others], np.repeat(theta0[None, others], len(thetas), 0))
-    assert (thetas[1:, idx] >= cfg.space.log_low[idx]).all() and (thetas[1:, idx] <= cfg.space.log_high[idx]).all()
+    assert (thetas[1:, idx] >= exp.space.log_low[idx]).all() and (thetas[1:, idx] <= exp.space.log_high[idx]).all()
     assert len(np.unique(thetas[1:, idx], axis=0)) == wheeled.count  # distinct points of the family's box
-    assert [s.name for s in tune.stage_config(cfg, wheeled).scenarios] == ["wheeled_slope"] * 3
-    assert [s.name for s in tune.stage_config(cfg, legged).scenarios] == ["tripod", "switching"]
-    offsets = [tune.stage_draw_offset(cfg, k) for k in range(2)]  # after every iteration's and the screen's draws
+    assert [s.name for s in tune.stage_config(exp, wheeled).config.scenarios] == ["wheeled_slope"] * 3
+    assert [s.name for s in tune.stage_config(exp, legged).config.scenarios] == ["tripod", "switching"]
+    offsets = [tune.stage_draw_offset(exp, k) for k in range(2)]  # after every iteration's and the screen's draws
     assert offsets == [(cfg.tune.iterations + 1) * 4, (cfg.tune.iterations + 2) * 4]
 
 
@@ -178,7 +182,7 @@ def test_the_recipes_stages_screen_each_family_alone_on_its_scenarios():
 def test_a_stage_that_names_what_the_config_does_not_search_or_run_is_refused_in_one_line(tmp_path, stage, message):
     path = _write(tmp_path / "stages.yaml", STAGES.format(stage=stage))
     with pytest.raises(config.ConfigError, match=message) as error:
-        config.load_config(path, need_tune=True)
+        experiment.load_config(path, need_tune=True)
     assert "\n" not in str(error.value)
 
 
@@ -187,7 +191,7 @@ def test_a_stage_on_a_scenario_the_config_does_not_run_names_the_allowed_ones(tm
                                                                  "count: 3, first_samples: 1}")
                   + "scenarios: [{name: switching}]\n")
     with pytest.raises(config.ConfigError, match=r"scenarios: names tripod, not in scenarios \(allowed: switching\)"):
-        config.load_config(path, need_tune=True)
+        experiment.load_config(path, need_tune=True)
 
 
 
@@ -302,10 +306,10 @@ def test_the_library_follows_the_order_it_is_given():
 def test_early_stopped_rollouts_report_what_the_full_ones_do():
     """Table 3 falls in the tripod, tuned stands: stepping the fallen ones no more changes no status and no
     criterion (only progress_ratio, measured where the robot fell)."""
-    cfg, _ = config.load_config(config.recipe_path("mission"), need_tune=True)
-    layout = cfg.space.layout
+    exp, _ = experiment.load_config(config.recipe_path("mission"), need_tune=True)
+    layout = exp.space.layout
     flat = np.stack([layout.flatten(gains_lib.tuned_gains()), layout.flatten(gains_lib.table3_gains())] * 2)
-    spec = cfg.perturbation_spec
+    spec = exp.perturbation_spec
     scen = [config.Scenario(name="tripod", periods=1, duration_s=1.6)]
     runs = [ev.evaluate("tecvp", scen, [0.0], flat, 8, backend="mujoco", perturbations=spec,
                         draw_spec=spec._replace(samples=2), stop_fallen=stop).metrics for stop in (False, True)]
@@ -368,16 +372,18 @@ def test_a_tiny_mission_tune_screens_races_and_says_whether_it_met_the_constrain
 
 def test_the_tiny_tunes_stage_screens_its_gain_alone_and_hands_its_best_to_the_screen(tiny_mission):
     path, out = tiny_mission
-    meta, arrays = tune_checkpoint.load_checkpoint(out, config.load_config(path, need_tune=True)[1])
+    meta, arrays = tune_checkpoint.load_checkpoint(out, experiment.load_config(path, need_tune=True)[1])
     stage, screen = meta["phases"]["stage_stance"], meta["phases"]["screen"]
     assert stage["finished"] and screen["finished"]
     assert stage["rollouts_used"] == 4 + 2  # 4 points on draw 0, the better 2 on draw 1 too
     report = open(os.path.join(out, "report.md")).read()
     assert "stage stance: K screened alone on tripod (3 Sobol points" in report
     assert f"{stage['rollouts_used']} in the stage stance" in report and f"{screen['rollouts_used']} in the screen" in report
-    cfg = config.load_config(path, need_tune=True)[0]
-    cfg = cfg.with_space(tune.tuning_space(cfg))
-    points = np.exp(tune.stage_thetas(cfg, cfg.tune.stages[0], tune.start_theta(cfg)))
+    exp = experiment.load_config(path, need_tune=True)[0]
+    cfg = exp.config
+    exp = exp._replace(space=tune.tuning_space(exp))
+    cfg = exp.config
+    points = np.exp(tune.stage_thetas(exp, cfg.tune.stages[0], tune.start_theta(exp)))
     row = stage["history"][0]  # the stage's reported row: one of its points, Kd held at the start
     assert np.isclose(points[:, 0], row["K"], rtol=1e-5).any() and np.isclose(row["Kd"], points[0, 1], rtol=1e-5)
     doc = json.load(open(os.path.join(out, "best_gains.json")))
@@ -388,19 +394,19 @@ def test_the_nominal_delay_margin_is_the_one_tecvp_robustness_measures(tiny_miss
     """The recipe's delay margin (constraints.delay_margin_on: nominal) on the nominal robot: every delay up to
     it ends ok, the next does not; the verdict's per-scenario scan agrees with the selection's search."""
     path, out = tiny_mission
-    cfg, _ = config.load_config(path, need_tune=True)
-    cfg = cfg.with_space(tune.tuning_space(cfg))
+    exp, _ = experiment.load_config(path, need_tune=True)
+    exp = exp._replace(space=tune.tuning_space(exp))
     doc = json.load(open(os.path.join(out, "best_gains.json")))
     assert doc["constraints"]["delay_margin_on"] == "nominal" and "delay_margin_on" not in doc["constraints"]["bounds"]
-    exported = cfg.space.layout.flatten(gains_io.load_gains(os.path.join(out, "best_gains.json"), "tecvp"))
-    start = cfg.space.to_flat(np.exp(tune.start_theta(cfg)))  # tuned: the tripod stands to 9 ms, falls at 10
-    scan = selection.nominal_delay_scan(cfg, np.asarray(start), 20)
+    exported = exp.space.layout.flatten(gains_io.load_gains(os.path.join(out, "best_gains.json"), "tecvp"))
+    start = exp.space.to_flat(np.exp(tune.start_theta(exp)))  # tuned: the tripod stands to 9 ms, falls at 10
+    scan = selection.nominal_delay_scan(exp, np.asarray(start), 20)
     assert scan[0] is not None and 0 < scan[0] < 20  # stands without delay, falls before 20 ms
-    stiff = selection.nominal_delay_scan(cfg, np.asarray(start) * 10, 2)  # ten times every gain: falls at once
-    assert stiff == [None] and selection.nominal_delay_scan(cfg, np.asarray(start), 2) == [2]  # a scan stops at its bound
-    margins = selection.delay_margins(cfg, np.stack([start, start * 10, exported]), None, 0.95, 20, nominal=True)
+    stiff = selection.nominal_delay_scan(exp, np.asarray(start) * 10, 2)  # ten times every gain: falls at once
+    assert stiff == [None] and selection.nominal_delay_scan(exp, np.asarray(start), 2) == [2]  # a scan stops at its bound
+    margins = selection.delay_margins(exp, np.stack([start, start * 10, exported]), None, 0.95, 20, nominal=True)
     assert margins[:2] == [float(scan[0]), None]  # 1 ms steps: the selection's search agrees
-    ours = selection.nominal_delay_scan(cfg, np.asarray(exported), 1)[0]
+    ours = selection.nominal_delay_scan(exp, np.asarray(exported), 1)[0]
     row = doc["test"]["scenarios"][0]  # the verdict's scan up to the bound (1 ms) agrees too
     assert row["nominal_delay_margin_ms"] == (None if ours is None else float(ours))
     assert row["delay_met"] == (ours is not None and ours >= 1)
@@ -409,7 +415,7 @@ def test_the_nominal_delay_margin_is_the_one_tecvp_robustness_measures(tiny_miss
 
 def test_the_tiny_mission_tune_resumes_to_the_same_result(tiny_mission, tmp_path):
     path, done = tiny_mission
-    cfg, sha = config.load_config(path, need_tune=True)
+    exp, sha = experiment.load_config(path, need_tune=True)
     out = str(tmp_path / "interrupted")
 
     def stop(phase, iteration):
@@ -417,7 +423,7 @@ def test_the_tiny_mission_tune_resumes_to_the_same_result(tiny_mission, tmp_path
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        tune.run_tune(cfg, sha, out, show_progress=False, on_iteration=stop)
+        tune.run_tune(exp, sha, out, show_progress=False, on_iteration=stop)
     assert cli.main(["tune", path, "--out", out, "--resume", "--quiet"]) == 0
     assert open(os.path.join(out, "history.csv")).read() == open(os.path.join(done, "history.csv")).read()
     mine, theirs = (json.load(open(os.path.join(f, "best_gains.json"))) for f in (out, done))
@@ -432,12 +438,12 @@ def test_tuning_at_the_delay_bound_is_refused_without_a_bound_or_a_latency_that_
     path = _write(tmp_path / "no_bound.yaml", "extends: mission\ntune: {at_delay_bound: true, constraints: "
                                               "{min_delay_margin_ms: null}}\n")
     with pytest.raises(config.ConfigError, match=r"tune.at_delay_bound: needs tune.constraints.min_delay_margin_ms"):
-        config.load_config(path, need_tune=True)
+        experiment.load_config(path, need_tune=True)
     path = _write(tmp_path / "short.yaml", "extends: mission\ntune: {at_delay_bound: true, tuning_perturbations: "
                                            "{latency_steps: {low: 0, high: 3}}}\n")
     with pytest.raises(config.ConfigError, match=r"^tune.at_delay_bound: the delay bound is 4 steps \(4 ms\), past the "
                                                  r"tuning draws' latency_steps \(up to 3\)"):
-        config.load_config(path, need_tune=True)
+        experiment.load_config(path, need_tune=True)
 
 
 def test_tuning_at_the_delay_bound_runs_the_nominal_robot_at_the_bound_second_among_the_draws(tiny_mission,
@@ -448,20 +454,23 @@ def test_tuning_at_the_delay_bound_runs_the_nominal_robot_at_the_bound_second_am
     path, out = tiny_mission
     bound = _write(tmp_path / "bound.yaml", open(path).read().replace("min_delay_margin_ms: 1", "min_delay_margin_ms: 4")
                    + "  at_delay_bound: true\n")
-    cfg, _ = config.load_config(bound, need_tune=True)
-    cfg = cfg.with_space(tune.tuning_space(cfg))
-    plain = tune._Objective(cfg.model_copy(update={"tune": cfg.tune.model_copy(update={"at_delay_bound": False})}))
-    objective = tune._Objective(cfg)
+    exp, _ = experiment.load_config(bound, need_tune=True)
+    cfg = exp.config
+    exp = exp._replace(space=tune.tuning_space(exp))
+    cfg = exp.config
+    plain = tune._Objective(exp._replace(config=cfg.model_copy(update={"tune": cfg.tune.model_copy(
+        update={"at_delay_bound": False})})))
+    objective = tune._Objective(exp)
     assert (objective.bound_steps, plain.bound_steps) == (4, None)
     assert (objective.rollouts_per_gain_set, objective.tuning_positions) == (3, 3)  # 1 scenario: 2 draws + bound
-    start = cfg.space.to_flat(np.exp(tune.start_theta(cfg)))
-    exported = cfg.space.layout.flatten(gains_io.load_gains(os.path.join(out, "best_gains.json"), "tecvp"))
+    start = exp.space.to_flat(np.exp(tune.start_theta(exp)))
+    exported = exp.space.layout.flatten(gains_io.load_gains(os.path.join(out, "best_gains.json"), "tecvp"))
     flat = np.stack([start, start * 10, exported])
     every = objective.tuning_evaluation(flat, 2, 0, 3)  # draw 2, the bound, draw 3
     assert sorted(every.draw.tolist()) == sorted([2, tune.BOUND_DRAW, 3] * 3)
     at_bound = every.draw == tune.BOUND_DRAW
     failed_at_bound = [bool(s) for s in np.asarray(every.metrics["status"])[at_bound][np.argsort(every.gain_set[at_bound])] != 0]
-    scans = selection.nominal_delay_scan(cfg, flat, 4)
+    scans = selection.nominal_delay_scan(exp, flat, 4)
     assert failed_at_bound[1] and scans[1] == [None]  # ten times every gain fails at once, as the scan says
     assert not failed_at_bound[0] and scans[0] == [4]  # tuned stands there (and to 9 ms)
     assert failed_at_bound == [s[0] is None or s[0] < 4 for s in scans]
@@ -475,7 +484,7 @@ def test_tuning_at_the_delay_bound_runs_the_nominal_robot_at_the_bound_second_am
     assert objective.tuning_evaluation(flat, 2, 2, 1).draw.tolist() == [3] * 3  # after the bound: the next draw
     raced = objective.race(flat, 0, cfg.tune.halving)  # 3 sets on 1 draw, 2 on 2, 1 on 3
     assert raced.rollouts == 3 + 2 * 1 + 1 * 1 and raced.draws.max() == 3
-    theta = tune.start_theta(cfg)
+    theta = tune.start_theta(exp)
     fitness, used = objective.fitness(np.stack([theta, theta + 1.0]), 1, None)  # no race: every row on all 3
     assert used == 2 * 3 and fitness.objective[0] == tune.scoring.Scored(
-        cfg, start[None], objective.tuning_evaluation(start[None], 0, 0, 3)).objective[0]
+        exp, start[None], objective.tuning_evaluation(start[None], 0, 0, 3)).objective[0]

@@ -171,10 +171,10 @@ def test_a_configs_output_stays_beside_the_config(tmp_path, capsys):
     cfg = project / "c.yaml"
     cfg.write_text("output: runs/c\n")
     args = cli._build_parser().parse_args(["sweep", str(cfg)])
-    from tecvp_jax.tuning.config import load_config
+    from tecvp_jax.tuning.experiment import load_config
 
     loaded, _ = load_config(str(cfg))
-    out, flag = cli._config_out(args, loaded)
+    out, flag = cli._config_out(args, loaded.config)
     assert out == str(project / "runs" / "c") and "output" in flag
 
 

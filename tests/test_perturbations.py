@@ -23,7 +23,7 @@ from tecvp_jax.model import kinematics, robot
 from tecvp_jax.model import robot as _robot_mod
 from tecvp_jax.sim import backend_mujoco, rollout, scenarios
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.tuning import config, evaluate, risk
+from tecvp_jax.tuning import config, evaluate, experiment, risk
 
 PAPER_LENGTHS = _robot_mod.paper_robot().lengths_m  # (l0, l1, l2) of the paper robot [m]
 
@@ -475,15 +475,15 @@ def test_bad_perturbations_are_refused_in_one_line(tmp_path, section, expected):
 
 def test_risk_settings_need_perturbations_and_are_validated():
     with pytest.raises(config.ConfigError, match="objective.aggregate: applies to perturbed runs only"):
-        config.validate({"objective": {"aggregate": {"method": "cvar"}}}, "x")
+        experiment.validate({"objective": {"aggregate": {"method": "cvar"}}}, "x")
     base = {"perturbations": {"samples": 2, "payload_kg": 1}}
     with pytest.raises(config.ConfigError, match="objective.aggregate.method: unknown value 'median'"):
-        config.validate({**base, "objective": {"aggregate": {"method": "median"}}}, "x")
+        experiment.validate({**base, "objective": {"aggregate": {"method": "median"}}}, "x")
     with pytest.raises(config.ConfigError, match="objective.aggregate.alpha: must be > 0"):
-        config.validate({**base, "objective": {"aggregate": {"method": "cvar", "alpha": 0}}}, "x")
-    cfg = config.validate(base, "x")
+        experiment.validate({**base, "objective": {"aggregate": {"method": "cvar", "alpha": 0}}}, "x")
+    cfg = experiment.validate(base, "x").config
     assert cfg.objective.min_success_rate == 1.0 and cfg.objective.aggregate.method == "mean"
-    assert "aggregate" not in config.validate({"name": "nominal"}, "x").objective.as_spec()  # as before
+    assert "aggregate" not in experiment.validate({"name": "nominal"}, "x").config.objective.as_spec()  # as before
 
 
 def test_risk_aggregates_and_ranking():

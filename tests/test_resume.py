@@ -293,11 +293,11 @@ def test_resume_recomputes_a_rewritten_or_truncated_chunk_and_says_so(tiny_sweep
 def test_resume_across_a_version_change_is_refused_naming_the_package(tmp_path, capsys):
     """The partial folder records the versions that shape the numbers; a resume under others is refused."""
     from tecvp_jax.store import fingerprint
-    from tecvp_jax.tuning.config import load_config
+    from tecvp_jax.tuning.experiment import load_config
 
     out = tmp_path / "run"
-    cfg, sha = load_config(TINY_SWEEP)
-    manifest = sweep.manifest(cfg, sha)
+    exp, sha = load_config(TINY_SWEEP)
+    manifest = sweep.manifest(exp, sha)
     assert manifest["versions"] == fingerprint.numeric_versions()
     assert set(manifest["versions"]) == {"jax", "jaxlib", "mujoco", "mujoco-mjx", "numpy", "xla_flags"}
     store = chunk_store.ChunkFolder.create(chunk_store.partial_folder(out), manifest)

@@ -20,7 +20,7 @@ from tecvp_jax.model import robot
 from tecvp_jax.sim import scenarios
 from tecvp_jax.store.gains_io import GainsFileError, load_gains, save_gains
 from tecvp_jax.tuning import config as config_lib
-from tecvp_jax.tuning import defaults
+from tecvp_jax.tuning import defaults, experiment
 from tecvp_jax.tuning import evaluate as ev
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -122,13 +122,13 @@ def test_gains_tuned_for_another_robot_are_refused_unless_any_robot(compact, tmp
     # a config names its robot relative to itself; the command line's --robot wins
     cfg_path = tmp_path / "c.yaml"
     cfg_path.write_text(f"robot: {COMPACT}\ngain_space: {{base: compact.json}}\n")
-    cfg, _ = config_lib.load_config(str(cfg_path))
-    assert cfg.robot_value == compact
+    exp, _ = experiment.load_config(str(cfg_path))
+    assert exp.robot_value == compact
     with pytest.raises(config_lib.ConfigError, match=r"^gain_space\.base: .*tuned for robot compact_hexapod"):
-        config_lib.load_config(str(cfg_path), robot_path=os.path.join(ROOT, "configs/robots/paper_hexapod.yaml"))
-    cfg, _ = config_lib.load_config(str(cfg_path), robot_path=os.path.join(ROOT, "configs/robots/paper_hexapod.yaml"),
+        experiment.load_config(str(cfg_path), robot_path=os.path.join(ROOT, "configs/robots/paper_hexapod.yaml"))
+    exp, _ = experiment.load_config(str(cfg_path), robot_path=os.path.join(ROOT, "configs/robots/paper_hexapod.yaml"),
                                     any_robot=True)
-    assert cfg.robot_value == robot.paper_robot()
+    assert exp.robot_value == robot.paper_robot()
 
 
 @pytest.mark.parametrize("command", [["sweep"], ["simulate", "tripod"], ["robustness", "tuned"]])

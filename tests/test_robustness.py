@@ -133,13 +133,10 @@ def test_wilson_interval_matches_the_textbook_values():
 def test_per_scenario_rows_count_each_scenarios_draws_and_margins_alone():
     """Two scenarios: success, Wilson interval, CVaR and delay margin are each scenario's own (a scenario that
     fails from 3 ms on does not lower the other's margin)."""
-    from types import SimpleNamespace
-
     from tecvp_jax.tuning import config as config_lib
     from tecvp_jax.tuning import robustness
 
-    cfg = SimpleNamespace(scenarios=[config_lib.Scenario(name="tripod"),
-                                     config_lib.Scenario(name="wheeled_slope", variant="all")])
+    scenarios = [config_lib.Scenario(name="tripod"), config_lib.Scenario(name="wheeled_slope", variant="all")]
     parts = {"draws": [], "delay": [], "gain": [], "axis": []}
     for d in range(4):
         parts["draws"].append({"scenario": 0, "slope_deg": 0.0, "label": d, "status": 0, "x_rmse_m": 0.001 * (d + 1),
@@ -149,7 +146,7 @@ def test_per_scenario_rows_count_each_scenarios_draws_and_margins_alone():
     for k in range(robustness.MAX_DELAY_STEPS + 1):
         parts["delay"].append({"scenario": 0, "slope_deg": 0.0, "label": k, "status": 0 if k < 7 else 1})
         parts["delay"].append({"scenario": 1, "slope_deg": 8.0, "label": k, "status": 0 if k < 3 else 2})
-    rows = robustness._scenario_rows(cfg, parts, alpha=0.25)
+    rows = robustness._scenario_rows(scenarios, parts, alpha=0.25)
     assert [(r["scenario"], r["slope_deg"], r["ok"], r["draws"]) for r in rows] == [("tripod", 0.0, 4, 4),
                                                                                    ("wheeled_slope", 8.0, 3, 4)]
     assert rows[1]["success_rate"] == 0.75

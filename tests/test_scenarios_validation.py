@@ -18,7 +18,7 @@ import pytest
 import yaml
 
 from tecvp_jax import cli
-from tecvp_jax.tuning import config, risk, scoring, sweep
+from tecvp_jax.tuning import config, experiment, risk, scoring, sweep
 from tecvp_jax.tuning import evaluate as ev
 
 PERTURBATIONS = {"samples": 3, "seed": 4, "payload_kg": {"low": 0, "high": 15},
@@ -74,13 +74,14 @@ def test_per_scenario_aggregates_success_rates_and_cvar():
     assert risk.combine_scenarios(j, [1.0, 3.0], "mean").tolist() == [(7 + 6) / 4, (3 + 15) / 4]
 
 
-def _synthetic_scored(cfg, statuses, objectives):
+def _synthetic_scored(exp, statuses, objectives):
     """A Scored of hand-made rollouts: ``statuses`` and ``objectives`` (G, S, draws) in rollout_rows order."""
-    samples = cfg.perturbation_spec.samples
+    cfg = exp.config
+    samples = exp.perturbation_spec.samples
     rows = ev.rollout_rows(len(statuses), cfg.scenarios, cfg.slopes_deg, samples)
     r = len(rows)
-    status = np.array([statuses[g][k][d] for g, k, d in _scenario_rows(rows, cfg)])
-    x = np.array([objectives[g][k][d] for g, k, d in _scenario_rows(rows, cfg)]) / 100.0  # x_rmse_m weight 100
+    status = np.array([statuses[g][k][d] for g, k, d in _scenario_rows(rows, exp)])
+    x = np.array([objectives[g][k][d] for g, k, d in _scenario_rows(rows, exp)]) / 100.0  # x_rmse_m weight 100
     zeros = np.zeros(r)
     metrics = {"x_rmse_m": x, "z_rmse_m": zeros, "roll_max_abs_rad": zeros, "pitch_max_abs_rad": zeros,
                "torque_rms_nm": zeros, "active_wheel_min_fz_n": np.full(r, 1e3), "active_wheel_contact_fraction":
@@ -89,12 +90,13 @@ def _synthetic_scored(cfg, statuses, objectives):
                "status": status}
     evaluation = ev.Evaluation(np.array([q[0] for q in rows]), np.array([q[1] for q in rows]),
                                np.array([q[2] for q in rows]), metrics, 0, 0, 0, 0, 0, np.array([q[3] for q in rows]))
-    flat = np.repeat(cfg.space.base[None], len(statuses), axis=0)
-    return scoring.Scored(cfg, flat, evaluation)
+    flat = np.repeat(exp.space.base[None], len(statuses), axis=0)
+    return scoring.Scored(exp, flat, evaluation)
 
 
-def _scenario_rows(rows, cfg):
+def _scenario_rows(rows, exp):
     """(gain set, scenario index, draw) of each rollout row (scenarios by entry, then slope)."""
+    cfg = exp.config
     scen = [(s, slope) for s, spec in enumerate(cfg.scenarios) for slope in
             (sorted(cfg.slopes_deg) if ev.uses_slopes(spec) else [0.0])]
     return [(g, scen.index((s, slope)), d) for g, s, slope, d in rows]
@@ -103,13 +105,14 @@ def _scenario_rows(rows, cfg):
 def test_min_success_rate_holds_on_every_scenario():
     """Both sets end ok on 10 of their 12 draws (0.83 >= 0.75 overall). Set 0, the better objective, ends ok
     on only 2 of 4 on the 8-degree slope; set 1 on at least 3 of 4 on every scenario: set 1 ranks first."""
-    cfg = config.validate(_raw(perturbations={**PERTURBATIONS, "samples": 4},
+    exp = experiment.validate(_raw(perturbations={**PERTURBATIONS, "samples": 4},
                                objective={"aggregate": {"method": "mean"}, "min_success_rate": 0.75}), "multi")
+    cfg = exp.config
     ok, bad = 0, 3
     statuses = [[[ok] * 4, [ok] * 4, [ok, ok, bad, bad]],  # 10 of 12 ok overall; 0.5 on the 8-degree slope
                 [[ok, ok, ok, bad], [ok] * 4, [ok, ok, ok, bad]]]  # 10 of 12 ok; 0.75 on its worst scenario
     objectives = [[[1.0] * 4] * 3, [[2.0] * 4] * 3]
-    scored = _synthetic_scored(cfg, statuses, objectives)
+    scored = _synthetic_scored(exp, statuses, objectives)
     assert scored.success_rate.tolist() == [10 / 12, 10 / 12]
     assert scored.scenario_success_rate.tolist() == [[1.0, 1.0, 0.5], [0.75, 1.0, 0.75]]
     assert scored.worst_scenario_success_rate.tolist() == [0.5, 0.75]
@@ -122,9 +125,9 @@ def test_min_success_rate_holds_on_every_scenario():
     table = scored.scenario_table(0)
     assert [(t["scenario"], t["slope_deg"], t["weight"], t["success_rate"]) for t in table] == [
         ("tripod", 0.0, 1.0, 1.0), ("wheeled_slope", 0.0, 2.0, 1.0), ("wheeled_slope", 8.0, 2.0, 0.5)]
-    worst = _synthetic_scored(cfg.model_copy(update={"objective": cfg.objective.model_copy(
-        update={"scenario_aggregate": "worst"})}), statuses, [[[1.0] * 4, [3.0] * 4, [2.0] * 4]] * 2)
-    mean = _synthetic_scored(cfg, statuses, [[[1.0] * 4, [3.0] * 4, [2.0] * 4]] * 2)
+    worst = _synthetic_scored(exp._replace(config=cfg.model_copy(update={"objective": cfg.objective.model_copy(
+        update={"scenario_aggregate": "worst"})})), statuses, [[[1.0] * 4, [3.0] * 4, [2.0] * 4]] * 2)
+    mean = _synthetic_scored(exp, statuses, [[[1.0] * 4, [3.0] * 4, [2.0] * 4]] * 2)
     assert worst.objective == pytest.approx([3.0, 3.0], rel=1e-6)
     assert mean.objective == pytest.approx([(1 + 2 * 3 + 2 * 2) / 5] * 2, rel=1e-6)  # weights 1, 2, 2
 
@@ -146,7 +149,7 @@ def test_min_success_rate_holds_on_every_scenario():
 def test_bad_validation_and_weights_are_refused_in_one_line(update, expected):
     raw = {k: v for k, v in {**_raw(), **update}.items() if v is not None}
     with pytest.raises(config.ConfigError) as error:
-        config.validate(raw, "multi")
+        experiment.validate(raw, "multi")
     assert str(error.value).startswith(expected) and "\n" not in str(error.value), str(error.value)
 
 
@@ -155,9 +158,9 @@ def test_autodiff_and_tune_refuse_what_they_would_ignore():
     raw = {**_raw(backend="mjx", tune=tune), "validation": None}
     raw = {k: v for k, v in raw.items() if v is not None}
     with pytest.raises(config.ConfigError, match=r"^scenarios\[1\]\.weight: tune.method autodiff differentiates"):
-        config.validate(raw, "multi")
+        experiment.validate(raw, "multi")
     with pytest.raises(config.ConfigError, match=r"^validation: applies to `tecvp sweep` only"):
-        config.validate(_raw(), "multi", need_tune=True)
+        experiment.validate(_raw(), "multi", need_tune=True)
 
 
 def test_the_cli_refuses_an_equal_seed_and_writes_nothing(tmp_path):
@@ -176,15 +179,15 @@ def test_the_cli_refuses_an_equal_seed_and_writes_nothing(tmp_path):
 
 @pytest.fixture(scope="module")
 def multi_run():
-    cfg = config.validate(_raw(), "multi")
-    return cfg, sweep.evaluate_sweep(cfg, show_progress=False)
+    exp = experiment.validate(_raw(), "multi")
+    return exp, sweep.evaluate_sweep(exp, show_progress=False)
 
 
 @pytest.fixture(scope="module")
 def multi_out(multi_run, tmp_path_factory):
-    cfg, run = multi_run
+    exp, run = multi_run
     out = str(tmp_path_factory.mktemp("multi"))
-    sweep.write_sweep(cfg, "0" * 64, out, run)
+    sweep.write_sweep(exp, "0" * 64, out, run)
     return out
 
 
@@ -213,7 +216,7 @@ def _recompute(rows, alpha, weights, min_rate):
 
 
 def test_per_scenario_columns_and_summary_match_the_rows(multi_run, multi_out):
-    cfg, _ = multi_run
+    exp, _ = multi_run
     rows = _rows(os.path.join(multi_out, "results.csv"))
     header = list(rows[0])
     assert header[-4:] == list(sweep.SCENARIO_COLUMNS) and header[-7:-4] == ["gain_set_success_rate",
@@ -251,7 +254,7 @@ def test_per_scenario_columns_and_summary_match_the_rows(multi_run, multi_out):
 
 
 def test_validation_names_the_best_of_the_fresh_draws(multi_run, multi_out):
-    cfg, run = multi_run
+    exp, run = multi_run
     summary = json.load(open(os.path.join(multi_out, "summary.json")))
     v = summary["validation"]
     assert (v["top_k"], v["samples"], v["seed"]) == (2, 2, 5) and v["perturbations"]["seed"] == 5
@@ -279,7 +282,8 @@ def test_validation_names_the_best_of_the_fresh_draws(multi_run, multi_out):
 def test_a_set_that_fails_the_validation_draws_loses_the_title(multi_run, tmp_path):
     """The sweep's rank 1 falls on the tripod's validation draws (its metrics replaced): the validated best is
     the sweep's rank 2, and best_gains.json holds its gains."""
-    cfg, run = multi_run
+    exp, run = multi_run
+    cfg = exp.config
     val = run.validation
     first, second = (int(g) for g in val.gain_sets)
     metrics = {k: np.array(v) for k, v in val.evaluation.metrics.items()}
@@ -287,9 +291,9 @@ def test_a_set_that_fails_the_validation_draws_loses_the_title(multi_run, tmp_pa
     hit = (e.gain_set == 0) & (e.scenario == 0)  # row 0 of the validation (the sweep's rank 1) on the tripod
     metrics["status"][hit], metrics["fell"][hit] = 3, True
     changed = val._replace(evaluation=val.evaluation._replace(metrics=metrics))
-    scored = scoring.Scored(cfg.with_perturbation_spec(cfg.validation_spec), val.flat, val.evaluation)
+    scored = scoring.Scored(exp._replace(perturbation_spec=cfg.validation_spec), val.flat, val.evaluation)
     assert scored.worst_scenario_success_rate[1] >= 0.5  # the premise: rank 2 passes its validation draws
-    sweep.write_sweep(cfg, "0" * 64, str(tmp_path), run._replace(validation=changed))
+    sweep.write_sweep(exp, "0" * 64, str(tmp_path), run._replace(validation=changed))
     summary = json.load(open(tmp_path / "summary.json"))
     assert summary["validation"]["sweep_best"] == first and summary["validation"]["validated_best"] == second
     assert summary["validation"]["best_changed"] and summary["best"]["gain_set"] == second
@@ -301,8 +305,8 @@ def test_a_set_that_fails_the_validation_draws_loses_the_title(multi_run, tmp_pa
 
 def test_validation_is_deterministic(multi_run, multi_out, tmp_path):
     """The same config and seeds: the validation's rollouts and choice again, bit for bit."""
-    cfg, run = multi_run
-    again = sweep.evaluate_validation(cfg, run.all_flat, run.evaluation, show_progress=False)
-    sweep.write_sweep(cfg, "0" * 64, str(tmp_path), run._replace(validation=again))
+    exp, run = multi_run
+    again = sweep.evaluate_validation(exp, run.all_flat, run.evaluation, show_progress=False)
+    sweep.write_sweep(exp, "0" * 64, str(tmp_path), run._replace(validation=again))
     for name in ("results.csv", "validation.csv"):
         assert (tmp_path / name).read_bytes() == open(os.path.join(multi_out, name), "rb").read(), name

@@ -18,7 +18,7 @@ from tecvp_jax import cli
 from tecvp_jax.control import gains
 from tecvp_jax.store import outputs, provenance
 from tecvp_jax.store.gains_io import load_gains
-from tecvp_jax.tuning import config, evaluate, gain_space, tune, tune_checkpoint
+from tecvp_jax.tuning import config, evaluate, experiment, gain_space, tune, tune_checkpoint
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")
@@ -83,7 +83,7 @@ def test_best_gains_file_is_complete_and_loads(tiny_sweep):
     assert set(doc["wheeled"]) == {"Ks", "Kds", "Kks"}
     for key in ("objective", "metrics", "scenarios", "slopes_deg", "config_sha256", "seed", "versions"):
         assert key in doc, key
-    assert doc["config_sha256"] == config.load_config(TINY_SWEEP)[1]
+    assert doc["config_sha256"] == experiment.load_config(TINY_SWEEP)[1]
     summary = json.load(open(os.path.join(tiny_sweep, "summary.json")))
     assert doc["objective"]["value"] == pytest.approx(summary["best"]["objective"])
     loaded = load_gains(os.path.join(tiny_sweep, "best_gains.json"), "tecvp")
@@ -139,10 +139,10 @@ def test_compare_against_table3(tiny_sweep, capsys):
 def test_gain_space_tied_and_untied_dimensions():
     layout = gain_space.GainLayout("tecvp")
     base = layout.flatten(gains.tuned_gains())
-    cfg = config.validate({"gain_space": {"parameters": [
+    exp = experiment.validate({"gain_space": {"parameters": [
         {"gain": "Ks", "elements": [0, 1], "tied": False, "low": 1, "high": 10},
         {"gain": "K", "elements": [0, 1], "low": 1, "high": 10}]}}, "t")
-    space = cfg.space
+    space = exp.space
     assert space.labels == ["Ks0", "Ks1", "K[0,1]"]
     flat = space.to_flat(np.array([2.0, 3.0, 4.0]))
     g = layout.unflatten(flat)
@@ -186,7 +186,7 @@ def _assert_same_tuning(resumed, uninterrupted):
 def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path, stop_phase):
     """Interrupted in the ES phase (optax state restored from the checkpoint's arrays) or in the CMA-ES
     phase (its state's arrays), the resumed run ends as the uninterrupted one."""
-    cfg, sha = config.load_config(TINY_TUNE)
+    exp, sha = experiment.load_config(TINY_TUNE)
     out = str(tmp_path / "interrupted")
 
     def stop(phase, iteration):
@@ -194,7 +194,7 @@ def test_tune_resume_gives_the_uninterrupted_result(tune_uninterrupted, tmp_path
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        tune.run_tune(cfg, sha, out, show_progress=False, on_iteration=stop)
+        tune.run_tune(exp, sha, out, show_progress=False, on_iteration=stop)
     assert not os.path.exists(os.path.join(out, "best_gains.json"))
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--quiet"]) == 2  # refuses to overwrite a checkpoint
     assert cli.main(["tune", TINY_TUNE, "--out", out, "--resume", "--quiet"]) == 0
@@ -306,10 +306,11 @@ def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_unint
 
 @pytest.mark.slow
 def test_autodiff_tuning_lowers_the_objective(tmp_path):
-    cfg, sha = config.load_config(TINY_TUNE)
-    cfg.tune = cfg.tune.model_copy(update={"method": "autodiff", "iterations": 3, "compare_cmaes": False,
+    exp, sha = experiment.load_config(TINY_TUNE)
+    tune_section = exp.config.tune.model_copy(update={"method": "autodiff", "iterations": 3, "compare_cmaes": False,
                                            "autodiff": config.Autodiff(horizon_steps=60, clip_norm=1.0)})
-    result = tune.run_tune(cfg, sha, str(tmp_path / "ad"), show_progress=False)
+    exp = exp._replace(config=exp.config.model_copy(update={"tune": tune_section}))
+    result = tune.run_tune(exp, sha, str(tmp_path / "ad"), show_progress=False)
     rows = _read_csv(str(tmp_path / "ad" / "history.csv"))
     assert all(np.isfinite(float(r["grad_norm"])) and float(r["grad_norm"]) > 0 for r in rows)
     assert result["best_objective"] < result["start_objective"]
@@ -345,7 +346,7 @@ def test_config_errors_name_the_field():
     ]
     for raw, expected in cases:
         with pytest.raises(config.ConfigError) as info:
-            config.validate(raw, "bad")
+            experiment.validate(raw, "bad")
         message = str(info.value)
         assert expected in message, (raw, message)
         assert "\n" not in message
@@ -376,7 +377,7 @@ def test_every_output_records_config_seed_backend_versions_and_command(tiny_swee
     """sweep, tune and compare: every JSON output carries the provenance block, and every other output
     file has it in its folder's provenance.json; compare --out into a sweep's folder adds its own record
     and leaves the sweep's."""
-    sweep_sha = config.load_config(TINY_SWEEP)[1]
+    sweep_sha = experiment.load_config(TINY_SWEEP)[1]
     summary = json.load(open(os.path.join(tiny_sweep, "summary.json")))
     best = json.load(open(os.path.join(tiny_sweep, "best_gains.json")))
     records = provenance.folder_records(tiny_sweep)
@@ -385,13 +386,13 @@ def test_every_output_records_config_seed_backend_versions_and_command(tiny_swee
     for block in (summary["provenance"], best, *records.values()):
         assert_provenance(block, sweep_sha, "mjx", "tecvp sweep ")
         assert block["seed"] == 0
-    tune_sha = config.load_config(TINY_TUNE)[1]
+    tune_sha = experiment.load_config(TINY_TUNE)[1]
     records = provenance.folder_records(tune_uninterrupted)
     assert set(records) == {"best_gains.json", "history.csv", "cmaes_history.csv", "convergence.png", "report.md",
                             "checkpoint.npz", "population.csv", "report.html"}
     for block in (json.load(open(os.path.join(tune_uninterrupted, "best_gains.json"))), *records.values()):
         assert_provenance(block, tune_sha, "mjx", "tecvp tune ")
-        assert block["seed"] == config.load_config(TINY_TUNE)[0].tune.seed
+        assert block["seed"] == experiment.load_config(TINY_TUNE)[0].config.tune.seed
     report = open(os.path.join(tune_uninterrupted, "report.md")).read()
     assert tune_sha in report and "tecvp tune " in report
     folder = str(tmp_path / "sweep_and_compare")

@@ -12,7 +12,7 @@ import yaml
 
 from tecvp_jax import cli
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.tuning import config, risk, tune, tune_checkpoint, tune_report, tuners
+from tecvp_jax.tuning import config, experiment, risk, tune, tune_checkpoint, tune_report, tuners
 from tecvp_jax.tuning import selection as selection_lib
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -68,7 +68,7 @@ def test_cmaes_method_writes_every_output_with_the_es_budget(cmaes_run):
 
 @pytest.mark.parametrize("stop_phase,stop_at", [("cmaes", 2), ("es", 1)])
 def test_cmaes_and_es_resume_to_the_uninterrupted_result(cmaes_run, tmp_path, stop_phase, stop_at):
-    cfg, sha = config.load_config(TINY_CMAES)
+    exp, sha = experiment.load_config(TINY_CMAES)
     out = str(tmp_path / "interrupted")
 
     def stop(phase, iteration):
@@ -76,7 +76,7 @@ def test_cmaes_and_es_resume_to_the_uninterrupted_result(cmaes_run, tmp_path, st
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        tune.run_tune(cfg, sha, out, show_progress=False, on_iteration=stop)
+        tune.run_tune(exp, sha, out, show_progress=False, on_iteration=stop)
     assert not os.path.exists(os.path.join(out, "best_gains.json"))
     assert cli.main(["tune", TINY_CMAES, "--out", out, "--resume", "--quiet"]) == 0
     for name in HISTORIES:
@@ -98,9 +98,9 @@ def test_resampled_draws_are_seeded_disjoint_and_reproducible(cmaes_run, tmp_pat
         return evaluation
 
     monkeypatch.setattr(tune.ev, "evaluate", recording)
-    cfg, sha = config.load_config(TINY_CMAES)
+    exp, sha = experiment.load_config(TINY_CMAES)
     out = str(tmp_path / "again")
-    tune.run_tune(cfg, sha, out, show_progress=False)
+    tune.run_tune(exp, sha, out, show_progress=False)
     monkeypatch.undo()
     for name in HISTORIES:
         assert _read(os.path.join(out, name)) == _read(os.path.join(cmaes_run, name)), name
@@ -111,7 +111,7 @@ def test_resampled_draws_are_seeded_disjoint_and_reproducible(cmaes_run, tmp_pat
     validation, final, test = calls[6], calls[7], calls[8]
     assert validation[1:] == (1, (0, 1)) and final[1:] == (0, (0, 1)) and test[1:] == (2, (0, 1))
     # and the draws themselves differ: each iteration's payloads, the validation's and the test's
-    spec = cfg.perturbation_spec
+    spec = exp.perturbation_spec
     payloads = [float(pert.draw(spec._replace(seed=seed), d).payload_kg) for seed, draws in
                 [(0, range(6)), (1, range(2)), (2, range(2))] for d in draws]
     assert len(set(payloads)) == len(payloads)
@@ -146,7 +146,7 @@ def test_overlapping_or_unusable_draw_sets_are_refused_in_one_line(change, expec
     raw = _raw()
     change(raw)
     with pytest.raises(config.ConfigError) as info:
-        config.validate(raw, "bad")
+        experiment.validate(raw, "bad")
     assert expected in str(info.value) and "\n" not in str(info.value), str(info.value)
 
 
@@ -188,7 +188,14 @@ class FakeEvaluate:
         return self.fake
 
 
-def _phases(cfg):
+def _with_tune(exp, **sections):
+    """``exp`` with fields of its ``tune`` subsections changed (``validation={"finalists": 2}``)."""
+    t = exp.config.tune
+    t = t.model_copy(update={key: getattr(t, key).model_copy(update=fields) for key, fields in sections.items()})
+    return exp._replace(config=exp.config.model_copy(update={"tune": t}))
+
+
+def _phases(exp):
     """One ES phase whose pool holds 3 points (tuning objectives 1, 2, 3) and whose final centre is a 4th."""
     thetas = np.log(np.array([[1.0, 100.0], [2.0, 150.0], [3.0, 200.0]]))
     pool = tune_checkpoint.Pool(thetas, np.array([1.0, 2.0, 3.0]), np.zeros(3, np.int64), np.array([1, 2, 3]))
@@ -204,39 +211,38 @@ def _config(constraints=None):
     raw["tune"].pop("constraints")
     if constraints is not None:
         raw["tune"]["constraints"] = constraints
-    cfg = config.validate(raw, "t", DATA)
-    return cfg.with_space(tune.tuning_space(cfg))
+    exp = experiment.validate(raw, "t", DATA)
+    return exp._replace(space=tune.tuning_space(exp))
 
 
 def test_validation_picks_the_candidate_best_on_the_validation_draws_not_on_the_tuning_ones():
-    cfg = _config()
+    exp = _config()
     fake = FakeEvaluate(FakeScored([0.9, 0.5, 0.7, 0.8], [1, 1, 1, 1], [2, 2, 2, 2]))
-    selection = selection_lib.select(cfg, fake, _phases(cfg), ["es"])
+    selection = selection_lib.select(exp, fake, _phases(exp), ["es"])
     assert [c.label for c in selection.candidates] == ["es best", "es #2", "es #3", "es final centre"]
     assert selection.best.label == "es #2" and selection.by == "validation"  # tuning objective 2, validation 0.5
     assert fake.specs[0].seed == 1 and fake.specs[0].samples == 2  # on the validation draws
-    lines = "\n".join(tune_report._selection_lines(cfg, selection, tune.scoring.fmt))
+    lines = "\n".join(tune_report._selection_lines(exp, selection, tune.scoring.fmt))
     assert "Chosen: **es #2**" in lines and "first on the validation draws" in lines
 
 
 def test_constraints_exclude_a_violating_candidate_and_say_so_when_none_meets_them():
-    cfg = _config({"min_success_rate": 0.9, "min_routh_margin": 1.5})
+    exp = _config({"min_success_rate": 0.9, "min_routh_margin": 1.5})
     # validation best (0.5) misses the success rate, the next (0.6) the Routh margin: the third (0.7) is chosen
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [0.5, 1, 1, 1], [2, 1.2, 2, 2]))
-    selection = selection_lib.select(cfg, fake, _phases(cfg), ["es"])
+    selection = selection_lib.select(exp, fake, _phases(exp), ["es"])
     assert selection.best.label == "es #3" and selection.met is True
     assert list(selection.violation > 0) == [True, True, False, False]
     # none meets them: the least-violating one (Routh margin 1.4 of 1.5), and the report says so loudly
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [0.5, 1, 1, 1], [2, 1.2, 1.0, 1.4]))
-    selection = selection_lib.select(cfg, fake, _phases(cfg), ["es"])
+    selection = selection_lib.select(exp, fake, _phases(exp), ["es"])
     assert selection.best.label == "es final centre" and selection.met is False
-    text = "\n".join(tune_report._constraint_lines(cfg, selection, tune.scoring.fmt))
+    text = "\n".join(tune_report._constraint_lines(exp, selection, tune.scoring.fmt))
     assert "NO CANDIDATE MET EVERY CONSTRAINT" in text and "| Routh margin (tripod) | >= 1.5 | 1.4 | no |" in text
 
 
 def test_the_delay_margin_is_measured_for_the_finalists_only(monkeypatch):
-    cfg = _config({"min_delay_margin_ms": 3})
-    cfg.tune.validation.finalists = 2
+    exp = _with_tune(_config({"min_delay_margin_ms": 3}), validation={"finalists": 2})
     measured = []
 
     def margins(cfg_, flats, spec, threshold, max_steps=None, nominal=False):
@@ -246,7 +252,7 @@ def test_the_delay_margin_is_measured_for_the_finalists_only(monkeypatch):
 
     monkeypatch.setattr(selection_lib, "delay_margins", margins)
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [1, 1, 1, 1], [2, 2, 2, 2]))
-    selection = selection_lib.select(cfg, fake, _phases(cfg), ["es"])
+    selection = selection_lib.select(exp, fake, _phases(exp), ["es"])
     assert measured == [(2, 1, 1.0)] and selection.finalists == (0, 1)
     assert selection.best.label == "es #2" and selection.met is True
     assert "delay_margin_ms" not in selection.values[2]  # not a finalist: not measured, not eligible
@@ -264,11 +270,10 @@ def test_constraints_on_real_rollouts_exclude_the_validation_best_and_measure_de
     above = [r for r in rows.values() if r["rank"] < chosen["rank"]]
     assert above and all(r["violation"] > 0 for r in above)
     assert min(rows.values(), key=lambda r: r["rank"]) in above  # the validation best was excluded
-    cfg, sha = config.load_config(TINY_CMAES)
-    cfg.tune.constraints.min_delay_margin_ms = 2.0
-    cfg.tune.validation.finalists = 2
+    exp, sha = experiment.load_config(TINY_CMAES)
+    exp = _with_tune(exp, constraints={"min_delay_margin_ms": 2.0}, validation={"finalists": 2})
     out = str(tmp_path / "delay")
-    tune.run_tune(cfg, sha, out, show_progress=False)
+    tune.run_tune(exp, sha, out, show_progress=False)
     doc = json.load(open(os.path.join(out, "best_gains.json")))
     finalists = [r for r in doc["validation"]["candidates"] if r["finalist"]]
     assert len(finalists) == 2 and all("delay_margin_ms" in r for r in doc["validation"]["candidates"])

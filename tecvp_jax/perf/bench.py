@@ -290,15 +290,16 @@ def _startup_probe(backend: str | None = None) -> dict:
     import jax.numpy as jnp
 
     from tecvp_jax.sim import perturbations as pert
-    from tecvp_jax.tuning import config
     from tecvp_jax.tuning import evaluate as ev
+    from tecvp_jax.tuning import experiment
 
     imported = time.perf_counter()
-    cfg, _ = config.load_config(None)
+    exp, _ = experiment.load_config(None)
+    cfg = exp.config
     backend = backend or cfg.backend
-    spec = cfg.perturbation_spec
+    spec = exp.perturbation_spec
     prog = ev.program(ev.scenario_key(cfg.controller, cfg.scenarios[0]), backend, spec)
-    flat = np.stack([prog.layout.flatten(cfg.reference_gains)] * cfg.batch_size).astype(np.float32)
+    flat = np.stack([prog.layout.flatten(exp.reference_gains)] * cfg.batch_size).astype(np.float32)
     terrain = ev.stack_terrains([prog.scenario.terrain] * cfg.batch_size)
     extra = () if spec is None else (pert.draws(spec, [0] * cfg.batch_size, prog.start_contacts_xy),)
     built = time.perf_counter()
@@ -380,8 +381,8 @@ def perturbation_section(batch: int, steps: int, progress=print, samples: int = 
     from tecvp_jax.tuning import evaluate as ev
     from tecvp_jax.tuning import robustness
 
-    cfg, _ = robustness.load_setup(None, samples, "mujoco")
-    spec = cfg.perturbation_spec
+    exp, _ = robustness.load_setup(None, samples, "mujoco")
+    spec = exp.perturbation_spec
     key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.paper_robot().control_dt_s)
     runs = {}
     for label, s in (("nominal", None), ("perturbed", spec), ("nominal_draws", spec)):

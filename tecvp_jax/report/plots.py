@@ -212,13 +212,13 @@ def _pareto_mask(cost_a, cost_b):
     return keep
 
 
-def plot_sweep(out_dir, cfg, scored, values, n):
+def plot_sweep(out_dir, exp, scored, values, n):
     """The plots of a sweep's report: slices.png (a space with dimensions), pareto.png and, with
     perturbations, survival.png.
 
     Args:
       out_dir: the folder the PNG is written into.
-      cfg: the sweep's ``Config``.
+      exp: the sweep's ``Experiment``.
       scored: the ``scoring.Scored`` of the ``n`` gain sets and, at row ``n``, the reference.
       values: (n, D) the gain sets' values of the space's D dimensions.
       n: the gain sets plotted.
@@ -226,20 +226,20 @@ def plot_sweep(out_dir, cfg, scored, values, n):
     Returns:
       ``[(title, file name)]`` of the plots written.
     """
-    files = [plot_slices(out_dir, cfg, scored, values, n)] if cfg.space.ndim >= 1 else []
-    files.append(plot_pareto(out_dir, cfg, scored, n))
+    files = [plot_slices(out_dir, exp, scored, values, n)] if exp.space.ndim >= 1 else []
+    files.append(plot_pareto(out_dir, exp, scored, n))
     if scored.perturbed:
-        files.append(plot_survival_front(out_dir, cfg, scored, n))
+        files.append(plot_survival_front(out_dir, exp, scored, n))
     return files
 
 
-def plot_slices(out_dir, cfg, scored, values, n):
+def plot_slices(out_dir, exp, scored, values, n):
     """slices.png: the objective of the first ``n`` gain sets over 2-D slices of the gain space (one
     dimension: over it; at most 6 slices), the best marked.
 
     Args:
       out_dir: the folder the PNG is written into.
-      cfg: the sweep's ``Config``.
+      exp: the sweep's ``Experiment``.
       scored: the ``scoring.Scored`` of the ``n`` gain sets and, at row ``n``, the reference.
       values: (n, D) the gain sets' values of the space's D dimensions.
       n: the gain sets plotted.
@@ -247,7 +247,8 @@ def plot_slices(out_dir, cfg, scored, values, n):
     Returns:
       (title, file name).
     """
-    space = cfg.space
+    cfg = exp.config
+    space = exp.space
     status = scored.status[:n]
     ok = status == 0
     objective = scored.objective[:n]
@@ -298,19 +299,20 @@ def plot_slices(out_dir, cfg, scored, values, n):
     return ("Objective over 2-D slices of the gain space", "slices.png")
 
 
-def plot_pareto(out_dir, cfg, scored, n):
+def plot_pareto(out_dir, exp, scored, n):
     """pareto.png: tracking error against the minimum active-wheel force of the first ``n`` gain sets (the
     torque effort where no scenario has an active wheel), the front and the reference (row ``n``) marked.
 
     Args:
       out_dir: the folder the PNG is written into.
-      cfg: the sweep's ``Config``.
+      exp: the sweep's ``Experiment``.
       scored: the ``scoring.Scored`` of the ``n`` gain sets and, at row ``n``, the reference.
       n: the gain sets plotted.
 
     Returns:
       (title, file name).
     """
+    cfg = exp.config
     status = scored.status[:n]
     ok = status == 0
     tracking = scored.tracking[:n]
@@ -348,19 +350,20 @@ def plot_pareto(out_dir, cfg, scored, n):
             if has_force else "Pareto front: tracking error against torque effort", "pareto.png")
 
 
-def plot_survival_front(out_dir, cfg, scored, n):
+def plot_survival_front(out_dir, exp, scored, n):
     """survival.png of a perturbed sweep: each gain set's success rate over the draws against its tracking
     error (mean over the draws), the trade-off front (no set survives more often and tracks better) marked.
 
     Args:
       out_dir: the folder the PNG is written into.
-      cfg: the sweep's ``Config``.
+      exp: the sweep's ``Experiment``.
       scored: the ``scoring.Scored`` of the ``n`` gain sets and, at row ``n``, the reference.
       n: the gain sets plotted.
 
     Returns:
       (title, file name).
     """
+    cfg = exp.config
     rate, tracking = scored.success_rate[:n], scored.tracking[:n]
     fig, ax = plt.subplots(figsize=(8.2, 4.6))
     valid = np.isfinite(tracking)
@@ -378,7 +381,7 @@ def plot_survival_front(out_dir, cfg, scored, n):
     log_ticks(ax.xaxis, *_positive_range(scored.tracking[:n + 1]))
     ax.set_ylim(-0.03, 1.03)
     ax.set_xlabel("tracking-error terms of the objective, mean over the draws")
-    ax.set_ylabel(f"success rate over {cfg.perturbation_spec.samples} draws")
+    ax.set_ylabel(f"success rate over {exp.perturbation_spec.samples} draws")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the axes: no point hidden
     ax.set_title(f"{cfg.name}: survival against tracking", fontsize=10)

@@ -3,7 +3,7 @@ versions. Every JSON output carries this block (``record``), and every output fo
 ``provenance.json`` beside its CSV files and plots (``write_folder_record``).
 
 What "the config" is depends on the command: ``sweep`` and ``tune``, the YAML file (its sha256 is the
-``config.load_config`` digest); ``compare``, the gains file read; ``simulate`` and ``bench``, which read no
+``experiment.load_config`` digest); ``compare``, the gains file read; ``simulate`` and ``bench``, which read no
 file, the canonical JSON of their resolved inputs (scenario, gains, ... or the benchmark plan). ``seed``
 is ``None`` for the commands that draw no random numbers (simulate, compare, bench)."""
 

@@ -1,4 +1,5 @@
-"""Search over gains: the config schema (``config``, start here), the embedded configs of commands run
+"""Search over gains: the config schema (``config``, start here: plain frozen data), a config resolved against
+the files it names, the value every job runs (``experiment``), the embedded configs of commands run
 without one (``defaults``), gain spaces and samplers (``gain_space``), the objective terms and statuses
 (``objective``), scenario aggregation, CVaR, success rates and risk ranking (``risk``), chunked batch
 evaluation (``evaluate``) and where its chunks run: this process or a Ray cluster (``executor``), scoring

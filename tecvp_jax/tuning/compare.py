@@ -22,9 +22,10 @@ from tecvp_jax.store.gains_io import GainsFileError, load_gains, read_document
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
+from tecvp_jax.tuning import experiment, html_reports, scoring
 from tecvp_jax.tuning import gain_space as gs
-from tecvp_jax.tuning import html_reports, scoring
 from tecvp_jax.tuning import objective as obj
+from tecvp_jax.tuning.experiment import Experiment
 
 SHOWN_METRICS = ("x_rmse_m", "z_rmse_m", "pitch_max_abs_rad", "roll_max_abs_rad", "active_wheel_min_fz_n",
                  "passive_wheel_fz_min_n", "passive_wheel_fz_max_n", "survival_fraction")
@@ -76,10 +77,10 @@ def read_perturbations(path: str) -> dict:
 
 
 class Setup(NamedTuple):
-    """What a comparison re-simulates: the file's gains beside ``cfg.reference_gains``, on ``cfg``'s scenarios,
+    """What a comparison re-simulates: the file's gains beside ``exp.reference_gains``, on ``exp``'s scenarios,
     slopes, objective and perturbations, on ``backend``."""
 
-    cfg: config_lib.Config
+    exp: Experiment
     gains: Any  # the file's gain pytree
     backend: str
 
@@ -139,19 +140,20 @@ def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_si
     raw["scenarios"] = [{k: v for k, v in s.items() if v is not None and not (k == "periods" and s["name"] != "tripod")}
                         for s in raw["scenarios"]] if isinstance(raw["scenarios"], list) else raw["scenarios"]
     try:
-        cfg = config_lib.validate(raw, "compare", os.path.dirname(os.path.abspath(path)), robot_path=robot_path,
+        exp = experiment.validate(raw, "compare", os.path.dirname(os.path.abspath(path)), robot_path=robot_path,
                                   any_robot=any_robot)
+        cfg = exp.config
     except config_lib.ConfigError as error:
         where = ("--slopes-deg" if slopes is not None and "slopes" in str(error) else
                  f"--perturbations {perturbations}" if perturbations is not None and "perturbations" in str(error)
                  else path)
         raise CompareError(f"{where}: {error}") from None
-    samples = 0 if cfg.perturbation_spec is None else cfg.perturbation_spec.samples
+    samples = 0 if exp.perturbation_spec is None else exp.perturbation_spec.samples
     if batch_size is None:  # no more than one chunk's worth: the rollouts of the larger slope group
         most = max(len(ev.rollout_rows(2, cfg.scenarios, g, samples)) for g in (cfg.slopes_deg,
                                                                               cfg.held_out_slopes_deg or [0.0]))
-        cfg.batch_size = min(int(doc.get("batch_size") or most), most)
-    return Setup(cfg, gains, backend)
+        exp = exp._replace(config=cfg.model_copy(update={"batch_size": min(int(doc.get("batch_size") or most), most)}))
+    return Setup(exp, gains, backend)
 
 
 def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
@@ -171,12 +173,13 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
     Raises:
       CompareError: as ``comparison_setup``.
     """
-    cfg, gains, backend = comparison_setup(path, reference, slopes, batch_size, backend, perturbations, robot_path,
+    exp, gains, backend = comparison_setup(path, reference, slopes, batch_size, backend, perturbations, robot_path,
                                            any_robot)
+    cfg = exp.config
     controller = cfg.controller
     layout = gs.GainLayout(controller)
-    spec = cfg.perturbation_spec
-    flats = np.stack([layout.flatten(gains), layout.flatten(cfg.reference_gains)])
+    spec = exp.perturbation_spec
+    flats = np.stack([layout.flatten(gains), layout.flatten(exp.reference_gains)])
     groups = [("tuning", cfg.slopes_deg)]
     if cfg.held_out_slopes_deg:
         groups.append(("held-out", cfg.held_out_slopes_deg))
@@ -185,8 +188,8 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
         if label == "held-out" and not any(ev.uses_slopes(s) for s in cfg.scenarios):
             continue
         evaluation = ev.evaluate(controller, cfg.scenarios, group_slopes, flats, cfg.batch_size,
-                                 backend=backend, perturbations=spec, robot_value=cfg.robot_value)
-        scored = scoring.Scored(cfg.with_slopes(group_slopes), flats, evaluation)
+                                 backend=backend, perturbations=spec, robot_value=exp.robot_value)
+        scored = scoring.Scored(exp.with_slopes(group_slopes), flats, evaluation)
         entry = {"slopes": label, "slopes_deg": group_slopes,
                  "objective": [scoring.clean(scored.objective[0]), scoring.clean(scored.objective[1])],
                  "status": [obj.STATUSES[scored.status[0]], obj.STATUSES[scored.status[1]]],
@@ -200,7 +203,7 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
         elements.append({"gain": label, "file": float(mine), "reference": float(theirs),
                          "ratio": float(mine / theirs) if theirs else None})
     return {"file": os.path.abspath(path), "reference": cfg.reference, "controller": controller, "backend": backend,
-            "robot": cfg.robot_value.record,
+            "robot": exp.robot_value.record,
             "elements": elements, "results": results, "objective_spec": cfg.objective.as_spec(),
             **({"perturbations": scoring.perturbation_summary(spec), "perturbations_file": os.path.abspath(perturbations)}
                if spec is not None else {})}

@@ -91,7 +91,7 @@ Every config is a file from others, its cost bounded before any work: a regular 
 ``MAX_CONFIG_BYTES`` read by ``_fields.read_yaml_file`` (SafeLoader tags only; duplicate keys, aliases and
 deep nesting refused while parsing), lists bounded (``MAX_SLOPES``, ``MAX_SCENARIOS``, ``MAX_PARAMETERS``),
 each rollout at most ``sim.scenarios.MAX_HORIZON_S`` of simulated time and at least one control step, and the
-whole run at most ``MAX_RUN_ROLLOUTS`` rollouts and ``MAX_RUN_STEPS`` simulated steps (``run_cost``). The JSON
+whole run at most ``MAX_RUN_ROLLOUTS`` rollouts and ``MAX_RUN_STEPS`` simulated steps (``experiment.run_cost``). The JSON
 files it names (``perturbations: {from: identified.json}``, ``tune.compare_sweep``) are read by
 ``read_json_file`` (at most ``MAX_JSON_BYTES``, strict JSON) and checked key by key before use.
 
@@ -99,11 +99,12 @@ How it is built (the shared machinery is ``tecvp_jax._fields``): pydantic valida
 ``Section`` (``extra="forbid"``); every field is typed with the annotated types of ``_fields`` (``Number``,
 ``Integer``, ``Choice``, ``Flag``: pydantic's own constraints, which also go into the JSON Schema); a spread
 (``{low, high}``) and a slope range (``{start, stop, count}``) are sections of their own in a tagged union.
-``_fields.one_line`` writes pydantic's errors as the one-line messages. Checks across fields sit in each model's
-``model_validator(mode="after")``; the searched dimensions and the sampler's total are computed once in
-``Config._resolve``; the gain sets and files a config names are read after validation (``load_files``). All
-are read through properties (``cfg.space``, ``cfg.reference_gains``, ``cfg.sampler.total``,
-``cfg.tune.start.gains``).
+``_fields.one_line`` writes pydantic's errors as the one-line messages. A validated config is frozen plain data:
+defaults that depend on other keys are filled into the raw mapping before validation
+(``Config._fill_defaults``), checks across fields sit in each model's ``model_validator(mode="after")``, and
+values derived from the data alone are properties (``Config.sample_count``, ``Config.validation_spec``). The
+robot, gain sets and files a config names are read once, after validation, by ``experiment.resolve``, which
+returns the ``Experiment`` every command runs.
 
 Adding a section (``perturbations:``, say) is one new class and one field::
 
@@ -139,7 +140,6 @@ from pydantic import (
     Discriminator,
     Field,
     PlainSerializer,
-    PrivateAttr,
     Strict,
     Tag,
     ValidationError,
@@ -165,13 +165,12 @@ from tecvp_jax._fields import (  # noqa: F401  (shared with model/robot_file.py)
     value_text,
 )
 from tecvp_jax._files import parse_json, read_input_bytes, short_list
-from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.model import terrain as terrain_lib
 from tecvp_jax.sim import scenarios as scenarios_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as objective_lib
 from tecvp_jax.tuning import risk
-from tecvp_jax.tuning.defaults import default_sweep_config, scaled_perturbations
+from tecvp_jax.tuning.defaults import scaled_perturbations
 
 MAX_BATCH = 4096
 MAX_ROLLOUTS = 1_000_000  # gain sets one sampler draws
@@ -273,16 +272,24 @@ class Scenario(Section):
     weight: Number(0.0, low_open=True) = Field(
         1.0, description="weight of each of its scenarios (each slope) in objective.scenario_aggregate mean")
 
-    @model_validator(mode="after")
-    def _applies(self):
-        defaults = scenarios_lib.default_config(self.name)
+    @model_validator(mode="before")
+    @classmethod
+    def _scenario_defaults(cls, data):
+        """A tripod's ``periods`` and a wheeled_slope's ``variant`` left out: the scenario's default."""
+        if not isinstance(data, dict) or data.get("name") not in scenarios_lib.SCENARIOS:
+            return data
+        defaults = scenarios_lib.default_config(data["name"])
         for key, owner, default in (("periods", "tripod", defaults.config_periods),
                                     ("variant", "wheeled_slope", defaults.variant)):
-            given = key in self.model_fields_set
-            if given and self.name != owner:
+            if data["name"] == owner and data.get(key) is None:
+                data = {**data, key: default}
+        return data
+
+    @model_validator(mode="after")
+    def _applies(self):
+        for key, owner in (("periods", "tripod"), ("variant", "wheeled_slope")):
+            if key in self.model_fields_set and self.name != owner:
                 raise refuse(f"applies to the {owner} scenario only", key)
-            if self.name == owner and getattr(self, key) is None:
-                setattr(self, key, default)
         if self.duration_s is not None:
             length = scenarios_lib.plan_length_s(self.name, self.periods)
             if self.duration_s > length:
@@ -316,11 +323,18 @@ class Parameter(Section):
         None, description="relative bounds: [a, b] for base x a .. base x b (a < b)")
     scale: Choice(gs.SCALES) = Field("log", description="how samplers spread points; tuners work in log space")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _every_element(cls, data):
+        """``elements`` left out: every element of the gain."""
+        if isinstance(data, dict) and data.get("elements") is None and isinstance(data.get("gain"), str) \
+                and data["gain"] in GAIN_LENGTHS:
+            data = {**data, "elements": list(range(GAIN_LENGTHS[data["gain"]]))}
+        return data
+
     @model_validator(mode="after")
     def _consistent(self):
         length = GAIN_LENGTHS[self.gain]
-        if self.elements is None:
-            self.elements = list(range(length))
         for e in self.elements:
             if not 0 <= e < length:
                 raise refuse(f"{self.gain} has elements 0-{length - 1}, got {value_text(e)}", "elements")
@@ -369,23 +383,12 @@ class Sampler(Section):
     seed: Seed = 0
     points: Integer(1, 1000) = Field(4, description="grid: points per dimension")
     count: Integer(1, MAX_ROLLOUTS) = Field(64, description="random and sobol: gain sets drawn")
-    _total: int = PrivateAttr(0)
-
-    @model_validator(mode="after")
-    def _one_size(self):
-        if self.type == "grid":
-            self.count = None
-        else:
-            self.points = None
-        return self
-
-    @property
-    def total(self) -> int:
-        """Gain sets drawn (1 when no dimension is searched)."""
-        return self._total
 
     def as_dict(self) -> dict:
-        return {"type": self.type, "seed": self.seed, "points": self.points, "count": self.count}
+        """{type, seed, points, count}: the size the type does not use (a grid's count, another's points) None."""
+        grid = self.type == "grid"
+        return {"type": self.type, "seed": self.seed, "points": self.points if grid else None,
+                "count": None if grid else self.count}
 
 
 # objective.weights: one non-negative weight per objective term, its default objective.DEFAULT_WEIGHTS's (declared there)
@@ -708,7 +711,6 @@ class Start(Section):
     gain_set: str | None = Field(None, description="named gain set to start from")
     file: str | None = Field(None, description="or a gains file (.json, relative to the config)")
     factor: Number(0.0, low_open=True) = Field(1.0, description="every element x factor")
-    _gains: Any = PrivateAttr(None)
 
     @model_validator(mode="after")
     def _one_source(self):
@@ -717,11 +719,6 @@ class Start(Section):
         if self.file is not None and not str(self.file).endswith(".json"):
             raise refuse(f"must be a gains file ending in .json, got {value_text(self.file)}", "file")
         return self
-
-    @property
-    def gains(self):
-        """The start gain set (a gains pytree), loaded when the config is resolved."""
-        return self._gains
 
     @property
     def source_key(self) -> str:
@@ -857,7 +854,6 @@ class Tune(Section):
                                                     "constraints.min_delay_margin_ms: one more tuning draw per "
                                                     "scenario (the second of every race), counted in its success "
                                                     "rate and objective")
-    _compare_sweep_summary: dict | None = PrivateAttr(None)
 
     @model_validator(mode="after")
     def _comparisons(self):
@@ -884,11 +880,6 @@ class Tune(Section):
         if self.cmaes.implementation == "builtin" and (self.cmaes.restarts or self.cmaes.lr_adapt):
             raise refuse("restarts and lr_adapt need implementation cmaes (the cmaes package)", "cmaes")
         return self
-
-    @property
-    def compare_sweep_summary(self) -> dict | None:
-        """{path, config, best_objective, rollouts} of ``compare_sweep`` (read when the config is resolved)."""
-        return self._compare_sweep_summary
 
     @property
     def phases(self) -> list[str]:
@@ -947,51 +938,95 @@ class Config(Section):
     extends: Choice(RECIPES, optional=True) = Field(
         None, description="a shipped recipe this config changes (mission): the recipe's keys, this file's mappings "
                           "merged into them key by key, its other values (lists included) in place of the recipe's")
-    _robot: Any = PrivateAttr(None)
-    _space: Any = PrivateAttr(None)
-    _dims: Any = PrivateAttr(None)
-    _need_tune: bool = PrivateAttr(False)
-    _perturbation_spec: Any = PrivateAttr(None)
-    _tuning_spec: Any = PrivateAttr(None)
-    _reference_gains: Any = PrivateAttr(None)
-    _output_given: str | None = PrivateAttr(None)
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_defaults(cls, data, info: ValidationInfo):
+        """The defaults that depend on other keys or on the command, filled into the raw mapping before it is
+        validated: ``name`` (the file's stem), an empty ``tune`` section for ``tecvp tune``, the risk settings of a
+        perturbed run (``objective.aggregate``, ``objective.min_success_rate``) and ``validation.samples``
+        (``perturbations.samples``)."""
+        if not isinstance(data, dict):
+            return data
+        context = info.context or {}
+        data = dict(data)
+        if data.get("name") is None:
+            data["name"] = context.get("name") or "config"
+        if data.get("tune") is None and context.get("need_tune"):
+            data["tune"] = {}
+        perturbations = data.get("perturbations")
+        if perturbations is None:
+            return data
+        objective = data.get("objective", {})
+        if isinstance(objective, dict):
+            objective = dict(objective)
+            if objective.get("aggregate") is None:
+                objective["aggregate"] = {}
+            if objective.get("min_success_rate") is None:
+                objective["min_success_rate"] = 1.0
+            data["objective"] = objective
+        validation = data.get("validation")
+        samples = perturbations.get("samples") if isinstance(perturbations, dict) else getattr(
+            perturbations, "samples", None)
+        if isinstance(validation, dict) and validation.get("samples") is None and samples is not None:
+            data["validation"] = {**validation, "samples": samples}
+        return data
 
     @model_validator(mode="after")
-    def _resolve(self, info: ValidationInfo):
-        """Cross-field checks and derived values: the name and output defaults, the searched dimensions,
-        the sampler's total, the tune section. The gain sets and files it names are read after validation
-        (``load_files``)."""
-        context = info.context or {}
-        self._need_tune = bool(context.get("need_tune"))
-        if self.name is None:
-            self.name = context.get("name") or "config"
-        self._output_given = self.output
-        if self.output is None:
-            self.output = os.path.join("sweeps", self.name)
+    def _checks(self, info: ValidationInfo):
+        """Checks across sections: scenarios and slopes not repeated, the sampler's total bounded, the risk, tune,
+        scenario weight and validation settings consistent. The gain sets and files a config names are read
+        when it is resolved (``experiment.resolve``)."""
+        need_tune = bool((info.context or {}).get("need_tune"))
         keys = [(s.name, s.variant, s.periods, s.duration_s) for s in self.scenarios]
         if len(set(keys)) != len(keys):
             raise refuse("lists the same scenario twice", "scenarios")
         overlap = set(self.slopes_deg) & set(self.held_out_slopes_deg)
         if overlap:
             raise refuse(f"must not repeat tuning slopes, found {short_list(sorted(overlap))}", "held_out_slopes_deg")
-        layout = gs.GainLayout(self.controller)
-        if self.gain_space.base is None:
-            self.gain_space.base = "tuned" if self.controller == "tecvp" else "table4"
-        self._dims = dims = dimensions(self.gain_space.parameters, layout)
+        dims = self.searched_dimensions()
         total = self.sampler.points ** len(dims) if self.sampler.type == "grid" else self.sampler.count
         if total > MAX_ROLLOUTS:
             raise refuse(f"draws {value_text(total)} gain sets; at most {MAX_ROLLOUTS}", "sampler")
-        self.sampler._total = total if dims else 1
-        self._resolve_risk()
-        if self.tune is None and context.get("need_tune"):
-            self.tune = Tune()
+        self._check_risk()
         if self.tune is not None:
-            self._resolve_tune(len(dims))
-        self._resolve_scenario_weights()
-        self._resolve_validation(context.get("need_tune", False))
+            self._check_tune(dims)
+        self._check_scenario_weights()
+        self._check_validation(need_tune)
         return self
 
-    def _resolve_scenario_weights(self):
+    def searched_dimensions(self, base_flat=None) -> list[gs.Dimension]:
+        """The searched dimensions of ``gain_space.parameters`` (``dimensions``).
+
+        Args:
+          base_flat: (layout.size,) the base gain set that relative bounds scale; None: relative bounds are nan.
+
+        Returns:
+          One ``gain_space.Dimension`` per tied group or element.
+        """
+        return dimensions(self.gain_space.parameters, gs.GainLayout(self.controller), base_flat)
+
+    @property
+    def sample_count(self) -> int:
+        """Gain sets the sampler draws: ``points ** dims`` on a grid, ``count`` otherwise, 1 when no dimension is
+        searched."""
+        dims = self.searched_dimensions()
+        if not dims:
+            return 1
+        return self.sampler.points ** len(dims) if self.sampler.type == "grid" else self.sampler.count
+
+    @property
+    def output_folder(self) -> str:
+        """The output folder: ``output`` as written, else ``sweeps/<name>`` (relative to the working directory)."""
+        return self.output if self.output is not None else os.path.join("sweeps", self.name)
+
+    @property
+    def base_gain_set(self) -> str:
+        """``gain_space.base``, or the controller's default: tuned (tecvp) or table4 (vmc)."""
+        if self.gain_space.base is not None:
+            return self.gain_space.base
+        return "tuned" if self.controller == "tecvp" else "table4"
+
+    def _check_scenario_weights(self):
         """The autodiff tuner differentiates the plain mean over scenarios: refuse weights or worst with it."""
         if self.tune is None or self.tune.method != "autodiff":
             return
@@ -1003,7 +1038,7 @@ class Config(Section):
                 raise refuse(f"{why}; allowed with it: 1 (or use method es), got {s.weight:g}", "scenarios", i,
                              "weight")
 
-    def _resolve_validation(self, need_tune: bool):
+    def _check_validation(self, need_tune: bool):
         """Validation re-draws the perturbations: it needs them, a seed of its own, and a sweep."""
         v = self.validation
         if v is None:
@@ -1016,8 +1051,6 @@ class Config(Section):
         if v.seed == self.perturbations.seed:
             raise refuse(f"must differ from perturbations.seed ({v.seed}): validation needs draws the sweep did not "
                          "rank on", "validation", "seed")
-        if v.samples is None:
-            v.samples = self.perturbations.samples
 
     @property
     def validation_spec(self):
@@ -1028,30 +1061,23 @@ class Config(Section):
         return self.perturbations.model_copy(update={"seed": self.validation.seed,
                                                      "samples": self.validation.samples}).spec()
 
-    def _resolve_risk(self):
-        """The perturbation spec; the risk settings of the objective exist with perturbations only."""
-        o = self.objective
+    def _check_risk(self):
+        """The risk settings of the objective exist with perturbations only."""
         if self.perturbations is None:
             for key in ("aggregate", "min_success_rate"):
-                if getattr(o, key) is not None:
+                if getattr(self.objective, key) is not None:
                     raise refuse("applies to perturbed runs only: add a perturbations section", "objective", key)
-            return
-        self._perturbation_spec = self.perturbations.spec()
-        if o.aggregate is None:
-            o.aggregate = Aggregate()
-        if o.min_success_rate is None:
-            o.min_success_rate = 1.0
 
-    def _resolve_tune(self, ndim):
+    def _check_tune(self, dims):
         t = self.tune
-        if ndim == 0:
+        if not dims:
             raise refuse("is empty; tuning needs at least one gain parameter", "gain_space", "parameters")
         if t.method == "autodiff" and self.backend != "mjx":
             raise refuse(f"tune.method autodiff needs backend mjx (C MuJoCo is not differentiable), "
                          f"got {self.backend!r}", "backend")
-        self._resolve_tune_draws()
+        self._check_tune_draws(dims)
 
-    def _resolve_tune_draws(self):
+    def _check_tune_draws(self, dims):
         """resample, validation and test need perturbations; the three sets of draws must be disjoint (each
         its own seed); constraints on stability margins need a TeCVP controller."""
         t, p = self.tune, self.perturbations
@@ -1076,25 +1102,37 @@ class Config(Section):
             if block is not None and block.first_samples > p.samples:
                 raise refuse(f"must be at most perturbations.samples ({p.samples}), got {block.first_samples}", "tune",
                              key, "first_samples")
-        self._resolve_stages()
-        self._tuning_spec = self._tuning_section_spec()
+        self._check_stages(dims)
+        self.tuning_section_spec()
         c = t.constraints
         if c is not None and c.min_routh_margin is not None and self.controller != "tecvp":
             raise refuse(f"applies to controller tecvp only (the Routh margin of its stance loop), got "
                          f"{self.controller}", "tune", "constraints", "min_routh_margin")
 
-    def _tuning_section_spec(self, section=None, base=None, robot=None):
-        """The spec of the tuning draws: the perturbations section (``section``, as written: default this
-        config's) with ``tune.tuning_perturbations``'s ranges, scaled to ``robot`` like the section when it says
-        scale_with_robot; None: the section's own. Each range must hold ``base``'s (the section's spec as
-        drawn, default this config's: the validation and test draws run through the same program)."""
+    def tuning_section_spec(self, section=None, base=None, robot=None):
+        """The spec of the tuning draws: the perturbations section with ``tune.tuning_perturbations``'s ranges.
+
+        Args:
+          section: the perturbations section as written (default: this config's).
+          base: the spec every tuning range must hold (default: this config's perturbations section's: the
+            validation and test draws run through the same program).
+          robot: a ``model.robot.Robot`` the ranges are scaled to when the section says ``scale_with_robot``, or
+            None.
+
+        Returns:
+          The ``PerturbationSpec`` of the tuning draws, or None without ``tune.tuning_perturbations``.
+
+        Raises:
+          Refusal: a key the section does not give, a range that leaves the allowed ones or does not hold
+            ``base``'s.
+        """
         t = self.tune
         p = self.perturbations if section is None else section
-        base = self._perturbation_spec if base is None else base
         if t is None or t.tuning_perturbations is None:
             return None
         if p is None:
             raise refuse("needs a perturbations section (it widens its ranges)", "tune", "tuning_perturbations")
+        base = self.perturbations.spec() if base is None else base
         given = p.model_dump(mode="json", exclude_none=True)
         for key, value in t.tuning_perturbations.items():
             if key in ("samples", "seed", "scale_with_robot") or key not in given:
@@ -1115,12 +1153,12 @@ class Config(Section):
                              "test draw from it", "tune", "tuning_perturbations", key.split(".")[0])
         return spec
 
-    def _resolve_stages(self):
+    def _check_stages(self, dims):
         """Each stage screens gains the gain space searches, on scenarios the config runs, under a screen."""
         t = self.tune
         if t.stages and self.perturbations is None:
             raise refuse("needs a perturbations section (a stage races over its draws)", "tune", "stages")
-        searched = {d.gain for d in self._dims}
+        searched = {d.gain for d in dims}
         run = {s.name for s in self.scenarios}
         names = [st.name for st in t.stages]
         for i, st in enumerate(t.stages):
@@ -1138,247 +1176,26 @@ class Config(Section):
                 raise refuse(f"must be at most perturbations.samples ({self.perturbations.samples}), got "
                              f"{st.first_samples}", "tune", "stages", i, "first_samples")
 
-    @property
-    def output_given(self) -> str | None:
-        """The ``output`` the file wrote, as written (None: the default ``sweeps/<name>``)."""
-        return self._output_given
-
-    @property
-    def robot_value(self):
-        """The robot simulated (``model.robot.Robot``; the paper's unless ``robot`` names a file)."""
-        from tecvp_jax.model.robot import resolve
-
-        return resolve(self._robot)
-
-    @property
-    def space(self) -> gs.GainSpace:
-        """The searched dimensions around the base gain set."""
-        return self._space
-
-    @property
-    def perturbation_spec(self):
-        """The ``perturbations.PerturbationSpec`` of the perturbations section (None without one)."""
-        return self._perturbation_spec
-
-    @property
-    def tuning_perturbation_spec(self):
-        """The spec of the tuning draws and of every tuning program (``tune.tuning_perturbations``; default: the
-        perturbations section's, ``perturbation_spec``)."""
-        return self._tuning_spec if self._tuning_spec is not None else self._perturbation_spec
-
-    @property
-    def reference_gains(self):
-        """The reference gain set (a gains pytree)."""
-        return self._reference_gains
-
-    def with_space(self, space: gs.GainSpace) -> "Config":
-        """A copy of this config that searches ``space`` (tune: around its start gain set)."""
-        copy = self.model_copy()
-        copy._space = space
-        return copy
-
-    def with_perturbation_spec(self, spec) -> "Config":
-        """A copy of this config whose rollouts take the draws of ``spec`` (validation: fresh draws)."""
-        copy = self.model_copy()
-        copy._perturbation_spec = spec
-        return copy
-
-    def with_slopes(self, slopes_deg: list) -> "Config":
-        """A copy of this config on other slopes (held-out evaluations)."""
-        return self.model_copy(update={"slopes_deg": list(slopes_deg)})
-
 
 FIELDS = tuple(Config.model_fields)
 
 
-def gain_source(value, controller, config_dir, where, robot=None, any_robot=False):
-    """(gains pytree, label) of a gain set name (scaled to ``robot``: ``gains.scaled_gains``) or a gains file
-    (.json, relative to ``config_dir``; refused if tuned for another robot than ``robot`` unless
-    ``any_robot``)."""
-    from tecvp_jax.store.gains_io import GainsFileError, load_gains
-
-    if isinstance(value, str) and (value.endswith(".json") or os.sep in value):
-        path = value if os.path.isabs(value) else os.path.join(config_dir, value)
-        try:
-            return load_gains(path, controller, robot=robot, any_robot=any_robot), path
-        except GainsFileError as error:
-            raise refuse(str(error), *where) from None
-    sets = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
-    if not isinstance(value, str) or value not in sets:
-        raise refuse(f"unknown gain set {value_text(value)} for controller {controller}; allowed: "
-                     f"{', '.join(sorted(sets))} or a gains file (.json)", *where)
-    return gains_lib.scaled_gains(sets[value](), robot), value
-
-
-def load_robot_file(cfg: Config, config_dir: str, robot_path: str | None = None) -> None:
-    """Resolve the robot: ``robot_path`` (the command line's ``--robot``) or the config's ``robot`` (relative to
-    ``config_dir``), else the paper's. A robot the checks refuse is one ``ConfigError`` line naming the key;
-    for a robot other than the paper's, the objective's contact-force target and band that the config leaves
-    at their defaults scale with its weight (``Robot.weight_scale``)."""
-    from tecvp_jax.model import robot_file
-    from tecvp_jax.model.robot import Robot, paper_robot
-
-    where = "--robot" if robot_path is not None else "robot"
-    path = robot_path if robot_path is not None else cfg.robot
-    if path is None:
-        cfg._robot = None
-        return
-    if robot_path is None and not os.path.isabs(path):
-        path = os.path.join(config_dir, path)
-    try:
-        robot = Robot.load(path)
-    except robot_file.RobotError as error:
-        message = str(error)  # a file that cannot be read is named by its error already
-        raise ConfigError(f"{where}: {message if message.startswith(f'{path}: ') else f'{path}: {message}'}") from None
-    cfg.robot = path
-    cfg._robot = None if robot == paper_robot() else robot
-    p = cfg.perturbations
-    if cfg._robot is not None and p is not None and p.scale_with_robot:
-        try:
-            cfg.perturbations = scaled_section(p, robot)
-        except ValidationError as error:
-            raise ConfigError(f"perturbations.scale_with_robot: the ranges scaled to {robot.name} leave the allowed "
-                              f"ones: {one_line(error, Perturbations)}") from None
-        cfg._perturbation_spec = cfg.perturbations.spec()
-        if cfg.tune is not None and cfg.tune.tuning_perturbations is not None:
-            try:
-                cfg._tuning_spec = cfg._tuning_section_spec(p, cfg._perturbation_spec, robot)
-            except Refusal as error:
-                raise ConfigError(f"{field_path(['tune', 'tuning_perturbations', *error.where[2:]])}: scaled to "
-                                  f"{robot.name}: {error.message}") from None
-    if cfg._robot is not None:
-        objective = cfg.objective
-        if "active_wheel_min_force_n" not in objective.model_fields_set:
-            objective.active_wheel_min_force_n = objective.active_wheel_min_force_n * robot.weight_scale
-        if "passive_wheel_band_n" not in objective.model_fields_set:
-            objective.passive_wheel_band_n = [v * robot.weight_scale for v in objective.passive_wheel_band_n]
-
-
 def scaled_section(section: Perturbations, robot) -> Perturbations:
-    """A perturbations section with its ranges scaled to ``robot`` (``defaults.scaled_perturbations``: masses and
-    forces x its weight, lengths x its size); pydantic's ``ValidationError`` if they leave the allowed ones."""
-    return Perturbations.model_validate(scaled_perturbations(section.model_dump(mode="json", exclude_none=True),
-                                                             robot))
-
-
-def delay_bound_steps(cfg: Config) -> int | None:
-    """The control delay [steps] that ``tune.at_delay_bound`` tunes at: ``constraints.min_delay_margin_ms`` in
-    the robot's control periods (None when it is off)."""
-    t = cfg.tune
-    if t is None or not t.at_delay_bound:
-        return None
-    return int(round(t.constraints.min_delay_margin_ms / (1e3 * cfg.robot_value.control_dt_s)))
-
-
-def _check_delay_bound(cfg: Config) -> None:
-    """The tuning draws' latency range must reach the bound (the tuning program holds that many steps)."""
-    steps = delay_bound_steps(cfg)
-    spec = cfg.tuning_perturbation_spec
-    top = 0 if spec is None else spec.max_latency_steps
-    if steps > top:
-        raise ConfigError(f"tune.at_delay_bound: the delay bound is {steps} steps "
-                          f"({cfg.tune.constraints.min_delay_margin_ms:g} ms), past the tuning draws' latency_steps "
-                          f"(up to {top}); widen tune.tuning_perturbations.latency_steps to reach {steps}")
-
-
-def load_files(cfg: Config, config_dir: str, robot_path: str | None = None, any_robot: bool = False) -> Config:
-    """Read what a validated config names (files relative to ``config_dir``): the robot (``robot_path``, the
-    command line's ``--robot``, wins over the config's ``robot``), the base, reference and start gain sets
-    (gains files tuned for another robot refused unless ``any_robot``) and ``tune.compare_sweep``; the gain
-    space around the base. A file that cannot be used is one line naming its key (``ConfigError``)."""
-    load_robot_file(cfg, config_dir, robot_path)
-    check_cost(cfg)
-    if cfg.tune is not None and cfg.tune.at_delay_bound:
-        _check_delay_bound(cfg)
-    rob = cfg._robot
-    try:
-        base, cfg.gain_space.base = gain_source(cfg.gain_space.base, cfg.controller, config_dir,
-                                                ("gain_space", "base"), rob, any_robot)
-        layout = gs.GainLayout(cfg.controller)
-        cfg._dims = dimensions(cfg.gain_space.parameters, layout, layout.flatten(base))  # relative bounds: the base's
-        cfg._space = gs.GainSpace(layout, layout.flatten(base), cfg._dims)
-        cfg._reference_gains, cfg.reference = gain_source(cfg.reference, cfg.controller, config_dir, ("reference",),
-                                                          rob, any_robot)
-        t = cfg.tune
-        if t is not None:
-            key = t.start.source_key
-            t.start._gains, _ = gain_source(getattr(t.start, key), cfg.controller, config_dir,
-                                            ("tune", "start", key), rob, any_robot)
-            largest = float(max(abs(layout.flatten(t.start._gains)))) * t.start.factor
-            if largest > FLOAT32_MAX:
-                raise refuse(f"x{t.start.factor:.6g} takes the start gains to {largest:.6g}, past float32's "
-                             f"{FLOAT32_MAX:.6g} (the simulation runs in float32)", "tune", "start", "factor")
-            if t.compare_sweep is not None:
-                t._compare_sweep_summary = sweep_summary(t.compare_sweep, config_dir)
-    except Refusal as error:
-        raise ConfigError(f"{field_path(error.where)}: {error.message}") from None
-    return cfg
-
-
-def _horizon_steps(cfg: Config) -> list[int]:
-    """Control steps of one rollout of each scenario entry at the robot's control period; an entry's
-    ``duration_s`` shorter than one control step is refused (``scenarios[i].duration_s``)."""
-    robot, dt = cfg._robot, cfg.robot_value.control_dt_s
-    steps = []
-    for i, s in enumerate(cfg.scenarios):
-        plan = scenarios_lib.plan_length_s(s.name, s.periods, robot)
-        horizon = plan if s.duration_s is None else s.duration_s
-        refusal = scenarios_lib.horizon_refusal(horizon, plan, dt)
-        if refusal is not None:
-            raise ConfigError(f"{field_path(['scenarios', i, 'duration_s'])}: {refusal}")
-        steps.append(math.ceil(horizon / dt - 1e-9))
-    return steps
-
-
-def run_cost(cfg: Config) -> tuple[int, int]:
-    """The size of the run a resolved config asks for.
+    """A perturbations section with its ranges scaled to ``robot``.
 
     Args:
-      cfg: a validated config whose robot is resolved (``load_robot_file``).
+      section: the section as validated.
+      robot: a ``model.robot.Robot``.
 
     Returns:
-      (rollouts, simulated control steps at the robot's control period, each rollout its whole horizon) of a
-      sweep (its gain sets and the reference on every scenario entry, slope and draw; its validation; the
-      held-out slopes) or, for ``tecvp tune``, of a tune (iterations x (population + 1) gain sets per tuner,
-      one per iteration for autodiff; its validation, test and held-out rollouts).
+      The section with masses and forces x the robot's weight scale, lengths x its size scale
+      (``defaults.scaled_perturbations``).
+
+    Raises:
+      pydantic.ValidationError: the scaled ranges leave the allowed ones.
     """
-    steps = _horizon_steps(cfg)
-
-    def per_set(samples, slopes):
-        rows = [(len(slopes) if s.name == "wheeled_slope" else 1) * max(samples or 0, 1) for s in cfg.scenarios]
-        return sum(rows), sum(r * n for r, n in zip(rows, steps))
-
-    samples = cfg.perturbations.samples if cfg.perturbations is not None else 0
-    held_out = [per_set(samples, cfg.held_out_slopes_deg)] * 2 if cfg.held_out_slopes_deg else []
-    t = cfg.tune
-    if cfg._need_tune and t is not None:
-        width = 1 if t.method == "autodiff" else t.es.population + 1
-        if t.cmaes.restarts and t.method == "cmaes":
-            width = (t.es.population + 1) * 2 ** t.cmaes.restarts  # an upper bound: every run the largest
-        parts = [(len(t.phases) * t.iterations * width, per_set(samples, cfg.slopes_deg))]
-        if t.screen is not None:
-            parts.append((t.screen.count + 1, per_set(samples, cfg.slopes_deg)))
-        if t.validation is not None:
-            parts.append((len(t.phases) * t.validation.candidates + 1, per_set(t.validation.samples, cfg.slopes_deg)))
-        if t.test is not None:
-            parts.append((2, per_set(t.test.samples, cfg.slopes_deg)))
-    else:
-        parts = [(cfg.sampler.total + 1, per_set(samples, cfg.slopes_deg))]
-        if cfg.validation is not None:
-            parts.append((cfg.validation.top_k + 1, per_set(cfg.validation.samples, cfg.slopes_deg)))
-    parts += [(1, cost) for cost in held_out]
-    return sum(n * r for n, (r, _) in parts), sum(n * k for n, (_, k) in parts)
-
-
-def check_cost(cfg: Config) -> None:
-    """Refuse, in one ``ConfigError`` line, a run of more than ``MAX_RUN_ROLLOUTS`` rollouts or
-    ``MAX_RUN_STEPS`` simulated control steps (``run_cost``), or a horizon shorter than one control step."""
-    rollouts, steps = run_cost(cfg)
-    if rollouts > MAX_RUN_ROLLOUTS or steps > MAX_RUN_STEPS:
-        raise ConfigError(f"the config: asks for {value_text(rollouts)} rollouts, {float(steps):.6g} simulated "
-                          f"control steps in all; a run may have at most {MAX_RUN_ROLLOUTS} rollouts and "
-                          f"{MAX_RUN_STEPS:.6g} steps (fewer gain sets, slopes, draws or iterations, or shorter "
-                          "scenarios)")
+    return Perturbations.model_validate(scaled_perturbations(section.model_dump(mode="json", exclude_none=True),
+                                                             robot))
 
 
 def dimensions(parameters: list[Parameter], layout: gs.GainLayout, base_flat=None) -> list[gs.Dimension]:
@@ -1426,30 +1243,6 @@ def dimensions(parameters: list[Parameter], layout: gs.GainLayout, base_flat=Non
     return dims
 
 
-def sweep_summary(path: str, config_dir: str) -> dict:
-    """{path (relative to the config), config, best_objective, rollouts} of a sweep's summary.json (read by
-    ``read_json_file``: at most ``MAX_JSON_BYTES``, strict JSON); a file that is not one is refused in one line
-    naming ``tune.compare_sweep``."""
-    path = path if os.path.isabs(path) else os.path.join(config_dir, path)
-    where = ("tune", "compare_sweep")
-    try:
-        summary = read_json_file(path, "sweep summary.json")
-    except ConfigError as error:
-        raise refuse(str(error), *where) from None
-    best = summary.get("best") if isinstance(summary, dict) else None
-    objective = best.get("objective") if isinstance(best, dict) else None
-    if isinstance(objective, bool) or not isinstance(objective, (int, float)) or abs(objective) > FLOAT32_MAX:
-        raise refuse(f"{path} is not a sweep summary.json with a number best.objective, got "
-                     f"{value_text(objective)}", *where)
-    name, rollouts = summary.get("config"), summary.get("rollouts")
-    if not (name is None or isinstance(name, str) and len(name) <= MAX_NAME_CHARS) or not (
-            rollouts is None or isinstance(rollouts, int) and not isinstance(rollouts, bool) and rollouts >= 0):
-        raise refuse(f"{path}: config must be a name and rollouts a count, got {value_text(name)} and "
-                     f"{value_text(rollouts)}", *where)
-    return {"path": os.path.relpath(path, config_dir), "config": name, "best_objective": float(objective),
-            "rollouts": rollouts}
-
-
 # ---------------------------------------------------------------- entry points
 
 def json_schema() -> dict:
@@ -1463,60 +1256,15 @@ def schema_text() -> str:
     return json.dumps(json_schema(), indent=2, sort_keys=True) + "\n"
 
 
-def _refuse_empty(raw):
+def refuse_empty(raw):
     """An empty file (or one of comments only) parses to None: it would silently run the base gain set alone."""
     if raw is None or raw == {}:
         raise ConfigError("the config: is empty; give at least scenarios and gain_space.parameters (run "
                           "`tecvp sweep` without a file for the default sweep)")
 
 
-def validate(raw, name: str, config_dir: str = ".", need_tune: bool = False, robot_path: str | None = None,
-             any_robot: bool = False) -> Config:
-    """Check ``raw`` (parsed YAML) and return the resolved config (defaults filled in, robot and gains loaded;
-    ``robot_path`` and ``any_robot``: the command line's ``--robot`` and ``--any-robot``, ``load_files``)."""
-    _refuse_empty(raw)
-    if isinstance(raw, dict) and isinstance(raw.get("perturbations"), dict):
-        raw = {**raw, "perturbations": expand_from(raw["perturbations"], config_dir)}
-    try:
-        cfg = Config.model_validate(raw, context={"name": name, "need_tune": need_tune})
-    except ValidationError as error:
-        raise ConfigError(one_line(error, Config)) from None
-    return load_files(cfg, config_dir, robot_path, any_robot)
-
-
 def canonical_text(raw) -> str:
     return json.dumps(raw, sort_keys=True, separators=(",", ":"), default=str)
-
-
-def _with_backend(raw, backend):
-    """``raw`` with the command line's backend in place of its own (a non-mapping is left for validate)."""
-    if backend is None or not (raw is None or isinstance(raw, dict)):
-        return raw
-    return {**(raw or {}), "backend": backend}
-
-
-def load_config(path: str | None, need_tune: bool = False, backend: str | None = None, robot_path: str | None = None,
-                any_robot: bool = False) -> tuple[Config, str]:
-    """Read, parse and validate a config file (``None``: the embedded default). Returns (config, sha256)
-    where the digest is of the file's bytes (of the canonical JSON of the default). ``backend`` (the
-    command line's ``--backend``) replaces the config's own before validation; the digest stays the file's.
-    ``robot_path`` (``--robot``) replaces the config's robot; ``any_robot`` (``--any-robot``) accepts gains
-    files tuned for another robot."""
-    if path is None:
-        raw = default_sweep_config()
-        digest = hashlib.sha256(canonical_text(raw).encode()).hexdigest()
-        cfg = validate(_with_backend(raw, backend), raw["name"], ".", need_tune, robot_path, any_robot)
-        if cfg._robot is not None:  # the default's perturbation ranges are the paper robot's: carry them over
-            raw = {**raw, "perturbations": scaled_perturbations(raw["perturbations"], cfg._robot)}
-            cfg = validate(_with_backend(raw, backend), raw["name"], ".", need_tune, robot_path, any_robot)
-        return cfg, digest
-    raw, digest = read_config_file(path)
-    _refuse_empty(raw)  # before --backend adds a key to it
-    raw, digest = extended(raw, digest)
-    name = os.path.splitext(os.path.basename(path))[0]
-    cfg = validate(_with_backend(raw, backend), name, os.path.dirname(os.path.abspath(path)), need_tune,
-                   robot_path, any_robot)
-    return cfg, digest
 
 
 def recipe_path(name: str) -> str:

@@ -32,10 +32,11 @@ from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.simulate import to_python as clean
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import experiment, html_reports, replay, risk
 from tecvp_jax.tuning import gain_space as gs
-from tecvp_jax.tuning import html_reports, replay, risk
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning.defaults import default_robustness_config, scaled_perturbations
+from tecvp_jax.tuning.experiment import Experiment
 from tecvp_jax.tuning.risk import wilson_interval
 
 SCHEMA = "tecvp-robustness/1"
@@ -104,15 +105,15 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
         raw["backend"] = backend
     raw.pop("tune", None)
     try:
-        cfg = config_lib.validate(raw, name, where, robot_path=robot_path, any_robot=any_robot)
-        if default_ranges and cfg.robot_value != paper_robot():
-            raw["perturbations"] = scaled_perturbations(raw["perturbations"], cfg.robot_value)
-            cfg = config_lib.validate(raw, name, where, robot_path=robot_path, any_robot=any_robot)
+        exp = experiment.validate(raw, name, where, robot_path=robot_path, any_robot=any_robot)
+        if default_ranges and exp.robot_value != paper_robot():
+            raw["perturbations"] = scaled_perturbations(raw["perturbations"], exp.robot_value)
+            exp = experiment.validate(raw, name, where, robot_path=robot_path, any_robot=any_robot)
     except config_lib.ConfigError as error:
         raise RobustnessError(f"{config_path or 'the default robustness config'}: {error}") from None
     if sha is None:
         sha = hashlib.sha256(config_lib.canonical_text(raw).encode()).hexdigest()
-    return cfg, sha
+    return exp, sha
 
 
 def search_spec(spec: pert.PerturbationSpec) -> pert.PerturbationSpec:
@@ -199,13 +200,13 @@ def _stats(values, alpha, smaller_is_worse=False):
     return {"mean": float(np.mean(values)), "cvar": sign * risk.cvar(signed, alpha), "worst": sign * float(np.max(signed))}
 
 
-def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS_SAMPLES) -> dict:
+def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLES) -> dict:
     """Every part of the module's list for one gain set; the ``robustness.json`` document (without provenance).
 
     Args:
       gains_path: the gains file's path, or the name of a gain set; recorded as ``gains_file`` (absolute where
         the file exists).
-      cfg: the run's config (``load_setup``).
+      exp: the run's experiment (``load_setup``).
       gains: the gain set (the ``cfg.controller``'s gains).
       axis_samples: draws per key of the one-at-a-time part (``axis_specs``).
 
@@ -214,7 +215,8 @@ def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS
       per-scenario rows, metric statistics (mean, CVaR, worst), the delay margin [ms] and scan, the stance gain
       margin (factors) and scan, per-axis outcomes, analytic margins and the rollouts run.
     """
-    spec = cfg.perturbation_spec
+    cfg = exp.config
+    spec = exp.perturbation_spec
     wide = search_spec(spec)
     axes = axis_specs(spec, axis_samples)
     layout = gs.GainLayout(cfg.controller)
@@ -223,7 +225,7 @@ def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS
     parts = {"draws": [], "delay": [], "gain": [], "axis": []}
     compilations = {}
     for s, scen in enumerate(cfg.scenarios):
-        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
+        prog = ev.program(ev.scenario_key(cfg.controller, scen, exp.robot_value), cfg.backend, wide)
         spots = prog.start_contacts_xy
         nominal = pert.nominal_draw(wide)
         for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]):
@@ -246,7 +248,7 @@ def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS
                                     **{k: float(metrics[k][i]) for k in REPORTED_METRICS if k in metrics}})
         name = scen.name + (f"/{scen.variant}" if scen.variant else "")
         compilations[name] = ev.compilations_of_executor(prog.key, cfg.backend, wide)
-    return _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_path)
+    return _summarise(exp, spec, axes, parts, flat, layout, alpha, compilations, gains_path)
 
 
 def _in_shape(p: pert.Perturbation, one: pert.PerturbationSpec, wide: pert.PerturbationSpec) -> pert.Perturbation:
@@ -260,9 +262,10 @@ def _in_shape(p: pert.Perturbation, one: pert.PerturbationSpec, wide: pert.Pertu
     return p
 
 
-def _scenario_rows(cfg, parts, alpha) -> list[dict]:
-    """Per scenario (a config entry at one slope): success rate over its draws with its 95 % Wilson interval,
-    CVaR (``alpha``) of x and z RMS over its draws, and its own delay and gain margins (nominal robot)."""
+def _scenario_rows(scenarios, parts, alpha) -> list[dict]:
+    """Per scenario (an entry of ``scenarios``, the config's, at one slope): success rate over its draws with its
+    95 % Wilson interval, CVaR (``alpha``) of x and z RMS over its draws, and its own delay and gain margins
+    (nominal robot)."""
     out = []
     keys = sorted({(r["scenario"], r["slope_deg"]) for r in parts["draws"]})
     delays = np.arange(MAX_DELAY_STEPS + 1)
@@ -279,7 +282,7 @@ def _scenario_rows(cfg, parts, alpha) -> list[dict]:
         if gain_rows:
             gain_ok = np.array([all(r["status"] == 0 for r in gain_rows if r["label"] == f) for f in GAIN_FACTORS])
             gain_low, gain_high = _contiguous_ok(GAIN_FACTORS, gain_ok, centre)
-        scen = cfg.scenarios[s]
+        scen = scenarios[s]
         out.append({"scenario": scen.name, "variant": scen.variant, "slope_deg": slope, "draws": len(draws),
                     "ok": int(ok), "success_rate": ok / max(len(draws), 1), "success_rate_low95": low,
                     "success_rate_high95": high,
@@ -290,7 +293,8 @@ def _scenario_rows(cfg, parts, alpha) -> list[dict]:
     return out
 
 
-def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_path):
+def _summarise(exp, spec, axes, parts, flat, layout, alpha, compilations, gains_path):
+    cfg = exp.config
     draws = parts["draws"]
     ok = np.array([r["status"] == 0 for r in draws])
     metrics = {k: _stats([r.get(k, np.nan) for r in draws], alpha, k in SMALLER_IS_WORSE) for k in REPORTED_METRICS}
@@ -311,7 +315,7 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
     analytic = None
     if cfg.controller == "tecvp":
         gains = layout.unflatten(np.asarray(flat, np.float64))
-        mass = float(np.sum(ev.mj_model(None, cfg.robot_value).body_mass))
+        mass = float(np.sum(ev.mj_model(None, exp.robot_value).body_mass))
         k, kd, kk = (float(np.asarray(x)[1]) for x in (gains.stance.K, gains.stance.Kd, gains.stance.Kk))
         analytic = {**{key: float(v) for key, v in stability.routh_margins(gains.stance, mass).items()},
                     "delay_margin_tripod_ms": 1e3 * stability.delay_margin_s(k, kd, kk, mass, stability.TRIPOD_LEGS),
@@ -334,7 +338,7 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
                                                 "variant": cfg.scenarios[r["scenario"]].variant, "slope_deg": r["slope_deg"],
                                                 "draw": r["label"], "status": r["status"]} for r in draws]),
         "cvar_alpha": alpha,
-        "per_scenario": _scenario_rows(cfg, parts, alpha),
+        "per_scenario": _scenario_rows(cfg.scenarios, parts, alpha),
         "metrics": {k: {kk: clean(v) for kk, v in m.items()} for k, m in metrics.items()},
         "nominal_status": obj.STATUSES[max(nominal_status)],
         "delay_margin_ms": None if delay_high is None else float(delay_high),
@@ -563,7 +567,7 @@ def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
     return lines
 
 
-def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Config, sha: str, argv=None,
+def run_gains_files(files: list[tuple], labels: list[str], exp: Experiment, sha: str, argv=None,
                     axis_samples: int = AXIS_SAMPLES) -> list[dict]:
     """``run`` on every (path, gains) of ``files``: the documents, each with its ``label`` and a provenance block.
 
@@ -573,7 +577,7 @@ def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Confi
     Args:
       files: (path or name, gains) pairs.
       labels: one label per pair (``labels_of``).
-      cfg: the run's config.
+      exp: the run's experiment.
       sha: the config's sha256.
       argv: the command line, for the provenance.
       axis_samples: draws per key of the one-at-a-time part.
@@ -585,12 +589,13 @@ def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Confi
     from tecvp_jax.store.gains_io import gains_to_dict
     from tecvp_jax.tuning import executor as executor_lib
 
+    cfg = exp.config
     docs = []
     for (path, gains), label in zip(files, labels):
-        doc = run(path, cfg, gains, axis_samples)
+        doc = run(path, exp, gains, axis_samples)
         doc["label"] = label
-        doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv,
-                                              executor=executor_lib.current().record(), robot=cfg.robot_value)
+        doc["provenance"] = provenance.record(sha, exp.perturbation_spec.seed, backend=cfg.backend, argv=argv,
+                                              executor=executor_lib.current().record(), robot=exp.robot_value)
         doc["provenance"]["gains_sha256"] = (provenance.file_digest(path) if os.path.exists(path) else
                                              provenance.digest(gains_to_dict(gains)))
         docs.append(doc)

@@ -19,7 +19,7 @@ from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning import risk
-from tecvp_jax.tuning.config import Config
+from tecvp_jax.tuning.experiment import Experiment
 
 TRACKING_TERMS = ("x_rmse_m", "z_rmse_m", "roll_max_abs_rad", "pitch_max_abs_rad")
 MARGIN_COLUMNS = ("routh_margin_tripod", "routh_margin_standing")
@@ -54,19 +54,20 @@ class Scored:
     same with 0 for a perturbed set that meets ``min_success_rate``; ``margins`` are ``stance_margins``.
 
     Args:
-      cfg: the config the gain sets were evaluated under (its scenarios, slopes, objective and perturbations).
+      exp: the experiment the gain sets were evaluated under (its scenarios, slopes, objective and perturbations).
       flat: (G, n) full flat gains of the evaluated gain sets.
       evaluation: their ``Evaluation`` (R rollouts).
     """
 
-    def __init__(self, cfg: Config, flat: np.ndarray, evaluation: ev.Evaluation):
-        self.cfg, self.flat, self.evaluation = cfg, np.asarray(flat, np.float64), evaluation
+    def __init__(self, exp: Experiment, flat: np.ndarray, evaluation: ev.Evaluation):
+        cfg = exp.config
+        self.exp, self.flat, self.evaluation = exp, np.asarray(flat, np.float64), evaluation
         self.num = len(self.flat)
         terms = obj.objective_terms(evaluation.metrics, cfg.objective.as_spec())
         self.terms = {k: np.asarray(v, np.float64) for k, v in terms.items()}
         self.rollout_status = obj.status_codes(evaluation.metrics)
         reduce = lambda values, f: ev.per_gain_set(evaluation, values, self.num, f)  # noqa: E731
-        self.perturbed = cfg.perturbation_spec is not None
+        self.perturbed = exp.perturbation_spec is not None
         self._score_scenarios()
         if self.perturbed:
             self.success_rate = risk.success_rates(self.rollout_status, evaluation.gain_set, self.num)
@@ -77,7 +78,7 @@ class Scored:
         self.rank_status = self.status.copy()
         if self.perturbed:
             self.rank_status[[self.meets_success_rate(g) for g in range(self.num)]] = 0
-        self.margins = stance_margins(cfg, self.flat)
+        self.margins = stance_margins(exp, self.flat)
         self.mean_terms = {k: reduce(v, np.mean) for k, v in self.terms.items()}
         quantities = obj.unweighted_terms(evaluation.metrics, cfg.objective.as_spec())
         self.mean_quantities = {k: reduce(np.asarray(v, np.float64), np.mean) for k, v in quantities.items()}
@@ -89,12 +90,12 @@ class Scored:
     def _score_scenarios(self):
         """Per (gain set, scenario): the aggregated objective, success rate and CVaR tracking; then each gain
         set's objective over its scenarios (``tuning/risk.py``)."""
-        e, o = self.evaluation, self.cfg.objective
+        e, o = self.evaluation, self.exp.config.objective
         ids, first = risk.scenario_ids(e.scenario, e.slope_deg)
         self.scenario_of_rollout = ids
-        self.scenarios = [ScenarioRef(int(e.scenario[i]), self.cfg.scenarios[e.scenario[i]].name,
-                                      self.cfg.scenarios[e.scenario[i]].variant, float(e.slope_deg[i]),
-                                      float(self.cfg.scenarios[e.scenario[i]].weight)) for i in first]
+        self.scenarios = [ScenarioRef(int(e.scenario[i]), self.exp.config.scenarios[e.scenario[i]].name,
+                                      self.exp.config.scenarios[e.scenario[i]].variant, float(e.slope_deg[i]),
+                                      float(self.exp.config.scenarios[e.scenario[i]].weight)) for i in first]
         method, alpha = (o.aggregate.method, o.aggregate.alpha) if self.perturbed else ("mean", 1.0)
         shape = (e.gain_set, ids, self.num, len(self.scenarios))
         self.scenario_objective = risk.scenario_objectives(self.terms["total"], *shape, method, alpha)
@@ -136,7 +137,7 @@ class Scored:
         if self.perturbed:
             return candidates[risk.rank_order(self.objective[candidates],
                                               self.worst_scenario_success_rate[candidates],
-                                              self.cfg.objective.min_success_rate)]
+                                              self.exp.config.objective.min_success_rate)]
         return candidates[obj.rank_order(self.objective[candidates], self.status[candidates])]
 
     def meets_success_rate(self, g: int) -> bool:
@@ -150,7 +151,7 @@ class Scored:
           tolerance).
         """
         return (not self.perturbed
-                or self.worst_scenario_success_rate[g] >= self.cfg.objective.min_success_rate - 1e-12)
+                or self.worst_scenario_success_rate[g] >= self.exp.config.objective.min_success_rate - 1e-12)
 
     def rollouts_of(self, g: int) -> list[dict]:
         """Per-rollout metrics of gain set ``g``: one entry per scenario, slope and draw.
@@ -165,7 +166,7 @@ class Scored:
         e = self.evaluation
         out = []
         for i in np.flatnonzero(e.gain_set == g):
-            spec = self.cfg.scenarios[e.scenario[i]]
+            spec = self.exp.config.scenarios[e.scenario[i]]
             entry = {"scenario": spec.name, "variant": spec.variant, "slope_deg": float(e.slope_deg[i]),
                      "status": obj.STATUSES[self.rollout_status[i]], "objective": clean(self.terms["total"][i])}
             if e.draw is not None:
@@ -175,22 +176,23 @@ class Scored:
         return out
 
 
-def stance_margins(cfg, flat: np.ndarray) -> dict:
+def stance_margins(exp, flat: np.ndarray) -> dict:
     """Routh margins (``control.stability``) of every gain set's stance gains on the nominal robot's mass.
 
     Args:
-      cfg: the config (controller, layout and robot).
+      exp: the experiment (controller, layout and robot).
       flat: (G, n) full flat gains.
 
     Returns:
       ``MARGIN_COLUMNS`` name -> (G,) float64 margin (dimensionless; stable above 1); NaN for VMC, which has no
       TeCVP stance loop.
     """
+    cfg = exp.config
     n = len(flat)
     if cfg.controller != "tecvp":
         return {k: np.full(n, np.nan) for k in MARGIN_COLUMNS}
-    gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
-    return stability.routh_margins(gains.stance, float(np.sum(ev.mj_model(None, cfg.robot_value).body_mass)))
+    gains = exp.space.layout.unflatten(np.asarray(flat, np.float64))
+    return stability.routh_margins(gains.stance, float(np.sum(ev.mj_model(None, exp.robot_value).body_mass)))
 
 
 def perturbation_summary(spec) -> dict | None:
@@ -207,12 +209,12 @@ def perturbation_summary(spec) -> dict | None:
     return {"samples": spec.samples, "seed": spec.seed, "ranges": {k: [r.low, r.high] for k, r in spec.ranges}}
 
 
-def gains_document(cfg: Config, flat: np.ndarray, scored: Scored, g: int, sha: str, seed, source: dict,
+def gains_document(exp: Experiment, flat: np.ndarray, scored: Scored, g: int, sha: str, seed, source: dict,
                    argv=None) -> dict:
     """The best_gains.json document (schema tecvp-gains/1) of gain set ``g``.
 
     Args:
-      cfg: the config the gain set was scored under.
+      exp: the experiment the gain set was scored under.
       flat: (n,) its full flat gains.
       scored: the ``Scored`` holding it.
       g: its row in ``scored``.
@@ -225,9 +227,10 @@ def gains_document(cfg: Config, flat: np.ndarray, scored: Scored, g: int, sha: s
       The JSON-ready document: the gains, objective (with terms and per-scenario table), stability margins,
       perturbations, per-rollout metrics, scenarios, slopes [deg] and provenance fields.
     """
-    gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
+    cfg = exp.config
+    gains = exp.space.layout.unflatten(np.asarray(flat, np.float64))
     prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record(),
-                             robot=cfg.robot_value)
+                             robot=exp.robot_value)
     return {
         "schema": SCHEMA,
         **gains_to_dict(gains),
@@ -236,7 +239,7 @@ def gains_document(cfg: Config, flat: np.ndarray, scored: Scored, g: int, sha: s
                       "terms": {k: clean(v[g]) for k, v in scored.mean_terms.items() if k != "total"},
                       "spec": cfg.objective.as_spec(), "scenarios": scored.scenario_table(g)},
         "stability": {k: clean(v[g]) for k, v in scored.margins.items()},
-        **({"perturbations": perturbation_summary(cfg.perturbation_spec)} if scored.perturbed else {}),
+        **({"perturbations": perturbation_summary(exp.perturbation_spec)} if scored.perturbed else {}),
         "metrics": scored.rollouts_of(g),
         "scenarios": [s.as_dict() for s in cfg.scenarios],
         "slopes_deg": cfg.slopes_deg,
@@ -318,40 +321,42 @@ def objective_terms_table(spec: dict, scored: Scored, best: int, ref: int) -> li
     return lines
 
 
-def scenario_aggregate_text(cfg) -> str:
+def scenario_aggregate_text(exp) -> str:
     """How the report names ``objective.scenario_aggregate``.
 
     Args:
-      cfg: the config.
+      exp: the experiment.
 
     Returns:
       "the worst scenario's", "the mean over scenarios" or, with weights other than 1, its weighted mean.
     """
+    cfg = exp.config
     if cfg.objective.scenario_aggregate == "worst":
         return "the worst scenario's"
     weights = {s.weight for s in cfg.scenarios}
     return "the mean over scenarios" if weights == {1.0} else "the mean over scenarios weighted by each entry's weight"
 
 
-def scenario_table_lines(cfg, scored: Scored, rows: list[tuple[str, int]]) -> list[str]:
+def scenario_table_lines(exp, scored: Scored, rows: list[tuple[str, int]]) -> list[str]:
     """Markdown lines: per scenario (entry and slope) of each (label, gain set) in ``rows``.
 
     Each row shows the scenario's weight, success rate, aggregated objective and tracking (CVaR of x and z RMS over
     its draws, in mm).
 
     Args:
-      cfg: the config.
+      exp: the experiment.
       scored: the ``Scored`` holding the gain sets.
       rows: (label, gain set row) pairs, in the order shown.
 
     Returns:
       The Markdown lines.
     """
+    cfg = exp.config
     perturbed = scored.perturbed
     alpha = cfg.objective.aggregate.alpha if perturbed else None
     how = (f"{cfg.objective.aggregate.method} over its draws" if perturbed else "its rollout's")
     lines = [f"Per scenario (entry and slope): objective = {how}; the gain set's objective is "
-             f"{scenario_aggregate_text(cfg)}"
+             f"{scenario_aggregate_text(exp)}"
              + (f"; success rate = share of its draws that end ok; x and z RMS: CVaR (alpha {alpha:g}) over its "
                 "draws" if perturbed else "") + ":", "",
              "| gain set | scenario | slope [deg] | weight | success rate | objective | x RMS [mm] | z RMS [mm] |",

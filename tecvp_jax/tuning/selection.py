@@ -151,7 +151,7 @@ def shortfalls(c: config.Constraints, values: dict) -> dict:
     return out
 
 
-def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps: int | None = None,
+def delay_margins(exp, flats: np.ndarray, draw_spec, threshold: float, max_steps: int | None = None,
                   nominal: bool = False) -> list:
     """The delay margin [ms] of each gain row on the draws of ``draw_spec``.
 
@@ -162,7 +162,7 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
     none is left.
 
     Args:
-      cfg: a config with perturbations.
+      exp: an experiment with perturbations.
       flats: (G, n) full flat gain rows.
       draw_spec: the draws (a ``PerturbationSpec``); unused with ``nominal``.
       threshold: the success rate, a share in [0, 1], a row must keep.
@@ -175,15 +175,16 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
     """
     from tecvp_jax.tuning import robustness
 
-    wide = robustness.search_spec(cfg.perturbation_spec)
-    step_ms = 1e3 * float(ev.mj_model(wide, cfg.robot_value).opt.timestep)
+    cfg = exp.config
+    wide = robustness.search_spec(exp.perturbation_spec)
+    step_ms = 1e3 * float(ev.mj_model(wide, exp.robot_value).opt.timestep)
     last = robustness.MAX_DELAY_STEPS if max_steps is None else min(max_steps, robustness.MAX_DELAY_STEPS)
     if nominal:  # every delay of every row at once: a few full chunks instead of many small ones
-        scans = nominal_delay_scan(cfg, np.atleast_2d(flats), last)
+        scans = nominal_delay_scan(exp, np.atleast_2d(flats), last)
         return [None if any(k is None for k in scan) else min(scan) * step_ms for scan in scans]
     setups = []
     for scen in cfg.scenarios:
-        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
+        prog = ev.program(ev.scenario_key(cfg.controller, scen, exp.robot_value), cfg.backend, wide)
         base = [pert.draw(draw_spec, d, prog.start_contacts_xy) for d in range(draw_spec.samples)]
         terrains = [ev.terrain_for(prog, slope) for slope in (cfg.slopes_deg if ev.uses_slopes(scen) else [0.0])]
         setups.append((prog, terrains, base))
@@ -195,7 +196,7 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
                     for p in base]
             metrics = ev.evaluate_rows(prog, flats[[g for g, _, _ in rows]], [t for _, t, _ in rows],
                                        pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
-                                       stop_fallen=cfg.early_stop, pad=chunk_padding(cfg))
+                                       stop_fallen=cfg.early_stop, pad=chunk_padding(exp))
             for (g, _, _), status in zip(rows, metrics["status"]):
                 ok[g].append(int(status) == 0)
         for g in list(alive):
@@ -208,20 +209,20 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
     return margins
 
 
-def draw_spec_of(cfg, block):
+def draw_spec_of(exp, block):
     """The perturbation spec of ``tune.validation`` or ``tune.test``: the config's ranges, its samples and seed.
 
     Args:
-      cfg: a config with perturbations.
+      exp: an experiment with perturbations.
       block: the ``tune.validation`` or ``tune.test`` section.
 
     Returns:
       A ``PerturbationSpec``.
     """
-    return cfg.perturbation_spec._replace(samples=block.samples, seed=block.seed)
+    return exp.perturbation_spec._replace(samples=block.samples, seed=block.seed)
 
 
-def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
+def select(exp, evaluate, phases: dict, order: list, note=None) -> Selection:
     """The exported candidate.
 
     Without validation: the best point of the tuners by tuning objective (status first; ties: the configured
@@ -231,7 +232,7 @@ def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
     that order among those that meet every constraint, or the least-violating one if none does (``met`` False).
 
     Args:
-      cfg: the tune's config.
+      exp: the tune's experiment.
       evaluate: the tune's objective (``tune._Objective``).
       phases: name -> ``Phase``.
       order: the phases whose candidates compete, in order.
@@ -240,13 +241,14 @@ def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
     Returns:
       The ``Selection``.
     """
-    t, space = cfg.tune, cfg.space
+    cfg = exp.config
+    t, space = cfg.tune, exp.space
     if t.validation is None:
         cands = candidates_of(phases, order, with_pools=False)
         keys = [tuners.rank_key(c.tuning_objective, obj.STATUSES.index(c.tuning_status)) for c in cands]
         return Selection(cands, min(range(len(cands)), key=lambda i: (keys[i], i)), "tuning objective")
     cands = candidates_of(phases, order, with_pools=True)
-    spec = draw_spec_of(cfg, t.validation)
+    spec = draw_spec_of(exp, t.validation)
     if note is not None:
         note(f"[validation] {len(cands)} candidates on {spec.samples} draws (seed {spec.seed})")
     flats = space.to_flat(np.exp(np.stack([c.theta for c in cands])))
@@ -269,9 +271,9 @@ def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
         if note is not None:
             note(f"[validation] the delay margin of {len(finalists)} finalist(s), up to {t.validation.max_delay_ms} ms")
         started = time.perf_counter()
-        step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
+        step_ms = 1e3 * float(ev.mj_model(exp.perturbation_spec, exp.robot_value).opt.timestep)
         cap = int(round(t.validation.max_delay_ms / step_ms))
-        for g, margin in zip(finalists, delay_margins(cfg, flats[list(finalists)], spec, threshold, cap,
+        for g, margin in zip(finalists, delay_margins(exp, flats[list(finalists)], spec, threshold, cap,
                                                       nominal=c.delay_margin_on == "nominal")):
             values[g]["delay_margin_ms"] = margin
         seconds["margins_s"] = time.perf_counter() - started
@@ -281,16 +283,17 @@ def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
                      bool(violation[chosen] == 0), seconds)
 
 
-def chunk_padding(cfg) -> str:
+def chunk_padding(exp) -> str:
     """How the delay searches pad their chunks.
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
 
     Returns:
       ``power_of_two`` where fallen rollouts stop early (``early_stop``: the mission recipe's runs), else ``batch``
       (chunks padded to ``batch_size``).
     """
+    cfg = exp.config
     return "power_of_two" if cfg.early_stop else "batch"
 
 
@@ -312,33 +315,34 @@ class TestVerdict(NamedTuple):
     sentence: str
 
 
-def _wide_program_ok(cfg, flats: np.ndarray, draws_of) -> list:
+def _wide_program_ok(exp, flats: np.ndarray, draws_of) -> list:
     """Per scenario entry: (slopes, G, D) bool, whether each gain row of ``flats`` (G, n) ends ok on each slope
     with each of the D draws ``draws_of(program)`` (``Perturbation``s) gives, run through ``tecvp robustness``'s
     wide-latency program (every slope, row and draw of a scenario in one call)."""
     from tecvp_jax.tuning import robustness
 
-    wide = robustness.search_spec(cfg.perturbation_spec)
+    cfg = exp.config
+    wide = robustness.search_spec(exp.perturbation_spec)
     out = []
     for scen in cfg.scenarios:
-        prog = ev.program(ev.scenario_key(cfg.controller, scen, cfg.robot_value), cfg.backend, wide)
+        prog = ev.program(ev.scenario_key(cfg.controller, scen, exp.robot_value), cfg.backend, wide)
         draws = draws_of(prog)
         slopes = cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]
         rows = [(ev.terrain_for(prog, slope), g, p) for slope in slopes for g in range(len(flats)) for p in draws]
         metrics = ev.evaluate_rows(prog, flats[[g for _, g, _ in rows]], [t for t, _, _ in rows],
                                    pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
-                                   stop_fallen=cfg.early_stop, pad=chunk_padding(cfg))
+                                   stop_fallen=cfg.early_stop, pad=chunk_padding(exp))
         out.append(np.asarray(metrics["status"]).reshape(len(slopes), len(flats), len(draws)) == 0)
     return out
 
 
-def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
+def delay_rows_ok(exp, flats: np.ndarray, draw_spec, steps: int) -> list:
     """Per gain row, per scenario: the draws of ``draw_spec`` that end ok with their control delay set to ``steps``.
 
     Scenarios are entry x slope, in ``Scored`` order; the runs use ``tecvp robustness``'s wide-latency program.
 
     Args:
-      cfg: a config with perturbations.
+      exp: an experiment with perturbations.
       flats: (G, n) full flat gain rows.
       draw_spec: the draws (a ``PerturbationSpec``).
       steps: the control delay [physics time steps].
@@ -347,7 +351,7 @@ def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
       G lists of (ok count, draws) per scenario.
     """
     out = [[] for _ in flats]
-    for ok in _wide_program_ok(cfg, flats, lambda prog: [
+    for ok in _wide_program_ok(exp, flats, lambda prog: [
             pert.draw(draw_spec, d, prog.start_contacts_xy)._replace(latency_steps=np.asarray(steps))
             for d in range(draw_spec.samples)]):
         for j in range(ok.shape[0]):
@@ -356,14 +360,14 @@ def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
     return out
 
 
-def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
+def nominal_delay_scan(exp, flat: np.ndarray, steps: int) -> list:
     """Per scenario: the nominal robot's delay margin [steps] of a gain row, searched up to ``steps``.
 
     The margin is the largest k such that every delay 0..k ends ok (None: not even 0). Scenarios are entry x slope
     in ``Scored`` order; ``tecvp robustness``'s wide-latency program runs every k and row of a scenario in one call.
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
       flat: (n,) one full flat gain row, or (G, n) several.
       steps: the largest delay searched [steps].
 
@@ -373,10 +377,10 @@ def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
     from tecvp_jax.tuning import robustness
 
     flats = np.atleast_2d(np.asarray(flat))
-    nominal = pert.nominal_draw(robustness.search_spec(cfg.perturbation_spec))
+    nominal = pert.nominal_draw(robustness.search_spec(exp.perturbation_spec))
     delays = [nominal._replace(latency_steps=np.asarray(k)) for k in range(steps + 1)]
     out = [[] for _ in flats]
-    for ok in _wide_program_ok(cfg, flats, lambda prog: delays):
+    for ok in _wide_program_ok(exp, flats, lambda prog: delays):
         for j in range(ok.shape[0]):
             for g in range(len(flats)):
                 failing = np.flatnonzero(~ok[j, g])
@@ -384,14 +388,14 @@ def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
     return out if np.ndim(flat) == 2 else out[0]
 
 
-def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) -> TestVerdict:
+def test_verdict(exp, test: scoring.Scored, delay: list | None, step_ms: float) -> TestVerdict:
     """The exported set (row 0 of ``test``) against ``tune.constraints`` on the test draws.
 
     It checks each scenario's success rate (with its 95 % Wilson interval), each scenario at the delay bound and
     the Routh margin, and writes the one sentence that says so.
 
     Args:
-      cfg: a config with ``tune.constraints`` and ``tune.test``.
+      exp: an experiment with ``tune.constraints`` and ``tune.test``.
       test: the ``Scored`` of the exported set, the start and the reference on the test draws.
       delay: None (no delay constraint), row 0 of ``delay_rows_ok``, or with ``constraints.delay_margin_on:
         nominal`` ``nominal_delay_scan``'s margins [steps].
@@ -402,6 +406,7 @@ def test_verdict(cfg, test: scoring.Scored, delay: list | None, step_ms: float) 
     """
     from tecvp_jax.tuning import robustness
 
+    cfg = exp.config
     c = cfg.tune.constraints
     nominal = c.delay_margin_on == "nominal"
     rate = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
@@ -459,16 +464,17 @@ def _row_numbers(scored: scoring.Scored, g: int) -> dict:
     return out
 
 
-def validation_block(cfg, selection: Selection) -> dict:
+def validation_block(exp, selection: Selection) -> dict:
     """best_gains.json's ``validation``: every candidate's numbers on the validation draws and the choice.
 
     Args:
-      cfg: a config with ``tune.validation``.
+      exp: an experiment with ``tune.validation``.
       selection: the ``Selection`` made on the validation draws.
 
     Returns:
       A JSON-ready dict: samples, seed, candidates (one row each) and the chosen label.
     """
+    cfg = exp.config
     v, s = cfg.tune.validation, selection
     rows = []
     for g, c in enumerate(s.candidates):
@@ -485,16 +491,17 @@ def validation_block(cfg, selection: Selection) -> dict:
     return {"samples": v.samples, "seed": v.seed, "candidates": rows, "chosen": s.best.label}
 
 
-def constraints_block(cfg, selection: Selection) -> dict:
+def constraints_block(exp, selection: Selection) -> dict:
     """best_gains.json's ``constraints``: the bounds, the exported set's values and whether it meets them.
 
     Args:
-      cfg: a config with ``tune.constraints``.
+      exp: an experiment with ``tune.constraints``.
       selection: the ``Selection`` made under them.
 
     Returns:
       A JSON-ready dict: bounds, values, shortfalls, met and the finalists' labels.
     """
+    cfg = exp.config
     c, s = cfg.tune.constraints, selection
     values = s.values[s.chosen]
     on = {} if c.delay_margin_on == "validation_draws" else {"delay_margin_on": c.delay_margin_on}
@@ -504,17 +511,18 @@ def constraints_block(cfg, selection: Selection) -> dict:
             "finalists": [s.candidates[g].label for g in s.finalists]}
 
 
-def test_block(cfg, test: scoring.Scored, verdict: TestVerdict | None = None) -> dict:
+def test_block(exp, test: scoring.Scored, verdict: TestVerdict | None = None) -> dict:
     """best_gains.json's ``test``: the exported set (and the start and reference) on the test draws.
 
     Args:
-      cfg: a config with ``tune.test``.
+      exp: an experiment with ``tune.test``.
       test: the ``Scored`` of rows 0 (exported), 1 (start) and 2 (reference) on the test draws.
       verdict: with constraints, the ``TestVerdict``: ``constraints_met``, ``verdict`` and ``scenarios`` follow.
 
     Returns:
       A JSON-ready dict.
     """
+    cfg = exp.config
     out = {"samples": cfg.tune.test.samples, "seed": cfg.tune.test.seed, **_row_numbers(test, 0),
            "start": _row_numbers(test, 1), "reference": _row_numbers(test, 2)}
     if verdict is not None:

@@ -23,7 +23,7 @@ from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import html_reports, replay
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning.config import Config
+from tecvp_jax.tuning.experiment import Experiment
 from tecvp_jax.tuning.scoring import (
     CVAR_TRACKING,
     MARGIN_COLUMNS,
@@ -40,16 +40,17 @@ from tecvp_jax.tuning.scoring import (
 )
 
 
-def sample_gain_sets(cfg: Config) -> tuple[np.ndarray, np.ndarray]:
+def sample_gain_sets(exp: Experiment) -> tuple[np.ndarray, np.ndarray]:
     """The gain sets of the config's sampler.
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
 
     Returns:
       (dimension values (N, d), full flat gains (N, n)), float64; deterministic in ``sampler.seed``.
     """
-    space: gs.GainSpace = cfg.space
+    cfg = exp.config
+    space: gs.GainSpace = exp.space
     s = cfg.sampler
     unit = gs.sample_unit(s.type, space.ndim, s.count, s.points, s.seed)
     values = space.from_unit(unit)
@@ -76,11 +77,11 @@ class SweepRun(NamedTuple):
     validation: ValidationRun | None = None  # with a config's validation section
 
 
-def manifest(cfg: Config, sha: str) -> dict:
+def manifest(exp: Experiment, sha: str) -> dict:
     """What a resumable sweep's partial folder must match to be continued (``chunk_store``).
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
       sha: the config's sha256.
 
     Returns:
@@ -89,45 +90,47 @@ def manifest(cfg: Config, sha: str) -> dict:
     """
     from tecvp_jax.store import fingerprint
 
-    plan = ev.chunk_plan(cfg.sampler.total + 1, cfg.scenarios, cfg.slopes_deg, cfg.batch_size, _samples(cfg))
+    cfg = exp.config
+    plan = ev.chunk_plan(cfg.sample_count + 1, cfg.scenarios, cfg.slopes_deg, cfg.batch_size, _samples(exp))
     return {"config": cfg.name, "config_sha256": sha, "backend": cfg.backend, "batch_size": cfg.batch_size,
             "rollouts": sum(len(rows) for _, _, rows in plan), "chunks": len(plan),
             "source_digest": fingerprint.source_digest(), "versions": fingerprint.numeric_versions(),
-            "robot_sha256": cfg.robot_value.sha256}
+            "robot_sha256": exp.robot_value.sha256}
 
 
-def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> SweepRun:
+def evaluate_sweep(exp: Experiment, show_progress: bool = True, store=None) -> SweepRun:
     """Sample the gain sets, add the reference, and evaluate every rollout.
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
       show_progress: print progress.
       store: a ``chunk_store.ChunkFolder`` that chunks are saved to and read back from, or None.
 
     Returns:
       The ``SweepRun`` (with its ``ValidationRun`` when the config has a ``validation:`` section); times in seconds.
     """
-    space: gs.GainSpace = cfg.space
-    values, flat = sample_gain_sets(cfg)
-    reference_flat = space.layout.flatten(cfg.reference_gains)
+    cfg = exp.config
+    space: gs.GainSpace = exp.space
+    values, flat = sample_gain_sets(exp)
+    reference_flat = space.layout.flatten(exp.reference_gains)
     all_flat = np.concatenate([flat, reference_flat[None]], axis=0)
-    rows = ev.rollout_rows(len(all_flat), cfg.scenarios, cfg.slopes_deg, _samples(cfg))
+    rows = ev.rollout_rows(len(all_flat), cfg.scenarios, cfg.slopes_deg, _samples(exp))
     progress = ev.Progress(len(rows), f"sweep {cfg.name}", enabled=show_progress)
     compile_before = ev.compile_seconds()
     start = time.perf_counter()
     evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, all_flat, cfg.batch_size,
-                             progress, backend=cfg.backend, store=store, perturbations=cfg.perturbation_spec,
-                             robot_value=cfg.robot_value, stop_fallen=cfg.early_stop)
+                             progress, backend=cfg.backend, store=store, perturbations=exp.perturbation_spec,
+                             robot_value=exp.robot_value, stop_fallen=cfg.early_stop)
     compile_s = ev.compile_seconds() - compile_before
     executor = executor_lib.current()
     if executor.kind != "local":  # its workers compiled (each its own, side by side): the longest of them
         compile_s += max(executor.on_every_worker(ev.compile_seconds), default=0.0)
     wall = time.perf_counter() - start
-    validation = None if cfg.validation is None else evaluate_validation(cfg, all_flat, evaluation, show_progress)
+    validation = None if cfg.validation is None else evaluate_validation(exp, all_flat, evaluation, show_progress)
     return SweepRun(values, all_flat, evaluation, wall, compile_s, validation)
 
 
-def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, show_progress: bool = True
+def evaluate_validation(exp, all_flat: np.ndarray, evaluation: ev.Evaluation, show_progress: bool = True
                         ) -> ValidationRun:
     """Rank the sweep, then run its top ``validation.top_k`` gain sets and the reference on the validation draws.
 
@@ -135,7 +138,7 @@ def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, sh
     ``validation.seed``.
 
     Args:
-      cfg: a config with ``validation:`` and perturbations.
+      exp: an experiment with ``validation:`` and perturbations.
       all_flat: (N + 1, n) the sweep's full flat gains, the reference last.
       evaluation: the sweep's ``Evaluation`` of ``all_flat``.
       show_progress: print progress.
@@ -143,29 +146,30 @@ def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, sh
     Returns:
       The ``ValidationRun``.
     """
+    cfg = exp.config
     n = len(all_flat) - 1
-    top = Scored(cfg, all_flat, evaluation).order(np.arange(n))[:min(cfg.validation.top_k, n)]
+    top = Scored(exp, all_flat, evaluation).order(np.arange(n))[:min(cfg.validation.top_k, n)]
     flats = np.concatenate([all_flat[top], all_flat[n:]], axis=0)
     spec = cfg.validation_spec
     rows = ev.rollout_rows(len(flats), cfg.scenarios, cfg.slopes_deg, spec.samples)
     progress = ev.Progress(len(rows), f"validation {cfg.name}", enabled=show_progress)
     start = time.perf_counter()
     result = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flats, cfg.batch_size, progress,
-                         backend=cfg.backend, perturbations=spec, robot_value=cfg.robot_value,
+                         backend=cfg.backend, perturbations=spec, robot_value=exp.robot_value,
                          stop_fallen=cfg.early_stop)
     return ValidationRun(np.asarray(top, np.int64), flats, result, time.perf_counter() - start)
 
 
-def _samples(cfg) -> int:
-    spec = cfg.perturbation_spec
+def _samples(exp) -> int:
+    spec = exp.perturbation_spec
     return 0 if spec is None else spec.samples
 
 
-def run_sweep(cfg: Config, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
+def run_sweep(exp: Experiment, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
     """Evaluate, rank and write every output into ``out_dir`` (created if missing).
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
       sha: the config's sha256.
       out_dir: the output folder.
       show_progress: print progress.
@@ -176,21 +180,21 @@ def run_sweep(cfg: Config, sha: str, out_dir: str, show_progress: bool = True, a
       The summary (summary.json's document).
     """
     os.makedirs(out_dir, exist_ok=True)
-    return write_sweep(cfg, sha, out_dir, evaluate_sweep(cfg, show_progress, store), argv)
+    return write_sweep(exp, sha, out_dir, evaluate_sweep(exp, show_progress, store), argv)
 
 
 # fields of summary.json that describe the run, not its results: they differ between two runs of one sweep
 RUN_FIELDS = ("wall_time_s", "compile_time_s", "rollouts_per_s", "env_steps_per_s", "resumed_chunks")
 
 
-def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
+def write_sweep(exp: Experiment, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
     """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the plots.
 
     With validation also validation.csv, and best_gains.json holds the validated best. Every file goes into
     ``out_dir``, with report.html and the folder's provenance record.
 
     Args:
-      cfg: the sweep's config.
+      exp: the sweep's experiment.
       sha: the config's sha256.
       out_dir: an existing output folder.
       run: the ``SweepRun``.
@@ -199,24 +203,25 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
     Returns:
       The summary (summary.json's document, schema ``tecvp-sweep-summary/1``).
     """
-    space: gs.GainSpace = cfg.space
+    cfg = exp.config
+    space: gs.GainSpace = exp.space
     values, all_flat, evaluation, wall, compile_s = run[:5]
     n = len(all_flat) - 1
-    rows = ev.rollout_rows(len(all_flat), cfg.scenarios, cfg.slopes_deg, _samples(cfg))
-    scored = Scored(cfg, all_flat, evaluation)
+    rows = ev.rollout_rows(len(all_flat), cfg.scenarios, cfg.slopes_deg, _samples(exp))
+    scored = Scored(exp, all_flat, evaluation)
     order = scored.order(np.arange(n))
     ranks = np.empty(len(all_flat), np.int64)
     ranks[order] = np.arange(1, n + 1)
     ranks[n] = 0  # the reference row is not ranked
-    keys = [ev.scenario_key(cfg.controller, s, cfg.robot_value) for s in cfg.scenarios]
+    keys = [ev.scenario_key(cfg.controller, s, exp.robot_value) for s in cfg.scenarios]
     compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""):
-                    ev.compilations_of_executor(k, cfg.backend, cfg.perturbation_spec) for k in keys}
+                    ev.compilations_of_executor(k, cfg.backend, exp.perturbation_spec) for k in keys}
     best = int(order[0])
-    validated = None if run.validation is None else Validated(cfg, run.validation, scored, ranks)
+    validated = None if run.validation is None else Validated(exp, run.validation, scored, ranks)
     if validated is not None:
         best = int(validated.ids[validated.order[0]])
     prov = provenance.record(sha, cfg.sampler.seed, backend=cfg.backend, argv=argv,
-                             executor=executor_lib.current().record(), robot=cfg.robot_value)
+                             executor=executor_lib.current().record(), robot=exp.robot_value)
     status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
     rollout_status_counts = {name: int(np.sum(scored.rollout_status[evaluation.gain_set < n] == i))
                              for i, name in enumerate(obj.STATUSES)}
@@ -244,11 +249,11 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
         "resumed_chunks": evaluation.resumed_chunks,
         "status_counts": status_counts,
         "rollout_status_counts": rollout_status_counts,
-        **({"perturbations": perturbation_summary(cfg.perturbation_spec),
+        **({"perturbations": perturbation_summary(exp.perturbation_spec),
             "aggregate": cfg.objective.aggregate.model_dump(), "min_success_rate": cfg.objective.min_success_rate,
             "gain_sets_meeting_min_success_rate": int(sum(scored.meets_success_rate(g) for g in range(n)))}
            if scored.perturbed else {}),
-        **({"failing_draws": {"best": _failing_draws(cfg, scored, best), "reference": _failing_draws(cfg, scored, n)}}
+        **({"failing_draws": {"best": _failing_draws(exp, scored, best), "reference": _failing_draws(exp, scored, n)}}
            if scored.perturbed else {}),
         "best": top[0] if validated is None else validated.best_entry(),
         "best_on_bounds": [h._asdict() for h in on_bounds],
@@ -258,19 +263,19 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
         **({"validation": validated.summary(int(order[0]))} if validated is not None else {}),
         "provenance": prov,
     }
-    _write_results_csv(os.path.join(out_dir, "results.csv"), cfg, scored, ranks, n)
+    _write_results_csv(os.path.join(out_dir, "results.csv"), exp, scored, ranks, n)
     write_json(os.path.join(out_dir, "summary.json"), summary)
     if validated is None:
         source = {"kind": "sweep", "config": cfg.name, "gain_set": best, "rank": 1}
-        document = gains_document(cfg, all_flat[best], scored, best, sha, cfg.sampler.seed, source, argv)
+        document = gains_document(exp, all_flat[best], scored, best, sha, cfg.sampler.seed, source, argv)
     else:
         document = validated.gains_document(sha, argv)
         validated.write_csv(os.path.join(out_dir, "validation.csv"))
     write_json(os.path.join(out_dir, "best_gains.json"), document)
     from tecvp_jax.report import plots
 
-    plot_files = plots.plot_sweep(out_dir, cfg, scored, values, n)
-    _write_report(os.path.join(out_dir, "report.md"), cfg, summary, scored, order, plot_files)
+    plot_files = plots.plot_sweep(out_dir, exp, scored, values, n)
+    _write_report(os.path.join(out_dir, "report.md"), exp, summary, scored, order, plot_files)
     outputs = ["results.csv", "summary.json", "best_gains.json", "report.md", *(name for _, name in plot_files),
                *(["validation.csv"] if validated is not None else []), html_reports.REPORT]
     provenance.write_folder_record(out_dir, prov, outputs, config=cfg.name)
@@ -282,19 +287,20 @@ class Validated:
     """A sweep's validation, scored: the re-evaluated gain sets ranked again on the fresh draws.
 
     Args:
-      cfg: the sweep's config (its documents record the validation draws).
+      exp: the sweep's experiment (its documents record the validation draws).
       run: the ``ValidationRun``.
       sweep: the sweep's ``Scored`` (the reference last).
       sweep_ranks: (N + 1,) each sweep gain set's rank (0: the reference).
     """
 
-    def __init__(self, cfg, run: ValidationRun, sweep: Scored, sweep_ranks: np.ndarray):
-        self.cfg = cfg.with_perturbation_spec(cfg.validation_spec)  # its documents record the fresh draws
+    def __init__(self, exp, run: ValidationRun, sweep: Scored, sweep_ranks: np.ndarray):
+        cfg = exp.config
+        self.exp = exp._replace(perturbation_spec=cfg.validation_spec)  # its documents record the fresh draws
         self.run = run
         self.k = len(run.gain_sets)
         self.ids = np.append(run.gain_sets, sweep.num - 1)  # the sweep's index of each row (the reference last)
         self.sweep_ranks, self.sweep_objective = sweep_ranks[self.ids], sweep.objective[self.ids]
-        self.scored = Scored(self.cfg, run.flat, run.evaluation)
+        self.scored = Scored(self.exp, run.flat, run.evaluation)
         self.order = self.scored.order(np.arange(self.k))
         self.ranks = np.zeros(self.k + 1, np.int64)  # the reference (last) is not ranked
         self.ranks[self.order] = np.arange(1, self.k + 1)
@@ -308,7 +314,7 @@ class Validated:
         Returns:
           The entry, with ``validation_rank`` (0: the reference) and ``sweep_objective``.
         """
-        out = _summary_entry(self.scored, self.cfg.space, j, int(self.sweep_ranks[j]))
+        out = _summary_entry(self.scored, self.exp.space, j, int(self.sweep_ranks[j]))
         return {**out, "gain_set": int(self.ids[j]), "validation_rank": int(self.ranks[j]),
                 "sweep_objective": clean(self.sweep_objective[j])}
 
@@ -328,7 +334,7 @@ class Validated:
         Returns:
           A JSON-ready dict.
         """
-        v, spec = self.cfg.validation, self.cfg.perturbation_spec
+        v, spec = self.exp.config.validation, self.exp.perturbation_spec
         best = int(self.ids[self.order[0]])
         return {"top_k": self.k, "samples": v.samples, "seed": v.seed, "perturbations": perturbation_summary(spec),
                 "rollouts": len(self.run.evaluation.gain_set), "wall_time_s": self.run.wall_time_s,
@@ -346,13 +352,13 @@ class Validated:
           The document (``scoring.gains_document``), its ``source`` naming the validation.
         """
         j = int(self.order[0])
-        v = self.cfg.validation
-        source = {"kind": "sweep", "config": self.cfg.name, "gain_set": int(self.ids[j]),
+        v = self.exp.config.validation
+        source = {"kind": "sweep", "config": self.exp.config.name, "gain_set": int(self.ids[j]),
                   "rank": int(self.sweep_ranks[j]), "selected_by": "validation",
                   "validation": {"top_k": self.k, "samples": v.samples, "seed": v.seed, "rank": 1},
                   "note": f"the best of the sweep's top {self.k} re-ranked on {v.samples} fresh draws (seed {v.seed}); "
                           "its objective, success rates and metrics are on those draws"}
-        return gains_document(self.cfg, self.run.flat[j], self.scored, j, sha, self.cfg.sampler.seed, source, argv)
+        return gains_document(self.exp, self.run.flat[j], self.scored, j, sha, self.exp.config.sampler.seed, source, argv)
 
     def write_csv(self, path: str):
         """validation.csv: the re-evaluation's rows, the columns of results.csv.
@@ -362,7 +368,7 @@ class Validated:
         Args:
           path: the file to write.
         """
-        _write_results_csv(path, self.cfg, self.scored, self.ranks, self.k, ids=self.ids)
+        _write_results_csv(path, self.exp, self.scored, self.ranks, self.k, ids=self.ids)
 
 
 def _summary_entry(scored: Scored, space: gs.GainSpace, g: int, rank: int) -> dict:
@@ -384,10 +390,11 @@ def _scenario_cells(scored: Scored, g: int, i: int) -> list[str]:
             *(f"{scored.scenario_cvar[m][g, k]:.6g}" for m in CVAR_TRACKING)]
 
 
-def _write_results_csv(path, cfg, scored: Scored, ranks, n, ids=None):
+def _write_results_csv(path, exp, scored: Scored, ranks, n, ids=None):
     """One row per rollout; with perturbations, the SCENARIO_COLUMNS at the end. ``ids``: the gain_set
     column's number of each of ``scored``'s gain sets (validation: the sweep's; default: their index)."""
-    space: gs.GainSpace = cfg.space
+    cfg = exp.config
+    space: gs.GainSpace = exp.space
     e = scored.evaluation
     elements = space.layout.element_labels()
     term_names = [*obj.WEIGHT_TERMS, "fall"]
@@ -419,16 +426,17 @@ def _write_results_csv(path, cfg, scored: Scored, ranks, n, ids=None):
             writer.writerow(row)
 
 
-def validation_lines(cfg, summary: dict) -> list[str]:
+def validation_lines(exp, summary: dict) -> list[str]:
     """The report's "Validation" section, from summary.json's ``validation`` block.
 
     Args:
-      cfg: the sweep's config.
+      exp: the sweep's experiment.
       summary: summary.json's document.
 
     Returns:
       Markdown lines; none without a ``validation`` block.
     """
+    cfg = exp.config
     v = summary.get("validation")
     if v is None:
         return []
@@ -450,22 +458,24 @@ def validation_lines(cfg, summary: dict) -> list[str]:
     return lines + [""]
 
 
-def _perturbation_lines(cfg, summary) -> list[str]:
-    spec, agg = cfg.perturbation_spec, cfg.objective.aggregate
+def _perturbation_lines(exp, summary) -> list[str]:
+    cfg = exp.config
+    spec, agg = exp.perturbation_spec, cfg.objective.aggregate
     keys = ", ".join(f"{k} {r.low:g}" + (f"-{r.high:g}" if r.high != r.low else "") for k, r in spec.ranges)
     how = agg.method + (f" (alpha {agg.alpha:g})" if agg.method == "cvar" else "")
     return [f"- perturbations: {spec.samples} draws (seed {spec.seed}) per gain set, scenario and slope, the same "
             f"for every gain set: {keys}",
             f"- objective: {how} over each scenario's (entry and slope's) draws, then "
-            f"{scenario_aggregate_text(cfg)}; success rate = share of a gain set's rollouts that end ok; "
+            f"{scenario_aggregate_text(exp)}; success rate = share of a gain set's rollouts that end ok; "
             f"{summary['gain_sets_meeting_min_success_rate']} of {summary['gain_sets']} gain sets reach the minimum "
             f"{cfg.objective.min_success_rate:g} on every scenario (the others rank after them)",
             "- Routh margin: n Kd (Kd K + Kk) / (m Kk K) of the stance height loop, n = 3 (tripod); stable above 1 "
             "(docs/stability.md)"]
 
 
-def _failing_draws(cfg, scored: Scored, g: int) -> list[dict]:
+def _failing_draws(exp, scored: Scored, g: int) -> list[dict]:
     """``replay.failing_draws`` of gain set ``g``'s rollouts (with each one's index into ``cfg.scenarios``)."""
+    cfg = exp.config
     e = scored.evaluation
     return replay.failing_draws([{"scenario_index": int(e.scenario[i]), "scenario": cfg.scenarios[e.scenario[i]].name,
                                   "variant": cfg.scenarios[e.scenario[i]].variant, "slope_deg": e.slope_deg[i],
@@ -473,9 +483,10 @@ def _failing_draws(cfg, scored: Scored, g: int) -> list[dict]:
                                  for i in np.flatnonzero(e.gain_set == g)])
 
 
-def _failing_lines(cfg, summary) -> list[str]:
+def _failing_lines(exp, summary) -> list[str]:
     """The report's failing draws of the best gain set and the reference, and the command that replays the
     first one (run in the sweep's folder: summary.json holds the draws' spec)."""
+    cfg = exp.config
     reference_option = replay.reference_option(cfg.reference, cfg.controller)
     lines = ["Failing draws (scenario, slope: draw index (status)); `tecvp simulate ... --perturbations summary.json "
              "--draw N` replays one with its plots and events (docs/robustness.md):", ""]
@@ -491,14 +502,15 @@ def _failing_lines(cfg, summary) -> list[str]:
     return lines
 
 
-def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
-    space: gs.GainSpace = cfg.space
+def _write_report(path, exp, summary, scored: Scored, order, plot_files):
+    cfg = exp.config
+    space: gs.GainSpace = exp.space
     n = summary["gain_sets"]
     lines = [f"# Sweep `{cfg.name}`", ""]
     scen = ", ".join(s.name + (f" ({s.variant})" if s.variant else "")
                      + (f", {s.periods} period(s)" if s.periods else "")
                      + (f", first {s.duration_s:g} s" if s.duration_s else "") for s in cfg.scenarios)
-    lines += [f"- robot `{cfg.robot_value.name}` (sha256 {cfg.robot_value.sha256[:12]}), controller `{cfg.controller}`, "
+    lines += [f"- robot `{exp.robot_value.name}` (sha256 {exp.robot_value.sha256[:12]}), controller `{cfg.controller}`, "
               f"backend `{cfg.backend}`, scenarios: {scen}; slopes {cfg.slopes_deg} deg "
               "(wheeled_slope only; flat scenarios run once)",
               f"- sampler `{cfg.sampler.type}` (seed {cfg.sampler.seed}): {n} gain sets over "
@@ -513,7 +525,7 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
               f"- gain-set status: {summary['status_counts']} (any status other than ok is ranked last)"
               if not scored.perturbed else
               f"- gain-set status (worst over its draws): {summary['status_counts']}",
-              *(_perturbation_lines(cfg, summary) if scored.perturbed else []),
+              *(_perturbation_lines(exp, summary) if scored.perturbed else []),
               f"- config sha256 `{summary['provenance']['config_sha256']}`, command `{summary['provenance']['command']}`",
               "", f"## Top {min(cfg.top_k, n)} (objective: lower is better), with the paper's reference", ""]
     head = ["rank", "gain set", *space.labels, "objective", *(["success rate"] if scored.perturbed else []),
@@ -536,11 +548,11 @@ def _write_report(path, cfg, summary, scored: Scored, order, plot_files):
     if summary["best_on_bounds_note"]:
         lines += ["", f"**Bound:** {summary['best_on_bounds_note']}."]
     if scored.perturbed:
-        lines += ["", *_failing_lines(cfg, summary)]
+        lines += ["", *_failing_lines(exp, summary)]
     lines += ["", *objective_terms_table(cfg.objective.as_spec(), scored, best, ref)]
-    lines += ["", *scenario_table_lines(cfg, scored, [("rank 1", best), (f"`{cfg.reference}`", ref)])]
+    lines += ["", *scenario_table_lines(exp, scored, [("rank 1", best), (f"`{cfg.reference}`", ref)])]
     lines += ["", "Full gains of the best set: `best_gains.json`; every rollout: `results.csv`.", ""]
-    lines += validation_lines(cfg, summary)
+    lines += validation_lines(exp, summary)
     for title, name in plot_files:
         lines += [f"## {title}", "", f"![{title}]({name})", ""]
     with open(path, "w", encoding="utf-8") as handle:

@@ -57,12 +57,13 @@ import optax
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.store import outputs
 from tecvp_jax.store.atomic import atomic_file, atomic_json, atomic_text, atomic_write
-from tecvp_jax.tuning import config, html_reports, scoring, tuners
+from tecvp_jax.tuning import config, experiment, html_reports, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import halving as halving_lib
 from tecvp_jax.tuning import objective as obj
+from tecvp_jax.tuning.experiment import Experiment
 from tecvp_jax.tuning.selection import (
     Selection,
     candidate_success_rate,
@@ -115,62 +116,61 @@ def make_optimizer(spec: config.Optimizer, iterations: int, clip_norm: float | N
     return optax.chain(optax.clip_by_global_norm(clip_norm), base) if clip_norm else base
 
 
-def start_gains_flat(cfg: config.Config) -> np.ndarray:
+def start_gains_flat(exp: Experiment) -> np.ndarray:
     """Every gain element at the start: ``factor`` x the start gain set.
 
     Args:
-      cfg: a validated config with a ``tune:`` section.
+      exp: the experiment with a ``tune:`` section.
 
     Returns:
-      (n,) float64 flat gains, n = ``cfg.space.layout.size``; not clipped to the bounds.
+      (n,) float64 flat gains, n = ``exp.space.layout.size``; not clipped to the bounds.
     """
-    start = cfg.tune.start
-    return cfg.space.layout.flatten(start.gains) * start.factor
+    return exp.space.layout.flatten(exp.start_gains) * exp.config.tune.start.factor
 
 
-def tuning_space(cfg: config.Config) -> gs.GainSpace:
+def tuning_space(exp: Experiment) -> gs.GainSpace:
     """The searched dimensions around the start gain set.
 
     Elements that are not searched keep their start values (``gain_space.base`` is the sweeps' base).
 
     Args:
-      cfg: a validated config with a ``tune:`` section.
+      exp: the experiment with a ``tune:`` section.
 
     Returns:
-      A ``GainSpace`` with ``cfg.space``'s layout and dimensions and base ``start_gains_flat(cfg)``.
+      A ``GainSpace`` with ``exp.space``'s layout and dimensions and base ``start_gains_flat(exp)``.
     """
-    space: gs.GainSpace = cfg.space
-    return gs.GainSpace(space.layout, start_gains_flat(cfg), space.dimensions)
+    space: gs.GainSpace = exp.space
+    return gs.GainSpace(space.layout, start_gains_flat(exp), space.dimensions)
 
 
-def start_theta(cfg: config.Config) -> np.ndarray:
+def start_theta(exp: Experiment) -> np.ndarray:
     """Log of the searched dimensions at the start: ``factor`` x the start gain set, inside the bounds.
 
     Args:
-      cfg: a validated config with a ``tune:`` section.
+      exp: the experiment with a ``tune:`` section.
 
     Returns:
       (d,) float64 theta (natural logs of the dimension values), clipped to [``log_low``, ``log_high``],
-      d = ``cfg.space.ndim``.
+      d = ``exp.space.ndim``.
     """
-    space: gs.GainSpace = cfg.space
-    start = cfg.tune.start
-    flat = space.layout.flatten(start.gains) * start.factor
+    space: gs.GainSpace = exp.space
+    flat = space.layout.flatten(exp.start_gains) * exp.config.tune.start.factor
     return np.clip(np.log(space.values_of(flat)), space.log_low, space.log_high)
 
 
-def make_tuner(cfg, method: str) -> tuners.Tuner:
-    """The population tuner ``method`` of ``cfg`` with its settings bound.
+def make_tuner(exp, method: str) -> tuners.Tuner:
+    """The population tuner ``method`` of ``exp`` with its settings bound.
 
     Args:
-      cfg: a validated config with a ``tune:`` section.
+      exp: the experiment with a ``tune:`` section.
       method: ``es`` or ``cmaes``; ``cmaes`` is the cmaes package's IPOP-CMA-ES with ``tune.cmaes.implementation:
         cmaes``, else the pure-numpy CMA-ES. CMA-ES asks ``es.population + 1`` points with seed ``tune.seed + 1``.
 
     Returns:
       A ``tuners.Tuner``.
     """
-    t, space = cfg.tune, cfg.space
+    cfg = exp.config
+    t, space = cfg.tune, exp.space
     if method == "cmaes" and t.cmaes.implementation == "cmaes":
         return tuners.make_ipop(tuners.IpopSettings(t.es.population + 1, t.es.sigma, t.seed + 1, space.log_low,
                                                     space.log_high, t.iterations, t.cmaes.restarts, t.cmaes.lr_adapt))
@@ -193,14 +193,15 @@ class _Objective:
     """Objective of a batch of theta rows (log dimension values), evaluated with the sweep's batch program.
 
     Args:
-      cfg: a validated config with a ``tune:`` section, its space the tuning space (``tuning_space``).
+      exp: the experiment with a ``tune:`` section, its space the tuning space (``tuning_space``).
     """
 
-    def __init__(self, cfg):
-        self.cfg = cfg
-        self.space: gs.GainSpace = cfg.space
-        spec = cfg.tuning_perturbation_spec
-        self.bound_steps = config.delay_bound_steps(cfg)  # tune.at_delay_bound: the delay it tunes at, else None
+    def __init__(self, exp):
+        cfg = exp.config
+        self.exp = exp
+        self.space: gs.GainSpace = exp.space
+        spec = exp.tuning_perturbation_spec
+        self.bound_steps = experiment.delay_bound_steps(exp)  # tune.at_delay_bound: the delay it tunes at, else None
         bound = 0 if self.bound_steps is None else len(ev.rollout_rows(1, cfg.scenarios, cfg.slopes_deg))
         self.rollouts_per_gain_set = bound + len(ev.rollout_rows(1, cfg.scenarios, cfg.slopes_deg,
                                                                  0 if spec is None else spec.samples))
@@ -214,11 +215,12 @@ class _Objective:
         Returns:
           An ``Evaluation`` with one rollout per gain row, scenario and slope, every ``draw`` ``BOUND_DRAW``.
         """
-        cfg = self.cfg
-        spec = cfg.tuning_perturbation_spec
+        exp = self.exp
+        cfg = exp.config
+        spec = exp.tuning_perturbation_spec
         at_bound = pert.make_spec(1, spec.seed, {"latency_steps": self.bound_steps})  # every other key nominal
         e = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
-                        perturbations=spec, draw_spec=at_bound, robot_value=cfg.robot_value,
+                        perturbations=spec, draw_spec=at_bound, robot_value=exp.robot_value,
                         stop_fallen=cfg.early_stop, pad="power_of_two")
         return e._replace(draw=np.full_like(e.draw, BOUND_DRAW))
 
@@ -238,7 +240,7 @@ class _Objective:
         Returns:
           The ``Evaluation`` of every row on those positions.
         """
-        spec = self.cfg.tuning_perturbation_spec
+        spec = self.exp.tuning_perturbation_spec
         if self.bound_steps is None:
             return self.evaluation(flat, draw_offset + first, spec._replace(samples=count))
         at_bound = first <= BOUND_POSITION < first + count
@@ -251,14 +253,14 @@ class _Objective:
     @property
     def draws_per_scenario(self) -> int:
         """Draws per scenario of a whole tuning evaluation: ``tuning_positions``, or 1 for the nominal robot."""
-        return 1 if self.cfg.tuning_perturbation_spec is None else self.tuning_positions
+        return 1 if self.exp.tuning_perturbation_spec is None else self.tuning_positions
 
     @property
     def tuning_positions(self) -> int:
         """Draws per scenario a tuning evaluation runs: the tuning draws, and the delay bound's with
         ``tune.at_delay_bound``.
         """
-        return self.cfg.tuning_perturbation_spec.samples + (self.bound_steps is not None)
+        return self.exp.tuning_perturbation_spec.samples + (self.bound_steps is not None)
 
     def draw_offset(self, iteration: int | None) -> int:
         """The first tuning draw of ``iteration``.
@@ -269,9 +271,9 @@ class _Objective:
         Returns:
           0 for None or ``resample: never``, else (iteration - 1) x ``perturbations.samples``.
         """
-        if iteration is None or self.cfg.tune.resample == "never":
+        if iteration is None or self.exp.config.tune.resample == "never":
             return 0
-        return (iteration - 1) * self.cfg.perturbation_spec.samples
+        return (iteration - 1) * self.exp.perturbation_spec.samples
 
     def __call__(self, thetas: np.ndarray, iteration: int | None = None):
         return self.scored(self.space.to_flat(np.exp(np.asarray(thetas, np.float64))), self.draw_offset(iteration))
@@ -290,14 +292,15 @@ class _Objective:
         Returns:
           (``tuners.Fitness`` with (P,) arrays, rollouts run).
         """
-        cfg = self.cfg
+        exp = self.exp
+        cfg = exp.config
         feasibility = cfg.tune.ranking == "feasibility_first"
         if halving is None:
             if self.bound_steps is None:
                 scored = self(thetas, iteration)
             else:
                 flat = self.space.to_flat(np.exp(np.asarray(thetas, np.float64)))
-                scored = scoring.Scored(cfg, flat, self.tuning_evaluation(flat, self.draw_offset(iteration), 0,
+                scored = scoring.Scored(exp, flat, self.tuning_evaluation(flat, self.draw_offset(iteration), 0,
                                                                           self.tuning_positions))
             fitness = tuners.Fitness(np.asarray(scored.objective, np.float64), np.asarray(scored.rank_status, np.int64))
             if feasibility:
@@ -327,8 +330,8 @@ class _Objective:
             return self.tuning_evaluation(rows, draw_offset, first, count)
 
         return halving_lib.race(np.asarray(flat, np.float64), rungs, run,
-                                lambda rows, evaluation: scoring.Scored(self.cfg, rows, evaluation),
-                                self.cfg.objective.min_success_rate)
+                                lambda rows, evaluation: scoring.Scored(self.exp, rows, evaluation),
+                                self.exp.config.objective.min_success_rate)
 
     def evaluation(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None) -> ev.Evaluation:
         """Full flat gain rows on the tuning perturbations, with the padding of the races (``pad="power_of_two"``).
@@ -341,10 +344,11 @@ class _Objective:
         Returns:
           The ``Evaluation`` of every row on every scenario, slope and draw.
         """
-        cfg = self.cfg
+        exp = self.exp
+        cfg = exp.config
         return ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
-                           perturbations=cfg.tuning_perturbation_spec, draw_spec=draw_spec, draw_offset=draw_offset,
-                           robot_value=cfg.robot_value, stop_fallen=cfg.early_stop, pad="power_of_two")
+                           perturbations=exp.tuning_perturbation_spec, draw_spec=draw_spec, draw_offset=draw_offset,
+                           robot_value=exp.robot_value, stop_fallen=cfg.early_stop, pad="power_of_two")
 
     def scored(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None, slopes=None) -> scoring.Scored:
         """``Scored`` of full flat gain rows on the tuning draws or on the draws of ``draw_spec``.
@@ -360,7 +364,8 @@ class _Objective:
         Returns:
           A ``scoring.Scored`` of the G rows, in their order.
         """
-        cfg = self.cfg if slopes is None else self.cfg.with_slopes(slopes)
+        exp = self.exp if slopes is None else self.exp.with_slopes(slopes)
+        cfg = exp.config
         flat = np.asarray(flat, np.float64)
         distinct, first, sources = np.unique(flat, axis=0, return_index=True, return_inverse=True)
         if len(distinct) < len(flat):  # the same row twice (a start that is the reference): run it once
@@ -368,11 +373,11 @@ class _Objective:
             once = self.scored(flat[np.sort(first)], draw_offset, draw_spec, slopes).evaluation
             rank = np.empty(len(order), np.int64)
             rank[order] = np.arange(len(order))
-            return scoring.Scored(cfg, flat, ev.repeated(once, rank[sources.reshape(-1)]))
+            return scoring.Scored(exp, flat, ev.repeated(once, rank[sources.reshape(-1)]))
         evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size,
-                                 backend=cfg.backend, perturbations=cfg.tuning_perturbation_spec, draw_spec=draw_spec,
-                                 draw_offset=draw_offset, robot_value=cfg.robot_value, stop_fallen=cfg.early_stop)
-        return scoring.Scored(cfg, flat, evaluation)
+                                 backend=cfg.backend, perturbations=exp.tuning_perturbation_spec, draw_spec=draw_spec,
+                                 draw_offset=draw_offset, robot_value=exp.robot_value, stop_fallen=cfg.early_stop)
+        return scoring.Scored(exp, flat, evaluation)
 
 
 def _history_row(method, iteration, rollouts, objective, status, best_objective, grad_norm, theta, labels):
@@ -417,7 +422,7 @@ def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective
     """
     it = phase.iteration + 1
     thetas = tuner.ask(phase.state)
-    fitness, used = evaluate.fitness(thetas, it, evaluate.cfg.tune.halving)
+    fitness, used = evaluate.fitness(thetas, it, evaluate.exp.config.tune.halving)
     state = tuner.step(phase.state, fitness)
     rollouts = phase.rollouts_used + used
     c = tuner.reported(thetas, fitness)
@@ -428,97 +433,102 @@ def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective
                           pool=pooled(phase.pool, thetas, fitness, it, pool_size))
 
 
-def screen_thetas(cfg, theta0: np.ndarray) -> np.ndarray:
+def screen_thetas(exp, theta0: np.ndarray) -> np.ndarray:
     """The start, then ``tune.screen.count`` scrambled-Sobol points of the log box.
 
     Args:
-      cfg: a config with ``tune.screen``.
+      exp: an experiment with ``tune.screen``.
       theta0: (d,) the start's theta.
 
     Returns:
       (count + 1, d) float64 theta rows.
     """
-    space, screen = cfg.space, cfg.tune.screen
+    cfg = exp.config
+    space, screen = exp.space, cfg.tune.screen
     unit = gs.sample_unit("sobol", space.ndim, screen.count, None, screen.seed)
     return np.concatenate([np.asarray(theta0, np.float64)[None],
                            space.log_low + unit * (space.log_high - space.log_low)])
 
 
-def screen_draw_offset(cfg) -> int:
+def screen_draw_offset(exp) -> int:
     """The screen's first tuning draw.
 
     Args:
-      cfg: a config with ``tune.screen``.
+      exp: an experiment with ``tune.screen``.
 
     Returns:
       ``iterations`` x ``samples`` when resampling (after every iteration's draws, so no tuner iteration sees
       them), else 0 (the same draws as every iteration).
     """
+    cfg = exp.config
     t = cfg.tune
-    return t.iterations * cfg.perturbation_spec.samples if t.resample == "every_iteration" else 0
+    return t.iterations * exp.perturbation_spec.samples if t.resample == "every_iteration" else 0
 
 
-def stage_dimensions(cfg, stage: config.Stage) -> np.ndarray:
+def stage_dimensions(exp, stage: config.Stage) -> np.ndarray:
     """Indices of the searched dimensions whose gain is one of ``stage.gains``.
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
       stage: a ``tune.stages`` entry.
 
     Returns:
-      (k,) int64 indices into ``cfg.space.dimensions``.
+      (k,) int64 indices into ``exp.space.dimensions``.
     """
-    return np.array([j for j, d in enumerate(cfg.space.dimensions) if d.gain in stage.gains], np.int64)
+    return np.array([j for j, d in enumerate(exp.space.dimensions) if d.gain in stage.gains], np.int64)
 
 
-def stage_config(cfg, stage: config.Stage):
-    """``cfg`` on the scenario entries that ``stage.scenarios`` names (in the config's order).
+def stage_config(exp, stage: config.Stage):
+    """``exp`` on the scenario entries that ``stage.scenarios`` names (in the config's order).
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
       stage: a ``tune.stages`` entry.
 
     Returns:
-      A copy of ``cfg`` with only those scenarios.
+      A copy of ``exp`` with only those scenarios.
     """
-    return cfg.model_copy(update={"scenarios": [s for s in cfg.scenarios if s.name in stage.scenarios]})
+    cfg = exp.config
+    return exp._replace(config=cfg.model_copy(update={"scenarios": [s for s in cfg.scenarios
+                                                                     if s.name in stage.scenarios]}))
 
 
-def stage_thetas(cfg, stage: config.Stage, theta0: np.ndarray) -> np.ndarray:
+def stage_thetas(exp, stage: config.Stage, theta0: np.ndarray) -> np.ndarray:
     """The start, then ``stage.count`` scrambled-Sobol points of the stage's dimensions.
 
     The points span the stage's part of the log box; every other dimension keeps the start's value.
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
       stage: a ``tune.stages`` entry.
       theta0: (d,) the start's theta.
 
     Returns:
       (count + 1, d) float64 theta rows.
     """
-    space, idx = cfg.space, stage_dimensions(cfg, stage)
+    space, idx = exp.space, stage_dimensions(exp, stage)
     unit = gs.sample_unit("sobol", len(idx), stage.count, None, stage.seed)
     thetas = np.repeat(np.asarray(theta0, np.float64)[None], stage.count + 1, axis=0)
     thetas[1:, idx] = space.log_low[idx] + unit * (space.log_high[idx] - space.log_low[idx])
     return thetas
 
 
-def stage_draw_offset(cfg, k: int) -> int:
+def stage_draw_offset(exp, k: int) -> int:
     """Stage ``k``'s first tuning draw: after the screen's when resampling (no other phase sees them), else 0.
 
     Args:
-      cfg: a validated config.
+      exp: the experiment.
       k: the stage's index in ``tune.stages``.
 
     Returns:
       The draw index.
     """
+    cfg = exp.config
     every = cfg.tune.resample == "every_iteration"
-    return screen_draw_offset(cfg) + (k + 1) * cfg.perturbation_spec.samples if every else 0
+    return screen_draw_offset(exp) + (k + 1) * exp.perturbation_spec.samples if every else 0
 
 
-def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, pool_size: int,
+def screen_phase(phase: Phase, exp, evaluate: "_Objective", theta0: np.ndarray, pool_size: int,
                  thetas: np.ndarray | None = None, draw_offset: int | None = None, name: str = SCREEN,
                  race=None) -> Phase:
     """The screen: the start and the Sobol points raced over the draws (``tune.screen``).
@@ -529,8 +539,8 @@ def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, 
 
     Args:
       phase: the screen's (or stage's) unfinished ``Phase``.
-      cfg: the config (a stage's: ``stage_config``).
-      evaluate: the objective of ``cfg``.
+      exp: the experiment (a stage's: ``stage_config``).
+      evaluate: the objective of ``exp``.
       theta0: (d,) the start's theta.
       pool_size: candidates kept in the pool.
       thetas: (m, d) rows to race; default ``screen_thetas``.
@@ -541,8 +551,9 @@ def screen_phase(phase: Phase, cfg, evaluate: "_Objective", theta0: np.ndarray, 
     Returns:
       The finished ``Phase`` with a ``ScreenState`` (iteration 1).
     """
-    thetas = screen_thetas(cfg, theta0) if thetas is None else thetas
-    offset = screen_draw_offset(cfg) if draw_offset is None else draw_offset
+    cfg = exp.config
+    thetas = screen_thetas(exp, theta0) if thetas is None else thetas
+    offset = screen_draw_offset(exp) if draw_offset is None else draw_offset
     raced = evaluate.race(evaluate.space.to_flat(np.exp(thetas)), offset, race or cfg.tune.screen)
     fitness = tuners.Fitness(raced.objective, raced.status, raced.shortfall, raced.order, raced.full)
     best = tuners.updated_best(phase.state.best, thetas[raced.order], fitness._replace(
@@ -589,12 +600,12 @@ def autodiff_iteration(phase: Phase, program, optimizer, space: gs.GainSpace, ro
                           pool=pooled(phase.pool, theta[None], fitness, it, pool_size))
 
 
-def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
+def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
              on_iteration=None, overwrite: bool = False) -> dict:
-    """Run (or resume) the tuning of ``cfg`` into folder ``out``.
+    """Run (or resume) the tuning of ``exp`` into folder ``out``.
 
     Args:
-      cfg: a validated config with a ``tune:`` section.
+      exp: the experiment with a ``tune:`` section.
       sha: the config's sha256; it keys the checkpoint (with the robot's sha256 for a robot file).
       out: the output folder.
       resume: continue from ``out``'s checkpoint.
@@ -612,9 +623,10 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
       ResumeError: ``out`` is not empty without ``resume`` or ``overwrite``, it cannot be cleared, or its
         checkpoint is missing or belongs to another config, robot, format or version.
     """
-    cfg = cfg.with_space(tuning_space(cfg))
+    exp = exp._replace(space=tuning_space(exp))
+    cfg = exp.config
     t = cfg.tune
-    space: gs.GainSpace = cfg.space
+    space: gs.GainSpace = exp.space
     if not resume and os.path.isdir(out) and os.listdir(out):
         if overwrite:
             try:
@@ -628,12 +640,12 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
             raise ResumeError(f"--out: {out} holds the outputs of an earlier run; pass --overwrite to replace them, "
                               "or choose another folder")
     # the checkpoint belongs to this config and this robot: another robot's state is never resumed
-    ckpt_key = sha if cfg._robot is None else f"{sha}+robot:{cfg.robot_value.sha256}"
+    ckpt_key = sha if exp.robot is None else f"{sha}+robot:{exp.robot_value.sha256}"
     meta, arrays = load_checkpoint(out, ckpt_key) if resume else (None, None)
     saved = set(meta["phases"]) if meta else set()
     os.makedirs(out, exist_ok=True)
-    evaluate = _Objective(cfg)
-    theta0 = start_theta(cfg)
+    evaluate = _Objective(exp)
+    theta0 = start_theta(exp)
     wall_start = time.perf_counter()
     compile_before = ev.compile_seconds()
     pool_size = t.validation.candidates if t.validation is not None else 1
@@ -650,9 +662,9 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
         phases[name] = (restored_phase(name, meta, arrays, fresh._replace(rows=np.zeros((stage.count + 1, 5))))
                         if name in saved else Phase(name, fresh, 0, (), False, empty_pool(space.ndim)))
         if not phases[name].finished:
-            sub = stage_config(cfg, stage)
+            sub = stage_config(exp, stage)
             phases[name] = screen_phase(phases[name], sub, _Objective(sub), theta0, pool_size,
-                                        stage_thetas(cfg, stage, theta0), stage_draw_offset(cfg, k), name, stage)
+                                        stage_thetas(exp, stage, theta0), stage_draw_offset(exp, k), name, stage)
             save_checkpoint(out, ckpt_key, phases)
             h = phases[name].history[-1]
             note(f"[stage {stage.name}] {', '.join(stage.gains)} on {', '.join(stage.scenarios)}: "
@@ -664,7 +676,7 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
         phases[SCREEN] = (restored_phase(SCREEN, meta, arrays, fresh._replace(rows=np.zeros((t.screen.count + 1, 5))))
                           if SCREEN in saved else Phase(SCREEN, fresh, 0, (), False, empty_pool(space.ndim)))
         if not phases[SCREEN].finished:
-            phases[SCREEN] = screen_phase(phases[SCREEN], cfg, evaluate, theta0, pool_size)
+            phases[SCREEN] = screen_phase(phases[SCREEN], exp, evaluate, theta0, pool_size)
             save_checkpoint(out, ckpt_key, phases)
             h = phases[SCREEN].history[-1]
             note(f"[screen] {t.screen.count} Sobol points and the start raced over the draws: best "
@@ -673,12 +685,12 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
     for method in order:
         if method == "autodiff":
             optimizer = make_optimizer(t.optimizer, t.iterations, t.autodiff.clip_norm)
-            program = _autodiff_program(cfg)
+            program = _autodiff_program(exp)
             fresh = tuners.gradient_init(theta0, optimizer)
             advance[method] = lambda ph, program=program, optimizer=optimizer: autodiff_iteration(  # noqa: E731
                 ph, program, optimizer, space, evaluate.rollouts_per_gain_set, pool_size)
         else:
-            tuner = make_tuner(cfg, method)
+            tuner = make_tuner(exp, method)
             fresh = tuner.init(theta0)
             advance[method] = lambda ph, tuner=tuner: population_iteration(ph, tuner, evaluate, pool_size)  # noqa: E731
         phases[method] = (restored_phase(method, meta, arrays, fresh) if method in saved else
@@ -695,35 +707,36 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
         phases[method] = phases[method]._replace(finished=True)
     save_checkpoint(out, ckpt_key, phases)
     tuning_s = time.perf_counter() - wall_start  # this invocation's iterations (none when resuming a finished run)
-    theta0 = start_theta(cfg)  # the report's start: the configured one (the screen's best is a candidate)
-    selection = select(cfg, evaluate, phases, ([SCREEN] if SCREEN in phases else []) + order, note)
+    theta0 = start_theta(exp)  # the report's start: the configured one (the screen's best is a candidate)
+    selection = select(exp, evaluate, phases, ([SCREEN] if SCREEN in phases else []) + order, note)
     wall = time.perf_counter() - wall_start
-    return _write_outputs(cfg, sha, out, phases, order, theta0, selection, evaluate, wall,
+    return _write_outputs(exp, sha, out, phases, order, theta0, selection, evaluate, wall,
                           ev.compile_seconds() - compile_before, argv, tuning_s, note)
 
 
 # ------------------------------------------------------------------------------------------------ selection
 
 
-def _autodiff_program(cfg):
+def _autodiff_program(exp):
     """value_and_grad of the objective over the tuning rollouts w.r.t. theta (one compile per run): the mean
     over scenarios and slopes, and with perturbations the config's aggregate over each one's draws (the same
     draws at every iteration; the CVaR's worst draws are picked by a sort, differentiable almost everywhere)."""
     from tecvp_jax.sim import rollout
 
-    space: gs.GainSpace = cfg.space
+    cfg = exp.config
+    space: gs.GainSpace = exp.space
     t = cfg.tune
     from tecvp_jax.model import robot
 
-    spec = cfg.tuning_perturbation_spec
+    spec = exp.tuning_perturbation_spec
     runs = []
-    model = robot.load_mj_model(cfg.robot_value, heightfield=None if spec is None else pert.heightfield_kwargs(spec))
+    model = robot.load_mj_model(exp.robot_value, heightfield=None if spec is None else pert.heightfield_kwargs(spec))
     model.opt.iterations = 1  # MJX's constraint solver loops with lax.while_loop unless it runs one iteration,
     # and reverse-mode autodiff cannot go through a while_loop: the gradient program steps a one-iteration
     # solver (its line search is scan-based). Histories report that program's objective; the final
     # evaluation (report.md, best_gains.json) uses the full solver.
     for scen in cfg.scenarios:
-        key = ev.scenario_key(cfg.controller, scen, cfg.robot_value)
+        key = ev.scenario_key(cfg.controller, scen, exp.robot_value)
         sc = ev.build_scenario(key, model)
         run = rollout.make_rollout(model, sc.setup, sc.duration_s, gradient_steps=t.autodiff.horizon_steps,
                                    perturbations=spec)
@@ -824,12 +837,12 @@ class FinalRun(NamedTuple):
     verdict: Any = None  # TestVerdict: the exported set against the constraints on the test draws
 
 
-def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, evaluate: _Objective,
+def final_run(exp: Experiment, theta0: np.ndarray, selection: Selection, evaluate: _Objective,
               note=None) -> FinalRun:
     """Evaluate the exported set, the start and the reference once more.
 
     Args:
-      cfg: the tune's config.
+      exp: the tune's experiment.
       theta0: (d,) the start's theta.
       selection: the exported candidate.
       evaluate: the tune's objective.
@@ -838,8 +851,9 @@ def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, eval
     Returns:
       A ``FinalRun``; its ``verdict`` only with test draws, perturbations and ``tune.constraints``.
     """
-    t, space = cfg.tune, cfg.space
-    reference_flat = space.layout.flatten(cfg.reference_gains)
+    cfg = exp.config
+    t, space = cfg.tune, exp.space
+    reference_flat = space.layout.flatten(exp.reference_gains)
     flats = np.stack([space.to_flat(np.exp(selection.best.theta)), space.to_flat(np.exp(theta0)), reference_flat])
     started = time.perf_counter()
     scored = evaluate.scored(flats)
@@ -850,26 +864,26 @@ def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, eval
     started = time.perf_counter()
     if note is not None and t.test is not None:
         note(f"[test] the exported set on {t.test.samples} test draws (seed {t.test.seed})")
-    test = evaluate.scored(flats, draw_spec=draw_spec_of(cfg, t.test)) if t.test is not None else None
+    test = evaluate.scored(flats, draw_spec=draw_spec_of(exp, t.test)) if t.test is not None else None
     verdict = None
     if test is not None and test.perturbed and t.constraints is not None:
         c, delay = t.constraints, None
-        step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
+        step_ms = 1e3 * float(ev.mj_model(exp.perturbation_spec, exp.robot_value).opt.timestep)
         if c.min_delay_margin_ms is not None and c.delay_margin_on == "nominal":
-            delay = nominal_delay_scan(cfg, flats[0], int(round(c.min_delay_margin_ms / step_ms)))
+            delay = nominal_delay_scan(exp, flats[0], int(round(c.min_delay_margin_ms / step_ms)))
         elif c.min_delay_margin_ms is not None:
-            delay = delay_rows_ok(cfg, flats[:1], draw_spec_of(cfg, t.test),
+            delay = delay_rows_ok(exp, flats[:1], draw_spec_of(exp, t.test),
                                   int(round(c.min_delay_margin_ms / step_ms)))[0]
-        verdict = test_verdict(cfg, test, delay, step_ms)
+        verdict = test_verdict(exp, test, delay, step_ms)
     return FinalRun(flats, scored, held, test, final_s, time.perf_counter() - started, verdict)
 
 
-def tune_gains_document(cfg: config.Config, sha: str, phases, order, selection: Selection, final: FinalRun,
+def tune_gains_document(exp: Experiment, sha: str, phases, order, selection: Selection, final: FinalRun,
                         argv=None) -> dict:
     """best_gains.json of a tune.
 
     Args:
-      cfg: the tune's config.
+      exp: the tune's experiment.
       sha: the config's sha256.
       phases: name -> ``Phase``.
       order: the tuners' phase names.
@@ -881,33 +895,34 @@ def tune_gains_document(cfg: config.Config, sha: str, phases, order, selection: 
       The exported set's document (``scoring.gains_document``) with its source and its held-out, validation,
       constraints and test blocks where they apply.
     """
+    cfg = exp.config
     t, best = cfg.tune, selection.best
     source = {"kind": "tune", "config": cfg.name, "method": best.method, "iteration": best.iteration,
               "rollouts_used": phases[best.method].rollouts_used, "resample": t.resample}
     if len(order) > 1 or t.validation is not None:
         source.update(candidate=best.label, selected_by=selection.by)
-    doc = scoring.gains_document(cfg, final.flats[0], final.scored, 0, sha, t.seed, source, argv)
-    if cfg.tuning_perturbation_spec != cfg.perturbation_spec:  # tuned on a wider mix than validation and test
-        doc["tuning_perturbations"] = scoring.perturbation_summary(cfg.tuning_perturbation_spec)
+    doc = scoring.gains_document(exp, final.flats[0], final.scored, 0, sha, t.seed, source, argv)
+    if exp.tuning_perturbation_spec != exp.perturbation_spec:  # tuned on a wider mix than validation and test
+        doc["tuning_perturbations"] = scoring.perturbation_summary(exp.tuning_perturbation_spec)
     held = final.held
     if held is not None:
         doc["held_out"] = {"slopes_deg": cfg.held_out_slopes_deg, "objective": scoring.clean(held.objective[0]),
                            "reference_objective": scoring.clean(held.objective[2]), "metrics": held.rollouts_of(0)}
     if t.validation is not None:
-        doc["validation"] = validation_block(cfg, selection)
+        doc["validation"] = validation_block(exp, selection)
     if t.constraints is not None:
-        doc["constraints"] = constraints_block(cfg, selection)
+        doc["constraints"] = constraints_block(exp, selection)
     if final.test is not None:
-        doc["test"] = test_block(cfg, final.test, final.verdict)
+        doc["test"] = test_block(exp, final.test, final.verdict)
     return doc
 
 
-def tune_result(cfg: config.Config, phases, order, selection: Selection, final: FinalRun, wall, compile_s,
+def tune_result(exp: Experiment, phases, order, selection: Selection, final: FinalRun, wall, compile_s,
                 tuning_s=None) -> dict:
     """What ``run_tune`` returns.
 
     Args:
-      cfg: the tune's config.
+      exp: the tune's experiment.
       phases: name -> ``Phase``.
       order: the tuners' phase names.
       selection: the exported candidate.
@@ -930,7 +945,7 @@ def tune_result(cfg: config.Config, phases, order, selection: Selection, final: 
               "rollouts_used": main.rollouts_used, "wall_time_s": wall + final.final_s + final.test_s,
               "wall_split_s": split, "compile_time_s": compile_s,
               "method": best.method, "selected_by": selection.by,
-              "best_on_bounds_note": gs.bound_note(gs.bound_hits(cfg.space, np.exp(best.theta)))}
+              "best_on_bounds_note": gs.bound_note(gs.bound_hits(exp.space, np.exp(best.theta)))}
     if scored.perturbed:
         result.update(best_success_rate=float(scored.success_rate[0]), start_success_rate=float(scored.success_rate[1]),
                       reference_success_rate=float(scored.success_rate[2]))
@@ -946,14 +961,14 @@ def tune_result(cfg: config.Config, phases, order, selection: Selection, final: 
     return result
 
 
-def write_plots(cfg: config.Config, out: str, phases, order, final: FinalRun) -> list[str]:
+def write_plots(exp: Experiment, out: str, phases, order, final: FinalRun) -> list[str]:
     """convergence.png and, with perturbations and several scenarios, survival.png.
 
     convergence.png shows every tuner's best so far; survival.png the success rate per scenario, on the test draws
     if any.
 
     Args:
-      cfg: the tune's config.
+      exp: the tune's experiment.
       out: the output folder.
       phases: name -> ``Phase``.
       order: the tuners' phase names.
@@ -964,6 +979,7 @@ def write_plots(cfg: config.Config, out: str, phases, order, final: FinalRun) ->
     """
     from tecvp_jax.report import plots
 
+    cfg = exp.config
     t = cfg.tune
     extra = {}
     for phase in order[1:]:
@@ -975,7 +991,7 @@ def write_plots(cfg: config.Config, out: str, phases, order, final: FinalRun) ->
     survival = final.test if final.test is not None else final.scored
     if survival.perturbed and len(survival.scenarios) > 1:
         draws = (f"{t.test.samples} test draws, seed {t.test.seed}" if final.test is not None else
-                 f"{cfg.perturbation_spec.samples} draws, seed {cfg.perturbation_spec.seed}")
+                 f"{exp.perturbation_spec.samples} draws, seed {exp.perturbation_spec.seed}")
         with atomic_file(os.path.join(out, "survival.png"), suffix=".png") as tmp:
             plots.plot_scenario_survival(
                 tmp, [scenario_label(s) for s in survival.scenarios],
@@ -986,26 +1002,27 @@ def write_plots(cfg: config.Config, out: str, phases, order, final: FinalRun) ->
     return pictures
 
 
-def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, evaluate: _Objective, wall,
+def _write_outputs(exp, sha, out, phases, order, theta0, selection: Selection, evaluate: _Objective, wall,
                    compile_s, argv, tuning_s=None, note=None):
     """Score the result once more (``final_run``) and write best_gains.json, the histories, the plots,
     report.md and the folder's provenance record into ``out``. Returns ``tune_result``."""
     from tecvp_jax.store import provenance
 
-    final = final_run(cfg, theta0, selection, evaluate, note)
+    cfg = exp.config
+    final = final_run(exp, theta0, selection, evaluate, note)
     atomic_json(os.path.join(out, "best_gains.json"),
-                tune_gains_document(cfg, sha, phases, order, selection, final, argv))
+                tune_gains_document(exp, sha, phases, order, selection, final, argv))
     for phase in order:
-        _write_history(out, history_name(phase, order), phases[phase].history, cfg.space.labels)
-    population = _write_population(out, phases, order, cfg.space.labels)
-    pictures = write_plots(cfg, out, phases, order, final)
-    result = tune_result(cfg, phases, order, selection, final, wall, compile_s, tuning_s)
-    report = report_text(cfg, sha, phases, order, final.scored, final.held, final.test, selection, result, argv,
+        _write_history(out, history_name(phase, order), phases[phase].history, exp.space.labels)
+    population = _write_population(out, phases, order, exp.space.labels)
+    pictures = write_plots(exp, out, phases, order, final)
+    result = tune_result(exp, phases, order, selection, final, wall, compile_s, tuning_s)
+    report = report_text(exp, sha, phases, order, final.scored, final.held, final.test, selection, result, argv,
                          theta0, final.verdict)
     atomic_text(os.path.join(out, "report.md"), report)
     histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, cfg.tune.seed, backend=cfg.backend, argv=argv,
-                             executor=executor_lib.current().record(), robot=cfg.robot_value)
+                             executor=executor_lib.current().record(), robot=exp.robot_value)
     written = ["best_gains.json", *histories, *population, *pictures, "report.md", html_reports.REPORT, CHECKPOINT]
     provenance.write_folder_record(out, prov, written, config=cfg.name)
     html_reports.write(out, "tune")  # from the files above, the provenance record among them

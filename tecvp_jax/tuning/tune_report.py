@@ -17,16 +17,17 @@ TUNER_NAMES = {"es": "ES", "cmaes": "CMA-ES (pure numpy, tuners.py)", "autodiff"
 LIBRARY_CMAES = "CMA-ES (the cmaes package)"
 
 
-def tuner_name(cfg, method: str) -> str:
-    """How reports name tuner ``method`` of ``cfg``.
+def tuner_name(exp, method: str) -> str:
+    """How reports name tuner ``method`` of ``exp``.
 
     Args:
-      cfg: the tune's config.
+      exp: the tune's experiment.
       method: a phase name: ``es``, ``cmaes``, ``autodiff`` or ``screen``.
 
     Returns:
       The display name; ``cmaes`` names the cmaes package with ``tune.cmaes.implementation: cmaes``.
     """
+    cfg = exp.config
     if method == "cmaes" and cfg.tune.cmaes.implementation == "cmaes":
         return LIBRARY_CMAES
     return TUNER_NAMES[method]
@@ -66,9 +67,9 @@ def _method_line(t: config.Tune) -> str:
             f"last {t.autodiff.horizon_steps} control steps, clipped to global norm {t.autodiff.clip_norm:g}")
 
 
-def _widened_line(cfg) -> str:
+def _widened_line(exp) -> str:
     """The report's note on ``tune.tuning_perturbations``: which ranges the validation and test draws keep."""
-    base, wide = dict(cfg.perturbation_spec.ranges), dict(cfg.tuning_perturbation_spec.ranges)
+    base, wide = dict(exp.perturbation_spec.ranges), dict(exp.tuning_perturbation_spec.ranges)
     changed = [k for k in base if base[k] != wide[k]]
     if not changed:
         return ""
@@ -77,12 +78,12 @@ def _widened_line(cfg) -> str:
                         for k in changed) + ".")
 
 
-def report_text(cfg, sha, phases, order, scored, held, test, selection: Selection, result, argv, theta0,
+def report_text(exp, sha, phases, order, scored, held, test, selection: Selection, result, argv, theta0,
                 verdict=None) -> str:
     """A tune's report.md.
 
     Args:
-      cfg: the tune's config.
+      exp: the tune's experiment.
       sha: the config's sha256.
       phases: name -> ``Phase``.
       order: the tuners' phase names, the configured method first.
@@ -100,8 +101,9 @@ def report_text(cfg, sha, phases, order, scored, held, test, selection: Selectio
     """
     from tecvp_jax.store import provenance
 
+    cfg = exp.config
     t = cfg.tune
-    space: gs.GainSpace = cfg.space
+    space: gs.GainSpace = exp.space
     main = phases[order[0]]
     best = selection.best
     fmt = scoring.fmt
@@ -122,11 +124,11 @@ def report_text(cfg, sha, phases, order, scored, held, test, selection: Selectio
         + "".join(f"; {name[:-2].replace('_', ' ')} {seconds:.1f} s" for name, seconds in result["wall_split_s"].items()
                   if seconds is not None) + ")",
         f"- tuning slopes {cfg.slopes_deg} deg; held-out slopes {cfg.held_out_slopes_deg} deg",
-        f"- robot `{cfg.robot_value.name}` (sha256 {cfg.robot_value.sha256[:12]}), backend `{cfg.backend}`, config "
+        f"- robot `{exp.robot_value.name}` (sha256 {exp.robot_value.sha256[:12]}), backend `{cfg.backend}`, config "
         f"sha256 `{sha}`, seed {t.seed}, command `{provenance.command_line(argv)}`", ""]
     rate = scored.perturbed  # with perturbations: the share of ok rollouts over the draws
     if rate:
-        spec, agg = cfg.tuning_perturbation_spec, cfg.objective.aggregate
+        spec, agg = exp.tuning_perturbation_spec, cfg.objective.aggregate
         draws = (f"Every gain set on the same {spec.samples} perturbation draws (seed {spec.seed})"
                  if t.resample == "never" else
                  f"Iteration i evaluates its whole population on fresh draws [(i - 1) x {spec.samples}, i x "
@@ -136,7 +138,7 @@ def report_text(cfg, sha, phases, order, scored, held, test, selection: Selectio
                                           for k, r in spec.ranges)
                   + f"; objective: {agg.method}" + (f" (alpha {agg.alpha:g})" if agg.method == "cvar" else "")
                   + f" over the draws; status: the worst draw's; ranked after a success rate of "
-                  f"{cfg.objective.min_success_rate:g}." + _widened_line(cfg), ""]
+                  f"{cfg.objective.min_success_rate:g}." + _widened_line(exp), ""]
     lines += ["## Result", "", "| | objective (tuning slopes) |" + (" success rate |" if rate else "") + " status |"
               + (" objective (held-out slopes) |" + (" success rate |" if rate else "") + " status |"
                  if held is not None else ""),
@@ -151,7 +153,7 @@ def report_text(cfg, sha, phases, order, scored, held, test, selection: Selectio
         lines.append(row)
     exported = f"`{best.label}`, " if len(selection.candidates) > 1 or t.validation is not None else ""
     start_row = f", start {fmt(main.history[0]['objective'])}" if t.method != "cmaes" else ""  # ES: the centre
-    lines += ["", f"Best: {exported}{tuner_name(cfg, best.method)}, iteration {best.iteration} (objective during "
+    lines += ["", f"Best: {exported}{tuner_name(exp, best.method)}, iteration {best.iteration} (objective during "
                   f"tuning {fmt(best.tuning_objective)}{start_row}"
                   + ("; the gradient program's one-iteration solver" if best.method == "autodiff" else "")
                   + f"). Re-evaluated: best {fmt(result['best_objective'])}, start {fmt(result['start_objective'])}"
@@ -160,15 +162,15 @@ def report_text(cfg, sha, phases, order, scored, held, test, selection: Selectio
         lines += ["## Tuners compared (same start, sigma, rollouts per iteration and iterations)", "",
                   "| tuner | best objective (tuning) | rollouts |", "|---|---|---|"]
         for phase in order:
-            name = f"es + {t.optimizer.name}" if phase == "es" else tuner_name(cfg, phase)
+            name = f"es + {t.optimizer.name}" if phase == "es" else tuner_name(exp, phase)
             lines.append(f"| {name} | {fmt(phases[phase].best.objective)} | {phases[phase].rollouts_used} |")
         first, second = (phases[p].best.objective for p in order[:2])
         lines += ["", f"{order[0]} / {order[1]} best objective: {first / second:.3f}" if second > 0 else "",
-                  f"Exported: the {tuner_name(cfg, best.method)} candidate (by {selection.by}).", ""]
-    lines += (_selection_lines(cfg, selection, fmt) + _constraint_lines(cfg, selection, fmt)
-              + _test_lines(cfg, test, fmt, verdict))
-    if t.compare_sweep_summary:
-        sw = t.compare_sweep_summary
+                  f"Exported: the {tuner_name(exp, best.method)} candidate (by {selection.by}).", ""]
+    lines += (_selection_lines(exp, selection, fmt) + _constraint_lines(exp, selection, fmt)
+              + _test_lines(exp, test, fmt, verdict))
+    if exp.compare_sweep:
+        sw = exp.compare_sweep
         ours = main.best.objective
         lines += ["## Against the sweep", "",
                   f"Sweep `{sw['config']}` ({sw['path']}, {sw['rollouts']} rollouts): best objective "
@@ -186,13 +188,14 @@ def report_text(cfg, sha, phases, order, scored, held, test, selection: Selectio
     if survival.perturbed and len(survival.scenarios) > 1:
         where = "test" if test is not None else "tuning"
         lines += [f"## Per scenario ({where} draws)", "",
-                  *scoring.scenario_table_lines(cfg, survival, [("best (exported)", 0), ("start", 1),
+                  *scoring.scenario_table_lines(exp, survival, [("best (exported)", 0), ("start", 1),
                                                               (f"reference `{cfg.reference}`", 2)]),
                   "", "![success rate per scenario](survival.png)", ""]
     return "\n".join(lines)
 
 
-def _selection_lines(cfg, s: Selection, fmt) -> list:
+def _selection_lines(exp, s: Selection, fmt) -> list:
+    cfg = exp.config
     v = cfg.tune.validation
     if v is None:
         return []
@@ -223,12 +226,13 @@ def _selection_lines(cfg, s: Selection, fmt) -> list:
         why = "the best on the validation draws among the candidates that meet every constraint"
     elif s.met is False:
         why = "the least-violating candidate: none met every constraint"
-    lines += ["", f"Chosen: **{s.best.label}** ({tuner_name(cfg, s.best.method)}, iteration {s.best.iteration}): {why}.",
+    lines += ["", f"Chosen: **{s.best.label}** ({tuner_name(exp, s.best.method)}, iteration {s.best.iteration}): {why}.",
               ""]
     return lines
 
 
-def _constraint_lines(cfg, s: Selection, fmt) -> list:
+def _constraint_lines(exp, s: Selection, fmt) -> list:
+    cfg = exp.config
     c = cfg.tune.constraints
     if c is None:
         return []
@@ -257,7 +261,8 @@ def _constraint_lines(cfg, s: Selection, fmt) -> list:
     return lines + [""]
 
 
-def _test_lines(cfg, test, fmt, verdict=None) -> list:
+def _test_lines(exp, test, fmt, verdict=None) -> list:
+    cfg = exp.config
     if test is None:
         return []
     v = cfg.tune.test
