@@ -23,24 +23,6 @@ DEFAULT_WIDEN = 2.0
 DEFAULT_SAMPLES = 16
 
 
-def finite_json(value):
-    """``value`` (parsed-JSON types) with every non-finite float replaced by ``None`` (JSON null).
-
-    Args:
-      value: a float, dict, list, tuple or any other JSON value.
-
-    Returns:
-      A copy (tuples as lists); other values as they are.
-    """
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: finite_json(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [finite_json(v) for v in value]
-    return value
-
-
 def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples: int = DEFAULT_SAMPLES,
                   seed: int = 0) -> list[str]:
     """Write the folder ``out``: identified.json, perturbations.yaml, the plots and their traces.
@@ -58,12 +40,12 @@ def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples
       The file names written (report.html, written after the provenance record by ``html_report.write``, is not
       among them).
     """
-    from tecvp_jax.store.atomic import atomic_json, atomic_text
+    from tecvp_jax.store.atomic import atomic_text
+    from tecvp_jax.store.identified_io import write_identified
     from tecvp_jax.tuning.config import ranges_from_identified
 
     written = []
-    # strict JSON (no NaN or Infinity: what our own readers and every other JSON parser accept): null instead
-    atomic_json(os.path.join(out, "identified.json"), finite_json(doc), allow_nan=False)
+    write_identified(os.path.join(out, "identified.json"), doc)
     written.append("identified.json")
     ranges, notes = ranges_from_identified(doc, widen)
     atomic_text(os.path.join(out, "perturbations.yaml"), perturbations_yaml(ranges, notes, widen, samples, seed))

@@ -65,8 +65,7 @@ from tecvp_jax.identify.problem import (
     window_rows,
 )
 from tecvp_jax.identify.windows import window_starts
-
-SCHEMA = "tecvp-identified/1"
+from tecvp_jax.store import identified_io
 
 
 def check_available() -> None:
@@ -514,7 +513,7 @@ def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings,
                         **({"alignment": log.alignment} if log.alignment else {})})
     cond = _scaled_condition(fit, free)
     doc = {
-        "schema": SCHEMA,
+        "schema": identified_io.SCHEMA,
         "asked": list(asked),
         "parameters": parameters,
         "residual": {"fitted": {"before": rms(before_fit), "after": rms(fit.residuals)},

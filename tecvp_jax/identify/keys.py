@@ -7,6 +7,7 @@ from typing import NamedTuple
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax.model import robot
+from tecvp_jax.sim import perturbation_keys
 
 
 class IdentifyError(TecvpError, ValueError):
@@ -24,30 +25,17 @@ class Key(NamedTuple):
     scale: float
 
 
-# what `--params` takes -> the fit's parameters (perturbation keys of sim/perturbations.py)
+# what `--params` takes, in the order its refusals list them (each an ``asked_as`` of perturbation_keys.KEYS)
 ASKABLE = ("payload_kg", "payload_offset_xy_m", "friction", "joint_damping_scale", "joint_armature_scale",
            "motor_strength_scale", "latency_steps", "link_length_error_m")
-
-
-_KEYS = {
-    "payload_kg": Key("payload_kg", -10.0, 60.0, 0.0, 5.0),  # negative: the robot is lighter than its model
-    "payload_offset_x_m": Key("payload_offset_x_m", -0.3, 0.3, 0.0, 0.05),
-    "payload_offset_y_m": Key("payload_offset_y_m", -0.3, 0.3, 0.0, 0.05),
-    "friction": Key("friction", 0.05, 2.0, 1.0, 0.3),  # nominal: the MJCF's 1.0
-    "joint_damping_scale": Key("joint_damping_scale", 0.05, 10.0, 1.0, 0.3),
-    "joint_armature_scale": Key("joint_armature_scale", 0.05, 10.0, 1.0, 0.3),
-    "motor_strength_scale": Key("motor_strength_scale", 0.3, 2.0, 1.0, 0.1),
-    "thigh_length_error_m": Key("thigh_length_error_m", -0.05, 0.05, 0.0, 0.005),
-    "shank_length_error_m": Key("shank_length_error_m", -0.05, 0.05, 0.0, 0.005),
-}
-
-
-EXPANDS = {"payload_offset_xy_m": ("payload_offset_x_m", "payload_offset_y_m"),
-           "link_length_error_m": ("thigh_length_error_m", "shank_length_error_m")}
-
-
+_IDENTIFIED = {name: k.identified for name, k in perturbation_keys.KEYS.items() if k.identified is not None}
+# the fit's continuous parameters (the latency is profiled over whole steps)
+_KEYS = {name: Key(name, i.low, i.high, i.nominal, i.scale) for name, i in _IDENTIFIED.items() if i.scale is not None}
+# an askable name that is not itself a key -> the keys it asks for
+EXPANDS = {asked: tuple(name for name, i in _IDENTIFIED.items() if i.asked_as == asked)
+           for asked in dict.fromkeys(i.asked_as for name, i in _IDENTIFIED.items() if i.asked_as != name)}
 # the parameters released only once the others have converged (their valley with the payload is narrow)
-GEOMETRY = ("payload_offset_x_m", "payload_offset_y_m", "thigh_length_error_m", "shank_length_error_m")
+GEOMETRY = tuple(name for name, i in _IDENTIFIED.items() if i.late)
 
 
 def fit_keys(asked: list[str], per_leg: bool) -> tuple[list[str], bool]:

@@ -2,6 +2,7 @@
 same JAX controller (``backend_mujoco``); per-rollout metrics and statuses (``metrics``), the paper's three
 simulations and their defaults (``scenarios``), one-rollout runs (``simulate``), a rollout's events: push,
 first joint stop, first slip, first non-finite value (``events``), and model, sensing, timing, push and
-terrain uncertainty drawn per rollout as batch data (``perturbations``).
+terrain uncertainty drawn per rollout as batch data (``perturbations``), each of its keys declared once
+(``perturbation_keys``: nominal, unit, allowed range, random stream, scaling, identification).
 
 May import ``model`` and ``control``."""

@@ -31,48 +31,18 @@ import numpy as np
 
 from tecvp_jax.control import controllers as ctl
 from tecvp_jax.model import kinematics, robot
+from tecvp_jax.sim import perturbation_keys
 
-# Every key of the config section, with its nominal value (the value of a run without it) and its unit.
-MODEL_KEYS = {
-    "payload_kg": 0.0,  # a mass added to the torso body [kg]
-    "payload_offset_m": 0.0,  # its horizontal distance from the torso CoM [m] (direction uniform)
-    "friction": None,  # sliding friction coefficient of every contact (nominal: the MJCF's 1.0)
-    "joint_damping_scale": 1.0,  # factor on every joint's viscous damping
-    "joint_armature_scale": 1.0,  # factor on every joint's armature (reflected rotor inertia)
-    "motor_strength_scale": 1.0,  # torque delivered / torque commanded, every actuator
-    "link_length_error_m": 0.0,  # physics' thigh and shank length minus the nominal (12 draws) [m]
-    # one value each, what identification fits (tecvp identify; docs/identify.md); added to the above
-    "payload_offset_x_m": 0.0,  # the payload's offset along the torso's x: with _y_m, replaces the polar offset [m]
-    "payload_offset_y_m": 0.0,  # ... along the torso's y [m]
-    "thigh_length_error_m": 0.0,  # every thigh's physics length minus the nominal, one draw for all legs [m]
-    "shank_length_error_m": 0.0,  # every shank's, one draw for all legs [m]
-}
-# the keys added with identification (issue 21): their random streams come after the earlier ones'
-_IDENTIFIED_MODEL_KEYS = ("payload_offset_x_m", "payload_offset_y_m", "thigh_length_error_m", "shank_length_error_m")
-SENSOR_KEYS = {
-    "joint_angle_noise_rad": 0.0,  # std of the noise on each leg joint angle [rad]
-    "joint_rate_noise_rad_s": 0.0,  # std on each joint rate (legs and active wheel) [rad/s]
-    "imu_attitude_noise_rad": 0.0,  # std of a small rotation about each axis on the torso attitude [rad]
-    "imu_rate_noise_rad_s": 0.0,  # std on each component of the torso angular velocity [rad/s]
-    "torso_position_noise_m": 0.0,  # std on each component of the torso CoM position [m]
-    "torso_velocity_noise_m_s": 0.0,  # std on each component of the torso CoM velocity [m/s]
-    "encoder_resolution_rad": 0.0,  # joint angles are read rounded to this step [rad] (0: exact)
-}
-TIMING_KEYS = {
-    "latency_steps": 0,  # the controls reach the motors this many 1 ms steps late (integer)
-    "control_period_steps": 1,  # the controller runs every k physics steps, holding its torques between
-}
-PUSH_KEYS = {"force_n": 0.0, "duration_s": 0.0, "time_s": 0.0}  # under "push:"
-TERRAIN_KEYS = {
-    "terrain_roughness_m": 0.0,  # height of the highest bump above the lowest point of the heightfield [m]
-    "terrain_wavelength_m": 0.5,  # typical distance between bumps [m]
-}
-INTEGER_KEYS = ("latency_steps", "control_period_steps")
+# Views of the table of keys (``perturbation_keys.KEYS``: units, bounds, streams, ...): each group's key -> its
+# nominal value (the value of a run without it; None: the MJCF's own)
+MODEL_KEYS = perturbation_keys.nominals("model")
+SENSOR_KEYS = perturbation_keys.nominals("sensor")
+TIMING_KEYS = perturbation_keys.nominals("timing")
+PUSH_KEYS = {name.removeprefix("push."): v for name, v in perturbation_keys.nominals("push").items()}  # under "push:"
+TERRAIN_KEYS = perturbation_keys.nominals("terrain")
+INTEGER_KEYS = tuple(name for name, k in perturbation_keys.KEYS.items() if k.integer)
 SCALAR_KEYS = (*MODEL_KEYS, *SENSOR_KEYS, *TIMING_KEYS, *TERRAIN_KEYS)
-# the order of the keys' random streams: never reorder, only append (draw d stays the same)
-_STREAMS = (*(k for k in SCALAR_KEYS if k not in _IDENTIFIED_MODEL_KEYS), "push.force_n", "push.duration_s",
-            "push.time_s", "push.direction", "payload.direction", "noise_key", "terrain.phases",
-            *_IDENTIFIED_MODEL_KEYS)
+_STREAMS = perturbation_keys.STREAMS
 
 # the heightfield: a grid of cells under the robot's paths, bumps as a sum of plane waves
 HFIELD_HALF_X_M, HFIELD_HALF_Y_M = 6.0, 1.5
@@ -249,8 +219,7 @@ def draw_scalar(spec: PerturbationSpec, key: str, draw_index: int, shape=()):
       KeyError: ``key`` is not a perturbation key.
     """
     r = spec.get(key)
-    nominal = {**MODEL_KEYS, **SENSOR_KEYS, **TIMING_KEYS, **TERRAIN_KEYS,
-               **{f"push.{k}": v for k, v in PUSH_KEYS.items()}}[key]
+    nominal = perturbation_keys.KEYS[key].nominal
     if r is None:
         value = np.nan if nominal is None else nominal
         return np.full(shape, value)
@@ -516,8 +485,8 @@ def model_addresses(mj_model) -> ModelAddresses:
 
 
 # the draw's leaves that change the physics model (the rest act on the controller's side)
-MODEL_DRAW_FIELDS = ("payload_kg", "payload_offset_m", "friction", "joint_damping_scale", "joint_armature_scale",
-                     "motor_strength_scale", "link_length_error_m", "terrain_heights")
+MODEL_DRAW_FIELDS = tuple(dict.fromkeys(field for k in perturbation_keys.KEYS.values()
+                                       if k.group in ("model", "terrain") for field in k.fills))
 MODEL_FIELDS = ("body_mass", "body_ipos", "body_inertia", "geom_friction", "dof_damping", "dof_armature",
                 "actuator_gainprm", "body_pos", "geom_pos", "site_pos")
 

@@ -167,7 +167,9 @@ from tecvp_jax._fields import (  # noqa: F401  (shared with model/robot_file.py)
 from tecvp_jax._files import parse_json, read_input_bytes, short_list
 from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.sim import perturbation_keys
 from tecvp_jax.sim import scenarios as scenarios_lib
+from tecvp_jax.store import identified_io
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as objective_lib
 from tecvp_jax.tuning import risk
@@ -477,46 +479,23 @@ def Spread(low, high, integer=False, description=""):  # noqa: N802  (a type)
 MAX_SAMPLES = 10_000
 
 
-class Push(Section):
-    force_n: Spread(0.0, 5000.0, description="horizontal force on the torso [N], random direction")
-    duration_s: Spread(0.0, 10.0, description="[s]") = (0.0, 0.0)
-    time_s: Spread(0.0, 100.0, description="start [s]") = (0.0, 0.0)
+def _spread_of(key: perturbation_keys.PerturbationKey):
+    """The ``Spread`` type of a key of ``perturbation_keys.KEYS``: its bounds, integer or not, its description."""
+    return Spread(key.low, key.high, integer=key.integer, description=key.description)
 
 
-class Perturbations(Section):
+# a push: section names its force; its duration and start default to their nominal values
+Push = create_model("Push", __base__=Section, **{
+    k.name.removeprefix("push."): (_spread_of(k), ... if k.name == "push.force_n" else (k.nominal, k.nominal))
+    for k in perturbation_keys.KEYS.values() if k.group == "push"})
+
+
+class _PerturbationsSection(Section):
     """Uncertainty drawn per rollout (``sim/perturbations.py``); every value a number or {low, high}."""
 
     samples: Integer(1, MAX_SAMPLES) = Field(description="draws per gain set x scenario x slope, the same for every "
                                                          "gain set")
     seed: Seed = 0
-    payload_kg: Spread(0.0, 200.0, description="mass on the torso the controller does not know [kg]") = None
-    payload_offset_m: Spread(0.0, 0.5, description="its horizontal distance from the torso CoM [m]") = None
-    friction: Spread(0.01, 5.0, description="sliding friction coefficient of every contact") = None
-    joint_damping_scale: Spread(0.0, 100.0, description="factor on every joint's damping") = None
-    joint_armature_scale: Spread(0.01, 100.0, description="factor on every joint's armature") = None
-    motor_strength_scale: Spread(0.01, 10.0, description="torque delivered / torque commanded") = None
-    link_length_error_m: Spread(-0.1, 0.1, description="thigh and shank length errors of the physics [m]") = None
-    payload_offset_x_m: Spread(-0.5, 0.5, description="the payload's offset along the torso's x (with _y_m: "
-                                                      "replaces payload_offset_m's random direction) [m]") = None
-    payload_offset_y_m: Spread(-0.5, 0.5, description="the payload's offset along the torso's y [m]") = None
-    thigh_length_error_m: Spread(-0.1, 0.1, description="one thigh length error for all legs, added to "
-                                                        "link_length_error_m's [m]") = None
-    shank_length_error_m: Spread(-0.1, 0.1, description="one shank length error for all legs, added [m]") = None
-    joint_angle_noise_rad: Spread(0.0, 0.5, description="std of joint-angle noise [rad]") = None
-    joint_rate_noise_rad_s: Spread(0.0, 50.0, description="std of joint-rate noise [rad/s]") = None
-    imu_attitude_noise_rad: Spread(0.0, 0.5, description="std of attitude noise per axis [rad]") = None
-    imu_rate_noise_rad_s: Spread(0.0, 50.0, description="std of angular-rate noise [rad/s]") = None
-    torso_position_noise_m: Spread(0.0, 1.0, description="std of torso position noise [m]") = None
-    torso_velocity_noise_m_s: Spread(0.0, 10.0, description="std of torso velocity noise [m/s]") = None
-    encoder_resolution_rad: Spread(0.0, 0.1, description="joint angles read rounded to this step [rad]") = None
-    latency_steps: Spread(0, 100, integer=True, description="control delay in 1 ms steps") = None
-    control_period_steps: Spread(1, 100, integer=True, description="the controller runs every k steps") = None
-    push: Push | None = None
-    terrain_roughness_m: Spread(0.0, 0.2, description="height of the heightfield's bumps [m]") = None
-    terrain_wavelength_m: Spread(0.1, 20.0, description="typical distance between bumps [m]") = None
-    scale_with_robot: Flag = Field(False, description="the ranges are the paper robot's: on another robot, masses "
-                                                      "and forces scale with its weight, lengths with its size "
-                                                      "(docs/robot.md)")
 
     @model_validator(mode="after")
     def _wavelength_needs_bumps(self):
@@ -530,22 +509,26 @@ class Perturbations(Section):
 
         ranges = {k: getattr(self, k) for k in pert.SCALAR_KEYS if getattr(self, k) is not None}
         if self.push is not None:
-            ranges["push"] = {"force_n": self.push.force_n, "duration_s": self.push.duration_s,
-                              "time_s": self.push.time_s}
+            ranges["push"] = {sub: getattr(self.push, sub) for sub in pert.PUSH_KEYS}
         return pert.make_spec(self.samples, self.seed, ranges)
 
 
-IDENTIFIED_SCHEMA = "tecvp-identified/1"
-# the keys of `tecvp identify` with no range of their own in a config: a per-leg link length -> its key
-_IDENTIFIED_ALIASES = {"thigh_length_error_m": "thigh_length_error_m", "shank_length_error_m": "shank_length_error_m"}
+def _key_fields() -> dict:
+    """The fields of the keys of ``perturbation_keys.KEYS``, in its order, the push keys as one ``push`` section."""
+    fields = {}
+    for name, k in perturbation_keys.KEYS.items():
+        if k.group == "push":
+            fields.setdefault("push", (Push | None, None))
+        else:
+            fields[name] = (_spread_of(k), None)
+    return fields
 
 
-def _key_bounds(key: str) -> tuple:
-    """(low, high) a config allows for perturbation ``key`` (the ``Spread`` bounds of ``Perturbations``)."""
-    schema = Perturbations.model_json_schema()["properties"][key]
-    forms = [f for o in schema["anyOf"] for f in o.get("oneOf", [o])]
-    numbers = [f for f in forms if f.get("type") in ("number", "integer")]
-    return numbers[0].get("minimum", -math.inf), numbers[0].get("maximum", math.inf)
+Perturbations = create_model(
+    "Perturbations", __base__=_PerturbationsSection, __doc__=_PerturbationsSection.__doc__, **_key_fields(),
+    scale_with_robot=(Flag, Field(False, description="the ranges are the paper robot's: on another robot, masses "
+                                                     "and forces scale with its weight, lengths with its size "
+                                                     "(docs/robot.md)")))
 
 
 def ranges_from_identified(doc: dict, widen: float) -> tuple[dict, list]:
@@ -573,8 +556,8 @@ def ranges_from_identified(doc: dict, widen: float) -> tuple[dict, list]:
         else:
             half = float(entry["half_width95"])
             low, high = value - widen * half, value + widen * half
-        lo, hi = _key_bounds(key)
-        low, high = max(low, lo), min(high, hi)
+        bounds = perturbation_keys.KEYS[key]  # what a config allows
+        low, high = max(low, bounds.low), min(high, bounds.high)
         if key in ranges:  # another leg of a per-leg key: the envelope
             low, high = min(low, ranges[key][0]), max(high, ranges[key][1])
         ranges[key] = (low, high)
@@ -598,58 +581,16 @@ def read_json_file(path: str, what: str, error: type[Exception] | None = None, m
     return parse_json(read_input_bytes(path, what, error, max_bytes), path, error)
 
 
-def _identified_number(entry: dict, name: str, field: str, where: str) -> float:
-    """``entry[field]`` of parameter ``name`` of an identified.json: a number float32 can hold, else one line."""
-    value = entry.get(field)
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or abs(value) > FLOAT32_MAX:
-        raise ConfigError(f"{where}: parameters.{field_path([name, field])}: must be a number of at most "
-                          f"{FLOAT32_MAX:.6g} in magnitude, got {value_text(value)}")
-    return float(value)
-
-
 def check_identified(doc, where: str) -> dict:
-    """``doc`` (a parsed identified.json) checked for what ``ranges_from_identified`` reads: ``schema``, a
-    ``parameters`` mapping of entries, each identified entry's key a config perturbation key with a number
-    ``value`` and ``half_width95`` (``low95`` and ``high95`` for ``latency_steps``). Returns ``doc``; anything
-    else is one ``ConfigError`` line starting with ``where`` and naming the key."""
-    if not isinstance(doc, dict) or doc.get("schema") != IDENTIFIED_SCHEMA:
-        raise ConfigError(f"{where}: schema must be {IDENTIFIED_SCHEMA!r} (tecvp identify's identified.json)")
-    parameters = doc.get("parameters", {})
-    if not isinstance(parameters, dict):
-        raise ConfigError(f"{where}: parameters: must be a mapping of key: {{value, half_width95, identifiable}}, "
-                          f"got {value_text(parameters)}")
-    keys = [k for k in Perturbations.model_fields if k not in ("samples", "seed", "push")]
-    for name, entry in parameters.items():
-        if not isinstance(entry, dict):
-            raise ConfigError(f"{where}: parameters.{field_path([name])}: must be a mapping "
-                              f"{{value, half_width95, identifiable}}, got {value_text(entry)}")
-        identifiable = entry.get("identifiable", False)
-        if not isinstance(identifiable, bool):
-            raise ConfigError(f"{where}: parameters.{field_path([name, 'identifiable'])}: must be true or false, "
-                              f"got {value_text(identifiable)}")
-        if not identifiable:
-            continue
-        if name.split(".")[0] not in keys:
-            raise ConfigError(f"{where}: parameters.{field_path([name])}: unknown key; allowed: the keys of a "
-                              "config's perturbations section (tecvp identify --params)")
-        fields = ("value", "low95", "high95") if name.split(".")[0] == "latency_steps" else ("value", "half_width95")
-        for field in fields:
-            _identified_number(entry, name, field, where)
-        if name.split(".")[0] != "latency_steps" and entry["half_width95"] < 0:
-            raise ConfigError(f"{where}: parameters.{field_path([name, 'half_width95'])}: must be >= 0, got "
-                              f"{value_text(entry['half_width95'])}")
-    return doc
+    """``doc`` (a parsed identified.json) checked for what ``ranges_from_identified`` reads
+    (``identified_io.check_identified``); anything else is one ``ConfigError`` line starting with ``where``."""
+    return identified_io.check_identified(doc, where, ConfigError)
 
 
 def read_identified(path: str) -> dict:
-    """The parsed ``identified.json`` at ``path`` (JSON, schema ``tecvp-identified/1``, at most
-    ``MAX_JSON_BYTES``; ``read_json_file``), checked (``check_identified``), or one ConfigError line naming the
-    file and the key."""
-    try:
-        doc = read_json_file(path, "tecvp-identified/1 file")
-    except ConfigError as error:
-        raise ConfigError(f"perturbations.from: {error}") from None
-    return check_identified(doc, f"perturbations.from: {path}")
+    """The parsed ``identified.json`` at ``path``, at most ``MAX_JSON_BYTES``, checked
+    (``identified_io.read_identified``), or one ConfigError line naming the file and the key."""
+    return identified_io.read_identified(path, "perturbations.from", ConfigError, MAX_JSON_BYTES)
 
 
 def expand_from(section, config_dir: str = "."):

@@ -13,6 +13,8 @@ Where every other default lives (one place each):
 
 from __future__ import annotations
 
+from tecvp_jax.sim import perturbation_keys
+
 
 def default_sweep_config() -> dict:
     """The embedded default of ``tecvp sweep`` with no file, as a raw config.
@@ -77,10 +79,9 @@ def default_robustness_config() -> dict:
     }
 
 
-# How a default perturbation range carries over from the paper's robot to another (``scaled_perturbations``):
-# masses and forces with its weight, lengths with its size; the rest (noise, timing, friction, scales) as they are.
-PERTURBATION_SCALING = {"payload_kg": "weight", "push.force_n": "weight", "payload_offset_m": "size",
-                        "link_length_error_m": "size", "terrain_roughness_m": "size", "terrain_wavelength_m": "size"}
+# How a default perturbation range carries over from the paper's robot to another (``scaled_perturbations``): each
+# key's ``scales_with`` (``perturbation_keys.KEYS``): masses and forces with its weight, lengths with its size.
+PERTURBATION_SCALING = {name: k.scales_with for name, k in perturbation_keys.KEYS.items() if k.scales_with}
 
 
 def scaled_perturbations(section: dict, robot) -> dict:

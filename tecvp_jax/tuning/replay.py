@@ -24,8 +24,8 @@ from pydantic import ValidationError
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._fields import value_text
+from tecvp_jax.sim import perturbation_keys, scenarios
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.sim import scenarios
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import objective as obj
 
@@ -271,11 +271,6 @@ def replay_command(entry: dict, scenario: dict, backend: str, perturbations_file
 
 # ---------------------------------------------------------------- what a replay shows
 
-# the draw's fields behind each spec key (the push also has its random direction)
-_DRAW_FIELDS = {"push.force_n": ("push_force_n", "push_direction_rad"), "push.duration_s": ("push_duration_s",),
-                "push.time_s": ("push_time_s",), "payload_offset_m": ("payload_offset_m",)}
-
-
 def draw_values(spec: pert.PerturbationSpec, draw: pert.Perturbation, draw_index: int) -> dict:
     """The values draw ``draw_index`` of ``spec`` took for the keys ``spec`` sets, for metrics.json.
 
@@ -288,7 +283,8 @@ def draw_values(spec: pert.PerturbationSpec, draw: pert.Perturbation, draw_index
       draw_index: the draw's index.
 
     Returns:
-      Draw field name -> a number or a list.
+      Draw field name (the ``fills`` of each key, ``perturbation_keys.KEYS``; the push's also its random
+      direction) -> a number or a list.
     """
     import numpy as np
 
@@ -297,7 +293,7 @@ def draw_values(spec: pert.PerturbationSpec, draw: pert.Perturbation, draw_index
         if key in pert.TERRAIN_KEYS:
             out[key] = float(pert.draw_scalar(spec, key, draw_index))  # the draw keeps only the heights
             continue
-        for field in _DRAW_FIELDS.get(key, (key,)):
+        for field in perturbation_keys.KEYS[key].fills:
             value = np.asarray(getattr(draw, field))
             if value.dtype == np.float32:  # the shortest decimal of the float32 the loop used: 0.1, not 0.100000001
                 value = np.array([float(str(v)) for v in value.ravel()]).reshape(value.shape)
