@@ -69,6 +69,8 @@ class PerturbationKey(NamedTuple):
 
 
 _K = PerturbationKey
+# In the order of the config's perturbations: section (its JSON Schema, its refusals); each entry is
+# name, group, nominal, low, high, unit, description, stream, fills[, integer, scales_with, identified]
 KEYS = {k.name: k for k in (
     _K("payload_kg", "model", 0.0, 0.0, 200.0, "kg", "mass on the torso the controller does not know [kg]", 0,
        ("payload_kg",), scales_with="weight",

@@ -14,6 +14,9 @@ pure function used by both backends (MJX: ``rollout``; C MuJoCo: ``backend_mujoc
   steps and holds its torques between, and its torques reach the motors ``latency_steps`` steps late;
 - an external push on the torso (``push_wrench``): a horizontal force in a random direction.
 
+Each key is declared once, in ``perturbation_keys.KEYS`` (its nominal value, unit, allowed range, random
+stream, the draw's leaves it fills); ``MODEL_KEYS`` and the other tables here are views of it.
+
 The *spec* (``PerturbationSpec``, from a config's ``perturbations:`` section) is static: it says which of
 these are on, so a run without a key traces no code for it. The draws themselves (``draw``) are numbers,
 seeded per draw index and per key, so draw ``d`` is the same whatever the number of samples, whatever other
