@@ -5,7 +5,8 @@ pydantic does the checking: ``Section`` forbids unknown keys (``extra="forbid"``
 carry their bounds as ``Field`` constraints (also the JSON Schema's), ``Choice`` is a ``Literal``, ``Flag`` a
 strict bool, and a ``{low, high}`` or ``{start, stop, count}`` is a ``Section`` of its own. ``one_line`` turns
 pydantic's ``ValidationError`` into ``field.path: message`` through one mapping from pydantic's error types
-(``MESSAGES``), reading the allowed keys, values and bounds off the model at the error's location. A check
+(``MESSAGES``), reading the allowed keys, values and bounds off the model at the error's location (a union
+of sections, tagged by the key that picks one, reads as one mapping with all their keys). A check
 pydantic cannot express (across fields, say) raises ``refuse(message, *where)`` in a validator. A value is
 shown in a refusal through ``value_text`` (numbers in 6 significant digits, long lists and strings cut short),
 so a refusal stays one short line whatever the file holds.
@@ -165,8 +166,20 @@ def _constraint(meta, name):
                  and isinstance(m, (annotated_types.BaseMetadata, annotated_types.GroupedMetadata))), None)
 
 
+def _sections(tp) -> list:
+    """The sections of a union of sections (a mapping that is one of several models), else []."""
+    members = [_unwrap(m)[0] for m in _members(tp)]
+    models = [m for m in members if isinstance(m, type) and issubclass(m, BaseModel)]
+    return models if len(members) > 1 and len(models) == len(members) else []
+
+
+def _all_keys(model) -> list:
+    """The keys of a section, or of every section of a union of sections, in order."""
+    return list(dict.fromkeys(k for m in (_sections(model) or [model]) for k in m.model_fields))
+
+
 def _keys(model) -> str:
-    return ", ".join(model.model_fields) if model is not None else "?"
+    return ", ".join(_all_keys(model)) if model is not None else "?"
 
 
 def _got(value) -> str:
@@ -209,9 +222,16 @@ def _a_list(tp, meta, value):
 
 
 def _forms(tp, value):
-    """A tagged union's members are named by their tags (``number``, ``{low, high}``): the forms allowed."""
+    """A tagged union's members are named by their tags (``number``, ``{low, high}``): the forms allowed. A
+    union of sections tagged by the key it gives (``gain_set`` or ``file``) is a mapping with one of them."""
     tags = [_tag(m) for m in _members(tp) if _tag(m) is not None]
-    return f"must be a {', '.join(tags[:-1])} or {tags[-1]}, {_got(value)}" if len(tags) > 1 else _got(value)
+    if len(tags) < 2:
+        return _got(value)
+    tags = f"{', '.join(tags[:-1])} or {tags[-1]}"
+    if _sections(tp):
+        return f"give exactly one of {tags}" if isinstance(value, dict) else \
+            f"must be a mapping with keys {_keys(tp)}; got {type(value).__name__}"
+    return f"must be a {tags}, {_got(value)}"
 
 
 def _literal(tp, value):
@@ -253,20 +273,25 @@ def one_line(error: ValidationError, model: type[BaseModel]) -> str:
     ``field: message`` (``the config`` for the top level)."""
     errors = error.errors(include_url=False)
     first = min(errors, key=lambda e: e["type"] not in FIRST)  # min keeps the first of equals
-    loc = list(first["loc"])
-    if first["type"] == "invalid_key":  # a key that is not a string (YAML's 1: 2) is a key, not an index
+    kind, loc, value = first["type"], list(first["loc"]), first.get("input")
+    if kind == "union_tag_not_found" and isinstance(value, dict):  # no section picked: a key none of them has first
+        union = _walk(model, loc)[1]
+        key = next((k for k in value if k not in _all_keys(union)), None) if _sections(union) else None
+        if key is not None:
+            kind, loc = "extra_forbidden", [*loc, key]
+    if kind in FIRST:  # a key that is not a string (YAML's 1: 2) is a key, not an index
         loc[-1] = str(loc[-1])
     shown, tp, meta, owner = _walk(model, loc)
-    if first["type"] in ("extra_forbidden", "invalid_key"):
+    if kind in FIRST:
         owner = _walk(model, loc[:-1])[1]
     refusal = (first.get("ctx") or {}).get("error")
     if isinstance(refusal, Refusal):
         shown += refusal.where
         message = refusal.message
-    elif first["type"] in MESSAGES:
-        message = MESSAGES[first["type"]](tp, meta, owner, first.get("input"))
+    elif kind in MESSAGES:
+        message = MESSAGES[kind](tp, meta, owner, value)
     else:  # a pydantic check the mapping does not know (kept as one line, with the value)
-        message = f"{first['msg'][0].lower()}{first['msg'][1:]}, {_got(first.get('input'))}"
+        message = f"{first['msg'][0].lower()}{first['msg'][1:]}, {_got(value)}"
     return f"{field_path(shown) or 'the config'}: {message}"
 
 

@@ -80,3 +80,27 @@ def test_the_schema_describes_spreads_and_slope_ranges():
     assert spread["properties"]["low"]["minimum"] == 0.01 and (pair["minItems"], pair["maxItems"]) == (2, 2)
     latency = schema["$defs"]["Perturbations"]["properties"]["latency_steps"]["anyOf"][0]["oneOf"]
     assert latency[0]["type"] == "integer" and ref(latency[1])["properties"]["high"]["type"] == "integer"
+
+
+def test_a_sampler_takes_its_own_size_and_a_start_one_source(tmp_path):
+    """A grid takes points, random and sobol take count: the other size is an unknown key (and None in the
+    outputs' form); a scenario's outputs' form has periods and variant only where they apply; a tune start
+    names a gain set or a gains file, the other key absent or null (how a file that extends a recipe switches)."""
+    base = {"gain_space": {"parameters": [{"gain": "K", "low": 1.0, "high": 2.0}]}}
+    for sampler, key, allowed in (({"type": "grid", "count": 64}, "count", "type, seed, points"),
+                                  ({"type": "sobol", "points": 4}, "points", "type, seed, count")):
+        with pytest.raises(config.ConfigError, match=rf"^sampler\.{key}: unknown key; allowed: {allowed}$"):
+            config.validate({**base, "sampler": sampler}, "x")
+    cfg = config.validate({**base, "sampler": {"type": "sobol", "count": 8},
+                           "scenarios": [{"name": "tripod"}, {"name": "wheeled_slope"}]}, "x")
+    assert cfg.sampler.model_dump() == {"type": "sobol", "seed": 0, "points": None, "count": 8}
+    assert list(cfg.sampler.model_dump()) == ["type", "seed", "points", "count"]
+    assert [s.model_dump() for s in cfg.scenarios] == [
+        {"name": "tripod", "periods": 1, "duration_s": None, "weight": 1.0},
+        {"name": "wheeled_slope", "variant": "all", "duration_s": None, "weight": 1.0}]
+    with pytest.raises(config.ConfigError, match=r"^tune\.start\.file: .*x\.json: cannot read gains file"):
+        config.validate({**base, "tune": {"start": {"gain_set": None, "file": "x.json"}}}, "x", str(tmp_path),
+                        need_tune=True)
+    for start in ({"gain_set": "table3", "file": "x.json"}, {"factor": 2.0}):
+        with pytest.raises(config.ConfigError, match=r"^tune\.start: give exactly one of gain_set or file$"):
+            config.validate({**base, "tune": {"start": start}}, "x", str(tmp_path), need_tune=True)

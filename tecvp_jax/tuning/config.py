@@ -30,8 +30,8 @@ A config is a mapping with these keys (every key is optional; the defaults are t
           low: 5.0                 # bounds (> 0), absolute; or relative to the base gain set's value:
           high: 200.0              # span: 100 (base / 100 .. base x 100) or factors: [0.2, 5] (base x 0.2 .. x 5)
           scale: log               # log | linear (how samplers spread points; tuners work in log space)
-    sampler: {type: grid, points: 4, count: 64, seed: 0}   # grid uses points per dimension,
-                                                            # random and sobol use count
+    sampler: {type: grid, points: 4, seed: 0}   # grid: points per dimension; random and sobol:
+                                                 # {type: sobol, count: 64, seed: 0}, gain sets drawn
     objective:
       weights: {x_rmse_m: 100, ...}          # see tuning/objective.py for every term
       active_wheel_min_force_n: 50.0
@@ -98,7 +98,9 @@ files it names (``perturbations: {from: identified.json}``, ``tune.compare_sweep
 How it is built (the shared machinery is ``tecvp_jax._fields``): pydantic validates. Every section is a
 ``Section`` (``extra="forbid"``); every field is typed with the annotated types of ``_fields`` (``Number``,
 ``Integer``, ``Choice``, ``Flag``: pydantic's own constraints, which also go into the JSON Schema); a spread
-(``{low, high}``) and a slope range (``{start, stop, count}``) are sections of their own in a tagged union.
+(``{low, high}``) and a slope range (``{start, stop, count}``) are sections of their own in a tagged union, and
+so are the sampler (``GridSampler`` or ``DrawnSampler``, by ``type``) and the tune start (``GainSetStart`` or
+``FileStart``, by the key it gives).
 ``_fields.one_line`` writes pydantic's errors as the one-line messages. Checks across fields sit in each model's
 ``model_validator(mode="after")``; the searched dimensions and the sampler's total are computed once in
 ``Config._resolve``; the gain sets and files a config names are read after validation (``load_files``). All
@@ -145,6 +147,7 @@ from pydantic import (
     ValidationError,
     ValidationInfo,
     create_model,
+    model_serializer,
     model_validator,
 )
 
@@ -260,14 +263,16 @@ def Slopes(allow_empty: bool):  # noqa: N802  (a type)
 
 
 class Scenario(Section):
-    # one scenarios: entry; what it leaves out takes the scenario's defaults (sim/scenarios.py default_config)
+    # one scenarios: entry; what it leaves out takes the scenario's defaults (sim/scenarios.py default_config).
+    # model_dump() is its form in the outputs: periods and variant only where they apply (tripod, wheeled_slope)
     name: Choice(scenarios_lib.SCENARIOS)
     periods: Integer(1, scenarios_lib.max_periods(), optional=True) = Field(
-        None, description="tripod only: gait periods "
-                          f"(default {scenarios_lib.default_config('tripod').config_periods})")
+        None, exclude_if=lambda v: v is None,
+        description=f"tripod only: gait periods (default {scenarios_lib.default_config('tripod').config_periods})")
     variant: Choice(scenarios_lib.WHEELED_VARIANTS, optional=True) = Field(
-        None, description="wheeled_slope only: which wheels meet the slope "
-                          f"(default {scenarios_lib.default_config('wheeled_slope').variant})")
+        None, exclude_if=lambda v: v is None,
+        description="wheeled_slope only: which wheels meet the slope "
+                    f"(default {scenarios_lib.default_config('wheeled_slope').variant})")
     duration_s: Number(0.0, scenarios_lib.MAX_HORIZON_S, low_open=True, optional=True) = Field(
         None, description="cut the horizon short: one control step <= duration <= the plan's length [s]")
     weight: Number(0.0, low_open=True) = Field(
@@ -289,17 +294,6 @@ class Scenario(Section):
                 raise refuse(f"must be {bounds_text(0.0, length, low_open=True)}, got {value_text(self.duration_s)}",
                              "duration_s")
         return self
-
-    def as_dict(self) -> dict:
-        """The JSON form in outputs: periods for a tripod, variant for wheeled_slope, duration_s and weight."""
-        out = {"name": self.name}
-        if self.name == "tripod":
-            out["periods"] = self.periods
-        if self.name == "wheeled_slope":
-            out["variant"] = self.variant
-        out["duration_s"] = self.duration_s
-        out["weight"] = self.weight
-        return out
 
 
 class Parameter(Section):
@@ -364,28 +358,57 @@ class GainSpaceSection(Section):
     parameters: Annotated[list[Parameter], Field(max_length=MAX_PARAMETERS)] = Field(default_factory=list)
 
 
-class Sampler(Section):
-    type: Choice(gs.SAMPLERS) = "grid"
-    seed: Seed = 0
-    points: Integer(1, 1000) = Field(4, description="grid: points per dimension")
-    count: Integer(1, MAX_ROLLOUTS) = Field(64, description="random and sobol: gain sets drawn")
-    _total: int = PrivateAttr(0)
+class _Sampler(Section):
+    """What every sampler has: its ``type`` (which picks the model), its seed and ``total``."""
 
-    @model_validator(mode="after")
-    def _one_size(self):
-        if self.type == "grid":
-            self.count = None
-        else:
-            self.points = None
-        return self
+    type: str
+    seed: Seed = 0
+    _total: int = PrivateAttr(0)
 
     @property
     def total(self) -> int:
         """Gain sets drawn (1 when no dimension is searched)."""
         return self._total
 
-    def as_dict(self) -> dict:
-        return {"type": self.type, "seed": self.seed, "points": self.points, "count": self.count}
+    @model_serializer(mode="wrap")
+    def _both_sizes(self, handler) -> dict:
+        """The outputs' form: ``{type, seed, points, count}``, the size this type does not use None."""
+        return {**dict.fromkeys(("type", "seed", "points", "count")), **handler(self)}
+
+
+class GridSampler(_Sampler):
+    """A full grid of ``points`` per searched dimension."""
+
+    type: typing.Literal["grid"] = "grid"
+    points: Integer(1, 1000) = Field(4, description="points per dimension")
+    count: typing.ClassVar[None] = None
+
+
+class DrawnSampler(_Sampler):
+    """``count`` gain sets drawn: uniformly at random or from a scrambled Sobol sequence."""
+
+    type: Choice([kind for kind in gs.SAMPLERS if kind != "grid"])
+    count: Integer(1, MAX_ROLLOUTS) = Field(64, description="gain sets drawn")
+    points: typing.ClassVar[None] = None
+
+
+def _sampler_type(value):
+    """A sampler's tag: its type (grid when it gives none); None for a value that is not a mapping."""
+    return value.get("type", "grid") if isinstance(value, dict) else getattr(value, "type", None)
+
+
+def _known_type(value):
+    """A sampler mapping's type is one of ``gs.SAMPLERS`` (before it picks the model)."""
+    kind = _sampler_type(value)
+    if isinstance(value, dict) and not (isinstance(kind, str) and kind in gs.SAMPLERS):
+        raise refuse(f"unknown value {value_text(kind)}; allowed: {', '.join(gs.SAMPLERS)}", "type")
+    return value
+
+
+# {type: grid, points} or {type: random | sobol, count}; a size the type does not use is an unknown key
+SAMPLER_MODELS = {kind: GridSampler if kind == "grid" else DrawnSampler for kind in gs.SAMPLERS}
+Sampler = Annotated[typing.Union[tuple(Annotated[model, Tag(kind)] for kind, model in SAMPLER_MODELS.items())],
+                    Discriminator(_sampler_type), BeforeValidator(_known_type)]
 
 
 # objective.weights: one non-negative weight per objective term, its default objective.DEFAULT_WEIGHTS's (declared there)
@@ -704,19 +727,13 @@ class Ray(Section):
     max_chunk_retries: Integer(0, 100) = Field(3, description="how often a chunk whose worker died is sent again")
 
 
-class Start(Section):
-    gain_set: str | None = Field(None, description="named gain set to start from")
-    file: str | None = Field(None, description="or a gains file (.json, relative to the config)")
+class _Start(Section):
+    """Where tuning starts: a named gain set or a gains file (the other key absent or null), x ``factor``."""
+
+    gain_set: str | None
+    file: str | None
     factor: Number(0.0, low_open=True) = Field(1.0, description="every element x factor")
     _gains: Any = PrivateAttr(None)
-
-    @model_validator(mode="after")
-    def _one_source(self):
-        if (self.gain_set is None) == (self.file is None):
-            raise refuse("give exactly one of gain_set or file")
-        if self.file is not None and not str(self.file).endswith(".json"):
-            raise refuse(f"must be a gains file ending in .json, got {value_text(self.file)}", "file")
-        return self
 
     @property
     def gains(self):
@@ -726,6 +743,42 @@ class Start(Section):
     @property
     def source_key(self) -> str:
         return "gain_set" if self.gain_set is not None else "file"
+
+
+def _gains_file(value):
+    if not value.endswith(".json"):
+        raise refuse(f"must be a gains file ending in .json, got {value_text(value)}")
+    return value
+
+
+class GainSetStart(_Start):
+    """Start from a named gain set, x factor."""
+
+    gain_set: str = Field(description="named gain set to start from")
+    file: None = None
+
+
+class FileStart(_Start):
+    """Start from a gains file, x factor."""
+
+    gain_set: None = None
+    file: Annotated[str, AfterValidator(_gains_file)] = Field(description="or a gains file (.json, relative to the "
+                                                                           "config)")
+
+
+START_SOURCES = ("gain_set", "file")
+
+
+def _start_source(value):
+    """A start's tag: the one key of ``START_SOURCES`` it gives a value (None: none or both, or not a mapping)."""
+    given = [key for key in START_SOURCES
+             if (value.get(key) if isinstance(value, dict) else getattr(value, key, None)) is not None]
+    return given[0] if len(given) == 1 else None
+
+
+# exactly one source: {gain_set, factor} or {file, factor}
+Start = Annotated[Annotated[GainSetStart, Tag("gain_set")] | Annotated[FileStart, Tag("file")],
+                  Discriminator(_start_source)]
 
 
 class Optimizer(Section):
@@ -829,7 +882,7 @@ class Tune(Section):
     method: Choice(TUNE_METHODS) = "es"
     iterations: Integer(1, 100000) = 30
     seed: Seed = 0
-    start: Start = Field(default_factory=lambda: Start(gain_set="table3"))
+    start: Start = Field(default_factory=lambda: GainSetStart(gain_set="table3"))
     optimizer: Optimizer = Field(default_factory=Optimizer)
     es: Es = Field(default_factory=Es)
     autodiff: Autodiff = Field(default_factory=Autodiff)
@@ -923,7 +976,7 @@ class Config(Section):
     slopes_deg: Slopes(allow_empty=False) = Field(default_factory=lambda: [0.0], description="or {start, stop, count}")
     held_out_slopes_deg: Slopes(allow_empty=True) = Field(default_factory=list, description="never tuned on")
     gain_space: GainSpaceSection = Field(default_factory=GainSpaceSection)
-    sampler: Sampler = Field(default_factory=Sampler)
+    sampler: Sampler = Field(default_factory=GridSampler)
     objective: Objective = Field(default_factory=Objective)
     batch_size: Integer(1, MAX_BATCH) = Field(32, description="rollouts per compiled batch")
     top_k: Integer(1, 1000) = 10

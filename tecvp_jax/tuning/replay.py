@@ -246,7 +246,7 @@ def replay_command(entry: dict, scenario: dict, backend: str, perturbations_file
 
     Args:
       entry: a ``failing_draws`` entry.
-      scenario: the scenario entry (``config.Scenario.as_dict()``).
+      scenario: the scenario entry (``config.Scenario.model_dump()``).
       backend: ``mjx`` or ``mujoco``.
       perturbations_file: the file that holds the draws' spec, as the line names it.
       gains_option: ``--gains FILE`` or ``--gain-set NAME``.

@@ -323,7 +323,7 @@ def _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_
         "config": cfg.name,
         "controller": cfg.controller,
         "backend": cfg.backend,
-        "scenarios": [sc.as_dict() for sc in cfg.scenarios],
+        "scenarios": [sc.model_dump() for sc in cfg.scenarios],
         "slopes_deg": cfg.slopes_deg,
         "perturbations": {"samples": spec.samples, "seed": spec.seed,
                           "ranges": {k: [r.low, r.high] for k, r in spec.ranges}},

@@ -238,7 +238,7 @@ def gains_document(cfg: Config, flat: np.ndarray, scored: Scored, g: int, sha: s
         "stability": {k: clean(v[g]) for k, v in scored.margins.items()},
         **({"perturbations": perturbation_summary(cfg.perturbation_spec)} if scored.perturbed else {}),
         "metrics": scored.rollouts_of(g),
-        "scenarios": [s.as_dict() for s in cfg.scenarios],
+        "scenarios": [s.model_dump() for s in cfg.scenarios],
         "slopes_deg": cfg.slopes_deg,
         "held_out_slopes_deg": cfg.held_out_slopes_deg,
         "source": source,

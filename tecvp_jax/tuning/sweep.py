@@ -227,9 +227,9 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
         "config": cfg.name,
         "controller": cfg.controller,
         "backend": cfg.backend,
-        "scenarios": [s.as_dict() for s in cfg.scenarios],
+        "scenarios": [s.model_dump() for s in cfg.scenarios],
         "slopes_deg": cfg.slopes_deg,
-        "sampler": cfg.sampler.as_dict(),
+        "sampler": cfg.sampler.model_dump(),
         "dimensions": [d._asdict() for d in space.dimensions],
         "gain_sets": n,
         "rollouts": len(rows),
@@ -485,7 +485,7 @@ def _failing_lines(cfg, summary) -> list[str]:
         lines.append(f"- {label}: failing draws: {replay.failing_text(failing)}")
         if failing:
             first = failing[0]
-            command = replay.replay_command(first, cfg.scenarios[first["scenario_index"]].as_dict(), cfg.backend,
+            command = replay.replay_command(first, cfg.scenarios[first["scenario_index"]].model_dump(), cfg.backend,
                                             "summary.json", option, cfg.controller)
             lines.append(f"  (the first: `{command}`)")
     return lines
