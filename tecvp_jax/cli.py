@@ -9,6 +9,7 @@ Outputs are written to a temporary folder beside the destination and renamed int
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import json
 import os
@@ -339,10 +340,11 @@ def _check_executor(args, cfg=None) -> dict:
 
 
 def _open_executor(choice: dict):
-    """The executor of ``_check_executor``'s choice, started (a Ray connection) and made current: a context."""
+    """The executor of ``_check_executor``'s choice, started (a Ray connection): a context that yields it and
+    closes it when the block ends."""
     from tecvp_jax.tuning import executor as executor_lib
 
-    return executor_lib.using(executor_lib.make(choice["kind"], choice["address"], choice["cpus_per_worker"],
+    return contextlib.closing(executor_lib.make(choice["kind"], choice["address"], choice["cpus_per_worker"],
                                                 choice["max_chunk_retries"], choice["address_field"]))
 
 
@@ -528,11 +530,11 @@ def cmd_sweep(args, argv) -> int:
     _check_out_folder(out, args, _config_inputs(args, cfg), flag=flag)
     partial = chunk_store.partial_folder(out)
     manifest = sweep.manifest(cfg, sha)
-    with _open_executor(_check_executor(args, cfg)):
-        return _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest)
+    with _open_executor(_check_executor(args, cfg)) as executor:
+        return _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest, executor)
 
 
-def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
+def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest, executor) -> int:
     from tecvp_jax.store import chunk_store
     from tecvp_jax.store.outputs import atomic_folder
     from tecvp_jax.tuning import sweep
@@ -550,7 +552,7 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
         store = chunk_store.ChunkFolder.create(partial, manifest)
     try:
         try:
-            run = sweep.evaluate_sweep(cfg, show_progress=not args.quiet, store=store)
+            run = sweep.evaluate_sweep(cfg, show_progress=not args.quiet, store=store, executor=executor)
         except KeyboardInterrupt:
             done = store.finished()
             print(f"tecvp: interrupted: {done} of {manifest['chunks']} chunks are saved in {partial}; run the same "
@@ -562,7 +564,7 @@ def _sweep_on_executor(args, argv, cfg, sha, out, partial, manifest) -> int:
             raise InputError(f"{_os_error_text(error)}; {store.finished()} of {manifest['chunks']} chunks are saved "
                              f"in {partial}: free some space and run the same command with --resume") from None
         with atomic_folder(out) as tmp:
-            summary = sweep.write_sweep(cfg, sha, tmp, run, argv)
+            summary = sweep.write_sweep(cfg, sha, tmp, run, argv, executor)
     finally:
         store.close()
     store.discard()
@@ -593,9 +595,9 @@ def cmd_tune(args, argv) -> int:
     if args.resume and args.overwrite:
         raise InputError("--overwrite: a new run; --resume continues the earlier one: give one of them, not both")
     choice = _check_executor(args, cfg)
-    with _open_executor(choice):
+    with _open_executor(choice) as executor:
         result = tune.run_tune(cfg, sha, out, resume=args.resume, show_progress=not args.quiet, argv=argv,
-                               overwrite=args.overwrite)
+                               overwrite=args.overwrite, executor=executor)
     print(f"tune {cfg.name} ({cfg.tune.method}): best objective {result['best_objective']:.6g} after "
           f"{result['rollouts_used']} rollouts; start {result['start_objective']:.6g}")
     if result["best_on_bounds_note"]:
@@ -623,12 +625,12 @@ def cmd_compare(args, argv) -> int:
         _check_out_folder(args.out, args, [args.gains_file, args.perturbations, args.robot], mode="add",
                           writes=compare.OUTPUTS)
     choice = _check_executor(args)
-    with _open_executor(choice):
+    with _open_executor(choice) as executor:
         text = compare.run_compare(args.gains_file, reference=args.reference, slopes=slopes,
                                    markdown=args.markdown, out=args.out, argv=argv,
                                    batch_size=args.batch_size, backend=args.backend,
                                    perturbations=args.perturbations, robot_path=args.robot,
-                                   any_robot=args.any_robot)
+                                   any_robot=args.any_robot, executor=executor)
     print(text)
     return 0
 
@@ -651,18 +653,18 @@ def cmd_robustness(args, argv) -> int:
     files = [(path, gains_or_named_set(path, cfg.controller, cfg.robot_value, args.any_robot, flag="")[0])
              for path in args.gains_files]  # a gains file, or a named gain set: tuned, table3, ...
     labels = robustness.labels_of([path for path, _ in files])
-    with _open_executor(_check_executor(args, cfg)):
-        return _robustness_on_executor(args, argv, cfg, sha, files, labels)
+    with _open_executor(_check_executor(args, cfg)) as executor:
+        return _robustness_on_executor(args, argv, cfg, sha, files, labels, executor)
 
 
-def _robustness_on_executor(args, argv, cfg, sha, files, labels) -> int:
+def _robustness_on_executor(args, argv, cfg, sha, files, labels, executor) -> int:
     from tecvp_jax.store.atomic import atomic_json
     from tecvp_jax.store.outputs import atomic_folder
     from tecvp_jax.tuning import robustness
 
     with atomic_folder(args.out) as tmp:
         axis = robustness.AXIS_SAMPLES if args.axis_samples is None else args.axis_samples
-        docs = robustness.run_gains_files(files, labels, cfg, sha, argv, axis)
+        docs = robustness.run_gains_files(files, labels, cfg, sha, argv, axis, executor)
         robustness.write_outputs(tmp, docs, [path for path, _ in files])
     if args.json is not None:
         atomic_json(args.json, docs[0] if len(docs) == 1 else robustness.comparison(docs))

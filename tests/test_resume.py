@@ -38,8 +38,8 @@ from tecvp_jax.tuning import evaluate as ev
 
 original = ev.program
 
-def slow_program(key, backend="mjx", perturbations=None):
-    prog = original(key, backend, perturbations)
+def slow_program(key, backend="mjx", perturbations=None, cache=None):
+    prog = original(key, backend, perturbations, cache)
 
     def batched(*args):
         time.sleep(float(sys.argv[2]))

@@ -1,13 +1,14 @@
 """Sweeps, tuning, export and comparison end to end through the CLI, on 0.3 s tripod rollouts.
 
 Every test here uses the same scenario and batch size, so one compiled rollout program serves them all
-(evaluate._PROGRAMS); the autodiff test compiles its gradient program once."""
+(evaluate.DEFAULT_CACHE); the autodiff test compiles its gradient program once."""
 
 from __future__ import annotations
 
 import csv
 import json
 import os
+import pickle
 import shutil
 
 import numpy as np
@@ -369,7 +370,15 @@ def test_bad_config_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):
 
 def test_evaluate_programs_are_shared():
     key = evaluate.scenario_key("tecvp", config.Scenario(name="tripod", periods=1, duration_s=0.3))
-    assert evaluate.program(key) is evaluate.program(key)
+    assert evaluate.program(key) is evaluate.program(key) is evaluate.DEFAULT_CACHE.program(key)
+    own = evaluate.ProgramCache()  # a caller's own cache: its own programs and models, built once each
+    mine = evaluate.program(key, cache=own)
+    assert mine is own.program(key) and mine is not evaluate.program(key)
+    assert evaluate.mj_model(cache=own) is own.model() and own.model() is not evaluate.mj_model()
+    assert evaluate.compilations(key, cache=own) == 0  # built, not compiled
+    assert pickle.loads(pickle.dumps(own)) is evaluate.DEFAULT_CACHE  # programs stay in their process
+    own.clear()
+    assert own.get(key) is None and evaluate.DEFAULT_CACHE.get(key) is not None
 
 
 def test_every_output_records_config_seed_backend_versions_and_command(tiny_sweep, tune_uninterrupted, tmp_path):

@@ -180,6 +180,8 @@ class FakeScored:
 
 
 class FakeEvaluate:
+    executor = None  # the tune's objective carries where its chunks run (None: this process)
+
     def __init__(self, scored):
         self.fake, self.specs = scored, []
 
@@ -239,7 +241,7 @@ def test_the_delay_margin_is_measured_for_the_finalists_only(monkeypatch):
     cfg.tune.validation.finalists = 2
     measured = []
 
-    def margins(cfg_, flats, spec, threshold, max_steps=None, nominal=False):
+    def margins(cfg_, flats, spec, threshold, max_steps=None, nominal=False, executor=None):
         assert nominal is False  # the config's delay_margin_on: validation_draws (the default)
         measured.append((len(flats), spec.seed, threshold))
         return [1.0, 5.0]  # the validation best falls at 2 ms, the second holds to 5 ms

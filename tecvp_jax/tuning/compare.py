@@ -156,12 +156,13 @@ def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_si
 
 def comparison(path: str, reference: str = "table3", slopes=None, batch_size: int | None = None,
                backend: str | None = None, perturbations: str | None = None, robot_path: str | None = None,
-               any_robot: bool = False) -> dict:
+               any_robot: bool = False, executor=None) -> dict:
     """The file's gains and the reference re-simulated side by side.
 
     Args:
       path, reference, slopes, batch_size, backend, perturbations, robot_path, any_robot: as for
         ``comparison_setup``.
+      executor: where the chunks run (default: a ``LocalExecutor``, this process).
 
     Returns:
       A JSON-ready dict: per slope group (tuning, held-out) the two gain sets' objectives, statuses and rollouts
@@ -185,7 +186,7 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
         if label == "held-out" and not any(ev.uses_slopes(s) for s in cfg.scenarios):
             continue
         evaluation = ev.evaluate(controller, cfg.scenarios, group_slopes, flats, cfg.batch_size,
-                                 backend=backend, perturbations=spec, robot_value=cfg.robot_value)
+                                 backend=backend, perturbations=spec, executor=executor, robot_value=cfg.robot_value)
         scored = scoring.Scored(cfg.with_slopes(group_slopes), flats, evaluation)
         entry = {"slopes": label, "slopes_deg": group_slopes,
                  "objective": [scoring.clean(scored.objective[0]), scoring.clean(scored.objective[1])],
@@ -286,7 +287,8 @@ def render(result: dict, markdown: bool) -> str:
 
 
 def run_compare(path, reference="table3", slopes=None, markdown=False, out=None, argv=None,
-                batch_size=None, backend=None, perturbations=None, robot_path=None, any_robot=False) -> str:
+                batch_size=None, backend=None, perturbations=None, robot_path=None, any_robot=False,
+                executor=None) -> str:
     """``tecvp compare``: the comparison's text, and with ``out`` its files.
 
     With ``out``: compare.json (with a provenance block), compare.md, compare.html and the folder's provenance record.
@@ -297,6 +299,8 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
       markdown: render Markdown instead of plain text.
       out: an output folder, or None.
       argv: the command line, for the provenance.
+      executor: where the chunks run (``executor.make``; default: a ``LocalExecutor``, this process); the caller
+        closes it.
 
     Returns:
       The rendered comparison.
@@ -304,7 +308,8 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
     Raises:
       CompareError: as ``comparison_setup``.
     """
-    result = comparison(path, reference, slopes, batch_size, backend, perturbations, robot_path, any_robot)
+    result = comparison(path, reference, slopes, batch_size, backend, perturbations, robot_path, any_robot,
+                        executor)
     text = render(result, markdown)
     if out is not None:
         from tecvp_jax.store import outputs, provenance
@@ -313,7 +318,7 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
         # the input is the gains file: its digest, and the seed of the run that made it
         result["provenance"] = provenance.record(provenance.file_digest(path), _read(path).get("seed"),
                                                  backend=result["backend"], argv=argv,
-                                                 executor=executor_lib.current().record(), robot=result["robot"])
+                                                 executor=executor_lib.record(executor), robot=result["robot"])
         provenance.write_folder_record(out, result["provenance"], list(OUTPUTS), gains_file=os.path.abspath(path))
         atomic_text(os.path.join(out, "compare.json"), json.dumps(result, indent=2) + "\n")
         atomic_text(os.path.join(out, "compare.md"), render(result, True))

@@ -4,9 +4,10 @@
 A chunk's gain sets are one array ``(batch, n)`` (``gain_space.GainLayout``) and its terrains one
 ``Terrain`` with a leading axis, so chunks of the same size reuse the compiled program; the last chunk is
 padded (with copies of its last rollout) to the same size instead of compiling a second program, and so is
-a run with fewer rollouts than ``batch_size``. Compiled
-programs are kept per process (``_PROGRAMS``), so a tuner's iterations and a test session's sweeps share
-them; ``compilations()`` reports how many distinct shapes each program compiled for.
+a run with fewer rollouts than ``batch_size``. Built programs and loaded models are kept in a ``ProgramCache``;
+every function that reads one takes ``cache=`` and uses ``DEFAULT_CACHE`` (the process's) without it, so a
+tuner's iterations and a test session's sweeps share their programs; ``compilations()`` reports how many
+distinct shapes each program compiled for.
 
 Every local device: on MJX a chunk is split over ``jax.devices()`` (``batch_sharding``: a 1-D mesh, a
 ``NamedSharding`` over the batch axis), so a node with N GPUs runs one chunk on all N; the chunk size is the
@@ -17,6 +18,7 @@ compiled shape. With one device nothing is placed: the program runs unsharded (`
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from typing import NamedTuple
@@ -30,10 +32,9 @@ from tecvp_jax.model import terrain as terrain_lib
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim import rollout, scenarios
 from tecvp_jax.store import program_cache
+from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 
-_PROGRAMS: dict = {}
-_MODEL = {}
 _COMPILE_CLOCK = {"seconds": 0.0, "listening": False}
 _COMPILE_EVENTS = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/jaxpr_to_mlir_module_duration",
                    "/jax/core/compile/backend_compile_duration")
@@ -58,23 +59,47 @@ def compile_seconds() -> float:
     return _COMPILE_CLOCK["seconds"]
 
 
-def mj_model(perturbations=None, robot_value=None):
-    """The MjModel of a robot, one per process, robot and heightfield (shared: do not modify it).
+def model_key(perturbations=None, robot_value=None) -> tuple:
+    """The name of a robot's model with or without rough ground, as ``ProgramCache`` keys it.
+
+    Args:
+      perturbations: a ``PerturbationSpec`` (the model has its heightfield when it perturbs the terrain), or None.
+      robot_value: a ``Robot`` (default: the paper's).
+
+    Returns:
+      ``(robot sha256, heightfield)``: the heightfield's sorted settings as text, or None without rough ground.
+    """
+    heightfield = None if perturbations is None else pert.heightfield_kwargs(perturbations)
+    return robot.resolve(robot_value).sha256, None if heightfield is None else repr(sorted(heightfield.items()))
+
+
+def load_model(perturbations=None, robot_value=None):
+    """A new MjModel of a robot, with its rough ground (a heightfield) when ``perturbations`` perturbs the terrain.
+
+    Args:
+      perturbations: a ``PerturbationSpec``, or None (no rough ground).
+      robot_value: a ``Robot`` (default: the paper's).
+
+    Returns:
+      A ``mujoco.MjModel`` of its own.
+    """
+    heightfield = None if perturbations is None else pert.heightfield_kwargs(perturbations)
+    return robot.load_mj_model(robot.resolve(robot_value), heightfield=heightfield)
+
+
+def mj_model(perturbations=None, robot_value=None, cache=None):
+    """The MjModel of a robot, one per cache, robot and heightfield (shared: do not modify it).
 
     Args:
       perturbations: a ``PerturbationSpec``; the model has its rough ground (a heightfield) when the spec
         perturbs the terrain. ``None``: no rough ground.
       robot_value: a ``Robot`` (default: the paper's).
+      cache: the ``ProgramCache`` that holds it (default ``DEFAULT_CACHE``).
 
     Returns:
       The cached ``mujoco.MjModel``.
     """
-    heightfield = None if perturbations is None else pert.heightfield_kwargs(perturbations)
-    robot_value = robot.resolve(robot_value)
-    key = (robot_value.sha256, None if heightfield is None else repr(sorted(heightfield.items())))
-    if key not in _MODEL:
-        _MODEL[key] = robot.load_mj_model(robot_value, heightfield=heightfield)
-    return _MODEL[key]
+    return _cache(cache).model(perturbations, robot_value)
 
 
 class ScenarioKey(NamedTuple):
@@ -206,14 +231,15 @@ def stack_terrains(terrains) -> terrain_lib.Terrain:
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *terrains)
 
 
-def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Program:
-    """The compiled-on-first-use batch program of one scenario on ``backend`` (shared within the process).
+def build_program(key: ScenarioKey, model, backend: str = "mjx", perturbations=None) -> Program:
+    """A new batch program of one scenario on ``backend``, not yet compiled (``program`` keeps one per cache).
 
-    Building it builds the model and scenario; compiling waits for the first call of ``Program.batched``
-    (one compilation per batch shape).
+    Building it builds the scenario; compiling waits for the first call of ``Program.batched`` (one
+    compilation per batch shape).
 
     Args:
       key: the scenario's key.
+      model: the key's robot's ``mujoco.MjModel``, with the rough ground of ``perturbations`` (``mj_model``).
       backend: ``mjx`` (one jitted, vmapped ``lax.scan`` over the whole horizon, its batch split over the
         local devices by ``batch_sharding``) or ``mujoco`` (C MuJoCo stepping the batch with the same JAX
         controller between steps, ``backend_mujoco``).
@@ -221,62 +247,146 @@ def program(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Progr
         argument. ``None``: the ideal robot.
 
     Returns:
-      The process's ``Program`` for ``(key, backend, perturbations)``.
+      The ``Program`` for ``(key, backend, perturbations)``.
     """
-    _start_compile_clock()
-    cache_key = (key, backend, perturbations)
-    if cache_key not in _PROGRAMS:
-        model = mj_model(perturbations, key.robot)
-        sc = build_scenario(key, model)
-        layout = gs.GainLayout(key.controller)
-        spots = None
-        if perturbations is not None:
-            spots = pert.start_contacts_xy(robot.contact_model(model, sc.setup.ramp_contacts),
-                                           rollout.initial_qpos(model, sc.setup.plan, sc.setup.robot))
-        if backend == "mujoco":
-            from tecvp_jax.sim import backend_mujoco
+    sc = build_scenario(key, model)
+    layout = gs.GainLayout(key.controller)
+    spots = None
+    if perturbations is not None:
+        spots = pert.start_contacts_xy(robot.contact_model(model, sc.setup.ramp_contacts),
+                                       rollout.initial_qpos(model, sc.setup.plan, sc.setup.robot))
+    if backend == "mujoco":
+        from tecvp_jax.sim import backend_mujoco
 
-            run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
-            unflatten = jax.jit(jax.vmap(layout.unflatten))
+        run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
+        unflatten = jax.jit(jax.vmap(layout.unflatten))
 
-            def batched(flat_gains, terrain, *draws, stop_fallen=False):
-                return run.run(unflatten(flat_gains), terrain, *draws, stop_fallen=stop_fallen)[0]
-        else:
-            run = rollout.make_rollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
+        def batched(flat_gains, terrain, *draws, stop_fallen=False):
+            return run.run(unflatten(flat_gains), terrain, *draws, stop_fallen=stop_fallen)[0]
+    else:
+        run = rollout.make_rollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
 
-            def run_flat(flat_gains, terrain, *draws):
-                metrics, _ = run.run(layout.unflatten(flat_gains), terrain, *draws)
-                return metrics
+        def run_flat(flat_gains, terrain, *draws):
+            metrics, _ = run.run(layout.unflatten(flat_gains), terrain, *draws)
+            return metrics
 
-            name = f"evaluate/mjx/{key.cache_name()}" + ("" if perturbations is None else f"/{perturbations!r}")
-            batched = program_cache.CachedProgram(jax.vmap(run_flat), name, batch_sharding())
-        _PROGRAMS[cache_key] = Program(key, sc, run, batched, layout, backend, perturbations, spots)
-    return _PROGRAMS[cache_key]
+        name = f"evaluate/mjx/{key.cache_name()}" + ("" if perturbations is None else f"/{perturbations!r}")
+        batched = program_cache.CachedProgram(jax.vmap(run_flat), name, batch_sharding())
+    return Program(key, sc, run, batched, layout, backend, perturbations, spots)
 
 
-def compilations_of_executor(key: ScenarioKey, backend: str = "mjx", perturbations=None, executor=None) -> int:
+def program_compilations(prog: Program | None) -> int:
+    """How many shapes a batch program has been compiled for (0 for ``None``: never built)."""
+    if prog is None:
+        return 0
+    return prog.rollout.compilations() if prog.backend == "mujoco" else prog.batched.compilations()
+
+
+class ProgramCache:
+    """The batch programs and MjModels built in one process, each once: a tuner's iterations, a sweep's chunks
+    and a test session share them through one cache (``DEFAULT_CACHE`` unless a caller passes its own).
+
+    Programs hold compiled code and MjModels, so they do not travel: a cache pickled to another process (a Ray
+    worker, ``executor.RayExecutor``) arrives as that process's ``DEFAULT_CACHE``.
+    """
+
+    def __init__(self):
+        self._programs: dict = {}  # (ScenarioKey, backend, PerturbationSpec or None) -> Program
+        self._models: dict = {}  # model_key -> mujoco.MjModel
+
+    def __reduce__(self):
+        return _default_cache, ()
+
+    def model(self, perturbations=None, robot_value=None):
+        """The MjModel of a robot with the rough ground of ``perturbations`` (``load_model``), loaded on first use.
+
+        Args:
+          perturbations: a ``PerturbationSpec``, or None (no rough ground).
+          robot_value: a ``Robot`` (default: the paper's).
+
+        Returns:
+          The cache's ``mujoco.MjModel`` (shared: do not modify it).
+        """
+        key = model_key(perturbations, robot_value)
+        if key not in self._models:
+            self._models[key] = load_model(perturbations, robot_value)
+        return self._models[key]
+
+    def program(self, key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Program:
+        """The batch program of one scenario on ``backend`` (``build_program``), built on first use.
+
+        Args:
+          key, backend, perturbations: the program, as for ``build_program``.
+
+        Returns:
+          The cache's ``Program`` for ``(key, backend, perturbations)``.
+        """
+        _start_compile_clock()
+        cache_key = (key, backend, perturbations)
+        if cache_key not in self._programs:
+            self._programs[cache_key] = build_program(key, self.model(perturbations, key.robot), backend,
+                                                      perturbations)
+        return self._programs[cache_key]
+
+    def get(self, key: ScenarioKey, backend: str = "mjx", perturbations=None) -> Program | None:
+        """The cache's program for ``(key, backend, perturbations)``, or None where it was never built."""
+        return self._programs.get((key, backend, perturbations))
+
+    def clear(self) -> None:
+        """Forget every program and model (later calls build them again)."""
+        self._programs.clear()
+        self._models.clear()
+
+
+DEFAULT_CACHE = ProgramCache()
+
+
+def _default_cache() -> ProgramCache:
+    """``DEFAULT_CACHE`` of the process that calls it (what a pickled ``ProgramCache`` becomes)."""
+    return DEFAULT_CACHE
+
+
+def _cache(cache: ProgramCache | None) -> ProgramCache:
+    return DEFAULT_CACHE if cache is None else cache
+
+
+def program(key: ScenarioKey, backend: str = "mjx", perturbations=None, cache=None) -> Program:
+    """The compiled-on-first-use batch program of one scenario on ``backend``, shared through ``cache``.
+
+    Building it builds the model and scenario; compiling waits for the first call of ``Program.batched``
+    (one compilation per batch shape).
+
+    Args:
+      key, backend, perturbations: the program, as for ``build_program``.
+      cache: the ``ProgramCache`` that keeps it (default ``DEFAULT_CACHE``: the process's).
+
+    Returns:
+      The cache's ``Program`` for ``(key, backend, perturbations)``.
+    """
+    return _cache(cache).program(key, backend, perturbations)
+
+
+def compilations_of_executor(key: ScenarioKey, backend: str = "mjx", perturbations=None, executor=None,
+                             cache=None) -> int:
     """How many shapes the scenario's batch program was compiled for where the chunks ran: in this process,
     or the most any worker of a Ray executor compiled (each builds its own programs).
 
     Args:
       key, backend, perturbations: the program, as for ``program``.
-      executor: the executor the chunks ran on (default ``executor.current()``).
+      executor: the executor the chunks ran on (default: a ``LocalExecutor``).
+      cache: this process's ``ProgramCache`` (default ``DEFAULT_CACHE``); a Ray worker reads its own default.
 
     Returns:
       The count (0 where the program was never built).
     """
-    from tecvp_jax.tuning import executor as executor_lib
-
-    executor = executor or executor_lib.current()
-    return max(executor.on_every_worker(compilations, key, backend, perturbations), default=0)
+    executor = executor_lib.or_local(executor)
+    return max(executor.on_every_worker(compilations, key, backend, perturbations, cache), default=0)
 
 
-def compilations(key: ScenarioKey, backend: str = "mjx", perturbations=None) -> int:
-    """How many shapes the scenario's batch program has been compiled for in this process."""
-    prog = _PROGRAMS.get((key, backend, perturbations))
-    if prog is None:
-        return 0
-    return prog.rollout.compilations() if backend == "mujoco" else prog.batched.compilations()
+def compilations(key: ScenarioKey, backend: str = "mjx", perturbations=None, cache=None) -> int:
+    """How many shapes the scenario's batch program has been compiled for in ``cache`` (default
+    ``DEFAULT_CACHE``: this process's)."""
+    return program_compilations(_cache(cache).get(key, backend, perturbations))
 
 
 def uses_slopes(spec: dict) -> bool:
@@ -440,18 +550,19 @@ class ChunkTask(NamedTuple):
     stop_fallen: bool = False  # mujoco backend: fallen rollouts stop being stepped (backend_mujoco.run)
 
 
-def run_chunk(task: ChunkTask) -> dict:
+def run_chunk(task: ChunkTask, cache=None) -> dict:
     """The metrics of one chunk, computed by its scenario's program in this process (built on first use).
 
     On MJX the rows are padded further to a multiple of this process's devices (``padded_batch_size``).
 
     Args:
       task: the chunk (its inputs already padded to the chunk size).
+      cache: the ``ProgramCache`` of the program (default ``DEFAULT_CACHE``: this process's).
 
     Returns:
       metric name -> (task.rows,) NumPy array: the chunk's own rows, padding dropped.
     """
-    prog = program(task.key, task.backend, task.perturbations)
+    prog = program(task.key, task.backend, task.perturbations, cache=cache)
     gains, terrain, draws = task.gains, task.terrain, task.draws
     size = padded_batch_size(len(gains)) if task.backend == "mjx" else len(gains)
     if size != len(gains):
@@ -466,10 +577,15 @@ def run_chunk(task: ChunkTask) -> dict:
     return {k: np.asarray(v)[:task.rows] for k, v in metrics.items()}
 
 
+def _chunk_runner(cache):
+    """``run_chunk`` on ``cache`` (itself where ``cache`` is None: the default cache of whichever process runs it)."""
+    return run_chunk if cache is None else functools.partial(run_chunk, cache=cache)
+
+
 def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np.ndarray, batch_size: int,
              progress: Progress | None = None, backend: str = "mjx", store=None, perturbations=None,
              executor=None, draw_spec=None, draw_offset: int = 0, robot_value=None, stop_fallen: bool = False,
-             pad: str = "batch") -> Evaluation:
+             pad: str = "batch", cache=None) -> Evaluation:
     """Run every gain set on every scenario and (for wheeled_slope) slope, and on each perturbation draw.
 
     Rollouts are in ``rollout_rows`` order and run in the chunks of ``chunk_plan``; the results are the same on
@@ -487,8 +603,8 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
         chunk run is saved to it as soon as it is done (a resumable sweep). None: nothing stored.
       perturbations: a ``PerturbationSpec``: each (gain set, scenario, slope) runs on ``samples`` draws.
         None: the ideal robot, one rollout each.
-      executor: where the chunks run (default ``executor.current()``: this process unless the command line
-        chose Ray).
+      executor: where the chunks run (an ``executor.LocalExecutor`` or ``RayExecutor``; default: a
+        ``LocalExecutor``, this process).
       draw_spec: other draws through the same compiled program (the same ranges, its own ``samples`` and
         ``seed``: a tuner's validation and test draws); default ``perturbations``.
       draw_offset: the draws are ``draw_offset .. draw_offset + samples - 1`` of ``draw_spec``'s seed
@@ -499,6 +615,8 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
       pad: how a chunk shorter than ``batch_size`` is padded: to ``batch_size`` (``batch``: one compiled shape
         per scenario) or to the next power of two (``power_of_two``: at most ceil(log2(batch_size)) + 1
         shapes, for runs of chunks of many sizes: a race's rungs).
+      cache: the ``ProgramCache`` of the programs (default ``DEFAULT_CACHE``); chunks that run in another process
+        (a Ray worker) use that process's default.
 
     Returns:
       The ``Evaluation`` of every rollout.
@@ -506,9 +624,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
     Raises:
       ExecutorError: on a Ray executor, a chunk or the cluster failed (``RayExecutor.map``).
     """
-    from tecvp_jax.tuning import executor as executor_lib
-
-    executor = executor or executor_lib.current()
+    executor = executor_lib.or_local(executor)
     flat_gains = np.asarray(flat_gains, np.float32)
     draw_spec = perturbations if draw_spec is None else draw_spec
     samples = 0 if perturbations is None else draw_spec.samples
@@ -538,7 +654,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
     def tasks():
         for s, c, chunk in todo:
             prog = program(scenario_key(controller, scenario_specs[s], robot_value), backend,
-                           perturbations)  # built, not compiled
+                           perturbations, cache=cache)  # built, not compiled
             padded = _pad_rows(chunk, _padded_size(len(chunk), batch_size, pad))  # one shape per scenario, or a few
             for i in padded:
                 if (s, rows[i][2]) not in terrains:
@@ -550,7 +666,7 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
                 prog.key, backend, perturbations, flat_gains[[rows[i][0] for i in padded]],
                 stack_terrains([terrains[(s, rows[i][2])] for i in padded]), draws, len(chunk), stop_fallen)
 
-    for (s, c, chunk, num_steps), metrics in executor.map(run_chunk, tasks()):
+    for (s, c, chunk, num_steps), metrics in executor.map(_chunk_runner(cache), tasks()):
         steps = len(chunk) * num_steps
         computed_rollouts += len(chunk)
         computed_env_steps += steps
@@ -569,21 +685,22 @@ def evaluate(controller: str, scenario_specs: list, slopes: list, flat_gains: np
 
 
 def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, batch_size: int,
-                  executor=None, stop_fallen: bool = False, pad: str = "batch") -> dict:
+                  executor=None, stop_fallen: bool = False, pad: str = "batch", cache=None) -> dict:
     """Run arbitrary rollouts through one scenario's program.
 
     Row i has gains ``flat_gains[i]``, terrain ``terrains[i]`` and, for a perturbed program, draw i of
     ``draws``. They run in chunks of ``batch_size`` (the last padded), so one compiled shape serves them all.
 
     Args:
-      prog: the scenario's program (``program``).
+      prog: the scenario's program (``program``, from ``cache``).
       flat_gains: (R, n) flat gain sets, run as float32.
       terrains: R ``Terrain`` values, one per row.
       draws: a batched ``Perturbation`` with leading axis R, for a perturbed program; ``None`` otherwise.
       batch_size: the most rows of a chunk.
-      executor: where the chunks run (default ``executor.current()``).
+      executor: where the chunks run (default: a ``LocalExecutor``, this process).
       stop_fallen: mujoco backend: fallen rollouts stop being stepped.
       pad: ``batch`` or ``power_of_two``, as for ``evaluate``.
+      cache: the ``ProgramCache`` that holds ``prog`` (default ``DEFAULT_CACHE``), as for ``evaluate``.
 
     Returns:
       metric name -> (R,) NumPy array, rows in order.
@@ -591,9 +708,7 @@ def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, 
     Raises:
       ExecutorError: on a Ray executor, a chunk or the cluster failed (``RayExecutor.map``).
     """
-    from tecvp_jax.tuning import executor as executor_lib
-
-    executor = executor or executor_lib.current()
+    executor = executor_lib.or_local(executor)
     flat_gains = np.asarray(flat_gains, np.float32)
     total = len(flat_gains)
 
@@ -606,7 +721,7 @@ def evaluate_rows(prog: Program, flat_gains: np.ndarray, terrains: list, draws, 
                                    stack_terrains([terrains[i] for i in padded]), chunk_draws, len(rows),
                                    stop_fallen)
 
-    parts = dict(executor.map(run_chunk, tasks()))
+    parts = dict(executor.map(_chunk_runner(cache), tasks()))
     out: dict = {}
     for start in sorted(parts):
         for k, v in parts[start].items():

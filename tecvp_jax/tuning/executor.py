@@ -8,10 +8,11 @@ from the same inputs by the same compiled program wherever it runs, so a sweep's
 the executor (tested byte for byte). The driver alone writes chunks (``chunk_store``), reports progress and
 writes outputs.
 
-The executor in use is process-wide (``current``; set for a block with ``using``), the way a JAX device
-context is: the command line opens one for the run and every evaluation inside it, sweep, tune, compare or
-robustness, goes through it. ``import tecvp_jax.tuning.executor`` does not import Ray; only
-``make("ray", ...)`` does, after checking that it is installed (one line saying how to install it).
+An executor is an object passed down explicitly: the command line makes one for the run (``make``) and hands
+it to the sweep, tune, compare or robustness entry point, which passes it to every evaluation it makes; where
+none is passed, the chunks run in this process (``or_local``). The command line closes it when the run ends.
+``import tecvp_jax.tuning.executor`` does not import Ray; only ``make("ray", ...)`` does, after checking that it
+is installed (one line saying how to install it).
 
 On Ray, long-lived worker actors (``ChunkWorker``, ``cpus_per_worker`` CPUs each, as many as the cluster's
 CPUs allow) each build a scenario's program once (``evaluate.program``, from the program and compilation
@@ -29,7 +30,6 @@ the driver is refused (its results could differ).
 from __future__ import annotations
 
 import collections
-import contextlib
 import importlib.util
 import os
 import socket
@@ -77,30 +77,28 @@ class LocalExecutor:
         pass
 
 
-_CURRENT = [LocalExecutor()]
-
-
-def current():
-    """The executor evaluations use now (``LocalExecutor`` unless a ``using`` block says otherwise)."""
-    return _CURRENT[-1]
-
-
-@contextlib.contextmanager
-def using(executor):
-    """Run the block's evaluations on ``executor``; it is closed when the block ends.
+def or_local(executor):
+    """The executor to run on: ``executor``, or a new ``LocalExecutor`` where it is None.
 
     Args:
-      executor: a ``LocalExecutor`` or ``RayExecutor``; ``current()`` returns it inside the block.
+      executor: a ``LocalExecutor``, a ``RayExecutor`` or None.
 
-    Yields:
-      ``executor``.
+    Returns:
+      ``executor``, or a ``LocalExecutor`` (this process) for None.
     """
-    _CURRENT.append(executor)
-    try:
-        yield executor
-    finally:
-        _CURRENT.pop()
-        executor.close()
+    return LocalExecutor() if executor is None else executor
+
+
+def record(executor) -> dict | None:
+    """What provenance records of where the chunks ran (``provenance.record``'s ``executor``).
+
+    Args:
+      executor: a ``LocalExecutor``, a ``RayExecutor`` or None (this process).
+
+    Returns:
+      ``executor.record()``; None for a local run.
+    """
+    return or_local(executor).record()
 
 
 def ray_available() -> bool:

@@ -32,6 +32,7 @@ from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.simulate import to_python as clean
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import html_reports, replay, risk
 from tecvp_jax.tuning import objective as obj
@@ -199,7 +200,7 @@ def _stats(values, alpha, smaller_is_worse=False):
     return {"mean": float(np.mean(values)), "cvar": sign * risk.cvar(signed, alpha), "worst": sign * float(np.max(signed))}
 
 
-def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS_SAMPLES) -> dict:
+def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS_SAMPLES, executor=None) -> dict:
     """Every part of the module's list for one gain set; the ``robustness.json`` document (without provenance).
 
     Args:
@@ -208,6 +209,7 @@ def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS
       cfg: the run's config (``load_setup``).
       gains: the gain set (the ``cfg.controller``'s gains).
       axis_samples: draws per key of the one-at-a-time part (``axis_specs``).
+      executor: where the chunks run (default: a ``LocalExecutor``, this process).
 
     Returns:
       The document (schema ``tecvp-robustness/1``): success rate and status counts over the draws, failing draws,
@@ -238,14 +240,14 @@ def run(gains_path: str, cfg: config_lib.Config, gains, axis_samples: int = AXIS
                 rows += [("axis", (key, d), flat, _in_shape(pert.draw(one, d, spots), one, wide)) for d in range(one.samples)]
             draws = pert.as_batch([r[3] for r in rows])
             metrics = ev.evaluate_rows(prog, np.stack([r[2] for r in rows]), [terrain] * len(rows), draws,
-                                       cfg.batch_size)
+                                       cfg.batch_size, executor=executor)
             objective = np.asarray(obj.objective_terms(metrics, cfg.objective.as_spec())["total"], np.float64)
             for i, (part, label, _, _) in enumerate(rows):
                 parts[part].append({"scenario": s, "slope_deg": float(slope), "label": label,
                                     "status": int(metrics["status"][i]), "objective": float(objective[i]),
                                     **{k: float(metrics[k][i]) for k in REPORTED_METRICS if k in metrics}})
         name = scen.name + (f"/{scen.variant}" if scen.variant else "")
-        compilations[name] = ev.compilations_of_executor(prog.key, cfg.backend, wide)
+        compilations[name] = ev.compilations_of_executor(prog.key, cfg.backend, wide, executor)
     return _summarise(cfg, spec, axes, parts, flat, layout, alpha, compilations, gains_path)
 
 
@@ -564,7 +566,7 @@ def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
 
 
 def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Config, sha: str, argv=None,
-                    axis_samples: int = AXIS_SAMPLES) -> list[dict]:
+                    axis_samples: int = AXIS_SAMPLES, executor=None) -> list[dict]:
     """``run`` on every (path, gains) of ``files``: the documents, each with its ``label`` and a provenance block.
 
     The provenance holds the config's sha256 and seed, and the gains file's sha256 or, for a named set, its
@@ -577,20 +579,21 @@ def run_gains_files(files: list[tuple], labels: list[str], cfg: config_lib.Confi
       sha: the config's sha256.
       argv: the command line, for the provenance.
       axis_samples: draws per key of the one-at-a-time part.
+      executor: where the chunks run (``executor.make``; default: a ``LocalExecutor``, this process); the caller
+        closes it.
 
     Returns:
       The documents, in the order of ``files``.
     """
     from tecvp_jax.store import provenance
     from tecvp_jax.store.gains_io import gains_to_dict
-    from tecvp_jax.tuning import executor as executor_lib
 
     docs = []
     for (path, gains), label in zip(files, labels):
-        doc = run(path, cfg, gains, axis_samples)
+        doc = run(path, cfg, gains, axis_samples, executor)
         doc["label"] = label
         doc["provenance"] = provenance.record(sha, cfg.perturbation_spec.seed, backend=cfg.backend, argv=argv,
-                                              executor=executor_lib.current().record(), robot=cfg.robot_value)
+                                              executor=executor_lib.record(executor), robot=cfg.robot_value)
         doc["provenance"]["gains_sha256"] = (provenance.file_digest(path) if os.path.exists(path) else
                                              provenance.digest(gains_to_dict(gains)))
         docs.append(doc)

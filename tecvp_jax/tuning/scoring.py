@@ -16,7 +16,6 @@ from tecvp_jax.sim.simulate import to_python as clean  # JSON-ready scalar: NaN 
 from tecvp_jax.store import provenance
 from tecvp_jax.store.gains_io import SCHEMA, gains_to_dict
 from tecvp_jax.tuning import evaluate as ev
-from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning import risk
 from tecvp_jax.tuning.config import Config
@@ -226,8 +225,7 @@ def gains_document(cfg: Config, flat: np.ndarray, scored: Scored, g: int, sha: s
       perturbations, per-rollout metrics, scenarios, slopes [deg] and provenance fields.
     """
     gains = cfg.space.layout.unflatten(np.asarray(flat, np.float64))
-    prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv, executor=executor_lib.current().record(),
-                             robot=cfg.robot_value)
+    prov = provenance.record(sha, seed, backend=cfg.backend, argv=argv, robot=cfg.robot_value)
     return {
         "schema": SCHEMA,
         **gains_to_dict(gains),

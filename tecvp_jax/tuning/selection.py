@@ -152,7 +152,7 @@ def shortfalls(c: config.Constraints, values: dict) -> dict:
 
 
 def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps: int | None = None,
-                  nominal: bool = False) -> list:
+                  nominal: bool = False, executor=None) -> list:
     """The delay margin [ms] of each gain row on the draws of ``draw_spec``.
 
     It uses the machinery of ``tecvp robustness`` (its program with the latency range widened to
@@ -169,6 +169,7 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
       max_steps: the largest k searched (at most ``MAX_DELAY_STEPS``); None: ``MAX_DELAY_STEPS``.
       nominal: the nominal robot instead of the draws, and every scenario and slope must end ok (``threshold``
         unused): ``tecvp robustness``'s delay margin.
+      executor: where the chunks run (default: a ``LocalExecutor``, this process).
 
     Returns:
       G margins in ms, each a float or None.
@@ -179,7 +180,7 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
     step_ms = 1e3 * float(ev.mj_model(wide, cfg.robot_value).opt.timestep)
     last = robustness.MAX_DELAY_STEPS if max_steps is None else min(max_steps, robustness.MAX_DELAY_STEPS)
     if nominal:  # every delay of every row at once: a few full chunks instead of many small ones
-        scans = nominal_delay_scan(cfg, np.atleast_2d(flats), last)
+        scans = nominal_delay_scan(cfg, np.atleast_2d(flats), last, executor)
         return [None if any(k is None for k in scan) else min(scan) * step_ms for scan in scans]
     setups = []
     for scen in cfg.scenarios:
@@ -194,7 +195,7 @@ def delay_margins(cfg, flats: np.ndarray, draw_spec, threshold: float, max_steps
             rows = [(g, terrain, p._replace(latency_steps=np.asarray(k))) for terrain in terrains for g in alive
                     for p in base]
             metrics = ev.evaluate_rows(prog, flats[[g for g, _, _ in rows]], [t for _, t, _ in rows],
-                                       pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
+                                       pert.as_batch([p for _, _, p in rows]), cfg.batch_size, executor=executor,
                                        stop_fallen=cfg.early_stop, pad=chunk_padding(cfg))
             for (g, _, _), status in zip(rows, metrics["status"]):
                 ok[g].append(int(status) == 0)
@@ -232,7 +233,7 @@ def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
 
     Args:
       cfg: the tune's config.
-      evaluate: the tune's objective (``tune._Objective``).
+      evaluate: the tune's objective (``tune._Objective``); the delay margins run on its ``executor``.
       phases: name -> ``Phase``.
       order: the phases whose candidates compete, in order.
       note: ``note(text)`` progress callback, or None.
@@ -272,7 +273,8 @@ def select(cfg, evaluate, phases: dict, order: list, note=None) -> Selection:
         step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
         cap = int(round(t.validation.max_delay_ms / step_ms))
         for g, margin in zip(finalists, delay_margins(cfg, flats[list(finalists)], spec, threshold, cap,
-                                                      nominal=c.delay_margin_on == "nominal")):
+                                                      nominal=c.delay_margin_on == "nominal",
+                                                      executor=evaluate.executor)):
             values[g]["delay_margin_ms"] = margin
         seconds["margins_s"] = time.perf_counter() - started
     violation = np.array([sum(shortfalls(c, v).values()) for v in values])
@@ -312,10 +314,10 @@ class TestVerdict(NamedTuple):
     sentence: str
 
 
-def _wide_program_ok(cfg, flats: np.ndarray, draws_of) -> list:
+def _wide_program_ok(cfg, flats: np.ndarray, draws_of, executor=None) -> list:
     """Per scenario entry: (slopes, G, D) bool, whether each gain row of ``flats`` (G, n) ends ok on each slope
     with each of the D draws ``draws_of(program)`` (``Perturbation``s) gives, run through ``tecvp robustness``'s
-    wide-latency program (every slope, row and draw of a scenario in one call)."""
+    wide-latency program (every slope, row and draw of a scenario in one call) on ``executor`` (None: local)."""
     from tecvp_jax.tuning import robustness
 
     wide = robustness.search_spec(cfg.perturbation_spec)
@@ -326,13 +328,13 @@ def _wide_program_ok(cfg, flats: np.ndarray, draws_of) -> list:
         slopes = cfg.slopes_deg if ev.uses_slopes(scen) else [0.0]
         rows = [(ev.terrain_for(prog, slope), g, p) for slope in slopes for g in range(len(flats)) for p in draws]
         metrics = ev.evaluate_rows(prog, flats[[g for _, g, _ in rows]], [t for t, _, _ in rows],
-                                   pert.as_batch([p for _, _, p in rows]), cfg.batch_size,
+                                   pert.as_batch([p for _, _, p in rows]), cfg.batch_size, executor=executor,
                                    stop_fallen=cfg.early_stop, pad=chunk_padding(cfg))
         out.append(np.asarray(metrics["status"]).reshape(len(slopes), len(flats), len(draws)) == 0)
     return out
 
 
-def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
+def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int, executor=None) -> list:
     """Per gain row, per scenario: the draws of ``draw_spec`` that end ok with their control delay set to ``steps``.
 
     Scenarios are entry x slope, in ``Scored`` order; the runs use ``tecvp robustness``'s wide-latency program.
@@ -342,6 +344,7 @@ def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
       flats: (G, n) full flat gain rows.
       draw_spec: the draws (a ``PerturbationSpec``).
       steps: the control delay [physics time steps].
+      executor: where the chunks run (default: a ``LocalExecutor``, this process).
 
     Returns:
       G lists of (ok count, draws) per scenario.
@@ -349,14 +352,14 @@ def delay_rows_ok(cfg, flats: np.ndarray, draw_spec, steps: int) -> list:
     out = [[] for _ in flats]
     for ok in _wide_program_ok(cfg, flats, lambda prog: [
             pert.draw(draw_spec, d, prog.start_contacts_xy)._replace(latency_steps=np.asarray(steps))
-            for d in range(draw_spec.samples)]):
+            for d in range(draw_spec.samples)], executor):
         for j in range(ok.shape[0]):
             for g in range(len(flats)):
                 out[g].append((int(ok[j, g].sum()), draw_spec.samples))
     return out
 
 
-def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
+def nominal_delay_scan(cfg, flat: np.ndarray, steps: int, executor=None) -> list:
     """Per scenario: the nominal robot's delay margin [steps] of a gain row, searched up to ``steps``.
 
     The margin is the largest k such that every delay 0..k ends ok (None: not even 0). Scenarios are entry x slope
@@ -366,6 +369,7 @@ def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
       cfg: a validated config.
       flat: (n,) one full flat gain row, or (G, n) several.
       steps: the largest delay searched [steps].
+      executor: where the chunks run (default: a ``LocalExecutor``, this process).
 
     Returns:
       A list of margins per scenario (int or None) for (n,); a list of G such lists for (G, n).
@@ -376,7 +380,7 @@ def nominal_delay_scan(cfg, flat: np.ndarray, steps: int) -> list:
     nominal = pert.nominal_draw(robustness.search_spec(cfg.perturbation_spec))
     delays = [nominal._replace(latency_steps=np.asarray(k)) for k in range(steps + 1)]
     out = [[] for _ in flats]
-    for ok in _wide_program_ok(cfg, flats, lambda prog: delays):
+    for ok in _wide_program_ok(cfg, flats, lambda prog: delays, executor):
         for j in range(ok.shape[0]):
             for g in range(len(flats)):
                 failing = np.flatnonzero(~ok[j, g])

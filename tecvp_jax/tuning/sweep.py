@@ -96,13 +96,14 @@ def manifest(cfg: Config, sha: str) -> dict:
             "robot_sha256": cfg.robot_value.sha256}
 
 
-def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> SweepRun:
+def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None, executor=None) -> SweepRun:
     """Sample the gain sets, add the reference, and evaluate every rollout.
 
     Args:
       cfg: a validated config.
       show_progress: print progress.
       store: a ``chunk_store.ChunkFolder`` that chunks are saved to and read back from, or None.
+      executor: where the chunks run (``executor.make``; default: a ``LocalExecutor``, this process).
 
     Returns:
       The ``SweepRun`` (with its ``ValidationRun`` when the config has a ``validation:`` section); times in seconds.
@@ -117,18 +118,19 @@ def evaluate_sweep(cfg: Config, show_progress: bool = True, store=None) -> Sweep
     start = time.perf_counter()
     evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, all_flat, cfg.batch_size,
                              progress, backend=cfg.backend, store=store, perturbations=cfg.perturbation_spec,
-                             robot_value=cfg.robot_value, stop_fallen=cfg.early_stop)
+                             executor=executor, robot_value=cfg.robot_value, stop_fallen=cfg.early_stop)
     compile_s = ev.compile_seconds() - compile_before
-    executor = executor_lib.current()
+    executor = executor_lib.or_local(executor)
     if executor.kind != "local":  # its workers compiled (each its own, side by side): the longest of them
         compile_s += max(executor.on_every_worker(ev.compile_seconds), default=0.0)
     wall = time.perf_counter() - start
-    validation = None if cfg.validation is None else evaluate_validation(cfg, all_flat, evaluation, show_progress)
+    validation = None if cfg.validation is None else evaluate_validation(cfg, all_flat, evaluation, show_progress,
+                                                                         executor)
     return SweepRun(values, all_flat, evaluation, wall, compile_s, validation)
 
 
-def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, show_progress: bool = True
-                        ) -> ValidationRun:
+def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, show_progress: bool = True,
+                        executor=None) -> ValidationRun:
     """Rank the sweep, then run its top ``validation.top_k`` gain sets and the reference on the validation draws.
 
     The validation draws are ``cfg.validation_spec``: the same ranges, ``validation.samples`` draws of
@@ -139,6 +141,7 @@ def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, sh
       all_flat: (N + 1, n) the sweep's full flat gains, the reference last.
       evaluation: the sweep's ``Evaluation`` of ``all_flat``.
       show_progress: print progress.
+      executor: where the chunks run (default: a ``LocalExecutor``).
 
     Returns:
       The ``ValidationRun``.
@@ -151,7 +154,7 @@ def evaluate_validation(cfg, all_flat: np.ndarray, evaluation: ev.Evaluation, sh
     progress = ev.Progress(len(rows), f"validation {cfg.name}", enabled=show_progress)
     start = time.perf_counter()
     result = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flats, cfg.batch_size, progress,
-                         backend=cfg.backend, perturbations=spec, robot_value=cfg.robot_value,
+                         backend=cfg.backend, perturbations=spec, executor=executor, robot_value=cfg.robot_value,
                          stop_fallen=cfg.early_stop)
     return ValidationRun(np.asarray(top, np.int64), flats, result, time.perf_counter() - start)
 
@@ -161,7 +164,8 @@ def _samples(cfg) -> int:
     return 0 if spec is None else spec.samples
 
 
-def run_sweep(cfg: Config, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None) -> dict:
+def run_sweep(cfg: Config, sha: str, out_dir: str, show_progress: bool = True, argv=None, store=None,
+              executor=None) -> dict:
     """Evaluate, rank and write every output into ``out_dir`` (created if missing).
 
     Args:
@@ -171,19 +175,21 @@ def run_sweep(cfg: Config, sha: str, out_dir: str, show_progress: bool = True, a
       show_progress: print progress.
       argv: the command line, for the provenance.
       store: a ``chunk_store.ChunkFolder`` for a resumable run, or None.
+      executor: where the chunks run (``executor.make``; default: a ``LocalExecutor``, this process); the caller
+        closes it.
 
     Returns:
       The summary (summary.json's document).
     """
     os.makedirs(out_dir, exist_ok=True)
-    return write_sweep(cfg, sha, out_dir, evaluate_sweep(cfg, show_progress, store), argv)
+    return write_sweep(cfg, sha, out_dir, evaluate_sweep(cfg, show_progress, store, executor), argv, executor)
 
 
 # fields of summary.json that describe the run, not its results: they differ between two runs of one sweep
 RUN_FIELDS = ("wall_time_s", "compile_time_s", "rollouts_per_s", "env_steps_per_s", "resumed_chunks")
 
 
-def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -> dict:
+def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None, executor=None) -> dict:
     """Rank the evaluated gain sets and write results.csv, summary.json, best_gains.json, report.md and the plots.
 
     With validation also validation.csv, and best_gains.json holds the validated best. Every file goes into
@@ -195,6 +201,8 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
       out_dir: an existing output folder.
       run: the ``SweepRun``.
       argv: the command line, for the provenance.
+      executor: the executor the run's chunks ran on (its compilations and provenance); default: a
+        ``LocalExecutor``.
 
     Returns:
       The summary (summary.json's document, schema ``tecvp-sweep-summary/1``).
@@ -210,13 +218,13 @@ def write_sweep(cfg: Config, sha: str, out_dir: str, run: SweepRun, argv=None) -
     ranks[n] = 0  # the reference row is not ranked
     keys = [ev.scenario_key(cfg.controller, s, cfg.robot_value) for s in cfg.scenarios]
     compilations = {f"{k.name}" + (f"/{k.variant}" if k.variant else ""):
-                    ev.compilations_of_executor(k, cfg.backend, cfg.perturbation_spec) for k in keys}
+                    ev.compilations_of_executor(k, cfg.backend, cfg.perturbation_spec, executor) for k in keys}
     best = int(order[0])
     validated = None if run.validation is None else Validated(cfg, run.validation, scored, ranks)
     if validated is not None:
         best = int(validated.ids[validated.order[0]])
     prov = provenance.record(sha, cfg.sampler.seed, backend=cfg.backend, argv=argv,
-                             executor=executor_lib.current().record(), robot=cfg.robot_value)
+                             executor=executor_lib.record(executor), robot=cfg.robot_value)
     status_counts = {name: int(np.sum(scored.status[:n] == i)) for i, name in enumerate(obj.STATUSES)}
     rollout_status_counts = {name: int(np.sum(scored.rollout_status[evaluation.gain_set < n] == i))
                              for i, name in enumerate(obj.STATUSES)}

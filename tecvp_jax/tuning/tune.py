@@ -194,10 +194,13 @@ class _Objective:
 
     Args:
       cfg: a validated config with a ``tune:`` section, its space the tuning space (``tuning_space``).
+      executor: where its chunks run (default: a ``LocalExecutor``, this process); also the attribute
+        ``executor``, which the tune's selection and final evaluation run on.
     """
 
-    def __init__(self, cfg):
+    def __init__(self, cfg, executor=None):
         self.cfg = cfg
+        self.executor = executor_lib.or_local(executor)
         self.space: gs.GainSpace = cfg.space
         spec = cfg.tuning_perturbation_spec
         self.bound_steps = config.delay_bound_steps(cfg)  # tune.at_delay_bound: the delay it tunes at, else None
@@ -218,7 +221,7 @@ class _Objective:
         spec = cfg.tuning_perturbation_spec
         at_bound = pert.make_spec(1, spec.seed, {"latency_steps": self.bound_steps})  # every other key nominal
         e = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
-                        perturbations=spec, draw_spec=at_bound, robot_value=cfg.robot_value,
+                        perturbations=spec, executor=self.executor, draw_spec=at_bound, robot_value=cfg.robot_value,
                         stop_fallen=cfg.early_stop, pad="power_of_two")
         return e._replace(draw=np.full_like(e.draw, BOUND_DRAW))
 
@@ -343,8 +346,9 @@ class _Objective:
         """
         cfg = self.cfg
         return ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
-                           perturbations=cfg.tuning_perturbation_spec, draw_spec=draw_spec, draw_offset=draw_offset,
-                           robot_value=cfg.robot_value, stop_fallen=cfg.early_stop, pad="power_of_two")
+                           perturbations=cfg.tuning_perturbation_spec, executor=self.executor, draw_spec=draw_spec,
+                           draw_offset=draw_offset, robot_value=cfg.robot_value, stop_fallen=cfg.early_stop,
+                           pad="power_of_two")
 
     def scored(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None, slopes=None) -> scoring.Scored:
         """``Scored`` of full flat gain rows on the tuning draws or on the draws of ``draw_spec``.
@@ -370,8 +374,9 @@ class _Objective:
             rank[order] = np.arange(len(order))
             return scoring.Scored(cfg, flat, ev.repeated(once, rank[sources.reshape(-1)]))
         evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size,
-                                 backend=cfg.backend, perturbations=cfg.tuning_perturbation_spec, draw_spec=draw_spec,
-                                 draw_offset=draw_offset, robot_value=cfg.robot_value, stop_fallen=cfg.early_stop)
+                                 backend=cfg.backend, perturbations=cfg.tuning_perturbation_spec,
+                                 executor=self.executor, draw_spec=draw_spec, draw_offset=draw_offset,
+                                 robot_value=cfg.robot_value, stop_fallen=cfg.early_stop)
         return scoring.Scored(cfg, flat, evaluation)
 
 
@@ -590,7 +595,7 @@ def autodiff_iteration(phase: Phase, program, optimizer, space: gs.GainSpace, ro
 
 
 def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
-             on_iteration=None, overwrite: bool = False) -> dict:
+             on_iteration=None, overwrite: bool = False, executor=None) -> dict:
     """Run (or resume) the tuning of ``cfg`` into folder ``out``.
 
     Args:
@@ -604,6 +609,8 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
         interrupt a run).
       overwrite: a new run into a folder of an earlier one: its files (all of them written by tecvp,
         ``store.outputs``) are deleted first.
+      executor: where the chunks run (``executor.make``; default: a ``LocalExecutor``, this process); the caller
+        closes it.
 
     Returns:
       ``tune_result``'s summary of the run.
@@ -632,7 +639,7 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
     meta, arrays = load_checkpoint(out, ckpt_key) if resume else (None, None)
     saved = set(meta["phases"]) if meta else set()
     os.makedirs(out, exist_ok=True)
-    evaluate = _Objective(cfg)
+    evaluate = _Objective(cfg, executor)
     theta0 = start_theta(cfg)
     wall_start = time.perf_counter()
     compile_before = ev.compile_seconds()
@@ -651,7 +658,7 @@ def run_tune(cfg: config.Config, sha: str, out: str, resume: bool = False, show_
                         if name in saved else Phase(name, fresh, 0, (), False, empty_pool(space.ndim)))
         if not phases[name].finished:
             sub = stage_config(cfg, stage)
-            phases[name] = screen_phase(phases[name], sub, _Objective(sub), theta0, pool_size,
+            phases[name] = screen_phase(phases[name], sub, _Objective(sub, evaluate.executor), theta0, pool_size,
                                         stage_thetas(cfg, stage, theta0), stage_draw_offset(cfg, k), name, stage)
             save_checkpoint(out, ckpt_key, phases)
             h = phases[name].history[-1]
@@ -832,7 +839,7 @@ def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, eval
       cfg: the tune's config.
       theta0: (d,) the start's theta.
       selection: the exported candidate.
-      evaluate: the tune's objective.
+      evaluate: the tune's objective (its ``executor`` runs the delay checks too).
       note: ``note(text)`` progress callback, or None.
 
     Returns:
@@ -856,10 +863,10 @@ def final_run(cfg: config.Config, theta0: np.ndarray, selection: Selection, eval
         c, delay = t.constraints, None
         step_ms = 1e3 * float(ev.mj_model(cfg.perturbation_spec, cfg.robot_value).opt.timestep)
         if c.min_delay_margin_ms is not None and c.delay_margin_on == "nominal":
-            delay = nominal_delay_scan(cfg, flats[0], int(round(c.min_delay_margin_ms / step_ms)))
+            delay = nominal_delay_scan(cfg, flats[0], int(round(c.min_delay_margin_ms / step_ms)), evaluate.executor)
         elif c.min_delay_margin_ms is not None:
             delay = delay_rows_ok(cfg, flats[:1], draw_spec_of(cfg, t.test),
-                                  int(round(c.min_delay_margin_ms / step_ms)))[0]
+                                  int(round(c.min_delay_margin_ms / step_ms)), evaluate.executor)[0]
         verdict = test_verdict(cfg, test, delay, step_ms)
     return FinalRun(flats, scored, held, test, final_s, time.perf_counter() - started, verdict)
 
@@ -1005,7 +1012,7 @@ def _write_outputs(cfg, sha, out, phases, order, theta0, selection: Selection, e
     atomic_text(os.path.join(out, "report.md"), report)
     histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, cfg.tune.seed, backend=cfg.backend, argv=argv,
-                             executor=executor_lib.current().record(), robot=cfg.robot_value)
+                             executor=executor_lib.record(evaluate.executor), robot=cfg.robot_value)
     written = ["best_gains.json", *histories, *population, *pictures, "report.md", html_reports.REPORT, CHECKPOINT]
     provenance.write_folder_record(out, prov, written, config=cfg.name)
     html_reports.write(out, "tune")  # from the files above, the provenance record among them
