@@ -194,11 +194,14 @@ class _Objective:
 
     Args:
       exp: the experiment with a ``tune:`` section, its space the tuning space (``tuning_space``).
+      executor: where its chunks run (default: a ``LocalExecutor``, this process); also the attribute
+        ``executor``, which the tune's selection and final evaluation run on.
     """
 
-    def __init__(self, exp):
+    def __init__(self, exp, executor=None):
         cfg = exp.config
         self.exp = exp
+        self.executor = executor_lib.or_local(executor)
         self.space: gs.GainSpace = exp.space
         spec = exp.tuning_perturbation_spec
         self.bound_steps = experiment.delay_bound_steps(exp)  # tune.at_delay_bound: the delay it tunes at, else None
@@ -220,7 +223,7 @@ class _Objective:
         spec = exp.tuning_perturbation_spec
         at_bound = pert.make_spec(1, spec.seed, {"latency_steps": self.bound_steps})  # every other key nominal
         e = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
-                        perturbations=spec, draw_spec=at_bound, robot_value=exp.robot_value,
+                        perturbations=spec, executor=self.executor, draw_spec=at_bound, robot_value=exp.robot_value,
                         stop_fallen=cfg.early_stop, pad="power_of_two")
         return e._replace(draw=np.full_like(e.draw, BOUND_DRAW))
 
@@ -347,8 +350,9 @@ class _Objective:
         exp = self.exp
         cfg = exp.config
         return ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size, backend=cfg.backend,
-                           perturbations=exp.tuning_perturbation_spec, draw_spec=draw_spec, draw_offset=draw_offset,
-                           robot_value=exp.robot_value, stop_fallen=cfg.early_stop, pad="power_of_two")
+                           perturbations=exp.tuning_perturbation_spec, executor=self.executor, draw_spec=draw_spec,
+                           draw_offset=draw_offset, robot_value=exp.robot_value, stop_fallen=cfg.early_stop,
+                           pad="power_of_two")
 
     def scored(self, flat: np.ndarray, draw_offset: int = 0, draw_spec=None, slopes=None) -> scoring.Scored:
         """``Scored`` of full flat gain rows on the tuning draws or on the draws of ``draw_spec``.
@@ -375,8 +379,9 @@ class _Objective:
             rank[order] = np.arange(len(order))
             return scoring.Scored(exp, flat, ev.repeated(once, rank[sources.reshape(-1)]))
         evaluation = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, cfg.batch_size,
-                                 backend=cfg.backend, perturbations=exp.tuning_perturbation_spec, draw_spec=draw_spec,
-                                 draw_offset=draw_offset, robot_value=exp.robot_value, stop_fallen=cfg.early_stop)
+                                 backend=cfg.backend, perturbations=exp.tuning_perturbation_spec,
+                                 executor=self.executor, draw_spec=draw_spec, draw_offset=draw_offset,
+                                 robot_value=exp.robot_value, stop_fallen=cfg.early_stop)
         return scoring.Scored(exp, flat, evaluation)
 
 
@@ -601,7 +606,7 @@ def autodiff_iteration(phase: Phase, program, optimizer, space: gs.GainSpace, ro
 
 
 def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
-             on_iteration=None, overwrite: bool = False) -> dict:
+             on_iteration=None, overwrite: bool = False, executor=None) -> dict:
     """Run (or resume) the tuning of ``exp`` into folder ``out``.
 
     Args:
@@ -615,6 +620,8 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
         interrupt a run).
       overwrite: a new run into a folder of an earlier one: its files (all of them written by tecvp,
         ``store.outputs``) are deleted first.
+      executor: where the chunks run (``executor.make``; default: a ``LocalExecutor``, this process); the caller
+        closes it.
 
     Returns:
       ``tune_result``'s summary of the run.
@@ -644,7 +651,7 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
     meta, arrays = load_checkpoint(out, ckpt_key) if resume else (None, None)
     saved = set(meta["phases"]) if meta else set()
     os.makedirs(out, exist_ok=True)
-    evaluate = _Objective(exp)
+    evaluate = _Objective(exp, executor)
     theta0 = start_theta(exp)
     wall_start = time.perf_counter()
     compile_before = ev.compile_seconds()
@@ -663,7 +670,7 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
                         if name in saved else Phase(name, fresh, 0, (), False, empty_pool(space.ndim)))
         if not phases[name].finished:
             sub = stage_config(exp, stage)
-            phases[name] = screen_phase(phases[name], sub, _Objective(sub), theta0, pool_size,
+            phases[name] = screen_phase(phases[name], sub, _Objective(sub, evaluate.executor), theta0, pool_size,
                                         stage_thetas(exp, stage, theta0), stage_draw_offset(exp, k), name, stage)
             save_checkpoint(out, ckpt_key, phases)
             h = phases[name].history[-1]
@@ -845,7 +852,7 @@ def final_run(exp: Experiment, theta0: np.ndarray, selection: Selection, evaluat
       exp: the tune's experiment.
       theta0: (d,) the start's theta.
       selection: the exported candidate.
-      evaluate: the tune's objective.
+      evaluate: the tune's objective (its ``executor`` runs the delay checks too).
       note: ``note(text)`` progress callback, or None.
 
     Returns:
@@ -870,10 +877,10 @@ def final_run(exp: Experiment, theta0: np.ndarray, selection: Selection, evaluat
         c, delay = t.constraints, None
         step_ms = 1e3 * float(ev.mj_model(exp.perturbation_spec, exp.robot_value).opt.timestep)
         if c.min_delay_margin_ms is not None and c.delay_margin_on == "nominal":
-            delay = nominal_delay_scan(exp, flats[0], int(round(c.min_delay_margin_ms / step_ms)))
+            delay = nominal_delay_scan(exp, flats[0], int(round(c.min_delay_margin_ms / step_ms)), evaluate.executor)
         elif c.min_delay_margin_ms is not None:
             delay = delay_rows_ok(exp, flats[:1], draw_spec_of(exp, t.test),
-                                  int(round(c.min_delay_margin_ms / step_ms)))[0]
+                                  int(round(c.min_delay_margin_ms / step_ms)), evaluate.executor)[0]
         verdict = test_verdict(exp, test, delay, step_ms)
     return FinalRun(flats, scored, held, test, final_s, time.perf_counter() - started, verdict)
 
@@ -1022,7 +1029,7 @@ def _write_outputs(exp, sha, out, phases, order, theta0, selection: Selection, e
     atomic_text(os.path.join(out, "report.md"), report)
     histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, cfg.tune.seed, backend=cfg.backend, argv=argv,
-                             executor=executor_lib.current().record(), robot=exp.robot_value)
+                             executor=executor_lib.record(evaluate.executor), robot=exp.robot_value)
     written = ["best_gains.json", *histories, *population, *pictures, "report.md", html_reports.REPORT, CHECKPOINT]
     provenance.write_folder_record(out, prov, written, config=cfg.name)
     html_reports.write(out, "tune")  # from the files above, the provenance record among them
