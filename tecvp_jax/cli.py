@@ -18,6 +18,8 @@ import sys
 
 from tecvp_jax import __version__, _xla
 from tecvp_jax._errors import TecvpError
+from tecvp_jax.identify.settings import Settings
+from tecvp_jax.sim import perturbation_keys
 from tecvp_jax.store import gains_export
 
 EXIT_BAD_INPUT = 2
@@ -241,20 +243,24 @@ def _identify_parsers(sub, scenarios):
                      help="fit logs recorded on another robot than --robot's (default: refuse them)")
     idf.add_argument("--out", required=True, metavar="DIR", help="output folder (required: no default)")
     _overwrite_option(idf)
-    idf.add_argument("--widen", type=float, default=2.0,
+    idf.add_argument("--widen", type=float, default=perturbation_keys.IDENTIFIED_WIDEN,
                      help="perturbations.yaml: value +- widen x half-width of the 95 %% interval")
     idf.add_argument("--per-leg", action="store_true", help="one thigh and one shank error per leg")
     idf.add_argument("--topics", metavar="ROLE=TOPIC,...|FILE.yaml", default=None,
                      help="a bag's topic mapping: joint_states, command, imu, pose (default: /joint_states, "
                           "/joint_commands, /imu, /pose)")
-    idf.add_argument("--window-s", type=float, default=0.02, help="length of each replayed window [s]")
-    idf.add_argument("--coarse-window-s", type=float, default=0.02,
+    fit = Settings._field_defaults
+    idf.add_argument("--window-s", type=float, default=fit["window_s"], help="length of each replayed window [s]")
+    idf.add_argument("--coarse-window-s", type=float, default=fit["coarse_window_s"],
                      help="with a longer --window-s: a first fit on windows this long [s] (0: none)")
-    idf.add_argument("--residual-every", type=int, default=2, help="compare every k-th step of a window")
-    idf.add_argument("--stride-s", type=float, default=0.1, help="one window every this many seconds")
-    idf.add_argument("--max-latency-steps", type=int, default=5, help="latencies profiled: 0 to this [1 ms steps]")
-    idf.add_argument("--max-iters", type=int, default=30, help="optimizer iterations per fit")
-    idf.add_argument("--samples", type=int, default=16, help="perturbations.yaml's samples")
+    idf.add_argument("--residual-every", type=int, default=fit["residual_every"],
+                     help="compare every k-th step of a window")
+    idf.add_argument("--stride-s", type=float, default=fit["stride_s"], help="one window every this many seconds")
+    idf.add_argument("--max-latency-steps", type=int, default=fit["max_latency_steps"],
+                     help="latencies profiled: 0 to this [1 ms steps]")
+    idf.add_argument("--max-iters", type=int, default=fit["max_iters"], help="optimizer iterations per fit")
+    idf.add_argument("--samples", type=int, default=perturbation_keys.IDENTIFIED_SAMPLES,
+                     help="perturbations.yaml's samples")
     idf.add_argument("--seed", type=int, default=0, help="perturbations.yaml's seed (default 0)")
     idf.add_argument("--quiet", action="store_true", help="no progress lines")
 

@@ -17,6 +17,7 @@ import os
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._quiet import mujoco_warnings  # noqa: F401  (record and identify run inside it)
+from tecvp_jax.identify.settings import Settings
 from tecvp_jax.model import robot as robot_lib
 from tecvp_jax.store.gains_io import gains_or_named_set
 from tecvp_jax.tuning import config as config_lib
@@ -266,9 +267,9 @@ def cmd_identify(args, argv) -> int:
             print(f"{os.path.basename(os.path.normpath(log.path))}: {log.steps} steps on the 1 ms grid; {topics_text}")
     if not (args.coarse_window_s == 0 or 0.005 <= args.coarse_window_s <= args.window_s):
         raise CommandError(f"--coarse-window-s: must be 0 or in [0.005, --window-s], got {args.coarse_window_s:g}")
-    settings = keys.Settings(window_s=args.window_s, stride_s=args.stride_s, max_latency_steps=args.max_latency_steps,
-                            max_iters=args.max_iters, per_leg=args.per_leg, coarse_window_s=args.coarse_window_s,
-                            residual_every=args.residual_every, robot=robot_value)
+    settings = Settings(dt_s=resolve(robot_value).control_dt_s, window_s=args.window_s, stride_s=args.stride_s,
+                        max_latency_steps=args.max_latency_steps, max_iters=args.max_iters, per_leg=args.per_leg,
+                        coarse_window_s=args.coarse_window_s, residual_every=args.residual_every, robot=robot_value)
     with mujoco_warnings():
         found = fit.identify(logs, asked, settings, progress=None if args.quiet else print)
     doc = found.document

@@ -19,11 +19,10 @@ import os
 
 import numpy as np
 
-DEFAULT_WIDEN = 2.0
-DEFAULT_SAMPLES = 16
+from tecvp_jax.sim import perturbation_keys
 
 
-def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples: int = DEFAULT_SAMPLES,
+def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples: int = perturbation_keys.IDENTIFIED_SAMPLES,
                   seed: int = 0) -> list[str]:
     """Write the folder ``out``: identified.json, perturbations.yaml, the plots and their traces.
 

@@ -52,7 +52,7 @@ import numpy as np
 
 from tecvp_jax.identify import log as log_lib
 from tecvp_jax.identify.intervals import CHI2_1_95, intervals, rms, window_intervals
-from tecvp_jax.identify.keys import GEOMETRY, IdentifyError, Settings, coarse, fit_keys, key_of
+from tecvp_jax.identify.keys import GEOMETRY, IdentifyError, fit_keys, key_of
 from tecvp_jax.identify.problem import (
     CHANNEL_SCALES,
     FD_FRACTION,
@@ -64,6 +64,7 @@ from tecvp_jax.identify.problem import (
     row_owners,
     window_rows,
 )
+from tecvp_jax.identify.settings import Settings, coarse
 from tecvp_jax.identify.windows import window_starts
 from tecvp_jax.store import identified_io
 
@@ -413,7 +414,7 @@ def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings,
     Args:
       logs: the robot's logs (``log.RobotLog``, checked by ``check_logs``).
       asked: the names ``--params`` gave (``keys.parse_params``).
-      settings: the windows and the optimiser (``keys.Settings``).
+      settings: the windows and the optimiser (``settings.Settings``).
       progress: a callable taking one line, or None.
 
     Returns:

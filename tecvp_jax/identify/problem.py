@@ -9,7 +9,7 @@ from typing import NamedTuple
 import numpy as np
 
 from tecvp_jax.identify import log as log_lib
-from tecvp_jax.identify.keys import Settings
+from tecvp_jax.identify.settings import Settings
 from tecvp_jax.identify.windows import (
     Windows,
     build_model,

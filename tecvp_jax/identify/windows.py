@@ -9,7 +9,8 @@ from typing import NamedTuple
 import numpy as np
 
 from tecvp_jax.identify import log as log_lib
-from tecvp_jax.identify.keys import IdentifyError, Settings
+from tecvp_jax.identify.keys import IdentifyError
+from tecvp_jax.identify.settings import Settings
 from tecvp_jax.model import robot
 
 

@@ -143,3 +143,9 @@ def nominals(group: str) -> dict:
       Key name -> its ``nominal``, in ``KEYS``' order.
     """
     return {name: k.nominal for name, k in KEYS.items() if k.group == group}
+
+# Identified ranges (an identified.json's keys as a perturbations section: ``tecvp identify``'s perturbations.yaml
+# and a config's ``perturbations: {from: identified.json}``): value +- widen x the half-width of its 95 % interval,
+# drawn this many times unless the section says otherwise.
+IDENTIFIED_WIDEN = 2.0
+IDENTIFIED_SAMPLES = 16

@@ -626,7 +626,7 @@ def read_identified(path: str) -> dict:
 def expand_from(section, config_dir: str = "."):
     """A ``perturbations:`` section in the form ``{from: DIR/identified.json, widen: 2, [samples, seed, other
     keys]}`` as the plain section: the identified ranges (``ranges_from_identified``), then the keys it gives
-    itself (they win); ``samples`` defaults to 16. Any other section is returned as it is. ``from`` is read
+    itself (they win); ``samples`` defaults to ``perturbation_keys.IDENTIFIED_SAMPLES``. Any other section is returned as it is. ``from`` is read
     relative to the config's folder."""
     if not isinstance(section, dict) or "from" not in section:
         if isinstance(section, dict) and "widen" in section:
@@ -635,12 +635,12 @@ def expand_from(section, config_dir: str = "."):
     source = section["from"]
     if not isinstance(source, str) or not source:
         raise ConfigError("perturbations.from: must be the path of an identified.json (tecvp identify --out DIR)")
-    widen = section.get("widen", 2.0)
+    widen = section.get("widen", perturbation_keys.IDENTIFIED_WIDEN)
     if isinstance(widen, bool) or not isinstance(widen, (int, float)) or not 0 <= widen <= 100:
         raise ConfigError(f"perturbations.widen: must be a number in [0, 100], got {value_text(widen)}")
     path = source if os.path.isabs(source) else os.path.join(config_dir, source)
     ranges, _ = ranges_from_identified(read_identified(path), float(widen))
-    out = {"samples": 16, "seed": 0}
+    out = {"samples": perturbation_keys.IDENTIFIED_SAMPLES, "seed": 0}
     out.update({k: [lo, hi] for k, (lo, hi) in ranges.items()})
     out.update({k: v for k, v in section.items() if k not in ("from", "widen")})
     return out
