@@ -16,6 +16,7 @@ Every refusal is one line of ``error`` that names the path (and, for the file ch
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import stat
@@ -173,3 +174,20 @@ def short_list(items, limit: int = 6) -> str:
     if len(items) <= limit:
         return ", ".join(items)
     return ", ".join(items[:limit]) + f", ... ({len(items)} in all)"
+
+
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)  # the errnos of a full disk or quota
+
+
+def os_error_text(error: OSError) -> str:
+    """One line for a failed file operation.
+
+    Args:
+      error: the ``OSError``.
+
+    Returns:
+      What failed ("the disk is full", or its lower-cased strerror) and, when it names one, the file.
+    """
+    what = "the disk is full" if error.errno in DISK_FULL else (error.strerror or type(error).__name__).lower()
+    where = f": {error.filename}" if error.filename else ""
+    return f"{what}{where}"

@@ -18,6 +18,7 @@ import sys
 
 from tecvp_jax import __version__, _xla
 from tecvp_jax._errors import TecvpError
+from tecvp_jax._files import DISK_FULL, os_error_text
 from tecvp_jax.identify.settings import Settings
 from tecvp_jax.sim import perturbation_keys
 from tecvp_jax.store import gains_export
@@ -529,52 +530,17 @@ def _config_inputs(args, cfg) -> list:
 
 
 def cmd_sweep(args, argv) -> int:
-    from tecvp_jax.store import chunk_store
     from tecvp_jax.tuning import sweep
 
     exp, sha = _load_config(args.config, backend=args.backend, args=args)
     out, flag = _config_out(args, exp.config)
     _check_out_folder(out, args, _config_inputs(args, exp.config), flag=flag)
-    partial = chunk_store.partial_folder(out)
-    manifest = sweep.manifest(exp, sha)
     with _open_executor(_check_executor(args, exp.config)) as executor:
-        return _sweep_on_executor(args, argv, exp, sha, out, partial, manifest, executor)
-
-
-def _sweep_on_executor(args, argv, exp, sha, out, partial, manifest, executor) -> int:
-    from tecvp_jax.store import chunk_store
-    from tecvp_jax.store.outputs import atomic_folder
-    from tecvp_jax.tuning import sweep
-
-    if args.resume:
-        store = chunk_store.ChunkFolder.reopen(partial, manifest)
-    elif os.path.exists(partial):
-        pid = chunk_store.running_pid(partial) if os.path.isdir(partial) else None
-        if pid is not None:
-            raise InputError(f"--out: a sweep into {out} is still running (process {pid}); wait for it to end "
-                             "or choose another --out")
-        raise InputError(f"--out: {partial} holds the saved chunks of an interrupted sweep; pass --resume to "
-                         "finish it, or delete that folder to start again")
-    else:
-        store = chunk_store.ChunkFolder.create(partial, manifest)
-    try:
         try:
-            run = sweep.evaluate_sweep(exp, show_progress=not args.quiet, store=store, executor=executor)
-        except KeyboardInterrupt:
-            done = store.finished()
-            print(f"tecvp: interrupted: {done} of {manifest['chunks']} chunks are saved in {partial}; run the same "
-                  "command with --resume to finish the sweep", file=sys.stderr)
-            return EXIT_INTERRUPTED
-        except OSError as error:
-            if error.errno not in _DISK_FULL:
-                raise
-            raise InputError(f"{_os_error_text(error)}; {store.finished()} of {manifest['chunks']} chunks are saved "
-                             f"in {partial}: free some space and run the same command with --resume") from None
-        with atomic_folder(out) as tmp:
-            summary = sweep.write_sweep(exp, sha, tmp, run, argv, executor)
-    finally:
-        store.close()
-    store.discard()
+            summary = sweep.run_resumable(exp, sha, out, resume=args.resume, show_progress=not args.quiet,
+                                          argv=argv, executor=executor)
+        except sweep.FolderError as error:
+            raise InputError(f"--out: {error}") from None
     best = summary["best"]
     print(f"sweep {exp.config.name}: {summary['gain_sets']} gain sets, {summary['rollouts']} rollouts in "
           f"{summary['wall_time_s']:.1f} s ({summary['rollouts_per_s']:.2f} rollouts/s, compile "
@@ -650,8 +616,8 @@ def cmd_robustness(args, argv) -> int:
 
     if args.samples is not None and not 1 <= args.samples <= config_lib.MAX_SAMPLES:
         raise InputError(f"--samples: must be 1-{config_lib.MAX_SAMPLES}, got {args.samples}")
-    if args.axis_samples is not None and not 0 <= args.axis_samples <= 1000:
-        raise InputError(f"--axis-samples: must be 0-1000, got {args.axis_samples}")
+    if args.axis_samples is not None and not 0 <= args.axis_samples <= robustness.MAX_AXIS_SAMPLES:
+        raise InputError(f"--axis-samples: must be 0-{robustness.MAX_AXIS_SAMPLES}, got {args.axis_samples}")
     inputs = [*args.gains_files, args.config, args.robot]
     _check_out_folder(args.out, args, inputs)
     if args.json is not None:
@@ -845,14 +811,6 @@ def cmd_bench(args, argv) -> int:
 
 
 _RESUME_HINT = {"tune": "; the last finished iteration is checkpointed: run the same command with --resume to continue"}
-_DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
-
-
-def _os_error_text(error: OSError) -> str:
-    """One line for a failed file operation: what failed, on which file."""
-    what = "the disk is full" if error.errno in _DISK_FULL else (error.strerror or type(error).__name__).lower()
-    where = f": {error.filename}" if error.filename else ""
-    return f"{what}{where}"
 
 
 def _terminate(signum, frame):
@@ -885,13 +843,14 @@ def main(argv=None) -> int:
     except TecvpError as error:  # every refusal of the package: one line
         print(f"tecvp: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print(f"tecvp: interrupted{_RESUME_HINT.get(args.command, '')}", file=sys.stderr)
+    except KeyboardInterrupt as error:
+        told = f": {error}" if str(error) else _RESUME_HINT.get(args.command, "")  # a resumable sweep says more
+        print(f"tecvp: interrupted{told}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except OSError as error:  # the file system refused (a full disk, a folder without write permission): one line
-        if error.errno not in (*_DISK_FULL, errno.EACCES, errno.EROFS, errno.EPERM):
+        if error.errno not in (*DISK_FULL, errno.EACCES, errno.EROFS, errno.EPERM):
             raise
-        print(f"tecvp: error: {_os_error_text(error)}{_RESUME_HINT.get(args.command, '')}; nothing half-written "
+        print(f"tecvp: error: {os_error_text(error)}{_RESUME_HINT.get(args.command, '')}; nothing half-written "
               "was left", file=sys.stderr)
         return EXIT_BAD_INPUT
     finally:

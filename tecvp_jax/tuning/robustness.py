@@ -44,6 +44,7 @@ SCHEMA = "tecvp-robustness/1"
 MAX_DELAY_STEPS = 20  # the delay margin is searched over 0-20 ms
 GAIN_FACTORS = np.round(np.geomspace(0.1, 10.0, 21), 6)  # 1.0 is the middle one
 AXIS_SAMPLES = 8
+MAX_AXIS_SAMPLES = 1000  # draws of one key alone (--axis-samples)
 # larger is worse for every reported metric but these, where smaller is worse
 SMALLER_IS_WORSE = ("survival_fraction", "progress_ratio", "active_wheel_min_fz_n", "active_wheel_contact_fraction",
                     "passive_wheel_fz_min_n")

@@ -16,8 +16,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tecvp_jax.store import provenance
+from tecvp_jax._errors import TecvpError
+from tecvp_jax._files import DISK_FULL, os_error_text
+from tecvp_jax.store import chunk_store, provenance
 from tecvp_jax.store.atomic import write_json
+from tecvp_jax.store.outputs import atomic_folder
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
@@ -187,6 +190,72 @@ def run_sweep(exp: Experiment, sha: str, out_dir: str, show_progress: bool = Tru
     """
     os.makedirs(out_dir, exist_ok=True)
     return write_sweep(exp, sha, out_dir, evaluate_sweep(exp, show_progress, store, executor), argv, executor)
+
+
+class FolderError(TecvpError):
+    """An output folder whose saved chunks refuse this run: a sweep into it still running, or an interrupted
+    sweep's chunks and no ``resume``. The message is one line about the folder (the command line names its
+    option)."""
+
+
+class StorageError(TecvpError):
+    """The disk filled up during a resumable sweep: one line, with the chunks saved and how to finish."""
+
+
+def run_resumable(exp: Experiment, sha: str, out: str, resume: bool = False, show_progress: bool = True,
+                  argv=None, executor=None) -> dict:
+    """A sweep whose finished chunks are saved beside ``out`` as they come (``chunk_store``), so that an
+    interrupted run continues where it stopped; ``out`` is written whole at the end (``outputs.atomic_folder``)
+    and the saved chunks are then removed.
+
+    Args:
+      exp: the experiment.
+      sha: the config's sha256 (the saved chunks must match it, ``manifest``).
+      out: the output folder.
+      resume: continue the interrupted sweep whose chunks are saved for ``out``.
+      show_progress: print progress.
+      argv: the command line, for the provenance.
+      executor: where the chunks run (default: this process).
+
+    Returns:
+      The summary (summary.json's document).
+
+    Raises:
+      FolderError: saved chunks and no ``resume``, or a sweep into ``out`` still running.
+      chunk_store.ResumeError: ``resume`` with no saved chunks, or chunks of another sweep.
+      StorageError: the disk filled up (the chunks finished so far stay saved).
+      KeyboardInterrupt: the run was interrupted; its message says how many chunks are saved and how to finish.
+    """
+    partial = chunk_store.partial_folder(out)
+    expected = manifest(exp, sha)
+    if resume:
+        store = chunk_store.ChunkFolder.reopen(partial, expected)
+    elif os.path.exists(partial):
+        pid = chunk_store.running_pid(partial) if os.path.isdir(partial) else None
+        if pid is not None:
+            raise FolderError(f"a sweep into {out} is still running (process {pid}); wait for it to end or choose "
+                              "another --out")
+        raise FolderError(f"{partial} holds the saved chunks of an interrupted sweep; pass --resume to finish it, "
+                          "or delete that folder to start again")
+    else:
+        store = chunk_store.ChunkFolder.create(partial, expected)
+    try:
+        try:
+            run = evaluate_sweep(exp, show_progress=show_progress, store=store, executor=executor)
+        except KeyboardInterrupt:
+            raise KeyboardInterrupt(f"{store.finished()} of {expected['chunks']} chunks are saved in {partial}; run the "
+                              "same command with --resume to finish the sweep") from None
+        except OSError as error:
+            if error.errno not in DISK_FULL:
+                raise
+            raise StorageError(f"{os_error_text(error)}; {store.finished()} of {expected['chunks']} chunks are saved "
+                               f"in {partial}: free some space and run the same command with --resume") from None
+        with atomic_folder(out) as tmp:
+            summary = write_sweep(exp, sha, tmp, run, argv, executor)
+    finally:
+        store.close()
+    store.discard()
+    return summary
 
 
 # fields of summary.json that describe the run, not its results: they differ between two runs of one sweep
