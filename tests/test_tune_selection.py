@@ -220,7 +220,7 @@ def _config(constraints=None):
 def test_validation_picks_the_candidate_best_on_the_validation_draws_not_on_the_tuning_ones():
     exp = _config()
     fake = FakeEvaluate(FakeScored([0.9, 0.5, 0.7, 0.8], [1, 1, 1, 1], [2, 2, 2, 2]))
-    selection = selection_lib.select(exp, fake, _phases(exp), ["es"])
+    selection = selection_lib.select(exp, fake, _phases(exp), {"es": _phases(exp)["es"].state.theta})
     assert [c.label for c in selection.candidates] == ["es best", "es #2", "es #3", "es final centre"]
     assert selection.best.label == "es #2" and selection.by == "validation"  # tuning objective 2, validation 0.5
     assert fake.specs[0].seed == 1 and fake.specs[0].samples == 2  # on the validation draws
@@ -232,12 +232,12 @@ def test_constraints_exclude_a_violating_candidate_and_say_so_when_none_meets_th
     exp = _config({"min_success_rate": 0.9, "min_routh_margin": 1.5})
     # validation best (0.5) misses the success rate, the next (0.6) the Routh margin: the third (0.7) is chosen
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [0.5, 1, 1, 1], [2, 1.2, 2, 2]))
-    selection = selection_lib.select(exp, fake, _phases(exp), ["es"])
+    selection = selection_lib.select(exp, fake, _phases(exp), {"es": _phases(exp)["es"].state.theta})
     assert selection.best.label == "es #3" and selection.met is True
     assert list(selection.violation > 0) == [True, True, False, False]
     # none meets them: the least-violating one (Routh margin 1.4 of 1.5), and the report says so loudly
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [0.5, 1, 1, 1], [2, 1.2, 1.0, 1.4]))
-    selection = selection_lib.select(exp, fake, _phases(exp), ["es"])
+    selection = selection_lib.select(exp, fake, _phases(exp), {"es": _phases(exp)["es"].state.theta})
     assert selection.best.label == "es final centre" and selection.met is False
     text = "\n".join(tune_report._constraint_lines(exp, selection, tune.scoring.fmt))
     assert "NO CANDIDATE MET EVERY CONSTRAINT" in text and "| Routh margin (tripod) | >= 1.5 | 1.4 | no |" in text
@@ -254,7 +254,7 @@ def test_the_delay_margin_is_measured_for_the_finalists_only(monkeypatch):
 
     monkeypatch.setattr(selection_lib, "delay_margins", margins)
     fake = FakeEvaluate(FakeScored([0.5, 0.6, 0.7, 0.8], [1, 1, 1, 1], [2, 2, 2, 2]))
-    selection = selection_lib.select(exp, fake, _phases(exp), ["es"])
+    selection = selection_lib.select(exp, fake, _phases(exp), {"es": _phases(exp)["es"].state.theta})
     assert measured == [(2, 1, 1.0)] and selection.finalists == (0, 1)
     assert selection.best.label == "es #2" and selection.met is True
     assert "delay_margin_ms" not in selection.values[2]  # not a finalist: not measured, not eligible

@@ -14,7 +14,6 @@ from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.tuning import config, replay, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import objective as obj
-from tecvp_jax.tuning.tune_checkpoint import ScreenState
 
 
 def scenario_label(s: scoring.ScenarioRef) -> str:
@@ -59,35 +58,20 @@ class Selection(NamedTuple):
         return self.candidates[self.chosen]
 
 
-def search_centre(state) -> np.ndarray:
-    """Where a tuner's search stands: CMA-ES's mean, the ES's (or gradient descent's) theta, the screen's best.
-
-    Args:
-      state: a tuner state (``tuners.EsState``, ``CmaesState``, ``IpopState``, ``GradientState``) or a
-        ``ScreenState``.
-
-    Returns:
-      (d,) float64 theta.
-    """
-    if isinstance(state, ScreenState):
-        return np.array(state.best.theta, np.float64)
-    return np.array(state.mean if isinstance(state, (tuners.CmaesState, tuners.IpopState)) else state.theta,
-                    np.float64)
-
-
-def candidates_of(phases: dict, order: list, with_pools: bool) -> list[Candidate]:
+def candidates_of(phases: dict, centres: dict, with_pools: bool) -> list[Candidate]:
     """Each tuner's candidates, distinct (the first of equal thetas kept).
 
     Args:
       phases: name -> ``Phase``.
-      order: the phase names, in the order their candidates are listed.
-      with_pools: True: each phase's pool and its final centre (``search_centre``); False: its best point alone.
+      centres: the competing phases' names, in the order their candidates are listed -> (d,) the theta where
+        each one's search stands at its end (``tuners.Tuner.centre``; a screen's best point).
+      with_pools: True: each phase's pool and its final centre; False: its best point alone.
 
     Returns:
       The ``Candidate`` list.
     """
     out = []
-    for method in order:
+    for method in centres:
         phase = phases[method]
         pool = phase.pool
         for j in range(len(pool.objective) if with_pools else 0):
@@ -98,8 +82,8 @@ def candidates_of(phases: dict, order: list, with_pools: bool) -> list[Candidate
             out.append(Candidate(f"{method} best", method, best.theta, best.iteration, best.objective,
                                  obj.STATUSES[best.status]))
         else:
-            out.append(Candidate(f"{method} final centre", method, search_centre(phase.state), phase.iteration,
-                                 float("nan"), None))
+            out.append(Candidate(f"{method} final centre", method, np.array(centres[method], np.float64),
+                                 phase.iteration, float("nan"), None))
     distinct = []
     for c in out:
         if not any(np.array_equal(c.theta, d.theta) for d in distinct):
@@ -223,7 +207,7 @@ def draw_spec_of(exp, block):
     return exp.perturbation_spec._replace(samples=block.samples, seed=block.seed)
 
 
-def select(exp, evaluate, phases: dict, order: list, note=None) -> Selection:
+def select(exp, evaluate, phases: dict, centres: dict, note=None) -> Selection:
     """The exported candidate.
 
     Without validation: the best point of the tuners by tuning objective (status first; ties: the configured
@@ -236,7 +220,8 @@ def select(exp, evaluate, phases: dict, order: list, note=None) -> Selection:
       exp: the tune's experiment.
       evaluate: the tune's objective (``tune._Objective``); the delay margins run on its ``executor``.
       phases: name -> ``Phase``.
-      order: the phases whose candidates compete, in order.
+      centres: the phases whose candidates compete, in order -> the theta where each one's search ends
+        (``candidates_of``).
       note: ``note(text)`` progress callback, or None.
 
     Returns:
@@ -245,10 +230,10 @@ def select(exp, evaluate, phases: dict, order: list, note=None) -> Selection:
     cfg = exp.config
     t, space = cfg.tune, exp.space
     if t.validation is None:
-        cands = candidates_of(phases, order, with_pools=False)
+        cands = candidates_of(phases, centres, with_pools=False)
         keys = [tuners.rank_key(c.tuning_objective, obj.STATUSES.index(c.tuning_status)) for c in cands]
         return Selection(cands, min(range(len(cands)), key=lambda i: (keys[i], i)), "tuning objective")
-    cands = candidates_of(phases, order, with_pools=True)
+    cands = candidates_of(phases, centres, with_pools=True)
     spec = draw_spec_of(exp, t.validation)
     if note is not None:
         note(f"[validation] {len(cands)} candidates on {spec.samples} draws (seed {spec.seed})")

@@ -159,18 +159,24 @@ def start_theta(exp: Experiment) -> np.ndarray:
 
 
 def make_tuner(exp, method: str) -> tuners.Tuner:
-    """The population tuner ``method`` of ``exp`` with its settings bound.
+    """The tuner ``method`` of ``exp`` with its settings bound.
 
     Args:
       exp: the experiment with a ``tune:`` section.
-      method: ``es`` or ``cmaes``; ``cmaes`` is the cmaes package's IPOP-CMA-ES with ``tune.cmaes.implementation:
-        cmaes``, else the pure-numpy CMA-ES. CMA-ES asks ``es.population + 1`` points with seed ``tune.seed + 1``.
+      method: ``es``, ``cmaes`` or ``autodiff``; ``cmaes`` is the cmaes package's IPOP-CMA-ES with
+        ``tune.cmaes.implementation: cmaes``, else the pure-numpy CMA-ES. CMA-ES asks ``es.population + 1`` points
+        with seed ``tune.seed + 1``; ``autodiff`` is gradient descent with ``tune.optimizer`` (its steps clipped
+        to ``autodiff.clip_norm``).
 
     Returns:
       A ``tuners.Tuner``.
     """
     cfg = exp.config
     t, space = cfg.tune, exp.space
+    if method == "autodiff":
+        return tuners.make_gradient(tuners.GradientSettings(make_optimizer(t.optimizer, t.iterations,
+                                                                           t.autodiff.clip_norm),
+                                                            space.log_low, space.log_high))
     if method == "cmaes" and t.cmaes.implementation == "cmaes":
         return tuners.make_ipop(tuners.IpopSettings(t.es.population + 1, t.es.sigma, t.seed + 1, space.log_low,
                                                     space.log_high, t.iterations, t.cmaes.restarts, t.cmaes.lr_adapt))
@@ -411,19 +417,21 @@ def population_rows(thetas: np.ndarray, fitness: tuners.Fitness, labels, all_dra
              **{label: float(v) for label, v in zip(labels, np.exp(thetas[i]))}} for i in range(len(thetas))]
 
 
-def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective, pool_size: int) -> Phase:
+def tuner_iteration(phase: Phase, tuner: tuners.Tuner, evaluate, pool_size: int) -> Phase:
     """``phase`` one iteration on: ask, evaluate, step; the history row and the pool follow.
 
-    The evaluation is one batch, or a race over the draws with ``tune.halving``.
+    The evaluation is one batch, or a race over the draws with ``tune.halving``; a gradient tuner's is the value
+    and gradient of the autodiff program (``_GradientObjective``).
 
     Args:
-      phase: the population tuner's ``Phase``.
+      phase: the tuner's ``Phase``.
       tuner: its ``tuners.Tuner``.
-      evaluate: the tune's objective.
+      evaluate: the objective its fitness comes from (``_Objective``, or ``_GradientObjective`` for a gradient
+        tuner).
       pool_size: candidates kept in the phase's pool.
 
     Returns:
-      The next ``Phase``.
+      The next ``Phase``; a population tuner's history row carries its population.csv rows.
     """
     it = phase.iteration + 1
     thetas = tuner.ask(phase.state)
@@ -433,7 +441,8 @@ def population_iteration(phase: Phase, tuner: tuners.Tuner, evaluate: _Objective
     c = tuner.reported(thetas, fitness)
     row = _history_row(phase.method, it, rollouts, fitness.objective[c], fitness.status[c], state.best.objective,
                        tuner.diagnostic(state), thetas[c], evaluate.space.labels)
-    row["population"] = population_rows(thetas, fitness, evaluate.space.labels, evaluate.draws_per_scenario)
+    if not tuner.gradient:
+        row["population"] = population_rows(thetas, fitness, evaluate.space.labels, evaluate.draws_per_scenario)
     return phase._replace(state=state, rollouts_used=rollouts, history=phase.history + (row,),
                           pool=pooled(phase.pool, thetas, fitness, it, pool_size))
 
@@ -576,33 +585,38 @@ def screen_phase(phase: Phase, exp, evaluate: "_Objective", theta0: np.ndarray, 
                  pooled(phase.pool, thetas, fitness, 1, pool_size))
 
 
-def autodiff_iteration(phase: Phase, program, optimizer, space: gs.GainSpace, rollouts_per_eval: int,
-                       pool_size: int) -> Phase:
-    """``phase`` one gradient step on: the value and gradient of ``program`` at its theta, then the optimizer step.
+class _GradientObjective:
+    """The value and gradient of the autodiff program (``_autodiff_program``) at one theta row: the fitness of
+    a gradient tuner.
 
     Args:
-      phase: the autodiff ``Phase`` (a ``tuners.GradientState``).
-      program: ``theta -> (value, grad)`` (``_autodiff_program``).
-      optimizer: the optax optimizer.
-      space: the tuning space (bounds of theta, labels).
-      rollouts_per_eval: rollouts one evaluation counts.
-      pool_size: candidates kept in the pool.
-
-    Returns:
-      The next ``Phase``; a non-finite value has status ``nonfinite``.
+      exp: the experiment with a ``tune:`` section, its space the tuning space.
+      rollouts_per_eval: rollouts one evaluation counts (``_Objective.rollouts_per_gain_set``).
     """
-    it = phase.iteration + 1
-    theta = phase.state.theta
-    value, grad = program(jnp.asarray(theta, jnp.float32))
-    value = float(value)
-    state = tuners.gradient_step(phase.state, optimizer, space.log_low, space.log_high, value, grad)
-    status = 0 if np.isfinite(value) else obj.STATUSES.index("nonfinite")
-    rollouts = phase.rollouts_used + rollouts_per_eval
-    row = _history_row("autodiff", it, rollouts, value, status, state.best.objective, state.grad_norm, theta,
-                       space.labels)
-    fitness = tuners.Fitness(np.array([value]), np.array([status], np.int64))
-    return phase._replace(state=state, rollouts_used=rollouts, history=phase.history + (row,),
-                          pool=pooled(phase.pool, theta[None], fitness, it, pool_size))
+
+    def __init__(self, exp, rollouts_per_eval: int):
+        self.exp = exp
+        self.space: gs.GainSpace = exp.space
+        self.rollouts_per_eval = rollouts_per_eval
+        self.program = _autodiff_program(exp)
+
+    def fitness(self, thetas: np.ndarray, iteration: int, halving=None):
+        """The ``tuners.Fitness`` of one theta row.
+
+        Args:
+          thetas: (1, d) the row (the gradient tuner's theta).
+          iteration: the iteration (unused: the program's draws are the same at every iteration).
+          halving: None (a race needs a population).
+
+        Returns:
+          (``Fitness`` with (1,) objective and status, ``nonfinite`` for a non-finite value, and the (1, d)
+          gradient; rollouts run).
+        """
+        value, grad = self.program(jnp.asarray(thetas[0], jnp.float32))
+        value = float(value)
+        status = 0 if np.isfinite(value) else obj.STATUSES.index("nonfinite")
+        return (tuners.Fitness(np.array([value]), np.array([status], np.int64),
+                               gradient=np.asarray(grad, np.float64)[None]), self.rollouts_per_eval)
 
 
 def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_progress: bool = True, argv=None,
@@ -662,7 +676,7 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
             print(f"tune {cfg.name} {text}, {time.perf_counter() - wall_start:.0f} s", flush=True)
 
     order = t.phases
-    phases, advance = {}, {}
+    phases = {}
     for k, stage in enumerate(t.stages):  # each gain family alone on its scenarios; its best joins the start
         name = STAGE_PREFIX + stage.name
         fresh = ScreenState(0, tuners.no_best(theta0), np.zeros(0))
@@ -689,22 +703,16 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
             note(f"[screen] {t.screen.count} Sobol points and the start raced over the draws: best "
                  f"{h['best_objective']:.5g} ({h['status']}), rollouts {h['rollouts_used']}")
         theta0 = np.array(phases[SCREEN].best.theta)
+    tuner_of = {method: make_tuner(exp, method) for method in order}
+    objective_of = {method: _GradientObjective(exp, evaluate.rollouts_per_gain_set) if tuner_of[method].gradient
+                    else evaluate for method in order}
     for method in order:
-        if method == "autodiff":
-            optimizer = make_optimizer(t.optimizer, t.iterations, t.autodiff.clip_norm)
-            program = _autodiff_program(exp)
-            fresh = tuners.gradient_init(theta0, optimizer)
-            advance[method] = lambda ph, program=program, optimizer=optimizer: autodiff_iteration(  # noqa: E731
-                ph, program, optimizer, space, evaluate.rollouts_per_gain_set, pool_size)
-        else:
-            tuner = make_tuner(exp, method)
-            fresh = tuner.init(theta0)
-            advance[method] = lambda ph, tuner=tuner: population_iteration(ph, tuner, evaluate, pool_size)  # noqa: E731
+        fresh = tuner_of[method].init(theta0)
         phases[method] = (restored_phase(method, meta, arrays, fresh) if method in saved else
                           Phase(method, fresh, 0, (), False, empty_pool(space.ndim)))
     for method in order:
         while phases[method].iteration < t.iterations:
-            phases[method] = advance[method](phases[method])
+            phases[method] = tuner_iteration(phases[method], tuner_of[method], objective_of[method], pool_size)
             save_checkpoint(out, ckpt_key, phases)
             h = phases[method].history[-1]
             note(f"[{method}] iteration {h['iteration']}/{t.iterations}: objective {h['objective']:.5g} "
@@ -715,7 +723,9 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
     save_checkpoint(out, ckpt_key, phases)
     tuning_s = time.perf_counter() - wall_start  # this invocation's iterations (none when resuming a finished run)
     theta0 = start_theta(exp)  # the report's start: the configured one (the screen's best is a candidate)
-    selection = select(exp, evaluate, phases, ([SCREEN] if SCREEN in phases else []) + order, note)
+    centres = {**({SCREEN: phases[SCREEN].best.theta} if SCREEN in phases else {}),
+               **{method: tuner_of[method].centre(phases[method].state) for method in order}}
+    selection = select(exp, evaluate, phases, centres, note)
     wall = time.perf_counter() - wall_start
     return _write_outputs(exp, sha, out, phases, order, theta0, selection, evaluate, wall,
                           ev.compile_seconds() - compile_before, argv, tuning_s, note)

@@ -30,8 +30,8 @@ row's place in it).
   mean, a weighted mean of points inside the bounds, stays inside (Hansen 2016, appendix B, "repair"); a
   repaired step y = (x_clipped - m) / sigma longer in the Mahalanobis norm than sqrt(d) + 2 d / (d + 2) is
   shortened to it, so that clipping far outside the bounds cannot blow up the step-size path.
-- Gradient descent (``gradient_*``, ``tune.method: autodiff``): the optimizer step of a value and gradient
-  (no population, so no ``ask``).
+- Gradient descent (``gradient_*``, ``tune.method: autodiff``): the optimizer step of a value and gradient; it
+  asks for one row, its theta, and its fitness carries the gradient (``Fitness.gradient``).
 
 theta is the log of the searched dimensions (``gain_space``) throughout.
 """
@@ -67,6 +67,7 @@ class Fitness(NamedTuple):
     order: np.ndarray | None = None
     full: np.ndarray | None = None
     draws: np.ndarray | None = None  # int: the draws each row saw in a race (None: every draw)
+    gradient: np.ndarray | None = None  # (P, d) the objective's gradient w.r.t. each row (a gradient tuner's)
 
 
 class Best(NamedTuple):
@@ -140,7 +141,9 @@ def updated_best(best: Best, thetas: np.ndarray, fitness: Fitness, iteration: in
 class Tuner(NamedTuple):
     """A tuner with its settings bound: ``init(theta0)``, ``ask(state)``, ``step(state, fitness)``,
     ``reported(thetas, fitness)`` (the row a history line shows), ``diagnostic(state)`` (its grad_norm
-    column: the ES estimate's norm, CMA-ES's sigma) and ``centre(state)`` (where the search stands)."""
+    column: the ES estimate's norm, CMA-ES's sigma), ``centre(state)`` (where the search stands: a candidate of
+    the tune's selection) and ``gradient`` (its ``step`` needs ``Fitness.gradient``; it asks for one row, not a
+    population)."""
 
     name: str
     init: Callable
@@ -149,6 +152,7 @@ class Tuner(NamedTuple):
     reported: Callable
     diagnostic: Callable
     centre: Callable  # state -> the search's current centre (ES theta, CMA-ES mean)
+    gradient: bool = False
 
 
 # ---------------------------------------------------------------------------------------------------- ES
@@ -607,6 +611,37 @@ def gradient_step(state: GradientState, optimizer, log_low, log_high, value: flo
     best = updated_best(state.best, state.theta[None], Fitness(np.array([value]), np.array([status])), it)
     theta = np.clip(state.theta + np.asarray(updates, np.float64), log_low, log_high)
     return GradientState(it, theta, opt_state, best, float(np.linalg.norm(grad)))
+
+
+class GradientSettings(NamedTuple):
+    """The settings of a gradient descent.
+
+    Attributes:
+      optimizer: the optax transformation fed the gradient.
+      log_low: (d,) the lower bounds of theta.
+      log_high: (d,) the upper bounds of theta.
+    """
+
+    optimizer: Any
+    log_low: np.ndarray
+    log_high: np.ndarray
+
+
+def make_gradient(s: GradientSettings) -> Tuner:
+    """The gradient-descent ``Tuner`` of settings ``s`` (``tune.method: autodiff``).
+
+    Args:
+      s: the settings.
+
+    Returns:
+      A ``Tuner`` named ``autodiff``: it asks for its theta (one row), steps with the row's value and
+      ``Fitness.gradient`` (``gradient_step``), shows that row in the history, its diagnostic is the gradient's
+      norm and its centre its theta.
+    """
+    return Tuner("autodiff", lambda theta0: gradient_init(theta0, s.optimizer), lambda st: st.theta[None],
+                 lambda st, fitness: gradient_step(st, s.optimizer, s.log_low, s.log_high, float(fitness.objective[0]),
+                                                   fitness.gradient[0]),
+                 lambda thetas, fitness: 0, lambda st: st.grad_norm, lambda st: st.theta, gradient=True)
 
 
 # ---------------------------------------------------------------------------------------------- checkpoints
