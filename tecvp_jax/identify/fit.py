@@ -523,7 +523,7 @@ def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings,
                      "channel_scales": CHANNEL_SCALES, "residual_variance": s2},
         "conditioning": {"cond_jtj_scaled": cond, "unidentifiable": unidentifiable},
         "logs": per_log,
-        "settings": {**{k: v for k, v in settings._asdict().items() if k != "robot"}, "threads": None},
+        "settings": {**{k: v for k, v in settings._asdict().items() if k not in ("robot", "dt_s")}, "threads": None},
         "warnings": warnings,
     }
     return Identification(doc, held_out_signals(problem, nominal, fitted_values, best, held_nominal, held_fitted), fit,
