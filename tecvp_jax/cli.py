@@ -760,7 +760,7 @@ def cmd_export(args, argv) -> int:
 def cmd_robot(args, argv) -> int:
     import numpy as np
 
-    from tecvp_jax.control import gains, stability
+    from tecvp_jax.control import stability
     from tecvp_jax.model import build, checks, robot_file
     from tecvp_jax.store.atomic import atomic_text
 
@@ -778,8 +778,7 @@ def cmd_robot(args, argv) -> int:
           f"{model.nsensor} touch sensors, total mass {float(np.sum(model.body_mass)):.3f} kg")
     from tecvp_jax.model.robot import Robot
 
-    carried = gains.named_gain_set("tecvp", "tuned", Robot.from_file(robot))[0]  # tuned, scaled to this robot
-    routh = stability.routh_margins(carried.stance, report["total_mass_kg"])
+    routh = stability.tuned_margins_on(Robot.from_file(robot), report["total_mass_kg"])
     print(f"Routh margin of the tuned stance gains carried over to it (control/gains.py scaled_gains) at "
           f"{report['total_mass_kg']:.3f} kg (above 1: stable): tripod {float(routh['routh_margin_tripod']):.2f}, "
           f"standing {float(routh['routh_margin_standing']):.2f}")

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from tecvp_jax.control import gains
+
 TRIPOD_LEGS = 3
 STANDING_LEGS = 6
 
@@ -118,3 +120,16 @@ def growth_rate_1_s(K_z, Kd_z, Kk_z, mass_kg: float, stance_legs: int) -> float:
     """
     roots = np.roots([mass_kg, stance_legs * Kd_z, stance_legs * (Kd_z * K_z + Kk_z), stance_legs * Kk_z * K_z])
     return float(np.max(roots.real))
+
+
+def tuned_margins_on(robot, mass_kg: float) -> dict:
+    """The Routh margins of the tuned stance gains carried over to another robot (``gains.scaled_gains``).
+
+    Args:
+      robot: a ``model.robot.Robot``.
+      mass_kg: the mass its stance legs carry (its total mass) [kg].
+
+    Returns:
+      ``routh_margins`` of the paper robot's ``tuned`` set scaled to ``robot``: above 1 is stable.
+    """
+    return routh_margins(gains.named_gain_set("tecvp", "tuned", robot)[0].stance, mass_kg)
