@@ -272,7 +272,7 @@ def cmd_identify(args, argv) -> int:
                         coarse_window_s=args.coarse_window_s, residual_every=args.residual_every, robot=robot_value)
     with mujoco_warnings():
         found = fit.identify(logs, asked, settings, progress=None if args.quiet else print)
-    doc = found.document
+    doc = export.identified_document(found)
     correlation = export.correlation_block(found.free, found.fit)
     if correlation is not None:
         doc["correlation"] = correlation

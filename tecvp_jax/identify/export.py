@@ -20,6 +20,7 @@ import os
 import numpy as np
 
 from tecvp_jax.sim import perturbation_keys
+from tecvp_jax.store import identified_io
 
 
 def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples: int = perturbation_keys.IDENTIFIED_SAMPLES,
@@ -40,11 +41,10 @@ def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples
       among them).
     """
     from tecvp_jax.store.atomic import atomic_text
-    from tecvp_jax.store.identified_io import write_identified
     from tecvp_jax.tuning.config import ranges_from_identified
 
     written = []
-    write_identified(os.path.join(out, "identified.json"), doc)
+    identified_io.write_identified(os.path.join(out, "identified.json"), doc)
     written.append("identified.json")
     ranges, notes = ranges_from_identified(doc, widen)
     atomic_text(os.path.join(out, "perturbations.yaml"), perturbations_yaml(ranges, notes, widen, samples, seed))
@@ -92,6 +92,22 @@ def write_traces(out: str, held_out: list[dict]) -> str:
                     writer.writerow(row)
     atomic_write(os.path.join(out, TRACES), write_csv)
     return TRACES
+
+
+def identified_document(found) -> dict:
+    """identified.json's document (this module's docstring) of what ``fit.identify`` found.
+
+    Args:
+      found: a ``fit.Identification``.
+
+    Returns:
+      The JSON-ready document, schema ``identified_io.SCHEMA``: asked, parameters, residual, conditioning, logs,
+      the fit's settings (without the robot and its control period) and warnings.
+    """
+    settings = {k: v for k, v in found.settings._asdict().items() if k not in ("robot", "dt_s")}
+    return {"schema": identified_io.SCHEMA, "asked": list(found.asked), "parameters": found.parameters,
+            "residual": found.residual, "conditioning": found.conditioning, "logs": found.logs,
+            "settings": {**settings, "threads": None}, "warnings": found.warnings}
 
 
 def correlation_block(free: list, fit) -> dict | None:

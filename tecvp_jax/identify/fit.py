@@ -66,7 +66,6 @@ from tecvp_jax.identify.problem import (
 )
 from tecvp_jax.identify.settings import Settings, coarse
 from tecvp_jax.identify.windows import window_starts
-from tecvp_jax.store import identified_io
 
 
 def check_available() -> None:
@@ -400,12 +399,35 @@ def _profile(problem: Problem, first: Problem | None, free: list[str], frozen: d
 
 
 class Identification(NamedTuple):
-    """What ``identify`` found."""
+    """What ``identify`` found (``export.identified_document`` writes it as identified.json).
 
-    document: dict  # identified.json (module docstring; export.write_outputs writes it)
-    held_out: list  # per log: the held-out window's logged, nominal and fitted signals (fit.png, fit_traces.csv)
-    fit: Fit  # the final fit at the chosen latency
-    free: list  # the fitted parameter names, in the order of fit.x
+    Attributes:
+      asked: the names ``--params`` gave.
+      parameters: name -> its estimate: value, low95, high95, half_width95 (the largest of the independent,
+        window-clustered and jackknife half-widths) and each of them, identifiable, nominal, search_range, in the
+        key's unit; ``{value: None, identifiable: False, nominal, search_range}`` where it is not identifiable;
+        ``latency_steps``: value, low95, high95 in whole steps and its profile's cost per latency.
+      residual: the RMS of the scaled residual channels before and after, on the fitted and the held-out windows,
+        the channel scales and the residual variance.
+      conditioning: the scaled condition number of J^T J and the names frozen as unidentifiable.
+      logs: per log its path, steps, torso, windows, residual RMS and (a bag's) alignment.
+      settings: the fit's ``settings.Settings``.
+      warnings: one line per parameter that could not be identified.
+      held_out: per log the held-out window's logged, nominal and fitted signals (fit.png, fit_traces.csv).
+      fit: the final ``Fit`` at the chosen latency.
+      free: the fitted parameter names, in the order of ``fit.x``.
+    """
+
+    asked: list
+    parameters: dict
+    residual: dict
+    conditioning: dict
+    logs: list
+    settings: Settings
+    warnings: list
+    held_out: list
+    fit: Fit
+    free: list
 
 
 def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings, progress=None) -> Identification:
@@ -418,7 +440,8 @@ def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings,
       progress: a callable taking one line, or None.
 
     Returns:
-      An ``Identification``: the identified.json document and what the plots and the correlation need.
+      An ``Identification``: the estimates, residuals and conditioning, and what the plots and the correlation
+      need.
 
     Raises:
       IdentifyError: bad logs for the asked keys, or none of them identifiable.
@@ -512,22 +535,13 @@ def identify(logs: list[log_lib.RobotLog], asked: list[str], settings: Settings,
                         "residual_rms": {"fitted_before": rms([before_fit[i]]), "fitted_after": rms([fit.residuals[i]]),
                                          "held_out_before": rms([before_held[i]]), "held_out_after": rms([after_held[i]])},
                         **({"alignment": log.alignment} if log.alignment else {})})
-    cond = _scaled_condition(fit, free)
-    doc = {
-        "schema": identified_io.SCHEMA,
-        "asked": list(asked),
-        "parameters": parameters,
-        "residual": {"fitted": {"before": rms(before_fit), "after": rms(fit.residuals)},
-                     "held_out": {"before": rms(before_held), "after": rms(after_held)},
-                     "units": "RMS of the residual channels, each divided by its scale",
-                     "channel_scales": CHANNEL_SCALES, "residual_variance": s2},
-        "conditioning": {"cond_jtj_scaled": cond, "unidentifiable": unidentifiable},
-        "logs": per_log,
-        "settings": {**{k: v for k, v in settings._asdict().items() if k not in ("robot", "dt_s")}, "threads": None},
-        "warnings": warnings,
-    }
-    return Identification(doc, held_out_signals(problem, nominal, fitted_values, best, held_nominal, held_fitted), fit,
-                          free)
+    residual = {"fitted": {"before": rms(before_fit), "after": rms(fit.residuals)},
+                "held_out": {"before": rms(before_held), "after": rms(after_held)},
+                "units": "RMS of the residual channels, each divided by its scale",
+                "channel_scales": CHANNEL_SCALES, "residual_variance": s2}
+    conditioning = {"cond_jtj_scaled": _scaled_condition(fit, free), "unidentifiable": unidentifiable}
+    return Identification(list(asked), parameters, residual, conditioning, per_log, settings, warnings,
+                          held_out_signals(problem, nominal, fitted_values, best, held_nominal, held_fitted), fit, free)
 
 
 def held_out_signals(problem: Problem, nominal: dict, fitted: dict, latency: int, held_nominal=None,
