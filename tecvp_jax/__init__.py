@@ -9,6 +9,8 @@ The layers, lowest first, each a sub-package: ``model`` (robot, kinematics, terr
 command line. The names below are the Python API; they load on first use, so ``import tecvp_jax`` stays cheap.
 """
 
+import importlib as _importlib
+
 __version__ = "0.1.0"
 
 _API = {
@@ -41,9 +43,7 @@ __all__ = ["__version__", *_API]
 
 def __getattr__(name):
     if name in _API:
-        import importlib
-
-        value = getattr(importlib.import_module(_API[name]), name)
+        value = getattr(_importlib.import_module(_API[name]), name)
         globals()[name] = value
         return value
     raise AttributeError(f"module 'tecvp_jax' has no attribute {name!r}")

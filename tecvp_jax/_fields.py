@@ -28,6 +28,7 @@ import typing
 from typing import Annotated, Literal, Union
 
 import annotated_types
+import yaml
 from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict, Tag, ValidationError
 from pydantic.fields import FieldInfo
 
@@ -376,8 +377,6 @@ def strict_loader():
     expand without bound), nesting deeper than ``MAX_YAML_DEPTH``, a list or mapping of more than
     ``MAX_YAML_ITEMS`` entries, more than ``MAX_YAML_NODES`` values in all. Each refusal names its line and
     the field it is in."""
-    import yaml
-
     class StrictLoader(yaml.SafeLoader):
         def __init__(self, stream):
             super().__init__(stream)
@@ -450,8 +449,6 @@ def parse_yaml(data: bytes, where: str, error: type[Exception]):
       The parsed document. Refused in one line of ``error`` starting with ``where``: not UTF-8, not YAML (with
       its line), a Python tag, a duplicate key, an alias, too deep, too many entries (``strict_loader``).
     """
-    import yaml
-
     try:
         return yaml.load(data.decode("utf-8"), Loader=strict_loader())  # noqa: S506  (a SafeLoader subclass)
     except _Refused as problem:

@@ -93,7 +93,7 @@ def mujoco_warnings(limit: int = 100):
       A list of the first ``limit`` warnings, each on one line and cut to 200 characters; its ``count``
       attribute is the number of warnings seen so far.
     """
-    import mujoco
+    import mujoco  # lazy: MuJoCo only once MUJOCO_GL is set (cli.main sets it after configure()); base stays MuJoCo-free
 
     class Seen(list):
         count = 0

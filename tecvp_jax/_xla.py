@@ -19,6 +19,8 @@ import os
 import sys
 import warnings
 
+from tecvp_jax import _quiet
+
 DEADLOCK_FLAG_NAME = "--xla_cpu_enable_concurrency_optimized_scheduler"
 DEADLOCK_FLAG = DEADLOCK_FLAG_NAME + "=false"
 
@@ -51,7 +53,7 @@ def _backend_started() -> bool:
     """Whether this process's JAX has already created its backends (XLA then read ``XLA_FLAGS`` already)."""
     if "jax" not in sys.modules:
         return False
-    from jax._src import xla_bridge
+    from jax._src import xla_bridge  # lazy: base layer stays JAX-free (used only when JAX is already imported)
 
     return bool(xla_bridge.backends_are_initialized())
 
@@ -70,8 +72,6 @@ def configure() -> None:
       Nothing. Where JAX's backend already started without the flag, a ``RuntimeWarning`` says that batches of
       128 or more may hang on a CPU.
     """
-    from tecvp_jax import _quiet
-
     flags = merged_xla_flags(os.environ.get("XLA_FLAGS", ""))
     if flags != os.environ.get("XLA_FLAGS") and _backend_started():
         warnings.warn("tecvp_jax.configure(): JAX's backend started before it; XLA_FLAGS lacks "
@@ -80,7 +80,7 @@ def configure() -> None:
     cache = compilation_cache_env(os.environ)
     os.environ.update(cache)
     if cache and "jax" in sys.modules:
-        import jax
+        import jax  # lazy: base layer stays JAX-free (used only when JAX is already imported)
 
         jax.config.update("jax_compilation_cache_dir", cache["JAX_COMPILATION_CACHE_DIR"])
         jax.config.update("jax_persistent_cache_min_compile_time_secs",

@@ -135,7 +135,7 @@ def tecvp_gains(stance=(25.0, 2000.0, 2.0e4), swing=(100.0, 3000.0), wheeled=(10
 
 def _st():
     try:
-        from hypothesis import strategies
+        from hypothesis import strategies  # lazy: optional dependency hypothesis (extra [testing])
     except ImportError:  # pragma: no cover - depends on the environment
         raise ImportError("tecvp_jax.testing's strategies need hypothesis: pip install \"tecvp-jax[testing]\"") from None
     return strategies

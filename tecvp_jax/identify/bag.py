@@ -28,9 +28,11 @@ most ``log.MAX_ROWS`` messages per topic (its count in the bag's metadata checke
 
 from __future__ import annotations
 
+import importlib.util
 import os
 
 import numpy as np
+import yaml
 
 from tecvp_jax import _files
 from tecvp_jax.identify import log as log_lib
@@ -54,8 +56,6 @@ def check_available() -> None:
     Raises:
       LogError: one line naming the extra that installs it.
     """
-    import importlib.util
-
     if importlib.util.find_spec("rosbags") is None:
         raise log_lib.LogError("reading a ROS 2 bag needs the rosbags package: pip install -e \".[ros]\"")
 
@@ -80,8 +80,6 @@ def load_yaml(data: bytes, where: str, error: type[Exception]):
     Raises:
       error: not UTF-8, not valid YAML, an alias or too deep (one line naming ``where``).
     """
-    import yaml
-
     class _NoAliases(yaml.SafeLoader):
         def compose_node(self, parent, index):
             if self.check_event(yaml.AliasEvent):
@@ -235,8 +233,8 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
     mapping = {**DEFAULT_TOPICS, **given}
     bag_path = check_bag_files(path)
 
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.rosbag2 import Reader  # lazy: optional dependency rosbags (extra [ros])
+    from rosbags.typesys import Stores, get_typestore  # lazy: optional dependency rosbags (extra [ros])
 
     store = get_typestore(Stores.ROS2_HUMBLE)
     try:

@@ -43,12 +43,14 @@ torso state is fitted for each model, the parameters fixed).
 
 from __future__ import annotations
 
+import importlib.util
 import io
 import math
 import os
 from typing import NamedTuple
 
 import numpy as np
+import scipy.stats
 
 from tecvp_jax.identify import log as log_lib
 from tecvp_jax.identify.intervals import CHI2_1_95, intervals, rms, window_intervals
@@ -76,8 +78,6 @@ def check_available() -> None:
     Raises:
       IdentifyError: one line naming the missing modules and the extra that installs them.
     """
-    import importlib.util
-
     missing = [m for m in ("absl", "tabulate", "colorama", "jinja2") if importlib.util.find_spec(m) is None]
     if missing:
         raise IdentifyError(f"tecvp identify needs mujoco.sysid's extra ({', '.join(missing)} missing): "
@@ -187,7 +187,7 @@ def fit_at_latency(problem: Problem, free: list[str], frozen: dict, latency: int
 
 def _fit_once(problem: Problem, free: list[str], frozen: dict, latency: int, x0: np.ndarray, v0: np.ndarray,
               max_iters: int) -> Fit:
-    from mujoco import sysid
+    from mujoco import sysid  # lazy: optional dependency mujoco.sysid (extra [sysid])
 
     keys = [key_of(n) for n in free]
     params = sysid.ParameterDict()
@@ -249,7 +249,8 @@ def _fit_once(problem: Problem, free: list[str], frozen: dict, latency: int, x0:
     costs = 0.5 * np.sum(flat(x_start).reshape(-1, rows) ** 2, axis=1)
     norm = WindowCauchy(rows, max(ROBUST_C_FACTOR * float(np.median(costs)), 1e-9))
     output = io.StringIO()
-    from absl import logging as absl_logging  # sysid's own warnings (a start at a bound) are ours to report
+    # sysid's own warnings (a start at a bound) are ours to report
+    from absl import logging as absl_logging  # lazy: optional dependency absl (extra [sysid])
 
     level = absl_logging.get_verbosity()
     absl_logging.set_verbosity(absl_logging.ERROR)
@@ -283,8 +284,6 @@ def _groups(problem: Problem) -> list[list[tuple[int, np.ndarray]]]:
 
 
 def _jackknife(estimates: np.ndarray) -> np.ndarray:
-    import scipy.stats
-
     g = estimates.shape[0]
     if g < 2:
         return np.full(estimates.shape[1], np.inf)

@@ -16,6 +16,10 @@ from __future__ import annotations
 import csv
 import os
 
+from bokeh.layouts import gridplot
+from bokeh.models import ColumnDataSource, LinearColorMapper
+from bokeh.plotting import figure
+
 from tecvp_jax.identify import export
 from tecvp_jax.report import html as page_lib
 from tecvp_jax.tuning import html_reports
@@ -59,9 +63,6 @@ def parameter_rows(doc: dict) -> list[list]:
 
 
 def _interval_plots(doc: dict):
-    from bokeh.layouts import gridplot
-    from bokeh.plotting import figure
-
     figs = []
     for key, p in doc["parameters"].items():
         if not p.get("identifiable") or p.get("value") is None or key == "latency_steps":
@@ -86,9 +87,6 @@ def _interval_plots(doc: dict):
 
 
 def _latency_plot(doc: dict):
-    from bokeh.models import ColumnDataSource
-    from bokeh.plotting import figure
-
     latency = doc["parameters"].get("latency_steps")
     if not latency or not latency.get("profile_cost"):
         return None
@@ -110,9 +108,6 @@ def _latency_plot(doc: dict):
 
 
 def _correlation_plot(doc: dict):
-    from bokeh.models import ColumnDataSource, LinearColorMapper
-    from bokeh.plotting import figure
-
     corr = doc.get("correlation")
     if not corr:
         return None
@@ -136,10 +131,6 @@ def _correlation_plot(doc: dict):
 
 
 def _trace_plots(folder: str):
-    from bokeh.layouts import gridplot
-    from bokeh.models import ColumnDataSource
-    from bokeh.plotting import figure
-
     path = os.path.join(folder, export.TRACES)
     if not os.path.isfile(path):
         return None

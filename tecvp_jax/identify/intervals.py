@@ -35,7 +35,7 @@ def intervals(fit: Fit, count: int) -> np.ndarray:
     Returns:
       (count,) half-widths in each parameter's unit; inf where J^T J is singular along a parameter.
     """
-    from mujoco import sysid
+    from mujoco import sysid  # lazy: optional dependency mujoco.sysid (extra [sysid])
 
     with np.errstate(invalid="ignore", divide="ignore"):  # an all-zero J^T J: every interval infinite
         _, half = sysid.calculate_intervals([np.concatenate(fit.residuals)], fit.jacobian)

@@ -38,17 +38,25 @@ row. Every refusal is one ``LogError`` line naming the file.
 from __future__ import annotations
 
 import collections
+import itertools
 import json
 import math
 import os
 import re
+import struct
+import zipfile
+import zlib
 from typing import NamedTuple
 
 import numpy as np
+from numpy.lib import format as npy_format
 
 from tecvp_jax import _files
 from tecvp_jax._errors import TecvpError
 from tecvp_jax.model import robot
+from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.sim import scenarios
+from tecvp_jax.store.atomic import atomic_file, atomic_text
 
 SCHEMA = "tecvp-log/1"
 JOINT_NAMES = tuple(f"{leg}_{j}" for leg in robot.LEG_NAMES for j in ("hip", "knee"))  # actuator order
@@ -230,9 +238,6 @@ def check_metadata(name: str, meta) -> dict:
       LogError: not a mapping, a wrong schema, an unknown field, or a field of the wrong type or value (one line
         naming ``metadata.<field>`` and what it allows).
     """
-    from tecvp_jax.model import terrain as terrain_lib
-    from tecvp_jax.sim import scenarios
-
     if not isinstance(meta, dict):
         raise LogError(f"{name}: metadata must be a JSON object with schema {SCHEMA!r}, got {_got(meta)}")
     if meta.get("schema") != SCHEMA:
@@ -466,8 +471,6 @@ def _zip_directory(handle, size: int) -> tuple[int, int] | None:
     """(entries, bytes) of the zip central directory that ``zipfile`` would read from ``handle`` (a file of
     ``size`` bytes), found as ``zipfile`` finds it (the end record, and a zip64 record just before it when its
     locator is there), before ``zipfile`` reads it; None when there is no end record."""
-    import struct
-
     tail_size = min(size, 22 + 65535)
     handle.seek(size - tail_size)
     tail = handle.read(tail_size)
@@ -491,8 +494,6 @@ def _npy(name: str, key: str, member, declared: int) -> np.ndarray:
     """The array of the NPZ entry ``key`` (``member``, an open zip entry of ``declared`` uncompressed bytes): its
     header read and its shape and dtype checked before its data is read (1-D numbers for a column, a 0-d string
     for the metadata; never Python objects)."""
-    from numpy.lib import format as npy_format
-
     what = "metadata" if key == "metadata" else f"column {key}"
     try:
         version = npy_format.read_magic(member)
@@ -529,10 +530,6 @@ def _npy(name: str, key: str, member, declared: int) -> np.ndarray:
 
 def _npz_entries(path: str, name: str) -> dict:
     """Entry name (``.npy`` dropped) -> array of the NPZ archive ``path``, every size and count bounded first."""
-    import struct
-    import zipfile
-    import zlib
-
     size = _files.check_input_file(path, "log", LogError, MAX_BYTES)
     unreadable = f"{name}: not a readable NPZ archive (truncated or not a zip file)"
     broken = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError, ValueError, KeyError,
@@ -647,8 +644,6 @@ def read_csv(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
     Raises:
       LogError: the file, a line or the log's content is refused (one line).
     """
-    import itertools
-
     name = _where(path)
     _files.check_input_file(path, "log", LogError, MAX_BYTES)
     prefix = f"# {SCHEMA} "
@@ -691,8 +686,6 @@ def write_npz(path: str, log: RobotLog) -> None:
       path: the file to write.
       log: the log.
     """
-    from tecvp_jax.store.atomic import atomic_file
-
     arrays = {k: np.asarray(v, np.float64) for k, v in log.columns().items()}
     with atomic_file(path, ".npz") as tmp:
         np.savez_compressed(tmp, metadata=np.array(json.dumps(log.metadata, sort_keys=True)), **arrays)
@@ -705,8 +698,6 @@ def write_csv(path: str, log: RobotLog) -> None:
       path: the file to write.
       log: the log.
     """
-    from tecvp_jax.store.atomic import atomic_text
-
     cols = log.columns()
     table = np.column_stack(list(cols.values()))
     lines = [f"# {SCHEMA} {json.dumps(log.metadata, sort_keys=True)}", ",".join(cols)]

@@ -6,7 +6,10 @@ from __future__ import annotations
 import io
 from typing import NamedTuple
 
+import mujoco
+import mujoco.rollout as mj_rollout
 import numpy as np
+from mujoco import minimize
 
 from tecvp_jax.identify import log as log_lib
 from tecvp_jax.identify.keys import Settings
@@ -20,6 +23,7 @@ from tecvp_jax.identify.windows import (
     window_starts,
 )
 from tecvp_jax.model import robot
+from tecvp_jax.sim import backend_mujoco
 
 # residual channels: scale of each (a model error of this size weighs 1)
 CHANNEL_SCALES = {"q": 1e-3, "qd": 0.02, "wheel": 0.5, "attitude": 1e-3, "gyro": 0.01, "pos": 1e-3, "vel": 0.01}
@@ -68,10 +72,6 @@ class Problem:
     """
 
     def __init__(self, logs: list[log_lib.RobotLog], settings: Settings, names: list[str]):
-        import mujoco
-
-        from tecvp_jax.sim import backend_mujoco
-
         self.logs, self.settings, self.names = logs, settings, names
         base = robot.load_mj_model(settings.robot)
         self.envs = [environment(log, base, settings.robot) for log in logs]
@@ -127,8 +127,6 @@ class Problem:
         Returns:
           (4 x free-state logs,) [m, m/s, m/s, m/s]; None when every log has a torso.
         """
-        from mujoco import minimize
-
         parts = [np.r_[w.qpos[0, 2], w.qvel[0, 0:3]] for i, w in enumerate(self.held_windows) if self.free_velocity[i]]
         if not parts:
             return None
@@ -158,8 +156,6 @@ class Problem:
         return np.concatenate(parts) if parts else np.zeros(0)
 
     def _states(self, windows: Windows, velocity: np.ndarray | None) -> np.ndarray:
-        import mujoco
-
         env = self.envs[windows.log_index]
         qpos, qvel = windows.qpos.copy(), windows.qvel.copy()
         if velocity is not None:  # [z, vx, vy, vz] per window
@@ -193,8 +189,6 @@ class Problem:
         Returns:
           [candidate][log] (w, k, C) signals at the compared steps (channel units, the attitude as a quaternion).
         """
-        import mujoco.rollout as mj_rollout
-
         windows = self.held_windows if held else self.fit_windows
         slices = self.held_slices() if held else self.velocity_slices()
         candidates = len(models_per_log[0])

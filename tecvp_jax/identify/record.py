@@ -13,16 +13,22 @@ robot without motion capture or a state estimator).
 
 from __future__ import annotations
 
+import jax
+import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from tecvp_jax.identify import log as log_lib
 from tecvp_jax.model import robot
+from tecvp_jax.sim import perturbations as pert
+from tecvp_jax.sim import scenarios
+from tecvp_jax.sim import simulate as sim_lib
+from tecvp_jax.store.gains_io import gains_to_dict
+from tecvp_jax.tuning import replay
 
 
 def _quat_from_matrix(rotation: np.ndarray) -> np.ndarray:
     """(N, 4) unit quaternions w, x, y, z of (N, 3, 3) rotation matrices (MuJoCo's conversion), w >= 0."""
-    import mujoco
-
     out = np.empty((rotation.shape[0], 4))
     for i, r in enumerate(rotation):
         mujoco.mju_mat2Quat(out[i], np.ascontiguousarray(r, np.float64).reshape(9))
@@ -31,8 +37,6 @@ def _quat_from_matrix(rotation: np.ndarray) -> np.ndarray:
 
 def _matrix_from_quat(quat: np.ndarray) -> np.ndarray:
     """(N, 3, 3) rotation matrices of (N, 4) quaternions w, x, y, z."""
-    import mujoco
-
     out = np.empty((quat.shape[0], 9))
     for i, qt in enumerate(np.asarray(quat, np.float64)):
         mujoco.mju_quat2Mat(out[i], qt / np.linalg.norm(qt))
@@ -53,11 +57,6 @@ def sensed_columns(qpos: np.ndarray, qvel: np.ndarray, index: robot.ModelIndex, 
     Returns:
       Column name -> (N,) float64, in the log's units (``log.py``).
     """
-    import jax
-    import jax.numpy as jnp
-
-    from tecvp_jax.sim import perturbations as pert
-
     steps = qpos.shape[0]
     q = qpos[:, index.leg_qpos.reshape(-1)].astype(np.float64)
     qd = qvel[:, index.leg_qvel.reshape(-1)].astype(np.float64)
@@ -137,11 +136,6 @@ def record_log(scenario_name: str, gains, gains_name: str, perturb: str, seed: i
     Raises:
       ReplayError: a bad ``perturb`` text.
     """
-    from tecvp_jax.sim import scenarios
-    from tecvp_jax.sim import simulate as sim_lib
-    from tecvp_jax.store.gains_io import gains_to_dict
-    from tecvp_jax.tuning import replay
-
     spec = replay.perturb_spec(perturb, seed) if perturb else None
     mj_model = sim_lib.replay_model(spec, robot_value)
     defaults = scenarios.default_config(scenario_name, robot_value)
@@ -156,8 +150,6 @@ def record_log(scenario_name: str, gains, gains_name: str, perturb: str, seed: i
     traj = result.trajectory
     qpos, qvel = np.asarray(traj.qpos, np.float64), np.asarray(traj.qvel, np.float64)
     if spec is None:
-        from tecvp_jax.sim import perturbations as pert
-
         spec_used = pert.make_spec(1, seed, {})
         draw = pert.nominal_draw(spec_used)
     else:

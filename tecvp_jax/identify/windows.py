@@ -6,11 +6,14 @@ from __future__ import annotations
 import os
 from typing import NamedTuple
 
+import mujoco
 import numpy as np
 
 from tecvp_jax.identify import log as log_lib
 from tecvp_jax.identify.keys import IdentifyError, Settings
 from tecvp_jax.model import robot
+from tecvp_jax.sim import events, scenarios
+from tecvp_jax.sim import perturbations as pert
 
 
 class Environment(NamedTuple):
@@ -37,9 +40,6 @@ def environment(log: log_lib.RobotLog, base=None, robot_value=None) -> Environme
     Raises:
       IdentifyError: ``terrain.scenario`` is not a known scenario.
     """
-    from tecvp_jax.sim import events, scenarios
-    from tecvp_jax.sim import perturbations as pert
-
     base = robot.load_mj_model(robot_value) if base is None else base
     terrain = log.metadata.get("terrain") or {}
     name = terrain.get("scenario") or "tripod"
@@ -65,10 +65,6 @@ def build_model(env: Environment, values: dict):
     Returns:
       A new ``MjModel``.
     """
-    import mujoco
-
-    from tecvp_jax.sim import perturbations as pert
-
     p = pert.nominal_draw(pert.make_spec(1, 0, {}))
     links = np.zeros((robot.NUM_LEGS, 2))
     for name, value in values.items():
@@ -155,8 +151,6 @@ def logged_signals(log: log_lib.RobotLog, rows: np.ndarray) -> np.ndarray:
 def _stance_height_and_velocity(env: Environment, qpos: np.ndarray, qvel: np.ndarray) -> tuple[float, np.ndarray]:
     """Without a logged torso: (the torso height that puts the lowest foot or wheel on z = 0, the torso
     velocity that keeps that contact still)."""
-    import mujoco
-
     m, d = env.model, mujoco.MjData(env.model)
     d.qpos[:] = qpos
     d.qpos[2] = 0.0
@@ -187,8 +181,6 @@ def rolling_wheel_rates(env: Environment, qpos: np.ndarray, qvel: np.ndarray) ->
     Returns:
       (nv,) a copy of ``qvel`` with the knee wheels' rates [rad/s] set.
     """
-    import mujoco
-
     m, d = env.model, mujoco.MjData(env.model)
     d.qpos[:] = qpos
     d.qvel[:] = qvel

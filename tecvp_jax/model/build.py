@@ -55,7 +55,7 @@ def _tidy(x):
 
 
 def _defaults(spec, joints):
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     main = spec.default
     main.geom.friction = list(FRICTION)
@@ -89,7 +89,7 @@ def _defaults(spec, joints):
 
 
 def _assets_and_world(spec, heightfield):
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     spec.visual.global_.offwidth = 960
     spec.visual.global_.offheight = 540
@@ -117,7 +117,7 @@ def _assets_and_world(spec, heightfield):
 
 
 def _capsule(body, cls, start, end, radius, rgba=None):
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     geom = body.add_geom(default=cls, type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=_tidy([*start, *end]),
                          size=[radius, 0.0, 0.0])
@@ -134,7 +134,7 @@ def _site(body, name, radius_m, pos=(0.0, 0.0, 0.0)):
 
 
 def _leg(spec, torso, classes, r, name, hip_xy):
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     legs, sphere = r.legs, mujoco.mjtGeom.mjGEOM_SPHERE
     touch = classes[f"touch_{SIDE_OF_LEG[name]}"]
@@ -177,7 +177,7 @@ def build_spec(r, heightfield: dict | None = None):
     Returns:
       The uncompiled spec (physics step ``r.control.period_s`` [s]; joint ranges in degrees, ``compiler.degree``).
     """
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     spec = mujoco.MjSpec()
     spec.modelname = "tecvp_hexapod"
@@ -248,7 +248,7 @@ def movable_ramps(model):
     Returns:
       ``model`` itself.
     """
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     for name in robot_lib.RAMP_GEOM_NAMES:
         model.geom_sameframe[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)] = 0
@@ -315,7 +315,7 @@ def mjcf_text(r, source: str = "ROBOT.yaml", target: str = "OUT.xml") -> str:
     Raises:
       ValueError: the MJCF does not compile to the builder's model (names the first field that differs).
     """
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     body = spec_xml(build_spec(r))
     differs = model_differences(movable_ramps(mujoco.MjModel.from_xml_string(body)), compile_model(r))

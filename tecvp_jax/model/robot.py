@@ -19,6 +19,7 @@ the paper's robot. ``docs/robot.md`` lists every such number.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import os
@@ -26,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from tecvp_jax.model import build, checks
+from tecvp_jax.model import build, checks, robot_file
 from tecvp_jax.model.layout import (  # noqa: F401  (re-exported: the names every layer reads from here)
     END_PAIR,
     FRONT_PAIR,
@@ -144,8 +145,6 @@ class Robot:
         Raises:
           robot_file.RobotError: the file is refused (one line naming the key and why).
         """
-        from tecvp_jax.model import robot_file
-
         return cls.from_file(robot_file.load_robot(path))
 
     def __hash__(self):
@@ -208,8 +207,6 @@ def _frozen(array: np.ndarray) -> np.ndarray:
 
 @functools.lru_cache(maxsize=1)
 def _paper_file():
-    from tecvp_jax.model import robot_file
-
     return robot_file.load_robot(PAPER_ROBOT_PATH)
 
 
@@ -226,8 +223,6 @@ def robot_option(path: str | None, flag: str = "--robot"):
     Raises:
       robot_file.RobotError: the file is refused: ``{flag}: {path}: why``, in one line.
     """
-    from tecvp_jax.model import robot_file
-
     if path is None:
         return None
     try:
@@ -272,7 +267,7 @@ def model_index(mj_model) -> ModelIndex:
     Returns:
       Its ``ModelIndex``; ``total_mass`` is the sum of ``body_mass`` [kg].
     """
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     def jnt(name):
         return mujoco.mj_name2id(mj_model, mujoco.mjtObj.mjOBJ_JOINT, name)
@@ -322,9 +317,7 @@ def contact_model(mj_model, ramp_contacts=(True, True, True)):
     ramp contacts: MJX allocates one constraint block per possible contact pair whether it touches or not,
     so this halves the rows its solver works on. C MuJoCo gets the same model, so both backends agree.
     """
-    import copy
-
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     if all(ramp_contacts):
         return mj_model

@@ -25,11 +25,13 @@ import json
 import math
 from typing import Annotated
 
+import numpy as np
 from pydantic import BeforeValidator, Field, ValidationError, WithJsonSchema, model_validator
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._fields import Number, Section, one_line, read_yaml_file, refuse, value_text
 from tecvp_jax._files import short_list
+from tecvp_jax.model import checks
 
 SCHEMA = "tecvp-robot/1"
 SCHEMA_ID = "tecvp-robot.schema.json"
@@ -104,8 +106,6 @@ class HipLayout(Section):
     RR: Vector(2, -MAX_LENGTH_M, high=MAX_LENGTH_M, description="right rear hip [x, y] in C [m]")
 
     def as_array(self):
-        import numpy as np
-
         return np.array([getattr(self, name) for name in LEG_NAMES], dtype=np.float64)
 
 
@@ -194,8 +194,6 @@ class RobotFile(Section):
 
     @model_validator(mode="after")
     def _whole_robot(self):
-        from tecvp_jax.model import checks
-
         refusal = checks.first_refusal(self)
         if refusal is not None:
             where, message = refusal

@@ -80,30 +80,30 @@ def machine() -> dict:
         memory_gib = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
     except (ValueError, OSError, AttributeError):
         pass
-    from tecvp_jax.sim import backend_mujoco
+    from tecvp_jax.sim import backend_mujoco  # lazy: bench's subprocess probes time their own imports
 
     return {"cpu": cpu, "cores": backend_mujoco.thread_count(), "memory_gib": memory_gib,
             "platform": platform.platform(), "jax_backend": _jax_backend()}
 
 
 def _jax_backend():
-    import jax
+    import jax  # lazy: bench's subprocess probes time their own imports
 
     return jax.default_backend()
 
 
 def _tripod(duration_s: float, mj_model=None):
-    from tecvp_jax.sim import scenarios
+    from tecvp_jax.sim import scenarios  # lazy: bench's subprocess probes time their own imports
 
     return scenarios.make_scenario("tripod", "tecvp", periods=1, mj_model=mj_model, duration_s=duration_s)
 
 
 def _gain_batch(batch: int):
     """The tuned gains, with the stance stiffness spread by +-0.5 % over the batch (distinct inputs)."""
-    import jax
-    import jax.numpy as jnp
+    import jax  # lazy: bench's subprocess probes time their own imports
+    import jax.numpy as jnp  # lazy: bench's subprocess probes time their own imports
 
-    from tecvp_jax.control import gains
+    from tecvp_jax.control import gains  # lazy: bench's subprocess probes time their own imports
 
     base = gains.tuned_gains()
     scale = jnp.linspace(0.995, 1.005, batch) if batch > 1 else jnp.ones(1)
@@ -111,7 +111,7 @@ def _gain_batch(batch: int):
 
 
 def _terrain_batch(terrain, batch: int):
-    import jax
+    import jax  # lazy: bench's subprocess probes time their own imports
 
     return jax.tree.map(lambda x: np.stack([np.asarray(x)] * batch), terrain)
 
@@ -131,10 +131,10 @@ def mjx_section(batches, steps: int, progress=print) -> dict:
       ``{"scenario": text, "rows": [{batch, steps, wall_s, env_steps_per_s, compile_s, standing}] per batch}``:
       ``wall_s`` [s] of the timed call, ``compile_s`` [s], ``standing`` the rollouts that did not fall.
     """
-    import jax
+    import jax  # lazy: bench's subprocess probes time their own imports
 
-    from tecvp_jax.model import robot
-    from tecvp_jax.sim import rollout
+    from tecvp_jax.model import robot  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.sim import rollout  # lazy: bench's subprocess probes time their own imports
 
     model = robot.load_mj_model()
     sc = _tripod(steps * robot.paper_robot().control_dt_s, model)
@@ -170,8 +170,8 @@ def mujoco_section(batches, steps: int, progress=print) -> dict:
       per batch}``: ``wall_s`` [s] of one run after ``warm_up``, ``compile_s`` [s] the warm-up (the JAX
       controller's compile).
     """
-    from tecvp_jax.model import robot
-    from tecvp_jax.sim import backend_mujoco
+    from tecvp_jax.model import robot  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.sim import backend_mujoco  # lazy: bench's subprocess probes time their own imports
 
     model = robot.load_mj_model()
     sc = _tripod(steps * robot.paper_robot().control_dt_s, model)
@@ -202,9 +202,9 @@ def peer_section(steps: int, progress=print) -> dict:
     Returns:
       ``{"steps", "env_steps_per_s", "wall_s" [s], "note"}`` of the fastest of three runs.
     """
-    from tecvp_jax.control import gains
-    from tecvp_jax.model import robot
-    from tecvp_jax.perf import peer
+    from tecvp_jax.control import gains  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.model import robot  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.perf import peer  # lazy: bench's subprocess probes time their own imports
 
     model = robot.load_mj_model()
     sc = _tripod(steps * robot.paper_robot().control_dt_s, model)
@@ -228,7 +228,7 @@ def controller_section(batch: int, progress=print) -> dict:
     Returns:
       ``controller_cost.controller_eval_rates(batch=batch)``.
     """
-    from tecvp_jax.perf import controller_cost
+    from tecvp_jax.perf import controller_cost  # lazy: bench's subprocess probes time their own imports
 
     rates = controller_cost.controller_eval_rates(batch=batch)
     progress(f"  controller only, batch {batch}: TeCVP {rates['tecvp_evals_per_s']:.3g} evals/s, VMC "
@@ -247,7 +247,7 @@ def operations_section(progress=print) -> dict:
       ``{"tecvp_per_leg": {multiplications, additions}, "vmc_tripod": {multiplications, additions},
       "paper_tecvp_per_leg": [mult, add], "paper_vmc_tripod": [mult, add], "markdown": the per-stage report}``.
     """
-    from tecvp_jax.perf import opcount
+    from tecvp_jax.perf import opcount  # lazy: bench's subprocess probes time their own imports
 
     report = opcount.stance_operation_report()
     leg = opcount.tecvp_stance_leg_count()
@@ -286,12 +286,12 @@ def _startup_probe(backend: str | None = None) -> dict:
     step functions of ``backend_mujoco`` (start, advance, finish) that every sweep chunk calls; ``mjx``: the
     whole-horizon program (``program_cache.CachedProgram``)."""
     started = time.perf_counter()
-    import jax
-    import jax.numpy as jnp
+    import jax  # lazy: bench's subprocess probes time their own imports
+    import jax.numpy as jnp  # lazy: bench's subprocess probes time their own imports
 
-    from tecvp_jax.sim import perturbations as pert
-    from tecvp_jax.tuning import evaluate as ev
-    from tecvp_jax.tuning import experiment
+    from tecvp_jax.sim import perturbations as pert  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.tuning import evaluate as ev  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.tuning import experiment  # lazy: bench's subprocess probes time their own imports
 
     imported = time.perf_counter()
     exp, _ = experiment.load_config(None)
@@ -375,11 +375,11 @@ def perturbation_section(batch: int, steps: int, progress=print, samples: int = 
       ``"machinery_ratio"`` (nominal draws over nominal), their per-repeat lists ``"ratios"`` and
       ``"machinery_ratios"``, ``"samples"``, ``"repeats"`` and ``"keys"`` (the perturbation keys drawn).
     """
-    from tecvp_jax.control import gains
-    from tecvp_jax.model import robot
-    from tecvp_jax.sim import perturbations as pert
-    from tecvp_jax.tuning import evaluate as ev
-    from tecvp_jax.tuning import robustness
+    from tecvp_jax.control import gains  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.model import robot  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.sim import perturbations as pert  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.tuning import evaluate as ev  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.tuning import robustness  # lazy: bench's subprocess probes time their own imports
 
     exp, _ = robustness.load_setup(None, samples, "mujoco")
     spec = exp.perturbation_spec
@@ -447,12 +447,12 @@ def _memory_probe(batch: int, steps: int) -> dict:
 
     Reports the process's peak RSS over everything (``peak_rss_mib``: compiling included) and, where the
     kernel lets the peak be reset after compiling, the peak while the chunk runs (``run_peak_rss_mib``)."""
-    import jax
-    import jax.numpy as jnp
+    import jax  # lazy: bench's subprocess probes time their own imports
+    import jax.numpy as jnp  # lazy: bench's subprocess probes time their own imports
 
-    from tecvp_jax.control import gains
-    from tecvp_jax.model import robot
-    from tecvp_jax.tuning import evaluate as ev
+    from tecvp_jax.control import gains  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.model import robot  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.tuning import evaluate as ev  # lazy: bench's subprocess probes time their own imports
 
     key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.paper_robot().control_dt_s)
     prog = ev.program(key)
@@ -500,7 +500,7 @@ def memory_section(batch: int, steps: int, progress=print) -> dict:
 
 def _initial_state(run, batch: int) -> np.ndarray:
     """(batch, mjSTATE_FULLPHYSICS) start states of ``run``'s closed loop (its models' rest pose at t = 0)."""
-    import mujoco
+    import mujoco  # lazy: bench's subprocess probes time their own imports
 
     data = mujoco.MjData(run.model)
     mujoco.mj_resetData(run.model, data)
@@ -522,10 +522,10 @@ def open_loop_rate(run, controls: np.ndarray) -> float:
     Returns:
       B T over the call's wall time [env-steps/s].
     """
-    import mujoco
-    import mujoco.rollout
+    import mujoco  # lazy: bench's subprocess probes time their own imports
+    import mujoco.rollout  # lazy: bench's subprocess probes time their own imports
 
-    from tecvp_jax.sim import backend_mujoco
+    from tecvp_jax.sim import backend_mujoco  # lazy: bench's subprocess probes time their own imports
 
     batch, steps, _ = controls.shape
     threads = backend_mujoco.thread_count()
@@ -570,7 +570,7 @@ def closed_loop_rate(run, gains, terrains) -> float:
     Returns:
       B ``run.num_steps`` over the run's wall time [env-steps/s].
     """
-    import jax
+    import jax  # lazy: bench's subprocess probes time their own imports
 
     batch = int(np.shape(jax.tree.leaves(gains)[0])[0])
     start = time.perf_counter()
@@ -605,8 +605,8 @@ def closed_loop_section(batch: int, steps: int, progress=print, repeats: int = 5
       closed_loop_over_batch_step, "profile": [{batch, physics_ms, jax_ms, host_ms, total_ms}]}`` (ms per
       control step).
     """
-    from tecvp_jax.model import robot
-    from tecvp_jax.sim import backend_mujoco
+    from tecvp_jax.model import robot  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.sim import backend_mujoco  # lazy: bench's subprocess probes time their own imports
 
     model = robot.load_mj_model()
     sc = _tripod(steps * robot.paper_robot().control_dt_s, model)
@@ -651,12 +651,12 @@ def closed_loop_section(batch: int, steps: int, progress=print, repeats: int = 5
 def _devices_probe(batch: int, steps: int) -> dict:
     """In this process (its device count forced by XLA_FLAGS): the MJX sweep program on a tripod chunk of
     ``batch`` rollouts of ``steps`` steps, split over every device, timed after compiling."""
-    import jax
-    import jax.numpy as jnp
+    import jax  # lazy: bench's subprocess probes time their own imports
+    import jax.numpy as jnp  # lazy: bench's subprocess probes time their own imports
 
-    from tecvp_jax.control import gains
-    from tecvp_jax.model import robot
-    from tecvp_jax.tuning import evaluate as ev
+    from tecvp_jax.control import gains  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.model import robot  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.tuning import evaluate as ev  # lazy: bench's subprocess probes time their own imports
 
     prog = ev.program(ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.paper_robot().control_dt_s))
     flat = jnp.asarray(np.stack([prog.layout.flatten(gains.tuned_gains())] * batch).astype(np.float32))
@@ -837,7 +837,7 @@ def markdown_table(result: dict) -> str:
     if "devices" in result:
         lines += devices_markdown(result["devices"])
     if "ray" in result:
-        from tecvp_jax.perf import cluster_bench
+        from tecvp_jax.perf import cluster_bench  # lazy: bench's subprocess probes time their own imports
 
         lines += cluster_bench.ray_markdown(result["ray"])
     return "\n".join(lines)
@@ -858,7 +858,7 @@ def run_bench(quick: bool = False, progress=print) -> dict:
     Raises:
       RuntimeError: a subprocess probe failed.
     """
-    from tecvp_jax.store import provenance
+    from tecvp_jax.store import provenance  # lazy: bench's subprocess probes time their own imports
 
     plan = QUICK if quick else FULL
     started = time.perf_counter()
@@ -874,7 +874,8 @@ def run_bench(quick: bool = False, progress=print) -> dict:
     result["perturbations"] = perturbation_section(plan["perturbation_batch"], plan["perturbation_steps"], progress)
     result["closed_loop"] = closed_loop_section(plan["closed_loop_batch"], plan["closed_loop_steps"], progress,
                                                 plan["closed_loop_repeats"])
-    from tecvp_jax.perf import cluster_bench  # Ray runs in a child process of its own, in a loopback-only namespace
+    # Ray runs in a child process of its own, in a loopback-only namespace
+    from tecvp_jax.perf import cluster_bench  # lazy: bench's subprocess probes time their own imports
 
     result["ray"] = cluster_bench.ray_section(plan["ray_batch"], plan["ray_steps"], plan["ray_chunks"], progress)
     result["mjx"] = mjx_section(plan["mjx_batches"], plan["mjx_steps"], progress)

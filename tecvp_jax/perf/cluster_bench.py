@@ -26,6 +26,14 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
+from tecvp_jax.control import gains
+from tecvp_jax.model import robot
+from tecvp_jax.sim import backend_mujoco
+from tecvp_jax.tuning import evaluate as ev
+from tecvp_jax.tuning import executor as executor_lib
+
 NAMESPACE = ["unshare", "--net", "--pid", "--fork", "--mount-proc"]
 
 
@@ -96,14 +104,6 @@ def _echo(task) -> dict:
 def _probe(batch: int, steps: int, chunks: int, repeats: int = 2) -> dict:
     subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
     os.environ.update(RAY_AUTH_MODE="token", RAY_AUTH_TOKEN=secrets.token_hex(32))
-    import numpy as np
-
-    from tecvp_jax.control import gains
-    from tecvp_jax.model import robot
-    from tecvp_jax.sim import backend_mujoco
-    from tecvp_jax.tuning import evaluate as ev
-    from tecvp_jax.tuning import executor as executor_lib
-
     key = ev.ScenarioKey("tecvp", "tripod", None, 1, steps * robot.paper_robot().control_dt_s)
     prog = ev.program(key, "mujoco")
     base = prog.layout.flatten(gains.tuned_gains()).astype(np.float32)

@@ -33,6 +33,7 @@ from jax.extend import core as jax_core
 
 from tecvp_jax.control import controllers as ctl
 from tecvp_jax.control import gains as gains_lib
+from tecvp_jax.control import planners
 from tecvp_jax.model import kinematics, robot
 from tecvp_jax.model import robot as _robot_mod
 
@@ -234,8 +235,6 @@ def tripod_leg_mode(stance_group=robot.GROUP_B) -> np.ndarray:
 
 
 def _stance_leg_example(leg=robot.MR):
-    from tecvp_jax.control import planners
-
     q = jnp.asarray(planners.stance_joints(robot.paper_robot().legged_com_height_m)[leg], jnp.float32)
     return dict(joint_angles=q, joint_rates=jnp.zeros(2), velocity_error_integral=jnp.zeros(2),
                 torso=example_torso(), reference_pose=jnp.asarray([0.0, robot.paper_robot().legged_com_height_m, 0.0, 0.0]),
@@ -267,8 +266,6 @@ def tecvp_stance_tripod_count() -> OpCount:
 
 
 def _vmc_example():
-    from tecvp_jax.control import planners
-
     q = jnp.asarray(planners.stance_joints(robot.paper_robot().legged_com_height_m), jnp.float32)
     return dict(joint_angles=q, torso=example_torso(), reference_pose=jnp.asarray([0.0, robot.paper_robot().legged_com_height_m,
                                                                                  0.0, 0.0]),

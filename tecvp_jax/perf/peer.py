@@ -28,10 +28,15 @@ from __future__ import annotations
 import time
 from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
+import mujoco
 import numpy as np
 
+from tecvp_jax.control import planners
 from tecvp_jax.control.controllers import STANCE, SWING, WHEEL, ControllerState, Observation, Reference, TorsoState
 from tecvp_jax.model import robot
+from tecvp_jax.sim import rollout
 
 # ------------------------------------------------------------------------------------- kinematics
 
@@ -296,8 +301,6 @@ def tecvp_step(observation: Observation, reference: Reference, state: Controller
 
 def numpy_gains(gains):
     """``gains`` (a JAX gains pytree, e.g. ``TecvpGains``) with every leaf as a float64 NumPy array."""
-    import jax
-
     return jax.tree.map(lambda leaf: np.asarray(leaf, dtype=np.float64), gains)
 
 
@@ -321,11 +324,6 @@ def precompute_references(plan, num_steps: int, press_m: float = 0.0) -> list[Re
     Raises:
       ValueError: the plan puts a leg in WHEEL mode within ``num_steps`` (names the first such step).
     """
-    import jax
-    import jax.numpy as jnp
-
-    from tecvp_jax.control import planners
-
     times = jnp.arange(num_steps, dtype=jnp.int32) * robot.paper_robot().control_dt_s
     batched = jax.jit(jax.vmap(lambda t: planners.reference_at(plan, t, None, None, press_m)))(times)
     arrays = Reference(*[np.asarray(a) for a in batched])
@@ -387,10 +385,6 @@ def run_numpy_peer(scenario, gains, mj_model=None, num_steps: int | None = None,
       ValueError: the scenario is not TeCVP, follows the terrain, enables a ramp or has a leg in WHEEL mode, or
         the model's timestep differs from the control period.
     """
-    import mujoco
-
-    from tecvp_jax.sim import rollout
-
     setup = scenario.setup
     if setup.controller != "tecvp":
         raise ValueError(f"peer: the NumPy peer ports TeCVP only, not {setup.controller!r}")

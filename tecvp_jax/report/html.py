@@ -22,7 +22,15 @@ import html
 import json
 import math
 import os
+import re
 from typing import NamedTuple, Sequence
+
+import bokeh
+from bokeh.embed import json_item
+from bokeh.models import BooleanFilter, CDSView, ColumnDataSource
+from bokeh.util.paths import bokehjs_path
+
+from tecvp_jax.store.atomic import atomic_text
 
 __all__ = ["Section", "STATUS_COLOURS", "status_colour", "table", "number", "filter_controls", "filtered_source", "provenance_section",
            "page", "write_page", "png_image"]
@@ -147,8 +155,6 @@ def filtered_source(data: dict, k: int, switch: Sequence[str] = ()):
       (source, view): a glyph drawn with ``source=source, view=view`` shows only the points whose status is
       checked.
     """
-    from bokeh.models import BooleanFilter, CDSView, ColumnDataSource
-
     columns = dict(data)
     for c in switch:
         columns[c] = list(columns[c + "@"])
@@ -192,9 +198,6 @@ def png_image(path: str, alt: str) -> str:
 @functools.lru_cache(maxsize=1)
 def _bokehjs_packed() -> tuple[str, str]:
     """(bokeh version, base64 of gzip(bokeh.min.js)); gzip with mtime 0, so the same bokeh gives the same bytes."""
-    import bokeh
-    from bokeh.util.paths import bokehjs_path
-
     with open(os.path.join(str(bokehjs_path()), "js", "bokeh.min.js"), "rb") as handle:
         raw = handle.read()
     return bokeh.__version__, base64.b64encode(gzip.compress(raw, 9, mtime=0)).decode("ascii")
@@ -203,8 +206,6 @@ def _bokehjs_packed() -> tuple[str, str]:
 def _plot_items(sections: Sequence[Section]) -> tuple[list[str], dict]:
     """(per section, the ``<div>`` of its plots; {div id: json_item}). Ids count from 0 in page order, and
     Bokeh's model ids are the same in every process for the same page (its simple ids, renumbered here)."""
-    from bokeh.embed import json_item
-
     divs, items, k = [], {}, 0
     for section in sections:
         parts = []
@@ -220,8 +221,6 @@ def _plot_items(sections: Sequence[Section]) -> tuple[list[str], dict]:
 def _renumbered(items: dict) -> dict:
     """``items`` with Bokeh's ids (``p1234``: a process-wide counter) replaced by ``m0, m1, ...`` in order of
     first appearance, so that a page does not depend on what the process drew before it."""
-    import re
-
     text = json.dumps(items, separators=(",", ":"), allow_nan=False)  # Bokeh's order: a model before its references
     mapping: dict = {}
 
@@ -324,6 +323,4 @@ def page(title: str, sections: Sequence[Section], subtitle: str = "") -> str:
 
 def write_page(path: str, title: str, sections: Sequence[Section], subtitle: str = "") -> None:
     """Write ``page(title, sections, subtitle)`` to ``path`` atomically (a reader never sees half a page)."""
-    from tecvp_jax.store.atomic import atomic_text
-
     atomic_text(path, page(title, sections, subtitle))

@@ -16,9 +16,13 @@ from __future__ import annotations
 
 import os
 
+import mujoco
 import numpy as np
+from PIL import Image
 
 from tecvp_jax._errors import TecvpError
+from tecvp_jax.model import robot
+from tecvp_jax.sim import backend_mujoco
 from tecvp_jax.store.atomic import atomic_file
 
 FORMATS = (".gif", ".mp4")
@@ -43,7 +47,7 @@ def check_path(path: str) -> None:
         raise VideoError(f"--video: folder {folder} does not exist")
     if suffix == ".mp4":
         try:
-            import imageio_ffmpeg  # noqa: F401
+            import imageio_ffmpeg  # noqa: F401  # lazy: optional dependency imageio_ffmpeg (extra [video])
         except ImportError:
             raise VideoError('--video: .mp4 needs imageio-ffmpeg (pip install -e ".[video]"); .gif needs nothing')
 
@@ -82,11 +86,6 @@ def render_frames(scenario, trajectory, fps: float = 25.0, width: int = 480, hei
     Raises:
       VideoError: no OpenGL back end could render offscreen (names ``MUJOCO_GL``).
     """
-    import mujoco
-
-    from tecvp_jax.model import robot
-    from tecvp_jax.sim import backend_mujoco
-
     base = robot.load_mj_model(scenario.setup.robot) if mj_model is None else mj_model  # every ramp drawn
     model = backend_mujoco.terrain_model(base, scenario.terrain, scenario.setup.index.ramp_geoms)
     model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
@@ -129,13 +128,11 @@ def write_video(frames: list, path: str, fps: float) -> None:
     suffix = os.path.splitext(path)[1].lower()
     with atomic_file(path, suffix=suffix) as tmp:  # the writers pick the format by the extension
         if suffix == ".gif":
-            from PIL import Image
-
             images = [Image.fromarray(f).convert("P", palette=Image.Palette.ADAPTIVE, colors=128) for f in frames]
             images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0,
                            optimize=True)
         else:
-            import imageio_ffmpeg
+            import imageio_ffmpeg  # lazy: optional dependency imageio_ffmpeg (extra [video])
 
             height, width = frames[0].shape[:2]
             writer = imageio_ffmpeg.write_frames(tmp, (width, height), fps=fps, codec="libx264",

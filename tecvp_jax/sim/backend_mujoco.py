@@ -39,12 +39,15 @@ Not differentiable: ``autodiff`` tuning is MJX-only.
 
 from __future__ import annotations
 
+import copy
 import os
 import time as clock
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import mujoco
+import mujoco.batch
 import numpy as np
 
 from tecvp_jax.control import controllers as ctl
@@ -143,8 +146,6 @@ def terrain_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids):
       The copy, ``geom_pos`` and ``geom_quat`` of the ramps set (``terrain.ramp_geom_poses``); its derived
       constants are not recomputed.
     """
-    import copy
-
     pos, quat = terrain_lib.ramp_geom_poses(terrain)
     model = copy.copy(mj_model)
     model.geom_pos[np.asarray(ramp_geom_ids)] = np.asarray(pos, np.float64)
@@ -168,8 +169,6 @@ def environment_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids, dra
       (``mj_setConst``: subtree masses, the inverse weights that scale the constraints' softness, bounding boxes,
       ...).
     """
-    import mujoco
-
     model = terrain_model(mj_model, terrain, ramp_geom_ids)
     if draw is not None:
         model = pert.perturbed_mj_model(model, draw, addresses)
@@ -225,8 +224,6 @@ class MujocoRollout:
         Raises:
           ValueError: ``record_every`` does not divide the number of steps.
         """
-        import mujoco
-
         duration = setup.plan.total_time if duration_s is None else duration_s
         self.dt = setup.robot_value.control_dt_s
         self.num_steps = int(round(duration / self.dt))
@@ -239,7 +236,6 @@ class MujocoRollout:
         self.profile = {"steps": 0, "physics_s": 0.0, "jax_s": 0.0, "host_s": 0.0}
         self._ctrl_low = self.model.actuator_ctrlrange[:, 0].copy()
         self._ctrl_high = self.model.actuator_ctrlrange[:, 1].copy()
-        self._mujoco = mujoco
         self._push = perturbations is not None and perturbations.push_on
         self._addresses = pert.model_addresses(self.model) if perturbations is not None else None
         self._env_models: dict = {}  # (terrain, draw) -> environment_model, for heightfield batches
@@ -357,12 +353,10 @@ class MujocoRollout:
           The batch, with its models (``models_for``), at the start pose (``rollout.initial_qpos``), the solver's warm
           start zeroed.
         """
-        import mujoco.batch
-
         n = int(np.shape(jax.tree.leaves(gains)[0])[0])
         batch = mujoco.batch.Batch(self.model, n, thread_count())
         self.models_for(batch, terrains, perturbation)
-        batch.reset(stage=self._mujoco.mjtStage.mjSTAGE_NONE)
+        batch.reset(stage=mujoco.mjtStage.mjSTAGE_NONE)
         batch.bind("qpos")[:] = self.qpos0
         batch.bind("qacc_warmstart")[:] = 0.0
         return batch
@@ -449,7 +443,6 @@ class MujocoRollout:
         Raises:
           ValueError: the rollout was built with perturbations and ``perturbation`` is None.
         """
-        mujoco = self._mujoco
         inputs = self._inputs(gains, terrains, perturbation)
         batch = self.new_batch(gains, terrains, perturbation)
         views = self._views(batch)

@@ -28,10 +28,14 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from tecvp_jax.model import robot
 from tecvp_jax.model.robot import Robot, resolve
+from tecvp_jax.sim import backend_mujoco
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.metrics import JOINT_LIMIT_MARGIN_RAD
 
@@ -87,9 +91,6 @@ def pushed_steps(draw: pert.Perturbation | None, num_steps: int, dt_s: float) ->
     """
     if draw is None:
         return np.zeros((num_steps, 3))
-    import jax
-    import jax.numpy as jnp
-
     one = jax.tree.map(jnp.asarray, draw)
     return np.asarray(pert.push_forces(one, 0, num_steps, dt_s), np.float64)
 
@@ -163,8 +164,6 @@ def run_model(mj_model, scenario, spec: pert.PerturbationSpec | None = None, dra
       ``backend_mujoco.environment_model``: the scenario's contact pairs and terrain, and the draw's physics when
       ``spec`` perturbs the model or the ground.
     """
-    from tecvp_jax.sim import backend_mujoco
-
     model = robot.contact_model(mj_model, scenario.setup.ramp_contacts)
     if spec is None or draw is None or not (spec.model_on or spec.terrain_on):
         draw = None
@@ -172,7 +171,7 @@ def run_model(mj_model, scenario, spec: pert.PerturbationSpec | None = None, dra
                                             None if draw is None else pert.model_addresses(model))
 
 
-def _point_velocity(mujoco, model, data, geom: int, point: np.ndarray) -> np.ndarray:
+def _point_velocity(model, data, geom: int, point: np.ndarray) -> np.ndarray:
     """World velocity [m/s] of the point ``point`` moving with geom ``geom``'s body (zero on the world body)."""
     if model.geom_bodyid[geom] == 0:
         return np.zeros(3)
@@ -196,8 +195,6 @@ def first_slip(model, traj, push: np.ndarray, speed_m_s: float = SLIP_SPEED_M_S,
     Returns:
       The ``Slip``, or None when nothing slips or the recorded state turns non-finite first.
     """
-    import mujoco
-
     watched = {mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name): name for name in CONTACT_GEOMS}
     watched.pop(-1, None)
     loaded_for = dict.fromkeys(watched, 0)  # consecutive steps each geom has carried load, up to the last one
@@ -223,8 +220,8 @@ def first_slip(model, traj, push: np.ndarray, speed_m_s: float = SLIP_SPEED_M_S,
                 continue
             mujoco.mj_contactForce(model, data, i, force)
             point, normal = np.asarray(contact.pos), np.asarray(contact.frame[:3])
-            relative = (_point_velocity(mujoco, model, data, contact.geom1, point)
-                        - _point_velocity(mujoco, model, data, contact.geom2, point))
+            relative = (_point_velocity(model, data, contact.geom1, point)
+                        - _point_velocity(model, data, contact.geom2, point))
             tangential = float(np.linalg.norm(relative - np.dot(relative, normal) * normal))
             for g in mine:
                 load[g] += float(force[0])

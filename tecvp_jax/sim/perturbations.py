@@ -26,6 +26,7 @@ backends.
 
 from __future__ import annotations
 
+import copy
 from typing import NamedTuple
 
 import jax
@@ -278,7 +279,7 @@ def start_contacts_xy(mj_model, qpos0) -> np.ndarray:
       (k, 2) world x, y [m] of the feet, knee wheels and active wheel whose lowest point is less than 0.01 m above
       z = 0 in ``qpos0``; (0, 2) when none is.
     """
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     data = mujoco.MjData(mj_model)
     data.qpos[:] = qpos0
@@ -463,7 +464,7 @@ def model_addresses(mj_model) -> ModelAddresses:
       Its addresses: ``thigh_children`` (6, 2) (a leg without a knee wheel lists its shank twice), and the nominal
       thigh and shank lengths [m] of leg LF.
     """
-    import mujoco
+    import mujoco  # lazy: on tecvp's parser path: MuJoCo after MUJOCO_GL is set (cli.main), --help fast
 
     def oid(kind, name):
         return mujoco.mj_name2id(mj_model, kind, name)
@@ -603,7 +604,7 @@ def mjx_set_const(m) -> dict:
       ``{"body_subtreemass": (nbody,) [kg], "body_invweight0": (nbody, 2), "dof_invweight0": (nv,)}``, in the
       model's dtypes.
     """
-    from mujoco import mjx
+    from mujoco import mjx  # lazy: mujoco.mjx (~1 s) after configure()'s quiet hook; on tecvp's parser path
 
     d = mjx.make_data(m).replace(qpos=m.qpos0)
     d = mjx.crb(m, mjx.com_pos(m, mjx.kinematics(m, d)))
@@ -643,8 +644,6 @@ def perturbed_mj_model(mj_model, p: Perturbation, addr: ModelAddresses):
       The copy. Its derived constants are not recomputed (``backend_mujoco.environment_model`` runs
       ``mj_setConst``).
     """
-    import copy
-
     model = copy.copy(mj_model)
     one = Perturbation(*[np.asarray(x, np.float64) if np.asarray(x).dtype.kind == "f" else np.asarray(x) for x in p])
     for name, value in model_fields(nominal_fields(model), one, addr, np).items():

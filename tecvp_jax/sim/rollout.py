@@ -357,7 +357,7 @@ def make_rollout(mj_model, setup: Setup, duration_s: float | None = None, record
     Raises:
       ValueError: ``record_every`` does not divide the number of steps.
     """
-    from mujoco import mjx
+    from mujoco import mjx  # lazy: mujoco.mjx (~1 s) after configure()'s quiet hook; on tecvp's parser path
 
     mj_model = robot_lib.contact_model(mj_model, setup.ramp_contacts)
     duration = setup.plan.total_time if duration_s is None else duration_s

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from tecvp_jax._fields import number_text, value_text
 from tecvp_jax.control import planners
 from tecvp_jax.control.gains import ControlParams, default_params
 from tecvp_jax.model import robot as robot_lib
@@ -141,8 +142,6 @@ def periods_refusal(periods, robot: Robot | None = None) -> str | None:
     Returns:
       None when it is allowed, else the refusal that follows ``periods: ``, naming the limit.
     """
-    from tecvp_jax._fields import number_text, value_text
-
     try:
         whole = not isinstance(periods, bool) and int(periods) == periods
     except (TypeError, ValueError, OverflowError):  # a string, NaN, infinity
@@ -167,8 +166,6 @@ def horizon_refusal(duration_s: float, plan_s: float, control_dt_s: float) -> st
     Returns:
       None when ``control_dt_s <= duration_s <= plan_s``, else the refusal that follows ``duration_s: ``.
     """
-    from tecvp_jax._fields import number_text
-
     if not 0.0 < duration_s <= plan_s + 1e-9:  # also refuses NaN
         return f"{number_text(duration_s)} must be in (0, {plan_s:g}] s"
     if duration_s < control_dt_s:

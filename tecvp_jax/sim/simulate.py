@@ -19,9 +19,10 @@ import jax
 import numpy as np
 
 from tecvp_jax.model import robot
+from tecvp_jax.sim import backend_mujoco, rollout
 from tecvp_jax.sim import events as events_lib
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.sim import rollout
+from tecvp_jax.sim.metrics import STATUSES
 from tecvp_jax.sim.scenarios import Scenario
 
 
@@ -125,8 +126,6 @@ def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None, b
     extra = () if draws is None else (draws,)
     start = time.perf_counter()
     if backend == "mujoco":
-        from tecvp_jax.sim import backend_mujoco
-
         run = backend_mujoco.MujocoRollout(mj_model, scenario.setup, scenario.duration_s, record_every=1,
                                            perturbations=perturbations)
         one = jax.tree.map(lambda x: np.asarray(x)[None], (gains, scenario.terrain))
@@ -154,8 +153,6 @@ def simulate(scenario: Scenario, gains, record_every: int = 10, mj_model=None, b
     py = {k: to_python(v) for k, v in metrics.items()}
     py["fell"] = bool(py["fell"])
     py["nonfinite"] = bool(py["nonfinite"])
-    from tecvp_jax.sim.metrics import STATUSES
-
     py["status"] = STATUSES[int(py["status"])]
     full = rollout.StepRecord(*[np.asarray(x) for x in trajectory])
     draw = None if draws is None else pert.Perturbation(*[np.asarray(x)[0] for x in draws])

@@ -50,13 +50,13 @@ class ExportError(TecvpError, ValueError):
 
 def _gains_lib():
     """``control.gains`` (JAX), imported when a file is written or read, not when the command line is built."""
-    from tecvp_jax.control import gains
+    from tecvp_jax.control import gains  # lazy: keeps `import tecvp_jax.cli` light (cli imports this module at its top)
 
     return gains
 
 
 def _text(value) -> str:
-    from tecvp_jax._fields import value_text
+    from tecvp_jax._fields import value_text  # lazy: keeps `import tecvp_jax.cli` light (cli imports this at its top)
 
     return value_text(value)
 

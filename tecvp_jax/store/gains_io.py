@@ -39,6 +39,7 @@ from tecvp_jax._errors import TecvpError
 from tecvp_jax._fields import FLOAT32_MAX, parse_yaml, value_text
 from tecvp_jax._files import parse_json, read_input_bytes
 from tecvp_jax.control import gains as gains_lib
+from tecvp_jax.model.robot import paper_robot, resolve
 from tecvp_jax.store import gains_export
 
 SCHEMA = "tecvp-gains/1"
@@ -150,8 +151,6 @@ def robot_record(doc: dict, path: str) -> dict:
     Raises:
       GainsFileError: ``robot`` is not ``{name, sha256}`` with a 64-character sha256.
     """
-    from tecvp_jax.model.robot import paper_robot
-
     record = doc.get("robot")
     if record is None:
         paper = paper_robot()
@@ -179,8 +178,6 @@ def check_robot(doc: dict, path: str, robot=None, any_robot: bool = False) -> di
     Raises:
       GainsFileError: the record is malformed, or names another robot and ``any_robot`` is False.
     """
-    from tecvp_jax.model.robot import resolve
-
     record, robot = robot_record(doc, path), resolve(robot)
     if record["sha256"] != robot.sha256 and not any_robot:
         raise GainsFileError(f"{path}: tuned for robot {record['name'][:64]} (sha256 {record['sha256'][:12]}), "

@@ -31,6 +31,7 @@ import tempfile
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import parse_json, read_input_bytes, short_list
+from tecvp_jax.store.atomic import atomic_json
 from tecvp_jax.store.provenance import FOLDER_SCHEMA, PROVENANCE
 
 __all__ = ["MARKER", "OutputError", "atomic_folder", "check_file", "check_folder", "claim", "clear_folder",
@@ -251,8 +252,6 @@ def check_file(path: str, *, flag: str, inputs=(), overwrite: bool = False) -> N
 
 
 def _write_marker(folder: str, files: dict) -> None:
-    from tecvp_jax.store.atomic import atomic_json
-
     atomic_json(os.path.join(folder, MARKER), {"schema": SCHEMA, "files": dict(sorted(files.items()))})
 
 

@@ -29,7 +29,9 @@ import os
 
 import jax
 import numpy as np
+from jax import export
 
+from tecvp_jax import _xla
 from tecvp_jax.store.atomic import atomic_file
 from tecvp_jax.store.fingerprint import source_digest
 
@@ -49,8 +51,6 @@ def cache_dir(environ=None) -> str | None:
         return None
     if environ.get("TECVP_PROGRAM_CACHE_DIR"):
         return environ["TECVP_PROGRAM_CACHE_DIR"]
-    from tecvp_jax import _xla
-
     return _xla.cache_folder(environ, "programs")
 
 
@@ -122,8 +122,6 @@ class CachedProgram:
         return h.hexdigest()
 
     def _build(self, leaves, treedef):
-        from jax import export
-
         fn = self.fn
         jit = jax.jit
         if self.batch_sharding is not None:

@@ -16,6 +16,8 @@ import os
 import platform
 import sys
 
+from tecvp_jax.model.robot import resolve
+from tecvp_jax.store.atomic import atomic_json
 from tecvp_jax.store.fingerprint import source_digest, versions
 
 
@@ -47,8 +49,6 @@ def record(config_sha256: str, seed, backend: str = "mjx", argv=None, executor: 
       ``{config_sha256, seed, backend, robot, versions, source_sha256, command, machine, created[, executor]}``;
       ``created`` is the only field that varies between two identical runs.
     """
-    from tecvp_jax.model.robot import resolve
-
     robot_record = robot if isinstance(robot, dict) else resolve(robot).record
     return {"config_sha256": config_sha256, "seed": seed, "backend": backend, "robot": robot_record,
             "versions": versions(),
@@ -86,8 +86,6 @@ def write_folder_record(folder: str, block: dict, outputs: list, **extra) -> Non
       outputs: the file names, relative to ``folder``, that the command wrote.
       **extra: further JSON-ready keys of the record (``config=...``, ``inputs=...``).
     """
-    from tecvp_jax.store.atomic import atomic_json
-
     path = os.path.join(folder, PROVENANCE)
     records = []
     try:

@@ -17,6 +17,7 @@ import numpy as np
 from tecvp_jax._errors import TecvpError
 from tecvp_jax.model.robot import robot_option
 from tecvp_jax.model.robot_file import RobotError
+from tecvp_jax.store import outputs, provenance
 from tecvp_jax.store.atomic import atomic_text
 from tecvp_jax.store.gains_io import GainsFileError, load_gains, read_document
 from tecvp_jax.tuning import config as config_lib
@@ -315,8 +316,6 @@ def run_compare(path, reference="table3", slopes=None, markdown=False, out=None,
                         executor)
     text = render(result, markdown)
     if out is not None:
-        from tecvp_jax.store import outputs, provenance
-
         os.makedirs(out, exist_ok=True)
         # the input is the gains file: its digest, and the seed of the run that made it
         result["provenance"] = provenance.record(provenance.file_digest(path), _read(path).get("seed"),

@@ -29,8 +29,8 @@ import numpy as np
 
 from tecvp_jax.model import robot
 from tecvp_jax.model import terrain as terrain_lib
+from tecvp_jax.sim import backend_mujoco, rollout, scenarios
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.sim import rollout, scenarios
 from tecvp_jax.store import program_cache
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
@@ -256,8 +256,6 @@ def build_program(key: ScenarioKey, model, backend: str = "mjx", perturbations=N
         spots = pert.start_contacts_xy(robot.contact_model(model, sc.setup.ramp_contacts),
                                        rollout.initial_qpos(model, sc.setup.plan, sc.setup.robot))
     if backend == "mujoco":
-        from tecvp_jax.sim import backend_mujoco
-
         run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
         unflatten = jax.jit(jax.vmap(layout.unflatten))
 

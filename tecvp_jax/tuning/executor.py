@@ -35,7 +35,9 @@ import os
 import socket
 from typing import Callable, Iterable, Iterator
 
+from tecvp_jax import _xla
 from tecvp_jax._errors import TecvpError
+from tecvp_jax.store import fingerprint
 
 EXECUTORS = ("local", "ray")
 RAY_INSTALL_HINT = "pip install 'tecvp-jax[ray]' (or: pip install -c constraints.txt -e '.[ray]' in a checkout)"
@@ -155,7 +157,7 @@ IN_FLIGHT_PER_WORKER = 2
 
 def _faults():
     """The errors that mean "the worker (or its node) died", after which the chunk is sent again."""
-    import ray.exceptions as e
+    import ray.exceptions as e  # lazy: optional dependency ray (extra [ray])
 
     return (e.RayActorError, e.WorkerCrashedError, e.ObjectLostError, e.NodeDiedError)
 
@@ -169,8 +171,6 @@ class ChunkWorker:
     """
 
     def __init__(self, threads: int):
-        from tecvp_jax import _xla
-
         _xla.configure()  # the driver's XLA flags (compared through identity's versions) and cache
         os.environ["TECVP_THREADS"] = str(threads)  # read by backend_mujoco.thread_count, before its pool exists
 
@@ -181,9 +181,7 @@ class ChunkWorker:
           ``pid``, ``node_ip``, ``hostname``, ``source_digest`` (of its tecvp-jax source) and ``versions`` (its
           library versions, ``fingerprint.versions``).
         """
-        import ray
-
-        from tecvp_jax.store import fingerprint
+        import ray  # lazy: optional dependency ray (extra [ray])
 
         return {"pid": os.getpid(), "node_ip": ray.util.get_node_ip_address(), "hostname": socket.gethostname(),
                 "source_digest": fingerprint.source_digest(), "versions": fingerprint.versions()}
@@ -198,7 +196,7 @@ _ACTOR = {}
 
 def _actor_class():
     """``ChunkWorker`` as a Ray actor class (made once, when Ray is first used)."""
-    import ray
+    import ray  # lazy: optional dependency ray (extra [ray])
 
     if "class" not in _ACTOR:
         _ACTOR["class"] = ray.remote(max_restarts=0, max_task_retries=0)(ChunkWorker)
@@ -254,7 +252,7 @@ class RayExecutor:
             _check_reachable(address, address_field)
         # Ray's C++ warnings (its outward-address lookup, ...) would land on the user's terminal; errors still do
         os.environ.setdefault("RAY_BACKEND_LOG_LEVEL", "error")
-        import ray
+        import ray  # lazy: optional dependency ray (extra [ray])
 
         self.address, self.cpus_per_worker, self.max_chunk_retries = address, cpus_per_worker, max_chunk_retries
         self.retried_chunks = 0
@@ -287,7 +285,7 @@ class RayExecutor:
         self._starting[worker.ready_ref] = worker
 
     def _admit(self, ref) -> None:
-        import ray
+        import ray  # lazy: optional dependency ray (extra [ray])
 
         worker = self._starting.pop(ref)
         try:
@@ -296,8 +294,6 @@ class RayExecutor:
             self.replaced_workers += 1
             self._start_worker()
             return
-        from tecvp_jax.store import fingerprint
-
         differences = fingerprint.version_differences(worker.identity["versions"])
         if differences:
             raise ExecutorError(
@@ -313,7 +309,7 @@ class RayExecutor:
         self._workers.append(worker)
 
     def _replace(self, worker: _Worker) -> None:
-        import ray
+        import ray  # lazy: optional dependency ray (extra [ray])
 
         if worker in self._workers:
             self._workers.remove(worker)
@@ -356,7 +352,7 @@ class RayExecutor:
             new worker runs other library versions or other tecvp-jax source than the driver. An exception
             that ``fn`` raised is raised as it was.
         """
-        import ray
+        import ray  # lazy: optional dependency ray (extra [ray])
 
         items = iter(items)
         exhausted = False
@@ -409,7 +405,7 @@ class RayExecutor:
 
     def on_every_worker(self, fn: Callable, *args) -> list:
         """``fn(*args)`` on every started worker (module-level ``fn``), e.g. the compilations each made."""
-        import ray
+        import ray  # lazy: optional dependency ray (extra [ray])
 
         out = []
         for ref in [w.handle.run.remote(fn, *args) for w in self._workers]:
@@ -421,7 +417,7 @@ class RayExecutor:
 
     def record(self) -> dict:
         """The executor and the cluster's nodes, for provenance."""
-        import ray
+        import ray  # lazy: optional dependency ray (extra [ray])
 
         nodes = [{"node_ip": n.get("NodeManagerAddress"), "alive": bool(n.get("Alive")),
                   "cpus": n.get("Resources", {}).get("CPU", 0)} for n in ray.nodes()] if ray.is_initialized() else []
@@ -433,7 +429,7 @@ class RayExecutor:
 
     def close(self) -> None:
         """Kill every worker actor and shut Ray down in this process (a local instance stops)."""
-        import ray
+        import ray  # lazy: optional dependency ray (extra [ray])
 
         for worker in self._workers + list(self._starting.values()):
             try:

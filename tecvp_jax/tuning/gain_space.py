@@ -9,6 +9,7 @@ space maps them to gain values; tuners work in log-gain space (``log_values``).
 
 from __future__ import annotations
 
+import warnings
 from typing import NamedTuple
 
 import jax
@@ -249,9 +250,7 @@ def sample_unit(sampler: str, ndim: int, count: int | None, points: int | None, 
         return np.stack([m.reshape(-1) for m in mesh], axis=-1)
     if sampler == "random":
         return np.random.default_rng(seed).random((count, ndim))
-    import warnings
-
-    from scipy.stats import qmc
+    from scipy.stats import qmc  # lazy: keeps `tecvp --help` fast (scipy.stats ~0.9 s; on tecvp's parser path)
 
     with warnings.catch_warnings():  # a count that is not a power of two only loses balance properties
         warnings.simplefilter("ignore")

@@ -24,6 +24,11 @@ import json
 import math
 import os
 
+from bokeh.layouts import gridplot
+from bokeh.models import CDSView, ColumnDataSource, FactorRange, IndexFilter
+from bokeh.palettes import Category10
+from bokeh.plotting import figure
+
 from tecvp_jax._errors import TecvpError
 from tecvp_jax.report import html as page_lib
 from tecvp_jax.tuning import replay
@@ -166,8 +171,6 @@ def kind_of(folder: str) -> str:
 
 def _figure(title: str, x_label: str, y_label: str, y_log: bool = False, x_log: bool = False, width: int = 410,
             height: int = 340, tooltips=None, x_range=None):
-    from bokeh.plotting import figure
-
     fig = figure(title=title, width=width, height=height, x_axis_label=x_label, y_axis_label=y_label,
                  y_axis_type="log" if y_log else "linear",
                  x_axis_type="auto" if x_range is not None else ("log" if x_log else "linear"),
@@ -238,9 +241,6 @@ def _mean_finite(values):
 def _front_layout(sets: list[dict], scenario_labels: list[str], reference_name: str | None, wheeled: bool = True):
     """Objective against success rate, the active-wheel contact force (``wheeled``: a scenario drives on it)
     and effort; one point per gain set."""
-    from bokeh.layouts import gridplot
-    from bokeh.models import CDSView, IndexFilter
-
     data = {"gain_set": [], "rank": [], "status": [], "colour": [], "gains": [], "kind": []}
     per = {c: {"": []} | {s: [] for s in scenario_labels} for c in ("objective", "success", "contact", "effort")}
     for e in sets:
@@ -429,10 +429,6 @@ def _histories(folder: str) -> dict[str, list[dict]]:
 
 
 def _convergence_layout(histories: dict, candidates: list[dict], resampled: bool, chosen: str | None):
-    from bokeh.layouts import gridplot
-    from bokeh.models import ColumnDataSource
-    from bokeh.palettes import Category10
-
     colours = dict(zip(sorted(histories), Category10[10]))
     objective_values = [_float(r["objective"]) for rows in histories.values() for r in rows]
     objective_values += [c.get("objective") or math.nan for c in candidates]
@@ -476,8 +472,6 @@ def _convergence_layout(histories: dict, candidates: list[dict], resampled: bool
 
 
 def _population_layout(rows: list[dict]):
-    from bokeh.layouts import gridplot
-
     data = {"iteration": [], "objective": [], "status": [], "colour": [], "method": [], "draws": [], "gains": []}
     labels = [k for k in rows[0] if k not in ("method", "iteration", "member", "draws", "objective", "status",
                                                "shortfall")]
@@ -624,9 +618,6 @@ def _resampled(folder: str, doc: dict) -> bool | None:
 
 def _robustness_part(doc: dict, label: str, replay_prefix: str = "") -> list[page_lib.Section]:
     """The sections of one robustness document; its replay lines name ``replay_prefix``robustness.json."""
-    from bokeh.layouts import gridplot
-    from bokeh.models import ColumnDataSource
-
     per = doc.get("per_scenario", [])
     rows, data = [], []
     for r in per:
@@ -711,9 +702,6 @@ def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     Raises:
       ReportError: comparison.json, a robustness.json or provenance.json is too large or unreadable.
     """
-    from bokeh.layouts import gridplot
-    from bokeh.models import ColumnDataSource, FactorRange
-
     comp = read_json(os.path.join(folder, "comparison.json"))
     rows = comp.get("rows", [])
     table_rows = [[r["label"], r.get("success_rate"), r.get("x_rmse_m_cvar"), r.get("z_rmse_m_cvar"),
@@ -781,9 +769,6 @@ def compare_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     Raises:
       ReportError: compare.json or provenance.json is too large or unreadable.
     """
-    from bokeh.layouts import gridplot
-    from bokeh.models import ColumnDataSource, FactorRange
-
     doc = read_json(os.path.join(folder, COMPARE_JSON))
     ref = doc.get("reference", "reference")
     elements = doc.get("elements", [])

@@ -20,10 +20,12 @@ from __future__ import annotations
 
 import os
 
+import numpy as np
 from pydantic import ValidationError
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._fields import value_text
+from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.sim import perturbation_keys, scenarios
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.tuning import config as config_lib
@@ -234,8 +236,6 @@ def reference_option(reference: str, controller: str) -> str:
     Returns:
       ``--gain-set NAME`` where it is one of ``controller``'s named gain sets, else ``--gains FILE``.
     """
-    from tecvp_jax.control import gains as gains_lib
-
     named = gains_lib.TECVP_GAIN_SETS if controller == "tecvp" else gains_lib.VMC_GAIN_SETS
     return f"--gain-set {reference}" if reference in named else f"--gains {reference}"
 
@@ -286,8 +286,6 @@ def draw_values(spec: pert.PerturbationSpec, draw: pert.Perturbation, draw_index
       Draw field name (the ``fills`` of each key, ``perturbation_keys.KEYS``; the push's also its random
       direction) -> a number or a list.
     """
-    import numpy as np
-
     out = {}
     for key, _ in spec.ranges:
         if key in pert.TERRAIN_KEYS:

@@ -20,6 +20,7 @@ chunked by ``batch_size``. Deterministic: the draws are seeded by the config's `
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 
@@ -28,8 +29,12 @@ import numpy as np
 from tecvp_jax._errors import TecvpError
 from tecvp_jax.control import stability
 from tecvp_jax.model.robot import paper_robot
+from tecvp_jax.report import robustness_plots
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.simulate import to_python as clean
+from tecvp_jax.store import provenance
+from tecvp_jax.store.atomic import write_json
+from tecvp_jax.store.gains_io import gains_to_dict
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
@@ -80,8 +85,6 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
       RobustnessError: the config cannot be read, is not a non-empty mapping, or does not validate with the
         overrides (its robot file included).
     """
-    import hashlib
-
     default_ranges = config_path is None
     if config_path is None:
         raw = default_robustness_config()
@@ -589,9 +592,6 @@ def run_gains_files(files: list[tuple], labels: list[str], exp: Experiment, sha:
     Returns:
       The documents, in the order of ``files``.
     """
-    from tecvp_jax.store import provenance
-    from tecvp_jax.store.gains_io import gains_to_dict
-
     cfg = exp.config
     docs = []
     for (path, gains), label in zip(files, labels):
@@ -617,10 +617,6 @@ def write_outputs(folder: str, docs: list[dict], paths: list[str]) -> None:
       docs: ``run_gains_files`` documents.
       paths: their gains files, in the same order.
     """
-    from tecvp_jax.report import robustness_plots
-    from tecvp_jax.store import provenance
-    from tecvp_jax.store.atomic import write_json
-
     for doc, path in zip(docs, paths):
         sub = folder if len(docs) == 1 else os.path.join(folder, doc["label"])
         os.makedirs(sub, exist_ok=True)

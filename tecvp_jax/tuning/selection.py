@@ -11,7 +11,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.tuning import config, replay, scoring, tuners
+from tecvp_jax.tuning import config, replay, robustness, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning.tune_checkpoint import ScreenState
@@ -174,8 +174,6 @@ def delay_margins(exp, flats: np.ndarray, draw_spec, threshold: float, max_steps
     Returns:
       G margins in ms, each a float or None.
     """
-    from tecvp_jax.tuning import robustness
-
     cfg = exp.config
     wide = robustness.search_spec(exp.perturbation_spec)
     step_ms = 1e3 * float(ev.mj_model(wide, exp.robot_value).opt.timestep)
@@ -321,8 +319,6 @@ def _wide_program_ok(exp, flats: np.ndarray, draws_of, executor=None) -> list:
     """Per scenario entry: (slopes, G, D) bool, whether each gain row of ``flats`` (G, n) ends ok on each slope
     with each of the D draws ``draws_of(program)`` (``Perturbation``s) gives, run through ``tecvp robustness``'s
     wide-latency program (every slope, row and draw of a scenario in one call) on ``executor`` (None: local)."""
-    from tecvp_jax.tuning import robustness
-
     cfg = exp.config
     wide = robustness.search_spec(exp.perturbation_spec)
     out = []
@@ -378,8 +374,6 @@ def nominal_delay_scan(exp, flat: np.ndarray, steps: int, executor=None) -> list
     Returns:
       A list of margins per scenario (int or None) for (n,); a list of G such lists for (G, n).
     """
-    from tecvp_jax.tuning import robustness
-
     flats = np.atleast_2d(np.asarray(flat))
     nominal = pert.nominal_draw(robustness.search_spec(exp.perturbation_spec))
     delays = [nominal._replace(latency_steps=np.asarray(k)) for k in range(steps + 1)]
@@ -408,8 +402,6 @@ def test_verdict(exp, test: scoring.Scored, delay: list | None, step_ms: float) 
     Returns:
       The ``TestVerdict``.
     """
-    from tecvp_jax.tuning import robustness
-
     cfg = exp.config
     c = cfg.tune.constraints
     nominal = c.delay_margin_on == "nominal"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tecvp_jax.store import provenance
 from tecvp_jax.tuning import config, scoring
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
@@ -99,8 +100,6 @@ def report_text(exp, sha, phases, order, scored, held, test, selection: Selectio
     Returns:
       The Markdown text.
     """
-    from tecvp_jax.store import provenance
-
     cfg = exp.config
     t = cfg.tune
     space: gs.GainSpace = exp.space
