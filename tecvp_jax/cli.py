@@ -3,7 +3,12 @@
 
 Bad input gets one line naming the field and what is allowed, exit status 2, and nothing written.
 Outputs are written to a temporary folder beside the destination and renamed into place at the end
-(``store.outputs.atomic_folder``), which replaces only a folder this package wrote; what a command writes is built by the job modules (``tuning``, ``report``).
+(``store.outputs.atomic_folder``), which replaces only a folder this package wrote; what a command writes is built
+by the job modules (``tuning``, ``report``, ``identify``).
+
+Each ``cmd_*`` imports its job's modules when it runs (the one place in the package that imports inside
+functions as a rule): a command loads only what it uses, so ``tecvp schema``, ``robot`` and ``export`` never load
+MJX, bokeh or the tuners, and a refused option costs no more than the parser.
 """
 
 from __future__ import annotations

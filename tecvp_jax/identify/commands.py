@@ -15,12 +15,19 @@ from __future__ import annotations
 
 import os
 
+from tecvp_jax import _files
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._quiet import mujoco_warnings  # noqa: F401  (record and identify run inside it)
+from tecvp_jax.identify import bag, export, fit, html_report, keys, record
+from tecvp_jax.identify import log as log_lib
 from tecvp_jax.identify.settings import Settings
 from tecvp_jax.model import robot as robot_lib
+from tecvp_jax.model.robot import resolve
+from tecvp_jax.store import outputs, provenance
 from tecvp_jax.store.gains_io import gains_or_named_set
+from tecvp_jax.store.outputs import atomic_folder
 from tecvp_jax.tuning import config as config_lib
+from tecvp_jax.tuning import replay
 
 
 class CommandError(TecvpError, ValueError):
@@ -42,7 +49,6 @@ def check_log_robot(log, robot_value, any_robot: bool, robot_file: str | None = 
     Raises:
       CommandError: the log was recorded on another robot, or names a robot file that cannot be checked.
     """
-    from tecvp_jax.model.robot import resolve
 
     if any_robot:
         return
@@ -79,16 +85,11 @@ def cmd_record(args, argv) -> int:
       GainsFileError: ``--gains`` is neither a readable gains file nor a named gain set.
       OutputError: ``--out`` cannot be written (its folder missing, an input, or existing without ``--overwrite``).
     """
-    from tecvp_jax.identify import log as log_lib
-    from tecvp_jax.identify import record
-    from tecvp_jax.store import provenance
-    from tecvp_jax.tuning import replay
 
     robot_value = robot_lib.robot_option(args.robot)
     out = args.out
     if not out.lower().endswith((".npz", ".csv")):
         raise CommandError(f"--out: {out} must end in .npz or .csv")
-    from tecvp_jax.store import outputs
 
     outputs.check_file(out, flag="--out", inputs=[args.robot, args.gains], overwrite=args.overwrite)
     if args.duration is not None and not 0.05 <= args.duration <= 600:
@@ -109,7 +110,6 @@ def cmd_record(args, argv) -> int:
         raise CommandError("--variant: applies to wheeled_slope only")
     if args.periods is not None and args.scenario != "tripod":
         raise CommandError("--periods: applies to tripod only")
-    from tecvp_jax.model.robot import resolve
 
     try:
         with mujoco_warnings():
@@ -143,8 +143,6 @@ def read_log(path: str, topics: dict | None = None, dt_s: float | None = None, r
     Raises:
       LogError: no such file, an unknown format, or a log refused (one line).
     """
-    from tecvp_jax import _files
-    from tecvp_jax.identify import log as log_lib
 
     if not os.path.exists(path):
         raise log_lib.LogError(f"{path}: no such file")
@@ -156,7 +154,6 @@ def read_log(path: str, topics: dict | None = None, dt_s: float | None = None, r
     if lower.endswith(".csv"):
         return log_lib.read_csv(path, dt_s, robot_value)
     if os.path.isdir(path) or lower.endswith((".mcap", ".db3")):
-        from tecvp_jax.identify import bag
 
         return bag.read_bag(path, topics, dt_s, robot_value)
     raise log_lib.LogError(f"{os.path.basename(path)}: unknown log format; give .npz, .csv or a ROS 2 bag (folder, .mcap, .db3)")
@@ -178,8 +175,6 @@ def parse_topics(text: str | None) -> dict | None:
       CommandError: an item that is not ROLE=/topic, a role given twice, more roles than ``bag.ROLES``, or a file
         that is not such a mapping.
     """
-    from tecvp_jax import _files
-    from tecvp_jax.identify import bag
 
     if text is None:
         return None
@@ -231,13 +226,9 @@ def cmd_identify(args, argv) -> int:
       RobotError: a refused ``--robot`` file.
       OutputError: ``--out`` cannot be written (``store.outputs.check_folder``).
     """
-    from tecvp_jax.identify import export, fit, html_report, keys
-    from tecvp_jax.store import outputs, provenance
-    from tecvp_jax.store.outputs import atomic_folder
 
     fit.check_available()
     robot_value = robot_lib.robot_option(args.robot)
-    from tecvp_jax.model.robot import resolve
     outputs.check_folder(args.out, inputs=[*args.logs, args.robot, args.topics], overwrite=args.overwrite)
     checks = [("--widen", args.widen, 0.0, 100.0), ("--window-s", args.window_s, 0.02, 2.0),
               ("--stride-s", args.stride_s, 0.02, 100.0)]

@@ -13,6 +13,7 @@ config's ``perturbations: {from: DIR/identified.json, widen: 2}`` (``tuning/conf
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -21,6 +22,8 @@ import numpy as np
 
 from tecvp_jax.sim import perturbation_keys
 from tecvp_jax.store import identified_io
+from tecvp_jax.store.atomic import atomic_text, atomic_write
+from tecvp_jax.tuning.config import ranges_from_identified
 
 
 def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples: int = perturbation_keys.IDENTIFIED_SAMPLES,
@@ -40,8 +43,6 @@ def write_outputs(out: str, doc: dict, widen: float, plots: dict | None, samples
       The file names written (report.html, written after the provenance record by ``html_report.write``, is not
       among them).
     """
-    from tecvp_jax.store.atomic import atomic_text
-    from tecvp_jax.tuning.config import ranges_from_identified
 
     written = []
     identified_io.write_identified(os.path.join(out, "identified.json"), doc)
@@ -73,9 +74,7 @@ def write_traces(out: str, held_out: list[dict]) -> str:
     Returns:
       The file name, ``TRACES``.
     """
-    import csv
 
-    from tecvp_jax.store.atomic import atomic_write
 
     header = ["log", "time_s"] + [f"{label} | {series}" for _, label in FIT_CHANNELS for series in TRACE_SERIES]
 

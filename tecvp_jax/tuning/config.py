@@ -126,6 +126,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.resources
 import json
 import math
 import os
@@ -169,12 +170,13 @@ from tecvp_jax._fields import (  # noqa: F401  (shared with model/robot_file.py)
 from tecvp_jax._files import parse_json, read_input_bytes, short_list
 from tecvp_jax.model import terrain as terrain_lib
 from tecvp_jax.sim import perturbation_keys
+from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim import scenarios as scenarios_lib
 from tecvp_jax.store import identified_io
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as objective_lib
 from tecvp_jax.tuning import risk
-from tecvp_jax.tuning.defaults import scaled_perturbations
+from tecvp_jax.tuning.defaults import default_robustness_config, scaled_perturbations
 
 MAX_BATCH = 4096
 MAX_ROLLOUTS = 1_000_000  # gain sets one sampler draws
@@ -535,7 +537,6 @@ class _PerturbationsSection(Section):
 
     def spec(self):
         """The ``perturbations.PerturbationSpec`` of this section."""
-        from tecvp_jax.sim import perturbations as pert
 
         ranges = {k: getattr(self, k) for k in pert.SCALAR_KEYS if getattr(self, k) is not None}
         if self.push is not None:
@@ -565,7 +566,6 @@ def ranges_from_identified(doc: dict, widen: float) -> tuple[dict, list]:
     """({key: (low, high)}, notes) of an ``identified.json`` document (``identify/export.py``'s docstring): value
     +- widen x half-width of each identified key, per-leg keys as their legs' envelope, the latency in whole
     steps; an unidentified key keeps ``tecvp robustness``'s default range where it has one."""
-    from tecvp_jax.tuning.defaults import default_robustness_config
 
     guessed = default_robustness_config()["perturbations"]
     ranges, notes = {}, []
@@ -1267,7 +1267,6 @@ def canonical_text(raw) -> str:
 
 def recipe_path(name: str) -> str:
     """The file of shipped recipe ``name`` (one of ``RECIPES``)."""
-    import importlib.resources
 
     return str(importlib.resources.files("tecvp_jax.tuning") / "recipes" / f"{name}.yaml")
 

@@ -18,7 +18,8 @@ import numpy as np
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import DISK_FULL, os_error_text
-from tecvp_jax.store import chunk_store, provenance
+from tecvp_jax.report import plots
+from tecvp_jax.store import chunk_store, fingerprint, provenance
 from tecvp_jax.store.atomic import write_json
 from tecvp_jax.store.outputs import atomic_folder
 from tecvp_jax.tuning import evaluate as ev
@@ -91,7 +92,6 @@ def manifest(exp: Experiment, sha: str) -> dict:
       A JSON-ready dict: the config's name and sha256, backend, batch size, rollouts and chunks of the plan, the
       source digest, the numeric packages' versions and the robot's sha256.
     """
-    from tecvp_jax.store import fingerprint
 
     cfg = exp.config
     plan = ev.chunk_plan(cfg.sample_count + 1, cfg.scenarios, cfg.slopes_deg, cfg.batch_size, _samples(exp))
@@ -349,7 +349,6 @@ def write_sweep(exp: Experiment, sha: str, out_dir: str, run: SweepRun, argv=Non
         document = validated.gains_document(sha, argv)
         validated.write_csv(os.path.join(out_dir, "validation.csv"))
     write_json(os.path.join(out_dir, "best_gains.json"), document)
-    from tecvp_jax.report import plots
 
     plot_files = plots.plot_sweep(out_dir, exp, scored, values, n)
     _write_report(os.path.join(out_dir, "report.md"), exp, summary, scored, order, plot_files)

@@ -54,8 +54,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from tecvp_jax.model import robot
+from tecvp_jax.report import plots
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.store import outputs
+from tecvp_jax.sim import rollout
+from tecvp_jax.store import outputs, provenance
 from tecvp_jax.store.atomic import atomic_file, atomic_json, atomic_text, atomic_write
 from tecvp_jax.tuning import config, experiment, html_reports, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
@@ -738,12 +741,10 @@ def _autodiff_program(exp):
     """value_and_grad of the objective over the tuning rollouts w.r.t. theta (one compile per run): the mean
     over scenarios and slopes, and with perturbations the config's aggregate over each one's draws (the same
     draws at every iteration; the CVaR's worst draws are picked by a sort, differentiable almost everywhere)."""
-    from tecvp_jax.sim import rollout
 
     cfg = exp.config
     space: gs.GainSpace = exp.space
     t = cfg.tune
-    from tecvp_jax.model import robot
 
     spec = exp.tuning_perturbation_spec
     runs = []
@@ -994,7 +995,6 @@ def write_plots(exp: Experiment, out: str, phases, order, final: FinalRun) -> li
     Returns:
       The names of the files written.
     """
-    from tecvp_jax.report import plots
 
     cfg = exp.config
     t = cfg.tune
@@ -1023,7 +1023,6 @@ def _write_outputs(exp, sha, out, phases, order, theta0, selection: Selection, e
                    compile_s, argv, tuning_s=None, note=None):
     """Score the result once more (``final_run``) and write best_gains.json, the histories, the plots,
     report.md and the folder's provenance record into ``out``. Returns ``tune_result``."""
-    from tecvp_jax.store import provenance
 
     cfg = exp.config
     final = final_run(exp, theta0, selection, evaluate, note)
