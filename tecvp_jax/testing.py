@@ -44,8 +44,7 @@ MAX_BODY_RATE_RAD_S = 100.0
 MAX_JOINT_RATE_RAD_S = 50.0
 MAX_WHEEL_RATE_RAD_S = 200.0
 MAX_POSITION_M = 10.0
-NOISE_KEYS = ("joint_angle_noise_rad", "joint_rate_noise_rad_s", "imu_attitude_noise_rad", "imu_rate_noise_rad_s",
-              "torso_position_noise_m", "torso_velocity_noise_m_s")
+NOISE_KEYS = pert.NOISE_KEYS
 MAX_NOISE = {"joint_angle_noise_rad": 1e-2, "joint_rate_noise_rad_s": 1.0, "imu_attitude_noise_rad": 2e-2,
              "imu_rate_noise_rad_s": 0.5, "torso_position_noise_m": 0.05, "torso_velocity_noise_m_s": 0.2}
 

@@ -22,6 +22,7 @@ from bokeh.plotting import figure
 
 from tecvp_jax.identify import export
 from tecvp_jax.report import html as page_lib
+from tecvp_jax.store import identified_io
 from tecvp_jax.tuning import html_reports
 
 __all__ = ["REPORT", "MAX_BYTES", "ReportError", "parameter_rows", "sections", "write", "is_identify_folder"]
@@ -34,7 +35,9 @@ ReportError = html_reports.ReportError  # one error for every report, caught onc
 
 
 def _read_json(path: str) -> dict:
-    doc = html_reports.read_json(path, MAX_BYTES)
+    """identified.json at ``path``: bounded and strict (``html_reports.read_json``), checked as a config checks it
+    (``identified_io.check_identified``), with a ``parameters`` mapping; else one ``ReportError`` line."""
+    doc = identified_io.check_identified(html_reports.read_json(path, MAX_BYTES), path, ReportError)
     if not isinstance(doc.get("parameters"), dict):
         raise ReportError(f"{path}: not an identified.json (no parameters object)")
     return doc

@@ -41,6 +41,7 @@ from tecvp_jax.sim import perturbation_keys
 # nominal value (the value of a run without it; None: the MJCF's own)
 MODEL_KEYS = perturbation_keys.nominals("model")
 SENSOR_KEYS = perturbation_keys.nominals("sensor")
+NOISE_KEYS = tuple(k for k in SENSOR_KEYS if k != "encoder_resolution_rad")  # white Gaussian noise stds
 TIMING_KEYS = perturbation_keys.nominals("timing")
 PUSH_KEYS = {name.removeprefix("push."): v for name, v in perturbation_keys.nominals("push").items()}  # under "push:"
 TERRAIN_KEYS = perturbation_keys.nominals("terrain")
@@ -110,7 +111,7 @@ class PerturbationSpec(NamedTuple):
     @property
     def noise_on(self) -> bool:
         """Whether the spec gives a noise std of ``SENSOR_KEYS`` (any of them but ``encoder_resolution_rad``)."""
-        return self.has(*(k for k in SENSOR_KEYS if k != "encoder_resolution_rad"))
+        return self.has(*NOISE_KEYS)
 
     @property
     def max_latency_steps(self) -> int:
