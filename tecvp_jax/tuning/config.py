@@ -982,7 +982,7 @@ class Config(Section):
         if overlap:
             raise refuse(f"must not repeat tuning slopes, found {short_list(sorted(overlap))}", "held_out_slopes_deg")
         dims = self.searched_dimensions()
-        total = self.sampler.points ** len(dims) if self.sampler.type == "grid" else self.sampler.count
+        total = self.sample_count
         if total > MAX_ROLLOUTS:
             raise refuse(f"draws {value_text(total)} gain sets; at most {MAX_ROLLOUTS}", "sampler")
         self._check_risk()

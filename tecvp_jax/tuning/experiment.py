@@ -144,10 +144,9 @@ def _for_robot(cfg: Config, robot) -> tuple[Config, Any]:
     ranges of ``tune.tuning_perturbations``) scale with it, and the objective's contact-force target and band
     that the config leaves at their defaults scale with its weight (``Robot.weight_scale``).
     """
-    tuning = cfg.tune is not None and cfg.tune.tuning_perturbations is not None
     if robot is None:
-        return cfg, (cfg.tuning_section_spec() if tuning else None)
-    update, tuning_spec = {}, None
+        return cfg, cfg.tuning_section_spec()  # None without tune.tuning_perturbations
+    update = {}
     p = cfg.perturbations
     if p is not None and p.scale_with_robot:
         try:
@@ -155,13 +154,12 @@ def _for_robot(cfg: Config, robot) -> tuple[Config, Any]:
         except ValidationError as error:
             raise ConfigError(f"perturbations.scale_with_robot: the ranges scaled to {robot.name} leave the allowed "
                               f"ones: {one_line(error, Perturbations)}") from None
-        if tuning:
-            try:
-                tuning_spec = cfg.tuning_section_spec(p, scaled.spec(), robot)
-            except Refusal as error:
-                raise ConfigError(f"{field_path(['tune', 'tuning_perturbations', *error.where[2:]])}: scaled to "
-                                  f"{robot.name}: {error.message}") from None
-    elif tuning:
+        try:
+            tuning_spec = cfg.tuning_section_spec(p, scaled.spec(), robot)
+        except Refusal as error:
+            raise ConfigError(f"{field_path(['tune', 'tuning_perturbations', *error.where[2:]])}: scaled to "
+                              f"{robot.name}: {error.message}") from None
+    else:
         tuning_spec = cfg.tuning_section_spec()
     objective, scaled_terms = cfg.objective, {}
     if "active_wheel_min_force_n" not in objective.model_fields_set:
@@ -182,20 +180,24 @@ def delay_bound_steps(exp: Experiment) -> int | None:
     Returns:
       ``constraints.min_delay_margin_ms`` in the robot's control periods [steps], None when it is off.
     """
-    t = exp.config.tune
+    return _bound_steps(exp.config.tune, exp.robot)
+
+
+def _bound_steps(t, robot) -> int | None:
+    """``delay_bound_steps`` of a tune section on ``robot`` (None: the paper's)."""
     if t is None or not t.at_delay_bound:
         return None
-    return int(round(t.constraints.min_delay_margin_ms / (1e3 * exp.robot_value.control_dt_s)))
+    return int(round(t.constraints.min_delay_margin_ms / (1e3 * robot_lib.resolve(robot).control_dt_s)))
 
 
-def _check_delay_bound(exp: Experiment) -> None:
-    """The tuning draws' latency range must reach the bound (the tuning program holds that many steps)."""
-    steps = delay_bound_steps(exp)
-    spec = exp.tuning_perturbation_spec
-    top = 0 if spec is None else spec.max_latency_steps
+def _check_delay_bound(t, robot, tuning_spec) -> None:
+    """The tuning draws' latency range (``tuning_spec``) must reach the bound (the tuning program holds that many
+    steps)."""
+    steps = _bound_steps(t, robot)
+    top = 0 if tuning_spec is None else tuning_spec.max_latency_steps
     if steps > top:
         raise ConfigError(f"tune.at_delay_bound: the delay bound is {steps} steps "
-                          f"({exp.config.tune.constraints.min_delay_margin_ms:g} ms), past the tuning draws' "
+                          f"({t.constraints.min_delay_margin_ms:g} ms), past the tuning draws' "
                           f"latency_steps (up to {top}); widen tune.tuning_perturbations.latency_steps to reach {steps}")
 
 
@@ -226,9 +228,8 @@ def resolve(cfg: Config, config_dir: str = ".", robot_path: str | None = None, a
         raise ConfigError(f"{field_path(error.where)}: {error.message}") from None
     check_cost(cfg, robot, need_tune)
     spec = None if cfg.perturbations is None else cfg.perturbations.spec()
-    partial = Experiment(cfg, robot, None, None, None, None, spec, tuning_spec)
     if cfg.tune is not None and cfg.tune.at_delay_bound:
-        _check_delay_bound(partial)
+        _check_delay_bound(cfg.tune, robot, spec if tuning_spec is None else tuning_spec)
     try:
         base, base_label = gain_source(cfg.base_gain_set, cfg.controller, config_dir, ("gain_space", "base"), robot,
                                        any_robot)
@@ -253,8 +254,7 @@ def resolve(cfg: Config, config_dir: str = ".", robot_path: str | None = None, a
         raise ConfigError(f"{field_path(error.where)}: {error.message}") from None
     cfg = cfg.model_copy(update={"gain_space": cfg.gain_space.model_copy(update={"base": base_label}),
                                  "reference": reference_label})
-    return partial._replace(config=cfg, space=space, reference_gains=reference_gains, start_gains=start_gains,
-                            compare_sweep=compare)
+    return Experiment(cfg, robot, space, reference_gains, start_gains, compare, spec, tuning_spec)
 
 
 def _horizon_steps(cfg: Config, robot) -> list[int]:
