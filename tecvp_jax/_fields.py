@@ -352,7 +352,7 @@ class Section(BaseModel):
     """A mapping of known keys: anything else (or a value that is not a mapping) is one line. Frozen: a
     validated section is plain data (``model_copy(update=...)`` makes a changed copy)."""
 
-    model_config = ConfigDict(extra="forbid", validate_default=False, frozen=True)
+    model_config = ConfigDict(extra="forbid", validate_default=False, frozen=True, defer_build=True)
 
 
 MAX_YAML_DEPTH = 32  # the deepest nesting of lists and mappings in a YAML file we read

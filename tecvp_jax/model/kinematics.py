@@ -6,12 +6,23 @@ straight down; a positive angle swings the link backward (rotation about +y). Al
 
 Every function takes the leg's lengths ``lengths_m = (l0, l1, l2)``: a robot's ``Robot.lengths_m`` (the paper
 robot's: ``robot.paper_robot().lengths_m``). The module knows no robot.
+
+The leg functions compute with numpy (float64) where their angles are numpy arrays or Python numbers (the
+robot file's checks, the planners) and with ``jax.numpy`` where they are JAX arrays or tracers (the control
+step), so that checking a robot file runs no JAX operation: each distinct eager one compiles a program (0.4 s
+for the paper robot's checks at start-up).
 """
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
+
+
+def _namespace(*values):
+    """``jax.numpy`` when one of ``values`` is a JAX array or tracer, else ``numpy``."""
+    return jnp if any(isinstance(v, jax.Array) for v in values) else np
 
 
 def _lengths(lengths_m):
@@ -31,7 +42,8 @@ def knee_position(hip_angle, lengths_m):
       (..., 2) knee position [x, z] in H [m].
     """
     l0, l1, _ = _lengths(lengths_m)
-    return jnp.stack([-l1 * jnp.sin(hip_angle), -l0 - l1 * jnp.cos(hip_angle)], axis=-1)
+    xp = _namespace(hip_angle)
+    return xp.stack([-l1 * xp.sin(hip_angle), -l0 - l1 * xp.cos(hip_angle)], axis=-1)
 
 
 def foot_position(joint_angles, lengths_m):
@@ -45,10 +57,12 @@ def foot_position(joint_angles, lengths_m):
       (..., 2) foot centre [x, z] in H [m].
     """
     l0, l1, l2 = _lengths(lengths_m)
+    xp = _namespace(joint_angles)
+    joint_angles = xp.asarray(joint_angles)
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
-    x = -l1 * jnp.sin(q1) - l2 * jnp.sin(q1 + q2)
-    z = -l0 - l1 * jnp.cos(q1) - l2 * jnp.cos(q1 + q2)
-    return jnp.stack([x, z], axis=-1)
+    x = -l1 * xp.sin(q1) - l2 * xp.sin(q1 + q2)
+    z = -l0 - l1 * xp.cos(q1) - l2 * xp.cos(q1 + q2)
+    return xp.stack([x, z], axis=-1)
 
 
 def foot_jacobian(joint_angles, lengths_m):
@@ -62,12 +76,14 @@ def foot_jacobian(joint_angles, lengths_m):
       (..., 2, 2) J [m/rad]: rows [x, z] of the foot, columns [hip, knee].
     """
     _, l1, l2 = _lengths(lengths_m)
+    xp = _namespace(joint_angles)
+    joint_angles = xp.asarray(joint_angles)
     q1, q2 = joint_angles[..., 0], joint_angles[..., 1]
-    c1, s1 = jnp.cos(q1), jnp.sin(q1)
-    c12, s12 = jnp.cos(q1 + q2), jnp.sin(q1 + q2)
-    row_x = jnp.stack([-l1 * c1 - l2 * c12, -l2 * c12], axis=-1)
-    row_z = jnp.stack([l1 * s1 + l2 * s12, l2 * s12], axis=-1)
-    return jnp.stack([row_x, row_z], axis=-2)
+    c1, s1 = xp.cos(q1), xp.sin(q1)
+    c12, s12 = xp.cos(q1 + q2), xp.sin(q1 + q2)
+    row_x = xp.stack([-l1 * c1 - l2 * c12, -l2 * c12], axis=-1)
+    row_z = xp.stack([l1 * s1 + l2 * s12, l2 * s12], axis=-1)
+    return xp.stack([row_x, row_z], axis=-2)
 
 
 def knee_jacobian(joint_angles, lengths_m):
@@ -81,11 +97,12 @@ def knee_jacobian(joint_angles, lengths_m):
       (..., 2, 2) [m/rad]: rows [x, z] of the knee, columns [hip, knee]; the knee column is zero.
     """
     _, l1, _ = _lengths(lengths_m)
-    q1 = joint_angles[..., 0]
-    zero = jnp.zeros_like(q1)
-    row_x = jnp.stack([-l1 * jnp.cos(q1), zero], axis=-1)
-    row_z = jnp.stack([l1 * jnp.sin(q1), zero], axis=-1)
-    return jnp.stack([row_x, row_z], axis=-2)
+    xp = _namespace(joint_angles)
+    q1 = xp.asarray(joint_angles)[..., 0]
+    zero = xp.zeros_like(q1)
+    row_x = xp.stack([-l1 * xp.cos(q1), zero], axis=-1)
+    row_z = xp.stack([l1 * xp.sin(q1), zero], axis=-1)
+    return xp.stack([row_x, row_z], axis=-2)
 
 
 def leg_inverse_kinematics(foot_xz, knee_forward, lengths_m):

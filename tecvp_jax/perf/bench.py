@@ -22,6 +22,9 @@ Sections (each a function returning a dict; ``run_bench`` gathers them into one 
   recorded torques): one open-loop ``mujoco.rollout`` call of all the steps, and ``mujoco.batch`` stepped one
   call a step (the limit of a closed loop), interleaved repeats; and the closed loop's time per step split
   into physics, JAX and host at batch 256 and 512;
+- ``overlap``: the spare-core proxy of the overlapped loop (physics on one thread, the JAX step of one half
+  beside the physics of the other) against the same loop in sequence and the bare open-loop rollout on one
+  thread, interleaved repeats, and whether the two loops' metrics are bit-identical;
 - ``devices``: the MJX sweep program on one and on two forced host devices
   (``--xla_force_host_platform_device_count``, a subprocess each), the chunk split over the devices;
 - ``memory``: peak resident memory of one sweep chunk (in a subprocess each), at one horizon and twice it.
@@ -54,11 +57,12 @@ QUICK = {"mjx_batches": [1, 256], "mjx_steps": 100, "mujoco_batches": [64, 512],
          "closed_loop_repeats": 3, "devices_batch": 64, "devices_steps": 100, "ray_batch": 128, "ray_steps": 200,
          "ray_chunks": 8}
 # issue 4's thresholds, with issue 29's where it raised them: the warm start (5 -> 3 s) and the closed loop
-# against the bare open-loop rollout (0.75 -> 0.80); cold compile <= 30 s and perturbed >= 0.80x nominal were both
+# against the bare open-loop rollout (0.75 -> 0.80), and the overlapped loop in the spare-core proxy (>= 0.90);
+# cold compile <= 30 s and perturbed >= 0.80x nominal were both
 TARGETS = {"mjx_env_steps_per_s": 8000.0, "mjx_min_batch": 256, "mujoco_env_steps_per_s": 50000.0,
            "mujoco_batch": 512, "mujoco_over_peer": 5.0, "cold_compile_s": 30.0, "warm_start_s": 3.0,
            "memory_horizon_ratio": 0.10, "perturbed_over_nominal": 0.8, "closed_loop_over_open_loop": 0.80,
-           "ray_over_local": 0.8}
+           "overlap_over_open_loop": 0.90, "ray_over_local": 0.8}
 
 
 def machine() -> dict:
@@ -648,6 +652,87 @@ def closed_loop_section(batch: int, steps: int, progress=print, repeats: int = 5
     return out
 
 
+def overlap_section(batch: int, steps: int, progress=print, repeats: int = 5) -> dict:
+    """The spare-core proxy of the overlapped closed loop (``backend_mujoco.MujocoRollout.run``): the physics
+    on one thread (``TECVP_THREADS=1``), the JAX step of one half of the batch beside the physics of the
+    other on a core of its own, against the same loop in sequence and the bare open-loop ``mujoco.rollout`` of
+    its own torques on one thread; interleaved ``repeats`` times, each ratio the median of the per-repeat ratios.
+
+    Args:
+      batch: environments.
+      steps: control steps per rollout.
+      progress: called with each line of progress text (default ``print``).
+      repeats: interleaved repeats.
+
+    Returns:
+      ``{batch, steps, repeats, cores, "env_steps_per_s": {open_loop, sequential, overlapped} (medians),
+      "tries", sequential_over_open_loop, overlapped_over_open_loop, overlapped_over_sequential,
+      "profile": {sequential, overlapped} (ms a step: physics, JAX wait, host), identical}``; ``identical``:
+      whether both loops' metrics were bit-identical.
+    """
+    from tecvp_jax.model import robot  # lazy: bench's subprocess probes time their own imports
+    from tecvp_jax.sim import backend_mujoco  # lazy: bench's subprocess probes time their own imports
+
+    model = robot.load_mj_model()
+    sc = _tripod(steps * robot.paper_robot().control_dt_s, model)
+    run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s)
+    g, t = _gain_batch(batch), _terrain_batch(sc.terrain, batch)
+    saved = os.environ.get("TECVP_THREADS")
+    os.environ["TECVP_THREADS"] = "1"
+    try:
+        for overlap in (False, True):
+            run.overlap = overlap
+            run.warm_up(g, t)
+        controls = np.empty((batch, run.num_steps, model.nu))
+        run.overlap = False
+        sequential_metrics, _ = run.run(g, t, controls_out=controls)
+        run.overlap = True
+        overlapped_metrics, _ = run.run(g, t)
+        identical = all(np.array_equal(sequential_metrics[k], overlapped_metrics[k], equal_nan=True)
+                        for k in sequential_metrics)
+        rates = {"open_loop": [], "sequential": [], "overlapped": []}
+        profiles = {"sequential": [], "overlapped": []}
+        for _ in range(repeats):
+            rates["open_loop"].append(open_loop_rate(run, controls))
+            for name, overlap in (("sequential", False), ("overlapped", True)):
+                run.overlap = overlap
+                rates[name].append(closed_loop_rate(run, g, t))
+                profiles[name].append(_profile_ms(run.profile))
+    finally:
+        if saved is None:
+            os.environ.pop("TECVP_THREADS", None)
+        else:
+            os.environ["TECVP_THREADS"] = saved
+    ratio = lambda a, b: float(np.median(np.divide(rates[a], rates[b])))  # noqa: E731
+    out = {"batch": batch, "steps": steps, "repeats": repeats, "cores": backend_mujoco.core_count(),
+           "env_steps_per_s": {k: float(np.median(v)) for k, v in rates.items()}, "tries": rates,
+           "sequential_over_open_loop": ratio("sequential", "open_loop"),
+           "overlapped_over_open_loop": ratio("overlapped", "open_loop"),
+           "overlapped_over_sequential": ratio("overlapped", "sequential"), "identical": identical,
+           "profile": {name: {k.replace("_s", "_ms"): float(np.median([r[k] for r in rows])) for k in rows[0]}
+                       for name, rows in profiles.items()}}
+    progress(f"  overlap proxy, batch {batch}, physics on 1 thread (medians of {repeats}): open-loop rollout "
+             f"{out['env_steps_per_s']['open_loop']:,.0f}, closed loop in sequence "
+             f"{out['env_steps_per_s']['sequential']:,.0f} ({out['sequential_over_open_loop']:.2f} x), overlapped "
+             f"{out['env_steps_per_s']['overlapped']:,.0f} ({out['overlapped_over_open_loop']:.2f} x); "
+             f"bit-identical: {identical}")
+    return out
+
+
+def overlap_markdown(o: dict) -> list:
+    """The markdown table of an ``overlap_section`` result ``o`` (lines)."""
+    rate, prof = o["env_steps_per_s"], o["profile"]
+    row = lambda name, label, ratio: (  # noqa: E731
+        f"| {label} | {rate[name]:,.0f} | {ratio:.2f} | {prof[name]['physics_ms']:.2f} / {prof[name]['jax_ms']:.2f} / "
+        f"{prof[name]['host_ms']:.2f} |")
+    return ["", f"| spare-core proxy, batch {o['batch']}: physics on 1 thread of {o['cores']} cores | env-steps/s | "
+                "x open loop | ms a step: physics / JAX wait / host |", "|---|---:|---:|---|",
+            f"| bare open-loop `mujoco.rollout`, 1 thread | {rate['open_loop']:,.0f} | 1.00 | |",
+            row("sequential", "closed loop, JAX step after the physics", o["sequential_over_open_loop"]),
+            row("overlapped", "closed loop, two halves overlapped", o["overlapped_over_open_loop"]),
+            "", f"The two loops' metrics bit-identical: {o['identical']}."]
+
+
 def _devices_probe(batch: int, steps: int) -> dict:
     """In this process (its device count forced by XLA_FLAGS): the MJX sweep program on a tripod chunk of
     ``batch`` rollouts of ``steps`` steps, split over every device, timed after compiling."""
@@ -769,6 +854,10 @@ def targets(result: dict) -> dict:
         ratio = result["closed_loop"]["closed_loop_over_open_loop"]
         out["closed_loop_over_open_loop_mujoco"] = {"value": ratio, "target": t["closed_loop_over_open_loop"],
                                                     "met": ratio >= t["closed_loop_over_open_loop"]}
+    if "overlap" in result:
+        ratio = result["overlap"]["overlapped_over_open_loop"]
+        out["overlapped_over_open_loop_spare_core_proxy"] = {"value": ratio, "target": t["overlap_over_open_loop"],
+                                                             "met": ratio >= t["overlap_over_open_loop"]}
     if "skipped" not in result.get("ray", {"skipped": True}):
         ratio = result["ray"]["ray_over_local"]
         out["ray_over_local_same_cores"] = {"value": ratio, "target": t["ray_over_local"],
@@ -834,6 +923,8 @@ def markdown_table(result: dict) -> str:
                      f"compiling included: {m[0]['peak_rss_mib']:.0f} and {m[1]['peak_rss_mib']:.0f} MiB).")
     if "closed_loop" in result:
         lines += closed_loop_markdown(result["closed_loop"])
+    if "overlap" in result:
+        lines += overlap_markdown(result["overlap"])
     if "devices" in result:
         lines += devices_markdown(result["devices"])
     if "ray" in result:
@@ -852,8 +943,8 @@ def run_bench(quick: bool = False, progress=print) -> dict:
 
     Returns:
       The ``tecvp-bench/1`` document: ``schema``, ``quick``, ``plan``, ``machine``, one entry per section
-      (``startup``, ``memory``, ``devices``, ``peer``, ``mujoco``, ``perturbations``, ``closed_loop``, ``ray``,
-      ``mjx``, ``controller``, ``operations``), ``targets``, ``wall_s`` [s], ``provenance`` and ``markdown``.
+      (``startup``, ``memory``, ``devices``, ``peer``, ``mujoco``, ``perturbations``, ``closed_loop``,
+      ``overlap``, ``ray``, ``mjx``, ``controller``, ``operations``), ``targets``, ``wall_s`` [s], ``provenance`` and ``markdown``.
 
     Raises:
       RuntimeError: a subprocess probe failed.
@@ -874,6 +965,8 @@ def run_bench(quick: bool = False, progress=print) -> dict:
     result["perturbations"] = perturbation_section(plan["perturbation_batch"], plan["perturbation_steps"], progress)
     result["closed_loop"] = closed_loop_section(plan["closed_loop_batch"], plan["closed_loop_steps"], progress,
                                                 plan["closed_loop_repeats"])
+    result["overlap"] = overlap_section(plan["closed_loop_batch"], plan["closed_loop_steps"], progress,
+                                        plan["closed_loop_repeats"])
     # Ray runs in a child process of its own, in a loopback-only namespace
     from tecvp_jax.perf import cluster_bench  # lazy: bench's subprocess probes time their own imports
 

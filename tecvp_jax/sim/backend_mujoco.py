@@ -62,19 +62,41 @@ RAMP_FIELDS = ("geom_pos", "geom_quat")  # the per-simulation fields of a terrai
 STOP_CHECK_STEPS = 20  # run(stop_fallen=True): how often the fallen environments are looked for
 
 
-def thread_count() -> int:
-    """The number of threads a batch steps on.
+OVERLAP_MIN_CORES = 4  # from this many cores on, one is kept for the JAX step, which overlaps the physics
 
-    Returns:
-      ``TECVP_THREADS`` where it is a positive integer (a Ray worker sets its share of the node's cores), else one
-      thread per core this process may run on; at least 1.
-    """
-    if os.environ.get("TECVP_THREADS", "").isdigit() and int(os.environ["TECVP_THREADS"]) > 0:
-        return int(os.environ["TECVP_THREADS"])
+
+def core_count() -> int:
+    """The cores this process may run on (at least 1)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not Linux
         return max(1, os.cpu_count() or 1)
+
+
+def thread_count() -> int:
+    """The number of threads a batch steps on.
+
+    Returns:
+      ``TECVP_THREADS`` where it is a positive integer (a Ray worker sets its share of the node's cores); else
+      one thread per core this process may run on, less the one the JAX step overlaps on from
+      ``OVERLAP_MIN_CORES`` cores (``overlap_on``); at least 1.
+    """
+    if os.environ.get("TECVP_THREADS", "").isdigit() and int(os.environ["TECVP_THREADS"]) > 0:
+        return int(os.environ["TECVP_THREADS"])
+    cores = core_count()
+    return cores - 1 if cores >= OVERLAP_MIN_CORES and os.environ.get("TECVP_OVERLAP") != "0" else cores
+
+
+def overlap_on() -> bool:
+    """Whether a batch's JAX step overlaps its physics (two halves, ``MujocoRollout.run``).
+
+    Returns:
+      ``TECVP_OVERLAP`` where it is ``1`` or ``0``; else whether this process may run on more cores than the
+      physics threads (``thread_count``) take, so that the JAX step has a core of its own.
+    """
+    if os.environ.get("TECVP_OVERLAP") in ("0", "1"):
+        return os.environ["TECVP_OVERLAP"] == "1"
+    return thread_count() < core_count()
 
 
 class HostCarry(NamedTuple):
@@ -132,6 +154,7 @@ def motor_block(ctrl, force, dead):
     dead = dead | ~jnp.all(jnp.isfinite(ctrl))
     row = ctrl if force is None else jnp.concatenate([ctrl, force.astype(ctrl.dtype)])
     return jnp.where(dead, 0.0, row), dead
+
 
 
 def terrain_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids):
@@ -194,6 +217,18 @@ def _one(tree, b: int):
     return jax.tree.map(lambda x: np.asarray(x)[b], tree)
 
 
+class _Group:
+    """The environments ``rows`` (a slice of the batch) that ``MujocoRollout.run`` steps and controls together."""
+
+    def __init__(self, rows: slice, inputs, block):
+        self.rows, self.inputs, self.block = rows, inputs, block
+        self.ids = np.arange(rows.start, rows.stop)  # for Batch.step(ids=...)
+        self.carry = self.out = None  # the packed HostCarry, the last JAX step's output block
+        self.stepped = None  # the batch indices still stepped (stop_fallen); None: every row
+        self.frozen = None  # indices within rows no longer stepped
+        self.records: list = []
+
+
 class MujocoRollout:
     """The closed loop of ``setup`` on C MuJoCo, for a batch (``run(gains, terrains)`` with leading axes).
 
@@ -210,7 +245,8 @@ class MujocoRollout:
     """
 
     def __init__(self, mj_model, setup: rollout.Setup, duration_s: float | None = None, record_every: int = 0,
-                 perturbations: pert.PerturbationSpec | None = None):
+                 perturbations: pert.PerturbationSpec | None = None, overlap: bool | None = None,
+                 compile_step=None):
         """Build the loop and jit its JAX step functions (compiled on the first batch shape).
 
         Args:
@@ -220,6 +256,12 @@ class MujocoRollout:
           record_every: record a ``StepRecord`` every this many control steps (0: no trajectory).
           perturbations: the ``PerturbationSpec``, or None for the ideal robot; with it, ``run`` and ``warm_up``
             need a batch of draws.
+          overlap: run the JAX step of one half of the batch beside the physics of the other (``run``); None:
+            ``overlap_on()`` at each run. Bit-identical either way.
+          compile_step: ``compile_step(name, fn, before_trace)`` returns the compiled callable of the vmapped
+            step function ``fn`` (``name``: start, advance, record, finish or fallen; ``before_trace``: to be
+            called before ``fn`` is traced), e.g. a ``store.program_cache.CachedProgram`` that a later process
+            reads instead of tracing. None: ``jax.jit``.
 
         Raises:
           ValueError: ``record_every`` does not divide the number of steps.
@@ -229,7 +271,7 @@ class MujocoRollout:
         self.num_steps = int(round(duration / self.dt))
         if record_every and self.num_steps % record_every:
             raise ValueError(f"record_every: {record_every} must divide the number of steps {self.num_steps}")
-        self.setup, self.record_every, self.spec = setup, record_every, perturbations
+        self.setup, self.record_every, self.spec, self.overlap = setup, record_every, perturbations, overlap
         self.model = robot.contact_model(mj_model, setup.ramp_contacts)
         self.qpos0 = rollout.initial_qpos(self.model, setup.plan, setup.robot_value)
         self.warnings = 0
@@ -279,24 +321,62 @@ class MujocoRollout:
             reset = ~(jnp.abs(time - (carry.step + 1) * dt) < 0.5 * dt)  # MuJoCo reset a diverged environment
             dead = carry.dead | ~jnp.all(jnp.isfinite(carry.ctrl)) | reset
             qpos = jnp.where(dead, jnp.nan, qpos)
-            metrics, record = account_step(index, carry, qpos, qvel, sensordata, setup.robot_value)
+            metrics, _ = account_step(index, carry, qpos, qvel, sensordata, setup.robot_value)
             step = carry.step + 1
             ctrl, issued, force, controller, obs, ref = control(qpos, qvel, carry.controller, step, gains, terrain,
                                                                 *draw)
             out, _ = motor_block(ctrl, force, dead)
-            return HostCarry(controller, metrics, step, obs, ref, ctrl, issued, qpos, qvel, dead), out, record
+            return HostCarry(controller, metrics, step, obs, ref, ctrl, issued, qpos, qvel, dead), out
 
-        def finish(carry: HostCarry):
+        def record(carry: HostCarry, block):
+            _, qpos, qvel, sensordata = split(block)
+            return tuple(account_step(index, carry, qpos, qvel, sensordata, setup.robot_value)[1])
+
+        def finish(carry: HostCarry, skipped_steps):
             final = rollout.observation_from_state(carry.qpos, carry.qvel, index, setup.robot_value)
-            return finalize_metrics(carry.metrics, final, planned_x_end, start_x)
+            metrics = carry.metrics._replace(steps=carry.metrics.steps + skipped_steps)
+            return finalize_metrics(metrics, final, planned_x_end, start_x)
 
-        self._start = jax.jit(jax.vmap(start))
-        self._advance = jax.jit(jax.vmap(advance))
-        self._finish = jax.jit(jax.vmap(finish))
+        def fallen(carry: HostCarry):
+            return carry.metrics.fell | carry.dead
+
+        # Between steps the carry crosses the jit boundary as the flat tuple of its leaves: what jax.export
+        # serializes (a HostCarry would need its NamedTuples registered), the same arrays as the pytree.
+        self._treedef = None  # the treedef of one environment's HostCarry, known once start is traced
+
+        def start_leaves(block, gains, terrain, *draw):
+            carry, out = start(block, gains, terrain, *draw)
+            leaves, self._treedef = jax.tree.flatten(carry)  # at trace time: the structure only
+            return tuple(leaves), out
+
+        def on_carry(fn, returns_carry=False):
+            def wrapped(leaves, *args):
+                if self._treedef is None:
+                    raise RuntimeError("MujocoRollout: the start step must run before the others")
+                result = fn(jax.tree.unflatten(self._treedef, leaves), *args)
+                return (tuple(jax.tree.leaves(result[0])), *result[1:]) if returns_carry else result
+            return wrapped
+
+        self._start_structs = None  # the shapes of the last start call's arguments
+
+        def ensure_treedef():  # before a step function that reads the carry is traced
+            if self._treedef is None and self._start_structs is not None:
+                jax.eval_shape(jax.vmap(start_leaves), *self._start_structs)
+
+        functions = {"start": start_leaves, "advance": on_carry(advance, returns_carry=True),
+                     "record": on_carry(record), "finish": on_carry(finish), "fallen": on_carry(fallen)}
+        for name, fn in functions.items():
+            setattr(self, "_" + name, jax.jit(jax.vmap(fn)) if compile_step is None else
+                    compile_step(name, jax.vmap(fn), ensure_treedef))
 
     def compilations(self) -> int:
         """The number of batch shapes the step function has been compiled for."""
-        return self._advance._cache_size()
+        return self._advance.compilations() if hasattr(self._advance, "compilations") else self._advance._cache_size()
+
+    def _begin(self, block, inputs):
+        """The start step of one group of environments (``_start``), its argument shapes noted first."""
+        self._start_structs = jax.tree.map(lambda x: jax.ShapeDtypeStruct(np.shape(x), x.dtype), (block, *inputs))
+        return self._start(block, *inputs)
 
     # ---------------------------------------------------------------------------------- the batch's models
 
@@ -364,40 +444,62 @@ class MujocoRollout:
     # ------------------------------------------------------------------------------------------- the loop
 
     def _inputs(self, gains, terrains, perturbation):
-        """The JAX step's per-environment arguments after the block: gains, terrains[, draws]."""
+        """The JAX step's per-environment arguments after the block: gains, terrains[, draws], as numpy."""
         extra = ()
         if self.spec is not None:
             if perturbation is None:
                 raise ValueError("perturbation: this rollout was built with perturbations; pass a batch of draws")
-            extra = (jax.tree.map(jnp.asarray, perturbation),)
-        return (jax.tree.map(jnp.asarray, gains), jax.tree.map(jnp.asarray, terrains), *extra)
+            extra = (perturbation,)
+        return jax.tree.map(np.asarray, (gains, terrains, *extra))
+
+    @staticmethod
+    def _rows_of(inputs, rows: slice):
+        """``inputs`` of the environments ``rows``, on the device (sliced in numpy: no program compiled)."""
+        return jax.device_put(jax.tree.map(lambda x: x[rows], inputs))
 
     def _views(self, batch):
-        """The batch's live arrays the loop reads and writes, and the block it hands the JAX step."""
+        """The batch's live arrays the loop reads and writes."""
         state_width = 1 + self.model.nq + self.model.nv  # time, qpos, qvel lead an mjSTATE_INTEGRATION row
         views = {"state": batch.state[:, :state_width], "sensordata": batch.bind("sensordata"),
                  "qvel": batch.bind("qvel"), "warmstart": batch.bind("qacc_warmstart"), "ctrl": batch.bind("ctrl")}
         if self._push:
             views["push"] = batch.bind("xfrc_applied")[:, self.setup.index.torso_body, :3]
-        views["block"] = np.empty((batch.nsim, state_width + self.model.nsensordata), np.float32)
         return views
 
-    def _read(self, views, frozen=None, time_s: float = 0.0):
-        """The JAX step's input block: time, qpos, qvel and the sensors, as float32, in one copy. ``frozen``
-        (indices): environments no longer stepped, whose time reads as ``time_s`` (so the step does not take
-        them for environments MuJoCo reset)."""
-        np.concatenate((views["state"], views["sensordata"]), axis=1, out=views["block"], casting="same_kind")
-        if frozen is not None and len(frozen):
-            views["block"][frozen, 0] = time_s
-        return jnp.asarray(views["block"])
+    def _warm_start(self, views, group, qvel_before):
+        """The solver's warm start of the next step of ``group``'s environments: the acceleration of this one,
+        (qvel - qvel_before) / dt; then ``qvel_before`` takes this step's velocities."""
+        rows = group.rows
+        np.subtract(views["qvel"][rows], qvel_before[rows], out=views["warmstart"][rows])
+        np.divide(views["warmstart"][rows], self.dt, out=views["warmstart"][rows])
+        qvel_before[rows] = views["qvel"][rows]
 
-    def _write(self, views, out):
-        """The JAX step's output block into the batch: clipped torques, and the push on the torso."""
+    def _read(self, views, rows: slice, block, frozen=None, time_s: float = 0.0):
+        """The JAX step's input block of the environments ``rows``: time, qpos, qvel and the sensors, as
+        float32, in one copy into ``block``. ``frozen`` (indices within ``rows``): environments no longer
+        stepped, whose time reads as ``time_s`` (so the step does not take them for environments MuJoCo reset)."""
+        np.concatenate((views["state"][rows], views["sensordata"][rows]), axis=1, out=block, casting="same_kind")
+        if frozen is not None and len(frozen):
+            block[frozen, 0] = time_s
+        return block  # the jitted step takes it as it is (a jnp.asarray first costs 0.3 ms at batch 512)
+
+    def _write(self, views, rows: slice, out):
+        """The JAX step's output block of the environments ``rows`` into the batch: clipped torques, and the
+        push on the torso."""
         out = np.asarray(out)
         nu = self.model.nu
-        np.clip(out[:, :nu], self._ctrl_low, self._ctrl_high, out=views["ctrl"])
+        np.clip(out[:, :nu], self._ctrl_low, self._ctrl_high, out=views["ctrl"][rows])
         if self._push:
-            views["push"][:] = out[:, nu:nu + 3]
+            views["push"][rows] = out[:, nu:nu + 3]
+
+    def _groups(self, n: int) -> list:
+        """The row slices of a batch of ``n`` that the loop steps and controls together: the whole batch, or
+        its two halves where the JAX step of one overlaps the physics of the other (``overlap_on``)."""
+        overlap = overlap_on() if self.overlap is None else self.overlap
+        if not overlap or n < 2:
+            return [slice(0, n)]
+        half = (n + 1) // 2
+        return [slice(0, half), slice(half, n)]
 
     def warm_up(self, gains, terrains: terrain_lib.Terrain, perturbation=None):
         """Compile the JAX step functions for this batch's shape without stepping any physics.
@@ -412,10 +514,15 @@ class MujocoRollout:
         """
         inputs = self._inputs(gains, terrains, perturbation)
         n = int(np.shape(jax.tree.leaves(gains)[0])[0])
-        block = jnp.zeros((n, 1 + self.model.nq + self.model.nv + self.model.nsensordata), jnp.float32)
-        carry, _ = self._start(block, *inputs)
-        carry, _, _ = self._advance(carry, block, *inputs)
-        jax.block_until_ready(self._finish(carry))
+        width = 1 + self.model.nq + self.model.nv + self.model.nsensordata
+        for rows in {(r.stop - r.start): r for r in self._groups(n)}.values():
+            block = np.zeros((rows.stop - rows.start, width), np.float32)
+            group_inputs = self._rows_of(inputs, rows)
+            carry, _ = self._begin(block, group_inputs)
+            carry, _ = self._advance(carry, block, *group_inputs)
+            jax.block_until_ready(self._finish(carry, np.zeros((block.shape[0],), np.float32)))
+            if self.record_every:
+                jax.block_until_ready(self._record(carry, block))
 
     def run(self, gains, terrains: terrain_lib.Terrain, perturbation=None, controls_out=None,
             stop_fallen: bool = False):
@@ -426,6 +533,10 @@ class MujocoRollout:
         accumulating (``metrics.update_metrics``), so their metrics are those of the full run, except that a
         fallen robot that would have turned non-finite later reports ``fell``. When none is left standing,
         the loop ends and the remaining steps are counted.
+
+        With ``overlap`` (``overlap_on``) the batch runs as two halves, a control step at a time: the physics
+        of one half steps while the JAX step of the other computes its next torques. Each environment sees
+        the same sequence of calls as without, so the results are bit-identical.
 
         Args:
           gains: the gain pytree, leaves (B, ...).
@@ -446,51 +557,65 @@ class MujocoRollout:
         inputs = self._inputs(gains, terrains, perturbation)
         batch = self.new_batch(gains, terrains, perturbation)
         views = self._views(batch)
+        width = views["state"].shape[1] + views["sensordata"].shape[1]
+        groups = [_Group(rows, self._rows_of(inputs, rows), np.empty((rows.stop - rows.start, width),
+                                                                                  np.float32))
+                  for rows in self._groups(batch.nsim)]
+        whole = len(groups) == 1
         qvel_before = views["qvel"].copy()
-        records = []
         spent = {"physics_s": 0.0, "jax_s": 0.0, "host_s": 0.0}
         previous_handler = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(self._count_warning)
-        stepped, frozen = None, None  # None: every environment
+        skipped = 0  # steps not taken because every environment had fallen (stop_fallen)
         try:
-            carry, out = self._start(self._read(views), *inputs)
+            for g in groups:
+                g.carry, g.out = self._begin(self._read(views, g.rows, g.block), g.inputs)
+                g.out = np.asarray(g.out)
             for k in range(self.num_steps):
                 if stop_fallen and k and k % STOP_CHECK_STEPS == 0:
-                    fallen = np.asarray(carry.metrics.fell) | np.asarray(carry.dead)
-                    if fallen.all():
-                        carry = carry._replace(metrics=carry.metrics._replace(
-                            steps=carry.metrics.steps + np.float32(self.num_steps - k)))
+                    fallen = [np.asarray(self._fallen(g.carry)) for g in groups]
+                    if all(f.all() for f in fallen):
+                        skipped = self.num_steps - k
                         break
-                    if fallen.any():
-                        stepped, frozen = np.flatnonzero(~fallen), np.flatnonzero(fallen)
-                t0 = clock.perf_counter()
-                self._write(views, out)
-                if controls_out is not None:
-                    controls_out[:, k] = views["ctrl"]
-                t1 = clock.perf_counter()
-                batch.step() if stepped is None else batch.step(ids=stepped)
-                t2 = clock.perf_counter()
-                # the warm start of the next step: the acceleration of this one
-                np.subtract(views["qvel"], qvel_before, out=views["warmstart"])
-                np.divide(views["warmstart"], self.dt, out=views["warmstart"])
-                qvel_before[:] = views["qvel"]
-                block = self._read(views, frozen, (k + 1) * self.dt)
-                t3 = clock.perf_counter()
-                carry, out, record = self._advance(carry, block, *inputs)
-                out = np.asarray(out)  # waits for the JAX step
-                t4 = clock.perf_counter()
-                if self.record_every and (k + 1) % self.record_every == 0:
-                    records.append(jax.tree.map(np.asarray, record))
-                spent["host_s"] += (t1 - t0) + (t3 - t2)
-                spent["physics_s"] += t2 - t1
-                spent["jax_s"] += t4 - t3
+                    for g, f in zip(groups, fallen):
+                        if f.any():
+                            g.stepped, g.frozen = g.rows.start + np.flatnonzero(~f), np.flatnonzero(f)
+                for i, g in enumerate(groups):
+                    # this group's physics, then its JAX step (asynchronous); then the torques of the group
+                    # before it, whose JAX step ran beside this physics (itself when the batch is whole)
+                    t0 = clock.perf_counter()
+                    self._write(views, g.rows, g.out)
+                    if controls_out is not None:
+                        controls_out[g.rows, k] = views["ctrl"][g.rows]
+                    t1 = clock.perf_counter()
+                    if g.stepped is None:
+                        batch.step() if whole else batch.step(ids=g.ids)
+                    elif len(g.stepped):
+                        batch.step(ids=g.stepped)
+                    t2 = clock.perf_counter()
+                    self._warm_start(views, g, qvel_before)
+                    block = self._read(views, g.rows, g.block, g.frozen, (k + 1) * self.dt)
+                    t3 = clock.perf_counter()
+                    if self.record_every and (k + 1) % self.record_every == 0:
+                        g.records.append([np.asarray(x) for x in self._record(g.carry, block)])
+                    g.carry, g.out = self._advance(g.carry, block, *g.inputs)
+                    before = groups[i - 1]
+                    before.out = np.asarray(before.out)  # waits for that JAX step
+                    t4 = clock.perf_counter()
+                    spent["host_s"] += (t1 - t0) + (t3 - t2)
+                    spent["physics_s"] += t2 - t1
+                    spent["jax_s"] += t4 - t3
         finally:
             mujoco.set_mju_user_warning(previous_handler)
-        self.profile = {"steps": self.num_steps, "batch": batch.nsim, "threads": batch.nthread, **spent}
-        metrics = {k: np.asarray(v) for k, v in jax.device_get(self._finish(carry)).items()}
+        self.profile = {"steps": self.num_steps, "batch": batch.nsim, "threads": batch.nthread,
+                        "overlap": not whole, **spent}
+        parts = [jax.device_get(self._finish(g.carry, np.full((g.block.shape[0],), skipped, np.float32)))
+                 for g in groups]
+        metrics = {k: np.concatenate([np.asarray(part[k]) for part in parts]) for k in parts[0]}
         trajectory = None
         if self.record_every:
-            trajectory = rollout.StepRecord(*[np.stack(x, axis=1) for x in zip(*records)])
+            per_group = [[np.stack(x, axis=1) for x in zip(*g.records)] for g in groups]
+            trajectory = rollout.StepRecord(*[np.concatenate(fields) for fields in zip(*per_group)])
         return metrics, trajectory
 
     def _count_warning(self, message):

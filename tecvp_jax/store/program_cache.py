@@ -77,10 +77,14 @@ def place_batch_leaves(leaves, batch_sharding) -> list:
 
 class CachedProgram:
     """``fn`` (a pure function of array pytrees returning a pytree of arrays), jitted, and exported per
-    input shape to the program cache. Call it like ``fn``; ``compilations()`` counts the shapes compiled."""
+    input shape to the program cache. Call it like ``fn``; ``compilations()`` counts the shapes compiled.
 
-    def __init__(self, fn, key: str, batch_sharding=None):
-        self.fn, self.key, self.batch_sharding = fn, key, batch_sharding
+    ``fn``'s outputs must be arrays in tuples, lists or dicts (what ``jax.export`` serializes without a
+    registry); ``before_trace`` (no arguments), where given, is called before ``fn`` is traced.
+    """
+
+    def __init__(self, fn, key: str, batch_sharding=None, before_trace=None):
+        self.fn, self.key, self.batch_sharding, self.before_trace = fn, key, batch_sharding, before_trace
         self._compiled: dict = {}
         self.loaded_from_cache = 0  # shapes whose program came from disk (no tracing)
 
@@ -142,6 +146,8 @@ class CachedProgram:
             except Exception:  # unreadable or from another format: trace afresh and replace it
                 exported = None
         if exported is None:
+            if self.before_trace is not None:
+                self.before_trace()
             structs = [jax.ShapeDtypeStruct(np.shape(x), x.dtype) for x in leaves]
             try:
                 exported = export.export(jit(flat_fn))(*structs)

@@ -255,8 +255,13 @@ def build_program(key: ScenarioKey, model, backend: str = "mjx", perturbations=N
     if perturbations is not None:
         spots = pert.start_contacts_xy(robot.contact_model(model, sc.setup.ramp_contacts),
                                        rollout.initial_qpos(model, sc.setup.plan, sc.setup.robot))
+    name = f"evaluate/{backend}/{key.cache_name()}" + ("" if perturbations is None else f"/{perturbations!r}")
     if backend == "mujoco":
-        run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, perturbations=perturbations)
+        def compile_step(step_name, fn, before_trace):
+            return program_cache.CachedProgram(fn, f"{name}/{step_name}", before_trace=before_trace)
+
+        run = backend_mujoco.MujocoRollout(model, sc.setup, sc.duration_s, perturbations=perturbations,
+                                           compile_step=compile_step)
         unflatten = jax.jit(jax.vmap(layout.unflatten))
 
         def batched(flat_gains, terrain, *draws, stop_fallen=False):
@@ -268,7 +273,6 @@ def build_program(key: ScenarioKey, model, backend: str = "mjx", perturbations=N
             metrics, _ = run.run(layout.unflatten(flat_gains), terrain, *draws)
             return metrics
 
-        name = f"evaluate/mjx/{key.cache_name()}" + ("" if perturbations is None else f"/{perturbations!r}")
         batched = program_cache.CachedProgram(jax.vmap(run_flat), name, batch_sharding())
     return Program(key, sc, run, batched, layout, backend, perturbations, spots)
 
