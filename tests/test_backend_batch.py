@@ -7,6 +7,7 @@ import csv
 import os
 
 import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
@@ -126,3 +127,57 @@ def test_the_batch_starts_at_the_plans_first_pose(perturbed_run):
     assert np.array_equal(batch.bind("qpos"), np.tile(qpos0, (batch.nsim, 1)))
     assert not np.any(batch.bind("qvel")) and not np.any(batch.bind("qacc_warmstart"))
     assert np.all(batch.bind("time") == 0.0) and robot.paper_robot().control_dt_s == run.model.opt.timestep
+
+
+def test_overlapped_halves_take_the_same_motion(mj_model):
+    """TECVP_OVERLAP's loop (the JAX step of one half beside the physics of the other, ``MujocoRollout.run``):
+    every environment goes through the same calls, so its motion and metrics are those of the whole batch's loop,
+    with ``stop_fallen`` and a recorded trajectory; ``torque_rms_nm`` to its last bits only (``overlap_on``)."""
+    sc = scenarios.make_scenario("tripod", "tecvp", periods=1, mj_model=mj_model, duration_s=0.1)
+    run = backend_mujoco.MujocoRollout(mj_model, sc.setup, 0.1, record_every=10)
+    stiff = gains.tuned_gains()._replace(stance=gains.tuned_gains().stance._replace(K=jnp.full(4, 5e4)))
+    args = (_stack([gains.tuned_gains(), stiff, gains.table3_gains(), gains.tuned_gains()]),
+            _stack([sc.terrain] * 4))
+    results = []
+    for overlap in (False, True):
+        run.overlap = overlap
+        results.append(run.run(*args, stop_fallen=True))
+        assert run.profile["overlap"] is overlap
+    (m0, t0), (m1, t1) = results
+    assert len({tuple(row) for row in np.round(t0.qpos[:, -1], 9)}) == 3  # three gain sets: three motions
+    for name in m0:
+        if name == "torque_rms_nm":
+            np.testing.assert_allclose(m1[name], m0[name], rtol=1e-6)
+        else:
+            assert np.array_equal(m1[name], m0[name], equal_nan=True), name
+    for field, a, b in zip(t0._fields, t0, t1):
+        assert np.array_equal(a, b, equal_nan=True), field
+
+
+def test_the_step_functions_are_read_back_from_the_program_cache(mj_model, tmp_path, monkeypatch):
+    """The ``mujoco`` backend's step functions through ``CachedProgram`` (as ``evaluate.build_program`` builds
+    them): a second rollout (a later process) reads start, advance and finish back instead of tracing them and
+    gives the same results; a step function not cached yet (the record) is traced from the carry's structure
+    even though start was not traced in that rollout."""
+    from tecvp_jax.store import program_cache
+
+    monkeypatch.setenv("TECVP_PROGRAM_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("TECVP_COMPILATION_CACHE", "1")
+    sc = scenarios.make_scenario("tripod", "tecvp", periods=1, mj_model=mj_model, duration_s=0.02)
+
+    def rollout_with_cache(record_every):
+        def compile_step(name, fn, before_trace):
+            return program_cache.CachedProgram(fn, f"test/tripod/{name}", before_trace=before_trace)
+        return backend_mujoco.MujocoRollout(mj_model, sc.setup, 0.02, record_every=record_every,
+                                            compile_step=compile_step)
+
+    args = (_stack([gains.tuned_gains()] * 2), _stack([sc.terrain] * 2))
+    first = rollout_with_cache(0)
+    m0, _ = first.run(*args)
+    assert first._advance.loaded_from_cache == 0
+    second = rollout_with_cache(10)
+    m1, trajectory = second.run(*args)
+    assert [getattr(second, "_" + n).loaded_from_cache for n in ("start", "advance", "finish", "record")] == [1, 1, 1, 0]
+    assert trajectory.qpos.shape == (2, 2, mj_model.nq)
+    for name in m0:
+        assert np.array_equal(m1[name], m0[name], equal_nan=True), name

@@ -667,8 +667,9 @@ def overlap_section(batch: int, steps: int, progress=print, repeats: int = 5) ->
     Returns:
       ``{batch, steps, repeats, cores, "env_steps_per_s": {open_loop, sequential, overlapped} (medians),
       "tries", sequential_over_open_loop, overlapped_over_open_loop, overlapped_over_sequential,
-      "profile": {sequential, overlapped} (ms a step: physics, JAX wait, host), identical}``; ``identical``:
-      whether both loops' metrics were bit-identical.
+      "profile": {sequential, overlapped} (ms a step: physics, JAX wait, host), identical, differing}``;
+      ``identical``: whether both loops' metrics were bit-identical, ``differing``: the metrics that were not,
+      with how many rollouts differ.
     """
     from tecvp_jax.model import robot  # lazy: bench's subprocess probes time their own imports
     from tecvp_jax.sim import backend_mujoco  # lazy: bench's subprocess probes time their own imports
@@ -688,8 +689,13 @@ def overlap_section(batch: int, steps: int, progress=print, repeats: int = 5) ->
         sequential_metrics, _ = run.run(g, t, controls_out=controls)
         run.overlap = True
         overlapped_metrics, _ = run.run(g, t)
-        identical = all(np.array_equal(sequential_metrics[k], overlapped_metrics[k], equal_nan=True)
-                        for k in sequential_metrics)
+        differing = {k: int(np.sum(~((sequential_metrics[k] == overlapped_metrics[k])
+                                      | (np.isnan(sequential_metrics[k]) & np.isnan(overlapped_metrics[k]))
+                                      if sequential_metrics[k].dtype.kind == "f"
+                                      else sequential_metrics[k] == overlapped_metrics[k])))
+                     for k in sequential_metrics}
+        differing = {k: n for k, n in differing.items() if n}
+        identical = not differing
         rates = {"open_loop": [], "sequential": [], "overlapped": []}
         profiles = {"sequential": [], "overlapped": []}
         for _ in range(repeats):
@@ -709,13 +715,14 @@ def overlap_section(batch: int, steps: int, progress=print, repeats: int = 5) ->
            "sequential_over_open_loop": ratio("sequential", "open_loop"),
            "overlapped_over_open_loop": ratio("overlapped", "open_loop"),
            "overlapped_over_sequential": ratio("overlapped", "sequential"), "identical": identical,
+           "differing": differing,
            "profile": {name: {k.replace("_s", "_ms"): float(np.median([r[k] for r in rows])) for k in rows[0]}
                        for name, rows in profiles.items()}}
     progress(f"  overlap proxy, batch {batch}, physics on 1 thread (medians of {repeats}): open-loop rollout "
              f"{out['env_steps_per_s']['open_loop']:,.0f}, closed loop in sequence "
              f"{out['env_steps_per_s']['sequential']:,.0f} ({out['sequential_over_open_loop']:.2f} x), overlapped "
              f"{out['env_steps_per_s']['overlapped']:,.0f} ({out['overlapped_over_open_loop']:.2f} x); "
-             f"bit-identical: {identical}")
+             f"bit-identical: {identical or differing}")
     return out
 
 
@@ -730,7 +737,8 @@ def overlap_markdown(o: dict) -> list:
             f"| bare open-loop `mujoco.rollout`, 1 thread | {rate['open_loop']:,.0f} | 1.00 | |",
             row("sequential", "closed loop, JAX step after the physics", o["sequential_over_open_loop"]),
             row("overlapped", "closed loop, two halves overlapped", o["overlapped_over_open_loop"]),
-            "", f"The two loops' metrics bit-identical: {o['identical']}."]
+            "", "The two loops' metrics bit-identical: " + ("yes." if o["identical"] else "no: " + ", ".join(
+                f"{k} in {n} of {o['batch']} rollouts" for k, n in o["differing"].items()) + ".")]
 
 
 def _devices_probe(batch: int, steps: int) -> dict:

@@ -62,9 +62,6 @@ RAMP_FIELDS = ("geom_pos", "geom_quat")  # the per-simulation fields of a terrai
 STOP_CHECK_STEPS = 20  # run(stop_fallen=True): how often the fallen environments are looked for
 
 
-OVERLAP_MIN_CORES = 4  # from this many cores on, one is kept for the JAX step, which overlaps the physics
-
-
 def core_count() -> int:
     """The cores this process may run on (at least 1)."""
     try:
@@ -77,26 +74,24 @@ def thread_count() -> int:
     """The number of threads a batch steps on.
 
     Returns:
-      ``TECVP_THREADS`` where it is a positive integer (a Ray worker sets its share of the node's cores); else
-      one thread per core this process may run on, less the one the JAX step overlaps on from
-      ``OVERLAP_MIN_CORES`` cores (``overlap_on``); at least 1.
+      ``TECVP_THREADS`` where it is a positive integer (a Ray worker sets its share of the node's cores), else one
+      thread per core this process may run on (``core_count``).
     """
     if os.environ.get("TECVP_THREADS", "").isdigit() and int(os.environ["TECVP_THREADS"]) > 0:
         return int(os.environ["TECVP_THREADS"])
-    cores = core_count()
-    return cores - 1 if cores >= OVERLAP_MIN_CORES and os.environ.get("TECVP_OVERLAP") != "0" else cores
+    return core_count()
 
 
 def overlap_on() -> bool:
-    """Whether a batch's JAX step overlaps its physics (two halves, ``MujocoRollout.run``).
+    """Whether a batch's JAX step overlaps its physics (two halves, ``MujocoRollout.run``): ``TECVP_OVERLAP=1``.
 
-    Returns:
-      ``TECVP_OVERLAP`` where it is ``1`` or ``0``; else whether this process may run on more cores than the
-      physics threads (``thread_count``) take, so that the JAX step has a core of its own.
+    Off by default: the halves' programs are compiled for half the batch, and XLA:CPU vectorises the mean of the
+    12 leg torques (``metrics.update_metrics``) by batch size, so ``torque_rms_nm`` can differ in its last bits
+    from the whole batch's (75 of 512 tripod rollouts of 300 steps; every other metric, and the motion, was
+    bit-identical). Worth it where the process has a core the physics threads leave free
+    (``TECVP_THREADS`` below the cores: ``tecvp bench``'s overlap row).
     """
-    if os.environ.get("TECVP_OVERLAP") in ("0", "1"):
-        return os.environ["TECVP_OVERLAP"] == "1"
-    return thread_count() < core_count()
+    return os.environ.get("TECVP_OVERLAP") == "1"
 
 
 class HostCarry(NamedTuple):
@@ -217,13 +212,25 @@ def _one(tree, b: int):
     return jax.tree.map(lambda x: np.asarray(x)[b], tree)
 
 
+def _flat_callable(program, *args):
+    """``program`` (a jitted function, or an object with ``compiled_for`` such as a ``CachedProgram``) for
+    arguments shaped like ``args``, as a callable of their flat leaves: the call of every control step then
+    skips the pytree and signature checks (0.6 ms a call for a ``CachedProgram`` at batch 512)."""
+    if hasattr(program, "compiled_for"):
+        return program.compiled_for(*args)[0]
+    treedef = jax.tree.structure(args)
+    return lambda *leaves: program(*jax.tree.unflatten(treedef, leaves))
+
+
 class _Group:
     """The environments ``rows`` (a slice of the batch) that ``MujocoRollout.run`` steps and controls together."""
 
     def __init__(self, rows: slice, inputs, block):
         self.rows, self.inputs, self.block = rows, inputs, block
         self.ids = np.arange(rows.start, rows.stop)  # for Batch.step(ids=...)
-        self.carry = self.out = None  # the packed HostCarry, the last JAX step's output block
+        self.input_leaves = jax.tree.leaves(inputs)
+        self.advance = None  # the advance step for this group's shapes (``_flat_callable``)
+        self.carry = self.out = None  # the HostCarry's leaves (a tuple), the last JAX step's output block
         self.stepped = None  # the batch indices still stepped (stop_fallen); None: every row
         self.frozen = None  # indices within rows no longer stepped
         self.records: list = []
@@ -257,7 +264,7 @@ class MujocoRollout:
           perturbations: the ``PerturbationSpec``, or None for the ideal robot; with it, ``run`` and ``warm_up``
             need a batch of draws.
           overlap: run the JAX step of one half of the batch beside the physics of the other (``run``); None:
-            ``overlap_on()`` at each run. Bit-identical either way.
+            ``overlap_on()`` at each run.
           compile_step: ``compile_step(name, fn, before_trace)`` returns the compiled callable of the vmapped
             step function ``fn`` (``name``: start, advance, record, finish or fallen; ``before_trace``: to be
             called before ``fn`` is traced), e.g. a ``store.program_cache.CachedProgram`` that a later process
@@ -536,7 +543,8 @@ class MujocoRollout:
 
         With ``overlap`` (``overlap_on``) the batch runs as two halves, a control step at a time: the physics
         of one half steps while the JAX step of the other computes its next torques. Each environment sees
-        the same sequence of calls as without, so the results are bit-identical.
+        the same sequence of calls as without; the step programs are compiled for half the batch
+        (``overlap_on`` says which bits that can move).
 
         Args:
           gains: the gain pytree, leaves (B, ...).
@@ -571,6 +579,7 @@ class MujocoRollout:
             for g in groups:
                 g.carry, g.out = self._begin(self._read(views, g.rows, g.block), g.inputs)
                 g.out = np.asarray(g.out)
+                g.advance = _flat_callable(self._advance, g.carry, g.block, *g.inputs)
             for k in range(self.num_steps):
                 if stop_fallen and k and k % STOP_CHECK_STEPS == 0:
                     fallen = [np.asarray(self._fallen(g.carry)) for g in groups]
@@ -598,7 +607,7 @@ class MujocoRollout:
                     t3 = clock.perf_counter()
                     if self.record_every and (k + 1) % self.record_every == 0:
                         g.records.append([np.asarray(x) for x in self._record(g.carry, block)])
-                    g.carry, g.out = self._advance(g.carry, block, *g.inputs)
+                    g.carry, g.out = g.advance(*g.carry, block, *g.input_leaves)
                     before = groups[i - 1]
                     before.out = np.asarray(before.out)  # waits for that JAX step
                     t4 = clock.perf_counter()
