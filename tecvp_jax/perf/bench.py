@@ -652,6 +652,14 @@ def closed_loop_section(batch: int, steps: int, progress=print, repeats: int = 5
     return out
 
 
+def _rows_differing(a: np.ndarray, b: np.ndarray) -> int:
+    """How many entries of two same-shaped arrays differ (two NaN count as equal)."""
+    same = a == b
+    if a.dtype.kind == "f":
+        same |= np.isnan(a) & np.isnan(b)
+    return int(np.sum(~same))
+
+
 def overlap_section(batch: int, steps: int, progress=print, repeats: int = 5) -> dict:
     """The spare-core proxy of the overlapped closed loop (``backend_mujoco.MujocoRollout.run``): the physics
     on one thread (``TECVP_THREADS=1``), the JAX step of one half of the batch beside the physics of the
@@ -689,11 +697,7 @@ def overlap_section(batch: int, steps: int, progress=print, repeats: int = 5) ->
         sequential_metrics, _ = run.run(g, t, controls_out=controls)
         run.overlap = True
         overlapped_metrics, _ = run.run(g, t)
-        differing = {k: int(np.sum(~((sequential_metrics[k] == overlapped_metrics[k])
-                                      | (np.isnan(sequential_metrics[k]) & np.isnan(overlapped_metrics[k]))
-                                      if sequential_metrics[k].dtype.kind == "f"
-                                      else sequential_metrics[k] == overlapped_metrics[k])))
-                     for k in sequential_metrics}
+        differing = {k: _rows_differing(sequential_metrics[k], overlapped_metrics[k]) for k in sequential_metrics}
         differing = {k: n for k, n in differing.items() if n}
         identical = not differing
         rates = {"open_loop": [], "sequential": [], "overlapped": []}

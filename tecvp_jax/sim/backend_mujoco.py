@@ -151,7 +151,6 @@ def motor_block(ctrl, force, dead):
     return jnp.where(dead, 0.0, row), dead
 
 
-
 def terrain_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids):
     """A copy of ``mj_model`` with the ramps of one terrain.
 
@@ -220,6 +219,11 @@ def _flat_callable(program, *args):
         return program.compiled_for(*args)[0]
     treedef = jax.tree.structure(args)
     return lambda *leaves: program(*jax.tree.unflatten(treedef, leaves))
+
+
+def _join(parts):
+    """The groups' arrays along the batch axis (the one array itself, not a copy, for a whole batch)."""
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 class _Group:
@@ -620,11 +624,11 @@ class MujocoRollout:
                         "overlap": not whole, **spent}
         parts = [jax.device_get(self._finish(g.carry, np.full((g.block.shape[0],), skipped, np.float32)))
                  for g in groups]
-        metrics = {k: np.concatenate([np.asarray(part[k]) for part in parts]) for k in parts[0]}
+        metrics = {k: _join([np.asarray(part[k]) for part in parts]) for k in parts[0]}
         trajectory = None
         if self.record_every:
             per_group = [[np.stack(x, axis=1) for x in zip(*g.records)] for g in groups]
-            trajectory = rollout.StepRecord(*[np.concatenate(fields) for fields in zip(*per_group)])
+            trajectory = rollout.StepRecord(*[_join(fields) for fields in zip(*per_group)])
         return metrics, trajectory
 
     def _count_warning(self, message):
