@@ -185,8 +185,9 @@ def lateral_terrain_angle(torso_x, terrain: terrain_lib.Terrain, robot: Robot | 
     """
     robot = resolve(robot)
     xs = torso_x + jnp.array([robot.knee_wheel_x_m, -robot.knee_wheel_x_m])
-    left = terrain_lib.ground_height(xs, terrain, 0).mean()
-    right = terrain_lib.ground_height(xs, terrain, 2).mean()
+    left_heights, right_heights = terrain_lib.ground_height(xs, terrain, 0), terrain_lib.ground_height(xs, terrain, 2)
+    left = (left_heights[0] + left_heights[1]) / 2  # not .mean(): the same bits at every batch size
+    right = (right_heights[0] + right_heights[1]) / 2
     return jnp.arctan2(left - right, 2 * robot.hip_xy_in_c_m[0, 1])
 
 

@@ -22,8 +22,9 @@ Per-environment models (``models_for``):
   and draw, shared between the environments that have both in common), ``mj_setConst`` applied alike.
 
 Details that keep the two backends equal:
-- the solver's warm start: each step starts from (qvel_new - qvel_old) / dt of the step before, written
-  into ``qacc_warmstart`` (with the Euler integrator, eulerdamp off, that is the acceleration MJX carries).
+- the solver's warm start: each step starts from the acceleration of the step before, which MuJoCo's own step
+  leaves in ``qacc_warmstart`` and MJX carries alike (zero at the start). Until issue 29 the loop wrote
+  (qvel_new - qvel_old) / dt there, the same to about 1e-13, three passes over the batch's state rows a step.
 - divergence: C MuJoCo resets an environment whose state turns non-finite or huge (its time drops to 0),
   and zeroes non-finite controls. MJX instead carries the NaN on. So an environment whose controls turn
   non-finite, or that MuJoCo reset, is marked dead (in the JAX carry): its controls are zeroed from then on
@@ -70,28 +71,33 @@ def core_count() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+OVERLAP_MIN_CORES = 4  # from this many cores on, one is left to the JAX step, which overlaps the physics
+
+
 def thread_count() -> int:
     """The number of threads a batch steps on.
 
     Returns:
-      ``TECVP_THREADS`` where it is a positive integer (a Ray worker sets its share of the node's cores), else one
-      thread per core this process may run on (``core_count``).
+      ``TECVP_THREADS`` where it is a positive integer (a Ray worker sets its share of the node's cores); else one
+      thread per core this process may run on (``core_count``), less the one left to the JAX step from
+      ``OVERLAP_MIN_CORES`` cores on (unless ``TECVP_OVERLAP=0``); at least 1.
     """
     if os.environ.get("TECVP_THREADS", "").isdigit() and int(os.environ["TECVP_THREADS"]) > 0:
         return int(os.environ["TECVP_THREADS"])
-    return core_count()
+    cores = core_count()
+    return cores - 1 if cores >= OVERLAP_MIN_CORES and os.environ.get("TECVP_OVERLAP") != "0" else cores
 
 
 def overlap_on() -> bool:
-    """Whether a batch's JAX step overlaps its physics (two halves, ``MujocoRollout.run``): ``TECVP_OVERLAP=1``.
+    """Whether a batch's JAX step overlaps its physics (two halves, ``MujocoRollout.run``); bit-identical either way.
 
-    Off by default: the halves' programs are compiled for half the batch, and XLA:CPU vectorises the mean of the
-    12 leg torques (``metrics.update_metrics``) by batch size, so ``torque_rms_nm`` can differ in its last bits
-    from the whole batch's (75 of 512 tripod rollouts of 300 steps; every other metric, and the motion, was
-    bit-identical). Worth it where the process has a core the physics threads leave free
-    (``TECVP_THREADS`` below the cores: ``tecvp bench``'s overlap row).
+    Returns:
+      ``TECVP_OVERLAP`` where it is ``1`` or ``0``; else whether this process may run on more cores than the
+      physics threads take (``thread_count`` below ``core_count``), so that the JAX step has a core of its own.
     """
-    return os.environ.get("TECVP_OVERLAP") == "1"
+    if os.environ.get("TECVP_OVERLAP") in ("0", "1"):
+        return os.environ["TECVP_OVERLAP"] == "1"
+    return thread_count() < core_count()
 
 
 class HostCarry(NamedTuple):
@@ -149,6 +155,59 @@ def motor_block(ctrl, force, dead):
     dead = dead | ~jnp.all(jnp.isfinite(ctrl))
     row = ctrl if force is None else jnp.concatenate([ctrl, force.astype(ctrl.dtype)])
     return jnp.where(dead, 0.0, row), dead
+
+
+class WordLayout(NamedTuple):
+    """Where each leaf of one environment's pytree lies in its row of 32-bit words (``to_words``)."""
+
+    treedef: object  # jax.tree_util.PyTreeDef of the per-environment tree
+    shapes: tuple  # per-environment shape of each leaf
+    dtypes: tuple  # dtype name of each leaf: float32, int32, uint32 or bool
+    offsets: tuple  # first word of each leaf in the row
+    width: int  # words in a row
+
+
+PACKED_DTYPES = ("float32", "int32", "uint32", "bool")
+
+
+def word_layout(tree) -> WordLayout:
+    """The ``WordLayout`` of one environment's ``tree`` (arrays, tracers or ``ShapeDtypeStruct``s, no batch axis).
+
+    Raises:
+      TypeError: a leaf's dtype is not one of ``PACKED_DTYPES``.
+    """
+    leaves, treedef = jax.tree.flatten(tree)
+    shapes = tuple(tuple(np.shape(x)) for x in leaves)
+    dtypes = tuple(np.dtype(x.dtype).name for x in leaves)
+    for name in dtypes:
+        if name not in PACKED_DTYPES:
+            raise TypeError(f"word_layout: a leaf of dtype {name}; only {', '.join(PACKED_DTYPES)} are packed")
+    sizes = [int(np.prod(shape, dtype=int)) for shape in shapes]
+    offsets = tuple(int(x) for x in np.cumsum([0] + sizes[:-1])) if sizes else ()
+    return WordLayout(treedef, shapes, dtypes, offsets, int(sum(sizes)))
+
+
+def to_words(tree, layout: WordLayout):
+    """One environment's ``tree`` as a (layout.width,) uint32 row: each value's bits unchanged (bool as 0 / 1)."""
+    words = [jnp.ravel(leaf).astype(jnp.uint32) if name in ("bool", "uint32")
+             else jax.lax.bitcast_convert_type(jnp.ravel(leaf), jnp.uint32)
+             for leaf, name in zip(jax.tree.leaves(tree), layout.dtypes)]
+    return jnp.concatenate(words) if words else jnp.zeros((0,), jnp.uint32)
+
+
+def from_words(words, layout: WordLayout):
+    """The pytree that ``to_words`` packed into the (layout.width,) uint32 row ``words``."""
+    leaves = []
+    for shape, name, offset in zip(layout.shapes, layout.dtypes, layout.offsets):
+        row = words[offset:offset + int(np.prod(shape, dtype=int))]
+        if name == "bool":
+            leaf = row != 0
+        elif name == "uint32":
+            leaf = row
+        else:
+            leaf = jax.lax.bitcast_convert_type(row, jnp.dtype(name))
+        leaves.append(leaf.reshape(shape))
+    return jax.tree.unflatten(layout.treedef, leaves)
 
 
 def terrain_model(mj_model, terrain: terrain_lib.Terrain, ramp_geom_ids):
@@ -234,7 +293,7 @@ class _Group:
         self.ids = np.arange(rows.start, rows.stop)  # for Batch.step(ids=...)
         self.input_leaves = jax.tree.leaves(inputs)
         self.advance = None  # the advance step for this group's shapes (``_flat_callable``)
-        self.carry = self.out = None  # the HostCarry's leaves (a tuple), the last JAX step's output block
+        self.carry = self.out = None  # the packed HostCarry (``to_words``), the last JAX step's output block
         self.stepped = None  # the batch indices still stepped (stop_fallen); None: every row
         self.frozen = None  # indices within rows no longer stepped
         self.records: list = []
@@ -268,7 +327,7 @@ class MujocoRollout:
           perturbations: the ``PerturbationSpec``, or None for the ideal robot; with it, ``run`` and ``warm_up``
             need a batch of draws.
           overlap: run the JAX step of one half of the batch beside the physics of the other (``run``); None:
-            ``overlap_on()`` at each run.
+            ``overlap_on()`` at each run. Bit-identical either way.
           compile_step: ``compile_step(name, fn, before_trace)`` returns the compiled callable of the vmapped
             step function ``fn`` (``name``: start, advance, record, finish or fallen; ``before_trace``: to be
             called before ``fn`` is traced), e.g. a ``store.program_cache.CachedProgram`` that a later process
@@ -351,34 +410,35 @@ class MujocoRollout:
         def fallen(carry: HostCarry):
             return carry.metrics.fell | carry.dead
 
-        # Between steps the carry crosses the jit boundary as the flat tuple of its leaves: what jax.export
-        # serializes (a HostCarry would need its NamedTuples registered), the same arrays as the pytree.
-        self._treedef = None  # the treedef of one environment's HostCarry, known once start is traced
+        # Between steps the carry is one (B, width) uint32 block (``to_words``): the runtime's cost for a call
+        # grows with the number of output arrays, and a HostCarry has about 40 (issue 29: 0.95 -> 0.78 ms a step
+        # at batch 512).
+        self._layout = None  # the WordLayout of one environment's HostCarry, known once start is traced
 
-        def start_leaves(block, gains, terrain, *draw):
+        def start_words(block, gains, terrain, *draw):
             carry, out = start(block, gains, terrain, *draw)
-            leaves, self._treedef = jax.tree.flatten(carry)  # at trace time: the structure only
-            return tuple(leaves), out
+            self._layout = word_layout(carry)  # at trace time: shapes and dtypes only
+            return to_words(carry, self._layout), out
 
-        def on_carry(fn, returns_carry=False):
-            def wrapped(leaves, *args):
-                if self._treedef is None:
+        def on_words(fn, returns_carry=False):
+            def wrapped(words, *args):
+                if self._layout is None:
                     raise RuntimeError("MujocoRollout: the start step must run before the others")
-                result = fn(jax.tree.unflatten(self._treedef, leaves), *args)
-                return (tuple(jax.tree.leaves(result[0])), *result[1:]) if returns_carry else result
+                result = fn(from_words(words, self._layout), *args)
+                return (to_words(result[0], self._layout), *result[1:]) if returns_carry else result
             return wrapped
 
         self._start_structs = None  # the shapes of the last start call's arguments
 
-        def ensure_treedef():  # before a step function that reads the carry is traced
-            if self._treedef is None and self._start_structs is not None:
-                jax.eval_shape(jax.vmap(start_leaves), *self._start_structs)
+        def ensure_layout():  # before a step function that reads the carry is traced
+            if self._layout is None and self._start_structs is not None:
+                jax.eval_shape(jax.vmap(start_words), *self._start_structs)
 
-        functions = {"start": start_leaves, "advance": on_carry(advance, returns_carry=True),
-                     "record": on_carry(record), "finish": on_carry(finish), "fallen": on_carry(fallen)}
+        functions = {"start": start_words, "advance": on_words(advance, returns_carry=True),
+                     "record": on_words(record), "finish": on_words(finish), "fallen": on_words(fallen)}
         for name, fn in functions.items():
             setattr(self, "_" + name, jax.jit(jax.vmap(fn)) if compile_step is None else
-                    compile_step(name, jax.vmap(fn), ensure_treedef))
+                    compile_step(name, jax.vmap(fn), ensure_layout))
 
     def compilations(self) -> int:
         """The number of batch shapes the step function has been compiled for."""
@@ -472,18 +532,10 @@ class MujocoRollout:
         """The batch's live arrays the loop reads and writes."""
         state_width = 1 + self.model.nq + self.model.nv  # time, qpos, qvel lead an mjSTATE_INTEGRATION row
         views = {"state": batch.state[:, :state_width], "sensordata": batch.bind("sensordata"),
-                 "qvel": batch.bind("qvel"), "warmstart": batch.bind("qacc_warmstart"), "ctrl": batch.bind("ctrl")}
+                 "ctrl": batch.bind("ctrl")}
         if self._push:
             views["push"] = batch.bind("xfrc_applied")[:, self.setup.index.torso_body, :3]
         return views
-
-    def _warm_start(self, views, group, qvel_before):
-        """The solver's warm start of the next step of ``group``'s environments: the acceleration of this one,
-        (qvel - qvel_before) / dt; then ``qvel_before`` takes this step's velocities."""
-        rows = group.rows
-        np.subtract(views["qvel"][rows], qvel_before[rows], out=views["warmstart"][rows])
-        np.divide(views["warmstart"][rows], self.dt, out=views["warmstart"][rows])
-        qvel_before[rows] = views["qvel"][rows]
 
     def _read(self, views, rows: slice, block, frozen=None, time_s: float = 0.0):
         """The JAX step's input block of the environments ``rows``: time, qpos, qvel and the sensors, as
@@ -547,8 +599,8 @@ class MujocoRollout:
 
         With ``overlap`` (``overlap_on``) the batch runs as two halves, a control step at a time: the physics
         of one half steps while the JAX step of the other computes its next torques. Each environment sees
-        the same sequence of calls as without; the step programs are compiled for half the batch
-        (``overlap_on`` says which bits that can move).
+        the same sequence of calls as without, and the step's arithmetic does not depend on the batch's size
+        (``metrics.mean_in_order``), so the results are bit-identical.
 
         Args:
           gains: the gain pytree, leaves (B, ...).
@@ -574,7 +626,6 @@ class MujocoRollout:
                                                                                   np.float32))
                   for rows in self._groups(batch.nsim)]
         whole = len(groups) == 1
-        qvel_before = views["qvel"].copy()
         spent = {"physics_s": 0.0, "jax_s": 0.0, "host_s": 0.0}
         previous_handler = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(self._count_warning)
@@ -606,12 +657,11 @@ class MujocoRollout:
                     elif len(g.stepped):
                         batch.step(ids=g.stepped)
                     t2 = clock.perf_counter()
-                    self._warm_start(views, g, qvel_before)
                     block = self._read(views, g.rows, g.block, g.frozen, (k + 1) * self.dt)
                     t3 = clock.perf_counter()
                     if self.record_every and (k + 1) % self.record_every == 0:
                         g.records.append([np.asarray(x) for x in self._record(g.carry, block)])
-                    g.carry, g.out = g.advance(*g.carry, block, *g.input_leaves)
+                    g.carry, g.out = g.advance(g.carry, block, *g.input_leaves)
                     before = groups[i - 1]
                     before.out = np.asarray(before.out)  # waits for that JAX step
                     t4 = clock.perf_counter()

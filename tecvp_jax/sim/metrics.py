@@ -83,6 +83,24 @@ def initial_metrics() -> MetricAccumulator:
         torque_sq=z, limit_steps=z, saturated_steps=z, fell=jnp.zeros((), bool), nonfinite=jnp.zeros((), bool))
 
 
+def mean_in_order(values):
+    """The mean of a short vector as additions from its first element to its last.
+
+    The same bits at every batch size: XLA:CPU vectorises a ``jnp.mean`` over a vmapped batch by the batch's
+    size, so a batch split in halves (``backend_mujoco.overlap_on``) rounded it differently.
+
+    Args:
+      values: (n,) with n >= 1.
+
+    Returns:
+      () their mean.
+    """
+    total = values[0]
+    for k in range(1, values.shape[0]):
+        total = total + values[k]
+    return total / values.shape[0]
+
+
 def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.Reference, forces, ctrl, qpos, qvel,
                    robot: Robot | None = None):
     """The accumulators after one step of ``robot``.
@@ -135,7 +153,7 @@ def update_metrics(acc: MetricAccumulator, time, obs: ctl.Observation, ref: ctl.
                                    acc.active_min_force),
         passive_min_force=jnp.minimum(acc.passive_min_force, jnp.min(jnp.where(judged, forces.knee_wheel, BIG))),
         passive_max_force=jnp.maximum(acc.passive_max_force, jnp.max(jnp.where(judged, forces.knee_wheel, -BIG))),
-        torque_sq=add(acc.torque_sq, jnp.mean(ctrl[:12] ** 2)),
+        torque_sq=add(acc.torque_sq, mean_in_order(ctrl[:12] ** 2)),
         limit_steps=add(acc.limit_steps, at_limit.astype(jnp.float32)),
         saturated_steps=add(acc.saturated_steps, saturated.astype(jnp.float32)),
         fell=acc.fell | fell_now,

@@ -666,7 +666,8 @@ def small_rotation(rotation_vector):
     Returns:
       (3, 3) rotation matrix (the identity for a zero vector).
     """
-    angle = jnp.sqrt(jnp.sum(rotation_vector ** 2) + 1e-30)
+    squares = rotation_vector ** 2  # summed in order, not jnp.sum: the same bits at every batch size
+    angle = jnp.sqrt(squares[0] + squares[1] + squares[2] + 1e-30)
     k = rotation_vector / angle
     skew = jnp.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]], rotation_vector.dtype)
     return jnp.eye(3, dtype=rotation_vector.dtype) + jnp.sin(angle) * skew + (1 - jnp.cos(angle)) * skew @ skew

@@ -173,6 +173,7 @@ class ChunkWorker:
     def __init__(self, threads: int):
         _xla.configure()  # the driver's XLA flags (compared through identity's versions) and cache
         os.environ["TECVP_THREADS"] = str(threads)  # read by backend_mujoco.thread_count, before its pool exists
+        os.environ["TECVP_OVERLAP"] = "0"  # the actor's CPUs are its share: none is left to overlap the JAX step
 
     def identity(self) -> dict:
         """What the driver checks before this worker gets work.
