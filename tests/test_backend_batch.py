@@ -27,10 +27,11 @@ def _stack(trees):
 
 @pytest.mark.locked
 @pytest.mark.parametrize("name", ["tiny_perturbed_sweep", "tiny_rough_sweep"])
-def test_perturbed_sweeps_match_the_loop_before_the_batch_rewrite(name, tmp_path):
+def test_perturbed_sweeps_match_the_committed_rows(name, tmp_path):
     """Per-simulation fields (ramps, payload, friction, damping, armature, strength, link lengths; noise,
     latency and a push beside them) and per-draw models (rough ground): every row of results.csv as the
-    previous ``mujoco.rollout`` loop computed it (with ``mj_setConst`` added), its status included."""
+    committed fixture has it, its status included (written by the code of the move to mujoco 4.2.0, issue 29;
+    before it, by the ``mujoco.rollout`` loop of issue 19 with ``mj_setConst`` added: every status the same)."""
     out = str(tmp_path / name)
     assert cli.main(["sweep", os.path.join(DATA, f"{name}.yaml"), "--out", out, "--quiet"]) == 0
     mine = list(csv.DictReader(open(os.path.join(out, "results.csv"))))
@@ -131,8 +132,9 @@ def test_the_batch_starts_at_the_plans_first_pose(perturbed_run):
 
 def test_overlapped_halves_take_the_same_motion(mj_model):
     """TECVP_OVERLAP's loop (the JAX step of one half beside the physics of the other, ``MujocoRollout.run``):
-    every environment goes through the same calls, so its motion and metrics are those of the whole batch's loop,
-    with ``stop_fallen`` and a recorded trajectory; ``torque_rms_nm`` to its last bits only (``overlap_on``)."""
+    every environment goes through the same calls and the step's arithmetic does not depend on the batch's size
+    (``metrics.mean_in_order``), so its motion and metrics are those of the whole batch's loop, bit for bit, with
+    ``stop_fallen`` and a recorded trajectory."""
     sc = scenarios.make_scenario("tripod", "tecvp", periods=1, mj_model=mj_model, duration_s=0.1)
     run = backend_mujoco.MujocoRollout(mj_model, sc.setup, 0.1, record_every=10)
     stiff = gains.tuned_gains()._replace(stance=gains.tuned_gains().stance._replace(K=jnp.full(4, 5e4)))
@@ -146,10 +148,7 @@ def test_overlapped_halves_take_the_same_motion(mj_model):
     (m0, t0), (m1, t1) = results
     assert len({tuple(row) for row in np.round(t0.qpos[:, -1], 9)}) == 3  # three gain sets: three motions
     for name in m0:
-        if name == "torque_rms_nm":
-            np.testing.assert_allclose(m1[name], m0[name], rtol=1e-6)
-        else:
-            assert np.array_equal(m1[name], m0[name], equal_nan=True), name
+        assert np.array_equal(m1[name], m0[name], equal_nan=True), name
     for field, a, b in zip(t0._fields, t0, t1):
         assert np.array_equal(a, b, equal_nan=True), field
 
