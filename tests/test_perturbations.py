@@ -416,8 +416,9 @@ def test_a_perturbed_sweep_compiles_once_per_scenario_and_ranks_by_survival(tmp_
         assert (tmp_path / "a" / "results.csv").read_bytes() == (tmp_path / "b" / "results.csv").read_bytes()
 
 
-# 5 mm holds with the locked mujoco 4.0.1 / mujoco-mjx 3.17.0; with 4.2.0 / 4.2.0 the engines part by 9.9 mm (measured,
-# docs/files.md): the newest-versions job of .ci/run leaves it out
+# The two engines' heightfield contacts differ: on this 1 cm rough ground the torso x of the second draw leads or
+# lags by up to 3.9 mm (mujoco 4.0.1 / mujoco-mjx 3.17.0) or 9.9 mm (4.2.0 / 4.2.0) while the feet land, and the gap
+# closes again (0.07 mm at 1 s); the same draws without the rough ground agree to 0.01 mm (issue 29, measured)
 @pytest.mark.locked
 def test_backends_agree_on_a_seeded_draw(mj_model):
     """Model, timing, push and rough-ground draws (no sensor noise, which would decorrelate the two float
@@ -437,8 +438,10 @@ def test_backends_agree_on_a_seeded_draw(mj_model):
     _, traj = backend_mujoco.MujocoRollout(model, sc.setup, 1.0, record_every=10, perturbations=spec).run(g, t, draws)
     mine, theirs = traj.torso_pose, np.asarray(mjx_traj.torso_pose)
     assert mine[0, -1, 0] - mine[0, 0, 0] > 0.02  # it walked
-    for axis in (0, 1, 3):
-        assert np.max(np.abs(mine[..., axis] - theirs[..., axis])) <= 0.005, axis
+    gap = np.abs(mine - theirs)
+    assert np.max(gap[..., 0]) <= 0.012 and np.max(gap[:, -1, 0]) <= 0.001  # x: while the feet land; at the end
+    for axis in (1, 3):
+        assert np.max(gap[..., axis]) <= 0.005, axis
     assert np.array_equal(traj.applied_torques[:, :5] == 0, np.asarray(mjx_traj.applied_torques)[:, :5] == 0)
 
 
