@@ -304,8 +304,9 @@ def test_an_unidentifiable_parameter_is_marked_and_the_others_fitted(logs, tmp_p
     assert rc == 2 and "none of the asked parameters can be identified" in err and not os.path.exists(none_out)
 
 
-# with mujoco 4.2.0 the fit stays at its start (1.0): the log differs from 4.0.1's by 1e-15 and the fit is that
-# fragile (docs/files.md); the newest-versions job of .ci/run leaves it out
+# fragile: with mujoco 4.2.0 and the step before issue 29's packed carry the fit stayed at its start (1.0), on a log
+# that differed from 4.0.1's by 1e-15 (docs/files.md); so a newer release may move it, and the newest-versions job
+# of .ci/run leaves it out
 @pytest.mark.locked
 def test_identify_without_torso_columns_fits_each_windows_velocity(tmp_path, capsys):
     """A robot without motion capture: each window's initial torso velocity is fitted with the rest."""

@@ -3,8 +3,8 @@
 perturbations:
   samples: 16
   seed: 0
-  friction: {low: 0.570652675821704, high: 0.629202052259228}
-  joint_damping_scale: {low: 1.4795690464454947, high: 1.5261684976965046}
+  friction: {low: 0.5840362756586726, high: 0.6150202370686872}
+  joint_damping_scale: {low: 1.4773137624865624, high: 1.5283752893307447}
   latency_steps: {low: 1, high: 3}
-  motor_strength_scale: {low: 0.8958722711461482, high: 0.9042166318945306}
-  payload_kg: {low: 7.532413851712526, high: 8.474406518937972}
+  motor_strength_scale: {low: 0.8952914425785616, high: 0.9048534757170306}
+  payload_kg: {low: 7.641321284880074, high: 8.37427186819826}
