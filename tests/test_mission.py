@@ -165,7 +165,7 @@ def test_the_recipes_stages_screen_each_family_alone_on_its_scenarios():
     np.testing.assert_array_equal(thetas[:, others], np.repeat(theta0[None, others], len(thetas), 0))
     assert (thetas[1:, idx] >= exp.space.log_low[idx]).all() and (thetas[1:, idx] <= exp.space.log_high[idx]).all()
     assert len(np.unique(thetas[1:, idx], axis=0)) == wheeled.count  # distinct points of the family's box
-    assert [s.name for s in tune.stage_config(exp, wheeled).config.scenarios] == ["wheeled_slope"] * 3
+    assert [s.name for s in tune.stage_config(exp, wheeled).config.scenarios] == ["switching"] + ["wheeled_slope"] * 3
     assert [s.name for s in tune.stage_config(exp, legged).config.scenarios] == ["tripod", "switching"]
     offsets = [tune.stage_draw_offset(exp, k) for k in range(2)]  # after every iteration's and the screen's draws
     assert offsets == [(cfg.tune.iterations + 1) * 4, (cfg.tune.iterations + 2) * 4]

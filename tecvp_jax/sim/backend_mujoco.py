@@ -23,8 +23,7 @@ Per-environment models (``models_for``):
 
 Details that keep the two backends equal:
 - the solver's warm start: each step starts from the acceleration of the step before, which MuJoCo's own step
-  leaves in ``qacc_warmstart`` and MJX carries alike (zero at the start). Until issue 29 the loop wrote
-  (qvel_new - qvel_old) / dt there, the same to about 1e-13, three passes over the batch's state rows a step.
+  leaves in ``qacc_warmstart`` and MJX carries alike (zero at the start); the loop writes nothing there.
 - divergence: C MuJoCo resets an environment whose state turns non-finite or huge (its time drops to 0),
   and zeroes non-finite controls. MJX instead carries the NaN on. So an environment whose controls turn
   non-finite, or that MuJoCo reset, is marked dead (in the JAX carry): its controls are zeroed from then on
