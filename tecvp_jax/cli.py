@@ -472,7 +472,7 @@ def cmd_simulate(args, argv) -> int:
     prov = provenance.record(provenance.digest(inputs), None if spec is None else spec.seed, backend=args.backend,
                              argv=argv, robot=robot_value)
     from tecvp_jax.report import simulation
-    from tecvp_jax.store.outputs import atomic_folder
+    from tecvp_jax.store.outputs import atomic_folder, output_file
 
     metrics = simulation.metrics_document(
         result, args.scenario, args.controller, {key: inputs[key] for key in SCENARIO_OPTIONS if key in inputs},
@@ -486,9 +486,15 @@ def cmd_simulate(args, argv) -> int:
         if args.video is not None:
             # a video named inside --out is written into the new folder, so that publishing it keeps the video
             inside = os.path.realpath(os.path.dirname(os.path.abspath(args.video))) == os.path.realpath(args.out)
-            target = os.path.join(tmp, os.path.basename(args.video)) if inside else args.video
-            metrics["video"] = video.record_video(scenario, result.trajectory, target, args.video_fps,
-                                                  mj_model=None if spec is None else result.run_model)
+            model_used = None if spec is None else result.run_model
+            if inside:
+                metrics["video"] = video.record_video(scenario, result.trajectory,
+                                                      os.path.join(tmp, os.path.basename(args.video)),
+                                                      args.video_fps, mj_model=model_used)
+            else:  # a single file of its own, recorded as tecvp's (store/outputs.py)
+                with output_file(args.video, suffix=os.path.splitext(args.video)[1].lower()) as target:
+                    metrics["video"] = video.record_video(scenario, result.trajectory, target, args.video_fps,
+                                                          mj_model=model_used)
             metrics["video"]["file"] = os.path.abspath(args.video)
         simulation.write_simulation(tmp, result.trajectory, result.events, metrics, title, prov, inputs)
     print(json.dumps({k: metrics[k] for k in simulation.SUMMARY_KEYS}))
@@ -637,8 +643,7 @@ def cmd_robustness(args, argv) -> int:
 
 
 def _robustness_on_executor(args, argv, exp, sha, files, labels, executor) -> int:
-    from tecvp_jax.store.atomic import atomic_json
-    from tecvp_jax.store.outputs import atomic_folder
+    from tecvp_jax.store.outputs import atomic_folder, output_json
     from tecvp_jax.tuning import robustness
 
     with atomic_folder(args.out) as tmp:
@@ -646,7 +651,7 @@ def _robustness_on_executor(args, argv, exp, sha, files, labels, executor) -> in
         docs = robustness.run_gains_files(files, labels, exp, sha, argv, axis, executor)
         robustness.write_outputs(tmp, docs, [path for path, _ in files])
     if args.json is not None:
-        atomic_json(args.json, docs[0] if len(docs) == 1 else robustness.comparison(docs))
+        output_json(args.json, docs[0] if len(docs) == 1 else robustness.comparison(docs))
     for doc in docs:
         margin = doc["delay_margin_ms"]
         print(f"robustness of {doc['label']}: success rate {doc['success_rate']:.3f} over {doc['samples']} draws "
@@ -676,18 +681,6 @@ def _check_output_file(flag: str, path: str, args, inputs=()) -> None:
     from tecvp_jax.store import outputs
 
     outputs.check_file(path, flag=flag, inputs=inputs, overwrite=args.overwrite)
-
-
-def _written_by_export(path: str) -> bool:
-    """Whether ``path`` is a gains file of ``tecvp export`` (any format: it records its provenance)."""
-    from tecvp_jax.store import gains_io
-
-    try:
-        doc = gains_io.gains_document(path)
-    except gains_io.GainsFileError:
-        return False
-    return (isinstance(doc, dict) and doc.get("schema") == gains_io.SCHEMA and isinstance(doc.get("provenance"), dict)
-            and "source_sha256" in doc["provenance"])
 
 
 def cmd_report(args, argv) -> int:
@@ -730,14 +723,10 @@ def cmd_report(args, argv) -> int:
 
 def cmd_export(args, argv) -> int:
     from tecvp_jax._fields import value_text
-    from tecvp_jax.store import gains_io
-    from tecvp_jax.store.atomic import atomic_text
+    from tecvp_jax.store import gains_io, outputs
 
     node = gains_export.check_node(args.node)
-    _check_output_file("--out", args.out, args, [args.gains])
-    if os.path.exists(args.out) and not _written_by_export(args.out):  # --overwrite replaces only our own files
-        raise InputError(f"--out: {args.out} exists and is not a file tecvp export wrote; --overwrite replaces only "
-                         "those: give another file name")
+    _check_output_file("--out", args.out, args, [args.gains])  # --overwrite replaces only a file tecvp wrote, unchanged
     doc, data = gains_io.read_gains_file(args.gains)
     controller = doc.get("controller", "tecvp") if isinstance(doc, dict) else "tecvp"
     if controller not in gains_io.SECTIONS:
@@ -756,7 +745,7 @@ def cmd_export(args, argv) -> int:
         plain = gains_export.plain_document(sections, controller, robot, provenance, gains_io.SCHEMA)
         text = (json.dumps(plain, indent=2) + "\n" if args.format == "json"
                 else "\n".join(gains_export.yaml_lines(plain)) + "\n")
-    atomic_text(args.out, text)
+    outputs.output_text(args.out, text)
     print(f"wrote {args.out}: the {controller} gains of {args.gains} as {args.format}"
           + (f" (node {node})" if args.format == "ros2" else ""))
     return 0
@@ -767,7 +756,7 @@ def cmd_robot(args, argv) -> int:
 
     from tecvp_jax.control import stability
     from tecvp_jax.model import build, checks, robot_file
-    from tecvp_jax.store.atomic import atomic_text
+    from tecvp_jax.store import outputs
 
     if args.mjcf is not None:
         _check_output_file("--mjcf", args.mjcf, args, [args.robot_file])
@@ -788,15 +777,14 @@ def cmd_robot(args, argv) -> int:
           f"{report['total_mass_kg']:.3f} kg (above 1: stable): tripod {float(routh['routh_margin_tripod']):.2f}, "
           f"standing {float(routh['routh_margin_standing']):.2f}")
     if args.mjcf is not None:
-        atomic_text(args.mjcf, build.mjcf_text(robot, args.robot_file, args.mjcf))
+        outputs.output_text(args.mjcf, build.mjcf_text(robot, args.robot_file, args.mjcf))
         print(f"wrote {args.mjcf}")
     return 0
 
 
 def cmd_bench(args, argv) -> int:
     from tecvp_jax.perf import bench
-    from tecvp_jax.store import provenance
-    from tecvp_jax.store.atomic import atomic_json
+    from tecvp_jax.store import outputs, provenance
 
     if args.json is not None:
         _check_output_file("--json", args.json, args)
@@ -809,7 +797,7 @@ def cmd_bench(args, argv) -> int:
         value = t["value"]
         print(f"target {name}: {value:.4g} (target {t['target']}) {'met' if t['met'] else 'NOT met'}")
     if args.json is not None:
-        atomic_json(args.json, result)
+        outputs.output_json(args.json, result)
         print(f"wrote {args.json}")
     return 0
 

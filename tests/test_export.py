@@ -116,7 +116,7 @@ def test_an_existing_file_is_kept_unless_overwrite_and_the_input_never_replaced(
     assert cli.main(["export", TUNED, "--out", str(out)]) == 2
     assert "exists; pass --overwrite" in capsys.readouterr().err and out.read_text() == "mine\n"
     assert cli.main(["export", TUNED, "--out", str(out), "--overwrite"]) == 2  # not ours: kept even so
-    assert "is not a file tecvp export wrote" in capsys.readouterr().err and out.read_text() == "mine\n"
+    assert "was not written by tecvp, or was changed since" in capsys.readouterr().err and out.read_text() == "mine\n"
     out.unlink()
     assert cli.main(["export", TUNED, "--out", str(out)]) == 0
     assert cli.main(["export", TUNED, "--out", str(out), "--overwrite", "--node", "other"]) == 0  # ours: replaced

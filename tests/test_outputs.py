@@ -178,14 +178,25 @@ def test_a_configs_output_stays_beside_the_config(tmp_path, capsys):
     assert out == str(project / "runs" / "c") and "output" in flag
 
 
-def test_single_output_files_are_replaced_only_with_overwrite(tmp_path):
+def test_single_output_files_are_replaced_only_with_overwrite_and_only_when_tecvp_wrote_them(tmp_path):
     target = tmp_path / "bench.json"
-    target.write_text("{}\n")
+    outputs.output_json(str(target), {"a": 1})
+    assert outputs.written_unchanged(str(target))
     with pytest.raises(outputs.OutputError, match="--overwrite"):
         outputs.check_file(str(target), flag="--json")
     outputs.check_file(str(target), flag="--json", overwrite=True)
     with pytest.raises(outputs.OutputError, match="one of the inputs"):
         outputs.check_file(str(target), flag="--json", inputs=[str(target)], overwrite=True)
+    # a file of the user's at that name: refused even with --overwrite; one of ours edited since: the same
+    mine = tmp_path / "my.json"
+    mine.write_text("{}\n")
+    target.write_text('{"a": 2}\n')
+    for path in (mine, target):
+        with pytest.raises(outputs.OutputError, match=r"was not written by tecvp, or was changed since"):
+            outputs.check_file(str(path), flag="--json", overwrite=True)
+    # the record of single files does not make the folder tecvp's
+    assert sorted(os.listdir(tmp_path)) == [outputs.FILES_RECORD, "bench.json", "my.json"]
+    assert outputs.foreign_files(str(tmp_path)) is None
 
 
 def test_a_temporary_file_left_by_a_killed_write_of_ours_is_ours(tmp_path):

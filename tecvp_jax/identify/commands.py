@@ -120,7 +120,9 @@ def cmd_record(args, argv) -> int:
         raise CommandError(str(error)) from None
     log = log._replace(metadata={**log.metadata, "robot_record": resolve(robot_value).record,
                                  "source": {**log.metadata["source"], "command": provenance.command_line(argv)}})
-    (log_lib.write_npz if out.lower().endswith(".npz") else log_lib.write_csv)(out, log)
+    suffix = os.path.splitext(out)[1].lower()
+    with outputs.output_file(out, suffix=suffix) as tmp:  # recorded as tecvp's: --overwrite may replace it later
+        (log_lib.write_npz if suffix == ".npz" else log_lib.write_csv)(tmp, log)
     print(f"wrote {out}: {log.steps} steps ({log.steps * 1e-3:g} s) of {args.scenario}, status {metrics['status']}")
     return 0
 

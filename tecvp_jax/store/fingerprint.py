@@ -87,3 +87,54 @@ def source_digest() -> str:
             h.update(f"{pkg}={found.get(pkg)}\0".encode())
         _DIGEST["source"] = h.hexdigest()
     return _DIGEST["source"]
+
+
+def _canonical(value, out: list) -> None:
+    """Append a type-tagged, unambiguous byte form of ``value`` to ``out`` (``value_digest``)."""
+    import numpy as np  # lazy: keeps this module's import light (the CLI's parser imports it)
+
+    if value is None or isinstance(value, (bool, int, str)):
+        out.append(f"{type(value).__name__}:{value!r};".encode())
+    elif isinstance(value, slice):
+        out.append(f"slice:{value.start!r}:{value.stop!r}:{value.step!r};".encode())
+    elif isinstance(value, float):
+        out.append(f"float:{float(value).hex()};".encode())  # every bit, NaN and the sign of zero included
+    elif isinstance(value, (np.ndarray, np.generic)) or type(value).__module__.startswith(("jax", "jaxlib")):
+        array = np.ascontiguousarray(np.asarray(value))
+        out.append(f"array:{array.dtype.str}:{array.shape}:".encode() + array.tobytes() + b";")
+    elif isinstance(value, dict):
+        out.append(f"dict:{len(value)}(".encode())
+        for key in sorted(value, key=repr):
+            _canonical(key, out)
+            _canonical(value[key], out)
+        out.append(b")")
+    elif isinstance(value, (tuple, list)):
+        out.append(f"{type(value).__name__}:{len(value)}(".encode())
+        for item in value:
+            _canonical(item, out)
+        out.append(b")")
+    elif hasattr(value, "__dict__"):  # a plain object of data (gain_space.GainSpace): its attributes
+        out.append(f"object:{type(value).__name__}(".encode())
+        _canonical(vars(value), out)
+        out.append(b")")
+    else:
+        raise TypeError(f"value_digest: cannot digest a {type(value).__name__}")
+
+
+def value_digest(value) -> str:
+    """sha256 (hex) of a tree of plain data, bit for bit: the same tree gives the same digest in any process.
+
+    Args:
+      value: None, bools, ints, floats (by their bits), strings, numpy or JAX arrays (dtype, shape and bytes),
+        and dicts, lists, tuples (NamedTuples with their type's name: its fields in order) or objects with a
+        ``__dict__`` of those.
+
+    Returns:
+      The hex digest.
+
+    Raises:
+      TypeError: a leaf of another type.
+    """
+    out: list[bytes] = []
+    _canonical(value, out)
+    return hashlib.sha256(b"".join(out)).hexdigest()

@@ -21,6 +21,7 @@ from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.model import robot as robot_lib
 from tecvp_jax.model import robot_file
 from tecvp_jax.sim import scenarios as scenarios_lib
+from tecvp_jax.store import fingerprint
 from tecvp_jax.store.gains_io import GainsFileError, load_gains
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning.config import (
@@ -76,6 +77,17 @@ class Experiment(NamedTuple):
         """The spec of the tuning draws and of every tuning program (``tune.tuning_perturbations``; default:
         ``perturbation_spec``)."""
         return self.tuning_spec if self.tuning_spec is not None else self.perturbation_spec
+
+    @property
+    def inputs_sha256(self) -> str:
+        """sha256 of the resolved inputs that shape a rollout's numbers beyond the config file's bytes: the robot
+        file, the perturbation specs (ranges read from identified.json, scaled to the robot), the gain space
+        and the reference and start gain sets (read from gains files). Two experiments with the same config
+        digest and the same ``inputs_sha256`` run the same rollouts (``fingerprint.value_digest``)."""
+        return fingerprint.value_digest({
+            "robot_sha256": self.robot_value.sha256, "perturbations": self.perturbation_spec,
+            "tuning_perturbations": self.tuning_spec, "space": self.space, "reference": self.reference_gains,
+            "start": self.start_gains})
 
     def with_slopes(self, slopes_deg: list) -> "Experiment":
         """This experiment on other slopes (held-out evaluations).

@@ -90,7 +90,8 @@ def manifest(exp: Experiment, sha: str) -> dict:
 
     Returns:
       A JSON-ready dict: the config's name and sha256, backend, batch size, rollouts and chunks of the plan, the
-      source digest, the numeric packages' versions and the robot's sha256.
+      source digest, the numeric packages' versions, the robot's sha256 and the digest of the other resolved
+      inputs (``Experiment.inputs_sha256``): a resume must match every entry.
     """
 
     cfg = exp.config
@@ -98,7 +99,7 @@ def manifest(exp: Experiment, sha: str) -> dict:
     return {"config": cfg.name, "config_sha256": sha, "backend": cfg.backend, "batch_size": cfg.batch_size,
             "rollouts": sum(len(rows) for _, _, rows in plan), "chunks": len(plan),
             "source_digest": fingerprint.source_digest(), "versions": fingerprint.numeric_versions(),
-            "robot_sha256": exp.robot_value.sha256}
+            "robot_sha256": exp.robot_value.sha256, "inputs_sha256": exp.inputs_sha256}
 
 
 def evaluate_sweep(exp: Experiment, show_progress: bool = True, store=None, executor=None) -> SweepRun:

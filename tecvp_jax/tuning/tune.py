@@ -88,6 +88,7 @@ from tecvp_jax.tuning.tune_checkpoint import (
     Phase,
     ResumeError,
     ScreenState,
+    checkpoint_identity,
     empty_pool,
     load_checkpoint,
     pooled,
@@ -664,8 +665,9 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
             raise ResumeError(f"--out: {out} holds the outputs of an earlier run; pass --overwrite to replace them, "
                               "or choose another folder")
     # the checkpoint belongs to this config and this robot: another robot's state is never resumed
-    ckpt_key = sha if exp.robot is None else f"{sha}+robot:{exp.robot_value.sha256}"
+    ckpt_key = checkpoint_identity(exp, sha)
     meta, arrays = load_checkpoint(out, ckpt_key) if resume else (None, None)
+    bounds = (space.log_low, space.log_high)  # every point a tuner evaluates lies inside (clipped)
     saved = set(meta["phases"]) if meta else set()
     os.makedirs(out, exist_ok=True)
     evaluate = _Objective(exp, executor)
@@ -683,7 +685,8 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
     for k, stage in enumerate(t.stages):  # each gain family alone on its scenarios; its best joins the start
         name = STAGE_PREFIX + stage.name
         fresh = ScreenState(0, tuners.no_best(theta0), np.zeros(0))
-        phases[name] = (restored_phase(name, meta, arrays, fresh._replace(rows=np.zeros((stage.count + 1, 5))))
+        shaped = fresh._replace(rows=np.zeros((stage.count + 1, 5)))  # the stored state's structure
+        phases[name] = (restored_phase(name, meta, arrays, shaped, bounds)
                         if name in saved else Phase(name, fresh, 0, (), False, empty_pool(space.ndim)))
         if not phases[name].finished:
             sub = stage_config(exp, stage)
@@ -697,7 +700,8 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
         theta0 = np.array(phases[name].best.theta)
     if t.screen is not None:  # the Sobol screen first: the tuners start from its best point
         fresh = ScreenState(0, tuners.no_best(theta0), np.zeros(0))
-        phases[SCREEN] = (restored_phase(SCREEN, meta, arrays, fresh._replace(rows=np.zeros((t.screen.count + 1, 5))))
+        phases[SCREEN] = (restored_phase(SCREEN, meta, arrays, fresh._replace(rows=np.zeros((t.screen.count + 1, 5))),
+                                          bounds)
                           if SCREEN in saved else Phase(SCREEN, fresh, 0, (), False, empty_pool(space.ndim)))
         if not phases[SCREEN].finished:
             phases[SCREEN] = screen_phase(phases[SCREEN], exp, evaluate, theta0, pool_size)
@@ -711,7 +715,7 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
                     else evaluate for method in order}
     for method in order:
         fresh = tuner_of[method].init(theta0)
-        phases[method] = (restored_phase(method, meta, arrays, fresh) if method in saved else
+        phases[method] = (restored_phase(method, meta, arrays, fresh, bounds) if method in saved else
                           Phase(method, fresh, 0, (), False, empty_pool(space.ndim)))
     for method in order:
         while phases[method].iteration < t.iterations:
