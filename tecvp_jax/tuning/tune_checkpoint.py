@@ -170,8 +170,9 @@ def checkpoint_contents(key, phases: dict) -> tuple[dict, dict]:
 
 
 # leaves that may hold inf or NaN: a point's objective (a diverged rollout's is not finite; no point yet: +inf),
-# the shortfall of no point yet (+inf), and the ES's gradient norm before its first estimate (NaN)
-_NONFINITE_LEAVES = ("objective", "shortfall", "grad_norm")
+# the shortfall of no point yet (+inf), the ES's gradient norm before its first estimate (NaN), and the objective
+# values IPOP-CMA-ES was told (NaN where a generation was smaller than the largest)
+_NONFINITE_LEAVES = ("objective", "shortfall", "grad_norm", "told")
 
 
 def _leaf_name(path) -> str:
