@@ -195,7 +195,8 @@ def _build_parser():
                     help="ros2: NODE: ros__parameters: ... (ros2 run ... --params-file); json, yaml: the plain gains "
                          "file (tecvp-gains/1: the gains, the robot, the provenance) (default: ros2)")
     ex.add_argument("--node", default=gains_export.DEFAULT_NODE,
-                    help="--format ros2: the node the parameters are for (default: tecvp_controller)")
+                    help="--format ros2: the node the parameters are for: a ROS 2 node name, /ns/name, /** (every "
+                         "node) or /**/name (default: tecvp_controller)")
     ex.add_argument("--out", required=True, metavar="FILE", help="the file to write, refused if it exists "
                                                                  "unless --overwrite (no default: required)")
     _overwrite_option(ex)
