@@ -365,6 +365,22 @@ def test_a_newline_in_the_input_file_name_stays_in_its_string(tmp_path):
     assert "from " + str(tmp_path).replace("\\", "\\\\") + "/new\\nline: 1 #.json (sha256" in text.splitlines()[0]
 
 
+def test_a_parameter_file_of_two_nodes_is_refused_naming_them_not_read_as_none(tmp_path):
+    """What the unquoted robot name made of the file: a second node; reading it said "schema ... got None"."""
+    out = tmp_path / "p.yaml"
+    assert export([TUNED, "--out", str(out)])[0] == 0
+    text = out.read_text()
+    two = tmp_path / "two.yaml"
+    two.write_text(text + "evil_node:\n  ros__parameters:\n    evil: 1\n")
+    with pytest.raises(gains_io.GainsFileError) as refused:
+        gains_io.load_gains(str(two), "tecvp")
+    message = str(refused.value)
+    assert "a ROS 2 parameter file of 2 top-level keys ('tecvp_controller', 'evil_node')" in message, message
+    assert "\n" not in message
+    code, err = export([str(two), "--format", "json", "--out", str(tmp_path / "o.json")])
+    assert code == 2 and "of 2 top-level keys" in err and len(err.strip().splitlines()) == 1
+
+
 def test_a_version_key_that_is_markup_is_refused_in_one_line_in_every_format(tmp_path):
     path = _write(str(tmp_path / "gains.json"), _gains_doc(versions={"jax": "1", "a: b\nevil: 1\n#": "x"}))
     for fmt in FORMATS:

@@ -157,10 +157,30 @@ def sections_of_parameters(params: dict, controller: str, where: str) -> dict:
     return out
 
 
+def ros2_nodes(doc) -> list:
+    """The top-level keys of a parsed document whose mapping holds ``ros__parameters`` (its nodes, where it
+    is a ROS 2 parameter file)."""
+    if not isinstance(doc, dict):
+        return []
+    return [key for key, value in doc.items() if isinstance(value, dict) and PARAMETERS in value]
+
+
 def is_ros2(doc) -> bool:
     """Whether a parsed document is a ROS 2 parameter file: one node whose mapping holds ``ros__parameters``."""
-    return (isinstance(doc, dict) and len(doc) == 1
-            and isinstance(next(iter(doc.values())), dict) and PARAMETERS in next(iter(doc.values())))
+    return isinstance(doc, dict) and len(doc) == 1 and len(ros2_nodes(doc)) == 1
+
+
+def check_one_node(doc, where: str) -> None:
+    """Refuse a ROS 2 parameter file of more than one node (tecvp reads the gains of one).
+
+    Raises:
+      ExportError: ``doc`` has top-level keys besides a node's, naming them.
+    """
+    nodes = ros2_nodes(doc)
+    if nodes and len(doc) > 1:
+        raise ExportError(f"{where}: a ROS 2 parameter file of {len(doc)} top-level keys "
+                          f"({', '.join(_text(k) for k in list(doc)[:4])}{', ...' if len(doc) > 4 else ''}); "
+                          "tecvp reads the gains of one node: keep that node's block alone")
 
 
 def gains_document_of_ros2(doc: dict, where: str, schema: str) -> dict:

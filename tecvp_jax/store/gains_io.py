@@ -124,16 +124,17 @@ def read_gains_file(path: str) -> tuple:
       (``checked_gains``).
 
     Raises:
-      GainsFileError: the file is refused (``read_document``'s reasons, or a ROS 2 file that
-        ``gains_export`` cannot read back).
+      GainsFileError: the file is refused (``read_document``'s reasons, a ROS 2 file of more than one node,
+        or one that ``gains_export`` cannot read back).
     """
     data = read_input_bytes(path, "gains file", GainsFileError, MAX_GAINS_BYTES)
     doc = _parsed(data, path)
-    if gains_export.is_ros2(doc):
-        try:
+    try:
+        gains_export.check_one_node(doc, path)
+        if gains_export.is_ros2(doc):
             doc = gains_export.gains_document_of_ros2(doc, path, SCHEMA)
-        except gains_export.ExportError as error:
-            raise GainsFileError(str(error)) from None
+    except gains_export.ExportError as error:
+        raise GainsFileError(str(error)) from None
     return doc, data
 
 
