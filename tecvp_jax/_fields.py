@@ -36,6 +36,7 @@ from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import read_input_bytes, short_list
 
 FLOAT32_MAX = 3.4028234663852886e38  # the largest finite float32: the simulation (JAX) runs in float32
+FLOAT32_TINY = 1.1754943508222875e-38  # the smallest positive normal float32: XLA on the CPU flushes smaller to 0
 
 # ---------------------------------------------------------------- one-line errors
 

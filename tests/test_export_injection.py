@@ -27,7 +27,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tecvp_jax import cli
-from tecvp_jax._fields import FLOAT32_MAX, parse_yaml
+from tecvp_jax._fields import FLOAT32_MAX, FLOAT32_TINY, parse_yaml
 from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.store import gains_export, gains_io
 
@@ -427,14 +427,17 @@ def test_what_a_ros2_parameter_cannot_hold_is_refused_in_one_line(tmp_path, chan
     assert not out.exists()
 
 
-def test_a_gain_below_the_smallest_normal_double_is_refused_for_ros2_and_kept_in_json(tmp_path):
-    doc = _gains_doc()
-    doc["stance"]["K"] = [5e-324] * 4  # rcl's strtod sets ERANGE: the parameter would be a string
-    path = _write(str(tmp_path / "gains.json"), doc)
-    code, err = export([path, "--out", str(tmp_path / "p.yaml")])
-    assert code == 2 and "ros__parameters.stance.K_per_s[0] is 5e-324" in err, err
-    assert export([path, "--format", "json", "--out", str(tmp_path / "p.json")])[0] == 0
-    assert gains_io.gains_document(str(tmp_path / "p.json"))["stance"]["K"] == [5e-324] * 4
+def test_a_gain_below_float32s_smallest_normal_is_refused_before_any_format(tmp_path):
+    """5e-324 (rcl's strtod would set ERANGE and read a string) and 1e-39 (a float32 subnormal, flushed to 0 by
+    XLA) are refused where the gains file is read, in every format: the simulation would run a gain of 0."""
+    for tiny in (5e-324, 1e-39):
+        doc = _gains_doc()
+        doc["stance"]["K"] = [tiny] * 4
+        path = _write(str(tmp_path / "gains.json"), doc)
+        for fmt in ("ros2", "json"):
+            code, err = export([path, "--format", fmt, "--out", str(tmp_path / f"p.{fmt}")])
+            assert code == 2 and "stance.K[0] must be at least 1.17549e-38" in err, err
+            assert not (tmp_path / f"p.{fmt}").exists()
 
 
 # ---------------------------------------------------------------- --node: ROS 2's name rules
@@ -490,7 +493,7 @@ _TOKENS = ["\n", "\r\n", "\r", '"', "'", "#", "# ", ": ", ":", "{", "}", "[", "]
            "0x1F", "\U0001f600", "\u202e", "\ufffe", "\x1b[31m", "é", "\u00a0"]
 TEXT = st.lists(st.one_of(st.text(max_size=6), st.sampled_from(_TOKENS)), max_size=6).map("".join)
 GAIN_COUNT = sum(f.length for f in gains_lib.gain_fields("tecvp"))
-GAIN = st.floats(min_value=sys.float_info.min, max_value=FLOAT32_MAX, allow_nan=False, allow_infinity=False)
+GAIN = st.floats(min_value=FLOAT32_TINY, max_value=FLOAT32_MAX, allow_nan=False, allow_infinity=False)
 VERSION_KEYS = st.sampled_from(["python", "jax", "mujoco-mjx", "tecvp-jax", "ruamel.yaml", "xla_flags", "on",
                                 "null", "y", "1e5", "0", "c++"])
 

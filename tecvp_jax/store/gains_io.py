@@ -14,7 +14,7 @@ on), ``scenarios``, ``slopes_deg``, ``held_out_slopes_deg``, ``source`` {kind, c
 ``config_sha256``, ``seed``, ``versions`` (package versions), ``command`` and ``created`` (UTC timestamp,
 the only field that differs between two runs of the same command); a tuning run adds ``held_out``.
 
-Every gain must be a finite positive number the float32 simulation can hold (at most ``FLOAT32_MAX``). The
+Every gain must be a finite positive number the float32 simulation can hold (``FLOAT32_TINY`` to ``FLOAT32_MAX``). The
 file is read with a bounded cost: a regular file of at most ``MAX_GAINS_BYTES``, strict JSON (no duplicate keys,
 no NaN, nested at most ``MAX_GAINS_DEPTH`` deep; ``_files.parse_json``). A file of another schema, or with a
 missing or malformed key, is refused with a one-line ``GainsFileError`` naming the file and the key.
@@ -36,7 +36,7 @@ import jax
 import numpy as np
 
 from tecvp_jax._errors import TecvpError
-from tecvp_jax._fields import FLOAT32_MAX, parse_yaml, value_text
+from tecvp_jax._fields import FLOAT32_MAX, FLOAT32_TINY, parse_yaml, value_text
 from tecvp_jax._files import parse_json, read_input_bytes
 from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.model.robot import paper_robot, resolve
@@ -68,7 +68,8 @@ class GainsFileError(TecvpError, ValueError):
 
 
 def _vector(doc, section, key, length, path):
-    """The list ``doc[section][key]`` of ``length`` gains, each finite, positive and at most ``FLOAT32_MAX``."""
+    """The list ``doc[section][key]`` of ``length`` gains, each finite, positive, within float32's normal numbers
+    (``FLOAT32_TINY`` to ``FLOAT32_MAX``: a smaller gain would be 0 in the simulation)."""
     field = f"{path}: {section}.{key}"
     value = doc[section].get(key) if isinstance(doc.get(section), dict) else None
     if value is None:
@@ -81,6 +82,9 @@ def _vector(doc, section, key, length, path):
         if v > FLOAT32_MAX:
             raise GainsFileError(f"{field}[{i}] must be at most {FLOAT32_MAX:.6g} (the simulation runs in float32), "
                                  f"got {value_text(v)}")
+        if v < FLOAT32_TINY:
+            raise GainsFileError(f"{field}[{i}] must be at least {FLOAT32_TINY:.6g} (a smaller gain is 0 in the "
+                                 f"float32 simulation), got {value_text(v)}")
     return value
 
 
