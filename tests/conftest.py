@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from hypothesis import settings
 
 import tecvp_jax
 from tecvp_jax import cli
@@ -17,6 +18,9 @@ from tecvp_jax.model import robot, terrain
 from tecvp_jax.sim import rollout, scenarios
 
 tecvp_jax.configure()  # before any JAX computation: XLA flags, compilation cache, quiet imports
+# no per-example deadline (hypothesis's default is 200 ms): on a busy machine an example is slower, not wrong
+settings.register_profile("tecvp", deadline=None)
+settings.load_profile("tecvp")
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
 TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")

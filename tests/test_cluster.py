@@ -5,7 +5,11 @@ The cluster tests start a local two-node cluster inside a network namespace of t
 loopback, and a PID namespace (``unshare --net --pid --fork --mount-proc``), so all its traffic stays on
 127.0.0.1 and nothing it starts outlives it (``ray_cluster_check.py`` does the work; one cluster serves every
 test here). They need Ray (the extra ``[ray]``) and root for ``unshare``; where either is missing they are
-skipped, unless ``TECVP_REQUIRE_RAY=1`` (CI sets it), where they fail."""
+skipped, unless ``TECVP_REQUIRE_RAY=1`` (CI sets it), where they fail.
+
+The cluster's work takes minutes, more on a busy machine; it has no total time limit. The check prints a line per
+step and passes up each command's progress lines, and the test reads them as they come: only a check that prints
+nothing for ``_progress.IDLE_S`` is taken for hung (``tests/_progress.py``)."""
 
 from __future__ import annotations
 
@@ -14,10 +18,10 @@ import importlib.util
 import io
 import json
 import os
-import subprocess
 import sys
 
 import pytest
+from _progress import echo_lines, run_with_hang_guard
 
 from tecvp_jax import cli
 from tecvp_jax.perf import cluster_bench
@@ -37,8 +41,8 @@ def cluster(tmp_path_factory):
         pytest.skip(why)
     work = tmp_path_factory.mktemp("cluster")
     check = os.path.join(HERE, "ray_cluster_check.py")
-    done = subprocess.run([*cluster_bench.NAMESPACE, sys.executable, check, str(work)], capture_output=True,
-                          text=True, timeout=900)
+    done = run_with_hang_guard([*cluster_bench.NAMESPACE, sys.executable, check, str(work)],
+                               echo=echo_lines(sys.stderr))  # shown with a failure, live with -s
     assert done.returncode == 0, done.stderr[-4000:]
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -79,12 +83,11 @@ def test_the_cluster_leaves_no_process_behind(cluster):
 
 def test_without_executor_ray_nothing_imports_ray(tmp_path):
     """A sweep and a tune in a fresh process, on the local executor: ``ray`` never enters ``sys.modules``."""
-    script = (f"import sys; from tecvp_jax import cli; "
-              f"a = cli.main(['sweep', {TINY_SWEEP!r}, '--backend', 'mujoco', '--out', {str(tmp_path / 's')!r}, "
-              f"'--quiet']); "
-              f"b = cli.main(['tune', {TINY_TUNE!r}, '--backend', 'mujoco', '--out', {str(tmp_path / 't')!r}, "
-              f"'--quiet']); print(a, b, 'ray' in sys.modules)")
-    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
+    script = (f"import sys; from tecvp_jax import cli; "  # not --quiet: their progress lines (stderr) show it runs
+              f"a = cli.main(['sweep', {TINY_SWEEP!r}, '--backend', 'mujoco', '--out', {str(tmp_path / 's')!r}]); "
+              f"b = cli.main(['tune', {TINY_TUNE!r}, '--backend', 'mujoco', '--out', {str(tmp_path / 't')!r}]); "
+              f"print(a, b, 'ray' in sys.modules)")
+    done = run_with_hang_guard([sys.executable, "-c", script])
     assert done.stdout.strip().splitlines()[-1] == "0 0 False", done.stderr[-3000:]
 
 

@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 
 import numpy as np
 import pytest
+from _progress import run_with_hang_guard
 
 from tecvp_jax.tuning import evaluate
 
@@ -25,12 +25,16 @@ tecvp_jax.configure()
 import jax, jax.numpy as jnp, numpy as np
 from tecvp_jax.tuning import config, experiment, evaluate as ev, sweep
 
+say = lambda text: print("probe:", text, file=sys.stderr, flush=True)  # progress for the test's hang guard
+say(f"{jax.device_count()} devices")
 exp, _ = experiment.load_config(sys.argv[1])
 cfg = exp.config
 _, flat = sweep.sample_gain_sets(exp)
 flat = np.concatenate([flat, exp.space.layout.flatten(exp.reference_gains)[None]])
 batch = int(sys.argv[2])
-e = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, batch, backend="mjx")
+e = ev.evaluate(cfg.controller, cfg.scenarios, cfg.slopes_deg, flat, batch, backend="mjx",
+                progress=ev.Progress(len(flat), "probe"))  # a line per chunk on stderr
+say("the sweep's chunks evaluated")
 prog = ev.program(ev.scenario_key(cfg.controller, cfg.scenarios[0]))
 size = ev.padded_batch_size(batch)
 out = prog.batched(jnp.asarray(flat[:size].astype(np.float32)), ev.stack_terrains([prog.scenario.terrain] * size))
@@ -46,8 +50,7 @@ def _probe(device_count: int, batch_size: int) -> dict:
     env = dict(os.environ)
     flags = env.get("XLA_FLAGS", "")
     env["XLA_FLAGS"] = (flags + f" --xla_force_host_platform_device_count={device_count}").strip()
-    proc = subprocess.run([sys.executable, "-c", PROBE, TINY_SWEEP, str(batch_size)], capture_output=True, text=True, env=env,
-                          cwd=ROOT, timeout=900)
+    proc = run_with_hang_guard([sys.executable, "-c", PROBE, TINY_SWEEP, str(batch_size)], env=env, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 

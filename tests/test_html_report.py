@@ -16,6 +16,7 @@ import shutil
 import time
 
 import pytest
+from _progress import IDLE_S
 
 from tecvp_jax import cli
 from tecvp_jax.identify import html_report as identify_report
@@ -154,7 +155,7 @@ return {painted: counts, plots: document.querySelectorAll(".plot").length};
 def _open(driver, path) -> None:
     driver.get_log("browser")  # drop the previous page's messages
     driver.get("file://" + path)
-    deadline = time.time() + 30
+    deadline = time.time() + IDLE_S  # hang guard: a page renders in about a second; "no" for good is a hung script
     while time.time() < deadline:
         state = driver.execute_script("return document.body.dataset.rendered")
         if state != "no":

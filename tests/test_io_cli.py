@@ -1,10 +1,10 @@
 import json
 import os
-import subprocess
 import sys
 
 import numpy as np
 import pytest
+from _progress import run_with_hang_guard
 from conftest import assert_provenance
 
 from tecvp_jax import _xla, cli
@@ -56,8 +56,7 @@ def test_gains_file_refusals_name_the_key(tmp_path, doc, fragment):
 ])
 def test_cli_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, args, fragment):
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "tecvp_jax.cli", *args, "--out", str(out)], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120)
+    proc = run_with_hang_guard([sys.executable, "-m", "tecvp_jax.cli", *args, "--out", str(out)], cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.startswith("tecvp:")]
     assert len(lines) == 1 and fragment in lines[0], proc.stderr
@@ -171,8 +170,8 @@ def test_every_option_of_every_subcommand_states_its_default():
 
 def test_batch_256_mjx_rollout_completes_and_keeps_the_users_xla_flags():
     """docs/engineering.md, "Facts the code relies on": batch >= 128 deadlocked on this CPU without the scheduler flag. A fresh process
-    with a user flag of its own runs a batch of 256 MJX rollouts to the end (the timeout turns a hang into
-    a failure), and its XLA_FLAGS hold both the user's flag and ours."""
+    with a user flag of its own runs a batch of 256 MJX rollouts to the end (``_progress.IDLE_S`` without a line
+    from it turns a hang into a failure), and its XLA_FLAGS hold both the user's flag and ours."""
     code = "\n".join([
         "import json, os",
         "import numpy as np",
@@ -181,13 +180,14 @@ def test_batch_256_mjx_rollout_completes_and_keeps_the_users_xla_flags():
         "from tecvp_jax.control import gains",
         "from tecvp_jax.tuning import evaluate as ev",
         "prog = ev.program(ev.ScenarioKey('tecvp', 'tripod', None, 1, 0.02))",
+        "print('program built; compiling and running 256 rollouts', flush=True)",
         "flat = np.stack([prog.layout.flatten(gains.tuned_gains())] * 256).astype(np.float32)",
         "metrics = prog.batched(flat, ev.stack_terrains([prog.scenario.terrain] * 256))",
         "print(json.dumps({'flags': os.environ['XLA_FLAGS'], 'rollouts': int(np.asarray(metrics['fell']).size),",
         "                  'standing': int(np.sum(~np.asarray(metrics['fell'])))}))",
     ])
     env = {**os.environ, "XLA_FLAGS": "--xla_cpu_multi_thread_eigen=true"}
-    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    proc = run_with_hang_guard([sys.executable, "-c", code], env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["rollouts"] == 256 and result["standing"] == 256
@@ -201,9 +201,9 @@ def test_simulate_renders_a_video_offscreen(tmp_path):
 
     clip = tmp_path / "clip.gif"
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
-    proc = subprocess.run([sys.executable, "-m", "tecvp_jax.cli", "simulate", "tripod", "--periods", "1",
-                           "--backend", "mujoco", "--video", str(clip), "--video-fps", "4",
-                           "--out", str(tmp_path / "sim")], env=env, capture_output=True, text=True, timeout=300)
+    proc = run_with_hang_guard([sys.executable, "-m", "tecvp_jax.cli", "simulate", "tripod", "--periods", "1",
+                                "--backend", "mujoco", "--video", str(clip), "--video-fps", "4",
+                                "--out", str(tmp_path / "sim")], env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     image = Image.open(clip)
     assert image.size == (480, 270) and image.n_frames == 10  # 2.5 s at 4 frames per second
@@ -231,7 +231,7 @@ def test_mjx_import_prints_no_warp_absent_lines_but_real_warnings_show(tmp_path)
         "warnings.warn('a real warning')",
         "sys.exit(code)",
     ])
-    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    proc = run_with_hang_guard([sys.executable, "-c", code], cwd=tmp_path)
     both = proc.stdout + proc.stderr
     assert proc.returncode == 2, both
     assert "Failed to import" not in both and "warp" not in both, both
@@ -278,7 +278,7 @@ def test_importing_every_module_changes_nothing_in_the_process():
         "                  'listeners': [before[2], after[2]], 'flags': os.environ.get('XLA_FLAGS', '')}))",
     ])
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "JAX_COMPILATION_CACHE_DIR")}
-    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    proc = run_with_hang_guard([sys.executable, "-c", code], env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["changed"] == [] and result["listeners"][0] == result["listeners"][1], result

@@ -2,9 +2,10 @@
 ``OUT.partial/``; ``--resume`` recomputes none of them and writes the same results as an uninterrupted
 run, compared file by file.
 
-The interrupted runs are child processes of the tiny test sweep (3 chunks of 4 rollouts). The child pauses
-before each chunk, so the test can kill it while the second chunk is running, after the first chunk's
-file has appeared; the resumed runs are in this process and reuse its compiled program."""
+The interrupted runs are child processes of the tiny test sweep (3 chunks of 4 rollouts). The child says when
+each chunk starts and holds before each chunk after the first until it is killed, so the test kills it before
+the second chunk, once the first chunk's file has appeared, however slow the machine; the resumed runs are in
+this process and reuse its compiled program."""
 
 from __future__ import annotations
 
@@ -12,11 +13,10 @@ import json
 import os
 import re
 import signal
-import subprocess
 import sys
-import time
 
 import pytest
+from _progress import IDLE_S, Child
 
 from tecvp_jax import cli
 from tecvp_jax.sim.metrics import STATUSES
@@ -27,7 +27,8 @@ DATA = os.path.join(os.path.dirname(__file__), "data")
 TINY_SWEEP = os.path.join(DATA, "tiny_sweep.yaml")
 CHUNKS = 3  # 9 gain sets + the reference, batch 4
 
-# A sweep whose every chunk starts with a pause (argv: out folder, pause in seconds, extra CLI arguments).
+# A sweep that prints a line as each chunk starts and pauses before each chunk after the first (argv: out folder,
+# pause in seconds, config, extra CLI arguments).
 SLOW_SWEEP = """
 import signal, sys, time
 # Ctrl-C as a terminal delivers it, even where this test runs in the background of a script (which starts
@@ -37,12 +38,16 @@ from tecvp_jax import cli
 from tecvp_jax.tuning import evaluate as ev
 
 original = ev.program
+started = []
 
 def slow_program(key, backend="mjx", perturbations=None, cache=None):
     prog = original(key, backend, perturbations, cache)
 
     def batched(*args):
-        time.sleep(float(sys.argv[2]))
+        if started:
+            time.sleep(float(sys.argv[2]))
+        started.append(1)
+        print("chunk", len(started), "starts", flush=True)  # progress for the test's hang guard
         return prog.batched(*args)
 
     return prog._replace(batched=batched)
@@ -52,22 +57,21 @@ sys.exit(cli.main(["sweep", sys.argv[3], "--out", sys.argv[1], "--quiet", *sys.a
 """
 
 
-def _start_slow_sweep(out, pause_s=2.0, extra=()):
-    return subprocess.Popen([sys.executable, "-c", SLOW_SWEEP, out, str(pause_s), TINY_SWEEP, *extra],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _start_slow_sweep(out, pause_s=IDLE_S, extra=()) -> Child:
+    """The slow sweep into ``out`` as a ``_progress.Child`` (use it in a ``with`` block); the default pause holds
+    the sweep before its second chunk for as long as the test may take to kill it."""
+    return Child([sys.executable, "-c", SLOW_SWEEP, out, str(pause_s), TINY_SWEEP, *extra])
 
 
-def _wait_for_chunks(proc, partial, count, timeout_s=300.0):
+def _wait_for_chunks(child, partial, count):
+    """Wait until ``count`` chunk files are saved in ``partial`` (no time limit while the sweep prints)."""
     chunks = os.path.join(partial, "chunks")
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if os.path.isdir(chunks) and sum(n.endswith(".npz") for n in os.listdir(chunks)) >= count:
-            return
-        if proc.poll() is not None:
-            raise AssertionError(f"the sweep ended (rc {proc.returncode}) before chunk {count}: {proc.stderr.read()}")
-        time.sleep(0.005)
-    proc.kill()
-    raise AssertionError(f"no chunk file in {chunks} after {timeout_s} s")
+
+    def saved():
+        return os.path.isdir(chunks) and sum(n.endswith(".npz") for n in os.listdir(chunks)) >= count
+
+    if not child.until(saved, f"waiting for chunk file {count} in {chunks}"):
+        raise AssertionError(f"the sweep ended (rc {child.returncode}) before chunk {count}: {child.output()[1]}")
 
 
 def _chunk_files(partial):
@@ -131,16 +135,16 @@ def assert_same_outputs(resumed, uninterrupted):
 def test_sigkill_mid_sweep_then_resume_recomputes_nothing_and_matches(tiny_sweep, tmp_path, monkeypatch, capsys):
     out = str(tmp_path / "killed")
     partial = chunk_store.partial_folder(out)
-    proc = _start_slow_sweep(out)
-    _wait_for_chunks(proc, partial, 1)
-    # while it runs, its folder is locked: neither a resume nor a new run into the same --out may start
-    for extra, message in ((["--resume"], f"--resume: the sweep in {partial} is still running (process {proc.pid})"),
-                           ([], f"--out: a sweep into {out} is still running (process {proc.pid})")):
-        capsys.readouterr()
-        assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet", *extra]) == 2
-        assert capsys.readouterr().err.startswith(f"tecvp: error: {message}")
-    proc.send_signal(signal.SIGKILL)  # in the pause before the second chunk: nothing runs after this
-    proc.wait(timeout=60)
+    with _start_slow_sweep(out) as proc:
+        _wait_for_chunks(proc, partial, 1)
+        # while it runs, its folder is locked: neither a resume nor a new run into the same --out may start
+        for extra, message in ((["--resume"], f"--resume: the sweep in {partial} is still running (process {proc.pid})"),
+                               ([], f"--out: a sweep into {out} is still running (process {proc.pid})")):
+            capsys.readouterr()
+            assert cli.main(["sweep", TINY_SWEEP, "--out", out, "--quiet", *extra]) == 2
+            assert capsys.readouterr().err.startswith(f"tecvp: error: {message}")
+        proc.send_signal(signal.SIGKILL)  # in the pause before the second chunk: nothing runs after this
+        proc.wait()
     assert proc.returncode == -signal.SIGKILL
     assert _chunk_files(partial) == ["s00-c00000.npz"]  # the finished chunk, whole; no temporary file
     assert not os.path.exists(out)
@@ -177,10 +181,10 @@ def test_sigint_or_sigterm_keeps_finished_chunks_and_resume_refusals(tiny_sweep,
     saying what is saved and how to finish; the saved chunks survive every refused command."""
     out = str(tmp_path / "interrupted")
     partial = chunk_store.partial_folder(out)
-    proc = _start_slow_sweep(out)
-    _wait_for_chunks(proc, partial, 1)
-    proc.send_signal(signum)
-    _, stderr = proc.communicate(timeout=120)
+    with _start_slow_sweep(out) as proc:
+        _wait_for_chunks(proc, partial, 1)
+        proc.send_signal(signum)
+        _, _, stderr = proc.wait()
     assert proc.returncode == cli.EXIT_INTERRUPTED, stderr
     lines = stderr.strip().splitlines()
     assert lines[-1] == (f"tecvp: interrupted: 1 of {CHUNKS} chunks are saved in {partial}; run the same "

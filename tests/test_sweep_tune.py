@@ -270,11 +270,12 @@ def test_checkpoint_round_trip_keeps_every_bit(tmp_path):
 def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_uninterrupted, tmp_path):
     """A tuning process killed (SIGKILL: nothing of it runs after the signal) after its first checkpoint
     resumes from that checkpoint and ends with the uninterrupted run's history and best gains. The child
-    pauses after each checkpoint so that the kill lands before the next one."""
+    holds after each checkpoint until it is killed, so the kill lands before the next one on any machine; the
+    wait for the first has no time limit while the child prints (``tests/_progress.py``)."""
     import signal
-    import subprocess
     import sys
-    import time
+
+    from _progress import IDLE_S, Child
 
     out = str(tmp_path / "killed")
     child = "\n".join([
@@ -284,18 +285,16 @@ def test_tune_killed_with_sigkill_resumes_to_the_uninterrupted_result(tune_unint
         "save = tune.save_checkpoint",
         "def slow_save(*args):",
         "    save(*args)",
-        "    time.sleep(3.0)",
+        "    print('checkpoint saved', flush=True)",
+        f"    time.sleep({IDLE_S})",
         "tune.save_checkpoint = slow_save",  # the name the loop calls
-        "sys.exit(cli.main(['tune', sys.argv[1], '--out', sys.argv[2], '--quiet']))",
+        "sys.exit(cli.main(['tune', sys.argv[1], '--out', sys.argv[2]]))",  # not --quiet: a line per iteration
     ])
-    proc = subprocess.Popen([sys.executable, "-c", child, TINY_TUNE, out], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
     checkpoint = os.path.join(out, tune_checkpoint.CHECKPOINT)
-    deadline = time.monotonic() + 300
-    while not os.path.exists(checkpoint) and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.005)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait(timeout=60)
+    with Child([sys.executable, "-c", child, TINY_TUNE, out]) as proc:
+        assert proc.until(lambda: os.path.exists(checkpoint), "waiting for the first checkpoint"), proc.output()
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
     assert proc.returncode == -signal.SIGKILL and os.path.exists(checkpoint)
     assert not os.path.exists(os.path.join(out, "best_gains.json"))
     # the checkpoint was renamed into place whole (the kill may land while the folder's record is written)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import os
 import re
-import subprocess
 import sys
+
+from _progress import run_with_hang_guard
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -16,7 +17,8 @@ def test_the_documented_example_passes(tmp_path):
     assert len(blocks) == 1
     path = tmp_path / "test_eq8.py"
     path.write_text(blocks[0], encoding="utf-8")
-    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(path)],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}  # each test's dot as it comes: progress for the hang guard
+    done = run_with_hang_guard([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(path)],
+                               env=env, cwd=tmp_path)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     assert "3 passed" in done.stdout, done.stdout[-2000:]

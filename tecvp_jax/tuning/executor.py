@@ -205,7 +205,10 @@ def _actor_class():
 
 
 def _check_reachable(address: str, field: str = "--ray-address", timeout_s: float = 5.0) -> None:
-    """One line instead of Ray's long wait when nothing listens at ``address`` (HOST:PORT)."""
+    """One line instead of Ray's long wait when nothing listens at ``address`` (HOST:PORT).
+
+    ``timeout_s`` guards only an address that never answers: a listening head's kernel accepts the connection
+    however busy the head's machine is."""
     host, port = address.rsplit(":", 1)
     try:
         with socket.create_connection((host, int(port)), timeout=timeout_s):
