@@ -9,11 +9,11 @@ import glob
 import hashlib
 import json
 import os
-import subprocess
 import sys
 
 import numpy as np
 import pytest
+from _progress import run_with_hang_guard
 
 from tecvp_jax import cli
 from tecvp_jax.store import chunk_store, outputs
@@ -279,8 +279,7 @@ def test_a_swap_killed_at_any_point_is_finished_by_the_next_command(tmp_path, ca
     with outputs.atomic_folder(out) as tmp:
         open(os.path.join(tmp, "results.csv"), "w").write("old\n")
     old = tree(out)
-    done = subprocess.run([sys.executable, "-c", KILLED_SWAP, out, point], capture_output=True, text=True,
-                          timeout=600)  # guards a hang only: the child writes one small file
+    done = run_with_hang_guard([sys.executable, "-c", KILLED_SWAP, out, point])
     assert done.returncode == 9, done.stderr
     hidden = [n for n in os.listdir(tmp_path) if n.startswith(".tecvp-")]
     assert hidden  # what the kill left

@@ -72,6 +72,12 @@ def _sha256(path: str) -> str:
     return h.hexdigest()
 
 
+def _regular(path: str) -> bool:
+    """Whether ``path`` is a regular file, not a link (a FIFO or a device is never opened: reading it could block
+    or never end)."""
+    return os.path.isfile(path) and not os.path.islink(path)
+
+
 def _entries(folder: str) -> list[str]:
     """Every file, link and other non-folder entry under ``folder``, as sorted relative paths (links not
     followed)."""
@@ -193,7 +199,7 @@ def foreign_files(folder: str) -> list[str] | None:
         recorded = [d for d in doc.get("folders", []) if isinstance(d, str)] if isinstance(doc.get("folders"), list) \
             else []
         files = [e for e in entries if not _leftover_of(e, written) and (
-            e not in written or os.path.islink(os.path.join(folder, e))
+            e not in written or not _regular(os.path.join(folder, e))
             or _sha256(os.path.join(folder, e)) not in written[e])]
         return sorted(files + _unrecorded_folders(folder, written, recorded))
     listed = _legacy_listed(folder)
