@@ -146,7 +146,8 @@ def _build_parser():
     cp.add_argument("--perturbations", metavar="FILE.yaml", default=None,
                     help="re-simulate both gain sets under the same perturbation draws: a YAML with a "
                          "perturbations section (and optionally objective.aggregate), as in a config "
-                         "(default: the ideal robot)")
+                         "(default: the draws the file records, as a perturbed run's best_gains.json does; the "
+                         "ideal robot for a file without them)")
     _backend_option(cp, None, "the backend recorded in the file (mjx for files without one)")
     _executor_options(cp, "local")
     _robot_options(cp)
@@ -696,8 +697,19 @@ def cmd_report(args, argv) -> int:
     from tecvp_jax.tuning import html_reports
 
     folder = args.folder
-    if not os.path.isdir(folder) or os.path.islink(folder):
+    if os.path.islink(os.path.normpath(folder)):  # report.html is written into DIR: links are refused as outputs
+        raise InputError(f"DIR: {folder} is a symbolic link (to {os.readlink(os.path.normpath(folder))}); tecvp "
+                         "report writes into the folder and does not follow links: give the folder itself")
+    if not os.path.isdir(folder):
         raise InputError(f"DIR: {folder} is not a folder (give the --out folder of a finished run)")
+    for root, _, names in os.walk(folder):  # a FIFO or device is never opened (a FIFO blocks, /dev/zero never ends)
+        for name in names:
+            path = os.path.join(root, name)
+            if not os.path.islink(path) and not os.path.isfile(path):
+                try:
+                    html_reports.bounded(path)  # refuses it in one line naming what it is
+                except html_reports.ReportError as error:
+                    raise InputError(f"DIR: {error}: move it out of the run's folder") from None
     pages = []  # (kind, folder, file name)
     if identify_report.is_identify_folder(folder):
         pages.append(("identify", folder, identify_report.REPORT))

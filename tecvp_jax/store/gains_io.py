@@ -97,20 +97,40 @@ def gains_to_dict(gains) -> dict:
     return out
 
 
-def _parsed(data: bytes, path: str):
+def _reads_as(value) -> str:
+    """What a parsed document that is no mapping is, in words ("plain text", "a list", ...)."""
+    if value is None:
+        return "nothing (the file is empty or only comments)"
+    if isinstance(value, str):
+        return "plain text"
+    if isinstance(value, list):
+        return "a list"
+    return "true or false" if isinstance(value, bool) else f"a single {type(value).__name__} value"
+
+
+def _parsed(data: bytes, path: str) -> dict:
     """A gains file's bytes parsed: strict JSON (``_files.parse_json``) when they start with ``{`` or ``[``, else
-    strict YAML (``_fields.parse_yaml``: the YAML and ROS 2 forms ``tecvp export`` writes)."""
+    strict YAML (``_fields.parse_yaml``: the YAML and ROS 2 forms ``tecvp export`` writes); either must give a
+    mapping (a JSON object), which is refused in one line naming ``path`` and what the file reads as."""
     if data.lstrip()[:1] in (b"{", b"["):
-        return parse_json(data, path, GainsFileError, MAX_GAINS_DEPTH)
-    return parse_yaml(data, path, GainsFileError)
+        doc = parse_json(data, path, GainsFileError, MAX_GAINS_DEPTH)
+        if not isinstance(doc, dict):
+            raise GainsFileError(f"{path}: not a gains file: a JSON array, where a gains file is a JSON object "
+                                 f'{{"schema": "{SCHEMA}", ...}}')
+        return doc
+    doc = parse_yaml(data, path, GainsFileError)
+    if not isinstance(doc, dict):
+        raise GainsFileError(f"{path}: not valid JSON, nor the YAML of a gains file: it reads as {_reads_as(doc)}, "
+                             f'where a gains file is a JSON object {{"schema": "{SCHEMA}", ...}}')
+    return doc
 
 
 def read_document(path: str):
     """The parsed document of the gains file ``path`` (any schema): JSON or YAML (``_parsed``).
 
     Raises:
-      GainsFileError: one line naming ``path``: not a regular file, larger than ``MAX_GAINS_BYTES``, or not
-        strict JSON or YAML.
+      GainsFileError: one line naming ``path``: not a regular file, larger than ``MAX_GAINS_BYTES``, not
+        strict JSON or YAML, or not a mapping (a JSON object).
     """
     return _parsed(read_input_bytes(path, "gains file", GainsFileError, MAX_GAINS_BYTES), path)
 

@@ -2,8 +2,10 @@
 re-simulated on the file's scenarios, on its tuning slopes and its held-out slopes (or the slopes given),
 with their metrics and objectives side by side.
 
-The scenarios, slopes and objective come from the file (best_gains.json records them); a gains file without
-them is compared on one tripod period and the default objective.
+The scenarios, slopes, objective and perturbations come from the file (best_gains.json records them: a
+perturbed run's file holds its draws' spec, its samples, seed and each key's [low, high]); a gains file without
+them is compared on one tripod period of the ideal robot and the default objective. ``--perturbations FILE``
+replaces the file's perturbations (and its risk settings) with those of another file.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from tecvp_jax.store.gains_io import GainsFileError, load_gains, read_document
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
-from tecvp_jax.tuning import experiment, html_reports, scoring
+from tecvp_jax.tuning import experiment, html_reports, replay, scoring
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning.experiment import Experiment
@@ -77,6 +79,29 @@ def read_perturbations(path: str) -> dict:
                      and k in objective}}
 
 
+def _recorded_perturbations(block, path: str) -> dict:
+    """The config section of the ``perturbations`` block a perturbed run's gains file records.
+
+    Args:
+      block: the file's ``perturbations`` value: {samples, seed, ranges: {key: [low, high]}}
+        (``scoring.perturbation_summary``).
+      path: the gains file, for the message.
+
+    Returns:
+      The ``perturbations:`` section of a config with those draws (``replay``'s reading of a JSON output's block).
+
+    Raises:
+      CompareError: the block is not of that form (one line naming the file).
+    """
+    if not isinstance(block, dict):
+        raise CompareError(f"{path}: perturbations: must be a mapping {{samples, seed, ranges}}, got "
+                           f"{type(block).__name__}")
+    try:
+        return replay._json_block(block)
+    except replay.ReplayError as error:
+        raise CompareError(f"{path}: {str(error).removeprefix('--perturbations: ')}") from None
+
+
 class Setup(NamedTuple):
     """What a comparison re-simulates: the file's gains beside ``exp.reference_gains``, on ``exp``'s scenarios,
     slopes, objective and perturbations, on ``backend``."""
@@ -98,7 +123,8 @@ def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_si
       batch_size: rollouts per compiled batch; None: the file's, at most one slope group's rollouts.
       backend: ``mjx`` or ``mujoco``; None: the file's ``backend`` key, mjx for a file without one.
       perturbations: a YAML file whose perturbations section both gain sets are re-simulated under (the same draws
-        for both), with its ``objective.aggregate`` and ``min_success_rate``; or None.
+        for both), with its ``objective.aggregate`` and ``min_success_rate``; or None: the perturbations the gains
+        file records (a perturbed run's best_gains.json: the draws it was scored on), the ideal robot without.
       robot_path: a robot file (``--robot``), or None for the paper robot.
       any_robot: accept a gains file tuned for another robot.
 
@@ -138,6 +164,8 @@ def comparison_setup(path: str, reference: str = "table3", slopes=None, batch_si
         raw["perturbations"] = extra["perturbations"]
         raw["objective"] = {**{k: v for k, v in raw["objective"].items()
                                if k not in ("aggregate", "min_success_rate")}, **extra["risk"]}
+    elif doc.get("perturbations") is not None:  # a perturbed run's file: the draws it was scored on
+        raw["perturbations"] = _recorded_perturbations(doc["perturbations"], path)
     raw["scenarios"] = [{k: v for k, v in s.items() if v is not None and not (k == "periods" and s["name"] != "tripod")}
                         for s in raw["scenarios"]] if isinstance(raw["scenarios"], list) else raw["scenarios"]
     try:
@@ -207,7 +235,8 @@ def comparison(path: str, reference: str = "table3", slopes=None, batch_size: in
     return {"file": os.path.abspath(path), "reference": cfg.reference, "controller": controller, "backend": backend,
             "robot": exp.robot_value.record,
             "elements": elements, "results": results, "objective_spec": cfg.objective.as_spec(),
-            **({"perturbations": scoring.perturbation_summary(spec), "perturbations_file": os.path.abspath(perturbations)}
+            **({"perturbations": scoring.perturbation_summary(spec),  # the file that holds them: the gains file's own
+                "perturbations_file": os.path.abspath(perturbations if perturbations is not None else path)}
                if spec is not None else {})}
 
 

@@ -23,6 +23,7 @@ import csv
 import json
 import math
 import os
+import stat
 
 from bokeh.layouts import gridplot
 from bokeh.models import CDSView, ColumnDataSource, FactorRange, IndexFilter
@@ -30,6 +31,7 @@ from bokeh.palettes import Category10
 from bokeh.plotting import figure
 
 from tecvp_jax._errors import TecvpError
+from tecvp_jax._files import check_input_file
 from tecvp_jax.report import html as page_lib
 from tecvp_jax.tuning import replay
 from tecvp_jax.tuning.risk import wilson_interval
@@ -43,6 +45,10 @@ MAX_BYTES = 512 * 2 ** 20  # a results.csv or JSON document larger than this is 
 TABLE_ROWS = 100  # gain sets in a sweep's per-scenario table (by rank; the reference is always there)
 KINDS = ("sweep", "tune", "robustness", "comparison", "compare")
 _STATUS_ORDER = ("ok", "torque_saturated", "joint_limit", "fell", "nonfinite")
+# the columns a page reads from each CSV table (the rest are optional or found by name)
+RESULTS_COLUMNS = ("gain_set", "rank", "scenario", "variant", "slope_deg", "status", "gain_set_objective",
+                   "gain_set_status")
+POPULATION_COLUMNS = ("method", "iteration", "draws", "objective", "status")
 
 
 class ReportError(TecvpError, ValueError):
@@ -50,21 +56,34 @@ class ReportError(TecvpError, ValueError):
 
 
 def bounded(path: str, max_bytes: int = MAX_BYTES) -> str:
-    """``path``, once its size is checked against ``max_bytes``.
+    """``path``, once it is checked to be a regular file (a symbolic link to one is followed) of at most
+    ``max_bytes``.
 
     Args:
-      path: an existing file.
+      path: a file of a run's folder.
       max_bytes: the largest size allowed [bytes].
 
     Returns:
       ``path``.
 
     Raises:
-      ReportError: the file is larger than ``max_bytes``.
+      ReportError: one line naming ``path``: it cannot be stat'ed (a link to nothing, say), is not a regular
+        file (a FIFO, a device such as ``/dev/zero``, a folder: named, and the link's target where it is one),
+        or is larger than ``max_bytes``.
     """
-    size = os.path.getsize(path)
-    if size > max_bytes:
-        raise ReportError(f"{path}: {size} bytes, more than the {max_bytes} a report reads")
+    link = f"a symbolic link to {os.readlink(path)}, " if os.path.islink(path) else ""
+    try:
+        info = os.stat(path)
+    except OSError as problem:
+        raise ReportError(f"{path}: {link}cannot be read ({problem.strerror})") from None
+    if not stat.S_ISREG(info.st_mode):  # never opened: a FIFO blocks, /dev/zero never ends
+        try:
+            check_input_file(path, "regular file", ReportError, info.st_size)
+        except ReportError as problem:  # "PATH: a FIFO, not a regular file": _files names the kind
+            raise ReportError(f"{path}: {link}{str(problem).removeprefix(f'{path}: ')}; a report reads only regular "
+                              "files") from None
+    if info.st_size > max_bytes:
+        raise ReportError(f"{path}: {info.st_size} bytes, more than the {max_bytes} a report reads")
     return path
 
 
@@ -79,7 +98,7 @@ def read_json(path: str, max_bytes: int = MAX_BYTES) -> dict:
       The parsed object.
 
     Raises:
-      ReportError: larger than ``max_bytes``, not JSON, or not an object.
+      ReportError: not a regular file, larger than ``max_bytes`` (``bounded``), not JSON, or not an object.
     """
     try:
         with open(bounded(path, max_bytes), encoding="utf-8") as handle:
@@ -91,12 +110,53 @@ def read_json(path: str, max_bytes: int = MAX_BYTES) -> dict:
     return doc
 
 
-def _csv_rows(path: str) -> list[dict]:
-    try:
-        with open(bounded(path), newline="", encoding="utf-8") as handle:
-            return list(csv.DictReader(handle))
-    except (OSError, csv.Error, UnicodeDecodeError) as problem:
-        raise ReportError(f"{path}: not a CSV table ({problem})") from None
+def _csv_rows(path: str, required: tuple = (), integers: tuple = ()) -> list[dict]:
+    """The rows of a CSV table of a run, every row checked against its header.
+
+    Args:
+      path: the CSV file.
+      required: columns the header must name.
+      integers: columns whose every cell must be an integer.
+
+    Returns:
+      One dict per row, header name -> cell text.
+
+    Raises:
+      ReportError: one line naming ``path`` (and the line and column where one is at fault): not a regular file
+        or too large (``bounded``), not UTF-8 CSV, a required column missing, a row with fewer or more cells than
+        the header (a truncated or edited file), or a cell of ``integers`` that is no integer.
+    """
+    rows = []
+    with open(bounded(path), newline="", encoding="utf-8") as handle:
+        reader = csv.DictReader(handle)
+        try:
+            header = reader.fieldnames or []
+            missing = [c for c in required if c not in header]
+            if missing:
+                raise ReportError(f"{path}: line 1: the header has no column {missing[0]!r} (a {len(header)}-column "
+                                  "header; is this the file the run wrote?)")
+            for row in reader:
+                line = reader.line_num
+                if None in row:  # cells past the header's last column
+                    raise ReportError(f"{path}: line {line}: {len(header) + len(row[None])} cells, where the header "
+                                      f"(line 1) names {len(header)} columns")
+                short = [c for c in header if row[c] is None]
+                if short:  # the row ends before the header does: DictReader fills the rest with None
+                    raise ReportError(f"{path}: line {line}: the row ends at column {len(header) - len(short)} of "
+                                      f"{len(header)}: no cell for column {short[0]!r} (a truncated or edited file?)")
+                for c in integers:
+                    try:
+                        int(row[c])
+                    except ValueError:
+                        raise ReportError(f"{path}: line {line}, column {c!r}: must be an integer, got "
+                                          f"{row[c][:40]!r}") from None
+                rows.append(row)
+        except csv.Error as problem:
+            raise ReportError(f"{path}: line {reader.line_num}: not a CSV table ({problem})") from None
+        except UnicodeDecodeError as problem:
+            raise ReportError(f"{path}: not UTF-8 text (byte {problem.start} of a block after line "
+                              f"{reader.line_num}: a binary or truncated file?)") from None
+    return rows
 
 
 def _float(text) -> float:
@@ -119,7 +179,7 @@ def provenance_records(folder: str) -> list[dict]:
       ReportError: provenance.json is too large, not JSON or not an object.
     """
     path = os.path.join(folder, "provenance.json")
-    return read_json(path).get("records", []) if os.path.isfile(path) else []
+    return read_json(path).get("records", []) if os.path.lexists(path) else []
 
 
 def kinds_in(folder: str) -> list[str]:
@@ -132,7 +192,8 @@ def kinds_in(folder: str) -> list[str]:
       At most one of sweep, tune, comparison or robustness (report.html), in that order of precedence, then
       compare (compare.html) where compare --out wrote here; empty for none.
     """
-    has = lambda name: os.path.isfile(os.path.join(folder, name))  # noqa: E731
+    # any entry of the name: one that is no regular file is refused by name when it is read (``bounded``)
+    has = lambda name: os.path.lexists(os.path.join(folder, name))  # noqa: E731
     kinds = []
     if has("results.csv") and has("summary.json"):
         kinds.append("sweep")
@@ -316,9 +377,12 @@ def sweep_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
         no rows.
     """
     summary = read_json(os.path.join(folder, "summary.json"))
-    rows = _csv_rows(os.path.join(folder, "results.csv"))
+    rows = _csv_rows(os.path.join(folder, "results.csv"), RESULTS_COLUMNS, ("gain_set", "rank"))
     if not rows:
         raise ReportError(f"{folder}/results.csv: no rollout rows")
+    if isinstance(summary.get("rollouts"), int) and summary["rollouts"] != len(rows):
+        raise ReportError(f"{folder}/results.csv: {len(rows)} rollout rows, where summary.json counts "
+                          f"{summary['rollouts']} (a truncated or edited file?)")
     labels = [d["label"] for d in summary.get("dimensions", [])] or \
         [k for k in rows[0] if k[:1] == "K" and not k[1:].isdigit() and not k[-1].isdigit()]
     sets = sorted(_sweep_gain_sets(rows, labels).values(), key=lambda e: e["rank"])
@@ -423,7 +487,8 @@ def _histories(folder: str) -> dict[str, list[dict]]:
     out = {}
     for name in sorted(os.listdir(folder)):
         if name == "history.csv" or name.endswith("_history.csv"):
-            for row in _csv_rows(os.path.join(folder, name)):
+            for row in _csv_rows(os.path.join(folder, name), ("method", "iteration", "objective", "status"),
+                                 ("iteration",)):
                 out.setdefault(row["method"], []).append(row)
     return out
 
@@ -540,7 +605,7 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     sections.append(page_lib.Section("Convergence", note, (_convergence_layout(histories, candidates, resampled,
                                                                                chosen),)))
     population = os.path.join(folder, "population.csv")
-    if os.path.isfile(population) and (pop_rows := _csv_rows(population)):
+    if os.path.lexists(population) and (pop_rows := _csv_rows(population, POPULATION_COLUMNS, ("iteration", "draws"))):
         statuses = [s for s in _STATUS_ORDER if any(r["status"] == s for r in pop_rows)]
         sections.append(page_lib.Section(
             "Population", "<p>Every point each iteration asked for, on the draws its race let it reach (a point "
@@ -682,7 +747,8 @@ def robustness_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
       ReportError: robustness.json or provenance.json is too large or unreadable.
     """
     doc = read_json(os.path.join(folder, "robustness.json"))
-    label = os.path.basename(os.path.normpath(folder))
+    # the gains' label, as the run recorded it (never the folder's name: a run builds its page in a temporary folder)
+    label = str(doc.get("label") or os.path.splitext(os.path.basename(str(doc.get("gains_file", ""))))[0])
     statuses = [s for s in _STATUS_ORDER if s == "ok" or any(e["status"] == s for e in doc.get("failing_draws", []))]
     scen = [_label(r) for r in doc.get("per_scenario", [])]
     controls = page_lib.Section("Filters", page_lib.filter_controls(statuses, scen))

@@ -221,13 +221,19 @@ def run_resumable(exp: Experiment, sha: str, out: str, resume: bool = False, sho
       The summary (summary.json's document).
 
     Raises:
-      FolderError: saved chunks and no ``resume``, or a sweep into ``out`` still running.
+      FolderError: saved chunks and no ``resume``, a sweep into ``out`` still running, or ``OUT.partial`` is a
+        file (or another entry that is no folder), which is left as it is.
       chunk_store.ResumeError: ``resume`` with no saved chunks, or chunks of another sweep.
-      StorageError: the disk filled up (the chunks finished so far stay saved).
+      StorageError: the disk filled up, while the chunks ran or while the outputs were written (the chunks finished
+        so far stay saved; the message says how many and that ``--resume`` finishes).
       KeyboardInterrupt: the run was interrupted; its message says how many chunks are saved and how to finish.
     """
     partial = chunk_store.partial_folder(out)
     expected = manifest(exp, sha)
+    if os.path.lexists(partial) and not os.path.islink(partial) and not os.path.isdir(partial):
+        what = "a file" if os.path.isfile(partial) else "not a folder"
+        raise FolderError(f"{partial} is {what}, not tecvp's folder of saved chunks; move it away (a sweep into "
+                          f"{out} keeps its chunks there)")
     if resume:
         store = chunk_store.ChunkFolder.reopen(partial, expected)
     elif os.path.exists(partial):
@@ -250,8 +256,15 @@ def run_resumable(exp: Experiment, sha: str, out: str, resume: bool = False, sho
                 raise
             raise StorageError(f"{os_error_text(error)}; {store.finished()} of {expected['chunks']} chunks are saved "
                                f"in {partial}: free some space and run the same command with --resume") from None
-        with atomic_folder(out) as tmp:
-            summary = write_sweep(exp, sha, tmp, run, argv, executor)
+        try:
+            with atomic_folder(out) as tmp:
+                summary = write_sweep(exp, sha, tmp, run, argv, executor)
+        except OSError as error:  # every chunk is saved (evaluate_sweep returned): only the outputs are missing
+            if error.errno not in DISK_FULL:
+                raise
+            raise StorageError(f"{os_error_text(error)}; {out} is not written, but all {expected['chunks']} chunks "
+                               f"are saved in {partial}: free some space and run the same command with --resume to "
+                               "write the outputs (nothing is recomputed)") from None
     finally:
         store.close()
     store.discard()
