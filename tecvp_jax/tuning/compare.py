@@ -97,7 +97,7 @@ def _recorded_perturbations(block, path: str) -> dict:
         raise CompareError(f"{path}: perturbations: must be a mapping {{samples, seed, ranges}}, got "
                            f"{type(block).__name__}")
     try:
-        return replay._json_block(block)
+        return replay.config_section_of_block(block)
     except replay.ReplayError as error:
         raise CompareError(f"{path}: {str(error).removeprefix('--perturbations: ')}") from None
 

@@ -47,7 +47,7 @@ def _section_line(error: ValidationError) -> str:
     return "perturbations: " + line[len(top):] if line.startswith(top) else "perturbations." + line
 
 
-def _json_block(section: dict) -> dict:
+def config_section_of_block(section: dict) -> dict:
     """The config section of a JSON output's perturbations block {samples, seed, ranges: {key: [low, high]}}."""
     ranges = section.get("ranges")
     if not isinstance(ranges, dict):
@@ -95,7 +95,7 @@ def read_perturbations(path: str, robot=None) -> pert.PerturbationSpec:
     except config_lib.ConfigError as error:
         raise ReplayError(f"--perturbations: {path}: {error}") from None
     if isinstance(section, dict) and "ranges" in section:
-        section = _json_block(section)
+        section = config_section_of_block(section)
     try:
         spec = config_lib.Perturbations.model_validate(section)
         if robot is not None and spec.scale_with_robot:
