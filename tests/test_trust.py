@@ -239,8 +239,6 @@ def test_a_users_empty_folder_inside_a_tecvp_folder_is_never_removed(tmp_path, c
     assert outputs.foreign_files(str(out)) == ["deep/", "deep/er/", "mine/"]
     with pytest.raises(outputs.OutputError, match=r"holds deep/, deep/er/, mine/, which tecvp did not write"):
         outputs.check_folder(str(out), overwrite=True)
-    with pytest.raises(outputs.OutputError, match="nothing was deleted"):
-        outputs.clear_folder(str(out))
     assert (out / "mine").is_dir() and (out / "deep" / "er").is_dir()
 
 

@@ -46,7 +46,7 @@ from tecvp_jax.store.atomic import atomic_json, write_json
 from tecvp_jax.store.provenance import FOLDER_SCHEMA, PROVENANCE
 
 __all__ = ["FILES_RECORD", "MARKER", "OutputError", "atomic_folder", "check_file", "check_folder", "claim",
-           "clear_folder", "foreign_files", "is_ours", "output_file", "output_text", "recover_interrupted",
+           "foreign_files", "is_ours", "output_file", "output_text", "recover_interrupted",
            "written_unchanged"]
 
 MARKER = ".tecvp-outputs.json"
@@ -511,24 +511,6 @@ def output_json(path: str, doc, **dump_options) -> None:
     """``doc`` as indented JSON in the single output file ``path`` (``output_file``; ``atomic.write_json``)."""
     with output_file(path) as tmp:
         write_json(tmp, doc, **dump_options)
-
-
-def clear_folder(folder: str, flag: str = "--out") -> None:
-    """Delete ``folder``'s contents (the folder itself stays), after checking again that every file in it is ours.
-
-    Raises:
-      OutputError: ``folder`` holds files tecvp did not write or that changed (named; nothing is deleted).
-    """
-    foreign = foreign_files(folder)
-    if foreign:
-        raise OutputError(f"{flag}: {folder} holds {short_list(foreign, 4)}, which tecvp did not write (or which "
-                          "changed since); nothing was deleted")
-    for name in os.listdir(folder):
-        path = os.path.join(folder, name)
-        if os.path.isdir(path) and not os.path.islink(path):
-            shutil.rmtree(path)
-        else:
-            os.remove(path)
 
 
 def _lock_dir(path: str) -> int:

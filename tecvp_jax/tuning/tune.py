@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import csv
 import os
+import shutil
 import time
 from typing import Any, NamedTuple
 
@@ -54,6 +55,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from tecvp_jax._files import short_list
 from tecvp_jax.model import robot
 from tecvp_jax.report import plots
 from tecvp_jax.sim import perturbations as pert
@@ -653,11 +655,11 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
     t = cfg.tune
     space: gs.GainSpace = exp.space
     if not resume and os.path.isdir(out) and os.listdir(out):
-        if overwrite:
-            try:
-                outputs.clear_folder(out)
-            except outputs.OutputError as error:
-                raise ResumeError(str(error)) from None
+        if overwrite:  # the earlier outputs stay until the new ones replace the folder whole, at the end
+            foreign = outputs.foreign_files(out)
+            if foreign:
+                raise ResumeError(f"--out: {out} holds {short_list(foreign, 4)}, which tecvp did not write (or which "
+                                  "changed since); move them away or give another folder")
         elif any(os.path.exists(os.path.join(out, name)) for name in (CHECKPOINT, LEGACY_CHECKPOINT)):
             raise ResumeError(f"--out: {out} holds a tuning checkpoint; pass --resume to continue it, --overwrite "
                               "to start again, or choose another folder")
@@ -734,8 +736,12 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
                **{method: tuner_of[method].centre(phases[method].state) for method in order}}
     selection = select(exp, evaluate, phases, centres, note)
     wall = time.perf_counter() - wall_start
-    return _write_outputs(exp, sha, out, phases, order, theta0, selection, evaluate, wall,
-                          ev.compile_seconds() - compile_before, argv, tuning_s, note)
+    # the outputs and the checkpoint are published together, replacing the folder whole (an earlier run's outputs
+    # under --overwrite stay until then; a kill leaves them, and the next command finishes the swap)
+    with outputs.atomic_folder(out) as tmp:
+        shutil.copy2(os.path.join(out, CHECKPOINT), os.path.join(tmp, CHECKPOINT))
+        return _write_outputs(exp, sha, tmp, phases, order, theta0, selection, evaluate, wall,
+                              ev.compile_seconds() - compile_before, argv, tuning_s, note)
 
 
 # ------------------------------------------------------------------------------------------------ selection
