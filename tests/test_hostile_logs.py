@@ -95,7 +95,8 @@ def test_a_log_spanning_a_huge_time_is_refused_before_resampling(tmp_path, capsy
     """One time_s of 1e6 s in a 0.12 s log: resampled onto 1 ms it would be 1e9 rows (24 GB)."""
     path = _npz(tmp_path / "span.npz", _changed("time_s", 119, 1e6))
     rc, err = identify([path], tmp_path, capsys)
-    refused(rc, err, "span.npz: time_s spans 1e+06 s, 1000000001 rows at 1 ms; at most 10000000")
+    refused(rc, err, f"span.npz: time_s spans 1e+06 s, 1000000001 rows at 1 ms; at most {log_lib.MAX_ROWS} (2 GiB of "
+            "memory at 600 bytes a row)")
 
 
 def test_the_row_limit_holds_after_resampling(tmp_path, monkeypatch):
@@ -103,7 +104,7 @@ def test_the_row_limit_holds_after_resampling(tmp_path, monkeypatch):
     monkeypatch.setattr(log_lib, "MAX_ROWS", 1000)
     cols = _columns(200)
     cols["time_s"] = np.arange(200) * 0.01  # 2 s: 1991 rows at 1 ms
-    with pytest.raises(log_lib.LogError, match=r"time_s spans 1.99 s, 1991 rows at 1 ms; at most 1000$"):
+    with pytest.raises(log_lib.LogError, match=r"time_s spans 1.99 s, 1991 rows at 1 ms; at most 1000 \(2 GiB"):
         log_lib.from_columns("slow.npz", cols, META)
 
 
@@ -365,7 +366,7 @@ def test_npz_sizes_and_counts_are_checked_before_allocation(tmp_path, capsys):
     buffer = io.BytesIO()
     np.save(buffer, np.array(json.dumps(META)))
     huge = _zip(tmp_path / "claims.npz", {"metadata.npy": buffer.getvalue(), "time_s.npy": _npy_header((10**12,))})
-    refused(*identify([huge], tmp_path, capsys), "claims.npz: column time_s has 1000000000000 rows; at most 10000000")
+    refused(*identify([huge], tmp_path, capsys), f"claims.npz: column time_s has 1000000000000 rows; at most {log_lib.MAX_ROWS}")
     two_d = _zip(tmp_path / "two_d.npz", {"time_s.npy": _npy_header((3, 4))})
     refused(*identify([two_d], tmp_path, capsys), "two_d.npz: column time_s must be a 1-D array of numbers (float or "
                                                   "int, at most 64 bits), got 2-D float64")

@@ -206,7 +206,7 @@ class _Rows:
 
 
 def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None = None,
-             robot_value=None) -> log_lib.RobotLog:
+             robot_value=None, max_rows: int | None = None) -> log_lib.RobotLog:
     """The bag at ``path`` as a checked ``RobotLog`` (module docstring).
 
     Args:
@@ -215,6 +215,7 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
         ``DEFAULT_TOPICS``.
       control_dt_s: the grid's period [s], as ``log.from_columns``'s ``dt``.
       robot_value: as for ``log.from_columns``.
+      max_rows: as for ``log.from_columns``.
 
     Returns:
       The ``RobotLog``, its ``alignment`` the per-topic misalignment (periods, offsets and gaps [s]).
@@ -303,9 +304,10 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
             raise log_lib.LogError(f"{name}: the topics overlap for {max(end - start, 0):.4g} s only (their header "
                                    "stamps)")
         steps = int(np.floor((end - start) / dt + 1e-9)) + 1
-        if steps > log_lib.MAX_ROWS:
+        limit = log_lib.MAX_ROWS if max_rows is None else max_rows
+        if steps > limit:
             raise log_lib.LogError(f"{name}: the topics overlap for {end - start:.6g} s, {steps} rows at "
-                                   f"{dt * 1e3:g} ms; at most {log_lib.MAX_ROWS}")
+                                   f"{dt * 1e3:g} ms; {log_lib.rows_limit(limit)}")
         grid = start + dt * np.arange(steps)
         cols = {"time_s": grid - start}
         js, cmd, imu = series["joint_states"], series["command"], series["imu"]
@@ -336,7 +338,7 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
     meta = {"schema": log_lib.SCHEMA, "controller": "tecvp", "gains_file": None, "robot": None,
             "terrain": {"scenario": None}, "source": {"bag": path, "topics": mapping}, **metadata}
     alignment["common_span_s"] = [0.0, float(end - start)]
-    return log_lib.from_columns(path, cols, meta, dt, robot_value)._replace(alignment=alignment)
+    return log_lib.from_columns(path, cols, meta, dt, robot_value, max_rows, release=True)._replace(alignment=alignment)
 
 
 def _by_name(bag: str, role: str, names, values, wanted, field: str) -> np.ndarray:

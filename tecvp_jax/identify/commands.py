@@ -125,7 +125,8 @@ def cmd_record(args, argv) -> int:
     return 0
 
 
-def read_log(path: str, topics: dict | None = None, dt_s: float | None = None, robot_value=None):
+def read_log(path: str, topics: dict | None = None, dt_s: float | None = None, robot_value=None,
+             max_rows: int | None = None):
     """The log at ``path``: ``.npz``, ``.csv``, or a ROS 2 bag.
 
     Anything but a folder must be a regular file of at most ``log.MAX_BYTES`` (a device or FIFO is refused
@@ -136,6 +137,7 @@ def read_log(path: str, topics: dict | None = None, dt_s: float | None = None, r
       topics: the bag's topic mapping (``parse_topics``), or None.
       dt_s: the control period [s], as ``log.from_columns``'s ``dt``.
       robot_value: as for ``log.from_columns``.
+      max_rows: as for ``log.from_columns`` (the rows the logs read before it left).
 
     Returns:
       The checked ``RobotLog``.
@@ -150,12 +152,12 @@ def read_log(path: str, topics: dict | None = None, dt_s: float | None = None, r
         _files.check_input_file(path, "log", log_lib.LogError, log_lib.MAX_BYTES)
     lower = path.lower()
     if lower.endswith(".npz"):
-        return log_lib.read_npz(path, dt_s, robot_value)
+        return log_lib.read_npz(path, dt_s, robot_value, max_rows)
     if lower.endswith(".csv"):
-        return log_lib.read_csv(path, dt_s, robot_value)
+        return log_lib.read_csv(path, dt_s, robot_value, max_rows)
     if os.path.isdir(path) or lower.endswith((".mcap", ".db3")):
 
-        return bag.read_bag(path, topics, dt_s, robot_value)
+        return bag.read_bag(path, topics, dt_s, robot_value, max_rows)
     raise log_lib.LogError(f"{os.path.basename(path)}: unknown log format; give .npz, .csv or a ROS 2 bag (folder, .mcap, .db3)")
 
 
@@ -247,7 +249,10 @@ def cmd_identify(args, argv) -> int:
         raise CommandError(f"--stride-s: must be at least --window-s ({args.window_s:g} s): windows must not overlap")
     asked = keys.parse_params(args.params)
     topics = parse_topics(args.topics)
-    logs = [read_log(path, topics, resolve(robot_value).control_dt_s, robot_value) for path in args.logs]
+    logs = []  # all of them together within log.MAX_ROWS rows (the memory budget)
+    for path in args.logs:
+        logs.append(read_log(path, topics, resolve(robot_value).control_dt_s, robot_value,
+                             log_lib.MAX_ROWS - sum(log.steps for log in logs)))
     for log in logs:
         check_log_robot(log, robot_value, getattr(args, "any_robot", False), args.robot)
     for log in logs:

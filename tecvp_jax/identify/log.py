@@ -38,12 +38,12 @@ row. Every refusal is one ``LogError`` line naming the file.
 from __future__ import annotations
 
 import collections
-import itertools
 import json
 import math
 import os
 import re
 import struct
+import sys
 import zipfile
 import zlib
 from typing import NamedTuple
@@ -71,10 +71,17 @@ VEL_COLUMNS = ("vel_x_m_s", "vel_y_m_s", "vel_z_m_s")
 REQUIRED = ("time_s", *TORQUE_COLUMNS, *ANGLE_COLUMNS, *RATE_COLUMNS, WHEEL_COLUMN, *QUAT_COLUMNS, *GYRO_COLUMNS)
 OPTIONAL = (*POS_COLUMNS, *VEL_COLUMNS)
 COLUMNS = (*REQUIRED, *OPTIONAL)
-MAX_ROWS = 10_000_000  # rows as read, and on the control-period grid after resampling: 2.8 hours at 1 kHz
+MEMORY_BUDGET_BYTES = 2 << 30  # what the logs of one command hold in memory while they are read and after [bytes]
+# the most one row of a log costs while it is read: its 52 float64 columns as read (a CSV's) and on the grid, a
+# group of 13 of them allocated before the as-read ones are freed, and the reader's temporaries (measured:
+# tests/test_bounded_inputs.py reads a log of MAX_ROWS rows under a limit of its address space)
+ROW_BYTES = 600
+MAX_ROWS = MEMORY_BUDGET_BYTES // ROW_BYTES // 100_000 * 100_000  # rows as read, and on the control-period grid
+RESAMPLE_NOTICE_FACTOR = 2.0  # a resampling that changes the row count by more than this is said on stderr
 MAX_BYTES = 4 << 30  # a log file [bytes]
 MAX_METADATA_BYTES = 1 << 20  # the metadata JSON [bytes]
 MAX_LINE_BYTES = 1 << 16  # a CSV log's header and each of its rows [bytes]
+UTF8_BOM = b"\xef\xbb\xbf"  # skipped before a CSV log's first line (spreadsheet programs write it)
 MAX_NPZ_ENTRIES = 64  # an NPZ log's entries (its columns and the metadata: 53 at most)
 MAX_ZIP_DIRECTORY_BYTES = 1 << 20  # an NPZ log's zip central directory [bytes]
 MAX_TEXT = 4096  # a metadata string (a file name) [characters]
@@ -325,63 +332,176 @@ def column_bounds(robot_value=None) -> dict:
     return out
 
 
-def _table(name: str, columns: dict, names: list) -> np.ndarray:
-    """(N, len(names)) float64 of the columns ``names``: each 1-D numbers, all as long as ``time_s``, N checked
-    against ``MAX_ROWS`` before the table is allocated."""
-    arrays = []
-    for c in names:
-        try:
-            value = np.asarray(columns[c])
-        except (TypeError, ValueError, OverflowError):
-            value = np.asarray(None, dtype=object)
-        if value.dtype.kind not in "fiu" or value.ndim != 1:
-            raise LogError(f"{name}: column {c} must be a 1-D array of numbers, got {value.ndim}-D {value.dtype.name}")
-        if value.shape[0] != (arrays[0].shape[0] if arrays else value.shape[0]):
-            raise LogError(f"{name}: column {c} has {value.shape[0]} rows, time_s {arrays[0].shape[0]}")
-        arrays.append(value)
-    rows = arrays[0].shape[0]
-    if rows > MAX_ROWS:
-        raise LogError(f"{name}: {rows} rows; at most {MAX_ROWS}")
+def rows_limit(limit: int | None = None) -> str:
+    """The text of a refusal's row limit: ``limit`` and where it comes from (``MEMORY_BUDGET_BYTES``).
+
+    Args:
+      limit: the rows left to this log (``from_columns``' ``max_rows``); None: ``MAX_ROWS``.
+
+    Returns:
+      "at most N (...)", one line.
+    """
+    budget = f"{MEMORY_BUDGET_BYTES / 2**30:g} GiB of memory at {ROW_BYTES} bytes a row"
+    if limit is None or limit >= MAX_ROWS:
+        return f"at most {MAX_ROWS} ({budget})"
+    return (f"at most {limit}: the logs before it hold {MAX_ROWS - limit} of the {MAX_ROWS} rows that one command's "
+            f"logs hold together ({budget})")
+
+
+def _float64(value) -> np.ndarray:
+    """``value`` (a 1-D array of numbers) as float64 (no copy when it is one); a float128 beyond float64 becomes
+    inf, refused with its column."""
+    with np.errstate(all="ignore"):
+        return np.asarray(value, dtype=np.float64)
+
+
+_GROUPS = ((TORQUE_COLUMNS, "torques_nm"), (ANGLE_COLUMNS, "q_rad"), (RATE_COLUMNS, "qd_rad_s"),
+           ((WHEEL_COLUMN,), "wheel_rate_rad_s"), (QUAT_COLUMNS, "quat"), (GYRO_COLUMNS, "gyro_rad_s"),
+           (POS_COLUMNS, "pos_m"), (VEL_COLUMNS, "vel_m_s"))
+_GROUP_OF = {c: (field, names.index(c), len(names)) for names, field in _GROUPS for c in names}
+
+
+def _build(path: str, name: str, rows: int, present: list, take, metadata: dict, dt: float, robot_value,
+           max_rows: int | None) -> RobotLog:
+    """The checked ``RobotLog`` of a log of ``rows`` rows whose columns ``present`` (``COLUMNS`` order, checked
+    by ``check_names``) ``take`` gives one at a time.
+
+    Each column is read, checked and put on the grid before the next is read, so that at most the log on the
+    grid, the as-read time column and one as-read column are held (``ROW_BYTES`` a row). The refusals come in
+    this order whatever the column: non-finite values, values beyond their bound (``column_bounds``), time not
+    strictly increasing, a grid beyond the rows left, a quaternion that is not unit.
+
+    Args:
+      path: the log's path (the ``RobotLog``'s).
+      name: the file, for the message.
+      rows: N, every column's length.
+      present: the column names.
+      take: column name -> (N,) numbers (read when called).
+      metadata: the checked metadata.
+      dt: the control period [s].
+      robot_value: the ``Robot`` whose torque limits bound the torques.
+      max_rows: the rows left to this log (as read and on the grid); None: ``MAX_ROWS``.
+
+    Returns:
+      The ``RobotLog`` on the grid of ``dt``.
+
+    Raises:
+      LogError: one line naming what is wrong.
+    """
+    limit = MAX_ROWS if max_rows is None else max(int(max_rows), 0)
+    if rows > limit:
+        raise LogError(f"{name}: {rows} rows; {rows_limit(limit)}")
     if rows < 2:
         raise LogError(f"{name}: {rows} rows; a log needs at least 2")
-    table = np.empty((rows, len(names)))
-    with np.errstate(all="ignore"):  # a float128 beyond float64 becomes inf: refused below, with its column
-        for i, value in enumerate(arrays):
-            table[:, i] = value
-    return table
+    try:
+        return _assemble(path, name, rows, present, take, metadata, dt, robot_value, limit)
+    except MemoryError:  # a machine with less free memory than MEMORY_BUDGET_BYTES
+        raise LogError(f"{name}: out of memory holding {rows} rows ({rows * ROW_BYTES / 1e9:.3g} GB at most); free "
+                       "some memory or give fewer rows") from None
 
 
-def _check_values(name: str, table: np.ndarray, names: list, robot_value) -> None:
-    """Refuse a non-finite value or one beyond its column's bound (``column_bounds``), naming the column and
-    the first row."""
-    bad = ~np.isfinite(table)
-    if bad.any():
-        row, col = np.argwhere(bad)[0]
-        raise LogError(f"{name}: {int(bad.any(axis=1).sum())} rows with NaN or infinite values (first: row {row}, "
-                       f"column {names[col]})")
+def _assemble(path: str, name: str, rows: int, present: list, take, metadata: dict, dt: float, robot_value,
+              limit: int) -> RobotLog:
+    """``_build``'s work, the rows checked (its arguments; ``limit``: the rows left)."""
     bounds = column_bounds(robot_value)
-    first = None
-    for i, c in enumerate(names):
-        over = np.flatnonzero(np.abs(table[:, i]) > bounds[c][0])
-        if over.size and (first is None or over[0] < first[0]):
-            first = (int(over[0]), i)
-    if first is None:
-        return
-    row, i = first
-    value, column = table[row, i], names[i]
-    if column in ANGLE_COLUMNS and abs(value) <= 400:
-        raise LogError(f"{name}: {column} reaches {value:.4g} (row {row}): joint angles look like degrees; the log "
-                       f"takes radians (|q| <= {MAX_ANGLE_RAD:.4g})")
-    raise LogError(f"{name}: {column} is {value:.4g} at row {row}; {bounds[column][1]}")
+    bad_rows = None  # (N,) bool: rows with a non-finite value, once one is seen
+    first_bad = first_over = None  # (row, column index[, value]) of the first
+    problem = None  # what is wrong with time_s or the grid
+    t = grid = held = norm2 = None
+    blocks: dict = {}
+    on_grid = True
+    for i, column in enumerate(present):
+        values = _float64(take(column))
+        within = np.abs(values) <= bounds[column][0]  # False for NaN and infinities too
+        if not within.all():
+            finite = np.isfinite(values)
+            if not finite.all():
+                bad_rows = ~finite if bad_rows is None else np.logical_or(bad_rows, ~finite, out=bad_rows)
+                row = int(np.argmin(finite))
+                if first_bad is None or row < first_bad[0]:
+                    first_bad = (row, i)
+            else:
+                row = int(np.argmin(within))
+                if first_over is None or row < first_over[0]:
+                    first_over = (row, i, float(values[row]))
+            del finite
+        del within
+        if column in QUAT_COLUMNS:
+            with np.errstate(all="ignore"):  # a huge component: refused above, for its bound
+                norm2 = values * values if norm2 is None else np.add(norm2, values * values, out=norm2)
+        if i == 0:  # time_s, the first of COLUMNS: the grid
+            t = values
+            if first_bad is not None or first_over is not None:
+                problem = ""  # refused for its values below
+                continue
+            step = np.diff(t)
+            decreasing = step <= 0
+            if decreasing.any():
+                row = int(np.argmax(decreasing)) + 1
+                problem = f"{name}: time_s is not strictly increasing (row {row}: {t[row]:g} s after {t[row - 1]:g} s)"
+                continue
+            span = float(t[-1] - t[0])
+            grid_rows = int(math.floor(span / dt + 1e-9)) + 1
+            if grid_rows > limit:
+                problem = f"{name}: time_s spans {span:.6g} s, {grid_rows} rows at {dt * 1e3:g} ms; {rows_limit(limit)}"
+                continue
+            on_grid = bool(np.all(np.abs(step - dt) <= DT_TOLERANCE * dt))
+            del step, decreasing
+            grid = t if on_grid else t[0] + dt * np.arange(grid_rows)
+            continue
+        if problem is not None:
+            continue
+        field, j, width = _GROUP_OF[column]
+        if field not in blocks:
+            blocks[field] = np.empty((grid.size, width) if width > 1 else grid.size)
+        target = blocks[field] if width == 1 else blocks[field][:, j]
+        if on_grid:
+            target[...] = values
+        elif column in TORQUE_COLUMNS:
+            if held is None:
+                held = np.clip(np.searchsorted(t, grid + 1e-12, side="right") - 1, 0, rows - 1)
+            target[...] = values[held]
+        else:
+            target[...] = np.interp(grid, t, values)
+        del values, target
+    if first_bad is not None:
+        row, i = first_bad
+        raise LogError(f"{name}: {int(bad_rows.sum())} rows with NaN or infinite values (first: row {row}, "
+                       f"column {present[i]})")
+    if first_over is not None:
+        row, i, value = first_over
+        column = present[i]
+        if column in ANGLE_COLUMNS and abs(value) <= 400:
+            raise LogError(f"{name}: {column} reaches {value:.4g} (row {row}): joint angles look like degrees; the "
+                           f"log takes radians (|q| <= {MAX_ANGLE_RAD:.4g})")
+        raise LogError(f"{name}: {column} is {value:.4g} at row {row}; {bounds[column][1]}")
+    if problem:
+        raise LogError(problem)
+    off = np.abs(np.sqrt(norm2) - 1.0) > 1e-3
+    if off.any():
+        row = int(np.argmax(off))
+        raise LogError(f"{name}: quat_w..quat_z is not a unit quaternion (row {row}: norm {np.sqrt(norm2[row]):.6g})")
+    del norm2, off, held
+    quat = blocks["quat"]
+    for start in range(0, quat.shape[0], 1 << 16):  # normalised in slices: no (M, 4) temporary
+        part = quat[start:start + (1 << 16)]
+        part /= np.linalg.norm(part, axis=1, keepdims=True)
+    if not on_grid and (grid.size > RESAMPLE_NOTICE_FACTOR * rows or grid.size * RESAMPLE_NOTICE_FACTOR < rows):
+        print(f"tecvp: note: {name}: {rows} rows, one every {(t[-1] - t[0]) / (rows - 1) * 1e3:.4g} ms on average, "
+              f"resampled onto the {dt * 1e3:g} ms control period: {grid.size} rows", file=sys.stderr, flush=True)
+    return RobotLog(path=path, time_s=grid, metadata=metadata, **{field: blocks.get(field) for _, field in _GROUPS})
 
 
-def from_columns(path: str, columns: dict, metadata: dict, dt: float | None = None, robot_value=None) -> RobotLog:
+def from_columns(path: str, columns: dict, metadata: dict, dt: float | None = None, robot_value=None,
+                 max_rows: int | None = None, release: bool = False) -> RobotLog:
     """A checked ``RobotLog`` from column arrays (module docstring).
 
     Checked are the metadata's fields, every required column present, the torso's six all or none, finite values
     within their columns' bounds, time strictly increasing, angles in radians and unit quaternions. A log sampled at
-    another rate than ``dt`` is resampled onto it (``resample_columns``), the grid's row count checked against
-    ``MAX_ROWS`` first; the quaternions are normalised.
+    another rate than ``dt`` is resampled onto it (states linearly interpolated, commands held, as
+    ``resample_columns``), the grid's row count checked against the rows left first, and a one-line note on
+    stderr says so when the row count changes by more than ``RESAMPLE_NOTICE_FACTOR``; the quaternions are
+    normalised.
 
     Args:
       path: the log's path (its name in messages; "" for none).
@@ -389,6 +509,10 @@ def from_columns(path: str, columns: dict, metadata: dict, dt: float | None = No
       metadata: the log's metadata (``check_metadata``).
       dt: the control period [s]; None: the robot's (``tecvp identify --robot`` reads its robot's).
       robot_value: the ``Robot`` whose torque limits bound the torques; None: the paper's.
+      max_rows: the rows this log may have, as read and on the grid; None: ``MAX_ROWS`` (``tecvp identify``
+        gives each log what the logs before it left of ``MAX_ROWS``).
+      release: take each column out of ``columns`` once it is on the grid (the caller's dict ends empty), so
+        that its memory is freed while the log is built.
 
     Returns:
       The ``RobotLog`` on the grid of ``dt``.
@@ -401,35 +525,19 @@ def from_columns(path: str, columns: dict, metadata: dict, dt: float | None = No
     metadata = check_metadata(name, metadata)
     check_names(name, list(columns))
     names = [c for c in COLUMNS if c in columns]
-    table = _table(name, columns, names)
-    _check_values(name, table, names, robot_value)
-    t = table[:, 0]
-    step = np.diff(t)
-    if np.any(step <= 0):
-        row = int(np.argmax(step <= 0)) + 1
-        raise LogError(f"{name}: time_s is not strictly increasing (row {row}: {t[row]:g} s after {t[row - 1]:g} s)")
-    span = float(t[-1] - t[0])
-    grid_rows = int(math.floor(span / dt + 1e-9)) + 1
-    if grid_rows > MAX_ROWS:
-        raise LogError(f"{name}: time_s spans {span:.6g} s, {grid_rows} rows at {dt * 1e3:g} ms; at most {MAX_ROWS}")
-    col = {c: table[:, i] for i, c in enumerate(names)}
-    quat = np.column_stack([col[c] for c in QUAT_COLUMNS])
-    norm = np.linalg.norm(quat, axis=1)
-    if np.any(np.abs(norm - 1.0) > 1e-3):
-        row = int(np.argmax(np.abs(norm - 1.0) > 1e-3))
-        raise LogError(f"{name}: quat_w..quat_z is not a unit quaternion (row {row}: norm {norm[row]:.6g})")
-    if not (np.all(np.abs(step - dt) <= DT_TOLERANCE * dt)):
-        col = resample_columns(col, dt)
-        quat = np.column_stack([col[c] for c in QUAT_COLUMNS])
-    quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-    has_torso = POS_COLUMNS[0] in col
-    return RobotLog(
-        path=path, time_s=col["time_s"], torques_nm=np.column_stack([col[c] for c in TORQUE_COLUMNS]),
-        q_rad=np.column_stack([col[c] for c in ANGLE_COLUMNS]), qd_rad_s=np.column_stack([col[c] for c in RATE_COLUMNS]),
-        wheel_rate_rad_s=col[WHEEL_COLUMN].copy(), quat=quat, gyro_rad_s=np.column_stack([col[c] for c in GYRO_COLUMNS]),
-        pos_m=np.column_stack([col[c] for c in POS_COLUMNS]) if has_torso else None,
-        vel_m_s=np.column_stack([col[c] for c in VEL_COLUMNS]) if has_torso else None,
-        metadata=metadata)
+    rows = None
+    for c in names:
+        try:
+            value = np.asarray(columns[c])
+        except (TypeError, ValueError, OverflowError):
+            value = np.asarray(None, dtype=object)
+        if value.dtype.kind not in "fiu" or value.ndim != 1:
+            raise LogError(f"{name}: column {c} must be a 1-D array of numbers, got {value.ndim}-D {value.dtype.name}")
+        if rows is not None and value.shape[0] != rows:
+            raise LogError(f"{name}: column {c} has {value.shape[0]} rows, time_s {rows}")
+        rows = value.shape[0]
+    take = columns.pop if release else columns.__getitem__
+    return _build(path, name, rows, names, take, metadata, dt, robot_value, max_rows)
 
 
 def resample_columns(col: dict, dt: float) -> dict:
@@ -490,10 +598,10 @@ def _zip_directory(handle, size: int) -> tuple[int, int] | None:
     return entries, directory
 
 
-def _npy(name: str, key: str, member, declared: int) -> np.ndarray:
-    """The array of the NPZ entry ``key`` (``member``, an open zip entry of ``declared`` uncompressed bytes): its
-    header read and its shape and dtype checked before its data is read (1-D numbers for a column, a 0-d string
-    for the metadata; never Python objects)."""
+def _npy_header(name: str, key: str, member, declared: int) -> tuple[tuple, np.dtype]:
+    """(shape, dtype) of the NPZ entry ``key`` (``member``, an open zip entry of ``declared`` uncompressed bytes),
+    read from its header and checked before its data is read (1-D numbers for a column, a 0-d string for the
+    metadata; never Python objects; at most ``MAX_ROWS`` rows)."""
     what = "metadata" if key == "metadata" else f"column {key}"
     try:
         version = npy_format.read_magic(member)
@@ -505,7 +613,6 @@ def _npy(name: str, key: str, member, declared: int) -> np.ndarray:
         raise LogError(f"{name}: {what} holds Python objects; a log holds numbers (and the metadata, a string)")
     if any(d < 0 for d in shape) or dtype.itemsize == 0:
         raise LogError(f"{name}: {what} is not a readable numpy array")
-    count = math.prod(shape)
     if key == "metadata":
         if shape != () or dtype.kind not in "US":
             raise LogError(f"{name}: metadata must be one JSON string, got {len(shape)}-D {dtype.name}")
@@ -515,25 +622,78 @@ def _npy(name: str, key: str, member, declared: int) -> np.ndarray:
         if len(shape) != 1 or dtype.kind not in "fiu" or dtype.itemsize > 8:
             raise LogError(f"{name}: column {key} must be a 1-D array of numbers (float or int, at most 64 bits), "
                            f"got {len(shape)}-D {dtype.name}")
-        if count > MAX_ROWS:
-            raise LogError(f"{name}: column {key} has {count} rows; at most {MAX_ROWS}")
-    size = count * dtype.itemsize
-    if size > declared:
-        raise LogError(f"{name}: {what} is truncated ({declared} bytes hold {size} bytes of data)")
-    data = member.read(size)
-    if len(data) != size:
-        raise LogError(f"{name}: {what} is truncated ({len(data)} of {size} bytes of data)")
+        if shape[0] > MAX_ROWS:
+            raise LogError(f"{name}: column {key} has {shape[0]} rows; {rows_limit()}")
+    if math.prod(shape) * dtype.itemsize > declared:
+        raise LogError(f"{name}: {what} is truncated ({declared} bytes hold {math.prod(shape) * dtype.itemsize} "
+                       "bytes of data)")
+    return shape, dtype
+
+
+def _npy_data(name: str, key: str, member, shape: tuple, dtype: np.dtype) -> np.ndarray:
+    """The data of the NPZ entry ``key`` (``member``, past its header: ``_npy_header``), read in slices straight
+    into its array (no copy of the whole entry), to the entry's end (where ``zipfile`` checks its CRC)."""
+    what = "metadata" if key == "metadata" else f"column {key}"
+    array = np.empty(shape, dtype)
+    view = array.reshape(-1).view(np.uint8)
+    size, at = view.size, 0
+    while at < size:
+        data = member.read(min(size - at, 1 << 24))
+        if not data:
+            raise LogError(f"{name}: {what} is truncated ({at} of {size} bytes of data)")
+        view[at:at + len(data)] = np.frombuffer(data, np.uint8)
+        at += len(data)
     member.read(1)  # to the entry's end, where zipfile checks its CRC
-    array = np.frombuffer(data, dtype=dtype, count=count).reshape(shape)
     return array
 
 
-def _npz_entries(path: str, name: str) -> dict:
-    """Entry name (``.npy`` dropped) -> array of the NPZ archive ``path``, every size and count bounded first."""
+_BROKEN_ZIP = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError, ValueError, KeyError,
+               IndexError, NotImplementedError, RuntimeError, OverflowError, struct.error)
+
+
+def _npz_entries(path: str, name: str, archive: zipfile.ZipFile) -> dict:
+    """Entry name (``.npy`` dropped) -> (its ``ZipInfo``, shape, dtype) of the NPZ ``archive``, every entry's header
+    read and checked (``_npy_header``) and none of its data."""
+    infos = archive.infolist()
+    if len(infos) > MAX_NPZ_ENTRIES:
+        raise LogError(f"{name}: {len(infos)} entries; an NPZ log holds at most {MAX_NPZ_ENTRIES}")
+    keys = [info.filename[:-4] if info.filename.endswith(".npy") else info.filename for info in infos]
+    strange = [k for k, info in zip(keys, infos) if not info.filename.endswith(".npy")]
+    if strange:
+        raise LogError(f"{name}: entries that are not numpy arrays (.npy): {listed(strange)}")
+    if keys.count("metadata") > 1:
+        raise LogError(f"{name}: the metadata entry appears twice")
+    check = [k for k in keys if k != "metadata"]
+    if len(set(check)) != len(check) or any(k not in COLUMNS for k in check):
+        check_names(name, check)
+    entries = {}
+    for info, key in zip(infos, keys):
+        with archive.open(info) as member:
+            entries[key] = (info, *_npy_header(name, key, member, info.file_size))
+    return entries
+
+
+def read_npz(path: str, dt: float | None = None, robot_value=None, max_rows: int | None = None) -> RobotLog:
+    """The NPZ log at ``path`` (module docstring), checked.
+
+    Every entry's header is read first (its shape and dtype: the rows known before any data); then the columns
+    are read one at a time, each checked and put on the grid before the next (``from_columns``).
+
+    Args:
+      path: the file.
+      dt: as for ``from_columns``.
+      robot_value: as for ``from_columns``.
+      max_rows: as for ``from_columns``.
+
+    Returns:
+      The ``RobotLog``.
+
+    Raises:
+      LogError: the file, its archive, an entry or the log's content is refused (one line).
+    """
+    name = _where(path)
     size = _files.check_input_file(path, "log", LogError, MAX_BYTES)
     unreadable = f"{name}: not a readable NPZ archive (truncated or not a zip file)"
-    broken = (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError, ValueError, KeyError,
-              IndexError, NotImplementedError, RuntimeError, OverflowError, struct.error)
     try:
         with open(path, "rb") as handle:
             directory = _zip_directory(handle, size)
@@ -547,53 +707,33 @@ def _npz_entries(path: str, name: str) -> dict:
                        "metadata)")
     if directory_bytes > MAX_ZIP_DIRECTORY_BYTES:
         raise LogError(f"{name}: a zip directory of {directory_bytes} bytes; at most {MAX_ZIP_DIRECTORY_BYTES}")
-    arrays = {}
     try:
         with zipfile.ZipFile(path) as archive:
-            infos = archive.infolist()
-            if len(infos) > MAX_NPZ_ENTRIES:
-                raise LogError(f"{name}: {len(infos)} entries; an NPZ log holds at most {MAX_NPZ_ENTRIES}")
-            keys = [info.filename[:-4] if info.filename.endswith(".npy") else info.filename for info in infos]
-            strange = [k for k, info in zip(keys, infos) if not info.filename.endswith(".npy")]
-            if strange:
-                raise LogError(f"{name}: entries that are not numpy arrays (.npy): "
-                               f"{listed(strange)}")
-            if keys.count("metadata") > 1:
-                raise LogError(f"{name}: the metadata entry appears twice")
-            check = [k for k in keys if k != "metadata"]
-            if len(set(check)) != len(check) or any(k not in COLUMNS for k in check):
-                check_names(name, check)
-            for info, key in zip(infos, keys):
+            found = _npz_entries(path, name, archive)
+
+            def read(key):
+                info, shape, dtype = found[key]
                 with archive.open(info) as member:
-                    arrays[key] = _npy(name, key, member, info.file_size)
+                    _npy_header(name, key, member, info.file_size)
+                    return _npy_data(name, key, member, shape, dtype)
+
+            if "metadata" not in found:
+                raise LogError(f"{name}: no metadata entry (a JSON string with schema {SCHEMA!r})")
+            raw = read("metadata")[()]
+            meta = _metadata(name, bytes(raw) if isinstance(raw, bytes) else str(raw))
+            del found["metadata"]
+            check_names(name, list(found))
+            names = [c for c in COLUMNS if c in found]
+            rows = found[names[0]][1][0]
+            for c in names:
+                if found[c][1][0] != rows:
+                    raise LogError(f"{name}: column {c} has {found[c][1][0]} rows, time_s {rows}")
+            dt = robot.resolve(robot_value).control_dt_s if dt is None else float(dt)
+            return _build(path, name, rows, names, read, meta, dt, robot_value, max_rows)
     except LogError:
         raise
-    except broken:
+    except _BROKEN_ZIP:
         raise LogError(unreadable) from None
-    return arrays
-
-
-def read_npz(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
-    """The NPZ log at ``path`` (module docstring), checked.
-
-    Args:
-      path: the file.
-      dt: as for ``from_columns``.
-      robot_value: as for ``from_columns``.
-
-    Returns:
-      The ``RobotLog``.
-
-    Raises:
-      LogError: the file, its archive, an entry or the log's content is refused (one line).
-    """
-    name = _where(path)
-    arrays = _npz_entries(path, name)
-    if "metadata" not in arrays:
-        raise LogError(f"{name}: no metadata entry (a JSON string with schema {SCHEMA!r})")
-    raw = arrays.pop("metadata")[()]
-    meta = _metadata(name, bytes(raw) if isinstance(raw, bytes) else str(raw))
-    return from_columns(path, arrays, meta, dt, robot_value)
 
 
 def _text_line(name: str, raw: bytes, label: str) -> str:
@@ -607,36 +747,137 @@ def _text_line(name: str, raw: bytes, label: str) -> str:
         raise LogError(f"{name}: {label} is not UTF-8 text") from None
 
 
-def _csv_lines(name: str, handle, width: int):
-    """The data lines of an open CSV log (after its header) as text, each checked before it is parsed: at most
-    ``MAX_LINE_BYTES``, UTF-8, exactly ``width`` values, at most ``MAX_ROWS`` of them (comment and blank lines
-    skipped)."""
+def _csv_line_checked(name: str, raw: bytes, line_number: int, width: int) -> str | None:
+    """One data line of a CSV log (``raw``, its bytes with its line ending) as text, checked before it is parsed:
+    at most ``MAX_LINE_BYTES``, UTF-8, exactly ``width`` values; None for a comment or blank line."""
+    line = _text_line(name, raw, f"line {line_number}")
+    values = line.split("#", 1)[0]
+    if not values.strip():
+        return None
+    if values.count(",") + 1 != width:
+        raise LogError(f"{name}: line {line_number} has {values.count(',') + 1} values, the header {width} names")
+    return line
+
+
+CSV_BLOCK_BYTES = 1 << 20  # a CSV log is read this much at a time, its lines checked together
+NEWLINE = b"\n"
+
+
+def _csv_lines(name: str, handle, width: int, limit: int):
+    """The data lines of an open CSV log (after its header) as text, each checked before it is parsed
+    (``_csv_line_checked``), at most ``limit`` of them (comment and blank lines skipped).
+
+    The file is read in blocks of ``CSV_BLOCK_BYTES``; a block of plain lines (ASCII, no comment, each with
+    ``width`` values: what a logger writes) is checked at once, any other line by line."""
     rows = 0
-    line_number = 2
+    line_number = 2  # the lines before the block
+    carry = b""
     while True:
-        raw = handle.readline(MAX_LINE_BYTES + 1)
-        if not raw:
+        block = handle.read(CSV_BLOCK_BYTES)
+        data = carry + block
+        if not data:
             return
-        line_number += 1
-        line = _text_line(name, raw, f"line {line_number}")
-        values = line.split("#", 1)[0]
-        if not values.strip():
+        cut = data.rfind(b"\n") + 1 if block else len(data)  # the last block may end without a line ending
+        chunk, carry = data[:cut], data[cut:]
+        if len(carry) > MAX_LINE_BYTES:
+            at = line_number + chunk.count(NEWLINE) + 1
+            raise LogError(f"{name}: line {at} is longer than {MAX_LINE_BYTES} bytes")
+        if not chunk:
             continue
-        if values.count(",") + 1 != width:
-            raise LogError(f"{name}: line {line_number} has {values.count(',') + 1} values, the header {width} names")
-        rows += 1
-        if rows > MAX_ROWS:
-            raise LogError(f"{name}: more than {MAX_ROWS} rows")
-        yield line
+        codes = np.frombuffer(chunk, np.uint8)
+        ends = np.flatnonzero(codes == 10)
+        if ends.size == 0 or ends[-1] != codes.size - 1:
+            ends = np.append(ends, codes.size - 1)
+        commas = np.cumsum(codes == 44)[ends]
+        per_line = np.diff(commas, prepend=0)
+        lengths = np.diff(ends, prepend=-1)
+        if (per_line.min() == per_line.max() == width - 1 and lengths.max() <= MAX_LINE_BYTES
+                and codes.max() < 128 and not (codes == 35).any()):
+            lines = chunk.decode("ascii").split("\n")
+            lines = lines[:-1] if lines[-1] == "" else lines
+        else:  # line by line, for the messages
+            lines = []
+            raws = chunk.split(NEWLINE)
+            raws = [raw + NEWLINE for raw in raws[:-1]] + ([raws[-1]] if raws[-1] else [])
+            for k, raw in enumerate(raws):
+                line = _csv_line_checked(name, raw, line_number + k + 1, width)
+                if line is not None:
+                    lines.append(line)
+        line_number += ends.size
+        if rows + len(lines) > limit:
+            raise LogError(f"{name}: more than {limit} rows; {rows_limit(limit)}")
+        rows += len(lines)
+        yield from lines
 
 
-def read_csv(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
+def _line_count(handle) -> int:
+    """The line endings from ``handle``'s position to its end (read in 16 MiB blocks; the position is restored),
+    plus one: at least the lines left."""
+    at = handle.tell()
+    count = 1
+    while block := handle.read(1 << 24):
+        count += block.count(b"\n")
+    handle.seek(at)
+    return count
+
+
+CSV_BATCH_ROWS = 8192  # a CSV log's rows parsed at a time (``np.loadtxt``), straight into its columns
+
+
+def _csv_columns(name: str, handle, names: list, limit: int) -> dict:
+    """Column name -> (N,) float64 of the data lines of an open CSV log, parsed in batches straight into columns
+    allocated once (their length bounded first by the lines left in the file).
+
+    Raises:
+      LogError: a line refused (``_csv_lines``), no data rows, or a value that is not a number (its data row and
+        column).
+    """
+    capacity = max(min(_line_count(handle), limit), 1)
+    columns = {n: np.empty(capacity) for n in names}
+    rows = 0
+
+    def parse(batch):
+        try:
+            data = np.loadtxt(batch, delimiter=",", ndmin=2, dtype=np.float64)
+        except ValueError as problem:  # numpy's "could not convert string 'x' to float64 at row 8, column 2."
+            found = re.search(r"string (.*) to \w+ at row (\d+), column (\d+)", str(problem))
+            if found is None or not 1 <= int(found[3]) <= len(names):
+                raise LogError(f"{name}: a row is not {len(names)} numbers") from None
+            raise LogError(f"{name}: data row {rows + int(found[2]) + 1}, column {names[int(found[3]) - 1]}: "
+                           f"{printable(found[1], 40)} is not a number") from None
+        for i, n in enumerate(names):
+            columns[n][rows:rows + data.shape[0]] = data[:, i]
+        return data.shape[0]
+
+    batch = []
+    for line in _csv_lines(name, handle, len(names), limit):
+        if rows + len(batch) == capacity:
+            raise LogError(f"{name}: the file grew while it was read")
+        batch.append(line)
+        if len(batch) == CSV_BATCH_ROWS:
+            rows += parse(batch)
+            batch = []
+    if batch:
+        rows += parse(batch)
+    if rows == 0:
+        raise LogError(f"{name}: no data rows")
+    for column in columns.values():
+        column.resize(rows, refcheck=False)  # in place: the lines that were comments give their memory back
+    return columns
+
+
+def read_csv(path: str, dt: float | None = None, robot_value=None, max_rows: int | None = None) -> RobotLog:
     """The CSV log at ``path`` (module docstring), checked.
+
+    The first line is the metadata (a UTF-8 byte order mark before it, as spreadsheet programs write, is
+    skipped), the second the header. The rows are parsed in batches into the columns, which are then checked
+    and put on the grid one at a time (``from_columns``).
 
     Args:
       path: the file.
       dt: as for ``from_columns``.
       robot_value: as for ``from_columns``.
+      max_rows: as for ``from_columns``.
 
     Returns:
       The ``RobotLog``.
@@ -647,36 +888,27 @@ def read_csv(path: str, dt: float | None = None, robot_value=None) -> RobotLog:
     name = _where(path)
     _files.check_input_file(path, "log", LogError, MAX_BYTES)
     prefix = f"# {SCHEMA} "
+    limit = MAX_ROWS if max_rows is None else max(int(max_rows), 0)
     try:
         with open(path, "rb") as handle:
-            first = handle.readline(len(prefix) + MAX_METADATA_BYTES + 2)
+            first = handle.readline(len(UTF8_BOM) + len(prefix) + MAX_METADATA_BYTES + 2)
+            first = first[len(UTF8_BOM):] if first.startswith(UTF8_BOM) else first
             if not first.startswith(prefix.encode()):
                 raise LogError(f"{name}: the first line must be '{prefix}{{metadata JSON}}'")
             if not first.endswith(b"\n") and len(first) > len(prefix) + MAX_METADATA_BYTES:
                 raise LogError(f"{name}: metadata of more than {MAX_METADATA_BYTES} bytes")
-            meta = _metadata(name, first[len(prefix):])
+            meta = _metadata(name, first[len(prefix):].rstrip(b"\r\n"))  # JSON's line 1 is the file's
             header = _text_line(name, handle.readline(MAX_LINE_BYTES + 1), "the header (line 2)")
             if not header.strip():
                 raise LogError(f"{name}: no header (line 2: the column names, comma-separated)")
             names = [h.strip() for h in header.strip().split(",")]
             check_names(name, names)
-            lines = _csv_lines(name, handle, len(names))
-            first_row = next(lines, None)
-            if first_row is None:
-                raise LogError(f"{name}: no data rows")
-            try:
-                data = np.loadtxt(itertools.chain([first_row], lines), delimiter=",", ndmin=2, dtype=np.float64)
-            except LogError:
-                raise
-            except ValueError as problem:  # numpy's "could not convert string 'x' to float64 at row 8, column 2."
-                found = re.search(r"string (.*) to \w+ at row (\d+), column (\d+)", str(problem))
-                if found is None or not 1 <= int(found[3]) <= len(names):
-                    raise LogError(f"{name}: a row is not {len(names)} numbers") from None
-                raise LogError(f"{name}: data row {int(found[2]) + 1}, column {names[int(found[3]) - 1]}: "
-                               f"{printable(found[1], 40)} is not a number") from None
+            columns = _csv_columns(name, handle, names, limit)
+    except MemoryError:
+        raise LogError(f"{name}: out of memory reading its rows; free some memory or give fewer rows") from None
     except OSError as problem:
         raise LogError(f"{name}: cannot read CSV log ({problem.strerror})") from None
-    return from_columns(path, {n: data[:, i] for i, n in enumerate(names)}, meta, dt, robot_value)
+    return from_columns(path, columns, meta, dt, robot_value, max_rows, release=True)
 
 
 def write_npz(path: str, log: RobotLog) -> None:

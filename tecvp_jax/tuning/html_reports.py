@@ -19,6 +19,7 @@ Each builder returns the page's sections; ``write(folder)`` picks the kind from 
 
 from __future__ import annotations
 
+import array
 import csv
 import json
 import math
@@ -39,7 +40,15 @@ __all__ = ["KINDS", "MAX_BYTES", "ReportError", "bounded", "read_json", "provena
 
 REPORT = "report.html"
 COMPARE_JSON, COMPARE_HTML = "compare.json", "compare.html"  # tecvp compare --out
-MAX_BYTES = 512 * 2 ** 20  # a results.csv or JSON document larger than this is refused before it is read
+MAX_BYTES = 512 * 2 ** 20  # a JSON document or a tune's CSV larger than this is refused before it is read
+# A sweep's report: results.csv read row by row (only the columns it needs), its figures summed per gain set and
+# scenario as they come; what it holds is bounded by a budget, each figure's cost measured on the whole report
+# (its page included: tests/test_bounded_inputs.py), and a results.csv beyond it refused as soon as it is.
+MEMORY_BUDGET_BYTES = 4 << 30  # a sweep's report [bytes]: a sweep of 1,000,001 gain sets on one scenario fits
+GAIN_SET_BYTES = 2000  # one gain set: its figures, gains and point on the page
+CELL_BYTES = 1000  # one (gain set, scenario) pair: its figures and values on the page
+ROLLOUT_BYTES = 32  # one rollout: its contact force and effort, kept for their means
+MAX_RESULTS_BYTES = 16 << 30  # a sweep's results.csv (10,000,000 rollouts of 100 gains: about 14 GB)
 TABLE_ROWS = 100  # gain sets in a sweep's per-scenario table (by rank; the reference is always there)
 KINDS = ("sweep", "tune", "robustness", "comparison", "compare")
 _STATUS_ORDER = ("ok", "torque_saturated", "joint_limit", "fell", "nonfinite")
@@ -198,30 +207,112 @@ def _scenario_labels(scenarios: list[dict], slopes: list[float]) -> list[str]:
             for s in scenarios for slope in (slopes if s["name"] == "wheeled_slope" else [0.0])]
 
 
-def _sweep_gain_sets(rows: list[dict], labels: list[str]) -> dict:
-    """Per gain set: its rank, status, objective, success rate, gains and per-scenario figures. A nominal
-    sweep's results.csv (no gain_set_success_rate, scenario_* columns) gets them from its rollouts: the share
-    of ok rollouts, the mean objective."""
+# the columns of results.csv a report reads (with the gains' labels; the first eight it needs): every other
+# column is skipped unread
+RESULTS_COLUMNS = ("gain_set", "rank", "reference", "gain_set_status", "gain_set_objective", "gain_set_success_rate",
+                   "scenario", "variant", "slope_deg", "scenario_objective", "scenario_success_rate", "status",
+                   "objective", "active_wheel_min_fz_n", "torque_rms_nm")
+RESULTS_REQUIRED = ("gain_set", "rank", "gain_set_status", "gain_set_objective", "scenario", "variant", "slope_deg",
+                    "status")
+
+
+def _is_gain_label(name: str) -> bool:
+    """A results.csv column that is a searched gain's label (``Kds``, not an element ``K0`` nor ``Kd0``)."""
+    return name[:1] == "K" and not name[1:].isdigit() and not name[-1].isdigit()
+
+
+def _sweep_gain_sets(path: str, labels: list[str]) -> tuple[list[str], dict]:
+    """Per gain set of the sweep's results.csv at ``path``: its rank, status, objective, success rate, gains and
+    per-scenario figures, read row by row (only ``RESULTS_COLUMNS`` and the gains), summed per gain set and
+    scenario as they come. A nominal sweep's results.csv (no gain_set_success_rate, scenario_* columns) gets them
+    from its rollouts: the share of ok rollouts, the mean objective.
+
+    Memory: per gain set, (gain set, scenario) pair and rollout its figures (``GAIN_SET_BYTES``, ``CELL_BYTES``,
+    ``ROLLOUT_BYTES``: a rollout's contact force and effort, for their means), within ``MEMORY_BUDGET_BYTES``,
+    whatever the file's size.
+
+    Args:
+      path: results.csv.
+      labels: the searched gains' labels (summary.json's dimensions); empty: the header's gain labels.
+
+    Returns:
+      (the labels, gain set -> its entry).
+
+    Raises:
+      ReportError: the file is larger than ``MAX_RESULTS_BYTES``, not UTF-8 CSV, has no rows, or holds more than
+        ``MEMORY_BUDGET_BYTES`` of figures.
+    """
     sets: dict = {}
-    for r in rows:
-        g = int(r["gain_set"])
-        entry = sets.setdefault(g, {
-            "gain_set": g, "rank": int(r["rank"]), "reference": r.get("reference") in ("1", "true", "True"),
-            "status": r["gain_set_status"], "objective": _float(r["gain_set_objective"]),
-            "success": _float(r.get("gain_set_success_rate")), "gains": {k: _float(r[k]) for k in labels if k in r},
-            "scenarios": {}, "ok": 0, "rollouts": 0})
-        label = replay.scenario_label(r["scenario"], r["variant"] or None, _float(r["slope_deg"]))
-        s = entry["scenarios"].setdefault(label, {"ok": 0, "draws": 0, "objective": _float(r.get("scenario_objective")),
-                                                  "success": _float(r.get("scenario_success_rate")),
-                                                  "objectives": [], "contact": [], "effort": []})
-        ok = r["status"] == "ok"
-        s["draws"] += 1
-        s["ok"] += ok
-        entry["rollouts"] += 1
-        entry["ok"] += ok
-        s["objectives"].append(_float(r.get("objective")))
-        s["contact"].append(_float(r.get("active_wheel_min_fz_n")))
-        s["effort"].append(_float(r.get("torque_rms_nm")))
+    places: dict = {}  # (scenario, variant, slope_deg) as written -> its label
+    cells = rollouts = cost = 0  # (gain set, scenario) pairs, rollouts, the bytes they hold (the budget's)
+    try:
+        with open(bounded(path, MAX_RESULTS_BYTES), newline="", encoding="utf-8") as handle:
+            reader = csv.reader(handle)
+            header = next(reader, [])
+            index = {name: i for i, name in enumerate(header)}  # the last of a repeated name, as csv.DictReader
+            missing = [n for n in RESULTS_REQUIRED if n not in index]
+            if missing and header:
+                raise ReportError(f"{path}: no column {', '.join(missing)} (the columns a sweep writes: "
+                                  "docs/files.md)")
+            labels = labels or [k for k in dict.fromkeys(header) if _is_gain_label(k)]
+            picks = [(n, index[n]) for n in dict.fromkeys([*RESULTS_COLUMNS, *labels]) if n in index]
+
+            def integer(r, column):
+                try:
+                    return int(r[column])
+                except ValueError:
+                    raise ReportError(f"{path}: line {reader.line_num}: {column} must be an integer, got "
+                                      f"{r[column][:40]!r}") from None
+
+            for row in reader:
+                if not row:  # a blank line, skipped as csv.DictReader skips it
+                    continue
+                if len(row) < len(header):
+                    raise ReportError(f"{path}: line {reader.line_num} has {len(row)} of the header's {len(header)} "
+                                      "values (a file cut short?)")
+                r = {n: row[i] for n, i in picks}
+                g = integer(r, "gain_set")
+                entry = sets.get(g)
+                if entry is None:
+                    cost += GAIN_SET_BYTES
+                    entry = sets[g] = {
+                        "gain_set": g, "rank": integer(r, "rank"), "reference": r.get("reference") in ("1", "true", "True"),
+                        "status": r["gain_set_status"], "objective": _float(r["gain_set_objective"]),
+                        "success": _float(r.get("gain_set_success_rate")),
+                        "gains": {k: _float(r[k]) for k in labels if k in r}, "scenarios": {}, "ok": 0, "rollouts": 0}
+                place = (r["scenario"], r["variant"], r["slope_deg"])
+                label = places.get(place)
+                if label is None:
+                    label = places[place] = replay.scenario_label(r["scenario"], r["variant"] or None,
+                                                                  _float(r["slope_deg"]))
+                s = entry["scenarios"].get(label)
+                if s is None:
+                    cells += 1
+                    cost += CELL_BYTES
+                    s = entry["scenarios"][label] = {
+                        "ok": 0, "draws": 0, "objective": _float(r.get("scenario_objective")),
+                        "success": _float(r.get("scenario_success_rate")), "objectives": array.array("d"),
+                        "contact": array.array("d"), "effort": array.array("d")}
+                rollouts += 1
+                cost += ROLLOUT_BYTES
+                if cost > MEMORY_BUDGET_BYTES:
+                    raise ReportError(f"{path}: {len(sets)} gain sets, {cells} (gain set, scenario) pairs and "
+                                      f"{rollouts} rollouts by line {reader.line_num}: more than the "
+                                      f"{MEMORY_BUDGET_BYTES / 2**30:g} GiB a report holds ({GAIN_SET_BYTES} bytes a gain set, {CELL_BYTES} a pair, "
+                                      f"{ROLLOUT_BYTES} a rollout)")
+                ok = r["status"] == "ok"
+                s["draws"] += 1
+                s["ok"] += ok
+                entry["rollouts"] += 1
+                entry["ok"] += ok
+                if not math.isfinite(s["objective"]):  # a nominal sweep's: the mean of its rollouts'
+                    s["objectives"].append(_float(r.get("objective")))
+                s["contact"].append(_float(r.get("active_wheel_min_fz_n")))
+                s["effort"].append(_float(r.get("torque_rms_nm")))
+    except (OSError, csv.Error, UnicodeDecodeError) as problem:
+        raise ReportError(f"{path}: not a CSV table ({problem})") from None
+    if not sets:
+        raise ReportError(f"{path}: no rollout rows")
     for entry in sets.values():
         if not math.isfinite(entry["success"]):
             entry["success"] = entry["ok"] / entry["rollouts"]
@@ -230,7 +321,7 @@ def _sweep_gain_sets(rows: list[dict], labels: list[str]) -> dict:
                 s["success"] = s["ok"] / s["draws"]
             if not math.isfinite(s["objective"]):
                 s["objective"] = _mean_finite(s["objectives"])
-    return sets
+    return labels, sets
 
 
 def _mean_finite(values):
@@ -316,12 +407,9 @@ def sweep_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
         no rows.
     """
     summary = read_json(os.path.join(folder, "summary.json"))
-    rows = _csv_rows(os.path.join(folder, "results.csv"))
-    if not rows:
-        raise ReportError(f"{folder}/results.csv: no rollout rows")
-    labels = [d["label"] for d in summary.get("dimensions", [])] or \
-        [k for k in rows[0] if k[:1] == "K" and not k[1:].isdigit() and not k[-1].isdigit()]
-    sets = sorted(_sweep_gain_sets(rows, labels).values(), key=lambda e: e["rank"])
+    labels = [d["label"] for d in summary.get("dimensions", [])]
+    labels, sets = _sweep_gain_sets(os.path.join(folder, "results.csv"), labels)
+    sets = sorted(sets.values(), key=lambda e: e["rank"])
     scen_labels = _scenario_labels(summary["scenarios"], summary.get("slopes_deg", []))
     reference = (summary.get("reference") or {}).get("name")
     statuses = [s for s in _STATUS_ORDER if any(e["status"] == s for e in sets)]
