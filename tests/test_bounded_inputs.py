@@ -34,6 +34,7 @@ CONSTANTS = {**{c: 2.0 for c in log_lib.TORQUE_COLUMNS}, **{c: 0.4 for c in log_
                                  *log_lib.POS_COLUMNS, *log_lib.VEL_COLUMNS)},
              "quat_w": 1.0, "quat_x": 0.0, "quat_y": 0.0, "quat_z": 0.0, "pos_z_m": 0.55}
 CHUNK = 1 << 20  # rows written at a time
+FIXED_BYTES = 256 << 20  # what reading a log takes beyond its rows' bytes (in the budget's margin at the limit)
 
 
 def big_npz(path, rows: int, step_s: float = 1e-3) -> str:
@@ -115,9 +116,32 @@ def read_limited(path, import_peak) -> tuple[list[int], int, str]:
 # ------------------------------------------------------------------------------------------------ logs
 
 
-def test_the_limits_derive_from_the_memory_budget():
+def test_the_limits_derive_from_the_budgets_and_the_docs_say_what_the_code_enforces():
+    """docs/files.md's table (and docs/identify.md) give the numbers declared in the code."""
+    from tecvp_jax.identify import bag
+    from tecvp_jax.tuning import config, html_reports
+
     assert log_lib.MAX_ROWS * log_lib.ROW_BYTES <= log_lib.MEMORY_BUDGET_BYTES
-    assert log_lib.MAX_ROWS == 3_500_000  # docs/files.md and docs/identify.md say it
+    assert (config.MAX_ROLLOUTS + 1) * (html_reports.GAIN_SET_BYTES + html_reports.CELL_BYTES
+                                        + html_reports.ROLLOUT_BYTES) <= html_reports.MEMORY_BUDGET_BYTES
+    at_1khz = log_lib.MEMORY_BUDGET_BYTES // (sum(bag.MESSAGE_BYTES.values()) + log_lib.ROW_BYTES)
+    with open(os.path.join(ROOT, "docs", "files.md")) as handle:
+        table = handle.read()
+    with open(os.path.join(ROOT, "docs", "identify.md")) as handle:
+        identify = handle.read()
+    for text in (f"{log_lib.MAX_ROWS:,} rows ({log_lib.MAX_ROWS / 60_000:.0f} minutes at 1 kHz)",
+                 f"memory budget of {log_lib.MEMORY_BUDGET_BYTES >> 30} GiB at {log_lib.ROW_BYTES} bytes a row",
+                 f"more than {log_lib.RESAMPLE_NOTICE_FACTOR:g} x said",
+                 "{}, {}, {} and {} bytes a joint_states, command, imu and pose message".format(*bag.MESSAGE_BYTES.values()),
+                 f"about {at_1khz // 100_000 * 100_000:,} messages a topic at 1 kHz",
+                 f"results.csv {html_reports.MAX_RESULTS_BYTES >> 30} GiB",
+                 f"memory budget of {html_reports.MEMORY_BUDGET_BYTES >> 30} GiB at {html_reports.GAIN_SET_BYTES:,}, "
+                 f"{html_reports.CELL_BYTES:,} and {html_reports.ROLLOUT_BYTES} bytes each",
+                 f"{config.MAX_ROLLOUTS + 1:,} gain sets on one scenario fits",
+                 f"every JSON document {html_reports.MAX_BYTES >> 20} MiB"):
+        assert text in table, text
+    assert "`MAX_ROWS` ({})".format(f"{log_lib.MAX_ROWS:_}".replace("_", " ")) in identify
+    assert f"at most {log_lib.MAX_ROWS} ({log_lib.MEMORY_BUDGET_BYTES >> 30} GiB of memory" in identify
 
 
 def test_an_npz_log_at_the_row_limit_is_read_within_the_memory_budget(tmp_path, import_peak):
@@ -132,10 +156,12 @@ def test_an_npz_log_at_the_row_limit_is_read_within_the_memory_budget(tmp_path, 
 
 @pytest.mark.parametrize("rows", [log_lib.MAX_ROWS // 4, pytest.param(log_lib.MAX_ROWS, marks=pytest.mark.slow)])
 def test_a_csv_log_at_the_row_limit_is_resampled_within_the_memory_budget(tmp_path, import_peak, rows):
-    """Rows 0.998 ms apart: every column as read and on the grid (the CSV's worst case, which sets ROW_BYTES),
-    within ROW_BYTES a row; at a quarter of the limit (quick) and at the limit (slow: 3.5 million lines parsed)."""
+    """Rows 0.998 ms apart: every column as read and on the grid (the CSV's worst case, which sets ROW_BYTES).
+    At the limit (slow: 3.5 million lines parsed) within the budget; at a quarter of it (quick) within ROW_BYTES a
+    row and what the work takes whatever its size (glibc's arenas for the threads that work, the blocks read)."""
     path = big_csv(tmp_path / "limit.csv", rows, 0.998e-3)
-    done = _run(["-c", READER, str(path)], import_peak + rows * log_lib.ROW_BYTES)
+    fixed = 0 if rows == log_lib.MAX_ROWS else FIXED_BYTES
+    done = _run(["-c", READER, str(path)], import_peak + rows * log_lib.ROW_BYTES + fixed)
     assert done.returncode == 0, done.stderr[-3000:]
     steps, grid_rows, torso = (int(v) for v in done.stdout.split()[:3])
     assert steps == grid_rows == int((rows - 1) * 0.998) + 1 and torso == 1

@@ -449,8 +449,21 @@ def test_bags_are_bounded_before_they_are_read(tmp_path, capsys, monkeypatch, ba
     refused(*identify([path], tmp_path, capsys, "--topics", str(topics)), "topics.yaml: aliases are not allowed")
     topics.write_text("topics: {imu: /imu}\nmetadata: {terrain: flat}\n")
     refused(*identify([path], tmp_path, capsys, "--topics", str(topics)), "bag: metadata.terrain must be a mapping")
-    monkeypatch.setattr(log_lib, "MAX_ROWS", 150)  # the bag's metadata counts 200 messages a topic
-    refused(*identify([path], tmp_path, capsys), "bag: topic /joint_states (joint_states) has 200 messages; at most 150")
+    # the bag's metadata counts 200 messages a topic: 168,000 bytes while read, and 200 rows on the grid 120,000;
+    # the memory a log may hold is its rows' (identify gives each log what the logs before it left)
+    monkeypatch.setattr(log_lib, "MAX_ROWS", 250)  # 150,000 bytes
+    refused(*identify([path], tmp_path, capsys), "bag: 200 joint_states, 200 command, 200 imu messages its metadata "
+            "counts: 0.000168 GB while read; at most 0.00014 GiB of memory (440 a joint_states message, 248 a "
+            "command message, 152 a imu message)")
+    monkeypatch.setattr(log_lib, "MAX_ROWS", 416)  # 249,600 bytes
+    refused(*identify([path], tmp_path, capsys), "bag: 200 joint_states, 200 command, 200 imu messages with 200 rows "
+            "on the 1 ms grid: 0.000288 GB while read; at most 0.000232 GiB of memory (440 a joint_states message, "
+            "248 a command message, 152 a imu message, 600 a row)")
+    meta = (tmp_path / "bag" / "metadata.yaml").read_text()
+    (tmp_path / "bag" / "metadata.yaml").write_text(meta.replace("message_count: 200", "message_count: 1"))
+    monkeypatch.setattr(log_lib, "MAX_ROWS", 250)  # the metadata undercounts: caught as read
+    refused(*identify([path], tmp_path, capsys), "bag: topic /joint_commands (command): more than the 1 messages "
+            "its metadata counts, and no memory left for more after ")
 
 
 def test_a_bag_listing_a_fifo_or_device_as_storage_is_refused_unread(tmp_path, capsys, bag_log):

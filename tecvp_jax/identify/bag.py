@@ -20,10 +20,11 @@ receive time.
 
 The work is bounded before the bag is opened: its ``metadata.yaml`` (at most ``MAX_METADATA_YAML_BYTES``, no
 YAML aliases) and every storage file it lists must be regular files (``tecvp_jax._files``; devices and FIFOs
-are refused unopened) of at most ``log.MAX_BYTES``; at most ``MAX_FILES`` files and ``MAX_TOPICS`` topics; at
-most ``log.MAX_ROWS`` messages per topic (its count in the bag's metadata checked first), each of at most
-``MAX_MESSAGE_BYTES``; the topic mapping's roles are ``ROLES``, each once, its topics at most
-``MAX_TOPIC_NAME`` characters. A refusal is one ``log.LogError`` line.
+are refused unopened) of at most ``log.MAX_BYTES``; at most ``MAX_FILES`` files and ``MAX_TOPICS`` topics; the
+messages (``MESSAGE_BYTES`` each) and the log's rows on the grid (``log.ROW_BYTES`` each) within
+``log.MEMORY_BUDGET_BYTES`` (the messages counted from the bag's metadata first, then as read, then with the
+grid's rows), each message at most ``MAX_MESSAGE_BYTES``; the topic mapping's roles are ``ROLES``, each once,
+its topics at most ``MAX_TOPIC_NAME`` characters. A refusal is one ``log.LogError`` line.
 """
 
 from __future__ import annotations
@@ -48,6 +49,11 @@ MAX_TOPICS = 10_000  # connections (topics) of one bag
 MAX_MESSAGE_BYTES = 1 << 20  # one serialized message [bytes] (a JointState of 13 joints: about 600)
 MAX_TOPIC_NAME = 256  # a topic's name in the mapping [characters]
 WIDTHS = {"joint_states": 25, "command": 13, "imu": 7, "pose": 3}  # values kept per message (``_values``)
+# what one message of each role holds while the bag is read [bytes]: its values, stamp and receive time as read
+# and sorted by stamp (float64), and its place in that sort; the messages and the log's rows on the grid
+# (``log.ROW_BYTES`` each) share ``log.MEMORY_BUDGET_BYTES`` (a bag of the four topics at 1 kHz: 1,400,000
+# messages each)
+MESSAGE_BYTES = {role: 16 * (WIDTHS[role] + 2) + 8 for role in ROLES}
 
 
 def check_available() -> None:
@@ -174,29 +180,30 @@ def check_bag_files(path: str) -> str:
 
 
 class _Rows:
-    """A growing (n, width) float64 table of one topic's messages, at most ``log.MAX_ROWS`` rows."""
+    """A growing (n, width) float64 table of one topic's messages (their stamps and receive times beside)."""
 
     def __init__(self, width: int, expected: int):
-        self.values = np.empty((max(min(expected, log_lib.MAX_ROWS), 16), width))
+        self.values = np.empty((max(expected, 16), width))
         self.t = np.empty(self.values.shape[0])
         self.received = np.empty(self.values.shape[0])
         self.size = 0
 
-    def add(self, t: float, received: float, values: np.ndarray) -> bool:
+    def add(self, t: float, received: float, values: np.ndarray, room: int) -> bool:
         """Append one message.
 
         Args:
           t: its header stamp [s].
           received: the bag's receive time [s].
           values: (width,) its values.
+          room: the most rows the table may grow to.
 
         Returns:
-          False when the topic already holds ``log.MAX_ROWS`` messages (nothing appended), else True.
+          False when the table is full and may not grow (nothing appended), else True.
         """
-        if self.size == log_lib.MAX_ROWS:
-            return False
         if self.size == self.t.size:
-            grow = min(2 * self.size, log_lib.MAX_ROWS)
+            grow = min(2 * self.size, room)
+            if grow <= self.size:
+                return False
             self.values = np.concatenate([self.values, np.empty((grow - self.size, self.values.shape[1]))])
             self.t = np.concatenate([self.t, np.empty(grow - self.size)])
             self.received = np.concatenate([self.received, np.empty(grow - self.size)])
@@ -259,12 +266,15 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
             if present[topic].msgtype != TYPES[role]:
                 raise log_lib.LogError(f"{name}: topic {topic} ({role}) is {log_lib.printable(present[topic].msgtype)}, "
                                        f"not {TYPES[role]}")
-            count = int(getattr(present[topic], "msgcount", 0) or 0)
-            if count > log_lib.MAX_ROWS:
-                raise log_lib.LogError(f"{name}: topic {topic} ({role}) has {count} messages; at most "
-                                       f"{log_lib.MAX_ROWS}")
-        rows = {role: _Rows(WIDTHS[role], int(getattr(present[mapping[role]], "msgcount", 0) or 0))
-                for role in mapping}
+        counts = {role: int(getattr(present[mapping[role]], "msgcount", 0) or 0) for role in mapping}
+        budget = _budget(max_rows)
+        _check_cost(name, counts, 0, budget, "its metadata counts")
+        rows = {role: _Rows(WIDTHS[role], counts[role]) for role in mapping}
+
+        def room(role):  # the rows the role's table may grow to: the budget less the other tables
+            others = sum(t.t.size * MESSAGE_BYTES[r] for r, t in rows.items() if r != role)
+            return (budget - others) // MESSAGE_BYTES[role]
+
         by_topic = {mapping[r]: r for r in mapping}
         connections = [present[mapping[r]] for r in mapping]
         try:
@@ -279,9 +289,11 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
                 except Exception:  # rosbags' decoder raises what its parsing meets on a malformed message
                     raise log_lib.LogError(f"{name}: topic {connection.topic} ({role}): message "
                                            f"{rows[role].size + 1} is not a valid {connection.msgtype}") from None
-                if not rows[role].add(stamp, received_ns * 1e-9, _values(name, role, msg)):
-                    raise log_lib.LogError(f"{name}: topic {connection.topic} ({role}) has more than "
-                                           f"{log_lib.MAX_ROWS} messages")
+                if not rows[role].add(stamp, received_ns * 1e-9, _values(name, role, msg), room(role)):
+                    raise log_lib.LogError(
+                        f"{name}: topic {connection.topic} ({role}): more than the {counts[role]} messages its "
+                        f"metadata counts, and no memory left for more after {rows[role].size} (at most "
+                        f"{budget / 2**30:.3g} GiB of memory, {MESSAGE_BYTES[role]} bytes a {role} message)")
         except log_lib.LogError:
             raise
         except Exception as problem:  # the storage (sqlite3, MCAP) is damaged
@@ -293,7 +305,10 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
         if table.size < 2:
             raise log_lib.LogError(f"{name}: topic {mapping[role]} ({role}) has {table.size} messages; at least 2")
     with np.errstate(all="ignore"):  # huge or non-finite values: refused by from_columns, naming the column
-        series = {role: _series(name, role, table) for role, table in rows.items()}
+        counts = {role: table.size for role, table in rows.items()}
+        series = {}
+        for role in list(rows):  # each table freed once sorted
+            series[role] = _series(name, role, rows.pop(role))
         dt = log_lib.robot.resolve(robot_value).control_dt_s if control_dt_s is None else control_dt_s
         first = max(s["t"][0] for s in series.values())
         commands_t = series["command"]["t"]
@@ -308,6 +323,7 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
         if steps > limit:
             raise log_lib.LogError(f"{name}: the topics overlap for {end - start:.6g} s, {steps} rows at "
                                    f"{dt * 1e3:g} ms; {log_lib.rows_limit(limit)}")
+        _check_cost(name, counts, steps, budget, f"with {steps} rows on the {dt * 1e3:g} ms grid")
         grid = start + dt * np.arange(steps)
         cols = {"time_s": grid - start}
         js, cmd, imu = series["joint_states"], series["command"], series["imu"]
@@ -339,6 +355,24 @@ def read_bag(path: str, topics: dict | None = None, control_dt_s: float | None =
             "terrain": {"scenario": None}, "source": {"bag": path, "topics": mapping}, **metadata}
     alignment["common_span_s"] = [0.0, float(end - start)]
     return log_lib.from_columns(path, cols, meta, dt, robot_value, max_rows, release=True)._replace(alignment=alignment)
+
+
+def _budget(max_rows: int | None) -> int:
+    """The bytes a bag may hold while it is read: what ``max_rows`` rows of a log would (``log.ROW_BYTES``
+    each); None: ``log.MEMORY_BUDGET_BYTES``."""
+    return log_lib.MEMORY_BUDGET_BYTES if max_rows is None else max(max_rows, 0) * log_lib.ROW_BYTES
+
+
+def _check_cost(bag: str, counts: dict, steps: int, budget: int, when: str) -> None:
+    """Refuse a bag whose messages (``counts``: role -> messages) and rows on the grid (``steps``) hold more than
+    ``budget`` bytes (``MESSAGE_BYTES``, ``log.ROW_BYTES``); ``when`` says where the counts come from."""
+    cost = sum(n * MESSAGE_BYTES[role] for role, n in counts.items()) + steps * log_lib.ROW_BYTES
+    if cost > budget:
+        held = ", ".join(f"{n} {role}" for role, n in counts.items())
+        each = ", ".join(f"{MESSAGE_BYTES[role]} a {role} message" for role in counts)
+        raise log_lib.LogError(f"{bag}: {held} messages {when}: {cost / 1e9:.3g} GB while read; at most "
+                               f"{budget / 2**30:.3g} GiB of memory ({each}"
+                               f"{f', {log_lib.ROW_BYTES} a row' if steps else ''})")
 
 
 def _by_name(bag: str, role: str, names, values, wanted, field: str) -> np.ndarray:

@@ -15,7 +15,8 @@ start and the torques the controller commanded at it. Columns (SI units, the nam
   ``vel_x_m_s, vel_y_m_s, vel_z_m_s`` (its velocity in world axes [m/s]), from motion capture or a state
   estimator.
 
-The metadata (NPZ: the ``metadata`` entry, a JSON string; CSV: the first line, ``# tecvp-log/1 {JSON}``)
+The metadata (NPZ: the ``metadata`` entry, a JSON string; CSV: the first line, ``# tecvp-log/1 {JSON}``, after a
+UTF-8 byte order mark if a spreadsheet program wrote one)
 holds ``schema``, ``controller`` and ``gains_file`` (the gains in effect, a ``tecvp-gains/1`` file, and a copy
 of them as ``gains``), ``robot`` (a robot file, or null for the built-in robot) and ``terrain`` (the ground the
 run was on: ``{"scenario": NAME, "variant": ..., "slope_deg": ...}`` for the paper's scenarios' ramps, or
@@ -33,6 +34,14 @@ objects), a CSV's lines (at most ``MAX_LINE_BYTES`` each, exactly one value per 
 column (``MAX_TIME_S``, ``MAX_ANGLE_RAD``, ``MAX_RATE_RAD_S``, ``TORQUE_LIMIT_FACTOR`` x the robot's torque
 limit, ``MAX_QUAT_COMPONENT``, ``MAX_POSITION_M``, ``MAX_SPEED_M_S``): a refusal names the column and the first
 row. Every refusal is one ``LogError`` line naming the file.
+
+Memory is bounded by what is read, within one budget (``MEMORY_BUDGET_BYTES``, the logs of one command
+together): a log is read a column at a time (an NPZ entry, or a CSV's column parsed in batches), each column
+checked and put on the grid before the next, so that a row costs at most ``ROW_BYTES`` while it is read and
+``MAX_ROWS`` derives from the two; ``tecvp identify`` gives each log what the logs before it left
+(``from_columns``' ``max_rows``). A resampling that changes the row count by more than
+``RESAMPLE_NOTICE_FACTOR`` is said in one line on stderr (the rows before and after: the fit's work grows with
+them).
 """
 
 from __future__ import annotations
@@ -358,6 +367,7 @@ def _float64(value) -> np.ndarray:
 _GROUPS = ((TORQUE_COLUMNS, "torques_nm"), (ANGLE_COLUMNS, "q_rad"), (RATE_COLUMNS, "qd_rad_s"),
            ((WHEEL_COLUMN,), "wheel_rate_rad_s"), (QUAT_COLUMNS, "quat"), (GYRO_COLUMNS, "gyro_rad_s"),
            (POS_COLUMNS, "pos_m"), (VEL_COLUMNS, "vel_m_s"))
+_SLICE = 1 << 16  # grid rows resampled at a time
 _GROUP_OF = {c: (field, names.index(c), len(names)) for names, field in _GROUPS for c in names}
 
 
@@ -460,9 +470,11 @@ def _assemble(path: str, name: str, rows: int, present: list, take, metadata: di
         elif column in TORQUE_COLUMNS:
             if held is None:
                 held = np.clip(np.searchsorted(t, grid + 1e-12, side="right") - 1, 0, rows - 1)
-            target[...] = values[held]
+            for a in range(0, grid.size, _SLICE):  # in slices: no (M,) temporary
+                target[a:a + _SLICE] = values[held[a:a + _SLICE]]
         else:
-            target[...] = np.interp(grid, t, values)
+            for a in range(0, grid.size, _SLICE):
+                target[a:a + _SLICE] = np.interp(grid[a:a + _SLICE], t, values)
         del values, target
     if first_bad is not None:
         row, i = first_bad
@@ -483,8 +495,8 @@ def _assemble(path: str, name: str, rows: int, present: list, take, metadata: di
         raise LogError(f"{name}: quat_w..quat_z is not a unit quaternion (row {row}: norm {np.sqrt(norm2[row]):.6g})")
     del norm2, off, held
     quat = blocks["quat"]
-    for start in range(0, quat.shape[0], 1 << 16):  # normalised in slices: no (M, 4) temporary
-        part = quat[start:start + (1 << 16)]
+    for start in range(0, quat.shape[0], _SLICE):  # normalised in slices: no (M, 4) temporary
+        part = quat[start:start + _SLICE]
         part /= np.linalg.norm(part, axis=1, keepdims=True)
     if not on_grid and (grid.size > RESAMPLE_NOTICE_FACTOR * rows or grid.size * RESAMPLE_NOTICE_FACTOR < rows):
         print(f"tecvp: note: {name}: {rows} rows, one every {(t[-1] - t[0]) / (rows - 1) * 1e3:.4g} ms on average, "
