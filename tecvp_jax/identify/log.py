@@ -367,8 +367,8 @@ def _float64(value) -> np.ndarray:
 _GROUPS = ((TORQUE_COLUMNS, "torques_nm"), (ANGLE_COLUMNS, "q_rad"), (RATE_COLUMNS, "qd_rad_s"),
            ((WHEEL_COLUMN,), "wheel_rate_rad_s"), (QUAT_COLUMNS, "quat"), (GYRO_COLUMNS, "gyro_rad_s"),
            (POS_COLUMNS, "pos_m"), (VEL_COLUMNS, "vel_m_s"))
-_SLICE = 1 << 16  # grid rows resampled at a time
 _GROUP_OF = {c: (field, names.index(c), len(names)) for names, field in _GROUPS for c in names}
+_SLICE = 1 << 16  # grid rows resampled at a time
 
 
 def _build(path: str, name: str, rows: int, present: list, take, metadata: dict, dt: float, robot_value,
@@ -377,7 +377,8 @@ def _build(path: str, name: str, rows: int, present: list, take, metadata: dict,
     by ``check_names``) ``take`` gives one at a time.
 
     Each column is read, checked and put on the grid before the next is read, so that at most the log on the
-    grid, the as-read time column and one as-read column are held (``ROW_BYTES`` a row). The refusals come in
+    grid, the as-read time column and one as-read column are held (an NPZ's; a CSV's as-read columns, parsed
+    first, are freed one by one as they are put on the grid): ``ROW_BYTES`` a row at most. The refusals come in
     this order whatever the column: non-finite values, values beyond their bound (``column_bounds``), time not
     strictly increasing, a grid beyond the rows left, a quaternion that is not unit.
 
