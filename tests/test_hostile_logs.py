@@ -95,7 +95,8 @@ def test_a_log_spanning_a_huge_time_is_refused_before_resampling(tmp_path, capsy
     """One time_s of 1e6 s in a 0.12 s log: resampled onto 1 ms it would be 1e9 rows (24 GB)."""
     path = _npz(tmp_path / "span.npz", _changed("time_s", 119, 1e6))
     rc, err = identify([path], tmp_path, capsys)
-    refused(rc, err, "span.npz: time_s spans 1e+06 s, 1000000001 rows at 1 ms; at most 10000000")
+    refused(rc, err, f"span.npz: time_s spans 1e+06 s, 1000000001 rows at 1 ms; at most {log_lib.MAX_ROWS} (2 GiB of "
+            "memory at 600 bytes a row)")
 
 
 def test_the_row_limit_holds_after_resampling(tmp_path, monkeypatch):
@@ -103,7 +104,7 @@ def test_the_row_limit_holds_after_resampling(tmp_path, monkeypatch):
     monkeypatch.setattr(log_lib, "MAX_ROWS", 1000)
     cols = _columns(200)
     cols["time_s"] = np.arange(200) * 0.01  # 2 s: 1991 rows at 1 ms
-    with pytest.raises(log_lib.LogError, match=r"time_s spans 1.99 s, 1991 rows at 1 ms; at most 1000$"):
+    with pytest.raises(log_lib.LogError, match=r"time_s spans 1.99 s, 1991 rows at 1 ms; at most 1000 \(2 GiB"):
         log_lib.from_columns("slow.npz", cols, META)
 
 
@@ -365,7 +366,7 @@ def test_npz_sizes_and_counts_are_checked_before_allocation(tmp_path, capsys):
     buffer = io.BytesIO()
     np.save(buffer, np.array(json.dumps(META)))
     huge = _zip(tmp_path / "claims.npz", {"metadata.npy": buffer.getvalue(), "time_s.npy": _npy_header((10**12,))})
-    refused(*identify([huge], tmp_path, capsys), "claims.npz: column time_s has 1000000000000 rows; at most 10000000")
+    refused(*identify([huge], tmp_path, capsys), f"claims.npz: column time_s has 1000000000000 rows; at most {log_lib.MAX_ROWS}")
     two_d = _zip(tmp_path / "two_d.npz", {"time_s.npy": _npy_header((3, 4))})
     refused(*identify([two_d], tmp_path, capsys), "two_d.npz: column time_s must be a 1-D array of numbers (float or "
                                                   "int, at most 64 bits), got 2-D float64")
@@ -448,8 +449,21 @@ def test_bags_are_bounded_before_they_are_read(tmp_path, capsys, monkeypatch, ba
     refused(*identify([path], tmp_path, capsys, "--topics", str(topics)), "topics.yaml: aliases are not allowed")
     topics.write_text("topics: {imu: /imu}\nmetadata: {terrain: flat}\n")
     refused(*identify([path], tmp_path, capsys, "--topics", str(topics)), "bag: metadata.terrain must be a mapping")
-    monkeypatch.setattr(log_lib, "MAX_ROWS", 150)  # the bag's metadata counts 200 messages a topic
-    refused(*identify([path], tmp_path, capsys), "bag: topic /joint_states (joint_states) has 200 messages; at most 150")
+    # the bag's metadata counts 200 messages a topic: 168,000 bytes while read, and 200 rows on the grid 120,000;
+    # the memory a log may hold is its rows' (identify gives each log what the logs before it left)
+    monkeypatch.setattr(log_lib, "MAX_ROWS", 250)  # 150,000 bytes
+    refused(*identify([path], tmp_path, capsys), "bag: 200 joint_states, 200 command, 200 imu messages its metadata "
+            "counts: 0.000168 GB while read; at most 0.00014 GiB of memory (440 a joint_states message, 248 a "
+            "command message, 152 a imu message)")
+    monkeypatch.setattr(log_lib, "MAX_ROWS", 416)  # 249,600 bytes
+    refused(*identify([path], tmp_path, capsys), "bag: 200 joint_states, 200 command, 200 imu messages with 200 rows "
+            "on the 1 ms grid: 0.000288 GB while read; at most 0.000232 GiB of memory (440 a joint_states message, "
+            "248 a command message, 152 a imu message, 600 a row)")
+    meta = (tmp_path / "bag" / "metadata.yaml").read_text()
+    (tmp_path / "bag" / "metadata.yaml").write_text(meta.replace("message_count: 200", "message_count: 1"))
+    monkeypatch.setattr(log_lib, "MAX_ROWS", 250)  # the metadata undercounts: caught as read
+    refused(*identify([path], tmp_path, capsys), "bag: topic /joint_commands (command): more than the 1 messages "
+            "its metadata counts, and no memory left for more after ")
 
 
 def test_a_bag_listing_a_fifo_or_device_as_storage_is_refused_unread(tmp_path, capsys, bag_log):
