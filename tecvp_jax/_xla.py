@@ -8,6 +8,12 @@ deadlock at batch >= 128 (every thread idle in a futex). Disabling XLA:CPU's con
 scheduler prevented it in every run we tried (``docs/engineering.md``, "Facts the code relies on"). We add
 the flag to the user's ``XLA_FLAGS`` unless they already chose a value for it themselves.
 
+XLA:CPU compiles for the host's instruction set: on a host with AVX-512 the same program gives other last bits
+than on one with AVX2 (the committed tripod_grid sweep differs in its results.csv), so results would depend
+on the machine. On x86-64 we cap XLA's code at AVX2 (``ISA_FLAG``), which every host of ours has, so that a
+config and seed give the same bits on every one of them (``docs/engineering.md``, "Facts the code relies
+on"); the user's own ``--xla_cpu_max_isa`` wins.
+
 JAX's persistent compilation cache is on by default, in ``$XDG_CACHE_HOME/tecvp-jax/jax`` (else
 ``~/.cache/tecvp-jax/jax``), for programs that take over a second to compile: a second run of the same
 sweep skips XLA compilation (measured: 33.5 s cold, 8.0 s warm for the default sweep, the rest being
@@ -16,6 +22,7 @@ turns ours off.
 """
 
 import os
+import platform
 import sys
 import warnings
 
@@ -25,11 +32,26 @@ DEADLOCK_FLAG_NAME = "--xla_cpu_enable_concurrency_optimized_scheduler"
 DEADLOCK_FLAG = DEADLOCK_FLAG_NAME + "=false"
 
 
-def merged_xla_flags(user_flags: str) -> str:
-    """Return ``user_flags`` with the deadlock flag appended, unless the user already set it."""
-    if DEADLOCK_FLAG_NAME in user_flags:
-        return user_flags
-    return (user_flags + " " + DEADLOCK_FLAG).strip()
+ISA_FLAG_NAME = "--xla_cpu_max_isa"
+ISA_FLAG = ISA_FLAG_NAME + "=AVX2"  # x86-64 only: the same code, and bits, on AVX2 and AVX-512 hosts
+_X86 = ("x86_64", "amd64", "i386", "i686")
+
+
+def merged_xla_flags(user_flags: str, machine: str | None = None) -> str:
+    """Return ``user_flags`` with the deadlock flag and, on x86-64, the ISA cap appended, each unless the user
+    already set it.
+
+    Args:
+      user_flags: the ``XLA_FLAGS`` the process was started with.
+      machine: ``platform.machine()`` (default: this host's).
+    """
+    machine = (platform.machine() if machine is None else machine).lower()
+    flags = user_flags
+    if DEADLOCK_FLAG_NAME not in flags:
+        flags = (flags + " " + DEADLOCK_FLAG).strip()
+    if machine in _X86 and ISA_FLAG_NAME not in flags:
+        flags = (flags + " " + ISA_FLAG).strip()
+    return flags
 
 
 def cache_folder(environ, name: str) -> str:
@@ -61,8 +83,9 @@ def _backend_started() -> bool:
 def configure() -> None:
     """Set this process up for tecvp_jax's work; idempotent. Call it before the first JAX computation.
 
-    - ``XLA_FLAGS`` gains ``DEADLOCK_FLAG`` unless it names that flag already (``merged_xla_flags``). XLA reads
-      the variable when JAX creates its CPU backend, at the first computation, not at ``import jax``.
+    - ``XLA_FLAGS`` gains ``DEADLOCK_FLAG`` and, on x86-64, ``ISA_FLAG``, each unless it names that flag already
+      (``merged_xla_flags``). XLA reads the variable when JAX creates its CPU backend, at the first computation,
+      not at ``import jax``.
     - JAX's persistent compilation cache goes to our folder (``compilation_cache_env``) unless the user chose one
       or set ``TECVP_COMPILATION_CACHE=0``; where ``jax`` is already imported, through ``jax.config`` too.
     - The lines ``mujoco.mjx`` prints where Warp is absent are dropped (``_quiet.install``; effective if

@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import zipfile
 
 import numpy as np
 import pytest
+from _progress import run_with_hang_guard
 from numpy.lib import format as npy_format
 
 from tecvp_jax.identify import log as log_lib
@@ -28,7 +28,6 @@ from tecvp_jax.identify import log as log_lib
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 META = {"schema": "tecvp-log/1", "controller": "tecvp", "gains_file": "tuned", "robot": None,
         "terrain": {"scenario": None}, "source": {"note": "built by hand"}}
-HANG_S = 900  # a subprocess's guard against a hang, not a speed requirement
 CONSTANTS = {**{c: 2.0 for c in log_lib.TORQUE_COLUMNS}, **{c: 0.4 for c in log_lib.ANGLE_COLUMNS},
              **{c: 0.0 for c in (*log_lib.RATE_COLUMNS, log_lib.WHEEL_COLUMN, *log_lib.GYRO_COLUMNS,
                                  *log_lib.POS_COLUMNS, *log_lib.VEL_COLUMNS)},
@@ -84,14 +83,14 @@ print("peak", before, peak())
 """
 
 
-def _run(argv, budget: int | None = None) -> subprocess.CompletedProcess:
+def _run(argv, budget: int | None = None):
     """``python argv`` in the worktree, its address space limited to ``budget`` bytes (``ulimit -v`` in a shell
     that then runs it: no ``preexec_fn``, which forking this multithreaded process would run)."""
     env = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
     command = [sys.executable, *argv]
     if budget is not None:
         command = ["/bin/sh", "-c", f'ulimit -v {budget // 1024} && exec "$@"', "sh", *command]
-    return subprocess.run(command, capture_output=True, text=True, timeout=HANG_S, cwd=ROOT, env=env)
+    return run_with_hang_guard(command, cwd=ROOT, env=env)
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,6 @@
 import json
 import os
+import platform
 import sys
 
 import numpy as np
@@ -14,12 +15,14 @@ from tecvp_jax.store import gains_io, program_cache
 
 
 def test_xla_flag_is_added_once_and_user_flags_are_kept():
-    assert _xla.merged_xla_flags("") == _xla.DEADLOCK_FLAG
-    merged = _xla.merged_xla_flags("--xla_cpu_multi_thread_eigen=false")
+    assert _xla.merged_xla_flags("", "aarch64") == _xla.DEADLOCK_FLAG
+    assert _xla.merged_xla_flags("", "x86_64") == f"{_xla.DEADLOCK_FLAG} {_xla.ISA_FLAG}"
+    merged = _xla.merged_xla_flags("--xla_cpu_multi_thread_eigen=false", "x86_64")
     assert merged.startswith("--xla_cpu_multi_thread_eigen=false") and _xla.DEADLOCK_FLAG in merged
-    own = "--xla_cpu_enable_concurrency_optimized_scheduler=true"
-    assert _xla.merged_xla_flags(own) == own
+    own = "--xla_cpu_enable_concurrency_optimized_scheduler=true --xla_cpu_max_isa=AVX512"
+    assert _xla.merged_xla_flags(own, "x86_64") == own
     assert _xla.DEADLOCK_FLAG_NAME in os.environ["XLA_FLAGS"]
+    assert (_xla.ISA_FLAG_NAME in os.environ["XLA_FLAGS"]) == (platform.machine().lower() in ("x86_64", "amd64"))
 
 
 def test_gains_file_round_trip(tmp_path):

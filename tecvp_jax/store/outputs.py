@@ -562,41 +562,45 @@ def recover_interrupted(parent: str, flag: str = "--out") -> None:
       parent: the folder holding the output folder.
       flag: the option that named the output, for messages.
     """
-    try:
-        entries = sorted(os.listdir(parent))
-    except OSError:
+    if not os.path.isdir(parent):
         return
-    for entry in entries:
-        path = os.path.join(parent, entry)
-        if not entry.startswith((TMP_PREFIX, OLD_PREFIX)) or os.path.islink(path) or not os.path.isdir(path) \
-                or not _abandoned(path):
-            continue
-        if entry.startswith(TMP_PREFIX):
-            shutil.rmtree(path)
-            _say(f"{flag}: removed {path}, the unfinished outputs of an interrupted run")
-            continue
-        target, inner = _old_target(path), os.path.join(path, "folder")
-        if target is None:
-            if not os.listdir(path):  # killed before it recorded its target: nothing was moved into it
-                os.rmdir(path)
-            continue  # else not one of ours: never touched
-        destination = os.path.join(parent, target)
-        if os.path.isdir(inner) and not os.path.islink(inner) and not os.path.lexists(destination):
-            os.replace(inner, destination)
-            _say(f"{flag}: put {destination} back: an interrupted run had moved it aside to {path}")
-        elif os.path.isdir(inner) and not os.path.islink(inner):
-            if foreign_files(inner) != []:
-                _say(f"{flag}: {inner} holds the earlier outputs of {destination} that an interrupted run replaced, "
-                     "with files tecvp did not write; it is left there for you")
-                continue
-            shutil.rmtree(inner)
-            _say(f"{flag}: removed {inner}, the earlier outputs of {destination} that an interrupted run had "
-                 "already replaced")
-        if os.path.lexists(inner):
-            continue
-        os.remove(os.path.join(path, _OLD_TARGET))
-        if not os.listdir(path):
+    with _folder_lock(parent):  # atomic_folder creates and locks its folders under this lock: none is seen unlocked
+        for entry in sorted(os.listdir(parent)):
+            _recover_one(parent, entry, flag)
+
+
+def _recover_one(parent: str, entry: str, flag: str) -> None:
+    """``recover_interrupted`` for the entry ``entry`` of ``parent``."""
+    path = os.path.join(parent, entry)
+    if not entry.startswith((TMP_PREFIX, OLD_PREFIX)) or os.path.islink(path) or not os.path.isdir(path) \
+            or not _abandoned(path):
+        return
+    if entry.startswith(TMP_PREFIX):
+        shutil.rmtree(path)
+        _say(f"{flag}: removed {path}, the unfinished outputs of an interrupted run")
+        return
+    target, inner = _old_target(path), os.path.join(path, "folder")
+    if target is None:
+        if not os.listdir(path):  # killed before it recorded its target: nothing was moved into it
             os.rmdir(path)
+        return  # else not one of ours: never touched
+    destination = os.path.join(parent, target)
+    if os.path.isdir(inner) and not os.path.islink(inner) and not os.path.lexists(destination):
+        os.replace(inner, destination)
+        _say(f"{flag}: put {destination} back: an interrupted run had moved it aside to {path}")
+    elif os.path.isdir(inner) and not os.path.islink(inner):
+        if foreign_files(inner) != []:
+            _say(f"{flag}: {inner} holds the earlier outputs of {destination} that an interrupted run replaced, "
+                 "with files tecvp did not write; it is left there for you")
+            return
+        shutil.rmtree(inner)
+        _say(f"{flag}: removed {inner}, the earlier outputs of {destination} that an interrupted run had "
+             "already replaced")
+    if os.path.lexists(inner):
+        return
+    os.remove(os.path.join(path, _OLD_TARGET))
+    if not os.listdir(path):
+        os.rmdir(path)
 
 
 @contextlib.contextmanager
@@ -621,8 +625,9 @@ def atomic_folder(path, flag: str = "--out"):
     parent = os.path.dirname(os.path.abspath(path)) or "."
     os.makedirs(parent, exist_ok=True)
     recover_interrupted(parent, flag)
-    tmp = tempfile.mkdtemp(prefix=TMP_PREFIX, dir=parent)
-    locks = [_lock_dir(tmp)]
+    with _folder_lock(parent):  # made and locked at once: another command's recovery never sees it unlocked
+        tmp = tempfile.mkdtemp(prefix=TMP_PREFIX, dir=parent)
+        locks = [_lock_dir(tmp)]
     old = None
     try:
         umask = os.umask(0)
@@ -639,8 +644,9 @@ def atomic_folder(path, flag: str = "--out"):
                     raise OutputError(f"{flag}: {path} changed during the run (it holds "
                                       f"{short_list(foreign or os.listdir(path), 4)}, which tecvp did not write); "
                                       "nothing was replaced")
-                old = tempfile.mkdtemp(prefix=OLD_PREFIX, dir=parent)
-                locks.append(_lock_dir(old))
+                with _folder_lock(parent):
+                    old = tempfile.mkdtemp(prefix=OLD_PREFIX, dir=parent)
+                    locks.append(_lock_dir(old))
                 with open(os.path.join(old, _OLD_TARGET), "w", encoding="utf-8") as handle:
                     handle.write(os.path.basename(os.path.abspath(path)))
                 os.replace(path, os.path.join(old, "folder"))
