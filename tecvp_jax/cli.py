@@ -488,15 +488,12 @@ def cmd_simulate(args, argv) -> int:
         if args.video is not None:
             # a video named inside --out is written into the new folder, so that publishing it keeps the video
             inside = os.path.realpath(os.path.dirname(os.path.abspath(args.video))) == os.path.realpath(args.out)
-            model_used = None if spec is None else result.run_model
-            if inside:
-                metrics["video"] = video.record_video(scenario, result.trajectory,
-                                                      os.path.join(tmp, os.path.basename(args.video)),
-                                                      args.video_fps, mj_model=model_used)
-            else:  # a single file of its own, recorded as tecvp's (store/outputs.py)
-                with output_file(args.video, suffix=os.path.splitext(args.video)[1].lower()) as target:
-                    metrics["video"] = video.record_video(scenario, result.trajectory, target, args.video_fps,
-                                                          mj_model=model_used)
+            # outside it, a single file of its own, recorded as tecvp's (store/outputs.py)
+            place = (contextlib.nullcontext(os.path.join(tmp, os.path.basename(args.video))) if inside else
+                     output_file(args.video, suffix=os.path.splitext(args.video)[1].lower()))
+            with place as target:
+                metrics["video"] = video.record_video(scenario, result.trajectory, target, args.video_fps,
+                                                      mj_model=None if spec is None else result.run_model)
             metrics["video"]["file"] = os.path.abspath(args.video)
         simulation.write_simulation(tmp, result.trajectory, result.events, metrics, title, prov, inputs)
     print(json.dumps({k: metrics[k] for k in simulation.SUMMARY_KEYS}))

@@ -20,12 +20,14 @@ import os
 
 
 @contextlib.contextmanager
-def atomic_file(path, suffix: str = ""):
+def atomic_file(path, suffix: str = "", before_replace=None):
     """Write ``path`` whole or not at all: a temporary file beside it, flushed and renamed into place.
 
     Args:
       path: the file to write.
       suffix: the temporary name's ending, for writers that pick their format by the extension (".png").
+      before_replace: called with the temporary name once the file is flushed, before it is renamed (a record
+        of what is about to be published, ``store.outputs.output_file``), or None.
 
     Yields:
       The temporary file name (``<path>.tmp-<pid><suffix>``), for the block to create. When the block ends
@@ -37,6 +39,8 @@ def atomic_file(path, suffix: str = ""):
         yield tmp
         with open(tmp, "rb+") as handle:
             os.fsync(handle.fileno())
+        if before_replace is not None:
+            before_replace(tmp)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

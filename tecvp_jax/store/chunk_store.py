@@ -150,7 +150,7 @@ def _check_manifest(folder: str, manifest: dict) -> dict:
 
 def check_partial(folder: str) -> None:
     """Refuse a partial folder that is not a folder of tecvp's own: a symbolic link (tecvp would write its lock
-    and chunks wherever it points) or a file.
+    and chunks wherever it points), a file or another entry that is not a folder (left as it is).
 
     Raises:
       ResumeError: one line naming ``folder`` and what it is.
@@ -159,7 +159,8 @@ def check_partial(folder: str) -> None:
         raise ResumeError(f"--out: {folder} is a symbolic link (to {os.readlink(folder)}), not tecvp's folder of "
                           "saved chunks; nothing was written through it: remove the link or choose another --out")
     if os.path.lexists(folder) and not os.path.isdir(folder):
-        raise ResumeError(f"--out: {folder} is a file, not tecvp's folder of saved chunks; move it away or choose "
+        what = "a file" if os.path.isfile(folder) else "not a folder"
+        raise ResumeError(f"--out: {folder} is {what}, not tecvp's folder of saved chunks; move it away or choose "
                           "another --out")
 
 
@@ -189,6 +190,7 @@ class ChunkFolder:
 
     def __init__(self, folder: str, lock_fd, manifest: dict):
         self.folder, self._lock_fd, self.manifest = folder, lock_fd, manifest
+        self.run_sha256 = run_sha256(manifest)  # the chunk digests it gains later are not part of it
         self.chunks_dir = os.path.join(folder, "chunks")
 
     def close(self) -> None:
@@ -317,7 +319,7 @@ class ChunkFolder:
         except Exception:  # noqa: BLE001 - bytes we wrote and recorded, yet unreadable: recompute, never guess
             self._skip(name, "is unreadable")
             return None
-        if chunk_run != run_sha256(self.manifest):
+        if chunk_run != self.run_sha256:
             self._skip(name, "was computed by another run (its robot, config, inputs or code differ from this one's)")
             return None
         if not np.array_equal(saved_rows, rows) or any(np.shape(v) != np.shape(rows) for v in metrics.values()):
@@ -336,7 +338,7 @@ class ChunkFolder:
           env_steps: the env steps it ran.
         """
         arrays = {"rows": np.asarray(rows, np.int64), "env_steps": np.int64(env_steps),
-                  "run_sha256": np.array(run_sha256(self.manifest))}
+                  "run_sha256": np.array(self.run_sha256)}
         arrays.update({f"metric/{k}": np.asarray(v) for k, v in metrics.items()})
 
         buffer = io.BytesIO()

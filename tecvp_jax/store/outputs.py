@@ -42,7 +42,7 @@ import tempfile
 
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import parse_json, read_input_bytes, short_list
-from tecvp_jax.store.atomic import atomic_json, write_json
+from tecvp_jax.store.atomic import atomic_file, atomic_json, write_json
 from tecvp_jax.store.provenance import FOLDER_SCHEMA, PROVENANCE
 
 __all__ = ["FILES_RECORD", "MARKER", "OutputError", "atomic_folder", "check_file", "check_folder", "claim",
@@ -78,6 +78,11 @@ def _regular(path: str) -> bool:
     return os.path.isfile(path) and not os.path.islink(path)
 
 
+def _real_folder(path: str) -> bool:
+    """Whether ``path`` is a folder, not a link to one."""
+    return os.path.isdir(path) and not os.path.islink(path)
+
+
 def _entries(folder: str) -> list[str]:
     """Every file, link and other non-folder entry under ``folder``, as sorted relative paths (links not
     followed)."""
@@ -96,7 +101,7 @@ def _entries(folder: str) -> list[str]:
 def _record_of(folder: str, name: str, schema: str) -> dict | None:
     """The JSON document ``folder/name`` when it is a regular file (not a link) of ``schema``, else None."""
     path = os.path.join(folder, name)
-    if not os.path.isfile(path) or os.path.islink(path):
+    if not _regular(path):
         return None
     try:
         doc = parse_json(read_input_bytes(path, "tecvp record", OutputError, _MARKER_MAX_BYTES), path, OutputError)
@@ -121,6 +126,12 @@ def _marker_doc(folder: str) -> dict | None:
     return doc
 
 
+def _recorded_folders(doc: dict) -> list[str]:
+    """The sub-folders a marker records as tecvp's (``folders``; none when it has no such list)."""
+    folders = doc.get("folders")
+    return [d for d in folders if isinstance(d, str)] if isinstance(folders, list) else []
+
+
 def _accepted(doc: dict) -> dict:
     """``{relative path: {sha256, ...}}``: the digests a record accepts for each file, its ``files`` and the
     ``pending`` digest of a file whose replacement was under way (``output_file``)."""
@@ -128,12 +139,6 @@ def _accepted(doc: dict) -> dict:
     for name, digest in _digest_map(doc, "pending").items():
         accepted.setdefault(name, set()).add(digest)
     return accepted
-
-
-def _read_marker(folder: str) -> dict | None:
-    """``{relative path: {sha256, ...}}`` of ``folder``'s marker, or None if it has none (or an unreadable one)."""
-    doc = _marker_doc(folder)
-    return None if doc is None else _accepted(doc)
 
 
 def _legacy_listed(folder: str) -> set | None:
@@ -151,7 +156,7 @@ def _legacy_listed(folder: str) -> set | None:
             listed.update(_TUNE_WORKING_FILES)
     for name in os.listdir(folder):
         sub = os.path.join(folder, name)
-        if os.path.isdir(sub) and not os.path.islink(sub):
+        if _real_folder(sub):
             inner = _legacy_listed(sub)
             if inner is not None:
                 listed.update(os.path.join(name, n) for n in inner)
@@ -196,8 +201,7 @@ def foreign_files(folder: str) -> list[str] | None:
     doc = _marker_doc(folder)
     if doc is not None:
         written = _accepted(doc)
-        recorded = [d for d in doc.get("folders", []) if isinstance(d, str)] if isinstance(doc.get("folders"), list) \
-            else []
+        recorded = _recorded_folders(doc)
         files = [e for e in entries if not _leftover_of(e, written) and (
             e not in written or not _regular(os.path.join(folder, e))
             or _sha256(os.path.join(folder, e)) not in written[e])]
@@ -358,12 +362,11 @@ def claim(folder: str, names=None) -> None:
     if doc is not None:
         written = _digest_map(doc, "files")
         pending = _digest_map(doc, "pending")
-        folders = [d for d in doc.get("folders", []) if isinstance(d, str)] if isinstance(doc.get("folders"), list) \
-            else []
+        folders = _recorded_folders(doc)
     else:
         listed = _legacy_listed(folder) or set()
         written = {e: _sha256(os.path.join(folder, e)) for e in _entries(folder)
-                   if e in listed and not os.path.islink(os.path.join(folder, e))}
+                   if e in listed and _regular(os.path.join(folder, e))}
         pending, folders = {}, []
     if names is None:
         names = [e for e in _entries(folder) if e != MARKER]
@@ -373,7 +376,7 @@ def claim(folder: str, names=None) -> None:
         if _leftover_of(name, written):
             continue
         pending.pop(name, None)
-        if os.path.isfile(path) and not os.path.islink(path):
+        if _regular(path):
             written[name] = _sha256(path)
         else:
             written.pop(name, None)
@@ -420,7 +423,7 @@ def _remove_dead_temporaries(folder: str, names) -> None:
                 continue
             digits = "".join(itertools.takewhile(str.isdigit, entry[len(name) + len(".tmp-"):]))
             path = os.path.join(folder, entry)
-            if digits and not _pid_alive(int(digits)) and os.path.isfile(path) and not os.path.islink(path):
+            if digits and not _pid_alive(int(digits)) and _regular(path):
                 os.remove(path)
             break
 
@@ -460,7 +463,7 @@ def _update_single(folder: str, name: str, digest: str, final: bool) -> None:
 def written_unchanged(path: str) -> bool:
     """Whether ``path`` is a regular file that tecvp wrote and nobody changed since: the record of its folder
     (the marker, or ``FILES_RECORD``) lists it with its present sha256."""
-    if not os.path.isfile(path) or os.path.islink(path):
+    if not _regular(path):
         return False
     folder, name = os.path.split(os.path.abspath(path))
     for record, schema in ((MARKER, SCHEMA), (FILES_RECORD, FILES_SCHEMA)):
@@ -486,18 +489,15 @@ def output_file(path: str, suffix: str = ""):
     """
     folder, name = os.path.split(os.path.abspath(path))
     _remove_dead_temporaries(folder, [name])
-    tmp = f"{path}.tmp-{os.getpid()}{suffix}"
-    try:
+    digest = []
+
+    def record_pending(tmp):
+        digest.append(_sha256(tmp))
+        _update_single(folder, name, digest[0], final=False)
+
+    with atomic_file(path, suffix, before_replace=record_pending) as tmp:
         yield tmp
-        with open(tmp, "rb+") as handle:
-            os.fsync(handle.fileno())
-        digest = _sha256(tmp)
-        _update_single(folder, name, digest, final=False)
-        os.replace(tmp, path)
-        _update_single(folder, name, digest, final=True)
-    finally:
-        if os.path.lexists(tmp):
-            os.remove(tmp)
+    _update_single(folder, name, digest[0], final=True)
 
 
 def output_text(path: str, text: str) -> None:
@@ -543,7 +543,7 @@ def _say(text: str) -> None:
 def _old_target(old: str) -> str | None:
     """The name of the folder an ``OLD_PREFIX`` folder was moved aside from (its ``target`` file), or None."""
     path = os.path.join(old, _OLD_TARGET)
-    if not os.path.isfile(path) or os.path.islink(path):
+    if not _regular(path):
         return None
     name = read_input_bytes(path, "tecvp record", OutputError, 4096).decode("utf-8", "replace")
     return name if name and os.sep not in name and name not in (".", "..") else None
@@ -572,8 +572,7 @@ def recover_interrupted(parent: str, flag: str = "--out") -> None:
 def _recover_one(parent: str, entry: str, flag: str) -> None:
     """``recover_interrupted`` for the entry ``entry`` of ``parent``."""
     path = os.path.join(parent, entry)
-    if not entry.startswith((TMP_PREFIX, OLD_PREFIX)) or os.path.islink(path) or not os.path.isdir(path) \
-            or not _abandoned(path):
+    if not entry.startswith((TMP_PREFIX, OLD_PREFIX)) or not _real_folder(path) or not _abandoned(path):
         return
     if entry.startswith(TMP_PREFIX):
         shutil.rmtree(path)
@@ -585,10 +584,10 @@ def _recover_one(parent: str, entry: str, flag: str) -> None:
             os.rmdir(path)
         return  # else not one of ours: never touched
     destination = os.path.join(parent, target)
-    if os.path.isdir(inner) and not os.path.islink(inner) and not os.path.lexists(destination):
+    if _real_folder(inner) and not os.path.lexists(destination):
         os.replace(inner, destination)
         _say(f"{flag}: put {destination} back: an interrupted run had moved it aside to {path}")
-    elif os.path.isdir(inner) and not os.path.islink(inner):
+    elif _real_folder(inner):
         if foreign_files(inner) != []:
             _say(f"{flag}: {inner} holds the earlier outputs of {destination} that an interrupted run replaced, "
                  "with files tecvp did not write; it is left there for you")

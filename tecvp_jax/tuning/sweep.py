@@ -222,23 +222,20 @@ def run_resumable(exp: Experiment, sha: str, out: str, resume: bool = False, sho
       The summary (summary.json's document).
 
     Raises:
-      FolderError: saved chunks and no ``resume``, a sweep into ``out`` still running, or ``OUT.partial`` is a
-        file (or another entry that is no folder), which is left as it is.
-      chunk_store.ResumeError: ``resume`` with no saved chunks, or chunks of another sweep.
+      FolderError: saved chunks and no ``resume``, or a sweep into ``out`` still running.
+      chunk_store.ResumeError: ``resume`` with no saved chunks, or chunks of another sweep; ``OUT.partial`` is a
+        link, a file or another entry that is no folder (left as it is).
       StorageError: the disk filled up, while the chunks ran or while the outputs were written (the chunks finished
         so far stay saved; the message says how many and that ``--resume`` finishes).
       KeyboardInterrupt: the run was interrupted; its message says how many chunks are saved and how to finish.
     """
     partial = chunk_store.partial_folder(out)
     expected = manifest(exp, sha)
-    if os.path.lexists(partial) and not os.path.islink(partial) and not os.path.isdir(partial):
-        what = "a file" if os.path.isfile(partial) else "not a folder"
-        raise FolderError(f"{partial} is {what}, not tecvp's folder of saved chunks; move it away (a sweep into "
-                          f"{out} keeps its chunks there)")
+    chunk_store.check_partial(partial)  # a link, a file: refused with or without resume, left as it is
     if resume:
         store = chunk_store.ChunkFolder.reopen(partial, expected)
     elif os.path.exists(partial):
-        pid = chunk_store.running_pid(partial) if os.path.isdir(partial) else None
+        pid = chunk_store.running_pid(partial)  # a folder: check_partial refused anything else
         if pid is not None:
             raise FolderError(f"a sweep into {out} is still running (process {pid}); wait for it to end or choose "
                               "another --out")

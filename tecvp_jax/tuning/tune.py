@@ -55,7 +55,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from tecvp_jax._files import short_list
 from tecvp_jax.model import robot
 from tecvp_jax.report import plots
 from tecvp_jax.sim import perturbations as pert
@@ -656,10 +655,10 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
     space: gs.GainSpace = exp.space
     if not resume and os.path.isdir(out) and os.listdir(out):
         if overwrite:  # the earlier outputs stay until the new ones replace the folder whole, at the end
-            foreign = outputs.foreign_files(out)
-            if foreign:
-                raise ResumeError(f"--out: {out} holds {short_list(foreign, 4)}, which tecvp did not write (or which "
-                                  "changed since); move them away or give another folder")
+            try:
+                outputs.check_folder(out, overwrite=True, mode="tune")  # wholly tecvp's, or refused naming why
+            except outputs.OutputError as error:
+                raise ResumeError(str(error)) from None
         elif any(os.path.exists(os.path.join(out, name)) for name in (CHECKPOINT, LEGACY_CHECKPOINT)):
             raise ResumeError(f"--out: {out} holds a tuning checkpoint; pass --resume to continue it, --overwrite "
                               "to start again, or choose another folder")
@@ -702,8 +701,8 @@ def run_tune(exp: Experiment, sha: str, out: str, resume: bool = False, show_pro
         theta0 = np.array(phases[name].best.theta)
     if t.screen is not None:  # the Sobol screen first: the tuners start from its best point
         fresh = ScreenState(0, tuners.no_best(theta0), np.zeros(0))
-        phases[SCREEN] = (restored_phase(SCREEN, meta, arrays, fresh._replace(rows=np.zeros((t.screen.count + 1, 5))),
-                                          bounds)
+        shaped = fresh._replace(rows=np.zeros((t.screen.count + 1, 5)))  # the stored state's structure
+        phases[SCREEN] = (restored_phase(SCREEN, meta, arrays, shaped, bounds)
                           if SCREEN in saved else Phase(SCREEN, fresh, 0, (), False, empty_pool(space.ndim)))
         if not phases[SCREEN].finished:
             phases[SCREEN] = screen_phase(phases[SCREEN], exp, evaluate, theta0, pool_size)

@@ -227,12 +227,9 @@ def _check_values(name: str, phase: Phase, bounds) -> None:
     unknown = statuses[((statuses < 0) | (statuses >= len(STATUSES))) & (statuses != tuners.NO_STATUS)]
     if unknown.size:
         refuse("status", f"the status {int(unknown[0])} (statuses are 0-{len(STATUSES) - 1})")
-    pool_floats = {"pool.objective": phase.pool.objective, "pool.shortfall": phase.pool.shortfall}
     if phase.pool.shortfall is not None and not np.all(np.isfinite(np.asarray(phase.pool.shortfall, np.float64))):
         refuse("pool.shortfall", "a value that is not finite")
-    lengths = {len(np.asarray(v)) for v in (phase.pool.thetas, phase.pool.status, phase.pool.iteration,
-                                             *pool_floats.values()) if v is not None}
-    if len(lengths) > 1:
+    if len({len(np.asarray(field)) for field in phase.pool if field is not None}) > 1:
         refuse("pool", "fields of different lengths")
 
 
