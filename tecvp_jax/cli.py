@@ -317,6 +317,19 @@ def _robot_options(parser):
                         help="accept gains files tuned for another robot than the one simulated (default: refuse them)")
 
 
+SCENARIO_FIELDS = ("scenario", "controller", "variant", "slope_deg", "periods", "duration_s")  # make_scenario's
+
+
+def _option_error(error: Exception) -> str:
+    """A scenario's refusal ``field: why`` as the option's (``--slope-deg: why``); any other text as it is, in
+    one line (the error path cannot itself fail)."""
+    text = " ".join(str(error).split()) or type(error).__name__
+    field, sep, message = text.partition(":")
+    if sep and field in SCENARIO_FIELDS:
+        return f"--{field.replace('_', '-')}:{message}"
+    return text
+
+
 def _naming(path: str, error: Exception) -> str:
     """``error``'s line, led by ``path`` unless it already names it (the reader's refusals of the file itself do)."""
     text = str(error)
@@ -458,8 +471,13 @@ def cmd_simulate(args, argv) -> int:
                                            slope_deg=args.slope_deg, periods=args.periods, mj_model=model,
                                            duration_s=args.duration_s, robot=robot_value)
     except ValueError as error:  # "field: message" -> "--field: message"
-        field, message = str(error).split(":", 1)
-        raise InputError(f"--{field.replace('_', '-')}:{message}") from None
+        raise InputError(_option_error(error)) from None
+    from tecvp_jax.sim import plan_checks
+
+    refusal = plan_checks.scenario_check(args.scenario, robot_value, args.variant, args.slope_deg, args.periods,
+                                         scenario.setup.params).refusal
+    if refusal is not None:
+        raise InputError(f"{'--robot ' + args.robot if args.robot else 'the paper robot'}: {refusal}")
     steps = int(round(scenario.duration_s / robot.resolve(robot_value).control_dt_s))
     if steps % args.record_every:
         raise InputError(f"--record-every: {args.record_every} must divide the {steps} control steps")
@@ -778,10 +796,18 @@ def cmd_robot(args, argv) -> int:
     model = build.compile_model(robot)
     for line in checks.report_lines(report):
         print(line)
+    from tecvp_jax.model.robot import Robot
+    from tecvp_jax.sim import plan_checks
+
+    robot_value = Robot.from_file(robot)
+    walked = plan_checks.robot_plans(robot_value)
+    for line in plan_checks.report_lines(walked, robot_value):
+        print(line)
+    refusal = plan_checks.robot_refusal(walked)
+    if refusal is not None:
+        raise InputError(f"{args.robot_file}: {refusal}")
     print(f"compiled model (MjSpec): {model.nbody - 1} bodies, {model.njnt} joints, {model.nu} actuators, "
           f"{model.nsensor} touch sensors, total mass {float(np.sum(model.body_mass)):.3f} kg")
-    from tecvp_jax.model.robot import Robot
-
     routh = stability.tuned_margins_on(Robot.from_file(robot), report["total_mass_kg"])
     print(f"Routh margin of the tuned stance gains carried over to it (control/gains.py scaled_gains) at "
           f"{report['total_mass_kg']:.3f} kg (above 1: stable): tripod {float(routh['routh_margin_tripod']):.2f}, "

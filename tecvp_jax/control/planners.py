@@ -17,6 +17,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from tecvp_jax.control import postures
 from tecvp_jax.control.controllers import STANCE, SWING, WHEEL, Reference
 from tecvp_jax.model import kinematics
 from tecvp_jax.model import terrain as terrain_lib
@@ -250,14 +251,9 @@ def wheeled_joints(com_height, robot: Robot | None = None):
     return np.stack([hip, knee], -1)
 
 
-# End legs (MF, MR) lifted clear in wheeled motion: the foot [x outward, z] in H [m], for the paper's robot (times
-# Robot.size_scale for another).
-RETRACTED_FOOT_H = np.array([0.10, -0.20])
-
-
 def retracted_joints(robot: Robot | None = None):
-    """Joint angles of the end legs lifted clear in wheeled motion: every foot at ``RETRACTED_FOOT_H`` x
-    ``Robot.size_scale`` in H (x outward).
+    """Joint angles of the end legs lifted clear in wheeled motion (``postures.retracted_joints``: the robot
+    file's ``posture.retracted_foot_in_h_m`` or the pose derived from the leg).
 
     Args:
       robot: the robot (default: the paper's).
@@ -266,12 +262,9 @@ def retracted_joints(robot: Robot | None = None):
       (6, 2) [hip, knee] [rad], for every leg (the plans use the end legs' rows).
 
     Raises:
-      ValueError: the point is out of the legs' reach (``kinematics.leg_inverse_kinematics``).
+      postures.PoseError: no such pose fits the robot (one line naming the robot-file key).
     """
-    robot = resolve(robot)
-    foot = RETRACTED_FOOT_H * robot.size_scale
-    feet = np.stack([outward_sign(robot) * foot[0], np.full(6, foot[1])], -1)
-    return kinematics.leg_inverse_kinematics(feet, robot.knee_forward, robot.lengths_m)
+    return np.array(postures.retracted_joints(resolve(robot)))
 
 
 def wheeled_com_height(press_m=0.0, robot: Robot | None = None):
@@ -326,11 +319,8 @@ def _loads(weight_n, legs, share=1.0):
     return load
 
 
-# The paper robot's gait numbers; another robot's lengths are these times Robot.size_scale, its forces these times
-# Robot.weight_scale (docs/robot.md lists them).
-TRIPOD_STEP_LENGTH_M = 0.12
-TRIPOD_SWING_HEIGHT_M = 0.06
-SWITCHING_KNEE_LIFT_M = 0.03
+# The paper robot's knee-wheel presses; another robot's are these times Robot.weight_scale (docs/robot.md). Its
+# step lengths, lifts and retracted pose come from its own leg (``postures``).
 SWITCHING_CONTACT_FORCE_N = 90.0
 WHEELED_CONTACT_FORCE_N = 120.0
 
@@ -349,8 +339,8 @@ def tripod_plan(weight_n, periods=2, step_length=None, swing_height=None, phase_
     Args:
       weight_n: the robot's weight [N], shared by the stance legs (``Plan.support_load``).
       periods: gait periods (two phases each).
-      step_length: [m] (default: ``TRIPOD_STEP_LENGTH_M`` x ``robot.size_scale``).
-      swing_height: the swing foot's lift [m] (default: ``TRIPOD_SWING_HEIGHT_M`` x ``robot.size_scale``).
+      step_length: [m] (default: the robot's, ``postures.tripod_step``).
+      swing_height: the swing foot's lift [m] (default: the robot's, ``postures.tripod_step``).
       phase_duration: one phase [s].
       settle_duration: the all-stance segment before the first phase [s].
       robot: the robot (default: the paper's).
@@ -359,8 +349,9 @@ def tripod_plan(weight_n, periods=2, step_length=None, swing_height=None, phase_
       The ``Plan``: 1 + 2 ``periods`` segments, settle_duration + 2 periods phase_duration seconds long.
     """
     robot = resolve(robot)
-    step_length = _scaled(step_length, TRIPOD_STEP_LENGTH_M, robot.size_scale)
-    swing_height = _scaled(swing_height, TRIPOD_SWING_HEIGHT_M, robot.size_scale)
+    own_step, own_swing = postures.tripod_step(robot)
+    step_length = own_step if step_length is None else step_length
+    swing_height = own_swing if swing_height is None else swing_height
     z = robot.legged_com_height_m
     hip_x = robot.hip_xy_in_c_m[:, 0]
     nominal = outward_sign(robot) * robot.stance_foot_offset_m
@@ -403,7 +394,7 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=None, contac
       weight_n: the robot's weight [N].
       press_m: how far the wheeled height sits below the active wheel's contact height [m].
       phase_duration: one phase [s] (the times above are for 1.0).
-      knee_lift: a swinging leg's knee lift [m] (default: ``SWITCHING_KNEE_LIFT_M`` x ``robot.size_scale``).
+      knee_lift: a swinging leg's knee lift [m] (default: the robot's, ``postures.switching_knee_lift_m``).
       contact_force_n: the knee wheels' press F_c [N] (default: ``SWITCHING_CONTACT_FORCE_N`` x
         ``robot.weight_scale``).
       robot: the robot (default: the paper's).
@@ -412,7 +403,7 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=None, contac
       The ``Plan``: 6 segments of ``phase_duration``.
     """
     robot = resolve(robot)
-    knee_lift = _scaled(knee_lift, SWITCHING_KNEE_LIFT_M, robot.size_scale)
+    knee_lift = postures.switching_knee_lift_m(robot) if knee_lift is None else knee_lift
     contact_force_n = _scaled(contact_force_n, SWITCHING_CONTACT_FORCE_N, robot.weight_scale)
     z_leg = robot.legged_com_height_m
     z_wheel = wheeled_com_height(press_m, robot)
@@ -432,28 +423,59 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=None, contac
             q[list(idx)] = source[list(idx)]
         return q
 
-    lift_pairs = lambda legs: np.where(np.isin(np.arange(6), legs), knee_lift, 0.0)  # noqa: E731
+    def lifts(legs, q0, q1, z0, z1, base):
+        return _clearing_lift(robot, legs, q0, q1, z0, z1, base)
+
     b = _Builder(contact_force=contact_force_n)
     # leg-to-wheel
-    b.add(phase_duration, pose_leg, pose_wheel, _modes(stance=front + ends, swing=rear),
-          pick(q_stand_high, r=(q_stand_high, rear)), pick(q_stand_low, r=(q_wheel, rear)), lift=lift_pairs(rear),
-          knee_hold=hold, support_load=_loads(weight_n, front + ends))
-    b.add(phase_duration, pose_wheel, pose_wheel, _modes(stance=ends, swing=front, wheel=rear),
-          q_stand_low, pick(q_stand_low, f=(q_wheel, front)), lift=lift_pairs(front), knee_hold=hold,
+    q0, q1 = pick(q_stand_high, r=(q_stand_high, rear)), pick(q_stand_low, r=(q_wheel, rear))
+    b.add(phase_duration, pose_leg, pose_wheel, _modes(stance=front + ends, swing=rear), q0, q1,
+          lift=lifts(rear, q0, q1, z_leg, z_wheel, knee_lift), knee_hold=hold,
+          support_load=_loads(weight_n, front + ends))
+    q0, q1 = q_stand_low, pick(q_stand_low, f=(q_wheel, front))
+    b.add(phase_duration, pose_wheel, pose_wheel, _modes(stance=ends, swing=front, wheel=rear), q0, q1,
+          lift=lifts(front, q0, q1, z_wheel, z_wheel, knee_lift), knee_hold=hold,
           support_load=_loads(weight_n, ends, 0.25), stance_pose_mask=no_z)
-    b.add(phase_duration, pose_wheel, pose_wheel, _modes(swing=ends, wheel=front + rear),
-          pick(q_wheel, e=(q_stand_low, ends)), pick(q_wheel, e=(q_retract, ends)), lift=lift_pairs(ends),
-          knee_hold=hold)
+    q0, q1 = pick(q_wheel, e=(q_stand_low, ends)), pick(q_wheel, e=(q_retract, ends))
+    b.add(phase_duration, pose_wheel, pose_wheel, _modes(swing=ends, wheel=front + rear), q0, q1,
+          lift=lifts(ends, q0, q1, z_wheel, z_wheel, knee_lift), knee_hold=hold)
     # wheel-to-leg
-    b.add(phase_duration, pose_wheel, pose_wheel, _modes(swing=ends, wheel=front + rear),
-          pick(q_wheel, e=(q_retract, ends)), pick(q_wheel, e=(q_stand_low, ends)), knee_hold=hold)
-    b.add(phase_duration, pose_wheel, pose_wheel, _modes(stance=ends, swing=front, wheel=rear),
-          pick(q_wheel, e=(q_stand_low, ends)), pick(q_stand_low, r=(q_wheel, rear)), lift=lift_pairs(front),
-          knee_hold=hold, support_load=_loads(weight_n, ends, 0.25), stance_pose_mask=no_z)
-    b.add(phase_duration, pose_wheel, pose_leg, _modes(stance=front + ends, swing=rear),
-          pick(q_stand_low, r=(q_wheel, rear)), q_stand_high, lift=lift_pairs(rear), knee_hold=hold,
+    q0, q1 = pick(q_wheel, e=(q_retract, ends)), pick(q_wheel, e=(q_stand_low, ends))
+    b.add(phase_duration, pose_wheel, pose_wheel, _modes(swing=ends, wheel=front + rear), q0, q1,
+          lift=lifts(ends, q0, q1, z_wheel, z_wheel, 0.0), knee_hold=hold)
+    q0, q1 = pick(q_wheel, e=(q_stand_low, ends)), pick(q_stand_low, r=(q_wheel, rear))
+    b.add(phase_duration, pose_wheel, pose_wheel, _modes(stance=ends, swing=front, wheel=rear), q0, q1,
+          lift=lifts(front, q0, q1, z_wheel, z_wheel, knee_lift), knee_hold=hold,
+          support_load=_loads(weight_n, ends, 0.25), stance_pose_mask=no_z)
+    q0, q1 = pick(q_stand_low, r=(q_wheel, rear)), q_stand_high
+    b.add(phase_duration, pose_wheel, pose_leg, _modes(stance=front + ends, swing=rear), q0, q1,
+          lift=lifts(rear, q0, q1, z_wheel, z_leg, knee_lift), knee_hold=hold,
           support_load=_loads(weight_n, front + ends))
     return b.build()
+
+
+PATH_SAMPLES = 1000  # points of a swing path at which _clearing_lift checks the foot
+PATH_TOLERANCE_M = 1e-3  # a swing foot this close to the ground mid-path is clear of it [m]
+PATH_CLEARANCE_M = 5e-3  # a raised lift puts the foot at least this far above the ground [m]
+
+
+def _clearing_lift(robot: Robot, legs, q0, q1, z0, z1, base):
+    """(6,) lift bumps of a swing segment: ``base`` for ``legs`` (0 elsewhere), raised where the joint-space path
+    from ``q0`` to ``q1`` (6, 2) under a level torso going from CoM height ``z0`` to ``z1`` (quintic) would put
+    the foot more than ``PATH_TOLERANCE_M`` into flat ground; the raised lift keeps it ``PATH_CLEARANCE_M`` times the
+    bump (1 at mid-path) above."""
+    tau = (np.arange(1, PATH_SAMPLES) / PATH_SAMPLES)[:, None]
+    s = tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2)
+    bump = 64.0 * tau ** 3 * (1.0 - tau) ** 3
+    out = np.zeros(6)
+    for leg in legs:
+        q = q0[leg] + (q1[leg] - q0[leg]) * s  # (N, 2)
+        h = h_height_above_ground(z0 + (z1 - z0) * s[:, 0], robot)
+        clearance = h + kinematics.foot_position(q, robot.lengths_m)[:, 1] - robot.foot_radius_m
+        # the raised foot clears by PATH_CLEARANCE_M at mid-path, tapering with the bump to touch down at the ends
+        need = PATH_CLEARANCE_M - np.min(clearance / bump[:, 0]) if clearance.min() < -PATH_TOLERANCE_M else 0.0
+        out[leg] = max(base, need)
+    return out
 
 
 def wheeled_plan(speed=0.6, duration=3.3, accelerate_duration=0.5, press_m=0.0, contact_force_n=None,

@@ -171,6 +171,17 @@ class Posture(Section):
     wheeled_knee_fold_rad: Number(0.0, math.pi, low_open=True) = Field(
         description="wheeled configuration: the shank folded this far past the thigh, knee wheel on the "
                     "ground [rad]")
+    # The plans' poses below are optional: left out, each is derived from the robot's own geometry
+    # (``control/postures.py``, docs/robot.md "Poses").
+    retracted_foot_in_h_m: Vector(2, -MAX_LENGTH_M, high=MAX_LENGTH_M, description="end legs (MF, MR) lifted "
+                                  "clear in wheeled motion: the foot [outward x, z] in frame H [m]; default "
+                                  "derived from the leg") | None = None
+    tripod_step_length_m: Number(MIN_LENGTH_M, MAX_LENGTH_M) | None = Field(
+        None, description="tripod gait: the torso advances half of it per phase [m]; default derived from the leg")
+    tripod_swing_height_m: Number(MIN_LENGTH_M, MAX_LENGTH_M) | None = Field(
+        None, description="tripod gait: a swing foot's lift at mid-swing [m]; default derived from the leg")
+    switching_knee_lift_m: Number(0.0, MAX_LENGTH_M) | None = Field(
+        None, description="switching sequence: a folding leg's lift at mid-swing [m]; default derived from the leg")
 
 
 class Control(Section):
@@ -201,8 +212,9 @@ class RobotFile(Section):
         return self
 
     def to_dict(self) -> dict:
-        """The file's content as plain JSON values (lists, not tuples), ``schema`` first."""
-        return {"schema": SCHEMA, **json.loads(self.model_dump_json())}
+        """The file's content as plain JSON values (lists, not tuples), ``schema`` first; optional keys the file
+        leaves out are left out (so they do not change ``digest``)."""
+        return {"schema": SCHEMA, **json.loads(self.model_dump_json(exclude_none=True))}
 
     @property
     def digest(self) -> str:

@@ -199,6 +199,44 @@ def plan_length_s(name: str, periods: int | None = None, robot: Robot | None = N
                                  robot=robot).total_time
 
 
+def scenario_plan(name: str, weight_n: float, variant: str | None = None, slope_deg: float | None = None,
+                  periods: int | None = None, params: ControlParams | None = None, robot: Robot | None = None):
+    """The plan and terrain of the scenario ``name`` (``make_scenario`` without the model and the rollout).
+
+    Args:
+      name: one of ``SCENARIOS``.
+      weight_n: the robot's weight [N], shared by the plan's stance legs.
+      variant, slope_deg, periods, params: as ``make_scenario`` takes them (``None``: the defaults).
+      robot: the robot (default: the paper's).
+
+    Returns:
+      ``(plan, terrain, follow_terrain)``: the ``planners.Plan``, the unbatched ``Terrain`` and whether the
+      references follow it.
+
+    Raises:
+      ValueError: an option is refused, in one line ``field: why``.
+      postures.PoseError: a pose of the plan does not fit the robot (one line naming the robot-file key).
+    """
+    check_name("scenario", name, SCENARIOS)
+    defaults = default_config(name, robot)
+    params = defaults.params if params is None else params
+    if name == "tripod":
+        periods = defaults.periods if periods is None else periods
+        refusal = periods_refusal(periods, robot)
+        if refusal is not None:
+            raise ValueError(f"periods: {refusal}")
+        return (planners.tripod_plan(weight_n, periods=int(periods), robot=robot),
+                terrain_lib.make_terrain("flat", 0.0, defaults.ramp_start_x_m), False)
+    if name == "switching":
+        return (planners.switching_plan(weight_n, params.wheel_press_m, robot=robot),
+                terrain_lib.make_terrain("flat", 0.0, defaults.ramp_start_x_m), False)
+    variant = defaults.variant if variant is None else variant
+    slope_deg = defaults.slope_deg if slope_deg is None else slope_deg
+    check_name("variant", variant, WHEELED_VARIANTS)
+    plan = planners.wheeled_plan(speed=defaults.speed_m_s, press_m=params.wheel_press_m, robot=robot)
+    return plan, terrain_lib.make_terrain(variant, slope_deg, ramp_start_for_wheeled(robot=robot)), True
+
+
 def make_scenario(name: str, controller: str = "tecvp", variant: str | None = None, slope_deg: float | None = None,
                   periods: int | None = None, params: ControlParams | None = None, mj_model=None,
                   duration_s: float | None = None, robot: Robot | None = None) -> Scenario:
@@ -232,29 +270,9 @@ def make_scenario(name: str, controller: str = "tecvp", variant: str | None = No
     params = defaults.params if params is None else params
     mj_model = robot_lib.load_mj_model(robot) if mj_model is None else mj_model
     index = robot_lib.model_index(mj_model)
-    weight = index.total_mass * robot_lib.GRAVITY
-    if name == "tripod":
-        periods = defaults.periods if periods is None else periods
-        refusal = periods_refusal(periods, robot)
-        if refusal is not None:
-            raise ValueError(f"periods: {refusal}")
-        plan = planners.tripod_plan(weight, periods=int(periods), robot=robot)
-        terrain = terrain_lib.make_terrain("flat", 0.0, defaults.ramp_start_x_m)
-        follow = False
-        ramps = (False, False, False)
-    elif name == "switching":
-        plan = planners.switching_plan(weight, params.wheel_press_m, robot=robot)
-        terrain = terrain_lib.make_terrain("flat", 0.0, defaults.ramp_start_x_m)
-        follow = False
-        ramps = (False, False, False)
-    else:
-        variant = defaults.variant if variant is None else variant
-        slope_deg = defaults.slope_deg if slope_deg is None else slope_deg
-        check_name("variant", variant, WHEELED_VARIANTS)
-        plan = planners.wheeled_plan(speed=defaults.speed_m_s, press_m=params.wheel_press_m, robot=robot)
-        terrain = terrain_lib.make_terrain(variant, slope_deg, ramp_start_for_wheeled(robot=robot))
-        follow = True
-        ramps = tuple(bool(e) for e in terrain_lib.VARIANTS[variant])
+    plan, terrain, follow = scenario_plan(name, index.total_mass * robot_lib.GRAVITY, variant, slope_deg, periods,
+                                          params, robot)
+    ramps = tuple(bool(e > 0.5) for e in terrain.enabled.tolist())  # flat scenarios carry no ramp contacts
     setup = rollout.Setup(plan=plan, index=index, controller=controller, params=params,
                           press_m=params.wheel_press_m, follow_terrain=follow, ramp_contacts=ramps,
                           robot=resolve(robot))

@@ -239,6 +239,7 @@ def resolve(cfg: Config, config_dir: str = ".", robot_path: str | None = None, a
     except Refusal as error:
         raise ConfigError(f"{field_path(error.where)}: {error.message}") from None
     check_cost(cfg, robot, need_tune)
+    check_plans(cfg, robot)
     spec = None if cfg.perturbations is None else cfg.perturbations.spec()
     if cfg.tune is not None and cfg.tune.at_delay_bound:
         _check_delay_bound(cfg.tune, robot, spec if tuning_spec is None else tuning_spec)
@@ -267,6 +268,31 @@ def resolve(cfg: Config, config_dir: str = ".", robot_path: str | None = None, a
     cfg = cfg.model_copy(update={"gain_space": cfg.gain_space.model_copy(update={"base": base_label}),
                                  "reference": reference_label})
     return Experiment(cfg, robot, space, reference_gains, start_gains, compare, spec, tuning_spec)
+
+
+def check_plans(cfg: Config, robot=None) -> None:
+    """Refuse a run that asks for a plan the nominal robot cannot take (``sim.plan_checks.preflight``: under
+    ideal tracking a joint at its stop, a foot out of reach, a lifted wheel in the ground, a torque over the
+    motor's), before anything is compiled.
+
+    Args:
+      cfg: a validated config: each of its scenarios, each wheeled one at every slope (tuning and held-out).
+      robot: the ``model.robot.Robot``, or None for the paper's.
+
+    Raises:
+      ConfigError: ``scenarios[i]: the ... plan ...; change ...`` naming the first infeasible plan.
+    """
+    from tecvp_jax.sim import plan_checks
+
+    slopes = list(cfg.slopes_deg) + list(cfg.held_out_slopes_deg)
+    for i, entry in enumerate(cfg.scenarios):
+        wheeled = entry.name == "wheeled_slope"
+        requests = [(entry.name, entry.variant if wheeled else None, float(s) if wheeled else None,
+                     entry.periods) for s in (slopes if wheeled else [None])]
+        refusal = plan_checks.preflight(requests, robot)
+        if refusal is not None:
+            raise ConfigError(f"scenarios[{i}]: {refusal} (robot {robot_lib.resolve(robot).name}: "
+                              "`tecvp robot FILE` walks every plan)")
 
 
 def _horizon_steps(cfg: Config, robot) -> list[int]:

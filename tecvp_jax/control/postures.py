@@ -1,0 +1,251 @@
+"""The poses of the plans that the robot file may leave out, each derived from the robot's own geometry.
+
+A robot file states its stance (``posture.legged_com_height_m``, ``stance_foot_offset_m``) and its wheeled fold
+(``posture.wheeled_knee_fold_rad``); the low stance and the wheeled height follow from the active wheel. The
+other poses the plans use are optional keys of ``posture``; where one is left out it is derived here:
+
+- ``retracted_foot_in_h_m``: the end legs (MF, MR) lifted clear in wheeled motion. First choice: the foot at the
+  stance foot's outward x, a third of the leg (thigh + shank) below H. It is kept when it leaves every joint
+  ``POSE_MARGIN_RAD`` from its stop and the foot (and a knee wheel) a knee-wheel radius above flat ground at the
+  wheeled height; otherwise it is searched over the joints' ranges: among the poses that keep that clearance,
+  the foot below H and outward of the hip and the leg off the torso's plates, with every joint ``COMFORT_MARGIN_RAD`` from its stop
+  (or, without one, the largest smallest margin), the pose that clears the steepest ramp ahead.
+- ``tripod_step_length_m`` and ``tripod_swing_height_m``: a fifth and a tenth of the leg, or the largest
+  fraction of those (``STEP_FRACTIONS``) whose extreme feet (the stance foot from ``-step/2`` to ``+step/4``
+  about its nominal x, the swing apex) keep ``POSE_MARGIN_RAD`` and ``MAX_POSE_REACH``.
+- ``switching_knee_lift_m``: a twentieth of the leg.
+
+The first choices are the paper robot's poses in its own lengths (0.12 m, 0.06 m, 0.03 m, [0.10, -0.20] m on
+its 0.60 m leg), so a robot of the paper's shape keeps them; where the shape makes one unusable the derivation
+takes over, and ``plan_checks`` walks the whole plans either way.
+
+Every function is numpy (no JAX operation) and reads a ``model.robot.Robot``; ``PoseError`` (a ``RobotError``)
+names the robot-file key to set where no pose is found.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from tecvp_jax.model import kinematics
+from tecvp_jax.model.robot import END_PAIR, Robot, resolve
+from tecvp_jax.model.robot_file import RobotError
+
+POSE_MARGIN_RAD = float(np.deg2rad(5.0))  # a derived pose keeps every joint this far from its stop [rad]
+COMFORT_MARGIN_RAD = float(np.deg2rad(15.0))  # a searched retracted pose keeps this margin where it can [rad]
+MAX_POSE_REACH = 0.95  # a derived stance foot within this fraction of thigh + shank from the hip joint
+# The first choices, as thigh + shank over each (the paper robot's poses on its 0.60 m leg):
+STEP_LEG_DIVISOR = 5  # the tripod step: a fifth of the leg
+SWING_LEG_DIVISOR = 10  # the swing foot's lift: a tenth
+KNEE_LIFT_LEG_DIVISOR = 20  # the switching sequence's knee lift: a twentieth
+RETRACTED_DEPTH_LEG_DIVISOR = 3  # the retracted foot's depth below H: a third
+STEP_FRACTIONS = (1.0, 0.8, 0.6, 0.4, 0.25)  # of the first choices, largest first, tried in turn
+SEARCH_STEP_RAD = float(np.deg2rad(0.5))  # the retracted pose's search grid in joint space [rad]
+
+
+class PoseError(RobotError):
+    """No pose of the plans fits the robot: one line naming the robot-file key to set or change."""
+
+
+def leg_length_m(robot: Robot) -> float:
+    """Thigh + shank [m]."""
+    return float(robot.lengths_m[1] + robot.lengths_m[2])
+
+
+def wheeled_h_height_m(robot: Robot) -> float:
+    """Height of frame H above flat ground in wheeled motion (the active wheel touching, pressed by the default
+    ``wheel_press_m`` of a robot of this size) [m]; ``planners.wheeled_com_height`` at the press of
+    ``gains.default_params``."""
+    from tecvp_jax.control.gains import default_params  # gains imports nothing of ours but jax
+
+    press = default_params(robot).wheel_press_m
+    return robot.wheel_contact_com_height_m - press + robot.hip_z_in_c_m - robot.torso_com_in_c_m[2]
+
+
+def joint_margins_rad(robot: Robot, joints) -> np.ndarray:
+    """(..., 2) margins of ``joints`` (..., 2) [hip, knee] to their stops [rad] (negative: past the stop)."""
+    return np.array([robot.hip_range_rad, robot.knee_range_rad]) - np.abs(np.asarray(joints))
+
+
+def _lifted_clearance_m(robot: Robot, joints, leg: int) -> np.ndarray:
+    """Clearance above flat ground at the wheeled height of leg ``leg``'s foot (and its knee wheel, if any) [m]."""
+    h = wheeled_h_height_m(robot)
+    foot = kinematics.foot_position(joints, robot.lengths_m)
+    clearance = h + foot[..., 1] - robot.foot_radius_m
+    if robot.has_knee_wheel[leg]:
+        knee = kinematics.knee_position(np.asarray(joints)[..., 0], robot.lengths_m)
+        clearance = np.minimum(clearance, h + knee[..., 1] - robot.knee_wheel_radius_m)
+    return clearance
+
+
+def _outward(robot: Robot) -> np.ndarray:
+    return np.where(robot.hip_xy_in_c_m[:, 0] > 0, 1.0, -1.0)
+
+
+@functools.lru_cache(maxsize=32)
+def retracted_joints(robot: Robot | None = None) -> np.ndarray:
+    """Joint angles of the end legs lifted clear in wheeled motion (the module's rule, or the file's
+    ``posture.retracted_foot_in_h_m``).
+
+    Args:
+      robot: the robot (default: the paper's).
+
+    Returns:
+      (6, 2) [hip, knee] [rad], read-only; the plans use the end legs' rows (every leg's row is the same pose,
+      each on its own knee branch).
+
+    Raises:
+      PoseError: the file's foot is out of reach, or no pose keeps the clearance and the margins.
+    """
+    robot = resolve(robot)
+    stated = robot.file.posture.retracted_foot_in_h_m
+    sign = _outward(robot)
+    if stated is not None:
+        feet = np.stack([sign * stated[0], np.full(6, stated[1])], -1)
+        try:
+            joints = kinematics.leg_inverse_kinematics(feet, robot.knee_forward, robot.lengths_m)
+        except ValueError:
+            raise PoseError(f"robot.posture.retracted_foot_in_h_m: {list(stated)} m is out of the end legs' reach "
+                            f"(l0 {robot.lengths_m[0]:g} m above thigh + shank {leg_length_m(robot):g} m)") from None
+        return _frozen(joints)
+    first = np.array([robot.stance_foot_offset_m, -leg_length_m(robot) / RETRACTED_DEPTH_LEG_DIVISOR])
+    feet = np.stack([sign * first[0], np.full(6, first[1])], -1)
+    try:
+        joints = kinematics.leg_inverse_kinematics(feet, robot.knee_forward, robot.lengths_m)
+        usable = all(joint_margins_rad(robot, joints[leg]).min() >= POSE_MARGIN_RAD
+                     and _lifted_clearance_m(robot, joints[leg], leg) >= robot.knee_wheel_radius_m for leg in END_PAIR)
+    except ValueError:
+        usable = False
+    if usable:
+        return _frozen(joints)
+    out = np.empty((6, 2))
+    for leg in range(6):
+        out[leg] = _searched_retraction(robot, leg)
+    return _frozen(out)
+
+
+def _searched_retraction(robot: Robot, leg: int) -> np.ndarray:
+    """The retracted pose of leg ``leg`` found over its joint ranges (its knee branch).
+
+    A pose is kept when it lifts the foot (and a knee wheel) ``knee_wheel_radius_m`` above flat ground at the
+    wheeled height, keeps the foot below H and outward of the hip (clear of the body and the other wheels), the
+    knee outward of the hip wherever it rises above the hip joint (over the torso's plates otherwise) and the
+    reach within ``MAX_POSE_REACH``. Of those with every joint ``COMFORT_MARGIN_RAD``
+    from its stop (or, without one, of those with the largest smallest margin), the pose that clears the
+    steepest slope wins: the largest angle, seen from the active wheel's contact, under the foot's (and knee
+    wheel's) lowest point, since on a ramp ahead the torso rises with the active wheel.
+    """
+    outward = _outward(robot)[leg]
+    # searched on a grid symmetric about 0, so that mirrored legs (front and rear) get mirrored poses
+    hips = SEARCH_STEP_RAD * np.arange(-np.floor(robot.hip_range_rad / SEARCH_STEP_RAD),
+                                       np.floor(robot.hip_range_rad / SEARCH_STEP_RAD) + 1)
+    knee_sign = 1.0 if robot.knee_forward[leg] else -1.0
+    knees = knee_sign * SEARCH_STEP_RAD * np.arange(np.floor(robot.knee_range_rad / SEARCH_STEP_RAD) + 1)
+    if outward < 0:  # the rear legs' grid, ordered as the front legs' mirrored: ties broken alike
+        hips = -hips
+    grid = np.stack(np.meshgrid(hips, knees, indexing="ij"), -1).reshape(-1, 2)
+    foot = kinematics.foot_position(grid, robot.lengths_m)
+    knee = kinematics.knee_position(grid[:, 0], robot.lengths_m)
+    below_joint = -robot.lengths_m[0]
+    reach = np.hypot(foot[:, 0], foot[:, 1] + robot.lengths_m[0]) / leg_length_m(robot)
+    keep = ((_lifted_clearance_m(robot, grid, leg) >= robot.knee_wheel_radius_m) & (foot[:, 1] <= 0.0)
+            & (outward * foot[:, 0] >= 0.0) & (reach <= MAX_POSE_REACH)
+            & ((outward * knee[:, 0] >= 0.0) | (knee[:, 1] <= below_joint)))
+    if not keep.any():
+        raise PoseError(f"robot.posture.retracted_foot_in_h_m: no pose lifts {_leg_name(leg)}'s foot "
+                        f"{robot.knee_wheel_radius_m:g} m (a knee-wheel radius) above the ground in wheeled motion "
+                        "within its joints' ranges; state the foot [x, z] in H there, or widen "
+                        "joints.hip_range_rad / knee_range_rad")
+    grid = grid[keep]
+    margins = joint_margins_rad(robot, grid).min(-1)
+    best = margins >= COMFORT_MARGIN_RAD
+    if not best.any():
+        best = margins >= margins.max() - SEARCH_STEP_RAD
+    return grid[best][int(np.argmax(_slope_cleared_rad(robot, grid[best], leg)))]
+
+
+def _slope_cleared_rad(robot: Robot, joints, leg: int) -> np.ndarray:
+    """The steepest ramp ahead of the active wheel that leg ``leg``'s foot (and knee wheel) clears with the torso
+    level at the wheeled height [rad]: atan of each point's height above the ground over its distance ahead of
+    the active wheel's contact."""
+    h = wheeled_h_height_m(robot)
+    hip_x = abs(robot.hip_xy_in_c_m[leg, 0] - robot.torso_com_in_c_m[0])
+    outward = _outward(robot)[leg]
+    foot = kinematics.foot_position(joints, robot.lengths_m)
+    angle = np.arctan2(h + foot[:, 1] - robot.foot_radius_m, hip_x + outward * foot[:, 0])
+    if robot.has_knee_wheel[leg]:
+        knee = kinematics.knee_position(np.asarray(joints)[:, 0], robot.lengths_m)
+        angle = np.minimum(angle, np.arctan2(h + knee[:, 1] - robot.knee_wheel_radius_m, hip_x + outward * knee[:, 0]))
+    return angle
+
+
+def _leg_name(leg: int) -> str:
+    from tecvp_jax.model.robot import LEG_NAMES
+
+    return LEG_NAMES[leg]
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+def _stance_feet_usable(robot: Robot, step: float, swing: float) -> bool:
+    """Whether every foot of the tripod gait at step ``step`` and lift ``swing`` [m] keeps the margins and reach."""
+    h = robot.legged_com_height_m + robot.hip_z_in_c_m - robot.torso_com_in_c_m[2]
+    z = robot.foot_radius_m - h
+    sign = _outward(robot)
+    nominal = robot.stance_foot_offset_m
+    l0, l1, l2 = robot.lengths_m
+    for dx, dz in ((-step / 2, 0.0), (step / 4, 0.0), (-step / 8, swing)):
+        feet = np.stack([sign * (nominal + dx), np.full(6, z + dz)], -1)
+        if np.any(np.hypot(feet[:, 0], feet[:, 1] + l0) > MAX_POSE_REACH * (l1 + l2)):
+            return False
+        try:
+            joints = kinematics.leg_inverse_kinematics(feet, robot.knee_forward, robot.lengths_m)
+        except ValueError:
+            return False
+        if joint_margins_rad(robot, joints).min() < POSE_MARGIN_RAD:
+            return False
+    return True
+
+
+@functools.lru_cache(maxsize=32)
+def tripod_step(robot: Robot | None = None) -> tuple:
+    """The tripod gait's (step length, swing height) [m]: the file's, else the module's rule.
+
+    Args:
+      robot: the robot (default: the paper's).
+
+    Returns:
+      (step_length_m, swing_height_m).
+
+    Raises:
+      PoseError: no step of ``STEP_FRACTIONS`` fits (a stance foot out of reach or at a joint's stop).
+    """
+    robot = resolve(robot)
+    posture = robot.file.posture
+    length = leg_length_m(robot)
+    if posture.tripod_step_length_m is not None and posture.tripod_swing_height_m is not None:
+        return float(posture.tripod_step_length_m), float(posture.tripod_swing_height_m)
+    for fraction in STEP_FRACTIONS:
+        step = (posture.tripod_step_length_m if posture.tripod_step_length_m is not None
+                else length / STEP_LEG_DIVISOR * fraction)
+        swing = (posture.tripod_swing_height_m if posture.tripod_swing_height_m is not None
+                 else length / SWING_LEG_DIVISOR * fraction)
+        if _stance_feet_usable(robot, step, swing):
+            return float(step), float(swing)
+    raise PoseError("robot.posture.tripod_step_length_m: no tripod step of up to a fifth of the leg "
+                    f"({length / STEP_LEG_DIVISOR:.3f} m) keeps the stance feet within reach and "
+                    f"{np.degrees(POSE_MARGIN_RAD):g} deg from the joints' stops at legged_com_height_m "
+                    f"{robot.legged_com_height_m:g} m; change posture.legged_com_height_m or stance_foot_offset_m")
+
+
+def switching_knee_lift_m(robot: Robot | None = None) -> float:
+    """The switching sequence's knee lift [m]: the file's ``posture.switching_knee_lift_m``, else
+    thigh + shank over ``KNEE_LIFT_LEG_DIVISOR``."""
+    robot = resolve(robot)
+    stated = robot.file.posture.switching_knee_lift_m
+    return float(leg_length_m(robot) / KNEE_LIFT_LEG_DIVISOR if stated is None else stated)
