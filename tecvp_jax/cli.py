@@ -654,7 +654,7 @@ def _robustness_on_executor(args, argv, exp, sha, files, labels, executor) -> in
     for doc in docs:
         margin = doc["delay_margin_ms"]
         print(f"robustness of {doc['label']}: success rate {doc['success_rate']:.3f} over {doc['samples']} draws "
-              f"per scenario; delay margin {margin if margin is not None else '-'} ms; gain margin "
+              f"per scenario; delay margin {'-' if margin is None else format(margin, 'g')} ms; gain margin "
               f"{doc['gain_margin_low']}x-{doc['gain_margin_high']}x; nominal {doc['nominal_status']}")
     written = "robustness.json, report.md, report.html and robustness.png" if len(docs) == 1 else \
         "comparison.md, comparison.json, report.html and one folder per gains file"

@@ -13,6 +13,7 @@ import yaml
 
 from tecvp_jax import cli
 from tecvp_jax.control import gains
+from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.store import gains_io
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -31,6 +32,18 @@ def _robustness(tmp_path, gains_file, out, extra=()):
     if not os.path.exists(os.path.join(out, "robustness.json")):
         return None  # several files: a folder each
     return json.load(open(os.path.join(out, "robustness.json")))
+
+
+def _robot_with_period(folder, period_s):
+    """The paper robot's file with ``control.period_s`` set to ``period_s``, written into ``folder``, loaded."""
+    from tecvp_jax.model import robot as robot_lib
+
+    raw = yaml.safe_load(open(os.path.join(ROOT, "configs", "robots", "paper_hexapod.yaml"), encoding="utf-8"))
+    raw["name"], raw["control"]["period_s"] = f"paper_hexapod_{period_s * 1e3:g}ms", period_s
+    path = os.path.join(folder, f"robot_{period_s * 1e3:g}ms.yaml")
+    with open(path, "w", encoding="utf-8") as handle:
+        yaml.safe_dump(raw, handle)
+    return robot_lib.Robot.load(path)
 
 
 @pytest.fixture(scope="module")
@@ -130,11 +143,15 @@ def test_wilson_interval_matches_the_textbook_values():
     assert robustness.wilson_interval(0, 5)[0] == 0.0
 
 
-def test_per_scenario_rows_count_each_scenarios_draws_and_margins_alone():
+@pytest.mark.parametrize("period_s", [0.001, 0.002], ids=["1ms", "2ms"])
+def test_per_scenario_rows_count_each_scenarios_draws_and_margins_alone(tmp_path, period_s):
     """Two scenarios: success, Wilson interval, CVaR and delay margin are each scenario's own (a scenario that
-    fails from 3 ms on does not lower the other's margin)."""
+    fails from 3 steps on does not lower the other's margin); the margins are in ms, the steps times the robot's
+    control period (a 2 ms robot's 6 steps are 12 ms)."""
     from tecvp_jax.tuning import config as config_lib
     from tecvp_jax.tuning import robustness
+
+    robot = _robot_with_period(tmp_path, period_s)
 
     scenarios = [config_lib.Scenario(name="tripod"), config_lib.Scenario(name="wheeled_slope", variant="all")]
     parts = {"draws": [], "delay": [], "gain": [], "axis": []}
@@ -143,14 +160,62 @@ def test_per_scenario_rows_count_each_scenarios_draws_and_margins_alone():
                                "z_rmse_m": 0.002})
         parts["draws"].append({"scenario": 1, "slope_deg": 8.0, "label": d, "status": 3 if d == 2 else 0,
                                "x_rmse_m": 0.01, "z_rmse_m": 0.001})
-    for k in range(robustness.MAX_DELAY_STEPS + 1):
+    for k in range(robustness.max_delay_steps(robot) + 1):
         parts["delay"].append({"scenario": 0, "slope_deg": 0.0, "label": k, "status": 0 if k < 7 else 1})
         parts["delay"].append({"scenario": 1, "slope_deg": 8.0, "label": k, "status": 0 if k < 3 else 2})
-    rows = robustness._scenario_rows(scenarios, parts, alpha=0.25)
+    rows = robustness._scenario_rows(scenarios, parts, alpha=0.25, robot=robot)
     assert [(r["scenario"], r["slope_deg"], r["ok"], r["draws"]) for r in rows] == [("tripod", 0.0, 4, 4),
                                                                                    ("wheeled_slope", 8.0, 3, 4)]
     assert rows[1]["success_rate"] == 0.75
     assert (rows[1]["success_rate_low95"], rows[1]["success_rate_high95"]) == robustness.wilson_interval(3, 4)
     assert rows[0]["x_rmse_m_cvar"] == 0.004  # the worst quarter of 1-4 mm
-    assert rows[0]["delay_margin_ms"] == 6.0 and rows[1]["delay_margin_ms"] == 2.0
+    period_ms = 1e3 * period_s
+    assert rows[0]["delay_margin_ms"] == 6 * period_ms and rows[1]["delay_margin_ms"] == 2 * period_ms
     assert robustness.scenario_name(rows[1]) == "wheeled_slope/all 8 deg"
+
+
+def test_delays_convert_through_the_robots_control_period(tmp_path):
+    """The delay search is declared once in ms (config.MAX_DELAY_MS) and run in control periods: 20 steps on
+    the 1 ms paper robot, 10 on a 2 ms one; a bound rounds up (at least that delay), a search's end down."""
+    from tecvp_jax.tuning import config as config_lib
+    from tecvp_jax.tuning import experiment, robustness
+
+    two = _robot_with_period(tmp_path, 0.002)
+    assert experiment.control_period_ms(None) == 1.0 and experiment.control_period_ms(two) == 2.0
+    assert robustness.max_delay_steps(None) == config_lib.MAX_DELAY_MS == 20 and robustness.max_delay_steps(two) == 10
+    assert (experiment.delay_steps(3, two), experiment.delay_steps(3, two, whole="down")) == (2, 1)
+    assert experiment.delay_steps(4, two) == experiment.delay_steps(4, two, whole="down") == 2
+    assert robustness.delay_ms(3, two) == 6.0 and robustness.delay_ms(3, None) == 3.0
+    assert robustness.search_spec(pert.make_spec(1, 0, {}), two).get("latency_steps").high == 10
+
+
+def test_a_2_ms_robots_delay_margin_is_its_steps_times_2_ms(tmp_path, capsys):
+    """`tecvp robustness` on the paper robot with a 2 ms control period: the delay scan runs 0-10 control periods,
+    each labelled twice its steps in ms, and the margin [ms] is 2 x the last step of the ok run from 0 (it was the
+    step count labelled ms); the tune's selection search on the same robot says the same margin."""
+    from tecvp_jax.tuning import robustness, selection
+
+    robot = _robot_with_period(tmp_path, 0.002)
+    robot_path = os.path.join(tmp_path, "robot_2ms.yaml")
+    config = tmp_path / "robust.yaml"
+    config.write_text(yaml.safe_dump({**CONFIG, "scenarios": [{"name": "tripod", "periods": 1, "duration_s": 0.6}],
+                                      "perturbations": {"samples": 1, "seed": 3}}))
+    out = tmp_path / "out"
+    assert cli.main(["robustness", "tuned", "--config", str(config), "--robot", robot_path, "--axis-samples", "0",
+                     "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    doc = json.load(open(out / "robustness.json"))
+    assert doc["control_period_ms"] == 2.0
+    assert [s["delay_steps"] for s in doc["delay_scan"]] == list(range(11))
+    assert all(s["delay_ms"] == 2.0 * s["delay_steps"] for s in doc["delay_scan"])
+    ok_run = next((k for k, s in enumerate(doc["delay_scan"]) if not s["ok"]), 11) - 1
+    assert 0 < ok_run < 10  # stands without delay, fails within the search
+    assert doc["delay_margin_ms"] == 2.0 * ok_run == doc["per_scenario"][0]["delay_margin_ms"]
+    margin = f"{doc['delay_margin_ms']:g} ms"
+    assert f"**delay margin {margin}**" in (out / "report.md").read_text()
+    assert "searched 0-20 ms in steps of the 2 ms control period" in (out / "report.md").read_text()
+    assert f"delay margin {margin};" in printed
+    exp, _ = robustness.load_setup(str(config), None, None, robot_path)
+    assert exp.robot_value == robot
+    flat = exp.space.layout.flatten(gains.scaled_gains(gains.tuned_gains(), robot))
+    assert selection.delay_margins(exp, flat[None], None, 1.0, nominal=True) == [doc["delay_margin_ms"]]

@@ -112,8 +112,8 @@ KEYS = {k.name: k for k in (
        ("torso_velocity_noise_m_s",)),
     _K("encoder_resolution_rad", "sensor", 0.0, 0.0, 0.1, "rad", "joint angles read rounded to this step [rad]", 13,
        ("encoder_resolution_rad",)),  # 0: exact
-    _K("latency_steps", "timing", 0, 0, 100, "steps", "control delay in 1 ms steps", 14, ("latency_steps",),
-       integer=True, identified=Identified("latency_steps")),  # the fit profiles it over whole steps
+    _K("latency_steps", "timing", 0, 0, 100, "steps", "control delay in control periods (1 ms on the paper robot)", 14,
+       ("latency_steps",), integer=True, identified=Identified("latency_steps")),  # the fit profiles it over whole steps
     _K("control_period_steps", "timing", 1, 1, 100, "steps", "the controller runs every k steps", 15,
        ("control_period_steps",), integer=True),  # holding its torques between
     _K("push.force_n", "push", 0.0, 0.0, 5000.0, "N", "horizontal force on the torso [N], random direction", 18,

@@ -749,7 +749,7 @@ class Draws(Section):
     seed: Seed = Field(description="must differ from perturbations.seed and the other sets' seeds")
 
 
-MAX_DELAY_MS = 20  # tuning/robustness.py's delay search: 0-20 ms in 1 ms steps
+MAX_DELAY_MS = 20  # the delay search (tuning/robustness.py) ends here [ms], in steps of the robot's control period
 
 
 class TuneValidation(Draws):

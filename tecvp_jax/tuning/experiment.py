@@ -183,6 +183,35 @@ def _for_robot(cfg: Config, robot) -> tuple[Config, Any]:
     return cfg.model_copy(update=update), tuning_spec
 
 
+def control_period_ms(robot=None) -> float:
+    """The robot's control period [ms]: one step of the ``latency_steps`` perturbation, of the delay search and of
+    every delay a report converts from steps.
+
+    Args:
+      robot: a ``model.robot.Robot`` (None: the paper's).
+
+    Returns:
+      ``Robot.control_dt_s`` in ms (1.0 for the paper's robot).
+    """
+    return 1e3 * robot_lib.resolve(robot).control_dt_s
+
+
+def delay_steps(delay_ms: float, robot=None, whole: str = "up") -> int:
+    """A control delay [ms] in whole control periods of ``robot``.
+
+    Args:
+      delay_ms: the delay [ms].
+      robot: a ``model.robot.Robot`` (None: the paper's).
+      whole: ``up`` for a bound (the delay checked is at least ``delay_ms``), ``down`` for the end of a search (at
+        most ``delay_ms``).
+
+    Returns:
+      The delay [steps of ``control_period_ms(robot)``].
+    """
+    steps = delay_ms / control_period_ms(robot)
+    return int(math.ceil(steps - 1e-9) if whole == "up" else math.floor(steps + 1e-9))
+
+
 def delay_bound_steps(exp: Experiment) -> int | None:
     """The control delay that ``tune.at_delay_bound`` tunes at.
 
@@ -190,7 +219,8 @@ def delay_bound_steps(exp: Experiment) -> int | None:
       exp: the experiment.
 
     Returns:
-      ``constraints.min_delay_margin_ms`` in the robot's control periods [steps], None when it is off.
+      ``constraints.min_delay_margin_ms`` in the robot's control periods, rounded up (``delay_steps``) [steps];
+      None when it is off.
     """
     return _bound_steps(exp.config.tune, exp.robot)
 
@@ -199,7 +229,7 @@ def _bound_steps(t, robot) -> int | None:
     """``delay_bound_steps`` of a tune section on ``robot`` (None: the paper's)."""
     if t is None or not t.at_delay_bound:
         return None
-    return int(round(t.constraints.min_delay_margin_ms / (1e3 * robot_lib.resolve(robot).control_dt_s)))
+    return delay_steps(t.constraints.min_delay_margin_ms, robot)
 
 
 def _check_delay_bound(t, robot, tuning_spec) -> None:

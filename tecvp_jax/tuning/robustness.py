@@ -6,8 +6,9 @@ For one gain set, on the config's scenarios (default: one tripod period) and per
 - **draws**: ``samples`` random draws of every perturbation; the success rate (share of rollouts ending
   ``ok``) and the mean, CVaR (alpha of the config's ``objective.aggregate``, default 0.2) and worst of each
   metric over them;
-- **delay margin**: the largest control delay [ms] (latency in 1 ms steps, 0 to ``MAX_DELAY_STEPS``) up to
-  which every scenario still ends ``ok`` on the nominal robot;
+- **delay margin**: the largest control delay [ms] up to which every scenario still ends ``ok`` on the nominal
+  robot, searched in steps of the robot's control period (``latency_steps`` counts them; 1 ms on the paper's
+  robot) from 0 to ``config.MAX_DELAY_MS`` (``max_delay_steps``), reported in ms;
 - **gain margin**: the range of one common factor on the stance gains (K, Kd, Kk), over
   ``GAIN_FACTORS`` (0.1x-10x), around 1 in which every scenario still ends ``ok`` on the nominal robot;
 - **per axis**: each perturbation key alone at the high end of its range (``axis_samples`` draws of the
@@ -46,7 +47,6 @@ from tecvp_jax.tuning.experiment import Experiment
 from tecvp_jax.tuning.risk import wilson_interval
 
 SCHEMA = "tecvp-robustness/1"
-MAX_DELAY_STEPS = 20  # the delay margin is searched over 0-20 ms
 GAIN_FACTORS = np.round(np.geomspace(0.1, 10.0, 21), 6)  # 1.0 is the middle one
 AXIS_SAMPLES = 8
 MAX_AXIS_SAMPLES = 1000  # draws of one key alone (--axis-samples)
@@ -121,18 +121,44 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
     return exp, sha
 
 
-def search_spec(spec: pert.PerturbationSpec) -> pert.PerturbationSpec:
+def max_delay_steps(robot=None) -> int:
+    """The last control delay the delay search runs: ``config.MAX_DELAY_MS`` in whole control periods of ``robot``.
+
+    Args:
+      robot: a ``model.robot.Robot`` (None: the paper's).
+
+    Returns:
+      The delay [steps], rounded down (20 on the paper's 1 ms robot, 10 on a 2 ms one).
+    """
+    return experiment.delay_steps(config_lib.MAX_DELAY_MS, robot, whole="down")
+
+
+def delay_ms(steps: int, robot=None) -> float:
+    """A control delay of ``steps`` control periods of ``robot`` in ms.
+
+    Args:
+      steps: the delay [steps].
+      robot: a ``model.robot.Robot`` (None: the paper's).
+
+    Returns:
+      The delay [ms], rounded to the nanosecond (no float noise in JSON).
+    """
+    return round(steps * experiment.control_period_ms(robot), 6)
+
+
+def search_spec(spec: pert.PerturbationSpec, robot=None) -> pert.PerturbationSpec:
     """``spec`` with its latency range widened to the delay search's (one program for every part).
 
     Args:
       spec: the run's perturbation spec.
+      robot: the robot whose control period the search steps in (None: the paper's).
 
     Returns:
-      The spec with ``latency_steps`` from its low end (0 without one) to at least ``MAX_DELAY_STEPS``.
+      The spec with ``latency_steps`` from its low end (0 without one) to at least ``max_delay_steps(robot)``.
     """
     ranges = dict(spec.ranges)
     low = ranges["latency_steps"].low if "latency_steps" in ranges else 0.0
-    high = max(ranges["latency_steps"].high if "latency_steps" in ranges else 0.0, MAX_DELAY_STEPS)
+    high = max(ranges["latency_steps"].high if "latency_steps" in ranges else 0.0, max_delay_steps(robot))
     ranges["latency_steps"] = pert.Range(low, high)
     return pert.PerturbationSpec(spec.samples, spec.seed, tuple(sorted(ranges.items())))
 
@@ -218,12 +244,12 @@ def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLE
 
     Returns:
       The document (schema ``tecvp-robustness/1``): success rate and status counts over the draws, failing draws,
-      per-scenario rows, metric statistics (mean, CVaR, worst), the delay margin [ms] and scan, the stance gain
-      margin (factors) and scan, per-axis outcomes, analytic margins and the rollouts run.
+      per-scenario rows, metric statistics (mean, CVaR, worst), the control period [ms], the delay margin [ms] and
+      scan, the stance gain margin (factors) and scan, per-axis outcomes, analytic margins and the rollouts run.
     """
     cfg = exp.config
     spec = exp.perturbation_spec
-    wide = search_spec(spec)
+    wide = search_spec(spec, exp.robot_value)
     axes = axis_specs(spec, axis_samples)
     layout = gs.GainLayout(cfg.controller)
     flat = layout.flatten(gains)
@@ -239,7 +265,7 @@ def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLE
             rows = []  # (part, label, gains, draw)
             rows += [("draws", d, flat, pert.draw(spec, d, spots)) for d in range(spec.samples)]
             rows += [("delay", k, flat, nominal._replace(latency_steps=np.asarray(k)))
-                     for k in range(MAX_DELAY_STEPS + 1)]
+                     for k in range(max_delay_steps(exp.robot_value) + 1)]
             if cfg.controller == "tecvp":
                 rows += [("gain", f, _scaled_stance(layout, flat, f), nominal) for f in GAIN_FACTORS]
             for key, (_, one) in axes.items():
@@ -268,13 +294,18 @@ def _in_shape(p: pert.Perturbation, one: pert.PerturbationSpec, wide: pert.Pertu
     return p
 
 
-def _scenario_rows(scenarios, parts, alpha) -> list[dict]:
+def _searched_delays(parts) -> np.ndarray:
+    """The delays [steps] the delay part ran: 0 to its largest label."""
+    return np.arange(max(r["label"] for r in parts["delay"]) + 1)
+
+
+def _scenario_rows(scenarios, parts, alpha, robot=None) -> list[dict]:
     """Per scenario (an entry of ``scenarios``, the config's, at one slope): success rate over its draws with its
-    95 % Wilson interval, CVaR (``alpha``) of x and z RMS over its draws, and its own delay and gain margins
-    (nominal robot)."""
+    95 % Wilson interval, CVaR (``alpha``) of x and z RMS over its draws, and its own delay margin [ms, in control
+    periods of ``robot``] and gain margin (nominal robot)."""
     out = []
     keys = sorted({(r["scenario"], r["slope_deg"]) for r in parts["draws"]})
-    delays = np.arange(MAX_DELAY_STEPS + 1)
+    delays = _searched_delays(parts)
     centre = int(np.argmin(np.abs(GAIN_FACTORS - 1.0)))
     for s, slope in keys:
         mine = lambda part: [r for r in parts[part] if r["scenario"] == s and r["slope_deg"] == slope]  # noqa: E731
@@ -294,7 +325,7 @@ def _scenario_rows(scenarios, parts, alpha) -> list[dict]:
                     "success_rate_high95": high,
                     "x_rmse_m_cvar": clean(risk.cvar([r.get("x_rmse_m", np.nan) for r in draws], alpha)),
                     "z_rmse_m_cvar": clean(risk.cvar([r.get("z_rmse_m", np.nan) for r in draws], alpha)),
-                    "delay_margin_ms": None if delay_high is None else float(delay_high),
+                    "delay_margin_ms": None if delay_high is None else delay_ms(int(delay_high), robot),
                     "gain_margin_low": gain_low, "gain_margin_high": gain_high})
     return out
 
@@ -304,7 +335,7 @@ def _summarise(exp, spec, axes, parts, flat, layout, alpha, compilations, gains_
     draws = parts["draws"]
     ok = np.array([r["status"] == 0 for r in draws])
     metrics = {k: _stats([r.get(k, np.nan) for r in draws], alpha, k in SMALLER_IS_WORSE) for k in REPORTED_METRICS}
-    delays = np.arange(MAX_DELAY_STEPS + 1)
+    delays = _searched_delays(parts)
     delay_ok = np.array([all(r["status"] == 0 for r in parts["delay"] if r["label"] == k) for k in delays])
     _, delay_high = _contiguous_ok(delays, delay_ok, 0)
     gain_ok = np.array([all(r["status"] == 0 for r in parts["gain"] if r["label"] == f) for f in GAIN_FACTORS])
@@ -344,11 +375,12 @@ def _summarise(exp, spec, axes, parts, flat, layout, alpha, compilations, gains_
                                                 "variant": cfg.scenarios[r["scenario"]].variant, "slope_deg": r["slope_deg"],
                                                 "draw": r["label"], "status": r["status"]} for r in draws]),
         "cvar_alpha": alpha,
-        "per_scenario": _scenario_rows(cfg.scenarios, parts, alpha),
+        "per_scenario": _scenario_rows(cfg.scenarios, parts, alpha, exp.robot_value),
         "metrics": {k: {kk: clean(v) for kk, v in m.items()} for k, m in metrics.items()},
         "nominal_status": obj.STATUSES[max(nominal_status)],
-        "delay_margin_ms": None if delay_high is None else float(delay_high),
-        "delay_scan": [{"delay_ms": int(k), "ok": bool(delay_ok[k]),
+        "control_period_ms": experiment.control_period_ms(exp.robot_value),
+        "delay_margin_ms": None if delay_high is None else delay_ms(int(delay_high), exp.robot_value),
+        "delay_scan": [{"delay_ms": delay_ms(int(k), exp.robot_value), "delay_steps": int(k), "ok": bool(delay_ok[k]),
                         "status": obj.STATUSES[max(r["status"] for r in parts["delay"] if r["label"] == k)],
                         "objective": float(np.mean([r["objective"] for r in parts["delay"] if r["label"] == k]))}
                        for k in delays],
@@ -391,7 +423,7 @@ def render(doc: dict) -> str:
              f"{doc['nominal_status']}",
              *failing_lines(doc),
              f"- **delay margin {fmt(doc['delay_margin_ms'])} ms** (every scenario ok up to this control delay, "
-             f"searched 0-{MAX_DELAY_STEPS} ms, nominal robot)",
+             f"searched {delay_search_text(doc)}, nominal robot)",
              f"- **gain margin {fmt(doc['gain_margin_low'], 3)}x-{fmt(doc['gain_margin_high'], 3)}x** on the stance "
              "gains K, Kd, Kk together (searched 0.1x-10x, nominal robot)"]
     if doc["analytic"]:
@@ -428,6 +460,20 @@ def render(doc: dict) -> str:
                      f"{fmt(a['objective_mean'])} | {fmt(a['x_rmse_m_mean'])} |")
     lines += ["", "![delay, gain factor and per-key outcomes](robustness.png)", ""]
     return "\n".join(lines)
+
+
+def delay_search_text(doc: dict) -> str:
+    """``0-20 ms in steps of the 2 ms control period``: the delays a robustness document searched.
+
+    Args:
+      doc: a ``run`` document (one written before ``control_period_ms`` was recorded: its scan's ends alone).
+
+    Returns:
+      The text.
+    """
+    scan, period = doc["delay_scan"], doc.get("control_period_ms")
+    return (f"{scan[0]['delay_ms']:g}-{scan[-1]['delay_ms']:g} ms"
+            + (f" in steps of the {period:g} ms control period" if period is not None else ""))
 
 
 def failing_lines(doc: dict) -> list[str]:

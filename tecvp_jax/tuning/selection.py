@@ -11,7 +11,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.tuning import config, replay, robustness, scoring, tuners
+from tecvp_jax.tuning import config, experiment, replay, robustness, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import objective as obj
 
@@ -140,17 +140,17 @@ def delay_margins(exp, flats: np.ndarray, draw_spec, threshold: float, max_steps
     """The delay margin [ms] of each gain row on the draws of ``draw_spec``.
 
     It uses the machinery of ``tecvp robustness`` (its program with the latency range widened to
-    0-``MAX_DELAY_STEPS`` steps): every draw's control delay set to k steps for k = 0, 1, ...; the margin is the
-    largest k x the time step up to which the row's success rate over the draws (every scenario and slope) stays
-    >= ``threshold`` (None: not even at 0). A row leaves the search at its first failing k; the search ends when
-    none is left.
+    0-``robustness.max_delay_steps`` steps): every draw's control delay set to k control periods for k = 0, 1, ...;
+    the margin is the largest k x the robot's control period up to which the row's success rate over the draws
+    (every scenario and slope) stays >= ``threshold`` (None: not even at 0). A row leaves the search at its first
+    failing k; the search ends when none is left.
 
     Args:
       exp: an experiment with perturbations.
       flats: (G, n) full flat gain rows.
       draw_spec: the draws (a ``PerturbationSpec``); unused with ``nominal``.
       threshold: the success rate, a share in [0, 1], a row must keep.
-      max_steps: the largest k searched (at most ``MAX_DELAY_STEPS``); None: ``MAX_DELAY_STEPS``.
+      max_steps: the largest k searched [steps] (at most ``robustness.max_delay_steps``); None: that.
       nominal: the nominal robot instead of the draws, and every scenario and slope must end ok (``threshold``
         unused): ``tecvp robustness``'s delay margin.
       executor: where the chunks run (default: a ``LocalExecutor``, this process).
@@ -159,12 +159,13 @@ def delay_margins(exp, flats: np.ndarray, draw_spec, threshold: float, max_steps
       G margins in ms, each a float or None.
     """
     cfg = exp.config
-    wide = robustness.search_spec(exp.perturbation_spec)
-    step_ms = 1e3 * float(ev.mj_model(wide, exp.robot_value).opt.timestep)
-    last = robustness.MAX_DELAY_STEPS if max_steps is None else min(max_steps, robustness.MAX_DELAY_STEPS)
+    wide = robustness.search_spec(exp.perturbation_spec, exp.robot_value)
+    top = robustness.max_delay_steps(exp.robot_value)
+    last = top if max_steps is None else min(max_steps, top)
     if nominal:  # every delay of every row at once: a few full chunks instead of many small ones
         scans = nominal_delay_scan(exp, np.atleast_2d(flats), last, executor)
-        return [None if any(k is None for k in scan) else min(scan) * step_ms for scan in scans]
+        return [None if any(k is None for k in scan) else robustness.delay_ms(min(scan), exp.robot_value)
+                for scan in scans]
     setups = []
     for scen in cfg.scenarios:
         prog = ev.program(ev.scenario_key(cfg.controller, scen, exp.robot_value), cfg.backend, wide)
@@ -186,7 +187,7 @@ def delay_margins(exp, flats: np.ndarray, draw_spec, threshold: float, max_steps
             if np.mean(ok[g]) < threshold - 1e-12:
                 alive.remove(g)
             else:
-                margins[g] = k * step_ms
+                margins[g] = robustness.delay_ms(k, exp.robot_value)
         if not alive:
             break
     return margins
@@ -255,8 +256,7 @@ def select(exp, evaluate, phases: dict, centres: dict, note=None) -> Selection:
         if note is not None:
             note(f"[validation] the delay margin of {len(finalists)} finalist(s), up to {t.validation.max_delay_ms} ms")
         started = time.perf_counter()
-        step_ms = 1e3 * float(ev.mj_model(exp.perturbation_spec, exp.robot_value).opt.timestep)
-        cap = int(round(t.validation.max_delay_ms / step_ms))
+        cap = experiment.delay_steps(t.validation.max_delay_ms, exp.robot_value, whole="down")
         for g, margin in zip(finalists, delay_margins(exp, flats[list(finalists)], spec, threshold, cap,
                                                       nominal=c.delay_margin_on == "nominal",
                                                       executor=evaluate.executor)):
@@ -305,7 +305,7 @@ def _wide_program_ok(exp, flats: np.ndarray, draws_of, executor=None) -> list:
     with each of the D draws ``draws_of(program)`` (``Perturbation``s) gives, run through ``tecvp robustness``'s
     wide-latency program (every slope, row and draw of a scenario in one call) on ``executor`` (None: local)."""
     cfg = exp.config
-    wide = robustness.search_spec(exp.perturbation_spec)
+    wide = robustness.search_spec(exp.perturbation_spec, exp.robot_value)
     out = []
     for scen in cfg.scenarios:
         prog = ev.program(ev.scenario_key(cfg.controller, scen, exp.robot_value), cfg.backend, wide)
@@ -328,7 +328,7 @@ def delay_rows_ok(exp, flats: np.ndarray, draw_spec, steps: int, executor=None) 
       exp: an experiment with perturbations.
       flats: (G, n) full flat gain rows.
       draw_spec: the draws (a ``PerturbationSpec``).
-      steps: the control delay [physics time steps].
+      steps: the control delay [steps of the robot's control period].
       executor: where the chunks run (default: a ``LocalExecutor``, this process).
 
     Returns:
@@ -360,7 +360,7 @@ def nominal_delay_scan(exp, flat: np.ndarray, steps: int, executor=None) -> list
       A list of margins per scenario (int or None) for (n,); a list of G such lists for (G, n).
     """
     flats = np.atleast_2d(np.asarray(flat))
-    nominal = pert.nominal_draw(robustness.search_spec(exp.perturbation_spec))
+    nominal = pert.nominal_draw(robustness.search_spec(exp.perturbation_spec, exp.robot_value))
     delays = [nominal._replace(latency_steps=np.asarray(k)) for k in range(steps + 1)]
     out = [[] for _ in flats]
     for ok in _wide_program_ok(exp, flats, lambda prog: delays, executor):
@@ -371,7 +371,7 @@ def nominal_delay_scan(exp, flat: np.ndarray, steps: int, executor=None) -> list
     return out if np.ndim(flat) == 2 else out[0]
 
 
-def test_verdict(exp, test: scoring.Scored, delay: list | None, step_ms: float) -> TestVerdict:
+def test_verdict(exp, test: scoring.Scored, delay: list | None) -> TestVerdict:
     """The exported set (row 0 of ``test``) against ``tune.constraints`` on the test draws.
 
     It checks each scenario's success rate (with its 95 % Wilson interval), each scenario at the delay bound and
@@ -381,8 +381,7 @@ def test_verdict(exp, test: scoring.Scored, delay: list | None, step_ms: float) 
       exp: an experiment with ``tune.constraints`` and ``tune.test``.
       test: the ``Scored`` of the exported set, the start and the reference on the test draws.
       delay: None (no delay constraint), row 0 of ``delay_rows_ok``, or with ``constraints.delay_margin_on:
-        nominal`` ``nominal_delay_scan``'s margins [steps].
-      step_ms: the physics time step [ms].
+        nominal`` ``nominal_delay_scan``'s margins [steps of the robot's control period].
 
     Returns:
       The ``TestVerdict``.
@@ -401,7 +400,7 @@ def test_verdict(exp, test: scoring.Scored, delay: list | None, step_ms: float) 
         row = {"scenario": label, "ok": good, "trials": trials, "success_rate": good / trials, "wilson_low": low,
                "wilson_high": high, "success_met": good / trials >= rate - 1e-12}
         if delay is not None and nominal:
-            margin = None if delay[k] is None else delay[k] * step_ms
+            margin = None if delay[k] is None else robustness.delay_ms(delay[k], exp.robot_value)
             row.update(nominal_delay_margin_ms=margin,
                        delay_met=margin is not None and margin >= c.min_delay_margin_ms - 1e-9)
         elif delay is not None:
@@ -425,7 +424,7 @@ def test_verdict(exp, test: scoring.Scored, delay: list | None, step_ms: float) 
     if routh_met is False:
         misses.append(f"Routh margin {routh:.3g} < {c.min_routh_margin:g}")
     n, draws = len(rows), cfg.tune.test.samples
-    delay_steps = None if delay is None else int(round(c.min_delay_margin_ms / step_ms))
+    delay_steps = None if delay is None else experiment.delay_steps(c.min_delay_margin_ms, exp.robot_value)
     if not misses:
         worst = min(rows, key=lambda r: (r["success_rate"], r.get("delay_success_rate", 1.0)))
         sentence = (f"The exported gains met every constraint on the {draws} test draws, on each of the {n} scenarios: "

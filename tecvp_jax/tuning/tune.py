@@ -895,13 +895,13 @@ def final_run(exp: Experiment, theta0: np.ndarray, selection: Selection, evaluat
     verdict = None
     if test is not None and test.perturbed and t.constraints is not None:
         c, delay = t.constraints, None
-        step_ms = 1e3 * float(ev.mj_model(exp.perturbation_spec, exp.robot_value).opt.timestep)
-        if c.min_delay_margin_ms is not None and c.delay_margin_on == "nominal":
-            delay = nominal_delay_scan(exp, flats[0], int(round(c.min_delay_margin_ms / step_ms)), evaluate.executor)
-        elif c.min_delay_margin_ms is not None:
-            delay = delay_rows_ok(exp, flats[:1], draw_spec_of(exp, t.test),
-                                  int(round(c.min_delay_margin_ms / step_ms)), evaluate.executor)[0]
-        verdict = test_verdict(exp, test, delay, step_ms)
+        bound = None if c.min_delay_margin_ms is None else experiment.delay_steps(c.min_delay_margin_ms,
+                                                                                 exp.robot_value)
+        if bound is not None and c.delay_margin_on == "nominal":
+            delay = nominal_delay_scan(exp, flats[0], bound, evaluate.executor)
+        elif bound is not None:
+            delay = delay_rows_ok(exp, flats[:1], draw_spec_of(exp, t.test), bound, evaluate.executor)[0]
+        verdict = test_verdict(exp, test, delay)
     return FinalRun(flats, scored, held, test, final_s, time.perf_counter() - started, verdict)
 
 

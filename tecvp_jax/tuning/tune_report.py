@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from tecvp_jax.store import provenance
-from tecvp_jax.tuning import config, scoring
+from tecvp_jax.tuning import config, experiment, scoring
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning.selection import Selection, candidate_success_rate, shortfalls
@@ -248,14 +248,16 @@ def _constraint_lines(exp, s: Selection, fmt) -> list:
     for key, miss in misses.items():
         label, field = names[key]
         lines.append(f"| {label} | >= {fmt(getattr(c, key))} | {fmt(values.get(field))} | {fmt(miss == 0)} |")
+    period = experiment.control_period_ms(exp.robot_value)
+    steps = f"0, {period:g}, {2 * period:g}, ... ms (whole control periods of {period:g} ms)"
     if s.finalists and c.delay_margin_on == "nominal":
         lines += ["", f"Delay margins measured for the {len(s.finalists)} finalists (the best candidates by constraint "
                       "violation, then validation rank) with tecvp robustness's delay search on the nominal robot: the "
-                      "control delay set to 0, 1, 2, ... ms until a scenario or slope no longer ends ok."]
+                      f"control delay set to {steps} until a scenario or slope no longer ends ok."]
     elif s.finalists:
         lines += ["", f"Delay margins measured for the {len(s.finalists)} finalists (the best candidates by constraint "
                       "violation, then validation rank) with tecvp robustness's delay search: every validation draw's "
-                      "control delay set to 0, 1, 2, ... ms until the success rate falls below "
+                      f"control delay set to {steps} until the success rate falls below "
                       f"{fmt(c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate)}."]
     return lines + [""]
 
@@ -276,8 +278,8 @@ def _test_lines(exp, test, fmt, verdict=None) -> list:
     nominal = delay and cfg.tune.constraints.delay_margin_on == "nominal"
     then = ""
     if nominal:
-        then = (f"; then the nominal robot's delay margin, its control delay set to 0, 1, ... up to the bound, "
-                f"{verdict.delay_bound_ms:g} ms ({verdict.delay_steps} steps)")
+        then = (f"; then the nominal robot's delay margin, its control delay set to 0, 1, ... control periods up to "
+                f"the bound, {verdict.delay_bound_ms:g} ms ({verdict.delay_steps} steps)")
     elif delay:
         then = (f"; then every test draw again with its control delay set to the bound, {verdict.delay_bound_ms:g} ms "
                 f"({verdict.delay_steps} steps)")
