@@ -170,6 +170,7 @@ def _build_parser():
     _overwrite_option(ro)
     ro.add_argument("--json", metavar="FILE", default=None,
                     help="also write robustness.json to this file (default: only into --out)")
+    ro.add_argument("--quiet", action="store_true", help="no progress lines")
     _backend_option(ro, None, "the config's backend (mujoco for the default config)")
     _executor_options(ro)
     _robot_options(ro)
@@ -368,6 +369,11 @@ def _resolve_gains(args, robot=None):
 
     if args.gains is not None and args.gain_set is not None:
         raise InputError("--gains and --gain-set: give one of them, not both")
+    if args.gains is not None and not os.path.lexists(args.gains):  # a named gain set given as a file?
+        for controller, sets in (("tecvp", gains_lib.TECVP_GAIN_SETS), ("vmc", gains_lib.VMC_GAIN_SETS)):
+            if args.gains in sets:
+                other = "" if controller == args.controller else f" --controller {controller}"
+                raise InputError(f"--gains: {args.gains} is not a file; did you mean --gain-set {args.gains}{other}?")
     if args.gains is not None:
         try:
             return (load_gains(args.gains, args.controller, robot=robot, any_robot=args.any_robot),
@@ -642,20 +648,28 @@ def cmd_robustness(args, argv) -> int:
 
 
 def _robustness_on_executor(args, argv, exp, sha, files, labels, executor) -> int:
+    import time
+
+    from tecvp_jax.report import wording
     from tecvp_jax.store.outputs import atomic_folder, output_json
     from tecvp_jax.tuning import robustness
 
+    started = time.perf_counter()
+
+    def note(text):  # one line per phase, flushed: a log or a pipe sees the run move (tune's progress lines)
+        print(f"robustness {text}, {time.perf_counter() - started:.0f} s", flush=True)
+
     with atomic_folder(args.out) as tmp:
         axis = robustness.AXIS_SAMPLES if args.axis_samples is None else args.axis_samples
-        docs = robustness.run_gains_files(files, labels, exp, sha, argv, axis, executor)
+        docs = robustness.run_gains_files(files, labels, exp, sha, argv, axis, executor, None if args.quiet else note)
         robustness.write_outputs(tmp, docs, [path for path, _ in files])
     if args.json is not None:
         output_json(args.json, docs[0] if len(docs) == 1 else robustness.comparison(docs))
     for doc in docs:
-        margin = doc["delay_margin_ms"]
+        gain = wording.gain_margin_text(doc["gain_margin_low"], doc["gain_margin_high"], bool(doc["gain_scan"]))
         print(f"robustness of {doc['label']}: success rate {doc['success_rate']:.3f} over {doc['samples']} draws "
-              f"per scenario; delay margin {'-' if margin is None else format(margin, 'g')} ms; gain margin "
-              f"{doc['gain_margin_low']}x-{doc['gain_margin_high']}x; nominal {doc['nominal_status']}")
+              f"per scenario; delay margin {wording.delay_margin_text(doc['delay_margin_ms'])}; gain margin {gain}; "
+              f"nominal {doc['nominal_status']}")
     written = "robustness.json, report.md, report.html and robustness.png" if len(docs) == 1 else \
         "comparison.md, comparison.json, report.html and one folder per gains file"
     print(f"wrote {args.out}/{written}" + (f", and {args.json}" if args.json else ""))

@@ -10,12 +10,15 @@ import os
 import re
 import shutil
 import threading
+from types import SimpleNamespace
 
+import numpy as np
 import pytest
+import yaml
 
 from tecvp_jax import cli
 from tecvp_jax.store import chunk_store, outputs
-from tecvp_jax.tuning import compare, robustness, scoring, sweep
+from tecvp_jax.tuning import compare, experiment, html_reports, robustness, scoring, selection, sweep, tune_report
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PERTURBED_RUN = os.path.join(ROOT, "sweeps", "robust_tripod_es", "best_gains.json")  # a perturbed tune's file
@@ -240,3 +243,95 @@ def test_an_out_partial_that_is_a_file_is_named_and_kept(tmp_path, capsys, resum
     with open(partial, encoding="utf-8") as handle:
         assert handle.read() == "my notes\n"
     assert sorted(os.listdir(tmp_path)) == ["out.partial"]
+
+
+# ---------------------------------------------------------------- margins that do not exist, in words
+
+
+def _no_margins(doc: dict) -> dict:
+    """A robustness document whose nominal robot fails everywhere: no delay margin, no gain margin."""
+    doc = json.loads(json.dumps(doc))
+    doc["delay_margin_ms"] = doc["gain_margin_low"] = doc["gain_margin_high"] = None
+    for row in doc["per_scenario"]:
+        row["delay_margin_ms"] = row["gain_margin_low"] = row["gain_margin_high"] = None
+    return doc
+
+
+def test_a_missing_margin_says_what_it_means_in_every_robustness_output(tmp_path, capsys, monkeypatch):
+    """No delay margin (fails even without delay) and no gain margin (fails at 1x) are said in words in report.md,
+    comparison.md, report.html and the printed line: never "Nonex-Nonex" or "- ms"."""
+    with open(os.path.join(REPORT_RUNS, "comparison", "table3", "robustness.json"), encoding="utf-8") as handle:
+        doc = _no_margins(json.load(handle))
+    doc.update(control_period_ms=1.0, label="table3")
+    twin = {**doc, "label": "table3-2"}
+    monkeypatch.setattr(robustness, "run_gains_files", lambda files, labels, *args, **kwargs: [doc, twin][:len(files)])
+    for names, out in ((["table3"], tmp_path / "one"), (["table3", "tuned"], tmp_path / "two")):
+        assert cli.main(["robustness", *names, "--out", str(out)]) == 0
+        printed = capsys.readouterr().out
+        assert ("delay margin none (fails even without delay); gain margin none (no factor passes: fails at 1x)"
+                in printed), printed
+        texts = [(out / "report.md") if len(names) == 1 else (out / "comparison.md"), out / "report.html"]
+        texts += [out / "table3" / "report.md"] if len(names) > 1 else []
+        for path in texts:
+            text = path.read_text(encoding="utf-8")
+            assert "none (fails even without delay)" in text and "none (no factor passes: fails at 1x)" in text, path
+            assert "Nonex" not in text and "- ms" not in text and "-x--x" not in text, path
+    assert "**delay margin none (fails even without delay)**" in (tmp_path / "one" / "report.md").read_text()
+
+
+def test_a_nominal_delay_margin_that_does_not_exist_is_said_in_the_verdict_and_its_tables():
+    """The tune's verdict and its test table on a scenario that fails at 0 ms of delay: "fails even without
+    delay", never "- ms"."""
+    with open(os.path.join(ROOT, "tests", "data", "tiny_tune_cmaes.yaml"), encoding="utf-8") as handle:
+        raw = yaml.safe_load(handle)
+    raw["tune"]["constraints"] = {"min_success_rate": 0.5, "min_delay_margin_ms": 2, "delay_margin_on": "nominal"}
+    exp = experiment.validate(raw, "t", os.path.join(ROOT, "tests", "data"), need_tune=True)
+    test = SimpleNamespace(rollout_status=np.zeros(6, np.int64), scenario_of_rollout=np.zeros(6, np.int64),
+                           evaluation=SimpleNamespace(gain_set=np.repeat(np.arange(3), 2)),
+                           scenarios=[scoring.ScenarioRef(0, "tripod", None, 0.0, 1.0)],
+                           margins={"routh_margin_tripod": np.full(3, 2.0)}, objective=np.ones(3),
+                           status=np.zeros(3, np.int64), worst_scenario_success_rate=np.ones(3))
+    verdict = selection.test_verdict(exp, test, [None])
+    assert "a nominal delay margin below 2 ms on 1 of 1 scenarios (tripod fails even without delay)" in verdict.sentence
+    assert "- ms" not in verdict.sentence
+    lines = "\n".join(tune_report._test_lines(exp, test, scoring.fmt, verdict))
+    assert "| tripod | 2/2 | 1 | [0.342, 1] | yes | none (fails even without delay) | no |" in lines, lines
+
+
+# ---------------------------------------------------------------- which success rate
+
+
+def test_the_tune_page_says_which_success_rate_each_table_shows(tmp_path):
+    """report.html of a tune: the Result's share is over all rollouts, the candidates', constraints' and test's the
+    worst scenario's (the one min_success_rate is held against); no bare "success rate" headline."""
+    _, sections = html_reports.tune_sections(os.path.join(REPORT_RUNS, "tune"))
+    by_title = {s.title: s.body for s in sections}
+    assert "<th>success rate (all rollouts)</th>" in by_title["Result"]
+    assert "<th>worst scenario&#x27;s success rate</th>" in by_title["Candidates"]
+    assert "worst scenario&#x27;s success rate" in by_title["Constraints"]
+    assert "worst scenario's success rate 1" in by_title["Test"]
+    assert "<th>success rate</th>" not in by_title["Result"] + by_title["Candidates"] + by_title["Constraints"]
+
+
+# ---------------------------------------------------------------- a named gain set given as a file
+
+
+@pytest.mark.parametrize("argv,hint", [
+    (["--gains", "tuned"], "--gains: tuned is not a file; did you mean --gain-set tuned?"),
+    (["--gains", "table4"], "--gains: table4 is not a file; did you mean --gain-set table4 --controller vmc?"),
+    (["--gains", "table4", "--controller", "vmc"], "--gains: table4 is not a file; did you mean --gain-set table4?"),
+], ids=["tuned", "vmc_set", "vmc"])
+def test_gains_naming_a_gain_set_says_gain_set_was_meant(tmp_path, capsys, monkeypatch, argv, hint):
+    monkeypatch.chdir(tmp_path)  # no file of that name here
+    assert cli.main(["simulate", "tripod", *argv, "--out", str(tmp_path / "out")]) == 2
+    assert _one_line_error(capsys) == f"tecvp: error: {hint}"
+    assert not (tmp_path / "out").exists()
+
+
+def test_gains_naming_neither_a_file_nor_a_gain_set_still_says_it_cannot_be_read(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["simulate", "tripod", "--gains", "tuned.json", "--out", str(tmp_path / "out")]) == 2
+    assert "--gains tuned.json: cannot read gains file" in _one_line_error(capsys)
+    (tmp_path / "tuned").write_text("{}")  # a file named like a gain set is read as the file it is
+    assert cli.main(["simulate", "tripod", "--gains", "tuned", "--out", str(tmp_path / "out")]) == 2
+    assert "--gains tuned: schema must be 'tecvp-gains/1'" in _one_line_error(capsys)

@@ -91,7 +91,7 @@ def test_robustness_is_deterministic_and_compares_several_files_on_the_same_draw
     assert [r["label"] for r in table["rows"]] == ["tuned", "tripod_grid"]
     assert table["rows"][0]["delay_margin_ms"] == alone["delay_margin_ms"]
     text = (tmp_path / "b" / "comparison.md").read_text()
-    assert "| tuned |" in text and "| tripod_grid |" in text and "delay margin [ms]" in text
+    assert "| tuned |" in text and "| tripod_grid |" in text and "| delay margin | gain margin |" in text
     lean = _robustness(tmp_path, tuned_file, tmp_path / "c", ["--axis-samples", "0"])
     assert lean["per_axis"] == {} and "left out (`--axis-samples 0`)" in (tmp_path / "c" / "report.md").read_text()
     lean.pop("provenance")
@@ -192,7 +192,8 @@ def test_delays_convert_through_the_robots_control_period(tmp_path):
 def test_a_2_ms_robots_delay_margin_is_its_steps_times_2_ms(tmp_path, capsys):
     """`tecvp robustness` on the paper robot with a 2 ms control period: the delay scan runs 0-10 control periods,
     each labelled twice its steps in ms, and the margin [ms] is 2 x the last step of the ok run from 0 (it was the
-    step count labelled ms); the tune's selection search on the same robot says the same margin."""
+    step count labelled ms); the tune's selection search on the same robot says the same margin. The run prints a
+    line per phase as it goes (it printed nothing until the end)."""
     from tecvp_jax.tuning import robustness, selection
 
     robot = _robot_with_period(tmp_path, 0.002)
@@ -215,6 +216,11 @@ def test_a_2_ms_robots_delay_margin_is_its_steps_times_2_ms(tmp_path, capsys):
     assert f"**delay margin {margin}**" in (out / "report.md").read_text()
     assert "searched 0-20 ms in steps of the 2 ms control period" in (out / "report.md").read_text()
     assert f"delay margin {margin};" in printed
+    progress = [line for line in printed.splitlines() if line.startswith("robustness tuned ")]
+    assert progress[0].startswith("robustness tuned 1 scenario run(s) on mujoco, each 1 draws, 11 delays (0-20 ms), "
+                                  "21 gain factors, ")  # a line per phase, before the first rollout and after each
+    assert progress[1].startswith("robustness tuned [1/1] tripod: 33 rollouts, 1/1 draws ok, ")
+    assert all(line.endswith(" s") for line in progress) and len(progress) == 2
     exp, _ = robustness.load_setup(str(config), None, None, robot_path)
     assert exp.robot_value == robot
     flat = exp.space.layout.flatten(gains.scaled_gains(gains.tuned_gains(), robot))

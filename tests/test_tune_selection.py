@@ -226,6 +226,7 @@ def test_validation_picks_the_candidate_best_on_the_validation_draws_not_on_the_
     assert fake.specs[0].seed == 1 and fake.specs[0].samples == 2  # on the validation draws
     lines = "\n".join(tune_report._selection_lines(exp, selection, tune.scoring.fmt))
     assert "Chosen: **es #2**" in lines and "first on the validation draws" in lines
+    assert "| validation objective | worst scenario's success rate | status |" in lines  # which share it is
 
 
 def test_constraints_exclude_a_violating_candidate_and_say_so_when_none_meets_them():
@@ -241,6 +242,7 @@ def test_constraints_exclude_a_violating_candidate_and_say_so_when_none_meets_th
     assert selection.best.label == "es final centre" and selection.met is False
     text = "\n".join(tune_report._constraint_lines(exp, selection, tune.scoring.fmt))
     assert "NO CANDIDATE MET EVERY CONSTRAINT" in text and "| Routh margin (tripod) | >= 1.5 | 1.4 | no |" in text
+    assert "| worst scenario's success rate (validation) | >= 0.9 | 1 | yes |" in text
 
 
 def test_the_delay_margin_is_measured_for_the_finalists_only(monkeypatch):

@@ -208,7 +208,7 @@ def write_plots(out: str, plots: dict, doc: dict) -> list[str]:
         fig, ax = plt.subplots(figsize=(5, 3))
         ax.plot(keys, [prof[str(k)] for k in keys], "o-")
         ax.set_yscale("log")
-        ax.set_xlabel("latency [control steps of 1 ms]")
+        ax.set_xlabel("latency [control periods of the robot]")
         ax.set_ylabel("cost (sum of squared scaled residuals)")
         ax.set_title("latency profile: the other parameters fitted at each", fontsize=9)
         fig.tight_layout()

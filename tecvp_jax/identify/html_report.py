@@ -97,7 +97,7 @@ def _latency_plot(doc: dict):
     keys = sorted(int(k) for k in prof)
     src = ColumnDataSource({"latency": keys, "cost": [prof[str(k)] for k in keys]})
     fig = figure(title="latency profile: the other parameters fitted at each latency", width=520, height=300,
-                 y_axis_type="log", x_axis_label="latency [control steps of 1 ms]",
+                 y_axis_type="log", x_axis_label="latency [control periods of the robot]",
                  y_axis_label="cost (sum of squared scaled residuals)", tools="pan,wheel_zoom,box_zoom,reset,save",
                  tooltips=[("latency [steps]", "@latency"), ("cost", "@cost{0.000}")])
     fig.line("latency", "cost", source=src)

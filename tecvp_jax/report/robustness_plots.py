@@ -11,6 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from tecvp_jax.report.wording import NO_DELAY_MARGIN, NO_GAIN_MARGIN, delay_margin_text  # noqa: E402
+
 STATUS_COLOURS = {"ok": "tab:green", "torque_saturated": "tab:orange", "joint_limit": "tab:purple",
                   "fell": "tab:red", "nonfinite": "black"}
 
@@ -52,16 +54,16 @@ def plot_robustness(doc: dict, folder: str) -> str:
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
     delays = [s["delay_ms"] for s in doc["delay_scan"]]
     _scan(axes[0], delays, doc["delay_scan"], "control delay [ms]",
-          [(doc["delay_margin_ms"], f"margin {doc['delay_margin_ms']} ms" if doc["delay_margin_ms"] is not None
-            else "")])
-    axes[0].set_title("Delay scan")
+          [(doc["delay_margin_ms"], f"margin {delay_margin_text(doc['delay_margin_ms'])}")])
+    axes[0].set_title("Delay scan" + ("" if doc["delay_margin_ms"] is not None else f": margin {NO_DELAY_MARGIN}"))
     if doc["gain_scan"]:
         factors = [s["factor"] for s in doc["gain_scan"]]
         _scan(axes[1], factors, doc["gain_scan"], "factor on the stance gains K, Kd, Kk",
               [(doc["gain_margin_low"], f"{doc['gain_margin_low']:.3g}x" if doc["gain_margin_low"] else ""),
                (doc["gain_margin_high"], f"{doc['gain_margin_high']:.3g}x" if doc["gain_margin_high"] else "")],
               log_x=True, legend="upper center")
-        axes[1].set_title("Gain-factor scan")
+        axes[1].set_title("Gain-factor scan" + ("" if doc["gain_margin_low"] is not None else
+                                                f": margin {NO_GAIN_MARGIN}"))
     else:
         axes[1].axis("off")
     names = list(doc["per_axis"])

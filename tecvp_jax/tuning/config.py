@@ -766,7 +766,8 @@ class TuneValidation(Draws):
 class Constraints(Section):
     """Hard constraints on the exported gain set, checked on the validation draws."""
 
-    min_success_rate: Number(0.0, 1.0, optional=True) = Field(None, description="share of validation rollouts ok")
+    min_success_rate: Number(0.0, 1.0, optional=True) = Field(
+        None, description="the worst scenario's (entry and slope's) share of validation draws ok")
     min_delay_margin_ms: Number(0.0, MAX_DELAY_MS, optional=True) = Field(
         None, description="control delay [ms] up to which the validation success rate holds (tecvp robustness)")
     delay_margin_on: Choice(DELAY_MARGIN_ROBOTS) = Field(

@@ -34,6 +34,7 @@ from bokeh.plotting import figure
 from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import check_input_file
 from tecvp_jax.report import html as page_lib
+from tecvp_jax.report import wording
 from tecvp_jax.tuning import replay
 from tecvp_jax.tuning.risk import wilson_interval
 
@@ -679,7 +680,7 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     sections = []
     head = page_lib.table(
         ["config", "method", "rollouts used", "exported", "selected by", "objective (tuning draws)",
-         "success rate", "status"],
+         "success rate (all rollouts)", "status"],
         [[source.get("config"), source.get("method"), source.get("rollouts_used"), chosen,
           source.get("selected_by"), objective.get("value"), objective.get("success_rate"), objective.get("status")]])
     if verdict:
@@ -712,16 +713,16 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     if candidates:
         rows = [[c["label"], c.get("iteration"), c.get("tuning_objective"), c.get("objective"), c.get("success_rate"),
                  c.get("status"), c.get("routh_margin_tripod"),
-                 c.get("delay_margin_ms") if c.get("finalist") else "not measured", c.get("violation"),
-                 c.get("rank")] for c in candidates]
+                 wording.delay_margin_text(c.get("delay_margin_ms")) if c.get("finalist") else "not measured",
+                 c.get("violation"), c.get("rank")] for c in candidates]
         sections.append(page_lib.Section("Candidates", page_lib.table(
-            ["candidate", "iteration", "tuning objective", "validation objective", "success rate", "status",
-             "Routh margin (tripod)", "delay margin [ms]", "violation", "rank"], rows,
+            ["candidate", "iteration", "tuning objective", "validation objective", "worst scenario's success rate",
+             "status", "Routh margin (tripod)", "delay margin", "violation", "rank"], rows,
             row_data=[{"status": c.get("status", "")} for c in candidates],
             highlight=[c["label"] == chosen for c in candidates])))
     constraints = doc.get("constraints")
     if constraints:
-        names = {"min_success_rate": ("success rate", "success_rate"),
+        names = {"min_success_rate": ("worst scenario's success rate", "success_rate"),
                  "min_routh_margin": ("Routh margin (tripod)", "routh_margin_tripod"),
                  "min_delay_margin_ms": ("delay margin [ms]", "delay_margin_ms")}
         rows = []
@@ -730,7 +731,10 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
                 continue
             label, value_key = names.get(bound, (bound, bound))
             shortfall = constraints.get("shortfalls", {}).get(bound)
-            rows.append([label, f">= {limit:g}", constraints.get("values", {}).get(value_key),
+            value = constraints.get("values", {}).get(value_key)
+            if bound == "min_delay_margin_ms" and value is None:
+                value = wording.NO_DELAY_MARGIN
+            rows.append([label, f">= {limit:g}", value,
                          "yes" if shortfall is not None and shortfall <= 0 else "no"])
         sections.append(page_lib.Section(
             "Constraints", ("<p>Met: every constraint.</p>" if constraints.get("met")
@@ -744,12 +748,15 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
             margin = r.get("nominal_delay_margin_ms")
             if margin is not None and bound is not None and margin >= bound:
                 margin = f"{margin:g}+"
+            elif margin is None and "nominal_delay_margin_ms" in r:
+                margin = wording.NO_DELAY_MARGIN
             rows.append([label, f"{r.get('ok')}/{r.get('trials')}", r.get("success_rate"),
                          f"[{_float(r.get('wilson_low')):.3f}, {_float(r.get('wilson_high')):.3f}]",
                          r.get("success_met"), margin, r.get("delay_met")])
         sections.append(page_lib.Section(
             "Test", f"<p>Once, on {test.get('samples')} held-out test draws (seed {test.get('seed')}) that neither "
-            f"tuning nor selection saw: success rate {page_lib.number(test.get('success_rate'))}, objective "
+            f"tuning nor selection saw: worst scenario's success rate {page_lib.number(test.get('success_rate'))}, "
+            "objective "
             f"{page_lib.number(test.get('objective'))}, status {page_lib.number(test.get('status'))}. Per scenario, "
             "the share of ok draws with its 95 % Wilson interval, and the nominal robot's delay margin"
             + (f" up to the bound, {bound:g} ms" if bound is not None else "") + ".</p>"
@@ -778,25 +785,26 @@ def _resampled(folder: str, doc: dict) -> bool | None:
 def _robustness_part(doc: dict, label: str, replay_prefix: str = "") -> list[page_lib.Section]:
     """The sections of one robustness document; its replay lines name ``replay_prefix``robustness.json."""
     per = doc.get("per_scenario", [])
+    searched = bool(doc.get("gain_scan"))  # the stance-gain factor scan ran (a TeCVP gain set)
     rows, data = [], []
     for r in per:
         s = _label(r)
         rows.append([s, f"{r['ok']}/{r['draws']}", r["success_rate"],
                      f"[{r['success_rate_low95']:.3f}, {r['success_rate_high95']:.3f}]", r.get("x_rmse_m_cvar"),
-                     r.get("z_rmse_m_cvar"), r.get("delay_margin_ms"), r.get("gain_margin_low"),
-                     r.get("gain_margin_high")])
+                     r.get("z_rmse_m_cvar"), wording.delay_margin_text(r.get("delay_margin_ms")),
+                     wording.gain_margin_text(r.get("gain_margin_low"), r.get("gain_margin_high"), searched)])
         data.append({"scenario": s})
     metrics = doc.get("metrics", {})
     summary = page_lib.table(
         ["gains", "success rate", "draws", "x RMS CVaR [m]", "objective CVaR", "nominal status",
-         "delay margin [ms]", "gain margin", "Routh margin (tripod)"],
+         "delay margin", "gain margin", "Routh margin (tripod)"],
         [[label, doc.get("success_rate"), doc.get("samples"), metrics.get("x_rmse_m", {}).get("cvar"),
-          metrics.get("objective", {}).get("cvar"), doc.get("nominal_status"), doc.get("delay_margin_ms"),
-          f"[{page_lib.number(doc.get('gain_margin_low'))}, {page_lib.number(doc.get('gain_margin_high'))}]",
+          metrics.get("objective", {}).get("cvar"), doc.get("nominal_status"),
+          wording.delay_margin_text(doc.get("delay_margin_ms")),
+          wording.gain_margin_text(doc.get("gain_margin_low"), doc.get("gain_margin_high"), searched),
           (doc.get("analytic") or {}).get("routh_margin_tripod")]])
     table = page_lib.table(["scenario", "ok", "success rate", "95 % Wilson interval", "x RMS CVaR [m]",
-                            "z RMS CVaR [m]", "delay margin [ms]", "gain margin low", "gain margin high"], rows,
-                           row_data=data)
+                            "z RMS CVaR [m]", "delay margin", "gain margin"], rows, row_data=data)
     plots = []
     if doc.get("delay_scan") or doc.get("gain_scan"):
         figs = []
@@ -864,12 +872,13 @@ def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     """
     comp = read_json(os.path.join(folder, "comparison.json"))
     rows = comp.get("rows", [])
+    searched = comp.get("controller") != "vmc"  # a comparison before the controller was recorded: TeCVP's scan ran
     table_rows = [[r["label"], r.get("success_rate"), r.get("x_rmse_m_cvar"), r.get("z_rmse_m_cvar"),
-                   r.get("objective_cvar"), r.get("delay_margin_ms"),
-                   f"[{page_lib.number(r.get('gain_margin_low'))}, {page_lib.number(r.get('gain_margin_high'))}]",
+                   r.get("objective_cvar"), wording.delay_margin_text(r.get("delay_margin_ms")),
+                   wording.gain_margin_text(r.get("gain_margin_low"), r.get("gain_margin_high"), searched),
                    r.get("nominal_status"), len(r.get("failing_draws", []))] for r in rows]
     overview = page_lib.table(["gains", "success rate", "x RMS CVaR [m]", "z RMS CVaR [m]", "objective CVaR",
-                               "delay margin [ms]", "gain margin", "nominal status", "failing draws"], table_rows)
+                               "delay margin", "gain margin", "nominal status", "failing draws"], table_rows)
     docs, scen = {}, []
     for r in rows:
         path = os.path.join(folder, r["label"], "robustness.json")

@@ -31,6 +31,7 @@ from tecvp_jax._errors import TecvpError
 from tecvp_jax.control import stability
 from tecvp_jax.model.robot import paper_robot
 from tecvp_jax.report import robustness_plots
+from tecvp_jax.report.wording import delay_margin_text, gain_margin_text
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.simulate import to_python as clean
 from tecvp_jax.store import provenance
@@ -231,7 +232,7 @@ def _stats(values, alpha, smaller_is_worse=False):
     return {"mean": float(np.mean(values)), "cvar": sign * risk.cvar(signed, alpha), "worst": sign * float(np.max(signed))}
 
 
-def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLES, executor=None) -> dict:
+def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLES, executor=None, note=None) -> dict:
     """Every part of the module's list for one gain set; the ``robustness.json`` document (without provenance).
 
     Args:
@@ -241,6 +242,8 @@ def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLE
       gains: the gain set (the ``cfg.controller``'s gains).
       axis_samples: draws per key of the one-at-a-time part (``axis_specs``).
       executor: where the chunks run (default: a ``LocalExecutor``, this process).
+      note: ``note(text)`` progress callback (a line before the first scenario and one as each scenario and slope
+        ends), or None.
 
     Returns:
       The document (schema ``tecvp-robustness/1``): success rate and status counts over the draws, failing draws,
@@ -256,6 +259,14 @@ def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLE
     alpha = cfg.objective.aggregate.alpha
     parts = {"draws": [], "delay": [], "gain": [], "axis": []}
     compilations = {}
+    runs = [(s, slope) for s, scen in enumerate(cfg.scenarios) for slope in (cfg.slopes_deg if ev.uses_slopes(scen)
+                                                                             else [0.0])]
+    delays = max_delay_steps(exp.robot_value) + 1
+    each = (f"{spec.samples} draws, {delays} delays (0-{delay_ms(delays - 1, exp.robot_value):g} ms)"
+            + (f", {len(GAIN_FACTORS)} gain factors" if cfg.controller == "tecvp" else "")
+            + (f", {sum(one.samples for _, one in axes.values())} draws of one key alone" if axes else ""))
+    if note is not None:
+        note(f"{len(runs)} scenario run(s) on {cfg.backend}, each {each}")
     for s, scen in enumerate(cfg.scenarios):
         prog = ev.program(ev.scenario_key(cfg.controller, scen, exp.robot_value), cfg.backend, wide)
         spots = prog.start_contacts_xy
@@ -264,8 +275,7 @@ def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLE
             terrain = ev.terrain_for(prog, slope)
             rows = []  # (part, label, gains, draw)
             rows += [("draws", d, flat, pert.draw(spec, d, spots)) for d in range(spec.samples)]
-            rows += [("delay", k, flat, nominal._replace(latency_steps=np.asarray(k)))
-                     for k in range(max_delay_steps(exp.robot_value) + 1)]
+            rows += [("delay", k, flat, nominal._replace(latency_steps=np.asarray(k))) for k in range(delays)]
             if cfg.controller == "tecvp":
                 rows += [("gain", f, _scaled_stance(layout, flat, f), nominal) for f in GAIN_FACTORS]
             for key, (_, one) in axes.items():
@@ -278,6 +288,11 @@ def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLE
                 parts[part].append({"scenario": s, "slope_deg": float(slope), "label": label,
                                     "status": int(metrics["status"][i]), "objective": float(objective[i]),
                                     **{k: float(metrics[k][i]) for k in REPORTED_METRICS if k in metrics}})
+            if note is not None:
+                ok = sum(int(metrics["status"][i]) == 0 for i, r in enumerate(rows) if r[0] == "draws")
+                where = replay.scenario_label(scen.name, scen.variant, slope)
+                note(f"[{runs.index((s, slope)) + 1}/{len(runs)}] {where}: {len(rows)} rollouts, {ok}/{spec.samples} "
+                     "draws ok")
         name = scen.name + (f"/{scen.variant}" if scen.variant else "")
         compilations[name] = ev.compilations_of_executor(prog.key, cfg.backend, wide, executor)
     return _summarise(exp, spec, axes, parts, flat, layout, alpha, compilations, gains_path)
@@ -412,6 +427,7 @@ def render(doc: dict) -> str:
         return f"{v:.{digits}g}"
 
     spec = doc["perturbations"]
+    searched = bool(doc["gain_scan"])  # the stance-gain factor scan ran (a TeCVP gain set)
     keys = ", ".join(f"{k} {lo:g}" + (f"-{hi:g}" if hi != lo else "") for k, (lo, hi) in spec["ranges"].items())
     scen = ", ".join(s["name"] + (f" ({s['variant']})" if s.get("variant") else "") for s in doc["scenarios"])
     lines = [f"# Robustness of `{os.path.basename(doc['gains_file'])}`", "",
@@ -422,10 +438,10 @@ def render(doc: dict) -> str:
              f"- **success rate {fmt(doc['success_rate'], 3)}** ({doc['status_counts']}); nominal robot: "
              f"{doc['nominal_status']}",
              *failing_lines(doc),
-             f"- **delay margin {fmt(doc['delay_margin_ms'])} ms** (every scenario ok up to this control delay, "
-             f"searched {delay_search_text(doc)}, nominal robot)",
-             f"- **gain margin {fmt(doc['gain_margin_low'], 3)}x-{fmt(doc['gain_margin_high'], 3)}x** on the stance "
-             "gains K, Kd, Kk together (searched 0.1x-10x, nominal robot)"]
+             f"- **delay margin {delay_margin_text(doc['delay_margin_ms'])}** (every scenario ok up to this control "
+             f"delay, searched {delay_search_text(doc)}, nominal robot)",
+             f"- **gain margin {gain_margin_text(doc['gain_margin_low'], doc['gain_margin_high'], searched)}** on the "
+             "stance gains K, Kd, Kk together (searched 0.1x-10x, nominal robot)"]
     if doc["analytic"]:
         a = doc["analytic"]
         lines.append(f"- analytic (docs/stability.md): Routh margin {fmt(a['routh_margin_tripod'], 3)} (tripod), "
@@ -436,15 +452,15 @@ def render(doc: dict) -> str:
         lines += ["", "## Per scenario", "", f"Success rate over each scenario's draws with its 95 % Wilson interval; "
                   f"x / z: CVaR (worst {doc['cvar_alpha']:g}) of the x and z RMS over them; margins of that scenario "
                   "alone, nominal robot.", "",
-                  "| scenario | ok / draws | success rate [95 %] | x RMS CVaR [mm] | z RMS CVaR [mm] | delay margin [ms] "
+                  "| scenario | ok / draws | success rate [95 %] | x RMS CVaR [mm] | z RMS CVaR [mm] | delay margin "
                   "| gain margin |", "|---|---|---|---|---|---|---|"]
         for p in per:
-            margin = "-" if p["gain_margin_low"] is None else f"{p['gain_margin_low']:.3g}x-{p['gain_margin_high']:.3g}x"
+            margin = gain_margin_text(p["gain_margin_low"], p["gain_margin_high"], searched)
             mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
             lines.append(f"| {scenario_name(p)} | {p['ok']} / {p['draws']} | {fmt(p['success_rate'], 3)} "
                          f"[{p['success_rate_low95']:.2f}-{p['success_rate_high95']:.2f}] | "
                          f"{fmt(mm(p['x_rmse_m_cvar']), 3)} | {fmt(mm(p['z_rmse_m_cvar']), 3)} | "
-                         f"{fmt(p['delay_margin_ms'])} | {margin} |")
+                         f"{delay_margin_text(p['delay_margin_ms'])} | {margin} |")
     lines += ["", f"## Metrics over the draws (CVaR: mean of the worst {doc['cvar_alpha']:g})", "",
               "| metric | mean | CVaR | worst |", "|---|---|---|---|"]
     for k, m in doc["metrics"].items():
@@ -539,8 +555,8 @@ def comparison(docs: list[dict]) -> dict:
                      "routh_margin_tripod": (doc["analytic"] or {}).get("routh_margin_tripod"),
                      "failing_draws": doc["failing_draws"], "per_scenario": doc.get("per_scenario", [])})
     first = docs[0]
-    return {"schema": "tecvp-robustness-comparison/1", "config": first["config"], "backend": first["backend"],
-            "samples": first["samples"], "perturbations": first["perturbations"], "cvar_alpha": first["cvar_alpha"],
+    return {"schema": "tecvp-robustness-comparison/1", "config": first["config"], "controller": first["controller"],
+            "backend": first["backend"], "samples": first["samples"], "perturbations": first["perturbations"], "cvar_alpha": first["cvar_alpha"],
             "rows": rows}
 
 
@@ -562,14 +578,14 @@ def render_comparison(table: dict) -> str:
              + ", ".join(f"{k} {lo:g}" + (f"-{hi:g}" if hi != lo else "") for k, (lo, hi) in spec["ranges"].items())
              + f". CVaR: the mean of the worst {table['cvar_alpha']:g} of the draws. Margins on the nominal robot.", "",
              "| gains | success rate | x RMS mean [mm] | x RMS CVaR [mm] | z RMS CVaR [mm] | objective CVaR | "
-             "delay margin [ms] | gain margin | Routh margin (tripod) | nominal |",
+             "delay margin | gain margin | Routh margin (tripod) | nominal |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in table["rows"]:
         mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
-        margin = "-" if r["gain_margin_low"] is None else f"{r['gain_margin_low']:.3g}x-{r['gain_margin_high']:.3g}x"
+        margin = gain_margin_text(r["gain_margin_low"], r["gain_margin_high"], table["controller"] == "tecvp")
         lines.append(f"| {r['label']} | {fmt(r['success_rate'], 3)} | {fmt(mm(r['x_rmse_m_mean']))} | "
                      f"{fmt(mm(r['x_rmse_m_cvar']))} | {fmt(mm(r['z_rmse_m_cvar']))} | {fmt(r['objective_cvar'])} | "
-                     f"{fmt(r['delay_margin_ms'])} | {margin} | {fmt(r['routh_margin_tripod'], 3)} | "
+                     f"{delay_margin_text(r['delay_margin_ms'])} | {margin} | {fmt(r['routh_margin_tripod'], 3)} | "
                      f"{r['nominal_status']} |")
     lines += _scenario_comparison_lines(table, fmt)
     lines += ["", "Failing draws (scenario, slope: draw index (status); replay one with `tecvp simulate ... "
@@ -600,8 +616,8 @@ def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
     lines = ["", "## Per scenario", "",
              f"Success rate over each scenario's {table['samples']} draws with its 95 % Wilson interval; x / z: the "
              f"CVaR (worst {alpha:g}) of the x and z RMS over those draws [mm]; delay: the delay margin of that "
-             "scenario alone [ms], on the nominal robot.", "",
-             "| scenario | " + " | ".join(f"{r['label']}: ok [95 %] | x / z CVaR [mm] | delay [ms]" for r in rows) + " |",
+             "scenario alone, on the nominal robot.", "",
+             "| scenario | " + " | ".join(f"{r['label']}: ok [95 %] | x / z CVaR [mm] | delay margin" for r in rows) + " |",
              "|---|" + "---|---|---|" * len(rows)]
     names = [scenario_name(p) for p in rows[0]["per_scenario"]]
     for k, name in enumerate(names):
@@ -614,13 +630,13 @@ def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
             mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
             cells += [f"{fmt(p['success_rate'], 3)} [{p['success_rate_low95']:.2f}-{p['success_rate_high95']:.2f}]",
                       f"{fmt(mm(p['x_rmse_m_cvar']), 3)} / {fmt(mm(p['z_rmse_m_cvar']), 3)}",
-                      fmt(p["delay_margin_ms"])]
+                      delay_margin_text(p["delay_margin_ms"])]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
 def run_gains_files(files: list[tuple], labels: list[str], exp: Experiment, sha: str, argv=None,
-                    axis_samples: int = AXIS_SAMPLES, executor=None) -> list[dict]:
+                    axis_samples: int = AXIS_SAMPLES, executor=None, note=None) -> list[dict]:
     """``run`` on every (path, gains) of ``files``: the documents, each with its ``label`` and a provenance block.
 
     The provenance holds the config's sha256 and seed, and the gains file's sha256 or, for a named set, its
@@ -635,6 +651,7 @@ def run_gains_files(files: list[tuple], labels: list[str], exp: Experiment, sha:
       axis_samples: draws per key of the one-at-a-time part.
       executor: where the chunks run (``executor.make``; default: a ``LocalExecutor``, this process); the caller
         closes it.
+      note: ``note(text)`` progress callback (``run``'s lines, each led by the file's label), or None.
 
     Returns:
       The documents, in the order of ``files``.
@@ -642,7 +659,8 @@ def run_gains_files(files: list[tuple], labels: list[str], exp: Experiment, sha:
     cfg = exp.config
     docs = []
     for (path, gains), label in zip(files, labels):
-        doc = run(path, exp, gains, axis_samples, executor)
+        doc = run(path, exp, gains, axis_samples, executor,
+                  None if note is None else (lambda text, label=label: note(f"{label} {text}")))
         doc["label"] = label
         doc["provenance"] = provenance.record(sha, exp.perturbation_spec.seed, backend=cfg.backend, argv=argv,
                                               executor=executor_lib.record(executor), robot=exp.robot_value)

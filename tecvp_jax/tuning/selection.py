@@ -10,6 +10,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from tecvp_jax.report import wording
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.tuning import config, experiment, replay, robustness, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
@@ -416,8 +417,8 @@ def test_verdict(exp, test: scoring.Scored, delay: list | None) -> TestVerdict:
     for met, count, what in (("success_met", "ok", f"below {rate:.0%} ok"), delay_check):
         failed = sorted((r for r in rows if r.get(met) is False), key=lambda r: -1 if r[count] is None else r[count])
         if failed:
-            worst = ", ".join(f"{r['scenario']} " + (f"{'-' if r[count] is None else format(r[count], 'g')} ms"
-                                                     if count == "nominal_delay_margin_ms" else
+            worst = ", ".join(f"{r['scenario']} " + ((wording.FAILS_WITHOUT_DELAY if r[count] is None else
+                                                      f"{r[count]:g} ms") if count == "nominal_delay_margin_ms" else
                                                      f"{r[count]}/{r['trials']}") for r in failed[:3])
             misses.append(f"{what} on {len(failed)} of {len(rows)} scenarios ({'worst: ' if len(failed) > 3 else ''}"
                           f"{worst})")

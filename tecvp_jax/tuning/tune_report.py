@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from tecvp_jax.report import wording
 from tecvp_jax.store import provenance
 from tecvp_jax.tuning import config, experiment, scoring
 from tecvp_jax.tuning import gain_space as gs
@@ -12,6 +13,11 @@ from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning.selection import Selection, candidate_success_rate, shortfalls
 from tecvp_jax.tuning.tune_checkpoint import SCREEN, STAGE_PREFIX
 
+ALL_ROLLOUTS = "success rate (all rollouts)"  # the share of a gain set's rollouts that end ok
+WORST_SCENARIO = "worst scenario's success rate"  # the lowest scenario's share: what min_success_rate is held against
+SUCCESS_RATES = (f"Two success rates: the {ALL_ROLLOUTS} is the share of a gain set's rollouts that end ok; the "
+                 f"{WORST_SCENARIO} (Selection, Constraints, Test) the share of its worst scenario's, the one the "
+                 "minimum is held against.")
 TUNER_NAMES = {"es": "ES", "cmaes": "CMA-ES (pure numpy, tuners.py)", "autodiff": "autodiff", SCREEN: "Sobol screen"}
 
 
@@ -136,10 +142,10 @@ def report_text(exp, sha, phases, order, scored, held, test, selection: Selectio
         lines += [draws + ": " + ", ".join(f"{k} {r.low:g}" + (f"-{r.high:g}" if r.high != r.low else "")
                                           for k, r in spec.ranges)
                   + f"; objective: {agg.method}" + (f" (alpha {agg.alpha:g})" if agg.method == "cvar" else "")
-                  + f" over the draws; status: the worst draw's; ranked after a success rate of "
-                  f"{cfg.objective.min_success_rate:g}." + _widened_line(exp), ""]
-    lines += ["## Result", "", "| | objective (tuning slopes) |" + (" success rate |" if rate else "") + " status |"
-              + (" objective (held-out slopes) |" + (" success rate |" if rate else "") + " status |"
+                  + f" over the draws; status: the worst draw's; ranked after a worst scenario's success rate of "
+                  f"{cfg.objective.min_success_rate:g}. {SUCCESS_RATES}" + _widened_line(exp), ""]
+    lines += ["## Result", "", "| | objective (tuning slopes) |" + (f" {ALL_ROLLOUTS} |" if rate else "") + " status |"
+              + (" objective (held-out slopes) |" + (f" {ALL_ROLLOUTS} |" if rate else "") + " status |"
                  if held is not None else ""),
               "|---|---|" + ("---|" if rate else "") + "---|" + (("---|---|" + ("---|" if rate else ""))
                                                                  if held is not None else "")]
@@ -202,10 +208,11 @@ def _selection_lines(exp, s: Selection, fmt) -> list:
     lines = ["## Selection", "",
              f"Candidates: each tuner's {v.candidates} best distinct points by tuning objective and its final centre "
              f"(ES theta, CMA-ES mean), re-evaluated on {v.samples} validation draws (seed {v.seed}), which tuning "
-             "never saw; ranked there by objective after the success rate of objective.min_success_rate"
+             "never saw; ranked there by objective after the worst scenario's success rate against "
+             "objective.min_success_rate"
              + (", then checked against the constraints" if cfg.tune.constraints is not None else "") + ".", "",
-             "| candidate | iteration | tuning objective | validation objective | success rate | status | "
-             "Routh margin (tripod) |" + (" delay margin [ms] |" if delay else "")
+             f"| candidate | iteration | tuning objective | validation objective | {WORST_SCENARIO} | status | "
+             "Routh margin (tripod) |" + (" delay margin |" if delay else "")
              + (" violation |" if s.violation is not None else "") + " rank |",
              "|---|---|---|---|---|---|---|" + ("---|" if delay else "") + ("---|" if s.violation is not None else "")
              + "---|"]
@@ -215,8 +222,8 @@ def _selection_lines(exp, s: Selection, fmt) -> list:
                f"| {fmt(s.values[g]['success_rate'], 3)} | {obj.STATUSES[s.validation.status[g]]} | "
                f"{fmt(s.values[g]['routh_margin_tripod'], 3)} |")
         if delay:
-            row += (f" {fmt(s.values[g]['delay_margin_ms'])} |" if "delay_margin_ms" in s.values[g]
-                    else " not measured |")
+            measured = "delay_margin_ms" in s.values[g]
+            row += f" {wording.delay_margin_text(s.values[g]['delay_margin_ms'])} |" if measured else " not measured |"
         if s.violation is not None:
             row += f" {fmt(s.violation[g], 3)} |"
         lines.append(row + f" {int(s.rank[g]) + 1} |")
@@ -236,7 +243,7 @@ def _constraint_lines(exp, s: Selection, fmt) -> list:
     if c is None:
         return []
     values, misses = s.values[s.chosen], shortfalls(c, s.values[s.chosen])
-    names = {"min_success_rate": ("success rate (validation)", "success_rate"),
+    names = {"min_success_rate": (f"{WORST_SCENARIO} (validation)", "success_rate"),
              "min_routh_margin": ("Routh margin (tripod)", "routh_margin_tripod"),
              "min_delay_margin_ms": ("delay margin [ms] (" + ("nominal robot" if c.delay_margin_on == "nominal" else
                                                               "validation draws") + ")", "delay_margin_ms")}
@@ -247,7 +254,9 @@ def _constraint_lines(exp, s: Selection, fmt) -> list:
     lines += ["| constraint | bound | exported set | met |", "|---|---|---|---|"]
     for key, miss in misses.items():
         label, field = names[key]
-        lines.append(f"| {label} | >= {fmt(getattr(c, key))} | {fmt(values.get(field))} | {fmt(miss == 0)} |")
+        value = values.get(field)
+        shown = wording.NO_DELAY_MARGIN if key == "min_delay_margin_ms" and value is None else fmt(value)
+        lines.append(f"| {label} | >= {fmt(getattr(c, key))} | {shown} | {fmt(miss == 0)} |")
     period = experiment.control_period_ms(exp.robot_value)
     steps = f"0, {period:g}, {2 * period:g}, ... ms (whole control periods of {period:g} ms)"
     if s.finalists and c.delay_margin_on == "nominal":
@@ -268,7 +277,7 @@ def _test_lines(exp, test, fmt, verdict=None) -> list:
         return []
     v = cfg.tune.test
     lines = ["## Test", "", f"Once, on {v.samples} held-out test draws (seed {v.seed}) that neither tuning nor "
-                            "selection saw:", "", "| | objective | success rate | status |", "|---|---|---|---|"]
+                            "selection saw:", "", f"| | objective | {WORST_SCENARIO} | status |", "|---|---|---|---|"]
     for i, label in enumerate(("best (exported)", "start", f"reference `{cfg.reference}`")):
         lines.append(f"| {label} | {fmt(test.objective[i])} | {fmt(candidate_success_rate(test, i), 3)} | "
                      f"{obj.STATUSES[test.status[i]]} |")
@@ -294,7 +303,7 @@ def _test_lines(exp, test, fmt, verdict=None) -> list:
                f"[{fmt(r['wilson_low'], 3)}, {fmt(r['wilson_high'], 3)}] | {fmt(r['success_met'])} |")
         if nominal:
             margin = r["nominal_delay_margin_ms"]
-            row += (f" {'-' if margin is None else fmt(margin)}"
+            row += (f" {wording.NO_DELAY_MARGIN if margin is None else fmt(margin)}"
                     f"{'+' if margin is not None and margin >= verdict.delay_bound_ms else ''} | {fmt(r['delay_met'])} |")
         elif delay:
             row += f" {r['delay_ok']}/{r['trials']} | {fmt(r['delay_met'])} |"
