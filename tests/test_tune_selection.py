@@ -3,6 +3,8 @@ constraints (issue 18), on 0.3 s tripod rollouts on the ``mujoco`` backend with 
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 
@@ -12,7 +14,7 @@ import yaml
 
 from tecvp_jax import cli
 from tecvp_jax.sim import perturbations as pert
-from tecvp_jax.tuning import config, experiment, risk, tune, tune_checkpoint, tune_report, tuners
+from tecvp_jax.tuning import config, experiment, failures, risk, tune, tune_checkpoint, tune_report, tuners
 from tecvp_jax.tuning import selection as selection_lib
 
 DATA = os.path.join(os.path.dirname(__file__), "data")
@@ -287,3 +289,102 @@ def test_constraints_on_real_rollouts_exclude_the_validation_best_and_measure_de
     assert doc["constraints"]["values"]["delay_margin_ms"] is not None
     report = _read(os.path.join(out, "report.md"))
     assert "delay margin [ms]" in report and "not measured" in report
+
+
+# ----------------------------------------------------------------- why the failing scenarios fail (issue 44)
+
+TINY_FAILING = os.path.join(DATA, "tiny_tune_failing.yaml")
+
+
+@pytest.fixture(scope="module")
+def failing_run(tmp_path_factory):
+    """`tecvp tune tests/data/tiny_tune_failing.yaml`: every test draw of the exported set falls. Its printed lines."""
+    out = str(tmp_path_factory.mktemp("failing") / "run")
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert cli.main(["tune", TINY_FAILING, "--out", out]) == 0
+    return out, printed.getvalue().splitlines()
+
+
+def test_the_verdict_names_each_failing_scenarios_dominant_failure_its_first_event_and_replay(failing_run,
+                                                                                            tmp_path, monkeypatch):
+    """The tripod falls on both test draws: the verdict (report.md's top and Test section, report.html, the last
+    line printed) says `fell`, when the first draw fell and the line that replays it; run in the tune's folder,
+    that line ends the same way at the same step."""
+    out, printed = failing_run
+    doc = json.load(open(os.path.join(out, "best_gains.json")))
+    test = doc["test"]
+    assert test["constraints_met"] is False and [f["scenario"] for f in test["failures"]] == ["tripod"]
+    failure = test["failures"][0]
+    assert (failure["status"], failure["count"], failure["trials"], failure["replay_status"]) == ("fell", 2, 2, "fell")
+    fall = next(e for e in failure["events"] if e["kind"] == "fall")
+    assert 0 < fall["time_s"] < 0.3 and failure["events"][0] == fall  # it falls before any joint stop or slip
+    command = failure["replay"]
+    assert command == ("tecvp simulate tripod --periods 1 --duration-s 0.3 --gains best_gains.json --backend mujoco "
+                       f"--perturbations {failures.TEST_DRAWS} --draw {failure['draw']}")
+    why = f"tripod: fell on 2 of 2 test draws (draw {failure['draw']}: first the fall at {fall['time_s']:g} s; replay `{command}`)"
+    assert printed[-1] == test["verdict"] and why in printed[-1]  # the last line printed
+    report = _read(os.path.join(out, "report.md"))
+    assert report.splitlines()[2] == f"**{test['verdict']}**" and f"- {why}" in report
+    assert "| | objective (tuning slopes) | success rate (all rollouts) | status |" in report
+    page = _read(os.path.join(out, "report.html"))
+    assert "Why the failing scenarios fail" in page and f"the fall at {fall['time_s']:g} s" in page
+    assert f'<code class="cmd">{command}</code>' in page
+    replayed = tmp_path / "replay"
+    argv = command.split()[1:] + ["--out", str(replayed)]
+    monkeypatch.chdir(out)  # the line runs in the tune's folder
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert cli.main(argv) == 0
+    metrics = json.load(open(replayed / "metrics.json"))
+    assert metrics["status"] == "fell"
+    steps = round(0.3 / 1e-3)
+    assert round(metrics["survival_fraction"] * steps) * 1e-3 == pytest.approx(fall["time_s"], abs=1e-9)
+
+
+class _Scored:
+    """What ``failures.failing_scenarios`` reads of a test ``Scored``: rollout statuses, gain sets, draws and scenarios."""
+
+    def __init__(self, statuses):  # statuses: per scenario, the exported set's draws (then one ok row of another set)
+        from tecvp_jax.tuning.scoring import ScenarioRef
+
+        status, gain_set, scenario, draw = [], [], [], []
+        for k, row in enumerate(statuses):
+            for d, s in enumerate(row):
+                status.append(s), gain_set.append(0), scenario.append(k), draw.append(d)
+            status.append(4), gain_set.append(1), scenario.append(k), draw.append(0)  # another set's: never counted
+        self.rollout_status, self.scenario_of_rollout = np.array(status), np.array(scenario)
+        self.evaluation = type("E", (), {"gain_set": np.array(gain_set), "draw": np.array(draw)})()
+        self.scenarios = [ScenarioRef(0, "tripod", None, 0.0, 1.0), ScenarioRef(1, "wheeled_slope", "all", 8.0, 1.0),
+                          ScenarioRef(1, "wheeled_slope", "all", 12.0, 1.0)][:len(statuses)]
+
+
+def test_the_dominant_failure_is_the_most_frequent_status_the_more_severe_on_a_tie_and_its_first_draw():
+    statuses = [[0, 3, 2, 2, 3, 0], [2, 0, 0, 0, 0, 0], [1, 3, 1, 3, 0, 0]]  # fell 2 x / joint_limit 2 x: fell
+    rows = [{"scenario": s, "success_met": met} for s, met in (("tripod", False), ("wheeled_slope/all 8 deg", True),
+                                                              ("wheeled_slope/all 12 deg", False))]
+    verdict = type("V", (), {"scenarios": rows})()
+    found = failures.failing_scenarios(_Scored(statuses), verdict)
+    assert [(f["scenario"], f["status"], f["count"], f["failing"], f["trials"], f["draw"]) for f in found] == [
+        ("tripod", "fell", 2, 4, 6, 1), ("wheeled_slope/all 12 deg", "fell", 2, 4, 6, 1)]
+    assert (found[1]["scenario_index"], found[1]["slope_deg"]) == (1, 12.0)
+    statuses[0] = [0, 2, 2, 3, 0, 0]  # joint_limit more often: the first draw that ends so
+    assert failures.failing_scenarios(_Scored(statuses), verdict)[0]["status"] == "joint_limit"
+    assert failures.failing_scenarios(_Scored(statuses), verdict)[0]["draw"] == 1
+
+
+def test_a_failures_words_name_its_first_event_then_the_one_its_status_names():
+    events = {"push_s": None, "first_joint_stop_s": 0.5, "first_joint_stop_joint": "MF_hip", "first_slip_s": 0.2,
+              "first_slip_contact": "LR_foot", "first_nonfinite_s": None}
+    order = failures.first_events(events, fall_s=0.8)
+    assert [e["kind"] for e in order] == ["slip", "joint_stop", "fall"]
+    base = {"scenario": "switching", "count": 20, "trials": 32, "draw": 3, "replay": "tecvp simulate switching ..."}
+    text = failures.failure_text({**base, "status": "joint_limit", "replay_status": "joint_limit", "events": order})
+    assert text == ("switching: joint_limit on 20 of 32 test draws (draw 3: first a slip of LR_foot at 0.2 s, then the "
+                    "joint stop of MF_hip at 0.5 s; replay `tecvp simulate switching ...`)")
+    stop = failures.first_events({**events, "first_joint_stop_s": 0.0, "first_slip_s": None}, None)
+    assert failures.failure_text({**base, "status": "joint_limit", "replay_status": "ok", "events": stop}) == (
+        "switching: joint_limit on 20 of 32 test draws (draw 3: first the joint stop of MF_hip at 0 s; on C MuJoCo it "
+        "ends ok; replay `tecvp simulate switching ...`)")
+    assert "no joint stop, slip or fall" in failures.failure_text({**base, "status": "torque_saturated",
+                                                                  "replay_status": "torque_saturated", "events": []})
+    assert failures.failures_sentence([]) == ""

@@ -7,7 +7,7 @@ and ranking evaluated gain sets, shared by the jobs (``scoring``), the tuners as
 (``tuners``), successive halving over draws (``halving``), failing draws by index and the perturbations of a
 replay (``replay``), and the ``sweep``, ``tune``, ``compare`` and ``robustness`` jobs, and the report.html of
 each (``html_reports``). ``tune`` is split by role: the loop (``tune``), its state and checkpoint
-(``tune_checkpoint``), the choice of the exported set and its test verdict (``selection``) and report.md
-(``tune_report``).
+(``tune_checkpoint``), the choice of the exported set and its test verdict (``selection``), the dominant
+failure of each scenario the verdict finds below the bound (``failures``) and report.md (``tune_report``).
 
 May import every layer below it: ``model``, ``control``, ``sim``, ``store`` and ``report``."""

@@ -35,7 +35,7 @@ from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import check_input_file
 from tecvp_jax.report import html as page_lib
 from tecvp_jax.report import wording
-from tecvp_jax.tuning import replay
+from tecvp_jax.tuning import failures, replay
 from tecvp_jax.tuning.risk import wilson_interval
 
 __all__ = ["KINDS", "MAX_BYTES", "ReportError", "bounded", "read_json", "provenance_records", "kind_of", "sweep_sections", "tune_sections",
@@ -761,9 +761,25 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
             "the share of ok draws with its 95 % Wilson interval, and the nominal robot's delay margin"
             + (f" up to the bound, {bound:g} ms" if bound is not None else "") + ".</p>"
             + page_lib.table(["scenario", "ok", "success rate", "95 % interval", "met", "nominal delay margin [ms]",
-                              "met"], rows)))
+                              "met"], rows) + _failures_table(test.get("failures") or [])))
     sections.append(page_lib.provenance_section(provenance_records(folder)))
     return f"Tune {source.get('config', '')}", sections
+
+
+def _failures_table(found: list[dict]) -> str:
+    """The Test section's table of the dominant failure of each scenario below the bound (best_gains.json's
+    ``test.failures``): its status, how many test draws end so, the first events of one of them and its replay
+    line (run in the tune's folder); nothing without any."""
+    if not found:
+        return ""
+    rows = [[f["scenario"], f["status"], f"{f['count']} of {f['trials']}", f["draw"],
+             "; ".join(failures.event_text(e) for e in f["events"]) or "no joint stop, slip or fall",
+             f["replay_status"], f'<code class="cmd">{page_lib.number(f["replay"])}</code>'] for f in found]
+    return ("<h3>Why the failing scenarios fail</h3><p>Each scenario below the bound: the status most of its failing "
+            "test draws end in, and the events of its first draw that ends so, in order, run again on C MuJoCo "
+            "(the line replays it with its plots and events; run it in this folder).</p>"
+            + page_lib.table(["scenario", "dominant status", "test draws", "draw", "events, in order",
+                              "status on C MuJoCo", "replay (run in this folder)"], rows, raw_columns=(6,)))
 
 
 def _resampled(folder: str, doc: dict) -> bool | None:

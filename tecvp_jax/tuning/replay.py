@@ -240,8 +240,31 @@ def reference_option(reference: str, controller: str) -> str:
     return f"--gain-set {reference}" if reference in named else f"--gains {reference}"
 
 
+def simulate_options(scenario: dict, slope_deg: float) -> dict:
+    """The options of ``tecvp simulate`` that run a config's scenario entry at one slope as the config ran it.
+
+    Args:
+      scenario: the scenario entry (``config.Scenario.model_dump()``).
+      slope_deg: the slope [deg] (wheeled_slope only).
+
+    Returns:
+      ``scenarios.make_scenario``'s keyword -> value, in the order a replay line gives them: ``periods`` (tripod:
+      the entry's, or a config's default), ``variant`` and ``slope_deg`` (wheeled_slope), ``duration_s`` (where the
+      entry cuts the horizon short).
+    """
+    out = {}
+    if scenario["name"] == "tripod":
+        out["periods"] = scenario.get("periods") or scenarios.default_config("tripod").config_periods
+    if scenario["name"] == "wheeled_slope":
+        out["variant"] = scenario.get("variant") or scenarios.default_config("wheeled_slope").variant
+        out["slope_deg"] = float(slope_deg)
+    if scenario.get("duration_s") is not None:
+        out["duration_s"] = scenario["duration_s"]
+    return out
+
+
 def replay_command(entry: dict, scenario: dict, backend: str, perturbations_file: str, gains_option: str,
-                   controller: str = "tecvp") -> str:
+                   controller: str = "tecvp", robot_file: str | None = None) -> str:
     """The ``tecvp simulate`` line that replays the failing draw ``entry`` of the scenario ``scenario``.
 
     Args:
@@ -251,20 +274,18 @@ def replay_command(entry: dict, scenario: dict, backend: str, perturbations_file
       perturbations_file: the file that holds the draws' spec, as the line names it.
       gains_option: ``--gains FILE`` or ``--gain-set NAME``.
       controller: ``tecvp`` or ``vmc``.
+      robot_file: the robot file the run simulated (``--robot``), or None for the paper's robot.
 
     Returns:
       The command line.
     """
     parts = ["tecvp simulate", scenario["name"]]
+    if robot_file is not None:
+        parts += ["--robot", robot_file]
     if controller != "tecvp":
         parts += ["--controller", controller]
-    if scenario["name"] == "tripod":
-        parts += ["--periods", str(scenario.get("periods") or scenarios.default_config("tripod").config_periods)]
-    if scenario["name"] == "wheeled_slope":
-        parts += ["--variant", scenario.get("variant") or scenarios.default_config("wheeled_slope").variant,
-                  "--slope-deg", f"{entry['slope_deg']:g}"]
-    if scenario.get("duration_s") is not None:
-        parts += ["--duration-s", f"{scenario['duration_s']:g}"]
+    for key, value in simulate_options(scenario, entry["slope_deg"]).items():
+        parts += [f"--{key.replace('_', '-')}", value if isinstance(value, str) else f"{value:g}"]
     parts += [gains_option, "--backend", backend, "--perturbations", perturbations_file, "--draw", str(entry["draw"])]
     return " ".join(parts)
 

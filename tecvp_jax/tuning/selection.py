@@ -289,7 +289,9 @@ class TestVerdict(NamedTuple):
     ``scenarios``: per scenario {scenario (label), ok, trials, success_rate, wilson_low, wilson_high,
     success_met, delay_ok, delay_success_rate, delay_met}; the delay columns are every test draw with its control
     delay set to the constraint's bound (absent without that constraint); with ``delay_margin_on: nominal``,
-    ``nominal_delay_margin_ms`` (the nominal robot's, searched up to the bound) and ``delay_met`` instead."""
+    ``nominal_delay_margin_ms`` (the nominal robot's, searched up to the bound) and ``delay_met`` instead.
+    ``failures``: each scenario below the success bound's dominant failure (``failures.dominant_failures``), which
+    ``sentence`` ends with; empty until ``tune.final_run`` replays them."""
 
     met: bool
     scenarios: list
@@ -299,6 +301,7 @@ class TestVerdict(NamedTuple):
     routh_margin: float
     routh_met: bool | None
     sentence: str
+    failures: tuple = ()
 
 
 def _wide_program_ok(exp, flats: np.ndarray, draws_of, executor=None) -> list:
@@ -498,7 +501,8 @@ def test_block(exp, test: scoring.Scored, verdict: TestVerdict | None = None) ->
     Args:
       exp: an experiment with ``tune.test``.
       test: the ``Scored`` of rows 0 (exported), 1 (start) and 2 (reference) on the test draws.
-      verdict: with constraints, the ``TestVerdict``: ``constraints_met``, ``verdict`` and ``scenarios`` follow.
+      verdict: with constraints, the ``TestVerdict``: ``constraints_met``, ``verdict``, ``scenarios`` and
+        ``failures`` (the dominant failure of each scenario below the bound) follow.
 
     Returns:
       A JSON-ready dict.
@@ -510,5 +514,5 @@ def test_block(exp, test: scoring.Scored, verdict: TestVerdict | None = None) ->
         out.update(constraints_met=verdict.met, verdict=verdict.sentence,
                    delay_bound_ms=verdict.delay_bound_ms, routh_margin_tripod=scoring.clean(verdict.routh_margin),
                    scenarios=[{k: scoring.clean(v) if isinstance(v, float) else v for k, v in r.items()}
-                              for r in verdict.scenarios])
+                              for r in verdict.scenarios], failures=list(verdict.failures))
     return out

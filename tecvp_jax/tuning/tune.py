@@ -37,7 +37,8 @@ the start and the reference) is evaluated once there; neither tuning nor selecti
 end the exported set, the start and the paper's reference are also evaluated on the tuning draws and on
 ``held_out_slopes_deg``.
 
-Outputs: history.csv (and ``<method>_history.csv`` of a comparison), population.csv, best_gains.json, report.md
+Outputs: history.csv (and ``<method>_history.csv`` of a comparison), population.csv, best_gains.json, test_draws.json
+(with test draws: their spec, which the verdict's replay lines read), report.md
 (``tune_report``), report.html, convergence.png. The state and checkpoint are ``tune_checkpoint``'s, the choice of
 the exported set and its test verdict ``selection``'s.
 """
@@ -61,7 +62,7 @@ from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim import rollout
 from tecvp_jax.store import outputs, provenance
 from tecvp_jax.store.atomic import atomic_file, atomic_json, atomic_text, atomic_write
-from tecvp_jax.tuning import config, experiment, html_reports, scoring, tuners
+from tecvp_jax.tuning import config, experiment, failures, html_reports, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
 from tecvp_jax.tuning import executor as executor_lib
 from tecvp_jax.tuning import gain_space as gs
@@ -876,7 +877,9 @@ def final_run(exp: Experiment, theta0: np.ndarray, selection: Selection, evaluat
       note: ``note(text)`` progress callback, or None.
 
     Returns:
-      A ``FinalRun``; its ``verdict`` only with test draws, perturbations and ``tune.constraints``.
+      A ``FinalRun``; its ``verdict`` only with test draws, perturbations and ``tune.constraints``, with the
+      dominant failure of each scenario below the success bound (``failures.dominant_failures``: one test draw
+      each replayed on C MuJoCo for its first events).
     """
     cfg = exp.config
     t, space = cfg.tune, exp.space
@@ -902,6 +905,10 @@ def final_run(exp: Experiment, theta0: np.ndarray, selection: Selection, evaluat
         elif bound is not None:
             delay = delay_rows_ok(exp, flats[:1], draw_spec_of(exp, t.test), bound, evaluate.executor)[0]
         verdict = test_verdict(exp, test, delay)
+        found = failures.dominant_failures(exp, test, verdict, flats[0], draw_spec_of(exp, t.test), note)
+        if found:
+            verdict = verdict._replace(failures=tuple(found),
+                                       sentence=f"{verdict.sentence} {failures.failures_sentence(found)}")
     return FinalRun(flats, scored, held, test, final_s, time.perf_counter() - started, verdict)
 
 
@@ -1037,6 +1044,10 @@ def _write_outputs(exp, sha, out, phases, order, theta0, selection: Selection, e
     final = final_run(exp, theta0, selection, evaluate, note)
     atomic_json(os.path.join(out, "best_gains.json"),
                 tune_gains_document(exp, sha, phases, order, selection, final, argv))
+    tested = [failures.TEST_DRAWS] if final.test is not None else []
+    if tested:  # what `tecvp simulate --perturbations test_draws.json --draw N` replays a test draw from
+        atomic_json(os.path.join(out, failures.TEST_DRAWS),
+                    {"perturbations": scoring.perturbation_summary(draw_spec_of(exp, cfg.tune.test))})
     for phase in order:
         _write_history(out, history_name(phase, order), phases[phase].history, exp.space.labels)
     population = _write_population(out, phases, order, exp.space.labels)
@@ -1048,7 +1059,8 @@ def _write_outputs(exp, sha, out, phases, order, theta0, selection: Selection, e
     histories = [history_name(phase, order) for phase in order]
     prov = provenance.record(sha, cfg.tune.seed, backend=cfg.backend, argv=argv,
                              executor=executor_lib.record(evaluate.executor), robot=exp.robot_value)
-    written = ["best_gains.json", *histories, *population, *pictures, "report.md", html_reports.REPORT, CHECKPOINT]
+    written = ["best_gains.json", *tested, *histories, *population, *pictures, "report.md", html_reports.REPORT,
+               CHECKPOINT]
     provenance.write_folder_record(out, prov, written, config=cfg.name)
     html_reports.write(out, "tune")  # from the files above, the provenance record among them
     outputs.claim(out, [*written, provenance.PROVENANCE])

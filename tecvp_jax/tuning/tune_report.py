@@ -7,7 +7,7 @@ import numpy as np
 
 from tecvp_jax.report import wording
 from tecvp_jax.store import provenance
-from tecvp_jax.tuning import config, experiment, scoring
+from tecvp_jax.tuning import config, experiment, failures, scoring
 from tecvp_jax.tuning import gain_space as gs
 from tecvp_jax.tuning import objective as obj
 from tecvp_jax.tuning.selection import Selection, candidate_success_rate, shortfalls
@@ -308,6 +308,12 @@ def _test_lines(exp, test, fmt, verdict=None) -> list:
         elif delay:
             row += f" {r['delay_ok']}/{r['trials']} | {fmt(r['delay_met'])} |"
         lines.append(row)
+    if verdict.failures:
+        lines += ["", "### Why the failing scenarios fail", "",
+                  "Each scenario below the bound: the status most of its failing test draws end in, and the first "
+                  "events of its first draw that ends so, run again on C MuJoCo (the line replays it with its plots "
+                  "and events; run it in this folder):", "",
+                  *[f"- {failures.failure_text(f)}" for f in verdict.failures]]
     if verdict.routh_met is not None:
         lines += ["", f"Routh margin of the tripod height loop: {fmt(verdict.routh_margin, 3)} (bound "
                       f"{cfg.tune.constraints.min_routh_margin:g}): {fmt(verdict.routh_met)}."]
