@@ -6,8 +6,9 @@ For one gain set, on the config's scenarios (default: one tripod period) and per
 - **draws**: ``samples`` random draws of every perturbation; the success rate (share of rollouts ending
   ``ok``) and the mean, CVaR (alpha of the config's ``objective.aggregate``, default 0.2) and worst of each
   metric over them;
-- **delay margin**: the largest control delay [ms] (latency in 1 ms steps, 0 to ``MAX_DELAY_STEPS``) up to
-  which every scenario still ends ``ok`` on the nominal robot;
+- **delay margin**: the largest control delay [ms] up to which every scenario still ends ``ok`` on the nominal
+  robot, searched in steps of the robot's control period (``latency_steps`` counts them; 1 ms on the paper's
+  robot) from 0 to ``config.MAX_DELAY_MS`` (``max_delay_steps``), reported in ms;
 - **gain margin**: the range of one common factor on the stance gains (K, Kd, Kk), over
   ``GAIN_FACTORS`` (0.1x-10x), around 1 in which every scenario still ends ``ok`` on the nominal robot;
 - **per axis**: each perturbation key alone at the high end of its range (``axis_samples`` draws of the
@@ -30,6 +31,7 @@ from tecvp_jax._errors import TecvpError
 from tecvp_jax.control import stability
 from tecvp_jax.model.robot import paper_robot
 from tecvp_jax.report import robustness_plots
+from tecvp_jax.report.wording import delay_margin_text, gain_margin_text
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim.simulate import to_python as clean
 from tecvp_jax.store import provenance
@@ -46,7 +48,6 @@ from tecvp_jax.tuning.experiment import Experiment
 from tecvp_jax.tuning.risk import wilson_interval
 
 SCHEMA = "tecvp-robustness/1"
-MAX_DELAY_STEPS = 20  # the delay margin is searched over 0-20 ms
 GAIN_FACTORS = np.round(np.geomspace(0.1, 10.0, 21), 6)  # 1.0 is the middle one
 AXIS_SAMPLES = 8
 MAX_AXIS_SAMPLES = 1000  # draws of one key alone (--axis-samples)
@@ -121,18 +122,44 @@ def load_setup(config_path: str | None, samples: int | None, backend: str | None
     return exp, sha
 
 
-def search_spec(spec: pert.PerturbationSpec) -> pert.PerturbationSpec:
+def max_delay_steps(robot=None) -> int:
+    """The last control delay the delay search runs: ``config.MAX_DELAY_MS`` in whole control periods of ``robot``.
+
+    Args:
+      robot: a ``model.robot.Robot`` (None: the paper's).
+
+    Returns:
+      The delay [steps], rounded down (20 on the paper's 1 ms robot, 10 on a 2 ms one).
+    """
+    return experiment.delay_steps(config_lib.MAX_DELAY_MS, robot, whole="down")
+
+
+def delay_ms(steps: int, robot=None) -> float:
+    """A control delay of ``steps`` control periods of ``robot`` in ms.
+
+    Args:
+      steps: the delay [steps].
+      robot: a ``model.robot.Robot`` (None: the paper's).
+
+    Returns:
+      The delay [ms], rounded to the nanosecond (no float noise in JSON).
+    """
+    return round(steps * experiment.control_period_ms(robot), 6)
+
+
+def search_spec(spec: pert.PerturbationSpec, robot=None) -> pert.PerturbationSpec:
     """``spec`` with its latency range widened to the delay search's (one program for every part).
 
     Args:
       spec: the run's perturbation spec.
+      robot: the robot whose control period the search steps in (None: the paper's).
 
     Returns:
-      The spec with ``latency_steps`` from its low end (0 without one) to at least ``MAX_DELAY_STEPS``.
+      The spec with ``latency_steps`` from its low end (0 without one) to at least ``max_delay_steps(robot)``.
     """
     ranges = dict(spec.ranges)
     low = ranges["latency_steps"].low if "latency_steps" in ranges else 0.0
-    high = max(ranges["latency_steps"].high if "latency_steps" in ranges else 0.0, MAX_DELAY_STEPS)
+    high = max(ranges["latency_steps"].high if "latency_steps" in ranges else 0.0, max_delay_steps(robot))
     ranges["latency_steps"] = pert.Range(low, high)
     return pert.PerturbationSpec(spec.samples, spec.seed, tuple(sorted(ranges.items())))
 
@@ -205,7 +232,7 @@ def _stats(values, alpha, smaller_is_worse=False):
     return {"mean": float(np.mean(values)), "cvar": sign * risk.cvar(signed, alpha), "worst": sign * float(np.max(signed))}
 
 
-def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLES, executor=None) -> dict:
+def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLES, executor=None, note=None) -> dict:
     """Every part of the module's list for one gain set; the ``robustness.json`` document (without provenance).
 
     Args:
@@ -215,21 +242,31 @@ def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLE
       gains: the gain set (the ``cfg.controller``'s gains).
       axis_samples: draws per key of the one-at-a-time part (``axis_specs``).
       executor: where the chunks run (default: a ``LocalExecutor``, this process).
+      note: ``note(text)`` progress callback (a line before the first scenario and one as each scenario and slope
+        ends), or None.
 
     Returns:
       The document (schema ``tecvp-robustness/1``): success rate and status counts over the draws, failing draws,
-      per-scenario rows, metric statistics (mean, CVaR, worst), the delay margin [ms] and scan, the stance gain
-      margin (factors) and scan, per-axis outcomes, analytic margins and the rollouts run.
+      per-scenario rows, metric statistics (mean, CVaR, worst), the control period [ms], the delay margin [ms] and
+      scan, the stance gain margin (factors) and scan, per-axis outcomes, analytic margins and the rollouts run.
     """
     cfg = exp.config
     spec = exp.perturbation_spec
-    wide = search_spec(spec)
+    wide = search_spec(spec, exp.robot_value)
     axes = axis_specs(spec, axis_samples)
     layout = gs.GainLayout(cfg.controller)
     flat = layout.flatten(gains)
     alpha = cfg.objective.aggregate.alpha
     parts = {"draws": [], "delay": [], "gain": [], "axis": []}
     compilations = {}
+    runs = [(s, slope) for s, scen in enumerate(cfg.scenarios) for slope in (cfg.slopes_deg if ev.uses_slopes(scen)
+                                                                             else [0.0])]
+    delays = max_delay_steps(exp.robot_value) + 1
+    each = (f"{spec.samples} draws, {delays} delays (0-{delay_ms(delays - 1, exp.robot_value):g} ms)"
+            + (f", {len(GAIN_FACTORS)} gain factors" if cfg.controller == "tecvp" else "")
+            + (f", {sum(one.samples for _, one in axes.values())} draws of one key alone" if axes else ""))
+    if note is not None:
+        note(f"{len(runs)} scenario run(s) on {cfg.backend}, each {each}")
     for s, scen in enumerate(cfg.scenarios):
         prog = ev.program(ev.scenario_key(cfg.controller, scen, exp.robot_value), cfg.backend, wide)
         spots = prog.start_contacts_xy
@@ -238,8 +275,7 @@ def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLE
             terrain = ev.terrain_for(prog, slope)
             rows = []  # (part, label, gains, draw)
             rows += [("draws", d, flat, pert.draw(spec, d, spots)) for d in range(spec.samples)]
-            rows += [("delay", k, flat, nominal._replace(latency_steps=np.asarray(k)))
-                     for k in range(MAX_DELAY_STEPS + 1)]
+            rows += [("delay", k, flat, nominal._replace(latency_steps=np.asarray(k))) for k in range(delays)]
             if cfg.controller == "tecvp":
                 rows += [("gain", f, _scaled_stance(layout, flat, f), nominal) for f in GAIN_FACTORS]
             for key, (_, one) in axes.items():
@@ -252,6 +288,11 @@ def run(gains_path: str, exp: Experiment, gains, axis_samples: int = AXIS_SAMPLE
                 parts[part].append({"scenario": s, "slope_deg": float(slope), "label": label,
                                     "status": int(metrics["status"][i]), "objective": float(objective[i]),
                                     **{k: float(metrics[k][i]) for k in REPORTED_METRICS if k in metrics}})
+            if note is not None:
+                ok = sum(int(metrics["status"][i]) == 0 for i, r in enumerate(rows) if r[0] == "draws")
+                where = replay.scenario_label(scen.name, scen.variant, slope)
+                note(f"[{runs.index((s, slope)) + 1}/{len(runs)}] {where}: {len(rows)} rollouts, {ok}/{spec.samples} "
+                     "draws ok")
         name = scen.name + (f"/{scen.variant}" if scen.variant else "")
         compilations[name] = ev.compilations_of_executor(prog.key, cfg.backend, wide, executor)
     return _summarise(exp, spec, axes, parts, flat, layout, alpha, compilations, gains_path)
@@ -268,13 +309,18 @@ def _in_shape(p: pert.Perturbation, one: pert.PerturbationSpec, wide: pert.Pertu
     return p
 
 
-def _scenario_rows(scenarios, parts, alpha) -> list[dict]:
+def _searched_delays(parts) -> np.ndarray:
+    """The delays [steps] the delay part ran: 0 to its largest label."""
+    return np.arange(max(r["label"] for r in parts["delay"]) + 1)
+
+
+def _scenario_rows(scenarios, parts, alpha, robot=None) -> list[dict]:
     """Per scenario (an entry of ``scenarios``, the config's, at one slope): success rate over its draws with its
-    95 % Wilson interval, CVaR (``alpha``) of x and z RMS over its draws, and its own delay and gain margins
-    (nominal robot)."""
+    95 % Wilson interval, CVaR (``alpha``) of x and z RMS over its draws, and its own delay margin [ms, in control
+    periods of ``robot``] and gain margin (nominal robot)."""
     out = []
     keys = sorted({(r["scenario"], r["slope_deg"]) for r in parts["draws"]})
-    delays = np.arange(MAX_DELAY_STEPS + 1)
+    delays = _searched_delays(parts)
     centre = int(np.argmin(np.abs(GAIN_FACTORS - 1.0)))
     for s, slope in keys:
         mine = lambda part: [r for r in parts[part] if r["scenario"] == s and r["slope_deg"] == slope]  # noqa: E731
@@ -294,7 +340,7 @@ def _scenario_rows(scenarios, parts, alpha) -> list[dict]:
                     "success_rate_high95": high,
                     "x_rmse_m_cvar": clean(risk.cvar([r.get("x_rmse_m", np.nan) for r in draws], alpha)),
                     "z_rmse_m_cvar": clean(risk.cvar([r.get("z_rmse_m", np.nan) for r in draws], alpha)),
-                    "delay_margin_ms": None if delay_high is None else float(delay_high),
+                    "delay_margin_ms": None if delay_high is None else delay_ms(int(delay_high), robot),
                     "gain_margin_low": gain_low, "gain_margin_high": gain_high})
     return out
 
@@ -304,7 +350,7 @@ def _summarise(exp, spec, axes, parts, flat, layout, alpha, compilations, gains_
     draws = parts["draws"]
     ok = np.array([r["status"] == 0 for r in draws])
     metrics = {k: _stats([r.get(k, np.nan) for r in draws], alpha, k in SMALLER_IS_WORSE) for k in REPORTED_METRICS}
-    delays = np.arange(MAX_DELAY_STEPS + 1)
+    delays = _searched_delays(parts)
     delay_ok = np.array([all(r["status"] == 0 for r in parts["delay"] if r["label"] == k) for k in delays])
     _, delay_high = _contiguous_ok(delays, delay_ok, 0)
     gain_ok = np.array([all(r["status"] == 0 for r in parts["gain"] if r["label"] == f) for f in GAIN_FACTORS])
@@ -344,11 +390,12 @@ def _summarise(exp, spec, axes, parts, flat, layout, alpha, compilations, gains_
                                                 "variant": cfg.scenarios[r["scenario"]].variant, "slope_deg": r["slope_deg"],
                                                 "draw": r["label"], "status": r["status"]} for r in draws]),
         "cvar_alpha": alpha,
-        "per_scenario": _scenario_rows(cfg.scenarios, parts, alpha),
+        "per_scenario": _scenario_rows(cfg.scenarios, parts, alpha, exp.robot_value),
         "metrics": {k: {kk: clean(v) for kk, v in m.items()} for k, m in metrics.items()},
         "nominal_status": obj.STATUSES[max(nominal_status)],
-        "delay_margin_ms": None if delay_high is None else float(delay_high),
-        "delay_scan": [{"delay_ms": int(k), "ok": bool(delay_ok[k]),
+        "control_period_ms": experiment.control_period_ms(exp.robot_value),
+        "delay_margin_ms": None if delay_high is None else delay_ms(int(delay_high), exp.robot_value),
+        "delay_scan": [{"delay_ms": delay_ms(int(k), exp.robot_value), "delay_steps": int(k), "ok": bool(delay_ok[k]),
                         "status": obj.STATUSES[max(r["status"] for r in parts["delay"] if r["label"] == k)],
                         "objective": float(np.mean([r["objective"] for r in parts["delay"] if r["label"] == k]))}
                        for k in delays],
@@ -380,6 +427,7 @@ def render(doc: dict) -> str:
         return f"{v:.{digits}g}"
 
     spec = doc["perturbations"]
+    searched = bool(doc["gain_scan"])  # the stance-gain factor scan ran (a TeCVP gain set)
     keys = ", ".join(f"{k} {lo:g}" + (f"-{hi:g}" if hi != lo else "") for k, (lo, hi) in spec["ranges"].items())
     scen = ", ".join(s["name"] + (f" ({s['variant']})" if s.get("variant") else "") for s in doc["scenarios"])
     lines = [f"# Robustness of `{os.path.basename(doc['gains_file'])}`", "",
@@ -390,10 +438,10 @@ def render(doc: dict) -> str:
              f"- **success rate {fmt(doc['success_rate'], 3)}** ({doc['status_counts']}); nominal robot: "
              f"{doc['nominal_status']}",
              *failing_lines(doc),
-             f"- **delay margin {fmt(doc['delay_margin_ms'])} ms** (every scenario ok up to this control delay, "
-             f"searched 0-{MAX_DELAY_STEPS} ms, nominal robot)",
-             f"- **gain margin {fmt(doc['gain_margin_low'], 3)}x-{fmt(doc['gain_margin_high'], 3)}x** on the stance "
-             "gains K, Kd, Kk together (searched 0.1x-10x, nominal robot)"]
+             f"- **delay margin {delay_margin_text(doc['delay_margin_ms'])}** (every scenario ok up to this control "
+             f"delay, searched {delay_search_text(doc)}, nominal robot)",
+             f"- **gain margin {gain_margin_text(doc['gain_margin_low'], doc['gain_margin_high'], searched)}** on the "
+             "stance gains K, Kd, Kk together (searched 0.1x-10x, nominal robot)"]
     if doc["analytic"]:
         a = doc["analytic"]
         lines.append(f"- analytic (docs/stability.md): Routh margin {fmt(a['routh_margin_tripod'], 3)} (tripod), "
@@ -404,15 +452,15 @@ def render(doc: dict) -> str:
         lines += ["", "## Per scenario", "", f"Success rate over each scenario's draws with its 95 % Wilson interval; "
                   f"x / z: CVaR (worst {doc['cvar_alpha']:g}) of the x and z RMS over them; margins of that scenario "
                   "alone, nominal robot.", "",
-                  "| scenario | ok / draws | success rate [95 %] | x RMS CVaR [mm] | z RMS CVaR [mm] | delay margin [ms] "
+                  "| scenario | ok / draws | success rate [95 %] | x RMS CVaR [mm] | z RMS CVaR [mm] | delay margin "
                   "| gain margin |", "|---|---|---|---|---|---|---|"]
         for p in per:
-            margin = "-" if p["gain_margin_low"] is None else f"{p['gain_margin_low']:.3g}x-{p['gain_margin_high']:.3g}x"
+            margin = gain_margin_text(p["gain_margin_low"], p["gain_margin_high"], searched)
             mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
             lines.append(f"| {scenario_name(p)} | {p['ok']} / {p['draws']} | {fmt(p['success_rate'], 3)} "
                          f"[{p['success_rate_low95']:.2f}-{p['success_rate_high95']:.2f}] | "
                          f"{fmt(mm(p['x_rmse_m_cvar']), 3)} | {fmt(mm(p['z_rmse_m_cvar']), 3)} | "
-                         f"{fmt(p['delay_margin_ms'])} | {margin} |")
+                         f"{delay_margin_text(p['delay_margin_ms'])} | {margin} |")
     lines += ["", f"## Metrics over the draws (CVaR: mean of the worst {doc['cvar_alpha']:g})", "",
               "| metric | mean | CVaR | worst |", "|---|---|---|---|"]
     for k, m in doc["metrics"].items():
@@ -428,6 +476,20 @@ def render(doc: dict) -> str:
                      f"{fmt(a['objective_mean'])} | {fmt(a['x_rmse_m_mean'])} |")
     lines += ["", "![delay, gain factor and per-key outcomes](robustness.png)", ""]
     return "\n".join(lines)
+
+
+def delay_search_text(doc: dict) -> str:
+    """``0-20 ms in steps of the 2 ms control period``: the delays a robustness document searched.
+
+    Args:
+      doc: a ``run`` document (one written before ``control_period_ms`` was recorded: its scan's ends alone).
+
+    Returns:
+      The text.
+    """
+    scan, period = doc["delay_scan"], doc.get("control_period_ms")
+    return (f"{scan[0]['delay_ms']:g}-{scan[-1]['delay_ms']:g} ms"
+            + (f" in steps of the {period:g} ms control period" if period is not None else ""))
 
 
 def failing_lines(doc: dict) -> list[str]:
@@ -493,8 +555,8 @@ def comparison(docs: list[dict]) -> dict:
                      "routh_margin_tripod": (doc["analytic"] or {}).get("routh_margin_tripod"),
                      "failing_draws": doc["failing_draws"], "per_scenario": doc.get("per_scenario", [])})
     first = docs[0]
-    return {"schema": "tecvp-robustness-comparison/1", "config": first["config"], "backend": first["backend"],
-            "samples": first["samples"], "perturbations": first["perturbations"], "cvar_alpha": first["cvar_alpha"],
+    return {"schema": "tecvp-robustness-comparison/1", "config": first["config"], "controller": first["controller"],
+            "backend": first["backend"], "samples": first["samples"], "perturbations": first["perturbations"], "cvar_alpha": first["cvar_alpha"],
             "rows": rows}
 
 
@@ -516,14 +578,14 @@ def render_comparison(table: dict) -> str:
              + ", ".join(f"{k} {lo:g}" + (f"-{hi:g}" if hi != lo else "") for k, (lo, hi) in spec["ranges"].items())
              + f". CVaR: the mean of the worst {table['cvar_alpha']:g} of the draws. Margins on the nominal robot.", "",
              "| gains | success rate | x RMS mean [mm] | x RMS CVaR [mm] | z RMS CVaR [mm] | objective CVaR | "
-             "delay margin [ms] | gain margin | Routh margin (tripod) | nominal |",
+             "delay margin | gain margin | Routh margin (tripod) | nominal |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in table["rows"]:
         mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
-        margin = "-" if r["gain_margin_low"] is None else f"{r['gain_margin_low']:.3g}x-{r['gain_margin_high']:.3g}x"
+        margin = gain_margin_text(r["gain_margin_low"], r["gain_margin_high"], table["controller"] == "tecvp")
         lines.append(f"| {r['label']} | {fmt(r['success_rate'], 3)} | {fmt(mm(r['x_rmse_m_mean']))} | "
                      f"{fmt(mm(r['x_rmse_m_cvar']))} | {fmt(mm(r['z_rmse_m_cvar']))} | {fmt(r['objective_cvar'])} | "
-                     f"{fmt(r['delay_margin_ms'])} | {margin} | {fmt(r['routh_margin_tripod'], 3)} | "
+                     f"{delay_margin_text(r['delay_margin_ms'])} | {margin} | {fmt(r['routh_margin_tripod'], 3)} | "
                      f"{r['nominal_status']} |")
     lines += _scenario_comparison_lines(table, fmt)
     lines += ["", "Failing draws (scenario, slope: draw index (status); replay one with `tecvp simulate ... "
@@ -554,8 +616,8 @@ def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
     lines = ["", "## Per scenario", "",
              f"Success rate over each scenario's {table['samples']} draws with its 95 % Wilson interval; x / z: the "
              f"CVaR (worst {alpha:g}) of the x and z RMS over those draws [mm]; delay: the delay margin of that "
-             "scenario alone [ms], on the nominal robot.", "",
-             "| scenario | " + " | ".join(f"{r['label']}: ok [95 %] | x / z CVaR [mm] | delay [ms]" for r in rows) + " |",
+             "scenario alone, on the nominal robot.", "",
+             "| scenario | " + " | ".join(f"{r['label']}: ok [95 %] | x / z CVaR [mm] | delay margin" for r in rows) + " |",
              "|---|" + "---|---|---|" * len(rows)]
     names = [scenario_name(p) for p in rows[0]["per_scenario"]]
     for k, name in enumerate(names):
@@ -568,13 +630,13 @@ def _scenario_comparison_lines(table: dict, fmt) -> list[str]:
             mm = lambda v: None if v is None else 1e3 * v  # noqa: E731
             cells += [f"{fmt(p['success_rate'], 3)} [{p['success_rate_low95']:.2f}-{p['success_rate_high95']:.2f}]",
                       f"{fmt(mm(p['x_rmse_m_cvar']), 3)} / {fmt(mm(p['z_rmse_m_cvar']), 3)}",
-                      fmt(p["delay_margin_ms"])]
+                      delay_margin_text(p["delay_margin_ms"])]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
 
 def run_gains_files(files: list[tuple], labels: list[str], exp: Experiment, sha: str, argv=None,
-                    axis_samples: int = AXIS_SAMPLES, executor=None) -> list[dict]:
+                    axis_samples: int = AXIS_SAMPLES, executor=None, note=None) -> list[dict]:
     """``run`` on every (path, gains) of ``files``: the documents, each with its ``label`` and a provenance block.
 
     The provenance holds the config's sha256 and seed, and the gains file's sha256 or, for a named set, its
@@ -589,6 +651,7 @@ def run_gains_files(files: list[tuple], labels: list[str], exp: Experiment, sha:
       axis_samples: draws per key of the one-at-a-time part.
       executor: where the chunks run (``executor.make``; default: a ``LocalExecutor``, this process); the caller
         closes it.
+      note: ``note(text)`` progress callback (``run``'s lines, each led by the file's label), or None.
 
     Returns:
       The documents, in the order of ``files``.
@@ -596,7 +659,8 @@ def run_gains_files(files: list[tuple], labels: list[str], exp: Experiment, sha:
     cfg = exp.config
     docs = []
     for (path, gains), label in zip(files, labels):
-        doc = run(path, exp, gains, axis_samples, executor)
+        doc = run(path, exp, gains, axis_samples, executor,
+                  None if note is None else (lambda text, label=label: note(f"{label} {text}")))
         doc["label"] = label
         doc["provenance"] = provenance.record(sha, exp.perturbation_spec.seed, backend=cfg.backend, argv=argv,
                                               executor=executor_lib.record(executor), robot=exp.robot_value)
