@@ -64,6 +64,20 @@ def test_inverse_kinematics_round_trip_both_branches():
             assert (q[1] > 0) == forward
 
 
+def test_inverse_kinematics_of_a_folded_leg_is_the_joints_own_angle():
+    """A foot above the hip joint, the shank folded back over the thigh (a retracted leg of a long-shank robot):
+    the hip angle within (-pi, pi], not a turn off, and the pose round-trips."""
+    for forward in (True, False):
+        for q in ([np.deg2rad(85.5), np.deg2rad(149.0)], [np.deg2rad(-85.5), np.deg2rad(-149.0)],
+                  [np.deg2rad(120.0), np.deg2rad(160.0)], [np.deg2rad(-120.0), np.deg2rad(-160.0)]):
+            if (q[1] > 0) != forward:
+                continue
+            foot = np.asarray(kinematics.foot_position(np.asarray(q), PAPER_LENGTHS), float)
+            assert foot[1] + PAPER_LENGTHS[0] > 0  # above the hip joint
+            solved = kinematics.leg_inverse_kinematics(foot, forward, PAPER_LENGTHS)
+            np.testing.assert_allclose(solved, q, atol=1e-9)
+
+
 def test_inverse_kinematics_refuses_unreachable_points():
     import pytest
 

@@ -115,7 +115,7 @@ def leg_inverse_kinematics(foot_xz, knee_forward, lengths_m):
       lengths_m: the leg's (l0, l1, l2) [m] (``Robot.lengths_m``); None raises ``TypeError``.
 
     Returns:
-      (..., 2) numpy float64 joint angles [hip, knee] [rad].
+      (..., 2) numpy float64 joint angles [hip, knee] [rad], each in (-pi, pi].
 
     Raises:
       ValueError: a point of ``foot_xz`` is out of the leg's reach (message lists the points).
@@ -132,6 +132,9 @@ def leg_inverse_kinematics(foot_xz, knee_forward, lengths_m):
     # direction of hip->foot measured like the joint angles (0 = straight down, positive = backward)
     line = np.arctan2(-dx, -dz)
     hip = line - np.arctan2(l2 * np.sin(knee), l1 + l2 * np.cos(knee))
+    # the difference of two angles in (-pi, pi] spans (-2 pi, 2 pi): a foot above the hip joint (a folded leg)
+    # came out a turn off (-274.5 deg for 85.5 deg); the joint's own angle is the one in (-pi, pi]
+    hip = np.where(hip > np.pi, hip - 2 * np.pi, np.where(hip <= -np.pi, hip + 2 * np.pi, hip))
     return np.stack([hip, knee], axis=-1)
 
 
