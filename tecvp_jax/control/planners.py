@@ -459,14 +459,48 @@ PATH_TOLERANCE_M = 1e-3  # a swing foot this close to the ground mid-path is cle
 PATH_CLEARANCE_M = 5e-3  # a raised lift puts the foot at least this far above the ground [m]
 
 
+def _path_samples():
+    """(s, bump), each (PATH_SAMPLES - 1, 1): ``quintic``'s s and ``lift_bump``'s b at a swing segment's interior
+    sample points (numpy)."""
+    tau = (np.arange(1, PATH_SAMPLES) / PATH_SAMPLES)[:, None]
+    return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2), 64.0 * tau ** 3 * (1.0 - tau) ** 3
+
+
+def knee_wheel_path_clearance_m(robot: Robot, leg: int, q0, q1, z0: float, z1: float, lift: float) -> float:
+    """The lowest clearance above flat ground of leg ``leg``'s knee wheel on a swing segment's path.
+
+    The plan's foot reference is the joint-space path from ``q0`` to ``q1`` raised by ``lift`` x the bump; the
+    knee sits where the leg puts that foot (its own knee branch), under a level torso going from CoM height
+    ``z0`` to ``z1`` (quintic), as ``reference_at`` and ideal tracking have it.
+
+    Args:
+      robot: the robot.
+      leg: the leg's index (``LEG_NAMES`` order).
+      q0, q1: (2,) [hip, knee] at the segment's start and end [rad].
+      z0, z1: the torso CoM's height at its start and end [m].
+      lift: the foot's lift at mid-path [m].
+
+    Returns:
+      The lowest clearance [m] (negative: into the ground); ``-inf`` where the raised foot is out of reach.
+    """
+    s, bump = _path_samples()
+    q = np.asarray(q0) + (np.asarray(q1) - np.asarray(q0)) * s
+    foot = kinematics.foot_position(q, robot.lengths_m) + np.concatenate([np.zeros_like(bump), lift * bump], -1)
+    try:
+        joints = kinematics.leg_inverse_kinematics(foot, robot.knee_forward[leg], robot.lengths_m)
+    except ValueError:
+        return float("-inf")
+    h = h_height_above_ground(z0 + (z1 - z0) * s[:, 0], robot)
+    knee = kinematics.knee_position(joints[:, 0], robot.lengths_m)
+    return float(np.min(h + knee[:, 1] - robot.knee_wheel_radius_m))
+
+
 def _clearing_lift(robot: Robot, legs, q0, q1, z0, z1, base):
     """(6,) lift bumps of a swing segment: ``base`` for ``legs`` (0 elsewhere), raised where the joint-space path
     from ``q0`` to ``q1`` (6, 2) under a level torso going from CoM height ``z0`` to ``z1`` (quintic) would put
     the foot more than ``PATH_TOLERANCE_M`` into flat ground; the raised lift keeps it ``PATH_CLEARANCE_M`` times the
     bump (1 at mid-path) above."""
-    tau = (np.arange(1, PATH_SAMPLES) / PATH_SAMPLES)[:, None]
-    s = tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2)
-    bump = 64.0 * tau ** 3 * (1.0 - tau) ** 3
+    s, bump = _path_samples()
     out = np.zeros(6)
     for leg in legs:
         q = q0[leg] + (q1[leg] - q0[leg]) * s  # (N, 2)

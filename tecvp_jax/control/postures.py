@@ -13,7 +13,10 @@ other poses the plans use are optional keys of ``posture``; where one is left ou
 - ``tripod_step_length_m`` and ``tripod_swing_height_m``: a fifth and a tenth of the leg, or the largest
   fraction of those (``STEP_FRACTIONS``) whose extreme feet (the stance foot from ``-step/2`` to ``+step/4``
   about its nominal x, the swing apex) keep ``POSE_MARGIN_RAD`` and ``MAX_POSE_REACH``.
-- ``switching_knee_lift_m``: a twentieth of the leg.
+- ``switching_knee_lift_m``: a twentieth of the leg, or the largest fraction of it (``KNEE_LIFT_FRACTIONS``, down
+  to 0: the joint-space path alone) whose folding paths keep every knee wheel out of the ground (raising the
+  foot of a folding leg can swing its knee down: on a short shank with a large knee wheel, a twentieth put it
+  5 mm into the ground where no lift kept it clear).
 
 The first choices are the paper robot's poses in its own lengths (0.12 m, 0.06 m, 0.03 m, [0.10, -0.20] m on
 its 0.60 m leg), so a robot of the paper's shape keeps them; where the shape makes one unusable the derivation
@@ -42,6 +45,7 @@ SWING_LEG_DIVISOR = 10  # the swing foot's lift: a tenth
 KNEE_LIFT_LEG_DIVISOR = 20  # the switching sequence's knee lift: a twentieth
 RETRACTED_DEPTH_LEG_DIVISOR = 3  # the retracted foot's depth below H: a third
 STEP_FRACTIONS = (1.0, 0.8, 0.6, 0.4, 0.25)  # of the first choices, largest first, tried in turn
+KNEE_LIFT_FRACTIONS = (*STEP_FRACTIONS, 0.0)  # of the knee lift's first choice, tried in turn
 SEARCH_STEP_RAD = float(np.deg2rad(0.5))  # the retracted pose's search grid in joint space [rad]
 
 
@@ -243,9 +247,44 @@ def tripod_step(robot: Robot | None = None) -> tuple:
                     f"{robot.legged_com_height_m:g} m; change posture.legged_com_height_m or stance_foot_offset_m")
 
 
+def _knee_wheels_clear(robot: Robot, lift: float) -> bool:
+    """Whether every knee wheel of a leg that the switching sequence folds at knee lift ``lift`` [m] stays out of
+    flat ground (within ``planners.PATH_TOLERANCE_M``) on its way (the foot's own clearance raise included)."""
+    from tecvp_jax.control import planners  # planners imports this module
+    from tecvp_jax.control.gains import default_params
+    from tecvp_jax.model.robot import FRONT_PAIR, REAR_PAIR
+
+    z_leg = robot.legged_com_height_m
+    z_wheel = planners.wheeled_com_height(default_params(robot).wheel_press_m, robot)
+    try:
+        high = planners.stance_joints(z_leg, robot=robot)
+        low = planners.stance_joints(z_wheel, robot=robot)
+    except ValueError:
+        return False
+    wheel = planners.wheeled_joints(z_wheel, robot)
+    segments = [(REAR_PAIR, high, wheel, z_leg), (FRONT_PAIR, low, wheel, z_wheel)]
+    if robot.has_knee_wheel[list(END_PAIR)].any():
+        segments.append((END_PAIR, low, retracted_joints(robot), z_wheel))
+    for legs, q0, q1, z0 in segments:
+        lifts = planners._clearing_lift(robot, legs, q0, q1, z0, z_wheel, lift)
+        for leg in legs:
+            if robot.has_knee_wheel[leg] and planners.knee_wheel_path_clearance_m(
+                    robot, leg, q0[leg], q1[leg], z0, z_wheel, lifts[leg]) < -planners.PATH_TOLERANCE_M:
+                return False
+    return True
+
+
+@functools.lru_cache(maxsize=32)
 def switching_knee_lift_m(robot: Robot | None = None) -> float:
-    """The switching sequence's knee lift [m]: the file's ``posture.switching_knee_lift_m``, else
-    thigh + shank over ``KNEE_LIFT_LEG_DIVISOR``."""
+    """The switching sequence's knee lift [m]: the file's ``posture.switching_knee_lift_m``, else the largest of
+    ``KNEE_LIFT_FRACTIONS`` of thigh + shank over ``KNEE_LIFT_LEG_DIVISOR`` whose folding paths keep the knee
+    wheels out of the ground, else that first choice (``plan_checks`` then refuses the plan, naming this key)."""
     robot = resolve(robot)
     stated = robot.file.posture.switching_knee_lift_m
-    return float(leg_length_m(robot) / KNEE_LIFT_LEG_DIVISOR if stated is None else stated)
+    if stated is not None:
+        return float(stated)
+    first = leg_length_m(robot) / KNEE_LIFT_LEG_DIVISOR
+    for fraction in KNEE_LIFT_FRACTIONS:
+        if _knee_wheels_clear(robot, first * fraction):
+            return float(first * fraction)
+    return float(first)
