@@ -44,7 +44,7 @@ import numpy as np
 
 from tecvp_jax.control import controllers as ctl
 from tecvp_jax.control import gains as gains_lib
-from tecvp_jax.control import planners
+from tecvp_jax.control import planners, postures
 from tecvp_jax.model import checks, kinematics, robot, robot_file
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.sim import scenarios
@@ -357,8 +357,6 @@ def design_robot(design: Design) -> dict:
       in N m, numbers to 6 significant digits (angles exact). It may be a robot ``robot_file.validate_robot``
       refuses: the builder draws, the checks judge.
     """
-    from tecvp_jax.control import postures
-
     d = design
     paper = robot.paper_robot().file
     p_leg = paper.legs.thigh_m + paper.legs.shank_m
