@@ -243,6 +243,7 @@ DESIGN_NOTES = {
     "motor_over_tripod_torque": "hip and knee torque limits / the worst static tripod torque",
     "stance_reach": "legged stance: hip joint to foot / (thigh + shank)",
     "control_period_s": "control period [s]",
+    "wheeled_thigh_deg": "wheeled stance: the thigh's angle from straight down [deg] (None: the paper robot's, 54.7)",
 }
 # The ranges a designer draws from, (low, high) per float parameter (issue 44; side_hip_x_over_end is our rule:
 # around the paper's 0.54).
@@ -284,6 +285,7 @@ class Design(NamedTuple):
     motor_over_tripod_torque: float
     stance_reach: float
     control_period_s: float
+    wheeled_thigh_deg: float | None = None  # None: the paper robot's (not drawn: the designs keep it)
 
 
 def paper_design() -> Design:
@@ -399,7 +401,8 @@ def design_robot(design: Design) -> dict:
     offset = paper.posture.stance_foot_offset_m / p_leg * leg
     legged_h = l0 + foot_radius + np.sqrt(max((d.stance_reach * leg) ** 2 - offset ** 2, 0.0))
     paper_wheeled_h = checks.h_height(paper, checks.wheeled_com_height(paper))
-    cos_thigh = (paper_wheeled_h - paper.legs.l0_m - paper.legs.knee_wheel_radius_m) / paper.legs.thigh_m
+    cos_thigh = ((paper_wheeled_h - paper.legs.l0_m - paper.legs.knee_wheel_radius_m) / paper.legs.thigh_m
+                 if d.wheeled_thigh_deg is None else float(np.cos(np.deg2rad(d.wheeled_thigh_deg))))
     wheeled_h = l0 + knee_wheel + thigh * cos_thigh
     active_radius = paper.active_wheel.radius_m / p_leg * leg
     # the active wheel touches the ground with H at wheeled_h: its centre active_radius up, H wheeled_h up
@@ -466,7 +469,9 @@ def design_file_text(design: Design, made_by: str, purpose: str = "", schema_pat
     lines.append("# Design parameters:")
     for field in Design._fields:
         value = getattr(design, field)
-        lines.append(f"#   {field}: {value!r}  ({DESIGN_NOTES[field]})")
+        if value is not None:  # an optional parameter left at its default is not written
+            lines.append(f"#   {field}: {value!r}  ({DESIGN_NOTES[field]})")
+
     class Dumper(yaml.SafeDumper):  # sections as blocks, lists inline (as the shipped robot files)
         pass
 

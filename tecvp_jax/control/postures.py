@@ -6,10 +6,11 @@ other poses the plans use are optional keys of ``posture``; where one is left ou
 
 - ``retracted_foot_in_h_m``: the end legs (MF, MR) lifted clear in wheeled motion. First choice: the foot at the
   stance foot's outward x, a third of the leg (thigh + shank) below H. It is kept when it leaves every joint
-  ``POSE_MARGIN_RAD`` from its stop and the foot (and a knee wheel) a knee-wheel radius above flat ground at the
-  wheeled height; otherwise it is searched over the joints' ranges: among the poses that keep that clearance,
-  the foot below H and outward of the hip and the leg off the torso's plates, with every joint ``COMFORT_MARGIN_RAD`` from its stop
-  (or, without one, the largest smallest margin), the pose that clears the steepest ramp ahead.
+  ``POSE_MARGIN_RAD`` from its stop, the foot (and a knee wheel) a knee-wheel radius above flat ground at the
+  wheeled height, and clears a ``RETRACTED_MIN_SLOPE_RAD`` ramp ahead of the active wheel. Otherwise it is
+  searched over the joints' ranges: among the poses that keep that clearance, the foot below H and outward of
+  the hip and the leg off the torso's plates, with every joint ``COMFORT_MARGIN_RAD`` from its stop (or, without
+  one, the largest smallest margin), the pose that clears the steepest ramp ahead.
 - ``tripod_step_length_m`` and ``tripod_swing_height_m``: a fifth and a tenth of the leg, or the largest
   fraction of those (``STEP_FRACTIONS``) whose extreme feet (the stance foot from ``-step/2`` to ``+step/4``
   about its nominal x, the swing apex) keep ``POSE_MARGIN_RAD`` and ``MAX_POSE_REACH``.
@@ -37,6 +38,7 @@ from tecvp_jax.model.robot import END_PAIR, Robot, resolve
 from tecvp_jax.model.robot_file import RobotError
 
 POSE_MARGIN_RAD = float(np.deg2rad(5.0))  # a derived pose keeps every joint this far from its stop [rad]
+RETRACTED_MIN_SLOPE_RAD = float(np.deg2rad(15.0))  # the first choice is kept if it clears a ramp this steep ahead
 COMFORT_MARGIN_RAD = float(np.deg2rad(15.0))  # a searched retracted pose keeps this margin where it can [rad]
 MAX_POSE_REACH = 0.95  # a derived stance foot within this fraction of thigh + shank from the hip joint
 # The first choices, as thigh + shank over each (the paper robot's poses on its 0.60 m leg):
@@ -119,7 +121,9 @@ def retracted_joints(robot: Robot | None = None) -> np.ndarray:
     try:
         joints = kinematics.leg_inverse_kinematics(feet, robot.knee_forward, robot.lengths_m)
         usable = all(joint_margins_rad(robot, joints[leg]).min() >= POSE_MARGIN_RAD
-                     and _lifted_clearance_m(robot, joints[leg], leg) >= robot.knee_wheel_radius_m for leg in END_PAIR)
+                     and _lifted_clearance_m(robot, joints[leg], leg) >= robot.knee_wheel_radius_m
+                     and _slope_cleared_rad(robot, joints[leg][None], leg)[0] >= RETRACTED_MIN_SLOPE_RAD
+                     for leg in END_PAIR)
     except ValueError:
         usable = False
     if usable:

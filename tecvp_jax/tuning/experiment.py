@@ -319,10 +319,15 @@ def check_plans(cfg: Config, robot=None) -> None:
         wheeled = entry.name == "wheeled_slope"
         requests = [(entry.name, entry.variant if wheeled else None, float(s) if wheeled else None,
                      entry.periods) for s in (slopes if wheeled else [None])]
-        refusal = plan_checks.preflight(requests, robot)
-        if refusal is not None:
-            raise ConfigError(f"scenarios[{i}]: {refusal} (robot {robot_lib.resolve(robot).name}: "
-                              "`tecvp robot FILE` walks every plan)")
+        for request in requests:
+            refusal = plan_checks.preflight([request], robot)
+            if refusal is None:
+                continue
+            hint = ("`tecvp robot FILE` says the steepest slope each variant's plan takes; ask for fewer slopes in "
+                    "slopes_deg / held_out_slopes_deg (the one command's recipe: a config of `extends: mission` "
+                    "with its own slopes_deg)"
+                    if wheeled and request[2] > 0 else "`tecvp robot FILE` walks every plan")
+            raise ConfigError(f"scenarios[{i}]: {refusal} (robot {robot_lib.resolve(robot).name}: {hint})")
 
 
 def _horizon_steps(cfg: Config, robot) -> list[int]:
