@@ -197,3 +197,29 @@ def test_the_cli_error_path_takes_any_message():
         "foot position [0.1, -0.2] is out of the leg's reach"
     assert _option_error(ValueError("")) == "ValueError"
     assert _option_error(ValueError("two\nlines: here")) == "two lines: here"
+
+
+RECIPE = os.path.join(ROOT, "tecvp_jax", "tuning", "recipes", "mission.yaml")
+ROBOTS = os.path.join(ROOT, "tests", "data", "robots")
+
+
+@pytest.mark.parametrize("name", ["long_shank", "short_shank_wide", "period_2ms"])
+def test_the_one_commands_robots_take_every_plan_of_the_recipe(name):
+    """The robots of other proportions that the mission recipe is run on (tests/data/robots/make_robots.py,
+    MISSION_ROBOTS) pass its preflight: every scenario at every slope up to 12 deg."""
+    from tecvp_jax.tuning import experiment
+
+    exp, _ = experiment.load_config(RECIPE, need_tune=True, robot_path=os.path.join(ROBOTS, f"{name}.yaml"))
+    assert exp.robot.name == name and max(exp.config.slopes_deg) == 12.0
+
+
+def test_the_recipe_refuses_a_robot_whose_one_sided_drive_cannot_take_its_slopes():
+    from tecvp_jax.tuning import experiment
+    from tecvp_jax.tuning.config import ConfigError
+
+    with pytest.raises(ConfigError) as refused:
+        experiment.load_config(RECIPE, need_tune=True,
+                               robot_path=os.path.join(ROBOTS, "long_shank_paper_thigh.yaml"))
+    text = str(refused.value)
+    assert "the wheeled_slope one_side_active 12 deg plan cannot keep LR's knee wheel on the ground" in text
+    assert "extends: mission" in text and "\n" not in text

@@ -2,12 +2,12 @@
 # A robot of the design space: tecvp_jax.testing.design_robot(Design(...)) (docs/testing.md), made by
 # `PYTHONPATH=. python tests/data/robots/make_robots.py`.
 # Do not edit: change its Design there and regenerate.
-# A shank half as long again as the thigh on narrow hips (issue 44's first robot).
+# A shank 1.4 times the thigh on narrow hips, its thigh 65 deg from straight down in the wheeled stance (the paper's 54.7 leaves the rear knee wheels too little travel for a 12 deg one-sided slope).
 # Design parameters:
 #   name: 'long_shank'  (the robot file's name)
 #   leg_m: 0.62  (thigh + shank [m])
 #   total_mass_kg: 33.0  (the whole robot [kg])
-#   shank_over_thigh: 1.5  (shank / thigh)
+#   shank_over_thigh: 1.4  (shank / thigh)
 #   l0_over_leg: 0.15  (hip strut l0 / (thigh + shank), at least robot_file.MIN_LENGTH_M)
 #   end_hip_x_over_leg: 0.75  (MF's x (MR's -x) / (thigh + shank))
 #   side_hip_y_over_leg: 0.32  (the side hips' half-width (LF's y) / (thigh + shank))
@@ -19,6 +19,7 @@
 #   motor_over_tripod_torque: 3.0  (hip and knee torque limits / the worst static tripod torque)
 #   stance_reach: 0.7  (legged stance: hip joint to foot / (thigh + shank))
 #   control_period_s: 0.001  (control period [s])
+#   wheeled_thigh_deg: 65.0  (wheeled stance: the thigh's angle from straight down [deg] (None: the paper robot's, 54.7))
 schema: tecvp-robot/1
 name: long_shank
 torso:
@@ -36,20 +37,20 @@ hips:
     RR: [-0.25575, -0.1984]
 legs:
   l0_m: 0.093
-  thigh_m: 0.248
-  shank_m: 0.372
-  thigh_mass_kg: 0.804462
-  thigh_inertia_kg_m2: [0.00412314, 0.00412314, 0.000171797]
-  shank_mass_kg: 0.687954
-  shank_inertia_kg_m2: [0.00793348, 0.00793348, 0.000146916]
+  thigh_m: 0.258333
+  shank_m: 0.361667
+  thigh_mass_kg: 0.829968
+  thigh_inertia_kg_m2: [0.00461574, 0.00461574, 0.000177244]
+  shank_mass_kg: 0.662448
+  shank_inertia_kg_m2: [0.00722084, 0.00722084, 0.000141469]
   foot_radius_m: 0.0206667
-  knee_wheel_radius_m: 0.093
+  knee_wheel_radius_m: 0.0904167
   knee_wheel_mass_kg: 0.324438
   knee_wheels: [LF, RF, LR, RR]
   knee_forward: [LF, MF, RF]
 active_wheel:
   radius_m: 0.124
-  z_in_c_m: -0.247333
+  z_in_c_m: -0.209926
   mass_kg: 1.29775
 joints:
   hip_range_rad: 2.6179938779914944
@@ -59,8 +60,8 @@ joints:
   wheel_armature_kg_m2: 0.000609631
   wheel_damping_nm_s_per_rad: 0.0121926
 motors:
-  hip_torque_nm: 50.125
-  knee_torque_nm: 50.125
+  hip_torque_nm: 52.4917
+  knee_torque_nm: 52.4917
   wheel_torque_nm: 35.3979
 posture:
   legged_com_height_m: 0.545519

@@ -2,7 +2,7 @@
 # A robot of the design space: tecvp_jax.testing.design_robot(Design(...)) (docs/testing.md), made by
 # `PYTHONPATH=. python tests/data/robots/make_robots.py`.
 # Do not edit: change its Design there and regenerate.
-# A 2 ms control period on a mid-sized robot.
+# A 2 ms control period on a mid-sized robot, its thigh 65 deg from straight down when wheeled.
 # Design parameters:
 #   name: 'period_2ms'  (the robot file's name)
 #   leg_m: 0.5  (thigh + shank [m])
@@ -19,6 +19,7 @@
 #   motor_over_tripod_torque: 3.5  (hip and knee torque limits / the worst static tripod torque)
 #   stance_reach: 0.68  (legged stance: hip joint to foot / (thigh + shank))
 #   control_period_s: 0.002  (control period [s])
+#   wheeled_thigh_deg: 65.0  (wheeled stance: the thigh's angle from straight down [deg] (None: the paper robot's, 54.7))
 schema: tecvp-robot/1
 name: period_2ms
 torso:
@@ -49,7 +50,7 @@ legs:
   knee_forward: [LF, MF, RF]
 active_wheel:
   radius_m: 0.1
-  z_in_c_m: -0.227058
+  z_in_c_m: -0.189433
   mass_kg: 1.34831
 joints:
   hip_range_rad: 2.6179938779914944
