@@ -19,6 +19,13 @@ import numpy as np
 
 from tecvp_jax.control import postures
 from tecvp_jax.control.controllers import STANCE, SWING, WHEEL, Reference
+from tecvp_jax.control.postures import (  # noqa: F401  (the poses the plans are built of; callers read them here)
+    h_height_above_ground,
+    outward_sign,
+    stance_joints,
+    wheeled_com_height,
+    wheeled_joints,
+)
 from tecvp_jax.model import kinematics
 from tecvp_jax.model import terrain as terrain_lib
 from tecvp_jax.model.robot import END_PAIR, FRONT_PAIR, GROUP_A, GROUP_B, REAR_PAIR, Robot, resolve
@@ -195,62 +202,6 @@ def lateral_terrain_angle(torso_x, terrain: terrain_lib.Terrain, robot: Robot | 
 # ------------------------------------------------------------------------------- leg configurations
 
 
-def h_height_above_ground(com_height, robot: Robot | None = None):
-    """Height [m] of frame H above flat ground for a level torso with its CoM at ``com_height`` [m] (``robot``:
-    default the paper's).
-    """
-    robot = resolve(robot)
-    return com_height + robot.hip_z_in_c_m - robot.torso_com_in_c_m[2]
-
-
-def outward_sign(robot: Robot | None = None):
-    """(6,) +1.0 for legs whose foot is placed ahead of the hip (front plate vertices), -1.0 behind (``robot``:
-    default the paper's).
-    """
-    return np.where(resolve(robot).hip_xy_in_c_m[:, 0] > 0, 1.0, -1.0)
-
-
-def stance_joints(com_height, foot_offset_x=None, robot: Robot | None = None):
-    """Joint angles with every foot on flat ground under a level torso.
-
-    Args:
-      com_height: the torso CoM's height [m].
-      foot_offset_x: (6,) each foot's x in H [m] (default: ``Robot.stance_foot_offset_m`` outward).
-      robot: the robot (default: the paper's).
-
-    Returns:
-      (6, 2) [hip, knee] [rad].
-
-    Raises:
-      ValueError: a foot is out of its leg's reach (``kinematics.leg_inverse_kinematics``).
-    """
-    robot = resolve(robot)
-    offset = (outward_sign(robot) * robot.stance_foot_offset_m if foot_offset_x is None
-              else np.asarray(foot_offset_x))
-    z = robot.foot_radius_m - h_height_above_ground(com_height, robot)
-    feet = np.stack([offset, np.full(6, z)], -1)
-    return kinematics.leg_inverse_kinematics(feet, robot.knee_forward, robot.lengths_m)
-
-
-def wheeled_joints(com_height, robot: Robot | None = None):
-    """Joint angles of one-joint support: knee wheel on flat ground, shank folded up (Fig. 3, wheeled).
-
-    Args:
-      com_height: the torso CoM's height [m].
-      robot: the robot (default: the paper's).
-
-    Returns:
-      (6, 2) [hip, knee] [rad] (the hip's cosine clipped to [-1, 1] where the knee wheel cannot reach the ground).
-    """
-    robot = resolve(robot)
-    l0, l1, _ = robot.lengths_m
-    knee_z = robot.knee_wheel_radius_m - h_height_above_ground(com_height, robot)
-    cos_hip = np.clip((-knee_z - l0) / l1, -1.0, 1.0)
-    hip = np.where(robot.knee_forward, -1.0, 1.0) * np.arccos(cos_hip)  # knee ahead of front hips, behind rear
-    knee = np.where(robot.knee_forward, 1.0, -1.0) * robot.wheeled_knee_fold_rad
-    return np.stack([hip, knee], -1)
-
-
 def retracted_joints(robot: Robot | None = None):
     """Joint angles of the end legs lifted clear in wheeled motion (``postures.retracted_joints``: the robot
     file's ``posture.retracted_foot_in_h_m`` or the pose derived from the leg).
@@ -265,13 +216,6 @@ def retracted_joints(robot: Robot | None = None):
       postures.PoseError: no such pose fits the robot (one line naming the robot-file key).
     """
     return np.array(postures.retracted_joints(resolve(robot)))
-
-
-def wheeled_com_height(press_m=0.0, robot: Robot | None = None):
-    """The torso CoM's height in wheeled motion [m]: where the active wheel just touches flat ground, less
-    ``press_m`` [m] (``robot``: default the paper's).
-    """
-    return resolve(robot).wheel_contact_com_height_m - press_m
 
 
 # ---------------------------------------------------------------------------------------- builders
@@ -424,7 +368,7 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=None, contac
         return q
 
     def lifts(legs, q0, q1, z0, z1, base):
-        return _clearing_lift(robot, legs, q0, q1, z0, z1, base)
+        return postures.clearing_lift(robot, legs, q0, q1, z0, z1, base)
 
     b = _Builder(contact_force=contact_force_n)
     # leg-to-wheel
@@ -452,64 +396,6 @@ def switching_plan(weight_n, press_m, phase_duration=1.0, knee_lift=None, contac
           lift=lifts(rear, q0, q1, z_wheel, z_leg, knee_lift), knee_hold=hold,
           support_load=_loads(weight_n, front + ends))
     return b.build()
-
-
-PATH_SAMPLES = 1000  # points of a swing path at which _clearing_lift checks the foot
-PATH_TOLERANCE_M = 1e-3  # a swing foot this close to the ground mid-path is clear of it [m]
-PATH_CLEARANCE_M = 5e-3  # a raised lift puts the foot at least this far above the ground [m]
-
-
-def _path_samples():
-    """(s, bump), each (PATH_SAMPLES - 1, 1): ``quintic``'s s and ``lift_bump``'s b at a swing segment's interior
-    sample points (numpy)."""
-    tau = (np.arange(1, PATH_SAMPLES) / PATH_SAMPLES)[:, None]
-    return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2), 64.0 * tau ** 3 * (1.0 - tau) ** 3
-
-
-def knee_wheel_path_clearance_m(robot: Robot, leg: int, q0, q1, z0: float, z1: float, lift: float) -> float:
-    """The lowest clearance above flat ground of leg ``leg``'s knee wheel on a swing segment's path.
-
-    The plan's foot reference is the joint-space path from ``q0`` to ``q1`` raised by ``lift`` x the bump; the
-    knee sits where the leg puts that foot (its own knee branch), under a level torso going from CoM height
-    ``z0`` to ``z1`` (quintic), as ``reference_at`` and ideal tracking have it.
-
-    Args:
-      robot: the robot.
-      leg: the leg's index (``LEG_NAMES`` order).
-      q0, q1: (2,) [hip, knee] at the segment's start and end [rad].
-      z0, z1: the torso CoM's height at its start and end [m].
-      lift: the foot's lift at mid-path [m].
-
-    Returns:
-      The lowest clearance [m] (negative: into the ground); ``-inf`` where the raised foot is out of reach.
-    """
-    s, bump = _path_samples()
-    q = np.asarray(q0) + (np.asarray(q1) - np.asarray(q0)) * s
-    foot = kinematics.foot_position(q, robot.lengths_m) + np.concatenate([np.zeros_like(bump), lift * bump], -1)
-    try:
-        joints = kinematics.leg_inverse_kinematics(foot, robot.knee_forward[leg], robot.lengths_m)
-    except ValueError:
-        return float("-inf")
-    h = h_height_above_ground(z0 + (z1 - z0) * s[:, 0], robot)
-    knee = kinematics.knee_position(joints[:, 0], robot.lengths_m)
-    return float(np.min(h + knee[:, 1] - robot.knee_wheel_radius_m))
-
-
-def _clearing_lift(robot: Robot, legs, q0, q1, z0, z1, base):
-    """(6,) lift bumps of a swing segment: ``base`` for ``legs`` (0 elsewhere), raised where the joint-space path
-    from ``q0`` to ``q1`` (6, 2) under a level torso going from CoM height ``z0`` to ``z1`` (quintic) would put
-    the foot more than ``PATH_TOLERANCE_M`` into flat ground; the raised lift keeps it ``PATH_CLEARANCE_M`` times the
-    bump (1 at mid-path) above."""
-    s, bump = _path_samples()
-    out = np.zeros(6)
-    for leg in legs:
-        q = q0[leg] + (q1[leg] - q0[leg]) * s  # (N, 2)
-        h = h_height_above_ground(z0 + (z1 - z0) * s[:, 0], robot)
-        clearance = h + kinematics.foot_position(q, robot.lengths_m)[:, 1] - robot.foot_radius_m
-        # the raised foot clears by PATH_CLEARANCE_M at mid-path, tapering with the bump to touch down at the ends
-        need = PATH_CLEARANCE_M - np.min(clearance / bump[:, 0]) if clearance.min() < -PATH_TOLERANCE_M else 0.0
-        out[leg] = max(base, need)
-    return out
 
 
 def wheeled_plan(speed=0.6, duration=3.3, accelerate_duration=0.5, press_m=0.0, contact_force_n=None,

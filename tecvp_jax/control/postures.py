@@ -1,4 +1,7 @@
-"""The poses of the plans that the robot file may leave out, each derived from the robot's own geometry.
+"""The poses of the plans and the paths between them: the stances of the robot file (``stance_joints``,
+``wheeled_joints``, ``wheeled_com_height``), the swing paths' lifts that keep feet and knee wheels out of the
+ground (``clearing_lift``, ``knee_wheel_path_clearance_m``), and the poses the robot file may leave out, each
+derived from the robot's own geometry.
 
 A robot file states its stance (``posture.legged_com_height_m``, ``stance_foot_offset_m``) and its wheeled fold
 (``posture.wheeled_knee_fold_rad``); the low stance and the wheeled height follow from the active wheel. The
@@ -62,12 +65,10 @@ def leg_length_m(robot: Robot) -> float:
 
 def wheeled_h_height_m(robot: Robot) -> float:
     """Height of frame H above flat ground in wheeled motion (the active wheel touching, pressed by the default
-    ``wheel_press_m`` of a robot of this size) [m]; ``planners.wheeled_com_height`` at the press of
-    ``gains.default_params``."""
+    ``wheel_press_m`` of a robot of this size, ``gains.default_params``) [m]."""
     from tecvp_jax.control.gains import default_params  # gains imports nothing of ours but jax
 
-    press = default_params(robot).wheel_press_m
-    return robot.wheel_contact_com_height_m - press + robot.hip_z_in_c_m - robot.torso_com_in_c_m[2]
+    return h_height_above_ground(wheeled_com_height(default_params(robot).wheel_press_m, robot), robot)
 
 
 def joint_margins_rad(robot: Robot, joints) -> np.ndarray:
@@ -86,8 +87,128 @@ def _lifted_clearance_m(robot: Robot, joints, leg: int) -> np.ndarray:
     return clearance
 
 
-def _outward(robot: Robot) -> np.ndarray:
-    return np.where(robot.hip_xy_in_c_m[:, 0] > 0, 1.0, -1.0)
+# ------------------------------------------------------------------ the stances and the paths between poses
+
+def h_height_above_ground(com_height, robot: Robot | None = None):
+    """Height [m] of frame H above flat ground for a level torso with its CoM at ``com_height`` [m] (``robot``:
+    default the paper's).
+    """
+    robot = resolve(robot)
+    return com_height + robot.hip_z_in_c_m - robot.torso_com_in_c_m[2]
+
+
+def outward_sign(robot: Robot | None = None):
+    """(6,) +1.0 for legs whose foot is placed ahead of the hip (front plate vertices), -1.0 behind (``robot``:
+    default the paper's).
+    """
+    return np.where(resolve(robot).hip_xy_in_c_m[:, 0] > 0, 1.0, -1.0)
+
+
+def stance_joints(com_height, foot_offset_x=None, robot: Robot | None = None):
+    """Joint angles with every foot on flat ground under a level torso.
+
+    Args:
+      com_height: the torso CoM's height [m].
+      foot_offset_x: (6,) each foot's x in H [m] (default: ``Robot.stance_foot_offset_m`` outward).
+      robot: the robot (default: the paper's).
+
+    Returns:
+      (6, 2) [hip, knee] [rad].
+
+    Raises:
+      ValueError: a foot is out of its leg's reach (``kinematics.leg_inverse_kinematics``).
+    """
+    robot = resolve(robot)
+    offset = (outward_sign(robot) * robot.stance_foot_offset_m if foot_offset_x is None
+              else np.asarray(foot_offset_x))
+    z = robot.foot_radius_m - h_height_above_ground(com_height, robot)
+    feet = np.stack([offset, np.full(6, z)], -1)
+    return kinematics.leg_inverse_kinematics(feet, robot.knee_forward, robot.lengths_m)
+
+
+def wheeled_joints(com_height, robot: Robot | None = None):
+    """Joint angles of one-joint support: knee wheel on flat ground, shank folded up (Fig. 3, wheeled).
+
+    Args:
+      com_height: the torso CoM's height [m].
+      robot: the robot (default: the paper's).
+
+    Returns:
+      (6, 2) [hip, knee] [rad] (the hip's cosine clipped to [-1, 1] where the knee wheel cannot reach the ground).
+    """
+    robot = resolve(robot)
+    l0, l1, _ = robot.lengths_m
+    knee_z = robot.knee_wheel_radius_m - h_height_above_ground(com_height, robot)
+    cos_hip = np.clip((-knee_z - l0) / l1, -1.0, 1.0)
+    hip = np.where(robot.knee_forward, -1.0, 1.0) * np.arccos(cos_hip)  # knee ahead of front hips, behind rear
+    knee = np.where(robot.knee_forward, 1.0, -1.0) * robot.wheeled_knee_fold_rad
+    return np.stack([hip, knee], -1)
+
+
+def wheeled_com_height(press_m=0.0, robot: Robot | None = None):
+    """The torso CoM's height in wheeled motion [m]: where the active wheel just touches flat ground, less
+    ``press_m`` [m] (``robot``: default the paper's).
+    """
+    return resolve(robot).wheel_contact_com_height_m - press_m
+
+
+PATH_SAMPLES = 1000  # points of a swing path at which clearing_lift checks the foot
+PATH_TOLERANCE_M = 1e-3  # a swing foot this close to the ground mid-path is clear of it [m]
+PATH_CLEARANCE_M = 5e-3  # a raised lift puts the foot at least this far above the ground [m]
+
+
+def _path_samples():
+    """(s, bump), each (PATH_SAMPLES - 1, 1): ``quintic``'s s and ``lift_bump``'s b at a swing segment's interior
+    sample points (numpy)."""
+    tau = (np.arange(1, PATH_SAMPLES) / PATH_SAMPLES)[:, None]
+    return tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2), 64.0 * tau ** 3 * (1.0 - tau) ** 3
+
+
+def knee_wheel_path_clearance_m(robot: Robot, leg: int, q0, q1, z0: float, z1: float, lift: float) -> float:
+    """The lowest clearance above flat ground of leg ``leg``'s knee wheel on a swing segment's path.
+
+    The plan's foot reference is the joint-space path from ``q0`` to ``q1`` raised by ``lift`` x the bump; the
+    knee sits where the leg puts that foot (its own knee branch), under a level torso going from CoM height
+    ``z0`` to ``z1`` (quintic), as ``reference_at`` and ideal tracking have it.
+
+    Args:
+      robot: the robot.
+      leg: the leg's index (``LEG_NAMES`` order).
+      q0, q1: (2,) [hip, knee] at the segment's start and end [rad].
+      z0, z1: the torso CoM's height at its start and end [m].
+      lift: the foot's lift at mid-path [m].
+
+    Returns:
+      The lowest clearance [m] (negative: into the ground); ``-inf`` where the raised foot is out of reach.
+    """
+    s, bump = _path_samples()
+    q = np.asarray(q0) + (np.asarray(q1) - np.asarray(q0)) * s
+    foot = kinematics.foot_position(q, robot.lengths_m) + np.concatenate([np.zeros_like(bump), lift * bump], -1)
+    try:
+        joints = kinematics.leg_inverse_kinematics(foot, robot.knee_forward[leg], robot.lengths_m)
+    except ValueError:
+        return float("-inf")
+    h = h_height_above_ground(z0 + (z1 - z0) * s[:, 0], robot)
+    knee = kinematics.knee_position(joints[:, 0], robot.lengths_m)
+    return float(np.min(h + knee[:, 1] - robot.knee_wheel_radius_m))
+
+
+def clearing_lift(robot: Robot, legs, q0, q1, z0, z1, base):
+    """(6,) lift bumps of a swing segment: ``base`` for ``legs`` (0 elsewhere), raised where the joint-space path
+    from ``q0`` to ``q1`` (6, 2) under a level torso going from CoM height ``z0`` to ``z1`` (quintic) would put
+    the foot more than ``PATH_TOLERANCE_M`` into flat ground; the raised lift keeps it ``PATH_CLEARANCE_M`` times the
+    bump (1 at mid-path) above."""
+    s, bump = _path_samples()
+    out = np.zeros(6)
+    for leg in legs:
+        q = q0[leg] + (q1[leg] - q0[leg]) * s  # (N, 2)
+        h = h_height_above_ground(z0 + (z1 - z0) * s[:, 0], robot)
+        clearance = h + kinematics.foot_position(q, robot.lengths_m)[:, 1] - robot.foot_radius_m
+        # the raised foot clears by PATH_CLEARANCE_M at mid-path, tapering with the bump to touch down at the ends
+        need = PATH_CLEARANCE_M - np.min(clearance / bump[:, 0]) if clearance.min() < -PATH_TOLERANCE_M else 0.0
+        out[leg] = max(base, need)
+    return out
+
 
 
 @functools.lru_cache(maxsize=32)
@@ -107,7 +228,7 @@ def retracted_joints(robot: Robot | None = None) -> np.ndarray:
     """
     robot = resolve(robot)
     stated = robot.file.posture.retracted_foot_in_h_m
-    sign = _outward(robot)
+    sign = outward_sign(robot)
     if stated is not None:
         feet = np.stack([sign * stated[0], np.full(6, stated[1])], -1)
         try:
@@ -145,7 +266,7 @@ def _searched_retraction(robot: Robot, leg: int) -> np.ndarray:
     steepest slope wins: the largest angle, seen from the active wheel's contact, under the foot's (and knee
     wheel's) lowest point, since on a ramp ahead the torso rises with the active wheel.
     """
-    outward = _outward(robot)[leg]
+    outward = outward_sign(robot)[leg]
     # searched on a grid symmetric about 0, so that mirrored legs (front and rear) get mirrored poses
     hips = SEARCH_STEP_RAD * np.arange(-np.floor(robot.hip_range_rad / SEARCH_STEP_RAD),
                                        np.floor(robot.hip_range_rad / SEARCH_STEP_RAD) + 1)
@@ -180,7 +301,7 @@ def _slope_cleared_rad(robot: Robot, joints, leg: int) -> np.ndarray:
     the active wheel's contact."""
     h = wheeled_h_height_m(robot)
     hip_x = abs(robot.hip_xy_in_c_m[leg, 0] - robot.torso_com_in_c_m[0])
-    outward = _outward(robot)[leg]
+    outward = outward_sign(robot)[leg]
     foot = kinematics.foot_position(joints, robot.lengths_m)
     angle = np.arctan2(h + foot[:, 1] - robot.foot_radius_m, hip_x + outward * foot[:, 0])
     if robot.has_knee_wheel[leg]:
@@ -204,7 +325,7 @@ def _stance_feet_usable(robot: Robot, step: float, swing: float) -> bool:
     """Whether every foot of the tripod gait at step ``step`` and lift ``swing`` [m] keeps the margins and reach."""
     h = robot.legged_com_height_m + robot.hip_z_in_c_m - robot.torso_com_in_c_m[2]
     z = robot.foot_radius_m - h
-    sign = _outward(robot)
+    sign = outward_sign(robot)
     nominal = robot.stance_foot_offset_m
     l0, l1, l2 = robot.lengths_m
     for dx, dz in ((-step / 2, 0.0), (step / 4, 0.0), (-step / 8, swing)):
@@ -253,27 +374,26 @@ def tripod_step(robot: Robot | None = None) -> tuple:
 
 def _knee_wheels_clear(robot: Robot, lift: float) -> bool:
     """Whether every knee wheel of a leg that the switching sequence folds at knee lift ``lift`` [m] stays out of
-    flat ground (within ``planners.PATH_TOLERANCE_M``) on its way (the foot's own clearance raise included)."""
-    from tecvp_jax.control import planners  # planners imports this module
+    flat ground (within ``PATH_TOLERANCE_M``) on its way (the foot's own clearance raise included)."""
     from tecvp_jax.control.gains import default_params
     from tecvp_jax.model.robot import FRONT_PAIR, REAR_PAIR
 
     z_leg = robot.legged_com_height_m
-    z_wheel = planners.wheeled_com_height(default_params(robot).wheel_press_m, robot)
+    z_wheel = wheeled_com_height(default_params(robot).wheel_press_m, robot)
     try:
-        high = planners.stance_joints(z_leg, robot=robot)
-        low = planners.stance_joints(z_wheel, robot=robot)
+        high = stance_joints(z_leg, robot=robot)
+        low = stance_joints(z_wheel, robot=robot)
     except ValueError:
         return False
-    wheel = planners.wheeled_joints(z_wheel, robot)
+    wheel = wheeled_joints(z_wheel, robot)
     segments = [(REAR_PAIR, high, wheel, z_leg), (FRONT_PAIR, low, wheel, z_wheel)]
     if robot.has_knee_wheel[list(END_PAIR)].any():
         segments.append((END_PAIR, low, retracted_joints(robot), z_wheel))
     for legs, q0, q1, z0 in segments:
-        lifts = planners._clearing_lift(robot, legs, q0, q1, z0, z_wheel, lift)
+        lifts = clearing_lift(robot, legs, q0, q1, z0, z_wheel, lift)
         for leg in legs:
-            if robot.has_knee_wheel[leg] and planners.knee_wheel_path_clearance_m(
-                    robot, leg, q0[leg], q1[leg], z0, z_wheel, lifts[leg]) < -planners.PATH_TOLERANCE_M:
+            if robot.has_knee_wheel[leg] and knee_wheel_path_clearance_m(
+                    robot, leg, q0[leg], q1[leg], z0, z_wheel, lifts[leg]) < -PATH_TOLERANCE_M:
                 return False
     return True
 
