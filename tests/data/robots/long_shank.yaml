@@ -16,7 +16,7 @@
 #   torso_com_x_over_length: 0.0  (torso CoM x / body length (2 x MF's x))
 #   torso_com_y_over_length: 0.0  (torso CoM y / body length)
 #   knee_wheel_over_shank: 0.25  (knee-wheel radius / shank)
-#   motor_over_tripod_torque: 3.0  (hip and knee torque limits / the worst static tripod torque)
+#   motor_over_tripod_torque: 4.5  (hip and knee torque limits / the worst static tripod torque)
 #   stance_reach: 0.7  (legged stance: hip joint to foot / (thigh + shank))
 #   control_period_s: 0.001  (control period [s])
 #   wheeled_thigh_deg: 65.0  (wheeled stance: the thigh's angle from straight down [deg] (None: the paper robot's, 54.7))
@@ -60,8 +60,8 @@ joints:
   wheel_armature_kg_m2: 0.000609631
   wheel_damping_nm_s_per_rad: 0.0121926
 motors:
-  hip_torque_nm: 52.4917
-  knee_torque_nm: 52.4917
+  hip_torque_nm: 78.7376
+  knee_torque_nm: 78.7376
   wheel_torque_nm: 35.3979
 posture:
   legged_com_height_m: 0.545519

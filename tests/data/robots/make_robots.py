@@ -33,7 +33,7 @@ DESIGNS = {
                                 l0_over_leg=0.2, end_hip_x_over_leg=0.8, side_hip_y_over_leg=0.85,
                                 side_hip_x_over_end=0.55, torso_mass_fraction=0.65, torso_com_x_over_length=0.0,
                                 torso_com_y_over_length=0.0, knee_wheel_over_shank=0.28,
-                                motor_over_tripod_torque=3.0, stance_reach=0.7, control_period_s=0.001)),
+                                motor_over_tripod_torque=4.5, stance_reach=0.7, control_period_s=0.001)),
     "period_2ms_paper_thigh": ("A 2 ms control period on a mid-sized robot, its thigh at the paper robot's wheeled "
                                "angle: its rear knee wheels cannot follow the recipe's 12 deg one-sided slope.",
                    Design("period_2ms_paper_thigh", leg_m=0.5, total_mass_kg=30.0, shank_over_thigh=1.1, l0_over_leg=0.18,
@@ -95,7 +95,9 @@ DESIGNS = {
 # the designs with motors outside DESIGN_RANGES are refused, the others accepted
 # The robots the mission recipe (`tecvp tune --robot FILE`) is run on (sweeps/mission_<name>): far from the paper's
 # proportions, and each designed so that every plan of the recipe (wheeled_slope on each variant up to 12 deg)
-# is feasible; `tecvp robot` says the steepest slope each variant's plan takes.
+# is feasible; `tecvp robot` says the steepest slope each variant's plan takes. Their motors give 4.5 times the
+# static tripod torque (the paper robot's knee has 4.2): at 3 times the one command's gains saturated them in the
+# switching sequence and on the 12 deg slopes.
 DESIGNS.update({
     "long_shank": ("A shank 1.4 times the thigh on narrow hips, its thigh 65 deg from straight down in the "
                            "wheeled stance (the paper's 54.7 leaves the rear knee wheels too little travel for a "
@@ -104,13 +106,13 @@ DESIGNS.update({
                                   l0_over_leg=0.15, end_hip_x_over_leg=0.75, side_hip_y_over_leg=0.32,
                                   side_hip_x_over_end=0.55, torso_mass_fraction=0.65, torso_com_x_over_length=0.0,
                                   torso_com_y_over_length=0.0, knee_wheel_over_shank=0.25,
-                                  motor_over_tripod_torque=3.0, stance_reach=0.7, control_period_s=0.001,
+                                  motor_over_tripod_torque=4.5, stance_reach=0.7, control_period_s=0.001,
                                   wheeled_thigh_deg=65.0)),
     "period_2ms": ("A 2 ms control period on a mid-sized robot, its thigh 65 deg from straight down when wheeled.",
                     Design("period_2ms", leg_m=0.5, total_mass_kg=30.0, shank_over_thigh=1.1, l0_over_leg=0.18,
                            end_hip_x_over_leg=0.9, side_hip_y_over_leg=0.5, side_hip_x_over_end=0.5,
                            torso_mass_fraction=0.6, torso_com_x_over_length=0.0, torso_com_y_over_length=0.0,
-                           knee_wheel_over_shank=0.25, motor_over_tripod_torque=3.5, stance_reach=0.68,
+                           knee_wheel_over_shank=0.25, motor_over_tripod_torque=4.5, stance_reach=0.68,
                            control_period_s=0.002, wheeled_thigh_deg=65.0)),
 })
 MISSION_ROBOTS = ("long_shank", "short_shank_wide", "period_2ms")

@@ -16,7 +16,7 @@
 #   torso_com_x_over_length: 0.0  (torso CoM x / body length (2 x MF's x))
 #   torso_com_y_over_length: 0.0  (torso CoM y / body length)
 #   knee_wheel_over_shank: 0.25  (knee-wheel radius / shank)
-#   motor_over_tripod_torque: 3.5  (hip and knee torque limits / the worst static tripod torque)
+#   motor_over_tripod_torque: 4.5  (hip and knee torque limits / the worst static tripod torque)
 #   stance_reach: 0.68  (legged stance: hip joint to foot / (thigh + shank))
 #   control_period_s: 0.002  (control period [s])
 #   wheeled_thigh_deg: 65.0  (wheeled stance: the thigh's angle from straight down [deg] (None: the paper robot's, 54.7))
@@ -60,8 +60,8 @@ joints:
   wheel_armature_kg_m2: 0.000360438
   wheel_damping_nm_s_per_rad: 0.00720877
 motors:
-  hip_torque_nm: 49.5523
-  knee_torque_nm: 49.5523
+  hip_torque_nm: 63.71
+  knee_torque_nm: 63.71
   wheel_torque_nm: 25.9516
 posture:
   legged_com_height_m: 0.444629

@@ -16,7 +16,7 @@
 #   torso_com_x_over_length: 0.0  (torso CoM x / body length (2 x MF's x))
 #   torso_com_y_over_length: 0.0  (torso CoM y / body length)
 #   knee_wheel_over_shank: 0.28  (knee-wheel radius / shank)
-#   motor_over_tripod_torque: 3.0  (hip and knee torque limits / the worst static tripod torque)
+#   motor_over_tripod_torque: 4.5  (hip and knee torque limits / the worst static tripod torque)
 #   stance_reach: 0.7  (legged stance: hip joint to foot / (thigh + shank))
 #   control_period_s: 0.001  (control period [s])
 schema: tecvp-robot/1
@@ -59,8 +59,8 @@ joints:
   wheel_armature_kg_m2: 0.000743945
   wheel_damping_nm_s_per_rad: 0.0148789
 motors:
-  hip_torque_nm: 82.926
-  knee_torque_nm: 82.926
+  hip_torque_nm: 124.389
+  knee_torque_nm: 124.389
   wheel_torque_nm: 44.6367
 posture:
   legged_com_height_m: 0.557922
