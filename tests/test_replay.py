@@ -210,3 +210,16 @@ def test_first_joint_stop_and_first_nonfinite_name_the_first_step():
     push = np.zeros((50, 3))
     push[12:17, 0] = 60.0
     assert events.push_interval(push) == [0.012, 0.017] and events.push_interval(np.zeros((50, 3))) is None
+
+
+def test_a_replay_line_quotes_the_robot_files_path():
+    """A robot file's path is the user's: in the replay line it stays one shell word, spaces and quotes included."""
+    import shlex
+
+    from tecvp_jax.tuning import replay
+
+    path = "/tmp/my robots/it's.yaml"
+    line = replay.replay_command({"slope_deg": 0.0, "draw": 3}, {"name": "tripod", "periods": 1}, "mujoco",
+                                 "test_draws.json", "--gains best_gains.json", robot_file=path)
+    words = shlex.split(line)
+    assert words[words.index("--robot") + 1] == path

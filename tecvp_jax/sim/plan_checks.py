@@ -78,7 +78,7 @@ def _rotation(roll, pitch):
 
 
 @functools.lru_cache(maxsize=8)
-def _reference_program(robot: Robot, num_segments: int):
+def _reference_program(robot: Robot):
     import jax
 
     def one(plan, t, terrain, press_m):
@@ -93,7 +93,7 @@ def references(plan: planners.Plan, robot: Robot, terrain, press_m: float, times
     measured torso x is the reference's."""
     import jax
 
-    program = _reference_program(robot, len(plan.start_time))
+    program = _reference_program(robot)
     terrain = terrain_lib.make_terrain("flat", 0.0, 100.0) if terrain is None else terrain
     return jax.tree.map(np.asarray, program(plan, np.asarray(times, np.float32), terrain, np.float32(press_m)))
 
@@ -406,7 +406,7 @@ def steepest_slopes(checks: list[PlanCheck]) -> dict:
 def robot_refusal(checks: list[PlanCheck]) -> str | None:
     """The first refusal of a robot's plans on flat ground (the tripod, the switching sequence, the wheeled drive
     on each variant at 0 deg): a robot `tecvp robot` accepts can run every scenario there. Steeper slopes are
-    each scenario's own: ``preflight`` refuses a run that asks for one its plan cannot take."""
+    each scenario's own: ``tuning.experiment.check_plans`` refuses a run that asks for one its plan cannot take."""
     for c in checks:
         flat = not c.scenario.startswith("wheeled_slope") or float(c.scenario.split()[2]) == 0.0
         if flat and c.refusal is not None:
@@ -453,28 +453,3 @@ def report_lines(checks: list[PlanCheck], robot: Robot | None = None) -> list[st
         lines.append(f"wheeled_slope {variant}: feasible up to {text} (walked {', '.join(walked)} deg)"
                      + ("" if refusal is None else f"; beyond: {refusal}"))
     return lines
-
-
-def preflight(requests, robot: Robot | None = None, params=None) -> str | None:
-    """The first refusal among the plans a run asks for, on the nominal robot, before anything is compiled.
-
-    Args:
-      requests: iterable of ``(scenario, variant, slope_deg, periods)`` (``None``: the scenario's default), each
-        checked once.
-      robot: the robot (default: the paper's).
-      params: the run's ``ControlParams`` (default: the robot's).
-
-    Returns:
-      None when every plan is feasible, else the refusal of the first that is not (one line).
-    """
-    seen = set()
-    for request in requests:
-        key = tuple(request)
-        if key in seen:
-            continue
-        seen.add(key)
-        name, variant, slope, periods = key
-        refusal = scenario_check(name, robot, variant, slope, periods, params).refusal
-        if refusal is not None:
-            return refusal
-    return None

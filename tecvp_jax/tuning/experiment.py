@@ -301,7 +301,7 @@ def resolve(cfg: Config, config_dir: str = ".", robot_path: str | None = None, a
 
 
 def check_plans(cfg: Config, robot=None) -> None:
-    """Refuse a run that asks for a plan the nominal robot cannot take (``sim.plan_checks.preflight``: under
+    """Refuse a run that asks for a plan the nominal robot cannot take (``sim.plan_checks.scenario_check``: under
     ideal tracking a joint at its stop, a foot out of reach, a lifted wheel in the ground, a torque over the
     motor's), before anything is compiled.
 
@@ -317,16 +317,15 @@ def check_plans(cfg: Config, robot=None) -> None:
     slopes = list(cfg.slopes_deg) + list(cfg.held_out_slopes_deg)
     for i, entry in enumerate(cfg.scenarios):
         wheeled = entry.name == "wheeled_slope"
-        requests = [(entry.name, entry.variant if wheeled else None, float(s) if wheeled else None,
-                     entry.periods) for s in (slopes if wheeled else [None])]
-        for request in requests:
-            refusal = plan_checks.preflight([request], robot)
+        for slope in (slopes if wheeled else [None]):
+            refusal = plan_checks.scenario_check(entry.name, robot, entry.variant if wheeled else None,
+                                                 None if slope is None else float(slope), entry.periods).refusal
             if refusal is None:
                 continue
             hint = ("`tecvp robot FILE` says the steepest slope each variant's plan takes; ask for fewer slopes in "
                     "slopes_deg / held_out_slopes_deg (the one command's recipe: a config of `extends: mission` "
                     "with its own slopes_deg)"
-                    if wheeled and request[2] > 0 else "`tecvp robot FILE` walks every plan")
+                    if wheeled and slope > 0 else "`tecvp robot FILE` walks every plan")
             raise ConfigError(f"scenarios[{i}]: {refusal} (robot {robot_lib.resolve(robot).name}: {hint})")
 
 

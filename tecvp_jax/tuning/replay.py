@@ -19,6 +19,7 @@
 from __future__ import annotations
 
 import os
+import shlex
 
 import numpy as np
 from pydantic import ValidationError
@@ -281,7 +282,7 @@ def replay_command(entry: dict, scenario: dict, backend: str, perturbations_file
     """
     parts = ["tecvp simulate", scenario["name"]]
     if robot_file is not None:
-        parts += ["--robot", robot_file]
+        parts += ["--robot", shlex.quote(robot_file)]  # a path is the user's: one shell word, whatever it holds
     if controller != "tecvp":
         parts += ["--controller", controller]
     for key, value in simulate_options(scenario, entry["slope_deg"]).items():
