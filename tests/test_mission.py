@@ -155,7 +155,7 @@ def test_the_recipes_stages_screen_each_family_alone_on_its_scenarios():
     cfg = exp.config
     exp = exp._replace(space=tune.tuning_space(exp))
     cfg = exp.config
-    wheeled, legged = cfg.tune.stages
+    legged, wheeled = cfg.tune.stages  # the legged gains first: the wheeled stage's switching runs on them
     theta0 = tune.start_theta(exp)
     thetas = tune.stage_thetas(exp, wheeled, theta0)
     idx = tune.stage_dimensions(exp, wheeled)

@@ -4,6 +4,8 @@ leaves and what ``tecvp identify`` fits. Plain data: nothing is compiled."""
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import pytest
 
 from tecvp_jax.identify import keys as identify_keys
@@ -57,10 +59,30 @@ def test_each_key_fills_leaves_of_the_draw():
                                       "terrain_heights")
 
 
-def test_the_default_ranges_scale_as_masses_forces_and_lengths():
+def test_the_default_ranges_scale_as_masses_forces_lengths_and_delays():
     assert defaults.PERTURBATION_SCALING == {
         "payload_kg": "weight", "push.force_n": "weight", "payload_offset_m": "size", "link_length_error_m": "size",
-        "terrain_roughness_m": "size", "terrain_wavelength_m": "size"}
+        "latency_steps": "period", "terrain_roughness_m": "size", "terrain_wavelength_m": "size"}
+
+
+class _Robot(NamedTuple):
+    weight_scale: float = 1.0
+    size_scale: float = 1.0
+    control_dt_s: float = 0.001
+
+
+def test_a_delay_range_keeps_its_milliseconds_on_another_control_period():
+    """Counted in control periods, a range of the paper robot's (1 ms) rounds outwards to whole periods of the
+    robot's: its low end down, its high end up, so the robot's range holds the paper's in ms."""
+    section = {"latency_steps": {"low": 0, "high": 2}, "payload_kg": {"low": 0, "high": 15}}
+    assert defaults.scaled_perturbations(section, _Robot()) is section
+    assert defaults.scaled_perturbations(section, _Robot(control_dt_s=0.002)) == {
+        "latency_steps": {"low": 0, "high": 1}, "payload_kg": {"low": 0, "high": 15}}
+    three_ms = defaults.scaled_perturbations({"latency_steps": {"low": 1, "high": 4}}, _Robot(control_dt_s=0.003))
+    assert three_ms == {"latency_steps": {"low": 0, "high": 2}}  # 0-6 ms holds 1-4 ms
+    assert defaults.scaled_perturbations({"latency_steps": [2, 4]}, _Robot(control_dt_s=0.002)) == {"latency_steps": [1, 2]}
+    half_ms = defaults.scaled_perturbations({"latency_steps": 3}, _Robot(control_dt_s=0.0005))
+    assert half_ms == {"latency_steps": 6}
 
 
 def test_identify_fits_the_identifiable_keys_of_the_table():

@@ -211,6 +211,11 @@ def test_the_one_commands_robots_take_every_plan_of_the_recipe(name):
 
     exp, _ = experiment.load_config(RECIPE, need_tune=True, robot_path=os.path.join(ROBOTS, f"{name}.yaml"))
     assert exp.robot.name == name and max(exp.config.slopes_deg) == 12.0
+    # the recipe's delays are the paper robot's in ms: the mix's 0-2 ms, the tuning draws' 0-4, the 4 ms bound
+    periods = 1e-3 / exp.robot_value.control_dt_s
+    assert exp.perturbation_spec.get("latency_steps").high == 2 * periods
+    assert exp.tuning_perturbation_spec.get("latency_steps").high == 4 * periods
+    assert experiment.delay_bound_steps(exp) == 4 * periods
 
 
 def test_the_recipe_refuses_a_robot_whose_one_sided_drive_cannot_take_its_slopes():

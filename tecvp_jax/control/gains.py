@@ -18,6 +18,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from tecvp_jax.model import robot as robot_lib
+
 
 class StanceGains(NamedTuple):
     """TeCVP stance phase (eq. 7 and 10)."""
@@ -84,9 +86,11 @@ class ControlParams(NamedTuple):
 def default_params(robot=None) -> ControlParams:
     """``ControlParams()`` for a robot.
 
-    Forces scale with its weight, torques per radian with weight x size, the drive loop's gain with the wheel's
-    rotational inertia (weight x size^2: it keeps k dt / I below 2, ``controllers.drive_torque``), the wheel
-    press with its size; gains in 1/s do not scale (``Robot.weight_scale``, ``Robot.size_scale``).
+    Forces scale with its weight, torques per radian with weight x size, the drive loop's gain with the robot's
+    own wheel inertia over its control period (``Robot.active_wheel_inertia_kg_m2``, ``Robot.control_dt_s``): the
+    discrete loop's gain k dt / I on a free wheel stays the paper robot's 0.8, below 2
+    (``controllers.drive_torque``); the wheel press scales with its size; gains in 1/s do not scale
+    (``Robot.weight_scale``, ``Robot.size_scale``).
 
     Args:
       robot: a ``model.robot.Robot``, or None for the paper's (whose values the defaults are).
@@ -98,10 +102,13 @@ def default_params(robot=None) -> ControlParams:
     if robot is None:
         return p
     w, s = robot.weight_scale, robot.size_scale
+    paper = robot_lib.paper_robot()
+    loop = (robot.active_wheel_inertia_kg_m2 / paper.active_wheel_inertia_kg_m2) * (paper.control_dt_s /
+                                                                                    robot.control_dt_s)
     return p._replace(wheeled_integral_force_limit_n=p.wheeled_integral_force_limit_n * w,
                       knee_hold_stiffness=p.knee_hold_stiffness * (w * s),
                       knee_hold_damping=p.knee_hold_damping * (w * s),
-                      drive_gain=p.drive_gain * (w * s * s),
+                      drive_gain=p.drive_gain * loop,
                       wheel_press_m=p.wheel_press_m * s)
 
 

@@ -179,6 +179,13 @@ class Robot:
         return self.torso_com_in_c_m[2] - self.active_wheel_z_in_c_m
 
     @property
+    def active_wheel_inertia_kg_m2(self) -> float:
+        """The active wheel's rotational inertia about its axle [kg m^2]: its solid sphere's 2/5 m r^2 (the geom
+        ``build.py`` gives it) plus the wheel joint's armature (0.01252 for the paper robot)."""
+        aw = self.file.active_wheel
+        return 0.4 * float(aw.mass_kg) * float(aw.radius_m) ** 2 + float(self.file.joints.wheel_armature_kg_m2)
+
+    @property
     def leg_joint_range_rad(self) -> np.ndarray:
         """(6, 2) joint ranges +- [hip, knee], in the controllers' order."""
         return np.tile([self.hip_range_rad, self.knee_range_rad], (NUM_LEGS, 1))

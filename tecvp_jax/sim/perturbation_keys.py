@@ -50,7 +50,9 @@ class PerturbationKey(NamedTuple):
       stream: the index of its random stream (``STREAMS``): it decides every draw of the key.
       fills: the ``Perturbation`` leaves its draw sets.
       integer: whether its values are whole numbers (drawn inclusive of both ends).
-      scales_with: how a default range carries over to another robot: ``"weight"``, ``"size"`` or None (kept).
+      scales_with: how a default range carries over to another robot: ``"weight"``, ``"size"``, ``"period"`` (a
+        count of control periods that keeps its time: x the paper robot's period / the robot's, low end rounded
+        down and high end up to whole periods) or None (kept).
       identified: how ``tecvp identify`` fits it, or None.
     """
 
@@ -113,7 +115,7 @@ KEYS = {k.name: k for k in (
     _K("encoder_resolution_rad", "sensor", 0.0, 0.0, 0.1, "rad", "joint angles read rounded to this step [rad]", 13,
        ("encoder_resolution_rad",)),  # 0: exact
     _K("latency_steps", "timing", 0, 0, 100, "steps", "control delay in control periods (1 ms on the paper robot)", 14,
-       ("latency_steps",), integer=True, identified=Identified("latency_steps")),  # the fit profiles it over whole steps
+       ("latency_steps",), integer=True, scales_with="period", identified=Identified("latency_steps")),  # the fit profiles it over whole steps
     _K("control_period_steps", "timing", 1, 1, 100, "steps", "the controller runs every k steps", 15,
        ("control_period_steps",), integer=True),  # holding its torques between
     _K("push.force_n", "push", 0.0, 0.0, 5000.0, "N", "horizontal force on the torso [N], random direction", 18,

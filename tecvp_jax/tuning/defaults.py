@@ -13,6 +13,9 @@ Where every other default lives (one place each):
 
 from __future__ import annotations
 
+import math
+
+from tecvp_jax.model import robot as robot_lib
 from tecvp_jax.sim import perturbation_keys
 
 
@@ -80,28 +83,40 @@ def default_robustness_config() -> dict:
 
 
 # How a default perturbation range carries over from the paper's robot to another (``scaled_perturbations``): each
-# key's ``scales_with`` (``perturbation_keys.KEYS``): masses and forces with its weight, lengths with its size.
+# key's ``scales_with`` (``perturbation_keys.KEYS``): masses and forces with its weight, lengths with its size, a
+# delay in control periods with the paper robot's period over the robot's (the same delay in ms).
 PERTURBATION_SCALING = {name: k.scales_with for name, k in perturbation_keys.KEYS.items() if k.scales_with}
 
 
 def scaled_perturbations(section: dict, robot) -> dict:
     """A default ``perturbations:`` section (the paper robot's ranges) carried over to ``robot``.
 
-    Masses and forces scale with the robot's ``weight_scale``, lengths with its ``size_scale``
-    (``PERTURBATION_SCALING``); every other key is kept as it is.
+    Masses and forces scale with the robot's ``weight_scale``, lengths with its ``size_scale``, delays counted in
+    control periods with the paper robot's period over the robot's (``PERTURBATION_SCALING``): the low end of such
+    a count rounds down and the high end up, so the range holds the paper's in ms (0-2 steps of 1 ms are 0-1 steps
+    of 2 ms). Every other key is kept as it is.
 
     Args:
       section: a raw ``perturbations:`` section; not modified.
       robot: a ``model.robot.Robot``, or None.
 
     Returns:
-      The scaled section (a new dict); ``section`` itself for None or a robot of the paper's weight and size.
+      The scaled section (a new dict); ``section`` itself for None or a robot of the paper's weight, size and
+      control period.
     """
-    if robot is None or (robot.weight_scale == 1.0 and robot.size_scale == 1.0):
+    period = None if robot is None else robot_lib.paper_robot().control_dt_s / robot.control_dt_s
+    if robot is None or (robot.weight_scale == 1.0 and robot.size_scale == 1.0 and period == 1.0):
         return section
-    factor = {"weight": robot.weight_scale, "size": robot.size_scale}
+    factor = {"weight": robot.weight_scale, "size": robot.size_scale, "period": period}
 
-    def scale(value, f):
+    def scale(value, kind):
+        f = factor[kind]
+        if kind == "period":
+            if isinstance(value, dict):
+                return {k: (_whole(v * f, k) if k in ("low", "high") else v) for k, v in value.items()}
+            if isinstance(value, list):  # [low, high]
+                return [_whole(v * f, end) for v, end in zip(value, ("low", "high"))]
+            return _whole(value * f, "high")
         if isinstance(value, dict):
             return {k: (v * f if k in ("low", "high") else v) for k, v in value.items()}
         if isinstance(value, list):
@@ -112,7 +127,12 @@ def scaled_perturbations(section: dict, robot) -> dict:
     for key, kind in PERTURBATION_SCALING.items():
         if key.startswith("push."):
             if isinstance(out.get("push"), dict) and key[5:] in out["push"]:
-                out["push"] = {**out["push"], key[5:]: scale(out["push"][key[5:]], factor[kind])}
+                out["push"] = {**out["push"], key[5:]: scale(out["push"][key[5:]], kind)}
         elif key in out:
-            out[key] = scale(out[key], factor[kind])
+            out[key] = scale(out[key], kind)
     return out
+
+
+def _whole(periods: float, end: str) -> int:
+    """A count of control periods rounded to whole ones: down for a range's ``low`` end, up otherwise (to 1e-9)."""
+    return int(math.floor(periods + 1e-9) if end == "low" else math.ceil(periods - 1e-9))

@@ -4,14 +4,16 @@
 #   tecvp tune --robot ROBOT.yaml my.yaml --out DIR         # my.yaml: `extends: mission` and what it changes
 # Nothing here names a robot: the gain bounds are relative to the robot's carried-over `tuned` set, the
 # perturbation ranges are the paper robot's and scale with the robot (masses and forces x its weight, lengths
-# x its size), the objective's force targets scale with its weight (docs/robot.md, "What scales").
+# x its size, delays keep their ms), the objective's force targets scale with its weight (docs/robot.md,
+# "What scales").
 # - every gait: a tripod period, the switching sequence, wheeled_slope (all three variants) at 0, 4, 8, 12 deg;
 # - the realistic mix of `tecvp robustness`, motors at 85-100 % of their strength;
-# - search: the wheeled gains screened alone on the wheeled slopes and the switching sequence (whose wheeled
-#   phase is where Kks damps the sway after a push), then the legged gains on the tripod and the switching
-#   sequence (Sobol points raced over draws by successive halving), then CMA-ES over every gain from their
-#   best, each generation raced over fresh draws, ranked feasibility first (the worst scenario's success rate,
-#   then the objective), on the mix with its latency widened to the delay bound (0-4 ms);
+# - search: the legged gains screened alone on the tripod and the switching sequence, then the wheeled gains on
+#   the wheeled slopes and the switching sequence (whose wheeled phase is where Kks damps the sway after a push)
+#   from the legged stage's best (Sobol points raced over draws by successive halving), then CMA-ES over every
+#   gain from their best, each generation raced over fresh draws, ranked feasibility first (the worst
+#   scenario's success rate, then the objective), on the mix with its latency widened to the delay bound
+#   (0-4 ms), and every evaluation also on the nominal robot at the bound (tune.at_delay_bound);
 # - selection on validation draws under hard constraints (>= 95 % ok on every scenario, a delay margin of the
 #   nominal robot >= 4 ms as tecvp robustness measures it, Routh margin >= 1), then the exported set checked on
 #   test draws that neither saw.
@@ -74,8 +76,9 @@ tune:
   resample: every_iteration
   halving: {first_samples: 1}   # 12 points on 1 draw, the best 6 on 2, the best 3 on all 4
   stages:   # each family alone on the scenarios it acts on, 32 points on 1 draw, 16 on 2, 8 on 4
-    - {name: wheeled, gains: [Ks, Kds, Kks], scenarios: [wheeled_slope, switching], count: 31, first_samples: 1}
     - {name: legged, gains: [K, Kd, Kk, Kdf, Kkf], scenarios: [tripod, switching], count: 31, first_samples: 1}
-  validation: {samples: 16, seed: 3001, candidates: 3, finalists: 2, max_delay_ms: 6}
+    - {name: wheeled, gains: [Ks, Kds, Kks], scenarios: [wheeled_slope, switching], count: 31, first_samples: 1}
+  at_delay_bound: true   # every tuning evaluation also runs the nominal robot at the 4 ms bound
+  validation: {samples: 16, seed: 3001, candidates: 4, finalists: 4, max_delay_ms: 6}
   test: {samples: 32, seed: 3002}
   constraints: {min_success_rate: 0.95, min_delay_margin_ms: 4, delay_margin_on: nominal, min_routh_margin: 1.0}
