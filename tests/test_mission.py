@@ -342,6 +342,7 @@ tune:
   validation: {samples: 2, candidates: 2, finalists: 1, max_delay_ms: 2}
   test: {samples: 2}
   constraints: {min_success_rate: 0.5, min_delay_margin_ms: 1, min_routh_margin: 0.01}
+  at_delay_bound: false   # the recipe tunes at the bound too; the counts below are the mix's draws alone
 """
 
 
@@ -453,7 +454,7 @@ def test_tuning_at_the_delay_bound_runs_the_nominal_robot_at_the_bound_second_am
     without it; a race's first rung sees a draw of the mix, its second the bound."""
     path, out = tiny_mission
     bound = _write(tmp_path / "bound.yaml", open(path).read().replace("min_delay_margin_ms: 1", "min_delay_margin_ms: 4")
-                   + "  at_delay_bound: true\n")
+                   .replace("at_delay_bound: false", "at_delay_bound: true"))
     exp, _ = experiment.load_config(bound, need_tune=True)
     cfg = exp.config
     exp = exp._replace(space=tune.tuning_space(exp))
