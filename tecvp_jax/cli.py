@@ -28,6 +28,8 @@ from tecvp_jax.identify.settings import Settings
 from tecvp_jax.sim import perturbation_keys
 from tecvp_jax.store import gains_export
 
+GAINS = gains_export.GAINS_SCHEMA
+
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # Ctrl-C or SIGTERM (128 + SIGINT, as shells report it)
 
@@ -66,7 +68,7 @@ def _build_parser():
     sim.add_argument("scenario", choices=scenarios.SCENARIOS, help="which of the paper's simulations (Section 5)")
     sim.add_argument("--controller", choices=scenarios.CONTROLLERS, default="tecvp", help="stance controller")
     sim.add_argument("--gains", metavar="FILE.json", default=None,
-                     help="gains file (schema tecvp-gains/1); default: the named --gain-set")
+                     help=f"gains file (schema {GAINS}); default: the named --gain-set")
     sim.add_argument("--gain-set", default=None,
                      help=f"named gain set: TeCVP {sorted(gains.TECVP_GAIN_SETS)} (default "
                           f"{gains.DEFAULT_TECVP_GAINS}), VMC {sorted(gains.VMC_GAIN_SETS)}")
@@ -132,7 +134,7 @@ def _build_parser():
 
     cp = sub.add_parser("compare", help="a gains file beside the paper's Table 3, both re-simulated",
                         formatter_class=_HelpFormatter)
-    cp.add_argument("gains_file", metavar="FILE.json", help="gains file (schema tecvp-gains/1), e.g. best_gains.json")
+    cp.add_argument("gains_file", metavar="FILE.json", help=f"gains file (schema {GAINS}), e.g. best_gains.json")
     cp.add_argument("--markdown", action="store_true", help="print Markdown tables instead of plain text")
     cp.add_argument("--slopes-deg", default=None,
                     help="comma-separated slopes to re-simulate on (default: the file's slopes_deg and "
@@ -155,7 +157,7 @@ def _build_parser():
     ro = sub.add_parser("robustness", help="success rate, delay and gain margins of a gains file under "
                         "perturbations; robustness.json, report.md and a plot", formatter_class=_HelpFormatter)
     ro.add_argument("gains_files", metavar="GAINS.json", nargs="+",
-                    help="gains file(s) (schema tecvp-gains/1) or named gain sets (tuned, table3); with several, "
+                    help=f"gains file(s) (schema {GAINS}) or named gain sets (tuned, table3); with several, "
                          "each gets a sub-folder of --out and comparison.md / comparison.json set them side by side "
                          "on the same draws")
     ro.add_argument("--config", metavar="FILE.yaml", default=None,
@@ -195,7 +197,7 @@ def _build_parser():
                                                         "command wrote (any of its formats)")
     ex.add_argument("--format", choices=gains_export.FORMATS, default="ros2",
                     help="ros2: NODE: ros__parameters: ... (ros2 run ... --params-file); json, yaml: the plain gains "
-                         "file (tecvp-gains/1: the gains, the robot, the provenance) (default: ros2)")
+                         f"file ({GAINS}: the gains, the robot, the provenance) (default: ros2)")
     ex.add_argument("--node", default=gains_export.DEFAULT_NODE,
                     help="--format ros2: the node the parameters are for: a ROS 2 node name, /ns/name, /** (every "
                          "node) or /**/name (default: tecvp_controller)")
@@ -227,7 +229,7 @@ def _identify_parsers(sub, scenarios):
     rc = sub.add_parser("record", help="write a log of a simulated robot variant (sensor noise included)",
                         formatter_class=_HelpFormatter)
     rc.add_argument("scenario", choices=scenarios.SCENARIOS)
-    rc.add_argument("--gains", default="tuned", help="gains file (tecvp-gains/1) or a named gain set")
+    rc.add_argument("--gains", default="tuned", help=f"gains file ({GAINS}) or a named gain set")
     rc.add_argument("--perturb", metavar="KEY=VALUE,...", default=None,
                     help="the hidden robot: perturbation keys at one value each, as tecvp simulate --perturb "
                          "(default: the ideal robot, no noise)")

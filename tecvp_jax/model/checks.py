@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from tecvp_jax.model import kinematics
+from tecvp_jax.model.layout import GRAVITY
 
 LEG_NAMES = ("LF", "MF", "RF", "LR", "MR", "RR")
-GRAVITY = 9.81
 TRIPODS = {"A": (1, 3, 5), "B": (4, 0, 2)}  # (MF, LR, RR) and (MR, LF, RF), as robot.GROUP_A / GROUP_B
 LEFT, RIGHT, FRONT, REAR = (0, 3), (2, 5), (0, 1, 2), (3, 4, 5)
 SIDE_WHEEL_LEGS = ("LF", "RF", "LR", "RR")  # the wheeled mode rolls on these knee wheels (switching_plan)

@@ -15,11 +15,12 @@ import numpy as np  # noqa: E402
 from matplotlib import ticker  # noqa: E402
 
 from tecvp_jax.model import robot  # noqa: E402
+from tecvp_jax.report.statuses import HOLLOW_MARKERS, STATUS_LOOKS  # noqa: E402
+from tecvp_jax.sim import metrics as metrics_lib  # noqa: E402
 from tecvp_jax.sim.metrics import STATUSES  # noqa: E402
 
-# marker and colour of each status other than ok (hollow markers let a heat map show through)
-STATUS_STYLE = {"torque_saturated": ("^", "tab:orange"), "joint_limit": ("s", "tab:purple"),
-                "fell": ("x", "tab:red"), "nonfinite": ("X", "black")}
+# marker and colour of each status other than ok (``statuses.STATUS_LOOKS``)
+STATUS_STYLE = {name: (look.marker, look.colour) for name, look in STATUS_LOOKS.items() if name != STATUSES[0]}
 
 
 def _save(fig, path):
@@ -171,10 +172,10 @@ def scatter_by_status(ax, x, y, status, size=16):
     """
     for code, name in enumerate(STATUSES):
         mask = np.asarray(status) == code
-        if code == 0 or not mask.any():
+        if code == metrics_lib.OK or not mask.any():
             continue
         marker, colour = STATUS_STYLE[name]
-        hollow = {"facecolors": "none", "edgecolors": colour} if marker in ("^", "s") else {"color": colour}
+        hollow = {"facecolors": "none", "edgecolors": colour} if marker in HOLLOW_MARKERS else {"color": colour}
         ax.scatter(np.asarray(x)[mask], np.asarray(y)[mask], marker=marker, s=size, linewidths=1.0,
                    label=f"{name} ({int(mask.sum())})", **hollow)
 
@@ -250,7 +251,7 @@ def plot_slices(out_dir, exp, scored, values, n):
     cfg = exp.config
     space = exp.space
     status = scored.status[:n]
-    ok = status == 0
+    ok = status == metrics_lib.OK
     objective = scored.objective[:n]
     log_obj = np.log10(np.maximum(objective, 1e-12))
     pairs = [(i, j) for i in range(space.ndim) for j in range(i + 1, space.ndim)][:6] or [(0, None)]
@@ -314,7 +315,7 @@ def plot_pareto(out_dir, exp, scored, n):
     """
     cfg = exp.config
     status = scored.status[:n]
-    ok = status == 0
+    ok = status == metrics_lib.OK
     tracking = scored.tracking[:n]
     force = scored.active_min[:n]
     has_force = np.isfinite(force).any()

@@ -34,6 +34,7 @@ from tecvp_jax.control import controllers as ctl
 from tecvp_jax.model.robot import Robot, resolve
 
 STATUSES = ("ok", "torque_saturated", "joint_limit", "fell", "nonfinite")  # in order of severity
+OK = STATUSES.index("ok")  # the status code of a rollout that did its job (0: the codes order by severity)
 JOINT_LIMIT_MARGIN_RAD = 0.01
 JOINT_LIMIT_MIN_STEPS = 10
 TORQUE_SATURATED_MIN_FRACTION = 0.05

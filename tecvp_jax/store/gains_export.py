@@ -42,6 +42,7 @@ import sys
 
 from tecvp_jax._errors import TecvpError
 
+GAINS_SCHEMA = "tecvp-gains/1"  # a gains file (store/gains_io.py), declared here: the CLI reads it without jax
 ROS2_SCHEMA = "tecvp-gains-ros2/1"
 FORMATS = ("ros2", "json", "yaml")
 DEFAULT_NODE = "tecvp_controller"

@@ -42,7 +42,7 @@ from tecvp_jax.control import gains as gains_lib
 from tecvp_jax.model.robot import paper_robot, resolve
 from tecvp_jax.store import gains_export
 
-SCHEMA = "tecvp-gains/1"
+SCHEMA = gains_export.GAINS_SCHEMA
 MAX_GAINS_BYTES = 64 << 20  # a gains file; a best_gains.json carries every rollout's metrics of its gain set
 MAX_GAINS_DEPTH = 32  # the deepest nesting of a gains file's objects and arrays
 

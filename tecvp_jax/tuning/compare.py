@@ -21,6 +21,7 @@ from tecvp_jax.model.robot import robot_option
 from tecvp_jax.model.robot_file import RobotError
 from tecvp_jax.store import outputs, provenance
 from tecvp_jax.store.atomic import atomic_text
+from tecvp_jax.store.gains_io import SCHEMA as GAINS_SCHEMA
 from tecvp_jax.store.gains_io import GainsFileError, load_gains, read_document
 from tecvp_jax.tuning import config as config_lib
 from tecvp_jax.tuning import evaluate as ev
@@ -48,7 +49,7 @@ def _read(path):
     except GainsFileError as error:
         raise CompareError(str(error)) from None
     if not isinstance(doc, dict):
-        raise CompareError(f"{path}: must hold a JSON object (schema tecvp-gains/1)")
+        raise CompareError(f"{path}: must hold a JSON object (schema {GAINS_SCHEMA})")
     return doc
 
 

@@ -35,6 +35,7 @@ from tecvp_jax._errors import TecvpError
 from tecvp_jax._files import check_input_file
 from tecvp_jax.report import html as page_lib
 from tecvp_jax.report import wording
+from tecvp_jax.sim.metrics import STATUSES
 from tecvp_jax.tuning import failures, replay
 from tecvp_jax.tuning.risk import wilson_interval
 
@@ -54,7 +55,6 @@ ROLLOUT_BYTES = 32  # one rollout: its contact force and effort, kept for their 
 MAX_RESULTS_BYTES = 16 << 30  # a sweep's results.csv (10,000,000 rollouts of 100 gains: about 14 GB)
 TABLE_ROWS = 100  # gain sets in a sweep's per-scenario table (by rank; the reference is always there)
 KINDS = ("sweep", "tune", "robustness", "comparison", "compare")
-_STATUS_ORDER = ("ok", "torque_saturated", "joint_limit", "fell", "nonfinite")
 # the columns a page reads from each CSV table (the rest are optional or found by name)
 RESULTS_COLUMNS = ("gain_set", "rank", "scenario", "variant", "slope_deg", "status", "gain_set_objective",
                    "gain_set_status")
@@ -483,7 +483,7 @@ def sweep_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     sets = sorted(sets.values(), key=lambda e: e["rank"])
     scen_labels = _scenario_labels(summary["scenarios"], summary.get("slopes_deg", []))
     reference = (summary.get("reference") or {}).get("name")
-    statuses = [s for s in _STATUS_ORDER if any(e["status"] == s for e in sets)]
+    statuses = [s for s in STATUSES if any(e["status"] == s for e in sets)]
     counts = summary.get("status_counts", {})
     best = summary.get("best") or {}
     intro = page_lib.table(
@@ -701,7 +701,7 @@ def tune_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
                                                                                chosen),)))
     population = os.path.join(folder, "population.csv")
     if os.path.lexists(population) and (pop_rows := _csv_rows(population, POPULATION_COLUMNS, ("iteration", "draws"))):
-        statuses = [s for s in _STATUS_ORDER if any(r["status"] == s for r in pop_rows)]
+        statuses = [s for s in STATUSES if any(r["status"] == s for r in pop_rows)]
         sections.append(page_lib.Section(
             "Population", "<p>Every point each iteration asked for, on the draws its race let it reach (a point "
             "dropped at a rung has its objective on fewer draws).</p>" + page_lib.filter_controls(statuses),
@@ -867,7 +867,7 @@ def robustness_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
     doc = read_json(os.path.join(folder, "robustness.json"))
     # the gains' label, as the run recorded it (never the folder's name: a run builds its page in a temporary folder)
     label = str(doc.get("label") or os.path.splitext(os.path.basename(str(doc.get("gains_file", ""))))[0])
-    statuses = [s for s in _STATUS_ORDER if s == "ok" or any(e["status"] == s for e in doc.get("failing_draws", []))]
+    statuses = [s for s in STATUSES if s == "ok" or any(e["status"] == s for e in doc.get("failing_draws", []))]
     scen = [_label(r) for r in doc.get("per_scenario", [])]
     controls = page_lib.Section("Filters", page_lib.filter_controls(statuses, scen))
     return (f"Robustness of {label} ({doc.get('config', '')})",
@@ -927,7 +927,7 @@ def comparison_sections(folder: str) -> tuple[str, list[page_lib.Section]]:
         fig.segment(x0="x", x1="x", y0="low", y1="high", source=src, color="#000000")
         fig.y_range.start = max(0.0, min([v for v in lows if math.isfinite(v)] or [0.0]) - 0.05)
         plots = (gridplot([[fig]], toolbar_location="right"),)
-    statuses = ["ok", *[s for s in _STATUS_ORDER[1:] if any(e["status"] == s for d in docs.values()
+    statuses = ["ok", *[s for s in STATUSES[1:] if any(e["status"] == s for d in docs.values()
                                                              for e in d.get("failing_draws", []))]]
     sections = [page_lib.Section("Comparison", f"<p>{comp.get('samples')} draws (seed "
                                  f"{(comp.get('perturbations') or {}).get('seed')}) of config "

@@ -11,6 +11,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tecvp_jax.report import wording
+from tecvp_jax.sim import metrics as metrics_lib
 from tecvp_jax.sim import perturbations as pert
 from tecvp_jax.tuning import config, experiment, replay, robustness, scoring, tuners
 from tecvp_jax.tuning import evaluate as ev
@@ -183,7 +184,7 @@ def delay_margins(exp, flats: np.ndarray, draw_spec, threshold: float, max_steps
                                        pert.as_batch([p for _, _, p in rows]), cfg.batch_size, executor=executor,
                                        stop_fallen=cfg.early_stop, pad=chunk_padding(exp))
             for (g, _, _), status in zip(rows, metrics["status"]):
-                ok[g].append(int(status) == 0)
+                ok[g].append(int(status) == metrics_lib.OK)
         for g in list(alive):
             if np.mean(ok[g]) < threshold - 1e-12:
                 alive.remove(g)
@@ -319,7 +320,7 @@ def _wide_program_ok(exp, flats: np.ndarray, draws_of, executor=None) -> list:
         metrics = ev.evaluate_rows(prog, flats[[g for _, g, _ in rows]], [t for t, _, _ in rows],
                                    pert.as_batch([p for _, _, p in rows]), cfg.batch_size, executor=executor,
                                    stop_fallen=cfg.early_stop, pad=chunk_padding(exp))
-        out.append(np.asarray(metrics["status"]).reshape(len(slopes), len(flats), len(draws)) == 0)
+        out.append(np.asarray(metrics["status"]).reshape(len(slopes), len(flats), len(draws)) == metrics_lib.OK)
     return out
 
 
@@ -394,7 +395,7 @@ def test_verdict(exp, test: scoring.Scored, delay: list | None) -> TestVerdict:
     c = cfg.tune.constraints
     nominal = c.delay_margin_on == "nominal"
     rate = c.min_success_rate if c.min_success_rate is not None else cfg.objective.min_success_rate
-    ok = test.rollout_status == 0
+    ok = test.rollout_status == metrics_lib.OK
     rows = []
     for k, ref in enumerate(test.scenarios):
         mine = (test.evaluation.gain_set == 0) & (test.scenario_of_rollout == k)
