@@ -9,6 +9,7 @@ import contextlib
 import csv
 import io
 import json
+import os
 
 import numpy as np
 import pytest
@@ -223,3 +224,14 @@ def test_a_replay_line_quotes_the_robot_files_path():
                                  "test_draws.json", "--gains best_gains.json", robot_file=path)
     words = shlex.split(line)
     assert words[words.index("--robot") + 1] == path
+
+
+def test_a_replay_lines_robot_file_is_named_from_the_folder_it_runs_in(tmp_path, monkeypatch):
+    """The line runs in the tune's folder: ``--robot`` is the robot file's path from there, not the path of the
+    machine the tune ran on."""
+    from tecvp_jax.tuning import failures
+
+    monkeypatch.chdir(tmp_path)
+    assert failures.replay_robot_path("tests/data/robots/long_shank.yaml", "sweeps/mission_long_shank") == \
+        os.path.join("..", "..", "tests", "data", "robots", "long_shank.yaml")
+    assert failures.replay_robot_path("robot.yaml", ".") == "robot.yaml"

@@ -99,7 +99,21 @@ def fall_time_s(metrics: dict, steps: int, dt_s: float) -> float | None:
     return events_lib.step_time(int(round(metrics["survival_fraction"] * steps)), dt_s)
 
 
-def replay_failure(exp, flat: np.ndarray, failure: dict, draw_spec) -> dict:
+def replay_robot_path(robot_file: str, folder: str) -> str:
+    """The robot file's path as a replay line run in ``folder`` names it: relative to ``folder``, so the line
+    works wherever the folder and the robot file stand together (a repository's committed results).
+
+    Args:
+      robot_file: the robot file, as the config or ``--robot`` gave it (relative to the working directory).
+      folder: the output folder the line runs in.
+
+    Returns:
+      The path from ``folder`` to the robot file.
+    """
+    return os.path.relpath(os.path.abspath(robot_file), os.path.abspath(folder))
+
+
+def replay_failure(exp, flat: np.ndarray, failure: dict, draw_spec, folder: str = ".") -> dict:
     """``failure`` with its rollout run again on C MuJoCo: its status there, its events and its replay line.
 
     Args:
@@ -107,6 +121,7 @@ def replay_failure(exp, flat: np.ndarray, failure: dict, draw_spec) -> dict:
       flat: (n,) the exported set's full flat gains (as best_gains.json holds them).
       failure: a ``failing_scenarios`` entry.
       draw_spec: the test draws' ``PerturbationSpec``.
+      folder: the tune's output folder: the line's ``--robot`` is the robot file's path from there.
 
     Returns:
       ``failure`` and ``replay_status`` (the replay's status), ``events`` (``first_events``) and ``replay`` (the
@@ -122,14 +137,14 @@ def replay_failure(exp, flat: np.ndarray, failure: dict, draw_spec) -> dict:
                               perturbations=draw_spec, draw_index=failure["draw"])
     dt_s = exp.robot_value.control_dt_s
     fall_s = fall_time_s(result.metrics, len(result.trajectory.time), dt_s)
-    robot_file = None if exp.robot is None else os.path.abspath(cfg.robot)
+    robot_file = None if exp.robot is None else replay_robot_path(cfg.robot, folder)
     command = replay.replay_command({"slope_deg": failure["slope_deg"], "draw": failure["draw"]}, entry,
                                     REPLAY_BACKEND, TEST_DRAWS, "--gains best_gains.json", cfg.controller, robot_file)
     return {**failure, "replay_status": result.metrics["status"], "events": first_events(result.events, fall_s),
             "replay": command}
 
 
-def dominant_failures(exp, test, verdict, flat: np.ndarray, draw_spec, note=None) -> list[dict]:
+def dominant_failures(exp, test, verdict, flat: np.ndarray, draw_spec, note=None, folder: str = ".") -> list[dict]:
     """The dominant failure of every scenario the verdict finds below the bound, each with its first events.
 
     Args:
@@ -139,6 +154,7 @@ def dominant_failures(exp, test, verdict, flat: np.ndarray, draw_spec, note=None
       flat: (n,) the exported set's full flat gains.
       draw_spec: the test draws' ``PerturbationSpec``.
       note: ``note(text)`` progress callback, or None.
+      folder: the tune's output folder, where the replay lines run.
 
     Returns:
       ``replay_failure``'s entries, one per failing scenario.
@@ -146,7 +162,7 @@ def dominant_failures(exp, test, verdict, flat: np.ndarray, draw_spec, note=None
     found = failing_scenarios(test, verdict)
     if found and note is not None:
         note(f"[verdict] the first events of {len(found)} failing scenario(s), one test draw each on C MuJoCo")
-    return [replay_failure(exp, flat, f, draw_spec) for f in found]
+    return [replay_failure(exp, flat, f, draw_spec, folder) for f in found]
 
 
 def event_text(event: dict) -> str:

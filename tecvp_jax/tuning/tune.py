@@ -866,7 +866,7 @@ class FinalRun(NamedTuple):
 
 
 def final_run(exp: Experiment, theta0: np.ndarray, selection: Selection, evaluate: _Objective,
-              note=None) -> FinalRun:
+              note=None, folder: str = ".") -> FinalRun:
     """Evaluate the exported set, the start and the reference once more.
 
     Args:
@@ -875,6 +875,7 @@ def final_run(exp: Experiment, theta0: np.ndarray, selection: Selection, evaluat
       selection: the exported candidate.
       evaluate: the tune's objective (its ``executor`` runs the delay checks too).
       note: ``note(text)`` progress callback, or None.
+      folder: the output folder (the failures' replay lines run there).
 
     Returns:
       A ``FinalRun``; its ``verdict`` only with test draws, perturbations and ``tune.constraints``, with the
@@ -905,7 +906,7 @@ def final_run(exp: Experiment, theta0: np.ndarray, selection: Selection, evaluat
         elif bound is not None:
             delay = delay_rows_ok(exp, flats[:1], draw_spec_of(exp, t.test), bound, evaluate.executor)[0]
         verdict = test_verdict(exp, test, delay)
-        found = failures.dominant_failures(exp, test, verdict, flats[0], draw_spec_of(exp, t.test), note)
+        found = failures.dominant_failures(exp, test, verdict, flats[0], draw_spec_of(exp, t.test), note, folder)
         if found:
             verdict = verdict._replace(failures=tuple(found),
                                        sentence=f"{verdict.sentence} {failures.failures_sentence(found)}")
@@ -1041,7 +1042,7 @@ def _write_outputs(exp, sha, out, phases, order, theta0, selection: Selection, e
     report.md and the folder's provenance record into ``out``. Returns ``tune_result``."""
 
     cfg = exp.config
-    final = final_run(exp, theta0, selection, evaluate, note)
+    final = final_run(exp, theta0, selection, evaluate, note, out)
     atomic_json(os.path.join(out, "best_gains.json"),
                 tune_gains_document(exp, sha, phases, order, selection, final, argv))
     tested = [failures.TEST_DRAWS] if final.test is not None else []
