@@ -30,14 +30,11 @@ from bokeh.embed import json_item
 from bokeh.models import BooleanFilter, CDSView, ColumnDataSource
 from bokeh.util.paths import bokehjs_path
 
-from tecvp_jax.report.statuses import OTHER_COLOUR, STATUS_LOOKS, status_colour  # noqa: F401 (re-exported)
+from tecvp_jax.report.statuses import OTHER_COLOUR, STATUS_COLOURS, status_colour  # noqa: F401 (re-exported)
 from tecvp_jax.store.atomic import atomic_text
 
 __all__ = ["Section", "STATUS_COLOURS", "status_colour", "table", "number", "filter_controls", "filtered_source", "provenance_section",
            "page", "write_page", "png_image"]
-
-# one colour per rollout status (``statuses.STATUS_LOOKS``); any other label is grey
-STATUS_COLOURS = {name: look.colour for name, look in STATUS_LOOKS.items()}
 
 
 class Section(NamedTuple):

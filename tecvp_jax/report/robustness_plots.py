@@ -11,10 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from tecvp_jax.report.statuses import STATUS_LOOKS  # noqa: E402
+from tecvp_jax.report.statuses import STATUS_COLOURS  # noqa: E402
 from tecvp_jax.report.wording import NO_DELAY_MARGIN, NO_GAIN_MARGIN, delay_margin_text  # noqa: E402
-
-STATUS_COLOURS = {name: look.colour for name, look in STATUS_LOOKS.items()}
 
 
 def _scan(ax, xs, scan, xlabel, margin_lines, log_x=False, legend="upper left"):

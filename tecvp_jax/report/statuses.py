@@ -29,11 +29,11 @@ STATUS_LOOKS = {
 }
 assert tuple(STATUS_LOOKS) == STATUSES, "one look per status of metrics.STATUSES, in its order"
 
+STATUS_COLOURS = {name: look.colour for name, look in STATUS_LOOKS.items()}  # what pages and plots index
 HOLLOW_MARKERS = ("^", "s")
 OTHER_COLOUR = "#9e9e9e"  # a label that is no status (a page's "other")
 
 
 def status_colour(status: str) -> str:
     """The colour of rollout status ``status`` (``OTHER_COLOUR`` for a label that is no status)."""
-    look = STATUS_LOOKS.get(status)
-    return OTHER_COLOUR if look is None else look.colour
+    return STATUS_COLOURS.get(status, OTHER_COLOUR)
